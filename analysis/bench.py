@@ -1,0 +1,78 @@
+"""Speed of the closed loop (``python -m analysis bench``).
+
+Cases: 15 drones x 1 run, 15 drones x 64 runs, 200 drones x 1 run with a topological
+neighbourhood of k = 10. Each case is timed ``repeats`` times after one warm-up run (which also
+compiles the numba kernels); the median counts. The hover phase is excluded from the timed
+simulated seconds and included in the wall time, so the figures are slightly pessimistic.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+from analysis.config import SimConfig, apply_overrides, load_scenario
+from analysis.simulate import simulate
+
+__all__ = ["bench_case", "run_bench"]
+
+
+def bench_case(cfg: SimConfig, n_runs: int, repeats: int) -> dict[str, Any]:
+    """Median wall time of ``simulate`` for one config and ``n_runs`` seeds."""
+    seeds = list(range(1, n_runs + 1))
+    warm = apply_overrides(cfg, {"timing.duration": 1.0, "timing.hover_time": 0.2})
+    simulate(warm, seeds=seeds)
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(cfg, seeds=seeds)
+        walls.append(time.perf_counter() - t0)
+    wall = statistics.median(walls)
+    sim_s = cfg.timing.duration + cfg.timing.hover_time
+    n = cfg.flock.n_drones
+    return {
+        "n_drones": n,
+        "n_runs": n_runs,
+        "physics_hz": cfg.timing.physics_hz,
+        "sim_seconds": sim_s,
+        "wall_seconds": wall,
+        "wall_seconds_all": walls,
+        "rtf": sim_s / wall,
+        "drone_seconds_per_second": sim_s * n * n_runs / wall,
+    }
+
+
+def run_bench(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
+    """All three cases with their targets; returns a JSON-able dict."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    duration = 5.0 if quick else 20.0
+    base = apply_overrides(
+        load_scenario("aerial-a"), {"timing.duration": duration, "timing.hover_time": 1.0}
+    )
+    cases = [
+        ("15x1", apply_overrides(base, {"flock.n_drones": 15}), 1, {"rtf": 100.0}),
+        (
+            "15x64",
+            apply_overrides(base, {"flock.n_drones": 15}),
+            64,
+            {"drone_seconds_per_second": 10_000.0},
+        ),
+        (
+            "200x1",
+            apply_overrides(
+                base, {"flock.n_drones": 200, "flock.neighbourhood": "topological", "flock.k": 10}
+            ),
+            1,
+            {"rtf": 5.0},
+        ),
+    ]
+    out: dict[str, Any] = {"cases": []}
+    for name, cfg, n_runs, target in cases:
+        res = bench_case(cfg, n_runs, repeats)
+        res["case"] = name
+        res["target"] = target
+        res["meets_target"] = all(res[k] >= v for k, v in target.items())
+        out["cases"].append(res)
+    return out

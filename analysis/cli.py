@@ -1,0 +1,186 @@
+"""Command line: ``python -m analysis <command> --help``.
+
+Commands
+--------
+demo        the estimator learning a basis among static neighbours, and its prediction error
+simulate    one scenario (``--scenario NAME|FILE``), any config key overridable with ``--set``
+reproduce   the seed's experiment: figures, ``summary.json`` and ``report.md``
+bench       speed of the closed loop, as JSON
+curves      error-vs-noise curves (CSV + PNG)
+falsify     search for runs that violate a flock specification
+
+Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
+that is a file) gives a one-line error on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["build_parser", "main"]
+
+
+class CliError(Exception):
+    """A user error reported in one line."""
+
+
+def _out_dir(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise CliError(f"output path {path} exists and is not a directory")
+    return path
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from analysis.demo import run_demo
+
+    print(json.dumps(run_demo(seed=args.seed), indent=2))
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from analysis.config import apply_overrides, load_scenario, parse_override
+    from analysis.plots import save_run_figures
+    from analysis.results import atomic_write_text, provenance, run_summary
+    from analysis.simulate import simulate
+
+    out = _out_dir(args.out)
+    cfg = load_scenario(args.scenario)
+    overrides: dict[str, Any] = dict(parse_override(s) for s in args.set)
+    if args.drones is not None:
+        overrides["flock.n_drones"] = args.drones
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise CliError(f"--duration must be > 0 s, got {args.duration}")
+        overrides["timing.duration"] = args.duration
+    cfg = apply_overrides(cfg, overrides)
+    seeds = list(range(args.seed, args.seed + args.runs))
+    run = simulate(cfg, seeds=seeds, progress=not args.no_progress)
+    out.mkdir(parents=True, exist_ok=True)
+    run.save(out / "run")
+    rows = []
+    for r in range(run.n_runs):
+        row = {"scenario": cfg.name, **run_summary(run, r, settle_window=cfg.metrics.settle_window)}
+        rows.append(row)
+    save_run_figures(run, 0, out, cfg.name)
+    summary = {"runs": rows, "config": run.config, "provenance": provenance(seeds)}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    for row in rows:
+        print(json.dumps({k: v for k, v in row.items() if k != "config"}))
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from analysis.reproduce import reproduce
+
+    out = _out_dir(args.out)
+    summary = reproduce(out, quick=args.quick, progress=not args.no_progress)
+    for row in summary["runs"]:
+        print(
+            f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
+            f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
+            f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
+        )
+    print(f"wrote {out / 'report.md'} and {out / 'summary.json'}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from analysis.bench import run_bench
+
+    print(json.dumps(run_bench(quick=args.quick, repeats=args.repeats), indent=2))
+    return 0
+
+
+def _cmd_curves(args: argparse.Namespace) -> int:
+    from analysis.curves import run_curves
+
+    out = _out_dir(args.out)
+    for path in run_curves(out, quick=args.quick, progress=not args.no_progress):
+        print(path)
+    return 0
+
+
+def _cmd_falsify(args: argparse.Namespace) -> int:
+    from analysis.falsify import run_falsify
+
+    out = _out_dir(args.out)
+    result = run_falsify(args.spec, budget=args.budget, out_dir=out, progress=not args.no_progress)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m analysis``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m analysis",
+        description="Range-only drone flocking (ephemeral environment learning): experiments.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="estimator learning a basis; prediction error")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("simulate", help="run one scenario")
+    p.add_argument("--scenario", required=True, help="shipped scenario name or a TOML file")
+    p.add_argument("--drones", type=int, default=None, help="number of drones (flock.n_drones)")
+    p.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
+    p.add_argument("--runs", type=int, default=1, help="Monte Carlo runs, seeds seed.. (default 1)")
+    p.add_argument("--duration", type=float, default=None, help="seconds after switch-on")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set cost.w_sep=120 (repeatable)",
+    )
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("reproduce", help="the seed's experiment: figures, summary, report")
+    p.add_argument("--quick", action="store_true", help="short runs, one seed (about a minute)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("bench", help="closed-loop speed, printed as JSON")
+    p.add_argument("--quick", action="store_true", help="shorter cases")
+    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("curves", help="error-vs-noise curves (CSV + PNG)")
+    p.add_argument("--quick", action="store_true", help="small version (under 3 minutes)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_curves)
+
+    p = sub.add_parser("falsify", help="search for runs violating a specification")
+    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
+    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_falsify)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    from analysis.config import ConfigError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (CliError, ConfigError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; finished output was kept, nothing half-written", file=sys.stderr)
+        return 130

@@ -1,0 +1,476 @@
+"""Simulation configuration: nested frozen dataclasses with flat ``section.key`` overrides.
+
+A :class:`SimConfig` is built from sections. Some sections are the library's own parameter
+classes (``estimator`` is :class:`ephemeral.estimator.EstimatorParams`, ``cost`` is
+:class:`ephemeral.costs.CostWeights`, ``range`` is :class:`dynamics.sensors.RangeSensorParams`,
+``imu`` is :class:`dynamics.sensors.ImuParams`), so every parameter is declared, documented and
+validated exactly once. Scenario files (TOML) and ``--set section.key=value`` override any field;
+unknown keys are an error that lists the valid ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dynamics.params import CrazyflieParams, LLCParams
+from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
+from ephemeral.costs import CostWeights
+from ephemeral.estimator import EstimatorParams
+
+__all__ = [
+    "SCENARIO_DIR",
+    "ConfigError",
+    "FlockSection",
+    "MetricsSection",
+    "OdometrySection",
+    "SearchSection",
+    "SimConfig",
+    "TimingSection",
+    "apply_overrides",
+    "config_keys",
+    "config_to_dict",
+    "load_scenario",
+    "parse_override",
+    "scenario_names",
+]
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+
+
+class ConfigError(ValueError):
+    """A configuration key, value or scenario file is invalid."""
+
+
+@dataclass(frozen=True)
+class FlockSection:
+    """The flock, its spawn grid, its target and its neighbourhood rule.
+
+    Attributes
+    ----------
+    case : str
+        Cost composition: ``"AERIAL-A"`` (aerial target), ``"AERIAL-G"`` (ground target and
+        elevation, needs the altimeter) or ``"MARITIME"`` (AERIAL-G with z flipped: depth below
+        the surface at ``surface_z``).
+    n_drones : int
+        Number of drones |D| (>= 2).
+    spacing : float or None
+        Spawn grid spacing, m. None: the authors' grids (2.0 m up to 5 drones, 1.5 m above).
+    spawn_height : float
+        Spawn (hover) height, m, world z.
+    spawn_center : tuple of float
+        Horizontal centre of the spawn grid (x, y), m.
+    target : tuple of float
+        Target position (x, y, z) in the world frame, m. For AERIAL-G it is on the ground (z = 0).
+    target_path : tuple of tuple of float
+        Moving target: rows (t, x, y, z): from time t (s after the switch) the target is at
+        (x, y, z). Empty for a fixed target.
+    neighbourhood : str
+        ``"global"`` (H_i = D), ``"metric"`` (Eq. 14, range below ``r_h``) or ``"topological"``
+        (the ``k`` nearest by measured range).
+    r_h : float
+        Metric neighbourhood radius, m.
+    k : int
+        Topological neighbourhood size.
+    surface_z : float
+        MARITIME only: world z of the surface, m; depth = surface_z - z.
+    """
+
+    case: str = "AERIAL-A"
+    n_drones: int = 5
+    spacing: float | None = None
+    spawn_height: float = 2.0
+    spawn_center: tuple[float, float] = (0.0, 0.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 2.0)
+    target_path: tuple[tuple[float, float, float, float], ...] = ()
+    neighbourhood: str = "global"
+    r_h: float = 3.0
+    k: int = 6
+    surface_z: float = 6.0
+
+    def __post_init__(self) -> None:
+        if self.case not in ("AERIAL-A", "AERIAL-G", "MARITIME"):
+            raise ConfigError(
+                f"flock.case must be AERIAL-A, AERIAL-G or MARITIME, got {self.case!r}"
+            )
+        if self.n_drones < 2:
+            raise ConfigError(f"flock.n_drones must be >= 2, got {self.n_drones}")
+        if self.spacing is not None and not self.spacing > 0:
+            raise ConfigError(f"flock.spacing must be > 0 m or none, got {self.spacing}")
+        if len(self.target) != 3 or len(self.spawn_center) != 2:
+            raise ConfigError("flock.target needs 3 coordinates and flock.spawn_center 2")
+        for row in self.target_path:
+            if len(row) != 4:
+                raise ConfigError(f"flock.target_path rows are (t, x, y, z), got {row!r}")
+        times = [row[0] for row in self.target_path]
+        if times != sorted(times):
+            raise ConfigError("flock.target_path times must be increasing")
+        if self.neighbourhood not in ("global", "metric", "topological"):
+            raise ConfigError(
+                "flock.neighbourhood must be global, metric or topological, "
+                f"got {self.neighbourhood!r}"
+            )
+        if not self.r_h > 0:
+            raise ConfigError(f"flock.r_h must be > 0 m, got {self.r_h}")
+        if self.k < 1:
+            raise ConfigError(f"flock.k must be >= 1, got {self.k}")
+
+    @property
+    def grid_spacing(self) -> float:
+        """The spawn spacing in use, m (``spacing`` or the authors' default for the size)."""
+        if self.spacing is not None:
+            return self.spacing
+        return 2.0 if self.n_drones <= 5 else 1.5
+
+
+@dataclass(frozen=True)
+class TimingSection:
+    """Multi-rate loop timing.
+
+    Attributes
+    ----------
+    duration : float
+        Simulated time after the switch-on, s.
+    hover_time : float
+        Hover at the spawn positions before the swarm is switched on, s (the seed's
+        initialisation; metrics count from the switch).
+    physics_hz : float
+        Physics, low-level controller and IMU rate, Hz (default 500).
+    range_hz : float
+        Range update rate, Hz (17 Hz as on the authors' hardware). One SPC step is taken at each
+        new range reading. The loop uses ``round(physics_hz / range_hz)`` physics steps per range
+        update, so the effective rate is ``physics_hz / round(physics_hz / range_hz)``
+        (17.24 Hz at the defaults).
+    """
+
+    duration: float = 60.0
+    hover_time: float = 2.0
+    physics_hz: float = 500.0
+    range_hz: float = 17.0
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "physics_hz", "range_hz"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"timing.{name} must be > 0, got {getattr(self, name)}")
+        if self.hover_time < 0:
+            raise ConfigError(f"timing.hover_time must be >= 0 s, got {self.hover_time}")
+        if self.range_hz > self.physics_hz:
+            raise ConfigError("timing.range_hz must not exceed timing.physics_hz")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per range update (>= 1)."""
+        return max(1, round(self.physics_hz / self.range_hz))
+
+
+@dataclass(frozen=True)
+class SearchSection:
+    """Candidate search and the action handed to the low-level controller.
+
+    Attributes
+    ----------
+    eps_q : float
+        Candidate spacing epsilon_Q, m (Eq. 26).
+    n_q : int
+        Candidate rings N_Q (Eq. 26); 26 N_Q + 1 candidates.
+    action : str
+        ``"position"``: the selected displacement is a position set-point relative to the
+        current odometry position (the seed's action). ``"velocity"``: ``velocity_gain`` times
+        the displacement is a velocity set-point (the authors' code).
+    velocity_gain : float
+        Velocity set-point per metre of selected displacement, 1/s (authors: 1.5).
+    veto_distance : float or None
+        Safety layer (an extension, not in the seed): candidates predicted to come closer than
+        this to a neighbour are excluded, m. None disables it.
+    explore_sign : str
+        ``"random"`` (the seed) or ``"cost"`` (flip an exploration move to point away from the
+        nearest neighbour where the known rows allow it).
+    schedule : str
+        ``"simultaneous"`` (all agents act every step, the seed) or ``"cyclic"`` (the authors'
+        time-sliced mode: one agent at a time explores and acts while the others hold still).
+    slice_time : float
+        Length of one agent's slice in the cyclic schedule, s.
+    predictor : str
+        ``"estimator"`` (the seed's M/P estimator) or ``"oracle"`` (exact range changes from the
+        true geometry: the controller's best case, isolating it from estimator error).
+    """
+
+    eps_q: float = 0.07
+    n_q: int = 6
+    action: str = "position"
+    velocity_gain: float = 1.5
+    veto_distance: float | None = None
+    explore_sign: str = "random"
+    schedule: str = "simultaneous"
+    slice_time: float = 3.0
+    predictor: str = "estimator"
+
+    def __post_init__(self) -> None:
+        if not self.eps_q > 0:
+            raise ConfigError(f"search.eps_q must be > 0 m, got {self.eps_q}")
+        if self.n_q < 1:
+            raise ConfigError(f"search.n_q must be >= 1, got {self.n_q}")
+        if self.action not in ("position", "velocity"):
+            raise ConfigError(f"search.action must be position or velocity, got {self.action!r}")
+        if not self.velocity_gain > 0:
+            raise ConfigError(f"search.velocity_gain must be > 0 1/s, got {self.velocity_gain}")
+        if self.veto_distance is not None and not self.veto_distance > 0:
+            raise ConfigError(
+                f"search.veto_distance must be > 0 m or none, got {self.veto_distance}"
+            )
+        if self.explore_sign not in ("random", "cost"):
+            raise ConfigError(
+                f"search.explore_sign must be random or cost, got {self.explore_sign!r}"
+            )
+        if self.schedule not in ("simultaneous", "cyclic"):
+            raise ConfigError(
+                f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
+            )
+        if self.predictor not in ("estimator", "oracle"):
+            raise ConfigError(
+                f"search.predictor must be estimator or oracle, got {self.predictor!r}"
+            )
+        if not self.slice_time > 0:
+            raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")
+
+
+@dataclass(frozen=True)
+class OdometrySection:
+    """Where each agent's own displacement comes from.
+
+    Attributes
+    ----------
+    source : str
+        ``"truth"`` (ground-truth odometry, as the authors' simulator) or ``"imu"`` (strapdown
+        dead reckoning of the simulated IMU, see :mod:`dynamics.dead_reckoning`).
+    velocity_aiding_sigma : float or None
+        With ``"imu"``: standard deviation of a velocity measurement (optical-flow-like) that
+        aids the dead reckoning, m/s; None means pure inertial.
+    calibrate_bias : bool
+        With ``"imu"``: estimate the accelerometer and gyro biases while hovering before the
+        switch (the seed's experiments start with a hover).
+    """
+
+    source: str = "truth"
+    velocity_aiding_sigma: float | None = None
+    calibrate_bias: bool = False
+
+    def __post_init__(self) -> None:
+        if self.source not in ("truth", "imu"):
+            raise ConfigError(f"odometry.source must be truth or imu, got {self.source!r}")
+        if self.velocity_aiding_sigma is not None and not self.velocity_aiding_sigma >= 0:
+            raise ConfigError("odometry.velocity_aiding_sigma must be >= 0 m/s or none")
+
+
+@dataclass(frozen=True)
+class MetricsSection:
+    """Flock-quality thresholds (seed Eqs. 23 and 25).
+
+    Attributes
+    ----------
+    r_safety : float
+        Safety margin, m: dist_thr = 2 r_drone + r_safety (Eq. 23). The default 0.14 m puts
+        dist_thr at 0.28 m, the collision line of the authors' plots.
+    radius_factor : float
+        F in radius_thr (Eq. 25 and the text below it).
+    radius_form : str
+        ``"cube-root"`` (radius_thr = F r_drone |D|^(1/3), grows like a packed flock) or
+        ``"seed"`` (the printed F r_drone |D|^(-1/3), which shrinks as the flock grows).
+    settle_window : float
+        Samples before this time after the switch do not count for ``radius_ok_fraction``, s.
+    """
+
+    r_safety: float = 0.14
+    radius_factor: float = 20.0
+    radius_form: str = "cube-root"
+    settle_window: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.r_safety < 0:
+            raise ConfigError(f"metrics.r_safety must be >= 0 m, got {self.r_safety}")
+        if not self.radius_factor > 0:
+            raise ConfigError(f"metrics.radius_factor must be > 0, got {self.radius_factor}")
+        if self.radius_form not in ("seed", "cube-root"):
+            raise ConfigError(
+                f"metrics.radius_form must be seed or cube-root, got {self.radius_form!r}"
+            )
+        if self.settle_window < 0:
+            raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """A complete closed-loop experiment: every section, every default documented once."""
+
+    name: str = "custom"
+    flock: FlockSection = field(default_factory=FlockSection)
+    timing: TimingSection = field(default_factory=TimingSection)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    cost: CostWeights = field(default_factory=CostWeights)
+    search: SearchSection = field(default_factory=SearchSection)
+    range: RangeSensorParams = field(default_factory=RangeSensorParams)
+    odometry: OdometrySection = field(default_factory=OdometrySection)
+    imu: ImuParams = field(default_factory=ImuParams)
+    altimeter: AltimeterParams = field(default_factory=AltimeterParams)
+    vehicle: CrazyflieParams = field(default_factory=CrazyflieParams)
+    llc: LLCParams = field(default_factory=LLCParams)
+    metrics: MetricsSection = field(default_factory=MetricsSection)
+
+
+def _sections(cfg: SimConfig) -> dict[str, Any]:
+    return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "name"}
+
+
+def config_keys(cfg: SimConfig | None = None) -> list[str]:
+    """All valid ``section.key`` names (plus ``name``), sorted."""
+    cfg = SimConfig() if cfg is None else cfg
+    keys = ["name"]
+    for sec_name, sec in _sections(cfg).items():
+        keys.extend(f"{sec_name}.{f.name}" for f in dataclasses.fields(sec) if f.init)
+    return sorted(keys)
+
+
+def _coerce(value: Any, hint: Any, key: str) -> Any:
+    """Coerce a TOML/JSON value to the annotated field type (tuples, floats from ints)."""
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None or (isinstance(value, str) and value.lower() == "none"):
+            if type(None) in args:
+                return None
+        last: Exception | None = None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, key)
+            except (ConfigError, TypeError, ValueError) as exc:
+                last = exc
+        raise ConfigError(f"{key}: cannot use {value!r} ({last})")
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} expects a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], key) for v in value)
+        if len(args) != len(value):
+            raise ConfigError(f"{key} expects {len(args)} values, got {len(value)}")
+        return tuple(_coerce(v, a, key) for v, a in zip(value, args, strict=True))
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} expects a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} expects an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} expects true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} expects a string, got {value!r}")
+        return value
+    return value
+
+
+def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
+    """Return a new config with ``{"section.key": value}`` overrides applied.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown key (the message lists the valid keys) or a value the field rejects.
+    """
+    valid = config_keys(cfg)
+    per_section: dict[str, dict[str, Any]] = {}
+    new_name = cfg.name
+    for key, value in overrides.items():
+        if key not in valid:
+            raise ConfigError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
+        if key == "name":
+            new_name = str(value)
+            continue
+        sec_name, fname = key.split(".", 1)
+        per_section.setdefault(sec_name, {})[fname] = value
+    sections = _sections(cfg)
+    replaced: dict[str, Any] = {}
+    for sec_name, changes in per_section.items():
+        sec = sections[sec_name]
+        hints = typing.get_type_hints(type(sec))
+        coerced = {k: _coerce(v, hints[k], f"{sec_name}.{k}") for k, v in changes.items()}
+        try:
+            replaced[sec_name] = dataclasses.replace(sec, **coerced)
+        except ConfigError:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{sec_name}: {exc}") from exc
+    return dataclasses.replace(cfg, name=new_name, **replaced)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``--set key=value``; the value is read as TOML, else taken as a string."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in table.items():
+        full = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f"{full}."))
+        else:
+            flat[full] = value
+    return flat
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in ``analysis/scenarios``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> SimConfig:
+    """Load a shipped scenario by name, or a TOML file by path.
+
+    Raises
+    ------
+    ConfigError
+        Unknown scenario, malformed TOML, or invalid keys/values.
+    """
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            raise ConfigError(
+                f"unknown scenario {str(name_or_path)!r}; shipped: {', '.join(scenario_names())}"
+            )
+    if not path.is_file():
+        raise ConfigError(f"scenario file {str(path)!r} does not exist")
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"malformed TOML in {path}: {exc}") from exc
+    flat = _flatten(table)
+    flat.setdefault("name", path.stem)
+    return apply_overrides(SimConfig(), flat)
+
+
+def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
+    """The config as a JSON-able nested dict (tuples become lists)."""
+    data = dataclasses.asdict(cfg)
+    return typing.cast(dict[str, Any], json.loads(json.dumps(data)))

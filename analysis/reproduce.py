@@ -1,0 +1,145 @@
+"""The seed's experiment (Section 5) end to end: runs, figures, ``summary.json``, ``report.md``.
+
+``python -m analysis reproduce [--quick] --out DIR`` runs AERIAL-A with 5, 9 and 15 drones
+(the seed's flock sizes, global neighbourhood) plus AERIAL-G and MARITIME with 5 drones, writes a
+Figure-5-style plot, a top view and a 3D view per run, and a summary table.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from analysis.config import SimConfig, apply_overrides, load_scenario
+from analysis.plots import save_run_figures
+from analysis.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.simulate import simulate
+
+__all__ = ["Case", "default_cases", "reproduce", "summarise", "write_report"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One experiment of the reproduction: a scenario, a flock size, overrides, seeds."""
+
+    scenario: str
+    n_drones: int
+    seeds: tuple[int, ...]
+    duration: float
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def label(self) -> str:
+        """File-name stem, e.g. ``aerial-a_n5``."""
+        return f"{self.scenario}_n{self.n_drones}"
+
+    def config(self) -> SimConfig:
+        """The scenario with the flock size, duration and overrides applied."""
+        cfg = load_scenario(self.scenario)
+        over: dict[str, Any] = {"flock.n_drones": self.n_drones, "timing.duration": self.duration}
+        over.update(dict(self.overrides))
+        return apply_overrides(cfg, over)
+
+
+def default_cases(quick: bool) -> list[Case]:
+    """The seed's experiment: AERIAL-A for 5/9/15 drones, AERIAL-G and MARITIME for 5.
+
+    Quick: 40 s after the switch, one seed each. Full: 120 s, three seeds each.
+    """
+    seeds = (1,) if quick else (1, 2, 3)
+    duration = 40.0 if quick else 120.0
+    cases = [Case("aerial-a", n, seeds, duration) for n in (5, 9, 15)]
+    cases.append(Case("aerial-g", 5, seeds, duration))
+    cases.append(Case("maritime", 5, seeds, duration))
+    return cases
+
+
+def summarise(case: Case, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
+    """One summary row per seed of a case (the ``summary.json`` keys)."""
+    rows = []
+    for r in range(run.n_runs):
+        row = {
+            "scenario": case.scenario,
+            **run_summary(run, r, settle_window=cfg.metrics.settle_window),
+        }
+        row["config"] = run.config
+        rows.append(row)
+    return rows
+
+
+def _fmt(value: Any, spec: str = ".2f") -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return format(value, spec)
+    return str(value)
+
+
+def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, list[str]]) -> None:
+    """``report.md``: the summary table and the figure links."""
+    lines = [
+        "# Reproduction of the seed's experiment (Section 5)",
+        "",
+        "Claim (seed Sec. 5.2, Fig. 5): the flock forms and stays compact, and the collision "
+        "threshold dist_thr is violated only for very short moments.",
+        "",
+        "| scenario | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
+        "radius_ok | max radius settled [m] | radius_thr [m] | settle [s] | centroid err [m] | "
+        "explore |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['scenario']} | {row['n_drones']} | {row['seed']} | "
+            f"{_fmt(row['dist_ok_fraction'], '.3f')} | {_fmt(row['min_distance'])} | "
+            f"{_fmt(row['longest_violation'])} | {_fmt(row['radius_ok_fraction'], '.3f')} | "
+            f"{_fmt(row['max_radius_settled'])} | {_fmt(row['radius_thr'])} | "
+            f"{_fmt(row['settle_time'], '.1f')} | {_fmt(row['centroid_target_error'])} | "
+            f"{_fmt(row['explore_fraction'], '.3f')} |"
+        )
+    lines += ["", f"dist_thr = {rows[0]['dist_thr']:.2f} m for every run.", ""]
+    for label, files in figures.items():
+        lines.append(f"## {label}")
+        lines.append("")
+        lines.extend(f"![{Path(f).stem}]({f})" for f in files)
+        lines.append("")
+    atomic_write_text(path, "\n".join(lines))
+
+
+def reproduce(out_dir: Path, *, quick: bool, progress: bool = True) -> dict[str, Any]:
+    """Run every case, write figures, ``summary.json`` and ``report.md`` into ``out_dir``.
+
+    Everything is first written to a temporary directory beside ``out_dir`` and moved into
+    place at the end, so an interrupted call leaves no half-written output.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"output path {out_dir} exists and is not a directory")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
+    try:
+        rows: list[dict[str, Any]] = []
+        figures: dict[str, list[str]] = {}
+        for case in default_cases(quick):
+            cfg = case.config()
+            run = simulate(cfg, seeds=case.seeds, progress=progress)
+            run.save(work / "runs" / case.label)
+            rows.extend(summarise(case, run, cfg))
+            files = save_run_figures(run, 0, work / "figures", case.label)
+            figures[f"{case.label} (seed {case.seeds[0]})"] = [
+                str(f.relative_to(work)) for f in files
+            ]
+        summary = {"runs": rows, "provenance": provenance(), "quick": quick}
+        atomic_write_text(work / "summary.json", json.dumps(summary, indent=2))
+        write_report(rows, work / "report.md", figures=figures)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        work.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return summary

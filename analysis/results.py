@@ -1,0 +1,219 @@
+"""Result objects of the closed-loop simulation and their summaries.
+
+:class:`FlockRun` holds every Monte Carlo run of one :func:`analysis.simulate.simulate` call
+(runs on the leading axis). It saves to a NumPy ``.npz`` file (arrays only, loaded with
+``allow_pickle=False``) plus a JSON side file with the config and provenance.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["FlockRun", "atomic_write_text", "provenance", "run_summary"]
+
+_ARRAY_FIELDS = (
+    "times",
+    "positions",
+    "velocities",
+    "setpoints",
+    "explored",
+    "ready",
+    "min_distance",
+    "radius",
+    "centroid_error",
+    "targets",
+)
+
+
+def provenance(seeds: list[int] | None = None) -> dict[str, Any]:
+    """Package version, git commit (when available), library versions and seeds."""
+    try:
+        version = metadata.version("ephemeral-flocking")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    commit: str | None = None
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
+        if out.returncode == 0:
+            commit = out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    info: dict[str, Any] = {
+        "package": "ephemeral-flocking",
+        "version": version,
+        "git_commit": commit,
+        "numpy": np.__version__,
+    }
+    if seeds is not None:
+        info["seeds"] = [int(s) for s in seeds]
+    return info
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass
+class FlockRun:
+    """All Monte Carlo runs of one closed-loop simulation.
+
+    Times count from the switch-on (negative during the hover). R runs, T log samples,
+    N drones; world frame, metres, seconds.
+
+    Attributes
+    ----------
+    times : ndarray, shape (T,)
+        Sample times, s after the switch.
+    positions, velocities : ndarray, shape (R, T, N, 3)
+        True positions (m) and velocities (m/s), world frame.
+    setpoints : ndarray, shape (R, T, N, 3)
+        Selected displacement set-point of each agent, its own odometry frame, m.
+    explored, ready : ndarray of bool, shape (R, T, N)
+        Whether the agent explored at that step; whether its estimator had a basis.
+    min_distance, radius, centroid_error : ndarray, shape (R, T)
+        Eq. 22, Eq. 24 and the distance of the flock centroid from the target, m.
+    targets : ndarray, shape (T, 3)
+        Target position at each sample, m.
+    seeds : list of int
+        The seeds of the runs.
+    config : dict
+        The full configuration (JSON-able), see :func:`analysis.config.config_to_dict`.
+    provenance : dict
+        Package version, git commit, seeds.
+    dist_thr, radius_thr : float
+        The thresholds of Eqs. 23 and 25 used for the summary, m.
+    """
+
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    setpoints: NDArray[np.float64]
+    explored: NDArray[np.bool_]
+    ready: NDArray[np.bool_]
+    min_distance: NDArray[np.float64]
+    radius: NDArray[np.float64]
+    centroid_error: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    seeds: list[int]
+    config: dict[str, Any]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    dist_thr: float = 0.0
+    radius_thr: float = 0.0
+    wall_seconds: float = 0.0
+
+    @property
+    def n_runs(self) -> int:
+        """Number of Monte Carlo runs R."""
+        return int(self.positions.shape[0])
+
+    @property
+    def n_drones(self) -> int:
+        """Number of drones N."""
+        return int(self.positions.shape[2])
+
+    def save(self, path: str | Path) -> Path:
+        """Save to ``path`` (``.npz``) and ``path`` with suffix ``.json``; returns the npz path.
+
+        Both files are written to temporary names first and renamed, so a crash leaves either
+        the old files or the new ones.
+        """
+        npz = Path(path).with_suffix(".npz")
+        npz.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=npz.parent, prefix=f".{npz.name}.", suffix=".npz")
+        os.close(fd)
+        try:
+            np.savez_compressed(tmp, **{name: getattr(self, name) for name in _ARRAY_FIELDS})
+            os.replace(tmp, npz)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        meta = {
+            "seeds": self.seeds,
+            "config": self.config,
+            "provenance": self.provenance,
+            "dist_thr": self.dist_thr,
+            "radius_thr": self.radius_thr,
+            "wall_seconds": self.wall_seconds,
+        }
+        atomic_write_text(npz.with_suffix(".json"), json.dumps(meta, indent=2))
+        return npz
+
+    @classmethod
+    def load(cls, path: str | Path) -> FlockRun:
+        """Load a run saved by :meth:`save` (no pickle involved)."""
+        npz = Path(path).with_suffix(".npz")
+        meta = json.loads(npz.with_suffix(".json").read_text(encoding="utf-8"))
+        with np.load(npz, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in _ARRAY_FIELDS}
+        return cls(**arrays, **meta)
+
+
+def _first_true(mask: NDArray[np.bool_], times: NDArray[np.float64]) -> float | None:
+    idx = np.flatnonzero(mask)
+    return None if idx.size == 0 else float(times[idx[0]])
+
+
+def run_summary(run: FlockRun, r: int, *, settle_window: float) -> dict[str, Any]:
+    """The summary of run ``r``: the keys of ``summary.json`` (issue text and seed Sec. 3.5).
+
+    ``dist_ok_fraction`` is the share of samples after the switch with min distance >= dist_thr;
+    ``radius_ok_fraction`` the share of samples after ``settle_window`` seconds with radius <=
+    radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr.
+    """
+    after = run.times >= 0.0
+    settled = run.times >= settle_window
+    dmin = run.min_distance[r]
+    rad = run.radius[r]
+    return {
+        "n_drones": run.n_drones,
+        "seed": int(run.seeds[r]),
+        "dist_thr": run.dist_thr,
+        "radius_thr": run.radius_thr,
+        "dist_ok_fraction": float(np.mean(dmin[after] >= run.dist_thr)),
+        "radius_ok_fraction": float(np.mean(rad[settled] <= run.radius_thr))
+        if settled.any()
+        else None,
+        "min_distance": float(np.min(dmin[after])),
+        "max_radius_settled": float(np.max(rad[settled])) if settled.any() else None,
+        "settle_time": _first_true(after & (rad <= run.radius_thr), run.times),
+        "centroid_target_error": float(run.centroid_error[r, -1]),
+        "explore_fraction": float(np.mean(run.explored[r][after])),
+        "longest_violation": _longest_run(run.times[after], dmin[after] < run.dist_thr),
+    }
+
+
+def _longest_run(times: NDArray[np.float64], mask: NDArray[np.bool_]) -> float:
+    """Longest stretch of consecutive True samples, s (sample spacing times count)."""
+    if times.size < 2 or not mask.any():
+        return 0.0
+    dt = float(np.median(np.diff(times)))
+    padded = np.concatenate(([False], mask, [False])).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    lengths = edges[1::2] - edges[::2]
+    return float(lengths.max() * dt)
