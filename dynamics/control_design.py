@@ -1,0 +1,235 @@
+"""Linear analysis of the LLC on the hover linearisation, with python-control.
+
+The cascaded LLC decouples at hover into a horizontal channel per axis (position P ->
+velocity PI -> pitch or roll command -> second-order attitude -> ``v' = g theta``) and a
+vertical channel (position P -> velocity PI -> thrust command -> first-order thrust lag ->
+``vz' = dT / m``). :func:`closed_loop_report` builds both from :func:`hover_statespace` and
+reports closed-loop poles, the position step response (rise time, settling time, overshoot)
+and the gain and phase margins with the loop broken at the plant input.
+
+Print the figures with ``python -m dynamics.control_design``.
+
+The firmware-like default gains (position P 2.0 1/s; velocity PI 25 deg per m/s and 1 deg per m;
+vertical PI 7.5 m/s^2 per m/s and 4.5 per m) give a stable loop with this model, so they are
+verified here rather than redesigned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+
+from dynamics.params import CrazyflieParams, LLCParams
+from dynamics.quadrotor import linearise_hover
+
+__all__ = ["ClosedLoopReport", "closed_loop_report", "closed_loop_statespace", "hover_statespace"]
+
+FloatArray = NDArray[np.float64]
+
+
+def hover_statespace(params: CrazyflieParams) -> control.StateSpace:
+    """The hover linearisation as a ``control.StateSpace`` (all 13 states as outputs).
+
+    States and inputs as in :func:`dynamics.quadrotor.linearise_hover`.
+
+    Examples
+    --------
+    >>> sys = hover_statespace(CrazyflieParams())
+    >>> sys.nstates, sys.ninputs
+    (13, 4)
+    """
+    A, B = linearise_hover(params)
+    return control.ss(A, B, np.eye(13), np.zeros((13, 4)))
+
+
+def _channel_plant(params: CrazyflieParams, axis: str) -> control.StateSpace:
+    """Single-input plant of one channel; outputs (position, velocity)."""
+    sys = hover_statespace(params)
+    if axis == "x":
+        idx, inp = [0, 3, 7, 10], 1
+    elif axis == "y":
+        idx, inp = [1, 4, 6, 9], 0
+    else:
+        idx, inp = [2, 5, 12], 3
+    A = sys.A[np.ix_(idx, idx)]
+    B = sys.B[np.ix_(idx, [inp])]
+    C = np.zeros((2, len(idx)))
+    C[0, 0] = 1.0
+    C[1, 1] = 1.0
+    return control.ss(A, B, C, np.zeros((2, 1)))
+
+
+def _channel_controller(
+    params: CrazyflieParams, llc: LLCParams, axis: str
+) -> tuple[control.TransferFunction, float]:
+    """Velocity PI (as a transfer function) and the static gain to the plant input."""
+    if axis == "z":
+        kp, ki, scale = llc.kp_vz, llc.ki_vz, params.mass
+    else:
+        kp, ki = llc.kp_vel, llc.ki_vel
+        dc = params.att_dc_gain[1 if axis == "x" else 0] if llc.compensate_dc_gain else 1.0
+        # Roll acts on -y, so its command carries a minus sign; fold it in here.
+        scale = (1.0 if axis == "x" else -1.0) / dc
+    pi = control.tf([kp, ki], [1.0, 0.0])
+    return pi, scale
+
+
+def closed_loop_statespace(
+    params: CrazyflieParams, llc_params: LLCParams, axis: str = "x"
+) -> control.StateSpace:
+    """Linear closed loop of one channel from position set-point to position (m -> m).
+
+    Valid while no limit is active (velocity set-point below ``vel_max``, tilt below
+    ``tilt_max``, thrust inside its limits).
+
+    Parameters
+    ----------
+    axis
+        ``"x"``, ``"y"`` or ``"z"``.
+
+    Examples
+    --------
+    >>> cl = closed_loop_statespace(CrazyflieParams(), LLCParams(), "x")
+    >>> bool(np.all(cl.poles().real < 0))
+    True
+    """
+    _check_axis(axis)
+    plant = _channel_plant(params, axis)
+    pi, scale = _channel_controller(params, llc_params, axis)
+    # u = K(s) (kp_pos x_sp - F y) with y = (x, v), F = (kp_pos, 1), K = scale * PI(s).
+    forward = plant * control.ss(scale * pi)
+    fb = control.ss([], [], [], [[llc_params.kp_pos, 1.0]])
+    closed = control.feedback(forward, fb, sign=-1)
+    return control.ss(llc_params.kp_pos * closed[0, 0])
+
+
+def _loop_gain(
+    params: CrazyflieParams, llc_params: LLCParams, axis: str, inner_only: bool
+) -> control.TransferFunction:
+    """Loop transfer function broken at the plant input."""
+    plant = control.tf(_channel_plant(params, axis))
+    pi, scale = _channel_controller(params, llc_params, axis)
+    p_pos, p_vel = plant[0, 0], plant[1, 0]
+    feedback = p_vel if inner_only else llc_params.kp_pos * p_pos + p_vel
+    return control.minreal(scale * pi * feedback, verbose=False)
+
+
+def _margins(loop: control.TransferFunction) -> tuple[float, float, float, float]:
+    """Upper and lower gain margins, smallest phase margin (deg) and its crossover (rad/s)."""
+    gms, pms, _, _, wcps, _ = control.stability_margins(loop, returnall=True)
+    gms = np.atleast_1d(np.asarray(gms, dtype=float))
+    pms = np.atleast_1d(np.asarray(pms, dtype=float))
+    wcps = np.atleast_1d(np.asarray(wcps, dtype=float))
+    up = gms[(gms > 1.0) & (gms < 1e6)]  # larger values are numerical artefacts
+    low = gms[gms < 1.0]
+    gm = float(up.min()) if up.size else float("inf")
+    gm_low = float(low.max()) if low.size else 0.0
+    if pms.size == 0:
+        return gm, gm_low, float("inf"), float("nan")
+    k = int(np.argmin(np.abs(pms)))
+    return gm, gm_low, float(pms[k]), float(wcps[k])
+
+
+def _check_axis(axis: str) -> None:
+    if axis not in ("x", "y", "z"):
+        raise ValueError(f"axis must be 'x', 'y' or 'z', got {axis!r}")
+
+
+@dataclass(frozen=True)
+class ClosedLoopReport:
+    """Figures of one channel of the linearised closed loop.
+
+    Attributes
+    ----------
+    axis
+        ``"x"``, ``"y"`` or ``"z"``.
+    poles
+        Closed-loop poles, 1/s (complex).
+    stable
+        All poles in the open left half-plane.
+    rise_time, settling_time
+        Of the unit position step response (10-90 %, 2 % band), s.
+    overshoot
+        Of the position step response, percent.
+    gain_margin
+        Of the full cascade (loop broken at the plant input): the smallest factor > 1 by which
+        the loop gain may grow before instability (inf if unbounded).
+    gain_margin_low
+        The largest factor < 1 to which the loop gain may shrink before instability (0 if
+        none): the cascades with an integrator are conditionally stable.
+    phase_margin
+        Same loop, degrees.
+    crossover
+        Gain-crossover frequency of that loop, rad/s.
+    inner_gain_margin, inner_phase_margin
+        Margins of the velocity loop alone (position loop open), factor and degrees.
+    """
+
+    axis: str
+    poles: NDArray[np.complex128]
+    stable: bool
+    rise_time: float
+    settling_time: float
+    overshoot: float
+    gain_margin: float
+    gain_margin_low: float
+    phase_margin: float
+    crossover: float
+    inner_gain_margin: float
+    inner_phase_margin: float
+
+    def __str__(self) -> str:
+        poles = ", ".join(f"{p.real:.2f}{p.imag:+.2f}j" for p in self.poles)
+        return (
+            f"axis {self.axis}: stable={self.stable}\n"
+            f"  poles [1/s]: {poles}\n"
+            f"  step: rise {self.rise_time:.3f} s, settle (2%) {self.settling_time:.3f} s, "
+            f"overshoot {self.overshoot:.2f} %\n"
+            f"  cascade margins: gain x{self.gain_margin:.2f} up / x{self.gain_margin_low:.3f} down"
+            f", phase {self.phase_margin:.1f} deg at {self.crossover:.2f} rad/s\n"
+            f"  velocity-loop margins: gain {self.inner_gain_margin:.2f}, "
+            f"phase {self.inner_phase_margin:.1f} deg"
+        )
+
+
+def closed_loop_report(
+    params: CrazyflieParams | None = None, llc_params: LLCParams | None = None, axis: str = "x"
+) -> ClosedLoopReport:
+    """Poles, step-response figures and margins of one channel.
+
+    Examples
+    --------
+    >>> r = closed_loop_report(axis="x")
+    >>> r.stable and r.phase_margin > 30.0
+    True
+    """
+    _check_axis(axis)
+    params = params or CrazyflieParams()
+    llc_params = llc_params or LLCParams()
+    cl = closed_loop_statespace(params, llc_params, axis)
+    poles = np.sort_complex(cl.poles())
+    info = control.step_info(cl, SettlingTimeThreshold=0.02, RiseTimeLimits=(0.1, 0.9))
+    gm, gm_low, pm, wcp = _margins(_loop_gain(params, llc_params, axis, False))
+    igm, _, ipm, _ = _margins(_loop_gain(params, llc_params, axis, True))
+    return ClosedLoopReport(
+        axis=axis,
+        poles=poles,
+        stable=bool(np.all(poles.real < 0.0)),
+        rise_time=float(info["RiseTime"]),
+        settling_time=float(info["SettlingTime"]),
+        overshoot=float(info["Overshoot"]),
+        gain_margin=float(gm),
+        gain_margin_low=float(gm_low),
+        phase_margin=float(pm),
+        crossover=float(wcp),
+        inner_gain_margin=float(igm),
+        inner_phase_margin=float(ipm),
+    )
+
+
+if __name__ == "__main__":
+    for ax in ("x", "y", "z"):
+        print(closed_loop_report(axis=ax))
