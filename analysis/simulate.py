@@ -42,7 +42,7 @@ from dynamics.dead_reckoning import (
 )
 from dynamics.imu import ImuState, imu_advance, imu_init, imu_measure
 from dynamics.llc import LLCState
-from dynamics.quadrotor import QuadState, hover_state
+from dynamics.quadrotor import QuadState, hover_state, rotation_matrix
 from dynamics.rollout import RolloutRecord, rollout
 from dynamics.sensors import altimeter_measure, range_advance, range_init, range_measure
 from ephemeral.agent import agent_step, explore_away
@@ -135,8 +135,10 @@ def _imu_block(
     imu = imu_advance(st.imu, cfg.imu, rec.f_B.shape[0] * rec.dt, rng)
     vel_meas = None
     if cfg.odometry.velocity_aiding_sigma is not None:
-        noise = rng.standard_normal(quad.vel.shape)
-        vel_meas = quad.vel + cfg.odometry.velocity_aiding_sigma * noise
+        # an optical-flow-like sensor measures the velocity in the body frame: v_B = R_WB^T v_W
+        v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
+        noise = rng.standard_normal(v_b.shape)
+        vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise
     dr = dead_reckon(st.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
     return _Imu(imu, dr), acc, gyr
 
@@ -256,7 +258,8 @@ def simulate(
                 imu_st = _switch_on_imu(cfg, imu_st, quad, calib_acc, calib_gyr)
             target = target_at(cfg, t)
             true_r = _true_ranges(quad.pos, target, others)
-            meas = range_measure(true_r, rstate, cfg.range, rng)
+            # a range reading is never negative (noise near contact would make it so)
+            meas = np.maximum(range_measure(true_r, rstate, cfg.range, rng), 0.0)
             rstate = range_advance(rstate, cfg.range, dt_tick, rng, reading=meas)
             if imu_st is not None:
                 du_o, dr = read_displacement(imu_st.dr)
