@@ -25,6 +25,7 @@ __all__ = [
     "EstimatorParams",
     "EstimatorState",
     "exploration_moves",
+    "forget_rows",
     "init_state",
     "is_ready",
     "observe",
@@ -420,11 +421,84 @@ def observe(
     return replace(new_state, ready=is_ready(new_state, params)), written
 
 
-def _usable_basis(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
-    """M with the identity substituted where it cannot be used, and the usable mask (B,)."""
-    usable = state.ready & (np.linalg.det(state.M) != 0.0)
-    M = np.where(usable[:, None, None], state.M, np.eye(3))
-    return M, usable
+def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
+    """Empty the estimators of the agents in ``mask`` so that they re-explore from scratch.
+
+    For the selected agents every row of M and P and all per-row fields become empty, the
+    snapshot and the least-squares sums are dropped and ``ready`` becomes False; their
+    ``t_last`` and ``n_obs`` are kept, so time must still not decrease and observation
+    indices keep counting. The next :func:`observe` of such an agent only takes a snapshot
+    (Sec. 2.1 step 1) and :func:`exploration_moves` starts again from Eq. 6. Agents outside
+    ``mask`` are returned bit for bit unchanged.
+
+    Parameters
+    ----------
+    state : EstimatorState
+        Batch of B agents.
+    mask : (B,) array_like of bool
+        True for the agents to reset.
+
+    Returns
+    -------
+    EstimatorState
+
+    Raises
+    ------
+    ShapeError
+        If ``mask`` is not of shape (B,).
+    ValueError
+        If ``mask`` is not boolean.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = EstimatorParams()
+    >>> s = init_state(2, 1)
+    >>> s, _ = observe(s, p, 0.0, [[5.0], [5.0]], np.zeros((2, 3)))
+    >>> s, _ = observe(s, p, 0.1, [[4.6], [4.6]], [[0.4, 0, 0], [0.4, 0, 0]])
+    >>> forget_rows(s, [True, False]).filled.tolist()
+    [[False, False, False], [True, False, False]]
+    """
+    m = np.asarray(mask)
+    if m.shape != (state.n_agents,):
+        raise ShapeError(f"mask must have shape ({state.n_agents},), found {m.shape}")
+    if m.dtype != np.bool_:
+        raise ValueError(f"mask must be boolean, found dtype {m.dtype}")
+    empty = init_state(state.n_agents, state.n_channels)
+    kept = {"t_last", "n_obs"}
+    changes = {}
+    for f in fields(state):
+        if f.name in kept:
+            continue
+        old = getattr(state, f.name)
+        sel = m.reshape(m.shape + (1,) * (old.ndim - 1))
+        changes[f.name] = np.where(sel, getattr(empty, f.name), old)
+    return replace(state, **changes)
+
+
+_NEXT = np.array([1, 2, 0])  # i + 1 (mod 3)
+_AFTER = np.array([2, 0, 1])  # i + 2 (mod 3)
+
+
+def _basis_inverse(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
+    """``M^-1`` by cofactors (B, 3, 3), NaN where unusable, and the usable mask (B,).
+
+    Cofactor ``C_ij = M_{i+1,j+1} M_{i+2,j+2} - M_{i+1,j+2} M_{i+2,j+1}`` (indices mod 3),
+    ``det M = sum_j M_0j C_0j`` and ``M^-1 = C^T / det M``. Usable means ready and
+    ``det M != 0``. For 3 x 3 matrices this batched closed form avoids one LAPACK call per
+    agent (several times faster for hundreds of agents) and agrees with an LU solve to a few
+    ``eps * cond(M)``.
+    """
+    M = state.M
+    nn = M[:, _NEXT][:, :, _NEXT]
+    aa = M[:, _AFTER][:, :, _AFTER]
+    na = M[:, _NEXT][:, :, _AFTER]
+    an = M[:, _AFTER][:, :, _NEXT]
+    cof = nn * aa - na * an
+    det = np.einsum("bj,bj->b", M[:, 0], cof[:, 0])
+    usable = state.ready & (det != 0.0)
+    inv = np.swapaxes(cof, 1, 2) / np.where(usable, det, 1.0)[:, None, None]
+    return np.where(usable[:, None, None], inv, np.nan), usable
 
 
 def _candidates(state: EstimatorState, U: ArrayLike) -> _Array:
@@ -441,7 +515,9 @@ def predict(state: EstimatorState, U: ArrayLike) -> _Array:
     """Predicted range changes for candidate displacements (seed Eqs. 10-11).
 
     Solves ``U = lambda M`` (Eq. 10) and returns ``lambda P`` (Eq. 11) as ``U (M^-1 P)``:
-    one 3 x 3 solve per agent, then a matrix product over all candidates.
+    one closed-form 3 x 3 inverse per agent (cofactors), then a matrix product over all
+    candidates. A NaN entry of column j of P makes channel j NaN for every candidate (the
+    other channels are not affected).
 
     Parameters
     ----------
@@ -467,9 +543,8 @@ def predict(state: EstimatorState, U: ArrayLike) -> _Array:
     [[[-2.0]]]
     """
     u_arr = _candidates(state, U)
-    M, usable = _usable_basis(state)
-    W = np.linalg.solve(M, state.P)  # (B, 3, K) = M^-1 P, one 3 x 3 solve per agent
-    W = np.where(usable[:, None, None], W, np.nan)  # NaN rows propagate to every candidate
+    inv, _ = _basis_inverse(state)  # NaN for agents that cannot predict
+    W = np.matmul(inv, state.P)  # (B, 3, K) = M^-1 P
     return np.asarray(np.matmul(u_arr, W), dtype=np.float64)
 
 
@@ -544,15 +619,13 @@ def predict_covariance(
         if not (np.isfinite(value) and value >= 0.0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     u_arr = _candidates(state, U)
-    M, usable = _usable_basis(state)
-    # lambda = u M^-1  <=>  M^T lambda^T = u^T
-    u_t = np.swapaxes(np.broadcast_to(u_arr, (state.n_agents, *u_arr.shape[-2:])), 1, 2)
-    lam = np.swapaxes(np.linalg.solve(np.swapaxes(M, 1, 2), u_t), 1, 2)  # (B, C, 3)
+    inv, usable = _basis_inverse(state)
+    lam = np.matmul(u_arr, inv)  # (B, C, 3): lambda = u M^-1
     with np.errstate(invalid="ignore"):
         S = _range_noise_cov(state)
         var = sigma_range**2 * np.einsum("bci,bkij,bcj->bck", lam, S, lam)
         if sigma_disp > 0.0:
-            W = np.linalg.solve(M, state.P)
+            W = np.matmul(inv, state.P)
             w2 = np.sum(W**2, axis=1)  # (B, K)
             lam2 = np.sum(lam**2 / state.row_len[:, None, :] ** 2, axis=2)  # (B, C)
             var = var + sigma_disp**2 * lam2[:, :, None] * w2[:, None, :]
@@ -607,6 +680,10 @@ class BasisEstimator:
         new_state, written = observe(self._state, self.params, t_arr, r[None], d[None])
         self._state = new_state
         return bool(written[0])
+
+    def forget(self) -> None:
+        """Drop all rows, the snapshot and the window sums; see :func:`forget_rows`."""
+        self._state = forget_rows(self._state, np.ones(1, dtype=np.bool_))
 
     @property
     def ready(self) -> bool:

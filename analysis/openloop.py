@@ -1,0 +1,328 @@
+"""Open-loop experiments of issue 5 section 2, curves 1-4 (the closed-loop curve 5 lives
+elsewhere).
+
+1. Error of the predicted range change vs range noise, per s_thr, with the first-order
+   analytic prediction, the Cramer-Rao bound and the RLS / EKF baselines
+   (:func:`curve_error_vs_range_noise`).
+2. Double-integration error in M's rows vs IMU quality (:func:`curve_imu_quality`).
+3. Error vs s_thr at fixed noise and the optimum s* (:func:`curve_error_vs_s_thr`,
+   :func:`optimal_s_thr`).
+4. Neighbour-motion bias vs neighbour / own speed (:func:`curve_neighbour_motion`).
+
+:func:`run_openloop_curves` writes all four as CSV + PNG. The scenes, the runner and the
+analytic error model are in :mod:`analysis.openloop_sim` (re-exported here), the output
+helpers in :mod:`analysis.openloop_figures`. All functions take a ``numpy.random.Generator``;
+the same seed gives the same tables.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from analysis.baselines import RangeFilterParams
+from analysis.openloop_figures import (
+    Row,
+    plot_error_vs_range_noise,
+    plot_error_vs_s_thr,
+    plot_imu_quality,
+    plot_neighbour_motion,
+    write_csv,
+)
+from analysis.openloop_sim import (
+    PREDICTORS,
+    OpenLoopResult,
+    SceneParams,
+    Trajectories,
+    candidate_grid,
+    dr_error_mean,
+    dr_error_std,
+    imu_row_errors,
+    make_scene,
+    run_openloop,
+)
+from ephemeral.estimator import EstimatorParams
+
+__all__ = [
+    "PREDICTORS",
+    "OpenLoopResult",
+    "Row",
+    "SceneParams",
+    "Trajectories",
+    "candidate_grid",
+    "curve_error_vs_range_noise",
+    "curve_error_vs_s_thr",
+    "curve_imu_quality",
+    "curve_neighbour_motion",
+    "dr_error_mean",
+    "dr_error_std",
+    "imu_row_errors",
+    "make_scene",
+    "optimal_s_thr",
+    "run_openloop",
+    "run_openloop_curves",
+    "write_csv",
+]
+
+
+def _t_thr(s_thr: float, scene: SceneParams) -> float:
+    """Window timeout long enough for a window of ``s_thr`` at the scene's speed (s)."""
+    return max(0.5, 2.0 * s_thr / scene.speed)
+
+
+def _scene(quick: bool, **kw: float) -> SceneParams:
+    base = {"duration": 12.0, "warmup": 4.0} if quick else {"duration": 30.0, "warmup": 5.0}
+    base.update(kw)
+    return SceneParams(**base)  # type: ignore[arg-type]
+
+
+def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list[Row]:
+    """Curve 1: open-loop error of the predicted range change vs range noise, per s_thr.
+
+    One row per (sigma_range, s_thr): measured RMS error of the M/P prediction over the
+    candidate grid (``rmse``), its first-order analytic prediction (``rmse_analytic``), the
+    linear-model Cramer-Rao bound (``crlb``), the number of samples, and the RLS and EKF
+    baselines on the same data (``rmse_rls``, ``rmse_ekf``). Static neighbours, exact
+    displacements. The noise levels are batched as groups of agents in one run per s_thr.
+
+    Examples
+    --------
+    >>> rows = curve_error_vs_range_noise(np.random.default_rng(0), quick=True)  # doctest: +SKIP
+    """
+    sigmas = np.linspace(0.0, 0.3, 7 if quick else 13)
+    s_thrs = (0.2, 0.35, 0.5) if quick else (0.15, 0.25, 0.35, 0.5)
+    per = 12 if quick else 40
+    scene = _scene(quick)
+    rows: list[Row] = []
+    for s_thr in s_thrs:
+        sig = np.repeat(sigmas, per)
+        traj = make_scene(rng, sig.size, scene)
+        params = EstimatorParams(s_thr=s_thr, t_thr=_t_thr(s_thr, scene))
+        res = run_openloop(rng, traj, scene, params, sig)
+        for s in sigmas:
+            a = sig == s
+            rows.append(
+                {
+                    "sigma_range": float(s),
+                    "s_thr": s_thr,
+                    "rmse": res.rmse("mp", a),
+                    "rmse_analytic": res.rmse("mp_analytic", a),
+                    "crlb": res.rmse("crlb", a),
+                    "n_samples": res.n_samples("mp", a),
+                    "rmse_bias_analytic": res.rmse("mp_bias", a),
+                    "rmse_rls": res.rmse("rls", a),
+                    "n_samples_rls": res.n_samples("rls", a),
+                    "rmse_ekf": res.rmse("ekf", a),
+                    "n_samples_ekf": res.n_samples("ekf", a),
+                }
+            )
+    return rows
+
+
+def curve_imu_quality(rng: np.random.Generator, *, quick: bool) -> list[Row]:
+    """Curve 2: error of M's rows vs IMU quality, with and without velocity aiding.
+
+    One row per (accel_noise_density, accel_bias, velocity_aiding): RMS of ``|m_hat - m|``
+    over all rows written (dimensionless, ~ angle in rad), simulated and analytic. Aiding
+    resets the velocity estimate at each window start with 0.02 m/s error (optical-flow-like).
+
+    Examples
+    --------
+    >>> rows = curve_imu_quality(np.random.default_rng(0), quick=True)  # doctest: +SKIP
+    """
+    densities = (0.0, 1.7e-3, 1e-2, 5e-2) if quick else (0.0, 1.7e-3, 5e-3, 1e-2, 2e-2, 5e-2)
+    biases = (0.0, 0.02) if quick else (0.0, 0.005, 0.02, 0.05)
+    per = 6 if quick else 24
+    configs = [(n, b, a) for n in densities for b in biases for a in (False, True)]
+    configs = [c for c in configs if c[0] > 0 or c[1] > 0 or c[2]]
+    nd = np.repeat([c[0] for c in configs], per)
+    bs = np.repeat([c[1] for c in configs], per)
+    aid = np.repeat([0.02 if c[2] else np.nan for c in configs], per)
+    scene = _scene(quick)
+    traj = make_scene(rng, nd.size, scene)
+    params = EstimatorParams(t_thr=_t_thr(0.35, scene))
+    sq, sq_an, cnt = imu_row_errors(rng, traj, scene, params, nd, bs, aid)
+    rows: list[Row] = []
+    for i, (n, b, a) in enumerate(configs):
+        sl = slice(i * per, (i + 1) * per)
+        c = float(cnt[sl].sum())
+        rows.append(
+            {
+                "accel_noise_density": n,
+                "accel_bias": b,
+                "velocity_aiding": int(a),
+                "row_error_rms": float(np.sqrt(sq[sl].sum() / c)) if c else np.nan,
+                "row_error_rms_analytic": float(np.sqrt(sq_an[sl].sum() / c)) if c else np.nan,
+                "n_rows": int(c),
+            }
+        )
+    return rows
+
+
+def optimal_s_thr(sigma: float, d: float) -> float:
+    """Movement threshold minimising the per-row error of the M/P estimator (m).
+
+    Derivation. A row of P written over a move of length ``s`` at angle ``theta`` to the line
+    of sight of a static neighbour at distance ``d`` has noise variance ``2 sigma^2 / s^2``
+    (difference of two readings over ``s``) and curvature bias ``s sin^2(theta) / (2 d)``
+    (reference.md section 5). Averaged over isotropic directions, ``E sin^4 = 8/15``, so
+
+        MSE(s) = 2 sigma^2 / s^2 + (8/15) s^2 / (4 d^2) = 2 sigma^2 / s^2 + 2 s^2 / (15 d^2).
+
+    Setting ``dMSE/ds = -4 sigma^2 / s^3 + 4 s / (15 d^2) = 0`` gives
+    ``s* = 15^(1/4) sqrt(sigma d)``. This covers curvature only; the gradient change between
+    a row's window and the prediction (rows are older when ``s`` is larger) also grows like
+    ``s / d``, which moves the measured optimum below ``s*`` (see
+    :func:`curve_error_vs_s_thr`, which also reports a calibrated optimum).
+
+    Examples
+    --------
+    >>> round(optimal_s_thr(0.05, 2.0), 3)
+    0.622
+    """
+    return float(15.0**0.25 * np.sqrt(sigma * d))
+
+
+def curve_error_vs_s_thr(
+    rng: np.random.Generator, *, quick: bool, sigma: float = 0.02
+) -> tuple[list[Row], Row]:
+    """Curve 3: M/P error vs s_thr at fixed range noise, and the optimum s*.
+
+    Returns the table (one row per s_thr: ``rmse`` at ``sigma``, ``rmse_noise_free``,
+    ``rmse_analytic``, ``crlb``) and a summary row: ``s_star_curvature``
+    (:func:`optimal_s_thr` with d the RMS neighbour distance), ``s_star_calibrated`` (the
+    minimiser of ``A / s^2 + B s^2`` with ``A`` from the CRLB column (``crlb^2 s^2``) and ``B``
+    from the noise-free error (``rmse_0^2 / s^2``), both averaged over the grid), and
+    ``s_measured_min`` (the grid point with the smallest measured ``rmse``).
+
+    Examples
+    --------
+    >>> rows = curve_error_vs_s_thr(np.random.default_rng(0), quick=True)  # doctest: +SKIP
+    """
+    s_grid = (
+        np.array([0.1, 0.15, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0])
+        if quick
+        else np.array(
+            [0.08, 0.1, 0.13, 0.16, 0.2, 0.25, 0.3, 0.37, 0.45, 0.55, 0.65, 0.8, 1.0, 1.2]
+        )
+    )
+    per = 16 if quick else 48
+    scene = _scene(quick, duration=16.0 if quick else 40.0, wander=0.7)
+    rows: list[Row] = []
+    for s_thr in s_grid:
+        sig = np.repeat([0.0, sigma], per)
+        traj = make_scene(rng, sig.size, scene)
+        params = EstimatorParams(s_thr=float(s_thr), t_thr=_t_thr(float(s_thr), scene))
+        res = run_openloop(rng, traj, scene, params, sig, predictors=("mp",))
+        noisy, clean = sig > 0, sig == 0
+        rows.append(
+            {
+                "s_thr": float(s_thr),
+                "sigma_range": sigma,
+                "rmse": res.rmse("mp", noisy),
+                "rmse_noise_free": res.rmse("mp", clean),
+                "rmse_analytic": res.rmse("mp_analytic", noisy),
+                "crlb": res.rmse("crlb", noisy),
+                "n_samples": res.n_samples("mp", noisy),
+            }
+        )
+    s = np.array([r["s_thr"] for r in rows], dtype=float)
+    crlb = np.array([r["crlb"] for r in rows], dtype=float)
+    r0 = np.array([r["rmse_noise_free"] for r in rows], dtype=float)
+    rm = np.array([r["rmse"] for r in rows], dtype=float)
+    A = np.nanmean(crlb**2 * s**2)
+    fin = np.isfinite(r0)
+    Bc, _floor = np.polyfit(s[fin] ** 2, r0[fin] ** 2, 1)
+    d_rms = float(np.sqrt(np.mean(np.linspace(scene.d_min, scene.d_max, 101) ** 2)))
+    summary: Row = {
+        "sigma_range": sigma,
+        "d_rms": d_rms,
+        "s_star_curvature": optimal_s_thr(sigma, d_rms),
+        "s_star_calibrated": float((A / Bc) ** 0.25) if Bc > 0 else float("inf"),
+        "curvature_slope_B": float(Bc),
+        "floor_rmse_F": float(np.sqrt(max(_floor, 0.0))),
+        "s_measured_min": float(s[int(np.nanargmin(rm))]),
+        "rmse_min": float(np.nanmin(rm)),
+    }
+    return rows, summary
+
+
+def curve_neighbour_motion(
+    rng: np.random.Generator, *, quick: bool, sigma: float = 0.02
+) -> list[Row]:
+    """Curve 4: bias from neighbours' own motion vs neighbour speed / own speed.
+
+    The M/P rows (and the static-model RLS and EKF) attribute the neighbours' motion during a
+    window to the agent's own move. One row per speed ratio: measured ``rmse`` of each
+    predictor and the first-order analytic M/P error including the neighbour-motion term.
+
+    Examples
+    --------
+    >>> rows = curve_neighbour_motion(np.random.default_rng(0), quick=True)  # doctest: +SKIP
+    """
+    ratios = np.array([0.0, 0.25, 0.5, 1.0]) if quick else np.array(
+        [0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5]
+    )
+    per = 16 if quick else 48
+    scene = _scene(quick)
+    ratio = np.repeat(ratios, per)
+    traj = make_scene(rng, ratio.size, scene, speed_ratio=ratio)
+    params = EstimatorParams(t_thr=_t_thr(0.35, scene))
+    fp = RangeFilterParams(sigma_range=sigma)
+    res = run_openloop(rng, traj, scene, params, sigma, filter_params=fp)
+    rows: list[Row] = []
+    for q in ratios:
+        a = ratio == q
+        rows.append(
+            {
+                "speed_ratio": float(q),
+                "sigma_range": sigma,
+                "rmse": res.rmse("mp", a),
+                "rmse_analytic": res.rmse("mp_analytic", a),
+                "rmse_rls": res.rmse("rls", a),
+                "rmse_ekf": res.rmse("ekf", a),
+                "n_samples": res.n_samples("mp", a),
+            }
+        )
+    return rows
+
+
+def run_openloop_curves(
+    out_dir: Path, *, quick: bool, rng_seed: int = 0, prefix: str = ""
+) -> list[Path]:
+    """Compute curves 1-4 and write each as CSV + PNG into ``out_dir``.
+
+    Curve 1 is ``estimator_error_vs_range_noise.csv`` (issue 5's name); the others are
+    ``imu_row_error``, ``error_vs_s_thr`` (+ ``error_vs_s_thr_optimum.csv``) and
+    ``neighbour_motion_bias``, each with ``prefix`` prepended. Each curve draws from its own
+    child generator of ``numpy.random.default_rng(rng_seed)``, so the result is reproducible
+    and one curve does not depend on another. Quick: under a minute on one core.
+
+    Examples
+    --------
+    >>> paths = run_openloop_curves(Path("/tmp/curves"), quick=True)  # doctest: +SKIP
+    """
+    out_dir = Path(out_dir)
+    g1, g2, g3, g4 = np.random.default_rng(rng_seed).spawn(4)
+    out: list[Path] = []
+    rows = curve_error_vs_range_noise(g1, quick=quick)
+    name = f"{prefix}estimator_error_vs_range_noise"
+    out += [write_csv(rows, out_dir / f"{name}.csv")]
+    out += [plot_error_vs_range_noise(rows, out_dir / f"{name}.png")]
+    rows = curve_imu_quality(g2, quick=quick)
+    name = f"{prefix}imu_row_error"
+    out += [write_csv(rows, out_dir / f"{name}.csv")]
+    out += [plot_imu_quality(rows, out_dir / f"{name}.png")]
+    rows, summary = curve_error_vs_s_thr(g3, quick=quick)
+    name = f"{prefix}error_vs_s_thr"
+    out += [
+        write_csv(rows, out_dir / f"{name}.csv"),
+        write_csv([summary], out_dir / f"{name}_optimum.csv"),
+        plot_error_vs_s_thr(rows, summary, out_dir / f"{name}.png"),
+    ]
+    rows = curve_neighbour_motion(g4, quick=quick)
+    name = f"{prefix}neighbour_motion_bias"
+    out += [write_csv(rows, out_dir / f"{name}.csv")]
+    out += [plot_neighbour_motion(rows, out_dir / f"{name}.png")]
+    return out

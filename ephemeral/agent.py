@@ -1,0 +1,260 @@
+"""One control tick of the seed's ROS node for B agents at once (Sections 2 and 4.1).
+
+Feed the estimator the new ranges and own displacement (Section 2.1), then per agent either
+the estimator's exploration move (Section 2.2, estimator not ready) or the candidate chosen by
+:func:`ephemeral.candidates.select` (Eqs. 26-30). The result is a displacement set-point in
+the agent's own odometry frame.
+
+Exploration moves with zero or one filled row are random and drawn afresh on every call
+(:func:`ephemeral.exploration.exploration_moves`); a caller that ticks faster than an
+exploration move takes should hold the exploration set-point until ``written`` is True or the
+estimator's window times out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ephemeral.candidates import ChannelLayout, select
+from ephemeral.costs import CostModel
+from ephemeral.errors import ShapeError, as_float_array, check_shape
+from ephemeral.estimator import (
+    EstimatorParams,
+    EstimatorState,
+    exploration_moves,
+    observe,
+    predict,
+)
+
+__all__ = ["EXPLORE_SIGNS", "AgentDecision", "agent_step", "explore_away"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+EXPLORE_SIGNS: Final = ("random", "cost")
+
+
+@dataclass(frozen=True)
+class AgentDecision:
+    """What :func:`agent_step` decided for each of B agents.
+
+    Attributes
+    ----------
+    setpoint : ndarray, shape (B, 3)
+        Displacement set-point, m, odometry frame.
+    explored : ndarray of bool, shape (B,)
+        True where the set-point is an exploration move.
+    index : ndarray of int, shape (B,)
+        Index of the chosen candidate; -1 where exploring.
+    ready : ndarray of bool, shape (B,)
+        Whether the estimator's basis is ready after this tick's observation.
+    written : ndarray of bool, shape (B,)
+        Whether this tick's observation wrote a row of M/P.
+    cost : ndarray, shape (B,)
+        Cost of the chosen candidate; NaN where exploring.
+    """
+
+    setpoint: FloatArray
+    explored: BoolArray
+    index: NDArray[np.intp]
+    ready: BoolArray
+    written: BoolArray
+    cost: FloatArray
+
+
+def explore_away(
+    state: EstimatorState,
+    ranges: FloatArray,
+    neighbour_mask: BoolArray,
+    moves: FloatArray,
+    min_window: float,
+) -> FloatArray:
+    """Flip exploration moves that are estimated to approach the nearest neighbour.
+
+    For each agent the range gradient ``g`` of its nearest neighbour (by current range) is
+    estimated as the minimum-norm least-squares solution of ``M_r . g = P_r`` over the filled
+    rows, plus the open window (``u / |u|``, ``(d - d0) / |u|``) when ``|u| >= min_window``.
+    A move ``e`` with ``e . g < 0`` is replaced by ``-e``. Without information along ``e``
+    (the usual case: Eqs. 7-8 make ``e`` orthogonal to the filled rows, so only the open
+    window or a non-orthogonal row can tell), the sign is kept.
+
+    Parameters
+    ----------
+    state : EstimatorState
+        Estimators after this tick's observation.
+    ranges : ndarray, shape (B, K)
+        Current ranges, m; the first H channels are the neighbours.
+    neighbour_mask : ndarray of bool, shape (B, H)
+        Neighbourhood.
+    moves : ndarray, shape (B, 3)
+        Exploration moves (NaN rows are left alone).
+    min_window : float
+        Minimum window length ``|u|`` (m) for the open window to count.
+
+    Returns
+    -------
+    ndarray, shape (B, 3)
+    """
+    b, h = neighbour_mask.shape
+    rows = np.arange(b)
+    nb_ranges = np.where(neighbour_mask & np.isfinite(ranges[:, :h]), ranges[:, :h], np.inf)
+    if h == 0:
+        return moves
+    nearest = np.argmin(nb_ranges, axis=1)
+    has_nb = np.isfinite(nb_ranges[rows, nearest])
+    p_rows = state.P[rows, :, nearest]  # (B, 3)
+    use_row = state.filled & np.isfinite(p_rows)
+    a_rows = np.where(use_row[:, :, None], state.M, 0.0)
+    b_rows = np.where(use_row, p_rows, 0.0)
+    u_len = np.linalg.norm(state.u, axis=1)
+    d_change = ranges[rows, nearest] - state.d0[rows, nearest]
+    use_win = (u_len >= min_window) & np.isfinite(d_change)
+    safe_len = np.where(use_win, u_len, 1.0)
+    a_win = np.where(use_win[:, None], state.u / safe_len[:, None], 0.0)
+    b_win = np.where(use_win, d_change / safe_len, 0.0)
+    a_all = np.concatenate([a_rows, a_win[:, None, :]], axis=1)  # (B, 4, 3)
+    b_all = np.concatenate([b_rows, b_win[:, None]], axis=1)  # (B, 4)
+    g = np.einsum("bjr,br->bj", np.linalg.pinv(a_all), b_all)
+    slope = np.einsum("bj,bj->b", np.nan_to_num(moves), g)
+    scale = np.linalg.norm(np.nan_to_num(moves), axis=1) + 1.0
+    flip = has_nb & (slope < -1e-9 * scale)
+    return np.asarray(np.where(flip[:, None], -moves, moves), dtype=np.float64)
+
+
+def agent_step(
+    est_state: EstimatorState,
+    est_params: EstimatorParams,
+    t: ArrayLike,
+    ranges: ArrayLike,
+    du: ArrayLike,
+    rng: np.random.Generator,
+    model: CostModel,
+    layout: ChannelLayout,
+    candidates: ArrayLike,
+    neighbour_mask: ArrayLike,
+    *,
+    z: ArrayLike | None = None,
+    explore_sign: str = "random",
+    veto_distance: float | None = None,
+    predictor: str | ArrayLike = "estimator",
+) -> tuple[EstimatorState, AgentDecision]:
+    """One control tick for B agents: observe, then explore or select (Sections 2, 4.1).
+
+    Parameters
+    ----------
+    est_state : EstimatorState
+        Estimators of the B agents (K channels, ordered as ``layout``).
+    est_params : EstimatorParams
+        Estimator parameters.
+    t : float or array_like, shape (B,)
+        Time of the readings, s.
+    ranges : array_like, shape (B, K)
+        Current ranges, m; NaN = not measured.
+    du : array_like, shape (B, 3)
+        Own displacement since the previous tick, m, odometry frame.
+    rng : numpy.random.Generator
+        Source of the exploration directions.
+    model : CostModel
+        Case study and weights.
+    layout : ChannelLayout
+        Channel order; ``layout.n_channels`` must equal K.
+    candidates : array_like, shape (C, 3)
+        Candidate displacements (:func:`ephemeral.candidates.candidate_set`), m.
+    neighbour_mask : array_like of bool, shape (B, H)
+        Neighbourhood (:mod:`ephemeral.neighbourhood`).
+    z : array_like, shape (B,), optional
+        Altitude (depth for MARITIME), m; required by AERIAL-G and MARITIME.
+    explore_sign : {"random", "cost"}
+        ``"random"`` (default, seed-literal): the exploration move as the estimator returns
+        it. ``"cost"``: flip it when it is estimated to approach the nearest neighbour, using
+        only current ranges and the rows already known (:func:`explore_away`, with the open
+        window counted once it is longer than ``s_thr / 4``).
+    veto_distance : float, optional
+        Passed to :func:`ephemeral.candidates.select` (safety layer, an extension).
+    predictor : "estimator" or array_like, shape (B, C, K)
+        ``"estimator"`` (default): predicted changes from :func:`ephemeral.estimator.predict`;
+        agents whose basis is not ready explore. An array: precomputed changes (e.g.
+        :func:`ephemeral.candidates.oracle_change`); every agent then exploits, while the
+        estimator is still fed so that its state can be compared.
+
+    Returns
+    -------
+    new_state : EstimatorState
+    decision : AgentDecision
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValueError
+        For an unknown ``explore_sign`` or ``predictor`` string, or mismatched channels;
+        and as raised by :func:`ephemeral.estimator.observe` and
+        :func:`ephemeral.candidates.select`. Nothing is consumed from ``rng`` on rejection.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ephemeral.candidates import ChannelLayout, candidate_set
+    >>> from ephemeral.costs import CostModel
+    >>> from ephemeral.estimator import EstimatorParams, init_state
+    >>> state = init_state(2, 2)
+    >>> ranges = np.array([[3.0, 5.0], [3.0, 4.0]])
+    >>> state, dec = agent_step(state, EstimatorParams(), 0.0, ranges, np.zeros((2, 3)),
+    ...                         np.random.default_rng(1), CostModel(), ChannelLayout(1),
+    ...                         candidate_set(0.07, 6), np.ones((2, 1), bool))
+    >>> dec.explored.tolist(), dec.index.tolist()
+    ([True, True], [-1, -1])
+    """
+    if explore_sign not in EXPLORE_SIGNS:
+        raise ValueError(f"explore_sign must be one of {EXPLORE_SIGNS}, got {explore_sign!r}")
+    k = layout.n_channels
+    if est_state.n_channels != k:
+        raise ValueError(
+            f"estimator has {est_state.n_channels} channels but layout expects {k}"
+        )
+    b = est_state.n_agents
+    q = as_float_array("candidates", candidates)
+    check_shape("candidates", q, (None, 3))
+    r = as_float_array("ranges", ranges)
+    check_shape("ranges", r, (b, k))
+    mask = np.asarray(neighbour_mask)
+    check_shape("neighbour_mask", mask, (b, layout.n_neighbours))
+    if mask.dtype != np.bool_:
+        raise ValueError(f"neighbour_mask must be boolean, found dtype {mask.dtype}")
+    external: FloatArray | None = None
+    if isinstance(predictor, str):
+        if predictor != "estimator":
+            raise ValueError(f"predictor must be 'estimator' or an array, got {predictor!r}")
+    else:
+        external = as_float_array("predictor", predictor)
+        if external.shape != (b, q.shape[0], k):
+            raise ShapeError(
+                f"predictor must have shape ({b}, {q.shape[0]}, {k}), found {external.shape}"
+            )
+
+    new_state, written = observe(est_state, est_params, t, r, du)
+    ready = np.asarray(new_state.ready, dtype=np.bool_)
+    d_change = predict(new_state, q) if external is None else external
+    # select validates the rest (z, values) before anything random is drawn
+    sel = select(model, layout, q, d_change, r, mask, z=z, veto_distance=veto_distance)
+    explored = ~ready if external is None else np.zeros(b, dtype=np.bool_)
+    if explored.any():
+        moves = exploration_moves(new_state, est_params, rng)
+        if explore_sign == "cost":
+            moves = explore_away(new_state, r, mask, moves, est_params.s_thr / 4.0)
+        setpoint = np.where(explored[:, None], moves, sel.move)
+    else:
+        setpoint = sel.move
+    decision = AgentDecision(
+        setpoint=np.asarray(setpoint, dtype=np.float64),
+        explored=explored,
+        index=np.where(explored, -1, sel.index).astype(np.intp),
+        ready=ready,
+        written=np.asarray(written, dtype=np.bool_),
+        cost=np.where(explored, np.nan, sel.cost),
+    )
+    return new_state, decision

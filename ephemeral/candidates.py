@@ -1,0 +1,346 @@
+"""Candidate displacements and the argmin selection of the seed's controller (Eqs. 26-30).
+
+All arrays live in the agent's own odometry frame O (see :mod:`ephemeral`). Agents are on the
+leading axis B, candidates on axis C, range channels on the last axis K in the order
+neighbours, targets, obstacles (:class:`ChannelLayout`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ephemeral.costs import (
+    CostModel,
+    aerial_target,
+    calm,
+    cohesion,
+    elevation,
+    ground_target,
+    obstacle,
+    separation,
+)
+from ephemeral.errors import ShapeError, as_float_array, check_shape
+
+__all__ = [
+    "ChannelLayout",
+    "Selection",
+    "candidate_set",
+    "oracle_change",
+    "select",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+def candidate_set(eps_q: float, n_q: int) -> FloatArray:
+    """Candidate displacements Q of Eqs. 26-27.
+
+    For ``n = 1 .. n_q``, the 26 directions of ``{-1, 0, 1}^3`` without the zero vector, in
+    lexicographic order of (x, y, z) from (-1, -1, -1) to (1, 1, 1), normalised and scaled by
+    ``eps_q * n``; the zero vector last (so that it wins ties, Eq. 28's tie rule).
+
+    Parameters
+    ----------
+    eps_q : float
+        Step between shells eps_Q, m (> 0).
+    n_q : int
+        Number of shells N_Q (>= 1).
+
+    Returns
+    -------
+    ndarray, shape (26 n_q + 1, 3)
+        Candidate displacements, m, odometry frame.
+
+    Raises
+    ------
+    ValueError
+        If ``eps_q <= 0`` or not finite, or ``n_q < 1``.
+
+    Examples
+    --------
+    >>> q = candidate_set(0.07, 6)
+    >>> q.shape
+    (157, 3)
+    >>> bool((q[-1] == 0).all())
+    True
+    """
+    eps = float(eps_q)
+    if not np.isfinite(eps) or eps <= 0.0:
+        raise ValueError(f"eps_q must be a finite number > 0, got {eps_q}")
+    if int(n_q) != n_q or n_q < 1:
+        raise ValueError(f"n_q must be an integer >= 1, got {n_q}")
+    dirs = np.array([v for v in product((-1, 0, 1), repeat=3) if any(v)], dtype=np.float64)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    shells = eps * np.arange(1, int(n_q) + 1, dtype=np.float64)
+    q = (shells[:, None, None] * dirs[None, :, :]).reshape(-1, 3)
+    return np.concatenate([q, np.zeros((1, 3))], axis=0)
+
+
+@dataclass(frozen=True)
+class ChannelLayout:
+    """Order of the range channels on the last axis: neighbours, then targets, then obstacles.
+
+    Attributes
+    ----------
+    n_neighbours : int
+        Number of neighbour channels H (>= 0).
+    n_targets : int
+        Number of target channels (>= 0; the target terms are summed).
+    n_obstacles : int
+        Number of obstacle channels (>= 0).
+
+    Examples
+    --------
+    >>> ChannelLayout(4).n_channels
+    5
+    """
+
+    n_neighbours: int
+    n_targets: int = 1
+    n_obstacles: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("n_neighbours", "n_targets", "n_obstacles"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+            object.__setattr__(self, name, int(value))
+
+    @property
+    def n_channels(self) -> int:
+        """Total number of channels K."""
+        return self.n_neighbours + self.n_targets + self.n_obstacles
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Result of :func:`select`.
+
+    Attributes
+    ----------
+    index : ndarray of int, shape (B,)
+        Index of the chosen candidate.
+    move : ndarray, shape (B, 3)
+        The chosen candidate displacement, m, odometry frame.
+    cost : ndarray, shape (B,)
+        Its cost (``inf`` when every candidate was vetoed).
+    predicted : ndarray, shape (B, K)
+        Predicted ranges after the chosen move (Eqs. 29-30), m; NaN for unknown channels.
+    """
+
+    index: IntArray
+    move: FloatArray
+    cost: FloatArray
+    predicted: FloatArray
+
+
+def _last_argmin(values: FloatArray) -> IntArray:
+    """Index of the last minimum along axis 1 (the seed's tie rule)."""
+    n = values.shape[1]
+    return np.asarray(n - 1 - np.argmin(values[:, ::-1], axis=1), dtype=np.intp)
+
+
+def select(
+    model: CostModel,
+    layout: ChannelLayout,
+    candidates: ArrayLike,
+    d_change: ArrayLike,
+    ranges: ArrayLike,
+    neighbour_mask: ArrayLike,
+    *,
+    z: ArrayLike | None = None,
+    veto_distance: float | None = None,
+) -> Selection:
+    """Choose the candidate of least cost for every agent (Eqs. 28-30), fully vectorised.
+
+    Predicted ranges are ``d_hat = ranges + d_change`` (Eqs. 29-30). A channel whose current
+    range is NaN is unknown: it is not a neighbour, and a NaN target or obstacle range adds no
+    cost. A NaN predicted change with a known range counts as zero change. Among equal
+    minima the last candidate wins (so a tie with the zero candidate, placed last by
+    :func:`candidate_set`, keeps the agent still).
+
+    Parameters
+    ----------
+    model : CostModel
+        Case study and weights.
+    layout : ChannelLayout
+        Channel order; ``K = layout.n_channels``, ``H = layout.n_neighbours``.
+    candidates : array_like, shape (C, 3)
+        Candidate displacements, m, odometry frame.
+    d_change : array_like, shape (B, C, K)
+        Predicted range change for each candidate (Eq. 11, or :func:`oracle_change`), m.
+        NaN allowed; infinite values are rejected.
+    ranges : array_like, shape (B, K)
+        Current measured ranges, m; NaN = not measured.
+    neighbour_mask : array_like of bool, shape (B, H)
+        Neighbourhood H_i (e.g. :func:`ephemeral.neighbourhood.metric_neighbourhood`).
+    z : array_like, shape (B,), optional
+        Altitude (depth for MARITIME), m; required for AERIAL-G and MARITIME. A candidate
+        changes it by ``q_z`` (by ``-q_z`` for MARITIME).
+    veto_distance : float, optional
+        Safety layer (an extension, not in the seed): candidates whose predicted range to any
+        neighbour is below this value (m) are excluded; when every candidate of an agent is
+        vetoed, the one with the largest predicted minimum neighbour range is chosen (last
+        among ties). None (default): no veto, seed-literal.
+
+    Returns
+    -------
+    Selection
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+    ValueError
+        If values are infinite, ranges negative, ``z`` is missing where needed, or
+        ``veto_distance`` is negative or not finite.
+
+    Examples
+    --------
+    >>> from ephemeral.costs import CostModel, CostWeights
+    >>> q = candidate_set(0.1, 1)
+    >>> layout = ChannelLayout(1, n_targets=0)
+    >>> change = -q[None, :, :1]        # a neighbour far along +x: range change = -q_x
+    >>> sel = select(CostModel(weights=CostWeights(w_tar=0.0)), layout, q, change,
+    ...              [[10.0]], [[True]])
+    >>> bool(sel.move[0, 0] > 0)       # far above d_eq: move towards it
+    True
+    """
+    q = as_float_array("candidates", candidates)
+    check_shape("candidates", q, (None, 3))
+    change = as_float_array("d_change", d_change)
+    r = as_float_array("ranges", ranges)
+    mask = np.asarray(neighbour_mask)
+    k = layout.n_channels
+    h = layout.n_neighbours
+    n_t = layout.n_targets
+    check_shape("ranges", r, (None, k))
+    b = r.shape[0]
+    c = q.shape[0]
+    check_shape("d_change", change, (b, c, k))
+    check_shape("neighbour_mask", mask, (b, h))
+    if mask.dtype != np.bool_:
+        raise ValueError(f"neighbour_mask must be boolean, found dtype {mask.dtype}")
+    if c == 0:
+        raise ShapeError("candidates must hold at least one row, found shape (0, 3)")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("candidates must be finite")
+    finite_change = bool(np.isfinite(change).all())
+    if not finite_change and np.any(np.isinf(change)):
+        raise ValueError("d_change must be finite or NaN, found infinite entries")
+    if np.any(np.isinf(r)) or np.any(r < 0.0):
+        raise ValueError("ranges must be >= 0 and finite or NaN")
+    zv: FloatArray | None = None
+    if model.needs_altitude:
+        if z is None:
+            raise ValueError(f"case {model.case} needs the altitude z of every agent")
+        zv = as_float_array("z", z)
+        check_shape("z", zv, (b,))
+        if not np.all(np.isfinite(zv)):
+            raise ValueError("z must be finite")
+    if veto_distance is not None and (not np.isfinite(veto_distance) or veto_distance < 0.0):
+        raise ValueError(f"veto_distance must be a finite number >= 0, got {veto_distance}")
+
+    w = model.weights
+    known = np.isfinite(r)
+    if not finite_change:
+        change = np.where(np.isnan(change), 0.0, change)
+
+    def d_hat(lo: int, hi: int) -> FloatArray:
+        # predicted ranges of channels lo:hi, (B, C, hi - lo), contiguous (Eqs. 29-30)
+        return np.asarray(r[:, None, lo:hi] + change[:, :, lo:hi], dtype=np.float64)
+
+    d_nb = d_hat(0, h)
+    nb_mask = (mask & known[:, :h])[:, None, :]
+    cost = cohesion(d_nb, nb_mask, w) + separation(d_nb, nb_mask, w)
+    z_hat: FloatArray | None = None
+    if zv is not None:
+        z_hat = zv[:, None] + model.z_sign * q[None, :, 2]
+        cost += elevation(z_hat, w)
+    if n_t:
+        l_hat = d_hat(h, h + n_t)
+        t_known = known[:, None, h : h + n_t]
+        l_safe = np.where(t_known, l_hat, 0.0)
+        if z_hat is not None:
+            target = ground_target(l_safe, z_hat[:, :, None], w)
+        else:
+            target = aerial_target(l_safe, w)
+        cost += np.where(t_known, target, 0.0).sum(axis=-1)
+    if model.use_calm:
+        cost += calm(q, w)[None, :]
+    if model.use_obstacles and layout.n_obstacles:
+        d_ob = d_hat(h + n_t, k)
+        cost += obstacle(d_ob, w, mask=np.broadcast_to(known[:, None, h + n_t :], d_ob.shape))
+
+    if veto_distance is None:
+        index = _last_argmin(cost)
+    else:
+        nearest = np.where(nb_mask, d_nb, np.inf).min(axis=-1, initial=np.inf)
+        vetoed = nearest < veto_distance
+        index = _last_argmin(np.where(vetoed, np.inf, cost))
+        all_vetoed = vetoed.all(axis=1)
+        if all_vetoed.any():
+            fallback = _last_argmin(-nearest)
+            index = np.where(all_vetoed, fallback, index)
+        cost = np.where(vetoed, np.inf, cost)
+    rows = np.arange(b)
+    return Selection(
+        index=index,
+        move=q[index].copy(),
+        cost=np.asarray(cost[rows, index], dtype=np.float64),
+        predicted=np.asarray(r + change[rows, index], dtype=np.float64),
+    )
+
+
+def oracle_change(p_self: ArrayLike, p_channels: ArrayLike, candidates: ArrayLike) -> FloatArray:
+    """Exact range changes from true positions: the oracle predictor, same shape as Eq. 11.
+
+    ``d_change[b, c, k] = ||r_bk - q_c|| - ||r_bk||`` with ``r_bk = p_channels[b, k] - p_self[b]``,
+    computed without a (B, C, K, 3) temporary. Candidates are taken in the world frame (an
+    agent whose odometry frame equals the world frame).
+
+    Parameters
+    ----------
+    p_self : array_like, shape (B, 3)
+        Agent positions, m, world frame.
+    p_channels : array_like, shape (B, K, 3)
+        Positions of each agent's channels (neighbours, targets, obstacles), m; NaN rows give
+        NaN changes (unknown channels).
+    candidates : array_like, shape (C, 3)
+        Candidate displacements, m.
+
+    Returns
+    -------
+    ndarray, shape (B, C, K)
+
+    Raises
+    ------
+    ShapeError
+        If an array has the wrong shape.
+
+    Examples
+    --------
+    >>> ch = oracle_change([[0.0, 0, 0]], [[[2.0, 0, 0]]], [[1.0, 0, 0], [0.0, 0, 0]])
+    >>> ch[0, :, 0].tolist()
+    [-1.0, 0.0]
+    """
+    p = as_float_array("p_self", p_self)
+    pc = as_float_array("p_channels", p_channels)
+    q = as_float_array("candidates", candidates)
+    check_shape("p_self", p, (None, 3))
+    check_shape("p_channels", pc, (p.shape[0], None, 3))
+    check_shape("candidates", q, (None, 3))
+    rel = pc - p[:, None, :]  # (B, K, 3)
+    r2 = np.einsum("bkj,bkj->bk", rel, rel)
+    cross = np.einsum("bkj,cj->bck", rel, q)
+    q2 = np.einsum("cj,cj->c", q, q)
+    new2 = r2[:, None, :] - 2.0 * cross + q2[None, :, None]
+    return np.asarray(
+        np.sqrt(np.maximum(new2, 0.0)) - np.sqrt(r2)[:, None, :], dtype=np.float64
+    )

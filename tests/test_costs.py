@@ -1,0 +1,209 @@
+"""Cost terms (seed Eqs. 15-21), the obstacle term and the case-study compositions."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from ephemeral.costs import (
+    CostModel,
+    CostWeights,
+    aerial_target,
+    calm,
+    cohesion,
+    elevation,
+    equilibrium_distance,
+    ground_target,
+    obstacle,
+    separation,
+    total_cost,
+)
+from ephemeral.errors import ShapeError
+
+W = CostWeights()
+ranges_lists = st.lists(st.floats(0.0, 20.0), min_size=1, max_size=8)
+
+
+def test_defaults_are_the_authors_final_set() -> None:
+    assert (W.w_coh, W.w_sep, W.w_tar, W.w_elev) == (30.0, 100.0, 6000.0, 800.0)
+    assert (W.chi_sep, W.zero_hat, W.r_drone) == (1.35, 1e-6, 0.07)
+
+
+@pytest.mark.parametrize(
+    "field", ["w_coh", "w_sep", "w_tar", "w_calm", "w_elev", "w_obs", "chi_sep", "r_drone", "r_obs"]
+)
+@pytest.mark.parametrize("value", [-1e-3, float("nan"), float("inf")])
+def test_weights_reject_negative_or_non_finite(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        CostWeights(**{field: value})
+
+
+@pytest.mark.parametrize("value", [0.0, -1e-6, float("nan")])
+def test_zero_hat_must_be_positive(value: float) -> None:
+    with pytest.raises(ValueError, match="zero_hat"):
+        CostWeights(zero_hat=value)
+
+
+def test_weights_frozen_and_case_checked() -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        W.w_coh = 1.0  # type: ignore[misc]
+    with pytest.raises(ValueError, match="case"):
+        CostModel("AERIAL-B")
+    with pytest.raises(ValueError, match="zeta_elev"):
+        CostWeights(zeta_elev=float("nan"))
+
+
+def test_cohesion_and_separation_hand_values() -> None:
+    w = CostWeights(w_coh=2.0, w_sep=3.0, r_drone=0.25, chi_sep=0.5)  # offset 1.0
+    d = np.array([2.0, 3.0])
+    assert float(cohesion(d, [True, True], w)) == pytest.approx(2.0 * (4 + 9) / 2)
+    assert float(separation(d, [True, True], w)) == pytest.approx(3.0 * (1 / 1 + 1 / 4) / 2)
+    # only the members count, NaN outside the mask is ignored
+    d3 = np.array([2.0, np.nan, 3.0])
+    assert float(cohesion(d3, [True, False, True], w)) == pytest.approx(13.0)
+
+
+def test_mask_broadcasting_and_shape_errors() -> None:
+    d = np.array([[2.0, 3.0], [4.0, 5.0]])
+    np.testing.assert_allclose(cohesion(d, True, W), cohesion(d, np.ones((2, 2), bool), W))
+    np.testing.assert_allclose(separation(d, [[True], [False]], W)[1], 0.0)
+    with pytest.raises(ShapeError, match="mask"):
+        cohesion(d, [True, True, True], W)
+
+
+def test_empty_neighbourhood_is_zero_not_nan() -> None:
+    for d, m in ((np.zeros((4, 0)), np.zeros((4, 0), bool)), (np.full((2, 3), np.nan),
+                                                            np.zeros((2, 3), bool))):
+        for term in (cohesion, separation):
+            out = term(d, m, W)
+            assert out.shape == d.shape[:-1]
+            assert np.all(out == 0.0)
+
+
+def test_separation_floor_is_flat() -> None:
+    offset = 2 * W.r_drone + W.chi_sep
+    d = np.array([[0.0], [0.5], [offset - 1e-3], [offset]])
+    out = separation(d, np.ones((4, 1), bool), W)
+    np.testing.assert_allclose(out, W.w_sep / W.zero_hat**2, rtol=1e-12)
+
+
+@given(d=st.lists(st.floats(1.6, 20.0), min_size=1, max_size=6), extra=st.floats(1e-3, 2.0))
+def test_separation_decreases_and_cohesion_increases_with_range(
+    d: list[float], extra: float
+) -> None:
+    x = np.array(d)
+    m = np.ones(len(d), bool)
+    moved = x.copy()
+    moved[0] += extra
+    assert separation(moved, m, W) < separation(x, m, W)
+    assert cohesion(moved, m, W) > cohesion(x, m, W)
+
+
+@given(d=ranges_lists, seed=st.integers(0, 2**32 - 1))
+def test_terms_are_permutation_invariant(d: list[float], seed: int) -> None:
+    x = np.array(d)
+    perm = np.random.default_rng(seed).permutation(len(d))
+    m = np.ones(len(d), bool)
+    for term in (cohesion, separation):
+        assert term(x[perm], m, W) == pytest.approx(float(term(x, m, W)), rel=1e-12)
+
+
+@given(
+    horizontal=st.tuples(st.floats(-20, 20), st.floats(-20, 20)), altitude=st.floats(0.0, 10.0)
+)
+def test_ground_target_is_the_horizontal_distance(
+    horizontal: tuple[float, float], altitude: float
+) -> None:
+    # target on the ground at the origin, agent above (x, y) at the given altitude
+    l_range = np.sqrt(horizontal[0] ** 2 + horizontal[1] ** 2 + altitude**2)
+    expected = W.w_tar * np.hypot(*horizontal)
+    assert float(ground_target(l_range, altitude, W)) == pytest.approx(
+        expected, rel=1e-9, abs=1e-6 * W.w_tar * max(l_range, 1.0)
+    )
+
+
+def test_ground_target_clips_at_zero() -> None:
+    assert float(ground_target(1.0, 2.0, W)) == 0.0  # a range below the altitude (noise)
+
+
+def test_simple_terms() -> None:
+    w = CostWeights(w_tar=2.0, w_calm=3.0, w_elev=4.0, zeta_elev=1.5)
+    assert float(aerial_target(5.0, w)) == 10.0
+    assert float(calm([0.0, 3.0, 4.0], w)) == 15.0
+    assert float(elevation(0.5, w)) == 4.0
+    with pytest.raises(ShapeError):
+        calm([1.0, 2.0], w)
+
+
+def test_obstacle_term() -> None:
+    w = CostWeights(w_obs=2.0, r_obs=0.5, r_drone=0.1)
+    out = obstacle([[1.6, 2.6, np.nan]], w)  # gaps 1.0 and 2.0; NaN unknown
+    assert float(out[0]) == pytest.approx(2.0 * (1.0 + 0.25))
+    assert float(obstacle([0.2], w)) == pytest.approx(2.0 / w.zero_hat**2)
+
+
+def _independent_total(case: str, d: np.ndarray, l_r: float, z: float, w: CostWeights) -> float:
+    a = 2 * w.r_drone + w.chi_sep
+    coh = w.w_coh * np.mean(d**2)
+    sep = w.w_sep * np.mean(1.0 / np.maximum(d - a, w.zero_hat) ** 2)
+    if case == "AERIAL-A":
+        return float(coh + sep + w.w_tar * l_r)
+    tar = w.w_tar * np.sqrt(max(l_r**2 - z**2, 0.0))
+    return float(coh + sep + tar + w.w_elev * (w.zeta_elev - z) ** 2)
+
+
+@pytest.mark.parametrize("case", ["AERIAL-A", "AERIAL-G", "MARITIME"])
+@given(d=st.lists(st.floats(0.5, 10.0), min_size=1, max_size=5), l_r=st.floats(0.0, 20.0),
+       z=st.floats(0.0, 8.0))
+def test_total_cost_composition(case: str, d: list[float], l_r: float, z: float) -> None:
+    x = np.array(d)
+    got = total_cost(CostModel(case), x, np.ones(len(d), bool), l_r, z=z)
+    assert float(got) == pytest.approx(_independent_total(case, x, l_r, z, W), rel=1e-12)
+
+
+def test_total_cost_options() -> None:
+    w = CostWeights(w_calm=1.0)
+    d, m = np.array([3.0]), np.array([True])
+    base = float(total_cost(CostModel(weights=w), d, m, 2.0))
+    calm_on = CostModel(weights=w, use_calm=True)
+    assert float(total_cost(calm_on, d, m, 2.0, v=[0.0, 0.0, 2.0])) == pytest.approx(base + 2.0)
+    with_obs = float(total_cost(CostModel(weights=w), d, m, 2.0, d_obs=[np.nan]))
+    assert with_obs == pytest.approx(base)
+    # unknown target: no target cost
+    no_tar = float(total_cost(CostModel(weights=w), d, m, np.nan))
+    assert no_tar == pytest.approx(base - w.w_tar * 2.0)
+    with pytest.raises(ValueError, match="altitude"):
+        total_cost(CostModel("AERIAL-G"), d, m, 2.0)
+    with pytest.raises(ValueError, match="use_calm"):
+        total_cost(calm_on, d, m, 2.0)
+
+
+def test_total_cost_batched_shapes() -> None:
+    d = np.full((4, 5, 3), 3.0)
+    m = np.ones((4, 1, 3), bool)
+    assert total_cost(CostModel(), d, m, np.ones((4, 5))).shape == (4, 5)
+
+
+def test_equilibrium_distance_is_the_minimum() -> None:
+    for w in (W, CostWeights(w_coh=1.0, w_sep=5.0, chi_sep=0.5), CostWeights(chi_sep=0.0)):
+        a = 2 * w.r_drone + w.chi_sep
+        d = np.linspace(a + 1e-3, a + 6.0, 200001)
+        f = w.w_coh * d**2 + w.w_sep / (d - a) ** 2
+        grid_min = d[np.argmin(f)]
+        assert equilibrium_distance(w) == pytest.approx(grid_min, abs=2 * (d[1] - d[0]))
+    assert equilibrium_distance(CostWeights(w_sep=0.0)) == pytest.approx(2 * 0.07 + 1.35)
+    assert equilibrium_distance(CostWeights(w_coh=0.0)) == float("inf")
+
+
+def test_defaults_numbers_reported() -> None:
+    # d_eq about 2.58 m; with the target pulling both agents together (target between them)
+    # the pair settles where 2 w_sep/(d - a)^3 = w_tar + 2 w_coh d: about 1.81 m
+    assert equilibrium_distance(W) == pytest.approx(2.579, abs=1e-3)
+    a = 2 * W.r_drone + W.chi_sep
+    d = np.linspace(a + 1e-3, 3.0, 300001)
+    balance = 2 * W.w_sep / (d - a) ** 3 - W.w_tar - 2 * W.w_coh * d
+    assert d[np.argmin(np.abs(balance))] == pytest.approx(1.81, abs=0.01)
