@@ -67,6 +67,9 @@ class FlockSection:
         Spawn (hover) height, m, world z.
     spawn_center : tuple of float
         Horizontal centre of the spawn grid (x, y), m.
+    spawn_positions : tuple of tuple of float
+        Explicit spawn positions (x, y, z), m, one row per drone; overrides the grid when not
+        empty (its length must equal ``n_drones``).
     target : tuple of float
         Target position (x, y, z) in the world frame, m. For AERIAL-G it is on the ground (z = 0).
     target_path : tuple of tuple of float
@@ -88,6 +91,7 @@ class FlockSection:
     spacing: float | None = None
     spawn_height: float = 2.0
     spawn_center: tuple[float, float] = (0.0, 0.0)
+    spawn_positions: tuple[tuple[float, float, float], ...] = ()
     target: tuple[float, float, float] = (0.0, 0.0, 2.0)
     target_path: tuple[tuple[float, float, float, float], ...] = ()
     neighbourhood: str = "global"
@@ -106,6 +110,11 @@ class FlockSection:
             raise ConfigError(f"flock.spacing must be > 0 m or none, got {self.spacing}")
         if len(self.target) != 3 or len(self.spawn_center) != 2:
             raise ConfigError("flock.target needs 3 coordinates and flock.spawn_center 2")
+        if self.spawn_positions and len(self.spawn_positions) != self.n_drones:
+            raise ConfigError(
+                f"flock.spawn_positions has {len(self.spawn_positions)} rows, "
+                f"flock.n_drones is {self.n_drones}"
+            )
         for row in self.target_path:
             if len(row) != 4:
                 raise ConfigError(f"flock.target_path rows are (t, x, y, z), got {row!r}")
@@ -305,14 +314,29 @@ class MetricsSection:
             raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
 
 
+def _sim_estimator_defaults() -> EstimatorParams:
+    """The estimator defaults of the closed loop (see :class:`SimConfig`)."""
+    return EstimatorParams(t_thr=1.5, w_expl=0.4)
+
+
 @dataclass(frozen=True)
 class SimConfig:
-    """A complete closed-loop experiment: every section, every default documented once."""
+    """A complete closed-loop experiment: every section, every default documented once.
+
+    The sections' defaults are those of their classes, except two estimator values that the
+    closed loop needs (measured in ``papers/reproduction.md``):
+
+    * ``estimator.t_thr = 1.5`` s instead of 0.5 s: an exploration leg starts from hover, and
+      with the LLC's position gain (2 1/s) the drone needs about 0.7 s to travel 0.4 m; with
+      0.5 s every window times out before |u| exceeds s_thr and the agents explore forever.
+    * ``estimator.w_expl = 0.4`` m instead of 0.35 m: the exploration move must be longer than
+      s_thr (0.35 m) for the strict test |u| > s_thr of seed Sec. 2.1 step 3 to fire.
+    """
 
     name: str = "custom"
     flock: FlockSection = field(default_factory=FlockSection)
     timing: TimingSection = field(default_factory=TimingSection)
-    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    estimator: EstimatorParams = field(default_factory=_sim_estimator_defaults)
     cost: CostWeights = field(default_factory=CostWeights)
     search: SearchSection = field(default_factory=SearchSection)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)

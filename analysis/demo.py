@@ -28,7 +28,7 @@ def run_demo(seed: int = 0, *, n_neighbours: int = 4, increments: int = 10) -> d
         range changes (m) against the exact ones for the 157 candidates of the authors' grid.
     """
     rng = np.random.default_rng(seed)
-    params = EstimatorParams()
+    params = EstimatorParams(w_expl=0.4)  # longer than s_thr, so an exact move writes a row
     directions = rng.standard_normal((n_neighbours + 1, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     sources = directions * rng.uniform(2.0, 4.0, (n_neighbours + 1, 1))  # neighbours + target, m

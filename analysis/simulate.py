@@ -216,7 +216,12 @@ def simulate(
     n_ticks = round(cfg.timing.duration / dt_tick)
     n_log = n_hover + n_ticks + 1
 
-    spawn = spawn_grid(n, cfg.flock.grid_spacing, cfg.flock.spawn_height, cfg.flock.spawn_center)
+    if cfg.flock.spawn_positions:
+        spawn = np.asarray(cfg.flock.spawn_positions, dtype=float)
+    else:
+        spawn = spawn_grid(
+            n, cfg.flock.grid_spacing, cfg.flock.spawn_height, cfg.flock.spawn_center
+        )
     hover_sp = np.broadcast_to(spawn, (n_runs, n, 3)).copy()
     quad = hover_state(hover_sp, cfg.vehicle)
     llc = LLCState.zeros((n_runs, n))

@@ -21,7 +21,81 @@ Missing data
 This package imports neither :mod:`dynamics` nor :mod:`analysis`.
 """
 
+from ephemeral.agent import AgentDecision, agent_step
+from ephemeral.candidates import ChannelLayout, Selection, candidate_set, oracle_change, select
+from ephemeral.costs import (
+    CostModel,
+    CostWeights,
+    aerial_target,
+    calm,
+    cohesion,
+    elevation,
+    equilibrium_distance,
+    ground_target,
+    obstacle,
+    separation,
+    total_cost,
+)
 from ephemeral.errors import NotReadyError, ShapeError
+from ephemeral.estimator import (
+    BasisEstimator,
+    EstimatorParams,
+    EstimatorState,
+    forget_rows,
+    init_state,
+    observe,
+    predict,
+    predict_covariance,
+)
+from ephemeral.exploration import exploration_moves, is_ready
+from ephemeral.metrics import (
+    centroid,
+    centroid_target_error,
+    dist_threshold,
+    flock_radius,
+    min_distance,
+    radius_threshold,
+)
+from ephemeral.neighbourhood import metric_neighbourhood, topological_neighbourhood
 
-__all__ = ["NotReadyError", "ShapeError"]
+__all__ = [
+    "AgentDecision",
+    "BasisEstimator",
+    "ChannelLayout",
+    "CostModel",
+    "CostWeights",
+    "EstimatorParams",
+    "EstimatorState",
+    "NotReadyError",
+    "Selection",
+    "ShapeError",
+    "aerial_target",
+    "agent_step",
+    "calm",
+    "candidate_set",
+    "centroid",
+    "centroid_target_error",
+    "cohesion",
+    "dist_threshold",
+    "elevation",
+    "equilibrium_distance",
+    "exploration_moves",
+    "flock_radius",
+    "forget_rows",
+    "ground_target",
+    "init_state",
+    "is_ready",
+    "metric_neighbourhood",
+    "min_distance",
+    "observe",
+    "obstacle",
+    "oracle_change",
+    "predict",
+    "predict_covariance",
+    "radius_threshold",
+    "select",
+    "separation",
+    "topological_neighbourhood",
+    "total_cost",
+]
 __version__ = "0.1.0"

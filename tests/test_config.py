@@ -1,0 +1,135 @@
+"""Tests of analysis.config: keys, overrides, coercion, scenario files, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from analysis.config import (
+    ConfigError,
+    SimConfig,
+    apply_overrides,
+    config_keys,
+    config_to_dict,
+    load_scenario,
+    parse_override,
+    scenario_names,
+)
+
+
+def test_every_section_field_is_a_key() -> None:
+    cfg = SimConfig()
+    keys = set(config_keys(cfg))
+    for f in dataclasses.fields(cfg):
+        if f.name == "name":
+            assert "name" in keys
+            continue
+        for g in dataclasses.fields(getattr(cfg, f.name)):
+            assert f"{f.name}.{g.name}" in keys
+
+
+def test_override_changes_only_that_key() -> None:
+    cfg = SimConfig()
+    new = apply_overrides(cfg, {"cost.w_sep": 120, "flock.n_drones": 9})
+    assert new.cost.w_sep == 120.0 and isinstance(new.cost.w_sep, float)
+    assert new.flock.n_drones == 9
+    assert new.cost.w_coh == cfg.cost.w_coh
+    assert new.estimator == cfg.estimator
+    assert cfg.cost.w_sep != 120.0  # the input is not modified
+
+
+def test_unknown_key_lists_valid_keys() -> None:
+    with pytest.raises(ConfigError, match=r"unknown config key 'cost\.w_sepp'.*cost\.w_sep"):
+        apply_overrides(SimConfig(), {"cost.w_sepp": 1.0})
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "match"),
+    [
+        ("flock.n_drones", 1, "n_drones"),
+        ("flock.n_drones", 2.5, "integer"),
+        ("timing.duration", 0.0, "duration"),
+        ("timing.duration", "long", "number"),
+        ("cost.w_sep", -1.0, "w_sep"),
+        ("estimator.s_thr", 0.0, "s_thr"),
+        ("estimator.replacement", "best", "replacement"),
+        ("search.action", "teleport", "action"),
+        ("flock.target", [1.0, 2.0], "3 values"),
+        ("metrics.radius_form", "square", "radius_form"),
+    ],
+)
+def test_invalid_values_rejected(key: str, value: object, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        apply_overrides(SimConfig(), {key: value})
+
+
+def test_none_and_lists_coerced() -> None:
+    cfg = apply_overrides(
+        SimConfig(),
+        {"estimator.max_age": 2.6, "search.veto_distance": 0.5, "flock.target": [1, 2, 3]},
+    )
+    assert cfg.estimator.max_age == 2.6
+    assert cfg.flock.target == (1.0, 2.0, 3.0)
+    back = apply_overrides(cfg, {"estimator.max_age": "none", "search.veto_distance": None})
+    assert back.estimator.max_age is None and back.search.veto_distance is None
+
+
+def test_parse_override_reads_toml_values() -> None:
+    assert parse_override("cost.w_sep=120") == ("cost.w_sep", 120)
+    assert parse_override("flock.case=AERIAL-G") == ("flock.case", "AERIAL-G")
+    assert parse_override('flock.case="MARITIME"') == ("flock.case", "MARITIME")
+    assert parse_override("flock.target=[1.0, 0, 2]") == ("flock.target", [1.0, 0, 2])
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_override("cost.w_sep")
+
+
+def test_every_shipped_scenario_loads() -> None:
+    names = scenario_names()
+    for required in ("aerial-a", "aerial-g", "maritime", "moving-target", "literal", "authors"):
+        assert required in names
+    for name in names:
+        cfg = load_scenario(name)
+        assert cfg.name == name
+        assert config_to_dict(cfg)["flock"]["n_drones"] == cfg.flock.n_drones
+
+
+def test_unknown_scenario_and_bad_files(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="unknown scenario 'nope'.*aerial-a"):
+        load_scenario("nope")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[flock\nn_drones = 3\n")
+    with pytest.raises(ConfigError, match="malformed TOML"):
+        load_scenario(bad)
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text("[flock]\nn_drone = 3\n")
+    with pytest.raises(ConfigError, match="unknown config key 'flock.n_drone'"):
+        load_scenario(wrong)
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_scenario(tmp_path / "missing.toml")
+
+
+def test_file_scenario_overrides_defaults(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text('name = "mine"\n[flock]\nn_drones = 3\n[cost]\nw_sep = 50\n')
+    cfg = load_scenario(f)
+    assert (cfg.name, cfg.flock.n_drones, cfg.cost.w_sep) == ("mine", 3, 50.0)
+
+
+def test_spawn_spacing_defaults_follow_the_authors() -> None:
+    assert apply_overrides(SimConfig(), {"flock.n_drones": 5}).flock.grid_spacing == 2.0
+    assert apply_overrides(SimConfig(), {"flock.n_drones": 9}).flock.grid_spacing == 1.5
+    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.spacing": 1.8})
+    assert cfg.flock.grid_spacing == 1.8
+
+
+def test_spawn_positions_must_match_flock_size() -> None:
+    with pytest.raises(ConfigError, match="spawn_positions has 1 rows"):
+        apply_overrides(SimConfig(), {"flock.spawn_positions": [[0, 0, 1]]})
+
+
+def test_timing_substeps() -> None:
+    t = SimConfig().timing
+    assert t.substeps == round(500 / 17)
+    assert abs(t.physics_hz / t.substeps - 17.24) < 0.01

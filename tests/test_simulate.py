@@ -1,0 +1,196 @@
+"""Closed-loop simulation: flock forms, determinism, save/load, modes, helpers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.config import SimConfig, apply_overrides, load_scenario
+from analysis.results import FlockRun, run_summary
+from analysis.simulate import (
+    _hold_exploration,
+    _true_ranges,
+    others_index,
+    simulate,
+    spawn_grid,
+    target_at,
+)
+
+
+def _short(name: str = "aerial-a", **over: object) -> SimConfig:
+    base: dict[str, object] = {"timing.duration": 4.0, "timing.hover_time": 0.5}
+    base.update(over)
+    return apply_overrides(load_scenario(name), base)
+
+
+@pytest.fixture(scope="module")
+def flock5() -> tuple[SimConfig, FlockRun]:
+    """5 drones, noiseless, default method, 40 s after the switch-on."""
+    cfg = apply_overrides(load_scenario("aerial-a"), {"timing.duration": 40.0})
+    return cfg, simulate(cfg, seeds=[1, 2])
+
+
+def test_five_drones_form_a_flock(flock5: tuple[SimConfig, FlockRun]) -> None:
+    """Seed Sec. 5.2: the flock forms and stays compact, dist_thr held, after settling."""
+    cfg, run = flock5
+    settled = run.times >= cfg.metrics.settle_window
+    for r in range(run.n_runs):
+        assert np.all(run.radius[r, settled] <= run.radius_thr)
+        assert np.all(run.min_distance[r, run.times >= 0] >= run.dist_thr)
+        s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
+        assert s["settle_time"] is not None and s["settle_time"] < cfg.metrics.settle_window
+        assert s["centroid_target_error"] < run.radius_thr
+
+
+def test_flock_radius_threshold_is_not_trivially_loose(flock5: tuple[SimConfig, FlockRun]) -> None:
+    """radius_thr is less than twice the settled flock's radius: the same formation spread
+    to twice its size around its centroid fails the compactness check (Eq. 25)."""
+    cfg, run = flock5
+    p = run.positions[0, -1]
+    c = p.mean(axis=0)
+    from ephemeral.metrics import flock_radius
+
+    assert flock_radius(p) <= run.radius_thr
+    assert flock_radius(c + 2.0 * (p - c)) > run.radius_thr
+
+
+def test_hover_holds_spawn_positions(flock5: tuple[SimConfig, FlockRun]) -> None:
+    cfg, run = flock5
+    hover = run.times < 0
+    spawn = spawn_grid(5, cfg.flock.grid_spacing, cfg.flock.spawn_height, cfg.flock.spawn_center)
+    dev = np.abs(run.positions[:, hover] - spawn).max()
+    assert dev < 1e-3
+    assert not run.explored[:, hover].any()
+
+
+def test_same_seeds_bit_identical_and_different_seeds_differ() -> None:
+    cfg = _short(**{"range.sigma": 0.05})
+    a = simulate(cfg, seeds=[3, 4])
+    b = simulate(cfg, seeds=[3, 4])
+    c = simulate(cfg, seeds=[5, 6])
+    assert np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.setpoints, b.setpoints)
+    assert not np.array_equal(a.positions, c.positions)
+
+
+def test_runs_in_a_batch_are_independent() -> None:
+    """Two seeds in one call: the runs are not copies of each other."""
+    run = simulate(_short(**{"range.sigma": 0.05}), seeds=[1, 2])
+    assert not np.allclose(run.positions[0], run.positions[1])
+
+
+def test_save_load_round_trip(tmp_path: Path) -> None:
+    run = simulate(_short(), seeds=[1])
+    path = run.save(tmp_path / "sub" / "run")
+    assert path.suffix == ".npz" and path.with_suffix(".json").exists()
+    back = FlockRun.load(path)
+    for name in (
+        "times",
+        "positions",
+        "velocities",
+        "setpoints",
+        "explored",
+        "ready",
+        "min_distance",
+        "radius",
+        "centroid_error",
+        "targets",
+    ):
+        assert np.array_equal(getattr(run, name), getattr(back, name)), name
+    assert back.config == run.config and back.seeds == run.seeds
+    assert back.dist_thr == run.dist_thr and back.radius_thr == run.radius_thr
+    with np.load(path, allow_pickle=False) as data:  # no object arrays inside
+        assert all(data[k].dtype != object for k in data.files)
+
+
+def test_bad_seeds_rejected() -> None:
+    with pytest.raises(ValueError, match="at least one seed"):
+        simulate(_short(), seeds=[])
+    with pytest.raises(ValueError, match="distinct"):
+        simulate(_short(), seeds=[1, 1])
+
+
+def test_oracle_predictor_never_explores_and_keeps_separation() -> None:
+    cfg = _short(**{"search.predictor": "oracle", "flock.n_drones": 9, "timing.duration": 15.0})
+    run = simulate(cfg, seeds=[1])
+    assert not run.explored.any()
+    offset = 2 * cfg.cost.r_drone + cfg.cost.chi_sep
+    assert run.min_distance[0, run.times >= 0].min() > offset - 0.05
+
+
+def test_imu_odometry_runs_and_differs_from_truth() -> None:
+    truth = simulate(_short(), seeds=[1])
+    imu = simulate(_short(**{"odometry.source": "imu", "odometry.calibrate_bias": True}), seeds=[1])
+    assert np.all(np.isfinite(imu.positions))
+    assert not np.array_equal(truth.positions, imu.positions)
+
+
+def test_cyclic_schedule_moves_one_agent_at_a_time() -> None:
+    cfg = _short(**{"search.schedule": "cyclic", "search.slice_time": 1.0, "timing.duration": 3.0})
+    run = simulate(cfg, seeds=[1])
+    after = run.times > 0
+    moving = np.linalg.norm(run.setpoints[0, after], axis=-1) > 0
+    assert moving.sum(axis=-1).max() <= 1
+
+
+def test_velocity_action_and_local_neighbourhoods_run() -> None:
+    for over in (
+        {"search.action": "velocity"},
+        {"flock.neighbourhood": "metric", "flock.r_h": 2.5},
+        {"flock.neighbourhood": "topological", "flock.k": 2},
+    ):
+        run = simulate(_short(**over), seeds=[1])
+        assert np.all(np.isfinite(run.positions))
+
+
+@pytest.mark.parametrize("name", ["aerial-g", "maritime"])
+def test_vertical_cases_hold_their_reference(name: str) -> None:
+    cfg = apply_overrides(load_scenario(name), {"timing.duration": 25.0})
+    run = simulate(cfg, seeds=[1])
+    z = run.positions[0, -1, :, 2].mean()
+    ref = cfg.cost.zeta_elev if name == "aerial-g" else cfg.flock.surface_z - cfg.cost.zeta_elev
+    assert abs(z - ref) < 1.0
+
+
+def test_moving_target_path() -> None:
+    cfg = load_scenario("moving-target")
+    assert np.array_equal(target_at(cfg, 0.0), [0.0, 0.0, 5.0])
+    assert np.array_equal(target_at(cfg, 20.0), [10.0, 0.0, 5.0])
+    assert np.array_equal(target_at(cfg, 150.0), [10.0, 10.0, 5.0])
+
+
+def test_spawn_grid_and_ranges() -> None:
+    g = spawn_grid(15, 1.5, 2.0, (1.0, -1.0))
+    assert g.shape == (15, 3)
+    assert np.allclose(g[:, :2].mean(0), [1.0, -1.0]) and np.allclose(g[:, 2], 2.0)
+    dists = np.linalg.norm(g[:, None] - g[None], axis=-1)
+    assert np.isclose(dists[~np.eye(15, dtype=bool)].min(), 1.5)
+    idx = others_index(4)
+    assert idx.tolist() == [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(2, 4, 3))
+    tgt = np.array([0.5, 0.0, 1.0])
+    r = _true_ranges(pos, tgt, idx)
+    for run in range(2):
+        for i in range(4):
+            for c, j in enumerate(idx[i]):
+                assert np.isclose(r[run, i, c], np.linalg.norm(pos[run, j] - pos[run, i]))
+            assert np.isclose(r[run, i, -1], np.linalg.norm(pos[run, i] - tgt))
+
+
+def test_exploration_moves_are_held_until_the_window_restarts() -> None:
+    move_a = np.array([[0.4, 0.0, 0.0]])
+    move_b = np.array([[0.0, 0.4, 0.0]])
+    yes = np.array([True])
+    held = np.full((1, 3), np.nan)
+    sp, held = _hold_exploration(move_a, yes, held, np.array([np.nan]), np.array([0.0]))
+    assert np.array_equal(sp, move_a)
+    sp, held = _hold_exploration(move_b, yes, held, np.array([0.0]), np.array([0.0]))
+    assert np.array_equal(sp, move_a)  # same window: keep the first move
+    sp, held = _hold_exploration(move_b, yes, held, np.array([0.0]), np.array([1.0]))
+    assert np.array_equal(sp, move_b)  # new window: take the new move
+    cand = np.array([[0.07, 0.0, 0.0]])
+    sp, held = _hold_exploration(cand, np.array([False]), held, np.array([1.0]), np.array([1.0]))
+    assert np.array_equal(sp, cand) and np.isnan(held).all()
