@@ -96,7 +96,7 @@ def test_every_shipped_scenario_loads() -> None:
 
 
 def test_unknown_scenario_and_bad_files(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="unknown scenario 'nope'.*aerial-a"):
+    with pytest.raises(ConfigError, match=r"unknown scenario 'nope'.*aerial-a"):
         load_scenario("nope")
     bad = tmp_path / "bad.toml"
     bad.write_text("[flock\nn_drones = 3\n")
@@ -104,7 +104,7 @@ def test_unknown_scenario_and_bad_files(tmp_path: Path) -> None:
         load_scenario(bad)
     wrong = tmp_path / "wrong.toml"
     wrong.write_text("[flock]\nn_drone = 3\n")
-    with pytest.raises(ConfigError, match="unknown config key 'flock.n_drone'"):
+    with pytest.raises(ConfigError, match=r"unknown config key 'flock\.n_drone'"):
         load_scenario(wrong)
     with pytest.raises(ConfigError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")

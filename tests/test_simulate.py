@@ -47,7 +47,7 @@ def test_five_drones_form_a_flock(flock5: tuple[SimConfig, FlockRun]) -> None:
 def test_flock_radius_threshold_is_not_trivially_loose(flock5: tuple[SimConfig, FlockRun]) -> None:
     """radius_thr is less than twice the settled flock's radius: the same formation spread
     to twice its size around its centroid fails the compactness check (Eq. 25)."""
-    cfg, run = flock5
+    _cfg, run = flock5
     p = run.positions[0, -1]
     c = p.mean(axis=0)
     from ephemeral.metrics import flock_radius

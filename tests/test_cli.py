@@ -1,0 +1,156 @@
+"""The command line on good and bad input (issue: one-line errors, exit 2, nothing half-written)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from analysis.cli import build_parser, main
+
+
+def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "analysis", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+def test_every_command_has_help() -> None:
+    parser = build_parser()
+    for cmd in ("demo", "simulate", "reproduce", "bench", "curves", "falsify"):
+        with pytest.raises(SystemExit) as exc:
+            parser.parse_args([cmd, "--help"])
+        assert exc.value.code == 0
+
+
+def test_demo_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["demo", "--seed", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ready"] is True and out["n_candidates"] == 157
+
+
+def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "aerial-a",
+            "--drones",
+            "3",
+            "--duration",
+            "3",
+            "--runs",
+            "2",
+            "--set",
+            "cost.w_sep=120",
+            "--set",
+            "timing.hover_time=0.5",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["seed"] for r in summary["runs"]] == [1, 2]
+    assert summary["config"]["cost"]["w_sep"] == 120.0
+    assert summary["config"]["flock"]["n_drones"] == 3
+    assert (out / "run.npz").exists() and (out / "aerial-a_metrics.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "--scenario", "nope", "--out", "{tmp}/o"], "unknown scenario 'nope'"),
+        (
+            ["simulate", "--scenario", "aerial-a", "--set", "cost.nope=1", "--out", "{tmp}/o"],
+            "unknown config key 'cost.nope'; valid keys:",
+        ),
+        (
+            ["simulate", "--scenario", "aerial-a", "--duration", "0", "--out", "{tmp}/o"],
+            "--duration must be > 0",
+        ),
+        (
+            ["simulate", "--scenario", "aerial-a", "--duration", "-3", "--out", "{tmp}/o"],
+            "--duration must be > 0",
+        ),
+        (["simulate", "--scenario", "{tmp}/bad.toml", "--out", "{tmp}/o"], "malformed TOML"),
+        (["simulate", "--scenario", "aerial-a", "--out", "{tmp}/afile"], "is not a directory"),
+        (["reproduce", "--quick", "--out", "{tmp}/afile"], "is not a directory"),
+        (
+            [
+                "simulate",
+                "--scenario",
+                "aerial-a",
+                "--set",
+                "flock.n_drones=two",
+                "--out",
+                "{tmp}/o",
+            ],
+            "expects an integer",
+        ),
+    ],
+)
+def test_bad_input_one_line_error_no_traceback(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    (tmp_path / "bad.toml").write_text("[flock\n")
+    (tmp_path / "afile").write_text("x")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    proc = _run(argv, tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert "Traceback" not in proc.stderr
+    assert len(err.splitlines()) == 1 and err.startswith("error: ")
+    assert message in err
+    assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
+    """The README's main job, in the form CI can afford: every case, figures, summary, report."""
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    runs = summary["runs"]
+    assert {(r["scenario"], r["n_drones"]) for r in runs} == {
+        ("aerial-a", 5),
+        ("aerial-a", 9),
+        ("aerial-a", 15),
+        ("aerial-g", 5),
+        ("maritime", 5),
+    }
+    keys = {
+        "scenario",
+        "n_drones",
+        "seed",
+        "dist_thr",
+        "radius_thr",
+        "dist_ok_fraction",
+        "radius_ok_fraction",
+        "min_distance",
+        "max_radius_settled",
+        "settle_time",
+        "centroid_target_error",
+        "explore_fraction",
+        "config",
+    }
+    for r in runs:
+        assert keys <= set(r)
+        assert 0.0 <= r["dist_ok_fraction"] <= 1.0
+    assert "provenance" in summary
+    report = (out / "report.md").read_text()
+    assert "| aerial-a | 15 |" in report
+    for r in runs:
+        stem = f"{r['scenario']}_n{r['n_drones']}"
+        for kind in ("metrics", "top", "3d"):
+            assert (out / "figures" / f"{stem}_{kind}.png").stat().st_size > 1000
+    assert not list(tmp_path.glob(".rep.*"))  # the temporary directory was moved into place
