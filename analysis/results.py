@@ -184,7 +184,9 @@ def run_summary(run: FlockRun, r: int, *, settle_window: float) -> dict[str, Any
 
     ``dist_ok_fraction`` is the share of samples after the switch with min distance >= dist_thr;
     ``radius_ok_fraction`` the share of samples after ``settle_window`` seconds with radius <=
-    radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr.
+    radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr;
+    ``longest_violation`` the longest stretch (s) with min distance below dist_thr;
+    ``min_altitude`` the lowest world z of any drone after the switch (the model has no ground).
     """
     after = run.times >= 0.0
     settled = run.times >= settle_window
@@ -205,6 +207,7 @@ def run_summary(run: FlockRun, r: int, *, settle_window: float) -> dict[str, Any
         "centroid_target_error": float(run.centroid_error[r, -1]),
         "explore_fraction": float(np.mean(run.explored[r][after])),
         "longest_violation": _longest_run(run.times[after], dmin[after] < run.dist_thr),
+        "min_altitude": float(np.min(run.positions[r][after][..., 2])),
     }
 
 

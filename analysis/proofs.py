@@ -1,0 +1,680 @@
+"""Machine-checked claims about the seed's two-agent reasoning (Sec. 4.2) with z3 (issue 6, sec. 3).
+
+Setting (all claims)
+--------------------
+Two agents, one neighbour, exact range predictions (the oracle: the predicted range after a
+move q is ``|p - q|`` for the neighbour at relative position p). The cost of Eqs. 15-17 with
+``|H| = 1`` and no target term is
+
+    c(x) = w_coh x^2 + w_sep / max(x - a, zero_hat)^2,    a = 2 r_drone + chi_sep,
+
+a function of the predicted range x alone. Dividing by ``w_coh > 0`` does not change the
+argmin, so every claim depends on the weights only through ``k = w_sep / w_coh`` and on
+``r_drone, chi_sep`` only through the barrier ``a``: the solver works with
+``c(x) / w_coh = x^2 + k / m(x)^2``, ``m(x) = max(x - a, zero_hat)``.
+The equilibrium ``d_eq`` is the stationary point of c right of the barrier:
+``d_eq (d_eq - a)^3 = k``, ``d_eq > a`` (``c'(x) = 0``; it is unique because
+``x (x - a)^3`` increases on ``x > a``).
+Candidates: Eq. 26 gives moves of length ``n eps_q`` (n = 1..n_q) in 26 directions and the
+zero move. When the neighbour lies along one of the 26 directions the set holds the two
+line-of-sight moves ``d -> d -+ n eps_q`` exactly. A claim "candidate y beats every
+non-lengthening candidate" is proven in the stronger form "c(y) < c(r) for every range
+r <= d that any move of length <= n_q eps_q could produce", which covers all 157 candidates
+(line of sight, perpendicular ``sqrt(d^2 + s^2)``, diagonal) at once: the argmin then
+lengthens d whatever the tie-break (the seed's "last minimum wins").
+
+The solver
+----------
+``max(., zero_hat)`` is split into its two branches by hand and every branch is a
+conjunction of polynomial (in)equalities over the reals, decided by z3's complete nlsat
+procedure (``qfnra-nlsat``) within a timeout. A claim is *proved* when the negation of
+every branch is unsatisfiable, has a *counterexample* when one branch is satisfiable (the
+model is returned) and is *unknown* when a branch times out. Composite claims list their
+steps.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+import z3
+
+__all__ = [
+    "AUTHORS",
+    "GENERAL",
+    "ParameterRanges",
+    "ProofResult",
+    "barrier_argmin_clear",
+    "barrier_argmin_near_floor",
+    "barrier_triangle",
+    "equilibrium_right_of_floor",
+    "run_all",
+    "two_agent_above",
+    "two_agent_below",
+    "two_agent_collapse",
+    "two_agent_dead_band",
+]
+
+Interval = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ParameterRanges:
+    """Closed parameter intervals over which a claim is checked.
+
+    Attributes
+    ----------
+    w_coh
+        Cohesion weight (Eq. 16), dimensionless (cost per m^2), ``0 < lo <= hi``.
+    w_sep
+        Separation weight (Eq. 17), cost times m^2, ``0 < lo <= hi``.
+    chi_sep
+        Separation slack (Eq. 17), m, ``0 <= lo <= hi``.
+    r_drone
+        Drone radius, m, ``0 <= lo <= hi``.
+    zero_hat
+        Separation floor ``0-hat`` (Eq. 17), m, ``0 < lo <= hi``.
+    eps_q
+        Candidate spacing (Eq. 26), m, ``0 < lo <= hi``.
+    n_q
+        Number of steps per direction (Eq. 26), integer >= 1.
+    """
+
+    w_coh: Interval
+    w_sep: Interval
+    chi_sep: Interval
+    r_drone: Interval
+    zero_hat: Interval
+    eps_q: Interval
+    n_q: int = 6
+
+    def __post_init__(self) -> None:
+        for name in ("w_coh", "w_sep", "chi_sep", "r_drone", "zero_hat", "eps_q"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"{name} must be a finite interval (lo <= hi), got {(lo, hi)}")
+            positive = name in ("w_coh", "w_sep", "zero_hat", "eps_q")
+            if (positive and lo <= 0) or lo < 0:
+                rel = "> 0" if positive else ">= 0"
+                raise ValueError(f"{name} lower bound must be {rel}, got {lo}")
+        if isinstance(self.n_q, bool) or not isinstance(self.n_q, int) or self.n_q < 1:
+            raise ValueError(f"n_q must be an int >= 1, got {self.n_q!r}")
+
+    @property
+    def k(self) -> Interval:
+        """Range of ``w_sep / w_coh``, m^2 ... times m^2 (the only weight that matters)."""
+        return (self.w_sep[0] / self.w_coh[1], self.w_sep[1] / self.w_coh[0])
+
+    @property
+    def a(self) -> Interval:
+        """Range of the barrier ``2 r_drone + chi_sep``, m."""
+        return (2 * self.r_drone[0] + self.chi_sep[0], 2 * self.r_drone[1] + self.chi_sep[1])
+
+    def contains(self, other: ParameterRanges) -> bool:
+        """True when every interval of ``other`` lies inside this one (same n_q)."""
+        names = ("w_coh", "w_sep", "chi_sep", "r_drone", "zero_hat", "eps_q")
+        return other.n_q == self.n_q and all(
+            getattr(self, n)[0] <= getattr(other, n)[0] <= getattr(other, n)[1]
+            <= getattr(self, n)[1]
+            for n in names
+        )
+
+    def describe(self) -> str:
+        """The ranges as text, for reports."""
+        return (
+            f"w_coh in {self.w_coh}, w_sep in {self.w_sep}, chi_sep in {self.chi_sep} m, "
+            f"r_drone in {self.r_drone} m, zero_hat in {self.zero_hat} m, "
+            f"eps_q in {self.eps_q} m, n_q = {self.n_q}"
+        )
+
+
+#: The authors' 2023 parameter set (reference.md, table of Sec. 1) as a point instance.
+AUTHORS = ParameterRanges(
+    w_coh=(30.0, 30.0),
+    w_sep=(100.0, 100.0),
+    chi_sep=(1.35, 1.35),
+    r_drone=(0.07, 0.07),
+    zero_hat=(1e-6, 1e-6),
+    eps_q=(0.07, 0.07),
+    n_q=6,
+)
+
+#: Ranges around the authors' values used for the general claims.
+GENERAL = ParameterRanges(
+    w_coh=(1.0, 100.0),
+    w_sep=(1.0, 1000.0),
+    chi_sep=(0.5, 2.0),
+    r_drone=(0.03, 0.2),
+    zero_hat=(1e-9, 1e-3),
+    eps_q=(0.01, 0.2),
+    n_q=6,
+)
+
+
+@dataclass(frozen=True)
+class ProofResult:
+    """Outcome of one claim.
+
+    Attributes
+    ----------
+    name
+        Identifier of the claim.
+    status
+        ``"proved"``, ``"counterexample"`` or ``"unknown"`` (a solver call timed out).
+    claim
+        The statement, in words and symbols.
+    ranges
+        The parameter ranges it was checked over.
+    model
+        For a counterexample: the values (floats) of the solver's model: ``k`` (=
+        w_sep / w_coh), ``a`` (= 2 r_drone + chi_sep, m), ``zero_hat``, ``eps_q``, ``d_eq``
+        and the claim's own variables (ranges in m). Empty otherwise.
+    seconds
+        Wall time of all solver calls, s.
+    steps
+        Sub-claims of a composite claim (each a ProofResult). A composite whose step has a
+        counterexample is ``"unknown"`` (the proof failed, the claim may still hold) and
+        carries that step's model.
+    exact
+        The counterexample's values as exact fractions (algebraic values such as ``d_eq``
+        rounded to 20 digits), for checking it independently.
+    """
+
+    name: str
+    status: str
+    claim: str
+    ranges: ParameterRanges
+    model: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+    steps: tuple[ProofResult, ...] = ()
+    exact: dict[str, Fraction] = field(default_factory=dict, repr=False)
+
+    @property
+    def proved(self) -> bool:
+        """True when the claim holds over the whole range."""
+        return self.status == "proved"
+
+
+def _q(x: float) -> z3.ArithRef:
+    """Exact rational of a float given in decimal (1e-6 stays 1/10^6)."""
+    f = Fraction(repr(float(x)))
+    return z3.RealVal(f"{f.numerator}/{f.denominator}")
+
+
+def _value(v: Any) -> Fraction:
+    """A model value as a Fraction (algebraic numbers rounded to 1e-20)."""
+    if z3.is_algebraic_value(v):
+        v = v.approx(20)
+    frac = v.as_fraction()
+    return Fraction(frac.numerator, frac.denominator)
+
+
+class _Vars:
+    """The shared real variables and the hypotheses of a parameter range."""
+
+    def __init__(self, ranges: ParameterRanges) -> None:
+        self.a, self.z, self.eps, self.de = z3.Reals("a zero_hat eps_q d_eq")
+        self.k = self.de * (self.de - self.a) ** 3
+        self.n = ranges.n_q
+        self.ranges = ranges
+
+        def box(x: z3.ArithRef, iv: Interval) -> list[z3.BoolRef]:
+            lo, hi = iv
+            return [x == _q(lo)] if lo == hi else [x >= _q(lo), x <= _q(hi)]
+
+        k_lo, k_hi = ranges.k
+        k_box = (
+            [self.k == _q(ranges.w_sep[0]) / _q(ranges.w_coh[0])]
+            if k_lo == k_hi
+            else [self.k >= _q(ranges.w_sep[0]) / _q(ranges.w_coh[1]),
+                  self.k <= _q(ranges.w_sep[1]) / _q(ranges.w_coh[0])]
+        )
+        a_lo, a_hi = ranges.a
+        a_box = (
+            [self.a == 2 * _q(ranges.r_drone[0]) + _q(ranges.chi_sep[0])]
+            if a_lo == a_hi
+            else [self.a >= 2 * _q(ranges.r_drone[0]) + _q(ranges.chi_sep[0]),
+                  self.a <= 2 * _q(ranges.r_drone[1]) + _q(ranges.chi_sep[1])]
+        )
+        self.hyps: list[z3.BoolRef] = [
+            *a_box,
+            *box(self.z, ranges.zero_hat),
+            *box(self.eps, ranges.eps_q),
+            *k_box,
+            self.de > self.a,
+        ]
+
+    def cost_cases(
+        self, x1: z3.ArithRef, x2: z3.ArithRef
+    ) -> list[tuple[list[z3.BoolRef], z3.BoolRef]]:
+        """Branches of ``not (c(x1) < c(x2))``: (branch condition, polynomial negation)."""
+        out = []
+        for free1, free2 in itertools.product((True, False), repeat=2):
+            m1 = x1 - self.a if free1 else self.z
+            m2 = x2 - self.a if free2 else self.z
+            cond = [
+                (x1 - self.a > self.z) if free1 else (x1 - self.a <= self.z),
+                (x2 - self.a > self.z) if free2 else (x2 - self.a <= self.z),
+            ]
+            if not (free1 or free2):
+                # both floored: same separation term, divide by zero_hat^4 > 0
+                out.append((cond, x1 * x1 >= x2 * x2))
+                continue
+            lhs = x1 * x1 * m1 * m1 * m2 * m2 + self.k * m2 * m2
+            rhs = x2 * x2 * m1 * m1 * m2 * m2 + self.k * m1 * m1
+            out.append((cond, lhs >= rhs))
+        return out
+
+    def cost_lt(self, x1: z3.ArithRef, x2: z3.ArithRef) -> z3.BoolRef:
+        """``c(x1) < c(x2)`` with the floor as an if-then-else (for the SMT core)."""
+        m1 = z3.If(x1 - self.a > self.z, x1 - self.a, self.z)
+        m2 = z3.If(x2 - self.a > self.z, x2 - self.a, self.z)
+        lhs = x1 * x1 * m1 * m1 * m2 * m2 + self.k * m2 * m2
+        rhs = x2 * x2 * m1 * m1 * m2 * m2 + self.k * m1 * m1
+        return lhs < rhs
+
+    def named(self) -> dict[str, z3.ArithRef]:
+        return {"a": self.a, "zero_hat": self.z, "eps_q": self.eps, "d_eq": self.de,
+                "k": self.k}
+
+
+def _decide(
+    name: str,
+    claim: str,
+    v: _Vars,
+    extra_hyps: Sequence[z3.BoolRef],
+    branches: Sequence[tuple[list[z3.BoolRef], z3.BoolRef]],
+    shown: dict[str, z3.ArithRef],
+    timeout_ms: int,
+    *,
+    smt: bool = False,
+) -> ProofResult:
+    """Prove ``extra_hyps => goal`` where ``branches`` split ``not goal``.
+
+    Each branch goes to nlsat (``smt=False``) or to z3's default SMT solver (``smt=True``,
+    for branches that still hold if-then-else terms).
+    """
+    start = time.perf_counter()
+    status = "proved"
+    exact: dict[str, Fraction] = {}
+    for cond, negated in branches:
+        solver = z3.Solver() if smt else z3.Tactic("qfnra-nlsat").solver()
+        solver.set("timeout", int(timeout_ms))
+        solver.add(*v.hyps, *extra_hyps, *cond, negated)
+        answer = solver.check()
+        if answer == z3.sat:
+            m = solver.model()
+            exact = {key: _value(m.eval(expr, model_completion=True))
+                     for key, expr in {**v.named(), **shown}.items()}
+            status = "counterexample"
+            break
+        if answer == z3.unknown:
+            status = "unknown"
+    model = {key: float(val) for key, val in exact.items()}
+    return ProofResult(name, status, claim, v.ranges, model, time.perf_counter() - start,
+                       exact=exact)
+
+
+def _compose(name: str, claim: str, ranges: ParameterRanges,
+             steps: Sequence[ProofResult]) -> ProofResult:
+    statuses = [s.status for s in steps]
+    if "counterexample" in statuses:
+        # a failed step refutes the proof, not necessarily the claim: report it as unknown
+        status = "unknown"
+        failed = next(s for s in steps if s.status == "counterexample")
+        model, exact = failed.model, failed.exact
+    elif "unknown" in statuses:
+        status, model, exact = "unknown", {}, {}
+    else:
+        status, model, exact = "proved", {}, {}
+    return ProofResult(name, status, claim, ranges, model, sum(s.seconds for s in steps),
+                       tuple(steps), exact)
+
+
+def equilibrium_right_of_floor(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Prove ``d_eq - a > zero_hat``: the equilibrium is not in the floored region.
+
+    So the stationary point of the unfloored cost is a true minimum of Eq. 17's cost.
+
+    Examples
+    --------
+    >>> equilibrium_right_of_floor().status
+    'proved'
+    """
+    v = _Vars(ranges)
+    return _decide(
+        "equilibrium_right_of_floor", "d_eq - (2 r_drone + chi_sep) > zero_hat", v, [],
+        [([], v.de - v.a <= v.z)], {}, timeout_ms,
+    )
+
+
+def two_agent_above(
+    ranges: ParameterRanges = AUTHORS,
+    *,
+    margin_factor: float = 1.0,
+    cos_min: float = 1.0,
+    timeout_ms: int = 20_000,
+) -> ProofResult:
+    """Two-agent lemma, far side: above ``d_eq + margin`` the argmin shortens the range.
+
+    Claim: for every d >= d_eq + margin_factor * eps_q, the one-step move toward the
+    neighbour (new range y) has lower cost than every range r >= d (the zero move, every
+    perpendicular and every lengthening candidate), so the argmin of Eq. 28 shortens d.
+    With ``cos_min = 1`` the step is along the line of sight, ``y = d - eps_q``; with
+    ``cos_min < 1`` it makes any angle theta with ``cos theta >= cos_min`` with it,
+    ``y^2 = d^2 - 2 d eps_q cos theta + eps_q^2`` (the nearest of the 26 directions is
+    within about 27.6 deg of any line of sight, ``cos_min = 0.88``).
+
+    Parameters
+    ----------
+    ranges
+        Parameter ranges.
+    margin_factor
+        Margin in units of eps_q, >= 0.
+    cos_min
+        Lower bound on the cosine of the step's angle to the line of sight, in (0, 1].
+    timeout_ms
+        Solver timeout per branch, ms.
+
+    Examples
+    --------
+    >>> two_agent_above(GENERAL).status
+    'proved'
+    """
+    if not (math.isfinite(margin_factor) and margin_factor >= 0):
+        raise ValueError(f"margin_factor must be finite and >= 0, got {margin_factor}")
+    if not (0 < cos_min <= 1):
+        raise ValueError(f"cos_min must be in (0, 1], got {cos_min}")
+    v = _Vars(ranges)
+    d, r, y, ct = z3.Reals("d r y cos_theta")
+    far = [d >= v.de + _q(margin_factor) * v.eps]
+    geometry = _decide(
+        "above: geometry",
+        f"y^2 = d^2 - 2 d eps_q cos(theta) + eps_q^2, cos(theta) in [{cos_min}, 1] "
+        "=> d - eps_q <= y < d",
+        v, [*far, ct >= _q(cos_min), ct <= 1, y >= 0,
+            y * y == d * d - 2 * d * v.eps * ct + v.eps * v.eps],
+        [([], z3.Or(y < d - v.eps, y >= d))], {"d": d, "y": y}, timeout_ms,
+    )
+    cost = _decide(
+        "above: cost",
+        f"d >= d_eq + {margin_factor} eps_q, d - eps_q <= y < d <= r => c(y) < c(r)",
+        v, [*far, y >= d - v.eps, y < d, r >= d], v.cost_cases(y, r),
+        {"d": d, "r": r, "y": y}, timeout_ms,
+    )
+    claim = (f"d >= d_eq + {margin_factor} eps_q, one step at cos(theta) >= {cos_min} to the "
+             "line of sight (range y) => y < d and c(y) < c(r) for all r >= d")
+    return _compose("two_agent_above", claim, ranges, [geometry, cost])
+
+
+def _decreasing_below_equilibrium(v: _Vars, timeout_ms: int) -> list[ProofResult]:
+    """c strictly decreases on (a + zero_hat, d_eq]: identity plus sign lemma."""
+    r, y = z3.Reals("r y")
+    ur, uy = r - v.a, y - v.a
+    g = (y + r) * ur * ur * uy * uy - v.k * (ur + uy)
+    identity = _decide(
+        "decreasing: identity",
+        "(c(y) - c(r)) (r-a)^2 (y-a)^2 = (y - r) G(r, y) off the floor",
+        v, [ur > v.z, uy > v.z],
+        [([], (y * y - r * r) * ur * ur * uy * uy + v.k * (ur * ur - uy * uy) != (y - r) * g)],
+        {"r": r, "y": y}, timeout_ms,
+    )
+    sign = _decide(
+        "decreasing: sign", "a + zero_hat < r < y <= d_eq => G(r, y) < 0",
+        v, [ur > v.z, y > r, y <= v.de], [([], g >= 0)], {"r": r, "y": y}, timeout_ms,
+    )
+    return [identity, sign]
+
+
+def two_agent_below(
+    ranges: ParameterRanges = AUTHORS,
+    *,
+    margin_factor: float = 1.0,
+    d_lo: float | None = None,
+    timeout_ms: int = 20_000,
+) -> ProofResult:
+    """Two-agent lemma, near side: below ``d_eq - margin`` the argmin lengthens the range.
+
+    Claim: for every d in [d_lo, d_eq - margin_factor * eps_q] some line-of-sight move away
+    (range d + n eps_q, 1 <= n <= n_q) has lower cost than every range r in
+    [max(0, d - n_q eps_q), d], so the argmin lengthens d.
+    The default ``d_lo = a - n_q eps_q + 2 zero_hat`` is where it holds; pass ``d_lo=0.0``
+    to search the whole near side (the answer is a counterexample: see
+    :func:`two_agent_collapse`).
+
+    Proof steps: (1) for d >= a + zero_hat the one-step move away wins: c decreases on
+    (a + zero_hat, d_eq] (identity and sign lemma) when r is off the floor, a direct check
+    when r is on it; (2) for d <= a + zero_hat some n puts d + n eps_q in
+    [a + 2 zero_hat, a + eps_q + 2 zero_hat] (covering lemma) and any such range beats every
+    floored one.
+
+    Examples
+    --------
+    >>> two_agent_below().status
+    'proved'
+    """
+    if not (math.isfinite(margin_factor) and margin_factor >= 0):
+        raise ValueError(f"margin_factor must be finite and >= 0, got {margin_factor}")
+    v = _Vars(ranges)
+    n_q = ranges.n_q
+    d, r, x = z3.Reals("d r x")
+    lo = v.a - n_q * v.eps + 2 * v.z if d_lo is None else _q(d_lo)
+    common = [d >= lo, d >= 0, d <= v.de - _q(margin_factor) * v.eps,
+              r <= d, r >= 0, r >= d - n_q * v.eps]
+    claim = (f"d in [{'a - n_q eps_q + 2 zero_hat' if d_lo is None else d_lo}, "
+             f"d_eq - {margin_factor} eps_q] => exists n <= n_q: c(d + n eps_q) < c(r) "
+             "for all r in [max(0, d - n_q eps_q), d]")
+    shown = {"d": d, "r": r}
+    if d_lo is not None:
+        # direct search over the whole near side, one free r per step n
+        rs = z3.Reals(" ".join(f"r{n}" for n in range(1, n_q + 1)))
+        hyps = [d >= lo, d >= 0, d <= v.de - _q(margin_factor) * v.eps]
+        for rn in rs:
+            hyps += [rn <= d, rn >= 0, rn >= d - n_q * v.eps]
+        negated = z3.And(*[z3.Not(v.cost_lt(d + n * v.eps, rn))
+                           for n, rn in zip(range(1, n_q + 1), rs, strict=True)])
+        return _decide("two_agent_below", claim, v, hyps, [([], negated)],
+                       {**shown, **{f"r{n}": rn for n, rn in enumerate(rs, 1)}}, timeout_ms,
+                       smt=True)
+
+    steps = _decreasing_below_equilibrium(v, timeout_ms)
+    y = d + v.eps
+    steps.append(_decide(
+        "below: one step away, r floored",
+        "a + zero_hat <= d <= d_eq - margin, r <= a + zero_hat => c(d + eps_q) < c(r)",
+        v, [*common, d >= v.a + v.z, r - v.a <= v.z],
+        [b for b in v.cost_cases(y, r)], shown, timeout_ms,
+    ))
+    steps.append(_decide(
+        "below: one step away stays left of d_eq",
+        "d <= d_eq - margin => r < d + eps_q <= d_eq", v, common,
+        [([], z3.Or(y > v.de, r >= y))], shown, timeout_ms,
+    ))
+    covering = [z3.And(d + n * v.eps - v.a >= 2 * v.z, d + n * v.eps - v.a <= v.eps + 2 * v.z)
+                for n in range(1, n_q + 1)]
+    steps.append(_decide(
+        "below: covering", "d in [a - n_q eps_q + 2 zero_hat, a + zero_hat] => some n <= n_q "
+        "has d + n eps_q - a in [2 zero_hat, eps_q + 2 zero_hat]",
+        v, [d >= lo, d <= v.a + v.z], [([], z3.Not(z3.Or(*covering)))], shown, timeout_ms,
+    ))
+    steps.append(_decide(
+        "below: reach beyond the floor",
+        "r <= d <= a + zero_hat, x - a in [2 zero_hat, eps_q + 2 zero_hat] => c(x) < c(r)",
+        v, [*common, d <= v.a + v.z, x - v.a >= 2 * v.z, x - v.a <= v.eps + 2 * v.z],
+        v.cost_cases(x, r), {**shown, "x": x}, timeout_ms,
+    ))
+    return _compose("two_agent_below", claim, ranges, steps)
+
+
+def two_agent_dead_band(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Search: does the argmin leave the zero move for every d above d_eq?
+
+    Claim tested: for every d > d_eq some line-of-sight move toward the neighbour,
+    range ``d - n eps_q`` with ``1 <= n <= n_q``, costs strictly less than staying (range
+    d). It is false (counterexample expected): just above d_eq every such move overshoots
+    to a range whose cost exceeds c(d), so the zero move wins (it is also the last
+    candidate, so it wins ties). This dead band is why the lemma needs a margin.
+
+    Examples
+    --------
+    >>> two_agent_dead_band(GENERAL).status
+    'counterexample'
+    """
+    v = _Vars(ranges)
+    d = z3.Real("d")
+    negated = z3.And(*[z3.Not(v.cost_lt(d - n * v.eps, d)) for n in range(1, ranges.n_q + 1)])
+    return _decide(
+        "two_agent_dead_band",
+        "d > d_eq => exists n <= n_q: c(d - n eps_q) < c(d)",
+        v, [d > v.de], [([], negated)], {"d": d}, timeout_ms, smt=True,
+    )
+
+
+def two_agent_collapse(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Finding: deep inside the floor the argmin moves straight at the neighbour.
+
+    Claim: if ``n_q eps_q <= d <= a + zero_hat - n_q eps_q`` (every candidate's range is on
+    the floor), the move that shortens d by the most, ``n_q eps_q`` along the line of
+    sight, has lower cost than every other range in ``(d - n_q eps_q, d + n_q eps_q]``: the
+    separation term is the constant ``w_sep / zero_hat^2`` there and cohesion decides.
+    For the authors' values this is ``0.42 m <= d <= 1.07 m``.
+
+    Examples
+    --------
+    >>> two_agent_collapse().status
+    'proved'
+    """
+    v = _Vars(ranges)
+    d, x = z3.Reals("d x")
+    s = ranges.n_q * v.eps
+    return _decide(
+        "two_agent_collapse",
+        "n_q eps_q <= d <= a + zero_hat - n_q eps_q => c(d - n_q eps_q) < c(x) "
+        "for all x in (d - n_q eps_q, d + n_q eps_q]",
+        v, [d >= s, d + s <= v.a + v.z, x > d - s, x <= d + s],
+        v.cost_cases(d - s, x), {"d": d, "x": x}, timeout_ms,
+    )
+
+
+def barrier_triangle(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Separation barrier, geometric part: no candidate can reach the barrier from afar.
+
+    Claim (3-D, any line of sight): neighbour at p with ``|p| = d > a + n_q eps_q``, move
+    q with ``|q| <= n_q eps_q`` (every candidate of Eq. 26), predicted range ``r = |p - q|``
+    (``r >= 0``, ``r^2 = |p - q|^2``) => ``r > a``.
+
+    Examples
+    --------
+    >>> barrier_triangle().status
+    'proved'
+    """
+    v = _Vars(ranges)
+    px, py, pz, qx, qy, qz = z3.Reals("px py pz qx qy qz")
+    d, sq, dot, r = z3.Reals("d q_norm p_dot_q r")
+    s = ranges.n_q * v.eps
+    norms = (px * px + py * py + pz * pz) * (qx * qx + qy * qy + qz * qz)
+    cross = (py * qz - pz * qy) ** 2 + (pz * qx - px * qz) ** 2 + (px * qy - py * qx) ** 2
+    lagrange = _decide(
+        "barrier: Lagrange identity", "|p|^2 |q|^2 - (p.q)^2 = |p x q|^2 (so (p.q)^2 <= d^2 |q|^2)",
+        v, [], [([], norms - (px * qx + py * qy + pz * qz) ** 2 != cross)], {}, timeout_ms,
+        smt=True,
+    )
+    reduced = _decide(
+        "barrier: ranges",
+        "d > a + n_q eps_q, 0 <= |q| <= n_q eps_q, (p.q)^2 <= d^2 |q|^2, "
+        "r^2 = d^2 - 2 p.q + |q|^2, r >= 0 => r > a",
+        v, [d >= 0, d > v.a + s, sq >= 0, sq <= s, dot * dot <= d * d * sq * sq,
+            r >= 0, r * r == d * d - 2 * dot + sq * sq],
+        [([], r <= v.a)], {"d": d, "r": r}, timeout_ms,
+    )
+    return _compose("barrier_triangle", "d > a + n_q eps_q, |q| <= n_q eps_q => |p - q| > a",
+                    ranges, [lagrange, reduced])
+
+
+def barrier_argmin_near_floor(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Search: can the argmin pick a range inside the barrier while one outside exists?
+
+    Claim tested: for every d, every candidate range ``r_in`` in
+    ``[max(0, d - n_q eps_q), a]`` and every alternative ``x`` in
+    ``(a, d + n_q eps_q]``, ``c(x) < c(r_in)``. It is false (counterexample expected): an
+    alternative within ``zero_hat`` of the barrier is floored too, costs the same
+    ``w_sep / zero_hat^2`` and loses on cohesion. The barrier is "finite only because of
+    zero_hat": see :func:`barrier_argmin_clear` for the margin that restores it.
+
+    Examples
+    --------
+    >>> barrier_argmin_near_floor().status
+    'counterexample'
+    """
+    v = _Vars(ranges)
+    d, r, x = z3.Reals("d r_in x")
+    s = ranges.n_q * v.eps
+    return _decide(
+        "barrier_argmin_near_floor",
+        "r_in <= a < x => c(x) < c(r_in)",
+        v, [d >= 0, r >= 0, r >= d - s, r <= v.a, x > v.a, x <= d + s],
+        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, timeout_ms,
+    )
+
+
+def barrier_argmin_clear(
+    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+) -> ProofResult:
+    """Separation barrier, cost part: an alternative at least 2 zero_hat outside wins.
+
+    Claim: for every d, every candidate range ``r_in`` in ``[max(0, d - n_q eps_q), a]`` and
+    every alternative ``x`` in ``[a + 2 zero_hat, d + n_q eps_q]``, ``c(x) < c(r_in)``: the
+    argmin never enters the barrier when a candidate 2 zero_hat clear of it exists.
+
+    Examples
+    --------
+    >>> barrier_argmin_clear().status
+    'proved'
+    """
+    v = _Vars(ranges)
+    d, r, x = z3.Reals("d r_in x")
+    s = ranges.n_q * v.eps
+    return _decide(
+        "barrier_argmin_clear",
+        "r_in <= a, a + 2 zero_hat <= x => c(x) < c(r_in)",
+        v, [d >= 0, r >= 0, r >= d - s, r <= v.a, x >= v.a + 2 * v.z, x <= d + s],
+        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, timeout_ms,
+    )
+
+
+def run_all(ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000) -> list[ProofResult]:
+    """Every claim of this module over ``ranges`` (the report of papers/formal_notes.md).
+
+    Examples
+    --------
+    >>> [r.status for r in run_all(GENERAL)][:2]  # doctest: +SKIP
+    ['proved', 'proved']
+    """
+    return [
+        equilibrium_right_of_floor(ranges, timeout_ms=timeout_ms),
+        two_agent_above(ranges, timeout_ms=timeout_ms),
+        two_agent_above(ranges, cos_min=0.88, timeout_ms=timeout_ms),
+        two_agent_dead_band(ranges, timeout_ms=timeout_ms),
+        two_agent_below(ranges, timeout_ms=timeout_ms),
+        two_agent_below(ranges, d_lo=2 * ranges.r_drone[0], timeout_ms=timeout_ms),
+        two_agent_collapse(ranges, timeout_ms=timeout_ms),
+        barrier_triangle(ranges, timeout_ms=timeout_ms),
+        barrier_argmin_near_floor(ranges, timeout_ms=timeout_ms),
+        barrier_argmin_clear(ranges, timeout_ms=timeout_ms),
+    ]

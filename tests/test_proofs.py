@@ -1,0 +1,165 @@
+"""Tests of analysis.proofs: the z3 claims, each within a solver time limit.
+
+Counterexamples are re-checked here in exact rational arithmetic, independently of z3.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import pytest
+
+from analysis.proofs import (
+    AUTHORS,
+    GENERAL,
+    ParameterRanges,
+    barrier_argmin_clear,
+    barrier_argmin_near_floor,
+    barrier_triangle,
+    equilibrium_right_of_floor,
+    two_agent_above,
+    two_agent_below,
+    two_agent_collapse,
+    two_agent_dead_band,
+)
+
+TIMEOUT_MS = 20_000  # per solver call; an "unknown" answer fails the proof tests
+
+
+def cost(x: Fraction, m: dict[str, Fraction]) -> Fraction:
+    """c(x) / w_coh of Eqs. 16-17 for one neighbour, exact."""
+    floor = max(x - m["a"], m["zero_hat"])
+    return x * x + m["k"] / (floor * floor)
+
+
+def right_of_equilibrium(d: Fraction, m: dict[str, Fraction]) -> bool:
+    """d > d_eq, decided exactly: x (x - a)^3 increases on x > a and equals k at d_eq."""
+    return d > m["a"] and d * (d - m["a"]) ** 3 > m["k"]
+
+
+def test_authors_instance_inside_general_ranges():
+    assert GENERAL.contains(AUTHORS)
+    assert not AUTHORS.contains(GENERAL)
+    assert AUTHORS.a == pytest.approx((1.49, 1.49))
+    assert AUTHORS.k == pytest.approx((100 / 30, 100 / 30))
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_equilibrium_is_off_the_floor(ranges):
+    assert equilibrium_right_of_floor(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+
+
+@pytest.mark.parametrize("cos_min", [1.0, 0.88])
+def test_two_agent_above_proved(cos_min):
+    """Above d_eq + eps_q the argmin shortens d (general ranges, so the authors' too)."""
+    res = two_agent_above(GENERAL, cos_min=cos_min, timeout_ms=TIMEOUT_MS)
+    assert res.status == "proved", res
+    assert [s.status for s in res.steps] == ["proved", "proved"]
+
+
+def test_two_agent_dead_band_counterexample():
+    """Just above d_eq no line-of-sight move beats holding: the lemma needs its margin."""
+    res = two_agent_dead_band(GENERAL, timeout_ms=TIMEOUT_MS)
+    assert res.status == "counterexample"
+    m = res.exact
+    d = m["d"]
+    assert right_of_equilibrium(d, m)
+    for n in range(1, GENERAL.n_q + 1):
+        assert cost(d - n * m["eps_q"], m) >= cost(d, m)
+
+
+def test_dead_band_of_the_authors_instance_exact():
+    """The authors' values: d = 2.59 m is above d_eq (2.579 m) and still inside the band."""
+    m = {"a": Fraction("1.49"), "k": Fraction(100, 30), "zero_hat": Fraction(1, 10**6),
+         "eps_q": Fraction("0.07")}
+    d = Fraction("2.59")
+    assert right_of_equilibrium(d, m)
+    assert all(cost(d - n * m["eps_q"], m) > cost(d, m) for n in range(1, 7))
+    # and 2.62 m (d_eq + 0.6 eps_q) is out of it: the first step toward now wins
+    assert cost(Fraction("2.62") - m["eps_q"], m) < cost(Fraction("2.62"), m)
+
+
+def test_margin_zero_breaks_the_above_proof():
+    res = two_agent_above(GENERAL, margin_factor=0.0, timeout_ms=TIMEOUT_MS)
+    assert res.status == "unknown"
+    assert res.steps[1].status == "counterexample"
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_two_agent_below_proved(ranges):
+    """Between the floor reach and d_eq - eps_q the argmin lengthens d."""
+    res = two_agent_below(ranges, timeout_ms=TIMEOUT_MS)
+    assert res.status == "proved", [(s.name, s.status) for s in res.steps]
+
+
+def test_two_agent_below_fails_deep_inside_the_barrier():
+    """The seed's step 4 fails for d <= a - n_q eps_q: a genuine counterexample."""
+    res = two_agent_below(AUTHORS, d_lo=0.14, timeout_ms=TIMEOUT_MS)
+    assert res.status == "counterexample"
+    m = res.exact
+    d, eps = m["d"], m["eps_q"]
+    assert Fraction("0.14") <= d <= m["a"] - 6 * eps + m["zero_hat"]
+    for n in range(1, 7):
+        r_n = m[f"r{n}"]
+        assert max(Fraction(0), d - 6 * eps) <= r_n <= d
+        assert cost(d + n * eps, m) >= cost(r_n, m)
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_collapse_proved(ranges):
+    """Deep inside the floor the argmin heads straight for the neighbour."""
+    assert two_agent_collapse(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_barrier_triangle_proved(ranges):
+    assert barrier_triangle(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_barrier_argmin_near_floor_counterexample(ranges):
+    res = barrier_argmin_near_floor(ranges, timeout_ms=TIMEOUT_MS)
+    assert res.status == "counterexample"
+    m = res.exact
+    r_in, x = m["r_in"], m["x"]
+    assert r_in <= m["a"] < x
+    assert x - m["a"] < 2 * m["zero_hat"]  # consistent with barrier_argmin_clear
+    assert cost(x, m) >= cost(r_in, m)
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_barrier_argmin_clear_proved(ranges):
+    assert barrier_argmin_clear(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+
+
+def test_timeout_gives_unknown():
+    """The authors' point instance of the far-side claim is slow for nlsat: 1 ms is too short."""
+    res = two_agent_above(AUTHORS, timeout_ms=1)
+    assert res.status == "unknown"
+    assert not res.proved
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"w_coh": (2.0, 1.0)}, "lo <= hi"),
+        ({"w_sep": (0.0, 1.0)}, "w_sep lower bound must be > 0"),
+        ({"chi_sep": (-0.1, 1.0)}, "chi_sep lower bound must be >= 0"),
+        ({"eps_q": (0.1, float("inf"))}, "finite"),
+        ({"n_q": 0}, "n_q"),
+    ],
+)
+def test_bad_ranges(kwargs, match):
+    base = {"w_coh": (30.0, 30.0), "w_sep": (100.0, 100.0), "chi_sep": (1.35, 1.35),
+            "r_drone": (0.07, 0.07), "zero_hat": (1e-6, 1e-6), "eps_q": (0.07, 0.07)}
+    with pytest.raises(ValueError, match=match):
+        ParameterRanges(**{**base, **kwargs})
+
+
+def test_bad_options():
+    with pytest.raises(ValueError, match="margin_factor"):
+        two_agent_above(GENERAL, margin_factor=-1.0)
+    with pytest.raises(ValueError, match="cos_min"):
+        two_agent_above(GENERAL, cos_min=0.0)
+    with pytest.raises(ValueError, match="margin_factor"):
+        two_agent_below(GENERAL, margin_factor=float("nan"))
