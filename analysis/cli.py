@@ -7,6 +7,7 @@ simulate    one scenario (``--scenario NAME|FILE``), any config key overridable 
 reproduce   the seed's experiment: figures, ``summary.json`` and ``report.md``
 bench       speed of the closed loop, as JSON
 curves      error-vs-noise curves (CSV + PNG)
+mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
 
 Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
@@ -65,7 +66,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     run.save(out / "run")
     rows = []
     for r in range(run.n_runs):
-        row = {"scenario": cfg.name, **run_summary(run, r, settle_window=cfg.metrics.settle_window)}
+        row = {
+            "scenario": cfg.name,
+            **run_summary(
+                run,
+                r,
+                settle_window=cfg.metrics.settle_window,
+                r_tar=cfg.metrics.r_tar,
+                t_hold=cfg.metrics.t_hold,
+                tau=cfg.metrics.tau,
+            ),
+        }
         rows.append(row)
     save_run_figures(run, 0, out, cfg.name)
     summary = {"runs": rows, "config": run.config, "provenance": provenance(seeds)}
@@ -103,6 +114,14 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     for path in run_curves(out, quick=args.quick, progress=not args.no_progress):
         print(path)
+    return 0
+
+
+def _cmd_mitigations(args: argparse.Namespace) -> int:
+    from analysis.mitigations import run_mitigations
+
+    out = _out_dir(args.out)
+    print(run_mitigations(out, quick=args.quick, progress=not args.no_progress))
     return 0
 
 
@@ -160,6 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_curves)
+
+    p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
+    p.add_argument("--quick", action="store_true", help="small version (a few minutes)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_mitigations)
 
     p = sub.add_parser("falsify", help="search for runs violating a specification")
     p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")

@@ -293,15 +293,31 @@ class MetricsSection:
         ``"cube-root"`` (radius_thr = F r_drone |D|^(1/3), grows like a packed flock) or
         ``"seed"`` (the printed F r_drone |D|^(-1/3), which shrinks as the flock grows).
     settle_window : float
-        Samples before this time after the switch do not count for ``radius_ok_fraction``, s.
+        Samples before this time after the switch do not count for ``radius_ok_fraction``, s;
+        also the STL compactness deadline.
+    r_tar : float
+        Target-holding radius of the STL specification (centroid within r_tar of the target), m.
+    t_hold : float
+        How long the centroid must be held within r_tar at the end of a run, s.
+    tau : float
+        Longest tolerated violation of dist_thr in the bounded-violation specification, s (the
+        seed's "violated only for very short moments").
     """
 
     r_safety: float = 0.14
     radius_factor: float = 20.0
     radius_form: str = "cube-root"
     settle_window: float = 20.0
+    r_tar: float = 1.0
+    t_hold: float = 10.0
+    tau: float = 1.0
 
     def __post_init__(self) -> None:
+        for name in ("r_tar", "tau"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"metrics.{name} must be > 0, got {getattr(self, name)}")
+        if self.t_hold < 0:
+            raise ConfigError(f"metrics.t_hold must be >= 0 s, got {self.t_hold}")
         if self.r_safety < 0:
             raise ConfigError(f"metrics.r_safety must be >= 0 m, got {self.r_safety}")
         if not self.radius_factor > 0:

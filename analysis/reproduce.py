@@ -64,7 +64,14 @@ def summarise(case: Case, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]
     for r in range(run.n_runs):
         row = {
             "scenario": case.scenario,
-            **run_summary(run, r, settle_window=cfg.metrics.settle_window),
+            **run_summary(
+                run,
+                r,
+                settle_window=cfg.metrics.settle_window,
+                r_tar=cfg.metrics.r_tar,
+                t_hold=cfg.metrics.t_hold,
+                tau=cfg.metrics.tau,
+            ),
         }
         row["config"] = run.config
         rows.append(row)
@@ -89,8 +96,8 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "",
         "| scenario | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
         "radius_ok | max radius settled [m] | radius_thr [m] | settle [s] | centroid err [m] | "
-        "explore |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "explore | STL safety [m] | STL bounded violation [s] | STL compact [m] | STL target [m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
@@ -99,9 +106,21 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
             f"{_fmt(row['longest_violation'])} | {_fmt(row['radius_ok_fraction'], '.3f')} | "
             f"{_fmt(row['max_radius_settled'])} | {_fmt(row['radius_thr'])} | "
             f"{_fmt(row['settle_time'], '.1f')} | {_fmt(row['centroid_target_error'])} | "
-            f"{_fmt(row['explore_fraction'], '.3f')} |"
+            f"{_fmt(row['explore_fraction'], '.3f')} | "
+            f"{_fmt(row['robustness']['safety'])} | "
+            f"{_fmt(row['robustness']['bounded_violation_time'])} | "
+            f"{_fmt(row['robustness']['compactness'])} | "
+            f"{_fmt(row['robustness']['target_holding'])} |"
         )
-    lines += ["", f"dist_thr = {rows[0]['dist_thr']:.2f} m for every run.", ""]
+    lines += [
+        "",
+        f"dist_thr = {rows[0]['dist_thr']:.2f} m for every run. STL robustness (analysis.stl): "
+        "positive means the specification holds, by that margin; safety = min over the run of "
+        "(min distance - dist_thr); bounded violation = tau - longest violation; compact = "
+        "radius_thr - radius after the settling window; target = r_tar - centroid error over "
+        "the final hold.",
+        "",
+    ]
     for label, files in figures.items():
         lines.append(f"## {label}")
         lines.append("")

@@ -179,14 +179,25 @@ def _first_true(mask: NDArray[np.bool_], times: NDArray[np.float64]) -> float | 
     return None if idx.size == 0 else float(times[idx[0]])
 
 
-def run_summary(run: FlockRun, r: int, *, settle_window: float) -> dict[str, Any]:
+def run_summary(
+    run: FlockRun,
+    r: int,
+    *,
+    settle_window: float,
+    r_tar: float = 1.0,
+    t_hold: float = 10.0,
+    tau: float = 1.0,
+) -> dict[str, Any]:
     """The summary of run ``r``: the keys of ``summary.json`` (issue text and seed Sec. 3.5).
 
     ``dist_ok_fraction`` is the share of samples after the switch with min distance >= dist_thr;
     ``radius_ok_fraction`` the share of samples after ``settle_window`` seconds with radius <=
     radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr;
     ``longest_violation`` the longest stretch (s) with min distance below dist_thr;
-    ``min_altitude`` the lowest world z of any drone after the switch (the model has no ground).
+    ``min_altitude`` the lowest world z of any drone after the switch (the model has no ground);
+    ``robustness`` the STL robustness of each flock specification (:mod:`analysis.stl`: safety,
+    compactness by ``settle_window``, target holding within ``r_tar`` for the last ``t_hold``
+    seconds, no violation longer than ``tau``), over the samples after the switch.
     """
     after = run.times >= 0.0
     settled = run.times >= settle_window
@@ -208,7 +219,34 @@ def run_summary(run: FlockRun, r: int, *, settle_window: float) -> dict[str, Any
         "explore_fraction": float(np.mean(run.explored[r][after])),
         "longest_violation": _longest_run(run.times[after], dmin[after] < run.dist_thr),
         "min_altitude": float(np.min(run.positions[r][after][..., 2])),
+        "robustness": _robustness(run, r, settle_window, r_tar, t_hold, tau),
     }
+
+
+def _robustness(
+    run: FlockRun, r: int, settle_window: float, r_tar: float, t_hold: float, tau: float
+) -> dict[str, float]:
+    """STL robustness values (m or s; > 0 satisfied) of run ``r`` after the switch-on."""
+    from analysis.stl import SpecThresholds, evaluate_specs
+
+    after = run.times >= 0.0
+    thr = SpecThresholds(
+        dist_thr=run.dist_thr,
+        radius_thr=run.radius_thr,
+        r_tar=r_tar,
+        t_switch=0.0,
+        t_settle=min(settle_window, float(run.times[after][-1])),
+        t_hold=min(t_hold, float(run.times[after][-1])),
+        tau=tau,
+    )
+    out = evaluate_specs(
+        run.times[after],
+        run.min_distance[r, after],
+        run.radius[r, after],
+        run.centroid_error[r, after],
+        thr,
+    )
+    return {k: float(np.asarray(v)) for k, v in out.items()}
 
 
 def _longest_run(times: NDArray[np.float64], mask: NDArray[np.bool_]) -> float:

@@ -25,7 +25,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
 
 def test_every_command_has_help() -> None:
     parser = build_parser()
-    for cmd in ("demo", "simulate", "reproduce", "bench", "curves", "falsify"):
+    for cmd in ("demo", "simulate", "reproduce", "bench", "curves", "mitigations", "falsify"):
         with pytest.raises(SystemExit) as exc:
             parser.parse_args([cmd, "--help"])
         assert exc.value.code == 0
