@@ -9,6 +9,7 @@ bench       speed of the closed loop, as JSON
 curves      error-vs-noise curves (CSV + PNG)
 mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
+paper       regenerate papers/reproduction.md and its figures
 
 Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
 that is a file) gives a one-line error on stderr and exit status 2, never a traceback.
@@ -125,6 +126,15 @@ def _cmd_mitigations(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from analysis.paper import run_paper
+
+    out = _out_dir(args.out)
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    print(run_paper(out, quick=args.quick, only=only, progress=not args.no_progress))
+    return 0
+
+
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.falsify import run_falsify
 
@@ -185,6 +195,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_mitigations)
+
+    p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")
+    p.add_argument("--out", default="papers", help="the papers directory (default papers)")
+    p.add_argument("--quick", action="store_true", help="quick versions of every stage")
+    p.add_argument(
+        "--only",
+        default=None,
+        help="comma-separated stages: reproduce,mitigations,curves,"
+        "falsify,bench,proofs (default: all)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser("falsify", help="search for runs violating a specification")
     p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")

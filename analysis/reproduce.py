@@ -46,15 +46,21 @@ class Case:
 
 
 def default_cases(quick: bool) -> list[Case]:
-    """The seed's experiment: AERIAL-A for 5/9/15 drones, AERIAL-G and MARITIME for 5.
+    """The seed's experiment and its noisy and literal counterparts.
 
-    Quick: 40 s after the switch, one seed each. Full: 120 s, three seeds each.
+    AERIAL-A for 5/9/15 drones noiseless (the seed's Section 5) and with 0.1 m white range noise
+    (its future work), AERIAL-G and MARITIME for 5, the seed read literally (``literal``) and the
+    authors' own parameter set (``authors``) for 5 and 9. Quick: 40 s after the switch, one seed
+    each. Full: 120 s, three seeds each.
     """
     seeds = (1,) if quick else (1, 2, 3)
     duration = 40.0 if quick else 120.0
     cases = [Case("aerial-a", n, seeds, duration) for n in (5, 9, 15)]
+    cases += [Case("aerial-a-white", n, seeds, duration) for n in (5, 9, 15)]
     cases.append(Case("aerial-g", 5, seeds, duration))
     cases.append(Case("maritime", 5, seeds, duration))
+    cases += [Case("literal", n, seeds, duration) for n in (5, 9)]
+    cases += [Case("authors", n, seeds, duration) for n in (5, 9)]
     return cases
 
 

@@ -97,7 +97,8 @@ class FlockRun:
     explored, ready : ndarray of bool, shape (R, T, N)
         Whether the agent explored at that step; whether its estimator had a basis.
     min_distance, radius, centroid_error : ndarray, shape (R, T)
-        Eq. 22, Eq. 24 and the distance of the flock centroid from the target, m.
+        Eq. 22, Eq. 24 and the distance of the flock centroid from the target, m (horizontal
+        distance for AERIAL-G and MARITIME, whose target is on the ground or the surface).
     targets : ndarray, shape (T, 3)
         Target position at each sample, m.
     seeds : list of int

@@ -331,7 +331,10 @@ def simulate(
 
     dmin = min_distance(log_pos)
     rad = flock_radius(log_pos)
-    cerr = np.linalg.norm(centroid(log_pos) - log_targets[None], axis=-1)
+    offset = centroid(log_pos) - log_targets[None]
+    if case != "AERIAL-A":  # ground / surface target: the flock holds station above (below) it
+        offset = offset[..., :2]
+    cerr = np.linalg.norm(offset, axis=-1)
     r_drone = cfg.cost.r_drone
     run = FlockRun(
         times=times,

@@ -1,0 +1,361 @@
+"""``python -m analysis paper``: regenerate ``papers/reproduction.md`` and its figures.
+
+Stages (each writes into ``papers/figures/<stage>`` and can be run alone with ``--only``):
+
+``reproduce``    the seed's experiment (:func:`analysis.reproduce.reproduce`), fixed seeds
+``mitigations``  the literal method against each mitigation (:mod:`analysis.mitigations`)
+``curves``       error-vs-noise curves, baselines, consistency (:mod:`analysis.curves`)
+``falsify``      the falsification search on the safety specification (:mod:`analysis.falsify`)
+``bench``        closed-loop speed (:mod:`analysis.bench`)
+``proofs``       the z3 proofs (:mod:`analysis.proofs`)
+
+The report is assembled from whatever the stages left in ``papers/figures``, so a stage that was
+not re-run keeps its last committed result (its date is in its provenance).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from analysis.results import atomic_write_text, provenance
+
+__all__ = ["STAGES", "run_paper", "write_reproduction"]
+
+STAGES = ("reproduce", "mitigations", "curves", "falsify", "bench", "proofs")
+
+
+def _stage_reproduce(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.reproduce import reproduce
+
+    reproduce(fig / "reproduce", quick=quick, progress=progress)
+
+
+def _stage_mitigations(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.mitigations import run_mitigations
+
+    run_mitigations(fig / "mitigations", quick=quick, progress=progress)
+
+
+def _stage_curves(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.curves import run_curves
+
+    run_curves(fig / "curves", quick=quick, progress=progress)
+
+
+def _stage_falsify(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.falsify import run_falsify
+
+    run_falsify("safety", budget=8 if quick else 40, out_dir=fig / "falsify", progress=progress)
+
+
+def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.bench import run_bench
+
+    del progress
+    result = run_bench(quick=quick, repeats=3)
+    result["provenance"] = provenance()
+    atomic_write_text(fig / "bench.json", json.dumps(result, indent=2))
+
+
+def _stage_proofs(fig: Path, quick: bool, progress: bool) -> None:
+    from analysis.proofs import GENERAL, run_all
+
+    del quick, progress
+    rows = []
+    for res in run_all(GENERAL):
+        rows.append(
+            {
+                "name": res.name,
+                "status": res.status,
+                "claim": res.claim,
+                "seconds": res.seconds,
+                "model": {k: str(v) for k, v in (res.model or {}).items()},
+            }
+        )
+    atomic_write_text(fig / "proofs.json", json.dumps({"proofs": rows}, indent=2))
+
+
+_RUNNERS = {
+    "reproduce": _stage_reproduce,
+    "mitigations": _stage_mitigations,
+    "curves": _stage_curves,
+    "falsify": _stage_falsify,
+    "bench": _stage_bench,
+    "proofs": _stage_proofs,
+}
+
+
+def run_paper(
+    papers: Path, *, quick: bool, only: Sequence[str] | None = None, progress: bool = True
+) -> Path:
+    """Run the selected stages (all by default), then write ``papers/reproduction.md``."""
+    stages = list(STAGES if not only else only)
+    unknown = [s for s in stages if s not in STAGES]
+    if unknown:
+        raise ValueError(f"unknown stage(s) {unknown}; valid: {', '.join(STAGES)}")
+    fig = papers / "figures"
+    fig.mkdir(parents=True, exist_ok=True)
+    for stage in stages:
+        _RUNNERS[stage](fig, quick, progress)
+    return write_reproduction(papers)
+
+
+def _load(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+
+
+def _f(value: Any, spec: str = ".2f") -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return format(value, spec)
+    return str(value)
+
+
+def _group(runs: list[dict[str, Any]]) -> dict[tuple[str, int], list[dict[str, Any]]]:
+    out: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    for r in runs:
+        out.setdefault((r["scenario"], r["n_drones"]), []).append(r)
+    return out
+
+
+def _claims_table(runs: list[dict[str, Any]]) -> list[str]:
+    """One row per (scenario, size): worst case over seeds of each criterion."""
+    lines = [
+        "| scenario | drones | seeds | dist_ok (worst) | min distance [m] | longest violation [s] "
+        "| radius_ok (worst) | max radius settled / radius_thr [m] | final centroid error [m] "
+        "| compact flock? | collisions only brief? |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (scen, n), rows in _group(runs).items():
+        dist_ok = min(r["dist_ok_fraction"] for r in rows)
+        mind = min(r["min_distance"] for r in rows)
+        longest = max(r["longest_violation"] for r in rows)
+        rad_ok = min((r["radius_ok_fraction"] or 0.0) for r in rows)
+        maxrad = max((r["max_radius_settled"] or 0.0) for r in rows)
+        cerr = max(r["centroid_target_error"] for r in rows)
+        thr = rows[0]["radius_thr"]
+        compact = "yes" if rad_ok >= 0.99 else ("mostly" if rad_ok >= 0.9 else "no")
+        brief = "yes" if longest <= 1.0 else "no"
+        if dist_ok == 1.0:
+            brief = "yes (none)"
+        lines.append(
+            f"| {scen} | {n} | {len(rows)} | {dist_ok:.3f} | {mind:.2f} | {longest:.2f} | "
+            f"{rad_ok:.3f} | {maxrad:.2f} / {thr:.2f} | {cerr:.2f} | {compact} | {brief} |"
+        )
+    return lines
+
+
+def _holds(rows: list[dict[str, Any]], what: str) -> bool:
+    if what == "compact":
+        return all((r["radius_ok_fraction"] or 0.0) >= 0.99 for r in rows)
+    if what == "brief":
+        return all(r["longest_violation"] <= 1.0 for r in rows)
+    return all(r["centroid_target_error"] < r["radius_thr"] for r in rows)
+
+
+def _verdict(
+    groups: dict[tuple[str, int], list[dict[str, Any]]], scen: str, sizes: Sequence[int], what: str
+) -> str:
+    parts = []
+    for n in sizes:
+        rows = groups.get((scen, n))
+        if rows:
+            parts.append(f"{n}: {'holds' if _holds(rows, what) else 'fails'}")
+    return ", ".join(parts) if parts else "not run"
+
+
+def _claims_vs_measured(rep: Any) -> list[str]:
+    """The claims table; verdicts are computed from the reproduce runs (worst seed)."""
+    g = _group(rep["runs"]) if rep is not None else {}
+    lines = [
+        "| seed | claim | measured by | default method | seed read literally | authors' set |",
+        "|---|---|---|---|---|---|",
+    ]
+    for claim, where, what in (
+        ("Sec. 5.2, Fig. 5: the flock forms and stays compact", "radius_ok >= 0.99", "compact"),
+        (
+            "Sec. 5.2: dist_thr violated only for very short moments",
+            "longest violation <= 1 s",
+            "brief",
+        ),
+        (
+            "Sec. 7: the flock holds its position at the target",
+            "centroid error < radius_thr",
+            "target",
+        ),
+    ):
+        lines.append(
+            f"| {claim.split(':')[0]} | {claim.split(': ', 1)[1]} | {where} (worst seed) | "
+            f"noiseless {_verdict(g, 'aerial-a', (5, 9, 15), what)}; 0.1 m noise "
+            f"{_verdict(g, 'aerial-a-white', (5, 9, 15), what)} | "
+            f"{_verdict(g, 'literal', (5, 9), what)} | {_verdict(g, 'authors', (5, 9), what)} |"
+        )
+    lines += [
+        "| Sec. 2.1 | the double-integration error is limited since windows are short | "
+        "`dynamics_notes.md` (pure inertial hover, strict-xfail test) | - | - | - |",
+        "| Sec. 4.2 | two agents do not collide (steps 1-4) | Section 5 below, "
+        "`decision_findings.md` | - | - | - |",
+    ]
+    return lines
+
+
+def write_reproduction(papers: Path) -> Path:
+    """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``."""
+    fig = papers / "figures"
+    rep = _load(fig / "reproduce" / "summary.json")
+    lines = [
+        "# Reproduction report",
+        "",
+        "Regenerate everything with `python -m analysis paper --out papers` (about an hour on two "
+        "cores; `--only reproduce` and the other stage names run one part). Every number below is "
+        "read from the files the stages wrote; every run has a fixed seed.",
+        "",
+        "## 1. The seed's claims, one by one",
+        "",
+        *_claims_vs_measured(rep),
+        "",
+    ]
+    if rep is not None:
+        lines += [
+            "Runs of `python -m analysis reproduce` (stage `reproduce`, "
+            f"{'quick' if rep.get('quick') else 'full'}: "
+            f"commit {rep['provenance'].get('git_commit') or 'unknown'}); "
+            "worst case over the seeds:",
+            "",
+            *_claims_table(rep["runs"]),
+            "",
+            f"dist_thr = {rep['runs'][0]['dist_thr']:.2f} m (2 r_drone + r_safety, the authors' "
+            "collision line); radius_thr = 20 r_drone |D|^(1/3) (the cube-root form; 1.7-1.8 times "
+            "the radius of the flock packed under exact predictions). The per-run table with the "
+            "STL robustness values is `figures/reproduce/report.md`.",
+            "",
+        ]
+        for (scen, n), _rows in _group(rep["runs"]).items():
+            if scen in ("aerial-a", "aerial-a-white", "literal"):
+                stem = f"{scen}_n{n}"
+                lines.append(f"![{stem}](figures/reproduce/figures/{stem}_metrics.png)")
+        lines += ["", "Trajectories (5 drones, default method):", ""]
+        lines.append("![top](figures/reproduce/figures/aerial-a_n5_top.png)")
+        lines.append("![3d](figures/reproduce/figures/aerial-a_n5_3d.png)")
+        lines.append("")
+    else:
+        lines += ["(stage `reproduce` has not been run)", ""]
+
+    lines += [
+        "## 2. Where the defaults differ from the seed, and why",
+        "",
+        "| setting | seed / authors | default here | why |",
+        "|---|---|---|---|",
+        "| row replacement (Sec. 2.1 step 4) | most similar row | `pair` | the literal rule "
+        "livelocks (papers/README.md, finding 1) |",
+        "| separation floor (Eq. 17) | flat below 2 r_drone + chi_sep | C1 ramp | the flat floor "
+        "is a collapse zone (finding 6) |",
+        "| t_thr | 0.5 s | 1.5 s | exploration from hover cannot travel s_thr in 0.5 s "
+        "(finding 4) |",
+        "| w_expl | 0.35 m (= s_thr) | 0.4 m | an exact step must exceed s_thr (finding 3) |",
+        "| exploration move | applied once | held until the window ends | finding 5 |",
+        "| radius_thr | F r_drone / cbrt(D) | F r_drone cbrt(D) | the printed form shrinks with D "
+        "(finding 9) |",
+        "| action | position set-point (seed), velocity x 1.5 (authors) | position set-point | the "
+        "seed's reading; the authors' form is `search.action = \"velocity\"` |",
+        "",
+    ]
+    mit = fig / "mitigations" / "mitigations.md"
+    lines += ["## 3. The literal method and each mitigation, side by side", ""]
+    if mit.exists():
+        lines.append(
+            "Stage `mitigations` "
+            "(`python -m analysis mitigations --out papers/figures/mitigations`):"
+        )
+        lines.append("")
+        lines.append(mit.read_text(encoding="utf-8").strip())
+        lines.append("")
+        for png in sorted((fig / "mitigations").glob("*.png")):
+            lines.append(f"![{png.stem}](figures/mitigations/{png.name})")
+        lines.append("")
+    else:
+        lines += ["(stage `mitigations` has not been run)", ""]
+
+    lines += ["## 4. Error-vs-noise curves, baselines and consistency", ""]
+    curves = fig / "curves"
+    pngs = sorted(curves.glob("**/*.png")) if curves.exists() else []
+    pngs += sorted(fig.glob("openloop_*.png"))
+    if pngs:
+        lines.append(
+            "Stage `curves` (`python -m analysis curves --out papers/figures/curves`); "
+            "what each shows is in `openloop_notes.md`."
+        )
+        lines.append("")
+        for png in pngs:
+            lines.append(f"![{png.stem}]({png.relative_to(papers).as_posix()})")
+        lines.append("")
+    else:
+        lines += ["(stage `curves` has not been run)", ""]
+
+    lines += ["## 5. Formal checks", ""]
+    proofs = _load(fig / "proofs.json")
+    if proofs is not None:
+        lines += [
+            "z3 (stage `proofs`; assumptions in `formal_notes.md`):",
+            "",
+            "| claim | status | time [s] |",
+            "|---|---|---|",
+        ]
+        for p in proofs["proofs"]:
+            lines.append(f"| {p['claim']} | {p['status']} | {p['seconds']:.1f} |")
+        lines.append("")
+    fal = _load(fig / "falsify" / "summary.json")
+    if fal is not None:
+        keys = ("spec", "budget", "evaluated", "best_robustness", "counterexamples")
+        shown = {k: fal.get(k) for k in keys if k in fal}
+        lines += [
+            "Falsification (stage `falsify`, `falsification_notes.md`):",
+            "",
+            "```",
+            json.dumps(shown, indent=2),
+            "```",
+            "",
+        ]
+    lines += [
+        "STL specifications (safety, compactness, target holding, bounded violation) are evaluated "
+        "for every run; their robustness values are in each `summary.json` and in "
+        "`figures/reproduce/report.md`. Open: no proof covers estimated (not exact) predictions, "
+        "several neighbours, or noise; those are left to falsification.",
+        "",
+    ]
+
+    bench = _load(fig / "bench.json")
+    lines += ["## 6. Speed", ""]
+    if bench is not None:
+        lines += [
+            "`python -m analysis bench` (median of 3, this 2-core machine):",
+            "",
+            "| case | drones x runs | rtf | drone-seconds per second | target | met |",
+            "|---|---|---|---|---|---|",
+        ]
+        for c in bench["cases"]:
+            tgt = ", ".join(f"{k} >= {v:g}" for k, v in c["target"].items())
+            lines.append(
+                f"| {c['case']} | {c['n_drones']} x {c['n_runs']} | {c['rtf']:.1f} | "
+                f"{c['drone_seconds_per_second']:.0f} | {tgt} | "
+                f"{'yes' if c['meets_target'] else 'no'} |"
+            )
+        lines.append("")
+    else:
+        lines += ["(stage `bench` has not been run)", ""]
+
+    lines += [
+        "## 7. Findings",
+        "",
+        "The numbered findings (livelock, coplanar bases, thresholds, held exploration, the Eq. 17 "
+        "collapse zone, neighbour-motion bias, target dominance, the radius threshold, inertial "
+        "drift, the dead band) are listed with their tests in `papers/README.md`.",
+        "",
+    ]
+    out = papers / "reproduction.md"
+    atomic_write_text(out, "\n".join(lines))
+    return out
