@@ -207,8 +207,11 @@ class SearchSection:
     slice_time : float
         Length of one agent's slice in the cyclic schedule, s.
     predictor : str
-        ``"estimator"`` (the seed's M/P estimator) or ``"oracle"`` (exact range changes from the
-        true geometry: the controller's best case, isolating it from estimator error).
+        ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
+        true geometry: the controller's best case, isolating it from estimator error), or a
+        baseline of :mod:`analysis.predictors`: ``"rls"`` (recursive least squares over all
+        recent windows) or ``"ekf"`` (range-only relative localisation per channel). Baseline
+        agents explore with the M/P exploration moves until the baseline is ready.
     """
 
     eps_q: float = 0.07
@@ -242,9 +245,9 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        if self.predictor not in ("estimator", "oracle"):
+        if self.predictor not in ("estimator", "oracle", "rls", "ekf"):
             raise ConfigError(
-                f"search.predictor must be estimator or oracle, got {self.predictor!r}"
+                f"search.predictor must be estimator, oracle, rls or ekf, got {self.predictor!r}"
             )
         if not self.slice_time > 0:
             raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")

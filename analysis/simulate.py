@@ -48,7 +48,7 @@ from dynamics.sensors import altimeter_measure, range_advance, range_init, range
 from ephemeral.agent import agent_step, explore_away
 from ephemeral.candidates import ChannelLayout, candidate_set, oracle_change
 from ephemeral.costs import CostModel
-from ephemeral.estimator import EstimatorState, forget_rows, init_state
+from ephemeral.estimator import EstimatorState, forget_rows, init_state, predict
 from ephemeral.metrics import (
     centroid,
     dist_threshold,
@@ -207,6 +207,18 @@ def simulate(
     model = CostModel(case=case, weights=cfg.cost)
     candidates = candidate_set(cfg.search.eps_q, cfg.search.n_q)
     use_oracle = cfg.search.predictor == "oracle"
+    baseline = None
+    if cfg.search.predictor in ("rls", "ekf"):
+        from analysis.predictors import make_predictor
+
+        baseline = make_predictor(
+            cfg.search.predictor,
+            n_agents,
+            k_channels,
+            s_thr=cfg.estimator.s_thr,
+            sigma_range=max(cfg.range.sigma, 0.01),
+            t_thr=cfg.estimator.t_thr,
+        )
     cyclic = cfg.search.schedule == "cyclic"
 
     sub = cfg.timing.substeps
@@ -285,6 +297,16 @@ def simulate(
                 predictor = oracle_change(
                     quad.pos.reshape(n_agents, 3), p_ch.reshape(n_agents, k_channels, 3), candidates
                 )
+            baseline_ready = None
+            if baseline is not None:
+                # the baseline predicts where it is ready; elsewhere the M/P estimate (from the
+                # state before this tick) is used, and agents with neither explore
+                baseline.observe(t, meas_flat, du_o.reshape(n_agents, 3))
+                b_ready = np.asarray(baseline.ready)
+                mp_ready = np.asarray(est.ready, dtype=bool)
+                mp = predict(est, candidates)
+                predictor = np.where(b_ready[:, None, None], baseline.predict(candidates), mp)
+                baseline_ready = b_ready | mp_ready
             t0_before = est.t0
             est, dec = agent_step(
                 est,
@@ -300,8 +322,11 @@ def simulate(
                 z=z,
                 veto_distance=cfg.search.veto_distance,
                 predictor=predictor,
+                predictor_ready=baseline_ready,
             )
             setpoint, held = _hold_exploration(dec.setpoint, dec.explored, held, t0_before, est.t0)
+            if baseline is not None:  # an agent whose M/P basis completed this tick: hover once
+                setpoint = np.nan_to_num(setpoint)
             if cfg.search.explore_sign == "cost" and dec.explored.any():
                 flipped = explore_away(est, meas_flat, mask, held, cfg.estimator.s_thr / 4.0)
                 held = np.where(dec.explored[:, None], flipped, held)

@@ -194,3 +194,14 @@ def test_exploration_moves_are_held_until_the_window_restarts() -> None:
     cand = np.array([[0.07, 0.0, 0.0]])
     sp, held = _hold_exploration(cand, np.array([False]), held, np.array([1.0]), np.array([1.0]))
     assert np.array_equal(sp, cand) and np.isnan(held).all()
+
+
+@pytest.mark.parametrize("name", ["rls", "ekf"])
+def test_baseline_predictors_run_in_closed_loop(name: str) -> None:
+    """The baselines of analysis.predictors drive the same loop; agents explore until ready."""
+    cfg = _short(**{"search.predictor": name, "range.sigma": 0.05, "timing.duration": 6.0})
+    run = simulate(cfg, seeds=[1])
+    assert np.all(np.isfinite(run.positions)) and np.all(np.isfinite(run.setpoints))
+    after = run.times > 0
+    assert run.explored[0, after].any()  # excitation before the baseline is ready
+    assert not run.explored[0, -5:].all()  # and not for ever
