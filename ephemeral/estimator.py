@@ -4,7 +4,8 @@ Each agent keeps M (3 x 3, rows: unit displacements in its odometry frame) and P
 change of each of K range channels per metre moved along ``M_k``), plus a snapshot of the
 ranges taken when the current measurement window opened. :func:`observe` is the data
 accumulation of Section 2.1, :func:`predict` the exploitation of Section 2.3 (Eqs. 10-11),
-and :func:`predict_covariance` its first-order error. Exploration (Section 2.2) lives in
+and :func:`predict_covariance` its first-order error; :func:`forget_rows` empties chosen
+agents so that they re-explore. Exploration (Section 2.2) lives in
 :mod:`ephemeral.exploration`. :class:`BasisEstimator` holds one agent for interactive use.
 
 All functions are pure: they return new states and never modify their arguments.

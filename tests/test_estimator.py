@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -16,6 +16,7 @@ from ephemeral.estimator import (
     EstimatorParams,
     EstimatorState,
     exploration_moves,
+    forget_rows,
     init_state,
     is_ready,
     observe,
@@ -551,3 +552,113 @@ def test_batched_core_agrees_with_wrappers(rule: str, slope: str) -> None:
             if w.ready:
                 assert np.allclose(w.predict(U), batch_pred[i], rtol=1e-12, equal_nan=True)
     assert state.filled.any()
+
+
+# ----------------------------------------------------------------------------- forgetting
+
+
+def _busy_state(n_agents: int, k: int, seed: int) -> tuple[EstimatorState, EstimatorParams]:
+    """Agents with rows, open windows, lsq sums and NaN readings, after random motion."""
+    rng = np.random.default_rng(seed)
+    params = EstimatorParams(w_expl=0.4, slope="lsq")
+    state = init_state(n_agents, k)
+    for i in range(25):
+        du = np.where(rng.random((n_agents, 1)) < 0.5, exploration_moves(state, params, rng), 0.0)
+        du = np.nan_to_num(du) + 0.05 * rng.normal(size=(n_agents, 3))
+        r = np.where(rng.random((n_agents, k)) < 0.2, np.nan, 5.0 + rng.random((n_agents, k)))
+        state, _ = observe(state, params, DT * i, r, du)
+    assert state.filled.any(axis=1).all() and np.isfinite(state.t0).all()
+    return state, params
+
+
+def test_forget_rows_empties_selected_agents_and_keeps_the_others_bit_for_bit() -> None:
+    state, _ = _busy_state(5, 3, seed=4)
+    before = {f.name: getattr(state, f.name).copy() for f in dataclasses.fields(EstimatorState)}
+    mask = np.array([True, False, True, False, False])
+    out = forget_rows(state, mask)
+    fresh = init_state(5, 3)
+    for f in dataclasses.fields(EstimatorState):
+        new, old = getattr(out, f.name), getattr(state, f.name)
+        assert old.tobytes() == before[f.name].tobytes(), f"input changed: {f.name}"
+        assert new[~mask].tobytes() == old[~mask].tobytes(), f.name
+        assert new.dtype == old.dtype and not new.flags.writeable
+        # time and observation count go on; everything else is as new
+        want = old[mask] if f.name in ("t_last", "n_obs") else getattr(fresh, f.name)[mask]
+        assert np.array_equal(new[mask], want, equal_nan=True), f.name
+    assert not out.ready[mask].any()
+
+
+def test_forgotten_agent_restarts_with_a_snapshot_and_reexplores() -> None:
+    rng = np.random.default_rng(8)
+    params = EstimatorParams(w_expl=0.4)
+    G = rng.normal(size=(2, 3))
+    est = BasisEstimator(2, params)
+    p = _feed(est, 0.4 * np.eye(3), _linear_field(np.array([7.0, 9.0]), G))
+    assert est.ready
+    est.forget()
+    assert not est.ready and not est.filled.any()
+    with pytest.raises(NotReadyError):
+        est.predict(np.ones(3))
+    with pytest.raises(ValueError, match="t must not decrease"):
+        est.observe(0.25, 7.0 + G @ p, np.zeros(3))
+    # the first observation after forgetting only takes a snapshot, even with a long move
+    assert est.observe(0.4, 7.0 + G @ p, [1.0, 0.0, 0.0]) is False
+    for i in range(3):
+        q = est.exploration_action(rng)
+        assert q is not None
+        p = p + q
+        assert est.observe(0.5 + DT * i, 7.0 + G @ p, q)
+    assert est.ready
+    np.testing.assert_allclose(est.M @ est.M.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(est.predict([0.3, -0.2, 0.1]), G @ [0.3, -0.2, 0.1], atol=1e-12)
+
+
+def test_forget_rows_rejects_bad_masks_and_an_empty_mask_changes_nothing() -> None:
+    state, _ = _busy_state(3, 2, seed=5)
+    with pytest.raises(ShapeError, match=r"mask must have shape \(3,\), found \(2,\)"):
+        forget_rows(state, [True, False])
+    with pytest.raises(ShapeError, match=r"found \(3, 1\)"):
+        forget_rows(state, np.zeros((3, 1), dtype=bool))
+    with pytest.raises(ValueError, match="mask must be boolean"):
+        forget_rows(state, [1, 0, 0])
+    out = forget_rows(state, np.zeros(3, dtype=bool))
+    for f in dataclasses.fields(EstimatorState):
+        assert getattr(out, f.name).tobytes() == getattr(state, f.name).tobytes(), f.name
+
+
+# ----------------------------------------------------------------------------- closed-form inverse
+
+
+@given(
+    M=arrays(np.float64, (6, 3, 3), elements=st.floats(-1, 1, width=64)),
+    P=arrays(np.float64, (6, 3, 4), elements=st.floats(-2, 2, width=64)),
+    U=arrays(np.float64, (5, 3), elements=st.floats(-1, 1, width=64)),
+)
+def test_predict_agrees_with_lu_solve(M, P, U) -> None:
+    """The cofactor inverse in predict against LAPACK's LU solve, to eps * cond(M)."""
+    norms = np.linalg.norm(M, axis=2, keepdims=True)
+    assume(np.all(norms > 1e-3))
+    M = M / norms  # rows of M are unit vectors
+    ok = np.abs(np.linalg.det(M)) > 1e-6
+    state = dataclasses.replace(init_state(6, 4), M=M, P=P, ready=ok)
+    out = predict(state, U)
+    assert np.all(np.isnan(out[~ok]))
+    for b in np.flatnonzero(ok):
+        ref = U @ np.linalg.solve(M[b], P[b])
+        cond = np.linalg.cond(M[b])
+        scale = np.abs(U).sum(axis=1, keepdims=True) * np.abs(np.linalg.solve(M[b], P[b])).max()
+        assert np.all(np.abs(out[b] - ref) <= 32 * np.finfo(float).eps * cond * (scale + 1e-300))
+
+
+def test_predict_of_well_conditioned_bases_within_1e12_of_lu_solve() -> None:
+    rng = np.random.default_rng(11)
+    q, _ = np.linalg.qr(rng.normal(size=(500, 3, 3)))
+    M = _unit(q + 0.3 * rng.normal(size=q.shape))  # unit rows, cond mostly below 10
+    P = rng.normal(size=(500, 3, 15))
+    U = rng.normal(size=(157, 3))
+    state = dataclasses.replace(init_state(500, 15), M=M, P=P, ready=np.ones(500, dtype=bool))
+    ref = np.matmul(U, np.linalg.solve(M, P))
+    rel = np.abs(predict(state, U) - ref) / np.abs(ref).max(axis=(1, 2), keepdims=True)
+    well = np.linalg.cond(M) < 10.0
+    assert well.sum() > 250
+    assert rel[well].max() < 1e-12

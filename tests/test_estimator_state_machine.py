@@ -1,4 +1,8 @@
-"""Stateful property test of BasisEstimator: observe / explore / predict in any order."""
+"""Stateful property test of BasisEstimator: observe / explore / predict / forget in any order.
+
+The lifecycle against an exact reference model (ageing, dropouts, changing neighbour sets)
+is checked by the batched machine in ``tests/test_estimator_lifecycle.py``.
+"""
 
 from __future__ import annotations
 
@@ -90,6 +94,14 @@ class EstimatorMachine(RuleBasedStateMachine):
         else:
             with pytest.raises(NotReadyError):
                 self.est.predict(u)
+
+    @rule()
+    def forget(self) -> None:
+        t_last = self.est.state.t_last.copy()
+        self.est.forget()
+        assert not self.est.ready and not self.est.filled.any()
+        assert np.array_equal(self.est.state.t_last, t_last, equal_nan=True)
+        self.prev_filled = 0
 
     @rule(
         kind=st.sampled_from(["shape_r", "shape_du", "nan_t", "back_t", "nan_du", "neg_r", "inf_r"])
