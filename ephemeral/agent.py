@@ -19,7 +19,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ephemeral.candidates import ChannelLayout, select
+from ephemeral.candidates import ChannelLayout, select, select_linear
 from ephemeral.costs import CostModel
 from ephemeral.errors import ShapeError, as_float_array, check_shape
 from ephemeral.estimator import (
@@ -36,6 +36,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 EXPLORE_SIGNS: Final = ("random", "cost")
+_UNIT_MOVES: Final = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,8 @@ def agent_step(
     explore_sign: str = "random",
     veto_distance: float | None = None,
     predictor: str | ArrayLike = "estimator",
+    predictor_ready: ArrayLike | None = None,
+    backend: str = "auto",
 ) -> tuple[EstimatorState, AgentDecision]:
     """One control tick for B agents: observe, then explore or select (Sections 2, 4.1).
 
@@ -176,10 +179,20 @@ def agent_step(
     veto_distance : float, optional
         Passed to :func:`ephemeral.candidates.select` (safety layer, an extension).
     predictor : "estimator" or array_like, shape (B, C, K)
-        ``"estimator"`` (default): predicted changes from :func:`ephemeral.estimator.predict`;
-        agents whose basis is not ready explore. An array: precomputed changes (e.g.
-        :func:`ephemeral.candidates.oracle_change`); every agent then exploits, while the
-        estimator is still fed so that its state can be compared.
+        ``"estimator"`` (default): predicted changes from :func:`ephemeral.estimator.predict`
+        (Eq. 11 is linear in the candidate, so the three unit moves are predicted and
+        :func:`ephemeral.candidates.select_linear` forms the rest); agents whose basis is not
+        ready explore. An array: precomputed changes (e.g.
+        :func:`ephemeral.candidates.oracle_change`); every agent then exploits (unless
+        ``predictor_ready`` says otherwise), while the estimator is still fed so that its state
+        can be compared.
+    predictor_ready : array_like of bool, shape (B,), optional
+        Only with a predictor array: False marks agents whose external predictor is not ready
+        yet (e.g. an RLS or EKF baseline that needs excitation); they explore with the
+        estimator's exploration moves, exactly as agents whose estimator is not ready. None
+        (default): every agent exploits.
+    backend : {"auto", "numba", "numpy"}
+        Passed to the selection (:func:`ephemeral.candidates.select`).
 
     Returns
     -------
@@ -191,8 +204,9 @@ def agent_step(
     ShapeError
         If an array has the wrong shape.
     ValueError
-        For an unknown ``explore_sign`` or ``predictor`` string, or mismatched channels;
-        and as raised by :func:`ephemeral.estimator.observe` and
+        For an unknown ``explore_sign`` or ``predictor`` string, mismatched channels, a
+        ``predictor_ready`` that is not boolean or comes without a predictor array; and as
+        raised by :func:`ephemeral.estimator.observe` and
         :func:`ephemeral.candidates.select`. Nothing is consumed from ``rng`` on rejection.
 
     Examples
@@ -236,12 +250,30 @@ def agent_step(
                 f"predictor must have shape ({b}, {q.shape[0]}, {k}), found {external.shape}"
             )
 
+    ext_ready: BoolArray | None = None
+    if predictor_ready is not None:
+        if external is None:
+            raise ValueError("predictor_ready needs a predictor array")
+        ext_ready = np.asarray(predictor_ready)
+        if ext_ready.shape != (b,):
+            raise ShapeError(f"predictor_ready must have shape ({b},), found {ext_ready.shape}")
+        if ext_ready.dtype != np.bool_:
+            raise ValueError(f"predictor_ready must be boolean, found dtype {ext_ready.dtype}")
+
     new_state, written = observe(est_state, est_params, t, r, du)
     ready = np.asarray(new_state.ready, dtype=np.bool_)
-    d_change = predict(new_state, q) if external is None else external
     # select validates the rest (z, values) before anything random is drawn
-    sel = select(model, layout, q, d_change, r, mask, z=z, veto_distance=veto_distance)
-    explored = ~ready if external is None else np.zeros(b, dtype=np.bool_)
+    if external is None:
+        # Eq. 11 is linear in the candidate: predict the three unit moves (the rows of
+        # M^-1 P, NaN where not ready) and let the selection form q . g itself
+        gradient = predict(new_state, _UNIT_MOVES)
+        sel = select_linear(model, layout, q, gradient, r, mask, z=z,
+                            veto_distance=veto_distance, backend=backend)
+        explored = ~ready
+    else:
+        sel = select(model, layout, q, external, r, mask, z=z, veto_distance=veto_distance,
+                     backend=backend)
+        explored = np.zeros(b, dtype=np.bool_) if ext_ready is None else ~ext_ready
     if explored.any():
         moves = exploration_moves(new_state, est_params, rng)
         if explore_sign == "cost":

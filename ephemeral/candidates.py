@@ -8,13 +8,17 @@ neighbours, targets, obstacles (:class:`ChannelLayout`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import product
+from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral import _select_kernel
 from ephemeral.costs import (
     CostModel,
+    _sum_channels,
     aerial_target,
     calm,
     cohesion,
@@ -26,16 +30,22 @@ from ephemeral.costs import (
 from ephemeral.errors import ShapeError, as_float_array, check_shape
 
 __all__ = [
+    "BACKENDS",
     "ChannelLayout",
     "Selection",
     "candidate_set",
+    "linear_change",
     "oracle_change",
     "select",
+    "select_linear",
 ]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
+
+#: Implementations of :func:`select`; "auto" is numba when it is installed, else numpy.
+BACKENDS: Final = ("auto", "numba", "numpy")
 
 
 def candidate_set(eps_q: float, n_q: int) -> FloatArray:
@@ -156,6 +166,7 @@ def select(
     *,
     z: ArrayLike | None = None,
     veto_distance: float | None = None,
+    backend: str = "auto",
 ) -> Selection:
     """Choose the candidate of least cost for every agent (Eqs. 28-30), fully vectorised.
 
@@ -188,6 +199,11 @@ def select(
         neighbour is below this value (m) are excluded; when every candidate of an agent is
         vetoed, the one with the largest predicted minimum neighbour range is chosen (last
         among ties). None (default): no veto, seed-literal.
+    backend : {"auto", "numba", "numpy"}
+        ``"numpy"``: array expressions over (B, C, K) temporaries. ``"numba"``: one compiled
+        pass (:mod:`ephemeral._select_kernel`, compiled on first use), with the same
+        floating-point operations in the same order, hence the same index, move and cost.
+        ``"auto"`` (default): numba when it is installed, else numpy.
 
     Returns
     -------
@@ -198,8 +214,10 @@ def select(
     ShapeError
         If an array has the wrong shape.
     ValueError
-        If values are infinite, ranges negative, ``z`` is missing where needed, or
-        ``veto_distance`` is negative or not finite.
+        If values are infinite, ranges negative, ``z`` is missing where needed,
+        ``veto_distance`` is negative or not finite, or ``backend`` is unknown.
+    ImportError
+        For ``backend="numba"`` when numba is not installed.
 
     Examples
     --------
@@ -212,18 +230,126 @@ def select(
     >>> bool(sel.move[0, 0] > 0)       # far above d_eq: move towards it
     True
     """
+    return _select(
+        model, layout, candidates, d_change, None, ranges, neighbour_mask, z, veto_distance,
+        backend,
+    )
+
+
+def linear_change(candidates: ArrayLike, gradient: ArrayLike) -> FloatArray:
+    """Predicted range changes of a linear predictor (Eq. 11): ``q_c . g_k`` per agent.
+
+    Computed as ``(q_c0 g_0k + q_c1 g_1k) + q_c2 g_2k``, the order used by
+    :func:`select_linear` on both backends.
+
+    Parameters
+    ----------
+    candidates : array_like, shape (C, 3)
+        Candidate displacements, m, odometry frame.
+    gradient : array_like, shape (B, 3, K)
+        Range gradient of every channel (column k), e.g. ``M^-1 P`` of the estimator
+        (``ephemeral.estimator.predict(state, numpy.eye(3))``), dimensionless.
+
+    Returns
+    -------
+    ndarray, shape (B, C, K)
+        Predicted changes, m (NaN where the gradient is NaN).
+
+    Examples
+    --------
+    >>> g = [[[1.0], [0.0], [-1.0]]]
+    >>> linear_change([[0.1, 0.0, 0.2]], g).round(12).tolist()
+    [[[-0.1]]]
+    """
     q = as_float_array("candidates", candidates)
     check_shape("candidates", q, (None, 3))
-    change = as_float_array("d_change", d_change)
+    g = as_float_array("gradient", gradient)
+    check_shape("gradient", g, (None, 3, None))
+    qb = q[None, :, :, None]
+    gb = g[:, None, :, :]
+    with np.errstate(invalid="ignore"):  # 0 * inf: NaN, rejected by select as infinite input
+        out = (qb[:, :, 0] * gb[:, :, 0] + qb[:, :, 1] * gb[:, :, 1]) + qb[:, :, 2] * gb[:, :, 2]
+    return np.asarray(out, dtype=np.float64)
+
+
+def select_linear(
+    model: CostModel,
+    layout: ChannelLayout,
+    candidates: ArrayLike,
+    gradient: ArrayLike,
+    ranges: ArrayLike,
+    neighbour_mask: ArrayLike,
+    *,
+    z: ArrayLike | None = None,
+    veto_distance: float | None = None,
+    backend: str = "auto",
+) -> Selection:
+    """:func:`select` for a linear predictor, without the (B, C, K) array of changes.
+
+    The same as ``select(..., linear_change(candidates, gradient), ...)`` (same index, move,
+    cost and predicted ranges on both backends); the numba backend computes each change
+    where it is used, which saves writing and reading B C K numbers.
+
+    Parameters
+    ----------
+    gradient : array_like, shape (B, 3, K)
+        Range gradients (Eq. 11: ``M^-1 P``, see :func:`linear_change`). NaN allowed (an
+        agent or channel that cannot predict: zero change, as in :func:`select`).
+
+    Other parameters, returns and exceptions are those of :func:`select`.
+
+    Examples
+    --------
+    >>> from ephemeral.costs import CostModel, CostWeights
+    >>> q = candidate_set(0.1, 1)
+    >>> grad = [[[-1.0], [0.0], [0.0]]]  # a neighbour far along +x
+    >>> sel = select_linear(CostModel(weights=CostWeights(w_tar=0.0)), ChannelLayout(1, 0), q,
+    ...                     grad, [[10.0]], [[True]])
+    >>> bool(sel.move[0, 0] > 0)
+    True
+    """
+    return _select(
+        model, layout, candidates, None, gradient, ranges, neighbour_mask, z, veto_distance,
+        backend,
+    )
+
+
+def _select(
+    model: CostModel,
+    layout: ChannelLayout,
+    candidates: ArrayLike,
+    d_change: ArrayLike | None,
+    gradient: ArrayLike | None,
+    ranges: ArrayLike,
+    neighbour_mask: ArrayLike,
+    z: ArrayLike | None,
+    veto_distance: float | None,
+    backend: str,
+) -> Selection:
+    """Validation and dispatch shared by :func:`select` and :func:`select_linear`."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    use_numba = backend == "numba" or (backend == "auto" and _select_kernel.NUMBA_AVAILABLE)
+    if backend == "numba" and not _select_kernel.NUMBA_AVAILABLE:
+        raise ImportError("backend='numba' needs numba, which is not installed")
+    q = as_float_array("candidates", candidates)
+    check_shape("candidates", q, (None, 3))
     r = as_float_array("ranges", ranges)
     mask = np.asarray(neighbour_mask)
     k = layout.n_channels
     h = layout.n_neighbours
-    n_t = layout.n_targets
     check_shape("ranges", r, (None, k))
     b = r.shape[0]
     c = q.shape[0]
-    check_shape("d_change", change, (b, c, k))
+    change: FloatArray | None = None
+    grad: FloatArray | None = None
+    if gradient is None:
+        assert d_change is not None  # one of the two is given by the public functions
+        change = as_float_array("d_change", d_change)
+        check_shape("d_change", change, (b, c, k))
+    else:
+        grad = as_float_array("gradient", gradient)
+        check_shape("gradient", grad, (b, 3, k))
     check_shape("neighbour_mask", mask, (b, h))
     if mask.dtype != np.bool_:
         raise ValueError(f"neighbour_mask must be boolean, found dtype {mask.dtype}")
@@ -231,9 +357,6 @@ def select(
         raise ShapeError("candidates must hold at least one row, found shape (0, 3)")
     if not np.all(np.isfinite(q)):
         raise ValueError("candidates must be finite")
-    finite_change = bool(np.isfinite(change).all())
-    if not finite_change and np.any(np.isinf(change)):
-        raise ValueError("d_change must be finite or NaN, found infinite entries")
     if np.any(np.isinf(r)) or np.any(r < 0.0):
         raise ValueError("ranges must be >= 0 and finite or NaN")
     zv: FloatArray | None = None
@@ -246,7 +369,55 @@ def select(
             raise ValueError("z must be finite")
     if veto_distance is not None and (not np.isfinite(veto_distance) or veto_distance < 0.0):
         raise ValueError(f"veto_distance must be a finite number >= 0, got {veto_distance}")
+    rows = np.arange(b)
+    if use_numba:
+        index, cost = _select_numba(model, layout, q, change, grad, r, mask, zv, veto_distance)
+        if change is not None:
+            picked = change[rows, index]
+        else:
+            assert grad is not None
+            qi = q[index][:, :, None]  # (B, 3, 1), same order as linear_change
+            picked = (qi[:, 0] * grad[:, 0] + qi[:, 1] * grad[:, 1]) + qi[:, 2] * grad[:, 2]
+    else:
+        if change is None:
+            assert grad is not None
+            change = linear_change(q, grad)
+        index, cost = _select_numpy(model, layout, q, change, r, mask, zv, veto_distance)
+        picked = change[rows, index]
+    picked = np.where(np.isnan(picked), 0.0, picked)
+    return Selection(
+        index=index,
+        move=q[index].copy(),
+        cost=cost,
+        predicted=np.asarray(r + picked, dtype=np.float64),
+    )
 
+
+_INF_CHANGE = "d_change must be finite or NaN, found infinite entries"
+_EMPTY_CHANGE = np.zeros((0, 0, 0))
+_EMPTY_GRADIENT = np.zeros((0, 3, 0))
+
+
+def _select_numpy(
+    model: CostModel,
+    layout: ChannelLayout,
+    q: FloatArray,
+    change: FloatArray,
+    r: FloatArray,
+    mask: BoolArray,
+    zv: FloatArray | None,
+    veto_distance: float | None,
+) -> tuple[IntArray, FloatArray]:
+    """Index and cost (B,) of :func:`select` from (B, C, K) array expressions.
+
+    The order of operations is the one of :func:`ephemeral._select_kernel.select_py`.
+    """
+    finite_change = bool(np.isfinite(change).all())
+    if not finite_change and np.any(np.isinf(change)):
+        raise ValueError(_INF_CHANGE)
+    k = layout.n_channels
+    h = layout.n_neighbours
+    n_t = layout.n_targets
     w = model.weights
     known = np.isfinite(r)
     if not finite_change:
@@ -271,13 +442,14 @@ def select(
             target = ground_target(l_safe, z_hat[:, :, None], w)
         else:
             target = aerial_target(l_safe, w)
-        cost += np.where(t_known, target, 0.0).sum(axis=-1)
+        cost += _sum_channels(np.where(t_known, target, 0.0))
     if model.use_calm:
         cost += calm(q, w)[None, :]
     if model.use_obstacles and layout.n_obstacles:
         d_ob = d_hat(h + n_t, k)
         cost += obstacle(d_ob, w, mask=np.broadcast_to(known[:, None, h + n_t :], d_ob.shape))
 
+    rows = np.arange(r.shape[0])
     if veto_distance is None:
         index = _last_argmin(cost)
     else:
@@ -289,13 +461,67 @@ def select(
             fallback = _last_argmin(-nearest)
             index = np.where(all_vetoed, fallback, index)
         cost = np.where(vetoed, np.inf, cost)
-    rows = np.arange(b)
-    return Selection(
-        index=index,
-        move=q[index].copy(),
-        cost=np.asarray(cost[rows, index], dtype=np.float64),
-        predicted=np.asarray(r + change[rows, index], dtype=np.float64),
+    return index, np.asarray(cost[rows, index], dtype=np.float64)
+
+
+@lru_cache(maxsize=64)
+def _kernel_params(model: CostModel, has_z: bool, veto_distance: float | None) -> FloatArray:
+    """The kernel's parameter vector (order ``_select_kernel.PARAM_INDEX``); read-only."""
+    w = model.weights
+    x0, floor_value, floor_slope = w.floor_constants
+    values = {
+        "w_coh": w.w_coh, "w_sep": w.w_sep, "w_tar": w.w_tar, "w_elev": w.w_elev,
+        "w_obs": w.w_obs, "sep_offset": w.sep_offset, "r_obs": w.r_obs, "r_drone": w.r_drone,
+        "zeta_elev": w.zeta_elev, "x0": x0, "floor_value": floor_value,
+        "floor_slope": floor_slope, "ramp": float(w.separation_floor == "ramp"),
+        "z_sign": model.z_sign, "has_z": float(has_z),
+        "ground": float(model.needs_altitude), "use_obs": float(model.use_obstacles),
+        "veto": 0.0 if veto_distance is None else float(veto_distance),
+        "has_veto": float(veto_distance is not None),
+    }  # fmt: skip
+    wp = np.empty(len(_select_kernel.PARAM_INDEX))
+    for name, i in _select_kernel.PARAM_INDEX.items():
+        wp[i] = values[name]
+    wp.flags.writeable = False
+    return wp
+
+
+def _select_numba(
+    model: CostModel,
+    layout: ChannelLayout,
+    q: FloatArray,
+    change: FloatArray | None,
+    grad: FloatArray | None,
+    r: FloatArray,
+    mask: BoolArray,
+    zv: FloatArray | None,
+    veto_distance: float | None,
+) -> tuple[IntArray, FloatArray]:
+    """Index and cost (B,) of :func:`select` from the compiled kernel."""
+    w = model.weights
+    wp = _kernel_params(model, zv is not None, veto_distance)
+    b = r.shape[0]
+    calm_c = calm(q, w) if model.use_calm else np.zeros(q.shape[0])
+    index = np.empty(b, dtype=np.intp)
+    cost = np.empty(b)
+    status = _select_kernel.get_kernel()(
+        np.ascontiguousarray(q),
+        _EMPTY_CHANGE if change is None else np.ascontiguousarray(change),
+        _EMPTY_GRADIENT if grad is None else np.ascontiguousarray(grad),
+        grad is not None,
+        np.ascontiguousarray(r),
+        np.ascontiguousarray(mask),
+        np.ascontiguousarray(np.zeros(b) if zv is None else zv),
+        np.ascontiguousarray(calm_c, dtype=np.float64),
+        layout.n_neighbours,
+        layout.n_targets,
+        wp,
+        index,
+        cost,
     )
+    if status != 0:
+        raise ValueError(_INF_CHANGE)
+    return index, cost
 
 
 def oracle_change(p_self: ArrayLike, p_channels: ArrayLike, candidates: ArrayLike) -> FloatArray:

@@ -30,6 +30,7 @@ from ephemeral.errors import ShapeError, as_float_array
 
 __all__ = [
     "CASES",
+    "SEPARATION_FLOORS",
     "CostModel",
     "CostWeights",
     "aerial_target",
@@ -47,6 +48,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 CASES: Final = ("AERIAL-A", "AERIAL-G", "MARITIME")
+SEPARATION_FLOORS: Final = ("flat", "ramp")
 
 
 @dataclass(frozen=True)
@@ -82,12 +84,21 @@ class CostWeights:
     zeta_elev : float
         Reference elevation zeta_elev (Eq. 21), m (altitude, or depth for MARITIME).
         Default 5.0, the flight altitude of the authors' scenario; our choice.
+    separation_floor : {"ramp", "flat"}
+        What the separation and obstacle terms do for a gap ``x`` (range minus offset, m) at
+        or below ``x0 = zero_hat``. ``"flat"``: the seed's literal Eq. 17, constant
+        ``1 / x0^2`` (no gradient, see ``papers/decision_findings.md``, Finding 1).
+        ``"ramp"`` (default): the tangent line of ``1 / x^2`` at ``x0`` continued,
+        ``1 / x0^2 + 2 (x0 - x) / x0^3``, so the term keeps growing as the range falls and
+        is continuously differentiable. The default because the literal reading lets pairs
+        pushed inside the offset stay there in closed loop.
 
     Raises
     ------
     ValueError
         If a weight, ``chi_sep``, ``r_drone`` or ``r_obs`` is negative or not finite, if
-        ``zero_hat`` is not positive, or ``zeta_elev`` is not finite.
+        ``zero_hat`` is not positive (or so small that the ramp slope ``2 / zero_hat^3``
+        overflows), ``zeta_elev`` is not finite, or ``separation_floor`` is unknown.
 
     Examples
     --------
@@ -108,6 +119,7 @@ class CostWeights:
     r_obs: float = 0.0
     zero_hat: float = 1e-6
     zeta_elev: float = 5.0
+    separation_floor: str = "ramp"
 
     def __post_init__(self) -> None:
         for name in (
@@ -125,11 +137,29 @@ class CostWeights:
         if not np.isfinite(zeta):
             raise ValueError(f"zeta_elev must be finite, got {zeta}")
         object.__setattr__(self, "zeta_elev", zeta)
+        if self.separation_floor not in SEPARATION_FLOORS:
+            raise ValueError(
+                f"separation_floor must be one of {SEPARATION_FLOORS}, "
+                f"got {self.separation_floor!r}"
+            )
+        if self.separation_floor == "ramp" and not np.isfinite(self.floor_constants[2]):
+            raise ValueError(f"zero_hat must be large enough for 2 / zero_hat^3 to be finite, "
+                             f"got {zero_hat}")
 
     @property
     def sep_offset(self) -> float:
         """Range at which the separation term hits its floor, ``2 r_drone + chi_sep`` (m)."""
         return 2.0 * self.r_drone + self.chi_sep
+
+    @property
+    def floor_constants(self) -> tuple[float, float, float]:
+        """``(x0, 1 / x0^2, 2 / x0^3)`` of the floor, ``x0 = zero_hat`` (m, 1/m^2, 1/m^3).
+
+        Computed once here so that every implementation of the barrier uses the same floats.
+        """
+        x0 = self.zero_hat
+        inv = 1.0 / x0
+        return x0, inv * inv, 2.0 * inv * inv * inv
 
 
 @dataclass(frozen=True)
@@ -197,6 +227,33 @@ def _mask(mask: ArrayLike, shape: tuple[int, ...]) -> tuple[BoolArray, FloatArra
     return np.broadcast_to(m, shape), count_b, bool(m.all())
 
 
+def _sum_channels(x: FloatArray) -> FloatArray:
+    """Sum over the last axis in channel order (a fixed order, shared with the numba kernel)."""
+    if x.shape[-1] == 0:
+        return np.zeros(x.shape[:-1])
+    total = x[..., 0].copy()
+    for j in range(1, x.shape[-1]):
+        total += x[..., j]
+    return total
+
+
+def _barrier(gap: FloatArray, w: CostWeights) -> FloatArray:
+    """Per-channel barrier ``1 / x^2`` with the floor of ``w.separation_floor``; in place.
+
+    ``gap`` is consumed (overwritten). ``+inf`` gives 0 (masked channels).
+    """
+    x0, value, slope = w.floor_constants
+    if w.separation_floor == "ramp":
+        below = gap <= x0
+        ramp = value + slope * (x0 - gap[below]) if below.any() else None
+    np.maximum(gap, x0, out=gap)
+    np.reciprocal(gap, out=gap)
+    np.multiply(gap, gap, out=gap)
+    if w.separation_floor == "ramp" and ramp is not None:
+        gap[below] = ramp
+    return gap
+
+
 def cohesion(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     """Cohesion term, Eq. 16: ``w_coh / |H| * sum_j d_j^2``; zero for an empty neighbourhood.
 
@@ -221,16 +278,18 @@ def cohesion(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     d = as_float_array("d_hat", d_hat)
     m, count, everyone = _mask(mask, d.shape)
     dm = d if everyone else np.where(m, d, 0.0)
-    total = np.einsum("...h,...h->...", dm, dm)
+    total = _sum_channels(dm * dm)
     return np.asarray(w.w_coh * total / np.maximum(count, 1.0), dtype=np.float64)
 
 
 def separation(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     """Separation term, Eq. 17; zero for an empty neighbourhood.
 
-    ``w_sep / |H| * sum_j 1 / max(d_j - 2 r_drone - chi_sep, 0-hat)^2``. Below the offset
-    ``2 r_drone + chi_sep`` the term is flat at ``w_sep / 0-hat^2`` per neighbour (see
-    ``papers/decision_findings.md``: it has no gradient there).
+    ``w_sep / |H| * sum_j f(d_j - 2 r_drone - chi_sep)`` with ``f(x) = 1 / x^2`` for
+    ``x > 0-hat``. At or below 0-hat, ``w.separation_floor`` decides: ``"flat"`` (Eq. 17
+    literally, ``f = 1 / 0-hat^2``, no gradient) or ``"ramp"`` (default, the tangent line
+    ``1 / 0-hat^2 + 2 (0-hat - x) / 0-hat^3``, still growing as the range falls). See
+    ``papers/decision_findings.md``, Finding 1.
 
     Parameters
     ----------
@@ -250,16 +309,19 @@ def separation(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     >>> w = CostWeights(w_sep=1.0, r_drone=0.0, chi_sep=1.0)
     >>> float(separation([3.0], [True], w))
     0.25
+    >>> flat = CostWeights(w_sep=1.0, r_drone=0.0, chi_sep=1.0, separation_floor="flat")
+    >>> bool(separation([0.5], [True], flat) == separation([0.9], [True], flat))
+    True
+    >>> bool(separation([0.5], [True], w) > separation([0.9], [True], w))
+    True
     """
     d = as_float_array("d_hat", d_hat)
     m, count, everyone = _mask(mask, d.shape)
-    # one temporary, then in place: this is the hot path of select
+    # one temporary, then in place
     gap = d - w.sep_offset
     if not everyone:
         np.copyto(gap, np.inf, where=~m)
-    np.maximum(gap, w.zero_hat, out=gap)
-    np.reciprocal(gap, out=gap)
-    total = np.einsum("...h,...h->...", gap, gap)
+    total = _sum_channels(_barrier(gap, w))
     return np.asarray(w.w_sep * total / np.maximum(count, 1.0), dtype=np.float64)
 
 
@@ -340,15 +402,16 @@ def elevation(z: ArrayLike, w: CostWeights) -> FloatArray:
     >>> float(elevation(4.0, CostWeights(w_elev=2.0, zeta_elev=5.0)))
     2.0
     """
-    zv = as_float_array("z", z)
-    return np.asarray(w.w_elev * (w.zeta_elev - zv) ** 2, dtype=np.float64)
+    diff = w.zeta_elev - as_float_array("z", z)
+    return np.asarray(w.w_elev * (diff * diff), dtype=np.float64)
 
 
 def obstacle(d_obs: ArrayLike, w: CostWeights, mask: ArrayLike | None = None) -> FloatArray:
     """Spherical-obstacle term (extension; the seed's Figure 2d, not implemented there).
 
-    ``sum_o w_obs / max(d_o - r_obs - r_drone, 0-hat)^2`` over the obstacle channels (a sum,
-    not a mean: each obstacle repels on its own). Unknown (NaN) or masked channels add zero.
+    ``sum_o w_obs f(d_o - r_obs - r_drone)`` over the obstacle channels (a sum, not a mean:
+    each obstacle repels on its own), with the barrier ``f`` of :func:`separation` (same
+    floor, ``w.separation_floor``). Unknown (NaN) or masked channels add zero.
 
     Parameters
     ----------
@@ -367,8 +430,8 @@ def obstacle(d_obs: ArrayLike, w: CostWeights, mask: ArrayLike | None = None) ->
     """
     d = as_float_array("d_obs", d_obs)
     m = np.isfinite(d) if mask is None else np.broadcast_to(np.asarray(mask, bool), d.shape)
-    gap = np.maximum(np.where(m, d, np.inf) - w.r_obs - w.r_drone, w.zero_hat)
-    return np.asarray(w.w_obs * (1.0 / (gap * gap)).sum(axis=-1), dtype=np.float64)
+    gap = np.asarray(np.where(m, d, np.inf) - w.r_obs - w.r_drone, dtype=np.float64)
+    return np.asarray(w.w_obs * _sum_channels(_barrier(gap, w)), dtype=np.float64)
 
 
 def total_cost(
@@ -445,7 +508,7 @@ def equilibrium_distance(w: CostWeights) -> float:
     ``a = 2 r_drone + chi_sep`` (for d > a). ``f'(d) = 0`` gives ``w_coh d (d - a)^3 = w_sep``;
     the left side increases strictly from 0 on ``(a, inf)``, so the root is unique and f is
     strictly convex there (decreasing below d_eq, increasing above). The floor 0-hat is
-    ignored (it only acts for ``d < a + 0-hat``).
+    ignored (it only acts for ``d <= a + 0-hat``), and so is ``separation_floor``.
 
     Returns
     -------

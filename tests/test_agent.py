@@ -102,6 +102,47 @@ def test_oracle_predictor_never_explores() -> None:
     np.testing.assert_array_equal(dec.setpoint, sel.move)
 
 
+def test_predictor_ready_makes_the_others_explore() -> None:
+    # an external predictor that is ready for agents 0 and 2 only: agent 1 explores with the
+    # estimator's exploration move, as an agent whose estimator is not ready
+    p, ch = _world(3)
+    change = oracle_change(p, ch, Q)
+    state0, _ = observe(init_state(3, 2), PARAMS, 0.0, _ranges(p, ch), np.zeros((3, 3)))
+    ready = np.array([True, False, True])
+    new_state, dec = _step(state0, 0.05, p, ch, np.zeros((3, 3)), np.random.default_rng(5),
+                           predictor=change, predictor_ready=ready)
+    assert dec.explored.tolist() == [False, True, False]
+    sel = select(MODEL, LAYOUT, Q, change, _ranges(p, ch), np.ones((3, 1), bool))
+    moves = exploration_moves(new_state, PARAMS, np.random.default_rng(5))
+    np.testing.assert_array_equal(dec.setpoint[ready], sel.move[ready])
+    np.testing.assert_array_equal(dec.setpoint[1], moves[1])
+    assert dec.index.tolist() == [int(sel.index[0]), -1, int(sel.index[2])]
+    assert np.isnan(dec.cost[1]) and np.isfinite(dec.cost[ready]).all()
+    # all ready: the same as no readiness given (nobody explores, nothing drawn)
+    rng = np.random.default_rng(5)
+    before = rng.bit_generator.state
+    _, dec_all = _step(state0, 0.05, p, ch, np.zeros((3, 3)), rng, predictor=change,
+                       predictor_ready=np.ones(3, bool))
+    _, dec_none = _step(state0, 0.05, p, ch, np.zeros((3, 3)), np.random.default_rng(5),
+                        predictor=change)
+    np.testing.assert_array_equal(dec_all.setpoint, dec_none.setpoint)
+    assert not dec_all.explored.any() and rng.bit_generator.state == before
+
+
+def test_estimator_path_uses_the_linear_prediction() -> None:
+    # the estimator path selects from the gradient rows (predict on the unit moves): the
+    # same choice as select on the full prediction array, on both backends
+    state, p, ch = _learned(2)
+    manual, _ = observe(state, PARAMS, 0.35, _ranges(p, ch), np.zeros((2, 3)))
+    full = select(MODEL, LAYOUT, Q, predict(manual, Q), _ranges(p, ch), np.ones((2, 1), bool),
+                  backend="numpy")
+    for backend in ("numpy", "numba"):
+        _, dec = _step(state, 0.35, p, ch, np.zeros((2, 3)), np.random.default_rng(0),
+                       backend=backend)
+        np.testing.assert_array_equal(dec.index, full.index)
+        np.testing.assert_allclose(dec.cost, full.cost, rtol=1e-12)
+
+
 def test_veto_is_passed_to_select() -> None:
     p, ch = _world(1)
     ch[0, 1] = [20.0, 0.0, 0.0]  # target behind the neighbour
@@ -151,6 +192,12 @@ def test_rejections_consume_nothing() -> None:
         ({"predictor": "oracle"}, ValueError, "predictor"),
         ({"predictor": np.zeros((2, 5, 2))}, ShapeError, "predictor"),
         ({"veto_distance": -1.0}, ValueError, "veto"),
+        ({"predictor_ready": np.ones(2, bool)}, ValueError, "predictor_ready"),
+        ({"predictor": np.zeros((2, 157, 2)), "predictor_ready": np.ones(3, bool)}, ShapeError,
+         "predictor_ready"),
+        ({"predictor": np.zeros((2, 157, 2)), "predictor_ready": np.ones(2)}, ValueError,
+         "predictor_ready"),
+        ({"backend": "fortran"}, ValueError, "backend"),
     ]
     for kw, exc, match in cases:
         with pytest.raises(exc, match=match):

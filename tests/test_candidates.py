@@ -58,7 +58,14 @@ def _reference_select(model: CostModel, h: int, q: np.ndarray, change: np.ndarra
             cost = 0.0
             if members:
                 cost += w.w_coh * np.mean(d**2)
-                cost += w.w_sep * np.mean(1 / np.maximum(d - a, w.zero_hat) ** 2)
+                x = d - a
+                x0 = w.zero_hat
+                if w.separation_floor == "flat":
+                    barrier = 1 / np.maximum(x, x0) ** 2
+                else:  # tangent line of 1/x^2 at x0 below x0
+                    barrier = np.where(x > x0, 1 / np.maximum(x, x0) ** 2,
+                                       1 / x0**2 + 2 / x0**3 * (x0 - x))
+                cost += w.w_sep * np.mean(barrier)
             if np.isfinite(ranges[b, h]):
                 cost += w.w_tar * (ranges[b, h] + np.nan_to_num(change[b, c, h]))
             if cost <= best:  # "<=": the last minimum wins
@@ -67,8 +74,10 @@ def _reference_select(model: CostModel, h: int, q: np.ndarray, change: np.ndarra
     return np.array(out)
 
 
+@pytest.mark.parametrize("floor", ["flat", "ramp"])
 @given(seed=st.integers(0, 2**32 - 1), b=st.integers(1, 4), h=st.integers(0, 5))
-def test_select_matches_reference_loop(seed: int, b: int, h: int) -> None:
+def test_select_matches_reference_loop(floor: str, seed: int, b: int, h: int) -> None:
+    model = CostModel(weights=CostWeights(separation_floor=floor))
     rng = np.random.default_rng(seed)
     q = candidate_set(0.1, 2)
     ranges = rng.uniform(1.0, 6.0, (b, h + 1))
@@ -76,8 +85,8 @@ def test_select_matches_reference_loop(seed: int, b: int, h: int) -> None:
     change = rng.normal(0.0, 0.2, (b, q.shape[0], h + 1))
     change[rng.random(change.shape) < 0.1] = np.nan
     mask = rng.random((b, h)) < 0.8
-    sel = select(MODEL, ChannelLayout(h), q, change, ranges, mask)
-    np.testing.assert_array_equal(sel.index, _reference_select(MODEL, h, q, change, ranges, mask))
+    sel = select(model, ChannelLayout(h), q, change, ranges, mask, backend="numpy")
+    np.testing.assert_array_equal(sel.index, _reference_select(model, h, q, change, ranges, mask))
     np.testing.assert_array_equal(sel.move, q[sel.index])
 
 

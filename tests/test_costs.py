@@ -85,10 +85,53 @@ def test_empty_neighbourhood_is_zero_not_nan() -> None:
 
 
 def test_separation_floor_is_flat() -> None:
-    offset = 2 * W.r_drone + W.chi_sep
+    w = CostWeights(separation_floor="flat")
+    offset = 2 * w.r_drone + w.chi_sep
     d = np.array([[0.0], [0.5], [offset - 1e-3], [offset]])
-    out = separation(d, np.ones((4, 1), bool), W)
-    np.testing.assert_allclose(out, W.w_sep / W.zero_hat**2, rtol=1e-12)
+    out = separation(d, np.ones((4, 1), bool), w)
+    np.testing.assert_allclose(out, w.w_sep / w.zero_hat**2, rtol=1e-12)
+
+
+def _tangent(x: np.ndarray, x0: float) -> np.ndarray:
+    """The tangent line of 1/x^2 at x0, written from its definition f(x0) + f'(x0) (x - x0)."""
+    return np.asarray(x0**-2 + (-2 * x0**-3) * (x - x0))
+
+
+def test_separation_ramp_is_the_tangent_line_and_keeps_falling() -> None:
+    assert W.separation_floor == "ramp"
+    x0 = W.zero_hat
+    offset = 2 * W.r_drone + W.chi_sep
+    d = np.array([0.0, 0.3, 1.0, offset - 1e-3, offset, offset + 0.5 * x0])
+    out = separation(d[:, None], np.ones((d.size, 1), bool), W)
+    np.testing.assert_allclose(out, W.w_sep * _tangent(d - offset, x0), rtol=1e-12)
+    assert np.all(np.diff(out) < 0)  # strictly decreasing in the range, down to contact
+    # value and slope match 1/x^2 at x0 (C1): one-sided difference quotients of the barrier
+    # (offset 0, so that the range is the gap itself)
+    w0 = CostWeights(r_drone=0.0, chi_sep=0.0)
+    h = 1e-3 * x0
+    left = separation([x0 - h], [True], w0)
+    at = separation([x0], [True], w0)
+    right = separation([x0 + h], [True], w0)
+    assert float(at) == pytest.approx(w0.w_sep / x0**2, rel=1e-12)
+    slope = -2 * w0.w_sep / x0**3
+    assert float((at - left) / h) == pytest.approx(slope, rel=1e-9)  # linear below x0
+    # above x0, 1/x^2 curves: the quotient is off by about f'' h / 2 = 1.5 h / x0 relative
+    assert float((right - at) / h) == pytest.approx(slope, rel=3e-3)
+
+
+def test_ramp_stays_finite_for_the_defaults() -> None:
+    # ranges down to 0 and predicted ranges below it (a candidate step past contact), many
+    # neighbours: no overflow, and the sum still orders the candidates
+    d = np.linspace(-1.0, 20.0, 4001)
+    out = separation(np.broadcast_to(d[:, None], (d.size, 200)), True, W)
+    assert np.all(np.isfinite(out)) and np.all(np.diff(out) <= 0) and out.max() < 1e22
+    obs = obstacle(d[:, None], W)
+    assert np.all(np.isfinite(obs)) and np.all(np.diff(obs) <= 0)
+    with pytest.raises(ValueError, match="zero_hat"):
+        CostWeights(zero_hat=1e-120)  # 2 / zero_hat^3 overflows
+    with pytest.raises(ValueError, match="separation_floor"):
+        CostWeights(separation_floor="steep")
+    CostWeights(zero_hat=1e-120, separation_floor="flat")  # no ramp, no slope needed
 
 
 @given(d=st.lists(st.floats(1.6, 20.0), min_size=1, max_size=6), extra=st.floats(1e-3, 2.0))
@@ -143,13 +186,19 @@ def test_obstacle_term() -> None:
     w = CostWeights(w_obs=2.0, r_obs=0.5, r_drone=0.1)
     out = obstacle([[1.6, 2.6, np.nan]], w)  # gaps 1.0 and 2.0; NaN unknown
     assert float(out[0]) == pytest.approx(2.0 * (1.0 + 0.25))
-    assert float(obstacle([0.2], w)) == pytest.approx(2.0 / w.zero_hat**2)
+    flat = CostWeights(w_obs=2.0, r_obs=0.5, r_drone=0.1, separation_floor="flat")
+    assert float(obstacle([0.2], flat)) == pytest.approx(2.0 / w.zero_hat**2)
+    # the ramp: gap 0.2 - 0.6 = -0.4 m
+    assert float(obstacle([0.2], w)) == pytest.approx(2.0 * _tangent(np.array(-0.4), 1e-6))
 
 
 def _independent_total(case: str, d: np.ndarray, l_r: float, z: float, w: CostWeights) -> float:
     a = 2 * w.r_drone + w.chi_sep
     coh = w.w_coh * np.mean(d**2)
-    sep = w.w_sep * np.mean(1.0 / np.maximum(d - a, w.zero_hat) ** 2)
+    x = d - a
+    barrier = np.where(x > w.zero_hat, 1.0 / np.maximum(x, w.zero_hat) ** 2,
+                       _tangent(x, w.zero_hat))
+    sep = w.w_sep * np.mean(barrier)
     if case == "AERIAL-A":
         return float(coh + sep + w.w_tar * l_r)
     tar = w.w_tar * np.sqrt(max(l_r**2 - z**2, 0.0))

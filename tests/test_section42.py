@@ -172,24 +172,44 @@ def test_oracle_leaves_floor_zone_when_it_can(d: float, direction: tuple[float, 
     assert _two_agent(d, _unit(direction), "oracle", np.eye(3)) > d
 
 
+FLAT = CostWeights(w_tar=0.0, separation_floor="flat")
+D_ZONE = A_SEP - R_MAX - 0.1  # 0.97 m: inside the zone and more than one step from its edge
+
+
+def _oracle_two_agent(d: float, direction: np.ndarray, w: CostWeights, **kw: float) -> float:
+    p_nb = (d * direction)[None, None, :]
+    change = oracle_change(np.zeros((1, 3)), p_nb, Q)
+    sel = select(CostModel(weights=w), ChannelLayout(1, 0), Q, change, [[d]], [[True]], **kw)
+    return float(np.linalg.norm(p_nb[0, 0] - sel.move[0]))
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="finding: below 2 r_drone + chi_sep - n_q eps_q every candidate has the same floored "
-    "separation cost w_sep / 0-hat^2, so cohesion decides and the agent moves towards its "
-    "neighbour",
+    reason="finding: with the literal Eq. 17 (separation_floor='flat'), below 2 r_drone + "
+    "chi_sep - n_q eps_q every candidate has the same floored separation cost w_sep / 0-hat^2, "
+    "so cohesion decides and the agent moves towards its neighbour",
 )
 def test_floor_zone_counterexample_moves_apart() -> None:
-    d = A_SEP - R_MAX - 0.1  # 0.97 m: inside the zone and more than one step from its edge
-    assert _two_agent(d, np.array([1.0, 0.0, 0.0]), "oracle", np.eye(3)) > d
+    assert _oracle_two_agent(D_ZONE, np.array([1.0, 0.0, 0.0]), FLAT) > D_ZONE
+
+
+def test_ramp_floor_repairs_floor_zone_counterexample() -> None:
+    # the tangent-line floor (the default) keeps a gradient: the agent steps straight away
+    new = _oracle_two_agent(D_ZONE, np.array([1.0, 0.0, 0.0]), NO_TARGET)
+    assert new == pytest.approx(D_ZONE + R_MAX, abs=1e-12)
+
+
+@given(d=st.floats(0.01, A_SEP), direction=directions)
+def test_ramp_floor_always_moves_apart_inside_the_zone(
+    d: float, direction: tuple[float, ...]
+) -> None:
+    # from contact up to the offset, in any direction (no target)
+    assert _oracle_two_agent(d, _unit(direction), NO_TARGET) > d
 
 
 def test_veto_repairs_floor_zone_counterexample() -> None:
-    d = A_SEP - R_MAX - 0.1
-    p_nb = np.array([[[d, 0.0, 0.0]]])
-    change = oracle_change(np.zeros((1, 3)), p_nb, Q)
-    sel = select(CostModel(weights=NO_TARGET), ChannelLayout(1, 0), Q, change, [[d]], [[True]],
-                 veto_distance=1.0)
-    assert float(np.linalg.norm(p_nb[0, 0] - sel.move[0])) > d
+    new = _oracle_two_agent(D_ZONE, np.array([1.0, 0.0, 0.0]), FLAT, veto_distance=1.0)
+    assert new > D_ZONE
 
 
 # --- separation barrier ---------------------------------------------------------------
