@@ -125,8 +125,15 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         ("aerial-a", 5),
         ("aerial-a", 9),
         ("aerial-a", 15),
+        ("aerial-a-white", 5),
+        ("aerial-a-white", 9),
+        ("aerial-a-white", 15),
         ("aerial-g", 5),
         ("maritime", 5),
+        ("literal", 5),
+        ("literal", 9),
+        ("authors", 5),
+        ("authors", 9),
     }
     keys = {
         "scenario",
