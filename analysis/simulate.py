@@ -331,8 +331,12 @@ def simulate(
                 flipped = explore_away(est, meas_flat, mask, held, cfg.estimator.s_thr / 4.0)
                 held = np.where(dec.explored[:, None], flipped, held)
                 setpoint = np.where(dec.explored[:, None], held, setpoint)
-            active = _active_mask(cfg, t, n_runs, n)
-            q_o = np.where(active[..., None], setpoint.reshape(n_runs, n, 3), 0.0)
+            q_o = setpoint.reshape(n_runs, n, 3)
+            explored = dec.explored.reshape(n_runs, n)
+            if cyclic:
+                active = _active_mask(cfg, t, n_runs, n)
+                q_o = np.where(active[..., None], q_o, 0.0)
+                explored = explored & active
             q_w = q_o
             if imu_st is not None:
                 yaw_err = quad.rpy[..., 2] - imu_st.dr.rpy[..., 2]
@@ -347,7 +351,7 @@ def simulate(
             if imu_st is not None:
                 imu_st, _, _ = _imu_block(cfg, imu_st, rec, quad, rng)
             log_sp[:, i] = q_o
-            log_explored[:, i] = dec.explored.reshape(n_runs, n) & active
+            log_explored[:, i] = explored
             log_ready[:, i] = dec.ready.reshape(n_runs, n)
         log_pos[:, i], log_vel[:, i] = quad.pos, quad.vel
         log_targets[i] = target_at(cfg, float(times[i]))

@@ -221,7 +221,8 @@ def range_measure(
     params
         Sensor model.
     rng
-        Source of the white, outlier and dropout draws (drawn for every entry, due or not).
+        Source of the white, outlier and dropout draws (drawn for every entry, due or not,
+        and skipped for a term whose parameter is zero).
 
     Returns
     -------
@@ -248,20 +249,25 @@ def range_measure(
         raise ShapeError(f"true_ranges must have shape {state.corr.shape}, found {r.shape}")
     if np.any(np.isinf(r)) or np.any(r < 0.0):
         raise ValueError("true_ranges must be finite and >= 0 (NaN allowed for missing)")
-    w = rng.standard_normal(r.shape)
-    if params.noise == "white":
-        noise = params.sigma * w
-    elif params.noise == "gauss-markov":
+    # draws are skipped for terms whose parameter is zero (same seed, same result still holds)
+    if params.noise == "gauss-markov":
         noise = state.corr.copy()
+    elif params.sigma == 0.0:
+        noise = PINK_GAIN * state.corr if params.noise == "pink" else np.zeros(r.shape)
+    elif params.noise == "white":
+        noise = params.sigma * rng.standard_normal(r.shape)
     else:
+        w = rng.standard_normal(r.shape)
         noise = PINK_GAIN * (state.corr + params.sigma * w / _PINK_WHITE_DIV)
-    outlier = (rng.random(r.shape) < params.outlier_prob) * rng.exponential(1.0, r.shape)
-    dropout = rng.random(r.shape) < params.dropout_prob
     fresh = r * (1.0 + params.scale_bias) + params.bias + noise
-    fresh = fresh + params.outlier_magnitude * outlier
+    if params.outlier_prob > 0.0:
+        outlier = (rng.random(r.shape) < params.outlier_prob) * rng.exponential(1.0, r.shape)
+        fresh = fresh + params.outlier_magnitude * outlier
     with np.errstate(invalid="ignore"):
         outside = ~((r >= params.min_range) & (r <= params.max_range))
-    fresh = np.where(dropout | outside, np.nan, fresh)
+    if params.dropout_prob > 0.0:
+        outside = outside | (rng.random(r.shape) < params.dropout_prob)
+    fresh = np.where(outside, np.nan, fresh)
     if params.rate_hz is None:
         return fresh
     return np.where(range_due(state)[..., None], fresh, state.held)
@@ -318,7 +324,8 @@ def range_advance(
         due = range_due(state)
     if reading is not None:
         held = np.where(due[..., None], rd, state.held)
-    w = rng.standard_normal(state.corr.shape)
+    # white noise needs no state: nothing to draw (the stream of draws depends only on params)
+    w = rng.standard_normal(state.corr.shape) if params.noise != "white" else None
     if params.noise == "gauss-markov":
         phi = math.exp(-dt / params.tau)
         corr = phi * state.corr + params.sigma * math.sqrt(1.0 - phi * phi) * w
