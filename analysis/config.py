@@ -199,8 +199,10 @@ class SearchSection:
         Safety layer (an extension, not in the seed): candidates predicted to come closer than
         this to a neighbour are excluded, m. None disables it.
     explore_sign : str
-        ``"random"`` (the seed) or ``"cost"`` (flip an exploration move to point away from the
-        nearest neighbour where the known rows allow it).
+        ``"cost"`` (default: flip an exploration move to point away from the nearest neighbour
+        where the known rows and the open window allow it, see
+        :func:`ephemeral.agent.explore_away`) or ``"random"`` (the seed). The default is the
+        best combination of the mitigation study (``papers/mitigations_notes.md``).
     schedule : str
         ``"simultaneous"`` (all agents act every step, the seed) or ``"cyclic"`` (the authors'
         time-sliced mode: one agent at a time explores and acts while the others hold still).
@@ -219,7 +221,7 @@ class SearchSection:
     action: str = "position"
     velocity_gain: float = 1.5
     veto_distance: float | None = None
-    explore_sign: str = "random"
+    explore_sign: str = "cost"
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     predictor: str = "estimator"

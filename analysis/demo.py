@@ -34,7 +34,7 @@ def run_demo(seed: int = 0, *, n_neighbours: int = 4, increments: int = 10) -> d
     sources = directions * rng.uniform(2.0, 4.0, (n_neighbours + 1, 1))  # neighbours + target, m
 
     def ranges(p: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(sources - p, axis=1)
+        return np.asarray(np.linalg.norm(sources - p, axis=1), dtype=np.float64)
 
     est = BasisEstimator(n_channels=n_neighbours + 1, params=params)
     p, t = np.zeros(3), 0.0

@@ -66,6 +66,12 @@ def provenance(seeds: list[int] | None = None) -> dict[str, Any]:
     return info
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -73,6 +79,7 @@ def atomic_write_text(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -150,6 +157,7 @@ class FlockRun:
         os.close(fd)
         try:
             np.savez_compressed(tmp, **{name: getattr(self, name) for name in _ARRAY_FIELDS})
+            os.chmod(tmp, 0o666 & ~_umask())
             os.replace(tmp, npz)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -247,7 +247,7 @@ def simulate(
     est = init_state(n_agents, k_channels)
     held = np.full((n_agents, 3), np.nan)
 
-    times = (np.arange(n_log) - n_hover) * dt_tick
+    times = ((np.arange(n_log) - n_hover) * dt_tick).astype(np.float64)
     log_pos = np.empty((n_runs, n_log, n, 3))
     log_vel = np.empty((n_runs, n_log, n, 3))
     log_sp = np.zeros((n_runs, n_log, n, 3))

@@ -325,7 +325,10 @@ def range_advance(
     if reading is not None:
         held = np.where(due[..., None], rd, state.held)
     # white noise needs no state: nothing to draw (the stream of draws depends only on params)
-    w = rng.standard_normal(state.corr.shape) if params.noise != "white" else None
+    if params.noise == "white":
+        w = np.zeros(0)  # unused: white noise has no state to advance
+    else:
+        w = rng.standard_normal(state.corr.shape)
     if params.noise == "gauss-markov":
         phi = math.exp(-dt / params.tau)
         corr = phi * state.corr + params.sigma * math.sqrt(1.0 - phi * phi) * w

@@ -1,0 +1,572 @@
+"""The seed's claim with the literal method and with each mitigation, side by side (issue 7, 2).
+
+The seed (Sec. 5.2) claims that the flock forms, stays compact and violates the collision
+threshold dist_thr (Eq. 23) "only for very short moments". This study runs every variant of
+:data:`VARIANTS` for 5, 9 and 15 drones (global neighbourhood, AERIAL-A), noiseless and with
+0.1 m white range noise, over several seeds, and reports side by side how often dist_thr holds,
+how compact the flock is, and *why* the close encounters happen (:func:`attribute_violations`).
+
+Three causes are told apart:
+
+* **exploration** moves (seed Sec. 2.2) ignore the neighbours: measured as the share of
+  violating samples in which one of the closest pair was exploring, against the same share over
+  all samples (what chance alone gives);
+* **the flat floor** of Eq. 17 (no gradient once a range falls below ``2 r_drone + chi_sep``,
+  the collapse zone of ``papers/formal_notes.md``): the share of violating samples in which the
+  closest pair has been inside that offset for longer than ``dwell`` (1 s), i.e. is sitting in
+  the zone rather than passing through it;
+* **estimator error**, in particular neighbour-motion bias (all agents move at once, so each
+  attributes its neighbours' motion to its own): read from the variant comparison, since the
+  run logs no estimates. ``oracle`` replaces the estimate by the true range change (no estimator
+  error at all); ``+cyclic`` lets one agent at a time identify and act while the others hold
+  still (no neighbour motion during identification); ``+age`` and ``+lsq`` shorten the memory
+  and smooth the slopes.
+
+Execution: one :func:`analysis.sweep.run_sweep` point per (variant, drones, noise); the point's
+seed is the first of ``n_seeds`` consecutive seeds that one :func:`analysis.simulate.simulate`
+call runs together (the seeds share arrays, several times faster than one call per seed). The
+points are resumable: re-running with the same plan reuses the finished point files in
+``OUT/sweep/<commit>/``, one directory per git commit of the code (``no-commit`` outside a
+repository), so that a changed code base never reuses stale points. Uncommitted changes are
+not seen by that key: ``mitigations.json`` records ``git_dirty`` for that reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.config import SimConfig, apply_overrides, config_keys, load_scenario
+from analysis.results import FlockRun, run_summary
+from analysis.simulate import simulate
+from analysis.stl import SpecThresholds, evaluate_specs
+from analysis.sweep import provenance, run_sweep
+
+__all__ = [
+    "NOISES",
+    "VARIANTS",
+    "VARIANT_SCENARIO",
+    "StudyPlan",
+    "attribute_violations",
+    "full_plan",
+    "quick_plan",
+    "run_mitigations",
+    "run_plan",
+    "variant_config",
+]
+
+# every variant pins the settings it compares, so a change of the toolkit's defaults does not
+# change the study (the default is the study's best combination: "+sign")
+_PAIR_RAMP: dict[str, Any] = {
+    "estimator.replacement": "pair",
+    "cost.separation_floor": "ramp",
+    "search.explore_sign": "random",
+}
+_PAIR_FLAT: dict[str, Any] = {
+    "estimator.replacement": "pair",
+    "cost.separation_floor": "flat",
+    "search.explore_sign": "random",
+}
+
+#: Variant name -> config overrides (on top of :data:`VARIANT_SCENARIO`'s scenario), in order.
+VARIANTS: dict[str, dict[str, Any]] = {
+    "literal": {
+        "estimator.replacement": "paper",
+        "cost.separation_floor": "flat",
+        "search.explore_sign": "random",
+    },
+    "pair": dict(_PAIR_FLAT),
+    "pair+ramp": dict(_PAIR_RAMP),
+    "+age": {**_PAIR_RAMP, "estimator.max_age": 2.6},
+    "+lsq": {**_PAIR_RAMP, "estimator.slope": "lsq"},
+    "+sign": {**_PAIR_RAMP, "search.explore_sign": "cost"},
+    "+veto": {**_PAIR_RAMP, "search.veto_distance": 0.6},
+    # an extension beyond the issue's list: the ramp already makes every candidate predicted
+    # inside 2 r_drone + chi_sep (1.49 m) very costly, so a 0.6 m veto on top of it acts only
+    # when every candidate is inside; on the flat floor the veto is the alternative repair
+    "pair+veto": {**_PAIR_FLAT, "search.veto_distance": 0.6},
+    "+cyclic": {**_PAIR_RAMP, "search.schedule": "cyclic"},
+    # a combination (extension): the two single mitigations that keep the flock compact and
+    # those that keep it apart, together
+    "+lsq+sign": {**_PAIR_RAMP, "estimator.slope": "lsq", "search.explore_sign": "cost"},
+    "oracle": {**_PAIR_RAMP, "search.predictor": "oracle"},
+    "authors": {},
+}
+
+#: Base scenario of each variant (``aerial-a`` unless listed).
+VARIANT_SCENARIO: dict[str, str] = {"authors": "authors"}
+
+#: Range-noise condition -> overrides. They replace the authors' pink noise too, so that every
+#: variant sees the same sensor.
+NOISES: dict[str, dict[str, Any]] = {
+    "noiseless": {"range.sigma": 0.0, "range.noise": "white"},
+    "white-0.1": {"range.sigma": 0.1, "range.noise": "white"},
+}
+
+_DT_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What the study runs.
+
+    Attributes
+    ----------
+    variants
+        Names from :data:`VARIANTS`, in table order.
+    drones
+        Flock sizes |D| (each >= 2).
+    noises
+        Names from :data:`NOISES`.
+    n_seeds
+        Seeds per (variant, drones, noise), simulated together (>= 1).
+    first_seed
+        The seeds are ``first_seed, ..., first_seed + n_seeds - 1`` (>= 0).
+    duration
+        Simulated time after the switch-on, s (> 0).
+    """
+
+    variants: tuple[str, ...]
+    drones: tuple[int, ...]
+    noises: tuple[str, ...]
+    n_seeds: int
+    first_seed: int
+    duration: float
+
+    def __post_init__(self) -> None:
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if not self.variants or unknown:
+            raise ValueError(f"variants must be non-empty names from {list(VARIANTS)}, "
+                             f"got {list(self.variants)}")
+        bad_noise = [v for v in self.noises if v not in NOISES]
+        if not self.noises or bad_noise:
+            raise ValueError(f"noises must be non-empty names from {list(NOISES)}, "
+                             f"got {list(self.noises)}")
+        if not self.drones or any(n < 2 for n in self.drones):
+            raise ValueError(f"drones must be non-empty, each >= 2, got {list(self.drones)}")
+        if self.n_seeds < 1 or self.first_seed < 0:
+            raise ValueError(f"n_seeds must be >= 1 and first_seed >= 0, "
+                             f"got {self.n_seeds} and {self.first_seed}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be a finite number > 0 s, got {self.duration}")
+
+    @property
+    def seeds(self) -> list[int]:
+        """The seeds of every point."""
+        return list(range(self.first_seed, self.first_seed + self.n_seeds))
+
+
+def quick_plan() -> StudyPlan:
+    """Every variant, 5/9/15 drones, both noise levels, 2 seeds x 30 s (under 2 min here).
+
+    Examples
+    --------
+    >>> quick_plan().seeds, quick_plan().duration
+    ([1, 2], 30.0)
+    """
+    return StudyPlan(tuple(VARIANTS), (5, 9, 15), tuple(NOISES), 2, 1, 30.0)
+
+
+def full_plan() -> StudyPlan:
+    """Every variant, 5/9/15 drones, both noise levels, 5 seeds x 90 s (2-6 min here).
+
+    Examples
+    --------
+    >>> full_plan().seeds, full_plan().drones
+    ([1, 2, 3, 4, 5], (5, 9, 15))
+    """
+    return StudyPlan(tuple(VARIANTS), (5, 9, 15), tuple(NOISES), 5, 1, 90.0)
+
+
+def variant_config(
+    variant: str, n_drones: int, noise: str, duration: float
+) -> tuple[SimConfig, list[str]]:
+    """The config of one study point, and the override keys this build does not know.
+
+    Parameters
+    ----------
+    variant
+        A name from :data:`VARIANTS`.
+    n_drones
+        Flock size |D|.
+    noise
+        A name from :data:`NOISES`.
+    duration
+        Simulated time after the switch-on, s.
+
+    Returns
+    -------
+    cfg : SimConfig
+        ``VARIANT_SCENARIO`` scenario with the variant's, the noise's, the size and the
+        duration overrides.
+    dropped : list of str
+        Variant keys missing from this build's config (e.g. ``cost.separation_floor`` before
+        the ramp floor exists); they are left out and reported rather than failing the study.
+
+    Raises
+    ------
+    KeyError
+        Unknown variant or noise name.
+
+    Examples
+    --------
+    >>> cfg, dropped = variant_config("+veto", 5, "noiseless", 10.0)
+    >>> cfg.search.veto_distance, cfg.flock.n_drones, cfg.range.sigma, dropped
+    (0.6, 5, 0.0, [])
+    """
+    if variant not in VARIANTS:
+        raise KeyError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
+    if noise not in NOISES:
+        raise KeyError(f"unknown noise {noise!r}; known: {list(NOISES)}")
+    base = load_scenario(VARIANT_SCENARIO.get(variant, "aerial-a"))
+    valid = set(config_keys(base))
+    wanted = VARIANTS[variant]
+    dropped = sorted(k for k in wanted if k not in valid)
+    overrides = {k: v for k, v in wanted.items() if k in valid}
+    overrides.update(NOISES[noise])
+    overrides.update({"flock.n_drones": n_drones, "timing.duration": duration})
+    return apply_overrides(base, overrides), dropped
+
+
+# --- cause attribution -------------------------------------------------------------------
+
+
+def _stays(mask: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Runs of True along the last axis of ``mask`` (M, T), labelled per sample.
+
+    Returns ``(length, elapsed)``, both (M, T) in samples: for a True sample, the length of
+    the run it belongs to and its 1-based position in that run; 0 for False samples.
+    """
+    m, t = mask.shape
+    padded = np.zeros((m, t + 2), dtype=np.int8)
+    padded[:, 1:-1] = mask
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)
+    _, stops = np.nonzero(step == -1)  # both row-major sorted: they pair up
+    marks = np.zeros((m, t + 1), dtype=np.int64)
+    np.add.at(marks, (rows, starts), stops - starts)
+    np.add.at(marks, (rows, stops), -(stops - starts))
+    length = np.cumsum(marks, axis=1)[:, :t]
+    idx = np.arange(t)
+    first = np.full((m, t), -1, dtype=np.int64)
+    first[rows, starts] = starts
+    run_start = np.maximum.accumulate(first, axis=1)
+    elapsed = np.where(mask, idx - run_start + 1, 0)
+    return length, elapsed
+
+
+def _recent(flags: NDArray[np.bool_], k: int) -> NDArray[np.bool_]:
+    """``out[..., t, :]``: any of ``flags[..., t-k .. t, :]`` (time on axis -2)."""
+    c = np.cumsum(flags, axis=-2, dtype=np.int64)
+    shifted = np.zeros_like(c)
+    if k + 1 < c.shape[-2]:
+        shifted[..., k + 1 :, :] = c[..., : -(k + 1), :]
+    return np.asarray((c - shifted) > 0)
+
+
+def attribute_violations(
+    run: FlockRun, *, dwell: float = 1.0, lookback: float = 1.0
+) -> dict[str, Any]:
+    """Which cause accompanies each sample with min distance below dist_thr (Eqs. 22-23).
+
+    Only samples after the switch-on (t >= 0) count. For each sample, the *closest pair* is the
+    pair of drones at the minimum distance.
+
+    Parameters
+    ----------
+    run
+        A simulated flock; uses ``positions`` (R, T, N, 3), ``explored`` (R, T, N),
+        ``min_distance`` (R, T), ``times`` (T,) (uniformly sampled), ``dist_thr`` and the
+        config's ``cost.r_drone`` and ``cost.chi_sep``.
+    dwell
+        A pair inside the separation offset counts as *collapsed* when its stay there lasts
+        longer than this, s (> 0).
+    lookback
+        Window for the "explored recently" share, s (>= 0).
+
+    Returns
+    -------
+    dict
+        Lists of length R (one entry per run) unless stated:
+
+        ``n_violation`` (int)
+            Samples with min distance < dist_thr.
+        ``n_explore``, ``explore_share``
+            Of those, how many (and which share) had one of the closest pair exploring at that
+            sample (its set-point came from an exploration move).
+        ``n_explore_recent``, ``explore_recent_share``
+            The same with exploring at any sample in the last ``lookback`` seconds.
+        ``explore_baseline``, ``explore_recent_baseline``
+            The same two shares over *all* samples after the switch: what they would be if
+            exploration were unrelated to the violations.
+        ``n_collapse``, ``collapse_share``
+            Violating samples whose closest pair stays inside ``sep_offset`` for longer than
+            ``dwell`` (the flat-floor collapse zone of Eq. 17).
+        ``zone_time_median``
+            Median, over the violating samples, of how long the closest pair has been inside
+            ``sep_offset`` without a break up to that sample, s: long under the flat floor
+            (the pair sits in the zone), short when it is pushed out at once.
+        ``zone_pair_fraction``
+            Share of (pair, sample) entries after the switch that are inside such a stay.
+        ``sep_offset`` (float), ``dwell`` (float), ``lookback`` (float)
+            ``2 r_drone + chi_sep`` (m) and the two windows (s).
+
+        Shares are None for a run without violating samples.
+
+    Raises
+    ------
+    ValueError
+        If ``dwell`` is not > 0 or ``lookback`` < 0, or the run has fewer than 2 samples.
+
+    Examples
+    --------
+    >>> from analysis.simulate import simulate
+    >>> cfg, _ = variant_config("pair+ramp", 3, "noiseless", 2.0)
+    >>> att = attribute_violations(simulate(cfg, seeds=[0]))
+    >>> len(att["n_violation"]), att["sep_offset"]
+    (1, 1.49)
+    """
+    if not (math.isfinite(dwell) and dwell > 0):
+        raise ValueError(f"dwell must be a finite number > 0 s, got {dwell}")
+    if not (math.isfinite(lookback) and lookback >= 0):
+        raise ValueError(f"lookback must be a finite number >= 0 s, got {lookback}")
+    times = np.asarray(run.times, dtype=float)
+    if times.shape[0] < 2:
+        raise ValueError(f"the run needs at least 2 samples, found {times.shape[0]}")
+    dt = float(np.median(np.diff(times)))
+    cost = run.config["cost"]
+    sep_offset = 2.0 * float(cost["r_drone"]) + float(cost["chi_sep"])
+
+    pos = np.asarray(run.positions, dtype=float)  # (R, T, N, 3)
+    n_runs, n_t, n = pos.shape[0], pos.shape[1], pos.shape[2]
+    iu, ju = np.triu_indices(n, 1)
+    d_pairs = np.linalg.norm(pos[..., iu, :] - pos[..., ju, :], axis=-1)  # (R, T, P)
+    closest = np.argmin(d_pairs, axis=-1)  # (R, T)
+    ci, cj = iu[closest][..., None], ju[closest][..., None]
+
+    explored = np.asarray(run.explored, dtype=bool)
+    pair_expl = (
+        np.take_along_axis(explored, ci, -1) | np.take_along_axis(explored, cj, -1)
+    )[..., 0]
+    recent = _recent(explored, round(lookback / dt))
+    pair_recent = (np.take_along_axis(recent, ci, -1) | np.take_along_axis(recent, cj, -1))[..., 0]
+
+    after = times >= -_DT_EPS
+    violating = (np.asarray(run.min_distance) < run.dist_thr) & after  # (R, T)
+    in_zone = (d_pairs < sep_offset) & after[None, :, None]
+    length, elapsed = _stays(np.moveaxis(in_zone, 1, -1).reshape(-1, n_t))
+    long_stay = np.moveaxis(length.reshape(n_runs, -1, n_t), -1, 1) * dt > dwell + _DT_EPS
+    collapsed = np.take_along_axis(long_stay, closest[..., None], -1)[..., 0]
+    stay_time = np.moveaxis(elapsed.reshape(n_runs, -1, n_t), -1, 1) * dt
+    closest_stay = np.take_along_axis(stay_time, closest[..., None], -1)[..., 0]  # (R, T), s
+
+    n_viol = violating.sum(axis=1)
+    counts = {
+        "explore": (pair_expl & violating).sum(axis=1),
+        "explore_recent": (pair_recent & violating).sum(axis=1),
+        "collapse": (collapsed & violating).sum(axis=1),
+    }
+    out: dict[str, Any] = {"n_violation": [int(v) for v in n_viol]}
+    for name, cnt in counts.items():
+        out[f"n_{name}"] = [int(c) for c in cnt]
+        out[f"{name}_share"] = [
+            float(c / v) if v > 0 else None for c, v in zip(cnt, n_viol, strict=True)
+        ]
+    out["explore_baseline"] = [float(x) for x in pair_expl[:, after].mean(axis=1)]
+    out["explore_recent_baseline"] = [float(x) for x in pair_recent[:, after].mean(axis=1)]
+    out["zone_time_median"] = [
+        float(np.median(closest_stay[r][violating[r]])) if n_viol[r] > 0 else None
+        for r in range(n_runs)
+    ]
+    out["zone_pair_fraction"] = [float(x) for x in long_stay[:, after].mean(axis=(1, 2))]
+    out.update({"sep_offset": round(sep_offset, 12), "dwell": dwell, "lookback": lookback})
+    return out
+
+
+# --- the study -----------------------------------------------------------------------------
+
+
+def _stl(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float | None]:
+    """STL robustness of run ``r`` after the switch (:func:`analysis.stl.evaluate_specs`)."""
+    after = run.times >= -_DT_EPS
+    span = float(run.times[after][-1] - run.times[after][0])
+    met = cfg.metrics
+    th = SpecThresholds(
+        dist_thr=run.dist_thr,
+        radius_thr=run.radius_thr,
+        r_tar=float(getattr(met, "r_tar", 1.0)),
+        t_switch=0.0,
+        t_settle=min(met.settle_window, span),
+        t_hold=min(float(getattr(met, "t_hold", 10.0)), span / 2.0),
+        tau=float(getattr(met, "tau", 1.0)),
+    )
+    rob = evaluate_specs(
+        run.times[after], run.min_distance[r, after], run.radius[r, after],
+        run.centroid_error[r, after], th,
+    )
+    return {k: (float(v) if math.isfinite(float(v)) else None) for k, v in rob.items()}
+
+
+def _point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Sweep point: one variant, size and noise; ``n_seeds`` seeds from ``seed`` together."""
+    variant, n, noise = overrides["variant"], int(overrides["n_drones"]), overrides["noise"]
+    cfg, dropped = variant_config(variant, n, noise, float(overrides["duration"]))
+    seeds = list(range(seed, seed + int(overrides["n_seeds"])))
+    run = simulate(cfg, seeds=seeds)
+    att = attribute_violations(run)
+    rows = []
+    for r in range(run.n_runs):
+        summary = run_summary(run, r, settle_window=cfg.metrics.settle_window)
+        summary.pop("robustness", None)  # computed below with this study's thresholds
+        settled = summary["max_radius_settled"]
+        row: dict[str, Any] = {
+            "variant": variant,
+            "noise": noise,
+            **summary,
+            "radius_ratio": None if settled is None else settled / run.radius_thr,
+            "attribution": {
+                k: (v[r] if isinstance(v, list) else v) for k, v in att.items()
+            },
+            "stl": _stl(run, r, cfg),
+        }
+        rows.append(row)
+    return {
+        "variant": variant,
+        "n_drones": n,
+        "noise": noise,
+        "dropped_keys": dropped,
+        "wall_seconds": run.wall_seconds,
+        "runs": rows,
+    }
+
+
+def run_plan(
+    plan: StudyPlan,
+    sweep_dir: str | Path,
+    *,
+    progress: bool = True,
+    executor: str = "process",
+    workers: int | None = 2,
+) -> list[dict[str, Any]]:
+    """Run (or resume) the points of ``plan``; returns one record per point, in plan order.
+
+    Parameters
+    ----------
+    plan
+        The study.
+    sweep_dir
+        Directory of the resumable sweep (:func:`analysis.sweep.run_sweep`).
+    progress
+        Show a progress bar (points).
+    executor, workers
+        Passed to :func:`analysis.sweep.run_sweep` (default: 2 worker processes).
+
+    Returns
+    -------
+    list of dict
+        The point results (``variant``, ``n_drones``, ``noise``, ``dropped_keys``,
+        ``wall_seconds``, ``runs``: one row per seed).
+
+    Raises
+    ------
+    RuntimeError
+        If a point failed (its error is in the message).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> plan = StudyPlan(("oracle",), (3,), ("noiseless",), 1, 0, 2.0)
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     points = run_plan(plan, d, progress=False, executor="serial")
+    >>> [(p["variant"], len(p["runs"])) for p in points]
+    [('oracle', 1)]
+    """
+    grid: dict[str, list[Any]] = {
+        "variant": list(plan.variants),
+        "n_drones": list(plan.drones),
+        "noise": list(plan.noises),
+        "n_seeds": [plan.n_seeds],
+        "duration": [plan.duration],
+    }
+    res = run_sweep(
+        _point, grid, [plan.first_seed], sweep_dir,
+        executor=executor, workers=workers, progress=progress,
+    )
+    failed = [r for r in res.rows if r.get("status") != "ok"]
+    if failed:
+        err = failed[0]["error"]
+        raise RuntimeError(
+            f"{len(failed)} mitigation point(s) failed, first {failed[0]['overrides']}: "
+            f"{err['type']}: {err['message']}"
+        )
+    return [dict(r["result"]) for r in res.rows]
+
+
+def _code_tag() -> str:
+    """Short git commit of the code, or ``"no-commit"``: names the sweep directory."""
+    commit = provenance().get("git_commit")
+    return str(commit)[:12] if commit else "no-commit"
+
+
+def run_mitigations(
+    out_dir: str | Path,
+    *,
+    quick: bool,
+    progress: bool = True,
+    executor: str = "process",
+    workers: int | None = 2,
+    plan: StudyPlan | None = None,
+) -> Path:
+    """Run the mitigation study and write its table, data and figure into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir
+        Output directory (created). Receives ``mitigations.csv`` (one row per run),
+        ``mitigations.md`` (the table per variant, size and noise), ``mitigations.json``
+        (plan, variants, groups, ranking, every run with its attribution and STL robustness,
+        provenance), ``mitigations.png`` and the resumable sweep in ``sweep/<commit>/``.
+    quick
+        :func:`quick_plan` instead of :func:`full_plan`.
+    progress
+        Show a progress bar.
+    executor, workers
+        Passed to :func:`analysis.sweep.run_sweep`.
+    plan
+        Overrides the plan chosen by ``quick`` (e.g. for tests).
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+
+    Raises
+    ------
+    NotADirectoryError
+        If ``out_dir`` exists and is a file.
+    RuntimeError
+        If a point failed.
+
+    Examples
+    --------
+    Quick study (under two minutes on two cores)::
+
+        run_mitigations("out/mitigations", quick=True)
+    """
+    from analysis.mitigations_report import write_outputs
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output path {out} exists and is not a directory")
+    chosen = plan if plan is not None else (quick_plan() if quick else full_plan())
+    points = run_plan(
+        chosen, out / "sweep" / _code_tag(), progress=progress, executor=executor,
+        workers=workers,
+    )
+    write_outputs(points, chosen, out)
+    return out
