@@ -325,12 +325,12 @@ def simulate(
                 predictor_ready=baseline_ready,
             )
             setpoint, held = _hold_exploration(dec.setpoint, dec.explored, held, t0_before, est.t0)
-            if baseline is not None:  # an agent whose M/P basis completed this tick: hover once
-                setpoint = np.nan_to_num(setpoint)
             if cfg.search.explore_sign == "cost" and dec.explored.any():
                 flipped = explore_away(est, meas_flat, mask, held, cfg.estimator.s_thr / 4.0)
                 held = np.where(dec.explored[:, None], flipped, held)
                 setpoint = np.where(dec.explored[:, None], held, setpoint)
+            if baseline is not None:  # an agent whose M/P basis completed this tick: hover once
+                setpoint = np.nan_to_num(setpoint)
             q_o = setpoint.reshape(n_runs, n, 3)
             explored = dec.explored.reshape(n_runs, n)
             if cyclic:
