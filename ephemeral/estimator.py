@@ -9,6 +9,8 @@ agents so that they re-explore. Exploration (Section 2.2) lives in
 :mod:`ephemeral.exploration`. :class:`BasisEstimator` holds one agent for interactive use.
 
 All functions are pure: they return new states and never modify their arguments.
+:func:`observe` and :func:`exploration_moves` run compiled (numba, optional) or as numpy
+array expressions, with bit-identical results (``backend`` argument).
 """
 
 from __future__ import annotations
@@ -18,8 +20,15 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral import _observe_kernel
 from ephemeral.errors import NotReadyError, ShapeError, as_float_array, check_finite, check_shape
-from ephemeral.exploration import choose_row, exploration_moves, is_ready
+from ephemeral.exploration import (
+    BACKENDS,
+    basis_geometry,
+    exploration_moves,
+    is_ready,
+    row_to_replace,
+)
 
 __all__ = [
     "BasisEstimator",
@@ -183,6 +192,36 @@ class EstimatorState:
         return int(self.P.shape[2])
 
 
+_FIELDS = tuple(f.name for f in fields(EstimatorState))
+
+#: Value of each per-row field for an empty row.
+_EMPTY_ROW: dict[str, float] = {
+    "M": 0.0,
+    "P": np.nan,
+    "row_time": np.nan,
+    "row_len": np.nan,
+    "row_start": -1,
+    "row_end": -1,
+    "w_start": 0.0,
+    "w_end": 0.0,
+    "w_var": np.nan,
+}
+
+
+def _trusted_state(arrays: dict[str, NDArray[np.generic]]) -> EstimatorState:
+    """An :class:`EstimatorState` from arrays this module built (right shapes and dtypes).
+
+    Skips the dataclass machinery of the internal hot path: every array is made read-only,
+    exactly as ``__post_init__`` does, and arrays may be shared with the previous state
+    because no state array is ever written.
+    """
+    state = object.__new__(EstimatorState)
+    for value in arrays.values():
+        value.flags.writeable = False
+    state.__dict__.update(arrays)  # the frozen dataclass has no __slots__
+    return state
+
+
 def init_state(n_agents: int, n_channels: int) -> EstimatorState:
     """Empty estimators: no rows, no snapshot.
 
@@ -259,16 +298,20 @@ def _validate_observation(
 
 
 def _row_from_window(
-    state: EstimatorState,
+    d0: _Array,
     params: EstimatorParams,
     ranges: _Array,
     norm: _Array,
     acc: tuple[_Array, _Array, _Array, _Array, _Array],
 ) -> tuple[_Array, _Array, _Array, _Array]:
-    """P row, start/end weights and variance factor of the window closing now, (B, K) each."""
+    """P row, start/end weights and variance factor of the window closing now, (N, K) each.
+
+    ``d0``, ``ranges`` and the sums in ``acc`` are (N, K), ``norm`` (N,) > 0: the agents
+    that write a row.
+    """
     s = norm[:, None]
-    start_ok, end_ok = np.isfinite(state.d0), np.isfinite(ranges)
-    p_diff = (ranges - state.d0) / s
+    start_ok, end_ok = np.isfinite(d0), np.isfinite(ranges)
+    p_diff = (ranges - d0) / s
     both = start_ok & end_ok
     w_s = np.where(both, -1.0 / s, 0.0)
     w_e = np.where(both, 1.0 / s, 0.0)
@@ -294,6 +337,7 @@ def observe(
     t: ArrayLike,
     ranges: ArrayLike,
     du: ArrayLike,
+    backend: str = "auto",
 ) -> tuple[EstimatorState, NDArray[np.bool_]]:
     """One data-accumulation step for B agents (seed Section 2.1, Eqs. 1-5).
 
@@ -314,6 +358,11 @@ def observe(
         Ranges (m), >= 0; NaN = not measured.
     du : (B, 3) array_like
         Own displacement since the previous call (m, odometry frame, Eq. 3); finite.
+    backend : {"auto", "numba", "numpy"}
+        ``"numpy"``: array expressions over the batch. ``"numba"``: one compiled pass per
+        agent (:mod:`ephemeral._observe_kernel`, compiled on first use) with the same
+        floating-point operations in the same order, hence a bit-identical state.
+        ``"auto"``: numba if installed.
 
     Returns
     -------
@@ -326,7 +375,10 @@ def observe(
     ShapeError
         If ``t``, ``ranges`` or ``du`` has the wrong shape.
     ValueError
-        For non-finite or decreasing ``t``, non-finite ``du``, negative or infinite ranges.
+        For non-finite or decreasing ``t``, non-finite ``du``, negative or infinite ranges,
+        or an unknown ``backend``.
+    ImportError
+        For ``backend="numba"`` when numba is not installed.
 
     Examples
     --------
@@ -338,31 +390,57 @@ def observe(
     >>> bool(w[0]), s.M[0, 0].tolist(), round(float(s.P[0, 0, 0]), 6)
     (True, [1.0, 0.0, 0.0], -1.0)
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and not _observe_kernel.NUMBA_AVAILABLE:
+        raise ImportError("backend='numba' needs numba, which is not installed")
     t_arr, r, du_arr = _validate_observation(state, t, ranges, du)
-    b = state.n_agents
+    if backend == "numba" or (backend == "auto" and _observe_kernel.NUMBA_AVAILABLE):
+        return _observe_numba(state, params, t_arr, r, du_arr)
+    return _observe_numpy(state, params, t_arr, r, du_arr)
+
+
+def _observe_numba(
+    state: EstimatorState, params: EstimatorParams, t: _Array, r: _Array, du: _Array
+) -> tuple[EstimatorState, NDArray[np.bool_]]:
+    """:func:`observe` by :func:`ephemeral._observe_kernel.observe_py`, compiled."""
+    copies = [getattr(state, name).copy() for name in _FIELDS]
+    max_age = np.nan if params.max_age is None else params.max_age
+    wp = np.array([params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age])
+    written = np.empty(state.n_agents, dtype=np.bool_)
+    _observe_kernel.get_kernel()(
+        *copies,
+        np.ascontiguousarray(t),
+        np.ascontiguousarray(r),
+        np.ascontiguousarray(du),
+        wp,
+        _observe_kernel.RULE_CODE[params.replacement],
+        params.slope == "lsq",
+        written,
+    )
+    return _trusted_state(dict(zip(_FIELDS, copies, strict=True))), written
+
+
+def _observe_numpy(
+    state: EstimatorState, params: EstimatorParams, t_arr: _Array, r: _Array, du_arr: _Array
+) -> tuple[EstimatorState, NDArray[np.bool_]]:
+    """:func:`observe` as array expressions over the batch (the reference path)."""
     idx = state.n_obs
+    arrays = {name: getattr(state, name) for name in _FIELDS}  # read-only, shared until changed
 
     # (1) ageing
-    filled = state.filled
-    expired = np.zeros_like(filled)
     if params.max_age is not None:
-        expired = filled & (t_arr[:, None] - state.row_time > params.max_age)
-    keep = ~expired
-    M = np.where(keep[:, :, None], state.M, 0.0)
-    P = np.where(keep[:, :, None], state.P, np.nan)
-    row_time = np.where(keep, state.row_time, np.nan)
-    row_len = np.where(keep, state.row_len, np.nan)
-    row_start = np.where(keep, state.row_start, -1)
-    row_end = np.where(keep, state.row_end, -1)
-    w_start = np.where(keep[:, :, None], state.w_start, 0.0)
-    w_end = np.where(keep[:, :, None], state.w_end, 0.0)
-    w_var = np.where(keep[:, :, None], state.w_var, np.nan)
-    aged = replace(state, M=M, row_time=row_time, row_end=row_end)
+        expired = state.filled & (t_arr[:, None] - state.row_time > params.max_age)
+        if expired.any():
+            for name, empty in _EMPTY_ROW.items():
+                old = arrays[name]
+                sel = expired.reshape(expired.shape + (1,) * (old.ndim - 2))
+                arrays[name] = np.where(sel, empty, old)
 
     # (2)-(3) accumulate the window
     has_snap = np.isfinite(state.t0)
     u = np.where(has_snap[:, None], state.u + du_arr, 0.0)
-    norm = np.linalg.norm(u, axis=1)
+    norm = np.sqrt((u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1]) + u[:, 2] * u[:, 2])  # as the kernel
     valid = np.isfinite(r) & has_snap[:, None]
     ref = np.where(np.isnan(state.ref) & valid, r, state.ref)
     y = np.where(valid, r - ref, 0.0)
@@ -375,51 +453,54 @@ def observe(
         state.acc_sy + s * y,
     )
     written = has_snap & (norm > params.s_thr)
-    safe_norm = np.where(written, norm, 1.0)
-    new_p, new_ws, new_we, new_var = _row_from_window(state, params, r, safe_norm, acc)
-    k = choose_row(aged, params, u / safe_norm[:, None])
-    onehot = (np.arange(3)[None, :] == k[:, None]) & written[:, None]
-    oh3 = onehot[:, :, None]
-    M = np.where(oh3, (u / safe_norm[:, None])[:, None, :], M)
-    P = np.where(oh3, new_p[:, None, :], P)
-    w_start = np.where(oh3, new_ws[:, None, :], w_start)
-    w_end = np.where(oh3, new_we[:, None, :], w_end)
-    w_var = np.where(oh3, new_var[:, None, :], w_var)
-    row_time = np.where(onehot, t_arr[:, None], row_time)
-    row_len = np.where(onehot, norm[:, None], row_len)
-    row_start = np.where(onehot, state.snap_idx[:, None], row_start)
-    row_end = np.where(onehot, idx[:, None], row_end)
+    if written.any():
+        w = np.flatnonzero(written)
+        u_hat = u[w] / norm[w, None]
+        acc_w = (acc[0][w], acc[1][w], acc[2][w], acc[3][w], acc[4][w])
+        new_p, new_ws, new_we, new_var = _row_from_window(state.d0[w], params, r[w], norm[w], acc_w)
+        k = row_to_replace(
+            arrays["M"][w], arrays["row_time"][w], arrays["row_end"][w], params, u_hat
+        )
+        for name, value in (
+            ("M", u_hat),
+            ("P", new_p),
+            ("w_start", new_ws),
+            ("w_end", new_we),
+            ("w_var", new_var),
+            ("row_time", t_arr[w]),
+            ("row_len", norm[w]),
+            ("row_start", state.snap_idx[w]),
+            ("row_end", idx[w]),
+        ):
+            out = arrays[name].copy()
+            out[w, k] = value
+            arrays[name] = out
 
     # (2), (3), (4) snapshots
     timeout = has_snap & ~written & (t_arr - state.t0 > params.t_thr)
     snap = ~has_snap | written | timeout
     snap_k = snap[:, None]
-    r_ok = np.isfinite(r)
-    new_state = EstimatorState(
-        M=M,
-        P=P,
-        row_time=row_time,
-        row_len=row_len,
-        row_start=row_start,
-        row_end=row_end,
-        w_start=w_start,
-        w_end=w_end,
-        w_var=w_var,
+    arrays.update(
         t0=np.where(snap, t_arr, state.t0),
         d0=np.where(snap_k, r, state.d0),
         u=np.where(snap_k, 0.0, u),
         snap_idx=np.where(snap, idx, state.snap_idx),
         t_last=t_arr.copy(),
         n_obs=idx + 1,
-        ready=np.zeros(b, dtype=np.bool_),
         ref=np.where(snap_k, r, ref),
-        acc_n=np.where(snap_k, r_ok.astype(np.float64), acc[0]),
+        acc_n=np.where(snap_k, np.isfinite(r).astype(np.float64), acc[0]),
         acc_s=np.where(snap_k, 0.0, acc[1]),
         acc_s2=np.where(snap_k, 0.0, acc[2]),
         acc_y=np.where(snap_k, 0.0, acc[3]),
         acc_sy=np.where(snap_k, 0.0, acc[4]),
     )
-    return replace(new_state, ready=is_ready(new_state, params)), written
+    geo = basis_geometry(arrays["M"], arrays["row_end"])
+    full = np.isfinite(arrays["row_time"]).all(axis=1)
+    ok = full & ~(geo.max_similarity > params.kappa_thr)
+    if params.replacement == "pair":
+        ok &= ~(geo.abs_det < params.det_min)
+    arrays["ready"] = ok
+    return _trusted_state(arrays), written
 
 
 def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:

@@ -16,14 +16,24 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral import _observe_kernel
+
 if TYPE_CHECKING:
     from ephemeral.estimator import EstimatorParams, EstimatorState
 
-__all__ = ["BasisGeometry", "basis_geometry", "choose_row", "exploration_moves", "is_ready"]
+__all__ = [
+    "BasisGeometry",
+    "basis_geometry",
+    "choose_row",
+    "exploration_moves",
+    "is_ready",
+    "row_to_replace",
+]
 
 PAIR_A = np.array([0, 0, 1])
 PAIR_B = np.array([1, 2, 2])
 THIRD = np.array([2, 1, 0])
+BACKENDS = ("auto", "numba", "numpy")
 _TINY = 1e-9  # norm below which a cross product counts as vanishing
 
 
@@ -63,6 +73,10 @@ class BasisGeometry:
 def basis_geometry(M: NDArray[np.float64], order: NDArray[np.int64]) -> BasisGeometry:
     """Pairwise similarities, most and least similar pairs and ``|det M|``.
 
+    Dot products are summed left to right and ``det M`` is expanded by cofactors of row 0
+    (within a few eps of an LU factorisation for unit rows), so the compiled kernels of
+    :mod:`ephemeral._observe_kernel` reproduce every decision bit for bit.
+
     Parameters
     ----------
     M : (B, 3, 3) ndarray
@@ -81,7 +95,7 @@ def basis_geometry(M: NDArray[np.float64], order: NDArray[np.int64]) -> BasisGeo
     >>> float(geo.abs_det[0]), float(geo.max_similarity[0])
     (1.0, 0.0)
     """
-    sim = np.abs(np.einsum("bpj,bpj->bp", M[:, PAIR_A, :], M[:, PAIR_B, :]))
+    sim = np.abs(_dot(M[:, PAIR_A, :], M[:, PAIR_B, :]))
     most = np.argmax(sim, axis=1)
     least = np.argmin(sim, axis=1)
     a, b = PAIR_A[most], PAIR_B[most]
@@ -95,8 +109,31 @@ def basis_geometry(M: NDArray[np.float64], order: NDArray[np.int64]) -> BasisGeo
         least_a=PAIR_A[least],
         least_b=PAIR_B[least],
         least_third=THIRD[least],
-        abs_det=np.abs(np.linalg.det(M)),
+        abs_det=np.abs(_det3(M)),
     )
+
+
+def _dot(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Dot products over the last axis (length 3), summed left to right.
+
+    The fixed order ``(x0 y0 + x1 y1) + x2 y2`` is shared with the compiled observe kernel
+    (:mod:`ephemeral._observe_kernel`), so both give the same bits.
+    """
+    return np.asarray(
+        x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1] + x[..., 2] * y[..., 2], dtype=np.float64
+    )
+
+
+def _det3(M: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``det M`` (B,) by cofactors of row 0: ``(M00 C00 + M01 C01) + M02 C02``.
+
+    For rows of length <= 1 the absolute error is a few ``eps``, as for an LU factorisation,
+    without one LAPACK call per agent; the same expression is used by the observe kernel.
+    """
+    c0 = M[:, 1, 1] * M[:, 2, 2] - M[:, 1, 2] * M[:, 2, 1]
+    c1 = M[:, 1, 2] * M[:, 2, 0] - M[:, 1, 0] * M[:, 2, 2]
+    c2 = M[:, 1, 0] * M[:, 2, 1] - M[:, 1, 1] * M[:, 2, 0]
+    return np.asarray(M[:, 0, 0] * c0 + M[:, 0, 1] * c1 + M[:, 0, 2] * c2, dtype=np.float64)
 
 
 def _three_row_flags(
@@ -140,9 +177,26 @@ def is_ready(state: EstimatorState, params: EstimatorParams) -> NDArray[np.bool_
     return np.asarray(full & ~similar & ~coplanar, dtype=np.bool_)
 
 
+def _norm(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean norms of the rows of ``v`` (B, 3) -> (B, 1)."""
+    return np.asarray(np.sqrt(_dot(v, v))[:, None], dtype=np.float64)
+
+
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = _norm(v)
     return np.asarray(v / np.where(n > 0.0, n, 1.0), dtype=np.float64)
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Row-wise ``a x b`` for (B, 3) arrays, without the axis juggling of ``np.cross``."""
+    out = np.empty(a.shape)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+_EYE = np.eye(3)
 
 
 def _orthogonal(a: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -150,23 +204,29 @@ def _orthogonal(a: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.fl
 
     If ``a x r`` vanishes, ``a`` crossed with the axis least aligned with ``a`` is used.
     """
-    c = np.cross(a, r)
-    axis = np.eye(3)[np.argmin(np.abs(a), axis=1)]
-    bad = np.linalg.norm(c, axis=1, keepdims=True) < _TINY
-    return _unit(np.where(bad, np.cross(a, axis), c))
+    c = _cross(a, r)
+    axis = _EYE[np.argmin(np.abs(a), axis=1)]
+    bad = _norm(c) < _TINY
+    return _unit(np.where(bad, _cross(a, axis), c))
 
 
 def _normal(
     a: NDArray[np.float64], b: NDArray[np.float64], r: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Unit normal ``a x b`` (Eqs. 8-9); a random direction orthogonal to ``a`` if it vanishes."""
-    c = np.cross(a, b)
-    bad = np.linalg.norm(c, axis=1, keepdims=True) < _TINY
+    """Unit normal ``a x b`` (Eqs. 8-9); a random direction orthogonal to ``a`` if it vanishes.
+
+    ``_normal(a, a, r)`` is ``_orthogonal(a, r)``: ``a x a`` is exactly zero.
+    """
+    c = _cross(a, b)
+    bad = _norm(c) < _TINY
     return np.where(bad, _orthogonal(a, r), _unit(c))
 
 
 def exploration_moves(
-    state: EstimatorState, params: EstimatorParams, rng: np.random.Generator
+    state: EstimatorState,
+    params: EstimatorParams,
+    rng: np.random.Generator,
+    backend: str = "auto",
 ) -> NDArray[np.float64]:
     """Exploration displacement for each agent (seed Section 2.2, Eqs. 6-9).
 
@@ -181,7 +241,8 @@ def exploration_moves(
       pair if ``|det M| < det_min``; else ready.
 
     A vanishing cross product falls back to a random direction orthogonal to the pair's first
-    row. The state is not changed.
+    row. The state is not changed. Every case is the normal of one pair of rows (a row paired
+    with itself gives Eq. 7), so one vectorised evaluation serves all agents.
 
     Parameters
     ----------
@@ -191,11 +252,22 @@ def exploration_moves(
         ``w_expl`` (m) scales the unit directions.
     rng : numpy.random.Generator
         Source of the random directions; one (B, 3) standard-normal draw per call.
+    backend : {"auto", "numba", "numpy"}
+        ``"numpy"``: array expressions over the batch. ``"numba"``: one compiled pass
+        (:mod:`ephemeral._observe_kernel`, compiled on first use) with the same operations
+        in the same order, hence the same bits. ``"auto"``: numba if installed.
 
     Returns
     -------
     (B, 3) ndarray
         Moves of length ``w_expl`` (m, odometry frame); NaN rows where the agent is ready.
+
+    Raises
+    ------
+    ValueError
+        If ``backend`` is unknown.
+    ImportError
+        For ``backend="numba"`` when numba is not installed.
 
     Examples
     --------
@@ -205,34 +277,46 @@ def exploration_moves(
     >>> round(float(np.linalg.norm(q)), 6)
     0.35
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and not _observe_kernel.NUMBA_AVAILABLE:
+        raise ImportError("backend='numba' needs numba, which is not installed")
+    r = rng.standard_normal((state.M.shape[0], 3))
+    if backend == "numba" or (backend == "auto" and _observe_kernel.NUMBA_AVAILABLE):
+        out = np.empty_like(r)
+        wp = np.array([params.w_expl, params.kappa_thr, params.det_min])
+        kernel = _observe_kernel.get_exploration_kernel()
+        kernel(state.M, state.row_time, state.row_end, r, wp, params.replacement == "pair", out)
+        return out
+    return _exploration_numpy(state, params, r)
+
+
+def _exploration_numpy(
+    state: EstimatorState, params: EstimatorParams, r: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`exploration_moves` as array expressions, given the draw ``r`` (B, 3)."""
     M = state.M
     n_agents = M.shape[0]
-    r = rng.standard_normal((n_agents, 3))
     filled = state.filled
     n_filled = filled.sum(axis=1)
     rows = np.arange(n_agents)
     first = np.argsort(~filled, axis=1, kind="stable")  # filled rows first, in index order
-    row0, row1 = M[rows, first[:, 0]], M[rows, first[:, 1]]
 
     geo = basis_geometry(M, state.row_end)
     full, similar, coplanar = _three_row_flags(state, params, geo)
-    m_k, m_m, m_l = M[rows, geo.old], M[rows, geo.new], M[rows, geo.third]
     if params.replacement == "pair":
-        ml_similar = np.abs(np.einsum("bj,bj->b", m_m, m_l)) > params.kappa_thr
-        q_similar = np.where(ml_similar[:, None], _orthogonal(m_m, r), _normal(m_m, m_l, r))
-        q_plane = _normal(M[rows, geo.least_a], M[rows, geo.least_b], r)
-        q_full = np.where(similar[:, None], q_similar, q_plane)
+        m_m, m_l = M[rows, geo.new], M[rows, geo.third]
+        ml_similar = np.abs(_dot(m_m, m_l)) > params.kappa_thr
+        first_row = np.where(similar, geo.new, geo.least_a)
+        second_row = np.where(similar, np.where(ml_similar, geo.new, geo.third), geo.least_b)
     else:
-        q_full = _normal(m_k, m_m, r)
+        first_row, second_row = geo.old, geo.new
+    first_row = np.where(n_filled < 3, first[:, 0], first_row)
+    second_row = np.where(n_filled == 2, first[:, 1], np.where(n_filled < 3, first_row, second_row))
+    q = _normal(M[rows, first_row], M[rows, second_row], r)
+    q = np.where((n_filled == 0)[:, None], _unit(r), q)
     ready = full & ~similar & ~coplanar
-    q_full = np.where(ready[:, None], np.nan, q_full)
-
-    q = np.select(
-        [n_filled[:, None] == 0, n_filled[:, None] == 1, n_filled[:, None] == 2],
-        [_unit(r), _orthogonal(row0, r), _normal(row0, row1, r)],
-        default=q_full,
-    )
-    return np.asarray(params.w_expl * q, dtype=np.float64)
+    return np.asarray(np.where(ready[:, None], np.nan, params.w_expl * q), dtype=np.float64)
 
 
 def choose_row(
@@ -267,17 +351,28 @@ def choose_row(
     >>> choose_row(init_state(1, 1), EstimatorParams(), np.array([[1.0, 0.0, 0.0]])).tolist()
     [0]
     """
-    M = state.M
-    filled = state.filled
-    dots = np.abs(np.einsum("brj,bj->br", M, u_hat))
+    return row_to_replace(state.M, state.row_time, state.row_end, params, u_hat)
+
+
+def row_to_replace(
+    M: NDArray[np.float64],
+    row_time: NDArray[np.float64],
+    row_end: NDArray[np.int64],
+    params: EstimatorParams,
+    u_hat: NDArray[np.float64],
+) -> NDArray[np.intp]:
+    """:func:`choose_row` on the state's arrays ``M`` (B, 3, 3), ``row_time`` (B, 3) (s,
+    NaN = empty) and ``row_end`` (B, 3) (write order), for callers that hold no state."""
+    filled = np.isfinite(row_time)
+    dots = np.abs(_dot(M, u_hat[:, None, :]))
     if params.replacement == "paper":
         rule = np.argmax(dots, axis=1)
     elif params.replacement == "weighted":
-        gram = np.abs(np.einsum("brj,bsj->brs", M, M))
+        gram = np.abs(_dot(M[:, :, None, :], M[:, None, :, :]))
         redundancy = gram.sum(axis=2) - np.einsum("brr->br", gram)
         rule = np.argmax(dots * redundancy, axis=1)
     else:
-        geo = basis_geometry(M, state.row_end)
+        geo = basis_geometry(M, row_end)
         rule = np.where(
             geo.max_similarity > params.kappa_thr,
             geo.old,

@@ -23,6 +23,7 @@ from ephemeral.estimator import (
     predict,
     predict_covariance,
 )
+from ephemeral.exploration import basis_geometry
 
 DT = 0.1  # s between readings in these tests
 RULES = ["paper", "weighted", "pair"]
@@ -662,3 +663,18 @@ def test_predict_of_well_conditioned_bases_within_1e12_of_lu_solve() -> None:
     well = np.linalg.cond(M) < 10.0
     assert well.sum() > 250
     assert rel[well].max() < 1e-12
+
+
+@given(M=arrays(np.float64, (8, 3, 3), elements=st.floats(-1, 1, width=64)))
+def test_basis_determinant_agrees_with_lu(M) -> None:
+    """|det M| of basis_geometry (cofactors) against LAPACK's LU, to a few eps for unit rows.
+
+    Each product of three entries of size <= 1 is rounded with error <= 2 eps, and the six
+    terms are added with error <= 3 eps of their sum of magnitudes (<= 6): 32 eps covers
+    both ways of rounding.
+    """
+    norms = np.linalg.norm(M, axis=2, keepdims=True)
+    assume(np.all(norms > 1e-3))
+    M = M / norms
+    geo = basis_geometry(M, np.tile(np.arange(3), (8, 1)))
+    assert np.all(np.abs(geo.abs_det - np.abs(np.linalg.det(M))) <= 32 * np.finfo(float).eps)

@@ -5,12 +5,14 @@ Write-up with the measured numbers: papers/estimator_findings.md.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
 import pytest
 
-from ephemeral.estimator import BasisEstimator, EstimatorParams
+from ephemeral.estimator import BasisEstimator, EstimatorParams, init_state
+from ephemeral.exploration import choose_row
 
 DT = 0.1  # s between readings
 EPS = 0.3  # rad between the two similar rows: |cos| = 0.955 > kappa_thr = 0.9
@@ -84,6 +86,33 @@ def test_weighted_rule_livelocks_when_the_free_row_is_row_zero() -> None:
     assert escapes.explore_until_ready(np.random.default_rng(0), max_moves=200) == 4
     stuck = _similar_pair_agent("weighted", (2, 0, 1))
     assert stuck.explore_until_ready(np.random.default_rng(0), max_moves=100) == 100
+
+
+def test_weighted_rule_on_an_orthonormal_basis_is_decided_by_rounding() -> None:
+    """On an orthonormal basis every row's redundancy is 0, so the weighted rule's choice is a
+    tie; a change of 2e-16 in one row (below the rounding of a unit vector) decides it.
+
+    Moving along ``M_2`` should replace row 2 (the "paper" rule does); the weighted rule
+    replaces row 0 for the exact basis and row 2 once ``M_2`` tilts by one ulp towards x.
+    """
+    u_hat = np.array([[0.0, 0.0, 1.0]])
+    exact = np.eye(3)
+    tilted = exact.copy()
+    tilted[2, 0] = 2e-16
+    assert np.linalg.norm(tilted[2]) == 1.0  # still a unit vector to double precision
+    picks = {}
+    for name, M in (("exact", exact), ("tilted", tilted)):
+        state = dataclasses.replace(
+            init_state(1, 1),
+            M=M[None],
+            row_time=np.array([[0.0, 1.0, 2.0]]),
+            row_end=np.array([[0, 1, 2]]),
+        )
+        for rule in ("paper", "weighted"):
+            picks[name, rule] = int(choose_row(state, EstimatorParams(replacement=rule), u_hat)[0])
+    assert picks["exact", "paper"] == picks["tilted", "paper"] == 2
+    assert picks["exact", "weighted"] == 0
+    assert picks["tilted", "weighted"] == 2
 
 
 def test_literal_and_default_rules_differ_on_the_same_moves() -> None:

@@ -26,6 +26,7 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
+from ephemeral._observe_kernel import NUMBA_AVAILABLE
 from ephemeral.estimator import (
     EstimatorParams,
     EstimatorState,
@@ -123,9 +124,16 @@ class LifecycleMachine(RuleBasedStateMachine):
         full = _ranges(self.pos)
         r = np.where(self.present & ~dropout, full, np.nan)
         idx = self.state.n_obs.copy()
-        self.state, written = observe(self.state, self.params, self.t, r, du)
+        before = self.state
+        self.state, written = observe(before, self.params, self.t, r, du, backend="numpy")
         self.twin, written_twin = observe(self.twin, self.params, self.t, full, du)
         assert np.array_equal(written, written_twin)
+        if NUMBA_AVAILABLE:  # the compiled step gives the same bits as the numpy step
+            compiled, written_c = observe(before, self.params, self.t, r, du, backend="numba")
+            assert np.array_equal(written_c, written)
+            for f in dataclasses.fields(EstimatorState):
+                a, c = getattr(self.state, f.name), getattr(compiled, f.name)
+                assert a.dtype == c.dtype and a.tobytes() == c.tobytes(), f.name
         for b, agent in enumerate(self.model):
             self._model_step(b, agent, r[b], du[b], int(idx[b]), bool(written[b]))
 

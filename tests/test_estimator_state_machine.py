@@ -14,6 +14,7 @@ from hypothesis import event
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
+from ephemeral._observe_kernel import NUMBA_AVAILABLE
 from ephemeral.errors import NotReadyError, ShapeError
 from ephemeral.estimator import (
     BasisEstimator,
@@ -159,7 +160,10 @@ class EstimatorMachine(RuleBasedStateMachine):
     @invariant()
     def ready_iff_exploration_is_nan(self) -> None:
         state = self.est.state
-        q = exploration_moves(state, self.params, np.random.default_rng(0))
+        q = exploration_moves(state, self.params, np.random.default_rng(0), backend="numpy")
+        if NUMBA_AVAILABLE:  # the compiled exploration gives the same bits
+            q_nb = exploration_moves(state, self.params, np.random.default_rng(0), backend="numba")
+            assert q_nb.tobytes() == q.tobytes()
         ready = is_ready(state, self.params)
         assert np.array_equal(np.isnan(q).any(axis=1), ready)
         assert np.array_equal(np.isnan(q).all(axis=1), ready)
