@@ -324,11 +324,19 @@ def simulate(
                 predictor=predictor,
                 predictor_ready=baseline_ready,
             )
+            new_held = dec.explored & (np.isnan(held[:, 0]) | ~(t0_before == est.t0))
             setpoint, held = _hold_exploration(dec.setpoint, dec.explored, held, t0_before, est.t0)
             if cfg.search.explore_sign == "cost" and dec.explored.any():
-                flipped = explore_away(est, meas_flat, mask, held, cfg.estimator.s_thr / 4.0)
-                held = np.where(dec.explored[:, None], flipped, held)
-                setpoint = np.where(dec.explored[:, None], held, setpoint)
+                # a held move can only need a flip when it is new or the open window has grown
+                # long enough to tell (explore_away uses it from s_thr / 4 on); otherwise the
+                # information is that of the tick that already decided its sign
+                min_window = cfg.estimator.s_thr / 4.0
+                need = new_held | (dec.explored & (np.linalg.norm(est.u, axis=1) >= min_window))
+                if need.any():
+                    cand = np.where(need[:, None], held, np.nan)
+                    flipped = explore_away(est, meas_flat, mask, cand, min_window)
+                    held = np.where(need[:, None], flipped, held)
+                    setpoint = np.where(dec.explored[:, None], held, setpoint)
             if baseline is not None:  # an agent whose M/P basis completed this tick: hover once
                 setpoint = np.nan_to_num(setpoint)
             q_o = setpoint.reshape(n_runs, n, 3)

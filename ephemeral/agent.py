@@ -100,25 +100,49 @@ def explore_away(
     -------
     ndarray, shape (B, 3)
     """
-    b, h = neighbour_mask.shape
-    rows = np.arange(b)
-    nb_ranges = np.where(neighbour_mask & np.isfinite(ranges[:, :h]), ranges[:, :h], np.inf)
+    h = neighbour_mask.shape[1]
     if h == 0:
         return moves
+    # only agents with a move need the (SVD-based) least-squares gradient
+    rows = np.flatnonzero(np.isfinite(moves).all(axis=1))
+    if rows.size == 0:
+        return moves
+    out = np.array(moves, dtype=np.float64, copy=True)
+    out[rows] = _explore_away_rows(state, ranges, neighbour_mask, moves, min_window, rows)
+    return out
+
+
+def _explore_away_rows(
+    state: EstimatorState,
+    ranges: FloatArray,
+    neighbour_mask: BoolArray,
+    moves: FloatArray,
+    min_window: float,
+    rows: NDArray[np.intp],
+) -> FloatArray:
+    """:func:`explore_away` for the agents ``rows`` only; returns their moves (n, 3)."""
+    h = neighbour_mask.shape[1]
+    ranges = ranges[rows]
+    neighbour_mask = neighbour_mask[rows]
+    moves = moves[rows]
+    nb_ranges = np.where(neighbour_mask & np.isfinite(ranges[:, :h]), ranges[:, :h], np.inf)
+    n = rows.size
+    local = np.arange(n)
     nearest = np.argmin(nb_ranges, axis=1)
-    has_nb = np.isfinite(nb_ranges[rows, nearest])
-    p_rows = state.P[rows, :, nearest]  # (B, 3)
-    use_row = state.filled & np.isfinite(p_rows)
-    a_rows = np.where(use_row[:, :, None], state.M, 0.0)
+    has_nb = np.isfinite(nb_ranges[local, nearest])
+    p_rows = state.P[rows, :, nearest]  # (n, 3)
+    use_row = state.filled[rows] & np.isfinite(p_rows)
+    a_rows = np.where(use_row[:, :, None], state.M[rows], 0.0)
     b_rows = np.where(use_row, p_rows, 0.0)
-    u_len = np.linalg.norm(state.u, axis=1)
-    d_change = ranges[rows, nearest] - state.d0[rows, nearest]
+    u = state.u[rows]
+    u_len = np.linalg.norm(u, axis=1)
+    d_change = ranges[local, nearest] - state.d0[rows, nearest]
     use_win = (u_len >= min_window) & np.isfinite(d_change)
     safe_len = np.where(use_win, u_len, 1.0)
-    a_win = np.where(use_win[:, None], state.u / safe_len[:, None], 0.0)
+    a_win = np.where(use_win[:, None], u / safe_len[:, None], 0.0)
     b_win = np.where(use_win, d_change / safe_len, 0.0)
-    a_all = np.concatenate([a_rows, a_win[:, None, :]], axis=1)  # (B, 4, 3)
-    b_all = np.concatenate([b_rows, b_win[:, None]], axis=1)  # (B, 4)
+    a_all = np.concatenate([a_rows, a_win[:, None, :]], axis=1)  # (n, 4, 3)
+    b_all = np.concatenate([b_rows, b_win[:, None]], axis=1)  # (n, 4)
     g = np.einsum("bjr,br->bj", np.linalg.pinv(a_all), b_all)
     slope = np.einsum("bj,bj->b", np.nan_to_num(moves), g)
     scale = np.linalg.norm(np.nan_to_num(moves), axis=1) + 1.0
