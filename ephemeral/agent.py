@@ -36,6 +36,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 EXPLORE_SIGNS: Final = ("random", "cost")
+_RIDGE: Final = 1e-12  # regularisation of the normal equations in explore_away (1/m^2 scale)
 _UNIT_MOVES: Final = np.eye(3)
 
 
@@ -77,8 +78,9 @@ def explore_away(
     """Flip exploration moves that are estimated to approach the nearest neighbour.
 
     For each agent the range gradient ``g`` of its nearest neighbour (by current range) is
-    estimated as the minimum-norm least-squares solution of ``M_r . g = P_r`` over the filled
-    rows, plus the open window (``u / |u|``, ``(d - d0) / |u|``) when ``|u| >= min_window``.
+    estimated as the minimum-norm least-squares solution (regularised normal equations) of
+    ``M_r . g = P_r`` over the filled rows, plus the open window (``u / |u|``,
+    ``(d - d0) / |u|``) when ``|u| >= min_window``.
     A move ``e`` with ``e . g < 0`` is replaced by ``-e``. Without information along ``e``
     (the usual case: Eqs. 7-8 make ``e`` orthogonal to the filled rows, so only the open
     window or a non-orthogonal row can tell), the sign is kept.
@@ -143,7 +145,12 @@ def _explore_away_rows(
     b_win = np.where(use_win, d_change / safe_len, 0.0)
     a_all = np.concatenate([a_rows, a_win[:, None, :]], axis=1)  # (n, 4, 3)
     b_all = np.concatenate([b_rows, b_win[:, None]], axis=1)  # (n, 4)
-    g = np.einsum("bjr,br->bj", np.linalg.pinv(a_all), b_all)
+    # minimum-norm least squares by regularised normal equations: the null space of a_all (the
+    # directions no row or window covers) gets exactly zero gradient, as with the
+    # pseudo-inverse, at a fraction of the cost of a batched SVD
+    ata = np.einsum("bji,bjk->bik", a_all, a_all) + _RIDGE * np.eye(3)
+    atb = np.einsum("bji,bj->bi", a_all, b_all)
+    g = np.linalg.solve(ata, atb[..., None])[..., 0]
     slope = np.einsum("bj,bj->b", np.nan_to_num(moves), g)
     scale = np.linalg.norm(np.nan_to_num(moves), axis=1) + 1.0
     flip = has_nb & (slope < -1e-9 * scale)
