@@ -139,7 +139,17 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.falsify import run_falsify
 
     out = _out_dir(args.out)
-    result = run_falsify(args.spec, budget=args.budget, out_dir=out, progress=not args.no_progress)
+    if not args.duration > 0:
+        raise CliError(f"--duration must be > 0 s, got {args.duration}")
+    result = run_falsify(
+        args.spec,
+        budget=args.budget,
+        out_dir=out,
+        progress=not args.no_progress,
+        scenario=args.scenario,
+        duration=args.duration,
+        seed=args.seed,
+    )
     print(json.dumps(result, indent=2))
     return 0
 
@@ -211,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("falsify", help="search for runs violating a specification")
     p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
     p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
+    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_falsify)
@@ -225,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (CliError, ConfigError, ValueError, OSError) as exc:
+    except (CliError, ConfigError, ValueError, OSError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

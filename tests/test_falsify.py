@@ -1,0 +1,287 @@
+"""Tests of analysis.falsify: the search machinery, its files, its errors and the stored
+counterexamples (replayed as regression tests)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+import analysis.falsify as falsify_module
+from analysis.cli import main
+from analysis.config import load_scenario
+from analysis.falsify import (
+    FalsifyCase,
+    SearchSpace,
+    case_strategy,
+    read_counterexample,
+    replay_counterexample,
+    run_falsify,
+    spec_names,
+)
+from analysis.simulate import spawn_grid
+
+DATA = Path(__file__).parent / "data" / "counterexamples"
+SMALL = SearchSpace(n_drones=(3, 3))
+SHORT = 3.0  # s of simulated flight per example in the unit tests
+
+
+def _pairwise_min(p: np.ndarray) -> float:
+    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+    return float(np.min(d[~np.eye(len(p), dtype=bool)]))
+
+
+def test_spec_names_are_the_robustness_keys() -> None:
+    names = spec_names()
+    for name in ("safety", "compactness", "target_holding", "bounded_violation"):
+        assert name in names
+    assert "longest_violation" not in names  # a duration, its sign is not satisfaction
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_drones": (1, 3)}, "n_drones"),
+        ({"n_drones": (5, 4)}, "n_drones"),
+        ({"sigma_step": 0.0}, "sigma_step"),
+        ({"s_thr": (0.0, 0.3)}, "s_thr"),
+        ({"pair_gap": (0.2, 1.0)}, "pair_gap"),
+        ({"jitter_max": 0.5}, "jitter_max"),
+        ({"noise_models": ()}, "noise_models"),
+    ],
+)
+def test_search_space_rejects_bad_ranges(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        SearchSpace(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"layout": "ring"}, "layout"),
+        ({"jitter": ((0.0, 0.0, 0.0),)}, "jitter"),
+        ({"layout": "close_pair", "jitter": (), "pair_gap": 0.0}, "pair_gap"),
+        ({"sigma": -0.1}, "sigma"),
+    ],
+)
+def test_falsify_case_rejects_bad_values(kwargs: dict, match: str) -> None:
+    good = dict(n_drones=3, layout="jitter", jitter=((0.0, 0.0, 0.0),) * 3, pair_gap=0.0,
+                pair_azimuth=0.0, pair_elevation=0.0, sigma=0.0, noise="white", s_thr=0.3,
+                seed=0)
+    FalsifyCase(**good)
+    with pytest.raises(ValueError, match=match):
+        FalsifyCase(**{**good, **kwargs})
+
+
+@settings(max_examples=40)
+@given(case_strategy(SearchSpace()))
+def test_strategy_stays_within_the_documented_ranges(case) -> None:
+    space = SearchSpace()
+    base = load_scenario("aerial-a")
+    assert space.n_drones[0] <= case.n_drones <= space.n_drones[1]
+    assert 0.0 <= case.sigma <= space.sigma_max
+    assert space.s_thr[0] <= case.s_thr <= space.s_thr[1]
+    assert case.noise in space.noise_models
+    assert 0 <= case.seed <= space.seed_max
+    spawn = case.spawn(base)
+    assert spawn.shape == (case.n_drones, 3)
+    assert _pairwise_min(spawn) >= space.min_spawn_distance
+    spacing = dataclasses.replace(base.flock, n_drones=case.n_drones).grid_spacing
+    grid = spawn_grid(case.n_drones, spacing, base.flock.spawn_height, base.flock.spawn_center)
+    moved = np.abs(spawn - grid)
+    if case.layout == "close_pair":
+        assert space.pair_gap[0] <= case.pair_gap <= space.pair_gap[1]
+        assert abs(case.pair_elevation) <= space.pair_elevation_max
+        # positions are rounded to 0.1 mm per coordinate
+        gap = float(np.linalg.norm(spawn[1] - spawn[0]))
+        assert gap == pytest.approx(case.pair_gap, abs=2e-4)
+        assert np.max(np.delete(moved, 1, axis=0)) <= 1e-4  # only drone 1 leaves the grid
+    else:
+        assert np.max(moved) <= space.jitter_max * spacing + 1e-4
+
+
+def test_errors_leave_no_files(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    with pytest.raises(ValueError, match=r"unknown spec 'nope'; valid specs: .*safety"):
+        run_falsify("nope", budget=1, out_dir=out, progress=False)
+    with pytest.raises(ValueError, match="budget"):
+        run_falsify("safety", budget=0, out_dir=out, progress=False)
+    with pytest.raises(ValueError, match="budget"):
+        run_falsify("safety", budget=True, out_dir=out, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="duration"):
+        run_falsify("safety", budget=1, out_dir=out, progress=False, duration=-1.0)
+    with pytest.raises(ValueError, match=r"metrics\.tau"):
+        run_falsify("safety", budget=1, out_dir=out, progress=False, duration=0.2,
+                    overrides={"metrics.tau": 0.5})
+    with pytest.raises(ValueError, match="unknown config key"):
+        run_falsify("safety", budget=1, out_dir=out, progress=False, overrides={"x.y": 1})
+    with pytest.raises(ValueError, match="noise"):
+        run_falsify("safety", budget=1, out_dir=out, progress=False,
+                    space=SearchSpace(noise_models=("brown",)))
+    assert not out.exists()
+    afile = tmp_path / "a_file"
+    afile.write_text("x")
+    with pytest.raises(ValueError, match="not a directory"):
+        run_falsify("safety", budget=1, out_dir=afile, progress=False)
+    assert afile.read_text() == "x"
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    afile = tmp_path / "f"
+    afile.write_text("")
+    cases = [
+        (["--spec", "nope", "--budget", "1", "--out", str(tmp_path / "a")], "valid specs"),
+        (["--spec", "safety", "--budget", "0", "--out", str(tmp_path / "b")], "budget"),
+        (["--spec", "safety", "--budget", "1", "--out", str(afile)], "not a directory"),
+    ]
+    for args, text in cases:
+        assert main(["falsify", "--no-progress", *args]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and text in err and err.count("\n") == 1
+
+
+def test_cli_runs_the_search_with_a_progress_bar(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cli"
+    assert main(["falsify", "--spec", "compactness", "--budget", "1", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)  # stdout is the summary, nothing else
+    assert result["spec"] == "compactness" and result["budget"] == 1
+    assert result["evaluated"] == 1 and len(_rows(out)) == 1
+    assert "1/1" in captured.err  # the bar counts simulations against the budget
+    assert json.loads((out / "summary.json").read_text()) == result
+
+
+def _rows(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "evaluations.jsonl").read_text().splitlines()]
+
+
+def test_small_search_records_every_simulation_and_is_deterministic(tmp_path: Path) -> None:
+    kwargs = dict(budget=3, progress=False, duration=SHORT, seed=3, space=SMALL)
+    first = run_falsify("safety", out_dir=tmp_path / "a", **kwargs)
+    second = run_falsify("safety", out_dir=tmp_path / "b", **kwargs)
+    rows = _rows(tmp_path / "a")
+    assert 1 <= first["evaluated"] <= 3 and len(rows) == first["evaluated"]
+    assert [r["index"] for r in rows] == list(range(len(rows)))
+    cases = [json.dumps(r["case"], sort_keys=True) for r in rows]
+    assert len(set(cases)) == len(cases)  # each distinct example is simulated once
+    for r in rows:
+        assert r["robustness"] == r["all_specs"]["safety"]
+    values = [r["robustness"] for r in rows]
+    assert first["best_robustness"] == min(values)
+    assert first["violations"] == sum(v < 0 for v in values)
+    for name in ("evaluations.jsonl", "summary.json"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert json.loads((tmp_path / "a" / "summary.json").read_text()) == first == second
+
+
+def test_counterexamples_are_shrunk_saved_and_replay(tmp_path: Path) -> None:
+    # r_tar of 1 mm: every run violates target holding, so every example is a counterexample
+    # and shrinking must reach the simplest point of the space.
+    out = tmp_path / "cx"
+    (out).mkdir()
+    (out / "counterexample_07.toml").write_text("stale")
+    result = run_falsify(
+        "target_holding", budget=4, out_dir=out, progress=False, duration=SHORT,
+        space=SearchSpace(n_drones=(3, 4)),
+        overrides={"metrics.r_tar": 1e-3, "metrics.t_hold": 1.0},
+    )
+    files = sorted(p.name for p in out.glob("counterexample_*.toml"))
+    assert files == [c["file"] for c in result["counterexamples"]] and len(files) >= 2
+    first = result["counterexamples"][0]["case"]
+    assert first["n_drones"] == 3 and first["layout"] == "jitter" and first["seed"] == 0
+    assert first["sigma"] == 0.0 and first["s_thr"] == SearchSpace().s_thr[0]
+    assert not any(any(row) for row in first["jitter"])
+    seen = {json.dumps(c["case"], sort_keys=True) for c in result["counterexamples"]}
+    assert len(seen) == len(files)
+    cx = read_counterexample(out / files[0])
+    assert cx.spec == "target_holding" and cx.seed == 0 and cx.config.name == "counterexample_00"
+    assert cx.config.timing.duration == SHORT and cx.config.flock.n_drones == 3
+    assert cx.config.metrics.r_tar == 1e-3  # the thresholds travel with the file
+    assert cx.robustness < 0
+    assert replay_counterexample(out / files[0]) == cx.robustness
+
+
+def test_a_failing_simulation_stops_the_search_unshrunk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = []
+
+    def broken(cfg, *, seeds, progress=False):
+        calls.append(seeds)
+        raise FloatingPointError("boom")
+
+    monkeypatch.setattr(falsify_module, "simulate", broken)
+    with pytest.raises(RuntimeError, match="boom"):
+        run_falsify("safety", budget=5, out_dir=tmp_path, progress=False, space=SMALL)
+    assert len(calls) == 1  # not retried or shrunk as if it were a counterexample
+    assert (tmp_path / "evaluations.jsonl").read_text() == ""
+
+
+def test_read_counterexample_needs_the_header(tmp_path: Path) -> None:
+    path = tmp_path / "plain.toml"
+    path.write_text('[flock]\nn_drones = 3\n')
+    with pytest.raises(ValueError, match="falsify"):
+        read_counterexample(path)
+
+
+# Stored counterexamples found by `python -m analysis falsify` (papers/falsification_notes.md).
+# Each entry: file name -> (kind, reason). "limit": a violation of a property the seed claims
+# (Sec. 4.2 / 5.2); the test asserts the property and is expected to fail. "expected": a
+# violation outside what the seed claims; the test asserts that it still violates.
+STORED: dict[str, tuple[str, str]] = {
+    "safety_two_drones.toml": (
+        "expected",
+        "two drones spawned 0.40 m apart, pink noise 0.16 m, come to 0.192 m for 0.41 s while "
+        "exploring: short and above contact (2 r_drone = 0.14 m), as Sec. 5.2 allows.",
+    ),
+    "bounded_violation_two_drones.toml": (
+        "limit",
+        "two drones spawned 0.40 m apart (pink noise 0.185 m) both explore with no basis "
+        "(Sec. 2.2) and stay below dist_thr for 1.80 s, down to 0.137 m (contact): Sec. 4.2's "
+        "two-agent argument presumes a learned basis and Sec. 5.2 claims only short moments.",
+    ),
+    "safety_close_pair_9drones.toml": (
+        "limit",
+        "nine noiseless drones, one pair spawned 0.40 m apart: both explore blindly (no basis "
+        "until 2.8 s) and touch, 0.098 m < 2 r_drone, a collision that Sec. 4.2 rules out.",
+    ),
+    "compactness_noise_3drones.toml": (
+        "limit",
+        "three drones with 0.11 m white range noise (the authors' level): after settling, "
+        "agents lose their basis and re-explore and the radius exceeds radius_thr for about "
+        "1.3 s near t = 24 s: no non-dispersion (Sec. 4.2) under the authors' noise.",
+    ),
+    "target_holding_5drones_grid.toml": (
+        "limit",
+        "the authors' 5-drone grid, noiseless, seed 0: every agent has a basis and none "
+        "explores after 20 s, yet the centroid slides from 0.63 m to 1.19 m off the target "
+        "by 30 s: the target is not held within r_tar (Sec. 5 goal).",
+    ),
+}
+
+
+def _stored_params() -> list:
+    params = []
+    for path in sorted(DATA.glob("*.toml")):
+        kind, reason = STORED.get(path.name, ("limit", "unclassified counterexample"))
+        marks = []
+        if kind == "limit":
+            marks = [pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason)]
+        params.append(pytest.param(path, kind, marks=marks, id=path.stem))
+    return params
+
+
+@pytest.mark.parametrize(("path", "kind"), _stored_params())
+def test_stored_counterexample(path: Path, kind: str) -> None:
+    cx = read_counterexample(path)
+    rob = replay_counterexample(path)
+    if kind == "limit":
+        assert rob >= 0, f"{cx.spec} still violated: robustness {rob:.4g}"
+    else:
+        assert rob < 0, f"{cx.spec} no longer violated: robustness {rob:.4g}"
