@@ -300,26 +300,40 @@ def write_reproduction(papers: Path) -> Path:
     proofs = _load(fig / "proofs.json")
     if proofs is not None:
         lines += [
-            "z3 (stage `proofs`; assumptions in `formal_notes.md`):",
+            "z3 (stage `proofs`), two agents, exact range predictions, the cost of Eqs. 16-17 with "
+            "the literal flat floor (the ramp default is covered by the Hypothesis property in "
+            "`tests/test_section42.py`, not by z3); parameter ranges `GENERAL` (they contain the "
+            "authors' values); assumptions and the meaning of each counterexample in "
+            "`formal_notes.md`:",
             "",
             "| claim | status | time [s] |",
             "|---|---|---|",
         ]
         for p in proofs["proofs"]:
-            lines.append(f"| {p['claim']} | {p['status']} | {p['seconds']:.1f} |")
+            claim = p["claim"].replace("|", "\\|")
+            lines.append(f"| {claim} | {p['status']} | {p['seconds']:.1f} |")
         lines.append("")
     fal = _load(fig / "falsify" / "summary.json")
     if fal is not None:
-        keys = ("spec", "budget", "evaluated", "best_robustness", "counterexamples")
-        shown = {k: fal.get(k) for k in keys if k in fal}
         lines += [
-            "Falsification (stage `falsify`, `falsification_notes.md`):",
+            f"Falsification of `{fal.get('spec')}` (stage `falsify`: "
+            f"`python -m analysis falsify --spec {fal.get('spec')} --budget {fal.get('budget')}`; "
+            "search space and the stored regression counterexamples in "
+            "`falsification_notes.md`): "
+            f"{fal.get('evaluated')} runs, {fal.get('violations', '-')} violating, best "
+            f"robustness {_f(fal.get('best_robustness'), '.3f')} m.",
             "",
-            "```",
-            json.dumps(shown, indent=2),
-            "```",
-            "",
+            "| counterexample | robustness [m] | drones | layout | range noise [m] | s_thr [m] |",
+            "|---|---|---|---|---|---|",
         ]
+        for c in fal.get("counterexamples", []):
+            case = c.get("case", {})
+            lines.append(
+                f"| `figures/falsify/{c.get('file')}` | {_f(c.get('robustness'), '.3f')} | "
+                f"{case.get('n_drones')} | {case.get('layout')} | {case.get('sigma')} "
+                f"({case.get('noise')}) | {case.get('s_thr')} |"
+            )
+        lines.append("")
     lines += [
         "STL specifications (safety, compactness, target holding, bounded violation) are evaluated "
         "for every run; their robustness values are in each `summary.json` and in "
@@ -348,14 +362,20 @@ def write_reproduction(papers: Path) -> Path:
     else:
         lines += ["(stage `bench` has not been run)", ""]
 
-    lines += [
-        "## 7. Findings",
-        "",
-        "The numbered findings (livelock, coplanar bases, thresholds, held exploration, the Eq. 17 "
-        "collapse zone, neighbour-motion bias, target dominance, the radius threshold, inertial "
-        "drift, the dead band) are listed with their tests in `papers/README.md`.",
-        "",
-    ]
+    lines += ["## 7. Findings", ""]
+    readme = papers / "README.md"
+    text = readme.read_text(encoding="utf-8") if readme.exists() else ""
+    marker = "## Deviations and findings"
+    if marker in text:
+        body = text.split(marker, 1)[1].strip()
+        lines += [
+            "The findings, as kept in `papers/README.md` (each with its test or command):",
+            "",
+            body,
+            "",
+        ]
+    else:
+        lines += ["(papers/README.md has no findings section)", ""]
     out = papers / "reproduction.md"
     atomic_write_text(out, "\n".join(lines))
     return out
