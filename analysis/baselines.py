@@ -329,7 +329,8 @@ def rls_predict(state: RLSState, params: RLSParams, U: ArrayLike) -> FloatArray:
     (1, 4, 2)
     """
     Ub = candidates_per_agent(U, state.n_agents)
-    out = np.einsum("bci,bik->bck", Ub, state.W)
+    # (C, 3) @ (B, 3, K) broadcasts to (B, C, K) as one BLAS call per agent
+    out = np.matmul(Ub, state.W)
     ready = rls_is_ready(state, params)
     return np.where(ready[:, None, :], out, np.nan)
 

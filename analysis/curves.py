@@ -1,0 +1,456 @@
+"""All curves of issue 5 from one call: ``python -m analysis curves [--quick] --out DIR``.
+
+Curves 1-4 (open loop) and the consistency table come from :mod:`analysis.openloop` and
+:mod:`analysis.consistency`. Curve 5 is the closed loop (the seed's Section 5 experiment,
+scenario ``aerial-a``): flock quality against the range noise sigma,
+
+* ``closed_loop_quality_vs_range_noise``: 5, 9 and 15 drones, white and pink ("low-pass", the
+  authors') range noise, the seed's M/P estimator;
+* ``closed_loop_predictors``: at one flock size and white noise, the M/P estimator against the
+  exact-geometry oracle and the RLS and range-only EKF baselines (:mod:`analysis.predictors`).
+
+Flock quality per run (:func:`analysis.results.run_summary`): ``dist_ok_fraction`` (share of
+samples after the switch-on with min distance >= dist_thr, Eq. 22), ``radius_ok_fraction``
+(share after the settle window with radius <= radius_thr, Eq. 24), the final centroid-target
+distance and its mean after the settle window (m). Each CSV row is one grid cell with the
+median and the 10 % and 90 % quantiles over seeds.
+
+Every closed-loop run is one point ``(overrides, seed)`` of a :func:`analysis.sweep.run_sweep`
+under ``out_dir/sweeps/`` (one directory per version of the code, :func:`code_tag`): an
+interrupted ``curves`` run resumes and recomputes only the runs that are missing. The
+open-loop curves are recomputed each time (fixed seeds, deterministic).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.config import ConfigError, apply_overrides, load_scenario
+from analysis.consistency import run_consistency
+from analysis.openloop import run_openloop_curves
+from analysis.openloop_figures import Row, write_csv
+from analysis.results import run_summary
+from analysis.simulate import simulate
+from analysis.sweep import SweepResult, run_sweep
+
+__all__ = [
+    "FULL",
+    "METRICS",
+    "QUICK",
+    "ClosedLoopGrid",
+    "closed_loop_point",
+    "code_tag",
+    "plot_closed_loop",
+    "run_curves",
+    "run_noise_sweep",
+    "run_predictor_sweep",
+    "summarise",
+    "supported_predictors",
+]
+
+SCENARIO = "aerial-a"
+PREDICTORS = ("estimator", "oracle", "rls", "ekf")
+METRICS = (
+    ("dist_ok_fraction", "share of samples with min distance >= dist_thr"),
+    ("radius_ok_fraction", "share of settled samples with radius <= radius_thr"),
+    ("centroid_error_mean", "mean centroid-target distance after settling [m]"),
+)
+_EXTRA = ("centroid_target_error", "explore_fraction", "min_distance")
+_NOISE_DIR = "closed_loop_noise"
+_PRED_DIR = "closed_loop_predictors"
+
+
+@dataclass(frozen=True)
+class ClosedLoopGrid:
+    """The closed-loop part of the curves (curve 5).
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        Flock sizes |D| (>= 2 each).
+    sigmas : tuple of float
+        Range noise sigma values, m (>= 0 each).
+    noises : tuple of str
+        Range noise models (``"white"``, ``"pink"``, ``"gauss-markov"``).
+    seeds : tuple of int
+        Seeds of the noise sweep (distinct, >= 0); one closed-loop run each.
+    duration : float
+        Simulated time after the switch-on, s (> 0).
+    settle_window : float
+        Time after the switch-on from which the radius and the centroid error count, s
+        (0 <= settle_window < duration).
+    predictor_size : int
+        Flock size of the predictor comparison.
+    predictor_sigmas : tuple of float
+        Sigma values of the predictor comparison (white noise), m.
+    predictor_seeds : tuple of int
+        Seeds of the predictor comparison.
+    """
+
+    sizes: tuple[int, ...]
+    sigmas: tuple[float, ...]
+    noises: tuple[str, ...]
+    seeds: tuple[int, ...]
+    duration: float
+    settle_window: float
+    predictor_size: int
+    predictor_sigmas: tuple[float, ...]
+    predictor_seeds: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if not self.sizes or any(n < 2 for n in self.sizes) or self.predictor_size < 2:
+            raise ValueError(f"flock sizes must be >= 2, got {self.sizes}, {self.predictor_size}")
+        if not self.sigmas or any(not s >= 0 for s in (*self.sigmas, *self.predictor_sigmas)):
+            raise ValueError(f"sigmas must be >= 0 m, got {self.sigmas}, {self.predictor_sigmas}")
+        if not self.predictor_sigmas or not self.noises:
+            raise ValueError("predictor_sigmas and noises must not be empty")
+        if not self.seeds or not self.predictor_seeds:
+            raise ValueError("seeds and predictor_seeds must not be empty")
+        if not (self.duration > 0 and 0 <= self.settle_window < self.duration):
+            raise ValueError(
+                f"need duration > 0 and 0 <= settle_window < duration (s), got "
+                f"{self.duration}, {self.settle_window}"
+            )
+
+
+QUICK = ClosedLoopGrid(
+    sizes=(5, 9, 15),
+    sigmas=(0.0, 0.2),
+    noises=("white", "pink"),
+    seeds=(0, 1),
+    duration=20.0,
+    settle_window=10.0,
+    predictor_size=5,
+    predictor_sigmas=(0.1,),
+    predictor_seeds=(0, 1),
+)
+FULL = ClosedLoopGrid(
+    sizes=(5, 9, 15),
+    sigmas=(0.0, 0.05, 0.1, 0.15, 0.2, 0.3),
+    noises=("white", "pink"),
+    seeds=tuple(range(20)),
+    duration=60.0,
+    settle_window=20.0,
+    predictor_size=9,
+    predictor_sigmas=(0.0, 0.1, 0.2, 0.3),
+    predictor_seeds=tuple(range(10)),
+)
+
+
+def closed_loop_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One closed-loop run of scenario ``aerial-a`` with ``overrides``: the sweep's point.
+
+    Parameters
+    ----------
+    overrides : dict
+        ``section.key`` config overrides (:func:`analysis.config.apply_overrides`).
+    seed : int
+        Seed of the run.
+
+    Returns
+    -------
+    dict
+        The run summary (:func:`analysis.results.run_summary`) plus ``centroid_error_mean``
+        (m, after ``metrics.settle_window``) and ``wall_seconds``.
+
+    Raises
+    ------
+    ConfigError
+        For an override the configuration rejects.
+
+    Examples
+    --------
+    >>> closed_loop_point({"timing.duration": 2.0}, 0)["n_drones"]  # doctest: +SKIP
+    5
+    """
+    cfg = apply_overrides(load_scenario(SCENARIO), overrides)
+    run = simulate(cfg, seeds=[seed])
+    window = cfg.metrics.settle_window
+    out = run_summary(run, 0, settle_window=window)
+    settled = run.times >= window
+    out["centroid_error_mean"] = float(np.mean(run.centroid_error[0, settled]))
+    out["wall_seconds"] = float(run.wall_seconds)
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in out.items()}
+
+
+def summarise(rows: Sequence[dict[str, Any]], by: Sequence[str]) -> list[Row]:
+    """Median and 10-90 % band over seeds of every metric, one row per cell of ``by``.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Sweep records (:func:`analysis.sweep.load_results`); failed ones count in
+        ``n_failed`` only.
+    by : sequence of str
+        Override keys that define a cell (e.g. ``"flock.n_drones"``, ``"range.sigma"``).
+
+    Returns
+    -------
+    list of dict
+        Keys: the last part of each ``by`` key (``n_drones``, ``sigma``, ...), then for each
+        metric ``<name>_median``, ``<name>_p10``, ``<name>_p90``, then ``n_seeds`` and
+        ``n_failed``. Cells in the order of first appearance. A metric that is None in a run
+        (no sample) is left out of that cell's quantiles (NaN when none is left).
+
+    Examples
+    --------
+    >>> recs = [{"overrides": {"flock.n_drones": 5}, "status": "ok",
+    ...          "result": {"dist_ok_fraction": 0.9}}]
+    >>> row = summarise(recs, ["flock.n_drones"])[0]
+    >>> row["n_drones"], row["dist_ok_fraction_median"], row["n_seeds"]
+    (5, 0.9, 1)
+    """
+    cells: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for rec in rows:
+        cells.setdefault(tuple(rec["overrides"][k] for k in by), []).append(rec)
+    out: list[Row] = []
+    for cell, recs in cells.items():
+        ok = [r["result"] for r in recs if r.get("status") == "ok"]
+        row: Row = {k.split(".")[-1]: v for k, v in zip(by, cell, strict=True)}
+        for name in (*(m for m, _ in METRICS), *_EXTRA):
+            vals = np.array([r[name] for r in ok if r.get(name) is not None], dtype=float)
+            # a metric absent from every run stays NaN
+            if vals.size:
+                p10, p50, p90 = np.percentile(vals, [10, 50, 90])
+            else:
+                p10 = p50 = p90 = float("nan")
+            row |= {f"{name}_median": float(p50), f"{name}_p10": float(p10)}
+            row[f"{name}_p90"] = float(p90)
+        row |= {"n_seeds": len(ok), "n_failed": len(recs) - len(ok)}
+        out.append(row)
+    return out
+
+
+def _fixed(grid: ClosedLoopGrid) -> dict[str, list[Any]]:
+    return {
+        "timing.duration": [grid.duration],
+        "metrics.settle_window": [grid.settle_window],
+    }
+
+
+def run_noise_sweep(
+    out_dir: Path, grid: ClosedLoopGrid, *, executor: str = "process", progress: bool = False
+) -> tuple[list[Row], SweepResult]:
+    """Curve 5 proper: every size x noise model x sigma x seed with the M/P estimator.
+
+    Writes the runs into ``out_dir`` (a sweep directory) and returns the summary rows
+    (:func:`summarise` by ``n_drones``, ``noise``, ``sigma``) and the sweep's result.
+    """
+    sweep: dict[str, list[Any]] = {
+        "flock.n_drones": list(grid.sizes),
+        "range.noise": list(grid.noises),
+        "range.sigma": list(grid.sigmas),
+        "search.predictor": ["estimator"],
+        **_fixed(grid),
+    }
+    res = run_sweep(
+        closed_loop_point, sweep, list(grid.seeds), out_dir, executor=executor, progress=progress
+    )
+    by = ("flock.n_drones", "range.noise", "range.sigma", "search.predictor")
+    return summarise(res.rows, by), res
+
+
+def supported_predictors(names: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """Split predictor names into those the simulation's config accepts and those it rejects.
+
+    Returns
+    -------
+    (accepted, rejected) : list of names, and name -> the configuration's error message.
+
+    Examples
+    --------
+    >>> supported_predictors(["estimator", "nonsense"])[0]
+    ['estimator']
+    """
+    base = load_scenario(SCENARIO)
+    accepted: list[str] = []
+    rejected: dict[str, str] = {}
+    for name in names:
+        try:
+            apply_overrides(base, {"search.predictor": name})
+        except ConfigError as exc:
+            rejected[name] = str(exc)
+        else:
+            accepted.append(name)
+    return accepted, rejected
+
+
+def run_predictor_sweep(
+    out_dir: Path,
+    grid: ClosedLoopGrid,
+    *,
+    predictors: Sequence[str] = PREDICTORS,
+    executor: str = "process",
+    progress: bool = False,
+) -> tuple[list[Row], SweepResult | None, dict[str, str]]:
+    """The predictor comparison: ``predictor_size`` drones, white noise, each accepted predictor.
+
+    Predictors the simulation rejects (:func:`supported_predictors`) are skipped and returned
+    with the reason. Returns the summary rows (by ``predictor``, ``sigma``), the sweep result
+    (None when no predictor is accepted) and the skipped predictors.
+    """
+    accepted, rejected = supported_predictors(predictors)
+    if not accepted:
+        return [], None, rejected
+    sweep: dict[str, list[Any]] = {
+        "flock.n_drones": [grid.predictor_size],
+        "range.noise": ["white"],
+        "search.predictor": accepted,
+        "range.sigma": list(grid.predictor_sigmas),
+        **_fixed(grid),
+    }
+    seeds = list(grid.predictor_seeds)
+    res = run_sweep(closed_loop_point, sweep, seeds, out_dir, executor=executor, progress=progress)
+    by = ("flock.n_drones", "range.noise", "search.predictor", "range.sigma")
+    return summarise(res.rows, by), res, rejected
+
+
+def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], title: str) -> Path:
+    """PNG: one panel per metric of :data:`METRICS` against sigma, median line and 10-90 % band.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        :func:`summarise` rows holding ``sigma`` and the ``series`` keys.
+    path : Path
+        Output PNG.
+    series : sequence of str
+        Row keys whose combination makes one line (e.g. ``("n_drones", "noise")``).
+    title : str
+        Figure title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(13.0, 4.2), dpi=110)
+    keys = list(dict.fromkeys(tuple(r[k] for k in series) for r in rows))
+    styles = ("-", "--", ":", "-.")
+    first = list(dict.fromkeys(k[0] for k in keys))  # colour per first key, grid order
+    last = list(dict.fromkeys(k[-1] for k in keys))  # line style per last key
+    for key in keys:
+        sel = sorted((r for r in rows if tuple(r[k] for k in series) == key), key=_sigma)
+        x = np.array([_sigma(r) for r in sel])
+        colour = f"C{first.index(key[0]) % 10}"
+        style = styles[last.index(key[-1]) % len(styles)]
+        label = ", ".join(f"{k}={v}" for k, v in zip(series, key, strict=True))
+        for ax, (name, _) in zip(axes, METRICS, strict=True):
+            med = np.array([float(r[f"{name}_median"]) for r in sel])
+            lo = np.array([float(r[f"{name}_p10"]) for r in sel])
+            hi = np.array([float(r[f"{name}_p90"]) for r in sel])
+            ax.plot(x, med, style, color=colour, marker="o", ms=3, label=label)
+            ax.fill_between(x, lo, hi, color=colour, alpha=0.12)
+    for ax, (_, desc) in zip(axes, METRICS, strict=True):
+        ax.set_xlabel("range noise sigma [m]")
+        ax.set_ylabel(desc, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6)
+    fig.suptitle(f"{title} (median and 10-90 % band over seeds)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _sigma(row: Row) -> float:
+    return float(row["sigma"])
+
+
+def code_tag() -> str:
+    """Hash of the source that a closed-loop run depends on: 10 hex digits.
+
+    SHA-256 over the path and content of every ``*.py`` file of ``ephemeral/``, ``dynamics/``
+    and ``analysis/`` and every scenario file, in sorted order. It names the sweep directories,
+    so a resumed ``curves`` run reuses only runs computed by the same code (the sweep's point
+    key covers the overrides and the seed, not the code).
+
+    Examples
+    --------
+    >>> len(code_tag())
+    10
+    """
+    root = Path(__file__).resolve().parent.parent
+    files = [p for pkg in ("ephemeral", "dynamics", "analysis") for p in (root / pkg).rglob("*.py")]
+    files += list((root / "analysis" / "scenarios").glob("*.toml"))
+    digest = hashlib.sha256()
+    for path in sorted(files):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:10]
+
+
+def _log(progress: bool, text: str) -> None:
+    if progress:
+        print(text, file=sys.stderr, flush=True)
+
+
+def run_curves(out_dir: Path, *, quick: bool, progress: bool = True) -> list[Path]:
+    """Write every curve of issue 5 (CSV + PNG) and the consistency table into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Output directory; the closed-loop runs go to
+        ``out_dir/sweeps/closed_loop_{noise,predictors}[_quick]-<code_tag()>`` and are reused
+        by a later call with the same code (resume).
+    quick : bool
+        Tiny grids and short runs (:data:`QUICK`, under 3 minutes on 2 cores) instead of
+        :data:`FULL`.
+    progress : bool
+        Progress bars and messages on stderr.
+
+    Returns
+    -------
+    list of Path
+        Every file written (open-loop curves, consistency, curve 5 CSV and PNG).
+
+    Examples
+    --------
+    >>> run_curves(Path("/tmp/curves"), quick=True, progress=False)  # doctest: +SKIP
+    """
+    out_dir = Path(out_dir)
+    grid = QUICK if quick else FULL
+    tag = f"{'_quick' if quick else ''}-{code_tag()}"
+    _log(progress, "curves 1-4 (open loop) ...")
+    paths = run_openloop_curves(out_dir, quick=quick)
+    _log(progress, "consistency table ...")
+    paths += run_consistency(out_dir, quick=quick)
+    _log(progress, "curve 5: closed-loop flock quality vs range noise ...")
+    rows, _ = run_noise_sweep(out_dir / "sweeps" / f"{_NOISE_DIR}{tag}", grid, progress=progress)
+    name = "closed_loop_quality_vs_range_noise"
+    paths.append(write_csv(rows, out_dir / f"{name}.csv"))
+    paths.append(
+        plot_closed_loop(
+            rows,
+            out_dir / f"{name}.png",
+            series=("n_drones", "noise"),
+            title="Closed loop, M/P estimator, AERIAL-A",
+        )
+    )
+    _log(progress, "curve 5: predictor comparison ...")
+    rows, _, skipped = run_predictor_sweep(
+        out_dir / "sweeps" / f"{_PRED_DIR}{tag}", grid, progress=progress
+    )
+    for pred, why in skipped.items():
+        _log(progress, f"predictor {pred!r} skipped: the simulation rejects it ({why})")
+    if rows:
+        name = "closed_loop_predictors"
+        paths.append(write_csv(rows, out_dir / f"{name}.csv"))
+        paths.append(
+            plot_closed_loop(
+                rows,
+                out_dir / f"{name}.png",
+                series=("predictor", "noise"),
+                title=f"Closed loop, {grid.predictor_size} drones, white noise, by predictor",
+            )
+        )
+    return paths

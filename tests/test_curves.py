@@ -1,0 +1,173 @@
+"""Tests of analysis.curves: curve 5 (closed loop) on a tiny grid, its CSV/PNG and resumption."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.curves import (
+    FULL,
+    METRICS,
+    QUICK,
+    ClosedLoopGrid,
+    closed_loop_point,
+    code_tag,
+    plot_closed_loop,
+    run_noise_sweep,
+    run_predictor_sweep,
+    summarise,
+    supported_predictors,
+)
+from analysis.openloop_figures import Row, write_csv
+from analysis.sweep import SweepResult, run_sweep
+
+Tiny = tuple[Path, list[Row], SweepResult]
+
+TINY = ClosedLoopGrid(
+    sizes=(5,),
+    sigmas=(0.0, 0.2),
+    noises=("white",),
+    seeds=(0,),
+    duration=6.0,
+    settle_window=3.0,
+    predictor_size=5,
+    predictor_sigmas=(0.1,),
+    predictor_seeds=(0,),
+)
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory: pytest.TempPathFactory) -> Tiny:
+    out = tmp_path_factory.mktemp("curves") / "sweeps" / "noise"
+    rows, res = run_noise_sweep(out, TINY, executor="serial")
+    return out, rows, res
+
+
+def test_tiny_noise_sweep_rows(tiny_sweep: Tiny) -> None:
+    _, rows, res = tiny_sweep
+    assert res.ok and res.n_total == 2 and res.n_computed == 2
+    assert [(r["n_drones"], r["noise"], r["sigma"]) for r in rows] == [
+        (5, "white", 0.0),
+        (5, "white", 0.2),
+    ]
+    for row in rows:
+        assert row["n_seeds"] == 1 and row["n_failed"] == 0
+        for name, _ in METRICS:
+            lo, med, hi = (float(row[f"{name}_{q}"]) for q in ("p10", "median", "p90"))
+            assert lo <= med <= hi
+        assert 0.0 <= float(row["dist_ok_fraction_median"]) <= 1.0
+        assert 0.0 <= float(row["radius_ok_fraction_median"]) <= 1.0
+        assert float(row["centroid_error_mean_median"]) >= 0.0
+
+
+def test_point_records_the_run_settings(tiny_sweep: Tiny) -> None:
+    _, _, res = tiny_sweep
+    for rec in res.rows:
+        result = rec["result"]
+        assert result["n_drones"] == 5 and result["seed"] == rec["seed"]
+        assert rec["overrides"]["timing.duration"] == TINY.duration
+        assert rec["overrides"]["search.predictor"] == "estimator"
+
+
+def test_resume_does_not_recompute(tiny_sweep: Tiny) -> None:
+    out, rows, _ = tiny_sweep
+    mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
+    rows2, res2 = run_noise_sweep(out, TINY, executor="serial")
+    assert res2.n_skipped == 2 and res2.n_computed == 0
+    assert rows2 == rows
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")} == mtimes
+
+
+def test_resume_after_an_interrupted_sweep_computes_only_the_missing_point(
+    tiny_sweep: Tiny, tmp_path: Path
+) -> None:
+    out, rows, _ = tiny_sweep
+    copy = tmp_path / "noise"
+    (copy / "points").mkdir(parents=True)
+    files = sorted((out / "points").glob("*.json"))
+    (copy / "points" / files[0].name).write_bytes(files[0].read_bytes())  # one point survived
+    rows2, res2 = run_noise_sweep(copy, TINY, executor="serial")
+    assert (res2.n_skipped, res2.n_computed) == (1, 1)
+    assert rows2 == rows  # deterministic in (overrides, seed)
+
+
+def test_csv_columns_and_png(tiny_sweep: Tiny, tmp_path: Path) -> None:
+    _, rows, _ = tiny_sweep
+    path = write_csv(rows, tmp_path / "closed_loop_quality_vs_range_noise.csv")
+    with path.open() as fh:
+        header = next(csv.reader(fh))
+    for col in ("n_drones", "noise", "sigma", "n_seeds", "n_failed"):
+        assert col in header
+    for name in ("dist_ok_fraction", "radius_ok_fraction", "centroid_error_mean"):
+        assert {f"{name}_median", f"{name}_p10", f"{name}_p90"} <= set(header)
+    png = plot_closed_loop(rows, tmp_path / "c5.png", series=("n_drones", "noise"), title="t")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_summarise_quantiles_against_numpy_reference() -> None:
+    vals = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]
+    recs = [
+        {"overrides": {"flock.n_drones": 5}, "status": "ok", "result": {"dist_ok_fraction": v}}
+        for v in vals
+    ]
+    recs.append({"overrides": {"flock.n_drones": 5}, "status": "failed", "error": {}})
+    recs.append(
+        {"overrides": {"flock.n_drones": 9}, "status": "ok", "result": {"dist_ok_fraction": None}}
+    )
+    row5, row9 = summarise(recs, ["flock.n_drones"])
+    # for 0..10 the linear-interpolation quantiles are exactly 1, 5 and 9
+    assert (row5["dist_ok_fraction_p10"], row5["dist_ok_fraction_median"]) == (1.0, 5.0)
+    assert row5["dist_ok_fraction_p90"] == 9.0
+    assert (row5["n_seeds"], row5["n_failed"]) == (11, 1)
+    assert np.isnan(float(row9["dist_ok_fraction_median"])) and row9["n_seeds"] == 1
+
+
+def test_a_rejected_override_is_a_failed_point(tmp_path: Path) -> None:
+    res = run_sweep(
+        closed_loop_point, {"range.sigma": [-1.0]}, [0], tmp_path, executor="serial", progress=False
+    )
+    assert res.n_failed == 1
+    assert res.rows[0]["error"]["type"] == "ConfigError"
+    record = json.loads(next((tmp_path / "points").glob("*.json")).read_text())
+    assert record["status"] == "failed"
+
+
+def test_supported_predictors_split() -> None:
+    accepted, rejected = supported_predictors(["estimator", "oracle", "no-such-predictor"])
+    assert accepted == ["estimator", "oracle"]
+    assert list(rejected) == ["no-such-predictor"]
+    assert "search.predictor" in rejected["no-such-predictor"]
+
+
+def test_predictor_sweep_skips_rejected_predictors(tmp_path: Path) -> None:
+    rows, res, skipped = run_predictor_sweep(
+        tmp_path, TINY, predictors=("estimator", "no-such-predictor"), executor="serial"
+    )
+    assert list(skipped) == ["no-such-predictor"]
+    assert res is not None and res.ok and res.n_total == 1
+    assert [(r["predictor"], r["sigma"], r["n_drones"]) for r in rows] == [("estimator", 0.1, 5)]
+    rows, res, skipped = run_predictor_sweep(
+        tmp_path / "none", TINY, predictors=("no-such-predictor",), executor="serial"
+    )
+    assert rows == [] and res is None and list(skipped) == ["no-such-predictor"]
+
+
+def test_grids_cover_the_issue_and_are_validated() -> None:
+    for grid in (QUICK, FULL):
+        assert set(grid.sizes) == {5, 9, 15}
+        assert set(grid.noises) == {"white", "pink"}
+    assert min(FULL.sigmas) == 0.0 and max(FULL.sigmas) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="settle_window"):
+        ClosedLoopGrid(**{**TINY.__dict__, "settle_window": 6.0})
+    with pytest.raises(ValueError, match="sigmas"):
+        ClosedLoopGrid(**{**TINY.__dict__, "sigmas": (-0.1,)})
+
+
+def test_code_tag_is_a_stable_hash_of_the_source() -> None:
+    tag = code_tag()
+    assert tag == code_tag()
+    assert len(tag) == 10 and int(tag, 16) >= 0
