@@ -282,8 +282,9 @@ def write_reproduction(papers: Path) -> Path:
 
     lines += ["## 4. Error-vs-noise curves, baselines and consistency", ""]
     curves = fig / "curves"
-    pngs = sorted(curves.glob("**/*.png")) if curves.exists() else []
-    pngs += sorted(fig.glob("openloop_*.png"))
+    pngs = sorted(p for p in curves.glob("*.png")) if curves.exists() else []
+    if not pngs:  # the open-loop curves written by analysis.openloop directly
+        pngs = sorted(fig.glob("openloop_*.png"))
     if pngs:
         lines.append(
             "Stage `curves` (`python -m analysis curves --out papers/figures/curves`); "
