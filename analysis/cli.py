@@ -48,7 +48,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.config import apply_overrides, load_scenario, parse_override
     from analysis.plots import save_run_figures
-    from analysis.results import atomic_write_text, provenance, run_summary
+    from analysis.reproduce import summary_rows
+    from analysis.results import atomic_write_text, provenance
     from analysis.simulate import simulate
 
     out = _out_dir(args.out)
@@ -65,20 +66,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     run = simulate(cfg, seeds=seeds, progress=not args.no_progress)
     out.mkdir(parents=True, exist_ok=True)
     run.save(out / "run")
-    rows = []
-    for r in range(run.n_runs):
-        row = {
-            "scenario": cfg.name,
-            **run_summary(
-                run,
-                r,
-                settle_window=cfg.metrics.settle_window,
-                r_tar=cfg.metrics.r_tar,
-                t_hold=cfg.metrics.t_hold,
-                tau=cfg.metrics.tau,
-            ),
-        }
-        rows.append(row)
+    rows = summary_rows(cfg.name, run, cfg)
     save_run_figures(run, 0, out, cfg.name)
     summary = {"runs": rows, "config": run.config, "provenance": provenance(seeds)}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))

@@ -19,7 +19,7 @@ from analysis.plots import save_run_figures
 from analysis.results import FlockRun, atomic_write_text, provenance, run_summary
 from analysis.simulate import simulate
 
-__all__ = ["Case", "default_cases", "reproduce", "summarise", "write_report"]
+__all__ = ["Case", "default_cases", "reproduce", "summarise", "summary_rows", "write_report"]
 
 
 @dataclass(frozen=True)
@@ -64,21 +64,24 @@ def default_cases(quick: bool) -> list[Case]:
     return cases
 
 
-def summarise(case: Case, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
-    """One summary row per seed of a case (the ``summary.json`` keys)."""
-    rows = []
-    for r in range(run.n_runs):
-        row = {
-            "scenario": case.scenario,
+def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
+    """One ``summary.json`` row per seed of ``run``, with the config's metric thresholds."""
+    m = cfg.metrics
+    return [
+        {
+            "scenario": scenario,
             **run_summary(
-                run,
-                r,
-                settle_window=cfg.metrics.settle_window,
-                r_tar=cfg.metrics.r_tar,
-                t_hold=cfg.metrics.t_hold,
-                tau=cfg.metrics.tau,
+                run, r, settle_window=m.settle_window, r_tar=m.r_tar, t_hold=m.t_hold, tau=m.tau
             ),
         }
+        for r in range(run.n_runs)
+    ]
+
+
+def summarise(case: Case, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
+    """One summary row per seed of a case (the ``summary.json`` keys, plus the config)."""
+    rows = []
+    for row in summary_rows(case.scenario, run, cfg):
         row["config"] = run.config
         rows.append(row)
     return rows
