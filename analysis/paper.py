@@ -203,6 +203,63 @@ def _claims_vs_measured(rep: Any) -> list[str]:
     return lines
 
 
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    import csv
+
+    if not path.exists():
+        return []
+    with path.open(encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _curve_highlights(curves: Path) -> list[str]:
+    """What the curves show, in numbers read from their CSV files."""
+    out: list[str] = []
+    c1 = [
+        r
+        for r in _read_csv(curves / "estimator_error_vs_range_noise.csv")
+        if abs(float(r["s_thr"]) - 0.35) < 1e-9 and abs(float(r["sigma_range"]) - 0.1) < 1e-6
+    ]
+    if c1:
+        r = c1[0]
+        out.append(
+            "- Open loop, s_thr = 0.35 m, 0.1 m range noise: RMS error of the predicted range "
+            f"change {float(r['rmse']):.3f} m (first-order prediction "
+            f"{float(r['rmse_analytic']):.3f} m, Cramer-Rao bound of the three-row linear model "
+            f"{float(r['crlb']):.3f} m); RLS {float(r['rmse_rls']):.3f} m, EKF "
+            f"{float(r['rmse_ekf']):.3f} m (they use more than three windows)."
+        )
+    c4 = _read_csv(curves / "neighbour_motion_bias.csv")
+    if c4:
+        by = {float(r["speed_ratio"]): float(r["rmse"]) for r in c4}
+        if 0.0 in by and 1.0 in by:
+            out.append(
+                f"- Neighbour motion: the error grows from {by[0.0]:.3f} m (static neighbours) to "
+                f"{by[1.0]:.3f} m when the neighbours move as fast as the agent."
+            )
+    c5 = _read_csv(curves / "closed_loop_quality_vs_range_noise.csv")
+    if c5:
+        cells = [
+            f"{r['n_drones']} drones {float(r['radius_ok_fraction_median']):.2f}"
+            for r in c5
+            if r["noise"] == "white" and abs(float(r["sigma"]) - 0.1) < 1e-6
+        ]
+        worst = min(float(r["dist_ok_fraction_median"]) for r in c5)
+        out.append(
+            "- Closed loop, 0.1 m white noise, median radius_ok over the seeds: "
+            + ", ".join(cells)
+            + f"; the median dist_ok is at least {worst:.2f} in every cell of the sweep."
+        )
+    if out:
+        out = [
+            "What the curves show (numbers from their CSV files; details in `openloop_notes.md`):",
+            "",
+            *out,
+            "",
+        ]
+    return out
+
+
 def write_reproduction(papers: Path) -> Path:
     """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``."""
     fig = papers / "figures"
@@ -291,6 +348,7 @@ def write_reproduction(papers: Path) -> Path:
             "what each shows is in `openloop_notes.md`."
         )
         lines.append("")
+        lines += _curve_highlights(curves)
         for png in pngs:
             lines.append(f"![{png.stem}]({png.relative_to(papers).as_posix()})")
         lines.append("")
