@@ -55,7 +55,16 @@ def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
     from analysis.bench import run_bench
 
     del progress
-    result = run_bench(quick=quick, repeats=3)
+    # the machine's run-to-run spread is large: three invocations, each a median of five
+    trials = [run_bench(quick=quick, repeats=5) for _ in range(3)]
+    result = trials[1]
+    for i, case in enumerate(result["cases"]):
+        for key in ("rtf", "drone_seconds_per_second"):
+            values = sorted(t["cases"][i][key] for t in trials)
+            case[key] = values[1]
+            case[f"{key}_range"] = [values[0], values[-1]]
+        case["meets_target"] = all(case[k] >= v for k, v in case["target"].items())
+    result["invocations"] = 3
     result["provenance"] = provenance()
     atomic_write_text(fig / "bench.json", json.dumps(result, indent=2))
 
@@ -405,16 +414,22 @@ def write_reproduction(papers: Path) -> Path:
     lines += ["## 6. Speed", ""]
     if bench is not None:
         lines += [
-            "`python -m analysis bench` (median of 3, this 2-core machine):",
+            "`python -m analysis bench` on this 2-core machine: each invocation times every "
+            "case 5 times after a warm-up and takes the median; the table gives the median of "
+            "three invocations and, in brackets, their range (the run-to-run spread here is "
+            "about 20 %):",
             "",
             "| case | drones x runs | rtf | drone-seconds per second | target | met |",
             "|---|---|---|---|---|---|",
         ]
         for c in bench["cases"]:
             tgt = ", ".join(f"{k} >= {v:g}" for k, v in c["target"].items())
+            rr = c.get("rtf_range", [c["rtf"], c["rtf"]])
+            dr = c.get("drone_seconds_per_second_range", [c["drone_seconds_per_second"]] * 2)
             lines.append(
-                f"| {c['case']} | {c['n_drones']} x {c['n_runs']} | {c['rtf']:.1f} | "
-                f"{c['drone_seconds_per_second']:.0f} | {tgt} | "
+                f"| {c['case']} | {c['n_drones']} x {c['n_runs']} | {c['rtf']:.1f} "
+                f"[{rr[0]:.1f}-{rr[1]:.1f}] | {c['drone_seconds_per_second']:.0f} "
+                f"[{dr[0]:.0f}-{dr[1]:.0f}] | {tgt} | "
                 f"{'yes' if c['meets_target'] else 'no'} |"
             )
         lines.append("")

@@ -53,6 +53,8 @@ class RolloutRecord:
 
 
 _KERNEL: Any = None
+_prange: Any = range  # numba.prange once the kernel is compiled (see _get_kernel)
+_block: Any = None  # the compiled _kernel_py (see _get_kernel)
 
 
 def _trusted(cls: Any, **fields: FloatArray) -> Any:
@@ -63,23 +65,63 @@ def _trusted(cls: Any, **fields: FloatArray) -> Any:
     return obj
 
 
+_PARALLEL_MIN = 64  # drones per call from which the threaded kernel pays off
+_N_BLOCKS = 8
+
+
 def _get_kernel() -> Any:
-    """Compile (once, cached on disk) and return the numba kernel."""
-    global _KERNEL
+    """Compile (once, cached on disk) and return the numba kernel.
+
+    The returned callable takes the arguments of :func:`_kernel_py` without ``lo, hi``; below
+    ``_PARALLEL_MIN`` drones it runs the serial kernel, above it splits the drones into
+    blocks run on numba's threads. Drones are independent, so results do not depend on the
+    split.
+    """
+    global _KERNEL, _block, _prange
     if _KERNEL is None:
         import numba
 
-        _KERNEL = numba.njit(cache=True, fastmath=False)(_kernel_py)
+        _block = numba.njit(cache=True, fastmath=False)(_kernel_py)
+        _prange = numba.prange
+        threaded = numba.njit(cache=True, fastmath=False, parallel=True)(_kernel_blocks_py)
+        serial = _block
+
+        def kernel(*args: Any) -> None:
+            n = args[0].shape[0]
+            if n >= _PARALLEL_MIN:
+                threaded(_N_BLOCKS, *args)
+            else:
+                serial(0, n, *args)
+
+        _KERNEL = kernel
     return _KERNEL
 
 
-def _kernel_py(
+def _kernel_blocks_py(
+    n_blocks: int,
     pos: FloatArray, vel: FloatArray, rpy: FloatArray, rate: FloatArray, thrust: FloatArray,
     vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, n_steps: int,
     dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
     f_out: FloatArray, w_out: FloatArray, p_out: FloatArray,
 ) -> None:  # fmt: skip
-    """Scalar loop over steps and drones; updates the state arrays in place.
+    """:func:`_kernel_py` over ``n_blocks`` blocks of drones, one block per thread."""
+    n = pos.shape[0]
+    for blk in _prange(n_blocks):
+        _block(
+            (blk * n) // n_blocks, ((blk + 1) * n) // n_blocks,
+            pos, vel, rpy, rate, thrust, vel_int, yaw_sp, sp, use_pos, n_steps, dt,
+            att, veh, gains, f_out, w_out, p_out,
+        )  # fmt: skip
+
+
+def _kernel_py(
+    lo: int, hi: int,
+    pos: FloatArray, vel: FloatArray, rpy: FloatArray, rate: FloatArray, thrust: FloatArray,
+    vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, n_steps: int,
+    dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
+    f_out: FloatArray, w_out: FloatArray, p_out: FloatArray,
+) -> None:  # fmt: skip
+    """Scalar loop over steps and the drones ``lo <= i < hi``; updates the arrays in place.
 
     ``att`` is (3, 3) rows a, b, c; ``veh`` = (mass, g, thrust_min, thrust_max, tau, drag,
     dc_roll, dc_pitch, dc_yaw); ``gains`` = (kp_pos, vel_max, kp_vel, ki_vel, tilt_max, kp_vz,
@@ -89,10 +131,9 @@ def _kernel_py(
     kp_pos, vmax, kp_v, ki_v, tilt = gains[0], gains[1], gains[2], gains[3], gains[4]
     kp_vz, ki_vz, lim_xy, lim_z, comp = gains[5], gains[6], gains[7], gains[8], gains[9]
     decay = np.exp(-dt / tau)
-    n = pos.shape[0]
     cmd = np.empty(3)
     err = np.empty(3)
-    for i in range(n):  # drones are independent: drone-outer order keeps each in cache
+    for i in range(lo, hi):  # drones are independent: drone-outer order keeps each in cache
         cr, sr = np.cos(rpy[i, 0]), np.sin(rpy[i, 0])
         cp, sp_ = np.cos(rpy[i, 1]), np.sin(rpy[i, 1])
         cy, sy = np.cos(rpy[i, 2]), np.sin(rpy[i, 2])

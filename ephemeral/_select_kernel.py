@@ -43,6 +43,7 @@ PARAM_INDEX: Final = {
 }  # fmt: skip
 
 _KERNEL: Any = None
+_prange: Any = range  # numba.prange once compiled (see get_kernel)
 
 
 def select_py(
@@ -82,6 +83,38 @@ def select_py(
         0 on success; 1 if a predicted change is infinite (outputs then undefined).
     """
     b_n = ranges.shape[0]
+    # blocks of agents, one per thread in the compiled kernel (results do not depend on the
+    # split: every agent is computed alone, in the same order of operations)
+    n_blocks = 1 if b_n < 64 else 8
+    flags = np.zeros(n_blocks, dtype=np.int64)
+    for blk in _prange(n_blocks):
+        lo = (blk * b_n) // n_blocks
+        hi = ((blk + 1) * b_n) // n_blocks
+        flags[blk] = _select_block(
+            lo, hi, q, change, gradient, linear, ranges, member, z, calm_c, n_nb, n_t, wp,
+            index_out, cost_out,
+        )  # fmt: skip
+    return 1 if flags.sum() > 0 else 0
+
+
+def _select_block_py(
+    lo: int,
+    hi: int,
+    q: FloatArray,
+    change: FloatArray,
+    gradient: FloatArray,
+    linear: bool,
+    ranges: FloatArray,
+    member: BoolArray,
+    z: FloatArray,
+    calm_c: FloatArray,
+    n_nb: int,
+    n_t: int,
+    wp: FloatArray,
+    index_out: IntArray,
+    cost_out: FloatArray,
+) -> int:
+    """:func:`select_py` for the agents ``lo <= b < hi`` (one thread's share)."""
     k_n = ranges.shape[1]
     c_n = q.shape[0]
     w_coh, w_sep, w_tar, w_elev, w_obs = wp[0], wp[1], wp[2], wp[3], wp[4]
@@ -109,7 +142,7 @@ def select_py(
     cost = np.empty(c_n)
     zh = np.zeros(c_n)
     bad = False
-    for b in range(b_n):
+    for b in range(lo, hi):
         coh[:] = 0.0
         sep[:] = 0.0
         tar[:] = 0.0
@@ -209,6 +242,9 @@ def select_py(
     return 1 if bad else 0
 
 
+_select_block: Any = _select_block_py  # the compiled form once get_kernel has run
+
+
 def get_kernel() -> Callable[..., int]:
     """Compile (once per process, cached on disk) and return the numba form of :func:`select_py`.
 
@@ -224,6 +260,19 @@ def get_kernel() -> Callable[..., int]:
         # error_model="numpy": IEEE division without a zero check (the divisors here are
         # > 0: a gap above x0 > 0, x0 itself, or a member count >= 1), which lets the loops
         # over candidates vectorise; results are unchanged
-        _KERNEL = numba.njit(cache=True, error_model="numpy")(select_py)
+        global _prange, _select_block
+        _prange = numba.prange
+        block = numba.njit(cache=True, error_model="numpy")(_select_block_py)
+        _select_block = block
+        threaded = numba.njit(cache=True, error_model="numpy", parallel=True)(select_py)
+
+        def dispatch(*args: Any) -> int:
+            # few agents: the serial block kernel, without waking numba's threads
+            b_n = args[4].shape[0]
+            if b_n < 64:
+                return int(block(0, b_n, *args))
+            return int(threaded(*args))
+
+        _KERNEL = dispatch
     kernel: Callable[..., int] = _KERNEL
     return kernel

@@ -59,9 +59,13 @@ def min_distance(p: ArrayLike) -> FloatArray:
     """
     arr = _positions(p, 2)
     n = arr.shape[-2]
-    i, j = np.triu_indices(n, k=1)
-    diff = arr[..., i, :] - arr[..., j, :]
-    return np.asarray(np.sqrt(np.einsum("...j,...j->...", diff, diff)).min(axis=-1))
+    # one slice per agent against the agents after it: contiguous slices, no (..., N(N-1)/2, 3)
+    # temporary; the squared distances are the same numbers as pair by pair
+    best = np.full(arr.shape[:-2], np.inf)
+    for i in range(n - 1):
+        diff = arr[..., i + 1 :, :] - arr[..., i : i + 1, :]
+        best = np.minimum(best, np.einsum("...j,...j->...", diff, diff).min(axis=-1))
+    return np.asarray(np.sqrt(best))
 
 
 def centroid(p: ArrayLike) -> FloatArray:
