@@ -277,8 +277,8 @@ def write_reproduction(papers: Path) -> Path:
         "# Reproduction report",
         "",
         "Regenerate everything with `python -m analysis paper --out papers` (about 15 minutes on "
-        "two cores; `--only reproduce` and the other stage names run one part). Every number below is "
-        "read from the files the stages wrote; every run has a fixed seed.",
+        "two cores; `--only reproduce` and the other stage names run one part). Every number "
+        "below is read from the files the stages wrote; every run has a fixed seed.",
         "",
         "## 1. The seed's claims, one by one",
         "",
