@@ -101,7 +101,14 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     from analysis.curves import run_curves
 
     out = _out_dir(args.out)
-    for path in run_curves(out, quick=args.quick, progress=not args.no_progress):
+    executor = "dask" if args.scheduler else args.executor
+    for path in run_curves(
+        out,
+        quick=args.quick,
+        progress=not args.no_progress,
+        executor=executor,
+        scheduler=args.scheduler,
+    ):
         print(path)
     return 0
 
@@ -110,7 +117,16 @@ def _cmd_mitigations(args: argparse.Namespace) -> int:
     from analysis.mitigations import run_mitigations
 
     out = _out_dir(args.out)
-    print(run_mitigations(out, quick=args.quick, progress=not args.no_progress))
+    executor = "dask" if args.scheduler else args.executor
+    print(
+        run_mitigations(
+            out,
+            quick=args.quick,
+            progress=not args.no_progress,
+            executor=executor,
+            scheduler=args.scheduler,
+        )
+    )
     return 0
 
 
@@ -140,6 +156,22 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
     )
     print(json.dumps(result, indent=2))
     return 0
+
+
+def _add_executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--executor",
+        choices=("process", "serial", "dask"),
+        default="process",
+        help="how sweep points run: a local process pool (default, one worker per core), "
+        "serially, or on a Dask cluster",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="Dask scheduler address (implies --executor dask; needs the 'dist' extra)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -186,12 +218,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small version (under 3 minutes)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
     p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
     p.add_argument("--quick", action="store_true", help="small version (a few minutes)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_executor_options(p)
     p.set_defaults(func=_cmd_mitigations)
 
     p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")

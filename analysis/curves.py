@@ -236,7 +236,12 @@ def _fixed(grid: ClosedLoopGrid) -> dict[str, list[Any]]:
 
 
 def run_noise_sweep(
-    out_dir: Path, grid: ClosedLoopGrid, *, executor: str = "process", progress: bool = False
+    out_dir: Path,
+    grid: ClosedLoopGrid,
+    *,
+    executor: str = "process",
+    progress: bool = False,
+    scheduler: str | None = None,
 ) -> tuple[list[Row], SweepResult]:
     """Curve 5 proper: every size x noise model x sigma x seed with the M/P estimator.
 
@@ -251,7 +256,13 @@ def run_noise_sweep(
         **_fixed(grid),
     }
     res = run_sweep(
-        closed_loop_point, sweep, list(grid.seeds), out_dir, executor=executor, progress=progress
+        closed_loop_point,
+        sweep,
+        list(grid.seeds),
+        out_dir,
+        executor=executor,
+        scheduler=scheduler,
+        progress=progress,
     )
     by = ("flock.n_drones", "range.noise", "range.sigma", "search.predictor")
     return summarise(res.rows, by), res
@@ -289,6 +300,7 @@ def run_predictor_sweep(
     predictors: Sequence[str] = PREDICTORS,
     executor: str = "process",
     progress: bool = False,
+    scheduler: str | None = None,
 ) -> tuple[list[Row], SweepResult | None, dict[str, str]]:
     """The predictor comparison: ``predictor_size`` drones, white noise, each accepted predictor.
 
@@ -307,7 +319,15 @@ def run_predictor_sweep(
         **_fixed(grid),
     }
     seeds = list(grid.predictor_seeds)
-    res = run_sweep(closed_loop_point, sweep, seeds, out_dir, executor=executor, progress=progress)
+    res = run_sweep(
+        closed_loop_point,
+        sweep,
+        seeds,
+        out_dir,
+        executor=executor,
+        scheduler=scheduler,
+        progress=progress,
+    )
     by = ("flock.n_drones", "range.noise", "search.predictor", "range.sigma")
     return summarise(res.rows, by), res, rejected
 
@@ -393,7 +413,14 @@ def _log(progress: bool, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
 
-def run_curves(out_dir: Path, *, quick: bool, progress: bool = True) -> list[Path]:
+def run_curves(
+    out_dir: Path,
+    *,
+    quick: bool,
+    progress: bool = True,
+    executor: str = "process",
+    scheduler: str | None = None,
+) -> list[Path]:
     """Write every curve of issue 5 (CSV + PNG) and the consistency table into ``out_dir``.
 
     Parameters
@@ -407,6 +434,10 @@ def run_curves(out_dir: Path, *, quick: bool, progress: bool = True) -> list[Pat
         :data:`FULL`.
     progress : bool
         Progress bars and messages on stderr.
+    executor, scheduler : str
+        Executor of the closed-loop sweeps (:func:`analysis.sweep.run_sweep`): ``"process"``
+        (default, one worker per core), ``"serial"`` or ``"dask"`` with the scheduler address
+        ``tcp://HOST:PORT``.
 
     Returns
     -------
@@ -425,7 +456,13 @@ def run_curves(out_dir: Path, *, quick: bool, progress: bool = True) -> list[Pat
     _log(progress, "consistency table ...")
     paths += run_consistency(out_dir, quick=quick)
     _log(progress, "curve 5: closed-loop flock quality vs range noise ...")
-    rows, _ = run_noise_sweep(out_dir / "sweeps" / f"{_NOISE_DIR}{tag}", grid, progress=progress)
+    rows, _ = run_noise_sweep(
+        out_dir / "sweeps" / f"{_NOISE_DIR}{tag}",
+        grid,
+        progress=progress,
+        executor=executor,
+        scheduler=scheduler,
+    )
     name = "closed_loop_quality_vs_range_noise"
     paths.append(write_csv(rows, out_dir / f"{name}.csv"))
     paths.append(
@@ -438,7 +475,11 @@ def run_curves(out_dir: Path, *, quick: bool, progress: bool = True) -> list[Pat
     )
     _log(progress, "curve 5: predictor comparison ...")
     rows, _, skipped = run_predictor_sweep(
-        out_dir / "sweeps" / f"{_PRED_DIR}{tag}", grid, progress=progress
+        out_dir / "sweeps" / f"{_PRED_DIR}{tag}",
+        grid,
+        progress=progress,
+        executor=executor,
+        scheduler=scheduler,
     )
     for pred, why in skipped.items():
         _log(progress, f"predictor {pred!r} skipped: the simulation rejects it ({why})")

@@ -452,6 +452,7 @@ def run_plan(
     progress: bool = True,
     executor: str = "process",
     workers: int | None = 2,
+    scheduler: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the points of ``plan``; returns one record per point, in plan order.
 
@@ -495,7 +496,7 @@ def run_plan(
     }
     res = run_sweep(
         _point, grid, [plan.first_seed], sweep_dir,
-        executor=executor, workers=workers, progress=progress,
+        executor=executor, workers=workers, progress=progress, scheduler=scheduler,
     )
     failed = [r for r in res.rows if r.get("status") != "ok"]
     if failed:
@@ -521,6 +522,7 @@ def run_mitigations(
     executor: str = "process",
     workers: int | None = 2,
     plan: StudyPlan | None = None,
+    scheduler: str | None = None,
 ) -> Path:
     """Run the mitigation study and write its table, data and figure into ``out_dir``.
 
@@ -566,7 +568,7 @@ def run_mitigations(
     chosen = plan if plan is not None else (quick_plan() if quick else full_plan())
     points = run_plan(
         chosen, out / "sweep" / _code_tag(), progress=progress, executor=executor,
-        workers=workers,
+        workers=workers, scheduler=scheduler,
     )
     write_outputs(points, chosen, out)
     return out
