@@ -208,6 +208,9 @@ class SearchSection:
         time-sliced mode: one agent at a time explores and acts while the others hold still).
     slice_time : float
         Length of one agent's slice in the cyclic schedule, s.
+    use_calm : bool
+        Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
+        the cost. The seed reports it did not help; off by default.
     predictor : str
         ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
         true geometry: the controller's best case, isolating it from estimator error), or a
@@ -224,6 +227,7 @@ class SearchSection:
     explore_sign: str = "cost"
     schedule: str = "simultaneous"
     slice_time: float = 3.0
+    use_calm: bool = False
     predictor: str = "estimator"
 
     def __post_init__(self) -> None:

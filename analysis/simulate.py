@@ -204,7 +204,7 @@ def simulate(
     others = others_index(n)
     k_channels = n  # n - 1 neighbours, then the target
     layout = ChannelLayout(n_neighbours=n - 1, n_targets=1)
-    model = CostModel(case=case, weights=cfg.cost)
+    model = CostModel(case=case, weights=cfg.cost, use_calm=cfg.search.use_calm)
     candidates = candidate_set(cfg.search.eps_q, cfg.search.n_q)
     use_oracle = cfg.search.predictor == "oracle"
     baseline = None

@@ -140,6 +140,7 @@ def test_velocity_action_and_local_neighbourhoods_run() -> None:
         {"search.action": "velocity"},
         {"flock.neighbourhood": "metric", "flock.r_h": 2.5},
         {"flock.neighbourhood": "topological", "flock.k": 2},
+        {"search.use_calm": True, "cost.w_calm": 50.0},
     ):
         run = simulate(_short(**over), seeds=[1])
         assert np.all(np.isfinite(run.positions))
