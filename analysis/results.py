@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import tempfile
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -36,31 +34,13 @@ _ARRAY_FIELDS = (
 
 
 def provenance(seeds: list[int] | None = None) -> dict[str, Any]:
-    """Package version, git commit (when available), library versions and seeds."""
-    try:
-        version = metadata.version("ephemeral-flocking")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    commit: str | None = None
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-        )
-        if out.returncode == 0:
-            commit = out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = None
-    info: dict[str, Any] = {
-        "package": "ephemeral-flocking",
-        "version": version,
-        "git_commit": commit,
-        "numpy": np.__version__,
-    }
+    """Package version, git commit (when available), library versions, time and seeds.
+
+    The fields of :func:`analysis.sweep.provenance`, plus ``package`` and ``seeds``.
+    """
+    from analysis.sweep import provenance as base
+
+    info: dict[str, Any] = {"package": "ephemeral-flocking", **base()}
     if seeds is not None:
         info["seeds"] = [int(s) for s in seeds]
     return info
