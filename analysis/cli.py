@@ -158,6 +158,13 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run_options(p: argparse.ArgumentParser, quick_help: str) -> None:
+    """The options every long-running command shares: --quick, --out, --no-progress."""
+    p.add_argument("--quick", action="store_true", help=quick_help)
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _add_executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--executor",
@@ -204,9 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("reproduce", help="the seed's experiment: figures, summary, report")
-    p.add_argument("--quick", action="store_true", help="short runs, one seed (about a minute)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_options(p, "short runs, one seed (about a minute)")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("bench", help="closed-loop speed, printed as JSON")
@@ -215,16 +220,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("curves", help="error-vs-noise curves (CSV + PNG)")
-    p.add_argument("--quick", action="store_true", help="small version (under 3 minutes)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_options(p, "small version (under 3 minutes)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
     p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
-    p.add_argument("--quick", action="store_true", help="small version (a few minutes)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_run_options(p, "small version (a few minutes)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_mitigations)
 
