@@ -43,7 +43,7 @@ BoolArray = NDArray[np.bool_]
 NUMBA_AVAILABLE: Final = importlib.util.find_spec("numba") is not None
 
 #: Integer code of each replacement rule in the kernel.
-RULE_CODE: Final = {"paper": 0, "weighted": 1, "pair": 2}
+RULE_CODE: Final = {"paper": 0, "weighted": 1, "pair": 2, "fresh": 3}
 
 _KERNEL: Any = None
 
@@ -86,6 +86,43 @@ def _geometry_py(
 
 
 _geometry = _geometry_py
+
+
+def _oldest_usable_py(
+    M: FloatArray,
+    order: IntArray,
+    b: int,
+    h0: float,
+    h1: float,
+    h2: float,
+    kappa: float,
+    det_min: float,
+) -> int:
+    """The ``"fresh"`` rule for agent b's full basis and the unit move ``h``, as
+    :func:`ephemeral.exploration.replacement_geometry` and ``_oldest_usable_row``."""
+    best_det = -1.0
+    by_det = 0
+    oldest = -1
+    for i in range(3):
+        j = 1 if i == 0 else 0
+        m = 1 if i == 2 else 2
+        cx = M[b, j, 1] * M[b, m, 2] - M[b, j, 2] * M[b, m, 1]
+        cy = M[b, j, 2] * M[b, m, 0] - M[b, j, 0] * M[b, m, 2]
+        cz = M[b, j, 0] * M[b, m, 1] - M[b, j, 1] * M[b, m, 0]
+        det = abs((h0 * cx + h1 * cy) + h2 * cz)
+        s_j = abs((h0 * M[b, j, 0] + h1 * M[b, j, 1]) + h2 * M[b, j, 2])
+        s_m = abs((h0 * M[b, m, 0] + h1 * M[b, m, 1]) + h2 * M[b, m, 2])
+        s_jm = abs((M[b, j, 0] * M[b, m, 0] + M[b, j, 1] * M[b, m, 1]) + M[b, j, 2] * M[b, m, 2])
+        if det > best_det:
+            best_det = det
+            by_det = i
+        usable = not det < det_min and not max(max(s_j, s_m), s_jm) > kappa
+        if usable and (oldest < 0 or order[b, i] < order[b, oldest]):
+            oldest = i
+    return oldest if oldest >= 0 else by_det
+
+
+_oldest_usable = _oldest_usable_py
 
 
 def observe_py(
@@ -174,6 +211,8 @@ def observe_py(
                         k = old
                     elif abs_det < det_min:
                         k = least_third
+                elif rule == 3:
+                    k = _oldest_usable(M, row_end, b, h0, h1, h2, kappa, det_min)
                 if k < 0:
                     best = -1.0
                     for i in range(3):
@@ -270,7 +309,7 @@ def observe_py(
         if full:
             max_sim, _, _, _, _, _, _, abs_det = _geometry(M, row_end, b)
             ok = not max_sim > kappa
-            if ok and rule == 2:
+            if ok and rule >= 2:
                 ok = not abs_det < det_min
         ready[b] = ok
 
@@ -416,9 +455,10 @@ def get_exploration_kernel() -> Callable[..., None]:
 
 def _compile_helpers(numba: Any) -> None:
     """Replace the helper functions by their compiled forms (callees before callers)."""
-    global _geometry, _cross, _unit, _normal
+    global _geometry, _oldest_usable, _cross, _unit, _normal
     if _geometry is _geometry_py:
         _geometry = numba.njit(cache=True)(_geometry_py)
+        _oldest_usable = numba.njit(cache=True)(_oldest_usable_py)
         _cross = numba.njit(cache=True)(_cross_py)
         _unit = numba.njit(cache=True)(_unit_py)
         _normal = numba.njit(cache=True)(_normal_py)

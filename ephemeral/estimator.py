@@ -24,6 +24,7 @@ from ephemeral import _observe_kernel
 from ephemeral.errors import NotReadyError, ShapeError, as_float_array, check_finite, check_shape
 from ephemeral.exploration import (
     BACKENDS,
+    GEOMETRIC_RULES,
     basis_geometry,
     exploration_moves,
     is_ready,
@@ -43,7 +44,7 @@ __all__ = [
     "predict_covariance",
 ]
 
-REPLACEMENT_RULES = ("paper", "weighted", "pair")
+REPLACEMENT_RULES = ("paper", "weighted", "pair", "fresh")
 SLOPE_RULES = ("difference", "lsq")
 _Array = NDArray[np.float64]
 
@@ -64,10 +65,12 @@ class EstimatorParams:
     kappa_thr : float
         Similarity threshold on ``|M_k . M_m|`` (step 4a), in (0, 1).
     det_min : float
-        Minimum ``|det M|`` for a usable basis under the ``"pair"`` rule, in [0, 1).
+        Minimum ``|det M|`` for a usable basis under the ``"pair"`` and ``"fresh"`` rules,
+        in [0, 1).
     replacement : str
-        ``"paper"`` (the seed's most-similar rule), ``"weighted"`` (the authors' later code)
-        or ``"pair"`` (default; see :func:`ephemeral.exploration.choose_row`).
+        ``"paper"`` (the seed's most-similar rule), ``"weighted"`` (the authors' later code),
+        ``"pair"`` (default) or ``"fresh"`` (the oldest row that keeps a usable basis); see
+        :func:`ephemeral.exploration.choose_row`.
     max_age : float or None
         Rows older than this (s), > 0, become empty; None keeps rows forever.
     slope : str
@@ -497,7 +500,7 @@ def _observe_numpy(
     geo = basis_geometry(arrays["M"], arrays["row_end"])
     full = np.isfinite(arrays["row_time"]).all(axis=1)
     ok = full & ~(geo.max_similarity > params.kappa_thr)
-    if params.replacement == "pair":
+    if params.replacement in GEOMETRIC_RULES:
         ok &= ~(geo.abs_det < params.det_min)
     arrays["ready"] = ok
     return _trusted_state(arrays), written

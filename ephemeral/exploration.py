@@ -30,6 +30,9 @@ __all__ = [
     "row_to_replace",
 ]
 
+#: Replacement rules that also require ``|det M| >= det_min`` for a usable basis.
+GEOMETRIC_RULES = ("pair", "fresh")
+
 PAIR_A = np.array([0, 0, 1])
 PAIR_B = np.array([1, 2, 2])
 THIRD = np.array([2, 1, 0])
@@ -142,7 +145,7 @@ def _three_row_flags(
     """Return (full, similar, coplanar) flags, (B,) each; coplanar is used by "pair" only."""
     full = np.asarray(state.filled.all(axis=1), dtype=np.bool_)
     similar = full & (geo.max_similarity > params.kappa_thr)
-    if params.replacement == "pair":
+    if params.replacement in GEOMETRIC_RULES:
         coplanar = full & ~similar & (geo.abs_det < params.det_min)
     else:
         coplanar = np.zeros_like(full)
@@ -286,7 +289,8 @@ def exploration_moves(
         out = np.empty_like(r)
         wp = np.array([params.w_expl, params.kappa_thr, params.det_min])
         kernel = _observe_kernel.get_exploration_kernel()
-        kernel(state.M, state.row_time, state.row_end, r, wp, params.replacement == "pair", out)
+        geometric = params.replacement in GEOMETRIC_RULES
+        kernel(state.M, state.row_time, state.row_end, r, wp, geometric, out)
         return out
     return _exploration_numpy(state, params, r)
 
@@ -304,7 +308,7 @@ def _exploration_numpy(
 
     geo = basis_geometry(M, state.row_end)
     full, similar, coplanar = _three_row_flags(state, params, geo)
-    if params.replacement == "pair":
+    if params.replacement in GEOMETRIC_RULES:
         m_m, m_l = M[rows, geo.new], M[rows, geo.third]
         ml_similar = np.abs(_dot(m_m, m_l)) > params.kappa_thr
         first_row = np.where(similar, geo.new, geo.least_a)
@@ -330,6 +334,11 @@ def choose_row(
     * ``"weighted"``: ``argmax_r |M_r . u_hat| * sum_{s != r} |M_r . M_s|``.
     * ``"pair"``: the older row of the most similar pair if ``|M_k . M_m| > kappa_thr``; else
       the row outside the least similar pair if ``|det M| < det_min``; else as ``"paper"``.
+    * ``"fresh"``: the oldest row whose replacement leaves a usable basis (``|det| >=
+      det_min`` and every pairwise ``|M_k . M_m| <= kappa_thr``); if no row does, the row
+      whose replacement gives the largest ``|det|``. Under the paper's rule a row that the
+      agent's moves never come close to is never refreshed, so one bad range difference can
+      steer the agent for tens of seconds (``papers/estimator_findings.md``, Finding 6).
 
     Ties go to the lowest row index.
 
@@ -354,6 +363,50 @@ def choose_row(
     return row_to_replace(state.M, state.row_time, state.row_end, params, u_hat)
 
 
+def replacement_geometry(
+    M: NDArray[np.float64], u_hat: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``|det|`` and largest pairwise ``|M_k . M_m|`` of the basis with row i replaced by
+    ``u_hat``, for i = 0, 1, 2; shapes (B, 3) each.
+
+    The cross product of the two kept rows and the dot products are formed in the fixed order
+    of the compiled observe kernel, so both give the same bits.
+    """
+    dets = np.empty(M.shape[:2])
+    sims = np.empty(M.shape[:2])
+    for i, (j, m) in enumerate(((1, 2), (0, 2), (0, 1))):
+        a, c = M[:, j], M[:, m]
+        cross = np.stack(
+            [
+                a[:, 1] * c[:, 2] - a[:, 2] * c[:, 1],
+                a[:, 2] * c[:, 0] - a[:, 0] * c[:, 2],
+                a[:, 0] * c[:, 1] - a[:, 1] * c[:, 0],
+            ],
+            axis=1,
+        )
+        dets[:, i] = np.abs(_dot(u_hat, cross))
+        sims[:, i] = np.maximum(
+            np.maximum(np.abs(_dot(u_hat, a)), np.abs(_dot(u_hat, c))), np.abs(_dot(a, c))
+        )
+    return dets, sims
+
+
+def _oldest_usable_row(
+    M: NDArray[np.float64],
+    row_end: NDArray[np.int64],
+    params: EstimatorParams,
+    u_hat: NDArray[np.float64],
+) -> NDArray[np.intp]:
+    """The ``"fresh"`` rule of :func:`choose_row` for full bases."""
+    dets, sims = replacement_geometry(M, u_hat)
+    usable = ~(dets < params.det_min) & ~(sims > params.kappa_thr)
+    age_key = np.where(usable, row_end.astype(np.float64), np.inf)
+    return np.asarray(
+        np.where(usable.any(axis=1), np.argmin(age_key, axis=1), np.argmax(dets, axis=1)),
+        dtype=np.intp,
+    )
+
+
 def row_to_replace(
     M: NDArray[np.float64],
     row_time: NDArray[np.float64],
@@ -371,6 +424,8 @@ def row_to_replace(
         gram = np.abs(_dot(M[:, :, None, :], M[:, None, :, :]))
         redundancy = gram.sum(axis=2) - np.einsum("brr->br", gram)
         rule = np.argmax(dots * redundancy, axis=1)
+    elif params.replacement == "fresh":
+        rule = _oldest_usable_row(M, row_end, params, u_hat)
     else:
         geo = basis_geometry(M, row_end)
         rule = np.where(

@@ -26,7 +26,7 @@ from ephemeral.estimator import (
 from ephemeral.exploration import basis_geometry
 
 DT = 0.1  # s between readings in these tests
-RULES = ["paper", "weighted", "pair"]
+RULES = ["paper", "weighted", "pair", "fresh"]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ephemeral.estimator import BasisEstimator, EstimatorParams, init_state
-from ephemeral.exploration import choose_row
+from ephemeral.exploration import choose_row, row_to_replace
 
 DT = 0.1  # s between readings
 EPS = 0.3  # rad between the two similar rows: |cos| = 0.955 > kappa_thr = 0.9
@@ -72,9 +72,10 @@ def test_literal_rule_livelocks_from_similar_pair(order) -> None:
     assert gram[pair_rows[0], pair_rows[1]] == pytest.approx(np.cos(EPS))
 
 
+@pytest.mark.parametrize("rule", ["pair", "fresh"])
 @pytest.mark.parametrize("order", list(itertools.permutations(range(3))))
-def test_pair_rule_ready_after_one_move(order) -> None:
-    agent = _similar_pair_agent("pair", order)
+def test_pair_rule_ready_after_one_move(order, rule: str) -> None:
+    agent = _similar_pair_agent(rule, order)
     assert agent.explore_until_ready(np.random.default_rng(0), max_moves=200) == 1
     assert np.allclose(agent.est.M @ agent.est.M.T, np.eye(3), atol=1e-12)
     assert np.allclose(agent.est.predict(np.eye(3)), G.T, atol=1e-12)
@@ -210,3 +211,83 @@ def test_seed_claim_no_similar_pair_means_a_usable_basis() -> None:
     M = _horizontal_refill("paper").est.M
     assert np.all(np.abs(M @ M.T)[np.triu_indices(3, 1)] < 0.9)
     assert abs(np.linalg.det(M)) >= 0.2  # what "linearly independent" has to mean numerically
+
+
+# -- Finding 6: under the most-similar rule a row can go stale (papers/estimator_findings.md) --
+
+#: Moves that each lean towards x or y more than towards z, yet together span all of space.
+LEANING_MOVES = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [1.0, -1.0, 0.4], [1.0, 1.0, 0.3]])
+
+
+def _write_moves(rule: str, moves: np.ndarray, n_writes: int) -> np.ndarray:
+    """Rows e_x, e_y, e_z, then ``n_writes`` rows from ``moves`` in turn; returns the write
+    number at which each row was last written after every write (shape (n_writes, 3))."""
+    M = np.eye(3)[None].copy()
+    row_time = np.zeros((1, 3))
+    row_end = np.array([[0, 1, 2]])
+    params = EstimatorParams(replacement=rule)
+    history = np.empty((n_writes, 3))
+    for w in range(n_writes):
+        u = moves[w % len(moves)] / np.linalg.norm(moves[w % len(moves)])
+        k = int(row_to_replace(M, row_time, row_end, params, u[None])[0])
+        M[0, k] = u
+        row_time[0, k] = w + 1
+        row_end[0, k] = w + 3
+        history[w] = row_time[0]
+    return history
+
+
+@pytest.mark.parametrize("rule", ["paper", "pair"])
+def test_most_similar_rule_never_refreshes_a_row_the_moves_lean_away_from(rule: str) -> None:
+    """Every move has a z component of 0.2-0.45, but each is closer to a written x/y row than
+    to e_z, so e_z (and its range changes, measured once) is kept for all 40 writes."""
+    history = _write_moves(rule, LEANING_MOVES, 40)
+    assert np.all(history[:, 2] == 0.0)
+
+
+def test_fresh_rule_rewrites_every_row_within_four_writes() -> None:
+    history = _write_moves("fresh", LEANING_MOVES, 40)
+    ages = np.arange(1, 41)[:, None] - history
+    assert ages[4:].max() <= 3
+
+
+def _basis(rows: list[list[float]]) -> np.ndarray:
+    M = np.array(rows, dtype=float)
+    return (M / np.linalg.norm(M, axis=1, keepdims=True))[None]
+
+
+@pytest.mark.parametrize(
+    ("rows", "order", "u", "expected"),
+    [
+        # every replacement is usable: the oldest row (write order 2) goes
+        (np.eye(3).tolist(), [5, 2, 9], [1.0, 1.0, 1.0], 1),
+        # the oldest row (e_x) would leave |det| = 0.1 < det_min: the next oldest goes
+        (np.eye(3).tolist(), [0, 5, 9], [0.1, 0.995, 0.0], 1),
+        # replacing e_x would leave |det| = 0.3 but u and e_y 0.95 alike (> kappa_thr): e_y goes
+        (np.eye(3).tolist(), [0, 5, 9], [0.3, 0.954, 0.0], 1),
+    ],
+)
+def test_fresh_rule_takes_the_oldest_usable_row(rows, order, u, expected) -> None:
+    u_hat = np.array(u) / np.linalg.norm(u)
+    pick = row_to_replace(
+        _basis(rows), np.ones((1, 3)), np.array([order]), EstimatorParams(replacement="fresh"),
+        u_hat[None],
+    )  # fmt: skip
+    assert int(pick[0]) == expected
+
+
+def test_fresh_rule_falls_back_to_the_largest_determinant() -> None:
+    """Rows e_x, e_y and a third almost in their plane, a move almost in it too: every
+    replacement leaves |det| < det_min (0, 0.0995, 0.0705), so the row whose replacement
+    leaves the largest |det| (row 1) goes, although row 0 is the oldest."""
+    M = _basis([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.1]])
+    u_hat = np.array([1.0, -1.0, 0.1]) / np.linalg.norm([1.0, -1.0, 0.1])
+    dets = []
+    for i in range(3):
+        trial = M[0].copy()
+        trial[i] = u_hat
+        dets.append(abs(np.linalg.det(trial)))
+    params = EstimatorParams(replacement="fresh")
+    assert max(dets) < params.det_min
+    pick = row_to_replace(M, np.ones((1, 3)), np.array([[0, 1, 2]]), params, u_hat[None])
+    assert int(pick[0]) == int(np.argmax(dets)) == 1

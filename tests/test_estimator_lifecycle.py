@@ -101,7 +101,7 @@ class _Agent:
 
 class LifecycleMachine(RuleBasedStateMachine):
     @initialize(
-        replacement=st.sampled_from(["paper", "weighted", "pair"]),
+        replacement=st.sampled_from(["paper", "weighted", "pair", "fresh"]),
         slope=st.sampled_from(["difference", "lsq"]),
         max_age=st.sampled_from([None, 0.8, 2.0]),
     )
@@ -301,7 +301,7 @@ def _explored(params: EstimatorParams, gaps: list[float], seed: int):
 
 
 @given(
-    replacement=st.sampled_from(["paper", "weighted", "pair"]),
+    replacement=st.sampled_from(["paper", "weighted", "pair", "fresh"]),
     gaps=st.lists(st.floats(0.1, 1.0), min_size=2, max_size=2),
     n_expired=st.integers(1, 3),
     margin=st.floats(0.05, 2.0),

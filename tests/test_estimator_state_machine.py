@@ -34,7 +34,7 @@ def _state_copy(state: EstimatorState) -> dict[str, np.ndarray]:
 
 class EstimatorMachine(RuleBasedStateMachine):
     @initialize(
-        replacement=st.sampled_from(["paper", "weighted", "pair"]),
+        replacement=st.sampled_from(["paper", "weighted", "pair", "fresh"]),
         slope=st.sampled_from(["difference", "lsq"]),
         max_age=st.sampled_from([None, 1.5]),
     )

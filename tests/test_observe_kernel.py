@@ -18,12 +18,12 @@ from ephemeral.estimator import (
     init_state,
     observe,
 )
-from ephemeral.exploration import _exploration_numpy
+from ephemeral.exploration import GEOMETRIC_RULES, _exploration_numpy
 
 pytest.importorskip("numba")
 
 FIELDS = [f.name for f in dataclasses.fields(EstimatorState)]
-RULES = ["paper", "weighted", "pair"]
+RULES = ["paper", "weighted", "pair", "fresh"]
 SLOPES = ["difference", "lsq"]
 
 
@@ -158,7 +158,7 @@ def test_exploration_fallbacks_are_bit_identical(rule: str) -> None:
     for r in (M[:, 0].copy(), -2.5 * M[:, 0], np.random.default_rng(1).normal(size=(5, 3))):
         expected = _exploration_numpy(state, params, r)
         out = np.empty((5, 3))
-        kernel(state.M, state.row_time, state.row_end, r, wp, rule == "pair", out)
+        kernel(state.M, state.row_time, state.row_end, r, wp, rule in GEOMETRIC_RULES, out)
         assert out.tobytes() == expected.tobytes()
         ok = ~np.isnan(expected).any(axis=1)
         assert np.allclose(np.linalg.norm(expected[ok], axis=1), params.w_expl)
