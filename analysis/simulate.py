@@ -246,6 +246,7 @@ def simulate(
     calib_gyr: list[NDArray[np.float64]] = []
     est = init_state(n_agents, k_channels)
     held = np.full((n_agents, 3), np.nan)
+    sign_open = np.zeros(n_agents, dtype=bool)  # "cost-once": the window may still flip the move
 
     times = ((np.arange(n_log) - n_hover) * dt_tick).astype(np.float64)
     log_pos = np.empty((n_runs, n_log, n, 3))
@@ -326,12 +327,22 @@ def simulate(
             )
             new_held = dec.explored & (np.isnan(held[:, 0]) | ~(t0_before == est.t0))
             setpoint, held = _hold_exploration(dec.setpoint, dec.explored, held, t0_before, est.t0)
-            if cfg.search.explore_sign == "cost" and dec.explored.any():
+            if cfg.search.explore_sign != "random" and dec.explored.any():
                 # a held move can only need a flip when it is new or the open window has grown
                 # long enough to tell (explore_away uses it from s_thr / 4 on); otherwise the
-                # information is that of the tick that already decided its sign
+                # information is that of the tick that already decided its sign. "cost-once"
+                # looks at the open window only once per move: with every agent moving, the
+                # range change over a short window is mostly the neighbours' motion, and
+                # re-deciding at every tick makes the move flip back and forth
                 min_window = cfg.estimator.s_thr / 4.0
-                need = new_held | (dec.explored & (np.linalg.norm(est.u, axis=1) >= min_window))
+                need, sign_open = sign_checks(
+                    cfg.search.explore_sign,
+                    new_held,
+                    dec.explored,
+                    np.linalg.norm(est.u, axis=1),
+                    min_window,
+                    sign_open,
+                )
                 if need.any():
                     cand = np.where(need[:, None], held, np.nan)
                     flipped = explore_away(est, meas_flat, mask, cand, min_window)
@@ -394,6 +405,46 @@ def simulate(
     )
     run.wall_seconds = time.perf_counter() - wall0
     return run
+
+
+def sign_checks(
+    mode: str,
+    new_held: NDArray[np.bool_],
+    explored: NDArray[np.bool_],
+    window: NDArray[np.float64],
+    min_window: float,
+    sign_open: NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which agents' held exploration moves get their sign (re)decided this tick.
+
+    Parameters
+    ----------
+    mode : {"cost", "cost-once"}
+        ``search.explore_sign``.
+    new_held : (B,) bool
+        The agent took a new exploration move this tick (its sign is always decided).
+    explored : (B,) bool
+        The agent explores this tick.
+    window : (B,) float
+        Length of the open window ``|u|``, m.
+    min_window : float
+        Window length from which :func:`ephemeral.agent.explore_away` uses the open window, m.
+    sign_open : (B,) bool
+        ``"cost-once"`` only: the open window has not yet been used for this move.
+
+    Returns
+    -------
+    need, sign_open : (B,) bool each
+        ``"cost"``: every tick with a long enough window re-decides. ``"cost-once"``: the
+        window is used once per move, on the first tick it is long enough; ``sign_open`` is
+        the updated flag.
+    """
+    long_enough = explored & (window >= min_window)
+    if mode == "cost-once":
+        sign_open = new_held | sign_open
+        long_enough &= sign_open
+        sign_open = sign_open & ~long_enough
+    return new_held | long_enough, sign_open
 
 
 def _hold_exploration(

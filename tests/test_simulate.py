@@ -13,6 +13,7 @@ from analysis.simulate import (
     _hold_exploration,
     _true_ranges,
     others_index,
+    sign_checks,
     simulate,
     spawn_grid,
     target_at,
@@ -195,6 +196,44 @@ def test_exploration_moves_are_held_until_the_window_restarts() -> None:
     cand = np.array([[0.07, 0.0, 0.0]])
     sp, held = _hold_exploration(cand, np.array([False]), held, np.array([1.0]), np.array([1.0]))
     assert np.array_equal(sp, cand) and np.isnan(held).all()
+
+
+def _sign_decisions(mode: str, windows: list[float], new_at: set[int]) -> list[bool]:
+    """Which ticks re-decide the sign of one agent's held move, given its window lengths."""
+    sign_open = np.zeros(1, dtype=bool)
+    out = []
+    for i, w in enumerate(windows):
+        need, sign_open = sign_checks(
+            mode, np.array([i in new_at]), np.array([True]), np.array([w]), 0.1, sign_open
+        )
+        out.append(bool(need[0]))
+    return out
+
+
+def test_cost_once_uses_the_open_window_once_per_move() -> None:
+    # a move starts at tick 0, its window grows, flips back below 0.1 m and grows again; a
+    # second move starts at tick 6
+    windows = [0.0, 0.05, 0.12, 0.2, 0.05, 0.15, 0.0, 0.12, 0.3]
+    assert _sign_decisions("cost", windows, {0, 6}) == [
+        True, False, True, True, False, True, True, True, True,
+    ]
+    assert _sign_decisions("cost-once", windows, {0, 6}) == [
+        True, False, True, False, False, False, True, True, False,
+    ]
+
+
+def test_cost_once_lets_the_initial_exploration_finish() -> None:
+    """15 noiseless drones all explore from t = 0. Re-deciding the sign at every step flips
+    the moves back and forth on the neighbours' motion, so few windows reach s_thr; deciding
+    once per move, most agents have a basis within 5 s."""
+    ready = {}
+    for mode in ("cost", "cost-once"):
+        cfg = _short(**{"flock.n_drones": 15, "timing.duration": 5.0,
+                        "search.explore_sign": mode})
+        run = simulate(cfg, seeds=[3])
+        ready[mode] = float(run.ready[0, -1].mean())
+    assert ready["cost-once"] >= 0.8
+    assert ready["cost"] <= 0.5
 
 
 @pytest.mark.parametrize("name", ["rls", "ekf"])
