@@ -113,9 +113,34 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study_plan(args: argparse.Namespace) -> Any:
+    """The mitigation plan: ``--quick`` or the full one, with the given parts replaced."""
+    import dataclasses
+
+    from analysis.mitigations import full_plan, quick_plan
+
+    plan = quick_plan() if args.quick else full_plan()
+    changes: dict[str, Any] = {}
+    try:
+        if args.variants:
+            changes["variants"] = tuple(v.strip() for v in args.variants.split(",") if v.strip())
+        if args.drones:
+            changes["drones"] = tuple(int(v) for v in args.drones.split(","))
+    except ValueError as exc:
+        raise CliError(f"--drones expects comma-separated integers ({exc})") from exc
+    if args.seeds is not None:
+        changes["n_seeds"] = args.seeds
+    if args.first_seed is not None:
+        changes["first_seed"] = args.first_seed
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    return dataclasses.replace(plan, **changes)
+
+
 def _cmd_mitigations(args: argparse.Namespace) -> int:
     from analysis.mitigations import run_mitigations
 
+    plan = _study_plan(args)  # validated before anything is written
     out = _out_dir(args.out)
     executor = "dask" if args.scheduler else args.executor
     print(
@@ -125,6 +150,7 @@ def _cmd_mitigations(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             executor=executor,
             scheduler=args.scheduler,
+            plan=plan,
         )
     )
     return 0
@@ -227,6 +253,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
     _add_run_options(p, "small version (a few minutes)")
     _add_executor_options(p)
+    p.add_argument("--variants", default=None,
+                   help="comma-separated variant names (default: all, in table order)")
+    p.add_argument("--drones", default=None, help="comma-separated flock sizes (default 5,9,15)")
+    p.add_argument("--seeds", type=int, default=None, help="seeds per point (default 5; quick 2)")
+    p.add_argument("--first-seed", type=int, default=None, help="first seed (default 1)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds after the switch-on (default 90; quick 30)")
     p.set_defaults(func=_cmd_mitigations)
 
     p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")

@@ -199,10 +199,12 @@ class SearchSection:
         Safety layer (an extension, not in the seed): candidates predicted to come closer than
         this to a neighbour are excluded, m. None disables it.
     explore_sign : str
-        ``"cost"`` (default: flip an exploration move to point away from the nearest neighbour
-        where the known rows and the open window allow it, see
-        :func:`ephemeral.agent.explore_away`) or ``"random"`` (the seed). The default is the
-        best combination of the mitigation study (``papers/mitigations_notes.md``).
+        ``"cost-once"`` (default): turn an exploration move away from the nearest neighbour
+        (:func:`ephemeral.agent.explore_away`) when it starts, from the known rows, and once
+        more when the open window first reaches s_thr / 4; ``"cost"``: the same, re-decided at
+        every step while the window is long enough (with every agent moving, the window's
+        range change is mostly the neighbours' motion, and the move flips back and forth);
+        ``"random"``: the seed's random sign. See ``papers/mitigations_notes.md``.
     schedule : str
         ``"simultaneous"`` (all agents act every step, the seed) or ``"cyclic"`` (the authors'
         time-sliced mode: one agent at a time explores and acts while the others hold still).
@@ -224,7 +226,7 @@ class SearchSection:
     action: str = "position"
     velocity_gain: float = 1.5
     veto_distance: float | None = None
-    explore_sign: str = "cost"
+    explore_sign: str = "cost-once"
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     use_calm: bool = False
@@ -243,9 +245,9 @@ class SearchSection:
             raise ConfigError(
                 f"search.veto_distance must be > 0 m or none, got {self.veto_distance}"
             )
-        if self.explore_sign not in ("random", "cost"):
+        if self.explore_sign not in ("random", "cost", "cost-once"):
             raise ConfigError(
-                f"search.explore_sign must be random or cost, got {self.explore_sign!r}"
+                f"search.explore_sign must be random, cost or cost-once, got {self.explore_sign!r}"
             )
         if self.schedule not in ("simultaneous", "cyclic"):
             raise ConfigError(
@@ -341,28 +343,45 @@ class MetricsSection:
 
 def _sim_estimator_defaults() -> EstimatorParams:
     """The estimator defaults of the closed loop (see :class:`SimConfig`)."""
-    return EstimatorParams(t_thr=1.5, w_expl=0.4)
+    return EstimatorParams(
+        t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0
+    )
+
+
+def _sim_cost_defaults() -> CostWeights:
+    """The cost weights of the closed loop (see :class:`SimConfig`)."""
+    return CostWeights(w_tar=12000.0)
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """A complete closed-loop experiment: every section, every default documented once.
 
-    The sections' defaults are those of their classes, except two estimator values that the
-    closed loop needs (measured in ``papers/reproduction.md``):
+    The sections' defaults are those of their classes, except these, which the closed loop
+    needs (measured in ``papers/tuning.md`` and ``papers/reproduction.md``):
 
-    * ``estimator.t_thr = 1.5`` s instead of 0.5 s: an exploration leg starts from hover, and
+    * ``estimator.t_thr = 4.0`` s instead of 0.5 s: an exploration leg starts from hover, and
       with the LLC's position gain (2 1/s) the drone needs about 0.7 s to travel 0.4 m; with
       0.5 s every window times out before |u| exceeds s_thr and the agents explore forever.
+      The longer window also lets an agent that moves slowly (0.1 m/s) still write rows.
     * ``estimator.w_expl = 0.4`` m instead of 0.35 m: the exploration move must be longer than
       s_thr (0.35 m) for the strict test |u| > s_thr of seed Sec. 2.1 step 3 to fire.
+    * ``estimator.replacement = "fresh"``: a new row replaces the oldest row that leaves a
+      usable basis. Under the seed's most-similar rule a row the moves never lean towards is
+      kept for good, and one bad range difference in it steers the agent away.
+    * ``estimator.slope = "lsq"`` (the authors' least-squares slopes, half the variance of a
+      difference) and ``estimator.max_age = 30`` s (rows of an agent that has barely moved
+      for 30 s are re-explored; without it the whole flock can creep off the target on
+      stale rows).
+    * ``cost.w_tar = 12000`` (authors: 6000): a stronger pull to the target keeps the outer
+      agents of a noisy 15-drone flock inside radius_thr.
     """
 
     name: str = "custom"
     flock: FlockSection = field(default_factory=FlockSection)
     timing: TimingSection = field(default_factory=TimingSection)
     estimator: EstimatorParams = field(default_factory=_sim_estimator_defaults)
-    cost: CostWeights = field(default_factory=CostWeights)
+    cost: CostWeights = field(default_factory=_sim_cost_defaults)
     search: SearchSection = field(default_factory=SearchSection)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)

@@ -61,30 +61,42 @@ __all__ = [
 ]
 
 # every variant pins the settings it compares, so a change of the toolkit's defaults does not
-# change the study (the default is the study's best combination: "+sign")
-_PAIR_RAMP: dict[str, Any] = {
-    "estimator.replacement": "pair",
-    "cost.separation_floor": "ramp",
+# change the study. The first group starts from the earlier base (most-similar-pair rule,
+# difference slopes, a 1.5 s window, rows kept for good, the authors' target weight) and adds
+# one mitigation at a time; "default" is the toolkit's default, the best combination found,
+# and the "-x" variants take one of its parts away again.
+_EARLIER_BASE: dict[str, Any] = {
+    "estimator.slope": "difference",
+    "estimator.t_thr": 1.5,
+    "estimator.max_age": None,
+    "cost.w_tar": 6000.0,
     "search.explore_sign": "random",
 }
+_PAIR_RAMP: dict[str, Any] = {
+    **_EARLIER_BASE,
+    "estimator.replacement": "pair",
+    "cost.separation_floor": "ramp",
+}
 _PAIR_FLAT: dict[str, Any] = {
+    **_EARLIER_BASE,
     "estimator.replacement": "pair",
     "cost.separation_floor": "flat",
-    "search.explore_sign": "random",
 }
 
 #: Variant name -> config overrides (on top of :data:`VARIANT_SCENARIO`'s scenario), in order.
 VARIANTS: dict[str, dict[str, Any]] = {
     "literal": {
+        **_EARLIER_BASE,
         "estimator.replacement": "paper",
         "cost.separation_floor": "flat",
-        "search.explore_sign": "random",
     },
     "pair": dict(_PAIR_FLAT),
     "pair+ramp": dict(_PAIR_RAMP),
     "+age": {**_PAIR_RAMP, "estimator.max_age": 2.6},
     "+lsq": {**_PAIR_RAMP, "estimator.slope": "lsq"},
     "+sign": {**_PAIR_RAMP, "search.explore_sign": "cost"},
+    "+sign-once": {**_PAIR_RAMP, "search.explore_sign": "cost-once"},
+    "+fresh": {**_PAIR_RAMP, "estimator.replacement": "fresh"},
     "+veto": {**_PAIR_RAMP, "search.veto_distance": 0.6},
     # an extension beyond the issue's list: the ramp already makes every candidate predicted
     # inside 2 r_drone + chi_sep (1.49 m) very costly, so a 0.6 m veto on top of it acts only
@@ -94,6 +106,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a combination (extension): the two single mitigations that keep the flock compact and
     # those that keep it apart, together
     "+lsq+sign": {**_PAIR_RAMP, "estimator.slope": "lsq", "search.explore_sign": "cost"},
+    "default": {},
+    "-fresh": {"estimator.replacement": "pair"},
+    "-lsq": {"estimator.slope": "difference"},
+    "-sign-once": {"search.explore_sign": "cost"},
+    "-window": {"estimator.t_thr": 1.5},
+    "-age": {"estimator.max_age": None},
+    "-w_tar": {"cost.w_tar": 6000.0},
     "oracle": {**_PAIR_RAMP, "search.predictor": "oracle"},
     "authors": {},
 }

@@ -460,7 +460,7 @@ def make_predictor(
     sigma_range : float
         Range noise std assumed by the EKF, m (floored at 0.01 m); unused by RLS.
     t_thr : float
-        RLS window timeout, s (the closed loop's estimator default, 1.5 s).
+        RLS window timeout, s (the closed loop passes its ``estimator.t_thr``).
     q_rate : float
         EKF random-walk spectral density of each relative position, m^2/s. It stands for the
         neighbours' own motion, which the static-point model ignores: 0.02 m^2/s is a walk of

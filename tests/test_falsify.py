@@ -234,34 +234,56 @@ def test_read_counterexample_needs_the_header(tmp_path: Path) -> None:
 # Each entry: file name -> (kind, reason). "limit": a violation of a property the seed claims
 # (Sec. 4.2 / 5.2); the test asserts the property and is expected to fail. "expected": a
 # violation outside what the seed claims; the test asserts that it still violates.
+# "repaired": found under earlier defaults; the test asserts that the current defaults hold
+# the property on it (a regression test for the repair).
 STORED: dict[str, tuple[str, str]] = {
     "safety_two_drones.toml": (
-        "expected",
-        "two drones spawned 0.40 m apart, pink noise 0.16 m, come to 0.192 m for 0.41 s while "
-        "exploring: short and above contact (2 r_drone = 0.14 m), as Sec. 5.2 allows.",
+        "repaired",
+        "two drones spawned 0.40 m apart, pink noise 0.16 m, came to 0.192 m for 0.41 s while "
+        "exploring under the earlier defaults; now they stay 0.12 m above dist_thr (no single "
+        "part of the new defaults taken away brings the violation back).",
     ),
     "bounded_violation_two_drones.toml": (
-        "limit",
-        "two drones spawned 0.40 m apart (pink noise 0.185 m) both explore with no basis "
-        "(Sec. 2.2) and stay below dist_thr for 1.80 s, down to 0.137 m (contact): Sec. 4.2's "
-        "two-agent argument presumes a learned basis and Sec. 5.2 claims only short moments.",
+        "repaired",
+        "two drones spawned 0.40 m apart (pink noise 0.185 m) explored with no basis and stayed "
+        "below dist_thr for 1.80 s under the earlier defaults; now no violation is longer than "
+        "tau (robustness +0.23 s; no single part of the new defaults is the repair).",
     ),
     "safety_close_pair_9drones.toml": (
-        "limit",
-        "nine noiseless drones, one pair spawned 0.40 m apart: both explore blindly (no basis "
-        "until 2.8 s) and touch, 0.098 m < 2 r_drone, a collision that Sec. 4.2 rules out.",
+        "repaired",
+        "nine noiseless drones, one pair spawned 0.40 m apart, touched (0.098 m) under the "
+        "earlier defaults while exploring blindly; with the exploration sign decided once per "
+        "move the pair keeps dist_thr, with 0.8 mm to spare.",
     ),
     "compactness_noise_3drones.toml": (
-        "limit",
-        "three drones with 0.11 m white range noise (the authors' level): after settling, "
-        "agents lose their basis and re-explore and the radius exceeds radius_thr for about "
-        "1.3 s near t = 24 s: no non-dispersion (Sec. 4.2) under the authors' noise.",
+        "repaired",
+        "three drones with 0.11 m white range noise: under the earlier defaults the agents lost "
+        "their basis and the radius exceeded radius_thr near t = 24 s; with the fresh row "
+        "rule it stays 0.36 m inside (without it: 0.24 m outside).",
     ),
     "target_holding_5drones_grid.toml": (
+        "repaired",
+        "the authors' 5-drone grid, noiseless, seed 0: under the earlier defaults the centroid "
+        "slid off the target on stale rows (1.19 m at 30 s); now it stays 0.49 m inside r_tar "
+        "(no single part of the new defaults is the repair).",
+    ),
+    # found under the current defaults
+    "safety_close_pair_3drones.toml": (
+        "expected",
+        "three noiseless drones, a pair spawned 0.40 m apart: while all three explore with no "
+        "basis the pair comes to 0.236 m for 0.41 s, short and above contact (2 r_drone = "
+        "0.14 m), as Sec. 5.2 allows.",
+    ),
+    "compactness_noise_9drones.toml": (
         "limit",
-        "the authors' 5-drone grid, noiseless, seed 0: every agent has a basis and none "
-        "explores after 20 s, yet the centroid slides from 0.63 m to 1.19 m off the target "
-        "by 30 s: the target is not held within r_tar (Sec. 5 goal).",
+        "nine drones, a pair spawned 0.47 m apart, 0.095 m white range noise: the radius "
+        "exceeds radius_thr (2.91 m) from 21.6 s to 25.2 s, peak 3.49 m, so non-dispersion "
+        "(Sec. 4.2) does not hold under noise; the oracle predictor repairs it.",
+    ),
+    "target_holding_3drones.toml": (
+        "limit",
+        "three drones, a pair spawned 0.6 m apart, 0.005 m noise, s_thr = 0.46 m: the centroid "
+        "drifts to 1.006 m off the target in the last 10 s (r_tar = 1 m); the oracle holds it.",
     ),
 }
 
@@ -281,7 +303,7 @@ def _stored_params() -> list:
 def test_stored_counterexample(path: Path, kind: str) -> None:
     cx = read_counterexample(path)
     rob = replay_counterexample(path)
-    if kind == "limit":
+    if kind in ("limit", "repaired"):
         assert rob >= 0, f"{cx.spec} still violated: robustness {rob:.4g}"
     else:
         assert rob < 0, f"{cx.spec} no longer violated: robustness {rob:.4g}"

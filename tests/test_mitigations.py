@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -10,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from analysis.config import config_keys
+from analysis.config import apply_overrides, config_keys, load_scenario
 from analysis.mitigations import (
     NOISES,
     VARIANTS,
@@ -155,9 +156,39 @@ def test_variants_differ_from_pair_ramp_only_where_stated() -> None:
     assert variant_config("+veto", 5, "noiseless", 10.0)[0].search.veto_distance == 0.6
     assert variant_config("+cyclic", 5, "noiseless", 10.0)[0].search.schedule == "cyclic"
     assert variant_config("oracle", 5, "noiseless", 10.0)[0].search.predictor == "oracle"
+    assert variant_config("+fresh", 5, "noiseless", 10.0)[0].estimator.replacement == "fresh"
+    once = variant_config("+sign-once", 5, "noiseless", 10.0)[0]
+    assert once.search.explore_sign == "cost-once"
+    # the earlier base: differences, a 1.5 s window, no ageing, the authors' target weight
+    for name in ("literal", "pair", "pair+ramp", "+sign", "+fresh", "oracle"):
+        cfg = variant_config(name, 5, "noiseless", 10.0)[0]
+        assert (cfg.estimator.slope, cfg.estimator.t_thr) == ("difference", 1.5)
+        assert (cfg.estimator.max_age, cfg.cost.w_tar) == (None, 6000.0)
     authors, _ = variant_config("authors", 5, "white-0.1", 10.0)
     assert authors.search.action == "velocity" and authors.estimator.slope == "lsq"
     assert base.search.action == "position" and base.estimator.max_age is None
+
+
+def test_default_variant_is_the_toolkit_default_and_each_ablation_removes_one_part() -> None:
+    default, _ = variant_config("default", 9, "white-0.1", 10.0)
+    shipped = apply_overrides(
+        load_scenario("aerial-a"),
+        {**NOISES["white-0.1"], "flock.n_drones": 9, "timing.duration": 10.0},
+    )
+    assert default == shipped
+    removed = {
+        "-fresh": ("estimator", "replacement", "pair"),
+        "-lsq": ("estimator", "slope", "difference"),
+        "-sign-once": ("search", "explore_sign", "cost"),
+        "-window": ("estimator", "t_thr", 1.5),
+        "-age": ("estimator", "max_age", None),
+        "-w_tar": ("cost", "w_tar", 6000.0),
+    }
+    for name, (section, key, value) in removed.items():
+        cfg, _ = variant_config(name, 9, "white-0.1", 10.0)
+        assert getattr(getattr(default, section), key) != value
+        assert getattr(getattr(cfg, section), key) == value
+        assert dataclasses.replace(cfg, **{section: getattr(default, section)}) == default
 
 
 def test_unknown_names_raise() -> None:
