@@ -350,7 +350,7 @@ def _sim_estimator_defaults() -> EstimatorParams:
 
 def _sim_cost_defaults() -> CostWeights:
     """The cost weights of the closed loop (see :class:`SimConfig`)."""
-    return CostWeights(w_tar=12000.0)
+    return CostWeights(w_tar=12000.0, w_elev=3000.0)
 
 
 @dataclass(frozen=True)
@@ -374,7 +374,9 @@ class SimConfig:
       for 30 s are re-explored; without it the whole flock can creep off the target on
       stale rows).
     * ``cost.w_tar = 12000`` (authors: 6000): a stronger pull to the target keeps the outer
-      agents of a noisy 15-drone flock inside radius_thr.
+      agents of a noisy 15-drone flock inside radius_thr. ``cost.w_elev = 3000`` (authors:
+      800) keeps the AERIAL-G and MARITIME flocks compact under that pull (the elevation term
+      acts only in those cases).
     """
 
     name: str = "custom"

@@ -316,12 +316,21 @@ def write_reproduction(papers: Path) -> Path:
         "",
         "| setting | seed / authors | default here | why |",
         "|---|---|---|---|",
-        "| row replacement (Sec. 2.1 step 4) | most similar row | `pair` | the literal rule "
-        "livelocks (papers/README.md, finding 1) |",
+        "| row replacement (Sec. 2.1 step 4) | most similar row | `fresh`: the oldest row that "
+        "leaves a usable basis | the literal rule livelocks (papers/README.md, finding 1) and "
+        "keeps a row the moves never lean towards (finding 17) |",
         "| separation floor (Eq. 17) | flat below 2 r_drone + chi_sep | C1 ramp | the flat floor "
         "is a collapse zone (finding 6) |",
-        "| t_thr | 0.5 s | 1.5 s | exploration from hover cannot travel s_thr in 0.5 s "
-        "(finding 4) |",
+        "| t_thr | 0.5 s | 4.0 s | exploration from hover cannot travel s_thr in 0.5 s "
+        "(finding 4); a slowly moving agent still writes rows (finding 19) |",
+        "| P rows (Eqs. 4-5) | end minus start reading | least-squares slope over the window "
+        "(the authors' code) | half the variance (issue 2 note; `tuning.md`) |",
+        "| row age | rows kept (seed), 2.6 s (authors) | 30 s | stale rows let the flock creep off "
+        "the target (finding 19) |",
+        "| w_tar (Eq. 18) | 6000 (authors) | 12000 | keeps the outer agents of a noisy 15-drone "
+        "flock inside radius_thr (`tuning.md`) |",
+        "| exploration sign | random | away from the nearest neighbour, decided once per move | "
+        "findings 13 and 18 |",
         "| w_expl | 0.35 m (= s_thr) | 0.4 m | an exact step must exceed s_thr (finding 3) |",
         "| exploration move | applied once | held until the window ends | finding 5 |",
         "| radius_thr | F r_drone / cbrt(D) | F r_drone cbrt(D) | the printed form shrinks with D "

@@ -86,6 +86,10 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
         (["simulate", "--scenario", "{tmp}/bad.toml", "--out", "{tmp}/o"], "malformed TOML"),
         (["simulate", "--scenario", "aerial-a", "--out", "{tmp}/afile"], "is not a directory"),
         (["reproduce", "--quick", "--out", "{tmp}/afile"], "is not a directory"),
+        (["mitigations", "--variants", "nope", "--out", "{tmp}/o"], "variants must be"),
+        (["mitigations", "--drones", "5,x", "--out", "{tmp}/o"], "--drones expects"),
+        (["mitigations", "--seeds", "0", "--out", "{tmp}/o"], "n_seeds must be >= 1"),
+        (["mitigations", "--duration", "-1", "--out", "{tmp}/o"], "duration must be"),
         (
             [
                 "simulate",
@@ -113,6 +117,20 @@ def test_bad_input_one_line_error_no_traceback(
     assert len(err.splitlines()) == 1 and err.startswith("error: ")
     assert message in err
     assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_mitigations_options_replace_parts_of_the_plan() -> None:
+    from analysis.cli import _study_plan
+
+    args = build_parser().parse_args(
+        ["mitigations", "--quick", "--variants", "default,-fresh", "--drones", "5",
+         "--seeds", "3", "--first-seed", "13", "--duration", "12", "--out", "o"]
+    )  # fmt: skip
+    plan = _study_plan(args)
+    assert plan.variants == ("default", "-fresh") and plan.drones == (5,)
+    assert plan.seeds == [13, 14, 15] and plan.duration == 12.0
+    assert plan.noises == _study_plan(build_parser().parse_args(
+        ["mitigations", "--quick", "--out", "o"])).noises
 
 
 def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
