@@ -276,7 +276,7 @@ STORED: dict[str, tuple[str, str]] = {
     ),
     "compactness_noise_9drones.toml": (
         "limit",
-        "nine drones, a pair spawned 0.47 m apart, 0.095 m white range noise: the radius "
+        "nine drones, a pair spawned 0.66 m apart, 0.095 m white range noise: the radius "
         "exceeds radius_thr (2.91 m) from 21.6 s to 25.2 s, peak 3.49 m, so non-dispersion "
         "(Sec. 4.2) does not hold under noise; the oracle predictor repairs it.",
     ),

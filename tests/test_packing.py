@@ -1,0 +1,47 @@
+"""The flock packed by exact predictions (analysis.packing)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.config import SimConfig
+from analysis.packing import _potential, packed_flock
+from ephemeral.costs import CostWeights, equilibrium_distance
+from ephemeral.metrics import radius_threshold
+
+
+def test_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-2.0, 2.0, size=12)
+    w = SimConfig().cost
+    _, grad = _potential(x, 4, w)
+    step = 1e-6
+    numeric = np.array([
+        (_potential(x + step * e, 4, w)[0] - _potential(x - step * e, 4, w)[0]) / (2 * step)
+        for e in np.eye(12)
+    ])  # fmt: skip
+    assert np.allclose(grad, numeric, rtol=1e-5, atol=1e-3)
+
+
+def test_a_pair_without_target_settles_at_the_equilibrium_distance() -> None:
+    w = CostWeights(w_tar=0.0)
+    p = packed_flock(2, w, np.random.default_rng(0), n_starts=3)
+    assert p.min_distance == pytest.approx(equilibrium_distance(w), abs=1e-4)
+
+
+@pytest.mark.parametrize("n", [5, 9, 15])
+def test_radius_threshold_is_1_7_to_1_8_packed_radii(n: int) -> None:
+    """radius_thr (cube-root form, F = 20) against the packed flock of the closed-loop weights:
+    loose enough for a noisy flock, tight enough that a flock twice as spread fails."""
+    cfg = SimConfig()
+    p = packed_flock(n, cfg.cost, np.random.default_rng(0))
+    thr = radius_threshold(cfg.cost.r_drone, n, cfg.metrics.radius_factor, form="cube-root")
+    assert 1.7 <= thr / p.radius <= 1.8
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="n must be"):
+        packed_flock(1, CostWeights(), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="n_starts"):
+        packed_flock(3, CostWeights(), np.random.default_rng(0), n_starts=0)
