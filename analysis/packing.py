@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from ephemeral.costs import CostWeights
+from ephemeral.costs import CostWeights, _barrier
 from ephemeral.metrics import flock_radius, min_distance
 
 __all__ = ["PackedFlock", "packed_flock"]
@@ -56,15 +56,13 @@ def _potential(
     diff = x[:, None, :] - x[None, :, :]
     d = np.sqrt(np.sum(diff * diff, axis=-1) + np.eye(n))  # 1 on the diagonal, unused
     iu = np.triu_indices(n, 1)
-    x0, value, slope = w.floor_constants
+    x0, _, slope = w.floor_constants
     gap = d - w.sep_offset
+    f = _barrier(gap.copy(), w)  # Eq. 17 with its floor, as the cost terms use it
     inside = gap <= x0
-    safe = np.where(inside, 1.0, gap)
-    f = np.where(inside, value + slope * (x0 - gap), 1.0 / safe**2)
-    df = np.where(inside, -slope, -2.0 / safe**3)
-    if w.separation_floor == "flat":
-        f = np.where(inside, value, f)
-        df = np.where(inside, 0.0, df)
+    outside_slope = -2.0 / np.where(inside, 1.0, gap) ** 3
+    floor_slope = -slope if w.separation_floor == "ramp" else 0.0
+    df = np.where(inside, floor_slope, outside_slope)
     pair = w.w_coh * d * d + w.w_sep * f
     dpair = 2.0 * w.w_coh * d + w.w_sep * df
     np.fill_diagonal(dpair, 0.0)
