@@ -76,7 +76,7 @@ def _potential(
 
 
 def packed_flock(
-    n: int, weights: CostWeights, rng: np.random.Generator, *, n_starts: int = 8
+    n: int, weights: CostWeights, rng: np.random.Generator, *, n_starts: int = 32
 ) -> PackedFlock:
     """Minimise the potential from ``n_starts`` random starts; return the lowest minimum.
 
