@@ -39,18 +39,18 @@ def _out_dir(text: str) -> Path:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from analysis.demo import run_demo
+    from analysis.studies.demo import run_demo
 
     print(json.dumps(run_demo(seed=args.seed), indent=2))
     return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from analysis.config import apply_overrides, load_scenario, parse_override
-    from analysis.plots import save_run_figures
-    from analysis.reproduce import summary_rows
-    from analysis.results import atomic_write_text, provenance
-    from analysis.simulate import simulate
+    from analysis.engine.config import apply_overrides, load_scenario, parse_override
+    from analysis.engine.loop import simulate
+    from analysis.engine.results import atomic_write_text, provenance
+    from analysis.report.plots import save_run_figures
+    from analysis.studies.reproduce import summary_rows
 
     out = _out_dir(args.out)
     cfg = load_scenario(args.scenario)
@@ -76,7 +76,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from analysis.reproduce import reproduce
+    from analysis.studies.reproduce import reproduce
 
     out = _out_dir(args.out)
     summary = reproduce(out, quick=args.quick, progress=not args.no_progress)
@@ -91,14 +91,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from analysis.bench import run_bench
+    from analysis.studies.bench import run_bench
 
     print(json.dumps(run_bench(quick=args.quick, repeats=args.repeats), indent=2))
     return 0
 
 
 def _cmd_curves(args: argparse.Namespace) -> int:
-    from analysis.curves import run_curves
+    from analysis.studies.curves import run_curves
 
     out = _out_dir(args.out)
     executor = "dask" if args.scheduler else args.executor
@@ -117,7 +117,7 @@ def _study_plan(args: argparse.Namespace) -> Any:
     """The mitigation plan: ``--quick`` or the full one, with the given parts replaced."""
     import dataclasses
 
-    from analysis.mitigations import full_plan, quick_plan
+    from analysis.studies.mitigations import full_plan, quick_plan
 
     plan = quick_plan() if args.quick else full_plan()
     changes: dict[str, Any] = {}
@@ -138,7 +138,7 @@ def _study_plan(args: argparse.Namespace) -> Any:
 
 
 def _cmd_mitigations(args: argparse.Namespace) -> int:
-    from analysis.mitigations import run_mitigations
+    from analysis.studies.mitigations import run_mitigations
 
     plan = _study_plan(args)  # validated before anything is written
     out = _out_dir(args.out)
@@ -157,7 +157,7 @@ def _cmd_mitigations(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from analysis.paper import run_paper
+    from analysis.report.paper import run_paper
 
     out = _out_dir(args.out)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
@@ -166,7 +166,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
-    from analysis.falsify import run_falsify
+    from analysis.studies.falsify import run_falsify
 
     out = _out_dir(args.out)
     if not args.duration > 0:
@@ -288,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    from analysis.config import ConfigError
+    from analysis.engine.config import ConfigError
 
     parser = build_parser()
     args = parser.parse_args(argv)

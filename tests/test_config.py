@@ -1,4 +1,4 @@
-"""Tests of analysis.config: keys, overrides, coercion, scenario files, errors."""
+"""Tests of analysis.engine.config: keys, overrides, coercion, scenario files, errors."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from analysis.config import (
+from analysis.engine.config import (
     ConfigError,
     SimConfig,
     apply_overrides,

@@ -1,4 +1,4 @@
-"""Fixed-seed NEES / NIS checks (analysis.consistency).
+"""Fixed-seed NEES / NIS checks (analysis.studies.consistency).
 
 Each band test has a nominal false-alarm rate of 5 % at its fixed seed; the seeds are fixed, so
 the outcome is deterministic. Where the method is inconsistent by design (curvature, moving
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.consistency import (
+from analysis.studies.consistency import (
     CONDITIONS,
     ConsistencyCondition,
     chi2_band,

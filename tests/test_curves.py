@@ -1,4 +1,4 @@
-"""Tests of analysis.curves: curve 5 (closed loop) on a tiny grid, its CSV/PNG and resumption."""
+"""Tests of analysis.studies.curves: curve 5 (closed loop) on a tiny grid, CSV/PNG, resumption."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.curves import (
+from analysis.engine.sweep import SweepResult, run_sweep
+from analysis.report.openloop_figures import Row, write_csv
+from analysis.studies.curves import (
     FULL,
     METRICS,
     QUICK,
@@ -22,8 +24,6 @@ from analysis.curves import (
     summarise,
     supported_predictors,
 )
-from analysis.openloop_figures import Row, write_csv
-from analysis.sweep import SweepResult, run_sweep
 
 Tiny = tuple[Path, list[Row], SweepResult]
 

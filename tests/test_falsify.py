@@ -1,4 +1,4 @@
-"""Tests of analysis.falsify: the search machinery, its files, its errors and the stored
+"""Tests of analysis.studies.falsify: the search machinery, its files, its errors and the stored
 counterexamples (replayed as regression tests)."""
 
 from __future__ import annotations
@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-import analysis.falsify as falsify_module
+import analysis.studies.falsify as falsify_module
 from analysis.cli import main
-from analysis.config import load_scenario
-from analysis.falsify import (
+from analysis.engine.config import load_scenario
+from analysis.engine.loop import spawn_grid
+from analysis.studies.falsify import (
     FalsifyCase,
     SearchSpace,
     case_strategy,
@@ -23,7 +24,6 @@ from analysis.falsify import (
     run_falsify,
     spec_names,
 )
-from analysis.simulate import spawn_grid
 
 DATA = Path(__file__).parent / "data" / "counterexamples"
 SMALL = SearchSpace(n_drones=(3, 3))

@@ -1,4 +1,4 @@
-"""Tests of analysis.mitigations and analysis.mitigations_report (the mitigation study)."""
+"""Tests of analysis.studies.mitigations (plan, run, report): the mitigation study."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from analysis.config import apply_overrides, config_keys, load_scenario
-from analysis.mitigations import (
+from analysis.engine.config import apply_overrides, config_keys, load_scenario
+from analysis.engine.results import FlockRun
+from analysis.studies.mitigations import (
     NOISES,
     VARIANTS,
     StudyPlan,
@@ -22,14 +23,13 @@ from analysis.mitigations import (
     run_mitigations,
     variant_config,
 )
-from analysis.mitigations_report import (
+from analysis.studies.mitigations.report import (
     TABLE_COLUMNS,
     aggregate,
     best_per_condition,
     markdown_table,
     rank_variants,
 )
-from analysis.results import FlockRun
 
 HAS_FLOOR = "cost.separation_floor" in config_keys()
 

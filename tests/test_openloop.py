@@ -1,4 +1,4 @@
-"""Tests of analysis.openloop: scenes, the analytic error model, the curves' outputs."""
+"""Tests of analysis.studies.openloop: scenes, the analytic error model, the curves' outputs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from analysis.openloop import (
+from analysis.studies.openloop import (
     SceneParams,
     candidate_grid,
     dr_error_std,

@@ -1,12 +1,12 @@
-"""The flock packed by exact predictions (analysis.packing)."""
+"""The flock packed by exact predictions (analysis.studies.packing)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from analysis.config import SimConfig
-from analysis.packing import _potential, packed_flock
+from analysis.engine.config import SimConfig
+from analysis.studies.packing import _potential, packed_flock
 from ephemeral.costs import CostWeights, equilibrium_distance
 from ephemeral.metrics import radius_threshold
 

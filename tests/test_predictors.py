@@ -1,4 +1,4 @@
-"""Tests of analysis.predictors: batched RLS and range-only EKF predictors for the closed loop."""
+"""Tests of analysis.engine.predictors: batched RLS and range-only EKF for the closed loop."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from analysis.openloop_sim import candidate_grid
-from analysis.predictors import (
+from analysis.engine.predictors import (
     EKFBankParams,
     EKFPredictor,
     Predictor,
@@ -16,6 +15,7 @@ from analysis.predictors import (
     make_predictor,
     range_change,
 )
+from analysis.studies.openloop_sim import candidate_grid
 from ephemeral.errors import ShapeError
 
 DT = 1.0 / 17.0  # s, the simulation's SPC tick (range rate)

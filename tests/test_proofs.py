@@ -1,4 +1,4 @@
-"""Tests of analysis.proofs: the z3 claims, each within a solver time limit.
+"""Tests of analysis.formal.proofs: the z3 claims, each within a solver time limit.
 
 Counterexamples are re-checked here in exact rational arithmetic, independently of z3.
 """
@@ -9,7 +9,7 @@ from fractions import Fraction
 
 import pytest
 
-from analysis.proofs import (
+from analysis.formal.proofs import (
     AUTHORS,
     GENERAL,
     ParameterRanges,

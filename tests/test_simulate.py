@@ -7,9 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.config import SimConfig, apply_overrides, load_scenario
-from analysis.results import FlockRun, run_summary
-from analysis.simulate import (
+from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.loop import (
     _hold_exploration,
     _true_ranges,
     others_index,
@@ -18,6 +17,7 @@ from analysis.simulate import (
     spawn_grid,
     target_at,
 )
+from analysis.engine.results import FlockRun, run_summary
 
 
 def _short(name: str = "aerial-a", **over: object) -> SimConfig:
@@ -238,7 +238,7 @@ def test_cost_once_lets_the_initial_exploration_finish() -> None:
 
 @pytest.mark.parametrize("name", ["rls", "ekf"])
 def test_baseline_predictors_run_in_closed_loop(name: str) -> None:
-    """The baselines of analysis.predictors drive the same loop; agents explore until ready."""
+    """The baselines of analysis.engine.predictors drive the loop; agents explore until ready."""
     cfg = _short(**{"search.predictor": name, "range.sigma": 0.05, "timing.duration": 6.0})
     run = simulate(cfg, seeds=[1])
     assert np.all(np.isfinite(run.positions)) and np.all(np.isfinite(run.setpoints))

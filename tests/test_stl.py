@@ -1,4 +1,4 @@
-"""Tests of analysis.stl: numpy robustness against a loop reference and against rtamt."""
+"""Tests of analysis.formal.stl: numpy robustness against a loop reference and against rtamt."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from analysis.stl import (
+from analysis.formal.stl import (
     STL_SPECS,
     SpecThresholds,
     evaluate_specs,

@@ -1,4 +1,4 @@
-"""Tests of analysis.sweep: grid expansion, atomic resumable writes, failures, executors."""
+"""Tests of analysis.engine.sweep: grid expansion, atomic resumable writes, failures, executors."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.sweep import expand_grid, load_results, point_key, run_sweep
+from analysis.engine.sweep import expand_grid, load_results, point_key, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,7 +66,7 @@ def test_point_key_stable_and_distinct():
     assert point_key({"a": 1}, 3) != point_key({"a": 1}, 4)
     assert point_key({"a": 1}, 3) != point_key({"a": 1.5}, 3)
     # the hash does not depend on the process (no PYTHONHASHSEED influence)
-    code = "from analysis.sweep import point_key; print(point_key({'a': 1, 'b': [1, 2]}, 3))"
+    code = "from analysis.engine.sweep import point_key; print(point_key({'a': 1, 'b': [1, 2]}, 3))"
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
     )
@@ -210,7 +210,7 @@ def test_hard_kill_mid_sweep_then_resume(tmp_path):
     script = textwrap.dedent(
         f"""
         import os
-        from analysis.sweep import run_sweep
+        from analysis.engine.sweep import run_sweep
 
         def fn(overrides, seed):
             with open({str(log)!r}, "a") as fh:

@@ -2,12 +2,12 @@
 
 Stages (each writes into ``papers/figures/<stage>`` and can be run alone with ``--only``):
 
-``reproduce``    the seed's experiment (:func:`analysis.reproduce.reproduce`), fixed seeds
-``mitigations``  the literal method against each mitigation (:mod:`analysis.mitigations`)
-``curves``       error-vs-noise curves, baselines, consistency (:mod:`analysis.curves`)
-``falsify``      the falsification search on the safety specification (:mod:`analysis.falsify`)
-``bench``        closed-loop speed (:mod:`analysis.bench`)
-``proofs``       the z3 proofs (:mod:`analysis.proofs`)
+``reproduce``    the seed's experiment (:func:`analysis.studies.reproduce.reproduce`), fixed seeds
+``mitigations``  the literal method against each mitigation (:mod:`analysis.studies.mitigations`)
+``curves``       error-vs-noise curves, baselines, consistency (:mod:`analysis.studies.curves`)
+``falsify``      safety falsification search (:mod:`analysis.studies.falsify`)
+``bench``        closed-loop speed (:mod:`analysis.studies.bench`)
+``proofs``       the z3 proofs (:mod:`analysis.formal.proofs`)
 
 The report is assembled from whatever the stages left in ``papers/figures``, so a stage that was
 not re-run keeps its last committed result (its date is in its provenance).
@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from analysis.results import atomic_write_text, provenance
+from analysis.engine.results import atomic_write_text, provenance
 
 __all__ = ["STAGES", "run_paper", "write_reproduction"]
 
@@ -28,31 +28,31 @@ STAGES = ("reproduce", "mitigations", "curves", "falsify", "bench", "proofs")
 
 
 def _stage_reproduce(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.reproduce import reproduce
+    from analysis.studies.reproduce import reproduce
 
     reproduce(fig / "reproduce", quick=quick, progress=progress)
 
 
 def _stage_mitigations(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.mitigations import run_mitigations
+    from analysis.studies.mitigations import run_mitigations
 
     run_mitigations(fig / "mitigations", quick=quick, progress=progress)
 
 
 def _stage_curves(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.curves import run_curves
+    from analysis.studies.curves import run_curves
 
     run_curves(fig / "curves", quick=quick, progress=progress)
 
 
 def _stage_falsify(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.falsify import run_falsify
+    from analysis.studies.falsify import run_falsify
 
     run_falsify("safety", budget=8 if quick else 40, out_dir=fig / "falsify", progress=progress)
 
 
 def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.bench import run_bench
+    from analysis.studies.bench import run_bench
 
     del progress
     # the machine's run-to-run spread is large: three invocations, each a median of five
@@ -70,7 +70,7 @@ def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
 
 
 def _stage_proofs(fig: Path, quick: bool, progress: bool) -> None:
-    from analysis.proofs import GENERAL, run_all
+    from analysis.formal.proofs import GENERAL, run_all
 
     del quick, progress
     rows = []
@@ -358,7 +358,7 @@ def write_reproduction(papers: Path) -> Path:
     lines += ["## 4. Error-vs-noise curves, baselines and consistency", ""]
     curves = fig / "curves"
     pngs = sorted(p for p in curves.glob("*.png")) if curves.exists() else []
-    if not pngs:  # the open-loop curves written by analysis.openloop directly
+    if not pngs:  # the open-loop curves written by analysis.studies.openloop directly
         pngs = sorted(fig.glob("openloop_*.png"))
     if pngs:
         lines.append(

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from analysis.results import FlockRun
+from analysis.engine.results import FlockRun
 
 __all__ = ["plot_metrics", "plot_top_view", "plot_trajectories_3d", "save_run_figures"]
 

@@ -1,6 +1,6 @@
 """Batched baseline predictors for the closed loop: RLS and a range-only EKF (issue 5, sec. 3).
 
-The simulation (:func:`analysis.simulate.simulate`) asks a predictor once per SPC tick for all
+The simulation (:func:`analysis.engine.loop.simulate`) asks a predictor once per SPC tick for all
 B agents of all runs: it feeds the readings with :meth:`Predictor.observe` and, for agents that
 are :attr:`Predictor.ready`, takes the predicted range changes of every candidate from
 :meth:`Predictor.predict` instead of the seed's M/P basis (Sec. 2.1, Eqs. 4-11). Channels are

@@ -10,8 +10,8 @@ elsewhere).
 4. Neighbour-motion bias vs neighbour / own speed (:func:`curve_neighbour_motion`).
 
 :func:`run_openloop_curves` writes all four as CSV + PNG. The scenes, the runner and the
-analytic error model are in :mod:`analysis.openloop_sim` (re-exported here), the output
-helpers in :mod:`analysis.openloop_figures`. All functions take a ``numpy.random.Generator``;
+analytic error model are in :mod:`analysis.studies.openloop_sim` (re-exported here), the output
+helpers in :mod:`analysis.report.openloop_figures`. All functions take a ``numpy.random.Generator``;
 the same seed gives the same tables.
 """
 
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.baselines import RangeFilterParams
-from analysis.openloop_figures import (
+from analysis.report.openloop_figures import (
     Row,
     plot_error_vs_range_noise,
     plot_error_vs_s_thr,
@@ -30,7 +30,7 @@ from analysis.openloop_figures import (
     plot_neighbour_motion,
     write_csv,
 )
-from analysis.openloop_sim import (
+from analysis.studies.openloop_sim import (
     PREDICTORS,
     OpenLoopResult,
     SceneParams,

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from analysis.config import SimConfig, apply_overrides, load_scenario
-from analysis.plots import save_run_figures
-from analysis.results import FlockRun, atomic_write_text, provenance, run_summary
-from analysis.simulate import simulate
+from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.report.plots import save_run_figures
 
 __all__ = ["Case", "default_cases", "reproduce", "summarise", "summary_rows", "write_report"]
 
@@ -123,7 +123,8 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         )
     lines += [
         "",
-        f"dist_thr = {rows[0]['dist_thr']:.2f} m for every run. STL robustness (analysis.stl): "
+        f"dist_thr = {rows[0]['dist_thr']:.2f} m for every run. "
+        "STL robustness (analysis.formal.stl): "
         "positive means the specification holds, by that margin; safety = min over the run of "
         "(min distance - dist_thr); bounded violation = tau - longest violation; compact = "
         "radius_thr - radius after the settling window; target = r_tar - centroid error over "

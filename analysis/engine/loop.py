@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
-from analysis.config import SimConfig, config_to_dict
-from analysis.results import FlockRun, provenance
+from analysis.engine.config import SimConfig, config_to_dict
+from analysis.engine.results import FlockRun, provenance
 from dynamics.dead_reckoning import (
     DeadReckoningState,
     calibrate_biases,
@@ -155,7 +155,7 @@ def simulate(
     Parameters
     ----------
     config
-        The experiment (see :class:`analysis.config.SimConfig`).
+        The experiment (see :class:`analysis.engine.config.SimConfig`).
     seeds
         One Monte Carlo run per seed (at least one, no duplicates).
     progress
@@ -209,7 +209,7 @@ def simulate(
     use_oracle = cfg.search.predictor == "oracle"
     baseline = None
     if cfg.search.predictor in ("rls", "ekf"):
-        from analysis.predictors import make_predictor
+        from analysis.engine.predictors import make_predictor
 
         baseline = make_predictor(
             cfg.search.predictor,

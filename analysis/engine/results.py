@@ -1,6 +1,6 @@
 """Result objects of the closed-loop simulation and their summaries.
 
-:class:`FlockRun` holds every Monte Carlo run of one :func:`analysis.simulate.simulate` call
+:class:`FlockRun` holds every Monte Carlo run of one :func:`analysis.engine.loop.simulate` call
 (runs on the leading axis). It saves to a NumPy ``.npz`` file (arrays only, loaded with
 ``allow_pickle=False``) plus a JSON side file with the config and provenance.
 """
@@ -36,9 +36,9 @@ _ARRAY_FIELDS = (
 def provenance(seeds: list[int] | None = None) -> dict[str, Any]:
     """Package version, git commit (when available), library versions, time and seeds.
 
-    The fields of :func:`analysis.sweep.provenance`, plus ``package`` and ``seeds``.
+    The fields of :func:`analysis.engine.sweep.provenance`, plus ``package`` and ``seeds``.
     """
-    from analysis.sweep import provenance as base
+    from analysis.engine.sweep import provenance as base
 
     info: dict[str, Any] = {"package": "ephemeral-flocking", **base()}
     if seeds is not None:
@@ -91,7 +91,7 @@ class FlockRun:
     seeds : list of int
         The seeds of the runs.
     config : dict
-        The full configuration (JSON-able), see :func:`analysis.config.config_to_dict`.
+        The full configuration (JSON-able), see :func:`analysis.engine.config.config_to_dict`.
     provenance : dict
         Package version, git commit, seeds.
     dist_thr, radius_thr : float
@@ -184,7 +184,8 @@ def run_summary(
     radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr;
     ``longest_violation`` the longest stretch (s) with min distance below dist_thr;
     ``min_altitude`` the lowest world z of any drone after the switch (the model has no ground);
-    ``robustness`` the STL robustness of each flock specification (:mod:`analysis.stl`: safety,
+    ``robustness`` the STL robustness of each flock specification
+    (:mod:`analysis.formal.stl`: safety,
     compactness by ``settle_window``, target holding within ``r_tar`` for the last ``t_hold``
     seconds, no violation longer than ``tau``), over the samples after the switch.
     """
@@ -216,7 +217,7 @@ def _robustness(
     run: FlockRun, r: int, settle_window: float, r_tar: float, t_hold: float, tau: float
 ) -> dict[str, float]:
     """STL robustness values (m or s; > 0 satisfied) of run ``r`` after the switch-on."""
-    from analysis.stl import SpecThresholds, evaluate_specs
+    from analysis.formal.stl import SpecThresholds, evaluate_specs
 
     after = run.times >= 0.0
     thr = SpecThresholds(

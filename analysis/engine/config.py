@@ -42,7 +42,7 @@ __all__ = [
     "scenario_names",
 ]
 
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 
 class ConfigError(ValueError):
@@ -216,7 +216,7 @@ class SearchSection:
     predictor : str
         ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
         true geometry: the controller's best case, isolating it from estimator error), or a
-        baseline of :mod:`analysis.predictors`: ``"rls"`` (recursive least squares over all
+        baseline of :mod:`analysis.engine.predictors`: ``"rls"`` (recursive least squares over all
         recent windows) or ``"ekf"`` (range-only relative localisation per channel). Baseline
         agents explore with the M/P exploration moves until the baseline is ready.
     """

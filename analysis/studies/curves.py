@@ -1,21 +1,23 @@
 """All curves of issue 5 from one call: ``python -m analysis curves [--quick] --out DIR``.
 
-Curves 1-4 (open loop) and the consistency table come from :mod:`analysis.openloop` and
-:mod:`analysis.consistency`. Curve 5 is the closed loop (the seed's Section 5 experiment,
+Curves 1-4 (open loop) and the consistency table come from :mod:`analysis.studies.openloop` and
+:mod:`analysis.studies.consistency`. Curve 5 is the closed loop (the seed's Section 5 experiment,
 scenario ``aerial-a``): flock quality against the range noise sigma,
 
 * ``closed_loop_quality_vs_range_noise``: 5, 9 and 15 drones, white and pink ("low-pass", the
   authors') range noise, the seed's M/P estimator;
 * ``closed_loop_predictors``: at one flock size and white noise, the M/P estimator against the
-  exact-geometry oracle and the RLS and range-only EKF baselines (:mod:`analysis.predictors`).
+  exact-geometry oracle and the RLS and range-only EKF baselines
+  (:mod:`analysis.engine.predictors`).
 
-Flock quality per run (:func:`analysis.results.run_summary`): ``dist_ok_fraction`` (share of
+Flock quality per run (:func:`analysis.engine.results.run_summary`): ``dist_ok_fraction`` (share of
 samples after the switch-on with min distance >= dist_thr, Eq. 22), ``radius_ok_fraction``
 (share after the settle window with radius <= radius_thr, Eq. 24), the final centroid-target
 distance and its mean after the settle window (m). Each CSV row is one grid cell with the
 median and the 10 % and 90 % quantiles over seeds.
 
-Every closed-loop run is one point ``(overrides, seed)`` of a :func:`analysis.sweep.run_sweep`
+Every closed-loop run is one point ``(overrides, seed)`` of a
+:func:`analysis.engine.sweep.run_sweep`
 under ``out_dir/sweeps/`` (one directory per version of the code, :func:`code_tag`): an
 interrupted ``curves`` run resumes and recomputes only the runs that are missing. The
 open-loop curves are recomputed each time (fixed seeds, deterministic).
@@ -32,13 +34,13 @@ from typing import Any
 
 import numpy as np
 
-from analysis.config import ConfigError, apply_overrides, load_scenario
-from analysis.consistency import run_consistency
-from analysis.openloop import run_openloop_curves
-from analysis.openloop_figures import Row, write_csv
-from analysis.results import run_summary
-from analysis.simulate import simulate
-from analysis.sweep import SweepResult, run_sweep
+from analysis.engine.config import ConfigError, apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from analysis.engine.results import run_summary
+from analysis.engine.sweep import SweepResult, run_sweep
+from analysis.report.openloop_figures import Row, write_csv
+from analysis.studies.consistency import run_consistency
+from analysis.studies.openloop import run_openloop_curves
 
 __all__ = [
     "FULL",
@@ -150,14 +152,14 @@ def closed_loop_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     Parameters
     ----------
     overrides : dict
-        ``section.key`` config overrides (:func:`analysis.config.apply_overrides`).
+        ``section.key`` config overrides (:func:`analysis.engine.config.apply_overrides`).
     seed : int
         Seed of the run.
 
     Returns
     -------
     dict
-        The run summary (:func:`analysis.results.run_summary`) plus ``centroid_error_mean``
+        The run summary (:func:`analysis.engine.results.run_summary`) plus ``centroid_error_mean``
         (m, after ``metrics.settle_window``) and ``wall_seconds``.
 
     Raises
@@ -186,7 +188,7 @@ def summarise(rows: Sequence[dict[str, Any]], by: Sequence[str]) -> list[Row]:
     Parameters
     ----------
     rows : sequence of dict
-        Sweep records (:func:`analysis.sweep.load_results`); failed ones count in
+        Sweep records (:func:`analysis.engine.sweep.load_results`); failed ones count in
         ``n_failed`` only.
     by : sequence of str
         Override keys that define a cell (e.g. ``"flock.n_drones"``, ``"range.sigma"``).
@@ -435,7 +437,7 @@ def run_curves(
     progress : bool
         Progress bars and messages on stderr.
     executor, scheduler : str
-        Executor of the closed-loop sweeps (:func:`analysis.sweep.run_sweep`): ``"process"``
+        Executor of the closed-loop sweeps (:func:`analysis.engine.sweep.run_sweep`): ``"process"``
         (default, one worker per core), ``"serial"`` or ``"dask"`` with the scheduler address
         ``tcp://HOST:PORT``.
 

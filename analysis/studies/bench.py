@@ -12,8 +12,8 @@ import statistics
 import time
 from typing import Any
 
-from analysis.config import SimConfig, apply_overrides, load_scenario
-from analysis.simulate import simulate
+from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.loop import simulate
 
 __all__ = ["bench_case", "run_bench"]
 

@@ -1,255 +1,32 @@
-"""The seed's claim with the literal method and with each mitigation, side by side (issue 7, 2).
+"""Running the mitigation study: cause attribution of close encounters and the sweep points.
 
-The seed (Sec. 5.2) claims that the flock forms, stays compact and violates the collision
-threshold dist_thr (Eq. 23) "only for very short moments". This study runs every variant of
-:data:`VARIANTS` for 5, 9 and 15 drones (global neighbourhood, AERIAL-A), noiseless and with
-0.1 m white range noise, over several seeds, and reports side by side how often dist_thr holds,
-how compact the flock is, and *why* the close encounters happen (:func:`attribute_violations`).
-
-Three causes are told apart:
-
-* **exploration** moves (seed Sec. 2.2) ignore the neighbours: measured as the share of
-  violating samples in which one of the closest pair was exploring, against the same share over
-  all samples (what chance alone gives);
-* **the flat floor** of Eq. 17 (no gradient once a range falls below ``2 r_drone + chi_sep``,
-  the collapse zone of ``papers/formal_notes.md``): the share of violating samples in which the
-  closest pair has been inside that offset for longer than ``dwell`` (1 s), i.e. is sitting in
-  the zone rather than passing through it;
-* **estimator error**, in particular neighbour-motion bias (all agents move at once, so each
-  attributes its neighbours' motion to its own): read from the variant comparison, since the
-  run logs no estimates. ``oracle`` replaces the estimate by the true range change (no estimator
-  error at all); ``+cyclic`` lets one agent at a time identify and act while the others hold
-  still (no neighbour motion during identification); ``+age`` and ``+lsq`` shorten the memory
-  and smooth the slopes.
-
-Execution: one :func:`analysis.sweep.run_sweep` point per (variant, drones, noise); the point's
-seed is the first of ``n_seeds`` consecutive seeds that one :func:`analysis.simulate.simulate`
-call runs together (the seeds share arrays, several times faster than one call per seed). The
-points are resumable: re-running with the same plan reuses the finished point files in
-``OUT/sweep/<commit>/``, one directory per git commit of the code (``no-commit`` outside a
-repository), so that a changed code base never reuses stale points. Uncommitted changes are
-not seen by that key: ``mitigations.json`` records ``git_dirty`` for that reason.
+See :mod:`analysis.studies.mitigations` for what the study compares and how it executes.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.config import SimConfig, apply_overrides, config_keys, load_scenario
-from analysis.results import FlockRun, run_summary
-from analysis.simulate import simulate
-from analysis.stl import SpecThresholds, evaluate_specs
-from analysis.sweep import provenance, run_sweep
+from analysis.engine.config import SimConfig
+from analysis.engine.loop import simulate
+from analysis.engine.results import FlockRun, run_summary
+from analysis.engine.sweep import provenance, run_sweep
+from analysis.formal.stl import SpecThresholds, evaluate_specs
+from analysis.studies.mitigations.plan import (
+    _DT_EPS,
+    StudyPlan,
+    full_plan,
+    quick_plan,
+    variant_config,
+)
+from analysis.studies.mitigations.report import write_outputs
 
-__all__ = [
-    "NOISES",
-    "VARIANTS",
-    "VARIANT_SCENARIO",
-    "StudyPlan",
-    "attribute_violations",
-    "full_plan",
-    "quick_plan",
-    "run_mitigations",
-    "run_plan",
-    "variant_config",
-]
-
-# every variant pins the settings it compares, so a change of the toolkit's defaults does not
-# change the study. The first group starts from the earlier base (most-similar-pair rule,
-# difference slopes, a 1.5 s window, rows kept for good, the authors' target weight) and adds
-# one mitigation at a time; "default" is the toolkit's default, the best combination found,
-# and the "-x" variants take one of its parts away again.
-_EARLIER_BASE: dict[str, Any] = {
-    "estimator.slope": "difference",
-    "estimator.t_thr": 1.5,
-    "estimator.max_age": None,
-    "cost.w_tar": 6000.0,
-    "search.explore_sign": "random",
-}
-_PAIR_RAMP: dict[str, Any] = {
-    **_EARLIER_BASE,
-    "estimator.replacement": "pair",
-    "cost.separation_floor": "ramp",
-}
-_PAIR_FLAT: dict[str, Any] = {
-    **_EARLIER_BASE,
-    "estimator.replacement": "pair",
-    "cost.separation_floor": "flat",
-}
-
-#: Variant name -> config overrides (on top of :data:`VARIANT_SCENARIO`'s scenario), in order.
-VARIANTS: dict[str, dict[str, Any]] = {
-    "literal": {
-        **_EARLIER_BASE,
-        "estimator.replacement": "paper",
-        "cost.separation_floor": "flat",
-    },
-    "pair": dict(_PAIR_FLAT),
-    "pair+ramp": dict(_PAIR_RAMP),
-    "+age": {**_PAIR_RAMP, "estimator.max_age": 2.6},
-    "+lsq": {**_PAIR_RAMP, "estimator.slope": "lsq"},
-    "+sign": {**_PAIR_RAMP, "search.explore_sign": "cost"},
-    "+sign-once": {**_PAIR_RAMP, "search.explore_sign": "cost-once"},
-    "+fresh": {**_PAIR_RAMP, "estimator.replacement": "fresh"},
-    "+veto": {**_PAIR_RAMP, "search.veto_distance": 0.6},
-    # an extension beyond the issue's list: the ramp already makes every candidate predicted
-    # inside 2 r_drone + chi_sep (1.49 m) very costly, so a 0.6 m veto on top of it acts only
-    # when every candidate is inside; on the flat floor the veto is the alternative repair
-    "pair+veto": {**_PAIR_FLAT, "search.veto_distance": 0.6},
-    "+cyclic": {**_PAIR_RAMP, "search.schedule": "cyclic"},
-    # a combination (extension): the two single mitigations that keep the flock compact and
-    # those that keep it apart, together
-    "+lsq+sign": {**_PAIR_RAMP, "estimator.slope": "lsq", "search.explore_sign": "cost"},
-    "default": {},
-    "-fresh": {"estimator.replacement": "pair"},
-    "-lsq": {"estimator.slope": "difference"},
-    "-sign-once": {"search.explore_sign": "cost"},
-    "-window": {"estimator.t_thr": 1.5},
-    "-age": {"estimator.max_age": None},
-    "-w_tar": {"cost.w_tar": 6000.0},
-    "oracle": {**_PAIR_RAMP, "search.predictor": "oracle"},
-    "authors": {},
-}
-
-#: Base scenario of each variant (``aerial-a`` unless listed).
-VARIANT_SCENARIO: dict[str, str] = {"authors": "authors"}
-
-#: Range-noise condition -> overrides. They replace the authors' pink noise too, so that every
-#: variant sees the same sensor.
-NOISES: dict[str, dict[str, Any]] = {
-    "noiseless": {"range.sigma": 0.0, "range.noise": "white"},
-    "white-0.1": {"range.sigma": 0.1, "range.noise": "white"},
-}
-
-_DT_EPS = 1e-9
-
-
-@dataclass(frozen=True)
-class StudyPlan:
-    """What the study runs.
-
-    Attributes
-    ----------
-    variants
-        Names from :data:`VARIANTS`, in table order.
-    drones
-        Flock sizes |D| (each >= 2).
-    noises
-        Names from :data:`NOISES`.
-    n_seeds
-        Seeds per (variant, drones, noise), simulated together (>= 1).
-    first_seed
-        The seeds are ``first_seed, ..., first_seed + n_seeds - 1`` (>= 0).
-    duration
-        Simulated time after the switch-on, s (> 0).
-    """
-
-    variants: tuple[str, ...]
-    drones: tuple[int, ...]
-    noises: tuple[str, ...]
-    n_seeds: int
-    first_seed: int
-    duration: float
-
-    def __post_init__(self) -> None:
-        unknown = [v for v in self.variants if v not in VARIANTS]
-        if not self.variants or unknown:
-            raise ValueError(f"variants must be non-empty names from {list(VARIANTS)}, "
-                             f"got {list(self.variants)}")
-        bad_noise = [v for v in self.noises if v not in NOISES]
-        if not self.noises or bad_noise:
-            raise ValueError(f"noises must be non-empty names from {list(NOISES)}, "
-                             f"got {list(self.noises)}")
-        if not self.drones or any(n < 2 for n in self.drones):
-            raise ValueError(f"drones must be non-empty, each >= 2, got {list(self.drones)}")
-        if self.n_seeds < 1 or self.first_seed < 0:
-            raise ValueError(f"n_seeds must be >= 1 and first_seed >= 0, "
-                             f"got {self.n_seeds} and {self.first_seed}")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"duration must be a finite number > 0 s, got {self.duration}")
-
-    @property
-    def seeds(self) -> list[int]:
-        """The seeds of every point."""
-        return list(range(self.first_seed, self.first_seed + self.n_seeds))
-
-
-def quick_plan() -> StudyPlan:
-    """Every variant, 5/9/15 drones, both noise levels, 2 seeds x 30 s (under 2 min here).
-
-    Examples
-    --------
-    >>> quick_plan().seeds, quick_plan().duration
-    ([1, 2], 30.0)
-    """
-    return StudyPlan(tuple(VARIANTS), (5, 9, 15), tuple(NOISES), 2, 1, 30.0)
-
-
-def full_plan() -> StudyPlan:
-    """Every variant, 5/9/15 drones, both noise levels, 5 seeds x 90 s (2-6 min here).
-
-    Examples
-    --------
-    >>> full_plan().seeds, full_plan().drones
-    ([1, 2, 3, 4, 5], (5, 9, 15))
-    """
-    return StudyPlan(tuple(VARIANTS), (5, 9, 15), tuple(NOISES), 5, 1, 90.0)
-
-
-def variant_config(
-    variant: str, n_drones: int, noise: str, duration: float
-) -> tuple[SimConfig, list[str]]:
-    """The config of one study point, and the override keys this build does not know.
-
-    Parameters
-    ----------
-    variant
-        A name from :data:`VARIANTS`.
-    n_drones
-        Flock size |D|.
-    noise
-        A name from :data:`NOISES`.
-    duration
-        Simulated time after the switch-on, s.
-
-    Returns
-    -------
-    cfg : SimConfig
-        ``VARIANT_SCENARIO`` scenario with the variant's, the noise's, the size and the
-        duration overrides.
-    dropped : list of str
-        Variant keys missing from this build's config (e.g. ``cost.separation_floor`` before
-        the ramp floor exists); they are left out and reported rather than failing the study.
-
-    Raises
-    ------
-    KeyError
-        Unknown variant or noise name.
-
-    Examples
-    --------
-    >>> cfg, dropped = variant_config("+veto", 5, "noiseless", 10.0)
-    >>> cfg.search.veto_distance, cfg.flock.n_drones, cfg.range.sigma, dropped
-    (0.6, 5, 0.0, [])
-    """
-    if variant not in VARIANTS:
-        raise KeyError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
-    if noise not in NOISES:
-        raise KeyError(f"unknown noise {noise!r}; known: {list(NOISES)}")
-    base = load_scenario(VARIANT_SCENARIO.get(variant, "aerial-a"))
-    valid = set(config_keys(base))
-    wanted = VARIANTS[variant]
-    dropped = sorted(k for k in wanted if k not in valid)
-    overrides = {k: v for k, v in wanted.items() if k in valid}
-    overrides.update(NOISES[noise])
-    overrides.update({"flock.n_drones": n_drones, "timing.duration": duration})
-    return apply_overrides(base, overrides), dropped
+__all__ = ["attribute_violations", "run_mitigations", "run_plan"]
 
 
 # --- cause attribution -------------------------------------------------------------------
@@ -344,7 +121,7 @@ def attribute_violations(
 
     Examples
     --------
-    >>> from analysis.simulate import simulate
+    >>> from analysis.engine.loop import simulate
     >>> cfg, _ = variant_config("pair+ramp", 3, "noiseless", 2.0)
     >>> att = attribute_violations(simulate(cfg, seeds=[0]))
     >>> len(att["n_violation"]), att["sep_offset"]
@@ -411,7 +188,7 @@ def attribute_violations(
 
 
 def _stl(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float | None]:
-    """STL robustness of run ``r`` after the switch (:func:`analysis.stl.evaluate_specs`)."""
+    """STL robustness of run ``r`` after the switch (:func:`analysis.formal.stl.evaluate_specs`)."""
     after = run.times >= -_DT_EPS
     span = float(run.times[after][-1] - run.times[after][0])
     met = cfg.metrics
@@ -480,11 +257,11 @@ def run_plan(
     plan
         The study.
     sweep_dir
-        Directory of the resumable sweep (:func:`analysis.sweep.run_sweep`).
+        Directory of the resumable sweep (:func:`analysis.engine.sweep.run_sweep`).
     progress
         Show a progress bar (points).
     executor, workers
-        Passed to :func:`analysis.sweep.run_sweep` (default: 2 worker processes).
+        Passed to :func:`analysis.engine.sweep.run_sweep` (default: 2 worker processes).
 
     Returns
     -------
@@ -557,7 +334,7 @@ def run_mitigations(
     progress
         Show a progress bar.
     executor, workers
-        Passed to :func:`analysis.sweep.run_sweep`.
+        Passed to :func:`analysis.engine.sweep.run_sweep`.
     plan
         Overrides the plan chosen by ``quick`` (e.g. for tests).
 
@@ -579,7 +356,6 @@ def run_mitigations(
 
         run_mitigations("out/mitigations", quick=True)
     """
-    from analysis.mitigations_report import write_outputs
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

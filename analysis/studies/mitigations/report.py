@@ -1,4 +1,6 @@
-"""Tables, data files, ranking and figure of the mitigation study (:mod:`analysis.mitigations`).
+"""Tables, data files, ranking and figure of the mitigation study.
+
+The study itself is described in :mod:`analysis.studies.mitigations`.
 
 Every file is written to a temporary name and renamed, so an interrupted call leaves the old
 file or the new one, never half of one.
@@ -14,15 +16,13 @@ import subprocess
 import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from analysis.results import atomic_write_text
-from analysis.sweep import provenance
-
-if TYPE_CHECKING:
-    from analysis.mitigations import StudyPlan
+from analysis.engine.results import atomic_write_text
+from analysis.engine.sweep import provenance
+from analysis.studies.mitigations.plan import NOISES, VARIANT_SCENARIO, VARIANTS, StudyPlan
 
 __all__ = [
     "CSV_COLUMNS",
@@ -89,7 +89,7 @@ def aggregate(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
     Parameters
     ----------
     points
-        Point records of :func:`analysis.mitigations.run_plan`.
+        Point records of :func:`analysis.studies.mitigations.run_plan`.
 
     Returns
     -------
@@ -382,7 +382,6 @@ def write_outputs(points: list[dict[str, Any]], plan: StudyPlan, out: Path) -> d
     (:func:`aggregate`), ``ranking`` (:func:`rank_variants`), ``best_per_condition``,
     ``runs`` (every run's summary, attribution and STL robustness) and ``provenance``.
     """
-    from analysis.mitigations import NOISES, VARIANT_SCENARIO, VARIANTS
 
     groups = aggregate(points)
     thr = [r["dist_thr"] for p in points for r in p["runs"]]

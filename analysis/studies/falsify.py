@@ -2,13 +2,13 @@
 
 Issue 6, section 2. The seed gives no formal guarantee of non-collision or non-dispersion (its
 Section 4.2 argues informally, for two agents); this module tries to break the specifications
-of :mod:`analysis.stl` by searching, within the documented ranges of :class:`SearchSpace`,
+of :mod:`analysis.formal.stl` by searching, within the documented ranges of :class:`SearchSpace`,
 over the flock size, the spawn configuration (a jittered grid, or two drones spawned close),
 the range noise (scale and white/pink model), the estimator's movement threshold ``s_thr`` and
 the simulation seed.
 
-Each evaluated example is one short closed-loop simulation (:func:`analysis.simulate.simulate`,
-one seed) judged by :func:`analysis.stl.evaluate_specs` over the samples after the switch-on.
+Each evaluated example is one short closed-loop simulation (:func:`analysis.engine.loop.simulate`,
+one seed) judged by :func:`analysis.formal.stl.evaluate_specs` over the samples after the switch-on.
 The search is Hypothesis's: ``hypothesis.find`` with the generate, target and shrink phases,
 ``hypothesis.target`` on the negated robustness (so the search climbs towards violations), no
 example database and a seeded random source. A violation (robustness < 0) is shrunk to a
@@ -22,7 +22,7 @@ examples are treated as not violating and are not simulated, which ends the sear
 
 Outputs in ``out_dir``: ``evaluations.jsonl`` (one row per simulated example, appended and
 flushed as it runs), ``counterexample_XX.toml`` (loadable by
-:func:`analysis.config.load_scenario`; the searched keys and the ``metrics`` thresholds are
+:func:`analysis.engine.config.load_scenario`; the searched keys and the ``metrics`` thresholds are
 always written; a ``# falsify:`` comment line holds the spec, the simulation seed and the
 robustness, see :func:`read_counterexample`) and ``summary.json``.
 The same arguments give the same files (the only exception: Hypothesis stops shrinking after
@@ -48,10 +48,10 @@ from hypothesis.errors import NoSuchExample, Unsatisfiable, UnsatisfiedAssumptio
 from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
-from analysis.config import SimConfig, apply_overrides, config_to_dict, load_scenario
-from analysis.results import FlockRun, atomic_write_text, provenance, run_summary
-from analysis.simulate import simulate, spawn_grid
-from analysis.stl import SpecThresholds, evaluate_specs
+from analysis.engine.config import SimConfig, apply_overrides, config_to_dict, load_scenario
+from analysis.engine.loop import simulate, spawn_grid
+from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.formal.stl import SpecThresholds, evaluate_specs
 from ephemeral.metrics import dist_threshold
 
 __all__ = [
@@ -66,7 +66,7 @@ __all__ = [
     "spec_names",
 ]
 
-#: Keys of :func:`analysis.stl.evaluate_specs` that are not robustness values (sign is not
+#: Keys of :func:`analysis.formal.stl.evaluate_specs` that are not robustness values (sign is not
 #: satisfaction), so they cannot be falsified.
 _NOT_ROBUSTNESS = frozenset({"longest_violation"})
 _HEADER = "# falsify: "
@@ -317,19 +317,19 @@ def run_robustness(run: FlockRun, r: int = 0) -> dict[str, float]:
     The thresholds are the run's own config: dist_thr and radius_thr (seed Eqs. 23, 25),
     ``metrics.settle_window`` (compactness deadline), ``metrics.r_tar`` and ``metrics.t_hold``
     (target holding), ``metrics.tau`` (bounded violation); the values are those of
-    :func:`analysis.results.run_summary`, so they match every ``summary.json``.
+    :func:`analysis.engine.results.run_summary`, so they match every ``summary.json``.
 
     Parameters
     ----------
     run
-        A simulated flock (:func:`analysis.simulate.simulate`).
+        A simulated flock (:func:`analysis.engine.loop.simulate`).
     r
         Index of the Monte Carlo run.
 
     Returns
     -------
     dict of str to float
-        The keys of :func:`analysis.stl.evaluate_specs` (m, or s for the time forms).
+        The keys of :func:`analysis.formal.stl.evaluate_specs` (m, or s for the time forms).
     """
     m = run.config["metrics"]
     summary = run_summary(run, r, settle_window=float(m["settle_window"]), r_tar=float(m["r_tar"]),

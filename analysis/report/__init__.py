@@ -1,0 +1,1 @@
+"""Presentation: run figures, open-loop figures and tables, and the reproduction paper."""

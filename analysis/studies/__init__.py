@@ -1,0 +1,3 @@
+"""Studies built on the engine: the seed's experiment (reproduce), error-vs-noise curves,
+open-loop estimator studies, the mitigation study, packing, falsification, speed and the demo.
+"""
