@@ -22,8 +22,14 @@ This package imports neither :mod:`dynamics` nor :mod:`analysis`.
 """
 
 from ephemeral.agent import AgentDecision, agent_step
-from ephemeral.candidates import ChannelLayout, Selection, candidate_set, oracle_change, select
-from ephemeral.costs import (
+from ephemeral.decision.candidates import (
+    ChannelLayout,
+    Selection,
+    candidate_set,
+    oracle_change,
+    select,
+)
+from ephemeral.decision.costs import (
     CostModel,
     CostWeights,
     aerial_target,
@@ -36,6 +42,7 @@ from ephemeral.costs import (
     separation,
     total_cost,
 )
+from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 from ephemeral.errors import NotReadyError, ShapeError
 from ephemeral.estimator import (
     BasisEstimator,
@@ -47,7 +54,7 @@ from ephemeral.estimator import (
     predict,
     predict_covariance,
 )
-from ephemeral.exploration import exploration_moves, is_ready
+from ephemeral.estimator.explore import exploration_moves, is_ready
 from ephemeral.metrics import (
     centroid,
     centroid_target_error,
@@ -56,7 +63,6 @@ from ephemeral.metrics import (
     min_distance,
     radius_threshold,
 )
-from ephemeral.neighbourhood import metric_neighbourhood, topological_neighbourhood
 
 __all__ = [
     "AgentDecision",

@@ -2,11 +2,11 @@
 
 Feed the estimator the new ranges and own displacement (Section 2.1), then per agent either
 the estimator's exploration move (Section 2.2, estimator not ready) or the candidate chosen by
-:func:`ephemeral.candidates.select` (Eqs. 26-30). The result is a displacement set-point in
+:func:`ephemeral.decision.candidates.select` (Eqs. 26-30). The result is a displacement set-point in
 the agent's own odometry frame.
 
 Exploration moves with zero or one filled row are random and drawn afresh on every call
-(:func:`ephemeral.exploration.exploration_moves`); a caller that ticks faster than an
+(:func:`ephemeral.estimator.explore.exploration_moves`); a caller that ticks faster than an
 exploration move takes should hold the exploration set-point until ``written`` is True or the
 estimator's window times out.
 """
@@ -19,8 +19,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ephemeral.candidates import ChannelLayout, select, select_linear
-from ephemeral.costs import CostModel
+from ephemeral.decision.candidates import ChannelLayout, select, select_linear
+from ephemeral.decision.costs import CostModel
 from ephemeral.errors import ShapeError, as_float_array, check_shape
 from ephemeral.estimator import (
     EstimatorParams,
@@ -197,9 +197,9 @@ def agent_step(
     layout : ChannelLayout
         Channel order; ``layout.n_channels`` must equal K.
     candidates : array_like, shape (C, 3)
-        Candidate displacements (:func:`ephemeral.candidates.candidate_set`), m.
+        Candidate displacements (:func:`ephemeral.decision.candidates.candidate_set`), m.
     neighbour_mask : array_like of bool, shape (B, H)
-        Neighbourhood (:mod:`ephemeral.neighbourhood`).
+        Neighbourhood (:mod:`ephemeral.decision.neighbourhood`).
     z : array_like, shape (B,), optional
         Altitude (depth for MARITIME), m; required by AERIAL-G and MARITIME.
     explore_sign : {"random", "cost"}
@@ -208,13 +208,13 @@ def agent_step(
         only current ranges and the rows already known (:func:`explore_away`, with the open
         window counted once it is longer than ``s_thr / 4``).
     veto_distance : float, optional
-        Passed to :func:`ephemeral.candidates.select` (safety layer, an extension).
+        Passed to :func:`ephemeral.decision.candidates.select` (safety layer, an extension).
     predictor : "estimator" or array_like, shape (B, C, K)
         ``"estimator"`` (default): predicted changes from :func:`ephemeral.estimator.predict`
         (Eq. 11 is linear in the candidate, so the three unit moves are predicted and
-        :func:`ephemeral.candidates.select_linear` forms the rest); agents whose basis is not
-        ready explore. An array: precomputed changes (e.g.
-        :func:`ephemeral.candidates.oracle_change`); every agent then exploits (unless
+        :func:`ephemeral.decision.candidates.select_linear` forms the rest); agents whose
+        basis is not ready explore. An array: precomputed changes (e.g.
+        :func:`ephemeral.decision.candidates.oracle_change`); every agent then exploits (unless
         ``predictor_ready`` says otherwise), while the estimator is still fed so that its state
         can be compared.
     predictor_ready : array_like of bool, shape (B,), optional
@@ -223,7 +223,7 @@ def agent_step(
         estimator's exploration moves, exactly as agents whose estimator is not ready. None
         (default): every agent exploits.
     backend : {"auto", "numba", "numpy"}
-        Passed to the selection (:func:`ephemeral.candidates.select`).
+        Passed to the selection (:func:`ephemeral.decision.candidates.select`).
 
     Returns
     -------
@@ -238,13 +238,13 @@ def agent_step(
         For an unknown ``explore_sign`` or ``predictor`` string, mismatched channels, a
         ``predictor_ready`` that is not boolean or comes without a predictor array; and as
         raised by :func:`ephemeral.estimator.observe` and
-        :func:`ephemeral.candidates.select`. Nothing is consumed from ``rng`` on rejection.
+        :func:`ephemeral.decision.candidates.select`. Nothing is consumed from ``rng`` on rejection.
 
     Examples
     --------
     >>> import numpy as np
-    >>> from ephemeral.candidates import ChannelLayout, candidate_set
-    >>> from ephemeral.costs import CostModel
+    >>> from ephemeral.decision.candidates import ChannelLayout, candidate_set
+    >>> from ephemeral.decision.costs import CostModel
     >>> from ephemeral.estimator import EstimatorParams, init_state
     >>> state = init_state(2, 2)
     >>> ranges = np.array([[3.0, 5.0], [3.0, 4.0]])

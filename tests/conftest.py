@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile("dev", max_examples=60, deadline=None)
@@ -24,3 +25,22 @@ _profile = os.environ.get("HYPOTHESIS_PROFILE")
 if _profile is None:
     _profile = "ci" if os.environ.get("CI") else "dev"
 settings.load_profile(_profile)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_kernels() -> None:
+    """Compile the numba kernels once, before the first test, by a tiny closed-loop run.
+
+    Without it the first test that reaches a kernel pays its compile time (tens of seconds
+    on a cold cache) and looks slow for a reason that is not its own.
+    """
+    from analysis.engine.config import SimConfig, apply_overrides
+    from analysis.engine.loop import simulate
+
+    tiny = {
+        "flock.n_drones": 2,
+        "timing.duration": 0.3,
+        "timing.hover_time": 0.1,
+        "odometry.source": "imu",
+    }
+    simulate(apply_overrides(SimConfig(), tiny), seeds=[0])

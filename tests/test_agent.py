@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ephemeral.agent import AgentDecision, agent_step
-from ephemeral.candidates import ChannelLayout, candidate_set, oracle_change, select
-from ephemeral.costs import CostModel, CostWeights
+from ephemeral.decision.candidates import ChannelLayout, candidate_set, oracle_change, select
+from ephemeral.decision.costs import CostModel, CostWeights
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import (
     EstimatorParams,

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ephemeral.candidates import ChannelLayout, candidate_set, oracle_change, select
-from ephemeral.costs import CostModel, CostWeights
+from ephemeral.decision.candidates import ChannelLayout, candidate_set, oracle_change, select
+from ephemeral.decision.costs import CostModel, CostWeights
 from ephemeral.errors import ShapeError
 
 Q = candidate_set(0.07, 6)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ephemeral.costs import (
+from ephemeral.decision.costs import (
     CostModel,
     CostWeights,
     aerial_target,

@@ -1,4 +1,4 @@
-"""Tests of the M/P basis estimator (ephemeral.estimator, ephemeral.exploration)."""
+"""Tests of the M/P basis estimator (ephemeral.estimator, ephemeral.estimator.explore)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from ephemeral.estimator import (
     predict,
     predict_covariance,
 )
-from ephemeral.exploration import basis_geometry
+from ephemeral.estimator.explore import basis_geometry
 
 DT = 0.1  # s between readings in these tests
 RULES = ["paper", "weighted", "pair", "fresh"]

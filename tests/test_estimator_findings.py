@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ephemeral.estimator import BasisEstimator, EstimatorParams, init_state
-from ephemeral.exploration import choose_row, row_to_replace
+from ephemeral.estimator.explore import choose_row, row_to_replace
 
 DT = 0.1  # s between readings
 EPS = 0.3  # rad between the two similar rows: |cos| = 0.955 > kappa_thr = 0.9

@@ -26,7 +26,6 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
-from ephemeral._observe_kernel import NUMBA_AVAILABLE
 from ephemeral.estimator import (
     EstimatorParams,
     EstimatorState,
@@ -37,6 +36,7 @@ from ephemeral.estimator import (
     observe,
     predict,
 )
+from ephemeral.estimator._observe_kernel import NUMBA_AVAILABLE
 
 B, K = 2, 4  # agents, channels
 TARGETS = np.array([[4.0, 1.0, 0.5], [-2.0, 3.0, 1.0], [0.5, -5.0, 2.0], [3.0, 3.0, -4.0]])

@@ -14,7 +14,6 @@ from hypothesis import event
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
-from ephemeral._observe_kernel import NUMBA_AVAILABLE
 from ephemeral.errors import NotReadyError, ShapeError
 from ephemeral.estimator import (
     BasisEstimator,
@@ -23,6 +22,7 @@ from ephemeral.estimator import (
     exploration_moves,
     is_ready,
 )
+from ephemeral.estimator._observe_kernel import NUMBA_AVAILABLE
 
 K = 3  # channel 0 is always measured; channels 1, 2 may be missing
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 from ephemeral.errors import ShapeError
-from ephemeral.neighbourhood import metric_neighbourhood, topological_neighbourhood
 
 range_rows = st.lists(
     st.one_of(st.floats(0.0, 20.0), st.just(float("nan"))), min_size=1, max_size=10

@@ -1,4 +1,4 @@
-"""The numba backend of observe (ephemeral._observe_kernel) against the numpy path."""
+"""The numba backend of observe (ephemeral.estimator._observe_kernel) against the numpy path."""
 
 from __future__ import annotations
 
@@ -10,15 +10,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ephemeral import _observe_kernel
 from ephemeral.estimator import (
     EstimatorParams,
     EstimatorState,
+    _observe_kernel,
     exploration_moves,
     init_state,
     observe,
 )
-from ephemeral.exploration import GEOMETRIC_RULES, _exploration_numpy
+from ephemeral.estimator.explore import GEOMETRIC_RULES, _exploration_numpy
 
 pytest.importorskip("numba")
 

@@ -7,7 +7,7 @@ import pytest
 
 from analysis.engine.config import SimConfig
 from analysis.studies.packing import _potential, packed_flock
-from ephemeral.costs import CostWeights, equilibrium_distance
+from ephemeral.decision.costs import CostWeights, equilibrium_distance
 from ephemeral.metrics import radius_threshold
 
 

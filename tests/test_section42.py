@@ -22,8 +22,8 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from ephemeral.candidates import ChannelLayout, candidate_set, oracle_change, select
-from ephemeral.costs import CostModel, CostWeights, total_cost
+from ephemeral.decision.candidates import ChannelLayout, candidate_set, oracle_change, select
+from ephemeral.decision.costs import CostModel, CostWeights, total_cost
 from ephemeral.estimator import EstimatorParams, init_state, observe, predict
 
 EPS_Q, N_Q = 0.07, 6

@@ -1,4 +1,4 @@
-"""The numba backend of select (ephemeral._select_kernel) against the numpy path."""
+"""The numba backend of select (ephemeral.decision._select_kernel) against the numpy path."""
 
 from __future__ import annotations
 
@@ -7,15 +7,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ephemeral import _select_kernel
-from ephemeral.candidates import (
+from ephemeral.decision import _select_kernel
+from ephemeral.decision.candidates import (
     ChannelLayout,
     candidate_set,
     linear_change,
     select,
     select_linear,
 )
-from ephemeral.costs import CASES, SEPARATION_FLOORS, CostModel, CostWeights
+from ephemeral.decision.costs import CASES, SEPARATION_FLOORS, CostModel, CostWeights
 
 pytest.importorskip("numba")
 

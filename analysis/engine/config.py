@@ -2,7 +2,8 @@
 
 A :class:`SimConfig` is built from sections. Some sections are the library's own parameter
 classes (``estimator`` is :class:`ephemeral.estimator.EstimatorParams`, ``cost`` is
-:class:`ephemeral.costs.CostWeights`, ``range`` is :class:`dynamics.sensors.RangeSensorParams`,
+:class:`ephemeral.decision.costs.CostWeights`, ``range`` is
+:class:`dynamics.sensors.RangeSensorParams`,
 ``imu`` is :class:`dynamics.sensors.ImuParams`), so every parameter is declared, documented and
 validated exactly once. Scenario files (TOML) and ``--set section.key=value`` override any field;
 unknown keys are an error that lists the valid ones.
@@ -22,7 +23,7 @@ from typing import Any
 
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
-from ephemeral.costs import CostWeights
+from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [

@@ -46,8 +46,9 @@ from dynamics.quadrotor import QuadState, hover_state, rotation_matrix
 from dynamics.rollout import RolloutRecord, rollout
 from dynamics.sensors import altimeter_measure, range_advance, range_init, range_measure
 from ephemeral.agent import agent_step, explore_away
-from ephemeral.candidates import ChannelLayout, candidate_set, oracle_change
-from ephemeral.costs import CostModel
+from ephemeral.decision.candidates import ChannelLayout, candidate_set, oracle_change
+from ephemeral.decision.costs import CostModel
+from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 from ephemeral.estimator import EstimatorState, forget_rows, init_state, predict
 from ephemeral.metrics import (
     centroid,
@@ -56,7 +57,6 @@ from ephemeral.metrics import (
     min_distance,
     radius_threshold,
 )
-from ephemeral.neighbourhood import metric_neighbourhood, topological_neighbourhood
 
 __all__ = ["others_index", "simulate", "spawn_grid", "target_at"]
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ephemeral.candidates import candidate_set
+from ephemeral.decision.candidates import candidate_set
 from ephemeral.estimator import BasisEstimator, EstimatorParams
 
 __all__ = ["run_demo"]

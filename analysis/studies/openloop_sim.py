@@ -45,7 +45,7 @@ from analysis.baselines import (
 )
 from dynamics.error_model import displacement_error_std
 from dynamics.sensors import RangeSensorParams, init_range_state, range_advance, range_measure
-from ephemeral.candidates import candidate_set
+from ephemeral.decision.candidates import candidate_set
 from ephemeral.estimator import (
     EstimatorParams,
     EstimatorState,
@@ -75,7 +75,7 @@ PREDICTORS = ("mp", "rls", "ekf")
 def candidate_grid(eps_q: float = 0.07, n_q: int = 6) -> FloatArray:
     """The seed's candidate set (Eqs. 26-27), (26 n_q + 1, 3), zero vector last.
 
-    Thin wrapper of :func:`ephemeral.candidates.candidate_set` with the authors' defaults
+    Thin wrapper of :func:`ephemeral.decision.candidates.candidate_set` with the authors' defaults
     (eps_Q 0.07 m, N_Q 6: 157 candidates).
 
     Examples

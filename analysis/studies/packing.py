@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from ephemeral.costs import CostWeights, _barrier
+from ephemeral.decision.costs import CostWeights, _barrier
 from ephemeral.metrics import flock_radius, min_distance
 
 __all__ = ["PackedFlock", "packed_flock"]

@@ -1,13 +1,13 @@
 """Compiled (numba) forms of :func:`ephemeral.estimator.observe` and of
-:func:`ephemeral.exploration.exploration_moves`: one pass per agent, no temporaries.
+:func:`ephemeral.estimator.explore.exploration_moves`: one pass per agent, no temporaries.
 
 The observe kernel performs the data-accumulation step of the seed's Section 2.1 (ageing,
-window sums, row write by :func:`ephemeral.exploration.choose_row`, snapshots) and the
+window sums, row write by :func:`ephemeral.estimator.explore.choose_row`, snapshots) and the
 readiness test of Section 2.2; the exploration kernel the moves of Eqs. 6-9. Both use the
 same floating-point operations in the same order as the numpy paths: ``|u|`` is
 ``sqrt((u0 u0 + u1 u1) + u2 u2)``, dot products and ``det M`` are summed left to right as in
-:func:`ephemeral.exploration.basis_geometry`, cross products are formed as
-``ephemeral.exploration._cross``, and every P entry, weight and variance as in
+:func:`ephemeral.estimator.explore.basis_geometry`, cross products are formed as
+``ephemeral.estimator.explore._cross``, and every P entry, weight and variance as in
 ``estimator._row_from_window``. No fast-math, so both paths give bit-identical results
 (tested in ``tests/test_observe_kernel.py``). The random draw of an exploration call is made
 by the caller, so the generator advances exactly as on the numpy path.
@@ -51,7 +51,7 @@ _KERNEL: Any = None
 def _geometry_py(
     M: FloatArray, order: IntArray, b: int
 ) -> tuple[float, int, int, int, int, int, int, float]:
-    """Geometry of agent b's rows, as :func:`ephemeral.exploration.basis_geometry`.
+    """Geometry of agent b's rows, as :func:`ephemeral.estimator.explore.basis_geometry`.
 
     Returns (max similarity, older row, newer row and third row of the most similar pair,
     the two rows of the least similar pair and the row outside it, ``|det M|``). Pairs in
@@ -99,7 +99,7 @@ def _oldest_usable_py(
     det_min: float,
 ) -> int:
     """The ``"fresh"`` rule for agent b's full basis and the unit move ``h``, as
-    :func:`ephemeral.exploration.replacement_geometry` and ``_oldest_usable_row``."""
+    :func:`ephemeral.estimator.explore.replacement_geometry` and ``_oldest_usable_row``."""
     best_det = -1.0
     by_det = 0
     oldest = -1
@@ -314,18 +314,18 @@ def observe_py(
         ready[b] = ok
 
 
-_TINY = 1e-9  # as ephemeral.exploration._TINY
+_TINY = 1e-9  # as ephemeral.estimator.explore._TINY
 
 
 def _cross_py(
     a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
 ) -> tuple[float, float, float]:
-    """``a x b`` with the products and differences of ``ephemeral.exploration._cross``."""
+    """``a x b`` with the products and differences of ``ephemeral.estimator.explore._cross``."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 def _unit_py(v0: float, v1: float, v2: float) -> tuple[float, float, float]:
-    """``v / |v|`` (``v`` unchanged if ``|v| = 0``), as ``ephemeral.exploration._unit``."""
+    """``v / |v|`` (``v`` unchanged if ``|v| = 0``), as ``ephemeral.estimator.explore._unit``."""
     n = math.sqrt((v0 * v0 + v1 * v1) + v2 * v2)
     d = n if n > 0.0 else 1.0
     return v0 / d, v1 / d, v2 / d
@@ -374,7 +374,7 @@ def exploration_py(
     pair: bool,
     out: FloatArray,
 ) -> None:
-    """Exploration moves (Eqs. 6-9) as :func:`ephemeral.exploration.exploration_moves`.
+    """Exploration moves (Eqs. 6-9) as :func:`ephemeral.estimator.explore.exploration_moves`.
 
     Parameters
     ----------

@@ -349,7 +349,7 @@ def calm(v: ArrayLike, w: CostWeights) -> FloatArray:
     Parameters
     ----------
     v : array_like, shape (..., 3)
-        Velocity, or (as used by :func:`ephemeral.candidates.select`) the candidate
+        Velocity, or (as used by :func:`ephemeral.decision.candidates.select`) the candidate
         displacement; the constant between the two is absorbed in ``w_calm``.
     w : CostWeights
         Weights.

@@ -15,8 +15,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ephemeral import _select_kernel
-from ephemeral.costs import (
+from ephemeral.decision import _select_kernel
+from ephemeral.decision.costs import (
     CostModel,
     _sum_channels,
     aerial_target,
@@ -190,7 +190,7 @@ def select(
     ranges : array_like, shape (B, K)
         Current measured ranges, m; NaN = not measured.
     neighbour_mask : array_like of bool, shape (B, H)
-        Neighbourhood H_i (e.g. :func:`ephemeral.neighbourhood.metric_neighbourhood`).
+        Neighbourhood H_i (e.g. :func:`ephemeral.decision.neighbourhood.metric_neighbourhood`).
     z : array_like, shape (B,), optional
         Altitude (depth for MARITIME), m; required for AERIAL-G and MARITIME. A candidate
         changes it by ``q_z`` (by ``-q_z`` for MARITIME).
@@ -201,7 +201,7 @@ def select(
         among ties). None (default): no veto, seed-literal.
     backend : {"auto", "numba", "numpy"}
         ``"numpy"``: array expressions over (B, C, K) temporaries. ``"numba"``: one compiled
-        pass (:mod:`ephemeral._select_kernel`, compiled on first use), with the same
+        pass (:mod:`ephemeral.decision._select_kernel`, compiled on first use), with the same
         floating-point operations in the same order, hence the same index, move and cost.
         ``"auto"`` (default): numba when it is installed, else numpy.
 
@@ -221,7 +221,7 @@ def select(
 
     Examples
     --------
-    >>> from ephemeral.costs import CostModel, CostWeights
+    >>> from ephemeral.decision.costs import CostModel, CostWeights
     >>> q = candidate_set(0.1, 1)
     >>> layout = ChannelLayout(1, n_targets=0)
     >>> change = -q[None, :, :1]        # a neighbour far along +x: range change = -q_x
@@ -300,7 +300,7 @@ def select_linear(
 
     Examples
     --------
-    >>> from ephemeral.costs import CostModel, CostWeights
+    >>> from ephemeral.decision.costs import CostModel, CostWeights
     >>> q = candidate_set(0.1, 1)
     >>> grad = [[[-1.0], [0.0], [0.0]]]  # a neighbour far along +x
     >>> sel = select_linear(CostModel(weights=CostWeights(w_tar=0.0)), ChannelLayout(1, 0), q,
@@ -410,7 +410,7 @@ def _select_numpy(
 ) -> tuple[IntArray, FloatArray]:
     """Index and cost (B,) of :func:`select` from (B, C, K) array expressions.
 
-    The order of operations is the one of :func:`ephemeral._select_kernel.select_py`.
+    The order of operations is the one of :func:`ephemeral.decision._select_kernel.select_py`.
     """
     finite_change = bool(np.isfinite(change).all())
     if not finite_change and np.any(np.isinf(change)):

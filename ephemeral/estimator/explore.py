@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from ephemeral import _observe_kernel
+from ephemeral.estimator import _observe_kernel
 
 if TYPE_CHECKING:
     from ephemeral.estimator import EstimatorParams, EstimatorState
@@ -78,7 +78,7 @@ def basis_geometry(M: NDArray[np.float64], order: NDArray[np.int64]) -> BasisGeo
 
     Dot products are summed left to right and ``det M`` is expanded by cofactors of row 0
     (within a few eps of an LU factorisation for unit rows), so the compiled kernels of
-    :mod:`ephemeral._observe_kernel` reproduce every decision bit for bit.
+    :mod:`ephemeral.estimator._observe_kernel` reproduce every decision bit for bit.
 
     Parameters
     ----------
@@ -120,7 +120,7 @@ def _dot(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Dot products over the last axis (length 3), summed left to right.
 
     The fixed order ``(x0 y0 + x1 y1) + x2 y2`` is shared with the compiled observe kernel
-    (:mod:`ephemeral._observe_kernel`), so both give the same bits.
+    (:mod:`ephemeral.estimator._observe_kernel`), so both give the same bits.
     """
     return np.asarray(
         x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1] + x[..., 2] * y[..., 2], dtype=np.float64
@@ -257,7 +257,7 @@ def exploration_moves(
         Source of the random directions; one (B, 3) standard-normal draw per call.
     backend : {"auto", "numba", "numpy"}
         ``"numpy"``: array expressions over the batch. ``"numba"``: one compiled pass
-        (:mod:`ephemeral._observe_kernel`, compiled on first use) with the same operations
+        (:mod:`ephemeral.estimator._observe_kernel`, compiled on first use) with the same operations
         in the same order, hence the same bits. ``"auto"``: numba if installed.
 
     Returns

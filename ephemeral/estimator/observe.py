@@ -1,0 +1,316 @@
+"""Data accumulation of the seed's Sec. 2.1: windows, rows of M and P, forgetting."""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ephemeral.errors import ShapeError, as_float_array, check_finite, check_shape
+from ephemeral.estimator import _observe_kernel
+from ephemeral.estimator.explore import (
+    BACKENDS,
+    GEOMETRIC_RULES,
+    basis_geometry,
+    row_to_replace,
+)
+from ephemeral.estimator.state import (
+    _EMPTY_ROW,
+    _FIELDS,
+    EstimatorParams,
+    EstimatorState,
+    _Array,
+    _trusted_state,
+    init_state,
+)
+
+__all__ = ["forget_rows", "observe"]
+
+
+def _validate_observation(
+    state: EstimatorState, t: ArrayLike, ranges: ArrayLike, du: ArrayLike
+) -> tuple[_Array, _Array, _Array]:
+    b, k = state.n_agents, state.n_channels
+    t_arr = as_float_array("t", t)
+    if t_arr.ndim == 0:
+        t_arr = np.full(b, float(t_arr))
+    check_shape("t", t_arr, (b,))
+    check_finite("t", t_arr)
+    if np.any(t_arr < state.t_last):
+        raise ValueError("t must not decrease between observations of an agent")
+    r = as_float_array("ranges", ranges)
+    check_shape("ranges", r, (b, k))
+    if np.any(np.isinf(r)):
+        raise ValueError("ranges must be finite or NaN (missing), found inf")
+    if np.any(r < 0.0):
+        raise ValueError("ranges must be >= 0 (m) or NaN, found negative entries")
+    d = as_float_array("du", du)
+    check_shape("du", d, (b, 3))
+    check_finite("du", d)
+    return t_arr, r, d
+
+
+def _row_from_window(
+    d0: _Array,
+    params: EstimatorParams,
+    ranges: _Array,
+    norm: _Array,
+    acc: tuple[_Array, _Array, _Array, _Array, _Array],
+) -> tuple[_Array, _Array, _Array, _Array]:
+    """P row, start/end weights and variance factor of the window closing now, (N, K) each.
+
+    ``d0``, ``ranges`` and the sums in ``acc`` are (N, K), ``norm`` (N,) > 0: the agents
+    that write a row.
+    """
+    s = norm[:, None]
+    start_ok, end_ok = np.isfinite(d0), np.isfinite(ranges)
+    p_diff = (ranges - d0) / s
+    both = start_ok & end_ok
+    w_s = np.where(both, -1.0 / s, 0.0)
+    w_e = np.where(both, 1.0 / s, 0.0)
+    var = np.where(both, 2.0 / s**2, np.nan)
+    if params.slope == "difference":
+        return p_diff, w_s, w_e, var
+    n, s1, s2, y1, sy = acc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean_s = s1 / n
+        sxx = s2 - s1 * mean_s
+        use = (n >= 3) & (sxx > 1e-12 * s**2)
+        slope = (sy - mean_s * y1) / sxx
+        p = np.where(use, slope, p_diff)
+        w_s = np.where(use, np.where(start_ok, -mean_s / sxx, 0.0), w_s)
+        w_e = np.where(use, np.where(end_ok, (s - mean_s) / sxx, 0.0), w_e)
+        var = np.where(use, 1.0 / sxx, var)
+    return p, w_s, w_e, var
+
+
+def observe(
+    state: EstimatorState,
+    params: EstimatorParams,
+    t: ArrayLike,
+    ranges: ArrayLike,
+    du: ArrayLike,
+    backend: str = "auto",
+) -> tuple[EstimatorState, NDArray[np.bool_]]:
+    """One data-accumulation step for B agents (seed Section 2.1, Eqs. 1-5).
+
+    Per agent: (1) rows older than ``max_age`` become empty; (2) without a snapshot, take
+    one (``t0 = t``, ``d0 = ranges``, ``u = 0``; ``du`` is ignored); (3) otherwise
+    ``u += du``, and if ``|u| > s_thr`` write ``M_k = u/|u|`` and ``P_k`` (Eqs. 4-5 divided by
+    ``|u|``, or the lsq slope) into the row chosen by
+    :func:`ephemeral.estimator.explore.choose_row`, then take a new snapshot; (4) else, if
+    ``t - t0 > t_thr``, take a new snapshot (the window is discarded).
+
+    Parameters
+    ----------
+    state : EstimatorState
+    params : EstimatorParams
+    t : float or (B,) array_like
+        Time of the readings (s); finite, not decreasing per agent.
+    ranges : (B, K) array_like
+        Ranges (m), >= 0; NaN = not measured.
+    du : (B, 3) array_like
+        Own displacement since the previous call (m, odometry frame, Eq. 3); finite.
+    backend : {"auto", "numba", "numpy"}
+        ``"numpy"``: array expressions over the batch. ``"numba"``: one compiled pass per
+        agent (:mod:`ephemeral.estimator._observe_kernel`, compiled on first use) with the same
+        floating-point operations in the same order, hence a bit-identical state.
+        ``"auto"``: numba if installed.
+
+    Returns
+    -------
+    new_state : EstimatorState
+    written : (B,) bool ndarray
+        Which agents wrote a row.
+
+    Raises
+    ------
+    ShapeError
+        If ``t``, ``ranges`` or ``du`` has the wrong shape.
+    ValueError
+        For non-finite or decreasing ``t``, non-finite ``du``, negative or infinite ranges,
+        or an unknown ``backend``.
+    ImportError
+        For ``backend="numba"`` when numba is not installed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = EstimatorParams()
+    >>> s = init_state(1, 1)
+    >>> s, w = observe(s, p, 0.0, [[2.0]], [[0.0, 0.0, 0.0]])
+    >>> s, w = observe(s, p, 0.1, [[1.6]], [[0.4, 0.0, 0.0]])
+    >>> bool(w[0]), s.M[0, 0].tolist(), round(float(s.P[0, 0, 0]), 6)
+    (True, [1.0, 0.0, 0.0], -1.0)
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and not _observe_kernel.NUMBA_AVAILABLE:
+        raise ImportError("backend='numba' needs numba, which is not installed")
+    t_arr, r, du_arr = _validate_observation(state, t, ranges, du)
+    if backend == "numba" or (backend == "auto" and _observe_kernel.NUMBA_AVAILABLE):
+        return _observe_numba(state, params, t_arr, r, du_arr)
+    return _observe_numpy(state, params, t_arr, r, du_arr)
+
+
+def _observe_numba(
+    state: EstimatorState, params: EstimatorParams, t: _Array, r: _Array, du: _Array
+) -> tuple[EstimatorState, NDArray[np.bool_]]:
+    """:func:`observe` by :func:`ephemeral.estimator._observe_kernel.observe_py`, compiled."""
+    copies = [getattr(state, name).copy() for name in _FIELDS]
+    max_age = np.nan if params.max_age is None else params.max_age
+    wp = np.array([params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age])
+    written = np.empty(state.n_agents, dtype=np.bool_)
+    _observe_kernel.get_kernel()(
+        *copies,
+        np.ascontiguousarray(t),
+        np.ascontiguousarray(r),
+        np.ascontiguousarray(du),
+        wp,
+        _observe_kernel.RULE_CODE[params.replacement],
+        params.slope == "lsq",
+        written,
+    )
+    return _trusted_state(dict(zip(_FIELDS, copies, strict=True))), written
+
+
+def _observe_numpy(
+    state: EstimatorState, params: EstimatorParams, t_arr: _Array, r: _Array, du_arr: _Array
+) -> tuple[EstimatorState, NDArray[np.bool_]]:
+    """:func:`observe` as array expressions over the batch (the reference path)."""
+    idx = state.n_obs
+    arrays = {name: getattr(state, name) for name in _FIELDS}  # read-only, shared until changed
+
+    # (1) ageing
+    if params.max_age is not None:
+        expired = state.filled & (t_arr[:, None] - state.row_time > params.max_age)
+        if expired.any():
+            for name, empty in _EMPTY_ROW.items():
+                old = arrays[name]
+                sel = expired.reshape(expired.shape + (1,) * (old.ndim - 2))
+                arrays[name] = np.where(sel, empty, old)
+
+    # (2)-(3) accumulate the window
+    has_snap = np.isfinite(state.t0)
+    u = np.where(has_snap[:, None], state.u + du_arr, 0.0)
+    norm = np.sqrt((u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1]) + u[:, 2] * u[:, 2])  # as the kernel
+    valid = np.isfinite(r) & has_snap[:, None]
+    ref = np.where(np.isnan(state.ref) & valid, r, state.ref)
+    y = np.where(valid, r - ref, 0.0)
+    s = np.where(valid, norm[:, None], 0.0)
+    acc = (
+        state.acc_n + valid,
+        state.acc_s + s,
+        state.acc_s2 + s**2,
+        state.acc_y + y,
+        state.acc_sy + s * y,
+    )
+    written = has_snap & (norm > params.s_thr)
+    if written.any():
+        w = np.flatnonzero(written)
+        u_hat = u[w] / norm[w, None]
+        acc_w = (acc[0][w], acc[1][w], acc[2][w], acc[3][w], acc[4][w])
+        new_p, new_ws, new_we, new_var = _row_from_window(state.d0[w], params, r[w], norm[w], acc_w)
+        k = row_to_replace(
+            arrays["M"][w], arrays["row_time"][w], arrays["row_end"][w], params, u_hat
+        )
+        for name, value in (
+            ("M", u_hat),
+            ("P", new_p),
+            ("w_start", new_ws),
+            ("w_end", new_we),
+            ("w_var", new_var),
+            ("row_time", t_arr[w]),
+            ("row_len", norm[w]),
+            ("row_start", state.snap_idx[w]),
+            ("row_end", idx[w]),
+        ):
+            out = arrays[name].copy()
+            out[w, k] = value
+            arrays[name] = out
+
+    # (2), (3), (4) snapshots
+    timeout = has_snap & ~written & (t_arr - state.t0 > params.t_thr)
+    snap = ~has_snap | written | timeout
+    snap_k = snap[:, None]
+    arrays.update(
+        t0=np.where(snap, t_arr, state.t0),
+        d0=np.where(snap_k, r, state.d0),
+        u=np.where(snap_k, 0.0, u),
+        snap_idx=np.where(snap, idx, state.snap_idx),
+        t_last=t_arr.copy(),
+        n_obs=idx + 1,
+        ref=np.where(snap_k, r, ref),
+        acc_n=np.where(snap_k, np.isfinite(r).astype(np.float64), acc[0]),
+        acc_s=np.where(snap_k, 0.0, acc[1]),
+        acc_s2=np.where(snap_k, 0.0, acc[2]),
+        acc_y=np.where(snap_k, 0.0, acc[3]),
+        acc_sy=np.where(snap_k, 0.0, acc[4]),
+    )
+    geo = basis_geometry(arrays["M"], arrays["row_end"])
+    full = np.isfinite(arrays["row_time"]).all(axis=1)
+    ok = full & ~(geo.max_similarity > params.kappa_thr)
+    if params.replacement in GEOMETRIC_RULES:
+        ok &= ~(geo.abs_det < params.det_min)
+    arrays["ready"] = ok
+    return _trusted_state(arrays), written
+
+
+def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
+    """Empty the estimators of the agents in ``mask`` so that they re-explore from scratch.
+
+    For the selected agents every row of M and P and all per-row fields become empty, the
+    snapshot and the least-squares sums are dropped and ``ready`` becomes False; their
+    ``t_last`` and ``n_obs`` are kept, so time must still not decrease and observation
+    indices keep counting. The next :func:`observe` of such an agent only takes a snapshot
+    (Sec. 2.1 step 1) and :func:`exploration_moves` starts again from Eq. 6. Agents outside
+    ``mask`` are returned bit for bit unchanged.
+
+    Parameters
+    ----------
+    state : EstimatorState
+        Batch of B agents.
+    mask : (B,) array_like of bool
+        True for the agents to reset.
+
+    Returns
+    -------
+    EstimatorState
+
+    Raises
+    ------
+    ShapeError
+        If ``mask`` is not of shape (B,).
+    ValueError
+        If ``mask`` is not boolean.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = EstimatorParams()
+    >>> s = init_state(2, 1)
+    >>> s, _ = observe(s, p, 0.0, [[5.0], [5.0]], np.zeros((2, 3)))
+    >>> s, _ = observe(s, p, 0.1, [[4.6], [4.6]], [[0.4, 0, 0], [0.4, 0, 0]])
+    >>> forget_rows(s, [True, False]).filled.tolist()
+    [[False, False, False], [True, False, False]]
+    """
+    m = np.asarray(mask)
+    if m.shape != (state.n_agents,):
+        raise ShapeError(f"mask must have shape ({state.n_agents},), found {m.shape}")
+    if m.dtype != np.bool_:
+        raise ValueError(f"mask must be boolean, found dtype {m.dtype}")
+    empty = init_state(state.n_agents, state.n_channels)
+    kept = {"t_last", "n_obs"}
+    changes = {}
+    for f in fields(state):
+        if f.name in kept:
+            continue
+        old = getattr(state, f.name)
+        sel = m.reshape(m.shape + (1,) * (old.ndim - 1))
+        changes[f.name] = np.where(sel, getattr(empty, f.name), old)
+    return replace(state, **changes)
+
+
+
+
