@@ -21,7 +21,15 @@ Missing data
 This package imports neither :mod:`dynamics` nor :mod:`analysis`.
 """
 
-from ephemeral.agent import AgentDecision, agent_step
+from ephemeral import presets
+from ephemeral.agent import (
+    AgentDecision,
+    AgentObservation,
+    AgentPolicy,
+    AgentState,
+    agent_step,
+    init_agent_state,
+)
 from ephemeral.decision.candidates import (
     ChannelLayout,
     Selection,
@@ -63,16 +71,31 @@ from ephemeral.metrics import (
     min_distance,
     radius_threshold,
 )
+from ephemeral.predictors import (
+    CovariancePredictor,
+    MPPredictor,
+    OraclePredictor,
+    Prediction,
+    Predictor,
+)
 
 __all__ = [
     "AgentDecision",
+    "AgentObservation",
+    "AgentPolicy",
+    "AgentState",
     "BasisEstimator",
     "ChannelLayout",
     "CostModel",
     "CostWeights",
+    "CovariancePredictor",
     "EstimatorParams",
     "EstimatorState",
+    "MPPredictor",
     "NotReadyError",
+    "OraclePredictor",
+    "Prediction",
+    "Predictor",
     "Selection",
     "ShapeError",
     "aerial_target",
@@ -89,6 +112,7 @@ __all__ = [
     "flock_radius",
     "forget_rows",
     "ground_target",
+    "init_agent_state",
     "init_state",
     "is_ready",
     "metric_neighbourhood",
@@ -98,6 +122,7 @@ __all__ = [
     "oracle_change",
     "predict",
     "predict_covariance",
+    "presets",
     "radius_threshold",
     "select",
     "separation",

@@ -8,16 +8,9 @@ import numpy as np
 import pytest
 
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
-from analysis.engine.loop import (
-    _hold_exploration,
-    _true_ranges,
-    others_index,
-    sign_checks,
-    simulate,
-    spawn_grid,
-    target_at,
-)
+from analysis.engine.loop import others_index, simulate, spawn_grid, target_at
 from analysis.engine.results import FlockRun, run_summary
+from analysis.engine.world import true_ranges
 
 
 def _short(name: str = "aerial-a", **over: object) -> SimConfig:
@@ -174,52 +167,12 @@ def test_spawn_grid_and_ranges() -> None:
     rng = np.random.default_rng(0)
     pos = rng.normal(size=(2, 4, 3))
     tgt = np.array([0.5, 0.0, 1.0])
-    r = _true_ranges(pos, tgt, idx)
+    r = true_ranges(pos, tgt, idx)
     for run in range(2):
         for i in range(4):
             for c, j in enumerate(idx[i]):
                 assert np.isclose(r[run, i, c], np.linalg.norm(pos[run, j] - pos[run, i]))
             assert np.isclose(r[run, i, -1], np.linalg.norm(pos[run, i] - tgt))
-
-
-def test_exploration_moves_are_held_until_the_window_restarts() -> None:
-    move_a = np.array([[0.4, 0.0, 0.0]])
-    move_b = np.array([[0.0, 0.4, 0.0]])
-    yes = np.array([True])
-    held = np.full((1, 3), np.nan)
-    sp, held = _hold_exploration(move_a, yes, held, np.array([np.nan]), np.array([0.0]))
-    assert np.array_equal(sp, move_a)
-    sp, held = _hold_exploration(move_b, yes, held, np.array([0.0]), np.array([0.0]))
-    assert np.array_equal(sp, move_a)  # same window: keep the first move
-    sp, held = _hold_exploration(move_b, yes, held, np.array([0.0]), np.array([1.0]))
-    assert np.array_equal(sp, move_b)  # new window: take the new move
-    cand = np.array([[0.07, 0.0, 0.0]])
-    sp, held = _hold_exploration(cand, np.array([False]), held, np.array([1.0]), np.array([1.0]))
-    assert np.array_equal(sp, cand) and np.isnan(held).all()
-
-
-def _sign_decisions(mode: str, windows: list[float], new_at: set[int]) -> list[bool]:
-    """Which ticks re-decide the sign of one agent's held move, given its window lengths."""
-    sign_open = np.zeros(1, dtype=bool)
-    out = []
-    for i, w in enumerate(windows):
-        need, sign_open = sign_checks(
-            mode, np.array([i in new_at]), np.array([True]), np.array([w]), 0.1, sign_open
-        )
-        out.append(bool(need[0]))
-    return out
-
-
-def test_cost_once_uses_the_open_window_once_per_move() -> None:
-    # a move starts at tick 0, its window grows, flips back below 0.1 m and grows again; a
-    # second move starts at tick 6
-    windows = [0.0, 0.05, 0.12, 0.2, 0.05, 0.15, 0.0, 0.12, 0.3]
-    assert _sign_decisions("cost", windows, {0, 6}) == [
-        True, False, True, True, False, True, True, True, True,
-    ]
-    assert _sign_decisions("cost-once", windows, {0, 6}) == [
-        True, False, True, False, False, False, True, True, False,
-    ]
 
 
 def test_cost_once_lets_the_initial_exploration_finish() -> None:

@@ -23,6 +23,9 @@ from typing import Any
 
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
+from ephemeral import presets
+from ephemeral.agent import AgentPolicy
+from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
 
@@ -40,6 +43,7 @@ __all__ = [
     "config_to_dict",
     "load_scenario",
     "parse_override",
+    "preset_overrides",
     "scenario_names",
 ]
 
@@ -227,7 +231,7 @@ class SearchSection:
     action: str = "position"
     velocity_gain: float = 1.5
     veto_distance: float | None = None
-    explore_sign: str = "cost-once"
+    explore_sign: str = field(default_factory=lambda: presets.closed_loop().explore_sign)
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     use_calm: bool = False
@@ -342,24 +346,51 @@ class MetricsSection:
             raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
 
 
-def _sim_estimator_defaults() -> EstimatorParams:
-    """The estimator defaults of the closed loop (see :class:`SimConfig`)."""
-    return EstimatorParams(
-        t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0
-    )
+def _closed_loop_estimator() -> EstimatorParams:
+    return presets.closed_loop().estimator
 
 
-def _sim_cost_defaults() -> CostWeights:
-    """The cost weights of the closed loop (see :class:`SimConfig`)."""
-    return CostWeights(w_tar=12000.0, w_elev=3000.0)
+def _closed_loop_cost() -> CostWeights:
+    return presets.closed_loop().cost
+
+
+def preset_overrides(name: str) -> dict[str, Any]:
+    """The ``section.key`` overrides that put a config on the preset ``name``.
+
+    Every field of the preset's estimator and cost records, its exploration sign and its
+    set-point action (:mod:`ephemeral.presets`).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown preset name.
+
+    Examples
+    --------
+    >>> preset_overrides("seed-literal")["estimator.replacement"]
+    'paper'
+    """
+    try:
+        preset = presets.get(name)
+    except KeyError as exc:
+        raise ConfigError(str(exc.args[0])) from None
+    out: dict[str, Any] = {}
+    for sec, record in (("estimator", preset.estimator), ("cost", preset.cost)):
+        out.update({f"{sec}.{f.name}": getattr(record, f.name) for f in dataclasses.fields(record)})
+    out["search.explore_sign"] = preset.explore_sign
+    out["search.action"] = preset.action
+    out["search.velocity_gain"] = preset.velocity_gain
+    return out
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """A complete closed-loop experiment: every section, every default documented once.
 
-    The sections' defaults are those of their classes, except these, which the closed loop
-    needs (measured in ``papers/tuning.md`` and ``papers/reproduction.md``):
+    The sections' defaults are those of their classes, except the estimator, the cost weights
+    and the exploration sign, which are the closed-loop preset's
+    (:func:`ephemeral.presets.closed_loop`; measured in ``papers/tuning.md`` and
+    ``papers/reproduction.md``):
 
     * ``estimator.t_thr = 4.0`` s instead of 0.5 s: an exploration leg starts from hover, and
       with the LLC's position gain (2 1/s) the drone needs about 0.7 s to travel 0.4 m; with
@@ -383,8 +414,8 @@ class SimConfig:
     name: str = "custom"
     flock: FlockSection = field(default_factory=FlockSection)
     timing: TimingSection = field(default_factory=TimingSection)
-    estimator: EstimatorParams = field(default_factory=_sim_estimator_defaults)
-    cost: CostWeights = field(default_factory=_sim_cost_defaults)
+    estimator: EstimatorParams = field(default_factory=_closed_loop_estimator)
+    cost: CostWeights = field(default_factory=_closed_loop_cost)
     search: SearchSection = field(default_factory=SearchSection)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)
@@ -393,6 +424,31 @@ class SimConfig:
     vehicle: CrazyflieParams = field(default_factory=CrazyflieParams)
     llc: LLCParams = field(default_factory=LLCParams)
     metrics: MetricsSection = field(default_factory=MetricsSection)
+
+    def agent_policy(self) -> AgentPolicy:
+        """The agents' decision rules under this config (:class:`ephemeral.agent.AgentPolicy`).
+
+        Examples
+        --------
+        >>> SimConfig().agent_policy().explore_sign
+        'cost-once'
+        """
+        s, f = self.search, self.flock
+        return AgentPolicy(
+            estimator=self.estimator,
+            cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
+            layout=ChannelLayout(n_neighbours=f.n_drones - 1, n_targets=1),
+            eps_q=s.eps_q,
+            n_q=s.n_q,
+            explore_sign=s.explore_sign,
+            hold="window",
+            neighbourhood=f.neighbourhood,
+            r_h=f.r_h,
+            k=f.k,
+            veto_distance=s.veto_distance,
+            schedule=s.schedule,
+            slice_time=s.slice_time,
+        )
 
 
 def _sections(cfg: SimConfig) -> dict[str, Any]:
@@ -518,6 +574,9 @@ def scenario_names() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> SimConfig:
     """Load a shipped scenario by name, or a TOML file by path.
 
+    A top-level ``preset = "NAME"`` (:mod:`ephemeral.presets`) sets the estimator, cost,
+    exploration sign and action first; the file's sections then override single keys.
+
     Raises
     ------
     ConfigError
@@ -536,9 +595,15 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
         table = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML in {path}: {exc}") from exc
+    preset = table.pop("preset", None)
     flat = _flatten(table)
     flat.setdefault("name", path.stem)
-    return apply_overrides(SimConfig(), flat)
+    base = SimConfig()
+    if preset is not None:
+        if not isinstance(preset, str):
+            raise ConfigError(f"{path}: preset must be a name, got {preset!r}")
+        base = apply_overrides(base, preset_overrides(preset))
+    return apply_overrides(base, flat)
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:

@@ -27,8 +27,8 @@ All state holders are thin: the arithmetic is in the module's pure functions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,15 +41,20 @@ from analysis.baselines import (
     ekf_update,
     trilaterate,
 )
+from analysis.engine.config import SimConfig
 from ephemeral.errors import as_float_array, check_finite, check_shape
+from ephemeral.predictors import OraclePredictor, Predictor
 
 __all__ = [
+    "PREDICTORS",
     "PREDICTOR_NAMES",
     "EKFBankParams",
     "EKFPredictor",
+    "ExternalPredictor",
     "Predictor",
     "RLSBatchPredictor",
     "buffer_push",
+    "closed_loop_predictor",
     "ekf_bank_step",
     "make_predictor",
     "range_change",
@@ -60,20 +65,6 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 PREDICTOR_NAMES = ("rls", "ekf")
 _SIGMA_FLOOR = 0.01  # m: the EKF needs a positive range variance even for noiseless ranges
-
-
-class Predictor(Protocol):
-    """What the simulation needs from a range-change predictor for B agents and K channels."""
-
-    def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
-        """Feed time ``t`` (s), ranges (B, K) in m (NaN = missing), own displacement (B, 3) m."""
-
-    @property
-    def ready(self) -> BoolArray:
-        """(B,) bool: the agent's predictions are usable for every channel."""
-
-    def predict(self, candidates: ArrayLike) -> FloatArray:
-        """(B, C, K) range changes, m, for candidates (C, 3) m; NaN where unknown."""
 
 
 def _check_inputs(
@@ -115,6 +106,16 @@ class RLSBatchPredictor:
 
     def __init__(self, n_agents: int, n_channels: int, params: RLSParams) -> None:
         self._inner = RLSPredictor(n_agents, n_channels, params)
+
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return int(self._inner.state.n_agents)
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return int(self._inner.state.n_channels)
 
     def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
         """Feed one reading (see :func:`analysis.baselines.rls_observe`)."""
@@ -391,6 +392,16 @@ class EKFPredictor:
         self.n_buf = np.zeros(B, dtype=np.int64)
         self.t_last = np.nan
 
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return int(self.x.shape[0])
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return int(self.x.shape[1])
+
     def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
         """Advance every filter by ``du`` and update it with ``ranges``; start new channels.
 
@@ -493,3 +504,53 @@ def make_predictor(
         params = EKFBankParams(filter=filt, sample_spacing=s_thr / 2.0)
         return EKFPredictor(n_agents, n_channels, params)
     raise ValueError(f"predictor name must be one of {PREDICTOR_NAMES}, got {name!r}")
+
+
+#: What the loop accepts as a replacement of the M/P prediction (the ephemeral protocol).
+ExternalPredictor = Predictor
+
+PredictorFactory = Callable[[SimConfig, int, int], Predictor | None]
+
+
+def _baseline(name: str) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        return make_predictor(
+            name,
+            n_agents,
+            n_channels,
+            s_thr=cfg.estimator.s_thr,
+            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            t_thr=cfg.estimator.t_thr,
+        )
+
+    return build
+
+
+#: ``search.predictor`` name -> factory ``(config, B, K) -> Predictor or None``. ``"estimator"``
+#: is the agents' own M/P basis (no external predictor); the others replace it where ready.
+PREDICTORS: dict[str, PredictorFactory] = {
+    "estimator": lambda cfg, b, k: None,
+    "oracle": lambda cfg, b, k: OraclePredictor(b, k),
+    "rls": _baseline("rls"),
+    "ekf": _baseline("ekf"),
+}
+
+
+def closed_loop_predictor(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor | None:
+    """The external predictor named by ``cfg.search.predictor`` (None for ``"estimator"``).
+
+    Raises
+    ------
+    ValueError
+        For a name that is not in :data:`PREDICTORS`.
+
+    Examples
+    --------
+    >>> from analysis.engine.config import SimConfig
+    >>> closed_loop_predictor(SimConfig(), 4, 3) is None
+    True
+    """
+    name = cfg.search.predictor
+    if name not in PREDICTORS:
+        raise ValueError(f"search.predictor must be one of {sorted(PREDICTORS)}, got {name!r}")
+    return PREDICTORS[name](cfg, n_agents, n_channels)

@@ -269,11 +269,10 @@ def _curve_highlights(curves: Path) -> list[str]:
     return out
 
 
-def write_reproduction(papers: Path) -> Path:
-    """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``."""
-    fig = papers / "figures"
+def _section_claims(fig: Path) -> list[str]:
+    """Title and Section 1: the seed's claims next to the reproduce stage's runs."""
     rep = _load(fig / "reproduce" / "summary.json")
-    lines = [
+    lines: list[str] = [
         "# Reproduction report",
         "",
         "Regenerate everything with `python -m analysis paper --out papers` (about 15 minutes on "
@@ -311,6 +310,12 @@ def write_reproduction(papers: Path) -> Path:
     else:
         lines += ["(stage `reproduce` has not been run)", ""]
 
+    return lines
+
+
+def _section_defaults() -> list[str]:
+    """Section 2: where the defaults differ from the seed (the presets of ephemeral.presets)."""
+    lines: list[str] = []
     lines += [
         "## 2. Where the defaults differ from the seed, and why",
         "",
@@ -324,7 +329,7 @@ def write_reproduction(papers: Path) -> Path:
         "| t_thr | 0.5 s | 4.0 s | exploration from hover cannot travel s_thr in 0.5 s "
         "(finding 4); a slowly moving agent still writes rows (finding 19) |",
         "| P rows (Eqs. 4-5) | end minus start reading | least-squares slope over the window "
-        "(the authors' code) | half the variance (issue 2 note; `tuning.md`) |",
+        "(the authors' code) | half the variance (`tuning.md`) |",
         "| row age | rows kept (seed), 2.6 s (authors) | 30 s | stale rows let the flock creep off "
         "the target (finding 19) |",
         "| w_tar (Eq. 18) | 6000 (authors) | 12000 | keeps the outer agents of a noisy 15-drone "
@@ -339,6 +344,12 @@ def write_reproduction(papers: Path) -> Path:
         "seed's reading; the authors' form is `search.action = \"velocity\"` |",
         "",
     ]
+    return lines
+
+
+def _section_mitigations(fig: Path) -> list[str]:
+    """Section 3: the mitigation study's table and figure."""
+    lines: list[str] = []
     mit = fig / "mitigations" / "mitigations.md"
     lines += ["## 3. The literal method and each mitigation, side by side", ""]
     if mit.exists():
@@ -355,6 +366,12 @@ def write_reproduction(papers: Path) -> Path:
     else:
         lines += ["(stage `mitigations` has not been run)", ""]
 
+    return lines
+
+
+def _section_curves(papers: Path, fig: Path) -> list[str]:
+    """Section 4: the error-vs-noise curves."""
+    lines: list[str] = []
     lines += ["## 4. Error-vs-noise curves, baselines and consistency", ""]
     curves = fig / "curves"
     pngs = sorted(p for p in curves.glob("*.png")) if curves.exists() else []
@@ -373,6 +390,12 @@ def write_reproduction(papers: Path) -> Path:
     else:
         lines += ["(stage `curves` has not been run)", ""]
 
+    return lines
+
+
+def _section_formal(fig: Path) -> list[str]:
+    """Section 5: the z3 proofs and the falsification search."""
+    lines: list[str] = []
     lines += ["## 5. Formal checks", ""]
     proofs = _load(fig / "proofs.json")
     if proofs is not None:
@@ -419,6 +442,12 @@ def write_reproduction(papers: Path) -> Path:
         "",
     ]
 
+    return lines
+
+
+def _section_speed(fig: Path) -> list[str]:
+    """Section 6: the bench stage."""
+    lines: list[str] = []
     bench = _load(fig / "bench.json")
     lines += ["## 6. Speed", ""]
     if bench is not None:
@@ -445,20 +474,32 @@ def write_reproduction(papers: Path) -> Path:
     else:
         lines += ["(stage `bench` has not been run)", ""]
 
-    lines += ["## 7. Findings", ""]
-    readme = papers / "README.md"
-    text = readme.read_text(encoding="utf-8") if readme.exists() else ""
-    marker = "## Deviations and findings"
-    if marker in text:
-        body = text.split(marker, 1)[1].strip()
-        lines += [
-            "The findings, as kept in `papers/README.md` (each with its test or command):",
-            "",
-            body,
-            "",
-        ]
-    else:
-        lines += ["(papers/README.md has no findings section)", ""]
+    return lines
+
+
+def _section_findings(papers: Path) -> list[str]:
+    """Section 7: a link to the findings index (kept once, in ``papers/README.md``)."""
+    return [
+        "## 7. Findings",
+        "",
+        "The findings are indexed once, in `README.md` (section *Findings*): one line each, "
+        "with the note that explains it and the test or command that measures it.",
+        "",
+    ]
+
+
+def write_reproduction(papers: Path) -> Path:
+    """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``."""
+    fig = papers / "figures"
+    lines = [
+        *_section_claims(fig),
+        *_section_defaults(),
+        *_section_mitigations(fig),
+        *_section_curves(papers, fig),
+        *_section_formal(fig),
+        *_section_speed(fig),
+        *_section_findings(papers),
+    ]
     out = papers / "reproduction.md"
     atomic_write_text(out, "\n".join(lines))
     return out

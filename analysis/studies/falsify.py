@@ -51,6 +51,7 @@ from tqdm.auto import tqdm
 from analysis.engine.config import SimConfig, apply_overrides, config_to_dict, load_scenario
 from analysis.engine.loop import simulate, spawn_grid
 from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.engine.streams import Streams
 from analysis.formal.stl import SpecThresholds, evaluate_specs
 from ephemeral.metrics import dist_threshold
 
@@ -518,12 +519,17 @@ class Counterexample:
         The simulation seed.
     robustness : float
         The robustness found by the search (m, or s for time forms).
+    streams : {"per-run", "shared"}
+        How the seed was turned into random draws: ``"per-run"`` (the loop's per-run,
+        per-role streams) or ``"shared"`` (one generator for the whole call, as the loop drew
+        before per-run streams; files without the field were made that way).
     """
 
     config: SimConfig
     spec: str
     seed: int
     robustness: float
+    streams: str = "per-run"
 
 
 def read_counterexample(path: str | Path) -> Counterexample:
@@ -540,7 +546,7 @@ def read_counterexample(path: str | Path) -> Counterexample:
         if line.startswith(_HEADER):
             head = json.loads(line[len(_HEADER):])
             return Counterexample(cfg, str(head["spec"]), int(head["seed"]),
-                                  float(head["robustness"]))
+                                  float(head["robustness"]), str(head.get("streams", "shared")))
     raise ValueError(f"{path} has no '{_HEADER.strip()}' line; not a counterexample file")
 
 
@@ -552,7 +558,10 @@ def replay_counterexample(path: str | Path) -> float:
     >>> rob = replay_counterexample("tests/data/counterexamples/safety_00.toml")  # doctest: +SKIP
     """
     cx = read_counterexample(path)
-    run = simulate(cx.config, seeds=[cx.seed])
+    streams = None
+    if cx.streams == "shared":
+        streams = Streams.shared(np.random.default_rng(np.random.SeedSequence([cx.seed])))
+    run = simulate(cx.config, seeds=[cx.seed], streams=streams)
     return run_robustness(run)[cx.spec]
 
 
@@ -660,7 +669,8 @@ def run_falsify(
                 case_keys = case.overrides(base, duration)
                 cfg = apply_overrides(base, {**case_keys, "name": name})
                 value = ev.cache[case]
-                header = {"spec": spec, "seed": case.seed, "robustness": value}
+                header = {"spec": spec, "seed": case.seed, "robustness": value,
+                          "streams": "per-run"}
                 comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
                            f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
                 _write_counterexample(out_dir / f"{name}.toml", cfg, keep | set(case_keys),

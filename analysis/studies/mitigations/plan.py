@@ -43,11 +43,8 @@ _PAIR_FLAT: dict[str, Any] = {
 
 #: Variant name -> config overrides (on top of :data:`VARIANT_SCENARIO`'s scenario), in order.
 VARIANTS: dict[str, dict[str, Any]] = {
-    "literal": {
-        **_EARLIER_BASE,
-        "estimator.replacement": "paper",
-        "cost.separation_floor": "flat",
-    },
+    # the seed read literally: the "seed-literal" preset, through literal.toml
+    "literal": {},
     "pair": dict(_PAIR_FLAT),
     "pair+ramp": dict(_PAIR_RAMP),
     "+age": {**_PAIR_RAMP, "estimator.max_age": 2.6},
@@ -76,7 +73,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 #: Base scenario of each variant (``aerial-a`` unless listed).
-VARIANT_SCENARIO: dict[str, str] = {"authors": "authors"}
+VARIANT_SCENARIO: dict[str, str] = {"literal": "literal", "authors": "authors"}
 
 #: Range-noise condition -> overrides. They replace the authors' pink noise too, so that every
 #: variant sees the same sensor.

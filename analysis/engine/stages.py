@@ -1,0 +1,288 @@
+"""The stages of one closed-loop tick: sense -> odometry -> decide -> act -> physics.
+
+Each stage is a function of the loop's fixed context (:class:`LoopContext`) and its state
+(:class:`LoopState`); it returns what it produced and, where it changes state, a new
+:class:`LoopState`. The decision is entirely :func:`ephemeral.agent.agent_step`: the stages
+only measure, convert frames and move the drones. Arrays are ``(R, N, ...)`` for R runs and
+N drones, flattened to ``B = R N`` agents for the agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.engine.config import SimConfig
+from analysis.engine.predictors import ExternalPredictor
+from analysis.engine.streams import Streams
+from analysis.engine.world import target_at, true_ranges, yaw_rotation
+from dynamics.dead_reckoning import (
+    DeadReckoningState,
+    calibrate_biases,
+    dead_reckon,
+    init_dead_reckoning,
+    read_displacement,
+)
+from dynamics.imu import ImuState, imu_advance, imu_measure
+from dynamics.llc import LLCState
+from dynamics.quadrotor import QuadState, rotation_matrix
+from dynamics.rollout import RolloutRecord, rollout
+from dynamics.sensors import RangeSensorState, altimeter_measure, range_advance, range_measure
+from ephemeral.agent import AgentDecision, AgentObservation, AgentPolicy, AgentState, agent_step
+from ephemeral.predictors import OraclePredictor, Prediction
+
+__all__ = [
+    "Command",
+    "ImuTrack",
+    "LoopContext",
+    "LoopState",
+    "Reading",
+    "act",
+    "decide",
+    "hover_command",
+    "odometry",
+    "physics",
+    "sense",
+    "switch_on",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LoopContext:
+    """What stays fixed during a run: config, policy, streams, predictor and shapes.
+
+    Attributes
+    ----------
+    cfg : SimConfig
+    policy : AgentPolicy
+        The agents' decision rules.
+    streams : Streams
+        Random sources per role.
+    predictor : ExternalPredictor or None
+        A predictor that replaces the M/P basis where it is ready (None: M/P alone). It
+        holds its own state (it is fed every tick by :func:`decide`).
+    others : (N, N-1) int
+        For each drone the indices of the others (the neighbour channels' order).
+    n_runs, n_drones : int
+    sub : int
+        Physics sub-steps per tick.
+    dt : float
+        Physics step, s.
+    backend : str
+        Physics backend of :func:`dynamics.rollout.rollout`.
+    """
+
+    cfg: SimConfig
+    policy: AgentPolicy
+    streams: Streams
+    predictor: ExternalPredictor | None
+    others: NDArray[np.intp]
+    n_runs: int
+    n_drones: int
+    sub: int
+    dt: float
+    backend: str
+
+    @property
+    def n_agents(self) -> int:
+        """B = R N."""
+        return self.n_runs * self.n_drones
+
+    @property
+    def dt_tick(self) -> float:
+        """One tick (range reading), s."""
+        return self.sub * self.dt
+
+
+@dataclass(frozen=True)
+class ImuTrack:
+    """IMU and dead-reckoning state of all agents (odometry source ``"imu"``).
+
+    ``calib_acc`` / ``calib_gyr`` collect the hover's raw samples for the bias calibration.
+    """
+
+    imu: ImuState
+    dr: DeadReckoningState
+    calib_acc: tuple[FloatArray, ...] = ()
+    calib_gyr: tuple[FloatArray, ...] = ()
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """Everything that changes from tick to tick.
+
+    Attributes
+    ----------
+    quad : QuadState
+        True vehicle states, (R, N).
+    llc : LLCState
+        Low-level controller states.
+    ranges : RangeSensorState
+        Range sensor noise state (pink noise, last reading).
+    imu : ImuTrack or None
+        IMU and dead reckoning (odometry ``"imu"`` only).
+    agents : AgentState
+        The B agents' memory.
+    last_pos : (R, N, 3) float
+        True positions at the previous tick (ground-truth odometry), m.
+    """
+
+    quad: QuadState
+    llc: LLCState
+    ranges: RangeSensorState
+    imu: ImuTrack | None
+    agents: AgentState
+    last_pos: FloatArray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One tick's sensor readings, flattened to B agents."""
+
+    t: float
+    ranges: FloatArray  # (B, K) m
+    z: FloatArray | None  # (B,) m: altitude (AERIAL-G) or depth (MARITIME)
+    target: FloatArray  # (3,) m, world (for the oracle and the log)
+
+
+@dataclass(frozen=True)
+class Command:
+    """Set-points for the LLC for one tick: position or velocity, world frame."""
+
+    pos_W: FloatArray | None
+    vel_W: FloatArray | None
+    setpoint_O: FloatArray  # (R, N, 3) the agents' own displacement set-points, m
+    decision: AgentDecision | None
+
+
+def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState]:
+    """Ranges (N-1 neighbours, then the target) and, off AERIAL-A, the vertical reading."""
+    cfg = ctx.cfg
+    target = target_at(cfg, t)
+    true_r = true_ranges(ls.quad.pos, target, ctx.others)
+    # a range reading is never negative (noise near contact would make it so)
+    meas = np.maximum(range_measure(true_r, ls.ranges, cfg.range, ctx.streams.range), 0.0)
+    rstate = range_advance(ls.ranges, cfg.range, ctx.dt_tick, ctx.streams.range, reading=meas)
+    z = None
+    if cfg.flock.case != "AERIAL-A":
+        height = altimeter_measure(ls.quad.pos[..., 2], cfg.altimeter, ctx.streams.altimeter)
+        z = cfg.flock.surface_z - height if cfg.flock.case == "MARITIME" else height
+        z = z.reshape(ctx.n_agents)
+    reading = Reading(t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target)
+    return reading, dataclasses.replace(ls, ranges=rstate)
+
+
+def odometry(ctx: LoopContext, ls: LoopState) -> tuple[FloatArray, LoopState]:
+    """Own displacement since the previous tick, (B, 3) m, odometry frame."""
+    imu = ls.imu
+    if imu is not None:
+        du, dr = read_displacement(imu.dr)
+        ls = dataclasses.replace(ls, imu=dataclasses.replace(imu, dr=dr))
+    else:
+        du = ls.quad.pos - ls.last_pos
+    ls = dataclasses.replace(ls, last_pos=ls.quad.pos.copy())
+    return du.reshape(ctx.n_agents, 3), ls
+
+
+def _prediction(ctx: LoopContext, ls: LoopState, reading: Reading, du: FloatArray) -> (
+    Prediction | None
+):
+    pred = ctx.predictor
+    if pred is None:
+        return None
+    if isinstance(pred, OraclePredictor):
+        pos = ls.quad.pos
+        tgt = np.broadcast_to(reading.target, (ctx.n_runs, ctx.n_drones, 1, 3))
+        p_ch = np.concatenate([pos[:, ctx.others, :], tgt], axis=2)
+        pred.set_geometry(pos.reshape(ctx.n_agents, 3), p_ch.reshape(ctx.n_agents, -1, 3))
+    pred.observe(reading.t, reading.ranges, du)
+    return Prediction.from_predictor(pred, ctx.policy.candidates)
+
+
+def decide(
+    ctx: LoopContext, ls: LoopState, reading: Reading, du: FloatArray
+) -> tuple[AgentDecision, LoopState]:
+    """The agents' decision (:func:`ephemeral.agent.agent_step`), fed by the predictor if any."""
+    prediction = _prediction(ctx, ls, reading, du)
+    obs = AgentObservation(
+        t=np.full(ctx.n_agents, reading.t), ranges=reading.ranges, du=du, z=reading.z
+    )
+    before = ctx.streams.explore_draws()
+    decision, agents = agent_step(ls.agents, obs, ctx.policy, ctx.streams.explore, prediction)
+    ctx.streams.align_explore(ctx.streams.explore_draws() != before, ctx.n_agents)
+    return decision, dataclasses.replace(ls, agents=agents)
+
+
+def act(ctx: LoopContext, ls: LoopState, decision: AgentDecision) -> Command:
+    """The LLC set-point: ``p + q`` (position action) or ``gain q`` (velocity), world frame.
+
+    With IMU odometry the displacement is rotated by the agent's heading error, since it is
+    expressed in the agent's drifting frame. The LLC's feedback is the true state (standing for
+    the drone's onboard state estimate).
+    """
+    q_o = decision.setpoint.reshape(ctx.n_runs, ctx.n_drones, 3)
+    q_w = q_o
+    if ls.imu is not None:
+        yaw_err = ls.quad.rpy[..., 2] - ls.imu.dr.rpy[..., 2]
+        q_w = np.einsum("...ij,...j->...i", yaw_rotation(yaw_err), q_o)
+    search = ctx.cfg.search
+    if search.action == "position":
+        return Command(pos_W=ls.quad.pos + q_w, vel_W=None, setpoint_O=q_o, decision=decision)
+    return Command(pos_W=None, vel_W=search.velocity_gain * q_w, setpoint_O=q_o, decision=decision)
+
+
+def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
+    """The hover before the switch: hold the spawn positions; no sensing, no decision."""
+    zeros = np.zeros((ctx.n_runs, ctx.n_drones, 3))
+    return Command(pos_W=hover_pos, vel_W=None, setpoint_O=zeros, decision=None)
+
+
+def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad: QuadState,
+               calibrating: bool) -> ImuTrack:
+    """Measure a rollout block with the IMU and integrate it."""
+    cfg, st = ctx.cfg, ctx.streams
+    acc, gyr = imu_measure(rec.f_B, rec.omega_B, imu.imu, cfg.imu, st.imu_noise)
+    imu_state = imu_advance(imu.imu, cfg.imu, rec.f_B.shape[0] * rec.dt, st.imu_bias)
+    vel_meas = None
+    if cfg.odometry.velocity_aiding_sigma is not None:
+        # an optical-flow-like sensor measures the velocity in the body frame: v_B = R_WB^T v_W
+        v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
+        noise = st.aiding.standard_normal(v_b.shape)
+        vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise
+    dr = dead_reckon(imu.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
+    if calibrating:
+        return ImuTrack(imu_state, dr, (*imu.calib_acc, acc), (*imu.calib_gyr, gyr))
+    return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr)
+
+
+def physics(ctx: LoopContext, ls: LoopState, command: Command, hovering: bool) -> LoopState:
+    """Hold the command for the tick's physics sub-steps; the IMU measures the block."""
+    cfg = ctx.cfg
+    quad, llc, rec = rollout(
+        ls.quad, ls.llc, command.pos_W, command.vel_W, ctx.sub, ctx.dt, cfg.vehicle, cfg.llc,
+        backend=ctx.backend,
+    )
+    imu = ls.imu
+    if imu is not None:
+        calibrating = hovering and cfg.odometry.calibrate_bias
+        imu = _imu_block(ctx, imu, rec, quad, calibrating)
+    return dataclasses.replace(ls, quad=quad, llc=llc, imu=imu)
+
+
+def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
+    """At the switch: restart the odometry frame at the true pose, apply the hover calibration."""
+    imu = ls.imu
+    if imu is None:
+        return ls
+    dr = init_dead_reckoning(ls.quad)
+    if ctx.cfg.odometry.calibrate_bias and imu.calib_acc:
+        ab, gb = calibrate_biases(
+            np.concatenate(imu.calib_acc), np.concatenate(imu.calib_gyr), g=ctx.cfg.vehicle.gravity
+        )
+        dr = dataclasses.replace(dr, accel_bias=ab, gyro_bias=gb)
+    return dataclasses.replace(ls, imu=ImuTrack(imu.imu, dr))

@@ -1,0 +1,110 @@
+"""The world the flock flies in: spawn grids, the target's path and the true ranges.
+
+Everything here is ground truth in the world frame W (z up, m); the agents never see it
+except through their sensors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.engine.config import SimConfig
+
+__all__ = [
+    "others_index",
+    "spawn_grid",
+    "spawn_positions",
+    "target_at",
+    "true_ranges",
+    "yaw_rotation",
+]
+
+
+def spawn_grid(
+    n: int, spacing: float, height: float, center: Sequence[float]
+) -> NDArray[np.float64]:
+    """Spawn positions on a horizontal grid, world frame, m.
+
+    ``ceil(sqrt(n))`` columns (5 columns for 15 drones as 5 x 3, 3 x 3 for 9, 3 + 2 for 5),
+    filled row by row and centred on ``center`` at ``height``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+
+    Examples
+    --------
+    >>> spawn_grid(4, 2.0, 1.0, (0.0, 0.0)).tolist()[0]
+    [-1.0, -1.0, 1.0]
+    """
+    cols = int(np.ceil(np.sqrt(n))) if n != 15 else 5
+    idx = np.arange(n)
+    gx = (idx % cols).astype(float)
+    gy = (idx // cols).astype(float)
+    gx -= gx.mean()
+    gy -= gy.mean()
+    return np.stack(
+        [center[0] + spacing * gx, center[1] + spacing * gy, np.full(n, float(height))], axis=-1
+    )
+
+
+def spawn_positions(cfg: SimConfig) -> NDArray[np.float64]:
+    """The config's spawn positions (explicit rows, else the grid), shape (N, 3), m."""
+    if cfg.flock.spawn_positions:
+        return np.asarray(cfg.flock.spawn_positions, dtype=float)
+    f = cfg.flock
+    return spawn_grid(f.n_drones, f.grid_spacing, f.spawn_height, f.spawn_center)
+
+
+def others_index(n: int) -> NDArray[np.intp]:
+    """For each agent i the indices of the other agents in increasing order, shape (n, n-1).
+
+    Examples
+    --------
+    >>> others_index(3).tolist()
+    [[1, 2], [0, 2], [0, 1]]
+    """
+    full = np.broadcast_to(np.arange(n), (n, n))
+    keep = ~np.eye(n, dtype=bool)
+    return full[keep].reshape(n, n - 1)
+
+
+def target_at(cfg: SimConfig, t: float) -> NDArray[np.float64]:
+    """Target position at time ``t`` (s after the switch), world frame, m."""
+    target = np.asarray(cfg.flock.target, dtype=float)
+    for row in cfg.flock.target_path:
+        if t >= row[0]:
+            target = np.asarray(row[1:], dtype=float)
+    return target
+
+
+def true_ranges(
+    pos: NDArray[np.float64], target: NDArray[np.float64], others: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """True ranges ``(R, N, N)``: the N-1 other agents (increasing index), then the target.
+
+    Parameters
+    ----------
+    pos : (R, N, 3) float
+        Positions, m, world frame.
+    target : (3,) float
+        Target position, m.
+    others : (N, N-1) int
+        :func:`others_index`.
+    """
+    diff = pos[..., others, :] - pos[..., :, None, :]  # (R, N, N-1, 3)
+    d = np.sqrt(np.einsum("...k,...k->...", diff, diff))
+    l_t = np.linalg.norm(pos - target, axis=-1)[..., None]
+    return np.concatenate([d, l_t], axis=-1)
+
+
+def yaw_rotation(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotations about world z by ``yaw`` (rad), shape ``yaw.shape + (3, 3)``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    z, o = np.zeros_like(yaw), np.ones_like(yaw)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )

@@ -1,0 +1,146 @@
+"""What an agent does, as one frozen record: :class:`AgentPolicy`.
+
+A policy holds every rule of the decision that :func:`ephemeral.agent.agent_step` applies:
+the estimator's parameters (seed Sec. 2), the cost model (Secs. 3-4), the channel layout, the
+candidate set (Eq. 26), the neighbourhood rule (Eq. 14), the exploration sign and hold rules,
+the optional veto, the schedule and the compute backend. :mod:`ephemeral.presets` builds the
+policies the toolkit ships (the seed read literally, the authors' set, the closed-loop default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ephemeral.agent.sign import EXPLORE_SIGNS
+from ephemeral.decision.candidates import ChannelLayout, candidate_set
+from ephemeral.decision.costs import CostModel
+from ephemeral.estimator import EstimatorParams
+
+__all__ = ["BACKENDS", "HOLD_RULES", "NEIGHBOURHOODS", "SCHEDULES", "AgentPolicy"]
+
+HOLD_RULES: Final = ("window", "none")
+NEIGHBOURHOODS: Final = ("global", "metric", "topological")
+SCHEDULES: Final = ("simultaneous", "cyclic")
+BACKENDS: Final = ("auto", "numba", "numpy")
+
+
+@dataclass(frozen=True)
+class AgentPolicy:
+    """Every rule an agent's decision follows (seed Secs. 2-4), validated on construction.
+
+    Attributes
+    ----------
+    estimator : EstimatorParams
+        The M/P estimator's parameters (window threshold ``s_thr`` in m, timeout ``t_thr`` in
+        s, exploration step ``w_expl`` in m, row replacement and slope rules, row age in s).
+    cost : CostModel
+        Case study (AERIAL-A, AERIAL-G, MARITIME) and cost weights (Eqs. 15-21).
+    layout : ChannelLayout
+        Order of the range channels: neighbours, then targets, then obstacles.
+    eps_q : float
+        Candidate spacing epsilon_Q, m, > 0 (Eq. 26).
+    n_q : int
+        Candidate rings N_Q >= 1; the candidate set has 26 N_Q + 1 moves (Eq. 26).
+    explore_sign : {"random", "cost", "cost-once"}
+        ``"random"``: the exploration move as the estimator draws it (the seed, Sec. 2.2).
+        ``"cost"``: turned away from the nearest neighbour whenever the known rows or the open
+        window say it approaches (:func:`ephemeral.agent.explore_away`), re-decided each tick.
+        ``"cost-once"``: the same, decided when the move starts and once more when the open
+        window first reaches ``s_thr / 4`` (needs ``hold = "window"``).
+    hold : {"window", "none"}
+        ``"window"``: an exploration move is held until the estimator writes a row or its
+        window restarts (the seed applies ``q_expl`` "as control action"; a loop that ticks
+        faster than a move takes must hold it). ``"none"``: a new move every tick.
+    neighbourhood : {"global", "metric", "topological"}
+        H_i: every measured neighbour, those measured closer than ``r_h`` (Eq. 14), or the
+        ``k`` nearest by measured range.
+    r_h : float
+        Metric neighbourhood radius, m, > 0.
+    k : int
+        Topological neighbourhood size, >= 1 (capped at the number of neighbours).
+    veto_distance : float or None
+        Candidates predicted to come closer than this to a neighbour are excluded, m, > 0
+        (an extension, not in the seed). None: no veto.
+    schedule : {"simultaneous", "cyclic"}
+        ``"simultaneous"``: every agent acts every tick (the seed). ``"cyclic"``: one agent of
+        the flock at a time, for ``slice_time`` each, forgets its rows at the start of its
+        slice and acts; the others hold still (the authors' time-sliced mode).
+    slice_time : float
+        Length of one agent's slice in the cyclic schedule, s, > 0.
+    backend : {"auto", "numba", "numpy"}
+        Kernel used by the selection; results are bit-identical.
+
+    Examples
+    --------
+    >>> policy = AgentPolicy(layout=ChannelLayout(4), n_q=2)
+    >>> policy.candidates.shape
+    (53, 3)
+    """
+
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    cost: CostModel = field(default_factory=CostModel)
+    layout: ChannelLayout = field(default_factory=lambda: ChannelLayout(1))
+    eps_q: float = 0.07
+    n_q: int = 6
+    explore_sign: str = "random"
+    hold: str = "window"
+    neighbourhood: str = "global"
+    r_h: float = 3.0
+    k: int = 6
+    veto_distance: float | None = None
+    schedule: str = "simultaneous"
+    slice_time: float = 3.0
+    backend: str = "auto"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.estimator, EstimatorParams):
+            raise TypeError(
+                f"estimator must be an EstimatorParams, got {type(self.estimator).__name__}"
+            )
+        if not isinstance(self.cost, CostModel):
+            raise TypeError(f"cost must be a CostModel, got {type(self.cost).__name__}")
+        if not isinstance(self.layout, ChannelLayout):
+            raise TypeError(f"layout must be a ChannelLayout, got {type(self.layout).__name__}")
+        if not (np.isfinite(self.eps_q) and self.eps_q > 0):
+            raise ValueError(f"eps_q must be a finite number > 0 m, got {self.eps_q!r}")
+        if isinstance(self.n_q, bool) or int(self.n_q) != self.n_q or self.n_q < 1:
+            raise ValueError(f"n_q must be an integer >= 1, got {self.n_q!r}")
+        _one_of("explore_sign", self.explore_sign, EXPLORE_SIGNS)
+        _one_of("hold", self.hold, HOLD_RULES)
+        _one_of("neighbourhood", self.neighbourhood, NEIGHBOURHOODS)
+        _one_of("schedule", self.schedule, SCHEDULES)
+        _one_of("backend", self.backend, BACKENDS)
+        if self.explore_sign == "cost-once" and self.hold != "window":
+            raise ValueError('explore_sign "cost-once" needs hold "window" (a move to decide once)')
+        if not (np.isfinite(self.r_h) and self.r_h > 0):
+            raise ValueError(f"r_h must be a finite number > 0 m, got {self.r_h!r}")
+        if isinstance(self.k, bool) or int(self.k) != self.k or self.k < 1:
+            raise ValueError(f"k must be an integer >= 1, got {self.k!r}")
+        if self.veto_distance is not None and not (
+            np.isfinite(self.veto_distance) and self.veto_distance > 0
+        ):
+            raise ValueError(f"veto_distance must be None or > 0 m, got {self.veto_distance!r}")
+        if not (np.isfinite(self.slice_time) and self.slice_time > 0):
+            raise ValueError(f"slice_time must be a finite number > 0 s, got {self.slice_time!r}")
+
+    @cached_property
+    def candidates(self) -> NDArray[np.float64]:
+        """(26 N_Q + 1, 3) candidate displacements, m, odometry frame (Eq. 26); read-only."""
+        q = candidate_set(self.eps_q, self.n_q)
+        q.flags.writeable = False
+        return q
+
+    @property
+    def min_window(self) -> float:
+        """Open-window length from which the sign rules use it, m (``s_thr / 4``)."""
+        return self.estimator.s_thr / 4.0
+
+
+def _one_of(name: str, value: object, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")

@@ -1,0 +1,316 @@
+"""One control tick of B agents: update -> predict -> choose (seed Secs. 2 and 4.1).
+
+:func:`agent_step` is the whole method as it flies: the closed-loop simulation calls it once
+per range reading and adds nothing to the decision. Its stages are pure functions of this
+module:
+
+1. :func:`schedule_reset` (cyclic schedule only) forgets the rows of the agent whose slice
+   starts;
+2. update: :func:`ephemeral.estimator.observe` feeds the readings to the M/P estimator
+   (Sec. 2.1);
+3. predict: the M/P basis transform (Eqs. 10-11) or an external
+   :class:`~ephemeral.predictors.Prediction` (oracle, RLS, EKF, ...), blended by
+   :func:`blend_prediction`;
+4. choose: the least-cost candidate (Eqs. 26-30), or for agents without a usable prediction
+   an exploration move (Sec. 2.2), held and signed by :func:`explore_step`; the schedule then
+   stills the agents outside their slice.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ephemeral.agent.policy import AgentPolicy
+from ephemeral.agent.sign import explore_away, hold_exploration, sign_checks
+from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
+from ephemeral.decision.candidates import Selection, select, select_linear
+from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
+from ephemeral.errors import ShapeError
+from ephemeral.estimator import EstimatorState, exploration_moves, forget_rows, observe, predict
+from ephemeral.predictors import Prediction
+
+__all__ = [
+    "active_agents",
+    "agent_step",
+    "blend_prediction",
+    "explore_step",
+    "neighbour_mask",
+    "schedule_reset",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+_UNIT_MOVES: Final = np.eye(3)
+
+
+def neighbour_mask(policy: AgentPolicy, ranges: FloatArray) -> BoolArray:
+    """H_i of every agent from its measured neighbour ranges (Eq. 14 or k nearest).
+
+    Parameters
+    ----------
+    policy : AgentPolicy
+        ``neighbourhood``, ``r_h`` (m) and ``k``.
+    ranges : (B, K) float
+        Measured ranges, m; the first ``policy.layout.n_neighbours`` are the neighbours.
+
+    Returns
+    -------
+    (B, H) bool
+        Membership; a missing (NaN) range is never a member.
+    """
+    nb = ranges[:, : policy.layout.n_neighbours]
+    if policy.neighbourhood == "metric":
+        return metric_neighbourhood(nb, policy.r_h)
+    if policy.neighbourhood == "topological":
+        return topological_neighbourhood(nb, min(policy.k, nb.shape[-1]))
+    return np.isfinite(nb)
+
+
+def _slices(policy: AgentPolicy, state: AgentState, t: FloatArray) -> tuple[
+    NDArray[np.int64], NDArray[np.int64]
+]:
+    """Slice number now and at the previous observation (-1 before the first), per agent."""
+    now = np.floor_divide(t, policy.slice_time).astype(np.int64)
+    t_last = state.estimator.t_last
+    before = np.where(
+        np.isfinite(t_last), np.floor_divide(np.nan_to_num(t_last), policy.slice_time), -1
+    ).astype(np.int64)
+    return now, before
+
+
+def active_agents(policy: AgentPolicy, state: AgentState, t: FloatArray) -> BoolArray:
+    """(B,) bool: agents that act at ``t`` (s): all, or the slice owner under ``"cyclic"``."""
+    if policy.schedule != "cyclic":
+        return np.ones(state.n_agents, dtype=np.bool_)
+    now, _ = _slices(policy, state, t)
+    return np.asarray(state.index == now % state.flock_size)
+
+
+def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> AgentState:
+    """Cyclic schedule: the agent whose slice starts at ``t`` forgets its rows and held move.
+
+    It re-identifies its basis while the others hold still (the authors' time-sliced mode).
+    Returns ``state`` itself under the simultaneous schedule or when no slice starts.
+    """
+    if policy.schedule != "cyclic":
+        return state
+    now, before = _slices(policy, state, t)
+    starts = (now != before) & (state.index == now % state.flock_size)
+    if not starts.any():
+        return state
+    return AgentState(
+        estimator=forget_rows(state.estimator, starts),
+        held=np.where(starts[:, None], np.nan, state.held),
+        sign_open=state.sign_open,
+        index=state.index,
+        flock_size=state.flock_size,
+    )
+
+
+def blend_prediction(
+    prediction: Prediction, est_before: EstimatorState, candidates: FloatArray
+) -> tuple[FloatArray, BoolArray]:
+    """Changes (B, C, K) to select on, and which agents may exploit them (B,).
+
+    Where the external predictor is ready its changes are used; elsewhere the M/P basis as it
+    stood before this tick's reading (the state the external prediction competes with); an
+    agent with neither explores.
+    """
+    if prediction.ready.all():
+        return prediction.changes, prediction.ready
+    mp = predict(est_before, candidates)
+    changes = np.where(prediction.ready[:, None, None], prediction.changes, mp)
+    return changes, prediction.ready | np.asarray(est_before.ready, dtype=np.bool_)
+
+
+def explore_step(
+    policy: AgentPolicy,
+    state: AgentState,
+    new_est: EstimatorState,
+    obs: AgentObservation,
+    mask: BoolArray,
+    explored: BoolArray,
+    selected: FloatArray,
+    rng: np.random.Generator,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Set-points of the exploring agents: drawn, held and signed (Sec. 2.2).
+
+    Parameters
+    ----------
+    policy, state
+        The policy and the state before this tick.
+    new_est : EstimatorState
+        The estimators after this tick's observation.
+    obs : AgentObservation
+        This tick's readings.
+    mask : (B, H) bool
+        Neighbourhoods.
+    explored : (B,) bool
+        Agents without a usable prediction.
+    selected : (B, 3) float
+        The selected candidates, m (used where not exploring).
+    rng : numpy.random.Generator
+        Source of the exploration directions: one (B, 3) standard-normal draw when any agent
+        explores, none otherwise.
+
+    Returns
+    -------
+    setpoint : (B, 3) float
+        m, odometry frame.
+    held, sign_open
+        The new hold and sign bookkeeping.
+    """
+    held, sign_open = state.held, state.sign_open
+    setpoint = selected
+    if explored.any():
+        moves = exploration_moves(new_est, policy.estimator, rng)
+        if policy.hold == "none" and policy.explore_sign == "cost":
+            moves = explore_away(new_est, obs.ranges, mask, moves, policy.min_window)
+        setpoint = np.where(explored[:, None], moves, selected)
+    if policy.hold == "none":
+        return setpoint, held, sign_open
+    t0_before = state.estimator.t0
+    setpoint, held, new_held = hold_exploration(
+        setpoint, explored, held, t0_before, new_est.t0
+    )
+    if policy.explore_sign != "random" and explored.any():
+        window = np.linalg.norm(new_est.u, axis=1)
+        need, sign_open = sign_checks(
+            policy.explore_sign, new_held, explored, window, policy.min_window, sign_open
+        )
+        if need.any():
+            cand = np.where(need[:, None], held, np.nan)
+            flipped = explore_away(new_est, obs.ranges, mask, cand, policy.min_window)
+            held = np.where(need[:, None], flipped, held)
+            setpoint = np.where(explored[:, None], held, setpoint)
+    return setpoint, held, sign_open
+
+
+def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> None:
+    k = policy.layout.n_channels
+    if state.n_channels != k:
+        raise ValueError(f"agent state has {state.n_channels} channels but layout expects {k}")
+    b = state.n_agents
+    if obs.ranges.shape != (b, k):
+        raise ShapeError(f"ranges must have shape ({b}, {k}), found {obs.ranges.shape}")
+    if obs.du.shape != (b, 3) or obs.t.shape != (b,):
+        raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
+    if policy.cost.needs_altitude and obs.z is None:
+        raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
+
+
+def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
+    if prediction.changes.shape != (b, c, k):
+        raise ShapeError(
+            f"prediction.changes must have shape ({b}, {c}, {k}), "
+            f"found {prediction.changes.shape}"
+        )
+
+
+def agent_step(
+    state: AgentState,
+    obs: AgentObservation,
+    policy: AgentPolicy,
+    rng: np.random.Generator,
+    prediction: Prediction | None = None,
+) -> tuple[AgentDecision, AgentState]:
+    """One control tick for B agents: update -> predict -> choose (Secs. 2, 4.1).
+
+    Parameters
+    ----------
+    state : AgentState
+        The agents before this tick (:func:`ephemeral.agent.init_agent_state`).
+    obs : AgentObservation
+        This tick's ranges, own displacement and (AERIAL-G, MARITIME) altitude.
+    policy : AgentPolicy
+        Every rule of the decision.
+    rng : numpy.random.Generator
+        Source of the exploration directions: one (B, 3) standard-normal draw when any agent
+        explores; nothing when none does or when the call is rejected.
+    prediction : Prediction, optional
+        Range changes of ``policy.candidates`` from an external predictor
+        (:mod:`ephemeral.predictors`). None (default): the M/P basis predicts (Eq. 11 is linear
+        in the candidate, so the three unit moves are predicted and the selection forms the
+        rest), and agents whose basis is not ready explore. Given: agents where it is ready
+        use it, the others the M/P basis (before this tick's reading) or explore.
+
+    Returns
+    -------
+    decision : AgentDecision
+        Set-points (m, odometry frame) and what produced them.
+    new_state : AgentState
+
+    Raises
+    ------
+    ShapeError
+        Arrays of the wrong shape.
+    ValueError
+        Channels that do not match the layout, a missing altitude, or input rejected by
+        :func:`ephemeral.estimator.observe` or :func:`ephemeral.decision.select`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ephemeral.agent import AgentObservation, AgentPolicy, init_agent_state
+    >>> from ephemeral.decision import ChannelLayout
+    >>> policy = AgentPolicy(layout=ChannelLayout(1))
+    >>> obs = AgentObservation.build(0.0, [[3.0, 5.0], [3.0, 4.0]], np.zeros((2, 3)))
+    >>> dec, state = agent_step(init_agent_state(2, 2), obs, policy, np.random.default_rng(1))
+    >>> dec.explored.tolist(), dec.index.tolist()
+    ([True, True], [-1, -1])
+    """
+    _check(state, obs, policy)
+    q = policy.candidates
+    if prediction is not None:
+        _check_prediction(prediction, state.n_agents, q.shape[0], policy.layout.n_channels)
+    state = schedule_reset(policy, state, obs.t)
+    mask = neighbour_mask(policy, obs.ranges)
+    # update
+    new_est, written = observe(state.estimator, policy.estimator, obs.t, obs.ranges, obs.du)
+    ready = np.asarray(new_est.ready, dtype=np.bool_)
+    # predict and select (select validates z and values before anything random is drawn)
+    sel: Selection
+    if prediction is None:
+        gradient = predict(new_est, _UNIT_MOVES)
+        sel = select_linear(
+            policy.cost, policy.layout, q, gradient, obs.ranges, mask, z=obs.z,
+            veto_distance=policy.veto_distance, backend=policy.backend,
+        )
+        explored = ~ready
+    else:
+        changes, usable = blend_prediction(prediction, state.estimator, q)
+        sel = select(
+            policy.cost, policy.layout, q, changes, obs.ranges, mask, z=obs.z,
+            veto_distance=policy.veto_distance, backend=policy.backend,
+        )
+        explored = ~usable
+    # choose
+    setpoint, held, sign_open = explore_step(
+        policy, state, new_est, obs, mask, explored, sel.move, rng
+    )
+    if prediction is not None:  # an agent whose M/P basis completed this tick hovers once
+        setpoint = np.nan_to_num(setpoint)
+    active = active_agents(policy, state, obs.t)
+    if policy.schedule == "cyclic":
+        setpoint = np.where(active[:, None], setpoint, 0.0)
+        explored = explored & active
+    decision = AgentDecision(
+        setpoint=np.asarray(setpoint, dtype=np.float64),
+        explored=explored,
+        index=np.where(explored, -1, sel.index).astype(np.intp),
+        ready=ready,
+        written=np.asarray(written, dtype=np.bool_),
+        cost=np.where(explored, np.nan, sel.cost),
+        active=active,
+    )
+    new_state = AgentState(
+        estimator=new_est,
+        held=held,
+        sign_open=sign_open,
+        index=state.index,
+        flock_size=state.flock_size,
+    )
+    return decision, new_state
