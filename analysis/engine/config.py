@@ -221,9 +221,12 @@ class SearchSection:
     predictor : str
         ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
         true geometry: the controller's best case, isolating it from estimator error), or a
-        baseline of :mod:`analysis.engine.predictors`: ``"rls"`` (recursive least squares over all
-        recent windows) or ``"ekf"`` (range-only relative localisation per channel). Baseline
-        agents explore with the M/P exploration moves until the baseline is ready.
+        predictor of :data:`analysis.engine.predictors.PREDICTORS`: ``"rls"`` (recursive least
+        squares over all recent windows), ``"ekf"`` / ``"ukf"`` (constant-velocity range-only
+        filters per neighbour, started from the M/P basis), ``"ekf-shared"`` (the same, told the
+        neighbours' own displacements: needs communication) or ``"ekf-static"`` (the earlier
+        static-point EKF). Agents explore with the M/P exploration moves until a predictor is
+        ready.
     """
 
     eps_q: float = 0.07
@@ -258,9 +261,10 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        if self.predictor not in ("estimator", "oracle", "rls", "ekf"):
+        known = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+        if self.predictor not in known:
             raise ConfigError(
-                f"search.predictor must be estimator, oracle, rls or ekf, got {self.predictor!r}"
+                f"search.predictor must be one of {', '.join(known)}, got {self.predictor!r}"
             )
         if not self.slice_time > 0:
             raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")

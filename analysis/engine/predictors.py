@@ -41,6 +41,7 @@ from analysis.baselines import (
     ekf_update,
     trilaterate,
 )
+from analysis.baselines.common import range_change
 from analysis.engine.config import SimConfig
 from ephemeral.errors import as_float_array, check_finite, check_shape
 from ephemeral.predictors import OraclePredictor, Predictor
@@ -178,40 +179,6 @@ class EKFBankParams:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         if self.n_buffer < 4:
             raise ValueError(f"n_buffer must be >= 4 (trilateration in 3-D), got {self.n_buffer}")
-
-
-def range_change(x: ArrayLike, candidates: ArrayLike) -> FloatArray:
-    """Range changes ``|x - q| - |x|`` for every candidate, without a (B, C, K, 3) temporary.
-
-    Parameters
-    ----------
-    x : array_like, shape (B, K, 3)
-        Relative positions channel minus self, m (odometry frame); NaN rows give NaN.
-    candidates : array_like, shape (C, 3)
-        Candidate own displacements q, m.
-
-    Returns
-    -------
-    ndarray, shape (B, C, K)
-        Same values as :func:`analysis.baselines.range_only_predict`, computed from
-        ``|x - q|^2 = |x|^2 - 2 x.q + |q|^2``.
-
-    Examples
-    --------
-    >>> range_change(np.array([[[2.0, 0.0, 0.0]]]), np.array([[1.0, 0.0, 0.0]]))[0, 0, 0]
-    np.float64(-1.0)
-    """
-    xa = as_float_array("x", x)
-    qa = as_float_array("candidates", candidates)
-    check_shape("x", xa, (None, None, 3))
-    check_shape("candidates", qa, (None, 3))
-    d0_sq = np.einsum("bki,bki->bk", xa, xa)
-    cross = xa @ qa.T  # (B, K, C)
-    q_sq = np.einsum("ci,ci->c", qa, qa)
-    after_sq = d0_sq[..., None] - 2.0 * cross + q_sq
-    after = np.sqrt(np.maximum(after_sq, 0.0, out=after_sq), out=after_sq)
-    after -= np.sqrt(d0_sq)[..., None]
-    return np.ascontiguousarray(np.swapaxes(after, 1, 2))
 
 
 def ekf_bank_step(
@@ -527,12 +494,32 @@ def _baseline(name: str) -> PredictorFactory:
 
 
 #: ``search.predictor`` name -> factory ``(config, B, K) -> Predictor or None``. ``"estimator"``
-#: is the agents' own M/P basis (no external predictor); the others replace it where ready.
+#: is the agents' own M/P basis (no external predictor); the others replace it where ready:
+#: ``"oracle"`` exact geometry; ``"rls"`` least squares over all recent windows; ``"ekf"`` and
+#: ``"ukf"`` constant-velocity range-only filters per neighbour, started from the M/P basis
+#: (:mod:`analysis.baselines.relative_cv`); ``"ekf-shared"`` the same filter told each
+#: neighbour's own displacement (a communication channel the seed's method does not need);
+#: ``"ekf-static"`` the earlier static-point EKF started by trilateration.
+def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
+
+        params = CVFilterParams(sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR))
+        return RelativeCVPredictor(
+            n_agents, n_channels, cfg.estimator, params, kind=kind, shared=shared
+        )
+
+    return build
+
+
 PREDICTORS: dict[str, PredictorFactory] = {
     "estimator": lambda cfg, b, k: None,
     "oracle": lambda cfg, b, k: OraclePredictor(b, k),
     "rls": _baseline("rls"),
-    "ekf": _baseline("ekf"),
+    "ekf-static": _baseline("ekf"),
+    "ekf": _relative_cv("ekf", shared=False),
+    "ukf": _relative_cv("ukf", shared=False),
+    "ekf-shared": _relative_cv("ekf", shared=True),
 }
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +43,7 @@ __all__ = [
     "Reading",
     "act",
     "decide",
+    "evolve",
     "hover_command",
     "odometry",
     "physics",
@@ -160,6 +162,22 @@ class Command:
     decision: AgentDecision | None
 
 
+_LoopT = TypeVar("_LoopT", "LoopState", "ImuTrack")
+
+
+def evolve(record: _LoopT, **changes: object) -> _LoopT:
+    """A copy of a loop record with some fields replaced.
+
+    The same result as :func:`dataclasses.replace` for these records (frozen dataclasses
+    whose fields are all set by the stages), without its per-call validation: the loop
+    replaces a few fields several times per tick.
+    """
+    new = object.__new__(type(record))
+    new.__dict__.update(record.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState]:
     """Ranges (N-1 neighbours, then the target) and, off AERIAL-A, the vertical reading."""
     cfg = ctx.cfg
@@ -174,7 +192,7 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
         z = cfg.flock.surface_z - height if cfg.flock.case == "MARITIME" else height
         z = z.reshape(ctx.n_agents)
     reading = Reading(t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target)
-    return reading, dataclasses.replace(ls, ranges=rstate)
+    return reading, evolve(ls, ranges=rstate)
 
 
 def odometry(ctx: LoopContext, ls: LoopState) -> tuple[FloatArray, LoopState]:
@@ -182,10 +200,10 @@ def odometry(ctx: LoopContext, ls: LoopState) -> tuple[FloatArray, LoopState]:
     imu = ls.imu
     if imu is not None:
         du, dr = read_displacement(imu.dr)
-        ls = dataclasses.replace(ls, imu=dataclasses.replace(imu, dr=dr))
+        ls = evolve(ls, imu=evolve(imu, dr=dr))
     else:
         du = ls.quad.pos - ls.last_pos
-    ls = dataclasses.replace(ls, last_pos=ls.quad.pos.copy())
+    ls = evolve(ls, last_pos=ls.quad.pos.copy())
     return du.reshape(ctx.n_agents, 3), ls
 
 
@@ -200,6 +218,11 @@ def _prediction(ctx: LoopContext, ls: LoopState, reading: Reading, du: FloatArra
         tgt = np.broadcast_to(reading.target, (ctx.n_runs, ctx.n_drones, 1, 3))
         p_ch = np.concatenate([pos[:, ctx.others, :], tgt], axis=2)
         pred.set_geometry(pos.reshape(ctx.n_agents, 3), p_ch.reshape(ctx.n_agents, -1, 3))
+    if getattr(pred, "shared", False):  # neighbours tell their own displacement (UWB swarms)
+        own = du.reshape(ctx.n_runs, ctx.n_drones, 3)
+        still = np.zeros((ctx.n_runs, ctx.n_drones, 1, 3))  # the target does not move
+        du_ch = np.concatenate([own[:, ctx.others, :], still], axis=2)
+        pred.share_odometry(du_ch.reshape(ctx.n_agents, -1, 3))  # type: ignore[attr-defined]
     pred.observe(reading.t, reading.ranges, du)
     return Prediction.from_predictor(pred, ctx.policy.candidates)
 
@@ -215,7 +238,7 @@ def decide(
     before = ctx.streams.explore_draws()
     decision, agents = agent_step(ls.agents, obs, ctx.policy, ctx.streams.explore, prediction)
     ctx.streams.align_explore(ctx.streams.explore_draws() != before, ctx.n_agents)
-    return decision, dataclasses.replace(ls, agents=agents)
+    return decision, evolve(ls, agents=agents)
 
 
 def act(ctx: LoopContext, ls: LoopState, decision: AgentDecision) -> Command:
@@ -271,7 +294,7 @@ def physics(ctx: LoopContext, ls: LoopState, command: Command, hovering: bool) -
     if imu is not None:
         calibrating = hovering and cfg.odometry.calibrate_bias
         imu = _imu_block(ctx, imu, rec, quad, calibrating)
-    return dataclasses.replace(ls, quad=quad, llc=llc, imu=imu)
+    return evolve(ls, quad=quad, llc=llc, imu=imu)
 
 
 def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
@@ -285,4 +308,4 @@ def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
             np.concatenate(imu.calib_acc), np.concatenate(imu.calib_gyr), g=ctx.cfg.vehicle.gravity
         )
         dr = dataclasses.replace(dr, accel_bias=ab, gyro_bias=gb)
-    return dataclasses.replace(ls, imu=ImuTrack(imu.imu, dr))
+    return evolve(ls, imu=ImuTrack(imu.imu, dr))

@@ -58,7 +58,7 @@ __all__ = [
 ]
 
 SCENARIO = "aerial-a"
-PREDICTORS = ("estimator", "oracle", "rls", "ekf")
+PREDICTORS = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
 METRICS = (
     ("dist_ok_fraction", "share of samples with min distance >= dist_thr"),
     ("radius_ok_fraction", "share of settled samples with radius <= radius_thr"),
