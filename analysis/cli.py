@@ -7,6 +7,7 @@ simulate    one scenario (``--scenario NAME|FILE``), any config key overridable 
 reproduce   the seed's experiment: figures, ``summary.json`` and ``report.md``
 bench       speed of the closed loop, as JSON
 curves      error-vs-noise curves (CSV + PNG)
+predictors  the closed-loop predictors (M/P, oracle, RLS, EKF, UKF, ...) tuned alike and compared
 mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
 paper       regenerate papers/reproduction.md and its figures
@@ -110,6 +111,16 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
     ):
         print(path)
+    return 0
+
+
+def _cmd_predictors(args: argparse.Namespace) -> int:
+    from analysis.studies.predictor_study import run_predictor_study
+
+    out = _out_dir(args.out)
+    summary = run_predictor_study(out, quick=args.quick, progress=not args.no_progress)
+    print(f"{len(summary['cells'])} cells; tuned: {json.dumps(summary['tuned'])}")
+    print(f"wrote {out / 'closed_loop_predictors.csv'} and {out / 'study.md'}")
     return 0
 
 
@@ -249,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p, "small version (under 3 minutes)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
+
+    p = sub.add_parser("predictors", help="closed-loop predictors tuned alike, then compared")
+    _add_run_options(p, "small version (a few minutes)")
+    p.set_defaults(func=_cmd_predictors)
 
     p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
     _add_run_options(p, "small version (a few minutes)")

@@ -35,6 +35,7 @@ __all__ = [
     "FlockSection",
     "MetricsSection",
     "OdometrySection",
+    "PredictorSection",
     "SearchSection",
     "SimConfig",
     "TimingSection",
@@ -271,6 +272,39 @@ class SearchSection:
 
 
 @dataclass(frozen=True)
+class PredictorSection:
+    """Parameters of the external predictors named by ``search.predictor``.
+
+    Attributes
+    ----------
+    q_acc : float
+        ``"ekf"`` / ``"ukf"``: spectral density of a neighbour's white acceleration,
+        m^2/s^3, >= 0.
+    shared_sigma_du : float
+        ``"ekf-shared"``: std of each shared displacement's error per tick and axis, m, >= 0.
+    rls_forgetting : float
+        ``"rls"``: forgetting factor per window, in (0, 1].
+    static_q_rate : float
+        ``"ekf-static"``: random-walk density of a "static" neighbour, m^2/s, >= 0.
+    """
+
+    q_acc: float = 0.5
+    shared_sigma_du: float = 0.005
+    rls_forgetting: float = 0.8
+    static_q_rate: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("q_acc", "shared_sigma_du", "static_q_rate"):
+            value = getattr(self, name)
+            if not (value >= 0 and value < float("inf")):
+                raise ConfigError(f"predictor.{name} must be finite and >= 0, got {value}")
+        if not 0 < self.rls_forgetting <= 1:
+            raise ConfigError(
+                f"predictor.rls_forgetting must be in (0, 1], got {self.rls_forgetting}"
+            )
+
+
+@dataclass(frozen=True)
 class OdometrySection:
     """Where each agent's own displacement comes from.
 
@@ -421,6 +455,7 @@ class SimConfig:
     estimator: EstimatorParams = field(default_factory=_closed_loop_estimator)
     cost: CostWeights = field(default_factory=_closed_loop_cost)
     search: SearchSection = field(default_factory=SearchSection)
+    predictor: PredictorSection = field(default_factory=PredictorSection)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)
     imu: ImuParams = field(default_factory=ImuParams)

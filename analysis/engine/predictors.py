@@ -422,6 +422,7 @@ def make_predictor(
     sigma_range: float,
     t_thr: float = 1.5,
     q_rate: float = 0.02,
+    forgetting: float = 0.8,
 ) -> Predictor:
     """Build a batched baseline predictor for the closed loop.
 
@@ -443,6 +444,8 @@ def make_predictor(
         EKF random-walk spectral density of each relative position, m^2/s. It stands for the
         neighbours' own motion, which the static-point model ignores: 0.02 m^2/s is a walk of
         0.14 m in one second.
+    forgetting : float
+        RLS forgetting factor per window, in (0, 1].
 
     Returns
     -------
@@ -460,7 +463,7 @@ def make_predictor(
     (4,)
     """
     if name == "rls":
-        rls = RLSParams(s_thr=s_thr, t_thr=t_thr, min_windows=0.25)
+        rls = RLSParams(s_thr=s_thr, t_thr=t_thr, min_windows=0.25, forgetting=forgetting)
         return RLSBatchPredictor(n_agents, n_channels, rls)
     if name == "ekf":
         if not (np.isfinite(sigma_range) and sigma_range >= 0):
@@ -488,6 +491,8 @@ def _baseline(name: str) -> PredictorFactory:
             s_thr=cfg.estimator.s_thr,
             sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
             t_thr=cfg.estimator.t_thr,
+            q_rate=cfg.predictor.static_q_rate,
+            forgetting=cfg.predictor.rls_forgetting,
         )
 
     return build
@@ -504,7 +509,11 @@ def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
     def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
         from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
 
-        params = CVFilterParams(sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR))
+        params = CVFilterParams(
+            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            q_acc=cfg.predictor.q_acc,
+            sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
+        )
         return RelativeCVPredictor(
             n_agents, n_channels, cfg.estimator, params, kind=kind, shared=shared
         )

@@ -1,0 +1,378 @@
+"""Which estimator should a flock fly: every predictor tuned alike, then scored on other seeds.
+
+``python -m analysis predictors [--quick] --out DIR``
+
+1. **Tuning.** Every predictor of :data:`PREDICTORS` gets the same budget: the same number of
+   candidate settings of its own main parameter (:data:`TUNING`), each flown on the tuning
+   seeds in one condition (:attr:`StudyPlan.tuning_condition`); the candidate with the best
+   mean of ``dist_ok + radius_ok`` (ties: the larger mean minimum distance) is kept.
+2. **Scoring.** Each tuned predictor flies every (flock size, range noise kind, sigma) of the
+   plan on the scoring seeds, which are disjoint from the tuning seeds.
+3. **Report.** Per cell: median, 10 % and 90 % quantiles over seeds, and a bootstrap 95 %
+   confidence interval of the mean (over the independent runs, one per seed) for
+   ``dist_ok_fraction``, ``radius_ok_fraction``, ``min_distance``, ``centroid_target_error``,
+   ``explore_fraction`` and the contact count; ``closed_loop_predictors.csv``,
+   ``tuning.csv``, ``predictors.png`` (the oracle as the reference line) and ``study.md``.
+
+Seeds of one point are simulated in one batch; with the loop's per-run streams each run is the
+same as if simulated alone. Every point is a resumable :func:`analysis.engine.sweep.run_sweep`
+record under ``DIR/sweep``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from analysis.engine.results import atomic_write_text, provenance, run_summary
+from analysis.engine.sweep import run_sweep
+
+__all__ = [
+    "METRICS",
+    "PREDICTORS",
+    "TUNING",
+    "StudyPlan",
+    "bootstrap_mean_ci",
+    "full_plan",
+    "quick_plan",
+    "run_predictor_study",
+    "study_point",
+]
+
+#: Predictors compared (``search.predictor``); ``"ekf-shared"`` uses a communication channel
+#: the seed's method does not need and is the upper reference of the others.
+PREDICTORS: Final = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+
+#: Each predictor's tuned parameter and its candidate values (the same count for every one).
+TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
+    "estimator": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    "oracle": ("estimator.t_thr", (4.0, 4.0, 4.0)),  # nothing to tune: the reference
+    "rls": ("predictor.rls_forgetting", (0.6, 0.8, 0.95)),
+    "ekf": ("predictor.q_acc", (0.05, 0.5, 5.0)),
+    "ukf": ("predictor.q_acc", (0.05, 0.5, 5.0)),
+    "ekf-shared": ("predictor.shared_sigma_du", (0.001, 0.005, 0.02)),
+    "ekf-static": ("predictor.static_q_rate", (0.002, 0.02, 0.2)),
+}
+
+#: Scored metrics: summary key -> label.
+METRICS: Final = {
+    "dist_ok_fraction": "dist_ok",
+    "radius_ok_fraction": "radius_ok",
+    "min_distance": "min distance [m]",
+    "centroid_target_error": "final centroid error [m]",
+    "explore_fraction": "explore fraction",
+    "contact": "runs with contact",
+}
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What the study flies.
+
+    Attributes
+    ----------
+    predictors : tuple of str
+        Names of :data:`PREDICTORS`.
+    sizes : tuple of int
+        Flock sizes, each >= 2.
+    noises : tuple of str
+        Range noise kinds (``"white"``, ``"pink"``).
+    sigmas : tuple of float
+        Range noise std values, m, >= 0.
+    seeds : tuple of int
+        Scoring seeds.
+    tuning_seeds : tuple of int
+        Tuning seeds, disjoint from ``seeds``.
+    duration : float
+        Flight time after the switch, s, > 0.
+    tuning_condition : dict
+        The overrides of the tuning runs (size, noise, sigma).
+    """
+
+    predictors: tuple[str, ...]
+    sizes: tuple[int, ...]
+    noises: tuple[str, ...]
+    sigmas: tuple[float, ...]
+    seeds: tuple[int, ...]
+    tuning_seeds: tuple[int, ...]
+    duration: float
+    tuning_condition: dict[str, Any] = field(
+        default_factory=lambda: {"flock.n_drones": 9, "range.noise": "white", "range.sigma": 0.1}
+    )
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.predictors if p not in PREDICTORS]
+        if unknown or not self.predictors:
+            raise ValueError(f"predictors must be among {PREDICTORS}, got {self.predictors}")
+        if not self.sizes or min(self.sizes) < 2:
+            raise ValueError(f"sizes must be >= 2, got {self.sizes}")
+        if not self.sigmas or min(self.sigmas) < 0 or not self.noises:
+            raise ValueError(f"sigmas must be >= 0 m and noises non-empty, got {self.sigmas}")
+        if not self.seeds or not self.tuning_seeds or set(self.seeds) & set(self.tuning_seeds):
+            raise ValueError("scoring and tuning seeds must be non-empty and disjoint")
+        if not self.duration > 0:
+            raise ValueError(f"duration must be > 0 s, got {self.duration}")
+
+
+def full_plan() -> StudyPlan:
+    """Every predictor; 5, 9, 15 drones; white and pink; sigma 0-0.3 m; 10 seeds; 60 s."""
+    return StudyPlan(
+        predictors=PREDICTORS,
+        sizes=(5, 9, 15),
+        noises=("white", "pink"),
+        sigmas=(0.0, 0.05, 0.1, 0.2, 0.3),
+        seeds=tuple(range(1, 11)),
+        tuning_seeds=tuple(range(101, 104)),
+        duration=60.0,
+    )
+
+
+def quick_plan() -> StudyPlan:
+    """A minute's check: three predictors, 5 drones, white, two noise levels, 3 seeds, 20 s."""
+    return StudyPlan(
+        predictors=("estimator", "oracle", "ekf"),
+        sizes=(5,),
+        noises=("white",),
+        sigmas=(0.0, 0.1),
+        seeds=(1, 2, 3),
+        tuning_seeds=(101,),
+        duration=20.0,
+        tuning_condition={"flock.n_drones": 5, "range.noise": "white", "range.sigma": 0.1},
+    )
+
+
+def study_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One sweep point: ``n_seeds`` consecutive seeds from ``seed`` in one batch.
+
+    ``overrides`` holds the config overrides plus ``n_seeds``; returns one summary row per run
+    (:func:`analysis.engine.results.run_summary`, with ``contact``: 1 if two drones came
+    closer than 2 r_drone, else 0).
+    """
+    over = dict(overrides)
+    n_seeds = int(over.pop("n_seeds"))
+    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
+    rows = []
+    after = run.times >= 0
+    for r in range(run.n_runs):
+        s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
+        s.pop("robustness", None)
+        s["contact"] = int(np.min(run.min_distance[r, after]) < 2 * cfg.cost.r_drone)
+        rows.append({k: (v.item() if isinstance(v, np.generic) else v) for k, v in s.items()})
+    return {"runs": rows, "wall_seconds": run.wall_seconds}
+
+
+def bootstrap_mean_ci(
+    values: Sequence[float], rng: np.random.Generator, n_boot: int = 2000, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean of independent values.
+
+    Examples
+    --------
+    >>> lo, hi = bootstrap_mean_ci([1.0, 2.0, 3.0, 4.0], np.random.default_rng(0))
+    >>> lo < 2.5 < hi
+    True
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    idx = rng.integers(0, x.size, size=(n_boot, x.size))
+    means = x[idx].mean(axis=1)
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(means, [a, 1.0 - a])
+    return float(lo), float(hi)
+
+
+def _consecutive(seeds: Sequence[int]) -> int:
+    s = list(seeds)
+    if s != list(range(s[0], s[0] + len(s))):
+        raise ValueError(f"study seeds must be consecutive, got {s}")
+    return s[0]
+
+
+def _tune(plan: StudyPlan, out: Path, progress: bool) -> dict[str, dict[str, Any]]:
+    """Stage 1: the best candidate of each predictor on the tuning seeds."""
+    best: dict[str, dict[str, Any]] = {}
+    rows: list[dict[str, Any]] = []
+    base = load_scenario("aerial-a")
+    for name in plan.predictors:
+        key, values = TUNING[name]
+        sec, fld = key.split(".")
+        default = getattr(getattr(base, sec), fld)
+        grid: dict[str, list[Any]] = {
+            "search.predictor": [name],
+            key: sorted(set(values)),
+            "timing.duration": [plan.duration],
+            "n_seeds": [len(plan.tuning_seeds)],
+            **{k: [v] for k, v in plan.tuning_condition.items()},
+        }
+        res = run_sweep(study_point, grid, [_consecutive(plan.tuning_seeds)],
+                        out / "sweep" / "tuning" / name, executor="serial", progress=progress)
+        scored = []
+        for rec in res.rows:
+            if rec.get("status") != "ok":
+                continue
+            runs = rec["result"]["runs"]
+            score = float(np.mean([r["dist_ok_fraction"] + (r["radius_ok_fraction"] or 0.0)
+                                   for r in runs]))
+            dmin = float(np.mean([r["min_distance"] for r in runs]))
+            value = rec["overrides"][key]
+            scored.append((score, dmin, value == default, value))
+            rows.append({"predictor": name, "parameter": key, "value": value,
+                         "score": score, "mean_min_distance": dmin})
+        scored.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)  # exact ties: the default
+        best[name] = {key: scored[0][3]} if scored else {}
+    atomic_write_text(out / "tuning.csv", _csv(rows))
+    return best
+
+
+def _aggregate(rows: list[dict[str, Any]], cell: dict[str, Any]) -> dict[str, Any]:
+    rng = np.random.default_rng(20261215)  # fixed: the CI is a pure function of the runs
+    out = dict(cell)
+    out["n_runs"] = len(rows)
+    for key in METRICS:
+        vals = [float(r[key]) for r in rows if r.get(key) is not None]
+        if not vals:
+            for suffix in ("median", "p10", "p90", "mean", "ci_low", "ci_high"):
+                out[f"{key}_{suffix}"] = None
+            continue
+        p10, p50, p90 = np.percentile(vals, [10, 50, 90])
+        lo, hi = bootstrap_mean_ci(vals, rng)
+        out.update({f"{key}_median": float(p50), f"{key}_p10": float(p10),
+                    f"{key}_p90": float(p90), f"{key}_mean": float(np.mean(vals)),
+                    f"{key}_ci_low": lo, f"{key}_ci_high": hi})
+    out["worst_seed_radius_ok"] = _worst(rows, "radius_ok_fraction")
+    return out
+
+
+def _worst(rows: list[dict[str, Any]], key: str) -> int | None:
+    vals = [(r[key], r["seed"]) for r in rows if r.get(key) is not None]
+    return min(vals)[1] if vals else None
+
+
+def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], out: Path, progress: bool
+           ) -> list[dict[str, Any]]:
+    """Stage 2: every tuned predictor in every condition on the scoring seeds."""
+    cells = []
+    for name in plan.predictors:
+        grid: dict[str, list[Any]] = {
+            "search.predictor": [name],
+            **{k: [v] for k, v in best[name].items()},
+            "flock.n_drones": list(plan.sizes),
+            "range.noise": list(plan.noises),
+            "range.sigma": list(plan.sigmas),
+            "timing.duration": [plan.duration],
+            "n_seeds": [len(plan.seeds)],
+        }
+        res = run_sweep(study_point, grid, [_consecutive(plan.seeds)],
+                        out / "sweep" / "score" / name, executor="serial", progress=progress)
+        for rec in res.rows:
+            if rec.get("status") != "ok":
+                continue
+            o = rec["overrides"]
+            cell = {"predictor": name, "n_drones": o["flock.n_drones"],
+                    "noise": o["range.noise"], "sigma": o["range.sigma"],
+                    "tuned": json.dumps(best[name], sort_keys=True)}
+            cells.append(_aggregate(rec["result"]["runs"], cell))
+    return cells
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
+    """PNG: dist_ok, radius_ok and min distance against sigma, one line per predictor (median,
+    white noise, the largest flock size of the study); the oracle is the dashed reference."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(c["n_drones"] for c in cells)
+    sel = [c for c in cells if c["n_drones"] == n and c["noise"] == cells[0]["noise"]]
+    keys = ("dist_ok_fraction", "radius_ok_fraction", "min_distance")
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.0), dpi=110)
+    for name in dict.fromkeys(c["predictor"] for c in sel):
+        pts = sorted((c["sigma"], c) for c in sel if c["predictor"] == name)
+        xs = [p[0] for p in pts]
+        style = {"color": "black", "ls": "--", "lw": 2.0} if name == "oracle" else {"lw": 1.4}
+        for ax, key in zip(axes, keys, strict=True):
+            ys = [p[1][f"{key}_median"] for p in pts]
+            ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", ms=3,
+                    label=name, **style)
+    for ax, key in zip(axes, keys, strict=True):
+        ax.set_xlabel("range noise sigma [m]")
+        ax.set_ylabel(f"{METRICS[key]} (median over seeds)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower left", fontsize=8, frameon=True)
+    fig.suptitle(f"Closed-loop predictors, {n} drones, {sel[0]['noise']} noise")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict[str, Any]]
+              ) -> str:
+    lines = ["# Closed-loop predictor comparison", "",
+             f"Tuned on seeds {list(plan.tuning_seeds)} ({plan.tuning_condition}), scored on "
+             f"seeds {list(plan.seeds)}; {plan.duration:g} s per run. Tuned values: "
+             + ", ".join(f"{k}: {v}" for k, v in best.items()) + ".", "",
+             "| predictor | drones | noise | sigma [m] | dist_ok median [p10, p90] | "
+             "radius_ok median [p10, p90] | radius_ok mean (95 % CI) | min distance median [m] |"
+             " contacts | worst seed |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def f(x: Any) -> str:
+        return "-" if x is None else f"{x:.3f}"
+
+    for c in cells:
+        lines.append(
+            f"| {c['predictor']} | {c['n_drones']} | {c['noise']} | {c['sigma']:g} | "
+            f"{f(c['dist_ok_fraction_median'])} [{f(c['dist_ok_fraction_p10'])}, "
+            f"{f(c['dist_ok_fraction_p90'])}] | {f(c['radius_ok_fraction_median'])} "
+            f"[{f(c['radius_ok_fraction_p10'])}, {f(c['radius_ok_fraction_p90'])}] | "
+            f"{f(c['radius_ok_fraction_mean'])} ({f(c['radius_ok_fraction_ci_low'])}-"
+            f"{f(c['radius_ok_fraction_ci_high'])}) | {f(c['min_distance_median'])} | "
+            f"{round((c['contact_mean'] or 0) * c['n_runs'])} / {c['n_runs']} | "
+            f"{c['worst_seed_radius_ok']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def run_predictor_study(
+    out_dir: str | Path, *, quick: bool = False, plan: StudyPlan | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Tune, score and report (see the module docstring); returns the summary written to
+    ``study.json``."""
+    out = Path(out_dir)
+    plan = plan if plan is not None else (quick_plan() if quick else full_plan())
+    best = _tune(plan, out, progress)
+    cells = _score(plan, best, out, progress)
+    atomic_write_text(out / "closed_loop_predictors.csv", _csv(cells))
+    if cells:
+        plot_study(cells, out / "predictors.png")
+    atomic_write_text(out / "study.md", _markdown(plan, best, cells))
+    summary = {"plan": {k: (list(v) if isinstance(v, tuple) else v)
+                        for k, v in plan.__dict__.items()},
+               "tuned": best, "cells": cells, "provenance": provenance()}
+    atomic_write_text(out / "study.json", json.dumps(summary, indent=1, allow_nan=False))
+    return summary
