@@ -1,0 +1,79 @@
+"""The closed-loop predictor study: equal tuning budgets, disjoint seeds, intervals, files."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.studies.predictor_study import (
+    PREDICTORS,
+    TUNING,
+    StudyPlan,
+    bootstrap_mean_ci,
+    run_predictor_study,
+    study_point,
+)
+
+
+def test_every_predictor_gets_the_same_tuning_budget() -> None:
+    assert set(TUNING) == set(PREDICTORS)
+    assert len({len(values) for _, values in TUNING.values()}) == 1
+
+
+def test_bootstrap_interval_covers_the_mean_about_95_percent_of_the_time() -> None:
+    rng = np.random.default_rng(3)
+    hits = 0
+    for _ in range(300):
+        x = rng.normal(2.0, 1.0, size=20)
+        lo, hi = bootstrap_mean_ci(x, rng, n_boot=500)
+        hits += lo <= 2.0 <= hi
+    # percentile bootstrap of 20 values under-covers slightly; binomial spread at 300 is ~1.3 %
+    assert 0.88 <= hits / 300 <= 0.99
+
+
+def test_plan_rejects_overlapping_seeds_and_unknown_predictors() -> None:
+    good = {"predictors": ("estimator",), "sizes": (3,), "noises": ("white",),
+            "sigmas": (0.0,), "seeds": (1, 2), "tuning_seeds": (101,), "duration": 2.0}
+    StudyPlan(**good)
+    with pytest.raises(ValueError, match="disjoint"):
+        StudyPlan(**{**good, "tuning_seeds": (2,)})
+    with pytest.raises(ValueError, match="predictors"):
+        StudyPlan(**{**good, "predictors": ("kalman",)})
+    with pytest.raises(ValueError, match="sizes"):
+        StudyPlan(**{**good, "sizes": (1,)})
+
+
+def test_a_point_batches_its_seeds_as_if_each_ran_alone() -> None:
+    over = {"flock.n_drones": 3, "timing.duration": 2.0, "timing.hover_time": 0.5,
+            "range.sigma": 0.05}
+    batch = study_point({**over, "n_seeds": 2}, 4)["runs"]
+    alone = study_point({**over, "n_seeds": 1}, 5)["runs"]
+    assert [r["seed"] for r in batch] == [4, 5]
+    assert batch[1]["min_distance"] == alone[0]["min_distance"]
+    assert batch[1]["explore_fraction"] == alone[0]["explore_fraction"]
+
+
+def test_tiny_study_writes_its_files(tmp_path: Path) -> None:
+    plan = StudyPlan(
+        predictors=("estimator", "oracle"), sizes=(3,), noises=("white",), sigmas=(0.0, 0.1),
+        seeds=(1, 2), tuning_seeds=(101,), duration=3.0,
+        tuning_condition={"flock.n_drones": 3, "range.noise": "white", "range.sigma": 0.1},
+    )
+    summary = run_predictor_study(tmp_path, plan=plan)
+    for name in ("closed_loop_predictors.csv", "tuning.csv", "predictors.png", "study.md",
+                 "study.json"):
+        assert (tmp_path / name).is_file(), name
+    rows = list(csv.DictReader((tmp_path / "closed_loop_predictors.csv").open()))
+    assert len(rows) == 2 * 2  # predictors x sigmas
+    for col in ("radius_ok_fraction_median", "radius_ok_fraction_p10", "radius_ok_fraction_ci_low",
+                "dist_ok_fraction_ci_high", "min_distance_mean", "contact_mean", "n_runs"):
+        assert col in rows[0]
+    assert all(int(r["n_runs"]) == 2 for r in rows)
+    tuning = list(csv.DictReader((tmp_path / "tuning.csv").open()))
+    assert {r["predictor"] for r in tuning} == {"estimator", "oracle"}
+    assert summary["tuned"]["estimator"]["estimator.t_thr"] in TUNING["estimator"][1]
+    json.loads((tmp_path / "study.json").read_text(), parse_constant=lambda c: 1 / 0)
