@@ -118,3 +118,41 @@ def test_the_graph_sees_real_imports() -> None:
     assert "ephemeral.estimator.state" in graph["ephemeral.estimator.observe"]
     assert "analysis.engine.loop" in graph["analysis.studies.reproduce"]
     assert "ephemeral.decision._select_kernel" in graph["ephemeral.decision.candidates"]
+
+
+def _functions() -> list[tuple[str, ast.FunctionDef | ast.AsyncFunctionDef]]:
+    out = []
+    for name, path in sorted(_modules().items()):
+        if name.rsplit(".", 1)[-1].endswith("_kernel"):
+            continue  # numba kernels: one compiled pass each, long by design
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if node.name.endswith("_py"):  # a kernel's Python source, compiled by numba
+                    continue
+                out.append((f"{name}.{node.name}", node))
+    return out
+
+
+def _code_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """Lines of the body after the docstring (numpydoc docstrings are long by design)."""
+    body = node.body
+    first = body[0]
+    has_doc = (
+        isinstance(first, ast.Expr)
+        and isinstance(first.value, ast.Constant)
+        and isinstance(first.value.value, str)
+    )
+    start = (first.end_lineno or first.lineno) + 1 if has_doc else node.lineno
+    return (node.end_lineno or node.lineno) - start + 1
+
+
+def test_functions_stay_small() -> None:
+    """No function (numba kernels aside) has more than 80 lines of code or 10 parameters."""
+    too_long = [(n, _code_lines(f)) for n, f in _functions() if _code_lines(f) > 80]
+    args = [
+        (n, len(f.args.args) + len(f.args.kwonlyargs) + len(f.args.posonlyargs))
+        for n, f in _functions()
+    ]
+    too_many = [(n, k) for n, k in args if k > 10]
+    assert too_long == [] and too_many == [], (too_long, too_many)

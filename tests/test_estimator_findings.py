@@ -1,4 +1,4 @@
-"""Where the seed's Section 2.2 reasoning fails, shown on concrete states (issue 2, section 3).
+"""Where the seed's Section 2.2 reasoning fails, shown on concrete states.
 
 Write-up with the measured numbers: papers/estimator_findings.md.
 """

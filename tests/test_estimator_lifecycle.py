@@ -1,4 +1,4 @@
-"""Estimator lifecycle (issue 6, section 4): ageing and re-exploration, dropouts on some
+"""Estimator lifecycle: ageing and re-exploration, dropouts on some
 channels, neighbour sets that change over time, and forgetting.
 
 ``tests/test_estimator_state_machine.py`` drives the single-agent wrapper through arbitrary

@@ -1,4 +1,4 @@
-"""Batched baseline predictors for the closed loop: RLS and a range-only EKF (issue 5, sec. 3).
+"""Batched baseline predictors for the closed loop: RLS and range-only EKFs, and the registry.
 
 The simulation (:func:`analysis.engine.loop.simulate`) asks a predictor once per SPC tick for all
 B agents of all runs: it feeds the readings with :meth:`Predictor.observe` and, for agents that

@@ -1,4 +1,4 @@
-"""The flock requirements as Signal Temporal Logic with quantitative robustness (issue 6, sec. 1).
+"""The flock requirements as Signal Temporal Logic with quantitative robustness.
 
 The signals of one run are sampled at times ``t_0 < t_1 < ... < t_{T-1}`` (seconds); every
 formula is evaluated at the first sample and all time bounds are measured from ``t_0``.

@@ -1,4 +1,4 @@
-"""The seed's claim with the literal method and with each mitigation, side by side (issue 7, 2).
+"""The seed's claim with the literal method and with each mitigation, side by side.
 
 The seed (Sec. 5.2) claims that the flock forms, stays compact and violates the collision
 threshold dist_thr (Eq. 23) "only for very short moments". This study runs every variant of
