@@ -69,16 +69,16 @@ class RunStreams(np.random.Generator):
     def _draw(self, size: Any, fn: Callable[[np.random.Generator, tuple[int, ...]], Any]) -> Any:
         if size is None:
             raise TypeError("RunStreams draws need an explicit size with a run axis")
+        self.draws += 1
+        if len(self._gens) == 1:  # one run: its generator draws the whole size
+            return fn(self._gens[0], size)
         shape = (int(size),) if isinstance(size, (int, np.integer)) else tuple(int(s) for s in size)
         ax = self._axis
         r = len(self._gens)
-        self.draws += 1
         if len(shape) <= ax or shape[ax] % r != 0:
             raise ValueError(
                 f"size {shape} has no run axis {ax} divisible by the {r} runs of this stream"
             )
-        if r == 1:
-            return fn(self._gens[0], shape)
         block = (*shape[:ax], shape[ax] // r, *shape[ax + 1 :])
         return np.concatenate([fn(g, block) for g in self._gens], axis=ax)
 
