@@ -14,6 +14,7 @@ from analysis.studies.predictor_study import (
     TUNING,
     StudyPlan,
     bootstrap_mean_ci,
+    grid_cells,
     run_predictor_study,
     study_point,
 )
@@ -36,15 +37,17 @@ def test_bootstrap_interval_covers_the_mean_about_95_percent_of_the_time() -> No
 
 
 def test_plan_rejects_overlapping_seeds_and_unknown_predictors() -> None:
-    good = {"predictors": ("estimator",), "sizes": (3,), "noises": ("white",),
-            "sigmas": (0.0,), "seeds": (1, 2), "tuning_seeds": (101,), "duration": 2.0}
+    good = {"predictors": ("estimator",), "cells": ((3, "white", 0.0),), "seeds": (1, 2),
+            "tuning_seeds": (101,), "duration": 2.0}
     StudyPlan(**good)
     with pytest.raises(ValueError, match="disjoint"):
         StudyPlan(**{**good, "tuning_seeds": (2,)})
     with pytest.raises(ValueError, match="predictors"):
         StudyPlan(**{**good, "predictors": ("kalman",)})
-    with pytest.raises(ValueError, match="sizes"):
-        StudyPlan(**{**good, "sizes": (1,)})
+    with pytest.raises(ValueError, match="cell"):
+        StudyPlan(**{**good, "cells": ((1, "white", 0.0),)})
+    with pytest.raises(ValueError, match="cell"):
+        StudyPlan(**{**good, "cells": ((3, "brown", 0.0),)})
 
 
 def test_a_point_batches_its_seeds_as_if_each_ran_alone() -> None:
@@ -59,7 +62,7 @@ def test_a_point_batches_its_seeds_as_if_each_ran_alone() -> None:
 
 def test_tiny_study_writes_its_files(tmp_path: Path) -> None:
     plan = StudyPlan(
-        predictors=("estimator", "oracle"), sizes=(3,), noises=("white",), sigmas=(0.0, 0.1),
+        predictors=("estimator", "oracle"), cells=grid_cells((3,), ("white",), (0.0, 0.1)),
         seeds=(1, 2), tuning_seeds=(101,), duration=3.0,
         tuning_condition={"flock.n_drones": 3, "range.noise": "white", "range.sigma": 0.1},
     )

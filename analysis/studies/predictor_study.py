@@ -43,6 +43,7 @@ __all__ = [
     "StudyPlan",
     "bootstrap_mean_ci",
     "full_plan",
+    "grid_cells",
     "quick_plan",
     "run_predictor_study",
     "study_point",
@@ -82,12 +83,9 @@ class StudyPlan:
     ----------
     predictors : tuple of str
         Names of :data:`PREDICTORS`.
-    sizes : tuple of int
-        Flock sizes, each >= 2.
-    noises : tuple of str
-        Range noise kinds (``"white"``, ``"pink"``).
-    sigmas : tuple of float
-        Range noise std values, m, >= 0.
+    cells : tuple of (int, str, float)
+        The conditions flown: (flock size >= 2, range noise kind ``"white"`` or ``"pink"``,
+        range noise std in m >= 0); :func:`grid_cells` makes a full product.
     seeds : tuple of int
         Scoring seeds.
     tuning_seeds : tuple of int
@@ -99,9 +97,7 @@ class StudyPlan:
     """
 
     predictors: tuple[str, ...]
-    sizes: tuple[int, ...]
-    noises: tuple[str, ...]
-    sigmas: tuple[float, ...]
+    cells: tuple[tuple[int, str, float], ...]
     seeds: tuple[int, ...]
     tuning_seeds: tuple[int, ...]
     duration: float
@@ -113,23 +109,38 @@ class StudyPlan:
         unknown = [p for p in self.predictors if p not in PREDICTORS]
         if unknown or not self.predictors:
             raise ValueError(f"predictors must be among {PREDICTORS}, got {self.predictors}")
-        if not self.sizes or min(self.sizes) < 2:
-            raise ValueError(f"sizes must be >= 2, got {self.sizes}")
-        if not self.sigmas or min(self.sigmas) < 0 or not self.noises:
-            raise ValueError(f"sigmas must be >= 0 m and noises non-empty, got {self.sigmas}")
+        if not self.cells:
+            raise ValueError("cells must not be empty")
+        for n, noise, sigma in self.cells:
+            if n < 2 or noise not in ("white", "pink") or not sigma >= 0:
+                raise ValueError(
+                    "a cell is (size >= 2, 'white' or 'pink', sigma >= 0 m), "
+                    f"got {(n, noise, sigma)}"
+                )
         if not self.seeds or not self.tuning_seeds or set(self.seeds) & set(self.tuning_seeds):
             raise ValueError("scoring and tuning seeds must be non-empty and disjoint")
         if not self.duration > 0:
             raise ValueError(f"duration must be > 0 s, got {self.duration}")
 
 
+def grid_cells(
+    sizes: Sequence[int], noises: Sequence[str], sigmas: Sequence[float]
+) -> tuple[tuple[int, str, float], ...]:
+    """Every (size, noise, sigma) combination, in that nesting order."""
+    return tuple((int(n), str(k), float(s)) for n in sizes for k in noises for s in sigmas)
+
+
 def full_plan() -> StudyPlan:
-    """Every predictor; 5, 9, 15 drones; white and pink; sigma 0-0.3 m; 10 seeds; 60 s."""
+    """Every predictor, 10 seeds, 60 s: the noise sweep 0-0.3 m at 9 drones (white); 5 and 15
+    drones at 0.1 and 0.3 m (white); pink noise of 0.1 and 0.2 m at 9 drones."""
+    cells = (
+        grid_cells((9,), ("white",), (0.0, 0.05, 0.1, 0.2, 0.3))
+        + grid_cells((5, 15), ("white",), (0.1, 0.3))
+        + grid_cells((9,), ("pink",), (0.1, 0.2))
+    )
     return StudyPlan(
         predictors=PREDICTORS,
-        sizes=(5, 9, 15),
-        noises=("white", "pink"),
-        sigmas=(0.0, 0.05, 0.1, 0.2, 0.3),
+        cells=cells,
         seeds=tuple(range(1, 11)),
         tuning_seeds=tuple(range(101, 104)),
         duration=60.0,
@@ -140,9 +151,7 @@ def quick_plan() -> StudyPlan:
     """A minute's check: three predictors, 5 drones, white, two noise levels, 3 seeds, 20 s."""
     return StudyPlan(
         predictors=("estimator", "oracle", "ekf"),
-        sizes=(5,),
-        noises=("white",),
-        sigmas=(0.0, 0.1),
+        cells=grid_cells((5,), ("white",), (0.0, 0.1)),
         seeds=(1, 2, 3),
         tuning_seeds=(101,),
         duration=20.0,
@@ -264,25 +273,24 @@ def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], out: Path, progress
     """Stage 2: every tuned predictor in every condition on the scoring seeds."""
     cells = []
     for name in plan.predictors:
-        grid: dict[str, list[Any]] = {
-            "search.predictor": [name],
-            **{k: [v] for k, v in best[name].items()},
-            "flock.n_drones": list(plan.sizes),
-            "range.noise": list(plan.noises),
-            "range.sigma": list(plan.sigmas),
-            "timing.duration": [plan.duration],
-            "n_seeds": [len(plan.seeds)],
-        }
-        res = run_sweep(study_point, grid, [_consecutive(plan.seeds)],
-                        out / "sweep" / "score" / name, executor="serial", progress=progress)
-        for rec in res.rows:
-            if rec.get("status") != "ok":
-                continue
-            o = rec["overrides"]
-            cell = {"predictor": name, "n_drones": o["flock.n_drones"],
-                    "noise": o["range.noise"], "sigma": o["range.sigma"],
-                    "tuned": json.dumps(best[name], sort_keys=True)}
-            cells.append(_aggregate(rec["result"]["runs"], cell))
+        for n, noise, sigma in plan.cells:
+            grid: dict[str, list[Any]] = {
+                "search.predictor": [name],
+                **{k: [v] for k, v in best[name].items()},
+                "flock.n_drones": [n],
+                "range.noise": [noise],
+                "range.sigma": [sigma],
+                "timing.duration": [plan.duration],
+                "n_seeds": [len(plan.seeds)],
+            }
+            res = run_sweep(study_point, grid, [_consecutive(plan.seeds)],
+                            out / "sweep" / "score" / name, executor="serial", progress=progress)
+            for rec in res.rows:
+                if rec.get("status") != "ok":
+                    continue
+                cell = {"predictor": name, "n_drones": n, "noise": noise, "sigma": sigma,
+                        "tuned": json.dumps(best[name], sort_keys=True)}
+                cells.append(_aggregate(rec["result"]["runs"], cell))
     return cells
 
 
@@ -297,15 +305,19 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 
 def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
-    """PNG: dist_ok, radius_ok and min distance against sigma, one line per predictor (median,
-    white noise, the largest flock size of the study); the oracle is the dashed reference."""
+    """PNG: dist_ok, radius_ok and min distance against sigma, one line per predictor (median
+    over seeds, the condition with the most noise levels); the oracle is the dashed reference."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = max(c["n_drones"] for c in cells)
-    sel = [c for c in cells if c["n_drones"] == n and c["noise"] == cells[0]["noise"]]
+    # the size with the most noise levels flown (the noise sweep), its first noise kind
+    counts: dict[tuple[int, str], int] = {}
+    for c in cells:
+        counts[(c["n_drones"], c["noise"])] = counts.get((c["n_drones"], c["noise"]), 0) + 1
+    n, kind = max(counts, key=lambda key: counts[key])
+    sel = [c for c in cells if c["n_drones"] == n and c["noise"] == kind]
     keys = ("dist_ok_fraction", "radius_ok_fraction", "min_distance")
     fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.0), dpi=110)
     for name in dict.fromkeys(c["predictor"] for c in sel):
@@ -321,7 +333,7 @@ def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
         ax.set_ylabel(f"{METRICS[key]} (median over seeds)")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="lower left", fontsize=8, frameon=True)
-    fig.suptitle(f"Closed-loop predictors, {n} drones, {sel[0]['noise']} noise")
+    fig.suptitle(f"Closed-loop predictors, {n} drones, {kind} noise")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
