@@ -17,6 +17,13 @@ held otherwise; the pink filter steps once per update. The pink recipe's station
 ``19.7 sigma sqrt(0.005 / 1.995 + 1 / 2500) = 1.062 sigma`` (0.106 m for sigma 0.1 m, the
 reference's "about 0.11 m"), at any update rate; its correlation time is 200 updates
 (11.8 s at 17 Hz).
+
+In the authors' simulator the pink filter steps once per odometry callback, not once per
+published reading (``distance_measurement_sim.cpp``, lines 301-306, inside the odometry
+callback; publication is rate-limited at lines 389-397). ``pink_step_hz`` models that: the
+filter then takes ``pink_step_hz * dt`` steps per advance of ``dt`` seconds, aggregated exactly
+(``y <- a^n y + (1 - a) sigma sqrt((1 - a^2n) / (1 - a^2)) w``, one draw per entry), so its
+correlation time is 200 callbacks (0.2 s at 1 kHz) and its stationary std is unchanged.
 """
 
 from __future__ import annotations
@@ -94,6 +101,9 @@ class RangeSensorParams:
         Update rate, Hz; readings are held between updates. None: fresh at every call.
     min_range, max_range
         Readings for true ranges outside ``[min_range, max_range]`` are NaN, m.
+    pink_step_hz
+        ``"pink"`` only: rate at which the pink filter steps, Hz (> 0), independent of the
+        update rate (the authors' odometry callback rate). None: one step per update.
     """
 
     sigma: float = 0.1
@@ -107,6 +117,7 @@ class RangeSensorParams:
     rate_hz: float | None = None
     min_range: float = 0.0
     max_range: float = math.inf
+    pink_step_hz: float | None = None
 
     def __post_init__(self) -> None:
         _nonneg("sigma", self.sigma)
@@ -123,6 +134,12 @@ class RangeSensorParams:
         _prob("dropout_prob", self.dropout_prob)
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"rate_hz must be None or a finite number > 0, got {self.rate_hz!r}")
+        if self.pink_step_hz is not None and not (
+            math.isfinite(self.pink_step_hz) and self.pink_step_hz > 0
+        ):
+            raise ValueError(
+                f"pink_step_hz must be None or a finite number > 0 Hz, got {self.pink_step_hz!r}"
+            )
         _nonneg("min_range", self.min_range)
         if not self.max_range > self.min_range:
             raise ValueError(
@@ -273,6 +290,19 @@ def range_measure(
     return np.where(range_due(state)[..., None], fresh, state.held)
 
 
+def _pink_steps(corr: FloatArray, sigma: float, n_steps: float, w: FloatArray) -> FloatArray:
+    """The pink IIR stepped ``n_steps`` (> 0, may be fractional) times at once.
+
+    ``n`` steps of ``y <- a y + (1 - a) sigma w`` give ``a^n y`` plus a Gaussian innovation of
+    variance ``(1 - a)^2 sigma^2 (1 - a^2n) / (1 - a^2)``; ``w`` is one standard-normal draw per
+    entry, so the draw count does not depend on ``n``.
+    """
+    a = PINK_COEFF
+    phi = a**n_steps
+    gain = (1.0 - a) * sigma * math.sqrt((1.0 - phi * phi) / (1.0 - a * a))
+    return np.asarray(phi * corr + gain * w, dtype=np.float64)
+
+
 def range_advance(
     state: RangeSensorState,
     params: RangeSensorParams,
@@ -332,6 +362,8 @@ def range_advance(
     if params.noise == "gauss-markov":
         phi = math.exp(-dt / params.tau)
         corr = phi * state.corr + params.sigma * math.sqrt(1.0 - phi * phi) * w
+    elif params.noise == "pink" and params.pink_step_hz is not None:
+        corr = _pink_steps(state.corr, params.sigma, params.pink_step_hz * dt, w)
     elif params.noise == "pink":
         stepped = PINK_COEFF * state.corr + (1.0 - PINK_COEFF) * params.sigma * w
         corr = np.where(due[..., None], stepped, state.corr)

@@ -24,7 +24,7 @@ pytest.importorskip("numba")
 
 FIELDS = [f.name for f in dataclasses.fields(EstimatorState)]
 RULES = ["paper", "weighted", "pair", "fresh"]
-SLOPES = ["difference", "lsq"]
+SLOPES = ["difference", "lsq", "lsq-index"]
 
 
 def _assert_same_bits(a: EstimatorState, b: EstimatorState) -> None:
@@ -112,6 +112,18 @@ def test_numba_matches_numpy_for_any_parameters(
     _fly(params, seed, b=6, k=k, n_steps=40)
 
 
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("slope", SLOPES)
+def test_authors_readiness_and_exploration_rules_are_bit_identical(rule: str, slope: str) -> None:
+    """The ``"similarity-span"`` readiness and ``"first-dissimilar"`` exploration, compiled."""
+    params = EstimatorParams(
+        replacement=rule, slope=slope, max_age=1.2, readiness="similarity-span",
+        exploration="first-dissimilar",
+    )  # fmt: skip
+    seen = _fly(params, seed=11 + len(rule), b=24, k=4, n_steps=120)
+    assert seen["written"] > 100 and seen["ready"] > 50
+
+
 def test_lsq_window_with_coincident_samples_falls_back_identically() -> None:
     """Windows whose samples all sit at one |u| (S_xx ~ 0) and windows of < 3 samples."""
     for slope in SLOPES:
@@ -154,11 +166,12 @@ def test_exploration_fallbacks_are_bit_identical(rule: str) -> None:
         row_end=np.where(np.isnan(rows), -1, np.arange(3)[None, :]),
     )
     kernel = _observe_kernel.get_exploration_kernel()
-    wp = np.array([params.w_expl, params.kappa_thr, params.det_min])
+    wp = np.array([params.w_expl, params.kappa_thr, params.det_min, params.span_min])
     for r in (M[:, 0].copy(), -2.5 * M[:, 0], np.random.default_rng(1).normal(size=(5, 3))):
         expected = _exploration_numpy(state, params, r)
         out = np.empty((5, 3))
-        kernel(state.M, state.row_time, state.row_end, r, wp, rule in GEOMETRIC_RULES, out)
+        geometric = rule in GEOMETRIC_RULES
+        kernel(state.M, state.row_time, state.row_end, r, wp, geometric, False, False, out)
         assert out.tobytes() == expected.tobytes()
         ok = ~np.isnan(expected).any(axis=1)
         assert np.allclose(np.linalg.norm(expected[ok], axis=1), params.w_expl)
@@ -187,10 +200,10 @@ def test_uncompiled_kernel_source_agrees_with_numpy() -> None:
         t, r, du = 0.1 * i, rng.uniform(0.0, 3.0, (2, 3)), rng.normal(0.0, 0.2, (2, 3))
         expected, written = observe(s, params, t, r, du, backend="numpy")
         arrays = [getattr(s, name).copy() for name in FIELDS]
-        wp = np.array([params.s_thr, params.t_thr, params.kappa_thr, params.det_min, 0.5])
+        wp = np.array([params.s_thr, params.t_thr, params.kappa_thr, params.det_min, 0.5, 0.01])
         out = np.empty(2, dtype=np.bool_)
         kernel: Callable[..., None] = _observe_kernel.observe_py  # run as Python
-        kernel(*arrays, np.full(2, t), r, du, wp, 1, True, out)
+        kernel(*arrays, np.full(2, t), r, du, wp, 1, 1, False, out)
         for name, value in zip(FIELDS, arrays, strict=True):
             assert value.tobytes() == getattr(expected, name).tobytes(), name
         assert np.array_equal(out, written)

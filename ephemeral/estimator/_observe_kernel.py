@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 __all__ = [
     "NUMBA_AVAILABLE",
     "RULE_CODE",
+    "SLOPE_CODE",
     "exploration_py",
     "get_exploration_kernel",
     "get_kernel",
@@ -44,6 +45,9 @@ NUMBA_AVAILABLE: Final = importlib.util.find_spec("numba") is not None
 
 #: Integer code of each replacement rule in the kernel.
 RULE_CODE: Final = {"paper": 0, "weighted": 1, "pair": 2, "fresh": 3}
+
+#: Integer code of each slope rule in the kernel.
+SLOPE_CODE: Final = {"difference": 0, "lsq": 1, "lsq-index": 2}
 
 _KERNEL: Any = None
 
@@ -153,7 +157,8 @@ def observe_py(
     du: FloatArray,
     wp: FloatArray,
     rule: int,
-    lsq: bool,
+    slope: int,
+    span_rule: bool,
     written: BoolArray,
 ) -> None:
     """Advance B estimators by one observation, in place.
@@ -163,11 +168,16 @@ def observe_py(
     M, P, ..., acc_sy : arrays of an :class:`ephemeral.estimator.EstimatorState` (copies;
         overwritten with the new state, ``ready`` included).
     t : (B,) times (s). r : (B, K) ranges (m, NaN = missing). du : (B, 3) moves (m).
-    wp : ``[s_thr, t_thr, kappa_thr, det_min, max_age]`` (max_age NaN = rows never age).
-    rule : :data:`RULE_CODE` of the replacement rule. lsq : least-squares slope if True.
+    wp : ``[s_thr, t_thr, kappa_thr, det_min, max_age, span_min]`` (max_age NaN = rows
+        never age).
+    rule : :data:`RULE_CODE` of the replacement rule. slope : :data:`SLOPE_CODE` of the
+    slope rule. span_rule : the ``"similarity-span"`` readiness if True.
     written : (B,) output, whether the agent wrote a row.
     """
     s_thr, t_thr, kappa, det_min, max_age = wp[0], wp[1], wp[2], wp[3], wp[4]
+    span_min = wp[5]
+    lsq = slope == 1
+    by_index = slope == 2
     ageing = not math.isnan(max_age)
     n_agents, n_ch = r.shape
     for b in range(n_agents):
@@ -240,13 +250,15 @@ def observe_py(
             row_end[b, k] = idx
         s_inv = 1.0 / norm if wrote else 1.0
         s_row = norm if wrote else 1.0
+        steps = float(idx - snap_idx[b])  # this reading's index in the window
+        s_val = steps if by_index else norm
         for c in range(n_ch):
             rc = r[b, c]
             r_ok = not math.isnan(rc)
             valid = r_ok and has_snap
             ref_c = rc if (math.isnan(ref[b, c]) and valid) else ref[b, c]
             y = rc - ref_c if valid else 0.0
-            s = norm if valid else 0.0
+            s = s_val if valid else 0.0
             n_c = acc_n[b, c] + (1.0 if valid else 0.0)
             s1 = acc_s[b, c] + s
             s2 = acc_s2[b, c] + s * s
@@ -268,6 +280,16 @@ def observe_py(
                         ws = -mean_s / sxx if start_ok else 0.0
                         we = (s_row - mean_s) / sxx if r_ok else 0.0
                         var = 1.0 / sxx
+                if by_index and acc_n[b, c] >= 2.0:
+                    n_old = acc_n[b, c]
+                    mean_j = acc_s[b, c] / n_old
+                    sxx = acc_s2[b, c] - acc_s[b, c] * mean_j
+                    if sxx > 0.0:
+                        scale = steps / s_row
+                        p = (acc_sy[b, c] - mean_j * acc_y[b, c]) / sxx * scale
+                        ws = -mean_j / sxx * scale if start_ok else 0.0
+                        we = 0.0
+                        var = scale * scale / sxx
                 P[b, k, c] = p
                 w_start[b, k, c] = ws
                 w_end[b, k, c] = we
@@ -308,13 +330,29 @@ def observe_py(
         ok = full
         if full:
             max_sim, _, _, _, _, _, _, abs_det = _geometry(M, row_end, b)
-            ok = not max_sim > kappa
+            ok = (max_sim < kappa and _span_ok(M, b, span_min)) if span_rule else (
+                not max_sim > kappa
+            )
             if ok and rule >= 2:
                 ok = not abs_det < det_min
         ready[b] = ok
 
 
+def _span_ok_py(M: FloatArray, b: int, span_min: float) -> bool:
+    """As :func:`ephemeral.estimator.explore.span_ok` for agent b."""
+    for j in range(3):
+        hi = max(max(M[b, 0, j], M[b, 1, j]), M[b, 2, j])
+        lo = min(min(M[b, 0, j], M[b, 1, j]), M[b, 2, j])
+        if not hi - lo > span_min:
+            return False
+    return True
+
+
+_span_ok = _span_ok_py
+
 _TINY = 1e-9  # as ephemeral.estimator.explore._TINY
+_DISSIMILAR = 0.5  # as ephemeral.estimator.explore.DISSIMILAR
+_PARALLEL = 0.99  # as ephemeral.estimator.explore.PARALLEL
 
 
 def _cross_py(
@@ -372,6 +410,8 @@ def exploration_py(
     r: FloatArray,
     wp: FloatArray,
     pair: bool,
+    span_rule: bool,
+    first_dissimilar: bool,
     out: FloatArray,
 ) -> None:
     """Exploration moves (Eqs. 6-9) as :func:`ephemeral.estimator.explore.exploration_moves`.
@@ -380,10 +420,12 @@ def exploration_py(
     ----------
     M, row_time, row_end : arrays of the state (read only).
     r : (B, 3) the standard-normal draw of the call.
-    wp : ``[w_expl, kappa_thr, det_min]``. pair : True for the ``"pair"`` rule.
+    wp : ``[w_expl, kappa_thr, det_min, span_min]``. pair : True for the geometric rules.
+    span_rule : the ``"similarity-span"`` readiness. first_dissimilar : the
+    ``"first-dissimilar"`` exploration rule.
     out : (B, 3) output, moves in m; NaN rows where the agent is ready.
     """
-    w_expl, kappa, det_min = wp[0], wp[1], wp[2]
+    w_expl, kappa, det_min, span_min = wp[0], wp[1], wp[2], wp[3]
     for b in range(M.shape[0]):
         f0 = -1
         f1 = -1
@@ -405,22 +447,46 @@ def exploration_py(
                 second = f1
             elif n_filled == 3:
                 max_sim, old, new, third, least_a, least_b, _, abs_det = _geometry(M, row_end, b)
-                similar = max_sim > kappa
+                if span_rule:
+                    similar = not max_sim < kappa
+                    unusable = not similar and not _span_ok(M, b, span_min)
+                else:
+                    similar = max_sim > kappa
+                    unusable = False
                 if pair:
                     g = (M[b, new, 0] * M[b, third, 0] + M[b, new, 1] * M[b, third, 1]) + (
                         M[b, new, 2] * M[b, third, 2]
                     )
                     first = new if similar else least_a
                     second = (new if abs(g) > kappa else third) if similar else least_b
-                    ready = not similar and not abs_det < det_min
+                    unusable = unusable or (not similar and abs_det < det_min)
                 else:
                     first, second = old, new
-                    ready = not similar
+                ready = not similar and not unusable
+                if first_dissimilar:
+                    pick = -1
+                    for thr in (_DISSIMILAR, kappa):
+                        for p in range(3):
+                            a = p
+                            c = 0 if p == 2 else p + 1
+                            d = abs(
+                                (M[b, a, 0] * M[b, c, 0] + M[b, a, 1] * M[b, c, 1])
+                                + M[b, a, 2] * M[b, c, 2]
+                            )
+                            if pick < 0 and d < thr:
+                                pick = p
+                    if pick < 0:
+                        pick = 0
+                    first = pick
+                    second = 0 if pick == 2 else pick + 1
+            s0, s1, s2 = M[b, second, 0], M[b, second, 1], M[b, second, 2]
+            if first_dissimilar and n_filled == 2:
+                g2 = (M[b, first, 0] * s0 + M[b, first, 1] * s1) + M[b, first, 2] * s2
+                if abs(g2) > _PARALLEL:
+                    s0, s1, s2 = s0 + r0, s1 + r1, s2 + r2
             q0, q1, q2 = _normal(
-                M[b, first, 0], M[b, first, 1], M[b, first, 2],
-                M[b, second, 0], M[b, second, 1], M[b, second, 2],
-                r0, r1, r2,
-            )  # fmt: skip
+                M[b, first, 0], M[b, first, 1], M[b, first, 2], s0, s1, s2, r0, r1, r2
+            )
         if ready:
             out[b, 0] = math.nan
             out[b, 1] = math.nan
@@ -455,9 +521,10 @@ def get_exploration_kernel() -> Callable[..., None]:
 
 def _compile_helpers(numba: Any) -> None:
     """Replace the helper functions by their compiled forms (callees before callers)."""
-    global _geometry, _oldest_usable, _cross, _unit, _normal
+    global _geometry, _oldest_usable, _cross, _unit, _normal, _span_ok
     if _geometry is _geometry_py:
         _geometry = numba.njit(cache=True)(_geometry_py)
+        _span_ok = numba.njit(cache=True)(_span_ok_py)
         _oldest_usable = numba.njit(cache=True)(_oldest_usable_py)
         _cross = numba.njit(cache=True)(_cross_py)
         _unit = numba.njit(cache=True)(_unit_py)

@@ -36,6 +36,11 @@ GEOMETRIC_RULES = ("pair", "fresh")
 PAIR_A = np.array([0, 0, 1])
 PAIR_B = np.array([1, 2, 2])
 THIRD = np.array([2, 1, 0])
+#: Pair order of the ``"first-dissimilar"`` exploration rule: (0, 1), (1, 2), (2, 0).
+CYCLE_A = np.array([0, 1, 2])
+CYCLE_B = np.array([1, 2, 0])
+DISSIMILAR = 0.5  #: first choice of ``"first-dissimilar"``: a pair with ``|M_a . M_b|`` below this
+PARALLEL = 0.99  #: ``"first-dissimilar"``: two rows more similar than this count as parallel
 BACKENDS = ("auto", "numba", "numpy")
 _TINY = 1e-9  # norm below which a cross product counts as vanishing
 
@@ -139,25 +144,51 @@ def _det3(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(M[:, 0, 0] * c0 + M[:, 0, 1] * c1 + M[:, 0, 2] * c2, dtype=np.float64)
 
 
+def span_ok(M: NDArray[np.float64], span_min: float) -> NDArray[np.bool_]:
+    """(B,) bool: on every axis the rows' components spread (max - min) by more than
+    ``span_min`` (the ``"similarity-span"`` readiness of the authors' code)."""
+    spread = M.max(axis=1) - M.min(axis=1)
+    return np.asarray((spread > span_min).all(axis=1), dtype=np.bool_)
+
+
+def three_row_flags(
+    M: NDArray[np.float64],
+    row_time: NDArray[np.float64],
+    params: EstimatorParams,
+    geo: BasisGeometry,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Return (full, similar, unusable) flags, (B,) each; ready = full & ~similar & ~unusable.
+
+    ``similar``: a pair with ``|M_k . M_m| > kappa_thr`` (``>= kappa_thr`` under the
+    ``"similarity-span"`` readiness). ``unusable``: otherwise rejected, by ``|det M| <
+    det_min`` (geometric rules) or by a per-axis spread ``<= span_min`` (``"similarity-span"``).
+    """
+    full = np.asarray(np.isfinite(row_time).all(axis=1), dtype=np.bool_)
+    if params.readiness == "similarity-span":
+        similar = full & ~(geo.max_similarity < params.kappa_thr)
+        unusable = full & ~similar & ~span_ok(M, params.span_min)
+    else:
+        similar = full & (geo.max_similarity > params.kappa_thr)
+        unusable = np.zeros_like(full)
+    if params.replacement in GEOMETRIC_RULES:
+        unusable = unusable | (full & ~similar & (geo.abs_det < params.det_min))
+    return full, similar, unusable
+
+
 def _three_row_flags(
     state: EstimatorState, params: EstimatorParams, geo: BasisGeometry
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
-    """Return (full, similar, coplanar) flags, (B,) each; coplanar is used by "pair" only."""
-    full = np.asarray(state.filled.all(axis=1), dtype=np.bool_)
-    similar = full & (geo.max_similarity > params.kappa_thr)
-    if params.replacement in GEOMETRIC_RULES:
-        coplanar = full & ~similar & (geo.abs_det < params.det_min)
-    else:
-        coplanar = np.zeros_like(full)
-    return full, similar, coplanar
+    """:func:`three_row_flags` of a state."""
+    return three_row_flags(state.M, state.row_time, params, geo)
 
 
 def is_ready(state: EstimatorState, params: EstimatorParams) -> NDArray[np.bool_]:
     """Whether each agent's M is an accepted basis (seed Section 2.2, step 4b).
 
     Ready means three filled rows, no pair with ``|M_k . M_m| > kappa_thr`` and, for the
-    ``"pair"`` rule, ``|det M| >= det_min``. Exactly the agents for which
-    :func:`exploration_moves` returns a NaN row.
+    ``"pair"`` and ``"fresh"`` rules, ``|det M| >= det_min``; ``readiness = "similarity-span"``
+    asks for ``< kappa_thr`` and a per-axis spread of the rows above ``span_min``. Exactly the
+    agents for which :func:`exploration_moves` returns a NaN row.
 
     Parameters
     ----------
@@ -235,7 +266,8 @@ def exploration_moves(
 
     With no filled row a random direction (Eq. 6); with one, a random direction orthogonal to
     it (Eq. 7); with two, their normal (Eq. 8). With three rows, (k, m) the most similar pair
-    (k older) and l the third row:
+    (k older) and l the third row (``exploration = "seed"``; for ``"first-dissimilar"`` see
+    :class:`ephemeral.estimator.EstimatorParams`):
 
     * ``"paper"``/``"weighted"``: ``M_k x M_m`` if ``|M_k . M_m| > kappa_thr`` (Eq. 9), else
       ready.
@@ -287,10 +319,13 @@ def exploration_moves(
     r = rng.standard_normal((state.M.shape[0], 3))
     if backend == "numba" or (backend == "auto" and _observe_kernel.NUMBA_AVAILABLE):
         out = np.empty_like(r)
-        wp = np.array([params.w_expl, params.kappa_thr, params.det_min])
+        wp = np.array([params.w_expl, params.kappa_thr, params.det_min, params.span_min])
         kernel = _observe_kernel.get_exploration_kernel()
         geometric = params.replacement in GEOMETRIC_RULES
-        kernel(state.M, state.row_time, state.row_end, r, wp, geometric, out)
+        kernel(
+            state.M, state.row_time, state.row_end, r, wp, geometric,
+            params.readiness == "similarity-span", params.exploration == "first-dissimilar", out,
+        )  # fmt: skip
         return out
     return _exploration_numpy(state, params, r)
 
@@ -315,9 +350,18 @@ def _exploration_numpy(
         second_row = np.where(similar, np.where(ml_similar, geo.new, geo.third), geo.least_b)
     else:
         first_row, second_row = geo.old, geo.new
+    if params.exploration == "first-dissimilar":
+        cyc = np.abs(_dot(M[:, CYCLE_A, :], M[:, CYCLE_B, :]))  # (B, 3)
+        low, mid = cyc < DISSIMILAR, cyc < params.kappa_thr
+        pick = np.where(low.any(axis=1), np.argmax(low, axis=1), np.argmax(mid, axis=1))
+        first_row, second_row = CYCLE_A[pick], CYCLE_B[pick]
     first_row = np.where(n_filled < 3, first[:, 0], first_row)
     second_row = np.where(n_filled == 2, first[:, 1], np.where(n_filled < 3, first_row, second_row))
-    q = _normal(M[rows, first_row], M[rows, second_row], r)
+    b_vec = M[rows, second_row]
+    if params.exploration == "first-dissimilar":
+        parallel = (n_filled == 2) & (np.abs(_dot(M[rows, first_row], b_vec)) > PARALLEL)
+        b_vec = np.where(parallel[:, None], b_vec + r, b_vec)
+    q = _normal(M[rows, first_row], b_vec, r)
     q = np.where((n_filled == 0)[:, None], _unit(r), q)
     ready = full & ~similar & ~coplanar
     return np.asarray(np.where(ready[:, None], np.nan, params.w_expl * q), dtype=np.float64)

@@ -11,9 +11,9 @@ from ephemeral.errors import ShapeError, as_float_array, check_finite, check_sha
 from ephemeral.estimator import _observe_kernel
 from ephemeral.estimator.explore import (
     BACKENDS,
-    GEOMETRIC_RULES,
     basis_geometry,
     row_to_replace,
+    three_row_flags,
 )
 from ephemeral.estimator.state import (
     _EMPTY_ROW,
@@ -82,6 +82,40 @@ def _row_from_window(
         w_s = np.where(use, np.where(start_ok, -mean_s / sxx, 0.0), w_s)
         w_e = np.where(use, np.where(end_ok, (s - mean_s) / sxx, 0.0), w_e)
         var = np.where(use, 1.0 / sxx, var)
+    return p, w_s, w_e, var
+
+
+def _row_lsq_index(
+    d0: _Array,
+    ranges: _Array,
+    norm: _Array,
+    steps: _Array,
+    acc: tuple[_Array, _Array, _Array, _Array, _Array],
+) -> tuple[_Array, _Array, _Array, _Array]:
+    """The ``"lsq-index"`` P row of the window closing now (the authors' code), (N, K) each.
+
+    ``acc`` are the window's sums *before* the closing reading, over the reading index
+    ``j = 0, 1, ...`` (0 = the snapshot); ``steps`` (N,) is the closing reading's index m. The
+    row is the fitted slope per reading times m, over ``|u|``; the closing reading has weight
+    0. Fewer than two earlier readings fall back to the difference of Eqs. 4-5.
+    """
+    s = norm[:, None]
+    start_ok, end_ok = np.isfinite(d0), np.isfinite(ranges)
+    both = start_ok & end_ok
+    p_diff = (ranges - d0) / s
+    w_s = np.where(both, -1.0 / s, 0.0)
+    w_e = np.where(both, 1.0 / s, 0.0)
+    var = np.where(both, 2.0 / s**2, np.nan)
+    n, s1, s2, y1, sy = acc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean_j = s1 / n
+        sxx = s2 - s1 * mean_j
+        use = (n >= 2) & (sxx > 0.0)
+        scale = steps[:, None] / s
+        p = np.where(use, (sy - mean_j * y1) / sxx * scale, p_diff)
+        w_s = np.where(use, np.where(start_ok, -mean_j / sxx * scale, 0.0), w_s)
+        w_e = np.where(use, 0.0, w_e)
+        var = np.where(use, scale * scale / sxx, var)
     return p, w_s, w_e, var
 
 
@@ -160,7 +194,9 @@ def _observe_numba(
     """:func:`observe` by :func:`ephemeral.estimator._observe_kernel.observe_py`, compiled."""
     copies = [getattr(state, name).copy() for name in _FIELDS]
     max_age = np.nan if params.max_age is None else params.max_age
-    wp = np.array([params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age])
+    wp = np.array(
+        [params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age, params.span_min]
+    )
     written = np.empty(state.n_agents, dtype=np.bool_)
     _observe_kernel.get_kernel()(
         *copies,
@@ -169,7 +205,8 @@ def _observe_numba(
         np.ascontiguousarray(du),
         wp,
         _observe_kernel.RULE_CODE[params.replacement],
-        params.slope == "lsq",
+        _observe_kernel.SLOPE_CODE[params.slope],
+        params.readiness == "similarity-span",
         written,
     )
     return _trusted_state(dict(zip(_FIELDS, copies, strict=True))), written
@@ -198,7 +235,9 @@ def _observe_numpy(
     valid = np.isfinite(r) & has_snap[:, None]
     ref = np.where(np.isnan(state.ref) & valid, r, state.ref)
     y = np.where(valid, r - ref, 0.0)
-    s = np.where(valid, norm[:, None], 0.0)
+    by_index = params.slope == "lsq-index"
+    steps = (idx - state.snap_idx).astype(np.float64)  # this reading's index in the window
+    s = np.where(valid, (steps if by_index else norm)[:, None], 0.0)
     acc = (
         state.acc_n + valid,
         state.acc_s + s,
@@ -211,7 +250,16 @@ def _observe_numpy(
         w = np.flatnonzero(written)
         u_hat = u[w] / norm[w, None]
         acc_w = (acc[0][w], acc[1][w], acc[2][w], acc[3][w], acc[4][w])
-        new_p, new_ws, new_we, new_var = _row_from_window(state.d0[w], params, r[w], norm[w], acc_w)
+        if by_index:
+            old = (state.acc_n, state.acc_s, state.acc_s2, state.acc_y, state.acc_sy)
+            acc_old = (old[0][w], old[1][w], old[2][w], old[3][w], old[4][w])
+            new_p, new_ws, new_we, new_var = _row_lsq_index(
+                state.d0[w], r[w], norm[w], steps[w], acc_old
+            )
+        else:
+            new_p, new_ws, new_we, new_var = _row_from_window(
+                state.d0[w], params, r[w], norm[w], acc_w
+            )
         k = row_to_replace(
             arrays["M"][w], arrays["row_time"][w], arrays["row_end"][w], params, u_hat
         )
@@ -249,11 +297,8 @@ def _observe_numpy(
         acc_sy=np.where(snap_k, 0.0, acc[4]),
     )
     geo = basis_geometry(arrays["M"], arrays["row_end"])
-    full = np.isfinite(arrays["row_time"]).all(axis=1)
-    ok = full & ~(geo.max_similarity > params.kappa_thr)
-    if params.replacement in GEOMETRIC_RULES:
-        ok &= ~(geo.abs_det < params.det_min)
-    arrays["ready"] = ok
+    full, similar, unusable = three_row_flags(arrays["M"], arrays["row_time"], params, geo)
+    arrays["ready"] = full & ~similar & ~unusable
     return _trusted_state(arrays), written
 
 

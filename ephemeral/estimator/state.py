@@ -7,10 +7,20 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["REPLACEMENT_RULES", "SLOPE_RULES", "EstimatorParams", "EstimatorState", "init_state"]
+__all__ = [
+    "EXPLORATION_RULES",
+    "READINESS_RULES",
+    "REPLACEMENT_RULES",
+    "SLOPE_RULES",
+    "EstimatorParams",
+    "EstimatorState",
+    "init_state",
+]
 
 REPLACEMENT_RULES = ("paper", "weighted", "pair", "fresh")
-SLOPE_RULES = ("difference", "lsq")
+SLOPE_RULES = ("difference", "lsq", "lsq-index")
+READINESS_RULES = ("similarity", "similarity-span")
+EXPLORATION_RULES = ("seed", "first-dissimilar")
 _Array = NDArray[np.float64]
 
 
@@ -39,8 +49,25 @@ class EstimatorParams:
     max_age : float or None
         Rows older than this (s), > 0, become empty; None keeps rows forever.
     slope : str
-        ``"difference"`` (Eqs. 4-5: end minus start reading over ``|u|``) or ``"lsq"``
-        (least-squares slope of each channel's range against ``|u|`` over the window).
+        ``"difference"`` (Eqs. 4-5: end minus start reading over ``|u|``), ``"lsq"``
+        (least-squares slope of each channel's range against ``|u|`` over the window) or
+        ``"lsq-index"`` (the authors' code: least-squares slope of the range against the
+        reading's index in the window, the closing reading excluded, times the number of
+        intervals the window spans, over ``|u|``).
+    readiness : str
+        ``"similarity"``: three rows and no pair with ``|M_k . M_m| > kappa_thr`` (Sec. 2.2
+        step 4b; the geometric rules add ``|det M| >= det_min``). ``"similarity-span"`` (the
+        authors' code): every pair ``|M_k . M_m| < kappa_thr`` and, on each axis, the spread
+        (max - min) of the three rows' components ``> span_min``.
+    span_min : float
+        Smallest per-axis spread of the rows under ``"similarity-span"``, in [0, 1).
+    exploration : str
+        The move with three rows but no basis. ``"seed"``: Eq. 9 (the most similar pair's
+        normal; see :func:`ephemeral.estimator.exploration_moves` for the geometric rules).
+        ``"first-dissimilar"`` (the authors' code): the normal of the first pair in the order
+        (0, 1), (1, 2), (2, 0) with ``|M_a . M_b| < 0.5``, else the first with
+        ``< kappa_thr``, else of (0, 1); with two rows nearly parallel (``> 0.99``) the normal of
+        row 0 and row 1 plus the random draw.
     """
 
     s_thr: float = 0.35
@@ -51,6 +78,9 @@ class EstimatorParams:
     replacement: str = "pair"
     max_age: float | None = None
     slope: str = "difference"
+    readiness: str = "similarity"
+    span_min: float = 0.01
+    exploration: str = "seed"
 
     def __post_init__(self) -> None:
         for name in ("s_thr", "t_thr", "w_expl"):
@@ -67,6 +97,14 @@ class EstimatorParams:
             )
         if self.slope not in SLOPE_RULES:
             raise ValueError(f"slope must be one of {SLOPE_RULES}, got {self.slope!r}")
+        if self.readiness not in READINESS_RULES:
+            raise ValueError(f"readiness must be one of {READINESS_RULES}, got {self.readiness!r}")
+        if not 0.0 <= self.span_min < 1.0:
+            raise ValueError(f"span_min must lie in [0, 1), got {self.span_min!r}")
+        if self.exploration not in EXPLORATION_RULES:
+            raise ValueError(
+                f"exploration must be one of {EXPLORATION_RULES}, got {self.exploration!r}"
+            )
         if self.max_age is not None and not (np.isfinite(self.max_age) and self.max_age > 0.0):
             raise ValueError(f"max_age must be None or a finite number > 0, got {self.max_age!r}")
 
