@@ -1,5 +1,5 @@
 """The parameter sets the toolkit ships, declared once: the seed read literally, the authors'
-set, and the closed-loop default.
+set (as an earlier reading had it, and as their code does it), and the closed-loop default.
 
 Each preset is a :class:`Preset`: the estimator's parameters, the cost weights and the agent's
 rules, plus how the flyer hands the set-point to its low-level controller. Everything else
@@ -39,9 +39,29 @@ from ephemeral.decision.candidates import ChannelLayout
 from ephemeral.decision.costs import CostModel, CostWeights
 from ephemeral.estimator import EstimatorParams
 
-__all__ = ["ACTIONS", "PRESETS", "Preset", "authors", "closed_loop", "get", "seed_literal"]
+__all__ = [
+    "ACTIONS",
+    "AUTHORS_AGE_CALLBACKS",
+    "AUTHORS_CALLBACK_HZ",
+    "AUTHORS_WINDOW_CALLBACKS",
+    "PRESETS",
+    "Preset",
+    "authors",
+    "authors_code",
+    "closed_loop",
+    "get",
+    "seed_literal",
+]
 
 ACTIONS: Final = ("position", "velocity")
+
+#: Window timeout of the authors' code, odometry callbacks (``HISTORY_CNT_MAX``).
+AUTHORS_WINDOW_CALLBACKS: Final = 512
+#: Row lifetime of the authors' code, odometry callbacks (five windows).
+AUTHORS_AGE_CALLBACKS: Final = 2560
+#: Callback rate assumed by :func:`authors_code` unless told otherwise, Hz: an assumption (the
+#: authors' code never states its rate), chosen in ``papers/authors_notes.md``.
+AUTHORS_CALLBACK_HZ: Final = 250.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +86,15 @@ class Preset:
         the agent's decision.
     velocity_gain : float
         Velocity set-point per metre of set-point, 1/s, > 0 (authors: 1.5).
+    sign_step : float
+        Trial step of the ``"compare"`` sign rule, m.
+    range_filter : float or None
+        The agents' range low-pass coefficient per reading; None: raw ranges.
+    range_floor : float
+        Readings at or below this are rejected by the low-pass, m.
+    callback_hz : float or None
+        The odometry callback rate the preset's ``t_thr`` and ``max_age`` were derived from,
+        Hz (:func:`authors_code`); it also steps the pink range noise. None: not in use.
     """
 
     name: str
@@ -75,6 +104,10 @@ class Preset:
     hold: str = "window"
     action: str = "position"
     velocity_gain: float = 1.5
+    sign_step: float = 0.14
+    range_filter: float | None = None
+    range_floor: float = 0.0
+    callback_hz: float | None = None
 
     def __post_init__(self) -> None:
         if self.explore_sign not in EXPLORE_SIGNS:
@@ -85,6 +118,8 @@ class Preset:
             raise ValueError(f"action must be one of {ACTIONS}, got {self.action!r}")
         if not self.velocity_gain > 0:
             raise ValueError(f"velocity_gain must be > 0 1/s, got {self.velocity_gain!r}")
+        if self.callback_hz is not None and not self.callback_hz > 0:
+            raise ValueError(f"callback_hz must be None or > 0 Hz, got {self.callback_hz!r}")
 
     def policy(
         self, n_neighbours: int, case: str = "AERIAL-A", n_targets: int = 1
@@ -100,6 +135,9 @@ class Preset:
             layout=ChannelLayout(n_neighbours=n_neighbours, n_targets=n_targets),
             explore_sign=self.explore_sign,
             hold=self.hold,
+            sign_step=self.sign_step,
+            range_filter=self.range_filter,
+            range_floor=self.range_floor,
         )
 
 
@@ -123,7 +161,8 @@ def seed_literal() -> Preset:
 
 
 def authors() -> Preset:
-    """The authors' own parameter set as the earlier reading of their code had it.
+    """The authors' own parameter set as the earlier reading of their code had it (kept as
+    ``"authors-seconds"`` in ``papers/authors_notes.md``; :func:`authors_code` is their method).
 
     Velocity set-point of 1.5 x the selected displacement, row replacement weighted by
     redundancy, least-squares slopes, rows forgotten after 2.6 s, a 0.5 s window, an
@@ -139,6 +178,59 @@ def authors() -> Preset:
         explore_sign="random",
         action="velocity",
         velocity_gain=1.5,
+    )
+
+
+def authors_code(callback_hz: float = AUTHORS_CALLBACK_HZ) -> Preset:
+    """The authors' method as their C++ node runs it, point by point.
+
+    Their final parameter set (``crazyflie2_mpc1_fin.yaml``) with every rule of
+    ``relative_distance_controller.cpp`` (branch ``eel``) that an earlier reading replaced
+    by the seed's: windows time out after 512 odometry callbacks and rows after 2560, read at
+    ``callback_hz`` (their rate is never stated: an assumption, see
+    ``papers/authors_notes.md``); P rows as least-squares slopes of the raw ranges against
+    the reading index, the closing reading excluded (``"lsq-index"``); a basis when every pair
+    is below 0.9 and each axis spreads by more than 0.01 (``"similarity-span"``); with three
+    rows and no basis the normal of the first dissimilar pair (``"first-dissimilar"``); the
+    exploration sign from both signs' separation and target cost with the last accepted
+    basis (``"compare"``, 0.14 m); ranges low-passed with coefficient 0.05, readings of
+    0.25 m and less rejected, for cost, neighbourhood and sign; the redundancy-weighted row
+    replacement; the velocity action of 1.5 x the set-point; Eq. 17 flat below its floor.
+    The pink range noise steps at ``callback_hz`` too (set in the scenario's range section).
+
+    Parameters
+    ----------
+    callback_hz : float
+        Assumed odometry callback rate, Hz, > 0.
+
+    Examples
+    --------
+    >>> p = authors_code(256.0)
+    >>> p.estimator.t_thr, p.estimator.max_age
+    (2.0, 10.0)
+    """
+    if not callback_hz > 0:
+        raise ValueError(f"callback_hz must be > 0 Hz, got {callback_hz!r}")
+    return Preset(
+        name="authors-code",
+        estimator=EstimatorParams(
+            s_thr=0.35,
+            t_thr=AUTHORS_WINDOW_CALLBACKS / callback_hz,
+            w_expl=0.35,
+            replacement="weighted",
+            slope="lsq-index",
+            max_age=AUTHORS_AGE_CALLBACKS / callback_hz,
+            readiness="similarity-span",
+            exploration="first-dissimilar",
+        ),
+        cost=CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0),
+        explore_sign="compare",
+        action="velocity",
+        velocity_gain=1.5,
+        sign_step=0.14,
+        range_filter=0.05,
+        range_floor=0.25,
+        callback_hz=callback_hz,
     )
 
 
@@ -162,7 +254,12 @@ def closed_loop() -> Preset:
 
 
 #: Preset name -> builder.
-PRESETS: Final = {"seed-literal": seed_literal, "authors": authors, "closed-loop": closed_loop}
+PRESETS: Final = {
+    "seed-literal": seed_literal,
+    "authors": authors,
+    "authors-code": authors_code,
+    "closed-loop": closed_loop,
+}
 
 
 def get(name: str) -> Preset:

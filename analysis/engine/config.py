@@ -31,6 +31,7 @@ from ephemeral.estimator import EstimatorParams
 
 __all__ = [
     "SCENARIO_DIR",
+    "AuthorsSection",
     "ConfigError",
     "FlockSection",
     "MetricsSection",
@@ -209,7 +210,17 @@ class SearchSection:
         more when the open window first reaches s_thr / 4; ``"cost"``: the same, re-decided at
         every step while the window is long enough (with every agent moving, the window's
         range change is mostly the neighbours' motion, and the move flips back and forth);
-        ``"random"``: the seed's random sign. See ``papers/mitigations_notes.md``.
+        ``"random"``: the seed's random sign; ``"compare"``: the authors' code, both signs scored
+        on separation and target cost of a ``sign_step`` step with the last accepted basis, every
+        step (:func:`ephemeral.agent.compare_signs`). See ``papers/mitigations_notes.md`` and
+        ``papers/authors_notes.md``.
+    sign_step : float
+        Trial step of the ``"compare"`` sign rule, m.
+    range_filter : float or None
+        Coefficient of the agents' range low-pass, per reading (authors: 0.05); the filtered
+        ranges feed cost, neighbourhood and sign; None: raw ranges everywhere.
+    range_floor : float
+        With ``range_filter``: readings at or below this are rejected, m (authors: 0.25).
     schedule : str
         ``"simultaneous"`` (all agents act every step, the seed) or ``"cyclic"`` (the authors'
         time-sliced mode: one agent at a time explores and acts while the others hold still).
@@ -232,6 +243,9 @@ class SearchSection:
     velocity_gain: float = 1.5
     veto_distance: float | None = None
     explore_sign: str = field(default_factory=lambda: presets.closed_loop().explore_sign)
+    sign_step: float = 0.14
+    range_filter: float | None = None
+    range_floor: float = 0.0
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     use_calm: bool = False
@@ -250,10 +264,19 @@ class SearchSection:
             raise ConfigError(
                 f"search.veto_distance must be > 0 m or none, got {self.veto_distance}"
             )
-        if self.explore_sign not in ("random", "cost", "cost-once"):
+        if self.explore_sign not in ("random", "cost", "cost-once", "compare"):
             raise ConfigError(
-                f"search.explore_sign must be random, cost or cost-once, got {self.explore_sign!r}"
+                "search.explore_sign must be random, cost, cost-once or compare, "
+                f"got {self.explore_sign!r}"
             )
+        if not self.sign_step > 0:
+            raise ConfigError(f"search.sign_step must be > 0 m, got {self.sign_step}")
+        if self.range_filter is not None and not 0 < self.range_filter <= 1:
+            raise ConfigError(
+                f"search.range_filter must be in (0, 1] or none, got {self.range_filter}"
+            )
+        if not self.range_floor >= 0:
+            raise ConfigError(f"search.range_floor must be >= 0 m, got {self.range_floor}")
         if self.schedule not in ("simultaneous", "cyclic"):
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
@@ -346,6 +369,51 @@ class MetricsSection:
             raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
 
 
+@dataclass(frozen=True)
+class AuthorsSection:
+    """The clock of the authors' code: window and row age counted in odometry callbacks.
+
+    Their node counts a window's timeout and a row's lifetime in odometry callbacks
+    (``relative_distance_controller.h``: ``HISTORY_CNT_MAX 512``; rows expire after five
+    windows, ``relative_distance_controller.cpp`` lines 522-547) and its range simulator
+    steps the pink noise filter once per callback; the callback rate itself is never stated.
+
+    Attributes
+    ----------
+    callback_hz : float or None
+        Assumed odometry callback rate, Hz (> 0). When set, ``estimator.t_thr`` becomes
+        ``window_callbacks / callback_hz`` s, ``estimator.max_age`` becomes
+        ``age_callbacks / callback_hz`` s (both replace the estimator section's values) and the
+        pink range noise steps at this rate (``range.pink_step_hz``, which must then be left
+        unset). None (default): the estimator and range sections as given.
+    window_callbacks : int
+        Window timeout, callbacks (authors: 512).
+    age_callbacks : int
+        Row lifetime, callbacks (authors: 2560 = 5 windows).
+    """
+
+    callback_hz: float | None = None
+    window_callbacks: int = 512
+    age_callbacks: int = 2560
+
+    def __post_init__(self) -> None:
+        if self.callback_hz is not None and not self.callback_hz > 0:
+            raise ConfigError(f"authors.callback_hz must be > 0 Hz or none, got {self.callback_hz}")
+        for name in ("window_callbacks", "age_callbacks"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"authors.{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def t_thr(self) -> float | None:
+        """Window timeout in seconds at ``callback_hz`` (None without a rate)."""
+        return None if self.callback_hz is None else self.window_callbacks / self.callback_hz
+
+    @property
+    def max_age(self) -> float | None:
+        """Row lifetime in seconds at ``callback_hz`` (None without a rate)."""
+        return None if self.callback_hz is None else self.age_callbacks / self.callback_hz
+
+
 def _closed_loop_estimator() -> EstimatorParams:
     return presets.closed_loop().estimator
 
@@ -380,6 +448,10 @@ def preset_overrides(name: str) -> dict[str, Any]:
     out["search.explore_sign"] = preset.explore_sign
     out["search.action"] = preset.action
     out["search.velocity_gain"] = preset.velocity_gain
+    out["search.sign_step"] = preset.sign_step
+    out["search.range_filter"] = preset.range_filter
+    out["search.range_floor"] = preset.range_floor
+    out["authors.callback_hz"] = preset.callback_hz
     return out
 
 
@@ -424,6 +496,34 @@ class SimConfig:
     vehicle: CrazyflieParams = field(default_factory=CrazyflieParams)
     llc: LLCParams = field(default_factory=LLCParams)
     metrics: MetricsSection = field(default_factory=MetricsSection)
+    authors: AuthorsSection = field(default_factory=AuthorsSection)
+
+    def __post_init__(self) -> None:
+        if self.authors.callback_hz is not None and self.range.pink_step_hz is not None:
+            raise ConfigError(
+                "range.pink_step_hz must be unset when authors.callback_hz is set "
+                "(the callback rate steps the pink filter)"
+            )
+
+    def estimator_params(self) -> EstimatorParams:
+        """The estimator section, with ``t_thr`` and ``max_age`` from the callback clock if set.
+
+        Examples
+        --------
+        >>> cfg = apply_overrides(SimConfig(), {"authors.callback_hz": 256.0})
+        >>> cfg.estimator_params().t_thr, cfg.estimator_params().max_age
+        (2.0, 10.0)
+        """
+        a = self.authors
+        if a.t_thr is None:
+            return self.estimator
+        return dataclasses.replace(self.estimator, t_thr=a.t_thr, max_age=a.max_age)
+
+    def range_params(self) -> RangeSensorParams:
+        """The range section, its pink filter stepped at ``authors.callback_hz`` if set."""
+        if self.authors.callback_hz is None:
+            return self.range
+        return dataclasses.replace(self.range, pink_step_hz=self.authors.callback_hz)
 
     def agent_policy(self) -> AgentPolicy:
         """The agents' decision rules under this config (:class:`ephemeral.agent.AgentPolicy`).
@@ -435,12 +535,15 @@ class SimConfig:
         """
         s, f = self.search, self.flock
         return AgentPolicy(
-            estimator=self.estimator,
+            estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
             layout=ChannelLayout(n_neighbours=f.n_drones - 1, n_targets=1),
             eps_q=s.eps_q,
             n_q=s.n_q,
             explore_sign=s.explore_sign,
+            sign_step=s.sign_step,
+            range_filter=s.range_filter,
+            range_floor=s.range_floor,
             hold="window",
             neighbourhood=f.neighbourhood,
             r_h=f.r_h,

@@ -74,7 +74,7 @@ def initial_state(ctx: LoopContext) -> LoopState:
     cfg, r, n = ctx.cfg, ctx.n_runs, ctx.n_drones
     hover_sp = np.broadcast_to(spawn_positions(cfg), (r, n, 3)).copy()
     quad = hover_state(hover_sp, cfg.vehicle)
-    rstate = range_init((r, n, n), cfg.range, ctx.streams.range)
+    rstate = range_init((r, n, n), ctx.range_params, ctx.streams.range)
     imu = None
     if cfg.odometry.source == "imu":
         imu = ImuTrack(imu_init((r, n), cfg.imu, ctx.streams.imu_bias), init_dead_reckoning(quad))

@@ -520,7 +520,7 @@ def _baseline(name: str) -> PredictorFactory:
             n_channels,
             s_thr=cfg.estimator.s_thr,
             sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
-            t_thr=cfg.estimator.t_thr,
+            t_thr=cfg.estimator_params().t_thr,
         )
 
     return build

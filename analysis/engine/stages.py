@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,7 +31,13 @@ from dynamics.imu import ImuState, imu_advance, imu_measure
 from dynamics.llc import LLCState
 from dynamics.quadrotor import QuadState, rotation_matrix
 from dynamics.rollout import RolloutRecord, rollout
-from dynamics.sensors import RangeSensorState, altimeter_measure, range_advance, range_measure
+from dynamics.sensors import (
+    RangeSensorParams,
+    RangeSensorState,
+    altimeter_measure,
+    range_advance,
+    range_measure,
+)
 from ephemeral.agent import AgentDecision, AgentObservation, AgentPolicy, AgentState, agent_step
 from ephemeral.predictors import OraclePredictor, Prediction
 
@@ -92,6 +99,11 @@ class LoopContext:
     def n_agents(self) -> int:
         """B = R N."""
         return self.n_runs * self.n_drones
+
+    @cached_property
+    def range_params(self) -> RangeSensorParams:
+        """The range sensor model in use (:meth:`SimConfig.range_params`)."""
+        return self.cfg.range_params()
 
     @property
     def dt_tick(self) -> float:
@@ -166,8 +178,9 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
     target = target_at(cfg, t)
     true_r = true_ranges(ls.quad.pos, target, ctx.others)
     # a range reading is never negative (noise near contact would make it so)
-    meas = np.maximum(range_measure(true_r, ls.ranges, cfg.range, ctx.streams.range), 0.0)
-    rstate = range_advance(ls.ranges, cfg.range, ctx.dt_tick, ctx.streams.range, reading=meas)
+    rp = ctx.range_params
+    meas = np.maximum(range_measure(true_r, ls.ranges, rp, ctx.streams.range), 0.0)
+    rstate = range_advance(ls.ranges, rp, ctx.dt_tick, ctx.streams.range, reading=meas)
     z = None
     if cfg.flock.case != "AERIAL-A":
         height = altimeter_measure(ls.quad.pos[..., 2], cfg.altimeter, ctx.streams.altimeter)

@@ -9,13 +9,20 @@ hold rules, veto, schedule, backend); :mod:`ephemeral.presets` ships the toolkit
 """
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.sign import EXPLORE_SIGNS, explore_away, hold_exploration, sign_checks
+from ephemeral.agent.sign import (
+    EXPLORE_SIGNS,
+    compare_signs,
+    explore_away,
+    hold_exploration,
+    sign_checks,
+)
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState, init_agent_state
 from ephemeral.agent.step import (
     active_agents,
     agent_step,
     blend_prediction,
     explore_step,
+    filter_ranges,
     neighbour_mask,
     schedule_reset,
 )
@@ -29,8 +36,10 @@ __all__ = [
     "active_agents",
     "agent_step",
     "blend_prediction",
+    "compare_signs",
     "explore_away",
     "explore_step",
+    "filter_ranges",
     "hold_exploration",
     "init_agent_state",
     "neighbour_mask",

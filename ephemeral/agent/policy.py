@@ -46,12 +46,26 @@ class AgentPolicy:
         Candidate spacing epsilon_Q, m, > 0 (Eq. 26).
     n_q : int
         Candidate rings N_Q >= 1; the candidate set has 26 N_Q + 1 moves (Eq. 26).
-    explore_sign : {"random", "cost", "cost-once"}
+    explore_sign : {"random", "cost", "cost-once", "compare"}
         ``"random"``: the exploration move as the estimator draws it (the seed, Sec. 2.2).
         ``"cost"``: turned away from the nearest neighbour whenever the known rows or the open
         window say it approaches (:func:`ephemeral.agent.explore_away`), re-decided each tick.
         ``"cost-once"``: the same, decided when the move starts and once more when the open
         window first reaches ``s_thr / 4`` (needs ``hold = "window"``).
+        ``"compare"`` (the authors' code): once the agent has accepted a basis, both signs of
+        the move are scored on separation plus target cost of a ``sign_step`` step predicted
+        with that basis, at every tick (:func:`ephemeral.agent.compare_signs`).
+    sign_step : float
+        Trial step of the ``"compare"`` rule, m, > 0 (authors: twice their candidate spacing,
+        0.14 m).
+    range_filter : float or None
+        Coefficient ``a`` in (0, 1] of a first-order low-pass on each range channel, one step
+        per reading: ``f <- (1 - a) f + a r`` (the authors' code: 0.05). The filtered ranges
+        feed the cost, the neighbourhood and the sign rules; the estimator's rows use the raw
+        readings. None (default): no filter, raw ranges everywhere.
+    range_floor : float
+        With ``range_filter``: readings at or below this are rejected (the filter keeps its
+        value), m, >= 0 (authors: 0.25).
     hold : {"window", "none"}
         ``"window"``: an exploration move is held until the estimator writes a row or its
         window restarts (the seed applies ``q_expl`` "as control action"; a loop that ticks
@@ -88,6 +102,9 @@ class AgentPolicy:
     eps_q: float = 0.07
     n_q: int = 6
     explore_sign: str = "random"
+    sign_step: float = 0.14
+    range_filter: float | None = None
+    range_floor: float = 0.0
     hold: str = "window"
     neighbourhood: str = "global"
     r_h: float = 3.0
@@ -117,6 +134,14 @@ class AgentPolicy:
         _one_of("backend", self.backend, BACKENDS)
         if self.explore_sign == "cost-once" and self.hold != "window":
             raise ValueError('explore_sign "cost-once" needs hold "window" (a move to decide once)')
+        if not (np.isfinite(self.sign_step) and self.sign_step > 0):
+            raise ValueError(f"sign_step must be a finite number > 0 m, got {self.sign_step!r}")
+        if self.range_filter is not None and not (0.0 < self.range_filter <= 1.0):
+            raise ValueError(f"range_filter must be None or in (0, 1], got {self.range_filter!r}")
+        if not (np.isfinite(self.range_floor) and self.range_floor >= 0):
+            raise ValueError(
+                f"range_floor must be a finite number >= 0 m, got {self.range_floor!r}"
+            )
         if not (np.isfinite(self.r_h) and self.r_h > 0):
             raise ValueError(f"r_h must be a finite number > 0 m, got {self.r_h!r}")
         if isinstance(self.k, bool) or int(self.k) != self.k or self.k < 1:

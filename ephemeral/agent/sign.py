@@ -5,7 +5,9 @@ faster than a move takes, the move has to be held until the estimator writes a r
 window restarts): :func:`hold_exploration`. The sign of a held move can be turned away from the
 nearest neighbour from the rows already known (:func:`explore_away`), once when the move
 starts and, with the ``"cost-once"`` rule, once more when the open window first tells
-(:func:`sign_checks`).
+(:func:`sign_checks`). The ``"compare"`` rule (the authors' code) instead weighs both signs of
+the move on the separation and target cost of a short step, predicted with the last basis the
+agent accepted, at every tick (:func:`compare_signs`).
 """
 
 from __future__ import annotations
@@ -15,14 +17,15 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral.decision.costs import CostWeights, aerial_target, separation
 from ephemeral.estimator import EstimatorState
 
-__all__ = ["EXPLORE_SIGNS", "explore_away", "hold_exploration", "sign_checks"]
+__all__ = ["EXPLORE_SIGNS", "compare_signs", "explore_away", "hold_exploration", "sign_checks"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-EXPLORE_SIGNS: Final = ("random", "cost", "cost-once")
+EXPLORE_SIGNS: Final = ("random", "cost", "cost-once", "compare")
 _RIDGE: Final = 1e-12  # regularisation of the normal equations in explore_away (1/m^2 scale)
 
 
@@ -113,6 +116,69 @@ def _explore_away_rows(
     scale = np.linalg.norm(np.nan_to_num(moves), axis=1) + 1.0
     flip = has_nb & (slope < -1e-9 * scale)
     return np.asarray(np.where(flip[:, None], -moves, moves), dtype=np.float64)
+
+
+def compare_signs(
+    moves: FloatArray,
+    gradient: FloatArray,
+    ranges: FloatArray,
+    neighbour_mask: BoolArray,
+    weights: CostWeights,
+    step: float,
+) -> FloatArray:
+    """Keep or flip each exploration move by the cost of a short step either way.
+
+    For the unit direction ``e`` of a move, the ranges after a step of ``+step e`` and
+    ``-step e`` are predicted with the stored gradient (``d + s e . W``); each side is scored
+    by the separation term (Eq. 17) over the neighbourhood plus the aerial target term
+    (Eq. 18) of the first target channel. The move is kept where ``+`` is strictly cheaper
+    and turned round otherwise (a tie turns it, as in the authors' code). Agents without a
+    stored gradient (all NaN) keep their move.
+
+    Parameters
+    ----------
+    moves : (B, 3) float
+        Exploration moves, m, odometry frame; NaN rows are left alone.
+    gradient : (B, 3, K) float
+        Range change per metre along each axis from the last accepted basis (``M^-1 P``),
+        m/m; NaN where the agent never had (or has lost) one; NaN entries count as 0.
+    ranges : (B, K) float
+        Ranges the cost is evaluated from, m (neighbours first, then the target).
+    neighbour_mask : (B, H) bool
+        Neighbourhoods (H neighbour channels; channel H is the target).
+    weights : CostWeights
+        ``w_sep``, ``w_tar`` and the separation offset and floor.
+    step : float
+        Length of the trial step, m, > 0.
+
+    Returns
+    -------
+    (B, 3) float
+
+    Examples
+    --------
+    >>> w = CostWeights(w_sep=0.0, w_tar=1.0)
+    >>> g = np.zeros((1, 3, 2)); g[0, 0, 1] = 1.0      # target range grows along +x
+    >>> compare_signs(np.array([[0.4, 0.0, 0.0]]), g, np.array([[2.0, 3.0]]),
+    ...               np.array([[True]]), w, 0.14).tolist()
+    [[-0.4, 0.0, 0.0]]
+    """
+    h = neighbour_mask.shape[1]
+    has = np.isfinite(gradient).any(axis=(1, 2)) & np.isfinite(moves).all(axis=1)
+    if not has.any():
+        return moves
+    mv = np.nan_to_num(moves)
+    length = np.linalg.norm(mv, axis=1, keepdims=True)
+    e = mv / np.where(length > 0.0, length, 1.0)
+    delta = step * np.einsum("bi,bik->bk", e, np.nan_to_num(gradient))
+    costs = []
+    for sign in (1.0, -1.0):
+        d = ranges + sign * delta
+        nb = np.where(np.isfinite(d[:, :h]), d[:, :h], np.inf)
+        cost = separation(nb, neighbour_mask & np.isfinite(d[:, :h]), weights)
+        costs.append(cost + aerial_target(d[:, h], weights))
+    keep = costs[0] < costs[1]
+    return np.asarray(np.where((has & ~keep)[:, None], -moves, moves), dtype=np.float64)
 
 
 def sign_checks(

@@ -1,8 +1,9 @@
 """What an agent remembers between ticks, what it observes, and what it decides.
 
-:class:`AgentState` (the M/P estimator's state plus the held exploration move and the sign
-bookkeeping), :class:`AgentObservation` (one tick's own readings) and :class:`AgentDecision`
-(the set-point and why). Arrays are batched over B agents (runs x agents flattened).
+:class:`AgentState` (the M/P estimator's state plus the held exploration move, the sign
+bookkeeping and the agent's range pre-filter), :class:`AgentObservation` (one tick's own
+readings) and :class:`AgentDecision` (the set-point and why). Arrays are batched over B agents
+(runs x agents flattened).
 """
 
 from __future__ import annotations
@@ -37,6 +38,13 @@ class AgentState:
         The agent's index in its flock (0 .. flock_size - 1), used by the cyclic schedule.
     flock_size : int
         Number of agents per flock (the batch may hold several flocks, run-major).
+    filtered : ndarray, shape (B, K)
+        Low-pass filtered ranges, m (``AgentPolicy.range_filter``); NaN before the first
+        accepted reading, and throughout when no filter is in use.
+    gradient : ndarray, shape (B, 3, K)
+        ``"compare"`` sign rule: range change per metre along each odometry axis from the
+        last basis the agent accepted (``M^-1 P``), m/m; NaN while it has none (none yet, or
+        a row was since written that left no usable basis).
     """
 
     estimator: EstimatorState
@@ -44,6 +52,8 @@ class AgentState:
     sign_open: BoolArray
     index: NDArray[np.intp]
     flock_size: int
+    filtered: FloatArray
+    gradient: FloatArray
 
     @property
     def n_agents(self) -> int:
@@ -96,6 +106,8 @@ def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = No
         sign_open=np.zeros(b, dtype=np.bool_),
         index=(np.arange(b) % n).astype(np.intp),
         flock_size=n,
+        filtered=np.full((b, est.n_channels), np.nan),
+        gradient=np.full((b, 3, est.n_channels), np.nan),
     )
 
 

@@ -5,7 +5,8 @@ per range reading and adds nothing to the decision. Its stages are pure function
 module:
 
 1. :func:`schedule_reset` (cyclic schedule only) forgets the rows of the agent whose slice
-   starts;
+   starts; :func:`filter_ranges` (with ``range_filter``) low-passes the readings that the
+   cost, the neighbourhood and the sign rules see;
 2. update: :func:`ephemeral.estimator.observe` feeds the readings to the M/P estimator
    (Sec. 2.1);
 3. predict: the M/P basis transform (Eqs. 10-11) or an external
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.sign import explore_away, hold_exploration, sign_checks
+from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, select, select_linear
 from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
@@ -37,6 +38,7 @@ __all__ = [
     "agent_step",
     "blend_prediction",
     "explore_step",
+    "filter_ranges",
     "neighbour_mask",
     "schedule_reset",
 ]
@@ -107,7 +109,32 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         sign_open=state.sign_open,
         index=state.index,
         flock_size=state.flock_size,
+        filtered=state.filtered,
+        gradient=np.where(starts[:, None, None], np.nan, state.gradient),
     )
+
+
+def filter_ranges(policy: AgentPolicy, filtered: FloatArray, ranges: FloatArray) -> FloatArray:
+    """One step of the range pre-filter: ``f <- (1 - a) f + a r`` per channel, (B, K) m.
+
+    ``a`` is ``policy.range_filter``. A reading that is missing (NaN) or at or below
+    ``policy.range_floor`` is rejected: the channel keeps its filtered value. A channel's first
+    accepted reading starts its filter. Returns ``ranges`` itself when no filter is in use.
+
+    Examples
+    --------
+    >>> from ephemeral.decision import ChannelLayout
+    >>> p = AgentPolicy(layout=ChannelLayout(1), range_filter=0.5, range_floor=0.25)
+    >>> f = filter_ranges(p, np.array([[np.nan, 2.0]]), np.array([[3.0, 4.0]]))
+    >>> filter_ranges(p, f, np.array([[0.1, 2.0]])).tolist()
+    [[3.0, 3.0]]
+    """
+    a = policy.range_filter
+    if a is None:
+        return ranges
+    accept = np.isfinite(ranges) & (ranges > policy.range_floor)
+    stepped = np.where(np.isnan(filtered), ranges, filtered * (1.0 - a) + ranges * a)
+    return np.asarray(np.where(accept, stepped, filtered), dtype=np.float64)
 
 
 def blend_prediction(
@@ -135,6 +162,8 @@ def explore_step(
     explored: BoolArray,
     selected: FloatArray,
     rng: np.random.Generator,
+    ranges: FloatArray | None = None,
+    gradient: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Set-points of the exploring agents: drawn, held and signed (Sec. 2.2).
 
@@ -155,27 +184,48 @@ def explore_step(
     rng : numpy.random.Generator
         Source of the exploration directions: one (B, 3) standard-normal draw when any agent
         explores, none otherwise.
+    ranges : (B, K) float, optional
+        Ranges the sign rules use, m (the filtered ranges under ``range_filter``); default
+        ``obs.ranges``.
+    gradient : (B, 3, K) float, optional
+        ``"compare"`` only: the stored gradient of the last accepted basis
+        (:attr:`AgentState.gradient`), m/m.
 
     Returns
     -------
     setpoint : (B, 3) float
         m, odometry frame.
     held, sign_open
-        The new hold and sign bookkeeping.
+        The new hold and sign bookkeeping. Under ``"compare"`` the held move keeps the sign
+        it was drawn with; only the set-point is turned.
     """
     held, sign_open = state.held, state.sign_open
+    r_sign = obs.ranges if ranges is None else ranges
     setpoint = selected
     if explored.any():
         moves = exploration_moves(new_est, policy.estimator, rng)
         if policy.hold == "none" and policy.explore_sign == "cost":
-            moves = explore_away(new_est, obs.ranges, mask, moves, policy.min_window)
+            moves = explore_away(new_est, r_sign, mask, moves, policy.min_window)
         setpoint = np.where(explored[:, None], moves, selected)
     if policy.hold == "none":
+        if policy.explore_sign == "compare" and explored.any() and gradient is not None:
+            turned = compare_signs(
+                setpoint, gradient, r_sign, mask, policy.cost.weights, policy.sign_step
+            )
+            setpoint = np.where(explored[:, None], turned, setpoint)
         return setpoint, held, sign_open
     t0_before = state.estimator.t0
     setpoint, held, new_held = hold_exploration(
         setpoint, explored, held, t0_before, new_est.t0
     )
+    if policy.explore_sign == "compare":
+        if explored.any() and gradient is not None:
+            turned = compare_signs(
+                np.where(explored[:, None], held, np.nan), gradient, r_sign, mask,
+                policy.cost.weights, policy.sign_step,
+            )  # fmt: skip
+            setpoint = np.where(explored[:, None], turned, setpoint)
+        return setpoint, held, sign_open
     if policy.explore_sign != "random" and explored.any():
         window = np.linalg.norm(new_est.u, axis=1)
         need, sign_open = sign_checks(
@@ -183,7 +233,7 @@ def explore_step(
         )
         if need.any():
             cand = np.where(need[:, None], held, np.nan)
-            flipped = explore_away(new_est, obs.ranges, mask, cand, policy.min_window)
+            flipped = explore_away(new_est, r_sign, mask, cand, policy.min_window)
             held = np.where(need[:, None], flipped, held)
             setpoint = np.where(explored[:, None], held, setpoint)
     return setpoint, held, sign_open
@@ -267,29 +317,38 @@ def agent_step(
     if prediction is not None:
         _check_prediction(prediction, state.n_agents, q.shape[0], policy.layout.n_channels)
     state = schedule_reset(policy, state, obs.t)
-    mask = neighbour_mask(policy, obs.ranges)
-    # update
+    filtered = filter_ranges(policy, state.filtered, obs.ranges)
+    ranges = obs.ranges if policy.range_filter is None else filtered
+    mask = neighbour_mask(policy, ranges)
+    # update (the rows always use the raw readings)
     new_est, written = observe(state.estimator, policy.estimator, obs.t, obs.ranges, obs.du)
     ready = np.asarray(new_est.ready, dtype=np.bool_)
+    stored = state.gradient
     # predict and select (select validates z and values before anything random is drawn)
     sel: Selection
     if prediction is None:
         gradient = predict(new_est, _UNIT_MOVES)
         sel = select_linear(
-            policy.cost, policy.layout, q, gradient, obs.ranges, mask, z=obs.z,
+            policy.cost, policy.layout, q, gradient, ranges, mask, z=obs.z,
             veto_distance=policy.veto_distance, backend=policy.backend,
         )
         explored = ~ready
     else:
         changes, usable = blend_prediction(prediction, state.estimator, q)
         sel = select(
-            policy.cost, policy.layout, q, changes, obs.ranges, mask, z=obs.z,
+            policy.cost, policy.layout, q, changes, ranges, mask, z=obs.z,
             veto_distance=policy.veto_distance, backend=policy.backend,
         )
         explored = ~usable
+    if policy.explore_sign == "compare":
+        gradient = predict(new_est, _UNIT_MOVES) if prediction is not None else gradient
+        lost = written & ~ready  # a row was written that left no usable basis
+        stored = np.where(
+            ready[:, None, None], gradient, np.where(lost[:, None, None], np.nan, stored)
+        )
     # choose
     setpoint, held, sign_open = explore_step(
-        policy, state, new_est, obs, mask, explored, sel.move, rng
+        policy, state, new_est, obs, mask, explored, sel.move, rng, ranges, stored
     )
     if prediction is not None:  # an agent whose M/P basis completed this tick hovers once
         setpoint = np.nan_to_num(setpoint)
@@ -312,5 +371,7 @@ def agent_step(
         sign_open=sign_open,
         index=state.index,
         flock_size=state.flock_size,
+        filtered=state.filtered if policy.range_filter is None else filtered,
+        gradient=stored,
     )
     return decision, new_state
