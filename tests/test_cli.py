@@ -150,6 +150,8 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         ("maritime", 5),
         ("literal", 5),
         ("literal", 9),
+        ("authors-code", 5),
+        ("authors-code", 9),
         ("authors", 5),
         ("authors", 9),
     }

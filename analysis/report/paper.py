@@ -181,7 +181,7 @@ def _claims_vs_measured(rep: Any) -> list[str]:
     """The claims table; verdicts are computed from the reproduce runs (worst seed)."""
     g = _group(rep["runs"]) if rep is not None else {}
     lines = [
-        "| seed | claim | measured by | default method | seed read literally | authors' set |",
+        "| seed | claim | measured by | default method | seed read literally | authors' code |",
         "|---|---|---|---|---|---|",
     ]
     for claim, where, what in (
@@ -201,7 +201,8 @@ def _claims_vs_measured(rep: Any) -> list[str]:
             f"| {claim.split(':')[0]} | {claim.split(': ', 1)[1]} | {where} (worst seed) | "
             f"noiseless {_verdict(g, 'aerial-a', (5, 9, 15), what)}; 0.1 m noise "
             f"{_verdict(g, 'aerial-a-white', (5, 9, 15), what)} | "
-            f"{_verdict(g, 'literal', (5, 9), what)} | {_verdict(g, 'authors', (5, 9), what)} |"
+            f"{_verdict(g, 'literal', (5, 9), what)} | "
+            f"{_verdict(g, 'authors-code', (5, 9), what)} |"
         )
     lines += [
         "| Sec. 2.1 | the double-integration error is limited since windows are short | "
@@ -326,15 +327,17 @@ def _section_defaults() -> list[str]:
         "keeps a row the moves never lean towards (finding 17) |",
         "| separation floor (Eq. 17) | flat below 2 r_drone + chi_sep | C1 ramp | the flat floor "
         "is a collapse zone (finding 6) |",
-        "| t_thr | 0.5 s | 4.0 s | exploration from hover cannot travel s_thr in 0.5 s "
-        "(finding 4); a slowly moving agent still writes rows (finding 19) |",
+        "| t_thr | 0.5 s (seed); 512 odometry callbacks (authors' code) | 4.0 s | exploration "
+        "from hover cannot travel s_thr in 0.5 s (finding 4); a slowly moving agent still "
+        "writes rows (finding 19) |",
         "| P rows (Eqs. 4-5) | end minus start reading | least-squares slope over the window "
         "(the authors' code) | half the variance (`tuning.md`) |",
-        "| row age | rows kept (seed), 2.6 s (authors) | 30 s | stale rows let the flock creep off "
-        "the target (finding 19) |",
+        "| row age | rows kept (seed), 2560 callbacks (authors' code) | 30 s | stale rows let "
+        "the flock creep off the target (finding 19) |",
         "| w_tar (Eq. 18) | 6000 (authors) | 12000 | keeps the outer agents of a noisy 15-drone "
         "flock inside radius_thr (`tuning.md`) |",
-        "| exploration sign | random | away from the nearest neighbour, decided once per move | "
+        "| exploration sign | random (seed); both signs' separation + target cost, every step "
+        "(authors' code) | away from the nearest neighbour, decided once per move | "
         "findings 13 and 18 |",
         "| w_expl | 0.35 m (= s_thr) | 0.4 m | an exact step must exceed s_thr (finding 3) |",
         "| exploration move | applied once | held until the window ends | finding 5 |",

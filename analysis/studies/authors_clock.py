@@ -26,6 +26,7 @@ import numpy as np
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance, run_summary
+from ephemeral import presets
 
 __all__ = ["ABLATIONS", "Cell", "ablation_cells", "rate_cells", "run_cells", "table"]
 
@@ -38,6 +39,7 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "raw-ranges": {"search.range_filter": None, "search.range_floor": 0.0},
     "lsq-displacement": {"estimator.slope": "lsq"},
     "similarity-readiness": {"estimator.readiness": "similarity"},
+    "pink-per-reading": {},  # filled per rate by ablation_cells: the clock for the counts only
 }
 
 _KEYS = (
@@ -87,15 +89,26 @@ def ablation_cells(
     """Each of :data:`ABLATIONS` (except the full method) at the given rates and sizes, and
     the earlier reading (``authors``, seconds) at each size."""
     cells = [
-        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz), tuple(over.items()),
-             tuple(seeds))
+        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
+             tuple(_ablation(name, float(hz)).items()), tuple(seeds))
         for n in sizes
         for hz in rates
-        for name, over in ABLATIONS.items()
-        if over
+        for name in ABLATIONS
+        if name != "authors-code"
     ]
     cells += [Cell(f"authors-seconds n={n}", "authors", n, None, (), tuple(seeds)) for n in sizes]
     return cells
+
+
+def _ablation(name: str, hz: float) -> dict[str, Any]:
+    """The overrides of ablation ``name`` at the rate ``hz``."""
+    if name == "pink-per-reading":  # same t_thr and max_age, pink filter stepped per reading
+        return {
+            "authors.callback_hz": None,
+            "estimator.t_thr": presets.AUTHORS_WINDOW_CALLBACKS / hz,
+            "estimator.max_age": presets.AUTHORS_AGE_CALLBACKS / hz,
+        }
+    return ABLATIONS[name]
 
 
 def run_cells(cells: Sequence[Cell], duration: float, out: Path) -> list[dict[str, Any]]:

@@ -50,7 +50,8 @@ def default_cases(quick: bool) -> list[Case]:
 
     AERIAL-A for 5/9/15 drones noiseless (the seed's Section 5) and with 0.1 m white range noise
     (its future work), AERIAL-G and MARITIME for 5, the seed read literally (``literal``) and the
-    authors' own parameter set (``authors``) for 5 and 9. Quick: 40 s after the switch, one seed
+    authors' method as their code runs it (``authors-code``) and the earlier seconds reading of
+    their set (``authors``) for 5 and 9. Quick: 40 s after the switch, one seed
     each. Full: 120 s, three seeds each.
     """
     seeds = (1,) if quick else (1, 2, 3)
@@ -60,6 +61,7 @@ def default_cases(quick: bool) -> list[Case]:
     cases.append(Case("aerial-g", 5, seeds, duration))
     cases.append(Case("maritime", 5, seeds, duration))
     cases += [Case("literal", n, seeds, duration) for n in (5, 9)]
+    cases += [Case("authors-code", n, seeds, duration) for n in (5, 9)]
     cases += [Case("authors", n, seeds, duration) for n in (5, 9)]
     return cases
 
