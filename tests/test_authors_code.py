@@ -393,3 +393,18 @@ def test_at_the_nominal_kilohertz_no_exploration_move_reaches_s_thr() -> None:
         run = simulate(cfg, seeds=[1])
         after = run.times >= 0.0
         assert bool(run.ready[0][after].any()) is expect_rows
+
+
+def test_the_seconds_reading_is_the_authors_code_at_one_kilohertz() -> None:
+    """The earlier reading of the authors' set (scenario ``authors``: 0.5 s window, 2.6 s rows)
+    flies exactly as ``authors-code`` with 1000 callbacks per second: no window ever closes,
+    so none of the other points (slopes, readiness, three-row rule, sign, pre-filter, pink
+    stepping) ever acts."""
+    over = {"timing.duration": 15.0}
+    seconds = simulate(apply_overrides(load_scenario("authors"), over), seeds=[3])
+    code = simulate(
+        apply_overrides(load_scenario("authors-code"), {**over, "authors.callback_hz": 1000.0}),
+        seeds=[3],
+    )
+    assert not seconds.ready.any()
+    assert np.array_equal(seconds.positions, code.positions)
