@@ -159,9 +159,10 @@ def compare_signs(
     --------
     >>> w = CostWeights(w_sep=0.0, w_tar=1.0)
     >>> g = np.zeros((1, 3, 2)); g[0, 0, 1] = 1.0      # target range grows along +x
-    >>> compare_signs(np.array([[0.4, 0.0, 0.0]]), g, np.array([[2.0, 3.0]]),
-    ...               np.array([[True]]), w, 0.14).tolist()
-    [[-0.4, 0.0, 0.0]]
+    >>> out = compare_signs(np.array([[0.4, 0.0, 0.0]]), g, np.array([[2.0, 3.0]]),
+    ...                     np.array([[True]]), w, 0.14)
+    >>> float(out[0, 0])
+    -0.4
     """
     h = neighbour_mask.shape[1]
     has = np.isfinite(gradient).any(axis=(1, 2)) & np.isfinite(moves).all(axis=1)

@@ -126,8 +126,10 @@ def filter_ranges(policy: AgentPolicy, filtered: FloatArray, ranges: FloatArray)
     >>> from ephemeral.decision import ChannelLayout
     >>> p = AgentPolicy(layout=ChannelLayout(1), range_filter=0.5, range_floor=0.25)
     >>> f = filter_ranges(p, np.array([[np.nan, 2.0]]), np.array([[3.0, 4.0]]))
-    >>> filter_ranges(p, f, np.array([[0.1, 2.0]])).tolist()
+    >>> f.tolist()
     [[3.0, 3.0]]
+    >>> filter_ranges(p, f, np.array([[0.1, 2.0]])).tolist()   # 0.1 m is rejected
+    [[3.0, 2.5]]
     """
     a = policy.range_filter
     if a is None:
