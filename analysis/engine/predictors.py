@@ -490,9 +490,25 @@ def _baseline(name: str) -> PredictorFactory:
             n_channels,
             s_thr=cfg.estimator.s_thr,
             sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
-            t_thr=cfg.estimator.t_thr,
+            t_thr=cfg.estimator_params().t_thr,
             q_rate=cfg.predictor.static_q_rate,
             forgetting=cfg.predictor.rls_forgetting,
+        )
+
+    return build
+
+
+def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
+
+        params = CVFilterParams(
+            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            q_acc=cfg.predictor.q_acc,
+            sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
+        )
+        return RelativeCVPredictor(
+            n_agents, n_channels, cfg.estimator_params(), params, kind=kind, shared=shared
         )
 
     return build
@@ -505,22 +521,6 @@ def _baseline(name: str) -> PredictorFactory:
 #: (:mod:`analysis.baselines.relative_cv`); ``"ekf-shared"`` the same filter told each
 #: neighbour's own displacement (a communication channel the seed's method does not need);
 #: ``"ekf-static"`` the earlier static-point EKF started by trilateration.
-def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
-    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
-        from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
-
-        params = CVFilterParams(
-            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
-            q_acc=cfg.predictor.q_acc,
-            sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
-        )
-        return RelativeCVPredictor(
-            n_agents, n_channels, cfg.estimator, params, kind=kind, shared=shared
-        )
-
-    return build
-
-
 PREDICTORS: dict[str, PredictorFactory] = {
     "estimator": lambda cfg, b, k: None,
     "oracle": lambda cfg, b, k: OraclePredictor(b, k),
