@@ -1,0 +1,144 @@
+"""ephemeral.testing: report objects, the optional-dependency error, and the pytest suites."""
+
+from __future__ import annotations
+
+import builtins
+import importlib
+import sys
+
+import numpy as np
+import pytest
+
+from ephemeral import presets
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors import MPPredictor
+from ephemeral.testing import (
+    ConformanceError,
+    ConformanceReport,
+    PolicyConformance,
+    PredictorConformance,
+    SuiteReport,
+    assert_conforms,
+    format_arguments,
+    register_profiles,
+)
+
+FAIL = ConformanceReport("linear_exactness", "Broken", "fail", "exact on linear fields",
+                         counterexample="d = 2.5", message="error 3 > 1e-11", seed=4,
+                         reproduce="@reproduce_failure('x', b'AA==')", n_examples=12)
+PASS = ConformanceReport("rotation_invariance", "Broken", "pass")
+
+
+def test_report_prints_everything_needed_to_replay() -> None:
+    text = str(FAIL)
+    for part in ("linear_exactness [FAIL] Broken", "property: exact on linear fields",
+                 "error 3 > 1e-11", "counterexample:", "d = 2.5", "replay: seed=4",
+                 "replay exactly: @reproduce_failure('x', b'AA==')"):
+        assert part in text
+    assert not FAIL.passed and PASS.passed
+
+
+def test_report_validates_its_fields() -> None:
+    with pytest.raises(ValueError, match="verdict"):
+        ConformanceReport("p", "s", "maybe")
+    with pytest.raises(ValueError, match="property"):
+        ConformanceReport("", "s", "pass")
+    with pytest.raises(ValueError, match="unique"):
+        SuiteReport("s", (PASS, PASS))
+
+
+def test_suite_report_lookup_and_failures() -> None:
+    suite = SuiteReport("Broken", (FAIL, PASS))
+    assert len(suite) == 2 and not suite.passed and suite.failures == (FAIL,)
+    assert suite["rotation_invariance"] is PASS and list(suite) == [FAIL, PASS]
+    with pytest.raises(KeyError, match="no property 'nees'"):
+        suite["nees"]
+    assert str(suite).startswith("Broken: 1 of 2 properties pass")
+
+
+def test_assert_conforms_raises_with_the_report() -> None:
+    assert_conforms(PASS)
+    assert_conforms(SuiteReport("ok", (PASS,)))
+    assert_conforms([PASS])
+    with pytest.raises(ConformanceError, match=r"d = 2\.5") as info:
+        assert_conforms(SuiteReport("Broken", (FAIL, PASS)))
+    assert isinstance(info.value, AssertionError)
+    assert "1 of 2 properties do not pass" in str(info.value)
+    assert "rotation_invariance" not in str(info.value)  # only the failures are printed
+    with pytest.raises(TypeError, match="ConformanceReport"):
+        assert_conforms("pass")  # type: ignore[arg-type]
+
+
+def test_format_arguments_shows_arrays_at_full_precision() -> None:
+    text = format_arguments({"u": np.array([0.1, 1 / 3]), "k": 2})
+    assert text == f"u = [0.1, {1 / 3!r}]\nk = 2"
+
+
+def test_import_without_hypothesis_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    real_import = builtins.__import__
+
+    def no_hypothesis(name, *args, **kwargs):
+        if name == "hypothesis" or name.startswith("hypothesis."):
+            raise ImportError(f"No module named {name!r}")
+        return real_import(name, *args, **kwargs)
+
+    for mod in [m for m in sys.modules if m == "ephemeral.testing" or
+                m.startswith("ephemeral.testing.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setattr(builtins, "__import__", no_hypothesis)
+    with pytest.raises(ImportError, match=r'pip install "ephemeral-flocking\[testing\]"'):
+        importlib.import_module("ephemeral.testing")
+
+
+def test_register_profiles_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    from hypothesis import settings
+
+    before = settings._current_profile  # restored below: profiles are process-wide
+    try:
+        monkeypatch.setenv("HYPOTHESIS_PROFILE", "thorough")
+        assert register_profiles() == "thorough"
+        assert settings().max_examples == 2000 and settings().deadline is None
+        monkeypatch.delenv("HYPOTHESIS_PROFILE")
+        monkeypatch.setenv("CI", "true")
+        assert register_profiles() == "ci" and settings().derandomize
+        monkeypatch.delenv("CI")
+        assert register_profiles() == "dev" and settings().max_examples == 60
+    finally:
+        settings.load_profile(before)
+
+
+# --- the suites as pytest classes: the toolkit's own estimator, collected by pytest ----------
+
+
+class TestMPPredictorConforms(PredictorConformance):
+    """The M/P predictor through the same test class a user subclasses."""
+
+    def make_predictor(self, n_agents: int, n_channels: int) -> MPPredictor:
+        return MPPredictor(n_agents, n_channels, EstimatorParams(replacement="paper", det_min=0.0),
+                           sigma_range=self.sigma_range)
+
+
+class TestClosedLoopPolicyConforms(PolicyConformance):
+    """The shipped closed-loop rule with its own M/P estimator (one neighbour, one target;
+    the checks replace the layout by each scene's)."""
+
+    policy = presets.closed_loop().policy(n_neighbours=1)
+    predictor = "mp"
+
+
+class _IgnoresLastChannel(MPPredictor):
+    def predict(self, candidates):
+        out = super().predict(candidates).copy()
+        out[..., -1] = 0.0
+        return out
+
+
+def test_a_broken_subclass_fails_its_suite_test() -> None:
+    class Broken(PredictorConformance):
+        def make_predictor(self, n_agents: int, n_channels: int):
+            return _IgnoresLastChannel(n_agents, n_channels, EstimatorParams())
+
+    with pytest.raises(ConformanceError, match="linear_exactness"):
+        Broken().test_linear_exactness()
+    with pytest.raises(NotImplementedError, match="make_predictor"):
+        PredictorConformance().make_predictor(1, 1)
