@@ -24,6 +24,18 @@ from ephemeral.estimator import (
     predict_covariance,
 )
 from ephemeral.estimator.explore import basis_geometry
+from ephemeral.predictors import MPPredictor
+from ephemeral.testing import (
+    PredictorFactory,
+    assert_conforms,
+    check_accepts_missing_ranges,
+    check_channel_permutation,
+    check_covariance_consistency,
+    check_linear_exactness,
+    check_rejects_bad_input,
+    check_rotation_invariance,
+)
+from ephemeral.testing.strategies import move_sets
 
 DT = 0.1  # s between readings in these tests
 RULES = ["paper", "weighted", "pair", "fresh"]
@@ -31,16 +43,6 @@ RULES = ["paper", "weighted", "pair", "fresh"]
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _rotation(axis_angle: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula, written out (independent of the code under test)."""
-    angle = np.linalg.norm(axis_angle)
-    if angle == 0.0:
-        return np.eye(3)
-    k = axis_angle / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
 def _feed(est: BasisEstimator, moves: np.ndarray, field, t0: float = 0.0) -> np.ndarray:
@@ -51,20 +53,6 @@ def _feed(est: BasisEstimator, moves: np.ndarray, field, t0: float = 0.0) -> np.
         p = p + m
         est.observe(t0 + DT * (i + 1), field(p), m)
     return p
-
-
-@st.composite
-def well_conditioned_moves(draw) -> np.ndarray:
-    """Three moves of length in (0.36, 1.0) m along a rotated, perturbed orthonormal frame.
-
-    Rows of ``I + A`` with ``|A_ij| <= 0.2`` are pairwise ``|cos| < 0.85`` and well
-    conditioned; a random rotation then spreads them over all orientations.
-    """
-    A = draw(arrays(np.float64, (3, 3), elements=st.floats(-0.2, 0.2, width=64)))
-    axis_angle = draw(arrays(np.float64, (3,), elements=st.floats(-3.0, 3.0, width=64)))
-    rows = _unit(np.eye(3) + A) @ _rotation(axis_angle).T
-    lengths = np.array(draw(st.lists(st.floats(0.36, 1.0), min_size=3, max_size=3)))
-    return rows * lengths[:, None]
 
 
 def _linear_field(c: np.ndarray, G: np.ndarray):
@@ -134,22 +122,17 @@ def test_first_empty_row_is_filled_first_after_expiry() -> None:
 # ----------------------------------------------------------------------------- prediction laws
 
 
-@given(
-    moves=well_conditioned_moves(),
-    G=arrays(np.float64, (4, 3), elements=st.floats(-1, 1, width=64)),
-    c=arrays(np.float64, (4,), elements=st.floats(5, 20, width=64)),
-    U=arrays(np.float64, (6, 3), elements=st.floats(-2, 2, width=64)),
-)
-def test_exact_on_linear_fields(moves, G, c, U) -> None:
-    est = BasisEstimator(4, EstimatorParams(replacement="paper", det_min=0.0))
-    _feed(est, moves, _linear_field(c, G))
-    assert est.ready
-    tol = 1e-12 * np.linalg.cond(est.M) * (1 + np.abs(c).max()) * (1 + np.abs(U).max())
-    assert np.allclose(est.predict(U), U @ G.T, rtol=0.0, atol=tol / 0.36)
+def _mp(params: EstimatorParams) -> PredictorFactory:
+    return lambda n_agents, n_channels: MPPredictor(n_agents, n_channels, params)
+
+
+def test_exact_on_linear_fields() -> None:
+    # the literal row rule with no determinant floor: the rows are exactly the moves made
+    assert_conforms(check_linear_exactness(_mp(EstimatorParams(replacement="paper", det_min=0.0))))
 
 
 @given(
-    moves=well_conditioned_moves(),
+    moves=move_sets(),
     G=arrays(np.float64, (3, 3), elements=st.floats(-1, 1, width=64)),
     a=st.floats(-3, 3),
     b=st.floats(-3, 3),
@@ -169,22 +152,21 @@ def test_interpolation_and_linearity(moves, G, a, b, uv) -> None:
     assert np.allclose(lhs, rhs, atol=scale * (1 + abs(a) + abs(b)) * 4)
 
 
-@given(
-    moves=well_conditioned_moves(),
-    axis_angle=arrays(np.float64, (3,), elements=st.floats(-3, 3, width=64)),
-    U=arrays(np.float64, (5, 3), elements=st.floats(-1, 1, width=64)),
-)
-def test_rotation_equivariance(moves, axis_angle, U) -> None:
-    R = _rotation(axis_angle)
-    q = np.array([[3.0, 1.0, -1.0], [-2.0, 4.0, 0.5]])
-    field = lambda p: np.linalg.norm(q - p, axis=1)  # noqa: E731
-    field_rot = lambda p: np.linalg.norm(q @ R.T - p, axis=1)  # noqa: E731
-    est, est_rot = BasisEstimator(2), BasisEstimator(2)
-    _feed(est, moves, field)
-    _feed(est_rot, moves @ R.T, field_rot)
-    assert est.ready and est_rot.ready
-    tol = 1e-11 * np.linalg.cond(est.M)
-    assert np.allclose(est_rot.predict(U @ R.T), est.predict(U), atol=tol)
+@pytest.mark.parametrize("rule", RULES)
+def test_rotation_equivariance(rule: str) -> None:
+    assert_conforms(check_rotation_invariance(_mp(EstimatorParams(replacement=rule))))
+
+
+@pytest.mark.parametrize("slope", ["difference", "lsq"])
+def test_channels_are_independent(slope: str) -> None:
+    assert_conforms(check_channel_permutation(_mp(EstimatorParams(slope=slope))))
+
+
+def test_bad_input_is_rejected_and_changes_nothing() -> None:
+    # the searched counterpart of the table of bad observations further down
+    params = EstimatorParams(slope="lsq", max_age=2.0)
+    assert_conforms(check_rejects_bad_input(_mp(params)))
+    assert_conforms(check_accepts_missing_ranges(_mp(params)))
 
 
 @given(
@@ -413,6 +395,13 @@ def test_predict_covariance_matches_monte_carlo(slope, n_sub, sigma_range, sigma
         assert np.allclose(var, var[0], rtol=1e-9)
     empirical = np.var(err, axis=0)
     assert np.allclose(empirical, predicted, rtol=0.1)
+
+
+def test_predict_variance_within_the_nees_band() -> None:
+    # fixed seed, nominal false-alarm rate 5 %: exact moves, difference rows, static channels
+    factory = lambda b, k: MPPredictor(b, k, EstimatorParams(), sigma_range=0.01)  # noqa: E731
+    assert_conforms(check_covariance_consistency(factory, np.random.default_rng(5),
+                                                 sigma_range=0.01))
 
 
 def test_predict_covariance_of_single_difference_row() -> None:
