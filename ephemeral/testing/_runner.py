@@ -33,7 +33,8 @@ class PropertyViolation(AssertionError):
 
 
 def format_arguments(arguments: Mapping[str, Any]) -> str:
-    """One ``name = value`` line per argument, arrays as nested lists at full precision.
+    """One ``name = value`` line per argument, arrays (also inside tuples, lists and dicts) as
+    nested lists at full precision.
 
     Examples
     --------
@@ -41,11 +42,20 @@ def format_arguments(arguments: Mapping[str, Any]) -> str:
     d = 2.5
     u = [1.0, 0.0, 0.0]
     """
-    lines = []
-    for name, value in arguments.items():
-        shown = repr(value.tolist()) if isinstance(value, np.ndarray) else repr(value)
-        lines.append(f"{name} = {shown}")
-    return "\n".join(lines)
+    return "\n".join(f"{name} = {_show(value)}" for name, value in arguments.items())
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        return repr(value.tolist())
+    if isinstance(value, tuple):
+        inner = ", ".join(_show(v) for v in value)
+        return f"({inner},)" if len(value) == 1 else f"({inner})"
+    if isinstance(value, list):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k!r}: {_show(v)}" for k, v in value.items()) + "}"
+    return repr(value)
 
 
 def _first(exc: BaseException) -> BaseException:

@@ -319,8 +319,9 @@ def check_channel_permutation(
         if bad.any():
             j = int(np.flatnonzero(bad.any(axis=0))[0])
             raise PropertyViolation(
-                f"channel {perm[j]} moved to position {j}: its predictions changed from "
-                f"{pa[:, j].tolist()} to {pb[:, j].tolist()} m (tolerance {tol:.3g} m)"
+                f"the point measured on channel {perm[j]} is predicted {pa[:, j].tolist()} m "
+                f"there and {pb[:, j].tolist()} m when measured on channel {j} "
+                f"(tolerance {tol:.3g} m)"
             )
 
     return run_search(

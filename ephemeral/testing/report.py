@@ -40,7 +40,9 @@ class ConformanceReport:
     message : str
         What went wrong (the violated inequality with its numbers), or a summary of a pass.
     seed : int or None
-        Hypothesis seed of the search; pass it back as ``seed=`` to rerun the same search.
+        Hypothesis seed of the search; pass it back as ``seed=`` to rerun the same search
+        (in an interpreter that has imported the same modules: Hypothesis also draws on the
+        literal constants of loaded code).
         None when the loaded profile is derandomized (the search is then the same on every
         run) or the check is a fixed-seed statistical test without a known integer seed.
     reproduce : str or None
