@@ -11,8 +11,8 @@ Examples
 --------
 >>> from hypothesis import given
 >>> @given(scene=two_agent_scenes(2.0, 4.0))
-... def test_range(scene):
-...     assert 2.0 <= scene.ranges[0] <= 4.0
+... def test_range(scene):  # to rounding: the range is |d u| for a unit vector u
+...     assert 2.0 - 1e-12 <= scene.ranges[0] <= 4.0 + 1e-12
 >>> test_range()
 """
 
