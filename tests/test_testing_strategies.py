@@ -33,6 +33,14 @@ def test_scenes_respect_their_ranges_and_layout(scene: S.Scene) -> None:
     assert not scene.neighbours.flags.writeable
 
 
+@given(scene=S.scenes(2.0, 4.0, max_step=0.3, target_range=None))
+def test_moving_neighbours_step_at_most_max_step(scene: S.Scene) -> None:
+    assert scene.layout.n_targets == 0
+    assert np.all(np.linalg.norm(scene.steps, axis=1) <= 0.3 + 1e-12)
+    moved = scene.transformed(np.diag([-1.0, 1.0, 1.0]))
+    np.testing.assert_array_equal(moved.steps[:, 0], -scene.steps[:, 0])
+
+
 @given(scene=S.two_agent_scenes(2.0, 3.0))
 def test_two_agent_scenes_have_one_neighbour_and_no_target(scene: S.Scene) -> None:
     assert scene.layout.n_channels == 1
@@ -118,6 +126,7 @@ def test_strategies_shrink_towards_the_simplest_geometry() -> None:
         (lambda: S.separations(3.0, 2.0), "min_range"),
         (lambda: S.line_of_sight_angles(4.0), "max_angle"),
         (lambda: S.range_noise((2,), -1.0), "sigma"),
+        (lambda: S.neighbour_motions(2, -0.1), "max_step"),
         (lambda: S.Scene(np.zeros((0, 3))), "neighbours"),
         (lambda: S.Scene(np.ones((1, 3)), neighbour_steps=np.ones((2, 3))), "neighbour_steps"),
         (lambda: S.Approach(-1.0, np.array([1.0, 0, 0]), np.zeros(3), np.eye(3)), "d must"),

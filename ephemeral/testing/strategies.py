@@ -46,6 +46,7 @@ __all__ = [
     "linear_fields",
     "move_sets",
     "mp_states",
+    "neighbour_motions",
     "point_channels",
     "range_noise",
     "rotations",
@@ -190,6 +191,17 @@ class Scene:
         return text + ")"
 
 
+def neighbour_motions(n_neighbours: int, max_step: float) -> st.SearchStrategy[FloatArray]:
+    """(H, 3) neighbour displacements over one agent move, m, each of length in
+    [0, max_step] m in any direction; shrinks to static neighbours (zeros)."""
+    if not (np.isfinite(max_step) and max_step >= 0):
+        raise ValueError(f"max_step must be a finite number >= 0 m, got {max_step!r}")
+    step = st.builds(lambda u, s: u * s, unit_vectors(), st.floats(0.0, max_step))
+    return st.lists(step, min_size=n_neighbours, max_size=n_neighbours).map(
+        lambda rows: np.array(rows, dtype=np.float64).reshape(n_neighbours, 3)
+    )
+
+
 @st.composite
 def scenes(
     draw: st.DrawFn,
@@ -198,8 +210,9 @@ def scenes(
     *,
     max_neighbours: int = 6,
     target_range: tuple[float, float] | None = (0.5, 10.0),
+    max_step: float = 0.0,
 ) -> Scene:
-    """An agent at the origin with 1..max_neighbours static neighbours and one target.
+    """An agent at the origin with 1..max_neighbours neighbours and one target.
 
     Parameters
     ----------
@@ -209,6 +222,9 @@ def scenes(
         H is drawn in [1, max_neighbours]; shrinks to 1.
     target_range : (float, float) or None
         Target range bounds, m; None: no target channel.
+    max_step : float
+        Largest neighbour step (:func:`neighbour_motions`), m; 0 (default): static
+        neighbours.
     """
     n = draw(st.integers(1, max_neighbours))
     dirs = [draw(unit_vectors()) for _ in range(n)]
@@ -217,7 +233,8 @@ def scenes(
     targets = np.zeros((0, 3))
     if target_range is not None:
         targets = (draw(unit_vectors()) * draw(separations(*target_range)))[None]
-    return Scene(neighbours, targets)
+    steps = draw(neighbour_motions(n, max_step)) if max_step > 0 else None
+    return Scene(neighbours, targets, steps)
 
 
 @st.composite
