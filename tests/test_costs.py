@@ -23,6 +23,7 @@ from ephemeral.decision.costs import (
     total_cost,
 )
 from ephemeral.errors import ShapeError
+from ephemeral.testing.strategies import cost_weights
 
 W = CostWeights()
 ranges_lists = st.lists(st.floats(0.0, 20.0), min_size=1, max_size=8)
@@ -146,13 +147,14 @@ def test_separation_decreases_and_cohesion_increases_with_range(
     assert cohesion(moved, m, W) > cohesion(x, m, W)
 
 
-@given(d=ranges_lists, seed=st.integers(0, 2**32 - 1))
-def test_terms_are_permutation_invariant(d: list[float], seed: int) -> None:
+@given(d=ranges_lists, seed=st.integers(0, 2**32 - 1), w=cost_weights())
+def test_terms_are_permutation_invariant(d: list[float], seed: int, w: CostWeights) -> None:
+    # for any weights within their validated ranges, either floor
     x = np.array(d)
     perm = np.random.default_rng(seed).permutation(len(d))
     m = np.ones(len(d), bool)
     for term in (cohesion, separation):
-        assert term(x[perm], m, W) == pytest.approx(float(term(x, m, W)), rel=1e-12)
+        assert term(x[perm], m, w) == pytest.approx(float(term(x, m, w)), rel=1e-12)
 
 
 @given(

@@ -20,6 +20,7 @@ from ephemeral.testing import (
     ConformanceError,
     assert_conforms,
     check_accepts_missing_ranges,
+    check_approach_static_neighbour,
     check_channel_permutation,
     check_closes_in_above_equilibrium,
     check_covariance_consistency,
@@ -230,3 +231,16 @@ def test_policy_suite_runs_the_approach_properties_only_with_learned_predictions
         r.property for r in learned}
     with pytest.raises(ValueError, match="predictor"):
         check_policy(AgentPolicy(), predictor="kalman")
+
+
+def test_policy_checks_take_any_predictor_factory() -> None:
+    # the M/P predictor behind the protocol decides like the policy's own estimator ...
+    quick = settings(max_examples=20, derandomize=False)
+    mp = lambda b, k: MPPredictor(b, k, EstimatorParams())  # noqa: E731
+    for check in (check_closes_in_above_equilibrium, check_approach_static_neighbour):
+        assert_conforms(check(AgentPolicy(), predictor=mp, settings=quick, seed=10))
+    # ... and one that predicts no change for its only channel leaves the agent where it is
+    report = check_closes_in_above_equilibrium(AgentPolicy(), predictor=IgnoresLastChannel,
+                                               settings=quick, seed=10)
+    assert report.verdict == "fail" and "IgnoresLastChannel" in report.subject
+    assert "[0.0, 0.0, 0.0]" in report.message  # the zero move (last among equal costs)
