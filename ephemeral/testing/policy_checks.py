@@ -135,8 +135,9 @@ class PolicyGeometry:
 
     def margin(self, predictor: PredictorSpec) -> float:
         """Distance from d_eq beyond which the two-agent steps must hold, m."""
-        return self.eps_q + 1e-6 if isinstance(predictor, str) and predictor == "oracle" \
-            else 1.2 * self.reach
+        if isinstance(predictor, str) and predictor == "oracle":
+            return self.eps_q + 1e-6
+        return 1.2 * self.reach
 
 
 def _label(predictor: PredictorSpec) -> str:
@@ -173,9 +174,9 @@ class _Outcome:
 class _Agent:
     """One agent of ``policy`` in a scene, with its predictions from ``predictor``."""
 
-    def __init__(self, policy: AgentPolicy, layout_scene: Scene, predictor: PredictorSpec,
+    def __init__(self, policy: AgentPolicy, scene: Scene, predictor: PredictorSpec,
                  learn: float) -> None:
-        self.policy = replace(policy, layout=layout_scene.layout)
+        self.policy = replace(policy, layout=scene.layout)
         self.predictor = predictor
         self.k = self.policy.layout.n_channels
         self.learn = learn
@@ -237,7 +238,9 @@ class _Agent:
         changes = (prediction.changes[0] if prediction is not None
                    else predict(new_state.estimator, q)[0])
         idx = int(dec.index[0])
-        return _Outcome(dec.setpoint[0], idx, changes, ranges + changes[idx], ranges)
+        # as the selection reads them: a NaN change of a measured range counts as no change
+        predicted = ranges + np.nan_to_num(changes[idx], nan=0.0)
+        return _Outcome(dec.setpoint[0], idx, changes, predicted, ranges)
 
     def continuing(self, direction: FloatArray) -> float:
         """Predicted change of the first range for a move along ``direction``, m."""
