@@ -175,9 +175,15 @@ def test_small_search_records_every_simulation_and_is_deterministic(tmp_path: Pa
     values = [r["robustness"] for r in rows]
     assert first["best_robustness"] == min(values)
     assert first["violations"] == sum(v < 0 for v in values)
-    for name in ("evaluations.jsonl", "summary.json"):
-        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-    assert json.loads((tmp_path / "a" / "summary.json").read_text()) == first == second
+    name = "evaluations.jsonl"
+    assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+    def results(summary: dict) -> dict:  # the provenance holds the time of writing
+        return {k: v for k, v in summary.items() if k != "provenance"}
+
+    saved = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert results(saved) == results(first) == results(second)
+    assert saved == first
 
 
 def test_counterexamples_are_shrunk_saved_and_replay(tmp_path: Path) -> None:
