@@ -18,11 +18,12 @@ that is a file) gives a one-line error on stderr and exit status 2, never a trac
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from analysis.engine.io import dumps_json
 
 __all__ = ["build_parser", "main"]
 
@@ -41,18 +42,21 @@ def _out_dir(text: str) -> Path:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from analysis.studies.demo import run_demo
 
-    print(json.dumps(run_demo(seed=args.seed), indent=2))
+    if args.seed < 0:
+        raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
+    print(dumps_json(run_demo(seed=args.seed)))
     return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
+    from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
     from analysis.engine.loop import simulate
-    from analysis.engine.results import atomic_write_text, provenance
+    from analysis.engine.results import provenance
     from analysis.report.plots import save_run_figures
     from analysis.studies.reproduce import summary_rows
 
-    out = _out_dir(args.out)
+    out_path = _out_dir(args.out)
     cfg = load_scenario(args.scenario)
     overrides: dict[str, Any] = dict(parse_override(s) for s in args.set)
     if args.drones is not None:
@@ -61,17 +65,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if not args.duration > 0:
             raise CliError(f"--duration must be > 0 s, got {args.duration}")
         overrides["timing.duration"] = args.duration
+    if args.seed < 0:
+        raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.runs < 1:
+        raise CliError(f"--runs must be an integer >= 1, got {args.runs}")
     cfg = apply_overrides(cfg, overrides)
+    figures = [f"{cfg.name}_{kind}.png" for kind in ("metrics", "top", "3d")]
+    out = OutputDir(
+        out_path,
+        command="simulate",
+        force=args.force,
+        planned=["run.npz", "run.json", "summary.json", *figures],
+    )
     seeds = list(range(args.seed, args.seed + args.runs))
     run = simulate(cfg, seeds=seeds, progress=not args.no_progress)
-    out.mkdir(parents=True, exist_ok=True)
-    run.save(out / "run")
     rows = summary_rows(cfg.name, run, cfg)
-    save_run_figures(run, 0, out, cfg.name)
     summary = {"runs": rows, "config": run.config, "provenance": provenance(seeds)}
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    with out.staging() as stage:
+        run.save(stage / "run")
+        save_run_figures(run, 0, stage, cfg.name)
+        atomic_write_text(stage / "summary.json", dumps_json(summary))
     for row in rows:
-        print(json.dumps({k: v for k, v in row.items() if k != "config"}))
+        print(dumps_json({k: v for k, v in row.items() if k != "config"}, indent=None))
     return 0
 
 
@@ -79,7 +94,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from analysis.studies.reproduce import reproduce
 
     out = _out_dir(args.out)
-    summary = reproduce(out, quick=args.quick, progress=not args.no_progress)
+    summary = reproduce(out, quick=args.quick, progress=not args.no_progress, force=args.force)
     for row in summary["runs"]:
         print(
             f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
@@ -93,7 +108,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from analysis.studies.bench import run_bench
 
-    print(json.dumps(run_bench(quick=args.quick, repeats=args.repeats), indent=2))
+    if args.repeats < 1:
+        raise CliError(f"--repeats must be an integer >= 1, got {args.repeats}")
+    result = run_bench(quick=args.quick, repeats=args.repeats, progress=not args.no_progress)
+    print(dumps_json(result))
     return 0
 
 
@@ -108,6 +126,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         executor=executor,
         scheduler=args.scheduler,
+        force=args.force,
     ):
         print(path)
     return 0
@@ -129,8 +148,12 @@ def _study_plan(args: argparse.Namespace) -> Any:
     except ValueError as exc:
         raise CliError(f"--drones expects comma-separated integers ({exc})") from exc
     if args.seeds is not None:
+        if args.seeds < 1:
+            raise CliError(f"--seeds must be an integer >= 1, got {args.seeds}")
         changes["n_seeds"] = args.seeds
     if args.first_seed is not None:
+        if args.first_seed < 0:
+            raise CliError(f"--first-seed must be an integer >= 0, got {args.first_seed}")
         changes["first_seed"] = args.first_seed
     if args.duration is not None:
         changes["duration"] = args.duration
@@ -151,6 +174,7 @@ def _cmd_mitigations(args: argparse.Namespace) -> int:
             executor=executor,
             scheduler=args.scheduler,
             plan=plan,
+            force=args.force,
         )
     )
     return 0
@@ -161,7 +185,11 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
     out = _out_dir(args.out)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
-    print(run_paper(out, quick=args.quick, only=only, progress=not args.no_progress))
+    print(
+        run_paper(
+            out, quick=args.quick, only=only, progress=not args.no_progress, force=args.force
+        )
+    )
     return 0
 
 
@@ -171,6 +199,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
     out = _out_dir(args.out)
     if not args.duration > 0:
         raise CliError(f"--duration must be > 0 s, got {args.duration}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.budget < 1:
+        raise CliError(f"--budget must be an integer >= 1 (simulations), got {args.budget}")
     result = run_falsify(
         args.spec,
         budget=args.budget,
@@ -179,8 +211,9 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
+        force=args.force,
     )
-    print(json.dumps(result, indent=2))
+    print(dumps_json(result))
     return 0
 
 
@@ -188,7 +221,17 @@ def _add_run_options(p: argparse.ArgumentParser, quick_help: str) -> None:
     """The options every long-running command shares: --quick, --out, --no-progress."""
     p.add_argument("--quick", action="store_true", help=quick_help)
     p.add_argument("--out", required=True, help="output directory")
+    _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite files in the output directory that this toolkit did not write "
+        "(only at the paths of this command's own files; nothing else is touched)",
+    )
 
 
 def _add_executor_options(p: argparse.ArgumentParser) -> None:
@@ -233,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a config key, e.g. --set cost.w_sep=120 (repeatable)",
     )
     p.add_argument("--out", required=True, help="output directory")
+    _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
@@ -243,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="closed-loop speed, printed as JSON")
     p.add_argument("--quick", action="store_true", help="shorter cases")
     p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("curves", help="error-vs-noise curves (CSV + PNG)")
@@ -264,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
+    _add_force_option(p)
     p.add_argument("--quick", action="store_true", help="quick versions of every stage")
     p.add_argument(
         "--only",
@@ -281,6 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
     p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
     p.add_argument("--out", required=True, help="output directory")
+    _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_falsify)
     return parser

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,8 +12,12 @@ import pytest
 
 from analysis.cli import build_parser, main
 
+ROOT = Path(__file__).resolve().parent.parent
+
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    # this checkout's package, whatever is installed (cwd is a temporary folder)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run(
         [sys.executable, "-m", "analysis", *args],
         cwd=cwd,
@@ -20,6 +25,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=300,
         check=False,
+        env=env,
     )
 
 
@@ -88,7 +94,7 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
         (["reproduce", "--quick", "--out", "{tmp}/afile"], "is not a directory"),
         (["mitigations", "--variants", "nope", "--out", "{tmp}/o"], "variants must be"),
         (["mitigations", "--drones", "5,x", "--out", "{tmp}/o"], "--drones expects"),
-        (["mitigations", "--seeds", "0", "--out", "{tmp}/o"], "n_seeds must be >= 1"),
+        (["mitigations", "--seeds", "0", "--out", "{tmp}/o"], "--seeds must be an integer >= 1"),
         (["mitigations", "--duration", "-1", "--out", "{tmp}/o"], "duration must be"),
         (
             [

@@ -14,6 +14,7 @@ from hypothesis import given, settings
 import analysis.studies.falsify as falsify_module
 from analysis.cli import main
 from analysis.engine.config import load_scenario
+from analysis.engine.io import OutputDir
 from analysis.engine.loop import spawn_grid
 from analysis.studies.falsify import (
     FalsifyCase,
@@ -184,8 +185,9 @@ def test_counterexamples_are_shrunk_saved_and_replay(tmp_path: Path) -> None:
     # r_tar of 1 mm: every run violates target holding, so every example is a counterexample
     # and shrinking must reach the simplest point of the space.
     out = tmp_path / "cx"
-    (out).mkdir()
-    (out / "counterexample_07.toml").write_text("stale")
+    # a counterexample left by an earlier search in this folder (written by the toolkit) is
+    # replaced; a user's file of that name would be refused (tests/test_io.py)
+    OutputDir(out, command="falsify").write_text("counterexample_07.toml", "stale")
     result = run_falsify(
         "target_holding", budget=4, out_dir=out, progress=False, duration=SHORT,
         space=SearchSpace(n_drones=(3, 4)),

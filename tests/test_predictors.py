@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import time
+import sys
 
 import numpy as np
 import pytest
@@ -194,20 +194,38 @@ def test_parameters_are_validated() -> None:
         make_predictor("ekf", 2, 2, s_thr=0.35, sigma_range=-1.0)
 
 
-@pytest.mark.parametrize("name", ["rls", "ekf"])
-def test_speed_for_960_agents_15_channels(name: str) -> None:
-    """One SPC tick (observe + predict for the 157 candidates) for B = 960, K = 15.
+def _python_calls(pred: object, ranges: np.ndarray, n_agents: int) -> int:
+    """Python-level function calls of one SPC tick (observe + predict), counted exactly."""
+    calls = 0
 
-    Measured about 0.05 s on the development machine; the bound catches a Python loop over
-    agents or channels (14,400 filters), which takes seconds.
+    def count(frame: object, event: str, arg: object) -> None:
+        nonlocal calls
+        calls += event in ("call", "c_call")
+
+    sys.setprofile(count)
+    try:
+        pred.observe(3.0, ranges, np.zeros((n_agents, 3)))  # type: ignore[attr-defined]
+        pred.predict(U)  # type: ignore[attr-defined]
+    finally:
+        sys.setprofile(None)
+    return calls
+
+
+@pytest.mark.parametrize("name", ["rls", "ekf"])
+def test_one_tick_is_vectorised_over_agents_and_channels(name: str) -> None:
+    """One SPC tick for B = 960, K = 15 makes as many Python calls as for B = 4, K = 2.
+
+    A Python loop over agents or channels (14,400 filters) would make at least one call per
+    filter; counting calls instead of timing the tick gives the same answer on a busy
+    machine. (About 0.05 s per tick on the development machine, for scale.)
     """
-    rng = np.random.default_rng(6)
-    B, K = 960, 15
-    pred = make_predictor(name, B, K, s_thr=0.35, sigma_range=0.1)
-    points = _static_scene(rng, B, K)
-    _fly(pred, rng, points, 3.0, sigma=0.1)
-    ranges = np.linalg.norm(points, axis=-1)
-    start = time.perf_counter()
-    pred.observe(3.0, ranges, np.zeros((B, 3)))
-    pred.predict(U)
-    assert time.perf_counter() - start < 1.0
+    counts = []
+    for B, K in ((4, 2), (960, 15)):
+        rng = np.random.default_rng(6)
+        pred = make_predictor(name, B, K, s_thr=0.35, sigma_range=0.1)
+        points = _static_scene(rng, B, K)
+        _fly(pred, rng, points, 3.0, sigma=0.1)
+        counts.append(_python_calls(pred, np.linalg.norm(points, axis=-1), B))
+    small, large = counts
+    assert small > 0
+    assert large <= small + 50 < 960 * 15

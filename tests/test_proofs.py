@@ -1,10 +1,12 @@
-"""Tests of analysis.formal.proofs: the z3 claims, each within a solver time limit.
+"""Tests of analysis.formal.proofs: the z3 claims, each within a solver resource limit.
 
 Counterexamples are re-checked here in exact rational arithmetic, independently of z3.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from fractions import Fraction
 
 import pytest
@@ -22,8 +24,6 @@ from analysis.formal.proofs import (
     two_agent_collapse,
     two_agent_dead_band,
 )
-
-TIMEOUT_MS = 20_000  # per solver call; an "unknown" answer fails the proof tests
 
 
 def cost(x: Fraction, m: dict[str, Fraction]) -> Fraction:
@@ -46,20 +46,20 @@ def test_authors_instance_inside_general_ranges():
 
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_equilibrium_is_off_the_floor(ranges):
-    assert equilibrium_right_of_floor(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+    assert equilibrium_right_of_floor(ranges).status == "proved"
 
 
 @pytest.mark.parametrize("cos_min", [1.0, 0.88])
 def test_two_agent_above_proved(cos_min):
     """Above d_eq + eps_q the argmin shortens d (general ranges, so the authors' too)."""
-    res = two_agent_above(GENERAL, cos_min=cos_min, timeout_ms=TIMEOUT_MS)
+    res = two_agent_above(GENERAL, cos_min=cos_min)
     assert res.status == "proved", res
     assert [s.status for s in res.steps] == ["proved", "proved"]
 
 
 def test_two_agent_dead_band_counterexample():
     """Just above d_eq no line-of-sight move beats holding: the lemma needs its margin."""
-    res = two_agent_dead_band(GENERAL, timeout_ms=TIMEOUT_MS)
+    res = two_agent_dead_band(GENERAL)
     assert res.status == "counterexample"
     m = res.exact
     d = m["d"]
@@ -80,7 +80,7 @@ def test_dead_band_of_the_authors_instance_exact():
 
 
 def test_margin_zero_breaks_the_above_proof():
-    res = two_agent_above(GENERAL, margin_factor=0.0, timeout_ms=TIMEOUT_MS)
+    res = two_agent_above(GENERAL, margin_factor=0.0)
     assert res.status == "unknown"
     assert res.steps[1].status == "counterexample"
 
@@ -88,13 +88,13 @@ def test_margin_zero_breaks_the_above_proof():
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_two_agent_below_proved(ranges):
     """Between the floor reach and d_eq - eps_q the argmin lengthens d."""
-    res = two_agent_below(ranges, timeout_ms=TIMEOUT_MS)
+    res = two_agent_below(ranges)
     assert res.status == "proved", [(s.name, s.status) for s in res.steps]
 
 
 def test_two_agent_below_fails_deep_inside_the_barrier():
     """The seed's step 4 fails for d <= a - n_q eps_q: a genuine counterexample."""
-    res = two_agent_below(AUTHORS, d_lo=0.14, timeout_ms=TIMEOUT_MS)
+    res = two_agent_below(AUTHORS, d_lo=0.14)
     assert res.status == "counterexample"
     m = res.exact
     d, eps = m["d"], m["eps_q"]
@@ -108,17 +108,17 @@ def test_two_agent_below_fails_deep_inside_the_barrier():
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_collapse_proved(ranges):
     """Deep inside the floor the argmin heads straight for the neighbour."""
-    assert two_agent_collapse(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+    assert two_agent_collapse(ranges).status == "proved"
 
 
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_barrier_triangle_proved(ranges):
-    assert barrier_triangle(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+    assert barrier_triangle(ranges).status == "proved"
 
 
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_barrier_argmin_near_floor_counterexample(ranges):
-    res = barrier_argmin_near_floor(ranges, timeout_ms=TIMEOUT_MS)
+    res = barrier_argmin_near_floor(ranges)
     assert res.status == "counterexample"
     m = res.exact
     r_in, x = m["r_in"], m["x"]
@@ -129,14 +129,43 @@ def test_barrier_argmin_near_floor_counterexample(ranges):
 
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_barrier_argmin_clear_proved(ranges):
-    assert barrier_argmin_clear(ranges, timeout_ms=TIMEOUT_MS).status == "proved"
+    assert barrier_argmin_clear(ranges).status == "proved"
 
 
-def test_timeout_gives_unknown():
-    """The authors' point instance of the far-side claim is slow for nlsat: 1 ms is too short."""
-    res = two_agent_above(AUTHORS, timeout_ms=1)
+def test_a_small_resource_limit_gives_unknown():
+    """The same claim that is proved under the default limit is unknown under a tiny one."""
+    res = two_agent_above(GENERAL, rlimit=1000)
     assert res.status == "unknown"
-    assert not res.proved
+    assert not res.proved and res.rlimit == 1000
+
+
+def _spin(seconds: float) -> subprocess.Popen[bytes]:
+    """A second process that keeps one core busy (the load that made timeouts flaky)."""
+    code = f"import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass"
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+def test_status_and_resources_are_a_function_of_the_claim():
+    """Twice, then under two busy processes: same status, same resource count.
+
+    The claim spends 1.6 million resource units (about a second of solver time); under a
+    wall-clock limit its status would depend on how busy the machine is.
+    """
+    first = two_agent_above(GENERAL)
+    second = two_agent_above(GENERAL)
+    busy = [_spin(120.0), _spin(120.0)]
+    try:
+        loaded = two_agent_above(GENERAL)
+    finally:
+        for proc in busy:
+            proc.kill()
+            proc.wait()
+    assert first.status == second.status == loaded.status == "proved"
+    assert first.resources == second.resources == loaded.resources > 1000
+    assert [s.resources for s in first.steps] == [s.resources for s in loaded.steps]
+    # and a claim with a counterexample returns the same model each time
+    a, b = two_agent_dead_band(GENERAL), two_agent_dead_band(GENERAL)
+    assert a.status == b.status == "counterexample" and a.exact == b.exact
 
 
 @pytest.mark.parametrize(

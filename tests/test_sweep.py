@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -313,3 +316,75 @@ def test_keyboard_interrupt_in_a_worker_process_then_resume(tmp_path):
     assert res.n_skipped == len(finished) and res.n_computed == 6 - len(finished)
     assert len(_calls(log)) == before + res.n_computed
     assert res.ok
+
+
+# --- orphans --------------------------------------------------------------------------------
+
+_SLOW_POINT = '''
+import os, pathlib, time
+
+def slow(overrides, seed):
+    pathlib.Path(os.environ["SWEEP_MARKS"], f"started-{os.getpid()}").touch()
+    time.sleep(600)
+    return {"seed": seed}
+'''
+
+_SWEEP_SCRIPT = '''
+import os
+from analysis.engine.sweep import run_sweep
+from slowpoint import slow
+run_sweep(slow, {}, [0, 1, 2, 3], os.environ["SWEEP_OUT"], executor="process", workers=2,
+          progress=False)
+'''
+
+
+def _group_alive(pgid: int) -> list[int]:
+    """Pids of the processes of group ``pgid`` that are not zombies (Linux /proc)."""
+    alive = []
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat_file.read_text()
+        except OSError:
+            continue
+        # fields after the parenthesised command: state, ppid, pgrp, ...
+        fields = text[text.rindex(")") + 2 :].split()
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(int(stat_file.parent.name))
+    return alive
+
+
+def _poll(condition: Callable[[], bool], bound: float) -> bool:
+    """Wait for ``condition`` up to ``bound`` seconds (generous; not a timing assertion)."""
+    end = time.monotonic() + bound
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return condition()
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_sigkill_of_the_parent_leaves_no_pool_worker(tmp_path: Path) -> None:
+    (tmp_path / "slowpoint.py").write_text(_SLOW_POINT)
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    root = Path(__file__).resolve().parent.parent
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(tmp_path), str(root)]),
+        "SWEEP_MARKS": str(marks),
+        "SWEEP_OUT": str(tmp_path / "sweep"),
+    }
+    proc = subprocess.Popen([sys.executable, "-c", _SWEEP_SCRIPT], env=env,
+                            start_new_session=True)
+    pgid = proc.pid
+    try:
+        assert _poll(lambda: len(list(marks.iterdir())) == 2, 120.0), "workers never started"
+        workers = [int(p.name.split("-")[1]) for p in marks.iterdir()]
+        assert set(workers) <= set(_group_alive(pgid))  # the test can see them
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert _poll(lambda: not _group_alive(pgid), 30.0), _group_alive(pgid)
+    finally:
+        for pid in _group_alive(pgid):
+            os.kill(pid, signal.SIGKILL)

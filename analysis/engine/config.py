@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -36,6 +37,7 @@ __all__ = [
     "SimConfig",
     "TimingSection",
     "apply_overrides",
+    "config_from_json",
     "config_keys",
     "config_to_dict",
     "load_scenario",
@@ -539,6 +541,36 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
     flat = _flatten(table)
     flat.setdefault("name", path.stem)
     return apply_overrides(SimConfig(), flat)
+
+
+def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Undo the strict-JSON form of :func:`config_to_dict`: ``null`` floats become ``inf``.
+
+    Strict JSON has no infinity (:func:`analysis.engine.io.strict_json` writes ``null``); the
+    only non-finite values a config holds are unlimited ranges (``range.max_range``,
+    ``altimeter.max_range``, m), so a ``null`` where the config's field is a float is read
+    back as ``+inf``. Other values are returned as they are.
+
+    Examples
+    --------
+    >>> config_from_json({"altimeter": {"max_range": None, "sigma": 0.01}})["altimeter"]
+    {'max_range': inf, 'sigma': 0.01}
+    """
+    hints = {
+        f.name: typing.get_type_hints(type(section))
+        for f in dataclasses.fields(SimConfig)
+        if dataclasses.is_dataclass(section := getattr(SimConfig(), f.name))
+    }
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping) and key in hints:
+            out[key] = {
+                k: math.inf if v is None and hints[key].get(k) is float else v
+                for k, v in value.items()
+            }
+        else:
+            out[key] = value
+    return out
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:

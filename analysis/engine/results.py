@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.engine.io import atomic_write_text, dumps_json, file_mode
+
 __all__ = ["FlockRun", "atomic_write_text", "provenance", "run_summary"]
 
 _ARRAY_FIELDS = (
@@ -44,26 +46,6 @@ def provenance(seeds: list[int] | None = None) -> dict[str, Any]:
     if seeds is not None:
         info["seeds"] = [int(s) for s in seeds]
     return info
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclass
@@ -129,7 +111,8 @@ class FlockRun:
         """Save to ``path`` (``.npz``) and ``path`` with suffix ``.json``; returns the npz path.
 
         Both files are written to temporary names first and renamed, so a crash leaves either
-        the old files or the new ones.
+        the old files or the new ones. The JSON is strict: a non-finite config value (e.g.
+        ``altimeter.max_range = inf``) is written as ``null``.
         """
         npz = Path(path).with_suffix(".npz")
         npz.parent.mkdir(parents=True, exist_ok=True)
@@ -137,7 +120,7 @@ class FlockRun:
         os.close(fd)
         try:
             np.savez_compressed(tmp, **{name: getattr(self, name) for name in _ARRAY_FIELDS})
-            os.chmod(tmp, 0o666 & ~_umask())
+            os.chmod(tmp, file_mode())
             os.replace(tmp, npz)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -150,14 +133,17 @@ class FlockRun:
             "radius_thr": self.radius_thr,
             "wall_seconds": self.wall_seconds,
         }
-        atomic_write_text(npz.with_suffix(".json"), json.dumps(meta, indent=2))
+        atomic_write_text(npz.with_suffix(".json"), dumps_json(meta))
         return npz
 
     @classmethod
     def load(cls, path: str | Path) -> FlockRun:
         """Load a run saved by :meth:`save` (no pickle involved)."""
         npz = Path(path).with_suffix(".npz")
+        from analysis.engine.config import config_from_json
+
         meta = json.loads(npz.with_suffix(".json").read_text(encoding="utf-8"))
+        meta["config"] = config_from_json(meta["config"])
         with np.load(npz, allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS}
         return cls(**arrays, **meta)

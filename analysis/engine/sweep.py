@@ -15,7 +15,9 @@ Three executors run the points: ``"serial"`` (in this process), ``"process"`` (a
 distributed cluster, optional extra ``dist``). Results are written by the calling process,
 so a remote Dask cluster needs no shared file system. The function must be a module-level
 callable (so that it pickles) and deterministic in ``(overrides, seed)``; then the rows are
-identical whatever the executor.
+identical whatever the executor. Workers of the process pool exit on their own within a
+fraction of a second when the sweep's process dies, even by SIGKILL (no orphans left waiting
+on a pipe).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -40,6 +43,8 @@ from typing import Any
 
 import numpy as np
 from tqdm import tqdm
+
+from analysis.engine.io import file_mode
 
 __all__ = [
     "SweepPoint",
@@ -280,6 +285,7 @@ def _write_json_atomic(path: Path, payload: Mapping[str, Any]) -> None:
             json.dump(payload, fh, indent=1, sort_keys=True, allow_nan=False)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, file_mode())  # mkstemp makes 0600; follow the umask like open() does
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -336,10 +342,47 @@ def _iter_dask(
             cluster.close()
 
 
+def _parent_gone(parent_pid: int, first_ppid: int) -> bool:
+    """True once the sweep's process has exited (this worker was re-parented, or it is gone)."""
+    if os.getppid() != first_ppid:
+        return True
+    try:
+        os.kill(parent_pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # a process of another user now has that id
+        return True
+    return False
+
+
+def _exit_with_parent(parent_pid: int, interval: float = 0.2) -> None:
+    """Pool-worker initializer: end this worker soon after the sweep's process dies.
+
+    A worker of :class:`~concurrent.futures.ProcessPoolExecutor` otherwise waits for work on
+    a pipe that it holds open itself, for ever, when its parent is killed (SIGKILL, the
+    out-of-memory killer) and cannot shut the pool down. A daemon thread checks every
+    ``interval`` seconds whether the parent is still there and calls :func:`os._exit` when it
+    is not, whatever the worker is doing (a point in progress is lost; it has not been
+    written and the next run computes it again).
+    """
+    first_ppid = os.getppid()
+
+    def watch() -> None:
+        while not _parent_gone(parent_pid, first_ppid):
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _iter_process(
     fn: PointFn, todo: list[SweepPoint], workers: int | None
 ) -> Iterator[tuple[SweepPoint, dict[str, Any]]]:
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers or os.cpu_count() or 1,
+        initializer=_exit_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         pending: dict[Future[dict[str, Any]], SweepPoint] = {
             pool.submit(_call_point, fn, p.overrides, p.seed): p for p in todo
         }

@@ -27,10 +27,12 @@ The solver
 ----------
 ``max(., zero_hat)`` is split into its two branches by hand and every branch is a
 conjunction of polynomial (in)equalities over the reals, decided by z3's complete nlsat
-procedure (``qfnra-nlsat``) within a timeout. A claim is *proved* when the negation of
-every branch is unsatisfiable, has a *counterexample* when one branch is satisfiable (the
-model is returned) and is *unknown* when a branch times out. Composite claims list their
-steps.
+procedure (``qfnra-nlsat``) within a resource limit (z3's ``rlimit``, a count of solver
+operations, not a time). A claim is *proved* when the negation of every branch is
+unsatisfiable, has a *counterexample* when one branch is satisfiable (the model is returned)
+and is *unknown* when a branch exhausts its resource limit. The status is a function of the
+claim, its parameter ranges, ``rlimit`` and the z3 version only: the same on a quiet and on
+a busy machine. Composite claims list their steps.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ import z3
 __all__ = [
     "AUTHORS",
     "GENERAL",
+    "RLIMIT",
     "ParameterRanges",
     "ProofResult",
     "barrier_argmin_clear",
@@ -135,6 +138,17 @@ class ParameterRanges:
 
 
 #: The authors' 2023 parameter set (reference.md, table of Sec. 1) as a point instance.
+RLIMIT = 200_000_000
+"""Default z3 resource limit per solver call (z3 ``rlimit`` units).
+
+The largest claim of :func:`run_all` and of the tests, ``two_agent_below(GENERAL,
+d_lo=2 r_drone)``, spends 22.7 million units over all its calls with z3 5.5.0 (measured
+with ``rlimit=0``, i.e. unlimited, over every claim: ``ProofResult.resources``); the limit is
+about nine times that. Resource units are not seconds: the authors' point instance of
+:func:`two_agent_above` spends 0.4 million units in about 14 s, the general one 1.6 million in
+about 1 s.
+"""
+
 AUTHORS = ParameterRanges(
     w_coh=(30.0, 30.0),
     w_sep=(100.0, 100.0),
@@ -166,7 +180,8 @@ class ProofResult:
     name
         Identifier of the claim.
     status
-        ``"proved"``, ``"counterexample"`` or ``"unknown"`` (a solver call timed out).
+        ``"proved"``, ``"counterexample"`` or ``"unknown"`` (a solver call ran out of its
+        resource limit ``rlimit``, or a step of a composite failed).
     claim
         The statement, in words and symbols.
     ranges
@@ -176,7 +191,8 @@ class ProofResult:
         w_sep / w_coh), ``a`` (= 2 r_drone + chi_sep, m), ``zero_hat``, ``eps_q``, ``d_eq``
         and the claim's own variables (ranges in m). Empty otherwise.
     seconds
-        Wall time of all solver calls, s.
+        Wall time of all solver calls, s: for information only, the status never depends
+        on it.
     steps
         Sub-claims of a composite claim (each a ProofResult). A composite whose step has a
         counterexample is ``"unknown"`` (the proof failed, the claim may still hold) and
@@ -184,6 +200,11 @@ class ProofResult:
     exact
         The counterexample's values as exact fractions (algebraic values such as ``d_eq``
         rounded to 20 digits), for checking it independently.
+    rlimit
+        The z3 resource limit of each solver call (z3 ``rlimit`` units, dimensionless).
+    resources
+        z3 resource units the calls spent in all (deterministic for a claim and a z3
+        version; :data:`RLIMIT` is set well above the largest).
     """
 
     name: str
@@ -194,6 +215,8 @@ class ProofResult:
     seconds: float = 0.0
     steps: tuple[ProofResult, ...] = ()
     exact: dict[str, Fraction] = field(default_factory=dict, repr=False)
+    rlimit: int = 0
+    resources: int = 0
 
     @property
     def proved(self) -> bool:
@@ -284,6 +307,17 @@ class _Vars:
                 "k": self.k}
 
 
+def _resources_spent() -> int:
+    """z3's cumulative resource counter of the main context (``rlimit count``).
+
+    Every solver call adds the units it spent; a call with ``rlimit = n`` gives up after ``n``
+    units counted from where the counter stood when it started. The count depends only on
+    the formula and the z3 version, not on the machine's load.
+    """
+    stats = z3.Solver().statistics()
+    return int(stats.get_key_value("rlimit count")) if "rlimit count" in stats.keys() else 0
+
+
 def _decide(
     name: str,
     claim: str,
@@ -291,7 +325,7 @@ def _decide(
     extra_hyps: Sequence[z3.BoolRef],
     branches: Sequence[tuple[list[z3.BoolRef], z3.BoolRef]],
     shown: dict[str, z3.ArithRef],
-    timeout_ms: int,
+    rlimit: int,
     *,
     smt: bool = False,
 ) -> ProofResult:
@@ -302,12 +336,15 @@ def _decide(
     """
     start = time.perf_counter()
     status = "proved"
+    used = 0
     exact: dict[str, Fraction] = {}
     for cond, negated in branches:
         solver = z3.Solver() if smt else z3.Tactic("qfnra-nlsat").solver()
-        solver.set("timeout", int(timeout_ms))
+        solver.set("rlimit", int(rlimit))
         solver.add(*v.hyps, *extra_hyps, *cond, negated)
+        before = _resources_spent()
         answer = solver.check()
+        used += _resources_spent() - before
         if answer == z3.sat:
             m = solver.model()
             exact = {key: _value(m.eval(expr, model_completion=True))
@@ -318,7 +355,7 @@ def _decide(
             status = "unknown"
     model = {key: float(val) for key, val in exact.items()}
     return ProofResult(name, status, claim, v.ranges, model, time.perf_counter() - start,
-                       exact=exact)
+                       exact=exact, rlimit=int(rlimit), resources=used)
 
 
 def _compose(name: str, claim: str, ranges: ParameterRanges,
@@ -334,11 +371,12 @@ def _compose(name: str, claim: str, ranges: ParameterRanges,
     else:
         status, model, exact = "proved", {}, {}
     return ProofResult(name, status, claim, ranges, model, sum(s.seconds for s in steps),
-                       tuple(steps), exact)
+                       tuple(steps), exact, rlimit=max((s.rlimit for s in steps), default=0),
+                       resources=sum(s.resources for s in steps))
 
 
 def equilibrium_right_of_floor(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Prove ``d_eq - a > zero_hat``: the equilibrium is not in the floored region.
 
@@ -352,7 +390,7 @@ def equilibrium_right_of_floor(
     v = _Vars(ranges)
     return _decide(
         "equilibrium_right_of_floor", "d_eq - (2 r_drone + chi_sep) > zero_hat", v, [],
-        [([], v.de - v.a <= v.z)], {}, timeout_ms,
+        [([], v.de - v.a <= v.z)], {}, rlimit,
     )
 
 
@@ -361,7 +399,7 @@ def two_agent_above(
     *,
     margin_factor: float = 1.0,
     cos_min: float = 1.0,
-    timeout_ms: int = 20_000,
+    rlimit: int = RLIMIT,
 ) -> ProofResult:
     """Two-agent lemma, far side: above ``d_eq + margin`` the argmin shortens the range.
 
@@ -381,8 +419,8 @@ def two_agent_above(
         Margin in units of eps_q, >= 0.
     cos_min
         Lower bound on the cosine of the step's angle to the line of sight, in (0, 1].
-    timeout_ms
-        Solver timeout per branch, ms.
+    rlimit
+        z3 resource limit per solver call (``rlimit`` units, see :data:`RLIMIT`).
 
     Examples
     --------
@@ -402,20 +440,20 @@ def two_agent_above(
         "=> d - eps_q <= y < d",
         v, [*far, ct >= _q(cos_min), ct <= 1, y >= 0,
             y * y == d * d - 2 * d * v.eps * ct + v.eps * v.eps],
-        [([], z3.Or(y < d - v.eps, y >= d))], {"d": d, "y": y}, timeout_ms,
+        [([], z3.Or(y < d - v.eps, y >= d))], {"d": d, "y": y}, rlimit,
     )
     cost = _decide(
         "above: cost",
         f"d >= d_eq + {margin_factor} eps_q, d - eps_q <= y < d <= r => c(y) < c(r)",
         v, [*far, y >= d - v.eps, y < d, r >= d], v.cost_cases(y, r),
-        {"d": d, "r": r, "y": y}, timeout_ms,
+        {"d": d, "r": r, "y": y}, rlimit,
     )
     claim = (f"d >= d_eq + {margin_factor} eps_q, one step at cos(theta) >= {cos_min} to the "
              "line of sight (range y) => y < d and c(y) < c(r) for all r >= d")
     return _compose("two_agent_above", claim, ranges, [geometry, cost])
 
 
-def _decreasing_below_equilibrium(v: _Vars, timeout_ms: int) -> list[ProofResult]:
+def _decreasing_below_equilibrium(v: _Vars, rlimit: int) -> list[ProofResult]:
     """c strictly decreases on (a + zero_hat, d_eq]: identity plus sign lemma."""
     r, y = z3.Reals("r y")
     ur, uy = r - v.a, y - v.a
@@ -425,11 +463,11 @@ def _decreasing_below_equilibrium(v: _Vars, timeout_ms: int) -> list[ProofResult
         "(c(y) - c(r)) (r-a)^2 (y-a)^2 = (y - r) G(r, y) off the floor",
         v, [ur > v.z, uy > v.z],
         [([], (y * y - r * r) * ur * ur * uy * uy + v.k * (ur * ur - uy * uy) != (y - r) * g)],
-        {"r": r, "y": y}, timeout_ms,
+        {"r": r, "y": y}, rlimit,
     )
     sign = _decide(
         "decreasing: sign", "a + zero_hat < r < y <= d_eq => G(r, y) < 0",
-        v, [ur > v.z, y > r, y <= v.de], [([], g >= 0)], {"r": r, "y": y}, timeout_ms,
+        v, [ur > v.z, y > r, y <= v.de], [([], g >= 0)], {"r": r, "y": y}, rlimit,
     )
     return [identity, sign]
 
@@ -439,7 +477,7 @@ def two_agent_below(
     *,
     margin_factor: float = 1.0,
     d_lo: float | None = None,
-    timeout_ms: int = 20_000,
+    rlimit: int = RLIMIT,
 ) -> ProofResult:
     """Two-agent lemma, near side: below ``d_eq - margin`` the argmin lengthens the range.
 
@@ -482,40 +520,40 @@ def two_agent_below(
         negated = z3.And(*[z3.Not(v.cost_lt(d + n * v.eps, rn))
                            for n, rn in zip(range(1, n_q + 1), rs, strict=True)])
         return _decide("two_agent_below", claim, v, hyps, [([], negated)],
-                       {**shown, **{f"r{n}": rn for n, rn in enumerate(rs, 1)}}, timeout_ms,
+                       {**shown, **{f"r{n}": rn for n, rn in enumerate(rs, 1)}}, rlimit,
                        smt=True)
 
-    steps = _decreasing_below_equilibrium(v, timeout_ms)
+    steps = _decreasing_below_equilibrium(v, rlimit)
     y = d + v.eps
     steps.append(_decide(
         "below: one step away, r floored",
         "a + zero_hat <= d <= d_eq - margin, r <= a + zero_hat => c(d + eps_q) < c(r)",
         v, [*common, d >= v.a + v.z, r - v.a <= v.z],
-        [b for b in v.cost_cases(y, r)], shown, timeout_ms,
+        [b for b in v.cost_cases(y, r)], shown, rlimit,
     ))
     steps.append(_decide(
         "below: one step away stays left of d_eq",
         "d <= d_eq - margin => r < d + eps_q <= d_eq", v, common,
-        [([], z3.Or(y > v.de, r >= y))], shown, timeout_ms,
+        [([], z3.Or(y > v.de, r >= y))], shown, rlimit,
     ))
     covering = [z3.And(d + n * v.eps - v.a >= 2 * v.z, d + n * v.eps - v.a <= v.eps + 2 * v.z)
                 for n in range(1, n_q + 1)]
     steps.append(_decide(
         "below: covering", "d in [a - n_q eps_q + 2 zero_hat, a + zero_hat] => some n <= n_q "
         "has d + n eps_q - a in [2 zero_hat, eps_q + 2 zero_hat]",
-        v, [d >= lo, d <= v.a + v.z], [([], z3.Not(z3.Or(*covering)))], shown, timeout_ms,
+        v, [d >= lo, d <= v.a + v.z], [([], z3.Not(z3.Or(*covering)))], shown, rlimit,
     ))
     steps.append(_decide(
         "below: reach beyond the floor",
         "r <= d <= a + zero_hat, x - a in [2 zero_hat, eps_q + 2 zero_hat] => c(x) < c(r)",
         v, [*common, d <= v.a + v.z, x - v.a >= 2 * v.z, x - v.a <= v.eps + 2 * v.z],
-        v.cost_cases(x, r), {**shown, "x": x}, timeout_ms,
+        v.cost_cases(x, r), {**shown, "x": x}, rlimit,
     ))
     return _compose("two_agent_below", claim, ranges, steps)
 
 
 def two_agent_dead_band(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Search: does the argmin leave the zero move for every d above d_eq?
 
@@ -536,12 +574,12 @@ def two_agent_dead_band(
     return _decide(
         "two_agent_dead_band",
         "d > d_eq => exists n <= n_q: c(d - n eps_q) < c(d)",
-        v, [d > v.de], [([], negated)], {"d": d}, timeout_ms, smt=True,
+        v, [d > v.de], [([], negated)], {"d": d}, rlimit, smt=True,
     )
 
 
 def two_agent_collapse(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Finding: deep inside the floor the argmin moves straight at the neighbour.
 
@@ -564,12 +602,12 @@ def two_agent_collapse(
         "n_q eps_q <= d <= a + zero_hat - n_q eps_q => c(d - n_q eps_q) < c(x) "
         "for all x in (d - n_q eps_q, d + n_q eps_q]",
         v, [d >= s, d + s <= v.a + v.z, x > d - s, x <= d + s],
-        v.cost_cases(d - s, x), {"d": d, "x": x}, timeout_ms,
+        v.cost_cases(d - s, x), {"d": d, "x": x}, rlimit,
     )
 
 
 def barrier_triangle(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Separation barrier, geometric part: no candidate can reach the barrier from afar.
 
@@ -590,7 +628,7 @@ def barrier_triangle(
     cross = (py * qz - pz * qy) ** 2 + (pz * qx - px * qz) ** 2 + (px * qy - py * qx) ** 2
     lagrange = _decide(
         "barrier: Lagrange identity", "|p|^2 |q|^2 - (p.q)^2 = |p x q|^2 (so (p.q)^2 <= d^2 |q|^2)",
-        v, [], [([], norms - (px * qx + py * qy + pz * qz) ** 2 != cross)], {}, timeout_ms,
+        v, [], [([], norms - (px * qx + py * qy + pz * qz) ** 2 != cross)], {}, rlimit,
         smt=True,
     )
     reduced = _decide(
@@ -599,14 +637,14 @@ def barrier_triangle(
         "r^2 = d^2 - 2 p.q + |q|^2, r >= 0 => r > a",
         v, [d >= 0, d > v.a + s, sq >= 0, sq <= s, dot * dot <= d * d * sq * sq,
             r >= 0, r * r == d * d - 2 * dot + sq * sq],
-        [([], r <= v.a)], {"d": d, "r": r}, timeout_ms,
+        [([], r <= v.a)], {"d": d, "r": r}, rlimit,
     )
     return _compose("barrier_triangle", "d > a + n_q eps_q, |q| <= n_q eps_q => |p - q| > a",
                     ranges, [lagrange, reduced])
 
 
 def barrier_argmin_near_floor(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Search: can the argmin pick a range inside the barrier while one outside exists?
 
@@ -629,12 +667,12 @@ def barrier_argmin_near_floor(
         "barrier_argmin_near_floor",
         "r_in <= a < x => c(x) < c(r_in)",
         v, [d >= 0, r >= 0, r >= d - s, r <= v.a, x > v.a, x <= d + s],
-        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, timeout_ms,
+        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, rlimit,
     )
 
 
 def barrier_argmin_clear(
-    ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
     """Separation barrier, cost part: an alternative at least 2 zero_hat outside wins.
 
@@ -654,11 +692,11 @@ def barrier_argmin_clear(
         "barrier_argmin_clear",
         "r_in <= a, a + 2 zero_hat <= x => c(x) < c(r_in)",
         v, [d >= 0, r >= 0, r >= d - s, r <= v.a, x >= v.a + 2 * v.z, x <= d + s],
-        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, timeout_ms,
+        v.cost_cases(x, r), {"d": d, "r_in": r, "x": x}, rlimit,
     )
 
 
-def run_all(ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000) -> list[ProofResult]:
+def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[ProofResult]:
     """Every claim of this module over ``ranges`` (the report of papers/formal_notes.md).
 
     Examples
@@ -667,14 +705,14 @@ def run_all(ranges: ParameterRanges = AUTHORS, *, timeout_ms: int = 20_000) -> l
     ['proved', 'proved']
     """
     return [
-        equilibrium_right_of_floor(ranges, timeout_ms=timeout_ms),
-        two_agent_above(ranges, timeout_ms=timeout_ms),
-        two_agent_above(ranges, cos_min=0.88, timeout_ms=timeout_ms),
-        two_agent_dead_band(ranges, timeout_ms=timeout_ms),
-        two_agent_below(ranges, timeout_ms=timeout_ms),
-        two_agent_below(ranges, d_lo=2 * ranges.r_drone[0], timeout_ms=timeout_ms),
-        two_agent_collapse(ranges, timeout_ms=timeout_ms),
-        barrier_triangle(ranges, timeout_ms=timeout_ms),
-        barrier_argmin_near_floor(ranges, timeout_ms=timeout_ms),
-        barrier_argmin_clear(ranges, timeout_ms=timeout_ms),
+        equilibrium_right_of_floor(ranges, rlimit=rlimit),
+        two_agent_above(ranges, rlimit=rlimit),
+        two_agent_above(ranges, cos_min=0.88, rlimit=rlimit),
+        two_agent_dead_band(ranges, rlimit=rlimit),
+        two_agent_below(ranges, rlimit=rlimit),
+        two_agent_below(ranges, d_lo=2 * ranges.r_drone[0], rlimit=rlimit),
+        two_agent_collapse(ranges, rlimit=rlimit),
+        barrier_triangle(ranges, rlimit=rlimit),
+        barrier_argmin_near_floor(ranges, rlimit=rlimit),
+        barrier_argmin_clear(ranges, rlimit=rlimit),
     ]

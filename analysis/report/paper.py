@@ -20,43 +20,49 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from analysis.engine.results import atomic_write_text, provenance
+from analysis.engine.io import OutputDir
+from analysis.engine.results import provenance
 
 __all__ = ["STAGES", "run_paper", "write_reproduction"]
 
 STAGES = ("reproduce", "mitigations", "curves", "falsify", "bench", "proofs")
 
 
-def _stage_reproduce(fig: Path, quick: bool, progress: bool) -> None:
+def _stage_reproduce(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.studies.reproduce import reproduce
 
-    reproduce(fig / "reproduce", quick=quick, progress=progress)
+    reproduce(fig.sub("reproduce"), quick=quick, progress=progress)
 
 
-def _stage_mitigations(fig: Path, quick: bool, progress: bool) -> None:
+def _stage_mitigations(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.studies.mitigations import run_mitigations
 
-    run_mitigations(fig / "mitigations", quick=quick, progress=progress)
+    run_mitigations(fig.sub("mitigations"), quick=quick, progress=progress)
 
 
-def _stage_curves(fig: Path, quick: bool, progress: bool) -> None:
+def _stage_curves(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.studies.curves import run_curves
 
-    run_curves(fig / "curves", quick=quick, progress=progress)
+    run_curves(fig.sub("curves"), quick=quick, progress=progress)
 
 
-def _stage_falsify(fig: Path, quick: bool, progress: bool) -> None:
+def _falsify_budget(quick: bool) -> int:
+    return 8 if quick else 40
+
+
+def _stage_falsify(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.studies.falsify import run_falsify
 
-    run_falsify("safety", budget=8 if quick else 40, out_dir=fig / "falsify", progress=progress)
+    run_falsify(
+        "safety", budget=_falsify_budget(quick), out_dir=fig.sub("falsify"), progress=progress
+    )
 
 
-def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
+def _stage_bench(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.studies.bench import run_bench
 
-    del progress
     # the machine's run-to-run spread is large: three invocations, each a median of five
-    trials = [run_bench(quick=quick, repeats=5) for _ in range(3)]
+    trials = [run_bench(quick=quick, repeats=5, progress=progress) for _ in range(3)]
     result = trials[1]
     for i, case in enumerate(result["cases"]):
         for key in ("rtf", "drone_seconds_per_second"):
@@ -66,10 +72,10 @@ def _stage_bench(fig: Path, quick: bool, progress: bool) -> None:
         case["meets_target"] = all(case[k] >= v for k, v in case["target"].items())
     result["invocations"] = 3
     result["provenance"] = provenance()
-    atomic_write_text(fig / "bench.json", json.dumps(result, indent=2))
+    fig.write_json("bench.json", result)
 
 
-def _stage_proofs(fig: Path, quick: bool, progress: bool) -> None:
+def _stage_proofs(fig: OutputDir, quick: bool, progress: bool) -> None:
     from analysis.formal.proofs import GENERAL, run_all
 
     del quick, progress
@@ -81,10 +87,11 @@ def _stage_proofs(fig: Path, quick: bool, progress: bool) -> None:
                 "status": res.status,
                 "claim": res.claim,
                 "seconds": res.seconds,
+                "rlimit": res.rlimit,
                 "model": {k: str(v) for k, v in (res.model or {}).items()},
             }
         )
-    atomic_write_text(fig / "proofs.json", json.dumps({"proofs": rows}, indent=2))
+    fig.write_json("proofs.json", {"proofs": rows})
 
 
 _RUNNERS = {
@@ -97,19 +104,59 @@ _RUNNERS = {
 }
 
 
+def _planned(stages: Sequence[str], quick: bool, papers: Path) -> tuple[list[str], list[str]]:
+    """Files and folders (relative to ``papers``) that the selected stages write."""
+    from analysis.studies.curves import planned_outputs
+    from analysis.studies.mitigations.run import MITIGATION_FILES, sweep_dir
+    from analysis.studies.reproduce import planned_files
+
+    files, dirs = ["reproduction.md"], []
+    for stage in stages:
+        if stage == "reproduce":
+            files += [f"figures/reproduce/{f}" for f in planned_files(quick)]
+        elif stage == "mitigations":
+            files += [f"figures/mitigations/{f}" for f in MITIGATION_FILES]
+            dirs.append(f"figures/mitigations/{sweep_dir()}")
+        elif stage == "curves":
+            c_files, c_dirs = planned_outputs(quick)
+            files += [f"figures/curves/{f}" for f in c_files]
+            dirs += [f"figures/curves/{d}" for d in c_dirs]
+        elif stage == "falsify":
+            folder = papers / "figures" / "falsify"
+            files += [f"figures/falsify/{f}" for f in ("summary.json", "evaluations.jsonl")]
+            files += [
+                f"figures/falsify/{p.name}"
+                for p in sorted(folder.glob("counterexample_[0-9][0-9].toml"))
+            ]
+        else:
+            files.append(f"figures/{stage}.json")
+    return files, dirs
+
+
 def run_paper(
-    papers: Path, *, quick: bool, only: Sequence[str] | None = None, progress: bool = True
+    papers: Path,
+    *,
+    quick: bool,
+    only: Sequence[str] | None = None,
+    progress: bool = True,
+    force: bool = False,
 ) -> Path:
-    """Run the selected stages (all by default), then write ``papers/reproduction.md``."""
+    """Run the selected stages (all by default), then write ``papers/reproduction.md``.
+
+    Every file a selected stage writes is checked before the first stage runs: a file there
+    that this toolkit did not write (see :mod:`analysis.engine.io`) stops the command with
+    :class:`analysis.engine.io.OutputConflictError` unless ``force``.
+    """
     stages = list(STAGES if not only else only)
     unknown = [s for s in stages if s not in STAGES]
     if unknown:
         raise ValueError(f"unknown stage(s) {unknown}; valid: {', '.join(STAGES)}")
-    fig = papers / "figures"
-    fig.mkdir(parents=True, exist_ok=True)
+    files, dirs = _planned(stages, quick, Path(papers))
+    out = OutputDir(papers, command="paper", force=force, planned=files, planned_dirs=dirs)
+    fig = out.sub("figures")
     for stage in stages:
         _RUNNERS[stage](fig, quick, progress)
-    return write_reproduction(papers)
+    return write_reproduction(papers, out=out)
 
 
 def _load(path: Path) -> Any:
@@ -269,8 +316,12 @@ def _curve_highlights(curves: Path) -> list[str]:
     return out
 
 
-def write_reproduction(papers: Path) -> Path:
-    """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``."""
+def write_reproduction(papers: Path, *, out: OutputDir | None = None) -> Path:
+    """Assemble ``papers/reproduction.md`` from the stage outputs in ``papers/figures``.
+
+    Written through ``out`` (default: a new :class:`analysis.engine.io.OutputDir` of
+    ``papers``), so a ``reproduction.md`` that the toolkit did not write is refused.
+    """
     fig = papers / "figures"
     rep = _load(fig / "reproduce" / "summary.json")
     lines = [
@@ -459,6 +510,6 @@ def write_reproduction(papers: Path) -> Path:
         ]
     else:
         lines += ["(papers/README.md has no findings section)", ""]
-    out = papers / "reproduction.md"
-    atomic_write_text(out, "\n".join(lines))
-    return out
+    if out is None:
+        out = OutputDir(papers, command="paper")
+    return out.write_text("reproduction.md", "\n".join(lines))

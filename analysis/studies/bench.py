@@ -9,8 +9,9 @@ simulated seconds and included in the wall time, so the figures are slightly pes
 from __future__ import annotations
 
 import statistics
+import sys
 import time
-from typing import Any
+from typing import IO, Any
 
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
@@ -43,10 +44,30 @@ def bench_case(cfg: SimConfig, n_runs: int, repeats: int) -> dict[str, Any]:
     }
 
 
-def run_bench(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
-    """All three cases with their targets; returns a JSON-able dict."""
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats}")
+def run_bench(
+    *, quick: bool = False, repeats: int = 3, progress: bool = True, stream: IO[str] | None = None
+) -> dict[str, Any]:
+    """All three cases with their targets; returns a JSON-able dict.
+
+    Parameters
+    ----------
+    quick : bool
+        5 s cases instead of 20 s.
+    repeats : int
+        Timed repeats per case (>= 1); the median counts.
+    progress : bool
+        One line per case on ``stream`` (default stderr) before it starts, so a run of
+        several minutes shows what it is doing; stdout stays the JSON alone.
+    stream : file, optional
+        Where the progress lines go (default ``sys.stderr``).
+
+    Raises
+    ------
+    ValueError
+        ``repeats`` is not an integer >= 1.
+    """
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
     duration = 5.0 if quick else 20.0
     base = apply_overrides(
         load_scenario("aerial-a"), {"timing.duration": duration, "timing.hover_time": 1.0}
@@ -69,7 +90,14 @@ def run_bench(*, quick: bool = False, repeats: int = 3) -> dict[str, Any]:
         ),
     ]
     out: dict[str, Any] = {"cases": []}
-    for name, cfg, n_runs, target in cases:
+    for i, (name, cfg, n_runs, target) in enumerate(cases, 1):
+        if progress:
+            print(
+                f"bench case {i}/{len(cases)}: {name} ({cfg.flock.n_drones} drones x {n_runs} "
+                f"runs, warm-up + {repeats} timed)",
+                file=stream if stream is not None else sys.stderr,
+                flush=True,
+            )
         res = bench_case(cfg, n_runs, repeats)
         res["case"] = name
         res["target"] = target

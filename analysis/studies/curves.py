@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from analysis.engine.config import ConfigError, apply_overrides, load_scenario
+from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
 from analysis.engine.sweep import SweepResult, run_sweep
@@ -45,10 +46,13 @@ from analysis.studies.openloop import run_openloop_curves
 __all__ = [
     "FULL",
     "METRICS",
+    "OPENLOOP_FILES",
     "QUICK",
     "ClosedLoopGrid",
+    "band_caption",
     "closed_loop_point",
     "code_tag",
+    "planned_outputs",
     "plot_closed_loop",
     "run_curves",
     "run_noise_sweep",
@@ -334,6 +338,28 @@ def run_predictor_sweep(
     return summarise(res.rows, by), res, rejected
 
 
+def band_caption(rows: Sequence[Row]) -> str:
+    """What the shaded band of :func:`plot_closed_loop` is, with the real number of seeds.
+
+    With fewer than 10 seeds per cell the 10 % and 90 % quantiles are interpolated between
+    the extremes, so the caption names the count (the quick curves run 2 seeds).
+
+    Examples
+    --------
+    >>> band_caption([{"n_seeds": 2}, {"n_seeds": 2}])
+    'median and 10-90 % quantile band over 2 seeds'
+    >>> band_caption([{"n_seeds": 1}, {"n_seeds": 3}])
+    'median and 10-90 % quantile band over 1-3 seeds per point'
+    """
+    counts = sorted({int(r["n_seeds"]) for r in rows})
+    if not counts:
+        return "no runs"
+    if len(counts) == 1:
+        n = counts[0]
+        return f"median and 10-90 % quantile band over {n} seed{'s' if n != 1 else ''}"
+    return f"median and 10-90 % quantile band over {counts[0]}-{counts[-1]} seeds per point"
+
+
 def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], title: str) -> Path:
     """PNG: one panel per metric of :data:`METRICS` against sigma, median line and 10-90 % band.
 
@@ -375,7 +401,7 @@ def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], 
         ax.set_ylabel(desc, fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
-    fig.suptitle(f"{title} (median and 10-90 % band over seeds)", fontsize=10)
+    fig.suptitle(f"{title} ({band_caption(rows)})", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -415,22 +441,50 @@ def _log(progress: bool, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
 
+OPENLOOP_FILES = (
+    "estimator_error_vs_range_noise.csv",
+    "estimator_error_vs_range_noise.png",
+    "imu_row_error.csv",
+    "imu_row_error.png",
+    "error_vs_s_thr.csv",
+    "error_vs_s_thr_optimum.csv",
+    "error_vs_s_thr.png",
+    "neighbour_motion_bias.csv",
+    "neighbour_motion_bias.png",
+    "consistency.csv",
+)
+_CLOSED_FILES = tuple(
+    f"{name}.{ext}"
+    for name in ("closed_loop_quality_vs_range_noise", "closed_loop_predictors")
+    for ext in ("csv", "png")
+)
+
+
+def planned_outputs(quick: bool) -> tuple[list[str], list[str]]:
+    """Files and sweep folders :func:`run_curves` writes, relative to its output folder."""
+    tag = f"{'_quick' if quick else ''}-{code_tag()}"
+    dirs = [f"sweeps/{_NOISE_DIR}{tag}", f"sweeps/{_PRED_DIR}{tag}"]
+    return [*OPENLOOP_FILES, *_CLOSED_FILES], dirs
+
+
 def run_curves(
-    out_dir: Path,
+    out_dir: Path | OutputDir,
     *,
     quick: bool,
     progress: bool = True,
     executor: str = "process",
     scheduler: str | None = None,
+    force: bool = False,
 ) -> list[Path]:
     """Write every curve of issue 5 (CSV + PNG) and the consistency table into ``out_dir``.
 
     Parameters
     ----------
-    out_dir : Path
-        Output directory; the closed-loop runs go to
-        ``out_dir/sweeps/closed_loop_{noise,predictors}[_quick]-<code_tag()>`` and are reused
-        by a later call with the same code (resume).
+    out_dir : Path or OutputDir
+        Output folder. Only the files and sweep folders of :func:`planned_outputs` are
+        written there (each file moved into place when finished); the closed-loop runs go to
+        ``sweeps/closed_loop_{noise,predictors}[_quick]-<code_tag()>`` and are reused by a
+        later call with the same code (resume).
     quick : bool
         Tiny grids and short runs (:data:`QUICK`, under 3 minutes on 2 cores) instead of
         :data:`FULL`.
@@ -440,60 +494,64 @@ def run_curves(
         Executor of the closed-loop sweeps (:func:`analysis.engine.sweep.run_sweep`): ``"process"``
         (default, one worker per core), ``"serial"`` or ``"dask"`` with the scheduler address
         ``tcp://HOST:PORT``.
+    force : bool
+        Overwrite files (and adopt sweep folders) at those paths that the toolkit did not
+        write.
 
     Returns
     -------
     list of Path
         Every file written (open-loop curves, consistency, curve 5 CSV and PNG).
 
+    Raises
+    ------
+    analysis.engine.io.OutputConflictError
+        A path of :func:`planned_outputs` holds something the toolkit did not write (and
+        ``force`` is False); raised before any computation.
+
     Examples
     --------
     >>> run_curves(Path("/tmp/curves"), quick=True, progress=False)  # doctest: +SKIP
     """
-    out_dir = Path(out_dir)
+    files, dirs = planned_outputs(quick)
+    out = output_dir(out_dir, command="curves", force=force, planned=files, planned_dirs=dirs)
     grid = QUICK if quick else FULL
-    tag = f"{'_quick' if quick else ''}-{code_tag()}"
-    _log(progress, "curves 1-4 (open loop) ...")
-    paths = run_openloop_curves(out_dir, quick=quick)
-    _log(progress, "consistency table ...")
-    paths += run_consistency(out_dir, quick=quick)
+    paths: list[Path] = []
+    with out.staging() as stage:
+        _log(progress, "curves 1-4 (open loop) ...")
+        staged = run_openloop_curves(stage, quick=quick)
+        _log(progress, "consistency table ...")
+        staged += run_consistency(stage, quick=quick)
+        paths += [out.path(p.relative_to(stage).as_posix()) for p in staged]
     _log(progress, "curve 5: closed-loop flock quality vs range noise ...")
     rows, _ = run_noise_sweep(
-        out_dir / "sweeps" / f"{_NOISE_DIR}{tag}",
-        grid,
-        progress=progress,
-        executor=executor,
-        scheduler=scheduler,
+        out.claim_dir(dirs[0]), grid, progress=progress, executor=executor, scheduler=scheduler
     )
     name = "closed_loop_quality_vs_range_noise"
-    paths.append(write_csv(rows, out_dir / f"{name}.csv"))
-    paths.append(
+    with out.staging() as stage:
+        write_csv(rows, stage / f"{name}.csv")
         plot_closed_loop(
             rows,
-            out_dir / f"{name}.png",
+            stage / f"{name}.png",
             series=("n_drones", "noise"),
             title="Closed loop, M/P estimator, AERIAL-A",
         )
-    )
+    paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
     _log(progress, "curve 5: predictor comparison ...")
     rows, _, skipped = run_predictor_sweep(
-        out_dir / "sweeps" / f"{_PRED_DIR}{tag}",
-        grid,
-        progress=progress,
-        executor=executor,
-        scheduler=scheduler,
+        out.claim_dir(dirs[1]), grid, progress=progress, executor=executor, scheduler=scheduler
     )
     for pred, why in skipped.items():
         _log(progress, f"predictor {pred!r} skipped: the simulation rejects it ({why})")
     if rows:
         name = "closed_loop_predictors"
-        paths.append(write_csv(rows, out_dir / f"{name}.csv"))
-        paths.append(
+        with out.staging() as stage:
+            write_csv(rows, stage / f"{name}.csv")
             plot_closed_loop(
                 rows,
-                out_dir / f"{name}.png",
+                stage / f"{name}.png",
                 series=("predictor", "noise"),
                 title=f"Closed loop, {grid.predictor_size} drones, white noise, by predictor",
             )
-        )
+        paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
     return paths

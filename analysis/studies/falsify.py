@@ -49,8 +49,9 @@ from numpy.typing import NDArray
 from tqdm.auto import tqdm
 
 from analysis.engine.config import SimConfig, apply_overrides, config_to_dict, load_scenario
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir, strict_json
 from analysis.engine.loop import simulate, spawn_grid
-from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.formal.stl import SpecThresholds, evaluate_specs
 from ephemeral.metrics import dist_threshold
 
@@ -387,7 +388,7 @@ class _Evaluator:
             "case": case.to_dict(),
             "all_specs": {k: _json_float(v) for k, v in rob.items()},
         }
-        self.sink.write(json.dumps(row) + "\n")
+        self.sink.write(dumps_json(row, indent=None) + "\n")
         self.sink.flush()
         self.bar.update(1)
         return value
@@ -574,13 +575,14 @@ def run_falsify(
     spec: str,
     *,
     budget: int,
-    out_dir: Path,
+    out_dir: Path | OutputDir,
     progress: bool = True,
     scenario: str = "aerial-a",
     duration: float = 30.0,
     seed: int = 0,
     space: SearchSpace | None = None,
     overrides: Mapping[str, Any] | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Search for runs of ``scenario`` that violate the specification ``spec``.
 
@@ -592,7 +594,10 @@ def run_falsify(
     budget
         Number of simulations (>= 1); each is one seed of ``duration`` seconds.
     out_dir
-        Output directory (created); earlier ``counterexample_XX.toml`` files in it are removed.
+        Output directory (created). Receives ``summary.json``, ``evaluations.jsonl`` (one
+        JSON line per simulation, kept when the search stops early) and
+        ``counterexample_XX.toml``; earlier counterexample files in it that this toolkit
+        wrote (unchanged since) are removed, and nothing else is touched.
     progress
         Show a progress bar (simulations, total = budget) on stderr.
     scenario
@@ -606,6 +611,8 @@ def run_falsify(
     overrides
         ``section.key`` overrides applied to the scenario before the search, e.g. the
         thresholds ``metrics.r_tar`` or ``metrics.tau``.
+    force
+        Overwrite files at this command's paths that the toolkit did not write.
 
     Returns
     -------
@@ -623,6 +630,9 @@ def run_falsify(
         invalid scenario or override.
     RuntimeError
         A simulation raised; the search stops at once and the files written so far stay.
+    analysis.engine.io.OutputConflictError
+        A file at one of those paths (or an earlier ``counterexample_XX.toml``) was not
+        written by the toolkit and ``force`` is False; raised before any simulation.
 
     Examples
     --------
@@ -632,8 +642,8 @@ def run_falsify(
     2
     """
     space = SearchSpace() if space is None else space
-    out_dir = Path(out_dir)
-    _validate(spec, budget, out_dir, duration, seed)
+    folder = out_dir.folder if isinstance(out_dir, OutputDir) else Path(out_dir)
+    _validate(spec, budget, folder, duration, seed)
     base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
     if not duration > base.metrics.tau:
         raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
@@ -645,14 +655,22 @@ def run_falsify(
             f"space.min_spawn_distance={space.min_spawn_distance} m must exceed the scenario's "
             f"collision threshold {dist_thr} m"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for old in sorted(out_dir.glob("counterexample_[0-9][0-9].toml")):
-        old.unlink()
+    # earlier counterexamples of this folder: refused when foreign, replaced when ours
+    stale = sorted(p.name for p in folder.glob("counterexample_[0-9][0-9].toml"))
+    out = output_dir(
+        out_dir, command="falsify", force=force,
+        planned=["summary.json", "evaluations.jsonl", *stale],
+    )
+    for name in stale:
+        out.retire(name)
     # the searched keys and the thresholds are always written, whatever their defaults
     keep = {f"metrics.{f.name}" for f in dataclasses.fields(base.metrics)}
     written: list[dict[str, Any]] = []
     bar = tqdm(total=budget, desc=f"falsify {spec}", unit="sim", disable=not progress)
-    with open(out_dir / "evaluations.jsonl", "w", encoding="utf-8") as sink:
+    with (
+        out.staging(keep_on_error=True) as stage,
+        open(stage / "evaluations.jsonl", "w", encoding="utf-8") as sink,
+    ):
         ev = _Evaluator(base, spec, budget, duration, space, sink, bar)
         try:
             for idx, case in enumerate(_search_rounds(ev, seed)):
@@ -663,7 +681,7 @@ def run_falsify(
                 header = {"spec": spec, "seed": case.seed, "robustness": value}
                 comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
                            f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
-                _write_counterexample(out_dir / f"{name}.toml", cfg, keep | set(case_keys),
+                _write_counterexample(stage / f"{name}.toml", cfg, keep | set(case_keys),
                                       header, comment)
                 written.append({"file": f"{name}.toml", "robustness": value, "seed": case.seed,
                                 "case": case.to_dict()})
@@ -686,5 +704,5 @@ def run_falsify(
         "evaluations": "evaluations.jsonl",
         "provenance": provenance(),
     }
-    atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=2))
-    return summary
+    out.write_json("summary.json", summary)
+    return strict_json(summary)  # type: ignore[no-any-return]

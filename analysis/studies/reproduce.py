@@ -7,19 +7,25 @@ Figure-5-style plot, a top view and a 3D view per run, and a summary table.
 
 from __future__ import annotations
 
-import json
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
 from analysis.engine.loop import simulate
-from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.report.plots import save_run_figures
 
-__all__ = ["Case", "default_cases", "reproduce", "summarise", "summary_rows", "write_report"]
+__all__ = [
+    "Case",
+    "default_cases",
+    "planned_files",
+    "reproduce",
+    "summarise",
+    "summary_rows",
+    "write_report",
+]
 
 
 @dataclass(frozen=True)
@@ -139,36 +145,58 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
     atomic_write_text(path, "\n".join(lines))
 
 
-def reproduce(out_dir: Path, *, quick: bool, progress: bool = True) -> dict[str, Any]:
+def planned_files(quick: bool) -> list[str]:
+    """Relative paths of every file :func:`reproduce` writes (checked before any run)."""
+    files = ["summary.json", "report.md"]
+    for case in default_cases(quick):
+        files += [f"runs/{case.label}.npz", f"runs/{case.label}.json"]
+        files += [f"figures/{case.label}_{kind}.png" for kind in ("metrics", "top", "3d")]
+    return files
+
+
+def reproduce(
+    out_dir: Path | OutputDir, *, quick: bool, progress: bool = True, force: bool = False
+) -> dict[str, Any]:
     """Run every case, write figures, ``summary.json`` and ``report.md`` into ``out_dir``.
 
-    Everything is first written to a temporary directory beside ``out_dir`` and moved into
-    place at the end, so an interrupted call leaves no half-written output.
+    Parameters
+    ----------
+    out_dir : Path or OutputDir
+        Output folder. Only the files of :func:`planned_files` are written there, each moved
+        into place when finished (a case's run and figures as soon as the case is done; the
+        summary and the report at the end), so an interrupted call keeps the finished cases
+        and leaves no half-written file. Nothing else in the folder is touched.
+    quick : bool
+        One seed, 40 s per case instead of three seeds, 120 s.
+    progress : bool
+        Progress bars on stderr.
+    force : bool
+        Overwrite files at those paths that this toolkit did not write.
+
+    Raises
+    ------
+    NotADirectoryError
+        ``out_dir`` exists and is a file.
+    analysis.engine.io.OutputConflictError
+        A file this call would write is already there and was not written by the toolkit
+        (and ``force`` is False); raised before any simulation.
     """
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise NotADirectoryError(f"output path {out_dir} exists and is not a directory")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
-    try:
-        rows: list[dict[str, Any]] = []
-        figures: dict[str, list[str]] = {}
-        for case in default_cases(quick):
-            cfg = case.config()
-            run = simulate(cfg, seeds=case.seeds, progress=progress)
-            run.save(work / "runs" / case.label)
-            rows.extend(summarise(case, run, cfg))
-            files = save_run_figures(run, 0, work / "figures", case.label)
+    cases = default_cases(quick)
+    out = output_dir(out_dir, command="reproduce", force=force, planned=planned_files(quick))
+    rows: list[dict[str, Any]] = []
+    figures: dict[str, list[str]] = {}
+    for case in cases:
+        cfg = case.config()
+        run = simulate(cfg, seeds=case.seeds, progress=progress)
+        rows.extend(summarise(case, run, cfg))
+        with out.staging() as stage:
+            run.save(stage / "runs" / case.label)
+            files = save_run_figures(run, 0, stage / "figures", case.label)
             figures[f"{case.label} (seed {case.seeds[0]})"] = [
-                str(f.relative_to(work)) for f in files
+                f.relative_to(stage).as_posix() for f in files
             ]
-        summary = {"runs": rows, "provenance": provenance(), "quick": quick}
-        atomic_write_text(work / "summary.json", json.dumps(summary, indent=2))
-        write_report(rows, work / "report.md", figures=figures)
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        work.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
+    summary = {"runs": rows, "provenance": provenance(), "quick": quick}
+    with out.staging() as stage:
+        atomic_write_text(stage / "summary.json", dumps_json(summary))
+        write_report(rows, stage / "report.md", figures=figures)
     return summary

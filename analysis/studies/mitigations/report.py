@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import subprocess
 import tempfile
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.engine.results import atomic_write_text
+from analysis.engine.io import atomic_write_text, dumps_json
 from analysis.engine.sweep import provenance
 from analysis.studies.mitigations.plan import NOISES, VARIANT_SCENARIO, VARIANTS, StudyPlan
 
@@ -408,7 +407,7 @@ def write_outputs(points: list[dict[str, Any]], plan: StudyPlan, out: Path) -> d
         "provenance": {**provenance(), "git_dirty": _git_dirty()},
     }
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "mitigations.json", json.dumps(doc, indent=1, allow_nan=False))
+    atomic_write_text(out / "mitigations.json", dumps_json(doc, indent=1))
     atomic_write_text(out / "mitigations.csv", csv_text(points))
     head = [
         "# Mitigation study: the seed's claim per variant",

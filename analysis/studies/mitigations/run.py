@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.engine.config import SimConfig
+from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 from analysis.engine.sweep import provenance, run_sweep
@@ -26,7 +27,13 @@ from analysis.studies.mitigations.plan import (
 )
 from analysis.studies.mitigations.report import write_outputs
 
-__all__ = ["attribute_violations", "run_mitigations", "run_plan"]
+__all__ = [
+    "MITIGATION_FILES",
+    "attribute_violations",
+    "run_mitigations",
+    "run_plan",
+    "sweep_dir",
+]
 
 
 # --- cause attribution -------------------------------------------------------------------
@@ -310,8 +317,16 @@ def _code_tag() -> str:
     return str(commit)[:12] if commit else "no-commit"
 
 
+def sweep_dir() -> str:
+    """The sweep folder of the study, relative to its output folder: ``sweep/<commit>``."""
+    return f"sweep/{_code_tag()}"
+
+
+MITIGATION_FILES = ("mitigations.json", "mitigations.csv", "mitigations.md", "mitigations.png")
+
+
 def run_mitigations(
-    out_dir: str | Path,
+    out_dir: str | Path | OutputDir,
     *,
     quick: bool,
     progress: bool = True,
@@ -319,6 +334,7 @@ def run_mitigations(
     workers: int | None = 2,
     plan: StudyPlan | None = None,
     scheduler: str | None = None,
+    force: bool = False,
 ) -> Path:
     """Run the mitigation study and write its table, data and figure into ``out_dir``.
 
@@ -329,6 +345,7 @@ def run_mitigations(
         ``mitigations.md`` (the table per variant, size and noise), ``mitigations.json``
         (plan, variants, groups, ranking, every run with its attribution and STL robustness,
         provenance), ``mitigations.png`` and the resumable sweep in ``sweep/<commit>/``.
+        Nothing else in it is touched.
     quick
         :func:`quick_plan` instead of :func:`full_plan`.
     progress
@@ -337,6 +354,9 @@ def run_mitigations(
         Passed to :func:`analysis.engine.sweep.run_sweep`.
     plan
         Overrides the plan chosen by ``quick`` (e.g. for tests).
+    force
+        Overwrite those files (and adopt the sweep folder) when the toolkit did not write
+        them.
 
     Returns
     -------
@@ -347,6 +367,9 @@ def run_mitigations(
     ------
     NotADirectoryError
         If ``out_dir`` exists and is a file.
+    analysis.engine.io.OutputConflictError
+        One of those paths holds something the toolkit did not write (and ``force`` is
+        False); raised before any run.
     RuntimeError
         If a point failed.
 
@@ -357,13 +380,16 @@ def run_mitigations(
         run_mitigations("out/mitigations", quick=True)
     """
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"output path {out} exists and is not a directory")
     chosen = plan if plan is not None else (quick_plan() if quick else full_plan())
+    sweep = sweep_dir()
+    out = output_dir(
+        out_dir, command="mitigations", force=force, planned=MITIGATION_FILES,
+        planned_dirs=[sweep],
+    )
     points = run_plan(
-        chosen, out / "sweep" / _code_tag(), progress=progress, executor=executor,
+        chosen, out.claim_dir(sweep), progress=progress, executor=executor,
         workers=workers, scheduler=scheduler,
     )
-    write_outputs(points, chosen, out)
-    return out
+    with out.staging() as stage:
+        write_outputs(points, chosen, stage)
+    return out.folder
