@@ -22,6 +22,7 @@ from dynamics.error_model import (
     displacement_error_std,
     inertial_velocity_error_std,
 )
+from dynamics.ground import GroundState, apply_ground, first_below, init_ground
 from dynamics.imu import ImuParams, ImuState, imu_advance, imu_init, imu_measure
 from dynamics.llc import LLCOutput, LLCState, init_llc_state, llc_command
 from dynamics.params import CrazyflieParams, LLCParams
@@ -53,6 +54,7 @@ __all__ = [
     "ClosedLoopReport",
     "CrazyflieParams",
     "DeadReckoningState",
+    "GroundState",
     "ImuParams",
     "ImuState",
     "LLCOutput",
@@ -65,6 +67,7 @@ __all__ = [
     "StepOutput",
     "altimeter_measure",
     "altimeter_sigma",
+    "apply_ground",
     "body_rates",
     "calibrate_biases",
     "closed_loop_report",
@@ -72,6 +75,7 @@ __all__ = [
     "dead_reckon",
     "displacement_error_bias",
     "displacement_error_std",
+    "first_below",
     "hover_state",
     "hover_statespace",
     "imu_advance",
@@ -79,6 +83,7 @@ __all__ = [
     "imu_measure",
     "inertial_velocity_error_std",
     "init_dead_reckoning",
+    "init_ground",
     "init_llc_state",
     "init_range_state",
     "linearise_hover",
