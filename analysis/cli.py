@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
     from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
     from analysis.engine.loop import simulate
-    from analysis.engine.results import provenance
+    from analysis.engine.results import check_log_memory, provenance
     from analysis.report.plots import save_run_figures
     from analysis.studies.reproduce import summary_rows
 
@@ -69,7 +70,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.runs < 1:
         raise CliError(f"--runs must be an integer >= 1, got {args.runs}")
+    if args.log_every is not None:
+        if args.log_every < 1:
+            raise CliError(f"--log-every must be an integer >= 1, got {args.log_every}")
+        overrides["timing.log_every"] = args.log_every
     cfg = apply_overrides(cfg, overrides)
+    check_log_memory(cfg, args.runs)  # before anything is allocated or written
     figures = [f"{cfg.name}_{kind}.png" for kind in ("metrics", "top", "3d")]
     out = OutputDir(
         out_path,
@@ -269,6 +275,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=1, help="Monte Carlo runs, seeds seed.. (default 1)")
     p.add_argument("--duration", type=float, default=None, help="seconds after switch-on")
     p.add_argument(
+        "--log-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="log every K-th control tick (timing.log_every; default 1): a long run in "
+        "bounded memory",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -333,6 +347,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """Warnings of a command as ``warning: <message>`` on stderr, one line each."""
+    del category, filename, lineno, line
+    print(f"warning: {message}", file=file if file is not None else sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     from analysis.engine.config import ConfigError
@@ -340,8 +367,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
-    except (CliError, ConfigError, ValueError, OSError, RuntimeError) as exc:
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return int(args.func(args))
+    except (CliError, ConfigError, ValueError, OSError, RuntimeError, MemoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

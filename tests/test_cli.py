@@ -185,3 +185,40 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         for kind in ("metrics", "top", "3d"):
             assert (out / "figures" / f"{stem}_{kind}.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".rep.*"))  # the temporary directory was moved into place
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "--scenario", "aerial-a", "--seed", "-1", "--out", "{tmp}/o"],
+         "--seed must be an integer >= 0, got -1"),
+        (["demo", "--seed", "-1"], "--seed must be an integer >= 0, got -1"),
+        (["falsify", "--spec", "safety", "--seed", "-1", "--out", "{tmp}/o"],
+         "--seed must be an integer >= 0, got -1"),
+        (["mitigations", "--first-seed", "-1", "--out", "{tmp}/o"],
+         "--first-seed must be an integer >= 0, got -1"),
+        (["simulate", "--scenario", "aerial-a", "--runs", "0", "--out", "{tmp}/o"],
+         "--runs must be an integer >= 1"),
+        (["bench", "--repeats", "0"], "--repeats must be an integer >= 1"),
+        (["simulate", "--scenario", "aerial-a", "--duration", "1e6", "--drones", "200",
+          "--out", "{tmp}/o"], "log fewer samples with --log-every"),
+        (["simulate", "--scenario", "aerial-a", "--log-every", "0", "--out", "{tmp}/o"],
+         "--log-every must be an integer >= 1"),
+    ],
+)
+def test_option_errors_name_the_option(tmp_path: Path, args: list[str], message: str) -> None:
+    proc = _run([a.replace("{tmp}", str(tmp_path)) for a in args], tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: ")
+    assert message in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_run_shorter_than_the_settle_window_warns_in_one_line(tmp_path: Path) -> None:
+    proc = _run(["simulate", "--scenario", "aerial-a", "--drones", "2", "--duration", "2",
+                 "--set", "timing.hover_time=0.2", "--out", "o", "--no-progress"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    warned = [ln for ln in proc.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warned) == 1 and "metrics.settle_window" in warned[0]
+    assert "radius_ok_fraction" in warned[0] and "undefined" in warned[0]
+    assert json.loads(proc.stdout.splitlines()[0])["radius_ok_fraction"] is None

@@ -58,6 +58,9 @@ def test_unknown_key_lists_valid_keys() -> None:
         ("search.action", "teleport", "action"),
         ("flock.target", [1.0, 2.0], "3 values"),
         ("metrics.radius_form", "square", "radius_form"),
+        ("timing.log_every", 0, r"timing\.log_every must be an integer >= 1, got 0"),
+        ("flock.target_path", [[5.0, 1, 0, 5], [5.0, 2, 0, 5]], "times must increase from row"),
+        ("flock.target_path", [[9.0, 1, 0, 5], [5.0, 2, 0, 5]], "found t = 5.0 s in row 1"),
     ],
 )
 def test_invalid_values_rejected(key: str, value: object, match: str) -> None:

@@ -171,3 +171,18 @@ def test_code_tag_is_a_stable_hash_of_the_source() -> None:
     tag = code_tag()
     assert tag == code_tag()
     assert len(tag) == 10 and int(tag, 16) >= 0
+
+
+def test_the_band_caption_says_how_many_seeds() -> None:
+    from analysis.studies.curves import band_caption, summarise
+
+    recs = [
+        {"overrides": {"range.sigma": s}, "seed": seed, "status": "ok",
+         "result": {"dist_ok_fraction": 1.0, "radius_ok_fraction": 1.0,
+                    "centroid_error_mean": 0.1}}
+        for s in (0.0, 0.1) for seed in (0, 1)
+    ]
+    rows = summarise(recs, ["range.sigma"])
+    assert band_caption(rows) == "median and 10-90 % quantile band over 2 seeds"
+    assert "over 1-2 seeds" in band_caption(summarise(recs[:3], ["range.sigma"]))
+

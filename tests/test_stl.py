@@ -212,7 +212,9 @@ def test_window_max_and_runs_against_loops():
     [
         (np.arange(5.0), np.ones(4), ShapeError, r"\(T,\) or \(R, T\)"),
         (np.arange(1.0), np.ones(1), ShapeError, "T >= 2"),
-        (np.array([0.0, 1.0, 1.0]), np.ones(3), ValueError, "increasing"),
+        (np.array([0.0, 1.0, 1.0]), np.ones(3), ValueError,
+         r"must increase from sample to sample, found equal time stamps: t\[1\] = 1.0"),
+        (np.array([0.0, 2.0, 1.0]), np.ones(3), ValueError, "a time stamp going back"),
         (np.arange(3.0), np.array([1.0, np.nan, 1.0]), ValueError, "finite"),
         (np.arange(3.0), np.ones((2, 2, 3)), ShapeError, "dmin"),
     ],

@@ -122,8 +122,13 @@ class FlockSection:
             if len(row) != 4:
                 raise ConfigError(f"flock.target_path rows are (t, x, y, z), got {row!r}")
         times = [row[0] for row in self.target_path]
-        if times != sorted(times):
-            raise ConfigError("flock.target_path times must be increasing")
+        for i in range(1, len(times)):
+            if not times[i] > times[i - 1]:
+                raise ConfigError(
+                    "flock.target_path times must increase from row to row (each row starts "
+                    f"a new target), found t = {times[i]} s in row {i} after t = "
+                    f"{times[i - 1]} s in row {i - 1}"
+                )
         if self.neighbourhood not in ("global", "metric", "topological"):
             raise ConfigError(
                 "flock.neighbourhood must be global, metric or topological, "
@@ -160,12 +165,19 @@ class TimingSection:
         new range reading. The loop uses ``round(physics_hz / range_hz)`` physics steps per range
         update, so the effective rate is ``physics_hz / round(physics_hz / range_hz)``
         (17.24 Hz at the defaults).
+    log_every : int
+        Log decimation, control ticks per logged sample (>= 1; dimensionless). 1 logs every
+        tick (about 17 samples per second); ``k`` logs the first tick and every k-th after
+        it, which divides the log's memory (:func:`analysis.engine.results.log_bytes`) by
+        about k. The summaries (Eqs. 22-25, crashes, contacts) are computed from the logged
+        samples only.
     """
 
     duration: float = 60.0
     hover_time: float = 2.0
     physics_hz: float = 500.0
     range_hz: float = 17.0
+    log_every: int = 1
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_hz", "range_hz"):
@@ -175,6 +187,10 @@ class TimingSection:
             raise ConfigError(f"timing.hover_time must be >= 0 s, got {self.hover_time}")
         if self.range_hz > self.physics_hz:
             raise ConfigError("timing.range_hz must not exceed timing.physics_hz")
+        if isinstance(self.log_every, bool) or not isinstance(self.log_every, int):
+            raise ConfigError(f"timing.log_every must be an integer >= 1, got {self.log_every!r}")
+        if self.log_every < 1:
+            raise ConfigError(f"timing.log_every must be an integer >= 1, got {self.log_every}")
 
     @property
     def substeps(self) -> int:

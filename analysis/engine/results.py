@@ -7,9 +7,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,9 +19,27 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.engine.config import SimConfig
 from analysis.engine.io import atomic_write_text, dumps_json, file_mode
 
-__all__ = ["FlockRun", "atomic_write_text", "provenance", "run_summary"]
+__all__ = [
+    "FlockRun",
+    "LogTooLargeError",
+    "ShortRunWarning",
+    "atomic_write_text",
+    "check_log_memory",
+    "contact_summary",
+    "crash_summary",
+    "log_bytes",
+    "log_samples",
+    "memory_limit",
+    "provenance",
+    "run_summary",
+]
+
+
+class ShortRunWarning(UserWarning):
+    """A run too short for a summary field (the field is None)."""
 
 _ARRAY_FIELDS = (
     "times",
@@ -149,6 +169,113 @@ class FlockRun:
         return cls(**arrays, **meta)
 
 
+class LogTooLargeError(MemoryError):
+    """The log of a run would not fit in memory; the message names the option to change."""
+
+
+def log_samples(cfg: SimConfig) -> int:
+    """Number of logged samples of a run of ``cfg`` (the T of :class:`FlockRun`).
+
+    The loop takes one control tick per range update (``timing.substeps`` physics steps) over
+    the hover and the run, and logs the start plus every ``timing.log_every``-th tick.
+
+    Examples
+    --------
+    >>> from analysis.engine.config import SimConfig, apply_overrides
+    >>> log_samples(apply_overrides(SimConfig(), {"timing.duration": 10.0,
+    ...                                           "timing.hover_time": 1.0}))
+    190
+    """
+    t = cfg.timing
+    dt_tick = t.substeps / t.physics_hz
+    ticks = round(t.hover_time / dt_tick) + round(t.duration / dt_tick)
+    return ticks // t.log_every + 1
+
+
+def log_bytes(cfg: SimConfig, n_runs: int) -> int:
+    """Estimated peak memory of the log of ``n_runs`` runs of ``cfg``, bytes.
+
+    Per logged sample: positions, velocities and set-points (3 x R x N x 3 float64), the
+    explored and ready flags (2 x R x N bool), three (R,) metric series and the target
+    (float64), plus the temporaries of the pairwise metrics computed from the positions
+    (about 4 x R x N float64). Arrays of the estimator and the sensors, which do not grow
+    with the duration, are not counted.
+    """
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise ValueError(f"n_runs must be an integer >= 1, got {n_runs!r}")
+    n = cfg.flock.n_drones
+    per_sample = n_runs * n * (3 * 3 * 8 + 2 + 4 * 8) + n_runs * 3 * 8 + 4 * 8
+    return log_samples(cfg) * per_sample
+
+
+def memory_limit() -> int:
+    """Default log budget: half the machine's physical memory, bytes (8 GiB if unknown)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+    return int(total // 2) if total > 0 else 8 << 30
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
+
+
+def check_log_memory(cfg: SimConfig, n_runs: int, limit_bytes: int | None = None) -> int:
+    """Refuse, before anything is allocated, a run whose log would not fit in memory.
+
+    Parameters
+    ----------
+    cfg : SimConfig
+        The run's configuration.
+    n_runs : int
+        Monte Carlo runs simulated together (>= 1).
+    limit_bytes : int, optional
+        Budget, bytes; default :func:`memory_limit`.
+
+    Returns
+    -------
+    int
+        The estimate (:func:`log_bytes`), bytes, when it fits.
+
+    Raises
+    ------
+    LogTooLargeError
+        One line: the estimate, the budget, and the smallest ``timing.log_every`` that fits
+        (``--log-every`` / ``--set timing.log_every=K``), or to shorten the run.
+
+    Examples
+    --------
+    >>> from analysis.engine.config import SimConfig, apply_overrides
+    >>> cfg = apply_overrides(SimConfig(), {"timing.duration": 1e6, "flock.n_drones": 200})
+    >>> try:
+    ...     check_log_memory(cfg, 1, limit_bytes=8 << 30)
+    ... except LogTooLargeError as exc:
+    ...     print(str(exc).split("; ")[1])
+    log fewer samples with --log-every 43 (--set timing.log_every=43) or shorten --duration
+    """
+    need = log_bytes(cfg, n_runs)
+    limit = memory_limit() if limit_bytes is None else int(limit_bytes)
+    if need <= limit:
+        return need
+    k = cfg.timing.log_every
+    while log_bytes(dataclasses.replace(cfg, timing=dataclasses.replace(
+            cfg.timing, log_every=k)), n_runs) > limit and k < 2**40:
+        k *= 2
+    lo, hi = max(cfg.timing.log_every, k // 2), k
+    while lo < hi:  # smallest decimation that fits
+        mid = (lo + hi) // 2
+        fits = log_bytes(dataclasses.replace(cfg, timing=dataclasses.replace(
+            cfg.timing, log_every=mid)), n_runs) <= limit
+        lo, hi = (lo, mid) if fits else (mid + 1, hi)
+    raise LogTooLargeError(
+        f"the log of this run needs about {_gib(need)} ({log_samples(cfg):,} samples x "
+        f"{cfg.flock.n_drones} drones x {n_runs} run(s)), more than the {_gib(limit)} "
+        f"budget; log fewer samples with --log-every {lo} (--set timing.log_every={lo}) "
+        "or shorten --duration"
+    )
+
+
 def _first_true(mask: NDArray[np.bool_], times: NDArray[np.float64]) -> float | None:
     idx = np.flatnonzero(mask)
     return None if idx.size == 0 else float(times[idx[0]])
@@ -162,6 +289,7 @@ def run_summary(
     r_tar: float = 1.0,
     t_hold: float = 10.0,
     tau: float = 1.0,
+    z_ground: float = 0.0,
 ) -> dict[str, Any]:
     """The summary of run ``r``: the keys of ``summary.json`` (issue text and seed Sec. 3.5).
 
@@ -169,14 +297,32 @@ def run_summary(
     ``radius_ok_fraction`` the share of samples after ``settle_window`` seconds with radius <=
     radius_thr; ``settle_time`` the first time after the switch with radius <= radius_thr;
     ``longest_violation`` the longest stretch (s) with min distance below dist_thr;
-    ``min_altitude`` the lowest world z of any drone after the switch (the model has no ground);
+    ``min_altitude`` the lowest world z of any drone after the switch;
+    ``n_crashed``, ``crash_times``, ``crashed`` (:func:`crash_summary`: drones at or below the
+    ground plane ``z_ground``, m, at any logged sample) and ``n_contacts``,
+    ``first_contact_time``, ``contact`` (:func:`contact_summary`: drone pairs closer than
+    2 r_drone);
     ``robustness`` the STL robustness of each flock specification
     (:mod:`analysis.formal.stl`: safety,
     compactness by ``settle_window``, target holding within ``r_tar`` for the last ``t_hold``
     seconds, no violation longer than ``tau``), over the samples after the switch.
+
+    Warns
+    -----
+    ShortRunWarning
+        When the run ends before ``settle_window``: the radius fields are then None.
     """
     after = run.times >= 0.0
     settled = run.times >= settle_window
+    if not settled.any():
+        warnings.warn(
+            f"the run ends {float(run.times[-1]):g} s after the switch-on, before the settling "
+            f"window of {settle_window:g} s (metrics.settle_window): radius_ok_fraction and "
+            "max_radius_settled are undefined (null); run longer or lower "
+            "metrics.settle_window",
+            ShortRunWarning,
+            stacklevel=2,
+        )
     dmin = run.min_distance[r]
     rad = run.radius[r]
     return {
@@ -195,8 +341,111 @@ def run_summary(
         "explore_fraction": float(np.mean(run.explored[r][after])),
         "longest_violation": _longest_run(run.times[after], dmin[after] < run.dist_thr),
         "min_altitude": float(np.min(run.positions[r][after][..., 2])),
+        **crash_summary(run.times, run.positions[r], z_ground=z_ground),
+        **contact_summary(run.times, run.positions[r], _r_drone(run), run.min_distance[r]),
         "robustness": _robustness(run, r, settle_window, r_tar, t_hold, tau),
     }
+
+
+def _r_drone(run: FlockRun) -> float:
+    """The drone radius of the run's config (``cost.r_drone``), m."""
+    return float(run.config.get("cost", {}).get("r_drone", 0.07))
+
+
+def crash_summary(
+    times: NDArray[np.float64], positions: NDArray[np.float64], *, z_ground: float = 0.0
+) -> dict[str, Any]:
+    """Crashes into the ground found in a logged run.
+
+    Parameters
+    ----------
+    times : ndarray, shape (T,)
+        Sample times, s.
+    positions : ndarray, shape (T, N, 3)
+        True positions, world frame (z up), m.
+    z_ground : float
+        Height of the ground plane, m (the same world plane in every case, MARITIME too:
+        see :mod:`dynamics.ground`).
+
+    Returns
+    -------
+    dict
+        ``n_crashed`` (drones with a sample at or below ``z_ground``), ``crashed``
+        (``n_crashed > 0``) and ``crash_times``: ``[drone index, first such time in s]`` per
+        crashed drone, earliest first.
+
+    Examples
+    --------
+    >>> pos = np.zeros((3, 2, 3)); pos[:, :, 2] = [[1.0, 1.0], [0.4, -0.1], [0.0, -0.3]]
+    >>> crash_summary(np.array([0.0, 0.5, 1.0]), pos)
+    {'n_crashed': 2, 'crashed': True, 'crash_times': [[1, 0.5], [0, 1.0]]}
+    """
+    from dynamics.ground import first_below
+
+    hit, idx = first_below(positions[..., 2], z_ground)
+    crashes = sorted(
+        ([int(j), float(times[idx[j]])] for j in np.flatnonzero(hit)), key=lambda c: (c[1], c[0])
+    )
+    return {"n_crashed": len(crashes), "crashed": bool(crashes), "crash_times": crashes}
+
+
+def contact_summary(
+    times: NDArray[np.float64],
+    positions: NDArray[np.float64],
+    r_drone: float,
+    min_distance: NDArray[np.float64] | None = None,
+    *,
+    chunk: int | None = None,
+) -> dict[str, Any]:
+    """Drone-drone contacts (centre distance below ``2 r_drone``) found in a logged run.
+
+    Parameters
+    ----------
+    times : ndarray, shape (T,)
+        Sample times, s.
+    positions : ndarray, shape (T, N, 3)
+        True positions, world frame, m.
+    r_drone : float
+        Drone radius, m (> 0).
+    min_distance : ndarray, shape (T,), optional
+        The run's minimum pairwise distance (Eq. 22), m; when given, only samples where it is
+        below ``2 r_drone`` are examined pair by pair.
+    chunk : int, optional
+        Samples per block of the pairwise computation; default: blocks of about 64 MB.
+
+    Returns
+    -------
+    dict
+        ``n_contacts`` (distinct drone pairs that touched at some sample), ``contact``
+        (``n_contacts > 0``) and ``first_contact_time`` (s; None without contact).
+
+    Examples
+    --------
+    >>> pos = np.zeros((2, 3, 3)); pos[:, 1, 0] = [1.0, 0.1]; pos[:, 2, 0] = 5.0
+    >>> contact_summary(np.array([0.0, 0.1]), pos, 0.07)
+    {'n_contacts': 1, 'contact': True, 'first_contact_time': 0.1}
+    """
+    if not r_drone > 0:
+        raise ValueError(f"r_drone must be > 0 m, got {r_drone!r}")
+    limit = 2.0 * r_drone
+    n = positions.shape[1]
+    if min_distance is not None:
+        samples = np.flatnonzero(np.asarray(min_distance) < limit)
+    else:
+        samples = np.arange(positions.shape[0])
+    step = chunk if chunk is not None else max(1, 8_000_000 // max(1, 3 * n * n))
+    upper = np.triu(np.ones((n, n), dtype=bool), k=1)
+    touched = np.zeros((n, n), dtype=bool)
+    first: float | None = None
+    for start in range(0, samples.size, step):
+        block = positions[samples[start : start + step]]
+        diff = block[:, :, None, :] - block[:, None, :, :]
+        close = (np.einsum("tijk,tijk->tij", diff, diff) < limit * limit) & upper
+        if first is None and close.any():
+            first = float(times[samples[start + int(np.flatnonzero(close.any(axis=(1, 2)))[0])]])
+        touched |= close.any(axis=0)
+    n_contacts = int(np.count_nonzero(touched))
+    return {"n_contacts": n_contacts, "contact": n_contacts > 0, "first_contact_time": first}
 
 
 def _robustness(

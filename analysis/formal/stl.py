@@ -121,8 +121,14 @@ def _check_inputs(
     if t.ndim != 1 or t.shape[0] < 2:
         raise ShapeError(f"times must have shape (T,) with T >= 2, found {t.shape}")
     check_finite("times", t)
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("times must be strictly increasing")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        what = "equal time stamps" if steps[i] == 0 else "a time stamp going back"
+        raise ValueError(
+            f"times must increase from sample to sample, found {what}: t[{i}] = {t[i]} s, "
+            f"t[{i + 1}] = {t[i + 1]} s"
+        )
     out = {}
     shape: tuple[int, ...] | None = None
     for name, value in signals.items():

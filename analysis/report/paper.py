@@ -183,8 +183,8 @@ def _claims_table(runs: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| scenario | drones | seeds | dist_ok (worst) | min distance [m] | longest violation [s] "
         "| radius_ok (worst) | max radius settled / radius_thr [m] | final centroid error [m] "
-        "| compact flock? | collisions only brief? |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| crashed / contacts | compact flock? | collisions only brief? |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (scen, n), rows in _group(runs).items():
         dist_ok = min(r["dist_ok_fraction"] for r in rows)
@@ -194,18 +194,30 @@ def _claims_table(runs: list[dict[str, Any]]) -> list[str]:
         maxrad = max((r["max_radius_settled"] or 0.0) for r in rows)
         cerr = max(r["centroid_target_error"] for r in rows)
         thr = rows[0]["radius_thr"]
+        crashed = sum(r.get("n_crashed", 0) for r in rows)
+        contacts = sum(r.get("n_contacts", 0) for r in rows)
         compact = "yes" if rad_ok >= 0.99 else ("mostly" if rad_ok >= 0.9 else "no")
         brief = "yes" if longest <= 1.0 else "no"
         if dist_ok == 1.0:
             brief = "yes (none)"
+        if contacts:
+            brief = "no (contact)"
+        if crashed:  # a run with a crash fails every claim
+            compact, brief = "no (crash)", "no (crash)"
         lines.append(
             f"| {scen} | {n} | {len(rows)} | {dist_ok:.3f} | {mind:.2f} | {longest:.2f} | "
-            f"{rad_ok:.3f} | {maxrad:.2f} / {thr:.2f} | {cerr:.2f} | {compact} | {brief} |"
+            f"{rad_ok:.3f} | {maxrad:.2f} / {thr:.2f} | {cerr:.2f} | {crashed} / {contacts} | "
+            f"{compact} | {brief} |"
         )
     return lines
 
 
 def _holds(rows: list[dict[str, Any]], what: str) -> bool:
+    """Whether every run of ``rows`` meets the claim; a run with a crash meets none."""
+    if any(r.get("n_crashed", 0) > 0 for r in rows):
+        return False
+    if what == "brief" and any(r.get("n_contacts", 0) > 0 for r in rows):
+        return False  # drones that touched collided, however briefly
     if what == "compact":
         return all((r["radius_ok_fraction"] or 0.0) >= 0.99 for r in rows)
     if what == "brief":

@@ -111,8 +111,9 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "",
         "| scenario | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
         "radius_ok | max radius settled [m] | radius_thr [m] | settle [s] | centroid err [m] | "
-        "explore | STL safety [m] | STL bounded violation [s] | STL compact [m] | STL target [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "explore | crashed | contacts | STL safety [m] | STL bounded violation [s] | "
+        "STL compact [m] | STL target [m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
@@ -122,6 +123,7 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
             f"{_fmt(row['max_radius_settled'])} | {_fmt(row['radius_thr'])} | "
             f"{_fmt(row['settle_time'], '.1f')} | {_fmt(row['centroid_target_error'])} | "
             f"{_fmt(row['explore_fraction'], '.3f')} | "
+            f"{_fmt(row.get('n_crashed'))} | {_fmt(row.get('n_contacts'))} | "
             f"{_fmt(row['robustness']['safety'])} | "
             f"{_fmt(row['robustness']['bounded_violation_time'])} | "
             f"{_fmt(row['robustness']['compactness'])} | "
@@ -134,7 +136,8 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "positive means the specification holds, by that margin; safety = min over the run of "
         "(min distance - dist_thr); bounded violation = tau - longest violation; compact = "
         "radius_thr - radius after the settling window; target = r_tar - centroid error over "
-        "the final hold.",
+        "the final hold. Crashed: drones that reached the ground (z <= 0); contacts: drone "
+        "pairs closer than 2 r_drone; a run with either fails the seed's claims.",
         "",
     ]
     for label, files in figures.items():

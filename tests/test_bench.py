@@ -1,0 +1,24 @@
+"""analysis.studies.bench: progress lines on stderr, the JSON alone on stdout."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def test_bench_reports_progress_on_stderr_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    import analysis.studies.bench as bench
+
+    def fake_case(cfg, n_runs, repeats):  # the timing itself is not under test here
+        return {"rtf": 1.0, "drone_seconds_per_second": 1.0}
+
+    monkeypatch.setattr(bench, "bench_case", fake_case)
+    stream = io.StringIO()
+    out = bench.run_bench(quick=True, repeats=1, stream=stream)
+    lines = stream.getvalue().splitlines()
+    assert [ln.split(":")[0] for ln in lines] == [f"bench case {i}/3" for i in (1, 2, 3)]
+    assert "15x64" in lines[1] and len(out["cases"]) == 3
+    quiet = io.StringIO()
+    bench.run_bench(quick=True, repeats=1, progress=False, stream=quiet)
+    assert quiet.getvalue() == ""
