@@ -139,11 +139,21 @@ def test_mitigations_options_replace_parts_of_the_plan() -> None:
         ["mitigations", "--quick", "--out", "o"])).noises
 
 
+def _no_constants(name: str) -> float:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
 def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
     """The README's main job, in the form CI can afford: every case, figures, summary, report."""
     out = tmp_path / "rep"
+    (out / "data").mkdir(parents=True)
+    (out / "thesis.tex").write_text("my thesis")  # the user's files stay where they are
+    (out / "data" / "flight.csv").write_text("t,z\n")
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
-    summary = json.loads((out / "summary.json").read_text())
+    assert (out / "thesis.tex").read_text() == "my thesis"
+    assert (out / "data" / "flight.csv").read_text() == "t,z\n"
+    assert not [p for p in out.iterdir() if p.name.startswith(".ephemeral-staging")]
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
     runs = summary["runs"]
     assert {(r["scenario"], r["n_drones"]) for r in runs} == {
         ("aerial-a", 5),
@@ -184,7 +194,10 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         stem = f"{r['scenario']}_n{r['n_drones']}"
         for kind in ("metrics", "top", "3d"):
             assert (out / "figures" / f"{stem}_{kind}.png").stat().st_size > 1000
-    assert not list(tmp_path.glob(".rep.*"))  # the temporary directory was moved into place
+    assert not list(tmp_path.glob(".rep.*"))  # nothing is written beside the output folder
+    for r in runs:
+        assert r["n_crashed"] == 0 and r["crash_times"] == []  # no drone hits the ground
+        assert r["n_contacts"] >= 0
 
 
 @pytest.mark.parametrize(

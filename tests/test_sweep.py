@@ -388,3 +388,25 @@ def test_sigkill_of_the_parent_leaves_no_pool_worker(tmp_path: Path) -> None:
     finally:
         for pid in _group_alive(pgid):
             os.kill(pid, signal.SIGKILL)
+
+
+def _reject(name: str) -> float:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def _non_finite(overrides, seed):
+    return {"inf": float("inf"), "nan": float("nan"), "x": 1.5}
+
+
+def test_point_files_are_strict_json_and_follow_the_umask(tmp_path: Path) -> None:
+    old = os.umask(0o022)
+    try:
+        res = run_sweep(_non_finite, {}, [0], tmp_path / "s", executor="serial", progress=False)
+    finally:
+        os.umask(old)
+    assert res.ok and res.rows[0]["result"] == {"inf": None, "nan": None, "x": 1.5}
+    files = [tmp_path / "s" / "manifest.json", *(tmp_path / "s" / "points").iterdir()]
+    for f in files:
+        json.loads(f.read_text(), parse_constant=_reject)
+        assert f.stat().st_mode & 0o777 == 0o644, f
+    assert (tmp_path / "s" / "points").stat().st_mode & 0o777 == 0o755

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from analysis.engine.io import file_mode
+from analysis.engine.io import file_mode, strict_json
 
 __all__ = [
     "SweepPoint",
@@ -211,13 +211,15 @@ def expand_grid(grid: Mapping[str, Sequence[Any]], seeds: Sequence[int]) -> list
 
 
 def _git_commit() -> str | None:
+    """The checkout's commit, or None. The bound only guards against a hung git: the mitigation
+    study names its sweep folder after the commit, so a slow machine must not change it."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"],
             cwd=Path(__file__).resolve().parent,
             capture_output=True,
             text=True,
-            timeout=5,
+            timeout=120,
             check=False,
         )
     except (OSError, subprocess.SubprocessError):
@@ -263,7 +265,7 @@ def _call_point(fn: PointFn, overrides: dict[str, Any], seed: int) -> dict[str, 
         result = fn(dict(overrides), seed)
         if not isinstance(result, Mapping):
             raise TypeError(f"the point function must return a dict, got {type(result).__name__}")
-        result = dict(result)
+        result = strict_json(dict(result))  # non-finite numbers are stored as null
         _canonical(result)
     except Exception as exc:
         return {
@@ -413,8 +415,9 @@ def run_sweep(
     Parameters
     ----------
     fn
-        Module-level function ``fn(overrides: dict, seed: int) -> dict`` of JSON-able results.
-        It must be deterministic in its arguments for results to match across executors.
+        Module-level function ``fn(overrides: dict, seed: int) -> dict`` of JSON-able results
+        (NaN and infinities are stored as null: strict JSON has no such numbers). It must be
+        deterministic in its arguments for results to match across executors.
     grid
         Key -> list of override values; the sweep is their Cartesian product (see
         :func:`expand_grid`).

@@ -366,7 +366,7 @@ def _git_dirty() -> bool | None:
     try:
         res = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=10,
+            cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=120,
             check=False,
         )
     except (OSError, subprocess.SubprocessError):
