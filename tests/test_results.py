@@ -156,3 +156,15 @@ def test_the_log_check_names_the_decimation_that_fits() -> None:
     assert log_bytes(cfg, 2) > 1.99 * log_bytes(cfg, 1)
     with pytest.raises(ValueError, match="n_runs"):
         log_bytes(cfg, 0)
+
+
+@pytest.mark.xfail(strict=True, reason="the loop does not decimate by timing.log_every yet")
+def test_the_loop_logs_every_k_th_tick() -> None:
+    from analysis.engine.config import SimConfig, apply_overrides
+    from analysis.engine.loop import simulate
+    from analysis.engine.results import log_samples
+
+    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 2, "timing.duration": 1.3,
+                                        "timing.hover_time": 0.4, "timing.log_every": 3})
+    run = simulate(cfg, seeds=[0])
+    assert run.times.size == log_samples(cfg)
