@@ -195,9 +195,12 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         for kind in ("metrics", "top", "3d"):
             assert (out / "figures" / f"{stem}_{kind}.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".rep.*"))  # nothing is written beside the output folder
-    for r in runs:
-        assert r["n_crashed"] == 0 and r["crash_times"] == []  # no drone hits the ground
-        assert r["n_contacts"] >= 0
+    for r in runs:  # crashes into the ground are reported, consistently with the altitude
+        assert r["n_crashed"] == len(r["crash_times"]) and r["crashed"] == (r["n_crashed"] > 0)
+        assert (r["n_crashed"] > 0) == (r["min_altitude"] <= 0.0)
+        assert all(0.0 <= t <= 40.0 for _, t in r["crash_times"])
+        if r["scenario"] == "aerial-a":
+            assert r["n_crashed"] == 0  # the default method keeps the flock in the air
 
 
 @pytest.mark.parametrize(

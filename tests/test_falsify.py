@@ -176,9 +176,14 @@ def test_small_search_records_every_simulation_and_is_deterministic(tmp_path: Pa
     values = [r["robustness"] for r in rows]
     assert first["best_robustness"] == min(values)
     assert first["violations"] == sum(v < 0 for v in values)
-    for name in ("evaluations.jsonl", "summary.json"):
-        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-    assert json.loads((tmp_path / "a" / "summary.json").read_text()) == first == second
+    rows_b = (tmp_path / "b" / "evaluations.jsonl").read_bytes()
+    assert (tmp_path / "a" / "evaluations.jsonl").read_bytes() == rows_b
+    # the summaries agree except for the time they were written (a busy machine can put the
+    # two searches in different seconds)
+    docs = [json.loads((tmp_path / d / "summary.json").read_text()) for d in ("a", "b")]
+    for doc in (*docs, first, second):
+        doc["provenance"].pop("timestamp")
+    assert docs[0] == docs[1] == first == second
 
 
 def test_counterexamples_are_shrunk_saved_and_replay(tmp_path: Path) -> None:

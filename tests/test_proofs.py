@@ -5,9 +5,11 @@ Counterexamples are re-checked here in exact rational arithmetic, independently 
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from fractions import Fraction
+from pathlib import Path
 
 import pytest
 
@@ -146,13 +148,20 @@ def _spin(seconds: float) -> subprocess.Popen[bytes]:
 
 
 def test_status_and_resources_are_a_function_of_the_claim():
-    """Twice, then under two busy processes: same status, same resource count.
+    """Twice, after another claim, in a fresh process and under two busy processes: the same
+    status and the same resource count.
 
     The claim spends 1.6 million resource units (about a second of solver time); under a
     wall-clock limit its status would depend on how busy the machine is.
     """
     first = two_agent_above(GENERAL)
+    a = two_agent_dead_band(GENERAL)  # another claim decided in between
     second = two_agent_above(GENERAL)
+    code = ("from analysis.formal.proofs import GENERAL, two_agent_above\n"
+            "r = two_agent_above(GENERAL)\nprint(r.status, r.resources)")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    fresh = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, check=True).stdout.split()
     busy = [_spin(120.0), _spin(120.0)]
     try:
         loaded = two_agent_above(GENERAL)
@@ -160,11 +169,11 @@ def test_status_and_resources_are_a_function_of_the_claim():
         for proc in busy:
             proc.kill()
             proc.wait()
-    assert first.status == second.status == loaded.status == "proved"
-    assert first.resources == second.resources == loaded.resources > 1000
+    assert first.status == second.status == loaded.status == fresh[0] == "proved"
+    assert first.resources == second.resources == loaded.resources == int(fresh[1]) > 1000
     assert [s.resources for s in first.steps] == [s.resources for s in loaded.steps]
     # and a claim with a counterexample returns the same model each time
-    a, b = two_agent_dead_band(GENERAL), two_agent_dead_band(GENERAL)
+    b = two_agent_dead_band(GENERAL)
     assert a.status == b.status == "counterexample" and a.exact == b.exact
 
 

@@ -224,10 +224,10 @@ class ProofResult:
         return self.status == "proved"
 
 
-def _q(x: float) -> z3.ArithRef:
-    """Exact rational of a float given in decimal (1e-6 stays 1/10^6)."""
+def _q(x: float, ctx: z3.Context) -> z3.ArithRef:
+    """Exact rational of a float given in decimal (1e-6 stays 1/10^6), in context ``ctx``."""
     f = Fraction(repr(float(x)))
-    return z3.RealVal(f"{f.numerator}/{f.denominator}")
+    return z3.RealVal(f"{f.numerator}/{f.denominator}", ctx)
 
 
 def _value(v: Any) -> Fraction:
@@ -242,28 +242,34 @@ class _Vars:
     """The shared real variables and the hypotheses of a parameter range."""
 
     def __init__(self, ranges: ParameterRanges) -> None:
-        self.a, self.z, self.eps, self.de = z3.Reals("a zero_hat eps_q d_eq")
+        # a context of its own: what z3 does with a claim (its variable order, its resource
+        # count) must not depend on the claims decided before it in the same process
+        self.ctx = z3.Context()
+        self.a, self.z, self.eps, self.de = z3.Reals("a zero_hat eps_q d_eq", ctx=self.ctx)
         self.k = self.de * (self.de - self.a) ** 3
         self.n = ranges.n_q
         self.ranges = ranges
 
+        def q(x: float) -> z3.ArithRef:
+            return _q(x, self.ctx)
+
         def box(x: z3.ArithRef, iv: Interval) -> list[z3.BoolRef]:
             lo, hi = iv
-            return [x == _q(lo)] if lo == hi else [x >= _q(lo), x <= _q(hi)]
+            return [x == q(lo)] if lo == hi else [x >= q(lo), x <= q(hi)]
 
         k_lo, k_hi = ranges.k
         k_box = (
-            [self.k == _q(ranges.w_sep[0]) / _q(ranges.w_coh[0])]
+            [self.k == q(ranges.w_sep[0]) / q(ranges.w_coh[0])]
             if k_lo == k_hi
-            else [self.k >= _q(ranges.w_sep[0]) / _q(ranges.w_coh[1]),
-                  self.k <= _q(ranges.w_sep[1]) / _q(ranges.w_coh[0])]
+            else [self.k >= q(ranges.w_sep[0]) / q(ranges.w_coh[1]),
+                  self.k <= q(ranges.w_sep[1]) / q(ranges.w_coh[0])]
         )
         a_lo, a_hi = ranges.a
         a_box = (
-            [self.a == 2 * _q(ranges.r_drone[0]) + _q(ranges.chi_sep[0])]
+            [self.a == 2 * q(ranges.r_drone[0]) + q(ranges.chi_sep[0])]
             if a_lo == a_hi
-            else [self.a >= 2 * _q(ranges.r_drone[0]) + _q(ranges.chi_sep[0]),
-                  self.a <= 2 * _q(ranges.r_drone[1]) + _q(ranges.chi_sep[1])]
+            else [self.a >= 2 * q(ranges.r_drone[0]) + q(ranges.chi_sep[0]),
+                  self.a <= 2 * q(ranges.r_drone[1]) + q(ranges.chi_sep[1])]
         )
         self.hyps: list[z3.BoolRef] = [
             *a_box,
@@ -307,14 +313,14 @@ class _Vars:
                 "k": self.k}
 
 
-def _resources_spent() -> int:
-    """z3's cumulative resource counter of the main context (``rlimit count``).
+def _resources_spent(ctx: z3.Context) -> int:
+    """z3's cumulative resource counter of the context ``ctx`` (``rlimit count``).
 
     Every solver call adds the units it spent; a call with ``rlimit = n`` gives up after ``n``
     units counted from where the counter stood when it started. The count depends only on
     the formula and the z3 version, not on the machine's load.
     """
-    stats = z3.Solver().statistics()
+    stats = z3.Solver(ctx=ctx).statistics()
     return int(stats.get_key_value("rlimit count")) if "rlimit count" in stats.keys() else 0
 
 
@@ -339,12 +345,12 @@ def _decide(
     used = 0
     exact: dict[str, Fraction] = {}
     for cond, negated in branches:
-        solver = z3.Solver() if smt else z3.Tactic("qfnra-nlsat").solver()
+        solver = z3.Solver(ctx=v.ctx) if smt else z3.Tactic("qfnra-nlsat", v.ctx).solver()
         solver.set("rlimit", int(rlimit))
         solver.add(*v.hyps, *extra_hyps, *cond, negated)
-        before = _resources_spent()
+        before = _resources_spent(v.ctx)
         answer = solver.check()
-        used += _resources_spent() - before
+        used += _resources_spent(v.ctx) - before
         if answer == z3.sat:
             m = solver.model()
             exact = {key: _value(m.eval(expr, model_completion=True))
@@ -432,13 +438,13 @@ def two_agent_above(
     if not (0 < cos_min <= 1):
         raise ValueError(f"cos_min must be in (0, 1], got {cos_min}")
     v = _Vars(ranges)
-    d, r, y, ct = z3.Reals("d r y cos_theta")
-    far = [d >= v.de + _q(margin_factor) * v.eps]
+    d, r, y, ct = z3.Reals("d r y cos_theta", ctx=v.ctx)
+    far = [d >= v.de + _q(margin_factor, v.ctx) * v.eps]
     geometry = _decide(
         "above: geometry",
         f"y^2 = d^2 - 2 d eps_q cos(theta) + eps_q^2, cos(theta) in [{cos_min}, 1] "
         "=> d - eps_q <= y < d",
-        v, [*far, ct >= _q(cos_min), ct <= 1, y >= 0,
+        v, [*far, ct >= _q(cos_min, v.ctx), ct <= 1, y >= 0,
             y * y == d * d - 2 * d * v.eps * ct + v.eps * v.eps],
         [([], z3.Or(y < d - v.eps, y >= d))], {"d": d, "y": y}, rlimit,
     )
@@ -455,7 +461,7 @@ def two_agent_above(
 
 def _decreasing_below_equilibrium(v: _Vars, rlimit: int) -> list[ProofResult]:
     """c strictly decreases on (a + zero_hat, d_eq]: identity plus sign lemma."""
-    r, y = z3.Reals("r y")
+    r, y = z3.Reals("r y", ctx=v.ctx)
     ur, uy = r - v.a, y - v.a
     g = (y + r) * ur * ur * uy * uy - v.k * (ur + uy)
     identity = _decide(
@@ -503,9 +509,9 @@ def two_agent_below(
         raise ValueError(f"margin_factor must be finite and >= 0, got {margin_factor}")
     v = _Vars(ranges)
     n_q = ranges.n_q
-    d, r, x = z3.Reals("d r x")
-    lo = v.a - n_q * v.eps + 2 * v.z if d_lo is None else _q(d_lo)
-    common = [d >= lo, d >= 0, d <= v.de - _q(margin_factor) * v.eps,
+    d, r, x = z3.Reals("d r x", ctx=v.ctx)
+    lo = v.a - n_q * v.eps + 2 * v.z if d_lo is None else _q(d_lo, v.ctx)
+    common = [d >= lo, d >= 0, d <= v.de - _q(margin_factor, v.ctx) * v.eps,
               r <= d, r >= 0, r >= d - n_q * v.eps]
     claim = (f"d in [{'a - n_q eps_q + 2 zero_hat' if d_lo is None else d_lo}, "
              f"d_eq - {margin_factor} eps_q] => exists n <= n_q: c(d + n eps_q) < c(r) "
@@ -513,8 +519,8 @@ def two_agent_below(
     shown = {"d": d, "r": r}
     if d_lo is not None:
         # direct search over the whole near side, one free r per step n
-        rs = z3.Reals(" ".join(f"r{n}" for n in range(1, n_q + 1)))
-        hyps = [d >= lo, d >= 0, d <= v.de - _q(margin_factor) * v.eps]
+        rs = z3.Reals(" ".join(f"r{n}" for n in range(1, n_q + 1)), ctx=v.ctx)
+        hyps = [d >= lo, d >= 0, d <= v.de - _q(margin_factor, v.ctx) * v.eps]
         for rn in rs:
             hyps += [rn <= d, rn >= 0, rn >= d - n_q * v.eps]
         negated = z3.And(*[z3.Not(v.cost_lt(d + n * v.eps, rn))
@@ -569,7 +575,7 @@ def two_agent_dead_band(
     'counterexample'
     """
     v = _Vars(ranges)
-    d = z3.Real("d")
+    d = z3.Real("d", ctx=v.ctx)
     negated = z3.And(*[z3.Not(v.cost_lt(d - n * v.eps, d)) for n in range(1, ranges.n_q + 1)])
     return _decide(
         "two_agent_dead_band",
@@ -595,7 +601,7 @@ def two_agent_collapse(
     'proved'
     """
     v = _Vars(ranges)
-    d, x = z3.Reals("d x")
+    d, x = z3.Reals("d x", ctx=v.ctx)
     s = ranges.n_q * v.eps
     return _decide(
         "two_agent_collapse",
@@ -621,8 +627,8 @@ def barrier_triangle(
     'proved'
     """
     v = _Vars(ranges)
-    px, py, pz, qx, qy, qz = z3.Reals("px py pz qx qy qz")
-    d, sq, dot, r = z3.Reals("d q_norm p_dot_q r")
+    px, py, pz, qx, qy, qz = z3.Reals("px py pz qx qy qz", ctx=v.ctx)
+    d, sq, dot, r = z3.Reals("d q_norm p_dot_q r", ctx=v.ctx)
     s = ranges.n_q * v.eps
     norms = (px * px + py * py + pz * pz) * (qx * qx + qy * qy + qz * qz)
     cross = (py * qz - pz * qy) ** 2 + (pz * qx - px * qz) ** 2 + (px * qy - py * qx) ** 2
@@ -661,7 +667,7 @@ def barrier_argmin_near_floor(
     'counterexample'
     """
     v = _Vars(ranges)
-    d, r, x = z3.Reals("d r_in x")
+    d, r, x = z3.Reals("d r_in x", ctx=v.ctx)
     s = ranges.n_q * v.eps
     return _decide(
         "barrier_argmin_near_floor",
@@ -686,7 +692,7 @@ def barrier_argmin_clear(
     'proved'
     """
     v = _Vars(ranges)
-    d, r, x = z3.Reals("d r_in x")
+    d, r, x = z3.Reals("d r_in x", ctx=v.ctx)
     s = ranges.n_q * v.eps
     return _decide(
         "barrier_argmin_clear",
