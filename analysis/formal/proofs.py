@@ -141,12 +141,15 @@ class ParameterRanges:
 RLIMIT = 200_000_000
 """Default z3 resource limit per solver call (z3 ``rlimit`` units).
 
-The largest claim of :func:`run_all` and of the tests, ``two_agent_below(GENERAL,
-d_lo=2 r_drone)``, spends 22.7 million units over all its calls with z3 5.5.0 (measured
-with ``rlimit=0``, i.e. unlimited, over every claim: ``ProofResult.resources``); the limit is
-about nine times that. Resource units are not seconds: the authors' point instance of
-:func:`two_agent_above` spends 0.4 million units in about 14 s, the general one 1.6 million in
-about 1 s.
+Measured with z3 5.5.0, each claim in its own context with ``rlimit=0`` (unlimited), the
+units spent over all calls (``ProofResult.resources``): the costliest claim of the tests,
+``two_agent_collapse(GENERAL)``, spends 7.6 million, ``two_agent_below(GENERAL)`` 6.4 million,
+``two_agent_above(GENERAL)`` 1.6 million; the limit is 26 times the largest. Resource units
+are not seconds: ``two_agent_above(AUTHORS)`` spends 0.4 million units in 15-75 s, depending
+on the load, and ``two_agent_below(GENERAL, d_lo=2 r_drone)`` of :func:`run_all` ran for more
+than 3.5 CPU minutes without finishing in its own context (it gave a counterexample in 15 s
+when it shared z3's main context with the claims before it), so the limit bounds the work,
+not the time, of a call.
 """
 
 AUTHORS = ParameterRanges(
