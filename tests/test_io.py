@@ -89,7 +89,7 @@ def test_the_strict_loader_rejects_what_plain_json_dumps_writes() -> None:
         strict_load(json.dumps({"max_range": float("inf")}))
 
 
-# --- the helper -------------------------------------------------------------------------
+# --- OutputDir -------------------------------------------------------------------------
 
 
 def test_refuses_a_user_file_at_a_planned_path_and_creates_nothing(tmp_path: Path) -> None:
