@@ -147,7 +147,7 @@ units spent over all calls (``ProofResult.resources``): the costliest claim of t
 ``two_agent_above(GENERAL)`` 1.6 million; the limit is 26 times the largest. Resource units
 are not seconds: ``two_agent_above(AUTHORS)`` spends 0.4 million units in 15-75 s, depending
 on the load, and ``two_agent_below(GENERAL, d_lo=2 r_drone)`` of :func:`run_all` ran for more
-than 4.5 CPU minutes without finishing in its own context (it gave a counterexample in 15 s
+than 7 CPU minutes without finishing in its own context (it gave a counterexample in 15 s
 when it shared z3's main context with the claims before it), so the limit bounds the work,
 not the time, of a call.
 """
