@@ -198,3 +198,17 @@ def test_baseline_predictors_run_in_closed_loop(name: str) -> None:
     after = run.times > 0
     assert run.explored[0, after].any()  # excitation before the baseline is ready
     assert not run.explored[0, -5:].all()  # and not for ever
+
+
+def test_the_ground_stops_a_flock_pulled_underground() -> None:
+    """A target 4 m below the ground pulls the flock down: every drone crashes at z = 0, is
+    held there for the rest of the run and the summary counts it."""
+    cfg = _short(**{"flock.target": [0.0, 0.0, -4.0], "flock.spawn_height": 1.0,
+                    "timing.duration": 12.0, "search.predictor": "oracle"})
+    run = simulate(cfg, seeds=[1])
+    z = run.positions[0, :, :, 2]
+    assert z.min() >= -1e-9  # never below the plane
+    summary = run_summary(run, 0, settle_window=5.0)
+    assert summary["n_crashed"] == cfg.flock.n_drones
+    first = int(np.argmax((z <= 1e-9).all(axis=1)))
+    assert first > 0 and (z[first:] <= 1e-9).all()  # once down, down for good

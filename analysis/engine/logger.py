@@ -40,18 +40,27 @@ class FlockLogger:
         self.explored = np.zeros((n_runs, n_log, n_drones), dtype=bool)
         self.ready = np.zeros((n_runs, n_log, n_drones), dtype=bool)
         self.targets = np.empty((n_log, 3))
+        self._explored_since = np.zeros((n_runs, n_drones), dtype=bool)
+
+    def accumulate(self, command: Command) -> None:
+        """Note a tick that may not be logged: its exploration flags join the next sample's."""
+        if command.decision is not None:
+            shape = self._explored_since.shape
+            self._explored_since |= command.decision.explored.reshape(shape)
 
     def record(
         self, i: int, quad: QuadState, target: NDArray[np.float64], command: Command | None
     ) -> None:
-        """Store sample ``i``: the state after the tick and the command that led to it."""
+        """Store sample ``i``: the state after the tick and the command that led to it (the
+        exploration flag is set if the agent explored at any tick since the last sample)."""
         self.pos[:, i], self.vel[:, i] = quad.pos, quad.vel
         self.targets[i] = target
         if command is not None and command.decision is not None:
             shape = self.explored.shape[0], self.explored.shape[2]
             self.sp[:, i] = command.setpoint_O
-            self.explored[:, i] = command.decision.explored.reshape(shape)
+            self.explored[:, i] = self._explored_since | command.decision.explored.reshape(shape)
             self.ready[:, i] = command.decision.ready.reshape(shape)
+        self._explored_since[:] = False
 
     def finish(self, cfg: SimConfig, seeds: list[int]) -> FlockRun:
         """The :class:`FlockRun` with its per-sample metrics (Eqs. 22-25)."""

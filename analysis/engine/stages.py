@@ -28,6 +28,7 @@ from dynamics.dead_reckoning import (
     init_dead_reckoning,
     read_displacement,
 )
+from dynamics.ground import GroundState, apply_ground
 from dynamics.imu import ImuState, imu_advance, imu_measure
 from dynamics.llc import LLCState
 from dynamics.quadrotor import QuadState, rotation_matrix
@@ -142,6 +143,8 @@ class LoopState:
         IMU and dead reckoning (odometry ``"imu"`` only).
     agents : AgentState
         The B agents' memory.
+    ground : GroundState
+        Which drones have crashed into the ground, when and where.
     last_pos : (R, N, 3) float
         True positions at the previous tick (ground-truth odometry), m.
     """
@@ -151,6 +154,7 @@ class LoopState:
     ranges: RangeSensorState
     imu: ImuTrack | None
     agents: AgentState
+    ground: GroundState
     last_pos: FloatArray = field(repr=False)
 
 
@@ -296,18 +300,22 @@ def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad: QuadSt
     return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr)
 
 
-def physics(ctx: LoopContext, ls: LoopState, command: Command, hovering: bool) -> LoopState:
-    """Hold the command for the tick's physics sub-steps; the IMU measures the block."""
+def physics(
+    ctx: LoopContext, ls: LoopState, command: Command, hovering: bool, t: float
+) -> LoopState:
+    """Hold the command for the tick's physics sub-steps (from time ``t``, s); drones that
+    reach the ground crash and stay there; the IMU measures the block."""
     cfg = ctx.cfg
     quad, llc, rec = rollout(
         ls.quad, ls.llc, command.pos_W, command.vel_W, ctx.sub, ctx.dt, cfg.vehicle, cfg.llc,
         backend=ctx.backend,
     )
+    ground, quad = apply_ground(ls.ground, quad, rec.pos_W, t_start=t, dt=ctx.dt)
     imu = ls.imu
     if imu is not None:
         calibrating = hovering and cfg.odometry.calibrate_bias
         imu = _imu_block(ctx, imu, rec, quad, calibrating)
-    return evolve(ls, quad=quad, llc=llc, imu=imu)
+    return evolve(ls, quad=quad, llc=llc, imu=imu, ground=ground)
 
 
 def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
