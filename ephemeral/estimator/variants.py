@@ -1,0 +1,796 @@
+"""Variants of the M/P estimator that use what the seed's three rows throw away.
+
+All variants see exactly the windows of the seed's data accumulation (Sec. 2.1, Eqs. 1-5,
+:func:`ephemeral.estimator.observe`): a window opens with a snapshot, closes once
+``|u| > s_thr`` (a *move window*: displacement ``u``, range change ``dd = P_k |u|``, duration
+``T``) or times out after ``t_thr`` (a *hover window*: ``u`` below ``s_thr``, ``dd`` the plain
+difference of the two readings). What differs is what they do with the windows.
+
+``mp-unit``
+    The seed's three rows (Eqs. 10-11), with each channel's gradient ``g = M^-1 P`` replaced
+    by the nearest unit vector in the metric of its own information ``M^T S^-1 M``
+    (:func:`unit_norm_gradient`). For a static point the range gradient with respect to the
+    agent's position is the unit line of sight, so ``|g| = 1`` is known; the constraint
+    removes one of three unknowns.
+``wls``
+    Weighted least squares over the last ``n_windows`` move windows,
+    ``dd_w = u_w . g + noise``, each window weighted by ``forgetting^age / var(dd_w)``
+    (the authors' low-pass idea made explicit). Its covariance is the sandwich form, exact
+    for the stated weights under independent windows (:func:`window_fit`).
+``wls-drift``
+    As ``wls`` with a drift column: ``dd_w = u_w . g + T_w c``, where ``c`` (m/s) is the
+    range rate due to the neighbour's own motion; hover windows enter here, they measure
+    ``c`` directly. Identifiable when the durations are not a linear function of the
+    displacements (:attr:`WindowRegressionPredictor.drift_identifiability`).
+``wls-unit``, ``wls-drift-unit``
+    The same with the unit-norm constraint on ``g``.
+``mp-unit-curved``, ``wls-unit-curved``, ``wls-drift-unit-curved``
+    A unit gradient and the measured range place the neighbour (``x = -r g``), so the
+    change of a candidate can be predicted on the sphere, ``|r g + q| - r``, instead of on
+    the tangent plane ``q . g`` (:func:`gradient_change`): this removes the candidates' own
+    curvature, the error floor of every prediction linear in ``q``.
+
+Each is a :class:`ephemeral.predictors.Predictor` (batched over B agents, K channels) built
+by :func:`make_predictor`, which also builds the seed's ``mp-difference`` and the
+closed-loop default ``mp-lsq``. The arithmetic is in pure functions (:func:`push_windows`,
+:func:`window_fit`, :func:`unit_norm_gradient`); the classes only hold state.
+
+Consecutive windows share one reading (the snapshot of a window is the last reading of the
+previous one); the window regressions treat windows as independent, which understates the
+covariance of difference rows slightly (the correlation is -1/2 between neighbours in a
+chain of differences). The NEES of the open-loop evaluation measures what that costs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ephemeral.errors import ShapeError, as_float_array
+from ephemeral.estimator.observe import observe
+from ephemeral.estimator.predict import _basis_inverse, _candidates, _range_noise_cov
+from ephemeral.estimator.state import EstimatorParams, EstimatorState, init_state
+from ephemeral.predictors import CovariancePredictor, MPPredictor
+
+__all__ = [
+    "PREDICTOR_NAMES",
+    "UnitNormMPPredictor",
+    "WindowBuffer",
+    "WindowFit",
+    "WindowRegressionParams",
+    "WindowRegressionPredictor",
+    "gradient_change",
+    "init_buffer",
+    "make_predictor",
+    "mp_unit_gradient",
+    "push_windows",
+    "unit_norm_gradient",
+    "window_fit",
+    "windows_closed",
+]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Names accepted by :func:`make_predictor`.
+PREDICTOR_NAMES = (
+    "mp-difference",
+    "mp-lsq",
+    "mp-unit",
+    "mp-unit-curved",
+    "wls",
+    "wls-unit",
+    "wls-unit-curved",
+    "wls-drift",
+    "wls-drift-unit",
+    "wls-drift-unit-curved",
+)
+
+
+@dataclass(frozen=True)
+class WindowRegressionParams:
+    """Parameters of the window regressions (``wls`` family).
+
+    Attributes
+    ----------
+    n_windows : int
+        Windows kept per agent, >= 3 (>= 4 with ``drift``).
+    forgetting : float
+        Weight factor per window of age, in (0, 1]: the newest window has weight 1, the one
+        before ``forgetting``, and so on (dimensionless).
+    drift : bool
+        Add the drift column ``T`` (window duration, s) to the regression.
+    unit_norm : bool
+        Constrain each channel's gradient to unit norm (:func:`unit_norm_gradient`).
+    use_hover : bool or None
+        Also keep hover windows (timed out, ``|u| <= s_thr``). None: exactly when ``drift``
+        (without a drift column a hover window carries almost no information on g).
+    min_info : float
+        Readiness: the smallest eigenvalue of the forgetting-weighted ``sum u u^T`` (with the
+        drift column profiled out) must exceed ``min_info * s_thr^2`` (m^2), i.e. about that
+        many full windows along every direction; > 0.
+    min_drift_identifiability : float
+        With ``drift``: readiness also needs the share of the weighted duration energy not
+        explained by the displacements (see :attr:`WindowFit.drift_identifiability`) above
+        this value, in [0, 1).
+    """
+
+    n_windows: int = 8
+    forgetting: float = 0.8
+    drift: bool = False
+    unit_norm: bool = False
+    use_hover: bool | None = None
+    min_info: float = 0.05
+    min_drift_identifiability: float = 0.02
+
+    def __post_init__(self) -> None:
+        if int(self.n_windows) != self.n_windows or self.n_windows < 3 + int(self.drift):
+            raise ValueError(
+                f"n_windows must be an integer >= {3 + int(self.drift)}, got {self.n_windows!r}"
+            )
+        if not 0.0 < self.forgetting <= 1.0:
+            raise ValueError(f"forgetting must lie in (0, 1], got {self.forgetting!r}")
+        if not (np.isfinite(self.min_info) and self.min_info > 0.0):
+            raise ValueError(f"min_info must be a finite number > 0, got {self.min_info!r}")
+        if not 0.0 <= self.min_drift_identifiability < 1.0:
+            raise ValueError(
+                "min_drift_identifiability must lie in [0, 1), got "
+                f"{self.min_drift_identifiability!r}"
+            )
+
+    @property
+    def keeps_hover(self) -> bool:
+        """Whether hover windows are kept."""
+        return self.drift if self.use_hover is None else self.use_hover
+
+
+@dataclass(frozen=True)
+class WindowBuffer:
+    """The last windows of B agents, oldest first (empty slots at the front).
+
+    Attributes
+    ----------
+    u : ndarray, shape (B, n, 3)
+        Window displacement, m (odometry frame); 0 in empty slots.
+    dd : ndarray, shape (B, n, K)
+        Range change over the window, m; NaN where unknown or empty.
+    dur : ndarray, shape (B, n)
+        Window duration, s; 0 in empty slots.
+    var : ndarray, shape (B, n, K)
+        Variance of ``dd`` per unit range variance (dimensionless): 2 for a difference,
+        ``s^2 / S_xx`` for a least-squares slope; NaN where ``dd`` is NaN.
+    n_filled : ndarray of int, shape (B,)
+        Number of filled slots.
+    """
+
+    u: FloatArray
+    dd: FloatArray
+    dur: FloatArray
+    var: FloatArray
+    n_filled: NDArray[np.int64]
+
+
+def init_buffer(n_agents: int, n_channels: int, n_windows: int) -> WindowBuffer:
+    """Empty buffers.
+
+    Examples
+    --------
+    >>> init_buffer(2, 3, 8).dd.shape
+    (2, 8, 3)
+    """
+    b, k, n = int(n_agents), int(n_channels), int(n_windows)
+    return WindowBuffer(
+        u=np.zeros((b, n, 3)),
+        dd=np.full((b, n, k), np.nan),
+        dur=np.zeros((b, n)),
+        var=np.full((b, n, k), np.nan),
+        n_filled=np.zeros(b, dtype=np.int64),
+    )
+
+
+def push_windows(
+    buf: WindowBuffer,
+    mask: BoolArray,
+    u: FloatArray,
+    dd: FloatArray,
+    dur: FloatArray,
+    var: FloatArray,
+) -> WindowBuffer:
+    """Append one window to the agents in ``mask`` (the oldest drops out of a full buffer).
+
+    Parameters
+    ----------
+    buf : WindowBuffer
+    mask : ndarray of bool, shape (B,)
+    u : ndarray, shape (B, 3)
+        Displacement of the window, m.
+    dd : ndarray, shape (B, K)
+        Range change, m (NaN: unknown).
+    dur : ndarray, shape (B,)
+        Duration, s.
+    var : ndarray, shape (B, K)
+        Variance of ``dd`` per unit range variance.
+
+    Returns
+    -------
+    WindowBuffer
+        New buffer; agents outside ``mask`` are unchanged.
+    """
+    m3 = mask[:, None, None]
+
+    def shift(old: FloatArray, new: FloatArray) -> FloatArray:
+        rolled = np.concatenate([old[:, 1:], new[:, None]], axis=1)
+        sel = m3 if old.ndim == 3 else mask[:, None]
+        return np.asarray(np.where(sel, rolled, old), dtype=np.float64)
+
+    n = buf.u.shape[1]
+    return WindowBuffer(
+        u=shift(buf.u, u),
+        dd=shift(buf.dd, np.where(np.isfinite(var), dd, np.nan)),
+        dur=shift(buf.dur, dur),
+        var=shift(buf.var, np.where(np.isfinite(dd), var, np.nan)),
+        n_filled=np.where(mask, np.minimum(buf.n_filled + 1, n), buf.n_filled),
+    )
+
+
+def windows_closed(
+    before: EstimatorState,
+    after: EstimatorState,
+    written: BoolArray,
+    t: float,
+    ranges: FloatArray,
+    du: FloatArray,
+) -> tuple[BoolArray, BoolArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The window that closed in one :func:`ephemeral.estimator.observe` call, per agent.
+
+    Parameters
+    ----------
+    before, after : EstimatorState
+        State before and after the call.
+    written : ndarray of bool, shape (B,)
+        Its second return value.
+    t : float
+        Time of the call, s.
+    ranges : ndarray, shape (B, K)
+        The readings of the call, m.
+    du : ndarray, shape (B, 3)
+        The displacement of the call, m.
+
+    Returns
+    -------
+    (move, hover, u, dd, dur, var)
+        ``move`` (B,): a move window closed (a row was written); ``hover`` (B,): a window
+        timed out; ``u`` (B, 3) m, ``dd`` (B, K) m, ``dur`` (B,) s, ``var`` (B, K) per unit
+        range variance, of that window (meaningless where neither).
+    """
+    B = after.n_agents
+    had = np.isfinite(before.t0)
+    hover = had & ~written & ~(after.t0 == before.t0)
+    rows = np.arange(B)
+    k = np.argmax(after.row_end == before.n_obs[:, None], axis=1)  # the row just written
+    s = after.row_len[rows, k]
+    u_move = after.M[rows, k] * s[:, None]
+    dd_move = after.P[rows, k] * s[:, None]
+    var_move = after.w_var[rows, k] * s[:, None] ** 2
+    u_hover = before.u + du
+    dd_hover = ranges - before.d0
+    var_hover = np.where(np.isfinite(dd_hover), 2.0, np.nan)
+    w = written[:, None]
+    u = np.where(w, np.nan_to_num(u_move), u_hover)
+    dd = np.where(w, dd_move, dd_hover)
+    var = np.where(w, var_move, var_hover)
+    dur = np.where(had, t - np.nan_to_num(before.t0), 0.0)
+    return written.copy(), hover, u, dd, dur, var
+
+
+@dataclass(frozen=True)
+class WindowFit:
+    """Result of :func:`window_fit` for B agents and K channels.
+
+    Attributes
+    ----------
+    gradient : ndarray, shape (B, K, 3)
+        Range change per metre moved along each odometry axis (dimensionless); NaN where
+        not ready.
+    cov : ndarray, shape (B, K, 3, 3)
+        Covariance of ``gradient`` per unit range variance (1/m^2 times m^2: dimensionless
+        per m^2 of range variance).
+    drift : ndarray, shape (B, K)
+        Range rate from the neighbour's motion, m/s (NaN without a drift column).
+    drift_var : ndarray, shape (B, K)
+        Its variance per unit range variance, 1/s^2.
+    ready : ndarray of bool, shape (B, K)
+    drift_identifiability : ndarray, shape (B, K)
+        Share, in [0, 1], of the weighted ``sum T^2`` that the displacements do not explain
+        (1 - R^2 of T regressed on u); 0 means the drift cannot be told from the gradient.
+        NaN without a drift column.
+    """
+
+    gradient: FloatArray
+    cov: FloatArray
+    drift: FloatArray
+    drift_var: FloatArray
+    ready: BoolArray
+    drift_identifiability: FloatArray
+
+
+def _sym_inv(A: FloatArray, ok: BoolArray) -> FloatArray:
+    eye = np.eye(A.shape[-1])
+    safe = np.where(ok[..., None, None], A, eye)
+    return np.asarray(np.linalg.inv(safe), dtype=np.float64)
+
+
+def window_fit(buf: WindowBuffer, params: WindowRegressionParams, s_thr: float) -> WindowFit:
+    """Weighted least squares of each channel's range changes on the window displacements.
+
+    Model: ``dd_w = u_w . g (+ T_w c) + e_w`` with ``Var e_w = sigma^2 var_w``. Weights
+    ``a_w = forgetting^age_w / var_w`` (age 0 for the newest window). Normal matrix
+    ``N = sum a_w x_w x_w^T`` with ``x_w = (u_w[, T_w])``; estimate ``N^-1 sum a_w x_w dd_w``;
+    covariance per unit sigma^2 (sandwich) ``N^-1 (sum a_w^2 var_w x_w x_w^T) N^-1``, which
+    is ``N^-1`` without forgetting. With ``unit_norm`` the gradient is then moved onto the
+    unit sphere by :func:`unit_norm_gradient` in the metric of the (drift-profiled) normal
+    matrix, the drift re-fitted given the constrained gradient, and the gradient covariance
+    projected on the sphere's tangent plane (``C - C g g^T C / g^T C g``).
+
+    Parameters
+    ----------
+    buf : WindowBuffer
+    params : WindowRegressionParams
+    s_thr : float
+        Movement threshold, m (scale of the readiness test).
+
+    Returns
+    -------
+    WindowFit
+    """
+    n = buf.u.shape[1]
+    age = np.arange(n)[::-1].astype(np.float64)
+    filled = np.arange(n)[None, :] >= (n - buf.n_filled)[:, None]  # (B, n)
+    lam = np.where(filled, params.forgetting**age, 0.0)  # (B, n)
+    ok_w = np.isfinite(buf.dd) & np.isfinite(buf.var) & (buf.var > 0) & filled[..., None]
+    a = np.where(ok_w, lam[..., None] / np.where(ok_w, buf.var, 1.0), 0.0)  # (B, n, K)
+    cols = [buf.u[..., i] for i in range(3)] + ([buf.dur] if params.drift else [])
+    X = np.stack(cols, axis=-1)  # (B, n, p)
+    p = X.shape[-1]
+    y = np.where(ok_w, buf.dd, 0.0)
+    N = np.einsum("bnk,bni,bnj->bkij", a, X, X)
+    rhs = np.einsum("bnk,bni,bnk->bki", a, X, y)
+    meat = np.einsum("bnk,bni,bnj->bkij", a**2 * np.where(ok_w, buf.var, 0.0), X, X)
+    # readiness on the geometry alone (forgetting weights, no noise weights)
+    lam_k = np.where(ok_w, lam[..., None], 0.0)
+    G = np.einsum("bnk,bni,bnj->bkij", lam_k, X, X)  # (B, K, p, p)
+    Guu = G[..., :3, :3]
+    ident = np.full(G.shape[:2], np.nan)
+    if params.drift:
+        gtt = G[..., 3, 3]
+        gut = G[..., :3, 3]
+        eig_uu = np.linalg.eigvalsh(Guu)[..., 0]
+        uu_ok = eig_uu > 1e-12 * s_thr**2
+        inv_uu = _sym_inv(Guu, uu_ok)
+        explained = np.einsum("bki,bkij,bkj->bk", gut, inv_uu, gut)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ident = np.where(uu_ok & (gtt > 0), 1.0 - explained / gtt, 0.0)
+        ident = np.clip(ident, 0.0, 1.0)
+        prof = (
+            Guu
+            - np.einsum("bki,bkj->bkij", gut, gut) / np.where(gtt > 0, gtt, 1.0)[..., None, None]
+        )
+        geo = np.where((gtt > 0)[..., None, None], prof, Guu)
+    else:
+        geo = Guu
+    eig_min = np.linalg.eigvalsh(geo)[..., 0]
+    ready = eig_min > params.min_info * s_thr**2
+    if params.drift:
+        ready &= ident > params.min_drift_identifiability
+    Ninv = _sym_inv(N, ready)
+    theta = np.einsum("bkij,bkj->bki", Ninv, rhs)
+    cov = Ninv @ meat @ Ninv
+    g = theta[..., :3]
+    C = cov[..., :3, :3]
+    drift = theta[..., 3] if params.drift else np.full(g.shape[:2], np.nan)
+    drift_var = cov[..., 3, 3] if params.drift else np.full(g.shape[:2], np.nan)
+    if params.unit_norm:
+        if params.drift:
+            ntt = np.where(ready, N[..., 3, 3], 1.0)
+            H = (
+                N[..., :3, :3]
+                - np.einsum("bki,bkj->bkij", N[..., :3, 3], N[..., :3, 3]) / ntt[..., None, None]
+            )
+        else:
+            H = N[..., :3, :3]
+        g_c = unit_norm_gradient(np.where(ready[..., None], g, 1.0), H)
+        if params.drift:
+            drift = (rhs[..., 3] - np.einsum("bki,bki->bk", N[..., :3, 3], g_c)) / ntt
+        g = g_c
+        Cg = np.einsum("bkij,bkj->bki", C, g)
+        gCg = np.einsum("bki,bki->bk", g, Cg)
+        C = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    nan = np.nan
+    return WindowFit(
+        gradient=np.where(ready[..., None], g, nan),
+        cov=np.where(ready[..., None, None], C, nan),
+        drift=np.where(ready, drift, nan),
+        drift_var=np.where(ready, drift_var, nan),
+        ready=ready,
+        drift_identifiability=ident if p == 4 else np.full(g.shape[:2], np.nan),
+    )
+
+
+def unit_norm_gradient(g0: ArrayLike, H: ArrayLike, iterations: int = 80) -> FloatArray:
+    """The unit vector nearest to ``g0`` in the metric ``H``: argmin over ``|g| = 1`` of
+    ``(g - g0)^T H (g - g0)``.
+
+    The constrained least-squares estimate of a gradient whose norm is known to be one
+    (static point: the range gradient is the unit line of sight). With the eigen-decomposition
+    ``H = V diag(l) V^T`` and ``b = diag(l) V^T g0`` the stationary points are
+    ``g = V b / (l - mu)``; the minimum has ``mu < min(l)``, found by bisection on
+    ``sum b_i^2 / (l_i - mu)^2 = 1`` between ``min(l) - |b|`` and ``min(l)``. In the "hard
+    case" (``b`` has no component along the smallest eigenvector and the equation has no
+    root below ``min(l)``) the missing norm is put along that eigenvector.
+
+    Parameters
+    ----------
+    g0 : array_like, shape (..., 3)
+        Unconstrained estimates.
+    H : array_like, shape (..., 3, 3)
+        Symmetric positive semi-definite metrics (information matrices).
+    iterations : int
+        Bisection steps (each halves the bracket).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Unit vectors.
+
+    Examples
+    --------
+    With an isotropic metric the answer is the plain normalisation:
+
+    >>> unit_norm_gradient([2.0, 0.0, 0.0], np.eye(3)).tolist()
+    [1.0, 0.0, 0.0]
+    """
+    g = as_float_array("g0", g0)
+    Ha = as_float_array("H", H)
+    if g.shape[-1:] != (3,) or Ha.shape[-2:] != (3, 3):
+        raise ShapeError(f"g0 must be (..., 3) and H (..., 3, 3), found {g.shape}, {Ha.shape}")
+    lam, V = np.linalg.eigh(0.5 * (Ha + np.swapaxes(Ha, -1, -2)))
+    a = np.einsum("...ji,...j->...i", V, g)
+    b = lam * a
+    bn = np.linalg.norm(b, axis=-1)
+    lo = lam[..., 0] - bn - 1e-300
+    hi = lam[..., 0].copy()
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.sum((b / (lam - mid[..., None])) ** 2, axis=-1)
+        big = ~(f < 1.0)
+        hi = np.where(big, mid, hi)
+        lo = np.where(big, lo, mid)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(np.abs(lam - lo[..., None]) > 0, b / (lam - lo[..., None]), 0.0)
+    short = np.sqrt(np.clip(1.0 - np.sum(c[..., 1:] ** 2, axis=-1), 0.0, None))
+    hard = np.sum(c**2, axis=-1) < 1.0 - 1e-9
+    c0 = np.where(hard, np.where(a[..., 0] < 0, -short, short), c[..., 0])
+    c = np.concatenate([c0[..., None], c[..., 1:]], axis=-1)
+    out = np.einsum("...ij,...j->...i", V, c)
+    out = out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return np.asarray(out, dtype=np.float64)
+
+
+def gradient_change(
+    q: FloatArray, g: FloatArray, C: FloatArray, sigma: float, r: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Predicted range changes and their variance from gradients, linear or curved.
+
+    Linear (``r`` None, seed Eq. 11 read as a gradient): ``q . g``, variance
+    ``sigma^2 q^T C q``. Curved (``r`` given): for a static point the gradient of the range
+    with respect to the own position is ``g = -x / |x|`` (``x`` neighbour minus self), so
+    with the measured range ``r`` the neighbour is at ``x = -r g`` and the change of a move
+    ``q`` is ``|r g + q| - r``; this removes the candidates' own curvature, which no
+    prediction linear in ``q`` can represent. First-order variance
+    ``sigma^2 (a^T C a + b^2)`` with ``a = r v / |v|``, ``b = g . v / |v| - 1``,
+    ``v = r g + q`` (``C`` per unit range variance, the reading's own noise ``sigma``).
+
+    Parameters
+    ----------
+    q : ndarray, shape (C, 3) or (B, C, 3)
+        Candidate displacements, m.
+    g : ndarray, shape (B, K, 3)
+        Gradients (unit norm for the curved form).
+    C : ndarray, shape (B, K, 3, 3)
+        Their covariance per unit range variance.
+    sigma : float
+        Range noise std, m.
+    r : ndarray, shape (B, K), optional
+        Current ranges, m.
+
+    Returns
+    -------
+    (change, variance) : ndarray, shape (B, C, K) each, m and m^2.
+
+    Examples
+    --------
+    >>> g = np.array([[[-1.0, 0.0, 0.0]]])  # neighbour 2 m ahead along x
+    >>> ch, _ = gradient_change(np.array([[0.0, 2.0, 0.0]]), g, np.zeros((1, 1, 3, 3)), 0.1,
+    ...                         np.array([[2.0]]))
+    >>> round(float(ch[0, 0, 0]), 6)  # sqrt(8) - 2
+    0.828427
+    """
+    if r is None:
+        ch = np.einsum("...ci,bki->bck", q, g)
+        var = sigma**2 * np.einsum("...ci,bkij,...cj->bck", q, C, q)
+        return np.asarray(ch, dtype=np.float64), np.asarray(var, dtype=np.float64)
+    qb = q if q.ndim == 3 else q[None]
+    v = r[:, :, None, None] * g[:, :, None, :] + qb[:, None, :, :]  # (B, K, C, 3)
+    vn = np.linalg.norm(v, axis=-1)
+    ch = vn - r[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit_v = v / vn[..., None]
+    a = r[..., None, None] * unit_v
+    b = np.einsum("bki,bkci->bkc", g, unit_v) - 1.0
+    var = sigma**2 * (np.einsum("bkci,bkij,bkcj->bkc", a, C, a) + b**2)
+    return (
+        np.asarray(np.swapaxes(ch, 1, 2), dtype=np.float64),
+        np.asarray(np.swapaxes(var, 1, 2), dtype=np.float64),
+    )
+
+
+class WindowRegressionPredictor:
+    """The ``wls`` family behind the :class:`ephemeral.predictors.Predictor` protocol.
+
+    Holds the seed's window state (to close windows exactly as the seed does) and a
+    :class:`WindowBuffer`; the fit is :func:`window_fit`.
+
+    Parameters
+    ----------
+    n_agents, n_channels : int
+        B and K.
+    est_params : EstimatorParams
+        Window threshold ``s_thr``, timeout ``t_thr`` and the slope rule of the windows.
+    params : WindowRegressionParams
+    sigma_range : float
+        Range noise std assumed by :meth:`predict_variance`, m, >= 0.
+    curved : bool
+        Predict ``|r g + q| - r`` with the last range reading ``r`` instead of ``q . g``
+        (:func:`gradient_change`); needs ``params.unit_norm``.
+
+    Examples
+    --------
+    >>> p = WindowRegressionPredictor(1, 1, EstimatorParams(t_thr=2.0), WindowRegressionParams())
+    >>> p.observe(0.0, [[5.0]], np.zeros((1, 3)))
+    >>> for i, e in enumerate(np.eye(3)):
+    ...     p.observe(0.1 * (i + 1), [[5.0 - 0.4 * (i + 1)]], [0.4 * e])
+    >>> bool(p.ready[0]), p.predict([[1.0, 1.0, 0.0]]).round(6).tolist()
+    (True, [[[-2.0]]])
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        n_channels: int,
+        est_params: EstimatorParams,
+        params: WindowRegressionParams,
+        sigma_range: float = 0.0,
+        curved: bool = False,
+    ) -> None:
+        if not (np.isfinite(sigma_range) and sigma_range >= 0.0):
+            raise ValueError(f"sigma_range must be a finite number >= 0 m, got {sigma_range!r}")
+        if curved and not params.unit_norm:
+            raise ValueError("curved predictions need unit-norm gradients (params.unit_norm)")
+        self.curved = curved
+        self.est_params = est_params
+        self.params = params
+        self.sigma_range = float(sigma_range)
+        self.state: EstimatorState = init_state(n_agents, n_channels)
+        self.buffer = init_buffer(n_agents, n_channels, params.n_windows)
+        self.last_ranges = np.full((n_agents, n_channels), np.nan)
+        self._fit: WindowFit | None = None
+
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return self.state.n_agents
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return self.state.n_channels
+
+    def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
+        """Feed one reading; a closed window enters the buffer. Rejected input changes
+        nothing (the validation is that of :func:`ephemeral.estimator.observe`)."""
+        before = self.state
+        after, written = observe(before, self.est_params, t, ranges, du)
+        r = as_float_array("ranges", ranges)
+        d = as_float_array("du", du)
+        move, hover, u, dd, dur, var = windows_closed(before, after, written, float(t), r, d)
+        take = move | (hover if self.params.keeps_hover else np.zeros_like(hover))
+        if np.any(take):
+            self.buffer = push_windows(self.buffer, take, u, dd, dur, var)
+            self._fit = None
+        self.state = after
+        self.last_ranges = r.copy()
+
+    @property
+    def fit(self) -> WindowFit:
+        """The current :class:`WindowFit` (cached until the next window)."""
+        if self._fit is None:
+            self._fit = window_fit(self.buffer, self.params, self.est_params.s_thr)
+        return self._fit
+
+    @property
+    def ready(self) -> BoolArray:
+        """(B,) bool: every channel's fit is ready."""
+        return np.asarray(np.all(self.fit.ready, axis=1), dtype=np.bool_)
+
+    @property
+    def drift_identifiability(self) -> FloatArray:
+        """(B, K): see :attr:`WindowFit.drift_identifiability` (NaN without drift)."""
+        return self.fit.drift_identifiability
+
+    def predict(self, candidates: ArrayLike) -> FloatArray:
+        """(B, C, K) predicted range changes (:func:`gradient_change`), m; NaN where not
+        ready."""
+        q = _candidates(self.state, candidates)
+        r = self.last_ranges if self.curved else None
+        return gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[0]
+
+    def predict_variance(self, candidates: ArrayLike) -> FloatArray:
+        """(B, C, K) first-order variance of :meth:`predict`, m^2."""
+        q = _candidates(self.state, candidates)
+        r = self.last_ranges if self.curved else None
+        return gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[1]
+
+
+def mp_unit_gradient(state: EstimatorState) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Unit-norm gradients from the seed's three rows: (B, K, 3), covariance per unit range
+    variance (B, K, 3, 3) and the usable mask (B,).
+
+    ``g0 = M^-1 P`` per channel (Eq. 11 read as a gradient), metric ``M^T S^-1 M`` with ``S``
+    the rows' noise covariance (:func:`ephemeral.estimator.predict_covariance`'s), then
+    :func:`unit_norm_gradient`; the covariance is ``M^-1 S M^-T`` projected on the tangent
+    plane.
+    """
+    inv, usable = _basis_inverse(state)
+    safe_inv = np.where(usable[:, None, None], inv, np.eye(3))
+    g0 = np.swapaxes(np.matmul(safe_inv, np.nan_to_num(state.P)), 1, 2)  # (B, K, 3)
+    S = _range_noise_cov(state)  # (B, K, 3, 3)
+    finite = np.all(np.isfinite(S), axis=(2, 3)) & np.all(np.isfinite(state.P), axis=1)
+    S_safe = np.where(finite[..., None, None], S, np.eye(3))
+    C = np.einsum("bij,bkjl,bml->bkim", safe_inv, S_safe, safe_inv)  # M^-1 S M^-T
+    H = np.linalg.inv(C)
+    g = unit_norm_gradient(g0, H)
+    Cg = np.einsum("bkij,bkj->bki", C, g)
+    gCg = np.einsum("bki,bki->bk", g, Cg)
+    Ct = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    ok = usable[:, None] & finite
+    g = np.where(ok[..., None], g, np.nan)
+    return g, np.where(ok[..., None, None], Ct, np.nan), usable
+
+
+class UnitNormMPPredictor:
+    """``mp-unit``: the seed's three rows with unit-norm gradients (:func:`mp_unit_gradient`).
+
+    Parameters
+    ----------
+    n_agents, n_channels : int
+    params : EstimatorParams
+    sigma_range : float
+        Range noise std assumed by :meth:`predict_variance`, m, >= 0.
+    curved : bool
+        Predict with the last range reading (:func:`gradient_change`).
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        n_channels: int,
+        params: EstimatorParams,
+        sigma_range: float = 0.0,
+        curved: bool = False,
+    ) -> None:
+        if not (np.isfinite(sigma_range) and sigma_range >= 0.0):
+            raise ValueError(f"sigma_range must be a finite number >= 0 m, got {sigma_range!r}")
+        self.params = params
+        self.sigma_range = float(sigma_range)
+        self.curved = curved
+        self.state: EstimatorState = init_state(n_agents, n_channels)
+        self.last_ranges = np.full((n_agents, n_channels), np.nan)
+
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return self.state.n_agents
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return self.state.n_channels
+
+    def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
+        """Feed one reading (:func:`ephemeral.estimator.observe`); rejected input changes
+        nothing."""
+        self.state, _ = observe(self.state, self.params, t, ranges, du)
+        self.last_ranges = as_float_array("ranges", ranges).copy()
+
+    @property
+    def ready(self) -> BoolArray:
+        """(B,) bool: M is an accepted basis."""
+        return np.asarray(self.state.ready, dtype=np.bool_)
+
+    def predict(self, candidates: ArrayLike) -> FloatArray:
+        """(B, C, K) predicted changes (:func:`gradient_change`), m; NaN where not ready."""
+        q = _candidates(self.state, candidates)
+        g, C, _ = mp_unit_gradient(self.state)
+        r = self.last_ranges if self.curved else None
+        return gradient_change(q, g, C, self.sigma_range, r)[0]
+
+    def predict_variance(self, candidates: ArrayLike) -> FloatArray:
+        """(B, C, K) first-order variance (gradient on the tangent plane), m^2."""
+        q = _candidates(self.state, candidates)
+        g, C, _ = mp_unit_gradient(self.state)
+        r = self.last_ranges if self.curved else None
+        return gradient_change(q, g, C, self.sigma_range, r)[1]
+
+
+def make_predictor(
+    name: str,
+    n_agents: int,
+    n_channels: int,
+    est_params: EstimatorParams,
+    sigma_range: float = 0.0,
+    *,
+    n_windows: int = 8,
+    forgetting: float = 0.8,
+) -> CovariancePredictor:
+    """Build an M/P-family predictor by name (:data:`PREDICTOR_NAMES`).
+
+    Parameters
+    ----------
+    name : str
+        ``"mp-difference"`` (the seed: difference rows), ``"mp-lsq"`` (least-squares rows,
+        the closed-loop default), ``"mp-unit"``, ``"wls"``, ``"wls-unit"``, ``"wls-drift"``,
+        ``"wls-drift-unit"`` (see the module docstring).
+    n_agents, n_channels : int
+        B and K.
+    est_params : EstimatorParams
+        Windows (``s_thr``, ``t_thr``), rows and replacement rule. ``mp-difference`` and
+        ``mp-lsq`` override ``slope``; the other names use it as given.
+    sigma_range : float
+        Range noise std assumed by ``predict_variance``, m, >= 0.
+    n_windows, forgetting
+        Of the ``wls`` family (:class:`WindowRegressionParams`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name or invalid parameters.
+
+    Examples
+    --------
+    >>> p = make_predictor("wls-drift", 4, 2, EstimatorParams())
+    >>> p.ready.shape
+    (4,)
+    """
+    if name == "mp-difference":
+        return MPPredictor(
+            n_agents, n_channels, replace(est_params, slope="difference"), sigma_range
+        )
+    if name == "mp-lsq":
+        return MPPredictor(n_agents, n_channels, replace(est_params, slope="lsq"), sigma_range)
+    curved = name.endswith("-curved")
+    if name in ("mp-unit", "mp-unit-curved"):
+        return UnitNormMPPredictor(n_agents, n_channels, est_params, sigma_range, curved)
+    if name in PREDICTOR_NAMES and name.startswith("wls"):
+        params = WindowRegressionParams(
+            n_windows=n_windows,
+            forgetting=forgetting,
+            drift="drift" in name,
+            unit_norm="unit" in name,
+        )
+        return WindowRegressionPredictor(
+            n_agents, n_channels, est_params, params, sigma_range, curved
+        )
+    raise ValueError(f"predictor name must be one of {PREDICTOR_NAMES}, got {name!r}")
