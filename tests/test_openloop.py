@@ -69,13 +69,13 @@ def test_noise_free_error_is_the_analytic_bias() -> None:
     assert res.n_samples("mp") > 10_000
     assert res.rmse("mp") > 0.01  # the bias is real, not zero
     assert res.rmse("mp") == pytest.approx(res.rmse("mp_analytic"), rel=0.10)
-    assert res.rmse("crlb") == 0.0
+    assert res.rmse("mp_noise") == 0.0
 
 
 def test_mp_rmse_tracks_analytic_prediction_small_noise() -> None:
     res = _run(0.02, 7)
     assert res.rmse("mp") == pytest.approx(res.rmse("mp_analytic"), rel=0.20)
-    assert res.rmse("crlb") < res.rmse("mp")
+    assert res.rmse("mp_noise") < res.rmse("mp")
 
 
 def test_rls_beats_mp_at_high_noise() -> None:
@@ -135,14 +135,26 @@ def test_run_openloop_curves_quick_writes_all_outputs(tmp_path: Path) -> None:
     assert all(p.stat().st_size > 0 for p in paths)
     with (tmp_path / "estimator_error_vs_range_noise.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    for col in ("sigma_range", "s_thr", "rmse", "rmse_analytic", "crlb", "n_samples"):
-        assert col in rows[0]
+    columns = (
+        "sigma_range s_thr scene estimator rmse rmse_ci_low rmse_ci_high rmse_zero skill "
+        "coverage crlb_same_readings crlb_window_readings crlb_history nees n_samples "
+        "n_independent"
+    ).split()
+    assert list(rows[0])[: len(columns)] == columns
     sig = np.array([float(r["sigma_range"]) for r in rows])
     assert sig.min() == 0.0 and sig.max() == pytest.approx(0.3)
-    # error grows with noise for every s_thr (ends of the sweep)
-    for s in {r["s_thr"] for r in rows}:
-        e = [float(r["rmse"]) for r in rows if r["s_thr"] == s]
+    assert {r["estimator"] for r in rows} >= {"mp-difference", "mp-lsq", "rls", "ekf"}
+    # the seed's estimator gets worse with noise in every scene (ends of the sweep)
+    for scene in {r["scene"] for r in rows}:
+        e = [
+            float(r["rmse"])
+            for r in rows
+            if r["scene"] == scene and r["estimator"] == "mp-difference"
+        ]
         assert e[-1] > e[0]
+    for r in rows:
+        assert float(r["rmse_ci_low"]) <= float(r["rmse"]) <= float(r["rmse_ci_high"])
+        assert 0.0 <= float(r["coverage"]) <= 1.0
 
 
 def test_pink_range_noise_and_rejected_sensor_options() -> None:

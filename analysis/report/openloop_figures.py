@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "PLOTTED",
     "Row",
     "plot_error_vs_range_noise",
     "plot_error_vs_s_thr",
@@ -70,25 +71,87 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def plot_error_vs_range_noise(rows: list[Row], path: Path) -> Path:
-    """PNG of curve 1: measured, analytic and CRLB per s_thr, and the baselines."""
-    fig, ax = _figure()
-    for i, s_thr in enumerate(sorted({float(r["s_thr"]) for r in rows})):
-        w = {"s_thr": s_thr}
-        x = _col(rows, "sigma_range", w)
-        c = f"C{i}"
-        ax.plot(x, _col(rows, "rmse", w), "o-", color=c, label=f"M/P measured, s_thr={s_thr} m")
-        ax.plot(x, _col(rows, "rmse_analytic", w), "--", color=c, label="M/P first-order analytic")
-        ax.plot(x, _col(rows, "crlb", w), ":", color=c, label="Cramer-Rao bound (linear model)")
-        ax.plot(x, _col(rows, "rmse_rls", w), "s-.", color=c, ms=3, alpha=0.7, label="RLS")
-    last = max(float(r["s_thr"]) for r in rows)
-    x = _col(rows, "sigma_range", {"s_thr": last})
-    ax.plot(x, _col(rows, "rmse_ekf", {"s_thr": last}), "k^-", ms=4, label="range-only EKF")
-    ax.set_xlabel("range noise sigma [m]")
-    ax.set_ylabel("RMS error of predicted range change [m]")
-    ax.set_title("Open-loop estimator error vs range noise (static neighbours)")
-    ax.legend(fontsize=6, ncol=2)
-    ax.grid(alpha=0.3)
+#: Estimators drawn in the error-vs-noise figure (the CSV holds all of them).
+PLOTTED = ("mp-difference", "mp-lsq", "wls-drift-unit-curved", "wls-unit", "rls", "ekf")
+
+
+def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None = None) -> Path:
+    """PNG of the error-vs-noise curve: one panel per scene, log axes.
+
+    Per panel: the RMSE of the estimators of :data:`PLOTTED` with their 95 % bootstrap
+    intervals (bars), predicting zero (grey), and the three bounds (black: same readings
+    dotted, window readings dashed, history solid). ``s_thr`` selects the rows (default: the
+    value closest to 0.35 m). The noise-free column (sigma 0) is left out of the log axis.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values = sorted({float(r["s_thr"]) for r in rows})
+    s_sel = min(values, key=lambda v: abs(v - 0.35)) if s_thr is None else s_thr
+    scenes = list(dict.fromkeys(str(r["scene"]) for r in rows))
+    fig, axes = plt.subplots(
+        1, len(scenes), figsize=(4.2 * len(scenes), 4.4), dpi=110, squeeze=False, sharey=True
+    )
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        sel = [
+            r
+            for r in rows
+            if r["scene"] == scene and float(r["s_thr"]) == s_sel and float(r["sigma_range"]) > 0
+        ]
+        for i, name in enumerate(PLOTTED):
+            est = sorted(
+                (r for r in sel if r["estimator"] == name), key=lambda r: float(r["sigma_range"])
+            )
+            if not est:
+                continue
+            x = np.array([float(r["sigma_range"]) for r in est])
+            y = np.array([float(r["rmse"]) for r in est])
+            lo = y - np.array([float(r["rmse_ci_low"]) for r in est])
+            hi = np.array([float(r["rmse_ci_high"]) for r in est]) - y
+            ax.errorbar(
+                x * (1 + 0.02 * i),
+                y,
+                yerr=[lo, hi],
+                fmt="o-",
+                ms=3,
+                lw=1,
+                color=f"C{i}",
+                label=name,
+                capsize=2,
+            )
+        ref = sorted(
+            (r for r in sel if r["estimator"] == PLOTTED[0]), key=lambda r: float(r["sigma_range"])
+        )
+        if ref:
+            x = np.array([float(r["sigma_range"]) for r in ref])
+            ax.plot(
+                x,
+                [float(r["rmse_zero"]) for r in ref],
+                "-",
+                color="0.6",
+                lw=2,
+                label="predict zero",
+            )
+            for key, style, lab in (
+                ("crlb_same_readings", ":", "CRLB, M/P's end-point readings"),
+                ("crlb_window_readings", "--", "CRLB, readings in M/P's windows"),
+                ("crlb_history", "-", "CRLB, whole history"),
+            ):
+                yb = np.array([float(r[key]) for r in ref])
+                if np.any(np.isfinite(yb)):
+                    ax.plot(x, yb, style, color="k", lw=1, label=lab)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{scene}, s_thr = {s_sel} m", fontsize=9)
+        ax.set_xlabel("range noise sigma [m]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].set_ylabel("RMS error of predicted range change [m]")
+    axes[0][0].legend(fontsize=6)
+    fig.suptitle(
+        "Open loop: prediction error and Cramer-Rao bounds (95 % bootstrap CIs)", fontsize=10
+    )
     return _save(fig, path)
 
 
@@ -123,7 +186,7 @@ def plot_error_vs_s_thr(rows: list[Row], summary: Row, path: Path) -> Path:
     s = _col(rows, "s_thr")
     ax.plot(s, _col(rows, "rmse"), "o-", label=f"measured, sigma={summary['sigma_range']} m")
     ax.plot(s, _col(rows, "rmse_analytic"), "--", label="first-order analytic")
-    ax.plot(s, _col(rows, "crlb"), ":", label="noise only (CRLB)")
+    ax.plot(s, _col(rows, "rmse_noise_linear"), ":", label="noise only (linear model)")
     ax.plot(s, _col(rows, "rmse_noise_free"), "-.", label="noise-free (curvature, staleness)")
     s_curv = float(summary["s_star_curvature"])
     ax.axvline(s_curv, color="k", ls="--", lw=1, label="s* curvature-only")

@@ -224,19 +224,27 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
 def _curve_highlights(curves: Path) -> list[str]:
     """What the curves show, in numbers read from their CSV files."""
     out: list[str] = []
-    c1 = [
-        r
+    c1 = {
+        r["estimator"]: r
         for r in _read_csv(curves / "estimator_error_vs_range_noise.csv")
-        if abs(float(r["s_thr"]) - 0.35) < 1e-9 and abs(float(r["sigma_range"]) - 0.1) < 1e-6
-    ]
+        if abs(float(r["s_thr"]) - 0.35) < 1e-9
+        and abs(float(r["sigma_range"]) - 0.1) < 1e-6
+        and r.get("scene") == "static"
+    }
     if c1:
-        r = c1[0]
+        parts = [
+            f"{name} {float(r['rmse']):.3f} m (skill {float(r['skill']):+.2f})"
+            for name, r in c1.items()
+            if name in ("mp-difference", "mp-lsq", "wls-drift-unit-curved", "rls", "ekf")
+        ]
+        any_row = next(iter(c1.values()))
         out.append(
-            "- Open loop, s_thr = 0.35 m, 0.1 m range noise: RMS error of the predicted range "
-            f"change {float(r['rmse']):.3f} m (first-order prediction "
-            f"{float(r['rmse_analytic']):.3f} m, Cramer-Rao bound of the three-row linear model "
-            f"{float(r['crlb']):.3f} m); RLS {float(r['rmse_rls']):.3f} m, EKF "
-            f"{float(r['rmse_ekf']):.3f} m (they use more than three windows)."
+            "- Open loop, static neighbours, s_thr = 0.35 m, 0.1 m range noise, same samples "
+            "for every predictor: RMS error of the predicted range change "
+            + ", ".join(parts)
+            + f"; predicting zero {float(any_row['rmse_zero']):.3f} m; Cramer-Rao bound from "
+            f"the readings inside M/P's windows {float(any_row['crlb_window_readings']):.3f} m, "
+            f"from the whole history {float(any_row['crlb_history']):.3f} m."
         )
     c4 = _read_csv(curves / "neighbour_motion_bias.csv")
     if c4:

@@ -1,9 +1,10 @@
 """Open-loop experiments of issue 5 section 2, curves 1-4 (the closed-loop curve 5 lives
 elsewhere).
 
-1. Error of the predicted range change vs range noise, per s_thr, with the first-order
-   analytic prediction, the Cramer-Rao bound and the RLS / EKF baselines
-   (:func:`curve_error_vs_range_noise`).
+1. Error of the predicted range change vs range noise, per s_thr and scene (static and
+   moving neighbours), for the M/P family, its variants and the RLS / EKF baselines on the
+   same samples, with the Cramer-Rao bounds (:func:`curve_error_vs_range_noise`,
+   :mod:`analysis.studies.openloop_eval`).
 2. Double-integration error in M's rows vs IMU quality (:func:`curve_imu_quality`).
 3. Error vs s_thr at fixed noise and the optimum s* (:func:`curve_error_vs_s_thr`,
    :func:`optimal_s_thr`).
@@ -30,6 +31,7 @@ from analysis.report.openloop_figures import (
     plot_neighbour_motion,
     write_csv,
 )
+from analysis.studies.openloop_eval import run_fair, summary_rows
 from analysis.studies.openloop_sim import (
     PREDICTORS,
     OpenLoopResult,
@@ -46,6 +48,7 @@ from ephemeral.estimator import EstimatorParams
 
 __all__ = [
     "PREDICTORS",
+    "SCENES",
     "OpenLoopResult",
     "Row",
     "SceneParams",
@@ -77,46 +80,49 @@ def _scene(quick: bool, **kw: float) -> SceneParams:
     return SceneParams(**base)  # type: ignore[arg-type]
 
 
-def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list[Row]:
-    """Curve 1: open-loop error of the predicted range change vs range noise, per s_thr.
+#: Scenes of the error-vs-noise curve: neighbour speed over own speed.
+SCENES = {"static": 0.0, "moving-0.25x": 0.25, "moving-0.5x": 0.5, "moving-1x": 1.0}
 
-    One row per (sigma_range, s_thr): measured RMS error of the M/P prediction over the
-    candidate grid (``rmse``), its first-order analytic prediction (``rmse_analytic``), the
-    linear-model Cramer-Rao bound (``crlb``), the number of samples, and the RLS and EKF
-    baselines on the same data (``rmse_rls``, ``rmse_ekf``). Static neighbours, exact
-    displacements. The noise levels are batched as groups of agents in one run per s_thr.
+
+def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list[Row]:
+    """Curve 1: open-loop error of every predictor vs range noise, per s_thr and scene.
+
+    One row per (sigma_range, s_thr, scene, estimator), from
+    :func:`analysis.studies.openloop_eval.run_fair` (same samples for every estimator, not
+    ready counted as predicting zero, bootstrap intervals over agents, the Cramer-Rao bounds)
+    and :func:`analysis.studies.openloop_eval.summary_rows` (the columns). The M/P family
+    closes windows as the closed loop does (``replacement="fresh"``, ``max_age`` 30 s);
+    ``t_thr`` scales with ``s_thr`` (:func:`_t_thr`). Noise levels are batched as groups of
+    agents in one run per (s_thr, scene); every run draws its own scenes.
+
+    Full: 7 noise levels x 32 agents, s_thr 0.25 / 0.35 / 0.5 m, four scenes. Quick: 3 x 6,
+    s_thr 0.35 m, static and 0.5x.
 
     Examples
     --------
     >>> rows = curve_error_vs_range_noise(np.random.default_rng(0), quick=True)  # doctest: +SKIP
     """
-    sigmas = np.linspace(0.0, 0.3, 7 if quick else 13)
-    s_thrs = (0.2, 0.35, 0.5) if quick else (0.15, 0.25, 0.35, 0.5)
-    per = 12 if quick else 40
+    sigmas = (0.0, 0.1, 0.3) if quick else (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+    s_thrs = (0.35,) if quick else (0.25, 0.35, 0.5)
+    scenes = {"static": 0.0, "moving-0.5x": 0.5} if quick else SCENES
+    per = 6 if quick else 32
     scene = _scene(quick)
     rows: list[Row] = []
     for s_thr in s_thrs:
-        sig = np.repeat(sigmas, per)
-        traj = make_scene(rng, sig.size, scene)
-        params = EstimatorParams(s_thr=s_thr, t_thr=_t_thr(s_thr, scene))
-        res = run_openloop(rng, traj, scene, params, sig)
-        for s in sigmas:
-            a = sig == s
-            rows.append(
-                {
+        params = EstimatorParams(
+            s_thr=s_thr, t_thr=_t_thr(s_thr, scene), replacement="fresh", max_age=30.0
+        )
+        for scene_name, ratio in scenes.items():
+            sig = np.repeat(sigmas, per)
+            traj = make_scene(rng, sig.size, scene, speed_ratio=ratio)
+            res = run_fair(rng, traj, scene, params, sig, speed_ratio=ratio)
+            for s in sigmas:
+                keys: dict[str, float | str] = {
                     "sigma_range": float(s),
                     "s_thr": s_thr,
-                    "rmse": res.rmse("mp", a),
-                    "rmse_analytic": res.rmse("mp_analytic", a),
-                    "crlb": res.rmse("crlb", a),
-                    "n_samples": res.n_samples("mp", a),
-                    "rmse_bias_analytic": res.rmse("mp_bias", a),
-                    "rmse_rls": res.rmse("rls", a),
-                    "n_samples_rls": res.n_samples("rls", a),
-                    "rmse_ekf": res.rmse("ekf", a),
-                    "n_samples_ekf": res.n_samples("ekf", a),
+                    "scene": scene_name,
                 }
-            )
+                rows += summary_rows(rng, res, sig == s, keys)
     return rows
 
 
@@ -190,9 +196,11 @@ def curve_error_vs_s_thr(
     """Curve 3: M/P error vs s_thr at fixed range noise, and the optimum s*.
 
     Returns the table (one row per s_thr: ``rmse`` at ``sigma``, ``rmse_noise_free``,
-    ``rmse_analytic``, ``crlb``) and a summary row: ``s_star_curvature``
+    ``rmse_analytic``, ``rmse_noise_linear``: the range-noise part of the plain solve's error in
+    the linear model) and a summary row: ``s_star_curvature``
     (:func:`optimal_s_thr` with d the RMS neighbour distance), ``s_star_calibrated`` (the
-    minimiser of ``A / s^2 + B s^2`` with ``A`` from the CRLB column (``crlb^2 s^2``) and ``B``
+    minimiser of ``A / s^2 + B s^2`` with ``A`` from ``rmse_noise_linear`` (its square times
+    ``s^2``) and ``B``
     from the noise-free error (``rmse_0^2 / s^2``), both averaged over the grid), and
     ``s_measured_min`` (the grid point with the smallest measured ``rmse``).
 
@@ -223,12 +231,12 @@ def curve_error_vs_s_thr(
                 "rmse": res.rmse("mp", noisy),
                 "rmse_noise_free": res.rmse("mp", clean),
                 "rmse_analytic": res.rmse("mp_analytic", noisy),
-                "crlb": res.rmse("crlb", noisy),
+                "rmse_noise_linear": res.rmse("mp_noise", noisy),
                 "n_samples": res.n_samples("mp", noisy),
             }
         )
     s = np.array([r["s_thr"] for r in rows], dtype=float)
-    crlb = np.array([r["crlb"] for r in rows], dtype=float)
+    crlb = np.array([r["rmse_noise_linear"] for r in rows], dtype=float)
     r0 = np.array([r["rmse_noise_free"] for r in rows], dtype=float)
     rm = np.array([r["rmse"] for r in rows], dtype=float)
     A = np.nanmean(crlb**2 * s**2)
@@ -261,8 +269,10 @@ def curve_neighbour_motion(
     --------
     >>> rows = curve_neighbour_motion(np.random.default_rng(0), quick=True)  # doctest: +SKIP
     """
-    ratios = np.array([0.0, 0.25, 0.5, 1.0]) if quick else np.array(
-        [0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5]
+    ratios = (
+        np.array([0.0, 0.25, 0.5, 1.0])
+        if quick
+        else np.array([0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5])
     )
     per = 16 if quick else 48
     scene = _scene(quick)

@@ -24,8 +24,10 @@ plus a deterministic bias from the geometry of each row's window (reference.md s
 * the prediction bias for candidate ``q = lambda M`` is ``lambda . beta`` minus the curvature
   of the candidate itself, ``|q|^2 sin^2(theta_q) / (2 d)``.
 
-The Cramer-Rao bound reported is that of the linear model ``P = M g + noise`` with the realised
-rows and window lengths (the range-noise part of the variance: the plain solve attains it).
+``mp_noise`` is the range-noise variance of the plain solve in the linear model
+``P = M g + noise`` with independent rows ``2 sigma^2 / s_k^2``: the solve's own covariance,
+which it meets by construction. It is not a bound of the estimation problem; those are in
+:mod:`ephemeral.bounds` and the fair comparison in :mod:`analysis.studies.openloop_eval`.
 """
 
 from __future__ import annotations
@@ -249,8 +251,10 @@ class OpenLoopResult:
     sse, count : dict of str to ndarray, shape (B,)
         Sum of squared errors (m^2) and number of (eval step, candidate, channel) samples per
         agent, for each predictor ("mp", "rls", "ekf") and for the M/P analytic prediction
-        ("mp_analytic"), its bias part ("mp_bias") and the linear-model Cramer-Rao bound
-        ("crlb"), which share the M/P counts.
+        ("mp_analytic"), its bias part ("mp_bias") and the range-noise variance of the plain
+        solve under independent row noise ("mp_noise": the linear model's own covariance,
+        not a bound of the estimation problem; see :mod:`ephemeral.bounds`), which share
+        the M/P counts.
     """
 
     sse: dict[str, FloatArray] = field(default_factory=dict)
@@ -277,7 +281,8 @@ def _mp_analytic(
     U: FloatArray,
     sigma: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Analytic M/P error model at step n: (bias, variance, CRLB variance), each (B, C, K).
+    """Analytic M/P error model at step n: (bias, variance, linear-model noise variance),
+    each (B, C, K).
 
     Rows of agents that are not ``usable`` hold meaningless finite numbers.
     """
@@ -371,7 +376,7 @@ def run_openloop(
     >>> sc = SceneParams(duration=3.0, warmup=2.0)
     >>> res = run_openloop(rng, make_scene(rng, 2, sc), sc, EstimatorParams(t_thr=1.4), 0.05)
     >>> sorted(res.sse)
-    ['crlb', 'ekf', 'mp', 'mp_analytic', 'mp_bias', 'rls']
+    ['ekf', 'mp', 'mp_analytic', 'mp_bias', 'mp_noise', 'rls']
     """
     unit = replace(sensor or RangeSensorParams(), sigma=1.0)
     if unit.bias or unit.scale_bias or unit.outlier_prob or unit.dropout_prob or unit.rate_hz:
@@ -383,7 +388,7 @@ def run_openloop(
     rls_p = rls_params or RLSParams(s_thr=est_params.s_thr, t_thr=est_params.t_thr)
     f_p = filter_params or RangeFilterParams()
     res = OpenLoopResult()
-    keys = (*predictors, "mp_analytic", "mp_bias", "crlb") if "mp" in predictors else predictors
+    keys = (*predictors, "mp_analytic", "mp_bias", "mp_noise") if "mp" in predictors else predictors
     for key in keys:
         res.sse[key] = np.zeros(B)
     for key in predictors:
@@ -436,7 +441,7 @@ def run_openloop(
             usable = np.all(ok, axis=(1, 2))
             if np.any(usable):
                 bias, var, crlb = _mp_analytic(state, usable, traj, n, U, sigma)
-                parts = (("mp_analytic", bias**2 + var), ("mp_bias", bias**2), ("crlb", crlb))
+                parts = (("mp_analytic", bias**2 + var), ("mp_bias", bias**2), ("mp_noise", crlb))
                 for key, val in parts:
                     res.sse[key] += np.where(usable, np.sum(np.nan_to_num(val), axis=(1, 2)), 0.0)
         for key, pred in (("rls", rls.predict), ("ekf", ekf.predict if ekf is not None else None)):
@@ -535,8 +540,10 @@ def imu_row_errors(
         if n == 0:
             du = np.zeros((B, 3))
         else:
-            meas = traj.accel[n - 1] + bvec + noise_density[:, None] / np.sqrt(dt) * rng.normal(
-                size=(B, 3)
+            meas = (
+                traj.accel[n - 1]
+                + bvec
+                + noise_density[:, None] / np.sqrt(dt) * rng.normal(size=(B, 3))
             )
             v_hat = v_hat + meas * dt
             du = v_hat * dt

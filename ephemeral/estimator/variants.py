@@ -117,8 +117,8 @@ class WindowRegressionParams:
         this value, in [0, 1).
     """
 
-    n_windows: int = 8
-    forgetting: float = 0.8
+    n_windows: int = 16
+    forgetting: float = 0.9
     drift: bool = False
     unit_norm: bool = False
     use_hover: bool | None = None
@@ -742,8 +742,8 @@ def make_predictor(
     est_params: EstimatorParams,
     sigma_range: float = 0.0,
     *,
-    n_windows: int = 8,
-    forgetting: float = 0.8,
+    n_windows: int = 16,
+    forgetting: float = 0.9,
 ) -> CovariancePredictor:
     """Build an M/P-family predictor by name (:data:`PREDICTOR_NAMES`).
 
