@@ -45,6 +45,8 @@ def _feed_linear_field(
     K = g.shape[0]
     preds = {n: make_predictor(n, 1, K, params) for n in names}
     p, t, dt = np.zeros(3), 0.0, 0.02
+    for pr in preds.values():  # the first snapshot, at rest
+        pr.observe(t, (5.0 + 0.0 * drift)[None] + np.zeros((1, K)), np.zeros((1, 3)))  # type: ignore[attr-defined]
     for leg in range(30):
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
@@ -229,3 +231,33 @@ def test_parameter_validation() -> None:
         WindowRegressionPredictor(1, 1, PARAMS, WindowRegressionParams(), curved=True)
     with pytest.raises(ValueError, match="sigma_range"):
         make_predictor("wls", 1, 1, PARAMS, -0.1)
+
+
+def test_transport_removes_most_of_the_gradient_staleness_of_a_point_field() -> None:
+    """Exact ranges to a static point 1.5 m away, straight legs over 1.4 m of wander: old
+    windows saw the line of sight from elsewhere. Referring their gradients to the current
+    position (wls-transported) cuts the noise-free error of the same fit without it."""
+    rng = np.random.default_rng(6)
+    x = np.array([1.5, 0.0, 0.0])
+    names = ("wls-drift-unit-curved", "wls-transported")
+    preds = {n: make_predictor(n, 1, 1, PARAMS) for n in names}
+    p, t, dt = np.zeros(3), 0.0, 0.02
+    for pr in preds.values():
+        pr.observe(t, [[np.linalg.norm(x - p)]], np.zeros((1, 3)))
+    q = 0.42 * np.vstack([np.eye(3), -np.eye(3)])
+    err = {n: [] for n in names}
+    for leg in range(40):
+        d = rng.normal(size=3)
+        d -= 0.6 * p / max(np.linalg.norm(p), 0.7)  # stay near the start
+        d /= np.linalg.norm(d)
+        for _ in range(38):
+            p = p + 0.008 * d
+            t += dt
+            for pr in preds.values():
+                pr.observe(t, [[np.linalg.norm(x - p)]], (0.008 * d)[None])
+        if leg >= 20:
+            truth = np.linalg.norm(x - p - q, axis=1) - np.linalg.norm(x - p)
+            for n, pr in preds.items():
+                err[n].append(pr.predict(q)[0, :, 0] - truth)
+    rms = {n: float(np.sqrt(np.mean(np.square(e)))) for n, e in err.items()}
+    assert rms["wls-transported"] < 0.5 * rms["wls-drift-unit-curved"]

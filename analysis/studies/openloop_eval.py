@@ -79,6 +79,7 @@ ESTIMATORS = (
     "wls-drift",
     "wls-drift-unit",
     "wls-drift-unit-curved",
+    "wls-transported",
     "rls",
     "ekf",
 )

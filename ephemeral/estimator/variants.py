@@ -29,6 +29,10 @@ difference of the two readings). What differs is what they do with the windows.
     change of a candidate can be predicted on the sphere, ``|r g + q| - r``, instead of on
     the tangent plane ``q . g`` (:func:`gradient_change`): this removes the candidates' own
     curvature, the error floor of every prediction linear in ``q``.
+``wls-transported``
+    ``wls-drift-unit-curved`` with every window's gradient referred to the current position
+    through the Hessian of a static point's range, ``(I - g g^T) / r`` (:func:`window_fit`):
+    old windows were written elsewhere, where the line of sight pointed another way.
 
 Each is a :class:`ephemeral.predictors.Predictor` (batched over B agents, K channels) built
 by :func:`make_predictor`, which also builds the seed's ``mp-difference`` and the
@@ -86,6 +90,7 @@ PREDICTOR_NAMES = (
     "wls-drift",
     "wls-drift-unit",
     "wls-drift-unit-curved",
+    "wls-transported",
 )
 
 
@@ -111,6 +116,9 @@ class WindowRegressionParams:
         Readiness: the smallest eigenvalue of the forgetting-weighted ``sum u u^T`` (with the
         drift column profiled out) must exceed ``min_info * s_thr^2`` (m^2), i.e. about that
         many full windows along every direction; > 0.
+    transport : bool
+        Refer every window's gradient to the current position with the Hessian of a static
+        point's range (see :func:`window_fit`); needs ``unit_norm``.
     min_drift_identifiability : float
         With ``drift``: readiness also needs the share of the weighted duration energy not
         explained by the displacements (see :attr:`WindowFit.drift_identifiability`) above
@@ -122,6 +130,7 @@ class WindowRegressionParams:
     drift: bool = False
     unit_norm: bool = False
     use_hover: bool | None = None
+    transport: bool = False
     min_info: float = 0.05
     min_drift_identifiability: float = 0.02
 
@@ -132,6 +141,8 @@ class WindowRegressionParams:
             )
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"forgetting must lie in (0, 1], got {self.forgetting!r}")
+        if self.transport and not self.unit_norm:
+            raise ValueError("transport needs unit-norm gradients (unit_norm=True)")
         if not (np.isfinite(self.min_info) and self.min_info > 0.0):
             raise ValueError(f"min_info must be a finite number > 0, got {self.min_info!r}")
         if not 0.0 <= self.min_drift_identifiability < 1.0:
@@ -163,6 +174,8 @@ class WindowBuffer:
         ``s^2 / S_xx`` for a least-squares slope; NaN where ``dd`` is NaN.
     n_filled : ndarray of int, shape (B,)
         Number of filled slots.
+    start : ndarray, shape (B, n, 3)
+        Own position at the window's first reading, m (odometry frame of the holder).
     """
 
     u: FloatArray
@@ -170,6 +183,7 @@ class WindowBuffer:
     dur: FloatArray
     var: FloatArray
     n_filled: NDArray[np.int64]
+    start: FloatArray
 
 
 def init_buffer(n_agents: int, n_channels: int, n_windows: int) -> WindowBuffer:
@@ -187,6 +201,7 @@ def init_buffer(n_agents: int, n_channels: int, n_windows: int) -> WindowBuffer:
         dur=np.zeros((b, n)),
         var=np.full((b, n, k), np.nan),
         n_filled=np.zeros(b, dtype=np.int64),
+        start=np.zeros((b, n, 3)),
     )
 
 
@@ -197,6 +212,7 @@ def push_windows(
     dd: FloatArray,
     dur: FloatArray,
     var: FloatArray,
+    start: FloatArray | None = None,
 ) -> WindowBuffer:
     """Append one window to the agents in ``mask`` (the oldest drops out of a full buffer).
 
@@ -212,6 +228,8 @@ def push_windows(
         Duration, s.
     var : ndarray, shape (B, K)
         Variance of ``dd`` per unit range variance.
+    start : ndarray, shape (B, 3), optional
+        Own position at the window's first reading, m (default 0).
 
     Returns
     -------
@@ -232,6 +250,7 @@ def push_windows(
         dur=shift(buf.dur, dur),
         var=shift(buf.var, np.where(np.isfinite(dd), var, np.nan)),
         n_filled=np.where(mask, np.minimum(buf.n_filled + 1, n), buf.n_filled),
+        start=shift(buf.start, np.zeros_like(u) if start is None else start),
     )
 
 
@@ -322,7 +341,55 @@ def _sym_inv(A: FloatArray, ok: BoolArray) -> FloatArray:
     return np.asarray(np.linalg.inv(safe), dtype=np.float64)
 
 
-def window_fit(buf: WindowBuffer, params: WindowRegressionParams, s_thr: float) -> WindowFit:
+def _solve(
+    a: FloatArray,
+    X: FloatArray,
+    y: FloatArray,
+    var: FloatArray,
+    ready: BoolArray,
+    params: WindowRegressionParams,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Weighted solve per (agent, channel): gradient, its covariance, drift and its variance.
+
+    ``a`` (B, n, K) weights, ``X`` (B, n, K, p) design, ``y`` (B, n, K) range changes,
+    ``var`` (B, n, K) variance factors (0 where unused), ``ready`` (B, K).
+    """
+    N = np.einsum("bnk,bnki,bnkj->bkij", a, X, X)
+    rhs = np.einsum("bnk,bnki,bnk->bki", a, X, y)
+    meat = np.einsum("bnk,bnki,bnkj->bkij", a**2 * var, X, X)
+    Ninv = _sym_inv(N, ready)
+    theta = np.einsum("bkij,bkj->bki", Ninv, rhs)
+    cov = Ninv @ meat @ Ninv
+    g = theta[..., :3]
+    C = cov[..., :3, :3]
+    drift = theta[..., 3] if params.drift else np.full(g.shape[:2], np.nan)
+    drift_var = cov[..., 3, 3] if params.drift else np.full(g.shape[:2], np.nan)
+    if params.unit_norm:
+        if params.drift:
+            ntt = np.where(ready, N[..., 3, 3], 1.0)
+            H = (
+                N[..., :3, :3]
+                - np.einsum("bki,bkj->bkij", N[..., :3, 3], N[..., :3, 3]) / ntt[..., None, None]
+            )
+        else:
+            H = N[..., :3, :3]
+        g_c = unit_norm_gradient(np.where(ready[..., None], g, 1.0), H)
+        if params.drift:
+            drift = (rhs[..., 3] - np.einsum("bki,bki->bk", N[..., :3, 3], g_c)) / ntt
+        g = g_c
+        Cg = np.einsum("bkij,bkj->bki", C, g)
+        gCg = np.einsum("bki,bki->bk", g, Cg)
+        C = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    return g, C, drift, drift_var
+
+
+def window_fit(
+    buf: WindowBuffer,
+    params: WindowRegressionParams,
+    s_thr: float,
+    origin: FloatArray | None = None,
+    ranges: FloatArray | None = None,
+) -> WindowFit:
     """Weighted least squares of each channel's range changes on the window displacements.
 
     Model: ``dd_w = u_w . g (+ T_w c) + e_w`` with ``Var e_w = sigma^2 var_w``. Weights
@@ -334,30 +401,49 @@ def window_fit(buf: WindowBuffer, params: WindowRegressionParams, s_thr: float) 
     matrix, the drift re-fitted given the constrained gradient, and the gradient covariance
     projected on the sphere's tangent plane (``C - C g g^T C / g^T C g``).
 
+    With ``transport`` the gradient is referred to the current position: a static point's
+    range has Hessian ``(I - g g^T) / r`` with respect to the own position, so the gradient
+    at a window's midpoint ``m_w`` is ``g + (I - g g^T)(m_w - p) / r`` to first order, and
+    ``dd_w = u_w . g_w`` becomes ``dd_w - u_w . (m_w - p) / r = (u_w . g)(1 - c_w)`` with
+    ``c_w = g . (m_w - p) / r``. Linear in ``g`` for fixed ``c_w``; three passes, ``c_w``
+    from the previous pass (0 in the first). The covariance treats ``c_w`` as known.
+
     Parameters
     ----------
     buf : WindowBuffer
     params : WindowRegressionParams
     s_thr : float
         Movement threshold, m (scale of the readiness test).
+    origin : ndarray, shape (B, 3), optional
+        Current own position in the buffer's frame, m (needed with ``transport``).
+    ranges : ndarray, shape (B, K), optional
+        Current ranges, m (needed with ``transport``).
 
     Returns
     -------
     WindowFit
+
+    Raises
+    ------
+    ValueError
+        With ``transport`` but no ``origin`` or ``ranges``.
     """
+    if params.transport and (origin is None or ranges is None):
+        raise ValueError("transport needs the current position (origin) and ranges")
     n = buf.u.shape[1]
     age = np.arange(n)[::-1].astype(np.float64)
     filled = np.arange(n)[None, :] >= (n - buf.n_filled)[:, None]  # (B, n)
     lam = np.where(filled, params.forgetting**age, 0.0)  # (B, n)
     ok_w = np.isfinite(buf.dd) & np.isfinite(buf.var) & (buf.var > 0) & filled[..., None]
+    if params.transport:
+        assert ranges is not None
+        ok_w &= np.isfinite(ranges)[:, None, :] & (ranges > 0)[:, None, :]
     a = np.where(ok_w, lam[..., None] / np.where(ok_w, buf.var, 1.0), 0.0)  # (B, n, K)
     cols = [buf.u[..., i] for i in range(3)] + ([buf.dur] if params.drift else [])
     X = np.stack(cols, axis=-1)  # (B, n, p)
     p = X.shape[-1]
     y = np.where(ok_w, buf.dd, 0.0)
-    N = np.einsum("bnk,bni,bnj->bkij", a, X, X)
-    rhs = np.einsum("bnk,bni,bnk->bki", a, X, y)
-    meat = np.einsum("bnk,bni,bnj->bkij", a**2 * np.where(ok_w, buf.var, 0.0), X, X)
+    var = np.where(ok_w, buf.var, 0.0)
     # readiness on the geometry alone (forgetting weights, no noise weights)
     lam_k = np.where(ok_w, lam[..., None], 0.0)
     G = np.einsum("bnk,bni,bnj->bkij", lam_k, X, X)  # (B, K, p, p)
@@ -384,29 +470,20 @@ def window_fit(buf: WindowBuffer, params: WindowRegressionParams, s_thr: float) 
     ready = eig_min > params.min_info * s_thr**2
     if params.drift:
         ready &= ident > params.min_drift_identifiability
-    Ninv = _sym_inv(N, ready)
-    theta = np.einsum("bkij,bkj->bki", Ninv, rhs)
-    cov = Ninv @ meat @ Ninv
-    g = theta[..., :3]
-    C = cov[..., :3, :3]
-    drift = theta[..., 3] if params.drift else np.full(g.shape[:2], np.nan)
-    drift_var = cov[..., 3, 3] if params.drift else np.full(g.shape[:2], np.nan)
-    if params.unit_norm:
-        if params.drift:
-            ntt = np.where(ready, N[..., 3, 3], 1.0)
-            H = (
-                N[..., :3, :3]
-                - np.einsum("bki,bkj->bkij", N[..., :3, 3], N[..., :3, 3]) / ntt[..., None, None]
-            )
-        else:
-            H = N[..., :3, :3]
-        g_c = unit_norm_gradient(np.where(ready[..., None], g, 1.0), H)
-        if params.drift:
-            drift = (rhs[..., 3] - np.einsum("bki,bki->bk", N[..., :3, 3], g_c)) / ntt
-        g = g_c
-        Cg = np.einsum("bkij,bkj->bki", C, g)
-        gCg = np.einsum("bki,bki->bk", g, Cg)
-        C = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    K = buf.dd.shape[2]
+    Xk = np.broadcast_to(X[:, :, None, :], (*X.shape[:2], K, p))
+    g, C, drift, drift_var = _solve(a, Xk, y, var, ready, params)
+    if params.transport:
+        assert origin is not None and ranges is not None
+        mid = buf.start + 0.5 * buf.u - origin[:, None, :]  # (B, n, 3)
+        r = np.where(np.isfinite(ranges) & (ranges > 0), ranges, 1.0)[:, None, :]  # (B, 1, K)
+        shift = np.einsum("bni,bni->bn", buf.u, mid)[..., None] / r  # u . (m - p) / r
+        y_t = np.where(ok_w, buf.dd - shift, 0.0)
+        for _ in range(3):
+            c = np.einsum("bki,bni->bnk", np.where(ready[..., None], g, 0.0), mid) / r
+            Xt = Xk.copy()
+            Xt[..., :3] = buf.u[:, :, None, :] * (1.0 - c)[..., None]
+            g, C, drift, drift_var = _solve(a, Xt, y_t, var, ready, params)
     nan = np.nan
     return WindowFit(
         gradient=np.where(ready[..., None], g, nan),
@@ -577,7 +654,7 @@ class WindowRegressionPredictor:
     ) -> None:
         if not (np.isfinite(sigma_range) and sigma_range >= 0.0):
             raise ValueError(f"sigma_range must be a finite number >= 0 m, got {sigma_range!r}")
-        if curved and not params.unit_norm:
+        if (curved or params.transport) and not params.unit_norm:
             raise ValueError("curved predictions need unit-norm gradients (params.unit_norm)")
         self.curved = curved
         self.est_params = est_params
@@ -586,6 +663,7 @@ class WindowRegressionPredictor:
         self.state: EstimatorState = init_state(n_agents, n_channels)
         self.buffer = init_buffer(n_agents, n_channels, params.n_windows)
         self.last_ranges = np.full((n_agents, n_channels), np.nan)
+        self.odo = np.zeros((n_agents, 3))
         self._fit: WindowFit | None = None
 
     @property
@@ -607,17 +685,22 @@ class WindowRegressionPredictor:
         d = as_float_array("du", du)
         move, hover, u, dd, dur, var = windows_closed(before, after, written, float(t), r, d)
         take = move | (hover if self.params.keeps_hover else np.zeros_like(hover))
+        odo = self.odo + d
         if np.any(take):
-            self.buffer = push_windows(self.buffer, take, u, dd, dur, var)
+            self.buffer = push_windows(self.buffer, take, u, dd, dur, var, start=odo - u)
+        if np.any(take) or self.params.transport:
             self._fit = None
         self.state = after
         self.last_ranges = r.copy()
+        self.odo = odo
 
     @property
     def fit(self) -> WindowFit:
         """The current :class:`WindowFit` (cached until the next window)."""
         if self._fit is None:
-            self._fit = window_fit(self.buffer, self.params, self.est_params.s_thr)
+            self._fit = window_fit(
+                self.buffer, self.params, self.est_params.s_thr, self.odo, self.last_ranges
+            )
         return self._fit
 
     @property
@@ -780,15 +863,16 @@ def make_predictor(
         )
     if name == "mp-lsq":
         return MPPredictor(n_agents, n_channels, replace(est_params, slope="lsq"), sigma_range)
-    curved = name.endswith("-curved")
+    curved = name.endswith("-curved") or name == "wls-transported"
     if name in ("mp-unit", "mp-unit-curved"):
         return UnitNormMPPredictor(n_agents, n_channels, est_params, sigma_range, curved)
     if name in PREDICTOR_NAMES and name.startswith("wls"):
         params = WindowRegressionParams(
             n_windows=n_windows,
             forgetting=forgetting,
-            drift="drift" in name,
-            unit_norm="unit" in name,
+            drift="drift" in name or name == "wls-transported",
+            unit_norm="unit" in name or name == "wls-transported",
+            transport=name == "wls-transported",
         )
         return WindowRegressionPredictor(
             n_agents, n_channels, est_params, params, sigma_range, curved
