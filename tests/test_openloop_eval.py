@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from analysis.studies.openloop_eval import (
+    BOUNDS,
     ESTIMATORS,
     FairResult,
     _prefix_geometry,
@@ -93,6 +94,18 @@ def test_no_estimator_beats_the_bounds_beyond_monte_carlo_error(
     assert float(rows["mp-lsq"]["rmse_ci_high"]) >= float(rows["mp-lsq"]["crlb_window_readings"])
 
 
+def test_known_motion_bound_holds_with_moving_neighbours() -> None:
+    """Neighbours at half the agent's speed: the bound of an estimator that is given the
+    neighbours' motion (only their offset unknown) is below every estimator's interval."""
+    rng = np.random.default_rng(34)
+    sig = np.full(12, 0.1)
+    traj = make_scene(rng, 12, SCENE, speed_ratio=0.5)
+    res = run_fair(rng, traj, SCENE, PARAMS, sig, speed_ratio=0.5)
+    for r in summary_rows(np.random.default_rng(0), res, sig > 0, {}):
+        assert float(r["rmse_ci_high"]) >= float(r["crlb_history"]) > 0, r["estimator"]
+        assert np.isfinite(float(r["pcrlb_cv"]))
+
+
 def test_every_estimator_is_scored_on_the_same_samples(
     static_run: tuple[FairResult, np.ndarray],
 ) -> None:
@@ -110,11 +123,7 @@ def test_summary_statistics_from_hand_built_sums() -> None:
     res.sse_zero = {ring: np.array([6.0, 2.0, 0.0]) for ring in res.count}
     res.sse = {("a", ring): np.array([1.0, 1.0, 0.0]) for ring in res.count}
     res.ready = {"a": np.array([2.0, 4.0, 0.0])}
-    res.bound = {
-        (b, ring): np.array([0.04, 0.04, 0.0])
-        for b in ("same_readings", "window_readings", "history")
-        for ring in res.count
-    }
+    res.bound = {(b, ring): np.array([0.04, 0.04, 0.0]) for b in BOUNDS for ring in res.count}
     res.nees_sum = {"a": np.array([3.0, 5.0, 0.0])}
     res.nees_n = {"a": np.array([4.0, 4.0, 0.0])}
     (row,) = summary_rows(np.random.default_rng(0), res, np.ones(3, bool), {"scene": "x"})

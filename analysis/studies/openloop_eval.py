@@ -13,15 +13,19 @@ Truth
     ``|x - q| - |x|`` with ``x`` the neighbour's current relative position (the neighbour
     held where it is).
 Bounds (per sample, then root mean square over the samples)
-    Static scenes: :func:`ephemeral.bounds.static_change_crlb` from (a) the readings M/P
-    uses with difference rows (the end points of its three windows; a reading shared by
-    two windows counted once), (b) every reading inside those three windows (what an
-    lsq row may use), (c) the whole history up to now. Moving scenes: the posterior bound
-    of a constant-velocity neighbour (:func:`ephemeral.bounds.cv_posterior_covariance`)
-    from the whole history, with white acceleration density ``v_nb^3 / wander`` (m^2/s^3:
-    a velocity change of the order of the speed per waypoint leg of ``wander / v_nb``) and
-    prior std 3 m (position) and ``v_nb`` (velocity); the window bounds are not defined
-    there (NaN), since the static model they rest on is false.
+    :func:`ephemeral.bounds.static_change_crlb` from (a) the readings M/P uses with
+    difference rows (the end points of its three windows; a reading shared by two windows
+    counted once), (b) every reading inside those three windows (what an lsq row may use),
+    (c) the whole history up to now. With moving neighbours the lines of sight are those of
+    the true positions at each reading: the bound of an estimator that is *given* the
+    neighbour's motion relative to its start and lacks only the offset. Knowing more cannot
+    hurt, so it is still a lower bound (for unbiased estimators), but a loose one.
+    Moving scenes also get ``pcrlb_cv``: the posterior bound of a constant-velocity
+    neighbour (:func:`ephemeral.bounds.cv_posterior_covariance`) from the whole history,
+    white acceleration density ``v_nb^3 / wander`` (m^2/s^3: a velocity change of the order
+    of the speed per waypoint leg of ``wander / v_nb``), prior std 3 m (position) and
+    ``v_nb`` (velocity). It is the bound *of that model*; the scene's neighbours wander in
+    a ball instead, which is far more predictable, so estimators can and do fall below it.
 Uncertainty
     Agents are the independent realisations (each has its own path, neighbours and noise);
     95 % intervals are percentile bootstraps over agents (:func:`bootstrap_ratio`), and
@@ -80,10 +84,11 @@ ESTIMATORS = (
     "wls-drift-unit",
     "wls-drift-unit-curved",
     "wls-transported",
+    "field",
     "rls",
     "ekf",
 )
-BOUNDS = ("same_readings", "window_readings", "history")
+BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
 #: Candidate subsets: all 157, the 26 single steps of 0.07 m, the 26 full steps of 0.42 m.
 RINGS = ("all", "q0.07", "q0.42")
 _RING_NORM = {"q0.07": 0.07, "q0.42": 0.42}
@@ -173,7 +178,7 @@ def _prefix_geometry(traj: Trajectories) -> FloatArray:
     """Prefix sums over readings of ``e e^T`` per (agent, neighbour): (n_steps + 1, B, K, 3, 3).
 
     ``e`` is the unit line of sight from the agent's position at the reading to the
-    neighbour's current (static) position.
+    neighbour's position at that reading (static neighbours: its only position).
     """
     rel = traj.p_nb - traj.p_self[:, :, None, :]
     e = rel / np.linalg.norm(rel, axis=-1, keepdims=True)
@@ -283,7 +288,7 @@ def run_fair(
             preds[name] = make_predictor(name, B, K, est_params, 1.0)
     ref = init_state(B, K)  # the reference windows and rows (slope does not move them)
     static = speed_ratio == 0.0
-    prefix = _prefix_geometry(traj) if static else None
+    prefix = _prefix_geometry(traj)
     v_nb = speed_ratio * scene.speed
     cv = CVModel(accel_density=v_nb**3 / scene.wander, prior_pos_std=3.0, prior_vel_std=v_nb)
     P_cv = np.broadcast_to(cv.prior_covariance(), (B, K, 6, 6)).copy()
@@ -331,18 +336,14 @@ def run_fair(
             continue
         truth = range_only_predict(rel, U)  # (B, C, K)
         w = use[:, None, None].astype(float)
-        if static:
-            assert prefix is not None
-            start = np.where(use[:, None], ref.row_start, 0)
-            end = np.where(use[:, None], ref.row_end, 0)
-            bounds = _static_bounds(prefix, start, end, rel, n, U, sigma)
-        else:
-            hist = np.swapaxes(posterior_change_crlb(P_cv, rel, U), 1, 2)
-            bounds = {
-                "same_readings": np.full_like(hist, np.nan),
-                "window_readings": np.full_like(hist, np.nan),
-                "history": hist,
-            }
+        start = np.where(use[:, None], ref.row_start, 0)
+        end = np.where(use[:, None], ref.row_end, 0)
+        bounds = _static_bounds(prefix, start, end, rel, n, U, sigma)
+        bounds["cv_posterior"] = (
+            np.full_like(truth, np.nan)
+            if static
+            else np.swapaxes(posterior_change_crlb(P_cv, rel, U), 1, 2)
+        )
         errs: dict[str, FloatArray] = {}
         for name, p in preds.items():
             pred = p.predict(U)  # type: ignore[attr-defined]
@@ -424,10 +425,10 @@ def summary_rows(
 
     Columns: ``keys`` (e.g. sigma_range, s_thr, scene), ``estimator``, ``rmse`` with its 95 %
     bootstrap interval, ``rmse_zero``, ``skill = 1 - rmse / rmse_zero`` with its interval,
-    ``coverage``, the three bounds (RMS of the per-sample bounds, m), ``ratio_to_window`` and
-    ``ratio_to_history`` (rmse over the bound), ``nees`` with its interval, ``n_samples``,
-    ``n_independent``, and per step ring (``q0.07``, ``q0.42``) ``rmse_``, ``rmse_zero_``,
-    ``skill_`` and ``crlb_window_readings_``.
+    ``coverage``, the three bounds and ``pcrlb_cv`` (RMS of the per-sample bounds, m),
+    ``ratio_to_window`` and ``ratio_to_history`` (rmse over the bound), ``nees`` with its
+    interval, ``n_samples``, ``n_independent``, and per step ring (``q0.07``, ``q0.42``)
+    ``rmse_``, ``rmse_zero_``, ``skill_`` and ``crlb_window_readings_``.
     """
     a = agents & (res.count["all"] > 0)
     n_ind = int(a.sum())
@@ -469,6 +470,7 @@ def summary_rows(
             "nees": nees,
             "n_samples": int(np.sum(cnt)),
             "n_independent": n_ind,
+            "pcrlb_cv": bnd["cv_posterior"],
             "skill_ci_low": sk_lo,
             "skill_ci_high": sk_hi,
             "nees_ci_low": nees_lo,

@@ -310,7 +310,3 @@ def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
         sel = m.reshape(m.shape + (1,) * (old.ndim - 1))
         changes[f.name] = np.where(sel, getattr(empty, f.name), old)
     return replace(state, **changes)
-
-
-
-

@@ -167,5 +167,3 @@ def predict_covariance(
             lam2 = np.sum(lam**2 / state.row_len[:, None, :] ** 2, axis=2)  # (B, C)
             var = var + sigma_disp**2 * lam2[:, :, None] * w2[:, None, :]
     return np.asarray(np.where(usable[:, None, None], var, np.nan), dtype=np.float64)
-
-

@@ -240,5 +240,3 @@ def init_state(n_agents: int, n_channels: int) -> EstimatorState:
         acc_y=zeros_bk.copy(),
         acc_sy=zeros_bk.copy(),
     )
-
-

@@ -1,0 +1,110 @@
+"""Tests of the range-field regression (ephemeral.estimator.field)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from ephemeral.errors import ShapeError
+from ephemeral.estimator import EstimatorParams
+from ephemeral.estimator.field import FieldParams, FieldPredictor
+
+PARAMS = EstimatorParams()
+DT = 0.02
+
+
+def _wander(rng: np.random.Generator, n_agents: int, steps: int, speed: float = 0.5) -> np.ndarray:
+    """Smooth random paths (B, steps + 1, 3) inside about a 0.6 m ball, m."""
+    p = np.zeros((n_agents, steps + 1, 3))
+    heading = rng.normal(size=(n_agents, 3))
+    for n in range(steps):
+        heading += 0.3 * rng.normal(size=heading.shape) - 0.5 * p[:, n]
+        heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+        p[:, n + 1] = p[:, n] + speed * DT * heading
+    return p
+
+
+def _run(
+    x_nb: np.ndarray,
+    path: np.ndarray,
+    sigma: float,
+    rng: np.random.Generator,
+    params: FieldParams,
+    v_nb: np.ndarray | None = None,
+) -> FieldPredictor:
+    B, T = path.shape[:2]
+    pred = FieldPredictor(B, 1, PARAMS, params, sigma)
+    for n in range(T):
+        nb = x_nb + (0.0 if v_nb is None else v_nb * n * DT)
+        r = np.linalg.norm(nb - path[:, n], axis=-1)[:, None] + sigma * rng.normal(size=(B, 1))
+        du = path[:, n] - path[:, n - 1] if n else np.zeros((B, 3))
+        pred.observe(n * DT, r, du)
+    return pred
+
+
+def test_noise_free_prediction_of_a_point_is_nearly_exact() -> None:
+    """The second-order model of a static point's range over a path of about 1 m at 2-3 m:
+    the error left for the full 0.42 m candidates is third order, a few millimetres."""
+    rng = np.random.default_rng(40)
+    path = _wander(rng, 8, 600)
+    x_nb = rng.normal(size=(8, 3))
+    x_nb *= rng.uniform(2.0, 3.0, size=(8, 1)) / np.linalg.norm(x_nb, axis=1, keepdims=True)
+    pred = _run(x_nb, path, 0.0, rng, FieldParams(drift=False))
+    q = 0.42 * np.vstack([np.eye(3), -np.eye(3)])
+    assert pred.ready.all()
+    rel = x_nb - path[:, -1]
+    truth = np.linalg.norm(rel[:, None] - q, axis=-1) - np.linalg.norm(rel, axis=-1)[:, None]
+    err = pred.predict(q)[..., 0] - truth
+    assert np.sqrt(np.mean(err**2)) < 5e-3
+
+
+def test_stated_variance_is_consistent_for_a_static_point() -> None:
+    """60 independent agents, 0.1 m white noise, one random 0.42 m candidate each: the mean
+    NEES lies in the two-sided 95 % chi-square band for 60 degrees of freedom."""
+    rng = np.random.default_rng(41)
+    B = 60
+    path = _wander(rng, B, 600)
+    x_nb = rng.normal(size=(B, 3))
+    x_nb *= rng.uniform(2.0, 3.0, size=(B, 1)) / np.linalg.norm(x_nb, axis=1, keepdims=True)
+    pred = _run(x_nb, path, 0.1, rng, FieldParams(drift=False))
+    q_all = rng.normal(size=(B, 3))
+    q_all *= 0.42 / np.linalg.norm(q_all, axis=1, keepdims=True)
+    rel = x_nb - path[:, -1]
+    nees = []
+    for b in range(B):
+        q = q_all[b : b + 1]
+        truth = np.linalg.norm(rel[b] - q[0]) - np.linalg.norm(rel[b])
+        e = pred.predict(q)[b, 0, 0] - truth
+        nees.append(e**2 / pred.predict_variance(q)[b, 0, 0])
+    lo, hi = chi2.ppf(0.025, B) / B, chi2.ppf(0.975, B) / B
+    assert lo <= np.mean(nees) <= hi
+
+
+def test_drift_is_the_neighbours_range_rate() -> None:
+    """A neighbour receding along the line of sight at 0.1 m/s: the drift column finds it,
+    and the prediction of the own move stays that of the neighbour held in place."""
+    rng = np.random.default_rng(42)
+    path = _wander(rng, 4, 600)
+    x0 = np.tile([2.5, 0.0, 0.0], (4, 1))
+    v = np.tile([0.1, 0.0, 0.0], (4, 1))
+    pred = _run(x0, path, 0.0, rng, FieldParams(drift=True, tau=3.0), v_nb=v)
+    assert pred.ready.all()
+    np.testing.assert_allclose(pred.fit.drift[:, 0], 0.1, atol=0.01)
+
+
+def test_rejected_input_and_parameters() -> None:
+    pred = FieldPredictor(1, 2, PARAMS, FieldParams())
+    pred.observe(0.0, [[1.0, 2.0]], np.zeros((1, 3)))
+    before = pred.r.copy()
+    with pytest.raises(ShapeError, match="ranges"):
+        pred.observe(0.1, [[1.0]], np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="t must"):
+        pred.observe(-1.0, [[1.0, 2.0]], np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=">= 0"):
+        pred.observe(0.1, [[-1.0, 2.0]], np.zeros((1, 3)))
+    np.testing.assert_array_equal(pred.r, before)
+    with pytest.raises(ValueError, match="n_readings"):
+        FieldParams(n_readings=3)
+    with pytest.raises(ValueError, match="tau"):
+        FieldParams(tau=0.0)
