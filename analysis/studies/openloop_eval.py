@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -131,6 +132,14 @@ def _ring_masks(U: FloatArray) -> dict[str, NDArray[np.bool_]]:
     return out
 
 
+class _Fed(Protocol):
+    """What the runner needs of a predictor (the Predictor protocol, or the RLS baseline)."""
+
+    def observe(self, t: float, ranges: FloatArray, du: FloatArray) -> object: ...
+
+    def predict(self, U: FloatArray) -> FloatArray: ...
+
+
 class _EKFInOpenLoop:
     """The range-only EKF of :mod:`analysis.baselines`, started by trilateration of the
     odometry and readings logged (every 5 steps) until the end of the warm-up."""
@@ -142,8 +151,11 @@ class _EKFInOpenLoop:
         self.log_odo: list[FloatArray] = []
         self.log_rng: list[FloatArray] = []
         self.n = 0
+        self.t_last = float("nan")
 
-    def observe(self, dt: float, ranges: FloatArray, du: FloatArray) -> None:
+    def observe(self, t: float, ranges: FloatArray, du: FloatArray) -> None:
+        dt = 0.0 if np.isnan(self.t_last) else t - self.t_last
+        self.t_last = t
         self.odo = self.odo + du
         if self.ekf is None:
             if self.n % 5 == 0:
@@ -276,7 +288,7 @@ def run_fair(
     n_steps, B, K = traj.p_nb.shape[:3]
     sigma = np.broadcast_to(np.asarray(sigma_range, dtype=float), (B,)).copy()
     warm = round(scene.warmup / scene.dt)
-    preds: dict[str, object] = {}
+    preds: dict[str, _Fed] = {}
     for name in estimators:
         if name == "rls":
             preds[name] = RLSPredictor(
@@ -316,11 +328,8 @@ def run_fair(
         ranges = np.maximum(true_rng + sigma[:, None] * rng.normal(size=(B, K)), 0.0)
         du = traj.p_self[n] - traj.p_self[n - 1] if n else np.zeros((B, 3))
         ref, _ = observe(ref, est_params, t, ranges, du)
-        for name, p in preds.items():
-            if name == "ekf":
-                p.observe(scene.dt, ranges, du)  # type: ignore[attr-defined]
-            else:
-                p.observe(t, ranges, du)  # type: ignore[attr-defined]
+        for p in preds.values():
+            p.observe(t, ranges, du)
         if not static:
             if n > 0:
                 P_cv = F @ P_cv @ F.T + Q
@@ -346,12 +355,13 @@ def run_fair(
         )
         errs: dict[str, FloatArray] = {}
         for name, p in preds.items():
-            pred = p.predict(U)  # type: ignore[attr-defined]
+            pred = p.predict(U)
             ok = np.isfinite(pred)
             errs[name] = np.where(ok, pred, 0.0) - truth
             res.ready[name] += np.sum(ok * w, axis=(1, 2))
-            if hasattr(p, "predict_variance"):
-                var = p.predict_variance(U)
+            variance = getattr(p, "predict_variance", None)
+            if variance is not None:
+                var = variance(U)
                 if name != "ekf":
                     var = var * sigma[:, None, None] ** 2  # built with sigma 1
                 good = ok & np.isfinite(var) & (var > 0) & use[:, None, None]
