@@ -1,4 +1,4 @@
-"""Open-loop experiments of issue 5 section 2, curves 1-4 (the closed-loop curve 5 lives
+"""Open-loop experiments, curves 1-4 of the error analysis (the closed-loop curve 5 lives
 elsewhere).
 
 1. Error of the predicted range change vs range noise, per s_thr and scene (static and
@@ -95,34 +95,38 @@ def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list
     ``t_thr`` scales with ``s_thr`` (:func:`_t_thr`). Noise levels are batched as groups of
     agents in one run per (s_thr, scene); every run draws its own scenes.
 
-    Full: 7 noise levels x 32 agents, s_thr 0.25 / 0.35 / 0.5 m, four scenes. Quick: 3 x 6,
-    s_thr 0.35 m, static and 0.5x.
+    Full: 7 noise levels x 16 agents; static neighbours at s_thr 0.25 / 0.35 / 0.5 m, the
+    three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 3 x 6, s_thr 0.35 m, static
+    and 0.5x.
 
     Examples
     --------
     >>> rows = curve_error_vs_range_noise(np.random.default_rng(0), quick=True)  # doctest: +SKIP
     """
     sigmas = (0.0, 0.1, 0.3) if quick else (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
-    s_thrs = (0.35,) if quick else (0.25, 0.35, 0.5)
-    scenes = {"static": 0.0, "moving-0.5x": 0.5} if quick else SCENES
-    per = 6 if quick else 32
+    if quick:
+        cells = [(0.35, "static"), (0.35, "moving-0.5x")]
+    else:
+        cells = [(s, "static") for s in (0.25, 0.35, 0.5)]
+        cells += [(0.35, name) for name in SCENES if name != "static"]
+    per = 6 if quick else 16
     scene = _scene(quick)
     rows: list[Row] = []
-    for s_thr in s_thrs:
+    for s_thr, scene_name in cells:
+        ratio = SCENES[scene_name]
         params = EstimatorParams(
             s_thr=s_thr, t_thr=_t_thr(s_thr, scene), replacement="fresh", max_age=30.0
         )
-        for scene_name, ratio in scenes.items():
-            sig = np.repeat(sigmas, per)
-            traj = make_scene(rng, sig.size, scene, speed_ratio=ratio)
-            res = run_fair(rng, traj, scene, params, sig, speed_ratio=ratio)
-            for s in sigmas:
-                keys: dict[str, float | str] = {
-                    "sigma_range": float(s),
-                    "s_thr": s_thr,
-                    "scene": scene_name,
-                }
-                rows += summary_rows(rng, res, sig == s, keys)
+        sig = np.repeat(sigmas, per)
+        traj = make_scene(rng, sig.size, scene, speed_ratio=ratio)
+        res = run_fair(rng, traj, scene, params, sig, speed_ratio=ratio)
+        for s in sigmas:
+            keys: dict[str, float | str] = {
+                "sigma_range": float(s),
+                "s_thr": s_thr,
+                "scene": scene_name,
+            }
+            rows += summary_rows(rng, res, sig == s, keys)
     return rows
 
 
@@ -303,7 +307,7 @@ def run_openloop_curves(
 ) -> list[Path]:
     """Compute curves 1-4 and write each as CSV + PNG into ``out_dir``.
 
-    Curve 1 is ``estimator_error_vs_range_noise.csv`` (issue 5's name); the others are
+    Curve 1 is ``estimator_error_vs_range_noise.csv``; the others are
     ``imu_row_error``, ``error_vs_s_thr`` (+ ``error_vs_s_thr_optimum.csv``) and
     ``neighbour_motion_bias``, each with ``prefix`` prepended. Each curve draws from its own
     child generator of ``numpy.random.default_rng(rng_seed)``, so the result is reproducible

@@ -431,7 +431,7 @@ def summary_rows(
     agents: NDArray[np.bool_],
     keys: dict[str, float | str],
 ) -> list[dict[str, float | int | str]]:
-    """One CSV row per estimator for the selected agents (columns of the issue's table).
+    """One CSV row per estimator for the selected agents (the columns of the error-vs-noise table).
 
     Columns: ``keys`` (e.g. sigma_range, s_thr, scene), ``estimator``, ``rmse`` with its 95 %
     bootstrap interval, ``rmse_zero``, ``skill = 1 - rmse / rmse_zero`` with its interval,
