@@ -18,6 +18,7 @@ the same seed gives the same tables.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +85,9 @@ def _scene(quick: bool, **kw: float) -> SceneParams:
 SCENES = {"static": 0.0, "moving-0.25x": 0.25, "moving-0.5x": 0.5, "moving-1x": 1.0}
 
 
-def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list[Row]:
+def curve_error_vs_range_noise(
+    rng: np.random.Generator, *, quick: bool, select: Sequence[int] | None = None
+) -> list[Row]:
     """Curve 1: open-loop error of every predictor vs range noise, per s_thr and scene.
 
     One row per (sigma_range, s_thr, scene, estimator), from
@@ -97,7 +100,9 @@ def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list
 
     Full: 7 noise levels x 16 agents; static neighbours at s_thr 0.25 / 0.35 / 0.5 m, the
     three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 3 x 6, s_thr 0.35 m, static
-    and 0.5x.
+    and 0.5x. Each (s_thr, scene) cell draws from its own child generator of ``rng``, so
+    ``select`` (indices of the cells to compute, in the order above) lets the cells run in
+    separate processes and their rows, concatenated in cell order, equal those of one call.
 
     Examples
     --------
@@ -112,21 +117,25 @@ def curve_error_vs_range_noise(rng: np.random.Generator, *, quick: bool) -> list
     per = 6 if quick else 16
     scene = _scene(quick)
     rows: list[Row] = []
-    for s_thr, scene_name in cells:
+    children = rng.spawn(len(cells))
+    for i, (s_thr, scene_name) in enumerate(cells):
+        if select is not None and i not in select:
+            continue
+        g = children[i]
         ratio = SCENES[scene_name]
         params = EstimatorParams(
             s_thr=s_thr, t_thr=_t_thr(s_thr, scene), replacement="fresh", max_age=30.0
         )
         sig = np.repeat(sigmas, per)
-        traj = make_scene(rng, sig.size, scene, speed_ratio=ratio)
-        res = run_fair(rng, traj, scene, params, sig, speed_ratio=ratio)
+        traj = make_scene(g, sig.size, scene, speed_ratio=ratio)
+        res = run_fair(g, traj, scene, params, sig, speed_ratio=ratio)
         for s in sigmas:
             keys: dict[str, float | str] = {
                 "sigma_range": float(s),
                 "s_thr": s_thr,
                 "scene": scene_name,
             }
-            rows += summary_rows(rng, res, sig == s, keys)
+            rows += summary_rows(g, res, sig == s, keys)
     return rows
 
 
