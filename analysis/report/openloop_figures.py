@@ -72,7 +72,7 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 #: Estimators drawn in the error-vs-noise figure (the CSV holds all of them).
-PLOTTED = ("mp-difference", "mp-lsq", "wls-drift-unit-curved", "wls-unit", "rls", "ekf")
+PLOTTED = ("mp-difference", "mp-lsq", "wls-transported", "field", "rls", "ekf")
 
 
 def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None = None) -> Path:
@@ -87,6 +87,7 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     values = sorted({float(r["s_thr"]) for r in rows})
     s_sel = min(values, key=lambda v: abs(v - 0.35)) if s_thr is None else s_thr
@@ -144,6 +145,8 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
                     ax.plot(x, yb, style, color="k", lw=1, label=lab)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks([0.02, 0.05, 0.1, 0.2, 0.3], ["0.02", "0.05", "0.1", "0.2", "0.3"])
         ax.set_title(f"{scene}, s_thr = {s_sel} m", fontsize=9)
         ax.set_xlabel("range noise sigma [m]")
         ax.grid(alpha=0.3, which="both")
