@@ -212,3 +212,14 @@ def test_the_ground_stops_a_flock_pulled_underground() -> None:
     assert summary["n_crashed"] == cfg.flock.n_drones
     first = int(np.argmax((z <= 1e-9).all(axis=1)))
     assert first > 0 and (z[first:] <= 1e-9).all()  # once down, down for good
+
+
+@pytest.mark.parametrize("name", ["mp-lsq", "wls-transported", "field"])
+def test_mp_family_variants_fly_in_closed_loop(name: str) -> None:
+    """The M/P variants of ephemeral.estimator.variants drive the loop through the protocol."""
+    cfg = _short(**{"search.predictor": name, "range.sigma": 0.05, "timing.duration": 8.0})
+    run = simulate(cfg, seeds=[2])
+    assert np.isfinite(run.positions).all() and np.isfinite(run.setpoints).all()
+    after = run.times > 0
+    assert run.explored[0, after].any() and not run.explored[0, -5:].all()
+    assert run.min_distance[0, after].min() > 2 * cfg.cost.r_drone

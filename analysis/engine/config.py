@@ -29,6 +29,7 @@ from ephemeral.agent import AgentPolicy
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
+from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
 
 __all__ = [
     "SCENARIO_DIR",
@@ -255,7 +256,9 @@ class SearchSection:
         squares over all recent windows), ``"ekf"`` / ``"ukf"`` (constant-velocity range-only
         filters per neighbour, started from the M/P basis), ``"ekf-shared"`` (the same, told the
         neighbours' own displacements: needs communication) or ``"ekf-static"`` (the earlier
-        static-point EKF). Agents explore with the M/P exploration moves until a predictor is
+        static-point EKF), or an M/P variant of
+        :data:`ephemeral.estimator.variants.PREDICTOR_NAMES` (``"wls-transported"``,
+        ``"field"``, ...). Agents explore with the M/P exploration moves until a predictor is
         ready.
     """
 
@@ -303,7 +306,10 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        known = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+        known = (
+            "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
+            *VARIANT_NAMES,
+        )
         if self.predictor not in known:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(known)}, got {self.predictor!r}"

@@ -44,6 +44,7 @@ from analysis.baselines import (
 from analysis.baselines.common import range_change
 from analysis.engine.config import SimConfig
 from ephemeral.errors import as_float_array, check_finite, check_shape
+from ephemeral.estimator.variants import PREDICTOR_NAMES as _VARIANT_NAMES
 from ephemeral.predictors import OraclePredictor, Predictor
 
 __all__ = [
@@ -520,7 +521,19 @@ def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
 #: ``"ukf"`` constant-velocity range-only filters per neighbour, started from the M/P basis
 #: (:mod:`analysis.baselines.relative_cv`); ``"ekf-shared"`` the same filter told each
 #: neighbour's own displacement (a communication channel the seed's method does not need);
-#: ``"ekf-static"`` the earlier static-point EKF started by trilateration.
+#: ``"ekf-static"`` the earlier static-point EKF started by trilateration; and every name of
+#: :data:`ephemeral.estimator.variants.PREDICTOR_NAMES` (the M/P family).
+def _mp_variant(name: str) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        from ephemeral.estimator.variants import make_predictor as make_variant
+
+        return make_variant(
+            name, n_agents, n_channels, cfg.estimator_params(), max(cfg.range.sigma, _SIGMA_FLOOR)
+        )
+
+    return build
+
+
 PREDICTORS: dict[str, PredictorFactory] = {
     "estimator": lambda cfg, b, k: None,
     "oracle": lambda cfg, b, k: OraclePredictor(b, k),
@@ -529,6 +542,9 @@ PREDICTORS: dict[str, PredictorFactory] = {
     "ekf": _relative_cv("ekf", shared=False),
     "ukf": _relative_cv("ukf", shared=False),
     "ekf-shared": _relative_cv("ekf", shared=True),
+    # the M/P family of ephemeral.estimator.variants (window regressions, unit-norm
+    # gradients, drift columns, the range-field regression), each behind the protocol
+    **{name: _mp_variant(name) for name in _VARIANT_NAMES},
 }
 
 
