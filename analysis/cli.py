@@ -324,7 +324,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("predictors", help="closed-loop predictors tuned alike, then compared")
     _add_run_options(p, "small version (a few minutes)")
-    _add_force_option(p)
     p.set_defaults(func=_cmd_predictors)
 
     p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
