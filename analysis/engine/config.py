@@ -4,7 +4,8 @@ A :class:`SimConfig` is built from sections. Some sections are the library's own
 classes (``estimator`` is :class:`ephemeral.estimator.EstimatorParams`, ``cost`` is
 :class:`ephemeral.decision.costs.CostWeights`, ``range`` is
 :class:`dynamics.sensors.RangeSensorParams`,
-``imu`` is :class:`dynamics.sensors.ImuParams`), so every parameter is declared, documented and
+``imu`` is :class:`dynamics.sensors.ImuParams`, ``flowdeck`` is
+:class:`dynamics.flowdeck.FlowDeckParams`), so every parameter is declared, documented and
 validated exactly once. Scenario files (TOML) and ``--set section.key=value`` override any field;
 unknown keys are an error that lists the valid ones.
 """
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
 from ephemeral import presets
@@ -311,8 +313,10 @@ class OdometrySection:
     Attributes
     ----------
     source : str
-        ``"truth"`` (ground-truth odometry, as the authors' simulator) or ``"imu"`` (strapdown
-        dead reckoning of the simulated IMU, see :mod:`dynamics.dead_reckoning`).
+        ``"truth"`` (ground-truth odometry, as the authors' simulator), ``"imu"`` (strapdown
+        dead reckoning of the simulated IMU, see :mod:`dynamics.dead_reckoning`) or
+        ``"flowdeck"`` (the same, corrected by the Flow deck v2's optical flow and ranger,
+        section ``flowdeck``, see :mod:`dynamics.flow_fusion`: the Crazyflie's own sensing).
     velocity_aiding_sigma : float or None
         With ``"imu"``: standard deviation of a velocity measurement (optical-flow-like) that
         aids the dead reckoning, m/s; None means pure inertial.
@@ -326,8 +330,15 @@ class OdometrySection:
     calibrate_bias: bool = False
 
     def __post_init__(self) -> None:
-        if self.source not in ("truth", "imu"):
-            raise ConfigError(f"odometry.source must be truth or imu, got {self.source!r}")
+        if self.source not in ("truth", "imu", "flowdeck"):
+            raise ConfigError(
+                f"odometry.source must be truth, imu or flowdeck, got {self.source!r}"
+            )
+        if self.source == "flowdeck" and self.velocity_aiding_sigma is not None:
+            raise ConfigError(
+                "odometry.velocity_aiding_sigma (an idealised velocity sensor) and "
+                "odometry.source = flowdeck exclude each other"
+            )
         if self.velocity_aiding_sigma is not None and not self.velocity_aiding_sigma >= 0:
             raise ConfigError("odometry.velocity_aiding_sigma must be >= 0 m/s or none")
 
@@ -459,6 +470,7 @@ class SimConfig:
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)
     imu: ImuParams = field(default_factory=ImuParams)
+    flowdeck: FlowDeckParams = field(default_factory=FlowDeckParams)
     altimeter: AltimeterParams = field(default_factory=AltimeterParams)
     vehicle: CrazyflieParams = field(default_factory=CrazyflieParams)
     llc: LLCParams = field(default_factory=LLCParams)

@@ -1,9 +1,10 @@
 """Closed-loop flock simulation of the seed's experiments (Section 5): the driver.
 
 Every agent runs :func:`ephemeral.agent.agent_step` on its own range readings (and, with
-``odometry.source = "imu"``, its own IMU) and sends set-points to its own low-level controller;
-the quadrotor model moves all drones. All agents of all Monte Carlo runs are stepped together:
-arrays are ``(R, N, ...)`` for R runs and N drones, flattened to ``B = R N`` agents.
+``odometry.source = "imu"`` or ``"flowdeck"``, its own IMU and flow deck) and sends
+set-points to its own low-level controller; the quadrotor model moves all drones. All agents
+of all Monte Carlo runs are stepped together: arrays are ``(R, N, ...)`` for R runs and N
+drones, flattened to ``B = R N`` agents.
 
 The loop is multi-rate:
 
@@ -49,6 +50,7 @@ from analysis.engine.stages import (
 from analysis.engine.streams import Streams
 from analysis.engine.world import others_index, spawn_grid, spawn_positions, target_at
 from dynamics.dead_reckoning import init_dead_reckoning
+from dynamics.flow_fusion import FusionNoise, init_flow_fusion
 from dynamics.imu import imu_init
 from dynamics.llc import LLCState
 from dynamics.quadrotor import hover_state
@@ -76,8 +78,13 @@ def initial_state(ctx: LoopContext) -> LoopState:
     quad = hover_state(hover_sp, cfg.vehicle)
     rstate = range_init((r, n, n), cfg.range, ctx.streams.range)
     imu = None
-    if cfg.odometry.source == "imu":
-        imu = ImuTrack(imu_init((r, n), cfg.imu, ctx.streams.imu_bias), init_dead_reckoning(quad))
+    if cfg.odometry.source != "truth":
+        flow = None
+        if cfg.odometry.source == "flowdeck":
+            flow = init_flow_fusion((r, n), FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity))
+        imu = ImuTrack(
+            imu_init((r, n), cfg.imu, ctx.streams.imu_bias), init_dead_reckoning(quad), flow=flow
+        )
     return LoopState(
         quad=quad,
         llc=LLCState.zeros((r, n)),

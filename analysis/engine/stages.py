@@ -27,6 +27,15 @@ from dynamics.dead_reckoning import (
     init_dead_reckoning,
     read_displacement,
 )
+from dynamics.flow_fusion import (
+    FlowFusionState,
+    FusionNoise,
+    flow_schedule,
+    fuse_flow,
+    init_flow_fusion,
+    samples_per_update,
+)
+from dynamics.flowdeck import flow_velocity, flowdeck_measure
 from dynamics.imu import ImuState, imu_advance, imu_measure
 from dynamics.llc import LLCState
 from dynamics.quadrotor import QuadState, rotation_matrix
@@ -103,15 +112,17 @@ class LoopContext:
 
 @dataclass(frozen=True)
 class ImuTrack:
-    """IMU and dead-reckoning state of all agents (odometry source ``"imu"``).
+    """IMU and dead-reckoning state of all agents (odometry sources ``"imu"``, ``"flowdeck"``).
 
-    ``calib_acc`` / ``calib_gyr`` collect the hover's raw samples for the bias calibration.
+    ``calib_acc`` / ``calib_gyr`` collect the hover's raw samples for the bias calibration;
+    ``flow`` is the flow-deck fusion's filter state (``"flowdeck"`` only).
     """
 
     imu: ImuState
     dr: DeadReckoningState
     calib_acc: tuple[FloatArray, ...] = ()
     calib_gyr: tuple[FloatArray, ...] = ()
+    flow: FlowFusionState | None = None
 
 
 @dataclass(frozen=True)
@@ -127,7 +138,7 @@ class LoopState:
     ranges : RangeSensorState
         Range sensor noise state (pink noise, last reading).
     imu : ImuTrack or None
-        IMU and dead reckoning (odometry ``"imu"`` only).
+        IMU and dead reckoning (odometry ``"imu"`` and ``"flowdeck"``).
     agents : AgentState
         The B agents' memory.
     last_pos : (R, N, 3) float
@@ -265,22 +276,57 @@ def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
     return Command(pos_W=hover_pos, vel_W=None, setpoint_O=zeros, decision=None)
 
 
-def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad: QuadState,
-               calibrating: bool) -> ImuTrack:
-    """Measure a rollout block with the IMU and integrate it."""
+def _flow_readings(ctx: LoopContext, flow: FlowFusionState, rec: RolloutRecord,
+                   quad0: QuadState, quad1: QuadState, gyr: FloatArray) -> tuple[
+    FloatArray, FloatArray
+]:  # fmt: skip
+    """The flow deck's updates inside a rollout block: body velocity (m, R, N, 2), distance.
+
+    The true velocity at a sample is the position increment over it (exact for the
+    integrator, which moves the position with the new velocity); the attitude is
+    interpolated linearly between the block's end points (the record holds no attitude).
+    """
+    deck = ctx.cfg.flowdeck
+    n = rec.f_B.shape[0]
+    ks = flow_schedule(flow.clock, n, samples_per_update(rec.dt, deck))
+    pos = rec.pos_W
+    prev = np.concatenate([quad0.pos[None], pos[:-1]])
+    vel_w = (pos[ks] - prev[ks]) / rec.dt
+    d_rpy = np.angle(np.exp(1j * (quad1.rpy - quad0.rpy)))
+    rpy = quad0.rpy + ((ks + 1) / n)[:, None, None, None] * d_rpy
+    R_WB = rotation_matrix(rpy)
+    v_b = np.einsum("...ji,...j->...i", R_WB, vel_w)
+    pixels, dist = flowdeck_measure(
+        v_b, rec.omega_B[ks], pos[ks][..., 2], R_WB[..., 2, 2], deck, ctx.streams.flowdeck
+    )
+    return flow_velocity(pixels, dist, gyr[ks], deck), dist
+
+
+def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadState,
+               quad: QuadState, calibrating: bool) -> ImuTrack:  # fmt: skip
+    """Measure a rollout block with the IMU (and the flow deck) and integrate it."""
     cfg, st = ctx.cfg, ctx.streams
     acc, gyr = imu_measure(rec.f_B, rec.omega_B, imu.imu, cfg.imu, st.imu_noise)
     imu_state = imu_advance(imu.imu, cfg.imu, rec.f_B.shape[0] * rec.dt, st.imu_bias)
-    vel_meas = None
-    if cfg.odometry.velocity_aiding_sigma is not None:
-        # an optical-flow-like sensor measures the velocity in the body frame: v_B = R_WB^T v_W
-        v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
-        noise = st.aiding.standard_normal(v_b.shape)
-        vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise
-    dr = dead_reckon(imu.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
+    flow = imu.flow
+    if flow is not None:
+        vel_b, dist = _flow_readings(ctx, flow, rec, quad0, quad, gyr)
+        noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
+        dr, flow = fuse_flow(
+            imu.dr, flow, acc, gyr, rec.dt, vel_b, dist, cfg.flowdeck, noise,
+            g=cfg.vehicle.gravity,
+        )  # fmt: skip
+    else:
+        vel_meas = None
+        if cfg.odometry.velocity_aiding_sigma is not None:
+            # an optical-flow-like sensor measures the velocity in the body frame: R_WB^T v_W
+            v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
+            noise_v = st.aiding.standard_normal(v_b.shape)
+            vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise_v
+        dr = dead_reckon(imu.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
     if calibrating:
-        return ImuTrack(imu_state, dr, (*imu.calib_acc, acc), (*imu.calib_gyr, gyr))
-    return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr)
+        return ImuTrack(imu_state, dr, (*imu.calib_acc, acc), (*imu.calib_gyr, gyr), flow)
+    return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr, flow)
 
 
 def physics(ctx: LoopContext, ls: LoopState, command: Command, hovering: bool) -> LoopState:
@@ -293,12 +339,16 @@ def physics(ctx: LoopContext, ls: LoopState, command: Command, hovering: bool) -
     imu = ls.imu
     if imu is not None:
         calibrating = hovering and cfg.odometry.calibrate_bias
-        imu = _imu_block(ctx, imu, rec, quad, calibrating)
+        imu = _imu_block(ctx, imu, rec, ls.quad, quad, calibrating)
     return evolve(ls, quad=quad, llc=llc, imu=imu)
 
 
 def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
-    """At the switch: restart the odometry frame at the true pose, apply the hover calibration."""
+    """At the switch: restart the odometry frame at the true pose, apply the hover calibration.
+
+    With the flow deck its filters restart too (velocity known, height reference from the
+    next ranger reading); their clock runs on.
+    """
     imu = ls.imu
     if imu is None:
         return ls
@@ -308,4 +358,8 @@ def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
             np.concatenate(imu.calib_acc), np.concatenate(imu.calib_gyr), g=ctx.cfg.vehicle.gravity
         )
         dr = dataclasses.replace(dr, accel_bias=ab, gyro_bias=gb)
-    return evolve(ls, imu=ImuTrack(imu.imu, dr))
+    flow = imu.flow
+    if flow is not None:
+        noise = FusionNoise.from_imu(ctx.cfg.imu, ctx.cfg.vehicle.gravity)
+        flow = init_flow_fusion(dr.shape, noise, clock=flow.clock)
+    return evolve(ls, imu=ImuTrack(imu.imu, dr, flow=flow))

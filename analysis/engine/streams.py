@@ -2,8 +2,9 @@
 
 Each run's seed ``s`` is expanded by ``numpy.random.SeedSequence(s).spawn`` into one stream per
 role (:data:`ROLES`): range noise, IMU noise, IMU bias walk, velocity aiding, altimeter,
-exploration, spawn. A batch of R runs draws, for every role, each run's share of an array
-from that run's own stream, so
+exploration, spawn, flow deck (``SeedSequence.spawn`` numbers its children, so a role
+appended at the end leaves every earlier role's stream as it was). A batch of R runs draws,
+for every role, each run's share of an array from that run's own stream, so
 
 * run ``s`` gives the same bits whether it is simulated alone or as part of any batch;
 * two variants of a study that draw the same shapes share their noise (common random
@@ -25,7 +26,9 @@ __all__ = ["ROLES", "RunStreams", "Streams"]
 
 #: Role names, in the order of ``SeedSequence(seed).spawn`` (append only: reordering would
 #: change every run).
-ROLES: Final = ("range", "imu_noise", "imu_bias", "aiding", "altimeter", "explore", "spawn")
+ROLES: Final = (
+    "range", "imu_noise", "imu_bias", "aiding", "altimeter", "explore", "spawn", "flowdeck",
+)  # fmt: skip
 
 
 class RunStreams(np.random.Generator):
@@ -121,8 +124,9 @@ for _name in dir(np.random.Generator):
 
 
 #: Run axis of each role's draws: (R, N, ...) arrays, except the IMU's per-sub-step noise
-#: (S, R, N, 3) and the exploration directions (R N, 3).
-_AXIS: Final = {"imu_noise": 1}
+#: (S, R, N, 3), the flow deck's per-update noise (M, R, N, ...) and the exploration
+#: directions (R N, 3).
+_AXIS: Final = {"imu_noise": 1, "flowdeck": 1}
 
 
 @dataclass(frozen=True)
@@ -131,8 +135,8 @@ class Streams:
 
     Attributes
     ----------
-    range, imu_noise, imu_bias, aiding, altimeter, explore, spawn : numpy.random.Generator
-        The role's draws for the whole batch.
+    range, imu_noise, imu_bias, aiding, altimeter, explore, spawn, flowdeck
+        (numpy.random.Generator) The role's draws for the whole batch.
     """
 
     range: np.random.Generator
@@ -142,6 +146,7 @@ class Streams:
     altimeter: np.random.Generator
     explore: np.random.Generator
     spawn: np.random.Generator
+    flowdeck: np.random.Generator
 
     @classmethod
     def for_seeds(cls, seeds: Sequence[int]) -> Streams:
