@@ -152,9 +152,16 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         ("literal", 9),
         ("authors", 5),
         ("authors", 9),
+        ("aerial-a-imu", 9),
+        ("aerial-a-flow", 5),
+        ("aerial-a-flow", 9),
+        ("aerial-a-flow", 15),
+        ("flocking", 9),
+        ("flocking-flow", 9),
     }
     keys = {
         "scenario",
+        "odometry",
         "n_drones",
         "seed",
         "dist_thr",
@@ -173,7 +180,8 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         assert 0.0 <= r["dist_ok_fraction"] <= 1.0
     assert "provenance" in summary
     report = (out / "report.md").read_text()
-    assert "| aerial-a | 15 |" in report
+    assert "| aerial-a | truth | 15 |" in report
+    assert "| aerial-a-flow | flowdeck | 15 |" in report
     for r in runs:
         stem = f"{r['scenario']}_n{r['n_drones']}"
         for kind in ("metrics", "top", "3d"):

@@ -36,6 +36,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
             },
         ),
         ("aerial-a", {"search.predictor": "rls", "range.sigma": 0.05}),
+        ("aerial-a-flow", {"flock.n_drones": 5}),  # IMU fused with the flow deck
     ],
 )
 def test_seed_alone_equals_seed_inside_a_batch(scenario: str, extra: dict[str, object]) -> None:
@@ -99,3 +100,13 @@ def test_roles_are_independent_streams() -> None:
     assert len({d.tobytes() for d in draws.values()}) == len(ROLES)
     with pytest.raises(ValueError, match=">= 0"):
         Streams.for_seeds([-1])
+
+
+def test_appending_the_flowdeck_role_left_the_earlier_streams_as_they_were() -> None:
+    """The first seven roles draw what ``SeedSequence(seed).spawn(7)`` gave before."""
+    assert ROLES[-1] == "flowdeck" and len(ROLES) == 8
+    streams = Streams.for_seeds([3])
+    before = np.random.SeedSequence(3).spawn(7)
+    for i, role in enumerate(ROLES[:7]):
+        want = np.random.default_rng(before[i]).standard_normal((1, 1, 4))
+        assert np.array_equal(getattr(streams, role).standard_normal((1, 1, 4)), want), role

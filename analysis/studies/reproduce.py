@@ -50,8 +50,11 @@ def default_cases(quick: bool) -> list[Case]:
 
     AERIAL-A for 5/9/15 drones noiseless (the seed's Section 5) and with 0.1 m white range noise
     (its future work), AERIAL-G and MARITIME for 5, the seed read literally (``literal``) and the
-    authors' own parameter set (``authors``) for 5 and 9. Quick: 40 s after the switch, one seed
-    each. Full: 120 s, three seeds each.
+    authors' own parameter set (``authors``) for 5 and 9; GPS-free: pure inertial odometry
+    (``aerial-a-imu``, 9), the IMU with the flow deck (``aerial-a-flow``, 5/9/15), and pure
+    flocking without a target term (``flocking``, ``flocking-flow``, 9). Quick: 40 s after the
+    switch, one seed each. Full: 120 s, three seeds each (the claims over ten seeds are
+    :mod:`analysis.studies.gps_free`'s).
     """
     seeds = (1,) if quick else (1, 2, 3)
     duration = 40.0 if quick else 120.0
@@ -61,6 +64,9 @@ def default_cases(quick: bool) -> list[Case]:
     cases.append(Case("maritime", 5, seeds, duration))
     cases += [Case("literal", n, seeds, duration) for n in (5, 9)]
     cases += [Case("authors", n, seeds, duration) for n in (5, 9)]
+    cases.append(Case("aerial-a-imu", 9, seeds, duration))
+    cases += [Case("aerial-a-flow", n, seeds, duration) for n in (5, 9, 15)]
+    cases += [Case("flocking", 9, seeds, duration), Case("flocking-flow", 9, seeds, duration)]
     return cases
 
 
@@ -70,6 +76,7 @@ def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str,
     return [
         {
             "scenario": scenario,
+            "odometry": cfg.odometry.source,
             **run_summary(
                 run, r, settle_window=m.settle_window, r_tar=m.r_tar, t_hold=m.t_hold, tau=m.tau
             ),
@@ -103,14 +110,15 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "Claim (seed Sec. 5.2, Fig. 5): the flock forms and stays compact, and the collision "
         "threshold dist_thr is violated only for very short moments.",
         "",
-        "| scenario | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
+        "| scenario | odometry | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
         "radius_ok | max radius settled [m] | radius_thr [m] | settle [s] | centroid err [m] | "
         "explore | STL safety [m] | STL bounded violation [s] | STL compact [m] | STL target [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
-            f"| {row['scenario']} | {row['n_drones']} | {row['seed']} | "
+            f"| {row['scenario']} | {row.get('odometry', '-')} | {row['n_drones']} | "
+            f"{row['seed']} | "
             f"{_fmt(row['dist_ok_fraction'], '.3f')} | {_fmt(row['min_distance'])} | "
             f"{_fmt(row['longest_violation'])} | {_fmt(row['radius_ok_fraction'], '.3f')} | "
             f"{_fmt(row['max_radius_settled'])} | {_fmt(row['radius_thr'])} | "
