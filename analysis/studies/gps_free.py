@@ -48,6 +48,8 @@ __all__ = [
     "case_summary",
     "default_gps_free_cases",
     "gps_free_study",
+    "hover_monte_carlo",
+    "odometry_law_table",
     "radius_growth",
     "run_rows",
     "write_markdown",
@@ -374,6 +376,110 @@ def gps_free_study(
     atomic_write_text(out_dir / "gps_free.json", json.dumps(result, indent=2))
     write_markdown(summaries, out_dir / "gps_free.md", command=command)
     return result
+
+
+def odometry_law_table(
+    heights: Sequence[float] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0),
+    pixel_sigmas: Sequence[float] = (0.2, 2.0),
+) -> str:
+    """Markdown tables of the flow-deck odometry's error laws against the height.
+
+    Per height: the ranger's noise, one flow reading's velocity noise
+    (:func:`dynamics.flowdeck.flow_velocity_std`), the fused filter's steady-state velocity
+    and bias errors (:func:`dynamics.flow_fusion.horizontal_steady_state`) and the
+    displacement error of a 0.5 s and a 4 s window
+    (:func:`dynamics.flow_fusion.window_error_std`), for the default IMU.
+    """
+    from dynamics.flow_fusion import FusionNoise, horizontal_steady_state, window_error_std
+    from dynamics.flowdeck import FlowDeckParams, flow_velocity_std, tof_sigma
+    from dynamics.imu import ImuParams
+
+    noise = FusionNoise.from_imu(ImuParams())
+    out = []
+    for px in pixel_sigmas:
+        deck = FlowDeckParams(pixel_sigma=px)
+        out += [
+            f"pixel_sigma = {px:g} px",
+            "",
+            "| d [m] | ToF std [m] | flow reading std [m/s] | fused velocity std [m/s] | "
+            "bias std [m/s^2] | window 0.5 s [m] | window 4 s [m] |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for d in heights:
+            P, _ = horizontal_steady_state(d, deck, noise)
+            one = float(flow_velocity_std(d, deck, gyro_noise_density=noise.gyro_noise_density))
+            out.append(
+                f"| {d:g} | {float(tof_sigma(d, deck)):.4f} | {one:.3f} | "
+                f"{math.sqrt(P[0, 0]):.4f} | {math.sqrt(P[1, 1]):.4f} | "
+                f"{window_error_std(d, deck, noise, 0.5):.4f} | "
+                f"{window_error_std(d, deck, noise, 4.0):.3f} |"
+            )
+        out.append("")
+    return "\n".join(out)
+
+
+def hover_monte_carlo(
+    height: float, *, n_agents: int = 300, settle: float = 30.0, window: float = 4.0,
+    seed: int = 2024,
+) -> dict[str, float]:  # fmt: skip
+    """Hovering drones with the IMU and flow deck: measured errors beside the laws.
+
+    ``n_agents`` level drones hover at ``height`` (true velocity and rates zero); after
+    ``settle`` seconds the velocity and height errors are compared with the filter's own
+    covariance and the steady state, then the displacement over a further ``window`` seconds
+    with :func:`dynamics.flow_fusion.window_error_std`.
+    """
+    from dynamics.dead_reckoning import init_dead_reckoning, read_displacement
+    from dynamics.flow_fusion import (
+        FusionNoise,
+        flow_schedule,
+        fuse_flow,
+        horizontal_steady_state,
+        init_flow_fusion,
+        samples_per_update,
+        window_error_std,
+    )
+    from dynamics.flowdeck import FlowDeckParams, flow_velocity, flowdeck_measure
+    from dynamics.imu import ImuParams, imu_init, imu_measure
+
+    dt, blk = 0.002, 50
+    imu, deck = ImuParams(gyro_bias_std=0.0), FlowDeckParams()
+    base = FusionNoise.from_imu(imu)
+    noise = FusionNoise(base.accel_noise_density, base.gyro_noise_density, base.bias_density,
+                        base.vertical_bias_density, p0_velocity=1e-6, p0_bias=1e-6)  # fmt: skip
+    rng = np.random.default_rng(seed)
+    a = int(n_agents)
+    ist = imu_init((a,), imu, rng)
+    dr = init_dead_reckoning(np.zeros((a, 3)), np.zeros((a, 3)))
+    fs = init_flow_fusion((a,), noise)
+    per = samples_per_update(dt, deck)
+
+    def run(seconds: float) -> None:
+        nonlocal dr, fs
+        for _ in range(round(seconds / (blk * dt))):
+            f = np.broadcast_to([0.0, 0.0, 9.81], (blk, a, 3))
+            acc, gyr = imu_measure(f, np.zeros((blk, a, 3)), ist, imu, rng)
+            ks = flow_schedule(fs.clock, blk, per)
+            m = len(ks)
+            px, d = flowdeck_measure(np.zeros((m, a, 3)), np.zeros((m, a, 3)),
+                                     np.full((m, a), height), np.ones((m, a)), deck, rng)
+            dr, fs = fuse_flow(dr, fs, acc, gyr, dt, flow_velocity(px, d, gyr[ks], deck), d,
+                               deck, noise)  # fmt: skip
+
+    run(settle)
+    P_ss, _ = horizontal_steady_state(height, deck, noise)
+    out = {
+        "velocity_error_std": float(np.std(dr.v_O[:, :2])),
+        "velocity_filter_std": float(np.sqrt(fs.P_h[0, 0, 0])),
+        "velocity_steady_state_std": float(np.sqrt(P_ss[0, 0])),
+        "height_error_std": float(np.std(fs.h_ref + dr.p_O[:, 2] - height)),
+        "height_filter_std": float(np.sqrt(fs.P_z[0, 0, 0])),
+    }
+    _, dr = read_displacement(dr)
+    run(window)
+    out["window_error_std"] = float(np.std(dr.disp[:, :2]))
+    out["window_law_std"] = window_error_std(height, deck, noise, window)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> None:
