@@ -34,6 +34,7 @@ __all__ = [
     "DeadReckoningState",
     "calibrate_biases",
     "dead_reckon",
+    "exp_so3",
     "init_dead_reckoning",
     "read_displacement",
     "take_increment",
@@ -133,8 +134,14 @@ def init_dead_reckoning(
     return DeadReckoningState(rotation_matrix(rpy), vel.copy(), zeros, zeros, zeros, zeros)
 
 
-def _exp_so3(phi: FloatArray) -> FloatArray:
-    """Rotation matrices ``Exp(phi)`` for rotation vectors ``phi`` (..., 3)."""
+def exp_so3(phi: FloatArray) -> FloatArray:
+    """Rotation matrices ``Exp(phi)`` (..., 3, 3) for rotation vectors ``phi`` (..., 3), rad.
+
+    Examples
+    --------
+    >>> bool(np.allclose(exp_so3(np.array([0.0, 0.0, np.pi / 2]))[0, 1], -1.0))
+    True
+    """
     theta2 = np.einsum("...i,...i->...", phi, phi)
     theta = np.sqrt(theta2)
     small = theta < 1e-4
@@ -262,7 +269,7 @@ def dead_reckon(
     if backend == "numba" or (backend == "auto" and _NUMBA_AVAILABLE):
         return _dead_reckon_numba(state, acc, gyr, vm, dt, g)
     R, v, p, u = state.R_OB, state.v_O, state.p_O, state.disp
-    rot = _exp_so3((gyr - state.gyro_bias) * dt)
+    rot = exp_so3((gyr - state.gyro_bias) * dt)
     f = acc - state.accel_bias
     for k in range(acc.shape[0]):
         R = R @ rot[k]

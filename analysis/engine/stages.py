@@ -24,6 +24,7 @@ from dynamics.dead_reckoning import (
     DeadReckoningState,
     calibrate_biases,
     dead_reckon,
+    exp_so3,
     init_dead_reckoning,
     read_displacement,
 )
@@ -277,14 +278,15 @@ def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
 
 
 def _flow_readings(ctx: LoopContext, flow: FlowFusionState, rec: RolloutRecord,
-                   quad0: QuadState, quad1: QuadState, gyr: FloatArray) -> tuple[
+                   quad0: QuadState, gyr: FloatArray) -> tuple[
     FloatArray, FloatArray
 ]:  # fmt: skip
     """The flow deck's updates inside a rollout block: body velocity (m, R, N, 2), distance.
 
     The true velocity at a sample is the position increment over it (exact for the
-    integrator, which moves the position with the new velocity); the attitude is
-    interpolated linearly between the block's end points (the record holds no attitude).
+    integrator, which moves the position with the new velocity); the true attitude is the
+    block's start attitude carried by the recorded body rates (the record holds no attitude;
+    integrating its rates reproduces the flight, ``papers/dynamics_notes.md``).
     """
     deck = ctx.cfg.flowdeck
     n = rec.f_B.shape[0]
@@ -292,9 +294,14 @@ def _flow_readings(ctx: LoopContext, flow: FlowFusionState, rec: RolloutRecord,
     pos = rec.pos_W
     prev = np.concatenate([quad0.pos[None], pos[:-1]])
     vel_w = (pos[ks] - prev[ks]) / rec.dt
-    d_rpy = np.angle(np.exp(1j * (quad1.rpy - quad0.rpy)))
-    rpy = quad0.rpy + ((ks + 1) / n)[:, None, None, None] * d_rpy
-    R_WB = rotation_matrix(rpy)
+    R = rotation_matrix(quad0.rpy)
+    steps = exp_so3(rec.omega_B[: int(ks[-1]) + 1] * rec.dt) if ks.size else None
+    R_list = []
+    for k in range(int(ks[-1]) + 1 if ks.size else 0):
+        R = R @ steps[k]  # type: ignore[index]
+        if k in ks:
+            R_list.append(R)
+    R_WB = np.stack(R_list) if R_list else np.zeros((0, *quad0.rpy.shape, 3))
     v_b = np.einsum("...ji,...j->...i", R_WB, vel_w)
     pixels, dist = flowdeck_measure(
         v_b, rec.omega_B[ks], pos[ks][..., 2], R_WB[..., 2, 2], deck, ctx.streams.flowdeck
@@ -310,7 +317,7 @@ def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadS
     imu_state = imu_advance(imu.imu, cfg.imu, rec.f_B.shape[0] * rec.dt, st.imu_bias)
     flow = imu.flow
     if flow is not None:
-        vel_b, dist = _flow_readings(ctx, flow, rec, quad0, quad, gyr)
+        vel_b, dist = _flow_readings(ctx, flow, rec, quad0, gyr)
         noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
         dr, flow = fuse_flow(
             imu.dr, flow, acc, gyr, rec.dt, vel_b, dist, cfg.flowdeck, noise,
