@@ -47,6 +47,7 @@ __all__ = [
     "bootstrap_ci",
     "case_summary",
     "default_gps_free_cases",
+    "flight_window_errors",
     "gps_free_study",
     "hover_monte_carlo",
     "odometry_law_table",
@@ -479,6 +480,83 @@ def hover_monte_carlo(
     run(window)
     out["window_error_std"] = float(np.std(dr.disp[:, :2]))
     out["window_law_std"] = window_error_std(height, deck, noise, window)
+    return out
+
+
+def flight_window_errors(
+    cfg: SimConfig,
+    seeds: Sequence[int],
+    windows: Sequence[float] = (0.5, 1.0, 4.0),
+    band: tuple[float, float] = (0.3, 3.0),
+) -> dict[str, dict[str, float]]:
+    """Odometry error of the closed loop's own displacements over sliding windows.
+
+    Runs the loop of :func:`analysis.engine.loop.simulate` stage by stage and keeps, per
+    tick, each agent's displacement (its odometry) beside the true one. Per window length:
+    the std of the accumulated error per axis over all windows, and over the windows in
+    which the drone stayed inside the height ``band`` (m) the whole time (the deck valid,
+    away from the floor), with the median height there.
+    """
+    from analysis.engine.loop import initial_state
+    from analysis.engine.predictors import closed_loop_predictor
+    from analysis.engine.stages import (
+        LoopContext,
+        act,
+        decide,
+        hover_command,
+        odometry,
+        physics,
+        sense,
+        switch_on,
+    )
+    from analysis.engine.streams import Streams
+    from analysis.engine.world import others_index
+
+    n, r = cfg.flock.n_drones, len(seeds)
+    ctx = LoopContext(
+        cfg=cfg, policy=cfg.agent_policy(), streams=Streams.for_seeds(list(seeds)),
+        predictor=closed_loop_predictor(cfg, r * n, n), others=others_index(n), n_runs=r,
+        n_drones=n, sub=cfg.timing.substeps, dt=1.0 / cfg.timing.physics_hz, backend="auto",
+    )  # fmt: skip
+    n_hover = round(cfg.timing.hover_time / ctx.dt_tick)
+    n_ticks = round(cfg.timing.duration / ctx.dt_tick)
+    ls = initial_state(ctx)
+    hover_pos = ls.quad.pos.copy()
+    err, zs = [], []
+    for i in range(n_hover + n_ticks):
+        hovering = i < n_hover
+        if hovering:
+            cmd = hover_command(ctx, hover_pos)
+        else:
+            if i == n_hover:
+                ls = switch_on(ctx, ls)
+            p0 = ls.last_pos.copy()
+            reading, ls = sense(ctx, ls, (i - n_hover) * ctx.dt_tick)
+            du, ls = odometry(ctx, ls)
+            err.append(du.reshape(r, n, 3) - (ls.quad.pos - p0))
+            zs.append(ls.quad.pos[..., 2].copy())
+            decision, ls = decide(ctx, ls, reading, du)
+            cmd = act(ctx, ls, decision)
+        ls = physics(ctx, ls, cmd, hovering)
+    e: FloatArray = np.cumsum(np.asarray(err), axis=0)
+    z: FloatArray = np.asarray(zs)
+    inside = (z > band[0]) & (z < band[1])
+    out = {}
+    for w in windows:
+        k = max(1, round(w / ctx.dt_tick))
+        we = e[k:] - e[:-k]
+        m = int(we.shape[0])
+        ok = np.ones(we.shape[:-1], dtype=bool)
+        for j in range(k + 1):
+            ok &= inside[j : j + m]
+        out[f"{w:g}"] = {
+            "std_x": float(we[..., 0].std()), "std_y": float(we[..., 1].std()),
+            "std_z": float(we[..., 2].std()),
+            "band_fraction": float(ok.mean()),
+            "band_std_xy": float(we[ok][:, :2].std()) if ok.any() else float("nan"),
+            "band_median_height": float(np.median(z[:m][ok])) if ok.any()
+            else float("nan"),
+        }  # fmt: skip
     return out
 
 
