@@ -30,8 +30,8 @@ added in variance::
 
 Sources: Npix, thetapix, the measurement equation and the 0.1 m saturation are the Crazyflie
 firmware's (``kalmanCoreUpdateWithFlow``, ``mm_flow.c``); the ToF noise law is the firmware's
-ranger model (``mm_tof.c`` and the zranger2 deck driver); the 4 m reach is the VL53L1x's long
-distance mode. The pixel noise is not a datasheet figure: the firmware's filter assumes 2.0
+ranger noise model; the reach of about 4 m is the deck's VL53L1x (``shared`` reference facts,
+section 3). The pixel noise is not a datasheet figure: the firmware's filter assumes 2.0
 sensor counts per update with a resolution of 0.1 pixel per count (``FLOW_RESOLUTION``), i.e.
 0.2 pixel, a deliberately conservative setting. The default ``pixel_sigma = 0.2`` takes that
 setting as the sensor's true noise (an assumption; ``papers/gps_free_notes.md`` shows the
