@@ -280,7 +280,7 @@ def start_from_gradient(
     Examples
     --------
     >>> s, P = start_from_gradient(np.array([2.0]), np.array([[-0.9, 0.0, 0.0]]), CVFilterParams())
-    >>> s[0, :3].tolist()
+    >>> (s[0, :3] + 0.0).tolist()  # + 0.0: the zeros print without a sign
     [2.0, 0.0, 0.0]
     """
     norm = np.linalg.norm(g, axis=-1)

@@ -25,9 +25,19 @@ from dynamics.dead_reckoning import (
     DeadReckoningState,
     calibrate_biases,
     dead_reckon,
+    exp_so3,
     init_dead_reckoning,
     read_displacement,
 )
+from dynamics.flow_fusion import (
+    FlowFusionState,
+    FusionNoise,
+    flow_schedule,
+    fuse_flow,
+    init_flow_fusion,
+    samples_per_update,
+)
+from dynamics.flowdeck import flow_velocity, flowdeck_measure
 from dynamics.ground import GroundState, apply_ground
 from dynamics.imu import ImuState, imu_advance, imu_measure
 from dynamics.llc import LLCState
@@ -116,15 +126,17 @@ class LoopContext:
 
 @dataclass(frozen=True)
 class ImuTrack:
-    """IMU and dead-reckoning state of all agents (odometry source ``"imu"``).
+    """IMU and dead-reckoning state of all agents (odometry sources ``"imu"``, ``"flowdeck"``).
 
-    ``calib_acc`` / ``calib_gyr`` collect the hover's raw samples for the bias calibration.
+    ``calib_acc`` / ``calib_gyr`` collect the hover's raw samples for the bias calibration;
+    ``flow`` is the flow-deck fusion's filter state (``"flowdeck"`` only).
     """
 
     imu: ImuState
     dr: DeadReckoningState
     calib_acc: tuple[FloatArray, ...] = ()
     calib_gyr: tuple[FloatArray, ...] = ()
+    flow: FlowFusionState | None = None
 
 
 @dataclass(frozen=True)
@@ -140,7 +152,7 @@ class LoopState:
     ranges : RangeSensorState
         Range sensor noise state (pink noise, last reading).
     imu : ImuTrack or None
-        IMU and dead reckoning (odometry ``"imu"`` only).
+        IMU and dead reckoning (odometry ``"imu"`` and ``"flowdeck"``).
     agents : AgentState
         The B agents' memory.
     ground : GroundState
@@ -282,22 +294,63 @@ def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
     return Command(pos_W=hover_pos, vel_W=None, setpoint_O=zeros, decision=None)
 
 
-def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad: QuadState,
-               calibrating: bool) -> ImuTrack:
-    """Measure a rollout block with the IMU and integrate it."""
+def _flow_readings(ctx: LoopContext, flow: FlowFusionState, rec: RolloutRecord,
+                   quad0: QuadState, gyr: FloatArray) -> tuple[
+    FloatArray, FloatArray
+]:  # fmt: skip
+    """The flow deck's updates inside a rollout block: body velocity (m, R, N, 2), distance.
+
+    The true velocity at a sample is the position increment over it (exact for the
+    integrator, which moves the position with the new velocity); the true attitude is the
+    block's start attitude carried by the recorded body rates (the record holds no attitude;
+    integrating its rates reproduces the flight, ``papers/dynamics_notes.md``).
+    """
+    deck = ctx.cfg.flowdeck
+    n = rec.f_B.shape[0]
+    ks = flow_schedule(flow.clock, n, samples_per_update(rec.dt, deck))
+    pos = rec.pos_W
+    prev = np.concatenate([quad0.pos[None], pos[:-1]])
+    vel_w = (pos[ks] - prev[ks]) / rec.dt
+    R = rotation_matrix(quad0.rpy)
+    steps = exp_so3(rec.omega_B[: int(ks[-1]) + 1] * rec.dt) if ks.size else None
+    R_list = []
+    for k in range(int(ks[-1]) + 1 if ks.size else 0):
+        R = R @ steps[k]  # type: ignore[index]
+        if k in ks:
+            R_list.append(R)
+    R_WB = np.stack(R_list) if R_list else np.zeros((0, *quad0.rpy.shape, 3))
+    v_b = np.einsum("...ji,...j->...i", R_WB, vel_w)
+    pixels, dist = flowdeck_measure(
+        v_b, rec.omega_B[ks], pos[ks][..., 2], R_WB[..., 2, 2], deck, ctx.streams.flowdeck
+    )
+    return flow_velocity(pixels, dist, gyr[ks], deck), dist
+
+
+def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadState,
+               quad: QuadState, calibrating: bool) -> ImuTrack:  # fmt: skip
+    """Measure a rollout block with the IMU (and the flow deck) and integrate it."""
     cfg, st = ctx.cfg, ctx.streams
     acc, gyr = imu_measure(rec.f_B, rec.omega_B, imu.imu, cfg.imu, st.imu_noise)
     imu_state = imu_advance(imu.imu, cfg.imu, rec.f_B.shape[0] * rec.dt, st.imu_bias)
-    vel_meas = None
-    if cfg.odometry.velocity_aiding_sigma is not None:
-        # an optical-flow-like sensor measures the velocity in the body frame: v_B = R_WB^T v_W
-        v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
-        noise = st.aiding.standard_normal(v_b.shape)
-        vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise
-    dr = dead_reckon(imu.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
+    flow = imu.flow
+    if flow is not None:
+        vel_b, dist = _flow_readings(ctx, flow, rec, quad0, gyr)
+        noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
+        dr, flow = fuse_flow(
+            imu.dr, flow, acc, gyr, rec.dt, vel_b, dist, cfg.flowdeck, noise,
+            g=cfg.vehicle.gravity,
+        )  # fmt: skip
+    else:
+        vel_meas = None
+        if cfg.odometry.velocity_aiding_sigma is not None:
+            # an optical-flow-like sensor measures the velocity in the body frame: R_WB^T v_W
+            v_b = np.einsum("...ji,...j->...i", rotation_matrix(quad.rpy), quad.vel)
+            noise_v = st.aiding.standard_normal(v_b.shape)
+            vel_meas = v_b + cfg.odometry.velocity_aiding_sigma * noise_v
+        dr = dead_reckon(imu.dr, acc, gyr, rec.dt, g=cfg.vehicle.gravity, vel_meas=vel_meas)
     if calibrating:
-        return ImuTrack(imu_state, dr, (*imu.calib_acc, acc), (*imu.calib_gyr, gyr))
-    return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr)
+        return ImuTrack(imu_state, dr, (*imu.calib_acc, acc), (*imu.calib_gyr, gyr), flow)
+    return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr, flow)
 
 
 def physics(
@@ -314,12 +367,16 @@ def physics(
     imu = ls.imu
     if imu is not None:
         calibrating = hovering and cfg.odometry.calibrate_bias
-        imu = _imu_block(ctx, imu, rec, quad, calibrating)
+        imu = _imu_block(ctx, imu, rec, ls.quad, quad, calibrating)
     return evolve(ls, quad=quad, llc=llc, imu=imu, ground=ground)
 
 
 def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
-    """At the switch: restart the odometry frame at the true pose, apply the hover calibration."""
+    """At the switch: restart the odometry frame at the true pose, apply the hover calibration.
+
+    With the flow deck its filters restart too (velocity known, height reference from the
+    next ranger reading); their clock runs on.
+    """
     imu = ls.imu
     if imu is None:
         return ls
@@ -329,4 +386,8 @@ def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
             np.concatenate(imu.calib_acc), np.concatenate(imu.calib_gyr), g=ctx.cfg.vehicle.gravity
         )
         dr = dataclasses.replace(dr, accel_bias=ab, gyro_bias=gb)
-    return evolve(ls, imu=ImuTrack(imu.imu, dr))
+    flow = imu.flow
+    if flow is not None:
+        noise = FusionNoise.from_imu(ctx.cfg.imu, ctx.cfg.vehicle.gravity)
+        flow = init_flow_fusion(dr.shape, noise, clock=flow.clock)
+    return evolve(ls, imu=ImuTrack(imu.imu, dr, flow=flow))
