@@ -1,87 +1,233 @@
 """Figures of a closed-loop run: the seed's Figure 5 (quality metrics over time), a top view and
-a 3D view of the trajectories. Every function writes one PNG and returns its path."""
+a 3-D view of the trajectories, in the style of :mod:`analysis.report.style`.
+
+Each ``*_figure`` function builds and returns the matplotlib Figure (for tests and notebooks);
+each ``plot_*`` function writes it as one PNG and returns its path.
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.axes3d import Axes3D
+from numpy.typing import NDArray
 
 from analysis.engine.results import FlockRun
+from analysis.report.style import (
+    ROLE_COLOURS,
+    finish_figure,
+    new_figure,
+    place_legend,
+    proxy,
+    save_figure,
+    threshold_style,
+)
 
-__all__ = ["plot_metrics", "plot_top_view", "plot_trajectories_3d", "save_run_figures"]
+__all__ = [
+    "metrics_figure",
+    "nice_length",
+    "plot_metrics",
+    "plot_top_view",
+    "plot_trajectories_3d",
+    "save_run_figures",
+    "top_view_figure",
+    "trajectories_3d_figure",
+]
+
+_TIME_LABEL = "time after switch-on [s]"
+
+
+def _settle_window(run: FlockRun) -> float | None:
+    value = run.config.get("metrics", {}).get("settle_window") if run.config else None
+    return None if value is None else float(value)
+
+
+def metrics_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
+    """Min distance (Eq. 22) and radius (Eq. 24) of run ``r`` over time, with their thresholds.
+
+    Top panel: the minimum pairwise distance and dist_thr (Eq. 23). Bottom panel: the flock
+    radius, radius_thr (Eq. 25), the centroid's distance to the target, and the settling
+    window during which the radius is not judged. The switch-on (t = 0 s) is a vertical line.
+
+    Parameters
+    ----------
+    run : FlockRun
+    r : int
+        Index of the Monte Carlo run.
+    title : str
+        Figure title (default: flock size and seed).
+
+    Returns
+    -------
+    Figure
+        Styled (:func:`analysis.report.style.finish_figure`), ready to save.
+    """
+    fig, (ax1, ax2) = new_figure("panels", 2, 1, sharex=True)
+    t = run.times
+    ax1.plot(t, run.min_distance[r], color=ROLE_COLOURS["measured"], lw=1.2,
+             label="min distance (Eq. 22)")
+    ax1.axhline(run.dist_thr, **threshold_style(), label=f"dist_thr = {run.dist_thr:.2f} m")
+    ax1.set_ylabel("min distance [m]")
+    ax2.plot(t, run.radius[r], color=ROLE_COLOURS["secondary"], lw=1.2, label="radius (Eq. 24)")
+    ax2.axhline(
+        run.radius_thr, **threshold_style(), label=f"radius_thr = {run.radius_thr:.2f} m"
+    )
+    ax2.plot(t, run.centroid_error[r], color=ROLE_COLOURS["reference"], lw=1.0,
+             label="centroid to target")
+    window = _settle_window(run)
+    if window is not None and window > 0:
+        ax2.axvspan(0.0, min(window, float(t[-1])), color=ROLE_COLOURS["event"], alpha=0.15,
+                    lw=0, label=f"settling ({window:g} s, radius not judged)")
+    ax2.set_ylabel("distance [m]")
+    ax2.set_xlabel(_TIME_LABEL)
+    for ax, label in ((ax1, "switch-on"), (ax2, "_switch-on")):
+        ax.axvline(0.0, color=ROLE_COLOURS["event"], lw=0.8, ls=":", label=label)
+    fig.suptitle(title or f"{run.n_drones} drones, seed {run.seeds[r]}")
+    return finish_figure(fig)
+
+
+def _path_colours(n: int) -> NDArray[np.float64]:
+    """One colour per drone path, from a colour-blind-safe sequential map."""
+    return np.asarray(colormaps["viridis"](np.linspace(0.0, 0.9, max(n, 1))), dtype=float)
+
+
+def _time_note(run: FlockRun) -> tuple[str, str]:
+    return f"start (t = {run.times[0]:.1f} s)", f"end (t = {run.times[-1]:.1f} s)"
+
+
+def top_view_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
+    """Trajectories of run ``r`` seen from above (world x-y), with start, end and target.
+
+    Every drone's path has its own colour; the legend explains the markers: a circle at
+    each drone's first logged position, a cross at its last, a star at the final target (and
+    the target's path when it moves).
+
+    Returns
+    -------
+    Figure
+        Styled (:func:`analysis.report.style.finish_figure`), ready to save.
+    """
+    fig, ax = new_figure("square")
+    pos = run.positions[r]
+    colours = _path_colours(run.n_drones)
+    for j in range(run.n_drones):
+        ax.plot(pos[:, j, 0], pos[:, j, 1], lw=0.9, color=colours[j])
+    start, end = _time_note(run)
+    mk = ROLE_COLOURS["marker"]
+    ax.plot(pos[0, :, 0], pos[0, :, 1], "o", ms=5, mfc="white", mec=mk, ls="none", label=start)
+    ax.plot(pos[-1, :, 0], pos[-1, :, 1], "x", ms=6, mew=1.5, color=mk, ls="none", label=end)
+    targets = np.unique(run.targets[:, :2], axis=0)
+    if len(targets) > 1:
+        ax.plot(run.targets[:, 0], run.targets[:, 1], color=ROLE_COLOURS["target"], lw=1,
+                ls="--", label="target path")
+    ax.plot(*run.targets[-1, :2], "*", ms=14, color=ROLE_COLOURS["target"], ls="none",
+            label="target (final)")
+    ax.set_xlabel("x, world frame [m]")
+    ax.set_ylabel("y, world frame [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(title or f"top view, {run.n_drones} drones")
+    handles, labels = ax.get_legend_handles_labels()
+    paths = proxy("reference", label="drone paths (one colour each)")
+    place_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    return finish_figure(fig)
+
+
+def nice_length(span: float) -> float:
+    """A round scale-bar length (1, 2 or 5 times a power of ten) near a quarter of ``span``.
+
+    Parameters
+    ----------
+    span : float
+        The extent the bar is drawn against, m (> 0).
+
+    Examples
+    --------
+    >>> nice_length(4.0), nice_length(10.0), nice_length(0.3)
+    (1.0, 2.0, 0.05)
+    """
+    if not span > 0:
+        raise ValueError(f"span must be > 0, got {span}")
+    target = span / 4.0
+    power = 10.0 ** math.floor(math.log10(target))
+    best = max((m for m in (1.0, 2.0, 5.0) if m * power <= target), default=1.0)
+    return float(round(best * power, 12))
+
+
+def _cube_limits(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    """Centre and side of a cube holding every point (side at least 1 m)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    side = max(float(np.max(hi - lo)) * 1.1, 1.0)
+    return (lo + hi) / 2.0, side
+
+
+def _scale_bar(ax: Axes3D, centre: NDArray[np.float64], side: float) -> str:
+    length = nice_length(side)
+    x0, y0, z0 = centre - side / 2.0 + 0.05 * side
+    label = f"scale bar: {length:g} m"
+    ax.plot([x0, x0 + length], [y0, y0], [z0, z0], color=ROLE_COLOURS["marker"], lw=2.5,
+            solid_capstyle="butt", label=label)
+    ax.text(x0 + length / 2.0, y0, z0 + 0.04 * side, f"{length:g} m", ha="center",
+            fontsize=8)
+    return label
+
+
+def trajectories_3d_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
+    """3-D trajectories of run ``r`` on equal x, y, z scales, with a scale bar.
+
+    The axes box is a cube of the same length on every axis, so distances read the same in
+    every direction; a black bar of a round length (:func:`nice_length`) near the lower corner
+    gives the scale. Markers as in :func:`top_view_figure`; the legend is outside the axes.
+
+    Returns
+    -------
+    Figure
+        Styled (:func:`analysis.report.style.finish_figure`), ready to save.
+    """
+    fig, ax = new_figure("square", projection="3d")
+    pos = run.positions[r]
+    colours = _path_colours(run.n_drones)
+    for j in range(run.n_drones):
+        ax.plot(pos[:, j, 0], pos[:, j, 1], pos[:, j, 2], lw=0.9, color=colours[j])
+    start, end = _time_note(run)
+    mk = ROLE_COLOURS["marker"]
+    ax.scatter(*pos[0].T, marker="o", s=22, facecolors="white", edgecolors=mk, label=start,
+               depthshade=False)
+    ax.scatter(*pos[-1].T, marker="x", s=26, color=mk, label=end, depthshade=False)
+    ax.scatter(*run.targets[-1], marker="*", s=120, color=ROLE_COLOURS["target"],
+               label="target (final)", depthshade=False)
+    centre, side = _cube_limits(np.vstack([pos.reshape(-1, 3), run.targets]))
+    ax.set_xlim(centre[0] - side / 2, centre[0] + side / 2)
+    ax.set_ylim(centre[1] - side / 2, centre[1] + side / 2)
+    ax.set_zlim(centre[2] - side / 2, centre[2] + side / 2)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    _scale_bar(ax, centre, side)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z (up) [m]")
+    ax.set_title(title or f"3-D view, {run.n_drones} drones (equal scale on x, y, z)")
+    handles, labels = ax.get_legend_handles_labels()
+    paths = proxy("reference", label="drone paths (one colour each)")
+    place_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    return finish_figure(fig)
 
 
 def plot_metrics(run: FlockRun, r: int, path: Path, *, title: str = "") -> Path:
-    """Min distance (Eq. 22) and radius (Eq. 24) over time with dist_thr and radius_thr lines."""
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    t = run.times
-    ax1.plot(t, run.min_distance[r], color="tab:blue", lw=1.2, label="min distance (Eq. 22)")
-    ax1.axhline(
-        run.dist_thr, color="tab:red", ls="--", lw=1, label=f"dist_thr = {run.dist_thr:.2f} m"
-    )
-    ax1.set_ylabel("distance [m]")
-    ax1.legend(loc="upper right", fontsize=8)
-    ax1.grid(alpha=0.3)
-    ax2.plot(t, run.radius[r], color="tab:green", lw=1.2, label="radius (Eq. 24)")
-    ax2.axhline(
-        run.radius_thr, color="tab:red", ls="--", lw=1, label=f"radius_thr = {run.radius_thr:.2f} m"
-    )
-    ax2.plot(t, run.centroid_error[r], color="tab:gray", lw=1, label="centroid to target")
-    ax2.set_ylabel("distance [m]")
-    ax2.set_xlabel("time after switch-on [s]")
-    ax2.legend(loc="upper right", fontsize=8)
-    ax2.grid(alpha=0.3)
-    for ax in (ax1, ax2):
-        ax.axvline(0.0, color="k", lw=0.6, alpha=0.5)
-    fig.suptitle(title or f"{run.n_drones} drones, seed {run.seeds[r]}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """Write :func:`metrics_figure` to ``path`` (PNG); returns the path."""
+    return save_figure(metrics_figure(run, r, title=title), path, finished=True)
 
 
 def plot_top_view(run: FlockRun, r: int, path: Path, *, title: str = "") -> Path:
-    """Trajectories seen from above (world x-y), start o, end x, target *."""
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    pos = run.positions[r]
-    for j in range(run.n_drones):
-        ax.plot(pos[:, j, 0], pos[:, j, 1], lw=0.8)
-        ax.plot(pos[0, j, 0], pos[0, j, 1], "o", ms=4, color="k")
-        ax.plot(pos[-1, j, 0], pos[-1, j, 1], "x", ms=6, color="k")
-    ax.plot(run.targets[:, 0], run.targets[:, 1], "*", ms=12, color="tab:blue", label="target")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"top view, {run.n_drones} drones")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """Write :func:`top_view_figure` to ``path`` (PNG); returns the path."""
+    return save_figure(top_view_figure(run, r, title=title), path, finished=True)
 
 
 def plot_trajectories_3d(run: FlockRun, r: int, path: Path, *, title: str = "") -> Path:
-    """3D trajectories, start o, end x, target *."""
-    fig = plt.figure(figsize=(6, 5.5))
-    ax = fig.add_subplot(projection="3d")
-    pos = run.positions[r]
-    for j in range(run.n_drones):
-        ax.plot(pos[:, j, 0], pos[:, j, 1], pos[:, j, 2], lw=0.8)
-        ax.scatter(*pos[-1, j], marker="x", color="k", s=20)
-    ax.scatter(*run.targets[-1], marker="*", color="tab:blue", s=80)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.set_title(title or f"3D view, {run.n_drones} drones")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """Write :func:`trajectories_3d_figure` to ``path`` (PNG); returns the path."""
+    return save_figure(trajectories_3d_figure(run, r, title=title), path, finished=True)
 
 
 def save_run_figures(run: FlockRun, r: int, out_dir: Path, stem: str) -> list[Path]:

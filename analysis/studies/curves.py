@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import sys
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +48,7 @@ __all__ = [
     "METRICS",
     "QUICK",
     "ClosedLoopGrid",
+    "closed_loop_figure",
     "closed_loop_point",
     "code_tag",
     "plot_closed_loop",
@@ -60,8 +62,8 @@ __all__ = [
 SCENARIO = "aerial-a"
 PREDICTORS = ("estimator", "oracle", "rls", "ekf")
 METRICS = (
-    ("dist_ok_fraction", "share of samples with min distance >= dist_thr"),
-    ("radius_ok_fraction", "share of settled samples with radius <= radius_thr"),
+    ("dist_ok_fraction", "share of samples with min distance >= dist_thr [-]"),
+    ("radius_ok_fraction", "share of settled samples with radius <= radius_thr [-]"),
     ("centroid_error_mean", "mean centroid-target distance after settling [m]"),
 )
 _EXTRA = ("centroid_target_error", "explore_fraction", "min_distance")
@@ -334,26 +336,27 @@ def run_predictor_sweep(
     return summarise(res.rows, by), res, rejected
 
 
-def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], title: str) -> Path:
-    """PNG: one panel per metric of :data:`METRICS` against sigma, median line and 10-90 % band.
+def closed_loop_figure(rows: Sequence[Row], *, series: Sequence[str], title: str) -> Any:
+    """One panel per metric of :data:`METRICS` against sigma, median line and 10-90 % band.
 
     Parameters
     ----------
     rows : sequence of dict
         :func:`summarise` rows holding ``sigma`` and the ``series`` keys.
-    path : Path
-        Output PNG.
     series : sequence of str
-        Row keys whose combination makes one line (e.g. ``("n_drones", "noise")``).
+        Row keys whose combination makes one line (e.g. ``("n_drones", "noise")``): colour
+        per value of the first key, line style per value of the last.
     title : str
         Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Styled (:mod:`analysis.report.style`); the legend is outside the last panel.
     """
-    import matplotlib
+    from analysis.report.style import finish_figure, new_figure, series_colour
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(13.0, 4.2), dpi=110)
+    fig, axes = new_figure("wide", 1, len(METRICS))
     keys = list(dict.fromkeys(tuple(r[k] for k in series) for r in rows))
     styles = ("-", "--", ":", "-.")
     first = list(dict.fromkeys(k[0] for k in keys))  # colour per first key, grid order
@@ -361,26 +364,28 @@ def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], 
     for key in keys:
         sel = sorted((r for r in rows if tuple(r[k] for k in series) == key), key=_sigma)
         x = np.array([_sigma(r) for r in sel])
-        colour = f"C{first.index(key[0]) % 10}"
+        colour = series_colour(first.index(key[0]))
         style = styles[last.index(key[-1]) % len(styles)]
         label = ", ".join(f"{k}={v}" for k, v in zip(series, key, strict=True))
-        for ax, (name, _) in zip(axes, METRICS, strict=True):
+        for i, (ax, (name, _)) in enumerate(zip(axes, METRICS, strict=True)):
             med = np.array([float(r[f"{name}_median"]) for r in sel])
             lo = np.array([float(r[f"{name}_p10"]) for r in sel])
             hi = np.array([float(r[f"{name}_p90"]) for r in sel])
-            ax.plot(x, med, style, color=colour, marker="o", ms=3, label=label)
+            shown = label if i == len(METRICS) - 1 else f"_{label}"
+            ax.plot(x, med, style, color=colour, marker="o", ms=3, label=shown)
             ax.fill_between(x, lo, hi, color=colour, alpha=0.12)
     for ax, (_, desc) in zip(axes, METRICS, strict=True):
         ax.set_xlabel("range noise sigma [m]")
-        ax.set_ylabel(desc, fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=6)
-    fig.suptitle(f"{title} (median and 10-90 % band over seeds)", fontsize=10)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+        ax.set_ylabel(textwrap.fill(desc, 34))
+    fig.suptitle(f"{title} (median and 10-90 % band over seeds)")
+    return finish_figure(fig, outside=[axes[-1]])
+
+
+def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], title: str) -> Path:
+    """PNG of :func:`closed_loop_figure` at ``path``, written atomically; returns the path."""
+    from analysis.report.style import save_figure
+
+    return save_figure(closed_loop_figure(rows, series=series, title=title), path, finished=True)
 
 
 def _sigma(row: Row) -> float:

@@ -11,9 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import subprocess
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ __all__ = [
     "best_per_condition",
     "csv_text",
     "markdown_table",
+    "mitigations_figure",
     "plot_mitigations",
     "rank_variants",
     "write_outputs",
@@ -304,62 +303,58 @@ def _panel(ax: Any, xs: list[float], gs: list[dict[str, Any]], stat: str,
     ax.errorbar(xs, med, yerr=[med - lo, hi - med], **style)
 
 
-def plot_mitigations(groups: list[dict[str, Any]], path: Path) -> Path:
+def mitigations_figure(groups: list[dict[str, Any]]) -> Any:
     """dist_ok, min distance and radius_ok per variant; one marker per (drones, noise).
 
     Markers are the median over the seeds, bars the range over the seeds (for the min
-    distance: down to the smallest); the dashed line is dist_thr. The figure goes to a
-    temporary file and is renamed to ``path``.
-    """
-    import matplotlib
+    distance: down to the smallest); the dashed line is dist_thr. Colour per flock size,
+    marker shape per noise, in the style of :mod:`analysis.report.style`.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Styled, ready for :func:`analysis.report.style.save_figure`.
+    """
+    from analysis.report.style import finish_figure, new_figure, series_colour, threshold_style
 
     variants = list(dict.fromkeys(g["variant"] for g in groups))
     conds = sorted({(g["n_drones"], g["noise"]) for g in groups})
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(11, 8.5), sharex=True)
+    fig, (ax1, ax2, ax3) = new_figure("tall", 3, 1, sharex=True)
     width = 0.8 / max(len(conds), 1)
     markers = {"noiseless": "o", "white-0.1": "s"}
-    colours = dict(zip(sorted({c[0] for c in conds}),
-                       ("tab:blue", "tab:orange", "tab:green", "tab:red"), strict=False))
+    sizes = sorted({c[0] for c in conds})
     for k, (n, noise) in enumerate(conds):
         sel = {g["variant"]: g for g in groups if (g["n_drones"], g["noise"]) == (n, noise)}
         xs = [i - 0.4 + (k + 0.5) * width for i, v in enumerate(variants) if v in sel]
         gs = [sel[v] for v in variants if v in sel]
-        style = {"marker": markers.get(noise, "^"), "color": colours.get(n, "k"), "ls": "none",
-                 "ms": 5, "capsize": 2, "label": f"{n} drones, {noise}"}
-        _panel(ax1, xs, gs, "dist_ok", style)
+        style = {"marker": markers.get(noise, "^"), "color": series_colour(sizes.index(n)),
+                 "ls": "none", "ms": 5, "capsize": 2}
+        _panel(ax1, xs, gs, "dist_ok", {**style, "label": f"{n} drones, {noise}"})
         dmed = np.array([g["min_distance_median"] for g in gs], dtype=float)
         dlo = np.array([g["min_distance"] for g in gs], dtype=float)
         ax2.errorbar(xs, dmed, yerr=[dmed - dlo, np.zeros_like(dmed)], **style)
         _panel(ax3, xs, gs, "radius_ok", style)
     thr = next((g.get("dist_thr") for g in groups if g.get("dist_thr")), 0.28)
-    thr_line = ax2.axhline(thr, color="tab:red", ls="--", lw=1, label=f"dist_thr = {thr:.2f} m")
-    ax1.set_ylabel("dist_ok fraction")
-    ax2.set_ylabel("min distance [m]\n(median, bar to min)")
-    ax3.set_ylabel("radius_ok fraction\n(after settling)")
+    ax2.axhline(thr, **threshold_style(), label=f"dist_thr = {thr:.2f} m")
+    ax2.legend()  # the threshold alone: finish_figure places it
+    ax1.set_ylabel("dist_ok fraction [-]")
+    ax2.set_ylabel("min distance [m]")
+    ax3.set_ylabel("radius_ok fraction\nafter settling [-]")
     for ax in (ax1, ax3):
         ax.set_ylim(-0.05, 1.05)
     ax3.set_xticks(range(len(variants)), variants, rotation=20)
-    for ax in (ax1, ax2, ax3):
-        ax.grid(alpha=0.3)
-    ax1.legend(fontsize=7, ncol=3, loc="lower left")
-    ax2.legend(handles=[thr_line], fontsize=7, loc="upper left")
-    ax1.set_title("Seed claim per variant: separation (dist_ok, min distance) and compactness")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    return path
+    fig.suptitle("Seed claim per variant: separation (dist_ok, min distance) and compactness "
+                 "(radius_ok)")
+    ax1.set_title("marker: median over the seeds; bar: range over the seeds "
+                  "(min distance: down to the smallest)")
+    return finish_figure(fig)
+
+
+def plot_mitigations(groups: list[dict[str, Any]], path: Path) -> Path:
+    """Write :func:`mitigations_figure` to ``path`` (PNG) through a temporary file and a rename."""
+    from analysis.report.style import save_figure
+
+    return save_figure(mitigations_figure(groups), path, finished=True)
 
 
 def _git_dirty() -> bool | None:
