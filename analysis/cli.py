@@ -49,6 +49,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
     from analysis.engine.loop import simulate
     from analysis.engine.results import atomic_write_text, provenance
+    from analysis.report.claims_text import run_lines
     from analysis.report.plots import save_run_figures
     from analysis.studies.reproduce import summary_rows
 
@@ -72,10 +73,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     for row in rows:
         print(json.dumps({k: v for k, v in row.items() if k != "config"}))
+    print("\nThe seed's claims, in plain words:")
+    for row in rows:
+        print("\n".join(run_lines(row)))
+    print(f"wrote {out / 'summary.json'}, {out / 'run.npz'} and the figures {cfg.name}_*.png")
     return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from analysis.report.claims_text import overview_lines
     from analysis.studies.reproduce import reproduce
 
     out = _out_dir(args.out)
@@ -86,7 +92,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
             f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
         )
-    print(f"wrote {out / 'report.md'} and {out / 'summary.json'}")
+    print(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "
+          "(every failing run is in report.md):")
+    print("\n".join(overview_lines(summary["runs"])))
+    print(f"wrote {out / 'report.md'}, {out / 'summary.json'} and {out / 'figures'}")
     return 0
 
 

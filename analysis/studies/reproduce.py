@@ -17,6 +17,7 @@ from typing import Any
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, atomic_write_text, provenance, run_summary
+from analysis.report.claims_text import overview_lines
 from analysis.report.plots import save_run_figures
 
 __all__ = ["Case", "default_cases", "reproduce", "summarise", "summary_rows", "write_report"]
@@ -65,14 +66,23 @@ def default_cases(quick: bool) -> list[Case]:
 
 
 def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
-    """One ``summary.json`` row per seed of ``run``, with the config's metric thresholds."""
+    """One ``summary.json`` row per seed of ``run``, with the config's metric thresholds.
+
+    Besides the keys of :func:`analysis.engine.results.run_summary`, each row carries the
+    thresholds it was judged with, ``settle_window``, ``r_tar``, ``t_hold`` and ``tau``
+    (``metrics.*``; s, m, s, s), and ``duration``, the last logged time after the switch-on
+    (s), so the row reads on its own (:mod:`analysis.report.claims_text`).
+    """
     m = cfg.metrics
+    thresholds = {"settle_window": m.settle_window, "r_tar": m.r_tar, "t_hold": m.t_hold,
+                  "tau": m.tau, "duration": float(run.times[-1])}
     return [
         {
             "scenario": scenario,
             **run_summary(
                 run, r, settle_window=m.settle_window, r_tar=m.r_tar, t_hold=m.t_hold, tau=m.tau
             ),
+            **thresholds,
         }
         for r in range(run.n_runs)
     ]
@@ -129,6 +139,16 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "(min distance - dist_thr); bounded violation = tau - longest violation; compact = "
         "radius_thr - radius after the settling window; target = r_tar - centroid error over "
         "the final hold.",
+        "",
+        "## The seed's claims in plain words",
+        "",
+        "Each claim on every run above (analysis.report.claims_text); the seed states them "
+        "for its own experiment (AERIAL-A, 5 drones, noiseless); the other rows test them "
+        "further.",
+        "",
+        "```",
+        *overview_lines(rows, max_listed=len(rows)),
+        "```",
         "",
     ]
     for label, files in figures.items():
