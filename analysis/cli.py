@@ -2,14 +2,19 @@
 
 Commands
 --------
+In the order a newcomer tries them; ``--help`` lists them so.
+
 demo        the estimator learning a basis among static neighbours, and its prediction error
 simulate    one scenario (``--scenario NAME|FILE``), any config key overridable with ``--set``
 reproduce   the seed's experiment: figures, ``summary.json`` and ``report.md``
-bench       speed of the closed loop, as JSON
 curves      error-vs-noise curves (CSV + PNG)
 mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
+bench       speed of the closed loop, as JSON
 paper       regenerate papers/reproduction.md and its figures
+
+``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
+holds / fails and why, :mod:`analysis.report.claims_text`).
 
 Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
 that is a file) gives a one-line error on stderr and exit status 2, never a traceback.
@@ -220,15 +225,25 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m analysis``."""
     parser = argparse.ArgumentParser(
         prog="python -m analysis",
-        description="Range-only drone flocking (ephemeral environment learning): experiments.",
+        description="Range-only drone flocking (ephemeral environment learning): experiments. "
+        "The commands are listed in the order to try them; each has its own --help.",
+        epilog="First steps: 'python -m analysis demo', then "
+        "'python -m analysis reproduce --quick --out out/reproduce' and open "
+        "out/reproduce/report.md.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", title="commands (try them in this order)"
+    )
 
-    p = sub.add_parser("demo", help="estimator learning a basis; prediction error")
+    p = sub.add_parser(
+        "demo", help="one agent learns a basis among static neighbours; prints JSON"
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("simulate", help="run one scenario")
+    p = sub.add_parser(
+        "simulate", help="one scenario: run.npz, summary.json, 3 figures, claims in plain words"
+    )
     p.add_argument("--scenario", required=True, help="shipped scenario name or a TOML file")
     p.add_argument("--drones", type=int, default=None, help="number of drones (flock.n_drones)")
     p.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
@@ -245,21 +260,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("reproduce", help="the seed's experiment: figures, summary, report")
+    p = sub.add_parser(
+        "reproduce", help="the seed's experiment: figures, summary.json, report.md, claims"
+    )
     _add_run_options(p, "short runs, one seed (about a minute)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("bench", help="closed-loop speed, printed as JSON")
-    p.add_argument("--quick", action="store_true", help="shorter cases")
-    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
-    p.set_defaults(func=_cmd_bench)
-
-    p = sub.add_parser("curves", help="error-vs-noise curves (CSV + PNG)")
+    p = sub.add_parser("curves", help="error-vs-noise curves, baselines, consistency (CSV + PNG)")
     _add_run_options(p, "small version (under 3 minutes)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
-    p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
+    p = sub.add_parser(
+        "mitigations", help="literal method vs each mitigation, side by side (CSV, MD, PNG)"
+    )
     _add_run_options(p, "small version (a few minutes)")
     _add_executor_options(p)
     p.add_argument("--variants", default=None,
@@ -271,7 +285,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds after the switch-on (default 90; quick 30)")
     p.set_defaults(func=_cmd_mitigations)
 
-    p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")
+    p = sub.add_parser(
+        "falsify", help="search for runs violating a specification (counterexample TOML)"
+    )
+    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
+    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
+    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_falsify)
+
+    p = sub.add_parser("bench", help="closed-loop speed, printed as JSON (writes nothing)")
+    p.add_argument("--quick", action="store_true", help="shorter cases")
+    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "paper", help="all stages, then papers/reproduction.md and its figures (the longest)"
+    )
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
     p.add_argument("--quick", action="store_true", help="quick versions of every stage")
     p.add_argument(
@@ -282,16 +315,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_paper)
-
-    p = sub.add_parser("falsify", help="search for runs violating a specification")
-    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
-    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
-    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_falsify)
     return parser
 
 

@@ -21,9 +21,9 @@ from analysis.report.style import (
     ROLE_COLOURS,
     finish_figure,
     new_figure,
-    place_legend,
     proxy,
     save_figure,
+    set_legend,
     threshold_style,
 )
 
@@ -132,7 +132,7 @@ def top_view_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
     ax.set_title(title or f"top view, {run.n_drones} drones")
     handles, labels = ax.get_legend_handles_labels()
     paths = proxy("reference", label="drone paths (one colour each)")
-    place_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    set_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
     return finish_figure(fig)
 
 
@@ -211,7 +211,7 @@ def trajectories_3d_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
     ax.set_title(title or f"3-D view, {run.n_drones} drones (equal scale on x, y, z)")
     handles, labels = ax.get_legend_handles_labels()
     paths = proxy("reference", label="drone paths (one colour each)")
-    place_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    set_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
     return finish_figure(fig)
 
 

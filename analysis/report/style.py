@@ -63,6 +63,7 @@ __all__ = [
     "proxy",
     "save_figure",
     "series_colour",
+    "set_legend",
     "threshold_style",
 ]
 
@@ -349,12 +350,21 @@ def _place_outside(ax: Axes, handles: Sequence[Artist], labels: Sequence[str]) -
     )
 
 
+def set_legend(ax: Axes, handles: Sequence[Artist], labels: Sequence[str]) -> Legend:
+    """Give ``ax`` a legend of these entries; :func:`finish_figure` decides where it goes.
+
+    For entries that are not artists of ``ax`` (e.g. a :func:`proxy` for many drone paths).
+    """
+    return _legend(ax, handles, labels, loc="upper right")
+
+
 def place_legend(
     ax: Axes,
     handles: Sequence[Artist] | None = None,
     labels: Sequence[str] | None = None,
     *,
     outside: bool = False,
+    drawn: bool = False,
 ) -> Legend | None:
     """Put the legend of ``ax`` in the corner that covers no data, else outside to the right.
 
@@ -369,6 +379,8 @@ def place_legend(
         The entries (default: the labelled artists of ``ax``).
     outside : bool
         Skip the corners and put the legend outside.
+    drawn : bool
+        The figure was drawn since its layout last changed (saves a draw).
 
     Returns
     -------
@@ -384,7 +396,8 @@ def place_legend(
     fig = ax.get_figure(root=True)
     if fig is None:
         raise ValueError("the axes belong to no figure")
-    fig.draw_without_rendering()  # the layout fixes the axes' place before boxes are measured
+    if not drawn:
+        fig.draw_without_rendering()  # the layout fixes the axes' place before boxes are measured
     points, filled = _data_geometry(ax)
     for corner in _CORNERS:
         legend = _legend(ax, handles, labels, loc=corner)
@@ -430,6 +443,7 @@ def finish_figure(fig: Figure, *, outside: Iterable[Axes] = ()) -> Figure:
     forced = set(map(id, outside))
     for ax in fig.axes:
         _style_texts(ax)
+    drawn = False
     for ax in fig.axes:
         old = ax.get_legend()
         if old is not None:
@@ -438,7 +452,11 @@ def finish_figure(fig: Figure, *, outside: Iterable[Axes] = ()) -> Figure:
         else:
             handles, labels = _labelled(ax)
         if len(handles) > 1 or (handles and old is not None):
-            place_legend(ax, handles, labels, outside=id(ax) in forced)
+            if not drawn:
+                fig.draw_without_rendering()
+            legend = place_legend(ax, handles, labels, outside=id(ax) in forced, drawn=True)
+            # a legend outside the axes moves the layout: measure again before the next one
+            drawn = legend is not None and legend.get_bbox_to_anchor() is ax.bbox
     return fig
 
 
