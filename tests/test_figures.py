@@ -32,7 +32,7 @@ from analysis.report.plots import (
 from analysis.studies.curves import METRICS, closed_loop_figure
 from analysis.studies.mitigations.report import mitigations_figure
 
-UNIT = re.compile(r"[\[(][^\[\]()]+[\])]\s*$")
+UNIT = re.compile(r"(\[[^\[\]]+\]|\((?:[^()]|\([^()]*\))+\))\s*$")
 
 
 @pytest.fixture(scope="module")
@@ -242,3 +242,23 @@ def test_unknown_style_names_are_rejected() -> None:
         style.new_figure("huge")
     with pytest.raises(KeyError, match="unknown colour role 'nope'"):
         style.colour("nope")
+
+
+def test_restyling_keeps_each_legend_entry_with_its_own_line() -> None:
+    """Labels may repeat (one per colour); the restyled legend must not mix up the lines."""
+    fig, ax = style.new_figure()
+    x = np.linspace(0.0, 1.0, 20)
+    colours = ["#112233", "#445566", "#778899"]
+    for k, c in enumerate(colours):
+        ax.plot(x, x + k, color=c, label=f"measured {k}")
+        ax.plot(x, x + k + 0.2, color=c, ls="--", label="analytic")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend()
+    style.finish_figure(fig)
+    legend = ax.get_legend()
+    assert legend is not None
+    got = [(t.get_text(), h.get_color()) for t, h in zip(legend.get_texts(),
+                                                       legend.legend_handles, strict=True)]
+    assert got == [(label, c) for c in colours
+                   for label in (f"measured {colours.index(c)}", "analytic")]  # fmt: skip

@@ -105,7 +105,7 @@ to target), a threshold, the target, start/end markers, an event line (e.g. swit
 
 _SERIES = ("#0072B2", "#E69F00", "#009E73", "#56B4E9", "#CC79A7", "#000000", "#F0E442")
 _CORNERS = ("upper right", "upper left", "lower left", "lower right")
-_UNIT = re.compile(r"[\[(][^\[\]()]+[\])]\s*$")
+_UNIT = re.compile(r"(\[[^\[\]]+\]|\((?:[^()]|\([^()]*\))+\))\s*$")
 _POWER = re.compile(r"^\$\\mathdefault\{[\d.]*(\\times)?10\^\{[\N{MINUS SIGN}-]?\d+\}\}\$$")
 _STEP_PX = 2.0  # spacing of the points that stand for a drawn line, display pixels
 _PAD_PX = 3.0  # a legend closer than this to a data point counts as touching it
@@ -323,19 +323,20 @@ def _legend_entries(ax: Axes, legend: Legend) -> tuple[list[Artist], list[str]]:
     """The original artists and labels behind an existing legend of ``ax``.
 
     A legend made by :func:`place_legend` remembers them; for any other legend each entry is
-    matched by its text to a labelled artist of ``ax``, else the legend's own drawn handle
-    stands in.
+    matched by its text to the first unused labelled artist of ``ax`` (in drawing order, as
+    matplotlib builds a legend), else the legend's own drawn handle stands in.
     """
     stored = getattr(legend, "_style_entries", None)
     if stored is not None:
         return list(stored[0]), list(stored[1])
-    drawn_handles, drawn_labels = _labelled(ax)
-    by_label = dict(zip(drawn_labels, drawn_handles, strict=True))
+    unused = list(zip(*_labelled(ax), strict=True))  # (artist, label), in drawing order
     labels = [t.get_text() for t in legend.get_texts()]
     handles: list[Artist] = []
     kept: list[str] = []
     for text, drawn in zip(labels, legend.legend_handles, strict=True):
-        handle = by_label.get(text, drawn)
+        # the first artist not yet used with this label (labels may repeat, e.g. per colour)
+        match = next((i for i, (_, label) in enumerate(unused) if label == text), None)
+        handle = drawn if match is None else unused.pop(match)[0]
         if handle is not None:
             handles.append(handle)
             kept.append(text)
