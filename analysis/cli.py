@@ -263,18 +263,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "reproduce", help="the seed's experiment: figures, summary.json, report.md, claims"
     )
-    _add_run_options(p, "short runs, one seed (about a minute)")
+    _add_run_options(p, "12 runs of 40 s, one seed each (under a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("curves", help="error-vs-noise curves, baselines, consistency (CSV + PNG)")
-    _add_run_options(p, "small version (under 3 minutes)")
+    _add_run_options(p, "small version (under a minute on 2 cores)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
     p = sub.add_parser(
         "mitigations", help="literal method vs each mitigation, side by side (CSV, MD, PNG)"
     )
-    _add_run_options(p, "small version (a few minutes)")
+    _add_run_options(p, "small version (about a minute on 2 cores)")
     _add_executor_options(p)
     p.add_argument("--variants", default=None,
                    help="comma-separated variant names (default: all, in table order)")
