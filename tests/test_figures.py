@@ -262,3 +262,17 @@ def test_restyling_keeps_each_legend_entry_with_its_own_line() -> None:
                                                        legend.legend_handles, strict=True)]
     assert got == [(label, c) for c in colours
                    for label in (f"measured {colours.index(c)}", "analytic")]  # fmt: skip
+
+
+def test_panels_with_the_same_series_share_one_legend() -> None:
+    fig, axes = style.new_figure("wide", 1, 3)
+    x = np.linspace(0.0, 1.0, 10)
+    for ax in axes:
+        for k in range(3):
+            ax.plot(x, x * k, label=f"predictor {k}")
+        ax.set_xlabel("sigma [m]")
+        ax.set_ylabel("error [m]")
+    axes[-1].legend()
+    style.finish_figure(fig)
+    assert [ax.get_legend() is not None for ax in axes] == [False, False, True]
+    assert style.figure_problems(fig) == []

@@ -16,8 +16,8 @@ from analysis.cli import build_parser
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
-NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "mitigations", "falsify", "bench",
-                  "paper"]  # fmt: skip
+NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
+                  "falsify", "bench", "paper"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

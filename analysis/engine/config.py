@@ -23,6 +23,9 @@ from typing import Any
 
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
+from ephemeral import presets
+from ephemeral.agent import AgentPolicy
+from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
 
@@ -32,6 +35,7 @@ __all__ = [
     "FlockSection",
     "MetricsSection",
     "OdometrySection",
+    "PredictorSection",
     "SearchSection",
     "SimConfig",
     "TimingSection",
@@ -40,6 +44,7 @@ __all__ = [
     "config_to_dict",
     "load_scenario",
     "parse_override",
+    "preset_overrides",
     "scenario_names",
 ]
 
@@ -217,9 +222,12 @@ class SearchSection:
     predictor : str
         ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
         true geometry: the controller's best case, isolating it from estimator error), or a
-        baseline of :mod:`analysis.engine.predictors`: ``"rls"`` (recursive least squares over all
-        recent windows) or ``"ekf"`` (range-only relative localisation per channel). Baseline
-        agents explore with the M/P exploration moves until the baseline is ready.
+        predictor of :data:`analysis.engine.predictors.PREDICTORS`: ``"rls"`` (recursive least
+        squares over all recent windows), ``"ekf"`` / ``"ukf"`` (constant-velocity range-only
+        filters per neighbour, started from the M/P basis), ``"ekf-shared"`` (the same, told the
+        neighbours' own displacements: needs communication) or ``"ekf-static"`` (the earlier
+        static-point EKF). Agents explore with the M/P exploration moves until a predictor is
+        ready.
     """
 
     eps_q: float = 0.07
@@ -227,7 +235,7 @@ class SearchSection:
     action: str = "position"
     velocity_gain: float = 1.5
     veto_distance: float | None = None
-    explore_sign: str = "cost-once"
+    explore_sign: str = field(default_factory=lambda: presets.closed_loop().explore_sign)
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     use_calm: bool = False
@@ -254,12 +262,46 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        if self.predictor not in ("estimator", "oracle", "rls", "ekf"):
+        known = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+        if self.predictor not in known:
             raise ConfigError(
-                f"search.predictor must be estimator, oracle, rls or ekf, got {self.predictor!r}"
+                f"search.predictor must be one of {', '.join(known)}, got {self.predictor!r}"
             )
         if not self.slice_time > 0:
             raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")
+
+
+@dataclass(frozen=True)
+class PredictorSection:
+    """Parameters of the external predictors named by ``search.predictor``.
+
+    Attributes
+    ----------
+    q_acc : float
+        ``"ekf"`` / ``"ukf"``: spectral density of a neighbour's white acceleration,
+        m^2/s^3, >= 0.
+    shared_sigma_du : float
+        ``"ekf-shared"``: std of each shared displacement's error per tick and axis, m, >= 0.
+    rls_forgetting : float
+        ``"rls"``: forgetting factor per window, in (0, 1].
+    static_q_rate : float
+        ``"ekf-static"``: random-walk density of a "static" neighbour, m^2/s, >= 0.
+    """
+
+    q_acc: float = 0.5
+    shared_sigma_du: float = 0.005
+    rls_forgetting: float = 0.8
+    static_q_rate: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("q_acc", "shared_sigma_du", "static_q_rate"):
+            value = getattr(self, name)
+            if not (value >= 0 and value < float("inf")):
+                raise ConfigError(f"predictor.{name} must be finite and >= 0, got {value}")
+        if not 0 < self.rls_forgetting <= 1:
+            raise ConfigError(
+                f"predictor.rls_forgetting must be in (0, 1], got {self.rls_forgetting}"
+            )
 
 
 @dataclass(frozen=True)
@@ -342,24 +384,51 @@ class MetricsSection:
             raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
 
 
-def _sim_estimator_defaults() -> EstimatorParams:
-    """The estimator defaults of the closed loop (see :class:`SimConfig`)."""
-    return EstimatorParams(
-        t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0
-    )
+def _closed_loop_estimator() -> EstimatorParams:
+    return presets.closed_loop().estimator
 
 
-def _sim_cost_defaults() -> CostWeights:
-    """The cost weights of the closed loop (see :class:`SimConfig`)."""
-    return CostWeights(w_tar=12000.0, w_elev=3000.0)
+def _closed_loop_cost() -> CostWeights:
+    return presets.closed_loop().cost
+
+
+def preset_overrides(name: str) -> dict[str, Any]:
+    """The ``section.key`` overrides that put a config on the preset ``name``.
+
+    Every field of the preset's estimator and cost records, its exploration sign and its
+    set-point action (:mod:`ephemeral.presets`).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown preset name.
+
+    Examples
+    --------
+    >>> preset_overrides("seed-literal")["estimator.replacement"]
+    'paper'
+    """
+    try:
+        preset = presets.get(name)
+    except KeyError as exc:
+        raise ConfigError(str(exc.args[0])) from None
+    out: dict[str, Any] = {}
+    for sec, record in (("estimator", preset.estimator), ("cost", preset.cost)):
+        out.update({f"{sec}.{f.name}": getattr(record, f.name) for f in dataclasses.fields(record)})
+    out["search.explore_sign"] = preset.explore_sign
+    out["search.action"] = preset.action
+    out["search.velocity_gain"] = preset.velocity_gain
+    return out
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """A complete closed-loop experiment: every section, every default documented once.
 
-    The sections' defaults are those of their classes, except these, which the closed loop
-    needs (measured in ``papers/tuning.md`` and ``papers/reproduction.md``):
+    The sections' defaults are those of their classes, except the estimator, the cost weights
+    and the exploration sign, which are the closed-loop preset's
+    (:func:`ephemeral.presets.closed_loop`; measured in ``papers/tuning.md`` and
+    ``papers/reproduction.md``):
 
     * ``estimator.t_thr = 4.0`` s instead of 0.5 s: an exploration leg starts from hover, and
       with the LLC's position gain (2 1/s) the drone needs about 0.7 s to travel 0.4 m; with
@@ -383,9 +452,10 @@ class SimConfig:
     name: str = "custom"
     flock: FlockSection = field(default_factory=FlockSection)
     timing: TimingSection = field(default_factory=TimingSection)
-    estimator: EstimatorParams = field(default_factory=_sim_estimator_defaults)
-    cost: CostWeights = field(default_factory=_sim_cost_defaults)
+    estimator: EstimatorParams = field(default_factory=_closed_loop_estimator)
+    cost: CostWeights = field(default_factory=_closed_loop_cost)
     search: SearchSection = field(default_factory=SearchSection)
+    predictor: PredictorSection = field(default_factory=PredictorSection)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)
     imu: ImuParams = field(default_factory=ImuParams)
@@ -393,6 +463,31 @@ class SimConfig:
     vehicle: CrazyflieParams = field(default_factory=CrazyflieParams)
     llc: LLCParams = field(default_factory=LLCParams)
     metrics: MetricsSection = field(default_factory=MetricsSection)
+
+    def agent_policy(self) -> AgentPolicy:
+        """The agents' decision rules under this config (:class:`ephemeral.agent.AgentPolicy`).
+
+        Examples
+        --------
+        >>> SimConfig().agent_policy().explore_sign
+        'cost-once'
+        """
+        s, f = self.search, self.flock
+        return AgentPolicy(
+            estimator=self.estimator,
+            cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
+            layout=ChannelLayout(n_neighbours=f.n_drones - 1, n_targets=1),
+            eps_q=s.eps_q,
+            n_q=s.n_q,
+            explore_sign=s.explore_sign,
+            hold="window",
+            neighbourhood=f.neighbourhood,
+            r_h=f.r_h,
+            k=f.k,
+            veto_distance=s.veto_distance,
+            schedule=s.schedule,
+            slice_time=s.slice_time,
+        )
 
 
 def _sections(cfg: SimConfig) -> dict[str, Any]:
@@ -518,6 +613,9 @@ def scenario_names() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> SimConfig:
     """Load a shipped scenario by name, or a TOML file by path.
 
+    A top-level ``preset = "NAME"`` (:mod:`ephemeral.presets`) sets the estimator, cost,
+    exploration sign and action first; the file's sections then override single keys.
+
     Raises
     ------
     ConfigError
@@ -536,9 +634,15 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
         table = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML in {path}: {exc}") from exc
+    preset = table.pop("preset", None)
     flat = _flatten(table)
     flat.setdefault("name", path.stem)
-    return apply_overrides(SimConfig(), flat)
+    base = SimConfig()
+    if preset is not None:
+        if not isinstance(preset, str):
+            raise ConfigError(f"{path}: preset must be a name, got {preset!r}")
+        base = apply_overrides(base, preset_overrides(preset))
+    return apply_overrides(base, flat)
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:

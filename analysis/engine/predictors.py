@@ -1,4 +1,4 @@
-"""Batched baseline predictors for the closed loop: RLS and a range-only EKF (issue 5, sec. 3).
+"""Batched baseline predictors for the closed loop: RLS and range-only EKFs, and the registry.
 
 The simulation (:func:`analysis.engine.loop.simulate`) asks a predictor once per SPC tick for all
 B agents of all runs: it feeds the readings with :meth:`Predictor.observe` and, for agents that
@@ -27,8 +27,8 @@ All state holders are thin: the arithmetic is in the module's pure functions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,15 +41,21 @@ from analysis.baselines import (
     ekf_update,
     trilaterate,
 )
+from analysis.baselines.common import range_change
+from analysis.engine.config import SimConfig
 from ephemeral.errors import as_float_array, check_finite, check_shape
+from ephemeral.predictors import OraclePredictor, Predictor
 
 __all__ = [
+    "PREDICTORS",
     "PREDICTOR_NAMES",
     "EKFBankParams",
     "EKFPredictor",
+    "ExternalPredictor",
     "Predictor",
     "RLSBatchPredictor",
     "buffer_push",
+    "closed_loop_predictor",
     "ekf_bank_step",
     "make_predictor",
     "range_change",
@@ -60,20 +66,6 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 PREDICTOR_NAMES = ("rls", "ekf")
 _SIGMA_FLOOR = 0.01  # m: the EKF needs a positive range variance even for noiseless ranges
-
-
-class Predictor(Protocol):
-    """What the simulation needs from a range-change predictor for B agents and K channels."""
-
-    def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
-        """Feed time ``t`` (s), ranges (B, K) in m (NaN = missing), own displacement (B, 3) m."""
-
-    @property
-    def ready(self) -> BoolArray:
-        """(B,) bool: the agent's predictions are usable for every channel."""
-
-    def predict(self, candidates: ArrayLike) -> FloatArray:
-        """(B, C, K) range changes, m, for candidates (C, 3) m; NaN where unknown."""
 
 
 def _check_inputs(
@@ -115,6 +107,16 @@ class RLSBatchPredictor:
 
     def __init__(self, n_agents: int, n_channels: int, params: RLSParams) -> None:
         self._inner = RLSPredictor(n_agents, n_channels, params)
+
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return int(self._inner.state.n_agents)
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return int(self._inner.state.n_channels)
 
     def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
         """Feed one reading (see :func:`analysis.baselines.rls_observe`)."""
@@ -177,40 +179,6 @@ class EKFBankParams:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         if self.n_buffer < 4:
             raise ValueError(f"n_buffer must be >= 4 (trilateration in 3-D), got {self.n_buffer}")
-
-
-def range_change(x: ArrayLike, candidates: ArrayLike) -> FloatArray:
-    """Range changes ``|x - q| - |x|`` for every candidate, without a (B, C, K, 3) temporary.
-
-    Parameters
-    ----------
-    x : array_like, shape (B, K, 3)
-        Relative positions channel minus self, m (odometry frame); NaN rows give NaN.
-    candidates : array_like, shape (C, 3)
-        Candidate own displacements q, m.
-
-    Returns
-    -------
-    ndarray, shape (B, C, K)
-        Same values as :func:`analysis.baselines.range_only_predict`, computed from
-        ``|x - q|^2 = |x|^2 - 2 x.q + |q|^2``.
-
-    Examples
-    --------
-    >>> range_change(np.array([[[2.0, 0.0, 0.0]]]), np.array([[1.0, 0.0, 0.0]]))[0, 0, 0]
-    np.float64(-1.0)
-    """
-    xa = as_float_array("x", x)
-    qa = as_float_array("candidates", candidates)
-    check_shape("x", xa, (None, None, 3))
-    check_shape("candidates", qa, (None, 3))
-    d0_sq = np.einsum("bki,bki->bk", xa, xa)
-    cross = xa @ qa.T  # (B, K, C)
-    q_sq = np.einsum("ci,ci->c", qa, qa)
-    after_sq = d0_sq[..., None] - 2.0 * cross + q_sq
-    after = np.sqrt(np.maximum(after_sq, 0.0, out=after_sq), out=after_sq)
-    after -= np.sqrt(d0_sq)[..., None]
-    return np.ascontiguousarray(np.swapaxes(after, 1, 2))
 
 
 def ekf_bank_step(
@@ -391,6 +359,16 @@ class EKFPredictor:
         self.n_buf = np.zeros(B, dtype=np.int64)
         self.t_last = np.nan
 
+    @property
+    def n_agents(self) -> int:
+        """Batch size B."""
+        return int(self.x.shape[0])
+
+    @property
+    def n_channels(self) -> int:
+        """Number of range channels K."""
+        return int(self.x.shape[1])
+
     def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
         """Advance every filter by ``du`` and update it with ``ranges``; start new channels.
 
@@ -444,6 +422,7 @@ def make_predictor(
     sigma_range: float,
     t_thr: float = 1.5,
     q_rate: float = 0.02,
+    forgetting: float = 0.8,
 ) -> Predictor:
     """Build a batched baseline predictor for the closed loop.
 
@@ -465,6 +444,8 @@ def make_predictor(
         EKF random-walk spectral density of each relative position, m^2/s. It stands for the
         neighbours' own motion, which the static-point model ignores: 0.02 m^2/s is a walk of
         0.14 m in one second.
+    forgetting : float
+        RLS forgetting factor per window, in (0, 1].
 
     Returns
     -------
@@ -482,7 +463,7 @@ def make_predictor(
     (4,)
     """
     if name == "rls":
-        rls = RLSParams(s_thr=s_thr, t_thr=t_thr, min_windows=0.25)
+        rls = RLSParams(s_thr=s_thr, t_thr=t_thr, min_windows=0.25, forgetting=forgetting)
         return RLSBatchPredictor(n_agents, n_channels, rls)
     if name == "ekf":
         if not (np.isfinite(sigma_range) and sigma_range >= 0):
@@ -493,3 +474,79 @@ def make_predictor(
         params = EKFBankParams(filter=filt, sample_spacing=s_thr / 2.0)
         return EKFPredictor(n_agents, n_channels, params)
     raise ValueError(f"predictor name must be one of {PREDICTOR_NAMES}, got {name!r}")
+
+
+#: What the loop accepts as a replacement of the M/P prediction (the ephemeral protocol).
+ExternalPredictor = Predictor
+
+PredictorFactory = Callable[[SimConfig, int, int], Predictor | None]
+
+
+def _baseline(name: str) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        return make_predictor(
+            name,
+            n_agents,
+            n_channels,
+            s_thr=cfg.estimator.s_thr,
+            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            t_thr=cfg.estimator.t_thr,
+            q_rate=cfg.predictor.static_q_rate,
+            forgetting=cfg.predictor.rls_forgetting,
+        )
+
+    return build
+
+
+#: ``search.predictor`` name -> factory ``(config, B, K) -> Predictor or None``. ``"estimator"``
+#: is the agents' own M/P basis (no external predictor); the others replace it where ready:
+#: ``"oracle"`` exact geometry; ``"rls"`` least squares over all recent windows; ``"ekf"`` and
+#: ``"ukf"`` constant-velocity range-only filters per neighbour, started from the M/P basis
+#: (:mod:`analysis.baselines.relative_cv`); ``"ekf-shared"`` the same filter told each
+#: neighbour's own displacement (a communication channel the seed's method does not need);
+#: ``"ekf-static"`` the earlier static-point EKF started by trilateration.
+def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
+    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
+        from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
+
+        params = CVFilterParams(
+            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            q_acc=cfg.predictor.q_acc,
+            sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
+        )
+        return RelativeCVPredictor(
+            n_agents, n_channels, cfg.estimator, params, kind=kind, shared=shared
+        )
+
+    return build
+
+
+PREDICTORS: dict[str, PredictorFactory] = {
+    "estimator": lambda cfg, b, k: None,
+    "oracle": lambda cfg, b, k: OraclePredictor(b, k),
+    "rls": _baseline("rls"),
+    "ekf-static": _baseline("ekf"),
+    "ekf": _relative_cv("ekf", shared=False),
+    "ukf": _relative_cv("ukf", shared=False),
+    "ekf-shared": _relative_cv("ekf", shared=True),
+}
+
+
+def closed_loop_predictor(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor | None:
+    """The external predictor named by ``cfg.search.predictor`` (None for ``"estimator"``).
+
+    Raises
+    ------
+    ValueError
+        For a name that is not in :data:`PREDICTORS`.
+
+    Examples
+    --------
+    >>> from analysis.engine.config import SimConfig
+    >>> closed_loop_predictor(SimConfig(), 4, 3) is None
+    True
+    """
+    name = cfg.search.predictor
+    if name not in PREDICTORS:
+        raise ValueError(f"search.predictor must be one of {sorted(PREDICTORS)}, got {name!r}")
+    return PREDICTORS[name](cfg, n_agents, n_channels)

@@ -421,8 +421,9 @@ def _style_texts(ax: Axes) -> None:
 def finish_figure(fig: Figure, *, outside: Iterable[Axes] = ()) -> Figure:
     """Apply the style to a built figure: fonts, grid, and every legend placed anew.
 
-    Every axes that has a legend, or more than one labelled series, gets its legend placed
-    anew by :func:`place_legend` (with the entries of the existing legend, if any). A figure
+    Every axes that has a legend, or more than one labelled series not already explained by
+    the legend of another panel, gets its legend placed anew by :func:`place_legend` (with the
+    entries of the existing legend, if any). A figure
     without a layout engine gets the constrained layout, so legends outside the axes are
     given room.
 
@@ -445,6 +446,8 @@ def finish_figure(fig: Figure, *, outside: Iterable[Axes] = ()) -> Figure:
     for ax in fig.axes:
         _style_texts(ax)
     drawn = False
+    # series already explained by a legend of another panel need no second legend
+    shown = {t for ax in fig.axes for t in legend_entries(ax)}
     for ax in fig.axes:
         old = ax.get_legend()
         if old is not None:
@@ -452,7 +455,10 @@ def finish_figure(fig: Figure, *, outside: Iterable[Axes] = ()) -> Figure:
             old.remove()
         else:
             handles, labels = _labelled(ax)
+            if set(labels) <= shown:
+                continue
         if len(handles) > 1 or (handles and old is not None):
+            shown.update(labels)
             if not drawn:
                 fig.draw_without_rendering()
             legend = place_legend(ax, handles, labels, outside=id(ax) in forced, drawn=True)
@@ -545,7 +551,8 @@ def figure_problems(fig: Figure) -> list[str]:
 
     Checks every visible axes: each axis showing numbers has a label ending in a unit in
     brackets or parentheses (``"distance [m]"``, ``"fraction (-)"``); more than one labelled
-    series come with a legend (the axes' own or the figure's); no legend covers data
+    series come with a legend (the axes' own, or one elsewhere in the figure showing the same
+    labels); no legend covers data
     (:func:`legend_data_overlap`, 2-D axes only).
 
     Returns
@@ -555,15 +562,16 @@ def figure_problems(fig: Figure) -> list[str]:
     """
     fig.draw_without_rendering()
     out: list[str] = []
-    figure_legends = [a for leg in fig.legends for a in leg.legend_handles]
+    explained = {t.get_text() for legend in fig.legends for t in legend.get_texts()}
+    explained.update(t for ax in fig.axes for t in legend_entries(ax))
     for i, ax in enumerate(fig.axes):
         if not ax.get_visible() or not ax.axison:
             continue
         where = f"axes {i} ({ax.get_title() or 'untitled'})"
         out.extend(_axis_problems(ax, where))
-        handles, _ = _labelled(ax)
-        if len(handles) > 1 and ax.get_legend() is None and not figure_legends:
-            out.append(f"{where}: {len(handles)} labelled series but no legend")
+        _, labels = _labelled(ax)
+        if len(labels) > 1 and ax.get_legend() is None and not set(labels) <= explained:
+            out.append(f"{where}: {len(labels)} labelled series but no legend")
         if not _is_3d(ax) and ax.get_legend() is not None:
             covered = legend_data_overlap(ax)
             if covered:
