@@ -232,29 +232,40 @@ def _add_executor_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+_DESCRIPTION = (
+    "Range-only drone flocking (ephemeral environment learning): experiments. "
+    "The commands are listed in the order to try them; each has its own --help."
+)
+_EPILOG = (
+    "First steps: 'python -m analysis demo', then "
+    "'python -m analysis reproduce --quick --out out/reproduce' and open out/reproduce/report.md."
+)
+_TITLE = "commands (try them in this order)"
+_HELP = {  # one line per command, in the order build_parser adds them
+    "demo": "one agent learns a basis among static neighbours; prints JSON",
+    "simulate": "one scenario: run.npz, summary.json, 3 figures, claims in plain words",
+    "reproduce": "the seed's experiment: figures, summary.json, report.md, claims",
+    "curves": "error-vs-noise curves, baselines, consistency (CSV + PNG)",
+    "predictors": "closed-loop predictors tuned alike, then compared",
+    "mitigations": "literal method vs each mitigation, side by side (CSV, MD, PNG)",
+    "falsify": "search for runs violating a specification (counterexample TOML)",
+    "bench": "closed-loop speed, printed as JSON (writes nothing)",
+    "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m analysis``."""
     parser = argparse.ArgumentParser(
-        prog="python -m analysis",
-        description="Range-only drone flocking (ephemeral environment learning): experiments. "
-        "The commands are listed in the order to try them; each has its own --help.",
-        epilog="First steps: 'python -m analysis demo', then "
-        "'python -m analysis reproduce --quick --out out/reproduce' and open "
-        "out/reproduce/report.md.",
+        prog="python -m analysis", description=_DESCRIPTION, epilog=_EPILOG
     )
-    sub = parser.add_subparsers(
-        dest="command", required=True, metavar="COMMAND", title="commands (try them in this order)"
-    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title=_TITLE)
 
-    p = sub.add_parser(
-        "demo", help="one agent learns a basis among static neighbours; prints JSON"
-    )
+    p = sub.add_parser("demo", help=_HELP["demo"])
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser(
-        "simulate", help="one scenario: run.npz, summary.json, 3 figures, claims in plain words"
-    )
+    p = sub.add_parser("simulate", help=_HELP["simulate"])
     p.add_argument("--scenario", required=True, help="shipped scenario name or a TOML file")
     p.add_argument("--drones", type=int, default=None, help="number of drones (flock.n_drones)")
     p.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
@@ -271,24 +282,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser(
-        "reproduce", help="the seed's experiment: figures, summary.json, report.md, claims"
-    )
+    p = sub.add_parser("reproduce", help=_HELP["reproduce"])
     _add_run_options(p, "12 runs of 40 s, one seed each (under a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("curves", help="error-vs-noise curves, baselines, consistency (CSV + PNG)")
+    p = sub.add_parser("curves", help=_HELP["curves"])
     _add_run_options(p, "small version (under a minute on 2 cores)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
-    p = sub.add_parser("predictors", help="closed-loop predictors tuned alike, then compared")
+    p = sub.add_parser("predictors", help=_HELP["predictors"])
     _add_run_options(p, "small version (a few minutes)")
     p.set_defaults(func=_cmd_predictors)
 
-    p = sub.add_parser(
-        "mitigations", help="literal method vs each mitigation, side by side (CSV, MD, PNG)"
-    )
+    p = sub.add_parser("mitigations", help=_HELP["mitigations"])
     _add_run_options(p, "small version (about a minute on 2 cores)")
     _add_executor_options(p)
     p.add_argument("--variants", default=None,
@@ -300,9 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds after the switch-on (default 90; quick 30)")
     p.set_defaults(func=_cmd_mitigations)
 
-    p = sub.add_parser(
-        "falsify", help="search for runs violating a specification (counterexample TOML)"
-    )
+    p = sub.add_parser("falsify", help=_HELP["falsify"])
     p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
     p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
     p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
@@ -312,14 +317,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_falsify)
 
-    p = sub.add_parser("bench", help="closed-loop speed, printed as JSON (writes nothing)")
+    p = sub.add_parser("bench", help=_HELP["bench"])
     p.add_argument("--quick", action="store_true", help="shorter cases")
     p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
     p.set_defaults(func=_cmd_bench)
 
-    p = sub.add_parser(
-        "paper", help="all stages, then papers/reproduction.md and its figures (the longest)"
-    )
+    p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
     p.add_argument("--quick", action="store_true", help="quick versions of every stage")
     p.add_argument(
