@@ -283,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("reproduce", help=_HELP["reproduce"])
-    _add_run_options(p, "12 runs of 40 s, one seed each (under a minute on 2 cores)")
+    _add_run_options(p, "14 runs of 40 s, one seed each (under a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("curves", help=_HELP["curves"])

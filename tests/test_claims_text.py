@@ -64,7 +64,7 @@ def test_distance_exactly_at_the_threshold_is_no_collision() -> None:
 def test_long_violation_fails_the_brief_claim() -> None:
     row = _row(min_distance=0.1, dist_ok_fraction=0.8, longest_violation=2.5)
     assert _status(row)["violations brief"] == "fails"
-    assert "2.5 s >= tau 1 s" in format_verdict(judge_run(row)[1])
+    assert "2.50 s >= tau 1 s" in format_verdict(judge_run(row)[1])
 
 
 def test_dispersed_flock_fails_forms_and_compact() -> None:

@@ -34,7 +34,7 @@ Examples
 aerial-a, 5 drones, seed 1:
   no collision: holds (min distance 0.41 m >= dist_thr 0.28 m)
   violations brief: holds (never below dist_thr 0.28 m)
-  flock forms: holds (radius below radius_thr 2.00 m from t = 3.5 s)
+  flock forms: holds (radius below radius_thr 2.00 m from t = 3.50 s)
   compact: holds (max radius 1.60 m <= radius_thr 2.00 m after the 20 s settling window)
   holds target: holds (centroid within r_tar 1.00 m over the last 10 s; 0.30 m off at the end)
 """
@@ -114,10 +114,10 @@ def _m(value: float) -> str:
 
 
 def _s(value: float) -> str:
-    """Seconds: whole numbers as such, else one decimal (two below 1 s)."""
+    """Seconds: whole numbers as such, else two decimals (one from 10 s on)."""
     if float(value).is_integer():
         return f"{value:g} s"
-    return f"{value:.1f} s" if abs(value) >= 1.0 else f"{value:.2f} s"
+    return f"{value:.1f} s" if abs(value) >= 10.0 else f"{value:.2f} s"
 
 
 def _no_collision(row: Row) -> Verdict:
