@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,8 +12,12 @@ import pytest
 
 from analysis.cli import build_parser, main
 
+ROOT = Path(__file__).resolve().parent.parent
+
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    # this checkout's package, whatever is installed (cwd is a temporary folder)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.run(
         [sys.executable, "-m", "analysis", *args],
         cwd=cwd,
@@ -20,6 +25,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=300,
         check=False,
+        env=env,
     )
 
 
@@ -88,7 +94,7 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
         (["reproduce", "--quick", "--out", "{tmp}/afile"], "is not a directory"),
         (["mitigations", "--variants", "nope", "--out", "{tmp}/o"], "variants must be"),
         (["mitigations", "--drones", "5,x", "--out", "{tmp}/o"], "--drones expects"),
-        (["mitigations", "--seeds", "0", "--out", "{tmp}/o"], "n_seeds must be >= 1"),
+        (["mitigations", "--seeds", "0", "--out", "{tmp}/o"], "--seeds must be an integer >= 1"),
         (["mitigations", "--duration", "-1", "--out", "{tmp}/o"], "duration must be"),
         (
             [
@@ -133,11 +139,21 @@ def test_mitigations_options_replace_parts_of_the_plan() -> None:
         ["mitigations", "--quick", "--out", "o"])).noises
 
 
+def _no_constants(name: str) -> float:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
 def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
     """The README's main job, in the form CI can afford: every case, figures, summary, report."""
     out = tmp_path / "rep"
+    (out / "data").mkdir(parents=True)
+    (out / "thesis.tex").write_text("my thesis")  # the user's files stay where they are
+    (out / "data" / "flight.csv").write_text("t,z\n")
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
-    summary = json.loads((out / "summary.json").read_text())
+    assert (out / "thesis.tex").read_text() == "my thesis"
+    assert (out / "data" / "flight.csv").read_text() == "t,z\n"
+    assert not [p for p in out.iterdir() if p.name.startswith(".ephemeral-staging")]
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
     runs = summary["runs"]
     assert {(r["scenario"], r["n_drones"]) for r in runs} == {
         ("aerial-a", 5),
@@ -180,4 +196,47 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
         stem = f"{r['scenario']}_n{r['n_drones']}"
         for kind in ("metrics", "top", "3d"):
             assert (out / "figures" / f"{stem}_{kind}.png").stat().st_size > 1000
-    assert not list(tmp_path.glob(".rep.*"))  # the temporary directory was moved into place
+    assert not list(tmp_path.glob(".rep.*"))  # nothing is written beside the output folder
+    for r in runs:  # crashes into the ground are reported, consistently with the altitude
+        assert r["n_crashed"] == len(r["crash_times"]) and r["crashed"] == (r["n_crashed"] > 0)
+        assert (r["n_crashed"] > 0) == (r["min_altitude"] <= 0.0)
+        assert all(0.0 <= t <= 40.0 for _, t in r["crash_times"])
+        if r["scenario"] == "aerial-a":
+            assert r["n_crashed"] == 0  # the default method keeps the flock in the air
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "--scenario", "aerial-a", "--seed", "-1", "--out", "{tmp}/o"],
+         "--seed must be an integer >= 0, got -1"),
+        (["demo", "--seed", "-1"], "--seed must be an integer >= 0, got -1"),
+        (["falsify", "--spec", "safety", "--seed", "-1", "--out", "{tmp}/o"],
+         "--seed must be an integer >= 0, got -1"),
+        (["mitigations", "--first-seed", "-1", "--out", "{tmp}/o"],
+         "--first-seed must be an integer >= 0, got -1"),
+        (["simulate", "--scenario", "aerial-a", "--runs", "0", "--out", "{tmp}/o"],
+         "--runs must be an integer >= 1"),
+        (["bench", "--repeats", "0"], "--repeats must be an integer >= 1"),
+        (["simulate", "--scenario", "aerial-a", "--duration", "1e6", "--drones", "200",
+          "--out", "{tmp}/o"], "log fewer samples with --log-every"),
+        (["simulate", "--scenario", "aerial-a", "--log-every", "0", "--out", "{tmp}/o"],
+         "--log-every must be an integer >= 1"),
+    ],
+)
+def test_option_errors_name_the_option(tmp_path: Path, args: list[str], message: str) -> None:
+    proc = _run([a.replace("{tmp}", str(tmp_path)) for a in args], tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: ")
+    assert message in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_run_shorter_than_the_settle_window_warns_in_one_line(tmp_path: Path) -> None:
+    proc = _run(["simulate", "--scenario", "aerial-a", "--drones", "2", "--duration", "2",
+                 "--set", "timing.hover_time=0.2", "--out", "o", "--no-progress"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    warned = [ln for ln in proc.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warned) == 1 and "metrics.settle_window" in warned[0]
+    assert "radius_ok_fraction" in warned[0] and "undefined" in warned[0]
+    assert json.loads(proc.stdout.splitlines()[0])["radius_ok_fraction"] is None

@@ -14,6 +14,7 @@ from hypothesis import given, settings
 import analysis.studies.falsify as falsify_module
 from analysis.cli import main
 from analysis.engine.config import load_scenario
+from analysis.engine.io import OutputDir
 from analysis.engine.loop import spawn_grid
 from analysis.studies.falsify import (
     FalsifyCase,
@@ -175,23 +176,23 @@ def test_small_search_records_every_simulation_and_is_deterministic(tmp_path: Pa
     values = [r["robustness"] for r in rows]
     assert first["best_robustness"] == min(values)
     assert first["violations"] == sum(v < 0 for v in values)
-    name = "evaluations.jsonl"
-    assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-
-    def results(summary: dict) -> dict:  # the provenance holds the time of writing
-        return {k: v for k, v in summary.items() if k != "provenance"}
-
-    saved = json.loads((tmp_path / "a" / "summary.json").read_text())
-    assert results(saved) == results(first) == results(second)
-    assert saved == first
+    rows_b = (tmp_path / "b" / "evaluations.jsonl").read_bytes()
+    assert (tmp_path / "a" / "evaluations.jsonl").read_bytes() == rows_b
+    # the summaries agree except for the time they were written (a busy machine can put the
+    # two searches in different seconds)
+    docs = [json.loads((tmp_path / d / "summary.json").read_text()) for d in ("a", "b")]
+    for doc in (*docs, first, second):
+        doc["provenance"].pop("timestamp")
+    assert docs[0] == docs[1] == first == second
 
 
 def test_counterexamples_are_shrunk_saved_and_replay(tmp_path: Path) -> None:
     # r_tar of 1 mm: every run violates target holding, so every example is a counterexample
     # and shrinking must reach the simplest point of the space.
     out = tmp_path / "cx"
-    (out).mkdir()
-    (out / "counterexample_07.toml").write_text("stale")
+    # a counterexample left by an earlier search in this folder (written by the toolkit) is
+    # replaced; a user's file of that name would be refused (tests/test_io.py)
+    OutputDir(out, command="falsify").write_text("counterexample_07.toml", "stale")
     result = run_falsify(
         "target_holding", budget=4, out_dir=out, progress=False, duration=SHORT,
         space=SearchSpace(n_drones=(3, 4)),

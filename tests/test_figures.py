@@ -64,7 +64,8 @@ def _curve_rows() -> list[dict[str, Any]]:
     rows = []
     for n in (5, 9):
         for sigma in (0.0, 0.1, 0.2):
-            row: dict[str, Any] = {"n_drones": n, "noise": "white", "sigma": sigma}
+            row: dict[str, Any] = {"n_drones": n, "noise": "white", "sigma": sigma,
+                                   "n_seeds": 2}
             for k, (name, _) in enumerate(METRICS):
                 med = 0.9 - sigma - 0.05 * k
                 row.update({f"{name}_median": med, f"{name}_p10": med - 0.05,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -28,6 +29,7 @@ from ephemeral.agent import AgentPolicy
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
+from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
 
 __all__ = [
     "SCENARIO_DIR",
@@ -41,6 +43,7 @@ __all__ = [
     "SimConfig",
     "TimingSection",
     "apply_overrides",
+    "config_from_json",
     "config_keys",
     "config_to_dict",
     "load_scenario",
@@ -126,8 +129,13 @@ class FlockSection:
             if len(row) != 4:
                 raise ConfigError(f"flock.target_path rows are (t, x, y, z), got {row!r}")
         times = [row[0] for row in self.target_path]
-        if times != sorted(times):
-            raise ConfigError("flock.target_path times must be increasing")
+        for i in range(1, len(times)):
+            if not times[i] > times[i - 1]:
+                raise ConfigError(
+                    "flock.target_path times must increase from row to row (each row starts "
+                    f"a new target), found t = {times[i]} s in row {i} after t = "
+                    f"{times[i - 1]} s in row {i - 1}"
+                )
         if self.neighbourhood not in ("global", "metric", "topological"):
             raise ConfigError(
                 "flock.neighbourhood must be global, metric or topological, "
@@ -164,12 +172,19 @@ class TimingSection:
         new range reading. The loop uses ``round(physics_hz / range_hz)`` physics steps per range
         update, so the effective rate is ``physics_hz / round(physics_hz / range_hz)``
         (17.24 Hz at the defaults).
+    log_every : int
+        Log decimation, control ticks per logged sample (>= 1; dimensionless). 1 logs every
+        tick (about 17 samples per second); ``k`` logs the first tick and every k-th after
+        it, which divides the log's memory (:func:`analysis.engine.results.log_bytes`) by
+        about k. The summaries (Eqs. 22-25, crashes, contacts) are computed from the logged
+        samples only.
     """
 
     duration: float = 60.0
     hover_time: float = 2.0
     physics_hz: float = 500.0
     range_hz: float = 17.0
+    log_every: int = 1
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_hz", "range_hz"):
@@ -179,6 +194,10 @@ class TimingSection:
             raise ConfigError(f"timing.hover_time must be >= 0 s, got {self.hover_time}")
         if self.range_hz > self.physics_hz:
             raise ConfigError("timing.range_hz must not exceed timing.physics_hz")
+        if isinstance(self.log_every, bool) or not isinstance(self.log_every, int):
+            raise ConfigError(f"timing.log_every must be an integer >= 1, got {self.log_every!r}")
+        if self.log_every < 1:
+            raise ConfigError(f"timing.log_every must be an integer >= 1, got {self.log_every}")
 
     @property
     def substeps(self) -> int:
@@ -237,7 +256,9 @@ class SearchSection:
         squares over all recent windows), ``"ekf"`` / ``"ukf"`` (constant-velocity range-only
         filters per neighbour, started from the M/P basis), ``"ekf-shared"`` (the same, told the
         neighbours' own displacements: needs communication) or ``"ekf-static"`` (the earlier
-        static-point EKF). Agents explore with the M/P exploration moves until a predictor is
+        static-point EKF), or an M/P variant of
+        :data:`ephemeral.estimator.variants.PREDICTOR_NAMES` (``"wls-transported"``,
+        ``"field"``, ...). Agents explore with the M/P exploration moves until a predictor is
         ready.
     """
 
@@ -285,7 +306,10 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        known = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+        known = (
+            "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
+            *VARIANT_NAMES,
+        )
         if self.predictor not in known:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(known)}, got {self.predictor!r}"
@@ -746,6 +770,36 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
             raise ConfigError(f"{path}: preset must be a name, got {preset!r}")
         base = apply_overrides(base, preset_overrides(preset))
     return apply_overrides(base, flat)
+
+
+def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Undo the strict-JSON form of :func:`config_to_dict`: ``null`` floats become ``inf``.
+
+    Strict JSON has no infinity (:func:`analysis.engine.io.strict_json` writes ``null``); the
+    only non-finite values a config holds are unlimited ranges (``range.max_range``,
+    ``altimeter.max_range``, m), so a ``null`` where the config's field is a float is read
+    back as ``+inf``. Other values are returned as they are.
+
+    Examples
+    --------
+    >>> config_from_json({"altimeter": {"max_range": None, "sigma": 0.01}})["altimeter"]
+    {'max_range': inf, 'sigma': 0.01}
+    """
+    hints = {
+        f.name: typing.get_type_hints(type(section))
+        for f in dataclasses.fields(SimConfig)
+        if dataclasses.is_dataclass(section := getattr(SimConfig(), f.name))
+    }
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping) and key in hints:
+            out[key] = {
+                k: math.inf if v is None and hints[key].get(k) is float else v
+                for k, v in value.items()
+            }
+        else:
+            out[key] = value
+    return out
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:

@@ -11,7 +11,8 @@ The loop is multi-rate:
   :func:`dynamics.rollout.rollout`;
 * ranges at ``timing.range_hz`` (default 17 Hz, as on the authors' hardware); one tick (the
   seed's Eq. 28) per range reading;
-* logging at every tick.
+* logging at every ``timing.log_every``-th tick (exploration flags are ORed over the ticks
+  between two samples), after a check that the log fits in memory.
 
 One tick is the stages of :mod:`analysis.engine.stages`: sense -> odometry -> decide -> act ->
 physics, then the logger records. The hover before the switch is the same loop under the hover
@@ -32,7 +33,7 @@ from tqdm.auto import tqdm
 from analysis.engine.config import SimConfig
 from analysis.engine.logger import FlockLogger
 from analysis.engine.predictors import closed_loop_predictor
-from analysis.engine.results import FlockRun
+from analysis.engine.results import FlockRun, check_log_memory, log_samples
 from analysis.engine.stages import (
     Command,
     ImuTrack,
@@ -49,6 +50,7 @@ from analysis.engine.stages import (
 from analysis.engine.streams import Streams
 from analysis.engine.world import others_index, spawn_grid, spawn_positions, target_at
 from dynamics.dead_reckoning import init_dead_reckoning
+from dynamics.ground import init_ground
 from dynamics.imu import imu_init
 from dynamics.llc import LLCState
 from dynamics.quadrotor import hover_state
@@ -84,6 +86,7 @@ def initial_state(ctx: LoopContext) -> LoopState:
         ranges=rstate,
         imu=imu,
         agents=init_agent_state(r * n, n, flock_size=n),
+        ground=init_ground((r, n), z_ground=0.0),
         last_pos=quad.pos.copy(),
     )
 
@@ -151,16 +154,19 @@ def simulate(
     )
     n_hover = round(cfg.timing.hover_time / ctx.dt_tick)
     n_ticks = round(cfg.timing.duration / ctx.dt_tick)
-    n_log = n_hover + n_ticks + 1
-    times = ((np.arange(n_log) - n_hover) * ctx.dt_tick).astype(np.float64)
+    every = cfg.timing.log_every
+    check_log_memory(cfg, n_runs)  # before anything grows with the duration
+    n_log = log_samples(cfg)
+    times = ((np.arange(n_log) * every - n_hover) * ctx.dt_tick).astype(np.float64)
 
     ls = initial_state(ctx)
     hover_pos = ls.quad.pos.copy()
     log = FlockLogger(times, n_runs, n)
     log.record(0, ls.quad, target_at(cfg, float(times[0])), None)
-    bar = tqdm(total=n_log - 1, desc=cfg.name, disable=not progress, unit="step", leave=False)
-    for i in range(1, n_log):
-        t = float(times[i - 1])
+    bar = tqdm(total=n_hover + n_ticks, desc=cfg.name, disable=not progress, unit="step",
+               leave=False)
+    for i in range(1, n_hover + n_ticks + 1):
+        t = (i - 1 - n_hover) * ctx.dt_tick
         hovering = i - 1 < n_hover
         command: Command
         if hovering:
@@ -172,8 +178,11 @@ def simulate(
             du, ls = odometry(ctx, ls)
             decision, ls = decide(ctx, ls, reading, du)
             command = act(ctx, ls, decision)
-        ls = physics(ctx, ls, command, hovering)
-        log.record(i, ls.quad, target_at(cfg, float(times[i])), command)
+        ls = physics(ctx, ls, command, hovering, t)
+        log.accumulate(command)
+        if i % every == 0:
+            j = i // every
+            log.record(j, ls.quad, target_at(cfg, float(times[j])), command)
         bar.update(1)
     bar.close()
     run = log.finish(cfg, seeds)

@@ -32,8 +32,9 @@ from typing import Any, Final
 import numpy as np
 
 from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.io import OutputDir, dumps_json, output_dir
 from analysis.engine.loop import simulate
-from analysis.engine.results import atomic_write_text, provenance, run_summary
+from analysis.engine.results import provenance, run_summary
 from analysis.engine.sweep import run_sweep
 
 __all__ = [
@@ -208,7 +209,8 @@ def _consecutive(seeds: Sequence[int]) -> int:
     return s[0]
 
 
-def _tune(plan: StudyPlan, out: Path, progress: bool) -> dict[str, dict[str, Any]]:
+def _tune(plan: StudyPlan, out: OutputDir, sweep: Path, progress: bool
+          ) -> dict[str, dict[str, Any]]:
     """Stage 1: the best candidate of each predictor on the tuning seeds."""
     best: dict[str, dict[str, Any]] = {}
     rows: list[dict[str, Any]] = []
@@ -225,7 +227,7 @@ def _tune(plan: StudyPlan, out: Path, progress: bool) -> dict[str, dict[str, Any
             **{k: [v] for k, v in plan.tuning_condition.items()},
         }
         res = run_sweep(study_point, grid, [_consecutive(plan.tuning_seeds)],
-                        out / "sweep" / "tuning" / name, executor="serial", progress=progress)
+                        sweep / "tuning" / name, executor="serial", progress=progress)
         scored = []
         for rec in res.rows:
             if rec.get("status") != "ok":
@@ -240,7 +242,7 @@ def _tune(plan: StudyPlan, out: Path, progress: bool) -> dict[str, dict[str, Any
                          "score": score, "mean_min_distance": dmin})
         scored.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)  # exact ties: the default
         best[name] = {key: scored[0][3]} if scored else {}
-    atomic_write_text(out / "tuning.csv", _csv(rows))
+    out.write_text("tuning.csv", _csv(rows))
     return best
 
 
@@ -268,7 +270,7 @@ def _worst(rows: list[dict[str, Any]], key: str) -> int | None:
     return min(vals)[1] if vals else None
 
 
-def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], out: Path, progress: bool
+def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], sweep: Path, progress: bool
            ) -> list[dict[str, Any]]:
     """Stage 2: every tuned predictor in every condition on the scoring seeds."""
     cells = []
@@ -284,7 +286,7 @@ def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], out: Path, progress
                 "n_seeds": [len(plan.seeds)],
             }
             res = run_sweep(study_point, grid, [_consecutive(plan.seeds)],
-                            out / "sweep" / "score" / name, executor="serial", progress=progress)
+                            sweep / "score" / name, executor="serial", progress=progress)
             for rec in res.rows:
                 if rec.get("status") != "ok":
                     continue
@@ -367,22 +369,36 @@ def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict
     return "\n".join(lines) + "\n"
 
 
+#: Files the study writes into its output folder (besides the resumable ``sweep/`` folder).
+STUDY_FILES: Final = (
+    "tuning.csv", "closed_loop_predictors.csv", "predictors.png", "study.md", "study.json",
+)
+
+
 def run_predictor_study(
-    out_dir: str | Path, *, quick: bool = False, plan: StudyPlan | None = None,
-    progress: bool = False,
+    out_dir: str | Path | OutputDir, *, quick: bool = False, plan: StudyPlan | None = None,
+    progress: bool = False, force: bool = False,
 ) -> dict[str, Any]:
     """Tune, score and report (see the module docstring); returns the summary written to
-    ``study.json``."""
-    out = Path(out_dir)
+    ``study.json``.
+
+    Only the study's own files (:data:`STUDY_FILES`) and its ``sweep/`` folder are written;
+    a foreign file at one of those paths stops the study before any run unless ``force``
+    (:class:`analysis.engine.io.OutputDir`).
+    """
+    out = output_dir(out_dir, command="predictors", force=force, planned=STUDY_FILES,
+                     planned_dirs=["sweep"])
     plan = plan if plan is not None else (quick_plan() if quick else full_plan())
-    best = _tune(plan, out, progress)
-    cells = _score(plan, best, out, progress)
-    atomic_write_text(out / "closed_loop_predictors.csv", _csv(cells))
+    sweep = out.claim_dir("sweep")
+    best = _tune(plan, out, sweep, progress)
+    cells = _score(plan, best, sweep, progress)
+    out.write_text("closed_loop_predictors.csv", _csv(cells))
     if cells:
-        plot_study(cells, out / "predictors.png")
-    atomic_write_text(out / "study.md", _markdown(plan, best, cells))
+        with out.staging() as stage:
+            plot_study(cells, stage / "predictors.png")
+    out.write_text("study.md", _markdown(plan, best, cells))
     summary = {"plan": {k: (list(v) if isinstance(v, tuple) else v)
                         for k, v in plan.__dict__.items()},
                "tuned": best, "cells": cells, "provenance": provenance()}
-    atomic_write_text(out / "study.json", json.dumps(summary, indent=1, allow_nan=False))
+    out.write_text("study.json", dumps_json(summary, indent=1))
     return summary
