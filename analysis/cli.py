@@ -2,15 +2,20 @@
 
 Commands
 --------
+In the order a newcomer tries them; ``--help`` lists them so.
+
 demo        the estimator learning a basis among static neighbours, and its prediction error
 simulate    one scenario (``--scenario NAME|FILE``), any config key overridable with ``--set``
 reproduce   the seed's experiment: figures, ``summary.json`` and ``report.md``
-bench       speed of the closed loop, as JSON
 curves      error-vs-noise curves (CSV + PNG)
 predictors  the closed-loop predictors (M/P, oracle, RLS, EKF, UKF, ...) tuned alike and compared
 mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
+bench       speed of the closed loop, as JSON
 paper       regenerate papers/reproduction.md and its figures
+
+``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
+holds / fails and why, :mod:`analysis.report.claims_text`).
 
 Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
 that is a file) gives a one-line error on stderr and exit status 2, never a traceback.
@@ -55,6 +60,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
     from analysis.engine.loop import simulate
     from analysis.engine.results import check_log_memory, provenance
+    from analysis.report.claims_text import run_lines
     from analysis.report.plots import save_run_figures
     from analysis.studies.reproduce import summary_rows
 
@@ -94,10 +100,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         atomic_write_text(stage / "summary.json", dumps_json(summary))
     for row in rows:
         print(dumps_json({k: v for k, v in row.items() if k != "config"}, indent=None))
+    print("\nThe seed's claims, in plain words:")
+    for row in rows:
+        print("\n".join(run_lines(row)))
+    print(f"wrote {out_path / 'summary.json'}, {out_path / 'run.npz'} and the figures "
+          f"{cfg.name}_*.png")
     return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from analysis.report.claims_text import overview_lines
     from analysis.studies.reproduce import reproduce
 
     out = _out_dir(args.out)
@@ -108,7 +120,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
             f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
         )
-    print(f"wrote {out / 'report.md'} and {out / 'summary.json'}")
+    print(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "
+          "(every failing run is in report.md):")
+    print("\n".join(overview_lines(summary["runs"])))
+    print(f"wrote {out / 'report.md'}, {out / 'summary.json'} and {out / 'figures'}")
     return 0
 
 
@@ -269,19 +284,31 @@ def _add_executor_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``python -m analysis``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m analysis",
-        description="Range-only drone flocking (ephemeral environment learning): experiments.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+_DESCRIPTION = (
+    "Range-only drone flocking (ephemeral environment learning): experiments. "
+    "The commands are listed in the order to try them; each has its own --help."
+)
+_EPILOG = (
+    "First steps: 'python -m analysis demo', then "
+    "'python -m analysis reproduce --quick --out out/reproduce' and open out/reproduce/report.md."
+)
+_TITLE = "commands (try them in this order)"
+_HELP = {  # one line per command, in the order build_parser adds them
+    "demo": "one agent learns a basis among static neighbours; prints JSON",
+    "simulate": "one scenario: run.npz, summary.json, 3 figures, claims in plain words",
+    "reproduce": "the seed's experiment: figures, summary.json, report.md, claims",
+    "curves": "error-vs-noise curves, baselines, consistency (CSV + PNG)",
+    "predictors": "closed-loop predictors tuned alike, then compared",
+    "mitigations": "literal method vs each mitigation, side by side (CSV, MD, PNG)",
+    "falsify": "search for runs violating a specification (counterexample TOML)",
+    "bench": "closed-loop speed, printed as JSON (writes nothing)",
+    "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
+}
 
-    p = sub.add_parser("demo", help="estimator learning a basis; prediction error")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("simulate", help="run one scenario")
+def _add_simulate_parser(sub: Any) -> None:
+    """The ``simulate`` command and its options (apart, to keep :func:`build_parser` short)."""
+    p = sub.add_parser("simulate", help=_HELP["simulate"])
     p.add_argument("--scenario", required=True, help="shipped scenario name or a TOML file")
     p.add_argument("--drones", type=int, default=None, help="number of drones (flock.n_drones)")
     p.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
@@ -307,27 +334,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("reproduce", help="the seed's experiment: figures, summary, report")
-    _add_run_options(p, "short runs, one seed (about a minute)")
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m analysis``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m analysis", description=_DESCRIPTION, epilog=_EPILOG
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title=_TITLE)
+
+    p = sub.add_parser("demo", help=_HELP["demo"])
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(func=_cmd_demo)
+
+    _add_simulate_parser(sub)
+
+    p = sub.add_parser("reproduce", help=_HELP["reproduce"])
+    _add_run_options(p, "14 runs of 40 s, one seed each (under a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("bench", help="closed-loop speed, printed as JSON")
-    p.add_argument("--quick", action="store_true", help="shorter cases")
-    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
-    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=_cmd_bench)
-
-    p = sub.add_parser("curves", help="error-vs-noise curves (CSV + PNG)")
-    _add_run_options(p, "small version (under 3 minutes)")
+    p = sub.add_parser("curves", help=_HELP["curves"])
+    _add_run_options(p, "small version (under a minute on 2 cores)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
-    p = sub.add_parser("predictors", help="closed-loop predictors tuned alike, then compared")
-    _add_run_options(p, "small version (a few minutes)")
+    p = sub.add_parser("predictors", help=_HELP["predictors"])
+    _add_run_options(p, "small version (a few minutes)")  # --force included
     p.set_defaults(func=_cmd_predictors)
 
-    p = sub.add_parser("mitigations", help="literal method vs each mitigation, side by side")
-    _add_run_options(p, "small version (a few minutes)")
+    p = sub.add_parser("mitigations", help=_HELP["mitigations"])
+    _add_run_options(p, "small version (about a minute on 2 cores)")
     _add_executor_options(p)
     p.add_argument("--variants", default=None,
                    help="comma-separated variant names (default: all, in table order)")
@@ -338,7 +373,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds after the switch-on (default 90; quick 30)")
     p.set_defaults(func=_cmd_mitigations)
 
-    p = sub.add_parser("paper", help="regenerate papers/reproduction.md and its figures")
+    p = sub.add_parser("falsify", help=_HELP["falsify"])
+    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
+    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
+    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
+    p.add_argument("--out", required=True, help="output directory")
+    _add_force_option(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_falsify)
+
+    p = sub.add_parser("bench", help=_HELP["bench"])
+    p.add_argument("--quick", action="store_true", help="shorter cases")
+    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
     _add_force_option(p)
     p.add_argument("--quick", action="store_true", help="quick versions of every stage")
@@ -350,17 +402,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_paper)
-
-    p = sub.add_parser("falsify", help="search for runs violating a specification")
-    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
-    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
-    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
-    p.add_argument("--out", required=True, help="output directory")
-    _add_force_option(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_falsify)
     return parser
 
 

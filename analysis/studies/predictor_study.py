@@ -314,6 +314,8 @@ def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from analysis.report.style import save_figure
+
     # the size with the most noise levels flown (the noise sweep), its first noise kind
     counts: dict[tuple[int, str], int] = {}
     for c in cells:
@@ -330,17 +332,13 @@ def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
             ys = [p[1][f"{key}_median"] for p in pts]
             ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", ms=3,
                     label=name, **style)
+    units = {"dist_ok_fraction": "fraction [-]", "radius_ok_fraction": "fraction [-]"}
     for ax, key in zip(axes, keys, strict=True):
         ax.set_xlabel("range noise sigma [m]")
-        ax.set_ylabel(f"{METRICS[key]} (median over seeds)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="lower left", fontsize=8, frameon=True)
-    fig.suptitle(f"Closed-loop predictors, {n} drones, {kind} noise")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+        ax.set_ylabel(f"{METRICS[key]} {units.get(key, '')}".strip())
+    axes[-1].legend()
+    fig.suptitle(f"Closed-loop predictors, {n} drones, {kind} noise (median over seeds)")
+    return save_figure(fig, path, outside=[axes[-1]])  # the common style, written atomically
 
 
 def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict[str, Any]]

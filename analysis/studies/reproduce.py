@@ -15,6 +15,7 @@ from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, provenance, run_summary
+from analysis.report.claims_text import overview_lines
 from analysis.report.plots import save_run_figures
 
 __all__ = [
@@ -79,8 +80,16 @@ def default_cases(quick: bool) -> list[Case]:
 
 
 def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
-    """One ``summary.json`` row per seed of ``run``, with the config's metric thresholds."""
+    """One ``summary.json`` row per seed of ``run``, with the config's metric thresholds.
+
+    Besides the keys of :func:`analysis.engine.results.run_summary`, each row carries the
+    thresholds it was judged with, ``settle_window``, ``r_tar``, ``t_hold`` and ``tau``
+    (``metrics.*``; s, m, s, s), and ``duration``, the last logged time after the switch-on
+    (s), so the row reads on its own (:mod:`analysis.report.claims_text`).
+    """
     m = cfg.metrics
+    thresholds = {"settle_window": m.settle_window, "r_tar": m.r_tar, "t_hold": m.t_hold,
+                  "tau": m.tau, "duration": float(run.times[-1])}
     return [
         {
             "scenario": scenario,
@@ -88,6 +97,7 @@ def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str,
             **run_summary(
                 run, r, settle_window=m.settle_window, r_tar=m.r_tar, t_hold=m.t_hold, tau=m.tau
             ),
+            **thresholds,
         }
         for r in range(run.n_runs)
     ]
@@ -148,6 +158,16 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "radius_thr - radius after the settling window; target = r_tar - centroid error over "
         "the final hold. Crashed: drones that reached the ground (z <= 0); contacts: drone "
         "pairs closer than 2 r_drone; a run with either fails the seed's claims.",
+        "",
+        "## The seed's claims in plain words",
+        "",
+        "Each claim on every run above (analysis.report.claims_text); the seed states them "
+        "for its own experiment (AERIAL-A, 5 drones, noiseless); the other rows test them "
+        "further.",
+        "",
+        "```",
+        *overview_lines(rows, max_listed=len(rows)),
+        "```",
         "",
     ]
     for label, files in figures.items():
