@@ -156,3 +156,14 @@ def test_functions_stay_small() -> None:
     ]
     too_many = [(n, k) for n, k in args if k > 10]
     assert too_long == [] and too_many == [], (too_long, too_many)
+
+
+def test_tests_mirror_the_packages() -> None:
+    """Every folder of tests/ (data aside) names a package or subpackage of the project."""
+    tests = ROOT / "tests"
+    for folder in sorted(p for p in tests.rglob("*") if p.is_dir()):
+        rel = folder.relative_to(tests)
+        if rel.parts[0] in ("data", "__pycache__") or "__pycache__" in rel.parts:
+            continue
+        assert (ROOT / rel / "__init__.py").is_file(), f"tests/{rel} mirrors no package"
+    assert any((tests / "ephemeral").rglob("test_*.py"))

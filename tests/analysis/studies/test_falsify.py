@@ -26,7 +26,7 @@ from analysis.studies.falsify import (
     spec_names,
 )
 
-DATA = Path(__file__).parent / "data" / "counterexamples"
+DATA = Path(__file__).resolve().parents[2] / "data" / "counterexamples"
 SMALL = SearchSpace(n_drones=(3, 3))
 SHORT = 3.0  # s of simulated flight per example in the unit tests
 

@@ -159,7 +159,7 @@ def test_status_and_resources_are_a_function_of_the_claim():
     second = two_agent_above(GENERAL)
     code = ("from analysis.formal.proofs import GENERAL, two_agent_above\n"
             "r = two_agent_above(GENERAL)\nprint(r.status, r.resources)")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[3])}
     fresh = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                            text=True, check=True).stdout.split()
     busy = [_spin(120.0), _spin(120.0)]

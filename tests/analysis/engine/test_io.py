@@ -22,7 +22,7 @@ from analysis.engine.io import (
     strict_json,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _reject_constant(name: str) -> float:

@@ -17,7 +17,7 @@ import pytest
 
 from analysis.engine.sweep import expand_grid, load_results, point_key, run_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def noisy_mean(overrides: dict, seed: int) -> dict:
@@ -368,7 +368,7 @@ def test_sigkill_of_the_parent_leaves_no_pool_worker(tmp_path: Path) -> None:
     (tmp_path / "slowpoint.py").write_text(_SLOW_POINT)
     marks = tmp_path / "marks"
     marks.mkdir()
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[3]
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(tmp_path), str(root)]),
