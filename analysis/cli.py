@@ -349,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate_parser(sub)
 
     p = sub.add_parser("reproduce", help=_HELP["reproduce"])
-    _add_run_options(p, "14 runs of 40 s, one seed each (under a minute on 2 cores)")
+    _add_run_options(p, "20 runs of 40 s, one seed each (about a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("curves", help=_HELP["curves"])

@@ -243,8 +243,7 @@ def _scalar_update(P: FloatArray, r: FloatArray, valid: NDArray[np.bool_]) -> tu
 def fuse_flow(
     dr: DeadReckoningState,
     fs: FlowFusionState,
-    accel_meas: ArrayLike,
-    gyro_meas: ArrayLike,
+    imu_meas: tuple[ArrayLike, ArrayLike],
     dt: float,
     flow_vel_B: ArrayLike,
     tof_distance: ArrayLike,
@@ -260,8 +259,9 @@ def fuse_flow(
     ----------
     dr, fs
         Dead reckoning and filter states, leading shape ``S``.
-    accel_meas, gyro_meas
-        ``(n,) + S + (3,)`` IMU samples (as :func:`dynamics.dead_reckoning.dead_reckon`).
+    imu_meas : (accel_meas, gyro_meas)
+        ``(n,) + S + (3,)`` IMU samples each: specific force (m/s^2) and rate (rad/s), body
+        frame (as :func:`dynamics.dead_reckoning.dead_reckon`).
     dt
         IMU sample interval, s; the flow period must be a whole number of samples.
     flow_vel_B
@@ -295,11 +295,12 @@ def fuse_flow(
     >>> noise = FusionNoise.from_imu(ImuParams())
     >>> fs = init_flow_fusion((1,), noise)
     >>> acc, gyr = np.tile([0.0, 0.0, 9.81], (10, 1, 1)), np.zeros((10, 1, 3))
-    >>> dr, fs = fuse_flow(dr, fs, acc, gyr, 0.002, np.zeros((2, 1, 2)), np.ones((2, 1)),
+    >>> dr, fs = fuse_flow(dr, fs, (acc, gyr), 0.002, np.zeros((2, 1, 2)), np.ones((2, 1)),
     ...                    FlowDeckParams(), noise)
     >>> fs.clock, bool(np.allclose(fs.h_ref, 1.0))
     (10, True)
     """
+    accel_meas, gyro_meas = imu_meas
     acc = as_float_array("accel_meas", accel_meas)
     gyr = as_float_array("gyro_meas", gyro_meas)
     n = acc.shape[0] if acc.ndim else 0

@@ -336,8 +336,7 @@ def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadS
     if flow is not None:
         vel_b, dist = _flow_readings(ctx, flow, rec, quad0, gyr)
         noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
-        dr, flow = fuse_flow(
-            imu.dr, flow, acc, gyr, rec.dt, vel_b, dist, cfg.flowdeck, noise,
+        dr, flow = fuse_flow(imu.dr, flow, (acc, gyr), rec.dt, vel_b, dist, cfg.flowdeck, noise,
             g=cfg.vehicle.gravity,
         )  # fmt: skip
     else:

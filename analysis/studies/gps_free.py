@@ -464,7 +464,7 @@ def hover_monte_carlo(
             m = len(ks)
             px, d = flowdeck_measure(np.zeros((m, a, 3)), np.zeros((m, a, 3)),
                                      np.full((m, a), height), np.ones((m, a)), deck, rng)
-            dr, fs = fuse_flow(dr, fs, acc, gyr, dt, flow_velocity(px, d, gyr[ks], deck), d,
+            dr, fs = fuse_flow(dr, fs, (acc, gyr), dt, flow_velocity(px, d, gyr[ks], deck), d,
                                deck, noise)  # fmt: skip
 
     run(settle)

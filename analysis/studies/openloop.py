@@ -35,6 +35,7 @@ from analysis.report.openloop_figures import (
 from analysis.studies.openloop_eval import run_fair, summary_rows
 from analysis.studies.openloop_sim import (
     PREDICTORS,
+    BaselineParams,
     OpenLoopResult,
     SceneParams,
     Trajectories,
@@ -293,7 +294,7 @@ def curve_neighbour_motion(
     traj = make_scene(rng, ratio.size, scene, speed_ratio=ratio)
     params = EstimatorParams(t_thr=_t_thr(0.35, scene))
     fp = RangeFilterParams(sigma_range=sigma)
-    res = run_openloop(rng, traj, scene, params, sigma, filter_params=fp)
+    res = run_openloop(rng, traj, scene, params, sigma, baselines=BaselineParams(filter=fp))
     rows: list[Row] = []
     for q in ratios:
         a = ratio == q

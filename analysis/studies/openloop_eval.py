@@ -288,16 +288,7 @@ def run_fair(
     n_steps, B, K = traj.p_nb.shape[:3]
     sigma = np.broadcast_to(np.asarray(sigma_range, dtype=float), (B,)).copy()
     warm = round(scene.warmup / scene.dt)
-    preds: dict[str, _Fed] = {}
-    for name in estimators:
-        if name == "rls":
-            preds[name] = RLSPredictor(
-                B, K, RLSParams(s_thr=est_params.s_thr, t_thr=est_params.t_thr)
-            )
-        elif name == "ekf":
-            preds[name] = _EKFInOpenLoop(B, K, warm, sigma)
-        else:
-            preds[name] = make_predictor(name, B, K, est_params, 1.0)
+    preds = _make_estimators(estimators, B, K, est_params, warm, sigma)
     ref = init_state(B, K)  # the reference windows and rows (slope does not move them)
     static = speed_ratio == 0.0
     prefix = _prefix_geometry(traj)
@@ -307,19 +298,7 @@ def run_fair(
     F = np.eye(6)
     F[:3, 3:] = scene.dt * np.eye(3)
     Q = cv.process_covariance(scene.dt)
-    res = FairResult()
-    zeros = np.zeros(B)
-    for ring in RINGS:
-        res.count[ring] = zeros.copy()
-        res.sse_zero[ring] = zeros.copy()
-        for bname in BOUNDS:
-            res.bound[(bname, ring)] = zeros.copy()
-        for name in estimators:
-            res.sse[(name, ring)] = zeros.copy()
-    for name in estimators:
-        res.ready[name] = zeros.copy()
-        res.nees_sum[name] = zeros.copy()
-        res.nees_n[name] = zeros.copy()
+    res = _empty_result(estimators, B)
     sig_pos = np.maximum(sigma, 1e-9)
     for n in range(n_steps):
         t = n * scene.dt
@@ -331,13 +310,7 @@ def run_fair(
         for p in preds.values():
             p.observe(t, ranges, du)
         if not static:
-            if n > 0:
-                P_cv = F @ P_cv @ F.T + Q
-            H = np.zeros((B, K, 6))
-            H[..., :3] = rel / true_rng[..., None]
-            PH = np.einsum("bkij,bkj->bki", P_cv, H)
-            S = np.einsum("bki,bki->bk", H, PH) + sig_pos[:, None] ** 2
-            P_cv = P_cv - np.einsum("bki,bkj->bkij", PH, PH) / S[..., None, None]
+            P_cv = _cv_bound_step(P_cv, F, Q, rel, true_rng, sig_pos, first=n == 0)
         if n < warm or (n - warm) % scene.eval_every:
             continue
         use = np.all(np.isfinite(ref.row_time), axis=1)  # (B,) three rows filled
@@ -353,32 +326,102 @@ def run_fair(
             if static
             else np.swapaxes(posterior_change_crlb(P_cv, rel, U), 1, 2)
         )
-        errs: dict[str, FloatArray] = {}
-        for name, p in preds.items():
-            pred = p.predict(U)
-            ok = np.isfinite(pred)
-            errs[name] = np.where(ok, pred, 0.0) - truth
-            res.ready[name] += np.sum(ok * w, axis=(1, 2))
-            variance = getattr(p, "predict_variance", None)
-            if variance is not None:
-                var = variance(U)
-                if name != "ekf":
-                    var = var * sigma[:, None, None] ** 2  # built with sigma 1
-                good = ok & np.isfinite(var) & (var > 0) & use[:, None, None]
-                z = np.where(good, errs[name] ** 2 / np.where(good, var, 1.0), 0.0)
-                res.nees_sum[name] += z.sum(axis=(1, 2))
-                res.nees_n[name] += good.sum(axis=(1, 2))
-        for ring, m in rings.items():
-            wm = w * m[None, :, None]
-            res.count[ring] += np.sum(np.broadcast_to(wm, truth.shape), axis=(1, 2))
-            res.sse_zero[ring] += np.sum(wm * truth**2, axis=(1, 2))
-            for bname, val in bounds.items():
-                with np.errstate(invalid="ignore"):  # inf bounds outside the samples
-                    term = np.where(wm > 0, wm * val, 0.0)
-                res.bound[(bname, ring)] += np.sum(term, axis=(1, 2))
-            for name, e in errs.items():
-                res.sse[(name, ring)] += np.sum(wm * e**2, axis=(1, 2))
+        errs = _score_estimators(res, preds, U, truth, w, use, sigma)
+        _accumulate_rings(res, rings, w, truth, bounds, errs)
     return res
+
+
+def _make_estimators(
+    estimators: Sequence[str], B: int, K: int, est_params: EstimatorParams, warm: int,
+    sigma: FloatArray,
+) -> dict[str, _Fed]:
+    """The estimators of :func:`run_fair`, by name."""
+    preds: dict[str, _Fed] = {}
+    for name in estimators:
+        if name == "rls":
+            preds[name] = RLSPredictor(
+                B, K, RLSParams(s_thr=est_params.s_thr, t_thr=est_params.t_thr)
+            )
+        elif name == "ekf":
+            preds[name] = _EKFInOpenLoop(B, K, warm, sigma)
+        else:
+            preds[name] = make_predictor(name, B, K, est_params, 1.0)
+    return preds
+
+
+def _empty_result(estimators: Sequence[str], B: int) -> FairResult:
+    """A :class:`FairResult` with zero sums for every ring, bound and estimator."""
+    res = FairResult()
+    zeros = np.zeros(B)
+    for ring in RINGS:
+        res.count[ring] = zeros.copy()
+        res.sse_zero[ring] = zeros.copy()
+        for bname in BOUNDS:
+            res.bound[(bname, ring)] = zeros.copy()
+        for name in estimators:
+            res.sse[(name, ring)] = zeros.copy()
+    for name in estimators:
+        res.ready[name] = zeros.copy()
+        res.nees_sum[name] = zeros.copy()
+        res.nees_n[name] = zeros.copy()
+    return res
+
+
+def _cv_bound_step(
+    P_cv: FloatArray, F: FloatArray, Q: FloatArray, rel: FloatArray, true_rng: FloatArray,
+    sig_pos: FloatArray, *, first: bool,
+) -> FloatArray:
+    """One step of the constant-velocity posterior bound: predict (not at the first step),
+    then the information of this step's ranges."""
+    B, K = rel.shape[:2]
+    if not first:
+        P_cv = F @ P_cv @ F.T + Q
+    H = np.zeros((B, K, 6))
+    H[..., :3] = rel / true_rng[..., None]
+    PH = np.einsum("bkij,bkj->bki", P_cv, H)
+    S = np.einsum("bki,bki->bk", H, PH) + sig_pos[:, None] ** 2
+    out: FloatArray = P_cv - np.einsum("bki,bkj->bkij", PH, PH) / S[..., None, None]
+    return out
+
+
+def _score_estimators(
+    res: FairResult, preds: dict[str, _Fed], U: FloatArray, truth: FloatArray, w: FloatArray,
+    use: NDArray[np.bool_], sigma: FloatArray,
+) -> dict[str, FloatArray]:
+    """Each estimator's errors on this sample (not ready: predicts zero), readiness and NEES."""
+    errs: dict[str, FloatArray] = {}
+    for name, p in preds.items():
+        pred = p.predict(U)
+        ok = np.isfinite(pred)
+        errs[name] = np.where(ok, pred, 0.0) - truth
+        res.ready[name] += np.sum(ok * w, axis=(1, 2))
+        variance = getattr(p, "predict_variance", None)
+        if variance is not None:
+            var = variance(U)
+            if name != "ekf":
+                var = var * sigma[:, None, None] ** 2  # built with sigma 1
+            good = ok & np.isfinite(var) & (var > 0) & use[:, None, None]
+            z = np.where(good, errs[name] ** 2 / np.where(good, var, 1.0), 0.0)
+            res.nees_sum[name] += z.sum(axis=(1, 2))
+            res.nees_n[name] += good.sum(axis=(1, 2))
+    return errs
+
+
+def _accumulate_rings(
+    res: FairResult, rings: dict[str, NDArray[np.bool_]], w: FloatArray, truth: FloatArray,
+    bounds: dict[str, FloatArray], errs: dict[str, FloatArray],
+) -> None:
+    """Add this sample's squared errors, zero-prediction errors and bounds per ring."""
+    for ring, m in rings.items():
+        wm = w * m[None, :, None]
+        res.count[ring] += np.sum(np.broadcast_to(wm, truth.shape), axis=(1, 2))
+        res.sse_zero[ring] += np.sum(wm * truth**2, axis=(1, 2))
+        for bname, val in bounds.items():
+            with np.errstate(invalid="ignore"):  # inf bounds outside the samples
+                term = np.where(wm > 0, wm * val, 0.0)
+            res.bound[(bname, ring)] += np.sum(term, axis=(1, 2))
+        for name, e in errs.items():
+            res.sse[(name, ring)] += np.sum(wm * e**2, axis=(1, 2))
 
 
 def bootstrap_ratio(

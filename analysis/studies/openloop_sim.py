@@ -59,6 +59,7 @@ from ephemeral.estimator import (
 
 __all__ = [
     "PREDICTORS",
+    "BaselineParams",
     "OpenLoopResult",
     "SceneParams",
     "Trajectories",
@@ -317,6 +318,22 @@ def _mp_analytic(
     return bias, var, np.broadcast_to(crlb, var.shape)
 
 
+@dataclass(frozen=True)
+class BaselineParams:
+    """Parameters of the open-loop baselines; None keeps each one's default.
+
+    Attributes
+    ----------
+    rls : RLSParams or None
+        The RLS predictor's (window threshold in m, timeout in s, forgetting).
+    filter : RangeFilterParams or None
+        The range-only EKF's (range noise std in m, process noise, displacement error).
+    """
+
+    rls: RLSParams | None = None
+    filter: RangeFilterParams | None = None
+
+
 def run_openloop(
     rng: np.random.Generator,
     traj: Trajectories,
@@ -325,8 +342,7 @@ def run_openloop(
     sigma_range: FloatArray | float,
     *,
     predictors: tuple[str, ...] = PREDICTORS,
-    rls_params: RLSParams | None = None,
-    filter_params: RangeFilterParams | None = None,
+    baselines: BaselineParams | None = None,
     sigma_disp: FloatArray | float = 0.0,
     candidates: FloatArray | None = None,
     sensor: RangeSensorParams | None = None,
@@ -347,9 +363,9 @@ def run_openloop(
         White range noise std per agent, m.
     predictors : tuple of str
         Any of "mp", "rls", "ekf".
-    rls_params, filter_params : optional
-        Baseline parameters (defaults: ``s_thr``, ``t_thr`` copied from ``est_params``; the
-        EKF's range noise is each agent's ``sigma_range``, floor 0.01 m).
+    baselines : BaselineParams, optional
+        Parameters of the RLS and EKF baselines (defaults: ``s_thr``, ``t_thr`` copied from
+        ``est_params``; the EKF's range noise is each agent's ``sigma_range``, floor 0.01 m).
     sigma_disp : float or array_like, shape (B,)
         White per-step, per-axis displacement error std, m.
     candidates : ndarray, shape (C, 3), optional
@@ -385,7 +401,9 @@ def run_openloop(
     n_steps, B, K = traj.p_nb.shape[0], traj.p_nb.shape[1], traj.p_nb.shape[2]
     sigma = np.broadcast_to(np.asarray(sigma_range, dtype=float), (B,))
     s_du = np.broadcast_to(np.asarray(sigma_disp, dtype=float), (B,))
-    rls_p = rls_params or RLSParams(s_thr=est_params.s_thr, t_thr=est_params.t_thr)
+    base = baselines if baselines is not None else BaselineParams()
+    filter_params = base.filter
+    rls_p = base.rls or RLSParams(s_thr=est_params.s_thr, t_thr=est_params.t_thr)
     f_p = filter_params or RangeFilterParams()
     res = OpenLoopResult()
     keys = (*predictors, "mp_analytic", "mp_bias", "mp_noise") if "mp" in predictors else predictors

@@ -219,14 +219,7 @@ def _observe_numpy(
     idx = state.n_obs
     arrays = {name: getattr(state, name) for name in _FIELDS}  # read-only, shared until changed
 
-    # (1) ageing
-    if params.max_age is not None:
-        expired = state.filled & (t_arr[:, None] - state.row_time > params.max_age)
-        if expired.any():
-            for name, empty in _EMPTY_ROW.items():
-                old = arrays[name]
-                sel = expired.reshape(expired.shape + (1,) * (old.ndim - 2))
-                arrays[name] = np.where(sel, empty, old)
+    _expire_rows(arrays, state, params, t_arr)  # (1) ageing
 
     # (2)-(3) accumulate the window
     has_snap = np.isfinite(state.t0)
@@ -281,25 +274,49 @@ def _observe_numpy(
     # (2), (3), (4) snapshots
     timeout = has_snap & ~written & (t_arr - state.t0 > params.t_thr)
     snap = ~has_snap | written | timeout
-    snap_k = snap[:, None]
-    arrays.update(
-        t0=np.where(snap, t_arr, state.t0),
-        d0=np.where(snap_k, r, state.d0),
-        u=np.where(snap_k, 0.0, u),
-        snap_idx=np.where(snap, idx, state.snap_idx),
-        t_last=t_arr.copy(),
-        n_obs=idx + 1,
-        ref=np.where(snap_k, r, ref),
-        acc_n=np.where(snap_k, np.isfinite(r).astype(np.float64), acc[0]),
-        acc_s=np.where(snap_k, 0.0, acc[1]),
-        acc_s2=np.where(snap_k, 0.0, acc[2]),
-        acc_y=np.where(snap_k, 0.0, acc[3]),
-        acc_sy=np.where(snap_k, 0.0, acc[4]),
-    )
+    arrays.update(_snapshot_fields(state, snap, t_arr, r, u, ref, acc))
     geo = basis_geometry(arrays["M"], arrays["row_end"])
     full, similar, unusable = three_row_flags(arrays["M"], arrays["row_time"], params, geo)
     arrays["ready"] = full & ~similar & ~unusable
     return _trusted_state(arrays), written
+
+
+def _expire_rows(
+    arrays: dict[str, NDArray[np.generic]], state: EstimatorState, params: EstimatorParams,
+    t_arr: _Array,
+) -> None:
+    """Empty, in ``arrays``, the rows older than ``params.max_age`` (step 0 of observe)."""
+    if params.max_age is None:
+        return
+    expired = state.filled & (t_arr[:, None] - state.row_time > params.max_age)
+    if expired.any():
+        for name, empty in _EMPTY_ROW.items():
+            old = arrays[name]
+            sel = expired.reshape(expired.shape + (1,) * (old.ndim - 2))
+            arrays[name] = np.where(sel, empty, old)
+
+
+def _snapshot_fields(
+    state: EstimatorState, snap: NDArray[np.bool_], t_arr: _Array, r: _Array, u: _Array,
+    ref: _Array, acc: tuple[_Array, _Array, _Array, _Array, _Array],
+) -> dict[str, NDArray[np.generic]]:
+    """The window fields after this reading: a new snapshot where ``snap``, else grown."""
+    idx = state.n_obs
+    snap_k = snap[:, None]
+    return {
+        "t0": np.where(snap, t_arr, state.t0),
+        "d0": np.where(snap_k, r, state.d0),
+        "u": np.where(snap_k, 0.0, u),
+        "snap_idx": np.where(snap, idx, state.snap_idx),
+        "t_last": t_arr.copy(),
+        "n_obs": idx + 1,
+        "ref": np.where(snap_k, r, ref),
+        "acc_n": np.where(snap_k, np.isfinite(r).astype(np.float64), acc[0]),
+        "acc_s": np.where(snap_k, 0.0, acc[1]),
+        "acc_s2": np.where(snap_k, 0.0, acc[2]),
+        "acc_y": np.where(snap_k, 0.0, acc[3]),
+        "acc_sy": np.where(snap_k, 0.0, acc[4]),
+    }
 
 
 def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:

@@ -46,7 +46,7 @@ def _hover_blocks(n_agents: int, h: float, seconds: float, rng: np.random.Genera
         px, d = flowdeck_measure(np.zeros((m, n_agents, 3)), np.zeros((m, n_agents, 3)),
                                  np.full((m, n_agents), h), np.ones((m, n_agents)), DECK, rng)
         vel = flow_velocity(px, d, gyr[ks], DECK)
-        dr, fs = fuse_flow(dr, fs, acc, gyr, DT, vel, d, DECK, noise)
+        dr, fs = fuse_flow(dr, fs, (acc, gyr), DT, vel, d, DECK, noise)
     return dr, fs
 
 
@@ -112,10 +112,10 @@ def test_splitting_a_block_changes_nothing() -> None:
     dist = rng.uniform(0.5, 2.0, (len(ks), n))
     dr0 = init_dead_reckoning(np.zeros((n, 3)), np.zeros((n, 3)))
     fs0 = init_flow_fusion((n,), noise)
-    whole, fs_w = fuse_flow(dr0, fs0, acc, gyr, DT, vel, dist, DECK, noise)
+    whole, fs_w = fuse_flow(dr0, fs0, (acc, gyr), DT, vel, dist, DECK, noise)
     m1 = len(flow_schedule(0, 29, per))
-    half, fs_h = fuse_flow(dr0, fs0, acc[:29], gyr[:29], DT, vel[:m1], dist[:m1], DECK, noise)
-    half, fs_h = fuse_flow(half, fs_h, acc[29:], gyr[29:], DT, vel[m1:], dist[m1:], DECK, noise)
+    half, fs_h = fuse_flow(dr0, fs0, (acc[:29], gyr[:29]), DT, vel[:m1], dist[:m1], DECK, noise)
+    half, fs_h = fuse_flow(half, fs_h, (acc[29:], gyr[29:]), DT, vel[m1:], dist[m1:], DECK, noise)
     for name in ("R_OB", "v_O", "p_O", "disp", "accel_bias"):
         assert np.array_equal(getattr(whole, name), getattr(half, name)), name
     assert np.array_equal(fs_w.P_h, fs_h.P_h) and fs_w.clock == fs_h.clock == 58
@@ -130,8 +130,8 @@ def test_backends_agree() -> None:
     vel, dist = 0.1 * rng.standard_normal((m, 3, 2)), rng.uniform(0.5, 2.0, (m, 3))
     dr0 = init_dead_reckoning(np.zeros((3, 3)), np.zeros((3, 3)))
     fs0 = init_flow_fusion((3,), noise)
-    a, _ = fuse_flow(dr0, fs0, acc, gyr, DT, vel, dist, DECK, noise, backend="numba")
-    b, _ = fuse_flow(dr0, fs0, acc, gyr, DT, vel, dist, DECK, noise, backend="numpy")
+    a, _ = fuse_flow(dr0, fs0, (acc, gyr), DT, vel, dist, DECK, noise, backend="numba")
+    b, _ = fuse_flow(dr0, fs0, (acc, gyr), DT, vel, dist, DECK, noise, backend="numpy")
     np.testing.assert_allclose(a.v_O, b.v_O, atol=1e-9)
     np.testing.assert_allclose(a.disp, b.disp, atol=1e-9)
 
@@ -144,7 +144,7 @@ def test_invalid_readings_leave_pure_dead_reckoning_and_grow_the_covariance() ->
     dr0 = init_dead_reckoning(np.zeros((2, 3)), np.zeros((2, 3)))
     fs0 = init_flow_fusion((2,), noise)
     nan_v, nan_d = np.full((4, 2, 2), np.nan), np.full((4, 2), np.nan)
-    fused, fs = fuse_flow(dr0, fs0, acc, gyr, DT, nan_v, nan_d, DECK, noise)
+    fused, fs = fuse_flow(dr0, fs0, (acc, gyr), DT, nan_v, nan_d, DECK, noise)
     plain = dead_reckon(dr0, acc, gyr, DT)
     np.testing.assert_allclose(fused.v_O, plain.v_O, atol=1e-12)
     np.testing.assert_allclose(fused.disp, plain.disp, atol=1e-12)
@@ -158,7 +158,7 @@ def test_wrong_update_count_is_rejected_and_leaves_the_state() -> None:
     fs0 = init_flow_fusion((1,), noise)
     acc, gyr = np.tile([0.0, 0.0, 9.81], (10, 1, 1)), np.zeros((10, 1, 3))
     with pytest.raises(ShapeError, match="2 updates"):
-        fuse_flow(dr0, fs0, acc, gyr, DT, np.zeros((3, 1, 2)), np.ones((3, 1)), DECK, noise)
+        fuse_flow(dr0, fs0, (acc, gyr), DT, np.zeros((3, 1, 2)), np.ones((3, 1)), DECK, noise)
     assert fs0.clock == 0
     with pytest.raises(ValueError, match="whole number"):
         samples_per_update(0.003, DECK)
