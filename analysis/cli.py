@@ -15,7 +15,8 @@ bench       speed of the closed loop, as JSON
 paper       regenerate papers/reproduction.md and its figures
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
-holds / fails and why, :mod:`analysis.report.claims_text`).
+holds / fails and why, :mod:`analysis.report.claims_text`); ``simulate`` writes them to stderr,
+so that its stdout stays JSON lines.
 
 Bad input (unknown scenario or key, malformed TOML, non-positive duration, an output path
 that is a file) gives a one-line error on stderr and exit status 2, never a traceback.
@@ -100,11 +101,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         atomic_write_text(stage / "summary.json", dumps_json(summary))
     for row in rows:
         print(dumps_json({k: v for k, v in row.items() if k != "config"}, indent=None))
-    print("\nThe seed's claims, in plain words:")
+    # stdout stays JSON lines for scripts; the words for the reader go to stderr
+    print("The seed's claims, in plain words:", file=sys.stderr)
     for row in rows:
-        print("\n".join(run_lines(row)))
+        print("\n".join(run_lines(row)), file=sys.stderr)
     print(f"wrote {out_path / 'summary.json'}, {out_path / 'run.npz'} and the figures "
-          f"{cfg.name}_*.png")
+          f"{cfg.name}_*.png", file=sys.stderr)
     return 0
 
 

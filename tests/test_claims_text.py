@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -165,13 +166,16 @@ def test_bad_arguments_are_rejected() -> None:
         Verdict("compact", "maybe", "")
 
 
-def test_simulate_prints_the_claims_in_plain_words(
+def test_simulate_prints_the_claims_in_plain_words_on_stderr(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["simulate", "--scenario", "aerial-a", "--drones", "3", "--duration", "3",
             "--set", "timing.hover_time=0.5", "--out", str(tmp_path / "o"), "--no-progress"]
     assert main(argv) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    for line in captured.out.splitlines():
+        json.loads(line)  # stdout stays JSON lines; the words go to stderr
+    out = captured.err
     assert "aerial-a, 3 drones, seed 1:" in out
     for claim in CLAIMS:
         assert f"  {claim}: " in out
