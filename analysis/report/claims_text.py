@@ -219,6 +219,8 @@ def judge_run(row: Row) -> list[Verdict]:
     Returns
     -------
     list of Verdict
+        A run with a crash (``n_crashed`` > 0) fails every claim; one with a contact
+        (``n_contacts`` > 0) fails "no collision" and "violations brief".
 
     Raises
     ------
@@ -227,7 +229,24 @@ def judge_run(row: Row) -> list[Verdict]:
         ``dist_ok_fraction``, ``longest_violation``, ``radius_thr``,
         ``centroid_target_error``).
     """
-    return [judge(row) for judge in _JUDGES]
+    verdicts = [judge(row) for judge in _JUDGES]
+    crashed = int(row.get("n_crashed") or 0)
+    contacts = int(row.get("n_contacts") or 0)
+    if crashed:  # a drone on the ground fails every claim of the seed
+        when = ", ".join(_s(float(t)) for _, t in (row.get("crash_times") or [])[:3])
+        why = f"{crashed} drone(s) crashed into the ground" + (f" (at {when})" if when else "")
+        return [Verdict(v.claim, "fails", why) for v in verdicts]
+    if contacts:  # drones that touched collided, however briefly
+        first = row.get("first_contact_time")
+        why = f"{contacts} contact(s) closer than 2 r_drone" + (
+            f", first at {_s(float(first))}" if first is not None else ""
+        )
+        return [
+            Verdict(v.claim, "fails", why) if v.claim in ("no collision", "violations brief")
+            else v
+            for v in verdicts
+        ]
+    return verdicts
 
 
 def run_label(row: Row) -> str:

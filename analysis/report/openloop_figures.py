@@ -62,13 +62,11 @@ def _figure() -> tuple[Any, Any]:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    import matplotlib.pyplot as plt
+    """Write with the toolkit's figure style (:func:`analysis.report.style.save_figure`)."""
+    from analysis.report.style import save_figure
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 #: Estimators drawn in the error-vs-noise figure (the CSV holds all of them).

@@ -180,3 +180,21 @@ def test_simulate_prints_the_claims_in_plain_words_on_stderr(
     for claim in CLAIMS:
         assert f"  {claim}: " in out
     assert "compact: not judged" in out  # 3 s is shorter than the 20 s settling window
+
+
+def test_a_crash_fails_every_claim_and_a_contact_the_collision_claims() -> None:
+    from analysis.report.claims_text import judge_run
+
+    good = {"min_distance": 0.9, "dist_thr": 0.28, "dist_ok_fraction": 1.0,
+            "longest_violation": 0.0, "radius_thr": 2.4, "radius_ok_fraction": 1.0,
+            "max_radius_settled": 2.0, "settle_time": 5.0, "centroid_target_error": 0.3,
+            "settle_window": 20.0, "r_tar": 1.0, "t_hold": 10.0, "tau": 1.0,
+            "duration": 60.0, "robustness": {"target_holding": 0.7}}
+    assert all(v.status == "holds" for v in judge_run(good))
+    crashed = judge_run({**good, "n_crashed": 1, "crash_times": [[2, 31.5]]})
+    assert all(v.status == "fails" and "crashed" in v.reason for v in crashed)
+    touched = {v.claim: v for v in judge_run({**good, "n_contacts": 1,
+                                              "first_contact_time": 4.2})}
+    assert touched["no collision"].status == "fails"
+    assert touched["violations brief"].status == "fails"
+    assert touched["compact"].status == "holds"
