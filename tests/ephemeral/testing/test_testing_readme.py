@@ -44,8 +44,21 @@ def test_readme_testing_example_prints_the_counterexample_it_shows() -> None:
     assert "[FAIL]" in out  # the broken predictor is caught
 
 
+def _verdicts(lines: list[str]) -> list[str]:
+    """The summary and the per-property verdict lines (not the shrunk values)."""
+    return [ln for ln in lines if ln.startswith("IgnoresLastChannel") or "[FAIL]" in ln
+            or "[PASS]" in ln]
+
+
 def test_demo_fails_exactly_the_channel_properties() -> None:
+    """The demo fails the same properties as the notes say, each with a counterexample that
+    names a channel. The shrunk values themselves are not compared: Hypothesis seeds its
+    search with literals of the imported modules, so the same seed can shrink to another
+    equally small example when the code base changes."""
     notes = (ROOT / "papers" / "testing_notes.md").read_text(encoding="utf-8")
     printed = re.search(r"```text\n(IgnoresLastChannel: .*?)```", notes, re.S)
     assert printed is not None
-    assert _stable(_fresh_python("-m", "ephemeral.testing.demo")) == _stable(printed.group(1))
+    out = _stable(_fresh_python("-m", "ephemeral.testing.demo"))
+    assert _verdicts(out) == _verdicts(_stable(printed.group(1)))
+    assert sum("counterexample:" in ln for ln in out) == 2
+    assert any("channel" in ln and "predicted" in ln for ln in out)
