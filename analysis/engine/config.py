@@ -335,14 +335,22 @@ class PredictorSection:
         ``"rls"``: forgetting factor per window, in (0, 1].
     static_q_rate : float
         ``"ekf-static"``: random-walk density of a "static" neighbour, m^2/s, >= 0.
+    filter_ready_std : float
+        ``"ekf"`` / ``"ukf"`` / ``"ekf-shared"``: a channel is used once its position std
+        (largest axis) is below this, m, > 0; elsewhere the agent's own M/P basis decides.
     """
 
     q_acc: float = 0.5
     shared_sigma_du: float = 0.005
     rls_forgetting: float = 0.8
     static_q_rate: float = 0.02
+    filter_ready_std: float = 1.0
 
     def __post_init__(self) -> None:
+        if not self.filter_ready_std > 0:
+            raise ConfigError(
+                f"predictor.filter_ready_std must be > 0 m, got {self.filter_ready_std}"
+            )
         for name in ("q_acc", "shared_sigma_du", "static_q_rate"):
             value = getattr(self, name)
             if not (value >= 0 and value < float("inf")):

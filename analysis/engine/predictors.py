@@ -507,6 +507,7 @@ def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
             sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
             q_acc=cfg.predictor.q_acc,
             sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
+            ready_std=cfg.predictor.filter_ready_std,
         )
         return RelativeCVPredictor(
             n_agents, n_channels, cfg.estimator_params(), params, kind=kind, shared=shared

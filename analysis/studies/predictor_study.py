@@ -46,6 +46,7 @@ __all__ = [
     "full_plan",
     "grid_cells",
     "quick_plan",
+    "ready_fraction",
     "run_predictor_study",
     "study_point",
 ]
@@ -402,3 +403,57 @@ def run_predictor_study(
                "tuned": best, "cells": cells, "provenance": provenance()}
     out.write_text("study.json", dumps_json(summary, indent=1))
     return summary
+
+
+class _Recording:
+    """A predictor that passes everything through and notes its readiness at every tick."""
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+        self.ready_log: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:  # n_agents, n_channels, share_odometry, ...
+        return getattr(self._inner, name)
+
+    def observe(self, t: float, ranges: Any, du: Any) -> None:
+        self._inner.observe(t, ranges, du)
+
+    @property
+    def ready(self) -> Any:
+        r = self._inner.ready
+        self.ready_log.append(float(np.mean(r)))
+        return r
+
+    def predict(self, candidates: Any) -> Any:
+        return self._inner.predict(candidates)
+
+
+def ready_fraction(
+    overrides: dict[str, Any], seeds: Sequence[int], *, skip: float = 1.0 / 3.0
+) -> float:
+    """Share of agent-ticks at which the external predictor was ready (so it, not the agent's
+    own M/P basis, decided), after the first ``skip`` of the run.
+
+    Examples
+    --------
+    >>> ready_fraction({"search.predictor": "oracle", "timing.duration": 2.0}, [1])
+    1.0
+    """
+    from analysis.engine import predictors as registry
+
+    cfg = apply_overrides(load_scenario("aerial-a"), overrides)
+    name = cfg.search.predictor
+    factory = registry.PREDICTORS[name]
+    made: list[_Recording] = []
+
+    def recording(c: Any, b: int, k: int) -> Any:
+        made.append(_Recording(factory(c, b, k)))
+        return made[-1]
+
+    registry.PREDICTORS[name] = recording
+    try:
+        simulate(cfg, seeds=list(seeds))
+    finally:
+        registry.PREDICTORS[name] = factory
+    log = made[0].ready_log
+    return float(np.mean(log[int(len(log) * skip) :]))
