@@ -51,7 +51,7 @@ from dynamics.sensors import (
     range_measure,
 )
 from ephemeral.agent import AgentDecision, AgentObservation, AgentPolicy, AgentState, agent_step
-from ephemeral.predictors import OraclePredictor, Prediction
+from ephemeral.predictors import Prediction
 
 __all__ = [
     "Command",
@@ -242,11 +242,12 @@ def _prediction(ctx: LoopContext, ls: LoopState, reading: Reading, du: FloatArra
     pred = ctx.predictor
     if pred is None:
         return None
-    if isinstance(pred, OraclePredictor):
+    set_geometry = getattr(pred, "set_geometry", None)
+    if set_geometry is not None:  # a predictor told the true geometry (the oracle)
         pos = ls.quad.pos
         tgt = np.broadcast_to(reading.target, (ctx.n_runs, ctx.n_drones, 1, 3))
         p_ch = np.concatenate([pos[:, ctx.others, :], tgt], axis=2)
-        pred.set_geometry(pos.reshape(ctx.n_agents, 3), p_ch.reshape(ctx.n_agents, -1, 3))
+        set_geometry(pos.reshape(ctx.n_agents, 3), p_ch.reshape(ctx.n_agents, -1, 3))
     if getattr(pred, "shared", False):  # neighbours tell their own displacement (UWB swarms)
         own = du.reshape(ctx.n_runs, ctx.n_drones, 3)
         still = np.zeros((ctx.n_runs, ctx.n_drones, 1, 3))  # the target does not move

@@ -547,6 +547,34 @@ def _section_speed(fig: Path) -> list[str]:
     return lines
 
 
+def _section_predictors(fig: Path) -> list[str]:
+    """Section 4b: which estimator a flock should fly (the predictor study)."""
+    study = _load(fig / "predictors" / "study.json")
+    lines = ["## 4b. Which estimator should a flock fly", ""]
+    if study is None:
+        return [*lines, "(the predictor study has not been run)", ""]
+    cells = [c for c in study["cells"] if c["n_drones"] == 9 and c["noise"] == "white"]
+    lines += [
+        "`python -m analysis predictors --out papers/figures/predictors`: every predictor tuned "
+        "with the same budget on other seeds, then flown on ten seeds per cell; the reasons "
+        "and the readiness of each filter are in `predictors_notes.md`. 9 drones, white "
+        "range noise, median radius_ok (10-90 % band):",
+        "",
+        "| predictor | " + " | ".join(f"sigma {s:g} m" for s in
+                                        sorted({c["sigma"] for c in cells})) + " |",
+        "|---|" + "---|" * len({c["sigma"] for c in cells}),
+    ]
+    for name in dict.fromkeys(c["predictor"] for c in cells):
+        row = sorted((c["sigma"], c) for c in cells if c["predictor"] == name)
+        vals = " | ".join(
+            f"{c['radius_ok_fraction_median']:.3f} [{c['radius_ok_fraction_p10']:.3f}, "
+            f"{c['radius_ok_fraction_p90']:.3f}]" for _, c in row
+        )
+        lines.append(f"| {name} | {vals} |")
+    lines += ["", "![predictors](figures/predictors/predictors.png)", ""]
+    return lines
+
+
 def _section_findings(papers: Path) -> list[str]:
     """Section 7: a link to the findings index (kept once, in ``papers/README.md``)."""
     return [
@@ -570,6 +598,7 @@ def write_reproduction(papers: Path, *, out: OutputDir | None = None) -> Path:
         *_section_defaults(),
         *_section_mitigations(fig),
         *_section_curves(papers, fig),
+        *_section_predictors(fig),
         *_section_formal(fig),
         *_section_speed(fig),
         *_section_findings(papers),
