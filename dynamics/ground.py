@@ -193,6 +193,8 @@ def apply_ground(
         raise ShapeError(
             f"pos_path_W must have shape (n_steps,) + {(*shape, 3)}, found {path.shape}"
         )
+    if path[..., 2].min() > ground.z_ground and not ground.crashed.any():
+        return ground, quad  # nothing touched the ground: the usual case, kept cheap
     hit, k = first_below(path[..., 2], ground.z_ground)
     new = hit & ~ground.crashed
     crashed = ground.crashed | new

@@ -19,6 +19,7 @@ module:
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Final
 
 import numpy as np
@@ -83,10 +84,18 @@ def _slices(policy: AgentPolicy, state: AgentState, t: FloatArray) -> tuple[
     return now, before
 
 
+@lru_cache(maxsize=16)
+def _all_true(n: int) -> BoolArray:
+    """A read-only all-True mask of ``n`` agents (shared: the simultaneous schedule's)."""
+    out = np.ones(n, dtype=np.bool_)
+    out.flags.writeable = False
+    return out
+
+
 def active_agents(policy: AgentPolicy, state: AgentState, t: FloatArray) -> BoolArray:
     """(B,) bool: agents that act at ``t`` (s): all, or the slice owner under ``"cyclic"``."""
     if policy.schedule != "cyclic":
-        return np.ones(state.n_agents, dtype=np.bool_)
+        return _all_true(state.n_agents)
     now, _ = _slices(policy, state, t)
     return np.asarray(state.index == now % state.flock_size)
 
