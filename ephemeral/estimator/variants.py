@@ -639,8 +639,11 @@ def mp_unit_gradient(state: EstimatorState) -> tuple[FloatArray, FloatArray, Boo
     return g, np.where(ok[..., None, None], Ct, np.nan), usable
 
 
-class UnitNormMPPredictor:
+class UnitNormMPPredictor(MPPredictor):
     """``mp-unit``: the seed's three rows with unit-norm gradients (:func:`mp_unit_gradient`).
+
+    The state, the observation and the readiness are those of
+    :class:`ephemeral.predictors.MPPredictor`; only the prediction differs.
 
     Parameters
     ----------
@@ -660,34 +663,15 @@ class UnitNormMPPredictor:
         sigma_range: float = 0.0,
         curved: bool = False,
     ) -> None:
-        if not (np.isfinite(sigma_range) and sigma_range >= 0.0):
-            raise ValueError(f"sigma_range must be a finite number >= 0 m, got {sigma_range!r}")
-        self.params = params
-        self.sigma_range = float(sigma_range)
+        super().__init__(n_agents, n_channels, params, sigma_range)
         self.curved = curved
-        self.state: EstimatorState = init_state(n_agents, n_channels)
         self.last_ranges = np.full((n_agents, n_channels), np.nan)
-
-    @property
-    def n_agents(self) -> int:
-        """Batch size B."""
-        return self.state.n_agents
-
-    @property
-    def n_channels(self) -> int:
-        """Number of range channels K."""
-        return self.state.n_channels
 
     def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
         """Feed one reading (:func:`ephemeral.estimator.observe`); rejected input changes
         nothing."""
-        self.state, _ = observe(self.state, self.params, t, ranges, du)
+        super().observe(t, ranges, du)
         self.last_ranges = as_float_array("ranges", ranges).copy()
-
-    @property
-    def ready(self) -> BoolArray:
-        """(B,) bool: M is an accepted basis."""
-        return np.asarray(self.state.ready, dtype=np.bool_)
 
     def predict(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) predicted changes (:func:`gradient_change`), m; NaN where not ready."""
