@@ -22,7 +22,7 @@ skipped (outliers).
 The batched filters are pure functions over ``(..., 6)`` states; :class:`RelativeCVPredictor`
 holds them for B agents x K channels behind the :class:`ephemeral.predictors.Predictor`
 protocol. Both agree with filterpy's ``ExtendedKalmanFilter`` and ``UnscentedKalmanFilter``
-on the same model (``tests/test_relative_cv.py``).
+on the same model (``tests/analysis/baselines/test_relative_cv.py``).
 """
 
 from __future__ import annotations

@@ -472,8 +472,9 @@ def _section_formal(fig: Path) -> list[str]:
         lines += [
             "z3 (stage `proofs`), two agents, exact range predictions, the cost of Eqs. 16-17 with "
             "the literal flat floor (the ramp default is covered by the Hypothesis property in "
-            "`tests/test_section42.py`, not by z3); parameter ranges `GENERAL` (they contain the "
-            "authors' values); assumptions and the meaning of each counterexample in "
+            "`tests/ephemeral/decision/test_section42.py`, not by z3); parameter ranges "
+            "`GENERAL` (they contain the authors' values); assumptions and the meaning of each "
+            "counterexample in "
             "`formal_notes.md`:",
             "",
             "| claim | status | time [s] |",

@@ -7,7 +7,7 @@ the same order: channel sums run in channel order (as
 each term is formed as in :mod:`ephemeral.decision.costs`, and the terms are added in the order
 cohesion, separation, elevation, target, calm, obstacle. No fast-math (and no fused
 multiply-add), so the two paths give the same costs and the same argmin (tested in
-``tests/test_select_kernel.py``).
+``tests/ephemeral/decision/test_select_kernel.py``).
 
 numba is optional: this module imports it only inside :func:`get_kernel`.
 """

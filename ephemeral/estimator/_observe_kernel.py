@@ -9,8 +9,9 @@ same floating-point operations in the same order as the numpy paths: ``|u|`` is
 :func:`ephemeral.estimator.explore.basis_geometry`, cross products are formed as
 ``ephemeral.estimator.explore._cross``, and every P entry, weight and variance as in
 ``estimator._row_from_window``. No fast-math, so both paths give bit-identical results
-(tested in ``tests/test_observe_kernel.py``). The random draw of an exploration call is made
-by the caller, so the generator advances exactly as on the numpy path.
+(tested in ``tests/ephemeral/estimator/test_observe_kernel.py``). The random draw of an
+exploration call is made by the caller, so the generator advances exactly as on the numpy
+path.
 
 numba is optional: this module imports it only inside :func:`get_kernel` and
 :func:`get_exploration_kernel`.
