@@ -60,6 +60,7 @@ from ephemeral.bounds import (
     posterior_change_crlb,
 )
 from ephemeral.estimator import EstimatorParams, init_state, observe
+from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
 from ephemeral.estimator.variants import make_predictor
 
 __all__ = [
@@ -73,22 +74,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-ESTIMATORS = (
-    "mp-difference",
-    "mp-lsq",
-    "mp-unit",
-    "mp-unit-curved",
-    "wls",
-    "wls-unit",
-    "wls-unit-curved",
-    "wls-drift",
-    "wls-drift-unit",
-    "wls-drift-unit-curved",
-    "wls-transported",
-    "field",
-    "rls",
-    "ekf",
-)
+ESTIMATORS = (*VARIANT_NAMES, "rls", "ekf")  # the M/P family, then the baselines
 BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
 #: Candidate subsets: all 157, the 26 single steps of 0.07 m, the 26 full steps of 0.42 m.
 RINGS = ("all", "q0.07", "q0.42")
