@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from ephemeral.errors import ShapeError, as_float_array
 
@@ -59,6 +60,8 @@ def min_distance(p: ArrayLike) -> FloatArray:
     """
     arr = _positions(p, 2)
     n = arr.shape[-2]
+    if n > _TREE_ABOVE:
+        return _min_distance_tree(arr)
     # one slice per agent against the agents after it: contiguous slices, no (..., N(N-1)/2, 3)
     # temporary; the squared distances are the same numbers as pair by pair
     best = np.full(arr.shape[:-2], np.inf)
@@ -66,6 +69,24 @@ def min_distance(p: ArrayLike) -> FloatArray:
         diff = arr[..., i + 1 :, :] - arr[..., i : i + 1, :]
         best = np.minimum(best, np.einsum("...j,...j->...", diff, diff).min(axis=-1))
     return np.asarray(np.sqrt(best))
+
+
+#: Flock size above which :func:`min_distance` finds the closest pairs with a k-d tree.
+_TREE_ABOVE = 128
+
+
+def _min_distance_tree(arr: FloatArray) -> FloatArray:
+    """:func:`min_distance` of large flocks: each drone's nearest other by a k-d tree
+    (:class:`scipy.spatial.cKDTree`, O(N log N) per configuration), the distance of that pair
+    then computed as in the pairwise loop (the same squared sum), so both give the same
+    minimum unless two pairs tie to the last bit."""
+    flat = arr.reshape(-1, *arr.shape[-2:])
+    best = np.empty(flat.shape[0])
+    for i, pts in enumerate(flat):
+        _, idx = cKDTree(pts).query(pts, k=2)
+        diff = pts[idx[:, 1]] - pts
+        best[i] = np.einsum("...j,...j->...", diff, diff).min()
+    return np.asarray(np.sqrt(best.reshape(arr.shape[:-2])))
 
 
 def centroid(p: ArrayLike) -> FloatArray:

@@ -94,6 +94,14 @@ class FlockSection:
         Metric neighbourhood radius, m.
     k : int
         Topological neighbourhood size.
+    channels : int or None
+        Neighbour channels per agent, 1 <= channels <= n_drones - 1, for flocks where an agent
+        hears only its nearest: each agent's radio links to the ``channels`` nearest drones
+        within ``range.max_range`` (true distance), and each link holds its channel while the
+        neighbour stays among them; a channel that changes neighbour is forgotten by the
+        estimator (:func:`ephemeral.agent.forget_agent_channels`). The neighbourhood rule then
+        picks ``H_i`` among the heard. None (default): every agent has a channel for each of
+        the ``n_drones - 1`` others, as in the seed.
     surface_z : float
         MARITIME only: world z of the surface, m; depth = surface_z - z.
     """
@@ -109,6 +117,7 @@ class FlockSection:
     neighbourhood: str = "global"
     r_h: float = 3.0
     k: int = 6
+    channels: int | None = None
     surface_z: float = 6.0
 
     def __post_init__(self) -> None:
@@ -147,6 +156,16 @@ class FlockSection:
             raise ConfigError(f"flock.r_h must be > 0 m, got {self.r_h}")
         if self.k < 1:
             raise ConfigError(f"flock.k must be >= 1, got {self.k}")
+        if self.channels is not None and not 1 <= self.channels <= self.n_drones - 1:
+            raise ConfigError(
+                f"flock.channels must be none or in [1, n_drones - 1 = {self.n_drones - 1}], "
+                f"got {self.channels}"
+            )
+
+    @property
+    def n_neighbour_channels(self) -> int:
+        """Neighbour channels per agent: ``channels`` or all ``n_drones - 1`` others."""
+        return self.n_drones - 1 if self.channels is None else self.channels
 
     @property
     def grid_spacing(self) -> float:
@@ -582,6 +601,11 @@ class SimConfig:
     authors: AuthorsSection = field(default_factory=AuthorsSection)
 
     def __post_init__(self) -> None:
+        if self.flock.channels is not None and self.search.predictor != "estimator":
+            raise ConfigError(
+                "flock.channels needs search.predictor = 'estimator' (the external predictors "
+                f"keep one channel per drone), got {self.search.predictor!r}"
+            )
         if self.authors.callback_hz is not None and self.range.pink_step_hz is not None:
             raise ConfigError(
                 "range.pink_step_hz must be unset when authors.callback_hz is set "
@@ -620,7 +644,7 @@ class SimConfig:
         return AgentPolicy(
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
-            layout=ChannelLayout(n_neighbours=f.n_drones - 1, n_targets=1),
+            layout=ChannelLayout(n_neighbours=f.n_neighbour_channels, n_targets=1),
             eps_q=s.eps_q,
             n_q=s.n_q,
             explore_sign=s.explore_sign,

@@ -78,7 +78,8 @@ def initial_state(ctx: LoopContext) -> LoopState:
     cfg, r, n = ctx.cfg, ctx.n_runs, ctx.n_drones
     hover_sp = np.broadcast_to(spawn_positions(cfg), (r, n, 3)).copy()
     quad = hover_state(hover_sp, cfg.vehicle)
-    rstate = range_init((r, n, n), ctx.range_params, ctx.streams.range)
+    n_ch = cfg.flock.n_neighbour_channels + 1  # neighbour channels, then the target
+    rstate = range_init((r, n, n_ch), ctx.range_params, ctx.streams.range)
     imu = None
     if cfg.odometry.source != "truth":
         flow = None
@@ -92,9 +93,10 @@ def initial_state(ctx: LoopContext) -> LoopState:
         llc=LLCState.zeros((r, n)),
         ranges=rstate,
         imu=imu,
-        agents=init_agent_state(r * n, n, flock_size=n),
+        agents=init_agent_state(r * n, n_ch, flock_size=n),
         ground=init_ground((r, n), z_ground=0.0),
         last_pos=quad.pos.copy(),
+        slots=None if cfg.flock.channels is None else np.full((r, n, n_ch - 1), -1, np.intp),
     )
 
 
@@ -152,7 +154,8 @@ def simulate(
         policy=cfg.agent_policy(),
         streams=Streams.for_seeds(seeds) if streams is None else streams,
         predictor=closed_loop_predictor(cfg, n_runs * n, n),
-        others=others_index(n),
+        # per-drone channel order; with flock.channels the links change and live in LoopState
+        others=others_index(n) if cfg.flock.channels is None else np.empty((n, 0), np.intp),
         n_runs=n_runs,
         n_drones=n,
         sub=cfg.timing.substeps,

@@ -20,7 +20,13 @@ from numpy.typing import NDArray
 from analysis.engine.config import SimConfig
 from analysis.engine.predictors import ExternalPredictor
 from analysis.engine.streams import Streams
-from analysis.engine.world import target_at, true_ranges, yaw_rotation
+from analysis.engine.world import (
+    channel_ranges,
+    heard_neighbours,
+    target_at,
+    true_ranges,
+    yaw_rotation,
+)
 from dynamics.dead_reckoning import (
     DeadReckoningState,
     calibrate_biases,
@@ -50,7 +56,15 @@ from dynamics.sensors import (
     range_advance,
     range_measure,
 )
-from ephemeral.agent import AgentDecision, AgentObservation, AgentPolicy, AgentState, agent_step
+from ephemeral.agent import (
+    AgentDecision,
+    AgentObservation,
+    AgentPolicy,
+    AgentState,
+    agent_step,
+    forget_agent_channels,
+)
+from ephemeral.decision import assign_channels
 from ephemeral.predictors import Prediction
 
 __all__ = [
@@ -70,6 +84,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -159,6 +174,9 @@ class LoopState:
         Which drones have crashed into the ground, when and where.
     last_pos : (R, N, 3) float
         True positions at the previous tick (ground-truth odometry), m.
+    slots : (R, N, c) int or None
+        With ``flock.channels``: the drone each neighbour channel carries (-1 = none); None
+        when every agent has a channel per other drone (:attr:`LoopContext.others`).
     """
 
     quad: QuadState
@@ -168,6 +186,7 @@ class LoopState:
     agents: AgentState
     ground: GroundState
     last_pos: FloatArray = field(repr=False)
+    slots: NDArray[np.intp] | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -178,6 +197,7 @@ class Reading:
     ranges: FloatArray  # (B, K) m
     z: FloatArray | None  # (B,) m: altitude (AERIAL-G) or depth (MARITIME)
     target: FloatArray  # (3,) m, world (for the oracle and the log)
+    changed: BoolArray | None = None  # (B, K) channels that changed neighbour (flock.channels)
 
 
 @dataclass(frozen=True)
@@ -206,11 +226,36 @@ def evolve(record: _LoopT, **changes: object) -> _LoopT:
     return new
 
 
+def _relink(ctx: LoopContext, ls: LoopState, target: FloatArray) -> tuple[
+    FloatArray, BoolArray, LoopState
+]:
+    """``flock.channels``: the heard neighbours into their channels; true ranges (R, N, c + 1),
+    the channels that changed neighbour (B, c + 1) and the state with the new links (a changed
+    channel's held reading is dropped: it belonged to the previous neighbour)."""
+    assert ls.slots is not None
+    r, n, c = ls.slots.shape
+    heard = heard_neighbours(ls.quad.pos, c, ctx.range_params.max_range)
+    slots, changed = assign_channels(ls.slots.reshape(r * n, c), heard.reshape(r * n, c))
+    changed_k = np.concatenate([changed, np.zeros((r * n, 1), dtype=np.bool_)], axis=1)
+    slots = slots.reshape(r, n, c)
+    rs = ls.ranges
+    if changed.any():
+        held = np.where(changed_k.reshape(rs.held.shape), np.nan, rs.held)
+        rs = RangeSensorState(corr=rs.corr, held=held, time_to_next=rs.time_to_next)
+    return channel_ranges(ls.quad.pos, target, slots), changed_k, evolve(ls, slots=slots,
+                                                                       ranges=rs)
+
+
 def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState]:
-    """Ranges (N-1 neighbours, then the target) and, off AERIAL-A, the vertical reading."""
+    """Ranges (N-1 neighbours, or the linked ones, then the target) and, off AERIAL-A, the
+    vertical reading."""
     cfg = ctx.cfg
     target = target_at(cfg, t)
-    true_r = true_ranges(ls.quad.pos, target, ctx.others)
+    changed = None
+    if ls.slots is None:
+        true_r = true_ranges(ls.quad.pos, target, ctx.others)
+    else:
+        true_r, changed, ls = _relink(ctx, ls, target)
     # a range reading is never negative (noise near contact would make it so)
     rp = ctx.range_params
     meas = np.maximum(range_measure(true_r, ls.ranges, rp, ctx.streams.range), 0.0)
@@ -220,7 +265,9 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
         height = altimeter_measure(ls.quad.pos[..., 2], cfg.altimeter, ctx.streams.altimeter)
         z = cfg.flock.surface_z - height if cfg.flock.case == "MARITIME" else height
         z = z.reshape(ctx.n_agents)
-    reading = Reading(t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target)
+    reading = Reading(
+        t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target, changed=changed
+    )
     return reading, evolve(ls, ranges=rstate)
 
 
@@ -265,8 +312,11 @@ def decide(
     obs = AgentObservation(
         t=np.full(ctx.n_agents, reading.t), ranges=reading.ranges, du=du, z=reading.z
     )
+    agents = ls.agents
+    if reading.changed is not None:  # channels that carry another neighbour start afresh
+        agents = forget_agent_channels(agents, reading.changed)
     before = ctx.streams.explore_draws()
-    decision, agents = agent_step(ls.agents, obs, ctx.policy, ctx.streams.explore, prediction)
+    decision, agents = agent_step(agents, obs, ctx.policy, ctx.streams.explore, prediction)
     ctx.streams.align_explore(ctx.streams.explore_draws() != before, ctx.n_agents)
     return decision, evolve(ls, agents=agents)
 

@@ -10,10 +10,13 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from analysis.engine.config import SimConfig
 
 __all__ = [
+    "channel_ranges",
+    "heard_neighbours",
     "others_index",
     "spawn_grid",
     "spawn_positions",
@@ -108,3 +111,72 @@ def yaw_rotation(yaw: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack(
         [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
     )
+
+
+def heard_neighbours(
+    pos: NDArray[np.float64], n_heard: int, max_range: float = np.inf
+) -> NDArray[np.intp]:
+    """The ``n_heard`` nearest other drones of each drone within ``max_range``, nearest first.
+
+    What each drone's radio hears (ground truth: by true distance, so a drone's noisy reading
+    never decides whether a link exists). A k-d tree per run (:class:`scipy.spatial.cKDTree`):
+    O(N log N) per run, no N x N array.
+
+    Parameters
+    ----------
+    pos : (R, N, 3) float
+        Positions, m, world frame.
+    n_heard : int
+        Links per drone, 1 <= n_heard <= N - 1.
+    max_range : float
+        Sensing range, m (> 0; ``inf`` = unlimited); drones farther away are not heard.
+
+    Returns
+    -------
+    (R, N, n_heard) int
+        Drone indices in the run, nearest first (ties by the tree's order), -1 padded where
+        fewer are in range.
+
+    Examples
+    --------
+    >>> p = np.array([[[0.0, 0, 0], [1.0, 0, 0], [5.0, 0, 0]]])
+    >>> heard_neighbours(p, 2, max_range=2.0).tolist()
+    [[[1, -1], [0, -1], [-1, -1]]]
+    """
+    r, n, _ = pos.shape
+    out = np.empty((r, n, n_heard), dtype=np.intp)
+    for run in range(r):  # one tree per run; the batch of runs is small at large N
+        _, idx = cKDTree(pos[run]).query(
+            pos[run], k=n_heard + 1, distance_upper_bound=max_range
+        )
+        # the first hit is the drone itself (distance 0) unless two drones coincide
+        idx = np.asarray(idx, dtype=np.intp)
+        own = idx == np.arange(n)[:, None]
+        drop = np.where(own.any(axis=1), np.argmax(own, axis=1), n_heard)
+        keep = np.arange(n_heard + 1)[None, :] != drop[:, None]
+        rows = idx[keep].reshape(n, n_heard)
+        out[run] = np.where(rows < n, rows, -1)
+    return out
+
+
+def channel_ranges(
+    pos: NDArray[np.float64], target: NDArray[np.float64], slots: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """True ranges ``(R, N, c + 1)`` of the neighbour channels ``slots``, then the target.
+
+    Parameters
+    ----------
+    pos : (R, N, 3) float
+        Positions, m, world frame.
+    target : (3,) float
+        Target position, m.
+    slots : (R, N, c) int
+        The drone each channel carries (-1 = none: NaN range).
+    """
+    safe = np.where(slots >= 0, slots, 0)
+    other = pos[np.arange(pos.shape[0])[:, None, None], safe]  # (R, N, c, 3)
+    diff = other - pos[..., :, None, :]
+    d = np.sqrt(np.einsum("...k,...k->...", diff, diff))
+    d = np.where(slots >= 0, d, np.nan)
+    l_t = np.linalg.norm(pos - target, axis=-1)[..., None]
+    return np.concatenate([d, l_t], axis=-1)

@@ -8,6 +8,7 @@
 hold rules, veto, schedule, backend); :mod:`ephemeral.presets` ships the toolkit's policies.
 """
 
+from ephemeral.agent.channels import forget_agent_channels
 from ephemeral.agent.policy import AgentPolicy
 from ephemeral.agent.sign import (
     EXPLORE_SIGNS,
@@ -40,6 +41,7 @@ __all__ = [
     "explore_away",
     "explore_step",
     "filter_ranges",
+    "forget_agent_channels",
     "hold_exploration",
     "init_agent_state",
     "neighbour_mask",

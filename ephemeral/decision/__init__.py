@@ -9,6 +9,7 @@ from ephemeral.decision.candidates import (
     select,
     select_linear,
 )
+from ephemeral.decision.channels import assign_channels
 from ephemeral.decision.costs import CostModel, CostWeights, equilibrium_distance, total_cost
 from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 
@@ -17,6 +18,7 @@ __all__ = [
     "CostModel",
     "CostWeights",
     "Selection",
+    "assign_channels",
     "candidate_set",
     "equilibrium_distance",
     "linear_change",

@@ -25,7 +25,7 @@ from ephemeral.estimator.state import (
     init_state,
 )
 
-__all__ = ["forget_rows", "observe"]
+__all__ = ["forget_channels", "forget_rows", "observe"]
 
 
 def _validate_observation(
@@ -372,3 +372,77 @@ def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
         sel = m.reshape(m.shape + (1,) * (old.ndim - 1))
         changes[f.name] = np.where(sel, getattr(empty, f.name), old)
     return replace(state, **changes)
+
+
+#: Per-channel fields of :class:`EstimatorState` and their value for a channel with no data.
+_CHANNEL_EMPTY: dict[str, float] = {
+    "P": np.nan,
+    "w_start": 0.0,
+    "w_end": 0.0,
+    "w_var": np.nan,
+    "d0": np.nan,
+    "ref": np.nan,
+    "acc_n": 0.0,
+    "acc_s": 0.0,
+    "acc_s2": 0.0,
+    "acc_y": 0.0,
+    "acc_sy": 0.0,
+}
+
+
+def forget_channels(state: EstimatorState, channels: ArrayLike) -> EstimatorState:
+    """Drop what the estimators learned about chosen range channels (a channel changed source).
+
+    A channel that starts to carry another neighbour (or none) must not mix that neighbour's
+    ranges with the previous one's: for every selected ``(agent, channel)`` its column of P
+    (all three rows) becomes unknown (NaN, with zero window weights and NaN variance), its
+    snapshot range and its least-squares sums of the open window are dropped. The rows of M,
+    the other channels and the agents' clocks are kept, so the basis stays ready and
+    :func:`predict` returns NaN for the channel until new rows carry it (the decision then
+    predicts no change for it, :func:`ephemeral.decision.select`). Entries outside
+    ``channels`` are returned bit for bit unchanged, and the state itself when nothing is
+    selected.
+
+    Parameters
+    ----------
+    state : EstimatorState
+        Batch of B agents, K channels.
+    channels : (B, K) array_like of bool
+        True for the channels to forget.
+
+    Returns
+    -------
+    EstimatorState
+
+    Raises
+    ------
+    ShapeError
+        If ``channels`` is not of shape (B, K).
+    ValueError
+        If ``channels`` is not boolean.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = EstimatorParams()
+    >>> s = init_state(1, 2)
+    >>> s, _ = observe(s, p, 0.0, [[5.0, 3.0]], np.zeros((1, 3)))
+    >>> s, _ = observe(s, p, 0.1, [[4.6, 3.4]], [[0.4, 0, 0]])
+    >>> np.round(forget_channels(s, [[False, True]]).P[0, 0], 6).tolist()
+    [-1.0, nan]
+    """
+    m = np.asarray(channels)
+    if m.shape != (state.n_agents, state.n_channels):
+        raise ShapeError(
+            f"channels must have shape ({state.n_agents}, {state.n_channels}), found {m.shape}"
+        )
+    if m.dtype != np.bool_:
+        raise ValueError(f"channels must be boolean, found dtype {m.dtype}")
+    if not m.any():
+        return state
+    arrays = {name: getattr(state, name) for name in _FIELDS}
+    per_row = m[:, None, :]
+    for name, empty in _CHANNEL_EMPTY.items():
+        old = arrays[name]
+        arrays[name] = np.where(per_row if old.ndim == 3 else m, empty, old)
+    return _trusted_state(arrays)
