@@ -59,7 +59,14 @@ from dynamics.quadrotor import hover_state
 from dynamics.sensors import range_init
 from ephemeral.agent import init_agent_state
 
-__all__ = ["initial_state", "others_index", "simulate", "spawn_grid", "target_at"]
+__all__ = [
+    "initial_state",
+    "loop_context",
+    "others_index",
+    "simulate",
+    "spawn_grid",
+    "target_at",
+]
 
 
 def _check_seeds(seeds: Sequence[int]) -> list[int]:
@@ -97,6 +104,26 @@ def initial_state(ctx: LoopContext) -> LoopState:
         ground=init_ground((r, n), z_ground=0.0),
         last_pos=quad.pos.copy(),
         slots=None if cfg.flock.channels is None else np.full((r, n, n_ch - 1), -1, np.intp),
+    )
+
+
+def loop_context(
+    cfg: SimConfig, seeds: Sequence[int], *, backend: str = "auto", streams: Streams | None = None
+) -> LoopContext:
+    """The fixed context of a run of ``cfg`` for ``seeds`` (see :func:`simulate`)."""
+    n_runs, n = len(seeds), cfg.flock.n_drones
+    return LoopContext(
+        cfg=cfg,
+        policy=cfg.agent_policy(),
+        streams=Streams.for_seeds(seeds) if streams is None else streams,
+        predictor=closed_loop_predictor(cfg, n_runs * n, n),
+        # per-drone channel order; with flock.channels the links change and live in LoopState
+        others=others_index(n) if cfg.flock.channels is None else np.empty((n, 0), np.intp),
+        n_runs=n_runs,
+        n_drones=n,
+        sub=cfg.timing.substeps,
+        dt=1.0 / cfg.timing.physics_hz,
+        backend=backend,
     )
 
 
@@ -148,20 +175,8 @@ def simulate(
     seeds = _check_seeds(seeds)
     wall0 = time.perf_counter()
     cfg = config
-    n_runs, n = len(seeds), cfg.flock.n_drones
-    ctx = LoopContext(
-        cfg=cfg,
-        policy=cfg.agent_policy(),
-        streams=Streams.for_seeds(seeds) if streams is None else streams,
-        predictor=closed_loop_predictor(cfg, n_runs * n, n),
-        # per-drone channel order; with flock.channels the links change and live in LoopState
-        others=others_index(n) if cfg.flock.channels is None else np.empty((n, 0), np.intp),
-        n_runs=n_runs,
-        n_drones=n,
-        sub=cfg.timing.substeps,
-        dt=1.0 / cfg.timing.physics_hz,
-        backend=backend,
-    )
+    n_runs = len(seeds)
+    ctx = loop_context(cfg, seeds, backend=backend, streams=streams)
     n_hover = round(cfg.timing.hover_time / ctx.dt_tick)
     n_ticks = round(cfg.timing.duration / ctx.dt_tick)
     every = cfg.timing.log_every
@@ -171,7 +186,7 @@ def simulate(
 
     ls = initial_state(ctx)
     hover_pos = ls.quad.pos.copy()
-    log = FlockLogger(times, n_runs, n)
+    log = FlockLogger(times, n_runs, ctx.n_drones)
     log.record(0, ls.quad, target_at(cfg, float(times[0])), None)
     bar = tqdm(total=n_hover + n_ticks, desc=cfg.name, disable=not progress, unit="step",
                leave=False)

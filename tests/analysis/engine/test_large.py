@@ -1,0 +1,118 @@
+"""Large flocks: neighbour channels that change (``flock.channels``) and a sensing range."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.engine.config import ConfigError, SimConfig, apply_overrides, load_scenario
+from analysis.engine.loop import initial_state, loop_context, simulate
+from analysis.engine.stages import evolve, sense
+from analysis.engine.world import heard_neighbours, others_index, true_ranges
+
+
+def _cfg(**over: object) -> SimConfig:
+    base: dict[str, object] = {
+        "timing.duration": 3.0, "timing.hover_time": 0.5, "flock.n_drones": 12,
+        "range.sigma": 0.0,
+    }  # fmt: skip
+    base.update(over)
+    return apply_overrides(load_scenario("aerial-a"), base)
+
+
+def _brute_heard(pos: np.ndarray, c: int, max_range: float) -> list[set[int]]:
+    """The c nearest others within max_range of each drone, from all pairwise distances."""
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    out = []
+    for row in d:
+        order = [int(j) for j in np.argsort(row, kind="stable")[:c] if row[j] <= max_range]
+        out.append(set(order))
+    return out
+
+
+@pytest.mark.parametrize("max_range", [np.inf, 3.0, 1.0])
+def test_heard_neighbours_are_the_nearest_in_range(max_range: float) -> None:
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0.0, 6.0, (2, 40, 3))
+    got = heard_neighbours(pos, 5, max_range)
+    for r in range(2):
+        want = _brute_heard(pos[r], 5, max_range)
+        for i in range(40):
+            ids = got[r, i][got[r, i] >= 0]
+            assert set(ids.tolist()) == want[i]
+            d = np.linalg.norm(pos[r, ids] - pos[r, i], axis=-1)
+            assert np.all(np.diff(d) >= 0.0)  # nearest first
+            assert np.all(got[r, i][len(ids):] == -1)  # padding only at the end
+
+
+def test_all_channels_without_range_limit_read_the_dense_ranges_permuted() -> None:
+    """channels = N - 1, unlimited range: every drone is heard at the first reading and keeps
+    its channel; each reading is the dense reading of the drone its channel carries."""
+    cfg = _cfg(**{"flock.channels": 11})
+    ctx = loop_context(cfg, [1, 2])
+    ls = initial_state(ctx)
+    rng = np.random.default_rng(0)
+    others = others_index(12)
+    for tick in range(4):
+        quad = evolve(ls.quad, pos=ls.quad.pos + rng.normal(0.0, 0.3, ls.quad.pos.shape))
+        ls = evolve(ls, quad=quad)
+        reading, ls = sense(ctx, ls, 0.1 * tick)
+        assert ls.slots is not None and reading.changed is not None
+        assert reading.changed[:, :-1].all() == (tick == 0)
+        assert not reading.changed.any() or tick == 0
+        dense = true_ranges(ls.quad.pos, reading.target, others).reshape(24, 12)
+        slots = ls.slots.reshape(24, 11)
+        me = np.arange(24) % 12
+        col = np.where(slots > me[:, None], slots - 1, slots)  # index among the others
+        np.testing.assert_array_equal(reading.ranges[:, :-1], dense[np.arange(24)[:, None], col])
+        np.testing.assert_array_equal(reading.ranges[:, -1], dense[:, -1])
+
+
+def test_limited_range_links_only_drones_in_range_and_rereads_a_changed_channel() -> None:
+    cfg = _cfg(**{"flock.channels": 3, "range.max_range": 2.0})
+    ctx = loop_context(cfg, [1])
+    ls = initial_state(ctx)
+    reading, ls = sense(ctx, ls, 0.0)
+    pos = ls.quad.pos[0]
+    assert ls.slots is not None
+    for i in range(12):
+        for s, j in enumerate(ls.slots[0, i]):
+            if j < 0:
+                assert np.isnan(reading.ranges[i, s])
+            else:
+                assert reading.ranges[i, s] == pytest.approx(np.linalg.norm(pos[j] - pos[i]))
+                assert reading.ranges[i, s] <= 2.0
+    # drone 0 jumps far away: its channels empty, and the channels that carried it change
+    far = ls.quad.pos.copy()
+    far[0, 0] += 50.0
+    before = ls.slots.copy()
+    reading, ls = sense(ctx, evolve(ls, quad=evolve(ls.quad, pos=far)), 0.1)
+    assert (ls.slots[0, 0] == -1).all() and np.isnan(reading.ranges[0, :-1]).all()
+    carried = before[0] == 0
+    assert carried.any()
+    assert reading.changed is not None
+    assert reading.changed.reshape(12, 4)[:, :-1][carried].all()
+    assert not (ls.slots[0] == 0).any()
+
+
+def test_flock_with_channels_flies_deterministically() -> None:
+    cfg = _cfg(**{"flock.channels": 4, "range.max_range": 4.0, "flock.neighbourhood":
+                  "topological", "flock.k": 3, "range.sigma": 0.05})  # fmt: skip
+    a = simulate(cfg, seeds=[1, 2])
+    b = simulate(cfg, seeds=[1, 2])
+    assert np.isfinite(a.positions).all()
+    np.testing.assert_array_equal(a.positions, b.positions)
+    assert not np.array_equal(a.positions[0], a.positions[1])
+    assert a.explored[:, a.times > 0].any()  # the agents do explore and decide
+
+
+def test_channels_config_is_validated() -> None:
+    with pytest.raises(ConfigError, match="flock.channels"):
+        _cfg(**{"flock.channels": 12})
+    with pytest.raises(ConfigError, match="flock.channels"):
+        _cfg(**{"flock.channels": 0})
+    with pytest.raises(ConfigError, match="search.predictor"):
+        _cfg(**{"flock.channels": 4, "search.predictor": "oracle"})
+    assert _cfg(**{"flock.channels": 4}).agent_policy().layout.n_neighbours == 4
+    assert _cfg().agent_policy().layout.n_neighbours == 11
