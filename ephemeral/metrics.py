@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ephemeral.errors import ShapeError, as_float_array
@@ -17,7 +19,10 @@ __all__ = [
     "centroid_target_error",
     "dist_threshold",
     "flock_radius",
+    "fragment_radii",
+    "fragments",
     "min_distance",
+    "neighbourhood_graph",
     "radius_threshold",
 ]
 
@@ -215,3 +220,137 @@ def radius_threshold(r_drone: float, n: int, factor: float, form: str = "seed") 
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
     exponent = -1.0 / 3.0 if form == "seed" else 1.0 / 3.0
     return float(factor * r_drone * float(n) ** exponent)
+
+
+def neighbourhood_graph(
+    p: ArrayLike,
+    rule: str = "global",
+    *,
+    r_h: float = np.inf,
+    k: int = 1,
+    channels: int | None = None,
+    max_range: float = np.inf,
+) -> csr_matrix:
+    """Who is in whose neighbourhood H_i, from true positions: a sparse directed graph.
+
+    Drone i hears the ``channels`` nearest others within ``max_range`` (all others in range
+    when None); its neighbourhood is all heard drones (``"global"``), those closer than
+    ``r_h`` (``"metric"``, Eq. 14) or the ``k`` nearest heard (``"topological"``). Computed by
+    a k-d tree (:class:`scipy.spatial.cKDTree`), never as an N x N array.
+
+    Parameters
+    ----------
+    p : array_like, shape (N, 3)
+        Positions, m, N >= 1.
+    rule : {"global", "metric", "topological"}
+    r_h : float
+        Metric radius, m (> 0).
+    k : int
+        Topological size (>= 1).
+    channels : int or None
+        Links per drone (>= 1); None: unlimited.
+    max_range : float
+        Sensing range, m (> 0; inf = unlimited).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (N, N)
+        Entry (i, j) is 1 when j is in H_i.
+
+    Raises
+    ------
+    ValueError
+        An unknown rule or a parameter out of range.
+
+    Examples
+    --------
+    >>> g = neighbourhood_graph([[0.0, 0, 0], [1.0, 0, 0], [5.0, 0, 0]], "metric", r_h=2.0)
+    >>> g.toarray().astype(int).tolist()
+    [[0, 1, 0], [1, 0, 0], [0, 0, 0]]
+    """
+    arr = _positions(p, 1)
+    if arr.ndim != 2:
+        raise ShapeError(f"p must have shape (N, 3), found {arr.shape}")
+    if rule not in ("global", "metric", "topological"):
+        raise ValueError(f"rule must be global, metric or topological, got {rule!r}")
+    if not (r_h > 0 and max_range > 0 and k >= 1 and (channels is None or channels >= 1)):
+        raise ValueError(
+            f"need r_h > 0, max_range > 0, k >= 1 and channels >= 1, got r_h={r_h}, "
+            f"max_range={max_range}, k={k}, channels={channels}"
+        )
+    n = arr.shape[0]
+    heard = n - 1 if channels is None else min(channels, n - 1)
+    if rule == "topological":
+        heard = min(heard, k)
+    if rule == "metric":
+        max_range = min(max_range, r_h)
+    if heard < 1:
+        return csr_matrix((n, n))
+    dist, idx = cKDTree(arr).query(arr, k=heard + 1, distance_upper_bound=max_range)
+    dist, idx = np.atleast_2d(dist)[:, 1:], np.atleast_2d(idx)[:, 1:]
+    keep = idx < n
+    if rule == "metric":
+        keep &= dist < r_h  # strict, as Eq. 14
+    rows = np.broadcast_to(np.arange(n)[:, None], idx.shape)[keep]
+    return csr_matrix((np.ones(rows.size), (rows, idx[keep])), shape=(n, n))
+
+
+def fragments(graph: csr_matrix) -> tuple[int, NDArray[np.int32]]:
+    """Fragments of a flock: connected components of its neighbourhood graph.
+
+    Two drones are in one fragment when a chain of neighbourhood links joins them, in either
+    direction (weak connectivity: a link carries the cost coupling both ways through the
+    flock's motion).
+
+    Parameters
+    ----------
+    graph : scipy.sparse matrix, shape (N, N)
+        :func:`neighbourhood_graph`.
+
+    Returns
+    -------
+    n_fragments : int
+    labels : ndarray of int, shape (N,)
+        Fragment of each drone, 0 .. n_fragments - 1.
+
+    Examples
+    --------
+    >>> g = neighbourhood_graph([[0.0, 0, 0], [1.0, 0, 0], [5.0, 0, 0]], "metric", r_h=2.0)
+    >>> fragments(g)[0]
+    2
+    """
+    n, labels = connected_components(graph, directed=True, connection="weak")
+    return int(n), np.asarray(labels, dtype=np.int32)
+
+
+def fragment_radii(p: ArrayLike, labels: ArrayLike) -> FloatArray:
+    """Radius of each fragment (Eq. 24 applied to its drones alone), m.
+
+    Parameters
+    ----------
+    p : array_like, shape (N, 3)
+        Positions, m.
+    labels : array_like of int, shape (N,)
+        Fragment of each drone (:func:`fragments`), 0 .. F - 1.
+
+    Returns
+    -------
+    ndarray, shape (F,)
+
+    Examples
+    --------
+    >>> fragment_radii([[0.0, 0, 0], [2.0, 0, 0], [9.0, 0, 0]], [0, 0, 1]).tolist()
+    [1.0, 0.0]
+    """
+    arr = _positions(p, 1)
+    lab = np.asarray(labels)
+    if lab.shape != arr.shape[:1]:
+        raise ShapeError(f"labels must have shape ({arr.shape[0]},), found {lab.shape}")
+    f = int(lab.max()) + 1
+    count = np.bincount(lab, minlength=f).astype(float)
+    mean = np.stack([np.bincount(lab, arr[:, a], minlength=f) for a in range(3)], -1)
+    mean /= count[:, None]
+    dist = np.linalg.norm(arr - mean[lab], axis=-1)
+    out = np.zeros(f)
+    np.maximum.at(out, lab, dist)
+    return out

@@ -18,9 +18,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from analysis.engine.config import SimConfig
 from analysis.engine.io import atomic_write_text, dumps_json, file_mode
+from ephemeral.metrics import fragment_radii, fragments, neighbourhood_graph
 
 __all__ = [
     "FlockRun",
@@ -30,6 +32,7 @@ __all__ = [
     "check_log_memory",
     "contact_summary",
     "crash_summary",
+    "fragment_summary",
     "log_bytes",
     "log_samples",
     "memory_limit",
@@ -343,7 +346,54 @@ def run_summary(
         "min_altitude": float(np.min(run.positions[r][after][..., 2])),
         **crash_summary(run.times, run.positions[r], z_ground=z_ground),
         **contact_summary(run.times, run.positions[r], _r_drone(run), run.min_distance[r]),
+        **fragment_summary(run, r),
         "robustness": _robustness(run, r, settle_window, r_tar, t_hold, tau),
+    }
+
+
+def fragment_summary(run: FlockRun, r: int, *, every: float = 1.0) -> dict[str, Any]:
+    """Fragments of run ``r``: connected components of the neighbourhood graph.
+
+    The graph is the config's neighbourhood rule on the true positions
+    (:func:`ephemeral.metrics.neighbourhood_graph`: ``flock.neighbourhood``, ``r_h``, ``k``,
+    ``flock.channels`` and ``range.max_range``), evaluated on samples after the switch about
+    ``every`` seconds apart and at the last sample.
+
+    Returns
+    -------
+    dict
+        ``n_fragments`` and ``largest_fragment`` (drones) at the last sample,
+        ``fragment_radii`` there (m, per fragment, largest fragment first: Eq. 24 on its
+        drones) and ``max_fragments`` over the evaluated samples.
+    """
+    flock = run.config.get("flock", {})
+    rng_sec = run.config.get("range", {})
+    max_range = rng_sec.get("max_range", np.inf)
+    opts = {
+        "rule": flock.get("neighbourhood", "global"),
+        "r_h": float(flock.get("r_h", 3.0)),
+        "k": int(flock.get("k", 6)),
+        "channels": flock.get("channels"),
+        "max_range": np.inf if max_range is None else float(max_range),
+    }
+    after = np.flatnonzero(run.times >= 0.0)
+    if after.size == 0:
+        after = np.array([run.times.size - 1])
+    dt = float(np.median(np.diff(run.times))) if run.times.size > 1 else every
+    stride = max(1, round(every / dt)) if dt > 0 else 1
+    samples = sorted({*after[::stride].tolist(), int(after[-1])})
+    most = 0
+    for i in samples:
+        n_frag, labels = fragments(neighbourhood_graph(run.positions[r, i], **opts))
+        most = max(most, n_frag)
+    sizes = np.bincount(labels)
+    radii = fragment_radii(run.positions[r, samples[-1]], labels)
+    order = np.argsort(-sizes, kind="stable")
+    return {
+        "n_fragments": n_frag,
+        "max_fragments": most,
+        "largest_fragment": int(sizes.max()),
+        "fragment_radii": [float(x) for x in radii[order]],
     }
 
 
@@ -433,6 +483,8 @@ def contact_summary(
         samples = np.flatnonzero(np.asarray(min_distance) < limit)
     else:
         samples = np.arange(positions.shape[0])
+    if n > _TREE_ABOVE and chunk is None:
+        return _contacts_tree(times, positions, samples, limit)
     step = chunk if chunk is not None else max(1, 8_000_000 // max(1, 3 * n * n))
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
     touched = np.zeros((n, n), dtype=bool)
@@ -446,6 +498,29 @@ def contact_summary(
         touched |= close.any(axis=0)
     n_contacts = int(np.count_nonzero(touched))
     return {"n_contacts": n_contacts, "contact": n_contacts > 0, "first_contact_time": first}
+
+
+#: Flock size above which :func:`contact_summary` finds the close pairs with a k-d tree.
+_TREE_ABOVE = 128
+
+
+def _contacts_tree(times: NDArray[np.float64], positions: NDArray[np.float64],
+                   samples: NDArray[np.intp], limit: float) -> dict[str, Any]:  # fmt: skip
+    """:func:`contact_summary` of a large flock: the close pairs of each examined sample from
+    a k-d tree, then kept when their squared distance is below ``limit**2`` (the dense test)."""
+    touched: set[tuple[int, int]] = set()
+    first: float | None = None
+    for t in samples:
+        pts = positions[t]
+        pairs = cKDTree(pts).query_pairs(limit, output_type="ndarray")
+        if pairs.size == 0:
+            continue
+        diff = pts[pairs[:, 0]] - pts[pairs[:, 1]]
+        pairs = pairs[np.einsum("pk,pk->p", diff, diff) < limit * limit]
+        if pairs.size and first is None:
+            first = float(times[t])
+        touched.update(map(tuple, pairs.tolist()))
+    return {"n_contacts": len(touched), "contact": bool(touched), "first_contact_time": first}
 
 
 def _robustness(

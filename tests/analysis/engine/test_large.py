@@ -7,6 +7,7 @@ import pytest
 
 from analysis.engine.config import ConfigError, SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import initial_state, loop_context, simulate
+from analysis.engine.results import contact_summary, fragment_summary
 from analysis.engine.stages import evolve, sense
 from analysis.engine.world import heard_neighbours, others_index, true_ranges
 
@@ -108,11 +109,32 @@ def test_flock_with_channels_flies_deterministically() -> None:
 
 
 def test_channels_config_is_validated() -> None:
-    with pytest.raises(ConfigError, match="flock.channels"):
+    with pytest.raises(ConfigError, match=r"flock\.channels"):
         _cfg(**{"flock.channels": 12})
-    with pytest.raises(ConfigError, match="flock.channels"):
+    with pytest.raises(ConfigError, match=r"flock\.channels"):
         _cfg(**{"flock.channels": 0})
-    with pytest.raises(ConfigError, match="search.predictor"):
+    with pytest.raises(ConfigError, match=r"search\.predictor"):
         _cfg(**{"flock.channels": 4, "search.predictor": "oracle"})
     assert _cfg(**{"flock.channels": 4}).agent_policy().layout.n_neighbours == 4
     assert _cfg().agent_policy().layout.n_neighbours == 11
+
+
+def test_tree_contacts_equal_the_dense_pairs() -> None:
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0.0, 6.0, (5, 300, 3))  # dense enough for contacts
+    times = np.arange(5) * 0.1
+    tree = contact_summary(times, pos, 0.07)
+    dense = contact_summary(times, pos, 0.07, chunk=2)  # an explicit chunk: the pairwise path
+    assert tree["n_contacts"] > 0
+    assert tree == dense
+
+
+def test_fragment_summary_of_a_flock_that_splits() -> None:
+    cfg = _cfg(**{"flock.channels": 3, "flock.neighbourhood": "topological", "flock.k": 3})
+    run = simulate(cfg, seeds=[1])
+    whole = fragment_summary(run, 0)
+    assert whole["n_fragments"] == 1 and whole["largest_fragment"] == 12
+    run.positions[0, -1, 6:] += 100.0  # half the flock moved far away at the last sample
+    split = fragment_summary(run, 0)
+    assert split["n_fragments"] == 2 and split["max_fragments"] == 2
+    assert split["largest_fragment"] == 6 and len(split["fragment_radii"]) == 2
