@@ -1,7 +1,8 @@
 """Speed of the closed loop (``python -m analysis bench``).
 
 Cases: 15 drones x 1 run, 15 drones x 64 runs, 200 drones x 1 run with a topological
-neighbourhood of k = 10. Each case is timed ``repeats`` times after one warm-up run (which also
+neighbourhood of k = 10, and 1000 drones x 1 run of the ``large-1000`` scenario (each drone
+hears its 10 nearest within 10 m, ``flock.channels``). Each case is timed ``repeats`` times after one warm-up run (which also
 compiles the numba kernels); the median counts. The hover phase is excluded from the timed
 simulated seconds and included in the wall time, so the figures are slightly pessimistic.
 """
@@ -47,7 +48,7 @@ def bench_case(cfg: SimConfig, n_runs: int, repeats: int) -> dict[str, Any]:
 def run_bench(
     *, quick: bool = False, repeats: int = 3, progress: bool = True, stream: IO[str] | None = None
 ) -> dict[str, Any]:
-    """All three cases with their targets; returns a JSON-able dict.
+    """All four cases with their targets; returns a JSON-able dict.
 
     Parameters
     ----------
@@ -87,6 +88,15 @@ def run_bench(
             ),
             1,
             {"rtf": 5.0},
+        ),
+        (
+            "1000x1",
+            apply_overrides(
+                load_scenario("large-1000"),
+                {"timing.duration": duration, "timing.hover_time": 1.0},
+            ),
+            1,
+            {"rtf": 1.0},
         ),
     ]
     out: dict[str, Any] = {"cases": []}

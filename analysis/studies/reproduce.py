@@ -1,8 +1,9 @@
 """The seed's experiment (Section 5) end to end: runs, figures, ``summary.json``, ``report.md``.
 
 ``python -m analysis reproduce [--quick] --out DIR`` runs AERIAL-A with 5, 9 and 15 drones
-(the seed's flock sizes, global neighbourhood) plus AERIAL-G and MARITIME with 5 drones, writes a
-Figure-5-style plot, a top view and a 3D view per run, and a summary table.
+(the seed's flock sizes, global neighbourhood) plus AERIAL-G and MARITIME with 5 drones (and, in
+full, flocks of 200 and 1000 with local neighbourhoods), writes a Figure-5-style plot, a top
+view and a 3D view per run, and a summary table (with the fragments of each flock).
 """
 
 from __future__ import annotations
@@ -60,9 +61,11 @@ def default_cases(quick: bool) -> list[Case]:
     authors' method as their code runs it (``authors-code``) and the earlier seconds reading of
     their set (``authors``) for 5 and 9; GPS-free: pure inertial odometry (``aerial-a-imu``,
     9), the IMU with the flow deck (``aerial-a-flow``, 5/9/15), and pure flocking without a
-    target term (``flocking``, ``flocking-flow``, 9). Quick: 40 s after the switch, one seed
-    each. Full: 120 s, three seeds each (the claims over ten seeds are
-    :mod:`analysis.studies.gps_free`'s).
+    target term (``flocking``, ``flocking-flow``, 9). Full only: large flocks with local
+    neighbourhoods, ``large-200`` (200, topological k = 10) and ``large-1000`` /
+    ``large-1000-metric`` (1000 drones, each hearing its nearest within a sensing range:
+    topological k = 10, metric r_H = 3 m). Quick: 40 s after the switch, one seed each. Full:
+    120 s, three seeds each (the claims over ten seeds are :mod:`analysis.studies.gps_free`'s).
     """
     seeds = (1,) if quick else (1, 2, 3)
     duration = 40.0 if quick else 120.0
@@ -76,6 +79,9 @@ def default_cases(quick: bool) -> list[Case]:
     cases.append(Case("aerial-a-imu", 9, seeds, duration))
     cases += [Case("aerial-a-flow", n, seeds, duration) for n in (5, 9, 15)]
     cases += [Case("flocking", 9, seeds, duration), Case("flocking-flow", 9, seeds, duration)]
+    if not quick:  # large flocks with local neighbourhoods (minutes per case on two cores)
+        cases.append(Case("large-200", 200, seeds, duration))
+        cases += [Case(name, 1000, seeds, duration) for name in ("large-1000", "large-1000-metric")]
     return cases
 
 
@@ -130,9 +136,9 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "",
         "| scenario | odometry | drones | seed | dist_ok | min dist [m] | longest violation [s] | "
         "radius_ok | max radius settled [m] | radius_thr [m] | settle [s] | centroid err [m] | "
-        "explore | crashed | contacts | STL safety [m] | STL bounded violation [s] | "
+        "explore | crashed | contacts | fragments | STL safety [m] | STL bounded violation [s] | "
         "STL compact [m] | STL target [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
@@ -144,7 +150,7 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
             f"{_fmt(row['settle_time'], '.1f')} | {_fmt(row['centroid_target_error'])} | "
             f"{_fmt(row['explore_fraction'], '.3f')} | "
             f"{_fmt(row.get('n_crashed'))} | {_fmt(row.get('n_contacts'))} | "
-            f"{_fmt(row['robustness']['safety'])} | "
+            f"{_fmt(row.get('n_fragments'))} | {_fmt(row['robustness']['safety'])} | "
             f"{_fmt(row['robustness']['bounded_violation_time'])} | "
             f"{_fmt(row['robustness']['compactness'])} | "
             f"{_fmt(row['robustness']['target_holding'])} |"
@@ -157,7 +163,9 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "(min distance - dist_thr); bounded violation = tau - longest violation; compact = "
         "radius_thr - radius after the settling window; target = r_tar - centroid error over "
         "the final hold. Crashed: drones that reached the ground (z <= 0); contacts: drone "
-        "pairs closer than 2 r_drone; a run with either fails the seed's claims.",
+        "pairs closer than 2 r_drone; a run with either fails the seed's claims. Fragments: "
+        "connected components of the neighbourhood graph at the end of the run "
+        "(analysis.engine.results.fragment_summary).",
         "",
         "## The seed's claims in plain words",
         "",

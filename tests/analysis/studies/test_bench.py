@@ -17,8 +17,9 @@ def test_bench_reports_progress_on_stderr_only(monkeypatch: pytest.MonkeyPatch) 
     stream = io.StringIO()
     out = bench.run_bench(quick=True, repeats=1, stream=stream)
     lines = stream.getvalue().splitlines()
-    assert [ln.split(":")[0] for ln in lines] == [f"bench case {i}/3" for i in (1, 2, 3)]
-    assert "15x64" in lines[1] and len(out["cases"]) == 3
+    assert [ln.split(":")[0] for ln in lines] == [f"bench case {i}/4" for i in (1, 2, 3, 4)]
+    assert "1000 drones" in lines[3]
+    assert "15x64" in lines[1] and len(out["cases"]) == 4
     quiet = io.StringIO()
     bench.run_bench(quick=True, repeats=1, progress=False, stream=quiet)
     assert quiet.getvalue() == ""
