@@ -2,9 +2,10 @@
 
 Cases: 15 drones x 1 run, 15 drones x 64 runs, 200 drones x 1 run with a topological
 neighbourhood of k = 10, and 1000 drones x 1 run of the ``large-1000`` scenario (each drone
-hears its 10 nearest within 10 m, ``flock.channels``). Each case is timed ``repeats`` times after one warm-up run (which also
-compiles the numba kernels); the median counts. The hover phase is excluded from the timed
-simulated seconds and included in the wall time, so the figures are slightly pessimistic.
+hears its 10 nearest within 10 m, ``flock.channels``). Each case is timed ``repeats`` times
+after one warm-up run (which also compiles the numba kernels); the median counts. The hover
+phase is excluded from the timed simulated seconds and included in the wall time, so the
+figures are slightly pessimistic.
 """
 
 from __future__ import annotations
