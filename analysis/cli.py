@@ -12,6 +12,7 @@ predictors  the closed-loop predictors (M/P, oracle, RLS, EKF, UKF, ...) tuned a
 mitigations the seed-literal method against each mitigation, side by side
 falsify     search for runs that violate a flock specification
 bench       speed of the closed loop, as JSON
+scaling     cost per simulated second against the flock size, stage by stage (JSON + PNG)
 paper       regenerate papers/reproduction.md and its figures
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
@@ -136,6 +137,27 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise CliError(f"--repeats must be an integer >= 1, got {args.repeats}")
     result = run_bench(quick=args.quick, repeats=args.repeats, progress=not args.no_progress)
     print(dumps_json(result))
+    return 0
+
+
+def _cmd_scaling(args: argparse.Namespace) -> int:
+    from analysis.studies.scaling import run_scaling
+
+    try:
+        sizes = [int(x) for x in args.sizes.split(",")]
+    except ValueError as exc:
+        raise CliError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from exc
+    out = _out_dir(args.out)
+    try:
+        result = run_scaling(out, sizes=sizes, dense_up_to=args.dense_up_to,
+                             duration=args.duration, repeats=args.repeats, force=args.force)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    for row in result["rows"]:
+        print(f"{row['n_drones']:5d} {row['layout']:5s} {row['cpu_per_sim_second']:.4f} s/s "
+              f"(rtf {row['rtf_cpu']:.2f}), dominant: {row['dominant_stage']} "
+              f"{100 * row['dominant_share']:.0f}%")
+    print(f"wrote {out / 'scaling.json'} and {out / 'scaling.png'}")
     return 0
 
 
@@ -304,6 +326,7 @@ _HELP = {  # one line per command, in the order build_parser adds them
     "mitigations": "literal method vs each mitigation, side by side (CSV, MD, PNG)",
     "falsify": "search for runs violating a specification (counterexample TOML)",
     "bench": "closed-loop speed, printed as JSON (writes nothing)",
+    "scaling": "cost per simulated second against flock size, by stage (JSON + PNG)",
     "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
 }
 
@@ -391,6 +414,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("scaling", help=_HELP["scaling"])
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sizes", default="15,50,200,500,1000", help="flock sizes (comma-separated)")
+    p.add_argument("--dense-up-to", type=int, default=1000,
+                   help="largest size also timed with a channel per drone (default 1000)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
+    _add_force_option(p)
+    p.set_defaults(func=_cmd_scaling)
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
