@@ -348,8 +348,8 @@ def fragment_radii(p: ArrayLike, labels: ArrayLike) -> FloatArray:
         raise ShapeError(f"labels must have shape ({arr.shape[0]},), found {lab.shape}")
     f = int(lab.max()) + 1
     count = np.bincount(lab, minlength=f).astype(float)
-    mean = np.stack([np.bincount(lab, arr[:, a], minlength=f) for a in range(3)], -1)
-    mean /= count[:, None]
+    sums = np.stack([np.bincount(lab, arr[:, a], minlength=f) for a in range(3)], -1)
+    mean = np.asarray(sums, dtype=np.float64) / count[:, None]
     dist = np.linalg.norm(arr - mean[lab], axis=-1)
     out = np.zeros(f)
     np.maximum.at(out, lab, dist)

@@ -24,7 +24,7 @@ from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
 from analysis.engine.logger import FlockLogger
 from analysis.engine.loop import initial_state, loop_context, simulate
-from analysis.engine.results import log_samples, provenance
+from analysis.engine.results import FlockRun, log_samples, provenance
 from analysis.engine.stages import (
     act,
     decide,
@@ -52,14 +52,14 @@ def flock_config(n: int, *, local: bool, duration: float) -> SimConfig:
     return apply_overrides(base, over)
 
 
-def stage_times(cfg: SimConfig, seed: int = 1) -> dict[str, float]:
-    """Process CPU time (s) of each stage over one run of ``cfg``: the loop of
-    :func:`analysis.engine.loop.simulate`, with a clock around every stage."""
+def stage_times(cfg: SimConfig, seed: int = 1) -> tuple[dict[str, float], FlockRun]:
+    """Process CPU time (s) of each stage over one run of ``cfg``, and the run: the loop of
+    :func:`analysis.engine.loop.simulate`, with a clock around every stage (the same flight)."""
     ctx = loop_context(cfg, [seed])
     n_hover = round(cfg.timing.hover_time / ctx.dt_tick)
     n_ticks = round(cfg.timing.duration / ctx.dt_tick)
     every = cfg.timing.log_every
-    times = (np.arange(log_samples(cfg)) * every - n_hover) * ctx.dt_tick
+    times = ((np.arange(log_samples(cfg)) * every - n_hover) * ctx.dt_tick).astype(np.float64)
     ls = initial_state(ctx)
     hover_pos = ls.quad.pos.copy()
     log = FlockLogger(times, 1, ctx.n_drones)
@@ -95,9 +95,9 @@ def stage_times(cfg: SimConfig, seed: int = 1) -> dict[str, float]:
         spent["physics"] += c1 - c0
         spent["log"] += c2 - c1
     c0 = clock()
-    log.finish(cfg, [seed])
+    run = log.finish(cfg, [seed])
     spent["finish"] = clock() - c0
-    return spent
+    return spent, run
 
 
 def _cpu_per_second(cfg: SimConfig, repeats: int) -> list[float]:
@@ -114,7 +114,7 @@ def _measure(n: int, local: bool, duration: float, repeats: int) -> dict[str, An
     cfg = flock_config(n, local=local, duration=duration)
     simulate(apply_overrides(cfg, {"timing.duration": 0.5, "timing.hover_time": 0.2}), seeds=[1])
     costs = _cpu_per_second(cfg, repeats)
-    stages = stage_times(cfg)
+    stages, _ = stage_times(cfg)
     sim_s = cfg.timing.duration + cfg.timing.hover_time
     per_s = {k: v / sim_s for k, v in stages.items()}
     dominant = max(per_s, key=lambda k: per_s[k])
