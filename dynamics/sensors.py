@@ -373,7 +373,18 @@ def range_advance(
         ttn = np.zeros_like(state.time_to_next)
     else:
         ttn = np.where(due, state.time_to_next + 1.0 / params.rate_hz, state.time_to_next) - dt
-    return RangeSensorState(corr, held, ttn)
+    return _trusted_range_state(corr, held, ttn)
+
+
+def _trusted_range_state(corr: FloatArray, held: FloatArray, ttn: FloatArray) -> RangeSensorState:
+    """A :class:`RangeSensorState` from arrays :func:`range_advance` built from a valid state
+    (float arrays of matching shapes, finite ``corr`` and ``time_to_next``), without the
+    per-call validation of ``__post_init__``: the loop advances the sensors every tick."""
+    state = object.__new__(RangeSensorState)
+    object.__setattr__(state, "corr", np.asarray(corr, dtype=np.float64))
+    object.__setattr__(state, "held", np.asarray(held, dtype=np.float64))
+    object.__setattr__(state, "time_to_next", np.asarray(ttn, dtype=np.float64))
+    return state
 
 
 @dataclass(frozen=True)
