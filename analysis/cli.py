@@ -141,8 +141,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_scaling(args: argparse.Namespace) -> int:
-    from analysis.studies.scaling import run_scaling
+    from analysis.studies.scaling import replot_scaling, run_scaling
 
+    if args.replot:
+        print(f"wrote {replot_scaling(_out_dir(args.out), force=args.force)}")
+        return 0
     try:
         sizes = [int(x) for x in args.sizes.split(",")]
     except ValueError as exc:
@@ -422,6 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="largest size also timed with a channel per drone (default 1000)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
+    p.add_argument("--replot", action="store_true",
+                   help="only redraw scaling.png from the scaling.json in --out")
     _add_force_option(p)
     p.set_defaults(func=_cmd_scaling)
 

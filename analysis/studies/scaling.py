@@ -11,6 +11,7 @@ that dominates at that N. Writes ``scaling.json`` and ``scaling.png``.
 
 from __future__ import annotations
 
+import json
 import statistics
 import sys
 import time
@@ -36,7 +37,7 @@ from analysis.engine.stages import (
 )
 from analysis.engine.world import target_at
 
-__all__ = ["PLANNED", "flock_config", "run_scaling", "stage_times"]
+__all__ = ["PLANNED", "flock_config", "replot_scaling", "run_scaling", "stage_times"]
 
 PLANNED = ("scaling.json", "scaling.png")
 STAGES = ("sense", "odometry", "decide", "act", "physics", "log", "finish")
@@ -131,29 +132,56 @@ def _measure(n: int, local: bool, duration: float, repeats: int) -> dict[str, An
 
 
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    """Left: CPU time per simulated second of both layouts, the dominant stage at each point.
+    Right: each stage's share of the local layout."""
     from analysis.report.style import colour, new_figure, save_figure, series_colour
 
-    fig, ax = new_figure("single")
+    fig, (ax, ax_st) = new_figure("wide", 1, 2)
     for i, layout in enumerate(("local", "dense")):
         sel = [r for r in rows if r["layout"] == layout]
         if not sel:
             continue
-        ns = [r["n_drones"] for r in sel]
         label = ("10 channels within 10 m" if layout == "local"
                  else "a channel per drone (seed)")  # fmt: skip
-        ax.plot(ns, [r["cpu_per_sim_second"] for r in sel], marker="o",
-                color=series_colour(i), label=label)  # fmt: skip
+        ax.plot([r["n_drones"] for r in sel], [r["cpu_per_sim_second"] for r in sel],
+                marker="o", color=series_colour(i), label=label)  # fmt: skip
         for r in sel:
             ax.annotate(f"{r['dominant_stage']} {100 * r['dominant_share']:.0f}%",
                         (r["n_drones"], r["cpu_per_sim_second"]), textcoords="offset points",
-                        xytext=(4, -10 if layout == "local" else 6), fontsize=7)  # fmt: skip
+                        xytext=(4, 6 if layout == "local" else -11), fontsize=7)  # fmt: skip
     ax.axhline(1.0, color=colour("threshold"), ls="--", label="real time (rtf 1)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("drones N [-]")
     ax.set_ylabel("CPU time per simulated second [s/s]")
     ax.legend()
+    local = [r for r in rows if r["layout"] == "local"]
+    ns = [r["n_drones"] for r in local]
+    bottom = np.zeros(len(local))
+    for j, stage in enumerate(STAGES):
+        per = [r["stage_cpu_per_sim_second"] for r in local]
+        share = np.array([100 * p[stage] / sum(p.values()) for p in per])
+        ax_st.bar([str(n) for n in ns], share, bottom=bottom, color=series_colour(j),
+                  label=stage)  # fmt: skip
+        bottom += share
+    ax_st.set_xlabel("drones N, 10 channels within 10 m [-]")
+    ax_st.set_ylabel("share of the CPU time [%]")
+    ax_st.set_ylim(0, 100)
+    ax_st.legend()
     save_figure(fig, path)
+
+
+def replot_scaling(out_dir: Path | OutputDir, *, force: bool = False) -> Path:
+    """Redraw ``scaling.png`` from the ``scaling.json`` in ``out_dir`` (no simulation)."""
+    if isinstance(out_dir, OutputDir):
+        src = out_dir.root / out_dir.prefix / "scaling.json"
+    else:
+        src = Path(out_dir) / "scaling.json"
+    rows = json.loads(src.read_text())["rows"]
+    out = output_dir(out_dir, command="scaling", force=force, planned=["scaling.png"])
+    with out.staging() as stage:
+        _plot(rows, stage / "scaling.png")
+    return src.with_name("scaling.png")
 
 
 def run_scaling(

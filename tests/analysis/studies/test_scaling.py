@@ -33,3 +33,20 @@ def test_scaling_writes_json_and_figure(tmp_path) -> None:
         assert row["dominant_stage"] in STAGES and 0.0 < row["dominant_share"] <= 1.0
     assert json.loads((tmp_path / "scaling.json").read_text())["rows"] == result["rows"]
     assert (tmp_path / "scaling.png").stat().st_size > 0
+
+
+def test_replot_redraws_the_figure_from_the_json(tmp_path, monkeypatch) -> None:
+    import analysis.report.style as style
+    from analysis.studies.scaling import replot_scaling
+
+    run_scaling(tmp_path, sizes=(4,), dense_up_to=4, duration=0.5, repeats=1)
+    before = (tmp_path / "scaling.json").read_bytes()
+    (tmp_path / "scaling.png").unlink()
+    drawn = []
+    real = style.save_figure
+    monkeypatch.setattr(style, "save_figure",
+                        lambda fig, path: drawn.append(fig) or real(fig, path))  # fmt: skip
+    assert replot_scaling(tmp_path) == tmp_path / "scaling.png"
+    assert (tmp_path / "scaling.png").stat().st_size > 0
+    assert (tmp_path / "scaling.json").read_bytes() == before  # no new measurement
+    assert len(drawn) == 1 and style.figure_problems(drawn[0]) == []
