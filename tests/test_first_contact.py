@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
-                  "falsify", "bench", "paper"]  # fmt: skip
+                  "falsify", "bench", "scaling", "paper"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

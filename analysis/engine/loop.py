@@ -165,7 +165,8 @@ def simulate(
 
     Notes
     -----
-    Per tick every agent measures its ranges (N-1 neighbours, then the target), reads its own
+    Per tick every agent measures its ranges (N-1 neighbours, or with ``flock.channels`` the
+    drones its channels carry, then the target), reads its own
     displacement since the previous tick (truth or dead reckoning) and decides
     (:func:`ephemeral.agent.agent_step` with the policy of
     :meth:`analysis.engine.config.SimConfig.agent_policy`); the displacement set-point
