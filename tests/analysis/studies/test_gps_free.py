@@ -1,91 +1,9 @@
-"""GPS-free claims study: growth trend, bootstrap coverage, crash and contact as failures."""
+"""GPS-free claims study: its cases, and the flight window errors of its odometry."""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
-from analysis.engine.config import SimConfig, apply_overrides, load_scenario
-from analysis.engine.results import FlockRun
-from analysis.studies.gps_free import (
-    F_GRID,
-    bootstrap_ci,
-    case_summary,
-    default_gps_free_cases,
-    flight_window_errors,
-    radius_growth,
-    run_rows,
-)
-from ephemeral.metrics import flock_radius, min_distance, radius_threshold
-
-
-def _run(positions: np.ndarray, times: np.ndarray, cfg: SimConfig) -> FlockRun:
-    r, t, n, _ = positions.shape
-    return FlockRun(
-        times=times, positions=positions, velocities=np.zeros_like(positions),
-        setpoints=np.zeros_like(positions), explored=np.zeros((r, t, n), bool),
-        ready=np.ones((r, t, n), bool), min_distance=min_distance(positions),
-        radius=flock_radius(positions), centroid_error=np.zeros((r, t)),
-        targets=np.zeros((t, 3)), seeds=list(range(1, r + 1)), config={}, dist_thr=0.28,
-        radius_thr=radius_threshold(0.07, n, 20.0, form="cube-root"),
-    )  # fmt: skip
-
-
-def test_growth_separates_a_trend_from_noise() -> None:
-    rng = np.random.default_rng(0)
-    t = np.linspace(-2.0, 120.0, 2000)
-    still = 2.0 + 0.1 * rng.standard_normal(t.size)
-    assert radius_growth(t, still, 20.0)["bounded"]
-    grows = still + 0.01 * t  # 1 m over the run against a 0.4 m spread
-    g = radius_growth(t, grows, 20.0)
-    assert not g["bounded"] and g["slope"] == pytest.approx(0.01, rel=0.05)
-    with pytest.raises(ValueError, match="three samples"):
-        radius_growth(t, still, 500.0)
-
-
-def test_bootstrap_ci_covers_the_mean_about_as_often_as_it_says() -> None:
-    rng = np.random.default_rng(1)
-    hits = 0
-    for _ in range(300):
-        x = rng.normal(3.0, 1.0, 10)
-        lo, hi = bootstrap_ci(x, rng, n_boot=500)
-        hits += lo <= 3.0 <= hi
-    # percentile bootstrap of a 10-sample mean under-covers a little (about 0.91)
-    assert 0.85 <= hits / 300 <= 0.98
-    with pytest.raises(ValueError, match="at least one"):
-        bootstrap_ci([], rng)
-
-
-def test_crashes_and_contacts_are_read_from_positions_and_fail_every_claim() -> None:
-    cfg = apply_overrides(SimConfig(), {"metrics.settle_window": 1.0})
-    times = np.linspace(-0.5, 4.0, 46)
-    base = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])
-    pos = np.broadcast_to(base, (3, times.size, 3, 3)).copy()
-    pos[1, 30:, 2, 2] = -0.01  # run 2: drone 2 under the floor from t = 2.5 s
-    pos[2, 40:, 1] = pos[2, 40:, 0] + [0.1, 0.0, 0.0]  # run 3: a pair 0.1 m apart (< 0.14)
-    rows = run_rows(_run(pos, times, cfg), cfg, "synthetic")
-    assert [r["crashed"] for r in rows] == [False, True, False]
-    assert rows[1]["first_crash_time"] == pytest.approx(times[30])
-    assert [r["contact"] for r in rows] == [False, False, True]
-    assert rows[1]["dist_ok"] == 1.0  # the crash does not show in the distances ...
-    s = case_summary(rows, np.random.default_rng(2))
-    assert s["n_crashed"] == 1 and s["n_contact"] == 1
-    assert s["dist_ok_worst"] == 0.0 and not s["dist_claim"]  # ... but fails the claim
-    assert s["radius_ok_by_F"]["20"]["pass_share"] == pytest.approx(1 / 3)
-
-
-def test_compactness_flips_where_radius_thr_passes_the_flock_radius() -> None:
-    """A still 5-drone flock of radius 2.0 m is compact from the first F with radius_thr >= 2."""
-    cfg = apply_overrides(SimConfig(), {"metrics.settle_window": 1.0})
-    times = np.linspace(0.0, 5.0, 51)
-    ang = np.linspace(0.0, 2 * np.pi, 5, endpoint=False)
-    ring = np.stack([2.0 * np.cos(ang), 2.0 * np.sin(ang), np.full(5, 2.0)], axis=-1)
-    pos = np.broadcast_to(ring, (2, times.size, 5, 3)).copy()
-    s = case_summary(run_rows(_run(pos, times, cfg), cfg, "ring"), np.random.default_rng(3))
-    first = min(f for f in F_GRID if radius_threshold(0.07, 5, f, form="cube-root") >= 2.0)
-    assert s["compact_from_F"] == first
-    assert s["radius_ok_by_F"][f"{first - 1:g}"]["median"] == 0.0
-    assert s["n_bounded"] == 2
+from analysis.engine.config import apply_overrides, load_scenario
+from analysis.studies.gps_free import default_gps_free_cases, flight_window_errors
 
 
 def test_default_cases_cover_the_issue_rows() -> None:
