@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from analysis.engine.io import OutputDir
 from analysis.engine.results import provenance
 
@@ -178,61 +180,97 @@ def _group(runs: list[dict[str, Any]]) -> dict[tuple[str, int], list[dict[str, A
     return out
 
 
-def _claims_table(runs: list[dict[str, Any]]) -> list[str]:
-    """One row per (scenario, size): worst case over seeds of each criterion."""
+def _ci(pair: Any, spec: str = ".3f") -> str:
+    return f"[{format(pair[0], spec)}, {format(pair[1], spec)}]"
+
+
+def _claims_table(rep: dict[str, Any]) -> list[str]:
+    """One row per case: means with bootstrap CIs over the seeds, worst seeds, verdicts.
+
+    From the ``claims`` of ``summary.json`` (:func:`analysis.studies.reproduce.case_claims`);
+    a crashed or contacted run counts as 0 in dist_ok (worst) and radius_ok. The longest
+    violation comes from the per-run rows of the same runs.
+    """
+    longest: dict[tuple[str, int], float] = {}
+    for r in rep["runs"]:
+        key = (r["scenario"], r["n_drones"])
+        longest[key] = max(longest.get(key, 0.0), r["longest_violation"])
+    oracle = {c["n_drones"]: c for c in rep["claims"] if c["case"].endswith("-oracle")}
     lines = [
-        "| scenario | drones | seeds | dist_ok (worst) | min distance [m] | longest violation [s] "
-        "| radius_ok (worst) | max radius settled / radius_thr [m] | final centroid error [m] "
-        "| crashed / contacts | compact flock? | collisions only brief? |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| case | drones | odometry | seeds | crashed / contact runs | dist_ok mean [95 % CI] "
+        "| dist_ok worst (seed) | min distance worst [m] | longest violation worst [s] "
+        "| radius_ok median | radius_ok mean [95 % CI] | radius_ok worst (seed) "
+        "| radius_thr / median radius [m] | compact from F | compact? | collisions only brief? |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (scen, n), rows in _group(runs).items():
-        dist_ok = min(r["dist_ok_fraction"] for r in rows)
-        mind = min(r["min_distance"] for r in rows)
-        longest = max(r["longest_violation"] for r in rows)
-        rad_ok = min((r["radius_ok_fraction"] or 0.0) for r in rows)
-        maxrad = max((r["max_radius_settled"] or 0.0) for r in rows)
-        cerr = max(r["centroid_target_error"] for r in rows)
-        thr = rows[0]["radius_thr"]
-        crashed = sum(r.get("n_crashed", 0) for r in rows)
-        contacts = sum(r.get("n_contacts", 0) for r in rows)
-        compact = "yes" if rad_ok >= 0.99 else ("mostly" if rad_ok >= 0.9 else "no")
-        brief = "yes" if longest <= 1.0 else "no"
-        if dist_ok == 1.0:
+    for c in rep["claims"]:
+        key = (c["case"], c["n_drones"])
+        f20 = c["radius_ok_by_F"]["20"]
+        runs = c["runs"]
+        worst_seed = f20["worst_seed"]
+        mean20 = float(np.mean([0.0 if (x["crashed"] or x["contact"]) else x["radius_ok_by_F"]["20"]
+                                for x in runs]))  # fmt: skip
+        compact = "yes" if f20["median"] >= 0.95 else "no"
+        brief = "yes" if longest.get(key, 0.0) <= 1.0 else "no"
+        if c["dist_ok_worst"] >= 1.0:
             brief = "yes (none)"
-        if contacts:
-            brief = "no (contact)"
-        if crashed:  # a run with a crash fails every claim
-            compact, brief = "no (crash)", "no (crash)"
+        if c["n_contact"]:
+            brief = f"no (contact in {c['n_contact']})"
+        if c["n_crashed"]:
+            compact = f"{compact} (crash in {c['n_crashed']})"
+            brief = f"no (crash in {c['n_crashed']})"
+        rad = f"{c['radius_thr']:.2f} / {c['median_radius_mean']:.2f}"
+        twin = oracle.get(c["n_drones"]) if c["case"] == "aerial-a-white" else None
+        if twin is not None:
+            rad += f" (oracle {twin['median_radius_mean']:.2f})"
         lines.append(
-            f"| {scen} | {n} | {len(rows)} | {dist_ok:.3f} | {mind:.2f} | {longest:.2f} | "
-            f"{rad_ok:.3f} | {maxrad:.2f} / {thr:.2f} | {cerr:.2f} | {crashed} / {contacts} | "
-            f"{compact} | {brief} |"
+            f"| {c['case']} | {c['n_drones']} | {c['odometry']} | {c['n_seeds']} | "
+            f"{c['n_crashed']} / {c['n_contact']} | "
+            f"{c['dist_ok_mean']:.3f} {_ci(c['dist_ok_ci'])} | "
+            f"{c['dist_ok_worst']:.3f} ({c['dist_ok_worst_seed']}) | "
+            f"{c['min_distance_worst']:.2f} | {longest.get(key, 0.0):.2f} | "
+            f"{f20['median']:.3f} | {mean20:.3f} {_ci(c['radius_ok_ci_F20'])} | "
+            f"{f20['worst']:.3f} ({worst_seed}) | {rad} | "
+            f"{_f(c['compact_from_F'], '.0f')} | {compact} | {brief} |"
         )
     return lines
 
 
-def _holds(rows: list[dict[str, Any]], what: str) -> bool:
-    """Whether every run of ``rows`` meets the claim; a run with a crash meets none."""
-    if any(r.get("n_crashed", 0) > 0 for r in rows):
+def _f_sensitivity(rep: dict[str, Any]) -> list[str]:
+    """Median radius_ok (crashed or contacted runs as 0) of every claims row against F."""
+    fs = sorted(float(f) for f in rep["claims"][0]["radius_ok_by_F"])
+    lines = [
+        "| case | drones | " + " | ".join(f"{f:g}" for f in fs) + " |",
+        "|---|---|" + "---|" * len(fs),
+    ]
+    for c in rep["claims"]:
+        cells = " | ".join(f"{c['radius_ok_by_F'][f'{f:g}']['median']:.2f}" for f in fs)
+        lines.append(f"| {c['case']} | {c['n_drones']} | {cells} |")
+    return lines
+
+
+def _run_holds(r: dict[str, Any], what: str) -> bool:
+    """Whether one run meets the claim; a run with a crash meets none."""
+    if r.get("n_crashed", 0) > 0:
         return False
-    if what == "brief" and any(r.get("n_contacts", 0) > 0 for r in rows):
-        return False  # drones that touched collided, however briefly
     if what == "compact":
-        return all((r["radius_ok_fraction"] or 0.0) >= 0.99 for r in rows)
-    if what == "brief":
-        return all(r["longest_violation"] <= 1.0 for r in rows)
-    return all(r["centroid_target_error"] < r["radius_thr"] for r in rows)
+        return bool((r["radius_ok_fraction"] or 0.0) >= 0.99)
+    if what == "brief":  # drones that touched collided, however briefly
+        return bool(r.get("n_contacts", 0) == 0 and r["longest_violation"] <= 1.0)
+    return bool(r["centroid_target_error"] < r["radius_thr"])
 
 
 def _verdict(
     groups: dict[tuple[str, int], list[dict[str, Any]]], scen: str, sizes: Sequence[int], what: str
 ) -> str:
+    """``"5: holds (10/10)"``: the claim holds when it holds in every run; the count says in
+    how many of the runs it does."""
     parts = []
     for n in sizes:
         rows = groups.get((scen, n))
         if rows:
-            parts.append(f"{n}: {'holds' if _holds(rows, what) else 'fails'}")
+            k = sum(_run_holds(r, what) for r in rows)
+            parts.append(f"{n}: {'holds' if k == len(rows) else 'fails'} ({k}/{len(rows)})")
     return ", ".join(parts) if parts else "not run"
 
 
@@ -257,7 +295,7 @@ def _claims_vs_measured(rep: Any) -> list[str]:
         ),
     ):
         lines.append(
-            f"| {claim.split(':')[0]} | {claim.split(': ', 1)[1]} | {where} (worst seed) | "
+            f"| {claim.split(':')[0]} | {claim.split(': ', 1)[1]} | {where} in every run | "
             f"noiseless {_verdict(g, 'aerial-a', (5, 9, 15), what)}; 0.1 m noise "
             f"{_verdict(g, 'aerial-a-white', (5, 9, 15), what)} | "
             f"{_verdict(g, 'literal', (5, 9), what)} | "
@@ -352,19 +390,31 @@ def _section_claims(fig: Path) -> list[str]:
         *_claims_vs_measured(rep),
         "",
     ]
-    if rep is not None:
+    if rep is not None and "claims" in rep:
         lines += [
             "Runs of `python -m analysis reproduce` (stage `reproduce`, "
             f"{'quick' if rep.get('quick') else 'full'}: "
-            f"commit {rep['provenance'].get('git_commit') or 'unknown'}); "
-            "worst case over the seeds:",
+            f"commit {rep['provenance'].get('git_commit') or 'unknown'}), each row over its "
+            "seeds (independent runs, one batch each; percentile bootstrap CI of the mean over "
+            "the seeds). A run with a crash or a contact counts as 0 in dist_ok (worst) and in "
+            "radius_ok; radius_ok is at F = 20; compact = median radius_ok >= 0.95:",
             "",
-            *_claims_table(rep["runs"]),
+            *_claims_table(rep),
             "",
             f"dist_thr = {rep['runs'][0]['dist_thr']:.2f} m (2 r_drone + r_safety, the authors' "
-            "collision line); radius_thr = 20 r_drone |D|^(1/3) (the cube-root form; 1.7-1.8 times "
-            "the radius of the flock packed under exact predictions). The per-run table with the "
-            "STL robustness values is `figures/reproduce/report.md`.",
+            "collision line); radius_thr = F r_drone |D|^(1/3) with F = 20 (the cube-root "
+            "form), and the median settled radius beside it (for the noisy AERIAL-A rows also "
+            "that of the oracle twin, whose exact predictions give the radius the controller "
+            "itself reaches). 'compact from F' is the smallest F of 15..30 at which the median "
+            "radius_ok reaches 0.95. The per-run table with the STL robustness values is "
+            "`figures/reproduce/report.md`.",
+            "",
+            "Where each compactness verdict flips: median radius_ok against F (crashed or "
+            "contacted runs count 0):",
+            "",
+            *_f_sensitivity(rep),
+            "",
+            "![compactness against F](figures/reproduce/figures/compactness_vs_F.png)",
             "",
         ]
         for (scen, n), _rows in _group(rep["runs"]).items():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib import colormaps
@@ -23,13 +24,16 @@ from analysis.report.style import (
     new_figure,
     proxy,
     save_figure,
+    series_colour,
     set_legend,
     threshold_style,
 )
 
 __all__ = [
+    "compactness_vs_f_figure",
     "metrics_figure",
     "nice_length",
+    "plot_compactness_vs_f",
     "plot_metrics",
     "plot_top_view",
     "plot_trajectories_3d",
@@ -238,3 +242,67 @@ def save_run_figures(run: FlockRun, r: int, out_dir: Path, stem: str) -> list[Pa
         plot_top_view(run, r, out_dir / f"{stem}_top.png", title=stem),
         plot_trajectories_3d(run, r, out_dir / f"{stem}_3d.png", title=stem),
     ]
+
+
+def compactness_vs_f_figure(claims: list[dict[str, Any]], *, target: float = 0.95) -> Figure:
+    """Median ``radius_ok`` against the radius factor F, one line per claims row.
+
+    Parameters
+    ----------
+    claims : list of dict
+        Per-case summaries of :func:`analysis.engine.claims.case_summary` (each with
+        ``radius_ok_by_F``: F as text -> ``{"median": ...}``; crashed or contacted runs enter
+        as 0), e.g. the ``claims`` of the reproduction's ``summary.json``.
+    target : float
+        Median radius_ok at which a row counts as compact (drawn dashed).
+
+    Returns
+    -------
+    Figure
+        Styled (legends placed outside the data). Three panels: the default method with
+        true odometry, the seed's literal and the authors' sets, and the rows with IMU or
+        flow-deck odometry.
+
+    Raises
+    ------
+    ValueError
+        Without any row.
+    """
+    if not claims:
+        raise ValueError("plot_compactness_vs_f needs at least one claims row")
+    fig, axes = new_figure("wide", 1, 3)
+    literal = ("literal", "authors", "authors-code")
+    groups = (
+        [c for c in claims if c["odometry"] == "truth" and c["case"] not in literal],
+        [c for c in claims if c["odometry"] == "truth" and c["case"] in literal],
+        [c for c in claims if c["odometry"] != "truth"],
+    )
+    titles = ("default method, true odometry", "seed literal and authors' sets",
+              "IMU / flow-deck odometry")  # fmt: skip
+    styles = ("-", "--", ":", "-.")
+    for ax, rows, title in zip(axes, groups, titles, strict=True):
+        handles, labels = [], []
+        for i, c in enumerate(rows):
+            fs = sorted(float(f) for f in c["radius_ok_by_F"])
+            med = [c["radius_ok_by_F"][f"{f:g}"]["median"] for f in fs]
+            (line,) = ax.plot(fs, med, color=series_colour(i % 7), ls=styles[(i // 7) % 4],
+                              marker="o", ms=2.5, lw=1.2)  # fmt: skip
+            handles.append(line)
+            labels.append(f"{c['case']} n{c['n_drones']}")
+        ax.axhline(target, **threshold_style())
+        ax.axvline(20.0, color="0.6", lw=0.8)
+        ax.set_xlabel("radius factor F of radius_thr = F r_drone |D|^1/3 [-]")
+        ax.set_ylabel("median radius_ok over the seeds [-]")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title(title)
+        if handles:
+            thr = proxy("threshold", ls="--", label=f"compact ({target})")
+            set_legend(ax, [*handles, thr], [*labels, f"compact ({target})"])
+    return finish_figure(fig, outside=list(axes))
+
+
+def plot_compactness_vs_f(
+    claims: list[dict[str, Any]], path: Path, *, target: float = 0.95
+) -> Path:
+    """:func:`compactness_vs_f_figure` written to ``path`` (PNG); returns ``path``."""
+    return save_figure(compactness_vs_f_figure(claims, target=target), path, finished=True)

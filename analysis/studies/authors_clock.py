@@ -49,6 +49,8 @@ _KEYS = (
     "explore_fraction",
     "centroid_target_error",
     "longest_violation",
+    "n_crashed",
+    "n_contacts",
 )
 
 
@@ -147,11 +149,12 @@ def run_cells(cells: Sequence[Cell], duration: float, out: Path) -> list[dict[st
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
-    """Markdown table: median and worst seed of radius_ok, min distance and explore fraction."""
+    """Markdown table: median and worst seed of radius_ok, min distance and explore fraction,
+    and the runs with a crash or a contact (a pair closer than 2 r_drone)."""
     lines = [
         "| configuration | t_thr s | radius_ok median (worst, seed) | min dist m median "
-        "(worst, seed) | dist_ok worst | explore median |",
-        "|---|---|---|---|---|---|",
+        "(worst, seed) | dist_ok worst | explore median | runs with crash / contact |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         runs = row["runs"]
@@ -163,7 +166,9 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
         lines.append(
             f"| {row['label']} | {row['t_thr']:.2f} | {np.median(rad):.3f} "
             f"({rad[w_rad]:.3f}, {runs[w_rad]['seed']}) | {np.median(dmin):.2f} "
-            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | {dok.min():.3f} | {np.median(expl):.3f} |"
+            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | {dok.min():.3f} | {np.median(expl):.3f} | "
+            f"{sum(r.get('n_crashed', 0) > 0 for r in runs)} / "
+            f"{sum(r.get('n_contacts', 0) > 0 for r in runs)} |"
         )
     return "\n".join(lines) + "\n"
 

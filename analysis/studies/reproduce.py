@@ -11,15 +11,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from analysis.engine.claims import case_summary, run_rows
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.report.claims_text import overview_lines
-from analysis.report.plots import save_run_figures
+from analysis.report.plots import plot_compactness_vs_f, save_run_figures
 
 __all__ = [
     "Case",
+    "case_claims",
     "default_cases",
     "planned_files",
     "reproduce",
@@ -38,11 +42,17 @@ class Case:
     seeds: tuple[int, ...]
     duration: float
     overrides: tuple[tuple[str, Any], ...] = ()
+    name: str | None = None
+
+    @property
+    def title(self) -> str:
+        """The row name: ``name``, or the scenario's when there is none."""
+        return self.name or self.scenario
 
     @property
     def label(self) -> str:
         """File-name stem, e.g. ``aerial-a_n5``."""
-        return f"{self.scenario}_n{self.n_drones}"
+        return f"{self.title}_n{self.n_drones}"
 
     def config(self) -> SimConfig:
         """The scenario with the flock size, duration and overrides applied."""
@@ -60,14 +70,21 @@ def default_cases(quick: bool) -> list[Case]:
     authors' method as their code runs it (``authors-code``) and the earlier seconds reading of
     their set (``authors``) for 5 and 9; GPS-free: pure inertial odometry (``aerial-a-imu``,
     9), the IMU with the flow deck (``aerial-a-flow``, 5/9/15), and pure flocking without a
-    target term (``flocking``, ``flocking-flow``, 9). Quick: 40 s after the switch, one seed
-    each. Full: 120 s, three seeds each (the claims over ten seeds are
-    :mod:`analysis.studies.gps_free`'s).
+    target term (``flocking``, ``flocking-flow``, 9). Full only: the oracle twin of the noisy
+    AERIAL-A rows (``aerial-a-white-oracle``: exact range changes, so the radius the controller
+    itself reaches, shown beside radius_thr). Quick: 40 s after the switch, one seed each.
+    Full: 120 s, seeds 1-10 each (the claims table's ten independent runs per row).
     """
-    seeds = (1,) if quick else (1, 2, 3)
+    seeds = (1,) if quick else tuple(range(1, 11))
     duration = 40.0 if quick else 120.0
     cases = [Case("aerial-a", n, seeds, duration) for n in (5, 9, 15)]
     cases += [Case("aerial-a-white", n, seeds, duration) for n in (5, 9, 15)]
+    if not quick:
+        cases += [
+            Case("aerial-a-white", n, seeds, duration, (("search.predictor", "oracle"),),
+                 name="aerial-a-white-oracle")
+            for n in (5, 9, 15)
+        ]  # fmt: skip
     cases.append(Case("aerial-g", 5, seeds, duration))
     cases.append(Case("maritime", 5, seeds, duration))
     cases += [Case("literal", n, seeds, duration) for n in (5, 9)]
@@ -106,10 +123,23 @@ def summary_rows(scenario: str, run: FlockRun, cfg: SimConfig) -> list[dict[str,
 def summarise(case: Case, run: FlockRun, cfg: SimConfig) -> list[dict[str, Any]]:
     """One summary row per seed of a case (the ``summary.json`` keys, plus the config)."""
     rows = []
-    for row in summary_rows(case.scenario, run, cfg):
+    for row in summary_rows(case.title, run, cfg):
         row["config"] = run.config
         rows.append(row)
     return rows
+
+
+def case_claims(case: Case, run: FlockRun, cfg: SimConfig) -> dict[str, Any]:
+    """The claims of one case over its seeds (:func:`analysis.engine.claims.case_summary`).
+
+    Means with a percentile bootstrap CI over the seeds (independent runs; the bootstrap's
+    own generator is seeded from the seeds, so the interval is the same on every call), the
+    worst seed, crashed or contacted runs failing every claim, and ``radius_ok`` against F
+    from 15 to 30. The per-run rows are kept under ``runs``.
+    """
+    per_run = run_rows(run, cfg, case.title)
+    rng = np.random.default_rng([*case.seeds, case.n_drones])
+    return {**case_summary(per_run, rng), "runs": per_run}
 
 
 def _fmt(value: Any, spec: str = ".2f") -> str:
@@ -180,7 +210,7 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
 
 def planned_files(quick: bool) -> list[str]:
     """Relative paths of every file :func:`reproduce` writes (checked before any run)."""
-    files = ["summary.json", "report.md"]
+    files = ["summary.json", "report.md", "figures/compactness_vs_F.png"]
     for case in default_cases(quick):
         files += [f"runs/{case.label}.npz", f"runs/{case.label}.json"]
         files += [f"figures/{case.label}_{kind}.png" for kind in ("metrics", "top", "3d")]
@@ -200,7 +230,7 @@ def reproduce(
         summary and the report at the end), so an interrupted call keeps the finished cases
         and leaves no half-written file. Nothing else in the folder is touched.
     quick : bool
-        One seed, 40 s per case instead of three seeds, 120 s.
+        One seed, 40 s per case instead of ten seeds, 120 s (and no oracle twins).
     progress : bool
         Progress bars on stderr.
     force : bool
@@ -217,19 +247,22 @@ def reproduce(
     cases = default_cases(quick)
     out = output_dir(out_dir, command="reproduce", force=force, planned=planned_files(quick))
     rows: list[dict[str, Any]] = []
+    claims: list[dict[str, Any]] = []
     figures: dict[str, list[str]] = {}
     for case in cases:
         cfg = case.config()
         run = simulate(cfg, seeds=case.seeds, progress=progress)
         rows.extend(summarise(case, run, cfg))
+        claims.append(case_claims(case, run, cfg))
         with out.staging() as stage:
             run.save(stage / "runs" / case.label)
             files = save_run_figures(run, 0, stage / "figures", case.label)
             figures[f"{case.label} (seed {case.seeds[0]})"] = [
                 f.relative_to(stage).as_posix() for f in files
             ]
-    summary = {"runs": rows, "provenance": provenance(), "quick": quick}
+    summary = {"runs": rows, "claims": claims, "provenance": provenance(), "quick": quick}
     with out.staging() as stage:
         atomic_write_text(stage / "summary.json", dumps_json(summary))
+        plot_compactness_vs_f(claims, stage / "figures" / "compactness_vs_F.png")
         write_report(rows, stage / "report.md", figures=figures)
     return summary

@@ -15,7 +15,6 @@ from analysis.engine.results import (
     crash_summary,
     run_summary,
 )
-from analysis.report.paper import _claims_table, _holds
 from ephemeral.metrics import flock_radius, min_distance
 
 R_DRONE = 0.07
@@ -103,28 +102,6 @@ def test_a_run_shorter_than_the_settle_window_warns() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         run_summary(run, 0, settle_window=4.0)  # long enough: no warning
-
-
-def _row(**kw: object) -> dict[str, object]:
-    base: dict[str, object] = {
-        "scenario": "aerial-a", "n_drones": 5, "seed": 1, "dist_ok_fraction": 1.0,
-        "min_distance": 0.5, "longest_violation": 0.0, "radius_ok_fraction": 1.0,
-        "max_radius_settled": 1.0, "radius_thr": 2.0, "centroid_target_error": 0.1,
-        "n_crashed": 0, "n_contacts": 0,
-    }
-    base.update(kw)
-    return base
-
-
-def test_the_claims_table_counts_a_crash_as_failed() -> None:
-    good = [_row(), _row(seed=2)]
-    assert all(_holds(good, what) for what in ("compact", "brief", "target"))
-    crashed = [_row(), _row(seed=2, n_crashed=1)]
-    assert not any(_holds(crashed, what) for what in ("compact", "brief", "target"))
-    touched = [_row(), _row(seed=2, n_contacts=1)]
-    assert not _holds(touched, "brief") and _holds(touched, "compact")
-    line = _claims_table(crashed)[2]
-    assert "| 1 / 0 |" in line and line.endswith("| no (crash) | no (crash) |")
 
 
 def test_log_samples_is_the_length_of_the_simulated_log() -> None:

@@ -23,6 +23,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun
 from analysis.report import style
 from analysis.report.plots import (
+    compactness_vs_f_figure,
     metrics_figure,
     nice_length,
     save_run_figures,
@@ -74,7 +75,19 @@ def _curve_rows() -> list[dict[str, Any]]:
     return rows
 
 
+def _claims_rows() -> list[dict[str, Any]]:
+    """Claims rows of each panel of the compactness figure, with a logistic radius_ok in F."""
+    out = []
+    for i, (case, odo) in enumerate((("aerial-a", "truth"), ("aerial-a-white", "truth"),
+                                     ("literal", "truth"), ("aerial-a-flow", "flowdeck"))):
+        by_f = {f"{f:g}": {"median": float(1 / (1 + np.exp(-(f - 17 - 2 * i))))}
+                for f in range(15, 31)}
+        out.append({"case": case, "n_drones": 5, "odometry": odo, "radius_ok_by_F": by_f})
+    return out  # fmt: skip
+
+
 BUILDERS: dict[str, Callable[[FlockRun], Figure]] = {
+    "compactness-vs-F": lambda run: compactness_vs_f_figure(_claims_rows()),
     "metrics": lambda run: metrics_figure(run, 0),
     "top": lambda run: top_view_figure(run, 0),
     "3d": lambda run: trajectories_3d_figure(run, 0),
