@@ -389,6 +389,11 @@ def _section_claims(fig: Path) -> list[str]:
         "",
         *_claims_vs_measured(rep),
         "",
+        "The authors' code column flies `authors-code` at an assumed 250 odometry callbacks per "
+        "second (`ephemeral.presets.AUTHORS_CALLBACK_HZ`); how its verdicts move with that "
+        "assumption (100-1000 Hz, 5, 9 and 15 drones, ten seeds each) is `authors_notes.md` "
+        "Section 3 and finding F16.",
+        "",
     ]
     if rep is not None and "claims" in rep:
         lines += [

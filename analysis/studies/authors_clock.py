@@ -149,26 +149,30 @@ def run_cells(cells: Sequence[Cell], duration: float, out: Path) -> list[dict[st
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
-    """Markdown table: median and worst seed of radius_ok, min distance and explore fraction,
-    and the runs with a crash or a contact (a pair closer than 2 r_drone)."""
+    """Markdown table per cell: median and worst seed of radius_ok, the median with crashed or
+    contacted runs counted as 0, min distance, the longest violation of dist_thr (worst seed),
+    explore fraction, and the runs with a crash or a contact (a pair closer than 2 r_drone)."""
     lines = [
-        "| configuration | t_thr s | radius_ok median (worst, seed) | min dist m median "
-        "(worst, seed) | dist_ok worst | explore median | runs with crash / contact |",
-        "|---|---|---|---|---|---|---|",
+        "| configuration | t_thr s | radius_ok median (worst, seed) | radius_ok median, "
+        "crash/contact = 0 | min dist m median (worst, seed) | longest violation worst s "
+        "| explore median | runs with crash / contact |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         runs = row["runs"]
         rad = np.array([r["radius_ok_fraction"] for r in runs], dtype=float)
         dmin = np.array([r["min_distance"] for r in runs], dtype=float)
-        dok = np.array([r["dist_ok_fraction"] for r in runs], dtype=float)
         expl = np.array([r["explore_fraction"] for r in runs], dtype=float)
+        crash = np.array([r.get("n_crashed", 0) > 0 for r in runs])
+        contact = np.array([r.get("n_contacts", 0) > 0 for r in runs])
         w_rad, w_d = int(np.argmin(rad)), int(np.argmin(dmin))
         lines.append(
             f"| {row['label']} | {row['t_thr']:.2f} | {np.median(rad):.3f} "
-            f"({rad[w_rad]:.3f}, {runs[w_rad]['seed']}) | {np.median(dmin):.2f} "
-            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | {dok.min():.3f} | {np.median(expl):.3f} | "
-            f"{sum(r.get('n_crashed', 0) > 0 for r in runs)} / "
-            f"{sum(r.get('n_contacts', 0) > 0 for r in runs)} |"
+            f"({rad[w_rad]:.3f}, {runs[w_rad]['seed']}) | "
+            f"{np.median(np.where(crash | contact, 0.0, rad)):.3f} | {np.median(dmin):.2f} "
+            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | "
+            f"{max(r['longest_violation'] for r in runs):.2f} | {np.median(expl):.3f} | "
+            f"{int(crash.sum())} / {int(contact.sum())} |"
         )
     return "\n".join(lines) + "\n"
 
