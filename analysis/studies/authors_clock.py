@@ -28,7 +28,16 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance, run_summary
 from ephemeral import presets
 
-__all__ = ["ABLATIONS", "Cell", "ablation_cells", "rate_cells", "run_cells", "table"]
+__all__ = [
+    "ABLATIONS",
+    "CAUSES",
+    "Cell",
+    "ablation_cells",
+    "cause_cells",
+    "rate_cells",
+    "run_cells",
+    "table",
+]
 
 #: Ablations: name -> overrides that put one point of the authors' code back to the earlier
 #: reading (``authors.toml``) on top of the ``authors-code`` scenario.
@@ -40,6 +49,13 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "lsq-displacement": {"estimator.slope": "lsq"},
     "similarity-readiness": {"estimator.readiness": "similarity"},
     "pink-per-reading": {},  # filled per rate by ablation_cells: the clock for the counts only
+}
+
+#: Causes: two points the authors' code shares with the earlier reading, each set to the
+#: closed-loop default on top of ``authors-code``, to find why their drones touch.
+CAUSES: dict[str, dict[str, Any]] = {
+    "ramp-floor": {"cost.separation_floor": "ramp"},
+    "position-action": {"search.action": "position"},
 }
 
 _KEYS = (
@@ -100,6 +116,19 @@ def ablation_cells(
     ]
     cells += [Cell(f"authors-seconds n={n}", "authors", n, None, (), tuple(seeds)) for n in sizes]
     return cells
+
+
+def cause_cells(
+    rates: Sequence[float], sizes: Sequence[int], seeds: Sequence[int]
+) -> list[Cell]:
+    """Each of :data:`CAUSES` on top of ``authors-code`` at the given rates and sizes."""
+    return [
+        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
+             tuple(over.items()), tuple(seeds))
+        for n in sizes
+        for hz in rates
+        for name, over in CAUSES.items()
+    ]  # fmt: skip
 
 
 def _ablation(name: str, hz: float) -> dict[str, Any]:
@@ -181,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Command line: ``python -m analysis.studies.authors_clock --out DIR [--part P] [--quick]``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--part", choices=("rates", "ablations"), default="rates")
+    ap.add_argument("--part", choices=("rates", "ablations", "causes"), default="rates")
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 9, 15])
     ap.add_argument("--rates", type=float, nargs="+",
                     default=[100, 150, 200, 250, 300, 400, 500, 700, 1000])
@@ -192,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     seeds = list(range(1, 3 if args.quick else args.seeds + 1))
     duration = 20.0 if args.quick else args.duration
     rates = [250.0, 1000.0] if args.quick else args.rates
-    make = rate_cells if args.part == "rates" else ablation_cells
+    make = {"rates": rate_cells, "ablations": ablation_cells, "causes": cause_cells}[args.part]
     rows = run_cells(make(rates, args.sizes, seeds), duration, args.out)
     text = table(rows)
     atomic_write_text(args.out / f"authors_clock_{args.part}.md", text)

@@ -7,7 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from analysis.studies.authors_clock import Cell, ablation_cells, rate_cells, run_cells, table
+from analysis.studies.authors_clock import (
+    Cell,
+    ablation_cells,
+    cause_cells,
+    rate_cells,
+    run_cells,
+    table,
+)
 from ephemeral import presets
 
 
@@ -55,3 +62,12 @@ def test_a_cell_writes_every_seed_with_its_figures(tmp_path: Path) -> None:
     assert [r["seed"] for r in saved["cells"][0]["runs"]] == [1, 2]
     assert saved["cells"][0]["runs"] == json.loads(json.dumps(rows[0]["runs"]))
     assert {"n_crashed", "n_contacts", "radius_ok_fraction"} <= set(rows[0]["runs"][0])
+
+
+def test_each_cause_changes_one_point_of_the_authors_code() -> None:
+    cells = {c.label: c.config(10.0) for c in cause_cells([250.0], [5], [1])}
+    full = rate_cells([250.0], [5], [1])[0].config(10.0)
+    ramp, action = cells["ramp-floor n=5 250 Hz"], cells["position-action n=5 250 Hz"]
+    assert full.cost.separation_floor == "flat" and ramp.cost.separation_floor == "ramp"
+    assert full.search.action == "velocity" and action.search.action == "position"
+    assert ramp.search == full.search and action.cost == full.cost
