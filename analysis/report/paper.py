@@ -456,8 +456,8 @@ def _section_defaults() -> list[str]:
         "(the authors' code) | half the variance (`tuning.md`) |",
         "| row age | rows kept (seed), 2560 callbacks (authors' code) | 30 s | stale rows let "
         "the flock creep off the target (finding 19) |",
-        "| w_tar (Eq. 18) | 6000 (authors) | 12000 | keeps the outer agents of a noisy 15-drone "
-        "flock inside radius_thr (`tuning.md`) |",
+        "| w_tar (Eq. 18) | 6000 (authors) | 12000 | chosen on earlier runs; in the regenerated "
+        "tuning study 6000 is as compact, with 2 crashed runs of 144 against none (`tuning.md`) |",
         "| exploration sign | random (seed); both signs' separation + target cost, every step "
         "(authors' code) | away from the nearest neighbour, decided once per move | "
         "findings 13 and 18 |",
