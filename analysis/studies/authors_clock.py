@@ -28,7 +28,16 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance, run_summary
 from ephemeral import presets
 
-__all__ = ["ABLATIONS", "Cell", "ablation_cells", "rate_cells", "run_cells", "table"]
+__all__ = [
+    "ABLATIONS",
+    "CAUSES",
+    "Cell",
+    "ablation_cells",
+    "cause_cells",
+    "rate_cells",
+    "run_cells",
+    "table",
+]
 
 #: Ablations: name -> overrides that put one point of the authors' code back to the earlier
 #: reading (``authors.toml``) on top of the ``authors-code`` scenario.
@@ -42,6 +51,13 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "pink-per-reading": {},  # filled per rate by ablation_cells: the clock for the counts only
 }
 
+#: Causes: two points the authors' code shares with the earlier reading, each set to the
+#: closed-loop default on top of ``authors-code``, to find why their drones touch.
+CAUSES: dict[str, dict[str, Any]] = {
+    "ramp-floor": {"cost.separation_floor": "ramp"},
+    "position-action": {"search.action": "position"},
+}
+
 _KEYS = (
     "radius_ok_fraction",
     "min_distance",
@@ -49,6 +65,8 @@ _KEYS = (
     "explore_fraction",
     "centroid_target_error",
     "longest_violation",
+    "n_crashed",
+    "n_contacts",
 )
 
 
@@ -100,6 +118,19 @@ def ablation_cells(
     return cells
 
 
+def cause_cells(
+    rates: Sequence[float], sizes: Sequence[int], seeds: Sequence[int]
+) -> list[Cell]:
+    """Each of :data:`CAUSES` on top of ``authors-code`` at the given rates and sizes."""
+    return [
+        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
+             tuple(over.items()), tuple(seeds))
+        for n in sizes
+        for hz in rates
+        for name, over in CAUSES.items()
+    ]  # fmt: skip
+
+
 def _ablation(name: str, hz: float) -> dict[str, Any]:
     """The overrides of ablation ``name`` at the rate ``hz``."""
     if name == "pink-per-reading":  # same t_thr and max_age, pink filter stepped per reading
@@ -147,23 +178,30 @@ def run_cells(cells: Sequence[Cell], duration: float, out: Path) -> list[dict[st
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
-    """Markdown table: median and worst seed of radius_ok, min distance and explore fraction."""
+    """Markdown table per cell: median and worst seed of radius_ok, the median with crashed or
+    contacted runs counted as 0, min distance, the longest violation of dist_thr (worst seed),
+    explore fraction, and the runs with a crash or a contact (a pair closer than 2 r_drone)."""
     lines = [
-        "| configuration | t_thr s | radius_ok median (worst, seed) | min dist m median "
-        "(worst, seed) | dist_ok worst | explore median |",
-        "|---|---|---|---|---|---|",
+        "| configuration | t_thr s | radius_ok median (worst, seed) | radius_ok median, "
+        "crash/contact = 0 | min dist m median (worst, seed) | longest violation worst s "
+        "| explore median | runs with crash / contact |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         runs = row["runs"]
         rad = np.array([r["radius_ok_fraction"] for r in runs], dtype=float)
         dmin = np.array([r["min_distance"] for r in runs], dtype=float)
-        dok = np.array([r["dist_ok_fraction"] for r in runs], dtype=float)
         expl = np.array([r["explore_fraction"] for r in runs], dtype=float)
+        crash = np.array([r.get("n_crashed", 0) > 0 for r in runs])
+        contact = np.array([r.get("n_contacts", 0) > 0 for r in runs])
         w_rad, w_d = int(np.argmin(rad)), int(np.argmin(dmin))
         lines.append(
             f"| {row['label']} | {row['t_thr']:.2f} | {np.median(rad):.3f} "
-            f"({rad[w_rad]:.3f}, {runs[w_rad]['seed']}) | {np.median(dmin):.2f} "
-            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | {dok.min():.3f} | {np.median(expl):.3f} |"
+            f"({rad[w_rad]:.3f}, {runs[w_rad]['seed']}) | "
+            f"{np.median(np.where(crash | contact, 0.0, rad)):.3f} | {np.median(dmin):.2f} "
+            f"({dmin[w_d]:.2f}, {runs[w_d]['seed']}) | "
+            f"{max(r['longest_violation'] for r in runs):.2f} | {np.median(expl):.3f} | "
+            f"{int(crash.sum())} / {int(contact.sum())} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -172,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Command line: ``python -m analysis.studies.authors_clock --out DIR [--part P] [--quick]``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--part", choices=("rates", "ablations"), default="rates")
+    ap.add_argument("--part", choices=("rates", "ablations", "causes"), default="rates")
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 9, 15])
     ap.add_argument("--rates", type=float, nargs="+",
                     default=[100, 150, 200, 250, 300, 400, 500, 700, 1000])
@@ -183,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     seeds = list(range(1, 3 if args.quick else args.seeds + 1))
     duration = 20.0 if args.quick else args.duration
     rates = [250.0, 1000.0] if args.quick else args.rates
-    make = rate_cells if args.part == "rates" else ablation_cells
+    make = {"rates": rate_cells, "ablations": ablation_cells, "causes": cause_cells}[args.part]
     rows = run_cells(make(rates, args.sizes, seeds), duration, args.out)
     text = table(rows)
     atomic_write_text(args.out / f"authors_clock_{args.part}.md", text)
