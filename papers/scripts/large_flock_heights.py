@@ -28,8 +28,11 @@ def main() -> None:
     for seed in range(first, last + 1):
         run = simulate(cfg, seeds=[seed])
         s = run_summary(run, 0, settle_window=cfg.metrics.settle_window)
+        z = run.positions[0, -1, :, 2]
         row = {"height": height, "duration": duration, "seed": seed, **{k: s[k] for k in KEYS},
-               "fragment_radii": s["fragment_radii"][:4]}  # fmt: skip
+               "fragment_radii": s["fragment_radii"][:4], "final_z_min": float(z.min()),
+               "final_z_max": float(z.max()),
+               "first_crash_s": s["crash_times"][0][1] if s["crash_times"] else None}  # fmt: skip
         print(json.dumps(row), flush=True)
 
 
