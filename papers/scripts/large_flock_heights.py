@@ -1,8 +1,9 @@
-"""The flock of 1000 (``large-1000``) around a target 3 m or 20 m above the ground, seed by
-seed: one JSON line per run with its crashes, contacts, fragments and radius.
+"""The flock of 1000 (``large-1000``, or the scenario named last) around a target 3 m or 20 m
+above the ground, seed by seed: one JSON line per run with its crashes, contacts, fragments
+and radius.
 
-Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/large_flock_heights.py HEIGHT DURATION SEEDS``
-(e.g. ``3 60 1-10``); ``HEIGHT`` sets ``flock.spawn_height`` and the target's z (m).
+Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/large_flock_heights.py HEIGHT DURATION SEEDS
+[SCENARIO]`` (e.g. ``3 60 1-10``); ``HEIGHT`` sets ``flock.spawn_height`` and the target's z (m).
 """
 
 from __future__ import annotations
@@ -24,12 +25,14 @@ def main() -> None:
     first, last = (int(x) for x in sys.argv[3].split("-"))
     over = {"timing.duration": duration, "flock.spawn_height": height,
             "flock.target": [0.0, 0.0, height]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("large-1000"), over)
+    name = sys.argv[4] if len(sys.argv) > 4 else "large-1000"
+    cfg = apply_overrides(load_scenario(name), over)
     for seed in range(first, last + 1):
         run = simulate(cfg, seeds=[seed])
         s = run_summary(run, 0, settle_window=cfg.metrics.settle_window)
         z = run.positions[0, -1, :, 2]
-        row = {"height": height, "duration": duration, "seed": seed, **{k: s[k] for k in KEYS},
+        row = {"scenario": name, "height": height, "duration": duration, "seed": seed,
+               **{k: s[k] for k in KEYS},
                "fragment_radii": s["fragment_radii"][:4], "final_z_min": float(z.min()),
                "final_z_max": float(z.max()),
                "first_crash_s": s["crash_times"][0][1] if s["crash_times"] else None}  # fmt: skip
