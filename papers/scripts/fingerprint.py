@@ -27,8 +27,8 @@ CASES = [
 def main() -> None:
     out = {}
     for name, over, seeds in CASES:
-        cfg = apply_overrides(load_scenario(name),
-                              {"timing.duration": 5.0, "timing.hover_time": 0.5, **over})  # fmt: skip
+        short = {"timing.duration": 5.0, "timing.hover_time": 0.5, **over}
+        cfg = apply_overrides(load_scenario(name), short)
         run = simulate(cfg, seeds=seeds)
         for field in ("positions", "setpoints", "min_distance", "radius", "explored"):
             out[f"{name}/{field}"] = getattr(run, field)
