@@ -34,6 +34,7 @@ __all__ = [
     "flight_window_errors",
     "gps_free_study",
     "hover_monte_carlo",
+    "mitigation_cases",
     "odometry_law_table",
     "write_markdown",
 ]
@@ -74,7 +75,7 @@ class GpsFreeCase:
 
 
 def default_gps_free_cases() -> list[GpsFreeCase]:
-    """The issue's rows: pure inertial, flow deck (5/9/15), flocking with and without flow.
+    """The claims rows: pure inertial, flow deck (5/9/15), flocking with and without flow.
 
     Each GPS-free AERIAL-A row has its ground-truth-odometry twin (same scenario, same noise)
     and each size its oracle flock (exact range predictions: the controller's own radius),
@@ -91,6 +92,33 @@ def default_gps_free_cases() -> list[GpsFreeCase]:
     cases.append(GpsFreeCase("flocking n9 oracle", "flocking", 9, oracle))
     cases.append(GpsFreeCase("flocking-flow n9", "flocking-flow", 9))
     return cases
+
+
+def mitigation_cases(sizes: Sequence[int] = (5, 9, 15)) -> list[GpsFreeCase]:
+    """``aerial-a-flow`` and what was tried against its misses, at each flock size.
+
+    Per size: the scenario as shipped; a shorter window (``estimator.t_thr = 2`` s); a better
+    and a worse deck (0.1 and 2.0 px of pixel noise); a planar flock held at 2.5 m by a strong
+    elevation term (AERIAL-G, ground target below the flock, ``cost.w_elev = 30000``, ToF
+    altimeter); and an idealised velocity sensor in place of the deck (0.05 m/s white).
+    """
+    planar = (("flock.case", "AERIAL-G"), ("flock.target", [0.0, 0.0, 0.0]),
+              ("cost.zeta_elev", 2.5), ("flock.spawn_height", 2.5),
+              ("altimeter.model", "tof"), ("cost.w_elev", 30000.0))  # fmt: skip
+    ideal = (("odometry.source", "imu"), ("odometry.velocity_aiding_sigma", 0.05))
+    variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+        ("flow (default)", ()),
+        ("flow t_thr=2", (("estimator.t_thr", 2.0),)),
+        ("flow px=0.1", (("flowdeck.pixel_sigma", 0.1),)),
+        ("flow px=2.0", (("flowdeck.pixel_sigma", 2.0),)),
+        ("flow planar w_elev=30000", planar),
+        ("ideal aiding 0.05", ideal),
+    )
+    return [
+        GpsFreeCase(f"n{n} {name}", "aerial-a-flow", n, over)
+        for n in sizes
+        for name, over in variants
+    ]
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -365,8 +393,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
     ap.add_argument("--duration", type=float, default=120.0, help="s after the switch")
     ap.add_argument("--only", nargs="*", default=None, help="case labels to run")
+    ap.add_argument("--part", choices=("claims", "mitigations"), default="claims",
+                    help="the claims rows, or aerial-a-flow with each mitigation (5/9/15)")
     args = ap.parse_args(argv)
-    cases = default_gps_free_cases()
+    cases = default_gps_free_cases() if args.part == "claims" else mitigation_cases()
     if args.only:
         cases = [c for c in cases if c.label in set(args.only)]
         if not cases:

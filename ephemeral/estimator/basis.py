@@ -15,7 +15,7 @@ __all__ = ["BasisEstimator"]
 
 
 class BasisEstimator:
-    """One agent's estimator: a batch-of-one :class:`EstimatorState` with the issue-2 API.
+    """One agent's estimator: a batch-of-one :class:`EstimatorState` with a per-agent API.
 
     Parameters
     ----------

@@ -53,7 +53,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "+sign-once": {**_PAIR_RAMP, "search.explore_sign": "cost-once"},
     "+fresh": {**_PAIR_RAMP, "estimator.replacement": "fresh"},
     "+veto": {**_PAIR_RAMP, "search.veto_distance": 0.6},
-    # an extension beyond the list: the ramp already makes every candidate predicted
+    # an extension, not from the seed: the ramp already makes every candidate predicted
     # inside 2 r_drone + chi_sep (1.49 m) very costly, so a 0.6 m veto on top of it acts only
     # when every candidate is inside; on the flat floor the veto is the alternative repair
     "pair+veto": {**_PAIR_FLAT, "search.veto_distance": 0.6},

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 from analysis.engine.config import apply_overrides, load_scenario
-from analysis.studies.gps_free import default_gps_free_cases, flight_window_errors
+from analysis.studies.gps_free import (
+    default_gps_free_cases,
+    flight_window_errors,
+    mitigation_cases,
+)
 
 
 def test_default_cases_cover_the_issue_rows() -> None:
@@ -23,3 +27,16 @@ def test_flight_window_errors_vanish_with_ground_truth_and_not_with_the_flow_dec
     assert zero["std_x"] == zero["std_y"] == zero["std_z"] == 0.0
     err = flight_window_errors(flow, [1], windows=(0.5,))["0.5"]
     assert 0.0 < err["std_x"] < 0.2 and 0.0 < err["band_fraction"] <= 1.0
+
+
+def test_mitigation_cases_change_one_thing_each_against_the_shipped_scenario() -> None:
+    cases = {c.label: c.config(10.0) for c in mitigation_cases((5,))}
+    base = cases["n5 flow (default)"]
+    assert base.odometry.source == "flowdeck" and base.flock.n_drones == 5
+    assert cases["n5 flow t_thr=2"].estimator.t_thr == 2.0 != base.estimator.t_thr
+    assert cases["n5 flow px=0.1"].flowdeck.pixel_sigma == 0.1
+    planar = cases["n5 flow planar w_elev=30000"]
+    assert planar.flock.case == "AERIAL-G" and planar.cost.w_elev == 30000.0
+    assert planar.odometry == base.odometry  # still flying on the deck
+    ideal = cases["n5 ideal aiding 0.05"]
+    assert ideal.odometry.source == "imu" and ideal.odometry.velocity_aiding_sigma == 0.05
