@@ -97,10 +97,11 @@ def default_gps_free_cases() -> list[GpsFreeCase]:
 def mitigation_cases(sizes: Sequence[int] = (5, 9, 15)) -> list[GpsFreeCase]:
     """``aerial-a-flow`` and what was tried against its misses, at each flock size.
 
-    Per size: the scenario as shipped; a shorter window (``estimator.t_thr = 2`` s); a better
-    and a worse deck (0.1 and 2.0 px of pixel noise); a planar flock held at 2.5 m by a strong
-    elevation term (AERIAL-G, ground target below the flock, ``cost.w_elev = 30000``, ToF
-    altimeter); and an idealised velocity sensor in place of the deck (0.05 m/s white).
+    Per size: the scenario as shipped; shorter windows (``estimator.t_thr`` = 2 and 3 s,
+    against the default 4 s); a better and a worse deck (0.1 and 2.0 px of pixel noise); a
+    planar flock held at 2.5 m by a strong elevation term (AERIAL-G, ground target below the
+    flock, ``cost.w_elev = 30000``, ToF altimeter), also with the 2 s window; and an idealised
+    velocity sensor in place of the deck (0.05 m/s white).
     """
     planar = (("flock.case", "AERIAL-G"), ("flock.target", [0.0, 0.0, 0.0]),
               ("cost.zeta_elev", 2.5), ("flock.spawn_height", 2.5),
@@ -109,9 +110,11 @@ def mitigation_cases(sizes: Sequence[int] = (5, 9, 15)) -> list[GpsFreeCase]:
     variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
         ("flow (default)", ()),
         ("flow t_thr=2", (("estimator.t_thr", 2.0),)),
+        ("flow t_thr=3", (("estimator.t_thr", 3.0),)),
         ("flow px=0.1", (("flowdeck.pixel_sigma", 0.1),)),
         ("flow px=2.0", (("flowdeck.pixel_sigma", 2.0),)),
         ("flow planar w_elev=30000", planar),
+        ("flow planar w_elev=30000 t_thr=2", (*planar, ("estimator.t_thr", 2.0))),
         ("ideal aiding 0.05", ideal),
     )
     return [
