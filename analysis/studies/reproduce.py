@@ -77,7 +77,7 @@ def default_cases(quick: bool) -> list[Case]:
     ``large-200`` (200, topological k = 10) and ``large-1000`` / ``large-1000-metric`` (1000
     drones, each hearing its nearest within a sensing range: topological k = 10, metric
     r_H = 3 m). Quick: 40 s after the switch, one seed each. Full: 120 s, seeds 1-10 each (the
-    claims table's ten independent runs per row).
+    claims table's ten independent runs per row), seeds 1-3 for the large flocks.
     """
     seeds = (1,) if quick else tuple(range(1, 11))
     duration = 40.0 if quick else 120.0
@@ -97,9 +97,10 @@ def default_cases(quick: bool) -> list[Case]:
     cases.append(Case("aerial-a-imu", 9, seeds, duration))
     cases += [Case("aerial-a-flow", n, seeds, duration) for n in (5, 9, 15)]
     cases += [Case("flocking", 9, seeds, duration), Case("flocking-flow", 9, seeds, duration)]
-    if not quick:  # large flocks with local neighbourhoods (minutes per case on two cores)
-        cases.append(Case("large-200", 200, seeds, duration))
-        cases += [Case(name, 1000, seeds, duration) for name in ("large-1000", "large-1000-metric")]
+    if not quick:  # large flocks with local neighbourhoods: seeds 1-3 (minutes per case)
+        few = (1, 2, 3)
+        cases.append(Case("large-200", 200, few, duration))
+        cases += [Case(name, 1000, few, duration) for name in ("large-1000", "large-1000-metric")]
     return cases
 
 
