@@ -1,4 +1,4 @@
-"""Resumable parameter sweeps: a grid of config overrides times seeds (issue 5, section 1).
+"""Resumable parameter sweeps: a grid of config overrides times seeds.
 
 A sweep point is one ``(overrides, seed)`` pair. Points are enumerated in a deterministic
 order (the Cartesian product of the grid in the order its keys were given, each value list

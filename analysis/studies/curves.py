@@ -1,4 +1,4 @@
-"""All curves of issue 5 from one call: ``python -m analysis curves [--quick] --out DIR``.
+"""Every error-vs-noise curve from one call: ``python -m analysis curves [--quick] --out DIR``.
 
 Curves 1-4 (open loop) and the consistency table come from :mod:`analysis.studies.openloop` and
 :mod:`analysis.studies.consistency`. Curve 5 is the closed loop (the seed's Section 5 experiment,
@@ -481,7 +481,7 @@ def run_curves(
     scheduler: str | None = None,
     force: bool = False,
 ) -> list[Path]:
-    """Write every curve of issue 5 (CSV + PNG) and the consistency table into ``out_dir``.
+    """Write every curve (CSV + PNG) and the consistency table into ``out_dir``.
 
     Parameters
     ----------
