@@ -27,7 +27,7 @@ from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
 from ephemeral import presets
-from ephemeral.agent import AgentPolicy
+from ephemeral.agent import AgentPolicy, ShieldParams
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
@@ -42,6 +42,7 @@ __all__ = [
     "OdometrySection",
     "PredictorSection",
     "SearchSection",
+    "ShieldSection",
     "SimConfig",
     "TimingSection",
     "apply_overrides",
@@ -495,6 +496,51 @@ class AuthorsSection:
         return None if self.callback_hz is None else self.age_callbacks / self.callback_hz
 
 
+@dataclass(frozen=True)
+class ShieldSection:
+    """The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension).
+
+    Its separation is the metrics' dist_thr (``2 r_drone + r_safety``) and its tick the
+    loop's (``timing.substeps / timing.physics_hz``); the other bounds are set here.
+
+    Attributes
+    ----------
+    enabled : bool
+        Apply the shield to every agent's set-point.
+    range_error : float
+        Assumed bound on a range reading's error, m, >= 0.
+    speed_limit : float
+        Assumed bound on a drone's speed, m/s, > 0.
+    braking_distance : float
+        Assumed path from a stop's onset to rest, m, >= 0.
+    delay : float
+        Reaction delay, s, >= 0.
+    max_step : float or None
+        Cap on the set-point's length, m, > 0; None: no cap.
+    """
+
+    enabled: bool = False
+    range_error: float = 0.05
+    speed_limit: float = 1.0
+    braking_distance: float = 0.3
+    delay: float = 0.0
+    max_step: float | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            self.params(dist_thr=1.0, tick=1.0)
+        except ValueError as exc:
+            raise ConfigError(f"shield: {exc}") from None
+
+    def params(self, dist_thr: float, tick: float) -> ShieldParams:
+        """The shield's parameters for separation ``dist_thr`` (m) and tick ``tick`` (s)."""
+        return ShieldParams(
+            dist_thr=dist_thr, range_error=self.range_error, speed_limit=self.speed_limit,
+            braking_distance=self.braking_distance, tick=tick, delay=self.delay,
+            max_step=self.max_step,
+        )
+
+
 def _closed_loop_estimator() -> EstimatorParams:
     return presets.closed_loop().estimator
 
@@ -580,6 +626,7 @@ class SimConfig:
     llc: LLCParams = field(default_factory=LLCParams)
     metrics: MetricsSection = field(default_factory=MetricsSection)
     authors: AuthorsSection = field(default_factory=AuthorsSection)
+    shield: ShieldSection = field(default_factory=ShieldSection)
 
     def __post_init__(self) -> None:
         if self.authors.callback_hz is not None and self.range.pink_step_hz is not None:
@@ -617,6 +664,10 @@ class SimConfig:
         'cost-once'
         """
         s, f = self.search, self.flock
+        shield = None
+        if self.shield.enabled:
+            dist_thr = 2.0 * self.vehicle.r_drone + self.metrics.r_safety
+            shield = self.shield.params(dist_thr, self.timing.substeps / self.timing.physics_hz)
         return AgentPolicy(
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
@@ -632,6 +683,7 @@ class SimConfig:
             r_h=f.r_h,
             k=f.k,
             veto_distance=s.veto_distance,
+            shield=shield,
             schedule=s.schedule,
             slice_time=s.slice_time,
         )

@@ -9,6 +9,7 @@ hold rules, veto, schedule, backend); :mod:`ephemeral.presets` ships the toolkit
 """
 
 from ephemeral.agent.policy import AgentPolicy
+from ephemeral.agent.shield import ShieldParams, shield_free, shield_setpoint
 from ephemeral.agent.sign import (
     EXPLORE_SIGNS,
     compare_signs,
@@ -33,6 +34,7 @@ __all__ = [
     "AgentObservation",
     "AgentPolicy",
     "AgentState",
+    "ShieldParams",
     "active_agents",
     "agent_step",
     "blend_prediction",
@@ -44,5 +46,7 @@ __all__ = [
     "init_agent_state",
     "neighbour_mask",
     "schedule_reset",
+    "shield_free",
+    "shield_setpoint",
     "sign_checks",
 ]

@@ -16,6 +16,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral.agent.shield import ShieldParams
 from ephemeral.agent.sign import EXPLORE_SIGNS
 from ephemeral.decision.candidates import ChannelLayout, candidate_set
 from ephemeral.decision.costs import CostModel
@@ -80,6 +81,10 @@ class AgentPolicy:
     veto_distance : float or None
         Candidates predicted to come closer than this to a neighbour are excluded, m, > 0
         (an extension, not in the seed). None: no veto.
+    shield : ShieldParams or None
+        The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension, not in the
+        seed), applied to the raw neighbour ranges after the choice and the schedule. None
+        (default): no shield.
     schedule : {"simultaneous", "cyclic"}
         ``"simultaneous"``: every agent acts every tick (the seed). ``"cyclic"``: one agent of
         the flock at a time, for ``slice_time`` each, forgets its rows at the start of its
@@ -110,6 +115,7 @@ class AgentPolicy:
     r_h: float = 3.0
     k: int = 6
     veto_distance: float | None = None
+    shield: ShieldParams | None = None
     schedule: str = "simultaneous"
     slice_time: float = 3.0
     backend: str = "auto"
@@ -150,6 +156,10 @@ class AgentPolicy:
             np.isfinite(self.veto_distance) and self.veto_distance > 0
         ):
             raise ValueError(f"veto_distance must be None or > 0 m, got {self.veto_distance!r}")
+        if self.shield is not None and not isinstance(self.shield, ShieldParams):
+            raise TypeError(
+                f"shield must be None or a ShieldParams, got {type(self.shield).__name__}"
+            )
         if not (np.isfinite(self.slice_time) and self.slice_time > 0):
             raise ValueError(f"slice_time must be a finite number > 0 s, got {self.slice_time!r}")
 

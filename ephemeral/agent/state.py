@@ -189,6 +189,9 @@ class AgentDecision:
         Cost of the chosen candidate; NaN where exploring.
     active : ndarray of bool, shape (B,)
         Agents that act this tick (all, except under the cyclic schedule).
+    stopped : ndarray of bool, shape (B,), or None
+        Agents whose set-point the shield replaced by a stop (:mod:`ephemeral.agent.shield`);
+        None when the policy has no shield.
     """
 
     setpoint: FloatArray
@@ -198,3 +201,4 @@ class AgentDecision:
     written: BoolArray
     cost: FloatArray
     active: BoolArray
+    stopped: BoolArray | None = None

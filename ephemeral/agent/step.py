@@ -14,7 +14,8 @@ module:
    :func:`blend_prediction`;
 4. choose: the least-cost candidate (Eqs. 26-30), or for agents without a usable prediction
    an exploration move (Sec. 2.2), held and signed by :func:`explore_step`; the schedule then
-   stills the agents outside their slice.
+   stills the agents outside their slice, and the shield (``policy.shield``,
+   :func:`ephemeral.agent.shield.shield_setpoint`) stops the agents a neighbour may reach.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
+from ephemeral.agent.shield import shield_setpoint
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, select, select_linear
@@ -367,6 +369,10 @@ def agent_step(
     if policy.schedule == "cyclic":
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
+    stopped = None
+    if policy.shield is not None:  # the raw readings: the shield's error bound is theirs
+        nb = obs.ranges[:, : policy.layout.n_neighbours]
+        setpoint, stopped = shield_setpoint(nb, setpoint, policy.shield)
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),
         explored=explored,
@@ -375,6 +381,7 @@ def agent_step(
         written=np.asarray(written, dtype=np.bool_),
         cost=np.where(explored, np.nan, sel.cost),
         active=active,
+        stopped=stopped,
     )
     new_state = AgentState(
         estimator=new_est,
