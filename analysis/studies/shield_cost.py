@@ -1,0 +1,152 @@
+"""What the range-only shield costs in compactness, and whether its assumptions hold in flight.
+
+Every variant flies the same seeds on the same scene (paired runs). Per run: the seed's
+figures (``radius_ok_fraction``, ``dist_ok_fraction``, Eq. 22's minimum distance, contacts,
+the centroid's final distance from the target) and the shield's own: the share of agent-ticks
+with a zero set-point (the shield's stops, plus the zero candidate where it was chosen), the
+fastest drone (assumption A2's speed) and the longest path a drone flew after a tick with a
+non-zero set-point until its next one (a conservative check of A2: a free tick whose chosen
+move was zero counts as a stop here; path from the logged positions, one sample per tick).
+
+Run ``python -m analysis.studies.shield_cost`` (10 seeds, 9 drones, 60 s, both scenes); it
+prints one JSON document.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from analysis.engine.results import FlockRun, run_summary
+
+__all__ = ["VARIANTS", "longest_stop_path", "shield_cost", "summarise"]
+
+#: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene.
+VARIANTS: Final[dict[str, dict[str, Any]]] = {
+    "off": {},
+    "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.3},
+    "capped": {
+        "shield.enabled": True, "shield.speed_limit": 0.4, "shield.braking_distance": 0.12,
+        "shield.max_step": 0.15,
+    },
+}
+
+_FIELDS: Final = (
+    "radius_ok_fraction", "dist_ok_fraction", "min_distance", "n_contacts",
+    "centroid_target_error",
+)
+
+
+def longest_stop_path(run: FlockRun, r: int) -> float:
+    """Longest path (m) a drone of run ``r`` flew from a tick with a non-zero set-point until
+    its next such tick (or the end), over the logged samples after the switch (one per tick).
+    """
+    after = run.times >= 0.0
+    pos = run.positions[r][after]  # (T, N, 3)
+    moving = np.any(run.setpoints[r][after] != 0.0, axis=-1)  # (T, N)
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # (T-1, N): sample t -> t+1
+    worst = 0.0
+    for i in range(pos.shape[1]):
+        go = np.flatnonzero(moving[:-1, i])
+        if go.size == 0:
+            continue
+        cum = np.concatenate([[0.0], np.cumsum(step[:, i])])
+        ends = np.append(go[1:], step.shape[0])
+        worst = max(worst, float(np.max(cum[ends] - cum[go])))
+    return worst
+
+
+def _run_row(run: FlockRun, r: int, settle: float) -> dict[str, float]:
+    s = run_summary(run, r, settle_window=settle)
+    row = {k: float(s[k]) for k in _FIELDS}
+    after = run.times >= 0.0
+    sp = run.setpoints[r][after]
+    row["zero_setpoint_fraction"] = float(np.mean(np.all(sp == 0.0, axis=-1)))
+    row["max_speed"] = float(np.linalg.norm(run.velocities[r][after], axis=-1).max())
+    row["longest_stop_path"] = longest_stop_path(run, r)
+    return row
+
+
+def shield_cost(
+    scene: str | SimConfig,
+    seeds: Sequence[int],
+    *,
+    n_drones: int = 9,
+    duration: float = 60.0,
+    range_error: float = 0.0,
+    variants: Mapping[str, Mapping[str, Any]] = VARIANTS,
+) -> dict[str, list[dict[str, float]]]:
+    """Per-variant, per-seed figures (same seeds for every variant).
+
+    Parameters
+    ----------
+    scene : str or SimConfig
+        A shipped scenario name or a config.
+    seeds : sequence of int
+    n_drones : int
+    duration : float
+        s after the switch.
+    range_error : float
+        The shield's assumed range error bound, m (``shield.range_error``).
+    variants : mapping
+        Name -> ``section.key`` overrides.
+    """
+    base = load_scenario(scene) if isinstance(scene, str) else scene
+    base = apply_overrides(base, {"flock.n_drones": n_drones, "timing.duration": duration,
+                                  "shield.range_error": range_error})  # fmt: skip
+    out: dict[str, list[dict[str, float]]] = {}
+    for name, overrides in variants.items():
+        cfg = apply_overrides(base, dict(overrides))
+        run = simulate(cfg, seeds=list(seeds))
+        settle = cfg.metrics.settle_window
+        out[name] = [{"seed": float(s), **_run_row(run, r, settle)} for r, s in enumerate(seeds)]
+    return out
+
+
+def _ci(x: NDArray[np.float64]) -> list[float]:
+    if x.size < 2 or np.all(x == x[0]):
+        return [float(x.mean()), float(x.mean())]
+    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return [float(x.mean() - half), float(x.mean() + half)]
+
+
+def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
+    """Mean, 95 % t-interval over seeds and worst seed of each figure; paired differences
+    against ``"off"`` where it is present."""
+    out: dict[str, Any] = {}
+    for name, runs in rows.items():
+        fig: dict[str, Any] = {}
+        for key in runs[0]:
+            if key == "seed":
+                continue
+            x = np.array([r[key] for r in runs])
+            low = key in ("min_distance", "radius_ok_fraction", "dist_ok_fraction")
+            k = int(np.argmin(x) if low else np.argmax(x))
+            fig[key] = {"mean": float(x.mean()), "ci95": _ci(x),
+                        "worst": float(x[k]), "worst_seed": int(runs[k]["seed"])}  # fmt: skip
+            if name != "off" and "off" in rows:
+                d = x - np.array([r[key] for r in rows["off"]])
+                fig[key]["paired_diff_ci95"] = _ci(d)
+        out[name] = fig
+    return out
+
+
+if __name__ == "__main__":
+    seeds = list(range(10))
+    report = {
+        "command": "python -m analysis.studies.shield_cost",
+        "seeds": seeds, "n_drones": 9, "duration": 60.0,
+        "aerial-a (noiseless, range_error 0)": summarise(shield_cost("aerial-a", seeds)),
+        "aerial-a-white (sigma 0.1 m, range_error 0.3)": summarise(
+            shield_cost("aerial-a-white", seeds, range_error=0.3)
+        ),
+    }  # fmt: skip
+    print(json.dumps(report, indent=1))
