@@ -25,7 +25,16 @@ from numpy.typing import NDArray
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.quadrotor import linearise_hover
 
-__all__ = ["ClosedLoopReport", "closed_loop_report", "closed_loop_statespace", "hover_statespace"]
+__all__ = [
+    "ClosedLoopReport",
+    "braking_per_speed",
+    "closed_loop_report",
+    "closed_loop_statespace",
+    "hold_statespace",
+    "hover_statespace",
+    "velocity_loop_statespace",
+    "velocity_peak_gain",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -104,6 +113,124 @@ def closed_loop_statespace(
     fb = control.ss([], [], [], [[llc_params.kp_pos, 1.0]])
     closed = control.feedback(forward, fb, sign=-1)
     return control.ss(llc_params.kp_pos * closed[0, 0])
+
+
+def velocity_loop_statespace(
+    params: CrazyflieParams, llc_params: LLCParams, axis: str = "x"
+) -> control.StateSpace:
+    """Linear closed velocity loop of one channel, velocity set-point to velocity (m/s -> m/s).
+
+    The position loop is open: this is the LLC as a zero displacement set-point drives it
+    (the set-point is the position the drone is at, so the velocity set-point is about zero).
+    Valid while no limit is active.
+
+    Examples
+    --------
+    >>> vl = velocity_loop_statespace(CrazyflieParams(), LLCParams(), "x")
+    >>> bool(np.all(vl.poles().real < 0))
+    True
+    """
+    _check_axis(axis)
+    plant = _channel_plant(params, axis)
+    # the position state feeds nothing back once the position loop is open: drop it
+    a, b = np.asarray(plant.A)[1:, 1:], np.asarray(plant.B)[1:]
+    kp_v, ki_v, scale = _gains(params, llc_params, axis)
+    n = a.shape[0]
+    err = np.zeros((1, n))  # velocity error v_sp - v
+    err[0, 0] = -1.0
+    a_cl = np.block([[a + scale * kp_v * b @ err, scale * ki_v * b], [err, np.zeros((1, 1))]])
+    b_cl = np.vstack([scale * kp_v * b, [[1.0]]])
+    c_cl = np.zeros((1, n + 1))
+    c_cl[0, 0] = 1.0
+    return control.ss(a_cl, b_cl, c_cl, np.zeros((1, 1)))
+
+
+def _gains(params: CrazyflieParams, llc: LLCParams, axis: str) -> tuple[float, float, float]:
+    """Velocity PI gains and the static gain to the plant input (as ``_channel_controller``)."""
+    if axis == "z":
+        return llc.kp_vz, llc.ki_vz, params.mass
+    dc = params.att_dc_gain[1 if axis == "x" else 0] if llc.compensate_dc_gain else 1.0
+    return llc.kp_vel, llc.ki_vel, (1.0 if axis == "x" else -1.0) / dc
+
+
+def hold_statespace(
+    params: CrazyflieParams, llc_params: LLCParams, axis: str = "x"
+) -> control.StateSpace:
+    """Linear closed position loop of one channel with its states exposed.
+
+    States: the channel plant's (position m, velocity m/s, then attitude or thrust states)
+    and the velocity integrator (m); input the position set-point (m); outputs the states.
+    The same loop as :func:`closed_loop_statespace`, in a basis where a flight state can be
+    set directly (steady flight at speed v: velocity v, everything else zero).
+    """
+    _check_axis(axis)
+    plant = _channel_plant(params, axis)
+    a, b = np.asarray(plant.A), np.asarray(plant.B)
+    kp_v, ki_v, scale = _gains(params, llc_params, axis)
+    kp = llc_params.kp_pos
+    n = a.shape[0]
+    err = np.zeros((1, n))  # velocity error v_sp - v = kp (x_sp - x) - v
+    err[0, 0], err[0, 1] = -kp, -1.0
+    a_cl = np.block([[a + scale * kp_v * b @ err, scale * ki_v * b], [err, np.zeros((1, 1))]])
+    b_cl = np.vstack([scale * kp_v * kp * b, [[kp]]])
+    return control.ss(a_cl, b_cl, np.eye(n + 1), np.zeros((n + 1, 1)))
+
+
+def braking_per_speed(
+    params: CrazyflieParams | None = None, llc_params: LLCParams | None = None,
+    axis: str = "x", *, tick: float = 0.058, dt: float = 0.002, horizon: float = 300.0,
+) -> float:  # fmt: skip
+    """Path flown per m/s of initial speed under the shield's stop, linear model, s.
+
+    From steady flight at speed v along ``axis`` the set-point becomes, at every tick, the
+    position the drone is at (a zero displacement set-point, as :mod:`ephemeral.agent.shield`
+    commands); the path until ``horizon`` s is v times this figure (m per m/s), so the braking
+    distance from any speed up to v is at most v times it. The loop is
+    :func:`hold_statespace` discretised exactly (zero-order hold) at ``dt``, the set-point
+    re-sampled every ``round(tick / dt)`` steps, the speed integrated by the trapezoid rule.
+
+    Examples
+    --------
+    >>> [round(float(braking_per_speed(axis=a)), 3) for a in ("x", "z")]
+    [0.431, 0.229]
+    """
+    p = params or CrazyflieParams()
+    lp = llc_params or LLCParams()
+    sys = control.c2d(hold_statespace(p, lp, axis), dt, method="zoh")
+    phi, gam = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+    state = np.zeros(phi.shape[0])
+    state[1] = 1.0
+    sub = max(1, round(tick / dt))
+    path, x_sp = 0.0, 0.0
+    for k in range(round(horizon / dt)):
+        if k % sub == 0:
+            x_sp = float(state[0])
+        new = phi @ state + gam * x_sp
+        path += 0.5 * (abs(state[1]) + abs(new[1])) * dt
+        state = new
+    return float(path)
+
+
+def velocity_peak_gain(
+    params: CrazyflieParams | None = None, llc_params: LLCParams | None = None,
+    axis: str = "x", *, horizon: float = 300.0, n: int = 300001,
+) -> float:
+    """Peak-to-peak gain of the velocity loop: the L1 norm of its impulse response.
+
+    ``sup_t |v(t)| <= gain * sup_t |v_sp(t)|`` for every velocity set-point signal (from rest),
+    the linear model's speed bound per axis (dimensionless, >= 1 with overshoot). Integrated
+    by the trapezoid rule over ``horizon`` s on ``n`` points.
+
+    Examples
+    --------
+    >>> 1.0 <= velocity_peak_gain(axis="z") < 1.2
+    True
+    """
+    p = params or CrazyflieParams()
+    lp = llc_params or LLCParams()
+    t = np.linspace(0.0, horizon, n)
+    resp = control.impulse_response(velocity_loop_statespace(p, lp, axis), T=t)
+    return float(np.trapezoid(np.abs(np.asarray(resp.outputs, dtype=np.float64).ravel()), t))
 
 
 def _loop_gain(

@@ -8,7 +8,7 @@ fastest drone (assumption A2's speed) and the longest path a drone flew after a 
 non-zero set-point until its next one (a conservative check of A2: a free tick whose chosen
 move was zero counts as a stop here; path from the logged positions, one sample per tick).
 
-Run ``python -m analysis.studies.shield_cost`` (10 seeds, 9 drones, 60 s, both scenes); it
+Run ``python -m analysis.studies.shield_cost`` (10 seeds, the scenes of :data:`SCENES`); it
 prints one JSON document.
 """
 
@@ -27,20 +27,30 @@ from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 
-__all__ = ["VARIANTS", "longest_stop_path", "shield_cost", "summarise"]
+__all__ = ["SCENES", "VARIANTS", "longest_stop_path", "main", "shield_cost", "summarise"]
 
-#: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene.
+#: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
+#: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
+#: 0.431 m per m/s on x and y) times the speed limit, rounded up; the capped speed limit is
+#: the linear per-axis bound ``velocity_peak_gain * kp_pos * (max_step + 0.4 m/s * tick)``
+#: = 0.39 m/s rounded up; the fast one (1 m/s, the LLC's clip per axis) is only checked in
+#: flight.
 VARIANTS: Final[dict[str, dict[str, Any]]] = {
     "off": {},
-    "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.3},
+    "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.5},
     "capped": {
-        "shield.enabled": True, "shield.speed_limit": 0.4, "shield.braking_distance": 0.12,
+        "shield.enabled": True,
+        "shield.speed_limit": 0.4,
+        "shield.braking_distance": 0.18,
         "shield.max_step": 0.15,
     },
 }
 
 _FIELDS: Final = (
-    "radius_ok_fraction", "dist_ok_fraction", "min_distance", "n_contacts",
+    "radius_ok_fraction",
+    "dist_ok_fraction",
+    "min_distance",
+    "n_contacts",
     "centroid_target_error",
 )
 
@@ -80,7 +90,7 @@ def shield_cost(
     seeds: Sequence[int],
     *,
     n_drones: int = 9,
-    duration: float = 60.0,
+    duration: float | None = 60.0,
     range_error: float = 0.0,
     variants: Mapping[str, Mapping[str, Any]] = VARIANTS,
 ) -> dict[str, list[dict[str, float]]]:
@@ -92,16 +102,18 @@ def shield_cost(
         A shipped scenario name or a config.
     seeds : sequence of int
     n_drones : int
-    duration : float
-        s after the switch.
+    duration : float or None
+        s after the switch; None: the scenario's.
     range_error : float
         The shield's assumed range error bound, m (``shield.range_error``).
     variants : mapping
         Name -> ``section.key`` overrides.
     """
     base = load_scenario(scene) if isinstance(scene, str) else scene
-    base = apply_overrides(base, {"flock.n_drones": n_drones, "timing.duration": duration,
-                                  "shield.range_error": range_error})  # fmt: skip
+    over: dict[str, Any] = {"flock.n_drones": n_drones, "shield.range_error": range_error}
+    if duration is not None:
+        over["timing.duration"] = duration
+    base = apply_overrides(base, over)
     out: dict[str, list[dict[str, float]]] = {}
     for name, overrides in variants.items():
         cfg = apply_overrides(base, dict(overrides))
@@ -139,14 +151,25 @@ def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
     return out
 
 
+#: (scene, drones, duration in s or None for the scenario's, the shield's range_error in m)
+SCENES: Final = (
+    ("aerial-a", 9, 60.0, 0.0),
+    ("aerial-a", 15, 60.0, 0.0),
+    ("aerial-a-white", 9, 60.0, 0.3),
+    ("moving-target", 9, None, 0.0),
+)
+
+
+def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
+    """Every scene of :data:`SCENES` with every variant, summarised."""
+    report: dict[str, Any] = {"command": "python -m analysis.studies.shield_cost",
+                              "seeds": list(seeds)}  # fmt: skip
+    for scene, n, duration, err in SCENES:
+        key = f"{scene}, {n} drones, {duration or 'scenario'} s, range_error {err} m"
+        rows = shield_cost(scene, seeds, n_drones=n, duration=duration, range_error=err)
+        report[key] = summarise(rows)
+    return report
+
+
 if __name__ == "__main__":
-    seeds = list(range(10))
-    report = {
-        "command": "python -m analysis.studies.shield_cost",
-        "seeds": seeds, "n_drones": 9, "duration": 60.0,
-        "aerial-a (noiseless, range_error 0)": summarise(shield_cost("aerial-a", seeds)),
-        "aerial-a-white (sigma 0.1 m, range_error 0.3)": summarise(
-            shield_cost("aerial-a-white", seeds, range_error=0.3)
-        ),
-    }  # fmt: skip
-    print(json.dumps(report, indent=1))
+    print(json.dumps(main(), indent=1))

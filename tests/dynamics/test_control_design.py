@@ -8,7 +8,13 @@ import control
 import numpy as np
 import pytest
 
-from dynamics.control_design import closed_loop_report, closed_loop_statespace, hover_statespace
+from dynamics.control_design import (
+    braking_per_speed,
+    closed_loop_report,
+    closed_loop_statespace,
+    hover_statespace,
+    velocity_peak_gain,
+)
 from dynamics.llc import init_llc_state
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.quadrotor import hover_state
@@ -86,3 +92,57 @@ def test_nonlinear_small_step_agrees_with_linear(axis: str, index: int) -> None:
 def test_bad_axis_is_rejected() -> None:
     with pytest.raises(ValueError, match="axis"):
         closed_loop_report(P, LP, "w")
+
+
+def _nonlinear_stop(v0: np.ndarray, seconds: float, tick_steps: int = 29) -> tuple[
+    np.ndarray, np.ndarray
+]:
+    """Path (m) and final speed of drones in steady flight at ``v0`` (D, 3) m/s whose
+    position set-point is, every tick, the position they are at (the shield's stop)."""
+    dt = 1.0 / 500.0
+    q = dataclasses.replace(hover_state(np.zeros_like(v0), P), vel=v0.copy())
+    llc = init_llc_state(q)
+    path = np.zeros(len(v0))
+    for _ in range(round(seconds / (tick_steps * dt))):
+        q_next, llc, rec = rollout(q, llc, q.pos.copy(), None, tick_steps, dt, P, LP)
+        pos = np.concatenate([q.pos[None], rec.pos_W])
+        path += np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
+        q = q_next
+    return path, np.linalg.norm(q.vel, axis=-1)
+
+
+@pytest.mark.parametrize(("axis", "index"), [("x", 0), ("z", 2)])
+def test_braking_per_speed_agrees_with_the_nonlinear_model_at_low_speed(
+    axis: str, index: int
+) -> None:
+    """At 0.05 m/s no limit is active: the nonlinear stop flies the linear figure."""
+    v0 = np.zeros((1, 3))
+    v0[0, index] = 0.05
+    path, _ = _nonlinear_stop(v0, 60.0)
+    lin = braking_per_speed(P, LP, axis, horizon=60.0)
+    assert path[0] == pytest.approx(0.05 * lin, rel=0.03)
+
+
+def test_stop_from_the_capped_speed_stays_within_the_linear_bound() -> None:
+    """From 0.4 m/s in any of 26 directions the nonlinear stop flies at most the linear
+    model's bound (the larger axis figure, 300 s) times the speed."""
+    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
+    v0 = 0.4 * dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    path, _ = _nonlinear_stop(v0, 60.0)
+    bound = 0.4 * max(braking_per_speed(P, LP, "x"), braking_per_speed(P, LP, "z"))
+    assert path.max() <= bound
+    assert path.max() > 0.5 * bound  # the bound is not vacuous
+
+
+def test_velocity_peak_gain_bounds_the_nonlinear_speed() -> None:
+    """A velocity set-point step of 0.3 m/s: the nonlinear speed peaks within gain * 0.3."""
+    dt, n = 1.0 / 500.0, 5000
+    for index, axis in ((0, "x"), (2, "z")):
+        vsp = np.zeros((1, 3))
+        vsp[0, index] = 0.3
+        q = hover_state(np.zeros((1, 3)), P)
+        _, _, rec = rollout(q, init_llc_state(q), None, vsp, n, dt, P, LP)
+        peak = np.abs(np.diff(rec.pos_W[:, 0, index]) / dt).max()
+        gain = velocity_peak_gain(P, LP, axis)
+        assert peak <= 0.3 * gain * 1.01
+        assert peak >= 0.3  # it reaches the set-point
