@@ -143,6 +143,13 @@ class _Model:
         self.own = _Agent(c, "0")
         self.pairs = [_Pair(c, j, self.own) for j in range(1, k + 1)]
 
+    def variables(self) -> list[z3.ExprRef]:
+        """Every symbol of the model (parameters, agents, pairs)."""
+        out: list[z3.ExprRef] = [self.thr, self.e, self.big_l]
+        for holder in [self.own, *[p.nb for p in self.pairs], *self.pairs]:
+            out += [v for v in vars(holder).values() if isinstance(v, z3.ExprRef)]
+        return out
+
     def invariant(self, p: _Pair, nxt: bool) -> z3.BoolRef:
         a0, aj = p.own, p.nb
         b0, bj = (a0.b1, aj.b1) if nxt else (a0.b, aj.b)
@@ -226,7 +233,7 @@ def _check(name: str, claim: str, k: int, m: _Model, facts: list[z3.BoolRef],
     model: dict[str, Fraction] = {}
     if answer == z3.sat:
         mod = solver.model()
-        model = {str(d): _value(mod[d]) for d in mod.decls()}
+        model = {str(x): _value(mod.eval(x, model_completion=True)) for x in m.variables()}
     if answer == z3.unknown:
         status = "unknown"
     elif question:

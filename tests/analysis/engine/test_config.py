@@ -136,3 +136,19 @@ def test_timing_substeps() -> None:
     t = SimConfig().timing
     assert t.substeps == round(500 / 17)
     assert abs(t.physics_hz / t.substeps - 17.24) < 0.01
+
+
+def test_shield_section_builds_the_policy_shield() -> None:
+    assert SimConfig().agent_policy().shield is None
+    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.max_step": 0.15,
+                                        "metrics.r_safety": 0.2})  # fmt: skip
+    shield = cfg.agent_policy().shield
+    assert shield is not None
+    assert shield.dist_thr == pytest.approx(2 * cfg.vehicle.r_drone + 0.2)
+    assert shield.tick == pytest.approx(cfg.timing.substeps / cfg.timing.physics_hz)
+    assert shield.max_step == 0.15
+
+
+def test_shield_section_rejects_bad_bounds() -> None:
+    with pytest.raises(ConfigError, match="speed_limit"):
+        apply_overrides(SimConfig(), {"shield.speed_limit": 0.0})
