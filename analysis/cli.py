@@ -230,7 +230,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
-    from analysis.studies.falsify import run_falsify
+    from analysis.engine.config import parse_override
+    from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
 
     out = _out_dir(args.out)
     if not args.duration > 0:
@@ -247,6 +248,8 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
+        space={"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
+        overrides=dict(parse_override(s) for s in args.set),
         force=args.force,
     )
     print(dumps_json(result))
@@ -381,6 +384,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
     p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
     p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
+    p.add_argument("--space", choices=("default", "wide", "exact"), default="default",
+                   help="search ranges: default; wide (2-15 drones, noise up to 0.1 m, outliers, "
+                   "dropouts); exact (wide without range errors)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key before the search (repeatable)")
     p.add_argument("--out", required=True, help="output directory")
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -57,6 +57,8 @@ from analysis.formal.stl import SpecThresholds, evaluate_specs
 from ephemeral.metrics import dist_threshold
 
 __all__ = [
+    "EXACT",
+    "WIDE",
     "Counterexample",
     "FalsifyCase",
     "SearchSpace",
@@ -127,6 +129,15 @@ class SearchSpace:
     min_spawn_distance : float
         Spawns with two drones closer than this are rejected, m; must exceed the scenario's
         collision threshold, so that no counterexample is a collision at spawn.
+    outlier_prob_max : float
+        Largest outlier probability per reading ``range.outlier_prob`` (the search covers
+        [0, outlier_prob_max] in steps of ``prob_step``); 0 (default): not searched.
+    outlier_magnitude_max : float
+        Largest mean outlier excess ``range.outlier_magnitude``, m (steps of ``sigma_step``).
+    dropout_prob_max : float
+        Largest dropout probability per reading ``range.dropout_prob``; 0: not searched.
+    prob_step : float
+        Grid step of the probabilities (dimensionless).
     """
 
     n_drones: tuple[int, int] = (3, 9)
@@ -143,6 +154,10 @@ class SearchSpace:
     angle_step: float = 15.0
     seed_max: int = 2**20 - 1
     min_spawn_distance: float = 0.35
+    outlier_prob_max: float = 0.0
+    outlier_magnitude_max: float = 0.0
+    dropout_prob_max: float = 0.0
+    prob_step: float = 0.01
 
     def __post_init__(self) -> None:
         lo, hi = self.n_drones
@@ -168,6 +183,28 @@ class SearchSpace:
             raise ValueError(f"jitter_max must be < 0.5 of the spacing, got {self.jitter_max}")
         if self.seed_max < 0:
             raise ValueError(f"seed_max must be >= 0, got {self.seed_max}")
+        for name in ("outlier_prob_max", "dropout_prob_max"):
+            if not 0 <= getattr(self, name) < 1:
+                raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if not self.outlier_magnitude_max >= 0:
+            raise ValueError(
+                f"outlier_magnitude_max must be >= 0 m, got {self.outlier_magnitude_max}"
+            )
+        if not self.prob_step > 0:
+            raise ValueError(f"prob_step must be > 0, got {self.prob_step}")
+
+
+#: The wide search: 2-15 drones, range noise up to 0.1 m (white or pink), outliers (up to 5 %
+#: of readings, mean excess up to 0.1 m) and dropouts (up to 20 % of readings), close pairs
+#: and jittered grids; every run starts blind (no agent has a basis at the switch-on).
+WIDE = SearchSpace(
+    n_drones=(2, 15), sigma_max=0.1, outlier_prob_max=0.05, outlier_magnitude_max=0.1,
+    dropout_prob_max=0.2,
+)  # fmt: skip
+
+#: The wide search without range errors (dropouts kept): where the shield's error bound of
+#: 0 m holds.
+EXACT = dataclasses.replace(WIDE, sigma_max=0.0, outlier_prob_max=0.0, outlier_magnitude_max=0.0)
 
 
 @dataclass(frozen=True)
@@ -196,6 +233,9 @@ class FalsifyCase:
         Estimator movement threshold, m.
     seed : int
         Simulation seed.
+    outlier_prob, outlier_magnitude, dropout_prob : float
+        Range outliers (probability per reading, mean excess in m) and dropouts
+        (probability per reading); 0 unless the search space searches them.
     """
 
     n_drones: int
@@ -208,6 +248,9 @@ class FalsifyCase:
     noise: str
     s_thr: float
     seed: int
+    outlier_prob: float = 0.0
+    outlier_magnitude: float = 0.0
+    dropout_prob: float = 0.0
 
     def __post_init__(self) -> None:
         if self.n_drones < 2:
@@ -253,6 +296,9 @@ class FalsifyCase:
             "range.sigma": self.sigma,
             "range.noise": self.noise,
             "estimator.s_thr": self.s_thr,
+            "range.outlier_prob": self.outlier_prob,
+            "range.outlier_magnitude": self.outlier_magnitude,
+            "range.dropout_prob": self.dropout_prob,
             "timing.duration": duration,
         }
 
@@ -282,6 +328,9 @@ def case_strategy(space: SearchSpace) -> st.SearchStrategy[FalsifyCase]:
     n_gap = math.floor((space.pair_gap[1] - space.pair_gap[0]) / space.pair_gap_step + 1e-9)
     n_el = math.floor(space.pair_elevation_max / space.angle_step + 1e-9)
     n_az = max(1, math.ceil(360.0 / space.angle_step - 1e-9))
+    n_out = math.floor(space.outlier_prob_max / space.prob_step + 1e-9)
+    n_mag = math.floor(space.outlier_magnitude_max / space.sigma_step + 1e-9)
+    n_drop = math.floor(space.dropout_prob_max / space.prob_step + 1e-9)
 
     @st.composite
     def cases(draw: st.DrawFn) -> FalsifyCase:
@@ -308,7 +357,15 @@ def case_strategy(space: SearchSpace) -> st.SearchStrategy[FalsifyCase]:
             noise=draw(st.sampled_from(space.noise_models)),
             s_thr=_grid(space.s_thr[0], space.s_thr_step, draw(st.integers(0, n_sthr))),
             seed=draw(st.integers(0, space.seed_max)),
-        )
+            # drawn only when searched, so that other spaces draw as before
+            outlier_prob=_grid(0.0, space.prob_step, draw(st.integers(0, n_out))) if n_out else 0.0,
+            outlier_magnitude=(
+                _grid(0.0, space.sigma_step, draw(st.integers(0, n_mag))) if n_out and n_mag
+                else 0.0
+            ),
+            dropout_prob=_grid(0.0, space.prob_step, draw(st.integers(0, n_drop))) if n_drop
+            else 0.0,
+        )  # fmt: skip
 
     return cases()
 
@@ -551,8 +608,11 @@ def read_counterexample(path: str | Path) -> Counterexample:
     raise ValueError(f"{path} has no '{_HEADER.strip()}' line; not a counterexample file")
 
 
-def replay_counterexample(path: str | Path) -> float:
+def replay_counterexample(path: str | Path, overrides: Mapping[str, Any] | None = None) -> float:
     """Simulate a saved counterexample again; returns its spec's robustness now.
+
+    ``overrides`` (``section.key`` values) change the saved configuration first, e.g. to
+    replay it with the shield on.
 
     Examples
     --------
@@ -562,7 +622,8 @@ def replay_counterexample(path: str | Path) -> float:
     streams = None
     if cx.streams == "shared":
         streams = Streams.shared(np.random.default_rng(np.random.SeedSequence([cx.seed])))
-    run = simulate(cx.config, seeds=[cx.seed], streams=streams)
+    cfg = cx.config if overrides is None else apply_overrides(cx.config, dict(overrides))
+    run = simulate(cfg, seeds=[cx.seed], streams=streams)
     return run_robustness(run)[cx.spec]
 
 

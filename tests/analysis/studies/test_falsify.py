@@ -292,7 +292,34 @@ STORED: dict[str, tuple[str, str]] = {
         "three drones, a pair spawned 0.6 m apart, 0.005 m noise, s_thr = 0.46 m: the centroid "
         "drifts to 1.006 m off the target in the last 10 s (r_tar = 1 m); the oracle holds it.",
     ),
+    # found by the wide search (--space wide, 200 runs) under the current defaults
+    "safety_close_pair_2drones_wide.toml": (
+        "limit",
+        "two noiseless drones spawned 0.40 m apart, s_thr = 0.2 m (the shrunk counterexample): "
+        "they come to 0.247 m (robustness -0.033 m), so two agents do collide closer than "
+        "dist_thr under the default (Sec. 4.2 claims they do not); the shield repairs it.",
+    ),
+    "safety_contact_6drones_dropouts.toml": (
+        "limit",
+        "six drones, a pair spawned 0.90 m apart, 18 % dropouts, 1 % outliers of zero excess, "
+        "no noise (the best case of the search, not shrunk): two drones touch (0.083 m, "
+        "robustness -0.197 m, below 2 r_drone = 0.14 m); the shield repairs it.",
+    ),
 }
+
+#: The capped shield of analysis.studies.shield_cost with a 0 m error bound (both files are
+#: noiseless, so the bound holds).
+SHIELD = {
+    "shield.enabled": True, "shield.speed_limit": 0.4, "shield.braking_distance": 0.18,
+    "shield.max_step": 0.15, "shield.range_error": 0.0,
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "name", ["safety_close_pair_2drones_wide.toml", "safety_contact_6drones_dropouts.toml"]
+)
+def test_shield_repairs_the_wide_search_counterexamples(name: str) -> None:
+    assert replay_counterexample(DATA / name, SHIELD) >= 0.0
 
 
 def _stored_params() -> list:
