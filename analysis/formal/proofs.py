@@ -37,6 +37,7 @@ a busy machine. Composite claims list their steps.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -57,8 +58,11 @@ __all__ = [
     "barrier_argmin_near_floor",
     "barrier_triangle",
     "equilibrium_right_of_floor",
+    "ramp_inside_no_shortening",
     "run_all",
     "two_agent_above",
+    "two_agent_above_with_error",
+    "two_agent_above_with_target",
     "two_agent_below",
     "two_agent_collapse",
     "two_agent_dead_band",
@@ -705,6 +709,137 @@ def barrier_argmin_clear(
     )
 
 
+def _cost_diff_cases(
+    v: _Vars, x1: z3.ArithRef, x2: z3.ArithRef, rhs: z3.ArithRef
+) -> list[tuple[list[z3.BoolRef], z3.BoolRef]]:
+    """Branches of ``not (c(x1) - c(x2) < rhs)`` (flat floor), each polynomial."""
+    out = []
+    for free1, free2 in itertools.product((True, False), repeat=2):
+        m1 = x1 - v.a if free1 else v.z
+        m2 = x2 - v.a if free2 else v.z
+        cond = [
+            (x1 - v.a > v.z) if free1 else (x1 - v.a <= v.z),
+            (x2 - v.a > v.z) if free2 else (x2 - v.a <= v.z),
+        ]
+        prod = m1 * m1 * m2 * m2
+        diff = (x1 * x1 - x2 * x2) * prod + v.k * (m2 * m2 - m1 * m1)
+        out.append((cond, diff >= rhs * prod))
+    return out
+
+
+def two_agent_above_with_error(
+    ranges: ParameterRanges = AUTHORS, *, error_factor: float = 0.25, rlimit: int = RLIMIT
+) -> ProofResult:
+    """Far-side lemma (Sec. 4.2 non-dispersion) when predictions carry a bounded error.
+
+    Claim: every predicted range is within ``e = error_factor * eps_q`` of the true one. For
+    ``d - eps_q - e >= d_eq`` the line-of-sight step (true range ``d - eps_q``, predicted
+    ``y_hat``) has lower predicted cost than every candidate whose true range r is at least d
+    (predicted ``r_hat``): the argmin shortens d. Expected: proved for
+    ``error_factor < 1/2``; a counterexample at ``1/2`` (the two predictions can coincide).
+
+    Examples
+    --------
+    >>> two_agent_above_with_error(error_factor=0.25).status
+    'proved'
+    """
+    if not (math.isfinite(error_factor) and error_factor >= 0):
+        raise ValueError(f"error_factor must be finite and >= 0, got {error_factor}")
+    v = _Vars(ranges)
+    d, r, yh, rh = z3.Reals("d r y_hat r_hat", ctx=v.ctx)
+    e = _q(error_factor, v.ctx) * v.eps
+    y = d - v.eps
+    hyps = [y - e >= v.de, yh >= y - e, yh <= y + e, r >= d, rh >= r - e, rh <= r + e]
+    shown = {"d": d, "r": r, "y_hat": yh, "r_hat": rh}
+    claim = (f"|prediction error| <= {error_factor} eps_q, d - eps_q - e >= d_eq, r >= d "
+             "=> c(y_hat) < c(r_hat)")
+    order = _decide(
+        "with error: order", "the hypotheses => d_eq <= y_hat < r_hat", v, hyps,
+        [([], z3.Or(yh < v.de, yh >= rh))], shown, rlimit,
+    )
+    if order.status == "counterexample":
+        # the predictions can coincide: search that case of the claim for a counterexample
+        tie = _decide("two_agent_above_with_error", claim, v, [*hyps, yh == rh],
+                      v.cost_cases(yh, rh), shown, rlimit)  # fmt: skip
+        return dataclasses.replace(tie, steps=(order,))
+    u, w = z3.Reals("u w", ctx=v.ctx)
+    mono = _decide(
+        "with error: c increases above d_eq", "d_eq <= u < w => c(u) < c(w)", v,
+        [u >= v.de, w > u], v.cost_cases(u, w), {"u": u, "w": w}, rlimit,
+    )
+    return _compose("two_agent_above_with_error", claim, ranges, [order, mono])
+
+
+def two_agent_above_with_target(
+    ranges: ParameterRanges = AUTHORS, *, tau_max: float = 400.0, rlimit: int = RLIMIT
+) -> ProofResult:
+    """Far-side lemma with the aerial target term (Eq. 18): does the argmin still shorten d?
+
+    Cost per candidate ``c(x) + tau l`` with ``tau = w_tar / w_coh`` in ``[0, tau_max]``
+    (the closed-loop default: 12000 / 30 = 400) and l the candidate's target range; two
+    candidates at most ``(n_q + 1) eps_q`` apart have target ranges at most that far apart.
+    Claim tested: for ``d >= d_eq + eps_q`` the line-of-sight step beats every candidate with
+    range ``r >= d``. Expected: a counterexample (a target behind the agent outweighs
+    cohesion), so non-dispersion of a pair is not a property of the cost with a target.
+
+    Examples
+    --------
+    >>> two_agent_above_with_target().status
+    'counterexample'
+    """
+    v = _Vars(ranges)
+    d, r, tau, dl = z3.Reals("d r tau l_y_minus_l_r", ctx=v.ctx)
+    y = d - v.eps
+    reach = (ranges.n_q + 1) * v.eps
+    hyps = [d >= v.de + v.eps, r >= d, r <= d + ranges.n_q * v.eps, tau >= 0,
+            tau <= _q(tau_max, v.ctx), dl >= -reach, dl <= reach]  # fmt: skip
+    return _decide(
+        "two_agent_above_with_target",
+        f"tau in [0, {tau_max}], |l_y - l_r| <= (n_q + 1) eps_q, d >= d_eq + eps_q, r >= d "
+        "=> c(d - eps_q) + tau l_y < c(r) + tau l_r",
+        v, hyps, _cost_diff_cases(v, y, r, -tau * dl),
+        {"d": d, "r": r, "tau": tau, "l_y_minus_l_r": dl}, rlimit,
+    )
+
+
+def ramp_inside_no_shortening(
+    ranges: ParameterRanges = AUTHORS, *, tau_max: float = 400.0, rlimit: int = RLIMIT
+) -> ProofResult:
+    """Inside the ramp floor, with the target term, the argmin never shortens the range.
+
+    The ramp floor (the closed-loop default): for a gap ``g = x - a <= zero_hat`` the
+    separation term is ``w_sep (1 / z^2 + 2 (z - g) / z^3)``, ``z = zero_hat``. Claim: if
+    ``d + n_q eps_q <= a + zero_hat`` (every candidate range inside the ramp), the
+    line-of-sight step away (range ``d + n_q eps_q``) has lower cost, target term
+    included (``tau = w_tar / w_coh`` in ``[0, tau_max]``, target ranges of the two
+    candidates at most ``2 n_q eps_q`` apart), than every candidate with range
+    ``x in [d - n_q eps_q, d)``. Exact predictions. (Under the flat floor the opposite holds:
+    :func:`two_agent_collapse`.) For the authors' values this covers ``d <= 1.07 m``.
+
+    Examples
+    --------
+    >>> ramp_inside_no_shortening().status
+    'proved'
+    """
+    v = _Vars(ranges)
+    d, x, tau, dl = z3.Reals("d x tau l_away_minus_l_x", ctx=v.ctx)
+    s = ranges.n_q * v.eps
+    z3c = v.z * v.z * v.z
+
+    def scaled(u: z3.ArithRef) -> z3.ArithRef:  # z^3 c(u) / w_coh inside the ramp
+        return z3c * u * u + v.k * (3 * v.z - 2 * (u - v.a))
+
+    hyps = [d >= s, d + s <= v.a + v.z, x >= d - s, x < d, tau >= 0,
+            tau <= _q(tau_max, v.ctx), dl <= 2 * s, dl >= -2 * s]  # fmt: skip
+    goal_neg = scaled(d + s) + tau * z3c * dl >= scaled(x)
+    return _decide(
+        "ramp_inside_no_shortening",
+        f"ramp floor, tau in [0, {tau_max}], d + n_q eps_q <= a + zero_hat, "
+        "d - n_q eps_q <= x < d => c(d + n_q eps_q) + tau l_away < c(x) + tau l_x",
+        v, hyps, [([], goal_neg)], {"d": d, "x": x, "tau": tau, "dl": dl}, rlimit,
+    )
+
+
 def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[ProofResult]:
     """Every claim of this module over ``ranges`` (the report of papers/formal_notes.md).
 
@@ -724,4 +859,8 @@ def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[
         barrier_triangle(ranges, rlimit=rlimit),
         barrier_argmin_near_floor(ranges, rlimit=rlimit),
         barrier_argmin_clear(ranges, rlimit=rlimit),
+        two_agent_above_with_error(ranges, rlimit=rlimit),
+        two_agent_above_with_error(ranges, error_factor=0.5, rlimit=rlimit),
+        two_agent_above_with_target(ranges, rlimit=rlimit),
+        ramp_inside_no_shortening(ranges, rlimit=rlimit),
     ]

@@ -21,7 +21,10 @@ from analysis.formal.proofs import (
     barrier_argmin_near_floor,
     barrier_triangle,
     equilibrium_right_of_floor,
+    ramp_inside_no_shortening,
     two_agent_above,
+    two_agent_above_with_error,
+    two_agent_above_with_target,
     two_agent_below,
     two_agent_collapse,
     two_agent_dead_band,
@@ -201,3 +204,42 @@ def test_bad_options():
         two_agent_above(GENERAL, cos_min=0.0)
     with pytest.raises(ValueError, match="margin_factor"):
         two_agent_below(GENERAL, margin_factor=float("nan"))
+
+
+def test_far_side_survives_prediction_errors_below_half_a_step():
+    """Non-dispersion step under bounded prediction error e = eps_q / 4 (general ranges)."""
+    res = two_agent_above_with_error(GENERAL, error_factor=0.25)
+    assert res.status == "proved", res
+    assert [s.status for s in res.steps] == ["proved", "proved"]
+
+
+def test_far_side_fails_at_half_a_step_of_prediction_error():
+    """At e = eps_q / 2 the shortening step and a non-shortening one can be predicted alike."""
+    res = two_agent_above_with_error(AUTHORS, error_factor=0.5)
+    assert res.status == "counterexample"
+    m = res.exact
+    e = m["eps_q"] / 2
+    assert abs(m["y_hat"] - (m["d"] - m["eps_q"])) <= e and abs(m["r_hat"] - m["r"]) <= e
+    low = m["d"] - m["eps_q"] - e  # must be at or right of d_eq: low (low - a)^3 >= k
+    assert m["r"] >= m["d"] and low > m["a"] and low * (low - m["a"]) ** 3 >= m["k"]
+    assert cost(m["y_hat"], m) >= cost(m["r_hat"], m)  # no strict preference for shortening
+
+
+def test_target_term_can_outweigh_the_far_side_pull():
+    """With w_tar / w_coh = tau > 0 a pair far apart need not close: exact re-check."""
+    res = two_agent_above_with_target(AUTHORS)
+    assert res.status == "counterexample"
+    m = res.exact
+    reach = (AUTHORS.n_q + 1) * m["eps_q"]
+    assert 0 <= m["tau"] <= 400 and abs(m["l_y_minus_l_r"]) <= reach
+    assert right_of_equilibrium(m["d"] - m["eps_q"], m) and m["r"] >= m["d"]
+    assert m["r"] <= m["d"] + AUTHORS.n_q * m["eps_q"]
+    y = m["d"] - m["eps_q"]
+    # not (c(y) + tau l_y < c(r) + tau l_r)
+    assert cost(y, m) + m["tau"] * m["l_y_minus_l_r"] >= cost(m["r"], m)
+    assert two_agent_above_with_target(AUTHORS, tau_max=0.0).status == "proved"
+
+
+def test_ramp_floor_never_shortens_inside_with_the_target_term():
+    assert ramp_inside_no_shortening(GENERAL).status == "proved"
+    assert ramp_inside_no_shortening(AUTHORS, tau_max=1e6).status == "proved"
