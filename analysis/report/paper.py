@@ -266,8 +266,12 @@ def _claims_vs_measured(rep: Any) -> list[str]:
     lines += [
         "| Sec. 2.1 | the double-integration error is limited since windows are short | "
         "`dynamics_notes.md` (pure inertial hover, strict-xfail test) | - | - | - |",
-        "| Sec. 4.2 | two agents do not collide (steps 1-4) | Section 5 below, "
-        "`decision_findings.md` | - | - | - |",
+        "| Sec. 4.2 | two agents do not collide (steps 1-4) | z3 lemmas and falsifier: Section 5 "
+        "below, `formal_notes.md`, `falsification_notes.md` | falsified: two noiseless drones "
+        "spawned 0.40 m apart come to 0.247 m, six drones with dropouts touch (0.083 m); 21 of "
+        "200 runs of `falsify --space wide` below dist_thr. Proven: single-step lemmas with "
+        "exact predictions only. With the range-only shield (off by default): proven under its "
+        "assumptions A1-A4, 0 of 200 runs of `falsify --space exact` below dist_thr | - | - |",
     ]
     return lines
 

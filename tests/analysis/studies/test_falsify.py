@@ -305,6 +305,15 @@ STORED: dict[str, tuple[str, str]] = {
         "no noise (the best case of the search, not shrunk): two drones touch (0.083 m, "
         "robustness -0.197 m, below 2 r_drone = 0.14 m); the shield repairs it.",
     ),
+    # found with the shield on and its error bound broken on purpose (--space exact, ranges
+    # read 0.45 m long against a bound of 0 m): outside what the shield's proof claims
+    "shield_bias_8drones.toml": (
+        "expected",
+        "eight noiseless drones, a pair spawned 0.60 m apart, every range read 0.45 m long, "
+        "shield bound 0 m: a pair comes to 0.215 m (robustness -0.065 m); with exact "
+        "readings the shield keeps 0.32 m of margin, and without the shield this run keeps "
+        "0.25 m: a shield with a broken bound can be worse than none.",
+    ),
 }
 
 #: The capped shield of analysis.studies.shield_cost with a 0 m error bound (both files are
@@ -320,6 +329,11 @@ SHIELD = {
 )
 def test_shield_repairs_the_wide_search_counterexamples(name: str) -> None:
     assert replay_counterexample(DATA / name, SHIELD) >= 0.0
+
+
+def test_shield_holds_once_its_error_bound_holds_again() -> None:
+    """The broken-bound counterexample with exact readings: the shield's proof applies."""
+    assert replay_counterexample(DATA / "shield_bias_8drones.toml", {"range.bias": 0.0}) >= 0.0
 
 
 def _stored_params() -> list:
