@@ -501,7 +501,10 @@ class ShieldSection:
     """The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension).
 
     Its separation is the metrics' dist_thr (``2 r_drone + r_safety``) and its tick the
-    loop's (``timing.substeps / timing.physics_hz``); the other bounds are set here.
+    loop's (``timing.substeps / timing.physics_hz``); the other bounds are set here. The
+    defaults are those of :class:`ephemeral.agent.ShieldParams` (the capped shield of
+    ``papers/formal_notes.md`` Section 5; ``range_error`` 3 sigma of the default 0.1 m noise,
+    which is no bound: set 0 for noiseless ranges).
 
     Attributes
     ----------
@@ -520,11 +523,11 @@ class ShieldSection:
     """
 
     enabled: bool = False
-    range_error: float = 0.05
-    speed_limit: float = 1.0
-    braking_distance: float = 0.3
+    range_error: float = 0.3
+    speed_limit: float = 0.4
+    braking_distance: float = 0.18
     delay: float = 0.0
-    max_step: float | None = None
+    max_step: float | None = 0.15
 
     def __post_init__(self) -> None:
         try:

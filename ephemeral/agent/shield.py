@@ -30,7 +30,7 @@ since t_k neither goes again before t, so each has flown at most ``stop_length``
 (A2; j's last go was at or before t_k, so its remaining path from t_k is shorter still), and
 by the triangle inequality ``r_ij(t) >= r_ij(t_k) - 2 stop_length >= dist_thr``. The argument
 is pairwise, so it holds for any number K of neighbours and whatever the neighbours do within
-the rule. :func:`analysis.formal.proofs.shield_separation` checks it with z3;
+the rule. :func:`analysis.formal.shield_proofs.shield_separation` checks it with z3;
 ``papers/formal_notes.md`` lists where A1 and A2 hold in the simulation.
 
 The price: an agent with a neighbour closer than ``free_range`` stops until that neighbour
@@ -64,6 +64,10 @@ def _finite_at_least(name: str, value: float, low: float, strict: bool, unit: st
 class ShieldParams:
     """The bounds the shield relies on, validated on construction.
 
+    The defaults are the simulation's Crazyflie model capped at 0.15 m per set-point
+    (``papers/formal_notes.md`` Section 5: its LLC then flies at most 0.4 m/s and stops within
+    0.18 m), the 17 Hz tick and 3 sigma of 0.1 m range noise (not a bound for Gaussian noise).
+
     Attributes
     ----------
     dist_thr : float
@@ -92,12 +96,12 @@ class ShieldParams:
     """
 
     dist_thr: float = 0.28
-    range_error: float = 0.05
-    speed_limit: float = 1.0
-    braking_distance: float = 0.3
+    range_error: float = 0.3
+    speed_limit: float = 0.4
+    braking_distance: float = 0.18
     tick: float = 0.058
     delay: float = 0.0
-    max_step: float | None = None
+    max_step: float | None = 0.15
 
     def __post_init__(self) -> None:
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")

@@ -161,7 +161,8 @@ def test_setpoint_is_capped_or_stopped_and_otherwise_untouched() -> None:
     np.testing.assert_array_equal(out[2], 0.0)
     np.testing.assert_array_equal(out[3], 0.0)
     assert stopped.tolist() == [False, False, True, False]
-    no_cap = ShieldParams(range_error=0.0, speed_limit=1.0, braking_distance=0.0, tick=0.1)
+    no_cap = ShieldParams(range_error=0.0, speed_limit=1.0, braking_distance=0.0, tick=0.1,
+                          max_step=None)  # fmt: skip
     np.testing.assert_array_equal(shield_setpoint(r, q, no_cap)[0][0], q[0])
 
 
@@ -192,7 +193,8 @@ def test_shapes_are_checked() -> None:
 
 def test_agent_step_stops_the_agent_a_neighbour_may_reach() -> None:
     """Blind agents (no basis yet): the close one is stopped, the far one explores."""
-    shield = ShieldParams(range_error=0.05, speed_limit=1.0, braking_distance=0.3, tick=0.06)
+    shield = ShieldParams(range_error=0.05, speed_limit=1.0, braking_distance=0.3, tick=0.06,
+                          max_step=None)  # fmt: skip
     policy = AgentPolicy(layout=ChannelLayout(1), shield=shield)
     ranges = [[0.5, 4.0], [3.0, 4.0]]  # (neighbour, target), m
     obs = AgentObservation.build(0.0, ranges, np.zeros((2, 3)))
