@@ -366,6 +366,40 @@ def _add_simulate_parser(sub: Any) -> None:
     p.set_defaults(func=_cmd_simulate)
 
 
+def _add_falsify_parser(sub: Any) -> None:
+    """The ``falsify`` command's options."""
+    p = sub.add_parser("falsify", help=_HELP["falsify"])
+    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
+    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
+    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
+    p.add_argument("--space", choices=("default", "wide", "exact"), default="default",
+                   help="search ranges: default; wide (2-15 drones, noise up to 0.1 m, outliers, "
+                   "dropouts); exact (wide without range errors)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key before the search (repeatable)")
+    p.add_argument("--out", required=True, help="output directory")
+    _add_force_option(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_falsify)
+
+
+def _add_scaling_parser(sub: Any) -> None:
+    """The ``scaling`` command's options."""
+    p = sub.add_parser("scaling", help=_HELP["scaling"])
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sizes", default="15,50,200,500,1000", help="flock sizes (comma-separated)")
+    p.add_argument("--dense-up-to", type=int, default=1000,
+                   help="largest size also timed with a channel per drone (default 1000)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
+    p.add_argument("--replot", action="store_true",
+                   help="only redraw scaling.png from the scaling.json in --out")
+    _add_force_option(p)
+    p.set_defaults(func=_cmd_scaling)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m analysis``."""
     parser = argparse.ArgumentParser(
@@ -404,21 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds after the switch-on (default 90; quick 30)")
     p.set_defaults(func=_cmd_mitigations)
 
-    p = sub.add_parser("falsify", help=_HELP["falsify"])
-    p.add_argument("--spec", required=True, help="specification name (safety, compactness, ...)")
-    p.add_argument("--budget", type=int, default=20, help="number of simulated runs (default 20)")
-    p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
-    p.add_argument("--space", choices=("default", "wide", "exact"), default="default",
-                   help="search ranges: default; wide (2-15 drones, noise up to 0.1 m, outliers, "
-                   "dropouts); exact (wide without range errors)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key before the search (repeatable)")
-    p.add_argument("--out", required=True, help="output directory")
-    _add_force_option(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_falsify)
+    _add_falsify_parser(sub)
 
     p = sub.add_parser("bench", help=_HELP["bench"])
     p.add_argument("--quick", action="store_true", help="shorter cases")
@@ -426,17 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_bench)
 
-    p = sub.add_parser("scaling", help=_HELP["scaling"])
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--sizes", default="15,50,200,500,1000", help="flock sizes (comma-separated)")
-    p.add_argument("--dense-up-to", type=int, default=1000,
-                   help="largest size also timed with a channel per drone (default 1000)")
-    p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
-    p.add_argument("--replot", action="store_true",
-                   help="only redraw scaling.png from the scaling.json in --out")
-    _add_force_option(p)
-    p.set_defaults(func=_cmd_scaling)
+    _add_scaling_parser(sub)
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")

@@ -4,6 +4,7 @@ method knows nothing of quadrotors or simulation) and no import cycle, at any de
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -167,3 +168,17 @@ def test_tests_mirror_the_packages() -> None:
             continue
         assert (ROOT / rel / "__init__.py").is_file(), f"tests/{rel} mirrors no package"
     assert any((tests / "ephemeral").rglob("test_*.py"))
+
+
+ISSUE_CITATION = re.compile(r"\bissue[- ]?#?\d|\bthe issue's\b", re.IGNORECASE)
+
+
+def test_no_source_file_cites_an_issue() -> None:
+    """Docstrings and comments name the seed, the code and the notes, never a tracker entry."""
+    found = []
+    for package in ("ephemeral", "dynamics", "analysis"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            for no, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+                if ISSUE_CITATION.search(line):
+                    found.append(f"{path.relative_to(ROOT)}:{no}: {line.strip()}")
+    assert not found, "\n".join(found)

@@ -1,4 +1,4 @@
-"""Machine-checked claims about the seed's two-agent reasoning (Sec. 4.2) with z3 (issue 6, sec. 3).
+"""Machine-checked claims about the seed's two-agent reasoning (Sec. 4.2) with z3.
 
 Setting (all claims)
 --------------------

@@ -1,6 +1,6 @@
 """Falsification: a Hypothesis-driven search for runs that violate a flock specification.
 
-Issue 6, section 2. The seed gives no formal guarantee of non-collision or non-dispersion (its
+The seed gives no formal guarantee of non-collision or non-dispersion (its
 Section 4.2 argues informally, for two agents); this module tries to break the specifications
 of :mod:`analysis.formal.stl` by searching, within the documented ranges of :class:`SearchSpace`,
 over the flock size, the spawn configuration (a jittered grid, or two drones spawned close),
