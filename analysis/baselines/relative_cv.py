@@ -6,6 +6,11 @@ same frame). Between two readings ``dt`` apart the agent moved by its own odomet
 
     x' = x + v dt - du,        v' = v + w,        w ~ white acceleration, density q_acc,
 
+or, with a finite velocity correlation time ``vel_tau``, the integrated Ornstein-Uhlenbeck
+velocity ``v' = exp(-dt / vel_tau) v + w`` (a neighbour's speed stays bounded, stationary
+variance ``q_acc vel_tau / 2`` per axis, instead of growing without limit). Channels that are
+known to be fixed (the target beacon) are static points: ``x' = x - du``, no velocity,
+
 and a reading is ``z = |x| + n``, ``n ~ N(0, sigma_range^2)``. This is the relative-position /
 relative-velocity model that range-only swarm localisation flies, here without communication:
 the neighbour's motion is estimated, not told. With ``shared`` odometry (the usual UWB-swarm
@@ -80,6 +85,9 @@ class CVFilterParams:
     ready_std : float
         A channel is ready when its position std (sqrt of the largest eigenvalue) is below
         this, m, > 0.
+    vel_tau : float
+        Correlation time of the neighbour's velocity, s, > 0; ``inf`` (the default) is the
+        constant-velocity (Wiener) model.
     """
 
     sigma_range: float = 0.1
@@ -91,8 +99,12 @@ class CVFilterParams:
     nis_window: int = 17
     nis_restart: float = 4.0
     ready_std: float = 1.0
+    vel_tau: float = np.inf
 
     def __post_init__(self) -> None:
+        if not self.vel_tau > 0:
+            raise ValueError(f"vel_tau must be > 0 s (inf: constant velocity), "
+                             f"got {self.vel_tau!r}")
         for name in ("sigma_range", "init_bearing_std", "init_vel_std", "gate", "nis_restart",
                      "ready_std"):
             value = getattr(self, name)
@@ -108,21 +120,45 @@ class CVFilterParams:
             raise ValueError(f"nis_window must be an integer >= 1, got {self.nis_window!r}")
 
 
-def cv_transition(dt: float, q_acc: float, sigma_du: float) -> tuple[FloatArray, FloatArray]:
+def cv_transition(
+    dt: float, q_acc: float, sigma_du: float, vel_tau: float = np.inf
+) -> tuple[FloatArray, FloatArray]:
     """Transition matrix F (6, 6) and process noise Q (6, 6) of one step of ``dt`` s.
 
-    ``Q`` is the white-acceleration (continuous Wiener) form
-    ``q_acc [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]`` plus ``sigma_du^2`` on the position.
+    With ``vel_tau = inf``, ``Q`` is the white-acceleration (continuous Wiener) form
+    ``q_acc [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]``. With a finite ``vel_tau`` (s) the
+    velocity is an Ornstein-Uhlenbeck process ``dv = -v / tau dt + sqrt(q_acc) dW``; with
+    ``a = exp(-dt / tau)`` and ``s2 = q_acc tau / 2`` (its stationary variance, m^2/s^2),
+    ``F = [[I, tau (1 - a) I], [0, a I]]`` and, exactly,
+    ``Q_vv = s2 (1 - a^2)``, ``Q_xv = s2 tau (1 - a)^2``,
+    ``Q_xx = s2 tau^2 (2 dt / tau - 3 + 4 a - a^2)``, which tend to the Wiener form as
+    ``tau -> inf``. ``sigma_du^2`` is added on the position in both.
 
     Examples
     --------
     >>> F, Q = cv_transition(0.5, 1.0, 0.0)
     >>> float(F[0, 3]), round(float(Q[0, 0]), 6), float(Q[3, 3])
     (0.5, 0.041667, 0.5)
+    >>> F, Q = cv_transition(0.5, 1.0, 0.0, vel_tau=1e6)
+    >>> round(float(F[0, 3]), 6), round(float(Q[0, 0]), 6), round(float(Q[3, 3]), 6)
+    (0.5, 0.041667, 0.5)
     """
     eye = np.eye(3)
-    F = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])
-    Q = q_acc * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
+    if np.isinf(vel_tau):
+        f_xv, f_vv = dt, 1.0
+        q_xx, q_xv, q_vv = dt**3 / 3, dt**2 / 2, dt
+    else:
+        e = dt / vel_tau
+        half = vel_tau / 2.0  # s2 / q_acc
+        f_xv, f_vv = -vel_tau * np.expm1(-e), np.exp(-e)
+        q_vv = -half * np.expm1(-2.0 * e)
+        q_xv = half * vel_tau * np.expm1(-e) ** 2
+        # 2e - 3 + 4a - a^2 cancels for small e: its series there
+        poly = (2.0 * e + 4.0 * np.expm1(-e) - np.expm1(-2.0 * e) if e > 1e-2
+                else e**3 * (2.0 / 3.0 - e / 2.0 + 7.0 * e**2 / 30.0 - e**3 / 12.0))
+        q_xx = half * vel_tau**2 * poly
+    F = np.block([[eye, f_xv * eye], [np.zeros((3, 3)), f_vv * eye]])
+    Q = q_acc * np.block([[q_xx * eye, q_xv * eye], [q_xv * eye, q_vv * eye]])
     Q[:3, :3] += sigma_du**2 * eye
     return F, Q
 
@@ -140,12 +176,12 @@ def cv_predict(
         Covariances.
     du : (..., 3) float
         Own displacement of each agent since the last step, m.
-    F, Q : (6, 6) float
-        From :func:`cv_transition`.
+    F, Q : (6, 6) or (K, 6, 6) float
+        From :func:`cv_transition`, shared by every channel or one per channel.
     """
-    s_new = s @ F.T
+    s_new = np.einsum("...ij,...j->...i", F, s)
     s_new[..., :3] -= du[..., None, :]
-    return s_new, F @ P @ F.T + Q
+    return s_new, F @ P @ np.swapaxes(F, -1, -2) + Q
 
 
 def _gated(
@@ -312,6 +348,9 @@ class RelativeCVPredictor:
     shared : bool
         Neighbours share their own odometry displacement (set with :meth:`share_odometry`
         before each :meth:`observe`); the velocity states are then unused.
+    static_channels : int
+        The last ``static_channels`` channels measure fixed points (the target beacon): their
+        velocity is zero and carries no process noise, >= 0.
     """
 
     def __init__(
@@ -322,12 +361,18 @@ class RelativeCVPredictor:
         params: CVFilterParams,
         kind: str = "ekf",
         shared: bool = False,
+        static_channels: int = 0,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        if not 0 <= int(static_channels) <= n_channels:
+            raise ValueError(
+                f"static_channels must be in [0, n_channels={n_channels}], got {static_channels}"
+            )
         self.params, self.kind, self.shared = params, kind, bool(shared)
         self._mp = MPPredictor(n_agents, n_channels, estimator)
         b, k = self._mp.n_agents, self._mp.n_channels
+        self.static = np.arange(k) >= k - int(static_channels)  # (K,) fixed points
         self.s = np.full((b, k, 6), np.nan)
         self.P = np.zeros((b, k, 6, 6))
         self.active = np.zeros((b, k), dtype=np.bool_)
@@ -379,7 +424,7 @@ class RelativeCVPredictor:
             P = self.P + Q
             self._du_channels = None
         else:
-            F, Q = cv_transition(dt, p.q_acc, p.sigma_du)
+            F, Q = self._transitions(dt)
             s, P = cv_predict(self.s, self.P, d, F, Q)
         update = cv_ekf_update if self.kind == "ekf" else cv_ukf_update
         z = np.where(self.active, r, np.nan)
@@ -390,6 +435,17 @@ class RelativeCVPredictor:
         self.P = np.where(self.active[..., None, None], P_u, self.P)
         self._track_nis(nis)
         self._start(r)
+
+    def _transitions(self, dt: float) -> tuple[FloatArray, FloatArray]:
+        """(K, 6, 6) transitions and process noises: the moving model, or for static
+        channels ``x' = x - du`` with the velocity held at zero."""
+        p = self.params
+        F, Q = cv_transition(dt, p.q_acc, p.sigma_du, p.vel_tau)
+        F_fix, Q_fix = np.eye(6), np.zeros((6, 6))
+        F_fix[3:, 3:] = 0.0
+        Q_fix[:3, :3] = p.sigma_du**2 * np.eye(3)
+        pick = self.static[:, None, None]
+        return np.where(pick, F_fix, F), np.where(pick, Q_fix, Q)
 
     def _track_nis(self, nis: FloatArray) -> None:
         """Rolling mean NIS per channel; channels far above it are dropped for a restart."""
@@ -416,6 +472,7 @@ class RelativeCVPredictor:
         if not ok.any():
             return
         s0, P0 = start_from_gradient(np.where(ok, r, 1.0), np.nan_to_num(g), self.params)
+        P0[:, self.static, 3:, 3:] = 0.0  # fixed points have no velocity
         self.s = np.where(ok[..., None], s0, self.s)
         self.P = np.where(ok[..., None, None], P0, self.P)
         self.active |= ok

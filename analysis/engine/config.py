@@ -338,6 +338,12 @@ class PredictorSection:
     filter_ready_std : float
         ``"ekf"`` / ``"ukf"`` / ``"ekf-shared"``: a channel is used once its position std
         (largest axis) is below this, m, > 0; elsewhere the agent's own M/P basis decides.
+    vel_tau : float
+        ``"ekf"`` / ``"ukf"``: correlation time of a neighbour's velocity, s, > 0 (an
+        Ornstein-Uhlenbeck velocity); ``inf`` is the constant-velocity (Wiener) model.
+    static_target : bool
+        ``"ekf"`` / ``"ukf"``: the target channel is filtered as the fixed point it is (no
+        velocity state); False models it as a moving neighbour.
     """
 
     q_acc: float = 0.5
@@ -345,8 +351,13 @@ class PredictorSection:
     rls_forgetting: float = 0.8
     static_q_rate: float = 0.02
     filter_ready_std: float = 1.0
+    vel_tau: float = float("inf")
+    static_target: bool = True
 
     def __post_init__(self) -> None:
+        if not self.vel_tau > 0:
+            raise ConfigError(f"predictor.vel_tau must be > 0 s (inf: constant velocity), "
+                              f"got {self.vel_tau}")
         if not self.filter_ready_std > 0:
             raise ConfigError(
                 f"predictor.filter_ready_std must be > 0 m, got {self.filter_ready_std}"

@@ -508,9 +508,12 @@ def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
             q_acc=cfg.predictor.q_acc,
             sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
             ready_std=cfg.predictor.filter_ready_std,
+            vel_tau=cfg.predictor.vel_tau,
         )
+        fixed = 1 if cfg.predictor.static_target and not shared else 0  # the target: last
         return RelativeCVPredictor(
-            n_agents, n_channels, cfg.estimator_params(), params, kind=kind, shared=shared
+            n_agents, n_channels, cfg.estimator_params(), params, kind=kind, shared=shared,
+            static_channels=fixed,
         )
 
     return build

@@ -1,6 +1,6 @@
 """Which estimator should a flock fly: every predictor tuned alike, then scored on other seeds.
 
-``python -m analysis predictors [--quick] --out DIR``
+``python -m analysis predictors [--quick | --plan priority] --out DIR``
 
 1. **Tuning.** Every predictor of :data:`PREDICTORS` gets the same budget: the same number of
    candidate settings of its own main parameter (:data:`TUNING`), each flown on the tuning
@@ -24,7 +24,8 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
@@ -38,13 +39,18 @@ from analysis.engine.results import provenance, run_summary
 from analysis.engine.sweep import run_sweep
 
 __all__ = [
+    "EXPENSIVE",
+    "EXPENSIVE_CELLS",
     "METRICS",
     "PREDICTORS",
+    "PRIORITY_CELLS",
+    "SIGMAS",
     "TUNING",
     "StudyPlan",
     "bootstrap_mean_ci",
     "full_plan",
     "grid_cells",
+    "priority_plan",
     "quick_plan",
     "ready_fraction",
     "run_predictor_study",
@@ -52,8 +58,20 @@ __all__ = [
 ]
 
 #: Predictors compared (``search.predictor``); ``"ekf-shared"`` uses a communication channel
-#: the seed's method does not need and is the upper reference of the others.
-PREDICTORS: Final = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+#: the seed's method does not need and is the upper reference of the others. ``"mp-unit"``,
+#: ``"wls-transported"`` and ``"field"`` are M/P variants (:mod:`ephemeral.estimator.variants`).
+PREDICTORS: Final = (
+    "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
+    "mp-unit", "wls-transported", "field",
+)
+
+#: Predictors whose closed loop costs minutes per 10-seed point (``field`` about 5 min,
+#: ``wls-transported`` about 1.5 min at 9 drones on the shared 2-core machine):
+#: :func:`priority_plan` flies them in :data:`EXPENSIVE_CELLS` only.
+EXPENSIVE: Final = ("wls-transported", "field")
+
+#: The range noise levels of the comparison grid, m.
+SIGMAS: Final = (0.0, 0.05, 0.1, 0.2, 0.3)
 
 #: Each predictor's tuned parameter and its candidate values (the same count for every one).
 TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
@@ -64,6 +82,10 @@ TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
     "ukf": ("predictor.q_acc", (0.05, 0.5, 5.0)),
     "ekf-shared": ("predictor.shared_sigma_du", (0.001, 0.005, 0.02)),
     "ekf-static": ("predictor.static_q_rate", (0.002, 0.02, 0.2)),
+    # the M/P variants share the estimator's window parameters; the timeout is their main one
+    "mp-unit": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    "wls-transported": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    "field": ("estimator.t_thr", (2.0, 4.0, 8.0)),
 }
 
 #: Scored metrics: summary key -> label.
@@ -74,6 +96,8 @@ METRICS: Final = {
     "centroid_target_error": "final centroid error [m]",
     "explore_fraction": "explore fraction",
     "contact": "runs with contact",
+    "crash": "runs with a crash",
+    "ready_fraction": "ready fraction",
 }
 
 
@@ -96,6 +120,9 @@ class StudyPlan:
         Flight time after the switch, s, > 0.
     tuning_condition : dict
         The overrides of the tuning runs (size, noise, sigma).
+    only : dict
+        Predictor name -> the cells it flies, a subset of ``cells`` (default: every cell);
+        for predictors too costly to fly everywhere.
     """
 
     predictors: tuple[str, ...]
@@ -106,8 +133,13 @@ class StudyPlan:
     tuning_condition: dict[str, Any] = field(
         default_factory=lambda: {"flock.n_drones": 9, "range.noise": "white", "range.sigma": 0.1}
     )
+    only: dict[str, tuple[tuple[int, str, float], ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name, cells in self.only.items():
+            if name not in self.predictors or not set(cells) <= set(self.cells):
+                raise ValueError(f"only: {name!r} must be a planned predictor flying planned "
+                                 f"cells, got {cells}")
         unknown = [p for p in self.predictors if p not in PREDICTORS]
         if unknown or not self.predictors:
             raise ValueError(f"predictors must be among {PREDICTORS}, got {self.predictors}")
@@ -132,20 +164,41 @@ def grid_cells(
     return tuple((int(n), str(k), float(s)) for n in sizes for k in noises for s in sigmas)
 
 
+#: The most informative part of the grid, flown first: the noise sweep at 9 drones in white
+#: and pink noise, then 5 and 15 drones at 0.1 m (white).
+PRIORITY_CELLS: Final = (
+    grid_cells((9,), ("white", "pink"), SIGMAS) + grid_cells((5, 15), ("white",), (0.1,))
+)
+
+#: Where :func:`priority_plan` flies the :data:`EXPENSIVE` predictors.
+EXPENSIVE_CELLS: Final = ((9, "white", 0.1), (9, "white", 0.3))
+
+
 def full_plan() -> StudyPlan:
-    """Every predictor, 10 seeds, 60 s: the noise sweep 0-0.3 m at 9 drones (white); 5 and 15
-    drones at 0.1 and 0.3 m (white); pink noise of 0.1 and 0.2 m at 9 drones."""
-    cells = (
-        grid_cells((9,), ("white",), (0.0, 0.05, 0.1, 0.2, 0.3))
-        + grid_cells((5, 15), ("white",), (0.1, 0.3))
-        + grid_cells((9,), ("pink",), (0.1, 0.2))
-    )
+    """Every predictor in every cell of sizes {5, 9, 15} x {white, pink} x :data:`SIGMAS`,
+    10 seeds, 60 s; the :data:`PRIORITY_CELLS` first, so that the records of
+    :func:`priority_plan` are reused (the sweep resumes)."""
+    rest = [c for c in grid_cells((5, 9, 15), ("white", "pink"), SIGMAS)
+            if c not in PRIORITY_CELLS]
     return StudyPlan(
         predictors=PREDICTORS,
-        cells=cells,
+        cells=PRIORITY_CELLS + tuple(rest),
         seeds=tuple(range(1, 11)),
         tuning_seeds=tuple(range(101, 104)),
         duration=60.0,
+    )
+
+
+def priority_plan() -> StudyPlan:
+    """:func:`full_plan` restricted to :data:`PRIORITY_CELLS`, and the :data:`EXPENSIVE`
+    predictors to :data:`EXPENSIVE_CELLS`."""
+    return StudyPlan(
+        predictors=PREDICTORS,
+        cells=PRIORITY_CELLS,
+        seeds=tuple(range(1, 11)),
+        tuning_seeds=tuple(range(101, 104)),
+        duration=60.0,
+        only={name: EXPENSIVE_CELLS for name in EXPENSIVE},
     )
 
 
@@ -166,20 +219,36 @@ def study_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
 
     ``overrides`` holds the config overrides plus ``n_seeds``; returns one summary row per run
     (:func:`analysis.engine.results.run_summary`, with ``contact``: 1 if two drones came
-    closer than 2 r_drone, else 0).
+    closer than 2 r_drone, else 0; ``crash``: 1 if a drone crashed, else 0; and
+    ``ready_fraction``: the share of agent-ticks, after the first third of the run, at which
+    the external predictor was ready, so that it and not the agent's own M/P basis decided;
+    None for ``"estimator"``, which has no external predictor).
     """
     over = dict(overrides)
     n_seeds = int(over.pop("n_seeds"))
     cfg = apply_overrides(load_scenario("aerial-a"), over)
-    run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
+    with _recording(cfg.search.predictor) as made:
+        run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
+    ready = _ready_per_run(made[0].ready_log, run.n_runs) if made else [None] * run.n_runs
     rows = []
     after = run.times >= 0
     for r in range(run.n_runs):
         s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
         s.pop("robustness", None)
         s["contact"] = int(np.min(run.min_distance[r, after]) < 2 * cfg.cost.r_drone)
+        s["crash"] = int(bool(s.get("n_crashed", 0)))
+        s["ready_fraction"] = ready[r]
         rows.append({k: (v.item() if isinstance(v, np.generic) else v) for k, v in s.items()})
     return {"runs": rows, "wall_seconds": run.wall_seconds}
+
+
+def _ready_per_run(log: list[Any], n_runs: int, skip: float = 1.0 / 3.0) -> list[float | None]:
+    """Per run, the mean of the logged (B,) readiness vectors after the first ``skip``."""
+    if not log:
+        return [None] * n_runs
+    arr = np.asarray(log[int(len(log) * skip):] or log[-1:], dtype=float)  # (T, B)
+    per = arr.reshape(arr.shape[0], n_runs, -1).mean(axis=(0, 2))
+    return [float(v) for v in per]
 
 
 def bootstrap_mean_ci(
@@ -273,10 +342,13 @@ def _worst(rows: list[dict[str, Any]], key: str) -> int | None:
 
 def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], sweep: Path, progress: bool
            ) -> list[dict[str, Any]]:
-    """Stage 2: every tuned predictor in every condition on the scoring seeds."""
+    """Stage 2: every tuned predictor in every condition on the scoring seeds, cell by cell
+    (so an interrupted run has the first cells for every predictor)."""
     cells = []
-    for name in plan.predictors:
-        for n, noise, sigma in plan.cells:
+    for n, noise, sigma in plan.cells:
+        for name in plan.predictors:
+            if (n, noise, sigma) not in plan.only.get(name, plan.cells):
+                continue
             grid: dict[str, list[Any]] = {
                 "search.predictor": [name],
                 **{k: [v] for k, v in best[name].items()},
@@ -410,7 +482,7 @@ class _Recording:
 
     def __init__(self, inner: Any) -> None:
         self._inner = inner
-        self.ready_log: list[float] = []
+        self.ready_log: list[Any] = []
 
     def __getattr__(self, name: str) -> Any:  # n_agents, n_channels, share_odometry, ...
         return getattr(self._inner, name)
@@ -421,11 +493,34 @@ class _Recording:
     @property
     def ready(self) -> Any:
         r = self._inner.ready
-        self.ready_log.append(float(np.mean(r)))
+        self.ready_log.append(np.asarray(r, dtype=bool).copy())
         return r
 
     def predict(self, candidates: Any) -> Any:
         return self._inner.predict(candidates)
+
+
+@contextmanager
+def _recording(name: str) -> Iterator[list[_Recording]]:
+    """While active, the registry's predictor ``name`` is built wrapped in :class:`_Recording`;
+    yields the list of the wrappers made (none for ``"estimator"``)."""
+    from analysis.engine import predictors as registry
+
+    factory = registry.PREDICTORS[name]
+    made: list[_Recording] = []
+
+    def recording(c: Any, b: int, k: int) -> Any:
+        inner = factory(c, b, k)
+        if inner is None:
+            return None
+        made.append(_Recording(inner))
+        return made[-1]
+
+    registry.PREDICTORS[name] = recording
+    try:
+        yield made
+    finally:
+        registry.PREDICTORS[name] = factory
 
 
 def ready_fraction(
@@ -439,21 +534,8 @@ def ready_fraction(
     >>> ready_fraction({"search.predictor": "oracle", "timing.duration": 2.0}, [1])
     1.0
     """
-    from analysis.engine import predictors as registry
-
     cfg = apply_overrides(load_scenario("aerial-a"), overrides)
-    name = cfg.search.predictor
-    factory = registry.PREDICTORS[name]
-    made: list[_Recording] = []
-
-    def recording(c: Any, b: int, k: int) -> Any:
-        made.append(_Recording(factory(c, b, k)))
-        return made[-1]
-
-    registry.PREDICTORS[name] = recording
-    try:
+    with _recording(cfg.search.predictor) as made:
         simulate(cfg, seeds=list(seeds))
-    finally:
-        registry.PREDICTORS[name] = factory
-    log = made[0].ready_log
+    log = np.asarray(made[0].ready_log, dtype=float)
     return float(np.mean(log[int(len(log) * skip) :]))
