@@ -199,3 +199,69 @@ def test_relative_filters_fly_in_closed_loop(name: str) -> None:
     assert run.explored[0, after].any()  # the M/P exploration starts the filters
     assert not run.explored[0, -5:].all()
     assert run.min_distance[0, after].min() > 2 * cfg.cost.r_drone
+
+
+def _van_loan(dt: float, q_acc: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of one axis of ``dx = v dt``, ``dv = -v / tau dt + sqrt(q) dW``
+    by Van Loan's matrix exponential (independent of :func:`cv_transition`'s closed form)."""
+    from scipy.linalg import expm
+
+    A = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
+    G = np.array([[0.0], [np.sqrt(q_acc)]])
+    M = np.block([[-A, G @ G.T], [np.zeros((2, 2)), A.T]]) * dt
+    E = expm(M)
+    Phi = E[2:, 2:].T
+    return Phi, Phi @ E[:2, 2:]
+
+
+@pytest.mark.parametrize("tau", [0.3, 1.0, 5.0, 1e6])
+@pytest.mark.parametrize("dt", [1.0 / 170.0, 1.0 / 17.0, 0.5])
+def test_ou_transition_is_the_exact_discretisation(dt: float, tau: float) -> None:
+    F, Q = cv_transition(dt, 0.7, 0.0, vel_tau=tau)
+    Phi, Qd = _van_loan(dt, 0.7, tau)
+    for axis in range(3):
+        idx = [axis, axis + 3]
+        np.testing.assert_allclose(F[np.ix_(idx, idx)], Phi, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(Q[np.ix_(idx, idx)], Qd, rtol=1e-6, atol=1e-15)
+    assert F[0, 4] == 0.0 and Q[0, 4] == 0.0  # the axes stay independent
+
+
+def test_ou_transition_tends_to_the_wiener_model() -> None:
+    F, Q = cv_transition(0.05, 0.5, 0.01)
+    F_ou, Q_ou = cv_transition(0.05, 0.5, 0.01, vel_tau=1e7)
+    np.testing.assert_allclose(F_ou, F, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(Q_ou, Q, rtol=1e-5, atol=1e-12)
+    with pytest.raises(ValueError, match="vel_tau"):
+        CVFilterParams(vel_tau=0.0)
+
+
+def test_static_channel_is_the_static_point_ekf() -> None:
+    """The target channel (static_channels=1) follows the static-point EKF of
+    analysis.baselines.range_filters step for step: its velocity stays exactly zero and
+    carries no variance, while the neighbour channel keeps its moving model."""
+    from analysis.baselines import ekf_predict, ekf_update
+
+    pred = RelativeCVPredictor(1, 2, EstimatorParams(), CVFilterParams(sigma_du=0.01,
+                                                                       q_acc=0.5),
+                               static_channels=1)
+    assert pred.static.tolist() == [False, True]
+    F, Q = pred._transitions(DT)
+    rng = np.random.default_rng(4)
+    du, x_true, z = _truth(80, rng)
+    s = np.zeros((1, 2, 6))
+    s[0, :, :3] = x_true[0] + 0.2
+    P = np.zeros((1, 2, 6, 6))
+    P[0, :, :3, :3] = 0.3 * np.eye(3)
+    P[0, 0, 3:, 3:] = 0.1 * np.eye(3)
+    x_ref, P_ref = s[:, 1:, :3].copy(), P[:, 1:, :3, :3].copy()
+    for k in range(1, 80):
+        s, P = cv_predict(s, P, du[k][None], F, Q)
+        s, P, _ = cv_ekf_update(s, P, np.array([[z[k], z[k]]]), 0.05**2)
+        x_ref, P_ref = ekf_predict(x_ref, P_ref, du[k][None], 0.01**2)
+        x_ref, P_ref, _, _ = ekf_update(x_ref, P_ref, np.array([[z[k]]]), 0.05**2)
+        np.testing.assert_allclose(s[0, 1, :3], x_ref[0, 0], atol=1e-10)
+        np.testing.assert_allclose(P[0, 1, :3, :3], P_ref[0, 0], atol=1e-10)
+    assert np.all(s[0, 1, 3:] == 0.0) and np.all(P[0, 1, 3:, :] == 0.0)
+    assert np.any(P[0, 0, 3:, 3:] != 0.0)
+    with pytest.raises(ValueError, match="static_channels"):
+        RelativeCVPredictor(1, 2, EstimatorParams(), CVFilterParams(), static_channels=3)

@@ -10,11 +10,16 @@ import numpy as np
 import pytest
 
 from analysis.studies.predictor_study import (
+    EXPENSIVE,
     PREDICTORS,
+    PRIORITY_CELLS,
+    SIGMAS,
     TUNING,
     StudyPlan,
     bootstrap_mean_ci,
+    full_plan,
     grid_cells,
+    priority_plan,
     run_predictor_study,
     study_point,
 )
@@ -80,3 +85,43 @@ def test_tiny_study_writes_its_files(tmp_path: Path) -> None:
     assert {r["predictor"] for r in tuning} == {"estimator", "oracle"}
     assert summary["tuned"]["estimator"]["estimator.t_thr"] in TUNING["estimator"][1]
     json.loads((tmp_path / "study.json").read_text(), parse_constant=lambda c: 1 / 0)
+
+
+def test_full_plan_is_the_whole_grid_and_the_priority_plan_a_part_of_it() -> None:
+    full, prio = full_plan(), priority_plan()
+    grid = {(n, k, s) for n in (5, 9, 15) for k in ("white", "pink") for s in SIGMAS}
+    assert set(full.cells) == grid and len(full.cells) == len(grid) == 30
+    assert full.cells[: len(PRIORITY_CELLS)] == PRIORITY_CELLS  # flown first, then resumed
+    assert set(prio.cells) <= set(full.cells) and not full.only
+    assert set(prio.only) == set(EXPENSIVE)
+    for plan in (full, prio):
+        assert plan.predictors == PREDICTORS and len(plan.seeds) >= 10
+        assert plan.seeds == full.seeds and plan.tuning_seeds == full.tuning_seeds
+    # the 9-drone noise sweeps in both noises and 5 / 15 drones at 0.1 m are in the priority
+    for cell in [(9, k, s) for k in ("white", "pink") for s in SIGMAS] + [(5, "white", 0.1),
+                                                                          (15, "white", 0.1)]:
+        assert cell in prio.cells, cell
+
+
+def test_plan_restricts_a_predictor_only_to_planned_cells() -> None:
+    good = {"predictors": ("estimator", "oracle"), "cells": ((3, "white", 0.0),),
+            "seeds": (1, 2), "tuning_seeds": (101,), "duration": 2.0}
+    StudyPlan(**good, only={"oracle": ((3, "white", 0.0),)})
+    with pytest.raises(ValueError, match="only"):
+        StudyPlan(**good, only={"oracle": ((5, "white", 0.0),)})
+    with pytest.raises(ValueError, match="only"):
+        StudyPlan(**good, only={"ekf": ((3, "white", 0.0),)})
+
+
+def test_a_point_reports_readiness_and_crashes_per_run() -> None:
+    over = {"flock.n_drones": 3, "timing.duration": 2.0, "timing.hover_time": 0.5,
+            "n_seeds": 2}
+    oracle = study_point({**over, "search.predictor": "oracle"}, 1)["runs"]
+    own = study_point({**over, "search.predictor": "estimator"}, 1)["runs"]
+    ekf = study_point({**over, "search.predictor": "ekf"}, 1)["runs"]
+    assert [r["ready_fraction"] for r in oracle] == [1.0, 1.0]  # told the geometry throughout
+    assert [r["ready_fraction"] for r in own] == [None, None]  # no external predictor
+    # 2 s is too short for the M/P exploration to start any filter
+    assert [r["ready_fraction"] for r in ekf] == [0.0, 0.0]
+    for r in oracle + own + ekf:
+        assert r["crash"] in (0, 1) and r["crash"] == int(r["n_crashed"] > 0)
