@@ -4,8 +4,11 @@
 
 1. **Tuning.** Every predictor of :data:`PREDICTORS` gets the same budget: the same number of
    candidate settings of its own main parameter (:data:`TUNING`), each flown on the tuning
-   seeds in one condition (:attr:`StudyPlan.tuning_condition`); the candidate with the best
-   mean of ``dist_ok + radius_ok`` (ties: the larger mean minimum distance) is kept.
+   seeds in one condition (:attr:`StudyPlan.tuning_condition`); among the candidates with
+   which the predictor itself decided (ready in at least :data:`MIN_READY` of the agent-ticks,
+   rather than leaving the agents to their M/P fallback) the one with the best mean of
+   ``dist_ok + radius_ok`` (ties: the larger mean minimum distance) is kept; if none flies,
+   the most ready one.
 2. **Scoring.** Each tuned predictor flies every (flock size, range noise kind, sigma) of the
    plan on the scoring seeds, which are disjoint from the tuning seeds.
 3. **Report.** Per cell: median, 10 % and 90 % quantiles over seeds, and a bootstrap 95 %
@@ -42,11 +45,13 @@ __all__ = [
     "EXPENSIVE",
     "EXPENSIVE_CELLS",
     "METRICS",
+    "MIN_READY",
     "PREDICTORS",
     "PRIORITY_CELLS",
     "SIGMAS",
     "TUNING",
     "StudyPlan",
+    "best_candidate",
     "bootstrap_mean_ci",
     "full_plan",
     "grid_cells",
@@ -87,6 +92,11 @@ TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
     "wls-transported": ("estimator.t_thr", (2.0, 4.0, 8.0)),
     "field": ("estimator.t_thr", (2.0, 4.0, 8.0)),
 }
+
+#: Tuning: a candidate counts as flying when its predictor was ready (decided itself, not the
+#: agents' M/P fallback) in at least this share of agent-ticks; flying candidates rank above
+#: the others whatever their score.
+MIN_READY: Final = 0.5
 
 #: Scored metrics: summary key -> label.
 METRICS: Final = {
@@ -306,14 +316,45 @@ def _tune(plan: StudyPlan, out: OutputDir, sweep: Path, progress: bool
             score = float(np.mean([r["dist_ok_fraction"] + (r["radius_ok_fraction"] or 0.0)
                                    for r in runs]))
             dmin = float(np.mean([r["min_distance"] for r in runs]))
+            ready = _mean_ready(runs)
             value = rec["overrides"][key]
-            scored.append((score, dmin, value == default, value))
+            scored.append({"value": value, "score": score, "min_distance": dmin,
+                           "ready": ready, "default": value == default})
             rows.append({"predictor": name, "parameter": key, "value": value,
-                         "score": score, "mean_min_distance": dmin})
-        scored.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)  # exact ties: the default
-        best[name] = {key: scored[0][3]} if scored else {}
+                         "score": score, "mean_min_distance": dmin, "ready_fraction": ready})
+        best[name] = {key: best_candidate(scored)} if scored else {}
     out.write_text("tuning.csv", _csv(rows))
     return best
+
+
+def best_candidate(scored: Sequence[dict[str, Any]]) -> Any:
+    """The tuning rule: the ``value`` of the best of ``scored`` candidates.
+
+    Each candidate has ``score`` (mean ``dist_ok + radius_ok``), ``min_distance`` (mean, m),
+    ``ready`` (mean ready fraction) and ``default`` (bool). Candidates that fly (ready in at
+    least :data:`MIN_READY` of the agent-ticks) come first, by score, then minimum distance,
+    then the default; candidates that do not fly rank by readiness alone.
+
+    Examples
+    --------
+    >>> best_candidate([
+    ...     {"value": 5.0, "score": 2.0, "min_distance": 0.5, "ready": 0.01, "default": False},
+    ...     {"value": 0.05, "score": 1.8, "min_distance": 0.4, "ready": 0.9, "default": False}])
+    0.05
+    """
+    def key(c: dict[str, Any]) -> tuple[bool, float, float, bool]:
+        flies = c["ready"] >= MIN_READY
+        return (flies, c["score"] if flies else c["ready"], c["min_distance"] if flies else 0.0,
+                bool(c["default"]))
+
+    return max(scored, key=key)["value"]
+
+
+def _mean_ready(runs: list[dict[str, Any]]) -> float:
+    """Mean ready fraction of the runs; 1 for ``"estimator"`` (the M/P basis is the predictor
+    itself, so nothing falls back)."""
+    vals = [r["ready_fraction"] for r in runs if r.get("ready_fraction") is not None]
+    return float(np.mean(vals)) if vals else 1.0
 
 
 def _aggregate(rows: list[dict[str, Any]], cell: dict[str, Any]) -> dict[str, Any]:

@@ -14,8 +14,10 @@ from analysis.studies.predictor_study import (
     PREDICTORS,
     PRIORITY_CELLS,
     SIGMAS,
+    MIN_READY,
     TUNING,
     StudyPlan,
+    best_candidate,
     bootstrap_mean_ci,
     full_plan,
     grid_cells,
@@ -125,3 +127,19 @@ def test_a_point_reports_readiness_and_crashes_per_run() -> None:
     assert [r["ready_fraction"] for r in ekf] == [0.0, 0.0]
     for r in oracle + own + ekf:
         assert r["crash"] in (0, 1) and r["crash"] == int(r["n_crashed"] > 0)
+
+
+def test_tuning_keeps_a_setting_with_which_the_predictor_itself_decides() -> None:
+    def cand(value: float, score: float, ready: float, dmin: float = 0.5,
+             default: bool = False) -> dict[str, object]:
+        return {"value": value, "score": score, "min_distance": dmin, "ready": ready,
+                "default": default}
+
+    # a setting never ready (the M/P fallback flies) loses to one that flies, whatever the score
+    assert best_candidate([cand(1, 2.0, 0.01), cand(2, 1.2, MIN_READY)]) == 2
+    # among settings that fly: score, then minimum distance, then the default
+    assert best_candidate([cand(1, 1.9, 0.9), cand(2, 2.0, 0.6)]) == 2
+    assert best_candidate([cand(1, 2.0, 0.9, dmin=0.4), cand(2, 2.0, 0.6, dmin=0.6)]) == 2
+    assert best_candidate([cand(1, 2.0, 0.9), cand(2, 2.0, 0.9, default=True)]) == 2
+    # none flies: the most ready
+    assert best_candidate([cand(1, 2.0, 0.1), cand(2, 0.5, 0.3)]) == 2
