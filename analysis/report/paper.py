@@ -555,23 +555,26 @@ def _section_predictors(fig: Path) -> list[str]:
     if study is None:
         return [*lines, "(the predictor study has not been run)", ""]
     cells = [c for c in study["cells"] if c["n_drones"] == 9 and c["noise"] == "white"]
+    sigmas = sorted({c["sigma"] for c in cells})
     lines += [
-        "`python -m analysis predictors --out papers/figures/predictors`: every predictor tuned "
-        "with the same budget on other seeds, then flown on ten seeds per cell; the reasons "
-        "and the readiness of each filter are in `predictors_notes.md`. 9 drones, white "
-        "range noise, median radius_ok (10-90 % band):",
+        "`python -m analysis predictors --plan priority --out papers/figures/predictors` (the "
+        "whole grid: `--plan full`, which resumes it): every predictor tuned with the same "
+        "budget on other seeds, then flown on ten seeds per cell; the reasons and the "
+        "diagnosis of the filters are in `predictors_notes.md`. 9 drones, white range noise, "
+        "median radius_ok (10-90 % band), and the share of agent-ticks at which the predictor "
+        "itself decided (ready; elsewhere the agents' own M/P basis did), at 0.1 m:",
         "",
-        "| predictor | " + " | ".join(f"sigma {s:g} m" for s in
-                                        sorted({c["sigma"] for c in cells})) + " |",
-        "|---|" + "---|" * len({c["sigma"] for c in cells}),
+        "| predictor | " + " | ".join(f"sigma {s:g} m" for s in sigmas) + " | ready at 0.1 m |",
+        "|---|" + "---|" * (len(sigmas) + 1),
     ]
     for name in dict.fromkeys(c["predictor"] for c in cells):
-        row = sorted((c["sigma"], c) for c in cells if c["predictor"] == name)
+        by = {c["sigma"]: c for c in cells if c["predictor"] == name}
         vals = " | ".join(
-            f"{c['radius_ok_fraction_median']:.3f} [{c['radius_ok_fraction_p10']:.3f}, "
-            f"{c['radius_ok_fraction_p90']:.3f}]" for _, c in row
+            f"{by[s]['radius_ok_fraction_median']:.3f} [{by[s]['radius_ok_fraction_p10']:.3f}, "
+            f"{by[s]['radius_ok_fraction_p90']:.3f}]" if s in by else "-" for s in sigmas
         )
-        lines.append(f"| {name} | {vals} |")
+        ready = by.get(0.1, {}).get("ready_fraction_median")
+        lines.append(f"| {name} | {vals} | {'-' if ready is None else f'{ready:.2f}'} |")
     lines += ["", "![predictors](figures/predictors/predictors.png)", ""]
     return lines
 
