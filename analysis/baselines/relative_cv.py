@@ -378,6 +378,7 @@ class RelativeCVPredictor:
         self.active = np.zeros((b, k), dtype=np.bool_)
         self._nis = np.zeros((b, k, params.nis_window))
         self._n_nis = np.zeros((b, k), dtype=np.int64)
+        self.n_restarts = np.zeros((b, k), dtype=np.int64)  # drops by the NIS test
         self._t_last = np.nan
         self._du_channels: FloatArray | None = None
 
@@ -459,6 +460,7 @@ class RelativeCVPredictor:
         mean = self._nis.mean(axis=-1)
         drop = self.active & full & (mean > self.params.nis_restart)
         self.active &= ~drop
+        self.n_restarts += drop
         self._n_nis = np.where(drop, 0, self._n_nis)
 
     def _start(self, r: FloatArray) -> None:

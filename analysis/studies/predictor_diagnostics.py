@@ -19,7 +19,9 @@ a filter that cannot hold a good one). After the first third of each run it meas
   changes, which is the error of predicting no change at all;
 * ``mp_bearing_nb``: median angle between the M/P basis's range gradient and the true
   direction to the neighbours, degrees (the start the filters get);
-* ``speed``, ``rel_speed``: median own speed and speed relative to each neighbour, m/s.
+* ``speed``, ``rel_speed``: median own speed and speed relative to each neighbour, m/s;
+
+and over the whole run ``restarts_per_min``: NIS restarts per channel and minute of flight.
 
 and the closed-loop outcome over seeds: median ``radius_ok``, ``dist_ok``, ``min_distance`` and
 the worst seed. Writes ``diagnostics.csv`` and ``diagnostics.md``.
@@ -194,6 +196,9 @@ def diagnose(overrides: dict[str, Any], truth_start: bool, seeds: Sequence[int]
     tail = rows[len(rows) // 3:]
     out: dict[str, Any] = {c: float(np.nanmean([r.get(c, np.nan) for r in tail]))
                            if any(c in r for r in tail) else None for c in _COLUMNS}
+    drops = getattr(made[0].inner, "n_restarts", None)
+    out["restarts_per_min"] = (None if drops is None else
+                               float(np.mean(drops)) / (cfg.timing.duration / 60.0))
     summ = [run_summary(run, r, settle_window=cfg.metrics.settle_window)
             for r in range(run.n_runs)]
     radius = [s["radius_ok_fraction"] or 0.0 for s in summ]
@@ -210,7 +215,8 @@ def _table(rows: list[dict[str, Any]]) -> str:
         return "-" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.3g}"
 
     keys = ["ready", "bearing_nb", "bearing_tg", "pos_err_nb", "pos_std_nb", "chg_rmse",
-            "chg_rmse_mp", "chg_rms", "mp_bearing_nb", "rel_speed", "radius_ok_median",
+            "chg_rmse_mp", "chg_rms", "mp_bearing_nb", "rel_speed", "restarts_per_min",
+            "radius_ok_median",
             "dist_ok_median", "min_distance_median", "worst_seed"]
     lines = ["| variant | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     for r in rows:

@@ -265,3 +265,25 @@ def test_static_channel_is_the_static_point_ekf() -> None:
     assert np.any(P[0, 0, 3:, 3:] != 0.0)
     with pytest.raises(ValueError, match="static_channels"):
         RelativeCVPredictor(1, 2, EstimatorParams(), CVFilterParams(), static_channels=3)
+
+
+def test_a_channel_whose_readings_stop_fitting_is_restarted_and_counted() -> None:
+    params = EstimatorParams(t_thr=4.0, w_expl=0.4)
+    pred = RelativeCVPredictor(1, 1, params, CVFilterParams(sigma_range=0.01, q_acc=0.0,
+                                                            init_vel_std=1e-3))
+    nb, pos, t = np.array([2.0, 1.0, 0.5]), np.zeros(3), 0.0
+    pred.observe(t, [[np.linalg.norm(nb - pos)]], np.zeros((1, 3)))
+    for axis in range(3):
+        for _ in range(8):
+            t += DT
+            step = np.zeros(3)
+            step[axis] = 0.05
+            pos = pos + step
+            pred.observe(t, [[np.linalg.norm(nb - pos)]], step[None])
+    assert pred.active.all() and pred.n_restarts.sum() == 0
+    w = pred.params.nis_window
+    for _ in range(w):  # 0.2 m (20 sigma) further, held: the gate skips it, NIS keeps count
+        t += DT
+        assert pred.n_restarts[0, 0] == 0  # not before the window is full
+        pred.observe(t, [[np.linalg.norm(nb - pos) + 0.2]], np.zeros((1, 3)))
+    assert pred.n_restarts[0, 0] == 1

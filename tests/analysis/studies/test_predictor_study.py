@@ -11,10 +11,10 @@ import pytest
 
 from analysis.studies.predictor_study import (
     EXPENSIVE,
+    MIN_READY,
     PREDICTORS,
     PRIORITY_CELLS,
     SIGMAS,
-    MIN_READY,
     TUNING,
     StudyPlan,
     best_candidate,
