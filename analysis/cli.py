@@ -157,11 +157,12 @@ def _cmd_curves(args: argparse.Namespace) -> int:
 
 
 def _cmd_predictors(args: argparse.Namespace) -> int:
-    from analysis.studies.predictor_study import full_plan, priority_plan, run_predictor_study
+    from analysis.studies import predictor_study as study
 
     out = _out_dir(args.out)
-    plan = None if args.quick else (priority_plan() if args.plan == "priority" else full_plan())
-    summary = run_predictor_study(
+    plans = {"priority": study.priority_plan, "grid": study.grid_plan, "full": study.full_plan}
+    plan = None if args.quick else plans[args.plan]()
+    summary = study.run_predictor_study(
         out, quick=args.quick, plan=plan, progress=not args.no_progress, force=args.force
     )
     print(f"{len(summary['cells'])} cells; tuned: {summary['tuned']}")
@@ -362,9 +363,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("predictors", help=_HELP["predictors"])
     _add_run_options(p, "small version (a few minutes)")  # --force included
-    p.add_argument("--plan", choices=("priority", "full"), default="full",
-                   help="full: every predictor on the whole grid (resumes the priority run's "
-                        "records); priority: the 9-drone noise sweeps and 5/15 drones at 0.1 m")
+    p.add_argument("--plan", choices=("priority", "grid", "full"), default="full",
+                   help="full: every predictor on the whole grid; grid: the same with the "
+                        "slow field and wls-transported in two cells only; priority: the "
+                        "9-drone noise sweeps and 5/15 drones at 0.1 m (each resumes the "
+                        "records of the others)")
     p.set_defaults(func=_cmd_predictors)
 
     p = sub.add_parser("mitigations", help=_HELP["mitigations"])

@@ -1,6 +1,6 @@
 """Which estimator should a flock fly: every predictor tuned alike, then scored on other seeds.
 
-``python -m analysis predictors [--quick | --plan priority] --out DIR``
+``python -m analysis predictors [--quick | --plan {priority,grid,full}] --out DIR``
 
 1. **Tuning.** Every predictor of :data:`PREDICTORS` gets the same budget: the same number of
    candidate settings of its own main parameter (:data:`TUNING`), each flown on the tuning
@@ -25,6 +25,7 @@ record under ``DIR/sweep``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 from collections.abc import Iterator, Sequence
@@ -55,6 +56,7 @@ __all__ = [
     "bootstrap_mean_ci",
     "full_plan",
     "grid_cells",
+    "grid_plan",
     "priority_plan",
     "quick_plan",
     "ready_fraction",
@@ -197,6 +199,12 @@ def full_plan() -> StudyPlan:
         tuning_seeds=tuple(range(101, 104)),
         duration=60.0,
     )
+
+
+def grid_plan() -> StudyPlan:
+    """:func:`full_plan` with the :data:`EXPENSIVE` predictors in :data:`EXPENSIVE_CELLS`
+    only: the whole grid for every predictor that costs seconds per point."""
+    return dataclasses.replace(full_plan(), only={name: EXPENSIVE_CELLS for name in EXPENSIVE})
 
 
 def priority_plan() -> StudyPlan:

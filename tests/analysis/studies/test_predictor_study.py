@@ -21,6 +21,7 @@ from analysis.studies.predictor_study import (
     bootstrap_mean_ci,
     full_plan,
     grid_cells,
+    grid_plan,
     priority_plan,
     run_predictor_study,
     study_point,
@@ -90,7 +91,8 @@ def test_tiny_study_writes_its_files(tmp_path: Path) -> None:
 
 
 def test_full_plan_is_the_whole_grid_and_the_priority_plan_a_part_of_it() -> None:
-    full, prio = full_plan(), priority_plan()
+    full, prio, grid = full_plan(), priority_plan(), grid_plan()
+    assert grid.cells == full.cells and grid.only == prio.only
     grid = {(n, k, s) for n in (5, 9, 15) for k in ("white", "pink") for s in SIGMAS}
     assert set(full.cells) == grid and len(full.cells) == len(grid) == 30
     assert full.cells[: len(PRIORITY_CELLS)] == PRIORITY_CELLS  # flown first, then resumed
