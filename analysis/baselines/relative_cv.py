@@ -9,9 +9,11 @@ same frame). Between two readings ``dt`` apart the agent moved by its own odomet
 or, with a finite velocity correlation time ``vel_tau``, the integrated Ornstein-Uhlenbeck
 velocity ``v' = exp(-dt / vel_tau) v + w`` (a neighbour's speed stays bounded, stationary
 variance ``q_acc vel_tau / 2`` per axis, instead of growing without limit). Channels that are
-known to be fixed (the target beacon) are static points: ``x' = x - du``, no velocity,
+known to be fixed (the target beacon, ``static_channels``) are static points, ``x' = x - du``
+with no velocity: given a velocity random walk, a fixed target is no longer observable from
+the agent's small moves and its filter drifts off.
 
-and a reading is ``z = |x| + n``, ``n ~ N(0, sigma_range^2)``. This is the relative-position /
+A reading is ``z = |x| + n``, ``n ~ N(0, sigma_range^2)``. This is the relative-position /
 relative-velocity model that range-only swarm localisation flies, here without communication:
 the neighbour's motion is estimated, not told. With ``shared`` odometry (the usual UWB-swarm
 assumption, a channel the seed's method does not need) each neighbour's own displacement
