@@ -48,9 +48,11 @@ __all__ = ["BASE", "VARIANTS", "Probe", "diagnose", "main"]
 
 FloatArray = NDArray[np.float64]
 
-#: The closed-loop scene of the diagnosis (the study's tuning condition, 60 s).
+#: The closed-loop scene of the diagnosis (the study's tuning condition, 60 s), with the
+#: filters' acceleration density as the study tuned it for the EKF (``figures/predictors``).
 BASE: Final[dict[str, Any]] = {
     "flock.n_drones": 9, "range.noise": "white", "range.sigma": 0.1, "timing.duration": 60.0,
+    "predictor.q_acc": 0.05,
 }
 
 _FORCED: Final = {"predictor.filter_ready_std": 1e9}
