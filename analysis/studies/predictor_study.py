@@ -72,9 +72,9 @@ PREDICTORS: Final = (
     "mp-unit", "wls-transported", "field",
 )
 
-#: Predictors whose closed loop costs minutes per 10-seed point (``field`` about 5 min,
-#: ``wls-transported`` about 1.5 min at 9 drones on the shared 2-core machine):
-#: :func:`priority_plan` flies them in :data:`EXPENSIVE_CELLS` only.
+#: Predictors whose closed loop costs minutes per 10-seed point (``field`` 5.5-10 min,
+#: ``wls-transported`` 1.5-2.5 min at 9 drones on the shared 2-core machine):
+#: :func:`priority_plan` and :func:`grid_plan` fly them in :data:`EXPENSIVE_CELLS` only.
 EXPENSIVE: Final = ("wls-transported", "field")
 
 #: The range noise levels of the comparison grid, m.
@@ -182,7 +182,7 @@ PRIORITY_CELLS: Final = (
     grid_cells((9,), ("white", "pink"), SIGMAS) + grid_cells((5, 15), ("white",), (0.1,))
 )
 
-#: Where :func:`priority_plan` flies the :data:`EXPENSIVE` predictors.
+#: Where :func:`priority_plan` and :func:`grid_plan` fly the :data:`EXPENSIVE` predictors.
 EXPENSIVE_CELLS: Final = ((9, "white", 0.1), (9, "white", 0.3))
 
 
