@@ -430,7 +430,8 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
     """PNG: dist_ok, radius_ok and min distance against sigma, one line per predictor (median
-    over seeds, the condition with the most noise levels); the oracle is the dashed reference."""
+    over seeds), one row per (flock size, noise kind) flown at three or more noise levels (else
+    the one with the most); the oracle is the dashed reference."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -438,29 +439,32 @@ def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
 
     from analysis.report.style import save_figure
 
-    # the size with the most noise levels flown (the noise sweep), its first noise kind
-    counts: dict[tuple[int, str], int] = {}
+    levels: dict[tuple[int, str], set[float]] = {}
     for c in cells:
-        counts[(c["n_drones"], c["noise"])] = counts.get((c["n_drones"], c["noise"]), 0) + 1
-    n, kind = max(counts, key=lambda key: counts[key])
-    sel = [c for c in cells if c["n_drones"] == n and c["noise"] == kind]
+        levels.setdefault((c["n_drones"], c["noise"]), set()).add(c["sigma"])
+    conds = sorted(k for k, v in levels.items() if len(v) >= 3) or [
+        max(levels, key=lambda k: len(levels[k]))]
     keys = ("dist_ok_fraction", "radius_ok_fraction", "min_distance")
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.0), dpi=110)
-    for name in dict.fromkeys(c["predictor"] for c in sel):
-        pts = sorted((c["sigma"], c) for c in sel if c["predictor"] == name)
-        xs = [p[0] for p in pts]
-        style = {"color": "black", "ls": "--", "lw": 2.0} if name == "oracle" else {"lw": 1.4}
-        for ax, key in zip(axes, keys, strict=True):
-            ys = [p[1][f"{key}_median"] for p in pts]
-            ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", ms=3,
-                    label=name, **style)
+    fig, grid = plt.subplots(len(conds), 3, figsize=(13.0, 3.6 * len(conds)), dpi=110,
+                             squeeze=False)
     units = {"dist_ok_fraction": "fraction [-]", "radius_ok_fraction": "fraction [-]"}
-    for ax, key in zip(axes, keys, strict=True):
-        ax.set_xlabel("range noise sigma [m]")
-        ax.set_ylabel(f"{METRICS[key]} {units.get(key, '')}".strip())
-    axes[-1].legend()
-    fig.suptitle(f"Closed-loop predictors, {n} drones, {kind} noise (median over seeds)")
-    return save_figure(fig, path, outside=[axes[-1]])  # the common style, written atomically
+    for axes, (n, kind) in zip(grid, conds, strict=True):
+        sel = [c for c in cells if c["n_drones"] == n and c["noise"] == kind]
+        for name in dict.fromkeys(c["predictor"] for c in cells):
+            pts = sorted((c["sigma"], c) for c in sel if c["predictor"] == name)
+            style = ({"color": "black", "ls": "--", "lw": 2.0} if name == "oracle"
+                     else {"lw": 1.4})
+            for ax, key in zip(axes, keys, strict=True):
+                ys = [p[1][f"{key}_median"] for p in pts]
+                ax.plot([p[0] for p in pts], [np.nan if y is None else y for y in ys],
+                        marker="o", ms=3, label=name, **style)
+        for ax, key in zip(axes, keys, strict=True):
+            ax.set_xlabel("range noise sigma [m]")
+            ax.set_ylabel(f"{METRICS[key]} {units.get(key, '')}".strip())
+            ax.set_title(f"{n} drones, {kind} noise", fontsize=9)
+    grid[0, -1].legend()
+    fig.suptitle("Closed-loop predictors (median over seeds; oracle dashed)")
+    return save_figure(fig, path, outside=[grid[0, -1]])  # the common style, written atomically
 
 
 def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict[str, Any]]
