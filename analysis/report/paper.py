@@ -557,10 +557,14 @@ def _section_predictors(fig: Path) -> list[str]:
     cells = [c for c in study["cells"] if c["n_drones"] == 9 and c["noise"] == "white"]
     sigmas = sorted({c["sigma"] for c in cells})
     lines += [
-        "`python -m analysis predictors --plan priority --out papers/figures/predictors` (the "
-        "whole grid: `--plan full`, which resumes it): every predictor tuned with the same "
-        "budget on other seeds, then flown on ten seeds per cell; the reasons and the "
-        "diagnosis of the filters are in `predictors_notes.md`. 9 drones, white range noise, "
+        "`python -m analysis predictors --plan priority --out papers/figures/predictors`, then "
+        "`--plan grid` (every cell of 5, 9, 15 drones x white, pink x 0-0.3 m; `field` and "
+        "`wls-transported` in two cells) or `--plan full` (every predictor everywhere), each "
+        "resuming the others' records: every predictor tuned with the same budget on other "
+        "seeds, then flown on ten seeds per cell. Why: the range-only filters cannot hold a "
+        "neighbour that moves as fast as the agent (F24), and the open-loop winners lose the "
+        "flock while the unit-norm M/P variant keeps it (F25); the table of every cell, the "
+        "diagnosis and the targets are in `predictors_notes.md`. 9 drones, white range noise, "
         "median radius_ok (10-90 % band), and the share of agent-ticks at which the predictor "
         "itself decided (ready; elsewhere the agents' own M/P basis did), at 0.1 m:",
         "",
