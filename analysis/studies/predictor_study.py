@@ -1,11 +1,14 @@
 """Which estimator should a flock fly: every predictor tuned alike, then scored on other seeds.
 
-``python -m analysis predictors [--quick] --out DIR``
+``python -m analysis predictors [--quick | --plan {priority,grid,full}] --out DIR``
 
 1. **Tuning.** Every predictor of :data:`PREDICTORS` gets the same budget: the same number of
    candidate settings of its own main parameter (:data:`TUNING`), each flown on the tuning
-   seeds in one condition (:attr:`StudyPlan.tuning_condition`); the candidate with the best
-   mean of ``dist_ok + radius_ok`` (ties: the larger mean minimum distance) is kept.
+   seeds in one condition (:attr:`StudyPlan.tuning_condition`); among the candidates with
+   which the predictor itself decided (ready in at least :data:`MIN_READY` of the agent-ticks,
+   rather than leaving the agents to their M/P fallback) the one with the best mean of
+   ``dist_ok + radius_ok`` (ties: the larger mean minimum distance) is kept; if none flies,
+   the most ready one.
 2. **Scoring.** Each tuned predictor flies every (flock size, range noise kind, sigma) of the
    plan on the scoring seeds, which are disjoint from the tuning seeds.
 3. **Report.** Per cell: median, 10 % and 90 % quantiles over seeds, and a bootstrap 95 %
@@ -22,9 +25,11 @@ record under ``DIR/sweep``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
@@ -38,13 +43,21 @@ from analysis.engine.results import provenance, run_summary
 from analysis.engine.sweep import run_sweep
 
 __all__ = [
+    "EXPENSIVE",
+    "EXPENSIVE_CELLS",
     "METRICS",
+    "MIN_READY",
     "PREDICTORS",
+    "PRIORITY_CELLS",
+    "SIGMAS",
     "TUNING",
     "StudyPlan",
+    "best_candidate",
     "bootstrap_mean_ci",
     "full_plan",
     "grid_cells",
+    "grid_plan",
+    "priority_plan",
     "quick_plan",
     "ready_fraction",
     "run_predictor_study",
@@ -52,8 +65,20 @@ __all__ = [
 ]
 
 #: Predictors compared (``search.predictor``); ``"ekf-shared"`` uses a communication channel
-#: the seed's method does not need and is the upper reference of the others.
-PREDICTORS: Final = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+#: the seed's method does not need and is the upper reference of the others. ``"mp-unit"``,
+#: ``"wls-transported"`` and ``"field"`` are M/P variants (:mod:`ephemeral.estimator.variants`).
+PREDICTORS: Final = (
+    "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
+    "mp-unit", "wls-transported", "field",
+)
+
+#: Predictors whose closed loop costs minutes per 10-seed point (``field`` 5.5-10 min,
+#: ``wls-transported`` 1.5-2.5 min at 9 drones on the shared 2-core machine):
+#: :func:`priority_plan` and :func:`grid_plan` fly them in :data:`EXPENSIVE_CELLS` only.
+EXPENSIVE: Final = ("wls-transported", "field")
+
+#: The range noise levels of the comparison grid, m.
+SIGMAS: Final = (0.0, 0.05, 0.1, 0.2, 0.3)
 
 #: Each predictor's tuned parameter and its candidate values (the same count for every one).
 TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
@@ -64,7 +89,16 @@ TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
     "ukf": ("predictor.q_acc", (0.05, 0.5, 5.0)),
     "ekf-shared": ("predictor.shared_sigma_du", (0.001, 0.005, 0.02)),
     "ekf-static": ("predictor.static_q_rate", (0.002, 0.02, 0.2)),
+    # the M/P variants share the estimator's window parameters; the timeout is their main one
+    "mp-unit": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    "wls-transported": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    "field": ("estimator.t_thr", (2.0, 4.0, 8.0)),
 }
+
+#: Tuning: a candidate counts as flying when its predictor was ready (decided itself, not the
+#: agents' M/P fallback) in at least this share of agent-ticks; flying candidates rank above
+#: the others whatever their score.
+MIN_READY: Final = 0.5
 
 #: Scored metrics: summary key -> label.
 METRICS: Final = {
@@ -74,6 +108,8 @@ METRICS: Final = {
     "centroid_target_error": "final centroid error [m]",
     "explore_fraction": "explore fraction",
     "contact": "runs with contact",
+    "crash": "runs with a crash",
+    "ready_fraction": "ready fraction",
 }
 
 
@@ -96,6 +132,9 @@ class StudyPlan:
         Flight time after the switch, s, > 0.
     tuning_condition : dict
         The overrides of the tuning runs (size, noise, sigma).
+    only : dict
+        Predictor name -> the cells it flies, a subset of ``cells`` (default: every cell);
+        for predictors too costly to fly everywhere.
     """
 
     predictors: tuple[str, ...]
@@ -106,8 +145,13 @@ class StudyPlan:
     tuning_condition: dict[str, Any] = field(
         default_factory=lambda: {"flock.n_drones": 9, "range.noise": "white", "range.sigma": 0.1}
     )
+    only: dict[str, tuple[tuple[int, str, float], ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name, cells in self.only.items():
+            if name not in self.predictors or not set(cells) <= set(self.cells):
+                raise ValueError(f"only: {name!r} must be a planned predictor flying planned "
+                                 f"cells, got {cells}")
         unknown = [p for p in self.predictors if p not in PREDICTORS]
         if unknown or not self.predictors:
             raise ValueError(f"predictors must be among {PREDICTORS}, got {self.predictors}")
@@ -132,20 +176,47 @@ def grid_cells(
     return tuple((int(n), str(k), float(s)) for n in sizes for k in noises for s in sigmas)
 
 
+#: The most informative part of the grid, flown first: the noise sweep at 9 drones in white
+#: and pink noise, then 5 and 15 drones at 0.1 m (white).
+PRIORITY_CELLS: Final = (
+    grid_cells((9,), ("white", "pink"), SIGMAS) + grid_cells((5, 15), ("white",), (0.1,))
+)
+
+#: Where :func:`priority_plan` and :func:`grid_plan` fly the :data:`EXPENSIVE` predictors.
+EXPENSIVE_CELLS: Final = ((9, "white", 0.1), (9, "white", 0.3))
+
+
 def full_plan() -> StudyPlan:
-    """Every predictor, 10 seeds, 60 s: the noise sweep 0-0.3 m at 9 drones (white); 5 and 15
-    drones at 0.1 and 0.3 m (white); pink noise of 0.1 and 0.2 m at 9 drones."""
-    cells = (
-        grid_cells((9,), ("white",), (0.0, 0.05, 0.1, 0.2, 0.3))
-        + grid_cells((5, 15), ("white",), (0.1, 0.3))
-        + grid_cells((9,), ("pink",), (0.1, 0.2))
-    )
+    """Every predictor in every cell of sizes {5, 9, 15} x {white, pink} x :data:`SIGMAS`,
+    10 seeds, 60 s; the :data:`PRIORITY_CELLS` first, so that the records of
+    :func:`priority_plan` are reused (the sweep resumes)."""
+    rest = [c for c in grid_cells((5, 9, 15), ("white", "pink"), SIGMAS)
+            if c not in PRIORITY_CELLS]
     return StudyPlan(
         predictors=PREDICTORS,
-        cells=cells,
+        cells=PRIORITY_CELLS + tuple(rest),
         seeds=tuple(range(1, 11)),
         tuning_seeds=tuple(range(101, 104)),
         duration=60.0,
+    )
+
+
+def grid_plan() -> StudyPlan:
+    """:func:`full_plan` with the :data:`EXPENSIVE` predictors in :data:`EXPENSIVE_CELLS`
+    only: the whole grid for every predictor that costs seconds per point."""
+    return dataclasses.replace(full_plan(), only={name: EXPENSIVE_CELLS for name in EXPENSIVE})
+
+
+def priority_plan() -> StudyPlan:
+    """:func:`full_plan` restricted to :data:`PRIORITY_CELLS`, and the :data:`EXPENSIVE`
+    predictors to :data:`EXPENSIVE_CELLS`."""
+    return StudyPlan(
+        predictors=PREDICTORS,
+        cells=PRIORITY_CELLS,
+        seeds=tuple(range(1, 11)),
+        tuning_seeds=tuple(range(101, 104)),
+        duration=60.0,
+        only={name: EXPENSIVE_CELLS for name in EXPENSIVE},
     )
 
 
@@ -166,20 +237,36 @@ def study_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
 
     ``overrides`` holds the config overrides plus ``n_seeds``; returns one summary row per run
     (:func:`analysis.engine.results.run_summary`, with ``contact``: 1 if two drones came
-    closer than 2 r_drone, else 0).
+    closer than 2 r_drone, else 0; ``crash``: 1 if a drone crashed, else 0; and
+    ``ready_fraction``: the share of agent-ticks, after the first third of the run, at which
+    the external predictor was ready, so that it and not the agent's own M/P basis decided;
+    None for ``"estimator"``, which has no external predictor).
     """
     over = dict(overrides)
     n_seeds = int(over.pop("n_seeds"))
     cfg = apply_overrides(load_scenario("aerial-a"), over)
-    run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
+    with _recording(cfg.search.predictor) as made:
+        run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
+    ready = _ready_per_run(made[0].ready_log, run.n_runs) if made else [None] * run.n_runs
     rows = []
     after = run.times >= 0
     for r in range(run.n_runs):
         s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
         s.pop("robustness", None)
         s["contact"] = int(np.min(run.min_distance[r, after]) < 2 * cfg.cost.r_drone)
+        s["crash"] = int(bool(s.get("n_crashed", 0)))
+        s["ready_fraction"] = ready[r]
         rows.append({k: (v.item() if isinstance(v, np.generic) else v) for k, v in s.items()})
     return {"runs": rows, "wall_seconds": run.wall_seconds}
+
+
+def _ready_per_run(log: list[Any], n_runs: int, skip: float = 1.0 / 3.0) -> list[float | None]:
+    """Per run, the mean of the logged (B,) readiness vectors after the first ``skip``."""
+    if not log:
+        return [None] * n_runs
+    arr = np.asarray(log[int(len(log) * skip):] or log[-1:], dtype=float)  # (T, B)
+    per = arr.reshape(arr.shape[0], n_runs, -1).mean(axis=(0, 2))
+    return [float(v) for v in per]
 
 
 def bootstrap_mean_ci(
@@ -237,14 +324,45 @@ def _tune(plan: StudyPlan, out: OutputDir, sweep: Path, progress: bool
             score = float(np.mean([r["dist_ok_fraction"] + (r["radius_ok_fraction"] or 0.0)
                                    for r in runs]))
             dmin = float(np.mean([r["min_distance"] for r in runs]))
+            ready = _mean_ready(runs)
             value = rec["overrides"][key]
-            scored.append((score, dmin, value == default, value))
+            scored.append({"value": value, "score": score, "min_distance": dmin,
+                           "ready": ready, "default": value == default})
             rows.append({"predictor": name, "parameter": key, "value": value,
-                         "score": score, "mean_min_distance": dmin})
-        scored.sort(key=lambda s: (s[0], s[1], s[2]), reverse=True)  # exact ties: the default
-        best[name] = {key: scored[0][3]} if scored else {}
+                         "score": score, "mean_min_distance": dmin, "ready_fraction": ready})
+        best[name] = {key: best_candidate(scored)} if scored else {}
     out.write_text("tuning.csv", _csv(rows))
     return best
+
+
+def best_candidate(scored: Sequence[dict[str, Any]]) -> Any:
+    """The tuning rule: the ``value`` of the best of ``scored`` candidates.
+
+    Each candidate has ``score`` (mean ``dist_ok + radius_ok``), ``min_distance`` (mean, m),
+    ``ready`` (mean ready fraction) and ``default`` (bool). Candidates that fly (ready in at
+    least :data:`MIN_READY` of the agent-ticks) come first, by score, then minimum distance,
+    then the default; candidates that do not fly rank by readiness alone.
+
+    Examples
+    --------
+    >>> best_candidate([
+    ...     {"value": 5.0, "score": 2.0, "min_distance": 0.5, "ready": 0.01, "default": False},
+    ...     {"value": 0.05, "score": 1.8, "min_distance": 0.4, "ready": 0.9, "default": False}])
+    0.05
+    """
+    def key(c: dict[str, Any]) -> tuple[bool, float, float, bool]:
+        flies = c["ready"] >= MIN_READY
+        return (flies, c["score"] if flies else c["ready"], c["min_distance"] if flies else 0.0,
+                bool(c["default"]))
+
+    return max(scored, key=key)["value"]
+
+
+def _mean_ready(runs: list[dict[str, Any]]) -> float:
+    """Mean ready fraction of the runs; 1 for ``"estimator"`` (the M/P basis is the predictor
+    itself, so nothing falls back)."""
+    vals = [r["ready_fraction"] for r in runs if r.get("ready_fraction") is not None]
+    return float(np.mean(vals)) if vals else 1.0
 
 
 def _aggregate(rows: list[dict[str, Any]], cell: dict[str, Any]) -> dict[str, Any]:
@@ -273,10 +391,13 @@ def _worst(rows: list[dict[str, Any]], key: str) -> int | None:
 
 def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], sweep: Path, progress: bool
            ) -> list[dict[str, Any]]:
-    """Stage 2: every tuned predictor in every condition on the scoring seeds."""
+    """Stage 2: every tuned predictor in every condition on the scoring seeds, cell by cell
+    (so an interrupted run has the first cells for every predictor)."""
     cells = []
-    for name in plan.predictors:
-        for n, noise, sigma in plan.cells:
+    for n, noise, sigma in plan.cells:
+        for name in plan.predictors:
+            if (n, noise, sigma) not in plan.only.get(name, plan.cells):
+                continue
             grid: dict[str, list[Any]] = {
                 "search.predictor": [name],
                 **{k: [v] for k, v in best[name].items()},
@@ -309,7 +430,8 @@ def _csv(rows: list[dict[str, Any]]) -> str:
 
 def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
     """PNG: dist_ok, radius_ok and min distance against sigma, one line per predictor (median
-    over seeds, the condition with the most noise levels); the oracle is the dashed reference."""
+    over seeds), one row per (flock size, noise kind) flown at three or more noise levels (else
+    the one with the most); the oracle is the dashed reference."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -317,29 +439,32 @@ def plot_study(cells: list[dict[str, Any]], path: Path) -> Path:
 
     from analysis.report.style import save_figure
 
-    # the size with the most noise levels flown (the noise sweep), its first noise kind
-    counts: dict[tuple[int, str], int] = {}
+    levels: dict[tuple[int, str], set[float]] = {}
     for c in cells:
-        counts[(c["n_drones"], c["noise"])] = counts.get((c["n_drones"], c["noise"]), 0) + 1
-    n, kind = max(counts, key=lambda key: counts[key])
-    sel = [c for c in cells if c["n_drones"] == n and c["noise"] == kind]
+        levels.setdefault((c["n_drones"], c["noise"]), set()).add(c["sigma"])
+    conds = sorted(k for k, v in levels.items() if len(v) >= 3) or [
+        max(levels, key=lambda k: len(levels[k]))]
     keys = ("dist_ok_fraction", "radius_ok_fraction", "min_distance")
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.0), dpi=110)
-    for name in dict.fromkeys(c["predictor"] for c in sel):
-        pts = sorted((c["sigma"], c) for c in sel if c["predictor"] == name)
-        xs = [p[0] for p in pts]
-        style = {"color": "black", "ls": "--", "lw": 2.0} if name == "oracle" else {"lw": 1.4}
-        for ax, key in zip(axes, keys, strict=True):
-            ys = [p[1][f"{key}_median"] for p in pts]
-            ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", ms=3,
-                    label=name, **style)
+    fig, grid = plt.subplots(len(conds), 3, figsize=(13.0, 3.6 * len(conds)), dpi=110,
+                             squeeze=False)
     units = {"dist_ok_fraction": "fraction [-]", "radius_ok_fraction": "fraction [-]"}
-    for ax, key in zip(axes, keys, strict=True):
-        ax.set_xlabel("range noise sigma [m]")
-        ax.set_ylabel(f"{METRICS[key]} {units.get(key, '')}".strip())
-    axes[-1].legend()
-    fig.suptitle(f"Closed-loop predictors, {n} drones, {kind} noise (median over seeds)")
-    return save_figure(fig, path, outside=[axes[-1]])  # the common style, written atomically
+    for axes, (n, kind) in zip(grid, conds, strict=True):
+        sel = [c for c in cells if c["n_drones"] == n and c["noise"] == kind]
+        for name in dict.fromkeys(c["predictor"] for c in cells):
+            pts = sorted((c["sigma"], c) for c in sel if c["predictor"] == name)
+            style = ({"color": "black", "ls": "--", "lw": 2.0} if name == "oracle"
+                     else {"lw": 1.4})
+            for ax, key in zip(axes, keys, strict=True):
+                ys = [p[1][f"{key}_median"] for p in pts]
+                ax.plot([p[0] for p in pts], [np.nan if y is None else y for y in ys],
+                        marker="o", ms=3, label=name, **style)
+        for ax, key in zip(axes, keys, strict=True):
+            ax.set_xlabel("range noise sigma [m]")
+            ax.set_ylabel(f"{METRICS[key]} {units.get(key, '')}".strip())
+            ax.set_title(f"{n} drones, {kind} noise", fontsize=9)
+    grid[0, -1].legend()
+    fig.suptitle("Closed-loop predictors (median over seeds; oracle dashed)")
+    return save_figure(fig, path, outside=[grid[0, -1]])  # the common style, written atomically
 
 
 def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict[str, Any]]
@@ -410,7 +535,7 @@ class _Recording:
 
     def __init__(self, inner: Any) -> None:
         self._inner = inner
-        self.ready_log: list[float] = []
+        self.ready_log: list[Any] = []
 
     def __getattr__(self, name: str) -> Any:  # n_agents, n_channels, share_odometry, ...
         return getattr(self._inner, name)
@@ -421,11 +546,34 @@ class _Recording:
     @property
     def ready(self) -> Any:
         r = self._inner.ready
-        self.ready_log.append(float(np.mean(r)))
+        self.ready_log.append(np.asarray(r, dtype=bool).copy())
         return r
 
     def predict(self, candidates: Any) -> Any:
         return self._inner.predict(candidates)
+
+
+@contextmanager
+def _recording(name: str) -> Iterator[list[_Recording]]:
+    """While active, the registry's predictor ``name`` is built wrapped in :class:`_Recording`;
+    yields the list of the wrappers made (none for ``"estimator"``)."""
+    from analysis.engine import predictors as registry
+
+    factory = registry.PREDICTORS[name]
+    made: list[_Recording] = []
+
+    def recording(c: Any, b: int, k: int) -> Any:
+        inner = factory(c, b, k)
+        if inner is None:
+            return None
+        made.append(_Recording(inner))
+        return made[-1]
+
+    registry.PREDICTORS[name] = recording
+    try:
+        yield made
+    finally:
+        registry.PREDICTORS[name] = factory
 
 
 def ready_fraction(
@@ -439,21 +587,8 @@ def ready_fraction(
     >>> ready_fraction({"search.predictor": "oracle", "timing.duration": 2.0}, [1])
     1.0
     """
-    from analysis.engine import predictors as registry
-
     cfg = apply_overrides(load_scenario("aerial-a"), overrides)
-    name = cfg.search.predictor
-    factory = registry.PREDICTORS[name]
-    made: list[_Recording] = []
-
-    def recording(c: Any, b: int, k: int) -> Any:
-        made.append(_Recording(factory(c, b, k)))
-        return made[-1]
-
-    registry.PREDICTORS[name] = recording
-    try:
+    with _recording(cfg.search.predictor) as made:
         simulate(cfg, seeds=list(seeds))
-    finally:
-        registry.PREDICTORS[name] = factory
-    log = made[0].ready_log
+    log = np.asarray(made[0].ready_log, dtype=float)
     return float(np.mean(log[int(len(log) * skip) :]))
