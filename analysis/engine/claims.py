@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from analysis.engine.config import SimConfig
-from analysis.engine.results import FlockRun
+from analysis.engine.results import FlockRun, crash_summary
 from ephemeral.metrics import radius_threshold
 
 __all__ = [
@@ -102,7 +102,7 @@ def run_rows(run: FlockRun, cfg: SimConfig, label: str) -> list[dict[str, Any]]:
         dmin = run.min_distance[r][after]
         rad = run.radius[r]
         z = run.positions[r][after][..., 2]
-        crash_idx = np.flatnonzero((z <= 0.0).any(axis=-1))
+        crash = crash_summary(run.times[after], run.positions[r][after])
         contact_idx = np.flatnonzero(dmin < 2.0 * r_drone)
         by_f = {
             f"{f:g}": float(
@@ -124,8 +124,8 @@ def run_rows(run: FlockRun, cfg: SimConfig, label: str) -> list[dict[str, Any]]:
             "contact": bool(contact_idx.size),
             "first_contact_time": float(run.times[after][contact_idx[0]])
             if contact_idx.size else None,
-            "crashed": bool(crash_idx.size),
-            "first_crash_time": float(run.times[after][crash_idx[0]]) if crash_idx.size else None,
+            "crashed": crash["crashed"],
+            "first_crash_time": crash["crash_times"][0][1] if crash["crashed"] else None,
             "radius_ok": by_f[f"{cfg.metrics.radius_factor:g}"]
             if f"{cfg.metrics.radius_factor:g}" in by_f else None,
             "radius_ok_by_F": by_f,

@@ -326,10 +326,8 @@ def flight_window_errors(
     which the drone stayed inside the height ``band`` (m) the whole time (the deck valid,
     away from the floor), with the median height there.
     """
-    from analysis.engine.loop import initial_state
-    from analysis.engine.predictors import closed_loop_predictor
+    from analysis.engine.loop import initial_state, loop_context
     from analysis.engine.stages import (
-        LoopContext,
         act,
         decide,
         hover_command,
@@ -338,15 +336,9 @@ def flight_window_errors(
         sense,
         switch_on,
     )
-    from analysis.engine.streams import Streams
-    from analysis.engine.world import others_index
 
     n, r = cfg.flock.n_drones, len(seeds)
-    ctx = LoopContext(
-        cfg=cfg, policy=cfg.agent_policy(), streams=Streams.for_seeds(list(seeds)),
-        predictor=closed_loop_predictor(cfg, r * n, n), others=others_index(n), n_runs=r,
-        n_drones=n, sub=cfg.timing.substeps, dt=1.0 / cfg.timing.physics_hz, backend="auto",
-    )  # fmt: skip
+    ctx = loop_context(cfg, list(seeds))
     n_hover = round(cfg.timing.hover_time / ctx.dt_tick)
     n_ticks = round(cfg.timing.duration / ctx.dt_tick)
     ls = initial_state(ctx)

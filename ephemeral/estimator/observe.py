@@ -319,6 +319,17 @@ def _snapshot_fields(
     }
 
 
+def _bool_mask(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """``value`` as a boolean array of ``shape``; ShapeError / ValueError naming ``name``."""
+    m = np.asarray(value)
+    if m.shape != shape:
+        shown = f"({shape[0]},)" if len(shape) == 1 else str(shape)
+        raise ShapeError(f"{name} must have shape {shown}, found {m.shape}")
+    if m.dtype != np.bool_:
+        raise ValueError(f"{name} must be boolean, found dtype {m.dtype}")
+    return m
+
+
 def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
     """Empty the estimators of the agents in ``mask`` so that they re-explore from scratch.
 
@@ -357,11 +368,7 @@ def forget_rows(state: EstimatorState, mask: ArrayLike) -> EstimatorState:
     >>> forget_rows(s, [True, False]).filled.tolist()
     [[False, False, False], [True, False, False]]
     """
-    m = np.asarray(mask)
-    if m.shape != (state.n_agents,):
-        raise ShapeError(f"mask must have shape ({state.n_agents},), found {m.shape}")
-    if m.dtype != np.bool_:
-        raise ValueError(f"mask must be boolean, found dtype {m.dtype}")
+    m = _bool_mask("mask", mask, (state.n_agents,))
     empty = init_state(state.n_agents, state.n_channels)
     kept = {"t_last", "n_obs"}
     changes = {}
@@ -431,13 +438,7 @@ def forget_channels(state: EstimatorState, channels: ArrayLike) -> EstimatorStat
     >>> np.round(forget_channels(s, [[False, True]]).P[0, 0], 6).tolist()
     [-1.0, nan]
     """
-    m = np.asarray(channels)
-    if m.shape != (state.n_agents, state.n_channels):
-        raise ShapeError(
-            f"channels must have shape ({state.n_agents}, {state.n_channels}), found {m.shape}"
-        )
-    if m.dtype != np.bool_:
-        raise ValueError(f"channels must be boolean, found dtype {m.dtype}")
+    m = _bool_mask("channels", channels, (state.n_agents, state.n_channels))
     if not m.any():
         return state
     arrays = {name: getattr(state, name) for name in _FIELDS}
