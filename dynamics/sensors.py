@@ -264,7 +264,7 @@ def range_measure(
     r = as_float_array("true_ranges", true_ranges)
     if r.shape != state.corr.shape:
         raise ShapeError(f"true_ranges must have shape {state.corr.shape}, found {r.shape}")
-    if np.any(np.isinf(r)) or np.any(r < 0.0):
+    if np.isinf(r).any() or (r < 0.0).any():
         raise ValueError("true_ranges must be finite and >= 0 (NaN allowed for missing)")
     # draws are skipped for terms whose parameter is zero (same seed, same result still holds)
     if params.noise == "gauss-markov":

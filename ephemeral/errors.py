@@ -59,9 +59,12 @@ def check_shape(name: str, array: NDArray[np.float64], expected: Sequence[int | 
         Expected shape; ``None`` entries match any length.
     """
     shape = array.shape
-    ok = len(shape) == len(expected) and all(
-        e is None or e == s for e, s in zip(expected, shape, strict=True)
-    )
+    ok = len(shape) == len(expected)
+    if ok:  # a plain loop: this check runs several times per agent tick
+        for e, s in zip(expected, shape, strict=True):
+            if e is not None and e != s:
+                ok = False
+                break
     if not ok:
         want = "(" + ", ".join("any" if e is None else str(e) for e in expected) + ")"
         raise ShapeError(f"{name} must have shape {want}, found {shape}")
@@ -69,5 +72,5 @@ def check_shape(name: str, array: NDArray[np.float64], expected: Sequence[int | 
 
 def check_finite(name: str, array: NDArray[np.float64]) -> None:
     """Raise ``ValueError`` if ``array`` holds NaN or infinite entries."""
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name} must be finite, found non-finite entries")

@@ -355,9 +355,9 @@ def _select(
         raise ValueError(f"neighbour_mask must be boolean, found dtype {mask.dtype}")
     if c == 0:
         raise ShapeError("candidates must hold at least one row, found shape (0, 3)")
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise ValueError("candidates must be finite")
-    if np.any(np.isinf(r)) or np.any(r < 0.0):
+    if np.isinf(r).any() or (r < 0.0).any():
         raise ValueError("ranges must be >= 0 and finite or NaN")
     zv: FloatArray | None = None
     if model.needs_altitude:
@@ -365,7 +365,7 @@ def _select(
             raise ValueError(f"case {model.case} needs the altitude z of every agent")
         zv = as_float_array("z", z)
         check_shape("z", zv, (b,))
-        if not np.all(np.isfinite(zv)):
+        if not np.isfinite(zv).all():
             raise ValueError("z must be finite")
     if veto_distance is not None and (not np.isfinite(veto_distance) or veto_distance < 0.0):
         raise ValueError(f"veto_distance must be a finite number >= 0, got {veto_distance}")
@@ -413,7 +413,7 @@ def _select_numpy(
     The order of operations is the one of :func:`ephemeral.decision._select_kernel.select_py`.
     """
     finite_change = bool(np.isfinite(change).all())
-    if not finite_change and np.any(np.isinf(change)):
+    if not finite_change and np.isinf(change).any():
         raise ValueError(_INF_CHANGE)
     k = layout.n_channels
     h = layout.n_neighbours

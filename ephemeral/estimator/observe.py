@@ -37,13 +37,13 @@ def _validate_observation(
         t_arr = np.full(b, float(t_arr))
     check_shape("t", t_arr, (b,))
     check_finite("t", t_arr)
-    if np.any(t_arr < state.t_last):
+    if (t_arr < state.t_last).any():
         raise ValueError("t must not decrease between observations of an agent")
     r = as_float_array("ranges", ranges)
     check_shape("ranges", r, (b, k))
-    if np.any(np.isinf(r)):
+    if np.isinf(r).any():
         raise ValueError("ranges must be finite or NaN (missing), found inf")
-    if np.any(r < 0.0):
+    if (r < 0.0).any():
         raise ValueError("ranges must be >= 0 (m) or NaN, found negative entries")
     d = as_float_array("du", du)
     check_shape("du", d, (b, 3))

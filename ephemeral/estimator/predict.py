@@ -15,6 +15,16 @@ _NEXT = np.array([1, 2, 0])  # i + 1 (mod 3)
 _AFTER = np.array([2, 0, 1])  # i + 2 (mod 3)
 
 
+def _flat(rows: NDArray[np.intp], cols: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Indices into a flattened 3 x 3 matrix of the entries ``[rows[i], cols[j]]``, (9,)."""
+    return np.asarray((rows[:, None] * 3 + cols[None, :]).ravel(), dtype=np.intp)
+
+
+# the four cofactor terms as one gather each (one index op instead of two per term)
+_NN, _AA = _flat(_NEXT, _NEXT), _flat(_AFTER, _AFTER)
+_NA, _AN = _flat(_NEXT, _AFTER), _flat(_AFTER, _NEXT)
+
+
 def _basis_inverse(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
     """``M^-1`` by cofactors (B, 3, 3), NaN where unusable, and the usable mask (B,).
 
@@ -25,10 +35,12 @@ def _basis_inverse(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
     ``eps * cond(M)``.
     """
     M = state.M
-    nn = M[:, _NEXT][:, :, _NEXT]
-    aa = M[:, _AFTER][:, :, _AFTER]
-    na = M[:, _NEXT][:, :, _AFTER]
-    an = M[:, _AFTER][:, :, _NEXT]
+    flat = M.reshape(M.shape[0], 9)
+    shape = M.shape
+    nn = flat[:, _NN].reshape(shape)  # M[:, i + 1, j + 1]
+    aa = flat[:, _AA].reshape(shape)
+    na = flat[:, _NA].reshape(shape)
+    an = flat[:, _AN].reshape(shape)
     cof = nn * aa - na * an
     det = np.einsum("bj,bj->b", M[:, 0], cof[:, 0])
     usable = state.ready & (det != 0.0)
