@@ -30,10 +30,11 @@ from ephemeral.agent.policy import AgentPolicy
 from ephemeral.agent.shield import shield_setpoint
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
-from ephemeral.decision.candidates import Selection, select, select_linear
+from ephemeral.decision.candidates import Selection, _select_linear_validated, select
 from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorState, exploration_moves, forget_rows, observe, predict
+from ephemeral.estimator.predict import _predict_checked
 from ephemeral.predictors import Prediction
 
 __all__ = [
@@ -340,10 +341,11 @@ def agent_step(
     # predict and select (select validates z and values before anything random is drawn)
     sel: Selection
     if prediction is None:
-        gradient = predict(new_est, _UNIT_MOVES)
-        sel = select_linear(
-            policy.cost, policy.layout, q, gradient, ranges, mask, z=obs.z,
-            veto_distance=policy.veto_distance, backend=policy.backend,
+        gradient = _predict_checked(new_est, _UNIT_MOVES)  # a constant, finite (3, 3)
+        # the readings were checked by observe, the rest is built here: no second check
+        sel = _select_linear_validated(
+            policy.cost, policy.layout, q, gradient, ranges, mask, obs.z, policy.veto_distance,
+            policy.backend,
         )
         explored = ~ready
     else:

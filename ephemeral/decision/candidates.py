@@ -314,6 +314,59 @@ def select_linear(
     )
 
 
+def _select_linear_validated(
+    model: CostModel,
+    layout: ChannelLayout,
+    candidates: FloatArray,
+    gradient: FloatArray,
+    ranges: FloatArray,
+    neighbour_mask: BoolArray,
+    z: ArrayLike | None,
+    veto_distance: float | None,
+    backend: str,
+) -> Selection:
+    """:func:`select_linear` for arguments the caller has already checked.
+
+    For :func:`ephemeral.agent.agent_step`, which validated the readings once (by
+    :func:`ephemeral.estimator.observe`) and built the others itself: finite (C, 3)
+    candidates of a validated policy, (B, 3, K) gradient, (B, K) ranges >= 0 or NaN, (B, H)
+    boolean mask. ``z``, ``veto_distance`` and ``backend`` are still checked. The result is the
+    one of :func:`select_linear` for the same arguments (a test compares the two).
+    """
+    use_numba = _use_numba(backend)
+    zv = _checked_altitude(model, z, ranges.shape[0])
+    _check_veto(veto_distance)
+    return _dispatch(
+        model, layout, candidates, None, gradient, ranges, neighbour_mask, zv, veto_distance,
+        use_numba,
+    )
+
+
+def _use_numba(backend: str) -> bool:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and not _select_kernel.NUMBA_AVAILABLE:
+        raise ImportError("backend='numba' needs numba, which is not installed")
+    return backend == "numba" or (backend == "auto" and _select_kernel.NUMBA_AVAILABLE)
+
+
+def _checked_altitude(model: CostModel, z: ArrayLike | None, b: int) -> FloatArray | None:
+    if not model.needs_altitude:
+        return None
+    if z is None:
+        raise ValueError(f"case {model.case} needs the altitude z of every agent")
+    zv = as_float_array("z", z)
+    check_shape("z", zv, (b,))
+    if not np.isfinite(zv).all():
+        raise ValueError("z must be finite")
+    return zv
+
+
+def _check_veto(veto_distance: float | None) -> None:
+    if veto_distance is not None and (not np.isfinite(veto_distance) or veto_distance < 0.0):
+        raise ValueError(f"veto_distance must be a finite number >= 0, got {veto_distance}")
+
+
 def _select(
     model: CostModel,
     layout: ChannelLayout,
@@ -327,11 +380,7 @@ def _select(
     backend: str,
 ) -> Selection:
     """Validation and dispatch shared by :func:`select` and :func:`select_linear`."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    use_numba = backend == "numba" or (backend == "auto" and _select_kernel.NUMBA_AVAILABLE)
-    if backend == "numba" and not _select_kernel.NUMBA_AVAILABLE:
-        raise ImportError("backend='numba' needs numba, which is not installed")
+    use_numba = _use_numba(backend)
     q = as_float_array("candidates", candidates)
     check_shape("candidates", q, (None, 3))
     r = as_float_array("ranges", ranges)
@@ -359,17 +408,25 @@ def _select(
         raise ValueError("candidates must be finite")
     if np.isinf(r).any() or (r < 0.0).any():
         raise ValueError("ranges must be >= 0 and finite or NaN")
-    zv: FloatArray | None = None
-    if model.needs_altitude:
-        if z is None:
-            raise ValueError(f"case {model.case} needs the altitude z of every agent")
-        zv = as_float_array("z", z)
-        check_shape("z", zv, (b,))
-        if not np.isfinite(zv).all():
-            raise ValueError("z must be finite")
-    if veto_distance is not None and (not np.isfinite(veto_distance) or veto_distance < 0.0):
-        raise ValueError(f"veto_distance must be a finite number >= 0, got {veto_distance}")
-    rows = np.arange(b)
+    zv = _checked_altitude(model, z, b)
+    _check_veto(veto_distance)
+    return _dispatch(model, layout, q, change, grad, r, mask, zv, veto_distance, use_numba)
+
+
+def _dispatch(
+    model: CostModel,
+    layout: ChannelLayout,
+    q: FloatArray,
+    change: FloatArray | None,
+    grad: FloatArray | None,
+    r: FloatArray,
+    mask: BoolArray,
+    zv: FloatArray | None,
+    veto_distance: float | None,
+    use_numba: bool,
+) -> Selection:
+    """The selection from checked arrays (``change`` or ``grad`` given), by either backend."""
+    rows = np.arange(r.shape[0])
     if use_numba:
         index, cost = _select_numba(model, layout, q, change, grad, r, mask, zv, veto_distance)
         if change is not None:

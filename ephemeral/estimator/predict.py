@@ -90,7 +90,11 @@ def predict(state: EstimatorState, U: ArrayLike) -> _Array:
     >>> predict(s, [[1.0, 1.0, 0.0]]).round(6).tolist()
     [[[-2.0]]]
     """
-    u_arr = _candidates(state, U)
+    return _predict_checked(state, _candidates(state, U))
+
+
+def _predict_checked(state: EstimatorState, u_arr: _Array) -> _Array:
+    """:func:`predict` for finite float candidates of a valid shape (checked by the caller)."""
     inv, _ = _basis_inverse(state)  # NaN for agents that cannot predict
     W = np.matmul(inv, state.P)  # (B, 3, K) = M^-1 P
     return np.asarray(np.matmul(u_arr, W), dtype=np.float64)

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from ephemeral.decision import _select_kernel
 from ephemeral.decision.candidates import (
     ChannelLayout,
+    _select_linear_validated,
     candidate_set,
     linear_change,
     select,
@@ -75,6 +76,39 @@ def test_numba_matches_numpy(
     # select_linear is select on the linear prediction
     _assert_same(lin, select(model, layout, Q, linear_change(Q, grad), ranges, mask,
                              backend="numba", **kw))
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    case=st.sampled_from(CASES),
+    h=st.integers(0, 6),
+    veto=st.sampled_from([None, 1.0]),
+    backend=st.sampled_from(["numba", "numpy"]),
+)
+def test_validated_path_is_select_linear(
+    seed: int, case: str, h: int, veto: float | None, backend: str
+) -> None:
+    # the agent's path, which skips the checks its caller made, selects what the public one does
+    rng = np.random.default_rng(seed)
+    layout = ChannelLayout(h, 1)
+    ranges, grad, mask, z, _ = _problem(rng, 7, layout)
+    model = CostModel(case)
+    public = select_linear(model, layout, Q, grad, ranges, mask, z=z, veto_distance=veto,
+                           backend=backend)  # fmt: skip
+    inner = _select_linear_validated(model, layout, Q, grad, ranges, mask, z, veto, backend)
+    for name in ("index", "move", "cost", "predicted"):
+        np.testing.assert_array_equal(getattr(inner, name), getattr(public, name))
+
+
+def test_validated_path_still_checks_altitude_and_veto() -> None:
+    rng = np.random.default_rng(3)
+    layout = ChannelLayout(2, 1)
+    ranges, grad, mask, _, _ = _problem(rng, 3, layout)
+    with pytest.raises(ValueError, match="altitude"):
+        _select_linear_validated(CostModel("AERIAL-G"), layout, Q, grad, ranges, mask, None,
+                                 None, "numpy")  # fmt: skip
+    with pytest.raises(ValueError, match="veto_distance"):
+        _select_linear_validated(CostModel(), layout, Q, grad, ranges, mask, None, -1.0, "numpy")
 
 
 @pytest.mark.parametrize("floor", SEPARATION_FLOORS)
