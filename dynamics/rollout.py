@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -220,6 +221,25 @@ def _rollout_numpy(
     )
 
 
+@lru_cache(maxsize=32)
+def _kernel_params(p: CrazyflieParams, lp: LLCParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The kernel's parameter vectors (attitude model, vehicle, LLC gains); read-only.
+
+    Cached per parameter pair (frozen, hashable): the loop calls the kernel once per tick.
+    """
+    att = np.array([p.att_a, p.att_b, p.att_c], dtype=np.float64)
+    veh = np.array(
+        [p.mass, p.gravity, p.thrust_min, p.thrust_max, p.thrust_tau, p.drag, *p.att_dc_gain]
+    )
+    gains = np.array(
+        [lp.kp_pos, lp.vel_max, lp.kp_vel, lp.ki_vel, lp.tilt_max, lp.kp_vz, lp.ki_vz,
+         lp.int_limit_xy, lp.int_limit_z, 1.0 if lp.compensate_dc_gain else 0.0]
+    )  # fmt: skip
+    for arr in (att, veh, gains):
+        arr.flags.writeable = False
+    return att, veh, gains
+
+
 def _rollout_numba(
     quad: QuadState, llc_state: LLCState, pos_sp: FloatArray | None, vel_sp: FloatArray | None,
     n_steps: int, dt: float, p: CrazyflieParams, lp: LLCParams,
@@ -237,14 +257,7 @@ def _rollout_numba(
     sp = pos_sp if use_pos else vel_sp
     assert sp is not None  # guaranteed by _check_setpoints
     sp = np.ascontiguousarray(sp.reshape(n, 3))
-    att = np.array([p.att_a, p.att_b, p.att_c], dtype=np.float64)
-    veh = np.array(
-        [p.mass, p.gravity, p.thrust_min, p.thrust_max, p.thrust_tau, p.drag, *p.att_dc_gain]
-    )
-    gains = np.array(
-        [lp.kp_pos, lp.vel_max, lp.kp_vel, lp.ki_vel, lp.tilt_max, lp.kp_vz, lp.ki_vz,
-         lp.int_limit_xy, lp.int_limit_z, 1.0 if lp.compensate_dc_gain else 0.0]
-    )  # fmt: skip
+    att, veh, gains = _kernel_params(p, lp)
     f_rec = np.empty((n_steps, n, 3))
     w_rec = np.empty((n_steps, n, 3))
     p_rec = np.empty((n_steps, n, 3))
