@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ephemeral.errors import as_float_array, check_finite, check_shape
+from ephemeral.estimator import _predict_kernel
 from ephemeral.estimator.state import EstimatorState, _Array
 
 __all__ = ["predict", "predict_covariance"]
@@ -27,6 +28,24 @@ _NA, _AN = _flat(_NEXT, _AFTER), _flat(_AFTER, _NEXT)
 
 def _basis_inverse(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
     """``M^-1`` by cofactors (B, 3, 3), NaN where unusable, and the usable mask (B,).
+
+    Compiled (:mod:`ephemeral.estimator._predict_kernel`) when numba is installed and B > 1,
+    else :func:`_basis_inverse_numpy`; the two give the same bits. (For B = 1 ``numpy.einsum``
+    sums the three terms of ``det M`` in another order, so that case keeps the array form.)
+    """
+    M = state.M
+    b = M.shape[0]
+    if b < 2 or not _predict_kernel.NUMBA_AVAILABLE:
+        return _basis_inverse_numpy(state)
+    inv = np.empty((b, 3, 3))
+    usable = np.empty(b, dtype=np.bool_)
+    ready = np.ascontiguousarray(state.ready, dtype=np.bool_)
+    _predict_kernel.get_kernel()(np.ascontiguousarray(M), ready, inv, usable)
+    return inv, usable
+
+
+def _basis_inverse_numpy(state: EstimatorState) -> tuple[_Array, NDArray[np.bool_]]:
+    """``M^-1`` by cofactors (B, 3, 3), NaN where unusable, and the usable mask (B,): arrays.
 
     Cofactor ``C_ij = M_{i+1,j+1} M_{i+2,j+2} - M_{i+1,j+2} M_{i+2,j+1}`` (indices mod 3),
     ``det M = sum_j M_0j C_0j`` and ``M^-1 = C^T / det M``. Usable means ready and

@@ -5,9 +5,15 @@ numba kernels with a 1 s run, then times three runs of the case and reports thei
 invocations alternate between the checkouts (old first on even rounds, new first on odd ones).
 Prints, per case, the median over the invocations of each checkout and their ratio.
 
-Run: ``python papers/scripts/bench_old_new.py OLD_CHECKOUT NEW_CHECKOUT 15x1,15x64,200x1 ROUNDS``.
+Run: ``python papers/scripts/bench_old_new.py OLD_CHECKOUT NEW_CHECKOUT 15x1,15x64,200x1 ROUNDS
+[FIRST-LAST]``.
 Cases: 15 drones x 1 run and x 64 runs (AERIAL-A), 200 drones x 1 run (topological k = 10);
 20 s (15x1) or 10 s after a 1 s hover.
+
+With ``FIRST-LAST`` (e.g. ``1-10``) each invocation times every seed of the range as its own
+run (once each) and reports their sum instead: the run of a seed is not the same flight in
+two checkouts whose random streams differ, so one seed's time mixes the code's speed with
+what that flight does (how long it explores); the sum over seeds averages that out.
 """
 
 from __future__ import annotations
@@ -36,6 +42,15 @@ if n >= 200:
 cfg = apply_overrides(base, over)
 seeds = list(range(1, runs + 1))
 simulate(apply_overrides(cfg, {"timing.duration": 1.0, "timing.hover_time": 0.2}), seeds=seeds)
+if len(sys.argv) > 3:
+    first, last = (int(x) for x in sys.argv[3].split("-"))
+    total = 0.0
+    for s in range(first, last + 1):
+        t0 = time.process_time()
+        simulate(cfg, seeds=[s + j for j in range(runs)])
+        total += time.process_time() - t0
+    print(json.dumps({"case": case, "cpu": total}))
+    sys.exit(0)
 cpus = []
 for _ in range(3):
     t0 = time.process_time()
@@ -48,6 +63,7 @@ DURATION = {"15x1": "20", "15x64": "10", "200x1": "10"}
 
 def main() -> None:
     old, new, cases, rounds = sys.argv[1], sys.argv[2], sys.argv[3].split(","), int(sys.argv[4])
+    extra = sys.argv[5:6]  # the seed range, if any
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     res: dict[str, dict[str, list[float]]] = {c: {"old": [], "new": []} for c in cases}
     for r in range(rounds):
@@ -55,7 +71,7 @@ def main() -> None:
         for case in cases:
             for tag, path in order:
                 out = subprocess.run(
-                    [sys.executable, "-c", CASE, case, DURATION[case]], cwd=path,
+                    [sys.executable, "-c", CASE, case, DURATION[case], *extra], cwd=path,
                     env=dict(env, PYTHONPATH=path), capture_output=True, text=True, check=True,
                 )  # fmt: skip
                 res[case][tag].append(json.loads(out.stdout.strip().splitlines()[-1])["cpu"])
