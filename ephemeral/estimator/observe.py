@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import fields, replace
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -188,15 +189,24 @@ def observe(
     return _observe_numpy(state, params, t_arr, r, du_arr)
 
 
+@lru_cache(maxsize=64)
+def _kernel_params(params: EstimatorParams) -> _Array:
+    """The kernel's thresholds (s_thr, t_thr, kappa_thr, det_min, max_age or NaN, span_min);
+    read-only, cached per (frozen) parameter record: observe runs every tick."""
+    max_age = np.nan if params.max_age is None else params.max_age
+    wp = np.array(
+        [params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age, params.span_min]
+    )
+    wp.flags.writeable = False
+    return wp
+
+
 def _observe_numba(
     state: EstimatorState, params: EstimatorParams, t: _Array, r: _Array, du: _Array
 ) -> tuple[EstimatorState, NDArray[np.bool_]]:
     """:func:`observe` by :func:`ephemeral.estimator._observe_kernel.observe_py`, compiled."""
     copies = [getattr(state, name).copy() for name in _FIELDS]
-    max_age = np.nan if params.max_age is None else params.max_age
-    wp = np.array(
-        [params.s_thr, params.t_thr, params.kappa_thr, params.det_min, max_age, params.span_min]
-    )
+    wp = _kernel_params(params)
     written = np.empty(state.n_agents, dtype=np.bool_)
     _observe_kernel.get_kernel()(
         *copies,
