@@ -348,12 +348,14 @@ def range_advance(
         rd = as_float_array("reading", reading)
         if rd.shape != state.held.shape:
             raise ShapeError(f"reading must have shape {state.held.shape}, found {rd.shape}")
-    if params.rate_hz is None:
+    if params.rate_hz is None:  # every sensor is due at every instant
         due = np.ones(state.time_to_next.shape, dtype=bool)
+        if reading is not None:
+            held = rd.copy()
     else:
         due = range_due(state)
-    if reading is not None:
-        held = np.where(due[..., None], rd, state.held)
+        if reading is not None:
+            held = np.where(due[..., None], rd, state.held)
     # white noise needs no state: nothing to draw (the stream of draws depends only on params)
     if params.noise == "white":
         w = np.zeros(0)  # unused: white noise has no state to advance
