@@ -5,9 +5,11 @@ from __future__ import annotations
 import builtins
 import importlib
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import Phase, settings
 
 from ephemeral import presets
 from ephemeral.estimator import EstimatorParams
@@ -18,10 +20,13 @@ from ephemeral.testing import (
     PolicyConformance,
     PredictorConformance,
     SuiteReport,
+    approach_outcome,
     assert_conforms,
+    check_approach_moving_neighbour,
     format_arguments,
     register_profiles,
 )
+from ephemeral.testing.strategies import Approach
 
 FAIL = ConformanceReport("linear_exactness", "Broken", "fail", "exact on linear fields",
                          counterexample="d = 2.5", message="error 3 > 1e-11", seed=4,
@@ -118,12 +123,47 @@ class TestMPPredictorConforms(PredictorConformance):
                            sigma_range=self.sigma_range)
 
 
+# A counterexample the random search found for the closed-loop rule (finding F7): the agent
+# approaches 28.6 deg off the line of sight while the neighbour closes 0.25 m head-on
+CLOSING_OBLIQUE = Approach(
+    2.6875,
+    np.array([0.8775825618903728, 0.47568490101325483, 0.0597722512035482]),
+    np.array([-0.25, 0.0, 0.0]),
+    np.array([[0.08642203507710489, -0.7859362171703028, 0.6122381026963009],
+              [0.17150663433266838, 0.6170994308067521, 0.7679672954480958],
+              [-0.981385095787078, 0.03863359985837633, 0.18812426406227045]]),
+)  # fmt: skip
+
+
 class TestClosedLoopPolicyConforms(PolicyConformance):
     """The shipped closed-loop rule with its own M/P estimator (one neighbour, one target;
     the checks replace the layout by each scene's)."""
 
     policy = presets.closed_loop().policy(n_neighbours=1)
     predictor = "mp"
+
+    @pytest.mark.xfail(
+        strict=True,
+        reason="finding F7: the neighbour's motion enters P; with the neighbour closing 0.25 m "
+        "head-on during an approach 28.6 deg off the line of sight, the chosen move takes the "
+        "distance from 2.0953 m to 2.0885 m",
+    )
+    def test_approach_moving_neighbour(self) -> None:
+        # the stored counterexample, so the failure does not depend on the search finding it
+        assert_conforms(check_approach_moving_neighbour(
+            self.policy, predictor="mp", examples=[{"approach": CLOSING_OBLIQUE}],
+            settings=settings(phases=[Phase.explicit]),
+        ))  # fmt: skip
+
+
+def test_closed_loop_counterexample_is_the_neighbours_motion() -> None:
+    # the same approach to a neighbour that holds still ends with the distance opening
+    policy = presets.closed_loop().policy(n_neighbours=1)
+    cont, before, after = approach_outcome(policy, CLOSING_OBLIQUE, "mp", None)
+    assert cont < 0.0 and after < before  # moving: continuing shrinks, the choice closes in
+    static = replace(CLOSING_OBLIQUE, neighbour_step=np.zeros(3))
+    cont, before, after = approach_outcome(policy, static, "mp", None)
+    assert cont < 0.0 and after > before
 
 
 class _IgnoresLastChannel(MPPredictor):
