@@ -88,7 +88,10 @@ def test_mp_states_predict_like_an_lu_solve(state) -> None:
         ref = u @ np.linalg.solve(state.M[b], state.P[b])
         scale = np.abs(u).sum(axis=1, keepdims=True) * np.abs(np.linalg.solve(
             state.M[b], state.P[b])).max()
-        tol = 32 * np.finfo(float).eps * np.linalg.cond(state.M[b]) * scale
+        # relative rounding, plus the absolute error of gradual underflow (subnormal P entries
+        # keep fewer bits: each operation may lose up to one smallest subnormal)
+        cond = np.linalg.cond(state.M[b])
+        tol = 32 * cond * (np.finfo(float).eps * scale + np.finfo(float).smallest_subnormal)
         assert np.all(np.abs(out[b] - ref) <= tol)
 
 
