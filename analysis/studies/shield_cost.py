@@ -33,8 +33,11 @@ __all__ = ["SCENES", "VARIANTS", "longest_stop_path", "main", "shield_cost", "su
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
 #: 0.431 m per m/s on x and y) times the speed limit, rounded up; the capped speed limit is
 #: the linear per-axis bound ``velocity_peak_gain * kp_pos * (max_step + 0.4 m/s * tick)``
-#: = 0.39 m/s rounded up; the fast one (1 m/s, the LLC's clip per axis) is only checked in
-#: flight.
+#: = 0.39 m/s rounded up (the largest gain, 1.130 on z; rounded up to 0.1 m/s, so that the
+#: bound evaluated at the rounded speed stays below it); the fast one (1 m/s, the LLC's clip
+#: per axis) is only checked in flight. ``cap20`` .. ``cap30`` apply the capped variant's
+#: derivation to ``max_step`` 0.2, 0.25 and 0.3 m: 0.53, 0.66, 0.78 m/s, rounded up to 0.6,
+#: 0.7, 0.8 m/s; braking 0.259, 0.302, 0.345 m, rounded up to 0.26, 0.31, 0.35 m.
 VARIANTS: Final[dict[str, dict[str, Any]]] = {
     "off": {},
     "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.5},
@@ -43,6 +46,19 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
         "shield.speed_limit": 0.4,
         "shield.braking_distance": 0.18,
         "shield.max_step": 0.15,
+    },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.speed_limit": speed,
+            "shield.braking_distance": braking,
+            "shield.max_step": step,
+        }
+        for name, step, speed, braking in (
+            ("cap20", 0.2, 0.6, 0.26),
+            ("cap25", 0.25, 0.7, 0.31),
+            ("cap30", 0.3, 0.8, 0.35),
+        )
     },
 }
 
