@@ -30,8 +30,10 @@ __all__ = [
     "braking_per_speed",
     "closed_loop_report",
     "closed_loop_statespace",
+    "graded_stop_lengths",
     "hold_statespace",
     "hover_statespace",
+    "stop_path_per_step",
     "velocity_loop_statespace",
     "velocity_peak_gain",
 ]
@@ -209,6 +211,94 @@ def braking_per_speed(
         path += 0.5 * (abs(state[1]) + abs(new[1])) * dt
         state = new
     return float(path)
+
+
+def stop_path_per_step(
+    params: CrazyflieParams | None = None, llc_params: LLCParams | None = None,
+    axis: str = "x", *, tick: float = 0.058, dt: float = 0.002, horizon: float = 300.0,
+) -> FloatArray:  # fmt: skip
+    """Path flown from a tick on per metre of a set-point issued d ticks earlier, linear model.
+
+    From rest, one displacement set-point of 1 m along ``axis`` at tick 0, then, every tick,
+    the position the drone is at (zero displacement: the shield's stop). Entry d is the path
+    (integral of ``|v|``, trapezoid rule) from tick d until ``horizon`` s, m per m. The loop
+    is linear and time-invariant in the displacement set-points ``s_j`` (each tick's
+    set-point is the position then plus ``s_j``), so from tick k on a drone whose later
+    set-points are zero flies at most ``sum_d |s_(k-d)| P[d]`` along the axis (triangle
+    inequality): the linear bound behind assumption A2g. Zero-order hold at ``dt``, set-point
+    re-sampled every ``round(tick / dt)`` steps.
+
+    Returns
+    -------
+    (round(horizon / tick),) float
+        m per m, non-increasing.
+
+    Examples
+    --------
+    >>> p = stop_path_per_step(horizon=60.0)
+    >>> bool(p[0] > p[5] > p[50] > 0.0)
+    True
+    """
+    p = params or CrazyflieParams()
+    lp = llc_params or LLCParams()
+    sys = control.c2d(hold_statespace(p, lp, axis), dt, method="zoh")
+    phi, gam = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+    sub, n = max(1, round(tick / dt)), round(horizon / dt)
+    state, x_sp = np.zeros(phi.shape[0]), 1.0
+    speed = np.empty(n + 1)
+    speed[0] = 0.0
+    for k in range(n):
+        if k % sub == 0 and k > 0:
+            x_sp = float(state[0])
+        state = phi @ state + gam * x_sp
+        speed[k + 1] = abs(state[1])
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+    starts = np.arange(0, n, sub)
+    return np.asarray(cum[-1] - cum[starts], dtype=np.float64)
+
+
+def graded_stop_lengths(
+    caps: tuple[float, ...], memory: int, params: CrazyflieParams | None = None,
+    llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
+) -> FloatArray:  # fmt: skip
+    """Linear-model stop lengths ``L_c`` of the graded shield (assumption A2g), m.
+
+    A drone whose set-points of the last ``memory`` ticks had length <= ``s_c`` and all
+    earlier ones <= ``s_n`` flies from the tick on, while every later set-point is zero, at
+    most ``L_c = s_c sum_(d < m) P[d] + s_n sum_(d >= m) P[d]``, with ``P`` the per-step
+    paths of :func:`stop_path_per_step` combined over the axes as ``hypot(P_x, P_z)`` when x
+    and y have the same linear model (then the horizontal velocity is one impulse response
+    times the horizontal set-points, so ``|v| <= |v_xy| + |v_z|`` and
+    ``|s_xy| P_x + |s_z| P_z <= |s| hypot(P_x, P_z)``), else ``sqrt(P_x^2 + P_y^2 + P_z^2)``.
+    The record before the switch-on is at rest. No saturation: check the figures on the
+    nonlinear model.
+
+    Parameters
+    ----------
+    caps : tuple of float
+        ``s_1 < ... < s_n``, m.
+    memory : int
+        m, ticks, >= 1.
+
+    Returns
+    -------
+    (n,) float
+        m.
+
+    Examples
+    --------
+    >>> np.round(graded_stop_lengths((0.05, 0.15), 10), 3).tolist()
+    [0.118, 0.187]
+    """
+    if memory < 1:
+        raise ValueError(f"memory must be >= 1 ticks, got {memory!r}")
+    px, py, pz = (stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon)
+                  for a in ("x", "y", "z"))  # fmt: skip
+    same = np.allclose(px, py, rtol=1e-12, atol=0.0)
+    p = np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2)
+    head, tail = float(p[:memory].sum()), float(p[memory:].sum())
+    s = np.asarray(caps, dtype=np.float64)
+    return np.asarray(s * head + s[-1] * tail, dtype=np.float64)
 
 
 def velocity_peak_gain(

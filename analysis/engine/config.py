@@ -550,6 +550,13 @@ class ShieldSection:
         Reaction delay, s, >= 0.
     max_step : float or None
         Cap on the set-point's length, m, > 0; None: no cap.
+    caps : tuple of float or None
+        Graded rule: the classes' set-point caps, m, strictly increasing; None: the binary
+        rule (:class:`ephemeral.agent.ShieldParams`).
+    stop_lengths : tuple of float or None
+        Graded rule: the classes' stop lengths, m, strictly increasing (assumption A2g).
+    memory : int
+        Graded rule: ticks of set-points that make up an agent's own class, >= 1.
     """
 
     enabled: bool = False
@@ -558,6 +565,9 @@ class ShieldSection:
     braking_distance: float = 0.18
     delay: float = 0.0
     max_step: float | None = 0.15
+    caps: tuple[float, ...] | None = None
+    stop_lengths: tuple[float, ...] | None = None
+    memory: int = 1
 
     def __post_init__(self) -> None:
         try:
@@ -570,7 +580,8 @@ class ShieldSection:
         return ShieldParams(
             dist_thr=dist_thr, range_error=self.range_error, speed_limit=self.speed_limit,
             braking_distance=self.braking_distance, tick=tick, delay=self.delay,
-            max_step=self.max_step,
+            max_step=self.max_step, caps=self.caps, stop_lengths=self.stop_lengths,
+            memory=self.memory,
         )
 
 

@@ -47,7 +47,16 @@ from typing import Final
 
 import z3
 
-__all__ = ["ASSUMPTIONS", "RLIMIT", "ShieldProof", "shield_separation", "shield_vacuity"]
+__all__ = [
+    "ASSUMPTIONS",
+    "GRADED_ASSUMPTIONS",
+    "RLIMIT",
+    "ShieldProof",
+    "graded_separation",
+    "graded_vacuity",
+    "shield_separation",
+    "shield_vacuity",
+]
 
 #: z3 resource limit per solver call (``rlimit`` units). Measured with z3 5.5.0: the costliest
 #: call of the tests, the step for K = 14, spends 0.73 million units (``ShieldProof.resources``),
@@ -104,7 +113,7 @@ class ShieldProof:
 class _Pair:
     """Symbolic state of pair (0, j) before and after one tick."""
 
-    def __init__(self, ctx: z3.Context, j: int, own: _Agent) -> None:
+    def __init__(self, ctx: z3.Context, j: int, own: _Agent, graded: bool = False) -> None:
         self.j = j
 
         def r(name: str) -> z3.ArithRef:
@@ -119,18 +128,21 @@ class _Pair:
         self.anch, self.anch1 = b("anchored"), b("anchored_next")
         self.read0, self.readj = r("read0"), r("readj")  # agent 0's reading of j; j's of 0
         self.pres0, self.presj = b("present0"), b("presentj")
-        self.nb = _Agent(ctx, f"n{j}")
+        self.nb = _Agent(ctx, f"n{j}", graded)
         self.own = own
 
 
 class _Agent:
     """Symbolic flight of one agent in one tick."""
 
-    def __init__(self, ctx: z3.Context, tag: str) -> None:
+    def __init__(self, ctx: z3.Context, tag: str, graded: bool = False) -> None:
         self.go = z3.Bool(f"go_{tag}", ctx)
         self.gone, self.gone1 = z3.Bool(f"gone_{tag}", ctx), z3.Bool(f"gone_next_{tag}", ctx)
         self.b, self.b1 = z3.Real(f"b_{tag}", ctx), z3.Real(f"b_next_{tag}", ctx)
         self.ell = z3.Real(f"path_{tag}", ctx)
+        if graded:  # stop length of the own class at the last go, after the tick, if it goes
+            self.lam, self.lam1 = z3.Real(f"lam_{tag}", ctx), z3.Real(f"lam_next_{tag}", ctx)
+            self.lam_go = z3.Real(f"lam_go_{tag}", ctx)
 
 
 class _Model:
@@ -273,6 +285,140 @@ def shield_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
         _check("safe", "invariant => r >= dist_thr for every pair", k, m,
                [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
     ]  # fmt: skip
+
+
+class _GradedModel(_Model):
+    """The graded rule: ``L`` is the top class's stop length ``L_n``; each agent carries the
+    stop length ``lam`` of its own class at its last go and picks ``lam_go`` in [0, L_n]."""
+
+    def __init__(self, k: int) -> None:
+        self.ctx = z3.Context()
+        c = self.ctx
+        self.thr, self.e, self.big_l = (z3.Real(n, c) for n in ("dist_thr", "e", "L"))
+        self.params = [self.thr > 0, self.e >= 0, self.big_l >= 0]
+        self.own = _Agent(c, "0", graded=True)
+        self.pairs = [_Pair(c, j, self.own, graded=True) for j in range(1, k + 1)]
+
+    def free_for(self, a: _Agent) -> z3.ArithRef:
+        """Smallest reading at which agent ``a`` may go with its own class (rule)."""
+        return self.thr + self.e + a.lam_go + self.big_l
+
+    def invariant(self, p: _Pair, nxt: bool) -> z3.BoolRef:
+        a0, aj = p.own, p.nb
+        b0, bj = (a0.b1, aj.b1) if nxt else (a0.b, aj.b)
+        l0, lj = (a0.lam1, aj.lam1) if nxt else (a0.lam, aj.lam)
+        g0, gj = (a0.gone1, aj.gone1) if nxt else (a0.gone, aj.gone)
+        r, big_r = (p.r1, p.big_r1) if nxt else (p.r, p.big_r)
+        m0, mj = (p.m01, p.mj1) if nxt else (p.m0, p.mj)
+        anch = p.anch1 if nxt else p.anch
+        return z3.And(
+            b0 >= 0, bj >= 0, b0 <= l0, bj <= lj, l0 <= self.big_l, lj <= self.big_l,
+            z3.Implies(z3.Not(g0), b0 == 0), z3.Implies(z3.Not(gj), bj == 0),
+            anch == z3.Or(g0, gj),
+            z3.Implies(anch, z3.And(big_r >= self.thr + l0 + lj, m0 <= b0, mj <= bj,
+                                    m0 >= 0, mj >= 0, r >= big_r - m0 - mj)),
+            z3.Implies(z3.Not(anch), r >= self.thr),
+        )  # fmt: skip
+
+    def hypotheses(self, drop: str = "") -> list[z3.BoolRef]:
+        """The step's transition and assumptions (all K pairs), leaving out ``drop``."""
+        out: list[z3.BoolRef] = list(self.params)
+        a0 = self.own
+        for a in [a0] + [p.nb for p in self.pairs]:
+            out += [a.ell >= 0, a.b1 == z3.If(a.go, 0, a.b) + a.ell, a.gone1 == z3.Or(a.gone, a.go),
+                    a.lam1 == z3.If(a.go, a.lam_go, a.lam), a.lam_go >= 0,
+                    a.lam_go <= self.big_l]  # fmt: skip
+            if drop != "A2g":
+                out.append(z3.Implies(a.gone1, a.b1 <= a.lam1))
+            if drop != "A3":
+                out.append(z3.Implies(z3.Not(z3.Or(a.gone, a.go)), a.ell == 0))
+        for p in self.pairs:
+            if drop != "A1":
+                for pres, read in ((p.pres0, p.read0), (p.presj, p.readj)):
+                    out.append(z3.Implies(pres, z3.And(read - p.r <= self.e, p.r - read <= self.e)))
+            if drop != "shield":
+                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= self.free_for(p.nb))))
+            if drop != "A4":
+                out.append(p.r1 >= p.r - a0.ell - p.nb.ell)
+            out.append(p.r1 >= 0)
+            went = z3.Or(a0.go, p.nb.go)
+            out += [
+                p.anch1 == z3.Or(p.anch, went),
+                p.big_r1 == z3.If(went, p.r, p.big_r),
+                p.m01 == z3.If(went, a0.ell, p.m0 + a0.ell),
+                p.mj1 == z3.If(went, p.nb.ell, p.mj + p.nb.ell),
+            ]
+        if drop != "shield":  # agent 0 decides by all K readings
+            own_ok = [z3.And(p.pres0, p.read0 >= self.free_for(a0)) for p in self.pairs]
+            out.append(z3.Implies(a0.go, z3.And(*own_ok)))
+        return out
+
+
+#: Names of the graded step's hypotheses, in words.
+GRADED_ASSUMPTIONS: Final = {
+    "A1": ASSUMPTIONS["A1"],
+    "A2g": "path since the drone last went is at most the stop length of its own class then",
+    "A3": ASSUMPTIONS["A3"],
+    "A4": ASSUMPTIONS["A4"],
+    "shield": "a drone goes only with every reading present and >= dist_thr + e + L_own + L_n",
+}
+
+
+def graded_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """The graded shield's induction (:func:`ephemeral.agent.shield.shield_graded`), as
+    :func:`shield_separation`: ``init``, ``step``, ``safe`` for agent 0 with ``k``
+    neighbours. Parameters symbolic (``dist_thr > 0``, ``e >= 0``, ``L_n >= 0``), each own
+    class's stop length any value in ``[0, L_n]``: it holds for every set of classes.
+
+    Invariant per pair (0, j), with ``lam_i`` the stop length of agent i's own class at its
+    last go: ``0 <= b_i <= lam_i <= L_n``; ``anchored => R >= dist_thr + lam_0 + lam_j``,
+    ``m_i <= b_i``, ``r >= R - m_0 - m_j``; ``not anchored => r >= dist_thr``.
+
+    Examples
+    --------
+    >>> [p.status for p in graded_separation(2)]
+    ['proved', 'proved', 'proved']
+    """
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"k must be an int >= 1, got {k!r}")
+    m = _GradedModel(k)
+    inv0 = [m.invariant(p, False) for p in m.pairs]
+    inv1 = [m.invariant(p, True) for p in m.pairs]
+    init = [*m.params, z3.Not(m.own.gone), m.own.b == 0, m.own.lam == 0]
+    for p in m.pairs:
+        init += [z3.Not(p.nb.gone), p.nb.b == 0, p.nb.lam == 0, z3.Not(p.anch), p.m0 == 0,
+                 p.mj == 0, p.r >= m.thr]  # fmt: skip
+    return [
+        _check("init", "switch-on => invariant", k, m, [*init, z3.Not(z3.And(*inv0))], rlimit),
+        _check("step", "invariant and tick (A1, A2g, A3, A4, rule) => invariant after it", k, m,
+               [*inv0, *m.hypotheses(), z3.Not(z3.And(*inv1))], rlimit),
+        _check("safe", "invariant => r >= dist_thr for every pair", k, m,
+               [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
+    ]  # fmt: skip
+
+
+def graded_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """Non-vacuity of the graded step, as :func:`shield_vacuity`: all hypotheses together
+    with agent 0 going and moving on a class below the top (``"sat"``), and a
+    counterexample without each of A1, A2g, A3, A4 and the rule.
+
+    Examples
+    --------
+    >>> [p.status for p in graded_vacuity(1)][:2]
+    ['sat', 'counterexample']
+    """
+    m = _GradedModel(k)
+    inv0 = [m.invariant(p, False) for p in m.pairs]
+    safe1 = [p.r1 >= m.thr for p in m.pairs]
+    a0 = m.own
+    out = [_check("all hypotheses together", "invariant, tick, agent 0 goes on a low class", k,
+                  m, [*inv0, *m.hypotheses(), a0.go, a0.ell > 0, a0.lam_go < m.big_l, m.e > 0],
+                  rlimit, question=True)]  # fmt: skip
+    for name in GRADED_ASSUMPTIONS:
+        out.append(_check(f"without {name}", f"step without {name}: {GRADED_ASSUMPTIONS[name]}",
+                          k, m, [*inv0, *m.hypotheses(drop=name), z3.Not(z3.And(*safe1))],
+                          rlimit))  # fmt: skip
+    return out
 
 
 def shield_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:

@@ -27,7 +27,33 @@ from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 
-__all__ = ["SCENES", "VARIANTS", "longest_stop_path", "main", "shield_cost", "summarise"]
+__all__ = [
+    "SCENES",
+    "VARIANTS",
+    "longest_stop_path",
+    "main",
+    "shield_cost",
+    "stop_paths_by_class",
+    "summarise",
+]
+
+#: Memory of the graded variants, ticks (0.58 s at 17 Hz): the per-step paths of
+#: :func:`dynamics.control_design.stop_path_per_step` fall from 0.16 m/m at d = 0 to below
+#: 0.008 m/m by d = 8 (the fast modes); what is left is the velocity integrator's slow mode,
+#: which no practical memory removes, and it is charged at the top cap (``L_c``'s tail).
+GRADED_MEMORY: Final = 10
+
+#: Graded variants: (name, caps m, stop lengths m). The stop lengths are
+#: :func:`dynamics.control_design.graded_stop_lengths` of the caps at ``GRADED_MEMORY``,
+#: rounded up to 0.01 m; ``lin15`` is one class (the capped variant's cap, memory 1 in effect:
+#: one class has no record to keep) with the same linear bound, to tell the effect of the
+#: bound from that of the grading.
+GRADED: Final = (
+    ("lin15", (0.15,), (0.19,)),
+    ("graded15", (0.05, 0.15), (0.12, 0.19)),
+    ("graded20", (0.05, 0.1, 0.2), (0.15, 0.19, 0.25)),
+    ("graded25", (0.05, 0.15, 0.25), (0.18, 0.25, 0.32)),
+)
 
 #: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
@@ -60,6 +86,15 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
             ("cap30", 0.3, 0.8, 0.35),
         )
     },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.caps": caps,
+            "shield.stop_lengths": lengths,
+            "shield.memory": GRADED_MEMORY,
+        }
+        for name, caps, lengths in GRADED
+    },
 }
 
 _FIELDS: Final = (
@@ -90,14 +125,55 @@ def longest_stop_path(run: FlockRun, r: int) -> float:
     return worst
 
 
-def _run_row(run: FlockRun, r: int, settle: float) -> dict[str, float]:
-    s = run_summary(run, r, settle_window=settle)
+def stop_paths_by_class(
+    run: FlockRun, r: int, caps: Sequence[float], memory: int
+) -> NDArray[np.float64]:
+    """Longest path (m) a drone of run ``r`` flew from a tick with a non-zero set-point until
+    its next such tick (or the end), per own class of the graded shield at that tick.
+
+    The own class is recomputed from the logged set-points: each set-point's class is the
+    lowest c with ``|q| <= s_c (1 + 1e-9)`` (0 for zero), the own class at tick k the highest
+    of ticks ``k - memory + 1 .. k`` (ticks before the switch count as zero).
+
+    Returns
+    -------
+    (n,) float
+        Entry c - 1 for own class c; 0 where no tick had that class.
+    """
+    after = run.times >= 0.0
+    pos = run.positions[r][after]  # (T, N, 3)
+    norm = np.linalg.norm(run.setpoints[r][after], axis=-1)  # (T, N)
+    s = np.asarray(caps, dtype=np.float64)
+    cls = np.where(norm > 0.0, np.searchsorted(s * (1.0 + 1e-9), norm, side="left") + 1, 0)
+    pad = np.concatenate([np.zeros((memory - 1, cls.shape[1]), np.intp), cls])
+    own = np.max(np.lib.stride_tricks.sliding_window_view(pad, memory, axis=0), axis=-1)
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # (T-1, N)
+    worst = np.zeros(s.size)
+    for i in range(pos.shape[1]):
+        go = np.flatnonzero(norm[:-1, i] > 0.0)
+        if go.size == 0:
+            continue
+        cum = np.concatenate([[0.0], np.cumsum(step[:, i])])
+        path = cum[np.append(go[1:], step.shape[0])] - cum[go]
+        np.maximum.at(worst, np.minimum(own[go, i], s.size) - 1, path)
+    return worst
+
+
+def _run_row(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float]:
+    s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
     row = {k: float(s[k]) for k in _FIELDS}
     after = run.times >= 0.0
     sp = run.setpoints[r][after]
     row["zero_setpoint_fraction"] = float(np.mean(np.all(sp == 0.0, axis=-1)))
     row["max_speed"] = float(np.linalg.norm(run.velocities[r][after], axis=-1).max())
     row["longest_stop_path"] = longest_stop_path(run, r)
+    sh = cfg.shield
+    if sh.enabled and sh.caps is not None and sh.stop_lengths is not None:
+        paths = stop_paths_by_class(run, r, sh.caps, sh.memory)
+        for c, path in enumerate(paths, start=1):
+            row[f"stop_path_class{c}"] = float(path)
+        # A2g in flight: <= 0 when every class's longest path is within its stop length
+        row["a2g_excess"] = float(np.max(paths - np.asarray(sh.stop_lengths)))
     return row
 
 
@@ -134,8 +210,7 @@ def shield_cost(
     for name, overrides in variants.items():
         cfg = apply_overrides(base, dict(overrides))
         run = simulate(cfg, seeds=list(seeds))
-        settle = cfg.metrics.settle_window
-        out[name] = [{"seed": float(s), **_run_row(run, r, settle)} for r, s in enumerate(seeds)]
+        out[name] = [{"seed": float(s), **_run_row(run, r, cfg)} for r, s in enumerate(seeds)]
     return out
 
 
@@ -148,7 +223,7 @@ def _ci(x: NDArray[np.float64]) -> list[float]:
 
 def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
     """Mean, 95 % t-interval over seeds and worst seed of each figure; paired differences
-    against ``"off"`` where it is present."""
+    against ``"off"`` where it is present (for the figures it has)."""
     out: dict[str, Any] = {}
     for name, runs in rows.items():
         fig: dict[str, Any] = {}
@@ -160,7 +235,7 @@ def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
             k = int(np.argmin(x) if low else np.argmax(x))
             fig[key] = {"mean": float(x.mean()), "ci95": _ci(x),
                         "worst": float(x[k]), "worst_seed": int(runs[k]["seed"])}  # fmt: skip
-            if name != "off" and "off" in rows:
+            if name != "off" and "off" in rows and key in rows["off"][0]:
                 d = x - np.array([r[key] for r in rows["off"]])
                 fig[key]["paired_diff_ci95"] = _ci(d)
         out[name] = fig

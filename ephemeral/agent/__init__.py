@@ -10,7 +10,7 @@ hold rules, veto, schedule, backend); :mod:`ephemeral.presets` ships the toolkit
 
 from ephemeral.agent.channels import forget_agent_channels
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import ShieldParams, shield_free, shield_setpoint
+from ephemeral.agent.shield import ShieldParams, shield_free, shield_graded, shield_setpoint
 from ephemeral.agent.sign import (
     EXPLORE_SIGNS,
     compare_signs,
@@ -49,6 +49,7 @@ __all__ = [
     "neighbour_mask",
     "schedule_reset",
     "shield_free",
+    "shield_graded",
     "shield_setpoint",
     "sign_checks",
 ]

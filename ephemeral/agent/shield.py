@@ -35,10 +35,31 @@ the rule. :func:`analysis.formal.shield_proofs.shield_separation` checks it with
 
 The price: an agent with a neighbour closer than ``free_range`` stops until that neighbour
 leaves; two stopped agents stay where they are. The shield trades motion for a guarantee.
+
+**Graded rule** (``ShieldParams.caps``; :func:`shield_graded`). Classes c = 1..n with caps
+``s_1 < ... < s_n`` (m) and stop lengths ``L_1 < ... < L_n`` (m). A set-point of length
+``|q|`` has the lowest class c with ``|q| <= s_c`` (class 0: the zero set-point). An agent's
+own class at tick k is the highest class of its set-points of ticks ``k - m + 1 .. k``
+(``m = memory``, the new one included). It goes with the largest new cap it can afford: own
+class c' such that every neighbour reading satisfies ``r~ - range_error >= dist_thr + L_c' +
+L_n`` (``ShieldParams.free_ranges``), the chosen move shortened to that class's cap; if no
+class is affordable (the recent record alone may be too high) it commands zero. Assumption
+A2g replaces A2::
+
+    A2g a drone's path from a tick on, while every later set-point is zero, is at most L_c
+        when all its set-points of the last m ticks (that tick's included) had length
+        <= s_c, and at most L_n whatever its history.
+
+Why it is safe: let k be the last tick up to t at which i or j went, say i with own class c.
+Then ``r_ij(t_k) >= dist_thr + L_c + L_n``; from t_k, i flies at most ``L_c`` (A2g) and j at
+most ``L_n`` (j last went at or before t_k), so ``r_ij(t) >= dist_thr``. With one class and
+memory 1 the rule is the binary one with ``stop_length = L_1``.
+:func:`analysis.formal.shield_proofs.graded_separation` checks it with z3.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -47,10 +68,11 @@ from numpy.typing import NDArray
 
 from ephemeral.errors import ShapeError
 
-__all__ = ["ShieldParams", "shield_free", "shield_setpoint"]
+__all__ = ["ShieldParams", "shield_free", "shield_graded", "shield_setpoint"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 
 
 def _finite_at_least(name: str, value: float, low: float, strict: bool, unit: str) -> None:
@@ -86,6 +108,14 @@ class ShieldParams:
     max_step : float or None
         Cap on the length of the set-point, m, > 0 (slows the flock and so lowers the speed
         bound a caller may assume). None: no cap.
+    caps : tuple of float or None
+        Graded rule: the classes' set-point caps ``s_1 < ... < s_n``, m, > 0. None (default):
+        the binary rule, and ``stop_lengths`` and ``memory`` are unused. With caps,
+        ``speed_limit``, ``braking_distance``, ``delay`` and ``max_step`` are unused.
+    stop_lengths : tuple of float or None
+        Graded rule: ``L_1 < ... < L_n``, m, >= 0, one per cap (assumption A2g).
+    memory : int
+        Graded rule: m, ticks (>= 1) of set-points that make up an agent's own class.
 
     Examples
     --------
@@ -102,6 +132,9 @@ class ShieldParams:
     tick: float = 0.058
     delay: float = 0.0
     max_step: float | None = 0.15
+    caps: tuple[float, ...] | None = None
+    stop_lengths: tuple[float, ...] | None = None
+    memory: int = 1
 
     def __post_init__(self) -> None:
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")
@@ -112,6 +145,42 @@ class ShieldParams:
         _finite_at_least("delay", self.delay, 0.0, False, "s")
         if self.max_step is not None:
             _finite_at_least("max_step", self.max_step, 0.0, True, "m")
+        self._check_graded()
+
+    def _check_graded(self) -> None:
+        if isinstance(self.memory, bool) or not isinstance(self.memory, int) or self.memory < 1:
+            raise ValueError(f"memory must be an integer >= 1 ticks, got {self.memory!r}")
+        if self.caps is None and self.stop_lengths is None:
+            return
+        if self.caps is None or self.stop_lengths is None:
+            raise ValueError("caps and stop_lengths must be given together (graded rule)")
+        caps, lengths = tuple(self.caps), tuple(self.stop_lengths)
+        if len(caps) < 1 or len(caps) != len(lengths):
+            raise ValueError(
+                f"caps and stop_lengths must be non-empty and of one length, got "
+                f"{len(caps)} and {len(lengths)}"
+            )
+        for c, ell in zip(caps, lengths, strict=True):
+            _finite_at_least("each cap", float(c), 0.0, True, "m")
+            _finite_at_least("each stop length", float(ell), 0.0, False, "m")
+        if any(b <= a for seq in (caps, lengths) for a, b in itertools.pairwise(seq)):
+            raise ValueError(
+                f"caps and stop_lengths must be strictly increasing, got {caps} and {lengths}"
+            )
+
+    @property
+    def graded(self) -> bool:
+        """True when the graded rule is in use (``caps`` given)."""
+        return self.caps is not None
+
+    @property
+    def free_ranges(self) -> FloatArray:
+        """Graded rule: (n,) smallest measured range at which an agent of own class c may
+        move, ``dist_thr + range_error + L_c + L_n``, m."""
+        if self.stop_lengths is None:
+            raise ValueError("free_ranges needs the graded rule (caps and stop_lengths)")
+        ell = np.asarray(self.stop_lengths, dtype=np.float64)
+        return np.asarray(self.dist_thr + self.range_error + ell + ell[-1], dtype=np.float64)
 
     @property
     def stop_length(self) -> float:
@@ -198,3 +267,76 @@ def shield_setpoint(
         scale = np.minimum(1.0, params.max_step / np.maximum(norm, np.finfo(float).tiny))
         q = q * scale
     return np.where(free[:, None], q, 0.0), ~free
+
+
+def shield_graded(
+    ranges: FloatArray, setpoint: FloatArray, recent: IntArray, params: ShieldParams
+) -> tuple[FloatArray, BoolArray, IntArray]:
+    """The graded shield: the largest cap each agent can afford, zero if none (A2g).
+
+    Parameters
+    ----------
+    ranges : (B, H) float
+        Measured neighbour ranges, m (NaN: missing, which stops the agent).
+    setpoint : (B, 3) float
+        The chosen displacement set-points, m, odometry frame.
+    recent : (B, memory - 1) int
+        Classes (0 .. n; 0 the zero set-point) of each agent's last ``memory - 1`` set-points,
+        oldest first (zeros at the switch-on: at rest, assumption A3).
+    params : ShieldParams
+        With ``caps`` and ``stop_lengths``.
+
+    Returns
+    -------
+    setpoint : (B, 3) float
+        m, odometry frame; a new array.
+    stopped : (B,) bool
+        Agents that could afford no class and command zero.
+    recent : (B, memory - 1) int
+        The record for the next tick (this tick's class appended, the oldest dropped).
+
+    Raises
+    ------
+    ShapeError
+        ``ranges`` not (B, H), ``setpoint`` not (B, 3) or ``recent`` not (B, memory - 1).
+    ValueError
+        ``params`` without the graded rule, or classes in ``recent`` outside 0 .. n.
+
+    Examples
+    --------
+    >>> p = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2),
+    ...                  stop_lengths=(0.1, 0.3), memory=2)
+    >>> q, stopped, rec = shield_graded(np.array([[0.95], [0.75], [0.5]]),
+    ...                                 np.full((3, 3), 0.2), np.zeros((3, 1), int), p)
+    >>> np.round(np.linalg.norm(q, axis=1), 3).tolist(), stopped.tolist(), rec.ravel().tolist()
+    ([0.2, 0.05, 0.0], [False, False, True], [2, 1, 0])
+    """
+    if params.caps is None:
+        raise ValueError("shield_graded needs ShieldParams with caps and stop_lengths")
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.ndim != 2:
+        raise ShapeError(f"ranges must have shape (B, H), found {r.shape}")
+    b, caps = r.shape[0], np.asarray(params.caps, dtype=np.float64)
+    q = np.asarray(setpoint, dtype=np.float64)
+    if q.shape != (b, 3):
+        raise ShapeError(f"setpoint must have shape ({b}, 3), found {q.shape}")
+    rec = np.asarray(recent)
+    if rec.shape != (b, params.memory - 1) or not np.issubdtype(rec.dtype, np.integer):
+        raise ShapeError(
+            f"recent must be integer with shape ({b}, {params.memory - 1}), found "
+            f"{rec.dtype} {rec.shape}"
+        )
+    if rec.size and (rec.min() < 0 or rec.max() > caps.size):
+        raise ValueError(f"recent classes must lie in 0 .. {caps.size}")
+    # NaN compares False: a missing reading affords no class
+    n_free = np.sum(r[:, :, None] >= params.free_ranges, axis=2).min(axis=1, initial=caps.size)
+    held = rec.max(axis=1, initial=0)  # own class before this tick's set-point
+    go = n_free >= np.maximum(held, 1)
+    norm = np.linalg.norm(q, axis=1)
+    cap = caps[np.maximum(n_free, 1) - 1]
+    q = q * np.minimum(1.0, cap / np.maximum(norm, np.finfo(float).tiny))[:, None]
+    q = np.where(go[:, None], q, 0.0)
+    length = np.minimum(norm, cap)
+    cls = np.where(go & (norm > 0.0), np.searchsorted(caps, length, side="left") + 1, 0)
+    new_rec = np.concatenate([rec[:, 1:], cls[:, None]], axis=1) if rec.shape[1] else rec
+    return q, ~go, np.asarray(new_rec, dtype=np.intp)

@@ -45,6 +45,10 @@ class AgentState:
         ``"compare"`` sign rule: range change per metre along each odometry axis from the
         last basis the agent accepted (``M^-1 P``), m/m; NaN while it has none (none yet, or
         a row was since written that left no usable basis).
+    shield_recent : ndarray of int, shape (B, memory - 1)
+        Graded shield (:func:`ephemeral.agent.shield.shield_graded`): classes of the agent's
+        last ``memory - 1`` set-points, oldest first, 0 for a zero set-point; zeros at the
+        start (at rest). Shape (B, 0) without the graded rule.
     """
 
     estimator: EstimatorState
@@ -54,6 +58,7 @@ class AgentState:
     flock_size: int
     filtered: FloatArray
     gradient: FloatArray
+    shield_recent: NDArray[np.intp]
 
     @property
     def n_agents(self) -> int:
@@ -66,7 +71,9 @@ class AgentState:
         return self.estimator.n_channels
 
 
-def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = None) -> AgentState:
+def init_agent_state(
+    n_agents: int, n_channels: int, flock_size: int | None = None, shield_memory: int = 1
+) -> AgentState:
     """Agents that know nothing yet: empty estimators, no held move.
 
     Parameters
@@ -78,6 +85,9 @@ def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = No
     flock_size : int, optional
         Agents per flock; B must be a multiple of it (runs on the leading axis, run-major).
         Default: one flock of B agents.
+    shield_memory : int, optional
+        The graded shield's memory in ticks (``ShieldParams.memory``), >= 1; default 1 (no
+        record kept).
 
     Returns
     -------
@@ -86,7 +96,8 @@ def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = No
     Raises
     ------
     ValueError
-        For a non-positive size or a batch that is not a whole number of flocks.
+        For a non-positive size, a batch that is not a whole number of flocks or a shield
+        memory below 1.
 
     Examples
     --------
@@ -100,6 +111,8 @@ def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = No
     if isinstance(n, bool) or int(n) != n or n < 1 or b % int(n) != 0:
         raise ValueError(f"flock_size must be an integer >= 1 dividing n_agents {b}, got {n!r}")
     n = int(n)
+    if isinstance(shield_memory, bool) or int(shield_memory) != shield_memory or shield_memory < 1:
+        raise ValueError(f"shield_memory must be an integer >= 1 ticks, got {shield_memory!r}")
     return AgentState(
         estimator=est,
         held=np.full((b, 3), np.nan),
@@ -108,6 +121,7 @@ def init_agent_state(n_agents: int, n_channels: int, flock_size: int | None = No
         flock_size=n,
         filtered=np.full((b, est.n_channels), np.nan),
         gradient=np.full((b, 3, est.n_channels), np.nan),
+        shield_recent=np.zeros((b, int(shield_memory) - 1), dtype=np.intp),
     )
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import shield_setpoint
+from ephemeral.agent.shield import shield_graded, shield_setpoint
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, select, select_linear
@@ -122,6 +122,7 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         flock_size=state.flock_size,
         filtered=state.filtered,
         gradient=np.where(starts[:, None, None], np.nan, state.gradient),
+        shield_recent=state.shield_recent,
     )
 
 
@@ -263,6 +264,13 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
     if policy.cost.needs_altitude and obs.z is None:
         raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
+    shield = policy.shield
+    if shield is not None and shield.graded and state.shield_recent.shape != (b, shield.memory - 1):
+        raise ShapeError(
+            f"agent state's shield record must have shape ({b}, {shield.memory - 1}) for the "
+            f"graded shield's memory, found {state.shield_recent.shape} (init_agent_state's "
+            "shield_memory)"
+        )
 
 
 def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
@@ -369,10 +377,13 @@ def agent_step(
     if policy.schedule == "cyclic":
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
-    stopped = None
+    stopped, recent = None, state.shield_recent
     if policy.shield is not None:  # the raw readings: the shield's error bound is theirs
         nb = obs.ranges[:, : policy.layout.n_neighbours]
-        setpoint, stopped = shield_setpoint(nb, setpoint, policy.shield)
+        if policy.shield.graded:
+            setpoint, stopped, recent = shield_graded(nb, setpoint, recent, policy.shield)
+        else:
+            setpoint, stopped = shield_setpoint(nb, setpoint, policy.shield)
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),
         explored=explored,
@@ -391,5 +402,6 @@ def agent_step(
         flock_size=state.flock_size,
         filtered=state.filtered if policy.range_filter is None else filtered,
         gradient=stored,
+        shield_recent=recent,
     )
     return decision, new_state
