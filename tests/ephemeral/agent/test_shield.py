@@ -4,7 +4,9 @@ The guarantee is checked against an adversarial kinematic flock that obeys the s
 assumptions and nothing more: readings within ``range_error`` of the truth (or missing), and
 each drone flying, from every tick at which it was free, at most ``stop_length`` of path at no
 more than ``speed_limit``, straight at its nearest neighbour (the worst direction for that
-pair) whatever its set-point says.
+pair) whatever its set-point says. The graded rule gets the same flock with A2g: from every
+tick at which it went, a drone flies at most the stop length of its own class then, the class
+recomputed here from the lengths of its commanded set-points.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from ephemeral.agent import (
     agent_step,
     init_agent_state,
     shield_free,
+    shield_graded,
     shield_setpoint,
 )
 from ephemeral.decision import ChannelLayout
@@ -214,3 +217,205 @@ def test_agent_step_stops_the_agent_a_neighbour_may_reach() -> None:
 def test_policy_rejects_a_shield_of_the_wrong_type() -> None:
     with pytest.raises(TypeError, match="ShieldParams"):
         AgentPolicy(shield=0.5)  # type: ignore[arg-type]
+
+
+# --- the graded rule -------------------------------------------------------------------------
+
+
+def _own_class(lengths: list[np.ndarray], caps: np.ndarray, memory: int) -> np.ndarray:
+    """Own class of each drone at the last tick, from its last ``memory`` set-point lengths
+    (an independent count of the rule's record)."""
+    recent = np.array(lengths[-memory:])  # (<= memory, n)
+    cls = np.where(recent > 0.0, np.searchsorted(caps * (1 + 1e-12), recent) + 1, 0)
+    return cls.max(axis=0)
+
+
+def _graded_flight(
+    p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
+    read_error: float, dropout: float, *, extra: float = 0.0, step_frac: float = 1.0,
+    signs: tuple[float, ...] = (-1.0, 1.0, 0.5), shortest: float = 0.0,
+) -> float:  # fmt: skip
+    """Smallest separation over ``ticks`` of the worst-case flock under the graded rule.
+
+    From each tick at which it went, a drone may fly the stop length of its own class then
+    plus ``extra`` (m; 0 obeys A2g), at most ``step_frac L_n`` per tick, straight at its
+    nearest neighbour. Chosen moves are random, of length ``shortest`` to 1.5 ``s_n``.
+    """
+    assert params.caps is not None and params.stop_lengths is not None
+    caps, ell = np.asarray(params.caps), np.asarray(params.stop_lengths)
+    n = len(p)
+    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
+    budget = np.zeros(n)  # at rest at the start (A3)
+    recent = np.zeros((n, params.memory - 1), dtype=np.intp)
+    lengths: list[np.ndarray] = [np.zeros(n)] * params.memory
+    worst = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    for _ in range(ticks):
+        true_r = _pairwise(p)[np.arange(n)[:, None], others]
+        meas = true_r + read_error * rng.choice(np.asarray(signs), size=true_r.shape)
+        meas[rng.random(true_r.shape) < dropout] = np.nan
+        want = rng.normal(size=(n, 3))
+        want *= rng.uniform(shortest, 1.5 * caps[-1], size=(n, 1)) / np.linalg.norm(
+            want, axis=1, keepdims=True
+        )
+        q, stopped, recent = shield_graded(meas, want, recent, params)
+        lengths.append(np.linalg.norm(q, axis=1))
+        own = _own_class(lengths, caps, params.memory)
+        went = ~stopped & (own > 0)
+        budget = np.where(went, ell[np.maximum(own, 1) - 1] + extra, budget)
+        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
+        towards = p[np.argmin(dist, axis=1)] - p
+        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+        step = np.minimum(step_frac * (ell[-1] + extra), budget)
+        p_new = p + step[:, None] * towards
+        budget = budget - step
+        worst = min(worst, _min_over_tick(p, p_new))
+        p = p_new
+    return worst
+
+
+@st.composite
+def _graded_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, float]:
+    n = draw(st.integers(2, 7))
+    n_cls = draw(st.integers(1, 4))
+    caps = np.cumsum(draw(st.lists(st.floats(0.01, 0.2), min_size=n_cls, max_size=n_cls)))
+    ell = np.cumsum(draw(st.lists(st.floats(0.005, 0.3), min_size=n_cls, max_size=n_cls)))
+    params = ShieldParams(
+        dist_thr=draw(st.floats(0.1, 0.5)), range_error=draw(st.floats(0.0, 0.1)),
+        caps=tuple(float(c) for c in caps), stop_lengths=tuple(float(x) for x in ell),
+        memory=draw(st.integers(1, 6)),
+    )  # fmt: skip
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    scale = draw(st.floats(0.3, 3.0)) * float(params.free_ranges[-1])
+    p = rng.uniform(-scale, scale, size=(n, 3))
+    d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    assume(d_min > 1e-3 * scale)
+    if d_min < params.dist_thr:
+        p = p * (params.dist_thr / d_min)
+    return p, params, seed, draw(st.floats(0.1, 1.0))
+
+
+@given(_graded_scene(), st.floats(0.0, 0.3))
+def test_graded_worst_case_flock_never_closer_than_dist_thr(
+    scene: tuple[np.ndarray, ShieldParams, int, float], dropout: float
+) -> None:
+    """Readings within the bound, any dropouts, every drone at its worst (A2g): separation
+    holds, for any classes and memory."""
+    p, params, seed, frac = scene
+    worst = _graded_flight(p, params, np.random.default_rng(seed), 60, params.range_error,
+                           dropout, step_frac=frac)  # fmt: skip
+    assert worst >= params.dist_thr - 1e-9 * float(params.free_ranges[-1])
+
+
+_TWO = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2), stop_lengths=(0.1, 0.3),
+                    memory=3)  # fmt: skip
+
+
+def test_graded_readings_beyond_the_bound_break_the_guarantee() -> None:
+    """Two drones whose readings overstate the range by more than range_error collide."""
+    r0 = float(_TWO.free_ranges[-1]) - 0.06  # the top class only if read 0.06 m long
+    p = np.array([[0.0, 0.0, 0.0], [r0, 0.0, 0.0]])
+    held = _graded_flight(p, _TWO, np.random.default_rng(0), 40, 0.02, 0.0, signs=(1.0,),
+                          shortest=0.2)  # fmt: skip
+    assert held >= _TWO.dist_thr
+    broken = _graded_flight(p, _TWO, np.random.default_rng(0), 40, 0.07, 0.0, signs=(1.0,),
+                            shortest=0.2)  # fmt: skip
+    assert broken < _TWO.dist_thr - 0.03
+
+
+def test_graded_stop_longer_than_assumed_breaks_the_guarantee() -> None:
+    """Drones that fly 0.1 m more after a go than their class's stop length collide (A2g)."""
+    p = np.array([[0.0, 0.0, 0.0], [float(_TWO.free_ranges[-1]) + 1e-6, 0.0, 0.0]])
+    held = _graded_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, signs=(1.0,),
+                          shortest=0.2)  # fmt: skip
+    assert held >= _TWO.dist_thr
+    broken = _graded_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, extra=0.1,
+                            signs=(1.0,), shortest=0.2)  # fmt: skip
+    assert broken < _TWO.dist_thr - 0.05
+
+
+def test_graded_with_one_class_is_the_binary_rule() -> None:
+    binary = ShieldParams(dist_thr=0.3, range_error=0.05, speed_limit=0.5, braking_distance=0.1,
+                          tick=0.1, delay=0.1, max_step=0.2)  # fmt: skip
+    one = ShieldParams(dist_thr=0.3, range_error=0.05, caps=(0.2,),
+                       stop_lengths=(binary.stop_length,))  # fmt: skip
+    rng = np.random.default_rng(5)
+    r = rng.uniform(0.2, 1.5, size=(200, 4))
+    r[rng.random(r.shape) < 0.05] = np.nan
+    q = rng.normal(scale=0.2, size=(200, 3))
+    q_bin, stop_bin = shield_setpoint(r, q, binary)
+    q_one, stop_one, rec = shield_graded(r, q, np.zeros((200, 0), np.intp), one)
+    np.testing.assert_array_equal(q_one, q_bin)
+    np.testing.assert_array_equal(stop_one, stop_bin)
+    assert rec.shape == (200, 0)
+    assert 0 < stop_bin.sum() < 200
+
+
+def test_graded_picks_the_largest_affordable_cap() -> None:
+    # free ranges: 0.28 + 0.02 + (0.1, 0.3) + 0.3 = (0.7, 0.9) m
+    assert _TWO.free_ranges.tolist() == pytest.approx([0.7, 0.9])
+    r = np.array([[0.95, 2.0], [0.8, 2.0], [0.8, np.nan], [0.69, 2.0], [0.95, 2.0]])
+    q = np.array([[0.3, 0.4, 0.0]] * 4 + [[0.03, 0.0, 0.0]])
+    out, stopped, rec = shield_graded(r, q, np.zeros((5, 2), np.intp), _TWO)
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), [0.2, 0.05, 0.0, 0.0, 0.03])
+    np.testing.assert_allclose(out[0], [0.12, 0.16, 0.0])  # direction kept
+    assert stopped.tolist() == [False, False, True, True, False]
+    assert rec.tolist() == [[0, 2], [0, 1], [0, 0], [0, 0], [0, 1]]
+
+
+def test_graded_record_holds_the_high_class_for_memory_ticks() -> None:
+    """After one move of class 2 an agent that can afford only class 1 stays stopped until
+    the move leaves its last ``memory`` ticks (3), then crawls."""
+    far, near, q = np.array([[2.0]]), np.array([[0.8]]), np.full((1, 3), 0.2)
+    rec = np.zeros((1, 2), np.intp)
+    out, stopped, rec = shield_graded(far, q, rec, _TWO)
+    assert not stopped[0] and np.linalg.norm(out) == pytest.approx(0.2)
+    went = []
+    for _ in range(3):
+        out, stopped, rec = shield_graded(near, q, rec, _TWO)
+        went.append(float(np.linalg.norm(out)))
+    assert went == pytest.approx([0.0, 0.0, 0.05])
+
+
+@pytest.mark.parametrize(
+    ("over", "match"),
+    [
+        ({"caps": (0.1,)}, "together"),
+        ({"caps": (0.1, 0.2), "stop_lengths": (0.1,)}, "one length"),
+        ({"caps": (0.2, 0.1), "stop_lengths": (0.1, 0.2)}, "strictly increasing"),
+        ({"caps": (0.1, 0.2), "stop_lengths": (0.2, 0.2)}, "strictly increasing"),
+        ({"caps": (0.0,), "stop_lengths": (0.2,)}, "cap"),
+        ({"caps": (0.1,), "stop_lengths": (float("nan"),)}, "stop length"),
+        ({"memory": 0}, "memory"),
+        ({"caps": (), "stop_lengths": ()}, "non-empty"),
+    ],
+)
+def test_graded_params_are_validated(over: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        ShieldParams(**over)  # type: ignore[arg-type]
+
+
+def test_graded_inputs_are_checked() -> None:
+    with pytest.raises(ValueError, match="caps and stop_lengths"):
+        shield_graded(np.ones((2, 1)), np.zeros((2, 3)), np.zeros((2, 0), np.intp),
+                      ShieldParams())  # fmt: skip
+    with pytest.raises(ShapeError, match=r"\(2, 2\)"):
+        shield_graded(np.ones((2, 1)), np.zeros((2, 3)), np.zeros((2, 1), np.intp), _TWO)
+    with pytest.raises(ValueError, match=r"0 \.\. 2"):
+        shield_graded(np.ones((2, 1)), np.zeros((2, 3)), np.full((2, 2), 3, np.intp), _TWO)
+    with pytest.raises(ValueError, match="graded"):
+        _ = ShieldParams().free_ranges
+
+
+def test_agent_step_keeps_the_graded_record_in_the_state() -> None:
+    policy = AgentPolicy(layout=ChannelLayout(1), shield=_TWO)
+    obs = AgentObservation.build(0.0, [[0.8, 4.0], [3.0, 4.0]], np.zeros((2, 3)))
+    state = init_agent_state(2, 2, shield_memory=_TWO.memory)
+    assert state.shield_recent.shape == (2, 2)
+    dec, new = agent_step(state, obs, policy, np.random.default_rng(3))
+    lengths = np.linalg.norm(dec.setpoint, axis=1)
+    assert 0.0 < lengths[0] <= 0.05 and 0.0 < lengths[1] <= 0.2  # explorers, capped
+    assert new.shield_recent[:, -1].tolist() == [1, 1 if lengths[1] <= 0.05 else 2]
+    with pytest.raises(ShapeError, match="shield record"):
+        agent_step(init_agent_state(2, 2), obs, policy, np.random.default_rng(3))
+    np.testing.assert_array_equal(state.shield_recent, 0)  # the input state is untouched
