@@ -12,7 +12,10 @@ from dynamics.control_design import (
     braking_per_speed,
     closed_loop_report,
     closed_loop_statespace,
+    graded_stop_lengths,
+    hold_statespace,
     hover_statespace,
+    stop_path_per_step,
     velocity_peak_gain,
 )
 from dynamics.llc import init_llc_state
@@ -146,3 +149,77 @@ def test_velocity_peak_gain_bounds_the_nonlinear_speed() -> None:
         gain = velocity_peak_gain(P, LP, axis)
         assert peak <= 0.3 * gain * 1.01
         assert peak >= 0.3  # it reaches the set-point
+
+
+def _linear_path_after(seq: np.ndarray, axis: str, seconds: float) -> float:
+    """Path (m) from the start of the last tick of the displacement set-point sequence ``seq``
+    (m per tick, then zeros), linear hold loop stepped at 1 ms (not the 2 ms of the code)."""
+    dt, sub = 0.001, 58
+    sys = control.c2d(hold_statespace(P, LP, axis), dt, method="zoh")
+    phi, gam = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+    x, path = np.zeros(phi.shape[0]), 0.0
+    for k in range((len(seq) - 1) * sub + round(seconds / dt)):
+        tick = k // sub
+        if k % sub == 0:
+            x_sp = float(x[0]) + (float(seq[tick]) if tick < len(seq) else 0.0)
+        new = phi @ x + gam * x_sp
+        if tick >= len(seq) - 1:
+            path += 0.5 * (abs(x[1]) + abs(new[1])) * dt
+        x = new
+    return path
+
+
+def test_stop_path_per_step_bounds_a_linear_flight_by_superposition() -> None:
+    """A single step flies P[0] after its tick; random set-point sequences fly at most
+    ``sum_d |s_(k-d)| P[d]`` (the triangle inequality), and constant ones nearly that."""
+    p = stop_path_per_step(P, LP, "x", horizon=100.0)
+    assert np.all(np.diff(p) <= 0.0) and p[-1] >= 0.0
+    assert _linear_path_after(np.array([1.0]), "x", 100.0) == pytest.approx(p[0], rel=1e-3)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        seq = rng.uniform(-0.2, 0.2, size=40)
+        bound = float(np.sum(np.abs(seq[::-1]) * p[: len(seq)]))
+        assert _linear_path_after(seq, "x", 100.0) <= bound
+    steady = np.full(40, 0.1)
+    assert _linear_path_after(steady, "x", 100.0) >= 0.9 * float(np.sum(0.1 * p[:40]))
+
+
+def _graded_nonlinear_stop(dirs: np.ndarray, schedule: np.ndarray, seconds: float) -> np.ndarray:
+    """Path (m) of drones from hover flying, along ``dirs`` (D, 3), the set-point lengths of
+    ``schedule`` (T, D) (m, signed, one per tick), then zero set-points for ``seconds``; the
+    path counts from the start of tick T - 1 (the last non-zero one)."""
+    dt, tick_steps = 1.0 / 500.0, 29
+    q = hover_state(np.zeros_like(dirs), P)
+    llc = init_llc_state(q)
+    path = np.zeros(len(dirs))
+    n_set = schedule.shape[0]
+    for k in range(n_set + round(seconds / (tick_steps * dt))):
+        step = schedule[k] if k < n_set else np.zeros(len(dirs))
+        q_next, llc, rec = rollout(q, llc, q.pos + step[:, None] * dirs, None, tick_steps, dt,
+                                   P, LP)  # fmt: skip
+        if k >= n_set - 1:
+            pos = np.concatenate([q.pos[None], rec.pos_W])
+            path += np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
+        q = q_next
+    return path
+
+
+@pytest.mark.parametrize("caps", [(0.05, 0.1, 0.17), (0.05, 0.1, 0.2, 0.25)])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_graded_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
+    """A2g on the nonlinear model, 26 directions: 100 ticks at the top cap, then the memory
+    (10 ticks) at class c's cap, along (sign 1) or against (-1) the earlier flight, then the
+    stop: the path from the last move is within the linear L_c, and not far below it."""
+    memory = 10
+    ell = graded_stop_lengths(caps, memory)
+    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    n, m = len(caps), len(dirs)
+    schedule = np.concatenate([
+        np.full((100, n * m), caps[-1]),
+        sign * np.repeat(np.asarray(caps), m)[None].repeat(memory, axis=0),
+    ])  # fmt: skip
+    path = _graded_nonlinear_stop(np.tile(dirs, (n, 1)), schedule, 60.0).reshape(n, m)
+    worst = path.max(axis=1)
+    assert np.all(worst <= ell)
+    assert np.all(worst >= 0.3 * ell)  # the bound is not vacuous
