@@ -5,7 +5,8 @@ variant of :data:`analysis.studies.shield_cost.VARIANTS`, noiseless AERIAL-A sce
 A1 (reading error within ``range_error`` = 0: the scene's range model has no noise, bias,
 outliers or dropouts), A2 (speed within ``speed_limit`` and path after a non-zero set-point
 within ``stop_length``), A3 (at rest at the switch-on, pairs apart by at least dist_thr) and the
-conclusion (no sample below dist_thr, no contact).
+conclusion (no sample below dist_thr, no contact). The graded variants: A2g per own class
+(the path after a move within that class's stop length) and the conclusion.
 """
 
 from __future__ import annotations
@@ -16,7 +17,15 @@ import pytest
 from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import contact_summary
-from analysis.studies.shield_cost import VARIANTS, longest_stop_path, shield_cost, summarise
+from analysis.studies.shield_cost import (
+    GRADED,
+    VARIANTS,
+    longest_stop_path,
+    shield_cost,
+    stop_paths_by_class,
+    summarise,
+)
+from dynamics.control_design import graded_stop_lengths
 
 SEEDS = [0, 1, 2]
 
@@ -86,3 +95,57 @@ def test_study_pairs_the_seeds_and_reports_differences() -> None:
     assert "paired_diff_ci95" not in s["off"]["min_distance"]
     lo, hi = s["capped"]["max_speed"]["ci95"]
     assert lo <= s["capped"]["max_speed"]["mean"] <= hi
+
+
+def _graded_run(name: str):  # type: ignore[no-untyped-def]
+    over = {"flock.n_drones": 9, "timing.duration": 30.0, "shield.range_error": 0.0,
+            **VARIANTS[name]}  # fmt: skip
+    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    return cfg, simulate(cfg, seeds=SEEDS)
+
+
+@pytest.mark.parametrize("name", [g[0] for g in GRADED])
+def test_graded_variants_hold_a2g_per_class_in_flight(name: str) -> None:
+    cfg, run = _graded_run(name)
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.caps is not None and shield.stop_lengths is not None
+    after = run.times >= 0.0
+    for r in range(len(SEEDS)):
+        paths = stop_paths_by_class(run, r, shield.caps, shield.memory)
+        assert np.all(paths <= np.asarray(shield.stop_lengths))  # A2g, per own class
+    assert run.min_distance[:, after].min() >= shield.dist_thr
+    lengths = np.linalg.norm(run.setpoints[:, after], axis=-1)
+    assert lengths.max() <= shield.caps[-1] * (1 + 1e-9)  # the top cap holds
+
+
+def test_graded_stop_lengths_are_the_linear_bound_rounded_up() -> None:
+    """Each graded variant's stop lengths are at least the linear model's at its memory."""
+    for name, caps, lengths in GRADED:
+        memory = VARIANTS[name]["shield.memory"] if len(caps) > 1 else 1
+        ell = graded_stop_lengths(caps, memory)
+        assert np.all(np.asarray(lengths) >= ell), name
+        assert np.all(np.asarray(lengths) <= ell + 0.01), name
+
+
+def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
+    """An independent count: per drone, the own class from the last ``memory`` set-point
+    lengths, the path summed from each move to the next; and one class is the plain count."""
+    _, run = _graded_run("graded15")
+    caps, memory = (0.05, 0.15), int(VARIANTS["graded15"]["shield.memory"])
+    after = run.times >= 0.0
+    worst = np.zeros(2)
+    for i in range(run.positions.shape[2]):
+        pos = run.positions[0][after][:, i]
+        norm = np.linalg.norm(run.setpoints[0][after][:, i], axis=-1)
+        cls = [0 if x == 0.0 else (1 if x <= caps[0] * (1 + 1e-9) else 2) for x in norm]
+        path, own = 0.0, 0
+        for t in range(len(pos) - 1):
+            if norm[t] > 0.0:
+                path, own = 0.0, max(cls[max(0, t - memory + 1) : t + 1])
+            path += float(np.linalg.norm(pos[t + 1] - pos[t]))
+            if own:
+                worst[own - 1] = max(worst[own - 1], path)
+    assert worst.min() > 0.0
+    np.testing.assert_allclose(stop_paths_by_class(run, 0, caps, memory), worst, rtol=1e-9)
+    single = stop_paths_by_class(run, 0, (1.0,), 1)
+    assert single[0] == pytest.approx(longest_stop_path(run, 0), rel=1e-12)
