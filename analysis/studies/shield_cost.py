@@ -8,14 +8,15 @@ fastest drone (assumption A2's speed) and the longest path a drone flew after a 
 non-zero set-point until its next one (a conservative check of A2: a free tick whose chosen
 move was zero counts as a stop here; path from the logged positions, one sample per tick).
 
-Run ``python -m analysis.studies.shield_cost`` (10 seeds, the scenes of :data:`SCENES`); it
-prints one JSON document.
+Run ``python -m analysis.studies.shield_cost`` (10 seeds 0-9, the scenes of :data:`SCENES`;
+``... shield_cost FIRST LAST`` for the seeds FIRST..LAST); it prints one JSON document.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
@@ -45,12 +46,16 @@ GRADED_MEMORY: Final = 10
 
 #: Graded variants: (name, caps m, stop lengths m). The stop lengths are
 #: :func:`dynamics.control_design.graded_stop_lengths` of the caps at ``GRADED_MEMORY``,
-#: rounded up to 0.01 m; ``lin15`` is one class (the capped variant's cap, memory 1 in effect:
-#: one class has no record to keep) with the same linear bound, to tell the effect of the
-#: bound from that of the grading.
+#: rounded up to 0.01 m; ``lin12`` and ``lin15`` are one class (memory 1 in effect: one class
+#: has no record to keep), the binary rule with the linear bound, to tell the effect of the
+#: bound from that of the grading. ``graded12`` is the recommended one
+#: (``papers/formal_notes.md`` Section 5).
 GRADED: Final = (
+    ("lin12", (0.12,), (0.15,)),
     ("lin15", (0.15,), (0.19,)),
+    ("graded12", (0.05, 0.12), (0.11, 0.15)),
     ("graded15", (0.05, 0.15), (0.12, 0.19)),
+    ("graded17", (0.05, 0.1, 0.17), (0.13, 0.17, 0.22)),
     ("graded20", (0.05, 0.1, 0.2), (0.15, 0.19, 0.25)),
     ("graded25", (0.05, 0.15, 0.25), (0.18, 0.25, 0.32)),
 )
@@ -253,8 +258,10 @@ SCENES: Final = (
 
 def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
     """Every scene of :data:`SCENES` with every variant, summarised."""
-    report: dict[str, Any] = {"command": "python -m analysis.studies.shield_cost",
-                              "seeds": list(seeds)}  # fmt: skip
+    command = "python -m analysis.studies.shield_cost"
+    if list(seeds) != list(range(10)):
+        command += f" {min(seeds)} {max(seeds)}"
+    report: dict[str, Any] = {"command": command, "seeds": list(seeds)}
     for scene, n, duration, err in SCENES:
         key = f"{scene}, {n} drones, {duration or 'scenario'} s, range_error {err} m"
         rows = shield_cost(scene, seeds, n_drones=n, duration=duration, range_error=err)
@@ -263,4 +270,7 @@ def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(), indent=1))
+    if len(sys.argv) == 3:  # FIRST LAST: the seeds FIRST..LAST (a fresh set to confirm on)
+        print(json.dumps(main(tuple(range(int(sys.argv[1]), int(sys.argv[2]) + 1))), indent=1))
+    else:
+        print(json.dumps(main(), indent=1))

@@ -204,7 +204,7 @@ def _graded_nonlinear_stop(dirs: np.ndarray, schedule: np.ndarray, seconds: floa
     return path
 
 
-@pytest.mark.parametrize("caps", [(0.05, 0.1, 0.17), (0.05, 0.1, 0.2, 0.25)])
+@pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.17), (0.05, 0.1, 0.2, 0.25)])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_graded_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
     """A2g on the nonlinear model, 26 directions: 100 ticks at the top cap, then the memory
