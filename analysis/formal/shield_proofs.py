@@ -36,6 +36,12 @@ arithmetic is linear; z3 decides it within a resource limit (``rlimit``).
 Vacuity: :func:`shield_vacuity` checks that the assumptions of the step can all hold together
 with agent 0 going and moving (a model exists), and that dropping any one of them (A1, A2,
 A3 or the rule) lets z3 find a step that breaks the invariant or the separation.
+
+The graded rule (:func:`graded_separation`, :func:`graded_vacuity`): ``L`` is the top class's
+stop length ``L_n``; each agent also carries ``lam`` (stop length of its own class at its last
+go, m) and picks ``lam_go`` in ``[0, L_n]`` when it goes. A2 becomes A2g (path since the last
+go at most ``lam``), the rule ``reading >= dist_thr + e + lam_go + L_n``, the invariant's
+anchor bound ``R >= dist_thr + lam_0 + lam_j``.
 """
 
 from __future__ import annotations
@@ -59,8 +65,9 @@ __all__ = [
 ]
 
 #: z3 resource limit per solver call (``rlimit`` units). Measured with z3 5.5.0: the costliest
-#: call of the tests, the step for K = 14, spends 0.73 million units (``ShieldProof.resources``),
-#: K = 8 spends 0.21 million; the limit is 68 times the largest.
+#: call of the tests, the graded step for K = 14, spends 0.86 million units
+#: (``ShieldProof.resources``; the binary step for K = 14 0.73 million, K = 8 0.21 million);
+#: the limit is 58 times the largest.
 RLIMIT: Final = 50_000_000
 
 #: Names of the step's hypotheses, in words.

@@ -39,9 +39,10 @@ __all__ = [
 ]
 
 #: Memory of the graded variants, ticks (0.58 s at 17 Hz): the per-step paths of
-#: :func:`dynamics.control_design.stop_path_per_step` fall from 0.16 m/m at d = 0 to below
-#: 0.008 m/m by d = 8 (the fast modes); what is left is the velocity integrator's slow mode,
-#: which no practical memory removes, and it is charged at the top cap (``L_c``'s tail).
+#: :func:`dynamics.control_design.stop_path_per_step` (x and z combined) fall from 0.166 m/m
+#: at d = 0 to 0.0095 m/m at d = 9 (the fast modes have died out); what is left is the
+#: velocity integrator's slow mode (0.557 m/m of the 1.250 m/m total lies beyond d = 10, 0.490
+#: beyond d = 20), which no practical memory removes; it is charged at the top cap.
 GRADED_MEMORY: Final = 10
 
 #: Graded variants: (name, caps m, stop lengths m). The stop lengths are
