@@ -8,14 +8,15 @@ fastest drone (assumption A2's speed) and the longest path a drone flew after a 
 non-zero set-point until its next one (a conservative check of A2: a free tick whose chosen
 move was zero counts as a stop here; path from the logged positions, one sample per tick).
 
-Run ``python -m analysis.studies.shield_cost`` (10 seeds, the scenes of :data:`SCENES`); it
-prints one JSON document.
+Run ``python -m analysis.studies.shield_cost`` (10 seeds 0-9, the scenes of :data:`SCENES`;
+``... shield_cost FIRST LAST`` for the seeds FIRST..LAST); it prints one JSON document.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
@@ -27,14 +28,48 @@ from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 
-__all__ = ["SCENES", "VARIANTS", "longest_stop_path", "main", "shield_cost", "summarise"]
+__all__ = [
+    "SCENES",
+    "VARIANTS",
+    "longest_stop_path",
+    "main",
+    "shield_cost",
+    "stop_paths_by_class",
+    "summarise",
+]
+
+#: Memory of the graded variants, ticks (0.58 s at 17 Hz): the per-step paths of
+#: :func:`dynamics.control_design.stop_path_per_step` (x and z combined) fall from 0.166 m/m
+#: at d = 0 to 0.0095 m/m at d = 9 (the fast modes have died out); what is left is the
+#: velocity integrator's slow mode (0.557 m/m of the 1.250 m/m total lies beyond d = 10, 0.490
+#: beyond d = 20), which no practical memory removes; it is charged at the top cap.
+GRADED_MEMORY: Final = 10
+
+#: Graded variants: (name, caps m, stop lengths m). The stop lengths are
+#: :func:`dynamics.control_design.graded_stop_lengths` of the caps at ``GRADED_MEMORY``,
+#: rounded up to 0.01 m; ``lin12`` and ``lin15`` are one class (memory 1 in effect: one class
+#: has no record to keep), the binary rule with the linear bound, to tell the effect of the
+#: bound from that of the grading. ``graded12`` is the recommended one
+#: (``papers/formal_notes.md`` Section 5).
+GRADED: Final = (
+    ("lin12", (0.12,), (0.15,)),
+    ("lin15", (0.15,), (0.19,)),
+    ("graded12", (0.05, 0.12), (0.11, 0.15)),
+    ("graded15", (0.05, 0.15), (0.12, 0.19)),
+    ("graded17", (0.05, 0.1, 0.17), (0.13, 0.17, 0.22)),
+    ("graded20", (0.05, 0.1, 0.2), (0.15, 0.19, 0.25)),
+    ("graded25", (0.05, 0.15, 0.25), (0.18, 0.25, 0.32)),
+)
 
 #: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
 #: 0.431 m per m/s on x and y) times the speed limit, rounded up; the capped speed limit is
 #: the linear per-axis bound ``velocity_peak_gain * kp_pos * (max_step + 0.4 m/s * tick)``
-#: = 0.39 m/s rounded up; the fast one (1 m/s, the LLC's clip per axis) is only checked in
-#: flight.
+#: = 0.39 m/s rounded up (the largest gain, 1.130 on z; rounded up to 0.1 m/s, so that the
+#: bound evaluated at the rounded speed stays below it); the fast one (1 m/s, the LLC's clip
+#: per axis) is only checked in flight. ``cap20`` .. ``cap30`` apply the capped variant's
+#: derivation to ``max_step`` 0.2, 0.25 and 0.3 m: 0.53, 0.66, 0.78 m/s, rounded up to 0.6,
+#: 0.7, 0.8 m/s; braking 0.259, 0.302, 0.345 m, rounded up to 0.26, 0.31, 0.35 m.
 VARIANTS: Final[dict[str, dict[str, Any]]] = {
     "off": {},
     "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.5},
@@ -43,6 +78,28 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
         "shield.speed_limit": 0.4,
         "shield.braking_distance": 0.18,
         "shield.max_step": 0.15,
+    },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.speed_limit": speed,
+            "shield.braking_distance": braking,
+            "shield.max_step": step,
+        }
+        for name, step, speed, braking in (
+            ("cap20", 0.2, 0.6, 0.26),
+            ("cap25", 0.25, 0.7, 0.31),
+            ("cap30", 0.3, 0.8, 0.35),
+        )
+    },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.caps": caps,
+            "shield.stop_lengths": lengths,
+            "shield.memory": GRADED_MEMORY,
+        }
+        for name, caps, lengths in GRADED
     },
 }
 
@@ -74,14 +131,55 @@ def longest_stop_path(run: FlockRun, r: int) -> float:
     return worst
 
 
-def _run_row(run: FlockRun, r: int, settle: float) -> dict[str, float]:
-    s = run_summary(run, r, settle_window=settle)
+def stop_paths_by_class(
+    run: FlockRun, r: int, caps: Sequence[float], memory: int
+) -> NDArray[np.float64]:
+    """Longest path (m) a drone of run ``r`` flew from a tick with a non-zero set-point until
+    its next such tick (or the end), per own class of the graded shield at that tick.
+
+    The own class is recomputed from the logged set-points: each set-point's class is the
+    lowest c with ``|q| <= s_c (1 + 1e-9)`` (0 for zero), the own class at tick k the highest
+    of ticks ``k - memory + 1 .. k`` (ticks before the switch count as zero).
+
+    Returns
+    -------
+    (n,) float
+        Entry c - 1 for own class c; 0 where no tick had that class.
+    """
+    after = run.times >= 0.0
+    pos = run.positions[r][after]  # (T, N, 3)
+    norm = np.linalg.norm(run.setpoints[r][after], axis=-1)  # (T, N)
+    s = np.asarray(caps, dtype=np.float64)
+    cls = np.where(norm > 0.0, np.searchsorted(s * (1.0 + 1e-9), norm, side="left") + 1, 0)
+    pad = np.concatenate([np.zeros((memory - 1, cls.shape[1]), np.intp), cls])
+    own = np.max(np.lib.stride_tricks.sliding_window_view(pad, memory, axis=0), axis=-1)
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # (T-1, N)
+    worst = np.zeros(s.size)
+    for i in range(pos.shape[1]):
+        go = np.flatnonzero(norm[:-1, i] > 0.0)
+        if go.size == 0:
+            continue
+        cum = np.concatenate([[0.0], np.cumsum(step[:, i])])
+        path = cum[np.append(go[1:], step.shape[0])] - cum[go]
+        np.maximum.at(worst, np.minimum(own[go, i], s.size) - 1, path)
+    return worst
+
+
+def _run_row(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float]:
+    s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
     row = {k: float(s[k]) for k in _FIELDS}
     after = run.times >= 0.0
     sp = run.setpoints[r][after]
     row["zero_setpoint_fraction"] = float(np.mean(np.all(sp == 0.0, axis=-1)))
     row["max_speed"] = float(np.linalg.norm(run.velocities[r][after], axis=-1).max())
     row["longest_stop_path"] = longest_stop_path(run, r)
+    sh = cfg.shield
+    if sh.enabled and sh.caps is not None and sh.stop_lengths is not None:
+        paths = stop_paths_by_class(run, r, sh.caps, sh.memory)
+        for c, path in enumerate(paths, start=1):
+            row[f"stop_path_class{c}"] = float(path)
+        # A2g in flight: <= 0 when every class's longest path is within its stop length
+        row["a2g_excess"] = float(np.max(paths - np.asarray(sh.stop_lengths)))
     return row
 
 
@@ -118,8 +216,7 @@ def shield_cost(
     for name, overrides in variants.items():
         cfg = apply_overrides(base, dict(overrides))
         run = simulate(cfg, seeds=list(seeds))
-        settle = cfg.metrics.settle_window
-        out[name] = [{"seed": float(s), **_run_row(run, r, settle)} for r, s in enumerate(seeds)]
+        out[name] = [{"seed": float(s), **_run_row(run, r, cfg)} for r, s in enumerate(seeds)]
     return out
 
 
@@ -132,7 +229,7 @@ def _ci(x: NDArray[np.float64]) -> list[float]:
 
 def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
     """Mean, 95 % t-interval over seeds and worst seed of each figure; paired differences
-    against ``"off"`` where it is present."""
+    against ``"off"`` where it is present (for the figures it has)."""
     out: dict[str, Any] = {}
     for name, runs in rows.items():
         fig: dict[str, Any] = {}
@@ -144,7 +241,7 @@ def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
             k = int(np.argmin(x) if low else np.argmax(x))
             fig[key] = {"mean": float(x.mean()), "ci95": _ci(x),
                         "worst": float(x[k]), "worst_seed": int(runs[k]["seed"])}  # fmt: skip
-            if name != "off" and "off" in rows:
+            if name != "off" and "off" in rows and key in rows["off"][0]:
                 d = x - np.array([r[key] for r in rows["off"]])
                 fig[key]["paired_diff_ci95"] = _ci(d)
         out[name] = fig
@@ -162,8 +259,10 @@ SCENES: Final = (
 
 def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
     """Every scene of :data:`SCENES` with every variant, summarised."""
-    report: dict[str, Any] = {"command": "python -m analysis.studies.shield_cost",
-                              "seeds": list(seeds)}  # fmt: skip
+    command = "python -m analysis.studies.shield_cost"
+    if list(seeds) != list(range(10)):
+        command += f" {min(seeds)} {max(seeds)}"
+    report: dict[str, Any] = {"command": command, "seeds": list(seeds)}
     for scene, n, duration, err in SCENES:
         key = f"{scene}, {n} drones, {duration or 'scenario'} s, range_error {err} m"
         rows = shield_cost(scene, seeds, n_drones=n, duration=duration, range_error=err)
@@ -172,4 +271,7 @@ def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(), indent=1))
+    if len(sys.argv) == 3:  # FIRST LAST: the seeds FIRST..LAST (a fresh set to confirm on)
+        print(json.dumps(main(tuple(range(int(sys.argv[1]), int(sys.argv[2]) + 1))), indent=1))
+    else:
+        print(json.dumps(main(), indent=1))
