@@ -216,6 +216,7 @@ def braking_per_speed(
 def stop_path_per_step(
     params: CrazyflieParams | None = None, llc_params: LLCParams | None = None,
     axis: str = "x", *, tick: float = 0.058, dt: float = 0.002, horizon: float = 300.0,
+    reset_integrator: bool = False,
 ) -> FloatArray:  # fmt: skip
     """Path flown from a tick on per metre of a set-point issued d ticks earlier, linear model.
 
@@ -227,6 +228,22 @@ def stop_path_per_step(
     set-points are zero flies at most ``sum_d |s_(k-d)| P[d]`` along the axis (triangle
     inequality): the linear bound behind assumption A2g. Zero-order hold at ``dt``, set-point
     re-sampled every ``round(tick / dt)`` steps.
+
+    With ``reset_integrator`` the stop also zeroes the channel's velocity integrator at the
+    start of every stopped tick (``ShieldParams.reset_on_stop``): entry d is then the path
+    of tick d under the plain loop (ticks 1 .. d are moves of zero length, no reset) plus the
+    path from tick d + 1 on with a reset at every tick (:func:`_reset_hold_paths`). The loop is
+    then linear but not time-invariant; the sum bounds histories whose moves all come after
+    the last stop before them (checked for other histories by the tests).
+
+    Parameters
+    ----------
+    axis : str
+        ``"x"``, ``"y"`` or ``"z"``.
+    tick, dt, horizon : float
+        Decision tick, integration step and horizon, s.
+    reset_integrator : bool
+        The stop resets the velocity integrator (see above).
 
     Returns
     -------
@@ -247,19 +264,51 @@ def stop_path_per_step(
     state, x_sp = np.zeros(phi.shape[0]), 1.0
     speed = np.empty(n + 1)
     speed[0] = 0.0
+    at_tick = []  # state at the start of every tick
     for k in range(n):
-        if k % sub == 0 and k > 0:
-            x_sp = float(state[0])
+        if k % sub == 0:
+            if k > 0:
+                x_sp = float(state[0])
+            at_tick.append(state)
         state = phi @ state + gam * x_sp
         speed[k + 1] = abs(state[1])
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
     starts = np.arange(0, n, sub)
-    return np.asarray(cum[-1] - cum[starts], dtype=np.float64)
+    if not reset_integrator:
+        return np.asarray(cum[-1] - cum[starts], dtype=np.float64)
+    first = cum[np.minimum(starts + sub, n)] - cum[starts]  # tick d itself, no reset yet
+    after = np.stack([*at_tick[1:], state], axis=1)  # (states, ticks): start of tick d + 1
+    hold = _reset_hold_paths(phi, gam, after, sub, round(min(horizon, 20.0) / dt), dt)
+    return np.asarray(first + hold, dtype=np.float64)
+
+
+def _reset_hold_paths(
+    phi: FloatArray, gam: FloatArray, states: FloatArray, sub: int, n: int, dt: float
+) -> FloatArray:
+    """Path (integral of ``|v|``, trapezoid rule) of each column of ``states`` under the stop
+    with the integrator (last state) zeroed at the start of every tick, over ``n`` steps.
+
+    With the resets the tick map's largest eigenvalue apart from the position's 1 (which no
+    velocity sees) is 0.69 on x and y and 0.41 on z for the default gains, so 20 s (345
+    ticks) leave less than 1e-50 of the initial state.
+    """
+    x = np.array(states, dtype=np.float64)
+    path = np.zeros(x.shape[1])
+    x_sp = x[0].copy()
+    for k in range(n):
+        if k % sub == 0:
+            x[-1] = 0.0
+            x_sp = x[0].copy()
+        v0 = np.abs(x[1])
+        x = phi @ x + np.outer(gam, x_sp)
+        path += 0.5 * (v0 + np.abs(x[1])) * dt
+    return path
 
 
 def graded_stop_lengths(
     caps: tuple[float, ...], memory: int, params: CrazyflieParams | None = None,
     llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
+    reset_on_stop: bool = False,
 ) -> FloatArray:  # fmt: skip
     """Linear-model stop lengths ``L_c`` of the graded shield (assumption A2g), m.
 
@@ -279,6 +328,10 @@ def graded_stop_lengths(
         ``s_1 < ... < s_n``, m.
     memory : int
         m, ticks, >= 1.
+    reset_on_stop : bool
+        The stop zeroes the horizontal velocity integrators (``ShieldParams.reset_on_stop``):
+        ``P_x`` and ``P_y`` from :func:`stop_path_per_step` with ``reset_integrator``; the
+        vertical integrator (the hover trim) is kept, so ``P_z`` is the plain one.
 
     Returns
     -------
@@ -292,8 +345,11 @@ def graded_stop_lengths(
     """
     if memory < 1:
         raise ValueError(f"memory must be >= 1 ticks, got {memory!r}")
-    px, py, pz = (stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon)
-                  for a in ("x", "y", "z"))  # fmt: skip
+    px, py, pz = (
+        stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon,
+                           reset_integrator=reset_on_stop and a != "z")
+        for a in ("x", "y", "z")
+    )  # fmt: skip
     same = np.allclose(px, py, rtol=1e-12, atol=0.0)
     p = np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2)
     head, tail = float(p[:memory].sum()), float(p[memory:].sum())

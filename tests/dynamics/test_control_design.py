@@ -184,10 +184,13 @@ def test_stop_path_per_step_bounds_a_linear_flight_by_superposition() -> None:
     assert _linear_path_after(steady, "x", 100.0) >= 0.9 * float(np.sum(0.1 * p[:40]))
 
 
-def _graded_nonlinear_stop(dirs: np.ndarray, schedule: np.ndarray, seconds: float) -> np.ndarray:
+def _graded_nonlinear_stop(
+    dirs: np.ndarray, schedule: np.ndarray, seconds: float, reset: bool = False
+) -> np.ndarray:
     """Path (m) of drones from hover flying, along ``dirs`` (D, 3), the set-point lengths of
     ``schedule`` (T, D) (m, signed, one per tick), then zero set-points for ``seconds``; the
-    path counts from the start of tick T - 1 (the last non-zero one)."""
+    path counts from the start of tick T - 1 (the last non-zero one). ``reset``: every stopped
+    tick starts with the horizontal velocity integrators zeroed."""
     dt, tick_steps = 1.0 / 500.0, 29
     q = hover_state(np.zeros_like(dirs), P)
     llc = init_llc_state(q)
@@ -195,6 +198,10 @@ def _graded_nonlinear_stop(dirs: np.ndarray, schedule: np.ndarray, seconds: floa
     n_set = schedule.shape[0]
     for k in range(n_set + round(seconds / (tick_steps * dt))):
         step = schedule[k] if k < n_set else np.zeros(len(dirs))
+        if reset and k >= n_set:
+            vel_int = llc.vel_int.copy()
+            vel_int[..., :2] = 0.0
+            llc = dataclasses.replace(llc, vel_int=vel_int)
         q_next, llc, rec = rollout(q, llc, q.pos + step[:, None] * dirs, None, tick_steps, dt,
                                    P, LP)  # fmt: skip
         if k >= n_set - 1:
@@ -221,5 +228,106 @@ def test_graded_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], s
     ])  # fmt: skip
     path = _graded_nonlinear_stop(np.tile(dirs, (n, 1)), schedule, 60.0).reshape(n, m)
     worst = path.max(axis=1)
+    assert np.all(worst <= ell)
+    assert np.all(worst >= 0.3 * ell)  # the bound is not vacuous
+
+
+def _pattern_paths(stops: np.ndarray, hold: float = 20.0) -> np.ndarray:
+    """Linear x channel, from rest: the path from the start of the last tick T - 1 on of a unit
+    set-point issued at tick d (entry d; 0 where tick d is a stop), when ticks with
+    ``stops`` (T,) set and every tick from T on are stops that zero the velocity integrator.
+    All unit responses at once, one column each, simulated tick by tick (independent of
+    :func:`stop_path_per_step`'s two-stage computation)."""
+    dt, sub = 0.002, 29
+    sysd = control.c2d(hold_statespace(P, LP, "x"), dt, method="zoh")
+    phi, gam = np.asarray(sysd.A), np.asarray(sysd.B)[:, 0]
+    n_ticks = len(stops)
+    x = np.zeros((phi.shape[0], n_ticks))
+    path = np.zeros(n_ticks)
+    for j in range(n_ticks + round(hold / (sub * dt))):
+        stop = j >= n_ticks or bool(stops[j])
+        if stop:
+            x[-1] = 0.0
+        x_sp = x[0].copy()
+        if not stop:
+            x_sp[j] += 1.0
+        for _ in range(sub):
+            v0 = np.abs(x[1])
+            x = phi @ x + np.outer(gam, x_sp)
+            if j >= n_ticks - 1:
+                path += 0.5 * (v0 + np.abs(x[1])) * dt
+    return np.where(stops, 0.0, path)
+
+
+@pytest.fixture(scope="module")
+def reset_paths() -> np.ndarray:
+    return stop_path_per_step(P, LP, "x", reset_integrator=True)
+
+
+def test_reset_per_step_paths_agree_with_an_independent_simulation(
+    reset_paths: np.ndarray,
+) -> None:
+    """With moves up to the last tick the per-step paths are the tick-by-tick simulation's."""
+    direct = _pattern_paths(np.zeros(30, dtype=bool))[::-1]  # entry d: issued d ticks earlier
+    assert np.allclose(direct, reset_paths[:30], rtol=1e-6, atol=1e-12)
+
+
+def test_reset_on_stop_removes_the_integrator_tail(reset_paths: np.ndarray) -> None:
+    """The slow mode the stop leaves without a reset (0.43 m/m beyond d = 10 on x) is gone:
+    beyond d = 10 the reset stop flies less than a tenth of it; the first ticks differ little
+    (the reset does not act before the first stopped tick)."""
+    plain = stop_path_per_step(P, LP, "x")
+    assert reset_paths[10:].sum() < 0.1 * plain[10:].sum()
+    assert reset_paths[0] >= 0.9 * plain[0]
+
+
+def test_reset_bound_holds_with_stops_between_the_moves(reset_paths: np.ndarray) -> None:
+    """A2g with the reset for histories the per-step sum does not cover: random stops (with
+    their resets) between the moves. Per stop pattern the worst path is ``sum_d cap_d
+    P_pattern[d]`` (every move at its cap, signs matched); it stays within the bound from
+    :func:`stop_path_per_step` for the graded caps (0.05, 0.12) m, memory 10."""
+    rng = np.random.default_rng(11)
+    caps, memory, n_ticks = (0.05, 0.12), 10, 40
+    head, tail = reset_paths[:memory].sum(), reset_paths[memory:].sum()
+    for trial in range(12):
+        stops = rng.random(n_ticks) < rng.uniform(0.05, 0.6)
+        stops[-1] = False  # the last move
+        per_d = _pattern_paths(stops)[::-1]
+        for cap in caps:
+            cap_d = np.where(np.arange(n_ticks) < memory, cap, caps[-1])
+            assert np.sum(cap_d * per_d) <= cap * head + caps[-1] * tail, (trial, stops)
+
+
+def test_graded_stop_lengths_with_reset_keep_the_vertical_integrator() -> None:
+    """With ``reset_on_stop`` only x and y change: the bound lies between the plain one and
+    the one with z reset as well."""
+    caps = (0.05, 0.12)
+    plain = graded_stop_lengths(caps, 10, P, LP)
+    reset = graded_stop_lengths(caps, 10, P, LP, reset_on_stop=True)
+    px = stop_path_per_step(P, LP, "x", reset_integrator=True)
+    pz = stop_path_per_step(P, LP, "z", reset_integrator=True)
+    p_all = np.hypot(px, pz)
+    all_reset = np.asarray(caps) * p_all[:10].sum() + caps[-1] * p_all[10:].sum()
+    assert np.all(all_reset < reset) and np.all(reset < plain)
+
+
+@pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.16)])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
+    """A2g with the reset on the nonlinear model, as the test without it: 26 directions, 100
+    ticks at the top cap, 10 at class c's cap along or against, then the stop zeroing the
+    horizontal integrators every tick: the path is within the linear L_c, and not far below."""
+    memory = 10
+    ell = graded_stop_lengths(caps, memory, reset_on_stop=True)
+    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    n, m = len(caps), len(dirs)
+    schedule = np.concatenate([
+        np.full((100, n * m), caps[-1]),
+        sign * np.repeat(np.asarray(caps), m)[None].repeat(memory, axis=0),
+    ])  # fmt: skip
+    path = _graded_nonlinear_stop(np.tile(dirs, (n, 1)), schedule, 60.0, reset=True)
+    worst = path.reshape(n, m).max(axis=1)
+    print("reset", caps, sign, np.round(worst, 4), np.round(ell, 4))
     assert np.all(worst <= ell)
     assert np.all(worst >= 0.3 * ell)  # the bound is not vacuous
