@@ -557,6 +557,10 @@ class ShieldSection:
         Graded rule: the classes' stop lengths, m, strictly increasing (assumption A2g).
     memory : int
         Graded rule: ticks of set-points that make up an agent's own class, >= 1.
+    reset_on_stop : bool
+        A stopped agent's LLC zeroes its horizontal velocity integrator at every stopped tick
+        (:class:`ephemeral.agent.ShieldParams`); the stop lengths must then come from the
+        bound with the reset.
     """
 
     enabled: bool = False
@@ -568,11 +572,12 @@ class ShieldSection:
     caps: tuple[float, ...] | None = None
     stop_lengths: tuple[float, ...] | None = None
     memory: int = 1
+    reset_on_stop: bool = False
 
     def __post_init__(self) -> None:
         try:
             self.params(dist_thr=1.0, tick=1.0)
-        except ValueError as exc:
+        except (TypeError, ValueError) as exc:
             raise ConfigError(f"shield: {exc}") from None
 
     def params(self, dist_thr: float, tick: float) -> ShieldParams:
@@ -581,7 +586,7 @@ class ShieldSection:
             dist_thr=dist_thr, range_error=self.range_error, speed_limit=self.speed_limit,
             braking_distance=self.braking_distance, tick=tick, delay=self.delay,
             max_step=self.max_step, caps=self.caps, stop_lengths=self.stop_lengths,
-            memory=self.memory,
+            memory=self.memory, reset_on_stop=self.reset_on_stop,
         )
 
 

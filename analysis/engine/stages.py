@@ -79,6 +79,7 @@ __all__ = [
     "hover_command",
     "odometry",
     "physics",
+    "reset_stopped",
     "sense",
     "switch_on",
 ]
@@ -403,14 +404,49 @@ def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadS
     return ImuTrack(imu_state, dr, imu.calib_acc, imu.calib_gyr, flow)
 
 
+def reset_stopped(ctx: LoopContext, llc: LLCState, command: Command) -> LLCState:
+    """The LLC state with the horizontal velocity integrators of the stopped agents zeroed.
+
+    Only with a shield whose ``reset_on_stop`` is set (``ShieldParams``); otherwise, and on
+    ticks without a decision (the hover), ``llc`` itself is returned. The vertical integrator
+    (the hover trim) is kept.
+
+    Parameters
+    ----------
+    ctx : LoopContext
+    llc : LLCState
+        ``vel_int`` (R, N, 3), m.
+    command : Command
+        This tick's command; its decision's ``stopped`` is (B,) with B = R N.
+
+    Returns
+    -------
+    LLCState
+        A new state when an integrator is reset; the input is not modified.
+    """
+    shield = ctx.policy.shield
+    decision = command.decision
+    if shield is None or not shield.reset_on_stop or decision is None:
+        return llc
+    if decision.stopped is None or not decision.stopped.any():
+        return llc
+    stopped = decision.stopped.reshape(ctx.n_runs, ctx.n_drones)
+    vel_int = llc.vel_int.copy()
+    vel_int[..., :2] = np.where(stopped[..., None], 0.0, vel_int[..., :2])
+    return LLCState(vel_int, llc.yaw_sp)
+
+
 def physics(
     ctx: LoopContext, ls: LoopState, command: Command, hovering: bool, t: float
 ) -> LoopState:
     """Hold the command for the tick's physics sub-steps (from time ``t``, s); drones that
-    reach the ground crash and stay there; the IMU measures the block."""
+    reach the ground crash and stay there; the IMU measures the block. A stopped agent's
+    horizontal velocity integrator is zeroed first when the shield asks for it
+    (:func:`reset_stopped`)."""
     cfg = ctx.cfg
     quad, llc, rec = rollout(
-        ls.quad, ls.llc, command.pos_W, command.vel_W, ctx.sub, ctx.dt, cfg.vehicle, cfg.llc,
+        ls.quad, reset_stopped(ctx, ls.llc, command), command.pos_W, command.vel_W, ctx.sub,
+        ctx.dt, cfg.vehicle, cfg.llc,
         backend=ctx.backend,
     )
     ground, quad = apply_ground(ls.ground, quad, rec.pos_W, t_start=t, dt=ctx.dt)

@@ -116,6 +116,14 @@ class ShieldParams:
         Graded rule: ``L_1 < ... < L_n``, m, >= 0, one per cap (assumption A2g).
     memory : int
         Graded rule: m, ticks (>= 1) of set-points that make up an agent's own class.
+    reset_on_stop : bool
+        Whether a stopped agent's low-level controller zeroes its horizontal velocity
+        integrator at every stopped tick (as a Crazyflie controller reset does; the vertical
+        one, which holds the hover trim, is kept). The shield only reports the stops
+        (``AgentDecision.stopped``); the loop that feeds the controller applies the reset.
+        It shortens the stop, so it changes the bounds the stop lengths must come from
+        (:func:`dynamics.control_design.graded_stop_lengths` with ``reset_on_stop``).
+        Default False: no reset.
 
     Examples
     --------
@@ -135,8 +143,11 @@ class ShieldParams:
     caps: tuple[float, ...] | None = None
     stop_lengths: tuple[float, ...] | None = None
     memory: int = 1
+    reset_on_stop: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.reset_on_stop, bool | np.bool_):
+            raise TypeError(f"reset_on_stop must be a bool, got {self.reset_on_stop!r}")
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")
         _finite_at_least("range_error", self.range_error, 0.0, False, "m")
         _finite_at_least("speed_limit", self.speed_limit, 0.0, True, "m/s")

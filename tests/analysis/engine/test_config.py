@@ -152,3 +152,12 @@ def test_shield_section_builds_the_policy_shield() -> None:
 def test_shield_section_rejects_bad_bounds() -> None:
     with pytest.raises(ConfigError, match="speed_limit"):
         apply_overrides(SimConfig(), {"shield.speed_limit": 0.0})
+
+
+def test_shield_section_carries_reset_on_stop() -> None:
+    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.reset_on_stop": True})
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.reset_on_stop
+    assert SimConfig().shield.reset_on_stop is False
+    with pytest.raises(ConfigError, match="reset_on_stop"):
+        apply_overrides(SimConfig(), {"shield.reset_on_stop": "yes"})

@@ -419,3 +419,17 @@ def test_agent_step_keeps_the_graded_record_in_the_state() -> None:
     with pytest.raises(ShapeError, match="shield record"):
         agent_step(init_agent_state(2, 2), obs, policy, np.random.default_rng(3))
     np.testing.assert_array_equal(state.shield_recent, 0)  # the input state is untouched
+
+
+def test_reset_on_stop_must_be_a_bool_and_changes_no_rule() -> None:
+    with pytest.raises(TypeError, match="reset_on_stop must be a bool"):
+        ShieldParams(reset_on_stop=1)  # type: ignore[arg-type]
+    # the flag is for the loop that feeds the controller: the shield's decisions are the same
+    rng = np.random.default_rng(3)
+    ranges, q = rng.uniform(0.3, 1.2, (50, 4)), rng.uniform(-0.2, 0.2, (50, 3))
+    rec = rng.integers(0, 3, (50, 9))
+    kw = {"range_error": 0.0, "caps": (0.05, 0.12), "stop_lengths": (0.06, 0.11), "memory": 10}
+    plain = shield_graded(ranges, q, rec, ShieldParams(**kw))  # type: ignore[arg-type]
+    reset = shield_graded(ranges, q, rec, ShieldParams(**kw, reset_on_stop=True))  # type: ignore[arg-type]
+    assert all(np.array_equal(a, b) for a, b in zip(plain, reset, strict=True))
+    assert plain[1].any() and not plain[1].all()  # some agents stop, some go

@@ -1,0 +1,59 @@
+"""The loop's stages: the integrator reset that a stopping shield asks for."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from analysis.engine.config import SimConfig, apply_overrides
+from analysis.engine.loop import loop_context
+from analysis.engine.stages import Command, reset_stopped
+from dynamics.llc import LLCState
+from ephemeral.agent.state import AgentDecision
+
+
+def _command(stopped: np.ndarray | None) -> Command:
+    b = 6
+    decision = AgentDecision(
+        setpoint=np.zeros((b, 3)), explored=np.zeros(b, bool), index=np.zeros(b, np.intp),
+        ready=np.ones(b, bool), written=np.zeros(b, bool), cost=np.zeros(b),
+        active=np.ones(b, bool), stopped=stopped,
+    )  # fmt: skip
+    return Command(pos_W=np.zeros((2, 3, 3)), vel_W=None, setpoint_O=np.zeros((2, 3, 3)),
+                   decision=decision)  # fmt: skip
+
+
+def _ctx(reset: bool):  # type: ignore[no-untyped-def]
+    over = {"flock.n_drones": 3, "shield.enabled": True, "shield.reset_on_stop": reset}
+    return loop_context(apply_overrides(SimConfig(), over), seeds=[0, 1])
+
+
+@pytest.fixture()
+def llc() -> LLCState:
+    rng = np.random.default_rng(5)
+    return LLCState(rng.uniform(-0.1, 0.1, (2, 3, 3)), rng.uniform(-1.0, 1.0, (2, 3)))
+
+
+def test_reset_zeroes_only_the_stopped_agents_horizontal_integrators(llc: LLCState) -> None:
+    stopped = np.array([True, False, False, False, True, True])  # agent b = run * 3 + drone
+    before = llc.vel_int.copy()
+    out = reset_stopped(_ctx(True), llc, _command(stopped))
+    mask = stopped.reshape(2, 3)
+    assert np.all(out.vel_int[mask][:, :2] == 0.0)
+    assert np.array_equal(out.vel_int[~mask], before[~mask])  # free agents untouched
+    assert np.array_equal(out.vel_int[..., 2], before[..., 2])  # the hover trim is kept
+    assert np.array_equal(out.yaw_sp, llc.yaw_sp)
+    assert np.array_equal(llc.vel_int, before)  # the input is not modified
+
+
+def test_no_reset_without_the_option_or_a_decision(llc: LLCState) -> None:
+    stopped = np.ones(6, bool)
+    assert reset_stopped(_ctx(False), llc, _command(stopped)) is llc
+    ctx = _ctx(True)
+    assert reset_stopped(ctx, llc, _command(None)) is llc
+    assert reset_stopped(ctx, llc, dataclasses.replace(_command(stopped), decision=None)) is llc
+    off = loop_context(SimConfig(), seeds=[0, 1])  # no shield at all
+    zeros = LLCState.zeros((2, off.n_drones))
+    assert reset_stopped(off, zeros, _command(stopped)) is zeros
