@@ -29,6 +29,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 
 __all__ = [
+    "GRADED_RESET",
     "SCENES",
     "VARIANTS",
     "longest_stop_path",
@@ -61,6 +62,16 @@ GRADED: Final = (
     ("graded25", (0.05, 0.15, 0.25), (0.18, 0.25, 0.32)),
 )
 
+#: Graded variants whose stop also zeroes the horizontal velocity integrators
+#: (``shield.reset_on_stop``): (name, caps m, stop lengths m), the stop lengths
+#: :func:`dynamics.control_design.graded_stop_lengths` with ``reset_on_stop`` at
+#: ``GRADED_MEMORY``, rounded up to 0.01 m (0.0585, 0.1064 m for graded12's caps; 0.0666,
+#: 0.1008, 0.1418 m). ``graded12r`` has graded12's caps; ``graded16r`` larger caps at
+#: graded12's top free range (``dist_thr + 2 L_n``, L_n = 0.15 m).
+GRADED_RESET: Final = (
+    ("graded12r", (0.05, 0.12), (0.06, 0.11)),
+    ("graded16r", (0.05, 0.1, 0.16), (0.07, 0.11, 0.15)),
+)
 #: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
 #: 0.431 m per m/s on x and y) times the speed limit, rounded up; the capped speed limit is
@@ -100,6 +111,16 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
             "shield.memory": GRADED_MEMORY,
         }
         for name, caps, lengths in GRADED
+    },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.caps": caps,
+            "shield.stop_lengths": lengths,
+            "shield.memory": GRADED_MEMORY,
+            "shield.reset_on_stop": True,
+        }
+        for name, caps, lengths in GRADED_RESET
     },
 }
 

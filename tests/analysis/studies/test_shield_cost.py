@@ -19,6 +19,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import contact_summary
 from analysis.studies.shield_cost import (
     GRADED,
+    GRADED_RESET,
     VARIANTS,
     longest_stop_path,
     shield_cost,
@@ -104,7 +105,7 @@ def _graded_run(name: str):  # type: ignore[no-untyped-def]
     return cfg, simulate(cfg, seeds=SEEDS)
 
 
-@pytest.mark.parametrize("name", [g[0] for g in GRADED])
+@pytest.mark.parametrize("name", [g[0] for g in (*GRADED, *GRADED_RESET)])
 def test_graded_variants_hold_a2g_per_class_in_flight(name: str) -> None:
     cfg, run = _graded_run(name)
     shield = cfg.agent_policy().shield
@@ -125,6 +126,33 @@ def test_graded_stop_lengths_are_the_linear_bound_rounded_up() -> None:
         ell = graded_stop_lengths(caps, memory)
         assert np.all(np.asarray(lengths) >= ell), name
         assert np.all(np.asarray(lengths) <= ell + 0.01), name
+
+
+def test_reset_variants_stop_lengths_are_the_reset_bound_rounded_up() -> None:
+    """The variants with ``reset_on_stop`` use the bound with the reset (below the plain one)."""
+    for name, caps, lengths in GRADED_RESET:
+        assert VARIANTS[name]["shield.reset_on_stop"] is True
+        ell = graded_stop_lengths(caps, VARIANTS[name]["shield.memory"], reset_on_stop=True)
+        assert np.all(np.asarray(lengths) >= ell), name
+        assert np.all(np.asarray(lengths) <= ell + 0.01), name
+
+
+def test_reset_variant_resets_in_flight() -> None:
+    """The option reaches the LLC: the flight equals the same shield's without the reset until
+    a pair first comes within the top free range (no stop is possible before: noiseless
+    ranges), and differs afterwards (AERIAL-A, 15 drones, seed 1: its pairs come that close)."""
+    over = {"flock.n_drones": 15, "timing.duration": 60.0, "shield.range_error": 0.0,
+            **VARIANTS["graded12r"]}  # fmt: skip
+    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    run = simulate(cfg, seeds=[1])
+    plain = simulate(apply_overrides(cfg, {"shield.reset_on_stop": False}), seeds=[1])
+    shield = cfg.agent_policy().shield
+    assert shield is not None
+    close = np.flatnonzero(plain.min_distance[0] < shield.free_ranges[-1])
+    assert close.size > 0
+    first = int(close[0])
+    assert np.array_equal(run.positions[0][: first + 1], plain.positions[0][: first + 1])
+    assert not np.array_equal(run.positions[0], plain.positions[0])
 
 
 def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
