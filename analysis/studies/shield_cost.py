@@ -248,9 +248,12 @@ def _ci(x: NDArray[np.float64]) -> list[float]:
     return [float(x.mean() - half), float(x.mean() + half)]
 
 
-def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
+def summarise(
+    rows: dict[str, list[dict[str, float]]], also: Sequence[str] = ()
+) -> dict[str, Any]:
     """Mean, 95 % t-interval over seeds and worst seed of each figure; paired differences
-    against ``"off"`` where it is present (for the figures it has)."""
+    against ``"off"`` where it is present (for the figures it has), and against each variant
+    of ``also`` (key ``paired_diff_vs_<name>_ci95``, the same seeds in the same order)."""
     out: dict[str, Any] = {}
     for name, runs in rows.items():
         fig: dict[str, Any] = {}
@@ -265,6 +268,10 @@ def summarise(rows: dict[str, list[dict[str, float]]]) -> dict[str, Any]:
             if name != "off" and "off" in rows and key in rows["off"][0]:
                 d = x - np.array([r[key] for r in rows["off"]])
                 fig[key]["paired_diff_ci95"] = _ci(d)
+            for ref in also:
+                if name != ref and ref in rows and key in rows[ref][0]:
+                    d = x - np.array([r[key] for r in rows[ref]])
+                    fig[key][f"paired_diff_vs_{ref}_ci95"] = _ci(d)
         out[name] = fig
     return out
 

@@ -98,6 +98,19 @@ def test_study_pairs_the_seeds_and_reports_differences() -> None:
     assert lo <= s["capped"]["max_speed"]["mean"] <= hi
 
 
+def test_summary_pairs_against_a_second_reference() -> None:
+    """``also``: the paired difference against another variant, from the rows themselves."""
+    rows = {name: [{"seed": float(k), "min_distance": v} for k, v in enumerate(vals)]
+            for name, vals in (("off", [0.5, 0.6, 0.7]), ("a", [0.7, 0.9, 0.8]),
+                               ("b", [0.8, 1.0, 1.0]))}  # fmt: skip
+    s = summarise(rows, also=("a",))
+    lo, hi = s["b"]["min_distance"]["paired_diff_vs_a_ci95"]
+    assert lo < 0.1 + 0.1 / 3 < hi  # mean of 0.1, 0.1, 0.2
+    assert hi - lo == pytest.approx(2 * 4.302653 * (0.1 / 3**0.5) / 3**0.5, rel=1e-5)
+    assert "paired_diff_vs_a_ci95" not in s["a"]["min_distance"]
+    assert "paired_diff_vs_a_ci95" in s["off"]["min_distance"]
+
+
 def _graded_run(name: str):  # type: ignore[no-untyped-def]
     over = {"flock.n_drones": 9, "timing.duration": 30.0, "shield.range_error": 0.0,
             **VARIANTS[name]}  # fmt: skip
