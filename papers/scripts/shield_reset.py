@@ -7,7 +7,12 @@ on seeds 0-9; noiseless ranges (``shield.range_error`` 0). Writes one JSON file 
 and seed set into OUT_DIR (per-seed rows and the summary, paired differences against
 ``off`` and ``graded12``), each with the command that produced it.
 
-Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py OUT_DIR``.
+With ``caponly`` as a second argument it runs instead ``off``, ``graded12`` and two caps
+without a shield in effect (one class, stop length 0: the free range is dist_thr itself, so
+no separation guarantee), ``caponly12`` and ``caponly16`` (0.12 and 0.16 m), on the moving
+target, seeds 0-9 and 30-49: what the cap alone costs.
+
+Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py OUT_DIR [caponly]``.
 """
 
 from __future__ import annotations
@@ -27,17 +32,29 @@ RUNS = (  # file stem, scene, drones, duration s (None: the scenario's), seeds
 )
 
 
+def _cap_only(cap: float) -> dict[str, object]:
+    return {"shield.enabled": True, "shield.caps": (cap,), "shield.stop_lengths": (0.0,),
+            "shield.memory": 1}  # fmt: skip
+
+
 def main() -> None:
     out_dir = Path(sys.argv[1])
     out_dir.mkdir(parents=True, exist_ok=True)
+    cap_only = sys.argv[2:] == ["caponly"]
     variants = {k: VARIANTS[k] for k in NAMES}
-    for stem, scene, n, duration, seeds in RUNS:
+    runs = RUNS
+    if cap_only:
+        variants = {"off": VARIANTS["off"], "graded12": VARIANTS["graded12"],
+                    "caponly12": _cap_only(0.12), "caponly16": _cap_only(0.16)}  # fmt: skip
+        runs = tuple((f"caponly_{r[0]}", *r[1:]) for r in RUNS[:2])
+    command = f"NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py {' '.join(sys.argv[1:])}"
+    for stem, scene, n, duration, seeds in runs:
         path = out_dir / f"shield_reset_{stem}.json"
         if path.exists():  # written by an earlier run of this script: keep it
             continue
         rows = shield_cost(scene, list(seeds), n_drones=n, duration=duration, variants=variants)
         doc = {
-            "command": f"NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py {out_dir}",
+            "command": command,
             "scene": scene, "n_drones": n, "duration": duration, "seeds": list(seeds),
             "summary": summarise(rows, also=("graded12",)), "rows": rows,
         }  # fmt: skip
