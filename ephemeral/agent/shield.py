@@ -125,6 +125,14 @@ class ShieldParams:
         (:func:`dynamics.control_design.graded_stop_lengths` with ``reset_on_stop``).
         Default False: no reset.
 
+    Raises
+    ------
+    ValueError
+        A bound outside its range, caps and stop lengths not strictly increasing or of
+        different lengths, or a memory that is not an integer >= 1.
+    TypeError
+        ``reset_on_stop`` not a bool.
+
     Examples
     --------
     >>> p = ShieldParams(dist_thr=0.28, range_error=0.02, speed_limit=1.0,
