@@ -19,6 +19,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import contact_summary
 from analysis.studies.shield_cost import (
     GRADED,
+    GRADED_RESET,
     VARIANTS,
     longest_stop_path,
     shield_cost,
@@ -97,6 +98,19 @@ def test_study_pairs_the_seeds_and_reports_differences() -> None:
     assert lo <= s["capped"]["max_speed"]["mean"] <= hi
 
 
+def test_summary_pairs_against_a_second_reference() -> None:
+    """``also``: the paired difference against another variant, from the rows themselves."""
+    rows = {name: [{"seed": float(k), "min_distance": v} for k, v in enumerate(vals)]
+            for name, vals in (("off", [0.5, 0.6, 0.7]), ("a", [0.7, 0.9, 0.8]),
+                               ("b", [0.8, 1.0, 1.0]))}  # fmt: skip
+    s = summarise(rows, also=("a",))
+    lo, hi = s["b"]["min_distance"]["paired_diff_vs_a_ci95"]
+    assert lo < 0.1 + 0.1 / 3 < hi  # mean of 0.1, 0.1, 0.2
+    assert hi - lo == pytest.approx(2 * 4.302653 * (0.1 / 3**0.5) / 3**0.5, rel=1e-5)
+    assert "paired_diff_vs_a_ci95" not in s["a"]["min_distance"]
+    assert "paired_diff_vs_a_ci95" in s["off"]["min_distance"]
+
+
 def _graded_run(name: str):  # type: ignore[no-untyped-def]
     over = {"flock.n_drones": 9, "timing.duration": 30.0, "shield.range_error": 0.0,
             **VARIANTS[name]}  # fmt: skip
@@ -104,7 +118,7 @@ def _graded_run(name: str):  # type: ignore[no-untyped-def]
     return cfg, simulate(cfg, seeds=SEEDS)
 
 
-@pytest.mark.parametrize("name", [g[0] for g in GRADED])
+@pytest.mark.parametrize("name", [g[0] for g in (*GRADED, *GRADED_RESET)])
 def test_graded_variants_hold_a2g_per_class_in_flight(name: str) -> None:
     cfg, run = _graded_run(name)
     shield = cfg.agent_policy().shield
@@ -125,6 +139,33 @@ def test_graded_stop_lengths_are_the_linear_bound_rounded_up() -> None:
         ell = graded_stop_lengths(caps, memory)
         assert np.all(np.asarray(lengths) >= ell), name
         assert np.all(np.asarray(lengths) <= ell + 0.01), name
+
+
+def test_reset_variants_stop_lengths_are_the_reset_bound_rounded_up() -> None:
+    """The variants with ``reset_on_stop`` use the bound with the reset (below the plain one)."""
+    for name, caps, lengths in GRADED_RESET:
+        assert VARIANTS[name]["shield.reset_on_stop"] is True
+        ell = graded_stop_lengths(caps, VARIANTS[name]["shield.memory"], reset_on_stop=True)
+        assert np.all(np.asarray(lengths) >= ell), name
+        assert np.all(np.asarray(lengths) <= ell + 0.01), name
+
+
+def test_reset_variant_resets_in_flight() -> None:
+    """The option reaches the LLC: the flight equals the same shield's without the reset until
+    a pair first comes within the top free range (no stop is possible before: noiseless
+    ranges), and differs afterwards (AERIAL-A, 15 drones, seed 1: its pairs come that close)."""
+    over = {"flock.n_drones": 15, "timing.duration": 60.0, "shield.range_error": 0.0,
+            **VARIANTS["graded12r"]}  # fmt: skip
+    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    run = simulate(cfg, seeds=[1])
+    plain = simulate(apply_overrides(cfg, {"shield.reset_on_stop": False}), seeds=[1])
+    shield = cfg.agent_policy().shield
+    assert shield is not None
+    close = np.flatnonzero(plain.min_distance[0] < shield.free_ranges[-1])
+    assert close.size > 0
+    first = int(close[0])
+    assert np.array_equal(run.positions[0][: first + 1], plain.positions[0][: first + 1])
+    assert not np.array_equal(run.positions[0], plain.positions[0])
 
 
 def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
