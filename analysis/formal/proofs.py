@@ -64,6 +64,7 @@ __all__ = [
     "two_agent_above_with_error",
     "two_agent_above_with_target",
     "two_agent_below",
+    "two_agent_below_oblique",
     "two_agent_collapse",
     "two_agent_dead_band",
 ]
@@ -565,6 +566,76 @@ def two_agent_below(
     return _compose("two_agent_below", claim, ranges, steps)
 
 
+def two_agent_below_oblique(
+    ranges: ParameterRanges = AUTHORS,
+    *,
+    cos_min: float = 0.88,
+    margin_factor: float = 1.0,
+    rlimit: int = RLIMIT,
+) -> ProofResult:
+    """Two-agent lemma, near side, for a line of sight in any direction (off the floor).
+
+    Claim: for every d in [a + zero_hat, d_eq - margin_factor * eps_q] and every line of
+    sight, the one-step candidate whose direction makes an angle theta with ``cos theta >=
+    cos_min`` with the direction away from the neighbour (range y,
+    ``y^2 = d^2 + 2 d eps_q cos theta + eps_q^2``) costs less than every range r in [0, d]:
+    the zero move, every perpendicular and every shortening candidate. So the argmin of
+    Eq. 28 lengthens d, whatever the line of sight. Of the 26 directions one is within
+    about 27.6 deg of any direction (``cos_min = 0.88`` is below its cosine, 0.886; checked
+    in ``tests/ephemeral/decision/test_section42.py::test_covering_angle``), and the set is
+    symmetric, so one is that close to the direction away.
+
+    :func:`two_agent_below` needs the line of sight along a candidate direction (its
+    candidates land exactly on ``d + n eps_q``) and covers the floor zone below
+    ``a + zero_hat`` too; this form leaves that zone out (there the flat floor's collapse,
+    :func:`two_agent_collapse`, is the finding; the ramp floor's cost there lies above the
+    flat floor's, so c(y) < c(r) holds a fortiori for r in it).
+
+    Proof steps: (1) geometry: ``d + cos_min eps_q <= y <= d + eps_q``; (2) c decreases on
+    (a + zero_hat, d_eq] (identity and sign lemma of :func:`two_agent_below`), which covers
+    r off the floor since ``r <= d < y <= d_eq``; (3) a direct check for r on the floor.
+
+    Examples
+    --------
+    >>> two_agent_below_oblique().status
+    'proved'
+    """
+    if not (math.isfinite(margin_factor) and margin_factor >= 1):
+        raise ValueError(f"margin_factor must be finite and >= 1, got {margin_factor}")
+    if not (0 < cos_min <= 1):
+        raise ValueError(f"cos_min must be in (0, 1], got {cos_min}")
+    v = _Vars(ranges)
+    d, r, y, ct = z3.Reals("d r y cos_theta", ctx=v.ctx)
+    near = [d >= v.a + v.z, d <= v.de - _q(margin_factor, v.ctx) * v.eps]
+    cm = _q(cos_min, v.ctx)
+    shown = {"d": d, "r": r, "y": y}
+    geometry = _decide(
+        "below oblique: geometry",
+        f"y^2 = d^2 + 2 d eps_q cos(theta) + eps_q^2, cos(theta) in [{cos_min}, 1] "
+        f"=> d + {cos_min} eps_q <= y <= d + eps_q",
+        v, [*near, ct >= cm, ct <= 1, y >= 0,
+            y * y == d * d + 2 * d * v.eps * ct + v.eps * v.eps],
+        [([], z3.Or(y < d + cm * v.eps, y > d + v.eps))], {"d": d, "y": y}, rlimit,
+    )
+    steps = [geometry, *_decreasing_below_equilibrium(v, rlimit)]
+    steps.append(_decide(
+        "below oblique: step away stays left of d_eq",
+        "d <= d_eq - margin, d < y <= d + eps_q => y <= d_eq",
+        v, [*near, y > d, y <= d + v.eps], [([], y > v.de)], shown, rlimit,
+    ))
+    steps.append(_decide(
+        "below oblique: r floored",
+        f"a + zero_hat <= d <= d_eq - margin, d + {cos_min} eps_q <= y <= d + eps_q, 0 <= r, "
+        "r - a <= zero_hat => c(y) < c(r)",
+        v, [*near, y >= d + cm * v.eps, y <= d + v.eps, r >= 0, r - v.a <= v.z],
+        v.cost_cases(y, r), shown, rlimit,
+    ))
+    claim = (f"d in [a + zero_hat, d_eq - {margin_factor} eps_q], one step at "
+             f"cos(theta) >= {cos_min} to the direction away (range y) => y > d and "
+             "c(y) < c(r) for all r in [0, d]")
+    return _compose("two_agent_below_oblique", claim, ranges, steps)
+
+
 def two_agent_dead_band(
     ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
 ) -> ProofResult:
@@ -855,6 +926,7 @@ def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[
         two_agent_dead_band(ranges, rlimit=rlimit),
         two_agent_below(ranges, rlimit=rlimit),
         two_agent_below(ranges, d_lo=2 * ranges.r_drone[0], rlimit=rlimit),
+        two_agent_below_oblique(ranges, rlimit=rlimit),
         two_agent_collapse(ranges, rlimit=rlimit),
         barrier_triangle(ranges, rlimit=rlimit),
         barrier_argmin_near_floor(ranges, rlimit=rlimit),

@@ -26,6 +26,7 @@ from analysis.formal.proofs import (
     two_agent_above_with_error,
     two_agent_above_with_target,
     two_agent_below,
+    two_agent_below_oblique,
     two_agent_collapse,
     two_agent_dead_band,
 )
@@ -52,6 +53,41 @@ def test_authors_instance_inside_general_ranges():
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_equilibrium_is_off_the_floor(ranges):
     assert equilibrium_right_of_floor(ranges).status == "proved"
+
+
+@pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
+def test_two_agent_below_oblique_proved(ranges):
+    """Off the floor zone the argmin lengthens d for a line of sight in any direction."""
+    res = two_agent_below_oblique(ranges)
+    assert res.status == "proved", res
+    assert res.steps[0].name == "below oblique: geometry"
+    assert all(s.status == "proved" for s in res.steps)
+    assert 0 < res.resources < res.rlimit
+
+
+def test_two_agent_below_oblique_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="margin_factor"):
+        two_agent_below_oblique(AUTHORS, margin_factor=0.5)
+    with pytest.raises(ValueError, match="cos_min"):
+        two_agent_below_oblique(AUTHORS, cos_min=1.5)
+
+
+def test_two_agent_below_oblique_exact_instances():
+    # independent of z3: the authors' values in exact arithmetic, d over the lemma's interval,
+    # the step away at the worst allowed angle against ranges r on a grid of [0, d]
+    m = {"a": Fraction("1.49"), "zero_hat": Fraction(1, 10**6), "k": Fraction(100, 30)}
+    eps, cm = Fraction("0.07"), Fraction("0.88")
+    lo, hi = m["a"] + m["zero_hat"], Fraction("2.5792") - eps  # d_eq = 2.57925 (> 2.5792)
+    assert not right_of_equilibrium(hi + eps, m)
+    for i in range(11):
+        d = lo + (hi - lo) * i / 10
+        y_sq = d * d + 2 * d * eps * cm + eps * eps  # y = sqrt(y_sq) > d + cm eps - 1e-9
+        y_lo = d + cm * eps  # c decreases on the interval, so c(y) <= c(y_lo) for y >= y_lo
+        assert y_lo * y_lo <= y_sq
+        worst = cost(y_lo, m)
+        for j in range(101):
+            r = d * j / 100
+            assert worst < cost(r, m), (d, r)
 
 
 @pytest.mark.parametrize("cos_min", [1.0, 0.88])
