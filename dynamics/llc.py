@@ -110,13 +110,19 @@ def _llc_arrays(
     dt: float,
     p: CrazyflieParams,
     lp: LLCParams,
+    brake: NDArray[np.bool_] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Unchecked array core of :func:`llc_command` (shared with the numpy rollout)."""
+    """Unchecked array core of :func:`llc_command` (shared with the numpy rollout).
+
+    ``brake`` (``S``, bool, or None): drones whose velocity set-point is zero on every axis.
+    """
     if pos_sp is not None:
         v_sp = lp.kp_pos * (pos_sp - pos)
     else:
         assert vel_sp is not None  # guaranteed by the callers' validation
         v_sp = vel_sp
+    if brake is not None:
+        v_sp = np.where(brake[..., None], 0.0, v_sp)
     v_sp = np.clip(v_sp, -lp.vel_max, lp.vel_max)
     err = v_sp - vel
     lim = np.array([lp.int_limit_xy, lp.int_limit_xy, lp.int_limit_z])

@@ -25,6 +25,7 @@ from ephemeral.errors import ShapeError
 __all__ = ["NUMBA_AVAILABLE", "RolloutRecord", "rollout"]
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 #: True when numba can be imported (the "auto" backend then uses it).
 NUMBA_AVAILABLE = importlib.util.find_spec("numba") is not None
@@ -101,8 +102,8 @@ def _get_kernel() -> Any:
 def _kernel_blocks_py(
     n_blocks: int,
     pos: FloatArray, vel: FloatArray, rpy: FloatArray, rate: FloatArray, thrust: FloatArray,
-    vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, n_steps: int,
-    dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
+    vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, brake: BoolArray,
+    n_steps: int, dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
     f_out: FloatArray, w_out: FloatArray, p_out: FloatArray,
 ) -> None:  # fmt: skip
     """:func:`_kernel_py` over ``n_blocks`` blocks of drones, one block per thread."""
@@ -110,7 +111,7 @@ def _kernel_blocks_py(
     for blk in _prange(n_blocks):
         _block(
             (blk * n) // n_blocks, ((blk + 1) * n) // n_blocks,
-            pos, vel, rpy, rate, thrust, vel_int, yaw_sp, sp, use_pos, n_steps, dt,
+            pos, vel, rpy, rate, thrust, vel_int, yaw_sp, sp, use_pos, brake, n_steps, dt,
             att, veh, gains, f_out, w_out, p_out,
         )  # fmt: skip
 
@@ -118,15 +119,16 @@ def _kernel_blocks_py(
 def _kernel_py(
     lo: int, hi: int,
     pos: FloatArray, vel: FloatArray, rpy: FloatArray, rate: FloatArray, thrust: FloatArray,
-    vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, n_steps: int,
-    dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
+    vel_int: FloatArray, yaw_sp: FloatArray, sp: FloatArray, use_pos: bool, brake: BoolArray,
+    n_steps: int, dt: float, att: FloatArray, veh: FloatArray, gains: FloatArray,
     f_out: FloatArray, w_out: FloatArray, p_out: FloatArray,
 ) -> None:  # fmt: skip
     """Scalar loop over steps and the drones ``lo <= i < hi``; updates the arrays in place.
 
     ``att`` is (3, 3) rows a, b, c; ``veh`` = (mass, g, thrust_min, thrust_max, tau, drag,
     dc_roll, dc_pitch, dc_yaw); ``gains`` = (kp_pos, vel_max, kp_vel, ki_vel, tilt_max, kp_vz,
-    ki_vz, lim_xy, lim_z, compensate).
+    ki_vz, lim_xy, lim_z, compensate). ``brake`` (n,) marks the drones whose velocity
+    set-point is zero on every axis whatever ``sp`` and ``use_pos`` say (a hard stop).
     """
     mass, g, t_min, t_max, tau, drag = veh[0], veh[1], veh[2], veh[3], veh[4], veh[5]
     kp_pos, vmax, kp_v, ki_v, tilt = gains[0], gains[1], gains[2], gains[3], gains[4]
@@ -135,13 +137,16 @@ def _kernel_py(
     cmd = np.empty(3)
     err = np.empty(3)
     for i in range(lo, hi):  # drones are independent: drone-outer order keeps each in cache
+        brk = brake[i]
         cr, sr = np.cos(rpy[i, 0]), np.sin(rpy[i, 0])
         cp, sp_ = np.cos(rpy[i, 1]), np.sin(rpy[i, 1])
         cy, sy = np.cos(rpy[i, 2]), np.sin(rpy[i, 2])
         for k in range(n_steps):
             # --- LLC (uses the trigonometry of the current attitude) ---------------------
             for j in range(3):
-                if use_pos:
+                if brk:
+                    v_sp = 0.0
+                elif use_pos:
                     v_sp = kp_pos * (sp[i, j] - pos[i, j])
                 else:
                     v_sp = sp[i, j]
@@ -200,7 +205,7 @@ def _kernel_py(
 
 def _rollout_numpy(
     quad: QuadState, llc_state: LLCState, pos_sp: FloatArray | None, vel_sp: FloatArray | None,
-    n_steps: int, dt: float, p: CrazyflieParams, lp: LLCParams,
+    n_steps: int, dt: float, p: CrazyflieParams, lp: LLCParams, brake: BoolArray | None,
 ) -> tuple[QuadState, LLCState, RolloutRecord]:  # fmt: skip
     pos, vel, rpy, rate, thrust = quad.pos, quad.vel, quad.rpy, quad.rpy_rate, quad.thrust
     vel_int = llc_state.vel_int
@@ -208,7 +213,7 @@ def _rollout_numpy(
     f_rec, w_rec, p_rec = np.empty(shape), np.empty(shape), np.empty(shape)
     for k in range(n_steps):
         rpy_cmd, thrust_cmd, vel_int = _llc_arrays(
-            pos, vel, rpy, vel_int, llc_state.yaw_sp, pos_sp, vel_sp, dt, p, lp
+            pos, vel, rpy, vel_int, llc_state.yaw_sp, pos_sp, vel_sp, dt, p, lp, brake
         )
         pos, vel, rpy, rate, thrust, f_rec[k], w_rec[k] = _step_arrays(
             pos, vel, rpy, rate, thrust, rpy_cmd, thrust_cmd, dt, p
@@ -242,7 +247,7 @@ def _kernel_params(p: CrazyflieParams, lp: LLCParams) -> tuple[FloatArray, Float
 
 def _rollout_numba(
     quad: QuadState, llc_state: LLCState, pos_sp: FloatArray | None, vel_sp: FloatArray | None,
-    n_steps: int, dt: float, p: CrazyflieParams, lp: LLCParams,
+    n_steps: int, dt: float, p: CrazyflieParams, lp: LLCParams, brake: BoolArray | None,
 ) -> tuple[QuadState, LLCState, RolloutRecord]:  # fmt: skip
     shape = quad.shape
     n = int(np.prod(shape, dtype=np.int64))
@@ -257,12 +262,13 @@ def _rollout_numba(
     sp = pos_sp if use_pos else vel_sp
     assert sp is not None  # guaranteed by _check_setpoints
     sp = np.ascontiguousarray(sp.reshape(n, 3))
+    brk = np.zeros(n, dtype=np.bool_) if brake is None else np.ascontiguousarray(brake.reshape(n))
     att, veh, gains = _kernel_params(p, lp)
     f_rec = np.empty((n_steps, n, 3))
     w_rec = np.empty((n_steps, n, 3))
     p_rec = np.empty((n_steps, n, 3))
     _get_kernel()(
-        pos, vel, rpy, rate, thrust, vel_int, yaw_sp, sp, use_pos, n_steps, dt,
+        pos, vel, rpy, rate, thrust, vel_int, yaw_sp, sp, use_pos, brk, n_steps, dt,
         att, veh, gains, f_rec, w_rec, p_rec,
     )  # fmt: skip
     v3 = (*shape, 3)
@@ -287,6 +293,7 @@ def rollout(
     llc_params: LLCParams,
     *,
     backend: str = "auto",
+    brake: ArrayLike | None = None,
 ) -> tuple[QuadState, LLCState, RolloutRecord]:
     """Run ``n_steps`` of LLC + physics for all drones with a held set-point.
 
@@ -305,6 +312,11 @@ def rollout(
         Vehicle and controller parameters.
     backend
         ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable).
+    brake
+        ``S`` bool, or None (default: no drone brakes). The marked drones get a velocity
+        set-point of zero on every axis instead of their set-point (the velocity loop brakes
+        them, saturating at ``tilt_max``); the others keep theirs. With None, or all False,
+        the result is that of the call without it.
 
     Returns
     -------
@@ -314,7 +326,9 @@ def rollout(
     Raises
     ------
     ShapeError
-        If a set-point or the LLC state does not match ``S``.
+        If a set-point, ``brake`` or the LLC state does not match ``S``.
+    TypeError
+        If ``brake`` is not of bool dtype.
     ValueError
         For ``n_steps < 1``, ``dt <= 0``, non-finite set-points, both or no set-point, an
         unknown backend, or ``"numba"`` when numba is not installed.
@@ -342,6 +356,19 @@ def rollout(
             f"llc_state must have leading shape {quad.shape}, found {llc_state.yaw_sp.shape}"
         )
     pos_sp, vel_sp = _check_setpoints(quad.shape, pos_sp_W, vel_sp_W)
+    brk = _check_brake(quad.shape, brake)
     use_numba = backend == "numba" or (backend == "auto" and NUMBA_AVAILABLE)
     run = _rollout_numba if use_numba else _rollout_numpy
-    return run(quad, llc_state, pos_sp, vel_sp, int(n_steps), dt, params, llc_params)
+    return run(quad, llc_state, pos_sp, vel_sp, int(n_steps), dt, params, llc_params, brk)
+
+
+def _check_brake(shape: tuple[int, ...], brake: ArrayLike | None) -> BoolArray | None:
+    """``brake`` as a bool array of shape ``shape``, or None when no drone brakes."""
+    if brake is None:
+        return None
+    arr = np.asarray(brake)
+    if arr.dtype != np.bool_:
+        raise TypeError(f"brake must be a bool array of shape {shape}, got dtype {arr.dtype}")
+    if arr.shape != shape:
+        raise ShapeError(f"brake must have shape {shape}, found {arr.shape}")
+    return arr if arr.any() else None

@@ -561,6 +561,10 @@ class ShieldSection:
         A stopped agent's LLC zeroes its horizontal velocity integrator at every stopped tick
         (:class:`ephemeral.agent.ShieldParams`); the stop lengths must then come from the
         bound with the reset.
+    brake_on_stop : bool
+        A stopped agent's LLC gets a velocity set-point of zero (it brakes at the tilt limit)
+        instead of the zero displacement (:class:`ephemeral.agent.ShieldParams`); the bounds
+        must then come from the braking stop.
     """
 
     enabled: bool = False
@@ -573,6 +577,7 @@ class ShieldSection:
     stop_lengths: tuple[float, ...] | None = None
     memory: int = 1
     reset_on_stop: bool = False
+    brake_on_stop: bool = False
 
     def __post_init__(self) -> None:
         try:
@@ -587,6 +592,7 @@ class ShieldSection:
             braking_distance=self.braking_distance, tick=tick, delay=self.delay,
             max_step=self.max_step, caps=self.caps, stop_lengths=self.stop_lengths,
             memory=self.memory, reset_on_stop=self.reset_on_stop,
+            brake_on_stop=self.brake_on_stop,
         )
 
 

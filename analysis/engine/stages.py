@@ -74,6 +74,7 @@ __all__ = [
     "LoopState",
     "Reading",
     "act",
+    "brake_mask",
     "decide",
     "evolve",
     "hover_command",
@@ -436,18 +437,34 @@ def reset_stopped(ctx: LoopContext, llc: LLCState, command: Command) -> LLCState
     return LLCState(vel_int, llc.yaw_sp)
 
 
+def brake_mask(ctx: LoopContext, command: Command) -> BoolArray | None:
+    """The drones whose LLC brakes this tick: (R, N) bool, the agents the shield stopped.
+
+    Only with a shield whose ``brake_on_stop`` is set (``ShieldParams``); otherwise, on ticks
+    without a decision (the hover) and when no agent is stopped, None (no drone brakes).
+    """
+    shield = ctx.policy.shield
+    decision = command.decision
+    if shield is None or not shield.brake_on_stop or decision is None:
+        return None
+    if decision.stopped is None or not decision.stopped.any():
+        return None
+    return np.asarray(decision.stopped, dtype=np.bool_).reshape(ctx.n_runs, ctx.n_drones)
+
+
 def physics(
     ctx: LoopContext, ls: LoopState, command: Command, hovering: bool, t: float
 ) -> LoopState:
     """Hold the command for the tick's physics sub-steps (from time ``t``, s); drones that
     reach the ground crash and stay there; the IMU measures the block. A stopped agent's
     horizontal velocity integrator is zeroed first when the shield asks for it
-    (:func:`reset_stopped`)."""
+    (:func:`reset_stopped`), and its LLC brakes to a zero velocity when the shield asks for
+    that (:func:`brake_mask`)."""
     cfg = ctx.cfg
     quad, llc, rec = rollout(
         ls.quad, reset_stopped(ctx, ls.llc, command), command.pos_W, command.vel_W, ctx.sub,
         ctx.dt, cfg.vehicle, cfg.llc,
-        backend=ctx.backend,
+        backend=ctx.backend, brake=brake_mask(ctx, command),
     )
     ground, quad = apply_ground(ls.ground, quad, rec.pos_W, t_start=t, dt=ctx.dt)
     imu = ls.imu

@@ -29,6 +29,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 
 __all__ = [
+    "BRAKE",
     "GRADED_RESET",
     "SCENES",
     "VARIANTS",
@@ -71,6 +72,18 @@ GRADED: Final = (
 GRADED_RESET: Final = (
     ("graded12r", (0.05, 0.12), (0.06, 0.11)),
     ("graded16r", (0.05, 0.1, 0.16), (0.07, 0.11, 0.15)),
+)
+#: Binary variants whose stop is a velocity set-point of zero (``shield.brake_on_stop``): (name,
+#: max_step m, speed_limit m/s, braking_distance m). The speed limits are the capped variant's
+#: derivation below (0.4 m/s for 0.15 m, 0.6 m/s for 0.2 m); the braking distances the longest
+#: nonlinear braking path from steady flight at that speed over 26 directions
+#: (:func:`dynamics.brake.brake_paths`, 120 s: 0.1247, 0.1954, 0.2329 m from 0.4, 0.6, 0.7
+#: m/s; the 0.7 m/s speed is that derivation for 0.25 m), rounded up to 0.01 m. Stop lengths
+#: 0.153, 0.235, 0.281 m against the position-loop stop's 0.203, 0.295, 0.351 m.
+BRAKE: Final = (
+    ("brake15", 0.15, 0.4, 0.13),
+    ("brake20", 0.2, 0.6, 0.20),
+    ("brake25", 0.25, 0.7, 0.24),
 )
 #: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
@@ -121,6 +134,16 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
             "shield.reset_on_stop": True,
         }
         for name, caps, lengths in GRADED_RESET
+    },
+    **{
+        name: {
+            "shield.enabled": True,
+            "shield.speed_limit": speed,
+            "shield.braking_distance": braking,
+            "shield.max_step": step,
+            "shield.brake_on_stop": True,
+        }
+        for name, step, speed, braking in BRAKE
     },
 }
 
@@ -201,6 +224,11 @@ def _run_row(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float]:
             row[f"stop_path_class{c}"] = float(path)
         # A2g in flight: <= 0 when every class's longest path is within its stop length
         row["a2g_excess"] = float(np.max(paths - np.asarray(sh.stop_lengths)))
+    elif sh.enabled:
+        # A2 in flight: <= 0 when the longest path after a move is within the stop length
+        tick = cfg.timing.substeps / cfg.timing.physics_hz
+        stop_length = sh.speed_limit * (tick + sh.delay) + sh.braking_distance
+        row["a2_excess"] = row["longest_stop_path"] - stop_length
     return row
 
 

@@ -124,6 +124,13 @@ class ShieldParams:
         It shortens the stop, so it changes the bounds the stop lengths must come from
         (:func:`dynamics.control_design.graded_stop_lengths` with ``reset_on_stop``).
         Default False: no reset.
+    brake_on_stop : bool
+        Whether a stopped agent's low-level controller gets a velocity set-point of zero
+        instead of the zero displacement (its velocity loop brakes at the tilt limit; the
+        other agents keep their set-points). As with ``reset_on_stop``, the shield only
+        reports the stops and the loop applies the brake; it shortens the stop, so the
+        braking distance or stop lengths must come from the braking stop
+        (:func:`dynamics.control_design.brake_stop_length`). Default False: no brake.
 
     Raises
     ------
@@ -131,7 +138,7 @@ class ShieldParams:
         A bound outside its range, caps and stop lengths not strictly increasing or of
         different lengths, or a memory that is not an integer >= 1.
     TypeError
-        ``reset_on_stop`` not a bool.
+        ``reset_on_stop`` or ``brake_on_stop`` not a bool.
 
     Examples
     --------
@@ -152,10 +159,13 @@ class ShieldParams:
     stop_lengths: tuple[float, ...] | None = None
     memory: int = 1
     reset_on_stop: bool = False
+    brake_on_stop: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.reset_on_stop, bool | np.bool_):
             raise TypeError(f"reset_on_stop must be a bool, got {self.reset_on_stop!r}")
+        if not isinstance(self.brake_on_stop, bool | np.bool_):
+            raise TypeError(f"brake_on_stop must be a bool, got {self.brake_on_stop!r}")
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")
         _finite_at_least("range_error", self.range_error, 0.0, False, "m")
         _finite_at_least("speed_limit", self.speed_limit, 0.0, True, "m/s")
