@@ -2,16 +2,24 @@
 
 With ``ShieldParams.brake_on_stop`` a drone the shield stops gets a velocity set-point of zero
 (:func:`dynamics.rollout.rollout` with ``brake``) instead of a zero displacement for the
-position loop. The velocity PI then saturates at ``tilt_max``, so from speed v the drone
-decelerates at up to about ``g tan(tilt_max)`` (3.6 m/s^2 at 20 deg) instead of following the
-position loop's 2/s. The shield's stop length for a speed bound v is then
+position loop. The shield's stop length for a speed bound v is then
 ``v (tick + delay) + braking(v)`` (assumption A2 of ``papers/formal_notes.md`` Section 5),
-with ``braking(v)`` from :func:`brake_paths` (no linear bound: the stop is saturated).
+with ``braking(v)`` measured by :func:`brake_paths` (no linear bound is used: the velocity
+loop saturates at ``tilt_max`` for velocity errors above ``tilt_max / kp_vel``, 0.8 m/s with
+the default gains).
+
+Measured (``papers/scripts/brake_stop.py``): the braking stop is not shorter than the
+position-hold stop from the same state. Below 0.8 m/s of error the velocity loop is linear,
+its decay (``1 / (g kp_vel)``, 0.23 s) and the attitude lag set the braking path, and the
+position-hold stop, which re-aims at the tick's position, commands a velocity back and so
+brakes slightly harder.
 
 All functions are batched over a leading axis of drones (directions).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -86,15 +94,17 @@ def steady_flight(
 def brake_paths(
     vel_W: ArrayLike, params: CrazyflieParams | None = None,
     llc_params: LLCParams | None = None, *, go_W: ArrayLike | None = None,
-    tick_steps: int = 29, seconds: float = 20.0, dt: float = 0.002,
+    tick_steps: int = 29, seconds: float = 20.0, dt: float = 0.002, steady: bool = True,
 ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """Path of drones from steady flight at ``vel_W`` braking to rest, nonlinear model.
+    """Path of drones from flight at ``vel_W`` braking to rest, nonlinear model.
 
-    From :func:`steady_flight` at ``vel_W``, optionally one tick (``tick_steps`` sub-steps)
-    with the position set-point ``position + go_W`` (the shield's last go), then the velocity
-    set-point zero (``rollout(..., brake=...)``) until ``seconds`` s after the go tick. The
-    path is the sum of the sub-step displacements' lengths from the start of the go tick (or
-    of the brake when ``go_W`` is None).
+    From :func:`steady_flight` at ``vel_W`` (or, with ``steady`` False, from level hover
+    attitude moving at ``vel_W`` with zero integrators: the start of the linear model's
+    :func:`dynamics.control_design.braking_per_speed`), optionally one tick (``tick_steps``
+    sub-steps) with the position set-point ``position + go_W`` (the shield's last go), then
+    the velocity set-point zero (``rollout(..., brake=...)``) until ``seconds`` s after the go
+    tick. The path is the sum of the sub-step displacements' lengths from the start of the go
+    tick (or of the brake when ``go_W`` is None).
 
     Parameters
     ----------
@@ -108,6 +118,8 @@ def brake_paths(
         Sub-steps per tick (29 at 500 Hz: the 0.058 s tick).
     seconds, dt : float
         Braking horizon and physics step, s.
+    steady : bool
+        Start from steady flight (True) or from the level state with zero integrators.
 
     Returns
     -------
@@ -132,7 +144,11 @@ def brake_paths(
     p = params or CrazyflieParams()
     lp = llc_params or LLCParams()
     v = _check_velocities(vel_W)
-    q, llc = steady_flight(v, p, lp, dt=dt)
+    if steady:
+        q, llc = steady_flight(v, p, lp, dt=dt)
+    else:
+        q = dataclasses.replace(hover_state(np.zeros_like(v), p), vel=v.copy())
+        llc = init_llc_state(q)
     path = np.zeros(v.shape[0])
     start = q.pos
     if go_W is not None:

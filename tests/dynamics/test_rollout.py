@@ -110,3 +110,69 @@ def test_bad_arguments_are_rejected() -> None:
         rollout(q, s, None, np.zeros((2, 2)), 3, DT, P, LP)
     with pytest.raises(ShapeError, match="llc_state"):
         rollout(q, init_llc_state(hover_state(np.zeros((3, 3)), P)), q.pos, None, 3, DT, P, LP)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "auto"])
+@pytest.mark.parametrize("mode", ["pos", "vel"])
+def test_brake_mask_all_false_changes_nothing(backend: str, mode: str) -> None:
+    """Without a braking drone the result is bit for bit that of the call without the mask."""
+    rng = np.random.default_rng(3)
+    q, s = _random_state(rng, (2, 4))
+    sp = rng.normal(size=(2, 4, 3))
+    pos_sp, vel_sp = (sp, None) if mode == "pos" else (None, sp)
+    qa, sa, ra = rollout(q, s, pos_sp, vel_sp, 50, DT, P, LP, backend=backend)
+    qb, sb, rb = rollout(q, s, pos_sp, vel_sp, 50, DT, P, LP, backend=backend,
+                         brake=np.zeros((2, 4), dtype=bool))  # fmt: skip
+    for name in ("pos", "vel", "rpy", "rpy_rate", "thrust"):
+        assert np.array_equal(getattr(qa, name), getattr(qb, name)), name
+    assert np.array_equal(sa.vel_int, sb.vel_int)
+    for name in ("f_B", "omega_B", "pos_W"):
+        assert np.array_equal(getattr(ra, name), getattr(rb, name)), name
+
+
+@pytest.mark.parametrize("backend", ["numpy", "auto"])
+def test_braking_drones_fly_the_zero_velocity_law_and_the_others_their_setpoint(
+    backend: str,
+) -> None:
+    """Drones are independent: the braked ones fly what a velocity set-point of zero gives
+    them alone, the others what their position set-point gives them alone."""
+    rng = np.random.default_rng(4)
+    q, s = _random_state(rng, (6,))
+    sp = q.pos + rng.normal(size=(6, 3))
+    brake = np.array([True, False, True, True, False, False])
+    qa, sa, ra = rollout(q, s, sp, None, 120, DT, P, LP, backend=backend, brake=brake)
+
+    def part(mask: np.ndarray) -> tuple[QuadState, LLCState]:
+        return (QuadState(q.pos[mask], q.vel[mask], q.rpy[mask], q.rpy_rate[mask],
+                          q.thrust[mask]), LLCState(s.vel_int[mask], s.yaw_sp[mask]))  # fmt: skip
+
+    _, sb, rb = rollout(*part(brake), None, np.zeros((3, 3)), 120, DT, P, LP, backend=backend)
+    qc, _, rc = rollout(*part(~brake), sp[~brake], None, 120, DT, P, LP, backend=backend)
+    np.testing.assert_allclose(ra.pos_W[:, brake], rb.pos_W, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ra.pos_W[:, ~brake], rc.pos_W, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sa.vel_int[brake], sb.vel_int, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qa.vel[~brake], qc.vel, rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not NUMBA_AVAILABLE, reason="numba not installed")
+def test_numba_and_numpy_backends_agree_with_a_brake_mask() -> None:
+    rng = np.random.default_rng(5)
+    q, s = _random_state(rng, (3, 5))
+    sp = 2.0 * rng.normal(size=(3, 5, 3))
+    brake = rng.random((3, 5)) < 0.5
+    qa, sa, ra = rollout(q, s, sp, None, 400, DT, P, LP, backend="numba", brake=brake)
+    qb, sb, rb = rollout(q, s, sp, None, 400, DT, P, LP, backend="numpy", brake=brake)
+    for name in ("pos", "vel", "rpy", "rpy_rate", "thrust"):
+        np.testing.assert_allclose(getattr(qa, name), getattr(qb, name), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sa.vel_int, sb.vel_int, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ra.pos_W, rb.pos_W, rtol=0, atol=1e-9)
+    assert 0 < brake.sum() < brake.size
+
+
+def test_bad_brake_masks_are_rejected() -> None:
+    q = hover_state(np.zeros((2, 3)), P)
+    s = init_llc_state(q)
+    with pytest.raises(TypeError, match="bool"):
+        rollout(q, s, q.pos, None, 3, DT, P, LP, brake=np.zeros(2))
+    with pytest.raises(ShapeError, match="brake"):
+        rollout(q, s, q.pos, None, 3, DT, P, LP, brake=np.zeros(3, dtype=bool))

@@ -161,3 +161,12 @@ def test_shield_section_carries_reset_on_stop() -> None:
     assert SimConfig().shield.reset_on_stop is False
     with pytest.raises(ConfigError, match="reset_on_stop"):
         apply_overrides(SimConfig(), {"shield.reset_on_stop": "yes"})
+
+
+def test_shield_section_carries_brake_on_stop() -> None:
+    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.brake_on_stop": True})
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.brake_on_stop
+    assert SimConfig().shield.brake_on_stop is False
+    with pytest.raises(ConfigError, match="brake_on_stop"):
+        apply_overrides(SimConfig(), {"shield.brake_on_stop": "yes"})

@@ -18,6 +18,7 @@ from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import contact_summary
 from analysis.studies.shield_cost import (
+    BRAKE,
     GRADED,
     GRADED_RESET,
     VARIANTS,
@@ -26,9 +27,12 @@ from analysis.studies.shield_cost import (
     stop_paths_by_class,
     summarise,
 )
-from dynamics.control_design import graded_stop_lengths
+from dynamics.brake import brake_paths, directions26
+from dynamics.control_design import graded_stop_lengths, velocity_peak_gain
+from dynamics.params import LLCParams
 
 SEEDS = [0, 1, 2]
+TICK = 0.058  # s, the scenes' decision tick (29 sub-steps at 500 Hz)
 
 
 @pytest.fixture(scope="module")
@@ -190,3 +194,78 @@ def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
     np.testing.assert_allclose(stop_paths_by_class(run, 0, caps, memory), worst, rtol=1e-9)
     single = stop_paths_by_class(run, 0, (1.0,), 1)
     assert single[0] == pytest.approx(longest_stop_path(run, 0), rel=1e-12)
+
+
+def _brake_stop_paths(cap: float, speed: float, steady: bool) -> np.ndarray:
+    """Nonlinear stop paths of the brake variant with ``cap`` from speeds 0.3 m/s .. ``speed``
+    in 26 directions (120 s): the path from the last go tick (set-point ``cap`` along, against
+    or none) until rest; and (steady flight only) the plain brake plus the go tick's bound."""
+    d = directions26()
+    speeds = np.arange(0.3, speed + 1e-9, 0.1)
+    v = np.concatenate([s * d for s in speeds])
+    dirs = np.concatenate([d] * len(speeds))
+    out = [brake_paths(v, seconds=120.0, steady=steady)[0]]
+    for sign in (1.0, -1.0):
+        out.append(brake_paths(v, go_W=sign * cap * dirs, seconds=120.0, steady=steady)[0])
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize(("name", "cap", "speed", "braking"), BRAKE)
+def test_brake_variants_stop_lengths_bound_the_nonlinear_stop_from_steady_flight(
+    name: str, cap: float, speed: float, braking: float
+) -> None:
+    """A2 with the brake: from steady flight at any speed up to the variant's speed limit, the
+    path since the last go (one tick at the cap along, against, or no go tick) is within
+    ``speed_limit tick + braking_distance``, and not vacuously (at least 0.3 of it)."""
+    v = VARIANTS[name]
+    assert v["shield.brake_on_stop"] is True and v["shield.max_step"] == cap
+    assert v["shield.speed_limit"] == speed and v["shield.braking_distance"] == braking
+    gain = max(velocity_peak_gain(axis="x"), velocity_peak_gain(axis="z"))
+    assert gain * LLCParams().kp_pos * (cap + speed * TICK) <= speed  # the cap's speed bound
+    stop = speed * TICK + braking
+    paths = _brake_stop_paths(cap, speed, steady=True)
+    assert paths.max() <= stop, name
+    assert paths.max() >= 0.3 * stop, name
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "from the level state with zero integrators (the linear model's start) the brake flies "
+    "further than from steady flight: brake15 0.180 m from 0.4 m/s (direction "
+    "(-1, -1, 0)/sqrt(2)) plus the tick's 0.023 m against the stop length 0.153 m; "
+    "papers/formal_notes.md 5.1"
+))
+def test_brake15_stop_length_bounds_the_stop_from_a_level_start() -> None:
+    paths = _brake_stop_paths(0.15, 0.4, steady=False)
+    assert paths.max() <= 0.4 * TICK + 0.13
+
+
+def test_brake_variant_brakes_in_flight() -> None:
+    """The option reaches the LLC: the flight equals the same shield's without the brake until
+    a pair first comes within the free range (no stop is possible before: noiseless ranges),
+    and differs afterwards (AERIAL-A, 15 drones, seed 8: its pairs come that close)."""
+    over = {"flock.n_drones": 15, "timing.duration": 60.0, "shield.range_error": 0.0,
+            **VARIANTS["brake15"]}  # fmt: skip
+    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    run = simulate(cfg, seeds=[8])
+    plain = simulate(apply_overrides(cfg, {"shield.brake_on_stop": False}), seeds=[8])
+    shield = cfg.agent_policy().shield
+    assert shield is not None
+    close = np.flatnonzero(plain.min_distance[0] < shield.free_range)
+    assert close.size > 0
+    first = int(close[0])
+    assert np.array_equal(run.positions[0][: first + 1], plain.positions[0][: first + 1])
+    assert not np.array_equal(run.positions[0], plain.positions[0])
+
+
+def test_brake_variant_holds_a2_and_separation_in_flight() -> None:
+    """brake15 on AERIAL-A with 15 drones (noiseless, seeds 0-2, 30 s): the fastest drone is
+    within the speed limit, the longest path after a move within the stop length, no pair
+    below dist_thr and no contact; and the shield did stop agents."""
+    rows = shield_cost("aerial-a", SEEDS, n_drones=15, duration=30.0,
+                       variants={"brake15": VARIANTS["brake15"]})["brake15"]  # fmt: skip
+    for row in rows:
+        assert row["max_speed"] <= VARIANTS["brake15"]["shield.speed_limit"]
+        assert row["a2_excess"] <= 0.0
+        assert row["min_distance"] >= 0.28
+        assert row["n_contacts"] == 0
+    assert max(r["zero_setpoint_fraction"] for r in rows) > 0.0

@@ -433,3 +433,16 @@ def test_reset_on_stop_must_be_a_bool_and_changes_no_rule() -> None:
     reset = shield_graded(ranges, q, rec, ShieldParams(**kw, reset_on_stop=True))  # type: ignore[arg-type]
     assert all(np.array_equal(a, b) for a, b in zip(plain, reset, strict=True))
     assert plain[1].any() and not plain[1].all()  # some agents stop, some go
+
+
+def test_brake_on_stop_must_be_a_bool_and_changes_no_rule() -> None:
+    with pytest.raises(TypeError, match="brake_on_stop must be a bool"):
+        ShieldParams(brake_on_stop=1)  # type: ignore[arg-type]
+    # the flag is for the loop that feeds the controller: the shield's decisions are the same
+    rng = np.random.default_rng(4)
+    ranges, q = rng.uniform(0.3, 1.2, (50, 4)), rng.uniform(-0.3, 0.3, (50, 3))
+    kw = {"range_error": 0.0, "speed_limit": 0.6, "braking_distance": 0.2, "max_step": 0.2}
+    plain = shield_setpoint(ranges, q, ShieldParams(**kw))  # type: ignore[arg-type]
+    brake = shield_setpoint(ranges, q, ShieldParams(**kw, brake_on_stop=True))  # type: ignore[arg-type]
+    assert all(np.array_equal(a, b) for a, b in zip(plain, brake, strict=True))
+    assert plain[1].any() and not plain[1].all()  # some agents stop, some go
