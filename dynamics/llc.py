@@ -110,12 +110,18 @@ def _llc_arrays(
     dt: float,
     p: CrazyflieParams,
     lp: LLCParams,
-    brake: NDArray[np.bool_] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Unchecked array core of :func:`llc_command` (shared with the numpy rollout).
+    """Unchecked array core of :func:`llc_command`."""
+    v_sp = _velocity_setpoint(pos, pos_sp, vel_sp, lp)
+    return _llc_from_velocity(vel, rpy, vel_int, yaw_sp, v_sp, dt, p, lp)
 
-    ``brake`` (``S``, bool, or None): drones whose velocity set-point is zero on every axis.
-    """
+
+def _velocity_setpoint(
+    pos: FloatArray, pos_sp: FloatArray | None, vel_sp: FloatArray | None, lp: LLCParams,
+    brake: NDArray[np.bool_] | None = None,
+) -> FloatArray:  # fmt: skip
+    """The velocity loop's set-point before the clip, m/s: the position law or ``vel_sp``;
+    zero for the drones of ``brake`` (``S``, bool, or None: none)."""
     if pos_sp is not None:
         v_sp = lp.kp_pos * (pos_sp - pos)
     else:
@@ -123,6 +129,15 @@ def _llc_arrays(
         v_sp = vel_sp
     if brake is not None:
         v_sp = np.where(brake[..., None], 0.0, v_sp)
+    return v_sp
+
+
+def _llc_from_velocity(
+    vel: FloatArray, rpy: FloatArray, vel_int: FloatArray, yaw_sp: FloatArray,
+    v_sp: FloatArray, dt: float, p: CrazyflieParams, lp: LLCParams,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """The velocity PI, tilt and thrust laws from the velocity set-point ``v_sp`` (m/s)
+    (shared with the numpy rollout)."""
     v_sp = np.clip(v_sp, -lp.vel_max, lp.vel_max)
     err = v_sp - vel
     lim = np.array([lp.int_limit_xy, lp.int_limit_xy, lp.int_limit_z])

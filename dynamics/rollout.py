@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dynamics.llc import LLCState, _check_setpoints, _llc_arrays
+from dynamics.llc import LLCState, _check_setpoints, _llc_from_velocity, _velocity_setpoint
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.quadrotor import QuadState, _check_dt, _step_arrays
 from ephemeral.errors import ShapeError
@@ -212,8 +212,9 @@ def _rollout_numpy(
     shape = (n_steps, *quad.shape, 3)
     f_rec, w_rec, p_rec = np.empty(shape), np.empty(shape), np.empty(shape)
     for k in range(n_steps):
-        rpy_cmd, thrust_cmd, vel_int = _llc_arrays(
-            pos, vel, rpy, vel_int, llc_state.yaw_sp, pos_sp, vel_sp, dt, p, lp, brake
+        v_sp = _velocity_setpoint(pos, pos_sp, vel_sp, lp, brake)
+        rpy_cmd, thrust_cmd, vel_int = _llc_from_velocity(
+            vel, rpy, vel_int, llc_state.yaw_sp, v_sp, dt, p, lp
         )
         pos, vel, rpy, rate, thrust, f_rec[k], w_rec[k] = _step_arrays(
             pos, vel, rpy, rate, thrust, rpy_cmd, thrust_cmd, dt, p
