@@ -130,7 +130,7 @@ class ShieldParams:
         other agents keep their set-points). As with ``reset_on_stop``, the shield only
         reports the stops and the loop applies the brake; it shortens the stop, so the
         braking distance or stop lengths must come from the braking stop
-        (:func:`dynamics.control_design.brake_stop_length`). Default False: no brake.
+        (:func:`dynamics.brake.brake_paths`). Default False: no brake.
 
     Raises
     ------
