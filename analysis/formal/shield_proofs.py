@@ -47,6 +47,7 @@ anchor bound ``R >= dist_thr + lam_0 + lam_j``.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Final
@@ -153,14 +154,34 @@ class _Agent:
 
 
 class _Model:
+    """The binary rule: every agent's stop length is ``L``."""
+
+    graded = False
+
     def __init__(self, k: int) -> None:
         self.ctx = z3.Context()
         c = self.ctx
         self.thr, self.e, self.big_l = (z3.Real(n, c) for n in ("dist_thr", "e", "L"))
-        self.free = self.thr + self.e + 2 * self.big_l
+        if not self.graded:  # the binary rule's free range, one term for every reading
+            self.free = self.thr + self.e + 2 * self.big_l
         self.params = [self.thr > 0, self.e >= 0, self.big_l >= 0]
-        self.own = _Agent(c, "0")
-        self.pairs = [_Pair(c, j, self.own) for j in range(1, k + 1)]
+        self.own = _Agent(c, "0", self.graded)
+        self.pairs = [_Pair(c, j, self.own, self.graded) for j in range(1, k + 1)]
+
+    def free_for(self, a: _Agent) -> z3.ArithRef:
+        """Smallest reading at which agent ``a`` may go (the rule): ``dist_thr + e + 2 L``."""
+        return self.free
+
+    def at_rest(self, a: _Agent) -> list[z3.BoolRef]:
+        """Agent ``a`` at the switch-on: never gone, no path flown."""
+        return [z3.Not(a.gone), a.b == 0]
+
+    def switch_on(self) -> list[z3.BoolRef]:
+        """The state at the switch-on: every agent at rest, every pair >= dist_thr apart."""
+        out = [*self.params, *self.at_rest(self.own)]
+        for p in self.pairs:
+            out += [*self.at_rest(p.nb), z3.Not(p.anch), p.m0 == 0, p.mj == 0, p.r >= self.thr]
+        return out
 
     def variables(self) -> list[z3.ExprRef]:
         """Every symbol of the model (parameters, agents, pairs)."""
@@ -186,23 +207,27 @@ class _Model:
             z3.Implies(z3.Not(anch), r >= self.thr),
         )  # fmt: skip
 
+    def agent_facts(self, a: _Agent, drop: str) -> list[z3.BoolRef]:
+        """One agent's flight in the tick: path bookkeeping, A2 and A3 (unless dropped)."""
+        out = [a.ell >= 0, a.b1 == z3.If(a.go, 0, a.b) + a.ell, a.gone1 == z3.Or(a.gone, a.go)]
+        if drop != "A2":
+            out.append(a.b1 <= self.big_l)
+        if drop != "A3":
+            out.append(z3.Implies(z3.Not(z3.Or(a.gone, a.go)), a.ell == 0))
+        return out
+
     def hypotheses(self, drop: str = "") -> list[z3.BoolRef]:
         """The step's transition and assumptions (all K pairs), leaving out ``drop``."""
         out: list[z3.BoolRef] = list(self.params)
         a0 = self.own
-        agents = [a0] + [p.nb for p in self.pairs]
-        for a in agents:
-            out += [a.ell >= 0, a.b1 == z3.If(a.go, 0, a.b) + a.ell, a.gone1 == z3.Or(a.gone, a.go)]
-            if drop != "A2":
-                out.append(a.b1 <= self.big_l)
-            if drop != "A3":
-                out.append(z3.Implies(z3.Not(z3.Or(a.gone, a.go)), a.ell == 0))
+        for a in [a0] + [p.nb for p in self.pairs]:
+            out += self.agent_facts(a, drop)
         for p in self.pairs:
             if drop != "A1":
                 for pres, read in ((p.pres0, p.read0), (p.presj, p.readj)):
                     out.append(z3.Implies(pres, z3.And(read - p.r <= self.e, p.r - read <= self.e)))
             if drop != "shield":
-                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= self.free)))
+                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= self.free_for(p.nb))))
             if drop != "A4":
                 out.append(p.r1 >= p.r - a0.ell - p.nb.ell)
             out.append(p.r1 >= 0)
@@ -214,11 +239,8 @@ class _Model:
                 p.mj1 == z3.If(went, p.nb.ell, p.mj + p.nb.ell),
             ]
         if drop != "shield":  # agent 0 decides by all K readings
-            out.append(
-                z3.Implies(
-                    a0.go, z3.And(*[z3.And(p.pres0, p.read0 >= self.free) for p in self.pairs])
-                )
-            )
+            own_ok = [z3.And(p.pres0, p.read0 >= self.free_for(a0)) for p in self.pairs]
+            out.append(z3.Implies(a0.go, z3.And(*own_ok)))
         return out
 
 
@@ -263,6 +285,20 @@ def _check(name: str, claim: str, k: int, m: _Model, facts: list[z3.BoolRef],
                        time.perf_counter() - start)  # fmt: skip
 
 
+def _induction(m: _Model, k: int, step_claim: str, rlimit: int) -> list[ShieldProof]:
+    """The three claims ``init``, ``step`` and ``safe`` of an induction over ticks."""
+    inv0 = [m.invariant(p, False) for p in m.pairs]
+    inv1 = [m.invariant(p, True) for p in m.pairs]
+    init = m.switch_on()
+    return [
+        _check("init", "switch-on => invariant", k, m, [*init, z3.Not(z3.And(*inv0))], rlimit),
+        _check("step", step_claim, k, m, [*inv0, *m.hypotheses(), z3.Not(z3.And(*inv1))],
+               rlimit),
+        _check("safe", "invariant => r >= dist_thr for every pair", k, m,
+               [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
+    ]  # fmt: skip
+
+
 def shield_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     """The induction, as three claims for agent 0 with ``k`` neighbours.
 
@@ -278,37 +314,23 @@ def shield_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     """
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise ValueError(f"k must be an int >= 1, got {k!r}")
-    m = _Model(k)
-    inv0 = [m.invariant(p, False) for p in m.pairs]
-    inv1 = [m.invariant(p, True) for p in m.pairs]
-    a0 = m.own
-    init = [*m.params, z3.Not(a0.gone), a0.b == 0]
-    for p in m.pairs:
-        init += [z3.Not(p.nb.gone), p.nb.b == 0, z3.Not(p.anch), p.m0 == 0, p.mj == 0, p.r >= m.thr]
-    return [
-        _check("init", "switch-on => invariant", k, m, [*init, z3.Not(z3.And(*inv0))], rlimit),
-        _check("step", "invariant and tick (A1-A4, rule) => invariant after the tick", k, m,
-               [*inv0, *m.hypotheses(), z3.Not(z3.And(*inv1))], rlimit),
-        _check("safe", "invariant => r >= dist_thr for every pair", k, m,
-               [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
-    ]  # fmt: skip
+    step = "invariant and tick (A1-A4, rule) => invariant after the tick"
+    return _induction(_Model(k), k, step, rlimit)
 
 
 class _GradedModel(_Model):
     """The graded rule: ``L`` is the top class's stop length ``L_n``; each agent carries the
     stop length ``lam`` of its own class at its last go and picks ``lam_go`` in [0, L_n]."""
 
-    def __init__(self, k: int) -> None:
-        self.ctx = z3.Context()
-        c = self.ctx
-        self.thr, self.e, self.big_l = (z3.Real(n, c) for n in ("dist_thr", "e", "L"))
-        self.params = [self.thr > 0, self.e >= 0, self.big_l >= 0]
-        self.own = _Agent(c, "0", graded=True)
-        self.pairs = [_Pair(c, j, self.own, graded=True) for j in range(1, k + 1)]
+    graded = True
 
     def free_for(self, a: _Agent) -> z3.ArithRef:
         """Smallest reading at which agent ``a`` may go with its own class (rule)."""
         return self.thr + self.e + a.lam_go + self.big_l
+
+    def at_rest(self, a: _Agent) -> list[z3.BoolRef]:
+        """At the switch-on an agent has no class yet: stop length 0."""
+        return [*super().at_rest(a), a.lam == 0]
 
     def invariant(self, p: _Pair, nxt: bool) -> z3.BoolRef:
         a0, aj = p.own, p.nb
@@ -327,37 +349,15 @@ class _GradedModel(_Model):
             z3.Implies(z3.Not(anch), r >= self.thr),
         )  # fmt: skip
 
-    def hypotheses(self, drop: str = "") -> list[z3.BoolRef]:
-        """The step's transition and assumptions (all K pairs), leaving out ``drop``."""
-        out: list[z3.BoolRef] = list(self.params)
-        a0 = self.own
-        for a in [a0] + [p.nb for p in self.pairs]:
-            out += [a.ell >= 0, a.b1 == z3.If(a.go, 0, a.b) + a.ell, a.gone1 == z3.Or(a.gone, a.go),
-                    a.lam1 == z3.If(a.go, a.lam_go, a.lam), a.lam_go >= 0,
-                    a.lam_go <= self.big_l]  # fmt: skip
-            if drop != "A2g":
-                out.append(z3.Implies(a.gone1, a.b1 <= a.lam1))
-            if drop != "A3":
-                out.append(z3.Implies(z3.Not(z3.Or(a.gone, a.go)), a.ell == 0))
-        for p in self.pairs:
-            if drop != "A1":
-                for pres, read in ((p.pres0, p.read0), (p.presj, p.readj)):
-                    out.append(z3.Implies(pres, z3.And(read - p.r <= self.e, p.r - read <= self.e)))
-            if drop != "shield":
-                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= self.free_for(p.nb))))
-            if drop != "A4":
-                out.append(p.r1 >= p.r - a0.ell - p.nb.ell)
-            out.append(p.r1 >= 0)
-            went = z3.Or(a0.go, p.nb.go)
-            out += [
-                p.anch1 == z3.Or(p.anch, went),
-                p.big_r1 == z3.If(went, p.r, p.big_r),
-                p.m01 == z3.If(went, a0.ell, p.m0 + a0.ell),
-                p.mj1 == z3.If(went, p.nb.ell, p.mj + p.nb.ell),
-            ]
-        if drop != "shield":  # agent 0 decides by all K readings
-            own_ok = [z3.And(p.pres0, p.read0 >= self.free_for(a0)) for p in self.pairs]
-            out.append(z3.Implies(a0.go, z3.And(*own_ok)))
+    def agent_facts(self, a: _Agent, drop: str) -> list[z3.BoolRef]:
+        """One agent's flight: path and class bookkeeping, A2g and A3 (unless dropped)."""
+        out = [a.ell >= 0, a.b1 == z3.If(a.go, 0, a.b) + a.ell, a.gone1 == z3.Or(a.gone, a.go),
+               a.lam1 == z3.If(a.go, a.lam_go, a.lam), a.lam_go >= 0,
+               a.lam_go <= self.big_l]  # fmt: skip
+        if drop != "A2g":
+            out.append(z3.Implies(a.gone1, a.b1 <= a.lam1))
+        if drop != "A3":
+            out.append(z3.Implies(z3.Not(z3.Or(a.gone, a.go)), a.ell == 0))
         return out
 
 
@@ -388,20 +388,8 @@ def graded_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     """
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise ValueError(f"k must be an int >= 1, got {k!r}")
-    m = _GradedModel(k)
-    inv0 = [m.invariant(p, False) for p in m.pairs]
-    inv1 = [m.invariant(p, True) for p in m.pairs]
-    init = [*m.params, z3.Not(m.own.gone), m.own.b == 0, m.own.lam == 0]
-    for p in m.pairs:
-        init += [z3.Not(p.nb.gone), p.nb.b == 0, p.nb.lam == 0, z3.Not(p.anch), p.m0 == 0,
-                 p.mj == 0, p.r >= m.thr]  # fmt: skip
-    return [
-        _check("init", "switch-on => invariant", k, m, [*init, z3.Not(z3.And(*inv0))], rlimit),
-        _check("step", "invariant and tick (A1, A2g, A3, A4, rule) => invariant after it", k, m,
-               [*inv0, *m.hypotheses(), z3.Not(z3.And(*inv1))], rlimit),
-        _check("safe", "invariant => r >= dist_thr for every pair", k, m,
-               [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
-    ]  # fmt: skip
+    step = "invariant and tick (A1, A2g, A3, A4, rule) => invariant after it"
+    return _induction(_GradedModel(k), k, step, rlimit)
 
 
 def graded_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
@@ -415,17 +403,11 @@ def graded_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     ['sat', 'counterexample']
     """
     m = _GradedModel(k)
-    inv0 = [m.invariant(p, False) for p in m.pairs]
-    safe1 = [p.r1 >= m.thr for p in m.pairs]
-    a0 = m.own
-    out = [_check("all hypotheses together", "invariant, tick, agent 0 goes on a low class", k,
-                  m, [*inv0, *m.hypotheses(), a0.go, a0.ell > 0, a0.lam_go < m.big_l, m.e > 0],
-                  rlimit, question=True)]  # fmt: skip
-    for name in GRADED_ASSUMPTIONS:
-        out.append(_check(f"without {name}", f"step without {name}: {GRADED_ASSUMPTIONS[name]}",
-                          k, m, [*inv0, *m.hypotheses(drop=name), z3.Not(z3.And(*safe1))],
-                          rlimit))  # fmt: skip
-    return out
+    def moving() -> list[z3.BoolRef]:
+        return [m.own.go, m.own.ell > 0, m.own.lam_go < m.big_l, m.e > 0]
+
+    return _vacuity(m, k, "invariant, tick, agent 0 goes on a low class", moving,
+                    GRADED_ASSUMPTIONS, rlimit)
 
 
 def shield_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
@@ -440,13 +422,25 @@ def shield_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     ['sat', 'counterexample']
     """
     m = _Model(k)
+
+    def moving() -> list[z3.BoolRef]:
+        return [m.own.go, m.own.ell > 0, m.big_l > 0, m.e > 0]
+
+    return _vacuity(m, k, "invariant, tick, agent 0 goes and moves", moving, ASSUMPTIONS, rlimit)
+
+
+def _vacuity(m: _Model, k: int, witness: str, moving: Callable[[], list[z3.BoolRef]],
+             assumptions: dict[str, str], rlimit: int) -> list[ShieldProof]:  # fmt: skip
+    """The hypotheses hold together with ``moving()`` (agent 0 moving: a witness), and each
+    assumption of ``assumptions`` is needed: without it one tick can end closer than
+    dist_thr. (``moving`` is called after the hypotheses are built: z3's resource counts
+    depend on the order in which terms are made.)"""
     inv0 = [m.invariant(p, False) for p in m.pairs]
     safe1 = [p.r1 >= m.thr for p in m.pairs]
-    out = [_check("all hypotheses together", "invariant, tick, agent 0 goes and moves", k, m,
-                  [*inv0, *m.hypotheses(), m.own.go, m.own.ell > 0, m.big_l > 0, m.e > 0],
+    out = [_check("all hypotheses together", witness, k, m, [*inv0, *m.hypotheses(), *moving()],
                   rlimit, question=True)]  # fmt: skip
-    for name in ("A1", "A2", "A3", "A4", "shield"):
-        out.append(_check(f"without {name}", f"step without {name}: {ASSUMPTIONS[name]}", k, m,
+    for name, words in assumptions.items():
+        out.append(_check(f"without {name}", f"step without {name}: {words}", k, m,
                           [*inv0, *m.hypotheses(drop=name), z3.Not(z3.And(*safe1))],
                           rlimit))  # fmt: skip
     return out
