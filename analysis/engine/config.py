@@ -21,7 +21,7 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CrazyflieParams, LLCParams
@@ -526,6 +526,10 @@ class AuthorsSection:
         return None if self.callback_hz is None else self.age_callbacks / self.callback_hz
 
 
+#: The library's shield defaults, the one place the section's defaults come from.
+_SHIELD: Final = ShieldParams()
+
+
 @dataclass(frozen=True)
 class ShieldSection:
     """The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension).
@@ -568,16 +572,16 @@ class ShieldSection:
     """
 
     enabled: bool = False
-    range_error: float = 0.3
-    speed_limit: float = 0.4
-    braking_distance: float = 0.18
-    delay: float = 0.0
-    max_step: float | None = 0.15
-    caps: tuple[float, ...] | None = None
-    stop_lengths: tuple[float, ...] | None = None
-    memory: int = 1
-    reset_on_stop: bool = False
-    brake_on_stop: bool = False
+    range_error: float = _SHIELD.range_error
+    speed_limit: float = _SHIELD.speed_limit
+    braking_distance: float = _SHIELD.braking_distance
+    delay: float = _SHIELD.delay
+    max_step: float | None = _SHIELD.max_step
+    caps: tuple[float, ...] | None = _SHIELD.caps
+    stop_lengths: tuple[float, ...] | None = _SHIELD.stop_lengths
+    memory: int = _SHIELD.memory
+    reset_on_stop: bool = _SHIELD.reset_on_stop
+    brake_on_stop: bool = _SHIELD.brake_on_stop
 
     def __post_init__(self) -> None:
         try:
@@ -587,13 +591,9 @@ class ShieldSection:
 
     def params(self, dist_thr: float, tick: float) -> ShieldParams:
         """The shield's parameters for separation ``dist_thr`` (m) and tick ``tick`` (s)."""
-        return ShieldParams(
-            dist_thr=dist_thr, range_error=self.range_error, speed_limit=self.speed_limit,
-            braking_distance=self.braking_distance, tick=tick, delay=self.delay,
-            max_step=self.max_step, caps=self.caps, stop_lengths=self.stop_lengths,
-            memory=self.memory, reset_on_stop=self.reset_on_stop,
-            brake_on_stop=self.brake_on_stop,
-        )
+        names = [f.name for f in dataclasses.fields(self) if f.name != "enabled"]
+        bounds = {name: getattr(self, name) for name in names}
+        return ShieldParams(dist_thr=dist_thr, tick=tick, **bounds)
 
 
 def _closed_loop_estimator() -> EstimatorParams:

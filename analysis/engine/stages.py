@@ -426,12 +426,9 @@ def reset_stopped(ctx: LoopContext, llc: LLCState, command: Command) -> LLCState
         A new state when an integrator is reset; the input is not modified.
     """
     shield = ctx.policy.shield
-    decision = command.decision
-    if shield is None or not shield.reset_on_stop or decision is None:
+    stopped = _stopped(ctx, command) if shield is not None and shield.reset_on_stop else None
+    if stopped is None:
         return llc
-    if decision.stopped is None or not decision.stopped.any():
-        return llc
-    stopped = decision.stopped.reshape(ctx.n_runs, ctx.n_drones)
     vel_int = llc.vel_int.copy()
     vel_int[..., :2] = np.where(stopped[..., None], 0.0, vel_int[..., :2])
     return LLCState(vel_int, llc.yaw_sp)
@@ -444,10 +441,14 @@ def brake_mask(ctx: LoopContext, command: Command) -> BoolArray | None:
     without a decision (the hover) and when no agent is stopped, None (no drone brakes).
     """
     shield = ctx.policy.shield
+    return _stopped(ctx, command) if shield is not None and shield.brake_on_stop else None
+
+
+def _stopped(ctx: LoopContext, command: Command) -> BoolArray | None:
+    """(R, N) bool: the agents the shield stopped this tick; None without a decision (the
+    hover) or when none is stopped."""
     decision = command.decision
-    if shield is None or not shield.brake_on_stop or decision is None:
-        return None
-    if decision.stopped is None or not decision.stopped.any():
+    if decision is None or decision.stopped is None or not decision.stopped.any():
         return None
     return np.asarray(decision.stopped, dtype=np.bool_).reshape(ctx.n_runs, ctx.n_drones)
 

@@ -18,6 +18,7 @@ import json
 import math
 import sys
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
@@ -32,12 +33,14 @@ __all__ = [
     "BRAKE",
     "GRADED_RESET",
     "SCENES",
+    "TRIAL_RUNS",
     "VARIANTS",
     "longest_stop_path",
     "main",
     "shield_cost",
     "stop_paths_by_class",
     "summarise",
+    "write_trial",
 ]
 
 #: Memory of the graded variants, ticks (0.58 s at 17 Hz): the per-step paths of
@@ -311,6 +314,44 @@ SCENES: Final = (
     ("aerial-a-white", 9, 60.0, 0.3),
     ("moving-target", 9, None, 0.0),
 )
+
+
+#: The paired study of the trial variants against ``off`` and ``graded12``: file stem,
+#: scene, drones, duration s (None: the scenario's), seeds.
+TrialRun = tuple[str, str, int, float | None, range]
+TRIAL_RUNS: Final[tuple[TrialRun, ...]] = (
+    ("moving_seeds0-9", "moving-target", 9, None, range(10)),
+    ("moving_seeds30-49", "moving-target", 9, None, range(30, 50)),
+    ("aerial9_seeds0-9", "aerial-a", 9, 60.0, range(10)),
+    ("aerial15_seeds0-9", "aerial-a", 15, 60.0, range(10)),
+)
+
+
+def write_trial(out_dir: Path, prefix: str, variants: Mapping[str, Mapping[str, Any]],
+                runs: Sequence[TrialRun],
+                command: str) -> None:  # fmt: skip
+    """Fly ``variants`` on every scene and seed set of ``runs`` and write one JSON file per
+    entry, ``OUT_DIR/{prefix}_{stem}.json``: the command, the scene, the per-seed rows and
+    their summary with paired differences against ``off`` and ``graded12``.
+
+    A file that exists is kept (an earlier call wrote it: a stopped study resumes); a new one
+    is written to a temporary name first, so an interrupted write leaves nothing half-done.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stem, scene, n, duration, seeds in runs:
+        path = out_dir / f"{prefix}_{stem}.json"
+        if path.exists():
+            continue
+        rows = shield_cost(scene, list(seeds), n_drones=n, duration=duration, variants=variants)
+        doc = {
+            "command": command,
+            "scene": scene, "n_drones": n, "duration": duration, "seeds": list(seeds),
+            "summary": summarise(rows, also=("graded12",)), "rows": rows,
+        }  # fmt: skip
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=1))
+        tmp.replace(path)
+        print(path, flush=True)
 
 
 def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:

@@ -17,19 +17,12 @@ Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py OUT_DIR [caponl
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
-from analysis.studies.shield_cost import VARIANTS, shield_cost, summarise
+from analysis.studies.shield_cost import TRIAL_RUNS, VARIANTS, TrialRun, write_trial
 
 NAMES = ("off", "graded12", "graded12r", "graded16r")
-RUNS = (  # file stem, scene, drones, duration s (None: the scenario's), seeds
-    ("moving_seeds0-9", "moving-target", 9, None, range(10)),
-    ("moving_seeds30-49", "moving-target", 9, None, range(30, 50)),
-    ("aerial9_seeds0-9", "aerial-a", 9, 60.0, range(10)),
-    ("aerial15_seeds0-9", "aerial-a", 15, 60.0, range(10)),
-)
 
 
 def _cap_only(cap: float) -> dict[str, object]:
@@ -38,30 +31,15 @@ def _cap_only(cap: float) -> dict[str, object]:
 
 
 def main() -> None:
-    out_dir = Path(sys.argv[1])
-    out_dir.mkdir(parents=True, exist_ok=True)
     cap_only = sys.argv[2:] == ["caponly"]
     variants = {k: VARIANTS[k] for k in NAMES}
-    runs = RUNS
+    runs: tuple[TrialRun, ...] = TRIAL_RUNS
     if cap_only:
         variants = {"off": VARIANTS["off"], "graded12": VARIANTS["graded12"],
                     "caponly12": _cap_only(0.12), "caponly16": _cap_only(0.16)}  # fmt: skip
-        runs = tuple((f"caponly_{r[0]}", *r[1:]) for r in RUNS[:2])
+        runs = tuple((f"caponly_{r[0]}", *r[1:]) for r in TRIAL_RUNS[:2])
     command = f"NUMBA_NUM_THREADS=1 python papers/scripts/shield_reset.py {' '.join(sys.argv[1:])}"
-    for stem, scene, n, duration, seeds in runs:
-        path = out_dir / f"shield_reset_{stem}.json"
-        if path.exists():  # written by an earlier run of this script: keep it
-            continue
-        rows = shield_cost(scene, list(seeds), n_drones=n, duration=duration, variants=variants)
-        doc = {
-            "command": command,
-            "scene": scene, "n_drones": n, "duration": duration, "seeds": list(seeds),
-            "summary": summarise(rows, also=("graded12",)), "rows": rows,
-        }  # fmt: skip
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(doc, indent=1))
-        tmp.replace(path)
-        print(path, flush=True)
+    write_trial(Path(sys.argv[1]), "shield_reset", variants, runs, command)
 
 
 if __name__ == "__main__":

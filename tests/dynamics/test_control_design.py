@@ -8,6 +8,7 @@ import control
 import numpy as np
 import pytest
 
+from dynamics.brake import directions26
 from dynamics.control_design import (
     braking_per_speed,
     closed_loop_report,
@@ -129,8 +130,7 @@ def test_braking_per_speed_agrees_with_the_nonlinear_model_at_low_speed(
 def test_stop_from_the_capped_speed_stays_within_the_linear_bound() -> None:
     """From 0.4 m/s in any of 26 directions the nonlinear stop flies at most the linear
     model's bound (the larger axis figure, 300 s) times the speed."""
-    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
-    v0 = 0.4 * dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    v0 = 0.4 * directions26()
     path, _ = _nonlinear_stop(v0, 60.0)
     bound = 0.4 * max(braking_per_speed(P, LP, "x"), braking_per_speed(P, LP, "z"))
     assert path.max() <= bound
@@ -219,8 +219,7 @@ def test_graded_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], s
     stop: the path from the last move is within the linear L_c, and not far below it."""
     memory = 10
     ell = graded_stop_lengths(caps, memory)
-    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs = directions26()
     n, m = len(caps), len(dirs)
     schedule = np.concatenate([
         np.full((100, n * m), caps[-1]),
@@ -319,8 +318,7 @@ def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], si
     horizontal integrators every tick: the path is within the linear L_c, and not far below."""
     memory = 10
     ell = graded_stop_lengths(caps, memory, reset_on_stop=True)
-    dirs = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dirs = directions26()
     n, m = len(caps), len(dirs)
     schedule = np.concatenate([
         np.full((100, n * m), caps[-1]),
