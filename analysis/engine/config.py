@@ -566,7 +566,7 @@ class ShieldSection:
         (:class:`ephemeral.agent.ShieldParams`); the stop lengths must then come from the
         bound with the reset.
     brake_on_stop : bool
-        A stopped agent's LLC gets a velocity set-point of zero (it brakes at the tilt limit)
+        A stopped agent's LLC gets a velocity set-point of zero (its velocity loop brakes)
         instead of the zero displacement (:class:`ephemeral.agent.ShieldParams`); the bounds
         must then come from the braking stop.
     """

@@ -126,11 +126,12 @@ class ShieldParams:
         Default False: no reset.
     brake_on_stop : bool
         Whether a stopped agent's low-level controller gets a velocity set-point of zero
-        instead of the zero displacement (its velocity loop brakes at the tilt limit; the
-        other agents keep their set-points). As with ``reset_on_stop``, the shield only
-        reports the stops and the loop applies the brake; it shortens the stop, so the
-        braking distance or stop lengths must come from the braking stop
-        (:func:`dynamics.brake.brake_paths`). Default False: no brake.
+        instead of the zero displacement (its velocity loop brakes; the other agents keep
+        their set-points). As with ``reset_on_stop``, the shield only reports the stops and
+        the loop applies the brake; the braking distance or stop lengths must then come from
+        the braking stop (:func:`dynamics.brake.brake_paths`), which on the simulated
+        Crazyflie is not shorter than the position hold (``papers/formal_notes.md`` 5.1).
+        Default False: no brake.
 
     Raises
     ------
