@@ -239,9 +239,13 @@ def _q(x: float, ctx: z3.Context) -> z3.ArithRef:
 
 
 def _value(v: Any) -> Fraction:
-    """A model value as a Fraction (algebraic numbers rounded to 1e-20)."""
+    """A model value as a Fraction (algebraic numbers rounded to 1e-20; a Boolean as 1 or 0)."""
     if z3.is_algebraic_value(v):
         v = v.approx(20)
+    if z3.is_true(v):
+        return Fraction(1)
+    if z3.is_false(v):
+        return Fraction(0)
     frac = v.as_fraction()
     return Fraction(frac.numerator, frac.denominator)
 

@@ -54,6 +54,8 @@ from typing import Final
 
 import z3
 
+from analysis.formal.proofs import _resources_spent, _value
+
 __all__ = [
     "ASSUMPTIONS",
     "GRADED_ASSUMPTIONS",
@@ -244,22 +246,6 @@ class _Model:
         return out
 
 
-def _value(v: z3.ExprRef) -> Fraction:
-    if z3.is_algebraic_value(v):
-        v = v.approx(20)
-    if z3.is_true(v):
-        return Fraction(1)
-    if z3.is_false(v):
-        return Fraction(0)
-    frac = v.as_fraction()
-    return Fraction(frac.numerator, frac.denominator)
-
-
-def _spent(ctx: z3.Context) -> int:
-    stats = z3.Solver(ctx=ctx).statistics()
-    return int(stats.get_key_value("rlimit count")) if "rlimit count" in stats.keys() else 0
-
-
 def _check(name: str, claim: str, k: int, m: _Model, facts: list[z3.BoolRef],
            rlimit: int, *, question: bool = False) -> ShieldProof:  # fmt: skip
     """Decide ``facts``: for a claim (facts = hypotheses and the negated goal) unsat is
@@ -268,9 +254,9 @@ def _check(name: str, claim: str, k: int, m: _Model, facts: list[z3.BoolRef],
     solver = z3.Solver(ctx=m.ctx)
     solver.set("rlimit", int(rlimit))
     solver.add(*facts)
-    before = _spent(m.ctx)
+    before = _resources_spent(m.ctx)
     answer = solver.check()
-    used = _spent(m.ctx) - before
+    used = _resources_spent(m.ctx) - before
     model: dict[str, Fraction] = {}
     if answer == z3.sat:
         mod = solver.model()
