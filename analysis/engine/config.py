@@ -569,6 +569,12 @@ class ShieldSection:
         A stopped agent's LLC gets a velocity set-point of zero (its velocity loop brakes)
         instead of the zero displacement (:class:`ephemeral.agent.ShieldParams`); the bounds
         must then come from the braking stop.
+    infer : bool
+        Graded rule: bound each neighbour's stop path by the class its range allows
+        (:func:`ephemeral.agent.shield.shield_inferred`) instead of the top class's.
+    rest_length : float or None
+        Graded rule with ``infer``: ``L_0``, the stop path bound of a drone whose set-points of
+        the last ``memory`` ticks were zero, m, between 0 and the lowest stop length.
     """
 
     enabled: bool = False
@@ -582,6 +588,8 @@ class ShieldSection:
     memory: int = _SHIELD.memory
     reset_on_stop: bool = _SHIELD.reset_on_stop
     brake_on_stop: bool = _SHIELD.brake_on_stop
+    infer: bool = _SHIELD.infer
+    rest_length: float | None = _SHIELD.rest_length
 
     def __post_init__(self) -> None:
         try:

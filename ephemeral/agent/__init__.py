@@ -10,7 +10,14 @@ hold rules, veto, schedule, backend); :mod:`ephemeral.presets` ships the toolkit
 
 from ephemeral.agent.channels import forget_agent_channels
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import ShieldParams, shield_free, shield_graded, shield_setpoint
+from ephemeral.agent.shield import (
+    ShieldParams,
+    neighbour_classes,
+    shield_free,
+    shield_graded,
+    shield_inferred,
+    shield_setpoint,
+)
 from ephemeral.agent.sign import (
     EXPLORE_SIGNS,
     compare_signs,
@@ -46,10 +53,12 @@ __all__ = [
     "forget_agent_channels",
     "hold_exploration",
     "init_agent_state",
+    "neighbour_classes",
     "neighbour_mask",
     "schedule_reset",
     "shield_free",
     "shield_graded",
+    "shield_inferred",
     "shield_setpoint",
     "sign_checks",
 ]

@@ -68,7 +68,14 @@ from numpy.typing import NDArray
 
 from ephemeral.errors import ShapeError
 
-__all__ = ["ShieldParams", "shield_free", "shield_graded", "shield_setpoint"]
+__all__ = [
+    "ShieldParams",
+    "neighbour_classes",
+    "shield_free",
+    "shield_graded",
+    "shield_inferred",
+    "shield_setpoint",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -132,6 +139,13 @@ class ShieldParams:
         the braking stop (:func:`dynamics.brake.brake_paths`), which on the simulated
         Crazyflie is not shorter than the position hold (``papers/formal_notes.md`` 5.1).
         Default False: no brake.
+    infer : bool
+        Graded rule only: bound each neighbour's stop path by the class its range allows
+        (:func:`shield_inferred`) instead of the top class's ``L_n``. Default False.
+    rest_length : float or None
+        Graded rule with ``infer``: ``L_0``, m, ``0 <= L_0 <= L_1``, the bound of assumption
+        A2g for a drone whose set-points of the last ``memory`` ticks were all zero (only the
+        older ones, at most ``s_n``, still move it). None: not given (needed with ``infer``).
 
     Raises
     ------
@@ -161,12 +175,16 @@ class ShieldParams:
     memory: int = 1
     reset_on_stop: bool = False
     brake_on_stop: bool = False
+    infer: bool = False
+    rest_length: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.reset_on_stop, bool | np.bool_):
             raise TypeError(f"reset_on_stop must be a bool, got {self.reset_on_stop!r}")
         if not isinstance(self.brake_on_stop, bool | np.bool_):
             raise TypeError(f"brake_on_stop must be a bool, got {self.brake_on_stop!r}")
+        if not isinstance(self.infer, bool | np.bool_):
+            raise TypeError(f"infer must be a bool, got {self.infer!r}")
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")
         _finite_at_least("range_error", self.range_error, 0.0, False, "m")
         _finite_at_least("speed_limit", self.speed_limit, 0.0, True, "m/s")
@@ -181,6 +199,7 @@ class ShieldParams:
         if isinstance(self.memory, bool) or not isinstance(self.memory, int) or self.memory < 1:
             raise ValueError(f"memory must be an integer >= 1 ticks, got {self.memory!r}")
         if self.caps is None and self.stop_lengths is None:
+            self._check_inferred(None)
             return
         if self.caps is None or self.stop_lengths is None:
             raise ValueError("caps and stop_lengths must be given together (graded rule)")
@@ -197,6 +216,20 @@ class ShieldParams:
             raise ValueError(
                 f"caps and stop_lengths must be strictly increasing, got {caps} and {lengths}"
             )
+        self._check_inferred(lengths)
+
+    def _check_inferred(self, lengths: tuple[float, ...] | None) -> None:
+        if self.rest_length is not None:
+            _finite_at_least("rest_length", float(self.rest_length), 0.0, False, "m")
+        if not self.infer:
+            return
+        if lengths is None or self.rest_length is None:
+            raise ValueError("infer needs the graded rule (caps, stop_lengths) and rest_length")
+        if not self.rest_length <= lengths[0]:
+            raise ValueError(
+                f"rest_length must be <= the lowest stop length {lengths[0]} m, got "
+                f"{self.rest_length!r}"
+            )
 
     @property
     def graded(self) -> bool:
@@ -211,6 +244,13 @@ class ShieldParams:
             raise ValueError("free_ranges needs the graded rule (caps and stop_lengths)")
         ell = np.asarray(self.stop_lengths, dtype=np.float64)
         return np.asarray(self.dist_thr + self.range_error + ell + ell[-1], dtype=np.float64)
+
+    @property
+    def class_lengths(self) -> FloatArray:
+        """Graded rule with ``rest_length``: (n + 1,) ``L_0, L_1, ..., L_n``, m."""
+        if self.stop_lengths is None or self.rest_length is None:
+            raise ValueError("class_lengths needs the graded rule and rest_length")
+        return np.asarray([self.rest_length, *self.stop_lengths], dtype=np.float64)
 
     @property
     def stop_length(self) -> float:
@@ -343,6 +383,18 @@ def shield_graded(
     """
     if params.caps is None:
         raise ValueError("shield_graded needs ShieldParams with caps and stop_lengths")
+    r, q, rec, caps = _check_graded_inputs(ranges, setpoint, recent, params)
+    # NaN compares False: a missing reading affords no class
+    n_free = np.sum(r[:, :, None] >= params.free_ranges, axis=2).min(axis=1, initial=caps.size)
+    return _graded_go(n_free, q, rec, caps)
+
+
+def _check_graded_inputs(
+    ranges: FloatArray, setpoint: FloatArray, recent: IntArray, params: ShieldParams
+) -> tuple[FloatArray, FloatArray, IntArray, FloatArray]:
+    """Validated ``ranges`` (B, H), ``setpoint`` (B, 3), ``recent`` (B, m - 1) and caps."""
+    if params.caps is None:
+        raise ValueError("the graded shield needs ShieldParams with caps and stop_lengths")
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
         raise ShapeError(f"ranges must have shape (B, H), found {r.shape}")
@@ -358,8 +410,13 @@ def shield_graded(
         )
     if rec.size and (rec.min() < 0 or rec.max() > caps.size):
         raise ValueError(f"recent classes must lie in 0 .. {caps.size}")
-    # NaN compares False: a missing reading affords no class
-    n_free = np.sum(r[:, :, None] >= params.free_ranges, axis=2).min(axis=1, initial=caps.size)
+    return r, q, rec, caps
+
+
+def _graded_go(
+    n_free: IntArray, q: FloatArray, rec: IntArray, caps: FloatArray
+) -> tuple[FloatArray, BoolArray, IntArray]:
+    """Go with the largest affordable class ``n_free`` (B,) if the own record allows it."""
     held = rec.max(axis=1, initial=0)  # own class before this tick's set-point
     go = n_free >= np.maximum(held, 1)
     norm = np.linalg.norm(q, axis=1)
@@ -370,3 +427,123 @@ def shield_graded(
     cls = np.where(go & (norm > 0.0), np.searchsorted(caps, length, side="left") + 1, 0)
     new_rec = np.concatenate([rec[:, 1:], cls[:, None]], axis=1) if rec.shape[1] else rec
     return q, ~go, np.asarray(new_rec, dtype=np.intp)
+
+
+def neighbour_classes(ranges: FloatArray, params: ShieldParams) -> IntArray:
+    """The highest class each neighbour can be using, from this agent's reading of it.
+
+    With ``x`` a reading and ``N(y)`` the number of classes c >= 1 with ``L_c <= y``, let
+    ``K(x)`` be the smallest k in 0 .. n with ``N(x - e - dist_thr - L_k) <= k``. ``K`` does
+    not decrease with x. The rule of :func:`shield_inferred` charges a neighbour read at x
+    at least ``L_(K(x + 2e))`` and so goes with a class of at most
+    ``N(x - e - dist_thr - L_(K(x))) <= K(x)`` (the definition of K). The two readings of a
+    pair differ by at most ``2 e`` (assumption A1), so a neighbour that this agent reads at
+    ``r~`` reads it at most at ``r~ + 2e`` and uses a class of at most ``K(r~ + 2e)``, the
+    value returned. Both agents of every pair run the same rule with the same parameters.
+
+    Parameters
+    ----------
+    ranges : (B, H) float
+        Measured neighbour ranges, m (NaN: missing, no bound: class n).
+    params : ShieldParams
+        Graded, with ``rest_length``.
+
+    Returns
+    -------
+    (B, H) int
+        0 .. n.
+
+    Examples
+    --------
+    >>> p = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2),
+    ...                  stop_lengths=(0.1, 0.3), memory=2, infer=True, rest_length=0.05)
+    >>> neighbour_classes(np.array([[0.44, 0.45, 0.69, 0.71, np.nan]]), p).tolist()
+    [[0, 1, 1, 2, 2]]
+    """
+    ell = params.class_lengths  # L_0 .. L_n
+    r = np.asarray(ranges, dtype=np.float64)
+    x = r + 2.0 * params.range_error
+    room = x[..., None] - params.range_error - params.dist_thr - ell  # (B, H, n + 1): k
+    count = np.sum(ell[1:] <= room[..., None], axis=-1)  # N(room) per k
+    k = np.arange(ell.size)
+    first = np.argmax(count <= k, axis=-1)  # k = n always qualifies
+    return np.where(np.isnan(r), ell.size - 1, first).astype(np.intp)
+
+
+def shield_inferred(
+    ranges: FloatArray, setpoint: FloatArray, recent: IntArray, seen: IntArray,
+    params: ShieldParams,
+) -> tuple[FloatArray, BoolArray, IntArray, IntArray]:  # fmt: skip
+    """The graded shield with each neighbour's class inferred from the shared range.
+
+    As :func:`shield_graded`, but the neighbour's stop path is not charged at the top class:
+    ``hat_h = L_(c_h)`` with ``c_h`` the highest :func:`neighbour_classes` of neighbour h over
+    the last ``memory`` ticks (this one included). Every set-point of that neighbour in those
+    ticks has a class <= c_h, so by assumption A2g its path from this tick on, if it stops,
+    is at most ``hat_h`` (``L_0`` when all were zero). An agent whose readings all stay at
+    ``x`` goes with class ``K(x) - 1`` or ``K(x)`` (:func:`neighbour_classes`) once its
+    record allows it, and with some class from ``dist_thr + e + 2 L_1`` on (with ``e = 0``):
+    class c needs about ``dist_thr + 2 L_c``, where :func:`shield_graded` needs
+    ``dist_thr + L_c + L_n``. The agent goes with the largest own
+    class c' such that every reading satisfies ``r~ - e >= dist_thr + L_c' + hat_h``.
+
+    Why it is safe (assumptions of :func:`shield_graded` and A2g with class 0): let k be the
+    last tick up to t at which i or j went, say i with own class c'. Then
+    ``r_ij(t_k) >= dist_thr + L_c' + hat_j``; from t_k, i flies at most ``L_c'`` and j at
+    most ``hat_j`` (j's set-points of ticks ``k - m + 1 .. k`` have classes <= c_j, and j
+    does not go after k). :func:`analysis.formal.shield_proofs.inferred_separation` checks the
+    induction with z3. Every ``hat_h <= L_n``, so the rule stops no agent that
+    :func:`shield_graded` lets go.
+
+    Parameters
+    ----------
+    ranges, setpoint, recent, params
+        As :func:`shield_graded` (``params`` with ``infer`` and ``rest_length``).
+    seen : (B, memory - 1, H) int
+        :func:`neighbour_classes` of the last ``memory - 1`` ticks, oldest first (zeros at
+        the switch-on: every drone at rest, assumption A3).
+
+    Returns
+    -------
+    setpoint, stopped, recent
+        As :func:`shield_graded`.
+    seen : (B, memory - 1, H) int
+        The record for the next tick.
+
+    Raises
+    ------
+    ShapeError
+        As :func:`shield_graded`, or ``seen`` not (B, memory - 1, H).
+    ValueError
+        ``params`` without ``infer``, or classes outside 0 .. n.
+
+    Examples
+    --------
+    >>> p = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2),
+    ...                  stop_lengths=(0.1, 0.3), memory=2, infer=True, rest_length=0.05)
+    >>> q, stopped, rec, seen = shield_inferred(np.array([[0.46], [0.5], [0.9]]),
+    ...     np.full((3, 3), 0.2), np.zeros((3, 1), int), np.zeros((3, 1, 1), int), p)
+    >>> np.round(np.linalg.norm(q, axis=1), 3).tolist(), seen.ravel().tolist()
+    ([0.0, 0.05, 0.2], [1, 1, 2])
+    """
+    if not params.infer:
+        raise ValueError("shield_inferred needs ShieldParams with infer=True")
+    r, q, rec, caps = _check_graded_inputs(ranges, setpoint, recent, params)
+    old = np.asarray(seen)
+    b, h = r.shape
+    if old.shape != (b, params.memory - 1, h) or not np.issubdtype(old.dtype, np.integer):
+        raise ShapeError(
+            f"seen must be integer with shape ({b}, {params.memory - 1}, {h}), found "
+            f"{old.dtype} {old.shape}"
+        )
+    if old.size and (old.min() < 0 or old.max() > caps.size):
+        raise ValueError(f"seen classes must lie in 0 .. {caps.size}")
+    now = neighbour_classes(r, params)
+    window = np.maximum(now, old.max(axis=1, initial=0))  # (B, H)
+    ell = params.class_lengths
+    margin = r - params.range_error - params.dist_thr - ell[window]  # NaN where missing
+    worst = np.where(np.isnan(margin), -np.inf, margin).min(axis=1, initial=np.inf)
+    n_free = np.sum(worst[:, None] >= ell[None, 1:], axis=1).astype(np.intp)
+    q_out, stopped, new_rec = _graded_go(n_free, q, rec, caps)
+    new_seen = np.concatenate([old[:, 1:], now[:, None, :]], axis=1) if old.shape[1] else old
+    return q_out, stopped, new_rec, np.asarray(new_seen, dtype=np.intp)

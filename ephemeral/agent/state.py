@@ -49,6 +49,10 @@ class AgentState:
         Graded shield (:func:`ephemeral.agent.shield.shield_graded`): classes of the agent's
         last ``memory - 1`` set-points, oldest first, 0 for a zero set-point; zeros at the
         start (at rest). Shape (B, 0) without the graded rule.
+    shield_seen : ndarray of int, shape (B, memory - 1, K)
+        Graded shield with ``infer`` (:func:`ephemeral.agent.shield.shield_inferred`): the
+        classes each neighbour channel's readings allowed in the last ``memory - 1`` ticks,
+        oldest first; zeros at the start (at rest). Only the neighbour channels are used.
     """
 
     estimator: EstimatorState
@@ -59,6 +63,7 @@ class AgentState:
     filtered: FloatArray
     gradient: FloatArray
     shield_recent: NDArray[np.intp]
+    shield_seen: NDArray[np.intp]
 
     @property
     def n_agents(self) -> int:
@@ -122,6 +127,7 @@ def init_agent_state(
         filtered=np.full((b, est.n_channels), np.nan),
         gradient=np.full((b, 3, est.n_channels), np.nan),
         shield_recent=np.zeros((b, int(shield_memory) - 1), dtype=np.intp),
+        shield_seen=np.zeros((b, int(shield_memory) - 1, est.n_channels), dtype=np.intp),
     )
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import shield_graded, shield_setpoint
+from ephemeral.agent.shield import shield_graded, shield_inferred, shield_setpoint
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, _select_linear_validated, select
@@ -124,6 +124,7 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         filtered=state.filtered,
         gradient=np.where(starts[:, None, None], np.nan, state.gradient),
         shield_recent=state.shield_recent,
+        shield_seen=state.shield_seen,
     )
 
 
@@ -272,6 +273,12 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
             f"graded shield's memory, found {state.shield_recent.shape} (init_agent_state's "
             "shield_memory)"
         )
+    if shield is not None and shield.infer and state.shield_seen.shape != (b, shield.memory - 1, k):
+        raise ShapeError(
+            f"agent state's neighbour record must have shape ({b}, {shield.memory - 1}, {k}) "
+            f"for the inferred shield, found {state.shield_seen.shape} (init_agent_state's "
+            "shield_memory)"
+        )
 
 
 def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
@@ -379,10 +386,16 @@ def agent_step(
     if policy.schedule == "cyclic":
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
-    stopped, recent = None, state.shield_recent
+    stopped, recent, seen = None, state.shield_recent, state.shield_seen
     if policy.shield is not None:  # the raw readings: the shield's error bound is theirs
-        nb = obs.ranges[:, : policy.layout.n_neighbours]
-        if policy.shield.graded:
+        h = policy.layout.n_neighbours
+        nb = obs.ranges[:, :h]
+        if policy.shield.infer:
+            setpoint, stopped, recent, seen_nb = shield_inferred(
+                nb, setpoint, recent, seen[:, :, :h], policy.shield
+            )
+            seen = np.concatenate([seen_nb, seen[:, :, h:]], axis=2)
+        elif policy.shield.graded:
             setpoint, stopped, recent = shield_graded(nb, setpoint, recent, policy.shield)
         else:
             setpoint, stopped = shield_setpoint(nb, setpoint, policy.shield)
@@ -405,5 +418,6 @@ def agent_step(
         filtered=state.filtered if policy.range_filter is None else filtered,
         gradient=stored,
         shield_recent=recent,
+        shield_seen=seen,
     )
     return decision, new_state
