@@ -575,6 +575,9 @@ class ShieldSection:
     rest_length : float or None
         Graded rule with ``infer``: ``L_0``, the stop path bound of a drone whose set-points of
         the last ``memory`` ticks were zero, m, between 0 and the lowest stop length.
+    give_way : bool
+        Inferred rule: in a mutual stop the drone of the higher index gives way (stops), so
+        the other may move (:class:`ephemeral.agent.ShieldParams`).
     """
 
     enabled: bool = False
@@ -590,6 +593,7 @@ class ShieldSection:
     brake_on_stop: bool = _SHIELD.brake_on_stop
     infer: bool = _SHIELD.infer
     rest_length: float | None = _SHIELD.rest_length
+    give_way: bool = _SHIELD.give_way
 
     def __post_init__(self) -> None:
         try:

@@ -34,7 +34,9 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
     -------
     AgentState
         Estimator columns forgotten (:func:`ephemeral.estimator.forget_channels`), the
-        filtered range and the stored gradient of those channels NaN; everything else, and
+        filtered range and the stored gradient of those channels NaN, the shield's record of
+        them -1 (unknown neighbour, :func:`ephemeral.agent.shield.shield_inferred`); everything
+        else, and
         the state itself when nothing is selected, unchanged.
 
     Raises
@@ -60,4 +62,5 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
         estimator=estimator,
         filtered=np.where(m, np.nan, state.filtered),
         gradient=np.where(m[:, None, :], np.nan, state.gradient),
+        shield_seen=np.where(m[:, None, :], -1, state.shield_seen),
     )

@@ -146,6 +146,11 @@ class ShieldParams:
         Graded rule with ``infer``: ``L_0``, m, ``0 <= L_0 <= L_1``, the bound of assumption
         A2g for a drone whose set-points of the last ``memory`` ticks were all zero (only the
         older ones, at most ``s_n``, still move it). None: not given (needed with ``infer``).
+    give_way : bool
+        Inferred rule only: a way out of the mutual stop. Below ``give_way_range`` no agent
+        of a pair can move against the other (each must charge the other at least ``L_1``);
+        with ``give_way`` the agent that gives way (the higher flock index) must stop there,
+        so the other may charge it ``L_0`` and move with a low class. Default False.
 
     Raises
     ------
@@ -177,14 +182,16 @@ class ShieldParams:
     brake_on_stop: bool = False
     infer: bool = False
     rest_length: float | None = None
+    give_way: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.reset_on_stop, bool | np.bool_):
             raise TypeError(f"reset_on_stop must be a bool, got {self.reset_on_stop!r}")
         if not isinstance(self.brake_on_stop, bool | np.bool_):
             raise TypeError(f"brake_on_stop must be a bool, got {self.brake_on_stop!r}")
-        if not isinstance(self.infer, bool | np.bool_):
-            raise TypeError(f"infer must be a bool, got {self.infer!r}")
+        for name in ("infer", "give_way"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         _finite_at_least("dist_thr", self.dist_thr, 0.0, True, "m")
         _finite_at_least("range_error", self.range_error, 0.0, False, "m")
         _finite_at_least("speed_limit", self.speed_limit, 0.0, True, "m/s")
@@ -221,6 +228,8 @@ class ShieldParams:
     def _check_inferred(self, lengths: tuple[float, ...] | None) -> None:
         if self.rest_length is not None:
             _finite_at_least("rest_length", float(self.rest_length), 0.0, False, "m")
+        if self.give_way and not self.infer:
+            raise ValueError("give_way needs infer")
         if not self.infer:
             return
         if lengths is None or self.rest_length is None:
@@ -244,6 +253,15 @@ class ShieldParams:
             raise ValueError("free_ranges needs the graded rule (caps and stop_lengths)")
         ell = np.asarray(self.stop_lengths, dtype=np.float64)
         return np.asarray(self.dist_thr + self.range_error + ell + ell[-1], dtype=np.float64)
+
+    @property
+    def give_way_range(self) -> float:
+        """Inferred rule: ``dist_thr + e + 2 L_1``, m, below which no agent can afford a class
+        against a neighbour whatever it infers (and, with ``give_way``, must stop for one it
+        gives way to)."""
+        if self.stop_lengths is None:
+            raise ValueError("give_way_range needs the graded rule")
+        return self.dist_thr + self.range_error + 2.0 * float(self.stop_lengths[0])
 
     @property
     def class_lengths(self) -> FloatArray:
@@ -460,48 +478,71 @@ def neighbour_classes(ranges: FloatArray, params: ShieldParams) -> IntArray:
     >>> neighbour_classes(np.array([[0.44, 0.45, 0.69, 0.71, np.nan]]), p).tolist()
     [[0, 1, 1, 2, 2]]
     """
-    ell = params.class_lengths  # L_0 .. L_n
     r = np.asarray(ranges, dtype=np.float64)
-    x = r + 2.0 * params.range_error
-    room = x[..., None] - params.range_error - params.dist_thr - ell  # (B, H, n + 1): k
+    return _class_bound(r + 2.0 * params.range_error, params)
+
+
+def _class_bound(x: FloatArray, params: ShieldParams) -> IntArray:
+    """``K(x)`` of :func:`neighbour_classes` (no shift), n where x is NaN."""
+    ell = params.class_lengths  # L_0 .. L_n
+    room = x[..., None] - params.range_error - params.dist_thr - ell  # (..., n + 1): k
     count = np.sum(ell[1:] <= room[..., None], axis=-1)  # N(room) per k
-    k = np.arange(ell.size)
-    first = np.argmax(count <= k, axis=-1)  # k = n always qualifies
-    return np.where(np.isnan(r), ell.size - 1, first).astype(np.intp)
+    first = np.argmax(count <= np.arange(ell.size), axis=-1)  # k = n always qualifies
+    return np.where(np.isnan(x), ell.size - 1, first).astype(np.intp)
 
 
 def shield_inferred(
     ranges: FloatArray, setpoint: FloatArray, recent: IntArray, seen: IntArray,
-    params: ShieldParams,
+    params: ShieldParams, ahead: BoolArray | None = None,
 ) -> tuple[FloatArray, BoolArray, IntArray, IntArray]:  # fmt: skip
     """The graded shield with each neighbour's class inferred from the shared range.
 
-    As :func:`shield_graded`, but the neighbour's stop path is not charged at the top class:
-    ``hat_h = L_(c_h)`` with ``c_h`` the highest :func:`neighbour_classes` of neighbour h over
-    the last ``memory`` ticks (this one included). Every set-point of that neighbour in those
-    ticks has a class <= c_h, so by assumption A2g its path from this tick on, if it stops,
-    is at most ``hat_h`` (``L_0`` when all were zero). An agent whose readings all stay at
-    ``x`` goes with class ``K(x) - 1`` or ``K(x)`` (:func:`neighbour_classes`) once its
-    record allows it, and with some class from ``dist_thr + e + 2 L_1`` on (with ``e = 0``):
-    class c needs about ``dist_thr + 2 L_c``, where :func:`shield_graded` needs
-    ``dist_thr + L_c + L_n``. The agent goes with the largest own
-    class c' such that every reading satisfies ``r~ - e >= dist_thr + L_c' + hat_h``.
+    As :func:`shield_graded`, but a neighbour's stop path is not charged at the top class.
+    Per neighbour h, with reading ``x_h`` (NaN: missing):
 
-    Why it is safe (assumptions of :func:`shield_graded` and A2g with class 0): let k be the
-    last tick up to t at which i or j went, say i with own class c'. Then
-    ``r_ij(t_k) >= dist_thr + L_c' + hat_j``; from t_k, i flies at most ``L_c'`` and j at
-    most ``hat_j`` (j's set-points of ticks ``k - m + 1 .. k`` have classes <= c_j, and j
-    does not go after k). :func:`analysis.formal.shield_proofs.inferred_separation` checks the
-    induction with z3. Every ``hat_h <= L_n``, so the rule stops no agent that
-    :func:`shield_graded` lets go.
+    * ``c_h`` = :func:`neighbour_classes` of ``x_h`` (``K(x_h + 2e)``), the highest class
+      the neighbour can be using this tick; with ``give_way``, 0 for a neighbour that gives
+      way to this agent (``ahead`` False) while ``x_h + 2e < give_way_range``;
+    * ``hat_h = L_(w_h)``, ``w_h`` the highest ``c_h`` of the last ``memory`` ticks (this one
+      included; -1 in the record, an unknown neighbour, counts as n).
+
+    The agent goes with the largest own class c' such that every reading is present,
+    ``x_h - e >= dist_thr + L_c' + hat_h`` and ``c' <= K(x_h)``; with ``give_way`` it stops
+    while a neighbour it gives way to (``ahead`` True) is read below ``give_way_range``.
+
+    Why it is safe (assumptions A1, A2g with class 0 (``rest_length``), A3, A4 of
+    :func:`shield_graded`). *Inference*: a neighbour j's own class at a tick is at most
+    ``K`` of its reading of this agent i, ``y <= x + 2e`` (A1), and K does not decrease, so
+    it is at most ``K(x + 2e)``; with ``give_way``, if j gives way to i and
+    ``x + 2e < give_way_range``, then ``y < give_way_range`` and j has stopped. So each of
+    j's set-points of ticks ``k - m + 1 .. k`` has a class <= w_h, and by A2g its path from
+    ``t_k`` on, if it stops, is at most ``hat_h``. *Separation*: let k be the last tick up to
+    t at which i or j went, say i with own class c'. Then
+    ``r_ij(t_k) >= dist_thr + L_c' + hat_j``; from ``t_k`` on i flies at most ``L_c'`` and j
+    at most ``hat_j``, so ``r_ij(t) >= dist_thr``.
+    :func:`analysis.formal.shield_proofs.inferred_separation` checks the induction with z3.
+
+    What it frees: every ``hat_h <= L_n`` and ``K(x_h)`` is never below the class
+    :func:`shield_graded` affords, so no agent that rule lets go is stopped (without
+    ``give_way``'s stops, which that rule makes too). ``K`` is the least k with
+    ``N(x - e - dist_thr - L_k) <= k``, so without ``give_way`` the cap ``c' <= K(x_h)`` never
+    binds, and an agent whose readings stay at x goes with class ``K(x) - 1`` or ``K(x)``:
+    class c needs about ``dist_thr + e + 2 L_c`` (``shield_graded``: ``dist_thr + e + L_c +
+    L_n``). Below ``give_way_range`` both agents of a pair stop for each other; with
+    ``give_way`` the one that does not give way moves again once it has read the other in
+    that band for ``memory`` ticks, from ``dist_thr + e + L_0 + L_1`` on (with ``e = 0``).
 
     Parameters
     ----------
     ranges, setpoint, recent, params
         As :func:`shield_graded` (``params`` with ``infer`` and ``rest_length``).
     seen : (B, memory - 1, H) int
-        :func:`neighbour_classes` of the last ``memory - 1`` ticks, oldest first (zeros at
-        the switch-on: every drone at rest, assumption A3).
+        The ``c_h`` of the last ``memory - 1`` ticks, oldest first (zeros at the switch-on:
+        every drone at rest, assumption A3; -1 where the neighbour is unknown, e.g. a channel
+        that changed neighbour).
+    ahead : (B, H) bool or None
+        With ``give_way``: True for the neighbours this agent gives way to (a lower flock
+        index). Unused without ``give_way``.
 
     Returns
     -------
@@ -513,9 +554,11 @@ def shield_inferred(
     Raises
     ------
     ShapeError
-        As :func:`shield_graded`, or ``seen`` not (B, memory - 1, H).
+        As :func:`shield_graded`, ``seen`` not (B, memory - 1, H) or ``ahead`` not (B, H)
+        bool.
     ValueError
-        ``params`` without ``infer``, or classes outside 0 .. n.
+        ``params`` without ``infer``, classes outside 0 .. n (-1 .. n in ``seen``), or
+        ``give_way`` without ``ahead``.
 
     Examples
     --------
@@ -536,14 +579,31 @@ def shield_inferred(
             f"seen must be integer with shape ({b}, {params.memory - 1}, {h}), found "
             f"{old.dtype} {old.shape}"
         )
-    if old.size and (old.min() < 0 or old.max() > caps.size):
-        raise ValueError(f"seen classes must lie in 0 .. {caps.size}")
+    if old.size and (old.min() < -1 or old.max() > caps.size):
+        raise ValueError(f"seen classes must lie in -1 .. {caps.size} (-1: unknown)")
     now = neighbour_classes(r, params)
-    window = np.maximum(now, old.max(axis=1, initial=0))  # (B, H)
+    # an agent's own class never exceeds K of its readings: its neighbours' inference holds
+    n_free = _class_bound(r, params).min(axis=1, initial=caps.size)
+    if params.give_way:
+        band = r + 2.0 * params.range_error < params.give_way_range  # NaN compares False
+        yields = ~_check_ahead(ahead, r.shape)
+        now = np.where(yields & band, 0, now)  # such a neighbour stops (the rule below)
+        n_free = np.where(np.any(~yields & ~(r >= params.give_way_range), axis=1), 0, n_free)
+    top = np.where(old < 0, caps.size, old).max(axis=1, initial=0)  # -1: unknown, class n
+    window = np.maximum(now, top)  # (B, H)
     ell = params.class_lengths
     margin = r - params.range_error - params.dist_thr - ell[window]  # NaN where missing
     worst = np.where(np.isnan(margin), -np.inf, margin).min(axis=1, initial=np.inf)
-    n_free = np.sum(worst[:, None] >= ell[None, 1:], axis=1).astype(np.intp)
+    n_free = np.minimum(n_free, np.sum(worst[:, None] >= ell[None, 1:], axis=1)).astype(np.intp)
     q_out, stopped, new_rec = _graded_go(n_free, q, rec, caps)
     new_seen = np.concatenate([old[:, 1:], now[:, None, :]], axis=1) if old.shape[1] else old
     return q_out, stopped, new_rec, np.asarray(new_seen, dtype=np.intp)
+
+
+def _check_ahead(ahead: BoolArray | None, shape: tuple[int, ...]) -> BoolArray:
+    if ahead is None:
+        raise ValueError("give_way needs ahead, the neighbours each agent gives way to")
+    a = np.asarray(ahead)
+    if a.shape != shape or a.dtype != np.bool_:
+        raise ShapeError(f"ahead must be bool with shape {shape}, found {a.dtype} {a.shape}")
+    return a

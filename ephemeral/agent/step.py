@@ -273,12 +273,24 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
             f"graded shield's memory, found {state.shield_recent.shape} (init_agent_state's "
             "shield_memory)"
         )
+    n_nb = policy.layout.n_neighbours
+    if shield is not None and shield.give_way and n_nb != state.flock_size - 1:
+        raise ValueError(
+            f"the shield's give_way needs a channel for each of the {state.flock_size - 1} other "
+            f"agents (it tells them apart by flock index), found {n_nb}"
+        )
     if shield is not None and shield.infer and state.shield_seen.shape != (b, shield.memory - 1, k):
         raise ShapeError(
             f"agent state's neighbour record must have shape ({b}, {shield.memory - 1}, {k}) "
             f"for the inferred shield, found {state.shield_seen.shape} (init_agent_state's "
             "shield_memory)"
         )
+
+
+def _ahead(state: AgentState, h: int) -> BoolArray:
+    """(B, H) the neighbours each agent gives way to: those of a lower flock index (channel c
+    of agent i carries agent ``c + (c >= i)`` when every other agent has a channel)."""
+    return np.asarray(np.arange(h)[None, :] < state.index[:, None], dtype=np.bool_)
 
 
 def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
@@ -392,7 +404,7 @@ def agent_step(
         nb = obs.ranges[:, :h]
         if policy.shield.infer:
             setpoint, stopped, recent, seen_nb = shield_inferred(
-                nb, setpoint, recent, seen[:, :, :h], policy.shield
+                nb, setpoint, recent, seen[:, :, :h], policy.shield, _ahead(state, h)
             )
             seen = np.concatenate([seen_nb, seen[:, :, h:]], axis=2)
         elif policy.shield.graded:
