@@ -16,6 +16,7 @@ verified here rather than redesigned.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
@@ -30,6 +31,7 @@ __all__ = [
     "braking_per_speed",
     "closed_loop_report",
     "closed_loop_statespace",
+    "escape_bounds",
     "graded_stop_lengths",
     "hold_statespace",
     "hover_statespace",
@@ -305,6 +307,21 @@ def _reset_hold_paths(
     return path
 
 
+def _combined_paths(
+    params: CrazyflieParams | None, llc_params: LLCParams | None, tick: float,
+    horizon: float, reset_on_stop: bool,
+) -> FloatArray:  # fmt: skip
+    """Per-step 3-D paths, m per m of set-point: :func:`stop_path_per_step` of x, y and z
+    combined as ``hypot(P_x, P_z)`` when x and y have the same model, else the 3-norm."""
+    px, py, pz = (
+        stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon,
+                           reset_integrator=reset_on_stop and a != "z")
+        for a in ("x", "y", "z")
+    )  # fmt: skip
+    same = np.allclose(px, py, rtol=1e-12, atol=0.0)
+    return np.asarray(np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2), np.float64)
+
+
 def graded_stop_lengths(
     caps: tuple[float, ...], memory: int, params: CrazyflieParams | None = None,
     llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
@@ -345,16 +362,54 @@ def graded_stop_lengths(
     """
     if memory < 1:
         raise ValueError(f"memory must be >= 1 ticks, got {memory!r}")
-    px, py, pz = (
-        stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon,
-                           reset_integrator=reset_on_stop and a != "z")
-        for a in ("x", "y", "z")
-    )  # fmt: skip
-    same = np.allclose(px, py, rtol=1e-12, atol=0.0)
-    p = np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2)
+    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop)
     head, tail = float(p[:memory].sum()), float(p[memory:].sum())
     s = np.asarray(caps, dtype=np.float64)
     return np.asarray(s * head + s[-1] * tail, dtype=np.float64)
+
+
+def escape_bounds(
+    top_cap: float, wait: int, params: CrazyflieParams | None = None,
+    llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
+    reset_on_stop: bool = False,
+) -> tuple[float, float]:  # fmt: skip
+    """Linear-model bounds of the shield's escape move (``ShieldParams.escape_wait``).
+
+    With the per-step paths ``P`` of :func:`graded_stop_lengths` (x and z combined): a drone
+    whose set-points of the last ``wait`` ticks (that tick's included) were zero and all
+    earlier ones at most ``top_cap`` flies from the tick on, while every later set-point is
+    zero, at most ``rest = top_cap sum_(d >= wait) P[d]``; one that commands a set-point of
+    length s after ``wait`` zero ones flies at most ``gain s + rest`` with
+    ``gain = sum_d P[d]`` (its older set-points lie ``wait + 1`` ticks back or more).
+
+    Parameters
+    ----------
+    top_cap : float
+        ``s_n``, m, > 0.
+    wait : int
+        Ticks, >= 1.
+    reset_on_stop : bool
+        As :func:`graded_stop_lengths`.
+
+    Returns
+    -------
+    rest : float
+        m.
+    gain : float
+        m per m of set-point.
+
+    Examples
+    --------
+    >>> rest, gain = escape_bounds(0.42, 40, reset_on_stop=True)
+    >>> round(rest, 3), round(gain, 3)
+    (0.028, 0.886)
+    """
+    if isinstance(wait, bool) or int(wait) != wait or wait < 1:
+        raise ValueError(f"wait must be an integer >= 1 ticks, got {wait!r}")
+    if not (math.isfinite(top_cap) and top_cap > 0):
+        raise ValueError(f"top_cap must be a finite number > 0 m, got {top_cap!r}")
+    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop)
+    return float(top_cap * p[int(wait):].sum()), float(p.sum())
 
 
 def velocity_peak_gain(

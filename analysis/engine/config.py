@@ -578,6 +578,9 @@ class ShieldSection:
     give_way : bool
         Inferred rule: in a mutual stop the drone of the higher index gives way (stops), so
         the other may move (:class:`ephemeral.agent.ShieldParams`).
+    escape_wait, escape_rest, escape_gain : int, float, float or None
+        With ``give_way``: the escape from a stop that no class can leave, after W still
+        ticks (ticks, m, m per m; :func:`ephemeral.agent.shield.shield_escape`).
     """
 
     enabled: bool = False
@@ -594,6 +597,9 @@ class ShieldSection:
     infer: bool = _SHIELD.infer
     rest_length: float | None = _SHIELD.rest_length
     give_way: bool = _SHIELD.give_way
+    escape_wait: int | None = _SHIELD.escape_wait
+    escape_rest: float | None = _SHIELD.escape_rest
+    escape_gain: float | None = _SHIELD.escape_gain
 
     def __post_init__(self) -> None:
         try:

@@ -63,4 +63,5 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
         filtered=np.where(m, np.nan, state.filtered),
         gradient=np.where(m[:, None, :], np.nan, state.gradient),
         shield_seen=np.where(m[:, None, :], -1, state.shield_seen),
+        shield_band=np.where(m, 0, state.shield_band),
     )

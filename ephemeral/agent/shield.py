@@ -71,6 +71,7 @@ from ephemeral.errors import ShapeError
 __all__ = [
     "ShieldParams",
     "neighbour_classes",
+    "shield_escape",
     "shield_free",
     "shield_graded",
     "shield_inferred",
@@ -151,6 +152,15 @@ class ShieldParams:
         of a pair can move against the other (each must charge the other at least ``L_1``);
         with ``give_way`` the agent that gives way (the higher flock index) must stop there,
         so the other may charge it ``L_0`` and move with a low class. Default False.
+    escape_wait : int or None
+        With ``give_way``: W, ticks (>= 1), the escape from a stop below
+        ``dist_thr + e + L_0 + L_1`` (:func:`shield_escape`). None (default): no escape.
+    escape_rest : float or None
+        With ``escape_wait``: R, m, >= 0, the path bound of a drone whose set-points of the
+        last W ticks were zero (:func:`dynamics.control_design.escape_bounds`).
+    escape_gain : float or None
+        With ``escape_wait``: g, m per m of set-point, > 0: a drone that commands a set-point
+        of length s after W zero ones flies at most ``g s + R`` (``escape_bounds``).
 
     Raises
     ------
@@ -183,6 +193,9 @@ class ShieldParams:
     infer: bool = False
     rest_length: float | None = None
     give_way: bool = False
+    escape_wait: int | None = None
+    escape_rest: float | None = None
+    escape_gain: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.reset_on_stop, bool | np.bool_):
@@ -230,6 +243,7 @@ class ShieldParams:
             _finite_at_least("rest_length", float(self.rest_length), 0.0, False, "m")
         if self.give_way and not self.infer:
             raise ValueError("give_way needs infer")
+        self._check_escape(lengths)
         if not self.infer:
             return
         if lengths is None or self.rest_length is None:
@@ -253,6 +267,25 @@ class ShieldParams:
             raise ValueError("free_ranges needs the graded rule (caps and stop_lengths)")
         ell = np.asarray(self.stop_lengths, dtype=np.float64)
         return np.asarray(self.dist_thr + self.range_error + ell + ell[-1], dtype=np.float64)
+
+    def _check_escape(self, lengths: tuple[float, ...] | None) -> None:
+        fields = (self.escape_wait, self.escape_rest, self.escape_gain)
+        if all(f is None for f in fields):
+            return
+        if any(f is None for f in fields) or not self.give_way or lengths is None:
+            raise ValueError("escape_wait, escape_rest and escape_gain go together, with give_way")
+        w = self.escape_wait
+        if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < 1:
+            raise ValueError(f"escape_wait must be an integer >= 1 ticks, got {w!r}")
+        _finite_at_least("escape_rest", float(self.escape_rest or 0.0), 0.0, False, "m")
+        _finite_at_least("escape_gain", float(self.escape_gain or 0.0), 0.0, True, "m/m")
+        assert self.caps is not None and self.escape_gain is not None
+        worst = self.escape_gain * self.caps[0] + 2.0 * float(self.escape_rest or 0.0)
+        if worst > lengths[-1]:
+            raise ValueError(
+                f"escape_gain s_1 + 2 escape_rest must not exceed the top stop length "
+                f"{lengths[-1]} m, got {worst}"
+            )
 
     @property
     def give_way_range(self) -> float:
@@ -547,7 +580,9 @@ def shield_inferred(
     Returns
     -------
     setpoint, stopped, recent
-        As :func:`shield_graded`.
+        As :func:`shield_graded`, but every agent whose set-point is zero counts as stopped
+        (its controller then treats the tick as a stop, e.g. ``reset_on_stop``; the stop
+        lengths of a class-0 window, ``rest_length``, assume that).
     seen : (B, memory - 1, H) int
         The record for the next tick.
 
@@ -581,23 +616,38 @@ def shield_inferred(
         )
     if old.size and (old.min() < -1 or old.max() > caps.size):
         raise ValueError(f"seen classes must lie in -1 .. {caps.size} (-1: unknown)")
+    now, window, n_free = _inferred_window(r, old, params, ahead)
+    ell = params.class_lengths
+    # r >= dist_thr + e + L_c' + hat, summed in the order of ShieldParams.free_ranges (so
+    # that with hat = L_n the thresholds are shield_graded's to the bit); NaN affords nothing
+    need = params.dist_thr + params.range_error + ell[None, None, 1:] + ell[window][..., None]
+    afford = np.sum(r[..., None] >= need, axis=2).min(axis=1, initial=caps.size)
+    n_free = np.minimum(n_free, afford).astype(np.intp)
+    q_out, stopped, new_rec = _graded_go(n_free, q, rec, caps)
+    stopped = stopped | ~np.any(q_out != 0.0, axis=1)  # a zero set-point is a stop (A2g, reset)
+    new_seen = np.concatenate([old[:, 1:], now[:, None, :]], axis=1) if old.shape[1] else old
+    return q_out, stopped, new_rec, np.asarray(new_seen, dtype=np.intp)
+
+
+def _inferred_window(
+    r: FloatArray, old: IntArray, params: ShieldParams, ahead: BoolArray | None
+) -> tuple[IntArray, IntArray, IntArray]:
+    """This tick's recorded class bound per neighbour (B, H), the window's (B, H), and the
+    highest own class each agent may use (B,): K of its readings, 0 when it must give way."""
+    n = len(params.class_lengths) - 1
     now = neighbour_classes(r, params)
     # an agent's own class never exceeds K of its readings: its neighbours' inference holds
-    n_free = _class_bound(r, params).min(axis=1, initial=caps.size)
+    n_free = _class_bound(r, params).min(axis=1, initial=n)
     if params.give_way:
         band = r + 2.0 * params.range_error < params.give_way_range  # NaN compares False
         yields = ~_check_ahead(ahead, r.shape)
         now = np.where(yields & band, 0, now)  # such a neighbour stops (the rule below)
-        n_free = np.where(np.any(~yields & ~(r >= params.give_way_range), axis=1), 0, n_free)
-    top = np.where(old < 0, caps.size, old).max(axis=1, initial=0)  # -1: unknown, class n
-    window = np.maximum(now, top)  # (B, H)
-    ell = params.class_lengths
-    margin = r - params.range_error - params.dist_thr - ell[window]  # NaN where missing
-    worst = np.where(np.isnan(margin), -np.inf, margin).min(axis=1, initial=np.inf)
-    n_free = np.minimum(n_free, np.sum(worst[:, None] >= ell[None, 1:], axis=1)).astype(np.intp)
-    q_out, stopped, new_rec = _graded_go(n_free, q, rec, caps)
-    new_seen = np.concatenate([old[:, 1:], now[:, None, :]], axis=1) if old.shape[1] else old
-    return q_out, stopped, new_rec, np.asarray(new_seen, dtype=np.intp)
+        held = ~yields & ~(r >= params.give_way_range)
+        n_free = np.where(np.any(held, axis=1), 0, n_free)
+        if params.escape_wait is not None:  # a neighbour this agent stops for may escape
+            now = np.where(held, np.maximum(now, 1), now)
+    top = np.where(old < 0, n, old).max(axis=1, initial=0)  # -1: unknown, class n
+    return now, np.maximum(now, top), n_free
 
 
 def _check_ahead(ahead: BoolArray | None, shape: tuple[int, ...]) -> BoolArray:
@@ -607,3 +657,96 @@ def _check_ahead(ahead: BoolArray | None, shape: tuple[int, ...]) -> BoolArray:
     if a.shape != shape or a.dtype != np.bool_:
         raise ShapeError(f"ahead must be bool with shape {shape}, found {a.dtype} {a.shape}")
     return a
+
+
+def shield_escape(
+    ranges: FloatArray, chosen: FloatArray,
+    shielded: tuple[FloatArray, BoolArray, IntArray], seen: IntArray,
+    counts: tuple[IntArray, IntArray], params: ShieldParams, ahead: BoolArray,
+) -> tuple[FloatArray, BoolArray, IntArray, tuple[IntArray, IntArray]]:  # fmt: skip
+    """The escape from a stop no class can leave: one short move after W still ticks.
+
+    Below ``dist_thr + e + L_0 + L_1`` no agent of a pair can move under
+    :func:`shield_inferred`, even with ``give_way``. But an agent that has stood still for W
+    ticks flies at most ``R`` from then on (``escape_rest``), and one that commands a
+    set-point of length s after W still ticks at most ``g s + R`` (``escape_gain``;
+    assumption A2g in its superposition form, :func:`dynamics.control_design.escape_bounds`).
+    So an agent i that :func:`shield_inferred` stopped *escapes*, with its chosen move
+    shortened to ``s = min(s_1, min_h (x_h - e - dist_thr - hat'_h - R) / g) > 0``, when:
+
+    * its own set-points of the last W ticks were zero (``counts[0] >= W``);
+    * no neighbour it gives way to is read below ``give_way_range`` (it is not held);
+    * every reading is present, and each neighbour either gives way to i and has been read
+      with ``x + 2e < give_way_range`` at this tick and the W - 1 before (so it has stood
+      still for W ticks: ``hat' = R``), or is charged its ``hat`` of :func:`shield_inferred`
+      and allows class 1 (``K(x_h) >= 1``, so its inference of i holds; a neighbour that
+      gives way to i and reads i in the band records class 1 for it instead).
+
+    Why it is safe: for each pair, at the escape tick ``r >= dist_thr + (g s + R) + hat'``
+    and each side's bound holds from then on, as in :func:`shield_inferred`. Escapes of one
+    agent are at least W + 1 ticks apart.
+
+    Parameters
+    ----------
+    ranges : (B, H) float
+        Neighbour readings, m (NaN: missing).
+    chosen : (B, 3) float
+        The set-points before the shield, m, odometry frame.
+    shielded : (setpoint (B, 3), stopped (B,), recent (B, memory - 1))
+        :func:`shield_inferred`'s result for this tick.
+    seen : (B, memory - 1, H) int
+        The record :func:`shield_inferred` was given this tick (before its update).
+    counts : (quiet (B,), band (B, H)) int
+        Ticks before this one with a zero own set-point, and with that neighbour giving way
+        in the band, in a row (both capped at W; zeros at the switch-on).
+    params : ShieldParams
+        With ``escape_wait``.
+    ahead : (B, H) bool
+        The neighbours each agent gives way to.
+
+    Returns
+    -------
+    setpoint : (B, 3) float
+    stopped : (B,) bool
+        Stopped and not escaping.
+    recent : (B, memory - 1) int
+        With class 1 for this tick of the agents that escape.
+    counts : (quiet (B,), band (B, H)) int
+        For the next tick.
+
+    Raises
+    ------
+    ValueError
+        ``params`` without ``escape_wait``.
+    ShapeError
+        ``chosen``, ``counts`` or ``ahead`` of the wrong shape.
+    """
+    w, rest, gain = params.escape_wait, params.escape_rest, params.escape_gain
+    if w is None or rest is None or gain is None or params.caps is None:
+        raise ValueError("shield_escape needs ShieldParams with escape_wait, rest and gain")
+    r = np.asarray(ranges, dtype=np.float64)
+    q_s, stopped, rec = shielded
+    quiet, band = (np.asarray(c) for c in counts)
+    q = np.asarray(chosen, dtype=np.float64)
+    if q.shape != (r.shape[0], 3) or quiet.shape != r.shape[:1] or band.shape != r.shape:
+        raise ShapeError(f"chosen, counts must be (B, 3), (B,), (B, H) for ranges {r.shape}")
+    yields = ~_check_ahead(ahead, r.shape)
+    _, window, _ = _inferred_window(r, np.asarray(seen), params, ahead)
+    e, thr = params.range_error, params.give_way_range
+    in_band = yields & (r + 2.0 * e < thr)
+    run = np.where(in_band, band + 1, 0)
+    hat = np.where(run >= w, rest, params.class_lengths[window])
+    margin = r - e - params.dist_thr - hat - rest
+    room = np.where(np.isnan(margin), -np.inf, margin).min(axis=1, initial=np.inf) / gain
+    length = np.minimum(params.caps[0], room)
+    norm = np.linalg.norm(q, axis=1)
+    ok = np.all(in_band | (_class_bound(r, params) >= 1), axis=1)
+    held = np.any(~yields & ~(r >= thr), axis=1)
+    esc = stopped & (quiet >= w) & ~held & ok & (length > 0.0) & (norm > 0.0)
+    scale = np.minimum(1.0, length / np.maximum(norm, np.finfo(float).tiny))
+    q_out = np.where(esc[:, None], q * scale[:, None], q_s)
+    new_rec = np.array(rec, dtype=np.intp)
+    if new_rec.shape[1]:
+        new_rec[:, -1] = np.where(esc, 1, new_rec[:, -1])
+    new_quiet = np.where(stopped & ~esc, np.minimum(quiet + 1, w), 0).astype(np.intp)
+    return q_out, stopped & ~esc, new_rec, (new_quiet, np.minimum(run, w).astype(np.intp))

@@ -53,6 +53,12 @@ class AgentState:
         Graded shield with ``infer`` (:func:`ephemeral.agent.shield.shield_inferred`): the
         classes each neighbour channel's readings allowed in the last ``memory - 1`` ticks,
         oldest first; zeros at the start (at rest). Only the neighbour channels are used.
+    shield_quiet : ndarray of int, shape (B,)
+        Shield escape (:func:`ephemeral.agent.shield.shield_escape`): ticks in a row with a
+        zero set-point (capped at the escape's wait); 0 at the start.
+    shield_band : ndarray of int, shape (B, K)
+        Shield escape: ticks in a row each neighbour channel gave way in the band; 0 at the
+        start.
     """
 
     estimator: EstimatorState
@@ -64,6 +70,8 @@ class AgentState:
     gradient: FloatArray
     shield_recent: NDArray[np.intp]
     shield_seen: NDArray[np.intp]
+    shield_quiet: NDArray[np.intp]
+    shield_band: NDArray[np.intp]
 
     @property
     def n_agents(self) -> int:
@@ -128,6 +136,8 @@ def init_agent_state(
         gradient=np.full((b, 3, est.n_channels), np.nan),
         shield_recent=np.zeros((b, int(shield_memory) - 1), dtype=np.intp),
         shield_seen=np.zeros((b, int(shield_memory) - 1, est.n_channels), dtype=np.intp),
+        shield_quiet=np.zeros(b, dtype=np.intp),
+        shield_band=np.zeros((b, est.n_channels), dtype=np.intp),
     )
 
 

@@ -27,7 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import shield_graded, shield_inferred, shield_setpoint
+from ephemeral.agent.shield import (
+    ShieldParams,
+    shield_escape,
+    shield_graded,
+    shield_inferred,
+    shield_setpoint,
+)
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, _select_linear_validated, select
@@ -49,6 +55,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 _UNIT_MOVES: Final = np.eye(3)
 
 
@@ -125,6 +132,8 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         gradient=np.where(starts[:, None, None], np.nan, state.gradient),
         shield_recent=state.shield_recent,
         shield_seen=state.shield_seen,
+        shield_quiet=state.shield_quiet,
+        shield_band=state.shield_band,
     )
 
 
@@ -287,6 +296,27 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         )
 
 
+def _shield_inferred(
+    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray
+) -> tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray]]:
+    """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
+    channels ``nb`` (B, H); the records of the other channels are kept as they are."""
+    h = nb.shape[1]
+    old = state.shield_seen[:, :, :h]
+    ahead = _ahead(state, h)
+    out = shield_inferred(nb, chosen, state.shield_recent, old, shield, ahead)
+    setpoint, stopped, recent, seen_nb = out
+    quiet, band = state.shield_quiet, state.shield_band
+    if shield.escape_wait is not None:
+        shielded = (setpoint, stopped, recent)
+        setpoint, stopped, recent, (quiet, band_nb) = shield_escape(
+            nb, chosen, shielded, old, (quiet, band[:, :h]), shield, ahead
+        )
+        band = np.concatenate([band_nb, band[:, h:]], axis=1)
+    seen = np.concatenate([seen_nb, state.shield_seen[:, :, h:]], axis=2)
+    return setpoint, stopped, recent, seen, (quiet, band)
+
+
 def _ahead(state: AgentState, h: int) -> BoolArray:
     """(B, H) the neighbours each agent gives way to: those of a lower flock index (channel c
     of agent i carries agent ``c + (c >= i)`` when every other agent has a channel)."""
@@ -399,14 +429,14 @@ def agent_step(
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
     stopped, recent, seen = None, state.shield_recent, state.shield_seen
+    counts = (state.shield_quiet, state.shield_band)
     if policy.shield is not None:  # the raw readings: the shield's error bound is theirs
         h = policy.layout.n_neighbours
         nb = obs.ranges[:, :h]
         if policy.shield.infer:
-            setpoint, stopped, recent, seen_nb = shield_inferred(
-                nb, setpoint, recent, seen[:, :, :h], policy.shield, _ahead(state, h)
+            setpoint, stopped, recent, seen, counts = _shield_inferred(
+                policy.shield, state, nb, setpoint
             )
-            seen = np.concatenate([seen_nb, seen[:, :, h:]], axis=2)
         elif policy.shield.graded:
             setpoint, stopped, recent = shield_graded(nb, setpoint, recent, policy.shield)
         else:
@@ -431,5 +461,7 @@ def agent_step(
         gradient=stored,
         shield_recent=recent,
         shield_seen=seen,
+        shield_quiet=counts[0],
+        shield_band=counts[1],
     )
     return decision, new_state
