@@ -46,11 +46,12 @@ anchor bound ``R >= dist_thr + lam_0 + lam_j``.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Final
+from typing import Final, Protocol, cast
 
 import z3
 
@@ -159,6 +160,7 @@ class _Model:
     """The binary rule: every agent's stop length is ``L``."""
 
     graded = False
+    pair_type: type[_Pair] = _Pair
 
     def __init__(self, k: int) -> None:
         self.ctx = z3.Context()
@@ -168,10 +170,11 @@ class _Model:
             self.free = self.thr + self.e + 2 * self.big_l
         self.params = [self.thr > 0, self.e >= 0, self.big_l >= 0]
         self.own = _Agent(c, "0", self.graded)
-        self.pairs = [_Pair(c, j, self.own, self.graded) for j in range(1, k + 1)]
+        self.pairs = [self.pair_type(c, j, self.own, self.graded) for j in range(1, k + 1)]
 
-    def free_for(self, a: _Agent) -> z3.ArithRef:
-        """Smallest reading at which agent ``a`` may go (the rule): ``dist_thr + e + 2 L``."""
+    def free_for(self, a: _Agent, p: _Pair) -> z3.ArithRef:
+        """Smallest reading of pair ``p`` at which agent ``a`` may go (the rule):
+        ``dist_thr + e + 2 L``."""
         return self.free
 
     def at_rest(self, a: _Agent) -> list[z3.BoolRef]:
@@ -229,7 +232,8 @@ class _Model:
                 for pres, read in ((p.pres0, p.read0), (p.presj, p.readj)):
                     out.append(z3.Implies(pres, z3.And(read - p.r <= self.e, p.r - read <= self.e)))
             if drop != "shield":
-                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= self.free_for(p.nb))))
+                free_j = self.free_for(p.nb, p)
+                out.append(z3.Implies(p.nb.go, z3.And(p.presj, p.readj >= free_j)))
             if drop != "A4":
                 out.append(p.r1 >= p.r - a0.ell - p.nb.ell)
             out.append(p.r1 >= 0)
@@ -241,12 +245,20 @@ class _Model:
                 p.mj1 == z3.If(went, p.nb.ell, p.mj + p.nb.ell),
             ]
         if drop != "shield":  # agent 0 decides by all K readings
-            own_ok = [z3.And(p.pres0, p.read0 >= self.free_for(a0)) for p in self.pairs]
+            own_ok = [z3.And(p.pres0, p.read0 >= self.free_for(a0, p)) for p in self.pairs]
             out.append(z3.Implies(a0.go, z3.And(*own_ok)))
         return out
 
 
-def _check(name: str, claim: str, k: int, m: _Model, facts: list[z3.BoolRef],
+class _Symbols(Protocol):
+    """What :func:`_check` needs of a model: its z3 context and its symbols."""
+
+    ctx: z3.Context
+
+    def variables(self) -> list[z3.ExprRef]: ...
+
+
+def _check(name: str, claim: str, k: int, m: _Symbols, facts: list[z3.BoolRef],
            rlimit: int, *, question: bool = False) -> ShieldProof:  # fmt: skip
     """Decide ``facts``: for a claim (facts = hypotheses and the negated goal) unsat is
     proved; for a question unsat/sat is reported as such."""
@@ -310,8 +322,8 @@ class _GradedModel(_Model):
 
     graded = True
 
-    def free_for(self, a: _Agent) -> z3.ArithRef:
-        """Smallest reading at which agent ``a`` may go with its own class (rule)."""
+    def free_for(self, a: _Agent, p: _Pair) -> z3.ArithRef:
+        """Smallest reading of pair ``p`` at which agent ``a`` may go with its own class."""
         return self.thr + self.e + a.lam_go + self.big_l
 
     def at_rest(self, a: _Agent) -> list[z3.BoolRef]:
@@ -429,4 +441,254 @@ def _vacuity(m: _Model, k: int, witness: str, moving: Callable[[], list[z3.BoolR
         out.append(_check(f"without {name}", f"step without {name}: {words}", k, m,
                           [*inv0, *m.hypotheses(drop=name), z3.Not(z3.And(*safe1))],
                           rlimit))  # fmt: skip
+    return out
+
+
+# --- the graded rule with inferred neighbour classes -----------------------------------------
+
+
+class _InferredPair(_Pair):
+    """Pair (0, j) under the inferred rule: each agent's bound on the other's path, and the
+    pair's allowances (each agent's path bound counted from the anchor) with their source."""
+
+    def __init__(self, ctx: z3.Context, j: int, own: _Agent, graded: bool = True) -> None:
+        super().__init__(ctx, j, own, graded)
+
+        def r(name: str) -> z3.ArithRef:
+            return z3.Real(f"{name}_{j}", ctx)
+
+        def b(name: str) -> z3.BoolRef:
+            return z3.Bool(f"{name}_{j}", ctx)
+
+        self.hat0, self.hatj = r("hat0"), r("hatj")  # 0's bound on j's path; j's on 0's
+        self.al0, self.al01 = r("allow0"), r("allow0_next")
+        self.alj, self.alj1 = r("allowj"), r("allowj_next")
+        # the allowance is the own class's stop length (the agent went at the anchor), else
+        # the other agent's inferred bound
+        self.cls0, self.cls01 = b("byclass0"), b("byclass0_next")
+        self.clsj, self.clsj1 = b("byclassj"), b("byclassj_next")
+
+
+class _InferredModel(_GradedModel):
+    """The inferred rule: as the graded one, but an agent charges each neighbour's path at
+    its bound ``hat`` (inferred from the range, in [0, L_n]) instead of at ``L_n``."""
+
+    pair_type = _InferredPair
+
+    def free_for(self, a: _Agent, p: _Pair) -> z3.ArithRef:
+        """Smallest reading of pair ``p`` at which agent ``a`` may go with its own class:
+        ``dist_thr + e + lam_go + hat`` with ``hat`` its bound on the other's path."""
+        q = cast(_InferredPair, p)
+        return self.thr + self.e + a.lam_go + (q.hat0 if a is q.own else q.hatj)
+
+    def invariant(self, p: _Pair, nxt: bool) -> z3.BoolRef:
+        q = cast(_InferredPair, p)
+        a0, aj = q.own, q.nb
+        b0, bj = (a0.b1, aj.b1) if nxt else (a0.b, aj.b)
+        l0, lj = (a0.lam1, aj.lam1) if nxt else (a0.lam, aj.lam)
+        g0, gj = (a0.gone1, aj.gone1) if nxt else (a0.gone, aj.gone)
+        r, big_r = (q.r1, q.big_r1) if nxt else (q.r, q.big_r)
+        m0, mj = (q.m01, q.mj1) if nxt else (q.m0, q.mj)
+        al0, alj = (q.al01, q.alj1) if nxt else (q.al0, q.alj)
+        c0, cj = (q.cls01, q.clsj1) if nxt else (q.cls0, q.clsj)
+        anch = q.anch1 if nxt else q.anch
+        return z3.And(
+            b0 >= 0, bj >= 0, b0 <= l0, bj <= lj, l0 <= self.big_l, lj <= self.big_l,
+            z3.Implies(z3.Not(g0), b0 == 0), z3.Implies(z3.Not(gj), bj == 0),
+            anch == z3.Or(g0, gj),
+            z3.Implies(anch, z3.And(
+                big_r >= self.thr + al0 + alj, m0 >= 0, mj >= 0, m0 <= al0, mj <= alj,
+                r >= big_r - m0 - mj,
+                z3.Implies(c0, z3.And(al0 == l0, m0 <= b0)),
+                z3.Implies(cj, z3.And(alj == lj, mj <= bj)))),
+            z3.Implies(z3.Not(anch), r >= self.thr),
+        )  # fmt: skip
+
+    def hypotheses(self, drop: str = "") -> list[z3.BoolRef]:
+        """The graded step's hypotheses with the inferred rule, the allowances' bookkeeping,
+        I1 and I2 (each unless dropped)."""
+        out = super().hypotheses(drop)
+        a0 = self.own
+        for p in self.pairs:
+            q = cast(_InferredPair, p)
+            aj = q.nb
+            went = z3.Or(a0.go, aj.go)
+            out += [
+                q.hat0 >= 0, q.hat0 <= self.big_l, q.hatj >= 0, q.hatj <= self.big_l,
+                q.cls01 == z3.If(went, a0.go, q.cls0), q.clsj1 == z3.If(went, aj.go, q.clsj),
+                q.al01 == z3.If(went, z3.If(a0.go, a0.lam_go, q.hatj), q.al0),
+                q.alj1 == z3.If(went, z3.If(aj.go, aj.lam_go, q.hat0), q.alj),
+            ]  # fmt: skip
+            if drop != "I1":  # a goer's class is within the other's inferred bound
+                out += [z3.Implies(aj.go, aj.lam_go <= q.hat0),
+                        z3.Implies(a0.go, a0.lam_go <= q.hatj)]  # fmt: skip
+            if drop != "I2":  # a non-goer's path from the anchor is within that bound
+                out += [z3.Implies(z3.And(q.anch1, z3.Not(q.cls01)), q.m01 <= q.al01),
+                        z3.Implies(z3.And(q.anch1, z3.Not(q.clsj1)), q.mj1 <= q.alj1)]  # fmt: skip
+        return out
+
+
+#: Names of the inferred step's hypotheses, in words.
+INFERRED_ASSUMPTIONS: Final = {
+    "A1": ASSUMPTIONS["A1"],
+    "A2g": GRADED_ASSUMPTIONS["A2g"],
+    "A3": ASSUMPTIONS["A3"],
+    "A4": ASSUMPTIONS["A4"],
+    "I1": "a drone that goes has an own class within the other drone's inferred bound hat",
+    "I2": "a drone that does not go flies at most the other's bound hat until it next goes",
+    "shield": "a drone goes only with every reading present and >= dist_thr + e + L_own + hat",
+}
+
+
+def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """The inferred shield's induction (:func:`ephemeral.agent.shield.shield_inferred`), as
+    :func:`graded_separation`: ``init``, ``step``, ``safe`` for agent 0 with ``k``
+    neighbours. Parameters symbolic (``dist_thr > 0``, ``e >= 0``, ``L_n >= 0``); every own
+    class's stop length and every bound ``hat`` any value in ``[0, L_n]``.
+
+    Per pair (0, j) and tick, ``hat0`` is agent 0's bound on j's path (read from 0's range),
+    ``hatj`` j's bound on 0's. The pair's anchor is the last tick at which 0 or j went; there
+    each agent gets an allowance: a goer its own class's stop length ``lam_go``, a
+    non-goer the other's bound on it (``hatj`` for 0, ``hat0`` for j). Invariant, besides the
+    graded per-agent facts ``0 <= b_i <= lam_i <= L_n``::
+
+        anchored => R >= dist_thr + A_0 + A_j, 0 <= m_i <= A_i, r >= R - m_0 - m_j,
+                    (A_i from i's class) => A_i = lam_i and m_i <= b_i;
+        not anchored => r >= dist_thr.
+
+    Hypotheses of the step (:data:`INFERRED_ASSUMPTIONS`): A1, A2g (a goer's path since its
+    go is at most its class's stop length), A3, A4 and the rule as for the graded shield
+    (with ``hat`` in place of ``L_n``); I1 (the inference lemma,
+    :func:`inference_lemma`: a goer's class is at most what the other inferred, so
+    ``lam_go <= hat``) and I2 (A2g at the anchor tick applied to the non-goer's window of
+    set-points, whose classes the other's inference bounds: its path from the anchor until
+    it next goes is at most the other's ``hat``). Agent 0 flies one path per tick, shared by
+    its K pairs.
+
+    Examples
+    --------
+    >>> [p.status for p in inferred_separation(2)]
+    ['proved', 'proved', 'proved']
+    """
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"k must be an int >= 1, got {k!r}")
+    step = "invariant and tick (A1, A2g, A3, A4, I1, I2, rule) => invariant after it"
+    return _induction(_InferredModel(k), k, step, rlimit)
+
+
+def inferred_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """Non-vacuity of the inferred step, as :func:`graded_vacuity`: all hypotheses together
+    with agent 0 going and moving on a class below the top while every bound it has on a
+    neighbour is below ``L_n`` and each of its readings below the graded rule's free range
+    (so only the inference lets it go; ``"sat"``), and a counterexample without each of A1,
+    A2g, A3, A4, I1, I2 and the rule.
+
+    Examples
+    --------
+    >>> [p.status for p in inferred_vacuity(1)][:2]
+    ['sat', 'counterexample']
+    """
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"k must be an int >= 1, got {k!r}")
+    m = _InferredModel(k)
+
+    def moving() -> list[z3.BoolRef]:
+        a0, top = m.own, m.big_l
+        out = [a0.go, a0.ell > 0, a0.lam_go < top, m.e > 0]
+        for p in m.pairs:
+            q = cast(_InferredPair, p)
+            out += [q.hat0 < top, q.read0 < m.thr + m.e + a0.lam_go + top]
+        return out
+
+    return _vacuity(m, k, "invariant, tick, agent 0 goes on a low class by inference", moving,
+                    INFERRED_ASSUMPTIONS, rlimit)  # fmt: skip
+
+
+# --- the inference lemma (I1) ----------------------------------------------------------------
+
+
+class _Inference:
+    """Symbols of the inference lemma for ``n`` classes: stop lengths ``L_0 .. L_n``, the
+    true distance ``r``, agent i's reading ``x`` of j and j's reading ``y`` of i, j's own
+    class ``c`` (a real in {1 .. n}) and j's bound ``h`` on i's path."""
+
+    def __init__(self, n: int) -> None:
+        self.ctx = z3.Context()
+        c = self.ctx
+        self.n = n
+        self.ell = [z3.Real(f"L_{i}", c) for i in range(n + 1)]
+        self.thr, self.e, self.r, self.x, self.y, self.h, self.cls = (
+            z3.Real(name, c) for name in ("dist_thr", "e", "r", "x", "y", "h", "c")
+        )
+
+    def variables(self) -> list[z3.ExprRef]:
+        """Every symbol of the lemma."""
+        return [*self.ell, self.thr, self.e, self.r, self.x, self.y, self.h, self.cls]
+
+    def count(self, w: z3.ArithRef) -> z3.ArithRef:
+        """``N(w)``: the number of classes c in 1 .. n with ``L_c <= w``."""
+        return z3.Sum([z3.If(ell <= w, 1, 0) for ell in self.ell[1:]])
+
+    def k_of(self, z: z3.ArithRef) -> tuple[z3.ArithRef, z3.ArithRef]:
+        """``K(z)`` (the smallest k in 0 .. n with ``N(z - e - dist_thr - L_k) <= k``) and
+        ``L_(K(z))``, as if-then-else chains over k."""
+        k: z3.ArithRef = z3.RealVal(self.n, self.ctx)
+        ell_k: z3.ArithRef = self.ell[self.n]
+        for i in reversed(range(self.n)):
+            fits = self.count(z - self.e - self.thr - self.ell[i]) <= i
+            k, ell_k = z3.If(fits, i, k), z3.If(fits, self.ell[i], ell_k)
+        return k, ell_k
+
+    def facts(self, shift_i: bool, shift_j: bool) -> list[z3.BoolRef]:
+        """Hypotheses (classes ordered, A1 for both readings, j goes with class c against
+        its bound ``h >= L_(K(y [+ 2e]))``) and the negated claim ``c > K(x [+ 2e])``."""
+        ell, e = self.ell, self.e
+        own = ell[self.n]
+        for i in reversed(range(1, self.n)):
+            own = z3.If(self.cls == i, ell[i], own)
+        _, ell_seen = self.k_of(self.y + 2 * e if shift_j else self.y)
+        k_x, _ = self.k_of(self.x + 2 * e if shift_i else self.x)
+        return [
+            self.thr > 0, e >= 0, ell[0] >= 0, ell[0] <= ell[1],
+            *[a < b for a, b in itertools.pairwise(ell[1:])],
+            z3.Abs(self.x - self.r) <= e, z3.Abs(self.y - self.r) <= e,
+            z3.Or(*[self.cls == i for i in range(1, self.n + 1)]),
+            self.h >= ell_seen, self.y - e >= self.thr + own + self.h,
+            self.cls > k_x,
+        ]  # fmt: skip
+
+
+def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """The inference lemma I1 for ``n`` classes, and why the ``2 e`` shift is there.
+
+    Stop lengths symbolic, ``0 <= L_0 <= L_1 < ... < L_n``; ``dist_thr > 0``, ``e >= 0``;
+    readings ``x`` (agent i's of j) and ``y`` (j's of i) within ``e`` of the true distance
+    ``r`` (A1). ``K`` is :func:`ephemeral.agent.shield.neighbour_classes` before its shift:
+    the function returns ``K(x + 2 e)``. Claims (the field ``k`` of each result is ``n``):
+
+    ``inference``: if j goes with own class c in 1 .. n, that is
+    ``y - e >= dist_thr + L_c + h`` for a bound ``h >= L_(K(y + 2 e))``, then
+    ``c <= K(x + 2 e)`` (``"proved"`` expected).
+    ``without the shift``: the same with ``K(x)`` and ``K(y)`` and ``e > 0``
+    (``"counterexample"`` expected: the shift is needed).
+    ``without the shift, e = 0``: as the last with ``e = 0`` (``"proved"``: the shift is
+    needed only for the range error).
+
+    Examples
+    --------
+    >>> [p.status for p in inference_lemma(1)]
+    ['proved', 'counterexample', 'proved']
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be an int >= 1, got {n!r}")
+    out = []
+    for name, shift, e_cond in (("inference", True, None), ("without the shift", False, ">0"),
+                                ("without the shift, e = 0", False, "=0")):  # fmt: skip
+        m = _Inference(n)
+        facts = m.facts(shift, shift)
+        if e_cond is not None:
+            facts.append(m.e > 0 if e_cond == ">0" else m.e == 0)
+        plus = " + 2e" if shift else ""
+        words = f"j goes with class c against h >= L_K(y{plus}) => c <= K(x{plus})"
+        out.append(_check(name, words, n, m, facts, rlimit))
     return out
