@@ -1,5 +1,5 @@
 """Tests of analysis.formal.shield_proofs: the shield's induction and its vacuity checks, for
-the binary and the graded rule.
+the binary, the graded and the inferred rule, and the inference lemma.
 
 Each counterexample is re-checked in exact rational arithmetic, independently of z3: it ends a
 tick closer than dist_thr, and it breaks exactly the assumption that was left out.
@@ -7,19 +7,26 @@ tick closer than dist_thr, and it breaks exactly the assumption that was left ou
 
 from __future__ import annotations
 
+import itertools
 from fractions import Fraction
 
+import numpy as np
 import pytest
 
 from analysis.formal.shield_proofs import (
     ASSUMPTIONS,
     GRADED_ASSUMPTIONS,
+    INFERRED_ASSUMPTIONS,
     graded_separation,
     graded_vacuity,
+    inference_lemma,
+    inferred_separation,
+    inferred_vacuity,
     shield_separation,
     shield_vacuity,
 )
 from ephemeral.agent import ShieldParams
+from ephemeral.agent.shield import neighbour_classes, shield_inferred
 
 
 @pytest.mark.parametrize("k", [1, 3, 8, 14])
@@ -155,3 +162,180 @@ def test_the_graded_rule_in_the_proof_is_the_shields() -> None:
                      stop_lengths=(0.1, 0.15, 0.3), memory=4)  # fmt: skip
     assert p.free_ranges.tolist() == pytest.approx([0.3 + 0.07 + ell + 0.3 for ell in
                                                     (0.1, 0.15, 0.3)])  # fmt: skip
+
+
+# --- the graded rule with inferred neighbour classes -----------------------------------------
+
+
+@pytest.mark.parametrize("k", [1, 3, 8, 14])
+def test_inferred_induction_is_proved_for_k_neighbours(k: int) -> None:
+    res = inferred_separation(k)
+    assert [(p.name, p.status) for p in res] == [
+        ("init", "proved"), ("step", "proved"), ("safe", "proved"),
+    ]  # fmt: skip
+    assert all(0 < p.resources < p.rlimit for p in res)
+
+
+def test_inferred_bad_k_is_rejected() -> None:
+    with pytest.raises(ValueError, match="k must be"):
+        inferred_separation(0)
+    with pytest.raises(ValueError, match="k must be"):
+        inferred_vacuity(True)  # type: ignore[arg-type]
+
+
+def _inferred_violated(name: str, m: dict[str, Fraction], k: int) -> bool:
+    """Whether the model breaks inferred assumption ``name`` (exact arithmetic; the
+    allowances after the tick recomputed from the state before it)."""
+    pairs = range(1, k + 1)
+    if name == "I1":
+        return any(
+            (m[f"go_n{j}"] == 1 and m[f"lam_go_n{j}"] > m[f"hat0_{j}"])
+            or (m["go_0"] == 1 and m["lam_go_0"] > m[f"hatj_{j}"])
+            for j in pairs
+        )
+    if name == "I2":
+        for j in pairs:
+            went = m["go_0"] == 1 or m[f"go_n{j}"] == 1
+            if not (went or m[f"anchored_{j}"] == 1):
+                continue
+            for a, side, other_hat in (("0", "0", f"hatj_{j}"), (f"n{j}", "j", f"hat0_{j}")):
+                by_class = m[f"go_{a}"] == 1 if went else m[f"byclass{side}_{j}"] == 1
+                allow = m[other_hat] if went else m[f"allow{side}_{j}"]
+                if not by_class and m[f"m{side}_next_{j}"] > allow:
+                    return True
+        return False
+    if name != "shield":
+        return _graded_violated(name, m, k)
+
+    def ok(a: str, pres: str, read: str, hat: str) -> bool:
+        need = m["dist_thr"] + m["e"] + m[f"lam_go_{a}"] + m[hat]
+        return m[pres] == 1 and m[read] >= need
+
+    own_ok = all(ok("0", f"present0_{j}", f"read0_{j}", f"hat0_{j}") for j in pairs)
+    nb_ok = all(m[f"go_n{j}"] == 0 or ok(f"n{j}", f"presentj_{j}", f"readj_{j}", f"hatj_{j}")
+                for j in pairs)  # fmt: skip
+    return (m["go_0"] == 1 and not own_ok) or not nb_ok
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_inferred_assumptions_are_each_needed_and_can_all_hold(k: int) -> None:
+    res = inferred_vacuity(k)
+    together, dropped = res[0], res[1:]
+    assert together.status == "sat"
+    m, top, pairs = together.model, together.model["L"], range(1, k + 1)
+    assert m["go_0"] == 1 and m["path_0"] > 0 and m["lam_go_0"] < top and m["e"] > 0
+    # every bound below L_n, every reading below the graded rule's free range: only the
+    # inference lets agent 0 go
+    assert all(m[f"hat0_{j}"] < top for j in pairs)
+    assert all(m[f"read0_{j}"] < m["dist_thr"] + m["e"] + m["lam_go_0"] + top for j in pairs)
+    assert not any(_inferred_violated(n, m, k) for n in INFERRED_ASSUMPTIONS)
+    assert [p.name for p in dropped] == [f"without {n}" for n in INFERRED_ASSUMPTIONS]
+    for name, p in zip(INFERRED_ASSUMPTIONS, dropped, strict=True):
+        assert p.status == "counterexample", p
+        m = p.model
+        assert any(m[f"r_next_{j}"] < m["dist_thr"] for j in pairs), name
+        assert _inferred_violated(name, m, k), name
+        others = [o for o in INFERRED_ASSUMPTIONS if o != name]
+        assert not any(_inferred_violated(o, m, k) for o in others), (name, m)
+
+
+# --- the inference lemma ---------------------------------------------------------------------
+
+
+def _k_exact(z: Fraction, ell: list[Fraction], e: Fraction, thr: Fraction) -> int:
+    """K(z): the smallest k in 0 .. n with #{c >= 1 : L_c <= z - e - dist_thr - L_k} <= k."""
+    n = len(ell) - 1
+    for k in range(n + 1):
+        if sum(1 for c in range(1, n + 1) if ell[c] <= z - e - thr - ell[k]) <= k:
+            return k
+    raise AssertionError("k = n always qualifies")  # pragma: no cover
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_inference_lemma_holds_with_the_shift_and_fails_without(n: int) -> None:
+    res = inference_lemma(n)
+    assert [(p.name, p.status) for p in res] == [
+        ("inference", "proved"), ("without the shift", "counterexample"),
+        ("without the shift, e = 0", "proved"),
+    ]  # fmt: skip
+    assert all(0 < p.resources < p.rlimit and p.k == n for p in res)
+    m = res[1].model  # re-checked in exact arithmetic, by the definition of K
+    ell = [m[f"L_{i}"] for i in range(n + 1)]
+    e, thr, c = m["e"], m["dist_thr"], m["c"]
+    assert 0 <= ell[0] <= ell[1] and all(a < b for a, b in itertools.pairwise(ell[1:]))
+    assert e > 0 and thr > 0
+    assert abs(m["x"] - m["r"]) <= e and abs(m["y"] - m["r"]) <= e  # A1
+    assert c.denominator == 1 and 1 <= c <= n
+    assert m["h"] >= ell[_k_exact(m["y"], ell, e, thr)]  # j's bound on i, unshifted
+    assert m["y"] - e >= thr + ell[int(c)] + m["h"]  # j goes with class c
+    assert c > _k_exact(m["x"], ell, e, thr)  # beyond i's unshifted inference
+
+
+def test_inference_lemma_rejects_bad_n() -> None:
+    with pytest.raises(ValueError, match="n must be"):
+        inference_lemma(0)
+
+
+def _dyadic_params(
+    rng: np.random.Generator,
+) -> tuple[ShieldParams, list[Fraction], tuple[float, ...]]:
+    """Inferred-rule parameters on a grid of 1/16 m (exact in floating point), ``L_0 .. L_n``
+    as Fractions and the caps (m)."""
+    n = int(rng.integers(1, 5))
+    steps = np.cumsum(rng.integers(1, 6, size=n))  # L_1 < ... < L_n in sixteenths
+    rest = int(rng.integers(0, steps[0] + 1))
+    thr, e = int(rng.integers(1, 8)), int(rng.integers(0, 5))
+    caps = tuple(0.05 * (i + 1) for i in range(n))
+    p = ShieldParams(dist_thr=thr / 16, range_error=e / 16, caps=caps,
+                     stop_lengths=tuple(float(s) / 16 for s in steps), memory=1, infer=True,
+                     rest_length=rest / 16)  # fmt: skip
+    return p, [Fraction(int(v), 16) for v in (rest, *steps)], caps
+
+
+def test_neighbour_classes_is_k_of_the_shifted_reading() -> None:
+    """neighbour_classes returns K(x + 2e) (exact reference above; NaN: class n), ties
+    included (the grid makes readings land on class boundaries)."""
+    rng = np.random.default_rng(20261215)
+    ties = 0
+    for _ in range(200):
+        p, ell, _ = _dyadic_params(rng)
+        e, thr = Fraction(p.range_error), Fraction(p.dist_thr)
+        x = rng.integers(0, 64, size=(3, 5)) / 16
+        x[rng.random(x.shape) < 0.1] = np.nan
+        got = neighbour_classes(x, p)
+        for (b, h), v in np.ndenumerate(x):
+            if np.isnan(v):
+                assert got[b, h] == len(ell) - 1
+                continue
+            z = Fraction(v) + 2 * e
+            assert got[b, h] == _k_exact(z, ell, e, thr), (p, v)
+            ties += any(c == z - e - thr - lk for c in ell[1:] for lk in ell)
+    assert ties > 50
+
+
+def test_the_inferred_rule_in_the_proof_is_the_shields() -> None:
+    """shield_inferred lets an agent go with the largest class c with
+    ``x - e >= dist_thr + L_c + hat`` (``hat = L_(K(x + 2e))``, the proof's rule), and the
+    class it goes with is at most the neighbour's inference from any reading within 2e (I1,
+    on the code)."""
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        p, ell, caps = _dyadic_params(rng)
+        e, thr, n = Fraction(p.range_error), Fraction(p.dist_thr), len(ell) - 1
+        y = rng.integers(0, 80, size=20) / 16  # j's readings of its one neighbour i
+        q, stopped, _, _ = shield_inferred(
+            y[:, None], np.tile([caps[-1], 0.0, 0.0], (y.size, 1)),
+            np.zeros((y.size, 0), int), np.zeros((y.size, 0, 1), int), p)  # fmt: skip
+        for i, v in enumerate(y):
+            hat = ell[_k_exact(Fraction(v) + 2 * e, ell, e, thr)]
+            want = max([c for c in range(1, n + 1) if Fraction(v) - e >= thr + ell[c] + hat],
+                       default=0)  # fmt: skip
+            assert bool(stopped[i]) == (want == 0), (p, v)
+            if want:
+                assert np.linalg.norm(q[i]) == pytest.approx(caps[want - 1])
+            # i reads x within 2e of y: its inference bounds the class j went with
+            for d in range(-2 * int(16 * e), 2 * int(16 * e) + 1):
+                x = Fraction(v) + Fraction(d, 16)
+                if x >= 0:
+                    seen = int(neighbour_classes(np.array([[float(x)]]), p)[0, 0])
+                    assert want <= seen, (p, v, x)
