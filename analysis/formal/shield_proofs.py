@@ -42,6 +42,22 @@ stop length ``L_n``; each agent also carries ``lam`` (stop length of its own cla
 go, m) and picks ``lam_go`` in ``[0, L_n]`` when it goes. A2 becomes A2g (path since the last
 go at most ``lam``), the rule ``reading >= dist_thr + e + lam_go + L_n``, the invariant's
 anchor bound ``R >= dist_thr + lam_0 + lam_j``.
+
+The graded rule with inferred neighbour classes (:func:`inferred_separation`,
+:func:`inferred_vacuity`, :func:`inference_lemma`): agent i charges neighbour j's path at a
+bound ``hat_ij`` in ``[0, L_n]`` read from the range instead of at ``L_n``; the rule is
+``reading >= dist_thr + e + lam_go + hat``. Each pair carries allowances ``A_0, A_j`` fixed at
+its anchor (the last tick at which either went): a goer's is its own class's stop length, a
+non-goer's the other agent's bound on it. Invariant: ``anchored => R >= dist_thr + A_0 + A_j,
+m_i <= A_i, r >= R - m_0 - m_j``. Hypotheses (:data:`INFERRED_ASSUMPTIONS`): A1, A2g, A3, A4,
+the rule, and two facts of the inference, both consequences of A1 and A2g:
+
+I1 ``class_within_inference``: a drone that goes has an own class whose stop length is at
+   most the other drone's bound on it (:func:`inference_lemma` proves it from A1 and the
+   definition of :func:`ephemeral.agent.shield.neighbour_classes`);
+I2 ``nongoer_within_inference``: a drone that does not go at a tick flies, from that tick
+   until it next goes, at most the other drone's bound on it then (A2g applied to its
+   set-points of the last ``memory`` ticks, whose classes I1 bounds at each of those ticks).
 """
 
 from __future__ import annotations
@@ -60,18 +76,22 @@ from analysis.formal.proofs import _resources_spent, _value
 __all__ = [
     "ASSUMPTIONS",
     "GRADED_ASSUMPTIONS",
+    "INFERRED_ASSUMPTIONS",
     "RLIMIT",
     "ShieldProof",
     "graded_separation",
     "graded_vacuity",
+    "inference_lemma",
+    "inferred_separation",
+    "inferred_vacuity",
     "shield_separation",
     "shield_vacuity",
 ]
 
 #: z3 resource limit per solver call (``rlimit`` units). Measured with z3 5.5.0: the costliest
-#: call of the tests, the graded step for K = 14, spends 0.86 million units
-#: (``ShieldProof.resources``; the binary step for K = 14 0.73 million, K = 8 0.21 million);
-#: the limit is 58 times the largest.
+#: call of the tests, the inferred step for K = 14, spends 2.05 million units
+#: (``ShieldProof.resources``; the graded step for K = 14 0.86 million, the binary one 0.73
+#: million); the limit is 24 times the largest.
 RLIMIT: Final = 50_000_000
 
 #: Names of the step's hypotheses, in words.
@@ -556,14 +576,23 @@ def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof
                     (A_i from i's class) => A_i = lam_i and m_i <= b_i;
         not anchored => r >= dist_thr.
 
-    Hypotheses of the step (:data:`INFERRED_ASSUMPTIONS`): A1, A2g (a goer's path since its
-    go is at most its class's stop length), A3, A4 and the rule as for the graded shield
-    (with ``hat`` in place of ``L_n``); I1 (the inference lemma,
-    :func:`inference_lemma`: a goer's class is at most what the other inferred, so
-    ``lam_go <= hat``) and I2 (A2g at the anchor tick applied to the non-goer's window of
-    set-points, whose classes the other's inference bounds: its path from the anchor until
-    it next goes is at most the other's ``hat``). Agent 0 flies one path per tick, shared by
-    its K pairs.
+    Hypotheses of the step (:data:`INFERRED_ASSUMPTIONS`), each a physical fact:
+
+    * A1: the range sensor's error bound, for both readings of every pair;
+    * A2g: the low-level controller's stop path: a goer's path since its go is at most its
+      own class's stop length ``lam_go``;
+    * A3: the hover holds a drone that has never gone;
+    * A4: geometry (triangle inequality over the tick's paths);
+    * rule: the decision :func:`ephemeral.agent.shield.shield_inferred` takes, on the agent's
+      own readings;
+    * I1: the inference is sound for a goer, ``lam_go <= hat`` of the other agent
+      (:func:`inference_lemma`, from A1 and the definition of the classes);
+    * I2: the inference is sound for a non-goer: A2g at the anchor tick applied to its
+      set-points of the last ``memory`` ticks, whose classes the other's inference bounds,
+      so its path from the anchor until it next goes is at most the other's ``hat``.
+
+    Agent 0 flies one path per tick (``path_0``), shared by its K pairs; its path since the
+    anchor is per pair, since the anchors differ.
 
     Examples
     --------
