@@ -89,9 +89,9 @@ __all__ = [
 ]
 
 #: z3 resource limit per solver call (``rlimit`` units). Measured with z3 5.5.0: the costliest
-#: call of the tests, the inferred step for K = 14, spends 2.05 million units
+#: call of the tests, the inferred step for K = 14, spends 2.29 million units
 #: (``ShieldProof.resources``; the graded step for K = 14 0.86 million, the binary one 0.73
-#: million); the limit is 24 times the largest.
+#: million); the limit is 22 times the largest.
 RLIMIT: Final = 50_000_000
 
 #: Names of the step's hypotheses, in words.
@@ -518,9 +518,8 @@ class _InferredModel(_GradedModel):
             anch == z3.Or(g0, gj),
             z3.Implies(anch, z3.And(
                 big_r >= self.thr + al0 + alj, m0 >= 0, mj >= 0, m0 <= al0, mj <= alj,
-                r >= big_r - m0 - mj,
-                z3.Implies(c0, z3.And(al0 == l0, m0 <= b0)),
-                z3.Implies(cj, z3.And(alj == lj, mj <= bj)))),
+                r >= big_r - m0 - mj, z3.Implies(g0, m0 <= b0), z3.Implies(gj, mj <= bj),
+                z3.Implies(c0, z3.And(g0, al0 == l0)), z3.Implies(cj, z3.And(gj, alj == lj)))),
             z3.Implies(z3.Not(anch), r >= self.thr),
         )  # fmt: skip
 
@@ -573,7 +572,7 @@ def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof
     graded per-agent facts ``0 <= b_i <= lam_i <= L_n``::
 
         anchored => R >= dist_thr + A_0 + A_j, 0 <= m_i <= A_i, r >= R - m_0 - m_j,
-                    (A_i from i's class) => A_i = lam_i and m_i <= b_i;
+                    gone_i => m_i <= b_i, (A_i from i's class) => gone_i and A_i = lam_i;
         not anchored => r >= dist_thr.
 
     Hypotheses of the step (:data:`INFERRED_ASSUMPTIONS`), each a physical fact:

@@ -176,6 +176,14 @@ def test_inferred_induction_is_proved_for_k_neighbours(k: int) -> None:
     assert all(0 < p.resources < p.rlimit for p in res)
 
 
+def test_inferred_claims_are_deterministic() -> None:
+    """Resource counts of the inferred step and of the lemma are the same twice."""
+    a, b = inferred_separation(3), inferred_separation(3)
+    assert [p.resources for p in a] == [p.resources for p in b]
+    c, d = inference_lemma(2), inference_lemma(2)
+    assert [p.resources for p in c] == [p.resources for p in d]
+
+
 def test_inferred_bad_k_is_rejected() -> None:
     with pytest.raises(ValueError, match="k must be"):
         inferred_separation(0)
