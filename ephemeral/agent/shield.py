@@ -518,8 +518,9 @@ def neighbour_classes(ranges: FloatArray, params: ShieldParams) -> IntArray:
 def _class_bound(x: FloatArray, params: ShieldParams) -> IntArray:
     """``K(x)`` of :func:`neighbour_classes` (no shift), n where x is NaN."""
     ell = params.class_lengths  # L_0 .. L_n
-    room = x[..., None] - params.range_error - params.dist_thr - ell  # (..., n + 1): k
-    count = np.sum(ell[1:] <= room[..., None], axis=-1)  # N(room) per k
+    # N(x - e - dist_thr - L_k) per k, as x >= dist_thr + e + L_c + L_k (free_ranges' order)
+    need = params.dist_thr + params.range_error + ell[None, 1:] + ell[:, None]  # (k, c)
+    count = np.sum(x[..., None, None] >= need, axis=-1)  # (..., n + 1)
     first = np.argmax(count <= np.arange(ell.size), axis=-1)  # k = n always qualifies
     return np.where(np.isnan(x), ell.size - 1, first).astype(np.intp)
 

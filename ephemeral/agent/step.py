@@ -296,6 +296,27 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         )
 
 
+def _shield(
+    policy: AgentPolicy, state: AgentState, ranges: FloatArray, setpoint: FloatArray
+) -> tuple[
+    FloatArray, BoolArray | None, IntArray, IntArray, tuple[IntArray, IntArray]
+]:  # fmt: skip
+    """The policy's shield on the chosen set-points (B, 3): set-points, stops (None without
+    a shield) and the shield's records for the next tick."""
+    shield = policy.shield
+    counts = (state.shield_quiet, state.shield_band)
+    if shield is None:
+        return setpoint, None, state.shield_recent, state.shield_seen, counts
+    nb = ranges[:, : policy.layout.n_neighbours]
+    if shield.infer:
+        return _shield_inferred(shield, state, nb, setpoint)
+    if shield.graded:
+        q, stopped, recent = shield_graded(nb, setpoint, state.shield_recent, shield)
+        return q, stopped, recent, state.shield_seen, counts
+    q, stopped = shield_setpoint(nb, setpoint, shield)
+    return q, stopped, state.shield_recent, state.shield_seen, counts
+
+
 def _shield_inferred(
     shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray
 ) -> tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray]]:
@@ -428,19 +449,8 @@ def agent_step(
     if policy.schedule == "cyclic":
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
-    stopped, recent, seen = None, state.shield_recent, state.shield_seen
-    counts = (state.shield_quiet, state.shield_band)
-    if policy.shield is not None:  # the raw readings: the shield's error bound is theirs
-        h = policy.layout.n_neighbours
-        nb = obs.ranges[:, :h]
-        if policy.shield.infer:
-            setpoint, stopped, recent, seen, counts = _shield_inferred(
-                policy.shield, state, nb, setpoint
-            )
-        elif policy.shield.graded:
-            setpoint, stopped, recent = shield_graded(nb, setpoint, recent, policy.shield)
-        else:
-            setpoint, stopped = shield_setpoint(nb, setpoint, policy.shield)
+    # the raw readings: the shield's error bound is theirs
+    setpoint, stopped, recent, seen, counts = _shield(policy, state, obs.ranges, setpoint)
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),
         explored=explored,

@@ -238,15 +238,12 @@ def test_inferred_lets_go_every_agent_the_graded_rule_lets_go(
     _check_superset(params, r, rng)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="floating point: shield_graded compares r >= (dist_thr + e + L_c + L_n) and "
-    "shield_inferred r - e - dist_thr - hat >= L_c; at r = the rounded sum, 3e-17 m below "
-    "the exact threshold, the graded rule goes and the inferred one stops",
-)
 def test_inferred_lets_go_the_graded_rule_goer_at_a_rounded_threshold() -> None:
-    """Stored counterexample to the superset claim of :func:`shield_inferred` (one class,
-    L_0 = 0, memory 1, e = 0): the reading is the float ``dist_thr + 2 L_1``."""
+    """A counterexample to the superset claim of an earlier :func:`shield_inferred` (one
+    class, L_0 = 0, memory 1, e = 0), kept: the reading is the float ``dist_thr + 2 L_1``,
+    3e-17 m below the exact threshold. The graded rule goes by rounding; the inferred rule
+    compared ``r - e - dist_thr - hat >= L_c`` and stopped. It now sums its thresholds in the
+    graded rule's order, and goes too."""
     params = ShieldParams(dist_thr=0.109375, range_error=0.0, caps=(0.125,),
                           stop_lengths=(0.01,), memory=1, infer=True, rest_length=0.0)  # fmt: skip
     graded = dataclasses.replace(params, infer=False, rest_length=None)
@@ -424,8 +421,8 @@ def test_memory_one_keeps_an_empty_record_and_uses_this_tick_only() -> None:
         ({"seen": np.zeros((5, 2, 3))}, ShapeError, r"seen must be integer"),
         ({"seen": np.zeros((5, 3), np.intp)}, ShapeError, r"seen must be integer"),
         ({"recent": np.full((5, 2), 3, np.intp)}, ValueError, r"recent classes .* 0 \.\. 2"),
-        ({"seen": np.full((5, 2, 3), 3, np.intp)}, ValueError, r"seen classes .* 0 \.\. 2"),
-        ({"seen": np.full((5, 2, 3), -1, np.intp)}, ValueError, r"seen classes .* 0 \.\. 2"),
+        ({"seen": np.full((5, 2, 3), 3, np.intp)}, ValueError, r"seen classes .* -1 \.\. 2"),
+        ({"seen": np.full((5, 2, 3), -2, np.intp)}, ValueError, r"seen classes .* -1 \.\. 2"),
     ],
 )
 def test_bad_inputs_raise_and_leave_the_records_as_they_were(
