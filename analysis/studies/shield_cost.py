@@ -32,11 +32,14 @@ from analysis.engine.results import FlockRun, run_summary
 __all__ = [
     "BRAKE",
     "GRADED_RESET",
+    "INFERRED",
     "SCENES",
     "TRIAL_RUNS",
     "VARIANTS",
+    "escape_excess",
     "longest_stop_path",
     "main",
+    "rest_path",
     "shield_cost",
     "stop_paths_by_class",
     "summarise",
@@ -76,6 +79,27 @@ GRADED_RESET: Final = (
     ("graded12r", (0.05, 0.12), (0.06, 0.11)),
     ("graded16r", (0.05, 0.1, 0.16), (0.07, 0.11, 0.15)),
 )
+#: Graded variants with each neighbour's class inferred from the shared range
+#: (``shield.infer``): (name, caps m, stop lengths m, rest length L_0 m, reset_on_stop,
+#: give_way, escape (wait ticks, rest m, gain m/m) or None). Stop and rest lengths are
+#: :func:`dynamics.control_design.graded_stop_lengths` of ``(0, *caps)`` at ``GRADED_MEMORY``
+#: (L_0 first), rounded up to 0.01 m; the escape's rest and gain are
+#: :func:`dynamics.control_design.escape_bounds` rounded up to 0.001 (0.0279 m, 0.8865 m/m for
+#: 0.42 m after 40 ticks, with the reset). ``inferred20`` has graded-like caps up to 0.2 m;
+#: the others go up to 0.42 m, the largest candidate move (``n_q eps_q``), so that the cap
+#: binds only near a neighbour; ``inferred42`` (give-way and escape) is the recommended one.
+InferredSpec = tuple[
+    str, tuple[float, ...], tuple[float, ...], float, bool, bool, tuple[int, float, float] | None
+]
+INFERRED: Final[tuple[InferredSpec, ...]] = (
+    ("inferred20", (0.05, 0.12, 0.2), (0.15, 0.2, 0.25), 0.12, False, False, None),
+    ("inferred42r", (0.05, 0.12, 0.2, 0.3, 0.42), (0.12, 0.17, 0.23, 0.3, 0.38), 0.09, True,
+     False, None),
+    ("inferred42g", (0.05, 0.12, 0.2, 0.3, 0.42), (0.12, 0.17, 0.23, 0.3, 0.38), 0.09, True,
+     True, None),
+    ("inferred42", (0.05, 0.12, 0.2, 0.3, 0.42), (0.12, 0.17, 0.23, 0.3, 0.38), 0.09, True,
+     True, (40, 0.028, 0.887)),
+)  # fmt: skip
 #: Binary variants whose stop is a velocity set-point of zero (``shield.brake_on_stop``): (name,
 #: max_step m, speed_limit m/s, braking_distance m). The speed limits are the capped variant's
 #: derivation below (0.4 m/s for 0.15 m, 0.6 m/s for 0.2 m); the braking distances the longest
@@ -88,6 +112,20 @@ BRAKE: Final = (
     ("brake20", 0.2, 0.6, 0.20),
     ("brake25", 0.25, 0.7, 0.24),
 )
+def _inferred_overrides(spec: InferredSpec) -> dict[str, Any]:
+    """The ``shield.*`` overrides of one entry of :data:`INFERRED`."""
+    _, caps, lengths, rest, reset, give_way, escape = spec
+    out: dict[str, Any] = {
+        "shield.enabled": True, "shield.caps": caps, "shield.stop_lengths": lengths,
+        "shield.memory": GRADED_MEMORY, "shield.infer": True, "shield.rest_length": rest,
+        "shield.reset_on_stop": reset, "shield.give_way": give_way,
+    }  # fmt: skip
+    if escape is not None:
+        out.update(zip(("shield.escape_wait", "shield.escape_rest", "shield.escape_gain"),
+                       escape, strict=True))  # fmt: skip
+    return out
+
+
 #: Shield variants (``shield.*`` overrides); ``range_error`` is set per scene. The braking
 #: distances are the linear model's (:func:`dynamics.control_design.braking_per_speed`,
 #: 0.431 m per m/s on x and y) times the speed limit, rounded up; the capped speed limit is
@@ -148,6 +186,7 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
         }
         for name, step, speed, braking in BRAKE
     },
+    **{spec[0]: _inferred_overrides(spec) for spec in INFERRED},
 }
 
 _FIELDS: Final = (
@@ -212,6 +251,50 @@ def stop_paths_by_class(
     return worst
 
 
+def _after_paths(run: FlockRun, r: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Set-point lengths (T, N) after the switch and each drone's cumulative path (T, N), m."""
+    after = run.times >= 0.0
+    norm = np.linalg.norm(run.setpoints[r][after], axis=-1)
+    step = np.linalg.norm(np.diff(run.positions[r][after], axis=0), axis=-1)
+    return norm, np.concatenate([np.zeros((1, norm.shape[1])), np.cumsum(step, axis=0)])
+
+
+def _to_next_move(norm: NDArray[np.float64], cum: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(T, N) path from each tick to the next tick after it with a non-zero set-point (or the
+    last sample), m."""
+    t_len, n = norm.shape
+    nxt = np.full(n, t_len - 1)
+    out = np.empty_like(cum)
+    for t in range(t_len - 1, -1, -1):  # ticks, not agents: the next move seen from t
+        out[t] = cum[nxt, np.arange(n)] - cum[t]
+        nxt = np.where(norm[t] > 0.0, t, nxt)
+    return out
+
+
+def rest_path(run: FlockRun, r: int, window: int) -> float:
+    """Longest path (m) a drone of run ``r`` flew from a tick whose set-points of that tick
+    and the ``window - 1`` before were all zero (ticks before the switch count as zero) until
+    its next non-zero set-point: in flight, the bound ``rest_length`` (window = memory) or
+    ``escape_rest`` (window = escape_wait) must hold."""
+    norm, cum = _after_paths(run, r)
+    pad = np.concatenate([np.zeros((window - 1, norm.shape[1])), norm])
+    still = ~np.any(np.lib.stride_tricks.sliding_window_view(pad, window, axis=0) > 0, axis=-1)
+    path = _to_next_move(norm, cum)
+    return float(path[still].max(initial=0.0))
+
+
+def escape_excess(run: FlockRun, r: int, wait: int, gain: float, rest: float) -> tuple[float, int]:
+    """Largest excess (m) of the path after a move that follows ``wait`` zero set-points (an
+    escape) over its bound ``gain |s| + rest``, until the next non-zero set-point; and how
+    many such moves there were (0: excess -inf)."""
+    norm, cum = _after_paths(run, r)
+    pad = np.concatenate([np.zeros((wait, norm.shape[1])), norm])
+    before = np.lib.stride_tricks.sliding_window_view(pad[:-1], wait, axis=0)  # (T, N, wait)
+    esc = (norm > 0.0) & ~np.any(before > 0, axis=-1)
+    excess = _to_next_move(norm, cum) - (gain * norm + rest)
+    return float(excess[esc].max(initial=-np.inf)), int(esc.sum())
+
+
 def _run_row(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float]:
     s = run_summary(run, r, settle_window=cfg.metrics.settle_window)
     row = {k: float(s[k]) for k in _FIELDS}
@@ -227,6 +310,13 @@ def _run_row(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float]:
             row[f"stop_path_class{c}"] = float(path)
         # A2g in flight: <= 0 when every class's longest path is within its stop length
         row["a2g_excess"] = float(np.max(paths - np.asarray(sh.stop_lengths)))
+        if sh.rest_length is not None:  # class 0: the last ``memory`` set-points zero
+            row["a2g0_excess"] = rest_path(run, r, sh.memory) - sh.rest_length
+        if sh.escape_wait is not None and sh.escape_rest is not None:
+            row["rest_excess"] = rest_path(run, r, sh.escape_wait) - sh.escape_rest
+            assert sh.escape_gain is not None
+            worst, count = escape_excess(run, r, sh.escape_wait, sh.escape_gain, sh.escape_rest)
+            row["escape_excess"], row["escapes"] = worst, float(count)
     elif sh.enabled:
         # A2 in flight: <= 0 when the longest path after a move is within the stop length
         tick = cfg.timing.substeps / cfg.timing.physics_hz
@@ -329,22 +419,24 @@ TRIAL_RUNS: Final[tuple[TrialRun, ...]] = (
 
 def write_trial(out_dir: Path, prefix: str, variants: Mapping[str, Mapping[str, Any]],
                 runs: Sequence[TrialRun],
-                command: str) -> None:  # fmt: skip
+                command: str, range_error: float = 0.0) -> None:  # fmt: skip
     """Fly ``variants`` on every scene and seed set of ``runs`` and write one JSON file per
     entry, ``OUT_DIR/{prefix}_{stem}.json``: the command, the scene, the per-seed rows and
     their summary with paired differences against ``off`` and ``graded12``.
 
-    A file that exists is kept (an earlier call wrote it: a stopped study resumes); a new one
-    is written to a temporary name first, so an interrupted write leaves nothing half-done.
+    ``range_error`` is the shield's assumed error bound, m, for every run. A file that exists
+    is kept (an earlier call wrote it: a stopped study resumes); a new one is written to a
+    temporary name first, so an interrupted write leaves nothing half-done.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     for stem, scene, n, duration, seeds in runs:
         path = out_dir / f"{prefix}_{stem}.json"
         if path.exists():
             continue
-        rows = shield_cost(scene, list(seeds), n_drones=n, duration=duration, variants=variants)
+        rows = shield_cost(scene, list(seeds), n_drones=n, duration=duration,
+                           range_error=range_error, variants=variants)  # fmt: skip
         doc = {
-            "command": command,
+            "command": command, "range_error": range_error,
             "scene": scene, "n_drones": n, "duration": duration, "seeds": list(seeds),
             "summary": summarise(rows, also=("graded12",)), "rows": rows,
         }  # fmt: skip

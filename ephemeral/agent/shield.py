@@ -62,6 +62,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -296,12 +297,35 @@ class ShieldParams:
             raise ValueError("give_way_range needs the graded rule")
         return self.dist_thr + self.range_error + 2.0 * float(self.stop_lengths[0])
 
-    @property
+    @cached_property
     def class_lengths(self) -> FloatArray:
-        """Graded rule with ``rest_length``: (n + 1,) ``L_0, L_1, ..., L_n``, m."""
+        """Graded rule with ``rest_length``: (n + 1,) ``L_0, L_1, ..., L_n``, m (read-only)."""
         if self.stop_lengths is None or self.rest_length is None:
             raise ValueError("class_lengths needs the graded rule and rest_length")
-        return np.asarray([self.rest_length, *self.stop_lengths], dtype=np.float64)
+        out = np.asarray([self.rest_length, *self.stop_lengths], dtype=np.float64)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def class_thresholds(self) -> FloatArray:
+        """Inferred rule: (n + 1, n) ``dist_thr + e + L_c + L_k`` (row k = 0 .. n, column
+        c = 1 .. n, summed in the order of :attr:`free_ranges`), m (read-only): a reading at
+        least entry (k, c) affords own class c against a neighbour charged ``L_k``."""
+        ell = self.class_lengths
+        out = self.dist_thr + self.range_error + ell[None, 1:] + ell[:, None]
+        out.flags.writeable = False
+        return np.asarray(out, dtype=np.float64)
+
+    @cached_property
+    def class_breaks(self) -> FloatArray:
+        """Inferred rule: (n,) readings at which ``K`` of :func:`neighbour_classes` steps up,
+        m (read-only): ``K(x) >= k + 1`` exactly when ``x`` is at least entry k, the largest
+        of ``class_thresholds[j, j + 1]`` over j <= k."""
+        need = self.class_thresholds
+        k = np.arange(need.shape[1])
+        out = np.maximum.accumulate(need[k, k])
+        out.flags.writeable = False
+        return np.asarray(out, dtype=np.float64)
 
     @property
     def stop_length(self) -> float:
@@ -517,12 +541,10 @@ def neighbour_classes(ranges: FloatArray, params: ShieldParams) -> IntArray:
 
 def _class_bound(x: FloatArray, params: ShieldParams) -> IntArray:
     """``K(x)`` of :func:`neighbour_classes` (no shift), n where x is NaN."""
-    ell = params.class_lengths  # L_0 .. L_n
-    # N(x - e - dist_thr - L_k) per k, as x >= dist_thr + e + L_c + L_k (free_ranges' order)
-    need = params.dist_thr + params.range_error + ell[None, 1:] + ell[:, None]  # (k, c)
-    count = np.sum(x[..., None, None] >= need, axis=-1)  # (..., n + 1)
-    first = np.argmax(count <= np.arange(ell.size), axis=-1)  # k = n always qualifies
-    return np.where(np.isnan(x), ell.size - 1, first).astype(np.intp)
+    # K(x) >= k + 1 iff N(x - e - dist_thr - L_j) > j for every j <= k, and N(. - L_j) > j
+    # iff x >= dist_thr + e + L_(j+1) + L_j (the thresholds grow with c): the breaks; NaN
+    # sorts last, so a missing reading gets n
+    return np.searchsorted(params.class_breaks, x, side="right").astype(np.intp)
 
 
 def shield_inferred(
@@ -618,10 +640,9 @@ def shield_inferred(
     if old.size and (old.min() < -1 or old.max() > caps.size):
         raise ValueError(f"seen classes must lie in -1 .. {caps.size} (-1: unknown)")
     now, window, n_free = _inferred_window(r, old, params, ahead)
-    ell = params.class_lengths
     # r >= dist_thr + e + L_c' + hat, summed in the order of ShieldParams.free_ranges (so
     # that with hat = L_n the thresholds are shield_graded's to the bit); NaN affords nothing
-    need = params.dist_thr + params.range_error + ell[None, None, 1:] + ell[window][..., None]
+    need = params.class_thresholds[window]  # (B, H, n)
     afford = np.sum(r[..., None] >= need, axis=2).min(axis=1, initial=caps.size)
     n_free = np.minimum(n_free, afford).astype(np.intp)
     q_out, stopped, new_rec = _graded_go(n_free, q, rec, caps)

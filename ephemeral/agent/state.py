@@ -59,6 +59,10 @@ class AgentState:
     shield_band : ndarray of int, shape (B, K)
         Shield escape: ticks in a row each neighbour channel gave way in the band; 0 at the
         start.
+    shield_probe : ndarray, shape (B, 4)
+        Shield escape: the unit direction of the agent's last escape move (odometry frame)
+        and the smallest range to a neighbour giving way in the band at that move, m; NaN
+        before the first escape.
     """
 
     estimator: EstimatorState
@@ -72,6 +76,7 @@ class AgentState:
     shield_seen: NDArray[np.intp]
     shield_quiet: NDArray[np.intp]
     shield_band: NDArray[np.intp]
+    shield_probe: FloatArray
 
     @property
     def n_agents(self) -> int:
@@ -138,6 +143,7 @@ def init_agent_state(
         shield_seen=np.zeros((b, int(shield_memory) - 1, est.n_channels), dtype=np.intp),
         shield_quiet=np.zeros(b, dtype=np.intp),
         shield_band=np.zeros((b, est.n_channels), dtype=np.intp),
+        shield_probe=np.full((b, 4), np.nan),
     )
 
 

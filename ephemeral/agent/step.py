@@ -134,6 +134,7 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         shield_seen=state.shield_seen,
         shield_quiet=state.shield_quiet,
         shield_band=state.shield_band,
+        shield_probe=state.shield_probe,
     )
 
 
@@ -297,29 +298,35 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
 
 
 def _shield(
-    policy: AgentPolicy, state: AgentState, ranges: FloatArray, setpoint: FloatArray
+    policy: AgentPolicy, state: AgentState, ranges: FloatArray, setpoint: FloatArray,
+    slopes: FloatArray | None,
 ) -> tuple[
-    FloatArray, BoolArray | None, IntArray, IntArray, tuple[IntArray, IntArray]
+    FloatArray, BoolArray | None, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
 ]:  # fmt: skip
     """The policy's shield on the chosen set-points (B, 3): set-points, stops (None without
-    a shield) and the shield's records for the next tick."""
+    a shield) and the shield's records for the next tick. ``slopes`` (B, 3, K): each
+    agent's range change per metre along its odometry axes (M/P), NaN without a basis, or
+    None (see :func:`_escape_direction`)."""
     shield = policy.shield
-    counts = (state.shield_quiet, state.shield_band)
+    counts, probe = (state.shield_quiet, state.shield_band), state.shield_probe
     if shield is None:
-        return setpoint, None, state.shield_recent, state.shield_seen, counts
+        return setpoint, None, state.shield_recent, state.shield_seen, counts, probe
     nb = ranges[:, : policy.layout.n_neighbours]
     if shield.infer:
-        return _shield_inferred(shield, state, nb, setpoint)
+        return _shield_inferred(shield, state, nb, setpoint, slopes)
     if shield.graded:
         q, stopped, recent = shield_graded(nb, setpoint, state.shield_recent, shield)
-        return q, stopped, recent, state.shield_seen, counts
+        return q, stopped, recent, state.shield_seen, counts, probe
     q, stopped = shield_setpoint(nb, setpoint, shield)
-    return q, stopped, state.shield_recent, state.shield_seen, counts
+    return q, stopped, state.shield_recent, state.shield_seen, counts, probe
 
 
 def _shield_inferred(
-    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray
-) -> tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray]]:
+    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
+    slopes: FloatArray | None,
+) -> tuple[
+    FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
+]:  # fmt: skip
     """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
     channels ``nb`` (B, H); the records of the other channels are kept as they are."""
     h = nb.shape[1]
@@ -327,15 +334,63 @@ def _shield_inferred(
     ahead = _ahead(state, h)
     out = shield_inferred(nb, chosen, state.shield_recent, old, shield, ahead)
     setpoint, stopped, recent, seen_nb = out
-    quiet, band = state.shield_quiet, state.shield_band
+    quiet, band, probe = state.shield_quiet, state.shield_band, state.shield_probe
     if shield.escape_wait is not None:
         shielded = (setpoint, stopped, recent)
-        setpoint, stopped, recent, (quiet, band_nb) = shield_escape(
-            nb, chosen, shielded, old, (quiet, band[:, :h]), shield, ahead
+        near = np.where(~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range), nb,
+                        np.inf).min(axis=1, initial=np.inf)  # fmt: skip
+        way = _escape_direction(
+            shield, nb, ahead, None if slopes is None else slopes[:, :, :h], probe, near
         )
+        esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
+        setpoint, after, recent, (quiet, band_nb) = shield_escape(
+            nb, esc, shielded, old, (quiet, band[:, :h]), shield, ahead
+        )
+        went = stopped & ~after
+        size = np.linalg.norm(setpoint, axis=1, keepdims=True)
+        unit = setpoint / np.where(size > 0.0, size, 1.0)
+        probe = np.where(went[:, None], np.concatenate([unit, near[:, None]], axis=1), probe)
+        stopped = after
         band = np.concatenate([band_nb, band[:, h:]], axis=1)
     seen = np.concatenate([seen_nb, state.shield_seen[:, :, h:]], axis=2)
-    return setpoint, stopped, recent, seen, (quiet, band)
+    return setpoint, stopped, recent, seen, (quiet, band), probe
+
+
+def _escape_direction(
+    shield: ShieldParams, nb: FloatArray, ahead: BoolArray, slopes: FloatArray | None,
+    probe: FloatArray, near: FloatArray,
+) -> FloatArray:  # fmt: skip
+    """(B, 3) unit direction of the next escape move, odometry frame; NaN rows: the chosen
+    set-point's. Liveness only (the escape is safe in any direction): the neighbours that
+    give way in the band hold still, so the change of the smallest such range since the last
+    escape is this agent's doing. If it grew, the last direction again; if it shrank, the
+    opposite one; without a last escape (or no change), the direction in which the M/P
+    slopes say those ranges grow (:func:`_away`), else the chosen set-point's."""
+    last, was = probe[:, :3], probe[:, 3]
+    with np.errstate(invalid="ignore"):  # NaN before the first escape
+        sign = np.where(near > was, 1.0, np.where(near < was, -1.0, np.nan))
+    again = sign[:, None] * last
+    away = _away(shield, nb, ahead, slopes)
+    return np.asarray(np.where(np.isfinite(again).all(axis=1, keepdims=True), again, away),
+                      dtype=np.float64)  # fmt: skip
+
+
+def _away(
+    shield: ShieldParams, nb: FloatArray, ahead: BoolArray, slopes: FloatArray | None
+) -> FloatArray:
+    """(B, 3) unit direction, odometry frame, in which the ranges of the neighbours that give
+    way in the band grow (the sum of their unit range gradients); NaN rows where there is no
+    such neighbour or no basis. Liveness only: the escape is safe in any direction."""
+    b = nb.shape[0]
+    if slopes is None:
+        return np.full((b, 3), np.nan)
+    band = ~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range)  # (B, H)
+    norm = np.linalg.norm(slopes, axis=1, keepdims=True)  # (B, 1, H)
+    unit = slopes / np.where(norm > 0.0, norm, np.nan)
+    total = np.sum(np.where(band[:, None, :], unit, 0.0), axis=2)  # NaN if any basis is NaN
+    size = np.linalg.norm(total, axis=1, keepdims=True)
+    ok = band.any(axis=1, keepdims=True) & (size > 0.0)
+    return np.asarray(np.where(ok, total / np.where(ok, size, 1.0), np.nan), np.float64)
 
 
 def _ahead(state: AgentState, h: int) -> BoolArray:
@@ -450,7 +505,10 @@ def agent_step(
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
     # the raw readings: the shield's error bound is theirs
-    setpoint, stopped, recent, seen, counts = _shield(policy, state, obs.ranges, setpoint)
+    slopes = np.where(ready[:, None, None], gradient, np.nan) if prediction is None else None
+    setpoint, stopped, recent, seen, counts, probe = _shield(
+        policy, state, obs.ranges, setpoint, slopes
+    )
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),
         explored=explored,
@@ -473,5 +531,6 @@ def agent_step(
         shield_seen=seen,
         shield_quiet=counts[0],
         shield_band=counts[1],
+        shield_probe=probe,
     )
     return decision, new_state

@@ -21,14 +21,17 @@ from analysis.studies.shield_cost import (
     BRAKE,
     GRADED,
     GRADED_RESET,
+    INFERRED,
     VARIANTS,
+    escape_excess,
     longest_stop_path,
+    rest_path,
     shield_cost,
     stop_paths_by_class,
     summarise,
 )
 from dynamics.brake import brake_paths, directions26
-from dynamics.control_design import graded_stop_lengths, velocity_peak_gain
+from dynamics.control_design import escape_bounds, graded_stop_lengths, velocity_peak_gain
 from dynamics.params import LLCParams
 
 SEEDS = [0, 1, 2]
@@ -269,3 +272,80 @@ def test_brake_variant_holds_a2_and_separation_in_flight() -> None:
         assert row["min_distance"] >= 0.28
         assert row["n_contacts"] == 0
     assert max(r["zero_setpoint_fraction"] for r in rows) > 0.0
+
+
+@pytest.mark.parametrize("name", [spec[0] for spec in INFERRED])
+def test_inferred_variants_hold_their_bounds_in_flight(name: str) -> None:
+    """A2g per own class, A2g for class 0 (the path after ``memory`` zero set-points within
+    ``rest_length``), and the separation, in flight (AERIAL-A, 9 drones, 30 s, 3 seeds)."""
+    cfg, run = _graded_run(name)
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.caps is not None and shield.stop_lengths is not None
+    assert shield.rest_length is not None
+    for r in range(len(SEEDS)):
+        paths = stop_paths_by_class(run, r, shield.caps, shield.memory)
+        assert np.all(paths <= np.asarray(shield.stop_lengths))
+        assert 0.0 < rest_path(run, r, shield.memory) <= shield.rest_length
+    after = run.times >= 0.0
+    assert run.min_distance[:, after].min() >= shield.dist_thr
+
+
+def test_escape_holds_its_bounds_in_flight() -> None:
+    """The recommended variant on the moving target, seed 19 (two drones stop each other below
+    ``dist_thr + L_0 + L_1`` within 10 s and escape): escapes happen, each path after one is
+    within ``gain |s| + rest``, the path after W zero set-points within ``rest``, and no pair
+    comes below dist_thr."""
+    over = {"flock.n_drones": 9, "timing.duration": 40.0, "shield.range_error": 0.0,
+            **VARIANTS["inferred42"]}  # fmt: skip
+    cfg = apply_overrides(load_scenario("moving-target"), over)
+    run = simulate(cfg, seeds=[19])
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.escape_wait is not None
+    assert shield.escape_rest is not None and shield.escape_gain is not None
+    worst, count = escape_excess(run, 0, shield.escape_wait, shield.escape_gain,
+                                 shield.escape_rest)  # fmt: skip
+    assert count >= 3
+    assert worst <= 0.0
+    assert 0.0 < rest_path(run, 0, shield.escape_wait) <= shield.escape_rest
+    assert run.min_distance[0, run.times >= 0.0].min() >= shield.dist_thr
+
+
+def test_inferred_bounds_are_the_linear_bounds_rounded_up() -> None:
+    """Stop and rest lengths are graded_stop_lengths of (0, *caps) rounded up to 0.01 m (L_0
+    first); the escape's rest and gain are escape_bounds rounded up to 0.001."""
+    for name, caps, lengths, rest, reset, _, escape in INFERRED:
+        ell = graded_stop_lengths((0.0, *caps), int(VARIANTS[name]["shield.memory"]),
+                                  reset_on_stop=reset)  # fmt: skip
+        got = np.array([rest, *lengths])
+        assert np.all(got >= ell) and np.all(got <= ell + 0.01), name
+        if escape is not None:
+            wait, e_rest, e_gain = escape
+            want = escape_bounds(caps[-1], wait, reset_on_stop=reset)
+            assert want[0] <= e_rest <= want[0] + 0.001, name
+            assert want[1] <= e_gain <= want[1] + 0.001, name
+
+
+def test_rest_and_escape_paths_count_as_a_plain_loop() -> None:
+    """An independent count of :func:`rest_path` and :func:`escape_excess` on a flight with
+    stops: per drone and tick, the still window, the path to the next move, the bound."""
+    cfg, run = _graded_run("inferred42")
+    after = run.times >= 0.0
+    norm = np.linalg.norm(run.setpoints[0][after], axis=-1)
+    pos = run.positions[0][after]
+    wait, gain, rest = 5, 0.9, 0.01
+    worst_rest, worst_esc, count = 0.0, -np.inf, 0
+    for i in range(norm.shape[1]):
+        hist = [0.0] * wait + list(norm[:, i])
+        for t in range(norm.shape[0]):
+            nxt = next((u for u in range(t + 1, norm.shape[0]) if norm[u, i] > 0), len(pos) - 1)
+            path = sum(float(np.linalg.norm(pos[u + 1, i] - pos[u, i])) for u in range(t, nxt))
+            if all(x == 0.0 for x in hist[t + 1 : t + wait + 1]):
+                worst_rest = max(worst_rest, path)
+            if norm[t, i] > 0 and all(x == 0.0 for x in hist[t : t + wait]):
+                count += 1
+                worst_esc = max(worst_esc, path - (gain * norm[t, i] + rest))
+    assert count > 0 and worst_rest > 0
+    assert rest_path(run, 0, wait) == pytest.approx(worst_rest, rel=1e-9)
+    got, n = escape_excess(run, 0, wait, gain, rest)
+    assert n == count
+    assert got == pytest.approx(worst_esc, rel=1e-9)
