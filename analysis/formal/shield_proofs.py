@@ -58,6 +58,39 @@ I1 ``class_within_inference``: a drone that goes has an own class whose stop len
 I2 ``nongoer_within_inference``: a drone that does not go at a tick flies, from that tick
    until it next goes, at most the other drone's bound on it then (A2g applied to its
    set-points of the last ``memory`` ticks, whose classes I1 bounds at each of those ticks).
+
+The induction is generic in how ``lam_go`` and the bounds ``hat`` are computed. That the
+code's own classes and bounds (:func:`ephemeral.agent.shield.shield_inferred`,
+:func:`ephemeral.agent.shield.shield_escape`) satisfy I1 and I2 is proved per pair and tick
+by four lemmas, with ``T = dist_thr + e + 2 L_1`` (``ShieldParams.give_way_range``):
+
+* normal (a neighbour charged ``L_w``, w the highest ``K(x + 2e)`` of the window): I1 by
+  :func:`inference_lemma` (the other's bound at least ``L_(K(y + 2e))``) and, whatever bound
+  the goer uses, by :func:`cap_lemma` (its class capped at K of its reading); I2 by A2g over
+  the window's ``memory`` ticks, at each of which I1 held.
+* give-way (a neighbour that gives way, read with ``x + 2e < T``, recorded as class 0 and
+  charged ``L_0``): :func:`give_way_lemma`, it is held and commands zero at that tick (I1 with
+  class 0, in both directions of the pair); over a window of such ticks its set-points are
+  zero and A2g's class 0 bounds its path by ``L_0`` (I2). The agent that charged ``L_0`` and
+  went keeps I1 for the other side by :func:`cap_lemma` (without the cap it would not,
+  n >= 2).
+* escape (:func:`escape_lemma`, one set-point ``s <= s_1`` after W still ticks, own bound
+  ``g s + R``): (a) against a neighbour that gave way and was read in the band at this tick
+  and the W - 1 before, charged ``R``: it stood still at each of those ticks (the give-way
+  lemma at each), so its path is at most ``R`` (I2), and the class it records for the
+  escaper is >= 1, the escape's class (I1 in class form); (b) against any other neighbour,
+  charged its window bound: the escaper's class is within that neighbour's record and
+  inference, and the neighbour's bound on it is unchanged (I2 as in the normal case). The
+  escaper's path after the escape is at most ``g s + R`` (A2g's superposition form below)
+  and at most the stop length of its own class (A2g), so in the induction it goes with
+  ``lam_go = min(g s + R, L_c')``: the escape's test ``x - e >= dist_thr + (g s + R) + hat'``
+  gives the rule, and ``L_c'`` is within the other's bound (I1). ``g s + R <= L_1`` is not
+  needed and does not follow (``"escape bound within L_1"``, n >= 2).
+
+What remains physical, besides A1, A3, A4: A2g with class 0 (``rest_length``), and A2g in its
+superposition form for R and g (:func:`dynamics.control_design.escape_bounds`, from the linear
+model): a drone whose last W set-points were zero flies at most ``R``; one that commands ``s``
+after W zero set-points at most ``g s + R``.
 """
 
 from __future__ import annotations
@@ -75,10 +108,15 @@ from analysis.formal.proofs import _resources_spent, _value
 
 __all__ = [
     "ASSUMPTIONS",
+    "ESCAPE_CONDITIONS",
+    "ESCAPE_PARTS",
     "GRADED_ASSUMPTIONS",
     "INFERRED_ASSUMPTIONS",
     "RLIMIT",
     "ShieldProof",
+    "cap_lemma",
+    "escape_lemma",
+    "give_way_lemma",
     "graded_separation",
     "graded_vacuity",
     "inference_lemma",
@@ -547,7 +585,11 @@ class _InferredModel(_GradedModel):
         return out
 
 
-#: Names of the inferred step's hypotheses, in words.
+#: Names of the inferred step's hypotheses, in words. I1 and I2 hold for the code's bounds
+#: and classes by :func:`inference_lemma` and :func:`cap_lemma` (normal ticks),
+#: :func:`give_way_lemma` (a neighbour charged ``L_0``) and :func:`escape_lemma` (an escape
+#: move; it adds A2g's superposition form: after W zero set-points a drone flies at most
+#: ``R``, and at most ``g s + R`` if it then commands ``s``).
 INFERRED_ASSUMPTIONS: Final = {
     "A1": ASSUMPTIONS["A1"],
     "A2g": GRADED_ASSUMPTIONS["A2g"],
@@ -719,4 +761,310 @@ def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
         plus = " + 2e" if shift else ""
         words = f"j goes with class c against h >= L_K(y{plus}) => c <= K(x{plus})"
         out.append(_check(name, words, n, m, facts, rlimit))
+    return out
+
+
+# --- I1 and I2 on the code's hats: the own-class cap, give_way and the escape --------------
+
+
+class _Lemma(_Inference):
+    """Symbols of the cap, give-way and escape lemmas for ``n`` classes: those of
+    :class:`_Inference` (``c`` j's class, ``h`` j's bound on i's path), i's class ``ci`` and
+    bound ``hi`` on j's path, the caps ``s_1 < ... < s_n`` (m), the escape's rest ``R`` (m),
+    gain ``g`` (m/m) and set-point length ``s`` (m), and whether i gives way to j."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n)
+        c = self.ctx
+        self.caps = [z3.Real(f"s_{i}", c) for i in range(1, n + 1)]
+        self.ci, self.hi, self.rest, self.gain, self.s = (
+            z3.Real(name, c) for name in ("ci", "hi", "R", "g", "s")
+        )
+        self.i_yields = z3.Bool("i_gives_way", c)
+        #: ShieldParams.give_way_range, dist_thr + e + 2 L_1
+        self.big_t = self.thr + self.e + 2 * self.ell[1]
+
+    def variables(self) -> list[z3.ExprRef]:
+        """Every symbol of the lemmas."""
+        return [*super().variables(), *self.caps, self.ci, self.hi, self.rest, self.gain,
+                self.s, self.i_yields]  # fmt: skip
+
+    def ordered(self) -> list[z3.BoolRef]:
+        """Parameters: ``dist_thr > 0``, ``e >= 0``, ``0 <= L_0 <= L_1 < ... < L_n``,
+        ``0 < s_1 < ... < s_n``, ``R >= 0``, ``g > 0``, ``s > 0``."""
+        ell, caps = self.ell, self.caps
+        return [
+            self.thr > 0, self.e >= 0, ell[0] >= 0, ell[0] <= ell[1],
+            *[a < b for a, b in itertools.pairwise(ell[1:])], caps[0] > 0,
+            *[a < b for a, b in itertools.pairwise(caps)], self.rest >= 0, self.gain > 0,
+            self.s > 0,
+        ]  # fmt: skip
+
+    def a1(self) -> z3.BoolRef:
+        """A1 for both readings of the pair."""
+        e = self.e
+        return z3.And(z3.Abs(self.x - self.r) <= e, z3.Abs(self.y - self.r) <= e)
+
+    def k(self, z: z3.ArithRef) -> z3.ArithRef:
+        """``K(z)`` (unshifted)."""
+        return self.k_of(z)[0]
+
+    def length_of(self, cls: z3.ArithRef) -> z3.ArithRef:
+        """``L_cls`` for a class ``cls`` in 0 .. n."""
+        out: z3.ArithRef = self.ell[self.n]
+        for i in reversed(range(self.n)):
+            out = z3.If(cls == i, self.ell[i], out)
+        return out
+
+    def decision(self, cls: z3.ArithRef, read: z3.ArithRef, hat: z3.ArithRef,
+                 held: z3.BoolRef) -> list[z3.BoolRef]:  # fmt: skip
+        """An agent's class ``cls`` at the tick, on the pair's reading ``read`` (its other
+        neighbours only lower it): 0 when ``held`` (no go, no escape); a class c >= 1 only
+        with ``read - e >= dist_thr + L_c + hat`` and ``c <= K(read)`` (the own-class cap);
+        ``hat`` in ``[L_(K(read + 2e)), L_n]`` (the record of a neighbour it gives way to is
+        never zeroed)."""
+        n, e = self.n, self.e
+        return [
+            z3.Or(*[cls == i for i in range(n + 1)]),
+            hat >= self.k_of(read + 2 * e)[1], hat <= self.ell[n],
+            z3.Implies(cls >= 1, z3.And(z3.Not(held), read - e >= self.thr + self.length_of(cls)
+                                        + hat, cls <= self.k(read))),
+        ]  # fmt: skip
+
+    def escape_class(self) -> z3.ArithRef:
+        """Class of a set-point of length ``s``: the lowest c with ``s <= s_c`` (n + 1 above
+        ``s_n``)."""
+        out: z3.ArithRef = z3.RealVal(self.n + 1, self.ctx)
+        for i in reversed(range(self.n)):
+            out = z3.If(self.s <= self.caps[i], i + 1, out)
+        return out
+
+    def record_of_i(self) -> z3.ArithRef:
+        """j's recorded class for i (``_inferred_window`` with ``give_way`` and the escape):
+        0 if i gives way to j and ``y + 2e < T``; ``max(K(y + 2e), 1)`` if j gives way to i
+        and ``y < T`` (j is held by i); else ``K(y + 2e)``."""
+        seen = self.k(self.y + 2 * self.e)
+        t = self.big_t
+        return z3.If(z3.And(self.i_yields, self.y + 2 * self.e < t), 0,
+                     z3.If(z3.And(z3.Not(self.i_yields), self.y < t),
+                           z3.If(seen >= 1, seen, 1), seen))  # fmt: skip
+
+
+#: A claim's builder: from fresh symbols, its hypotheses and its goal.
+_Build = Callable[[_Lemma], tuple[list[z3.BoolRef], z3.BoolRef]]
+
+
+def _lemma(name: str, words: str, n: int, build: _Build, rlimit: int) -> ShieldProof:
+    """Decide one claim of ``build`` (hypotheses, goal) on a fresh :class:`_Lemma`."""
+    m = _Lemma(n)
+    facts, goal = build(m)
+    return _check(name, words, n, m, [*facts, z3.Not(goal)], rlimit)
+
+
+def _check_n(n: int) -> None:
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be an int >= 1, got {n!r}")
+
+
+def cap_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """I1 under the own-class cap of :func:`ephemeral.agent.shield.shield_inferred`.
+
+    Symbols as in :func:`inference_lemma`: readings ``x`` (i's of j) and ``y`` (j's of i)
+    within ``e`` of ``r`` (A1); ``K`` unshifted. j goes with class c in 1 .. n against a bound
+    ``h`` on i (``y - e >= dist_thr + L_c + h``). Claims (``k`` of each result is ``n``):
+
+    ``cap``: with the cap ``c <= K(y)`` and any ``h`` in ``[0, L_n]``, ``c <= K(x + 2e)``
+    (``"proved"``: ``y <= x + 2e`` and K does not decrease; the bound j uses does not matter,
+    so it holds for the ``L_0`` that ``give_way`` charges).
+    ``without the cap``: the same without ``c <= K(y)`` (``"counterexample"``).
+    ``without the cap, h >= L_0``: without the cap, ``h`` in ``[L_0, L_n]``
+    (``"proved"`` for n = 1, ``"counterexample"`` for n >= 2: j charging i only ``L_0``
+    affords a class above what i infers).
+
+    Examples
+    --------
+    >>> [p.status for p in cap_lemma(2)]
+    ['proved', 'counterexample', 'counterexample']
+    """
+    _check_n(n)
+
+    def build(cap: bool, low_rest: bool) -> _Build:
+        def facts(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
+            out = [*m.ordered(), m.a1(), z3.Or(*[m.cls == i for i in range(1, n + 1)]),
+                   m.h >= (m.ell[0] if low_rest else 0), m.h <= m.ell[n],
+                   m.y - m.e >= m.thr + m.length_of(m.cls) + m.h]  # fmt: skip
+            if cap:
+                out.append(m.cls <= m.k(m.y))
+            return out, m.cls <= m.k(m.x + 2 * m.e)
+
+        return facts
+
+    words = "j goes with class c <= K(y) against any h => c <= K(x + 2e)"
+    return [
+        _lemma("cap", words, n, build(True, False), rlimit),
+        _lemma("without the cap", "as cap, without c <= K(y)", n, build(False, False), rlimit),
+        _lemma("without the cap, h >= L_0", "as cap, without c <= K(y), h >= L_0", n,
+               build(False, True), rlimit),
+    ]  # fmt: skip
+
+
+def give_way_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """I1 and I2 for ``give_way``: a drone charged ``L_0`` stands still at that tick.
+
+    ``T = dist_thr + e + 2 L_1`` (``ShieldParams.give_way_range``). Agent i records class 0
+    (and so charges ``L_0``) for a neighbour j that gives way to it while ``x + 2e < T``; j
+    is held (commands zero, does not escape) while it reads a neighbour it gives way to below
+    T, and otherwise decides as :meth:`_Lemma.decision` (cap, rule, its bound on i at least
+    ``L_(K(y + 2e))``). Claims (``k`` is ``n``):
+
+    ``give way``: j gives way to i, ``x + 2e < T`` => j's class is 0 (``"proved"``; via
+    ``y <= x + 2e < T``).
+    ``held when it gives way``: the inverse direction, i gives way to j, j records 0 for i
+    (``y + 2e < T``) => i's class is 0 (``"proved"``).
+    ``without the shift``: i records 0 while ``x < T``, ``e > 0`` (``"counterexample"``: j
+    reads ``y >= T`` and goes).
+    ``without the shift, e = 0``: as the last with ``e = 0`` (``"proved"``).
+
+    Examples
+    --------
+    >>> [p.status for p in give_way_lemma(1)]
+    ['proved', 'proved', 'counterexample', 'proved']
+    """
+    _check_n(n)
+
+    def build(mirror: bool, shift: bool, e_cond: str) -> _Build:
+        def facts(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
+            # reader of the band test, the other agent's reading, class and bound
+            if mirror:
+                band_read, read, cls, hat = m.y, m.x, m.ci, m.hi
+            else:
+                band_read, read, cls, hat = m.x, m.y, m.cls, m.h
+            band = (band_read + 2 * m.e if shift else band_read) < m.big_t
+            out = [*m.ordered(), m.a1(), band, *m.decision(cls, read, hat, read < m.big_t)]
+            if e_cond:
+                out.append(m.e > 0 if e_cond == ">0" else m.e == 0)
+            return out, cls == 0
+
+        return facts
+
+    return [
+        _lemma("give way", "j gives way to i, x + 2e < T => j's class is 0", n,
+               build(False, True, ""), rlimit),
+        _lemma("held when it gives way", "i gives way to j, y + 2e < T => i's class is 0", n,
+               build(True, True, ""), rlimit),
+        _lemma("without the shift", "j gives way to i, x < T, e > 0 => j's class is 0", n,
+               build(False, False, ">0"), rlimit),
+        _lemma("without the shift, e = 0", "j gives way to i, x < T, e = 0 => j's class is 0",
+               n, build(False, False, "=0"), rlimit),
+    ]  # fmt: skip
+
+
+#: Side conditions of the escape's two cases (:func:`escape_lemma`), in words.
+ESCAPE_CONDITIONS: Final = {
+    "a": {
+        "A1": "both readings of the pair within e of the true distance",
+        "escape": "x - e >= dist_thr + (g s + R) + R",
+        "band": "j gives way to i and x + 2e < T",
+        "short": "s <= s_1",
+    },
+    "b": {
+        "A1": "both readings of the pair within e of the true distance",
+        "escape": "x - e >= dist_thr + (g s + R) + hi, hi in [L_0, L_n] i's bound on j",
+        "class 1": "K(x) >= 1",
+        "not held": "if i gives way to j, x >= T",
+        "short": "s <= s_1",
+    },
+}
+
+#: The parts claimed in each case of :func:`escape_lemma`, in words.
+ESCAPE_PARTS: Final = {
+    "a": {
+        "separation": "r >= dist_thr + (g s + R) + R",
+        "j stands still": "j's class is 0 (held by i)",
+        "j's record": "j's recorded class for i >= the escape's class",
+    },
+    "b": {
+        "separation": "r >= dist_thr + (g s + R) + hi",
+        "i's class": "the escape's class <= K(x + 2e)",
+        "j's record": "j's recorded class for i >= the escape's class",
+        "j's inference": "the escape's class <= K(y + 2e)",
+    },
+}
+
+
+def _escape_facts(m: _Lemma, case: str, part: str,
+                  drop: str) -> tuple[list[z3.BoolRef], z3.BoolRef]:  # fmt: skip
+    """Hypotheses and goal of one part of one case of the escape, ``drop`` left out (or
+    ``"band without the shift"``: ``x < T`` in place of ``x + 2e < T``)."""
+    e, thr, x, t = m.e, m.thr, m.x, m.big_t
+    own, cls = m.gain * m.s + m.rest, m.escape_class()
+    fixed = m.ordered()
+    if case == "a":  # j gives way to i; j decides by its reading of i
+        fixed += [z3.Not(m.i_yields), *m.decision(m.cls, m.y, m.h, m.y < t)]
+        hyps = {"A1": m.a1(), "escape": x - e >= thr + own + m.rest,
+                "band": x + 2 * e < t, "short": m.s <= m.caps[0]}  # fmt: skip
+        goals = {"separation": m.r >= thr + own + m.rest, "j stands still": m.cls == 0,
+                 "j's record": m.record_of_i() >= cls}  # fmt: skip
+    else:
+        fixed += [m.hi >= m.ell[0], m.hi <= m.ell[m.n]]
+        hyps = {"A1": m.a1(), "escape": x - e >= thr + own + m.hi, "class 1": m.k(x) >= 1,
+                "not held": z3.Implies(m.i_yields, x >= t),
+                "short": m.s <= m.caps[0]}  # fmt: skip
+        goals = {"separation": m.r >= thr + own + m.hi, "i's class": cls <= m.k(x + 2 * e),
+                 "j's record": m.record_of_i() >= cls,
+                 "j's inference": cls <= m.k(m.y + 2 * e)}  # fmt: skip
+    if drop == "band without the shift":
+        hyps["band"] = x < t
+    elif drop:
+        del hyps[drop]
+    return [*fixed, *hyps.values()], goals[part]
+
+
+def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+    """I1 and I2 at an escape move of :func:`ephemeral.agent.shield.shield_escape`.
+
+    Agent i escapes with a set-point of length ``s`` (``0 < s``; its class the lowest c with
+    ``s <= s_c``), its own bound ``g s + R``, against a neighbour j in one of two cases
+    (:data:`ESCAPE_CONDITIONS`): (a) j gives way to i and has been in the band for W ticks,
+    charged ``R``; (b) otherwise, charged i's bound ``hi`` from the window. j's record of i
+    is :meth:`_Lemma.record_of_i`, j's class :meth:`_Lemma.decision` (held below T by a
+    neighbour it gives way to). For each case and each part of :data:`ESCAPE_PARTS` the
+    claim with all the case's side conditions (name ``"(a) separation"``), then the claim
+    without each side condition (``"(a) separation without A1"``), and in case (a) with the
+    band test unshifted (``"(a) ... band without the shift"``); last, ``"escape bound
+    within L_1"``: ``g s + R <= L_1`` from ``s <= s_1`` and ShieldParams' ``g s_1 + 2 R <=
+    L_n`` (``"proved"`` for n = 1, where ``L_n = L_1``; ``"counterexample"`` for n >= 2).
+    Statuses (``k`` is ``n``) are pinned in the tests; in short: every part holds with its
+    case's side conditions, and each side condition is needed by some part. With n >= 2 the
+    escape bound may exceed ``L_1``, so j's charge of i after the escape rests on the class
+    it records (>= 1, the escape's class), whose stop length bounds i's path by A2g.
+
+    Examples
+    --------
+    >>> res = {p.name: p.status for p in escape_lemma(1)}
+    >>> res["(a) j's record"], res["(b) j's record without short"]
+    ('proved', 'counterexample')
+    """
+    _check_n(n)
+    out = []
+    for case, conds in ESCAPE_CONDITIONS.items():
+        drops = ["", *conds, *(["band without the shift"] if case == "a" else [])]
+        for part, words in ESCAPE_PARTS[case].items():
+            for drop in drops:
+                name = f"({case}) {part}" + (
+                    "" if not drop else f", {drop}" if drop.startswith("band w") else
+                    f" without {drop}")  # fmt: skip
+
+                def build(m: _Lemma, case: str = case, part: str = part,
+                          drop: str = drop) -> tuple[list[z3.BoolRef], z3.BoolRef]:  # fmt: skip
+                    return _escape_facts(m, case, part, drop)
+
+                out.append(_lemma(name, words, n, build, rlimit))
+
+    def bound(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
+        top = m.gain * m.caps[0] + 2 * m.rest <= m.ell[m.n]
+        return [*m.ordered(), m.s <= m.caps[0], top], m.gain * m.s + m.rest <= m.ell[1]
+
+    out.append(_lemma("escape bound within L_1", "s <= s_1, g s_1 + 2R <= L_n => g s + R <= L_1",
+                      n, bound, rlimit))  # fmt: skip
     return out
