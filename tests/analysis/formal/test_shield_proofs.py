@@ -1,5 +1,6 @@
 """Tests of analysis.formal.shield_proofs: the shield's induction and its vacuity checks, for
-the binary, the graded and the inferred rule, and the inference lemma.
+the binary, the graded and the inferred rule, the inference lemma, and the cap, give-way and
+escape lemmas (I1 and I2 on the code's bounds).
 
 Each counterexample is re-checked in exact rational arithmetic, independently of z3: it ends a
 tick closer than dist_thr, and it breaks exactly the assumption that was left out.
@@ -15,8 +16,13 @@ import pytest
 
 from analysis.formal.shield_proofs import (
     ASSUMPTIONS,
+    ESCAPE_CONDITIONS,
+    ESCAPE_PARTS,
     GRADED_ASSUMPTIONS,
     INFERRED_ASSUMPTIONS,
+    cap_lemma,
+    escape_lemma,
+    give_way_lemma,
     graded_separation,
     graded_vacuity,
     inference_lemma,
@@ -347,3 +353,213 @@ def test_the_inferred_rule_in_the_proof_is_the_shields() -> None:
                 if x >= 0:
                     seen = int(neighbour_classes(np.array([[float(x)]]), p)[0, 0])
                     assert want <= seen, (p, v, x)
+
+
+# --- I1 and I2 on the code's bounds: the own-class cap, give_way and the escape -------------
+
+
+class _Exact:
+    """A lemma's model in exact arithmetic: the definitions of the shield's rule restated
+    here (K by :func:`_k_exact`), independently of z3 and of the code."""
+
+    def __init__(self, m: dict[str, Fraction], n: int) -> None:
+        self.m, self.n = m, n
+        self.ell = [m[f"L_{i}"] for i in range(n + 1)]
+        self.caps = [m[f"s_{i}"] for i in range(1, n + 1)]
+        self.e, self.thr, self.r, self.x, self.y = (m[k] for k in ("e", "dist_thr", "r", "x", "y"))
+        self.t = self.thr + self.e + 2 * self.ell[1]
+
+    def k(self, z: Fraction) -> int:
+        return _k_exact(z, self.ell, self.e, self.thr)
+
+    def ordered(self) -> bool:
+        ell, caps, m = self.ell, self.caps, self.m
+        return (self.thr > 0 and self.e >= 0 and 0 <= ell[0] <= ell[1]
+                and all(a < b for a, b in itertools.pairwise(ell[1:])) and caps[0] > 0
+                and all(a < b for a, b in itertools.pairwise(caps)) and m["R"] >= 0
+                and m["g"] > 0 and m["s"] > 0)  # fmt: skip
+
+    def a1(self) -> bool:
+        return abs(self.x - self.r) <= self.e and abs(self.y - self.r) <= self.e
+
+    def decision(self, cls: Fraction, read: Fraction, hat: Fraction) -> bool:
+        """The rule of a drone held below T by the other (it gives way to it)."""
+        n, e = self.n, self.e
+        if cls.denominator != 1 or not 0 <= cls <= n:
+            return False
+        if not self.ell[self.k(read + 2 * e)] <= hat <= self.ell[n]:
+            return False
+        c = int(cls)
+        return c == 0 or (read >= self.t and read - e >= self.thr + self.ell[c] + hat
+                          and c <= self.k(read))  # fmt: skip
+
+    def escape_class(self) -> int:
+        return next((c for c in range(1, self.n + 1) if self.m["s"] <= self.caps[c - 1]),
+                    self.n + 1)  # fmt: skip
+
+    def record(self) -> int:
+        """j's recorded class for i, as _inferred_window computes it with the escape on."""
+        seen, yields = self.k(self.y + 2 * self.e), self.m["i_gives_way"] == 1
+        if yields and self.y + 2 * self.e < self.t:
+            return 0
+        return max(seen, 1) if not yields and self.y < self.t else seen
+
+    def escape(self, case: str) -> tuple[bool, dict[str, bool], dict[str, bool]]:
+        """Fixed facts, side conditions and parts of :func:`escape_lemma`'s case."""
+        m, e, thr, x, t = self.m, self.e, self.thr, self.x, self.t
+        own, cls = m["g"] * m["s"] + m["R"], self.escape_class()
+        short = m["s"] <= self.caps[0]
+        if case == "a":
+            fixed = m["i_gives_way"] == 0 and self.decision(m["c"], self.y, m["h"])
+            conds = {"A1": self.a1(), "escape": x - e >= thr + own + m["R"],
+                     "band": x + 2 * e < t, "short": short}  # fmt: skip
+            parts = {"separation": self.r >= thr + own + m["R"], "j stands still": m["c"] == 0,
+                     "j's record": self.record() >= cls}  # fmt: skip
+        else:
+            fixed = self.ell[0] <= m["hi"] <= self.ell[self.n]
+            conds = {"A1": self.a1(), "escape": x - e >= thr + own + m["hi"],
+                     "class 1": self.k(x) >= 1, "not held": m["i_gives_way"] == 0 or x >= t,
+                     "short": short}  # fmt: skip
+            parts = {"separation": self.r >= thr + own + m["hi"],
+                     "i's class": cls <= self.k(x + 2 * e), "j's record": self.record() >= cls,
+                     "j's inference": cls <= self.k(self.y + 2 * e)}  # fmt: skip
+        return self.ordered() and fixed, conds, parts
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_cap_lemma_holds_and_the_cap_is_needed(n: int) -> None:
+    res = cap_lemma(n)
+    low_rest = "proved" if n == 1 else "counterexample"
+    assert [(p.name, p.status) for p in res] == [
+        ("cap", "proved"), ("without the cap", "counterexample"),
+        ("without the cap, h >= L_0", low_rest),
+    ]  # fmt: skip
+    assert all(0 < p.resources < p.rlimit and p.k == n for p in res)
+    for p, low in ((res[1], Fraction(0)), *([(res[2], None)] if n > 1 else [])):
+        ex = _Exact(p.model, n)
+        c, h = p.model["c"], p.model["h"]
+        assert ex.ordered() and ex.a1()
+        assert c.denominator == 1 and 1 <= c <= n
+        assert (ex.ell[0] if low is None else low) <= h <= ex.ell[n]
+        assert ex.y - ex.e >= ex.thr + ex.ell[int(c)] + h  # j goes with class c
+        assert c > ex.k(ex.y)  # beyond the cap
+        assert c > ex.k(ex.x + 2 * ex.e)  # and beyond i's inference
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_give_way_lemma_holds_in_both_directions_and_needs_the_shift(n: int) -> None:
+    res = give_way_lemma(n)
+    assert [(p.name, p.status) for p in res] == [
+        ("give way", "proved"), ("held when it gives way", "proved"),
+        ("without the shift", "counterexample"), ("without the shift, e = 0", "proved"),
+    ]  # fmt: skip
+    assert all(0 < p.resources < p.rlimit and p.k == n for p in res)
+    ex = _Exact(res[2].model, n)  # i records 0 for j (x < T) while j goes
+    assert ex.ordered() and ex.a1() and ex.e > 0
+    assert ex.x < ex.t <= ex.x + 2 * ex.e  # the shifted test would not have recorded 0
+    assert ex.decision(ex.m["c"], ex.y, ex.m["h"]) and ex.m["c"] >= 1 and ex.y >= ex.t
+
+
+#: Which side conditions each part of the escape needs (dropping any other one still proves
+#: it); the unshifted band test breaks exactly the parts that need the band.
+_ESCAPE_NEEDS = {
+    ("a", "separation"): {"A1", "escape"},
+    ("a", "j stands still"): {"A1", "band"},
+    ("a", "j's record"): {"short"},
+    ("b", "separation"): {"A1", "escape"},
+    ("b", "i's class"): {"class 1", "short"},
+    ("b", "j's record"): {"A1", "not held", "short"},
+    ("b", "j's inference"): {"A1", "class 1", "short"},
+}
+
+
+def _expected_escape(n: int) -> list[tuple[str, str]]:
+    out = []
+    for case, conds in ESCAPE_CONDITIONS.items():
+        for part in ESCAPE_PARTS[case]:
+            need = _ESCAPE_NEEDS[(case, part)]
+            out.append((f"({case}) {part}", "proved"))
+            out += [(f"({case}) {part} without {c}", "counterexample" if c in need else "proved")
+                    for c in conds]  # fmt: skip
+            if case == "a":
+                status = "counterexample" if "band" in need else "proved"
+                out.append((f"({case}) {part}, band without the shift", status))
+    return [*out, ("escape bound within L_1", "proved" if n == 1 else "counterexample")]
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_escape_lemma_holds_and_each_side_condition_is_needed(n: int) -> None:
+    res = escape_lemma(n)
+    assert [(p.name, p.status) for p in res] == _expected_escape(n)
+    assert all(0 < p.resources < p.rlimit and p.k == n for p in res)
+    assert set(itertools.chain(*_ESCAPE_NEEDS.values())) == {
+        c for conds in ESCAPE_CONDITIONS.values() for c in conds
+    }  # every side condition is needed by some part
+    for p in res[:-1]:
+        if p.status != "counterexample":
+            continue
+        case, rest = p.name[1], p.name[4:]
+        part = next(q for q in ESCAPE_PARTS[case] if rest.startswith(q))
+        fixed, conds, parts = _Exact(p.model, n).escape(case)
+        assert fixed and not parts[part], p.name
+        if rest.endswith("band without the shift"):
+            ex = _Exact(p.model, n)
+            assert ex.x < ex.t and not conds["band"], p.name
+            dropped = "band"
+        else:
+            dropped = rest.split(" without ")[1]
+            assert not conds[dropped], p.name
+        assert all(v for c, v in conds.items() if c != dropped), (p.name, conds)
+    if n > 1:  # the escape's own bound above L_1 though ShieldParams accepts it
+        ex = _Exact(res[-1].model, n)
+        g, s, rest_ = ex.m["g"], ex.m["s"], ex.m["R"]
+        assert ex.ordered() and s <= ex.caps[0] and g * ex.caps[0] + 2 * rest_ <= ex.ell[n]
+        assert g * s + rest_ > ex.ell[1]
+
+
+def test_lemmas_are_deterministic_and_reject_bad_n() -> None:
+    for f in (cap_lemma, give_way_lemma, escape_lemma):
+        a, b = f(2), f(2)
+        assert [p.resources for p in a] == [p.resources for p in b]
+        with pytest.raises(ValueError, match="n must be"):
+            f(0)
+
+
+def test_the_lemmas_record_and_decision_are_the_shields() -> None:
+    """What the lemmas encode of the code is the code: with give_way and the escape on, the
+    class shield_inferred records for a neighbour is :meth:`_Exact.record` (0 for one that
+    gives way in the band, at least 1 for one this agent gives way to below T, else
+    K(y + 2e)), and the class it goes with is the largest c with ``y - e >= dist_thr + L_c +
+    hat`` and ``c <= K(y)``, 0 while held (readings on a grid of 1/16 m, exact in floats)."""
+    rng = np.random.default_rng(20261216)
+    held_seen = zeroed = 0
+    for _ in range(100):
+        base, ell, caps = _dyadic_params(rng)
+        p = ShieldParams(dist_thr=base.dist_thr, range_error=base.range_error, caps=caps,
+                         stop_lengths=base.stop_lengths, memory=2, infer=True,
+                         rest_length=base.rest_length, give_way=True, escape_wait=2,
+                         escape_rest=0.0, escape_gain=1.0)  # fmt: skip
+        n = len(ell) - 1
+        y = rng.integers(0, 80, size=24) / 16  # j's readings of its one neighbour i
+        ahead = rng.random(y.size) < 0.5  # j gives way to i
+        _, stopped, rec, seen = shield_inferred(
+            y[:, None], np.tile([caps[-1], 0.0, 0.0], (y.size, 1)), np.zeros((y.size, 1), int),
+            np.zeros((y.size, 1, 1), int), p, ahead[:, None])  # fmt: skip
+        for b, v in enumerate(y):
+            model = {f"L_{i}": ell[i] for i in range(n + 1)}
+            model |= {f"s_{i + 1}": Fraction(1) for i in range(n)}
+            model |= {"e": Fraction(p.range_error), "dist_thr": Fraction(p.dist_thr),
+                      "r": Fraction(v), "x": Fraction(v), "y": Fraction(v),
+                      "i_gives_way": Fraction(int(not ahead[b]))}  # fmt: skip
+            ex = _Exact(model, n)
+            want_rec = ex.record()
+            assert seen[b, 0, 0] == want_rec, (p, v, ahead[b])
+            held = bool(ahead[b]) and ex.y < ex.t
+            hat = ell[want_rec]
+            free = [c for c in range(1, n + 1)
+                    if ex.y - ex.e >= ex.thr + ell[c] + hat and c <= ex.k(ex.y)]  # fmt: skip
+            want = 0 if held else max(free, default=0)
+            assert rec[b, -1] == want and bool(stopped[b]) == (want == 0), (p, v, ahead[b])
+            held_seen += held and ex.k(ex.y + 2 * ex.e) == 0
+            zeroed += (not ahead[b]) and ex.y + 2 * ex.e < ex.t and ex.k(ex.y + 2 * ex.e) > 0
+    assert held_seen > 20 and zeroed > 20  # both give-way branches of the record were hit
