@@ -1039,6 +1039,12 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     escape bound may exceed ``L_1``, so j's charge of i after the escape rests on the class
     it records (>= 1, the escape's class), whose stop length bounds i's path by A2g.
 
+    ``(b) j's record`` does not need ``class 1`` in exact arithmetic (``K(T) >= 1``), but the
+    code's floating-point ``T`` can lie below K's class-1 threshold when ``L_0 = L_1``
+    (``dist_thr = 0.28``, ``e = 0``, ``L_0 = L_1 = 0.03`` m: the code's ``K(T)`` is 0); there
+    the test ``K(x) >= 1`` of :func:`ephemeral.agent.shield.shield_escape` keeps the record
+    >= 1, as ``K`` does not decrease in the rounded reading.
+
     Examples
     --------
     >>> res = {p.name: p.status for p in escape_lemma(1)}

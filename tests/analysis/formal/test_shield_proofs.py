@@ -563,3 +563,21 @@ def test_the_lemmas_record_and_decision_are_the_shields() -> None:
             held_seen += held and ex.k(ex.y + 2 * ex.e) == 0
             zeroed += (not ahead[b]) and ex.y + 2 * ex.e < ex.t and ex.k(ex.y + 2 * ex.e) > 0
     assert held_seen > 20 and zeroed > 20  # both give-way branches of the record were hit
+
+
+def test_class_1_is_redundant_for_the_record_in_exact_arithmetic_only() -> None:
+    """``(b) j's record without class 1`` is proved: with exact sums a neighbour read at
+    ``y + 2e >= T`` has ``K(y + 2e) >= K(T) >= 1``. In floating point ``T`` (summed as
+    ``dist_thr + e + 2 L_1``) can fall below K's class-1 threshold (summed as
+    ``dist_thr + e + L_1 + L_0``) when ``L_0 = L_1``, so shield_escape's test ``K(x) >= 1``
+    is what keeps the record >= 1 there (it is monotone in the rounded reading)."""
+    assert {p.name: p.status for p in escape_lemma(1)}["(b) j's record without class 1"] == (
+        "proved"
+    )
+    p = ShieldParams(dist_thr=0.28, range_error=0.0, caps=(0.05, 0.1), stop_lengths=(0.03, 0.13),
+                     memory=2, infer=True, rest_length=0.03, give_way=True)  # fmt: skip
+    t = p.give_way_range
+    assert neighbour_classes(np.array([[t]]), p)[0, 0] == 0  # the code: K(T) = 0
+    ell = [Fraction(v) for v in (0.03, 0.03, 0.13)]  # the parameters' exact values
+    exact_t = Fraction(0.28) + 2 * ell[1]
+    assert _k_exact(exact_t, ell, Fraction(0), Fraction(0.28)) == 1  # exactly: K(T) = 1
