@@ -13,6 +13,7 @@ from dynamics.control_design import (
     braking_per_speed,
     closed_loop_report,
     closed_loop_statespace,
+    escape_bounds,
     graded_stop_lengths,
     hold_statespace,
     hover_statespace,
@@ -310,7 +311,7 @@ def test_graded_stop_lengths_with_reset_keep_the_vertical_integrator() -> None:
     assert np.all(all_reset < reset) and np.all(reset < plain)
 
 
-@pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.16)])
+@pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.16), (0.05, 0.12, 0.2, 0.3, 0.42)])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
     """A2g with the reset on the nonlinear model, as the test without it: 26 directions, 100
@@ -329,3 +330,26 @@ def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], si
     print("reset", caps, sign, np.round(worst, 4), np.round(ell, 4))
     assert np.all(worst <= ell)
     assert np.all(worst >= 0.3 * ell)  # the bound is not vacuous
+
+
+@pytest.mark.parametrize("wait", [10, 40])
+def test_rest_and_escape_bounds_bound_the_nonlinear_stop(wait: int) -> None:
+    """The inferred shield's class-0 and escape bounds on the nonlinear model with the reset,
+    26 directions, 100 ticks at the top cap 0.42 m, then ``wait`` zero set-points (with the
+    reset): the path from the last of them is within ``rest`` (L_0 at wait = memory = 10),
+    and after one more move of 0.02 or 0.05 m within ``gain s + rest``
+    (:func:`dynamics.control_design.escape_bounds`), and not far below."""
+    top, dirs = 0.42, directions26()
+    rest, gain = escape_bounds(top, wait, reset_on_stop=True)
+    assert rest == pytest.approx(graded_stop_lengths((0.0, top), wait, reset_on_stop=True)[0])
+    m = len(dirs)
+    still = np.concatenate([np.full((100, m), top), np.zeros((wait - 1, m)),
+                            np.full((1, m), 1e-12)])  # fmt: skip
+    path = _graded_nonlinear_stop(dirs, still, 60.0, reset=True)
+    print("rest", wait, round(float(path.max()), 4), round(rest, 4))
+    assert 0.3 * rest <= path.max() <= rest
+    for s in (0.02, 0.05):
+        moved = np.concatenate([np.full((100, m), top), np.zeros((wait, m)), np.full((1, m), s)])
+        path = _graded_nonlinear_stop(dirs, moved, 60.0, reset=True)
+        print("escape", wait, s, round(float(path.max()), 4), round(gain * s + rest, 4))
+        assert 0.3 * (gain * s + rest) <= path.max() <= gain * s + rest
