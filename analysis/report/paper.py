@@ -309,7 +309,9 @@ def _claims_vs_measured(rep: Any) -> list[str]:
         "spawned 0.40 m apart come to 0.247 m, six drones with dropouts touch (0.083 m); 21 of "
         "200 runs of `falsify --space wide` below dist_thr. Proven: single-step lemmas with "
         "exact predictions only. With the range-only shield (off by default): proven under its "
-        "assumptions A1-A4, 0 of 200 runs of `falsify --space exact` below dist_thr | - | - |",
+        "assumptions A1-A4, 0 of 200 runs of `falsify --space exact` below dist_thr; its "
+        "inferred-class variant (`formal_notes.md` 5.2) 0 of 200 in the wide search too, at a "
+        "moving-target cost of 0.017 of radius_ok | - | - |",
     ]
     return lines
 

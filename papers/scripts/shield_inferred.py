@@ -3,7 +3,8 @@
 Variants ``off``, ``graded12`` and the entries of
 :data:`analysis.studies.shield_cost.INFERRED` (``inferred20``, ``inferred42r``,
 ``inferred42g``, ``inferred42``): the moving target (9 drones, the scenario's 220 s) on seeds
-0-29 (looked at while the rule was designed) and 50-79 (fresh, for confirmation), AERIAL-A
+0-29 and 50-79 (looked at while the rule was designed: the escape's direction rule came after
+a look at seeds 50, 51 and 72) and 80-109 (fresh, for confirmation), AERIAL-A
 with 9 and 15 drones (60 s) on seeds 0-9, noiseless ranges (``shield.range_error`` 0); and
 AERIAL-A with white range noise of 0.1 m (9 drones, 60 s, seeds 0-9) with
 ``shield.range_error`` 0.3 m (3 sigma: not a bound). Writes one JSON file per scene and seed
@@ -24,6 +25,7 @@ NAMES = ("off", "graded12", *(spec[0] for spec in INFERRED))
 RUNS: tuple[TrialRun, ...] = (
     ("moving_seeds0-29", "moving-target", 9, None, range(30)),
     ("moving_seeds50-79", "moving-target", 9, None, range(50, 80)),
+    ("moving_seeds80-109", "moving-target", 9, None, range(80, 110)),
     ("aerial9_seeds0-9", "aerial-a", 9, 60.0, range(10)),
     ("aerial15_seeds0-9", "aerial-a", 15, 60.0, range(10)),
 )
