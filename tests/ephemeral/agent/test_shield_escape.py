@@ -1,0 +1,259 @@
+"""The give-way and escape parts of the inferred shield: guarantee, deadlock, records, inputs.
+
+The guarantee is checked against a worst-case kinematic flock that obeys the assumptions and
+nothing more. After every tick a drone's remaining path allowance is
+
+* the stop length of its class window (``L_0`` when its last ``memory`` set-points were
+  zero) when it went;
+* ``g s + R`` (``escape_gain``, ``escape_rest``) when it escaped with a move of length s;
+* otherwise the smaller of what it had left and its class window's stop length;
+
+and a drone whose last W (``escape_wait``) set-points were zero keeps at most ``R``. Each
+drone flies its allowance straight at its nearest neighbour, stopped or not, at most a
+fraction of ``L_n`` a tick, and may hold still on a tick (saving the allowance for later).
+The flock runs :func:`shield_inferred` and then :func:`shield_escape` each tick with the
+records and counters carried, as ``ephemeral.agent.step`` chains them, with drones of flock
+indices 0 .. N-1 and ``ahead`` built as there (channel c of drone i carries drone
+``c + (c >= i)``, and a drone gives way to the lower indices).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import event, given, target
+from hypothesis import strategies as st
+from test_shield import _graded_scene, _min_over_tick, _own_class, _pairwise
+from test_shield_inferred import _dyadic_params, _exact, _inferred_class
+
+from ephemeral.agent import (
+    AgentObservation,
+    AgentPolicy,
+    ShieldParams,
+    agent_step,
+    forget_agent_channels,
+    init_agent_state,
+    neighbour_classes,
+    shield_inferred,
+)
+from ephemeral.agent.shield import shield_escape
+from ephemeral.decision import ChannelLayout
+from ephemeral.errors import ShapeError
+
+# d = 0.28, e = 0.02, s = (0.05, 0.2), L_0..L_2 = (0.05, 0.1, 0.3) m, memory 3, W = 4,
+# R = 0.01 m, g = 1: below d + e + L_0 + L_1 = 0.45 m no class can leave, the escape
+# reaches down to readings of d + e + 2R = 0.32 m, give_way_range = 0.5 m
+_ESC = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2), stop_lengths=(0.1, 0.3),
+                    memory=3, infer=True, rest_length=0.05, give_way=True, escape_wait=4,
+                    escape_rest=0.01, escape_gain=1.0)  # fmt: skip
+
+
+def _order(n: int) -> np.ndarray:
+    """(n, n - 1) bool ``ahead`` of step.py's ``_ahead`` for flock indices 0 .. n - 1."""
+    return np.asarray(np.arange(n - 1)[None, :] < np.arange(n)[:, None], dtype=np.bool_)
+
+
+@dataclass(frozen=True)
+class _Adversary:
+    """How the worst-case flock flies; with the defaults it obeys every assumption.
+
+    ``step_frac`` (per drone) of ``L_n`` at most per tick, ``hold`` (per drone) the
+    probability of flying nothing on a tick, readings err by ``range_error`` times a sign of
+    ``signs``, chosen moves random of length ``shortest`` to 1.5 ``s_n`` (m).
+    ``escape_extra`` (m) flown after an escape beyond ``g s + R``, ``rest_extra`` (m) beyond
+    ``R`` for a drone still for W ticks, ``ahead`` an order other than step.py's: the ways to
+    break the bounds.
+    """
+
+    step_frac: np.ndarray | float = 1.0
+    hold: np.ndarray | float = 0.0
+    signs: tuple[float, ...] = (-1.0, 1.0, 0.5)
+    shortest: float = 0.0
+    dropout: float = 0.0
+    escape_extra: float = 0.0
+    rest_extra: float = 0.0
+    ahead: np.ndarray | None = field(default=None)
+
+
+@dataclass
+class _Flight:
+    """What a flight did: closest approach (m), drone-ticks stopped by give-way (a neighbour
+    it gives way to read below ``give_way_range``), escapes, and the tick of the first."""
+
+    worst: float
+    gave_way: int = 0
+    escapes: int = 0
+    first_escape: int = -1
+
+
+def _tick(
+    meas: np.ndarray, want: np.ndarray, rec: dict[str, np.ndarray], params: ShieldParams,
+    ahead: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """One tick of the shield as step.py's ``_shield_inferred`` chains it: the set-points,
+    who escaped and who stopped; ``rec`` (recent, seen, quiet, band) is advanced in place."""
+    out = shield_inferred(meas, want, rec["recent"], rec["seen"], params, ahead)
+    q, stop_inf, recent, seen = out
+    q, stopped, recent, (quiet, band) = shield_escape(
+        meas, want, (q, stop_inf, recent), rec["seen"], (rec["quiet"], rec["band"]), params,
+        ahead,
+    )  # fmt: skip
+    rec.update(recent=recent, seen=seen, quiet=quiet, band=band)
+    return q, stop_inf & ~stopped, stopped
+
+
+def _escape_flight(
+    p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
+    adv: _Adversary | None = None,
+) -> _Flight:  # fmt: skip
+    """Closest approach over ``ticks`` of the worst-case flock (module docstring)."""
+    adv = adv or _Adversary()
+    assert params.caps is not None and params.escape_wait is not None
+    rest, gain = float(params.escape_rest or 0.0), float(params.escape_gain or 0.0)
+    wait = params.escape_wait
+    caps, ell, n = np.asarray(params.caps), params.class_lengths, len(p)
+    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
+    ahead = _order(n) if adv.ahead is None else adv.ahead
+    rec = {"recent": np.zeros((n, params.memory - 1), np.intp),
+           "seen": np.zeros((n, params.memory - 1, n - 1), np.intp),
+           "quiet": np.zeros(n, np.intp), "band": np.zeros((n, n - 1), np.intp)}  # fmt: skip
+    budget, still = np.zeros(n), np.full(n, wait)  # at rest, still since ever (A3)
+    lengths: list[np.ndarray] = [np.zeros(n)] * max(params.memory, wait)
+    frac = np.broadcast_to(np.asarray(adv.step_frac, dtype=float), (n,))
+    hold_p = np.broadcast_to(np.asarray(adv.hold, dtype=float), (n,))
+    flight = _Flight(worst=float(_pairwise(p)[~np.eye(n, dtype=bool)].min()))
+    top = ell[-1] + adv.escape_extra + adv.rest_extra
+    for k in range(ticks):
+        meas = _pairwise(p)[np.arange(n)[:, None], others]
+        meas = meas + params.range_error * rng.choice(np.asarray(adv.signs), size=meas.shape)
+        meas[rng.random(meas.shape) < adv.dropout] = np.nan
+        want = rng.normal(size=(n, 3))
+        want *= rng.uniform(adv.shortest, 1.5 * caps[-1], size=(n, 1)) / np.linalg.norm(
+            want, axis=1, keepdims=True
+        )
+        q, escaped, stopped = _tick(meas, want, rec, params, ahead)
+        held = np.any(ahead & ~(meas >= params.give_way_range), axis=1)
+        flight.gave_way += int(np.sum(stopped & held))
+        flight.escapes += int(escaped.sum())
+        if escaped.any() and flight.first_escape < 0:
+            flight.first_escape = k
+        lengths.append(np.linalg.norm(q, axis=1))
+        window = ell[_own_class(lengths, caps, params.memory)]
+        still = np.where(lengths[-1] > 0.0, 0, still + 1)
+        budget = np.where(lengths[-1] > 0.0, window, np.minimum(budget, window))
+        budget = np.where(escaped, gain * lengths[-1] + rest + adv.escape_extra, budget)
+        budget = np.where(still >= wait, np.minimum(budget, rest + adv.rest_extra), budget)
+        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
+        towards = p[np.argmin(dist, axis=1)] - p
+        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+        step = np.minimum(frac * top, budget) * (rng.random(n) >= hold_p)
+        p_new = p + step[:, None] * towards
+        budget = budget - step
+        flight.worst = min(flight.worst, _min_over_tick(p, p_new))
+        p = p_new
+    return flight
+
+
+@st.composite
+def _escape_params(draw: st.DrawFn, params: ShieldParams) -> ShieldParams:
+    """``params`` (graded) with ``infer``, ``give_way``, ``L_0`` in [0, L_1], W in 1 .. 12,
+    R in [0, L_n / 2) and g in (0, (L_n - 2R) / s_1] (so ``g s_1 + 2R <= L_n``)."""
+    assert params.stop_lengths is not None and params.caps is not None
+    top = float(params.stop_lengths[-1])
+    rest = draw(st.floats(0.0, 0.999)) * top / 2.0 * draw(st.sampled_from([0.02, 0.2, 1.0]))
+    gain = draw(st.floats(0.01, 1.0)) * (top - 2.0 * rest) / float(params.caps[0])
+    return dataclasses.replace(
+        params, infer=True, give_way=True,
+        rest_length=draw(st.floats(0.0, 1.0)) * float(params.stop_lengths[0]),
+        escape_wait=draw(st.integers(1, 12)), escape_rest=rest, escape_gain=gain,
+    )  # fmt: skip
+
+
+@st.composite
+def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adversary]:
+    """A graded scene of 2-7 drones with escape parameters, its closest pair rescaled to a
+    drawn distance from ``dist_thr`` to ``give_way_range + L_n`` (where give-way and the
+    escape act), and an adversary within the assumptions."""
+    p, params, seed, _ = draw(_graded_scene())
+    params = draw(_escape_params(params))
+    n = len(p)
+    d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    span = params.give_way_range + float(params.class_lengths[-1]) - params.dist_thr
+    p = p * ((params.dist_thr + draw(st.floats(0.0, 1.0)) * span) / d_min)
+    adv = _Adversary(
+        step_frac=np.array(draw(st.lists(st.floats(0.05, 1.0), min_size=n, max_size=n))),
+        hold=np.array(draw(st.lists(st.floats(0.0, 0.8), min_size=n, max_size=n))),
+        dropout=draw(st.sampled_from([0.0, 0.0, 0.1, 0.3])),
+    )
+    return p, params, seed, adv
+
+
+@given(_escape_scene())
+def test_escape_worst_case_flock_never_closer_than_dist_thr(
+    scene: tuple[np.ndarray, ShieldParams, int, _Adversary],
+) -> None:
+    """Readings within the bound (each direction on its own), dropouts, give-way and
+    escapes, every drone at its worst under A2g with class 0 and the escape bounds: no pair
+    comes below ``dist_thr``."""
+    p, params, seed, adv = scene
+    flight = _escape_flight(p, params, np.random.default_rng(seed), 60, adv)
+    event("escaped" if flight.escapes else "no escape")
+    event("gave way" if flight.gave_way else "no give-way stop")
+    scale = float(params.free_ranges[-1])
+    target(-(flight.worst - params.dist_thr) / scale, label="closest / scale")
+    target(float(flight.escapes), label="escapes")
+    assert flight.worst >= params.dist_thr - 1e-9 * scale
+
+
+def _pair(x: float) -> np.ndarray:
+    """Two drones at rest ``x`` m apart on the x axis."""
+    return np.array([[0.0, 0.0, 0.0], [x, 0.0, 0.0]])
+
+
+def test_a_deadlocked_pair_escapes_after_w_ticks_and_keeps_dist_thr() -> None:
+    """Two drones 0.40 m apart (read up to 0.42 m): below ``d + e + L_0 + L_1`` = 0.45 m no
+    class can leave (drone 0 infers K = 0) and drone 1 gives way, so both stop. Drone 0
+    escapes at tick W (after W still ticks), again W + 1 ticks later, and the worst-case pair
+    (every escape flown at ``g s + R`` straight at the other) stays >= ``dist_thr``."""
+    x = 0.40
+    assert x + _ESC.range_error < 0.45 and x + 3 * _ESC.range_error < _ESC.give_way_range
+    adv = _Adversary(signs=(-1.0, 1.0), shortest=0.1)
+    for seed in range(10):
+        flight = _escape_flight(_pair(x), _ESC, np.random.default_rng(seed), 40, adv)
+        assert flight.first_escape == _ESC.escape_wait
+        assert flight.escapes >= 2 and flight.gave_way >= _ESC.escape_wait
+        assert flight.worst >= _ESC.dist_thr
+
+
+def test_a_longer_escape_than_g_s_plus_r_breaks_the_guarantee() -> None:
+    """The same pair, readings overstated by e: an escape flown 0.1 m longer than
+    ``g s + R`` brings the pair below ``dist_thr`` (to 0.24 m)."""
+    adv = _Adversary(signs=(1.0,), shortest=0.1)
+    held = _escape_flight(_pair(0.40), _ESC, np.random.default_rng(0), 40, adv)
+    assert held.escapes >= 2 and held.worst >= _ESC.dist_thr
+    over = dataclasses.replace(adv, escape_extra=0.1)
+    broken = _escape_flight(_pair(0.40), _ESC, np.random.default_rng(0), 40, over)
+    # read 0.42: s = min(s_1, (0.42 - e - d - 2R) / g) = 0.05, flown 0.06 + 0.1
+    assert broken.first_escape == _ESC.escape_wait
+    assert broken.worst == pytest.approx(0.40 - 0.16, rel=1e-12)
+    assert broken.worst < _ESC.dist_thr
+
+
+def test_both_drones_going_first_breaks_the_guarantee() -> None:
+    """Two drones 0.46 m apart, read exactly (e = 0): each may go with class 1 against a
+    neighbour that gives way to it (charged ``L_0``). With step.py's order only drone 0 goes;
+    when both think they go first (``ahead`` False on both sides) both go and each flies
+    ``L_1`` at the other: 0.46 - 2 (0.1) < 0.28."""
+    exact = dataclasses.replace(_ESC, range_error=0.0)
+    adv = _Adversary(signs=(0.0,), shortest=0.1)
+    held = _escape_flight(_pair(0.46), exact, np.random.default_rng(0), 20, adv)
+    assert held.gave_way > 0 and held.worst >= exact.dist_thr
+    both_first = dataclasses.replace(adv, ahead=np.zeros((2, 1), dtype=np.bool_))
+    broken = _escape_flight(_pair(0.46), exact, np.random.default_rng(0), 20, both_first)
+    assert broken.worst == pytest.approx(0.46 - 2 * 0.1, rel=1e-12)
+    assert broken.worst < exact.dist_thr
