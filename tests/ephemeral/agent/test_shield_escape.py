@@ -257,3 +257,18 @@ def test_both_drones_going_first_breaks_the_guarantee() -> None:
     broken = _escape_flight(_pair(0.46), exact, np.random.default_rng(0), 20, both_first)
     assert broken.worst == pytest.approx(0.46 - 2 * 0.1, rel=1e-12)
     assert broken.worst < exact.dist_thr
+
+
+def test_a_neighbour_that_coasts_more_than_r_breaks_the_guarantee() -> None:
+    """Drone 1 goes at 0.6 m, enters the band and gives way while still coasting (3 % of
+    ``L_n`` a tick at drone 0); drone 0 escapes and charges it ``R`` once it has given way
+    for W ticks. A drone 1 that keeps up to 0.04 m more than ``R`` (``L_0`` here: A2g alone
+    allows it) brings the pair below ``dist_thr``. A stored example (found by a seed search
+    over start distance, step fractions and seeds): seed 10."""
+    adv = _Adversary(step_frac=np.array([1.0, 0.03]), signs=(-1.0, 1.0), shortest=0.1)
+    held = _escape_flight(_pair(0.6), _ESC, np.random.default_rng(10), 40, adv)
+    assert held.escapes >= 1 and held.worst >= _ESC.dist_thr
+    coasting = dataclasses.replace(adv, rest_extra=0.04)
+    broken = _escape_flight(_pair(0.6), _ESC, np.random.default_rng(10), 40, coasting)
+    assert broken.escapes >= 1 and broken.gave_way >= _ESC.escape_wait
+    assert broken.worst < _ESC.dist_thr - 0.01
