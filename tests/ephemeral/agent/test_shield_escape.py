@@ -272,3 +272,74 @@ def test_a_neighbour_that_coasts_more_than_r_breaks_the_guarantee() -> None:
     broken = _escape_flight(_pair(0.6), _ESC, np.random.default_rng(10), 40, coasting)
     assert broken.escapes >= 1 and broken.gave_way >= _ESC.escape_wait
     assert broken.worst < _ESC.dist_thr - 0.01
+
+
+# --- deadlock freedom, measured ---------------------------------------------------------
+
+
+def _separation_ticks(x: float, params: ShieldParams, ticks: int) -> tuple[int | None, float]:
+    """Ticks until two drones at rest ``x`` m apart, read exactly, with chosen set-points
+    pointing apart (1.5 ``s_n``) and flown exactly, are more than ``give_way_range`` apart
+    (None if not within ``ticks``), and their separation then (m)."""
+    assert params.caps is not None
+    p = _pair(x)
+    want = np.array([[-1.5 * params.caps[-1], 0.0, 0.0], [1.5 * params.caps[-1], 0.0, 0.0]])
+    rec = {"recent": np.zeros((2, params.memory - 1), np.intp),
+           "seen": np.zeros((2, params.memory - 1, 1), np.intp),
+           "quiet": np.zeros(2, np.intp), "band": np.zeros((2, 1), np.intp)}  # fmt: skip
+    for k in range(ticks):
+        meas = np.full((2, 1), p[1, 0] - p[0, 0])
+        q, _, _ = _tick(meas, want, rec, params, _order(2))
+        p = p + q
+        if p[1, 0] - p[0, 0] > params.give_way_range:
+            return k + 1, float(p[1, 0] - p[0, 0])
+    return None, float(p[1, 0] - p[0, 0])
+
+
+def _ticks_bound(x: float, params: ShieldParams) -> int | None:
+    """The documented rule's worst count for :func:`_separation_ticks` (e = 0), worked out
+    by hand: below ``d + L_0 + L_1`` drone 0 escapes at ticks W, 2W + 1, ... by
+    ``min(s_1, (x - d - 2R) / g)`` while drone 1 gives way; from there on drone 0 goes with
+    class 1 or higher, at least ``s_1`` a tick, until the pair is beyond
+    ``give_way_range``. None: no escape can start (``x <= d + 2R``)."""
+    assert params.caps is not None and params.escape_wait is not None
+    d, (l0, l1), s1 = params.dist_thr, params.class_lengths[:2], float(params.caps[0])
+    rest, gain = float(params.escape_rest or 0.0), float(params.escape_gain or 0.0)
+    wait = params.escape_wait
+    ticks = 0
+    while x < d + l0 + l1:
+        s = min(s1, (x - d - 2.0 * rest) / gain)
+        if s <= 0.0:
+            return None
+        x, ticks = x + s, ticks + wait + 1
+    return ticks + math.floor((params.give_way_range - x) / s1) + 1
+
+
+_DEADLOCK = [
+    dataclasses.replace(_ESC, range_error=0.0),  # W = 4, R = 0.01 m, g = 1
+    dataclasses.replace(_ESC, range_error=0.0, memory=1, escape_wait=1, escape_rest=0.0,
+                        escape_gain=2.0),  # fmt: skip
+    dataclasses.replace(_ESC, range_error=0.0, memory=5, escape_wait=12, escape_rest=0.04,
+                        escape_gain=3.0),  # fmt: skip
+]
+
+
+@pytest.mark.parametrize("params", _DEADLOCK)
+def test_a_pair_at_rest_separates_from_the_escape_reach_on(params: ShieldParams) -> None:
+    """Two drones at rest, set-points pointing apart, e = 0: from ``d + 2R + 1 mm`` to
+    ``give_way_range`` (a 0.5 mm grid) the pair gets beyond ``give_way_range`` within the
+    count of :func:`_ticks_bound`; from ``d`` to ``d + 2R`` neither moves in 20 (W + 1)
+    ticks (the deadlock that remains)."""
+    d, rest, thr = params.dist_thr, float(params.escape_rest or 0.0), params.give_way_range
+    for x in np.arange(d + 2.0 * rest + 1e-3, thr, 5e-4):
+        bound = _ticks_bound(float(x), params)
+        assert bound is not None
+        got, apart = _separation_ticks(float(x), params, 10 * bound)
+        assert got is not None and got <= bound, (float(x), got, bound)
+        assert apart > thr
+    assert params.escape_wait is not None
+    # up to 1e-9 m short of d + 2R: at the float d + 2R itself the escape's margin may round
+    # to a few 1e-17 m above zero (0.30000000000000004 m here) and the pair creeps apart
+    for x in np.linspace(d, max(d, d + 2.0 * rest - 1e-9), 9):
+        got, apart = _separation_ticks(float(x), params, 20 * (params.escape_wait + 1))
+        assert got is None and apart == x
