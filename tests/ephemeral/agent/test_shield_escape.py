@@ -343,3 +343,216 @@ def test_a_pair_at_rest_separates_from_the_escape_reach_on(params: ShieldParams)
     for x in np.linspace(d, max(d, d + 2.0 * rest - 1e-9), 9):
         got, apart = _separation_ticks(float(x), params, 20 * (params.escape_wait + 1))
         assert got is None and apart == x
+
+
+# --- inputs, parameters and records -----------------------------------------------------
+
+
+def _escape_inputs(seed: int = 0) -> dict[str, object]:
+    """Arguments of :func:`shield_escape` for 4 agents, 3 neighbours: readings (one pair
+    in the band), choices, :func:`shield_inferred`'s result, records and counters."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(0.3, 1.0, size=(4, 3))
+    q = rng.normal(size=(4, 3)) * 0.1
+    seen = rng.integers(-1, 3, size=(4, 2, 3))
+    ahead = _order(4)[:, :3]
+    shielded = shield_inferred(r, q, np.zeros((4, 2), np.intp), seen, _ESC, ahead)[:3]
+    counts = (rng.integers(0, 5, size=4), rng.integers(0, 5, size=(4, 3)))
+    return {"ranges": r, "chosen": q, "shielded": shielded, "seen": seen, "counts": counts,
+            "params": _ESC, "ahead": ahead}  # fmt: skip
+
+
+def _arrays(args: dict[str, object]) -> list[np.ndarray]:
+    """Copies of every array among the arguments (tuples opened)."""
+    out: list[np.ndarray] = []
+    for v in args.values():
+        for a in v if isinstance(v, tuple) else (v,):
+            if isinstance(a, np.ndarray):
+                out.append(a.copy())
+    return out
+
+
+def _call_escape(args: dict[str, object]) -> object:
+    return shield_escape(**args)  # type: ignore[arg-type]
+
+
+_NO_ESCAPE = dataclasses.replace(_ESC, escape_wait=None, escape_rest=None, escape_gain=None)
+
+
+@pytest.mark.parametrize(
+    ("change", "error", "match"),
+    [
+        ({"params": _NO_ESCAPE}, ValueError, "needs ShieldParams with escape_wait"),
+        ({"chosen": np.zeros((3, 3))}, ShapeError, r"chosen, counts must be \(B, 3\)"),
+        ({"chosen": np.zeros((4, 2))}, ShapeError, r"chosen, counts must be \(B, 3\)"),
+        ({"counts": (np.zeros(3, np.intp), np.zeros((4, 3), np.intp))}, ShapeError,
+         r"\(B,\), \(B, H\)"),
+        ({"counts": (np.zeros(4, np.intp), np.zeros((4, 2), np.intp))}, ShapeError,
+         r"\(B,\), \(B, H\)"),
+        ({"ranges": np.ones(4)}, ShapeError, r"for ranges \(4,\)"),
+        ({"ahead": np.zeros((4, 2), np.bool_)}, ShapeError, r"ahead must be bool .*\(4, 3\)"),
+        ({"ahead": np.zeros((4, 3), np.intp)}, ShapeError, r"ahead must be bool"),
+        ({"ahead": None}, ValueError, "needs ahead"),
+    ],
+)  # fmt: skip
+def test_bad_escape_inputs_raise_and_leave_the_inputs_as_they_were(
+    change: dict[str, object], error: type[Exception], match: str
+) -> None:
+    args = {**_escape_inputs(), **change}
+    kept = _arrays(args)
+    with pytest.raises(error, match=match):
+        _call_escape(args)
+    for before, after in zip(kept, _arrays(args), strict=True):
+        np.testing.assert_array_equal(after, before)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        pytest.param({"seen": np.zeros((4, 2, 2), np.intp)}, id="seen-too-few-channels"),
+        pytest.param({"seen": np.zeros((4, 1, 3), np.intp)}, id="seen-wrong-memory"),
+        pytest.param({"seen": np.zeros((4, 2, 3))}, id="seen-float"),
+        pytest.param({"seen": np.full((4, 2, 3), 3, np.intp)}, id="seen-class-above-n"),
+    ],
+)
+@pytest.mark.xfail(
+    strict=True,
+    reason="shield_escape does not check seen: a record that shield_inferred rejects with "
+    "ShapeError or ValueError gives a numpy broadcast error, an IndexError, or no error",
+)
+def test_a_bad_record_for_the_escape_raises_as_shield_inferred_does(
+    change: dict[str, object],
+) -> None:
+    args = {**_escape_inputs(), **change}
+    with pytest.raises((ShapeError, ValueError), match="seen"):
+        _call_escape(args)
+
+
+@pytest.mark.parametrize(
+    "shielded",
+    [
+        pytest.param((np.zeros((3, 3)), np.ones(4, np.bool_), np.zeros((4, 2), np.intp)),
+                     id="setpoint-of-3-agents"),
+        pytest.param((np.zeros((4, 3)), np.ones(4, np.bool_), np.zeros((4, 5), np.intp)),
+                     id="recent-of-memory-6"),
+    ],
+)  # fmt: skip
+@pytest.mark.xfail(
+    strict=True,
+    reason="shield_escape does not check shielded: a wrong set-point gives a numpy "
+    "broadcast error, a wrong record is passed on",
+)
+def test_a_bad_shielded_result_raises_shape_error(shielded: tuple[np.ndarray, ...]) -> None:
+    args = {**_escape_inputs(), "shielded": shielded}
+    with pytest.raises(ShapeError):
+        _call_escape(args)
+
+
+_GRADED = {"caps": (0.05, 0.2), "stop_lengths": (0.1, 0.3), "infer": True, "rest_length": 0.05}
+_FULL = {**_GRADED, "give_way": True, "escape_wait": 4, "escape_rest": 0.01, "escape_gain": 1.0}
+
+
+@pytest.mark.parametrize(
+    ("over", "match"),
+    [
+        ({"escape_wait": None}, "go together"),
+        ({"escape_rest": None}, "go together"),
+        ({"escape_gain": None}, "go together"),
+        ({"escape_wait": None, "escape_rest": None}, "go together"),
+        ({"give_way": False}, "go together, with give_way"),
+        ({"escape_wait": 0}, r"escape_wait must be an integer >= 1"),
+        ({"escape_wait": -2}, r"escape_wait must be an integer >= 1"),
+        ({"escape_wait": 2.5}, r"escape_wait must be an integer >= 1"),
+        ({"escape_wait": 4.0}, r"escape_wait must be an integer >= 1"),
+        ({"escape_wait": True}, r"escape_wait must be an integer >= 1"),
+        ({"escape_rest": -0.01}, r"escape_rest must be a finite number >= 0"),
+        ({"escape_rest": float("nan")}, r"escape_rest must be a finite number >= 0"),
+        ({"escape_gain": 0.0}, r"escape_gain must be a finite number > 0"),
+        ({"escape_gain": -1.0}, r"escape_gain must be a finite number > 0"),
+        ({"escape_gain": float("inf")}, r"escape_gain must be a finite number > 0"),
+        # g s_1 + 2R = 5 (0.05) + 2 (0.03) = 0.31 > L_n = 0.3
+        ({"escape_gain": 5.0, "escape_rest": 0.03}, r"must not exceed the top stop length 0\.3"),
+        ({"escape_rest": 0.151, "escape_gain": 1e-6}, r"must not exceed the top stop length"),
+    ],
+)
+def test_escape_params_are_validated(over: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        ShieldParams(**{**_FULL, **over})  # type: ignore[arg-type]
+
+
+def test_escape_params_at_the_limits_are_accepted() -> None:
+    """``g s_1 + 2R = L_n`` exactly (in binary: 0.25 + 2 (0.125) = 0.5), W = 1 and R = 0
+    are within the ranges."""
+    ShieldParams(**{**_FULL, "caps": (0.25, 0.5), "stop_lengths": (0.25, 0.5),  # type: ignore[arg-type]
+                    "rest_length": 0.125, "escape_wait": 1, "escape_rest": 0.125,
+                    "escape_gain": 1.0})  # fmt: skip
+    ShieldParams(**{**_FULL, "escape_rest": 0.0, "escape_wait": np.int64(3)})  # type: ignore[arg-type]
+
+
+def test_give_way_needs_infer() -> None:
+    with pytest.raises(ValueError, match="give_way needs infer"):
+        ShieldParams(caps=(0.05, 0.2), stop_lengths=(0.1, 0.3), give_way=True)
+    with pytest.raises(ValueError, match="give_way needs infer"):
+        ShieldParams(**{**_FULL, "infer": False})  # type: ignore[arg-type]
+
+
+def test_agent_step_with_give_way_needs_a_channel_for_every_other_agent() -> None:
+    """A flock of 3 whose layout has one neighbour channel: the order of the others cannot
+    be told, so the step is rejected before anything is drawn or written."""
+    policy = AgentPolicy(layout=ChannelLayout(1), shield=_ESC)
+    state = init_agent_state(3, 2, flock_size=3, shield_memory=_ESC.memory)
+    obs = AgentObservation.build(0.0, [[0.8, 4.0], [0.8, 4.0], [3.0, 4.0]], np.zeros((3, 3)))
+    rng = np.random.default_rng(5)
+    before = rng.bit_generator.state
+    with pytest.raises(ValueError, match=r"give_way needs a channel for each of the 2 other"):
+        agent_step(state, obs, policy, rng)
+    assert rng.bit_generator.state == before
+    np.testing.assert_array_equal(state.shield_seen, 0)
+    ok = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
+    obs3 = AgentObservation.build(0.0, np.full((3, 3), 3.0), np.zeros((3, 3)))
+    dec, _ = agent_step(init_agent_state(3, 3, shield_memory=_ESC.memory), obs3, ok, rng)
+    assert dec.stopped is not None
+
+
+def test_forgetting_channels_marks_their_records_unknown_and_resets_their_band_count() -> None:
+    state = init_agent_state(3, 3, shield_memory=4)
+    rng = np.random.default_rng(7)
+    state = dataclasses.replace(
+        state, shield_seen=rng.integers(0, 3, size=(3, 3, 3)).astype(np.intp),
+        shield_band=rng.integers(1, 5, size=(3, 3)).astype(np.intp),
+    )  # fmt: skip
+    changed = np.array([[True, False, False], [False, False, False], [False, True, True]])
+    new = forget_agent_channels(state, changed)
+    np.testing.assert_array_equal(new.shield_seen[:, :, :][np.broadcast_to(changed[:, None, :],
+                                  (3, 3, 3))], -1)  # fmt: skip
+    np.testing.assert_array_equal(new.shield_band[changed], 0)
+    keep = ~changed
+    np.testing.assert_array_equal(new.shield_band[keep], state.shield_band[keep])
+    np.testing.assert_array_equal(
+        new.shield_seen.transpose(0, 2, 1)[keep], state.shield_seen.transpose(0, 2, 1)[keep]
+    )
+    np.testing.assert_array_equal(new.shield_quiet, state.shield_quiet)
+
+
+def test_an_unknown_record_is_charged_as_the_top_class() -> None:
+    """-1 in the neighbour record gives every agent the decision it gets with n there, on
+    random readings and records; and it matters: at 0.62 m (class 1 with a record of 0)
+    the agent stops, and it goes with class 1 from ``d + e + L_1 + L_n`` = 0.70 m on."""
+    p = dataclasses.replace(_ESC, give_way=False, escape_wait=None, escape_rest=None,
+                            escape_gain=None)  # fmt: skip
+    rng = np.random.default_rng(11)
+    r = rng.uniform(0.3, 1.2, size=(400, 3))
+    q = rng.normal(size=(400, 3)) * 0.15
+    recent = rng.integers(0, 3, size=(400, 2))
+    seen = rng.integers(-1, 3, size=(400, 2, 3))
+    top = np.where(seen < 0, 2, seen)
+    unknown, as_top = shield_inferred(r, q, recent, seen, p), shield_inferred(r, q, recent, top, p)
+    for a, b in zip(unknown[:3], as_top[:3], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert (seen < 0).any()
+    zero_rec = np.zeros((1, 2), np.intp)
+    move = np.array([[0.2, 0.0, 0.0]])
+    for x, rec, length in [(0.62, 0, 0.05), (0.62, -1, 0.0), (0.70 + 1e-9, -1, 0.05),
+                           (0.70 - 1e-9, -1, 0.0)]:  # fmt: skip
+        out = shield_inferred(np.array([[x]]), move, zero_rec, np.full((1, 2, 1), rec), p)
+        assert np.linalg.norm(out[0]) == pytest.approx(length), (x, rec)
