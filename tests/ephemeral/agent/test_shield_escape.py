@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -29,7 +29,7 @@ import pytest
 from hypothesis import event, given, target
 from hypothesis import strategies as st
 from test_shield import _graded_scene, _min_over_tick, _own_class, _pairwise
-from test_shield_inferred import _dyadic_params, _exact, _inferred_class
+from test_shield_inferred import _UNIT, _dyadic_params, _exact, _inferred_class
 
 from ephemeral.agent import (
     AgentObservation,
@@ -38,7 +38,6 @@ from ephemeral.agent import (
     agent_step,
     forget_agent_channels,
     init_agent_state,
-    neighbour_classes,
     shield_inferred,
 )
 from ephemeral.agent.shield import shield_escape
@@ -77,7 +76,7 @@ class _Adversary:
     dropout: float = 0.0
     escape_extra: float = 0.0
     rest_extra: float = 0.0
-    ahead: np.ndarray | None = field(default=None)
+    ahead: np.ndarray | None = None
 
 
 @dataclass
@@ -204,6 +203,9 @@ def test_escape_worst_case_flock_never_closer_than_dist_thr(
     flight = _escape_flight(p, params, np.random.default_rng(seed), 60, adv)
     event("escaped" if flight.escapes else "no escape")
     event("gave way" if flight.gave_way else "no give-way stop")
+    assert params.caps is not None and params.escape_gain is not None
+    above = params.escape_gain * params.caps[0] + float(params.escape_rest or 0.0)
+    event("g s_1 + R > L_1" if above > params.class_lengths[1] else "g s_1 + R <= L_1")
     scale = float(params.free_ranges[-1])
     target(-(flight.worst - params.dist_thr) / scale, label="closest / scale")
     target(float(flight.escapes), label="escapes")
@@ -270,7 +272,7 @@ def test_a_neighbour_that_coasts_more_than_r_breaks_the_guarantee() -> None:
     assert held.escapes >= 1 and held.worst >= _ESC.dist_thr
     coasting = dataclasses.replace(adv, rest_extra=0.04)
     broken = _escape_flight(_pair(0.6), _ESC, np.random.default_rng(10), 40, coasting)
-    assert broken.escapes >= 1 and broken.gave_way >= _ESC.escape_wait
+    assert broken.escapes >= 1 and broken.gave_way >= 4  # W = 4
     assert broken.worst < _ESC.dist_thr - 0.01
 
 
@@ -317,10 +319,12 @@ def _ticks_bound(x: float, params: ShieldParams) -> int | None:
 
 _DEADLOCK = [
     dataclasses.replace(_ESC, range_error=0.0),  # W = 4, R = 0.01 m, g = 1
-    dataclasses.replace(_ESC, range_error=0.0, memory=1, escape_wait=1, escape_rest=0.0,
-                        escape_gain=2.0),  # fmt: skip
-    dataclasses.replace(_ESC, range_error=0.0, memory=5, escape_wait=12, escape_rest=0.04,
-                        escape_gain=3.0),  # fmt: skip
+    dataclasses.replace(
+        _ESC, range_error=0.0, memory=1, escape_wait=1, escape_rest=0.0, escape_gain=2.0
+    ),
+    dataclasses.replace(
+        _ESC, range_error=0.0, memory=5, escape_wait=12, escape_rest=0.04, escape_gain=3.0
+    ),
 ]
 
 
@@ -556,3 +560,51 @@ def test_an_unknown_record_is_charged_as_the_top_class() -> None:
                            (0.70 - 1e-9, -1, 0.0)]:  # fmt: skip
         out = shield_inferred(np.array([[x]]), move, zero_rec, np.full((1, 2, 1), rec), p)
         assert np.linalg.norm(out[0]) == pytest.approx(length), (x, rec)
+
+
+# --- without give_way the own-class cap never binds ---------------------------------------
+
+
+def _go_class(x: list[Fraction | None], window: list[int], params: ShieldParams) -> int:
+    """Exact: the largest own class c' >= 1 with every reading present and
+    ``x_h - e >= d + L_c' + L_(w_h)`` (0 if none): the go condition alone, no cap."""
+    d, e, ell = _exact(params)
+    if any(v is None for v in x):
+        return 0
+    room = min(v - e - d - ell[w] for v, w in zip(x, window, strict=True) if v is not None)
+    return sum(1 for length in ell[1:] if length <= room)
+
+
+@given(_dyadic_params(), st.integers(1, 4), st.integers(0, 2**32 - 1))
+def test_without_give_way_the_own_class_cap_never_binds(
+    params: ShieldParams, h: int, seed: int
+) -> None:
+    """Exact arithmetic (dyadic grid), records with unknowns: the class of the go condition
+    alone never exceeds ``min_h K(x_h)``, and :func:`shield_inferred` goes exactly when that
+    class is >= max(own record, 1), with that class's cap and class."""
+    assert params.caps is not None
+    rng, n, b = np.random.default_rng(seed), len(params.caps), 48
+    units = rng.integers(0, int(1.5 * params.free_ranges[-1] * _UNIT) + 2, size=(b, h))
+    r = units / _UNIT
+    r[rng.random(r.shape) < 0.1] = np.nan
+    recent = rng.integers(0, n + 1, size=(b, params.memory - 1))
+    seen = rng.integers(-1, n + 1, size=(b, params.memory - 1, h))
+    q = rng.normal(size=(b, 3))
+    q *= 2.0 * params.caps[-1] / np.linalg.norm(q, axis=1)[:, None]  # longer than every cap
+    q_out, stopped, rec, _ = shield_inferred(r, q, recent, seen, params)
+    e = Fraction(params.range_error)
+    for i in range(b):
+        x = [None if math.isnan(v) else Fraction(int(u), _UNIT) for v, u in
+             zip(r[i], units[i], strict=True)]  # fmt: skip
+        now = [n if v is None else _inferred_class(v + 2 * e, params) for v in x]
+        old = [[n if c < 0 else int(c) for c in seen[i, :, j]] for j in range(h)]
+        window = [max([now[j], *old[j]]) for j in range(h)]
+        c_go = _go_class(x, window, params)
+        cap = min(n if v is None else _inferred_class(v, params) for v in x)
+        assert c_go <= cap
+        goes = c_go >= max([1, *recent[i].tolist()])
+        assert stopped[i] == (not goes)
+        length = float(np.linalg.norm(q_out[i]))
+        assert length == (pytest.approx(params.caps[c_go - 1], rel=1e-12) if goes else 0.0)
+        if goes and params.memory > 1:
+            assert rec[i, -1] == c_go
