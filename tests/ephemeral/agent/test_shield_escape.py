@@ -608,3 +608,39 @@ def test_without_give_way_the_own_class_cap_never_binds(
         assert length == (pytest.approx(params.caps[c_go - 1], rel=1e-12) if goes else 0.0)
         if goes and params.memory > 1:
             assert rec[i, -1] == c_go
+
+
+# --- the chain of the flock above is agent_step's ----------------------------------------
+
+
+def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
+    """Three drones, two of them 0.40 m apart (a deadlock only the escape leaves), eight
+    ticks: each decision is the plain policy's set-point passed through this module's
+    ``_tick`` (:func:`shield_inferred` then :func:`shield_escape`, with ``ahead`` of
+    ``_order``) with the state's records and counters, which the state carries on."""
+    p = np.array([[0.0, 0.0, 0.0], [0.40, 0.0, 0.0], [0.0, 2.5, 0.0]])
+    target = np.array([4.0, 4.0, 0.0])
+    shielded = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
+    plain = AgentPolicy(layout=ChannelLayout(2))
+    state = init_agent_state(3, 3, shield_memory=_ESC.memory)
+    escapes = 0
+    for tick in range(8):
+        others = np.array([[1, 2], [0, 2], [0, 1]])
+        nb = _pairwise(p)[np.arange(3)[:, None], others]
+        ranges = np.concatenate([nb, np.linalg.norm(p - target, axis=1)[:, None]], axis=1)
+        obs = AgentObservation.build(0.05 * tick, ranges, np.zeros((3, 3)))
+        dec, new = agent_step(state, obs, shielded, np.random.default_rng(tick))
+        want, _ = agent_step(state, obs, plain, np.random.default_rng(tick))
+        rec = {"recent": state.shield_recent, "seen": state.shield_seen[:, :, :2],
+               "quiet": state.shield_quiet, "band": state.shield_band[:, :2]}  # fmt: skip
+        q, escaped, stopped = _tick(nb, want.setpoint, rec, _ESC, _order(3))
+        np.testing.assert_array_equal(dec.setpoint, q)
+        assert dec.stopped is not None and dec.stopped.tolist() == stopped.tolist()
+        np.testing.assert_array_equal(new.shield_recent, rec["recent"])
+        np.testing.assert_array_equal(new.shield_seen[:, :, :2], rec["seen"])
+        np.testing.assert_array_equal(new.shield_quiet, rec["quiet"])
+        np.testing.assert_array_equal(new.shield_band[:, :2], rec["band"])
+        np.testing.assert_array_equal(new.shield_band[:, 2], 0)
+        escapes += int(escaped.sum())
+        p, state = p + dec.setpoint, new
+    assert escapes >= 1
