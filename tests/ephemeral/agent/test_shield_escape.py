@@ -165,7 +165,8 @@ def _escape_params(draw: st.DrawFn, params: ShieldParams) -> ShieldParams:
     assert params.stop_lengths is not None and params.caps is not None
     top = float(params.stop_lengths[-1])
     rest = draw(st.floats(0.0, 0.999)) * top / 2.0 * draw(st.sampled_from([0.02, 0.2, 1.0]))
-    gain = draw(st.floats(0.01, 1.0)) * (top - 2.0 * rest) / float(params.caps[0])
+    # 1 - 1e-9: g s_1 + 2R must not round above L_n
+    gain = draw(st.floats(0.01, 1.0 - 1e-9)) * (top - 2.0 * rest) / float(params.caps[0])
     return dataclasses.replace(
         params, infer=True, give_way=True,
         rest_length=draw(st.floats(0.0, 1.0)) * float(params.stop_lengths[0]),
