@@ -5,7 +5,9 @@ nothing more. After every tick a drone's remaining path allowance is
 
 * the stop length of its class window (``L_0`` when its last ``memory`` set-points were
   zero) when it went;
-* ``g s + R`` (``escape_gain``, ``escape_rest``) when it escaped with a move of length s;
+* ``g s + R`` (``escape_gain``, ``escape_rest``) when it escaped with a move of length s,
+  or its class window's stop length if that is smaller (the escape move is of class 1, and
+  A2g holds for it too);
 * otherwise the smaller of what it had left and its class window's stop length;
 
 and a drone whose last W (``escape_wait``) set-points were zero keeps at most ``R``. Each
@@ -66,7 +68,9 @@ class _Adversary:
     ``signs``, chosen moves random of length ``shortest`` to 1.5 ``s_n`` (m).
     ``escape_extra`` (m) flown after an escape beyond ``g s + R``, ``rest_extra`` (m) beyond
     ``R`` for a drone still for W ticks, ``ahead`` an order other than step.py's: the ways to
-    break the bounds.
+    break the bounds. ``escape_alone``: after an escape a drone keeps ``g s + R`` even where
+    A2g's class window (class 1 or more) allows less. ``aim`` (per drone): the drone each
+    flies at (None: the nearest).
     """
 
     step_frac: np.ndarray | float = 1.0
@@ -77,6 +81,8 @@ class _Adversary:
     escape_extra: float = 0.0
     rest_extra: float = 0.0
     ahead: np.ndarray | None = None
+    escape_alone: bool = False
+    aim: np.ndarray | None = None
 
 
 @dataclass
@@ -145,10 +151,13 @@ def _escape_flight(
         window = ell[_own_class(lengths, caps, params.memory)]
         still = np.where(lengths[-1] > 0.0, 0, still + 1)
         budget = np.where(lengths[-1] > 0.0, window, np.minimum(budget, window))
-        budget = np.where(escaped, gain * lengths[-1] + rest + adv.escape_extra, budget)
+        after = gain * lengths[-1] + rest  # the escape bound, and A2g's unless escape_alone
+        after = after if adv.escape_alone else np.minimum(after, window)
+        budget = np.where(escaped, after + adv.escape_extra, budget)
         budget = np.where(still >= wait, np.minimum(budget, rest + adv.rest_extra), budget)
         dist = _pairwise(p) + np.diag(np.full(n, np.inf))
-        towards = p[np.argmin(dist, axis=1)] - p
+        aim = np.argmin(dist, axis=1) if adv.aim is None else adv.aim
+        towards = p[aim] - p
         towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
         step = np.minimum(frac * top, budget) * (rng.random(n) >= hold_p)
         p_new = p + step[:, None] * towards
@@ -178,17 +187,22 @@ def _escape_params(draw: st.DrawFn, params: ShieldParams) -> ShieldParams:
 def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adversary]:
     """A graded scene of 2-7 drones with escape parameters, its closest pair rescaled to a
     drawn distance from ``dist_thr`` to ``give_way_range + L_n`` (where give-way and the
-    escape act), and an adversary within the assumptions."""
+    escape act), and an adversary within the assumptions (half of them aiming each drone at
+    a drawn other drone instead of the nearest)."""
     p, params, seed, _ = draw(_graded_scene())
     params = draw(_escape_params(params))
     n = len(p)
     d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
     span = params.give_way_range + float(params.class_lengths[-1]) - params.dist_thr
     p = p * ((params.dist_thr + draw(st.floats(0.0, 1.0)) * span) / d_min)
+    aim = None
+    if draw(st.booleans()):  # each drone flies at one drawn other drone, not the nearest
+        aim = np.array([(i + draw(st.integers(1, n - 1))) % n for i in range(n)])
     adv = _Adversary(
         step_frac=np.array(draw(st.lists(st.floats(0.05, 1.0), min_size=n, max_size=n))),
         hold=np.array(draw(st.lists(st.floats(0.0, 0.8), min_size=n, max_size=n))),
         dropout=draw(st.sampled_from([0.0, 0.0, 0.1, 0.3])),
+        aim=aim,
     )
     return p, params, seed, adv
 
@@ -645,3 +659,40 @@ def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
         escapes += int(escaped.sum())
         p, state = p + dec.setpoint, new
     assert escapes >= 1
+
+
+# --- two escapes at one tick: the escape bound alone is not enough -------------------------
+
+# L_0 = L_1 = 0.1 m, R = 0, g = 4 (g s_1 + 2R = 0.2 <= L_n = 0.3, but g s_1 + R > L_1), e = 0
+_SIMUL = dataclasses.replace(_ESC, range_error=0.0, rest_length=0.1, escape_rest=0.0,
+                             escape_gain=4.0)  # fmt: skip
+
+
+def _two_deadlocks() -> np.ndarray:
+    """Drones 0 and 1 0.59 m apart (read above ``give_way_range`` = 0.48 m, K = 1), each in a
+    deadlock 0.479 m from a drone that gives way to it (2 beside 0, 3 beside 1), m."""
+    return np.array([[0.0, 0, 0], [0.59, 0, 0], [-0.479, 0, 0], [0.59 + 0.479, 0, 0]])
+
+
+def test_two_escapes_at_one_tick_keep_dist_thr_when_a2g_bounds_them_too() -> None:
+    """Drones 0 and 1 escape at tick W together, each charging the other ``L_1`` (its
+    inferred class 1), with moves of ``g s`` = 0.199 m; flown at each other, the pair keeps
+    ``dist_thr`` since each escape is of class 1 and A2g bounds it by ``L_1`` as well."""
+    adv = _Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]))
+    flight = _escape_flight(_two_deadlocks(), _SIMUL, np.random.default_rng(0), 12, adv)
+    assert flight.first_escape == 4 and flight.escapes >= 2
+    assert flight.worst >= _SIMUL.dist_thr
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="with g s_1 + R > L_1 the escape bound alone does not keep dist_thr: drones 0 "
+    "and 1 read each other at 0.59 m (K = 1, not in the band), escape at the same tick, "
+    "each charging the other L_1 = 0.1 m, and fly g s + R = 0.199 m each: 0.192 m < 0.28 m. "
+    "The validation asks only g s_1 + 2R <= L_n",
+)
+def test_two_escapes_at_one_tick_keep_dist_thr_under_the_escape_bound_alone() -> None:
+    adv = _Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]), escape_alone=True)
+    flight = _escape_flight(_two_deadlocks(), _SIMUL, np.random.default_rng(0), 12, adv)
+    assert flight.first_escape == 4 and flight.escapes >= 2
+    assert flight.worst >= _SIMUL.dist_thr
