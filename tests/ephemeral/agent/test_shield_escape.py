@@ -28,7 +28,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import event, given, target
+from hypothesis import assume, event, given, target
 from hypothesis import strategies as st
 from test_shield import _graded_scene, _min_over_tick, _own_class, _pairwise
 from test_shield_inferred import _UNIT, _dyadic_params, _exact, _inferred_class
@@ -207,7 +207,36 @@ def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adve
     return p, params, seed, adv
 
 
-@given(_escape_scene())
+@st.composite
+def _deadlock_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adversary]:
+    """1-3 leaders (flock indices 0 ..) in a row, neighbours ``give_way_range`` to
+    ``give_way_range + L_n`` apart, each with a follower (the next indices) in a drawn
+    direction ``dist_thr`` to ``give_way_range`` from it: deadlocks side by side, where
+    several escapes may start at one tick. Leaders aim at the next leader (the last at the
+    one before), followers at their leader."""
+    _, params, seed, adv = draw(_escape_scene())
+    k = draw(st.integers(1, 3))
+    d, thr, top = params.dist_thr, params.give_way_range, float(params.class_lengths[-1])
+    gaps = draw(st.lists(st.floats(0.0, 1.0), min_size=k, max_size=k))
+    lead = np.zeros((k, 3))
+    lead[:, 0] = np.cumsum([0.0, *(thr + g * top for g in gaps[1:])])
+    rng = np.random.default_rng(seed)
+    way = rng.normal(size=(k, 3))
+    way /= np.linalg.norm(way, axis=1, keepdims=True)
+    near = draw(st.lists(st.floats(0.0, 1.0), min_size=k, max_size=k))
+    follow = lead + way * (d + np.array(near) * (thr - d))[:, None]
+    p = np.concatenate([lead, follow])
+    assume(float(_pairwise(p)[~np.eye(2 * k, dtype=bool)].min()) >= d)
+    # leader i at leader i + 1 (the last at the one before; a lone one at its follower)
+    leaders = [i + 1 if i + 1 < k else (i - 1 if k > 1 else k) for i in range(k)]
+    aim = np.array([*leaders, *range(k)])
+    n = 2 * k
+    adv = dataclasses.replace(adv, aim=aim, step_frac=np.resize(np.asarray(adv.step_frac), n),
+                              hold=np.resize(np.asarray(adv.hold), n))  # fmt: skip
+    return p, params, seed, adv
+
+
+@given(st.one_of(_escape_scene(), _deadlock_scene()))
 def test_escape_worst_case_flock_never_closer_than_dist_thr(
     scene: tuple[np.ndarray, ShieldParams, int, _Adversary],
 ) -> None:
