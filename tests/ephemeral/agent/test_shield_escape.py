@@ -11,8 +11,10 @@ nothing more. After every tick a drone's remaining path allowance is
 * otherwise the smaller of what it had left and its class window's stop length;
 
 and a drone whose last W (``escape_wait``) set-points were zero keeps at most ``R``. Each
-drone flies its allowance straight at its nearest neighbour, stopped or not, at most a
-fraction of ``L_n`` a tick, and may hold still on a tick (saving the allowance for later).
+drone flies its allowance straight at its nearest neighbour (or at one drawn drone), stopped
+or not, at most a fraction of ``L_n`` a tick, and may hold still on a tick (saving the
+allowance for later). With ``g s + R`` alone after an escape the guarantee fails where
+``g s_1 + R > L_1`` (two escapes at one tick, a stored strict xfail below).
 The flock runs :func:`shield_inferred` and then :func:`shield_escape` each tick with the
 records and counters carried, as ``ephemeral.agent.step`` chains them, with drones of flock
 indices 0 .. N-1 and ``ahead`` built as there (channel c of drone i carries drone
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
@@ -93,7 +95,12 @@ class _Flight:
     worst: float
     gave_way: int = 0
     escapes: int = 0
-    first_escape: int = -1
+    escape_ticks: list[int] = field(default_factory=list)
+
+    @property
+    def first_escape(self) -> int:
+        """The tick of the first escape, -1 if none."""
+        return self.escape_ticks[0] if self.escape_ticks else -1
 
 
 def _tick(
@@ -145,8 +152,8 @@ def _escape_flight(
         held = np.any(ahead & ~(meas >= params.give_way_range), axis=1)
         flight.gave_way += int(np.sum(stopped & held))
         flight.escapes += int(escaped.sum())
-        if escaped.any() and flight.first_escape < 0:
-            flight.first_escape = k
+        if escaped.any():
+            flight.escape_ticks.append(k)
         lengths.append(np.linalg.norm(q, axis=1))
         window = ell[_own_class(lengths, caps, params.memory)]
         still = np.where(lengths[-1] > 0.0, 0, still + 1)
@@ -264,15 +271,21 @@ def _pair(x: float) -> np.ndarray:
 def test_a_deadlocked_pair_escapes_after_w_ticks_and_keeps_dist_thr() -> None:
     """Two drones 0.40 m apart (read up to 0.42 m): below ``d + e + L_0 + L_1`` = 0.45 m no
     class can leave (drone 0 infers K = 0) and drone 1 gives way, so both stop. Drone 0
-    escapes at tick W (after W still ticks), again W + 1 ticks later, and the worst-case pair
-    (every escape flown at ``g s + R`` straight at the other) stays >= ``dist_thr``."""
+    escapes at tick W (after W still ticks), and the worst-case pair (every escape flown at
+    ``g s + R`` straight at the other) stays >= ``dist_thr``. Read 0.02 m long, it escapes
+    again W + 1 ticks later (0.34 m read 0.36 m: s = 0.04 m) and then stays at 0.29 m
+    (read 0.31 m, below the escape's reach of 0.32 m)."""
     x = 0.40
     assert x + _ESC.range_error < 0.45 and x + 3 * _ESC.range_error < _ESC.give_way_range
+    long = _escape_flight(_pair(x), _ESC, np.random.default_rng(0), 40,
+                          _Adversary(signs=(1.0,), shortest=0.1))  # fmt: skip
+    assert long.escape_ticks == [4, 9]  # W = 4
+    assert long.worst == pytest.approx(0.40 - 0.06 - 0.05, rel=1e-12)
     adv = _Adversary(signs=(-1.0, 1.0), shortest=0.1)
     for seed in range(10):
         flight = _escape_flight(_pair(x), _ESC, np.random.default_rng(seed), 40, adv)
         assert flight.first_escape == _ESC.escape_wait
-        assert flight.escapes >= 2 and flight.gave_way >= _ESC.escape_wait
+        assert flight.escapes >= 1 and flight.gave_way >= 4
         assert flight.worst >= _ESC.dist_thr
 
 
