@@ -84,8 +84,9 @@ by four lemmas, with ``T = dist_thr + e + 2 L_1`` (``ShieldParams.give_way_range
   escaper's path after the escape is at most ``g s + R`` (A2g's superposition form below)
   and at most the stop length of its own class (A2g), so in the induction it goes with
   ``lam_go = min(g s + R, L_c')``: the escape's test ``x - e >= dist_thr + (g s + R) + hat'``
-  gives the rule, and ``L_c'`` is within the other's bound (I1). ``g s + R <= L_1`` is not
-  needed and does not follow (``"escape bound within L_1"``, n >= 2).
+  gives the rule, and ``L_c'`` is within the other's bound (I1). ShieldParams also requires
+  ``g s_1 + R <= L_1``, so the escape's own bound is within the class-1 stop length that a
+  neighbour charges it, without the class form of A2g (``"escape bound within L_1"``).
 
 What remains physical, besides A1, A3, A4: A2g with class 0 (``rest_length``), and A2g in its
 superposition form for R and g (:func:`dynamics.control_design.escape_bounds`, from the linear
@@ -1032,12 +1033,14 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     claim with all the case's side conditions (name ``"(a) separation"``), then the claim
     without each side condition (``"(a) separation without A1"``), and in case (a) with the
     band test unshifted (``"(a) ... band without the shift"``); last, ``"escape bound
-    within L_1"``: ``g s + R <= L_1`` from ``s <= s_1`` and ShieldParams' ``g s_1 + 2 R <=
-    L_n`` (``"proved"`` for n = 1, where ``L_n = L_1``; ``"counterexample"`` for n >= 2).
+    within L_1"``: ``g s + R <= L_1`` from ``s <= s_1`` and ShieldParams' ``g s_1 + R <=
+    L_1`` (proved for every n), and ``"escape bound within L_1 from the top bound"``: from
+    an earlier check ``g s_1 + 2 R <= L_n`` alone it does not follow for n >= 2 (a
+    counterexample; with that check the class form of A2g had to bound the escape).
     Statuses (``k`` is ``n``) are pinned in the tests; in short: every part holds with its
-    case's side conditions, and each side condition is needed by some part. With n >= 2 the
-    escape bound may exceed ``L_1``, so j's charge of i after the escape rests on the class
-    it records (>= 1, the escape's class), whose stop length bounds i's path by A2g.
+    case's side conditions, and each side condition is needed by some part. j's charge of i
+    after the escape is its recorded class (>= 1, the escape's class), whose stop length
+    ``L_1`` covers the escape's bound.
 
     ``(b) j's record`` does not need ``class 1`` in exact arithmetic (``K(T) >= 1``), but the
     code's floating-point ``T`` can lie below K's class-1 threshold when ``L_0 = L_1``
@@ -1068,9 +1071,16 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
                 out.append(_lemma(name, words, n, build, rlimit))
 
     def bound(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
+        low = m.gain * m.caps[0] + m.rest <= m.ell[1]
+        return [*m.ordered(), m.s <= m.caps[0], low], m.gain * m.s + m.rest <= m.ell[1]
+
+    def bound_top(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
         top = m.gain * m.caps[0] + 2 * m.rest <= m.ell[m.n]
         return [*m.ordered(), m.s <= m.caps[0], top], m.gain * m.s + m.rest <= m.ell[1]
 
-    out.append(_lemma("escape bound within L_1", "s <= s_1, g s_1 + 2R <= L_n => g s + R <= L_1",
+    out.append(_lemma("escape bound within L_1", "s <= s_1, g s_1 + R <= L_1 => g s + R <= L_1",
                       n, bound, rlimit))  # fmt: skip
+    out.append(_lemma("escape bound within L_1 from the top bound",
+                      "s <= s_1, g s_1 + 2R <= L_n => g s + R <= L_1", n, bound_top,
+                      rlimit))  # fmt: skip
     return out

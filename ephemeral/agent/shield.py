@@ -161,7 +161,8 @@ class ShieldParams:
         last W ticks were zero (:func:`dynamics.control_design.escape_bounds`).
     escape_gain : float or None
         With ``escape_wait``: g, m per m of set-point, > 0: a drone that commands a set-point
-        of length s after W zero ones flies at most ``g s + R`` (``escape_bounds``).
+        of length s after W zero ones flies at most ``g s + R`` (``escape_bounds``);
+        ``g s_1 + R <= L_1`` (an escape is charged as class 1 by its neighbours).
 
     Raises
     ------
@@ -281,11 +282,12 @@ class ShieldParams:
         _finite_at_least("escape_rest", float(self.escape_rest or 0.0), 0.0, False, "m")
         _finite_at_least("escape_gain", float(self.escape_gain or 0.0), 0.0, True, "m/m")
         assert self.caps is not None and self.escape_gain is not None
-        worst = self.escape_gain * self.caps[0] + 2.0 * float(self.escape_rest or 0.0)
-        if worst > lengths[-1]:
+        # an escape is a class-1 move: others charge it L_1, so its own bound must fit in L_1
+        worst = self.escape_gain * self.caps[0] + float(self.escape_rest or 0.0)
+        if worst > lengths[0]:
             raise ValueError(
-                f"escape_gain s_1 + 2 escape_rest must not exceed the top stop length "
-                f"{lengths[-1]} m, got {worst}"
+                f"escape_gain s_1 + escape_rest must not exceed the class-1 stop length "
+                f"{lengths[0]} m (neighbours charge an escape as class 1), got {worst}"
             )
 
     @property
@@ -631,14 +633,7 @@ def shield_inferred(
         raise ValueError("shield_inferred needs ShieldParams with infer=True")
     r, q, rec, caps = _check_graded_inputs(ranges, setpoint, recent, params)
     old = np.asarray(seen)
-    b, h = r.shape
-    if old.shape != (b, params.memory - 1, h) or not np.issubdtype(old.dtype, np.integer):
-        raise ShapeError(
-            f"seen must be integer with shape ({b}, {params.memory - 1}, {h}), found "
-            f"{old.dtype} {old.shape}"
-        )
-    if old.size and (old.min() < -1 or old.max() > caps.size):
-        raise ValueError(f"seen classes must lie in -1 .. {caps.size} (-1: unknown)")
+    _check_seen(old, r.shape, params)
     now, window, n_free = _inferred_window(r, old, params, ahead)
     # r >= dist_thr + e + L_c' + hat, summed in the order of ShieldParams.free_ranges (so
     # that with hat = L_n the thresholds are shield_graded's to the bit); NaN affords nothing
@@ -670,6 +665,19 @@ def _inferred_window(
             now = np.where(held, np.maximum(now, 1), now)
     top = np.where(old < 0, n, old).max(axis=1, initial=0)  # -1: unknown, class n
     return now, np.maximum(now, top), n_free
+
+
+def _check_seen(old: IntArray, shape: tuple[int, ...], params: ShieldParams) -> None:
+    """``seen`` must be integer (B, memory - 1, H) with classes in -1 .. n."""
+    b, h = shape
+    if old.shape != (b, params.memory - 1, h) or not np.issubdtype(old.dtype, np.integer):
+        raise ShapeError(
+            f"seen must be integer with shape ({b}, {params.memory - 1}, {h}), found "
+            f"{old.dtype} {old.shape}"
+        )
+    n = len(params.caps or ())
+    if old.size and (old.min() < -1 or old.max() > n):
+        raise ValueError(f"seen classes must lie in -1 .. {n} (-1: unknown)")
 
 
 def _check_ahead(ahead: BoolArray | None, shape: tuple[int, ...]) -> BoolArray:
@@ -705,8 +713,10 @@ def shield_escape(
       gives way to i and reads i in the band records class 1 for it instead).
 
     Why it is safe: for each pair, at the escape tick ``r >= dist_thr + (g s + R) + hat'``
-    and each side's bound holds from then on, as in :func:`shield_inferred`. Escapes of one
-    agent are at least W + 1 ticks apart.
+    and each side's bound holds from then on, as in :func:`shield_inferred`; a neighbour
+    that escapes at the same tick is charged at least ``L_1`` (its record of class 1), which
+    covers its escape since ``g s_1 + R <= L_1`` (checked by :class:`ShieldParams`). Escapes
+    of one agent are at least W + 1 ticks apart.
 
     Parameters
     ----------
@@ -739,19 +749,24 @@ def shield_escape(
     Raises
     ------
     ValueError
-        ``params`` without ``escape_wait``.
+        ``params`` without ``escape_wait``, or classes out of range in ``seen`` or the
+        record of ``shielded``.
     ShapeError
-        ``chosen``, ``counts`` or ``ahead`` of the wrong shape.
+        ``chosen``, ``shielded``, ``seen``, ``counts`` or ``ahead`` of the wrong shape.
     """
     w, rest, gain = params.escape_wait, params.escape_rest, params.escape_gain
     if w is None or rest is None or gain is None or params.caps is None:
         raise ValueError("shield_escape needs ShieldParams with escape_wait, rest and gain")
-    r = np.asarray(ranges, dtype=np.float64)
     q_s, stopped, rec = shielded
+    r, _, rec, _ = _check_graded_inputs(ranges, q_s, rec, params)
+    _check_seen(np.asarray(seen), r.shape, params)
+    stopped = np.asarray(stopped)
     quiet, band = (np.asarray(c) for c in counts)
     q = np.asarray(chosen, dtype=np.float64)
     if q.shape != (r.shape[0], 3) or quiet.shape != r.shape[:1] or band.shape != r.shape:
         raise ShapeError(f"chosen, counts must be (B, 3), (B,), (B, H) for ranges {r.shape}")
+    if stopped.shape != r.shape[:1] or stopped.dtype != np.bool_:
+        raise ShapeError(f"stopped must be bool with shape {r.shape[:1]}, found {stopped.shape}")
     yields = ~_check_ahead(ahead, r.shape)
     _, window, _ = _inferred_window(r, np.asarray(seen), params, ahead)
     e, thr = params.range_error, params.give_way_range

@@ -484,7 +484,9 @@ def _expected_escape(n: int) -> list[tuple[str, str]]:
             if case == "a":
                 status = "counterexample" if "band" in need else "proved"
                 out.append((f"({case}) {part}, band without the shift", status))
-    return [*out, ("escape bound within L_1", "proved" if n == 1 else "counterexample")]
+    return [*out, ("escape bound within L_1", "proved"),
+            ("escape bound within L_1 from the top bound",
+             "proved" if n == 1 else "counterexample")]  # fmt: skip
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])

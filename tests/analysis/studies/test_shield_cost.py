@@ -328,7 +328,7 @@ def test_inferred_bounds_are_the_linear_bounds_rounded_up() -> None:
 def test_rest_and_escape_paths_count_as_a_plain_loop() -> None:
     """An independent count of :func:`rest_path` and :func:`escape_excess` on a flight with
     stops: per drone and tick, the still window, the path to the next move, the bound."""
-    cfg, run = _graded_run("inferred42")
+    _, run = _graded_run("inferred42")
     after = run.times >= 0.0
     norm = np.linalg.norm(run.setpoints[0][after], axis=-1)
     pos = run.positions[0][after]

@@ -13,8 +13,9 @@ nothing more. After every tick a drone's remaining path allowance is
 and a drone whose last W (``escape_wait``) set-points were zero keeps at most ``R``. Each
 drone flies its allowance straight at its nearest neighbour (or at one drawn drone), stopped
 or not, at most a fraction of ``L_n`` a tick, and may hold still on a tick (saving the
-allowance for later). With ``g s + R`` alone after an escape the guarantee fails where
-``g s_1 + R > L_1`` (two escapes at one tick, a stored strict xfail below).
+allowance for later). With ``g s + R`` alone after an escape the guarantee failed where
+``g s_1 + R > L_1`` (two escapes at one tick); such parameters are now rejected (a kept
+counterexample below).
 The flock runs :func:`shield_inferred` and then :func:`shield_escape` each tick with the
 records and counters carried, as ``ephemeral.agent.step`` chains them, with drones of flock
 indices 0 .. N-1 and ``ahead`` built as there (channel c of drone i carries drone
@@ -177,12 +178,12 @@ def _escape_flight(
 @st.composite
 def _escape_params(draw: st.DrawFn, params: ShieldParams) -> ShieldParams:
     """``params`` (graded) with ``infer``, ``give_way``, ``L_0`` in [0, L_1], W in 1 .. 12,
-    R in [0, L_n / 2) and g in (0, (L_n - 2R) / s_1] (so ``g s_1 + 2R <= L_n``)."""
+    R in [0, L_1) and g in (0, (L_1 - R) / s_1] (so ``g s_1 + R <= L_1``)."""
     assert params.stop_lengths is not None and params.caps is not None
-    top = float(params.stop_lengths[-1])
-    rest = draw(st.floats(0.0, 0.999)) * top / 2.0 * draw(st.sampled_from([0.02, 0.2, 1.0]))
-    # 1 - 1e-9: g s_1 + 2R must not round above L_n
-    gain = draw(st.floats(0.01, 1.0 - 1e-9)) * (top - 2.0 * rest) / float(params.caps[0])
+    low = float(params.stop_lengths[0])
+    rest = draw(st.floats(0.0, 0.999)) * low * draw(st.sampled_from([0.02, 0.2, 1.0]))
+    # 1 - 1e-9: g s_1 + R must not round above L_1
+    gain = draw(st.floats(0.01, 1.0 - 1e-9)) * (low - rest) / float(params.caps[0])
     return dataclasses.replace(
         params, infer=True, give_way=True,
         rest_length=draw(st.floats(0.0, 1.0)) * float(params.stop_lengths[0]),
@@ -380,7 +381,7 @@ _DEADLOCK = [
         _ESC, range_error=0.0, memory=1, escape_wait=1, escape_rest=0.0, escape_gain=2.0
     ),
     dataclasses.replace(
-        _ESC, range_error=0.0, memory=5, escape_wait=12, escape_rest=0.04, escape_gain=3.0
+        _ESC, range_error=0.0, memory=5, escape_wait=12, escape_rest=0.04, escape_gain=1.1
     ),
 ]
 
@@ -450,7 +451,7 @@ _NO_ESCAPE = dataclasses.replace(_ESC, escape_wait=None, escape_rest=None, escap
          r"\(B,\), \(B, H\)"),
         ({"counts": (np.zeros(4, np.intp), np.zeros((4, 2), np.intp))}, ShapeError,
          r"\(B,\), \(B, H\)"),
-        ({"ranges": np.ones(4)}, ShapeError, r"for ranges \(4,\)"),
+        ({"ranges": np.ones(4)}, ShapeError, r"ranges must have shape \(B, H\), found \(4,\)"),
         ({"ahead": np.zeros((4, 2), np.bool_)}, ShapeError, r"ahead must be bool .*\(4, 3\)"),
         ({"ahead": np.zeros((4, 3), np.intp)}, ShapeError, r"ahead must be bool"),
         ({"ahead": None}, ValueError, "needs ahead"),
@@ -476,11 +477,6 @@ def test_bad_escape_inputs_raise_and_leave_the_inputs_as_they_were(
         pytest.param({"seen": np.full((4, 2, 3), 3, np.intp)}, id="seen-class-above-n"),
     ],
 )
-@pytest.mark.xfail(
-    strict=True,
-    reason="shield_escape does not check seen: a record that shield_inferred rejects with "
-    "ShapeError or ValueError gives a numpy broadcast error, an IndexError, or no error",
-)
 def test_a_bad_record_for_the_escape_raises_as_shield_inferred_does(
     change: dict[str, object],
 ) -> None:
@@ -498,11 +494,6 @@ def test_a_bad_record_for_the_escape_raises_as_shield_inferred_does(
                      id="recent-of-memory-6"),
     ],
 )  # fmt: skip
-@pytest.mark.xfail(
-    strict=True,
-    reason="shield_escape does not check shielded: a wrong set-point gives a numpy "
-    "broadcast error, a wrong record is passed on",
-)
 def test_a_bad_shielded_result_raises_shape_error(shielded: tuple[np.ndarray, ...]) -> None:
     args = {**_escape_inputs(), "shielded": shielded}
     with pytest.raises(ShapeError):
@@ -531,9 +522,9 @@ _FULL = {**_GRADED, "give_way": True, "escape_wait": 4, "escape_rest": 0.01, "es
         ({"escape_gain": 0.0}, r"escape_gain must be a finite number > 0"),
         ({"escape_gain": -1.0}, r"escape_gain must be a finite number > 0"),
         ({"escape_gain": float("inf")}, r"escape_gain must be a finite number > 0"),
-        # g s_1 + 2R = 5 (0.05) + 2 (0.03) = 0.31 > L_n = 0.3
-        ({"escape_gain": 5.0, "escape_rest": 0.03}, r"must not exceed the top stop length 0\.3"),
-        ({"escape_rest": 0.151, "escape_gain": 1e-6}, r"must not exceed the top stop length"),
+        # g s_1 + R = 2 (0.05) + 0.01 = 0.11 > L_1 = 0.1
+        ({"escape_gain": 2.0}, r"must not exceed the class-1 stop length 0\.1"),
+        ({"escape_rest": 0.101, "escape_gain": 1e-6}, r"must not exceed the class-1 stop length"),
     ],
 )
 def test_escape_params_are_validated(over: dict[str, object], match: str) -> None:
@@ -542,11 +533,11 @@ def test_escape_params_are_validated(over: dict[str, object], match: str) -> Non
 
 
 def test_escape_params_at_the_limits_are_accepted() -> None:
-    """``g s_1 + 2R = L_n`` exactly (in binary: 0.25 + 2 (0.125) = 0.5), W = 1 and R = 0
+    """``g s_1 + R = L_1`` exactly (in binary: 0.125 + 0.125 = 0.25), W = 1 and R = 0
     are within the ranges."""
     ShieldParams(**{**_FULL, "caps": (0.25, 0.5), "stop_lengths": (0.25, 0.5),  # type: ignore[arg-type]
                     "rest_length": 0.125, "escape_wait": 1, "escape_rest": 0.125,
-                    "escape_gain": 1.0})  # fmt: skip
+                    "escape_gain": 0.5})  # fmt: skip
     ShieldParams(**{**_FULL, "escape_rest": 0.0, "escape_wait": np.int64(3)})  # type: ignore[arg-type]
 
 
@@ -703,11 +694,11 @@ def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
     assert escapes >= 1
 
 
-# --- two escapes at one tick: the escape bound alone is not enough -------------------------
+# --- two escapes at one tick: the escape bound must fit in L_1 ---------------------------
 
-# L_0 = L_1 = 0.1 m, R = 0, g = 4 (g s_1 + 2R = 0.2 <= L_n = 0.3, but g s_1 + R > L_1), e = 0
+# L_0 = L_1 = 0.1 m, R = 0, e = 0; g = 2 puts g s_1 + R at L_1 (the largest gain accepted)
 _SIMUL = dataclasses.replace(_ESC, range_error=0.0, rest_length=0.1, escape_rest=0.0,
-                             escape_gain=4.0)  # fmt: skip
+                             escape_gain=2.0)  # fmt: skip
 
 
 def _two_deadlocks() -> np.ndarray:
@@ -716,24 +707,19 @@ def _two_deadlocks() -> np.ndarray:
     return np.array([[0.0, 0, 0], [0.59, 0, 0], [-0.479, 0, 0], [0.59 + 0.479, 0, 0]])
 
 
-def test_two_escapes_at_one_tick_keep_dist_thr_when_a2g_bounds_them_too() -> None:
-    """Drones 0 and 1 escape at tick W together, each charging the other ``L_1`` (its
-    inferred class 1), with moves of ``g s`` = 0.199 m; flown at each other, the pair keeps
-    ``dist_thr`` since each escape is of class 1 and A2g bounds it by ``L_1`` as well."""
-    adv = _Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]))
-    flight = _escape_flight(_two_deadlocks(), _SIMUL, np.random.default_rng(0), 12, adv)
-    assert flight.first_escape == 4 and flight.escapes >= 2
-    assert flight.worst >= _SIMUL.dist_thr
+def test_an_escape_bound_beyond_l1_is_rejected() -> None:
+    """A counterexample to an earlier validation (``g s_1 + 2R <= L_n`` only), kept: with
+    g = 4 (g s_1 + R = 0.2 > L_1 = 0.1) drones 0 and 1 of :func:`_two_deadlocks` escape at
+    the same tick, each charging the other L_1 (its inferred class 1), and flown at each
+    other with ``g s + R`` = 0.199 m each they end 0.192 m apart, below dist_thr. Such
+    parameters are now rejected."""
+    with pytest.raises(ValueError, match="class-1 stop length"):
+        dataclasses.replace(_SIMUL, escape_gain=4.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="with g s_1 + R > L_1 the escape bound alone does not keep dist_thr: drones 0 "
-    "and 1 read each other at 0.59 m (K = 1, not in the band), escape at the same tick, "
-    "each charging the other L_1 = 0.1 m, and fly g s + R = 0.199 m each: 0.192 m < 0.28 m. "
-    "The validation asks only g s_1 + 2R <= L_n",
-)
 def test_two_escapes_at_one_tick_keep_dist_thr_under_the_escape_bound_alone() -> None:
+    """The same scene at the largest accepted gain: both escape at tick W, each flies its
+    whole escape bound ``g s + R`` at the other, and the pair keeps dist_thr."""
     adv = _Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]), escape_alone=True)
     flight = _escape_flight(_two_deadlocks(), _SIMUL, np.random.default_rng(0), 12, adv)
     assert flight.first_escape == 4 and flight.escapes >= 2
