@@ -505,7 +505,10 @@ def agent_step(
         setpoint = np.where(active[:, None], setpoint, 0.0)
         explored = explored & active
     # the raw readings: the shield's error bound is theirs
-    slopes = np.where(ready[:, None, None], gradient, np.nan) if prediction is None else None
+    escapes = policy.shield is not None and policy.shield.escape_wait is not None
+    slopes = (
+        np.where(ready[:, None, None], gradient, np.nan) if escapes and prediction is None else None
+    )
     setpoint, stopped, recent, seen, counts, probe = _shield(
         policy, state, obs.ranges, setpoint, slopes
     )
