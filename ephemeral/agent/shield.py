@@ -67,6 +67,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral.agent import _shield_kernel
 from ephemeral.errors import ShapeError
 
 __all__ = [
@@ -82,6 +83,10 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
+
+#: Smallest batch B that the compiled pass serves (when numba is installed); smaller ones
+#: take the array form.
+_KERNEL_FROM = 1
 
 
 def _finite_at_least(name: str, value: float, low: float, strict: bool, unit: str) -> None:
@@ -631,9 +636,51 @@ def shield_inferred(
     """
     if not params.infer:
         raise ValueError("shield_inferred needs ShieldParams with infer=True")
-    r, q, rec, caps = _check_graded_inputs(ranges, setpoint, recent, params)
+    r, q, rec, _ = _check_graded_inputs(ranges, setpoint, recent, params)
     old = np.asarray(seen)
     _check_seen(old, r.shape, params)
+    if params.give_way:
+        _check_ahead(ahead, r.shape)
+    if _use_kernel(r.shape[0]):
+        return _inferred_compiled(r, q, rec, old, params, ahead)
+    return _inferred_numpy(r, q, rec, old, params, ahead)
+
+
+def _use_kernel(b: int) -> bool:
+    """Whether the compiled pass (:mod:`ephemeral.agent._shield_kernel`) serves B agents."""
+    return _shield_kernel.NUMBA_AVAILABLE and b >= _KERNEL_FROM
+
+
+def _inferred_compiled(
+    r: FloatArray, q: FloatArray, rec: IntArray, old: IntArray, params: ShieldParams,
+    ahead: BoolArray | None,
+) -> tuple[FloatArray, BoolArray, IntArray, IntArray]:  # fmt: skip
+    """:func:`_inferred_numpy` by the compiled pass, on validated inputs (the same bits)."""
+    b, h = r.shape
+    m1 = params.memory - 1
+    a = np.asarray(ahead) if params.give_way else np.zeros((b, h), dtype=np.bool_)
+    out = (
+        np.empty((b, 3)), np.empty(b, dtype=np.bool_), np.empty((b, m1), dtype=np.intp),
+        np.empty((b, m1, h), dtype=np.intp),
+    )  # fmt: skip
+    tables = (params.class_breaks, params.class_thresholds, np.asarray(params.caps, dtype=float))
+    flags = np.array([params.give_way, params.escape_wait is not None], dtype=np.intp)
+    scalars = np.array([params.range_error, params.give_way_range])
+    kernel, _ = _shield_kernel.get_kernels()
+    kernel(
+        np.ascontiguousarray(r), np.ascontiguousarray(q), np.linalg.norm(q, axis=1),
+        np.ascontiguousarray(rec, dtype=np.intp), np.ascontiguousarray(old, dtype=np.intp),
+        np.ascontiguousarray(a), tables, flags, scalars, out,
+    )  # fmt: skip
+    return out
+
+
+def _inferred_numpy(
+    r: FloatArray, q: FloatArray, rec: IntArray, old: IntArray, params: ShieldParams,
+    ahead: BoolArray | None,
+) -> tuple[FloatArray, BoolArray, IntArray, IntArray]:  # fmt: skip
+    """The array form of :func:`shield_inferred` on validated inputs (the reference)."""
+    caps = np.asarray(params.caps, dtype=np.float64)
     now, window, n_free = _inferred_window(r, old, params, ahead)
     # r >= dist_thr + e + L_c' + hat, summed in the order of ShieldParams.free_ranges (so
     # that with hat = L_n the thresholds are shield_graded's to the bit); NaN affords nothing
@@ -767,8 +814,59 @@ def shield_escape(
         raise ShapeError(f"chosen, counts must be (B, 3), (B,), (B, H) for ranges {r.shape}")
     if stopped.shape != r.shape[:1] or stopped.dtype != np.bool_:
         raise ShapeError(f"stopped must be bool with shape {r.shape[:1]}, found {stopped.shape}")
+    _check_ahead(ahead, r.shape)
+    old = np.asarray(seen)
+    checked = (q_s, stopped, rec)
+    if _use_kernel(r.shape[0]) and _escape_fits(q_s, (quiet, band)):
+        return _escape_compiled(r, q, checked, old, (quiet, band), params, ahead)
+    return _escape_numpy(r, q, checked, old, (quiet, band), params, ahead)
+
+
+def _escape_fits(q_s: FloatArray, counts: tuple[IntArray, IntArray]) -> bool:
+    """Whether the compiled pass takes these validated arguments: a float64 set-point (as
+    :func:`shield_inferred` returns) and integer counts; any other goes to the array form."""
+    return np.asarray(q_s).dtype == np.float64 and all(c.dtype.kind in "iu" for c in counts)
+
+
+def _escape_compiled(
+    r: FloatArray, q: FloatArray, shielded: tuple[FloatArray, BoolArray, IntArray],
+    old: IntArray, counts: tuple[IntArray, IntArray], params: ShieldParams, ahead: BoolArray,
+) -> tuple[FloatArray, BoolArray, IntArray, tuple[IntArray, IntArray]]:  # fmt: skip
+    """:func:`_escape_numpy` by the compiled pass, on validated inputs (the same bits)."""
+    assert params.caps is not None and params.escape_wait is not None
+    b, h = r.shape
+    q_s, stopped, rec = (np.ascontiguousarray(x) for x in shielded)
+    quiet, band = (np.ascontiguousarray(c, dtype=np.intp) for c in counts)
+    out = (
+        np.empty((b, 3)), np.empty(b, dtype=np.bool_), np.empty(rec.shape, dtype=np.intp),
+        np.empty(b, dtype=np.intp), np.empty((b, h), dtype=np.intp),
+    )  # fmt: skip
+    tables = (params.class_breaks, params.class_lengths, np.asarray(params.caps, dtype=float))
+    scalars = np.array([
+        params.range_error, params.give_way_range, params.dist_thr, params.escape_rest,
+        params.escape_gain, params.escape_wait,
+    ], dtype=np.float64)  # fmt: skip
+    _, kernel = _shield_kernel.get_kernels()
+    kernel(
+        np.ascontiguousarray(r), np.ascontiguousarray(q), np.linalg.norm(q, axis=1),
+        (q_s, stopped, np.ascontiguousarray(rec, dtype=np.intp)),
+        np.ascontiguousarray(old, dtype=np.intp), (quiet, band),
+        np.ascontiguousarray(ahead), tables, scalars, out,
+    )  # fmt: skip
+    return out[0], out[1], out[2], (out[3], out[4])
+
+
+def _escape_numpy(
+    r: FloatArray, q: FloatArray, shielded: tuple[FloatArray, BoolArray, IntArray],
+    old: IntArray, counts: tuple[IntArray, IntArray], params: ShieldParams, ahead: BoolArray,
+) -> tuple[FloatArray, BoolArray, IntArray, tuple[IntArray, IntArray]]:  # fmt: skip
+    """The array form of :func:`shield_escape` on validated inputs (the reference)."""
+    w, rest, gain = params.escape_wait, params.escape_rest, params.escape_gain
+    assert w is not None and rest is not None and gain is not None and params.caps is not None
+    q_s, stopped, rec = shielded
+    quiet, band = counts
     yields = ~_check_ahead(ahead, r.shape)
-    _, window, _ = _inferred_window(r, np.asarray(seen), params, ahead)
+    _, window, _ = _inferred_window(r, old, params, ahead)
     e, thr = params.range_error, params.give_way_range
     in_band = yields & (r + 2.0 * e < thr)
     run = np.where(in_band, band + 1, 0)
