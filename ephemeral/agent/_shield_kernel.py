@@ -161,7 +161,8 @@ def inferred_py(
 
 def escape_py(
     r: FloatArray, q: FloatArray, norm: FloatArray,
-    shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray, counts: tuple[IntArray, IntArray], ahead: BoolArray,
+    shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray,
+    counts: tuple[IntArray, IntArray], ahead: BoolArray,
     tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray,
     out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray],
 ) -> None:  # fmt: skip
@@ -228,9 +229,7 @@ def escape_py(
         room = room / gain
         length = caps[0] if caps[0] <= room else room
         nb = norm[b]
-        esc = (
-            stopped[b] and quiet[b] >= w and not held_any and ok and length > 0.0 and nb > 0.0
-        )
+        esc = stopped[b] and quiet[b] >= w and not held_any and ok and length > 0.0 and nb > 0.0
         s = _scale(length, nb)
         for i in range(3):
             q_out[b, i] = q[b, i] * s if esc else q_s[b, i]

@@ -1,0 +1,256 @@
+"""The compiled inferred shield (ephemeral.agent._shield_kernel) against the array form.
+
+Both paths get the same validated inputs; every result must be equal to the bit
+(``numpy.array_equal``, NaN where NaN). Readings are drawn on and one ulp either side of the
+rule's thresholds (``class_thresholds``, ``class_breaks``, ``give_way_range`` and their 2e
+shifts) as well as at random, so that every comparison meets its ties.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from analysis.studies.shield_cost import VARIANTS
+from ephemeral.agent import ShieldParams, _shield_kernel, shield, shield_inferred
+from ephemeral.agent.shield import shield_escape
+
+pytest.importorskip("numba")
+
+
+@st.composite
+def _params(draw: st.DrawFn, escape_only: bool = False) -> ShieldParams:
+    """Inferred-rule parameters: 1..5 classes, memory 1..10, give_way and escape on or off
+    (``escape_only``: both on)."""
+    n = draw(st.integers(1, 5))
+    caps = np.cumsum(draw(st.lists(st.floats(0.01, 0.2), min_size=n, max_size=n)))
+    lengths = np.cumsum(draw(st.lists(st.floats(0.01, 0.2), min_size=n, max_size=n)))
+    rest = float(lengths[0]) * draw(st.sampled_from([0.0, 0.3, 1.0]))
+    give_way = escape_only or draw(st.booleans())
+    escape: dict[str, Any] = {}
+    if give_way and (escape_only or draw(st.booleans())):
+        rest_e = draw(st.floats(0.0, 0.25)) * float(lengths[-1])
+        gain = draw(st.floats(0.1, 2.0))
+        gain = min(gain, 0.999 * (float(lengths[-1]) - 2.0 * rest_e) / float(caps[0]))
+        escape = {"escape_wait": draw(st.integers(1, 6)), "escape_rest": rest_e,
+                  "escape_gain": gain}  # fmt: skip
+    return ShieldParams(
+        dist_thr=draw(st.floats(0.1, 0.5)), range_error=draw(st.sampled_from([0.0, 0.02, 0.1])),
+        caps=tuple(float(c) for c in caps), stop_lengths=tuple(float(x) for x in lengths),
+        memory=draw(st.integers(1, 10)), infer=True, rest_length=rest, give_way=give_way,
+        **escape,
+    )  # fmt: skip
+
+
+def _readings(rng: np.random.Generator, params: ShieldParams, b: int, h: int) -> np.ndarray:
+    """(B, H) readings, m: a third at random, the rest at a threshold (or 2e below one) and
+    one ulp either side of it; about 1 in 8 NaN."""
+    e = params.range_error
+    edges = np.concatenate([params.class_thresholds.ravel(), params.class_breaks,
+                            [params.give_way_range]])  # fmt: skip
+    if params.escape_gain is not None and params.caps is not None:  # room an escape fits in
+        base = params.dist_thr + e + np.concatenate([params.class_lengths,
+                                                     [params.escape_rest]])  # fmt: skip
+        base = base + float(params.escape_rest or 0.0)
+        room = params.escape_gain * params.caps[0] * rng.uniform(0.0, 1.2, (4, base.size))
+        edges = np.concatenate([edges, (base + room).ravel()])
+    edges = np.concatenate([edges, edges - 2.0 * e])
+    pick = rng.choice(edges, size=(b, h))
+    pick = np.where(rng.random((b, h)) < 1 / 3, np.nextafter(pick, np.inf), pick)
+    pick = np.where(rng.random((b, h)) < 1 / 3, np.nextafter(pick, -np.inf), pick)
+    r = np.where(rng.random((b, h)) < 1 / 3, rng.uniform(0.0, 3.0, (b, h)), pick)
+    return np.where(rng.random((b, h)) < 1 / 8, np.nan, r)
+
+
+def _setpoints(rng: np.random.Generator, params: ShieldParams, b: int) -> np.ndarray:
+    """(B, 3) set-points, m: random lengths, some zero, some of a cap's length, some tiny."""
+    assert params.caps is not None
+    q = rng.normal(size=(b, 3))
+    unit = q / np.linalg.norm(q, axis=1, keepdims=True)
+    length = rng.uniform(0.0, 1.5 * params.caps[-1], b)
+    length = np.where(rng.random(b) < 0.2, rng.choice(params.caps, b), length)
+    length = np.where(rng.random(b) < 0.1, 0.0, length)
+    length = np.where(rng.random(b) < 0.05, 1e-310, length)
+    q = unit * length[:, None]
+    return np.asarray(np.where(rng.random((b, 3)) < 0.01, np.nan, q))  # a NaN component
+
+
+def _inputs(seed: int, params: ShieldParams, b: int, h: int) -> dict[str, Any]:
+    rng = np.random.default_rng(seed)
+    n = len(params.caps or ())
+    m1 = params.memory - 1
+    # half the agents with an all-zero record (at rest), else random classes (-1: unknown)
+    quiet = rng.random((b, 1)) < 0.5
+    rec = np.where(quiet, 0, rng.integers(0, n + 1, (b, m1)))
+    old = np.where(quiet[:, :, None], 0, rng.integers(-1, n + 1, (b, m1, h)))
+    return {
+        "r": _readings(rng, params, b, h), "q": _setpoints(rng, params, b), "rec": rec,
+        "old": old, "ahead": rng.random((b, h)) < 0.5,
+    }  # fmt: skip
+
+
+def _assert_same(a: tuple[Any, ...], b: tuple[Any, ...]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        if isinstance(x, tuple):
+            _assert_same(x, y)
+            continue
+        assert x.dtype == y.dtype and x.shape == y.shape
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), (x, y)
+
+
+def _escape_args(seed: int, params: ShieldParams, inp: dict[str, Any]) -> tuple[Any, ...]:
+    """shield_escape's arguments after ``shield_inferred`` (array form) on ``inp``."""
+    assert params.escape_wait is not None
+    rng = np.random.default_rng(seed + 1)
+    b, h = inp["r"].shape
+    w = params.escape_wait
+    shielded = shield._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
+                                      inp["ahead"])[:3]  # fmt: skip
+    chosen = _setpoints(rng, params, b)
+    quiet = np.where(rng.random(b) < 0.6, w, rng.integers(0, w + 1, b))
+    band = np.where(rng.random((b, h)) < 0.6, w, rng.integers(0, w + 1, (b, h)))
+    return inp["r"], chosen, shielded, inp["old"], (quiet, band), params, inp["ahead"]
+
+
+@given(
+    params=_params(), seed=st.integers(0, 2**32 - 1), b=st.integers(1, 64),
+    h=st.integers(0, 14),
+)  # fmt: skip
+def test_compiled_inferred_shield_has_the_array_forms_bits(
+    params: ShieldParams, seed: int, b: int, h: int
+) -> None:
+    inp = _inputs(seed, params, b, h)
+    got = shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params, inp["ahead"])
+    ref = shield._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
+                                 inp["ahead"])  # fmt: skip
+    _assert_same(got, ref)
+
+
+@given(
+    params=_params(escape_only=True), seed=st.integers(0, 2**32 - 1), b=st.integers(1, 64),
+    h=st.integers(0, 14),
+)  # fmt: skip
+def test_compiled_escape_has_the_array_forms_bits(
+    params: ShieldParams, seed: int, b: int, h: int
+) -> None:
+    args = _escape_args(seed, params, _inputs(seed, params, b, h))
+    with np.errstate(invalid="ignore"):  # the array form scales rows it then drops
+        ref = shield._escape_numpy(*args)
+    _assert_same(shield_escape(*args), ref)
+
+
+def test_the_compared_inputs_reach_every_branch() -> None:
+    """The inputs of the bit-identity tests go, stop, cap and escape (else they prove little)."""
+    params = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.12, 0.2),
+                          stop_lengths=(0.12, 0.17, 0.23), memory=4, infer=True,
+                          rest_length=0.09, give_way=True, escape_wait=3, escape_rest=0.028,
+                          escape_gain=0.887)  # fmt: skip
+    inp = _inputs(7, params, 960, 1)
+    q, stopped, _, _ = shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params,
+                                       inp["ahead"])  # fmt: skip
+    norm_in, norm_out = np.linalg.norm(inp["q"], axis=1), np.linalg.norm(q, axis=1)
+    assert stopped.sum() > 20 and (~stopped).sum() > 20
+    assert np.sum(~stopped & (norm_out < norm_in)) > 20  # capped
+    args = _escape_args(7, params, inp)
+    q_esc, after, _, _ = shield_escape(*args)
+    escaped = args[2][1] & ~after
+    assert np.sum(escaped) > 20
+    short = np.linalg.norm(q_esc, axis=1) < np.minimum(np.linalg.norm(args[1], axis=1), 0.05)
+    assert np.sum(escaped & short) > 20  # the margin, not the cap, sets the escape's length
+
+
+def test_pure_python_kernels_are_the_compiled_ones() -> None:
+    """The Python sources of the kernels give the compiled kernels' results (the source is
+    what a reader checks against the array form)."""
+    params = ShieldParams(dist_thr=0.3, range_error=0.02, caps=(0.05, 0.2),
+                          stop_lengths=(0.1, 0.3), memory=3, infer=True, rest_length=0.05,
+                          give_way=True, escape_wait=2, escape_rest=0.02,
+                          escape_gain=1.0)  # fmt: skip
+    inp = _inputs(3, params, 40, 5)
+    compiled = shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params, inp["ahead"])
+    b, h = inp["r"].shape
+    out = (np.empty((b, 3)), np.empty(b, dtype=bool), np.empty((b, 2), dtype=np.intp),
+           np.empty((b, 2, h), dtype=np.intp))  # fmt: skip
+    _shield_kernel.inferred_py(
+        inp["r"], inp["q"], np.linalg.norm(inp["q"], axis=1), inp["rec"], inp["old"],
+        inp["ahead"], (params.class_breaks, params.class_thresholds, np.array(params.caps)),
+        np.array([1, 1]), np.array([params.range_error, params.give_way_range]), out,
+    )  # fmt: skip
+    _assert_same(out, compiled)
+
+
+def test_small_batches_take_the_array_form_below_the_kernel_size(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``_KERNEL_FROM`` decides the path: above it the compiled pass runs, below it not."""
+    calls: list[int] = []
+    real = shield._inferred_compiled
+
+    def spy(*args: Any) -> Any:
+        calls.append(args[0].shape[0])
+        return real(*args)
+
+    monkeypatch.setattr(shield, "_inferred_compiled", spy)
+    params = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2),
+                          stop_lengths=(0.1, 0.3), memory=2, infer=True,
+                          rest_length=0.05)  # fmt: skip
+    inp = _inputs(1, params, 4, 3)
+    monkeypatch.setattr(shield, "_KERNEL_FROM", 5)
+    shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params)
+    monkeypatch.setattr(shield, "_KERNEL_FROM", 4)
+    shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params)
+    assert calls == [4]
+
+
+def _flight(monkeypatch: pytest.MonkeyPatch, kernel_from: int) -> Any:
+    monkeypatch.setattr(shield, "_KERNEL_FROM", kernel_from)
+    cfg = apply_overrides(load_scenario("aerial-a"), {
+        "flock.n_drones": 9, "timing.duration": 10.0, "shield.range_error": 0.0,
+        **VARIANTS["inferred42"],
+    })  # fmt: skip
+    return simulate(cfg, seeds=[0, 1])
+
+
+def test_a_flight_with_the_kernel_has_the_array_forms_positions(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """10 s of ``inferred42`` on aerial-a, 9 drones, 2 seeds: the same positions to the bit."""
+    calls: list[int] = []
+    real = shield._escape_compiled
+
+    def spy(*args: Any) -> Any:
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(shield, "_escape_compiled", spy)
+    compiled = _flight(monkeypatch, 1)
+    assert calls  # the compiled escape ran
+    n_calls = len(calls)
+    reference = _flight(monkeypatch, 2**62)
+    assert len(calls) == n_calls  # ... and not in the reference flight
+    assert np.array_equal(compiled.positions, reference.positions)
+    assert np.array_equal(compiled.setpoints, reference.setpoints)
+    moves = np.linalg.norm(compiled.setpoints, axis=-1)
+    assert np.any(moves == 0.0) and np.any(moves > 0.0)  # the shield stopped and let go
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_own_class_stays_within_k_where_give_way_would_afford_more(compiled: bool) -> None:
+    """d = 0.3, e = 0, L_0..L_2 = (0, 0.2, 0.3) m: a neighbour that gives way, read at 0.65 m
+    (below ``give_way_range`` 0.7 m), is charged L_0 = 0 and affords class 2 (0.65 >= 0.3 +
+    0.3), but ``K(0.65)`` = 1 (the breaks are 0.5 and 0.8 m), so the agent goes with class 1's
+    0.05 m cap. The random inputs above rarely meet this case."""
+    p = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2), stop_lengths=(0.2, 0.3),
+                     memory=2, infer=True, rest_length=0.0, give_way=True)  # fmt: skip
+    args = (np.array([[0.65]]), np.array([[0.2, 0.0, 0.0]]), np.zeros((1, 1), int),
+            np.zeros((1, 1, 1), int), p, np.array([[False]]))  # fmt: skip
+    q, stopped, rec, seen = (shield_inferred if compiled else shield._inferred_numpy)(*args)
+    assert q.tolist() == [[0.05, 0.0, 0.0]] and not stopped[0]
+    assert rec.tolist() == [[1]] and seen.tolist() == [[[0]]]
