@@ -595,6 +595,9 @@ def shield_inferred(
     ``give_way`` the one that does not give way moves again once it has read the other in
     that band for ``memory`` ticks, from ``dist_thr + e + L_0 + L_1`` on (with ``e = 0``).
 
+    With numba installed the validated call runs as one compiled pass
+    (:mod:`ephemeral.agent._shield_kernel`) with the same bits as the array form.
+
     Parameters
     ----------
     ranges, setpoint, recent, params
@@ -764,6 +767,9 @@ def shield_escape(
     that escapes at the same tick is charged at least ``L_1`` (its record of class 1), which
     covers its escape since ``g s_1 + R <= L_1`` (checked by :class:`ShieldParams`). Escapes
     of one agent are at least W + 1 ticks apart.
+
+    With numba installed the validated call runs as one compiled pass
+    (:mod:`ephemeral.agent._shield_kernel`) with the same bits as the array form.
 
     Parameters
     ----------
