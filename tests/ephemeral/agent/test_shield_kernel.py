@@ -35,9 +35,9 @@ def _params(draw: st.DrawFn, escape_only: bool = False) -> ShieldParams:
     give_way = escape_only or draw(st.booleans())
     escape: dict[str, Any] = {}
     if give_way and (escape_only or draw(st.booleans())):
-        rest_e = draw(st.floats(0.0, 0.25)) * float(lengths[-1])
+        rest_e = draw(st.floats(0.0, 0.5)) * float(lengths[0])  # g s_1 + R <= L_1
         gain = draw(st.floats(0.1, 2.0))
-        gain = min(gain, 0.999 * (float(lengths[-1]) - 2.0 * rest_e) / float(caps[0]))
+        gain = min(gain, 0.999 * (float(lengths[0]) - rest_e) / float(caps[0]))
         escape = {"escape_wait": draw(st.integers(1, 6)), "escape_rest": rest_e,
                   "escape_gain": gain}  # fmt: skip
     return ShieldParams(
@@ -254,3 +254,26 @@ def test_the_own_class_stays_within_k_where_give_way_would_afford_more(compiled:
     q, stopped, rec, seen = (shield_inferred if compiled else shield._inferred_numpy)(*args)
     assert q.tolist() == [[0.05, 0.0, 0.0]] and not stopped[0]
     assert rec.tolist() == [[1]] and seen.tolist() == [[[0]]]
+
+
+def test_escape_inputs_the_kernel_does_not_take_go_to_the_array_form(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A float32 shielded set-point or float counts are not the compiled pass's: the array
+    form serves the call, with its result."""
+    params = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2),
+                          stop_lengths=(0.1, 0.3), memory=3, infer=True, rest_length=0.05,
+                          give_way=True, escape_wait=2, escape_rest=0.02,
+                          escape_gain=1.0)  # fmt: skip
+    calls: list[int] = []
+    monkeypatch.setattr(shield, "_escape_compiled", lambda *a: calls.append(1))
+    r, chosen, (q_s, stopped, rec), old, counts, _, ahead = _escape_args(
+        5, params, _inputs(5, params, 30, 4)
+    )
+    float_counts = (counts[0].astype(float), counts[1])
+    for shielded, cnt in (((q_s.astype(np.float32), stopped, rec), counts),
+                          ((q_s, stopped, rec), float_counts)):  # fmt: skip
+        args = (r, chosen, shielded, old, cnt, params, ahead)
+        with np.errstate(invalid="ignore"):
+            _assert_same(shield_escape(*args), shield._escape_numpy(*args))
+    assert calls == []
