@@ -141,7 +141,7 @@ def test_compiled_escape_has_the_array_forms_bits(
     params: ShieldParams, seed: int, b: int, h: int
 ) -> None:
     args = _escape_args(seed, params, _inputs(seed, params, b, h))
-    with np.errstate(invalid="ignore"):  # the array form scales rows it then drops
+    with np.errstate(invalid="ignore", over="ignore"):  # the array form scales rows it drops
         ref = shield._escape_numpy(*args)
     _assert_same(shield_escape(*args), ref)
 
