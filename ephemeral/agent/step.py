@@ -337,22 +337,32 @@ def _shield_inferred(
     quiet, band, probe = state.shield_quiet, state.shield_band, state.shield_probe
     if shield.escape_wait is not None:
         shielded = (setpoint, stopped, recent)
+        # only a stopped agent that has been still for W ticks can escape: the direction is
+        # worked out only on ticks that have one (the result is the same either way)
+        ready = bool(np.any(stopped & (quiet >= shield.escape_wait)))
         near = np.where(~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range), nb,
-                        np.inf).min(axis=1, initial=np.inf)  # fmt: skip
-        way = _escape_direction(
-            shield, nb, ahead, None if slopes is None else slopes[:, :, :h], probe, near
-        )
-        esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
+                        np.inf).min(axis=1, initial=np.inf) if ready else None  # fmt: skip
+        esc = chosen
+        if near is not None:
+            way = _escape_direction(
+                shield, nb, ahead, None if slopes is None else slopes[:, :, :h], probe, near
+            )
+            esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
         setpoint, after, recent, (quiet, band_nb) = shield_escape(
             nb, esc, shielded, old, (quiet, band[:, :h]), shield, ahead
         )
         went = stopped & ~after
-        size = np.linalg.norm(setpoint, axis=1, keepdims=True)
-        unit = setpoint / np.where(size > 0.0, size, 1.0)
-        probe = np.where(went[:, None], np.concatenate([unit, near[:, None]], axis=1), probe)
+        if near is not None and went.any():
+            size = np.linalg.norm(setpoint, axis=1, keepdims=True)
+            unit = setpoint / np.where(size > 0.0, size, 1.0)
+            probe = np.where(went[:, None], np.concatenate([unit, near[:, None]], axis=1), probe)
         stopped = after
-        band = np.concatenate([band_nb, band[:, h:]], axis=1)
-    seen = np.concatenate([seen_nb, state.shield_seen[:, :, h:]], axis=2)
+        band = band_nb if h == band.shape[1] else np.concatenate([band_nb, band[:, h:]], axis=1)
+    seen = (
+        seen_nb
+        if h == state.shield_seen.shape[2]
+        else np.concatenate([seen_nb, state.shield_seen[:, :, h:]], axis=2)
+    )
     return setpoint, stopped, recent, seen, (quiet, band), probe
 
 
