@@ -311,7 +311,8 @@ def _claims_vs_measured(rep: Any) -> list[str]:
         "exact predictions only. With the range-only shield (off by default): proven under its "
         "assumptions A1-A4, 0 of 200 runs of `falsify --space exact` below dist_thr; its "
         "inferred-class variant (`formal_notes.md` 5.2) 0 of 200 in the wide search too, at a "
-        "moving-target cost of 0.017 of radius_ok | - | - |",
+        "moving-target cost of 0.017 of radius_ok with exact ranges (0.27-0.60 with 0.1 m "
+        "noise) | - | - |",
     ]
     return lines
 

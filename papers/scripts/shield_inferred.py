@@ -9,7 +9,9 @@ with 9 and 15 drones (60 s) on seeds 0-9, noiseless ranges (``shield.range_error
 AERIAL-A with white range noise of 0.1 m (9 drones, 60 s, seeds 0-9) with
 ``shield.range_error`` 0.3 m (3 sigma: not a bound). Writes one JSON file per scene and seed
 set into OUT_DIR (per-seed rows, the summary, paired differences against ``off`` and
-``graded12``), each with the command that produced it; files already there are kept.
+``graded12``), each with the command that produced it; files already there are kept. Last,
+the moving target with 0.1 m white range noise (``moving-target-white``, seeds 80-99) for
+``off``, ``graded12`` and ``inferred42`` with ``shield.range_error`` 0.3 and 0.1 m.
 
 Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/shield_inferred.py OUT_DIR``.
 """
@@ -30,6 +32,12 @@ RUNS: tuple[TrialRun, ...] = (
     ("aerial15_seeds0-9", "aerial-a", 15, 60.0, range(10)),
 )
 NOISY: tuple[TrialRun, ...] = (("white9_seeds0-9", "aerial-a-white", 9, 60.0, range(10)),)
+#: The moving target with 0.1 m white range noise, seeds 80-99, ``off``, ``graded12`` and
+#: ``inferred42`` only, with the shield's ``range_error`` 0.3 m (3 sigma) and 0.1 m (1 sigma).
+NOISY_MOVING: tuple[tuple[float, TrialRun], ...] = tuple(
+    (err, (f"movingwhite_e{err}_seeds80-99", "moving-target-white", 9, None, range(80, 100)))
+    for err in (0.3, 0.1)
+)
 
 
 def main() -> None:
@@ -38,6 +46,9 @@ def main() -> None:
     command = f"NUMBA_NUM_THREADS=1 python papers/scripts/shield_inferred.py {sys.argv[1]}"
     write_trial(out, "shield_inferred", variants, RUNS, command)
     write_trial(out, "shield_inferred", variants, NOISY, command, range_error=0.3)
+    few = {k: VARIANTS[k] for k in ("off", "graded12", "inferred42")}
+    for err, run in NOISY_MOVING:
+        write_trial(out, "shield_inferred", few, (run,), command, range_error=err)
 
 
 if __name__ == "__main__":
