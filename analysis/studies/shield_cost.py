@@ -202,19 +202,8 @@ def longest_stop_path(run: FlockRun, r: int) -> float:
     """Longest path (m) a drone of run ``r`` flew from a tick with a non-zero set-point until
     its next such tick (or the end), over the logged samples after the switch (one per tick).
     """
-    after = run.times >= 0.0
-    pos = run.positions[r][after]  # (T, N, 3)
-    moving = np.any(run.setpoints[r][after] != 0.0, axis=-1)  # (T, N)
-    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # (T-1, N): sample t -> t+1
-    worst = 0.0
-    for i in range(pos.shape[1]):
-        go = np.flatnonzero(moving[:-1, i])
-        if go.size == 0:
-            continue
-        cum = np.concatenate([[0.0], np.cumsum(step[:, i])])
-        ends = np.append(go[1:], step.shape[0])
-        worst = max(worst, float(np.max(cum[ends] - cum[go])))
-    return worst
+    norm, cum = _after_paths(run, r)
+    return float(_to_next_move(norm, cum)[:-1][norm[:-1] > 0.0].max(initial=0.0))
 
 
 def stop_paths_by_class(
@@ -232,22 +221,15 @@ def stop_paths_by_class(
     (n,) float
         Entry c - 1 for own class c; 0 where no tick had that class.
     """
-    after = run.times >= 0.0
-    pos = run.positions[r][after]  # (T, N, 3)
-    norm = np.linalg.norm(run.setpoints[r][after], axis=-1)  # (T, N)
+    norm, cum = _after_paths(run, r)
     s = np.asarray(caps, dtype=np.float64)
     cls = np.where(norm > 0.0, np.searchsorted(s * (1.0 + 1e-9), norm, side="left") + 1, 0)
     pad = np.concatenate([np.zeros((memory - 1, cls.shape[1]), np.intp), cls])
     own = np.max(np.lib.stride_tricks.sliding_window_view(pad, memory, axis=0), axis=-1)
-    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)  # (T-1, N)
+    go = norm[:-1] > 0.0
     worst = np.zeros(s.size)
-    for i in range(pos.shape[1]):
-        go = np.flatnonzero(norm[:-1, i] > 0.0)
-        if go.size == 0:
-            continue
-        cum = np.concatenate([[0.0], np.cumsum(step[:, i])])
-        path = cum[np.append(go[1:], step.shape[0])] - cum[go]
-        np.maximum.at(worst, np.minimum(own[go, i], s.size) - 1, path)
+    path = _to_next_move(norm, cum)[:-1]
+    np.maximum.at(worst, np.minimum(own[:-1][go], s.size) - 1, path[go])
     return worst
 
 

@@ -60,8 +60,22 @@ def _scale_py(length: float, norm: float) -> float:
     return 1.0 if 1.0 <= s else s
 
 
+def _window_class_py(old: IntArray, b: int, h: int, n: int, now: int) -> int:
+    """The highest class of ``now`` and agent b's record of neighbour h (``old[b, :, h]``;
+    -1, an unknown neighbour, counts as n)."""
+    top = now
+    for j in range(old.shape[1]):
+        c = old[b, j, h]
+        if c < 0:
+            c = n
+        if c > top:
+            top = c
+    return top
+
+
 _class_count: Any = _class_count_py  # the compiled forms once compiled (see get_kernels)
 _scale: Any = _scale_py
+_window_class: Any = _window_class_py
 
 
 def inferred_py(
@@ -109,14 +123,7 @@ def inferred_py(
                     held_any = True
                     if escape and now < 1:
                         now = 1
-            top = 0
-            for j in range(m1):
-                c = old[b, j, h]
-                if c < 0:
-                    c = n
-                if c > top:
-                    top = c
-            window = now if now >= top else top
+            window = _window_class(old, b, h, n, now)
             cnt = 0
             for c in range(n):
                 if x >= need[window, c]:
@@ -190,7 +197,6 @@ def escape_py(
     w = int(scalars[5])
     two_e = 2.0 * e
     b_n, h_n = r.shape
-    m_old = old.shape[1]
     m1 = rec.shape[1]
     for b in range(b_n):
         room = math.inf
@@ -210,14 +216,7 @@ def escape_py(
                 held_any = True
                 if now < 1:
                     now = 1
-            top = 0
-            for j in range(m_old):
-                c = old[b, j, h]
-                if c < 0:
-                    c = n
-                if c > top:
-                    top = c
-            window = now if now >= top else top
+            window = _window_class(old, b, h, n, now)
             hat = rest if run >= w else lengths[window]
             margin = x - e - dist_thr - hat - rest
             if math.isnan(margin):
@@ -254,12 +253,13 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
     ImportError
         If numba is not installed.
     """
-    global _KERNELS, _class_count, _scale
+    global _KERNELS, _class_count, _scale, _window_class
     if _KERNELS is None:
         import numba
 
         _class_count = numba.njit(cache=True)(_class_count_py)
         _scale = numba.njit(cache=True)(_scale_py)
+        _window_class = numba.njit(cache=True)(_window_class_py)
         _KERNELS = (numba.njit(cache=True)(inferred_py), numba.njit(cache=True)(escape_py))
     kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS
     return kernels

@@ -340,12 +340,13 @@ def _shield_inferred(
         # only a stopped agent that has been still for W ticks can escape: the direction is
         # worked out only on ticks that have one (the result is the same either way)
         ready = bool(np.any(stopped & (quiet >= shield.escape_wait)))
-        near = np.where(~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range), nb,
-                        np.inf).min(axis=1, initial=np.inf) if ready else None  # fmt: skip
+        # the neighbours that give way in the band (shield_escape's test)
+        band_now = ~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range)
+        near = np.where(band_now, nb, np.inf).min(axis=1, initial=np.inf) if ready else None
         esc = chosen
         if near is not None:
             way = _escape_direction(
-                shield, nb, ahead, None if slopes is None else slopes[:, :, :h], probe, near
+                band_now, None if slopes is None else slopes[:, :, :h], probe, near
             )
             esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
         setpoint, after, recent, (quiet, band_nb) = shield_escape(
@@ -367,34 +368,30 @@ def _shield_inferred(
 
 
 def _escape_direction(
-    shield: ShieldParams, nb: FloatArray, ahead: BoolArray, slopes: FloatArray | None,
-    probe: FloatArray, near: FloatArray,
-) -> FloatArray:  # fmt: skip
+    band: BoolArray, slopes: FloatArray | None, probe: FloatArray, near: FloatArray
+) -> FloatArray:
     """(B, 3) unit direction of the next escape move, odometry frame; NaN rows: the chosen
     set-point's. Liveness only (the escape is safe in any direction): the neighbours that
-    give way in the band hold still, so the change of the smallest such range since the last
-    escape is this agent's doing. If it grew, the last direction again; if it shrank, the
-    opposite one; without a last escape (or no change), the direction in which the M/P
-    slopes say those ranges grow (:func:`_away`), else the chosen set-point's."""
+    give way in the band (``band``, (B, H)) hold still, so the change of the smallest such
+    range since the last escape is this agent's doing. If it grew, the last direction
+    again; if it shrank, the opposite one; without a last escape (or no change), the
+    direction in which the M/P slopes say those ranges grow (:func:`_away`), else the chosen
+    set-point's."""
     last, was = probe[:, :3], probe[:, 3]
     with np.errstate(invalid="ignore"):  # NaN before the first escape
         sign = np.where(near > was, 1.0, np.where(near < was, -1.0, np.nan))
     again = sign[:, None] * last
-    away = _away(shield, nb, ahead, slopes)
+    away = _away(band, slopes)
     return np.asarray(np.where(np.isfinite(again).all(axis=1, keepdims=True), again, away),
                       dtype=np.float64)  # fmt: skip
 
 
-def _away(
-    shield: ShieldParams, nb: FloatArray, ahead: BoolArray, slopes: FloatArray | None
-) -> FloatArray:
-    """(B, 3) unit direction, odometry frame, in which the ranges of the neighbours that give
-    way in the band grow (the sum of their unit range gradients); NaN rows where there is no
+def _away(band: BoolArray, slopes: FloatArray | None) -> FloatArray:
+    """(B, 3) unit direction, odometry frame, in which the ranges of the neighbours of
+    ``band`` (B, H) grow (the sum of their unit range gradients); NaN rows where there is no
     such neighbour or no basis. Liveness only: the escape is safe in any direction."""
-    b = nb.shape[0]
     if slopes is None:
-        return np.full((b, 3), np.nan)
-    band = ~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range)  # (B, H)
+        return np.full((band.shape[0], 3), np.nan)
     norm = np.linalg.norm(slopes, axis=1, keepdims=True)  # (B, 1, H)
     unit = slopes / np.where(norm > 0.0, norm, np.nan)
     total = np.sum(np.where(band[:, None, :], unit, 0.0), axis=2)  # NaN if any basis is NaN

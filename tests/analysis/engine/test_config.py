@@ -154,19 +154,28 @@ def test_shield_section_rejects_bad_bounds() -> None:
         apply_overrides(SimConfig(), {"shield.speed_limit": 0.0})
 
 
-def test_shield_section_carries_reset_on_stop() -> None:
-    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.reset_on_stop": True})
+@pytest.mark.parametrize("option", ["reset_on_stop", "brake_on_stop"])
+def test_shield_section_carries_its_stop_options(option: str) -> None:
+    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, f"shield.{option}": True})
     shield = cfg.agent_policy().shield
-    assert shield is not None and shield.reset_on_stop
-    assert SimConfig().shield.reset_on_stop is False
-    with pytest.raises(ConfigError, match="reset_on_stop"):
-        apply_overrides(SimConfig(), {"shield.reset_on_stop": "yes"})
+    assert shield is not None and getattr(shield, option) is True
+    assert getattr(SimConfig().shield, option) is False
+    with pytest.raises(ConfigError, match=option):
+        apply_overrides(SimConfig(), {f"shield.{option}": "yes"})
 
 
-def test_shield_section_carries_brake_on_stop() -> None:
-    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.brake_on_stop": True})
-    shield = cfg.agent_policy().shield
-    assert shield is not None and shield.brake_on_stop
-    assert SimConfig().shield.brake_on_stop is False
-    with pytest.raises(ConfigError, match="brake_on_stop"):
-        apply_overrides(SimConfig(), {"shield.brake_on_stop": "yes"})
+def test_shield_section_carries_the_inferred_rule() -> None:
+    """The inferred rule's keys reach ShieldParams; they are off by default, and one that
+    the rule rejects (an escape without give-way) is a ConfigError naming the section."""
+    over = {"shield.enabled": True, "shield.caps": [0.05, 0.2], "shield.stop_lengths": [0.1, 0.3],
+            "shield.memory": 3, "shield.infer": True, "shield.rest_length": 0.05,
+            "shield.give_way": True, "shield.escape_wait": 4, "shield.escape_rest": 0.01,
+            "shield.escape_gain": 1.0}  # fmt: skip
+    shield = apply_overrides(SimConfig(), over).agent_policy().shield
+    assert shield is not None and shield.infer and shield.give_way
+    assert (shield.rest_length, shield.escape_wait, shield.escape_rest, shield.escape_gain) == (
+        0.05, 4, 0.01, 1.0)
+    default = SimConfig().shield
+    assert not default.infer and not default.give_way and default.escape_wait is None
+    with pytest.raises(ConfigError, match=r"shield: .*give_way"):
+        apply_overrides(SimConfig(), {**over, "shield.give_way": False})
