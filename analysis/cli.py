@@ -259,7 +259,11 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
     from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
+    from analysis.studies.shield_cost import VARIANTS
 
+    if args.shield is not None and args.shield not in VARIANTS:
+        raise CliError(f"--shield must be one of {', '.join(VARIANTS)}, got {args.shield!r}")
+    shield = {} if args.shield is None else VARIANTS[args.shield]
     out = _out_dir(args.out)
     if not args.duration > 0:
         raise CliError(f"--duration must be > 0 s, got {args.duration}")
@@ -276,7 +280,7 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         duration=args.duration,
         seed=args.seed,
         space={"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
-        overrides=dict(parse_override(s) for s in args.set),
+        overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
     )
     print(dumps_json(result))
@@ -381,6 +385,10 @@ def _add_falsify_parser(sub: Any) -> None:
                    "dropouts); exact (wide without range errors)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key before the search (repeatable)")
+    p.add_argument("--shield", default=None, metavar="VARIANT",
+                   help="fly a shield variant of analysis/studies/shield_cost.py (off, capped, "
+                   "graded12, inferred42, ...: every shield key) instead of the scenario's "
+                   "shield; --set goes on top")
     p.add_argument("--out", required=True, help="output directory")
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

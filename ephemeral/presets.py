@@ -15,7 +15,7 @@ ranges; a drone that covers a quarter of its set-point per tick):
 >>> import numpy as np
 >>> from ephemeral import AgentObservation, agent_step, init_agent_state, presets
 >>> others = np.array([[1.5, 0.0, 0.0], [0.0, 1.5, 0.0], [3.0, 3.0, 4.0]])  # m; last: target
->>> policy = presets.closed_loop().policy(n_neighbours=2)
+>>> policy = presets.closed_loop().policy(n_neighbours=2, shield=False)  # beacons: no flock
 >>> state, p, du = init_agent_state(1, 3), np.zeros(3), np.zeros((1, 3))
 >>> rng = np.random.default_rng(0)
 >>> for tick in range(600):                                   # 17 Hz ticks
@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Final
 
 from ephemeral.agent.policy import AgentPolicy
+from ephemeral.agent.shield import ShieldParams
 from ephemeral.agent.sign import EXPLORE_SIGNS
 from ephemeral.decision.candidates import ChannelLayout
 from ephemeral.decision.costs import CostModel, CostWeights
@@ -44,6 +45,7 @@ __all__ = [
     "AUTHORS_AGE_CALLBACKS",
     "AUTHORS_CALLBACK_HZ",
     "AUTHORS_WINDOW_CALLBACKS",
+    "CLOSED_LOOP_SHIELD",
     "PRESETS",
     "Preset",
     "authors",
@@ -95,6 +97,10 @@ class Preset:
     callback_hz : float or None
         The odometry callback rate the preset's ``t_thr`` and ``max_age`` were derived from,
         Hz (:func:`authors_code`); it also steps the pink range noise. None: not in use.
+    shield : ShieldParams or None
+        The range-only safety shield every agent applies to its set-point
+        (:mod:`ephemeral.agent.shield`), with the range error bound for exact ranges (set
+        ``range_error`` for noisy ones); None: no shield.
     """
 
     name: str
@@ -108,6 +114,7 @@ class Preset:
     range_filter: float | None = None
     range_floor: float = 0.0
     callback_hz: float | None = None
+    shield: ShieldParams | None = None
 
     def __post_init__(self) -> None:
         if self.explore_sign not in EXPLORE_SIGNS:
@@ -120,14 +127,21 @@ class Preset:
             raise ValueError(f"velocity_gain must be > 0 1/s, got {self.velocity_gain!r}")
         if self.callback_hz is not None and not self.callback_hz > 0:
             raise ValueError(f"callback_hz must be None or > 0 Hz, got {self.callback_hz!r}")
+        if self.shield is not None and not isinstance(self.shield, ShieldParams):
+            raise TypeError(f"shield must be None or a ShieldParams, got {self.shield!r}")
 
     def policy(
-        self, n_neighbours: int, case: str = "AERIAL-A", n_targets: int = 1
+        self, n_neighbours: int, case: str = "AERIAL-A", n_targets: int = 1, shield: bool = True
     ) -> AgentPolicy:
         """This preset as an agent policy for ``n_neighbours`` neighbour channels.
 
         The other rules (candidate grid, neighbourhood, veto, schedule) keep the defaults
         of :class:`ephemeral.agent.AgentPolicy`; change them with ``dataclasses.replace``.
+        With ``shield`` (default) the preset's shield, if it has one. The shield is a rule
+        of the flock: it is safe only when every drone runs it, and its give-way rule needs
+        a channel for each of the other drones. Agents among static beacons, or with fewer
+        channels than drones, take ``shield=False`` (the shield's agent state also needs
+        ``init_agent_state(..., shield_memory=policy.shield.memory)``).
         """
         return AgentPolicy(
             estimator=self.estimator,
@@ -138,7 +152,33 @@ class Preset:
             sign_step=self.sign_step,
             range_filter=self.range_filter,
             range_floor=self.range_floor,
+            shield=self.shield if shield else None,
         )
+
+
+#: The closed-loop preset's shield: the inferred-class rule with give-way and escape
+#: (``papers/formal_notes.md`` Section 5.2), for the simulated Crazyflie 2.1 at the 17 Hz tick
+#: and exact ranges. Caps 0.05 / 0.12 / 0.2 / 0.3 / 0.42 m (the last is the longest candidate
+#: move), stop lengths 0.12 / 0.17 / 0.23 / 0.30 / 0.38 m, ``L_0`` 0.09 m, a memory of 10 ticks
+#: with the integrator reset on a stop; escapes after 40 still ticks with R = 0.028 m and
+#: g = 0.887: the linear model's bounds rounded up
+#: (:func:`dynamics.control_design.graded_stop_lengths`,
+#: :func:`dynamics.control_design.escape_bounds`; checked on the nonlinear model and in
+#: flight). ``dist_thr`` is 0.28 m (seed Eq. 23 with the simulation's radii).
+CLOSED_LOOP_SHIELD: Final = ShieldParams(
+    dist_thr=0.28,
+    range_error=0.0,
+    caps=(0.05, 0.12, 0.2, 0.3, 0.42),
+    stop_lengths=(0.12, 0.17, 0.23, 0.3, 0.38),
+    memory=10,
+    reset_on_stop=True,
+    infer=True,
+    rest_length=0.09,
+    give_way=True,
+    escape_wait=40,
+    escape_rest=0.028,
+    escape_gain=0.887,
+)
 
 
 def seed_literal() -> Preset:
@@ -241,7 +281,9 @@ def closed_loop() -> Preset:
     least-squares slopes, a 4 s window, a 0.4 m exploration step, rows re-explored after 30 s,
     exploration moves held and turned away from the nearest neighbour once per move
     (``"cost-once"``), the separation ramp inside its offset, ``w_tar = 12000`` and
-    ``w_elev = 3000``. ``papers/tuning.md`` measures each part.
+    ``w_elev = 3000``. ``papers/tuning.md`` measures each part. Every agent runs the
+    range-only shield :data:`CLOSED_LOOP_SHIELD` (``papers/formal_notes.md`` Section 5.2
+    measures its cost).
     """
     return Preset(
         name="closed-loop",
@@ -250,6 +292,7 @@ def closed_loop() -> Preset:
         ),
         cost=CostWeights(w_tar=12000.0, w_elev=3000.0),
         explore_sign="cost-once",
+        shield=CLOSED_LOOP_SHIELD,
     )
 
 

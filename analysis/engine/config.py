@@ -34,6 +34,7 @@ from ephemeral.estimator import EstimatorParams
 from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
 
 __all__ = [
+    "NO_SHIELD",
     "SCENARIO_DIR",
     "AuthorsSection",
     "ConfigError",
@@ -526,26 +527,38 @@ class AuthorsSection:
         return None if self.callback_hz is None else self.age_callbacks / self.callback_hz
 
 
-#: The library's shield defaults, the one place the section's defaults come from.
-_SHIELD: Final = ShieldParams()
+#: The shield's defaults, the one place the section's defaults come from: the closed-loop
+#: preset's shield (:data:`ephemeral.presets.CLOSED_LOOP_SHIELD`).
+_SHIELD: Final = presets.CLOSED_LOOP_SHIELD
+#: The config's range error bound per metre of ``range.sigma`` when ``shield.range_error`` is
+#: not set: 3 sigma (no bound for Gaussian noise; outliers and biases are not in it).
+SIGMAS_PER_BOUND: Final = 3.0
+#: The override of the studies that measure the estimator and the decision rule alone: the
+#: shield off, so that a flock's figures are the rule's (the predictors, the mitigations, the
+#: closed-loop curves, the GPS-free cases and the cost per stage). The shield's own cost is
+#: measured against it (:mod:`analysis.studies.shield_cost`).
+NO_SHIELD: Final[Mapping[str, Any]] = {"shield.enabled": False}
 
 
 @dataclass(frozen=True)
 class ShieldSection:
-    """The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension).
+    """The range-only safety shield (:mod:`ephemeral.agent.shield`).
 
-    Its separation is the metrics' dist_thr (``2 r_drone + r_safety``) and its tick the
-    loop's (``timing.substeps / timing.physics_hz``); the other bounds are set here. The
-    defaults are those of :class:`ephemeral.agent.ShieldParams` (the capped shield of
-    ``papers/formal_notes.md`` Section 5; ``range_error`` 3 sigma of the default 0.1 m noise,
-    which is no bound: set 0 for noiseless ranges).
+    On by default with the closed-loop preset's shield
+    (:data:`ephemeral.presets.CLOSED_LOOP_SHIELD`: the inferred-class rule with give-way and
+    escape, ``papers/formal_notes.md`` Section 5.2). Its separation is the metrics' dist_thr
+    (``2 r_drone + r_safety``) and its tick the loop's (``timing.substeps /
+    timing.physics_hz``); the other bounds are set here.
 
     Attributes
     ----------
     enabled : bool
-        Apply the shield to every agent's set-point.
-    range_error : float
-        Assumed bound on a range reading's error, m, >= 0.
+        Apply the shield to every agent's set-point (default True). The give-way rule needs
+        a channel per drone: with ``flock.channels`` set, turn the shield or ``give_way`` off.
+    range_error : float or None
+        Assumed bound on a range reading's error, m, >= 0. None (default): ``3 range.sigma``
+        (0 for exact ranges; for Gaussian noise 3 sigma is no bound, and outliers and biases
+        are not in it: set it for them).
     speed_limit : float
         Assumed bound on a drone's speed, m/s, > 0.
     braking_distance : float
@@ -583,8 +596,8 @@ class ShieldSection:
         ticks (ticks, m, m per m; :func:`ephemeral.agent.shield.shield_escape`).
     """
 
-    enabled: bool = False
-    range_error: float = _SHIELD.range_error
+    enabled: bool = True
+    range_error: float | None = None
     speed_limit: float = _SHIELD.speed_limit
     braking_distance: float = _SHIELD.braking_distance
     delay: float = _SHIELD.delay
@@ -603,14 +616,17 @@ class ShieldSection:
 
     def __post_init__(self) -> None:
         try:
-            self.params(dist_thr=1.0, tick=1.0)
+            self.params(dist_thr=1.0, tick=1.0, sigma=0.0)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"shield: {exc}") from None
 
-    def params(self, dist_thr: float, tick: float) -> ShieldParams:
-        """The shield's parameters for separation ``dist_thr`` (m) and tick ``tick`` (s)."""
+    def params(self, dist_thr: float, tick: float, sigma: float) -> ShieldParams:
+        """The shield's parameters for separation ``dist_thr`` (m), tick ``tick`` (s) and the
+        range noise ``sigma`` (m; used when ``range_error`` is None)."""
         names = [f.name for f in dataclasses.fields(self) if f.name != "enabled"]
         bounds = {name: getattr(self, name) for name in names}
+        if bounds["range_error"] is None:
+            bounds["range_error"] = SIGMAS_PER_BOUND * sigma
         return ShieldParams(dist_thr=dist_thr, tick=tick, **bounds)
 
 
@@ -625,8 +641,9 @@ def _closed_loop_cost() -> CostWeights:
 def preset_overrides(name: str) -> dict[str, Any]:
     """The ``section.key`` overrides that put a config on the preset ``name``.
 
-    Every field of the preset's estimator and cost records, its exploration sign and its
-    set-point action (:mod:`ephemeral.presets`).
+    Every field of the preset's estimator and cost records, its exploration sign, its
+    set-point action and its shield (``shield.enabled``, and the shield's rules when it has
+    one; the error bound stays the range section's) (:mod:`ephemeral.presets`).
 
     Raises
     ------
@@ -652,6 +669,12 @@ def preset_overrides(name: str) -> dict[str, Any]:
     out["search.range_filter"] = preset.range_filter
     out["search.range_floor"] = preset.range_floor
     out["authors.callback_hz"] = preset.callback_hz
+    out["shield.enabled"] = preset.shield is not None
+    if preset.shield is not None:
+        # separation and tick come from the simulation, the error bound from the range section
+        skip = ("dist_thr", "tick", "range_error")
+        names = [f.name for f in dataclasses.fields(preset.shield) if f.name not in skip]
+        out.update({f"shield.{name}": getattr(preset.shield, name) for name in names})
     return out
 
 
@@ -707,6 +730,11 @@ class SimConfig:
                 "flock.channels needs search.predictor = 'estimator' (the external predictors "
                 f"keep one channel per drone), got {self.search.predictor!r}"
             )
+        if self.flock.channels is not None and self.shield.enabled and self.shield.give_way:
+            raise ConfigError(
+                "the shield's give_way needs a channel for each other drone, but flock.channels "
+                f"is {self.flock.channels}: set shield.enabled = false or shield.give_way = false"
+            )
         if self.authors.callback_hz is not None and self.range.pink_step_hz is not None:
             raise ConfigError(
                 "range.pink_step_hz must be unset when authors.callback_hz is set "
@@ -745,7 +773,8 @@ class SimConfig:
         shield = None
         if self.shield.enabled:
             dist_thr = 2.0 * self.vehicle.r_drone + self.metrics.r_safety
-            shield = self.shield.params(dist_thr, self.timing.substeps / self.timing.physics_hz)
+            tick = self.timing.substeps / self.timing.physics_hz
+            shield = self.shield.params(dist_thr, tick, self.range.sigma)
         return AgentPolicy(
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.engine.config import ConfigError, apply_overrides, load_scenario
+from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
@@ -154,6 +154,8 @@ FULL = ClosedLoopGrid(
 
 def closed_loop_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     """One closed-loop run of scenario ``aerial-a`` with ``overrides``: the sweep's point.
+    The shield is off unless ``overrides`` turn it on (``NO_SHIELD``: the curves are the
+    predictors').
 
     Parameters
     ----------
@@ -178,7 +180,7 @@ def closed_loop_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     >>> closed_loop_point({"timing.duration": 2.0}, 0)["n_drones"]  # doctest: +SKIP
     5
     """
-    cfg = apply_overrides(load_scenario(SCENARIO), overrides)
+    cfg = apply_overrides(load_scenario(SCENARIO), {**NO_SHIELD, **overrides})
     run = simulate(cfg, seeds=[seed])
     window = cfg.metrics.settle_window
     out = run_summary(run, 0, settle_window=window)

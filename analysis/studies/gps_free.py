@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.engine.claims import F_GRID, case_summary, run_rows
-from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
 
@@ -68,8 +68,10 @@ class GpsFreeCase:
             raise ValueError(f"n_drones must be >= 2, got {self.n_drones}")
 
     def config(self, duration: float) -> SimConfig:
-        """The case's config for a run of ``duration`` seconds after the switch."""
-        over: dict[str, Any] = {"flock.n_drones": self.n_drones, "timing.duration": duration}
+        """The case's config for a run of ``duration`` seconds after the switch, without the
+        shield (``NO_SHIELD``: the figures are the odometry's and the rule's)."""
+        over: dict[str, Any] = {**NO_SHIELD, "flock.n_drones": self.n_drones,
+                                "timing.duration": duration}  # fmt: skip
         over.update(dict(self.overrides))
         return apply_overrides(load_scenario(self.scenario), over)
 

@@ -38,7 +38,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.io import output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
@@ -180,7 +180,7 @@ def diagnose(overrides: dict[str, Any], truth_start: bool, seeds: Sequence[int]
     first third of the run, and the closed-loop medians over seeds."""
     from analysis.engine import predictors as registry
 
-    cfg = apply_overrides(load_scenario("aerial-a"), {**BASE, **overrides})
+    cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **BASE, **overrides})
     name = cfg.search.predictor
     factory = registry.PREDICTORS[name]
     made: list[Probe] = []

@@ -17,9 +17,10 @@
    ``explore_fraction`` and the contact count; ``closed_loop_predictors.csv``,
    ``tuning.csv``, ``predictors.png`` (the oracle as the reference line) and ``study.md``.
 
-Seeds of one point are simulated in one batch; with the loop's per-run streams each run is the
-same as if simulated alone. Every point is a resumable :func:`analysis.engine.sweep.run_sweep`
-record under ``DIR/sweep``.
+Every flock flies without the shield (:data:`analysis.engine.config.NO_SHIELD`), so that its figures
+are the predictor's. Seeds of one point are simulated in one batch; with the loop's per-run streams
+each run is the same as if simulated alone. Every point is a resumable
+:func:`analysis.engine.sweep.run_sweep` record under ``DIR/sweep``.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, dumps_json, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import provenance, run_summary
@@ -244,7 +245,7 @@ def study_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     """
     over = dict(overrides)
     n_seeds = int(over.pop("n_seeds"))
-    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **over})
     with _recording(cfg.search.predictor) as made:
         run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
     ready = _ready_per_run(made[0].ready_log, run.n_runs) if made else [None] * run.n_runs
@@ -302,7 +303,7 @@ def _tune(plan: StudyPlan, out: OutputDir, sweep: Path, progress: bool
     """Stage 1: the best candidate of each predictor on the tuning seeds."""
     best: dict[str, dict[str, Any]] = {}
     rows: list[dict[str, Any]] = []
-    base = load_scenario("aerial-a")
+    base = apply_overrides(load_scenario("aerial-a"), NO_SHIELD)
     for name in plan.predictors:
         key, values = TUNING[name]
         sec, fld = key.split(".")
@@ -587,7 +588,7 @@ def ready_fraction(
     >>> ready_fraction({"search.predictor": "oracle", "timing.duration": 2.0}, [1])
     1.0
     """
-    cfg = apply_overrides(load_scenario("aerial-a"), overrides)
+    cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **overrides})
     with _recording(cfg.search.predictor) as made:
         simulate(cfg, seeds=list(seeds))
     log = np.asarray(made[0].ready_log, dtype=float)

@@ -21,7 +21,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
 from analysis.engine.logger import FlockLogger
 from analysis.engine.loop import initial_state, loop_context, simulate
@@ -44,9 +44,10 @@ STAGES = ("sense", "odometry", "decide", "act", "physics", "log", "finish")
 
 
 def flock_config(n: int, *, local: bool, duration: float) -> SimConfig:
-    """The flock of ``n`` drones timed at that size (``local``: the ``large-1000`` recipe)."""
+    """The flock of ``n`` drones timed at that size (``local``: the ``large-1000`` recipe),
+    without the shield (``NO_SHIELD``)."""
     base = load_scenario("large-1000") if local else load_scenario("aerial-a")
-    over: dict[str, Any] = {"flock.n_drones": n, "timing.duration": duration,
+    over: dict[str, Any] = {**NO_SHIELD, "flock.n_drones": n, "timing.duration": duration,
                             "timing.hover_time": 1.0}  # fmt: skip
     if local:
         over["flock.channels"] = min(10, n - 1)

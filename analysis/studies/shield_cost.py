@@ -14,6 +14,7 @@ Run ``python -m analysis.studies.shield_cost`` (10 seeds 0-9, the scenes of :dat
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -28,11 +29,13 @@ from scipy import stats
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
+from ephemeral.agent import ShieldParams
 
 __all__ = [
     "BRAKE",
     "GRADED_RESET",
     "INFERRED",
+    "LIBRARY_BASE",
     "SCENES",
     "TRIAL_RUNS",
     "VARIANTS",
@@ -135,7 +138,7 @@ def _inferred_overrides(spec: InferredSpec) -> dict[str, Any]:
 #: per axis) is only checked in flight. ``cap20`` .. ``cap30`` apply the capped variant's
 #: derivation to ``max_step`` 0.2, 0.25 and 0.3 m: 0.53, 0.66, 0.78 m/s, rounded up to 0.6,
 #: 0.7, 0.8 m/s; braking 0.259, 0.302, 0.345 m, rounded up to 0.26, 0.31, 0.35 m.
-VARIANTS: Final[dict[str, dict[str, Any]]] = {
+_OWN: Final[dict[str, dict[str, Any]]] = {
     "off": {},
     "fast": {"shield.enabled": True, "shield.speed_limit": 1.0, "shield.braking_distance": 0.5},
     "capped": {
@@ -187,6 +190,20 @@ VARIANTS: Final[dict[str, dict[str, Any]]] = {
         for name, step, speed, braking in BRAKE
     },
     **{spec[0]: _inferred_overrides(spec) for spec in INFERRED},
+}
+#: Every ``shield.*`` key but the error bound at the library's :class:`ShieldParams`
+#: defaults (the binary rule), shield off: each variant starts from it, so that a variant
+#: does not depend on the config's defaults (the closed-loop preset's shield).
+LIBRARY_BASE: Final[dict[str, Any]] = {
+    "shield.enabled": False,
+    **{
+        f"shield.{f.name}": getattr(ShieldParams(), f.name)
+        for f in dataclasses.fields(ShieldParams)
+        if f.name not in ("dist_thr", "tick", "range_error")
+    },
+}
+VARIANTS: Final[dict[str, dict[str, Any]]] = {
+    name: {**LIBRARY_BASE, **own} for name, own in _OWN.items()
 }
 
 _FIELDS: Final = (

@@ -20,14 +20,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from analysis.studies.shield_cost import TRIAL_RUNS, VARIANTS, TrialRun, write_trial
+from analysis.studies.shield_cost import LIBRARY_BASE, TRIAL_RUNS, VARIANTS, TrialRun, write_trial
 
 NAMES = ("off", "graded12", "graded12r", "graded16r")
 
 
 def _cap_only(cap: float) -> dict[str, object]:
-    return {"shield.enabled": True, "shield.caps": (cap,), "shield.stop_lengths": (0.0,),
-            "shield.memory": 1}  # fmt: skip
+    return {**LIBRARY_BASE, "shield.enabled": True, "shield.caps": (cap,),
+            "shield.stop_lengths": (0.0,), "shield.memory": 1}  # fmt: skip
 
 
 def main() -> None:

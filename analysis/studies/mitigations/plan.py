@@ -6,7 +6,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from analysis.engine.config import SimConfig, apply_overrides, config_keys, load_scenario
+from analysis.engine.config import (
+    NO_SHIELD,
+    SimConfig,
+    apply_overrides,
+    config_keys,
+    load_scenario,
+)
 
 __all__ = [
     "NOISES",
@@ -176,8 +182,9 @@ def variant_config(
     Returns
     -------
     cfg : SimConfig
-        ``VARIANT_SCENARIO`` scenario with the variant's, the noise's, the size and the
-        duration overrides.
+        ``VARIANT_SCENARIO`` scenario with the shield off (``NO_SHIELD``: the study
+        measures the estimator's and the decision rule's mitigations alone), the variant's,
+        the noise's, the size and the duration overrides.
     dropped : list of str
         Variant keys missing from this build's config (e.g. ``cost.separation_floor`` before
         the ramp floor exists); they are left out and reported rather than failing the study.
@@ -201,7 +208,7 @@ def variant_config(
     valid = set(config_keys(base))
     wanted = VARIANTS[variant]
     dropped = sorted(k for k in wanted if k not in valid)
-    overrides = {k: v for k, v in wanted.items() if k in valid}
+    overrides = {**NO_SHIELD, **{k: v for k, v in wanted.items() if k in valid}}
     overrides.update(NOISES[noise])
     overrides.update({"flock.n_drones": n_drones, "timing.duration": duration})
     return apply_overrides(base, overrides), dropped

@@ -15,8 +15,11 @@ from analysis.engine.config import (
     config_to_dict,
     load_scenario,
     parse_override,
+    preset_overrides,
     scenario_names,
 )
+from ephemeral import presets
+from ephemeral.agent import ShieldParams
 
 
 def test_every_section_field_is_a_key() -> None:
@@ -138,15 +141,66 @@ def test_timing_substeps() -> None:
     assert abs(t.physics_hz / t.substeps - 17.24) < 0.01
 
 
+#: Every shield key but the error bound at the library's ShieldParams defaults (the binary rule).
+_BINARY = {f"shield.{f.name}": getattr(ShieldParams(), f.name)
+           for f in dataclasses.fields(ShieldParams)
+           if f.name not in ("dist_thr", "tick", "range_error")}  # fmt: skip
+
+
 def test_shield_section_builds_the_policy_shield() -> None:
-    assert SimConfig().agent_policy().shield is None
-    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, "shield.max_step": 0.15,
-                                        "metrics.r_safety": 0.2})  # fmt: skip
-    shield = cfg.agent_policy().shield
+    """On by default with the closed-loop preset's rules; separation and tick from the
+    simulation; the error bound 3 sigma of the range section unless set; off gives None."""
+    shield = SimConfig().agent_policy().shield
+    preset = presets.CLOSED_LOOP_SHIELD
     assert shield is not None
+    for f in dataclasses.fields(ShieldParams):
+        if f.name not in ("dist_thr", "tick", "range_error"):
+            assert getattr(shield, f.name) == getattr(preset, f.name), f.name
+    assert shield.range_error == pytest.approx(3 * SimConfig().range.sigma)
+    exact = apply_overrides(SimConfig(), {"range.sigma": 0.0}).agent_policy().shield
+    assert exact is not None and exact.range_error == 0.0
+    set_e = apply_overrides(SimConfig(), {"range.sigma": 0.0, "shield.range_error": 0.05})
+    assert set_e.agent_policy().shield is not None
+    assert set_e.agent_policy().shield.range_error == 0.05  # type: ignore[union-attr]
+    assert apply_overrides(SimConfig(), {"shield.enabled": False}).agent_policy().shield is None
+    binary = {**_BINARY, "shield.enabled": True, "shield.max_step": 0.12, "metrics.r_safety": 0.2}
+    cfg = apply_overrides(SimConfig(), binary)
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.caps is None
     assert shield.dist_thr == pytest.approx(2 * cfg.vehicle.r_drone + 0.2)
     assert shield.tick == pytest.approx(cfg.timing.substeps / cfg.timing.physics_hz)
-    assert shield.max_step == 0.15
+    assert shield.max_step == 0.12
+
+
+def test_the_closed_loop_shields_separation_is_the_simulations() -> None:
+    """The preset's shield is stated for dist_thr 0.28 m: the simulation's default."""
+    cfg = SimConfig()
+    assert 2 * cfg.vehicle.r_drone + cfg.metrics.r_safety == pytest.approx(
+        presets.CLOSED_LOOP_SHIELD.dist_thr)
+
+
+def test_presets_set_the_shield() -> None:
+    """Only the closed-loop preset has a shield; the others switch it off, and a scenario on
+    them flies without it."""
+    assert preset_overrides("closed-loop")["shield.enabled"] is True
+    assert "shield.range_error" not in preset_overrides("closed-loop")
+    for name in ("seed-literal", "authors", "authors-code"):
+        assert preset_overrides(name)["shield.enabled"] is False
+    assert load_scenario("literal").agent_policy().shield is None
+    assert load_scenario("aerial-a").agent_policy().shield is not None
+
+
+def test_shield_give_way_needs_a_channel_per_drone() -> None:
+    """With fewer channels than drones the give-way rule cannot tell the drones apart: the
+    config says so; the large scenarios with channels fly without the shield."""
+    with pytest.raises(ConfigError, match="give_way"):
+        apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.channels": 4})
+    no_way = {"shield.give_way": False, "shield.escape_wait": None, "shield.escape_rest": None,
+              "shield.escape_gain": None}  # fmt: skip
+    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.channels": 4, **no_way})
+    assert cfg.agent_policy().shield is not None
+    for name in ("large-1000", "large-1000-metric"):
+        assert load_scenario(name).agent_policy().shield is None
 
 
 def test_shield_section_rejects_bad_bounds() -> None:
@@ -156,17 +210,19 @@ def test_shield_section_rejects_bad_bounds() -> None:
 
 @pytest.mark.parametrize("option", ["reset_on_stop", "brake_on_stop"])
 def test_shield_section_carries_its_stop_options(option: str) -> None:
-    cfg = apply_overrides(SimConfig(), {"shield.enabled": True, f"shield.{option}": True})
+    cfg = apply_overrides(SimConfig(), {**_BINARY, "shield.enabled": True,
+                                        f"shield.{option}": True})  # fmt: skip
     shield = cfg.agent_policy().shield
     assert shield is not None and getattr(shield, option) is True
-    assert getattr(SimConfig().shield, option) is False
+    assert getattr(SimConfig().shield, option) is getattr(presets.CLOSED_LOOP_SHIELD, option)
     with pytest.raises(ConfigError, match=option):
         apply_overrides(SimConfig(), {f"shield.{option}": "yes"})
 
 
 def test_shield_section_carries_the_inferred_rule() -> None:
-    """The inferred rule's keys reach ShieldParams; they are off by default, and one that
-    the rule rejects (an escape without give-way) is a ConfigError naming the section."""
+    """The inferred rule's keys reach ShieldParams; by default they are the closed-loop
+    preset's, and one that the rule rejects (an escape without give-way) is a ConfigError
+    naming the section."""
     over = {"shield.enabled": True, "shield.caps": [0.05, 0.2], "shield.stop_lengths": [0.1, 0.3],
             "shield.memory": 3, "shield.infer": True, "shield.rest_length": 0.05,
             "shield.give_way": True, "shield.escape_wait": 4, "shield.escape_rest": 0.01,
@@ -176,6 +232,6 @@ def test_shield_section_carries_the_inferred_rule() -> None:
     assert (shield.rest_length, shield.escape_wait, shield.escape_rest, shield.escape_gain) == (
         0.05, 4, 0.01, 1.0)
     default = SimConfig().shield
-    assert not default.infer and not default.give_way and default.escape_wait is None
+    assert default.infer and default.give_way and default.escape_wait == 40
     with pytest.raises(ConfigError, match=r"shield: .*give_way"):
         apply_overrides(SimConfig(), {**over, "shield.give_way": False})

@@ -16,6 +16,7 @@ def _cfg(**over: object) -> SimConfig:
     base: dict[str, object] = {
         "timing.duration": 3.0, "timing.hover_time": 0.5, "flock.n_drones": 12,
         "range.sigma": 0.0,
+        "shield.enabled": False,  # its give-way rule needs fixed channels, one per drone
     }  # fmt: skip
     base.update(over)
     return apply_overrides(load_scenario("aerial-a"), base)

@@ -10,6 +10,7 @@ import pytest
 from analysis.engine.config import SimConfig, apply_overrides
 from analysis.engine.loop import loop_context
 from analysis.engine.stages import Command, reset_stopped
+from analysis.studies.shield_cost import LIBRARY_BASE
 from dynamics.llc import LLCState
 from ephemeral.agent.state import AgentDecision
 
@@ -26,7 +27,8 @@ def _command(stopped: np.ndarray | None) -> Command:
 
 
 def _ctx(reset: bool):  # type: ignore[no-untyped-def]
-    over = {"flock.n_drones": 3, "shield.enabled": True, "shield.reset_on_stop": reset}
+    over = {**LIBRARY_BASE, "flock.n_drones": 3, "shield.enabled": True,
+            "shield.reset_on_stop": reset}  # the binary rule, with or without the reset
     return loop_context(apply_overrides(SimConfig(), over), seeds=[0, 1])
 
 
@@ -54,6 +56,6 @@ def test_no_reset_without_the_option_or_a_decision(llc: LLCState) -> None:
     ctx = _ctx(True)
     assert reset_stopped(ctx, llc, _command(None)) is llc
     assert reset_stopped(ctx, llc, dataclasses.replace(_command(stopped), decision=None)) is llc
-    off = loop_context(SimConfig(), seeds=[0, 1])  # no shield at all
+    off = loop_context(apply_overrides(SimConfig(), {"shield.enabled": False}), seeds=[0, 1])
     zeros = LLCState.zeros((2, off.n_drones))
     assert reset_stopped(off, zeros, _command(stopped)) is zeros

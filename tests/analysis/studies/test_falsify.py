@@ -13,7 +13,7 @@ from hypothesis import given, settings
 
 import analysis.studies.falsify as falsify_module
 from analysis.cli import main
-from analysis.engine.config import load_scenario
+from analysis.engine.config import NO_SHIELD, load_scenario
 from analysis.engine.io import OutputDir
 from analysis.engine.loop import spawn_grid
 from analysis.studies.falsify import (
@@ -25,6 +25,7 @@ from analysis.studies.falsify import (
     run_falsify,
     spec_names,
 )
+from analysis.studies.shield_cost import LIBRARY_BASE
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "counterexamples"
 SMALL = SearchSpace(n_drones=(3, 3))
@@ -237,12 +238,13 @@ def test_read_counterexample_needs_the_header(tmp_path: Path) -> None:
         read_counterexample(path)
 
 
-# Stored counterexamples found by `python -m analysis falsify` (papers/falsification_notes.md).
-# Each entry: file name -> (kind, reason). "limit": a violation of a property the seed claims
-# (Sec. 4.2 / 5.2); the test asserts the property and is expected to fail. "expected": a
-# violation outside what the seed claims; the test asserts that it still violates.
-# "repaired": found under earlier defaults; the test asserts that the current defaults hold
-# the property on it (a regression test for the repair).
+# Stored counterexamples found by `python -m analysis falsify` (papers/falsification_notes.md). Each
+# entry: file name -> (kind, reason), for the file replayed without the shield (the decision rule
+# alone; a file that sets a shield is replayed with it). "limit": a violation of a property the seed
+# claims (Sec. 4.2 / 5.2); the test asserts the property and is expected to fail. "expected": a
+# violation outside what the seed claims; the test asserts that it still violates. "repaired": found
+# under earlier defaults; the test asserts that the current defaults hold the property on it (a
+# regression test for the repair).
 STORED: dict[str, tuple[str, str]] = {
     "safety_two_drones.toml": (
         "repaired",
@@ -274,7 +276,7 @@ STORED: dict[str, tuple[str, str]] = {
         "slid off the target on stale rows (1.19 m at 30 s); now it stays 0.49 m inside r_tar "
         "(no single part of the new defaults is the repair).",
     ),
-    # found under the current defaults
+    # found under the defaults of the time, without the shield
     "safety_close_pair_3drones.toml": (
         "expected",
         "three noiseless drones, a pair spawned 0.40 m apart: while all three explore with no "
@@ -292,12 +294,13 @@ STORED: dict[str, tuple[str, str]] = {
         "three drones, a pair spawned 0.6 m apart, 0.005 m noise, s_thr = 0.46 m: the centroid "
         "drifts to 1.006 m off the target in the last 10 s (r_tar = 1 m); the oracle holds it.",
     ),
-    # found by the wide search (--space wide, 200 runs) under the current defaults
+    # found by the wide search (--space wide, 200 runs) under the defaults, without the shield
     "safety_close_pair_2drones_wide.toml": (
         "limit",
         "two noiseless drones spawned 0.40 m apart, s_thr = 0.2 m (the shrunk counterexample): "
         "they come to 0.247 m (robustness -0.033 m), so two agents do collide closer than "
-        "dist_thr under the default (Sec. 4.2 claims they do not); the shield repairs it.",
+        "dist_thr under the rule without the shield (Sec. 4.2 claims they do not); the "
+        "shield repairs it.",
     ),
     "safety_contact_6drones_dropouts.toml": (
         "limit",
@@ -319,8 +322,8 @@ STORED: dict[str, tuple[str, str]] = {
 #: The capped shield of analysis.studies.shield_cost with a 0 m error bound (both files are
 #: noiseless, so the bound holds).
 SHIELD = {
-    "shield.enabled": True, "shield.speed_limit": 0.4, "shield.braking_distance": 0.18,
-    "shield.max_step": 0.15, "shield.range_error": 0.0,
+    **LIBRARY_BASE, "shield.enabled": True, "shield.speed_limit": 0.4,
+    "shield.braking_distance": 0.18, "shield.max_step": 0.15, "shield.range_error": 0.0,
 }  # fmt: skip
 
 
@@ -329,6 +332,19 @@ SHIELD = {
 )
 def test_shield_repairs_the_wide_search_counterexamples(name: str) -> None:
     assert replay_counterexample(DATA / name, SHIELD) >= 0.0
+
+
+@pytest.mark.parametrize(
+    "path",
+    [p for p in sorted(DATA.glob("*.toml")) if "[shield]" not in p.read_text(encoding="utf-8")
+     and read_counterexample(p).spec in ("safety", "bounded_violation")],
+    ids=lambda p: p.stem,
+)  # fmt: skip
+def test_the_default_holds_every_stored_safety_counterexample(path: Path) -> None:
+    """Each safety counterexample found without the shield, replayed under the default
+    (the closed-loop preset's shield on, its error bound 3 sigma of the file's noise):
+    dist_thr holds; the rule alone violates it (except where later defaults repaired it)."""
+    assert replay_counterexample(path) >= 0.0
 
 
 def test_shield_holds_once_its_error_bound_holds_again() -> None:
@@ -347,10 +363,17 @@ def _stored_params() -> list:
     return params
 
 
+def _replay_as_found(path: Path) -> float:
+    """The counterexample as it was found: without the shield unless the file sets one (the
+    decision rule's own limits; the default's shield is checked on them below)."""
+    has_shield = "[shield]" in path.read_text(encoding="utf-8")
+    return replay_counterexample(path, None if has_shield else NO_SHIELD)
+
+
 @pytest.mark.parametrize(("path", "kind"), _stored_params())
 def test_stored_counterexample(path: Path, kind: str) -> None:
     cx = read_counterexample(path)
-    rob = replay_counterexample(path)
+    rob = _replay_as_found(path)
     if kind in ("limit", "repaired"):
         assert rob >= 0, f"{cx.spec} still violated: robustness {rob:.4g}"
     else:

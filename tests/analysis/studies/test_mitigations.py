@@ -175,7 +175,9 @@ def test_default_variant_is_the_toolkit_default_and_each_ablation_removes_one_pa
         load_scenario("aerial-a"),
         {**NOISES["white-0.1"], "flock.n_drones": 9, "timing.duration": 10.0},
     )
-    assert default == shipped
+    assert default.shield.enabled is False and shipped.shield.enabled is True
+    assert default == dataclasses.replace(shipped, shield=default.shield)  # the rule, unshielded
+    assert dataclasses.replace(default.shield, enabled=True) == shipped.shield
     removed = {
         "-fresh": ("estimator", "replacement", "pair"),
         "-lsq": ("estimator", "slope", "difference"),

@@ -139,7 +139,7 @@ class TestClosedLoopPolicyConforms(PolicyConformance):
     """The shipped closed-loop rule with its own M/P estimator (one neighbour, one target;
     the checks replace the layout by each scene's)."""
 
-    policy = presets.closed_loop().policy(n_neighbours=1)
+    policy = presets.closed_loop().policy(n_neighbours=1, shield=False)  # the decision rule alone
     predictor = "mp"
 
     @pytest.mark.xfail(
@@ -158,7 +158,7 @@ class TestClosedLoopPolicyConforms(PolicyConformance):
 
 def test_closed_loop_counterexample_is_the_neighbours_motion() -> None:
     # the same approach to a neighbour that holds still ends with the distance opening
-    policy = presets.closed_loop().policy(n_neighbours=1)
+    policy = presets.closed_loop().policy(n_neighbours=1, shield=False)  # the decision rule alone
     cont, before, after = approach_outcome(policy, CLOSING_OBLIQUE, "mp", None)
     assert cont < 0.0 and after < before  # moving: continuing shrinks, the choice closes in
     static = replace(CLOSING_OBLIQUE, neighbour_step=np.zeros(3))
