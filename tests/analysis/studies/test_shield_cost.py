@@ -11,6 +11,8 @@ conclusion (no sample below dist_thr, no contact). The graded variants: A2g per 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -349,3 +351,19 @@ def test_rest_and_escape_paths_count_as_a_plain_loop() -> None:
     got, n = escape_excess(run, 0, wait, gain, rest)
     assert n == count
     assert got == pytest.approx(worst_esc, rel=1e-9)
+
+
+def test_the_default_shield_is_the_measured_inferred42() -> None:
+    """The closed-loop default flies the rules the study measured as ``inferred42``, and a
+    variant's config does not depend on the default (``off`` is the rule unshielded)."""
+    from ephemeral.presets import CLOSED_LOOP_SHIELD
+
+    base = load_scenario("aerial-a")
+    measured = apply_overrides(base, VARIANTS["inferred42"]).shield
+    assert measured == dataclasses.replace(base.shield, range_error=measured.range_error)
+    for name, value in VARIANTS["inferred42"].items():
+        key = name.split(".", 1)[1]
+        if key != "enabled":
+            assert getattr(CLOSED_LOOP_SHIELD, key) == value, key
+    off = apply_overrides(base, VARIANTS["off"]).shield
+    assert not off.enabled and off.caps is None and not off.infer and not off.give_way
