@@ -10,6 +10,10 @@ Run: ``python papers/scripts/bench_old_new.py OLD_CHECKOUT NEW_CHECKOUT 15x1,15x
 Cases: 15 drones x 1 run and x 64 runs (AERIAL-A), 200 drones x 1 run (topological k = 10);
 20 s (15x1) or 10 s after a 1 s hover.
 
+Each checkout flies its own default. With ``BENCH_SHIELD=off`` in the environment a checkout
+whose config has a shield flies without it: the same method as a checkout from before the
+shield, so that the ratio is the code's speed alone.
+
 With ``FIRST-LAST`` (e.g. ``1-10``) each invocation times every seed of the range as its own
 run (once each) and reports their sum instead: the run of a seed is not the same flight in
 two checkouts whose random streams differ, so one seed's time mixes the code's speed with
@@ -25,7 +29,7 @@ import subprocess
 import sys
 
 CASE = r"""
-import json, statistics, sys, time
+import json, os, statistics, sys, time
 try:
     from analysis.engine.config import apply_overrides, load_scenario
     from analysis.engine.loop import simulate
@@ -40,6 +44,8 @@ over = {"flock.n_drones": n}
 if n >= 200:
     over.update({"flock.neighbourhood": "topological", "flock.k": 10})
 cfg = apply_overrides(base, over)
+if os.environ.get("BENCH_SHIELD") == "off" and hasattr(cfg, "shield"):
+    cfg = apply_overrides(cfg, {"shield.enabled": False})  # the old code's method
 seeds = list(range(1, runs + 1))
 simulate(apply_overrides(cfg, {"timing.duration": 1.0, "timing.hover_time": 0.2}), seeds=seeds)
 if len(sys.argv) > 3:

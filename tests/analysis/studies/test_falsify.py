@@ -310,6 +310,13 @@ STORED: dict[str, tuple[str, str]] = {
     ),
     # found with the shield on and its error bound broken on purpose (--space exact, ranges
     # read 0.45 m long against a bound of 0 m): outside what the shield's proof claims
+    "shield_default_bias_7drones.toml": (
+        "expected",
+        "seven noiseless drones on a jittered grid, 14 % dropouts, every range read 0.45 m "
+        "long, the default's shield with its bound of 0 m (3 sigma of no noise): two drones "
+        "touch (0.091 m, robustness -0.189 m); `falsify --space exact --set range.bias=0.45` "
+        "finds it under the default, as it must when the bound is broken.",
+    ),
     "shield_bias_8drones.toml": (
         "expected",
         "eight noiseless drones, a pair spawned 0.60 m apart, every range read 0.45 m long, "
@@ -347,9 +354,10 @@ def test_the_default_holds_every_stored_safety_counterexample(path: Path) -> Non
     assert replay_counterexample(path) >= 0.0
 
 
-def test_shield_holds_once_its_error_bound_holds_again() -> None:
-    """The broken-bound counterexample with exact readings: the shield's proof applies."""
-    assert replay_counterexample(DATA / "shield_bias_8drones.toml", {"range.bias": 0.0}) >= 0.0
+@pytest.mark.parametrize("name", ["shield_bias_8drones.toml", "shield_default_bias_7drones.toml"])
+def test_shield_holds_once_its_error_bound_holds_again(name: str) -> None:
+    """The broken-bound counterexamples with exact readings: the shield's proof applies."""
+    assert replay_counterexample(DATA / name, {"range.bias": 0.0}) >= 0.0
 
 
 def _stored_params() -> list:
