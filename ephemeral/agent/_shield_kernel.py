@@ -26,7 +26,9 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["NUMBA_AVAILABLE", "escape_py", "get_kernels", "inferred_py"]
+__all__ = [
+    "NUMBA_AVAILABLE", "escape_py", "get_kernels", "get_tick_kernel", "inferred_py", "tick_py",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -78,6 +80,81 @@ _scale: Any = _scale_py
 _window_class: Any = _window_class_py
 
 
+def _inferred_row_py(
+    r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray, rec: IntArray, old: IntArray,
+    ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray], flags: IntArray,
+    scalars: FloatArray, out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int,
+) -> None:  # fmt: skip
+    """Row b of :func:`inferred_py` on the first ``h_n`` channels of ``r``, ``old`` and
+    ``ahead`` (the others are not read or written)."""
+    breaks, need, caps = tables
+    q_out, stopped, new_rec, new_seen = out
+    n = caps.shape[0]
+    two_e = 2.0 * scalars[0]
+    gwr = scalars[1]
+    give_way, escape = flags[0] != 0, flags[1] != 0
+    m1 = rec.shape[1]
+    n_free = n
+    afford = n
+    held_any = False
+    for h in range(h_n):
+        x = r[b, h]
+        now = _class_count(breaks, x + two_e)
+        k_own = _class_count(breaks, x)
+        if k_own < n_free:
+            n_free = k_own
+        if give_way:
+            yields = not ahead[b, h]
+            if yields and x + two_e < gwr:
+                now = 0
+            held = (not yields) and not (x >= gwr)
+            if held:
+                held_any = True
+                if escape and now < 1:
+                    now = 1
+        window = _window_class(old, b, h, n, now)
+        cnt = 0
+        for c in range(n):
+            if x >= need[window, c]:
+                cnt += 1
+        if cnt < afford:
+            afford = cnt
+        for j in range(m1 - 1):
+            new_seen[b, j, h] = old[b, j + 1, h]
+        if m1 > 0:
+            new_seen[b, m1 - 1, h] = now
+    if held_any:
+        n_free = 0
+    if afford < n_free:
+        n_free = afford
+    own = 0
+    for j in range(m1):
+        if rec[b, j] > own:
+            own = rec[b, j]
+    go = n_free >= (own if own >= 1 else 1)
+    cap = caps[(n_free if n_free >= 1 else 1) - 1]
+    s = _scale(cap, norm[b])
+    moving = False
+    for i in range(3):
+        v = q[b, i] * s if go else 0.0
+        q_out[b, i] = v
+        if v != 0.0:
+            moving = True
+    stopped[b] = (not go) or not moving
+    nb = norm[b]
+    length = nb if (math.isnan(nb) or nb <= cap) else cap
+    cls = 0
+    if go and nb > 0.0:
+        cls = 1
+        for c in range(n):
+            if caps[c] < length:
+                cls += 1
+    for j in range(m1 - 1):
+        new_rec[b, j] = rec[b, j + 1]
+    if m1 > 0:
+        new_rec[b, m1 - 1] = cls
+
+
 def inferred_py(
     r: FloatArray, q: FloatArray, norm: FloatArray, rec: IntArray, old: IntArray,
     ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray], flags: IntArray,
@@ -96,74 +173,71 @@ def inferred_py(
     scalars : (2,) ``range_error``, ``give_way_range``, m.
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), seen (B, m - 1, H).
     """
-    breaks, need, caps = tables
-    q_out, stopped, new_rec, new_seen = out
+    for b in range(r.shape[0]):
+        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, tables, flags, scalars, out, b)
+
+
+def _escape_row_py(
+    r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray,
+    shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray,
+    counts: tuple[IntArray, IntArray], ahead: BoolArray,
+    tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int,
+) -> None:  # fmt: skip
+    """Row b of :func:`escape_py` on the first ``h_n`` channels of ``r``, ``old``,
+    ``counts[1]``, ``ahead`` and ``out[4]`` (the others are not read or written)."""
+    breaks, lengths, caps = tables
+    q_s, stopped, rec = shielded
+    quiet, band = counts
+    q_out, new_stopped, new_rec, new_quiet, new_band = out
     n = caps.shape[0]
-    two_e = 2.0 * scalars[0]
-    gwr = scalars[1]
-    give_way, escape = flags[0] != 0, flags[1] != 0
-    b_n, h_n = r.shape
+    e, thr, dist_thr, rest, gain = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
+    w = int(scalars[5])
+    two_e = 2.0 * e
     m1 = rec.shape[1]
-    for b in range(b_n):
-        n_free = n
-        afford = n
-        held_any = False
-        for h in range(h_n):
-            x = r[b, h]
-            now = _class_count(breaks, x + two_e)
-            k_own = _class_count(breaks, x)
-            if k_own < n_free:
-                n_free = k_own
-            if give_way:
-                yields = not ahead[b, h]
-                if yields and x + two_e < gwr:
-                    now = 0
-                held = (not yields) and not (x >= gwr)
-                if held:
-                    held_any = True
-                    if escape and now < 1:
-                        now = 1
-            window = _window_class(old, b, h, n, now)
-            cnt = 0
-            for c in range(n):
-                if x >= need[window, c]:
-                    cnt += 1
-            if cnt < afford:
-                afford = cnt
-            for j in range(m1 - 1):
-                new_seen[b, j, h] = old[b, j + 1, h]
-            if m1 > 0:
-                new_seen[b, m1 - 1, h] = now
-        if held_any:
-            n_free = 0
-        if afford < n_free:
-            n_free = afford
-        own = 0
-        for j in range(m1):
-            if rec[b, j] > own:
-                own = rec[b, j]
-        go = n_free >= (own if own >= 1 else 1)
-        cap = caps[(n_free if n_free >= 1 else 1) - 1]
-        s = _scale(cap, norm[b])
-        moving = False
-        for i in range(3):
-            v = q[b, i] * s if go else 0.0
-            q_out[b, i] = v
-            if v != 0.0:
-                moving = True
-        stopped[b] = (not go) or not moving
-        nb = norm[b]
-        length = nb if (math.isnan(nb) or nb <= cap) else cap
-        cls = 0
-        if go and nb > 0.0:
-            cls = 1
-            for c in range(n):
-                if caps[c] < length:
-                    cls += 1
-        for j in range(m1 - 1):
-            new_rec[b, j] = rec[b, j + 1]
-        if m1 > 0:
-            new_rec[b, m1 - 1] = cls
+    room = math.inf
+    ok = True
+    held_any = False
+    for h in range(h_n):
+        x = r[b, h]
+        yields = not ahead[b, h]
+        in_band = yields and (x + two_e < thr)
+        run = band[b, h] + 1 if in_band else 0
+        new_band[b, h] = run if run <= w else w
+        now = _class_count(breaks, x + two_e)
+        if yields and in_band:
+            now = 0
+        held = (not yields) and not (x >= thr)
+        if held:
+            held_any = True
+            if now < 1:
+                now = 1
+        window = _window_class(old, b, h, n, now)
+        hat = rest if run >= w else lengths[window]
+        margin = x - e - dist_thr - hat - rest
+        if math.isnan(margin):
+            margin = -math.inf
+        if margin < room:
+            room = margin
+        if not (in_band or _class_count(breaks, x) >= 1):
+            ok = False
+    room = room / gain
+    length = caps[0] if caps[0] <= room else room
+    nb = norm[b]
+    esc = stopped[b] and quiet[b] >= w and not held_any and ok and length > 0.0 and nb > 0.0
+    s = _scale(length, nb)
+    for i in range(3):
+        q_out[b, i] = q[b, i] * s if esc else q_s[b, i]
+    new_stopped[b] = stopped[b] and not esc
+    for j in range(m1):
+        new_rec[b, j] = rec[b, j]
+    if m1 > 0 and esc:
+        new_rec[b, m1 - 1] = 1
+    if stopped[b] and not esc:
+        nq = quiet[b] + 1
+        new_quiet[b] = nq if nq <= w else w
+    else:
+        new_quiet[b] = 0
 
 
 def escape_py(
@@ -188,60 +262,213 @@ def escape_py(
         (ticks); the rule has ``give_way`` and ``escape_wait`` (``ShieldParams`` checks it).
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), quiet (B,), band (B, H).
     """
-    breaks, lengths, caps = tables
-    q_s, stopped, rec = shielded
-    quiet, band = counts
-    q_out, new_stopped, new_rec, new_quiet, new_band = out
-    n = caps.shape[0]
-    e, thr, dist_thr, rest, gain = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
-    w = int(scalars[5])
-    two_e = 2.0 * e
-    b_n, h_n = r.shape
-    m1 = rec.shape[1]
-    for b in range(b_n):
-        room = math.inf
-        ok = True
-        held_any = False
-        for h in range(h_n):
-            x = r[b, h]
-            yields = not ahead[b, h]
-            in_band = yields and (x + two_e < thr)
-            run = band[b, h] + 1 if in_band else 0
-            new_band[b, h] = run if run <= w else w
-            now = _class_count(breaks, x + two_e)
-            if yields and in_band:
-                now = 0
-            held = (not yields) and not (x >= thr)
-            if held:
-                held_any = True
-                if now < 1:
-                    now = 1
-            window = _window_class(old, b, h, n, now)
-            hat = rest if run >= w else lengths[window]
-            margin = x - e - dist_thr - hat - rest
-            if math.isnan(margin):
-                margin = -math.inf
-            if margin < room:
-                room = margin
-            if not (in_band or _class_count(breaks, x) >= 1):
-                ok = False
-        room = room / gain
-        length = caps[0] if caps[0] <= room else room
-        nb = norm[b]
-        esc = stopped[b] and quiet[b] >= w and not held_any and ok and length > 0.0 and nb > 0.0
-        s = _scale(length, nb)
-        for i in range(3):
-            q_out[b, i] = q[b, i] * s if esc else q_s[b, i]
-        new_stopped[b] = stopped[b] and not esc
-        for j in range(m1):
-            new_rec[b, j] = rec[b, j]
-        if m1 > 0 and esc:
-            new_rec[b, m1 - 1] = 1
-        if stopped[b] and not esc:
-            nq = quiet[b] + 1
-            new_quiet[b] = nq if nq <= w else w
+    for b in range(r.shape[0]):
+        _escape_row(r, r.shape[1], q, norm, shielded, old, counts, ahead, tables, scalars, out, b)
+
+
+def _norm3_py(x0: float, x1: float, x2: float) -> float:
+    """``numpy.linalg.norm`` of one 3-vector as numpy forms it along the last axis of a
+    (B, 3) array or the middle axis of a (B, 3, H) one: the squares summed left to right."""
+    return math.sqrt((x0 * x0 + x1 * x1) + x2 * x2)
+
+
+def _block_sum_py(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128`` (one block): below 8 terms
+    left to right from -0.0, else eight interleaved partial sums, then the remainder."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+def _pairwise_py(a: FloatArray, n: int) -> float:
+    """``numpy.sum`` of the contiguous float64 ``a[:n]`` in numpy's pairwise order: blocks of
+    at most 128 terms (:func:`_block_sum_py`), longer runs as the sum of their two halves
+    (the first a multiple of 8 long). No recursion (numba's cache does not keep recursive
+    functions): the halves are walked with an explicit stack."""
+    lo_s, n_s, stage = np.empty(64, np.intp), np.empty(64, np.intp), np.empty(64, np.intp)
+    vals = np.empty(64)
+    top, nv = 0, 0
+    lo_s[0], n_s[0], stage[0] = 0, n, 0
+    while top >= 0:
+        lo, m = lo_s[top], n_s[top]
+        half = m // 2 - (m // 2) % 8
+        if m <= 128:
+            vals[nv] = _block_sum(a, lo, m)
+            nv += 1
+            top -= 1
+        elif stage[top] == 0:  # the first half next
+            stage[top] = 1
+            top += 1
+            lo_s[top], n_s[top], stage[top] = lo, half, 0
+        elif stage[top] == 1:  # then the second
+            stage[top] = 2
+            top += 1
+            lo_s[top], n_s[top], stage[top] = lo + half, m - half, 0
         else:
-            new_quiet[b] = 0
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+    return float(vals[0])
+
+
+def _away_row_py(
+    slopes: FloatArray, band: BoolArray, b: int, h_n: int, buf: FloatArray, way: FloatArray
+) -> None:
+    """Row b of ``step._away`` into ``way`` (3,): the unit sum of the unit range gradients
+    ``slopes[b, :, h] / |slopes[b, :, h]|`` over the ``band[b, h]`` neighbours (``buf``: h_n
+    scratch); NaN where there is none, a zero or NaN slope among them, or a zero sum."""
+    units = np.empty((3, h_n))
+    any_band = False
+    for h in range(h_n):
+        nrm = _norm3(slopes[b, 0, h], slopes[b, 1, h], slopes[b, 2, h])
+        den = nrm if nrm > 0.0 else math.nan
+        for i in range(3):
+            units[i, h] = slopes[b, i, h] / den
+        if band[b, h]:
+            any_band = True
+    for i in range(3):
+        for h in range(h_n):
+            buf[h] = units[i, h] if band[b, h] else 0.0
+        way[i] = _pairwise(buf, h_n)
+    size = _norm3(way[0], way[1], way[2])
+    ok = any_band and size > 0.0
+    for i in range(3):
+        way[i] = way[i] / size if ok else math.nan
+
+
+def _escape_move_py(
+    r: FloatArray, h_n: int, q: FloatArray, probe: FloatArray, slopes: FloatArray,
+    has_slopes: bool, band: BoolArray, b: int, buf: FloatArray, esc: FloatArray,
+) -> float:
+    """Row b of ``step._escape_direction`` (and the chosen set-point where it is NaN) into
+    ``esc[b]``; returns ``near``, the smallest reading of the ``band[b]`` neighbours (inf:
+    none)."""
+    near = math.inf
+    for h in range(h_n):
+        if band[b, h] and r[b, h] < near:
+            near = r[b, h]
+    was = probe[b, 3]
+    sign = 1.0 if near > was else (-1.0 if near < was else math.nan)
+    way = np.empty(3)
+    finite = True
+    for i in range(3):
+        way[i] = sign * probe[b, i]
+        if not math.isfinite(way[i]):
+            finite = False
+    if not finite:
+        if has_slopes:
+            _away_row(slopes, band, b, h_n, buf, way)
+        else:
+            way[:] = math.nan
+    finite = math.isfinite(way[0]) and math.isfinite(way[1]) and math.isfinite(way[2])
+    for i in range(3):
+        esc[b, i] = way[i] if finite else q[b, i]
+    return near
+
+
+def tick_py(
+    r: FloatArray, q: FloatArray, records: tuple[IntArray, IntArray, IntArray, IntArray],
+    probe: FloatArray, index: IntArray, slopes: FloatArray, has_slopes: bool,
+    tables: tuple[FloatArray, FloatArray, FloatArray, FloatArray], flags: IntArray,
+    scalars: FloatArray,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray, IntArray, FloatArray],
+) -> None:  # fmt: skip
+    """``step._shield_inferred`` in one pass: :func:`inferred_py`, and with ``escape_wait``
+    the escape direction, :func:`escape_py` and the probe update; fills ``out``.
+
+    Parameters
+    ----------
+    r : (B, H) neighbour readings, m (NaN: missing); ``q`` (B, 3) chosen set-points, m.
+    records : the agent state's ``shield_recent`` (B, m - 1), ``shield_seen`` (B, m - 1, K),
+        ``shield_quiet`` (B,) and ``shield_band`` (B, K), K >= H; channels H.. are copied.
+    probe : (B, 4) the last escape's unit direction and nearest band reading, m.
+    index : (B,) flock indices (agent b gives way to channels h < index[b]).
+    slopes : (B, 3, >= H) M/P range slopes, m/m (NaN rows: no basis); read only with
+        ``has_slopes``.
+    tables : ``class_breaks`` (n,), ``class_thresholds`` (n + 1, n), caps (n,),
+        ``class_lengths`` (n + 1,), m.
+    flags : (2,) ``give_way``, ``escape_wait is not None``.
+    scalars : (6,) ``range_error``, ``give_way_range``, ``dist_thr``, R (m), g (m/m), W
+        (ticks); the last four read only with ``escape_wait``.
+    out : setpoint (B, 3), stopped (B,), recent (B, m - 1), seen (B, m - 1, K), quiet (B,),
+        band (B, K), probe (B, 4); the last three written only with ``escape_wait``.
+    """
+    rec, old, quiet, band = records
+    breaks, need, caps, lengths = tables
+    q_out, stopped, new_rec, new_seen, new_quiet, new_band, new_probe = out
+    b_n, h_n = r.shape
+    k_n, m1 = old.shape[2], old.shape[1]
+    ahead = np.empty((b_n, h_n), dtype=np.bool_)
+    norm = np.empty(b_n)
+    for b in range(b_n):
+        norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
+        for h in range(h_n):
+            ahead[b, h] = h < index[b]
+        for j in range(m1):
+            for h in range(h_n, k_n):
+                new_seen[b, j, h] = old[b, j, h]
+    if flags[1] == 0:
+        for b in range(b_n):
+            _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags,
+                          scalars, (q_out, stopped, new_rec, new_seen), b)  # fmt: skip
+        return
+    shielded = (np.empty((b_n, 3)), np.empty(b_n, dtype=np.bool_), np.empty_like(rec))
+    esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.empty(b_n)
+    in_band = np.empty((b_n, h_n), dtype=np.bool_)
+    buf = np.empty(h_n)
+    two_e = 2.0 * scalars[0]
+    w = int(scalars[5])
+    for b in range(b_n):
+        _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags, scalars,
+                      (shielded[0], shielded[1], shielded[2], new_seen), b)  # fmt: skip
+        for h in range(h_n):
+            in_band[b, h] = (not ahead[b, h]) and r[b, h] + two_e < scalars[1]
+        # the direction is needed only where an escape may happen: stopped and W ticks still
+        if shielded[1][b] and quiet[b] >= w:
+            near[b] = _escape_move(r, h_n, q, probe, slopes, has_slopes, in_band, b, buf, esc)
+            esc_norm[b] = _norm3(esc[b, 0], esc[b, 1], esc[b, 2])
+        else:
+            near[b] = math.inf
+            for i in range(3):
+                esc[b, i] = q[b, i]
+            esc_norm[b] = norm[b]
+        _escape_row(r, h_n, esc, esc_norm, shielded, old, (quiet, band), ahead,
+                    (breaks, lengths, caps), scalars,
+                    (q_out, stopped, new_rec, new_quiet, new_band), b)  # fmt: skip
+        for h in range(h_n, k_n):
+            new_band[b, h] = band[b, h]
+        for i in range(4):
+            new_probe[b, i] = probe[b, i]
+        if shielded[1][b] and not stopped[b]:  # escaped: its direction and nearest reading
+            size = _norm3(q_out[b, 0], q_out[b, 1], q_out[b, 2])
+            den = size if size > 0.0 else 1.0
+            for i in range(3):
+                new_probe[b, i] = q_out[b, i] / den
+            new_probe[b, 3] = near[b]
+
+
+_inferred_row: Any = _inferred_row_py  # as _class_count: compiled by get_kernels
+_escape_row: Any = _escape_row_py
+_norm3: Any = _norm3_py
+_pairwise: Any = _pairwise_py
+_block_sum: Any = _block_sum_py
+_away_row: Any = _away_row_py
+_escape_move: Any = _escape_move_py
 
 
 def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
@@ -253,13 +480,31 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
     ImportError
         If numba is not installed.
     """
-    global _KERNELS, _class_count, _scale, _window_class
+    global _KERNELS, _class_count, _scale, _window_class, _inferred_row, _escape_row
+    global _norm3, _pairwise, _block_sum, _away_row, _escape_move
     if _KERNELS is None:
         import numba
 
-        _class_count = numba.njit(cache=True)(_class_count_py)
-        _scale = numba.njit(cache=True)(_scale_py)
-        _window_class = numba.njit(cache=True)(_window_class_py)
-        _KERNELS = (numba.njit(cache=True)(inferred_py), numba.njit(cache=True)(escape_py))
-    kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS
+        jit = numba.njit(cache=True)
+        _class_count, _scale = jit(_class_count_py), jit(_scale_py)
+        _window_class = jit(_window_class_py)
+        _inferred_row, _escape_row = jit(_inferred_row_py), jit(_escape_row_py)
+        _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
+        _pairwise = jit(_pairwise_py)
+        _away_row, _escape_move = jit(_away_row_py), jit(_escape_move_py)
+        _KERNELS = (jit(inferred_py), jit(escape_py), jit(tick_py))
+    kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS[:2]
     return kernels
+
+
+def get_tick_kernel() -> Callable[..., None]:
+    """The numba form of :func:`tick_py` (compiled with :func:`get_kernels`).
+
+    Raises
+    ------
+    ImportError
+        If numba is not installed.
+    """
+    get_kernels()
+    kernel: Callable[..., None] = _KERNELS[2]
+    return kernel

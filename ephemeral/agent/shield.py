@@ -62,7 +62,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -675,6 +675,82 @@ def _inferred_compiled(
         np.ascontiguousarray(rec, dtype=np.intp), np.ascontiguousarray(old, dtype=np.intp),
         np.ascontiguousarray(a), tables, flags, scalars, out,
     )  # fmt: skip
+    return out
+
+
+@lru_cache(maxsize=64)
+def _tick_tables(
+    params: ShieldParams,
+) -> tuple[tuple[FloatArray, FloatArray, FloatArray, FloatArray], IntArray, FloatArray]:
+    """:func:`ephemeral.agent._shield_kernel.tick_py`'s tables, flags and scalars (m, m/m,
+    ticks), read-only, cached per (frozen) parameter record: the shield runs every tick."""
+    assert params.caps is not None
+    caps = np.asarray(params.caps, dtype=np.float64)
+    caps.flags.writeable = False
+    tables = (params.class_breaks, params.class_thresholds, caps, params.class_lengths)
+    flags = np.array([params.give_way, params.escape_wait is not None], dtype=np.intp)
+    scalars = np.array([
+        params.range_error, params.give_way_range, params.dist_thr,
+        float(params.escape_rest or 0.0), float(params.escape_gain or 1.0),
+        float(params.escape_wait or 0),
+    ], dtype=np.float64)  # fmt: skip
+    for a in (flags, scalars):
+        a.flags.writeable = False
+    return tables, flags, scalars
+
+
+#: (1, 3, 0) stand-in for the slopes when there are none (the kernel does not read it).
+_NO_SLOPES = np.empty((1, 3, 0))
+_NO_SLOPES.flags.writeable = False
+
+
+def _inferred_tick(
+    params: ShieldParams, ranges: FloatArray, chosen: FloatArray,
+    records: tuple[IntArray, IntArray, IntArray, IntArray, FloatArray], index: IntArray,
+    slopes: FloatArray | None,
+) -> tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:  # fmt: skip
+    """:func:`shield_inferred`, and with ``escape_wait`` the escape of the closed loop, in one
+    compiled pass on inputs an agent built itself (no validation; the same bits).
+
+    Parameters
+    ----------
+    params : ShieldParams
+        With ``infer``.
+    ranges : (B, H) float
+        Neighbour readings, m (NaN: missing).
+    chosen : (B, 3) float
+        The set-points before the shield, m, odometry frame.
+    records : (recent (B, m - 1), seen (B, m - 1, K), quiet (B,), band (B, K), probe (B, 4))
+        The agent state's shield records, K >= H (channels H.. are kept as they are).
+    index : (B,) int
+        Flock indices (agent b gives way to its channels h < index[b]).
+    slopes : (B, 3, >= H) float or None
+        M/P range change per metre along the odometry axes, m/m (NaN: no basis).
+
+    Returns
+    -------
+    setpoint (B, 3), stopped (B,), recent, seen, quiet, band, probe
+        As ``records``, for the next tick; without ``escape_wait`` quiet, band and probe
+        are the given arrays.
+    """
+    recent, seen, quiet, band, probe = records
+    tables, flags, scalars = _tick_tables(params)
+    b = ranges.shape[0]
+    out = (
+        np.empty((b, 3)), np.empty(b, dtype=np.bool_), np.empty(recent.shape, dtype=np.intp),
+        np.empty(seen.shape, dtype=np.intp), np.empty(b, dtype=np.intp),
+        np.empty(band.shape, dtype=np.intp), np.empty((b, 4)),
+    )  # fmt: skip
+    _shield_kernel.get_tick_kernel()(
+        np.ascontiguousarray(ranges, dtype=np.float64),
+        np.ascontiguousarray(chosen, dtype=np.float64),
+        tuple(np.ascontiguousarray(x, dtype=np.intp) for x in (recent, seen, quiet, band)),
+        np.ascontiguousarray(probe, dtype=np.float64), np.ascontiguousarray(index, dtype=np.intp),
+        _NO_SLOPES if slopes is None else np.ascontiguousarray(slopes, dtype=np.float64),
+        slopes is not None, tables, flags, scalars, out,
+    )  # fmt: skip
+    if params.escape_wait is None:
+        return out[0], out[1], out[2], out[3], quiet, band, probe
     return out
 
 

@@ -29,6 +29,8 @@ from numpy.typing import NDArray
 from ephemeral.agent.policy import AgentPolicy
 from ephemeral.agent.shield import (
     ShieldParams,
+    _inferred_tick,
+    _use_kernel,
     shield_escape,
     shield_graded,
     shield_inferred,
@@ -328,7 +330,29 @@ def _shield_inferred(
     FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
 ]:  # fmt: skip
     """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
-    channels ``nb`` (B, H); the records of the other channels are kept as they are."""
+    channels ``nb`` (B, H); the records of the other channels are kept as they are. With
+    numba, one compiled pass on these inputs, which the agent built itself or
+    :func:`ephemeral.estimator.observe` checked (:func:`_inferred_tick`: no second
+    validation, the same bits); else :func:`_shield_inferred_arrays`."""
+    if _use_kernel(nb.shape[0]):
+        records = (
+            state.shield_recent, state.shield_seen, state.shield_quiet, state.shield_band,
+            state.shield_probe,
+        )  # fmt: skip
+        setpoint, stopped, recent, seen, quiet, band, probe = _inferred_tick(
+            shield, nb, chosen, records, state.index, slopes
+        )
+        return setpoint, stopped, recent, seen, (quiet, band), probe
+    return _shield_inferred_arrays(shield, state, nb, chosen, slopes)
+
+
+def _shield_inferred_arrays(
+    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
+    slopes: FloatArray | None,
+) -> tuple[
+    FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
+]:  # fmt: skip
+    """:func:`_shield_inferred` by the public (validated) shield functions: the reference."""
     h = nb.shape[1]
     old = state.shield_seen[:, :, :h]
     ahead = _ahead(state, h)
