@@ -8,6 +8,7 @@ shifts) as well as at random, so that every comparison meets its ties.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,8 @@ from hypothesis import strategies as st
 from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.studies.shield_cost import VARIANTS
-from ephemeral.agent import ShieldParams, _shield_kernel, shield, shield_inferred
+from ephemeral.agent import ShieldParams, _shield_kernel, init_agent_state, shield, step
+from ephemeral.agent import shield_inferred
 from ephemeral.agent.shield import shield_escape
 
 pytest.importorskip("numba")
@@ -221,22 +223,23 @@ def _flight(monkeypatch: pytest.MonkeyPatch, kernel_from: int) -> Any:
 def test_a_flight_with_the_kernel_has_the_array_forms_positions(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """10 s of ``inferred42`` on aerial-a, 9 drones, 2 seeds: the same positions to the bit."""
+    """10 s of ``inferred42`` on aerial-a, 9 drones, 2 seeds: the one-pass shield of
+    ``agent_step`` gives the array form's positions and set-points to the bit."""
     calls: list[int] = []
-    real = shield._escape_compiled
+    real = shield._inferred_tick
 
     def spy(*args: Any) -> Any:
         calls.append(1)
         return real(*args)
 
-    monkeypatch.setattr(shield, "_escape_compiled", spy)
+    monkeypatch.setattr(step, "_inferred_tick", spy)
     compiled = _flight(monkeypatch, 1)
-    assert calls  # the compiled escape ran
+    assert calls  # the compiled pass ran
     n_calls = len(calls)
     reference = _flight(monkeypatch, 2**62)
     assert len(calls) == n_calls  # ... and not in the reference flight
-    assert np.array_equal(compiled.positions, reference.positions)
-    assert np.array_equal(compiled.setpoints, reference.setpoints)
+    assert compiled.positions.tobytes() == reference.positions.tobytes()
+    assert compiled.setpoints.tobytes() == reference.setpoints.tobytes()
     moves = np.linalg.norm(compiled.setpoints, axis=-1)
     assert np.any(moves == 0.0) and np.any(moves > 0.0)  # the shield stopped and let go
 
@@ -277,3 +280,116 @@ def test_escape_inputs_the_kernel_does_not_take_go_to_the_array_form(
         with np.errstate(invalid="ignore"):
             _assert_same(shield_escape(*args), shield._escape_numpy(*args))
     assert calls == []
+
+
+def _tick_case(
+    seed: int, params: ShieldParams, b: int, h: int, extra: int, slopes: bool
+) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray | None]:
+    """An agent state with random shield records over K = H + ``extra`` channels, readings
+    (B, K), chosen set-points (B, 3) and slopes (B, 3, K) or None for ``_shield_inferred``.
+
+    Half the agents have been still for W ticks and half their band counts are W (so that
+    escapes happen); probes are NaN (no escape yet), random, or hold a nearest reading equal
+    to one of this tick's (the direction's tie); slopes have NaN rows (no basis), zero
+    columns and axes along which every slope is 0.0 or -0.0. At least one channel (an agent state has one)."""
+    extra = max(extra, 1 - h)
+    inp = _inputs(seed, params, b, h + extra)
+    rng = np.random.default_rng(seed + 2)
+    k, w = h + extra, params.escape_wait or 1
+    quiet = np.where(rng.random(b) < 0.5, w, rng.integers(0, w + 1, b))
+    band = np.where(rng.random((b, k)) < 0.5, w, rng.integers(0, w + 1, (b, k)))
+    unit = rng.normal(size=(b, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    was = np.where(rng.random(b) < 0.5, rng.choice(np.concatenate([inp["r"].ravel(), [1.0]]),
+                                                   b), rng.uniform(0.2, 2.0, b))  # fmt: skip
+    probe = np.concatenate([unit, was[:, None]], axis=1)
+    probe = np.where(rng.random((b, 1)) < 0.3, np.nan, probe)
+    state = dataclasses.replace(
+        init_agent_state(b, k, None, params.memory), index=rng.integers(0, h + 1, b),
+        flock_size=h + 1,
+        shield_recent=inp["rec"], shield_seen=inp["old"], shield_quiet=quiet,
+        shield_band=band, shield_probe=probe,
+    )  # fmt: skip
+    grad = rng.normal(size=(b, 3, k)) * np.exp(rng.normal(size=(b, 3, k)))
+    grad = np.where(rng.random((b, 1, k)) < 0.05, 0.0, grad)
+    signed_zero = np.where(rng.random((b, 3, 1)) < 0.5, 0.0, -0.0)  # a flat axis: -0.0 sums
+    grad = np.where(rng.random((b, 3, 1)) < 0.15, signed_zero, grad)
+    grad = np.where(rng.random((b, 1, 1)) < 0.2, np.nan, grad)
+    return state, inp["r"], inp["q"], grad if slopes else None
+
+
+def _tick_both(
+    monkeypatch: pytest.MonkeyPatch, params: ShieldParams, case: tuple[Any, ...]
+) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """``step._shield_inferred`` by the one compiled pass and by the array forms."""
+    state, r, q, slopes = case
+    h = state.flock_size - 1
+    got = step._shield_inferred(params, state, r[:, :h], q, slopes)
+    monkeypatch.setattr(shield, "_KERNEL_FROM", 2**62)
+    with np.errstate(invalid="ignore", over="ignore"):  # the array form scales rows it drops
+        ref = step._shield_inferred(params, state, r[:, :h], q, slopes)
+    monkeypatch.undo()
+    return got, ref
+
+
+@given(
+    params=_params(), seed=st.integers(0, 2**32 - 1), b=st.integers(1, 40),
+    h=st.integers(0, 14), extra=st.integers(0, 2), slopes=st.booleans(),
+)  # fmt: skip
+def test_the_agent_steps_one_pass_shield_has_the_array_forms_bits(
+    params: ShieldParams, seed: int, b: int, h: int, extra: int, slopes: bool
+) -> None:
+    """At every threshold (the readings of ``_readings``), with and without the escape and
+    its slopes, and with channels beyond the neighbours' (kept as they are): the same bits,
+    -0.0 included, and the same dtypes and shapes."""
+    with pytest.MonkeyPatch.context() as mp:
+        got, ref = _tick_both(mp, params, _tick_case(seed, params, b, h, extra, slopes))
+    _assert_same(got, ref)
+    for x, y in zip(got[:4] + got[4] + got[5:], ref[:4] + ref[4] + ref[5:], strict=True):
+        assert x.tobytes() == y.tobytes()
+
+
+def test_the_one_pass_inputs_escape_by_every_direction(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The compared inputs escape along the last direction (or its opposite), along the
+    slopes' way out, and along the chosen set-point (else the direction code is untested)."""
+    params = ShieldParams(dist_thr=0.28, range_error=0.0, caps=(0.05, 0.12, 0.2),
+                          stop_lengths=(0.12, 0.17, 0.23), memory=4, infer=True,
+                          rest_length=0.09, give_way=True, escape_wait=3, escape_rest=0.028,
+                          escape_gain=0.887)  # fmt: skip
+    state, r, q, slopes = _tick_case(11, params, 2000, 3, 1, True)
+    got, ref = _tick_both(monkeypatch, params, (state, r, q, slopes))
+    _assert_same(got, ref)
+    assert got[0].tobytes() == ref[0].tobytes() and got[5].tobytes() == ref[5].tobytes()
+    setpoint, stopped, probe = got[0], got[1], got[5]
+    escaped = ~stopped & ~np.all((probe == state.shield_probe) | np.isnan(probe), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):  # rows that stay still
+        unit = setpoint / np.linalg.norm(setpoint, axis=1, keepdims=True)
+        last = state.shield_probe[:, :3]
+        along_last = np.isclose(np.abs(np.sum(unit * last, axis=1)), 1.0)
+        along_chosen = np.isclose(np.sum(unit * q, axis=1) / np.linalg.norm(q, axis=1), 1.0)
+    fresh = np.isnan(state.shield_probe[:, 3])
+    assert np.sum(escaped & along_last & ~fresh) > 10
+    assert np.sum(escaped & fresh & ~along_chosen) > 10  # the slopes' way out
+    assert np.sum(escaped & fresh & along_chosen & np.isnan(slopes[:, 0, 0])) > 10
+    assert np.sum(escaped & fresh & np.any(setpoint == 0.0, axis=1)) > 5  # a flat axis's sign
+
+
+def test_the_kernels_norm_and_sum_are_numpys() -> None:
+    """The scalar norm and pairwise sum of the one-pass shield against ``numpy.linalg.norm``
+    and ``numpy.sum`` on values spread over many binades (where the order of the additions
+    changes the result), both compiled and in Python."""
+    _shield_kernel.get_kernels()
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(20000, 3)) * np.exp(rng.normal(size=(20000, 3)) * 3)
+    ref = np.linalg.norm(x, axis=1)
+    norm3 = np.vectorize(_shield_kernel._norm3)
+    assert norm3(x[:, 0], x[:, 1], x[:, 2]).tobytes() == ref.tobytes()
+    y = rng.normal(size=(40, 3, 14)) * np.exp(rng.normal(size=(40, 3, 14)) * 3)
+    ref3 = np.linalg.norm(y, axis=1)
+    assert norm3(y[:, 0], y[:, 1], y[:, 2]).tobytes() == ref3.tobytes()
+    for n in (1, 2, 7, 8, 9, 14, 64, 128, 129, 199, 300, 1000):
+        for _ in range(10):
+            a = rng.normal(size=n) * np.exp(rng.normal(size=n) * 4)
+            assert _shield_kernel._pairwise(a, n) == np.sum(a), n
+            assert _shield_kernel._pairwise_py(a, n) == np.sum(a), n
+    assert str(_shield_kernel._pairwise(np.array([-0.0]), 1)) == "-0.0"
