@@ -19,8 +19,14 @@ from hypothesis import strategies as st
 from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.studies.shield_cost import VARIANTS
-from ephemeral.agent import ShieldParams, _shield_kernel, init_agent_state, shield, step
-from ephemeral.agent import shield_inferred
+from ephemeral.agent import (
+    ShieldParams,
+    _shield_kernel,
+    init_agent_state,
+    shield,
+    shield_inferred,
+    step,
+)
 from ephemeral.agent.shield import shield_escape
 
 pytest.importorskip("numba")
@@ -291,7 +297,8 @@ def _tick_case(
     Half the agents have been still for W ticks and half their band counts are W (so that
     escapes happen); probes are NaN (no escape yet), random, or hold a nearest reading equal
     to one of this tick's (the direction's tie); slopes have NaN rows (no basis), zero
-    columns and axes along which every slope is 0.0 or -0.0. At least one channel (an agent state has one)."""
+    columns and axes along which every slope is 0.0 or -0.0. At least one channel (an agent
+    state has one)."""
     extra = max(extra, 1 - h)
     inp = _inputs(seed, params, b, h + extra)
     rng = np.random.default_rng(seed + 2)
