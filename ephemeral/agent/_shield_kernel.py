@@ -288,11 +288,11 @@ def _block_sum_py(a: FloatArray, lo: int, n: int) -> float:
         for j in range(8):
             r[j] += a[lo + i + j]
         i += 8
-    res: float = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     while i < n:
         res += a[lo + i]
         i += 1
-    return res
+    return float(res)
 
 
 def _pairwise_py(a: FloatArray, n: int) -> float:
