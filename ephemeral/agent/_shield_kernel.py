@@ -240,6 +240,28 @@ def _escape_row_py(
         new_quiet[b] = 0
 
 
+def _no_escape_row_py(
+    h_n: int, shielded: tuple[FloatArray, BoolArray, IntArray],
+    counts: tuple[IntArray, IntArray], in_band: BoolArray, w: int,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int,
+) -> None:  # fmt: skip
+    """Row b of :func:`escape_py` for an agent that cannot escape (not stopped, or still for
+    fewer than W ticks): the shielded set-point, stop and record, and the counts."""
+    q_s, stopped, rec = shielded
+    quiet, band = counts
+    q_out, new_stopped, new_rec, new_quiet, new_band = out
+    for i in range(3):
+        q_out[b, i] = q_s[b, i]
+    new_stopped[b] = stopped[b]
+    for j in range(rec.shape[1]):
+        new_rec[b, j] = rec[b, j]
+    for h in range(h_n):
+        run = band[b, h] + 1 if in_band[b, h] else 0
+        new_band[b, h] = run if run <= w else w
+    nq = quiet[b] + 1
+    new_quiet[b] = (nq if nq <= w else w) if stopped[b] else 0
+
+
 def escape_py(
     r: FloatArray, q: FloatArray, norm: FloatArray,
     shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray,
@@ -428,7 +450,7 @@ def tick_py(
                           scalars, (q_out, stopped, new_rec, new_seen), b)  # fmt: skip
         return
     shielded = (np.empty((b_n, 3)), np.empty(b_n, dtype=np.bool_), np.empty_like(rec))
-    esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.empty(b_n)
+    esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.full(b_n, math.inf)
     in_band = np.empty((b_n, h_n), dtype=np.bool_)
     buf = np.empty(h_n)
     two_e = 2.0 * scalars[0]
@@ -438,18 +460,15 @@ def tick_py(
                       (shielded[0], shielded[1], shielded[2], new_seen), b)  # fmt: skip
         for h in range(h_n):
             in_band[b, h] = (not ahead[b, h]) and r[b, h] + two_e < scalars[1]
-        # the direction is needed only where an escape may happen: stopped and W ticks still
+        esc_out = (q_out, stopped, new_rec, new_quiet, new_band)
+        # an escape, and so its direction, needs a stopped agent that was still for W ticks
         if shielded[1][b] and quiet[b] >= w:
             near[b] = _escape_move(r, h_n, q, probe, slopes, has_slopes, in_band, b, buf, esc)
             esc_norm[b] = _norm3(esc[b, 0], esc[b, 1], esc[b, 2])
+            _escape_row(r, h_n, esc, esc_norm, shielded, old, (quiet, band), ahead,
+                        (breaks, lengths, caps), scalars, esc_out, b)  # fmt: skip
         else:
-            near[b] = math.inf
-            for i in range(3):
-                esc[b, i] = q[b, i]
-            esc_norm[b] = norm[b]
-        _escape_row(r, h_n, esc, esc_norm, shielded, old, (quiet, band), ahead,
-                    (breaks, lengths, caps), scalars,
-                    (q_out, stopped, new_rec, new_quiet, new_band), b)  # fmt: skip
+            _no_escape_row(h_n, shielded, (quiet, band), in_band, w, esc_out, b)
         for h in range(h_n, k_n):
             new_band[b, h] = band[b, h]
         for i in range(4):
@@ -464,6 +483,7 @@ def tick_py(
 
 _inferred_row: Any = _inferred_row_py  # as _class_count: compiled by get_kernels
 _escape_row: Any = _escape_row_py
+_no_escape_row: Any = _no_escape_row_py
 _norm3: Any = _norm3_py
 _pairwise: Any = _pairwise_py
 _block_sum: Any = _block_sum_py
@@ -481,7 +501,7 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         If numba is not installed.
     """
     global _KERNELS, _class_count, _scale, _window_class, _inferred_row, _escape_row
-    global _norm3, _pairwise, _block_sum, _away_row, _escape_move
+    global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row
     if _KERNELS is None:
         import numba
 
@@ -489,6 +509,7 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         _class_count, _scale = jit(_class_count_py), jit(_scale_py)
         _window_class = jit(_window_class_py)
         _inferred_row, _escape_row = jit(_inferred_row_py), jit(_escape_row_py)
+        _no_escape_row = jit(_no_escape_row_py)
         _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
         _pairwise = jit(_pairwise_py)
         _away_row, _escape_move = jit(_away_row_py), jit(_escape_move_py)

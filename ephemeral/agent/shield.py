@@ -63,6 +63,7 @@ import itertools
 import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -699,6 +700,9 @@ def _tick_tables(
     return tables, flags, scalars
 
 
+#: The last parameter record :func:`_inferred_tick` served and its :func:`_tick_tables`.
+_LAST_TABLES: list[tuple[Any, Any]] = [(None, None)]
+
 #: (1, 3, 0) stand-in for the slopes when there are none (the kernel does not read it).
 _NO_SLOPES = np.empty((1, 3, 0))
 _NO_SLOPES.flags.writeable = False
@@ -734,7 +738,11 @@ def _inferred_tick(
         are the given arrays.
     """
     recent, seen, quiet, band, probe = records
-    tables, flags, scalars = _tick_tables(params)
+    hit = _LAST_TABLES[0]  # one (params, tables) pair, replaced whole: safe across threads
+    if hit[0] is not params:  # one record per flight: skip the dataclass hash
+        hit = (params, _tick_tables(params))
+        _LAST_TABLES[0] = hit
+    tables, flags, scalars = hit[1]
     b = ranges.shape[0]
     out = (
         np.empty((b, 3)), np.empty(b, dtype=np.bool_), np.empty(recent.shape, dtype=np.intp),
@@ -744,7 +752,7 @@ def _inferred_tick(
     _shield_kernel.get_tick_kernel()(
         np.ascontiguousarray(ranges, dtype=np.float64),
         np.ascontiguousarray(chosen, dtype=np.float64),
-        tuple(np.ascontiguousarray(x, dtype=np.intp) for x in (recent, seen, quiet, band)),
+        (recent, seen, quiet, band),  # built by this pass or init_agent_state (intp)
         np.ascontiguousarray(probe, dtype=np.float64), np.ascontiguousarray(index, dtype=np.intp),
         _NO_SLOPES if slopes is None else np.ascontiguousarray(slopes, dtype=np.float64),
         slopes is not None, tables, flags, scalars, out,
