@@ -13,6 +13,14 @@ paths share them to the bit whatever order numpy sums the squares in. No fast-ma
 fused multiply-add), so both paths give the same bits; ``tests/ephemeral/agent/
 test_shield_kernel.py`` compares them.
 
+:func:`tick_py` is the closed loop's form (``ephemeral.agent.step._shield_inferred``): the
+inferred rule, and with ``escape_wait`` the escape's band, nearest reading and direction
+(``step._escape_direction`` and ``step._away``, worked out only for agents that may escape),
+the escape and the probe update, in one pass on the agent state's records. It forms the
+norms itself, as numpy does for these layouts (:func:`_norm3_py`: the squares summed left to
+right), and the sum of the unit gradients in numpy's pairwise order (:func:`_pairwise_py`);
+the tests compare both with numpy and the whole pass with the array form, bit for bit.
+
 numba is optional: this module imports it only inside :func:`get_kernels`.
 """
 
