@@ -120,17 +120,24 @@ def _inferred_row_py(
                 held_any = True
                 if escape and now < 1:
                     now = 1
-        window = _window_class(old, b, h, n, now)
+        # the window's class (_window_class) and the record's shift, in one walk
+        window = now
+        for j in range(m1):
+            c = old[b, j, h]
+            if j > 0:
+                new_seen[b, j - 1, h] = c
+            if c < 0:
+                c = n
+            if c > window:
+                window = c
+        if m1 > 0:
+            new_seen[b, m1 - 1, h] = now
         cnt = 0
         for c in range(n):
             if x >= need[window, c]:
                 cnt += 1
         if cnt < afford:
             afford = cnt
-        for j in range(m1 - 1):
-            new_seen[b, j, h] = old[b, j + 1, h]
-        if m1 > 0:
-            new_seen[b, m1 - 1, h] = now
     if held_any:
         n_free = 0
     if afford < n_free:
