@@ -750,7 +750,7 @@ def _inferred_tick(
         np.empty(band.shape, dtype=np.intp), np.empty((b, 4)),
     )  # fmt: skip
     _shield_kernel.get_tick_kernel()(
-        np.asarray(ranges, dtype=np.float64),  # often a view of the first H channels
+        np.ascontiguousarray(ranges, dtype=np.float64),  # a view's copy is the faster pass
         np.ascontiguousarray(chosen, dtype=np.float64),
         (recent, seen, quiet, band),  # built by this pass or init_agent_state (intp)
         np.ascontiguousarray(probe, dtype=np.float64), np.ascontiguousarray(index, dtype=np.intp),
