@@ -305,14 +305,14 @@ def _claims_vs_measured(rep: Any) -> list[str]:
         "| Sec. 2.1 | the double-integration error is limited since windows are short | "
         "`dynamics_notes.md` (pure inertial hover, strict-xfail test) | - | - | - |",
         "| Sec. 4.2 | two agents do not collide (steps 1-4) | z3 lemmas and falsifier: Section 5 "
-        "below, `formal_notes.md`, `falsification_notes.md` | falsified: two noiseless drones "
-        "spawned 0.40 m apart come to 0.247 m, six drones with dropouts touch (0.083 m); 21 of "
-        "200 runs of `falsify --space wide` below dist_thr. Proven: single-step lemmas with "
-        "exact predictions only. With the range-only shield (off by default): proven under its "
-        "assumptions A1-A4, 0 of 200 runs of `falsify --space exact` below dist_thr; its "
-        "inferred-class variant (`formal_notes.md` 5.2) 0 of 200 in the wide search too, at a "
-        "moving-target cost of 0.017 of radius_ok with exact ranges (0.27-0.60 with 0.1 m "
-        "noise) | - | - |",
+        "below, `formal_notes.md`, `falsification_notes.md` | the decision rule alone: "
+        "falsified (two noiseless drones spawned 0.40 m apart come to 0.247 m, six drones with "
+        "dropouts touch, 0.083 m; 21 of 200 runs of `falsify --space wide --shield off` below "
+        "dist_thr); proven: single-step lemmas with exact predictions only. The default, with "
+        "its range-only shield (`formal_notes.md` 5.2-5.3): proven under the shield's stated "
+        "bounds (range error, stop paths), 0 of 200 runs of `falsify --space wide` and 0 of 200 "
+        "of `--space exact` below dist_thr, no contact in the reproduction; its cost on the "
+        "moving target is 0.017 of radius_ok with exact ranges, 0.6 with 0.1 m noise | - | - |",
     ]
     return lines
 
