@@ -570,8 +570,12 @@ def _section_formal(fig: Path) -> list[str]:
     lines += [
         "STL specifications (safety, compactness, target holding, bounded violation) are evaluated "
         "for every run; their robustness values are in each `summary.json` and in "
-        "`figures/reproduce/report.md`. Open: no proof covers estimated (not exact) predictions, "
-        "several neighbours, or noise; those are left to falsification.",
+        "`figures/reproduce/report.md`. The default's range-only shield is proven to keep "
+        "every pair at least dist_thr apart for any number of neighbours under its stated "
+        "bounds (range error, stop paths; `formal_notes.md` Sections 5-5.3); the decision "
+        "rule's own lemmas cover two agents with exact predictions. Open: any bound on "
+        "Gaussian or outlier range noise (the shield's 3 sigma is none) and the rule's "
+        "non-dispersion with estimated predictions; those are left to falsification.",
         "",
     ]
 
