@@ -58,6 +58,9 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
+#: The inferred shield's outputs: set-points (B, 3), stops (B,), the own-class record, the
+#: neighbour record, the escape's counters (still ticks, band ticks) and the probes (B, 4).
+_Inferred = tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray]
 _UNIT_MOVES: Final = np.eye(3)
 
 
@@ -326,9 +329,7 @@ def _shield(
 def _shield_inferred(
     shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
     slopes: FloatArray | None,
-) -> tuple[
-    FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
-]:  # fmt: skip
+) -> _Inferred:
     """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
     channels ``nb`` (B, H); the records of the other channels are kept as they are. With
     numba, one compiled pass on these inputs, which the agent built itself or
@@ -349,9 +350,7 @@ def _shield_inferred(
 def _shield_inferred_arrays(
     shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
     slopes: FloatArray | None,
-) -> tuple[
-    FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
-]:  # fmt: skip
+) -> _Inferred:
     """:func:`_shield_inferred` by the public (validated) shield functions: the reference."""
     h = nb.shape[1]
     old = state.shield_seen[:, :, :h]
