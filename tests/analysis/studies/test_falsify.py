@@ -9,20 +9,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 
 import analysis.studies.falsify as falsify_module
 from analysis.cli import main
-from analysis.engine.config import NO_SHIELD, load_scenario
+from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir
-from analysis.engine.loop import spawn_grid
+from analysis.engine.loop import simulate, spawn_grid
 from analysis.studies.falsify import (
+    EXACT,
     FalsifyCase,
     SearchSpace,
     case_strategy,
     read_counterexample,
     replay_counterexample,
     run_falsify,
+    run_robustness,
     spec_names,
 )
 from analysis.studies.shield_cost import LIBRARY_BASE
@@ -352,6 +354,27 @@ def test_the_default_holds_every_stored_safety_counterexample(path: Path) -> Non
     (the closed-loop preset's shield on, its error bound 3 sigma of the file's noise):
     dist_thr holds; the rule alone violates it (except where later defaults repaired it)."""
     assert replay_counterexample(path) >= 0.0
+
+
+#: Small flocks of the exact search (no range errors, dropouts up to 20 %), close pairs down to
+#: 0.40 m and jittered grids, every run blind at the switch-on: where the shield's bound holds.
+_EXACT_SMALL = dataclasses.replace(EXACT, n_drones=(2, 6))
+
+
+@given(case_strategy(_EXACT_SMALL))
+def test_the_default_keeps_dist_thr_whenever_its_bound_holds(case: FalsifyCase) -> None:
+    """The closed-loop default (its shield on, bound 0 m for exact ranges) keeps every pair at
+    least dist_thr apart over the blind start and the first 10 s: the shield's proof, in
+    closed loop with the nonlinear drone; the rule alone does not (21 of 200 runs of the wide
+    search)."""
+    base = load_scenario("aerial-a")
+    spawn = case.spawn(base)
+    gaps = np.linalg.norm(spawn[:, None] - spawn[None], axis=-1) + np.eye(len(spawn)) * 1e9
+    assume(float(gaps.min()) >= _EXACT_SMALL.min_spawn_distance)
+    # safety only: the settling window is shortened to the run's length
+    cfg = apply_overrides(base, {**case.overrides(base, 10.0), "metrics.settle_window": 5.0})
+    assert cfg.agent_policy().shield is not None and cfg.agent_policy().shield.range_error == 0.0
+    assert run_robustness(simulate(cfg, seeds=[case.seed]))["safety"] >= 0.0
 
 
 @pytest.mark.parametrize("name", ["shield_bias_8drones.toml", "shield_default_bias_7drones.toml"])
