@@ -70,71 +70,89 @@ def _scale_py(length: float, norm: float) -> float:
     return 1.0 if 1.0 <= s else s
 
 
-def _window_class_py(old: IntArray, b: int, h: int, n: int, now: int) -> int:
-    """The highest class of ``now`` and agent b's record of neighbour h (``old[b, :, h]``;
-    -1, an unknown neighbour, counts as n)."""
-    top = now
-    for j in range(old.shape[1]):
-        c = old[b, j, h]
-        if c < 0:
-            c = n
-        if c > top:
-            top = c
-    return top
-
-
 _class_count: Any = _class_count_py  # the compiled forms once compiled (see get_kernels)
 _scale: Any = _scale_py
-_window_class: Any = _window_class_py
+
+
+def _now_py(
+    breaks: FloatArray, x: float, k_own: int, ahead: bool, two_e: float, gwr: float,
+    rule: tuple[bool, bool],
+) -> tuple[int, bool]:  # fmt: skip
+    """The class of this tick's reading ``x`` of one neighbour, ``K(x + 2e)`` (``k_own``:
+    ``K(x)``, its value for 2e = 0; 0 for a neighbour that gives way in the band, at least 1
+    for a held one with the escape), and whether the neighbour holds the agent (``ahead``,
+    read with ``give_way`` only). ``rule``: ``give_way``, ``escape_wait is not None``."""
+    x_e = x + two_e
+    now = k_own if two_e == 0.0 else _class_count(breaks, x_e)  # x + 0.0 compares as x
+    held = False
+    if rule[0]:
+        if (not ahead) and x_e < gwr:
+            now = 0
+        held = ahead and not (x >= gwr)
+        if held and rule[1] and now < 1:
+            now = 1
+    return now, held
+
+
+def _windows_py(old: IntArray, b: int, h_n: int, n: int, win: IntArray) -> None:
+    """The window's class of each of the first ``h_n`` channels into ``win`` (h_n,), which
+    holds this tick's classes on entry: the highest of them and agent b's record
+    ``old[b, :, h]`` (-1, an unknown neighbour, counts as n). Row by row, so that the inner
+    loop reads contiguous memory."""
+    for j in range(old.shape[1]):
+        for h in range(h_n):
+            c = old[b, j, h]
+            if c < 0:
+                c = n
+            if c > win[h]:
+                win[h] = c
+
+
+_now: Any = _now_py
+_windows: Any = _windows_py
 
 
 def _inferred_row_py(
     r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray, rec: IntArray, old: IntArray,
     ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray], flags: IntArray,
     scalars: FloatArray, out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int,
+    win: IntArray,
 ) -> None:  # fmt: skip
     """Row b of :func:`inferred_py` on the first ``h_n`` channels of ``r``, ``old`` and
-    ``ahead`` (the others are not read or written)."""
+    ``ahead`` (the others are not read or written); leaves the window's classes
+    (:func:`_windows_py`) in ``win`` (>= h_n,)."""
     breaks, need, caps = tables
     q_out, stopped, new_rec, new_seen = out
     n = caps.shape[0]
-    two_e = 2.0 * scalars[0]
-    gwr = scalars[1]
-    give_way, escape = flags[0] != 0, flags[1] != 0
     m1 = rec.shape[1]
     n_free = n
-    afford = n
     held_any = False
+    two_e, gwr, rule = 2.0 * scalars[0], scalars[1], (flags[0] != 0, flags[1] != 0)
     for h in range(h_n):
         x = r[b, h]
-        now = _class_count(breaks, x + two_e)
         k_own = _class_count(breaks, x)
+        now, held = _now(breaks, x, k_own, ahead[b, h], two_e, gwr, rule)
+        win[h] = now
         if k_own < n_free:
             n_free = k_own
-        if give_way:
-            yields = not ahead[b, h]
-            if yields and x + two_e < gwr:
-                now = 0
-            held = (not yields) and not (x >= gwr)
-            if held:
-                held_any = True
-                if escape and now < 1:
-                    now = 1
-        # the window's class (_window_class) and the record's shift, in one walk
-        window = now
-        for j in range(m1):
-            c = old[b, j, h]
-            if j > 0:
-                new_seen[b, j - 1, h] = c
-            if c < 0:
-                c = n
-            if c > window:
-                window = c
-        if m1 > 0:
-            new_seen[b, m1 - 1, h] = now
+        if held:
+            held_any = True
+    # the record's shift: rows 1.. move up one, this tick's classes (in win) go last
+    for j in range(1, m1):
+        for h in range(h_n):
+            new_seen[b, j - 1, h] = old[b, j, h]
+    if m1 > 0:
+        for h in range(h_n):
+            new_seen[b, m1 - 1, h] = win[h]
+    _windows(old, b, h_n, n, win)
+    afford = n
+    for h in range(h_n):
+        if afford == 0:  # the least count cannot fall further
+            break
+        x = r[b, h]
         cnt = 0
         for c in range(n):
-            if x >= need[window, c]:
+            if x >= need[win[h], c]:
                 cnt += 1
         if cnt < afford:
             afford = cnt
@@ -188,24 +206,27 @@ def inferred_py(
     scalars : (2,) ``range_error``, ``give_way_range``, m.
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), seen (B, m - 1, H).
     """
+    win = np.empty(r.shape[1], dtype=np.intp)
     for b in range(r.shape[0]):
-        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, tables, flags, scalars, out, b)
+        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, tables, flags, scalars, out, b,
+                      win)  # fmt: skip
 
 
 def _escape_row_py(
     r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray,
-    shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray,
+    shielded: tuple[FloatArray, BoolArray, IntArray],
     counts: tuple[IntArray, IntArray], ahead: BoolArray,
     tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray,
-    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int, win: IntArray,
 ) -> None:  # fmt: skip
-    """Row b of :func:`escape_py` on the first ``h_n`` channels of ``r``, ``old``,
-    ``counts[1]``, ``ahead`` and ``out[4]`` (the others are not read or written)."""
+    """Row b of :func:`escape_py` on the first ``h_n`` channels of ``r``, ``counts[1]``,
+    ``ahead`` and ``out[4]`` (the others are not read or written), with the window's classes
+    ``win`` (>= h_n,) of the record that ``shield_inferred`` was given
+    (:func:`_now_py`, :func:`_windows_py`)."""
     breaks, lengths, caps = tables
     q_s, stopped, rec = shielded
     quiet, band = counts
     q_out, new_stopped, new_rec, new_quiet, new_band = out
-    n = caps.shape[0]
     e, thr, dist_thr, rest, gain = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
     w = int(scalars[5])
     two_e = 2.0 * e
@@ -219,16 +240,9 @@ def _escape_row_py(
         in_band = yields and (x + two_e < thr)
         run = band[b, h] + 1 if in_band else 0
         new_band[b, h] = run if run <= w else w
-        now = _class_count(breaks, x + two_e)
-        if yields and in_band:
-            now = 0
-        held = (not yields) and not (x >= thr)
-        if held:
+        if (not yields) and not (x >= thr):  # held
             held_any = True
-            if now < 1:
-                now = 1
-        window = _window_class(old, b, h, n, now)
-        hat = rest if run >= w else lengths[window]
+        hat = rest if run >= w else lengths[win[h]]
         margin = x - e - dist_thr - hat - rest
         if math.isnan(margin):
             margin = -math.inf
@@ -299,8 +313,17 @@ def escape_py(
         (ticks); the rule has ``give_way`` and ``escape_wait`` (``ShieldParams`` checks it).
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), quiet (B,), band (B, H).
     """
+    h_n = r.shape[1]
+    win = np.empty(h_n, dtype=np.intp)
+    rule = (True, True)  # give_way and escape_wait (ShieldParams checks it)
+    breaks, two_e = tables[0], 2.0 * scalars[0]
     for b in range(r.shape[0]):
-        _escape_row(r, r.shape[1], q, norm, shielded, old, counts, ahead, tables, scalars, out, b)
+        for h in range(h_n):
+            x = r[b, h]
+            k_own = _class_count(breaks, x)
+            win[h] = _now(breaks, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
+        _windows(old, b, h_n, tables[2].shape[0], win)
+        _escape_row(r, h_n, q, norm, shielded, counts, ahead, tables, scalars, out, b, win)
 
 
 def _norm3_py(x0: float, x1: float, x2: float) -> float:
@@ -317,15 +340,15 @@ def _block_sum_py(a: FloatArray, lo: int, n: int) -> float:
         for i in range(n):
             res += a[lo + i]
         return res
-    r = np.empty(8)
-    for j in range(8):
-        r[j] = a[lo + j]
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
     i = 8
     while i < n - (n % 8):
-        for j in range(8):
-            r[j] += a[lo + i + j]
+        k = lo + i
+        r0, r1, r2, r3 = r0 + a[k], r1 + a[k + 1], r2 + a[k + 2], r3 + a[k + 3]
+        r4, r5, r6, r7 = r4 + a[k + 4], r5 + a[k + 5], r6 + a[k + 6], r7 + a[k + 7]
         i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
         res += a[lo + i]
         i += 1
@@ -337,6 +360,8 @@ def _pairwise_py(a: FloatArray, n: int) -> float:
     at most 128 terms (:func:`_block_sum_py`), longer runs as the sum of their two halves
     (the first a multiple of 8 long). No recursion (numba's cache does not keep recursive
     functions): the halves are walked with an explicit stack."""
+    if n <= 128:  # one block: no stack
+        return float(_block_sum(a, 0, n))
     lo_s, n_s, stage = np.empty(64, np.intp), np.empty(64, np.intp), np.empty(64, np.intp)
     vals = np.empty(64)
     top, nv = 0, 0
@@ -367,9 +392,10 @@ def _away_row_py(
     slopes: FloatArray, band: BoolArray, b: int, h_n: int, buf: FloatArray, way: FloatArray
 ) -> None:
     """Row b of ``step._away`` into ``way`` (3,): the unit sum of the unit range gradients
-    ``slopes[b, :, h] / |slopes[b, :, h]|`` over the ``band[b, h]`` neighbours (``buf``: h_n
-    scratch); NaN where there is none, a zero or NaN slope among them, or a zero sum."""
-    units = np.empty((3, h_n))
+    ``slopes[b, :, h] / |slopes[b, :, h]|`` over the ``band[b, h]`` neighbours (``buf``:
+    (4, >= h_n) scratch, the units in rows 0..2); NaN where there is none, a zero or NaN
+    slope among them, or a zero sum."""
+    units, terms = buf[:3], buf[3]
     any_band = False
     for h in range(h_n):
         nrm = _norm3(slopes[b, 0, h], slopes[b, 1, h], slopes[b, 2, h])
@@ -380,8 +406,8 @@ def _away_row_py(
             any_band = True
     for i in range(3):
         for h in range(h_n):
-            buf[h] = units[i, h] if band[b, h] else 0.0
-        way[i] = _pairwise(buf, h_n)
+            terms[h] = units[i, h] if band[b, h] else 0.0
+        way[i] = _pairwise(terms, h_n)
     size = _norm3(way[0], way[1], way[2])
     ok = any_band and size > 0.0
     for i in range(3):
@@ -394,14 +420,14 @@ def _escape_move_py(
 ) -> float:
     """Row b of ``step._escape_direction`` (and the chosen set-point where it is NaN) into
     ``esc[b]``; returns ``near``, the smallest reading of the ``band[b]`` neighbours (inf:
-    none)."""
+    none). ``buf``: (4, >= h_n) scratch, its row 3 from column h_n on the direction (3,)."""
     near = math.inf
     for h in range(h_n):
         if band[b, h] and r[b, h] < near:
             near = r[b, h]
     was = probe[b, 3]
     sign = 1.0 if near > was else (-1.0 if near < was else math.nan)
-    way = np.empty(3)
+    way = buf[3, h_n:h_n + 3]
     finite = True
     for i in range(3):
         way[i] = sign * probe[b, i]
@@ -459,20 +485,21 @@ def tick_py(
         for j in range(m1):
             for h in range(h_n, k_n):
                 new_seen[b, j, h] = old[b, j, h]
+    win = np.empty(h_n, dtype=np.intp)  # agent b's window classes, for both rows
     if flags[1] == 0:
         for b in range(b_n):
             _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags,
-                          scalars, (q_out, stopped, new_rec, new_seen), b)  # fmt: skip
+                          scalars, (q_out, stopped, new_rec, new_seen), b, win)  # fmt: skip
         return
     shielded = (np.empty((b_n, 3)), np.empty(b_n, dtype=np.bool_), np.empty_like(rec))
     esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.full(b_n, math.inf)
     in_band = np.empty((b_n, h_n), dtype=np.bool_)
-    buf = np.empty(h_n)
+    buf = np.empty((4, h_n + 3))
     two_e = 2.0 * scalars[0]
     w = int(scalars[5])
     for b in range(b_n):
         _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags, scalars,
-                      (shielded[0], shielded[1], shielded[2], new_seen), b)  # fmt: skip
+                      (shielded[0], shielded[1], shielded[2], new_seen), b, win)  # fmt: skip
         for h in range(h_n):
             in_band[b, h] = (not ahead[b, h]) and r[b, h] + two_e < scalars[1]
         esc_out = (q_out, stopped, new_rec, new_quiet, new_band)
@@ -480,8 +507,10 @@ def tick_py(
         if shielded[1][b] and quiet[b] >= w:
             near[b] = _escape_move(r, h_n, q, probe, slopes, has_slopes, in_band, b, buf, esc)
             esc_norm[b] = _norm3(esc[b, 0], esc[b, 1], esc[b, 2])
-            _escape_row(r, h_n, esc, esc_norm, shielded, old, (quiet, band), ahead,
-                        (breaks, lengths, caps), scalars, esc_out, b)  # fmt: skip
+            # the escape's window classes are the inferred row's (the same now with
+            # escape_wait, which needs give_way): win as _inferred_row left it
+            _escape_row(r, h_n, esc, esc_norm, shielded, (quiet, band), ahead,
+                        (breaks, lengths, caps), scalars, esc_out, b, win)  # fmt: skip
         else:
             _no_escape_row(h_n, shielded, (quiet, band), in_band, w, esc_out, b)
         for h in range(h_n, k_n):
@@ -515,14 +544,15 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
     ImportError
         If numba is not installed.
     """
-    global _KERNELS, _class_count, _scale, _window_class, _inferred_row, _escape_row
+    global _KERNELS, _class_count, _scale, _now, _windows, _inferred_row, _escape_row
     global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row
     if _KERNELS is None:
         import numba
 
         jit = numba.njit(cache=True)
         _class_count, _scale = jit(_class_count_py), jit(_scale_py)
-        _window_class = jit(_window_class_py)
+        _now = numba.njit(cache=True, inline="always")(_now_py)
+        _windows = jit(_windows_py)
         _inferred_row, _escape_row = jit(_inferred_row_py), jit(_escape_row_py)
         _no_escape_row = jit(_no_escape_row_py)
         _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
