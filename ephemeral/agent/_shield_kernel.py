@@ -70,20 +70,47 @@ def _scale_py(length: float, norm: float) -> float:
     return 1.0 if 1.0 <= s else s
 
 
+def _top_py(a: FloatArray) -> float:
+    """The largest entry of ``a`` (-inf if empty; NaN if any is NaN): a reading ``x`` with
+    ``x >= top`` is at or above every entry, so counts over ``a`` can stop early."""
+    top = -math.inf
+    for i in range(a.shape[0]):
+        if math.isnan(a[i]):
+            return math.nan
+        if a[i] > top:
+            top = a[i]
+    return top
+
+
+def _tops_py(breaks: FloatArray, need: FloatArray) -> FloatArray:
+    """(n + 2,): :func:`_top_py` of ``breaks``, then of each row of ``need`` (n + 1, n)."""
+    tops = np.empty(need.shape[0] + 1)
+    tops[0] = _top(breaks)
+    for w in range(need.shape[0]):
+        tops[w + 1] = _top(need[w])
+    return tops
+
+
 _class_count: Any = _class_count_py  # the compiled forms once compiled (see get_kernels)
 _scale: Any = _scale_py
+_top: Any = _top_py
+_tops: Any = _tops_py
 
 
 def _now_py(
-    breaks: FloatArray, x: float, k_own: int, ahead: bool, two_e: float, gwr: float,
-    rule: tuple[bool, bool],
+    breaks: FloatArray, top: float, x: float, k_own: int, ahead: bool, two_e: float,
+    gwr: float, rule: tuple[bool, bool],
 ) -> tuple[int, bool]:  # fmt: skip
     """The class of this tick's reading ``x`` of one neighbour, ``K(x + 2e)`` (``k_own``:
-    ``K(x)``, its value for 2e = 0; 0 for a neighbour that gives way in the band, at least 1
-    for a held one with the escape), and whether the neighbour holds the agent (``ahead``,
-    read with ``give_way`` only). ``rule``: ``give_way``, ``escape_wait is not None``."""
+    ``K(x)``, its value for 2e = 0; ``top``: :func:`_top_py` of ``breaks``; 0 for a
+    neighbour that gives way in the band, at least 1 for a held one with the escape), and
+    whether the neighbour holds the agent (``ahead``, read with ``give_way`` only).
+    ``rule``: ``give_way``, ``escape_wait is not None``."""
     x_e = x + two_e
-    now = k_own if two_e == 0.0 else _class_count(breaks, x_e)  # x + 0.0 compares as x
+    if two_e == 0.0:  # x + 0.0 compares as x
+        now = k_own
+    else:
+        now = breaks.shape[0] if x_e >= top else _class_count(breaks, x_e)
     held = False
     if rule[0]:
         if (not ahead) and x_e < gwr:
@@ -94,18 +121,26 @@ def _now_py(
     return now, held
 
 
-def _windows_py(old: IntArray, b: int, h_n: int, n: int, win: IntArray) -> None:
+def _windows_py(
+    old: IntArray, b: int, h_n: int, n: int, win: IntArray, new_seen: IntArray, shift: bool
+) -> None:
     """The window's class of each of the first ``h_n`` channels into ``win`` (h_n,), which
     holds this tick's classes on entry: the highest of them and agent b's record
-    ``old[b, :, h]`` (-1, an unknown neighbour, counts as n). Row by row, so that the inner
-    loop reads contiguous memory."""
+    ``old[b, :, h]`` (-1, an unknown neighbour, counts as n); with ``shift`` the record's
+    rows 1.. also move up one in ``new_seen`` (its last row is not written). Row by row, so
+    that the inner loops run over contiguous memory, each row read once."""
     for j in range(old.shape[1]):
-        for h in range(h_n):
-            c = old[b, j, h]
-            if c < 0:
-                c = n
-            if c > win[h]:
-                win[h] = c
+        if shift and j > 0:
+            for h in range(h_n):
+                c = old[b, j, h]
+                new_seen[b, j - 1, h] = c
+                c = n if c < 0 else c
+                win[h] = c if c > win[h] else win[h]
+        else:
+            for h in range(h_n):
+                c = old[b, j, h]
+                c = n if c < 0 else c
+                win[h] = c if c > win[h] else win[h]
 
 
 _now: Any = _now_py
@@ -114,14 +149,15 @@ _windows: Any = _windows_py
 
 def _inferred_row_py(
     r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray, rec: IntArray, old: IntArray,
-    ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray], flags: IntArray,
-    scalars: FloatArray, out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int,
-    win: IntArray,
+    ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    flags: IntArray, scalars: FloatArray,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int, win: IntArray,
 ) -> None:  # fmt: skip
     """Row b of :func:`inferred_py` on the first ``h_n`` channels of ``r``, ``old`` and
-    ``ahead`` (the others are not read or written); leaves the window's classes
-    (:func:`_windows_py`) in ``win`` (>= h_n,)."""
-    breaks, need, caps = tables
+    ``ahead`` (the others are not read or written); ``tables``: breaks, thresholds, caps and
+    their :func:`_tops_py`. Leaves the window's classes (:func:`_windows_py`) in ``win``
+    (>= h_n,)."""
+    breaks, need, caps, tops = tables
     q_out, stopped, new_rec, new_seen = out
     n = caps.shape[0]
     m1 = rec.shape[1]
@@ -130,26 +166,24 @@ def _inferred_row_py(
     two_e, gwr, rule = 2.0 * scalars[0], scalars[1], (flags[0] != 0, flags[1] != 0)
     for h in range(h_n):
         x = r[b, h]
-        k_own = _class_count(breaks, x)
-        now, held = _now(breaks, x, k_own, ahead[b, h], two_e, gwr, rule)
+        k_own = n if x >= tops[0] else _class_count(breaks, x)
+        now, held = _now(breaks, tops[0], x, k_own, ahead[b, h], two_e, gwr, rule)
         win[h] = now
         if k_own < n_free:
             n_free = k_own
         if held:
             held_any = True
-    # the record's shift: rows 1.. move up one, this tick's classes (in win) go last
-    for j in range(1, m1):
-        for h in range(h_n):
-            new_seen[b, j - 1, h] = old[b, j, h]
-    if m1 > 0:
+    if m1 > 0:  # this tick's classes (in win) go last in the record, the others move up
         for h in range(h_n):
             new_seen[b, m1 - 1, h] = win[h]
-    _windows(old, b, h_n, n, win)
+    _windows(old, b, h_n, n, win, new_seen, True)
     afford = n
     for h in range(h_n):
         if afford == 0:  # the least count cannot fall further
             break
         x = r[b, h]
+        if x >= tops[win[h] + 1]:  # every count: cannot lower afford
+            continue
         cnt = 0
         for c in range(n):
             if x >= need[win[h], c]:
@@ -207,8 +241,9 @@ def inferred_py(
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), seen (B, m - 1, H).
     """
     win = np.empty(r.shape[1], dtype=np.intp)
+    rows = (tables[0], tables[1], tables[2], _tops(tables[0], tables[1]))
     for b in range(r.shape[0]):
-        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, tables, flags, scalars, out, b,
+        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, rows, flags, scalars, out, b,
                       win)  # fmt: skip
 
 
@@ -317,12 +352,13 @@ def escape_py(
     win = np.empty(h_n, dtype=np.intp)
     rule = (True, True)  # give_way and escape_wait (ShieldParams checks it)
     breaks, two_e = tables[0], 2.0 * scalars[0]
+    top = _top(breaks)
     for b in range(r.shape[0]):
         for h in range(h_n):
             x = r[b, h]
             k_own = _class_count(breaks, x)
-            win[h] = _now(breaks, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
-        _windows(old, b, h_n, tables[2].shape[0], win)
+            win[h] = _now(breaks, top, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
+        _windows(old, b, h_n, tables[2].shape[0], win, old, False)  # old: not written
         _escape_row(r, h_n, q, norm, shielded, counts, ahead, tables, scalars, out, b, win)
 
 
@@ -444,6 +480,22 @@ def _escape_move_py(
     return near
 
 
+def _agent_inputs_py(
+    q: FloatArray, index: IntArray, old: IntArray, b: int, h_n: int,
+    out: tuple[FloatArray, BoolArray, IntArray],
+) -> None:  # fmt: skip
+    """Agent b's set-point norm (:func:`_norm3_py`) and ``ahead`` row into ``out[0]``,
+    ``out[1]``, and its record's channels h_n.. as they are into ``out[2]`` (the seen
+    record)."""
+    norm, ahead, new_seen = out
+    norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
+    for h in range(h_n):
+        ahead[b, h] = h < index[b]
+    for j in range(old.shape[1]):
+        for h in range(h_n, old.shape[2]):
+            new_seen[b, j, h] = old[b, j, h]
+
+
 def tick_py(
     r: FloatArray, q: FloatArray, records: tuple[IntArray, IntArray, IntArray, IntArray],
     probe: FloatArray, index: IntArray, slopes: FloatArray, has_slopes: bool,
@@ -475,21 +527,17 @@ def tick_py(
     breaks, need, caps, lengths = tables
     q_out, stopped, new_rec, new_seen, new_quiet, new_band, new_probe = out
     b_n, h_n = r.shape
-    k_n, m1 = old.shape[2], old.shape[1]
+    k_n = old.shape[2]
     ahead = np.empty((b_n, h_n), dtype=np.bool_)
     norm = np.empty(b_n)
-    for b in range(b_n):
-        norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
-        for h in range(h_n):
-            ahead[b, h] = h < index[b]
-        for j in range(m1):
-            for h in range(h_n, k_n):
-                new_seen[b, j, h] = old[b, j, h]
     win = np.empty(h_n, dtype=np.intp)  # agent b's window classes, for both rows
+    rows = (breaks, need, caps, _tops(breaks, need))  # _inferred_row's tables
+    # agent by agent, each agent's record read and written once (it is large: B x m x K)
     if flags[1] == 0:
         for b in range(b_n):
-            _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags,
-                          scalars, (q_out, stopped, new_rec, new_seen), b, win)  # fmt: skip
+            _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+            _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
+                          (q_out, stopped, new_rec, new_seen), b, win)  # fmt: skip
         return
     shielded = (np.empty((b_n, 3)), np.empty(b_n, dtype=np.bool_), np.empty_like(rec))
     esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.full(b_n, math.inf)
@@ -498,7 +546,8 @@ def tick_py(
     two_e = 2.0 * scalars[0]
     w = int(scalars[5])
     for b in range(b_n):
-        _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags, scalars,
+        _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+        _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
                       (shielded[0], shielded[1], shielded[2], new_seen), b, win)  # fmt: skip
         for h in range(h_n):
             in_band[b, h] = (not ahead[b, h]) and r[b, h] + two_e < scalars[1]
@@ -533,6 +582,7 @@ _pairwise: Any = _pairwise_py
 _block_sum: Any = _block_sum_py
 _away_row: Any = _away_row_py
 _escape_move: Any = _escape_move_py
+_agent_inputs: Any = _agent_inputs_py
 
 
 def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
@@ -544,13 +594,15 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
     ImportError
         If numba is not installed.
     """
-    global _KERNELS, _class_count, _scale, _now, _windows, _inferred_row, _escape_row
-    global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row
+    global _KERNELS, _class_count, _scale, _now, _windows, _inferred_row, _escape_row, _top
+    global _tops
+    global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row, _agent_inputs
     if _KERNELS is None:
         import numba
 
         jit = numba.njit(cache=True)
-        _class_count, _scale = jit(_class_count_py), jit(_scale_py)
+        _class_count = numba.njit(cache=True, inline="always")(_class_count_py)
+        _scale, _top, _tops = jit(_scale_py), jit(_top_py), jit(_tops_py)
         _now = numba.njit(cache=True, inline="always")(_now_py)
         _windows = jit(_windows_py)
         _inferred_row, _escape_row = jit(_inferred_row_py), jit(_escape_row_py)
@@ -558,6 +610,7 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
         _pairwise = jit(_pairwise_py)
         _away_row, _escape_move = jit(_away_row_py), jit(_escape_move_py)
+        _agent_inputs = jit(_agent_inputs_py)
         _KERNELS = (jit(inferred_py), jit(escape_py), jit(tick_py))
     kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS[:2]
     return kernels
