@@ -28,6 +28,7 @@ from ephemeral.agent import (
     step,
 )
 from ephemeral.agent.shield import shield_escape
+from ephemeral.presets import CLOSED_LOOP_SHIELD
 
 pytest.importorskip("numba")
 
@@ -400,3 +401,78 @@ def test_the_kernels_norm_and_sum_are_numpys() -> None:
             assert _shield_kernel._pairwise(a, n) == np.sum(a), n
             assert _shield_kernel._pairwise_py(a, n) == np.sum(a), n
     assert str(_shield_kernel._pairwise(np.array([-0.0]), 1)) == "-0.0"
+
+
+def _assert_same_bytes(got: tuple[Any, ...], ref: tuple[Any, ...]) -> None:
+    """The one pass's outputs (setpoint, stopped, recent, seen, (quiet, band), probe) equal
+    the array form's, byte for byte."""
+    _assert_same(got, ref)
+    for x, y in zip(got[:4] + got[4] + got[5:], ref[:4] + ref[4] + ref[5:], strict=True):
+        assert x.tobytes() == y.tobytes()
+
+
+def _few_near(seed: int, params: ShieldParams, r: np.ndarray) -> np.ndarray:
+    """(B, K) readings, m, as in a large flock: most far (5 m beyond ``r``, at or above
+    every break and threshold, where the counts stop early; 8 m for a missing one), a few
+    (about 3 of the channels, and the last 4, where the neighbours give way and escapes
+    happen) as ``r`` (at the thresholds; 1 in 5 of the missing ones kept missing) in 60 % of
+    the agents (the others: no one near)."""
+    rng = np.random.default_rng(seed + 3)
+    b, k = r.shape
+    far = np.where(np.isnan(r), 8.0, r + 5.0)
+    near = (rng.random((b, k)) < 3 / k) | (np.arange(k) >= k - 4)
+    near &= ~np.isnan(r) | (rng.random((b, k)) < 0.2)
+    return np.where(near & (rng.random((b, 1)) < 0.6), r, far)
+
+
+@given(
+    params=_params(), seed=st.integers(0, 2**32 - 1), b=st.integers(1, 24),
+    h=st.integers(64, 199), extra=st.integers(0, 2), slopes=st.booleans(),
+    flock=st.booleans(),
+)  # fmt: skip
+def test_the_one_pass_shield_has_the_array_forms_bits_on_many_channels(
+    params: ShieldParams, seed: int, b: int, h: int, extra: int, slopes: bool, flock: bool
+) -> None:
+    """64..199 neighbour channels (the pass walks the record row by row, channels inside):
+    random records, readings at every threshold (``flock``: only a few, :func:`_few_near`,
+    the others far) give the array form's bytes."""
+    state, r, q, grad = _tick_case(seed, params, b, h, extra, slopes)
+    if flock:
+        r = _few_near(seed, params, r)
+    with pytest.MonkeyPatch.context() as mp:
+        got, ref = _tick_both(mp, params, (state, r, q, grad))
+    _assert_same_bytes(got, ref)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_200_drone_tick_of_the_default_shield_has_the_array_forms_bits(
+    monkeypatch: pytest.MonkeyPatch, seed: int
+) -> None:
+    """The closed loop's shield, 200 agents, 199 neighbour channels of 200, readings of
+    :func:`_few_near`: the array form's bytes, with agents that go, agents that stop and
+    agents that escape."""
+    params = CLOSED_LOOP_SHIELD
+    state, r, q, slopes = _tick_case(seed, params, 200, 199, 1, True)
+    r = _few_near(seed, params, r)
+    top = max(float(params.class_breaks.max()), float(params.class_thresholds.max()))
+    assert np.mean(r >= top) > 0.9
+    got, ref = _tick_both(monkeypatch, params, (state, r, q, slopes))
+    _assert_same_bytes(got, ref)
+    stopped, probe, was = got[1], got[5], state.shield_probe
+    assert stopped.sum() > 20 and (~stopped).sum() > 20
+    same = (probe == was) | (np.isnan(probe) & np.isnan(was))
+    assert np.sum(~np.all(same, axis=1)) >= 3  # agents that escaped (their probe changed)
+
+
+def test_the_kernels_top_is_numpys_max() -> None:
+    """``_top_py`` (the early exit of the counts) is ``numpy.max`` with NaN propagated and
+    -inf for no entries, compiled and in Python."""
+    _shield_kernel.get_kernels()
+    rng = np.random.default_rng(2)
+    cases = [np.empty(0), np.array([np.nan]), np.array([1.0, np.nan, 3.0]),
+             np.array([-0.0, 0.0]), np.array([-np.inf]), rng.normal(size=7)]  # fmt: skip
+    for a in cases:
+        want = np.max(a, initial=-np.inf)
+        for top in (_shield_kernel._top, _shield_kernel._top_py):
+            got = top(a)
+            assert (np.isnan(got) and np.isnan(want)) or got == want, (a, got)
