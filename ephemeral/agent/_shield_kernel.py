@@ -143,8 +143,27 @@ def _windows_py(
                 win[h] = c if c > win[h] else win[h]
 
 
+def _escape_windows_py(
+    r: FloatArray, old: IntArray, ahead: BoolArray, b: int,
+    tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray, win: IntArray,
+) -> None:  # fmt: skip
+    """The escape's window classes of agent b (``shield_escape``'s: the rule with
+    ``give_way`` and ``escape_wait``) on the first ``win.shape[0]`` channels of ``r``, the
+    record ``old`` and ``ahead`` into ``win``; ``tables``: ``class_breaks``,
+    ``class_lengths``, caps; ``scalars``: ``range_error``, ``give_way_range``, m."""
+    breaks, rule = tables[0], (True, True)
+    two_e, top = 2.0 * scalars[0], _top(breaks)
+    for h in range(win.shape[0]):
+        x = r[b, h]
+        k_own = _class_count(breaks, x)
+        win[h] = _now(breaks, top, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
+    no_shift = np.empty((0, 0, 0), dtype=np.intp)  # not written (a record may be read-only)
+    _windows(old, b, win.shape[0], tables[2].shape[0], win, no_shift, False)
+
+
 _now: Any = _now_py
 _windows: Any = _windows_py
+_escape_windows: Any = _escape_windows_py
 
 
 def _inferred_row_py(
@@ -350,15 +369,8 @@ def escape_py(
     """
     h_n = r.shape[1]
     win = np.empty(h_n, dtype=np.intp)
-    rule = (True, True)  # give_way and escape_wait (ShieldParams checks it)
-    breaks, two_e = tables[0], 2.0 * scalars[0]
-    top = _top(breaks)
     for b in range(r.shape[0]):
-        for h in range(h_n):
-            x = r[b, h]
-            k_own = _class_count(breaks, x)
-            win[h] = _now(breaks, top, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
-        _windows(old, b, h_n, tables[2].shape[0], win, old, False)  # old: not written
+        _escape_windows(r, old, ahead, b, tables, scalars, win)
         _escape_row(r, h_n, q, norm, shielded, counts, ahead, tables, scalars, out, b, win)
 
 
@@ -556,8 +568,10 @@ def tick_py(
         if shielded[1][b] and quiet[b] >= w:
             near[b] = _escape_move(r, h_n, q, probe, slopes, has_slopes, in_band, b, buf, esc)
             esc_norm[b] = _norm3(esc[b, 0], esc[b, 1], esc[b, 2])
-            # the escape's window classes are the inferred row's (the same now with
-            # escape_wait, which needs give_way): win as _inferred_row left it
+            # the escape's window classes: the inferred row's with give_way (the same
+            # classes; ShieldParams has no escape_wait without give_way), else its own
+            if flags[0] == 0:
+                _escape_windows(r, old, ahead, b, (breaks, lengths, caps), scalars, win)
             _escape_row(r, h_n, esc, esc_norm, shielded, (quiet, band), ahead,
                         (breaks, lengths, caps), scalars, esc_out, b, win)  # fmt: skip
         else:
@@ -595,7 +609,7 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         If numba is not installed.
     """
     global _KERNELS, _class_count, _scale, _now, _windows, _inferred_row, _escape_row, _top
-    global _tops
+    global _tops, _escape_windows
     global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row, _agent_inputs
     if _KERNELS is None:
         import numba
@@ -610,7 +624,7 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
         _pairwise = jit(_pairwise_py)
         _away_row, _escape_move = jit(_away_row_py), jit(_escape_move_py)
-        _agent_inputs = jit(_agent_inputs_py)
+        _agent_inputs, _escape_windows = jit(_agent_inputs_py), jit(_escape_windows_py)
         _KERNELS = (jit(inferred_py), jit(escape_py), jit(tick_py))
     kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS[:2]
     return kernels

@@ -476,3 +476,20 @@ def test_the_kernels_top_is_numpys_max() -> None:
         for top in (_shield_kernel._top, _shield_kernel._top_py):
             got = top(a)
             assert (np.isnan(got) and np.isnan(want)) or got == want, (a, got)
+
+
+def test_the_compiled_escape_takes_a_read_only_record() -> None:
+    """The escape's windows only read the record: a read-only one (as an agent state's may
+    be) gives the array form's bits."""
+    params = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.12, 0.2),
+                          stop_lengths=(0.12, 0.17, 0.23), memory=4, infer=True,
+                          rest_length=0.09, give_way=True, escape_wait=3, escape_rest=0.028,
+                          escape_gain=0.887)  # fmt: skip
+    args = list(_escape_args(9, params, _inputs(9, params, 300, 6)))
+    args[3] = np.ascontiguousarray(args[3], dtype=np.intp)
+    args[3].flags.writeable = False
+    with np.errstate(invalid="ignore", over="ignore"):
+        ref = shield._escape_numpy(*args)
+    got = shield_escape(*args)
+    _assert_same(got, ref)
+    assert np.sum(args[2][1] & ~got[1]) >= 3  # agents escaped
