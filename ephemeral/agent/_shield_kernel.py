@@ -21,6 +21,13 @@ norms itself, as numpy does for these layouts (:func:`_norm3_py`: the squares su
 right), and the sum of the unit gradients in numpy's pairwise order (:func:`_pairwise_py`);
 the tests compare both with numpy and the whole pass with the array form, bit for bit.
 
+The neighbour record (B, m - 1, K) is the large input (for 200 drones 9 x 200 channels an
+agent): the pass goes agent by agent and walks each agent's rows with the channels inside
+(:func:`_windows_py`: the window's maxima of all channels and the shift in one read of each
+row), and the escape reuses the inferred row's window classes. The class counts stop early
+for a reading at or above every break or threshold (:func:`_top_py`), and ``K(r + 2e)`` is
+``K(r)`` when 2e = 0; neither changes a result.
+
 numba is optional: this module imports it only inside :func:`get_kernels`.
 """
 
