@@ -21,6 +21,13 @@ norms itself, as numpy does for these layouts (:func:`_norm3_py`: the squares su
 right), and the sum of the unit gradients in numpy's pairwise order (:func:`_pairwise_py`);
 the tests compare both with numpy and the whole pass with the array form, bit for bit.
 
+The neighbour record (B, m - 1, K) is the large input (for 200 drones 9 x 200 channels an
+agent): the pass goes agent by agent and walks each agent's rows with the channels inside
+(:func:`_windows_py`: the window's maxima of all channels and the shift in one read of each
+row), and the escape reuses the inferred row's window classes. The class counts stop early
+for a reading at or above every break or threshold (:func:`_top_py`), and ``K(r + 2e)`` is
+``K(r)`` when 2e = 0; neither changes a result.
+
 numba is optional: this module imports it only inside :func:`get_kernels`.
 """
 
@@ -70,71 +77,142 @@ def _scale_py(length: float, norm: float) -> float:
     return 1.0 if 1.0 <= s else s
 
 
-def _window_class_py(old: IntArray, b: int, h: int, n: int, now: int) -> int:
-    """The highest class of ``now`` and agent b's record of neighbour h (``old[b, :, h]``;
-    -1, an unknown neighbour, counts as n)."""
-    top = now
-    for j in range(old.shape[1]):
-        c = old[b, j, h]
-        if c < 0:
-            c = n
-        if c > top:
-            top = c
+def _top_py(a: FloatArray) -> float:
+    """The largest entry of ``a`` (-inf if empty; NaN if any is NaN): a reading ``x`` with
+    ``x >= top`` is at or above every entry, so counts over ``a`` can stop early."""
+    top = -math.inf
+    for i in range(a.shape[0]):
+        if math.isnan(a[i]):
+            return math.nan
+        if a[i] > top:
+            top = a[i]
     return top
+
+
+def _tops_py(breaks: FloatArray, need: FloatArray) -> FloatArray:
+    """(n + 2,): :func:`_top_py` of ``breaks``, then of each row of ``need`` (n + 1, n)."""
+    tops = np.empty(need.shape[0] + 1)
+    tops[0] = _top(breaks)
+    for w in range(need.shape[0]):
+        tops[w + 1] = _top(need[w])
+    return tops
 
 
 _class_count: Any = _class_count_py  # the compiled forms once compiled (see get_kernels)
 _scale: Any = _scale_py
-_window_class: Any = _window_class_py
+_top: Any = _top_py
+_tops: Any = _tops_py
+
+
+def _now_py(
+    breaks: FloatArray, top: float, x: float, k_own: int, ahead: bool, two_e: float,
+    gwr: float, rule: tuple[bool, bool],
+) -> tuple[int, bool]:  # fmt: skip
+    """The class of this tick's reading ``x`` of one neighbour, ``K(x + 2e)`` (``k_own``:
+    ``K(x)``, its value for 2e = 0; ``top``: :func:`_top_py` of ``breaks``; 0 for a
+    neighbour that gives way in the band, at least 1 for a held one with the escape), and
+    whether the neighbour holds the agent (``ahead``, read with ``give_way`` only).
+    ``rule``: ``give_way``, ``escape_wait is not None``."""
+    x_e = x + two_e
+    if two_e == 0.0:  # x + 0.0 compares as x
+        now = k_own
+    else:
+        now = breaks.shape[0] if x_e >= top else _class_count(breaks, x_e)
+    held = False
+    if rule[0]:
+        if (not ahead) and x_e < gwr:
+            now = 0
+        held = ahead and not (x >= gwr)
+        if held and rule[1] and now < 1:
+            now = 1
+    return now, held
+
+
+def _windows_py(
+    old: IntArray, b: int, h_n: int, n: int, win: IntArray, new_seen: IntArray, shift: bool
+) -> None:
+    """The window's class of each of the first ``h_n`` channels into ``win`` (h_n,), which
+    holds this tick's classes on entry: the highest of them and agent b's record
+    ``old[b, :, h]`` (-1, an unknown neighbour, counts as n); with ``shift`` the record's
+    rows 1.. also move up one in ``new_seen`` (its last row is not written). Row by row, so
+    that the inner loops run over contiguous memory, each row read once."""
+    for j in range(old.shape[1]):
+        if shift and j > 0:
+            for h in range(h_n):
+                c = old[b, j, h]
+                new_seen[b, j - 1, h] = c
+                c = n if c < 0 else c
+                win[h] = c if c > win[h] else win[h]
+        else:
+            for h in range(h_n):
+                c = old[b, j, h]
+                c = n if c < 0 else c
+                win[h] = c if c > win[h] else win[h]
+
+
+def _escape_windows_py(
+    r: FloatArray, old: IntArray, ahead: BoolArray, b: int,
+    tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray, win: IntArray,
+) -> None:  # fmt: skip
+    """The escape's window classes of agent b (``shield_escape``'s: the rule with
+    ``give_way`` and ``escape_wait``) on the first ``win.shape[0]`` channels of ``r``, the
+    record ``old`` and ``ahead`` into ``win``; ``tables``: ``class_breaks``,
+    ``class_lengths``, caps; ``scalars``: ``range_error``, ``give_way_range``, m."""
+    breaks, rule = tables[0], (True, True)
+    two_e, top = 2.0 * scalars[0], _top(breaks)
+    for h in range(win.shape[0]):
+        x = r[b, h]
+        k_own = _class_count(breaks, x)
+        win[h] = _now(breaks, top, x, k_own, ahead[b, h], two_e, scalars[1], rule)[0]
+    no_shift = np.empty((0, 0, 0), dtype=np.intp)  # not written (a record may be read-only)
+    _windows(old, b, win.shape[0], tables[2].shape[0], win, no_shift, False)
+
+
+_now: Any = _now_py
+_windows: Any = _windows_py
+_escape_windows: Any = _escape_windows_py
 
 
 def _inferred_row_py(
     r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray, rec: IntArray, old: IntArray,
-    ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray], flags: IntArray,
-    scalars: FloatArray, out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int,
+    ahead: BoolArray, tables: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    flags: IntArray, scalars: FloatArray,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray], b: int, win: IntArray,
 ) -> None:  # fmt: skip
     """Row b of :func:`inferred_py` on the first ``h_n`` channels of ``r``, ``old`` and
-    ``ahead`` (the others are not read or written)."""
-    breaks, need, caps = tables
+    ``ahead`` (the others are not read or written); ``tables``: breaks, thresholds, caps and
+    their :func:`_tops_py`. Leaves the window's classes (:func:`_windows_py`) in ``win``
+    (>= h_n,)."""
+    breaks, need, caps, tops = tables
     q_out, stopped, new_rec, new_seen = out
     n = caps.shape[0]
-    two_e = 2.0 * scalars[0]
-    gwr = scalars[1]
-    give_way, escape = flags[0] != 0, flags[1] != 0
     m1 = rec.shape[1]
     n_free = n
-    afford = n
     held_any = False
+    two_e, gwr, rule = 2.0 * scalars[0], scalars[1], (flags[0] != 0, flags[1] != 0)
     for h in range(h_n):
         x = r[b, h]
-        now = _class_count(breaks, x + two_e)
-        k_own = _class_count(breaks, x)
+        k_own = n if x >= tops[0] else _class_count(breaks, x)
+        now, held = _now(breaks, tops[0], x, k_own, ahead[b, h], two_e, gwr, rule)
+        win[h] = now
         if k_own < n_free:
             n_free = k_own
-        if give_way:
-            yields = not ahead[b, h]
-            if yields and x + two_e < gwr:
-                now = 0
-            held = (not yields) and not (x >= gwr)
-            if held:
-                held_any = True
-                if escape and now < 1:
-                    now = 1
-        # the window's class (_window_class) and the record's shift, in one walk
-        window = now
-        for j in range(m1):
-            c = old[b, j, h]
-            if j > 0:
-                new_seen[b, j - 1, h] = c
-            if c < 0:
-                c = n
-            if c > window:
-                window = c
-        if m1 > 0:
-            new_seen[b, m1 - 1, h] = now
+        if held:
+            held_any = True
+    if m1 > 0:  # this tick's classes (in win) go last in the record, the others move up
+        for h in range(h_n):
+            new_seen[b, m1 - 1, h] = win[h]
+    _windows(old, b, h_n, n, win, new_seen, True)
+    afford = n
+    for h in range(h_n):
+        if afford == 0:  # the least count cannot fall further
+            break
+        x = r[b, h]
+        if x >= tops[win[h] + 1]:  # every count: cannot lower afford
+            continue
         cnt = 0
         for c in range(n):
-            if x >= need[window, c]:
+            if x >= need[win[h], c]:
                 cnt += 1
         if cnt < afford:
             afford = cnt
@@ -188,24 +266,28 @@ def inferred_py(
     scalars : (2,) ``range_error``, ``give_way_range``, m.
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), seen (B, m - 1, H).
     """
+    win = np.empty(r.shape[1], dtype=np.intp)
+    rows = (tables[0], tables[1], tables[2], _tops(tables[0], tables[1]))
     for b in range(r.shape[0]):
-        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, tables, flags, scalars, out, b)
+        _inferred_row(r, r.shape[1], q, norm, rec, old, ahead, rows, flags, scalars, out, b,
+                      win)  # fmt: skip
 
 
 def _escape_row_py(
     r: FloatArray, h_n: int, q: FloatArray, norm: FloatArray,
-    shielded: tuple[FloatArray, BoolArray, IntArray], old: IntArray,
+    shielded: tuple[FloatArray, BoolArray, IntArray],
     counts: tuple[IntArray, IntArray], ahead: BoolArray,
     tables: tuple[FloatArray, FloatArray, FloatArray], scalars: FloatArray,
-    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int,
+    out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray], b: int, win: IntArray,
 ) -> None:  # fmt: skip
-    """Row b of :func:`escape_py` on the first ``h_n`` channels of ``r``, ``old``,
-    ``counts[1]``, ``ahead`` and ``out[4]`` (the others are not read or written)."""
+    """Row b of :func:`escape_py` on the first ``h_n`` channels of ``r``, ``counts[1]``,
+    ``ahead`` and ``out[4]`` (the others are not read or written), with the window's classes
+    ``win`` (>= h_n,) of the record that ``shield_inferred`` was given
+    (:func:`_now_py`, :func:`_windows_py`)."""
     breaks, lengths, caps = tables
     q_s, stopped, rec = shielded
     quiet, band = counts
     q_out, new_stopped, new_rec, new_quiet, new_band = out
-    n = caps.shape[0]
     e, thr, dist_thr, rest, gain = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
     w = int(scalars[5])
     two_e = 2.0 * e
@@ -219,16 +301,9 @@ def _escape_row_py(
         in_band = yields and (x + two_e < thr)
         run = band[b, h] + 1 if in_band else 0
         new_band[b, h] = run if run <= w else w
-        now = _class_count(breaks, x + two_e)
-        if yields and in_band:
-            now = 0
-        held = (not yields) and not (x >= thr)
-        if held:
+        if (not yields) and not (x >= thr):  # held
             held_any = True
-            if now < 1:
-                now = 1
-        window = _window_class(old, b, h, n, now)
-        hat = rest if run >= w else lengths[window]
+        hat = rest if run >= w else lengths[win[h]]
         margin = x - e - dist_thr - hat - rest
         if math.isnan(margin):
             margin = -math.inf
@@ -299,8 +374,11 @@ def escape_py(
         (ticks); the rule has ``give_way`` and ``escape_wait`` (``ShieldParams`` checks it).
     out : setpoint (B, 3), stopped (B,), recent (B, m - 1), quiet (B,), band (B, H).
     """
+    h_n = r.shape[1]
+    win = np.empty(h_n, dtype=np.intp)
     for b in range(r.shape[0]):
-        _escape_row(r, r.shape[1], q, norm, shielded, old, counts, ahead, tables, scalars, out, b)
+        _escape_windows(r, old, ahead, b, tables, scalars, win)
+        _escape_row(r, h_n, q, norm, shielded, counts, ahead, tables, scalars, out, b, win)
 
 
 def _norm3_py(x0: float, x1: float, x2: float) -> float:
@@ -317,15 +395,15 @@ def _block_sum_py(a: FloatArray, lo: int, n: int) -> float:
         for i in range(n):
             res += a[lo + i]
         return res
-    r = np.empty(8)
-    for j in range(8):
-        r[j] = a[lo + j]
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
     i = 8
     while i < n - (n % 8):
-        for j in range(8):
-            r[j] += a[lo + i + j]
+        k = lo + i
+        r0, r1, r2, r3 = r0 + a[k], r1 + a[k + 1], r2 + a[k + 2], r3 + a[k + 3]
+        r4, r5, r6, r7 = r4 + a[k + 4], r5 + a[k + 5], r6 + a[k + 6], r7 + a[k + 7]
         i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
         res += a[lo + i]
         i += 1
@@ -337,6 +415,8 @@ def _pairwise_py(a: FloatArray, n: int) -> float:
     at most 128 terms (:func:`_block_sum_py`), longer runs as the sum of their two halves
     (the first a multiple of 8 long). No recursion (numba's cache does not keep recursive
     functions): the halves are walked with an explicit stack."""
+    if n <= 128:  # one block: no stack
+        return float(_block_sum(a, 0, n))
     lo_s, n_s, stage = np.empty(64, np.intp), np.empty(64, np.intp), np.empty(64, np.intp)
     vals = np.empty(64)
     top, nv = 0, 0
@@ -367,9 +447,10 @@ def _away_row_py(
     slopes: FloatArray, band: BoolArray, b: int, h_n: int, buf: FloatArray, way: FloatArray
 ) -> None:
     """Row b of ``step._away`` into ``way`` (3,): the unit sum of the unit range gradients
-    ``slopes[b, :, h] / |slopes[b, :, h]|`` over the ``band[b, h]`` neighbours (``buf``: h_n
-    scratch); NaN where there is none, a zero or NaN slope among them, or a zero sum."""
-    units = np.empty((3, h_n))
+    ``slopes[b, :, h] / |slopes[b, :, h]|`` over the ``band[b, h]`` neighbours (``buf``:
+    (4, >= h_n) scratch, the units in rows 0..2); NaN where there is none, a zero or NaN
+    slope among them, or a zero sum."""
+    units, terms = buf[:3], buf[3]
     any_band = False
     for h in range(h_n):
         nrm = _norm3(slopes[b, 0, h], slopes[b, 1, h], slopes[b, 2, h])
@@ -380,8 +461,8 @@ def _away_row_py(
             any_band = True
     for i in range(3):
         for h in range(h_n):
-            buf[h] = units[i, h] if band[b, h] else 0.0
-        way[i] = _pairwise(buf, h_n)
+            terms[h] = units[i, h] if band[b, h] else 0.0
+        way[i] = _pairwise(terms, h_n)
     size = _norm3(way[0], way[1], way[2])
     ok = any_band and size > 0.0
     for i in range(3):
@@ -394,14 +475,14 @@ def _escape_move_py(
 ) -> float:
     """Row b of ``step._escape_direction`` (and the chosen set-point where it is NaN) into
     ``esc[b]``; returns ``near``, the smallest reading of the ``band[b]`` neighbours (inf:
-    none)."""
+    none). ``buf``: (4, >= h_n) scratch, its row 3 from column h_n on the direction (3,)."""
     near = math.inf
     for h in range(h_n):
         if band[b, h] and r[b, h] < near:
             near = r[b, h]
     was = probe[b, 3]
     sign = 1.0 if near > was else (-1.0 if near < was else math.nan)
-    way = np.empty(3)
+    way = buf[3, h_n:h_n + 3]
     finite = True
     for i in range(3):
         way[i] = sign * probe[b, i]
@@ -416,6 +497,22 @@ def _escape_move_py(
     for i in range(3):
         esc[b, i] = way[i] if finite else q[b, i]
     return near
+
+
+def _agent_inputs_py(
+    q: FloatArray, index: IntArray, old: IntArray, b: int, h_n: int,
+    out: tuple[FloatArray, BoolArray, IntArray],
+) -> None:  # fmt: skip
+    """Agent b's set-point norm (:func:`_norm3_py`) and ``ahead`` row into ``out[0]``,
+    ``out[1]``, and its record's channels h_n.. as they are into ``out[2]`` (the seen
+    record)."""
+    norm, ahead, new_seen = out
+    norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
+    for h in range(h_n):
+        ahead[b, h] = h < index[b]
+    for j in range(old.shape[1]):
+        for h in range(h_n, old.shape[2]):
+            new_seen[b, j, h] = old[b, j, h]
 
 
 def tick_py(
@@ -449,30 +546,28 @@ def tick_py(
     breaks, need, caps, lengths = tables
     q_out, stopped, new_rec, new_seen, new_quiet, new_band, new_probe = out
     b_n, h_n = r.shape
-    k_n, m1 = old.shape[2], old.shape[1]
+    k_n = old.shape[2]
     ahead = np.empty((b_n, h_n), dtype=np.bool_)
     norm = np.empty(b_n)
-    for b in range(b_n):
-        norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
-        for h in range(h_n):
-            ahead[b, h] = h < index[b]
-        for j in range(m1):
-            for h in range(h_n, k_n):
-                new_seen[b, j, h] = old[b, j, h]
+    win = np.empty(h_n, dtype=np.intp)  # agent b's window classes, for both rows
+    rows = (breaks, need, caps, _tops(breaks, need))  # _inferred_row's tables
+    # agent by agent, each agent's record read and written once (it is large: B x m x K)
     if flags[1] == 0:
         for b in range(b_n):
-            _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags,
-                          scalars, (q_out, stopped, new_rec, new_seen), b)  # fmt: skip
+            _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+            _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
+                          (q_out, stopped, new_rec, new_seen), b, win)  # fmt: skip
         return
     shielded = (np.empty((b_n, 3)), np.empty(b_n, dtype=np.bool_), np.empty_like(rec))
     esc, esc_norm, near = np.empty((b_n, 3)), np.empty(b_n), np.full(b_n, math.inf)
     in_band = np.empty((b_n, h_n), dtype=np.bool_)
-    buf = np.empty(h_n)
+    buf = np.empty((4, h_n + 3))
     two_e = 2.0 * scalars[0]
     w = int(scalars[5])
     for b in range(b_n):
-        _inferred_row(r, h_n, q, norm, rec, old, ahead, (breaks, need, caps), flags, scalars,
-                      (shielded[0], shielded[1], shielded[2], new_seen), b)  # fmt: skip
+        _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+        _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
+                      (shielded[0], shielded[1], shielded[2], new_seen), b, win)  # fmt: skip
         for h in range(h_n):
             in_band[b, h] = (not ahead[b, h]) and r[b, h] + two_e < scalars[1]
         esc_out = (q_out, stopped, new_rec, new_quiet, new_band)
@@ -480,8 +575,12 @@ def tick_py(
         if shielded[1][b] and quiet[b] >= w:
             near[b] = _escape_move(r, h_n, q, probe, slopes, has_slopes, in_band, b, buf, esc)
             esc_norm[b] = _norm3(esc[b, 0], esc[b, 1], esc[b, 2])
-            _escape_row(r, h_n, esc, esc_norm, shielded, old, (quiet, band), ahead,
-                        (breaks, lengths, caps), scalars, esc_out, b)  # fmt: skip
+            # the escape's window classes: the inferred row's with give_way (the same
+            # classes; ShieldParams has no escape_wait without give_way), else its own
+            if flags[0] == 0:
+                _escape_windows(r, old, ahead, b, (breaks, lengths, caps), scalars, win)
+            _escape_row(r, h_n, esc, esc_norm, shielded, (quiet, band), ahead,
+                        (breaks, lengths, caps), scalars, esc_out, b, win)  # fmt: skip
         else:
             _no_escape_row(h_n, shielded, (quiet, band), in_band, w, esc_out, b)
         for h in range(h_n, k_n):
@@ -504,6 +603,7 @@ _pairwise: Any = _pairwise_py
 _block_sum: Any = _block_sum_py
 _away_row: Any = _away_row_py
 _escape_move: Any = _escape_move_py
+_agent_inputs: Any = _agent_inputs_py
 
 
 def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
@@ -515,19 +615,23 @@ def get_kernels() -> tuple[Callable[..., None], Callable[..., None]]:
     ImportError
         If numba is not installed.
     """
-    global _KERNELS, _class_count, _scale, _window_class, _inferred_row, _escape_row
-    global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row
+    global _KERNELS, _class_count, _scale, _now, _windows, _inferred_row, _escape_row, _top
+    global _tops, _escape_windows
+    global _norm3, _pairwise, _block_sum, _away_row, _escape_move, _no_escape_row, _agent_inputs
     if _KERNELS is None:
         import numba
 
         jit = numba.njit(cache=True)
-        _class_count, _scale = jit(_class_count_py), jit(_scale_py)
-        _window_class = jit(_window_class_py)
+        _class_count = numba.njit(cache=True, inline="always")(_class_count_py)
+        _scale, _top, _tops = jit(_scale_py), jit(_top_py), jit(_tops_py)
+        _now = numba.njit(cache=True, inline="always")(_now_py)
+        _windows = jit(_windows_py)
         _inferred_row, _escape_row = jit(_inferred_row_py), jit(_escape_row_py)
         _no_escape_row = jit(_no_escape_row_py)
         _norm3, _block_sum = jit(_norm3_py), jit(_block_sum_py)
         _pairwise = jit(_pairwise_py)
         _away_row, _escape_move = jit(_away_row_py), jit(_escape_move_py)
+        _agent_inputs, _escape_windows = jit(_agent_inputs_py), jit(_escape_windows_py)
         _KERNELS = (jit(inferred_py), jit(escape_py), jit(tick_py))
     kernels: tuple[Callable[..., None], Callable[..., None]] = _KERNELS[:2]
     return kernels
