@@ -474,6 +474,10 @@ def _section_defaults() -> list[str]:
         "(finding 9) |",
         "| action | position set-point (seed), velocity x 1.5 (authors) | position set-point | the "
         "seed's reading; the authors' form is `search.action = \"velocity\"` |",
+        "| safety shield | none | the range-only inferred-class shield "
+        "(`presets.CLOSED_LOOP_SHIELD`) | no contact in the shielded reproduction runs and "
+        "none of 200 runs of the wide falsification search below dist_thr; little compactness "
+        "lost on fixed targets (findings 30-31, `formal_notes.md` 5.3) |",
         "",
     ]
     return lines
