@@ -34,6 +34,17 @@ def _pairwise(p: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
 
 
+def _nearest(p: np.ndarray) -> np.ndarray:
+    """(n,) index of each drone's nearest other drone."""
+    return np.argmin(_pairwise(p) + np.diag(np.full(len(p), np.inf)), axis=1)
+
+
+def _towards(p: np.ndarray, aim: np.ndarray) -> np.ndarray:
+    """(n, 3) unit directions from each drone to drone ``aim[i]`` (the worst-case approach)."""
+    towards = p[aim] - p
+    return towards / np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+
+
 def _min_over_tick(p0: np.ndarray, p1: np.ndarray) -> float:
     """Smallest pair distance while every drone moves on a straight segment p0 -> p1."""
     d0 = p0[:, None, :] - p0[None, :, :]
@@ -65,10 +76,7 @@ def _adversarial_flight(
         meas[rng.random(true_r.shape) < dropout] = np.nan
         _, stopped = shield_setpoint(meas, rng.normal(size=(n, 3)), params)
         budget = np.where(stopped, budget, params.stop_length)
-        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
-        nearest = p[np.argmin(dist, axis=1)]
-        towards = nearest - p
-        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+        towards = _towards(p, _nearest(p))
         step = np.minimum(step_max, budget)
         p_new = p + step[:, None] * towards
         budget = budget - step

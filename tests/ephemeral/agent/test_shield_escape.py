@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, event, given, target
 from hypothesis import strategies as st
-from test_shield import _graded_scene, _min_over_tick, _own_class, _pairwise
+from test_shield import _graded_scene, _min_over_tick, _nearest, _own_class, _pairwise, _towards
 from test_shield_inferred import _UNIT, _dyadic_params, _exact, _inferred_class
 
 from ephemeral.agent import (
@@ -163,10 +163,7 @@ def _escape_flight(
         after = after if adv.escape_alone else np.minimum(after, window)
         budget = np.where(escaped, after + adv.escape_extra, budget)
         budget = np.where(still >= wait, np.minimum(budget, rest + adv.rest_extra), budget)
-        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
-        aim = np.argmin(dist, axis=1) if adv.aim is None else adv.aim
-        towards = p[aim] - p
-        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+        towards = _towards(p, _nearest(p) if adv.aim is None else adv.aim)
         step = np.minimum(frac * top, budget) * (rng.random(n) >= hold_p)
         p_new = p + step[:, None] * towards
         budget = budget - step

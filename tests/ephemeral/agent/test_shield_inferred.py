@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from hypothesis import given, target
 from hypothesis import strategies as st
-from test_shield import _graded_scene, _min_over_tick, _own_class, _pairwise
+from test_shield import _graded_scene, _min_over_tick, _nearest, _own_class, _pairwise, _towards
 
 from ephemeral.agent import (
     AgentObservation,
@@ -82,9 +82,7 @@ def _inferred_flight(
         lengths.append(np.linalg.norm(q, axis=1))
         allowed = ell[_own_class(lengths, caps, params.memory)] + extra
         budget = np.where(lengths[-1] > 0.0, allowed, np.minimum(budget, allowed))
-        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
-        towards = p[np.argmin(dist, axis=1)] - p
-        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
+        towards = _towards(p, _nearest(p))
         step = np.minimum(frac * (ell[-1] + extra), budget) * (rng.random(n) >= hold_p)
         p_new = p + step[:, None] * towards
         budget = budget - step
