@@ -334,7 +334,9 @@ def _iter_dask(
             for p in todo
         }
         try:
-            for fut in dd.as_completed(futures):
+            # on this client's loop: as_completed would otherwise take the context's current
+            # client, which may be another one (even a closed one) inside a `with Client(...)`
+            for fut in dd.as_completed(futures, loop=client.loop):
                 yield futures[fut], fut.result()
         finally:
             client.cancel(list(futures))

@@ -11,6 +11,7 @@ import textwrap
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -272,6 +273,37 @@ def test_executors_agree(tmp_path):
                          scheduler=cluster.scheduler_address, progress=False)
     assert serial.n_computed == process.n_computed == dask.n_computed == 12
     assert _results(serial.rows) == _results(process.rows) == _results(dask.rows)
+
+
+def test_dask_sweep_tracks_its_futures_on_its_own_clients_loop(tmp_path, monkeypatch):
+    """Inside another client's ``with`` block (here closed, as it stays the context's current
+    client), the sweep's futures are tracked on the loop of the client that owns them. On any
+    other loop, a future that is lost after it finished (a killed worker) is waited on from two
+    loops, which raises "bound to a different event loop"."""
+    import dask.distributed as dd
+    from dask.distributed import LocalCluster
+
+    tracked: list[tuple[Any, Any]] = []
+    real = dd.as_completed
+
+    def spy(futures: Any, *args: Any, **kwargs: Any) -> Any:
+        ac = real(futures, *args, **kwargs)
+        tracked.append((ac.loop, next(iter(futures)).client.loop))
+        return ac
+
+    monkeypatch.setattr(dd, "as_completed", spy)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                      host="127.0.0.1", dashboard_address=None) as cluster, \
+            dd.Client(cluster) as other:  # fmt: skip
+        other.close()
+        address = cluster.scheduler_address
+        res = run_sweep(noisy_mean, {"mu": [0.0], "sigma": [1.0]}, [0, 1], tmp_path,
+                        executor="dask", scheduler=address, progress=False)  # fmt: skip
+    assert res.n_computed == 2
+    assert len(tracked) == 1
+    tracker_loop, owner_loop = tracked[0]
+    assert tracker_loop is owner_loop
+    assert tracker_loop is not other.loop
 
 
 def test_process_executor_records_failures(tmp_path):

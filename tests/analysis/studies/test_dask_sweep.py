@@ -87,8 +87,9 @@ def test_killed_worker_and_killed_sweep_resume_without_loss_or_duplicates(tmp_pa
         assert 3 <= len(done_before) < total
         client.wait_for_workers(2, timeout=DEADLINE)  # the nanny restarted the killed worker
         workers = client.run(os.getpid)
-        # run_sweep makes its own client: this one is closed first, so that no future of the
-        # resumed sweep is waited on from another client's event loop in this process
+        # run_sweep makes its own client. This one is closed, yet it stays the current client
+        # of this `with` block: the resumed sweep must still track its futures on its own
+        # client's loop (a worker killed after a point finished has it waited on again)
         client.close()
 
         def kill_again() -> None:  # a worker dies in the resumed sweep too
