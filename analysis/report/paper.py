@@ -372,6 +372,22 @@ def _curve_highlights(curves: Path) -> list[str]:
             + ", ".join(cells)
             + f"; the median dist_ok is at least {worst:.2f} in every cell of the sweep."
         )
+    sh = _read_csv(curves / "closed_loop_shield_paired.csv")
+    if sh:
+        cells = [
+            f"{r['n_drones']} drones at {float(r['sigma']):g} m "
+            f"{float(r['radius_ok_fraction_diff_mean']):+.3f} "
+            f"[{float(r['radius_ok_fraction_diff_lo']):+.3f}, "
+            f"{float(r['radius_ok_fraction_diff_hi']):+.3f}]"
+            for r in sh
+        ]
+        closest = min(float(r["min_distance_on_worst"]) for r in sh)
+        out.append(
+            "- Closed loop with the default's shield (error bound 3 sigma), white noise, "
+            f"{sh[0]['n_pairs']} seeds: radius_ok with the shield minus without, paired by seed "
+            "(95 % t-interval): " + ", ".join(cells)
+            + f"; the closest pair of any shielded run is {closest:.2f} m apart."
+        )
     if out:
         out = [
             "What the curves show (numbers from their CSV files; details in `openloop_notes.md`):",

@@ -8,7 +8,11 @@ scenario ``aerial-a``): flock quality against the range noise sigma,
   authors') range noise, the seed's M/P estimator;
 * ``closed_loop_predictors``: at one flock size and white noise, the M/P estimator against the
   exact-geometry oracle and the RLS and range-only EKF baselines
-  (:mod:`analysis.engine.predictors`).
+  (:mod:`analysis.engine.predictors`);
+* ``closed_loop_shield_vs_range_noise``: the closed-loop default's range-only shield off and on
+  (its error bound 3 sigma of the noise, ``shield.range_error`` unset), white noise, the same
+  seeds; ``closed_loop_shield_paired.csv`` holds the paired differences (on - off) per seed
+  with 95 % t-intervals. The other two curves fly without the shield (the rule's figures).
 
 Flock quality per run (:func:`analysis.engine.results.run_summary`): ``dist_ok_fraction`` (share of
 samples after the switch-on with min distance >= dist_thr, Eq. 22), ``radius_ok_fraction``
@@ -34,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
 
 from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, output_dir
@@ -48,17 +54,20 @@ __all__ = [
     "FULL",
     "METRICS",
     "OPENLOOP_FILES",
+    "PAIRED",
     "QUICK",
     "ClosedLoopGrid",
     "band_caption",
     "closed_loop_figure",
     "closed_loop_point",
     "code_tag",
+    "paired_shield_rows",
     "planned_outputs",
     "plot_closed_loop",
     "run_curves",
     "run_noise_sweep",
     "run_predictor_sweep",
+    "run_shield_sweep",
     "summarise",
     "supported_predictors",
 ]
@@ -73,6 +82,7 @@ METRICS = (
 _EXTRA = ("centroid_target_error", "explore_fraction", "min_distance")
 _NOISE_DIR = "closed_loop_noise"
 _PRED_DIR = "closed_loop_predictors"
+_SHIELD_DIR = "closed_loop_shield"
 
 
 @dataclass(frozen=True)
@@ -100,6 +110,12 @@ class ClosedLoopGrid:
         Sigma values of the predictor comparison (white noise), m.
     predictor_seeds : tuple of int
         Seeds of the predictor comparison.
+    shield_sizes : tuple of int
+        Flock sizes of the shield comparison (>= 2 each).
+    shield_sigmas : tuple of float
+        Sigma values of the shield comparison (white noise), m (>= 0 each).
+    shield_seeds : tuple of int
+        Seeds of the shield comparison; each flies once without and once with the shield.
     """
 
     sizes: tuple[int, ...]
@@ -111,16 +127,27 @@ class ClosedLoopGrid:
     predictor_size: int
     predictor_sigmas: tuple[float, ...]
     predictor_seeds: tuple[int, ...]
+    shield_sizes: tuple[int, ...]
+    shield_sigmas: tuple[float, ...]
+    shield_seeds: tuple[int, ...]
 
     def __post_init__(self) -> None:
-        if not self.sizes or any(n < 2 for n in self.sizes) or self.predictor_size < 2:
-            raise ValueError(f"flock sizes must be >= 2, got {self.sizes}, {self.predictor_size}")
-        if not self.sigmas or any(not s >= 0 for s in (*self.sigmas, *self.predictor_sigmas)):
-            raise ValueError(f"sigmas must be >= 0 m, got {self.sigmas}, {self.predictor_sigmas}")
-        if not self.predictor_sigmas or not self.noises:
-            raise ValueError("predictor_sigmas and noises must not be empty")
-        if not self.seeds or not self.predictor_seeds:
-            raise ValueError("seeds and predictor_seeds must not be empty")
+        sizes = (*self.sizes, *self.shield_sizes, self.predictor_size)
+        if not self.sizes or not self.shield_sizes or any(n < 2 for n in sizes):
+            raise ValueError(
+                f"flock sizes must be >= 2, got {self.sizes}, {self.predictor_size}, "
+                f"{self.shield_sizes}"
+            )
+        sigmas = (*self.sigmas, *self.predictor_sigmas, *self.shield_sigmas)
+        if not self.sigmas or any(not s >= 0 for s in sigmas):
+            raise ValueError(
+                f"sigmas must be >= 0 m, got {self.sigmas}, {self.predictor_sigmas}, "
+                f"{self.shield_sigmas}"
+            )
+        if not self.predictor_sigmas or not self.shield_sigmas or not self.noises:
+            raise ValueError("predictor_sigmas, shield_sigmas and noises must not be empty")
+        if not self.seeds or not self.predictor_seeds or not self.shield_seeds:
+            raise ValueError("seeds, predictor_seeds and shield_seeds must not be empty")
         if not (self.duration > 0 and 0 <= self.settle_window < self.duration):
             raise ValueError(
                 f"need duration > 0 and 0 <= settle_window < duration (s), got "
@@ -138,6 +165,9 @@ QUICK = ClosedLoopGrid(
     predictor_size=5,
     predictor_sigmas=(0.1,),
     predictor_seeds=(0, 1),
+    shield_sizes=(5,),
+    shield_sigmas=(0.0, 0.2),
+    shield_seeds=(0, 1),
 )
 FULL = ClosedLoopGrid(
     sizes=(5, 9, 15),
@@ -149,6 +179,9 @@ FULL = ClosedLoopGrid(
     predictor_size=9,
     predictor_sigmas=(0.0, 0.1, 0.2, 0.3),
     predictor_seeds=tuple(range(10)),
+    shield_sizes=(9, 15),
+    shield_sigmas=(0.0, 0.05, 0.1, 0.2, 0.3),
+    shield_seeds=tuple(range(10)),
 )
 
 
@@ -342,6 +375,119 @@ def run_predictor_sweep(
     return summarise(res.rows, by), res, rejected
 
 
+_SHIELD_BY = ("flock.n_drones", "range.noise", "range.sigma", "shield.enabled")
+#: The figures :func:`paired_shield_rows` pairs: shares [-] and the closest pair [m].
+PAIRED = ("radius_ok_fraction", "dist_ok_fraction", "min_distance")
+
+
+def _shield_label(row: Row) -> Row:
+    """``enabled`` (True / False) as ``shield`` (``"on"`` / ``"off"``), in place in the order."""
+    return {("shield" if k == "enabled" else k): (("on" if v else "off") if k == "enabled" else v)
+            for k, v in row.items()}  # fmt: skip
+
+
+def _t_interval(x: NDArray[np.float64]) -> tuple[float, float]:
+    """95 % t-interval of the mean of ``x`` (the mean twice when it cannot be estimated)."""
+    mean = float(x.mean())
+    if x.size < 2 or np.all(x == x[0]):
+        return mean, mean
+    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    return mean - half, mean + half
+
+
+def paired_shield_rows(records: Sequence[dict[str, Any]]) -> list[Row]:
+    """Shield on minus off, paired by seed, per flock size and sigma.
+
+    Parameters
+    ----------
+    records : sequence of dict
+        Sweep records of :func:`run_shield_sweep` (``overrides`` with ``shield.enabled``,
+        ``seed``, ``status``, ``result``). A seed counts only when both of its runs are ok.
+
+    Returns
+    -------
+    list of dict
+        Per cell: ``n_drones``, ``sigma`` (m), ``n_pairs``, then for each figure of
+        :data:`PAIRED` ``<name>_off_mean``, ``<name>_on_mean``, ``<name>_diff_mean`` and the
+        95 % t-interval of the paired difference over the seeds ``<name>_diff_lo``,
+        ``<name>_diff_hi``, and ``<name>_on_worst`` with ``<name>_on_worst_seed`` (the
+        lowest value with the shield). Cells in the order of first appearance.
+
+    Examples
+    --------
+    >>> recs = [{"overrides": {"flock.n_drones": 5, "range.sigma": 0.1, "shield.enabled": on},
+    ...          "seed": s, "status": "ok", "result": {"radius_ok_fraction": v,
+    ...          "dist_ok_fraction": 1.0, "min_distance": 0.5}}
+    ...         for s, on, v in [(0, False, 0.9), (0, True, 1.0), (1, False, 0.8), (1, True, 0.8)]]
+    >>> row = paired_shield_rows(recs)[0]
+    >>> row["n_pairs"], round(row["radius_ok_fraction_diff_mean"], 3)
+    (2, 0.05)
+    """
+    cells: dict[tuple[Any, Any], dict[tuple[int, bool], dict[str, Any]]] = {}
+    for rec in records:
+        o = rec["overrides"]
+        if rec.get("status") == "ok":
+            cell = cells.setdefault((o["flock.n_drones"], o["range.sigma"]), {})
+            cell[int(rec["seed"]), bool(o["shield.enabled"])] = rec["result"]
+    out: list[Row] = []
+    for (n, sigma), runs in cells.items():
+        seeds = sorted({s for s, _ in runs if (s, False) in runs and (s, True) in runs})
+        row: Row = {"n_drones": n, "sigma": sigma, "n_pairs": len(seeds)}
+        for name in PAIRED:
+            on = np.array([float(runs[s, True][name]) for s in seeds])
+            off = np.array([float(runs[s, False][name]) for s in seeds])
+            if not seeds:
+                row |= {f"{name}_{k}": float("nan") for k in
+                        ("off_mean", "on_mean", "diff_mean", "diff_lo", "diff_hi", "on_worst")}
+                row[f"{name}_on_worst_seed"] = -1
+                continue
+            lo, hi = _t_interval(on - off)
+            worst = int(np.argmin(on))
+            row |= {f"{name}_off_mean": float(off.mean()), f"{name}_on_mean": float(on.mean()),
+                    f"{name}_diff_mean": float((on - off).mean()), f"{name}_diff_lo": lo,
+                    f"{name}_diff_hi": hi, f"{name}_on_worst": float(on[worst]),
+                    f"{name}_on_worst_seed": seeds[worst]}  # fmt: skip
+        out.append(row)
+    return out
+
+
+def run_shield_sweep(
+    out_dir: Path,
+    grid: ClosedLoopGrid,
+    *,
+    executor: str = "process",
+    progress: bool = False,
+    scheduler: str | None = None,
+) -> tuple[list[Row], list[Row], SweepResult]:
+    """The closed-loop default's shield against range noise, off and on, on the same seeds.
+
+    ``shield_sizes`` drones, white noise at each of ``shield_sigmas``, the M/P estimator; with
+    the shield its error bound is its default, 3 sigma of the noise
+    (:data:`analysis.engine.config.SIGMAS_PER_BOUND`; 0 for exact ranges), which no Gaussian
+    noise respects. Returns the summary rows (:func:`summarise` by ``n_drones``, ``noise``,
+    ``sigma``, ``shield``, the last ``"on"`` or ``"off"``), the paired rows
+    (:func:`paired_shield_rows`) and the sweep's result.
+    """
+    sweep: dict[str, list[Any]] = {
+        "flock.n_drones": list(grid.shield_sizes),
+        "range.noise": ["white"],
+        "range.sigma": list(grid.shield_sigmas),
+        "shield.enabled": [False, True],
+        **_fixed(grid),
+    }
+    res = run_sweep(
+        closed_loop_point,
+        sweep,
+        list(grid.shield_seeds),
+        out_dir,
+        executor=executor,
+        scheduler=scheduler,
+        progress=progress,
+    )
+    rows = [_shield_label(r) for r in summarise(res.rows, _SHIELD_BY)]
+    return rows, paired_shield_rows(res.rows), res
+
+
 def band_caption(rows: Sequence[Row]) -> str:
     """What the shaded band of :func:`plot_closed_loop` is, with the real number of seeds.
 
@@ -460,17 +606,24 @@ OPENLOOP_FILES = (
     "neighbour_motion_bias.png",
     "consistency.csv",
 )
-_CLOSED_FILES = tuple(
-    f"{name}.{ext}"
-    for name in ("closed_loop_quality_vs_range_noise", "closed_loop_predictors")
-    for ext in ("csv", "png")
+_CLOSED_FILES = (
+    *(
+        f"{name}.{ext}"
+        for name in (
+            "closed_loop_quality_vs_range_noise",
+            "closed_loop_predictors",
+            "closed_loop_shield_vs_range_noise",
+        )
+        for ext in ("csv", "png")
+    ),
+    "closed_loop_shield_paired.csv",
 )
 
 
 def planned_outputs(quick: bool) -> tuple[list[str], list[str]]:
     """Files and sweep folders :func:`run_curves` writes, relative to its output folder."""
     tag = f"{'_quick' if quick else ''}-{code_tag()}"
-    dirs = [f"sweeps/{_NOISE_DIR}{tag}", f"sweeps/{_PRED_DIR}{tag}"]
+    dirs = [f"sweeps/{_NOISE_DIR}{tag}", f"sweeps/{_PRED_DIR}{tag}", f"sweeps/{_SHIELD_DIR}{tag}"]
     return [*OPENLOOP_FILES, *_CLOSED_FILES], dirs
 
 
@@ -561,4 +714,20 @@ def run_curves(
                 title=f"Closed loop, {grid.predictor_size} drones, white noise, by predictor",
             )
         paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
+    _log(progress, "curve 5: the default's shield off and on ...")
+    rows, paired, _ = run_shield_sweep(
+        out.claim_dir(dirs[2]), grid, progress=progress, executor=executor, scheduler=scheduler
+    )
+    name = "closed_loop_shield_vs_range_noise"
+    with out.staging() as stage:
+        write_csv(rows, stage / f"{name}.csv")
+        write_csv(paired, stage / "closed_loop_shield_paired.csv")
+        plot_closed_loop(
+            rows,
+            stage / f"{name}.png",
+            series=("n_drones", "shield"),
+            title="Closed loop, AERIAL-A, white noise, shield off and on (bound 3 sigma)",
+        )
+    paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
+    paths.append(out.path("closed_loop_shield_paired.csv"))
     return paths

@@ -18,9 +18,11 @@ from analysis.studies.curves import (
     ClosedLoopGrid,
     closed_loop_point,
     code_tag,
+    paired_shield_rows,
     plot_closed_loop,
     run_noise_sweep,
     run_predictor_sweep,
+    run_shield_sweep,
     summarise,
     supported_predictors,
 )
@@ -37,6 +39,9 @@ TINY = ClosedLoopGrid(
     predictor_size=5,
     predictor_sigmas=(0.1,),
     predictor_seeds=(0,),
+    shield_sizes=(5,),
+    shield_sigmas=(0.0, 0.2),
+    shield_seeds=(0,),
 )
 
 
@@ -165,6 +170,13 @@ def test_grids_cover_the_issue_and_are_validated() -> None:
         ClosedLoopGrid(**{**TINY.__dict__, "settle_window": 6.0})
     with pytest.raises(ValueError, match="sigmas"):
         ClosedLoopGrid(**{**TINY.__dict__, "sigmas": (-0.1,)})
+    with pytest.raises(ValueError, match="sigmas"):
+        ClosedLoopGrid(**{**TINY.__dict__, "shield_sigmas": (-0.1,)})
+    with pytest.raises(ValueError, match="sizes"):
+        ClosedLoopGrid(**{**TINY.__dict__, "shield_sizes": (1,)})
+    with pytest.raises(ValueError, match="shield_seeds"):
+        ClosedLoopGrid(**{**TINY.__dict__, "shield_seeds": ()})
+    assert len(FULL.shield_seeds) >= 10  # claims rest on at least 10 seeds
 
 
 def test_code_tag_is_a_stable_hash_of_the_source() -> None:
@@ -186,3 +198,61 @@ def test_the_band_caption_says_how_many_seeds() -> None:
     assert band_caption(rows) == "median and 10-90 % quantile band over 2 seeds"
     assert "over 1-2 seeds" in band_caption(summarise(recs[:3], ["range.sigma"]))
 
+
+
+def _without_wall_time(result: dict) -> str:
+    return json.dumps({k: v for k, v in result.items() if k != "wall_seconds"}, sort_keys=True)
+
+
+def test_shield_sweep_flies_each_seed_off_and_on(tiny_sweep: Tiny, tmp_path: Path) -> None:
+    """Off is the noise sweep's run of the same cell and seed; on, with exact ranges (its
+    error bound 0 then holds), no sample comes closer than dist_thr (the shield's theorem)."""
+    _, _, noise = tiny_sweep
+    rows, paired, res = run_shield_sweep(tmp_path / "shield", TINY, executor="serial")
+    assert res.ok and res.n_computed == 4
+    assert [(r["n_drones"], r["sigma"], r["shield"]) for r in rows] == [
+        (5, 0.0, "off"), (5, 0.0, "on"), (5, 0.2, "off"), (5, 0.2, "on"),
+    ]  # fmt: skip
+    assert [(r["n_drones"], r["sigma"], r["n_pairs"]) for r in paired] == [(5, 0.0, 1), (5, 0.2, 1)]
+    same_cell = {(r["overrides"]["range.sigma"], r["seed"]): r["result"] for r in noise.rows}
+    for rec in res.rows:
+        cell = (rec["overrides"]["range.sigma"], rec["seed"])
+        if not rec["overrides"]["shield.enabled"]:
+            assert _without_wall_time(rec["result"]) == _without_wall_time(same_cell[cell])
+        elif cell[0] == 0.0:
+            assert rec["result"]["min_distance"] >= rec["result"]["dist_thr"]
+            assert rec["result"]["dist_ok_fraction"] == 1.0
+    png = plot_closed_loop(rows, tmp_path / "s.png", series=("n_drones", "shield"), title="t")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_paired_shield_rows_against_a_hand_computation() -> None:
+    """Differences 0.1, 0.2, 0.6 over seeds 0-2: mean 0.3, sample std sqrt(0.07), and the
+    t quantile 4.302653 (2 degrees of freedom, 97.5 %, from a t table); seed 3 has no run
+    with the shield that is ok, so it is not a pair."""
+    off = {0: 0.5, 1: 0.6, 2: 0.2, 3: 0.9}
+    on = {0: 0.6, 1: 0.8, 2: 0.8}
+    recs = []
+    for seed, value in off.items():
+        recs.append({"seed": seed, "status": "ok", "overrides": {"flock.n_drones": 9,
+                     "range.sigma": 0.1, "shield.enabled": False},
+                     "result": {"radius_ok_fraction": value, "dist_ok_fraction": 1.0,
+                                "min_distance": 0.3}})  # fmt: skip
+    for seed, value in [*on.items(), (3, 0.0)]:
+        recs.append({"seed": seed, "status": "ok" if seed in on else "failed",
+                     "overrides": {"flock.n_drones": 9, "range.sigma": 0.1,
+                                   "shield.enabled": True},
+                     "result": {"radius_ok_fraction": value, "dist_ok_fraction": 1.0,
+                                "min_distance": 0.5 + seed}})  # fmt: skip
+    (row,) = paired_shield_rows(recs)
+    assert row["n_pairs"] == 3
+    half = 4.302653 * np.sqrt(0.07) / np.sqrt(3)
+    assert row["radius_ok_fraction_diff_mean"] == pytest.approx(0.3)
+    assert row["radius_ok_fraction_diff_lo"] == pytest.approx(0.3 - half, abs=1e-6)
+    assert row["radius_ok_fraction_diff_hi"] == pytest.approx(0.3 + half, abs=1e-6)
+    assert row["radius_ok_fraction_off_mean"] == pytest.approx(1.3 / 3)
+    assert (row["radius_ok_fraction_on_worst"], row["radius_ok_fraction_on_worst_seed"]) == (0.6, 0)
+    # a constant difference has a zero-width interval; the closest pair's worst seed is 0
+    assert row["dist_ok_fraction_diff_lo"] == row["dist_ok_fraction_diff_hi"] == 0.0
+    assert row["min_distance_diff_mean"] == pytest.approx(1.2)
+    assert row["min_distance_on_worst_seed"] == 0
