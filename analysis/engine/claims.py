@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import stats
 
 from analysis.engine.config import SimConfig
 from analysis.engine.results import FlockRun, crash_summary
@@ -35,6 +36,7 @@ __all__ = [
     "case_summary",
     "radius_growth",
     "run_rows",
+    "t_interval",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -165,6 +167,37 @@ def bootstrap_ci(
     means = x[idx].mean(axis=1)
     a = (1.0 - level) / 2.0
     return float(np.quantile(means, a)), float(np.quantile(means, 1.0 - a))
+
+
+def t_interval(values: ArrayLike, level: float = 0.95) -> tuple[float, float]:
+    """Student-t confidence interval of the mean of ``values`` (independent realisations).
+
+    The mean twice when the interval cannot be estimated: one value, or all values equal.
+
+    Raises
+    ------
+    ValueError
+        For no values or a level outside (0, 1).
+
+    Examples
+    --------
+    >>> lo, hi = t_interval([0.1, 0.2, 0.6])  # t quantile 4.303 for 2 degrees of freedom
+    >>> round(lo, 3), round(hi, 3)
+    (-0.357, 0.957)
+    >>> t_interval([0.5, 0.5])
+    (0.5, 0.5)
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        raise ValueError("t_interval needs at least one value")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    mean = float(x.mean())
+    if x.size < 2 or np.all(x == x[0]):
+        return mean, mean
+    q = float(stats.t.ppf(0.5 + level / 2.0, x.size - 1))
+    half = q * float(x.std(ddof=1)) / float(np.sqrt(x.size))
+    return mean - half, mean + half
 
 
 def case_summary(rows: list[dict[str, Any]], rng: np.random.Generator) -> dict[str, Any]:

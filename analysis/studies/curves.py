@@ -38,9 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy import stats
 
+from analysis.engine.claims import t_interval
 from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
@@ -278,6 +277,15 @@ def _fixed(grid: ClosedLoopGrid) -> dict[str, list[Any]]:
     }
 
 
+def _sweep(
+    out_dir: Path, sweep: dict[str, list[Any]], seeds: Sequence[int], executor: str,
+    scheduler: str | None, progress: bool,
+) -> SweepResult:  # fmt: skip
+    """The closed-loop points of ``sweep`` x ``seeds`` (:func:`closed_loop_point`), resumable."""
+    return run_sweep(closed_loop_point, sweep, list(seeds), out_dir, executor=executor,
+                     scheduler=scheduler, progress=progress)  # fmt: skip
+
+
 def run_noise_sweep(
     out_dir: Path,
     grid: ClosedLoopGrid,
@@ -298,15 +306,7 @@ def run_noise_sweep(
         "search.predictor": ["estimator"],
         **_fixed(grid),
     }
-    res = run_sweep(
-        closed_loop_point,
-        sweep,
-        list(grid.seeds),
-        out_dir,
-        executor=executor,
-        scheduler=scheduler,
-        progress=progress,
-    )
+    res = _sweep(out_dir, sweep, list(grid.seeds), executor, scheduler, progress)
     by = ("flock.n_drones", "range.noise", "range.sigma", "search.predictor")
     return summarise(res.rows, by), res
 
@@ -362,15 +362,7 @@ def run_predictor_sweep(
         **_fixed(grid),
     }
     seeds = list(grid.predictor_seeds)
-    res = run_sweep(
-        closed_loop_point,
-        sweep,
-        seeds,
-        out_dir,
-        executor=executor,
-        scheduler=scheduler,
-        progress=progress,
-    )
+    res = _sweep(out_dir, sweep, seeds, executor, scheduler, progress)
     by = ("flock.n_drones", "range.noise", "search.predictor", "range.sigma")
     return summarise(res.rows, by), res, rejected
 
@@ -384,15 +376,6 @@ def _shield_label(row: Row) -> Row:
     """``enabled`` (True / False) as ``shield`` (``"on"`` / ``"off"``), in place in the order."""
     return {("shield" if k == "enabled" else k): (("on" if v else "off") if k == "enabled" else v)
             for k, v in row.items()}  # fmt: skip
-
-
-def _t_interval(x: NDArray[np.float64]) -> tuple[float, float]:
-    """95 % t-interval of the mean of ``x`` (the mean twice when it cannot be estimated)."""
-    mean = float(x.mean())
-    if x.size < 2 or np.all(x == x[0]):
-        return mean, mean
-    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
-    return mean - half, mean + half
 
 
 def paired_shield_rows(records: Sequence[dict[str, Any]]) -> list[Row]:
@@ -441,7 +424,7 @@ def paired_shield_rows(records: Sequence[dict[str, Any]]) -> list[Row]:
                         ("off_mean", "on_mean", "diff_mean", "diff_lo", "diff_hi", "on_worst")}
                 row[f"{name}_on_worst_seed"] = -1
                 continue
-            lo, hi = _t_interval(on - off)
+            lo, hi = t_interval(on - off)
             worst = int(np.argmin(on))
             row |= {f"{name}_off_mean": float(off.mean()), f"{name}_on_mean": float(on.mean()),
                     f"{name}_diff_mean": float((on - off).mean()), f"{name}_diff_lo": lo,
@@ -475,15 +458,7 @@ def run_shield_sweep(
         "shield.enabled": [False, True],
         **_fixed(grid),
     }
-    res = run_sweep(
-        closed_loop_point,
-        sweep,
-        list(grid.shield_seeds),
-        out_dir,
-        executor=executor,
-        scheduler=scheduler,
-        progress=progress,
-    )
+    res = _sweep(out_dir, sweep, list(grid.shield_seeds), executor, scheduler, progress)
     rows = [_shield_label(r) for r in summarise(res.rows, _SHIELD_BY)]
     return rows, paired_shield_rows(res.rows), res
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,8 +23,8 @@ from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
+from analysis.engine.claims import t_interval
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
@@ -362,10 +361,7 @@ def shield_cost(
 
 
 def _ci(x: NDArray[np.float64]) -> list[float]:
-    if x.size < 2 or np.all(x == x[0]):
-        return [float(x.mean()), float(x.mean())]
-    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return [float(x.mean() - half), float(x.mean() + half)]
+    return list(t_interval(x))
 
 
 def summarise(

@@ -14,14 +14,12 @@ Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/shield_crashes.py aerial-a-flow
 from __future__ import annotations
 
 import json
-import math
 import statistics
 import sys
 from collections.abc import Callable
 from typing import Any
 
-from scipy import stats
-
+from analysis.engine.claims import t_interval
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.studies.reproduce import summary_rows
@@ -48,10 +46,10 @@ def paired(rows: list[dict[str, Any]], f: Callable[[dict[str, Any]], float]) -> 
     seeds = sorted({r["seed"] for r in rows})
     d = [f(by["shield", s]) - f(by["off", s]) for s in seeds]
     mean = statistics.mean(d)
-    half = stats.t.ppf(0.975, len(d) - 1) * statistics.stdev(d) / math.sqrt(len(d))
+    lo, hi = t_interval(d)
     on = statistics.mean(f(by["shield", s]) for s in seeds)
     off = statistics.mean(f(by["off", s]) for s in seeds)
-    ci = f"[{mean - half:+.3f}, {mean + half:+.3f}]"
+    ci = f"[{lo:+.3f}, {hi:+.3f}]"
     return f"off {off:.3f} -> on {on:.3f}, paired {mean:+.3f} {ci}"
 
 
