@@ -67,6 +67,7 @@ __all__ = [
     "run_noise_sweep",
     "run_predictor_sweep",
     "run_shield_sweep",
+    "source_files",
     "summarise",
     "supported_predictors",
 ]
@@ -554,14 +555,26 @@ def code_tag() -> str:
     >>> len(code_tag())
     10
     """
-    root = Path(__file__).resolve().parent.parent
-    files = [p for pkg in ("ephemeral", "dynamics", "analysis") for p in (root / pkg).rglob("*.py")]
-    files += list((root / "analysis" / "scenarios").glob("*.toml"))
+    root = _SOURCE_ROOT
     digest = hashlib.sha256()
-    for path in sorted(files):
+    for path in source_files():
         digest.update(str(path.relative_to(root)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:10]
+
+
+#: The folder that holds the packages ``ephemeral``, ``dynamics`` and ``analysis`` (the
+#: repository, or site-packages for an installed copy): this file is analysis/studies/curves.py.
+_SOURCE_ROOT = Path(__file__).resolve().parents[2]
+
+
+def source_files() -> list[Path]:
+    """The files :func:`code_tag` hashes, sorted: every ``*.py`` of ``ephemeral/``,
+    ``dynamics/`` and ``analysis/`` and every scenario file ``analysis/scenarios/*.toml``."""
+    root = _SOURCE_ROOT
+    files = [p for pkg in ("ephemeral", "dynamics", "analysis") for p in (root / pkg).rglob("*.py")]
+    files += list((root / "analysis" / "scenarios").glob("*.toml"))
+    return sorted(files)
 
 
 def _log(progress: bool, text: str) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from analysis.studies.curves import (
     run_noise_sweep,
     run_predictor_sweep,
     run_shield_sweep,
+    source_files,
     summarise,
     supported_predictors,
 )
@@ -183,6 +185,20 @@ def test_code_tag_is_a_stable_hash_of_the_source() -> None:
     tag = code_tag()
     assert tag == code_tag()
     assert len(tag) == 10 and int(tag, 16) >= 0
+    assert tag != hashlib.sha256(b"").hexdigest()[:10]  # the tag of no file at all
+
+
+def test_code_tag_covers_the_code_a_run_depends_on() -> None:
+    """The files hashed are the packages' sources and the scenarios: a change to the shield,
+    the estimator, the dynamics or a scenario names a new sweep folder."""
+    import analysis.studies.curves as curves_module
+    import dynamics.quadrotor
+    import ephemeral.agent.shield
+
+    files = set(source_files())
+    for module in (ephemeral.agent.shield, dynamics.quadrotor, curves_module):
+        assert Path(str(module.__file__)).resolve() in files
+    assert any(p.name == "aerial-a.toml" for p in files)
 
 
 def test_the_band_caption_says_how_many_seeds() -> None:
