@@ -31,6 +31,7 @@ from ephemeral.metrics import radius_threshold
 __all__ = [
     "DIST_OK_TARGET",
     "F_GRID",
+    "GROWTH_TOL",
     "RADIUS_OK_TARGET",
     "bootstrap_ci",
     "case_summary",
@@ -45,8 +46,15 @@ FloatArray = NDArray[np.float64]
 F_GRID: tuple[float, ...] = tuple(float(f) for f in range(15, 31))
 DIST_OK_TARGET = 0.99  #: dist_ok a run must reach in the worst seed
 RADIUS_OK_TARGET = 0.95  #: median radius_ok a case must reach at F = 20
+#: A radius trend smaller than this share of the median radius counts as bounded whatever its
+#: spread (:func:`radius_growth`). The F grid moves radius_thr in steps of 1/F, 5 % at F = 20;
+#: a trend below half a step cannot move a compactness verdict by one F step, and a still flock
+#: (trend and spread both rounding noise) is then bounded on every BLAS and numpy build.
+GROWTH_TOL = 0.025
 
-def radius_growth(times: FloatArray, radius: FloatArray, t0: float) -> dict[str, float]:
+def radius_growth(
+    times: FloatArray, radius: FloatArray, t0: float, *, rel_tol: float = GROWTH_TOL
+) -> dict[str, float]:
     """Least-squares growth of the radius after ``t0`` and whether it stays bounded.
 
     Parameters
@@ -57,24 +65,34 @@ def radius_growth(times: FloatArray, radius: FloatArray, t0: float) -> dict[str,
         Flock radius, m.
     t0 : float
         Start of the fit (the settling window), s.
+    rel_tol : float
+        Share of the median radius below which a trend counts as bounded whatever the spread
+        (dimensionless, >= 0; default :data:`GROWTH_TOL`).
 
     Returns
     -------
     dict
         ``slope`` (m/s), ``trend`` (slope times the fitted span, m), ``spread`` (twice the
-        std of the detrended radius, m) and ``bounded`` (``abs(trend) <= spread``).
+        std of the detrended radius, m), ``tolerance`` (``rel_tol`` times the median radius
+        after ``t0``, m) and ``bounded`` (``abs(trend) <= max(spread, tolerance)``: the radius
+        grows by less than its own fluctuation, or by less than a share of its size that no
+        verdict resolves).
 
     Raises
     ------
     ValueError
-        With fewer than three samples after ``t0``.
+        With fewer than three samples after ``t0``, or ``rel_tol`` negative or not finite.
 
     Examples
     --------
     >>> t = np.linspace(0.0, 100.0, 201)
     >>> radius_growth(t, 2.0 + 0.05 * t, 20.0)["bounded"]
     False
+    >>> radius_growth(t, np.full(t.shape, 2.0), 20.0)["bounded"]  # a still flock
+    True
     """
+    if not (np.isfinite(rel_tol) and rel_tol >= 0.0):
+        raise ValueError(f"rel_tol must be a finite number >= 0, got {rel_tol!r}")
     keep = times >= t0
     if np.count_nonzero(keep) < 3:
         raise ValueError(f"need at least three samples after t0 = {t0} s to fit a trend")
@@ -83,11 +101,13 @@ def radius_growth(times: FloatArray, radius: FloatArray, t0: float) -> dict[str,
     resid = r - (slope * t + icpt)
     spread = 2.0 * float(np.std(resid))
     trend = float(slope) * float(t[-1] - t[0])
+    tolerance = float(rel_tol) * float(np.median(r))
     return {
         "slope": float(slope),
         "trend": trend,
         "spread": spread,
-        "bounded": bool(abs(trend) <= spread),
+        "tolerance": tolerance,
+        "bounded": bool(abs(trend) <= max(spread, tolerance)),
     }
 
 

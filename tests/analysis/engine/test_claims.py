@@ -35,6 +35,29 @@ def test_growth_separates_a_trend_from_noise() -> None:
         radius_growth(t, still, 500.0)
 
 
+@pytest.mark.parametrize("eps", [0.0, 1e-15, -1e-15, 1e-12])
+def test_a_still_flock_is_bounded_whatever_the_rounding(eps: float) -> None:
+    """A constant radius is bounded with trend and spread at rounding level, of either sign:
+    the verdict must not hang on the BLAS or numpy build (it did, with ``trend <= spread``)."""
+    t = np.linspace(0.0, 60.0, 601)
+    ramp = eps * np.arange(t.size)  # a rounding-level drift, no spread to speak of
+    g = radius_growth(t, 2.0 + ramp, 5.0)
+    assert g["bounded"] and g["tolerance"] == pytest.approx(0.025 * 2.0, rel=1e-9)
+
+
+def test_growth_tolerance_is_a_share_of_the_radius_and_nothing_more() -> None:
+    """Noiseless ramps: a trend of 2 % of the radius is bounded, one of 3 % is not (the
+    tolerance is 2.5 % of the median radius); rel_tol = 0 is the plain trend-vs-spread rule."""
+    t = np.linspace(0.0, 100.0, 1001)
+    span = t[-1] - 0.0
+    for share, bounded in ((0.02, True), (0.03, False)):
+        g = radius_growth(t, 2.0 + share * 2.0 * t / span, 0.0)
+        assert g["bounded"] is bounded, (share, g)
+    assert not radius_growth(t, 2.0 + 1e-6 * t, 0.0, rel_tol=0.0)["bounded"]
+    with pytest.raises(ValueError, match="rel_tol"):
+        radius_growth(t, 2.0 + 0.0 * t, 0.0, rel_tol=-0.1)
+
+
 def test_bootstrap_ci_covers_the_mean_about_as_often_as_it_says() -> None:
     rng = np.random.default_rng(1)
     hits = 0
