@@ -18,7 +18,7 @@ import pytest
 
 from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
-from analysis.engine.results import contact_summary
+from analysis.engine.results import FlockRun, contact_summary
 from analysis.studies.shield_cost import (
     BRAKE,
     GRADED,
@@ -177,17 +177,15 @@ def test_reset_variant_resets_in_flight() -> None:
     assert not np.array_equal(run.positions[0], plain.positions[0])
 
 
-def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
-    """An independent count: per drone, the own class from the last ``memory`` set-point
-    lengths, the path summed from each move to the next; and one class is the plain count."""
-    _, run = _graded_run("graded15")
-    caps, memory = (0.05, 0.15), int(VARIANTS["graded15"]["shield.memory"])
+def _independent_stop_paths(run, r: int, caps: tuple[float, ...], memory: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Per drone, tick by tick: the own class from the last ``memory`` set-point lengths, the
+    path summed from each move to the next; the worst path per own class."""
     after = run.times >= 0.0
-    worst = np.zeros(2)
+    worst = np.zeros(len(caps))
     for i in range(run.positions.shape[2]):
-        pos = run.positions[0][after][:, i]
-        norm = np.linalg.norm(run.setpoints[0][after][:, i], axis=-1)
-        cls = [0 if x == 0.0 else (1 if x <= caps[0] * (1 + 1e-9) else 2) for x in norm]
+        pos = run.positions[r][after][:, i]
+        norm = np.linalg.norm(run.setpoints[r][after][:, i], axis=-1)
+        cls = [0 if x == 0.0 else 1 + sum(x > c * (1 + 1e-9) for c in caps) for x in norm]
         path, own = 0.0, 0
         for t in range(len(pos) - 1):
             if norm[t] > 0.0:
@@ -195,10 +193,67 @@ def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
             path += float(np.linalg.norm(pos[t + 1] - pos[t]))
             if own:
                 worst[own - 1] = max(worst[own - 1], path)
-    assert worst.min() > 0.0
-    np.testing.assert_allclose(stop_paths_by_class(run, 0, caps, memory), worst, rtol=1e-9)
+    return worst
+
+
+def _constructed_run(setpoint_norms: np.ndarray, steps: np.ndarray, hover: int = 3):  # type: ignore[no-untyped-def]
+    """A FlockRun of drones flying along x: ``setpoint_norms`` (T, N) set-point lengths and
+    ``steps`` (T - 1, N) path lengths per tick after the switch, ``hover`` ticks before it
+    (set-points there are non-zero, and must not count)."""
+    t_after, n = setpoint_norms.shape
+    times = np.arange(-hover, t_after) * TICK
+    x = np.concatenate([np.zeros((hover + 1, n)), np.cumsum(steps, axis=0)])
+    pos = np.zeros((1, times.size, n, 3))
+    pos[0, :, :, 0] = x
+    pos[0, :, :, 1] = np.arange(n) * 2.0
+    sp = np.zeros_like(pos)
+    sp[0, :hover, :, 0] = 0.5  # before the switch: ignored
+    sp[0, hover:, :, 0] = setpoint_norms
+    return FlockRun(
+        times=times, positions=pos, velocities=np.zeros_like(pos), setpoints=sp,
+        explored=np.zeros((1, times.size, n), bool), ready=np.ones((1, times.size, n), bool),
+        min_distance=np.full((1, times.size), 2.0), radius=np.ones((1, times.size)),
+        centroid_error=np.zeros((1, times.size)), targets=np.zeros((times.size, 3)),
+        seeds=[0], config={}, dist_thr=0.28, radius_thr=3.0,
+    )  # fmt: skip
+
+
+def test_stop_paths_by_class_counts_each_move_under_its_own_class() -> None:
+    """A flight built to hold moves of both classes (caps 0.05 / 0.15 m, memory 3): the worst
+    paths per own class, solved by hand, equal both the function's and an independent count.
+
+    Drone 0: a class-1 move at tick 0, then rest until a class-2 move at tick 4, then rest to
+    the end. Drone 1: a class-2 move (at the cap, within its 1e-9 tolerance), a class-1 move at
+    tick 2 that is still own class 2 (the class-2 move is inside the memory), and a class-1
+    move at tick 6 that is own class 1 again.
+    """
+    caps, memory = (0.05, 0.15), 3
+    norms = np.zeros((10, 2))
+    norms[[0, 4], 0] = (0.04, 0.10)
+    norms[[0, 2, 6], 1] = (0.15 * (1 + 1e-10), 0.03, 0.05)
+    steps = np.column_stack([np.linspace(0.01, 0.09, 9), np.full(9, 0.02)])
+    run = _constructed_run(norms, steps)
+    # by hand: drone 0 class 1 = steps 0..3, class 2 = steps 4..8; drone 1 class 2 = steps
+    # 0..1 then 2..5 (own class 2 at tick 2), class 1 = steps 6..8
+    by_hand = np.array([max(steps[:4, 0].sum(), steps[6:, 1].sum()),
+                        max(steps[4:, 0].sum(), steps[2:6, 1].sum())])  # fmt: skip
+    np.testing.assert_allclose(stop_paths_by_class(run, 0, caps, memory), by_hand, rtol=1e-12)
+    np.testing.assert_allclose(_independent_stop_paths(run, 0, caps, memory), by_hand,
+                               rtol=1e-12)  # fmt: skip
+    # one class is the plain longest path after a move
     single = stop_paths_by_class(run, 0, (1.0,), 1)
     assert single[0] == pytest.approx(longest_stop_path(run, 0), rel=1e-12)
+    assert single[0] == pytest.approx(max(by_hand), rel=1e-12)
+
+
+def test_stop_paths_by_class_agree_with_the_independent_count_in_flight() -> None:
+    """The same two counts on the nonlinear closed loop (graded15, 9 drones): equal, whichever
+    classes the flight happens to contain."""
+    _, run = _graded_run("graded15")
+    caps, memory = (0.05, 0.15), int(VARIANTS["graded15"]["shield.memory"])
+    worst = _independent_stop_paths(run, 0, caps, memory)
+    assert worst.max() > 0.0
+    np.testing.assert_allclose(stop_paths_by_class(run, 0, caps, memory), worst, rtol=1e-9)
 
 
 def _brake_stop_paths(cap: float, speed: float, steady: bool) -> np.ndarray:
