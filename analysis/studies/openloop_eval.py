@@ -169,7 +169,8 @@ class _EKFInOpenLoop:
         if self.ekf is None:
             return np.full((self.B, len(U), self.K), np.nan)
         g = change_gradient(self.ekf.x, np.zeros(3), U)  # (B, K, C, 3)
-        return np.swapaxes(np.einsum("bkci,bkij,bkcj->bkc", g, self.ekf.P, g), 1, 2)
+        var: FloatArray = np.einsum("bkci,bkij,bkcj->bkc", g, self.ekf.P, g)
+        return np.swapaxes(var, 1, 2)
 
 
 def _prefix_geometry(traj: Trajectories) -> FloatArray:
