@@ -271,6 +271,8 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.budget < 1:
         raise CliError(f"--budget must be an integer >= 1 (simulations), got {args.budget}")
+    if args.ensemble < 0:
+        raise CliError(f"--ensemble must be an integer >= 0, got {args.ensemble}")
     result = run_falsify(
         args.spec,
         budget=args.budget,
@@ -282,6 +284,7 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         space={"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
         overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
+        ensemble=args.ensemble,
     )
     print(dumps_json(result))
     return 0
@@ -389,6 +392,10 @@ def _add_falsify_parser(sub: Any) -> None:
                    help="fly a shield variant of analysis/studies/shield_cost.py (off, capped, "
                    "graded12, inferred42, ...: every shield key) instead of the scenario's "
                    "shield; --set goes on top")
+    p.add_argument("--ensemble", type=int, default=0, metavar="K",
+                   help="also replay each case K times with its spawn moved by 1 um and keep "
+                   "only violations that hold in every replay (default 0; a case costs 1 + K "
+                   "runs)")
     p.add_argument("--out", required=True, help="output directory")
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -53,11 +53,13 @@ from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_
 from analysis.engine.loop import simulate, spawn_grid
 from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.engine.streams import Streams
+from analysis.engine.world import spawn_positions
 from analysis.formal.stl import SpecThresholds, evaluate_specs
 from ephemeral.metrics import dist_threshold
 
 __all__ = [
     "EXACT",
+    "PERTURBATION",
     "WIDE",
     "Counterexample",
     "FalsifyCase",
@@ -65,6 +67,7 @@ __all__ = [
     "case_strategy",
     "read_counterexample",
     "replay_counterexample",
+    "replay_ensemble",
     "run_falsify",
     "run_robustness",
     "spec_names",
@@ -76,6 +79,10 @@ _NOT_ROBUSTNESS = frozenset({"longest_violation"})
 _HEADER = "# falsify: "
 _MAX_ROUNDS = 10
 _TARGET_CLAMP = 1e6  # hypothesis.target needs a finite score
+#: Spawn perturbation of :func:`replay_ensemble` and of the search's ensemble, m: far below
+#: any physical length of the scene, far above rounding (1e-16 relative), so that a verdict
+#: which survives it does not rest on the rounding of one BLAS or numpy build.
+PERTURBATION = 1e-6
 
 
 def spec_names() -> list[str]:
@@ -411,7 +418,9 @@ class _Evaluator:
     space: SearchSpace
     sink: IO[str]
     bar: Any
+    ensemble: int = 0
     cache: dict[FalsifyCase, float] = field(default_factory=dict)
+    spread: dict[FalsifyCase, list[float]] = field(default_factory=dict)
     known: set[FalsifyCase] = field(default_factory=set)
     best: tuple[float, FalsifyCase] | None = None
     violations: int = 0
@@ -434,8 +443,12 @@ class _Evaluator:
         cfg = apply_overrides(self.base, case.overrides(self.base, self.duration))
         run = simulate(cfg, seeds=[case.seed])
         rob = run_robustness(run)
-        value = rob[self.spec]
+        values = [rob[self.spec]]
+        for moved in _perturbed(cfg, case.seed, self.ensemble):
+            values.append(run_robustness(simulate(moved, seeds=[case.seed]))[self.spec])
+        value = max(values)  # a violation counts only where every replay violates
         self.cache[case] = value
+        self.spread[case] = values
         if self.best is None or value < self.best[0]:
             self.best = (value, case)
         self.violations += value < 0
@@ -446,6 +459,8 @@ class _Evaluator:
             "case": case.to_dict(),
             "all_specs": {k: _json_float(v) for k, v in rob.items()},
         }
+        if self.ensemble:
+            row["ensemble_robustness"] = [_json_float(v) for v in values]
         self.sink.write(dumps_json(row, indent=None) + "\n")
         self.sink.flush()
         self.bar.update(1)
@@ -608,6 +623,18 @@ def read_counterexample(path: str | Path) -> Counterexample:
     raise ValueError(f"{path} has no '{_HEADER.strip()}' line; not a counterexample file")
 
 
+def _replay_config(cx: Counterexample, overrides: Mapping[str, Any] | None) -> SimConfig:
+    return cx.config if overrides is None else apply_overrides(cx.config, dict(overrides))
+
+
+def _replay(cx: Counterexample, cfg: SimConfig) -> float:
+    streams = None
+    if cx.streams == "shared":
+        streams = Streams.shared(np.random.default_rng(np.random.SeedSequence([cx.seed])))
+    run = simulate(cfg, seeds=[cx.seed], streams=streams)
+    return run_robustness(run)[cx.spec]
+
+
 def replay_counterexample(path: str | Path, overrides: Mapping[str, Any] | None = None) -> float:
     """Simulate a saved counterexample again; returns its spec's robustness now.
 
@@ -619,12 +646,74 @@ def replay_counterexample(path: str | Path, overrides: Mapping[str, Any] | None 
     >>> rob = replay_counterexample("tests/data/counterexamples/safety_00.toml")  # doctest: +SKIP
     """
     cx = read_counterexample(path)
-    streams = None
-    if cx.streams == "shared":
-        streams = Streams.shared(np.random.default_rng(np.random.SeedSequence([cx.seed])))
-    cfg = cx.config if overrides is None else apply_overrides(cx.config, dict(overrides))
-    run = simulate(cfg, seeds=[cx.seed], streams=streams)
-    return run_robustness(run)[cx.spec]
+    return _replay(cx, _replay_config(cx, overrides))
+
+
+def _perturbed(
+    cfg: SimConfig, sim_seed: int, n: int, scale: float = PERTURBATION, seed: int = 0
+) -> list[SimConfig]:
+    """``n`` copies of ``cfg`` with every spawn coordinate moved by N(0, ``scale``^2), m; the
+    draws depend on ``seed`` and the simulation seed only (the search and a replay agree)."""
+    if n == 0:
+        return []
+    spawn = spawn_positions(cfg)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, sim_seed]))
+    out = []
+    for _ in range(n):
+        moved = spawn + scale * rng.standard_normal(spawn.shape)
+        rows = tuple(tuple(float(v) for v in row) for row in moved)
+        out.append(apply_overrides(cfg, {"flock.spawn_positions": rows}))
+    return out
+
+
+def replay_ensemble(
+    path: str | Path,
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    n_perturbed: int = 4,
+    scale: float = PERTURBATION,
+    seed: int = 0,
+) -> NDArray[np.float64]:
+    """The counterexample replayed as saved and with its spawn moved by tiny amounts.
+
+    The closed loop is chaotic at its discrete decisions (the argmin over candidates, the
+    thresholds of the estimator and the shield): another build of numpy or another CPU's BLAS
+    kernels rounds differently, a decision flips, and the run goes another way. A stored
+    verdict is evidence only if it survives such a flip; this ensemble provokes them. Each
+    perturbed replay moves every spawn coordinate by an independent N(0, ``scale``^2) draw
+    (same simulation seed, same random streams).
+
+    Parameters
+    ----------
+    path
+        A counterexample file (:func:`run_falsify`).
+    overrides
+        ``section.key`` values applied to the saved configuration first.
+    n_perturbed
+        Number of perturbed replays (>= 0).
+    scale
+        Standard deviation of the spawn perturbation, m (> 0).
+    seed
+        Seed of the perturbation draws (not of the simulation, which stays the file's).
+
+    Returns
+    -------
+    (1 + n_perturbed,) float
+        The spec's robustness: entry 0 the replay as saved, then the perturbed ones.
+
+    Raises
+    ------
+    ValueError
+        ``n_perturbed`` < 0 or ``scale`` not a finite number > 0.
+    """
+    if isinstance(n_perturbed, bool) or not isinstance(n_perturbed, int) or n_perturbed < 0:
+        raise ValueError(f"n_perturbed must be an integer >= 0, got {n_perturbed!r}")
+    if not (math.isfinite(scale) and scale > 0.0):
+        raise ValueError(f"scale must be a finite number > 0 m, got {scale!r}")
+    cx = read_counterexample(path)
+    cfg = _replay_config(cx, overrides)
+    out = [_replay(cx, c) for c in (cfg, *_perturbed(cfg, cx.seed, n_perturbed, scale, seed))]
+    return np.asarray(out, dtype=np.float64)
 
 
 def _validate(spec: str, budget: int, out_dir: Path, duration: float, seed: int) -> None:
@@ -653,6 +742,7 @@ def run_falsify(
     space: SearchSpace | None = None,
     overrides: Mapping[str, Any] | None = None,
     force: bool = False,
+    ensemble: int = 0,
 ) -> dict[str, Any]:
     """Search for runs of ``scenario`` that violate the specification ``spec``.
 
@@ -683,6 +773,12 @@ def run_falsify(
         thresholds ``metrics.r_tar`` or ``metrics.tau``.
     force
         Overwrite files at this command's paths that the toolkit did not write.
+    ensemble
+        Perturbed replays per case (>= 0): each case is also simulated with its spawn moved
+        by :data:`PERTURBATION` (:func:`replay_ensemble`), and its robustness is the largest
+        over the ``1 + ensemble`` replays, so a counterexample violates in every one of them
+        (a verdict that survives rounding differences). Each case then costs
+        ``1 + ensemble`` simulations; ``budget`` counts cases.
 
     Returns
     -------
@@ -714,6 +810,8 @@ def run_falsify(
     space = SearchSpace() if space is None else space
     folder = out_dir.folder if isinstance(out_dir, OutputDir) else Path(out_dir)
     _validate(spec, budget, folder, duration, seed)
+    if isinstance(ensemble, bool) or not isinstance(ensemble, int) or ensemble < 0:
+        raise ValueError(f"ensemble must be an integer >= 0 (perturbed replays), got {ensemble!r}")
     base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
     if not duration > base.metrics.tau:
         raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
@@ -741,7 +839,7 @@ def run_falsify(
         out.staging(keep_on_error=True) as stage,
         open(stage / "evaluations.jsonl", "w", encoding="utf-8") as sink,
     ):
-        ev = _Evaluator(base, spec, budget, duration, space, sink, bar)
+        ev = _Evaluator(base, spec, budget, duration, space, sink, bar, ensemble)
         try:
             for idx, case in enumerate(_search_rounds(ev, seed)):
                 name = f"counterexample_{idx:02d}"
@@ -750,6 +848,9 @@ def run_falsify(
                 value = ev.cache[case]
                 header = {"spec": spec, "seed": case.seed, "robustness": value,
                           "streams": "per-run"}
+                if ensemble:
+                    header["ensemble"] = ensemble
+                    header["ensemble_robustness"] = ev.spread[case]
                 comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
                            f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
                 _write_counterexample(stage / f"{name}.toml", cfg, keep | set(case_keys),
@@ -770,6 +871,7 @@ def run_falsify(
         "overrides": dict(overrides or {}),
         "duration": duration,
         "seed": seed,
+        "ensemble": ensemble,
         "thresholds": config_to_dict(base)["metrics"],
         "search_space": json.loads(json.dumps(dataclasses.asdict(space))),
         "evaluations": "evaluations.jsonl",

@@ -16,13 +16,16 @@ from analysis.cli import main
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.io import OutputDir
 from analysis.engine.loop import simulate, spawn_grid
+from analysis.engine.world import spawn_positions
 from analysis.studies.falsify import (
     EXACT,
+    PERTURBATION,
     FalsifyCase,
     SearchSpace,
     case_strategy,
     read_counterexample,
     replay_counterexample,
+    replay_ensemble,
     run_falsify,
     run_robustness,
     spec_names,
@@ -409,3 +412,66 @@ def test_stored_counterexample(path: Path, kind: str) -> None:
         assert rob >= 0, f"{cx.spec} still violated: robustness {rob:.4g}"
     else:
         assert rob < 0, f"{cx.spec} no longer violated: robustness {rob:.4g}"
+
+
+# --- the perturbed-spawn ensemble (verdicts that survive rounding differences) -------------
+
+
+def test_replay_ensemble_starts_with_the_replay_as_saved() -> None:
+    path = DATA / "safety_close_pair_3drones.toml"
+    rob = replay_ensemble(path, NO_SHIELD, n_perturbed=0)
+    assert rob.shape == (1,)
+    assert rob[0] == replay_counterexample(path, NO_SHIELD)  # the other code path
+
+
+def test_replay_ensemble_moves_only_the_spawn_and_by_the_documented_scale() -> None:
+    cx = read_counterexample(DATA / "safety_close_pair_3drones.toml")
+    base = spawn_positions(cx.config)
+    moved = falsify_module._perturbed(cx.config, cx.seed, 200, seed=3)
+    steps = np.stack([spawn_positions(c) - base for c in moved])  # (200, n, 3)
+    # N(0, PERTURBATION^2) per coordinate: the sample std within 10 % (1800 draws)
+    assert np.std(steps) == pytest.approx(PERTURBATION, rel=0.1)
+    assert abs(np.mean(steps)) < 4 * PERTURBATION / np.sqrt(steps.size)
+    for c in moved[:3]:  # nothing else changes
+        assert dataclasses.replace(c, flock=cx.config.flock) == cx.config
+    again = falsify_module._perturbed(cx.config, cx.seed, 200, seed=3)
+    assert all(a == b for a, b in zip(moved, again, strict=True))  # same seed, same draws
+    other = falsify_module._perturbed(cx.config, cx.seed, 1, seed=4)[0]
+    assert other != moved[0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"n_perturbed": -1}, "n_perturbed"), ({"n_perturbed": True}, "n_perturbed"),
+     ({"scale": 0.0}, "scale"), ({"scale": float("nan")}, "scale")],
+)  # fmt: skip
+def test_replay_ensemble_rejects_bad_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        replay_ensemble(DATA / "safety_two_drones.toml", **kwargs)
+
+
+def test_the_search_ensemble_keeps_the_largest_robustness(tmp_path: Path) -> None:
+    """With an ensemble, a case's robustness is the largest over its replays (a violation in
+    every replay), and each replay is the same flight as the perturbed configuration flown on
+    its own."""
+    summary = run_falsify("safety", budget=2, out_dir=tmp_path, progress=False, space=SMALL,
+                          duration=SHORT, ensemble=2)  # fmt: skip
+    assert summary["ensemble"] == 2
+    rows = [json.loads(line) for line in (tmp_path / "evaluations.jsonl").read_text().splitlines()]
+    assert rows
+    base = load_scenario("aerial-a")
+    for row in rows[:1]:
+        values = row["ensemble_robustness"]
+        assert len(values) == 3 and row["robustness"] == max(values)
+        fields = row["case"]
+        case = FalsifyCase(**{**fields, "jitter": tuple(tuple(j) for j in fields["jitter"])})
+        cfg = apply_overrides(base, case.overrides(base, SHORT))
+        assert values[0] == run_robustness(simulate(cfg, seeds=[case.seed]))["safety"]
+        moved = falsify_module._perturbed(cfg, case.seed, 2)
+        assert values[2] == run_robustness(simulate(moved[1], seeds=[case.seed]))["safety"]
+
+
+def test_run_falsify_rejects_a_negative_ensemble(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="ensemble"):
+        run_falsify("safety", budget=1, out_dir=tmp_path / "x", progress=False, ensemble=-1)
+    assert not (tmp_path / "x").exists()
