@@ -229,27 +229,42 @@ def _git_commit() -> str | None:
 
 
 def provenance() -> dict[str, Any]:
-    """Where a result came from: package version, git commit, Python and numpy, time.
+    """Where a result came from: package version, git commit, libraries, lock, time.
 
     Returns
     -------
     dict
         ``package_version`` (from the installed ``ephemeral-flocking`` metadata, or None),
         ``git_commit`` (None outside a repository or before the first commit),
-        ``python``, ``numpy``, ``platform``, ``timestamp`` (UTC, ISO 8601).
+        ``python``, ``numpy``, ``scipy``, ``numba``, ``platform``, ``blas`` (the BLAS
+        libraries and the kernels they chose, :func:`analysis.engine.lock.blas_info`), the
+        lock (``lock_sha256``, ``lock_matches``, ``lock_mismatches``:
+        :func:`analysis.engine.lock.lock_status`) and ``timestamp`` (UTC, ISO 8601).
     """
     from importlib import metadata
+
+    import scipy
+
+    from analysis.engine.lock import blas_info, lock_status
 
     try:
         version: str | None = metadata.version("ephemeral-flocking")
     except metadata.PackageNotFoundError:
         version = None
+    try:
+        numba_version: str | None = metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        numba_version = None
     return {
         "package_version": version,
         "git_commit": _git_commit(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba_version,
         "platform": platform.platform(),
+        "blas": blas_info(),
+        **lock_status(),
         "timestamp": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
 
