@@ -6,7 +6,8 @@ each drone flying, from every tick at which it was free, at most ``stop_length``
 more than ``speed_limit``, straight at its nearest neighbour (the worst direction for that
 pair) whatever its set-point says. The graded rule gets the same flock with A2g: from every
 tick at which it went, a drone flies at most the stop length of its own class then, the class
-recomputed here from the lengths of its commanded set-points.
+recomputed from the lengths of its commanded set-points. The flock is the one of
+``worst_case.py``, shared with the inferred rule's and the escape's tests.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
+from worst_case import Adversary, Binary, Graded, fly, pairwise
 
 from ephemeral.agent import (
     AgentObservation,
@@ -28,61 +30,6 @@ from ephemeral.agent import (
 )
 from ephemeral.decision import ChannelLayout
 from ephemeral.errors import ShapeError
-
-
-def _pairwise(p: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-
-
-def _nearest(p: np.ndarray) -> np.ndarray:
-    """(n,) index of each drone's nearest other drone."""
-    return np.argmin(_pairwise(p) + np.diag(np.full(len(p), np.inf)), axis=1)
-
-
-def _towards(p: np.ndarray, aim: np.ndarray) -> np.ndarray:
-    """(n, 3) unit directions from each drone to drone ``aim[i]`` (the worst-case approach)."""
-    towards = p[aim] - p
-    return towards / np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
-
-
-def _min_over_tick(p0: np.ndarray, p1: np.ndarray) -> float:
-    """Smallest pair distance while every drone moves on a straight segment p0 -> p1."""
-    d0 = p0[:, None, :] - p0[None, :, :]
-    dv = (p1 - p0)[:, None, :] - (p1 - p0)[None, :, :]
-    vv = np.einsum("ijk,ijk->ij", dv, dv)
-    s = np.clip(-np.einsum("ijk,ijk->ij", d0, dv) / np.where(vv > 0, vv, 1.0), 0.0, 1.0)
-    d = np.linalg.norm(d0 + s[..., None] * dv, axis=-1)
-    n = len(p0)
-    return float(d[~np.eye(n, dtype=bool)].min())
-
-
-def _adversarial_flight(
-    p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
-    read_error: float, dropout: float, signs: tuple[float, ...] = (-1.0, 1.0, 0.5),
-) -> float:  # fmt: skip
-    """Smallest separation over ``ticks`` of the worst-case flock.
-
-    Each reading errs by ``read_error`` times a sign drawn from ``signs``.
-    """
-    n = len(p)
-    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
-    budget = np.zeros(n)  # path each drone may still fly (A2); at rest at the start (A3)
-    step_max = params.speed_limit * params.tick
-    worst = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
-    for _ in range(ticks):
-        true_r = _pairwise(p)[np.arange(n)[:, None], others]
-        sign = rng.choice(np.asarray(signs), size=true_r.shape)
-        meas = true_r + read_error * sign
-        meas[rng.random(true_r.shape) < dropout] = np.nan
-        _, stopped = shield_setpoint(meas, rng.normal(size=(n, 3)), params)
-        budget = np.where(stopped, budget, params.stop_length)
-        towards = _towards(p, _nearest(p))
-        step = np.minimum(step_max, budget)
-        p_new = p + step[:, None] * towards
-        budget = budget - step
-        worst = min(worst, _min_over_tick(p, p_new))
-        p = p_new
-    return worst
 
 
 @st.composite
@@ -101,7 +48,7 @@ def _scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int]:
     # spawns from touching dist_thr to a few free ranges: close pairs and blind starts
     scale = draw(st.floats(0.3, 3.0)) * params.free_range
     p = rng.uniform(-scale, scale, size=(n, 3))
-    d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    d_min = float(pairwise(p)[~np.eye(n, dtype=bool)].min())
     assume(d_min > 1e-3 * scale)
     if d_min < params.dist_thr:  # spread the spawn until its closest pair is at dist_thr
         p = p * (params.dist_thr / d_min)
@@ -114,9 +61,8 @@ def test_worst_case_flock_never_closer_than_dist_thr(
 ) -> None:
     """Readings within the bound, any dropouts, every drone at its worst: separation holds."""
     p, params, seed = scene
-    worst = _adversarial_flight(
-        p, params, np.random.default_rng(seed), 60, params.range_error, dropout
-    )
+    adv = Adversary(dropout=dropout)
+    worst = fly(p, Binary(params), np.random.default_rng(seed), 60, params.range_error, adv).worst
     assert worst >= params.dist_thr - 1e-9 * params.free_range
 
 
@@ -127,9 +73,10 @@ def test_readings_beyond_the_bound_break_the_guarantee() -> None:
     r0 = params.free_range - 0.06  # not free under the bound, free if read 0.06 m long
     p = np.array([[0.0, 0.0, 0.0], [r0, 0.0, 0.0]])
     rng = np.random.default_rng(0)
-    held = _adversarial_flight(p, params, rng, 40, params.range_error, 0.0, (1.0,))
+    long = Adversary(signs=(1.0,))  # every reading overstates the range
+    held = fly(p, Binary(params), rng, 40, params.range_error, long).worst
     assert held >= params.dist_thr
-    broken = _adversarial_flight(p, params, np.random.default_rng(0), 40, 0.07, 0.0, (1.0,))
+    broken = fly(p, Binary(params), np.random.default_rng(0), 40, 0.07, long).worst
     assert broken < params.dist_thr - 0.03
 
 
@@ -230,57 +177,6 @@ def test_policy_rejects_a_shield_of_the_wrong_type() -> None:
 # --- the graded rule -------------------------------------------------------------------------
 
 
-def _own_class(lengths: list[np.ndarray], caps: np.ndarray, memory: int) -> np.ndarray:
-    """Own class of each drone at the last tick, from its last ``memory`` set-point lengths
-    (an independent count of the rule's record)."""
-    recent = np.array(lengths[-memory:])  # (<= memory, n)
-    cls = np.where(recent > 0.0, np.searchsorted(caps * (1 + 1e-12), recent) + 1, 0)
-    return cls.max(axis=0)
-
-
-def _graded_flight(
-    p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
-    read_error: float, dropout: float, *, extra: float = 0.0, step_frac: float = 1.0,
-    signs: tuple[float, ...] = (-1.0, 1.0, 0.5), shortest: float = 0.0,
-) -> float:  # fmt: skip
-    """Smallest separation over ``ticks`` of the worst-case flock under the graded rule.
-
-    From each tick at which it went, a drone may fly the stop length of its own class then
-    plus ``extra`` (m; 0 obeys A2g), at most ``step_frac L_n`` per tick, straight at its
-    nearest neighbour. Chosen moves are random, of length ``shortest`` to 1.5 ``s_n``.
-    """
-    assert params.caps is not None and params.stop_lengths is not None
-    caps, ell = np.asarray(params.caps), np.asarray(params.stop_lengths)
-    n = len(p)
-    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
-    budget = np.zeros(n)  # at rest at the start (A3)
-    recent = np.zeros((n, params.memory - 1), dtype=np.intp)
-    lengths: list[np.ndarray] = [np.zeros(n)] * params.memory
-    worst = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
-    for _ in range(ticks):
-        true_r = _pairwise(p)[np.arange(n)[:, None], others]
-        meas = true_r + read_error * rng.choice(np.asarray(signs), size=true_r.shape)
-        meas[rng.random(true_r.shape) < dropout] = np.nan
-        want = rng.normal(size=(n, 3))
-        want *= rng.uniform(shortest, 1.5 * caps[-1], size=(n, 1)) / np.linalg.norm(
-            want, axis=1, keepdims=True
-        )
-        q, stopped, recent = shield_graded(meas, want, recent, params)
-        lengths.append(np.linalg.norm(q, axis=1))
-        own = _own_class(lengths, caps, params.memory)
-        went = ~stopped & (own > 0)
-        budget = np.where(went, ell[np.maximum(own, 1) - 1] + extra, budget)
-        dist = _pairwise(p) + np.diag(np.full(n, np.inf))
-        towards = p[np.argmin(dist, axis=1)] - p
-        towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-12)
-        step = np.minimum(step_frac * (ell[-1] + extra), budget)
-        p_new = p + step[:, None] * towards
-        budget = budget - step
-        worst = min(worst, _min_over_tick(p, p_new))
-        p = p_new
-    return worst
-
-
 @st.composite
 def _graded_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, float]:
     n = draw(st.integers(2, 7))
@@ -296,7 +192,7 @@ def _graded_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, float
     rng = np.random.default_rng(seed)
     scale = draw(st.floats(0.3, 3.0)) * float(params.free_ranges[-1])
     p = rng.uniform(-scale, scale, size=(n, 3))
-    d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    d_min = float(pairwise(p)[~np.eye(n, dtype=bool)].min())
     assume(d_min > 1e-3 * scale)
     if d_min < params.dist_thr:
         p = p * (params.dist_thr / d_min)
@@ -310,8 +206,8 @@ def test_graded_worst_case_flock_never_closer_than_dist_thr(
     """Readings within the bound, any dropouts, every drone at its worst (A2g): separation
     holds, for any classes and memory."""
     p, params, seed, frac = scene
-    worst = _graded_flight(p, params, np.random.default_rng(seed), 60, params.range_error,
-                           dropout, step_frac=frac)  # fmt: skip
+    adv = Adversary(dropout=dropout, step_frac=frac)
+    worst = fly(p, Graded(params), np.random.default_rng(seed), 60, params.range_error, adv).worst
     assert worst >= params.dist_thr - 1e-9 * float(params.free_ranges[-1])
 
 
@@ -323,22 +219,21 @@ def test_graded_readings_beyond_the_bound_break_the_guarantee() -> None:
     """Two drones whose readings overstate the range by more than range_error collide."""
     r0 = float(_TWO.free_ranges[-1]) - 0.06  # the top class only if read 0.06 m long
     p = np.array([[0.0, 0.0, 0.0], [r0, 0.0, 0.0]])
-    held = _graded_flight(p, _TWO, np.random.default_rng(0), 40, 0.02, 0.0, signs=(1.0,),
-                          shortest=0.2)  # fmt: skip
+    long = Adversary(signs=(1.0,), shortest=0.2)
+    held = fly(p, Graded(_TWO), np.random.default_rng(0), 40, 0.02, long).worst
     assert held >= _TWO.dist_thr
-    broken = _graded_flight(p, _TWO, np.random.default_rng(0), 40, 0.07, 0.0, signs=(1.0,),
-                            shortest=0.2)  # fmt: skip
+    broken = fly(p, Graded(_TWO), np.random.default_rng(0), 40, 0.07, long).worst
     assert broken < _TWO.dist_thr - 0.03
 
 
 def test_graded_stop_longer_than_assumed_breaks_the_guarantee() -> None:
     """Drones that fly 0.1 m more after a go than their class's stop length collide (A2g)."""
     p = np.array([[0.0, 0.0, 0.0], [float(_TWO.free_ranges[-1]) + 1e-6, 0.0, 0.0]])
-    held = _graded_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, signs=(1.0,),
-                          shortest=0.2)  # fmt: skip
+    adv = Adversary(signs=(1.0,), shortest=0.2)
+    held = fly(p, Graded(_TWO), np.random.default_rng(1), 40, 0.0, adv).worst
     assert held >= _TWO.dist_thr
-    broken = _graded_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, extra=0.1,
-                            signs=(1.0,), shortest=0.2)  # fmt: skip
+    over = Adversary(signs=(1.0,), shortest=0.2, extra=0.1)  # 0.1 m beyond the stop length
+    broken = fly(p, Graded(_TWO), np.random.default_rng(1), 40, 0.0, over).worst
     assert broken < _TWO.dist_thr - 0.05
 
 

@@ -17,7 +17,8 @@ allowance for later). With ``g s + R`` alone after an escape the guarantee faile
 ``g s_1 + R > L_1`` (two escapes at one tick); such parameters are now rejected (a kept
 counterexample below).
 The flock runs :func:`shield_inferred` and then :func:`shield_escape` each tick with the
-records and counters carried, as ``ephemeral.agent.step`` chains them, with drones of flock
+records and counters carried, as ``ephemeral.agent.step`` chains them (the flock of
+``worst_case.py``, which all shield rules share), with drones of flock
 indices 0 .. N-1 and ``ahead`` built as there (channel c of drone i carries drone
 ``c + (c >= i)``, and a drone gives way to the lower indices).
 """
@@ -26,15 +27,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
 import pytest
 from hypothesis import assume, event, given, target
 from hypothesis import strategies as st
-from test_shield import _graded_scene, _min_over_tick, _nearest, _own_class, _pairwise, _towards
+from test_shield import _graded_scene
 from test_shield_inferred import _UNIT, _dyadic_params, _exact, _inferred_class
+from worst_case import Adversary, Escape, Flight, fly, order, pairwise, shield_tick
 
 from ephemeral.agent import (
     AgentObservation,
@@ -57,119 +58,13 @@ _ESC = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2), stop_leng
                     escape_rest=0.01, escape_gain=1.0)  # fmt: skip
 
 
-def _order(n: int) -> np.ndarray:
-    """(n, n - 1) bool ``ahead`` of step.py's ``_ahead`` for flock indices 0 .. n - 1."""
-    return np.asarray(np.arange(n - 1)[None, :] < np.arange(n)[:, None], dtype=np.bool_)
-
-
-@dataclass(frozen=True)
-class _Adversary:
-    """How the worst-case flock flies; with the defaults it obeys every assumption.
-
-    ``step_frac`` (per drone) of ``L_n`` at most per tick, ``hold`` (per drone) the
-    probability of flying nothing on a tick, readings err by ``range_error`` times a sign of
-    ``signs``, chosen moves random of length ``shortest`` to 1.5 ``s_n`` (m).
-    ``escape_extra`` (m) flown after an escape beyond ``g s + R``, ``rest_extra`` (m) beyond
-    ``R`` for a drone still for W ticks, ``ahead`` an order other than step.py's: the ways to
-    break the bounds. ``escape_alone``: after an escape a drone keeps ``g s + R`` even where
-    A2g's class window (class 1 or more) allows less. ``aim`` (per drone): the drone each
-    flies at (None: the nearest).
-    """
-
-    step_frac: np.ndarray | float = 1.0
-    hold: np.ndarray | float = 0.0
-    signs: tuple[float, ...] = (-1.0, 1.0, 0.5)
-    shortest: float = 0.0
-    dropout: float = 0.0
-    escape_extra: float = 0.0
-    rest_extra: float = 0.0
-    ahead: np.ndarray | None = None
-    escape_alone: bool = False
-    aim: np.ndarray | None = None
-
-
-@dataclass
-class _Flight:
-    """What a flight did: closest approach (m), drone-ticks stopped by give-way (a neighbour
-    it gives way to read below ``give_way_range``), escapes, and the tick of the first."""
-
-    worst: float
-    gave_way: int = 0
-    escapes: int = 0
-    escape_ticks: list[int] = field(default_factory=list)
-
-    @property
-    def first_escape(self) -> int:
-        """The tick of the first escape, -1 if none."""
-        return self.escape_ticks[0] if self.escape_ticks else -1
-
-
-def _tick(
-    meas: np.ndarray, want: np.ndarray, rec: dict[str, np.ndarray], params: ShieldParams,
-    ahead: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """One tick of the shield as step.py's ``_shield_inferred`` chains it: the set-points,
-    who escaped and who stopped; ``rec`` (recent, seen, quiet, band) is advanced in place."""
-    out = shield_inferred(meas, want, rec["recent"], rec["seen"], params, ahead)
-    q, stop_inf, recent, seen = out
-    q, stopped, recent, (quiet, band) = shield_escape(
-        meas, want, (q, stop_inf, recent), rec["seen"], (rec["quiet"], rec["band"]), params,
-        ahead,
-    )  # fmt: skip
-    rec.update(recent=recent, seen=seen, quiet=quiet, band=band)
-    return q, stop_inf & ~stopped, stopped
-
-
 def _escape_flight(
     p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
-    adv: _Adversary | None = None,
-) -> _Flight:  # fmt: skip
-    """Closest approach over ``ticks`` of the worst-case flock (module docstring)."""
-    adv = adv or _Adversary()
-    assert params.caps is not None and params.escape_wait is not None
-    rest, gain = float(params.escape_rest or 0.0), float(params.escape_gain or 0.0)
-    wait = params.escape_wait
-    caps, ell, n = np.asarray(params.caps), params.class_lengths, len(p)
-    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
-    ahead = _order(n) if adv.ahead is None else adv.ahead
-    rec = {"recent": np.zeros((n, params.memory - 1), np.intp),
-           "seen": np.zeros((n, params.memory - 1, n - 1), np.intp),
-           "quiet": np.zeros(n, np.intp), "band": np.zeros((n, n - 1), np.intp)}  # fmt: skip
-    budget, still = np.zeros(n), np.full(n, wait)  # at rest, still since ever (A3)
-    lengths: list[np.ndarray] = [np.zeros(n)] * max(params.memory, wait)
-    frac = np.broadcast_to(np.asarray(adv.step_frac, dtype=float), (n,))
-    hold_p = np.broadcast_to(np.asarray(adv.hold, dtype=float), (n,))
-    flight = _Flight(worst=float(_pairwise(p)[~np.eye(n, dtype=bool)].min()))
-    top = ell[-1] + adv.escape_extra + adv.rest_extra
-    for k in range(ticks):
-        meas = _pairwise(p)[np.arange(n)[:, None], others]
-        meas = meas + params.range_error * rng.choice(np.asarray(adv.signs), size=meas.shape)
-        meas[rng.random(meas.shape) < adv.dropout] = np.nan
-        want = rng.normal(size=(n, 3))
-        want *= rng.uniform(adv.shortest, 1.5 * caps[-1], size=(n, 1)) / np.linalg.norm(
-            want, axis=1, keepdims=True
-        )
-        q, escaped, stopped = _tick(meas, want, rec, params, ahead)
-        held = np.any(ahead & ~(meas >= params.give_way_range), axis=1)
-        flight.gave_way += int(np.sum(stopped & held))
-        flight.escapes += int(escaped.sum())
-        if escaped.any():
-            flight.escape_ticks.append(k)
-        lengths.append(np.linalg.norm(q, axis=1))
-        window = ell[_own_class(lengths, caps, params.memory)]
-        still = np.where(lengths[-1] > 0.0, 0, still + 1)
-        budget = np.where(lengths[-1] > 0.0, window, np.minimum(budget, window))
-        after = gain * lengths[-1] + rest  # the escape bound, and A2g's unless escape_alone
-        after = after if adv.escape_alone else np.minimum(after, window)
-        budget = np.where(escaped, after + adv.escape_extra, budget)
-        budget = np.where(still >= wait, np.minimum(budget, rest + adv.rest_extra), budget)
-        towards = _towards(p, _nearest(p) if adv.aim is None else adv.aim)
-        step = np.minimum(frac * top, budget) * (rng.random(n) >= hold_p)
-        p_new = p + step[:, None] * towards
-        budget = budget - step
-        flight.worst = min(flight.worst, _min_over_tick(p, p_new))
-        p = p_new
-    return flight
+    adv: Adversary | None = None,
+) -> Flight:  # fmt: skip
+    """The worst-case flock (:func:`worst_case.fly`) under the escape rule, every reading
+    off by the rule's own ``range_error`` times a sign of ``adv.signs``."""
+    return fly(p, Escape(params), rng, ticks, params.range_error, adv)
 
 
 @st.composite
@@ -189,7 +84,7 @@ def _escape_params(draw: st.DrawFn, params: ShieldParams) -> ShieldParams:
 
 
 @st.composite
-def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adversary]:
+def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, Adversary]:
     """A graded scene of 2-7 drones with escape parameters, its closest pair rescaled to a
     drawn distance from ``dist_thr`` to ``give_way_range + L_n`` (where give-way and the
     escape act), and an adversary within the assumptions (half of them aiming each drone at
@@ -197,13 +92,13 @@ def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adve
     p, params, seed, _ = draw(_graded_scene())
     params = draw(_escape_params(params))
     n = len(p)
-    d_min = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
+    d_min = float(pairwise(p)[~np.eye(n, dtype=bool)].min())
     span = params.give_way_range + float(params.class_lengths[-1]) - params.dist_thr
     p = p * ((params.dist_thr + draw(st.floats(0.0, 1.0)) * span) / d_min)
     aim = None
     if draw(st.booleans()):  # each drone flies at one drawn other drone, not the nearest
         aim = np.array([(i + draw(st.integers(1, n - 1))) % n for i in range(n)])
-    adv = _Adversary(
+    adv = Adversary(
         step_frac=np.array(draw(st.lists(st.floats(0.05, 1.0), min_size=n, max_size=n))),
         hold=np.array(draw(st.lists(st.floats(0.0, 0.8), min_size=n, max_size=n))),
         dropout=draw(st.sampled_from([0.0, 0.0, 0.1, 0.3])),
@@ -213,7 +108,7 @@ def _escape_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adve
 
 
 @st.composite
-def _deadlock_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Adversary]:
+def _deadlock_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, Adversary]:
     """1-3 leaders (flock indices 0 ..) in a row, neighbours ``give_way_range`` to
     ``give_way_range + L_n`` apart, each with a follower (the next indices) in a drawn
     direction ``dist_thr`` to ``give_way_range`` from it: deadlocks side by side, where
@@ -231,7 +126,7 @@ def _deadlock_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Ad
     near = draw(st.lists(st.floats(0.0, 1.0), min_size=k, max_size=k))
     follow = lead + way * (d + np.array(near) * (thr - d))[:, None]
     p = np.concatenate([lead, follow])
-    assume(float(_pairwise(p)[~np.eye(2 * k, dtype=bool)].min()) >= d)
+    assume(float(pairwise(p)[~np.eye(2 * k, dtype=bool)].min()) >= d)
     # leader i at leader i + 1 (the last at the one before; a lone one at its follower)
     leaders = [i + 1 if i + 1 < k else (i - 1 if k > 1 else k) for i in range(k)]
     aim = np.array([*leaders, *range(k)])
@@ -243,7 +138,7 @@ def _deadlock_scene(draw: st.DrawFn) -> tuple[np.ndarray, ShieldParams, int, _Ad
 
 @given(st.one_of(_escape_scene(), _deadlock_scene()))
 def test_escape_worst_case_flock_never_closer_than_dist_thr(
-    scene: tuple[np.ndarray, ShieldParams, int, _Adversary],
+    scene: tuple[np.ndarray, ShieldParams, int, Adversary],
 ) -> None:
     """Readings within the bound (each direction on its own), dropouts, give-way and
     escapes, every drone at its worst under A2g with class 0 and the escape bounds: no pair
@@ -276,10 +171,10 @@ def test_a_deadlocked_pair_escapes_after_w_ticks_and_keeps_dist_thr() -> None:
     x = 0.40
     assert x + _ESC.range_error < 0.45 and x + 3 * _ESC.range_error < _ESC.give_way_range
     long = _escape_flight(_pair(x), _ESC, np.random.default_rng(0), 40,
-                          _Adversary(signs=(1.0,), shortest=0.1))  # fmt: skip
+                          Adversary(signs=(1.0,), shortest=0.1))  # fmt: skip
     assert long.escape_ticks == [4, 9]  # W = 4
     assert long.worst == pytest.approx(0.40 - 0.06 - 0.05, rel=1e-12)
-    adv = _Adversary(signs=(-1.0, 1.0), shortest=0.1)
+    adv = Adversary(signs=(-1.0, 1.0), shortest=0.1)
     for seed in range(10):
         flight = _escape_flight(_pair(x), _ESC, np.random.default_rng(seed), 40, adv)
         assert flight.first_escape == _ESC.escape_wait
@@ -290,7 +185,7 @@ def test_a_deadlocked_pair_escapes_after_w_ticks_and_keeps_dist_thr() -> None:
 def test_a_longer_escape_than_g_s_plus_r_breaks_the_guarantee() -> None:
     """The same pair, readings overstated by e: an escape flown 0.1 m longer than
     ``g s + R`` brings the pair below ``dist_thr`` (to 0.24 m)."""
-    adv = _Adversary(signs=(1.0,), shortest=0.1)
+    adv = Adversary(signs=(1.0,), shortest=0.1)
     held = _escape_flight(_pair(0.40), _ESC, np.random.default_rng(0), 40, adv)
     assert held.escapes >= 2 and held.worst >= _ESC.dist_thr
     over = dataclasses.replace(adv, escape_extra=0.1)
@@ -307,7 +202,7 @@ def test_both_drones_going_first_breaks_the_guarantee() -> None:
     when both think they go first (``ahead`` False on both sides) both go and each flies
     ``L_1`` at the other: 0.46 - 2 (0.1) < 0.28."""
     exact = dataclasses.replace(_ESC, range_error=0.0)
-    adv = _Adversary(signs=(0.0,), shortest=0.1)
+    adv = Adversary(signs=(0.0,), shortest=0.1)
     held = _escape_flight(_pair(0.46), exact, np.random.default_rng(0), 20, adv)
     assert held.gave_way > 0 and held.worst >= exact.dist_thr
     both_first = dataclasses.replace(adv, ahead=np.zeros((2, 1), dtype=np.bool_))
@@ -322,7 +217,7 @@ def test_a_neighbour_that_coasts_more_than_r_breaks_the_guarantee() -> None:
     for W ticks. A drone 1 that keeps up to 0.04 m more than ``R`` (``L_0`` here: A2g alone
     allows it) brings the pair below ``dist_thr``. A stored example (found by a seed search
     over start distance, step fractions and seeds): seed 10."""
-    adv = _Adversary(step_frac=np.array([1.0, 0.03]), signs=(-1.0, 1.0), shortest=0.1)
+    adv = Adversary(step_frac=np.array([1.0, 0.03]), signs=(-1.0, 1.0), shortest=0.1)
     held = _escape_flight(_pair(0.6), _ESC, np.random.default_rng(10), 40, adv)
     assert held.escapes >= 1 and held.worst >= _ESC.dist_thr
     coasting = dataclasses.replace(adv, rest_extra=0.04)
@@ -346,7 +241,7 @@ def _separation_ticks(x: float, params: ShieldParams, ticks: int) -> tuple[int |
            "quiet": np.zeros(2, np.intp), "band": np.zeros((2, 1), np.intp)}  # fmt: skip
     for k in range(ticks):
         meas = np.full((2, 1), p[1, 0] - p[0, 0])
-        q, _, _ = _tick(meas, want, rec, params, _order(2))
+        q, _, _ = shield_tick(meas, want, rec, params, order(2))
         p = p + q
         if p[1, 0] - p[0, 0] > params.give_way_range:
             return k + 1, float(p[1, 0] - p[0, 0])
@@ -414,7 +309,7 @@ def _escape_inputs(seed: int = 0) -> dict[str, object]:
     r = rng.uniform(0.3, 1.0, size=(4, 3))
     q = rng.normal(size=(4, 3)) * 0.1
     seen = rng.integers(-1, 3, size=(4, 2, 3))
-    ahead = _order(4)[:, :3]
+    ahead = order(4)[:, :3]
     shielded = shield_inferred(r, q, np.zeros((4, 2), np.intp), seen, _ESC, ahead)[:3]
     counts = (rng.integers(0, 5, size=4), rng.integers(0, 5, size=(4, 3)))
     return {"ranges": r, "chosen": q, "shielded": shielded, "seen": seen, "counts": counts,
@@ -660,9 +555,10 @@ def test_without_give_way_the_own_class_cap_never_binds(
 
 def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
     """Three drones, two of them 0.40 m apart (a deadlock only the escape leaves), eight
-    ticks: each decision is the plain policy's set-point passed through this module's
-    ``_tick`` (:func:`shield_inferred` then :func:`shield_escape`, with ``ahead`` of
-    ``_order``) with the state's records and counters, which the state carries on."""
+    ticks: each decision is the plain policy's set-point passed through
+    ``worst_case.shield_tick`` (:func:`shield_inferred` then :func:`shield_escape`, with
+    ``ahead`` of ``worst_case.order``) with the state's records and counters, which the
+    state carries on."""
     p = np.array([[0.0, 0.0, 0.0], [0.40, 0.0, 0.0], [0.0, 2.5, 0.0]])
     target = np.array([4.0, 4.0, 0.0])
     shielded = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
@@ -671,14 +567,14 @@ def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
     escapes = 0
     for tick in range(8):
         others = np.array([[1, 2], [0, 2], [0, 1]])
-        nb = _pairwise(p)[np.arange(3)[:, None], others]
+        nb = pairwise(p)[np.arange(3)[:, None], others]
         ranges = np.concatenate([nb, np.linalg.norm(p - target, axis=1)[:, None]], axis=1)
         obs = AgentObservation.build(0.05 * tick, ranges, np.zeros((3, 3)))
         dec, new = agent_step(state, obs, shielded, np.random.default_rng(tick))
         want, _ = agent_step(state, obs, plain, np.random.default_rng(tick))
         rec = {"recent": state.shield_recent, "seen": state.shield_seen[:, :, :2],
                "quiet": state.shield_quiet, "band": state.shield_band[:, :2]}  # fmt: skip
-        q, escaped, stopped = _tick(nb, want.setpoint, rec, _ESC, _order(3))
+        q, escaped, stopped = shield_tick(nb, want.setpoint, rec, _ESC, order(3))
         np.testing.assert_array_equal(dec.setpoint, q)
         assert dec.stopped is not None and dec.stopped.tolist() == stopped.tolist()
         np.testing.assert_array_equal(new.shield_recent, rec["recent"])
@@ -717,7 +613,7 @@ def test_an_escape_bound_beyond_l1_is_rejected() -> None:
 def test_two_escapes_at_one_tick_keep_dist_thr_under_the_escape_bound_alone() -> None:
     """The same scene at the largest accepted gain: both escape at tick W, each flies its
     whole escape bound ``g s + R`` at the other, and the pair keeps dist_thr."""
-    adv = _Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]), escape_alone=True)
+    adv = Adversary(signs=(0.0,), shortest=0.1, aim=np.array([1, 0, 0, 1]), escape_alone=True)
     flight = _escape_flight(_two_deadlocks(), _SIMUL, np.random.default_rng(0), 12, adv)
     assert flight.first_escape == 4 and flight.escapes >= 2
     assert flight.worst >= _SIMUL.dist_thr

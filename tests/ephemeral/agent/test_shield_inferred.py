@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 from hypothesis import given, target
 from hypothesis import strategies as st
-from test_shield import _graded_scene, _min_over_tick, _nearest, _own_class, _pairwise, _towards
+from test_shield import _graded_scene
+from worst_case import Adversary, Inferred, fly, pairwise
 
 from ephemeral.agent import (
     AgentObservation,
@@ -39,56 +40,6 @@ from ephemeral.errors import ShapeError
 # d = 0.28, e = 0.02, s = (0.05, 0.2), L_0..L_2 = (0.05, 0.1, 0.3) m, memory 3
 _TWO = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2), stop_lengths=(0.1, 0.3),
                     memory=3, infer=True, rest_length=0.05)  # fmt: skip
-
-
-def _inferred_flight(
-    p: np.ndarray, params: ShieldParams, rng: np.random.Generator, ticks: int,
-    read_error: float, dropout: float, *, extra: float = 0.0,
-    step_frac: float | np.ndarray = 1.0, signs: tuple[float, ...] = (-1.0, 1.0, 0.5),
-    shortest: float = 0.0, hold: float | np.ndarray = 0.0, forget: bool = False,
-) -> float:  # fmt: skip
-    """Smallest separation over ``ticks`` of the worst-case flock under the inferred rule.
-
-    After each tick a drone's allowance is the stop length of its class window plus
-    ``extra`` (m; 0 obeys A2g) when it went, else the smaller of that and what is left of its
-    allowance; it flies at most ``step_frac L_n`` per tick (a scalar or one per drone)
-    straight at its nearest neighbour, or, with probability ``hold`` (one per drone), nothing
-    that tick (saving its allowance for later). Chosen moves are random, of length
-    ``shortest`` to 1.5 ``s_n``. ``forget``: the neighbour record is reset to zeros after
-    every tick.
-    """
-    assert params.caps is not None
-    caps, ell = np.asarray(params.caps), params.class_lengths  # L_0 .. L_n
-    n = len(p)
-    others = np.array([[j for j in range(n) if j != i] for i in range(n)])
-    budget = np.zeros(n)  # at rest at the start (A3)
-    recent = np.zeros((n, params.memory - 1), dtype=np.intp)
-    seen = np.zeros((n, params.memory - 1, n - 1), dtype=np.intp)
-    lengths: list[np.ndarray] = [np.zeros(n)] * params.memory
-    frac = np.broadcast_to(np.asarray(step_frac, dtype=float), (n,))
-    hold_p = np.broadcast_to(np.asarray(hold, dtype=float), (n,))
-    worst = float(_pairwise(p)[~np.eye(n, dtype=bool)].min())
-    for _ in range(ticks):
-        true_r = _pairwise(p)[np.arange(n)[:, None], others]  # row i: i's view of the others
-        meas = true_r + read_error * rng.choice(np.asarray(signs), size=true_r.shape)
-        meas[rng.random(true_r.shape) < dropout] = np.nan
-        want = rng.normal(size=(n, 3))
-        want *= rng.uniform(shortest, 1.5 * caps[-1], size=(n, 1)) / np.linalg.norm(
-            want, axis=1, keepdims=True
-        )
-        q, _, recent, seen = shield_inferred(meas, want, recent, seen, params)
-        if forget:
-            seen = np.zeros_like(seen)
-        lengths.append(np.linalg.norm(q, axis=1))
-        allowed = ell[_own_class(lengths, caps, params.memory)] + extra
-        budget = np.where(lengths[-1] > 0.0, allowed, np.minimum(budget, allowed))
-        towards = _towards(p, _nearest(p))
-        step = np.minimum(frac * (ell[-1] + extra), budget) * (rng.random(n) >= hold_p)
-        p_new = p + step[:, None] * towards
-        budget = budget - step
-        worst = min(worst, _min_over_tick(p, p_new))
-        p = p_new
-    return worst
 
 
 @st.composite
@@ -112,8 +63,8 @@ def test_inferred_worst_case_flock_never_closer_than_dist_thr(
     """Readings within the bound (each direction of a pair on its own), any dropouts, every
     drone at its worst under A2g with class 0, coasting included: separation holds."""
     p, params, seed, how = scene
-    worst = _inferred_flight(p, params, np.random.default_rng(seed), 60, params.range_error,
-                             dropout, step_frac=how[0], hold=how[1])  # fmt: skip
+    adv = Adversary(dropout=dropout, step_frac=how[0], hold=how[1])
+    worst = fly(p, Inferred(params), np.random.default_rng(seed), 60, params.range_error, adv).worst
     target(-(worst - params.dist_thr) / float(params.free_ranges[-1]), label="closest / scale")
     assert worst >= params.dist_thr - 1e-9 * float(params.free_ranges[-1])
 
@@ -122,10 +73,10 @@ def test_inferred_readings_beyond_the_bound_break_the_guarantee() -> None:
     """Two drones whose readings overstate the range by 0.07 m (bound 0.02 m) collide."""
     r0 = float(_TWO.free_ranges[-1]) - 0.06  # the top class only if read 0.06 m long
     p = np.array([[0.0, 0.0, 0.0], [r0, 0.0, 0.0]])
-    kw = {"signs": (1.0,), "shortest": 0.2}
-    held = _inferred_flight(p, _TWO, np.random.default_rng(0), 40, 0.02, 0.0, **kw)  # type: ignore[arg-type]
+    long = Adversary(signs=(1.0,), shortest=0.2)
+    held = fly(p, Inferred(_TWO), np.random.default_rng(0), 40, 0.02, long).worst
     assert held >= _TWO.dist_thr
-    broken = _inferred_flight(p, _TWO, np.random.default_rng(0), 40, 0.07, 0.0, **kw)  # type: ignore[arg-type]
+    broken = fly(p, Inferred(_TWO), np.random.default_rng(0), 40, 0.07, long).worst
     assert broken < _TWO.dist_thr - 0.03
 
 
@@ -133,10 +84,11 @@ def test_inferred_stop_longer_than_assumed_breaks_the_guarantee() -> None:
     """Drones that fly 0.1 m more after a tick than their class window's stop length collide
     (A2g with class 0 matters)."""
     p = np.array([[0.0, 0.0, 0.0], [float(_TWO.free_ranges[-1]) + 1e-6, 0.0, 0.0]])
-    kw = {"signs": (1.0,), "shortest": 0.2}
-    held = _inferred_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, **kw)  # type: ignore[arg-type]
+    adv = Adversary(signs=(1.0,), shortest=0.2)
+    held = fly(p, Inferred(_TWO), np.random.default_rng(1), 40, 0.0, adv).worst
     assert held >= _TWO.dist_thr
-    broken = _inferred_flight(p, _TWO, np.random.default_rng(1), 40, 0.0, 0.0, extra=0.1, **kw)  # type: ignore[arg-type]
+    over = Adversary(signs=(1.0,), shortest=0.2, extra=0.1)  # 0.1 m beyond the window's length
+    broken = fly(p, Inferred(_TWO), np.random.default_rng(1), 40, 0.0, over).worst
     assert broken < _TWO.dist_thr - 0.05
 
 
@@ -150,11 +102,11 @@ def test_a_neighbour_record_that_forgets_breaks_the_guarantee() -> None:
     """
     params = dataclasses.replace(_TWO, memory=6)
     p = np.array([[0.0, 0.0, 0.0], [float(params.free_ranges[-1]) + 1e-3, 0.0, 0.0]])
-    kw = {"signs": (-1.0, 1.0), "hold": np.array([0.0, 0.8])}
-    held = _inferred_flight(p, params, np.random.default_rng(153), 30, 0.02, 0.0, **kw)  # type: ignore[arg-type]
+    adv = Adversary(signs=(-1.0, 1.0), hold=np.array([0.0, 0.8]))
+    held = fly(p, Inferred(params), np.random.default_rng(153), 30, 0.02, adv).worst
     assert held >= params.dist_thr
-    broken = _inferred_flight(p, params, np.random.default_rng(153), 30, 0.02, 0.0,
-                              forget=True, **kw)  # type: ignore[arg-type]  # fmt: skip
+    rule = Inferred(params, forget=True)
+    broken = fly(p, rule, np.random.default_rng(153), 30, 0.02, adv).worst
     assert broken < params.dist_thr - 0.1
 
 
@@ -484,7 +436,7 @@ def _flock_ranges(p: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(N, N) channels of a flock: the N - 1 neighbours in index order, then the target, m."""
     n = len(p)
     others = np.array([[j for j in range(n) if j != i] for i in range(n)])
-    nb = _pairwise(p)[np.arange(n)[:, None], others]
+    nb = pairwise(p)[np.arange(n)[:, None], others]
     return np.concatenate([nb, np.linalg.norm(p - target, axis=1)[:, None]], axis=1)
 
 
