@@ -34,7 +34,8 @@ def _compiled_kernels() -> None:
     Without it the first test that reaches a kernel pays its compile time (tens of seconds
     on a cold cache) and looks slow for a reason that is not its own.
     """
-    from analysis.engine.config import SimConfig, apply_overrides
+    from configs import sim_config
+
     from analysis.engine.loop import simulate
 
     tiny = {
@@ -43,4 +44,4 @@ def _compiled_kernels() -> None:
         "timing.hover_time": 0.1,
         "odometry.source": "imu",
     }
-    simulate(apply_overrides(SimConfig(), tiny), seeds=[0])
+    simulate(sim_config(tiny), seeds=[0])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from configs import sim_config
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from analysis.baselines.relative_cv import (
@@ -15,7 +16,6 @@ from analysis.baselines.relative_cv import (
     cv_ukf_update,
     start_from_gradient,
 )
-from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from ephemeral.estimator import EstimatorParams
 
@@ -189,10 +189,10 @@ def test_predictor_starts_from_the_mp_basis_and_rejects_bad_input() -> None:
 
 @pytest.mark.parametrize("name", ["ekf", "ukf", "ekf-shared"])
 def test_relative_filters_fly_in_closed_loop(name: str) -> None:
-    cfg = apply_overrides(load_scenario("aerial-a"), {
+    cfg = sim_config({
         "search.predictor": name, "range.sigma": 0.05, "timing.duration": 8.0,
         "timing.hover_time": 0.5,
-    })
+    }, "aerial-a")
     run = simulate(cfg, seeds=[2])
     assert np.isfinite(run.positions).all()
     after = run.times > 0

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from configs import sim_config
 
 from analysis.engine.claims import F_GRID, bootstrap_ci, case_summary, radius_growth, run_rows
-from analysis.engine.config import SimConfig, apply_overrides
+from analysis.engine.config import SimConfig
 from analysis.engine.results import FlockRun
 from ephemeral.metrics import flock_radius, min_distance, radius_threshold
 
@@ -72,7 +73,7 @@ def test_bootstrap_ci_covers_the_mean_about_as_often_as_it_says() -> None:
 
 
 def test_crashes_and_contacts_are_read_from_positions_and_fail_every_claim() -> None:
-    cfg = apply_overrides(SimConfig(), {"metrics.settle_window": 1.0})
+    cfg = sim_config({"metrics.settle_window": 1.0})
     times = np.linspace(-0.5, 4.0, 46)
     base = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])
     pos = np.broadcast_to(base, (3, times.size, 3, 3)).copy()
@@ -91,7 +92,7 @@ def test_crashes_and_contacts_are_read_from_positions_and_fail_every_claim() -> 
 
 def test_compactness_flips_where_radius_thr_passes_the_flock_radius() -> None:
     """A still 5-drone flock of radius 2.0 m is compact from the first F with radius_thr >= 2."""
-    cfg = apply_overrides(SimConfig(), {"metrics.settle_window": 1.0})
+    cfg = sim_config({"metrics.settle_window": 1.0})
     times = np.linspace(0.0, 5.0, 51)
     ang = np.linspace(0.0, 2 * np.pi, 5, endpoint=False)
     ring = np.stack([2.0 * np.cos(ang), 2.0 * np.sin(ang), np.full(5, 2.0)], axis=-1)

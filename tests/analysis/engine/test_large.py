@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from configs import sim_config
 
-from analysis.engine.config import ConfigError, SimConfig, apply_overrides, load_scenario
+from analysis.engine.config import ConfigError, SimConfig
 from analysis.engine.loop import initial_state, loop_context, simulate
 from analysis.engine.results import contact_summary, fragment_summary
 from analysis.engine.stages import evolve, sense
@@ -19,7 +20,7 @@ def _cfg(**over: object) -> SimConfig:
         "shield.enabled": False,  # its give-way rule needs fixed channels, one per drone
     }  # fmt: skip
     base.update(over)
-    return apply_overrides(load_scenario("aerial-a"), base)
+    return sim_config(base, "aerial-a")
 
 
 def _brute_heard(pos: np.ndarray, c: int, max_range: float) -> list[set[int]]:

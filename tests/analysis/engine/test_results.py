@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from configs import sim_config
 
 from analysis.engine.results import (
     FlockRun,
@@ -105,22 +106,21 @@ def test_a_run_shorter_than_the_settle_window_warns() -> None:
 
 
 def test_log_samples_is_the_length_of_the_simulated_log() -> None:
-    from analysis.engine.config import SimConfig, apply_overrides
+    from analysis.engine.config import apply_overrides
     from analysis.engine.loop import simulate
     from analysis.engine.results import log_samples
 
-    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 2, "timing.duration": 1.3,
-                                        "timing.hover_time": 0.4})
+    cfg = sim_config({"flock.n_drones": 2, "timing.duration": 1.3, "timing.hover_time": 0.4})
     assert simulate(cfg, seeds=[0]).times.size == log_samples(cfg)
     k3 = apply_overrides(cfg, {"timing.log_every": 3})
     assert log_samples(k3) == (log_samples(cfg) - 1) // 3 + 1
 
 
 def test_the_log_check_names_the_decimation_that_fits() -> None:
-    from analysis.engine.config import SimConfig, apply_overrides
+    from analysis.engine.config import apply_overrides
     from analysis.engine.results import LogTooLargeError, check_log_memory, log_bytes
 
-    cfg = apply_overrides(SimConfig(), {"timing.duration": 1e6, "flock.n_drones": 200})
+    cfg = sim_config({"timing.duration": 1e6, "flock.n_drones": 200})
     limit = 4 << 30
     with pytest.raises(LogTooLargeError, match=r"--log-every (\d+) ") as exc:
         check_log_memory(cfg, 1, limit_bytes=limit)
@@ -136,12 +136,12 @@ def test_the_log_check_names_the_decimation_that_fits() -> None:
 
 
 def test_the_loop_logs_every_k_th_tick() -> None:
-    from analysis.engine.config import SimConfig, apply_overrides
+    from analysis.engine.config import apply_overrides
     from analysis.engine.loop import simulate
     from analysis.engine.results import log_samples
 
-    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 2, "timing.duration": 1.3,
-                                        "timing.hover_time": 0.4, "timing.log_every": 3})
+    cfg = sim_config({"flock.n_drones": 2, "timing.duration": 1.3, "timing.hover_time": 0.4,
+                      "timing.log_every": 3})  # fmt: skip
     run = simulate(cfg, seeds=[0])
     assert run.times.size == log_samples(cfg)
     # the same flight, sampled: every third tick of the full log, bit for bit; the

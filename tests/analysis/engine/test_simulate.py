@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from configs import sim_config
 
-from analysis.engine.config import SimConfig, apply_overrides, load_scenario
+from analysis.engine.config import SimConfig, load_scenario
 from analysis.engine.loop import others_index, simulate, spawn_grid, target_at
 from analysis.engine.results import FlockRun, run_summary
 from analysis.engine.world import true_ranges
@@ -16,13 +17,13 @@ from analysis.engine.world import true_ranges
 def _short(name: str = "aerial-a", **over: object) -> SimConfig:
     base: dict[str, object] = {"timing.duration": 4.0, "timing.hover_time": 0.5}
     base.update(over)
-    return apply_overrides(load_scenario(name), base)
+    return sim_config(base, name)
 
 
 @pytest.fixture(scope="module")
 def flock5() -> tuple[SimConfig, FlockRun]:
     """5 drones, noiseless, default method, 40 s after the switch-on."""
-    cfg = apply_overrides(load_scenario("aerial-a"), {"timing.duration": 40.0})
+    cfg = sim_config({"timing.duration": 40.0}, "aerial-a")
     return cfg, simulate(cfg, seeds=[1, 2])
 
 
@@ -142,7 +143,7 @@ def test_velocity_action_and_local_neighbourhoods_run() -> None:
 
 @pytest.mark.parametrize("name", ["aerial-g", "maritime"])
 def test_vertical_cases_hold_their_reference(name: str) -> None:
-    cfg = apply_overrides(load_scenario(name), {"timing.duration": 25.0})
+    cfg = sim_config({"timing.duration": 25.0}, name)
     run = simulate(cfg, seeds=[1])
     z = run.positions[0, -1, :, 2].mean()
     ref = cfg.cost.zeta_elev if name == "aerial-g" else cfg.flock.surface_z - cfg.cost.zeta_elev

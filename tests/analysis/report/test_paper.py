@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from configs import sim_config
 
 from analysis.engine.claims import case_summary, run_rows
-from analysis.engine.config import SimConfig, apply_overrides
 from analysis.engine.results import FlockRun
 from analysis.report.paper import _claims_table, _f_sensitivity, _run_holds, _verdict
 from analysis.report.plots import compactness_vs_f_figure, plot_compactness_vs_f
@@ -39,7 +39,7 @@ def test_a_crash_fails_every_claim_and_a_contact_the_brief_one() -> None:
 
 def _claims_rep() -> dict[str, object]:
     """Three still 3-drone runs, the second with a drone under the floor from t = 2.5 s."""
-    cfg = apply_overrides(SimConfig(), {"metrics.settle_window": 1.0})
+    cfg = sim_config({"metrics.settle_window": 1.0})
     times = np.linspace(-0.5, 4.0, 46)
     base = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]])
     pos = np.broadcast_to(base, (3, times.size, 3, 3)).copy()

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from analysis.engine.config import apply_overrides, load_scenario
+from configs import sim_config
+
+from analysis.engine.config import apply_overrides
 from analysis.studies.gps_free import (
     default_gps_free_cases,
     flight_window_errors,
@@ -21,7 +23,7 @@ def test_default_cases_cover_the_issue_rows() -> None:
 
 def test_flight_window_errors_vanish_with_ground_truth_and_not_with_the_flow_deck() -> None:
     over = {"flock.n_drones": 3, "timing.duration": 3.0, "timing.hover_time": 0.5}
-    flow = apply_overrides(load_scenario("aerial-a-flow"), over)
+    flow = sim_config(over, "aerial-a-flow")
     truth = apply_overrides(flow, {"odometry.source": "truth", "odometry.calibrate_bias": False})
     zero = flight_window_errors(truth, [1], windows=(0.5,))["0.5"]
     assert zero["std_x"] == zero["std_y"] == zero["std_z"] == 0.0

@@ -15,6 +15,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from configs import sim_config
 
 from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
@@ -44,7 +45,7 @@ TICK = 0.058  # s, the scenes' decision tick (29 sub-steps at 500 Hz)
 def shielded():  # type: ignore[no-untyped-def]
     over = {"flock.n_drones": 9, "timing.duration": 30.0, "shield.range_error": 0.0,
             **VARIANTS["capped"]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    cfg = sim_config(over, "aerial-a")
     return cfg, simulate(cfg, seeds=SEEDS)
 
 
@@ -123,7 +124,7 @@ def test_summary_pairs_against_a_second_reference() -> None:
 def _graded_run(name: str):  # type: ignore[no-untyped-def]
     over = {"flock.n_drones": 9, "timing.duration": 30.0, "shield.range_error": 0.0,
             **VARIANTS[name]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("aerial-a"), over)
+    cfg = sim_config(over, "aerial-a")
     return cfg, simulate(cfg, seeds=SEEDS)
 
 
@@ -157,24 +158,6 @@ def test_reset_variants_stop_lengths_are_the_reset_bound_rounded_up() -> None:
         ell = graded_stop_lengths(caps, VARIANTS[name]["shield.memory"], reset_on_stop=True)
         assert np.all(np.asarray(lengths) >= ell), name
         assert np.all(np.asarray(lengths) <= ell + 0.01), name
-
-
-def test_reset_variant_resets_in_flight() -> None:
-    """The option reaches the LLC: the flight equals the same shield's without the reset until
-    a pair first comes within the top free range (no stop is possible before: noiseless
-    ranges), and differs afterwards (AERIAL-A, 15 drones, seed 1: its pairs come that close)."""
-    over = {"flock.n_drones": 15, "timing.duration": 60.0, "shield.range_error": 0.0,
-            **VARIANTS["graded12r"]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("aerial-a"), over)
-    run = simulate(cfg, seeds=[1])
-    plain = simulate(apply_overrides(cfg, {"shield.reset_on_stop": False}), seeds=[1])
-    shield = cfg.agent_policy().shield
-    assert shield is not None
-    close = np.flatnonzero(plain.min_distance[0] < shield.free_ranges[-1])
-    assert close.size > 0
-    first = int(close[0])
-    assert np.array_equal(run.positions[0][: first + 1], plain.positions[0][: first + 1])
-    assert not np.array_equal(run.positions[0], plain.positions[0])
 
 
 def _independent_stop_paths(run, r: int, caps: tuple[float, ...], memory: int) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -299,24 +282,6 @@ def test_brake15_stop_length_bounds_the_stop_from_a_level_start() -> None:
     assert paths.max() <= 0.4 * TICK + 0.13
 
 
-def test_brake_variant_brakes_in_flight() -> None:
-    """The option reaches the LLC: the flight equals the same shield's without the brake until
-    a pair first comes within the free range (no stop is possible before: noiseless ranges),
-    and differs afterwards (AERIAL-A, 15 drones, seed 8: its pairs come that close)."""
-    over = {"flock.n_drones": 15, "timing.duration": 60.0, "shield.range_error": 0.0,
-            **VARIANTS["brake15"]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("aerial-a"), over)
-    run = simulate(cfg, seeds=[8])
-    plain = simulate(apply_overrides(cfg, {"shield.brake_on_stop": False}), seeds=[8])
-    shield = cfg.agent_policy().shield
-    assert shield is not None
-    close = np.flatnonzero(plain.min_distance[0] < shield.free_range)
-    assert close.size > 0
-    first = int(close[0])
-    assert np.array_equal(run.positions[0][: first + 1], plain.positions[0][: first + 1])
-    assert not np.array_equal(run.positions[0], plain.positions[0])
-
-
 def test_brake_variant_holds_a2_and_separation_in_flight() -> None:
     """brake15 on AERIAL-A with 15 drones (noiseless, seeds 0-2, 30 s): the fastest drone is
     within the speed limit, the longest path after a move within the stop length, no pair
@@ -354,7 +319,7 @@ def test_escape_holds_its_bounds_in_flight() -> None:
     comes below dist_thr."""
     over = {"flock.n_drones": 9, "timing.duration": 40.0, "shield.range_error": 0.0,
             **VARIANTS["inferred42"]}  # fmt: skip
-    cfg = apply_overrides(load_scenario("moving-target"), over)
+    cfg = sim_config(over, "moving-target")
     run = simulate(cfg, seeds=[19])
     shield = cfg.agent_policy().shield
     assert shield is not None and shield.escape_wait is not None

@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from configs import sim_config
 
 from analysis.engine.config import (
     ConfigError,
@@ -70,7 +71,7 @@ def test_window_and_row_age_are_callback_counts_read_at_the_assumed_rate() -> No
     with too little motion restarts after 512 callbacks); .cpp:518-547 (a row expires after
     ``HISTORY_CNT_MAX * 5`` callbacks). The counts stay counts; the rate turns them into s."""
     for hz in (100.0, 256.0, 1000.0):
-        cfg = apply_overrides(SimConfig(), {"authors.callback_hz": hz})
+        cfg = sim_config({"authors.callback_hz": hz})
         est = cfg.estimator_params()
         assert est.t_thr * hz == pytest.approx(512)
         assert est.max_age is not None and est.max_age * hz == pytest.approx(2560)
@@ -401,9 +402,9 @@ def test_the_seconds_reading_is_the_authors_code_at_one_kilohertz() -> None:
     so none of the other points (slopes, readiness, three-row rule, sign, pre-filter, pink
     stepping) ever acts."""
     over = {"timing.duration": 15.0}
-    seconds = simulate(apply_overrides(load_scenario("authors"), over), seeds=[3])
+    seconds = simulate(sim_config(over, "authors"), seeds=[3])
     code = simulate(
-        apply_overrides(load_scenario("authors-code"), {**over, "authors.callback_hz": 1000.0}),
+        sim_config({**over, "authors.callback_hz": 1000.0}, "authors-code"),
         seeds=[3],
     )
     assert not seconds.ready.any()

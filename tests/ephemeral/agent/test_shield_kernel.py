@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from configs import sim_config
 from hypothesis import given
 from hypothesis import strategies as st
 
-from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.studies.shield_cost import VARIANTS
 from ephemeral.agent import (
@@ -220,10 +220,10 @@ def test_small_batches_take_the_array_form_below_the_kernel_size(
 
 def _flight(monkeypatch: pytest.MonkeyPatch, kernel_from: int) -> Any:
     monkeypatch.setattr(shield, "_KERNEL_FROM", kernel_from)
-    cfg = apply_overrides(load_scenario("aerial-a"), {
+    cfg = sim_config({
         "flock.n_drones": 9, "timing.duration": 10.0, "shield.range_error": 0.0,
         **VARIANTS["inferred42"],
-    })  # fmt: skip
+    }, "aerial-a")  # fmt: skip
     return simulate(cfg, seeds=[0, 1])
 
 
