@@ -26,6 +26,7 @@ that is a file) gives a one-line error on stderr and exit status 2, never a trac
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import warnings
 from collections.abc import Sequence
@@ -281,10 +282,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
-        space={"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
+        space=dataclasses.replace({"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
+                                  ensemble=args.ensemble),
         overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
-        ensemble=args.ensemble,
     )
     print(dumps_json(result))
     return 0

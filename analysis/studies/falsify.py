@@ -145,6 +145,13 @@ class SearchSpace:
         Largest dropout probability per reading ``range.dropout_prob``; 0: not searched.
     prob_step : float
         Grid step of the probabilities (dimensionless).
+    ensemble : int
+        Not a range but how each case is judged: perturbed replays per case (>= 0). Each case
+        is also simulated ``ensemble`` times with its spawn moved by :data:`PERTURBATION`
+        (:func:`replay_ensemble`), and its robustness is the largest over the
+        ``1 + ensemble`` replays, so a counterexample violates in every one of them (a
+        verdict that survives rounding differences); a case then costs ``1 + ensemble``
+        simulations (``budget`` counts cases). 0 (default): the case alone.
     """
 
     n_drones: tuple[int, int] = (3, 9)
@@ -165,8 +172,13 @@ class SearchSpace:
     outlier_magnitude_max: float = 0.0
     dropout_prob_max: float = 0.0
     prob_step: float = 0.01
+    ensemble: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.ensemble, bool) or not isinstance(self.ensemble, int) \
+                or self.ensemble < 0:
+            raise ValueError(f"ensemble must be an integer >= 0 (perturbed replays), "
+                             f"got {self.ensemble!r}")
         lo, hi = self.n_drones
         if not 2 <= lo <= hi:
             raise ValueError(f"n_drones must be (min, max) with 2 <= min <= max, got {(lo, hi)}")
@@ -418,7 +430,6 @@ class _Evaluator:
     space: SearchSpace
     sink: IO[str]
     bar: Any
-    ensemble: int = 0
     cache: dict[FalsifyCase, float] = field(default_factory=dict)
     spread: dict[FalsifyCase, list[float]] = field(default_factory=dict)
     known: set[FalsifyCase] = field(default_factory=set)
@@ -444,7 +455,7 @@ class _Evaluator:
         run = simulate(cfg, seeds=[case.seed])
         rob = run_robustness(run)
         values = [rob[self.spec]]
-        for moved in _perturbed(cfg, case.seed, self.ensemble):
+        for moved in _perturbed(cfg, case.seed, self.space.ensemble):
             values.append(run_robustness(simulate(moved, seeds=[case.seed]))[self.spec])
         value = max(values)  # a violation counts only where every replay violates
         self.cache[case] = value
@@ -459,7 +470,7 @@ class _Evaluator:
             "case": case.to_dict(),
             "all_specs": {k: _json_float(v) for k, v in rob.items()},
         }
-        if self.ensemble:
+        if self.space.ensemble:
             row["ensemble_robustness"] = [_json_float(v) for v in values]
         self.sink.write(dumps_json(row, indent=None) + "\n")
         self.sink.flush()
@@ -742,7 +753,6 @@ def run_falsify(
     space: SearchSpace | None = None,
     overrides: Mapping[str, Any] | None = None,
     force: bool = False,
-    ensemble: int = 0,
 ) -> dict[str, Any]:
     """Search for runs of ``scenario`` that violate the specification ``spec``.
 
@@ -773,12 +783,6 @@ def run_falsify(
         thresholds ``metrics.r_tar`` or ``metrics.tau``.
     force
         Overwrite files at this command's paths that the toolkit did not write.
-    ensemble
-        Perturbed replays per case (>= 0): each case is also simulated with its spawn moved
-        by :data:`PERTURBATION` (:func:`replay_ensemble`), and its robustness is the largest
-        over the ``1 + ensemble`` replays, so a counterexample violates in every one of them
-        (a verdict that survives rounding differences). Each case then costs
-        ``1 + ensemble`` simulations; ``budget`` counts cases.
 
     Returns
     -------
@@ -810,8 +814,6 @@ def run_falsify(
     space = SearchSpace() if space is None else space
     folder = out_dir.folder if isinstance(out_dir, OutputDir) else Path(out_dir)
     _validate(spec, budget, folder, duration, seed)
-    if isinstance(ensemble, bool) or not isinstance(ensemble, int) or ensemble < 0:
-        raise ValueError(f"ensemble must be an integer >= 0 (perturbed replays), got {ensemble!r}")
     base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
     if not duration > base.metrics.tau:
         raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
@@ -839,7 +841,7 @@ def run_falsify(
         out.staging(keep_on_error=True) as stage,
         open(stage / "evaluations.jsonl", "w", encoding="utf-8") as sink,
     ):
-        ev = _Evaluator(base, spec, budget, duration, space, sink, bar, ensemble)
+        ev = _Evaluator(base, spec, budget, duration, space, sink, bar)
         try:
             for idx, case in enumerate(_search_rounds(ev, seed)):
                 name = f"counterexample_{idx:02d}"
@@ -848,8 +850,8 @@ def run_falsify(
                 value = ev.cache[case]
                 header = {"spec": spec, "seed": case.seed, "robustness": value,
                           "streams": "per-run"}
-                if ensemble:
-                    header["ensemble"] = ensemble
+                if space.ensemble:
+                    header["ensemble"] = space.ensemble
                     header["ensemble_robustness"] = ev.spread[case]
                 comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
                            f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
@@ -871,7 +873,7 @@ def run_falsify(
         "overrides": dict(overrides or {}),
         "duration": duration,
         "seed": seed,
-        "ensemble": ensemble,
+        "ensemble": space.ensemble,
         "thresholds": config_to_dict(base)["metrics"],
         "search_space": json.loads(json.dumps(dataclasses.asdict(space))),
         "evaluations": "evaluations.jsonl",

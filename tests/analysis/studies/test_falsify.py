@@ -59,6 +59,8 @@ def test_spec_names_are_the_robustness_keys() -> None:
         ({"pair_gap": (0.2, 1.0)}, "pair_gap"),
         ({"jitter_max": 0.5}, "jitter_max"),
         ({"noise_models": ()}, "noise_models"),
+        ({"ensemble": -1}, "ensemble"),
+        ({"ensemble": True}, "ensemble"),
     ],
 )
 def test_search_space_rejects_bad_ranges(kwargs: dict, match: str) -> None:
@@ -454,8 +456,9 @@ def test_the_search_ensemble_keeps_the_largest_robustness(tmp_path: Path) -> Non
     """With an ensemble, a case's robustness is the largest over its replays (a violation in
     every replay), and each replay is the same flight as the perturbed configuration flown on
     its own."""
-    summary = run_falsify("safety", budget=2, out_dir=tmp_path, progress=False, space=SMALL,
-                          duration=SHORT, ensemble=2)  # fmt: skip
+    space = dataclasses.replace(SMALL, ensemble=2)
+    summary = run_falsify("safety", budget=2, out_dir=tmp_path, progress=False, space=space,
+                          duration=SHORT)  # fmt: skip
     assert summary["ensemble"] == 2
     rows = [json.loads(line) for line in (tmp_path / "evaluations.jsonl").read_text().splitlines()]
     assert rows
@@ -471,7 +474,43 @@ def test_the_search_ensemble_keeps_the_largest_robustness(tmp_path: Path) -> Non
         assert values[2] == run_robustness(simulate(moved[1], seeds=[case.seed]))["safety"]
 
 
-def test_run_falsify_rejects_a_negative_ensemble(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="ensemble"):
-        run_falsify("safety", budget=1, out_dir=tmp_path / "x", progress=False, ensemble=-1)
+def test_the_cli_rejects_a_negative_ensemble(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(["falsify", "--spec", "safety", "--ensemble", "-1", "--out", str(tmp_path / "x")])
+    assert code != 0 and "--ensemble must be an integer >= 0" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def _verdict_replays() -> list:
+    """Every stored verdict the tests above check, as (file, overrides, violated): the file as
+    found, the default on the unshielded safety files, the capped shield on the wide search's
+    and the shield with its bound restored on the broken-bound ones."""
+    cases = []
+    for path in sorted(DATA.glob("*.toml")):
+        kind, _ = STORED.get(path.name, ("limit", ""))
+        has_shield = "[shield]" in path.read_text(encoding="utf-8")
+        cases.append(pytest.param(path, None if has_shield else NO_SHIELD, kind != "repaired",
+                                  id=f"{path.stem}-as_found"))  # fmt: skip
+        spec = read_counterexample(path).spec
+        if not has_shield and spec in ("safety", "bounded_violation"):
+            cases.append(pytest.param(path, None, False, id=f"{path.stem}-default"))
+    for name in ("safety_close_pair_2drones_wide.toml", "safety_contact_6drones_dropouts.toml"):
+        cases.append(pytest.param(DATA / name, SHIELD, False, id=f"{Path(name).stem}-capped"))
+    for name in ("shield_bias_8drones.toml", "shield_default_bias_7drones.toml"):
+        cases.append(pytest.param(DATA / name, {"range.bias": 0.0}, False,
+                                  id=f"{Path(name).stem}-exact"))  # fmt: skip
+    return cases
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("path", "overrides", "violated"), _verdict_replays())
+def test_stored_verdicts_survive_a_perturbed_spawn(
+    path: Path, overrides: dict | None, violated: bool
+) -> None:
+    """Each stored verdict holds in the replay as saved and in four replays with the spawn
+    moved by PERTURBATION (1 um): it does not rest on the rounding of one numpy or BLAS
+    build (another CPU's kernels flip a decision as such a move does)."""
+    rob = replay_ensemble(path, overrides, n_perturbed=4)
+    if violated:
+        assert np.all(rob < 0.0), f"not violated in every replay: {np.round(rob, 4)}"
+    else:
+        assert np.all(rob >= 0.0), f"violated in a replay: {np.round(rob, 4)}"
