@@ -143,6 +143,7 @@ def _no_constants(name: str) -> float:
     raise ValueError(f"non-standard JSON constant {name}")
 
 
+@pytest.mark.slow
 def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
     """The README's main job, in the form CI can afford: every case, figures, summary, report."""
     out = tmp_path / "rep"

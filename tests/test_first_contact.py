@@ -44,7 +44,8 @@ def _parser_commands() -> list[str]:
 def test_quick_start_begins_with_a_virtual_environment() -> None:
     commands = _quick_start_commands()
     assert commands[0] == "python3 -m venv .venv && . .venv/bin/activate"
-    assert commands[1].startswith("python -m pip install -e ")
+    # through the lock: the versions the suite and the stored results were checked with
+    assert commands[1] == 'python -m pip install -c constraints.txt -e ".[dev]"'
     assert "python -m analysis reproduce --quick --out out/reproduce" in commands
     assert commands[-1].startswith("python -m pytest")
 
@@ -58,6 +59,17 @@ def test_ci_runs_the_quick_start_line_for_line_in_order() -> None:
         assert index > position, f".ci/run runs {command!r} out of the README's order"
         position = index
     assert "ruff check ." in ci_lines and "mypy" in ci_lines
+    assert "python -m pytest -m slow" in ci_lines  # the slow tier
+
+
+def test_ci_also_installs_the_newest_versions_in_a_second_environment() -> None:
+    """The second leg: a fresh environment, the plain install (no lock), after the first."""
+    ci_lines = [line.strip() for line in CI_RUN.read_text(encoding="utf-8").splitlines()]
+    first = ci_lines.index('python -m pip install -c constraints.txt -e ".[dev]"')
+    second = ci_lines.index('python -m pip install -e ".[dev]"')
+    assert second > first
+    venvs = [k for k, line in enumerate(ci_lines) if line.startswith("python3 -m venv ")]
+    assert len(venvs) == 2 and first > venvs[0] and venvs[0] < venvs[1] < second
 
 
 @pytest.mark.skipif(os.name != "posix", reason="file modes are a POSIX notion")

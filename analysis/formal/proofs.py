@@ -815,8 +815,14 @@ def two_agent_above_with_error(
 
     Examples
     --------
-    >>> two_agent_above_with_error(error_factor=0.25).status
-    'proved'
+    The proof takes z3 about 20 s; ``tests/analysis/formal/test_proofs.py`` proves it for
+    :data:`GENERAL` (which contains :data:`AUTHORS`) at ``error_factor=0.25`` and finds the
+    counterexample at 0.5. The error bound is checked first:
+
+    >>> two_agent_above_with_error(error_factor=-0.1)
+    Traceback (most recent call last):
+    ...
+    ValueError: error_factor must be finite and >= 0, got -0.1
     """
     if not (math.isfinite(error_factor) and error_factor >= 0):
         raise ValueError(f"error_factor must be finite and >= 0, got {error_factor}")

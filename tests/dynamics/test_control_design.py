@@ -128,6 +128,7 @@ def test_braking_per_speed_agrees_with_the_nonlinear_model_at_low_speed(
     assert path[0] == pytest.approx(0.05 * lin, rel=0.03)
 
 
+@pytest.mark.slow
 def test_stop_from_the_capped_speed_stays_within_the_linear_bound() -> None:
     """From 0.4 m/s in any of 26 directions the nonlinear stop flies at most the linear
     model's bound (the larger axis figure, 300 s) times the speed."""
@@ -170,6 +171,7 @@ def _linear_path_after(seq: np.ndarray, axis: str, seconds: float) -> float:
     return path
 
 
+@pytest.mark.slow
 def test_stop_path_per_step_bounds_a_linear_flight_by_superposition() -> None:
     """A single step flies P[0] after its tick; random set-point sequences fly at most
     ``sum_d |s_(k-d)| P[d]`` (the triangle inequality), and constant ones nearly that."""
@@ -212,6 +214,7 @@ def _graded_nonlinear_stop(
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.17), (0.05, 0.1, 0.2, 0.25)])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_graded_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
@@ -298,6 +301,7 @@ def test_reset_bound_holds_with_stops_between_the_moves(reset_paths: np.ndarray)
             assert np.sum(cap_d * per_d) <= cap * head + caps[-1] * tail, (trial, stops)
 
 
+@pytest.mark.slow
 def test_graded_stop_lengths_with_reset_keep_the_vertical_integrator() -> None:
     """With ``reset_on_stop`` only x and y change: the bound lies between the plain one and
     the one with z reset as well."""
@@ -311,6 +315,7 @@ def test_graded_stop_lengths_with_reset_keep_the_vertical_integrator() -> None:
     assert np.all(all_reset < reset) and np.all(reset < plain)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("caps", [(0.05, 0.12), (0.05, 0.1, 0.16), (0.05, 0.12, 0.2, 0.3, 0.42)])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], sign: float) -> None:
@@ -332,6 +337,7 @@ def test_reset_stop_lengths_bound_the_nonlinear_stop(caps: tuple[float, ...], si
     assert np.all(worst >= 0.3 * ell)  # the bound is not vacuous
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wait", [10, 40])
 def test_rest_and_escape_bounds_bound_the_nonlinear_stop(wait: int) -> None:
     """The inferred shield's class-0 and escape bounds on the nonlinear model with the reset,

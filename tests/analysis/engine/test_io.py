@@ -253,6 +253,7 @@ _SIM = ["simulate", "--scenario", "aerial-a", "--drones", "2", "--duration", "1"
         "--set", "timing.hover_time=0.2", "--no-progress"]
 
 
+@pytest.mark.slow
 def test_simulate_with_out_dot_keeps_a_users_folder(tmp_path: Path) -> None:
     """``--out .`` in a folder with a thesis and data: they survive, the run is written."""
     os.chmod(tmp_path, 0o755)
@@ -275,6 +276,7 @@ def test_simulate_with_out_dot_keeps_a_users_folder(tmp_path: Path) -> None:
     assert set(_snapshot(tmp_path)) == set(after)
 
 
+@pytest.mark.slow
 def test_simulate_refuses_to_overwrite_a_users_file(tmp_path: Path) -> None:
     out = tmp_path / "o"
     out.mkdir()
@@ -291,6 +293,7 @@ def test_simulate_refuses_to_overwrite_a_users_file(tmp_path: Path) -> None:
     assert "runs" in strict_load((out / "summary.json").read_text())  # type: ignore[operator]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("command", "victim"),
     [

@@ -215,6 +215,7 @@ def test_the_ground_stops_a_flock_pulled_underground() -> None:
     assert first > 0 and (z[first:] <= 1e-9).all()  # once down, down for good
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["mp-lsq", "wls-transported", "field"])
 def test_mp_family_variants_fly_in_closed_loop(name: str) -> None:
     """The M/P variants of ephemeral.estimator.variants drive the loop through the protocol."""

@@ -51,6 +51,7 @@ def test_seed_alone_equals_seed_inside_a_batch(scenario: str, extra: dict[str, o
     assert not _same(batch.positions[0], batch.positions[2])
 
 
+@pytest.mark.slow
 def test_cli_seed_alone_equals_seed_inside_runs(tmp_path: Path) -> None:
     """``simulate --seed 7`` is the run labelled seed 7 of ``--seed 5 --runs 3``, bit for bit."""
     common = [sys.executable, "-m", "analysis", "simulate", "--scenario", "aerial-a-white",

@@ -126,6 +126,7 @@ def test_margin_zero_breaks_the_above_proof():
     assert res.steps[1].status == "counterexample"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_two_agent_below_proved(ranges):
     """Between the floor reach and d_eq - eps_q the argmin lengthens d."""
@@ -146,6 +147,7 @@ def test_two_agent_below_fails_deep_inside_the_barrier():
         assert cost(d + n * eps, m) >= cost(r_n, m)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranges", [AUTHORS, GENERAL], ids=["authors", "general"])
 def test_collapse_proved(ranges):
     """Deep inside the floor the argmin heads straight for the neighbour."""
@@ -186,6 +188,7 @@ def _spin(seconds: float) -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", code])
 
 
+@pytest.mark.slow
 def test_status_and_resources_are_a_function_of_the_claim():
     """Twice, after another claim, in a fresh process and under two busy processes: the same
     status and the same resource count.
@@ -261,6 +264,7 @@ def test_far_side_fails_at_half_a_step_of_prediction_error():
     assert cost(m["y_hat"], m) >= cost(m["r_hat"], m)  # no strict preference for shortening
 
 
+@pytest.mark.slow
 def test_target_term_can_outweigh_the_far_side_pull():
     """With w_tar / w_coh = tau > 0 a pair far apart need not close: exact re-check."""
     res = two_agent_above_with_target(AUTHORS)
@@ -279,3 +283,15 @@ def test_target_term_can_outweigh_the_far_side_pull():
 def test_ramp_floor_never_shortens_inside_with_the_target_term():
     assert ramp_inside_no_shortening(GENERAL).status == "proved"
     assert ramp_inside_no_shortening(AUTHORS, tau_max=1e6).status == "proved"
+
+
+def test_the_authors_ranges_lie_within_the_general_ones():
+    """What is proved for GENERAL holds for AUTHORS (the docstring examples rely on it)."""
+    import dataclasses
+
+    for f in dataclasses.fields(AUTHORS):
+        a, g = getattr(AUTHORS, f.name), getattr(GENERAL, f.name)
+        if isinstance(a, tuple):
+            assert g[0] <= a[0] <= a[1] <= g[1], f.name
+        else:
+            assert a == g, f.name

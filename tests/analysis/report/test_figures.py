@@ -165,6 +165,7 @@ def test_no_legend_covers_a_plotted_vertex(figure: Figure) -> None:
         assert not inside.any(), f"legend of {ax.get_title()!r} covers {inside.sum()} vertices"
 
 
+@pytest.mark.slow
 def test_the_style_module_finds_nothing_to_fix(figure: Figure) -> None:
     assert style.figure_problems(figure) == []
 
@@ -200,6 +201,7 @@ def test_metrics_figure_shows_both_thresholds(run: FlockRun) -> None:
     assert f"radius_thr = {run.radius_thr:.2f} m" in entries
 
 
+@pytest.mark.slow
 def test_run_figures_are_written_without_leftovers(run: FlockRun, tmp_path: Path) -> None:
     paths = save_run_figures(run, 0, tmp_path, "tiny")
     assert [p.name for p in paths] == ["tiny_metrics.png", "tiny_top.png", "tiny_3d.png"]

@@ -60,6 +60,7 @@ def test_mp_covariance_optimistic_with_moving_neighbours() -> None:
     assert row["mean"] > row["band_hi"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ekf", "ukf"])
 def test_filterpy_filters_not_optimistic_for_static_neighbours(kind: str) -> None:
     """Static model, static neighbour: NIS in band, NEES not above it (the process noise of

@@ -220,6 +220,7 @@ def _without_wall_time(result: dict) -> str:
     return json.dumps({k: v for k, v in result.items() if k != "wall_seconds"}, sort_keys=True)
 
 
+@pytest.mark.slow
 def test_shield_sweep_flies_each_seed_off_and_on(tiny_sweep: Tiny, tmp_path: Path) -> None:
     """Off is the noise sweep's run of the same cell and seed; on, with exact ranges (its
     error bound 0 then holds), no sample comes closer than dist_thr (the shield's theorem)."""

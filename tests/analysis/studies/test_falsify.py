@@ -366,6 +366,7 @@ def test_the_default_holds_every_stored_safety_counterexample(path: Path) -> Non
 _EXACT_SMALL = dataclasses.replace(EXACT, n_drones=(2, 6))
 
 
+@pytest.mark.slow
 @given(case_strategy(_EXACT_SMALL))
 def test_the_default_keeps_dist_thr_whenever_its_bound_holds(case: FalsifyCase) -> None:
     """The closed-loop default (its shield on, bound 0 m for exact ranges) keeps every pair at

@@ -127,6 +127,7 @@ def test_imu_row_error_matches_analytic_white_noise() -> None:
     assert sim == pytest.approx(analytic, rel=0.25)
 
 
+@pytest.mark.slow
 def test_run_openloop_curves_quick_writes_all_outputs(tmp_path: Path) -> None:
     paths = run_openloop_curves(tmp_path, quick=True, rng_seed=0)
     names = {p.name for p in paths}

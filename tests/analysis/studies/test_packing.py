@@ -30,6 +30,7 @@ def test_a_pair_without_target_settles_at_the_equilibrium_distance() -> None:
     assert p.min_distance == pytest.approx(equilibrium_distance(w), abs=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [5, 9, 15])
 def test_radius_threshold_is_1_7_to_1_8_packed_radii(n: int) -> None:
     """radius_thr (cube-root form, F = 20) against the packed flock of the closed-loop weights:

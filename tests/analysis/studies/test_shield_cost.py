@@ -142,6 +142,7 @@ def test_graded_variants_hold_a2g_per_class_in_flight(name: str) -> None:
     assert lengths.max() <= shield.caps[-1] * (1 + 1e-9)  # the top cap holds
 
 
+@pytest.mark.slow
 def test_graded_stop_lengths_are_the_linear_bound_rounded_up() -> None:
     """Each graded variant's stop lengths are at least the linear model's at its memory."""
     for name, caps, lengths in GRADED:
@@ -151,6 +152,7 @@ def test_graded_stop_lengths_are_the_linear_bound_rounded_up() -> None:
         assert np.all(np.asarray(lengths) <= ell + 0.01), name
 
 
+@pytest.mark.slow
 def test_reset_variants_stop_lengths_are_the_reset_bound_rounded_up() -> None:
     """The variants with ``reset_on_stop`` use the bound with the reset (below the plain one)."""
     for name, caps, lengths in GRADED_RESET:
@@ -253,6 +255,7 @@ def _brake_stop_paths(cap: float, speed: float, steady: bool) -> np.ndarray:
     return np.concatenate(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "cap", "speed", "braking"), BRAKE)
 def test_brake_variants_stop_lengths_bound_the_nonlinear_stop_from_steady_flight(
     name: str, cap: float, speed: float, braking: float
@@ -332,6 +335,7 @@ def test_escape_holds_its_bounds_in_flight() -> None:
     assert run.min_distance[0, run.times >= 0.0].min() >= shield.dist_thr
 
 
+@pytest.mark.slow
 def test_inferred_bounds_are_the_linear_bounds_rounded_up() -> None:
     """Stop and rest lengths are graded_stop_lengths of (0, *caps) rounded up to 0.01 m (L_0
     first); the escape's rest and gain are escape_bounds rounded up to 0.001."""

@@ -190,6 +190,7 @@ def test_veto_is_applied() -> None:
     assert 2.2 + change[0, dec.index[0], 0] >= 2.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hold", ["none", "window"])
 def test_cost_sign_points_away_from_the_nearest_neighbour(hold: str) -> None:
     # the open window says: moving +x by 0.2 m shortened the neighbour's range by 0.2 m

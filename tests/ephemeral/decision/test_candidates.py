@@ -90,6 +90,7 @@ def test_select_matches_reference_loop(floor: str, seed: int, b: int, h: int) ->
     np.testing.assert_array_equal(sel.move, q[sel.index])
 
 
+@pytest.mark.slow
 def test_ties_go_to_the_last_candidate() -> None:
     # no channel information at all: every candidate costs the same, the zero move wins
     sel = select(MODEL, ChannelLayout(2), Q, np.zeros((3, 157, 3)), np.full((3, 3), 2.0),

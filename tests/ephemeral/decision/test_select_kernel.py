@@ -111,6 +111,7 @@ def test_validated_path_still_checks_altitude_and_veto() -> None:
         _select_linear_validated(CostModel(), layout, Q, grad, ranges, mask, None, -1.0, "numpy")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("floor", SEPARATION_FLOORS)
 def test_flock_sized_batch_matches(floor: str) -> None:
     # 64 runs of 15 drones: every neighbour close (many candidates in the floor zone)
@@ -176,6 +177,7 @@ def test_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
     _assert_same(select(*args), select(*args, backend="numpy"))
 
 
+@pytest.mark.slow
 def test_pure_python_kernel_is_the_compiled_one() -> None:
     # the uncompiled loop (what numba compiles) gives the same result: no numba-only semantics
     rng = np.random.default_rng(4)

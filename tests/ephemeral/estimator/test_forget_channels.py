@@ -36,6 +36,7 @@ def _flight(seed: int, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return du, r_a, r_b, own
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @given(
     seed=st.integers(0, 2**16),

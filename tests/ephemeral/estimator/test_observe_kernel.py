@@ -80,6 +80,7 @@ def test_numba_step_is_bit_identical_to_numpy(rule: str, slope: str, max_age: fl
     assert seen["written"] > 100 and seen["ready"] > 100 and seen["timeout_or_age"] > 5
 
 
+@pytest.mark.slow
 @settings(deadline=None)
 @given(
     rule=st.sampled_from(RULES),

@@ -116,6 +116,7 @@ def test_a_predictor_that_ignores_a_channel_fails_linear_exactness_on_one_channe
     assert report.reproduce is not None and report.reproduce.startswith("@reproduce_failure(")
 
 
+@pytest.mark.slow
 def test_a_predictor_that_ignores_a_channel_fails_permutation_and_the_suite() -> None:
     report = check_channel_permutation(IgnoresLastChannel, settings=SEARCH, seed=1)
     assert report.verdict == "fail"

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -50,6 +52,7 @@ def _verdicts(lines: list[str]) -> list[str]:
             or "[PASS]" in ln]
 
 
+@pytest.mark.slow
 def test_demo_fails_exactly_the_channel_properties() -> None:
     """The demo fails the same properties as the notes say, each with a counterexample that
     names a channel. The shrunk values themselves are not compared: Hypothesis seeds its
