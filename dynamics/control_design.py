@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import control
 import numpy as np
@@ -65,8 +66,10 @@ def _channel_plant(params: CrazyflieParams, axis: str) -> control.StateSpace:
         idx, inp = [0, 3, 7, 10], 1
     elif axis == "y":
         idx, inp = [1, 4, 6, 9], 0
-    else:
+    elif params.thrust_tau > 0.0:
         idx, inp = [2, 5, 12], 3
+    else:  # no thrust lag: the command acts on vz' at once (see linearise_hover)
+        idx, inp = [2, 5], 3
     A = sys.A[np.ix_(idx, idx)]
     B = sys.B[np.ix_(idx, [inp])]
     C = np.zeros((2, len(idx)))
@@ -80,7 +83,8 @@ def _channel_controller(
 ) -> tuple[control.TransferFunction, float]:
     """Velocity PI (as a transfer function) and the static gain to the plant input."""
     if axis == "z":
-        kp, ki, scale = llc.kp_vz, llc.ki_vz, params.mass
+        kp, ki = llc.kp_vz, llc.ki_vz
+        scale = params.mass / params.cmd_f_coef if llc.compensate_dc_gain else params.mass
     else:
         kp, ki = llc.kp_vel, llc.ki_vel
         dc = params.att_dc_gain[1 if axis == "x" else 0] if llc.compensate_dc_gain else 1.0
@@ -152,7 +156,8 @@ def velocity_loop_statespace(
 def _gains(params: CrazyflieParams, llc: LLCParams, axis: str) -> tuple[float, float, float]:
     """Velocity PI gains and the static gain to the plant input (as ``_channel_controller``)."""
     if axis == "z":
-        return llc.kp_vz, llc.ki_vz, params.mass
+        scale = params.mass / params.cmd_f_coef if llc.compensate_dc_gain else params.mass
+        return llc.kp_vz, llc.ki_vz, scale
     dc = params.att_dc_gain[1 if axis == "x" else 0] if llc.compensate_dc_gain else 1.0
     return llc.kp_vel, llc.ki_vel, (1.0 if axis == "x" else -1.0) / dc
 
@@ -307,25 +312,29 @@ def _reset_hold_paths(
     return path
 
 
+@lru_cache(maxsize=16)
 def _combined_paths(
     params: CrazyflieParams | None, llc_params: LLCParams | None, tick: float,
-    horizon: float, reset_on_stop: bool,
+    horizon: float, reset_on_stop: bool, dt: float = 0.002,
 ) -> FloatArray:  # fmt: skip
     """Per-step 3-D paths, m per m of set-point: :func:`stop_path_per_step` of x, y and z
-    combined as ``hypot(P_x, P_z)`` when x and y have the same model, else the 3-norm."""
+    combined as ``hypot(P_x, P_z)`` when x and y have the same model, else the 3-norm.
+    Cached per arguments (all hashable); the result is read-only."""
     px, py, pz = (
-        stop_path_per_step(params, llc_params, a, tick=tick, horizon=horizon,
+        stop_path_per_step(params, llc_params, a, tick=tick, dt=dt, horizon=horizon,
                            reset_integrator=reset_on_stop and a != "z")
         for a in ("x", "y", "z")
     )  # fmt: skip
     same = np.allclose(px, py, rtol=1e-12, atol=0.0)
-    return np.asarray(np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2), np.float64)
+    out = np.asarray(np.hypot(px, pz) if same else np.sqrt(px**2 + py**2 + pz**2), np.float64)
+    out.flags.writeable = False
+    return out
 
 
 def graded_stop_lengths(
     caps: tuple[float, ...], memory: int, params: CrazyflieParams | None = None,
     llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
-    reset_on_stop: bool = False,
+    reset_on_stop: bool = False, dt: float = 0.002,
 ) -> FloatArray:  # fmt: skip
     """Linear-model stop lengths ``L_c`` of the graded shield (assumption A2g), m.
 
@@ -349,6 +358,8 @@ def graded_stop_lengths(
         The stop zeroes the horizontal velocity integrators (``ShieldParams.reset_on_stop``):
         ``P_x`` and ``P_y`` from :func:`stop_path_per_step` with ``reset_integrator``; the
         vertical integrator (the hover trim) is kept, so ``P_z`` is the plain one.
+    dt : float
+        Integration (physics) step, s.
 
     Returns
     -------
@@ -362,7 +373,7 @@ def graded_stop_lengths(
     """
     if memory < 1:
         raise ValueError(f"memory must be >= 1 ticks, got {memory!r}")
-    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop)
+    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop, dt)
     head, tail = float(p[:memory].sum()), float(p[memory:].sum())
     s = np.asarray(caps, dtype=np.float64)
     return np.asarray(s * head + s[-1] * tail, dtype=np.float64)
@@ -371,7 +382,7 @@ def graded_stop_lengths(
 def escape_bounds(
     top_cap: float, wait: int, params: CrazyflieParams | None = None,
     llc_params: LLCParams | None = None, *, tick: float = 0.058, horizon: float = 300.0,
-    reset_on_stop: bool = False,
+    reset_on_stop: bool = False, dt: float = 0.002,
 ) -> tuple[float, float]:  # fmt: skip
     """Linear-model bounds of the shield's escape move (``ShieldParams.escape_wait``).
 
@@ -388,7 +399,7 @@ def escape_bounds(
         ``s_n``, m, > 0.
     wait : int
         Ticks, >= 1.
-    reset_on_stop : bool
+    reset_on_stop, dt
         As :func:`graded_stop_lengths`.
 
     Returns
@@ -408,7 +419,7 @@ def escape_bounds(
         raise ValueError(f"wait must be an integer >= 1 ticks, got {wait!r}")
     if not (math.isfinite(top_cap) and top_cap > 0):
         raise ValueError(f"top_cap must be a finite number > 0 m, got {top_cap!r}")
-    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop)
+    p = _combined_paths(params, llc_params, tick, horizon, reset_on_stop, dt)
     return float(top_cap * p[int(wait):].sum()), float(p.sum())
 
 

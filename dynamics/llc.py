@@ -155,6 +155,8 @@ def _llc_from_velocity(
     acc_z = lp.kp_vz * err[..., 2] + lp.ki_vz * vel_int_n[..., 2]
     tilt_cos = np.cos(rpy[..., 0]) * np.cos(rpy[..., 1])
     thrust_cmd = p.mass * (p.gravity + acc_z) / tilt_cos
+    if lp.compensate_dc_gain:
+        thrust_cmd = thrust_cmd / p.cmd_f_coef  # exact with cmd_f_coef 1
     return rpy_cmd, thrust_cmd, vel_int_n
 
 
@@ -220,7 +222,7 @@ def llc_command(
     >>> p, lp = CrazyflieParams(), LLCParams()
     >>> q = hover_state(np.zeros((1, 3)), p)
     >>> out = llc_command(q, init_llc_state(q), np.zeros((1, 3)), None, 0.002, p, lp)
-    >>> bool(np.isclose(out.thrust_cmd[0], p.hover_thrust))
+    >>> bool(np.isclose(out.thrust_cmd[0], p.hover_command))
     True
     """
     dt = _check_dt(dt)

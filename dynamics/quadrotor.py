@@ -5,12 +5,14 @@ Model (world frame W, z up; Z-Y-X Euler angles, ``R_WB = Rz(yaw) Ry(pitch) Rx(ro
     p' = v
     v' = (T / m) R_WB e_z - g e_z - drag v
     r'' = a r + b r' + c r_cmd            (per axis: roll, pitch, yaw)
-    T'  = (sat(T_cmd) - T) / tau          (sat: clip to [thrust_min, thrust_max])
+    T'  = (k_f sat(T_cmd) - T) / tau      (sat: clip to [thrust_min, thrust_max];
+                                           k_f = cmd_f_coef; tau = 0: T = k_f sat(T_cmd))
 
 Integrator (:func:`quad_step`), one step of length ``dt``: the thrust lag is discretised
-exactly for a held command; attitude, velocity and position use semi-implicit (symplectic)
-Euler in that order, so the velocity update sees the new attitude and thrust, and the position
-update the new velocity. The fastest mode is the attitude response (|lambda| = 17.9 rad/s for the
+exactly for a held command (with no lag the thrust takes its target within the step);
+attitude, velocity and position use semi-implicit (symplectic) Euler in that order, so the
+velocity update sees the new attitude and thrust, and the position update the new velocity.
+The fastest mode is the attitude response (|lambda| = 17.9 rad/s for the
 fitted roll/pitch set); at the default 500 Hz ``|lambda| dt = 0.036``, far inside the stability
 limit ``|lambda| dt < 2`` of semi-implicit Euler, and the first-order error is checked by a
 step-halving test.
@@ -234,6 +236,11 @@ def _check_dt(dt: float) -> float:
     return dt
 
 
+def _thrust_decay(dt: float, tau: float) -> float:
+    """Part of the thrust error left after a step of ``dt`` s with lag ``tau`` s (0: none)."""
+    return float(np.exp(-dt / tau)) if tau > 0.0 else 0.0
+
+
 def _step_arrays(
     pos: FloatArray,
     vel: FloatArray,
@@ -249,8 +256,8 @@ def _step_arrays(
     a = np.asarray(p.att_a)
     b = np.asarray(p.att_b)
     c = np.asarray(p.att_c)
-    t_cmd = np.clip(thrust_cmd, p.thrust_min, p.thrust_max)
-    decay = np.exp(-dt / p.thrust_tau)
+    t_cmd = p.cmd_f_coef * np.clip(thrust_cmd, p.thrust_min, p.thrust_max)
+    decay = _thrust_decay(dt, p.thrust_tau)
     thrust_n = t_cmd + (thrust - t_cmd) * decay
     rate_n = rate + dt * (a * rpy + b * rate + c * rpy_cmd)
     rpy_n = rpy + dt * rate_n
@@ -283,7 +290,8 @@ def quad_step(
     rpy_cmd
         ``S + (3,)`` commanded roll, pitch, yaw, rad (the ``r_cmd`` of the attitude model).
     thrust_cmd
-        ``S`` commanded collective thrust, N. Saturated to ``[thrust_min, thrust_max]``.
+        ``S`` commanded collective thrust, N. Saturated to ``[thrust_min, thrust_max]``; the
+        thrust settles at ``cmd_f_coef`` times the saturated command.
     dt
         Step, s (> 0). 1/500 s is the intended value.
     params
@@ -329,8 +337,12 @@ def linearise_hover(params: CrazyflieParams) -> tuple[FloatArray, FloatArray]:
 
     State ``x`` (13, order :data:`STATE_LABELS`): position, velocity, roll/pitch/yaw, their
     rates, thrust deviation from ``m g``. Input ``u`` (4): roll/pitch/yaw command, thrust
-    command deviation from ``m g``. ``x' = A x + B u``; at hover ``vx' = g pitch``,
-    ``vy' = -g roll``, ``vz' = dT / m``.
+    command deviation from the hover command ``m g / cmd_f_coef``. ``x' = A x + B u``; at
+    hover ``vx' = g pitch``, ``vy' = -g roll``, ``vz' = dT / m``,
+    ``dT' = (cmd_f_coef u_T - dT) / tau``. With no thrust lag (``thrust_tau`` 0) the thrust
+    deviation is ``cmd_f_coef u_T`` at once: ``vz' = cmd_f_coef u_T / m`` enters through B,
+    and the thrust entry of the state is a constant no input or state reaches (its row and
+    column of A are zero: one more pole at 0).
 
     Returns
     -------
@@ -350,11 +362,14 @@ def linearise_hover(params: CrazyflieParams) -> tuple[FloatArray, FloatArray]:
     A[3:6, 3:6] = -params.drag * np.eye(3)
     A[3, 7] = g
     A[4, 6] = -g
-    A[5, 12] = 1.0 / m
     A[6:9, 9:12] = np.eye(3)
     A[9:12, 6:9] = np.diag(params.att_a)
     A[9:12, 9:12] = np.diag(params.att_b)
     B[9:12, 0:3] = np.diag(params.att_c)
-    A[12, 12] = -1.0 / params.thrust_tau
-    B[12, 3] = 1.0 / params.thrust_tau
+    if params.thrust_tau > 0.0:
+        A[5, 12] = 1.0 / m
+        A[12, 12] = -1.0 / params.thrust_tau
+        B[12, 3] = params.cmd_f_coef / params.thrust_tau
+    else:
+        B[5, 3] = params.cmd_f_coef / m
     return A, B

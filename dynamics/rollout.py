@@ -126,14 +126,16 @@ def _kernel_py(
     """Scalar loop over steps and the drones ``lo <= i < hi``; updates the arrays in place.
 
     ``att`` is (3, 3) rows a, b, c; ``veh`` = (mass, g, thrust_min, thrust_max, tau, drag,
-    dc_roll, dc_pitch, dc_yaw); ``gains`` = (kp_pos, vel_max, kp_vel, ki_vel, tilt_max, kp_vz,
-    ki_vz, lim_xy, lim_z, compensate). ``brake`` (n,) marks the drones whose velocity
-    set-point is zero on every axis whatever ``sp`` and ``use_pos`` say (a hard stop).
+    dc_roll, dc_pitch, dc_yaw, cmd_f_coef) with ``tau`` the thrust lag (0: none); ``gains`` =
+    (kp_pos, vel_max, kp_vel, ki_vel, tilt_max, kp_vz, ki_vz, lim_xy, lim_z, compensate).
+    ``brake`` (n,) marks the drones whose velocity set-point is zero on every axis whatever
+    ``sp`` and ``use_pos`` say (a hard stop).
     """
     mass, g, t_min, t_max, tau, drag = veh[0], veh[1], veh[2], veh[3], veh[4], veh[5]
+    f_coef = veh[9]
+    decay = np.exp(-dt / tau) if tau > 0.0 else 0.0
     kp_pos, vmax, kp_v, ki_v, tilt = gains[0], gains[1], gains[2], gains[3], gains[4]
     kp_vz, ki_vz, lim_xy, lim_z, comp = gains[5], gains[6], gains[7], gains[8], gains[9]
-    decay = np.exp(-dt / tau)
     cmd = np.empty(3)
     err = np.empty(3)
     for i in range(lo, hi):  # drones are independent: drone-outer order keeps each in cache
@@ -166,8 +168,10 @@ def _kernel_py(
                     cmd[j] = cmd[j] / veh[6 + j]
             acc_z = kp_vz * err[2] + ki_vz * vel_int[i, 2]
             t_cmd = mass * (g + acc_z) / (cr * cp)
+            if comp > 0.5:
+                t_cmd = t_cmd / f_coef
             # --- physics -----------------------------------------------------------------
-            t_cmd = min(max(t_cmd, t_min), t_max)
+            t_cmd = f_coef * min(max(t_cmd, t_min), t_max)
             thrust[i] = t_cmd + (thrust[i] - t_cmd) * decay
             for j in range(3):
                 rate[i, j] = rate[i, j] + dt * (
@@ -235,8 +239,9 @@ def _kernel_params(p: CrazyflieParams, lp: LLCParams) -> tuple[FloatArray, Float
     """
     att = np.array([p.att_a, p.att_b, p.att_c], dtype=np.float64)
     veh = np.array(
-        [p.mass, p.gravity, p.thrust_min, p.thrust_max, p.thrust_tau, p.drag, *p.att_dc_gain]
-    )
+        [p.mass, p.gravity, p.thrust_min, p.thrust_max, p.thrust_tau, p.drag, *p.att_dc_gain,
+         p.cmd_f_coef]
+    )  # fmt: skip
     gains = np.array(
         [lp.kp_pos, lp.vel_max, lp.kp_vel, lp.ki_vel, lp.tilt_max, lp.kp_vz, lp.ki_vz,
          lp.int_limit_xy, lp.int_limit_z, 1.0 if lp.compensate_dc_gain else 0.0]

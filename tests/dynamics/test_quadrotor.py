@@ -202,7 +202,8 @@ def test_bad_input_is_rejected() -> None:
     [
         ("mass", -0.1, "mass"),
         ("thrust_max", 0.2, "hover thrust"),
-        ("thrust_tau", 0.0, "thrust_tau"),
+        ("thrust_tau", -0.01, "thrust_tau"),  # 0 is no lag (the fitted sets)
+        ("cmd_f_coef", 0.0, "cmd_f_coef"),
         ("drag", -1.0, "drag"),
         ("att_a", (1.0, -1.0, -1.0), "stable"),
         ("att_c", (1.0, 1.0), "3 values"),
