@@ -30,7 +30,8 @@ ranges; a drone that covers a quarter of its set-point per tick):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import Final
 
 from ephemeral.agent.policy import AgentPolicy
@@ -47,6 +48,7 @@ __all__ = [
     "AUTHORS_WINDOW_CALLBACKS",
     "CLOSED_LOOP_SHIELD",
     "PRESETS",
+    "VEHICLE_SHIELDS",
     "Preset",
     "authors",
     "authors_code",
@@ -179,6 +181,25 @@ CLOSED_LOOP_SHIELD: Final = ShieldParams(
     escape_rest=0.028,
     escape_gain=0.887,
 )
+
+
+#: The closed-loop shield's rules with the bounds derived for each named vehicle set
+#: (:data:`dynamics.params.VEHICLE_PRESETS`, by its name), at the default LLC and the 17 Hz
+#: tick: the same caps, memory, reset, give-way and escape wait as
+#: :data:`CLOSED_LOOP_SHIELD` (``"cf21"``, the default vehicle), with the stop lengths,
+#: ``L_0`` and the escape's R and g from the same linear bounds for that vehicle, rounded up
+#: as there (0.01 m; 0.001 for R and g). ``"p250"``: 0.0859 / 0.1196 / 0.1668 / 0.2207 /
+#: 0.2880 / 0.3689 m, R = 0.0285 m, g = 0.8783; ``"l250"``: 0.0851 / 0.1190 / 0.1665 /
+#: 0.2207 / 0.2885 / 0.3699 m, R = 0.0285 m, g = 0.8806. Both fitted sets need a longer R than
+#: the default's 0.028 m: the default's escape bound does not hold for them. A config that
+#: selects a vehicle set gets its entry (:func:`analysis.engine.config.apply_overrides`).
+VEHICLE_SHIELDS: Final = MappingProxyType({
+    "cf21": CLOSED_LOOP_SHIELD,
+    "p250": replace(CLOSED_LOOP_SHIELD, stop_lengths=(0.12, 0.17, 0.23, 0.29, 0.37),
+                    rest_length=0.09, escape_rest=0.029, escape_gain=0.879),
+    "l250": replace(CLOSED_LOOP_SHIELD, stop_lengths=(0.12, 0.17, 0.23, 0.29, 0.37),
+                    rest_length=0.09, escape_rest=0.029, escape_gain=0.881),
+})  # fmt: skip
 
 
 def seed_literal() -> Preset:

@@ -23,8 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
+from analysis.engine.shield_bounds import ShieldBoundsError, check_shield_bounds, shipped_shield
 from dynamics.flowdeck import FlowDeckParams
-from dynamics.params import CrazyflieParams, LLCParams
+from dynamics.params import CF21, CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
 from ephemeral import presets
 from ephemeral.agent import AgentPolicy, ShieldParams
@@ -36,6 +37,7 @@ from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
 __all__ = [
     "NO_SHIELD",
     "SCENARIO_DIR",
+    "VEHICLE_PRESET_KEY",
     "AuthorsSection",
     "ConfigError",
     "FlockSection",
@@ -740,6 +742,14 @@ class SimConfig:
                 "range.pink_step_hz must be unset when authors.callback_hz is set "
                 "(the callback rate steps the pink filter)"
             )
+        if self.shield.enabled and self.vehicle != CF21:  # the shipped bounds are CF21's
+            t = self.timing
+            shield = self.shield.params(2.0 * self.vehicle.r_drone + self.metrics.r_safety,
+                                        t.substeps / t.physics_hz, self.range.sigma)  # fmt: skip
+            try:
+                check_shield_bounds(shield, self.vehicle, self.llc, t.substeps, 1.0 / t.physics_hz)
+            except ShieldBoundsError as exc:
+                raise ConfigError(str(exc)) from None
 
     def estimator_params(self) -> EstimatorParams:
         """The estimator section, with ``t_thr`` and ``max_age`` from the callback clock if set.
@@ -803,7 +813,7 @@ def _sections(cfg: SimConfig) -> dict[str, Any]:
 def config_keys(cfg: SimConfig | None = None) -> list[str]:
     """All valid ``section.key`` names (plus ``name``), sorted."""
     cfg = SimConfig() if cfg is None else cfg
-    keys = ["name"]
+    keys = ["name", VEHICLE_PRESET_KEY]
     for sec_name, sec in _sections(cfg).items():
         keys.extend(f"{sec_name}.{f.name}" for f in dataclasses.fields(sec) if f.init)
     return sorted(keys)
@@ -853,26 +863,79 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
     return value
 
 
+#: The key that selects a named vehicle set (:data:`dynamics.params.VEHICLE_NAMES`).
+VEHICLE_PRESET_KEY: Final = "vehicle.preset"
+#: The shield's keys that hold bounds derived for a vehicle.
+_VEHICLE_BOUNDS: Final = ("stop_lengths", "rest_length", "escape_rest", "escape_gain")
+
+
+def _vehicle_preset(
+    cfg: SimConfig, name: Any, overrides: Mapping[str, Any]
+) -> tuple[CrazyflieParams, dict[str, Any]]:
+    """The vehicle set ``name`` and the shield bounds that go with it: when the config's
+    shield carries the bounds shipped for its current vehicle and the overrides set none of
+    them, those shipped for the new one (:data:`ephemeral.presets.VEHICLE_SHIELDS`)."""
+    if not isinstance(name, str):
+        raise ConfigError(f"{VEHICLE_PRESET_KEY} expects a name, got {name!r}")
+    try:
+        vehicle = CrazyflieParams.preset(name)
+    except ValueError as exc:
+        raise ConfigError(f"{VEHICLE_PRESET_KEY}: {exc}") from None
+    current, new = shipped_shield(cfg.vehicle), shipped_shield(vehicle)
+    sec = cfg.shield
+    if current is None or new is None or any(f"shield.{k}" in overrides for k in _VEHICLE_BOUNDS):
+        return vehicle, {}
+    names = ("caps", "memory", "reset_on_stop", "brake_on_stop", "infer", "give_way",
+             "escape_wait", *_VEHICLE_BOUNDS)  # fmt: skip
+    if any(getattr(sec, n) != getattr(current, n) for n in names):
+        return vehicle, {}
+    return vehicle, {k: getattr(new, k) for k in _VEHICLE_BOUNDS}
+
+
 def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     """Return a new config with ``{"section.key": value}`` overrides applied.
+
+    ``vehicle.preset = NAME`` puts the vehicle section on the named set
+    (:meth:`dynamics.params.CrazyflieParams.preset`) before the other ``vehicle.*`` keys
+    apply; if the shield carries the bounds shipped for the config's vehicle, it gets those
+    shipped for the new one (:data:`ephemeral.presets.VEHICLE_SHIELDS`), unless the overrides
+    set them. On a vehicle other than the default (:data:`dynamics.params.CF21`) a shield
+    whose bounds are shorter than those derived for the config's drone is refused
+    (:func:`analysis.engine.shield_bounds.check_shield_bounds`).
 
     Raises
     ------
     ConfigError
-        For an unknown key (the message lists the valid keys) or a value the field rejects.
+        For an unknown key (the message lists the valid keys), a value the field rejects, an
+        unknown vehicle set, or a shield whose bounds do not hold for the drone.
+
+    Examples
+    --------
+    >>> cfg = apply_overrides(SimConfig(), {"vehicle.preset": "p250"})
+    >>> cfg.vehicle.mass, cfg.shield.escape_rest
+    (0.0318, 0.029)
     """
     valid = config_keys(cfg)
     per_section: dict[str, dict[str, Any]] = {}
     new_name = cfg.name
+    vehicle_base: CrazyflieParams | None = None
     for key, value in overrides.items():
         if key not in valid:
             raise ConfigError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
         if key == "name":
             new_name = str(value)
             continue
+        if key == VEHICLE_PRESET_KEY:
+            vehicle_base, bounds = _vehicle_preset(cfg, value, overrides)
+            for fname, bound in bounds.items():
+                per_section.setdefault("shield", {})[fname] = bound
+            continue
         sec_name, fname = key.split(".", 1)
         per_section.setdefault(sec_name, {})[fname] = value
     sections = _sections(cfg)
+    if vehicle_base is not None:
+        sections["vehicle"] = vehicle_base
+        per_section.setdefault("vehicle", {})
     replaced: dict[str, Any] = {}
     for sec_name, changes in per_section.items():
         sec = sections[sec_name]

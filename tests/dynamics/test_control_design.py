@@ -186,14 +186,15 @@ def test_stop_path_per_step_bounds_a_linear_flight_by_superposition() -> None:
 
 
 def _graded_nonlinear_stop(
-    dirs: np.ndarray, schedule: np.ndarray, seconds: float, reset: bool = False
-) -> np.ndarray:
+    dirs: np.ndarray, schedule: np.ndarray, seconds: float, reset: bool = False,
+    params: CrazyflieParams = P,
+) -> np.ndarray:  # fmt: skip
     """Path (m) of drones from hover flying, along ``dirs`` (D, 3), the set-point lengths of
     ``schedule`` (T, D) (m, signed, one per tick), then zero set-points for ``seconds``; the
     path counts from the start of tick T - 1 (the last non-zero one). ``reset``: every stopped
-    tick starts with the horizontal velocity integrators zeroed."""
+    tick starts with the horizontal velocity integrators zeroed. ``params``: the vehicle."""
     dt, tick_steps = 1.0 / 500.0, 29
-    q = hover_state(np.zeros_like(dirs), P)
+    q = hover_state(np.zeros_like(dirs), params)
     llc = init_llc_state(q)
     path = np.zeros(len(dirs))
     n_set = schedule.shape[0]
@@ -204,7 +205,7 @@ def _graded_nonlinear_stop(
             vel_int[..., :2] = 0.0
             llc = dataclasses.replace(llc, vel_int=vel_int)
         q_next, llc, rec = rollout(q, llc, q.pos + step[:, None] * dirs, None, tick_steps, dt,
-                                   P, LP)  # fmt: skip
+                                   params, LP)  # fmt: skip
         if k >= n_set - 1:
             pos = np.concatenate([q.pos[None], rec.pos_W])
             path += np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
@@ -353,3 +354,41 @@ def test_rest_and_escape_bounds_bound_the_nonlinear_stop(wait: int) -> None:
         path = _graded_nonlinear_stop(dirs, moved, 60.0, reset=True)
         print("escape", wait, s, round(float(path.max()), 4), round(gain * s + rest, 4))
         assert 0.3 * (gain * s + rest) <= path.max() <= gain * s + rest
+
+
+@pytest.mark.parametrize("name", ["p250", "l250"])
+def test_fitted_sets_shipped_shield_bounds_the_nonlinear_stop(name: str) -> None:
+    """The closed-loop shield's bounds shipped for a fitted vehicle set
+    (:data:`ephemeral.presets.VEHICLE_SHIELDS`) hold on that set's nonlinear model, 26
+    directions, with the reset: 100 ticks at the top cap, then the memory at class c's cap
+    (along and against), then the stop, within L_c; 40 still ticks then a move of 0.05 m,
+    within ``g s + R``; and the default's escape bound R = 0.028 m does not hold for the set's
+    linear bound (so the default's shield is not reused)."""
+    from dynamics.params import VEHICLE_PRESETS
+    from ephemeral.presets import CLOSED_LOOP_SHIELD, VEHICLE_SHIELDS
+
+    p, shield = VEHICLE_PRESETS[name], VEHICLE_SHIELDS[name]
+    assert shield.caps is not None and shield.stop_lengths is not None
+    assert shield.escape_rest is not None and shield.escape_gain is not None
+    caps, ell = np.asarray(shield.caps), np.asarray(shield.stop_lengths)
+    dirs = directions26()
+    n, m = len(caps), len(dirs)
+    for sign in (1.0, -1.0):
+        schedule = np.concatenate([
+            np.full((100, n * m), caps[-1]),
+            sign * np.repeat(caps, m)[None].repeat(shield.memory, axis=0),
+        ])  # fmt: skip
+        path = _graded_nonlinear_stop(np.tile(dirs, (n, 1)), schedule, 60.0, True, p)
+        worst = path.reshape(n, m).max(axis=1)
+        print(name, sign, np.round(worst, 4), ell)
+        assert np.all(worst <= ell) and np.all(worst >= 0.3 * ell)
+    wait = shield.escape_wait or 0
+    moved = np.concatenate([np.full((100, m), caps[-1]), np.zeros((wait, m)),
+                            np.full((1, m), 0.05)])  # fmt: skip
+    path = _graded_nonlinear_stop(dirs, moved, 60.0, True, p)
+    bound = shield.escape_gain * 0.05 + shield.escape_rest
+    print(name, "escape", round(float(path.max()), 4), bound)
+    assert 0.3 * bound <= path.max() <= bound
+    rest, _ = escape_bounds(caps[-1], wait, p, LP, reset_on_stop=True)
+    assert CLOSED_LOOP_SHIELD.escape_rest is not None
+    assert rest > CLOSED_LOOP_SHIELD.escape_rest
