@@ -3,12 +3,13 @@
 The shield's stop lengths (assumption A2g of ``papers/formal_notes.md`` Section 5) are paths
 of one vehicle under one LLC at one tick. :data:`ephemeral.presets.CLOSED_LOOP_SHIELD` holds
 those of the default vehicle (``"cf21"``), the default LLC and the 17 Hz tick (29 steps of
-2 ms); :data:`ephemeral.presets.VEHICLE_SHIELDS` those of the other named vehicle sets. A
-config whose vehicle, LLC or timing differs from that reference has its shield checked here
-(:func:`check_shield_bounds`, called by :class:`analysis.engine.config.SimConfig`): every
-bound must be at least the one derived for the config's own drone (:func:`derive_bounds`),
-or the config is refused with the derived figures in the message. On the reference the
-bounds are the user's to choose (the shield studies fly deliberately short ones).
+2 ms); :data:`ephemeral.presets.VEHICLE_SHIELDS` those of the other named vehicle sets.
+:class:`analysis.engine.config.SimConfig` checks the shield of a config whose vehicle is not
+the default (:func:`check_shield_bounds`): every bound must be at least the one derived for
+the config's own drone, LLC and timing (:func:`derive_bounds`), or the config is refused with
+the derived figures in the message. On the default vehicle the bounds are the user's to
+choose (the shield studies fly deliberately short ones, and other ticks), as before; the
+function itself also checks a default vehicle under another LLC or timing when called.
 
 Derivation (the same as the shipped numbers'): the graded rule's ``L_0, L_1 .. L_n`` are
 :func:`dynamics.control_design.graded_stop_lengths` of ``(0, *caps)``, the escape's R and g
