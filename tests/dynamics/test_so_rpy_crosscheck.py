@@ -261,10 +261,13 @@ def _crazyflow(cmds: np.ndarray, name: str, integrator: str) -> np.ndarray:
 @needs_crazyflow
 @pytest.mark.parametrize("name", ["p250", "l250"])
 @pytest.mark.parametrize("kind", ["steps", "ramps", "flock"])
-def test_model_follows_crazyflow(name: str, kind: str) -> None:
+def test_model_follows_crazyflow(
+    name: str, kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """crazyflow's so_rpy (RK4, 500 Hz) and this model, same commands, same start: within the
     same tolerance as the reference; and crazyflow agrees with the reference's RK4 run on the
     coefficients of crazyflow's file (their full digits) within a hundredth of it."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its log file into the working directory
     cmds = _sequences(name)[kind]
     theirs = _crazyflow(cmds, name, "rk4")
     table = tomllib.loads(_so_rpy_params_file().read_text())[f"cf2x_{name.upper()}"]
