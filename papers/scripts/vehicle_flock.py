@@ -7,7 +7,9 @@ the share of samples at or above dist_thr, radius_ok and the contact count; then
 set the paired difference to ``cf21`` (mean and 95 % Student-t interval over the seeds) and
 the worst seed.
 
-Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/vehicle_flock.py N`` (e.g. ``15``).
+Run: ``NUMBA_NUM_THREADS=1 python papers/scripts/vehicle_flock.py N [SPACING]`` (e.g. ``15``;
+SPACING, m, sets ``flock.spacing``, the spawn grid, e.g. ``0.4`` for a start the shield acts
+on).
 """
 
 from __future__ import annotations
@@ -28,7 +30,10 @@ WINDOW = 20.0  # s
 
 def main() -> None:
     n = int(sys.argv[1])
-    over = {"flock.n_drones": n, "timing.duration": 60.0, "metrics.settle_window": WINDOW}
+    over: dict[str, object] = {"flock.n_drones": n, "timing.duration": 60.0,
+                               "metrics.settle_window": WINDOW}  # fmt: skip
+    if len(sys.argv) > 2:
+        over["flock.spacing"] = float(sys.argv[2])
     base = apply_overrides(load_scenario("aerial-a"), over)
     figures: dict[str, dict[str, np.ndarray]] = {}
     for name in VEHICLE_NAMES:
