@@ -362,6 +362,7 @@ def test_rest_and_escape_bounds_bound_the_nonlinear_stop(wait: int) -> None:
         assert 0.3 * (gain * s + rest) <= path.max() <= gain * s + rest
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["p250", "l250"])
 def test_fitted_sets_shipped_shield_bounds_the_nonlinear_stop(name: str) -> None:
     """The closed-loop shield's bounds shipped for a fitted vehicle set
