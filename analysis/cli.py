@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis.engine.io import dumps_json
+from ephemeral.predictors import REGISTRY
 
 __all__ = ["build_parser", "main"]
 
@@ -71,6 +72,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = dict(parse_override(s) for s in args.set)
     if args.drones is not None:
         overrides["flock.n_drones"] = args.drones
+    if args.predictor is not None:
+        overrides["search.predictor"] = args.predictor
     if args.duration is not None:
         if not args.duration > 0:
             raise CliError(f"--duration must be > 0 s, got {args.duration}")
@@ -348,6 +351,9 @@ def _add_simulate_parser(sub: Any) -> None:
     p = sub.add_parser("simulate", help=_HELP["simulate"])
     p.add_argument("--scenario", required=True, help="shipped scenario name or a TOML file")
     p.add_argument("--drones", type=int, default=None, help="number of drones (flock.n_drones)")
+    p.add_argument("--predictor", choices=tuple(REGISTRY), default=None, metavar="NAME",
+                   help="search.predictor, a name of ephemeral.predictors.REGISTRY: "
+                        + ", ".join(REGISTRY))
     p.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
     p.add_argument("--runs", type=int, default=1, help="Monte Carlo runs, seeds seed.. (default 1)")
     p.add_argument("--duration", type=float, default=None, help="seconds after switch-on")

@@ -1,20 +1,13 @@
-"""Baseline predictors of range changes, compared with the seed's M/P estimator.
+"""Open-loop baselines of range changes, compared with the seed's M/P estimator.
 
 Every predictor answers the same question as :func:`ephemeral.estimator.predict`: for
 candidate displacements ``U`` (C, 3) of each agent (odometry frame, metres), what change of
 each of the K ranges (metres) follows? The answer has shape (B, C, K) and is NaN where the
 predictor does not know yet.
 
-Two families are provided.
-
-Recursive least squares (:class:`RLSPredictor`)
-    The natural generalisation of the seed's M/P idea (Sec. 2.1, Eqs. 4-11): every window of
-    own motion (displacement ``u``, longer than ``s_thr``) with its range change ``dd`` is a
-    regression sample ``dd = u @ W`` for a per-agent 3 x K gradient matrix ``W`` (metres of
-    range per metre moved). Instead of keeping exactly three rows, all recent windows are
-    used, weighted by an exponential forgetting factor (default 0.8 per window, so an
-    effective memory of (1 + 0.8) / (1 - 0.8) = 9 windows for the noise and about 5 windows
-    for the bias).
+Recursive least squares (:class:`RLSPredictor`, :mod:`ephemeral.predictors.rls`, re-exported
+here) keeps every recent window of the M/P idea; the predictors a user may fly, RLS and the
+constant-velocity filters, are in :mod:`ephemeral.predictors`.
 
 Range-only relative localisation (:class:`RangeEKF`, :class:`FilterpyRangeBank`)
     One filter per (agent, channel) whose state is the relative position of the neighbour,
@@ -31,7 +24,6 @@ consistency experiments, and it is kept out of any simulation hot path; the vect
 over all filters and is tested to agree with filterpy.
 """
 
-from analysis.baselines.common import candidates_per_agent
 from analysis.baselines.range_filters import (
     FilterpyRangeBank,
     RangeEKF,
@@ -41,7 +33,8 @@ from analysis.baselines.range_filters import (
     range_only_predict,
     trilaterate,
 )
-from analysis.baselines.rls import (
+from ephemeral.predictors.common import candidates_per_agent
+from ephemeral.predictors.rls import (
     RLSParams,
     RLSPredictor,
     RLSState,

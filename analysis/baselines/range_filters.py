@@ -12,8 +12,9 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import ArrayLike
 
-from analysis.baselines.common import FloatArray, candidates_per_agent
 from ephemeral.errors import as_float_array, check_shape
+from ephemeral.predictors.base import FloatArray
+from ephemeral.predictors.common import candidates_per_agent
 
 # --------------------------------------------------------------------------------------
 # Range-only relative localisation

@@ -31,7 +31,7 @@ from ephemeral.agent import AgentPolicy, ShieldParams
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
 from ephemeral.estimator import EstimatorParams
-from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
+from ephemeral.predictors import REGISTRY, PredictorParams
 
 __all__ = [
     "NO_SHIELD",
@@ -41,7 +41,6 @@ __all__ = [
     "FlockSection",
     "MetricsSection",
     "OdometrySection",
-    "PredictorSection",
     "SearchSection",
     "ShieldSection",
     "SimConfig",
@@ -273,16 +272,13 @@ class SearchSection:
         Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
         the cost. The seed reports it did not help; off by default.
     predictor : str
-        ``"estimator"`` (the seed's M/P estimator), ``"oracle"`` (exact range changes from the
-        true geometry: the controller's best case, isolating it from estimator error), or a
-        predictor of :data:`analysis.engine.predictors.PREDICTORS`: ``"rls"`` (recursive least
-        squares over all recent windows), ``"ekf"`` / ``"ukf"`` (constant-velocity range-only
-        filters per neighbour, started from the M/P basis), ``"ekf-shared"`` (the same, told the
-        neighbours' own displacements: needs communication) or ``"ekf-static"`` (the earlier
-        static-point EKF), or an M/P variant of
-        :data:`ephemeral.estimator.variants.PREDICTOR_NAMES` (``"wls-transported"``,
-        ``"field"``, ...). Agents explore with the M/P exploration moves until a predictor is
-        ready.
+        A name of :data:`ephemeral.predictors.REGISTRY` (``REGISTRY.describe()`` lists them
+        with their parameters, which the ``[predictor]`` section sets): ``"estimator"`` (the
+        agents' own M/P basis), ``"oracle"`` (exact range changes from the true geometry: the
+        controller's best case), the baselines (``"rls"``, ``"ekf"``, ``"ukf"``,
+        ``"ekf-shared"``, which needs communication, ``"ekf-static"``) and the M/P variants
+        (``"wls-transported"``, ``"field"``, ...). The others replace the agent's basis where
+        they are ready; agents explore with the M/P exploration moves until then.
     """
 
     eps_q: float = 0.07
@@ -329,68 +325,12 @@ class SearchSection:
             raise ConfigError(
                 f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
             )
-        known = (
-            "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
-            *VARIANT_NAMES,
-        )
-        if self.predictor not in known:
+        if self.predictor not in REGISTRY:
             raise ConfigError(
-                f"search.predictor must be one of {', '.join(known)}, got {self.predictor!r}"
+                f"search.predictor must be one of {', '.join(REGISTRY)}, got {self.predictor!r}"
             )
         if not self.slice_time > 0:
             raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")
-
-
-@dataclass(frozen=True)
-class PredictorSection:
-    """Parameters of the external predictors named by ``search.predictor``.
-
-    Attributes
-    ----------
-    q_acc : float
-        ``"ekf"`` / ``"ukf"``: spectral density of a neighbour's white acceleration,
-        m^2/s^3, >= 0.
-    shared_sigma_du : float
-        ``"ekf-shared"``: std of each shared displacement's error per tick and axis, m, >= 0.
-    rls_forgetting : float
-        ``"rls"``: forgetting factor per window, in (0, 1].
-    static_q_rate : float
-        ``"ekf-static"``: random-walk density of a "static" neighbour, m^2/s, >= 0.
-    filter_ready_std : float
-        ``"ekf"`` / ``"ukf"`` / ``"ekf-shared"``: a channel is used once its position std
-        (largest axis) is below this, m, > 0; elsewhere the agent's own M/P basis decides.
-    vel_tau : float
-        ``"ekf"`` / ``"ukf"``: correlation time of a neighbour's velocity, s, > 0 (an
-        Ornstein-Uhlenbeck velocity); ``inf`` is the constant-velocity (Wiener) model.
-    static_target : bool
-        ``"ekf"`` / ``"ukf"``: the target channel is filtered as the fixed point it is (no
-        velocity state); False models it as a moving neighbour.
-    """
-
-    q_acc: float = 0.5
-    shared_sigma_du: float = 0.005
-    rls_forgetting: float = 0.8
-    static_q_rate: float = 0.02
-    filter_ready_std: float = 1.0
-    vel_tau: float = float("inf")
-    static_target: bool = True
-
-    def __post_init__(self) -> None:
-        if not self.vel_tau > 0:
-            raise ConfigError(f"predictor.vel_tau must be > 0 s (inf: constant velocity), "
-                              f"got {self.vel_tau}")
-        if not self.filter_ready_std > 0:
-            raise ConfigError(
-                f"predictor.filter_ready_std must be > 0 m, got {self.filter_ready_std}"
-            )
-        for name in ("q_acc", "shared_sigma_du", "static_q_rate"):
-            value = getattr(self, name)
-            if not (value >= 0 and value < float("inf")):
-                raise ConfigError(f"predictor.{name} must be finite and >= 0, got {value}")
-        if not 0 < self.rls_forgetting <= 1:
-            raise ConfigError(
-                f"predictor.rls_forgetting must be in (0, 1], got {self.rls_forgetting}"
-            )
 
 
 @dataclass(frozen=True)
@@ -712,7 +652,7 @@ class SimConfig:
     estimator: EstimatorParams = field(default_factory=_closed_loop_estimator)
     cost: CostWeights = field(default_factory=_closed_loop_cost)
     search: SearchSection = field(default_factory=SearchSection)
-    predictor: PredictorSection = field(default_factory=PredictorSection)
+    predictor: PredictorParams = field(default_factory=PredictorParams)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
     odometry: OdometrySection = field(default_factory=OdometrySection)
     imu: ImuParams = field(default_factory=ImuParams)

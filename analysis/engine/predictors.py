@@ -1,138 +1,63 @@
-"""Batched baseline predictors for the closed loop: RLS and range-only EKFs, and the registry.
+"""The closed loop's predictor (``search.predictor``), and the predictor only the experiments use.
 
 The simulation (:func:`analysis.engine.loop.simulate`) asks a predictor once per SPC tick for all
-B agents of all runs: it feeds the readings with :meth:`Predictor.observe` and, for agents that
-are :attr:`Predictor.ready`, takes the predicted range changes of every candidate from
-:meth:`Predictor.predict` instead of the seed's M/P basis (Sec. 2.1, Eqs. 4-11). Channels are
-the simulation's: the first K-1 are neighbours, the last is the target.
+B agents of all runs: it feeds the readings with ``Predictor.observe`` and, for agents that
+are ready, takes the predicted range changes of every candidate from ``Predictor.predict``
+instead of the seed's M/P basis (Sec. 2.1, Eqs. 4-11). Channels are the simulation's: the
+first K-1 are neighbours, the last is the target. :func:`closed_loop_predictor` builds the one
+the config names from :data:`ephemeral.predictors.REGISTRY`.
 
-``"rls"``
-    :class:`analysis.baselines.RLSPredictor` (exponentially forgetting least squares over all
-    recent windows) behind the interface; an agent is ready when every channel is.
-``"ekf"``
+This module registers one more entry there when :mod:`analysis` is imported:
+
+``"ekf-static"``
     One range-only EKF per (agent, channel) on the relative position ``x = p_channel - p_self``
     in the agent's odometry frame (static-point model plus a random walk; the target is a
-    static point too). The maths is that of :func:`analysis.baselines.ekf_predict` and
-    :func:`analysis.baselines.ekf_update`, batched over all B x K filters (the filterpy bank
-    loops in Python and is far too slow here). A filter has no prior: each agent keeps a
-    rolling buffer of ``n_buffer`` own odometry positions (one every ``s_thr / 2`` of motion)
-    with the ranges read there, and a channel is started by linear trilateration
-    (:func:`analysis.baselines.trilaterate`) once the buffered positions span 3-D space and
-    the trilaterated point agrees with the current reading. A channel whose innovation is
-    grossly inconsistent (NIS above ``nis_reset``) is dropped and started again from the
-    buffer.
+    static point too), the earlier baseline of the closed-loop comparison. The maths is that
+    of :func:`analysis.baselines.ekf_predict` and :func:`analysis.baselines.ekf_update`,
+    batched over all B x K filters (the filterpy bank loops in Python and is far too slow
+    here). A filter has no prior: each agent keeps a rolling buffer of ``n_buffer`` own
+    odometry positions (one every ``s_thr / 2`` of motion) with the ranges read there, and a
+    channel is started by linear trilateration (:func:`analysis.baselines.trilaterate`) once
+    the buffered positions span 3-D space and the trilaterated point agrees with the current
+    reading. A channel whose innovation is grossly inconsistent (NIS above ``nis_reset``) is
+    dropped and started again from the buffer.
 
 All state holders are thin: the arithmetic is in the module's pure functions.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import warnings
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from analysis.baselines import (
-    RangeFilterParams,
-    RLSParams,
-    RLSPredictor,
-    ekf_predict,
-    ekf_update,
-    trilaterate,
-)
-from analysis.baselines.common import range_change
-from analysis.engine.config import SimConfig
-from ephemeral.errors import as_float_array, check_finite, check_shape
-from ephemeral.estimator.variants import PREDICTOR_NAMES as _VARIANT_NAMES
-from ephemeral.predictors import OraclePredictor, Predictor
+from analysis.baselines import RangeFilterParams, ekf_predict, ekf_update, trilaterate
+from ephemeral._deprecated import moved
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors import REGISTRY, Predictor, PredictorParams, PredictorSpec
+from ephemeral.predictors.common import check_reading, range_change
+
+if TYPE_CHECKING:
+    from analysis.engine.config import SimConfig
 
 __all__ = [
-    "PREDICTORS",
-    "PREDICTOR_NAMES",
+    "SIGMA_FLOOR",
     "EKFBankParams",
     "EKFPredictor",
-    "ExternalPredictor",
-    "Predictor",
-    "RLSBatchPredictor",
     "buffer_push",
     "closed_loop_predictor",
     "ekf_bank_step",
-    "make_predictor",
-    "range_change",
     "start_channels",
 ]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-PREDICTOR_NAMES = ("rls", "ekf")
-_SIGMA_FLOOR = 0.01  # m: the EKF needs a positive range variance even for noiseless ranges
-
-
-def _check_inputs(
-    n_agents: int, n_channels: int, t: float, ranges: ArrayLike, du: ArrayLike
-) -> tuple[float, FloatArray, FloatArray]:
-    r = as_float_array("ranges", ranges)
-    d = as_float_array("du", du)
-    check_shape("ranges", r, (n_agents, n_channels))
-    check_shape("du", d, (n_agents, 3))
-    check_finite("du", d)
-    t_f = float(t)
-    if not np.isfinite(t_f):
-        raise ValueError(f"t must be a finite time in s, got {t}")
-    return t_f, r, d
-
-
-# --------------------------------------------------------------------------------------
-# RLS
-# --------------------------------------------------------------------------------------
-
-
-class RLSBatchPredictor:
-    """:class:`analysis.baselines.RLSPredictor` with the simulation's interface.
-
-    Parameters
-    ----------
-    n_agents, n_channels : int
-        B and K.
-    params : RLSParams
-        Window threshold ``s_thr`` (m), timeout ``t_thr`` (s), forgetting factor, readiness.
-
-    Examples
-    --------
-    >>> p = RLSBatchPredictor(2, 3, RLSParams())
-    >>> p.observe(0.0, np.full((2, 3), 2.0), np.zeros((2, 3)))
-    >>> p.ready.tolist(), p.predict(np.zeros((4, 3))).shape
-    ([False, False], (2, 4, 3))
-    """
-
-    def __init__(self, n_agents: int, n_channels: int, params: RLSParams) -> None:
-        self._inner = RLSPredictor(n_agents, n_channels, params)
-
-    @property
-    def n_agents(self) -> int:
-        """Batch size B."""
-        return int(self._inner.state.n_agents)
-
-    @property
-    def n_channels(self) -> int:
-        """Number of range channels K."""
-        return int(self._inner.state.n_channels)
-
-    def observe(self, t: float, ranges: ArrayLike, du: ArrayLike) -> None:
-        """Feed one reading (see :func:`analysis.baselines.rls_observe`)."""
-        state = self._inner.state
-        t_f, r, d = _check_inputs(state.n_agents, state.n_channels, t, ranges, du)
-        self._inner.observe(t_f, r, d)
-
-    @property
-    def ready(self) -> BoolArray:
-        """(B,) bool: every channel's information matrix is full rank (enough windows)."""
-        return np.asarray(np.all(self._inner.ready, axis=1))
-
-    def predict(self, candidates: ArrayLike) -> FloatArray:
-        """(B, C, K) range changes ``q @ W``, m; NaN for channels that are not ready."""
-        return self._inner.predict(candidates)
+#: Range noise std the closed loop's predictors assume at the least, m: the filters need a
+#: positive range variance even for noiseless ranges.
+SIGMA_FLOOR = 0.01
 
 
 # --------------------------------------------------------------------------------------
@@ -381,12 +306,12 @@ class EKFPredictor:
             Non-finite ``du`` or ``t``, or ``t`` before the previous call. State unchanged.
         """
         B, K = self.active.shape
-        t_f, r, d = _check_inputs(B, K, t, ranges, du)
+        t_f, r, d = check_reading(B, K, t, ranges, du)
         if t_f < self.t_last:
             raise ValueError(f"t must not decrease: got {t_f} s after {self.t_last} s")
         p = self.params
         dt = 0.0 if np.isnan(self.t_last) else t_f - self.t_last
-        sigma = max(p.filter.sigma_range, _SIGMA_FLOOR)
+        sigma = max(p.filter.sigma_range, SIGMA_FLOOR)
         x, P, active = ekf_bank_step(
             self.x, self.P, self.active, d, r, p.filter.process_noise(dt), sigma**2, p.nis_reset
         )
@@ -414,151 +339,39 @@ class EKFPredictor:
         return range_change(self.x, candidates)
 
 
-def make_predictor(
-    name: str,
-    n_agents: int,
-    n_channels: int,
-    *,
-    s_thr: float,
-    sigma_range: float,
-    t_thr: float = 1.5,
-    q_rate: float = 0.02,
-    forgetting: float = 0.8,
-) -> Predictor:
-    """Build a batched baseline predictor for the closed loop.
-
-    Parameters
-    ----------
-    name : {"rls", "ekf"}
-        Recursive least squares with forgetting (ready at a quarter of a window of information
-        along every direction: with forgetting 0.8 per window the default half window makes
-        readiness flicker on and off), or the range-only EKF bank.
-    n_agents, n_channels : int
-        B (all agents of all runs) and K (neighbours, then the target).
-    s_thr : float
-        Movement threshold, m: the RLS window length and the EKF's sample spacing (half of it).
-    sigma_range : float
-        Range noise std assumed by the EKF, m (floored at 0.01 m); unused by RLS.
-    t_thr : float
-        RLS window timeout, s (the closed loop passes its ``estimator.t_thr``).
-    q_rate : float
-        EKF random-walk spectral density of each relative position, m^2/s. It stands for the
-        neighbours' own motion, which the static-point model ignores: 0.02 m^2/s is a walk of
-        0.14 m in one second.
-    forgetting : float
-        RLS forgetting factor per window, in (0, 1].
-
-    Returns
-    -------
-    Predictor
-
-    Raises
-    ------
-    ValueError
-        Unknown ``name`` or invalid parameter values.
-
-    Examples
-    --------
-    >>> p = make_predictor("ekf", 4, 3, s_thr=0.35, sigma_range=0.1)
-    >>> p.ready.shape
-    (4,)
-    """
-    if name == "rls":
-        rls = RLSParams(s_thr=s_thr, t_thr=t_thr, min_windows=0.25, forgetting=forgetting)
-        return RLSBatchPredictor(n_agents, n_channels, rls)
-    if name == "ekf":
-        if not (np.isfinite(sigma_range) and sigma_range >= 0):
-            raise ValueError(f"sigma_range must be a finite std >= 0 m, got {sigma_range}")
-        if not (np.isfinite(s_thr) and s_thr > 0):
-            raise ValueError(f"s_thr must be a finite positive length in m, got {s_thr}")
-        filt = RangeFilterParams(sigma_range=max(sigma_range, _SIGMA_FLOOR), q_rate=q_rate)
-        params = EKFBankParams(filter=filt, sample_spacing=s_thr / 2.0)
-        return EKFPredictor(n_agents, n_channels, params)
-    raise ValueError(f"predictor name must be one of {PREDICTOR_NAMES}, got {name!r}")
+def _ekf_static(
+    n_agents: int, n_channels: int, *, estimator: EstimatorParams, sigma_range: float,
+    params: PredictorParams,
+) -> EKFPredictor:  # fmt: skip
+    """The static-point EKF bank: samples every ``s_thr / 2`` of motion, the range noise
+    floored at :data:`SIGMA_FLOOR`, random-walk density ``static_q_rate`` (it stands for the
+    neighbours' own motion, which the static-point model ignores: 0.02 m^2/s is a walk of
+    0.14 m in one second)."""
+    if not (np.isfinite(sigma_range) and sigma_range >= 0):
+        raise ValueError(f"sigma_range must be a finite std >= 0 m, got {sigma_range}")
+    filt = RangeFilterParams(
+        sigma_range=max(sigma_range, SIGMA_FLOOR), q_rate=params.static_q_rate
+    )
+    bank = EKFBankParams(filter=filt, sample_spacing=estimator.s_thr / 2.0)
+    return EKFPredictor(n_agents, n_channels, bank)
 
 
-#: What the loop accepts as a replacement of the M/P prediction (the ephemeral protocol).
-ExternalPredictor = Predictor
-
-PredictorFactory = Callable[[SimConfig, int, int], Predictor | None]
-
-
-def _baseline(name: str) -> PredictorFactory:
-    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
-        return make_predictor(
-            name,
-            n_agents,
-            n_channels,
-            s_thr=cfg.estimator.s_thr,
-            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
-            t_thr=cfg.estimator_params().t_thr,
-            q_rate=cfg.predictor.static_q_rate,
-            forgetting=cfg.predictor.rls_forgetting,
-        )
-
-    return build
-
-
-def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
-    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
-        from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
-
-        params = CVFilterParams(
-            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
-            q_acc=cfg.predictor.q_acc,
-            sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
-            ready_std=cfg.predictor.filter_ready_std,
-            vel_tau=cfg.predictor.vel_tau,
-        )
-        fixed = 1 if cfg.predictor.static_target and not shared else 0  # the target: last
-        return RelativeCVPredictor(
-            n_agents, n_channels, cfg.estimator_params(), params, kind=kind, shared=shared,
-            static_channels=fixed,
-        )
-
-    return build
-
-
-#: ``search.predictor`` name -> factory ``(config, B, K) -> Predictor or None``. ``"estimator"``
-#: is the agents' own M/P basis (no external predictor); the others replace it where ready:
-#: ``"oracle"`` exact geometry; ``"rls"`` least squares over all recent windows; ``"ekf"`` and
-#: ``"ukf"`` constant-velocity range-only filters per neighbour, started from the M/P basis
-#: (:mod:`analysis.baselines.relative_cv`); ``"ekf-shared"`` the same filter told each
-#: neighbour's own displacement (a communication channel the seed's method does not need);
-#: ``"ekf-static"`` the earlier static-point EKF started by trilateration; and every name of
-#: :data:`ephemeral.estimator.variants.PREDICTOR_NAMES` (the M/P family).
-def _mp_variant(name: str) -> PredictorFactory:
-    def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
-        from ephemeral.estimator.variants import make_predictor as make_variant
-
-        return make_variant(
-            name, n_agents, n_channels, cfg.estimator_params(), max(cfg.range.sigma, _SIGMA_FLOOR)
-        )
-
-    return build
-
-
-PREDICTORS: dict[str, PredictorFactory] = {
-    "estimator": lambda cfg, b, k: None,
-    "oracle": lambda cfg, b, k: OraclePredictor(b, k),
-    "rls": _baseline("rls"),
-    "ekf-static": _baseline("ekf"),
-    "ekf": _relative_cv("ekf", shared=False),
-    "ukf": _relative_cv("ukf", shared=False),
-    "ekf-shared": _relative_cv("ekf", shared=True),
-    # the M/P family of ephemeral.estimator.variants (window regressions, unit-norm
-    # gradients, drift columns, the range-field regression), each behind the protocol
-    **{name: _mp_variant(name) for name in _VARIANT_NAMES},
-}
+REGISTRY.register(PredictorSpec(
+    "ekf-static", _ekf_static, "baseline",
+    "static-point range-only EKF per channel, started by trilateration",
+    reads=("static_q_rate",), tags=frozenset({"compared"}),
+))  # fmt: skip
 
 
 def closed_loop_predictor(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor | None:
-    """The external predictor named by ``cfg.search.predictor`` (None for ``"estimator"``).
+    """The external predictor named by ``cfg.search.predictor``: None for the agent's own
+    basis (``"estimator"``), else the registry's entry with the config's estimator, its range
+    noise (floored at :data:`SIGMA_FLOOR`) and its ``[predictor]`` section.
 
     Raises
     ------
     ValueError
-        For a name that is not in :data:`PREDICTORS`.
+        For a name that is not in :data:`ephemeral.predictors.REGISTRY`.
 
     Examples
     --------
@@ -567,6 +380,77 @@ def closed_loop_predictor(cfg: SimConfig, n_agents: int, n_channels: int) -> Pre
     True
     """
     name = cfg.search.predictor
-    if name not in PREDICTORS:
-        raise ValueError(f"search.predictor must be one of {sorted(PREDICTORS)}, got {name!r}")
-    return PREDICTORS[name](cfg, n_agents, n_channels)
+    if name not in REGISTRY:
+        raise ValueError(f"search.predictor must be one of {', '.join(REGISTRY)}, got {name!r}")
+    if REGISTRY[name].own_basis:
+        return None
+    return REGISTRY.build(
+        name, n_agents, n_channels, estimator=cfg.estimator_params(),
+        sigma_range=max(cfg.range.sigma, SIGMA_FLOOR), params=cfg.predictor,
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------
+# The former names of this module, for one release
+# --------------------------------------------------------------------------------------
+
+_OLD_NAMES = {"rls": "rls", "ekf": "ekf-static"}  # the former make_predictor's names
+
+
+def _make_predictor_v1(
+    name: str, n_agents: int, n_channels: int, *, s_thr: float, sigma_range: float,
+    t_thr: float = 1.5, q_rate: float = 0.02, forgetting: float = 0.8,
+) -> Predictor:  # fmt: skip
+    """The former ``make_predictor``: ``"rls"`` or ``"ekf"`` (now ``"ekf-static"``)."""
+    if name not in _OLD_NAMES:
+        raise ValueError(f"predictor name must be one of {tuple(_OLD_NAMES)}, got {name!r}")
+    return REGISTRY.build(
+        _OLD_NAMES[name], n_agents, n_channels, estimator=EstimatorParams(s_thr=s_thr, t_thr=t_thr),
+        sigma_range=sigma_range,
+        params=PredictorParams(static_q_rate=q_rate, rls_forgetting=forgetting),
+    )  # fmt: skip
+
+
+def _factories_v1() -> dict[str, Any]:
+    """The former ``PREDICTORS``: name -> ``(config, B, K) -> Predictor or None``, a copy of
+    :data:`ephemeral.predictors.REGISTRY` (changing it changes nothing the loop builds)."""
+
+    def factory(name: str) -> Any:
+        def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor | None:
+            if REGISTRY[name].own_basis:
+                return None
+            return REGISTRY.build(
+                name, n_agents, n_channels, estimator=cfg.estimator_params(),
+                sigma_range=max(cfg.range.sigma, SIGMA_FLOOR), params=cfg.predictor,
+            )  # fmt: skip
+
+        return build
+
+    return {name: factory(name) for name in REGISTRY}
+
+
+_PREDICTOR_NAMES_V1 = tuple(_OLD_NAMES)
+_moved = moved(
+    __name__,
+    {
+        "ExternalPredictor": "ephemeral.predictors.base:Predictor",
+        "OraclePredictor": "ephemeral.predictors.oracle:OraclePredictor",
+        "RLSBatchPredictor": "ephemeral.predictors.rls:RLSBatchPredictor",
+        "make_predictor": f"{__name__}:_make_predictor_v1",
+        "PREDICTOR_NAMES": f"{__name__}:_PREDICTOR_NAMES_V1",
+    },
+)
+
+
+def __getattr__(name: str) -> Any:
+    """The former names, with a :class:`DeprecationWarning` (``PREDICTORS``: a copy of the
+    registry's closed-loop builds)."""
+    if name == "PREDICTORS":
+        warnings.warn(
+            f"{__name__}.PREDICTORS moved to ephemeral.predictors.REGISTRY; build with "
+            "closed_loop_predictor or REGISTRY.build (and REGISTRY.wrapped to wrap one)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return _factories_v1()
+    return _moved(name)

@@ -18,7 +18,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.engine.config import SimConfig
-from analysis.engine.predictors import ExternalPredictor
 from analysis.engine.streams import Streams
 from analysis.engine.world import (
     channel_ranges,
@@ -65,7 +64,7 @@ from ephemeral.agent import (
     forget_agent_channels,
 )
 from ephemeral.decision import assign_channels
-from ephemeral.predictors import Prediction
+from ephemeral.predictors import Prediction, Predictor
 
 __all__ = [
     "Command",
@@ -100,7 +99,7 @@ class LoopContext:
         The agents' decision rules.
     streams : Streams
         Random sources per role.
-    predictor : ExternalPredictor or None
+    predictor : Predictor or None
         A predictor that replaces the M/P basis where it is ready (None: M/P alone). It
         holds its own state (it is fed every tick by :func:`decide`).
     others : (N, N-1) int
@@ -117,7 +116,7 @@ class LoopContext:
     cfg: SimConfig
     policy: AgentPolicy
     streams: Streams
-    predictor: ExternalPredictor | None
+    predictor: Predictor | None
     others: NDArray[np.intp]
     n_runs: int
     n_drones: int

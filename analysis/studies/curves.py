@@ -48,6 +48,7 @@ from analysis.engine.sweep import SweepResult, run_sweep
 from analysis.report.openloop_figures import Row, write_csv
 from analysis.studies.consistency import run_consistency
 from analysis.studies.openloop import run_openloop_curves
+from ephemeral.predictors import REGISTRY
 
 __all__ = [
     "FULL",
@@ -73,7 +74,8 @@ __all__ = [
 ]
 
 SCENARIO = "aerial-a"
-PREDICTORS = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static")
+#: The closed-loop predictor curve's predictors: the registry's references and baselines.
+PREDICTORS = REGISTRY.names(family="reference") + REGISTRY.names(family="baseline")
 METRICS = (
     ("dist_ok_fraction", "share of samples with min distance >= dist_thr [-]"),
     ("radius_ok_fraction", "share of settled samples with radius <= radius_thr [-]"),

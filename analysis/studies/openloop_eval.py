@@ -52,7 +52,12 @@ from analysis.baselines import (
     range_only_predict,
     trilaterate,
 )
-from analysis.studies.openloop_sim import SceneParams, Trajectories, candidate_grid
+from analysis.studies.openloop_sim import (
+    OPENLOOP_BASELINES,
+    SceneParams,
+    Trajectories,
+    candidate_grid,
+)
 from ephemeral.bounds import (
     CVModel,
     change_gradient,
@@ -60,8 +65,7 @@ from ephemeral.bounds import (
     posterior_change_crlb,
 )
 from ephemeral.estimator import EstimatorParams, init_state, observe
-from ephemeral.estimator.variants import PREDICTOR_NAMES as VARIANT_NAMES
-from ephemeral.estimator.variants import make_predictor
+from ephemeral.predictors import REGISTRY, make_predictor
 
 __all__ = [
     "BOUNDS",
@@ -74,7 +78,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-ESTIMATORS = (*VARIANT_NAMES, "rls", "ekf")  # the M/P family, then the baselines
+#: The registry's M/P family, then the open-loop baselines
+#: (:data:`analysis.studies.openloop_sim.OPENLOOP_BASELINES`: the RLS of
+#: :class:`analysis.baselines.RLSPredictor` and the EKF started at the true position).
+ESTIMATORS = (*REGISTRY.names(family="mp"), *OPENLOOP_BASELINES)
 BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
 #: Candidate subsets: all 157, the 26 single steps of 0.07 m, the 26 full steps of 0.42 m.
 RINGS = ("all", "q0.07", "q0.42")
@@ -169,7 +176,8 @@ class _EKFInOpenLoop:
         if self.ekf is None:
             return np.full((self.B, len(U), self.K), np.nan)
         g = change_gradient(self.ekf.x, np.zeros(3), U)  # (B, K, C, 3)
-        return np.swapaxes(np.einsum("bkci,bkij,bkcj->bkc", g, self.ekf.P, g), 1, 2)
+        var: FloatArray = np.einsum("bkci,bkij,bkcj->bkc", g, self.ekf.P, g)
+        return np.swapaxes(var, 1, 2)
 
 
 def _prefix_geometry(traj: Trajectories) -> FloatArray:

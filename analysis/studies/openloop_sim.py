@@ -58,6 +58,7 @@ from ephemeral.estimator import (
 )
 
 __all__ = [
+    "OPENLOOP_BASELINES",
     "PREDICTORS",
     "BaselineParams",
     "OpenLoopResult",
@@ -72,7 +73,13 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-PREDICTORS = ("mp", "rls", "ekf")
+#: The open-loop harness's own baselines, fed the scene in windows beside the M/P basis
+#: (``"mp"``): ``"rls"`` is :class:`analysis.baselines.RLSPredictor` with the open-loop
+#: defaults and ``"ekf"`` a static-point :class:`analysis.baselines.RangeEKF` started at the
+#: true position, which no agent could fly. Their labels are those of the results' columns;
+#: the predictors a flock flies are the entries of :data:`ephemeral.predictors.REGISTRY`.
+OPENLOOP_BASELINES = ("rls", "ekf")
+PREDICTORS = ("mp", *OPENLOOP_BASELINES)
 
 
 def candidate_grid(eps_q: float = 0.07, n_q: int = 6) -> FloatArray:

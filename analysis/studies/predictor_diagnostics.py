@@ -43,6 +43,7 @@ from analysis.engine.io import output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
 from ephemeral.decision.candidates import oracle_change
+from ephemeral.predictors import REGISTRY
 
 __all__ = ["BASE", "VARIANTS", "Probe", "diagnose", "main"]
 
@@ -94,7 +95,7 @@ def _rms(x: FloatArray) -> float:
 
 
 class Probe:
-    """Wraps a :class:`analysis.baselines.relative_cv.RelativeCVPredictor` (or any predictor)
+    """Wraps a :class:`ephemeral.predictors.relative_cv.RelativeCVPredictor` (or any predictor)
     and measures it against the true geometry each tick (see the module docstring)."""
 
     def __init__(self, inner: Any, truth_start: bool) -> None:
@@ -178,22 +179,15 @@ def diagnose(overrides: dict[str, Any], truth_start: bool, seeds: Sequence[int]
              ) -> dict[str, Any]:
     """One variant over ``seeds`` (one batch): the tick means of :data:`_COLUMNS` after the
     first third of the run, and the closed-loop medians over seeds."""
-    from analysis.engine import predictors as registry
-
     cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **BASE, **overrides})
-    name = cfg.search.predictor
-    factory = registry.PREDICTORS[name]
     made: list[Probe] = []
 
-    def probed(c: Any, b: int, k: int) -> Any:
-        made.append(Probe(factory(c, b, k), truth_start))
+    def probed(inner: Any) -> Any:
+        made.append(Probe(inner, truth_start))
         return made[-1]
 
-    registry.PREDICTORS[name] = probed
-    try:
+    with REGISTRY.wrapped(cfg.search.predictor, probed):
         run = simulate(cfg, seeds=list(seeds))
-    finally:
-        registry.PREDICTORS[name] = factory
     rows = made[0].rows
     tail = rows[len(rows) // 3:]
     out: dict[str, Any] = {c: float(np.nanmean([r.get(c, np.nan) for r in tail]))

@@ -42,6 +42,7 @@ from analysis.engine.io import OutputDir, dumps_json, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import provenance, run_summary
 from analysis.engine.sweep import run_sweep
+from ephemeral.predictors import REGISTRY
 
 __all__ = [
     "EXPENSIVE",
@@ -65,18 +66,16 @@ __all__ = [
     "study_point",
 ]
 
-#: Predictors compared (``search.predictor``); ``"ekf-shared"`` uses a communication channel
-#: the seed's method does not need and is the upper reference of the others. ``"mp-unit"``,
-#: ``"wls-transported"`` and ``"field"`` are M/P variants (:mod:`ephemeral.estimator.variants`).
-PREDICTORS: Final = (
-    "estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static",
-    "mp-unit", "wls-transported", "field",
-)
+#: Predictors compared (``search.predictor``): the entries of
+#: :data:`ephemeral.predictors.REGISTRY` tagged ``"compared"``. ``"ekf-shared"`` uses a
+#: communication channel the seed's method does not need and is the upper reference of the
+#: others; ``"mp-unit"``, ``"wls-transported"`` and ``"field"`` are M/P variants.
+PREDICTORS: Final = REGISTRY.names(tag="compared")
 
-#: Predictors whose closed loop costs minutes per 10-seed point (``field`` 5.5-10 min,
-#: ``wls-transported`` 1.5-2.5 min at 9 drones on the shared 2-core machine):
+#: Predictors whose closed loop costs minutes per 10-seed point (tagged ``"slow"``: ``field``
+#: 5.5-10 min, ``wls-transported`` 1.5-2.5 min at 9 drones on the shared 2-core machine):
 #: :func:`priority_plan` and :func:`grid_plan` fly them in :data:`EXPENSIVE_CELLS` only.
-EXPENSIVE: Final = ("wls-transported", "field")
+EXPENSIVE: Final = REGISTRY.names(tag="slow")
 
 #: The range noise levels of the comparison grid, m.
 SIGMAS: Final = (0.0, 0.05, 0.1, 0.2, 0.3)
@@ -558,23 +557,14 @@ class _Recording:
 def _recording(name: str) -> Iterator[list[_Recording]]:
     """While active, the registry's predictor ``name`` is built wrapped in :class:`_Recording`;
     yields the list of the wrappers made (none for ``"estimator"``)."""
-    from analysis.engine import predictors as registry
-
-    factory = registry.PREDICTORS[name]
     made: list[_Recording] = []
 
-    def recording(c: Any, b: int, k: int) -> Any:
-        inner = factory(c, b, k)
-        if inner is None:
-            return None
+    def recording(inner: Any) -> Any:
         made.append(_Recording(inner))
         return made[-1]
 
-    registry.PREDICTORS[name] = recording
-    try:
+    with REGISTRY.wrapped(name, recording):
         yield made
-    finally:
-        registry.PREDICTORS[name] = factory
 
 
 def ready_fraction(

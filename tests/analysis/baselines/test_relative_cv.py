@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from analysis.baselines.relative_cv import (
+from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.loop import simulate
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors.relative_cv import (
     CVFilterParams,
     RelativeCVPredictor,
     cv_ekf_update,
@@ -15,9 +18,6 @@ from analysis.baselines.relative_cv import (
     cv_ukf_update,
     start_from_gradient,
 )
-from analysis.engine.config import apply_overrides, load_scenario
-from analysis.engine.loop import simulate
-from ephemeral.estimator import EstimatorParams
 
 DT = 1.0 / 17.0
 

@@ -1,4 +1,5 @@
-"""Tests of analysis.engine.predictors: batched RLS and range-only EKF for the closed loop."""
+"""Tests of the closed loop's batched RLS (``rls``) and static-point EKF (``ekf-static``, of
+analysis.engine.predictors), built from the registry."""
 
 from __future__ import annotations
 
@@ -7,16 +8,26 @@ import sys
 import numpy as np
 import pytest
 
-from analysis.engine.predictors import (
-    EKFBankParams,
-    EKFPredictor,
-    Predictor,
-    buffer_push,
-    make_predictor,
-    range_change,
-)
+from analysis.engine.predictors import EKFBankParams, EKFPredictor, buffer_push
 from analysis.studies.openloop_sim import candidate_grid
 from ephemeral.errors import ShapeError
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors import Predictor, PredictorParams
+from ephemeral.predictors import make_predictor as build
+from ephemeral.predictors.common import range_change
+
+_NAMES = {"rls": "rls", "ekf": "ekf-static"}  # this module's short names
+
+
+def make_predictor(
+    name: str, n_agents: int, n_channels: int, *, s_thr: float, sigma_range: float,
+    q_rate: float = 0.02,
+) -> Predictor:  # fmt: skip
+    """The registry's ``rls`` or ``ekf-static`` with the closed loop's window timeout."""
+    return build(
+        _NAMES.get(name, name), n_agents, n_channels, EstimatorParams(s_thr=s_thr, t_thr=1.5),
+        sigma_range, params=PredictorParams(static_q_rate=q_rate),
+    )  # fmt: skip
 
 DT = 1.0 / 17.0  # s, the simulation's SPC tick (range rate)
 U = candidate_grid()  # the seed's candidate set, (157, 3), |q| <= 0.42 m
@@ -189,7 +200,7 @@ def test_parameters_are_validated() -> None:
     with pytest.raises(ValueError, match="gate"):
         EKFBankParams(gate=0.0)
     with pytest.raises(ValueError, match="predictor name"):
-        make_predictor("ukf", 2, 2, s_thr=0.35, sigma_range=0.1)
+        make_predictor("nope", 2, 2, s_thr=0.35, sigma_range=0.1)
     with pytest.raises(ValueError, match="sigma_range"):
         make_predictor("ekf", 2, 2, s_thr=0.35, sigma_range=-1.0)
 

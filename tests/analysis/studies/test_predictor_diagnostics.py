@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
 from analysis.studies.predictor_diagnostics import VARIANTS, Probe, _angle, diagnose
 from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors.relative_cv import CVFilterParams, RelativeCVPredictor
 
 DT = 1.0 / 17.0
 CAND = np.array([[0.1, 0.0, 0.0], [0.0, -0.1, 0.0], [0.0, 0.0, 0.0]])

@@ -8,7 +8,7 @@ from scipy.stats import chi2
 
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorParams
-from ephemeral.estimator.field import FieldParams, FieldPredictor
+from ephemeral.predictors.field import FieldParams, FieldPredictor
 
 PARAMS = EstimatorParams()
 DT = 0.02

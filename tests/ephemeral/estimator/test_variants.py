@@ -1,4 +1,4 @@
-"""Tests of the M/P variants (ephemeral.estimator.variants).
+"""Tests of the M/P variants (ephemeral.predictors.windows and .mp).
 
 Exactness on linear range fields (with and without a drift), the unit-norm solve against a
 general constrained optimiser, the sandwich covariance against a fixed-seed Monte Carlo,
@@ -13,18 +13,17 @@ from scipy.optimize import minimize
 
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorParams
-from ephemeral.estimator.variants import (
-    PREDICTOR_NAMES,
+from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
+from ephemeral.predictors import REGISTRY, CovariancePredictor, make_predictor
+from ephemeral.predictors.windows import (
     WindowRegressionParams,
     WindowRegressionPredictor,
-    gradient_change,
     init_buffer,
-    make_predictor,
     push_windows,
-    unit_norm_gradient,
     window_fit,
 )
-from ephemeral.predictors import CovariancePredictor
+
+PREDICTOR_NAMES = REGISTRY.names(family="mp")
 
 PARAMS = EstimatorParams(s_thr=0.3, t_thr=2.0, replacement="fresh", max_age=30.0, slope="lsq")
 
