@@ -227,6 +227,7 @@ def test_wrapped_restores_the_plain_build() -> None:
     ("analysis.baselines.common", "range_change", "ephemeral.predictors.common"),
     ("analysis.engine.predictors", "RLSBatchPredictor", "ephemeral.predictors.rls"),
     ("analysis.engine.predictors", "ExternalPredictor", "ephemeral.predictors.base"),
+    ("analysis.engine.config", "PredictorSection", "ephemeral.predictors"),
 ])  # fmt: skip
 def test_a_former_import_path_still_resolves_with_a_warning(old: str, name: str, new: str) -> None:
     import importlib
@@ -234,7 +235,9 @@ def test_a_former_import_path_still_resolves_with_a_warning(old: str, name: str,
     module = importlib.import_module(old)
     with pytest.warns(DeprecationWarning, match=f"{old}.{name} moved"):
         obj = getattr(module, name)
-    target = "Predictor" if name == "ExternalPredictor" else name
+    target = {"ExternalPredictor": "Predictor", "PredictorSection": "PredictorParams"}.get(
+        name, name
+    )
     assert obj is getattr(importlib.import_module(new), target)
     with pytest.raises(AttributeError):
         module.no_such_name  # noqa: B018

@@ -27,6 +27,7 @@ from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
 from ephemeral import presets
+from ephemeral._deprecated import moved
 from ephemeral.agent import AgentPolicy, ShieldParams
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
@@ -925,3 +926,8 @@ def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
     """The config as a JSON-able nested dict (tuples become lists)."""
     data = dataclasses.asdict(cfg)
     return typing.cast(dict[str, Any], json.loads(json.dumps(data)))
+
+
+#: ``PredictorSection``, the former ``[predictor]`` section, is
+#: :class:`ephemeral.predictors.PredictorParams` (one release, with a warning).
+__getattr__ = moved(__name__, {"PredictorSection": "ephemeral.predictors:PredictorParams"})
