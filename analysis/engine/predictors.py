@@ -28,7 +28,7 @@ All state holders are thin: the arithmetic is in the module's pure functions.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -417,12 +417,8 @@ def _factories_v1() -> dict[str, Any]:
 
     def factory(name: str) -> Any:
         def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor | None:
-            if REGISTRY[name].own_basis:
-                return None
-            return REGISTRY.build(
-                name, n_agents, n_channels, estimator=cfg.estimator_params(),
-                sigma_range=max(cfg.range.sigma, SIGMA_FLOOR), params=cfg.predictor,
-            )  # fmt: skip
+            named = replace(cfg, search=replace(cfg.search, predictor=name))
+            return closed_loop_predictor(named, n_agents, n_channels)
 
         return build
 
