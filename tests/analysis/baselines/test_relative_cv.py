@@ -7,7 +7,9 @@ import pytest
 from configs import sim_config
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from analysis.baselines.relative_cv import (
+from analysis.engine.loop import simulate
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors.relative_cv import (
     CVFilterParams,
     RelativeCVPredictor,
     cv_ekf_update,
@@ -16,8 +18,6 @@ from analysis.baselines.relative_cv import (
     cv_ukf_update,
     start_from_gradient,
 )
-from analysis.engine.loop import simulate
-from ephemeral.estimator import EstimatorParams
 
 DT = 1.0 / 17.0
 
