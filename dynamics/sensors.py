@@ -10,6 +10,7 @@ Range sensor, one reading per channel (other agents, targets, obstacles on the l
           = x,  x' = -x / tau + sigma sqrt(2 / tau) w'    "gauss-markov" (stationary std sigma)
           = 19.7 (y + sigma w / 50),                     "pink" (the authors' recipe)
             y[k] = 0.995 y[k-1] + 0.005 sigma w[k]
+          = b_link + (c + s_c w  or, w.p. p_t,  m_t + s_t w)   "uwb" (fitted to real UWB)
 
 ``w`` are standard normal draws, outliers add an exponential with mean ``outlier_magnitude``
 (positive, NLOS-like). With an update rate, a fresh reading is taken when the sensor is due and
@@ -24,6 +25,19 @@ callback; publication is rate-limited at lines 389-397). ``pink_step_hz`` models
 filter then takes ``pink_step_hz * dt`` steps per advance of ``dt`` seconds, aggregated exactly
 (``y <- a^n y + (1 - a) sigma sqrt((1 - a^2n) / (1 - a^2)) w``, one draw per entry), so its
 correlation time is 200 callbacks (0.2 s at 1 kHz) and its stationary std is unchanged.
+
+``"uwb"`` is the two-component mixture with a constant bias per link of
+:mod:`dynamics.range_noise` (``mixture-link-bias``), fitted by maximum likelihood to the
+robot-robot readings of a real flight (the MILUV segment shipped in ``dynamics/data/miluv``;
+``python -m analysis realdata``): a narrow core (``uwb_core_mean``, ``uwb_core_std``) and, with
+probability ``uwb_tail_prob`` per reading, a wide positive tail (``uwb_tail_mean``,
+``uwb_tail_std``; non-line-of-sight readings), plus a bias per channel drawn once from
+``N(0, uwb_link_bias_std^2)`` when the sensor state is made (held in ``corr``, never
+advanced). Its defaults are the fit's. ``sigma`` is not used by it; :attr:`noise_scale` (the
+core's std) stands for it where a single scale is needed (the shield's default bound, the
+predictors' assumed noise). It is heavy-tailed in the sense that matters: its std
+(:attr:`RangeSensorParams.noise_std`, about 0.17 m) is almost three times the core's, and no
+multiple of the core's std bounds it (the tail's std alone is 0.27 m).
 """
 
 from __future__ import annotations
@@ -62,7 +76,18 @@ FloatArray = NDArray[np.float64]
 PINK_COEFF = 0.995  #: IIR coefficient of the authors' "pink" range noise
 PINK_GAIN = 19.7  #: gain of the authors' "pink" range noise
 _PINK_WHITE_DIV = 50.0
-_NOISE_MODELS = ("white", "gauss-markov", "pink")
+_NOISE_MODELS = ("white", "gauss-markov", "pink", "uwb")
+#: The ``"uwb"`` model's maximum-likelihood fit to the shipped flight's robot-robot readings
+#: (fitted half: the even 2 s blocks; ``python -m analysis realdata``, ``realdata.json``
+#: ``models``, name ``mixture-link-bias``, link ``robot_robot``), m and probability.
+UWB_FIT: dict[str, float] = {
+    "core_mean": -0.0252,
+    "core_std": 0.0608,
+    "tail_prob": 0.2469,
+    "tail_mean": 0.1381,
+    "tail_std": 0.2697,
+    "link_bias_std": 0.0215,
+}
 
 
 def _nonneg(name: str, value: float) -> None:
@@ -104,6 +129,14 @@ class RangeSensorParams:
     pink_step_hz
         ``"pink"`` only: rate at which the pink filter steps, Hz (> 0), independent of the
         update rate (the authors' odometry callback rate). None: one step per update.
+    uwb_core_mean, uwb_core_std
+        ``"uwb"`` only: mean and std of the mixture's core, m (std > 0).
+    uwb_tail_prob
+        ``"uwb"`` only: probability that a reading comes from the tail, in [0, 1].
+    uwb_tail_mean, uwb_tail_std
+        ``"uwb"`` only: mean and std of the tail, m (std > 0).
+    uwb_link_bias_std
+        ``"uwb"`` only: std of the constant bias of each channel, m (>= 0).
     """
 
     sigma: float = 0.1
@@ -118,9 +151,24 @@ class RangeSensorParams:
     min_range: float = 0.0
     max_range: float = math.inf
     pink_step_hz: float | None = None
+    uwb_core_mean: float = UWB_FIT["core_mean"]
+    uwb_core_std: float = UWB_FIT["core_std"]
+    uwb_tail_prob: float = UWB_FIT["tail_prob"]
+    uwb_tail_mean: float = UWB_FIT["tail_mean"]
+    uwb_tail_std: float = UWB_FIT["tail_std"]
+    uwb_link_bias_std: float = UWB_FIT["link_bias_std"]
 
     def __post_init__(self) -> None:
         _nonneg("sigma", self.sigma)
+        for name in ("uwb_core_mean", "uwb_tail_mean"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite (m), got {getattr(self, name)!r}")
+        for name in ("uwb_core_std", "uwb_tail_std"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0 m, got {value!r}")
+        _prob("uwb_tail_prob", self.uwb_tail_prob)
+        _nonneg("uwb_link_bias_std", self.uwb_link_bias_std)
         if self.noise not in _NOISE_MODELS:
             raise ValueError(f"noise must be one of {_NOISE_MODELS}, got {self.noise!r}")
         if not (math.isfinite(self.tau) and self.tau > 0.0):
@@ -145,6 +193,35 @@ class RangeSensorParams:
             raise ValueError(
                 f"max_range must exceed min_range, got {self.max_range} <= {self.min_range}"
             )
+
+
+    @property
+    def noise_scale(self) -> float:
+        """The noise's single scale, m: ``sigma``, or for ``"uwb"`` the core's std (what the
+        shield's default bound and the predictors' assumed noise are made of)."""
+        return self.uwb_core_std if self.noise == "uwb" else self.sigma
+
+    @property
+    def noise_std(self) -> float:
+        """Stationary std of the noise term, m (outliers and constant biases excluded; for
+        ``"uwb"`` the link bias included: ``sqrt(E var + var of the means + link var)``).
+
+        Examples
+        --------
+        >>> round(RangeSensorParams(noise="uwb").noise_std, 3)
+        0.166
+        """
+        if self.noise == "uwb":
+            q = self.uwb_tail_prob
+            mean = (1 - q) * self.uwb_core_mean + q * self.uwb_tail_mean
+            second = (1 - q) * (self.uwb_core_std**2 + self.uwb_core_mean**2) + q * (
+                self.uwb_tail_std**2 + self.uwb_tail_mean**2
+            )
+            return math.sqrt(second - mean**2 + self.uwb_link_bias_std**2)
+        if self.noise == "pink":
+            a = PINK_COEFF
+            return PINK_GAIN * self.sigma * math.sqrt((1 - a) / (1 + a) + 1 / _PINK_WHITE_DIV**2)
+        return self.sigma
 
 
 @dataclass(frozen=True)
@@ -182,6 +259,8 @@ class RangeSensorState:
 
 
 def _corr_stationary_std(params: RangeSensorParams) -> float:
+    if params.noise == "uwb":  # the per-channel constant bias
+        return params.uwb_link_bias_std
     if params.noise == "gauss-markov":
         return params.sigma
     if params.noise == "pink":
@@ -269,6 +348,11 @@ def range_measure(
     # draws are skipped for terms whose parameter is zero (same seed, same result still holds)
     if params.noise == "gauss-markov":
         noise = state.corr.copy()
+    elif params.noise == "uwb":
+        w = rng.standard_normal(r.shape)
+        tail = rng.random(r.shape) < params.uwb_tail_prob
+        core = params.uwb_core_mean + params.uwb_core_std * w
+        noise = state.corr + np.where(tail, params.uwb_tail_mean + params.uwb_tail_std * w, core)
     elif params.sigma == 0.0:
         noise = PINK_GAIN * state.corr if params.noise == "pink" else np.zeros(r.shape)
     elif params.noise == "white":
@@ -356,8 +440,9 @@ def range_advance(
         due = range_due(state)
         if reading is not None:
             held = np.where(due[..., None], rd, state.held)
-    # white noise needs no state: nothing to draw (the stream of draws depends only on params)
-    if params.noise == "white":
+    # white noise needs no state and the uwb link bias never moves: nothing to draw (the
+    # stream of draws depends only on params)
+    if params.noise in ("white", "uwb"):
         w = np.zeros(0)  # unused: white noise has no state to advance
     else:
         w = rng.standard_normal(state.corr.shape)
@@ -369,7 +454,7 @@ def range_advance(
     elif params.noise == "pink":
         stepped = PINK_COEFF * state.corr + (1.0 - PINK_COEFF) * params.sigma * w
         corr = np.where(due[..., None], stepped, state.corr)
-    else:
+    else:  # white (no state) or uwb (a constant bias per channel)
         corr = state.corr.copy()
     if params.rate_hz is None:
         ttn = np.zeros_like(state.time_to_next)

@@ -556,9 +556,12 @@ class ShieldSection:
         Apply the shield to every agent's set-point (default True). The give-way rule needs
         a channel per drone: with ``flock.channels`` set, turn the shield or ``give_way`` off.
     range_error : float or None
-        Assumed bound on a range reading's error, m, >= 0. None (default): ``3 range.sigma``
-        (0 for exact ranges; for Gaussian noise 3 sigma is no bound, and outliers and biases
-        are not in it: set it for them).
+        Assumed bound on a range reading's error, m, >= 0. None (default): 3 times the range
+        noise's scale (``range.sigma``; for ``range.noise = "uwb"`` the core's std,
+        :attr:`dynamics.sensors.RangeSensorParams.noise_scale`). 0 for exact ranges; for
+        Gaussian noise 3 sigma is no bound, for the heavy-tailed ``"uwb"`` noise no finite
+        value is (its tail readings exceed it), and outliers and biases are not in it: set it
+        for them.
     speed_limit : float
         Assumed bound on a drone's speed, m/s, > 0.
     braking_distance : float
@@ -774,7 +777,7 @@ class SimConfig:
         if self.shield.enabled:
             dist_thr = 2.0 * self.vehicle.r_drone + self.metrics.r_safety
             tick = self.timing.substeps / self.timing.physics_hz
-            shield = self.shield.params(dist_thr, tick, self.range.sigma)
+            shield = self.shield.params(dist_thr, tick, self.range.noise_scale)
         return AgentPolicy(
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),

@@ -490,7 +490,7 @@ def _baseline(name: str) -> PredictorFactory:
             n_agents,
             n_channels,
             s_thr=cfg.estimator.s_thr,
-            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            sigma_range=max(cfg.range.noise_scale, _SIGMA_FLOOR),
             t_thr=cfg.estimator_params().t_thr,
             q_rate=cfg.predictor.static_q_rate,
             forgetting=cfg.predictor.rls_forgetting,
@@ -504,7 +504,7 @@ def _relative_cv(kind: str, shared: bool) -> PredictorFactory:
         from analysis.baselines.relative_cv import CVFilterParams, RelativeCVPredictor
 
         params = CVFilterParams(
-            sigma_range=max(cfg.range.sigma, _SIGMA_FLOOR),
+            sigma_range=max(cfg.range.noise_scale, _SIGMA_FLOOR),
             q_acc=cfg.predictor.q_acc,
             sigma_du=cfg.predictor.shared_sigma_du if shared else 0.0,
             ready_std=cfg.predictor.filter_ready_std,
@@ -532,7 +532,7 @@ def _mp_variant(name: str) -> PredictorFactory:
         from ephemeral.estimator.variants import make_predictor as make_variant
 
         return make_variant(
-            name, n_agents, n_channels, cfg.estimator_params(), max(cfg.range.sigma, _SIGMA_FLOOR)
+            name, n_agents, n_channels, cfg.estimator_params(), max(cfg.range.noise_scale, _SIGMA_FLOOR)
         )
 
     return build

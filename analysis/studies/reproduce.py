@@ -73,7 +73,8 @@ def default_cases(quick: bool) -> list[Case]:
     9), the IMU with the flow deck (``aerial-a-flow``, 5/9/15), and pure flocking without a
     target term (``flocking``, ``flocking-flow``, 9). Full only: the oracle twin of the noisy
     AERIAL-A rows (``aerial-a-white-oracle``: exact range changes, so the radius the controller
-    itself reaches, shown beside radius_thr), and large flocks with local neighbourhoods:
+    itself reaches, shown beside radius_thr), AERIAL-A under range noise fitted to a real UWB
+    flight (``aerial-a-uwb``, 5/9/15), and large flocks with local neighbourhoods:
     ``large-200`` (200, topological k = 10) and ``large-1000`` / ``large-1000-metric`` (1000
     drones, each hearing its nearest within a sensing range: topological k = 10, metric
     r_H = 3 m). Quick: 40 s after the switch, one seed each. Full: 120 s, seeds 1-10 each (the
@@ -89,6 +90,8 @@ def default_cases(quick: bool) -> list[Case]:
                  name="aerial-a-white-oracle")
             for n in (5, 9, 15)
         ]  # fmt: skip
+        # range noise fitted to real UWB readings (papers/realdata_notes.md)
+        cases += [Case("aerial-a-uwb", n, seeds, duration) for n in (5, 9, 15)]
     cases.append(Case("aerial-g", 5, seeds, duration))
     cases.append(Case("maritime", 5, seeds, duration))
     cases += [Case("literal", n, seeds, duration) for n in (5, 9)]
