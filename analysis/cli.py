@@ -14,6 +14,7 @@ falsify     search for runs that violate a flock specification
 bench       speed of the closed loop, as JSON
 scaling     cost per simulated second against the flock size, stage by stage (JSON + PNG)
 paper       regenerate papers/reproduction.md and its figures
+realdata    noise models and every predictor on real UWB ranges (MILUV flight or --data FILE)
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
 holds / fails and why, :mod:`analysis.report.claims_text`); ``simulate`` writes them to stderr,
@@ -256,6 +257,19 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_realdata(args: argparse.Namespace) -> int:
+    from analysis.studies.realdata import RealdataParams, run_realdata
+
+    params = RealdataParams(s_thr=args.s_thr, n_sim_seeds=args.sim_seeds, seed=args.seed)
+    out = _out_dir(args.out)
+    data = Path(args.data) if args.data is not None else None
+    if data is not None and not data.is_file():
+        raise CliError(f"--data {data}: no such file")
+    run_realdata(out, data=data, params=params, force=args.force)
+    print(f"wrote {out / 'realdata.json'}, {out / 'realdata.md'} and the figures")
+    return 0
+
+
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
     from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
@@ -340,6 +354,7 @@ _HELP = {  # one line per command, in the order build_parser adds them
     "bench": "closed-loop speed, printed as JSON (writes nothing)",
     "scaling": "cost per simulated second against flock size, by stage (JSON + PNG)",
     "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
+    "realdata": "real UWB ranges: noise models fitted, every predictor scored (JSON, MD, PNG)",
 }
 
 
@@ -410,6 +425,22 @@ def _add_scaling_parser(sub: Any) -> None:
     p.set_defaults(func=_cmd_scaling)
 
 
+def _add_realdata_parser(sub: Any) -> None:
+    """The ``realdata`` command's options."""
+    p = sub.add_parser("realdata", help=_HELP["realdata"])
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--data", default=None, metavar="FILE",
+                   help="a flight CSV in the MILUV format (default: the shipped segment); "
+                   "tags.yaml and anchors.yaml beside it, else the shipped ones")
+    p.add_argument("--s-thr", type=float, default=None, metavar="M",
+                   help="smallest own move of a scored sample, m (default: the scenario's s_thr)")
+    p.add_argument("--sim-seeds", type=int, default=10,
+                   help="seeds of the simulated heavy-tail comparison (default 10; 0 skips it)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap and simulation seed (default 0)")
+    _add_force_option(p)
+    p.set_defaults(func=_cmd_realdata)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m analysis``."""
     parser = argparse.ArgumentParser(
@@ -475,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_paper)
+
+    _add_realdata_parser(sub)
     return parser
 
 

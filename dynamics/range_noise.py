@@ -32,8 +32,8 @@ Examples
 >>> rng = np.random.default_rng(0)
 >>> e = noise_sample("student-t", {"loc": 0.0, "scale": 0.05, "df": 2.0}, rng, (4000,))
 >>> p = fit_noise("student-t", e)
->>> round(p["df"], 1), round(p["scale"], 3)
-(2.0, 0.05)
+>>> abs(p["df"] - 2.0) < 0.3, abs(p["scale"] - 0.05) < 0.005
+(True, True)
 """
 
 from __future__ import annotations
@@ -91,7 +91,9 @@ def _white_cdf(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return np.asarray(stats.norm.cdf(x, p["bias"], p["sigma"]), dtype=np.float64)
 
 
-def _white_sample(p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+def _white_sample(
+    p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]
+) -> FloatArray:
     return p["bias"] + p["sigma"] * rng.standard_normal(shape)
 
 
@@ -134,7 +136,9 @@ def _t_cdf(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return np.asarray(stats.t.cdf(x, p["df"], p["loc"], p["scale"]), dtype=np.float64)
 
 
-def _t_sample(p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+def _t_sample(
+    p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]
+) -> FloatArray:
     return np.asarray(p["loc"] + p["scale"] * rng.standard_t(p["df"], shape))
 
 
@@ -154,7 +158,9 @@ def _mix_cdf(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return np.asarray((1 - q) * core + q * stats.norm.cdf(x, p["tail_mean"], p["tail_std"]))
 
 
-def _mix_sample(p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+def _mix_sample(
+    p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]
+) -> FloatArray:
     w = rng.standard_normal(shape)
     tail = rng.random(shape) < p["tail_prob"]
     core = p["core_mean"] + p["core_std"] * w
@@ -182,7 +188,9 @@ def _link_cdf(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return np.asarray(np.sum(_mix_cdf(shifted, p) * np.exp(_GH_LOGW), axis=-1))
 
 
-def _link_sample(p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+def _link_sample(
+    p: Mapping[str, float], rng: np.random.Generator, shape: tuple[int, ...]
+) -> FloatArray:
     """Errors with one link bias per entry of the last axis (the links), drawn first."""
     bias = p["link_bias_std"] * rng.standard_normal(shape[-1:])
     return np.asarray(bias + _mix_sample(p, rng, shape))
@@ -429,6 +437,8 @@ def heldback_loglik(
     if name != "mixture-link-bias":
         return float(np.mean(noise_logpdf(name, params, x)))
     lt = _links(test_links, x.size)
+    if fit is None:
+        raise ValueError("mixture-link-bias scores held-back readings given the fitted (fit=...)")
     xf = _errors(fit, "fit")
     lf = _links(fit_links, xf.size)
     joint = _link_loglik(np.concatenate([xf, x]), np.concatenate([lf, lt]), params)

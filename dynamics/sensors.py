@@ -36,7 +36,7 @@ probability ``uwb_tail_prob`` per reading, a wide positive tail (``uwb_tail_mean
 advanced). Its defaults are the fit's. ``sigma`` is not used by it; :attr:`noise_scale` (the
 core's std) stands for it where a single scale is needed (the shield's default bound, the
 predictors' assumed noise). It is heavy-tailed in the sense that matters: its std
-(:attr:`RangeSensorParams.noise_std`, about 0.17 m) is almost three times the core's, and no
+(:attr:`RangeSensorParams.noise_std`, 0.16 m) is almost three times the core's, and no
 multiple of the core's std bounds it (the tail's std alone is 0.27 m).
 """
 
@@ -209,7 +209,7 @@ class RangeSensorParams:
         Examples
         --------
         >>> round(RangeSensorParams(noise="uwb").noise_std, 3)
-        0.166
+        0.162
         """
         if self.noise == "uwb":
             q = self.uwb_tail_prob

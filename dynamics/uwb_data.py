@@ -39,7 +39,6 @@ Examples
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -185,7 +184,9 @@ class FlightData:
 
 def _parse_vector(text: str, where: str, n: int) -> FloatArray:
     try:
-        values = np.array([float(v) for v in str(text).strip().strip("[]").replace(",", " ").split()])
+        values = np.array(
+            [float(v) for v in str(text).strip().strip("[]").replace(",", " ").split()]
+        )
     except ValueError:
         raise FlightDataError(f"{where}: expected {n} numbers, got {text!r}") from None
     if values.shape != (n,):
@@ -314,7 +315,9 @@ def load_flight(
             try:
                 value = float(row[col])
             except (TypeError, ValueError):
-                raise FlightDataError(f"{where}: column {col} is not a number: {row[col]!r}") from None
+                raise FlightDataError(
+                    f"{where}: column {col} is not a number: {row[col]!r}"
+                ) from None
             if not math.isfinite(value):
                 raise FlightDataError(f"{where}: column {col} is not finite: {row[col]!r}")
             return value

@@ -46,7 +46,11 @@ def uwb_cases(quick: bool = False) -> list[Case]:
 def arms(cfg: SimConfig) -> dict[str, SimConfig]:
     """The two arms of one case: ``uwb`` as configured, ``white`` of the same std and bound."""
     r = cfg.range
-    bound = SIGMAS_PER_BOUND * r.noise_scale if cfg.shield.range_error is None else cfg.shield.range_error
+    bound = (
+        SIGMAS_PER_BOUND * r.noise_scale
+        if cfg.shield.range_error is None
+        else cfg.shield.range_error
+    )
     white = apply_overrides(
         cfg,
         {"range.noise": "white", "range.sigma": r.noise_std, "shield.range_error": bound},
