@@ -19,8 +19,9 @@ Each family is a density of one reading's error ``e`` (m), fitted by maximum lik
 ``mixture-link-bias``
     The mixture with a constant bias per link (pair of ends), drawn once per link from
     ``N(0, link_bias_std^2)``: a random effect, integrated out by Gauss-Hermite quadrature
-    (``_NODES`` nodes) in the likelihood. The held-back score of a link is its predictive
-    density given the link's fitted readings, so a link's bias learnt early counts later.
+    (``_NODES`` nodes, placed on each link's bias posterior) in the likelihood. The
+    held-back score of a link is its predictive density given the link's fitted readings,
+    so a link's bias learnt early counts later.
 
 Functions are pure: :func:`fit_noise` returns the parameters, :func:`noise_logpdf` and
 :func:`noise_cdf` evaluate the marginal density and distribution of one reading (a link bias
@@ -197,12 +198,33 @@ def _link_sample(
 
 
 def _link_loglik(x: FloatArray, links: NDArray[np.int64], p: Mapping[str, float]) -> FloatArray:
-    """Per link: log of the joint density of its readings, the bias integrated out (L,)."""
+    """Per link: log of the joint density of its readings, the bias integrated out (L,).
+
+    Adaptive Gauss-Hermite: a link with n readings pins its bias to about
+    ``core_std / sqrt(n)``, far narrower than the prior when n is large, so the nodes are
+    placed on a Gaussian approximation of the bias's posterior (mean ``m``, std ``w``: the
+    prior combined with n core readings about the link's median) and the integrand is
+    ``p(x | b) N(b; 0, s^2) / N(b; m, w^2)``. With one reading ``w`` is near the prior's
+    std and this is the plain rule.
+    """
     _, inv = np.unique(links, return_inverse=True)
-    per_node = _mix_logpdf(x[:, None] - _link_bias_nodes(p), p)  # (N, nodes)
-    sums = np.zeros((int(inv.max()) + 1, _NODES))
+    n_links = int(inv.max()) + 1
+    count = np.bincount(inv, minlength=n_links).astype(np.float64)
+    order = np.argsort(inv, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(count[:-1])]).astype(np.int64)
+    centre = np.array(
+        [np.median(x[order[a : a + int(c)]]) for a, c in zip(starts, count, strict=True)]
+    )
+    s2, c2 = p["link_bias_std"] ** 2, p["core_std"] ** 2
+    w2 = 1.0 / (1.0 / s2 + count / c2)  # (L,)
+    m = w2 * count / c2 * (centre - p["core_mean"])
+    nodes = m[:, None] + np.sqrt(w2)[:, None] * _GH_X[None, :]  # (L, nodes)
+    per_node = _mix_logpdf(x[:, None] - nodes[inv], p)  # (N, nodes)
+    sums = np.zeros((n_links, _NODES))
     np.add.at(sums, inv, per_node)
-    return np.asarray(special.logsumexp(sums + _GH_LOGW, axis=1))
+    prior = -0.5 * nodes**2 / s2 - 0.5 * np.log(2 * np.pi * s2)
+    proposal = -0.5 * _GH_X[None, :] ** 2 - 0.5 * np.log(2 * np.pi * w2)[:, None]
+    return np.asarray(special.logsumexp(sums + prior - proposal + _GH_LOGW, axis=1))
 
 
 def _mix_params(th: FloatArray) -> Params:

@@ -36,8 +36,8 @@ probability ``uwb_tail_prob`` per reading, a wide positive tail (``uwb_tail_mean
 advanced). Its defaults are the fit's. ``sigma`` is not used by it; :attr:`noise_scale` (the
 core's std) stands for it where a single scale is needed (the shield's default bound, the
 predictors' assumed noise). It is heavy-tailed in the sense that matters: its std
-(:attr:`RangeSensorParams.noise_std`, 0.16 m) is almost three times the core's, and no
-multiple of the core's std bounds it (the tail's std alone is 0.27 m).
+(:attr:`RangeSensorParams.noise_std`, 0.16 m) is 2.4 times the core's, and no
+multiple of the core's std bounds it (the tail's std alone is 0.28 m).
 """
 
 from __future__ import annotations
@@ -81,12 +81,12 @@ _NOISE_MODELS = ("white", "gauss-markov", "pink", "uwb")
 #: (fitted half: the even 2 s blocks; ``python -m analysis realdata``, ``realdata.json``
 #: ``models``, name ``mixture-link-bias``, link ``robot_robot``), m and probability.
 UWB_FIT: dict[str, float] = {
-    "core_mean": -0.0252,
-    "core_std": 0.0608,
-    "tail_prob": 0.2469,
-    "tail_mean": 0.1381,
-    "tail_std": 0.2697,
-    "link_bias_std": 0.0215,
+    "core_mean": -0.0222,
+    "core_std": 0.0670,
+    "tail_prob": 0.2134,
+    "tail_mean": 0.1533,
+    "tail_std": 0.2807,
+    "link_bias_std": 0.0227,
 }
 
 
@@ -209,7 +209,7 @@ class RangeSensorParams:
         Examples
         --------
         >>> round(RangeSensorParams(noise="uwb").noise_std, 3)
-        0.162
+        0.161
         """
         if self.noise == "uwb":
             q = self.uwb_tail_prob
