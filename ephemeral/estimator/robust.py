@@ -436,8 +436,10 @@ class MedianFilteredPredictor:
     Notes
     -----
     A channel whose reading is missing (NaN) passes NaN on (the inner predictor's missing
-    reading); its history is kept. ``observe`` validates through the inner predictor: a
-    rejected call changes neither.
+    reading); its history is kept. ``observe`` rejects a reading of the wrong shape
+    (:class:`~ephemeral.errors.ShapeError`), an infinite or negative one (``ValueError``)
+    before the median could hide it, and whatever the inner predictor rejects: a rejected
+    call changes neither.
 
     Examples
     --------
@@ -476,6 +478,10 @@ class MedianFilteredPredictor:
         shape = (self.n_agents, self.n_channels)
         if r.shape != shape:
             raise ShapeError(f"ranges must have shape {shape}, found {r.shape}")
+        if np.any(np.isinf(r)):
+            raise ValueError("ranges must be finite or NaN (missing), found inf")
+        if np.any(r < 0):
+            raise ValueError("ranges must be >= 0 (m) or NaN, found negative entries")
         finite = np.isfinite(r)
         new = finite & (r != self.last_raw) if self.distinct else finite
         history = push_reading(self.history, r, new)

@@ -139,7 +139,7 @@ def test_link_bias_integral_matches_quadrature() -> None:
             return float(prior * np.exp(np.sum(noise_logpdf("mixture", mix, values - b))))
 
         s = p["link_bias_std"]
-        return integrate.quad(integrand, -10 * s, 10 * s, limit=200)[0]
+        return float(integrate.quad(integrand, -10 * s, 10 * s, limit=200)[0])
 
     expected = (np.log(joint(x)) - np.log(joint(fit))) / 2  # log p(test | fit) per reading
     got = heldback_loglik(

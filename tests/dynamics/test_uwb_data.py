@@ -21,7 +21,7 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """v rotated by the unit quaternion q = (x, y, z, w): v + 2 w (u x v) + 2 u x (u x v)."""
     q = q / np.linalg.norm(q)
     u, w = q[:3], q[3]
-    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
+    return np.asarray(v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v)))
 
 
 def _rows() -> tuple[list[str], list[dict[str, str]]]:
