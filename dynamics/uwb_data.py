@@ -242,6 +242,56 @@ def _beside(csv_path: Path, name: str) -> Path:
     return here if here.exists() else shipped_file(name)
 
 
+def _number(row: dict[str, str], col: str, where: str) -> float:
+    """A finite number from one cell."""
+    try:
+        value = float(row[col])
+    except (TypeError, ValueError):
+        raise FlightDataError(f"{where}: column {col} is not a number: {row[col]!r}") from None
+    if not math.isfinite(value):
+        raise FlightDataError(f"{where}: column {col} is not finite: {row[col]!r}")
+    return value
+
+
+def _ends(
+    row: dict[str, str],
+    where: str,
+    tag_robot: dict[int, str],
+    anchor_pos: dict[int, FloatArray],
+) -> tuple[int, int]:
+    """The two known, distinct ends of one reading, not both anchors."""
+    out = []
+    for col in ("from_id", "to_id"):
+        try:
+            end = int(float(row[col]))
+        except (TypeError, ValueError):
+            raise FlightDataError(f"{where}: {col} is not an id: {row[col]!r}") from None
+        if end not in tag_robot and end not in anchor_pos:
+            raise FlightDataError(
+                f"{where}: unknown {col} {end} (tags {sorted(tag_robot)}, anchors "
+                f"{sorted(anchor_pos)})"
+            )
+        out.append(end)
+    if out[0] == out[1]:
+        raise FlightDataError(f"{where}: from_id and to_id are both {out[0]}")
+    if out[0] in anchor_pos and out[1] in anchor_pos:
+        raise FlightDataError(f"{where}: a reading between two anchors ({out})")
+    return out[0], out[1]
+
+
+def _pose(row: dict[str, str], robot: str, where: str) -> tuple[FloatArray, FloatArray]:
+    """A robot's position (3,) and non-zero quaternion (4,) from one row."""
+    values = []
+    for col, size in ((f"r_iw_a_{robot}", 3), (f"q_ai_{robot}", 4)):
+        value = _parse_vector(row[col] or "", f"{where}: column {col}", size)
+        if not np.all(np.isfinite(value)):
+            raise FlightDataError(f"{where}: column {col} has NaN or inf: {row[col]!r}")
+        values.append(value)
+    if not np.linalg.norm(values[1]) > 1e-9:
+        raise FlightDataError(f"{where}: column q_ai_{robot} is a zero quaternion")
+    return values[0], values[1]
+
+
 def load_flight(
     path: str | Path | None = None,
     *,
@@ -300,7 +350,6 @@ def load_flight(
         rows = list(reader)
     if not rows:
         raise FlightDataError(f"{csv_path}: no readings")
-    known = set(tag_robot) | set(anchor_pos)
     n = len(rows)
     times, measured = np.empty(n), np.empty(n)
     extra = {c: np.full(n, np.nan) for c in _OPTIONAL}
@@ -310,48 +359,17 @@ def load_flight(
     last = -math.inf
     for i, row in enumerate(rows):
         where = f"{csv_path}: row {i + 1}"
-
-        def number(col: str, row: dict[str, str] = row, where: str = where) -> float:
-            try:
-                value = float(row[col])
-            except (TypeError, ValueError):
-                raise FlightDataError(
-                    f"{where}: column {col} is not a number: {row[col]!r}"
-                ) from None
-            if not math.isfinite(value):
-                raise FlightDataError(f"{where}: column {col} is not finite: {row[col]!r}")
-            return value
-
-        t = number("timestamp")
+        t = _number(row, "timestamp", where)
         if t < last:
             raise FlightDataError(f"{where}: timestamp {t} s is before the previous row's {last} s")
         last = times[i] = t
-        for j, col in enumerate(("from_id", "to_id")):
-            try:
-                ends[i, j] = int(float(row[col]))
-            except (TypeError, ValueError):
-                raise FlightDataError(f"{where}: {col} is not an id: {row[col]!r}") from None
-            if ends[i, j] not in known:
-                raise FlightDataError(
-                    f"{where}: unknown {col} {ends[i, j]} (tags {sorted(tag_robot)}, anchors "
-                    f"{sorted(anchor_pos)})"
-                )
-        if ends[i, 0] == ends[i, 1]:
-            raise FlightDataError(f"{where}: from_id and to_id are both {ends[i, 0]}")
-        if ends[i, 0] in anchor_pos and ends[i, 1] in anchor_pos:
-            raise FlightDataError(f"{where}: a reading between two anchors ({ends[i].tolist()})")
-        measured[i] = number("range")
+        ends[i] = _ends(row, where, tag_robot, anchor_pos)
+        measured[i] = _number(row, "range", where)
         for col in _OPTIONAL:
             if col in row and row[col] not in (None, ""):
-                extra[col][i] = number(col)
+                extra[col][i] = _number(row, col, where)
         for k, robot in enumerate(robots):
-            for col, out, size in ((f"r_iw_a_{robot}", pos, 3), (f"q_ai_{robot}", quat, 4)):
-                value = _parse_vector(row[col] or "", f"{where}: column {col}", size)
-                if not np.all(np.isfinite(value)):
-                    raise FlightDataError(f"{where}: column {col} has NaN or inf: {row[col]!r}")
-                out[i, k] = value
-            if not np.linalg.norm(quat[i, k]) > 1e-9:
-                raise FlightDataError(f"{where}: column q_ai_{robot} is a zero quaternion")
+            pos[i, k], quat[i, k] = _pose(row, robot, where)
     tag_ids = tuple(sorted(tag_robot))
     tag_positions = np.empty((n, len(tag_ids), 3))
     for j, tid in enumerate(tag_ids):

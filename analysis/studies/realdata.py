@@ -859,8 +859,12 @@ def _markdown(result: dict[str, Any]) -> str:
                 continue
             lines.append(f"| {key} | " + " | ".join(f"{v:.3f}" for v in vals) + " |")
         lines.append("")
+    return "\n".join(lines + _markdown_predictors(result)) + "\n"
+
+
+def _markdown_predictors(result: dict[str, Any]) -> list[str]:
     pr = result["predictors_meta"]
-    lines += [
+    lines = [
         "## Predictors on the flight",
         "",
         f"{pr['n_samples']} samples (moves of at least {pr['s_thr']:.2f} m within "
@@ -882,7 +886,12 @@ def _markdown(result: dict[str, Any]) -> str:
             f"[{row['skill_ci'][0]:+.3f}, {row['skill_ci'][1]:+.3f}] | "
             f"{row['coverage']:.2f} | {nees} | {row['rmse_measured']:.3f} |"
         )
+    return lines + _markdown_simulated(result)
+
+
+def _markdown_simulated(result: dict[str, Any]) -> list[str]:
     sim = result.get("simulated")
+    lines: list[str] = []
     if sim:
         lines += [
             "",
@@ -909,7 +918,38 @@ def _markdown(result: dict[str, Any]) -> str:
                 f"| {name} | {u['mean']:+.3f} [{u['ci95'][0]:+.3f}, {u['ci95'][1]:+.3f}] | "
                 f"{w['mean']:+.3f} [{w['ci95'][0]:+.3f}, {w['ci95'][1]:+.3f}] |"
             )
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+_ROW_KEYS = ("name", "channels", "rmse", "rmse_zero", "skill", "skill_ci", "coverage", "nees",
+             "rmse_measured")  # fmt: skip
+
+
+def _predictor_entries(
+    rows: list[dict[str, Any]],
+    samples: Samples,
+    params: RealdataParams,
+    s_thr: float,
+    max_gap: float,
+) -> dict[str, Any]:
+    """The ``predictors`` and ``predictors_meta`` entries of ``realdata.json``."""
+    return {
+        "predictors": [{k: r[k] for k in _ROW_KEYS} for r in rows],
+        "predictors_meta": {
+            "n_samples": samples.n,
+            "n_static": int(samples.static.sum()),
+            "n_moving": int((~samples.static).sum()),
+            "s_thr": s_thr,
+            "max_gap": max_gap,
+            "tick_hz": params.tick_hz,
+            "boot_block": params.boot_block,
+            "n_boot": params.n_boot,
+            "n_blocks_static": int(np.unique(samples.block[samples.static]).size),
+            "n_blocks_moving": int(np.unique(samples.block[~samples.static]).size),
+            "odometry_sigma_v": params.odometry_sigma_v,
+            "scenario": params.scenario,
+        },
+    }
 
 
 def run_realdata(
@@ -977,37 +1017,7 @@ def run_realdata(
         },
         "tails": tails,
         "link_bias": link_biases(flight),
-        "predictors": [
-            {
-                k: r[k]
-                for k in (
-                    "name",
-                    "channels",
-                    "rmse",
-                    "rmse_zero",
-                    "skill",
-                    "skill_ci",
-                    "coverage",
-                    "nees",
-                    "rmse_measured",
-                )
-            }
-            for r in rows
-        ],
-        "predictors_meta": {
-            "n_samples": samples.n,
-            "n_static": int(samples.static.sum()),
-            "n_moving": int((~samples.static).sum()),
-            "s_thr": s_thr,
-            "max_gap": max_gap,
-            "tick_hz": params.tick_hz,
-            "boot_block": params.boot_block,
-            "n_boot": params.n_boot,
-            "n_blocks_static": int(np.unique(samples.block[samples.static]).size),
-            "n_blocks_moving": int(np.unique(samples.block[~samples.static]).size),
-            "odometry_sigma_v": params.odometry_sigma_v,
-            "scenario": params.scenario,
-        },
+        **_predictor_entries(rows, samples, params, s_thr, max_gap),
         "params": dataclasses.asdict(params),
     }
     if simulated is not None:

@@ -177,7 +177,7 @@ def test_median_variant_gains_on_heavy_tailed_readings(gains: dict[str, Any]) ->
     strict=True,
     reason="Tukey reweighting of whole windows does not gain under the fitted uwb noise: a "
     "window's range change is a slope over many readings, so a tail reading is averaged in "
-    "before any window can be rejected (10 seeds, gain -0.04 [-0.06, -0.02]; "
+    "before any window can be rejected (10 seeds, gain -0.043 [-0.060, -0.026]; "
     "papers/realdata_notes.md)",
 )
 def test_tukey_variant_gains_on_heavy_tailed_readings(gains: dict[str, Any]) -> None:
