@@ -531,9 +531,8 @@ def _mp_variant(name: str) -> PredictorFactory:
     def build(cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
         from ephemeral.estimator.variants import make_predictor as make_variant
 
-        return make_variant(
-            name, n_agents, n_channels, cfg.estimator_params(), max(cfg.range.noise_scale, _SIGMA_FLOOR)
-        )
+        sigma = max(cfg.range.noise_scale, _SIGMA_FLOOR)
+        return make_variant(name, n_agents, n_channels, cfg.estimator_params(), sigma)
 
     return build
 
