@@ -386,7 +386,7 @@ def closed_loop_predictor(cfg: SimConfig, n_agents: int, n_channels: int) -> Pre
         return None
     return REGISTRY.build(
         name, n_agents, n_channels, estimator=cfg.estimator_params(),
-        sigma_range=max(cfg.range.sigma, SIGMA_FLOOR), params=cfg.predictor,
+        sigma_range=max(cfg.range.noise_scale, SIGMA_FLOOR), params=cfg.predictor,
     )  # fmt: skip
 
 
