@@ -251,7 +251,9 @@ def test_read_counterexample_needs_the_header(tmp_path: Path) -> None:
 # claims (Sec. 4.2 / 5.2); the test asserts the property and is expected to fail. "expected": a
 # violation outside what the seed claims; the test asserts that it still violates. "repaired": found
 # under earlier defaults; the test asserts that the current defaults hold the property on it (a
-# regression test for the repair).
+# regression test for the repair). "rate": a violation of a claimed property whose verdict in a
+# single run rests on rounding (a 1 um move of the spawn flips it); RATES gives how it is checked
+# instead: in a share of perturbed replays (slow tier).
 STORED: dict[str, tuple[str, str]] = {
     "safety_two_drones.toml": (
         "repaired",
@@ -290,16 +292,14 @@ STORED: dict[str, tuple[str, str]] = {
         "basis the pair comes to 0.236 m for 0.41 s, short and above contact (2 r_drone = "
         "0.14 m), as Sec. 5.2 allows.",
     ),
-    "compactness_noise_9drones.toml": (
-        "limit",
-        "nine drones, a pair spawned 0.66 m apart, 0.095 m white range noise: the radius "
-        "exceeds radius_thr (2.91 m) from 21.6 s to 25.2 s, peak 3.49 m, so non-dispersion "
-        "(Sec. 4.2) does not hold under noise; the oracle predictor repairs it.",
-    ),
-    "target_holding_3drones.toml": (
-        "limit",
-        "three drones, a pair spawned 0.6 m apart, 0.005 m noise, s_thr = 0.46 m: the centroid "
-        "drifts to 1.006 m off the target in the last 10 s (r_tar = 1 m); the oracle holds it.",
+    # found by `falsify --spec compactness --shield off --budget 200 --seed 1 --ensemble 4`
+    "compactness_noise_6drones.toml": (
+        "rate",
+        "six drones on a jittered grid, 0.2 m white range noise, s_thr = 0.21 m, no shield: "
+        "the radius exceeds radius_thr in 9 of 21 replays with the spawn moved by 1 um "
+        "(perturbation seeds 1 and 7 alike; 14 of 31 with seed 11), by up to 1.1 m; "
+        "non-dispersion (Sec. 4.2) does not hold under noise, but which run breaks it is "
+        "decided by rounding.",
     ),
     # found by the wide search (--space wide, 200 runs) under the defaults, without the shield
     "safety_close_pair_2drones_wide.toml": (
@@ -309,43 +309,55 @@ STORED: dict[str, tuple[str, str]] = {
         "dist_thr under the rule without the shield (Sec. 4.2 claims they do not); the "
         "shield repairs it.",
     ),
-    "safety_contact_6drones_dropouts.toml": (
+    "safety_contact_9drones_dropouts.toml": (
         "limit",
-        "six drones, a pair spawned 0.90 m apart, 18 % dropouts, 1 % outliers of zero excess, "
-        "no noise (the best case of the search, not shrunk): two drones touch (0.083 m, "
-        "robustness -0.197 m, below 2 r_drone = 0.14 m); the shield repairs it.",
+        "nine drones, a pair spawned 0.40 m apart, 0.08 m white noise, 4 % outliers of zero "
+        "excess, 16 % dropouts (the best case of `falsify --space wide --shield off "
+        "--ensemble 4`, not shrunk): two drones touch (0.026-0.044 m, robustness -0.236 m to "
+        "-0.254 m over the five replays, below 2 r_drone = 0.14 m); the shield repairs it.",
     ),
     # found with the shield on and its error bound broken on purpose (--space exact, ranges
     # read 0.45 m long against a bound of 0 m): outside what the shield's proof claims
-    "shield_default_bias_7drones.toml": (
+    "shield_default_bias_2drones.toml": (
         "expected",
-        "seven noiseless drones on a jittered grid, 14 % dropouts, every range read 0.45 m "
-        "long, the default's shield with its bound of 0 m (3 sigma of no noise): two drones "
-        "touch (0.091 m, robustness -0.189 m); `falsify --space exact --set range.bias=0.45` "
-        "finds it under the default, as it must when the bound is broken.",
+        "two noiseless drones spawned 0.40 m apart, every range read 0.45 m long, the "
+        "default's shield with its bound of 0 m (3 sigma of no noise): they come to 0.246 m "
+        "(robustness -0.034 m, the same to 1e-6 m in the five replays); with exact readings "
+        "the shield keeps 0.115 m of margin. `falsify --space exact --set range.bias=0.45 "
+        "--ensemble 4` finds it under the default (11 of 200 runs violate in every replay), "
+        "as it must when the bound is broken.",
     ),
-    "shield_bias_8drones.toml": (
+    "shield_bias_12drones.toml": (
         "expected",
-        "eight noiseless drones, a pair spawned 0.60 m apart, every range read 0.45 m long, "
-        "shield bound 0 m: a pair comes to 0.215 m (robustness -0.065 m); with exact "
-        "readings the shield keeps 0.32 m of margin, and without the shield this run keeps "
-        "0.25 m: a shield with a broken bound can be worse than none.",
+        "twelve noiseless drones, a pair spawned 0.40 m apart, 15 % dropouts, every range read "
+        "0.45 m long, the capped shield with bound 0 m (the best case of its search, not "
+        "shrunk): a pair comes to 0.225 m (robustness -0.055 m in all five replays); with "
+        "exact readings the shield keeps 0.120 m of margin.",
     ),
 }
 
-#: The capped shield of analysis.studies.shield_cost with a 0 m error bound (both files are
-#: noiseless, so the bound holds).
+#: The "rate" counterexamples: file -> (perturbed replays, perturbation seed, fewest violating
+#: replays asserted). compactness_noise_6drones violated in 32 of 73 replays measured (44 %);
+#: at that rate fewer than 3 of 21 violate with probability 0.0008 (binomial).
+RATES: dict[str, tuple[int, int, int]] = {"compactness_noise_6drones.toml": (20, 1, 3)}
+
+#: The capped shield of analysis.studies.shield_cost with a 0 m error bound (the bound of a
+#: noiseless file).
 SHIELD = {
     **LIBRARY_BASE, "shield.enabled": True, "shield.speed_limit": 0.4,
     "shield.braking_distance": 0.18, "shield.max_step": 0.15, "shield.range_error": 0.0,
 }  # fmt: skip
+#: The wide search's counterexamples and the capped shield's error bound for each: 0 m for the
+#: noiseless pair, 3 sigma = 0.24 m for the contact (0.08 m of white noise).
+WIDE_REPAIRS = {
+    "safety_close_pair_2drones_wide.toml": SHIELD,
+    "safety_contact_9drones_dropouts.toml": {**SHIELD, "shield.range_error": 0.24},
+}
 
 
-@pytest.mark.parametrize(
-    "name", ["safety_close_pair_2drones_wide.toml", "safety_contact_6drones_dropouts.toml"]
-)
+@pytest.mark.parametrize("name", sorted(WIDE_REPAIRS))
 def test_shield_repairs_the_wide_search_counterexamples(name: str) -> None:
-    assert replay_counterexample(DATA / name, SHIELD) >= 0.0
+    assert replay_counterexample(DATA / name, WIDE_REPAIRS[name]) >= 0.0
 
 
 @pytest.mark.parametrize(
@@ -383,7 +395,7 @@ def test_the_default_keeps_dist_thr_whenever_its_bound_holds(case: FalsifyCase) 
     assert run_robustness(simulate(cfg, seeds=[case.seed]))["safety"] >= 0.0
 
 
-@pytest.mark.parametrize("name", ["shield_bias_8drones.toml", "shield_default_bias_7drones.toml"])
+@pytest.mark.parametrize("name", ["shield_bias_12drones.toml", "shield_default_bias_2drones.toml"])
 def test_shield_holds_once_its_error_bound_holds_again(name: str) -> None:
     """The broken-bound counterexamples with exact readings: the shield's proof applies."""
     assert replay_counterexample(DATA / name, {"range.bias": 0.0}) >= 0.0
@@ -393,6 +405,8 @@ def _stored_params() -> list:
     params = []
     for path in sorted(DATA.glob("*.toml")):
         kind, reason = STORED.get(path.name, ("limit", "unclassified counterexample"))
+        if kind == "rate":
+            continue  # its single-run verdict rests on rounding: test_rate_counterexamples
         marks = []
         if kind == "limit":
             marks = [pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason)]
@@ -488,15 +502,17 @@ def _verdict_replays() -> list:
     cases = []
     for path in sorted(DATA.glob("*.toml")):
         kind, _ = STORED.get(path.name, ("limit", ""))
+        if kind == "rate":
+            continue
         has_shield = "[shield]" in path.read_text(encoding="utf-8")
         cases.append(pytest.param(path, None if has_shield else NO_SHIELD, kind != "repaired",
                                   id=f"{path.stem}-as_found"))  # fmt: skip
         spec = read_counterexample(path).spec
         if not has_shield and spec in ("safety", "bounded_violation"):
             cases.append(pytest.param(path, None, False, id=f"{path.stem}-default"))
-    for name in ("safety_close_pair_2drones_wide.toml", "safety_contact_6drones_dropouts.toml"):
-        cases.append(pytest.param(DATA / name, SHIELD, False, id=f"{Path(name).stem}-capped"))
-    for name in ("shield_bias_8drones.toml", "shield_default_bias_7drones.toml"):
+    for name, shield in WIDE_REPAIRS.items():
+        cases.append(pytest.param(DATA / name, shield, False, id=f"{Path(name).stem}-capped"))
+    for name in ("shield_bias_12drones.toml", "shield_default_bias_2drones.toml"):
         cases.append(pytest.param(DATA / name, {"range.bias": 0.0}, False,
                                   id=f"{Path(name).stem}-exact"))  # fmt: skip
     return cases
@@ -509,9 +525,29 @@ def test_stored_verdicts_survive_a_perturbed_spawn(
 ) -> None:
     """Each stored verdict holds in the replay as saved and in four replays with the spawn
     moved by PERTURBATION (1 um): it does not rest on the rounding of one numpy or BLAS
-    build (another CPU's kernels flip a decision as such a move does)."""
-    rob = replay_ensemble(path, overrides, n_perturbed=4)
+    build (another CPU's kernels flip a decision as such a move does). The draws are fresh
+    (perturbation seed 1; the search used seed 0), so a case the search picked for passing
+    its own replays is checked on others."""
+    rob = replay_ensemble(path, overrides, n_perturbed=4, seed=1)
     if violated:
         assert np.all(rob < 0.0), f"not violated in every replay: {np.round(rob, 4)}"
     else:
         assert np.all(rob >= 0.0), f"violated in a replay: {np.round(rob, 4)}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(RATES))
+def test_rate_counterexamples_violate_in_a_share_of_perturbed_replays(name: str) -> None:
+    """A claimed property that fails, but in which run is decided by rounding: it fails in at
+    least the stated number of replays with the spawn moved by 1 um (RATES)."""
+    n, seed, fewest = RATES[name]
+    path = DATA / name
+    has_shield = "[shield]" in path.read_text(encoding="utf-8")
+    rob = replay_ensemble(path, None if has_shield else NO_SHIELD, n_perturbed=n, seed=seed)
+    assert int(np.sum(rob < 0.0)) >= fewest, f"{np.sum(rob < 0.0)} of {rob.size} violate"
+
+
+def test_every_stored_file_is_classified() -> None:
+    files = {p.name for p in DATA.glob("*.toml")}
+    assert files == set(STORED), (files ^ set(STORED))
+    assert {n for n, (kind, _) in STORED.items() if kind == "rate"} == set(RATES)
