@@ -15,6 +15,21 @@ from analysis.cli import build_parser, main
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _main(
+    args: list[str], cwd: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> tuple[int, str, str]:
+    """``python -m analysis ARGS`` in this process (what its ``__main__`` calls): the exit
+    status, stdout and stderr. An exception that the command line does not turn into a
+    one-line error propagates and fails the test, as a traceback would."""
+    from analysis.cli import main
+
+    monkeypatch.chdir(cwd)
+    capsys.readouterr()
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     # this checkout's package, whatever is installed (cwd is a temporary folder)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -111,18 +126,31 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
     ],
 )
 def test_bad_input_one_line_error_no_traceback(
-    tmp_path: Path, args: list[str], message: str
-) -> None:
+    tmp_path: Path, args: list[str], message: str, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
     (tmp_path / "bad.toml").write_text("[flock\n")
     (tmp_path / "afile").write_text("x")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    proc = _run(argv, tmp_path)
-    assert proc.returncode == 2
-    err = proc.stderr.strip()
-    assert "Traceback" not in proc.stderr
+    code, _, stderr = _main(argv, tmp_path, capsys, monkeypatch)
+    assert code == 2
+    err = stderr.strip()
+    assert "Traceback" not in stderr
     assert len(err.splitlines()) == 1 and err.startswith("error: ")
     assert message in err
     assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_the_entry_point_gives_the_same_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``python -m analysis`` in a process of its own ends as :func:`analysis.cli.main` does in
+    this one (the tests above call main for speed): exit status 2, the same single line."""
+    argv = ["simulate", "--scenario", "nope", "--out", str(tmp_path / "o")]
+    proc = _run(argv, tmp_path)
+    code, _, err = _main(argv, tmp_path, capsys, monkeypatch)
+    assert (proc.returncode, proc.stderr) == (code, err) == (2, err)
+    assert "Traceback" not in proc.stderr and proc.stderr.startswith("error: ")
 
 
 def test_mitigations_options_replace_parts_of_the_plan() -> None:
@@ -233,11 +261,15 @@ def test_quick_reproduce_end_to_end(tmp_path: Path) -> None:
          "--log-every must be an integer >= 1"),
     ],
 )
-def test_option_errors_name_the_option(tmp_path: Path, args: list[str], message: str) -> None:
-    proc = _run([a.replace("{tmp}", str(tmp_path)) for a in args], tmp_path)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: ")
-    assert message in proc.stderr
+def test_option_errors_name_the_option(
+    tmp_path: Path, args: list[str], message: str, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    code, _, stderr = _main(argv, tmp_path, capsys, monkeypatch)
+    assert code == 2 and "Traceback" not in stderr
+    assert stderr.count("\n") == 1 and stderr.startswith("error: ")
+    assert message in stderr
     assert not (tmp_path / "o").exists()
 
 

@@ -177,6 +177,7 @@ def test_link_bias_integral_with_many_readings_matches_quadrature() -> None:
     assert total == pytest.approx(quad, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_link_bias_fit_finds_a_planted_bias_spread() -> None:
     p = {**_PARAMS["mixture"], "link_bias_std": 0.08}
     e = noise_sample("mixture-link-bias", p, np.random.default_rng(6), (80, 40))  # 40 links

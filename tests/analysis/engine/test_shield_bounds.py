@@ -19,6 +19,7 @@ from dynamics.params import CF21, P250, VEHICLE_NAMES, CrazyflieParams, LLCParam
 from ephemeral.presets import CLOSED_LOOP_SHIELD, VEHICLE_SHIELDS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", VEHICLE_NAMES)
 def test_shipped_bounds_are_the_linear_bounds_rounded_up(name: str) -> None:
     """Each set's shipped shield: its stop lengths and L_0 within 0.01 m above the linear
