@@ -273,6 +273,7 @@ def test_option_errors_name_the_option(
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_a_run_shorter_than_the_settle_window_warns_in_one_line(tmp_path: Path) -> None:
     proc = _run(["simulate", "--scenario", "aerial-a", "--drones", "2", "--duration", "2",
                  "--set", "timing.hover_time=0.2", "--out", "o", "--no-progress"], tmp_path)

@@ -36,6 +36,7 @@ def _stable(lines: str) -> list[str]:
     return [ln.rstrip() for ln in lines.strip().splitlines() if "replay exactly" not in ln]
 
 
+@pytest.mark.slow
 def test_readme_testing_example_prints_the_counterexample_it_shows() -> None:
     section = _section("Testing your own predictor or policy")
     code = re.search(r"```python\n(.*?)```", section, re.S)
