@@ -207,6 +207,7 @@ def test_keyboard_interrupt_keeps_finished_points(tmp_path):
     assert sorted(_calls(log)) == sorted((x, s) for x in (1, 2, 3) for s in (0, 1))
 
 
+@pytest.mark.slow
 def test_hard_kill_mid_sweep_then_resume(tmp_path):
     """A process killed by os._exit in the middle of a sweep loses no finished point."""
     log = tmp_path / "calls.log"
@@ -395,6 +396,7 @@ def _poll(condition: Callable[[], bool], bound: float) -> bool:
     return condition()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_sigkill_of_the_parent_leaves_no_pool_worker(tmp_path: Path) -> None:
     (tmp_path / "slowpoint.py").write_text(_SLOW_POINT)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from analysis.engine.loop import simulate
 from analysis.studies.scaling import STAGES, flock_config, run_scaling, stage_times
@@ -24,6 +25,7 @@ def test_stage_timed_loop_is_the_simulated_flight() -> None:
     assert flock_config(6, local=False, duration=1.0).flock.channels is None
 
 
+@pytest.mark.slow
 def test_scaling_writes_json_and_figure(tmp_path) -> None:
     result = run_scaling(tmp_path, sizes=(4, 8), dense_up_to=4, duration=0.5, repeats=1)
     assert [(r["n_drones"], r["layout"]) for r in result["rows"]] == [
@@ -35,6 +37,7 @@ def test_scaling_writes_json_and_figure(tmp_path) -> None:
     assert (tmp_path / "scaling.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_replot_redraws_the_figure_from_the_json(tmp_path, monkeypatch) -> None:
     import analysis.report.style as style
     from analysis.studies.scaling import replot_scaling
