@@ -59,7 +59,7 @@ def test_ci_runs_the_quick_start_line_for_line_in_order() -> None:
         assert index > position, f".ci/run runs {command!r} out of the README's order"
         position = index
     assert "ruff check ." in ci_lines and "mypy" in ci_lines
-    assert "python -m pytest -m slow" in ci_lines  # the slow tier
+    assert any(line.startswith("python -m pytest -m slow") for line in ci_lines)  # slow tier
 
 
 def test_ci_also_installs_the_newest_versions_in_a_second_environment() -> None:
