@@ -1,8 +1,7 @@
 """Configurations for tests: a scenario (or the defaults) with some keys overridden.
 
-Importable from every test module (pytest puts this folder on ``sys.path`` for
-``tests/conftest.py``); test functions may also ask for the ``sim_config`` fixture.
-Scenario files are read once per session.
+Importable from every test module, fixture and helper (pytest puts this folder on
+``sys.path`` for ``tests/conftest.py``). Scenario files are read once per test run.
 """
 
 from __future__ import annotations
