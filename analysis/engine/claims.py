@@ -47,10 +47,13 @@ F_GRID: tuple[float, ...] = tuple(float(f) for f in range(15, 31))
 DIST_OK_TARGET = 0.99  #: dist_ok a run must reach in the worst seed
 RADIUS_OK_TARGET = 0.95  #: median radius_ok a case must reach at F = 20
 #: A radius trend smaller than this share of the median radius counts as bounded whatever its
-#: spread (:func:`radius_growth`). The F grid moves radius_thr in steps of 1/F, 5 % at F = 20;
-#: a trend below half a step cannot move a compactness verdict by one F step, and a still flock
-#: (trend and spread both rounding noise) is then bounded on every BLAS and numpy build.
-GROWTH_TOL = 0.025
+#: spread (:func:`radius_growth`): 1 mm per metre of radius over the fitted window, far below
+#: any length of the scene that matters (2 mm at a 2 m radius against a drone radius of 70 mm)
+#: and far above rounding (1e-16 relative), so a still flock (trend and spread both rounding
+#: noise) is bounded on every BLAS and numpy build. Chosen so small that no verdict of the
+#: committed reproduction (239 runs) changes; 1 % would change two of them, 2.5 % four (large
+#: flocks, whose radius is tens of metres).
+GROWTH_TOL = 1e-3
 
 def radius_growth(
     times: FloatArray, radius: FloatArray, t0: float, *, rel_tol: float = GROWTH_TOL

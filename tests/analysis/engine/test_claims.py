@@ -43,15 +43,15 @@ def test_a_still_flock_is_bounded_whatever_the_rounding(eps: float) -> None:
     t = np.linspace(0.0, 60.0, 601)
     ramp = eps * np.arange(t.size)  # a rounding-level drift, no spread to speak of
     g = radius_growth(t, 2.0 + ramp, 5.0)
-    assert g["bounded"] and g["tolerance"] == pytest.approx(0.025 * 2.0, rel=1e-9)
+    assert g["bounded"] and g["tolerance"] == pytest.approx(0.002, rel=1e-9)  # 0.1 % of 2 m
 
 
 def test_growth_tolerance_is_a_share_of_the_radius_and_nothing_more() -> None:
-    """Noiseless ramps: a trend of 2 % of the radius is bounded, one of 3 % is not (the
-    tolerance is 2.5 % of the median radius); rel_tol = 0 is the plain trend-vs-spread rule."""
+    """Noiseless ramps: a trend of 0.05 % of the radius is bounded, one of 0.2 % is not (the
+    tolerance is 0.1 % of the median radius); rel_tol = 0 is the plain trend-vs-spread rule."""
     t = np.linspace(0.0, 100.0, 1001)
     span = t[-1] - 0.0
-    for share, bounded in ((0.02, True), (0.03, False)):
+    for share, bounded in ((0.0005, True), (0.002, False)):
         g = radius_growth(t, 2.0 + share * 2.0 * t / span, 0.0)
         assert g["bounded"] is bounded, (share, g)
     assert not radius_growth(t, 2.0 + 1e-6 * t, 0.0, rel_tol=0.0)["bounded"]
@@ -102,3 +102,22 @@ def test_compactness_flips_where_radius_thr_passes_the_flock_radius() -> None:
     assert s["compact_from_F"] == first
     assert s["radius_ok_by_F"][f"{first - 1:g}"]["median"] == 0.0
     assert s["n_bounded"] == 2
+
+
+def test_the_growth_tolerance_changes_no_committed_verdict() -> None:
+    """The committed reproduction's runs (papers/figures/reproduce, decided by the plain
+    ``|trend| <= spread`` rule) keep their verdicts under the tolerance: it absorbs rounding,
+    not growth that a run resolves."""
+    import json
+    from pathlib import Path
+
+    from analysis.engine.claims import GROWTH_TOL
+
+    path = Path(__file__).resolve().parents[3] / "papers/figures/reproduce/summary.json"
+    runs = [r for c in json.loads(path.read_text(encoding="utf-8"))["claims"] for r in c["runs"]]
+    assert len(runs) > 100
+    for r in runs:
+        g = r["growth"]
+        plain = abs(g["trend"]) <= g["spread"]
+        tol = GROWTH_TOL * r["median_radius_settled"]
+        assert g["bounded"] == plain == (abs(g["trend"]) <= max(g["spread"], tol)), r["case"]
