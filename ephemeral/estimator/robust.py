@@ -5,7 +5,7 @@ readings, ``papers/realdata_notes.md``); one such reading at a window's end move
 least-squares gradient by the whole excess divided by the window's length. And a real
 flight's own moves (a take-off, then level flight) rarely span three dimensions, so a
 regression that waits for a full-rank normal matrix may never become ready. The variants
-here address both; each sees exactly the windows of :class:`~ephemeral.estimator.variants.
+here address both; each sees exactly the windows of :class:`~ephemeral.predictors.windows.
 WindowRegressionPredictor` (the seed's windows, Sec. 2.1).
 
 ``wls-tukey``, ``wls-unit-curved-tukey``
@@ -32,7 +32,7 @@ WindowRegressionPredictor` (the seed's windows, Sec. 2.1).
     window and cancels in the range change while the agent's speed is steady.
 
 Pure functions do the arithmetic; the classes hold state (thin subclasses of
-:class:`~ephemeral.estimator.variants.WindowRegressionPredictor`, and a wrapper).
+:class:`~ephemeral.predictors.windows.WindowRegressionPredictor`, and a wrapper).
 
 Examples
 --------
@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -58,17 +57,16 @@ from ephemeral.errors import ShapeError, as_float_array
 from ephemeral.estimator.predict import _candidates
 from ephemeral.estimator.state import EstimatorParams
 from ephemeral.estimator.unitnorm import gradient_change
-from ephemeral.estimator.variants import _make_predictor as make_variant
+from ephemeral.predictors.base import CovariancePredictor
+from ephemeral.predictors.registry import make_predictor
 from ephemeral.predictors.windows import (
     WindowBuffer,
     WindowFit,
     WindowRegressionParams,
     WindowRegressionPredictor,
     window_fit,
+    wls_predictor,
 )
-
-if TYPE_CHECKING:
-    from ephemeral.predictors import CovariancePredictor
 
 __all__ = [
     "ROBUST_PREDICTOR_NAMES",
@@ -175,12 +173,12 @@ def robust_window_fit(
     origin: FloatArray | None = None,
     ranges: FloatArray | None = None,
 ) -> WindowFit:
-    """:func:`~ephemeral.estimator.variants.window_fit` reweighted by Tukey's biweight.
+    """:func:`~ephemeral.predictors.windows.window_fit` reweighted by Tukey's biweight.
 
     Parameters
     ----------
     buf, params, s_thr, origin, ranges
-        As for :func:`~ephemeral.estimator.variants.window_fit`.
+        As for :func:`~ephemeral.predictors.windows.window_fit`.
     robust : RobustParams
     sigma : float
         Assumed range noise std, m: the floor of the residuals' scale.
@@ -246,7 +244,7 @@ def span_fit(
 
     ``N = sum a_w u_w u_w^T`` with ``a_w = forgetting^age / var_w`` (times ``weights``), and
     its eigen-directions whose information (forgetting weights alone, as in the readiness test
-    of :func:`~ephemeral.estimator.variants.window_fit`) exceeds ``min_info * s_thr^2``;
+    of :func:`~ephemeral.predictors.windows.window_fit`) exceeds ``min_info * s_thr^2``;
     ``g = N^+ sum a_w u_w dd_w`` restricted to them. Drift columns and unit norms are not
     used (they need the full space).
 
@@ -304,7 +302,7 @@ class RobustWindowPredictor(WindowRegressionPredictor):
         Range noise std assumed by :meth:`predict_variance` and as the floor of the
         residuals' scale, m, >= 0.
     curved : bool
-        As in :class:`~ephemeral.estimator.variants.WindowRegressionPredictor` (not with
+        As in :class:`~ephemeral.predictors.windows.WindowRegressionPredictor` (not with
         ``robust.span``).
     """
 
@@ -333,7 +331,7 @@ class RobustWindowPredictor(WindowRegressionPredictor):
 
     @property
     def fit(self) -> WindowFit:
-        """The reweighted :class:`~ephemeral.estimator.variants.WindowFit` (cached)."""
+        """The reweighted :class:`~ephemeral.predictors.windows.WindowFit` (cached)."""
         if self._fit is None:
             self._fit = robust_window_fit(
                 self.buffer, self.params, self.robust, self.est_params.s_thr,
@@ -443,8 +441,8 @@ class MedianFilteredPredictor:
 
     Examples
     --------
-    >>> from ephemeral.estimator.variants import _make_predictor as make_variant
-    >>> p = MedianFilteredPredictor(make_variant("wls", 1, 1, EstimatorParams()), window=3)
+    >>> from ephemeral.predictors.windows import wls_predictor
+    >>> p = MedianFilteredPredictor(wls_predictor("wls", 1, 1, EstimatorParams()), window=3)
     >>> for t, r in enumerate([5.0, 5.0, 9.0, 5.2]):
     ...     p.observe(0.1 * t, [[r]], np.zeros((1, 3)))
     >>> p.filtered.tolist()  # the median of 5.0, 9.0, 5.2 (the repeated 5.0 counts once)
@@ -524,7 +522,7 @@ def make_robust_predictor(
 
     ``median_window`` is the readings per median of the ``-median`` names
     (:class:`MedianFilteredPredictor`); ``n_windows`` and ``forgetting`` are those of the
-    window regressions (:class:`~ephemeral.estimator.variants.WindowRegressionParams`).
+    window regressions (:class:`~ephemeral.predictors.windows.WindowRegressionParams`).
 
     Raises
     ------
@@ -541,10 +539,17 @@ def make_robust_predictor(
             f"robust predictor name must be one of {ROBUST_PREDICTOR_NAMES}, got {name!r}"
         )
     if name.endswith("-median"):
-        inner = make_variant(
-            name.removesuffix("-median"), n_agents, n_channels, est_params, sigma_range,
-            n_windows=n_windows, forgetting=forgetting,
-        )  # fmt: skip
+        base = name.removesuffix("-median")
+        inner: CovariancePredictor
+        if base.startswith("wls"):
+            inner = wls_predictor(
+                base, n_agents, n_channels, est_params, sigma_range, n_windows=n_windows,
+                forgetting=forgetting,
+            )  # fmt: skip
+        else:
+            built = make_predictor(base, n_agents, n_channels, est_params, sigma_range)
+            assert isinstance(built, CovariancePredictor)
+            inner = built
         return MedianFilteredPredictor(inner, median_window)
     curved = name == "wls-unit-curved-tukey"
     params = WindowRegressionParams(n_windows=n_windows, forgetting=forgetting, unit_norm=curved)
