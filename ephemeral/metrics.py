@@ -5,16 +5,21 @@ Positions are ``(..., N, 3)`` in the world frame, m, with optional leading axes 
 
 from __future__ import annotations
 
+from typing import Final, Literal
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ephemeral.choices import check_choice, choices
+from ephemeral.decision.neighbourhood import Neighbourhood
 from ephemeral.errors import ShapeError, as_float_array
 
 __all__ = [
     "RADIUS_FORMS",
+    "RadiusForm",
     "centroid",
     "centroid_target_error",
     "dist_threshold",
@@ -28,7 +33,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-RADIUS_FORMS = ("seed", "cube-root")
+#: The form of radius_thr (Eq. 25): the seed's printed one or the cube root.
+RadiusForm = Literal["seed", "cube-root"]
+RADIUS_FORMS: Final = choices(RadiusForm)
 
 
 def _positions(p: ArrayLike, min_agents: int) -> FloatArray:
@@ -180,7 +187,9 @@ def dist_threshold(r_drone: float, r_safety: float) -> float:
     return 2.0 * float(r_drone) + float(r_safety)
 
 
-def radius_threshold(r_drone: float, n: int, factor: float, form: str = "seed") -> float:
+def radius_threshold(
+    r_drone: float, n: int, factor: float, form: RadiusForm = "seed"
+) -> float:
     """Compactness threshold radius_thr of Eq. 25.
 
     ``form="seed"``: as printed in the seed, ``F r_drone |D|^(-1/3)``; it shrinks as the
@@ -210,8 +219,7 @@ def radius_threshold(r_drone: float, n: int, factor: float, form: str = "seed") 
     >>> round(radius_threshold(0.07, 8, 100.0, form="cube-root"), 6)
     14.0
     """
-    if form not in RADIUS_FORMS:
-        raise ValueError(f"form must be one of {RADIUS_FORMS}, got {form!r}")
+    check_choice("form", form, RadiusForm)
     if not np.isfinite(r_drone) or r_drone <= 0.0:
         raise ValueError(f"r_drone must be a finite number > 0, got {r_drone}")
     if not np.isfinite(factor) or factor <= 0.0:
@@ -224,7 +232,7 @@ def radius_threshold(r_drone: float, n: int, factor: float, form: str = "seed") 
 
 def neighbourhood_graph(
     p: ArrayLike,
-    rule: str = "global",
+    rule: Neighbourhood = "global",
     *,
     r_h: float = np.inf,
     k: int = 1,
@@ -271,8 +279,7 @@ def neighbourhood_graph(
     arr = _positions(p, 1)
     if arr.ndim != 2:
         raise ShapeError(f"p must have shape (N, 3), found {arr.shape}")
-    if rule not in ("global", "metric", "topological"):
-        raise ValueError(f"rule must be global, metric or topological, got {rule!r}")
+    check_choice("rule", rule, Neighbourhood)
     if not (r_h > 0 and max_range > 0 and k >= 1 and (channels is None or channels >= 1)):
         raise ValueError(
             f"need r_h > 0, max_range > 0, k >= 1 and channels >= 1, got r_h={r_h}, "

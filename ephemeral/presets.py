@@ -1,8 +1,9 @@
 """The parameter sets the toolkit ships, declared once: the seed read literally, the authors'
 set (as an earlier reading had it, and as their code does it), and the closed-loop default.
 
-Each preset is a :class:`Preset`: the estimator's parameters, the cost weights and the agent's
-rules, plus how the flyer hands the set-point to its low-level controller. Everything else
+Each preset is a :class:`Preset`: the agent's decision rules (an :class:`AgentPolicy`, whose
+defaults are the closed-loop preset's rules), plus how the flyer hands the set-point to its
+low-level controller and the clock the authors' code counts in. Everything else
 that uses one of these sets (the simulation's defaults, the scenario files, the mitigation
 study) refers to it here instead of repeating its numbers. Where a value departs from the seed,
 ``papers/README.md`` lists it with the measurement that chose it.
@@ -32,13 +33,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Final
+from typing import Final, Literal
 
 from ephemeral.agent.policy import AgentPolicy
 from ephemeral.agent.shield import ShieldParams
-from ephemeral.agent.sign import EXPLORE_SIGNS
+from ephemeral.choices import check_choice, choices
 from ephemeral.decision.candidates import ChannelLayout
-from ephemeral.decision.costs import CostModel, CostWeights
+from ephemeral.decision.costs import Case, CostModel, CostWeights
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "CLOSED_LOOP_SHIELD",
     "PRESETS",
     "VEHICLE_SHIELDS",
+    "Action",
     "Preset",
     "authors",
     "authors_code",
@@ -57,7 +59,10 @@ __all__ = [
     "seed_literal",
 ]
 
-ACTIONS: Final = ("position", "velocity")
+#: How the flyer applies the set-point ``q``: a position set-point ``p + q`` (the seed) or a
+#: velocity set-point ``velocity_gain q`` (the authors' code).
+Action = Literal["position", "velocity"]
+ACTIONS: Final = choices(Action)
 
 #: Window timeout of the authors' code, odometry callbacks (``HISTORY_CNT_MAX``).
 AUTHORS_WINDOW_CALLBACKS: Final = 512
@@ -75,86 +80,66 @@ class Preset:
     Attributes
     ----------
     name : str
-        Its name (``"seed-literal"``, ``"authors"``, ``"closed-loop"``).
-    estimator : EstimatorParams
-        The M/P estimator's parameters (s_thr, w_expl in m; t_thr, max_age in s).
-    cost : CostWeights
-        Cost weights and constants (seed Sec. 3).
-    explore_sign : {"random", "cost", "cost-once"}
-        Exploration sign rule (see :class:`ephemeral.agent.AgentPolicy`).
-    hold : {"window", "none"}
-        Exploration hold rule.
+        Its name (``"seed-literal"``, ``"authors"``, ``"authors-code"``, ``"closed-loop"``).
+    rules : AgentPolicy
+        The agent's decision rules: the estimator's parameters, the cost weights, the sign,
+        hold and range-filter rules and the shield (its range error bound for exact ranges;
+        set ``range_error`` for noisy ones), with :class:`AgentPolicy`'s defaults for the
+        rest. Its case and channel layout are placeholders that :meth:`policy` sets.
     action : {"position", "velocity"}
         How the flyer applies the set-point ``q``: as a position set-point ``p + q`` (the
         seed) or as a velocity set-point ``velocity_gain q`` (the authors' code). Not part of
         the agent's decision.
     velocity_gain : float
         Velocity set-point per metre of set-point, 1/s, > 0 (authors: 1.5).
-    sign_step : float
-        Trial step of the ``"compare"`` sign rule, m.
-    range_filter : float or None
-        The agents' range low-pass coefficient per reading; None: raw ranges.
-    range_floor : float
-        Readings at or below this are rejected by the low-pass, m.
     callback_hz : float or None
         The odometry callback rate the preset's ``t_thr`` and ``max_age`` were derived from,
         Hz (:func:`authors_code`); it also steps the pink range noise. None: not in use.
-    shield : ShieldParams or None
-        The range-only safety shield every agent applies to its set-point
-        (:mod:`ephemeral.agent.shield`), with the range error bound for exact ranges (set
-        ``range_error`` for noisy ones); None: no shield.
     """
 
     name: str
-    estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    cost: CostWeights = field(default_factory=CostWeights)
-    explore_sign: str = "random"
-    hold: str = "window"
-    action: str = "position"
+    rules: AgentPolicy = field(default_factory=AgentPolicy)
+    action: Action = "position"
     velocity_gain: float = 1.5
-    sign_step: float = 0.14
-    range_filter: float | None = None
-    range_floor: float = 0.0
     callback_hz: float | None = None
-    shield: ShieldParams | None = None
 
     def __post_init__(self) -> None:
-        if self.explore_sign not in EXPLORE_SIGNS:
-            raise ValueError(
-                f"explore_sign must be one of {EXPLORE_SIGNS}, got {self.explore_sign!r}"
-            )
-        if self.action not in ACTIONS:
-            raise ValueError(f"action must be one of {ACTIONS}, got {self.action!r}")
+        if not isinstance(self.rules, AgentPolicy):
+            raise TypeError(f"rules must be an AgentPolicy, got {type(self.rules).__name__}")
+        check_choice("action", self.action, Action)
         if not self.velocity_gain > 0:
             raise ValueError(f"velocity_gain must be > 0 1/s, got {self.velocity_gain!r}")
         if self.callback_hz is not None and not self.callback_hz > 0:
             raise ValueError(f"callback_hz must be None or > 0 Hz, got {self.callback_hz!r}")
-        if self.shield is not None and not isinstance(self.shield, ShieldParams):
-            raise TypeError(f"shield must be None or a ShieldParams, got {self.shield!r}")
+
+    @property
+    def estimator(self) -> EstimatorParams:
+        """The estimator's parameters of :attr:`rules`."""
+        return self.rules.estimator
+
+    @property
+    def shield(self) -> ShieldParams | None:
+        """The shield of :attr:`rules` (None: no shield)."""
+        return self.rules.shield
 
     def policy(
-        self, n_neighbours: int, case: str = "AERIAL-A", n_targets: int = 1, shield: bool = True
+        self, n_neighbours: int, case: Case = "AERIAL-A", n_targets: int = 1, shield: bool = True
     ) -> AgentPolicy:
         """This preset as an agent policy for ``n_neighbours`` neighbour channels.
 
-        The other rules (candidate grid, neighbourhood, veto, schedule) keep the defaults
-        of :class:`ephemeral.agent.AgentPolicy`; change them with ``dataclasses.replace``.
-        With ``shield`` (default) the preset's shield, if it has one. The shield is a rule
-        of the flock: it is safe only when every drone runs it, and its give-way rule needs
-        a channel for each of the other drones. Agents among static beacons, or with fewer
-        channels than drones, take ``shield=False`` (the shield's agent state also needs
-        ``init_agent_state(..., shield_memory=policy.shield.memory)``).
+        :attr:`rules` with the case study ``case`` and the channel layout; change the other
+        rules with ``dataclasses.replace``. With ``shield`` (default) the preset's shield, if
+        it has one. The shield is a rule of the flock: it is safe only when every drone runs
+        it, and its give-way rule needs a channel for each of the other drones. Agents among
+        static beacons, or with fewer channels than drones, take ``shield=False`` (the
+        shield's agent state also needs ``init_agent_state(..., shield_memory=
+        policy.shield.memory)``).
         """
-        return AgentPolicy(
-            estimator=self.estimator,
-            cost=CostModel(case=case, weights=self.cost),
+        return replace(
+            self.rules,
+            cost=replace(self.rules.cost, case=case),
             layout=ChannelLayout(n_neighbours=n_neighbours, n_targets=n_targets),
-            explore_sign=self.explore_sign,
-            hold=self.hold,
-            sign_step=self.sign_step,
-            range_filter=self.range_filter,
-            range_floor=self.range_floor,
-            shield=self.shield if shield else None,
+            shield=self.rules.shield if shield else None,
         )
 
 
@@ -202,6 +187,12 @@ VEHICLE_SHIELDS: Final = MappingProxyType({
 })  # fmt: skip
 
 
+def _authors_cost() -> CostModel:
+    """The authors' cost weights (the defaults of :class:`CostWeights`) with Eq. 17 flat below
+    its floor, as the seed prints it."""
+    return CostModel(weights=CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0))
+
+
 def seed_literal() -> Preset:
     """The seed read literally (Secs. 2-4).
 
@@ -213,11 +204,13 @@ def seed_literal() -> Preset:
     """
     return Preset(
         name="seed-literal",
-        estimator=EstimatorParams(
-            t_thr=1.5, w_expl=0.4, replacement="paper", slope="difference", max_age=None
+        rules=AgentPolicy(
+            estimator=EstimatorParams(
+                t_thr=1.5, w_expl=0.4, replacement="paper", slope="difference", max_age=None
+            ),
+            cost=_authors_cost(),
+            explore_sign="random",
         ),
-        cost=CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0),
-        explore_sign="random",
     )
 
 
@@ -232,11 +225,14 @@ def authors() -> Preset:
     """
     return Preset(
         name="authors",
-        estimator=EstimatorParams(
-            s_thr=0.35, t_thr=0.5, w_expl=0.35, replacement="weighted", slope="lsq", max_age=2.6
+        rules=AgentPolicy(
+            estimator=EstimatorParams(
+                s_thr=0.35, t_thr=0.5, w_expl=0.35, replacement="weighted", slope="lsq",
+                max_age=2.6,
+            ),
+            cost=_authors_cost(),
+            explore_sign="random",
         ),
-        cost=CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0),
-        explore_sign="random",
         action="velocity",
         velocity_gain=1.5,
     )
@@ -274,23 +270,25 @@ def authors_code(callback_hz: float = AUTHORS_CALLBACK_HZ) -> Preset:
         raise ValueError(f"callback_hz must be > 0 Hz, got {callback_hz!r}")
     return Preset(
         name="authors-code",
-        estimator=EstimatorParams(
-            s_thr=0.35,
-            t_thr=AUTHORS_WINDOW_CALLBACKS / callback_hz,
-            w_expl=0.35,
-            replacement="weighted",
-            slope="lsq-index",
-            max_age=AUTHORS_AGE_CALLBACKS / callback_hz,
-            readiness="similarity-span",
-            exploration="first-dissimilar",
+        rules=AgentPolicy(
+            estimator=EstimatorParams(
+                s_thr=0.35,
+                t_thr=AUTHORS_WINDOW_CALLBACKS / callback_hz,
+                w_expl=0.35,
+                replacement="weighted",
+                slope="lsq-index",
+                max_age=AUTHORS_AGE_CALLBACKS / callback_hz,
+                readiness="similarity-span",
+                exploration="first-dissimilar",
+            ),
+            cost=_authors_cost(),
+            explore_sign="compare",
+            sign_step=0.14,
+            range_filter=0.05,
+            range_floor=0.25,
         ),
-        cost=CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0),
-        explore_sign="compare",
         action="velocity",
         velocity_gain=1.5,
-        sign_step=0.14,
-        range_filter=0.05,
-        range_floor=0.25,
         callback_hz=callback_hz,
     )
 
@@ -298,23 +296,17 @@ def authors_code(callback_hz: float = AUTHORS_CALLBACK_HZ) -> Preset:
 def closed_loop() -> Preset:
     """The closed-loop default: what the toolkit flies unless told otherwise.
 
-    Relative to the seed: the ``"fresh"`` row rule (the oldest row that keeps a usable basis),
-    least-squares slopes, a 4 s window, a 0.4 m exploration step, rows re-explored after 30 s,
-    exploration moves held and turned away from the nearest neighbour once per move
-    (``"cost-once"``), the separation ramp inside its offset, ``w_tar = 12000`` and
-    ``w_elev = 3000``. ``papers/tuning.md`` measures each part. Every agent runs the
-    range-only shield :data:`CLOSED_LOOP_SHIELD` (``papers/formal_notes.md`` Section 5.2
-    measures its cost).
+    :class:`AgentPolicy`'s defaults with the shield. Relative to the seed: the ``"fresh"``
+    row rule (the oldest row that keeps a usable basis), least-squares slopes, a 4 s window, a
+    0.4 m exploration step, rows re-explored after 30 s, exploration moves held and turned
+    away from the nearest neighbour once per move (``"cost-once"``), the separation ramp
+    inside its offset, ``w_tar = 12000`` and ``w_elev = 3000``
+    (:data:`ephemeral.agent.policy.CLOSED_LOOP_ESTIMATOR`,
+    :data:`ephemeral.agent.policy.CLOSED_LOOP_WEIGHTS`). ``papers/tuning.md`` measures each
+    part. Every agent runs the range-only shield :data:`CLOSED_LOOP_SHIELD`
+    (``papers/formal_notes.md`` Section 5.2 measures its cost).
     """
-    return Preset(
-        name="closed-loop",
-        estimator=EstimatorParams(
-            t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0
-        ),
-        cost=CostWeights(w_tar=12000.0, w_elev=3000.0),
-        explore_sign="cost-once",
-        shield=CLOSED_LOOP_SHIELD,
-    )
+    return Preset(name="closed-loop", rules=AgentPolicy(shield=CLOSED_LOOP_SHIELD))
 
 
 #: Preset name -> builder.

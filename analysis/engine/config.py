@@ -5,9 +5,14 @@ classes (``estimator`` is :class:`ephemeral.estimator.EstimatorParams`, ``cost``
 :class:`ephemeral.decision.costs.CostWeights`, ``range`` is
 :class:`dynamics.sensors.RangeSensorParams`,
 ``imu`` is :class:`dynamics.sensors.ImuParams`, ``flowdeck`` is
-:class:`dynamics.flowdeck.FlowDeckParams`), so every parameter is declared, documented and
-validated exactly once. Scenario files (TOML) and ``--set section.key=value`` override any field;
-unknown keys are an error that lists the valid ones.
+:class:`dynamics.flowdeck.FlowDeckParams`, ``predictor`` is
+:class:`ephemeral.predictors.PredictorParams`). The others hold a library record whose fields
+are keys of the section (:func:`embedded`): ``search`` and ``flock`` the decision rules of
+:class:`ephemeral.agent.AgentPolicy`, ``shield`` the bounds of :class:`ephemeral.ShieldParams`.
+The TOML key is the field's name, and its type, default, unit and validation are the record's:
+every parameter is declared, documented and validated exactly once (:func:`section_keys`).
+Scenario files (TOML) and ``--set section.key=value`` override any key; unknown keys are an
+error that lists the valid ones.
 """
 
 from __future__ import annotations
@@ -21,19 +26,22 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, Literal
 
 from analysis.engine.shield_bounds import ShieldBoundsError, check_shield_bounds, shipped_shield
 from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CF21, CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
-from ephemeral import presets
+from ephemeral import ShieldParams, presets
 from ephemeral._deprecated import moved
-from ephemeral.agent import AgentPolicy, ShieldParams
+from ephemeral.agent import AgentPolicy
+from ephemeral.choices import choices
 from ephemeral.decision import ChannelLayout, CostModel
-from ephemeral.decision.costs import CostWeights
+from ephemeral.decision.costs import Case, CostWeights
 from ephemeral.estimator import EstimatorParams
+from ephemeral.metrics import RadiusForm
 from ephemeral.predictors import REGISTRY, PredictorParams
+from ephemeral.presets import Action
 
 __all__ = [
     "NO_SHIELD",
@@ -56,6 +64,7 @@ __all__ = [
     "parse_override",
     "preset_overrides",
     "scenario_names",
+    "section_keys",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -65,8 +74,144 @@ class ConfigError(ValueError):
     """A configuration key, value or scenario file is invalid."""
 
 
+#: Where odometry comes from (``odometry.source``).
+OdometrySource = Literal["truth", "imu", "flowdeck"]
+
+_EMBED: Final = "embedded"
+
+
 @dataclass(frozen=True)
-class FlockSection:
+class _Embed:
+    keys: tuple[str, ...]
+    exclude: tuple[str, ...]
+
+
+def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Field metadata for a section field that holds a library record whose fields are keys.
+
+    The section's keys are then the record's fields ``keys`` (or all its fields but
+    ``exclude``), under their own names; the record validates them. A section reads them as
+    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``).
+    """
+    return {_EMBED: _Embed(keys, exclude)}
+
+
+@dataclass(frozen=True)
+class SectionKey:
+    """Where a section's key lives.
+
+    Attributes
+    ----------
+    holder : str or None
+        The section's field holding the library record the key is a field of; None: the key
+        is the section's own field.
+    owner : type
+        The dataclass that declares the field (the section or the record's class).
+    hint : Any
+        The field's type annotation.
+    """
+
+    holder: str | None
+    owner: type
+    hint: Any
+
+
+def section_keys(section: type) -> dict[str, SectionKey]:
+    """The keys of a section class, in order: its own fields and its records' (:func:`embedded`).
+
+    Raises
+    ------
+    TypeError
+        If two fields would give the same key.
+
+    Examples
+    --------
+    >>> keys = section_keys(ShieldSection)
+    >>> keys["enabled"].owner.__name__, keys["caps"].owner.__name__, "dist_thr" in keys
+    ('ShieldSection', 'ShieldParams', False)
+    """
+    if section in _KEYS:
+        return _KEYS[section]
+    hints = typing.get_type_hints(section)
+    out: dict[str, SectionKey] = {}
+
+    def add(name: str, key: SectionKey) -> None:
+        if name in out:
+            raise TypeError(f"{section.__name__}: key {name!r} is declared twice")
+        out[name] = key
+
+    for f in dataclasses.fields(section):
+        spec = f.metadata.get(_EMBED)
+        if spec is None:
+            add(f.name, SectionKey(None, section, hints[f.name]))
+            continue
+        record = hints[f.name]
+        record_hints = typing.get_type_hints(record)
+        names = spec.keys or tuple(
+            g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
+        )
+        for name in names:
+            add(name, SectionKey(f.name, record, record_hints[name]))
+    _KEYS[section] = out
+    return out
+
+
+_KEYS: dict[type, dict[str, SectionKey]] = {}
+
+
+class _Embeds:
+    """Attribute access to the keys a section's records hold (``section.key``)."""
+
+    def __getattr__(self, name: str) -> Any:
+        key = section_keys(type(self)).get(name)
+        if key is None or key.holder is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(object.__getattribute__(self, key.holder), name)
+
+
+def _section_value(section: Any, key: str) -> Any:
+    holder = section_keys(type(section))[key].holder
+    return getattr(section if holder is None else getattr(section, holder), key)
+
+
+def _section_dict(section: Any) -> dict[str, Any]:
+    """A section as ``{key: value}``, its records' keys in place of the records."""
+    if not dataclasses.is_dataclass(section):
+        raise TypeError(f"not a section: {section!r}")
+    return {key: _section_value(section, key) for key in section_keys(type(section))}
+
+
+def _replace_section(section: Any, name: str, changes: Mapping[str, Any]) -> Any:
+    """``section`` with the keys ``changes`` replaced; the records validate their fields."""
+    keys = section_keys(type(section))
+    own: dict[str, Any] = {}
+    held: dict[str, dict[str, Any]] = {}
+    for key, value in changes.items():
+        holder = keys[key].holder
+        if holder is None:
+            own[key] = value
+        else:
+            held.setdefault(holder, {})[key] = value
+    try:
+        for holder, values in held.items():
+            own[holder] = dataclasses.replace(getattr(section, holder), **values)
+        return dataclasses.replace(section, **own)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        text = str(exc)
+        if text.split(" ", 1)[0] in keys:  # the record names its field: name the key
+            raise ConfigError(f"{name}.{text}") from exc
+        raise ConfigError(f"{name}: {text}") from exc
+
+
+def _choice(key: str, value: Any, alias: Any) -> None:
+    if value not in choices(alias):
+        raise ConfigError(f"{key} must be one of {choices(alias)}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class FlockSection(_Embeds):
     """The flock, its spawn grid, its target and its neighbourhood rule.
 
     Attributes
@@ -91,13 +236,9 @@ class FlockSection:
     target_path : tuple of tuple of float
         Moving target: rows (t, x, y, z): from time t (s after the switch) the target is at
         (x, y, z). Empty for a fixed target.
-    neighbourhood : str
-        ``"global"`` (H_i = D), ``"metric"`` (Eq. 14, range below ``r_h``) or ``"topological"``
-        (the ``k`` nearest by measured range).
-    r_h : float
-        Metric neighbourhood radius, m.
-    k : int
-        Topological neighbourhood size.
+    rules : AgentPolicy
+        Holds the neighbourhood rule's keys ``neighbourhood``, ``r_h`` (m) and ``k``
+        (:class:`ephemeral.agent.AgentPolicy`); its other fields are not read.
     channels : int or None
         Neighbour channels per agent, 1 <= channels <= n_drones - 1, for flocks where an agent
         hears only its nearest: each agent's radio links to the ``channels`` nearest drones
@@ -110,7 +251,7 @@ class FlockSection:
         MARITIME only: world z of the surface, m; depth = surface_z - z.
     """
 
-    case: str = "AERIAL-A"
+    case: Case = "AERIAL-A"
     n_drones: int = 5
     spacing: float | None = None
     spawn_height: float = 2.0
@@ -118,17 +259,14 @@ class FlockSection:
     spawn_positions: tuple[tuple[float, float, float], ...] = ()
     target: tuple[float, float, float] = (0.0, 0.0, 2.0)
     target_path: tuple[tuple[float, float, float, float], ...] = ()
-    neighbourhood: str = "global"
-    r_h: float = 3.0
-    k: int = 6
+    rules: AgentPolicy = field(
+        default_factory=AgentPolicy, metadata=embedded("neighbourhood", "r_h", "k")
+    )
     channels: int | None = None
     surface_z: float = 6.0
 
     def __post_init__(self) -> None:
-        if self.case not in ("AERIAL-A", "AERIAL-G", "MARITIME"):
-            raise ConfigError(
-                f"flock.case must be AERIAL-A, AERIAL-G or MARITIME, got {self.case!r}"
-            )
+        _choice("flock.case", self.case, Case)
         if self.n_drones < 2:
             raise ConfigError(f"flock.n_drones must be >= 2, got {self.n_drones}")
         if self.spacing is not None and not self.spacing > 0:
@@ -151,15 +289,6 @@ class FlockSection:
                     f"a new target), found t = {times[i]} s in row {i} after t = "
                     f"{times[i - 1]} s in row {i - 1}"
                 )
-        if self.neighbourhood not in ("global", "metric", "topological"):
-            raise ConfigError(
-                "flock.neighbourhood must be global, metric or topological, "
-                f"got {self.neighbourhood!r}"
-            )
-        if not self.r_h > 0:
-            raise ConfigError(f"flock.r_h must be > 0 m, got {self.r_h}")
-        if self.k < 1:
-            raise ConfigError(f"flock.k must be >= 1, got {self.k}")
         if self.channels is not None and not 1 <= self.channels <= self.n_drones - 1:
             raise ConfigError(
                 f"flock.channels must be none or in [1, n_drones - 1 = {self.n_drones - 1}], "
@@ -231,49 +360,34 @@ class TimingSection:
 
 
 @dataclass(frozen=True)
-class SearchSection:
-    """Candidate search and the action handed to the low-level controller.
+class SearchSection(_Embeds):
+    """Candidate search, the agents' decision rules and the action handed to the LLC.
+
+    The decision rules are :class:`ephemeral.agent.AgentPolicy`'s own fields, each a key of
+    this section with the policy's default, unit and check: ``eps_q`` (m), ``n_q``,
+    ``explore_sign``, ``sign_step`` (m), ``range_filter``, ``range_floor`` (m),
+    ``veto_distance`` (m), ``schedule`` and ``slice_time`` (s). The loop fixes ``hold``
+    (``"window"``) and ``backend`` (``"auto"``); the other sections set the rest (see
+    :meth:`SimConfig.agent_policy`).
 
     Attributes
     ----------
-    eps_q : float
-        Candidate spacing epsilon_Q, m (Eq. 26).
-    n_q : int
-        Candidate rings N_Q (Eq. 26); 26 N_Q + 1 candidates.
-    action : str
+    rules : AgentPolicy
+        Holds the decision rules' keys (the policy's defaults: the closed-loop default,
+        ``explore_sign = "cost-once"``; see ``papers/mitigations_notes.md`` and
+        ``papers/authors_notes.md``); its estimator, cost, layout, neighbourhood and shield
+        are not read.
+    action : {"position", "velocity"}
         ``"position"``: the selected displacement is a position set-point relative to the
         current odometry position (the seed's action). ``"velocity"``: ``velocity_gain`` times
-        the displacement is a velocity set-point (the authors' code).
+        the displacement is a velocity set-point (the authors' code;
+        :class:`ephemeral.presets.Preset`).
     velocity_gain : float
-        Velocity set-point per metre of selected displacement, 1/s (authors: 1.5).
-    veto_distance : float or None
-        Safety layer (an extension, not in the seed): candidates predicted to come closer than
-        this to a neighbour are excluded, m. None disables it.
-    explore_sign : str
-        ``"cost-once"`` (default): turn an exploration move away from the nearest neighbour
-        (:func:`ephemeral.agent.explore_away`) when it starts, from the known rows, and once
-        more when the open window first reaches s_thr / 4; ``"cost"``: the same, re-decided at
-        every step while the window is long enough (with every agent moving, the window's
-        range change is mostly the neighbours' motion, and the move flips back and forth);
-        ``"random"``: the seed's random sign; ``"compare"``: the authors' code, both signs scored
-        on separation and target cost of a ``sign_step`` step with the last accepted basis, every
-        step (:func:`ephemeral.agent.compare_signs`). See ``papers/mitigations_notes.md`` and
-        ``papers/authors_notes.md``.
-    sign_step : float
-        Trial step of the ``"compare"`` sign rule, m.
-    range_filter : float or None
-        Coefficient of the agents' range low-pass, per reading (authors: 0.05); the filtered
-        ranges feed cost, neighbourhood and sign; None: raw ranges everywhere.
-    range_floor : float
-        With ``range_filter``: readings at or below this are rejected, m (authors: 0.25).
-    schedule : str
-        ``"simultaneous"`` (all agents act every step, the seed) or ``"cyclic"`` (the authors'
-        time-sliced mode: one agent at a time explores and acts while the others hold still).
-    slice_time : float
-        Length of one agent's slice in the cyclic schedule, s.
+        Velocity set-point per metre of selected displacement, 1/s, > 0 (authors: 1.5).
     use_calm : bool
         Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
-        the cost. The seed reports it did not help; off by default.
+        the cost (:class:`ephemeral.decision.CostModel`). The seed reports it did not help; off
+        by default.
     predictor : str
         A name of :data:`ephemeral.predictors.REGISTRY` (``REGISTRY.describe()`` lists them
         with their parameters, which the ``[predictor]`` section sets): ``"estimator"`` (the
@@ -284,56 +398,26 @@ class SearchSection:
         they are ready; agents explore with the M/P exploration moves until then.
     """
 
-    eps_q: float = 0.07
-    n_q: int = 6
-    action: str = "position"
+    rules: AgentPolicy = field(
+        default_factory=AgentPolicy,
+        metadata=embedded(exclude=(
+            "estimator", "cost", "layout", "neighbourhood", "r_h", "k", "shield", "hold",
+            "backend",
+        )),
+    )  # fmt: skip
+    action: Action = "position"
     velocity_gain: float = 1.5
-    veto_distance: float | None = None
-    explore_sign: str = field(default_factory=lambda: presets.closed_loop().explore_sign)
-    sign_step: float = 0.14
-    range_filter: float | None = None
-    range_floor: float = 0.0
-    schedule: str = "simultaneous"
-    slice_time: float = 3.0
     use_calm: bool = False
     predictor: str = "estimator"
 
     def __post_init__(self) -> None:
-        if not self.eps_q > 0:
-            raise ConfigError(f"search.eps_q must be > 0 m, got {self.eps_q}")
-        if self.n_q < 1:
-            raise ConfigError(f"search.n_q must be >= 1, got {self.n_q}")
-        if self.action not in ("position", "velocity"):
-            raise ConfigError(f"search.action must be position or velocity, got {self.action!r}")
+        _choice("search.action", self.action, Action)
         if not self.velocity_gain > 0:
             raise ConfigError(f"search.velocity_gain must be > 0 1/s, got {self.velocity_gain}")
-        if self.veto_distance is not None and not self.veto_distance > 0:
-            raise ConfigError(
-                f"search.veto_distance must be > 0 m or none, got {self.veto_distance}"
-            )
-        if self.explore_sign not in ("random", "cost", "cost-once", "compare"):
-            raise ConfigError(
-                "search.explore_sign must be random, cost, cost-once or compare, "
-                f"got {self.explore_sign!r}"
-            )
-        if not self.sign_step > 0:
-            raise ConfigError(f"search.sign_step must be > 0 m, got {self.sign_step}")
-        if self.range_filter is not None and not 0 < self.range_filter <= 1:
-            raise ConfigError(
-                f"search.range_filter must be in (0, 1] or none, got {self.range_filter}"
-            )
-        if not self.range_floor >= 0:
-            raise ConfigError(f"search.range_floor must be >= 0 m, got {self.range_floor}")
-        if self.schedule not in ("simultaneous", "cyclic"):
-            raise ConfigError(
-                f"search.schedule must be simultaneous or cyclic, got {self.schedule!r}"
-            )
         if self.predictor not in REGISTRY:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(REGISTRY)}, got {self.predictor!r}"
             )
-        if not self.slice_time > 0:
-            raise ConfigError(f"search.slice_time must be > 0 s, got {self.slice_time}")
 
 
 @dataclass(frozen=True)
@@ -355,15 +439,12 @@ class OdometrySection:
         switch (the seed's experiments start with a hover).
     """
 
-    source: str = "truth"
+    source: OdometrySource = "truth"
     velocity_aiding_sigma: float | None = None
     calibrate_bias: bool = False
 
     def __post_init__(self) -> None:
-        if self.source not in ("truth", "imu", "flowdeck"):
-            raise ConfigError(
-                f"odometry.source must be truth, imu or flowdeck, got {self.source!r}"
-            )
+        _choice("odometry.source", self.source, OdometrySource)
         if self.source == "flowdeck" and self.velocity_aiding_sigma is not None:
             raise ConfigError(
                 "odometry.velocity_aiding_sigma (an idealised velocity sensor) and "
@@ -401,7 +482,7 @@ class MetricsSection:
 
     r_safety: float = 0.14
     radius_factor: float = 20.0
-    radius_form: str = "cube-root"
+    radius_form: RadiusForm = "cube-root"
     settle_window: float = 20.0
     r_tar: float = 1.0
     t_hold: float = 10.0
@@ -417,10 +498,7 @@ class MetricsSection:
             raise ConfigError(f"metrics.r_safety must be >= 0 m, got {self.r_safety}")
         if not self.radius_factor > 0:
             raise ConfigError(f"metrics.radius_factor must be > 0, got {self.radius_factor}")
-        if self.radius_form not in ("seed", "cube-root"):
-            raise ConfigError(
-                f"metrics.radius_form must be seed or cube-root, got {self.radius_form!r}"
-            )
+        _choice("metrics.radius_form", self.radius_form, RadiusForm)
         if self.settle_window < 0:
             raise ConfigError(f"metrics.settle_window must be >= 0 s, got {self.settle_window}")
 
@@ -470,9 +548,6 @@ class AuthorsSection:
         return None if self.callback_hz is None else self.age_callbacks / self.callback_hz
 
 
-#: The shield's defaults, the one place the section's defaults come from: the closed-loop
-#: preset's shield (:data:`ephemeral.presets.CLOSED_LOOP_SHIELD`).
-_SHIELD: Final = presets.CLOSED_LOOP_SHIELD
 #: The config's range error bound per metre of ``range.sigma`` when ``shield.range_error`` is
 #: not set: 3 sigma (no bound for Gaussian noise; outliers and biases are not in it).
 SIGMAS_PER_BOUND: Final = 3.0
@@ -484,14 +559,19 @@ NO_SHIELD: Final[Mapping[str, Any]] = {"shield.enabled": False}
 
 
 @dataclass(frozen=True)
-class ShieldSection:
-    """The range-only safety shield (:mod:`ephemeral.agent.shield`).
+class ShieldSection(_Embeds):
+    """The range-only safety shield (:class:`ephemeral.ShieldParams`).
 
     On by default with the closed-loop preset's shield
     (:data:`ephemeral.presets.CLOSED_LOOP_SHIELD`: the inferred-class rule with give-way and
-    escape, ``papers/formal_notes.md`` Section 5.2). Its separation is the metrics' dist_thr
-    (``2 r_drone + r_safety``) and its tick the loop's (``timing.substeps /
-    timing.physics_hz``); the other bounds are set here.
+    escape, ``papers/formal_notes.md`` Section 5.2). Every field of
+    :class:`ephemeral.ShieldParams` is a key of this section under its own name, with its
+    unit and check (``speed_limit``, ``braking_distance``, ``delay``, ``max_step``, ``caps``,
+    ``stop_lengths``, ``memory``, ``reset_on_stop``, ``brake_on_stop``, ``infer``,
+    ``rest_length``, ``give_way``, ``escape_wait``, ``escape_rest``, ``escape_gain``), except
+    three the simulation sets: the separation ``dist_thr`` is the metrics' dist_thr
+    (``2 r_drone + r_safety``), the tick the loop's (``timing.substeps /
+    timing.physics_hz``) and the error bound ``range_error`` this section's.
 
     Attributes
     ----------
@@ -505,91 +585,39 @@ class ShieldSection:
         Gaussian noise 3 sigma is no bound, for the heavy-tailed ``"uwb"`` noise no finite
         value is (its tail readings exceed it), and outliers and biases are not in it: set it
         for them.
-    speed_limit : float
-        Assumed bound on a drone's speed, m/s, > 0.
-    braking_distance : float
-        Assumed path from a stop's onset to rest, m, >= 0.
-    delay : float
-        Reaction delay, s, >= 0.
-    max_step : float or None
-        Cap on the set-point's length, m, > 0; None: no cap.
-    caps : tuple of float or None
-        Graded rule: the classes' set-point caps, m, strictly increasing; None: the binary
-        rule (:class:`ephemeral.agent.ShieldParams`).
-    stop_lengths : tuple of float or None
-        Graded rule: the classes' stop lengths, m, strictly increasing (assumption A2g).
-    memory : int
-        Graded rule: ticks of set-points that make up an agent's own class, >= 1.
-    reset_on_stop : bool
-        A stopped agent's LLC zeroes its horizontal velocity integrator at every stopped tick
-        (:class:`ephemeral.agent.ShieldParams`); the stop lengths must then come from the
-        bound with the reset.
-    brake_on_stop : bool
-        A stopped agent's LLC gets a velocity set-point of zero (its velocity loop brakes)
-        instead of the zero displacement (:class:`ephemeral.agent.ShieldParams`); the bounds
-        must then come from the braking stop.
-    infer : bool
-        Graded rule: bound each neighbour's stop path by the class its range allows
-        (:func:`ephemeral.agent.shield.shield_inferred`) instead of the top class's.
-    rest_length : float or None
-        Graded rule with ``infer``: ``L_0``, the stop path bound of a drone whose set-points of
-        the last ``memory`` ticks were zero, m, between 0 and the lowest stop length.
-    give_way : bool
-        Inferred rule: in a mutual stop the drone of the higher index gives way (stops), so
-        the other may move (:class:`ephemeral.agent.ShieldParams`).
-    escape_wait, escape_rest, escape_gain : int, float, float or None
-        With ``give_way``: the escape from a stop that no class can leave, after W still
-        ticks (ticks, m, m per m; :func:`ephemeral.agent.shield.shield_escape`).
+    rules : ShieldParams
+        Holds the shield's other keys (default :data:`ephemeral.presets.CLOSED_LOOP_SHIELD`);
+        its ``dist_thr``, ``tick`` and ``range_error`` are not read.
     """
 
     enabled: bool = True
     range_error: float | None = None
-    speed_limit: float = _SHIELD.speed_limit
-    braking_distance: float = _SHIELD.braking_distance
-    delay: float = _SHIELD.delay
-    max_step: float | None = _SHIELD.max_step
-    caps: tuple[float, ...] | None = _SHIELD.caps
-    stop_lengths: tuple[float, ...] | None = _SHIELD.stop_lengths
-    memory: int = _SHIELD.memory
-    reset_on_stop: bool = _SHIELD.reset_on_stop
-    brake_on_stop: bool = _SHIELD.brake_on_stop
-    infer: bool = _SHIELD.infer
-    rest_length: float | None = _SHIELD.rest_length
-    give_way: bool = _SHIELD.give_way
-    escape_wait: int | None = _SHIELD.escape_wait
-    escape_rest: float | None = _SHIELD.escape_rest
-    escape_gain: float | None = _SHIELD.escape_gain
+    rules: ShieldParams = field(
+        default=presets.CLOSED_LOOP_SHIELD,
+        metadata=embedded(exclude=("dist_thr", "tick", "range_error")),
+    )
 
     def __post_init__(self) -> None:
-        try:
-            self.params(dist_thr=1.0, tick=1.0, sigma=0.0)
+        try:  # the error bound is ShieldParams's field: its check
+            self.params(self.rules.dist_thr, self.rules.tick, 0.0)
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"shield: {exc}") from None
+            raise ConfigError(f"shield.{exc}") from None
 
     def params(self, dist_thr: float, tick: float, sigma: float) -> ShieldParams:
         """The shield's parameters for separation ``dist_thr`` (m), tick ``tick`` (s) and the
         range noise ``sigma`` (m; used when ``range_error`` is None)."""
-        names = [f.name for f in dataclasses.fields(self) if f.name != "enabled"]
-        bounds = {name: getattr(self, name) for name in names}
-        if bounds["range_error"] is None:
-            bounds["range_error"] = SIGMAS_PER_BOUND * sigma
-        return ShieldParams(dist_thr=dist_thr, tick=tick, **bounds)
-
-
-def _closed_loop_estimator() -> EstimatorParams:
-    return presets.closed_loop().estimator
-
-
-def _closed_loop_cost() -> CostWeights:
-    return presets.closed_loop().cost
+        error = SIGMAS_PER_BOUND * sigma if self.range_error is None else self.range_error
+        return dataclasses.replace(self.rules, dist_thr=dist_thr, tick=tick, range_error=error)
 
 
 def preset_overrides(name: str) -> dict[str, Any]:
     """The ``section.key`` overrides that put a config on the preset ``name``.
 
-    Every field of the preset's estimator and cost records, its exploration sign, its
-    set-point action and its shield (``shield.enabled``, and the shield's rules when it has
-    one; the error bound stays the range section's) (:mod:`ephemeral.presets`).
+    Every key that holds one of the preset's rules (:attr:`ephemeral.presets.Preset.rules`:
+    the estimator and cost records, the keys of :class:`ephemeral.agent.AgentPolicy` in the
+    search and flock sections, ``search.use_calm``), its set-point action and callback clock,
+    and its shield (``shield.enabled``, and the shield's rules when it has one; the error
+    bound stays the range section's) (:mod:`ephemeral.presets`).
 
     Raises
     ------
@@ -605,22 +633,22 @@ def preset_overrides(name: str) -> dict[str, Any]:
         preset = presets.get(name)
     except KeyError as exc:
         raise ConfigError(str(exc.args[0])) from None
+    rules = preset.rules
     out: dict[str, Any] = {}
-    for sec, record in (("estimator", preset.estimator), ("cost", preset.cost)):
+    for sec, record in (("estimator", rules.estimator), ("cost", rules.cost.weights)):
         out.update({f"{sec}.{f.name}": getattr(record, f.name) for f in dataclasses.fields(record)})
-    out["search.explore_sign"] = preset.explore_sign
+    for sec, cls in (("flock", FlockSection), ("search", SearchSection)):
+        keys = section_keys(cls)
+        out.update({f"{sec}.{k}": getattr(rules, k) for k in keys if keys[k].owner is AgentPolicy})
+    out["search.use_calm"] = rules.cost.use_calm
     out["search.action"] = preset.action
     out["search.velocity_gain"] = preset.velocity_gain
-    out["search.sign_step"] = preset.sign_step
-    out["search.range_filter"] = preset.range_filter
-    out["search.range_floor"] = preset.range_floor
     out["authors.callback_hz"] = preset.callback_hz
-    out["shield.enabled"] = preset.shield is not None
-    if preset.shield is not None:
-        # separation and tick come from the simulation, the error bound from the range section
-        skip = ("dist_thr", "tick", "range_error")
-        names = [f.name for f in dataclasses.fields(preset.shield) if f.name not in skip]
-        out.update({f"shield.{name}": getattr(preset.shield, name) for name in names})
+    out["shield.enabled"] = rules.shield is not None
+    if rules.shield is not None:
+        out.update({f"shield.{key}": getattr(rules.shield, key)
+                    for key, where in section_keys(ShieldSection).items()
+                    if where.owner is ShieldParams})  # fmt: skip
     return out
 
 
@@ -628,35 +656,20 @@ def preset_overrides(name: str) -> dict[str, Any]:
 class SimConfig:
     """A complete closed-loop experiment: every section, every default documented once.
 
-    The sections' defaults are those of their classes, except the estimator, the cost weights
-    and the exploration sign, which are the closed-loop preset's
-    (:func:`ephemeral.presets.closed_loop`; measured in ``papers/tuning.md`` and
-    ``papers/reproduction.md``):
-
-    * ``estimator.t_thr = 4.0`` s instead of 0.5 s: an exploration leg starts from hover, and
-      with the LLC's position gain (2 1/s) the drone needs about 0.7 s to travel 0.4 m; with
-      0.5 s every window times out before |u| exceeds s_thr and the agents explore forever.
-      The longer window also lets an agent that moves slowly (0.1 m/s) still write rows.
-    * ``estimator.w_expl = 0.4`` m instead of 0.35 m: the exploration move must be longer than
-      s_thr (0.35 m) for the strict test |u| > s_thr of seed Sec. 2.1 step 3 to fire.
-    * ``estimator.replacement = "fresh"``: a new row replaces the oldest row that leaves a
-      usable basis. Under the seed's most-similar rule a row the moves never lean towards is
-      kept for good, and one bad range difference in it steers the agent away.
-    * ``estimator.slope = "lsq"`` (the authors' least-squares slopes, half the variance of a
-      difference) and ``estimator.max_age = 30`` s (rows of an agent that has barely moved
-      for 30 s are re-explored; without it the whole flock can creep off the target on
-      stale rows).
-    * ``cost.w_tar = 12000`` (authors: 6000): a stronger pull to the target keeps the outer
-      agents of a noisy 15-drone flock inside radius_thr. ``cost.w_elev = 3000`` (authors:
-      800) keeps the AERIAL-G and MARITIME flocks compact under that pull (the elevation term
-      acts only in those cases).
+    The sections' defaults are those of their classes; the decision rules' are
+    :class:`ephemeral.agent.AgentPolicy`'s, the closed-loop default (the estimator
+    :data:`ephemeral.agent.policy.CLOSED_LOOP_ESTIMATOR`, the cost weights
+    :data:`ephemeral.agent.policy.CLOSED_LOOP_WEIGHTS`, the ``"cost-once"`` sign rule, each
+    departure from the seed explained there and measured in ``papers/tuning.md`` and
+    ``papers/reproduction.md``), with the closed-loop preset's shield
+    (:func:`ephemeral.presets.closed_loop`).
     """
 
     name: str = "custom"
     flock: FlockSection = field(default_factory=FlockSection)
     timing: TimingSection = field(default_factory=TimingSection)
-    estimator: EstimatorParams = field(default_factory=_closed_loop_estimator)
-    cost: CostWeights = field(default_factory=_closed_loop_cost)
+    estimator: EstimatorParams = field(default_factory=lambda: AgentPolicy().estimator)
+    cost: CostWeights = field(default_factory=lambda: AgentPolicy().cost.weights)
     search: SearchSection = field(default_factory=SearchSection)
     predictor: PredictorParams = field(default_factory=PredictorParams)
     range: RangeSensorParams = field(default_factory=RangeSensorParams)
@@ -729,24 +742,17 @@ class SimConfig:
             dist_thr = 2.0 * self.vehicle.r_drone + self.metrics.r_safety
             tick = self.timing.substeps / self.timing.physics_hz
             shield = self.shield.params(dist_thr, tick, self.range.noise_scale)
+        # the policy's keys of the search and flock sections, then what the others set
+        held = {key: _section_value(sec, key) for sec in (s, f)
+                for key, where in section_keys(type(sec)).items()
+                if where.owner is AgentPolicy}  # fmt: skip
         return AgentPolicy(
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
             layout=ChannelLayout(n_neighbours=f.n_neighbour_channels, n_targets=1),
-            eps_q=s.eps_q,
-            n_q=s.n_q,
-            explore_sign=s.explore_sign,
-            sign_step=s.sign_step,
-            range_filter=s.range_filter,
-            range_floor=s.range_floor,
             hold="window",
-            neighbourhood=f.neighbourhood,
-            r_h=f.r_h,
-            k=f.k,
-            veto_distance=s.veto_distance,
             shield=shield,
-            schedule=s.schedule,
-            slice_time=s.slice_time,
+            **held,
         )
 
 
@@ -759,7 +765,7 @@ def config_keys(cfg: SimConfig | None = None) -> list[str]:
     cfg = SimConfig() if cfg is None else cfg
     keys = ["name", VEHICLE_PRESET_KEY]
     for sec_name, sec in _sections(cfg).items():
-        keys.extend(f"{sec_name}.{f.name}" for f in dataclasses.fields(sec) if f.init)
+        keys.extend(f"{sec_name}.{key}" for key in section_keys(type(sec)))
     return sorted(keys)
 
 
@@ -767,6 +773,10 @@ def _coerce(value: Any, hint: Any, key: str) -> Any:
     """Coerce a TOML/JSON value to the annotated field type (tuples, floats from ints)."""
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
+    if origin is Literal:
+        if value not in args:
+            raise ConfigError(f"{key} must be one of {args}, got {value!r}")
+        return value
     if origin in (typing.Union, types.UnionType):
         if value is None or (isinstance(value, str) and value.lower() == "none"):
             if type(None) in args:
@@ -883,14 +893,9 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     replaced: dict[str, Any] = {}
     for sec_name, changes in per_section.items():
         sec = sections[sec_name]
-        hints = typing.get_type_hints(type(sec))
-        coerced = {k: _coerce(v, hints[k], f"{sec_name}.{k}") for k, v in changes.items()}
-        try:
-            replaced[sec_name] = dataclasses.replace(sec, **coerced)
-        except ConfigError:
-            raise
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{sec_name}: {exc}") from exc
+        keys = section_keys(type(sec))
+        coerced = {k: _coerce(v, keys[k].hint, f"{sec_name}.{k}") for k, v in changes.items()}
+        replaced[sec_name] = _replace_section(sec, sec_name, coerced)
     return dataclasses.replace(cfg, name=new_name, **replaced)
 
 
@@ -972,7 +977,7 @@ def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
     {'max_range': inf, 'sigma': 0.01}
     """
     hints = {
-        f.name: typing.get_type_hints(type(section))
+        f.name: {key: where.hint for key, where in section_keys(type(section)).items()}
         for f in dataclasses.fields(SimConfig)
         if dataclasses.is_dataclass(section := getattr(SimConfig(), f.name))
     }
@@ -989,8 +994,8 @@ def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
-    """The config as a JSON-able nested dict (tuples become lists)."""
-    data = dataclasses.asdict(cfg)
+    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists)."""
+    data = {"name": cfg.name, **{name: _section_dict(sec) for name, sec in _sections(cfg).items()}}
     return typing.cast(dict[str, Any], json.loads(json.dumps(data)))
 
 

@@ -3,44 +3,90 @@
 A policy holds every rule of the decision that :func:`ephemeral.agent.agent_step` applies:
 the estimator's parameters (seed Sec. 2), the cost model (Secs. 3-4), the channel layout, the
 candidate set (Eq. 26), the neighbourhood rule (Eq. 14), the exploration sign and hold rules,
-the optional veto, the schedule and the compute backend. :mod:`ephemeral.presets` builds the
-policies the toolkit ships (the seed read literally, the authors' set, the closed-loop default).
+the optional veto, the schedule and the compute backend. Its defaults are the closed-loop
+default, the decision rules the toolkit flies unless told otherwise (without the shield, whose
+bounds are the vehicle's and the loop's: :data:`ephemeral.presets.CLOSED_LOOP_SHIELD`).
+:mod:`ephemeral.presets` builds the policies the toolkit ships (the seed read literally, the
+authors' set, the closed-loop default).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Final
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.shield import ShieldParams
-from ephemeral.agent.sign import EXPLORE_SIGNS
+from ephemeral.agent.sign import ExploreSign
+from ephemeral.choices import BACKENDS, Backend, check_choice, choices
 from ephemeral.decision.candidates import ChannelLayout, candidate_set
-from ephemeral.decision.costs import CostModel
+from ephemeral.decision.costs import CostModel, CostWeights
+from ephemeral.decision.neighbourhood import NEIGHBOURHOODS, Neighbourhood
 from ephemeral.estimator import EstimatorParams
 
-__all__ = ["BACKENDS", "HOLD_RULES", "NEIGHBOURHOODS", "SCHEDULES", "AgentPolicy"]
+__all__ = [
+    "BACKENDS",
+    "CLOSED_LOOP_ESTIMATOR",
+    "CLOSED_LOOP_WEIGHTS",
+    "HOLD_RULES",
+    "NEIGHBOURHOODS",
+    "SCHEDULES",
+    "AgentPolicy",
+    "Hold",
+    "Schedule",
+]
 
-HOLD_RULES: Final = ("window", "none")
-NEIGHBOURHOODS: Final = ("global", "metric", "topological")
-SCHEDULES: Final = ("simultaneous", "cyclic")
-BACKENDS: Final = ("auto", "numba", "numpy")
+#: Exploration hold rule (``AgentPolicy.hold``).
+Hold = Literal["window", "none"]
+#: Who acts at a tick (``AgentPolicy.schedule``).
+Schedule = Literal["simultaneous", "cyclic"]
+HOLD_RULES: Final = choices(Hold)
+SCHEDULES: Final = choices(Schedule)
+
+#: The closed-loop default's estimator (``AgentPolicy().estimator``). Relative to the seed's
+#: :class:`~ephemeral.estimator.EstimatorParams`: ``t_thr = 4.0`` s instead of 0.5 s (an
+#: exploration leg starts from hover, and with the LLC's position gain of 2 1/s the drone
+#: needs about 0.7 s to travel 0.4 m; with 0.5 s every window times out before ``|u|``
+#: exceeds ``s_thr`` and the agents explore forever; the longer window also lets an agent
+#: that moves slowly, 0.1 m/s, still write rows); ``w_expl = 0.4`` m instead of 0.35 m (the
+#: move must be longer than ``s_thr``, 0.35 m, for the strict test ``|u| > s_thr`` of Sec. 2.1
+#: step 3 to fire); the ``"fresh"`` row rule (a new row replaces the oldest row that leaves a
+#: usable basis: under the seed's most-similar rule a row the moves never lean towards is kept
+#: for good, and one bad range difference in it steers the agent away); least-squares slopes
+#: (the authors', half the variance of a difference); rows re-explored after 30 s (without it
+#: a flock that has barely moved for 30 s can creep off the target on stale rows).
+#: ``papers/tuning.md`` measures each part.
+CLOSED_LOOP_ESTIMATOR: Final = EstimatorParams(
+    t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0
+)
+#: The closed-loop default's cost weights (``AgentPolicy().cost.weights``): the authors'
+#: (:class:`~ephemeral.decision.costs.CostWeights`) but ``w_tar = 12000`` per m (authors:
+#: 6000; a stronger pull to the target keeps the outer agents of a noisy 15-drone flock inside
+#: radius_thr) and ``w_elev = 3000`` per m^2 (authors: 800; keeps the AERIAL-G and MARITIME
+#: flocks compact under that pull; the elevation term acts only in those cases).
+CLOSED_LOOP_WEIGHTS: Final = CostWeights(w_tar=12000.0, w_elev=3000.0)
 
 
 @dataclass(frozen=True)
 class AgentPolicy:
     """Every rule an agent's decision follows (seed Secs. 2-4), validated on construction.
 
+    The defaults are the closed-loop default (:func:`ephemeral.presets.closed_loop`, which
+    adds the shield): :data:`CLOSED_LOOP_ESTIMATOR`, :data:`CLOSED_LOOP_WEIGHTS` and the
+    ``"cost-once"`` sign rule; the other defaults are the seed's.
+
     Attributes
     ----------
     estimator : EstimatorParams
         The M/P estimator's parameters (window threshold ``s_thr`` in m, timeout ``t_thr`` in
         s, exploration step ``w_expl`` in m, row replacement and slope rules, row age in s).
+        Default :data:`CLOSED_LOOP_ESTIMATOR`.
     cost : CostModel
-        Case study (AERIAL-A, AERIAL-G, MARITIME) and cost weights (Eqs. 15-21).
+        Case study (AERIAL-A, AERIAL-G, MARITIME) and cost weights (Eqs. 15-21). Default
+        AERIAL-A with :data:`CLOSED_LOOP_WEIGHTS`.
     layout : ChannelLayout
         Order of the range channels: neighbours, then targets, then obstacles.
     eps_q : float
@@ -55,7 +101,10 @@ class AgentPolicy:
         window first reaches ``s_thr / 4`` (needs ``hold = "window"``).
         ``"compare"`` (the authors' code): once the agent has accepted a basis, both signs of
         the move are scored on separation plus target cost of a ``sign_step`` step predicted
-        with that basis, at every tick (:func:`ephemeral.agent.compare_signs`).
+        with that basis, at every tick (:func:`ephemeral.agent.compare_signs`). Default
+        ``"cost-once"`` (``papers/mitigations_notes.md``: with every agent moving, the window's
+        range change under ``"cost"`` is mostly the neighbours' motion, and the move flips
+        back and forth).
     sign_step : float
         Trial step of the ``"compare"`` rule, m, > 0 (authors: twice their candidate spacing,
         0.14 m).
@@ -84,7 +133,12 @@ class AgentPolicy:
     shield : ShieldParams or None
         The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension, not in the
         seed), applied to the raw neighbour ranges after the choice and the schedule. None
-        (default): no shield.
+        (default): no shield. The closed-loop flock flies
+        :data:`ephemeral.presets.CLOSED_LOOP_SHIELD` (``presets.closed_loop().policy(n)``);
+        it is not the default because its bounds (separation, tick, range error) are the
+        vehicle's and the loop's, not the decision's, its give-way rule needs a channel per
+        drone (not so among static beacons), and its state needs
+        ``init_agent_state(..., shield_memory=shield.memory)``.
     schedule : {"simultaneous", "cyclic"}
         ``"simultaneous"``: every agent acts every tick (the seed). ``"cyclic"``: one agent of
         the flock at a time, for ``slice_time`` each, forgets its rows at the start of its
@@ -101,24 +155,24 @@ class AgentPolicy:
     (53, 3)
     """
 
-    estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    cost: CostModel = field(default_factory=CostModel)
+    estimator: EstimatorParams = CLOSED_LOOP_ESTIMATOR
+    cost: CostModel = field(default_factory=lambda: CostModel(weights=CLOSED_LOOP_WEIGHTS))
     layout: ChannelLayout = field(default_factory=lambda: ChannelLayout(1))
     eps_q: float = 0.07
     n_q: int = 6
-    explore_sign: str = "random"
+    explore_sign: ExploreSign = "cost-once"
     sign_step: float = 0.14
     range_filter: float | None = None
     range_floor: float = 0.0
-    hold: str = "window"
-    neighbourhood: str = "global"
+    hold: Hold = "window"
+    neighbourhood: Neighbourhood = "global"
     r_h: float = 3.0
     k: int = 6
     veto_distance: float | None = None
     shield: ShieldParams | None = None
-    schedule: str = "simultaneous"
+    schedule: Schedule = "simultaneous"
     slice_time: float = 3.0
-    backend: str = "auto"
+    backend: Backend = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.estimator, EstimatorParams):
@@ -133,11 +187,11 @@ class AgentPolicy:
             raise ValueError(f"eps_q must be a finite number > 0 m, got {self.eps_q!r}")
         if isinstance(self.n_q, bool) or int(self.n_q) != self.n_q or self.n_q < 1:
             raise ValueError(f"n_q must be an integer >= 1, got {self.n_q!r}")
-        _one_of("explore_sign", self.explore_sign, EXPLORE_SIGNS)
-        _one_of("hold", self.hold, HOLD_RULES)
-        _one_of("neighbourhood", self.neighbourhood, NEIGHBOURHOODS)
-        _one_of("schedule", self.schedule, SCHEDULES)
-        _one_of("backend", self.backend, BACKENDS)
+        check_choice("explore_sign", self.explore_sign, ExploreSign)
+        check_choice("hold", self.hold, Hold)
+        check_choice("neighbourhood", self.neighbourhood, Neighbourhood)
+        check_choice("schedule", self.schedule, Schedule)
+        check_choice("backend", self.backend, Backend)
         if self.explore_sign == "cost-once" and self.hold != "window":
             raise ValueError('explore_sign "cost-once" needs hold "window" (a move to decide once)')
         if not (np.isfinite(self.sign_step) and self.sign_step > 0):
@@ -175,7 +229,3 @@ class AgentPolicy:
         """Open-window length from which the sign rules use it, m (``s_thr / 4``)."""
         return self.estimator.s_thr / 4.0
 
-
-def _one_of(name: str, value: object, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")

@@ -12,20 +12,30 @@ agent accepted, at every tick (:func:`compare_signs`).
 
 from __future__ import annotations
 
-from typing import Final
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral.choices import choices
 from ephemeral.decision.costs import CostWeights, aerial_target, separation
 from ephemeral.estimator import EstimatorState
 
-__all__ = ["EXPLORE_SIGNS", "compare_signs", "explore_away", "hold_exploration", "sign_checks"]
+__all__ = [
+    "EXPLORE_SIGNS",
+    "ExploreSign",
+    "compare_signs",
+    "explore_away",
+    "hold_exploration",
+    "sign_checks",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-EXPLORE_SIGNS: Final = ("random", "cost", "cost-once", "compare")
+#: Exploration sign rule (:class:`ephemeral.agent.AgentPolicy`, ``explore_sign``).
+ExploreSign = Literal["random", "cost", "cost-once", "compare"]
+EXPLORE_SIGNS: Final = choices(ExploreSign)
 _RIDGE: Final = 1e-12  # regularisation of the normal equations in explore_away (1/m^2 scale)
 
 

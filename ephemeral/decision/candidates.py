@@ -10,11 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import product
-from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral.choices import BACKENDS, Backend, check_choice
 from ephemeral.decision import _select_kernel
 from ephemeral.decision.costs import (
     CostModel,
@@ -45,7 +45,6 @@ IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
 #: Implementations of :func:`select`; "auto" is numba when it is installed, else numpy.
-BACKENDS: Final = ("auto", "numba", "numpy")
 
 
 def candidate_set(eps_q: float, n_q: int) -> FloatArray:
@@ -166,7 +165,7 @@ def select(
     *,
     z: ArrayLike | None = None,
     veto_distance: float | None = None,
-    backend: str = "auto",
+    backend: Backend = "auto",
 ) -> Selection:
     """Choose the candidate of least cost for every agent (Eqs. 28-30), fully vectorised.
 
@@ -282,7 +281,7 @@ def select_linear(
     *,
     z: ArrayLike | None = None,
     veto_distance: float | None = None,
-    backend: str = "auto",
+    backend: Backend = "auto",
 ) -> Selection:
     """:func:`select` for a linear predictor, without the (B, C, K) array of changes.
 
@@ -323,7 +322,7 @@ def _select_linear_validated(
     neighbour_mask: BoolArray,
     z: ArrayLike | None,
     veto_distance: float | None,
-    backend: str,
+    backend: Backend,
 ) -> Selection:
     """:func:`select_linear` for arguments the caller has already checked.
 
@@ -342,9 +341,8 @@ def _select_linear_validated(
     )
 
 
-def _use_numba(backend: str) -> bool:
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+def _use_numba(backend: Backend) -> bool:
+    check_choice("backend", backend, Backend)
     if backend == "numba" and not _select_kernel.NUMBA_AVAILABLE:
         raise ImportError("backend='numba' needs numba, which is not installed")
     return backend == "numba" or (backend == "auto" and _select_kernel.NUMBA_AVAILABLE)
@@ -377,7 +375,7 @@ def _select(
     neighbour_mask: ArrayLike,
     z: ArrayLike | None,
     veto_distance: float | None,
-    backend: str,
+    backend: Backend,
 ) -> Selection:
     """Validation and dispatch shared by :func:`select` and :func:`select_linear`."""
     use_numba = _use_numba(backend)

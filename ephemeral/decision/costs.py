@@ -20,19 +20,22 @@ authors flew, but cohesion is then nearly inactive there.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from ephemeral.choices import check_choice, choices
 from ephemeral.errors import ShapeError, as_float_array
 
 __all__ = [
     "CASES",
     "SEPARATION_FLOORS",
+    "Case",
     "CostModel",
     "CostWeights",
+    "SeparationFloor",
     "aerial_target",
     "calm",
     "cohesion",
@@ -47,8 +50,12 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-CASES: Final = ("AERIAL-A", "AERIAL-G", "MARITIME")
-SEPARATION_FLOORS: Final = ("flat", "ramp")
+#: A case study's cost composition (:class:`CostModel`).
+Case = Literal["AERIAL-A", "AERIAL-G", "MARITIME"]
+#: Eq. 17 at or below its floor 0-hat (:func:`separation`).
+SeparationFloor = Literal["flat", "ramp"]
+CASES: Final = choices(Case)
+SEPARATION_FLOORS: Final = choices(SeparationFloor)
 
 
 @dataclass(frozen=True)
@@ -119,7 +126,7 @@ class CostWeights:
     r_obs: float = 0.0
     zero_hat: float = 1e-6
     zeta_elev: float = 5.0
-    separation_floor: str = "ramp"
+    separation_floor: SeparationFloor = "ramp"
 
     def __post_init__(self) -> None:
         for name in (
@@ -137,11 +144,7 @@ class CostWeights:
         if not np.isfinite(zeta):
             raise ValueError(f"zeta_elev must be finite, got {zeta}")
         object.__setattr__(self, "zeta_elev", zeta)
-        if self.separation_floor not in SEPARATION_FLOORS:
-            raise ValueError(
-                f"separation_floor must be one of {SEPARATION_FLOORS}, "
-                f"got {self.separation_floor!r}"
-            )
+        check_choice("separation_floor", self.separation_floor, SeparationFloor)
         if self.separation_floor == "ramp" and not np.isfinite(self.floor_constants[2]):
             raise ValueError(f"zero_hat must be large enough for 2 / zero_hat^3 to be finite, "
                              f"got {zero_hat}")
@@ -189,14 +192,13 @@ class CostModel:
     True
     """
 
-    case: str = "AERIAL-A"
+    case: Case = "AERIAL-A"
     weights: CostWeights = field(default_factory=CostWeights)
     use_calm: bool = False
     use_obstacles: bool = True
 
     def __post_init__(self) -> None:
-        if self.case not in CASES:
-            raise ValueError(f"case must be one of {CASES}, got {self.case!r}")
+        check_choice("case", self.case, Case)
         if not isinstance(self.weights, CostWeights):
             raise ValueError(f"weights must be a CostWeights, got {type(self.weights).__name__}")
 

@@ -6,12 +6,20 @@ and return a boolean mask of the same shape; they are recomputed every step.
 
 from __future__ import annotations
 
+from typing import Final, Literal
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral.choices import choices
 from ephemeral.errors import ShapeError, as_float_array
 
-__all__ = ["metric_neighbourhood", "topological_neighbourhood"]
+__all__ = ["NEIGHBOURHOODS", "Neighbourhood", "metric_neighbourhood", "topological_neighbourhood"]
+
+#: The neighbourhood rule H_i: every measured neighbour, those closer than r_H (Eq. 14) or
+#: the k nearest (:class:`ephemeral.agent.AgentPolicy`, ``neighbourhood``).
+Neighbourhood = Literal["global", "metric", "topological"]
+NEIGHBOURHOODS: Final = choices(Neighbourhood)
 
 
 def _ranges(ranges: ArrayLike) -> NDArray[np.float64]:

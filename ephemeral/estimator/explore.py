@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ephemeral.choices import Backend, check_choice
 from ephemeral.estimator import _observe_kernel
 
 if TYPE_CHECKING:
@@ -41,7 +42,6 @@ CYCLE_A = np.array([0, 1, 2])
 CYCLE_B = np.array([1, 2, 0])
 DISSIMILAR = 0.5  #: first choice of ``"first-dissimilar"``: a pair with ``|M_a . M_b|`` below this
 PARALLEL = 0.99  #: ``"first-dissimilar"``: two rows more similar than this count as parallel
-BACKENDS = ("auto", "numba", "numpy")
 _TINY = 1e-9  # norm below which a cross product counts as vanishing
 
 
@@ -260,7 +260,7 @@ def exploration_moves(
     state: EstimatorState,
     params: EstimatorParams,
     rng: np.random.Generator,
-    backend: str = "auto",
+    backend: Backend = "auto",
 ) -> NDArray[np.float64]:
     """Exploration displacement for each agent (seed Section 2.2, Eqs. 6-9).
 
@@ -312,8 +312,7 @@ def exploration_moves(
     >>> round(float(np.linalg.norm(q)), 6)
     0.35
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    check_choice("backend", backend, Backend)
     if backend == "numba" and not _observe_kernel.NUMBA_AVAILABLE:
         raise ImportError("backend='numba' needs numba, which is not installed")
     r = rng.standard_normal((state.M.shape[0], 3))

@@ -8,10 +8,10 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral.choices import Backend, check_choice
 from ephemeral.errors import ShapeError, as_float_array, check_finite, check_shape
 from ephemeral.estimator import _observe_kernel
 from ephemeral.estimator.explore import (
-    BACKENDS,
     basis_geometry,
     row_to_replace,
     three_row_flags,
@@ -126,7 +126,7 @@ def observe(
     t: ArrayLike,
     ranges: ArrayLike,
     du: ArrayLike,
-    backend: str = "auto",
+    backend: Backend = "auto",
 ) -> tuple[EstimatorState, NDArray[np.bool_]]:
     """One data-accumulation step for B agents (seed Section 2.1, Eqs. 1-5).
 
@@ -179,8 +179,7 @@ def observe(
     >>> bool(w[0]), s.M[0, 0].tolist(), round(float(s.P[0, 0, 0]), 6)
     (True, [1.0, 0.0, 0.0], -1.0)
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    check_choice("backend", backend, Backend)
     if backend == "numba" and not _observe_kernel.NUMBA_AVAILABLE:
         raise ImportError("backend='numba' needs numba, which is not installed")
     t_arr, r, du_arr = _validate_observation(state, t, ranges, du)

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ephemeral.choices import check_choice, choices
 
 __all__ = [
     "EXPLORATION_RULES",
@@ -14,13 +17,25 @@ __all__ = [
     "SLOPE_RULES",
     "EstimatorParams",
     "EstimatorState",
+    "Exploration",
+    "Readiness",
+    "Replacement",
+    "Slope",
     "init_state",
 ]
 
-REPLACEMENT_RULES = ("paper", "weighted", "pair", "fresh")
-SLOPE_RULES = ("difference", "lsq", "lsq-index")
-READINESS_RULES = ("similarity", "similarity-span")
-EXPLORATION_RULES = ("seed", "first-dissimilar")
+#: Row replacement rule (:func:`ephemeral.estimator.explore.choose_row`).
+Replacement = Literal["paper", "weighted", "pair", "fresh"]
+#: How a window's range changes become a P row.
+Slope = Literal["difference", "lsq", "lsq-index"]
+#: When three rows make a basis.
+Readiness = Literal["similarity", "similarity-span"]
+#: The exploration move with three rows but no basis.
+Exploration = Literal["seed", "first-dissimilar"]
+REPLACEMENT_RULES: Final = choices(Replacement)
+SLOPE_RULES: Final = choices(Slope)
+READINESS_RULES: Final = choices(Readiness)
+EXPLORATION_RULES: Final = choices(Exploration)
 _Array = NDArray[np.float64]
 
 
@@ -75,12 +90,12 @@ class EstimatorParams:
     w_expl: float = 0.35
     kappa_thr: float = 0.9
     det_min: float = 0.2
-    replacement: str = "pair"
+    replacement: Replacement = "pair"
     max_age: float | None = None
-    slope: str = "difference"
-    readiness: str = "similarity"
+    slope: Slope = "difference"
+    readiness: Readiness = "similarity"
     span_min: float = 0.01
-    exploration: str = "seed"
+    exploration: Exploration = "seed"
 
     def __post_init__(self) -> None:
         for name in ("s_thr", "t_thr", "w_expl"):
@@ -91,20 +106,12 @@ class EstimatorParams:
             raise ValueError(f"kappa_thr must lie in (0, 1), got {self.kappa_thr!r}")
         if not 0.0 <= self.det_min < 1.0:
             raise ValueError(f"det_min must lie in [0, 1), got {self.det_min!r}")
-        if self.replacement not in REPLACEMENT_RULES:
-            raise ValueError(
-                f"replacement must be one of {REPLACEMENT_RULES}, got {self.replacement!r}"
-            )
-        if self.slope not in SLOPE_RULES:
-            raise ValueError(f"slope must be one of {SLOPE_RULES}, got {self.slope!r}")
-        if self.readiness not in READINESS_RULES:
-            raise ValueError(f"readiness must be one of {READINESS_RULES}, got {self.readiness!r}")
+        check_choice("replacement", self.replacement, Replacement)
+        check_choice("slope", self.slope, Slope)
+        check_choice("readiness", self.readiness, Readiness)
         if not 0.0 <= self.span_min < 1.0:
             raise ValueError(f"span_min must lie in [0, 1), got {self.span_min!r}")
-        if self.exploration not in EXPLORATION_RULES:
-            raise ValueError(
-                f"exploration must be one of {EXPLORATION_RULES}, got {self.exploration!r}"
-            )
+        check_choice("exploration", self.exploration, Exploration)
         if self.max_age is not None and not (np.isfinite(self.max_age) and self.max_age > 0.0):
             raise ValueError(f"max_age must be None or a finite number > 0, got {self.max_age!r}")
 

@@ -45,6 +45,7 @@ from ephemeral.estimator.predict import (
     _range_noise_cov,
     predict_covariance,
 )
+from ephemeral.estimator.state import Slope
 from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
 from ephemeral.predictors.base import BoolArray, FloatArray
 from ephemeral.predictors.registry import (
@@ -187,7 +188,7 @@ class UnitNormMPPredictor(MPPredictor):
         return gradient_change(q, g, C, self.sigma_range, r)[1]
 
 
-def _basis(slope: str | None) -> PredictorFactory:
+def _basis(slope: Slope | None) -> PredictorFactory:
     def build(
         n_agents: int, n_channels: int, *, estimator: EstimatorParams, sigma_range: float,
         params: PredictorParams,

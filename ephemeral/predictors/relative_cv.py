@@ -35,11 +35,12 @@ on the same model (the toolkit's tests of this module).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ephemeral.choices import check_choice, choices
 from ephemeral.errors import as_float_array, check_finite, check_shape
 from ephemeral.estimator import EstimatorParams
 from ephemeral.predictors.base import BoolArray, FloatArray
@@ -55,6 +56,7 @@ from ephemeral.predictors.registry import (
 __all__ = [
     "KINDS",
     "CVFilterParams",
+    "FilterKind",
     "RelativeCVPredictor",
     "cv_ekf_update",
     "cv_predict",
@@ -63,7 +65,9 @@ __all__ = [
     "start_from_gradient",
 ]
 
-KINDS: Final = ("ekf", "ukf")
+#: The relative constant-velocity filter's update: extended or unscented.
+FilterKind = Literal["ekf", "ukf"]
+KINDS: Final = choices(FilterKind)
 _EPS: Final = 1e-9
 
 
@@ -366,12 +370,11 @@ class RelativeCVPredictor:
         n_channels: int,
         estimator: EstimatorParams,
         params: CVFilterParams,
-        kind: str = "ekf",
+        kind: FilterKind = "ekf",
         shared: bool = False,
         static_channels: int = 0,
     ) -> None:
-        if kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        check_choice("kind", kind, FilterKind)
         if not 0 <= int(static_channels) <= n_channels:
             raise ValueError(
                 f"static_channels must be in [0, n_channels={n_channels}], got {static_channels}"
@@ -508,7 +511,7 @@ class RelativeCVPredictor:
         return np.where(self.active[..., None], self.s[..., :3], np.nan)
 
 
-def _factory(kind: str, shared: bool) -> PredictorFactory:
+def _factory(kind: FilterKind, shared: bool) -> PredictorFactory:
     def build(
         n_agents: int, n_channels: int, *, estimator: EstimatorParams, sigma_range: float,
         params: PredictorParams,

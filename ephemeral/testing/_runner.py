@@ -21,7 +21,7 @@ import numpy as np
 from hypothesis import errors as hypothesis_errors
 from hypothesis import strategies as st
 
-from ephemeral.testing.report import ConformanceReport
+from ephemeral.testing.report import ConformanceReport, Verdict
 
 __all__ = ["PropertyViolation", "format_arguments", "run_search"]
 
@@ -130,7 +130,9 @@ def run_search(
     if used_seed is not None:
         wrapped = hypothesis.seed(used_seed)(wrapped)
 
-    def report(verdict: str, message: str, exc: BaseException | None = None) -> ConformanceReport:
+    def report(
+        verdict: Verdict, message: str, exc: BaseException | None = None
+    ) -> ConformanceReport:
         blob = None
         if exc is not None:
             found = _BLOB.search(_notes(exc))

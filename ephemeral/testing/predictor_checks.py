@@ -38,7 +38,7 @@ from scipy import stats
 
 from ephemeral.predictors import Predictor
 from ephemeral.testing._runner import PropertyViolation, run_search
-from ephemeral.testing.report import ConformanceReport, SuiteReport
+from ephemeral.testing.report import ConformanceReport, SuiteReport, Verdict
 from ephemeral.testing.strategies import LinearField, linear_fields, move_sets, point_channels
 
 __all__ = [
@@ -551,7 +551,7 @@ def check_covariance_consistency(
     subject = _subject(factory, name)
     seed = _seed_of(rng)
 
-    def report(verdict: str, message: str) -> ConformanceReport:
+    def report(verdict: Verdict, message: str) -> ConformanceReport:
         return ConformanceReport("covariance_consistency", subject, verdict, statement,
                                  message=message, seed=seed, n_examples=n_runs)
 

@@ -11,13 +11,24 @@ from __future__ import annotations
 import builtins
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, Literal
 
-__all__ = ["VERDICTS", "ConformanceError", "ConformanceReport", "SuiteReport", "assert_conforms"]
+from ephemeral.choices import check_choice, choices
+
+__all__ = [
+    "VERDICTS",
+    "ConformanceError",
+    "ConformanceReport",
+    "SuiteReport",
+    "Verdict",
+    "assert_conforms",
+]
 
 #: ``"pass"``: no counterexample found; ``"fail"``: the property was violated;
 #: ``"error"``: the subject raised an unexpected exception, or the check could not run.
-VERDICTS: Final = ("pass", "fail", "error")
+#: A conformance check's outcome.
+Verdict = Literal["pass", "fail", "error"]
+VERDICTS: Final = choices(Verdict)
 
 
 @dataclass(frozen=True)
@@ -54,7 +65,7 @@ class ConformanceReport:
 
     property: str
     subject: str
-    verdict: str
+    verdict: Verdict
     statement: str = ""
     counterexample: str | None = None
     message: str = ""
@@ -63,8 +74,7 @@ class ConformanceReport:
     n_examples: int | None = None
 
     def __post_init__(self) -> None:
-        if self.verdict not in VERDICTS:
-            raise ValueError(f"verdict must be one of {VERDICTS}, got {self.verdict!r}")
+        check_choice("verdict", self.verdict, Verdict)
         if not self.property:
             raise ValueError("property must be a non-empty name")
 
