@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 from pathlib import Path
 
 import pytest
@@ -17,20 +18,134 @@ from analysis.engine.config import (
     parse_override,
     preset_overrides,
     scenario_names,
+    section_keys,
 )
-from ephemeral import presets
-from ephemeral.agent import ShieldParams
+from ephemeral import AgentPolicy, ShieldParams, presets
+from ephemeral.decision import ChannelLayout, CostModel
 
 
-def test_every_section_field_is_a_key() -> None:
-    cfg = SimConfig()
-    keys = set(config_keys(cfg))
-    for f in dataclasses.fields(cfg):
+def _records(cls: type) -> list[type]:
+    """``cls`` and the parameter records nested in its fields, depth first."""
+    out = [cls]
+    for f in dataclasses.fields(cls):
+        hint = typing.get_type_hints(cls)[f.name]
+        for arg in (hint, *typing.get_args(hint)):
+            if dataclasses.is_dataclass(arg) and isinstance(arg, type) and arg not in out:
+                out += [r for r in _records(arg) if r not in out]
+    return out
+
+
+#: The fields of the records the loop flies that no key names: set from other keys (each with
+#: the keys that set it) or fixed by the loop (one target channel, no obstacle channels, the
+#: held exploration move, the kernel that gives the same bits).
+_DERIVED = {
+    (AgentPolicy, "estimator"): ("estimator.*", "authors.callback_hz"),
+    (AgentPolicy, "cost"): ("flock.case", "cost.*", "search.use_calm"),
+    (AgentPolicy, "layout"): ("flock.n_drones", "flock.channels"),
+    (AgentPolicy, "shield"): ("shield.*",),
+    (CostModel, "case"): ("flock.case",),
+    (CostModel, "weights"): ("cost.*",),
+    (CostModel, "use_calm"): ("search.use_calm",),
+    (ChannelLayout, "n_neighbours"): ("flock.n_drones", "flock.channels"),
+    (ShieldParams, "dist_thr"): ("vehicle.r_drone", "metrics.r_safety"),
+    (ShieldParams, "tick"): ("timing.physics_hz", "timing.range_hz"),
+    (ShieldParams, "range_error"): ("shield.range_error", "range.sigma"),
+}
+_FIXED = {(AgentPolicy, "hold"), (AgentPolicy, "backend"), (ChannelLayout, "n_targets"),
+          (ChannelLayout, "n_obstacles"), (CostModel, "use_obstacles")}  # fmt: skip
+
+
+def _key_fields() -> dict[tuple[type, str], list[str]]:
+    """(declaring class, field) -> the TOML keys that name it, walking the sections."""
+    named: dict[tuple[type, str], list[str]] = {}
+    for f in dataclasses.fields(SimConfig):
         if f.name == "name":
-            assert "name" in keys
             continue
-        for g in dataclasses.fields(getattr(cfg, f.name)):
-            assert f"{f.name}.{g.name}" in keys
+        for key, where in section_keys(typing.get_type_hints(SimConfig)[f.name]).items():
+            assert key in {g.name for g in dataclasses.fields(where.owner)}, key
+            named.setdefault((where.owner, key), []).append(f"{f.name}.{key}")
+    return named
+
+
+def test_every_toml_key_is_exactly_one_field() -> None:
+    """The keys are the sections' fields and their records' fields, by name: no key names two
+    fields, no field has two keys, and nothing else is a key."""
+    named = _key_fields()
+    assert all(len(keys) == 1 for keys in named.values()), {
+        f: k for f, k in named.items() if len(k) > 1}
+    walked = {keys[0] for keys in named.values()}
+    assert set(config_keys()) == walked | {"name", "vehicle.preset"}
+    assert "shield.dist_thr" not in walked and "shield.tick" not in walked
+
+
+def test_every_field_the_loop_flies_is_reachable_from_a_scenario_toml() -> None:
+    """Walk the sections and the records the loop builds (the policy, its estimator, cost,
+    layout and shield): each field has a key, or is set from named keys, or fixed."""
+    named = _key_fields()
+    roots = [typing.get_type_hints(SimConfig)[f.name] for f in dataclasses.fields(SimConfig)
+             if f.name != "name"]  # fmt: skip
+    records = {r for root in (*roots, AgentPolicy) for r in _records(root)}
+    missing = []
+    for record in records:
+        for f in dataclasses.fields(record):
+            where = (record, f.name)
+            if where in named or where in _FIXED:
+                continue
+            if where in _DERIVED:
+                keys = _DERIVED[where]
+                assert all(k.endswith("*") or k in config_keys() for k in keys), keys
+                continue
+            missing.append(f"{record.__name__}.{f.name}")
+    # the embedding records' own field ("rules") is how a section holds its keys
+    assert sorted(missing) == ["FlockSection.rules", "SearchSection.rules", "ShieldSection.rules"]
+
+
+def _changed(value: object, hint: object) -> object:
+    """A different value of the annotated type (independent of the config's code)."""
+    if typing.get_origin(hint) is typing.Literal:
+        args = typing.get_args(hint)
+        return args[(args.index(value) + 1) % len(args)]
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int):
+        return value + 1
+    if isinstance(value, float):
+        return value * 1.25 if value else 0.5
+    if isinstance(value, tuple):
+        return [v * 1.1 for v in value]
+    return 0.5  # None: an optional length or coefficient
+
+
+_NO_ESCAPE = {"shield.give_way": False, "shield.escape_wait": None, "shield.escape_rest": None,
+              "shield.escape_gain": None}  # fmt: skip
+
+
+def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
+    """Change one key of the policy's or the shield's rules in a scenario file: the policy
+    the loop flies has that value in that field (on the default, or, where the shield's rules
+    need a partner, on the binary rule or the rule without give-way)."""
+    bases = [{}, {**_BINARY, "shield.enabled": True}, _NO_ESCAPE]
+    named = _key_fields()
+    reached, rejected = set(), {}
+    for (owner, name), (key,) in named.items():
+        if owner not in (AgentPolicy, ShieldParams):
+            continue
+        for base in bases:
+            cfg = apply_overrides(SimConfig(), base)
+            sec = getattr(cfg, key.split(".")[0])
+            hint = typing.get_type_hints(owner)[name]
+            new = _changed(getattr(sec, name), hint)
+            try:
+                flown = apply_overrides(cfg, {key: new}).agent_policy()
+            except ConfigError as exc:
+                rejected[key] = str(exc)
+                continue
+            record = flown if owner is AgentPolicy else flown.shield
+            got = getattr(record, name)
+            assert got == (tuple(new) if isinstance(new, list) else new), key
+            reached.add(key)
+            break
+    assert len(reached) == 12 + 15 and not set(rejected) - reached, rejected
 
 
 def test_override_changes_only_that_key() -> None:
@@ -235,3 +350,26 @@ def test_shield_section_carries_the_inferred_rule() -> None:
     assert default.infer and default.give_way and default.escape_wait == 40
     with pytest.raises(ConfigError, match=r"shield: .*give_way"):
         apply_overrides(SimConfig(), {**over, "shield.give_way": False})
+
+
+def test_the_closed_loop_default_scenario_flies_the_default_policy() -> None:
+    """The shipped default (aerial-a: the closed-loop preset, exact ranges, 5 drones) flies
+    the closed-loop preset's policy for its 4 neighbour channels, and without its shield the
+    default config flies ``AgentPolicy()`` (the defaults' one source)."""
+    assert load_scenario("aerial-a").agent_policy() == presets.closed_loop().policy(4)
+    plain = apply_overrides(SimConfig(), {"shield.enabled": False}).agent_policy()
+    assert plain == AgentPolicy(layout=ChannelLayout(4))
+    assert SimConfig().estimator == AgentPolicy().estimator
+    assert SimConfig().cost == AgentPolicy().cost.weights
+
+
+def test_a_bad_choice_names_its_key_and_the_choices() -> None:
+    with pytest.raises(ConfigError, match=r"search\.explore_sign must be one of \('random', "
+                                          r"'cost', 'cost-once', 'compare'\), got 'up'"):
+        apply_overrides(SimConfig(), {"search.explore_sign": "up"})
+    with pytest.raises(ConfigError, match=r"flock\.neighbourhood must be one of \('global', "):
+        apply_overrides(SimConfig(), {"flock.neighbourhood": "all"})
+    with pytest.raises(ConfigError, match=r"search\.eps_q must be a finite number > 0 m, got 0"):
+        apply_overrides(SimConfig(), {"search.eps_q": 0.0})
+    with pytest.raises(ConfigError, match=r"shield\.memory must be an integer >= 1 ticks"):
+        apply_overrides(SimConfig(), {"shield.memory": 0})

@@ -34,7 +34,8 @@ from ephemeral.predictors import Prediction
 PARAMS = EstimatorParams()
 MODEL = CostModel()
 LAYOUT = ChannelLayout(1)  # one neighbour, one target
-POLICY = AgentPolicy(estimator=PARAMS, cost=MODEL, layout=LAYOUT)
+#: The seed's rules: its estimator, the authors' weights and the random exploration sign.
+POLICY = AgentPolicy(estimator=PARAMS, cost=MODEL, layout=LAYOUT, explore_sign="random")
 Q = POLICY.candidates
 
 

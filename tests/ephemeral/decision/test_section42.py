@@ -1,8 +1,8 @@
 """The seed's Section 4.2 (non-collision, non-dispersion) as properties.
 
 The properties are the conformance checks of :mod:`ephemeral.testing.policy_checks` (the same
-ones a user runs on their own decision rule), applied here to the toolkit's default rule
-``AgentPolicy()`` (the authors' weights, the ramp floor, eps_Q = 0.07 m, N_Q = 6). Each step is
+ones a user runs on their own decision rule), applied here to the seed's rule (the seed's
+estimator, the authors' weights, the ramp floor, eps_Q = 0.07 m, N_Q = 6). Each step is
 checked first with the oracle predictor (exact range changes), then with the policy's M/P
 estimator whose rows were learned from exact 0.4 m moves in the true geometry (no noise). Where
 the argument fails, the concrete counterexample runs through the same check as an explicit
@@ -29,6 +29,7 @@ from hypothesis import strategies as st
 from ephemeral.agent import AgentPolicy
 from ephemeral.decision.candidates import ChannelLayout, candidate_set, oracle_change, select
 from ephemeral.decision.costs import CostModel, CostWeights
+from ephemeral.estimator import EstimatorParams
 from ephemeral.testing import (
     CUBE_GROUP,
     PolicyGeometry,
@@ -51,7 +52,9 @@ Q = candidate_set(EPS_Q, N_Q)
 NO_TARGET = CostWeights(w_tar=0.0)
 A_SEP = 2 * NO_TARGET.r_drone + NO_TARGET.chi_sep  # 1.49 m
 S_LEARN = 0.4  # m, exact learning moves (> s_thr = 0.35)
-POLICY = AgentPolicy(eps_q=EPS_Q, n_q=N_Q)  # the authors' weights (w_tar = 6000), ramp floor
+#: The seed's estimator and random sign, the authors' weights (w_tar = 6000), the ramp floor.
+POLICY = AgentPolicy(estimator=EstimatorParams(), cost=CostModel(), eps_q=EPS_Q, n_q=N_Q,
+                     explore_sign="random")  # fmt: skip
 FLAT = replace(POLICY, cost=CostModel(weights=CostWeights(separation_floor="flat")))
 EXPLICIT = settings(phases=[Phase.explicit])  # run the given examples only, no search
 

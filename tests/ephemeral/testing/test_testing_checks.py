@@ -14,6 +14,7 @@ import pytest
 from hypothesis import Phase, settings
 
 from ephemeral.agent import AgentPolicy
+from ephemeral.decision.costs import CostModel
 from ephemeral.estimator import EstimatorParams
 from ephemeral.predictors import MPPredictor
 from ephemeral.testing import (
@@ -35,6 +36,9 @@ from ephemeral.testing import (
 from ephemeral.testing.strategies import Scene
 
 PARAMS = EstimatorParams(replacement="paper", det_min=0.0)
+#: The seed's rules the checks are stated for: its estimator, the authors' weights with the
+#: ramp floor, the random exploration sign (the other rules at AgentPolicy's defaults).
+SEED_RULES = AgentPolicy(estimator=EstimatorParams(), cost=CostModel(), explore_sign="random")
 SEARCH = settings(max_examples=100, derandomize=False)  # seeds below make it reproducible
 
 
@@ -191,7 +195,7 @@ def test_covariance_consistency_needs_predict_variance() -> None:
 
 def test_an_agent_that_sees_only_close_neighbours_fails_non_dispersion() -> None:
     # metric neighbourhood of 1 m: a far agent has no neighbour, so nothing pulls it back
-    near_sighted = AgentPolicy(neighbourhood="metric", r_h=1.0)
+    near_sighted = replace(SEED_RULES, neighbourhood="metric", r_h=1.0)
     report = check_non_dispersion(near_sighted, settings=SEARCH, seed=7)
     assert report.verdict == "fail"
     assert report.counterexample is not None
@@ -202,7 +206,7 @@ def test_an_agent_that_sees_only_close_neighbours_fails_non_dispersion() -> None
 def test_a_policy_without_cohesion_has_no_equilibrium_to_check() -> None:
     from ephemeral.decision.costs import CostModel, CostWeights
 
-    no_cohesion = AgentPolicy(cost=CostModel(weights=CostWeights(w_coh=0.0)))
+    no_cohesion = replace(SEED_RULES, cost=CostModel(weights=CostWeights(w_coh=0.0)))
     report = check_closes_in_above_equilibrium(no_cohesion, settings=SEARCH, seed=8)
     assert report.verdict == "error" and "empty" in report.message
 
@@ -211,27 +215,27 @@ def test_explicit_examples_run_first_and_alone() -> None:
     # the flat floor's counterexample (finding F6) as an explicit example, without a search
     from ephemeral.decision.costs import CostModel, CostWeights
 
-    flat = replace(AgentPolicy(), cost=CostModel(weights=CostWeights(separation_floor="flat")))
+    flat = replace(SEED_RULES, cost=CostModel(weights=CostWeights(separation_floor="flat")))
     only = settings(phases=[Phase.explicit])
     scene = Scene(np.array([[0.97, 0.0, 0.0]]))
     report = check_opens_up_below_equilibrium(flat, examples=[{"scene": scene}], settings=only)
     assert report.verdict == "fail" and report.n_examples == 1
     assert report.counterexample == f"scene = {scene!r}"
     assert report.reproduce is None  # an explicit example replays as itself
-    ramp = check_opens_up_below_equilibrium(AgentPolicy(), examples=[{"scene": scene}],
+    ramp = check_opens_up_below_equilibrium(SEED_RULES, examples=[{"scene": scene}],
                                             settings=only)
     assert ramp.passed
 
 
 def test_policy_suite_runs_the_approach_properties_only_with_learned_predictions() -> None:
     quick = settings(max_examples=5, derandomize=False)
-    oracle = check_policy(AgentPolicy(), settings=quick, seed=9)
-    learned = check_policy(AgentPolicy(), predictor="mp", settings=quick, seed=9)
+    oracle = check_policy(SEED_RULES, settings=quick, seed=9)
+    learned = check_policy(SEED_RULES, predictor="mp", settings=quick, seed=9)
     assert "approach_static_neighbour" not in {r.property for r in oracle}
     assert {"approach_static_neighbour", "approach_moving_neighbour"} <= {
         r.property for r in learned}
     with pytest.raises(ValueError, match="predictor"):
-        check_policy(AgentPolicy(), predictor="kalman")
+        check_policy(SEED_RULES, predictor="kalman")
 
 
 def test_policy_checks_take_any_predictor_factory() -> None:
@@ -239,9 +243,9 @@ def test_policy_checks_take_any_predictor_factory() -> None:
     quick = settings(max_examples=20, derandomize=False)
     mp = lambda b, k: MPPredictor(b, k, EstimatorParams())  # noqa: E731
     for check in (check_closes_in_above_equilibrium, check_approach_static_neighbour):
-        assert_conforms(check(AgentPolicy(), predictor=mp, settings=quick, seed=10))
+        assert_conforms(check(SEED_RULES, predictor=mp, settings=quick, seed=10))
     # ... and one that predicts no change for its only channel leaves the agent where it is
-    report = check_closes_in_above_equilibrium(AgentPolicy(), predictor=IgnoresLastChannel,
+    report = check_closes_in_above_equilibrium(SEED_RULES, predictor=IgnoresLastChannel,
                                                settings=quick, seed=10)
     assert report.verdict == "fail" and "IgnoresLastChannel" in report.subject
     assert "[0.0, 0.0, 0.0]" in report.message  # the zero move (last among equal costs)

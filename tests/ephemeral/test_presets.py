@@ -1,0 +1,75 @@
+"""The shipped parameter sets: each is one AgentPolicy plus the flyer's action, and
+``AgentPolicy()`` is the closed-loop default."""
+
+from __future__ import annotations
+
+import typing
+
+import pytest
+
+from ephemeral import AgentPolicy, presets
+from ephemeral.agent.policy import Hold, Schedule
+from ephemeral.agent.sign import EXPLORE_SIGNS, ExploreSign
+from ephemeral.choices import Backend, check_choice
+from ephemeral.decision import ChannelLayout, CostModel
+from ephemeral.decision.costs import CostWeights
+from ephemeral.estimator import EstimatorParams
+
+
+def test_the_default_policy_is_the_closed_loop_default() -> None:
+    """The values papers/tuning.md chose, stated here by hand: a 4 s window, a 0.4 m step,
+    the fresh row rule, least-squares slopes, rows re-explored after 30 s, w_tar 12000,
+    w_elev 3000 and the cost-once sign; the rest the seed's. The closed-loop preset is that
+    policy with its shield."""
+    policy = AgentPolicy()
+    want = EstimatorParams(t_thr=4.0, w_expl=0.4, replacement="fresh", slope="lsq", max_age=30.0)
+    assert policy.estimator == want
+    assert policy.cost == CostModel("AERIAL-A", CostWeights(w_tar=12000.0, w_elev=3000.0))
+    assert policy.explore_sign == "cost-once" and policy.hold == "window"
+    assert (policy.eps_q, policy.n_q, policy.shield) == (0.07, 6, None)
+    closed = presets.closed_loop()
+    assert closed.rules == AgentPolicy(shield=presets.CLOSED_LOOP_SHIELD)
+    assert closed.policy(4, shield=False) == AgentPolicy(layout=ChannelLayout(4))
+
+
+@pytest.mark.parametrize(
+    ("name", "t_thr", "replacement", "slope", "sign", "action"),
+    [
+        ("seed-literal", 1.5, "paper", "difference", "random", "position"),
+        ("authors", 0.5, "weighted", "lsq", "random", "velocity"),
+        ("authors-code", 2.048, "weighted", "lsq-index", "compare", "velocity"),
+    ],
+)
+def test_the_other_presets_state_their_rules(
+    name: str, t_thr: float, replacement: str, slope: str, sign: str, action: str
+) -> None:
+    """The seed's and the authors' sets keep their own rules whatever AgentPolicy's
+    defaults are: the authors' weights with the flat floor, no shield."""
+    p = presets.get(name)
+    policy = p.policy(3, case="AERIAL-G")
+    assert policy.estimator.t_thr == pytest.approx(t_thr)
+    assert (policy.estimator.replacement, policy.estimator.slope) == (replacement, slope)
+    assert policy.explore_sign == sign and p.action == action
+    assert policy.cost == CostModel(
+        "AERIAL-G", CostWeights(separation_floor="flat", w_tar=6000.0, w_elev=800.0)
+    )
+    assert policy.layout == ChannelLayout(3) and policy.shield is None
+    # the other rules are the policy's (the authors' code adds its range filter)
+    assert (policy.eps_q, policy.n_q, policy.hold) == (0.07, 6, "window")
+    assert (policy.range_filter is None) == (name != "authors-code")
+
+
+def test_choices_are_read_from_the_literal_annotations() -> None:
+    """The names a policy accepts are its annotation's, and a bad one lists them."""
+    hints = typing.get_type_hints(AgentPolicy)
+    assert hints["explore_sign"] is ExploreSign and hints["hold"] is Hold
+    assert hints["schedule"] is Schedule and hints["backend"] is Backend
+    assert EXPLORE_SIGNS == ("random", "cost", "cost-once", "compare")
+    with pytest.raises(ValueError, match=r"explore_sign must be one of \('random', 'cost', "):
+        AgentPolicy(explore_sign="up")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"action must be one of \('position', 'velocity'\)"):
+        presets.Preset("x", action="teleport")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"backend must be one of \('auto', 'numba', 'numpy'\)"):
+        check_choice("backend", "gpu", Backend)
+    with pytest.raises(TypeError, match="rules must be an AgentPolicy"):
+        presets.Preset("x", rules=EstimatorParams())  # type: ignore[arg-type]
