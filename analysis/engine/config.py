@@ -216,7 +216,7 @@ class FlockSection(_Embeds):
 
     Attributes
     ----------
-    case : str
+    case : {"AERIAL-A", "AERIAL-G", "MARITIME"}
         Cost composition: ``"AERIAL-A"`` (aerial target), ``"AERIAL-G"`` (ground target and
         elevation, needs the altimeter) or ``"MARITIME"`` (AERIAL-G with z flipped: depth below
         the surface at ``surface_z``).
@@ -426,7 +426,7 @@ class OdometrySection:
 
     Attributes
     ----------
-    source : str
+    source : {"truth", "imu", "flowdeck"}
         ``"truth"`` (ground-truth odometry, as the authors' simulator), ``"imu"`` (strapdown
         dead reckoning of the simulated IMU, see :mod:`dynamics.dead_reckoning`) or
         ``"flowdeck"`` (the same, corrected by the Flow deck v2's optical flow and ranger,
@@ -465,7 +465,7 @@ class MetricsSection:
         dist_thr at 0.28 m, the collision line of the authors' plots.
     radius_factor : float
         F in radius_thr (Eq. 25 and the text below it).
-    radius_form : str
+    radius_form : {"cube-root", "seed"}
         ``"cube-root"`` (radius_thr = F r_drone |D|^(1/3), grows like a packed flock) or
         ``"seed"`` (the printed F r_drone |D|^(-1/3), which shrinks as the flock grows).
     settle_window : float
