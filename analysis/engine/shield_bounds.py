@@ -35,8 +35,7 @@ from dynamics.control_design import (
     velocity_peak_gain,
 )
 from dynamics.params import CF21, VEHICLE_PRESETS, CrazyflieParams, LLCParams
-from ephemeral import presets
-from ephemeral.agent import ShieldParams
+from ephemeral import ShieldParams, presets
 
 __all__ = [
     "REFERENCE_DT",

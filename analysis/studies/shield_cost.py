@@ -28,7 +28,7 @@ from analysis.engine.claims import t_interval
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
-from ephemeral.agent import ShieldParams
+from ephemeral import ShieldParams
 
 __all__ = [
     "BRAKE",
