@@ -78,6 +78,7 @@ class ConfigError(ValueError):
 OdometrySource = Literal["truth", "imu", "flowdeck"]
 
 _EMBED: Final = "embedded"
+_AFTER: Final = "after"
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,12 @@ def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
     attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``).
     """
     return {_EMBED: _Embed(keys, exclude)}
+
+
+def after(key: str) -> dict[str, Any]:
+    """Field metadata that lists a section's own field right after the key ``key`` (one of
+    its records' keys), so that written configs keep their key order."""
+    return {_AFTER: key}
 
 
 @dataclass(frozen=True)
@@ -140,8 +147,12 @@ def section_keys(section: type) -> dict[str, SectionKey]:
             raise TypeError(f"{section.__name__}: key {name!r} is declared twice")
         out[name] = key
 
+    placed: list[tuple[str, str]] = []
     for f in dataclasses.fields(section):
         spec = f.metadata.get(_EMBED)
+        if _AFTER in f.metadata:
+            placed.append((f.name, f.metadata[_AFTER]))
+            continue
         if spec is None:
             add(f.name, SectionKey(None, section, hints[f.name]))
             continue
@@ -152,6 +163,11 @@ def section_keys(section: type) -> dict[str, SectionKey]:
         )
         for name in names:
             add(name, SectionKey(f.name, record, record_hints[name]))
+    for name, anchor in placed:
+        items = list(out.items())
+        at = [k for k, _ in items].index(anchor) + 1
+        add(name, SectionKey(None, section, hints[name]))
+        out = dict([*items[:at], (name, out[name]), *items[at:]])
     _KEYS[section] = out
     return out
 
@@ -400,13 +416,11 @@ class SearchSection(_Embeds):
 
     rules: AgentPolicy = field(
         default_factory=AgentPolicy,
-        metadata=embedded(exclude=(
-            "estimator", "cost", "layout", "neighbourhood", "r_h", "k", "shield", "hold",
-            "backend",
-        )),
+        metadata=embedded("eps_q", "n_q", "veto_distance", "explore_sign", "sign_step",
+                          "range_filter", "range_floor", "schedule", "slice_time"),
     )  # fmt: skip
-    action: Action = "position"
-    velocity_gain: float = 1.5
+    action: Action = field(default="position", metadata=after("n_q"))
+    velocity_gain: float = field(default=1.5, metadata=after("action"))
     use_calm: bool = False
     predictor: str = "estimator"
 
