@@ -127,13 +127,13 @@ class Preset:
     ) -> AgentPolicy:
         """This preset as an agent policy for ``n_neighbours`` neighbour channels.
 
-        :attr:`rules` with the case study ``case`` and the channel layout; change the other
-        rules with ``dataclasses.replace``. With ``shield`` (default) the preset's shield, if
-        it has one. The shield is a rule of the flock: it is safe only when every drone runs
-        it, and its give-way rule needs a channel for each of the other drones. Agents among
-        static beacons, or with fewer channels than drones, take ``shield=False`` (the
-        shield's agent state also needs ``init_agent_state(..., shield_memory=
-        policy.shield.memory)``).
+        :attr:`rules` with the case study ``case`` and this channel layout; change the
+        other rules with ``dataclasses.replace``.
+        With ``shield`` (default) the preset's shield, if it has one. The shield is a rule
+        of the flock: it is safe only when every drone runs it, and its give-way rule needs
+        a channel for each of the other drones. Agents among static beacons, or with fewer
+        channels than drones, take ``shield=False`` (the shield's agent state also needs
+        ``init_agent_state(..., shield_memory=policy.shield.memory)``).
         """
         return replace(
             self.rules,
