@@ -43,7 +43,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from itertools import permutations, product
-from typing import Any, Final
+from typing import Any, Final, Literal
 
 import hypothesis
 import numpy as np
@@ -58,6 +58,7 @@ from ephemeral.agent import (
     init_agent_state,
     neighbour_mask,
 )
+from ephemeral.choices import choices
 from ephemeral.decision.candidates import oracle_change
 from ephemeral.decision.costs import equilibrium_distance, total_cost
 from ephemeral.estimator import init_state, observe, predict
@@ -90,7 +91,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-PredictorSpec = str | Callable[[int, int], Predictor]
+#: The built-in predictions a check can decide with: exact range changes or the policy's own
+#: M/P estimator learned in the scene.
+BuiltInPredictor = Literal["oracle", "mp"]
+PredictorSpec = BuiltInPredictor | Callable[[int, int], Predictor]
 Examples = Sequence[dict[str, Any]]
 
 #: The 48 signed permutation matrices (3, 3): the symmetries of the cubic candidate grid.
@@ -142,8 +146,11 @@ class PolicyGeometry:
 
 def _label(predictor: PredictorSpec) -> str:
     if isinstance(predictor, str):
-        if predictor not in ("oracle", "mp"):
-            raise ValueError(f'predictor must be "oracle", "mp" or a factory, got {predictor!r}')
+        if predictor not in choices(BuiltInPredictor):
+            raise ValueError(
+                f"predictor must be one of {choices(BuiltInPredictor)} or a factory, "
+                f"got {predictor!r}"
+            )
         return {"oracle": "oracle predictions", "mp": "its own M/P estimator"}[predictor]
     return f"{getattr(predictor, '__qualname__', type(predictor).__name__)} predictions"
 
