@@ -192,7 +192,7 @@ def braking_per_speed(
     """Path flown per m/s of initial speed under the shield's stop, linear model, s.
 
     From steady flight at speed v along ``axis`` the set-point becomes, at every tick, the
-    position the drone is at (a zero displacement set-point, as :mod:`ephemeral.agent.shield`
+    position the drone is at (a zero displacement set-point, as :mod:`ephemeral.shield`
     commands); the path until ``horizon`` s is v times this figure (m per m/s), so the braking
     distance from any speed up to v is at most v times it. The loop is
     :func:`hold_statespace` discretised exactly (zero-order hold) at ``dt``, the set-point

@@ -35,11 +35,11 @@ from types import MappingProxyType
 from typing import Final
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import ShieldParams
 from ephemeral.agent.sign import EXPLORE_SIGNS
 from ephemeral.decision.candidates import ChannelLayout
 from ephemeral.decision.costs import CostModel, CostWeights
 from ephemeral.estimator import EstimatorParams
+from ephemeral.shield.params import ShieldParams
 
 __all__ = [
     "ACTIONS",
@@ -101,7 +101,7 @@ class Preset:
         Hz (:func:`authors_code`); it also steps the pink range noise. None: not in use.
     shield : ShieldParams or None
         The range-only safety shield every agent applies to its set-point
-        (:mod:`ephemeral.agent.shield`), with the range error bound for exact ranges (set
+        (:mod:`ephemeral.shield`), with the range error bound for exact ranges (set
         ``range_error`` for noisy ones); None: no shield.
     """
 

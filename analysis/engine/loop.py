@@ -86,7 +86,6 @@ def initial_state(ctx: LoopContext) -> LoopState:
     hover_sp = np.broadcast_to(spawn_positions(cfg), (r, n, 3)).copy()
     quad = hover_state(hover_sp, cfg.vehicle)
     n_ch = cfg.flock.n_neighbour_channels + 1  # neighbour channels, then the target
-    shield_memory = 1 if ctx.policy.shield is None else ctx.policy.shield.memory
     rstate = range_init((r, n, n_ch), ctx.range_params, ctx.streams.range)
     imu = None
     if cfg.odometry.source != "truth":
@@ -101,7 +100,7 @@ def initial_state(ctx: LoopContext) -> LoopState:
         llc=LLCState.zeros((r, n)),
         ranges=rstate,
         imu=imu,
-        agents=init_agent_state(r * n, n_ch, flock_size=n, shield_memory=shield_memory),
+        agents=init_agent_state(r * n, n_ch, flock_size=n, policy=ctx.policy),
         ground=init_ground((r, n), z_ground=0.0),
         last_pos=quad.pos.copy(),
         slots=None if cfg.flock.channels is None else np.full((r, n, n_ch - 1), -1, np.intp),

@@ -1,6 +1,6 @@
 """z3 proof that the range-only shield keeps every pair at least dist_thr apart, for all time.
 
-The shield is :mod:`ephemeral.agent.shield`. The proof is an induction over ticks: an
+The shield is :mod:`ephemeral.shield`. The proof is an induction over ticks: an
 invariant that holds at the switch-on (:func:`shield_separation`, step ``init``), is kept by
 every tick (step ``step``) and implies the separation (step ``safe``). Agent 0 has K
 neighbours; each pair (0, j) carries its own bookkeeping, agent 0's flight is shared by all
@@ -54,14 +54,14 @@ the rule, and two facts of the inference, both consequences of A1 and A2g:
 
 I1 ``class_within_inference``: a drone that goes has an own class whose stop length is at
    most the other drone's bound on it (:func:`inference_lemma` proves it from A1 and the
-   definition of :func:`ephemeral.agent.shield.neighbour_classes`);
+   definition of :func:`ephemeral.shield.neighbour_classes`);
 I2 ``nongoer_within_inference``: a drone that does not go at a tick flies, from that tick
    until it next goes, at most the other drone's bound on it then (A2g applied to its
    set-points of the last ``memory`` ticks, whose classes I1 bounds at each of those ticks).
 
 The induction is generic in how ``lam_go`` and the bounds ``hat`` are computed. That the
-code's own classes and bounds (:func:`ephemeral.agent.shield.shield_inferred`,
-:func:`ephemeral.agent.shield.shield_escape`) satisfy I1 and I2 is proved per pair and tick
+code's own classes and bounds (:func:`ephemeral.shield.shield_inferred`,
+:func:`ephemeral.shield.shield_escape`) satisfy I1 and I2 is proved per pair and tick
 by four lemmas, with ``T = dist_thr + e + 2 L_1`` (``ShieldParams.give_way_range``):
 
 * normal (a neighbour charged ``L_w``, w the highest ``K(x + 2e)`` of the window): I1 by
@@ -429,7 +429,7 @@ GRADED_ASSUMPTIONS: Final = {
 
 
 def graded_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
-    """The graded shield's induction (:func:`ephemeral.agent.shield.shield_graded`), as
+    """The graded shield's induction (:func:`ephemeral.shield.shield_graded`), as
     :func:`shield_separation`: ``init``, ``step``, ``safe`` for agent 0 with ``k``
     neighbours. Parameters symbolic (``dist_thr > 0``, ``e >= 0``, ``L_n >= 0``), each own
     class's stop length any value in ``[0, L_n]``: it holds for every set of classes.
@@ -603,7 +603,7 @@ INFERRED_ASSUMPTIONS: Final = {
 
 
 def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
-    """The inferred shield's induction (:func:`ephemeral.agent.shield.shield_inferred`), as
+    """The inferred shield's induction (:func:`ephemeral.shield.shield_inferred`), as
     :func:`graded_separation`: ``init``, ``step``, ``safe`` for agent 0 with ``k``
     neighbours. Parameters symbolic (``dist_thr > 0``, ``e >= 0``, ``L_n >= 0``); every own
     class's stop length and every bound ``hat`` any value in ``[0, L_n]``.
@@ -625,7 +625,7 @@ def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof
       own class's stop length ``lam_go``;
     * A3: the hover holds a drone that has never gone;
     * A4: geometry (triangle inequality over the tick's paths);
-    * rule: the decision :func:`ephemeral.agent.shield.shield_inferred` takes, on the agent's
+    * rule: the decision :func:`ephemeral.shield.shield_inferred` takes, on the agent's
       own readings;
     * I1: the inference is sound for a goer, ``lam_go <= hat`` of the other agent
       (:func:`inference_lemma`, from A1 and the definition of the classes);
@@ -734,7 +734,7 @@ def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
 
     Stop lengths symbolic, ``0 <= L_0 <= L_1 < ... < L_n``; ``dist_thr > 0``, ``e >= 0``;
     readings ``x`` (agent i's of j) and ``y`` (j's of i) within ``e`` of the true distance
-    ``r`` (A1). ``K`` is :func:`ephemeral.agent.shield.neighbour_classes` before its shift:
+    ``r`` (A1). ``K`` is :func:`ephemeral.shield.neighbour_classes` before its shift:
     the function returns ``K(x + 2 e)``. Claims (the field ``k`` of each result is ``n``):
 
     ``inference``: if j goes with own class c in 1 .. n, that is
@@ -868,7 +868,7 @@ def _check_n(n: int) -> None:
 
 
 def cap_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
-    """I1 under the own-class cap of :func:`ephemeral.agent.shield.shield_inferred`.
+    """I1 under the own-class cap of :func:`ephemeral.shield.shield_inferred`.
 
     Symbols as in :func:`inference_lemma`: readings ``x`` (i's of j) and ``y`` (j's of i)
     within ``e`` of ``r`` (A1); ``K`` unshifted. j goes with class c in 1 .. n against a bound
@@ -1022,7 +1022,7 @@ def _escape_facts(m: _Lemma, case: str, part: str,
 
 
 def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
-    """I1 and I2 at an escape move of :func:`ephemeral.agent.shield.shield_escape`.
+    """I1 and I2 at an escape move of :func:`ephemeral.shield.shield_escape`.
 
     Agent i escapes with a set-point of length ``s`` (``0 < s``; its class the lowest c with
     ``s <= s_c``), its own bound ``g s + R``, against a neighbour j in one of two cases
@@ -1045,7 +1045,7 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     ``(b) j's record`` does not need ``class 1`` in exact arithmetic (``K(T) >= 1``), but the
     code's floating-point ``T`` can lie below K's class-1 threshold when ``L_0 = L_1``
     (``dist_thr = 0.28``, ``e = 0``, ``L_0 = L_1 = 0.03`` m: the code's ``K(T)`` is 0); there
-    the test ``K(x) >= 1`` of :func:`ephemeral.agent.shield.shield_escape` keeps the record
+    the test ``K(x) >= 1`` of :func:`ephemeral.shield.shield_escape` keeps the record
     >= 1, as ``K`` does not decrease in the rounded reading.
 
     Examples

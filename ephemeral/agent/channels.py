@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 
 from ephemeral.agent.state import AgentState
 from ephemeral.estimator import forget_channels
+from ephemeral.shield.state import forget_shield_channels
 
 __all__ = ["forget_agent_channels"]
 
@@ -35,7 +36,7 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
     AgentState
         Estimator columns forgotten (:func:`ephemeral.estimator.forget_channels`), the
         filtered range and the stored gradient of those channels NaN, the shield's record of
-        them -1 (unknown neighbour, :func:`ephemeral.agent.shield.shield_inferred`); everything
+        them -1 (unknown neighbour, :func:`ephemeral.shield.shield_inferred`); everything
         else, and
         the state itself when nothing is selected, unchanged.
 
@@ -62,6 +63,5 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
         estimator=estimator,
         filtered=np.where(m, np.nan, state.filtered),
         gradient=np.where(m[:, None, :], np.nan, state.gradient),
-        shield_seen=np.where(m[:, None, :], -1, state.shield_seen),
-        shield_band=np.where(m, 0, state.shield_band),
+        shield=forget_shield_channels(state.shield, m),
     )

@@ -16,11 +16,11 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from ephemeral.agent.shield import ShieldParams
 from ephemeral.agent.sign import EXPLORE_SIGNS
 from ephemeral.decision.candidates import ChannelLayout, candidate_set
 from ephemeral.decision.costs import CostModel
 from ephemeral.estimator import EstimatorParams
+from ephemeral.shield.params import ShieldParams
 
 __all__ = ["BACKENDS", "HOLD_RULES", "NEIGHBOURHOODS", "SCHEDULES", "AgentPolicy"]
 
@@ -82,7 +82,7 @@ class AgentPolicy:
         Candidates predicted to come closer than this to a neighbour are excluded, m, > 0
         (an extension, not in the seed). None: no veto.
     shield : ShieldParams or None
-        The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension, not in the
+        The range-only safety shield (:mod:`ephemeral.shield`, an extension, not in the
         seed), applied to the raw neighbour ranges after the choice and the schedule. None
         (default): no shield.
     schedule : {"simultaneous", "cyclic"}

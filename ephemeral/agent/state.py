@@ -1,20 +1,26 @@
 """What an agent remembers between ticks, what it observes, and what it decides.
 
 :class:`AgentState` (the M/P estimator's state plus the held exploration move, the sign
-bookkeeping and the agent's range pre-filter), :class:`AgentObservation` (one tick's own
-readings) and :class:`AgentDecision` (the set-point and why). Arrays are batched over B agents
-(runs x agents flattened).
+bookkeeping, the agent's range pre-filter and the shield's records),
+:class:`AgentObservation` (one tick's own readings) and :class:`AgentDecision` (the set-point
+and why). Arrays are batched over B agents (runs x agents flattened).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ephemeral.errors import ShapeError, as_float_array, check_finite, check_shape
 from ephemeral.estimator import EstimatorState, init_state
+from ephemeral.shield.state import ShieldState, init_shield_state
+
+if TYPE_CHECKING:
+    from ephemeral.agent.policy import AgentPolicy
 
 __all__ = ["AgentDecision", "AgentObservation", "AgentState", "init_agent_state"]
 
@@ -45,24 +51,10 @@ class AgentState:
         ``"compare"`` sign rule: range change per metre along each odometry axis from the
         last basis the agent accepted (``M^-1 P``), m/m; NaN while it has none (none yet, or
         a row was since written that left no usable basis).
-    shield_recent : ndarray of int, shape (B, memory - 1)
-        Graded shield (:func:`ephemeral.agent.shield.shield_graded`): classes of the agent's
-        last ``memory - 1`` set-points, oldest first, 0 for a zero set-point; zeros at the
-        start (at rest). Shape (B, 0) without the graded rule.
-    shield_seen : ndarray of int, shape (B, memory - 1, K)
-        Graded shield with ``infer`` (:func:`ephemeral.agent.shield.shield_inferred`): the
-        classes each neighbour channel's readings allowed in the last ``memory - 1`` ticks,
-        oldest first; zeros at the start (at rest). Only the neighbour channels are used.
-    shield_quiet : ndarray of int, shape (B,)
-        Shield escape (:func:`ephemeral.agent.shield.shield_escape`): ticks in a row with a
-        zero set-point (capped at the escape's wait); 0 at the start.
-    shield_band : ndarray of int, shape (B, K)
-        Shield escape: ticks in a row each neighbour channel gave way in the band; 0 at the
-        start.
-    shield_probe : ndarray, shape (B, 4)
-        Shield escape: the unit direction of the agent's last escape move (odometry frame)
-        and the smallest range to a neighbour giving way in the band at that move, m; NaN
-        before the first escape.
+    shield : ShieldState
+        The shield's records (:class:`ephemeral.shield.ShieldState`: the graded rule's recent
+        classes, the inferred rule's neighbour classes, the escape's counters and probe),
+        sized by the policy's shield (:func:`init_agent_state` with ``policy``).
     """
 
     estimator: EstimatorState
@@ -72,11 +64,7 @@ class AgentState:
     flock_size: int
     filtered: FloatArray
     gradient: FloatArray
-    shield_recent: NDArray[np.intp]
-    shield_seen: NDArray[np.intp]
-    shield_quiet: NDArray[np.intp]
-    shield_band: NDArray[np.intp]
-    shield_probe: FloatArray
+    shield: ShieldState
 
     @property
     def n_agents(self) -> int:
@@ -88,24 +76,65 @@ class AgentState:
         """Number of range channels K."""
         return self.estimator.n_channels
 
+    def _former(self, name: str) -> NDArray[Any]:
+        warnings.warn(
+            f"AgentState.shield_{name} moved to AgentState.shield.{name}; read it from there",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        value: NDArray[Any] = getattr(self.shield, name)
+        return value
+
+    @property
+    def shield_recent(self) -> NDArray[np.intp]:
+        """Deprecated: :attr:`shield` ``.recent`` (with a :class:`DeprecationWarning`)."""
+        return self._former("recent")
+
+    @property
+    def shield_seen(self) -> NDArray[np.intp]:
+        """Deprecated: :attr:`shield` ``.seen`` (with a :class:`DeprecationWarning`)."""
+        return self._former("seen")
+
+    @property
+    def shield_quiet(self) -> NDArray[np.intp]:
+        """Deprecated: :attr:`shield` ``.quiet`` (with a :class:`DeprecationWarning`)."""
+        return self._former("quiet")
+
+    @property
+    def shield_band(self) -> NDArray[np.intp]:
+        """Deprecated: :attr:`shield` ``.band`` (with a :class:`DeprecationWarning`)."""
+        return self._former("band")
+
+    @property
+    def shield_probe(self) -> FloatArray:
+        """Deprecated: :attr:`shield` ``.probe`` (with a :class:`DeprecationWarning`)."""
+        return self._former("probe")
+
 
 def init_agent_state(
-    n_agents: int, n_channels: int, flock_size: int | None = None, shield_memory: int = 1
+    n_agents: int,
+    n_channels: int,
+    flock_size: int | None = None,
+    shield_memory: int | None = None,
+    *,
+    policy: AgentPolicy | None = None,
 ) -> AgentState:
-    """Agents that know nothing yet: empty estimators, no held move.
+    """Agents that know nothing yet: empty estimators, no held move, the shield at rest.
 
     Parameters
     ----------
     n_agents : int
         Batch size B >= 1.
     n_channels : int
-        Range channels K >= 1.
+        Range channels K >= 1 (with ``policy``: its layout's).
     flock_size : int, optional
         Agents per flock; B must be a multiple of it (runs on the leading axis, run-major).
         Default: one flock of B agents.
     shield_memory : int, optional
-        The graded shield's memory in ticks (``ShieldParams.memory``), >= 1; default 1 (no
-        record kept).
+        Deprecated (use ``policy``): the shield's memory in ticks, >= 1.
+    policy : AgentPolicy, optional
+        The policy the agents will fly: its shield sizes the shield's records
+        (:func:`ephemeral.shield.init_shield_state`). None: records for no shield (memory 1).
 
     Returns
     -------
@@ -114,14 +143,25 @@ def init_agent_state(
     Raises
     ------
     ValueError
-        For a non-positive size, a batch that is not a whole number of flocks or a shield
-        memory below 1.
+        For a non-positive size, a batch that is not a whole number of flocks, a shield
+        memory below 1, ``n_channels`` other than the policy's layout's, a ``shield_memory``
+        other than the policy's shield's, or a policy whose shield gives way with fewer
+        neighbour channels than ``flock_size - 1``.
+
+    Warns
+    -----
+    DeprecationWarning
+        When ``shield_memory`` is given.
 
     Examples
     --------
     >>> s = init_agent_state(6, 3, flock_size=3)
     >>> s.index.tolist(), s.n_channels
     ([0, 1, 2, 0, 1, 2], 3)
+    >>> from ephemeral import presets
+    >>> policy = presets.closed_loop().policy(n_neighbours=2)
+    >>> init_agent_state(3, 3, policy=policy).shield.memory == policy.shield.memory
+    True
     """
     est = init_state(n_agents, n_channels)
     b = est.n_agents
@@ -129,8 +169,7 @@ def init_agent_state(
     if isinstance(n, bool) or int(n) != n or n < 1 or b % int(n) != 0:
         raise ValueError(f"flock_size must be an integer >= 1 dividing n_agents {b}, got {n!r}")
     n = int(n)
-    if isinstance(shield_memory, bool) or int(shield_memory) != shield_memory or shield_memory < 1:
-        raise ValueError(f"shield_memory must be an integer >= 1 ticks, got {shield_memory!r}")
+    memory = _shield_memory(policy, shield_memory, est.n_channels, n)
     return AgentState(
         estimator=est,
         held=np.full((b, 3), np.nan),
@@ -139,12 +178,41 @@ def init_agent_state(
         flock_size=n,
         filtered=np.full((b, est.n_channels), np.nan),
         gradient=np.full((b, 3, est.n_channels), np.nan),
-        shield_recent=np.zeros((b, int(shield_memory) - 1), dtype=np.intp),
-        shield_seen=np.zeros((b, int(shield_memory) - 1, est.n_channels), dtype=np.intp),
-        shield_quiet=np.zeros(b, dtype=np.intp),
-        shield_band=np.zeros((b, est.n_channels), dtype=np.intp),
-        shield_probe=np.full((b, 4), np.nan),
+        shield=init_shield_state(b, est.n_channels, memory=memory),
     )
+
+
+def _shield_memory(
+    policy: AgentPolicy | None, shield_memory: int | None, k: int, flock_size: int
+) -> int:
+    """The shield memory for :func:`init_agent_state`: the policy's, or the former keyword's."""
+    shield = None if policy is None else policy.shield
+    if policy is not None:
+        if policy.layout.n_channels != k:
+            raise ValueError(
+                f"n_channels must be the policy's layout's {policy.layout.n_channels}, got {k}"
+            )
+        n_nb = policy.layout.n_neighbours
+        if shield is not None and shield.give_way and n_nb != flock_size - 1:
+            raise ValueError(
+                f"the shield's give_way needs a channel for each of the {flock_size - 1} other "
+                f"agents (it tells them apart by flock index), found {n_nb}"
+            )
+    if shield_memory is None:
+        return 1 if shield is None else shield.memory
+    warnings.warn(
+        "init_agent_state's shield_memory is deprecated: pass policy=policy, whose shield "
+        "sizes the records",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    if isinstance(shield_memory, bool) or int(shield_memory) != shield_memory or shield_memory < 1:
+        raise ValueError(f"shield_memory must be an integer >= 1 ticks, got {shield_memory!r}")
+    if shield is not None and int(shield_memory) != shield.memory:
+        raise ValueError(
+            f"shield_memory {shield_memory} is not the policy's shield memory {shield.memory}"
+        )
+    return int(shield_memory)
 
 
 @dataclass(frozen=True)
@@ -226,7 +294,7 @@ class AgentDecision:
     active : ndarray of bool, shape (B,)
         Agents that act this tick (all, except under the cyclic schedule).
     stopped : ndarray of bool, shape (B,), or None
-        Agents whose set-point the shield replaced by a stop (:mod:`ephemeral.agent.shield`);
+        Agents whose set-point the shield replaced by a stop (:mod:`ephemeral.shield`);
         None when the policy has no shield.
     """
 

@@ -15,7 +15,7 @@ module:
 4. choose: the least-cost candidate (Eqs. 26-30), or for agents without a usable prediction
    an exploration move (Sec. 2.2), held and signed by :func:`explore_step`; the schedule then
    stills the agents outside their slice, and the shield (``policy.shield``,
-   :func:`ephemeral.agent.shield.shield_setpoint`) stops the agents a neighbour may reach.
+   :func:`ephemeral.shield.shield_tick`) stops the agents a neighbour may reach.
 """
 
 from __future__ import annotations
@@ -27,15 +27,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.agent.policy import AgentPolicy
-from ephemeral.agent.shield import (
-    ShieldParams,
-    _inferred_tick,
-    _use_kernel,
-    shield_escape,
-    shield_graded,
-    shield_inferred,
-    shield_setpoint,
-)
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
 from ephemeral.decision.candidates import Selection, _select_linear_validated, select
@@ -44,6 +35,7 @@ from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorState, exploration_moves, forget_rows, observe, predict
 from ephemeral.estimator.predict import _predict_checked
 from ephemeral.predictors import Prediction
+from ephemeral.shield.tick import check_shield_state, shield_tick
 
 __all__ = [
     "active_agents",
@@ -57,10 +49,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-IntArray = NDArray[np.intp]
-#: The inferred shield's outputs: set-points (B, 3), stops (B,), the own-class record, the
-#: neighbour record, the escape's counters (still ticks, band ticks) and the probes (B, 4).
-_Inferred = tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray]
 _UNIT_MOVES: Final = np.eye(3)
 
 
@@ -135,11 +123,7 @@ def schedule_reset(policy: AgentPolicy, state: AgentState, t: FloatArray) -> Age
         flock_size=state.flock_size,
         filtered=state.filtered,
         gradient=np.where(starts[:, None, None], np.nan, state.gradient),
-        shield_recent=state.shield_recent,
-        shield_seen=state.shield_seen,
-        shield_quiet=state.shield_quiet,
-        shield_band=state.shield_band,
-        shield_probe=state.shield_probe,
+        shield=state.shield,
     )
 
 
@@ -281,152 +265,9 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
     if policy.cost.needs_altitude and obs.z is None:
         raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
-    shield = policy.shield
-    if shield is not None and shield.graded and state.shield_recent.shape != (b, shield.memory - 1):
-        raise ShapeError(
-            f"agent state's shield record must have shape ({b}, {shield.memory - 1}) for the "
-            f"graded shield's memory, found {state.shield_recent.shape} (init_agent_state's "
-            "shield_memory)"
-        )
-    n_nb = policy.layout.n_neighbours
-    if shield is not None and shield.give_way and n_nb != state.flock_size - 1:
-        raise ValueError(
-            f"the shield's give_way needs a channel for each of the {state.flock_size - 1} other "
-            f"agents (it tells them apart by flock index), found {n_nb}"
-        )
-    if shield is not None and shield.infer and state.shield_seen.shape != (b, shield.memory - 1, k):
-        raise ShapeError(
-            f"agent state's neighbour record must have shape ({b}, {shield.memory - 1}, {k}) "
-            f"for the inferred shield, found {state.shield_seen.shape} (init_agent_state's "
-            "shield_memory)"
-        )
-
-
-def _shield(
-    policy: AgentPolicy, state: AgentState, ranges: FloatArray, setpoint: FloatArray,
-    slopes: FloatArray | None,
-) -> tuple[
-    FloatArray, BoolArray | None, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray
-]:  # fmt: skip
-    """The policy's shield on the chosen set-points (B, 3): set-points, stops (None without
-    a shield) and the shield's records for the next tick. ``slopes`` (B, 3, K): each
-    agent's range change per metre along its odometry axes (M/P), NaN without a basis, or
-    None (see :func:`_escape_direction`)."""
-    shield = policy.shield
-    counts, probe = (state.shield_quiet, state.shield_band), state.shield_probe
-    if shield is None:
-        return setpoint, None, state.shield_recent, state.shield_seen, counts, probe
-    nb = ranges[:, : policy.layout.n_neighbours]
-    if shield.infer:
-        return _shield_inferred(shield, state, nb, setpoint, slopes)
-    if shield.graded:
-        q, stopped, recent = shield_graded(nb, setpoint, state.shield_recent, shield)
-        return q, stopped, recent, state.shield_seen, counts, probe
-    q, stopped = shield_setpoint(nb, setpoint, shield)
-    return q, stopped, state.shield_recent, state.shield_seen, counts, probe
-
-
-def _shield_inferred(
-    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
-    slopes: FloatArray | None,
-) -> _Inferred:
-    """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
-    channels ``nb`` (B, H); the records of the other channels are kept as they are. With
-    numba, one compiled pass on these inputs, which the agent built itself or
-    :func:`ephemeral.estimator.observe` checked (:func:`_inferred_tick`: no second
-    validation, the same bits); else :func:`_shield_inferred_arrays`."""
-    if _use_kernel(nb.shape[0]):
-        records = (
-            state.shield_recent, state.shield_seen, state.shield_quiet, state.shield_band,
-            state.shield_probe,
-        )  # fmt: skip
-        setpoint, stopped, recent, seen, quiet, band, probe = _inferred_tick(
-            shield, nb, chosen, records, state.index, slopes
-        )
-        return setpoint, stopped, recent, seen, (quiet, band), probe
-    return _shield_inferred_arrays(shield, state, nb, chosen, slopes)
-
-
-def _shield_inferred_arrays(
-    shield: ShieldParams, state: AgentState, nb: FloatArray, chosen: FloatArray,
-    slopes: FloatArray | None,
-) -> _Inferred:
-    """:func:`_shield_inferred` by the public (validated) shield functions: the reference."""
-    h = nb.shape[1]
-    old = state.shield_seen[:, :, :h]
-    ahead = _ahead(state, h)
-    out = shield_inferred(nb, chosen, state.shield_recent, old, shield, ahead)
-    setpoint, stopped, recent, seen_nb = out
-    quiet, band, probe = state.shield_quiet, state.shield_band, state.shield_probe
-    if shield.escape_wait is not None:
-        shielded = (setpoint, stopped, recent)
-        # only a stopped agent that has been still for W ticks can escape: the direction is
-        # worked out only on ticks that have one (the result is the same either way)
-        ready = bool(np.any(stopped & (quiet >= shield.escape_wait)))
-        # the neighbours that give way in the band (shield_escape's test)
-        band_now = ~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range)
-        near = np.where(band_now, nb, np.inf).min(axis=1, initial=np.inf) if ready else None
-        esc = chosen
-        if near is not None:
-            way = _escape_direction(
-                band_now, None if slopes is None else slopes[:, :, :h], probe, near
-            )
-            esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
-        setpoint, after, recent, (quiet, band_nb) = shield_escape(
-            nb, esc, shielded, old, (quiet, band[:, :h]), shield, ahead
-        )
-        went = stopped & ~after
-        if near is not None and went.any():
-            size = np.linalg.norm(setpoint, axis=1, keepdims=True)
-            unit = setpoint / np.where(size > 0.0, size, 1.0)
-            probe = np.where(went[:, None], np.concatenate([unit, near[:, None]], axis=1), probe)
-        stopped = after
-        band = band_nb if h == band.shape[1] else np.concatenate([band_nb, band[:, h:]], axis=1)
-    seen = (
-        seen_nb
-        if h == state.shield_seen.shape[2]
-        else np.concatenate([seen_nb, state.shield_seen[:, :, h:]], axis=2)
+    check_shield_state(
+        policy.shield, state.shield, b, k, policy.layout.n_neighbours, state.flock_size
     )
-    return setpoint, stopped, recent, seen, (quiet, band), probe
-
-
-def _escape_direction(
-    band: BoolArray, slopes: FloatArray | None, probe: FloatArray, near: FloatArray
-) -> FloatArray:
-    """(B, 3) unit direction of the next escape move, odometry frame; NaN rows: the chosen
-    set-point's. Liveness only (the escape is safe in any direction): the neighbours that
-    give way in the band (``band``, (B, H)) hold still, so the change of the smallest such
-    range since the last escape is this agent's doing. If it grew, the last direction
-    again; if it shrank, the opposite one; without a last escape (or no change), the
-    direction in which the M/P slopes say those ranges grow (:func:`_away`), else the chosen
-    set-point's."""
-    last, was = probe[:, :3], probe[:, 3]
-    with np.errstate(invalid="ignore"):  # NaN before the first escape
-        sign = np.where(near > was, 1.0, np.where(near < was, -1.0, np.nan))
-    again = sign[:, None] * last
-    away = _away(band, slopes)
-    return np.asarray(np.where(np.isfinite(again).all(axis=1, keepdims=True), again, away),
-                      dtype=np.float64)  # fmt: skip
-
-
-def _away(band: BoolArray, slopes: FloatArray | None) -> FloatArray:
-    """(B, 3) unit direction, odometry frame, in which the ranges of the neighbours of
-    ``band`` (B, H) grow (the sum of their unit range gradients); NaN rows where there is no
-    such neighbour or no basis. Liveness only: the escape is safe in any direction."""
-    if slopes is None:
-        return np.full((band.shape[0], 3), np.nan)
-    norm = np.linalg.norm(slopes, axis=1, keepdims=True)  # (B, 1, H)
-    unit = slopes / np.where(norm > 0.0, norm, np.nan)
-    total = np.sum(np.where(band[:, None, :], unit, 0.0), axis=2)  # NaN if any basis is NaN
-    size = np.linalg.norm(total, axis=1, keepdims=True)
-    ok = band.any(axis=1, keepdims=True) & (size > 0.0)
-    return np.asarray(np.where(ok, total / np.where(ok, size, 1.0), np.nan), np.float64)
-
-
-def _ahead(state: AgentState, h: int) -> BoolArray:
-    """(B, H) the neighbours each agent gives way to: those of a lower flock index (channel c
-    of agent i carries agent ``c + (c >= i)`` when every other agent has a channel)."""
-    return np.asarray(np.arange(h)[None, :] < state.index[:, None], dtype=np.bool_)
 
 
 def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
@@ -539,9 +380,10 @@ def agent_step(
     slopes = (
         np.where(ready[:, None, None], gradient, np.nan) if escapes and prediction is None else None
     )
-    setpoint, stopped, recent, seen, counts, probe = _shield(
-        policy, state, obs.ranges, setpoint, slopes
-    )
+    setpoint, stopped, shield = shield_tick(
+        policy.shield, state.shield, state.index, obs.ranges[:, : policy.layout.n_neighbours],
+        setpoint, slopes,
+    )  # fmt: skip
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),
         explored=explored,
@@ -560,10 +402,6 @@ def agent_step(
         flock_size=state.flock_size,
         filtered=state.filtered if policy.range_filter is None else filtered,
         gradient=stored,
-        shield_recent=recent,
-        shield_seen=seen,
-        shield_quiet=counts[0],
-        shield_band=counts[1],
-        shield_probe=probe,
+        shield=shield,
     )
     return decision, new_state

@@ -51,13 +51,8 @@ from hypothesis import assume
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from ephemeral.agent import (
-    AgentObservation,
-    AgentPolicy,
-    agent_step,
-    init_agent_state,
-    neighbour_mask,
-)
+from ephemeral.agent import AgentObservation, AgentPolicy, agent_step, init_agent_state
+from ephemeral.agent.step import neighbour_mask
 from ephemeral.decision.candidates import oracle_change
 from ephemeral.decision.costs import equilibrium_distance, total_cost
 from ephemeral.estimator import init_state, observe, predict

@@ -32,7 +32,7 @@ from analysis.formal.shield_proofs import (
     shield_vacuity,
 )
 from ephemeral.agent import ShieldParams
-from ephemeral.agent.shield import neighbour_classes, shield_inferred
+from ephemeral.shield import neighbour_classes, shield_inferred
 
 
 @pytest.mark.parametrize("k", [1, 3, 8, 14])

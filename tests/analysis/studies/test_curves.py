@@ -193,10 +193,10 @@ def test_code_tag_covers_the_code_a_run_depends_on() -> None:
     the estimator, the dynamics or a scenario names a new sweep folder."""
     import analysis.studies.curves as curves_module
     import dynamics.quadrotor
-    import ephemeral.agent.shield
+    import ephemeral.shield.inferred
 
     files = set(source_files())
-    for module in (ephemeral.agent.shield, dynamics.quadrotor, curves_module):
+    for module in (ephemeral.shield.inferred, dynamics.quadrotor, curves_module):
         assert Path(str(module.__file__)).resolve() in files
     assert any(p.name == "aerial-a.toml" for p in files)
 

@@ -1,6 +1,6 @@
 """The shield in closed-loop flight: its assumptions hold in the runs, and the study pairs seeds.
 
-Assumptions of :mod:`ephemeral.agent.shield` checked on the nonlinear closed loop (capped
+Assumptions of :mod:`ephemeral.shield` checked on the nonlinear closed loop (capped
 variant of :data:`analysis.studies.shield_cost.VARIANTS`, noiseless AERIAL-A scene, 9 drones):
 A1 (reading error within ``range_error`` = 0: the scene's range model has no noise, bias,
 outliers or dropouts), A2 (speed within ``speed_limit`` and path after a non-zero set-point

@@ -14,11 +14,10 @@ from ephemeral.agent import (
     AgentPolicy,
     AgentState,
     agent_step,
-    hold_exploration,
     init_agent_state,
-    neighbour_mask,
-    sign_checks,
 )
+from ephemeral.agent.sign import hold_exploration, sign_checks
+from ephemeral.agent.step import neighbour_mask
 from ephemeral.decision import ChannelLayout, CostModel, CostWeights, oracle_change, select
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import (

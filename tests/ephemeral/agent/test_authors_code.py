@@ -23,14 +23,9 @@ from analysis.engine.config import (
 from analysis.engine.loop import simulate
 from dynamics.sensors import PINK_COEFF, RangeSensorParams, init_range_state, range_advance
 from ephemeral import presets
-from ephemeral.agent import (
-    AgentObservation,
-    AgentPolicy,
-    agent_step,
-    compare_signs,
-    filter_ranges,
-    init_agent_state,
-)
+from ephemeral.agent import AgentObservation, AgentPolicy, agent_step, init_agent_state
+from ephemeral.agent.sign import compare_signs
+from ephemeral.agent.step import filter_ranges
 from ephemeral.decision import ChannelLayout, CostModel, CostWeights
 from ephemeral.estimator import (
     EstimatorParams,

@@ -24,12 +24,10 @@ from ephemeral.agent import (
     ShieldParams,
     agent_step,
     init_agent_state,
-    shield_free,
-    shield_graded,
-    shield_setpoint,
 )
 from ephemeral.decision import ChannelLayout
 from ephemeral.errors import ShapeError
+from ephemeral.shield import shield_free, shield_graded, shield_setpoint
 
 
 @st.composite
@@ -313,15 +311,15 @@ def test_graded_inputs_are_checked() -> None:
 def test_agent_step_keeps_the_graded_record_in_the_state() -> None:
     policy = AgentPolicy(layout=ChannelLayout(1), shield=_TWO)
     obs = AgentObservation.build(0.0, [[0.8, 4.0], [3.0, 4.0]], np.zeros((2, 3)))
-    state = init_agent_state(2, 2, shield_memory=_TWO.memory)
-    assert state.shield_recent.shape == (2, 2)
+    state = init_agent_state(2, 2, policy=policy)
+    assert state.shield.recent.shape == (2, 2)
     dec, new = agent_step(state, obs, policy, np.random.default_rng(3))
     lengths = np.linalg.norm(dec.setpoint, axis=1)
     assert 0.0 < lengths[0] <= 0.05 and 0.0 < lengths[1] <= 0.2  # explorers, capped
-    assert new.shield_recent[:, -1].tolist() == [1, 1 if lengths[1] <= 0.05 else 2]
+    assert new.shield.recent[:, -1].tolist() == [1, 1 if lengths[1] <= 0.05 else 2]
     with pytest.raises(ShapeError, match="shield record"):
         agent_step(init_agent_state(2, 2), obs, policy, np.random.default_rng(3))
-    np.testing.assert_array_equal(state.shield_recent, 0)  # the input state is untouched
+    np.testing.assert_array_equal(state.shield.recent, 0)  # the input state is untouched
 
 
 def test_reset_on_stop_must_be_a_bool_and_changes_no_rule() -> None:

@@ -30,12 +30,10 @@ from ephemeral.agent import (
     ShieldParams,
     agent_step,
     init_agent_state,
-    neighbour_classes,
-    shield_graded,
-    shield_inferred,
 )
 from ephemeral.decision import ChannelLayout
 from ephemeral.errors import ShapeError
+from ephemeral.shield import neighbour_classes, shield_graded, shield_inferred
 
 # d = 0.28, e = 0.02, s = (0.05, 0.2), L_0..L_2 = (0.05, 0.1, 0.3) m, memory 3
 _TWO = ShieldParams(dist_thr=0.28, range_error=0.02, caps=(0.05, 0.2), stop_lengths=(0.1, 0.3),
@@ -448,22 +446,22 @@ def test_agent_step_runs_the_inferred_shield_on_a_small_flock() -> None:
     target = np.array([4.0, 4.0, 0.0])
     shielded = AgentPolicy(layout=ChannelLayout(2), shield=_TWO)
     plain = AgentPolicy(layout=ChannelLayout(2))
-    state = init_agent_state(3, 3, shield_memory=_TWO.memory)
-    assert state.shield_seen.shape == (3, 2, 3)
+    state = init_agent_state(3, 3, policy=shielded)
+    assert state.shield.seen.shape == (3, 2, 3)
     stopped_any, went_any = False, False
     for tick in range(4):
         obs = AgentObservation.build(0.05 * tick, _flock_ranges(p, target), np.zeros((3, 3)))
         dec, new = agent_step(state, obs, shielded, np.random.default_rng(tick))
         want, _ = agent_step(state, obs, plain, np.random.default_rng(tick))
         nb = obs.ranges[:, :2]
-        expect = shield_inferred(nb, want.setpoint, state.shield_recent,
-                                 state.shield_seen[:, :, :2], _TWO)  # fmt: skip
+        expect = shield_inferred(nb, want.setpoint, state.shield.recent,
+                                 state.shield.seen[:, :, :2], _TWO)  # fmt: skip
         np.testing.assert_array_equal(dec.setpoint, expect[0])
         assert dec.stopped is not None and dec.stopped.tolist() == expect[1].tolist()
-        np.testing.assert_array_equal(new.shield_recent, expect[2])
-        np.testing.assert_array_equal(new.shield_seen[:, -1, :2], neighbour_classes(nb, _TWO))
-        np.testing.assert_array_equal(new.shield_seen[:, :-1], state.shield_seen[:, 1:])
-        np.testing.assert_array_equal(new.shield_seen[:, :, 2], 0)
+        np.testing.assert_array_equal(new.shield.recent, expect[2])
+        np.testing.assert_array_equal(new.shield.seen[:, -1, :2], neighbour_classes(nb, _TWO))
+        np.testing.assert_array_equal(new.shield.seen[:, :-1], state.shield.seen[:, 1:])
+        np.testing.assert_array_equal(new.shield.seen[:, :, 2], 0)
         stopped_any |= bool(dec.stopped.any())
         went_any |= bool((~dec.stopped).any())
         p = p + dec.setpoint
@@ -474,13 +472,15 @@ def test_agent_step_runs_the_inferred_shield_on_a_small_flock() -> None:
 def test_agent_step_checks_the_shape_of_the_neighbour_record() -> None:
     policy = AgentPolicy(layout=ChannelLayout(1), shield=_TWO)
     obs = AgentObservation.build(0.0, [[0.8, 4.0], [3.0, 4.0]], np.zeros((2, 3)))
-    state = init_agent_state(2, 2, shield_memory=_TWO.memory)
-    wrong = dataclasses.replace(state, shield_seen=np.zeros((2, 2, 1), np.intp))
+    state = init_agent_state(2, 2, policy=policy)
+    wrong = dataclasses.replace(
+        state, shield=dataclasses.replace(state.shield, seen=np.zeros((2, 2, 1), np.intp))
+    )
     with pytest.raises(ShapeError, match=r"neighbour record must have shape \(2, 2, 2\)"):
         agent_step(wrong, obs, policy, np.random.default_rng(3))
-    np.testing.assert_array_equal(wrong.shield_seen, 0)
-    assert wrong.shield_seen.shape == (2, 2, 1)  # the rejected state is as it was
+    np.testing.assert_array_equal(wrong.shield.seen, 0)
+    assert wrong.shield.seen.shape == (2, 2, 1)  # the rejected state is as it was
     with pytest.raises(ShapeError, match="shield record"):  # memory 1 state, memory 3 shield
         agent_step(init_agent_state(2, 2), obs, policy, np.random.default_rng(3))
     dec, new = agent_step(state, obs, policy, np.random.default_rng(3))
-    assert new.shield_seen.shape == (2, 2, 2) and dec.stopped is not None
+    assert new.shield.seen.shape == (2, 2, 2) and dec.stopped is not None

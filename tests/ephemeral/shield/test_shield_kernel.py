@@ -1,4 +1,4 @@
-"""The compiled inferred shield (ephemeral.agent._shield_kernel) against the array form.
+"""The compiled inferred shield (ephemeral.shield._kernel) against the array form.
 
 Both paths get the same validated inputs; every result must be equal to the bit
 (``numpy.array_equal``, NaN where NaN). Readings are drawn on and one ulp either side of the
@@ -19,16 +19,19 @@ from hypothesis import strategies as st
 
 from analysis.engine.loop import simulate
 from analysis.studies.shield_cost import VARIANTS
-from ephemeral.agent import (
-    ShieldParams,
-    _shield_kernel,
-    init_agent_state,
-    shield,
-    shield_inferred,
-    step,
-)
-from ephemeral.agent.shield import shield_escape
+from ephemeral.agent import init_agent_state
 from ephemeral.presets import CLOSED_LOOP_SHIELD
+from ephemeral.shield import (
+    ShieldParams,
+    ShieldState,
+    _fastpath,
+    escape,
+    inferred,
+    shield_escape,
+    shield_inferred,
+    tick,
+)
+from ephemeral.shield import _kernel as _shield_kernel
 
 pytest.importorskip("numba")
 
@@ -120,7 +123,7 @@ def _escape_args(seed: int, params: ShieldParams, inp: dict[str, Any]) -> tuple[
     rng = np.random.default_rng(seed + 1)
     b, h = inp["r"].shape
     w = params.escape_wait
-    shielded = shield._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
+    shielded = inferred._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
                                       inp["ahead"])[:3]  # fmt: skip
     chosen = _setpoints(rng, params, b)
     quiet = np.where(rng.random(b) < 0.6, w, rng.integers(0, w + 1, b))
@@ -137,7 +140,7 @@ def test_compiled_inferred_shield_has_the_array_forms_bits(
 ) -> None:
     inp = _inputs(seed, params, b, h)
     got = shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params, inp["ahead"])
-    ref = shield._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
+    ref = inferred._inferred_numpy(inp["r"], inp["q"], inp["rec"], inp["old"], params,
                                  inp["ahead"])  # fmt: skip
     _assert_same(got, ref)
 
@@ -151,7 +154,7 @@ def test_compiled_escape_has_the_array_forms_bits(
 ) -> None:
     args = _escape_args(seed, params, _inputs(seed, params, b, h))
     with np.errstate(invalid="ignore", over="ignore"):  # the array form scales rows it drops
-        ref = shield._escape_numpy(*args)
+        ref = escape._escape_numpy(*args)
     _assert_same(shield_escape(*args), ref)
 
 
@@ -198,28 +201,28 @@ def test_pure_python_kernels_are_the_compiled_ones() -> None:
 def test_small_batches_take_the_array_form_below_the_kernel_size(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """``_KERNEL_FROM`` decides the path: above it the compiled pass runs, below it not."""
+    """``KERNEL_FROM`` decides the path: above it the compiled pass runs, below it not."""
     calls: list[int] = []
-    real = shield._inferred_compiled
+    real = inferred._inferred_compiled
 
     def spy(*args: Any) -> Any:
         calls.append(args[0].shape[0])
         return real(*args)
 
-    monkeypatch.setattr(shield, "_inferred_compiled", spy)
+    monkeypatch.setattr(inferred, "_inferred_compiled", spy)
     params = ShieldParams(dist_thr=0.3, range_error=0.0, caps=(0.05, 0.2),
                           stop_lengths=(0.1, 0.3), memory=2, infer=True,
                           rest_length=0.05)  # fmt: skip
     inp = _inputs(1, params, 4, 3)
-    monkeypatch.setattr(shield, "_KERNEL_FROM", 5)
+    monkeypatch.setattr(_fastpath, "KERNEL_FROM", 5)
     shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params)
-    monkeypatch.setattr(shield, "_KERNEL_FROM", 4)
+    monkeypatch.setattr(_fastpath, "KERNEL_FROM", 4)
     shield_inferred(inp["r"], inp["q"], inp["rec"], inp["old"], params)
     assert calls == [4]
 
 
 def _flight(monkeypatch: pytest.MonkeyPatch, kernel_from: int) -> Any:
-    monkeypatch.setattr(shield, "_KERNEL_FROM", kernel_from)
+    monkeypatch.setattr(_fastpath, "KERNEL_FROM", kernel_from)
     cfg = sim_config({
         "flock.n_drones": 9, "timing.duration": 10.0, "shield.range_error": 0.0,
         **VARIANTS["inferred42"],
@@ -233,13 +236,13 @@ def test_a_flight_with_the_kernel_has_the_array_forms_positions(
     """10 s of ``inferred42`` on aerial-a, 9 drones, 2 seeds: the one-pass shield of
     ``agent_step`` gives the array form's positions and set-points to the bit."""
     calls: list[int] = []
-    real = shield._inferred_tick
+    real = _fastpath.inferred_tick
 
     def spy(*args: Any) -> Any:
         calls.append(1)
         return real(*args)
 
-    monkeypatch.setattr(step, "_inferred_tick", spy)
+    monkeypatch.setattr(tick, "inferred_tick", spy)
     compiled = _flight(monkeypatch, 1)
     assert calls  # the compiled pass ran
     n_calls = len(calls)
@@ -261,7 +264,7 @@ def test_the_own_class_stays_within_k_where_give_way_would_afford_more(compiled:
                      memory=2, infer=True, rest_length=0.0, give_way=True)  # fmt: skip
     args = (np.array([[0.65]]), np.array([[0.2, 0.0, 0.0]]), np.zeros((1, 1), int),
             np.zeros((1, 1, 1), int), p, np.array([[False]]))  # fmt: skip
-    q, stopped, rec, seen = (shield_inferred if compiled else shield._inferred_numpy)(*args)
+    q, stopped, rec, seen = (shield_inferred if compiled else inferred._inferred_numpy)(*args)
     assert q.tolist() == [[0.05, 0.0, 0.0]] and not stopped[0]
     assert rec.tolist() == [[1]] and seen.tolist() == [[[0]]]
 
@@ -276,7 +279,7 @@ def test_escape_inputs_the_kernel_does_not_take_go_to_the_array_form(
                           give_way=True, escape_wait=2, escape_rest=0.02,
                           escape_gain=1.0)  # fmt: skip
     calls: list[int] = []
-    monkeypatch.setattr(shield, "_escape_compiled", lambda *a: calls.append(1))
+    monkeypatch.setattr(escape, "_escape_compiled", lambda *a: calls.append(1))
     r, chosen, (q_s, stopped, rec), old, counts, _, ahead = _escape_args(
         5, params, _inputs(5, params, 30, 4)
     )
@@ -285,7 +288,7 @@ def test_escape_inputs_the_kernel_does_not_take_go_to_the_array_form(
                           ((q_s, stopped, rec), float_counts)):  # fmt: skip
         args = (r, chosen, shielded, old, cnt, params, ahead)
         with np.errstate(invalid="ignore"):
-            _assert_same(shield_escape(*args), shield._escape_numpy(*args))
+            _assert_same(shield_escape(*args), escape._escape_numpy(*args))
     assert calls == []
 
 
@@ -313,10 +316,8 @@ def _tick_case(
     probe = np.concatenate([unit, was[:, None]], axis=1)
     probe = np.where(rng.random((b, 1)) < 0.3, np.nan, probe)
     state = dataclasses.replace(
-        init_agent_state(b, k, None, params.memory), index=rng.integers(0, h + 1, b),
-        flock_size=h + 1,
-        shield_recent=inp["rec"], shield_seen=inp["old"], shield_quiet=quiet,
-        shield_band=band, shield_probe=probe,
+        init_agent_state(b, k), index=rng.integers(0, h + 1, b), flock_size=h + 1,
+        shield=ShieldState(inp["rec"], inp["old"], quiet, band, probe),
     )  # fmt: skip
     grad = rng.normal(size=(b, 3, k)) * np.exp(rng.normal(size=(b, 3, k)))
     grad = np.where(rng.random((b, 1, k)) < 0.05, 0.0, grad)
@@ -329,13 +330,13 @@ def _tick_case(
 def _tick_both(
     monkeypatch: pytest.MonkeyPatch, params: ShieldParams, case: tuple[Any, ...]
 ) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-    """``step._shield_inferred`` by the one compiled pass and by the array forms."""
+    """``tick._shield_inferred`` by the one compiled pass and by the array forms."""
     state, r, q, slopes = case
     h = state.flock_size - 1
-    got = step._shield_inferred(params, state, r[:, :h], q, slopes)
-    monkeypatch.setattr(shield, "_KERNEL_FROM", 2**62)
+    got = tick._shield_inferred(params, state.shield, state.index, r[:, :h], q, slopes)
+    monkeypatch.setattr(_fastpath, "KERNEL_FROM", 2**62)
     with np.errstate(invalid="ignore", over="ignore"):  # the array form scales rows it drops
-        ref = step._shield_inferred(params, state, r[:, :h], q, slopes)
+        ref = tick._shield_inferred(params, state.shield, state.index, r[:, :h], q, slopes)
     monkeypatch.undo()
     return got, ref
 
@@ -369,13 +370,13 @@ def test_the_one_pass_inputs_escape_by_every_direction(monkeypatch: pytest.Monke
     _assert_same(got, ref)
     assert got[0].tobytes() == ref[0].tobytes() and got[5].tobytes() == ref[5].tobytes()
     setpoint, stopped, probe = got[0], got[1], got[5]
-    escaped = ~stopped & ~np.all((probe == state.shield_probe) | np.isnan(probe), axis=1)
+    escaped = ~stopped & ~np.all((probe == state.shield.probe) | np.isnan(probe), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):  # rows that stay still
         unit = setpoint / np.linalg.norm(setpoint, axis=1, keepdims=True)
-        last = state.shield_probe[:, :3]
+        last = state.shield.probe[:, :3]
         along_last = np.isclose(np.abs(np.sum(unit * last, axis=1)), 1.0)
         along_chosen = np.isclose(np.sum(unit * q, axis=1) / np.linalg.norm(q, axis=1), 1.0)
-    fresh = np.isnan(state.shield_probe[:, 3])
+    fresh = np.isnan(state.shield.probe[:, 3])
     assert np.sum(escaped & along_last & ~fresh) > 10
     assert np.sum(escaped & fresh & ~along_chosen) > 10  # the slopes' way out
     assert np.sum(escaped & fresh & along_chosen & np.isnan(slopes[:, 0, 0])) > 10
@@ -458,7 +459,7 @@ def test_a_200_drone_tick_of_the_default_shield_has_the_array_forms_bits(
     assert np.mean(r >= top) > 0.9
     got, ref = _tick_both(monkeypatch, params, (state, r, q, slopes))
     _assert_same_bytes(got, ref)
-    stopped, probe, was = got[1], got[5], state.shield_probe
+    stopped, probe, was = got[1], got[5], state.shield.probe
     assert stopped.sum() > 20 and (~stopped).sum() > 20
     same = (probe == was) | (np.isnan(probe) & np.isnan(was))
     assert np.sum(~np.all(same, axis=1)) >= 3  # agents that escaped (their probe changed)
@@ -489,7 +490,7 @@ def test_the_compiled_escape_takes_a_read_only_record() -> None:
     args[3] = np.ascontiguousarray(args[3], dtype=np.intp)
     args[3].flags.writeable = False
     with np.errstate(invalid="ignore", over="ignore"):
-        ref = shield._escape_numpy(*args)
+        ref = escape._escape_numpy(*args)
     got = shield_escape(*args)
     _assert_same(got, ref)
     assert np.sum(args[2][1] & ~got[1]) >= 3  # agents escaped

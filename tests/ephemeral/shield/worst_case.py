@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ephemeral.agent import ShieldParams, shield_graded, shield_inferred, shield_setpoint
-from ephemeral.agent.shield import shield_escape
+from ephemeral.agent import ShieldParams
+from ephemeral.shield import shield_escape, shield_graded, shield_inferred, shield_setpoint
 
 __all__ = [
     "Adversary",

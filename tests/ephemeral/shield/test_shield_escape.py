@@ -44,11 +44,10 @@ from ephemeral.agent import (
     agent_step,
     forget_agent_channels,
     init_agent_state,
-    shield_inferred,
 )
-from ephemeral.agent.shield import shield_escape
 from ephemeral.decision import ChannelLayout
 from ephemeral.errors import ShapeError
+from ephemeral.shield import init_shield_state, shield_escape, shield_inferred
 
 # d = 0.28, e = 0.02, s = (0.05, 0.2), L_0..L_2 = (0.05, 0.1, 0.3) m, memory 3, W = 4,
 # R = 0.01 m, g = 1: below d + e + L_0 + L_1 = 0.45 m no class can leave, the escape
@@ -444,38 +443,42 @@ def test_agent_step_with_give_way_needs_a_channel_for_every_other_agent() -> Non
     """A flock of 3 whose layout has one neighbour channel: the order of the others cannot
     be told, so the step is rejected before anything is drawn or written."""
     policy = AgentPolicy(layout=ChannelLayout(1), shield=_ESC)
-    state = init_agent_state(3, 2, flock_size=3, shield_memory=_ESC.memory)
+    with pytest.raises(ValueError, match=r"give_way needs a channel for each of the 2 other"):
+        init_agent_state(3, 2, flock_size=3, policy=policy)  # the state's builder sees it too
+    state = dataclasses.replace(
+        init_agent_state(3, 2, flock_size=3), shield=init_shield_state(3, 2, _ESC)
+    )
     obs = AgentObservation.build(0.0, [[0.8, 4.0], [0.8, 4.0], [3.0, 4.0]], np.zeros((3, 3)))
     rng = np.random.default_rng(5)
     before = rng.bit_generator.state
     with pytest.raises(ValueError, match=r"give_way needs a channel for each of the 2 other"):
         agent_step(state, obs, policy, rng)
     assert rng.bit_generator.state == before
-    np.testing.assert_array_equal(state.shield_seen, 0)
+    np.testing.assert_array_equal(state.shield.seen, 0)
     ok = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
     obs3 = AgentObservation.build(0.0, np.full((3, 3), 3.0), np.zeros((3, 3)))
-    dec, _ = agent_step(init_agent_state(3, 3, shield_memory=_ESC.memory), obs3, ok, rng)
+    dec, _ = agent_step(init_agent_state(3, 3, policy=ok), obs3, ok, rng)
     assert dec.stopped is not None
 
 
 def test_forgetting_channels_marks_their_records_unknown_and_resets_their_band_count() -> None:
-    state = init_agent_state(3, 3, shield_memory=4)
     rng = np.random.default_rng(7)
-    state = dataclasses.replace(
-        state, shield_seen=rng.integers(0, 3, size=(3, 3, 3)).astype(np.intp),
-        shield_band=rng.integers(1, 5, size=(3, 3)).astype(np.intp),
+    records = dataclasses.replace(
+        init_shield_state(3, 3, memory=4), seen=rng.integers(0, 3, size=(3, 3, 3)).astype(np.intp),
+        band=rng.integers(1, 5, size=(3, 3)).astype(np.intp),
     )  # fmt: skip
+    state = dataclasses.replace(init_agent_state(3, 3), shield=records)
     changed = np.array([[True, False, False], [False, False, False], [False, True, True]])
     new = forget_agent_channels(state, changed)
-    np.testing.assert_array_equal(new.shield_seen[:, :, :][np.broadcast_to(changed[:, None, :],
+    np.testing.assert_array_equal(new.shield.seen[:, :, :][np.broadcast_to(changed[:, None, :],
                                   (3, 3, 3))], -1)  # fmt: skip
-    np.testing.assert_array_equal(new.shield_band[changed], 0)
+    np.testing.assert_array_equal(new.shield.band[changed], 0)
     keep = ~changed
-    np.testing.assert_array_equal(new.shield_band[keep], state.shield_band[keep])
+    np.testing.assert_array_equal(new.shield.band[keep], state.shield.band[keep])
     np.testing.assert_array_equal(
-        new.shield_seen.transpose(0, 2, 1)[keep], state.shield_seen.transpose(0, 2, 1)[keep]
+        new.shield.seen.transpose(0, 2, 1)[keep], state.shield.seen.transpose(0, 2, 1)[keep]
     )
-    np.testing.assert_array_equal(new.shield_quiet, state.shield_quiet)
+    np.testing.assert_array_equal(new.shield.quiet, state.shield.quiet)
 
 
 def test_an_unknown_record_is_charged_as_the_top_class() -> None:
@@ -563,7 +566,7 @@ def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
     target = np.array([4.0, 4.0, 0.0])
     shielded = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
     plain = AgentPolicy(layout=ChannelLayout(2))
-    state = init_agent_state(3, 3, shield_memory=_ESC.memory)
+    state = init_agent_state(3, 3, policy=shielded)
     escapes = 0
     for tick in range(8):
         others = np.array([[1, 2], [0, 2], [0, 1]])
@@ -572,16 +575,16 @@ def test_agent_step_chains_the_shields_as_the_worst_case_flock_does() -> None:
         obs = AgentObservation.build(0.05 * tick, ranges, np.zeros((3, 3)))
         dec, new = agent_step(state, obs, shielded, np.random.default_rng(tick))
         want, _ = agent_step(state, obs, plain, np.random.default_rng(tick))
-        rec = {"recent": state.shield_recent, "seen": state.shield_seen[:, :, :2],
-               "quiet": state.shield_quiet, "band": state.shield_band[:, :2]}  # fmt: skip
+        rec = {"recent": state.shield.recent, "seen": state.shield.seen[:, :, :2],
+               "quiet": state.shield.quiet, "band": state.shield.band[:, :2]}  # fmt: skip
         q, escaped, stopped = shield_tick(nb, want.setpoint, rec, _ESC, order(3))
         np.testing.assert_array_equal(dec.setpoint, q)
         assert dec.stopped is not None and dec.stopped.tolist() == stopped.tolist()
-        np.testing.assert_array_equal(new.shield_recent, rec["recent"])
-        np.testing.assert_array_equal(new.shield_seen[:, :, :2], rec["seen"])
-        np.testing.assert_array_equal(new.shield_quiet, rec["quiet"])
-        np.testing.assert_array_equal(new.shield_band[:, :2], rec["band"])
-        np.testing.assert_array_equal(new.shield_band[:, 2], 0)
+        np.testing.assert_array_equal(new.shield.recent, rec["recent"])
+        np.testing.assert_array_equal(new.shield.seen[:, :, :2], rec["seen"])
+        np.testing.assert_array_equal(new.shield.quiet, rec["quiet"])
+        np.testing.assert_array_equal(new.shield.band[:, :2], rec["band"])
+        np.testing.assert_array_equal(new.shield.band[:, 2], 0)
         escapes += int(escaped.sum())
         p, state = p + dec.setpoint, new
     assert escapes >= 1

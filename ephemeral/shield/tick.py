@@ -1,0 +1,233 @@
+"""The shield in the closed loop: one tick of B agents on their own records.
+
+:func:`shield_tick` applies the policy's shield to the set-points an agent chose
+(:func:`ephemeral.agent.agent_step` calls it last) and returns the records for the next tick
+(:class:`~ephemeral.shield.ShieldState`). It picks the rule from the parameters: the binary
+rule (:func:`~ephemeral.shield.shield_setpoint`), the graded one
+(:func:`~ephemeral.shield.shield_graded`) or the inferred one
+(:func:`~ephemeral.shield.shield_inferred`, with :func:`~ephemeral.shield.shield_escape`
+when ``escape_wait`` is set). With numba the inferred rule and its escape run as one compiled
+pass on records the agent built itself (:func:`ephemeral.shield._fastpath.inferred_tick`);
+:func:`check_shield_state` validates what that pass takes for granted.
+
+Give-way relies on the neighbour channel order of
+:class:`~ephemeral.decision.ChannelLayout`: with a channel for every other agent of the flock,
+channel c of agent i carries agent ``c + (c >= i)``, so the agents i gives way to (the lower
+flock indices) are its channels ``c < i``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ephemeral.errors import ShapeError
+from ephemeral.shield._fastpath import inferred_tick, use_kernel
+from ephemeral.shield.binary import shield_setpoint
+from ephemeral.shield.escape import shield_escape
+from ephemeral.shield.graded import shield_graded
+from ephemeral.shield.inferred import shield_inferred
+from ephemeral.shield.params import ShieldParams
+from ephemeral.shield.state import ShieldState
+
+__all__ = ["check_shield_state", "gives_way_to", "shield_tick"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
+#: The inferred shield's outputs: set-points (B, 3), stops (B,), the own-class record, the
+#: neighbour record, the escape's counters (still ticks, band ticks) and the probes (B, 4).
+_Inferred = tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, IntArray], FloatArray]
+
+
+def check_shield_state(
+    params: ShieldParams | None, state: ShieldState, n_agents: int, n_channels: int,
+    n_neighbours: int, flock_size: int,
+) -> None:  # fmt: skip
+    """Whether ``state`` fits the shield ``params`` for B = ``n_agents`` agents over
+    ``n_channels`` channels, ``n_neighbours`` of them neighbours, in flocks of ``flock_size``.
+
+    Raises
+    ------
+    ShapeError
+        A record of the wrong shape for the graded or inferred rule's memory.
+    ValueError
+        ``give_way`` without a neighbour channel for each of the ``flock_size - 1`` other
+        agents (the order of :class:`~ephemeral.decision.ChannelLayout`).
+    """
+    if params is None:
+        return
+    b, k = n_agents, n_channels
+    if params.graded and state.recent.shape != (b, params.memory - 1):
+        raise ShapeError(
+            f"agent state's shield record must have shape ({b}, {params.memory - 1}) for the "
+            f"graded shield's memory, found {state.recent.shape} (build the state with "
+            "init_agent_state(..., policy=policy))"
+        )
+    if params.give_way and n_neighbours != flock_size - 1:
+        raise ValueError(
+            f"the shield's give_way needs a channel for each of the {flock_size - 1} other "
+            f"agents (it tells them apart by flock index), found {n_neighbours}"
+        )
+    if params.infer and state.seen.shape != (b, params.memory - 1, k):
+        raise ShapeError(
+            f"agent state's neighbour record must have shape ({b}, {params.memory - 1}, {k}) "
+            f"for the inferred shield, found {state.seen.shape} (build the state with "
+            "init_agent_state(..., policy=policy))"
+        )
+
+
+def shield_tick(
+    params: ShieldParams | None, state: ShieldState, index: IntArray, ranges: FloatArray,
+    setpoint: FloatArray, slopes: FloatArray | None,
+) -> tuple[FloatArray, BoolArray | None, ShieldState]:  # fmt: skip
+    """The shield ``params`` on the chosen set-points of B agents, and the next records.
+
+    Parameters
+    ----------
+    params : ShieldParams or None
+        The policy's shield; None: no shield (the set-points and ``state`` come back as they
+        are, with no stops).
+    state : ShieldState
+        The records before this tick (:func:`check_shield_state` has accepted them).
+    index : (B,) int
+        Flock indices (give-way: agent b gives way to its channels h < index[b]).
+    ranges : (B, H) float
+        The raw neighbour readings, m (NaN: missing); the records' channels H.. are kept.
+    setpoint : (B, 3) float
+        The chosen set-points, m, odometry frame.
+    slopes : (B, 3, K) float or None
+        Each agent's range change per metre along its odometry axes (M/P), m/m, NaN without
+        a basis, or None (the escape's direction, :func:`_escape_direction`).
+
+    Returns
+    -------
+    setpoint : (B, 3) float
+        m, odometry frame.
+    stopped : (B,) bool or None
+        The agents the shield stopped; None without a shield.
+    state : ShieldState
+        The records for the next tick.
+    """
+    if params is None:
+        return setpoint, None, state
+    nb = ranges
+    if params.infer:
+        q, stopped, recent, seen, (quiet, band), probe = _shield_inferred(
+            params, state, index, nb, setpoint, slopes
+        )
+        return q, stopped, ShieldState(recent, seen, quiet, band, probe)
+    if params.graded:
+        q, stopped, recent = shield_graded(nb, setpoint, state.recent, params)
+        return q, stopped, ShieldState(recent, state.seen, state.quiet, state.band, state.probe)
+    q, stopped = shield_setpoint(nb, setpoint, params)
+    return q, stopped, state
+
+
+def _shield_inferred(
+    shield: ShieldParams, state: ShieldState, index: IntArray, nb: FloatArray,
+    chosen: FloatArray, slopes: FloatArray | None,
+) -> _Inferred:
+    """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
+    channels ``nb`` (B, H); the records of the other channels are kept as they are. With
+    numba, one compiled pass on these inputs, which the agent built itself or
+    :func:`ephemeral.estimator.observe` checked (:func:`inferred_tick`: no second
+    validation, the same bits); else :func:`_shield_inferred_arrays`."""
+    if use_kernel(nb.shape[0]):
+        records = (state.recent, state.seen, state.quiet, state.band, state.probe)
+        setpoint, stopped, recent, seen, quiet, band, probe = inferred_tick(
+            shield, nb, chosen, records, index, slopes
+        )
+        return setpoint, stopped, recent, seen, (quiet, band), probe
+    return _shield_inferred_arrays(shield, state, index, nb, chosen, slopes)
+
+
+def _shield_inferred_arrays(
+    shield: ShieldParams, state: ShieldState, index: IntArray, nb: FloatArray,
+    chosen: FloatArray, slopes: FloatArray | None,
+) -> _Inferred:
+    """:func:`_shield_inferred` by the public (validated) shield functions: the reference."""
+    h = nb.shape[1]
+    old = state.seen[:, :, :h]
+    ahead = gives_way_to(index, h)
+    out = shield_inferred(nb, chosen, state.recent, old, shield, ahead)
+    setpoint, stopped, recent, seen_nb = out
+    quiet, band, probe = state.quiet, state.band, state.probe
+    if shield.escape_wait is not None:
+        shielded = (setpoint, stopped, recent)
+        # only a stopped agent that has been still for W ticks can escape: the direction is
+        # worked out only on ticks that have one (the result is the same either way)
+        ready = bool(np.any(stopped & (quiet >= shield.escape_wait)))
+        # the neighbours that give way in the band (shield_escape's test)
+        band_now = ~ahead & (nb + 2.0 * shield.range_error < shield.give_way_range)
+        near = np.where(band_now, nb, np.inf).min(axis=1, initial=np.inf) if ready else None
+        esc = chosen
+        if near is not None:
+            way = _escape_direction(
+                band_now, None if slopes is None else slopes[:, :, :h], probe, near
+            )
+            esc = np.where(np.all(np.isfinite(way), axis=1, keepdims=True), way, chosen)
+        setpoint, after, recent, (quiet, band_nb) = shield_escape(
+            nb, esc, shielded, old, (quiet, band[:, :h]), shield, ahead
+        )
+        went = stopped & ~after
+        if near is not None and went.any():
+            size = np.linalg.norm(setpoint, axis=1, keepdims=True)
+            unit = setpoint / np.where(size > 0.0, size, 1.0)
+            probe = np.where(went[:, None], np.concatenate([unit, near[:, None]], axis=1), probe)
+        stopped = after
+        band = band_nb if h == band.shape[1] else np.concatenate([band_nb, band[:, h:]], axis=1)
+    seen = (
+        seen_nb
+        if h == state.seen.shape[2]
+        else np.concatenate([seen_nb, state.seen[:, :, h:]], axis=2)
+    )
+    return setpoint, stopped, recent, seen, (quiet, band), probe
+
+
+def _escape_direction(
+    band: BoolArray, slopes: FloatArray | None, probe: FloatArray, near: FloatArray
+) -> FloatArray:
+    """(B, 3) unit direction of the next escape move, odometry frame; NaN rows: the chosen
+    set-point's. Liveness only (the escape is safe in any direction): the neighbours that
+    give way in the band (``band``, (B, H)) hold still, so the change of the smallest such
+    range since the last escape is this agent's doing. If it grew, the last direction
+    again; if it shrank, the opposite one; without a last escape (or no change), the
+    direction in which the M/P slopes say those ranges grow (:func:`_away`), else the chosen
+    set-point's."""
+    last, was = probe[:, :3], probe[:, 3]
+    with np.errstate(invalid="ignore"):  # NaN before the first escape
+        sign = np.where(near > was, 1.0, np.where(near < was, -1.0, np.nan))
+    again = sign[:, None] * last
+    away = _away(band, slopes)
+    return np.asarray(np.where(np.isfinite(again).all(axis=1, keepdims=True), again, away),
+                      dtype=np.float64)  # fmt: skip
+
+
+def _away(band: BoolArray, slopes: FloatArray | None) -> FloatArray:
+    """(B, 3) unit direction, odometry frame, in which the ranges of the neighbours of
+    ``band`` (B, H) grow (the sum of their unit range gradients); NaN rows where there is no
+    such neighbour or no basis. Liveness only: the escape is safe in any direction."""
+    if slopes is None:
+        return np.full((band.shape[0], 3), np.nan)
+    norm = np.linalg.norm(slopes, axis=1, keepdims=True)  # (B, 1, H)
+    unit = slopes / np.where(norm > 0.0, norm, np.nan)
+    total = np.sum(np.where(band[:, None, :], unit, 0.0), axis=2)  # NaN if any basis is NaN
+    size = np.linalg.norm(total, axis=1, keepdims=True)
+    ok = band.any(axis=1, keepdims=True) & (size > 0.0)
+    return np.asarray(np.where(ok, total / np.where(ok, size, 1.0), np.nan), np.float64)
+
+
+def gives_way_to(index: IntArray, h: int) -> BoolArray:
+    """(B, H) the neighbours each agent gives way to: those of a lower flock index.
+
+    ``index`` (B,) holds the flock indices. In the neighbour channel order of
+    :class:`~ephemeral.decision.ChannelLayout` (channel c of agent i carries agent
+    ``c + (c >= i)`` when every other agent has a channel) these are the channels c < i.
+
+    Examples
+    --------
+    >>> gives_way_to(np.array([0, 1, 2]), 2).tolist()
+    [[False, False], [True, False], [True, True]]
+    """
+    return np.asarray(np.arange(h)[None, :] < index[:, None], dtype=np.bool_)
