@@ -4,7 +4,12 @@ When a range channel starts to carry another neighbour (or none, or a first one;
 :func:`ephemeral.decision.assign_channels`), everything the agent holds per channel belongs
 to the previous source: the estimator's column of P and its open window
 (:func:`ephemeral.estimator.forget_channels`), the range pre-filter's value and the stored
-gradient of the ``"compare"`` sign rule.
+gradient of the ``"compare"`` sign rule, and the shield's records of them.
+
+With a channel for every other agent of the flock, the neighbour channels never change
+source and follow the order of :class:`~ephemeral.decision.ChannelLayout` (channel c of
+agent i carries agent ``c + (c >= i)``, :meth:`~ephemeral.decision.ChannelLayout.neighbour_index`):
+the order the shield's give-way rule relies on.
 """
 
 from __future__ import annotations

@@ -96,6 +96,14 @@ def candidate_set(eps_q: float, n_q: int) -> FloatArray:
 class ChannelLayout:
     """Order of the range channels on the last axis: neighbours, then targets, then obstacles.
 
+    The neighbour channels, when every other agent of a flock of N has one (H = N - 1), are
+    in flock-index order with the agent itself left out: channel c of agent i carries agent
+    ``c + (c >= i)`` (:meth:`neighbour_index`). The shield's give-way rule relies on it
+    (``ShieldParams.give_way``: agent i gives way to the agents of a lower flock index, its
+    channels ``c < i``, :func:`ephemeral.shield.gives_way_to`); a flock whose channels change
+    source (:func:`ephemeral.decision.assign_channels`) has no such order and flies without
+    give-way.
+
     Attributes
     ----------
     n_neighbours : int
@@ -126,6 +134,19 @@ class ChannelLayout:
     def n_channels(self) -> int:
         """Total number of channels K."""
         return self.n_neighbours + self.n_targets + self.n_obstacles
+
+    def neighbour_index(self, index: ArrayLike) -> IntArray:
+        """(B, H) flock index of the agent each neighbour channel carries, for agents of flock
+        index ``index`` (B,), in the order above: ``c + (c >= i)``.
+
+        Examples
+        --------
+        >>> ChannelLayout(2).neighbour_index([0, 1, 2]).tolist()
+        [[1, 2], [0, 2], [0, 1]]
+        """
+        i = np.asarray(index, dtype=np.intp).reshape(-1, 1)
+        c = np.arange(self.n_neighbours, dtype=np.intp)[None, :]
+        return np.asarray(c + (c >= i), dtype=np.intp)
 
 
 @dataclass(frozen=True)

@@ -53,3 +53,58 @@ def test_an_unknown_top_level_name_is_an_attribute_error() -> None:
     from ephemeral import metrics  # a submodule still imports by name
 
     assert metrics.__name__ == "ephemeral.metrics"
+
+
+#: What ``ephemeral.agent`` exported before it was cut to the agent's API, and each home.
+_AGENT_STAGES = {
+    "ephemeral.agent.sign": (
+        "EXPLORE_SIGNS", "compare_signs", "explore_away", "hold_exploration", "sign_checks",
+    ),
+    "ephemeral.agent.step": (
+        "active_agents", "blend_prediction", "explore_step", "filter_ranges", "neighbour_mask",
+        "schedule_reset",
+    ),
+    "ephemeral.shield": (
+        "neighbour_classes", "shield_free", "shield_graded", "shield_inferred",
+        "shield_setpoint",
+    ),
+}  # fmt: skip
+
+
+def test_the_agent_package_exports_the_agent_api_only() -> None:
+    import ephemeral.agent
+
+    assert set(ephemeral.agent.__all__) == {
+        "AgentDecision", "AgentObservation", "AgentPolicy", "AgentState", "ShieldParams",
+        "agent_step", "forget_agent_channels", "init_agent_state",
+    }  # fmt: skip
+    assert ephemeral.ShieldParams is ephemeral.agent.ShieldParams
+    assert ephemeral.ShieldParams is importlib.import_module("ephemeral.shield").ShieldParams
+
+
+@pytest.mark.parametrize(
+    ("home", "name"), [(home, n) for home, names in _AGENT_STAGES.items() for n in names]
+)
+def test_a_former_agent_name_resolves_to_its_home_with_a_warning(home: str, name: str) -> None:
+    import ephemeral.agent
+
+    with pytest.warns(DeprecationWarning, match=f"ephemeral.agent.{name} moved to {home}.{name}"):
+        obj = getattr(ephemeral.agent, name)
+    assert obj is getattr(importlib.import_module(home), name)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "name"),
+    [
+        ("ephemeral.agent.shield", "ephemeral.shield", "ShieldParams"),
+        ("ephemeral.agent.shield", "ephemeral.shield", "shield_escape"),
+        ("ephemeral.agent._shield_kernel", "ephemeral.shield._kernel", "get_kernels"),
+    ],
+)
+def test_the_shields_former_modules_are_shims_that_warn(old: str, new: str, name: str) -> None:
+    shim = importlib.import_module(old)
+    with pytest.warns(DeprecationWarning, match=f"{old}.{name} moved to {new}.{name}"):
+        obj = getattr(shim, name)
+    assert obj is getattr(importlib.import_module(new), name)
+    with pytest.raises(AttributeError):
+        shim.nothing_here  # noqa: B018
