@@ -16,7 +16,7 @@ ranges; a drone that covers a quarter of its set-point per tick):
 >>> from ephemeral import AgentObservation, agent_step, init_agent_state, presets
 >>> others = np.array([[1.5, 0.0, 0.0], [0.0, 1.5, 0.0], [3.0, 3.0, 4.0]])  # m; last: target
 >>> policy = presets.closed_loop().policy(n_neighbours=2, shield=False)  # beacons: no flock
->>> state, p, du = init_agent_state(1, 3), np.zeros(3), np.zeros((1, 3))
+>>> state, p, du = init_agent_state(1, 3, policy=policy), np.zeros(3), np.zeros((1, 3))
 >>> rng = np.random.default_rng(0)
 >>> for tick in range(600):                                   # 17 Hz ticks
 ...     ranges = np.linalg.norm(others - p, axis=1)[None]     # (1, 3), m
@@ -142,8 +142,7 @@ class Preset:
         With ``shield`` (default) the preset's shield, if it has one. The shield is a rule
         of the flock: it is safe only when every drone runs it, and its give-way rule needs
         a channel for each of the other drones. Agents among static beacons, or with fewer
-        channels than drones, take ``shield=False`` (the shield's agent state also needs
-        ``init_agent_state(..., shield_memory=policy.shield.memory)``).
+        channels than drones, take ``shield=False``.
         """
         return AgentPolicy(
             estimator=self.estimator,
