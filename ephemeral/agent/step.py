@@ -29,11 +29,12 @@ from numpy.typing import NDArray
 from ephemeral.agent.policy import AgentPolicy
 from ephemeral.agent.sign import compare_signs, explore_away, hold_exploration, sign_checks
 from ephemeral.agent.state import AgentDecision, AgentObservation, AgentState
-from ephemeral.decision.candidates import Selection, _select_linear_validated, select
+from ephemeral.decision._fastpath import select_linear_checked
+from ephemeral.decision.candidates import Selection, select
 from ephemeral.decision.neighbourhood import metric_neighbourhood, topological_neighbourhood
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorState, exploration_moves, forget_rows, observe, predict
-from ephemeral.estimator.predict import _predict_checked
+from ephemeral.estimator._fastpath import predict_checked
 from ephemeral.predictors import Prediction
 from ephemeral.shield.tick import check_shield_state, shield_tick
 
@@ -345,9 +346,9 @@ def agent_step(
     # predict and select (select validates z and values before anything random is drawn)
     sel: Selection
     if prediction is None:
-        gradient = _predict_checked(new_est, _UNIT_MOVES)  # a constant, finite (3, 3)
+        gradient = predict_checked(new_est, _UNIT_MOVES)  # a constant, finite (3, 3)
         # the readings were checked by observe, the rest is built here: no second check
-        sel = _select_linear_validated(
+        sel = select_linear_checked(
             policy.cost, policy.layout, q, gradient, ranges, mask, obs.z, policy.veto_distance,
             policy.backend,
         )

@@ -335,34 +335,6 @@ def select_linear(
     )
 
 
-def _select_linear_validated(
-    model: CostModel,
-    layout: ChannelLayout,
-    candidates: FloatArray,
-    gradient: FloatArray,
-    ranges: FloatArray,
-    neighbour_mask: BoolArray,
-    z: ArrayLike | None,
-    veto_distance: float | None,
-    backend: str,
-) -> Selection:
-    """:func:`select_linear` for arguments the caller has already checked.
-
-    For :func:`ephemeral.agent.agent_step`, which validated the readings once (by
-    :func:`ephemeral.estimator.observe`) and built the others itself: finite (C, 3)
-    candidates of a validated policy, (B, 3, K) gradient, (B, K) ranges >= 0 or NaN, (B, H)
-    boolean mask. ``z``, ``veto_distance`` and ``backend`` are still checked. The result is the
-    one of :func:`select_linear` for the same arguments (a test compares the two).
-    """
-    use_numba = _use_numba(backend)
-    zv = _checked_altitude(model, z, ranges.shape[0])
-    _check_veto(veto_distance)
-    return _dispatch(
-        model, layout, candidates, None, gradient, ranges, neighbour_mask, zv, veto_distance,
-        use_numba,
-    )
-
-
 def _use_numba(backend: str) -> bool:
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")

@@ -1,8 +1,8 @@
 """Compiled 3 x 3 basis inverse of :mod:`ephemeral.estimator.predict` (numba, optional).
 
 :func:`inverse_py` is plain Python over the batch with the floating-point operations of the
-array form in :func:`ephemeral.estimator.predict._basis_inverse_numpy` in the same order (cofactor
-products and differences, ``det M`` summed left to right as ``numpy.einsum`` sums three
+array form in :func:`ephemeral.estimator._fastpath.basis_inverse_numpy` in the same order
+(cofactor products and differences, ``det M`` summed left to right as ``numpy.einsum`` sums three
 terms, one division per entry), so both give the same bits; a test compares them. The loop
 calls it once per tick, where the array form spends most of its time on small-array overhead.
 """

@@ -39,12 +39,8 @@ from numpy.typing import ArrayLike
 
 from ephemeral.errors import as_float_array
 from ephemeral.estimator import EstimatorParams, EstimatorState, init_state, observe, predict
-from ephemeral.estimator.predict import (
-    _basis_inverse,
-    _candidates,
-    _range_noise_cov,
-    predict_covariance,
-)
+from ephemeral.estimator._fastpath import basis_inverse
+from ephemeral.estimator.predict import _candidates, _range_noise_cov, predict_covariance
 from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
 from ephemeral.predictors.base import BoolArray, FloatArray
 from ephemeral.predictors.registry import (
@@ -121,7 +117,7 @@ def mp_unit_gradient(state: EstimatorState) -> tuple[FloatArray, FloatArray, Boo
     :func:`unit_norm_gradient`; the covariance is ``M^-1 S M^-T`` projected on the tangent
     plane.
     """
-    inv, usable = _basis_inverse(state)
+    inv, usable = basis_inverse(state)
     safe_inv = np.where(usable[:, None, None], inv, np.eye(3))
     g0 = np.swapaxes(np.matmul(safe_inv, np.nan_to_num(state.P)), 1, 2)  # (B, K, 3)
     S = _range_noise_cov(state)  # (B, K, 3, 3)

@@ -8,9 +8,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ephemeral.decision import _select_kernel
+from ephemeral.decision._fastpath import select_linear_checked as _select_linear_validated
 from ephemeral.decision.candidates import (
     ChannelLayout,
-    _select_linear_validated,
     candidate_set,
     linear_change,
     select,

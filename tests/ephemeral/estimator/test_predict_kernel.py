@@ -8,7 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ephemeral.estimator import _predict_kernel, init_state
-from ephemeral.estimator.predict import _basis_inverse, _basis_inverse_numpy
+from ephemeral.estimator._fastpath import basis_inverse as _basis_inverse
+from ephemeral.estimator._fastpath import basis_inverse_numpy as _basis_inverse_numpy
 from ephemeral.estimator.state import EstimatorState
 
 pytest.importorskip("numba")
