@@ -8,7 +8,8 @@ recorded ticks, each round timing in turn (so that load changes hit every form a
 
 * ``step``: ``agent_step`` with the shield;
 * ``step_off``: ``agent_step`` with the same policy without its shield;
-* ``shield``: ``_shield`` alone (the one compiled pass, ``_inferred_tick``);
+* ``shield``: the inferred shield alone (``ephemeral.shield.tick._shield_inferred``, the one
+  compiled pass ``inferred_tick``);
 * ``shield_old``: ``_shield_inferred_arrays``, the path of the validated ``shield_inferred``
   and ``shield_escape`` that ``agent_step`` took before the one-pass kernel.
 
@@ -34,11 +35,13 @@ from analysis.engine.config import apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.studies.shield_cost import VARIANTS
 from ephemeral.agent import agent_step, step
+from ephemeral.shield import tick
 
 
 def _record() -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
     """The (state, obs, policy, rng state, prediction) of every agent_step of the flight, and
-    the (shield, state, neighbour ranges, set-points, slopes) its shield was given."""
+    the (shield, records, flock indices, neighbour ranges, set-points, slopes) its shield was
+    given."""
     cfg = apply_overrides(load_scenario("aerial-a"), {
         "flock.n_drones": 15, "timing.duration": 30.0, "shield.range_error": 0.0,
         **VARIANTS["inferred42"],
@@ -50,17 +53,16 @@ def _record() -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
         calls.append((state, obs, policy, rng.bit_generator.state, prediction))
         return agent_step(state, obs, policy, rng, prediction)
 
-    def shield_spy(policy: Any, state: Any, ranges: Any, setpoint: Any, slopes: Any) -> Any:
-        nb = ranges[:, : policy.layout.n_neighbours]
-        shields.append((policy.shield, state, nb, setpoint, slopes))
-        return real_shield(policy, state, ranges, setpoint, slopes)
+    def shield_spy(*args: Any) -> Any:  # (shield, records, index, nb, setpoint, slopes)
+        shields.append(args)
+        return real_shield(*args)
 
-    real, real_shield = stages.agent_step, step._shield
-    stages.agent_step, step._shield = spy, shield_spy
+    real, real_shield = stages.agent_step, step.shield_tick
+    stages.agent_step, step.shield_tick = spy, shield_spy
     try:
         simulate(cfg, seeds=[1])
     finally:
-        stages.agent_step, step._shield = real, real_shield
+        stages.agent_step, step.shield_tick = real, real_shield
     return calls, shields
 
 
@@ -83,8 +85,8 @@ def _forms(calls: list[tuple[Any, ...]], shields: list[tuple[Any, ...]]) -> dict
 
     return {
         "step": lambda: run_step(policy), "step_off": lambda: run_step(off),
-        "shield": lambda: run_shield(step._shield_inferred),
-        "shield_old": lambda: run_shield(step._shield_inferred_arrays),
+        "shield": lambda: run_shield(tick._shield_inferred),
+        "shield_old": lambda: run_shield(tick._shield_inferred_arrays),
     }  # fmt: skip
 
 
