@@ -25,8 +25,9 @@ decision), its policy and the shipped presets, the shield's parameters, the chan
 the predictors (their protocols, :data:`~ephemeral.predictors.REGISTRY` and
 :func:`~ephemeral.predictors.make_predictor`) and the errors a caller catches. Everything
 else lives in its namespace: the cost terms, candidates and neighbourhoods in
-:mod:`ephemeral.decision`, the estimator's functions in :mod:`ephemeral.estimator`, the flock
-metrics in :mod:`ephemeral.metrics`. The names that the top level exported before resolve
+:mod:`ephemeral.decision`, the estimator's functions in :mod:`ephemeral.estimator`, the
+shield's rules and state in :mod:`ephemeral.shield`, the flock metrics in
+:mod:`ephemeral.metrics`. The names that the top level exported before resolve
 for one release, with a :class:`DeprecationWarning` that names their home.
 """
 
