@@ -4,7 +4,12 @@ When a range channel starts to carry another neighbour (or none, or a first one;
 :func:`ephemeral.decision.assign_channels`), everything the agent holds per channel belongs
 to the previous source: the estimator's column of P and its open window
 (:func:`ephemeral.estimator.forget_channels`), the range pre-filter's value and the stored
-gradient of the ``"compare"`` sign rule.
+gradient of the ``"compare"`` sign rule, and the shield's records of them.
+
+With a channel for every other agent of the flock, the neighbour channels never change
+source and follow the order of :class:`~ephemeral.decision.ChannelLayout` (channel c of
+agent i carries agent ``c + (c >= i)``, :meth:`~ephemeral.decision.ChannelLayout.neighbour_index`):
+the order the shield's give-way rule relies on.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from numpy.typing import ArrayLike
 
 from ephemeral.agent.state import AgentState
 from ephemeral.estimator import forget_channels
+from ephemeral.shield.state import forget_shield_channels
 
 __all__ = ["forget_agent_channels"]
 
@@ -35,7 +41,7 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
     AgentState
         Estimator columns forgotten (:func:`ephemeral.estimator.forget_channels`), the
         filtered range and the stored gradient of those channels NaN, the shield's record of
-        them -1 (unknown neighbour, :func:`ephemeral.agent.shield.shield_inferred`); everything
+        them -1 (unknown neighbour, :func:`ephemeral.shield.shield_inferred`); everything
         else, and
         the state itself when nothing is selected, unchanged.
 
@@ -62,6 +68,5 @@ def forget_agent_channels(state: AgentState, channels: ArrayLike) -> AgentState:
         estimator=estimator,
         filtered=np.where(m, np.nan, state.filtered),
         gradient=np.where(m[:, None, :], np.nan, state.gradient),
-        shield_seen=np.where(m[:, None, :], -1, state.shield_seen),
-        shield_band=np.where(m, 0, state.shield_band),
+        shield=forget_shield_channels(state.shield, m),
     )

@@ -19,13 +19,13 @@ from typing import Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ephemeral.agent.shield import ShieldParams
 from ephemeral.agent.sign import ExploreSign
 from ephemeral.choices import BACKENDS, Backend, check_choice, choices
 from ephemeral.decision.candidates import ChannelLayout, candidate_set
 from ephemeral.decision.costs import CostModel, CostWeights
 from ephemeral.decision.neighbourhood import NEIGHBOURHOODS, Neighbourhood
 from ephemeral.estimator import EstimatorParams
+from ephemeral.shield.params import ShieldParams
 
 __all__ = [
     "BACKENDS",
@@ -131,14 +131,14 @@ class AgentPolicy:
         Candidates predicted to come closer than this to a neighbour are excluded, m, > 0
         (an extension, not in the seed). None: no veto.
     shield : ShieldParams or None
-        The range-only safety shield (:mod:`ephemeral.agent.shield`, an extension, not in the
+        The range-only safety shield (:mod:`ephemeral.shield`, an extension, not in the
         seed), applied to the raw neighbour ranges after the choice and the schedule. None
         (default): no shield. The closed-loop flock flies
         :data:`ephemeral.presets.CLOSED_LOOP_SHIELD` (``presets.closed_loop().policy(n)``);
         it is not the default because its bounds (separation, tick, range error) are the
-        vehicle's and the loop's, not the decision's, its give-way rule needs a channel per
-        drone (not so among static beacons), and its state needs
-        ``init_agent_state(..., shield_memory=shield.memory)``.
+        vehicle's and the loop's, not the decision's, and its give-way rule needs a channel
+        per drone (not so among static beacons). ``init_agent_state(..., policy=policy)``
+        sizes the shield's state from it.
     schedule : {"simultaneous", "cyclic"}
         ``"simultaneous"``: every agent acts every tick (the seed). ``"cyclic"``: one agent of
         the flock at a time, for ``slice_time`` each, forgets its rows at the start of its

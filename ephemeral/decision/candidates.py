@@ -95,6 +95,14 @@ def candidate_set(eps_q: float, n_q: int) -> FloatArray:
 class ChannelLayout:
     """Order of the range channels on the last axis: neighbours, then targets, then obstacles.
 
+    The neighbour channels, when every other agent of a flock of N has one (H = N - 1), are
+    in flock-index order with the agent itself left out: channel c of agent i carries agent
+    ``c + (c >= i)`` (:meth:`neighbour_index`). The shield's give-way rule relies on it
+    (``ShieldParams.give_way``: agent i gives way to the agents of a lower flock index, its
+    channels ``c < i``, :func:`ephemeral.shield.gives_way_to`); a flock whose channels change
+    source (:func:`ephemeral.decision.assign_channels`) has no such order and flies without
+    give-way.
+
     Attributes
     ----------
     n_neighbours : int
@@ -125,6 +133,19 @@ class ChannelLayout:
     def n_channels(self) -> int:
         """Total number of channels K."""
         return self.n_neighbours + self.n_targets + self.n_obstacles
+
+    def neighbour_index(self, index: ArrayLike) -> IntArray:
+        """(B, H) flock index of the agent each neighbour channel carries, for agents of flock
+        index ``index`` (B,), in the order above: ``c + (c >= i)``.
+
+        Examples
+        --------
+        >>> ChannelLayout(2).neighbour_index([0, 1, 2]).tolist()
+        [[1, 2], [0, 2], [0, 1]]
+        """
+        i = np.asarray(index, dtype=np.intp).reshape(-1, 1)
+        c = np.arange(self.n_neighbours, dtype=np.intp)[None, :]
+        return np.asarray(c + (c >= i), dtype=np.intp)
 
 
 @dataclass(frozen=True)
@@ -310,34 +331,6 @@ def select_linear(
     return _select(
         model, layout, candidates, None, gradient, ranges, neighbour_mask, z, veto_distance,
         backend,
-    )
-
-
-def _select_linear_validated(
-    model: CostModel,
-    layout: ChannelLayout,
-    candidates: FloatArray,
-    gradient: FloatArray,
-    ranges: FloatArray,
-    neighbour_mask: BoolArray,
-    z: ArrayLike | None,
-    veto_distance: float | None,
-    backend: Backend,
-) -> Selection:
-    """:func:`select_linear` for arguments the caller has already checked.
-
-    For :func:`ephemeral.agent.agent_step`, which validated the readings once (by
-    :func:`ephemeral.estimator.observe`) and built the others itself: finite (C, 3)
-    candidates of a validated policy, (B, 3, K) gradient, (B, K) ranges >= 0 or NaN, (B, H)
-    boolean mask. ``z``, ``veto_distance`` and ``backend`` are still checked. The result is the
-    one of :func:`select_linear` for the same arguments (a test compares the two).
-    """
-    use_numba = _use_numba(backend)
-    zv = _checked_altitude(model, z, ranges.shape[0])
-    _check_veto(veto_distance)
-    return _dispatch(
-        model, layout, candidates, None, gradient, ranges, neighbour_mask, zv, veto_distance,
-        use_numba,
     )
 
 
