@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ephemeral.choices import Backend
 from ephemeral.decision.candidates import (
     ChannelLayout,
     Selection,
@@ -36,7 +37,7 @@ def select_linear_checked(
     neighbour_mask: BoolArray,
     z: ArrayLike | None,
     veto_distance: float | None,
-    backend: str,
+    backend: Backend,
 ) -> Selection:
     """:func:`~ephemeral.decision.select_linear` for arguments the caller has already checked.
 
