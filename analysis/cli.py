@@ -15,6 +15,7 @@ bench       speed of the closed loop, as JSON
 scaling     cost per simulated second against the flock size, stage by stage (JSON + PNG)
 paper       regenerate papers/reproduction.md and its figures
 realdata    noise models and every predictor on real UWB ranges (MILUV flight or --data FILE)
+notes       check (or with ``--write`` render) the numbers the notes quote from results files
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
 holds / fails and why, :mod:`analysis.report.claims_text`); ``simulate`` writes them to stderr,
@@ -274,6 +275,31 @@ def _cmd_realdata(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_notes(args: argparse.Namespace) -> int:
+    from analysis.engine.io import atomic_write_text
+    from analysis.report.notes import check_notes, note_files
+
+    root = Path(args.root)
+    if not (root / "papers").is_dir():
+        raise CliError(f"{root} holds no papers/ folder (give the repository with --root)")
+    stale = check_notes(note_files(root))
+    errors = {p: t for p, t in stale.items() if t.startswith("error: ")}
+    for path, text in stale.items():
+        rel = path.relative_to(root)
+        if path in errors:
+            print(f"{rel}: {text}", file=sys.stderr)
+        elif args.write:
+            atomic_write_text(path, text)
+            print(f"rendered {rel}")
+        else:
+            print(f"{rel}: out of date (python -m analysis notes --write renders it)")
+    if errors or (stale and not args.write):
+        return 1
+    if not stale:
+        print(f"every note is up to date ({len(note_files(root))} checked)")
+    return 0
+
+
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
     from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
@@ -362,6 +388,7 @@ _HELP = {  # one line per command, in the order build_parser adds them
     "scaling": "cost per simulated second against flock size, by stage (JSON + PNG)",
     "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
     "realdata": "real UWB ranges: noise models fitted, every predictor scored (JSON, MD, PNG)",
+    "notes": "check the numbers the notes quote against their results files",
 }
 
 
@@ -522,6 +549,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_paper)
 
     _add_realdata_parser(sub)
+    p = sub.add_parser("notes", help=_HELP["notes"])
+    p.add_argument("--root", default=".", help="the repository (default: the current folder)")
+    p.add_argument("--write", action="store_true",
+                   help="render the out-of-date notes in place (only their quoted numbers and "
+                   "generated tables change)")
+    p.set_defaults(func=_cmd_notes)
     return parser
 
 

@@ -1,0 +1,124 @@
+"""Numbers in the notes: every quoted figure is its results file's, and every reference resolves."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from analysis.report.notes import (
+    NoteReferenceError,
+    check_notes,
+    format_value,
+    note_files,
+    references,
+    render_text,
+    resolve,
+)
+
+ROOT = Path(__file__).resolve().parents[3]
+
+DATA = {
+    "cells": [
+        {"predictor": "mp", "sigma": 0.1, "r": 0.91234, "ok": True},
+        {"predictor": "ekf", "sigma": 0.1, "r": 0.69912, "ok": False},
+        {"predictor": "ekf", "sigma": 0.3, "r": 0.25, "ok": False},
+    ],
+    "summary": {"off": {"mean": 0.847}, "on": {"mean": 0.8}},
+}
+
+
+def _folder(tmp_path: Path) -> Path:
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "study.json").write_text(json.dumps(DATA))
+    (tmp_path / "figures" / "rows.csv").write_text("n,noise,rmse\n5,white,0.125\n9,white,0.25\n")
+    return tmp_path
+
+
+def test_keys_select_items_filter_map_and_reduce() -> None:
+    assert resolve(DATA, "cells/predictor=ekf,sigma=0.1/r") == 0.69912
+    assert resolve(DATA, "cells/1/predictor") == "ekf"
+    assert resolve(DATA, "cells/?predictor=ekf/len") == 2
+    assert resolve(DATA, "cells/?predictor=ekf/r/max") == 0.69912
+    assert resolve(DATA, "cells/*/r/min") == 0.25
+    assert resolve(DATA, "cells/?ok=true/len") == 1
+    assert resolve(DATA, "cells/?r>=0.5/len") == 2
+    assert resolve(DATA, "summary/*/mean/mean") == pytest.approx(0.8235)
+    assert resolve(DATA, "summary/off/mean") == 0.847  # a key named like a reduction is a key
+
+
+@pytest.mark.parametrize(
+    ("key", "match"),
+    [
+        ("cells/predictor=ekf/r", "matches 2 items"),
+        ("cells/predictor=ukf/r", "matches 0 items"),
+        ("summary/missing", "no key 'missing'"),
+        ("cells/7", "outside 3 items"),
+        ("cells/*/r", "ends on a list"),
+        ("cells/*/predictor/max", "not a number"),
+    ],
+)
+def test_a_key_that_does_not_resolve_says_why(key: str, match: str) -> None:
+    with pytest.raises(NoteReferenceError, match=match):
+        resolve(DATA, key)
+
+
+def test_the_text_sets_the_format_unless_the_title_does() -> None:
+    assert format_value(0.69912, None, "0.6") == "0.70"[:3]
+    assert format_value(0.69912, None, "0.000") == "0.699"
+    assert format_value(0.0175, None, "+0.01") == "+0.02"
+    assert format_value(0.835, "*100 .0f", "anything") == "84"
+    assert format_value(21.0, None, "3") == "21"
+    with pytest.raises(NoteReferenceError, match="not an integer"):
+        format_value(2.5, "d", "2")
+    with pytest.raises(NoteReferenceError, match="not a number"):
+        format_value(0.5, None, "about half")
+
+
+def test_render_fills_reference_and_inline_links_and_leaves_other_links(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    note = (
+        "The EKF reaches [0.5][ekf] ([1.0][ekf] again), the M/P basis "
+        "[0.0](figures/study.json#cells/predictor=mp/r); 9 drones: "
+        "[0.0](figures/rows.csv#n=9/rmse \".3f\") m. See [the study](figures/study.json) and "
+        "[the seed](https://example.org/#x).\n\n"
+        "[ekf]: figures/study.json#cells/predictor=ekf,sigma=0.1/r\n"
+    )
+    out = render_text(note, folder)
+    assert out.startswith("The EKF reaches [0.7][ekf] ([0.7][ekf] again), the M/P basis "
+                          "[0.9](figures/study.json#cells/predictor=mp/r); 9 drones: "
+                          "[0.250](figures/rows.csv")  # fmt: skip
+    assert "[the study](figures/study.json)" in out and "[the seed](https://" in out
+    assert [r.line for _, r in references(note)] == [1, 1, 1, 1]
+    assert render_text(out, folder) == out  # rendering is idempotent
+
+
+def test_a_wrong_number_makes_the_note_stale_and_a_bad_key_an_error(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    good = folder / "good.md"
+    good.write_text("[0.847](figures/study.json#summary/off/mean)\n")
+    wrong = folder / "wrong.md"
+    wrong.write_text("[0.848](figures/study.json#summary/off/mean)\n")
+    broken = folder / "broken.md"
+    broken.write_text("text\n\n[x][k] m\n\n[k]: figures/missing.json#a/b\n")
+    stale = check_notes([good, wrong, broken])
+    assert set(stale) == {wrong, broken}
+    assert stale[wrong] == "[0.847](figures/study.json#summary/off/mean)\n"
+    assert stale[broken].startswith("error: line 3: [x] figures/missing.json#a/b: no results")
+
+
+def test_every_note_quotes_its_results_files_exactly() -> None:
+    """The committed notes are up to date: ``python -m analysis notes --write`` changes nothing."""
+    stale = check_notes(note_files(ROOT))
+    assert not stale, {str(p.relative_to(ROOT)): t[:300] for p, t in stale.items()}
+
+
+def test_the_notes_quote_numbers_from_results_files() -> None:
+    """The check is not vacuous: the notes hold references, and they point into papers/figures."""
+    refs = [(p, r) for p in note_files(ROOT)
+            for _, r in references(p.read_text(encoding="utf-8"))]  # fmt: skip
+    assert len(refs) > 100
+    for path, ref in refs:
+        target = (path.parent / ref.source).resolve()
+        assert (ROOT / "papers" / "figures") in target.parents, (path.name, ref)
