@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
-                  "falsify", "bench", "scaling", "paper", "realdata"]  # fmt: skip
+                  "falsify", "bench", "scaling", "paper", "realdata", "notes"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:
