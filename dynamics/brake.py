@@ -3,7 +3,7 @@
 With ``ShieldParams.brake_on_stop`` a drone the shield stops gets a velocity set-point of zero
 (:func:`dynamics.rollout.rollout` with ``brake``) instead of a zero displacement for the
 position loop. The shield's stop length for a speed bound v is then
-``v (tick + delay) + braking(v)`` (assumption A2 of ``papers/formal_notes.md`` Section 5),
+``v (tick + delay) + braking(v)`` (assumption A2 of ``papers/shield_design.md`` Section 1),
 with ``braking(v)`` measured by :func:`brake_paths` (no linear bound is used: the velocity
 loop saturates at ``tilt_max`` for velocity errors above ``tilt_max / kp_vel``, 0.8 m/s with
 the default gains).

@@ -278,7 +278,7 @@ def test_brake_variants_stop_lengths_bound_the_nonlinear_stop_from_steady_flight
     "from the level state with zero integrators (the linear model's start) the brake flies "
     "further than from steady flight: brake15 0.180 m from 0.4 m/s (direction "
     "(-1, -1, 0)/sqrt(2)) plus the tick's 0.023 m against the stop length 0.153 m; "
-    "papers/formal_notes.md 5.1"
+    "papers/shield_design.md Section 2"
 ))
 def test_brake15_stop_length_bounds_the_stop_from_a_level_start() -> None:
     paths = _brake_stop_paths(0.15, 0.4, steady=False)
