@@ -6,8 +6,11 @@ the results files under ``figures/``; :func:`table` registers it under its name.
 
 from __future__ import annotations
 
+import csv
+import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from analysis.report.notes import TABLES
 
@@ -24,3 +27,107 @@ def table(name: str) -> Callable[[TableFn], TableFn]:
         return fn
 
     return register
+
+
+# -- the predictor study (figures/predictors/study.json, python -m analysis predictors) ------
+
+_STUDY = "figures/predictors/study.json"
+_DIAGNOSTICS = "figures/predictors/diagnostics/diagnostics.csv"
+_SIGMAS = (0.0, 0.05, 0.1, 0.2, 0.3)
+
+
+def _cells(folder: Path) -> dict[tuple[str, int, str, float], dict[str, Any]]:
+    data = json.loads((folder / _STUDY).read_text(encoding="utf-8"))
+    return {(c["predictor"], c["n_drones"], c["noise"], c["sigma"]): c for c in data["cells"]}
+
+
+def _band(cell: dict[str, Any] | None, metric: str) -> str:
+    if cell is None:
+        return "-"
+    return (f"{cell[f'{metric}_median']:.3f} [{cell[f'{metric}_p10']:.3f}, "
+            f"{cell[f'{metric}_p90']:.3f}]")  # fmt: skip
+
+
+def _ready(cell: dict[str, Any] | None) -> str:
+    value = None if cell is None else cell["ready_fraction_median"]
+    return "-" if value is None else f"{value:.2f}"
+
+
+def _radius_by_noise(folder: Path, n_drones: int, rows: dict[str, str],
+                     ready_at: tuple[float, ...]) -> list[str]:  # fmt: skip
+    """radius_ok median [10 %, 90 %] per white-noise sigma, one row per predictor."""
+    cells = _cells(folder)
+    ready_head = " / ".join(f"{s:g}" for s in ready_at)
+    lines = [f"| predictor | {' | '.join(f'{s:g} m' for s in _SIGMAS)} | ready at {ready_head} m |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, label in rows.items():
+        row = [_band(cells.get((name, n_drones, "white", s)), "radius_ok_fraction") for s in _SIGMAS]
+        ready = " / ".join(_ready(cells.get((name, n_drones, "white", s))) for s in ready_at)
+        if name == "estimator" and ready_at == (0.1, 0.3):
+            ready = "(itself)"
+        lines.append(f"| {label} | {' | '.join(row)} | {ready} |")
+    return lines
+
+
+@table("predictors-radius-9")
+def predictors_radius_9(folder: Path) -> list[str]:
+    """9 drones: radius_ok by white-noise sigma, and the ready share at 0.1 / 0.3 m."""
+    rows = {"oracle": "oracle", "estimator": "estimator (M/P)", "mp-unit": "mp-unit",
+            "rls": "rls", "ekf": "ekf", "ukf": "ukf", "ekf-static": "ekf-static",
+            "wls-transported": "wls-transported", "field": "field",
+            "ekf-shared": "ekf-shared (communicates)"}  # fmt: skip
+    return _radius_by_noise(folder, 9, rows, (0.1, 0.3))
+
+
+@table("predictors-radius-15")
+def predictors_radius_15(folder: Path) -> list[str]:
+    """15 drones: radius_ok by white-noise sigma, and the ready share at 0.1 m."""
+    names = ("estimator", "oracle", "rls", "ekf", "ukf", "ekf-shared", "ekf-static", "mp-unit")
+    return _radius_by_noise(folder, 15, {n: n for n in names}, (0.1,))
+
+
+@table("predictors-at-0.1")
+def predictors_at_01(folder: Path) -> list[str]:
+    """9 drones, 0.1 m white noise: every metric of each predictor over its ten runs."""
+    cells = _cells(folder)
+    rows = {"oracle": "oracle", "estimator": "estimator (M/P)", "mp-unit": "mp-unit",
+            "rls": "rls", "ukf": "ukf (never ready: M/P)", "ekf": "ekf",
+            "ekf-static": "ekf-static", "wls-transported": "wls-transported",
+            "field": "field", "ekf-shared": "ekf-shared (communicates)"}  # fmt: skip
+    lines = ["| predictor | dist_ok | radius_ok | radius_ok mean (CI) | min distance [m] | "
+             "centroid error [m] | explore fraction | contacts | crashes |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, label in rows.items():
+        c = cells[(name, 9, "white", 0.1)]
+        n = c["n_runs"]
+        mean = (f"{c['radius_ok_fraction_mean']:.3f} ({c['radius_ok_fraction_ci_low']:.3f}-"
+                f"{c['radius_ok_fraction_ci_high']:.3f})")  # fmt: skip
+        lines.append(
+            f"| {label} | {_band(c, 'dist_ok_fraction')} | {_band(c, 'radius_ok_fraction')} | "
+            f"{mean} | {c['min_distance_median']:.2f} | {c['centroid_target_error_median']:.2f} | "
+            f"{c['explore_fraction_median']:.2f} | {round(c['contact_mean'] * n)}/{n} | "
+            f"{round(c['crash_mean'] * n)}/{n} |"
+        )
+    return lines
+
+
+#: diagnostics.csv column -> its format in the table.
+_DIAGNOSTIC_COLUMNS = {
+    "ready": ".3f", "bearing_nb": ".0f", "bearing_tg": ".1f", "pos_err_nb": ".2f",
+    "pos_std_nb": ".2f", "chg_rmse": ".3f", "chg_rmse_mp": ".3f", "chg_rms": ".3f",
+    "mp_bearing_nb": ".0f", "rel_speed": ".2f", "restarts_per_min": ".2f",
+    "radius_ok_median": ".3f", "dist_ok_median": ".3f", "min_distance_median": ".2f",
+}  # fmt: skip
+
+
+@table("predictor-diagnostics")
+def predictor_diagnostics(folder: Path) -> list[str]:
+    """The range-only filters' diagnosis, one row per variant (diagnostics.csv)."""
+    with (folder / _DIAGNOSTICS).open(encoding="utf-8", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    heads = [c.replace("_median", " median") for c in _DIAGNOSTIC_COLUMNS]
+    lines = [f"| variant | {' | '.join(heads)} |", "|---" * (len(heads) + 1) + "|"]
+    for row in rows:
+        cells = [format(float(row[c]), fmt) for c, fmt in _DIAGNOSTIC_COLUMNS.items()]
+        lines.append(f"| {row['variant']} | {' | '.join(cells)} |")
+    return lines

@@ -37,6 +37,13 @@ rows, each a dict of column -> value, numbers parsed; a ``.jsonl`` file its list
 ``min``, ``max``, ``mean``, ``median``, ``sum``, ``len``
     on a list, its reduction (a mapping with that key is read as a key).
 
+Generated blocks
+----------------
+``<!-- table: NAME -->`` ... ``<!-- end table -->`` is rewritten from :data:`TABLES` (the tables
+of :mod:`analysis.report.note_tables`, read from results files). The block ``numbers`` is the
+note's own count (:func:`number_counts`): how many numbers it quotes from results files and
+how many plain decimal numbers it still holds.
+
 The format
 ----------
 The definition's optional title is a format: a Python format spec (``".3f"``, ``"+.2f"``,
@@ -62,6 +69,7 @@ __all__ = [
     "NoteReference",
     "NoteReferenceError",
     "check_notes",
+    "number_counts",
     "note_files",
     "references",
     "render_text",
@@ -100,6 +108,12 @@ _BLOCK = re.compile(
 )
 #: name -> function(folder of the note) -> the block's markdown lines.
 TABLES: dict[str, Callable[[Path], list[str]]] = {}
+#: The block that counts the note's numbers (filled from the note itself, not from a file).
+NUMBERS_BLOCK = "numbers"
+#: A decimal number in prose (``0.699``, ``12.5``); not part of a version or a name.
+_DECIMAL = re.compile(r"(?<![\w.])\d+\.\d+(?![\w.])")
+_FENCE = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
+_CODE_SPAN = re.compile(r"`[^`\n]*`")
 
 
 class NoteReferenceError(ValueError):
@@ -346,9 +360,49 @@ def render_text(text: str, folder: Path) -> str:
     return _render_tables("".join(parts), folder)
 
 
+def number_counts(text: str) -> tuple[int, int]:
+    """How many numbers of a note come from results files, and how many are plain.
+
+    Quoted: the number references (:func:`references`) and the decimal numbers of the
+    generated tables. Plain: every other decimal number of the prose (``0.699``, not ``6``),
+    outside code (fenced blocks and code spans) and the link definitions. The ``numbers``
+    block itself is not counted.
+
+    Examples
+    --------
+    >>> note = "[0.70](f.json#a) and 0.25 m, `0.5` in code.\\n\\n"
+    >>> number_counts(note + "<!-- table: t -->\\n| 1.5 | 2.5 |\\n<!-- end table -->\\n")
+    (3, 1)
+    """
+    quoted = len(references(text))
+    rest: list[str] = []
+    last = 0
+    for m in _BLOCK.finditer(text):
+        rest.append(text[last : m.start()])
+        if m["name"] != NUMBERS_BLOCK:
+            quoted += len(_DECIMAL.findall(_CODE_SPAN.sub(" ", m["body"])))
+        last = m.end()
+    rest.append(text[last:])
+    prose = _DEFINITION.sub(" ", "".join(rest))
+    spans = [m.span("text") for m, _ in references(prose)]
+    for start, end in reversed(spans):
+        prose = prose[:start] + " " + prose[end:]
+    prose = _CODE_SPAN.sub(" ", _FENCE.sub(" ", prose))
+    return quoted, len(_DECIMAL.findall(prose))
+
+
+def _numbers_line(text: str) -> str:
+    quoted, plain = number_counts(text)
+    return (f"Numbers in this note: {quoted} quoted from results files (a link to the file and "
+            f"key, or a generated table; `python -m analysis notes` checks them), {plain} plain "
+            "decimal numbers not yet linked to a results file.")  # fmt: skip
+
+
 def _render_tables(text: str, folder: Path) -> str:
     def fill(m: re.Match[str]) -> str:
         name = m["name"]
+        if name == NUMBERS_BLOCK:
+            return m[0]
         if name not in TABLES:
             known = ", ".join(TABLES)
             raise NoteReferenceError(f"unknown generated table {name!r} (known: {known})")
@@ -358,7 +412,14 @@ def _render_tables(text: str, folder: Path) -> str:
     if "<!-- table:" in text:
         importlib.import_module("analysis.report.note_tables")  # registers the tables
 
-    return _BLOCK.sub(fill, text)
+    text = _BLOCK.sub(fill, text)
+
+    def count(m: re.Match[str]) -> str:
+        if m["name"] != NUMBERS_BLOCK:
+            return m[0]
+        return f"{m['open']}{_numbers_line(text)}\n{m['close']}"
+
+    return _BLOCK.sub(count, text)
 
 
 def note_files(root: Path) -> list[Path]:
