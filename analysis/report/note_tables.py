@@ -131,3 +131,113 @@ def predictor_diagnostics(folder: Path) -> list[str]:
         cells = [format(float(row[c]), fmt) for c, fmt in _DIAGNOSTIC_COLUMNS.items()]
         lines.append(f"| {row['variant']} | {' | '.join(cells)} |")
     return lines
+
+
+# -- the shield's trials (figures/shield/shield_*.json, analysis.studies.shield_cost.write_trial) --
+
+
+def _mean_worst(metric: dict[str, Any]) -> str:
+    """``mean (worst, seed)``, or the mean alone when the worst rounds to 1.000."""
+    if f"{metric['worst']:.3f}" == "1.000":
+        return f"{metric['mean']:.3f}"
+    return f"{metric['mean']:.3f} ({metric['worst']:.3f}, {metric['worst_seed']:g})"
+
+
+def _interval(ci: list[float] | None) -> str:
+    return "" if ci is None else f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+#: One group of rows: its label and, per results file, the variants read from it.
+ShieldGroup = tuple[str, tuple[tuple[str, tuple[str, ...]], ...]]
+
+
+def _shield_trial(folder: Path, groups: list[ShieldGroup], off_vs_graded: bool,
+                  escapes: bool) -> list[str]:  # fmt: skip
+    """One row per group and variant: radius_ok, paired differences, min distance, zero
+    set-points (and the escapes per run of the variant that escapes)."""
+    head = ("| scene, seeds | variant | radius_ok mean (worst, seed) | diff vs off | "
+            "diff vs graded12 | min distance mean (worst, seed) [m] | zero set-points |")  # fmt: skip
+    lines = [head + (" escapes per run |" if escapes else ""),
+             "|---" * (8 if escapes else 7) + "|"]  # fmt: skip
+    for label, files in groups:
+        first = True
+        for name, variants in files:
+            doc = json.loads((folder / "figures" / "shield" / name).read_text(encoding="utf-8"))
+            for variant in variants:
+                lines.append(_shield_row(doc, variant, label if first else "", off_vs_graded,
+                                         escapes))  # fmt: skip
+                first = False
+    return lines
+
+
+def _shield_row(doc: dict[str, Any], variant: str, label: str, off_vs_graded: bool,
+                escapes: bool) -> str:  # fmt: skip
+    s = doc["summary"][variant]
+    r = s["radius_ok_fraction"]
+    vs_off = r.get("paired_diff_ci95") if variant != "off" else None
+    show_graded = variant != "graded12" and (variant != "off" or off_vs_graded)
+    vs_graded = r.get("paired_diff_vs_graded12_ci95") if show_graded else None
+    cells = [label, variant, _mean_worst(r), _interval(vs_off), _interval(vs_graded),
+             _mean_worst(s["min_distance"]), f"{100 * s['zero_setpoint_fraction']['mean']:.1f} %"]  # fmt: skip
+    if escapes:
+        runs = doc["rows"][variant]
+        has = variant == "inferred42"
+        cells.append(f"{sum(x['escapes'] for x in runs) / len(runs):.1f}" if has else "")
+    return "| " + " | ".join(cells) + " |"
+
+
+_INFERRED = ("off", "graded12", "inferred20", "inferred42r", "inferred42g", "inferred42")
+
+
+@table("shield-inferred")
+def shield_inferred(folder: Path) -> list[str]:
+    """The inferred-class variants against off and graded12, exact ranges (and one white)."""
+    groups = [
+        ("moving-target, 0-29", "moving_seeds0-29"),
+        ("moving-target, 50-79", "moving_seeds50-79"),
+        ("moving-target, 80-109 (fresh)", "moving_seeds80-109"),
+        ("aerial-a 9, 0-9", "aerial9_seeds0-9"),
+        ("aerial-a 15, 0-9", "aerial15_seeds0-9"),
+        ("aerial-a-white 9, 0-9, range_error 0.3 m", "white9_seeds0-9"),
+    ]
+    rows = [(label, ((f"shield_inferred_{stem}.json", _INFERRED),)) for label, stem in groups]
+    return _shield_trial(folder, rows, off_vs_graded=True, escapes=True)
+
+
+@table("shield-inferred-noisy")
+def shield_inferred_noisy(folder: Path) -> list[str]:
+    """The moving target with 0.1 m white range noise, two error bounds."""
+    variants = ("off", "graded12", "inferred42")
+    groups: list[ShieldGroup] = [
+        ("moving-target-white, 80-99, range_error 0.3 m",
+         (("shield_inferred_movingwhite_e0.3_seeds80-99.json", variants),)),
+        ("moving-target-white, 80-99, range_error 0.1 m (1 sigma, not a bound)",
+         (("shield_inferred_movingwhite_e0.1_seeds80-99.json", variants),)),
+    ]  # fmt: skip
+    return _shield_trial(folder, groups, off_vs_graded=False, escapes=False)
+
+
+_SCENES = (("moving-target, 0-9", "moving_seeds0-9"), ("moving-target, 30-49", "moving_seeds30-49"),
+           ("aerial-a 9, 0-9", "aerial9_seeds0-9"), ("aerial-a 15, 0-9", "aerial15_seeds0-9"))  # fmt: skip
+
+
+@table("shield-reset")
+def shield_reset(folder: Path) -> list[str]:
+    """graded12 with the velocity reset on stop, a larger cap with it, and the caps alone."""
+    groups: list[ShieldGroup] = []
+    for label, stem in _SCENES:
+        files = [(f"shield_reset_{stem}.json", ("off", "graded12", "graded12r", "graded16r"))]
+        if stem.startswith("moving"):
+            files.append((f"shield_reset_caponly_{stem}.json", ("caponly12", "caponly16")))
+        groups.append((label, tuple(files)))
+    return _shield_trial(folder, groups, off_vs_graded=False, escapes=False)
+
+
+@table("shield-brake")
+def shield_brake(folder: Path) -> list[str]:
+    """The braking stop (zero velocity set-point) against graded12 and off."""
+    variants = ("off", "graded12", "brake15", "brake20", "brake25")
+    groups: list[ShieldGroup] = [
+        (label, ((f"shield_brake_{stem}.json", variants),)) for label, stem in _SCENES
+    ]
+    return _shield_trial(folder, groups, off_vs_graded=False, escapes=False)
