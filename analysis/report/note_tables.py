@@ -61,7 +61,8 @@ def _radius_by_noise(folder: Path, n_drones: int, rows: dict[str, str],
     lines = [f"| predictor | {' | '.join(f'{s:g} m' for s in _SIGMAS)} | ready at {ready_head} m |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, label in rows.items():
-        row = [_band(cells.get((name, n_drones, "white", s)), "radius_ok_fraction") for s in _SIGMAS]
+        row = [_band(cells.get((name, n_drones, "white", s)), "radius_ok_fraction")
+               for s in _SIGMAS]  # fmt: skip
         ready = " / ".join(_ready(cells.get((name, n_drones, "white", s))) for s in ready_at)
         if name == "estimator" and ready_at == (0.1, 0.3):
             ready = "(itself)"
@@ -156,7 +157,8 @@ def _shield_trial(folder: Path, groups: list[ShieldGroup], off_vs_graded: bool,
     """One row per group and variant: radius_ok, paired differences, min distance, zero
     set-points (and the escapes per run of the variant that escapes)."""
     head = ("| scene, seeds | variant | radius_ok mean (worst, seed) | diff vs off | "
-            "diff vs graded12 | min distance mean (worst, seed) [m] | zero set-points |")  # fmt: skip
+            "diff vs graded12 | min distance mean (worst, seed) [m] | "
+            "zero set-points |")  # fmt: skip
     lines = [head + (" escapes per run |" if escapes else ""),
              "|---" * (8 if escapes else 7) + "|"]  # fmt: skip
     for label, files in groups:
@@ -177,8 +179,9 @@ def _shield_row(doc: dict[str, Any], variant: str, label: str, off_vs_graded: bo
     vs_off = r.get("paired_diff_ci95") if variant != "off" else None
     show_graded = variant != "graded12" and (variant != "off" or off_vs_graded)
     vs_graded = r.get("paired_diff_vs_graded12_ci95") if show_graded else None
+    zero = 100 * s["zero_setpoint_fraction"]["mean"]
     cells = [label, variant, _mean_worst(r), _interval(vs_off), _interval(vs_graded),
-             _mean_worst(s["min_distance"]), f"{100 * s['zero_setpoint_fraction']['mean']:.1f} %"]  # fmt: skip
+             _mean_worst(s["min_distance"]), f"{zero:.1f} %"]  # fmt: skip
     if escapes:
         runs = doc["rows"][variant]
         has = variant == "inferred42"
@@ -200,7 +203,9 @@ def shield_inferred(folder: Path) -> list[str]:
         ("aerial-a 15, 0-9", "aerial15_seeds0-9"),
         ("aerial-a-white 9, 0-9, range_error 0.3 m", "white9_seeds0-9"),
     ]
-    rows = [(label, ((f"shield_inferred_{stem}.json", _INFERRED),)) for label, stem in groups]
+    rows: list[ShieldGroup] = [
+        (label, ((f"shield_inferred_{stem}.json", _INFERRED),)) for label, stem in groups
+    ]
     return _shield_trial(folder, rows, off_vs_graded=True, escapes=True)
 
 
@@ -217,8 +222,10 @@ def shield_inferred_noisy(folder: Path) -> list[str]:
     return _shield_trial(folder, groups, off_vs_graded=False, escapes=False)
 
 
-_SCENES = (("moving-target, 0-9", "moving_seeds0-9"), ("moving-target, 30-49", "moving_seeds30-49"),
-           ("aerial-a 9, 0-9", "aerial9_seeds0-9"), ("aerial-a 15, 0-9", "aerial15_seeds0-9"))  # fmt: skip
+_SCENES = (
+    ("moving-target, 0-9", "moving_seeds0-9"), ("moving-target, 30-49", "moving_seeds30-49"),
+    ("aerial-a 9, 0-9", "aerial9_seeds0-9"), ("aerial-a 15, 0-9", "aerial15_seeds0-9"),
+)  # fmt: skip
 
 
 @table("shield-reset")
@@ -226,7 +233,9 @@ def shield_reset(folder: Path) -> list[str]:
     """graded12 with the velocity reset on stop, a larger cap with it, and the caps alone."""
     groups: list[ShieldGroup] = []
     for label, stem in _SCENES:
-        files = [(f"shield_reset_{stem}.json", ("off", "graded12", "graded12r", "graded16r"))]
+        files: list[tuple[str, tuple[str, ...]]] = [
+            (f"shield_reset_{stem}.json", ("off", "graded12", "graded12r", "graded16r"))
+        ]
         if stem.startswith("moving"):
             files.append((f"shield_reset_caponly_{stem}.json", ("caponly12", "caponly16")))
         groups.append((label, tuple(files)))

@@ -15,7 +15,8 @@ such link from its source, so a note never holds a figure its file does not;
 committed note is out of date or a reference does not resolve.
 
 Only links whose target is a ``.json``, ``.jsonl`` or ``.csv`` file with a ``#key`` are number
-references; every other link is left alone. The file is relative to the note's folder.
+references; every other link is left alone. The file is relative to the note's folder. A
+target holds no space: a key that has one writes it ``%20`` (the key is URL-decoded).
 
 The key
 -------
@@ -63,14 +64,15 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 __all__ = [
     "TABLES",
     "NoteReference",
     "NoteReferenceError",
     "check_notes",
-    "number_counts",
     "note_files",
+    "number_counts",
     "references",
     "render_text",
     "resolve",
@@ -82,6 +84,8 @@ _DEFINITION = re.compile(
     r'^ {0,3}\[(?P<label>[^\]]+)\]:[ \t]+(?P<target>\S+)(?:[ \t]+"(?P<title>[^"]*)")?[ \t]*$',
     re.MULTILINE,
 )
+#: A line that starts like a definition of a number reference (to check that it is one).
+_LOOSE_DEFINITION = re.compile(r"^ {0,3}\[[^\]]+\]:[ \t]+\S*\.(?:json|jsonl|csv)#.*$", re.MULTILINE)
 #: ``[text][label]`` (a full reference link) or ``[text](target "title")`` (an inline link).
 _LINK = re.compile(
     r"\[(?P<text>[^\[\]\n]*)\]"
@@ -168,6 +172,7 @@ def references(text: str) -> list[tuple[re.Match[str], NoteReference]]:
         if not _is_source(target):
             continue
         source, _, key = target.partition("#")
+        key = unquote(key)
         line = text.count("\n", 0, m.start()) + 1
         out.append((m, NoteReference(m["text"], source, key, title, line)))
     return out
@@ -249,7 +254,9 @@ def resolve(data: Any, key: str) -> Any:
     """
     value, mapped = data, False
     for segment in (s for s in key.split("/") if s):
-        keyed = mapped and all(isinstance(v, Mapping) and segment in v for v in value)
+        keyed = (
+            mapped and bool(value) and all(isinstance(v, Mapping) and segment in v for v in value)
+        )
         if mapped and not keyed:
             if segment == "len":
                 value, mapped = len(value), False
@@ -343,6 +350,11 @@ def render_text(text: str, folder: Path) -> str:
         A reference whose file, key or format does not resolve, or an unknown table; the
         message names the line.
     """
+    for m in _LOOSE_DEFINITION.finditer(text):
+        if not _DEFINITION.fullmatch(m[0]):
+            line = text.count("\n", 0, m.start()) + 1
+            raise NoteReferenceError(f"line {line}: {m[0]!r} is no definition (a space in the "
+                                     "target?)")  # fmt: skip
     cache: dict[Path, Any] = {}
     parts: list[str] = []
     last = 0

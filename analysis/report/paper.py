@@ -93,7 +93,33 @@ def _stage_proofs(fig: OutputDir, quick: bool, progress: bool) -> None:
                 "model": {k: str(v) for k, v in (res.model or {}).items()},
             }
         )
-    fig.write_json("proofs.json", {"proofs": rows})
+    fig.write_json("proofs.json", {"proofs": rows, "shield": _shield_proof_rows()})
+
+
+#: Neighbour counts at which the shield's proofs are run (``shield_design.md``).
+SHIELD_PROOF_KS = (1, 3, 8, 14)
+
+
+def _shield_proof_rows() -> list[dict[str, Any]]:
+    """The shield's z3 proofs (binary, graded, inferred: induction and vacuity) for each K.
+
+    A counterexample's or witness's values are kept for K = 1 only (for larger K they run to
+    hundreds of variables; the same call gives them).
+    """
+    from analysis.formal import shield_proofs as sp
+
+    rows = []
+    for rule in ("shield", "graded", "inferred"):
+        for kind in ("separation", "vacuity"):
+            for k in SHIELD_PROOF_KS:
+                for res in getattr(sp, f"{rule}_{kind}")(k):
+                    rows.append({
+                        "rule": rule, "proof": kind, "k": res.k, "name": res.name,
+                        "status": res.status, "claim": res.claim, "resources": res.resources,
+                        "rlimit": res.rlimit, "seconds": res.seconds,
+                        "model": {key: str(v) for key, v in res.model.items()} if k == 1 else {},
+                    })  # fmt: skip
+    return rows
 
 
 _RUNNERS = {

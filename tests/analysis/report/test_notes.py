@@ -12,6 +12,7 @@ from analysis.report.notes import (
     check_notes,
     format_value,
     note_files,
+    number_counts,
     references,
     render_text,
     resolve,
@@ -44,6 +45,7 @@ def test_keys_select_items_filter_map_and_reduce() -> None:
     assert resolve(DATA, "cells/*/r/min") == 0.25
     assert resolve(DATA, "cells/?ok=true/len") == 1
     assert resolve(DATA, "cells/?r>=0.5/len") == 2
+    assert resolve(DATA, "cells/?r>5/len") == 0  # an empty selection counts as none
     assert resolve(DATA, "summary/*/mean/mean") == pytest.approx(0.8235)
     assert resolve(DATA, "summary/off/mean") == 0.847  # a key named like a reduction is a key
 
@@ -114,10 +116,37 @@ def test_every_note_quotes_its_results_files_exactly() -> None:
     assert not stale, {str(p.relative_to(ROOT)): t[:300] for p, t in stale.items()}
 
 
+def test_numbers_are_counted_outside_code_and_definitions(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    note = (
+        "EKF [0.0][e] and 0.25 m, `0.5` and [the file](figures/study.json) 1.5.\n\n"
+        "```\n2.5\n```\n\n<!-- table: numbers -->\nstale\n<!-- end table -->\n\n"
+        "[e]: figures/study.json#cells/predictor=ekf,sigma=0.1/r\n"
+    )
+    assert number_counts(note) == (1, 2)  # 0.25 and 1.5 plain; code, the link, the block not
+    out = render_text(note, folder)
+    assert "[0.7][e]" in out and "1 quoted from results files" in out and "2 plain" in out
+    assert render_text(out, folder) == out
+    note_path = folder / "n.md"
+    note_path.write_text(out.replace("0.25 m", "0.25 m and 3.5 m"))  # one plain number more
+    assert "3 plain" in check_notes([note_path])[note_path]
+
+
+def test_a_definition_the_parser_would_skip_is_an_error(tmp_path: Path) -> None:
+    note = "[0.7][e]\n\n[e]: figures/study.json#cells/predictor=ekf, sigma=0.1/r\n"
+    with pytest.raises(NoteReferenceError, match="no definition"):
+        render_text(note, _folder(tmp_path))
+
+
 def test_the_notes_quote_numbers_from_results_files() -> None:
-    """The check is not vacuous: the notes hold references, and they point into papers/figures."""
-    refs = [(p, r) for p in note_files(ROOT)
-            for _, r in references(p.read_text(encoding="utf-8"))]  # fmt: skip
+    """The check is not vacuous: the notes hold references and generated tables, every
+    note says how many of its numbers are quoted, and references point into papers/figures."""
+    texts = {p: p.read_text(encoding="utf-8") for p in note_files(ROOT)}
+    assert sum(number_counts(t)[0] for t in texts.values()) > 1000
+    for path, text in texts.items():
+        if path.parent.name == "papers" and path.name != "reproduction.md":
+            assert "<!-- table: numbers -->" in text, path.name
+    refs = [(p, r) for p, t in texts.items() for _, r in references(t)]
     assert len(refs) > 100
     for path, ref in refs:
         target = (path.parent / ref.source).resolve()
