@@ -250,3 +250,73 @@ def shield_brake(folder: Path) -> list[str]:
         (label, ((f"shield_brake_{stem}.json", variants),)) for label, stem in _SCENES
     ]
     return _shield_trial(folder, groups, off_vs_graded=False, escapes=False)
+
+
+# -- the tuning study (figures/tuning/mitigations.json, python -m analysis mitigations) ------
+
+_CONDITIONS = ((5, "noiseless"), (9, "noiseless"), (15, "noiseless"),
+               (5, "white-0.1"), (9, "white-0.1"), (15, "white-0.1"))  # fmt: skip
+
+
+@table("tuning-variants")
+def tuning_variants(folder: Path) -> list[str]:
+    """Per variant of the tuning study: the worst seed's radius_ok per condition and over all,
+    then over its runs the ones below 0.95, the worst dist_ok and min distance, the longest
+    violation, the largest centroid error and the crashed / contact runs."""
+    doc = json.loads((folder / "figures/tuning/mitigations.json").read_text(encoding="utf-8"))
+    lines = ["| variant | 5 noiseless | 9 noiseless | 15 noiseless | 5 0.1 m | 9 0.1 m | 15 0.1 m "
+             "| worst radius_ok | runs below 0.95 | worst dist_ok | min distance [m] | longest "
+             "violation [s] | max centroid error [m] | crashed / contact runs |",
+             "|---" * 14 + "|"]  # fmt: skip
+    for variant in doc["plan"]["variants"]:
+        runs = [r for r in doc["runs"] if r["variant"] == variant]
+        worst = [min(r["radius_ok_fraction"] for r in runs if (r["n_drones"], r["noise"]) == c)
+                 for c in _CONDITIONS]  # fmt: skip
+        below = sum(r["radius_ok_fraction"] < 0.95 for r in runs)
+        cells = [
+            variant, *(f"{w:.3f}" for w in worst), f"{min(worst):.3f}", f"{below}/{len(runs)}",
+            f"{min(r['dist_ok_fraction'] for r in runs):.3f}",
+            f"{min(r['min_distance'] for r in runs):.2f}",
+            f"{max(r['longest_violation'] for r in runs):.2f}",
+            f"{max(r['centroid_target_error'] for r in runs):.2f}",
+            f"{sum(bool(r['crashed']) for r in runs)} / {sum(bool(r['contact']) for r in runs)}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _span(values: list[float], fmt: str) -> str:
+    return f"{format(min(values), fmt)}-{format(max(values), fmt)}" if values else "-"
+
+
+@table("mitigation-variants")
+def mitigation_variants(folder: Path) -> list[str]:
+    """Per variant of the mitigation study, its worst condition and sums over its runs
+    (``figures/mitigations/mitigations.json``; the columns as ``mitigations_notes.md`` reads
+    them)."""
+    doc = json.loads((folder / "figures/mitigations/mitigations.json").read_text(encoding="utf-8"))
+    lines = ["| variant | worst dist_ok | violating samples (all runs) | longest violation [s] | "
+             "worst min dist [m] | worst radius_ok | violations with the pair exploring in the "
+             "last 1 s (chance) | zone time at violation, medians of the conditions [s] | "
+             "crashed / contact runs | explore fraction (conditions) | max centroid error [m] |",
+             "|---" * 11 + "|"]  # fmt: skip
+    for variant in doc["plan"]["variants"]:
+        runs = [r for r in doc["runs"] if r["variant"] == variant]
+        groups = [g for g in doc["groups"] if g["variant"] == variant]
+        violations = sum(r["attribution"]["n_violation"] for r in runs)
+        recent = sum(r["attribution"]["n_explore_recent"] for r in runs)
+        chance = sum(r["attribution"]["explore_recent_baseline"] for r in runs) / len(runs)
+        share = f"{recent / violations:.2f}" if violations else "-"
+        zones = [g["zone_time_median"] for g in groups if g["zone_time_median"] is not None]
+        cells = [
+            variant, f"{min(g['dist_ok']['mean'] for g in groups):.4f}", str(violations),
+            f"{max(r['longest_violation'] for r in runs):.1f}",
+            f"{min(r['min_distance'] for r in runs):.2f}",
+            f"{min(g['radius_ok']['mean'] for g in groups):.3f}", f"{share} ({chance:.2f})",
+            _span(zones, ".1f"),
+            f"{sum(bool(r['crashed']) for r in runs)} / {sum(bool(r['contact']) for r in runs)}",
+            _span([g["explore_fraction"] for g in groups], ".2f"),
+            f"{max(r['centroid_target_error'] for r in runs):.2f}",
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
