@@ -320,3 +320,53 @@ def mitigation_variants(folder: Path) -> list[str]:
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+# -- the open-loop curves (figures/curves/*.csv, python -m analysis curves) --------------
+
+
+def _curve_rows(folder: Path, name: str) -> list[dict[str, str]]:
+    with (folder / "figures" / "curves" / name).open(encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@table("openloop-estimators")
+def openloop_estimators(folder: Path) -> list[str]:
+    """Curve 1, static neighbours, s_thr 0.35 m: each estimator's RMSE [95 % CI] and skill at
+    three range-noise levels, predicting zero, and the three Cramer-Rao bounds."""
+    sigmas = ("0.02", "0.1", "0.3")
+    rows = {(r["estimator"], r["sigma_range"]): r
+            for r in _curve_rows(folder, "estimator_error_vs_range_noise.csv")
+            if r["scene"] == "static" and float(r["s_thr"]) == 0.35}  # fmt: skip
+    labels = {"mp-difference": "mp-difference (seed)", "mp-lsq": "mp-lsq (closed-loop default)",
+              "wls": "wls (16 windows, forgetting 0.9)", "wls-unit": "wls-unit",
+              "wls-transported": "wls-transported", "field": "field", "rls": "rls",
+              "ekf": "ekf"}  # fmt: skip
+    lines = ["| estimator | " + " | ".join(f"sigma {s}" for s in sigmas) + " |",
+             "|---|---|---|---|"]  # fmt: skip
+    for name, label in labels.items():
+        cells = []
+        for s in sigmas:
+            r = {k: float(v) for k, v in rows[(name, s)].items() if k in (
+                "rmse", "rmse_ci_low", "rmse_ci_high", "skill")}  # fmt: skip
+            cells.append(f"{r['rmse']:.3f} [{r['rmse_ci_low']:.3f}, {r['rmse_ci_high']:.3f}], "
+                         f"{r['skill']:+.2f}")  # fmt: skip
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    for column, label, fmt in (("rmse_zero", "predict zero", ".3f"),
+                               ("crlb_same_readings", "crlb_same_readings", ".4f"),
+                               ("crlb_window_readings", "crlb_window_readings", ".4f"),
+                               ("crlb_history", "crlb_history", ".4f")):  # fmt: skip
+        cells = [format(float(rows[("mp-difference", s)][column]), fmt) for s in sigmas]
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    return lines
+
+
+@table("openloop-neighbour-motion")
+def openloop_neighbour_motion(folder: Path) -> list[str]:
+    """Curve 4: the M/P error against the ratio of neighbour speed to own speed (0.02 m)."""
+    path = folder / "figures" / "openloop_neighbour_motion_bias.csv"
+    with path.open(encoding="utf-8", newline="") as fh:
+        rows = {float(r["speed_ratio"]): float(r["rmse"]) for r in csv.DictReader(fh)}
+    lines = ["| speed ratio | M/P error (m) |", "|---|---|"]
+    lines += [f"| {ratio:g} | {rows[ratio]:.3f} |" for ratio in (0.0, 0.25, 0.5, 1.0, 1.5)]
+    return lines
