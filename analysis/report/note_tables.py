@@ -370,3 +370,47 @@ def openloop_neighbour_motion(folder: Path) -> list[str]:
     lines = ["| speed ratio | M/P error (m) |", "|---|---|"]
     lines += [f"| {ratio:g} | {rows[ratio]:.3f} |" for ratio in (0.0, 0.25, 0.5, 1.0, 1.5)]
     return lines
+
+
+def _median_band(row: dict[str, str], metric: str) -> str:
+    """``median`` with ``[10 %, 90 %]`` when the 10 % quantile is below 0.995."""
+    median, p10, p90 = (float(row[f"{metric}_{q}"]) for q in ("median", "p10", "p90"))
+    return f"{median:.2f}" + (f" [{p10:.2f}, {p90:.2f}]" if p10 < 0.995 else "")
+
+
+@table("closed-loop-radius")
+def closed_loop_radius(folder: Path) -> list[str]:
+    """Curve 5: the M/P estimator's radius_ok against range noise, 5 / 9 / 15 drones."""
+    rows = {(r["n_drones"], r["noise"], float(r["sigma"])): r
+            for r in _curve_rows(folder, "closed_loop_quality_vs_range_noise.csv")
+            if r["predictor"] == "estimator"}  # fmt: skip
+    conditions = [(n, noise) for n in ("5", "9", "15") for noise in ("white", "pink")]
+    lines = ["| sigma (m) | " + " | ".join(f"{n} {noise}" for n, noise in conditions) + " |",
+             "|---" * 7 + "|"]  # fmt: skip
+    for sigma in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3):
+        cells = [_median_band(rows[(n, noise, sigma)], "radius_ok_fraction")
+                 for n, noise in conditions]  # fmt: skip
+        lines.append(f"| {sigma:g} | {' | '.join(cells)} |")
+    return lines
+
+
+@table("closed-loop-predictors")
+def closed_loop_predictors(folder: Path) -> list[str]:
+    """Curve 5, 9 drones, white noise: radius_ok, centroid error and exploring share of each
+    predictor against range noise."""
+    rows = {(r["predictor"], float(r["sigma"])): r
+            for r in _curve_rows(folder, "closed_loop_predictors.csv")
+            if r["n_drones"] == "9" and r["noise"] == "white"}  # fmt: skip
+    names = {"estimator": "estimator (M/P)", "oracle": "oracle", "rls": "RLS", "ekf": "CV EKF",
+             "ukf": "CV UKF", "ekf-shared": "EKF, shared odometry",
+             "ekf-static": "static-point EKF"}  # fmt: skip
+    lines = ["| sigma (m) | " + " | ".join(names.values()) + " |", "|---" * 8 + "|"]
+    for sigma in (0.0, 0.1, 0.2, 0.3):
+        cells = [_median_band(rows[(p, sigma)], "radius_ok_fraction") for p in names]
+        lines.append(f"| radius ok, {sigma:g} | {' | '.join(cells)} |")
+    for sigma in (0.0, 0.1, 0.3):
+        cells = [f"{float(rows[(p, sigma)]['centroid_error_mean_median']):.2f}" for p in names]
+        lines.append(f"| centroid err (m), {sigma:g} | {' | '.join(cells)} |")
+    cells = [f"{float(rows[(p, 0.1)]['explore_fraction_median']):.2f}" for p in names]
+    lines.append(f"| exploring, 0.1 | {' | '.join(cells)} |")
+    return lines
