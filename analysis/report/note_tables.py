@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import statistics
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -414,3 +415,52 @@ def closed_loop_predictors(folder: Path) -> list[str]:
     cells = [f"{float(rows[(p, 0.1)]['explore_fraction_median']):.2f}" for p in names]
     lines.append(f"| exploring, 0.1 | {' | '.join(cells)} |")
     return lines
+
+
+# -- the authors' callback rate (figures/authors_clock/*.json, analysis.studies.authors_clock) --
+
+
+def _authors_cells(folder: Path, name: str) -> list[str]:
+    """One row per cell of ``figures/authors_clock/NAME.json``: radius_ok, the claims-table
+    reading (a crash or contact counts 0), min distance, longest violation, exploring share."""
+    doc = json.loads((folder / "figures" / "authors_clock" / f"{name}.json").read_text("utf-8"))
+    lines = ["| configuration | t_thr s | radius_ok median (worst, seed) | radius_ok median, "
+             "crash/contact = 0 | min dist m median (worst, seed) | longest violation worst s "
+             "| explore median | runs with crash / contact |", "|---" * 8 + "|"]  # fmt: skip
+    for cell in doc["cells"]:
+        runs = cell["runs"]
+        radius = [r["radius_ok_fraction"] for r in runs]
+        failed = [r["n_crashed"] > 0 or r["n_contacts"] > 0 for r in runs]
+        worst_r = min(runs, key=lambda r: r["radius_ok_fraction"])
+        worst_d = min(runs, key=lambda r: r["min_distance"])
+        claims = [0.0 if f else v for v, f in zip(radius, failed, strict=True)]
+        cells = [
+            cell["label"], f"{cell['t_thr']:.2f}",
+            f"{statistics.median(radius):.3f} ({worst_r['radius_ok_fraction']:.3f}, "
+            f"{worst_r['seed']})", f"{statistics.median(claims):.3f}",
+            f"{statistics.median(r['min_distance'] for r in runs):.2f} "
+            f"({worst_d['min_distance']:.2f}, {worst_d['seed']})",
+            f"{max(r['longest_violation'] for r in runs):.2f}",
+            f"{statistics.median(r['explore_fraction'] for r in runs):.3f}",
+            f"{sum(r['n_crashed'] > 0 for r in runs)} / {sum(r['n_contacts'] > 0 for r in runs)}",
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+@table("authors-rates")
+def authors_rates(folder: Path) -> list[str]:
+    """The authors' code at each callback rate (rates.json)."""
+    return _authors_cells(folder, "rates")
+
+
+@table("authors-ablations")
+def authors_ablations(folder: Path) -> list[str]:
+    """The authors' code with one earlier reading put back at a time (ablations.json)."""
+    return _authors_cells(folder, "ablations")
+
+
+@table("authors-causes")
+def authors_causes(folder: Path) -> list[str]:
+    """What makes the authors' drones touch: their code with one cause removed (causes.json)."""
+    return _authors_cells(folder, "causes")
