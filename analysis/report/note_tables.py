@@ -464,3 +464,66 @@ def authors_ablations(folder: Path) -> list[str]:
 def authors_causes(folder: Path) -> list[str]:
     """What makes the authors' drones touch: their code with one cause removed (causes.json)."""
     return _authors_cells(folder, "causes")
+
+
+# -- GPS-free flight (figures/gps_free/gps_free.json, analysis.studies.gps_free) ------------
+
+
+@table("gps-free-cases")
+def gps_free_cases(folder: Path) -> list[str]:
+    """Every GPS-free case over its seeds, judged as the reproduction's claims table does."""
+    doc = json.loads((folder / "figures/gps_free/gps_free.json").read_text(encoding="utf-8"))
+    lines = ["| case | odometry | seeds | crashed | contact | dist_ok mean [CI] | dist_ok worst "
+             "(seed) | min dist worst [m] | radius_ok F=20 median [CI of mean] | compact from F "
+             "| radius_thr [m] | median radius [m] | max radius [m] | slope [mm/s] [CI] | "
+             "bounded |", "|---" * 15 + "|"]  # fmt: skip
+    for c in doc["cases"]:
+        ci, rci, slope = c["dist_ok_ci"], c["radius_ok_ci_F20"], c["slope_ci"]
+        compact = "-" if c["compact_from_F"] is None else f"{c['compact_from_F']:g}"
+        cells = [
+            c["case"], c["odometry"], str(c["n_seeds"]), str(c["n_crashed"]), str(c["n_contact"]),
+            f"{c['dist_ok_mean']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]",
+            f"{c['dist_ok_worst']:.3f} ({c['dist_ok_worst_seed']})",
+            f"{c['min_distance_worst']:.2f}",
+            f"{c['radius_ok_by_F']['20']['median']:.3f} [{rci[0]:.3f}, {rci[1]:.3f}]", compact,
+            f"{c['radius_thr']:.2f}", f"{c['median_radius_mean']:.2f}",
+            f"{c['max_radius_worst']:.2f}",
+            f"{1000 * c['slope_mean']:.1f} [{1000 * slope[0]:.1f}, {1000 * slope[1]:.1f}]",
+            f"{c['n_bounded']}/{c['n_seeds']}",
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+_GPS_FREE_VARIANTS = ("flow (default)", "flow t_thr=3", "flow t_thr=2", "flow px=0.1",
+                      "flow px=2.0", "flow planar w_elev=30000",
+                      "flow planar w_elev=30000 t_thr=2", "ideal aiding 0.05")  # fmt: skip
+
+
+@table("gps-free-mitigations")
+def gps_free_mitigations(folder: Path) -> list[str]:
+    """The flow-deck mitigations at 5, 9 and 15 drones (both files of
+    ``figures/gps_free/mitigations/``) and whether each meets all four targets."""
+    cases = {}
+    for name in ("mitigations.json", "mitigations_second.json"):
+        doc = json.loads((folder / "figures/gps_free/mitigations" / name).read_text("utf-8"))
+        cases.update({c["case"]: c for c in doc["cases"]})
+    lines = ["| variant | drones | crashed / contact runs | dist_ok worst (seed) | min dist worst "
+             "[m] | median radius_ok F=20 [CI of mean] | compact from F | median / max radius "
+             "[m] | all four targets? |", "|---" * 9 + "|"]  # fmt: skip
+    for n in (5, 9, 15):
+        for variant in _GPS_FREE_VARIANTS:
+            c = cases[f"n{n} {variant}"]
+            radius, rci = c["radius_ok_by_F"]["20"]["median"], c["radius_ok_ci_F20"]
+            compact = "-" if c["compact_from_F"] is None else f"{c['compact_from_F']:g}"
+            met = (c["dist_ok_worst"] >= 0.99 and c["n_crashed"] == 0 and c["n_contact"] == 0
+                   and radius >= 0.95)  # fmt: skip
+            cells = [
+                variant, str(n), f"{c['n_crashed']} / {c['n_contact']}",
+                f"{c['dist_ok_worst']:.3f} ({c['dist_ok_worst_seed']})",
+                f"{c['min_distance_worst']:.2f}", f"{radius:.3f} [{rci[0]:.3f}, {rci[1]:.3f}]",
+                compact, f"{c['median_radius_mean']:.2f} / {c['max_radius_worst']:.2f}",
+                "yes" if met else "no",
+            ]  # fmt: skip
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
