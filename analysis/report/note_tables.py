@@ -527,3 +527,15 @@ def gps_free_mitigations(folder: Path) -> list[str]:
             ]  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+@table("gps-free-by-F")
+def gps_free_by_f(folder: Path) -> list[str]:
+    """Median radius_ok of every GPS-free case against F (radius_thr = F r_drone |D|^(1/3))."""
+    doc = json.loads((folder / "figures/gps_free/gps_free.json").read_text(encoding="utf-8"))
+    factors = sorted(doc["cases"][0]["radius_ok_by_F"], key=int)
+    lines = ["| case | " + " | ".join(factors) + " |", "|---" * (len(factors) + 1) + "|"]
+    for c in doc["cases"]:
+        cells = [f"{c['radius_ok_by_F'][f]['median']:.2f}" for f in factors]
+        lines.append(f"| {c['case']} | {' | '.join(cells)} |")
+    return lines
