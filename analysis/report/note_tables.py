@@ -539,3 +539,24 @@ def gps_free_by_f(folder: Path) -> list[str]:
         cells = [f"{c['radius_ok_by_F'][f]['median']:.2f}" for f in factors]
         lines.append(f"| {c['case']} | {' | '.join(cells)} |")
     return lines
+
+
+# -- cost against flock size (figures/scaling/scaling.json, python -m analysis scaling) ----
+
+_STAGES = ("sense", "odometry", "decide", "act", "physics", "log", "finish")
+
+
+@table("scaling-stages")
+def scaling_stages(folder: Path) -> list[str]:
+    """CPU time per simulated second per flock size and layout, and each stage's share of the
+    staged time."""
+    doc = json.loads((folder / "figures/scaling/scaling.json").read_text(encoding="utf-8"))
+    lines = ["| N | layout | CPU s per simulated s | rtf (CPU) | " + " | ".join(_STAGES) + " |",
+             "|---" * (4 + len(_STAGES)) + "|"]  # fmt: skip
+    for r in doc["rows"]:
+        stages = r["stage_cpu_per_sim_second"]
+        total = sum(stages[s] for s in _STAGES)
+        shares = [f"{100 * stages[s] / total:.0f} %" for s in _STAGES]
+        lines.append(f"| {r['n_drones']} | {r['layout']} | {r['cpu_per_sim_second']:.4f} | "
+                     f"{r['rtf_cpu']:.1f} | {' | '.join(shares)} |")  # fmt: skip
+    return lines
