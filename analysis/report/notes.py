@@ -115,7 +115,7 @@ TABLES: dict[str, Callable[[Path], list[str]]] = {}
 #: The block that counts the note's numbers (filled from the note itself, not from a file).
 NUMBERS_BLOCK = "numbers"
 #: A decimal number in prose (``0.699``, ``12.5``); not part of a version or a name.
-_DECIMAL = re.compile(r"(?<![\w.])\d+\.\d+(?![\w.])")
+_DECIMAL = re.compile(r"(?<![\w.])\d+\.\d+(?!\w|\.\d)")
 _FENCE = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
 _CODE_SPAN = re.compile(r"`[^`\n]*`")
 
@@ -386,21 +386,20 @@ def number_counts(text: str) -> tuple[int, int]:
     >>> number_counts(note + "<!-- table: t -->\\n| 1.5 | 2.5 |\\n<!-- end table -->\\n")
     (3, 1)
     """
-    quoted = len(references(text))
-    rest: list[str] = []
-    last = 0
+    refs = references(text)
+    quoted = len(refs)
+    spans = [m.span("text") for m, _ in refs]
+    spans += [m.span() for m in _DEFINITION.finditer(text)]
+    spans += [m.span() for m in _FENCE.finditer(text)]
+    spans += [m.span() for m in _CODE_SPAN.finditer(text)]
     for m in _BLOCK.finditer(text):
-        rest.append(text[last : m.start()])
+        spans.append(m.span())
         if m["name"] != NUMBERS_BLOCK:
             quoted += len(_DECIMAL.findall(_CODE_SPAN.sub(" ", m["body"])))
-        last = m.end()
-    rest.append(text[last:])
-    prose = _DEFINITION.sub(" ", "".join(rest))
-    spans = [m.span("text") for m, _ in references(prose)]
-    for start, end in reversed(spans):
-        prose = prose[:start] + " " + prose[end:]
-    prose = _CODE_SPAN.sub(" ", _FENCE.sub(" ", prose))
-    return quoted, len(_DECIMAL.findall(prose))
+    chars = list(text)
+    for start, end in spans:
+        chars[start:end] = " " * (end - start)
+    return quoted, len(_DECIMAL.findall("".join(chars)))
 
 
 def _numbers_line(text: str) -> str:

@@ -119,11 +119,13 @@ def test_every_note_quotes_its_results_files_exactly() -> None:
 def test_numbers_are_counted_outside_code_and_definitions(tmp_path: Path) -> None:
     folder = _folder(tmp_path)
     note = (
-        "EKF [0.0][e] and 0.25 m, `0.5` and [the file](figures/study.json) 1.5.\n\n"
+        "EKF [0.0][e] and 0.25 m, `0.5` and [the file](figures/study.json) 1.5.\n"
+        "Hypothesis 6.173.2 and F31 are no decimal numbers.\n\n"
         "```\n2.5\n```\n\n<!-- table: numbers -->\nstale\n<!-- end table -->\n\n"
         "[e]: figures/study.json#cells/predictor=ekf,sigma=0.1/r\n"
     )
-    assert number_counts(note) == (1, 2)  # 0.25 and 1.5 plain; code, the link, the block not
+    # 0.25 and 1.5 (before a full stop) are plain; the link, code, a version, the block are not
+    assert number_counts(note) == (1, 2)
     out = render_text(note, folder)
     assert "[0.7][e]" in out and "1 quoted from results files" in out and "2 plain" in out
     assert render_text(out, folder) == out
