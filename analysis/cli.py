@@ -274,6 +274,37 @@ def _cmd_realdata(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    """Any registered study (:mod:`analysis.studies.registry`): plan, run, write, describe."""
+    from analysis.studies.registry import get_study
+    from analysis.studies.study import run_study
+
+    study = get_study(args.study)
+    try:
+        plan = study.plan(args)  # validated before anything is written
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    out = _out_dir(args.out)
+    executor = "dask" if args.scheduler else args.executor
+    summary = run_study(study, out, plan, executor=executor, scheduler=args.scheduler,
+                        progress=not args.no_progress, force=args.force)  # fmt: skip
+    for line in study.describe(plan, summary, out):
+        print(line)
+    return 0
+
+
+def _add_study_parser(sub: Any, name: str) -> None:
+    """The command of a registered study: the common run and executor options, then its own."""
+    from analysis.studies.registry import get_study
+
+    study = get_study(name)
+    p = sub.add_parser(name, help=study.help, description=study.help)
+    _add_run_options(p, "small version (a few minutes at most)")
+    _add_executor_options(p)
+    study.configure(p)
+    p.set_defaults(func=_cmd_study, study=name)
+
+
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
     from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
@@ -507,6 +538,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     _add_scaling_parser(sub)
+
+    from analysis.studies.registry import STUDIES
+
+    for name in STUDIES:
+        _add_study_parser(sub, name)
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")

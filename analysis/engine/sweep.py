@@ -49,11 +49,14 @@ from analysis.engine.io import file_mode, strict_json
 __all__ = [
     "SweepPoint",
     "SweepResult",
+    "code_tag",
     "expand_grid",
     "load_results",
     "point_key",
     "provenance",
+    "run_points",
     "run_sweep",
+    "source_files",
 ]
 
 PointFn = Callable[[dict[str, Any], int], Mapping[str, Any]]
@@ -488,6 +491,57 @@ def run_sweep(
     ...     [row["result"]["y"] for row in res.rows]
     [1, 4]
     """
+    points = expand_grid(grid, seeds)
+    header = {"grid": {k: list(v) for k, v in grid.items()}, "seeds": [int(s) for s in seeds]}
+    return _run_points(fn, points, out_dir, header, executor=executor, scheduler=scheduler,
+                       workers=workers, progress=progress, retry_failed=retry_failed)
+
+
+def run_points(
+    fn: PointFn,
+    points: Sequence[SweepPoint],
+    out_dir: str | os.PathLike[str],
+    *,
+    executor: str = "process",
+    scheduler: Any = None,
+    workers: int | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+) -> SweepResult:
+    """:func:`run_sweep` on a list of points instead of a grid (a study's cases).
+
+    The points are ``SweepPoint(overrides, seed, point_key(overrides, seed))``, in the order
+    the records are returned; their keys must be distinct. Everything else is as
+    :func:`run_sweep`: resumable, one file per point, the same executors.
+
+    Raises
+    ------
+    ValueError
+        Two points share a key, or a key is not :func:`point_key` of its point.
+    """
+    keys = [p.key for p in points]
+    if len(set(keys)) != len(keys):
+        raise ValueError("the points of a sweep must be distinct (two share a key)")
+    for p in points:
+        if p.key != point_key(p.overrides, p.seed):
+            raise ValueError(f"point key {p.key} is not point_key of its overrides and seed")
+    return _run_points(fn, list(points), out_dir, {}, executor=executor, scheduler=scheduler,
+                       workers=workers, progress=progress, retry_failed=retry_failed)
+
+
+def _run_points(
+    fn: PointFn,
+    points: list[SweepPoint],
+    out_dir: str | os.PathLike[str],
+    header: dict[str, Any],
+    *,
+    executor: str,
+    scheduler: Any,
+    workers: int | None,
+    progress: bool,
+    retry_failed: bool,
+) -> SweepResult:
+    """The body of :func:`run_sweep` and :func:`run_points`: ``header`` opens the manifest."""
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
     if scheduler is not None and executor != "dask":
@@ -505,7 +559,6 @@ def run_sweep(
             raise TypeError(
                 f"fn must be picklable (a module-level function) for executor={executor!r}: {exc}"
             ) from exc
-    points = expand_grid(grid, seeds)
     path = _prepare_out_dir(out_dir)
     points_dir = path / _POINTS_DIR
 
@@ -513,8 +566,7 @@ def run_sweep(
     _write_json_atomic(
         path / _MANIFEST,
         {
-            "grid": {k: list(v) for k, v in grid.items()},
-            "seeds": [int(s) for s in seeds],
+            **header,
             "n_points": len(points),
             "keys": [p.key for p in points],
             "function": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', '?')}",
@@ -616,3 +668,37 @@ def load_results(
     if status is not None:
         rows = [r for r in rows if r.get("status") == status]
     return rows
+
+
+#: The folder that holds the packages ``ephemeral``, ``dynamics`` and ``analysis`` (the
+#: repository, or site-packages for an installed copy): this file is analysis/engine/sweep.py.
+_SOURCE_ROOT = Path(__file__).resolve().parents[2]
+
+
+def source_files() -> list[Path]:
+    """The files :func:`code_tag` hashes, sorted: every ``*.py`` of ``ephemeral/``,
+    ``dynamics/`` and ``analysis/`` and every scenario file ``analysis/scenarios/*.toml``."""
+    root = _SOURCE_ROOT
+    files = [p for pkg in ("ephemeral", "dynamics", "analysis") for p in (root / pkg).rglob("*.py")]
+    files += list((root / "analysis" / "scenarios").glob("*.toml"))
+    return sorted(files)
+
+
+def code_tag() -> str:
+    """Hash of the source that a study's result depends on: 10 hex digits.
+
+    SHA-256 over the path and content of every file of :func:`source_files`, in sorted
+    order, uncommitted edits included. It is the one cache key of the studies: a resumable
+    sweep lives in a folder named after it, so a resumed study reuses only results computed
+    by the same code (the point key covers the parameters and the seed, not the code).
+
+    Examples
+    --------
+    >>> len(code_tag())
+    10
+    """
+    digest = hashlib.sha256()
+    for path in source_files():
+        digest.update(str(path.relative_to(_SOURCE_ROOT)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:10]

@@ -22,14 +22,14 @@ median and the 10 % and 90 % quantiles over seeds.
 
 Every closed-loop run is one point ``(overrides, seed)`` of a
 :func:`analysis.engine.sweep.run_sweep`
-under ``out_dir/sweeps/`` (one directory per version of the code, :func:`code_tag`): an
+under ``out_dir/sweeps/`` (one directory per version of the code,
+:func:`analysis.engine.sweep.code_tag`): an
 interrupted ``curves`` run resumes and recomputes only the runs that are missing. The
 open-loop curves are recomputed each time (fixed seeds, deterministic).
 """
 
 from __future__ import annotations
 
-import hashlib
 import sys
 import textwrap
 from collections.abc import Sequence
@@ -44,7 +44,7 @@ from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load
 from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
-from analysis.engine.sweep import SweepResult, run_sweep
+from analysis.engine.sweep import SweepResult, code_tag, run_sweep, source_files
 from analysis.report.openloop_figures import Row, write_csv
 from analysis.studies.consistency import run_consistency
 from analysis.studies.openloop import run_openloop_curves
@@ -542,41 +542,6 @@ def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], 
 
 def _sigma(row: Row) -> float:
     return float(row["sigma"])
-
-
-def code_tag() -> str:
-    """Hash of the source that a closed-loop run depends on: 10 hex digits.
-
-    SHA-256 over the path and content of every ``*.py`` file of ``ephemeral/``, ``dynamics/``
-    and ``analysis/`` and every scenario file, in sorted order. It names the sweep directories,
-    so a resumed ``curves`` run reuses only runs computed by the same code (the sweep's point
-    key covers the overrides and the seed, not the code).
-
-    Examples
-    --------
-    >>> len(code_tag())
-    10
-    """
-    root = _SOURCE_ROOT
-    digest = hashlib.sha256()
-    for path in source_files():
-        digest.update(str(path.relative_to(root)).encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:10]
-
-
-#: The folder that holds the packages ``ephemeral``, ``dynamics`` and ``analysis`` (the
-#: repository, or site-packages for an installed copy): this file is analysis/studies/curves.py.
-_SOURCE_ROOT = Path(__file__).resolve().parents[2]
-
-
-def source_files() -> list[Path]:
-    """The files :func:`code_tag` hashes, sorted: every ``*.py`` of ``ephemeral/``,
-    ``dynamics/`` and ``analysis/`` and every scenario file ``analysis/scenarios/*.toml``."""
-    root = _SOURCE_ROOT
-    files = [p for pkg in ("ephemeral", "dynamics", "analysis") for p in (root / pkg).rglob("*.py")]
-    files += list((root / "analysis" / "scenarios").glob("*.toml"))
-    return sorted(files)
 
 
 def _log(progress: bool, text: str) -> None:

@@ -3,19 +3,28 @@
 Each case (a scenario, a flock size, overrides) is simulated for every seed in one batch;
 the per-run figures and the per-case claims (bootstrap CIs over the seeds, worst seeds,
 crashed or contacted runs failing every claim, and the sensitivity of each compactness
-verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s.
+verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
+(:mod:`analysis.studies.study`) in three parts:
 
-Command (writes ``gps_free.json`` and ``gps_free.md``)::
+``claims``       the GPS-free rows with their ground-truth and oracle twins: ``gps_free.json``,
+                 ``gps_free.md``;
+``mitigations``  ``aerial-a-flow`` with each change tried against its misses, at 5, 9 and 15
+                 drones: ``mitigations.json``, ``mitigations.md``;
+``odometry``     the flow deck's error laws against the height, a hover Monte Carlo beside
+                 them and the closed loop's own window errors in flight: ``odometry.json``,
+                 ``odometry.md``.
 
-    python -m analysis.studies.gps_free --out runs/gps_free [--seeds 10] [--duration 120]
+Command::
+
+    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry] [--seeds 10]
+        [--duration 120] [--only LABEL ...]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,58 +34,62 @@ from numpy.typing import NDArray
 
 from analysis.engine.claims import F_GRID, case_summary, run_rows
 from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_scenario
+from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
+from analysis.studies.study import Case, CaseContext, CaseResult
 
 __all__ = [
-    "GpsFreeCase",
+    "PARTS",
+    "STUDY",
+    "GpsFreePlan",
+    "GpsFreeStudy",
+    "case_config",
     "default_gps_free_cases",
     "flight_window_errors",
-    "gps_free_study",
     "hover_monte_carlo",
     "mitigation_cases",
+    "odometry_cases",
     "odometry_law_table",
+    "odometry_laws",
     "write_markdown",
 ]
 
 FloatArray = NDArray[np.float64]
 
-
-@dataclass(frozen=True)
-class GpsFreeCase:
-    """One row of the claims table: a scenario, a flock size and overrides.
-
-    Attributes
-    ----------
-    label : str
-        Row name.
-    scenario : str
-        Shipped scenario name.
-    n_drones : int
-        Flock size (>= 2).
-    overrides : tuple of (str, object)
-        ``section.key`` overrides applied after the size.
-    """
-
-    label: str
-    scenario: str
-    n_drones: int
-    overrides: tuple[tuple[str, Any], ...] = ()
-
-    def __post_init__(self) -> None:
-        if self.n_drones < 2:
-            raise ValueError(f"n_drones must be >= 2, got {self.n_drones}")
-
-    def config(self, duration: float) -> SimConfig:
-        """The case's config for a run of ``duration`` seconds after the switch, without the
-        shield (``NO_SHIELD``: the figures are the odometry's and the rule's)."""
-        over: dict[str, Any] = {**NO_SHIELD, "flock.n_drones": self.n_drones,
-                                "timing.duration": duration}  # fmt: skip
-        over.update(dict(self.overrides))
-        return apply_overrides(load_scenario(self.scenario), over)
+#: The parts of the study and the files each writes.
+PARTS: dict[str, tuple[str, str]] = {
+    "claims": ("gps_free.json", "gps_free.md"),
+    "mitigations": ("mitigations.json", "mitigations.md"),
+    "odometry": ("odometry.json", "odometry.md"),
+}
+_SEEDS = tuple(range(1, 11))
 
 
-def default_gps_free_cases() -> list[GpsFreeCase]:
+def _flock_case(label: str, scenario: str, n_drones: int, seeds: Sequence[int],
+                duration: float, overrides: Sequence[tuple[str, Any]] = ()) -> Case:  # fmt: skip
+    """A claims row: ``scenario`` with ``n_drones`` and ``overrides``, flown on ``seeds`` for
+    ``duration`` s after the switch-on."""
+    if n_drones < 2:
+        raise ValueError(f"n_drones must be >= 2, got {n_drones}")
+    params = {"kind": "flock", "scenario": scenario, "n_drones": n_drones,
+              "duration": float(duration), "overrides": dict(overrides)}  # fmt: skip
+    return Case(label, params, tuple(seeds))
+
+
+def case_config(case: Case, duration: float) -> SimConfig:
+    """A flock case's config for a run of ``duration`` seconds after the switch, without the
+    shield (``NO_SHIELD``: the figures are the odometry's and the rule's)."""
+    p = case.params
+    over: dict[str, Any] = {**NO_SHIELD, "flock.n_drones": p["n_drones"],
+                            "timing.duration": duration}  # fmt: skip
+    over.update(p["overrides"])
+    return apply_overrides(load_scenario(p["scenario"]), over)
+
+
+def default_gps_free_cases(
+    seeds: Sequence[int] = _SEEDS, duration: float = 120.0
+) -> list[Case]:
     """The claims rows: pure inertial, flow deck (5/9/15), flocking with and without flow.
 
     Each GPS-free AERIAL-A row has its ground-truth-odometry twin (same scenario, same noise)
@@ -85,18 +98,23 @@ def default_gps_free_cases() -> list[GpsFreeCase]:
     """
     truth = (("odometry.source", "truth"), ("odometry.calibrate_bias", False))
     oracle = (*truth, ("search.predictor", "oracle"))
-    cases = [GpsFreeCase("aerial-a-imu n9", "aerial-a-imu", 9)]
+    t = duration
+    cases = [_flock_case("aerial-a-imu n9", "aerial-a-imu", 9, seeds, t)]
     for n in (5, 9, 15):
-        cases.append(GpsFreeCase(f"aerial-a-flow n{n}", "aerial-a-flow", n))
-        cases.append(GpsFreeCase(f"aerial-a-flow n{n} truth", "aerial-a-flow", n, truth))
-        cases.append(GpsFreeCase(f"aerial-a-flow n{n} oracle", "aerial-a-flow", n, oracle))
-    cases.append(GpsFreeCase("flocking n9", "flocking", 9))
-    cases.append(GpsFreeCase("flocking n9 oracle", "flocking", 9, oracle))
-    cases.append(GpsFreeCase("flocking-flow n9", "flocking-flow", 9))
+        cases.append(_flock_case(f"aerial-a-flow n{n}", "aerial-a-flow", n, seeds, t))
+        cases.append(_flock_case(f"aerial-a-flow n{n} truth", "aerial-a-flow", n, seeds, t,
+                                 truth))  # fmt: skip
+        cases.append(_flock_case(f"aerial-a-flow n{n} oracle", "aerial-a-flow", n, seeds, t,
+                                 oracle))  # fmt: skip
+    cases.append(_flock_case("flocking n9", "flocking", 9, seeds, t))
+    cases.append(_flock_case("flocking n9 oracle", "flocking", 9, seeds, t, oracle))
+    cases.append(_flock_case("flocking-flow n9", "flocking-flow", 9, seeds, t))
     return cases
 
 
-def mitigation_cases(sizes: Sequence[int] = (5, 9, 15)) -> list[GpsFreeCase]:
+def mitigation_cases(
+    sizes: Sequence[int] = (5, 9, 15), seeds: Sequence[int] = _SEEDS, duration: float = 120.0
+) -> list[Case]:
     """``aerial-a-flow`` and what was tried against its misses, at each flock size.
 
     Per size: the scenario as shipped; shorter windows (``estimator.t_thr`` = 2 and 3 s,
@@ -120,10 +138,148 @@ def mitigation_cases(sizes: Sequence[int] = (5, 9, 15)) -> list[GpsFreeCase]:
         ("ideal aiding 0.05", ideal),
     )
     return [
-        GpsFreeCase(f"n{n} {name}", "aerial-a-flow", n, over)
+        _flock_case(f"n{n} {name}", "aerial-a-flow", n, seeds, duration, over)
         for n in sizes
         for name, over in variants
     ]
+
+
+def odometry_cases() -> list[Case]:
+    """The odometry part: the error laws, the hover Monte Carlo at 1 and 2.5 m, and the
+    closed loop's window errors in flight (9 drones, 60 s, seeds 1-2, flow deck and IMU,
+    without the shield as every case of the study)."""
+    cases = [Case("laws", {"kind": "laws"})]
+    cases += [Case(f"hover {h:g} m", {"kind": "hover", "height": h}) for h in (1.0, 2.5)]
+    cases += [
+        Case(f"flight {s}", {"kind": "flight", "scenario": s, "n_drones": 9, "duration": 60.0},
+             (1, 2))
+        for s in ("aerial-a-flow", "aerial-a-imu")
+    ]  # fmt: skip
+    return cases
+
+
+@dataclass(frozen=True)
+class GpsFreePlan:
+    """What the study runs.
+
+    Attributes
+    ----------
+    part : str
+        A key of :data:`PARTS`.
+    seeds : tuple of int
+        Seeds of every flock case (claims and mitigations).
+    duration : float
+        s after the switch-on of every flock case (> 0).
+    only : tuple of str
+        Labels to run (empty: every case of the part).
+    command : str
+        The command line, recorded in the files.
+    """
+
+    part: str = "claims"
+    seeds: tuple[int, ...] = _SEEDS
+    duration: float = 120.0
+    only: tuple[str, ...] = ()
+    command: str = "python -m analysis gps-free"
+
+    def __post_init__(self) -> None:
+        if self.part not in PARTS:
+            raise ValueError(f"part must be one of {', '.join(PARTS)}, got {self.part!r}")
+        if not self.duration > 0:
+            raise ValueError(f"--duration must be > 0 s, got {self.duration}")
+        if not self.seeds:
+            raise ValueError("--seeds must be >= 1")
+
+
+class GpsFreeStudy:
+    """The GPS-free study (:mod:`analysis.studies.study`); ``STUDY`` is its instance."""
+
+    name = "gps-free"
+    help = "GPS-free claims over seeds: IMU and flow-deck odometry, pure flocking"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--part", choices=tuple(PARTS), default="claims",
+                            help="claims (default), mitigations (aerial-a-flow with each change "
+                            "tried) or odometry (error laws, hover, flight windows)")
+        parser.add_argument("--seeds", type=int, default=None,
+                            help="seeds 1..N of every flock case (default 10; quick 2)")
+        parser.add_argument("--duration", type=float, default=None,
+                            help="s after the switch-on (default 120; quick 20)")
+        parser.add_argument("--only", nargs="*", default=None, metavar="LABEL",
+                            help="run only the cases with these labels")
+
+    def plan(self, args: argparse.Namespace) -> GpsFreePlan:
+        n = args.seeds if args.seeds is not None else (2 if args.quick else 10)
+        if n < 1:
+            raise ValueError(f"--seeds must be an integer >= 1, got {n}")
+        duration = args.duration if args.duration is not None else (20.0 if args.quick else 120.0)
+        words = ["python -m analysis gps-free", f"--part {args.part}"]
+        words += ["--quick"] if args.quick else []
+        if args.part != "odometry":
+            words += [f"--seeds {n}", f"--duration {duration:g}"]
+        only = tuple(args.only or ())
+        words += ["--only", *(f"'{o}'" for o in only)] if only else []
+        plan = GpsFreePlan(args.part, tuple(range(1, n + 1)), float(duration), only,
+                           " ".join(words))  # fmt: skip
+        if only and not self.cases(plan, {}):
+            raise ValueError(f"no case of part {args.part} is labelled {list(only)}")
+        return plan
+
+    def outputs(self, plan: GpsFreePlan) -> list[str]:
+        return list(PARTS[plan.part])
+
+    def cases(self, plan: GpsFreePlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        if plan.part == "odometry":
+            cases = odometry_cases()
+        elif plan.part == "claims":
+            cases = default_gps_free_cases(plan.seeds, plan.duration)
+        else:
+            cases = mitigation_cases(seeds=plan.seeds, duration=plan.duration)
+        return [c for c in cases if not plan.only or c.label in plan.only]
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        p = case.params
+        if p["kind"] == "laws":
+            return {"laws": odometry_laws()}
+        if p["kind"] == "hover":
+            return hover_monte_carlo(float(p["height"]))
+        if p["kind"] == "flight":
+            cfg = apply_overrides(load_scenario(p["scenario"]), {
+                **NO_SHIELD, "flock.n_drones": p["n_drones"],
+                "timing.duration": p["duration"]})  # fmt: skip
+            return flight_window_errors(cfg, list(case.seeds))
+        del ctx
+        cfg = case_config(case, float(p["duration"]))
+        return {"rows": run_rows(simulate(cfg, seeds=list(case.seeds)), cfg, case.label)}
+
+    def aggregate(self, plan: GpsFreePlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(f"{len(failed)} case(s) failed, first {failed[0].case.label}: "
+                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        if plan.part == "odometry":
+            return {"cases": {r.case.label: r.result for r in results},
+                    "command": plan.command, "provenance": provenance([1, 2])}  # fmt: skip
+        rng = np.random.default_rng(20261215)  # bootstrap resampling only
+        all_rows = [row for r in results for row in (r.result or {})["rows"]]
+        summaries = [case_summary((r.result or {})["rows"], rng) for r in results]
+        return {"runs": all_rows, "cases": summaries, "duration": plan.duration,
+                "seeds": list(plan.seeds), "provenance": provenance(list(plan.seeds))}
+
+    def render(self, plan: GpsFreePlan, summary: dict[str, Any], stage: Path) -> None:
+        json_name, md_name = PARTS[plan.part]
+        atomic_write_text(stage / json_name, dumps_json(summary))
+        if plan.part == "odometry":
+            atomic_write_text(stage / md_name, odometry_markdown(summary))
+        else:
+            write_markdown(summary["cases"], stage / md_name, command=plan.command)
+
+    def describe(self, plan: GpsFreePlan, summary: dict[str, Any], out: Path) -> list[str]:
+        names = " and ".join(str(out / f) for f in PARTS[plan.part])
+        return [f"wrote {names}"]
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -173,63 +329,48 @@ def write_markdown(summaries: list[dict[str, Any]], path: Path, *, command: str)
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def gps_free_study(
-    out_dir: Path,
-    *,
-    seeds: Sequence[int] = tuple(range(1, 11)),
-    duration: float = 120.0,
-    cases: Sequence[GpsFreeCase] | None = None,
-    command: str = "analysis.studies.gps_free.gps_free_study",
-) -> dict[str, Any]:
-    """Run every case for every seed; write ``gps_free.json`` and ``gps_free.md``.
-
-    Returns
-    -------
-    dict
-        ``{"runs": [...], "cases": [...], "provenance": {...}}`` as written to the JSON file.
-    """
-    out_dir = Path(out_dir)
-    rng = np.random.default_rng(20261215)  # bootstrap resampling only
-    all_rows: list[dict[str, Any]] = []
-    summaries = []
-    for case in default_gps_free_cases() if cases is None else cases:
-        cfg = case.config(duration)
-        run = simulate(cfg, seeds=list(seeds))
-        rows = run_rows(run, cfg, case.label)
-        all_rows.extend(rows)
-        summaries.append(case_summary(rows, rng))
-    result = {
-        "runs": all_rows,
-        "cases": summaries,
-        "duration": duration,
-        "seeds": [int(s) for s in seeds],
-        "provenance": provenance(list(seeds)),
-    }
-    atomic_write_text(out_dir / "gps_free.json", json.dumps(result, indent=2))
-    write_markdown(summaries, out_dir / "gps_free.md", command=command)
-    return result
-
-
-def odometry_law_table(
+def odometry_laws(
     heights: Sequence[float] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0),
     pixel_sigmas: Sequence[float] = (0.2, 2.0),
-) -> str:
-    """Markdown tables of the flow-deck odometry's error laws against the height.
+) -> list[dict[str, float]]:
+    """The flow-deck odometry's error laws against the height, one row per pixel noise and
+    height.
 
-    Per height: the ranger's noise, one flow reading's velocity noise
-    (:func:`dynamics.flowdeck.flow_velocity_std`), the fused filter's steady-state velocity
-    and bias errors (:func:`dynamics.flow_fusion.horizontal_steady_state`) and the
-    displacement error of a 0.5 s and a 4 s window
-    (:func:`dynamics.flow_fusion.window_error_std`), for the default IMU.
+    Per row: ``pixel_sigma`` (px), ``height`` (m), the ranger's noise ``tof_std`` (m), one
+    flow reading's velocity noise ``flow_std`` (:func:`dynamics.flowdeck.flow_velocity_std`,
+    m/s), the fused filter's steady-state velocity and bias errors ``velocity_std`` (m/s) and
+    ``bias_std`` (m/s^2, :func:`dynamics.flow_fusion.horizontal_steady_state`) and the
+    displacement error of a 0.5 s and a 4 s window ``window_0.5_std``, ``window_4_std``
+    (m, :func:`dynamics.flow_fusion.window_error_std`), for the default IMU.
     """
     from dynamics.flow_fusion import FusionNoise, horizontal_steady_state, window_error_std
     from dynamics.flowdeck import FlowDeckParams, flow_velocity_std, tof_sigma
     from dynamics.imu import ImuParams
 
     noise = FusionNoise.from_imu(ImuParams())
-    out = []
+    rows = []
     for px in pixel_sigmas:
         deck = FlowDeckParams(pixel_sigma=px)
+        for d in heights:
+            P, _ = horizontal_steady_state(d, deck, noise)
+            rows.append({
+                "pixel_sigma": float(px), "height": float(d),
+                "tof_std": float(tof_sigma(d, deck)),
+                "flow_std": float(flow_velocity_std(
+                    d, deck, gyro_noise_density=noise.gyro_noise_density)),
+                "velocity_std": math.sqrt(P[0, 0]), "bias_std": math.sqrt(P[1, 1]),
+                "window_0.5_std": window_error_std(d, deck, noise, 0.5),
+                "window_4_std": window_error_std(d, deck, noise, 4.0),
+            })  # fmt: skip
+    return rows
+
+
+def odometry_law_table(rows: Sequence[Mapping[str, float]] | None = None) -> str:
+    """Markdown tables of :func:`odometry_laws` (computed when ``rows`` is None), one per
+    pixel noise."""
+    rows = odometry_laws() if rows is None else rows
+    out: list[str] = []
+    for px in dict.fromkeys(r["pixel_sigma"] for r in rows):
         out += [
             f"pixel_sigma = {px:g} px",
             "",
@@ -237,17 +378,66 @@ def odometry_law_table(
             "bias std [m/s^2] | window 0.5 s [m] | window 4 s [m] |",
             "|---|---|---|---|---|---|---|",
         ]
-        for d in heights:
-            P, _ = horizontal_steady_state(d, deck, noise)
-            one = float(flow_velocity_std(d, deck, gyro_noise_density=noise.gyro_noise_density))
-            out.append(
-                f"| {d:g} | {float(tof_sigma(d, deck)):.4f} | {one:.3f} | "
-                f"{math.sqrt(P[0, 0]):.4f} | {math.sqrt(P[1, 1]):.4f} | "
-                f"{window_error_std(d, deck, noise, 0.5):.4f} | "
-                f"{window_error_std(d, deck, noise, 4.0):.3f} |"
-            )
+        out += [
+            f"| {r['height']:g} | {r['tof_std']:.4f} | {r['flow_std']:.3f} | "
+            f"{r['velocity_std']:.4f} | {r['bias_std']:.4f} | {r['window_0.5_std']:.4f} | "
+            f"{r['window_4_std']:.3f} |"
+            for r in rows if r["pixel_sigma"] == px
+        ]
         out.append("")
     return "\n".join(out)
+
+
+def hover_table(hover: Mapping[str, Mapping[str, float]]) -> list[str]:
+    """Markdown table of the hover Monte Carlo (label -> :func:`hover_monte_carlo`)."""
+    lines = [
+        "| height | velocity error: measured / filter / steady state [m/s] | height error: "
+        "measured / filter [m] | 4 s window: measured / law [m] |",
+        "|---|---|---|---|",
+    ]
+    for label, h in hover.items():
+        lines.append(
+            f"| {label.removeprefix('hover ')} | {h['velocity_error_std']:.4f} / "
+            f"{h['velocity_filter_std']:.4f} / {h['velocity_steady_state_std']:.4f} | "
+            f"{h['height_error_std']:.5f} / {h['height_filter_std']:.5f} | "
+            f"{h['window_error_std']:.3f} / {h['window_law_std']:.3f} |"
+        )
+    return lines
+
+
+def flight_table(flight: Mapping[str, Mapping[str, Mapping[str, float]]]) -> list[str]:
+    """Markdown table of the flight window errors (label -> :func:`flight_window_errors`)."""
+    lines = [
+        "| odometry | window [s] | error std x / y [m] (all windows) | windows inside 0.3-3 m | "
+        "error std xy inside [m] | median height inside [m] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, by_window in flight.items():
+        for w, e in by_window.items():
+            lines.append(
+                f"| {label.removeprefix('flight ')} | {w} | {e['std_x']:.3f} / {e['std_y']:.3f} | "
+                f"{e['band_fraction']:.2f} | {e['band_std_xy']:.3f} | "
+                f"{e['band_median_height']:.2f} |"
+            )
+    return lines
+
+
+def odometry_markdown(summary: Mapping[str, Any]) -> str:
+    """``odometry.md``: the laws, the hover Monte Carlo and the flight window errors."""
+    cases = summary["cases"]
+    hover = {k: v for k, v in cases.items() if k.startswith("hover ")}
+    flight = {k: v for k, v in cases.items() if k.startswith("flight ")}
+    lines = ["# Flow-deck odometry: error laws, hover and flight", "",
+             f"Command: `{summary['command']}`", ""]  # fmt: skip
+    if "laws" in cases:
+        lines += ["## Error laws against the height", "",
+                  odometry_law_table(cases["laws"]["laws"])]  # fmt: skip
+    if hover:
+        lines += ["## Hover Monte Carlo against the laws", "", *hover_table(hover), ""]
+    if flight:
+        lines += ["## Window errors in flight (9 drones, seeds 1-2, 60 s)", "",
+                  *flight_table(flight), ""]  # fmt: skip
+    return "\n".join(lines)
 
 
 def hover_monte_carlo(
@@ -383,27 +573,6 @@ def flight_window_errors(
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command line: ``python -m analysis.studies.gps_free --out DIR``."""
-    ap = argparse.ArgumentParser(prog="python -m analysis.studies.gps_free")
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
-    ap.add_argument("--duration", type=float, default=120.0, help="s after the switch")
-    ap.add_argument("--only", nargs="*", default=None, help="case labels to run")
-    ap.add_argument("--part", choices=("claims", "mitigations"), default="claims",
-                    help="the claims rows, or aerial-a-flow with each mitigation (5/9/15)")
-    args = ap.parse_args(argv)
-    cases = default_gps_free_cases() if args.part == "claims" else mitigation_cases()
-    if args.only:
-        cases = [c for c in cases if c.label in set(args.only)]
-        if not cases:
-            raise SystemExit(f"no case matches {args.only}")
-    cmd = "python -m analysis.studies.gps_free " + " ".join(
-        argv if argv is not None else __import__("sys").argv[1:]
-    )
-    gps_free_study(args.out, seeds=range(1, args.seeds + 1), duration=args.duration,
-                   cases=cases, command=cmd)  # fmt: skip
+#: The study, as registered (``python -m analysis gps-free``).
+STUDY = GpsFreeStudy()
 
-
-if __name__ == "__main__":
-    main()

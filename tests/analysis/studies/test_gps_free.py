@@ -6,6 +6,7 @@ from configs import sim_config
 
 from analysis.engine.config import apply_overrides
 from analysis.studies.gps_free import (
+    case_config,
     default_gps_free_cases,
     flight_window_errors,
     mitigation_cases,
@@ -18,7 +19,7 @@ def test_default_cases_cover_the_issue_rows() -> None:
                  "flocking n9", "flocking-flow n9"):  # fmt: skip
         assert want in labels
     flow = next(c for c in default_gps_free_cases() if c.label == "aerial-a-flow n15")
-    assert flow.config(10.0).odometry.source == "flowdeck"
+    assert case_config(flow, 10.0).odometry.source == "flowdeck"
 
 
 def test_flight_window_errors_vanish_with_ground_truth_and_not_with_the_flow_deck() -> None:
@@ -32,7 +33,7 @@ def test_flight_window_errors_vanish_with_ground_truth_and_not_with_the_flow_dec
 
 
 def test_mitigation_cases_change_one_thing_each_against_the_shipped_scenario() -> None:
-    cases = {c.label: c.config(10.0) for c in mitigation_cases((5,))}
+    cases = {c.label: case_config(c, 10.0) for c in mitigation_cases((5,))}
     base = cases["n5 flow (default)"]
     assert base.odometry.source == "flowdeck" and base.flock.n_drones == 5
     assert cases["n5 flow t_thr=2"].estimator.t_thr == 2.0 != base.estimator.t_thr

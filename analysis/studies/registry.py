@@ -1,0 +1,32 @@
+"""Every study, by its command name: ``python -m analysis <name>``.
+
+One entry per study (:class:`analysis.studies.study.Study`), in the order ``--help`` lists
+them, as ``"module:attribute"`` so that a command imports only its own study. A new study is
+one module and one line here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from analysis.studies.study import Study, load_study
+
+__all__ = ["STUDIES", "get_study"]
+
+STUDIES: dict[str, str] = {
+    "gps-free": "analysis.studies.gps_free:STUDY",
+}
+
+
+def get_study(name: str) -> Study[Any]:
+    """The study registered as ``name``.
+
+    Raises
+    ------
+    KeyError
+        For a name that is not registered (the message lists the names).
+    """
+    if name not in STUDIES:
+        raise KeyError(f"unknown study {name!r}; known: {', '.join(STUDIES)}")
+    study: Study[Any] = load_study(STUDIES[name])
+    return study

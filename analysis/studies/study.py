@@ -1,0 +1,293 @@
+"""One shape for every study: plan -> cases -> run one case -> aggregate -> render.
+
+A study answers one question with many simulations. It is written as a :class:`Study`:
+
+* ``plan(args)`` turns the command line's options into the study's plan (a frozen
+  dataclass of the study's own), rejecting bad input with :class:`ValueError`;
+* ``cases(plan, done)`` lists the :class:`Case` objects to run; ``done`` holds the results
+  so far by label, so that a study in two phases (tune, then score with the tuned setting)
+  names its second phase once the first is done. :func:`run_study` calls it until every
+  case it names has a result;
+* ``run_case(case, ctx)`` runs one case and returns its JSON-able result; it must depend on
+  nothing but the case (a seed names one run);
+* ``aggregate(plan, results)`` turns the results, in case order, into the study's summary;
+* ``render(plan, summary, stage)`` writes the study's files (tables, figures, JSON) into a
+  staging folder, which :func:`run_study` moves into the output folder when it is complete.
+
+Cases are cached: each finished case is one JSON file under ``cache/<code tag>/`` of the
+output folder (:func:`analysis.engine.sweep.run_points`), the one cache key of every study
+being :func:`analysis.engine.sweep.code_tag`, the hash of the source the result depends on
+(uncommitted edits included). An interrupted study resumes and computes only the missing
+cases; a changed code base starts a new folder. A case with ``cached=False`` runs in this
+process and may write files of its own (``ctx.files``, moved into the output folder when the
+case is done): the reproduction's runs and figures.
+
+Every study is reached the same way, ``python -m analysis <name>`` (:mod:`analysis.cli`
+builds one command per study of :data:`analysis.studies.registry.STUDIES`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
+
+from analysis.engine.io import OutputDir, output_dir, strict_json
+from analysis.engine.sweep import SweepPoint, code_tag, point_key, run_points
+
+__all__ = [
+    "CACHE",
+    "Case",
+    "CaseContext",
+    "CaseResult",
+    "Study",
+    "cache_dir",
+    "run_study",
+]
+
+#: Folder of the case cache inside a study's output folder.
+CACHE = "cache"
+
+PlanT = TypeVar("PlanT")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One unit of work of a study.
+
+    Attributes
+    ----------
+    label : str
+        Name of the case, unique within the study's cases (a row of its table).
+    params : mapping
+        What the case runs, JSON-able (scenario, overrides, flock size, ...).
+    seeds : tuple of int
+        Seeds flown together in one batch (each names one run whatever the batch), >= 0.
+    cached : bool
+        Run through the cache (and the sweep's executors); False: in this process, with a
+        folder for the case's own files.
+    """
+
+    label: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    seeds: tuple[int, ...] = (0,)
+    cached: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.label:
+            raise ValueError("a case needs a non-empty label")
+        if not self.seeds or any(int(s) != s or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be integers >= 0, at least one, got {self.seeds}")
+        try:
+            json.dumps(strict_json(dict(self.params)), allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"case {self.label!r}: params must be JSON values ({exc})") from exc
+
+    def point(self) -> SweepPoint:
+        """The case as a sweep point (its cache record's key)."""
+        over = {"label": self.label, "params": strict_json(dict(self.params)),
+                "seeds": [int(s) for s in self.seeds]}  # fmt: skip
+        return SweepPoint(over, int(self.seeds[0]), point_key(over, int(self.seeds[0])))
+
+    @classmethod
+    def from_point(cls, overrides: Mapping[str, Any]) -> Case:
+        """The case a sweep point holds (inverse of :meth:`point`)."""
+        return cls(str(overrides["label"]), dict(overrides["params"]),
+                   tuple(int(s) for s in overrides["seeds"]))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class CaseContext:
+    """What :meth:`Study.run_case` gets besides the case.
+
+    Attributes
+    ----------
+    files : Path or None
+        A folder for the case's own files (an uncached case); None for a cached case.
+    progress : bool
+        Whether the case may show progress on stderr (uncached cases only).
+    """
+
+    files: Path | None = None
+    progress: bool = False
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """The outcome of one case: its result, or the error it raised."""
+
+    case: Case
+    result: dict[str, Any] | None
+    error: dict[str, Any] | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the case finished without error."""
+        return self.error is None
+
+
+class Study(Protocol[PlanT]):
+    """A study: plan -> cases -> run one case -> aggregate -> render (module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Its command, ``python -m analysis <name>``, and its registry key.
+    help : str
+        One line for ``python -m analysis --help``.
+    workers : int or None
+        Worker processes of its cached cases (None: one per core).
+    """
+
+    name: str
+    help: str
+    workers: int | None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        """Add the study's own options (``--quick``, ``--out``, ``--force``,
+        ``--no-progress`` and the executor options are added for every study)."""
+
+    def plan(self, args: argparse.Namespace) -> PlanT:
+        """The plan the options ask for; :class:`ValueError` for bad input."""
+
+    def outputs(self, plan: PlanT) -> list[str]:
+        """Files the study writes, relative to its output folder (checked before any run)."""
+
+    def cases(self, plan: PlanT, done: Mapping[str, CaseResult]) -> list[Case]:
+        """Every case of the plan, given the results so far (by label)."""
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        """One case's JSON-able result."""
+
+    def aggregate(self, plan: PlanT, results: Sequence[CaseResult]) -> dict[str, Any]:
+        """The summary of the results (in case order)."""
+
+    def render(self, plan: PlanT, summary: dict[str, Any], stage: Path) -> None:
+        """Write the study's files of :meth:`outputs` into ``stage``."""
+
+    def describe(self, plan: PlanT, summary: dict[str, Any], out: Path) -> list[str]:
+        """Lines for stdout once the study is written (what it found, where)."""
+
+
+def cache_dir() -> str:
+    """The cache folder of a study's cases, relative to its output folder:
+    ``cache/<code tag>``."""
+    return f"{CACHE}/{code_tag()}"
+
+
+def _registered_case(name: str, overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Worker entry: run one case of the registered study ``name`` (a sweep point)."""
+    from analysis.studies.registry import get_study
+
+    del seed  # the case carries its seeds
+    return get_study(name).run_case(Case.from_point(overrides), CaseContext())
+
+
+def _uncached(study: Study[Any], case: Case, out: OutputDir, progress: bool) -> CaseResult:
+    with out.staging() as stage:
+        result = study.run_case(case, CaseContext(files=stage, progress=progress))
+    return CaseResult(case, dict(result))
+
+
+def _run_cached(study: Study[Any], cases: Sequence[Case], out: OutputDir, executor: str,
+                scheduler: str | None, progress: bool) -> dict[str, CaseResult]:  # fmt: skip
+    if study.name not in _registry_names():
+        executor = "serial"  # an unregistered study (a test's) cannot reach a worker
+    fn = partial(_registered_case, study.name)
+    if executor == "serial":
+        fn = partial(_direct_case, study)
+    res = run_points(fn, [c.point() for c in cases], out.claim_dir(cache_dir()),
+                     executor=executor, scheduler=scheduler, workers=study.workers,
+                     progress=progress)  # fmt: skip
+    by_key = {c.point().key: c for c in cases}
+    out_results: dict[str, CaseResult] = {}
+    for rec in res.rows:
+        case = by_key[rec["key"]]
+        ok = rec.get("status") == "ok"
+        out_results[case.label] = CaseResult(case, rec.get("result") if ok else None,
+                                             None if ok else rec.get("error"))  # fmt: skip
+    return out_results
+
+
+def _direct_case(study: Study[Any], overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    del seed
+    return study.run_case(Case.from_point(overrides), CaseContext())
+
+
+def _registry_names() -> set[str]:
+    from analysis.studies.registry import STUDIES
+
+    return set(STUDIES)
+
+
+def run_study(
+    study: Study[PlanT],
+    out_dir: str | Path | OutputDir,
+    plan: PlanT,
+    *,
+    executor: str = "process",
+    scheduler: str | None = None,
+    progress: bool = True,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Run (or resume) every case of ``plan``, then aggregate and render into ``out_dir``.
+
+    Parameters
+    ----------
+    study : Study
+    out_dir : str, Path or OutputDir
+        Output folder; only :meth:`Study.outputs` and the cache folder are written there.
+    plan
+        The study's plan (:meth:`Study.plan`).
+    executor, scheduler : str
+        How cached cases run (:func:`analysis.engine.sweep.run_sweep`).
+    progress : bool
+        Progress on stderr.
+    force : bool
+        Overwrite files at the study's paths that the toolkit did not write.
+
+    Returns
+    -------
+    dict
+        The summary (:meth:`Study.aggregate`).
+
+    Raises
+    ------
+    analysis.engine.io.OutputConflictError
+        A path of the study holds something the toolkit did not write (and not ``force``);
+        raised before any case runs.
+    """
+    out = output_dir(out_dir, command=study.name, force=force, planned=study.outputs(plan),
+                     planned_dirs=[cache_dir()])  # fmt: skip
+    done: dict[str, CaseResult] = {}
+    while True:
+        cases = study.cases(plan, done)
+        labels = [c.label for c in cases]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"study {study.name!r} names two cases alike")
+        todo = [c for c in cases if c.label not in done]
+        if not todo:
+            break
+        cached = [c for c in todo if c.cached]
+        if cached:
+            done |= _run_cached(study, cached, out, executor, scheduler, progress)
+        for case in (c for c in todo if not c.cached):
+            if progress:
+                print(f"{study.name}: {case.label}", file=sys.stderr, flush=True)
+            done[case.label] = _uncached(study, case, out, progress)
+    summary = study.aggregate(plan, [done[label] for label in labels])
+    with out.staging() as stage:
+        study.render(plan, summary, stage)
+    return summary
+
+
+def load_study(path: str) -> Any:
+    """The object at ``"module:attribute"`` (the registry's lazy entries)."""
+    module, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module), attr)

@@ -1,0 +1,152 @@
+"""The Study protocol: cases cached by the code tag, resume, phases, rejected plans."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import analysis.studies.study as study_mod
+from analysis.cli import main
+from analysis.engine.io import OutputConflictError
+from analysis.studies.study import CACHE, Case, CaseContext, CaseResult, run_study
+
+
+@dataclass(frozen=True)
+class SquaresPlan:
+    """Squares of 0..n-1, then (second phase) their total plus one."""
+
+    n: int
+
+
+class Squares:
+    """A study of two phases whose run_case logs its calls and may stop at one label."""
+
+    name = "squares-under-test"
+    help = "test study"
+    workers: int | None = 1
+
+    def __init__(self, stop_at: str | None = None) -> None:
+        self.calls: list[str] = []
+        self.stop_at = stop_at
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--n", type=int, default=3)
+
+    def plan(self, args: argparse.Namespace) -> SquaresPlan:
+        if args.n < 1:
+            raise ValueError(f"--n must be >= 1, got {args.n}")
+        return SquaresPlan(args.n)
+
+    def outputs(self, plan: SquaresPlan) -> list[str]:
+        return ["squares.json"]
+
+    def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        first = [Case(f"x{i}", {"x": i}, (i,)) for i in range(plan.n)]
+        if all(c.label in done for c in first):
+            total = sum((done[c.label].result or {})["y"] for c in first)
+            return [*first, Case("total", {"x": total + 1})]
+        return first
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        if case.label == self.stop_at:
+            raise KeyboardInterrupt
+        self.calls.append(case.label)
+        return {"y": int(case.params["x"]) ** 2 if case.label != "total" else case.params["x"]}
+
+    def aggregate(self, plan: SquaresPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+        return {r.case.label: (r.result or {})["y"] for r in results}
+
+    def render(self, plan: SquaresPlan, summary: dict[str, Any], stage: Path) -> None:
+        (stage / "squares.json").write_text(json.dumps(summary))
+
+    def describe(self, plan: SquaresPlan, summary: dict[str, Any], out: Path) -> list[str]:
+        return []
+
+
+def _run(study: Squares, out: Path, n: int = 3) -> dict[str, Any]:
+    return run_study(study, out, SquaresPlan(n), executor="serial", progress=False)
+
+
+def test_the_second_phase_sees_the_first_and_the_summary_is_the_hand_sum(tmp_path: Path) -> None:
+    summary = _run(Squares(), tmp_path)
+    # 0 + 1 + 4 = 5, and the second phase runs with x = 5 + 1
+    assert summary == {"x0": 0, "x1": 1, "x2": 4, "total": 6}
+    assert json.loads((tmp_path / "squares.json").read_text()) == summary
+
+
+def test_a_resumed_study_computes_only_the_missing_cases(tmp_path: Path) -> None:
+    first = Squares(stop_at="x2")
+    with pytest.raises(KeyboardInterrupt):
+        _run(first, tmp_path)
+    assert first.calls == ["x0", "x1"]
+    assert not (tmp_path / "squares.json").exists()
+    again = Squares()
+    summary = _run(again, tmp_path)
+    assert again.calls == ["x2", "total"]
+    assert summary == {"x0": 0, "x1": 1, "x2": 4, "total": 6}
+    # a third run computes nothing
+    third = Squares()
+    assert _run(third, tmp_path) == summary and third.calls == []
+
+
+def test_a_changed_source_tag_starts_a_new_cache(tmp_path: Path, monkeypatch: Any) -> None:
+    monkeypatch.setattr(study_mod, "code_tag", lambda: "aaaaaaaaaa")
+    _run(Squares(), tmp_path)
+    monkeypatch.setattr(study_mod, "code_tag", lambda: "bbbbbbbbbb")
+    changed = Squares()
+    _run(changed, tmp_path)
+    assert changed.calls == ["x0", "x1", "x2", "total"]
+    assert sorted(p.name for p in (tmp_path / CACHE).iterdir()) == ["aaaaaaaaaa", "bbbbbbbbbb"]
+
+
+def test_the_cache_key_is_the_hash_of_the_source(tmp_path: Path) -> None:
+    from analysis.engine.sweep import code_tag
+
+    _run(Squares(), tmp_path)
+    assert [p.name for p in (tmp_path / CACHE).iterdir()] == [code_tag()]
+
+
+def test_a_foreign_file_at_an_output_path_is_refused_before_any_case(tmp_path: Path) -> None:
+    (tmp_path / "squares.json").write_text("mine")
+    study = Squares()
+    with pytest.raises(OutputConflictError):
+        _run(study, tmp_path)
+    assert study.calls == [] and (tmp_path / "squares.json").read_text() == "mine"
+    assert not (tmp_path / CACHE).exists()
+
+
+def test_two_cases_with_one_label_are_refused(tmp_path: Path) -> None:
+    class Twice(Squares):
+        def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+            return [Case("a", {"x": 1}), Case("a", {"x": 2})]
+
+    with pytest.raises(ValueError, match="two cases"):
+        _run(Twice(), tmp_path)
+
+
+def test_a_case_rejects_bad_seeds_and_non_json_params() -> None:
+    with pytest.raises(ValueError, match="seeds"):
+        Case("a", {}, (-1,))
+    with pytest.raises(ValueError, match="seeds"):
+        Case("a", {}, ())
+    with pytest.raises(ValueError, match="JSON"):
+        Case("a", {"x": object()})
+    with pytest.raises(ValueError, match="label"):
+        Case("", {})
+    case = Case("a", {"x": [1, 2]}, (3, 4))
+    assert Case.from_point(case.point().overrides) == case
+
+
+def test_a_rejected_plan_writes_nothing(tmp_path: Path, capsys: Any) -> None:
+    out = tmp_path / "out"
+    assert main(["gps-free", "--out", str(out), "--only", "no such case"]) != 0
+    assert "no such case" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["gps-free", "--out", str(out), "--duration", "-1"]) != 0
+    assert not out.exists()
