@@ -15,10 +15,10 @@ from configs import sim_config
 import analysis  # noqa: F401 - registers the experiments' predictors
 from analysis.cli import build_parser
 from analysis.engine.config import ConfigError, SearchSection, SimConfig, apply_overrides
+from analysis.engine.openloop_sim import OPENLOOP_BASELINES
 from analysis.engine.predictors import closed_loop_predictor
 from analysis.report.openloop_figures import PLOTTED
 from analysis.studies import curves, openloop_eval, predictor_study
-from analysis.studies.openloop_sim import OPENLOOP_BASELINES
 from ephemeral.estimator import EstimatorParams
 from ephemeral.predictors import (
     FAMILIES,

@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from analysis.baselines import FilterpyRangeBank, RangeFilterParams, range_only_predict
+from analysis.engine.openloop_sim import SceneParams, candidate_grid, make_scene
 from analysis.report.openloop_figures import Row, write_csv
-from analysis.studies.openloop_sim import SceneParams, candidate_grid, make_scene
 from ephemeral.estimator import EstimatorParams, init_state, observe, predict, predict_covariance
 
 __all__ = [

@@ -11,7 +11,7 @@ elsewhere).
 4. Neighbour-motion bias vs neighbour / own speed (:func:`curve_neighbour_motion`).
 
 :func:`run_openloop_curves` writes all four as CSV + PNG. The scenes, the runner and the
-analytic error model are in :mod:`analysis.studies.openloop_sim` (re-exported here), the output
+analytic error model are in :mod:`analysis.engine.openloop_sim` (re-exported here), the output
 helpers in :mod:`analysis.report.openloop_figures`. All functions take a ``numpy.random.Generator``;
 the same seed gives the same tables.
 """
@@ -24,16 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.baselines import RangeFilterParams
-from analysis.report.openloop_figures import (
-    Row,
-    plot_error_vs_range_noise,
-    plot_error_vs_s_thr,
-    plot_imu_quality,
-    plot_neighbour_motion,
-    write_csv,
-)
-from analysis.studies.openloop_eval import run_fair, summary_rows
-from analysis.studies.openloop_sim import (
+from analysis.engine.openloop_sim import (
     PREDICTORS,
     BaselineParams,
     OpenLoopResult,
@@ -46,6 +37,15 @@ from analysis.studies.openloop_sim import (
     make_scene,
     run_openloop,
 )
+from analysis.report.openloop_figures import (
+    Row,
+    plot_error_vs_range_noise,
+    plot_error_vs_s_thr,
+    plot_imu_quality,
+    plot_neighbour_motion,
+    write_csv,
+)
+from analysis.studies.openloop_eval import run_fair, summary_rows
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [

@@ -1,6 +1,6 @@
 """Fair open-loop comparison of range-change predictors, with the Cramer-Rao bounds.
 
-Every estimator is fed the same readings (one scene of :func:`analysis.studies.openloop_sim.
+Every estimator is fed the same readings (one scene of :func:`analysis.engine.openloop_sim.
 make_scene` per agent, the same noise draw) and scored on the same samples:
 
 Samples
@@ -52,7 +52,7 @@ from analysis.baselines import (
     range_only_predict,
     trilaterate,
 )
-from analysis.studies.openloop_sim import (
+from analysis.engine.openloop_sim import (
     OPENLOOP_BASELINES,
     SceneParams,
     Trajectories,
@@ -79,7 +79,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 #: The registry's M/P family, then the open-loop baselines
-#: (:data:`analysis.studies.openloop_sim.OPENLOOP_BASELINES`: the RLS of
+#: (:data:`analysis.engine.openloop_sim.OPENLOOP_BASELINES`: the RLS of
 #: :class:`analysis.baselines.RLSPredictor` and the EKF started at the true position).
 ESTIMATORS = (*REGISTRY.names(family="mp"), *OPENLOOP_BASELINES)
 BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
@@ -250,7 +250,7 @@ def run_fair(
     rng : numpy.random.Generator
         Source of the white range noise.
     traj : Trajectories
-        B scenes from :func:`analysis.studies.openloop_sim.make_scene`.
+        B scenes from :func:`analysis.engine.openloop_sim.make_scene`.
     scene : SceneParams
         dt, warm-up and evaluation stride.
     est_params : EstimatorParams

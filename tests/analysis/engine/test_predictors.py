@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
+from analysis.engine.openloop_sim import candidate_grid
 from analysis.engine.predictors import EKFBankParams, EKFPredictor, buffer_push
-from analysis.studies.openloop_sim import candidate_grid
 from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorParams
 from ephemeral.predictors import Predictor, PredictorParams

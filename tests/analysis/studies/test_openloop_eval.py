@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from analysis.engine.openloop_sim import SceneParams, candidate_grid, make_scene
 from analysis.studies.openloop_eval import (
     BOUNDS,
     ESTIMATORS,
@@ -21,7 +22,6 @@ from analysis.studies.openloop_eval import (
     run_fair,
     summary_rows,
 )
-from analysis.studies.openloop_sim import SceneParams, candidate_grid, make_scene
 from ephemeral.bounds import static_change_crlb
 from ephemeral.estimator import EstimatorParams, init_state, observe
 
