@@ -7,13 +7,16 @@ one module and one line here.
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from analysis.studies.study import Study, load_study
+if TYPE_CHECKING:
+    from analysis.studies.study import Study
 
-__all__ = ["STUDIES", "get_study"]
+__all__ = ["STUDIES", "get_study", "load_study"]
 
 STUDIES: dict[str, str] = {
+    "mitigations": "analysis.studies.mitigations.run:STUDY",
     "gps-free": "analysis.studies.gps_free:STUDY",
 }
 
@@ -30,3 +33,9 @@ def get_study(name: str) -> Study[Any]:
         raise KeyError(f"unknown study {name!r}; known: {', '.join(STUDIES)}")
     study: Study[Any] = load_study(STUDIES[name])
     return study
+
+
+def load_study(path: str) -> Any:
+    """The object at ``"module:attribute"`` (the registry's lazy entries)."""
+    module, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module), attr)

@@ -29,7 +29,6 @@ builds one command per study of :data:`analysis.studies.registry.STUDIES`).
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 from collections.abc import Mapping, Sequence
@@ -40,6 +39,7 @@ from typing import Any, Protocol, TypeVar
 
 from analysis.engine.io import OutputDir, output_dir, strict_json
 from analysis.engine.sweep import SweepPoint, code_tag, point_key, run_points
+from analysis.studies.registry import STUDIES, get_study, load_study
 
 __all__ = [
     "CACHE",
@@ -48,6 +48,7 @@ __all__ = [
     "CaseResult",
     "Study",
     "cache_dir",
+    "load_study",
     "run_study",
 ]
 
@@ -183,8 +184,6 @@ def cache_dir() -> str:
 
 def _registered_case(name: str, overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     """Worker entry: run one case of the registered study ``name`` (a sweep point)."""
-    from analysis.studies.registry import get_study
-
     del seed  # the case carries its seeds
     return get_study(name).run_case(Case.from_point(overrides), CaseContext())
 
@@ -195,14 +194,14 @@ def _uncached(study: Study[Any], case: Case, out: OutputDir, progress: bool) -> 
     return CaseResult(case, dict(result))
 
 
-def _run_cached(study: Study[Any], cases: Sequence[Case], out: OutputDir, executor: str,
+def _run_cached(study: Study[Any], cases: Sequence[Case], cache: Path, executor: str,
                 scheduler: str | None, progress: bool) -> dict[str, CaseResult]:  # fmt: skip
     if study.name not in _registry_names():
         executor = "serial"  # an unregistered study (a test's) cannot reach a worker
     fn = partial(_registered_case, study.name)
     if executor == "serial":
         fn = partial(_direct_case, study)
-    res = run_points(fn, [c.point() for c in cases], out.claim_dir(cache_dir()),
+    res = run_points(fn, [c.point() for c in cases], cache,
                      executor=executor, scheduler=scheduler, workers=study.workers,
                      progress=progress)  # fmt: skip
     by_key = {c.point().key: c for c in cases}
@@ -221,9 +220,8 @@ def _direct_case(study: Study[Any], overrides: dict[str, Any], seed: int) -> dic
 
 
 def _registry_names() -> set[str]:
-    from analysis.studies.registry import STUDIES
-
     return set(STUDIES)
+
 
 
 def run_study(
@@ -263,8 +261,9 @@ def run_study(
         A path of the study holds something the toolkit did not write (and not ``force``);
         raised before any case runs.
     """
+    cache = cache_dir()  # once: an edit of the source while the study runs changes nothing
     out = output_dir(out_dir, command=study.name, force=force, planned=study.outputs(plan),
-                     planned_dirs=[cache_dir()])  # fmt: skip
+                     planned_dirs=[cache])  # fmt: skip
     done: dict[str, CaseResult] = {}
     while True:
         cases = study.cases(plan, done)
@@ -276,7 +275,8 @@ def run_study(
             break
         cached = [c for c in todo if c.cached]
         if cached:
-            done |= _run_cached(study, cached, out, executor, scheduler, progress)
+            done |= _run_cached(study, cached, out.claim_dir(cache), executor, scheduler,
+                                progress)  # fmt: skip
         for case in (c for c in todo if not c.cached):
             if progress:
                 print(f"{study.name}: {case.label}", file=sys.stderr, flush=True)
@@ -286,8 +286,3 @@ def run_study(
         study.render(plan, summary, stage)
     return summary
 
-
-def load_study(path: str) -> Any:
-    """The object at ``"module:attribute"`` (the registry's lazy entries)."""
-    module, _, attr = path.partition(":")
-    return getattr(importlib.import_module(module), attr)
