@@ -186,68 +186,6 @@ def _cmd_curves(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_predictors(args: argparse.Namespace) -> int:
-    from analysis.studies import predictor_study as study
-
-    out = _out_dir(args.out)
-    plans = {"priority": study.priority_plan, "grid": study.grid_plan, "full": study.full_plan}
-    plan = None if args.quick else plans[args.plan]()
-    summary = study.run_predictor_study(
-        out, quick=args.quick, plan=plan, progress=not args.no_progress, force=args.force
-    )
-    print(f"{len(summary['cells'])} cells; tuned: {summary['tuned']}")
-    print(f"wrote {out / 'closed_loop_predictors.csv'} and {out / 'study.md'}")
-    return 0
-
-
-def _study_plan(args: argparse.Namespace) -> Any:
-    """The mitigation plan: ``--quick`` or the full one, with the given parts replaced."""
-    import dataclasses
-
-    from analysis.studies.mitigations import full_plan, quick_plan
-
-    plan = quick_plan() if args.quick else full_plan()
-    changes: dict[str, Any] = {}
-    try:
-        if args.variants:
-            changes["variants"] = tuple(v.strip() for v in args.variants.split(",") if v.strip())
-        if args.drones:
-            changes["drones"] = tuple(int(v) for v in args.drones.split(","))
-    except ValueError as exc:
-        raise CliError(f"--drones expects comma-separated integers ({exc})") from exc
-    if args.seeds is not None:
-        if args.seeds < 1:
-            raise CliError(f"--seeds must be an integer >= 1, got {args.seeds}")
-        changes["n_seeds"] = args.seeds
-    if args.first_seed is not None:
-        if args.first_seed < 0:
-            raise CliError(f"--first-seed must be an integer >= 0, got {args.first_seed}")
-        changes["first_seed"] = args.first_seed
-    if args.duration is not None:
-        changes["duration"] = args.duration
-    return dataclasses.replace(plan, **changes)
-
-
-def _cmd_mitigations(args: argparse.Namespace) -> int:
-    from analysis.studies.mitigations import run_mitigations
-
-    plan = _study_plan(args)  # validated before anything is written
-    out = _out_dir(args.out)
-    executor = "dask" if args.scheduler else args.executor
-    print(
-        run_mitigations(
-            out,
-            quick=args.quick,
-            progress=not args.no_progress,
-            executor=executor,
-            scheduler=args.scheduler,
-            plan=plan,
-            force=args.force,
-        )
-    )
-    return 0
-
-
 def _cmd_paper(args: argparse.Namespace) -> int:
     from analysis.report.paper import run_paper
 
@@ -298,8 +236,8 @@ def _add_study_parser(sub: Any, name: str) -> None:
     from analysis.studies.registry import get_study
 
     study = get_study(name)
-    p = sub.add_parser(name, help=study.help, description=study.help)
-    _add_run_options(p, "small version (a few minutes at most)")
+    p = sub.add_parser(name, help=_HELP.get(name, study.help), description=study.help)
+    _add_run_options(p, getattr(study, "quick_help", "small version (a few minutes at most)"))
     _add_executor_options(p)
     study.configure(p)
     p.set_defaults(func=_cmd_study, study=name)
@@ -508,26 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_executor_options(p)
     p.set_defaults(func=_cmd_curves)
 
-    p = sub.add_parser("predictors", help=_HELP["predictors"])
-    _add_run_options(p, "small version (a few minutes)")  # --force included
-    p.add_argument("--plan", choices=("priority", "grid", "full"), default="full",
-                   help="full: every predictor on the whole grid; grid: the same with the "
-                        "slow field and wls-transported in two cells only; priority: the "
-                        "9-drone noise sweeps and 5/15 drones at 0.1 m (each resumes the "
-                        "records of the others)")
-    p.set_defaults(func=_cmd_predictors)
+    _add_study_parser(sub, "predictors")
 
-    p = sub.add_parser("mitigations", help=_HELP["mitigations"])
-    _add_run_options(p, "small version (about a minute on 2 cores)")
-    _add_executor_options(p)
-    p.add_argument("--variants", default=None,
-                   help="comma-separated variant names (default: all, in table order)")
-    p.add_argument("--drones", default=None, help="comma-separated flock sizes (default 5,9,15)")
-    p.add_argument("--seeds", type=int, default=None, help="seeds per point (default 5; quick 2)")
-    p.add_argument("--first-seed", type=int, default=None, help="first seed (default 1)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds after the switch-on (default 90; quick 30)")
-    p.set_defaults(func=_cmd_mitigations)
+    _add_study_parser(sub, "mitigations")
 
     _add_falsify_parser(sub)
 
@@ -538,11 +459,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     _add_scaling_parser(sub)
-
-    from analysis.studies.registry import STUDIES
-
-    for name in STUDIES:
-        _add_study_parser(sub, name)
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")
@@ -558,6 +474,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_paper)
 
     _add_realdata_parser(sub)
+
+    from analysis.studies.registry import STUDIES
+
+    for name in STUDIES:
+        if name not in sub.choices:  # the studies not placed above, in the registry's order
+            _add_study_parser(sub, name)
     return parser
 
 

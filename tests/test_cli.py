@@ -154,8 +154,9 @@ def test_the_entry_point_gives_the_same_one_line_error(
 
 
 def test_mitigations_options_replace_parts_of_the_plan() -> None:
-    from analysis.cli import _study_plan
+    from analysis.studies.mitigations import STUDY
 
+    _study_plan = STUDY.plan
     args = build_parser().parse_args(
         ["mitigations", "--quick", "--variants", "default,-fresh", "--drones", "5",
          "--seeds", "3", "--first-seed", "13", "--duration", "12", "--out", "o"]

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
-                  "falsify", "bench", "scaling", "paper", "realdata"]  # fmt: skip
+                  "falsify", "bench", "scaling", "paper", "realdata", "gps-free"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:
@@ -87,7 +87,7 @@ def test_help_lists_the_commands_in_the_newcomer_order() -> None:
 def test_readme_commands_table_follows_the_help_and_says_time_and_output() -> None:
     body = _section(README.read_text(encoding="utf-8"), "Commands")
     rows = [line for line in body.splitlines() if line.startswith("| `python -m analysis ")]
-    named = [re.match(r"\| `python -m analysis (\w+)", row).group(1) for row in rows]  # type: ignore[union-attr]
+    named = [re.match(r"\| `python -m analysis ([\w-]+)", row).group(1) for row in rows]  # type: ignore[union-attr]
     assert list(dict.fromkeys(named)) == NEWCOMER_ORDER
     header = next(line for line in body.splitlines() if line.startswith("| command"))
     columns = [c.strip() for c in header.strip().strip("|").split("|")]

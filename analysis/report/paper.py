@@ -109,8 +109,9 @@ _RUNNERS = {
 def _planned(stages: Sequence[str], quick: bool, papers: Path) -> tuple[list[str], list[str]]:
     """Files and folders (relative to ``papers``) that the selected stages write."""
     from analysis.studies.curves import planned_outputs
-    from analysis.studies.mitigations.run import MITIGATION_FILES, sweep_dir
+    from analysis.studies.mitigations.run import MITIGATION_FILES
     from analysis.studies.reproduce import planned_files
+    from analysis.studies.study import cache_dir
 
     files, dirs = ["reproduction.md"], []
     for stage in stages:
@@ -118,7 +119,7 @@ def _planned(stages: Sequence[str], quick: bool, papers: Path) -> tuple[list[str
             files += [f"figures/reproduce/{f}" for f in planned_files(quick)]
         elif stage == "mitigations":
             files += [f"figures/mitigations/{f}" for f in MITIGATION_FILES]
-            dirs.append(f"figures/mitigations/{sweep_dir()}")
+            dirs.append(f"figures/mitigations/{cache_dir()}")
         elif stage == "curves":
             c_files, c_dirs = planned_outputs(quick)
             files += [f"figures/curves/{f}" for f in c_files]

@@ -205,7 +205,7 @@ class GpsFreeStudy:
         parser.add_argument("--seeds", type=int, default=None,
                             help="seeds 1..N of every flock case (default 10; quick 2)")
         parser.add_argument("--duration", type=float, default=None,
-                            help="s after the switch-on (default 120; quick 20)")
+                            help="s after the switch-on (default 120; quick 45)")
         parser.add_argument("--only", nargs="*", default=None, metavar="LABEL",
                             help="run only the cases with these labels")
 
@@ -213,7 +213,7 @@ class GpsFreeStudy:
         n = args.seeds if args.seeds is not None else (2 if args.quick else 10)
         if n < 1:
             raise ValueError(f"--seeds must be an integer >= 1, got {n}")
-        duration = args.duration if args.duration is not None else (20.0 if args.quick else 120.0)
+        duration = args.duration if args.duration is not None else (45.0 if args.quick else 120.0)
         words = ["python -m analysis gps-free", f"--part {args.part}"]
         words += ["--quick"] if args.quick else []
         if args.part != "odometry":

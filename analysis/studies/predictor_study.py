@@ -19,17 +19,18 @@
 
 Every flock flies without the shield (:data:`analysis.engine.config.NO_SHIELD`), so that its figures
 are the predictor's. Seeds of one point are simulated in one batch; with the loop's per-run streams
-each run is the same as if simulated alone. Every point is a resumable
-:func:`analysis.engine.sweep.run_sweep` record under ``DIR/sweep``.
+each run is the same as if simulated alone. A study (:mod:`analysis.studies.study`): every
+point is a resumable case record under ``DIR/cache/<code tag>/``.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import dataclasses
 import io
 import json
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,10 +39,10 @@ from typing import Any, Final
 import numpy as np
 
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
-from analysis.engine.io import OutputDir, dumps_json, output_dir
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import provenance, run_summary
-from analysis.engine.sweep import run_sweep
+from analysis.studies.study import Case, CaseContext, CaseResult, run_study
 from ephemeral.predictors import REGISTRY
 
 __all__ = [
@@ -49,10 +50,13 @@ __all__ = [
     "EXPENSIVE_CELLS",
     "METRICS",
     "MIN_READY",
+    "PLANS",
     "PREDICTORS",
     "PRIORITY_CELLS",
     "SIGMAS",
+    "STUDY",
     "TUNING",
+    "PredictorStudy",
     "StudyPlan",
     "best_candidate",
     "bootstrap_mean_ci",
@@ -297,42 +301,46 @@ def _consecutive(seeds: Sequence[int]) -> int:
     return s[0]
 
 
-def _tune(plan: StudyPlan, out: OutputDir, sweep: Path, progress: bool
-          ) -> dict[str, dict[str, Any]]:
-    """Stage 1: the best candidate of each predictor on the tuning seeds."""
+def _tuning_cases(plan: StudyPlan) -> list[Case]:
+    """Stage 1's cases: every candidate of every predictor on the tuning seeds."""
+    cases = []
+    for name in plan.predictors:
+        key, values = TUNING[name]
+        for value in sorted(set(values)):
+            over = {"search.predictor": name, key: value, "timing.duration": plan.duration,
+                    **plan.tuning_condition}  # fmt: skip
+            cases.append(Case(f"tune {name} {key}={value}", over, tuple(plan.tuning_seeds)))
+    return cases
+
+
+def _tune(plan: StudyPlan, done: Mapping[str, CaseResult]
+          ) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:  # fmt: skip
+    """Stage 1: the best candidate of each predictor on the tuning seeds, and the rows of
+    ``tuning.csv``."""
     best: dict[str, dict[str, Any]] = {}
     rows: list[dict[str, Any]] = []
     base = apply_overrides(load_scenario("aerial-a"), NO_SHIELD)
     for name in plan.predictors:
-        key, values = TUNING[name]
+        key, _ = TUNING[name]
         sec, fld = key.split(".")
         default = getattr(getattr(base, sec), fld)
-        grid: dict[str, list[Any]] = {
-            "search.predictor": [name],
-            key: sorted(set(values)),
-            "timing.duration": [plan.duration],
-            "n_seeds": [len(plan.tuning_seeds)],
-            **{k: [v] for k, v in plan.tuning_condition.items()},
-        }
-        res = run_sweep(study_point, grid, [_consecutive(plan.tuning_seeds)],
-                        sweep / "tuning" / name, executor="serial", progress=progress)
         scored = []
-        for rec in res.rows:
-            if rec.get("status") != "ok":
+        for case in (c for c in _tuning_cases(plan) if c.params["search.predictor"] == name):
+            rec = done[case.label]
+            if not rec.ok:
                 continue
-            runs = rec["result"]["runs"]
+            runs = (rec.result or {})["runs"]
             score = float(np.mean([r["dist_ok_fraction"] + (r["radius_ok_fraction"] or 0.0)
                                    for r in runs]))
             dmin = float(np.mean([r["min_distance"] for r in runs]))
             ready = _mean_ready(runs)
-            value = rec["overrides"][key]
+            value = case.params[key]
             scored.append({"value": value, "score": score, "min_distance": dmin,
                            "ready": ready, "default": value == default})
             rows.append({"predictor": name, "parameter": key, "value": value,
                          "score": score, "mean_min_distance": dmin, "ready_fraction": ready})
         best[name] = {key: best_candidate(scored)} if scored else {}
-    out.write_text("tuning.csv", _csv(rows))
-    return best
+    return best, rows
 
 
 def best_candidate(scored: Sequence[dict[str, Any]]) -> Any:
@@ -389,32 +397,34 @@ def _worst(rows: list[dict[str, Any]], key: str) -> int | None:
     return min(vals)[1] if vals else None
 
 
-def _score(plan: StudyPlan, best: dict[str, dict[str, Any]], sweep: Path, progress: bool
-           ) -> list[dict[str, Any]]:
-    """Stage 2: every tuned predictor in every condition on the scoring seeds, cell by cell
-    (so an interrupted run has the first cells for every predictor)."""
-    cells = []
+def _scoring_cases(plan: StudyPlan, best: Mapping[str, Mapping[str, Any]]) -> list[Case]:
+    """Stage 2's cases: every tuned predictor in every condition on the scoring seeds, cell by
+    cell (so an interrupted run has the first cells for every predictor)."""
+    cases = []
     for n, noise, sigma in plan.cells:
         for name in plan.predictors:
             if (n, noise, sigma) not in plan.only.get(name, plan.cells):
                 continue
-            grid: dict[str, list[Any]] = {
-                "search.predictor": [name],
-                **{k: [v] for k, v in best[name].items()},
-                "flock.n_drones": [n],
-                "range.noise": [noise],
-                "range.sigma": [sigma],
-                "timing.duration": [plan.duration],
-                "n_seeds": [len(plan.seeds)],
-            }
-            res = run_sweep(study_point, grid, [_consecutive(plan.seeds)],
-                            sweep / "score" / name, executor="serial", progress=progress)
-            for rec in res.rows:
-                if rec.get("status") != "ok":
-                    continue
-                cell = {"predictor": name, "n_drones": n, "noise": noise, "sigma": sigma,
-                        "tuned": json.dumps(best[name], sort_keys=True)}
-                cells.append(_aggregate(rec["result"]["runs"], cell))
+            over = {"search.predictor": name, **best[name], "flock.n_drones": n,
+                    "range.noise": noise, "range.sigma": sigma,
+                    "timing.duration": plan.duration}  # fmt: skip
+            cases.append(Case(f"score {name} n{n} {noise} {sigma:g}", over, tuple(plan.seeds)))
+    return cases
+
+
+def _score(plan: StudyPlan, best: Mapping[str, dict[str, Any]],
+           done: Mapping[str, CaseResult]) -> list[dict[str, Any]]:  # fmt: skip
+    """Stage 2's cells (:func:`_aggregate` of each finished scoring case)."""
+    cells = []
+    for case in _scoring_cases(plan, best):
+        rec = done[case.label]
+        if not rec.ok:
+            continue
+        p = case.params
+        cell = {"predictor": p["search.predictor"], "n_drones": p["flock.n_drones"],
+                "noise": p["range.noise"], "sigma": p["range.sigma"],
+                "tuned": json.dumps(best[p["search.predictor"]], sort_keys=True)}  # fmt: skip
+        cells.append(_aggregate((rec.result or {})["runs"], cell))
     return cells
 
 
@@ -495,38 +505,97 @@ def _markdown(plan: StudyPlan, best: dict[str, dict[str, Any]], cells: list[dict
     return "\n".join(lines) + "\n"
 
 
-#: Files the study writes into its output folder (besides the resumable ``sweep/`` folder).
+#: Files the study writes into its output folder (besides the resumable cache folder).
 STUDY_FILES: Final = (
     "tuning.csv", "closed_loop_predictors.csv", "predictors.png", "study.md", "study.json",
 )
 
+#: The plans of ``--plan``.
+PLANS: Final = {"priority": priority_plan, "grid": grid_plan, "full": full_plan}
+
+
+class PredictorStudy:
+    """The predictor study (:mod:`analysis.studies.study`); ``STUDY`` is its instance.
+
+    Two phases: the tuning cases (:func:`_tuning_cases`), then, once they are done, the
+    scoring cases of the tuned predictors (:func:`_scoring_cases`). The summary is
+    ``{"study": <study.json>, "tuning": <rows of tuning.csv>}``.
+    """
+
+    name = "predictors"
+    help = ("the closed-loop predictors (M/P, oracle, RLS, EKF, UKF, ...) tuned alike on "
+            "tuning seeds, then compared on other seeds")  # fmt: skip
+    quick_help = "small version (a few minutes)"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--plan", choices=tuple(PLANS), default="full",
+                            help="full: every predictor on the whole grid; grid: the same "
+                            "with the slow field and wls-transported in two cells only; "
+                            "priority: the 9-drone noise sweeps and 5/15 drones at 0.1 m "
+                            "(each resumes the records of the others)")
+
+    def plan(self, args: argparse.Namespace) -> StudyPlan:
+        return quick_plan() if args.quick else PLANS[args.plan]()
+
+    def outputs(self, plan: StudyPlan) -> list[str]:
+        return list(STUDY_FILES)
+
+    def cases(self, plan: StudyPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        tuning = _tuning_cases(plan)
+        if any(c.label not in done for c in tuning):
+            return tuning
+        best, _ = _tune(plan, done)
+        return [*tuning, *_scoring_cases(plan, best)]
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        return study_point({**case.params, "n_seeds": len(case.seeds)},
+                           _consecutive(case.seeds))  # fmt: skip
+
+    def aggregate(self, plan: StudyPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+        done = {r.case.label: r for r in results}
+        best, rows = _tune(plan, done)
+        cells = _score(plan, best, done)
+        summary = {"plan": {k: (list(v) if isinstance(v, tuple) else v)
+                            for k, v in plan.__dict__.items()},
+                   "tuned": best, "cells": cells, "provenance": provenance()}  # fmt: skip
+        return {"study": summary, "tuning": rows}
+
+    def render(self, plan: StudyPlan, summary: dict[str, Any], stage: Path) -> None:
+        doc = summary["study"]
+        atomic_write_text(stage / "tuning.csv", _csv(summary["tuning"]))
+        atomic_write_text(stage / "closed_loop_predictors.csv", _csv(doc["cells"]))
+        if doc["cells"]:
+            plot_study(doc["cells"], stage / "predictors.png")
+        atomic_write_text(stage / "study.md", _markdown(plan, doc["tuned"], doc["cells"]))
+        atomic_write_text(stage / "study.json", dumps_json(doc, indent=1))
+
+    def describe(self, plan: StudyPlan, summary: dict[str, Any], out: Path) -> list[str]:
+        doc = summary["study"]
+        return [f"{len(doc['cells'])} cells; tuned: {doc['tuned']}",
+                f"wrote {out / 'closed_loop_predictors.csv'} and {out / 'study.md'}"]
+
+
+#: The study, as registered (``python -m analysis predictors``).
+STUDY = PredictorStudy()
+
 
 def run_predictor_study(
     out_dir: str | Path | OutputDir, *, quick: bool = False, plan: StudyPlan | None = None,
-    progress: bool = False, force: bool = False,
+    progress: bool = False, force: bool = False, executor: str = "serial",
 ) -> dict[str, Any]:
     """Tune, score and report (see the module docstring); returns the summary written to
     ``study.json``.
 
-    Only the study's own files (:data:`STUDY_FILES`) and its ``sweep/`` folder are written;
-    a foreign file at one of those paths stops the study before any run unless ``force``
+    :func:`analysis.studies.study.run_study` of :data:`STUDY`. Only the study's own files
+    (:data:`STUDY_FILES`) and its cache folder are written; a foreign file at one of those
+    paths stops the study before any run unless ``force``
     (:class:`analysis.engine.io.OutputDir`).
     """
-    out = output_dir(out_dir, command="predictors", force=force, planned=STUDY_FILES,
-                     planned_dirs=["sweep"])
     plan = plan if plan is not None else (quick_plan() if quick else full_plan())
-    sweep = out.claim_dir("sweep")
-    best = _tune(plan, out, sweep, progress)
-    cells = _score(plan, best, sweep, progress)
-    out.write_text("closed_loop_predictors.csv", _csv(cells))
-    if cells:
-        with out.staging() as stage:
-            plot_study(cells, stage / "predictors.png")
-    out.write_text("study.md", _markdown(plan, best, cells))
-    summary = {"plan": {k: (list(v) if isinstance(v, tuple) else v)
-                        for k, v in plan.__dict__.items()},
-               "tuned": best, "cells": cells, "provenance": provenance()}
-    out.write_text("study.json", dumps_json(summary, indent=1))
+    result = run_study(STUDY, out_dir, plan, executor=executor, progress=progress, force=force)
+    summary: dict[str, Any] = result["study"]
     return summary
 
 

@@ -22,14 +22,13 @@ Three causes are told apart:
   still (no neighbour motion during identification); ``+age`` and ``+lsq`` shorten the memory
   and smooth the slopes.
 
-Execution: one :func:`analysis.engine.sweep.run_sweep` point per (variant, drones, noise); the
-point's
-seed is the first of ``n_seeds`` consecutive seeds that one :func:`analysis.engine.loop.simulate`
-call runs together (the seeds share arrays, several times faster than one call per seed). The
-points are resumable: re-running with the same plan reuses the finished point files in
-``OUT/sweep/<commit>/``, one directory per git commit of the code (``no-commit`` outside a
-repository), so that a changed code base never reuses stale points. Uncommitted changes are
-not seen by that key: ``mitigations.json`` records ``git_dirty`` for that reason.
+Execution: a study (:mod:`analysis.studies.study`, ``python -m analysis mitigations``) of one
+case per (variant, drones, noise), whose ``n_seeds`` consecutive seeds one
+:func:`analysis.engine.loop.simulate` call runs together (the seeds share arrays, several times
+faster than one call per seed). The cases are resumable: re-running with the same plan reuses
+the finished case files in ``OUT/cache/<code tag>/``, one directory per version of the source
+(:func:`analysis.engine.sweep.code_tag`, uncommitted edits included), so that a changed code
+base never reuses stale points.
 """
 
 from analysis.studies.mitigations.plan import (
@@ -41,10 +40,16 @@ from analysis.studies.mitigations.plan import (
     quick_plan,
     variant_config,
 )
-from analysis.studies.mitigations.run import attribute_violations, run_mitigations, run_plan
+from analysis.studies.mitigations.run import (
+    STUDY,
+    attribute_violations,
+    run_mitigations,
+    run_plan,
+)
 
 __all__ = [
     "NOISES",
+    "STUDY",
     "VARIANTS",
     "VARIANT_SCENARIO",
     "StudyPlan",

@@ -5,7 +5,10 @@ See :mod:`analysis.studies.mitigations` for what the study compares and how it e
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +19,7 @@ from analysis.engine.config import SimConfig
 from analysis.engine.io import OutputDir, output_dir
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
-from analysis.engine.sweep import provenance, run_sweep
+from analysis.engine.sweep import run_sweep
 from analysis.formal.stl import SpecThresholds, evaluate_specs
 from analysis.studies.mitigations.plan import (
     _DT_EPS,
@@ -26,13 +29,16 @@ from analysis.studies.mitigations.plan import (
     variant_config,
 )
 from analysis.studies.mitigations.report import write_outputs
+from analysis.studies.study import Case, CaseContext, CaseResult, cache_dir, run_study
 
 __all__ = [
     "MITIGATION_FILES",
+    "STUDY",
+    "MitigationsStudy",
     "attribute_violations",
     "run_mitigations",
     "run_plan",
-    "sweep_dir",
+    "run_point",
 ]
 
 
@@ -217,10 +223,22 @@ def _stl(run: FlockRun, r: int, cfg: SimConfig) -> dict[str, float | None]:
 
 def _point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     """Sweep point: one variant, size and noise; ``n_seeds`` seeds from ``seed`` together."""
-    variant, n, noise = overrides["variant"], int(overrides["n_drones"]), overrides["noise"]
-    cfg, dropped = variant_config(variant, n, noise, float(overrides["duration"]))
     seeds = list(range(seed, seed + int(overrides["n_seeds"])))
-    run = simulate(cfg, seeds=seeds)
+    return run_point(overrides["variant"], int(overrides["n_drones"]), overrides["noise"],
+                     float(overrides["duration"]), seeds)  # fmt: skip
+
+
+def run_point(
+    variant: str, n: int, noise: str, duration: float, seeds: Sequence[int]
+) -> dict[str, Any]:
+    """One variant, size and noise, flown on ``seeds`` together for ``duration`` s.
+
+    Returns the point's record: ``variant``, ``n_drones``, ``noise``, ``dropped_keys``
+    (:func:`variant_config`), ``wall_seconds`` and ``runs`` (one row per seed: the run's
+    summary, ``radius_ratio``, ``attribution`` and ``stl``).
+    """
+    cfg, dropped = variant_config(variant, n, noise, duration)
+    run = simulate(cfg, seeds=list(seeds))
     att = attribute_violations(run)
     rows = []
     for r in range(run.n_runs):
@@ -311,18 +329,101 @@ def run_plan(
     return [dict(r["result"]) for r in res.rows]
 
 
-def _code_tag() -> str:
-    """Short git commit of the code, or ``"no-commit"``: names the sweep directory."""
-    commit = provenance().get("git_commit")
-    return str(commit)[:12] if commit else "no-commit"
-
-
-def sweep_dir() -> str:
-    """The sweep folder of the study, relative to its output folder: ``sweep/<commit>``."""
-    return f"sweep/{_code_tag()}"
-
-
 MITIGATION_FILES = ("mitigations.json", "mitigations.csv", "mitigations.md", "mitigations.png")
+
+
+def _case_label(variant: str, n: int, noise: str) -> str:
+    return f"{variant} n{n} {noise}"
+
+
+class MitigationsStudy:
+    """The mitigation study (:mod:`analysis.studies.study`); ``STUDY`` is its instance.
+
+    One case per (variant, flock size, noise), in plan order, flying the plan's seeds
+    together; the summary is the list of point records (:func:`run_point`), which
+    :func:`analysis.studies.mitigations.report.write_outputs` turns into the files.
+    """
+
+    name = "mitigations"
+    help = ("the seed's claim per mitigation variant: dist_thr, compactness, cause "
+            "attribution (exploration / flat floor / estimator)")  # fmt: skip
+    quick_help = "small version (about a minute on 2 cores)"
+    workers: int | None = 2
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        # fmt: off
+        parser.add_argument("--variants", default=None,
+                            help="comma-separated variant names (default: all, in table order)")
+        parser.add_argument("--drones", default=None,
+                            help="comma-separated flock sizes (default 5,9,15)")
+        parser.add_argument("--seeds", type=int, default=None,
+                            help="seeds per point (default 5; quick 2)")
+        parser.add_argument("--first-seed", type=int, default=None,
+                            help="first seed (default 1)")
+        parser.add_argument("--duration", type=float, default=None,
+                            help="simulated seconds after the switch-on (default 90; quick 30)")
+        # fmt: on
+
+    def plan(self, args: argparse.Namespace) -> StudyPlan:
+        """``--quick`` or the full plan, with the given parts replaced."""
+        plan = quick_plan() if args.quick else full_plan()
+        changes: dict[str, Any] = {}
+        if args.variants:
+            changes["variants"] = tuple(v.strip() for v in args.variants.split(",") if v.strip())
+        if args.drones:
+            try:
+                changes["drones"] = tuple(int(v) for v in args.drones.split(","))
+            except ValueError as exc:
+                raise ValueError(f"--drones expects comma-separated integers ({exc})") from exc
+        if args.seeds is not None:
+            if args.seeds < 1:
+                raise ValueError(f"--seeds must be an integer >= 1, got {args.seeds}")
+            changes["n_seeds"] = args.seeds
+        if args.first_seed is not None:
+            if args.first_seed < 0:
+                raise ValueError(f"--first-seed must be an integer >= 0, got {args.first_seed}")
+            changes["first_seed"] = args.first_seed
+        if args.duration is not None:
+            changes["duration"] = args.duration
+        return dataclasses.replace(plan, **changes)
+
+    def outputs(self, plan: StudyPlan) -> list[str]:
+        return list(MITIGATION_FILES)
+
+    def cases(self, plan: StudyPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        return [
+            Case(_case_label(v, n, noise),
+                 {"variant": v, "n_drones": n, "noise": noise, "duration": plan.duration},
+                 tuple(plan.seeds))
+            for v in plan.variants for n in plan.drones for noise in plan.noises
+        ]  # fmt: skip
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        p = case.params
+        return run_point(p["variant"], int(p["n_drones"]), p["noise"], float(p["duration"]),
+                         case.seeds)  # fmt: skip
+
+    def aggregate(self, plan: StudyPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(
+                f"{len(failed)} mitigation point(s) failed, first {failed[0].case.label}: "
+                f"{err.get('type')}: {err.get('message')}"
+            )
+        return {"points": [dict(r.result or {}) for r in results]}
+
+    def render(self, plan: StudyPlan, summary: dict[str, Any], stage: Path) -> None:
+        write_outputs(summary["points"], plan, stage)
+
+    def describe(self, plan: StudyPlan, summary: dict[str, Any], out: Path) -> list[str]:
+        return [str(out)]
+
+
+#: The study, as registered (``python -m analysis mitigations``).
+STUDY = MitigationsStudy()
 
 
 def run_mitigations(
@@ -331,12 +432,13 @@ def run_mitigations(
     quick: bool,
     progress: bool = True,
     executor: str = "process",
-    workers: int | None = 2,
     plan: StudyPlan | None = None,
     scheduler: str | None = None,
     force: bool = False,
 ) -> Path:
     """Run the mitigation study and write its table, data and figure into ``out_dir``.
+
+    :func:`analysis.studies.study.run_study` of :data:`STUDY`.
 
     Parameters
     ----------
@@ -344,18 +446,19 @@ def run_mitigations(
         Output directory (created). Receives ``mitigations.csv`` (one row per run),
         ``mitigations.md`` (the table per variant, size and noise), ``mitigations.json``
         (plan, variants, groups, ranking, every run with its attribution and STL robustness,
-        provenance), ``mitigations.png`` and the resumable sweep in ``sweep/<commit>/``.
-        Nothing else in it is touched.
+        provenance), ``mitigations.png`` and the resumable cache of the points in
+        ``cache/<code tag>/`` (:func:`analysis.studies.study.cache_dir`). Nothing else in it
+        is touched.
     quick
         :func:`quick_plan` instead of :func:`full_plan`.
     progress
         Show a progress bar.
-    executor, workers
-        Passed to :func:`analysis.engine.sweep.run_sweep`.
+    executor, scheduler
+        Passed to :func:`analysis.engine.sweep.run_points` (two worker processes).
     plan
         Overrides the plan chosen by ``quick`` (e.g. for tests).
     force
-        Overwrite those files (and adopt the sweep folder) when the toolkit did not write
+        Overwrite those files (and adopt the cache folder) when the toolkit did not write
         them.
 
     Returns
@@ -379,17 +482,8 @@ def run_mitigations(
 
         run_mitigations("out/mitigations", quick=True)
     """
-
     chosen = plan if plan is not None else (quick_plan() if quick else full_plan())
-    sweep = sweep_dir()
-    out = output_dir(
-        out_dir, command="mitigations", force=force, planned=MITIGATION_FILES,
-        planned_dirs=[sweep],
-    )
-    points = run_plan(
-        chosen, out.claim_dir(sweep), progress=progress, executor=executor,
-        workers=workers, scheduler=scheduler,
-    )
-    with out.staging() as stage:
-        write_outputs(points, chosen, stage)
+    out = output_dir(out_dir, command="mitigations", force=force, planned=MITIGATION_FILES,
+                     planned_dirs=[cache_dir()])  # fmt: skip
+    run_study(STUDY, out, chosen, executor=executor, scheduler=scheduler, progress=progress)
     return out.folder

@@ -298,8 +298,11 @@ def test_tiny_study_table_columns(tiny_study: Path) -> None:
 
 
 def test_tiny_study_resumes_from_its_points(tiny_study: Path) -> None:
-    # one sweep directory, named by the code's commit, holds the points
-    (code_dir,) = (tiny_study / "sweep").iterdir()
+    # one cache directory, named by the hash of the source, holds the points
+    from analysis.engine.sweep import code_tag
+
+    (code_dir,) = (tiny_study / "cache").iterdir()
+    assert code_dir.name == code_tag()
     before = {p.name: p.stat().st_mtime_ns for p in (code_dir / "points").iterdir()}
     assert len(before) == 2
     doc1 = json.loads((tiny_study / "mitigations.json").read_text())
