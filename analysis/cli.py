@@ -187,7 +187,7 @@ def _cmd_curves(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from analysis.report.paper import run_paper
+    from analysis.studies.paper import run_paper
 
     out = _out_dir(args.out)
     only = [s.strip() for s in args.only.split(",")] if args.only else None

@@ -25,3 +25,14 @@ def test_an_old_path_refuses_names_it_never_had() -> None:
     module = importlib.import_module("analysis.studies.openloop_sim")
     with pytest.raises(AttributeError):
         module.no_such_name  # noqa: B018
+
+
+def test_the_paper_runner_moved_out_of_the_report() -> None:
+    import analysis.report.paper as old
+
+    with pytest.warns(DeprecationWarning, match="analysis.report.paper.run_paper moved to "
+                      "analysis.studies.paper.run_paper"):  # fmt: skip
+        runner = old.run_paper
+    from analysis.studies.paper import run_paper
+
+    assert runner is run_paper
