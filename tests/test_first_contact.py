@@ -17,7 +17,9 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
-                  "falsify", "bench", "scaling", "paper", "realdata", "gps-free"]  # fmt: skip
+                  "falsify", "bench", "scaling", "paper", "realdata", "gps-free",
+                  "authors-clock", "realdata-flock", "predictor-diagnostics",
+                  "shield-cost"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

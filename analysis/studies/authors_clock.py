@@ -7,8 +7,9 @@ for a grid of assumed rates and flock sizes, and a few ablations that put one po
 authors' code back to the earlier reading, and writes one JSON file of per-seed summaries
 plus a Markdown table of their medians and worst seeds.
 
-Run ``python -m analysis.studies.authors_clock --out DIR [--quick]``; ``papers/authors_notes.md``
-quotes the command and its table.
+A study (:mod:`analysis.studies.study`): ``python -m analysis authors-clock --out DIR
+[--part rates|ablations|causes] [--quick]`` writes ``authors_clock.json`` and
+``authors_clock_<part>.md`` and prints the table.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,16 +27,21 @@ import numpy as np
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance, run_summary
+from analysis.studies.study import Case, CaseContext, CaseResult
 from ephemeral import presets
 
 __all__ = [
     "ABLATIONS",
     "CAUSES",
-    "Cell",
+    "PARTS",
+    "STUDY",
+    "AuthorsClockPlan",
+    "AuthorsClockStudy",
     "ablation_cells",
     "cause_cells",
+    "cell_config",
     "rate_cells",
-    "run_cells",
+    "run_cell",
     "table",
 ]
 
@@ -70,32 +76,31 @@ _KEYS = (
 )
 
 
-@dataclass(frozen=True)
-class Cell:
-    """One configuration of the study: a label, the scenario, overrides and seeds."""
+def _cell(label: str, scenario: str, n_drones: int, callback_hz: float | None,
+          overrides: dict[str, Any], seeds: Sequence[int]) -> Case:  # fmt: skip
+    """One configuration of the study: the scenario with a flock size, an assumed callback
+    rate (Hz, None: the scenario's) and overrides, flown on ``seeds``."""
+    params = {"scenario": scenario, "n_drones": n_drones, "callback_hz": callback_hz,
+              "overrides": dict(overrides)}  # fmt: skip
+    return Case(label, params, tuple(seeds))
 
-    label: str
-    scenario: str
-    n_drones: int
-    callback_hz: float | None
-    overrides: tuple[tuple[str, Any], ...]
-    seeds: tuple[int, ...]
 
-    def config(self, duration: float) -> SimConfig:
-        """The scenario with the flock size, rate, duration and overrides applied."""
-        over: dict[str, Any] = {"flock.n_drones": self.n_drones, "timing.duration": duration}
-        if self.callback_hz is not None:
-            over["authors.callback_hz"] = self.callback_hz
-        over.update(dict(self.overrides))
-        return apply_overrides(load_scenario(self.scenario), over)
+def cell_config(cell: Case, duration: float) -> SimConfig:
+    """The cell's scenario with the flock size, rate, duration and overrides applied."""
+    p = cell.params
+    over: dict[str, Any] = {"flock.n_drones": p["n_drones"], "timing.duration": duration}
+    if p["callback_hz"] is not None:
+        over["authors.callback_hz"] = p["callback_hz"]
+    over.update(p["overrides"])
+    return apply_overrides(load_scenario(p["scenario"]), over)
 
 
 def rate_cells(
     rates: Sequence[float], sizes: Sequence[int], seeds: Sequence[int]
-) -> list[Cell]:
+) -> list[Case]:
     """``authors-code`` at every assumed rate (Hz) and flock size."""
     return [
-        Cell(f"authors-code n={n} {hz:g} Hz", "authors-code", n, float(hz), (), tuple(seeds))
+        _cell(f"authors-code n={n} {hz:g} Hz", "authors-code", n, float(hz), {}, seeds)
         for n in sizes
         for hz in rates
     ]
@@ -103,28 +108,27 @@ def rate_cells(
 
 def ablation_cells(
     rates: Sequence[float], sizes: Sequence[int], seeds: Sequence[int]
-) -> list[Cell]:
+) -> list[Case]:
     """Each of :data:`ABLATIONS` (except the full method) at the given rates and sizes, and
     the earlier reading (``authors``, seconds) at each size."""
     cells = [
-        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
-             tuple(_ablation(name, float(hz)).items()), tuple(seeds))
+        _cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
+              _ablation(name, float(hz)), seeds)
         for n in sizes
         for hz in rates
         for name in ABLATIONS
         if name != "authors-code"
     ]
-    cells += [Cell(f"authors-seconds n={n}", "authors", n, None, (), tuple(seeds)) for n in sizes]
+    cells += [_cell(f"authors-seconds n={n}", "authors", n, None, {}, seeds) for n in sizes]
     return cells
 
 
 def cause_cells(
     rates: Sequence[float], sizes: Sequence[int], seeds: Sequence[int]
-) -> list[Cell]:
+) -> list[Case]:
     """Each of :data:`CAUSES` on top of ``authors-code`` at the given rates and sizes."""
     return [
-        Cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz),
-             tuple(over.items()), tuple(seeds))
+        _cell(f"{name} n={n} {hz:g} Hz", "authors-code", n, float(hz), over, seeds)
         for n in sizes
         for hz in rates
         for name, over in CAUSES.items()
@@ -142,39 +146,29 @@ def _ablation(name: str, hz: float) -> dict[str, Any]:
     return ABLATIONS[name]
 
 
-def run_cells(cells: Sequence[Cell], duration: float, out: Path) -> list[dict[str, Any]]:
-    """Fly every cell (all its seeds in one batch) and write ``out/authors_clock.json``.
-
-    The file is rewritten after every cell, so a long run can be read while it goes on.
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    for cell in cells:
-        cfg = cell.config(duration)
-        t0 = time.perf_counter()
-        run = simulate(cfg, seeds=list(cell.seeds))
-        per_seed = [
-            {k: run_summary(run, r, settle_window=cfg.metrics.settle_window)[k] for k in _KEYS}
-            | {"seed": int(run.seeds[r])}
-            for r in range(len(cell.seeds))
-        ]
-        rows.append(
-            {
-                "label": cell.label,
-                "scenario": cell.scenario,
-                "n_drones": cell.n_drones,
-                "callback_hz": cell.callback_hz,
-                "overrides": dict(cell.overrides),
-                "t_thr": cfg.estimator_params().t_thr,
-                "max_age": cfg.estimator_params().max_age,
-                "duration": duration,
-                "wall_seconds": time.perf_counter() - t0,
-                "runs": per_seed,
-            }
-        )
-        payload = {"provenance": provenance(list(cells[0].seeds)), "cells": rows}
-        atomic_write_text(out / "authors_clock.json", json.dumps(payload, indent=1))
-    return rows
+def run_cell(cell: Case, duration: float) -> dict[str, Any]:
+    """Fly one cell (all its seeds in one batch): its row of ``authors_clock.json``."""
+    cfg = cell_config(cell, duration)
+    t0 = time.perf_counter()
+    run = simulate(cfg, seeds=list(cell.seeds))
+    per_seed = [
+        {k: run_summary(run, r, settle_window=cfg.metrics.settle_window)[k] for k in _KEYS}
+        | {"seed": int(run.seeds[r])}
+        for r in range(len(cell.seeds))
+    ]
+    p = cell.params
+    return {
+        "label": cell.label,
+        "scenario": p["scenario"],
+        "n_drones": p["n_drones"],
+        "callback_hz": p["callback_hz"],
+        "overrides": dict(p["overrides"]),
+        "t_thr": cfg.estimator_params().t_thr,
+        "max_age": cfg.estimator_params().max_age,
+        "duration": duration,
+        "wall_seconds": time.perf_counter() - t0,
+        "runs": per_seed,
+    }
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
@@ -206,27 +200,105 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command line: ``python -m analysis.studies.authors_clock --out DIR [--part P] [--quick]``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--part", choices=("rates", "ablations", "causes"), default="rates")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 9, 15])
-    ap.add_argument("--rates", type=float, nargs="+",
-                    default=[100, 150, 200, 250, 300, 400, 500, 700, 1000])
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--quick", action="store_true", help="2 seeds, 20 s, rates 250 and 1000")
-    args = ap.parse_args(argv)
-    seeds = list(range(1, 3 if args.quick else args.seeds + 1))
-    duration = 20.0 if args.quick else args.duration
-    rates = [250.0, 1000.0] if args.quick else args.rates
-    make = {"rates": rate_cells, "ablations": ablation_cells, "causes": cause_cells}[args.part]
-    rows = run_cells(make(rates, args.sizes, seeds), duration, args.out)
-    text = table(rows)
-    atomic_write_text(args.out / f"authors_clock_{args.part}.md", text)
-    print(text)
+PARTS: dict[str, Callable[[Sequence[float], Sequence[int], Sequence[int]], list[Case]]] = {
+    "rates": rate_cells,
+    "ablations": ablation_cells,
+    "causes": cause_cells,
+}
 
 
-if __name__ == "__main__":
-    main()
+@dataclass(frozen=True)
+class AuthorsClockPlan:
+    """What the study flies.
+
+    Attributes
+    ----------
+    part : str
+        A key of :data:`PARTS`.
+    rates : tuple of float
+        Assumed callback rates, Hz (> 0).
+    sizes : tuple of int
+        Flock sizes (>= 2).
+    seeds : tuple of int
+        Seeds of every cell.
+    duration : float
+        s after the switch-on (> 0).
+    """
+
+    part: str
+    rates: tuple[float, ...]
+    sizes: tuple[int, ...]
+    seeds: tuple[int, ...]
+    duration: float
+
+    def __post_init__(self) -> None:
+        if self.part not in PARTS:
+            raise ValueError(f"part must be one of {', '.join(PARTS)}, got {self.part!r}")
+        if not self.rates or any(not r > 0 for r in self.rates):
+            raise ValueError(f"--rates must be > 0 Hz, got {list(self.rates)}")
+        if not self.sizes or any(n < 2 for n in self.sizes):
+            raise ValueError(f"--sizes must be >= 2, got {list(self.sizes)}")
+        if not self.seeds:
+            raise ValueError("--seeds must be >= 1")
+        if not self.duration > 0:
+            raise ValueError(f"--duration must be > 0 s, got {self.duration}")
+
+
+class AuthorsClockStudy:
+    """The callback-rate study (:mod:`analysis.studies.study`); ``STUDY`` is its instance."""
+
+    name = "authors-clock"
+    help = "the authors' code at assumed odometry-callback rates, ablations and causes"
+    quick_help = "2 seeds, 20 s, rates 250 and 1000"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--part", choices=tuple(PARTS), default="rates")
+        parser.add_argument("--sizes", type=int, nargs="+", default=[5, 9, 15])
+        parser.add_argument("--rates", type=float, nargs="+",
+                            default=[100, 150, 200, 250, 300, 400, 500, 700, 1000])
+        parser.add_argument("--seeds", type=int, default=10)
+        parser.add_argument("--duration", type=float, default=120.0)
+
+    def plan(self, args: argparse.Namespace) -> AuthorsClockPlan:
+        if args.seeds < 1:
+            raise ValueError(f"--seeds must be an integer >= 1, got {args.seeds}")
+        seeds = tuple(range(1, 3 if args.quick else args.seeds + 1))
+        duration = 20.0 if args.quick else float(args.duration)
+        rates = (250.0, 1000.0) if args.quick else tuple(float(r) for r in args.rates)
+        return AuthorsClockPlan(args.part, rates, tuple(args.sizes), seeds, duration)
+
+    def outputs(self, plan: AuthorsClockPlan) -> list[str]:
+        return ["authors_clock.json", f"authors_clock_{plan.part}.md"]
+
+    def cases(self, plan: AuthorsClockPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        cells = PARTS[plan.part](plan.rates, plan.sizes, plan.seeds)
+        return [Case(c.label, {**c.params, "duration": plan.duration}, c.seeds) for c in cells]
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        params = {k: v for k, v in case.params.items() if k != "duration"}
+        return run_cell(Case(case.label, params, case.seeds), float(case.params["duration"]))
+
+    def aggregate(self, plan: AuthorsClockPlan, results: Sequence[CaseResult]
+                  ) -> dict[str, Any]:  # fmt: skip
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(f"{len(failed)} cell(s) failed, first {failed[0].case.label}: "
+                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        rows = [dict(r.result or {}) for r in results]
+        return {"provenance": provenance(list(plan.seeds)), "cells": rows}
+
+    def render(self, plan: AuthorsClockPlan, summary: dict[str, Any], stage: Path) -> None:
+        atomic_write_text(stage / "authors_clock.json", json.dumps(summary, indent=1))
+        atomic_write_text(stage / f"authors_clock_{plan.part}.md", table(summary["cells"]))
+
+    def describe(self, plan: AuthorsClockPlan, summary: dict[str, Any], out: Path
+                 ) -> list[str]:  # fmt: skip
+        return table(summary["cells"]).splitlines()
+
+
+#: The study, as registered (``python -m analysis authors-clock``).
+STUDY = AuthorsClockStudy()

@@ -1,6 +1,6 @@
 """Why the range-only filters do or do not fly: their open-loop error inside the closed loop.
 
-``python -m analysis.studies.predictor_diagnostics --out DIR [--seeds N]``
+``python -m analysis predictor-diagnostics --out DIR [--seeds N]``
 
 Each variant of :data:`VARIANTS` flies the closed loop (9 drones, 0.1 m white range noise,
 60 s) with a probe around its external predictor. The probe is told the true geometry at every
@@ -32,20 +32,23 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
-from analysis.engine.io import output_dir
+from analysis.engine.io import atomic_write_text
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
+from analysis.studies.study import Case, CaseContext, CaseResult
 from ephemeral.decision.candidates import oracle_change
 from ephemeral.predictors import REGISTRY
 
-__all__ = ["BASE", "VARIANTS", "Probe", "diagnose", "main"]
+__all__ = ["BASE", "DIAGNOSTICS_FILES", "STUDY", "VARIANTS", "DiagnosticsStudy", "Probe",
+           "diagnose"]
 
 FloatArray = NDArray[np.float64]
 
@@ -220,31 +223,71 @@ def _table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run every variant of :data:`VARIANTS`, write ``diagnostics.csv`` and ``.md``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--force", action="store_true")
-    args = ap.parse_args(argv)
-    out = output_dir(args.out, command="predictor-diagnostics", force=args.force,
-                     planned=["diagnostics.csv", "diagnostics.md"])
-    rows = []
-    for variant, (over, truth) in VARIANTS.items():
-        rows.append({"variant": variant, **diagnose(over, truth, range(1, args.seeds + 1))})
-        print(variant, {k: rows[-1][k] for k in ("ready", "bearing_nb", "radius_ok_median")},
-              flush=True)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    out.write_text("diagnostics.csv", buf.getvalue())
-    head = (f"# Range-only filters inside the closed loop\n\n{BASE}, seeds 1-{args.seeds}; "
-            "tick means after the first third of each run (see the module docstring of "
-            "analysis.studies.predictor_diagnostics).\n\n")
-    out.write_text("diagnostics.md", head + _table(rows))
-    return 0
+#: The files the study writes.
+DIAGNOSTICS_FILES: Final = ("diagnostics.csv", "diagnostics.md")
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+class DiagnosticsStudy:
+    """The filters' diagnosis (:mod:`analysis.studies.study`): one case per variant of
+    :data:`VARIANTS`; ``STUDY`` is its instance."""
+
+    name = "predictor-diagnostics"
+    help = "why the range-only filters do or do not fly: their open-loop error in the closed loop"
+    quick_help = "2 seeds instead of 10 (unless --seeds)"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--seeds", type=int, default=None,
+                            help="seeds 1..N of every variant (default 10; quick 2)")
+
+    def plan(self, args: argparse.Namespace) -> int:
+        """The plan is the number of seeds."""
+        n = args.seeds if args.seeds is not None else (2 if args.quick else 10)
+        if n < 1:
+            raise ValueError(f"--seeds must be an integer >= 1, got {n}")
+        return int(n)
+
+    def outputs(self, plan: int) -> list[str]:
+        return list(DIAGNOSTICS_FILES)
+
+    def cases(self, plan: int, done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        return [Case(variant, {"overrides": over, "truth_start": truth},
+                     tuple(range(1, plan + 1)))
+                for variant, (over, truth) in VARIANTS.items()]  # fmt: skip
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        p = case.params
+        return {"variant": case.label,
+                **diagnose(dict(p["overrides"]), bool(p["truth_start"]), case.seeds)}
+
+    def aggregate(self, plan: int, results: Sequence[CaseResult]) -> dict[str, Any]:
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(f"{len(failed)} variant(s) failed, first {failed[0].case.label}: "
+                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        return {"rows": [dict(r.result or {}) for r in results]}
+
+    def render(self, plan: int, summary: dict[str, Any], stage: Path) -> None:
+        rows = summary["rows"]
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_text(stage / "diagnostics.csv", buf.getvalue())
+        head = (f"# Range-only filters inside the closed loop\n\n{BASE}, seeds 1-{plan}; "
+                "tick means after the first third of each run (see the module docstring of "
+                "analysis.studies.predictor_diagnostics).\n\n")
+        atomic_write_text(stage / "diagnostics.md", head + _table(rows))
+
+    def describe(self, plan: int, summary: dict[str, Any], out: Path) -> list[str]:
+        return [f"{r['variant']} " + str({k: r[k] for k in ("ready", "bearing_nb",
+                                                            "radius_ok_median")})
+                for r in summary["rows"]] + [f"wrote {out / 'diagnostics.csv'} and "
+                                             f"{out / 'diagnostics.md'}"]  # fmt: skip
+
+
+#: The study, as registered (``python -m analysis predictor-diagnostics``).
+STUDY = DiagnosticsStudy()

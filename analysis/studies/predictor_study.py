@@ -39,10 +39,10 @@ from typing import Any, Final
 import numpy as np
 
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
-from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, strict_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import provenance, run_summary
-from analysis.studies.study import Case, CaseContext, CaseResult, run_study
+from analysis.studies.study import Case, CaseContext, CaseResult, key_sorted, run_study
 from ephemeral.predictors import REGISTRY
 
 __all__ = [
@@ -550,8 +550,9 @@ class PredictorStudy:
 
     def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
         del ctx
-        return study_point({**case.params, "n_seeds": len(case.seeds)},
-                           _consecutive(case.seeds))  # fmt: skip
+        point = study_point({**case.params, "n_seeds": len(case.seeds)},
+                            _consecutive(case.seeds))  # fmt: skip
+        return dict(key_sorted(strict_json(point)))  # as the sweep records held it, as ever
 
     def aggregate(self, plan: StudyPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
         done = {r.case.label: r for r in results}

@@ -1,6 +1,6 @@
 """The flock under range noise fitted to a real UWB flight, against white noise of the same std.
 
-``python -m analysis.studies.realdata_flock --out DIR`` flies ``aerial-a-uwb`` (the default
+``python -m analysis realdata-flock --out DIR [--quick]`` flies ``aerial-a-uwb`` (the default
 method with its shield, ``range.noise = "uwb"``) with 5, 9 and 15 drones over seeds 1-10 for
 120 s (the reproduction's full mode, :func:`analysis.studies.reproduce.default_cases`), and
 its white twin: the same scenario, seeds and shield bound with white noise of the uwb model's
@@ -17,6 +17,7 @@ bound (its assumption A1), under each arm's noise model, from the model's distri
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,15 @@ import numpy as np
 
 from analysis.engine.claims import t_interval
 from analysis.engine.config import SIGMAS_PER_BOUND, SimConfig, apply_overrides
-from analysis.engine.io import OutputDir, dumps_json
+from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.studies.reproduce import Case, default_cases, summary_rows
+from analysis.studies.study import Case as StudyCase
+from analysis.studies.study import CaseContext, CaseResult, run_study
 from dynamics.range_noise import noise_cdf
 
-__all__ = ["METRICS", "arms", "paired", "run_flock_study", "uwb_cases"]
+__all__ = ["FLOCK_FILES", "METRICS", "STUDY", "RealdataFlockStudy", "arms", "paired",
+           "run_flock_study", "uwb_cases"]
 
 #: The per-run figures compared (keys of ``summary.json``).
 METRICS = ("radius_ok_fraction", "dist_ok_fraction", "min_distance", "n_contacts", "n_crashed")
@@ -120,28 +124,7 @@ def _keep(row: dict[str, Any]) -> dict[str, Any]:
     return {k: row.get(k) for k in keys}
 
 
-def run_flock_study(
-    out_dir: Path, *, quick: bool = False, progress: bool = True, force: bool = False
-) -> dict[str, Any]:
-    """Fly both arms of every case; write ``flock.json`` and ``flock.md`` atomically."""
-    out = OutputDir(out_dir, command="realdata-flock", force=force,
-                    planned=["flock.json", "flock.md"])  # fmt: skip
-    result: dict[str, Any] = {"cases": []}
-    for case in uwb_cases(quick):
-        entry: dict[str, Any] = {"n_drones": case.n_drones, "seeds": list(case.seeds),
-                                 "duration": case.duration}  # fmt: skip
-        rows: dict[str, list[dict[str, Any]]] = {}
-        for arm, cfg in arms(case.config()).items():
-            print(f"realdata-flock: {arm} n={case.n_drones}, {len(case.seeds)} seeds", flush=True)
-            run = simulate(cfg, seeds=case.seeds, progress=progress)
-            rows[arm] = [_keep(r) for r in summary_rows(case.scenario, run, cfg)]
-            entry[arm] = {
-                "noise": cfg.range.noise, "noise_std": cfg.range.noise_std,
-                "range_error": cfg.shield.range_error, "a1_violation": _a1_violation(cfg),
-                **_stats(rows[arm]), "runs": rows[arm],
-            }  # fmt: skip
-        entry["paired_uwb_minus_white"] = paired(rows["uwb"], rows["white"])
-        result["cases"].append(entry)
+def _markdown(result: dict[str, Any]) -> str:
     lines = [
         "# aerial-a-uwb against white noise of the same std (same seeds, same shield bound)",
         "",
@@ -168,24 +151,85 @@ def run_flock_study(
                 f"[{d['ci95'][0]:+.4f}, {d['ci95'][1]:+.4f}], worst seed {d['worst_seed']} "
                 f"({d['worst_diff']:+.4f})"
             )
-    with out.staging() as stage:
-        (stage / "flock.json").write_text(dumps_json(result) + "\n")
-        (stage / "flock.md").write_text("\n".join(lines) + "\n")
-    return result
+    return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m analysis.studies.realdata_flock --out DIR [--quick]``."""
-    p = argparse.ArgumentParser(prog="python -m analysis.studies.realdata_flock")
-    p.add_argument("--out", required=True)
-    p.add_argument("--quick", action="store_true", help="one seed of 40 s per size")
-    p.add_argument("--force", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(argv)
-    run_flock_study(Path(a.out), quick=a.quick, progress=not a.no_progress, force=a.force)
-    print(f"wrote {Path(a.out) / 'flock.json'} and {Path(a.out) / 'flock.md'}")
-    return 0
+#: The files the study writes.
+FLOCK_FILES = ("flock.json", "flock.md")
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+class RealdataFlockStudy:
+    """The uwb-against-white flock study (:mod:`analysis.studies.study`); ``STUDY`` is its
+    instance. One case per (size, arm); the summary is ``flock.json``."""
+
+    name = "realdata-flock"
+    help = "the flock under the uwb noise fitted to a real flight against white noise of its std"
+    quick_help = "one seed of 40 s per size"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        del parser  # the common options only
+
+    def plan(self, args: argparse.Namespace) -> bool:
+        """The plan is the quick flag."""
+        return bool(args.quick)
+
+    def outputs(self, plan: bool) -> list[str]:
+        return list(FLOCK_FILES)
+
+    def cases(self, plan: bool, done: Mapping[str, CaseResult]) -> list[StudyCase]:
+        del done
+        return [
+            StudyCase(f"{arm} n{c.n_drones}",
+                      {"scenario": c.scenario, "n_drones": c.n_drones, "duration": c.duration,
+                       "overrides": dict(c.overrides), "arm": arm}, c.seeds)
+            for c in uwb_cases(plan) for arm in ("uwb", "white")
+        ]  # fmt: skip
+
+    def run_case(self, case: StudyCase, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        p = case.params
+        row_case = Case(p["scenario"], p["n_drones"], case.seeds, p["duration"],
+                        tuple(p["overrides"].items()))  # fmt: skip
+        cfg = arms(row_case.config())[p["arm"]]
+        run = simulate(cfg, seeds=case.seeds)
+        rows = [_keep(r) for r in summary_rows(row_case.scenario, run, cfg)]
+        return {"noise": cfg.range.noise, "noise_std": cfg.range.noise_std,
+                "range_error": cfg.shield.range_error, "a1_violation": _a1_violation(cfg),
+                **_stats(rows), "runs": rows}  # fmt: skip
+
+    def aggregate(self, plan: bool, results: Sequence[CaseResult]) -> dict[str, Any]:
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(f"{len(failed)} case(s) failed, first {failed[0].case.label}: "
+                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        by_label = {r.case.label: r.result or {} for r in results}
+        cases = []
+        for c in uwb_cases(plan):
+            entry: dict[str, Any] = {"n_drones": c.n_drones, "seeds": list(c.seeds),
+                                     "duration": c.duration}  # fmt: skip
+            for arm in ("uwb", "white"):
+                entry[arm] = by_label[f"{arm} n{c.n_drones}"]
+            entry["paired_uwb_minus_white"] = paired(entry["uwb"]["runs"], entry["white"]["runs"])
+            cases.append(entry)
+        return {"cases": cases}
+
+    def render(self, plan: bool, summary: dict[str, Any], stage: Path) -> None:
+        (stage / "flock.json").write_text(dumps_json(summary) + "\n")
+        (stage / "flock.md").write_text(_markdown(summary))
+
+    def describe(self, plan: bool, summary: dict[str, Any], out: Path) -> list[str]:
+        return [f"wrote {out / 'flock.json'} and {out / 'flock.md'}"]
+
+
+#: The study, as registered (``python -m analysis realdata-flock``).
+STUDY = RealdataFlockStudy()
+
+
+def run_flock_study(
+    out_dir: Path, *, quick: bool = False, progress: bool = True, force: bool = False
+) -> dict[str, Any]:
+    """Fly both arms of every case; write ``flock.json`` and ``flock.md`` atomically
+    (:func:`analysis.studies.study.run_study` of :data:`STUDY`, in this process)."""
+    return run_study(STUDY, out_dir, quick, executor="serial", progress=progress, force=force)

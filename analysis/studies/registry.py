@@ -19,6 +19,10 @@ STUDIES: dict[str, str] = {
     "predictors": "analysis.studies.predictor_study:STUDY",
     "mitigations": "analysis.studies.mitigations.run:STUDY",
     "gps-free": "analysis.studies.gps_free:STUDY",
+    "authors-clock": "analysis.studies.authors_clock:STUDY",
+    "realdata-flock": "analysis.studies.realdata_flock:STUDY",
+    "predictor-diagnostics": "analysis.studies.predictor_diagnostics:STUDY",
+    "shield-cost": "analysis.studies.shield_cost:STUDY",
 }
 
 

@@ -8,15 +8,16 @@ fastest drone (assumption A2's speed) and the longest path a drone flew after a 
 non-zero set-point until its next one (a conservative check of A2: a free tick whose chosen
 move was zero counts as a stop here; path from the logged positions, one sample per tick).
 
-Run ``python -m analysis.studies.shield_cost`` (10 seeds 0-9, the scenes of :data:`SCENES`;
-``... shield_cost FIRST LAST`` for the seeds FIRST..LAST); it prints one JSON document.
+Run ``python -m analysis shield-cost --out DIR`` (10 seeds 0-9, the scenes of :data:`SCENES`;
+``... shield-cost --out DIR FIRST LAST`` for the seeds FIRST..LAST); it writes one JSON
+document, ``shield_cost.json``, and prints it.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
@@ -27,7 +28,8 @@ from numpy.typing import NDArray
 from analysis.engine.claims import t_interval
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
-from analysis.engine.results import FlockRun, run_summary
+from analysis.engine.results import FlockRun, atomic_write_text, run_summary
+from analysis.studies.study import Case, CaseContext, CaseResult
 from ephemeral.agent import ShieldParams
 
 __all__ = [
@@ -36,11 +38,12 @@ __all__ = [
     "INFERRED",
     "LIBRARY_BASE",
     "SCENES",
+    "STUDY",
     "TRIAL_RUNS",
     "VARIANTS",
+    "ShieldCostStudy",
     "escape_excess",
     "longest_stop_path",
-    "main",
     "rest_path",
     "shield_cost",
     "stop_paths_by_class",
@@ -441,21 +444,72 @@ def write_trial(out_dir: Path, prefix: str, variants: Mapping[str, Mapping[str, 
         print(path, flush=True)
 
 
-def main(seeds: Sequence[int] = tuple(range(10))) -> dict[str, Any]:
-    """Every scene of :data:`SCENES` with every variant, summarised."""
-    command = "python -m analysis.studies.shield_cost"
-    if list(seeds) != list(range(10)):
-        command += f" {min(seeds)} {max(seeds)}"
-    report: dict[str, Any] = {"command": command, "seeds": list(seeds)}
-    for scene, n, duration, err in SCENES:
-        key = f"{scene}, {n} drones, {duration or 'scenario'} s, range_error {err} m"
-        rows = shield_cost(scene, seeds, n_drones=n, duration=duration, range_error=err)
-        report[key] = summarise(rows)
-    return report
+def _scene_label(scene: str, n: int, duration: float | None, err: float) -> str:
+    return f"{scene}, {n} drones, {duration or 'scenario'} s, range_error {err} m"
 
 
-if __name__ == "__main__":
-    if len(sys.argv) == 3:  # FIRST LAST: the seeds FIRST..LAST (a fresh set to confirm on)
-        print(json.dumps(main(tuple(range(int(sys.argv[1]), int(sys.argv[2]) + 1))), indent=1))
-    else:
-        print(json.dumps(main(), indent=1))
+class ShieldCostStudy:
+    """The shield's cost (:mod:`analysis.studies.study`): one case per scene of
+    :data:`SCENES`, every variant on the same seeds; ``STUDY`` is its instance."""
+
+    name = "shield-cost"
+    help = "what the range-only shield costs in compactness, and whether A1/A2 hold in flight"
+    quick_help = "seeds 0-1 instead of 0-9 (unless FIRST LAST)"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("first", type=int, nargs="?", default=None,
+                            help="first seed (with LAST; default 0)")
+        parser.add_argument("last", type=int, nargs="?", default=None,
+                            help="last seed (default 9; quick 1)")
+
+    def plan(self, args: argparse.Namespace) -> tuple[int, ...]:
+        """The plan is the seeds."""
+        if (args.first is None) != (args.last is None):
+            raise ValueError("give both FIRST and LAST seeds, or neither")
+        if args.first is None:
+            return tuple(range(2 if args.quick else 10))
+        if not 0 <= args.first <= args.last:
+            raise ValueError(f"need 0 <= FIRST <= LAST, got {args.first} {args.last}")
+        return tuple(range(args.first, args.last + 1))
+
+    def outputs(self, plan: tuple[int, ...]) -> list[str]:
+        return ["shield_cost.json"]
+
+    def cases(self, plan: tuple[int, ...], done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        return [Case(_scene_label(scene, n, duration, err),
+                     {"scene": scene, "n_drones": n, "duration": duration, "range_error": err},
+                     plan) for scene, n, duration, err in SCENES]  # fmt: skip
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        del ctx
+        p = case.params
+        rows = shield_cost(p["scene"], list(case.seeds), n_drones=p["n_drones"],
+                           duration=p["duration"], range_error=p["range_error"])  # fmt: skip
+        return summarise(rows)
+
+    def aggregate(self, plan: tuple[int, ...], results: Sequence[CaseResult]
+                  ) -> dict[str, Any]:  # fmt: skip
+        failed = [r for r in results if not r.ok]
+        if failed:
+            err = failed[0].error or {}
+            raise RuntimeError(f"{len(failed)} scene(s) failed, first {failed[0].case.label}: "
+                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        command = "python -m analysis shield-cost"
+        if list(plan) != list(range(10)):
+            command += f" {min(plan)} {max(plan)}"
+        report: dict[str, Any] = {"command": command, "seeds": list(plan)}
+        report.update({r.case.label: r.result for r in results})
+        return report
+
+    def render(self, plan: tuple[int, ...], summary: dict[str, Any], stage: Path) -> None:
+        atomic_write_text(stage / "shield_cost.json", json.dumps(summary, indent=1) + "\n")
+
+    def describe(self, plan: tuple[int, ...], summary: dict[str, Any], out: Path
+                 ) -> list[str]:  # fmt: skip
+        return json.dumps(summary, indent=1).splitlines()
+
+
+#: The study, as registered (``python -m analysis shield-cost``).
+STUDY = ShieldCostStudy()

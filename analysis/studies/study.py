@@ -15,7 +15,9 @@ A study answers one question with many simulations. It is written as a :class:`S
   staging folder, which :func:`run_study` moves into the output folder when it is complete.
 
 Cases are cached: each finished case is one JSON file under ``cache/<code tag>/`` of the
-output folder (:func:`analysis.engine.sweep.run_points`), the one cache key of every study
+output folder (:func:`analysis.engine.sweep.run_points`; the result is held as JSON text, so
+it reads back exactly as ``run_case`` returned it, keys in their order), the one cache key of
+every study
 being :func:`analysis.engine.sweep.code_tag`, the hash of the source the result depends on
 (uncommitted edits included). An interrupted study resumes and computes only the missing
 cases; a changed code base starts a new folder. A case with ``cached=False`` runs in this
@@ -37,6 +39,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
+import numpy as np
+
 from analysis.engine.io import OutputDir, output_dir, strict_json
 from analysis.engine.sweep import SweepPoint, code_tag, point_key, run_points
 from analysis.studies.registry import STUDIES, get_study, load_study
@@ -48,6 +52,7 @@ __all__ = [
     "CaseResult",
     "Study",
     "cache_dir",
+    "key_sorted",
     "load_study",
     "run_study",
 ]
@@ -176,16 +181,62 @@ class Study(Protocol[PlanT]):
         """Lines for stdout once the study is written (what it found, where)."""
 
 
+def key_sorted(value: Any) -> Any:
+    """``value`` with the keys of every dict in it sorted, at every depth (the order in which
+    a study that read its results back from sweep records has always written them; with
+    :func:`analysis.engine.io.strict_json`, such a record's exact content).
+
+    Examples
+    --------
+    >>> key_sorted({"b": 1, "a": [{"d": 0, "c": 1}]})
+    {'a': [{'c': 1, 'd': 0}], 'b': 1}
+    """
+    if isinstance(value, Mapping):
+        return {k: key_sorted(value[k]) for k in sorted(value)}
+    if isinstance(value, list | tuple):
+        return [key_sorted(v) for v in value]
+    return value
+
+
 def cache_dir() -> str:
     """The cache folder of a study's cases, relative to its output folder:
     ``cache/<code tag>``."""
     return f"{CACHE}/{code_tag()}"
 
 
+#: Key of a case record's result: the result as JSON text, so that it reads back exactly as it
+#: was returned, its keys in their order and non-finite floats kept (a sweep record's own
+#: dicts are written key-sorted, with null for a non-finite float).
+_RESULT = "json"
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays made Python, tuples made lists; non-finite
+    floats kept (JSON text writes them as NaN and Infinity)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _encoded(result: Mapping[str, Any]) -> dict[str, Any]:
+    return {_RESULT: json.dumps(_plain(dict(result)))}
+
+
+def _decoded(record_result: Mapping[str, Any]) -> dict[str, Any]:
+    value: dict[str, Any] = json.loads(record_result[_RESULT])
+    return value
+
+
 def _registered_case(name: str, overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     """Worker entry: run one case of the registered study ``name`` (a sweep point)."""
     del seed  # the case carries its seeds
-    return get_study(name).run_case(Case.from_point(overrides), CaseContext())
+    return _encoded(get_study(name).run_case(Case.from_point(overrides), CaseContext()))
 
 
 def _uncached(study: Study[Any], case: Case, out: OutputDir, progress: bool) -> CaseResult:
@@ -209,14 +260,14 @@ def _run_cached(study: Study[Any], cases: Sequence[Case], cache: Path, executor:
     for rec in res.rows:
         case = by_key[rec["key"]]
         ok = rec.get("status") == "ok"
-        out_results[case.label] = CaseResult(case, rec.get("result") if ok else None,
+        out_results[case.label] = CaseResult(case, _decoded(rec["result"]) if ok else None,
                                              None if ok else rec.get("error"))  # fmt: skip
     return out_results
 
 
 def _direct_case(study: Study[Any], overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     del seed
-    return study.run_case(Case.from_point(overrides), CaseContext())
+    return _encoded(study.run_case(Case.from_point(overrides), CaseContext()))
 
 
 def _registry_names() -> set[str]:

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.engine.config import SimConfig
-from analysis.engine.io import OutputDir, output_dir
+from analysis.engine.io import OutputDir, output_dir, strict_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, run_summary
 from analysis.engine.sweep import run_sweep
@@ -29,7 +29,14 @@ from analysis.studies.mitigations.plan import (
     variant_config,
 )
 from analysis.studies.mitigations.report import write_outputs
-from analysis.studies.study import Case, CaseContext, CaseResult, cache_dir, run_study
+from analysis.studies.study import (
+    Case,
+    CaseContext,
+    CaseResult,
+    cache_dir,
+    key_sorted,
+    run_study,
+)
 
 __all__ = [
     "MITIGATION_FILES",
@@ -402,8 +409,9 @@ class MitigationsStudy:
     def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
         del ctx
         p = case.params
-        return run_point(p["variant"], int(p["n_drones"]), p["noise"], float(p["duration"]),
-                         case.seeds)  # fmt: skip
+        point = run_point(p["variant"], int(p["n_drones"]), p["noise"], float(p["duration"]),
+                          case.seeds)  # fmt: skip
+        return dict(key_sorted(strict_json(point)))  # as the sweep records held it, as ever
 
     def aggregate(self, plan: StudyPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
         failed = [r for r in results if not r.ok]

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 from analysis.studies.authors_clock import (
-    Cell,
     ablation_cells,
     cause_cells,
+    cell_config,
     rate_cells,
-    run_cells,
+    run_cell,
     table,
 )
+from analysis.studies.study import Case
 from ephemeral import presets
 
 
@@ -24,15 +24,15 @@ def test_each_rate_turns_the_callback_counts_into_seconds() -> None:
         "authors-code n=5 250 Hz", "authors-code n=5 1000 Hz",
         "authors-code n=9 250 Hz", "authors-code n=9 1000 Hz",
     ]  # fmt: skip
-    est = cells[1].config(10.0).estimator_params()
+    est = cell_config(cells[1], 10.0).estimator_params()
     assert est.t_thr == pytest.approx(presets.AUTHORS_WINDOW_CALLBACKS / 1000.0)
     assert est.max_age == pytest.approx(presets.AUTHORS_AGE_CALLBACKS / 1000.0)
 
 
 def test_pink_per_reading_keeps_the_windows_and_drops_the_callback_clock() -> None:
     cells = {c.label: c for c in ablation_cells([500.0], [5], [1])}
-    pink = cells["pink-per-reading n=5 500 Hz"].config(10.0)
-    full = rate_cells([500.0], [5], [1])[0].config(10.0)
+    pink = cell_config(cells["pink-per-reading n=5 500 Hz"], 10.0)
+    full = cell_config(rate_cells([500.0], [5], [1])[0], 10.0)
     assert pink.authors.callback_hz is None and full.authors.callback_hz == 500.0
     assert pink.estimator_params().t_thr == pytest.approx(full.estimator_params().t_thr)
     assert pink.range_params().pink_step_hz != full.range_params().pink_step_hz
@@ -54,19 +54,20 @@ def test_the_table_counts_a_crashed_or_contacted_run_as_failed() -> None:
     assert cells[-1] == "1 / 1"
 
 
-def test_a_cell_writes_every_seed_with_its_figures(tmp_path: Path) -> None:
-    over = (("timing.hover_time", 0.5), ("metrics.settle_window", 1.0))
-    cell = Cell("tiny", "authors-code", 3, 250.0, over, (1, 2))
-    rows = run_cells([cell], 2.0, tmp_path)
-    saved = json.loads((tmp_path / "authors_clock.json").read_text())
-    assert [r["seed"] for r in saved["cells"][0]["runs"]] == [1, 2]
-    assert saved["cells"][0]["runs"] == json.loads(json.dumps(rows[0]["runs"]))
-    assert {"n_crashed", "n_contacts", "radius_ok_fraction"} <= set(rows[0]["runs"][0])
+def test_a_cell_flies_every_seed_with_its_figures() -> None:
+    over = {"timing.hover_time": 0.5, "metrics.settle_window": 1.0}
+    params = {"scenario": "authors-code", "n_drones": 3, "callback_hz": 250.0, "overrides": over}
+    row = run_cell(Case("tiny", params, (1, 2)), 2.0)
+    assert [r["seed"] for r in row["runs"]] == [1, 2]
+    assert json.loads(json.dumps(row["runs"])) == row["runs"]  # JSON values only
+    assert {"n_crashed", "n_contacts", "radius_ok_fraction"} <= set(row["runs"][0])
+    assert row["overrides"] == over and row["t_thr"] == pytest.approx(
+        presets.AUTHORS_WINDOW_CALLBACKS / 250.0)
 
 
 def test_each_cause_changes_one_point_of_the_authors_code() -> None:
-    cells = {c.label: c.config(10.0) for c in cause_cells([250.0], [5], [1])}
-    full = rate_cells([250.0], [5], [1])[0].config(10.0)
+    cells = {c.label: cell_config(c, 10.0) for c in cause_cells([250.0], [5], [1])}
+    full = cell_config(rate_cells([250.0], [5], [1])[0], 10.0)
     ramp, action = cells["ramp-floor n=5 250 Hz"], cells["position-action n=5 250 Hz"]
     assert full.cost.separation_floor == "flat" and ramp.cost.separation_floor == "ramp"
     assert full.search.action == "velocity" and action.search.action == "position"
