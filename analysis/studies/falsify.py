@@ -53,8 +53,10 @@ from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_
 from analysis.engine.loop import simulate, spawn_grid
 from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.engine.streams import Streams
+from analysis.engine.sweep import point_key
 from analysis.engine.world import spawn_positions
 from analysis.formal.stl import SpecThresholds, evaluate_specs
+from analysis.studies.study import Case
 from ephemeral.metrics import dist_threshold
 
 __all__ = [
@@ -324,6 +326,20 @@ class FalsifyCase:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able parameters."""
         return json.loads(json.dumps(dataclasses.asdict(self)))  # type: ignore[no-any-return]
+
+    def as_case(self) -> Case:
+        """The point as a study case (:class:`analysis.studies.study.Case`): its parameters
+        without the seed, which is the case's one seed; labelled by its content."""
+        params = {k: v for k, v in self.to_dict().items() if k != "seed"}
+        label = f"{self.layout} n{self.n_drones} seed {self.seed} " + point_key(params, self.seed)
+        return Case(label, params, (self.seed,))
+
+    @classmethod
+    def from_case(cls, case: Case) -> FalsifyCase:
+        """The point a study case holds (inverse of :meth:`as_case`)."""
+        p = dict(case.params)
+        jitter = tuple(tuple(float(v) for v in row) for row in p.pop("jitter"))
+        return cls(jitter=jitter, seed=int(case.seeds[0]), **p)  # type: ignore[arg-type]
 
 
 def _grid(lo: float, step: float, k: int) -> float:

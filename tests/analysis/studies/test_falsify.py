@@ -86,6 +86,20 @@ def test_falsify_case_rejects_bad_values(kwargs: dict, match: str) -> None:
         FalsifyCase(**{**good, **kwargs})
 
 
+def test_a_falsify_case_is_a_study_case_and_back() -> None:
+    pair = FalsifyCase(n_drones=4, layout="close_pair", jitter=(), pair_gap=0.35,
+                       pair_azimuth=30.0, pair_elevation=-10.0, sigma=0.05, noise="pink",
+                       s_thr=0.3, seed=7, outlier_prob=0.01)  # fmt: skip
+    jit = FalsifyCase(n_drones=2, layout="jitter", jitter=((0.1, -0.2, 0.0), (0.0, 0.3, 0.05)),
+                      pair_gap=0.0, pair_azimuth=0.0, pair_elevation=0.0, sigma=0.0,
+                      noise="white", s_thr=0.2, seed=0)  # fmt: skip
+    for case in (pair, jit):
+        shared = case.as_case()
+        assert shared.seeds == (case.seed,) and "seed" not in shared.params
+        assert FalsifyCase.from_case(shared) == case
+    assert pair.as_case().label != jit.as_case().label
+
+
 @settings(max_examples=40)
 @given(case_strategy(SearchSpace()))
 def test_strategy_stays_within_the_documented_ranges(case) -> None:
