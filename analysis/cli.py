@@ -169,23 +169,6 @@ def _cmd_scaling(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_curves(args: argparse.Namespace) -> int:
-    from analysis.studies.curves import run_curves
-
-    out = _out_dir(args.out)
-    executor = "dask" if args.scheduler else args.executor
-    for path in run_curves(
-        out,
-        quick=args.quick,
-        progress=not args.no_progress,
-        executor=executor,
-        scheduler=args.scheduler,
-        force=args.force,
-    ):
-        print(path)
-    return 0
-
-
 def _cmd_paper(args: argparse.Namespace) -> int:
     from analysis.studies.paper import run_paper
 
@@ -441,10 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p, "20 runs of 40 s, one seed each (about a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("curves", help=_HELP["curves"])
-    _add_run_options(p, "small version (under a minute on 2 cores)")
-    _add_executor_options(p)
-    p.set_defaults(func=_cmd_curves)
+    _add_study_parser(sub, "curves")
 
     _add_study_parser(sub, "predictors")
 

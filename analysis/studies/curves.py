@@ -20,19 +20,19 @@ samples after the switch-on with min distance >= dist_thr, Eq. 22), ``radius_ok_
 distance and its mean after the settle window (m). Each CSV row is one grid cell with the
 median and the 10 % and 90 % quantiles over seeds.
 
-Every closed-loop run is one point ``(overrides, seed)`` of a
-:func:`analysis.engine.sweep.run_sweep`
-under ``out_dir/sweeps/`` (one directory per version of the code,
-:func:`analysis.engine.sweep.code_tag`): an
-interrupted ``curves`` run resumes and recomputes only the runs that are missing. The
-open-loop curves are recomputed each time (fixed seeds, deterministic).
+A study (:mod:`analysis.studies.study`, :data:`STUDY`): every closed-loop run is one cached
+case ``(overrides, seed)`` under ``out_dir/cache/<code tag>/`` (one directory per version of
+the source, :func:`analysis.engine.sweep.code_tag`): an interrupted ``curves`` run resumes and
+recomputes only the runs that are missing. The open-loop curves are recomputed each time
+(fixed seeds, deterministic).
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,13 +41,14 @@ import numpy as np
 
 from analysis.engine.claims import t_interval
 from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load_scenario
-from analysis.engine.io import OutputDir, output_dir
+from analysis.engine.io import OutputDir, output_dir, strict_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
-from analysis.engine.sweep import SweepResult, code_tag, run_sweep, source_files
+from analysis.engine.sweep import SweepResult, code_tag, expand_grid, run_sweep, source_files
 from analysis.report.openloop_figures import Row, write_csv
 from analysis.studies.consistency import run_consistency
 from analysis.studies.openloop import run_openloop_curves
+from analysis.studies.study import Case, CaseContext, CaseResult, cache_dir, key_sorted, run_study
 from ephemeral.predictors import REGISTRY
 
 __all__ = [
@@ -302,16 +303,42 @@ def run_noise_sweep(
     Writes the runs into ``out_dir`` (a sweep directory) and returns the summary rows
     (:func:`summarise` by ``n_drones``, ``noise``, ``sigma``) and the sweep's result.
     """
-    sweep: dict[str, list[Any]] = {
+    res = _sweep(out_dir, _noise_grid(grid), list(grid.seeds), executor, scheduler, progress)
+    return summarise(res.rows, _NOISE_BY), res
+
+
+_NOISE_BY = ("flock.n_drones", "range.noise", "range.sigma", "search.predictor")
+_PRED_BY = ("flock.n_drones", "range.noise", "search.predictor", "range.sigma")
+
+
+def _noise_grid(grid: ClosedLoopGrid) -> dict[str, list[Any]]:
+    return {
         "flock.n_drones": list(grid.sizes),
         "range.noise": list(grid.noises),
         "range.sigma": list(grid.sigmas),
         "search.predictor": ["estimator"],
         **_fixed(grid),
     }
-    res = _sweep(out_dir, sweep, list(grid.seeds), executor, scheduler, progress)
-    by = ("flock.n_drones", "range.noise", "range.sigma", "search.predictor")
-    return summarise(res.rows, by), res
+
+
+def _predictor_grid(grid: ClosedLoopGrid, accepted: Sequence[str]) -> dict[str, list[Any]]:
+    return {
+        "flock.n_drones": [grid.predictor_size],
+        "range.noise": ["white"],
+        "search.predictor": list(accepted),
+        "range.sigma": list(grid.predictor_sigmas),
+        **_fixed(grid),
+    }
+
+
+def _shield_grid(grid: ClosedLoopGrid) -> dict[str, list[Any]]:
+    return {
+        "flock.n_drones": list(grid.shield_sizes),
+        "range.noise": ["white"],
+        "range.sigma": list(grid.shield_sigmas),
+        "shield.enabled": [False, True],
+        **_fixed(grid),
+    }
 
 
 def supported_predictors(names: Sequence[str]) -> tuple[list[str], dict[str, str]]:
@@ -357,17 +384,9 @@ def run_predictor_sweep(
     accepted, rejected = supported_predictors(predictors)
     if not accepted:
         return [], None, rejected
-    sweep: dict[str, list[Any]] = {
-        "flock.n_drones": [grid.predictor_size],
-        "range.noise": ["white"],
-        "search.predictor": accepted,
-        "range.sigma": list(grid.predictor_sigmas),
-        **_fixed(grid),
-    }
     seeds = list(grid.predictor_seeds)
-    res = _sweep(out_dir, sweep, seeds, executor, scheduler, progress)
-    by = ("flock.n_drones", "range.noise", "search.predictor", "range.sigma")
-    return summarise(res.rows, by), res, rejected
+    res = _sweep(out_dir, _predictor_grid(grid, accepted), seeds, executor, scheduler, progress)
+    return summarise(res.rows, _PRED_BY), res, rejected
 
 
 _SHIELD_BY = ("flock.n_drones", "range.noise", "range.sigma", "shield.enabled")
@@ -454,14 +473,8 @@ def run_shield_sweep(
     ``sigma``, ``shield``, the last ``"on"`` or ``"off"``), the paired rows
     (:func:`paired_shield_rows`) and the sweep's result.
     """
-    sweep: dict[str, list[Any]] = {
-        "flock.n_drones": list(grid.shield_sizes),
-        "range.noise": ["white"],
-        "range.sigma": list(grid.shield_sigmas),
-        "shield.enabled": [False, True],
-        **_fixed(grid),
-    }
-    res = _sweep(out_dir, sweep, list(grid.shield_seeds), executor, scheduler, progress)
+    res = _sweep(out_dir, _shield_grid(grid), list(grid.shield_seeds), executor, scheduler,
+                 progress)  # fmt: skip
     rows = [_shield_label(r) for r in summarise(res.rows, _SHIELD_BY)]
     return rows, paired_shield_rows(res.rows), res
 
@@ -576,10 +589,123 @@ _CLOSED_FILES = (
 
 
 def planned_outputs(quick: bool) -> tuple[list[str], list[str]]:
-    """Files and sweep folders :func:`run_curves` writes, relative to its output folder."""
-    tag = f"{'_quick' if quick else ''}-{code_tag()}"
-    dirs = [f"sweeps/{_NOISE_DIR}{tag}", f"sweeps/{_PRED_DIR}{tag}", f"sweeps/{_SHIELD_DIR}{tag}"]
-    return [*OPENLOOP_FILES, *_CLOSED_FILES], dirs
+    """Files and the cache folder :func:`run_curves` writes, relative to its output folder."""
+    del quick  # the same files; the cache's point keys tell quick and full runs apart
+    return [*OPENLOOP_FILES, *_CLOSED_FILES], [cache_dir()]
+
+
+#: The closed-loop parts of the curves: name -> (grid builder, seeds of the grid).
+_PARTS: dict[str, Callable[[ClosedLoopGrid], tuple[dict[str, list[Any]], tuple[int, ...]]]] = {
+    "noise": lambda g: (_noise_grid(g), g.seeds),
+    "predictors": lambda g: (_predictor_grid(g, supported_predictors(PREDICTORS)[0]),
+                             g.predictor_seeds),
+    "shield": lambda g: (_shield_grid(g), g.shield_seeds),
+}
+
+
+class CurvesStudy:
+    """The curves (:mod:`analysis.studies.study`); ``STUDY`` is its instance.
+
+    One uncached case writes the open-loop curves 1-4 and the consistency table (recomputed
+    each time: fixed seeds, deterministic); every closed-loop run of curve 5 is one cached
+    case, ``(overrides, seed)`` of its part's grid, whose records :func:`summarise` and
+    :func:`paired_shield_rows` read as they read a sweep's.
+    """
+
+    name = "curves"
+    help = "error-vs-noise curves, baselines, consistency (CSV + PNG)"
+    quick_help = "small version (under a minute on 2 cores)"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        del parser  # the common options only
+
+    def plan(self, args: argparse.Namespace) -> bool:
+        """The plan is the quick flag (:data:`QUICK` or :data:`FULL`)."""
+        return bool(args.quick)
+
+    def outputs(self, plan: bool) -> list[str]:
+        return planned_outputs(plan)[0]
+
+    def cases(self, plan: bool, done: Mapping[str, CaseResult]) -> list[Case]:
+        del done
+        grid = QUICK if plan else FULL
+        cases = [Case("open loop", {"quick": plan}, cached=False)]
+        for part, make in _PARTS.items():
+            sweep, seeds = make(grid)
+            cases += [Case(f"{part} {p.key}", p.overrides, (p.seed,))
+                      for p in expand_grid(sweep, seeds)]  # fmt: skip
+        return cases
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        if not case.cached:
+            if ctx.files is None:
+                raise ValueError("the open-loop case needs a folder for its files")
+            quick = bool(case.params["quick"])
+            _log(ctx.progress, "curves 1-4 (open loop) ...")
+            staged = run_openloop_curves(ctx.files, quick=quick)
+            _log(ctx.progress, "consistency table ...")
+            staged += run_consistency(ctx.files, quick=quick)
+            return {"files": [p.relative_to(ctx.files).as_posix() for p in staged]}
+        point = closed_loop_point(dict(case.params), int(case.seeds[0]))
+        return dict(key_sorted(strict_json(point)))  # as the sweep records held it
+
+    def aggregate(self, plan: bool, results: Sequence[CaseResult]) -> dict[str, Any]:
+        records: dict[str, list[dict[str, Any]]] = {part: [] for part in _PARTS}
+        files: list[str] = []
+        for r in results:
+            if not r.case.cached:
+                files = list((r.result or {})["files"])
+                continue
+            rec: dict[str, Any] = {"overrides": dict(r.case.params), "seed": r.case.seeds[0]}
+            rec |= {"status": "ok", "result": r.result} if r.ok else {"status": "failed",
+                                                                      "error": r.error}
+            records[r.case.label.split(" ", 1)[0]].append(rec)
+        shield = records["shield"]
+        for pred, why in supported_predictors(PREDICTORS)[1].items():
+            _log(True, f"predictor {pred!r} skipped: the simulation rejects it ({why})")
+        return {
+            "files": files,
+            "noise": summarise(records["noise"], _NOISE_BY),
+            "predictors": summarise(records["predictors"], _PRED_BY),
+            "shield": [_shield_label(r) for r in summarise(shield, _SHIELD_BY)],
+            "paired": paired_shield_rows(shield),
+        }
+
+    def render(self, plan: bool, summary: dict[str, Any], stage: Path) -> None:
+        grid = QUICK if plan else FULL
+        name = "closed_loop_quality_vs_range_noise"
+        write_csv(summary["noise"], stage / f"{name}.csv")
+        plot_closed_loop(summary["noise"], stage / f"{name}.png", series=("n_drones", "noise"),
+                         title="Closed loop, M/P estimator, AERIAL-A")  # fmt: skip
+        if summary["predictors"]:
+            name = "closed_loop_predictors"
+            write_csv(summary["predictors"], stage / f"{name}.csv")
+            plot_closed_loop(
+                summary["predictors"], stage / f"{name}.png", series=("predictor", "noise"),
+                title=f"Closed loop, {grid.predictor_size} drones, white noise, by predictor",
+            )
+        name = "closed_loop_shield_vs_range_noise"
+        write_csv(summary["shield"], stage / f"{name}.csv")
+        write_csv(summary["paired"], stage / "closed_loop_shield_paired.csv")
+        plot_closed_loop(
+            summary["shield"], stage / f"{name}.png", series=("n_drones", "shield"),
+            title="Closed loop, AERIAL-A, white noise, shield off and on (bound 3 sigma)",
+        )
+
+    def describe(self, plan: bool, summary: dict[str, Any], out: Path) -> list[str]:
+        names = list(summary["files"])
+        names += ["closed_loop_quality_vs_range_noise.csv",
+                  "closed_loop_quality_vs_range_noise.png"]  # fmt: skip
+        if summary["predictors"]:
+            names += ["closed_loop_predictors.csv", "closed_loop_predictors.png"]
+        names += ["closed_loop_shield_vs_range_noise.csv", "closed_loop_shield_vs_range_noise.png",
+                  "closed_loop_shield_paired.csv"]  # fmt: skip
+        return [str(out / n) for n in names]
+
+
+#: The study, as registered (``python -m analysis curves``).
+STUDY = CurvesStudy()
 
 
 def run_curves(
@@ -593,24 +719,25 @@ def run_curves(
 ) -> list[Path]:
     """Write every curve (CSV + PNG) and the consistency table into ``out_dir``.
 
+    :func:`analysis.studies.study.run_study` of :data:`STUDY`.
+
     Parameters
     ----------
     out_dir : Path or OutputDir
-        Output folder. Only the files and sweep folders of :func:`planned_outputs` are
-        written there (each file moved into place when finished); the closed-loop runs go to
-        ``sweeps/closed_loop_{noise,predictors}[_quick]-<code_tag()>`` and are reused by a
-        later call with the same code (resume).
+        Output folder. Only the files of :func:`planned_outputs` and the cache folder
+        ``cache/<code tag>`` are written there (each file moved into place when finished);
+        a later call with the same code reuses the closed-loop runs (resume).
     quick : bool
         Tiny grids and short runs (:data:`QUICK`, under 3 minutes on 2 cores) instead of
         :data:`FULL`.
     progress : bool
         Progress bars and messages on stderr.
     executor, scheduler : str
-        Executor of the closed-loop sweeps (:func:`analysis.engine.sweep.run_sweep`): ``"process"``
-        (default, one worker per core), ``"serial"`` or ``"dask"`` with the scheduler address
-        ``tcp://HOST:PORT``.
+        Executor of the closed-loop runs (:func:`analysis.engine.sweep.run_points`):
+        ``"process"`` (default, one worker per core), ``"serial"`` or ``"dask"`` with the
+        scheduler address ``tcp://HOST:PORT``.
     force : bool
-        Overwrite files (and adopt sweep folders) at those paths that the toolkit did not
+        Overwrite files (and adopt the cache folder) at those paths that the toolkit did not
         write.
 
     Returns
@@ -628,61 +755,8 @@ def run_curves(
     --------
     >>> run_curves(Path("/tmp/curves"), quick=True, progress=False)  # doctest: +SKIP
     """
-    files, dirs = planned_outputs(quick)
-    out = output_dir(out_dir, command="curves", force=force, planned=files, planned_dirs=dirs)
-    grid = QUICK if quick else FULL
-    paths: list[Path] = []
-    with out.staging() as stage:
-        _log(progress, "curves 1-4 (open loop) ...")
-        staged = run_openloop_curves(stage, quick=quick)
-        _log(progress, "consistency table ...")
-        staged += run_consistency(stage, quick=quick)
-        paths += [out.path(p.relative_to(stage).as_posix()) for p in staged]
-    _log(progress, "curve 5: closed-loop flock quality vs range noise ...")
-    rows, _ = run_noise_sweep(
-        out.claim_dir(dirs[0]), grid, progress=progress, executor=executor, scheduler=scheduler
-    )
-    name = "closed_loop_quality_vs_range_noise"
-    with out.staging() as stage:
-        write_csv(rows, stage / f"{name}.csv")
-        plot_closed_loop(
-            rows,
-            stage / f"{name}.png",
-            series=("n_drones", "noise"),
-            title="Closed loop, M/P estimator, AERIAL-A",
-        )
-    paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
-    _log(progress, "curve 5: predictor comparison ...")
-    rows, _, skipped = run_predictor_sweep(
-        out.claim_dir(dirs[1]), grid, progress=progress, executor=executor, scheduler=scheduler
-    )
-    for pred, why in skipped.items():
-        _log(progress, f"predictor {pred!r} skipped: the simulation rejects it ({why})")
-    if rows:
-        name = "closed_loop_predictors"
-        with out.staging() as stage:
-            write_csv(rows, stage / f"{name}.csv")
-            plot_closed_loop(
-                rows,
-                stage / f"{name}.png",
-                series=("predictor", "noise"),
-                title=f"Closed loop, {grid.predictor_size} drones, white noise, by predictor",
-            )
-        paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
-    _log(progress, "curve 5: the default's shield off and on ...")
-    rows, paired, _ = run_shield_sweep(
-        out.claim_dir(dirs[2]), grid, progress=progress, executor=executor, scheduler=scheduler
-    )
-    name = "closed_loop_shield_vs_range_noise"
-    with out.staging() as stage:
-        write_csv(rows, stage / f"{name}.csv")
-        write_csv(paired, stage / "closed_loop_shield_paired.csv")
-        plot_closed_loop(
-            rows,
-            stage / f"{name}.png",
-            series=("n_drones", "shield"),
-            title="Closed loop, AERIAL-A, white noise, shield off and on (bound 3 sigma)",
-        )
-    paths += [out.path(f"{name}.csv"), out.path(f"{name}.png")]
-    paths.append(out.path("closed_loop_shield_paired.csv"))
-    return paths
+    out = output_dir(out_dir, command="curves", force=force, planned=planned_outputs(quick)[0],
+                     planned_dirs=planned_outputs(quick)[1])  # fmt: skip
+    summary = run_study(STUDY, out, quick, executor=executor, scheduler=scheduler,
+                        progress=progress)  # fmt: skip
+    return [Path(line) for line in STUDY.describe(quick, summary, out.folder)]
