@@ -27,7 +27,7 @@ import numpy as np
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance, run_summary
-from analysis.studies.study import Case, CaseContext, CaseResult
+from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
 from ephemeral import presets
 
 __all__ = [
@@ -283,11 +283,7 @@ class AuthorsClockStudy:
 
     def aggregate(self, plan: AuthorsClockPlan, results: Sequence[CaseResult]
                   ) -> dict[str, Any]:  # fmt: skip
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(f"{len(failed)} cell(s) failed, first {failed[0].case.label}: "
-                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        require_ok(results, "cell")
         rows = [dict(r.result or {}) for r in results]
         return {"provenance": provenance(list(plan.seeds)), "cells": rows}
 

@@ -37,7 +37,7 @@ from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_s
 from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
-from analysis.studies.study import Case, CaseContext, CaseResult
+from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
 
 __all__ = [
     "PARTS",
@@ -255,11 +255,7 @@ class GpsFreeStudy:
         return {"rows": run_rows(simulate(cfg, seeds=list(case.seeds)), cfg, case.label)}
 
     def aggregate(self, plan: GpsFreePlan, results: Sequence[CaseResult]) -> dict[str, Any]:
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(f"{len(failed)} case(s) failed, first {failed[0].case.label}: "
-                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        require_ok(results, "case")
         if plan.part == "odometry":
             return {"cases": {r.case.label: r.result for r in results},
                     "command": plan.command, "provenance": provenance([1, 2])}  # fmt: skip

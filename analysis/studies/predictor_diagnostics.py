@@ -43,7 +43,7 @@ from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.engine.io import atomic_write_text
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
-from analysis.studies.study import Case, CaseContext, CaseResult
+from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
 from ephemeral.decision.candidates import oracle_change
 from ephemeral.predictors import REGISTRY
 
@@ -263,11 +263,7 @@ class DiagnosticsStudy:
                 **diagnose(dict(p["overrides"]), bool(p["truth_start"]), case.seeds)}
 
     def aggregate(self, plan: int, results: Sequence[CaseResult]) -> dict[str, Any]:
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(f"{len(failed)} variant(s) failed, first {failed[0].case.label}: "
-                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        require_ok(results, "variant")
         return {"rows": [dict(r.result or {}) for r in results]}
 
     def render(self, plan: int, summary: dict[str, Any], stage: Path) -> None:

@@ -29,7 +29,7 @@ from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.studies.reproduce import Case, default_cases, summary_rows
 from analysis.studies.study import Case as StudyCase
-from analysis.studies.study import CaseContext, CaseResult, run_study
+from analysis.studies.study import CaseContext, CaseResult, require_ok, run_study
 from dynamics.range_noise import noise_cdf
 
 __all__ = ["FLOCK_FILES", "METRICS", "STUDY", "RealdataFlockStudy", "arms", "paired",
@@ -199,11 +199,7 @@ class RealdataFlockStudy:
                 **_stats(rows), "runs": rows}  # fmt: skip
 
     def aggregate(self, plan: bool, results: Sequence[CaseResult]) -> dict[str, Any]:
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(f"{len(failed)} case(s) failed, first {failed[0].case.label}: "
-                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        require_ok(results, "case")
         by_label = {r.case.label: r.result or {} for r in results}
         cases = []
         for c in uwb_cases(plan):

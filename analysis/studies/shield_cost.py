@@ -29,7 +29,7 @@ from analysis.engine.claims import t_interval
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, atomic_write_text, run_summary
-from analysis.studies.study import Case, CaseContext, CaseResult
+from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
 from ephemeral.agent import ShieldParams
 
 __all__ = [
@@ -491,11 +491,7 @@ class ShieldCostStudy:
 
     def aggregate(self, plan: tuple[int, ...], results: Sequence[CaseResult]
                   ) -> dict[str, Any]:  # fmt: skip
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(f"{len(failed)} scene(s) failed, first {failed[0].case.label}: "
-                               f"{err.get('type')}: {err.get('message')}")  # fmt: skip
+        require_ok(results, "scene")
         command = "python -m analysis shield-cost"
         if list(plan) != list(range(10)):
             command += f" {min(plan)} {max(plan)}"

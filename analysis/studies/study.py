@@ -54,6 +54,7 @@ __all__ = [
     "cache_dir",
     "key_sorted",
     "load_study",
+    "require_ok",
     "run_study",
 ]
 
@@ -196,6 +197,21 @@ def key_sorted(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [key_sorted(v) for v in value]
     return value
+
+
+def require_ok(results: Sequence[CaseResult], what: str = "case") -> None:
+    """Raise for the first failed case of ``results``, if any.
+
+    Raises
+    ------
+    RuntimeError
+        ``"<n> <what>(s) failed, first <label>: <type>: <message>"``.
+    """
+    failed = [r for r in results if not r.ok]
+    if failed:
+        err = failed[0].error or {}
+        raise RuntimeError(f"{len(failed)} {what}(s) failed, first {failed[0].case.label}: "
+                           f"{err.get('type')}: {err.get('message')}")  # fmt: skip
 
 
 def cache_dir() -> str:

@@ -35,6 +35,7 @@ from analysis.studies.study import (
     CaseResult,
     cache_dir,
     key_sorted,
+    require_ok,
     run_study,
 )
 
@@ -414,13 +415,7 @@ class MitigationsStudy:
         return dict(key_sorted(strict_json(point)))  # as the sweep records held it, as ever
 
     def aggregate(self, plan: StudyPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
-        failed = [r for r in results if not r.ok]
-        if failed:
-            err = failed[0].error or {}
-            raise RuntimeError(
-                f"{len(failed)} mitigation point(s) failed, first {failed[0].case.label}: "
-                f"{err.get('type')}: {err.get('message')}"
-            )
+        require_ok(results, "mitigation point")
         return {"points": [dict(r.result or {}) for r in results]}
 
     def render(self, plan: StudyPlan, summary: dict[str, Any], stage: Path) -> None:

@@ -14,7 +14,7 @@ import pytest
 import analysis.studies.study as study_mod
 from analysis.cli import main
 from analysis.engine.io import OutputConflictError
-from analysis.studies.study import CACHE, Case, CaseContext, CaseResult, run_study
+from analysis.studies.study import CACHE, Case, CaseContext, CaseResult, require_ok, run_study
 
 
 @dataclass(frozen=True)
@@ -150,3 +150,27 @@ def test_a_rejected_plan_writes_nothing(tmp_path: Path, capsys: Any) -> None:
     assert not out.exists()
     assert main(["gps-free", "--out", str(out), "--duration", "-1"]) != 0
     assert not out.exists()
+
+
+def test_a_failed_case_is_recorded_and_require_ok_names_it(tmp_path: Path) -> None:
+    class Failing(Squares):
+        def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+            return [Case(f"x{i}", {"x": i}, (i,)) for i in range(plan.n)]
+
+        def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+            if case.label == "x1":
+                raise ValueError("bad point")
+            return super().run_case(case, ctx)
+
+        def aggregate(self, plan: SquaresPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+            require_ok(results, "square")
+            return {}
+
+    with pytest.raises(RuntimeError, match=r"1 square\(s\) failed, first x1: ValueError: bad"):
+        _run(Failing(), tmp_path)
+    assert not (tmp_path / "squares.json").exists()
+    # the failure is a record: a second run does not retry it
+    again = Failing()
+    with pytest.raises(RuntimeError):
+        _run(again, tmp_path)
+    assert again.calls == []
