@@ -29,7 +29,6 @@ recomputes only the runs that are missing. The open-loop curves are recomputed e
 
 from __future__ import annotations
 
-import argparse
 import sys
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
@@ -48,7 +47,15 @@ from analysis.engine.sweep import SweepResult, code_tag, expand_grid, run_sweep,
 from analysis.report.openloop_figures import Row, write_csv
 from analysis.studies.consistency import run_consistency
 from analysis.studies.openloop import run_openloop_curves
-from analysis.studies.study import Case, CaseContext, CaseResult, cache_dir, key_sorted, run_study
+from analysis.studies.study import (
+    Case,
+    CaseContext,
+    CaseResult,
+    QuickFlagStudy,
+    cache_dir,
+    key_sorted,
+    run_study,
+)
 from ephemeral.predictors import REGISTRY
 
 __all__ = [
@@ -603,26 +610,19 @@ _PARTS: dict[str, Callable[[ClosedLoopGrid], tuple[dict[str, list[Any]], tuple[i
 }
 
 
-class CurvesStudy:
+class CurvesStudy(QuickFlagStudy):
     """The curves (:mod:`analysis.studies.study`); ``STUDY`` is its instance.
 
-    One uncached case writes the open-loop curves 1-4 and the consistency table (recomputed
-    each time: fixed seeds, deterministic); every closed-loop run of curve 5 is one cached
-    case, ``(overrides, seed)`` of its part's grid, whose records :func:`summarise` and
-    :func:`paired_shield_rows` read as they read a sweep's.
+    The plan is the quick flag (:data:`QUICK` or :data:`FULL`). One uncached case writes the
+    open-loop curves 1-4 and the consistency table (recomputed each time: fixed seeds,
+    deterministic); every closed-loop run of curve 5 is one cached case, ``(overrides, seed)``
+    of its part's grid, whose records :func:`summarise` and :func:`paired_shield_rows` read as
+    they read a sweep's.
     """
 
     name = "curves"
     help = "error-vs-noise curves, baselines, consistency (CSV + PNG)"
     quick_help = "small version (under a minute on 2 cores)"
-    workers: int | None = None
-
-    def configure(self, parser: argparse.ArgumentParser) -> None:
-        del parser  # the common options only
-
-    def plan(self, args: argparse.Namespace) -> bool:
-        """The plan is the quick flag (:data:`QUICK` or :data:`FULL`)."""
-        return bool(args.quick)
 
     def outputs(self, plan: bool) -> list[str]:
         return planned_outputs(plan)[0]

@@ -16,7 +16,6 @@ bound (its assumption A1), under each arm's noise model, from the model's distri
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.studies.reproduce import Case, default_cases, summary_rows
 from analysis.studies.study import Case as StudyCase
-from analysis.studies.study import CaseContext, CaseResult, require_ok, run_study
+from analysis.studies.study import CaseContext, CaseResult, QuickFlagStudy, require_ok, run_study
 from dynamics.range_noise import noise_cdf
 
 __all__ = ["FLOCK_FILES", "METRICS", "STUDY", "RealdataFlockStudy", "arms", "paired",
@@ -158,21 +157,13 @@ def _markdown(result: dict[str, Any]) -> str:
 FLOCK_FILES = ("flock.json", "flock.md")
 
 
-class RealdataFlockStudy:
+class RealdataFlockStudy(QuickFlagStudy):
     """The uwb-against-white flock study (:mod:`analysis.studies.study`); ``STUDY`` is its
     instance. One case per (size, arm); the summary is ``flock.json``."""
 
     name = "realdata-flock"
     help = "the flock under the uwb noise fitted to a real flight against white noise of its std"
     quick_help = "one seed of 40 s per size"
-    workers: int | None = None
-
-    def configure(self, parser: argparse.ArgumentParser) -> None:
-        del parser  # the common options only
-
-    def plan(self, args: argparse.Namespace) -> bool:
-        """The plan is the quick flag."""
-        return bool(args.quick)
 
     def outputs(self, plan: bool) -> list[str]:
         return list(FLOCK_FILES)

@@ -50,6 +50,7 @@ __all__ = [
     "Case",
     "CaseContext",
     "CaseResult",
+    "QuickFlagStudy",
     "Study",
     "cache_dir",
     "key_sorted",
@@ -180,6 +181,20 @@ class Study(Protocol[PlanT]):
 
     def describe(self, plan: PlanT, summary: dict[str, Any], out: Path) -> list[str]:
         """Lines for stdout once the study is written (what it found, where)."""
+
+
+class QuickFlagStudy:
+    """Base of a study whose plan is the ``--quick`` flag alone (no options of its own)."""
+
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        """No options besides the common ones."""
+        del parser
+
+    def plan(self, args: argparse.Namespace) -> bool:
+        """The plan: True for ``--quick``."""
+        return bool(args.quick)
 
 
 def key_sorted(value: Any) -> Any:
