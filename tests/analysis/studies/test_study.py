@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -12,8 +13,9 @@ from typing import Any
 import pytest
 
 import analysis.studies.study as study_mod
-from analysis.cli import main
+from analysis.cli import build_parser, main
 from analysis.engine.io import OutputConflictError
+from analysis.studies.registry import STUDIES, get_study
 from analysis.studies.study import CACHE, Case, CaseContext, CaseResult, require_ok, run_study
 
 
@@ -174,3 +176,17 @@ def test_a_failed_case_is_recorded_and_require_ok_names_it(tmp_path: Path) -> No
     with pytest.raises(RuntimeError):
         _run(again, tmp_path)
     assert again.calls == []
+
+
+
+@pytest.mark.parametrize("name", sorted(STUDIES))
+def test_every_registered_study_plans_distinct_cases_from_its_quick_options(name: str) -> None:
+    study = get_study(name)
+    args = build_parser().parse_args([name, "--quick", "--out", "unused"])
+    plan = study.plan(args)
+    cases = study.cases(plan, {})
+    labels = [c.label for c in cases]
+    assert cases and len(set(labels)) == len(labels)
+    assert study.outputs(plan) and not any(o.startswith(CACHE) for o in study.outputs(plan))
+    for case in cases:  # what a worker rebuilds from the cache key is the case itself
+        assert Case.from_point(case.point().overrides) == dataclasses.replace(case, cached=True)
