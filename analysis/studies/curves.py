@@ -45,8 +45,8 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
 from analysis.engine.sweep import SweepResult, code_tag, expand_grid, run_sweep, source_files
 from analysis.report.openloop_figures import Row, write_csv
-from analysis.studies.consistency import run_consistency
-from analysis.studies.openloop import run_openloop_curves
+from analysis.studies.consistency import consistency_table
+from analysis.studies.openloop import OPENLOOP_CURVES, openloop_curve, write_openloop_curve
 from analysis.studies.study import (
     Case,
     CaseContext,
@@ -54,6 +54,7 @@ from analysis.studies.study import (
     QuickFlagStudy,
     cache_dir,
     key_sorted,
+    require_ok,
     run_study,
 )
 from ephemeral.predictors import REGISTRY
@@ -613,11 +614,11 @@ _PARTS: dict[str, Callable[[ClosedLoopGrid], tuple[dict[str, list[Any]], tuple[i
 class CurvesStudy(QuickFlagStudy):
     """The curves (:mod:`analysis.studies.study`); ``STUDY`` is its instance.
 
-    The plan is the quick flag (:data:`QUICK` or :data:`FULL`). One uncached case writes the
-    open-loop curves 1-4 and the consistency table (recomputed each time: fixed seeds,
-    deterministic); every closed-loop run of curve 5 is one cached case, ``(overrides, seed)``
-    of its part's grid, whose records :func:`summarise` and :func:`paired_shield_rows` read as
-    they read a sweep's.
+    The plan is the quick flag (:data:`QUICK` or :data:`FULL`). Each open-loop curve 1-4
+    (:func:`analysis.studies.openloop.openloop_curve`, its own child generator) and the
+    consistency table is one cached case; every closed-loop run of curve 5 is one cached case,
+    ``(overrides, seed)`` of its part's grid, whose records :func:`summarise` and
+    :func:`paired_shield_rows` read as they read a sweep's.
     """
 
     name = "curves"
@@ -630,7 +631,9 @@ class CurvesStudy(QuickFlagStudy):
     def cases(self, plan: bool, done: Mapping[str, CaseResult]) -> list[Case]:
         del done
         grid = QUICK if plan else FULL
-        cases = [Case("open loop", {"quick": plan}, cached=False)]
+        cases = [Case(f"open loop {name}", {"curve": name, "quick": plan})
+                 for name in OPENLOOP_CURVES]  # fmt: skip
+        cases.append(Case("consistency", {"quick": plan}))
         for part, make in _PARTS.items():
             sweep, seeds = make(grid)
             cases += [Case(f"{part} {p.key}", p.overrides, (p.seed,))
@@ -638,24 +641,22 @@ class CurvesStudy(QuickFlagStudy):
         return cases
 
     def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
-        if not case.cached:
-            if ctx.files is None:
-                raise ValueError("the open-loop case needs a folder for its files")
-            quick = bool(case.params["quick"])
-            _log(ctx.progress, "curves 1-4 (open loop) ...")
-            staged = run_openloop_curves(ctx.files, quick=quick)
-            _log(ctx.progress, "consistency table ...")
-            staged += run_consistency(ctx.files, quick=quick)
-            return {"files": [p.relative_to(ctx.files).as_posix() for p in staged]}
+        del ctx
+        if "curve" in case.params:
+            return openloop_curve(case.params["curve"], quick=bool(case.params["quick"]))
+        if case.label == "consistency":
+            rows = consistency_table(np.random.default_rng(0), quick=bool(case.params["quick"]))
+            return {"rows": rows}
         point = closed_loop_point(dict(case.params), int(case.seeds[0]))
         return dict(key_sorted(strict_json(point)))  # as the sweep records held it
 
     def aggregate(self, plan: bool, results: Sequence[CaseResult]) -> dict[str, Any]:
         records: dict[str, list[dict[str, Any]]] = {part: [] for part in _PARTS}
-        files: list[str] = []
+        openloop: dict[str, Any] = {}
         for r in results:
-            if not r.case.cached:
-                files = list((r.result or {})["files"])
+            if "curve" in r.case.params or r.case.label == "consistency":
+                require_ok([r], "open-loop curve")
+                openloop[r.case.params.get("curve", "consistency")] = r.result
                 continue
             rec: dict[str, Any] = {"overrides": dict(r.case.params), "seed": r.case.seeds[0]}
             rec |= {"status": "ok", "result": r.result} if r.ok else {"status": "failed",
@@ -665,7 +666,7 @@ class CurvesStudy(QuickFlagStudy):
         for pred, why in supported_predictors(PREDICTORS)[1].items():
             _log(True, f"predictor {pred!r} skipped: the simulation rejects it ({why})")
         return {
-            "files": files,
+            "openloop": openloop,
             "noise": summarise(records["noise"], _NOISE_BY),
             "predictors": summarise(records["predictors"], _PRED_BY),
             "shield": [_shield_label(r) for r in summarise(shield, _SHIELD_BY)],
@@ -674,6 +675,9 @@ class CurvesStudy(QuickFlagStudy):
 
     def render(self, plan: bool, summary: dict[str, Any], stage: Path) -> None:
         grid = QUICK if plan else FULL
+        for curve in OPENLOOP_CURVES:
+            write_openloop_curve(curve, summary["openloop"][curve], stage)
+        write_csv(summary["openloop"]["consistency"]["rows"], stage / "consistency.csv")
         name = "closed_loop_quality_vs_range_noise"
         write_csv(summary["noise"], stage / f"{name}.csv")
         plot_closed_loop(summary["noise"], stage / f"{name}.png", series=("n_drones", "noise"),
@@ -694,7 +698,7 @@ class CurvesStudy(QuickFlagStudy):
         )
 
     def describe(self, plan: bool, summary: dict[str, Any], out: Path) -> list[str]:
-        names = list(summary["files"])
+        names = [*OPENLOOP_FILES]
         names += ["closed_loop_quality_vs_range_noise.csv",
                   "closed_loop_quality_vs_range_noise.png"]  # fmt: skip
         if summary["predictors"]:

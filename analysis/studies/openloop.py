@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,7 @@ from analysis.studies.openloop_eval import run_fair, summary_rows
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [
+    "OPENLOOP_CURVES",
     "PREDICTORS",
     "SCENES",
     "OpenLoopResult",
@@ -64,10 +66,12 @@ __all__ = [
     "dr_error_std",
     "imu_row_errors",
     "make_scene",
+    "openloop_curve",
     "optimal_s_thr",
     "run_openloop",
     "run_openloop_curves",
     "write_csv",
+    "write_openloop_curve",
 ]
 
 
@@ -312,6 +316,57 @@ def curve_neighbour_motion(
     return rows
 
 
+#: The open-loop curves, in the order of :func:`run_openloop_curves`: name -> its file stem.
+OPENLOOP_CURVES: dict[str, str] = {
+    "error_vs_range_noise": "estimator_error_vs_range_noise",
+    "imu_quality": "imu_row_error",
+    "error_vs_s_thr": "error_vs_s_thr",
+    "neighbour_motion": "neighbour_motion_bias",
+}
+
+
+def openloop_curve(name: str, *, quick: bool, rng_seed: int = 0) -> dict[str, Any]:
+    """The rows of one open-loop curve (a key of :data:`OPENLOOP_CURVES`), drawn from its own
+    child generator of ``numpy.random.default_rng(rng_seed)`` (child k for the k-th curve);
+    ``{"rows": [...]}``, plus ``"summary"`` (the optimum row) for ``error_vs_s_thr``.
+
+    Raises
+    ------
+    KeyError
+        For a name that is not a curve.
+    """
+    k = list(OPENLOOP_CURVES).index(name) if name in OPENLOOP_CURVES else -1
+    if k < 0:
+        raise KeyError(f"unknown open-loop curve {name!r}; known: {', '.join(OPENLOOP_CURVES)}")
+    rng = np.random.default_rng(rng_seed).spawn(len(OPENLOOP_CURVES))[k]
+    if name == "error_vs_range_noise":
+        return {"rows": curve_error_vs_range_noise(rng, quick=quick)}
+    if name == "imu_quality":
+        return {"rows": curve_imu_quality(rng, quick=quick)}
+    if name == "error_vs_s_thr":
+        rows, summary = curve_error_vs_s_thr(rng, quick=quick)
+        return {"rows": rows, "summary": summary}
+    return {"rows": curve_neighbour_motion(rng, quick=quick)}
+
+
+def write_openloop_curve(name: str, curve: dict[str, Any], out_dir: Path, prefix: str = ""
+                         ) -> list[Path]:  # fmt: skip
+    """Write one curve of :func:`openloop_curve` as CSV + PNG into ``out_dir``."""
+    stem = f"{prefix}{OPENLOOP_CURVES[name]}"
+    rows = curve["rows"]
+    out = [write_csv(rows, out_dir / f"{stem}.csv")]
+    if name == "error_vs_range_noise":
+        out += [plot_error_vs_range_noise(rows, out_dir / f"{stem}.png")]
+    elif name == "imu_quality":
+        out += [plot_imu_quality(rows, out_dir / f"{stem}.png")]
+    elif name == "error_vs_s_thr":
+        out += [write_csv([curve["summary"]], out_dir / f"{stem}_optimum.csv"),
+                plot_error_vs_s_thr(rows, curve["summary"], out_dir / f"{stem}.png")]  # fmt: skip
+    else:
+        out += [plot_neighbour_motion(rows, out_dir / f"{stem}.png")]
+    return out
+
+
 def run_openloop_curves(
     out_dir: Path, *, quick: bool, rng_seed: int = 0, prefix: str = ""
 ) -> list[Path]:
@@ -320,33 +375,16 @@ def run_openloop_curves(
     Curve 1 is ``estimator_error_vs_range_noise.csv``; the others are
     ``imu_row_error``, ``error_vs_s_thr`` (+ ``error_vs_s_thr_optimum.csv``) and
     ``neighbour_motion_bias``, each with ``prefix`` prepended. Each curve draws from its own
-    child generator of ``numpy.random.default_rng(rng_seed)``, so the result is reproducible
-    and one curve does not depend on another. Quick: under a minute on one core.
+    child generator of ``numpy.random.default_rng(rng_seed)`` (:func:`openloop_curve`), so the
+    result is reproducible and one curve does not depend on another. Quick: under a minute on
+    one core.
 
     Examples
     --------
     >>> paths = run_openloop_curves(Path("/tmp/curves"), quick=True)  # doctest: +SKIP
     """
-    out_dir = Path(out_dir)
-    g1, g2, g3, g4 = np.random.default_rng(rng_seed).spawn(4)
     out: list[Path] = []
-    rows = curve_error_vs_range_noise(g1, quick=quick)
-    name = f"{prefix}estimator_error_vs_range_noise"
-    out += [write_csv(rows, out_dir / f"{name}.csv")]
-    out += [plot_error_vs_range_noise(rows, out_dir / f"{name}.png")]
-    rows = curve_imu_quality(g2, quick=quick)
-    name = f"{prefix}imu_row_error"
-    out += [write_csv(rows, out_dir / f"{name}.csv")]
-    out += [plot_imu_quality(rows, out_dir / f"{name}.png")]
-    rows, summary = curve_error_vs_s_thr(g3, quick=quick)
-    name = f"{prefix}error_vs_s_thr"
-    out += [
-        write_csv(rows, out_dir / f"{name}.csv"),
-        write_csv([summary], out_dir / f"{name}_optimum.csv"),
-        plot_error_vs_s_thr(rows, summary, out_dir / f"{name}.png"),
-    ]
-    rows = curve_neighbour_motion(g4, quick=quick)
-    name = f"{prefix}neighbour_motion_bias"
-    out += [write_csv(rows, out_dir / f"{name}.csv")]
-    out += [plot_neighbour_motion(rows, out_dir / f"{name}.png")]
+    for name in OPENLOOP_CURVES:
+        curve = openloop_curve(name, quick=quick, rng_seed=rng_seed)
+        out += write_openloop_curve(name, curve, Path(out_dir), prefix)
     return out

@@ -190,3 +190,25 @@ def test_every_registered_study_plans_distinct_cases_from_its_quick_options(name
     assert study.outputs(plan) and not any(o.startswith(CACHE) for o in study.outputs(plan))
     for case in cases:  # what a worker rebuilds from the cache key is the case itself
         assert Case.from_point(case.point().overrides) == dataclasses.replace(case, cached=True)
+
+
+def test_an_uncached_case_writes_its_own_files_into_the_output(tmp_path: Path) -> None:
+    class Writes(Squares):
+        def outputs(self, plan: SquaresPlan) -> list[str]:
+            return ["squares.json", "own.txt"]
+
+        def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+            return [Case("own", {"text": "hello"}, cached=False), Case("x0", {"x": 3})]
+
+        def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+            if case.cached:
+                assert ctx.files is None
+                return {"y": 9}
+            assert ctx.files is not None
+            (ctx.files / "own.txt").write_text(case.params["text"])
+            return {"y": 0}
+
+    summary = _run(Writes(), tmp_path)
+    assert summary == {"own": 0, "x0": 9}
+    assert (tmp_path / "own.txt").read_text() == "hello"
+    assert len(list((tmp_path / CACHE).glob("*/points/*.json"))) == 1  # only the cached case
