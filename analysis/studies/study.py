@@ -22,7 +22,7 @@ being :func:`analysis.engine.sweep.code_tag`, the hash of the source the result 
 (uncommitted edits included). An interrupted study resumes and computes only the missing
 cases; a changed code base starts a new folder. A case with ``cached=False`` runs in this
 process and may write files of its own (``ctx.files``, moved into the output folder when the
-case is done): the open-loop curves of the curves study.
+case is done), for a case whose output is files rather than a JSON result.
 
 Every study is reached the same way, ``python -m analysis <name>`` (:mod:`analysis.cli`
 builds one command per study of :data:`analysis.studies.registry.STUDIES`).
