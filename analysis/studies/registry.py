@@ -24,6 +24,8 @@ STUDIES: dict[str, str] = {
     "realdata-flock": "analysis.studies.realdata_flock:STUDY",
     "predictor-diagnostics": "analysis.studies.predictor_diagnostics:STUDY",
     "shield-cost": "analysis.studies.shield_cost:STUDY",
+    "shield-diagnostics": "analysis.studies.shield_diagnostics:STUDY",
+    "stop-paths": "analysis.studies.stop_paths:STUDY",
 }
 
 
