@@ -26,6 +26,7 @@ STUDIES: dict[str, str] = {
     "shield-cost": "analysis.studies.shield_cost:STUDY",
     "shield-diagnostics": "analysis.studies.shield_diagnostics:STUDY",
     "stop-paths": "analysis.studies.stop_paths:STUDY",
+    "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
 }
 
 
