@@ -24,6 +24,7 @@ STUDIES: dict[str, str] = {
     "realdata-flock": "analysis.studies.realdata_flock:STUDY",
     "predictor-diagnostics": "analysis.studies.predictor_diagnostics:STUDY",
     "shield-cost": "analysis.studies.shield_cost:STUDY",
+    "large-flock": "analysis.studies.large_flock:STUDY",
     "shield-diagnostics": "analysis.studies.shield_diagnostics:STUDY",
     "stop-paths": "analysis.studies.stop_paths:STUDY",
     "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
