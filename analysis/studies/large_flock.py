@@ -121,7 +121,7 @@ def channel_churn(cfg: SimConfig, seed: int) -> list[dict[str, float]]:
         if ls.slots is None or reading.changed is None:
             raise ValueError("channel churn needs local channels (flock.channels)")
         occupied = ls.slots.reshape(ctx.n_agents, -1) >= 0
-        known = np.isfinite(ls.agents.estimator.P[:, :, :-1]).all(axis=1)
+        known = np.asarray(np.isfinite(ls.agents.estimator.P[:, :, :-1]).all(axis=1))
         changed = float(reading.changed[:, :-1][occupied].mean())
         blocks.setdefault(int(t // _BLOCK), []).append((changed, float(known[occupied].mean())))
     return [{"from_s": _BLOCK * b, "to_s": _BLOCK * (b + 1),
