@@ -26,6 +26,7 @@ STUDIES: dict[str, str] = {
     "shield-cost": "analysis.studies.shield_cost:STUDY",
     "large-flock": "analysis.studies.large_flock:STUDY",
     "shield-diagnostics": "analysis.studies.shield_diagnostics:STUDY",
+    "speed-diagnostics": "analysis.studies.speed_diagnostics:STUDY",
     "stop-paths": "analysis.studies.stop_paths:STUDY",
     "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
 }
