@@ -8,8 +8,8 @@ with ``braking(v)`` measured by :func:`brake_paths` (no linear bound is used: th
 loop saturates at ``tilt_max`` for velocity errors above ``tilt_max / kp_vel``, 0.8 m/s with
 the default gains).
 
-Measured (``papers/scripts/brake_stop.py``): the braking stop is not shorter than the
-position-hold stop from the same state. Below 0.8 m/s of error the velocity loop is linear,
+Measured (``python -m analysis stop-paths --part brake``): the braking stop is not shorter
+than the position-hold stop from the same state. Below 0.8 m/s of error the velocity loop is linear,
 its decay (``1 / (g kp_vel)``, 0.23 s) and the attitude lag set the braking path, and the
 position-hold stop, which re-aims at the tick's position, commands a velocity back and so
 brakes slightly harder.
