@@ -294,6 +294,38 @@ def large_run(scenario: str, duration: float, seed: int) -> dict[str, Any]:
             "fragment_radii": s["fragment_radii"][:8]}  # fmt: skip
 
 
+def _line(label: str, r: Mapping[str, Any]) -> str:
+    """One result in words (markdown list item)."""
+    if "ratio" in r and "cpu_s" in r:  # a bench case with and without the shield
+        return (
+            f"- {label}: {r['cpu_s']['shield']:.3f} s with the shield, "
+            f"{r['cpu_s']['no shield']:.3f} s without, ratio {r['ratio']:.3f}"
+        )
+    if "ratio_to_off" in r:
+        return f"- {label}: " + ", ".join(
+            f"{k} {r['cpu_s'][k]:.3f} s (x{v:.2f} off)" for k, v in r["ratio_to_off"].items()
+        )
+    if "us_per_tick" in r and "ratio" in r:
+        t = r["us_per_tick"]
+        return (
+            f"- {label}: agent_step {t['step']:.1f} us per tick with the shield, "
+            f"{t['step_off']:.1f} us without, ratio {r['ratio']:.3f} ({r['ticks']} ticks)"
+        )
+    if "us_per_tick" in r:
+        return f"- {label}: " + ", ".join(f"{k} {v:.1f} us" for k, v in r["us_per_tick"].items())
+    if "ms_per_call" in r:
+        ms = r["ms_per_call"]
+        return (
+            f"- {label}: same neighbour sets {r['same_neighbour_sets']:.3f}; k-d tree "
+            f"{ms['kdtree']:.3f} ms, grid {ms['grid']:.3f} ms per call"
+        )
+    if "share" in r:
+        return f"- {label}: exploring {r['share']:.3f} of the agent-ticks"
+    return (f"- {label}: {r['cpu_s']:.1f} s CPU (rtf {r['rtf_cpu']:.2f}), {r['wall_s']:.1f} s "
+            f"wall (rtf {r['rtf_wall']:.2f}), peak {r['peak_rss_mib']:.0f} MiB; crashed "
+            f"{r['n_crashed']}, contacts {r['n_contacts']}")  # fmt: skip
+
+
 class SpeedDiagnostics(PartStudy):
     """Speed diagnostics (module docstring); ``STUDY`` is its instance."""
 
@@ -368,12 +400,10 @@ class SpeedDiagnostics(PartStudy):
         lines = [
             f"# Speed diagnostics: {self.parts[plan.part]}",
             "",
-            f"Command: `{plan.command}`.",
+            f"Command: `{plan.command}`. Process CPU time unless named wall.",
             "",
         ]
-        lines += [
-            f"- {label}: {json_text(r).replace(chr(10), ' ')}" for label, r in results.items()
-        ]
+        lines += [_line(label, r) for label, r in results.items()]
         if "mean" in doc:
             lines.append(f"- mean over the seeds: {doc['mean']:.3f}")
         return {f"{stem}.json": json_text(doc), f"{stem}.md": "\n".join(lines) + "\n"}  # fmt: skip
