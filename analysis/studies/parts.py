@@ -43,6 +43,11 @@ class PartPlan:
         Labels (or label prefixes ending in ``/``) to run; empty: every case of the part.
     command : str
         The command line, recorded in the files.
+
+    Raises
+    ------
+    ValueError
+        ``duration`` not > 0, or ``seeds`` empty or with a seed < 0.
     """
 
     part: str
