@@ -302,7 +302,7 @@ class ShieldDiagnostics(PartStudy):
                 doc["rows"][p["variant"]] = results[case.label]["rows"]
             for doc in out.values():
                 doc["summary"] = summarise(doc["rows"], also=("graded12",))
-            return {name: json_text(doc) for name, doc in out.items()}
+            return out  # written as write_trial writes them (json.dumps, indent 1)
         if plan.part == "default":
             for case in cases:
                 name = self._default_file(plan, str(case.params["tag"]))
