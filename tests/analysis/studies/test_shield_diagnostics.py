@@ -11,6 +11,7 @@ import pytest
 from scipy import stats
 
 from analysis.studies.parts import PartPlan
+from analysis.studies.shield_cost import VARIANTS, write_trial
 from analysis.studies.shield_diagnostics import STUDY, TRIALS
 from analysis.studies.study import run_study
 
@@ -69,3 +70,14 @@ def test_every_trial_flies_off_and_graded12_on_the_same_seeds() -> None:
     cases = STUDY.part_cases(PartPlan("inferred"))
     assert len({c.params["file"] for c in cases}) == 8  # the committed shield_inferred files
     assert all(len(c.seeds) in (10, 20, 30) for c in cases)
+
+
+def test_a_trial_file_is_write_trials_file_but_for_its_command(tmp_path: Path) -> None:
+    only = ("shield_brake_aerial9_seeds0-9/off", "shield_brake_aerial9_seeds0-9/graded12")
+    plan = PartPlan("brake", seeds=(0, 1), duration=21.0, only=only, command="study")
+    run_study(STUDY, tmp_path / "study", plan, executor="serial", progress=False)
+    write_trial(tmp_path / "direct", "shield_brake", {k: VARIANTS[k] for k in ("off", "graded12")},
+                (("aerial9_seeds0-9", "aerial-a", 9, 21.0, range(2)),), "study")  # fmt: skip
+    name = "shield_brake_aerial9_seeds0-9.json"
+    mine = (tmp_path / "study" / name).read_text()
+    assert mine.rstrip("\n") == (tmp_path / "direct" / name).read_text()
