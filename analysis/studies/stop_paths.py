@@ -114,7 +114,7 @@ def _variant_rows(name: str, n_d: int, horizon: float) -> dict[str, Any]:
     for label, p in (("x", px), ("z", pz), ("xz_z_kept", np.hypot(px, pz)),
                      ("xz_z_reset", np.hypot(px, pzr))):  # fmt: skip
         out["per_axis"][label] = {"sum": float(p.sum()), "beyond_d10": float(p[10:].sum()),
-                                  "p0": float(p[0]), "paths": p.tolist()}  # fmt: skip
+                                  "p0": float(p[0])}  # fmt: skip
     return out
 
 

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from analysis.studies.parts import PartPlan
 from analysis.studies.stop_paths import STUDY, per_step
@@ -30,10 +31,14 @@ def test_the_variants_file_ranks_the_reset_below_the_plain_stop(tmp_path: Path) 
     run_study(STUDY, tmp_path, plan, executor="serial", progress=False)
     rows = {r["variant"]: r["per_axis"] for r in
             json.loads((tmp_path / "stop_variants.json").read_text())["rows"]}  # fmt: skip
-    for row in rows.values():
-        x, z, xz = (np.asarray(row[k]["paths"]) for k in ("x", "z", "xz_z_kept"))
-        np.testing.assert_allclose(xz, np.hypot(x, z), rtol=1e-12)
-        assert row["x"]["sum"] == np.sum(x) and row["x"]["beyond_d10"] == np.sum(x[10:])
+    n_d = STUDY.part_cases(plan)[0].params["n_d"]
+    for name, row in rows.items():  # the sums against control_design's per-step paths
+        x = stop_path_per_step(axis="x", horizon=HORIZON, reset_integrator=name == "reset")[:n_d]
+        z = stop_path_per_step(axis="z", horizon=HORIZON)[:n_d]
+        for key, p in (("x", x), ("z", z), ("xz_z_kept", np.hypot(x, z))):
+            assert row[key]["sum"] == pytest.approx(p.sum(), rel=1e-12)
+            assert row[key]["beyond_d10"] == pytest.approx(p[10:].sum(), rel=1e-12)
+            assert row[key]["p0"] == pytest.approx(p[0], rel=1e-12)
     # the reset cuts the velocity integrator's slow tail (papers/formal_notes.md 5.1; over
     # 10 s the tail has not grown to the 120 s figures, so only the order is asserted here)
     for key in ("sum", "beyond_d10"):
