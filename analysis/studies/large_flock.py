@@ -36,7 +36,16 @@ from analysis.studies.parts import PartPlan, PartStudy, json_text
 from analysis.studies.study import Case, CaseContext
 from ephemeral.metrics import fragments, neighbourhood_graph
 
-__all__ = ["SCENES", "STUDY", "LargeFlock", "channel_churn", "fragment_timeline", "height_row"]
+__all__ = [
+    "SCENES",
+    "STUDY",
+    "LargeFlock",
+    "channel_churn",
+    "fragment_timeline",
+    "height_config",
+    "height_row",
+    "scene_summary",
+]
 
 #: The ``heights`` part: (label, scenario, height m, seeds).
 SCENES: Final = (
