@@ -49,7 +49,15 @@ from analysis.studies.shield_cost import (
 )
 from analysis.studies.study import Case, CaseContext
 
-__all__ = ["DEFAULT_SETS", "FREEZE_CELLS", "STUDY", "TRIALS", "ShieldDiagnostics", "paired"]
+__all__ = [
+    "DEFAULT_SETS",
+    "EXTRA_VARIANTS",
+    "FREEZE_CELLS",
+    "STUDY",
+    "TRIALS",
+    "ShieldDiagnostics",
+    "paired",
+]
 
 
 def _cap_only(cap: float) -> dict[str, Any]:

@@ -54,7 +54,19 @@ from analysis.studies.shield_cost import VARIANTS
 from analysis.studies.study import Case, CaseContext
 from ephemeral.agent import agent_step
 
-__all__ = ["STUDY", "SpeedDiagnostics", "grid_neighbours", "kdtree_neighbours"]
+__all__ = [
+    "STUDY",
+    "SpeedDiagnostics",
+    "explore_share",
+    "grid_neighbours",
+    "kdtree_neighbours",
+    "large_run",
+    "neighbour_search",
+    "shield_bench",
+    "shield_speed",
+    "shield_step",
+    "tick_breakdown",
+]
 
 IntArray = NDArray[np.int64]
 _FILES: Final = {"shield": "speed_shield", "ticks": "speed_ticks",
