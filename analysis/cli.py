@@ -170,87 +170,8 @@ def _cmd_scaling(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_curves(args: argparse.Namespace) -> int:
-    from analysis.studies.curves import run_curves
-
-    out = _out_dir(args.out)
-    executor = "dask" if args.scheduler else args.executor
-    for path in run_curves(
-        out,
-        quick=args.quick,
-        progress=not args.no_progress,
-        executor=executor,
-        scheduler=args.scheduler,
-        force=args.force,
-    ):
-        print(path)
-    return 0
-
-
-def _cmd_predictors(args: argparse.Namespace) -> int:
-    from analysis.studies import predictor_study as study
-
-    out = _out_dir(args.out)
-    plans = {"priority": study.priority_plan, "grid": study.grid_plan, "full": study.full_plan}
-    plan = None if args.quick else plans[args.plan]()
-    summary = study.run_predictor_study(
-        out, quick=args.quick, plan=plan, progress=not args.no_progress, force=args.force
-    )
-    print(f"{len(summary['cells'])} cells; tuned: {summary['tuned']}")
-    print(f"wrote {out / 'closed_loop_predictors.csv'} and {out / 'study.md'}")
-    return 0
-
-
-def _study_plan(args: argparse.Namespace) -> Any:
-    """The mitigation plan: ``--quick`` or the full one, with the given parts replaced."""
-    import dataclasses
-
-    from analysis.studies.mitigations import full_plan, quick_plan
-
-    plan = quick_plan() if args.quick else full_plan()
-    changes: dict[str, Any] = {}
-    try:
-        if args.variants:
-            changes["variants"] = tuple(v.strip() for v in args.variants.split(",") if v.strip())
-        if args.drones:
-            changes["drones"] = tuple(int(v) for v in args.drones.split(","))
-    except ValueError as exc:
-        raise CliError(f"--drones expects comma-separated integers ({exc})") from exc
-    if args.seeds is not None:
-        if args.seeds < 1:
-            raise CliError(f"--seeds must be an integer >= 1, got {args.seeds}")
-        changes["n_seeds"] = args.seeds
-    if args.first_seed is not None:
-        if args.first_seed < 0:
-            raise CliError(f"--first-seed must be an integer >= 0, got {args.first_seed}")
-        changes["first_seed"] = args.first_seed
-    if args.duration is not None:
-        changes["duration"] = args.duration
-    return dataclasses.replace(plan, **changes)
-
-
-def _cmd_mitigations(args: argparse.Namespace) -> int:
-    from analysis.studies.mitigations import run_mitigations
-
-    plan = _study_plan(args)  # validated before anything is written
-    out = _out_dir(args.out)
-    executor = "dask" if args.scheduler else args.executor
-    print(
-        run_mitigations(
-            out,
-            quick=args.quick,
-            progress=not args.no_progress,
-            executor=executor,
-            scheduler=args.scheduler,
-            plan=plan,
-            force=args.force,
-        )
-    )
-    return 0
-
-
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from analysis.report.paper import run_paper
+    from analysis.studies.paper import run_paper
 
     out = _out_dir(args.out)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
@@ -298,6 +219,37 @@ def _cmd_notes(args: argparse.Namespace) -> int:
     if not stale:
         print(f"every note is up to date ({len(note_files(root))} checked)")
     return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    """Any registered study (:mod:`analysis.studies.registry`): plan, run, write, describe."""
+    from analysis.studies.registry import get_study
+    from analysis.studies.study import run_study
+
+    study = get_study(args.study)
+    try:
+        plan = study.plan(args)  # validated before anything is written
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    out = _out_dir(args.out)
+    executor = "dask" if args.scheduler else args.executor
+    summary = run_study(study, out, plan, executor=executor, scheduler=args.scheduler,
+                        progress=not args.no_progress, force=args.force)  # fmt: skip
+    for line in study.describe(plan, summary, out):
+        print(line)
+    return 0
+
+
+def _add_study_parser(sub: Any, name: str) -> None:
+    """The command of a registered study: the common run and executor options, then its own."""
+    from analysis.studies.registry import get_study
+
+    study = get_study(name)
+    p = sub.add_parser(name, help=_HELP.get(name, study.help), description=study.help)
+    _add_run_options(p, getattr(study, "quick_help", "small version (a few minutes at most)"))
+    _add_executor_options(p)
+    study.configure(p)
+    p.set_defaults(func=_cmd_study, study=name)
 
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
@@ -499,31 +451,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p, "20 runs of 40 s, one seed each (about a minute on 2 cores)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("curves", help=_HELP["curves"])
-    _add_run_options(p, "small version (under a minute on 2 cores)")
-    _add_executor_options(p)
-    p.set_defaults(func=_cmd_curves)
+    _add_study_parser(sub, "curves")
 
-    p = sub.add_parser("predictors", help=_HELP["predictors"])
-    _add_run_options(p, "small version (a few minutes)")  # --force included
-    p.add_argument("--plan", choices=("priority", "grid", "full"), default="full",
-                   help="full: every predictor on the whole grid; grid: the same with the "
-                        "slow field and wls-transported in two cells only; priority: the "
-                        "9-drone noise sweeps and 5/15 drones at 0.1 m (each resumes the "
-                        "records of the others)")
-    p.set_defaults(func=_cmd_predictors)
+    _add_study_parser(sub, "predictors")
 
-    p = sub.add_parser("mitigations", help=_HELP["mitigations"])
-    _add_run_options(p, "small version (about a minute on 2 cores)")
-    _add_executor_options(p)
-    p.add_argument("--variants", default=None,
-                   help="comma-separated variant names (default: all, in table order)")
-    p.add_argument("--drones", default=None, help="comma-separated flock sizes (default 5,9,15)")
-    p.add_argument("--seeds", type=int, default=None, help="seeds per point (default 5; quick 2)")
-    p.add_argument("--first-seed", type=int, default=None, help="first seed (default 1)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds after the switch-on (default 90; quick 30)")
-    p.set_defaults(func=_cmd_mitigations)
+    _add_study_parser(sub, "mitigations")
 
     _add_falsify_parser(sub)
 
@@ -555,6 +487,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render the out-of-date notes in place (only their quoted numbers and "
                    "generated tables change)")
     p.set_defaults(func=_cmd_notes)
+
+    from analysis.studies.registry import STUDIES
+
+    for name in STUDIES:
+        if name not in sub.choices:  # the studies not placed above, in the registry's order
+            _add_study_parser(sub, name)
     return parser
 
 
