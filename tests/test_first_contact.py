@@ -19,7 +19,8 @@ CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
                   "falsify", "bench", "scaling", "paper", "realdata", "notes", "gps-free",
                   "authors-clock", "realdata-flock", "predictor-diagnostics",
-                  "shield-cost"]  # fmt: skip
+                  "shield-cost", "large-flock", "shield-diagnostics",
+                  "speed-diagnostics", "stop-paths", "vehicle-sets"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:
