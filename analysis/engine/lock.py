@@ -101,15 +101,17 @@ def blas_info() -> list[dict[str, Any]]:
     One entry per library (``internal_api`` such as ``"openblas"``, ``version``,
     ``architecture``: the CPU kernel set OpenBLAS picked, e.g. ``"Haswell"`` or
     ``"SkylakeX"``, which the environment variable ``OPENBLAS_CORETYPE`` overrides), read with
-    threadpoolctl after numpy and scipy's linear algebra are loaded.
+    threadpoolctl after numpy and scipy's linear algebra are loaded, sorted by these fields
+    (threadpoolctl's own order is the order of loading, which depends on the imports).
     """
     import numpy  # noqa: F401  (load the BLAS the results use)
     import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_info
 
     keep = ("internal_api", "version", "architecture", "threading_layer")
-    return [
+    libs = [
         {k: lib.get(k) for k in keep}
         for lib in threadpool_info()
         if lib.get("user_api") == "blas"
     ]
+    return sorted(libs, key=lambda lib: tuple(str(lib[k]) for k in keep))

@@ -68,3 +68,18 @@ def test_provenance_records_the_libraries_the_lock_and_the_blas_kernels() -> Non
     assert prov["lock_sha256"] == hashlib.sha256((ROOT / lock.LOCK_FILE).read_bytes()).hexdigest()
     assert prov["blas"], "numpy's BLAS was not found"
     assert all(set(lib) >= {"internal_api", "architecture"} for lib in prov["blas"])
+
+
+def test_blas_entries_do_not_depend_on_the_order_of_loading(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """numpy and scipy may each bring a BLAS; which loads first depends on the imports."""
+    import threadpoolctl
+
+    real = threadpoolctl.threadpool_info()
+    monkeypatch.setattr(threadpoolctl, "threadpool_info", lambda: list(real))
+    forward = lock.blas_info()
+    monkeypatch.setattr(threadpoolctl, "threadpool_info", lambda: list(reversed(real)))
+    backward = lock.blas_info()
+    assert forward == backward
+    assert len(forward) == sum(lib.get("user_api") == "blas" for lib in real)
