@@ -26,7 +26,7 @@ the same run alone or inside any batch, and variants share their noise.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -40,6 +40,7 @@ from analysis.engine.stages import (
     ImuTrack,
     LoopContext,
     LoopState,
+    Reading,
     act,
     decide,
     hover_command,
@@ -57,9 +58,14 @@ from dynamics.imu import imu_init
 from dynamics.llc import LLCState
 from dynamics.quadrotor import hover_state
 from dynamics.sensors import range_init
-from ephemeral.agent import init_agent_state
+from ephemeral.agent import AgentDecision, init_agent_state
+
+#: A callback of :func:`simulate` run once per tick after the switch-on, after the decision:
+#: ``observer(ctx, state, reading, decision)`` (it must not modify what it is given).
+TickObserver = Callable[[LoopContext, LoopState, Reading, AgentDecision], None]
 
 __all__ = [
+    "TickObserver",
     "initial_state",
     "loop_context",
     "others_index",
@@ -134,6 +140,7 @@ def simulate(
     progress: bool = False,
     backend: str = "auto",
     streams: Streams | None = None,
+    observer: TickObserver | None = None,
 ) -> FlockRun:
     """Run the closed-loop flock experiment for every seed at once.
 
@@ -151,6 +158,10 @@ def simulate(
     streams
         Random sources per role; default :meth:`Streams.for_seeds` of ``seeds`` (one stream
         per run and role).
+    observer
+        Called once per tick after the switch-on with the context, the state, the tick's
+        readings and the decision (e.g. :class:`analysis.engine.monitors.TraceRecorder`);
+        None (default): nothing. It sees the run, it does not change it.
 
     Returns
     -------
@@ -203,6 +214,8 @@ def simulate(
             reading, ls = sense(ctx, ls, t)
             du, ls = odometry(ctx, ls)
             decision, ls = decide(ctx, ls, reading, du)
+            if observer is not None:
+                observer(ctx, ls, reading, decision)
             command = act(ctx, ls, decision)
         ls = physics(ctx, ls, command, hovering, t)
         log.accumulate(command)
