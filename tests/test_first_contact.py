@@ -20,7 +20,8 @@ NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "miti
                   "falsify", "bench", "scaling", "paper", "realdata", "notes", "gps-free",
                   "authors-clock", "realdata-flock", "predictor-diagnostics",
                   "shield-cost", "large-flock", "shield-diagnostics",
-                  "speed-diagnostics", "stop-paths", "vehicle-sets"]  # fmt: skip
+                  "speed-diagnostics", "stop-paths", "vehicle-sets",
+                  "shield-assumptions"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

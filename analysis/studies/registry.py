@@ -29,6 +29,7 @@ STUDIES: dict[str, str] = {
     "speed-diagnostics": "analysis.studies.speed_diagnostics:STUDY",
     "stop-paths": "analysis.studies.stop_paths:STUDY",
     "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
+    "shield-assumptions": "analysis.studies.shield_assumptions:STUDY",
 }
 
 
