@@ -28,7 +28,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
 
-from analysis.engine.shield_bounds import ShieldBoundsError, check_shield_bounds, shipped_shield
+from analysis.engine.shield_bounds import (
+    REFERENCE_DT,
+    REFERENCE_SUBSTEPS,
+    ShieldBoundsError,
+    check_shield_bounds,
+    shipped_shield,
+)
 from dynamics.flowdeck import FlowDeckParams
 from dynamics.params import CF21, CrazyflieParams, LLCParams
 from dynamics.sensors import AltimeterParams, ImuParams, RangeSensorParams
@@ -585,7 +591,10 @@ class ShieldSection(_Embeds):
     ``rest_length``, ``give_way``, ``escape_wait``, ``escape_rest``, ``escape_gain``), except
     three the simulation sets: the separation ``dist_thr`` is the metrics' dist_thr
     (``2 r_drone + r_safety``), the tick the loop's (``timing.substeps /
-    timing.physics_hz``) and the error bound ``range_error`` this section's.
+    timing.physics_hz``) and the error bound ``range_error`` this section's. The shipped stop
+    bounds are the 17 Hz tick's (29 steps of 2 ms): at another tick, as on another vehicle,
+    a config whose bounds are shorter than those derived for it is refused
+    (:func:`analysis.engine.shield_bounds.check_shield_bounds`).
 
     Attributes
     ----------
@@ -713,8 +722,11 @@ class SimConfig:
                 "range.pink_step_hz must be unset when authors.callback_hz is set "
                 "(the callback rate steps the pink filter)"
             )
-        if self.shield.enabled and self.vehicle != CF21:  # the shipped bounds are CF21's
-            t = self.timing
+        t = self.timing
+        reference = (t.substeps == REFERENCE_SUBSTEPS
+                     and math.isclose(1.0 / t.physics_hz, REFERENCE_DT, rel_tol=1e-12))
+        # the shipped bounds are CF21's at the 17 Hz tick: another drone or tick is checked
+        if self.shield.enabled and (self.vehicle != CF21 or not reference):
             shield = self.shield.params(2.0 * self.vehicle.r_drone + self.metrics.r_safety,
                                         t.substeps / t.physics_hz, self.range.sigma)  # fmt: skip
             try:

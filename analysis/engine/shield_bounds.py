@@ -7,9 +7,12 @@ those of the default vehicle (``"cf21"``), the default LLC and the 17 Hz tick (2
 :class:`analysis.engine.config.SimConfig` checks the shield of a config whose vehicle is not
 the default (:func:`check_shield_bounds`): every bound must be at least the one derived for
 the config's own drone, LLC and timing (:func:`derive_bounds`), or the config is refused with
-the derived figures in the message. On the default vehicle the bounds are the user's to
-choose (the shield studies fly deliberately short ones, and other ticks), as before; the
-function itself also checks a default vehicle under another LLC or timing when called.
+the derived figures in the message. The same check applies to the default vehicle at a tick
+other than the reference (``timing.range_hz`` or ``timing.physics_hz`` changed): the shipped
+bounds are the 17 Hz tick's, and a slower tick (``timing.range_hz = 10``) needs longer ones.
+On the default vehicle at the reference tick the bounds are the user's to choose (the shield
+studies fly deliberately short ones); the function itself also checks a default vehicle
+under another LLC when called.
 
 Derivation (the same as the shipped numbers'): the graded rule's ``L_0, L_1 .. L_n`` are
 :func:`dynamics.control_design.graded_stop_lengths` of ``(0, *caps)``, the escape's R and g
@@ -191,7 +194,9 @@ def check_shield_bounds(
     if (vehicle == CF21 and llc == LLCParams() and substeps == REFERENCE_SUBSTEPS
             and math.isclose(dt, REFERENCE_DT, rel_tol=1e-12)):  # fmt: skip
         return
-    what = "this drone" if vehicle != CF21 else "this LLC and timing"
+    what = "this drone" if vehicle != CF21 else (
+        f"this LLC and a tick of {substeps} x {dt:g} s (the shipped bounds are the "
+        f"{REFERENCE_SUBSTEPS} x {REFERENCE_DT:g} s tick's, timing.range_hz = 17)")
     if shield.caps is None:
         _check_binary(shield, vehicle, llc, dt, what)
         return
@@ -218,8 +223,8 @@ def check_shield_bounds(
             f"escape_rest {shield.escape_rest}, escape_gain {shield.escape_gain}) are shorter "
             f"than those derived for {what} (stop_lengths {want.stop_lengths}, rest_length "
             f"{want.rest_length}, escape_rest {want.escape_rest}, escape_gain "
-            f"{want.escape_gain}); the separation guarantee would rest on another drone's "
-            f"stops. Use the derived ones ({sets}), or set shield.enabled = false"
+            f"{want.escape_gain}); the separation guarantee would rest on another drone's or "
+            f"tick's stops. Use the derived ones ({sets}), or set shield.enabled = false"
         )
 
 

@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import tomllib
 
 import numpy as np
 import pytest
 
-from analysis.engine.config import ConfigError, SimConfig, apply_overrides
+from analysis.engine.config import (
+    ConfigError,
+    SimConfig,
+    apply_overrides,
+    load_scenario,
+    scenario_names,
+)
 from analysis.engine.shield_bounds import (
     ShieldBoundsError,
     check_shield_bounds,
@@ -81,3 +89,44 @@ def test_check_derives_for_a_vehicle_that_is_no_named_set() -> None:
                              rest_length=want.rest_length, escape_rest=want.escape_rest,
                              escape_gain=want.escape_gain)  # fmt: skip
     check_shield_bounds(ok, heavy, LLCParams(), 29, 0.002)
+
+
+def _set_values(message: str) -> dict[str, object]:
+    """The ``--set key=value`` pairs of a refusal's message, values parsed as TOML."""
+    pairs = re.findall(r"--set (shield\.\w+)=(\[[^\]]*\]|[^ )]+)", message)
+    return {k: tomllib.loads(f"v = {v}")["v"] for k, v in pairs}
+
+
+def test_a_slower_tick_than_the_shipped_bounds_is_refused_with_its_own_bounds() -> None:
+    """timing.range_hz = 10 (50 steps of 2 ms): the shipped stop lengths are the 17 Hz tick's
+    and shorter than the slower tick's, so the config is refused; the message names the tick
+    and gives bounds that cover the linear stop lengths at 0.1 s, and with them it is
+    accepted. With the shield off nothing is checked."""
+    s = CLOSED_LOOP_SHIELD
+    with pytest.raises(ConfigError, match=r"a tick of 50 x 0\.002 s .*timing\.range_hz = 17"
+                       ) as err:  # fmt: skip
+        apply_overrides(SimConfig(), {"timing.range_hz": 10.0})
+    sets = _set_values(str(err.value))
+    ell = graded_stop_lengths((0.0, *(s.caps or ())), s.memory, CF21, LLCParams(), tick=0.1,
+                              dt=0.002, reset_on_stop=s.reset_on_stop)  # fmt: skip
+    got = np.asarray(sets["shield.stop_lengths"])
+    assert got.shape == (len(ell) - 1,)
+    assert np.all(got >= ell[1:]) and np.all(got < ell[1:] + 0.01 + 1e-12)
+    assert float(sets["shield.rest_length"]) >= ell[0]  # type: ignore[arg-type]
+    assert sets["shield.stop_lengths"] != list(s.stop_lengths or ())  # 17 Hz's do not do
+    cfg = apply_overrides(SimConfig(), {"timing.range_hz": 10.0, **sets})
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.tick == pytest.approx(0.1)
+    off = apply_overrides(SimConfig(), {"timing.range_hz": 10.0, "shield.enabled": False})
+    assert off.agent_policy().shield is None
+
+
+def test_the_shipped_scenarios_keep_the_reference_tick_unchecked() -> None:
+    """Every shipped scenario flies the 29 x 2 ms tick, as does a range rate that rounds to
+    it: none is refused and the shield's bounds are the shipped ones."""
+    for name in scenario_names():
+        cfg = load_scenario(name)
+        assert cfg.timing.substeps == 29 and cfg.timing.physics_hz == 500.0, name
+    near = apply_overrides(SimConfig(), {"timing.range_hz": 17.5})  # round(500 / 17.5) = 29
+    shield = near.agent_policy().shield
+    assert shield is not None and shield.stop_lengths == CLOSED_LOOP_SHIELD.stop_lengths
