@@ -148,19 +148,20 @@ def test_switch_on_and_tick_monitors() -> None:
 
 
 def test_flight_monitors_against_independent_counts() -> None:
-    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 4, "timing.duration": 3.0,
-                                        "timing.hover_time": 0.5, "range.sigma": 0.1})
+    n = 9  # 1.5 m apart: with 0.6 m of range error the shield stops most agent-ticks
+    cfg = apply_overrides(SimConfig(), {"flock.n_drones": n, "timing.duration": 3.0,
+                                        "timing.hover_time": 0.5, "range.sigma": 0.2})
     counted: list[np.ndarray] = []
     sizes: list[int] = []
 
     def count(ctx, ls, reading, decision) -> None:  # type: ignore[no-untyped-def]
         counted.append(np.asarray(decision.stopped).copy())
         pos = ls.quad.pos[0]
-        for i in range(4):  # the readings' errors, drone by drone (the loop's channel order)
-            others = [j for j in range(4) if j != i]
+        for i in range(n):  # the readings' errors, drone by drone (the loop's channel order)
+            others = [j for j in range(n) if j != i]
             truth = np.linalg.norm(pos[others] - pos[i], axis=-1)
-            err = reading.ranges[i, :3] - truth
-            sizes.append(int(np.sum(np.abs(err[np.isfinite(err)]) > 0.3)))
+            err = reading.ranges[i, : n - 1] - truth
+            sizes.append(int(np.sum(np.abs(err[np.isfinite(err)]) > 0.6)))
 
     rec = TraceRecorder()
 
@@ -173,11 +174,15 @@ def test_flight_monitors_against_independent_counts() -> None:
     stopped = np.stack(counted)
     assert shield_stop_fraction(trace) == pytest.approx(stopped.sum() / stopped.size)
     assert reading_monitor(trace)["n_beyond"] == sum(sizes)
-    assert trace.shield is not None and math.isclose(trace.shield.range_error, 0.3)
+    assert trace.shield is not None and math.isclose(trace.shield.range_error, 0.6)
     # a stopped agent commands the zero displacement: its logged set-point is zero
     after = run.times >= 0.0
     logged = run.setpoints[0][after][1:]
     assert np.all(logged[trace.stopped[0]] == 0.0)
+    zero = np.all(logged == 0.0, axis=-1)  # the logger's count: stopped or a zero choice
+    assert shield_stop_fraction(trace) <= zero.mean()
+    assert trace.stopped[0].mean() > 0.3
+    assert sum(sizes) > 0  # the counts are not vacuous
     # the observer does not change the flight
     again = simulate(cfg, seeds=[3])
     assert np.array_equal(run.positions, again.positions)

@@ -62,7 +62,7 @@ def test_the_count_cell_counts_what_a_reading_by_reading_check_counts(tmp_path: 
     assert cell["n_beyond"] == long_ + short
     (row,) = cell["rows"]
     assert cell["ticks_held_min"] == row["a1_readings"]["ticks_held"]
-    assert 0.0 <= cell["stop_fraction_median"] <= 1.0
+    assert 0.3 < cell["stop_fraction_median"] <= 1.0  # 0.6 m of error, 1.5 m apart
     md = (tmp_path / "shield_assumptions_count.md").read_text()
     assert f"| {present:,} |" in md
 
