@@ -122,7 +122,8 @@ class ShieldAssumptions(PartStudy):
         cells = [_cell(g) for g in groups.values()]
         doc = {"command": plan.command, "cells": cells}
         stem = _stem(plan)
-        return {f"{stem}.json": json_text(doc), f"{stem}.md": _markdown(plan.command, cells)}
+        return {f"{stem}.json": json_text(doc), f"{stem}.md": _markdown(plan.command, cells,
+                                                            per_seed=plan.part == "count")}
 
 
 def _stem(plan: PartPlan) -> str:
@@ -172,7 +173,7 @@ def _f(x: float | None, fmt: str = ".3f") -> str:
     return "-" if x is None else format(x, fmt)
 
 
-def _markdown(command: str, cells: list[dict[str, Any]]) -> str:
+def _markdown(command: str, cells: list[dict[str, Any]], per_seed: bool = False) -> str:
     lines = [
         "# The shield's assumptions in flight under range noise",
         "",
@@ -183,7 +184,10 @@ def _markdown(command: str, cells: list[dict[str, Any]]) -> str:
         "A1 ticks: share of ticks at which every reading of the flock was within range_error "
         "(worst seed); burst: most consecutive ticks one link was beyond it. Stopped: share of "
         "agent-ticks the shield stopped (median over seeds). A2 stop path, cap, tick: worst "
-        "seed's share of agent-ticks (ticks) where it held.",
+        "seed's share of agent-ticks (ticks) where it held. The white rows share their "
+        "standard normal draws (one range-noise stream per run, whatever sigma), so with "
+        "range_error = 3 sigma their reading counts are the same: one measurement of the "
+        "3-sigma tail, flown at three noise levels.",
         "",
         "| scenario | drones | s | noise | seeds | range_error [m] | readings "
         "| beyond (long / short) "
@@ -204,6 +208,19 @@ def _markdown(command: str, cells: list[dict[str, Any]]) -> str:
             f"| {c['stop_fraction_median']:.2f} | {_f(c['radius_ok_median'])} "
             f"({_f(c['radius_ok_min'])}) | {c['dist_ok_min']:.3f} | {c['contacts']} |"
         )
+    if per_seed:
+        lines += ["", "Per seed:", "",
+                  "| scenario | noise | seed | readings | beyond (long / short) | predicted "
+                  "| stopped | radius_ok |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for c in cells:
+            for r in c["rows"]:
+                a = r["a1_readings"]
+                lines.append(
+                    f"| {c['scenario']} | {c['noise']} | {r['seed']} | {a['n_readings']:,} "
+                    f"| {a['n_beyond']:,} ({a['n_too_long']:,} / {a['n_too_short']:,}) "
+                    f"| {a['predicted_beyond']:.1f} | {r['shield_stop_fraction']:.2f} "
+                    f"| {_f(r['radius_ok'])} |"
+                )
     return "\n".join(lines) + "\n"
 
 
