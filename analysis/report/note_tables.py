@@ -560,3 +560,105 @@ def scaling_stages(folder: Path) -> list[str]:
         lines.append(f"| {r['n_drones']} | {r['layout']} | {r['cpu_per_sim_second']:.4f} | "
                      f"{r['rtf_cpu']:.1f} | {' | '.join(shares)} |")  # fmt: skip
     return lines
+
+
+# -- real UWB ranges (figures/realdata/realdata.json, python -m analysis realdata) ----------
+
+_REALDATA = "figures/realdata/realdata.json"
+_REALDATA_FLOCK = "figures/realdata/flock/flock.json"
+
+
+def _realdata(folder: Path, name: str = _REALDATA) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads((folder / name).read_text(encoding="utf-8"))
+    return doc
+
+
+def _signed_interval(ci: list[float]) -> str:
+    return f"[{ci[0]:+.3f}, {ci[1]:+.3f}]"
+
+
+@table("realdata-errors")
+def realdata_errors(folder: Path) -> list[str]:
+    """The flight's range errors per link kind: count, mean, std, median and 95 % of |error|."""
+    noise = _realdata(folder)["noise"]
+    lines = ["| link | n | mean | std | median abs | p95 abs |", "|---|---|---|---|---|---|"]
+    for link, e in noise.items():
+        lines.append(f"| {link} | {e['n']} | {e['mean']:.3f} | {e['std']:.3f} | "
+                     f"{e['median_abs']:.3f} | {e['p95_abs']:.3f} |")  # fmt: skip
+    return lines
+
+
+@table("realdata-models")
+def realdata_models(folder: Path) -> list[str]:
+    """Held-back log-likelihood per reading of every noise model, both splits; the best model
+    of a link kind on the alternating split in bold."""
+    doc = _realdata(folder)
+    late = {(m["name"], m["link"]): m["loglik_per_reading"] for m in doc["models_late_split"]}
+    best: dict[str, float] = {}
+    for m in doc["models"]:
+        if m["loglik_per_reading"] > best.get(m["link"], -float("inf")):
+            best[m["link"]] = m["loglik_per_reading"]
+    lines = ["| model | link | alternating 2 s blocks | last third |", "|---|---|---|---|"]
+    for m in doc["models"]:
+        ll = f"{m['loglik_per_reading']:.3f}"
+        if m["loglik_per_reading"] == best[m["link"]]:
+            ll = f"**{ll}**"
+        lines.append(f"| {m['name']} | {m['link']} | {ll} | {late[(m['name'], m['link'])]:.3f} |")
+    return lines
+
+
+@table("realdata-static-predictors")
+def realdata_static_predictors(folder: Path) -> list[str]:
+    """Every predictor on the flight's anchor channels, best skill first; predictors with the
+    same row (never ready) in one line."""
+    rows = [p for p in _realdata(folder)["predictors"] if p["channels"] == "static"]
+    rows.sort(key=lambda p: -p["skill"])
+    lines = ["| predictor | rmse [m] | skill | 95 % interval | coverage | NEES |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    idle = [p["name"] for p in rows if p["coverage"] == 0.0]
+    for p in rows:
+        if p["coverage"] == 0.0:
+            continue
+        nees = "-" if p["nees"] is None else f"{p['nees']:.0f}"
+        name = "oracle (told the geometry)" if p["name"] == "oracle" else p["name"]
+        ci = _signed_interval(p["skill_ci"])
+        lines.append(f"| {name} | {p['rmse']:.3f} | {p['skill']:+.3f} | {ci} | "
+                     f"{p['coverage']:.2f} | {nees} |")  # fmt: skip
+    if idle:
+        p = next(q for q in rows if q["coverage"] == 0.0)
+        lines.append(f"| the other {len(idle)}, never ready ({', '.join(idle)}) | "
+                     f"{p['rmse']:.3f} | {p['skill']:+.3f} | - | 0.00 | - |")  # fmt: skip
+    return lines
+
+
+@table("realdata-robust-gains")
+def realdata_robust_gains(folder: Path) -> list[str]:
+    """The robust variants' skill gain over their bases on simulated readings, paired per seed:
+    mean [95 % t-interval] and the worst seed, under uwb and white noise of the same std."""
+    sim = _realdata(folder)["simulated"]
+    lines = ["| pair | uwb noise | white, same std |", "|---|---|---|"]
+    for pair, g in sim["uwb"]["gain"].items():
+        w = sim["white"]["gain"][pair]
+        cells = [f"{x['mean']:+.3f} {_signed_interval(x['ci95'])}, worst {x['worst']:+.3f}"
+                 for x in (g, w)]
+        lines.append(f"| {pair.replace('-vs-', ' vs ')} | {cells[0]} | {cells[1]} |")
+    return lines
+
+
+@table("realdata-flock")
+def realdata_flock(folder: Path) -> list[str]:
+    """The flock under the fitted uwb noise and its white twin, per size and arm (flock.json)."""
+    doc = _realdata(folder, _REALDATA_FLOCK)
+    lines = ["| drones | seeds | duration [s] | noise | median radius_ok | min radius_ok "
+             "(worst seed) | median / min dist_ok | min distance [m] | contacts | crashes |",
+             "|---" * 10 + "|"]  # fmt: skip
+    for c in doc["cases"]:
+        seeds = ", ".join(str(s) for s in c["seeds"])
+        for arm in ("uwb", "white"):
+            a = c[arm]
+            lines.append(f"| {c['n_drones']} | {seeds} | {c['duration']:.0f} | {arm} | "
+                         f"{a['median_radius_ok']:.3f} | {a['worst_radius_ok']:.3f} "
+                         f"(seed {a['worst_seed']}) | {a['median_dist_ok']:.3f} / "
+                         f"{a['min_dist_ok']:.3f} | {a['min_distance']:.3f} | {a['contacts']} | "
+                         f"{a['crashed']} |")  # fmt: skip
+    return lines
