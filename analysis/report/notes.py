@@ -14,9 +14,11 @@ such link from its source, so a note never holds a figure its file does not;
 ``--write`` renders them in place. ``tests/analysis/report/test_notes.py`` fails when a
 committed note is out of date or a reference does not resolve.
 
-Only links whose target is a ``.json``, ``.jsonl`` or ``.csv`` file with a ``#key`` are number
-references; every other link is left alone. The file is relative to the note's folder. A
-target holds no space: a key that has one writes it ``%20`` (the key is URL-decoded).
+Only links whose target is a ``.json``, ``.jsonl``, ``.csv`` or ``.toml`` file with a ``#key``
+are number references; every other link is left alone (a ``.toml`` file, such as a shipped
+scenario, is how a note quotes a parameter from the file that sets it). The file is relative
+to the note's folder. A target holds no space: a key that has one writes it ``%20`` (the key
+is URL-decoded).
 
 The key
 -------
@@ -60,6 +62,7 @@ import json
 import math
 import re
 import statistics
+import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,14 +81,16 @@ __all__ = [
     "resolve",
 ]
 
-_SOURCE_SUFFIXES = (".json", ".jsonl", ".csv")
+_SOURCE_SUFFIXES = (".json", ".jsonl", ".csv", ".toml")
 #: ``[label]: target "title"`` at the start of a line (CommonMark link reference definition).
 _DEFINITION = re.compile(
     r'^ {0,3}\[(?P<label>[^\]]+)\]:[ \t]+(?P<target>\S+)(?:[ \t]+"(?P<title>[^"]*)")?[ \t]*$',
     re.MULTILINE,
 )
 #: A line that starts like a definition of a number reference (to check that it is one).
-_LOOSE_DEFINITION = re.compile(r"^ {0,3}\[[^\]]+\]:[ \t]+\S*\.(?:json|jsonl|csv)#.*$", re.MULTILINE)
+_LOOSE_DEFINITION = re.compile(
+    r"^ {0,3}\[[^\]]+\]:[ \t]+\S*\.(?:json|jsonl|csv|toml)#.*$", re.MULTILINE
+)
 #: ``[text][label]`` (a full reference link) or ``[text](target "title")`` (an inline link).
 _LINK = re.compile(
     r"\[(?P<text>[^\[\]\n]*)\]"
@@ -302,6 +307,8 @@ def _load(path: Path, cache: dict[Path, Any]) -> Any:
                            for row in csv.DictReader(text.splitlines())]  # fmt: skip
         elif path.suffix == ".jsonl":
             cache[path] = [json.loads(line) for line in text.splitlines() if line.strip()]
+        elif path.suffix == ".toml":
+            cache[path] = tomllib.loads(text)
         else:
             cache[path] = json.loads(text)
     return cache[path]

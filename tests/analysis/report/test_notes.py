@@ -153,3 +153,12 @@ def test_the_notes_quote_numbers_from_results_files() -> None:
     for path, ref in refs:
         target = (path.parent / ref.source).resolve()
         assert (ROOT / "papers" / "figures") in target.parents, (path.name, ref)
+
+
+def test_a_parameter_is_quoted_from_the_toml_file_that_sets_it(tmp_path: Path) -> None:
+    (tmp_path / "scenario.toml").write_text('[range]\nsigma = 0.15\nnoise = "white"\n')
+    note = "The readings carry [0.00][sigma] m of noise.\n\n[sigma]: scenario.toml#range/sigma\n"
+    assert render_text(note, tmp_path).startswith("The readings carry [0.15][sigma] m")
+    bad = note.replace("range/sigma", "range/mu")
+    with pytest.raises(NoteReferenceError):
+        render_text(bad, tmp_path)
