@@ -26,7 +26,7 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 from analysis.engine.shield_bounds import (
     REFERENCE_DT,
@@ -48,6 +48,9 @@ from ephemeral.estimator import EstimatorParams
 from ephemeral.metrics import RadiusForm
 from ephemeral.predictors import REGISTRY, PredictorParams
 from ephemeral.presets import Action
+
+if TYPE_CHECKING:
+    from analysis.engine.shield_risk import ShieldRisk
 
 __all__ = [
     "NO_SHIELD",
@@ -608,6 +611,15 @@ class ShieldSection(_Embeds):
         Gaussian noise 3 sigma is no bound, for the heavy-tailed ``"uwb"`` noise no finite
         value is (its tail readings exceed it), and outliers and biases are not in it: set it
         for them.
+    delta : float or None
+        Risk budget of the flight, in (0, 1): with ``range_error`` unset, the error bound is
+        the smallest margin that each reading exceeds with probability at most
+        ``delta / N`` under the range noise's law, N the readings the shield decides on (every
+        agent's neighbour channels at every tick of ``timing.duration``), so that
+        P(some pair closer than dist_thr in the flight) <= delta
+        (:mod:`ephemeral.shield.risk`; :meth:`SimConfig.shield_risk`). None (default): the
+        3 sigma bound, which guarantees nothing under Gaussian noise (its risk is reported
+        as ``shield_risk_spent`` in the run summary).
     rules : ShieldParams
         Holds the shield's other keys (default :data:`ephemeral.presets.CLOSED_LOOP_SHIELD`);
         its ``dist_thr``, ``tick`` and ``range_error`` are not read.
@@ -615,21 +627,32 @@ class ShieldSection(_Embeds):
 
     enabled: bool = True
     range_error: float | None = None
+    delta: float | None = None
     rules: ShieldParams = field(
         default=presets.CLOSED_LOOP_SHIELD,
         metadata=embedded(exclude=("dist_thr", "tick", "range_error")),
     )
 
     def __post_init__(self) -> None:
+        if self.delta is not None and not (
+            isinstance(self.delta, int | float) and 0.0 < float(self.delta) < 1.0
+        ):
+            raise ConfigError(f"shield.delta must be a probability in (0, 1), got {self.delta!r}")
         try:  # the error bound is ShieldParams's field: its check
             self.params(self.rules.dist_thr, self.rules.tick, 0.0)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"shield.{exc}") from None
 
-    def params(self, dist_thr: float, tick: float, sigma: float) -> ShieldParams:
+    def params(
+        self, dist_thr: float, tick: float, sigma: float, *, error: float | None = None
+    ) -> ShieldParams:
         """The shield's parameters for separation ``dist_thr`` (m), tick ``tick`` (s) and the
-        range noise ``sigma`` (m; used when ``range_error`` is None)."""
-        error = SIGMAS_PER_BOUND * sigma if self.range_error is None else self.range_error
+        range noise ``sigma`` (m; used when neither ``range_error`` nor ``error`` is given).
+        ``error`` (m): the bound derived from ``delta`` (:meth:`SimConfig.shield_risk`)."""
+        if self.range_error is not None:
+            error = self.range_error
+        elif error is None:
+            error = SIGMAS_PER_BOUND * sigma
         return dataclasses.replace(self.rules, dist_thr=dist_thr, tick=tick, range_error=error)
 
 
@@ -728,7 +751,8 @@ class SimConfig:
         # the shipped bounds are CF21's at the 17 Hz tick: another drone or tick is checked
         if self.shield.enabled and (self.vehicle != CF21 or not reference):
             shield = self.shield.params(2.0 * self.vehicle.r_drone + self.metrics.r_safety,
-                                        t.substeps / t.physics_hz, self.range.sigma)  # fmt: skip
+                                        t.substeps / t.physics_hz, self.range.sigma,
+                                        error=self.shield_risk().range_error)  # fmt: skip
             try:
                 check_shield_bounds(shield, self.vehicle, self.llc, t.substeps, 1.0 / t.physics_hz)
             except ShieldBoundsError as exc:
@@ -754,6 +778,28 @@ class SimConfig:
             return self.range
         return dataclasses.replace(self.range, pink_step_hz=self.authors.callback_hz)
 
+    def shield_risk(self) -> ShieldRisk:
+        """The shield's error bound and the risk it takes on this flight's readings.
+
+        N is the readings the shield decides on: ``flock.n_drones`` agents, each with its
+        neighbour channels, at every tick of ``timing.duration``. The bound is
+        ``shield.range_error`` if set, else the margin of ``shield.delta``
+        (:func:`ephemeral.shield.risk.margin_for_risk` at ``delta / N`` under the range
+        noise's law, :func:`analysis.engine.shield_risk.reading_tail`), else 3 sigma. The risk
+        per reading is ``P(|error| > bound)`` under that law (None when the law is not a
+        Gaussian mixture: outliers, range-proportional bias); the risk of the flight is N
+        times it, the union bound of :mod:`ephemeral.shield.risk` (a value >= 1 guarantees
+        nothing).
+
+        Raises
+        ------
+        ConfigError
+            ``shield.delta`` set for a noise law without a Gaussian-mixture form.
+        """
+        from analysis.engine.shield_risk import shield_risk
+
+        return shield_risk(self)
+
     def agent_policy(self) -> AgentPolicy:
         """The agents' decision rules under this config (:class:`ephemeral.agent.AgentPolicy`).
 
@@ -767,7 +813,8 @@ class SimConfig:
         if self.shield.enabled:
             dist_thr = 2.0 * self.vehicle.r_drone + self.metrics.r_safety
             tick = self.timing.substeps / self.timing.physics_hz
-            shield = self.shield.params(dist_thr, tick, self.range.noise_scale)
+            shield = self.shield.params(dist_thr, tick, self.range.noise_scale,
+                                        error=self.shield_risk().range_error)
         # the policy's keys of the search and flock sections, then what the others set
         held = {key: _section_value(sec, key) for sec in (s, f)
                 for key, where in section_keys(type(sec)).items()

@@ -41,12 +41,18 @@ class FlockLogger:
         self.ready = np.zeros((n_runs, n_log, n_drones), dtype=bool)
         self.targets = np.empty((n_log, 3))
         self._explored_since = np.zeros((n_runs, n_drones), dtype=bool)
+        self.shield_stops = np.zeros(n_runs, dtype=np.int64)
+        self.shield_ticks = 0
 
     def accumulate(self, command: Command) -> None:
         """Note a tick that may not be logged: its exploration flags join the next sample's."""
         if command.decision is not None:
             shape = self._explored_since.shape
             self._explored_since |= command.decision.explored.reshape(shape)
+            self.shield_ticks += 1
+            stopped = command.decision.stopped
+            if stopped is not None:
+                self.shield_stops += np.asarray(stopped).reshape(shape).sum(axis=1)
 
     def record(
         self, i: int, quad: QuadState, target: NDArray[np.float64], command: Command | None
@@ -91,4 +97,7 @@ class FlockLogger:
                     r_drone, n, cfg.metrics.radius_factor, form=cfg.metrics.radius_form
                 )
             ),
+            shield_stops=self.shield_stops,
+            shield_ticks=self.shield_ticks,
+            shield=cfg.shield_risk().to_dict() if cfg.shield.enabled else None,
         )

@@ -101,6 +101,14 @@ class FlockRun:
         Package version, git commit, seeds.
     dist_thr, radius_thr : float
         The thresholds of Eqs. 23 and 25 used for the summary, m.
+    shield_stops : ndarray of int, shape (R,)
+        Agent-ticks after the switch-on at which the shield stopped the agent (its set-point
+        replaced by the zero displacement); zeros without a shield.
+    shield_ticks : int
+        Ticks after the switch-on at which the agents decided.
+    shield : dict or None
+        The shield's error bound and risk (:meth:`analysis.engine.shield_risk.ShieldRisk.
+        to_dict`); None without a shield.
     """
 
     times: NDArray[np.float64]
@@ -119,6 +127,9 @@ class FlockRun:
     dist_thr: float = 0.0
     radius_thr: float = 0.0
     wall_seconds: float = 0.0
+    shield_stops: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    shield_ticks: int = 0
+    shield: dict[str, Any] | None = None
 
     @property
     def n_runs(self) -> int:
@@ -142,7 +153,8 @@ class FlockRun:
         fd, tmp = tempfile.mkstemp(dir=npz.parent, prefix=f".{npz.name}.", suffix=".npz")
         os.close(fd)
         try:
-            np.savez_compressed(tmp, **{name: getattr(self, name) for name in _ARRAY_FIELDS})
+            arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
+            np.savez_compressed(tmp, **arrays, shield_stops=self.shield_stops)
             os.chmod(tmp, file_mode())
             os.replace(tmp, npz)
         except BaseException:
@@ -155,6 +167,8 @@ class FlockRun:
             "dist_thr": self.dist_thr,
             "radius_thr": self.radius_thr,
             "wall_seconds": self.wall_seconds,
+            "shield_ticks": self.shield_ticks,
+            "shield": self.shield,
         }
         atomic_write_text(npz.with_suffix(".json"), dumps_json(meta))
         return npz
@@ -169,6 +183,9 @@ class FlockRun:
         meta["config"] = config_from_json(meta["config"])
         with np.load(npz, allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS}
+            # runs saved before the shield's counts were logged have none
+            if "shield_stops" in data:
+                arrays["shield_stops"] = data["shield_stops"]
         return cls(**arrays, **meta)
 
 
@@ -348,6 +365,32 @@ def run_summary(
         **contact_summary(run.times, run.positions[r], _r_drone(run), run.min_distance[r]),
         **fragment_summary(run, r),
         "robustness": _robustness(run, r, settle_window, r_tar, t_hold, tau),
+        **shield_summary(run, r),
+    }
+
+
+def shield_summary(run: FlockRun, r: int = 0) -> dict[str, float | None]:
+    """The shield's figures of run ``r``: ``shield_stop_fraction``, the share of its
+    agent-ticks after the switch-on at which the shield stopped the agent, and
+    ``shield_risk_spent``, the union bound on P(some pair closer than dist_thr) that the
+    shield's error bound takes on the flight's readings (:class:`analysis.engine.shield_risk.
+    ShieldRisk`; >= 1: no guarantee). Both None without a shield; the risk also None for a
+    noise law without a Gaussian-mixture form.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> run = FlockRun(*(np.zeros(1),) * 10, seeds=[0], config={}, shield_ticks=4,
+    ...                shield_stops=np.array([6]), shield={"flight": 0.5})
+    >>> shield_summary(run)  # one drone: 6 stops in 4 ticks is impossible, but it is counted
+    {'shield_stop_fraction': 1.5, 'shield_risk_spent': 0.5}
+    """
+    if run.shield is None or run.shield_ticks == 0 or run.shield_stops.size == 0:
+        return {"shield_stop_fraction": None, "shield_risk_spent": None}
+    n = run.n_drones if run.positions.ndim == 4 else 1
+    return {
+        "shield_stop_fraction": float(run.shield_stops[r]) / (run.shield_ticks * n),
+        "shield_risk_spent": run.shield.get("flight"),
     }
 
 

@@ -30,6 +30,7 @@ STUDIES: dict[str, str] = {
     "stop-paths": "analysis.studies.stop_paths:STUDY",
     "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
     "shield-assumptions": "analysis.studies.shield_assumptions:STUDY",
+    "shield-risk": "analysis.studies.shield_risk:STUDY",
 }
 
 

@@ -1,0 +1,139 @@
+"""The risk the shield takes on a configured flight's range readings.
+
+:func:`reading_tail` is the law of one reading's error under a config's range sensor, as a
+Gaussian mixture (:class:`ephemeral.shield.risk.GaussianMixtureTail`); :func:`shield_risk`
+the shield's error bound for the config (``shield.range_error``, the margin of
+``shield.delta``, or 3 sigma) with the risk per reading and for the flight
+(:mod:`ephemeral.shield.risk`: the union bound over the N readings the shield decides on).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+from dynamics.sensors import RangeSensorParams
+from ephemeral.shield.risk import GaussianMixtureTail, margin_for_risk, per_reading_risk
+
+if TYPE_CHECKING:
+    from analysis.engine.config import SimConfig
+
+__all__ = ["ShieldRisk", "reading_tail", "shield_risk"]
+
+
+class NoTailError(ValueError):
+    """The range noise's law has no Gaussian-mixture form (outliers, a range-proportional
+    bias): no risk can be computed for it."""
+
+
+@dataclass(frozen=True)
+class ShieldRisk:
+    """The shield's error bound on a flight and the risk it takes.
+
+    Attributes
+    ----------
+    range_error : float
+        The bound A1 assumes on every reading's error, m.
+    source : {"range_error", "delta", "3 sigma"}
+        Where it comes from: set by hand, the margin of the risk budget, the default.
+    delta : float or None
+        The configured risk budget of the flight (``shield.delta``).
+    n_readings : int
+        N: agents x neighbour channels x ticks after the switch-on.
+    per_reading : float or None
+        ``P(|error| > range_error)`` for one reading under the noise's law (None: the law
+        has no Gaussian-mixture form).
+    flight : float or None
+        ``N per_reading``: the union bound on P(some pair closer than dist_thr); a value
+        >= 1 guarantees nothing.
+    """
+
+    range_error: float
+    source: str
+    delta: float | None
+    n_readings: int
+    per_reading: float | None
+    flight: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return asdict(self)
+
+
+def reading_tail(rp: RangeSensorParams) -> GaussianMixtureTail:
+    """The law of one reading's error ``y - r`` under the range sensor ``rp``, m.
+
+    White, Gauss-Markov and pink noise have Gaussian marginals of std ``rp.noise_std`` (for
+    pink noise the stationary std, which bounds the std of a filter started at rest), shifted
+    by the constant ``bias``. ``"uwb"``: the fitted two-component mixture, each component
+    widened by the per-link bias std (the bias is Gaussian and independent of the reading's
+    component), shifted by ``bias``.
+
+    Raises
+    ------
+    NoTailError
+        Outliers (``outlier_prob > 0``) or a range-proportional bias (``scale_bias != 0``):
+        not a Gaussian mixture.
+
+    Examples
+    --------
+    >>> t = reading_tail(RangeSensorParams(sigma=0.2))
+    >>> t.stds, t.means
+    ((0.2,), (0.0,))
+    """
+    if rp.outlier_prob > 0.0 or rp.scale_bias != 0.0:
+        raise NoTailError(
+            "the shield's risk needs a range noise with Gaussian-mixture marginals; outliers "
+            "(range.outlier_prob) and range-proportional bias (range.scale_bias) have none: "
+            "set shield.range_error by hand"
+        )
+    if rp.noise == "uwb":
+        sb = rp.uwb_link_bias_std
+        q = rp.uwb_tail_prob
+        return GaussianMixtureTail(
+            (1.0 - q, q),
+            (rp.uwb_core_mean + rp.bias, rp.uwb_tail_mean + rp.bias),
+            (math.hypot(rp.uwb_core_std, sb), math.hypot(rp.uwb_tail_std, sb)),
+        )
+    return GaussianMixtureTail.gaussian(rp.noise_std, rp.bias)
+
+
+def shield_risk(cfg: SimConfig) -> ShieldRisk:
+    """The shield's error bound for ``cfg`` and the risk it takes (see :class:`ShieldRisk`).
+
+    Raises
+    ------
+    analysis.engine.config.ConfigError
+        ``shield.delta`` set for a noise law without a Gaussian-mixture form.
+    """
+    from analysis.engine.config import SIGMAS_PER_BOUND, ConfigError
+
+    t = cfg.timing
+    tick = t.substeps / t.physics_hz
+    n_ticks = max(1, round(t.duration / tick))
+    n = cfg.flock.n_drones * cfg.flock.n_neighbour_channels * n_ticks
+    sec = cfg.shield
+    try:
+        tail: GaussianMixtureTail | None = reading_tail(cfg.range_params())
+    except NoTailError as exc:
+        if sec.delta is not None and sec.range_error is None:
+            raise ConfigError(f"shield.delta: {exc}") from None
+        tail = None
+    if sec.range_error is not None:
+        error, source = float(sec.range_error), "range_error"
+    elif sec.delta is not None:
+        assert tail is not None
+        error = margin_for_risk(tail, per_reading_risk(sec.delta, max(n, 1)))
+        source = "delta"
+    else:
+        error, source = SIGMAS_PER_BOUND * cfg.range.noise_scale, "3 sigma"
+    per = None if tail is None else tail.outside(error)
+    return ShieldRisk(
+        range_error=error,
+        source=source,
+        delta=sec.delta,
+        n_readings=int(n),
+        per_reading=per,
+        flight=None if per is None else per * n,
+    )
