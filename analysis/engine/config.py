@@ -653,7 +653,13 @@ class ShieldSection(_Embeds):
             error = self.range_error
         elif error is None:
             error = SIGMAS_PER_BOUND * sigma
-        return dataclasses.replace(self.rules, dist_thr=dist_thr, tick=tick, range_error=error)
+        out = dataclasses.replace(self.rules, dist_thr=dist_thr, tick=tick, range_error=error)
+        if self.range_error is not None:
+            try:
+                out.check_window()
+            except ValueError as exc:
+                raise ConfigError(f"shield.{exc}") from None
+        return out
 
 
 def preset_overrides(name: str) -> dict[str, Any]:

@@ -14,7 +14,8 @@ measures three things:
              on the range rate, for the best k: ``shield_risk_margins.json`` / ``.md``;
 ``noise``    aerial-a (15 drones, 60 s) and the moving target (15 drones, its 220 s) under
              those noises, with the shield off, on with 3 sigma (the default), and on with
-             delta = 1e-3, seeds 100-109 (``--quick``: 9 drones, 40 s, seeds 100-101, white
+             delta = 1e-3 on single readings and on the mean of the window of readings
+             whose margin is the smallest (white and uwb noise), seeds 100-109 (``--quick``: 9 drones, 40 s, seeds 100-101, white
              0.1 m and uwb): the share of agent-ticks the shield stops, the risk it spends,
              radius_ok, the final distance of the centroid from the target, contacts and the
              closest approach, against the issue's no-freeze targets:
@@ -39,7 +40,7 @@ from typing import Any, Final
 
 from scipy import stats
 
-from analysis.engine.config import apply_overrides, load_scenario
+from analysis.engine.config import ConfigError, SimConfig, apply_overrides, load_scenario
 from analysis.engine.loop import simulate
 from analysis.engine.results import run_summary
 from analysis.engine.shield_risk import reading_tail
@@ -48,7 +49,7 @@ from analysis.studies.study import Case, CaseContext
 from ephemeral.shield.risk import best_window, margin_for_risk, per_reading_risk
 
 __all__ = ["BOUNDS", "DELTA", "NOISES", "RELATIVE_SPEED", "STUDY", "SWEEP_ERRORS", "ShieldRisk",
-           "clopper_pearson"]
+           "best_shield_window", "clopper_pearson"]
 
 #: The risk budget of a flight the study flies with.
 DELTA: Final = 1e-3
@@ -65,6 +66,8 @@ BOUNDS: Final[Mapping[str, Mapping[str, Any]]] = {
     "off": {"shield.enabled": False},
     "3sigma": {},
     "delta": {"shield.delta": DELTA},
+    # the window is chosen per noise: the k of the smallest margin (best_shield_window)
+    "delta-window": {"shield.delta": DELTA},
 }
 #: Bound on the rate of change of a true distance for the window margin, m/s: twice the
 #: largest drone speed measured in the default flock (0.85 m/s, 15 drones, 60 s, 4 seeds).
@@ -143,6 +146,8 @@ class ShieldRisk(PartStudy):
         if p["duration"] is not None:
             over["timing.duration"] = p["duration"]
         cfg = apply_overrides(load_scenario(scene), over)
+        if p["bound"] == "delta-window":
+            cfg = apply_overrides(cfg, {"shield.window": best_shield_window(cfg)})
         run = simulate(cfg, seeds=list(case.seeds))
         m = cfg.metrics
         rows = []
@@ -158,7 +163,7 @@ class ShieldRisk(PartStudy):
                 "risk_spent": s["shield_risk_spent"],
             })  # fmt: skip
         return {"rows": rows, "n_drones": cfg.flock.n_drones, "duration": cfg.timing.duration,
-                "dist_thr": run.dist_thr,
+                "dist_thr": run.dist_thr, "window": cfg.shield.rules.window,
                 "range_error": None if run.shield is None else run.shield["range_error"]}  # fmt: skip
 
     def outputs(self, plan: PartPlan) -> list[str]:
@@ -179,7 +184,8 @@ class ShieldRisk(PartStudy):
             g = groups.setdefault(key, {"label": key, "n_drones": res["n_drones"],
                                         "duration": res["duration"],
                                         "dist_thr": res["dist_thr"],
-                                        "range_error": res["range_error"], "rows": []})  # fmt: skip
+                                        "range_error": res["range_error"],
+                                        "window": res.get("window", 1), "rows": []})  # fmt: skip
             if plan.part == "noise":
                 g.update(scenario=parts[0], noise=parts[1], bound=parts[2])
             elif plan.part == "sweep":
@@ -191,6 +197,21 @@ class ShieldRisk(PartStudy):
         doc = {"command": plan.command, "delta": DELTA, "cells": cells}
         md = {"mc": _mc_md, "sweep": _sweep_md}.get(plan.part, _noise_md)(doc)
         return {f"{stem}.json": json_text(doc), f"{stem}.md": md}
+
+
+def best_shield_window(cfg: SimConfig, k_max: int = 16) -> int:
+    """The window k (1 .. ``k_max`` readings) whose ``shield.delta`` margin is the smallest
+    for ``cfg`` (:meth:`SimConfig.shield_risk`); 1 when the noise allows no window
+    (correlated readings)."""
+    best, best_error = 1, cfg.shield_risk().range_error
+    for k in range(2, k_max + 1):
+        try:
+            error = apply_overrides(cfg, {"shield.window": k}).shield_risk().range_error
+        except ConfigError:
+            return best
+        if error < best_error:
+            best, best_error = k, error
+    return best
 
 
 def _batches(seeds: tuple[int, ...], size: int) -> list[tuple[int, ...]]:
@@ -333,14 +354,15 @@ def _noise_md(doc: dict[str, Any]) -> str:
         "radius_ok median >= 0.95, moving target radius_ok median >= 0.7 (0.6 at 0.3 m) and "
         "target error <= 1 m; upper case: not met.",
         "",
-        "| scenario | noise | bound | range_error [m] | stopped median (worst) | risk "
+        "| scenario | noise | bound | window | range_error [m] | stopped median (worst) | risk "
         "| radius_ok median (worst) | target error median (worst) [m] | closest [m] "
         "| contacts | targets |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in doc["cells"]:
         lines.append(
-            f"| {c['scenario']} | {c['noise']} | {c['bound']} | {_f(c['range_error'])} "
+            f"| {c['scenario']} | {c['noise']} | {c['bound']} | {c['window']} "
+            f"| {_f(c['range_error'])} "
             f"| {_f(c['stop_fraction_median'], '.2f')} ({_f(c['stop_fraction_max'], '.2f')}) "
             f"| {_g(c['risk_spent'])} | {_f(c['radius_ok_median'])} ({_f(c['radius_ok_min'])}) "
             f"| {c['target_error_median']:.2f} ({c['target_error_max']:.2f}) "

@@ -178,7 +178,8 @@ def init_agent_state(
         flock_size=n,
         filtered=np.full((b, est.n_channels), np.nan),
         gradient=np.full((b, 3, est.n_channels), np.nan),
-        shield=init_shield_state(b, est.n_channels, memory=memory),
+        shield=init_shield_state(b, est.n_channels, None if policy is None else policy.shield,
+                                 memory=memory),
     )
 
 

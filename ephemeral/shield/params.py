@@ -100,6 +100,17 @@ class ShieldParams:
         With ``escape_wait``: g, m per m of set-point, > 0: a drone that commands a set-point
         of length s after W zero ones flies at most ``g s + R`` (``escape_bounds``);
         ``g s_1 + R <= L_1`` (an escape is charged as class 1 by its neighbours).
+    window : int
+        Readings per channel the shield decides on, k >= 1 ticks: with k > 1 each channel's
+        reading is the mean of its last k readings (NaN until it has k present ones), and
+        ``range_error`` must bound that mean's error against the distance now, which
+        includes the motion since the readings: at least ``relative_speed tick (k - 1) / 2``
+        (:attr:`window_motion`, :meth:`check_window`;
+        :func:`ephemeral.shield.risk.window_margin`). Default 1: the present reading alone.
+    relative_speed : float
+        Bound on the rate of change of a true distance, m/s, >= 0, used with ``window > 1``
+        (assumption A5). Default 1.7: twice the largest drone speed measured in the default
+        flock (``papers/robust_shield.md``).
 
     Raises
     ------
@@ -135,6 +146,8 @@ class ShieldParams:
     escape_wait: int | None = None
     escape_rest: float | None = None
     escape_gain: float | None = None
+    window: int = 1
+    relative_speed: float = 1.7
 
     def __post_init__(self) -> None:
         if not isinstance(self.reset_on_stop, bool | np.bool_):
@@ -152,7 +165,38 @@ class ShieldParams:
         _finite_at_least("delay", self.delay, 0.0, False, "s")
         if self.max_step is not None:
             _finite_at_least("max_step", self.max_step, 0.0, True, "m")
+        self._check_window()
         self._check_graded()
+
+    def _check_window(self) -> None:
+        w = self.window
+        if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < 1:
+            raise ValueError(f"window must be an integer >= 1 readings, got {w!r}")
+        _finite_at_least("relative_speed", self.relative_speed, 0.0, False, "m/s")
+
+    @property
+    def window_motion(self) -> float:
+        """``relative_speed tick (window - 1) / 2``, m: the most a true distance can have
+        changed between the window's mean reading time and now, the part of ``range_error``
+        that the window's motion takes (0 for ``window = 1``)."""
+        return self.relative_speed * self.tick * (int(self.window) - 1) / 2.0
+
+    def check_window(self) -> None:
+        """Whether ``range_error`` covers :attr:`window_motion` (the shield checks it before
+        its first tick, :func:`ephemeral.shield.check_shield_state`; a config that embeds
+        the record with another ``range_error`` checks the record it deploys).
+
+        Raises
+        ------
+        ValueError
+            ``range_error`` below :attr:`window_motion`.
+        """
+        if self.range_error < self.window_motion:
+            raise ValueError(
+                f"range_error must cover the motion over the window of {self.window} readings, "
+                f"at least relative_speed tick (window - 1) / 2 = {self.window_motion:.4g} m, "
+                f"got {self.range_error!r}"
+            )
 
     def _check_graded(self) -> None:
         if isinstance(self.memory, bool) or not isinstance(self.memory, int) or self.memory < 1:

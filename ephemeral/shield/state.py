@@ -46,6 +46,9 @@ class ShieldState:
         Shield escape: the unit direction of the agent's last escape move (odometry frame)
         and the smallest range to a neighbour giving way in the band at that move, m; NaN
         before the first escape.
+    window : ndarray, shape (B, window - 1, K), or None
+        Shield with ``window > 1``: each channel's last ``window - 1`` readings, oldest
+        first, m; NaN at the start and for a missing reading. None with ``window = 1``.
     """
 
     recent: IntArray
@@ -53,6 +56,7 @@ class ShieldState:
     quiet: IntArray
     band: IntArray
     probe: FloatArray
+    window: FloatArray | None = None
 
     @property
     def memory(self) -> int:
@@ -89,12 +93,14 @@ def init_shield_state(
     if memory is None:
         memory = 1 if params is None else params.memory
     b, k = n_agents, n_channels
+    w = 1 if params is None else params.window
     return ShieldState(
         recent=np.zeros((b, memory - 1), dtype=np.intp),
         seen=np.zeros((b, memory - 1, k), dtype=np.intp),
         quiet=np.zeros(b, dtype=np.intp),
         band=np.zeros((b, k), dtype=np.intp),
         probe=np.full((b, 4), np.nan),
+        window=np.full((b, w - 1, k), np.nan) if w > 1 else None,
     )
 
 
@@ -111,4 +117,5 @@ def forget_shield_channels(state: ShieldState, channels: ArrayLike) -> ShieldSta
         quiet=state.quiet,
         band=np.where(m, 0, state.band),
         probe=state.probe,
+        window=None if state.window is None else np.where(m[:, None, :], np.nan, state.window),
     )

@@ -18,6 +18,8 @@ flock indices) are its channels ``c < i``.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -30,7 +32,7 @@ from ephemeral.shield.inferred import shield_inferred
 from ephemeral.shield.params import ShieldParams
 from ephemeral.shield.state import ShieldState
 
-__all__ = ["check_shield_state", "gives_way_to", "shield_tick"]
+__all__ = ["check_shield_state", "gives_way_to", "shield_tick", "window_readings"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -53,7 +55,9 @@ def check_shield_state(
         A record of the wrong shape for the graded or inferred rule's memory.
     ValueError
         ``give_way`` without a neighbour channel for each of the ``flock_size - 1`` other
-        agents (the order of :class:`~ephemeral.decision.ChannelLayout`).
+        agents (the order of :class:`~ephemeral.decision.ChannelLayout`), or a
+        ``range_error`` that does not cover the window's motion
+        (:meth:`~ephemeral.shield.ShieldParams.check_window`).
     """
     if params is None:
         return
@@ -68,6 +72,15 @@ def check_shield_state(
         raise ValueError(
             f"the shield's give_way needs a channel for each of the {flock_size - 1} other "
             f"agents (it tells them apart by flock index), found {n_neighbours}"
+        )
+    params.check_window()
+    if params.window > 1 and (state.window is None
+                              or state.window.shape != (b, params.window - 1, k)):
+        found = None if state.window is None else state.window.shape
+        raise ShapeError(
+            f"agent state's window record must have shape ({b}, {params.window - 1}, {k}) for "
+            f"the shield's window, found {found} (build the state with "
+            "init_agent_state(..., policy=policy))"
         )
     if params.infer and state.seen.shape != (b, params.memory - 1, k):
         raise ShapeError(
@@ -111,17 +124,64 @@ def shield_tick(
     """
     if params is None:
         return setpoint, None, state
-    nb = ranges
+    nb, window = window_readings(ranges, state.window, params.window)
     if params.infer:
         q, stopped, recent, seen, (quiet, band), probe = _shield_inferred(
             params, state, index, nb, setpoint, slopes
         )
-        return q, stopped, ShieldState(recent, seen, quiet, band, probe)
+        return q, stopped, ShieldState(recent, seen, quiet, band, probe, window)
     if params.graded:
         q, stopped, recent = shield_graded(nb, setpoint, state.recent, params)
-        return q, stopped, ShieldState(recent, state.seen, state.quiet, state.band, state.probe)
+        return q, stopped, ShieldState(recent, state.seen, state.quiet, state.band, state.probe,
+                                       window)  # fmt: skip
     q, stopped = shield_setpoint(nb, setpoint, params)
-    return q, stopped, state
+    return q, stopped, replace(state, window=window)
+
+
+def window_readings(
+    ranges: FloatArray, past: FloatArray | None, window: int
+) -> tuple[FloatArray, FloatArray | None]:
+    """The readings the shield decides on and the window record for the next tick.
+
+    Parameters
+    ----------
+    ranges : (B, H) float
+        This tick's neighbour readings, m (NaN: missing).
+    past : (B, window - 1, K) float or None
+        The last ``window - 1`` readings of each of K >= H channels, oldest first (None with
+        ``window = 1``); channels H.. are kept as they are.
+    window : int
+        k, readings per channel (``ShieldParams.window``).
+
+    Returns
+    -------
+    readings : (B, H) float
+        With k = 1 ``ranges`` itself; else the mean of each channel's last k readings, NaN
+        where one of them is missing (a missing reading stops the agent).
+    past : (B, k - 1, K) float or None
+        The record shifted by this tick's readings.
+
+    Examples
+    --------
+    >>> r, past = window_readings(np.array([[3.0]]), np.array([[[1.0], [2.0]]]), 3)
+    >>> r.tolist(), past[0, :, 0].tolist()
+    ([[2.0]], [2.0, 3.0])
+    """
+    if window == 1 or past is None:
+        return ranges, past
+    h = ranges.shape[1]
+    if past.shape[:2] != (ranges.shape[0], window - 1) or past.shape[2] < h:
+        raise ShapeError(
+            f"the shield's window record must have shape ({ranges.shape[0]}, {window - 1}, "
+            f">= {h}), found {past.shape} (build the state with init_agent_state(..., "
+            "policy=policy))"
+        )
+    stack = np.concatenate([past[:, :, :h], ranges[:, None, :]], axis=1)
+    readings = np.asarray(stack.mean(axis=1), dtype=np.float64)
+    shifted = stack[:, 1:, :]
+    if h < past.shape[2]:  # the other channels' records stay as they are
+        shifted = np.concatenate([shifted, past[:, :, h:]], axis=2)
+    return readings, np.ascontiguousarray(shifted)
 
 
 def _shield_inferred(
