@@ -10,7 +10,7 @@ measures three things:
              sigma 0.1, 0.2 and 0.3 m, pink 0.1 m and the fitted ``"uwb"`` noise: N, the
              flight risk of the 3 sigma bound the scenarios use, the margin a risk budget
              delta = 1e-3 needs on a single reading, and the margin of the mean of a
-             channel's last k readings (white noise only: independent readings) at a bound
+             channel's last k readings (white and uwb noise: independent readings) at a bound
              on the range rate, for the best k: ``shield_risk_margins.json`` / ``.md``;
 ``noise``    aerial-a (15 drones, 60 s) and the moving target (15 drones, its 220 s) under
              those noises, with the shield off, on with 3 sigma (the default), and on with
@@ -18,7 +18,7 @@ measures three things:
              whose margin is the smallest (white and uwb noise), seeds 100-109 (``--quick``: 9 drones, 40 s, seeds 100-101, white
              0.1 m and uwb): the share of agent-ticks the shield stops, the risk it spends,
              radius_ok, the final distance of the centroid from the target, contacts and the
-             closest approach, against the issue's no-freeze targets:
+             closest approach, against the no-freeze targets (stops <= 10 %, no contact, the flock's figures):
              ``shield_risk.json`` / ``.md``;
 ``sweep``    aerial-a (15 drones, 60 s) with exact ranges and the shield's bound set by
              hand to 0, 0.05, 0.1, 0.2, 0.3, 0.45 and 0.6 m, seeds 100-109 (``--quick``: 9
@@ -46,10 +46,11 @@ from analysis.engine.results import run_summary
 from analysis.engine.shield_risk import reading_tail
 from analysis.studies.parts import PartPlan, PartStudy, json_text
 from analysis.studies.study import Case, CaseContext
-from ephemeral.shield.risk import best_window, margin_for_risk, per_reading_risk
+from ephemeral.shield.risk import margin_for_risk, per_reading_risk
 
 __all__ = ["BOUNDS", "DELTA", "NOISES", "RELATIVE_SPEED", "STUDY", "SWEEP_ERRORS", "ShieldRisk",
-           "best_shield_window", "clopper_pearson"]
+           "best_shield_window", "clopper_pearson", "margins_table", "mc_table", "noise_table",
+           "sweep_table"]
 
 #: The risk budget of a flight the study flies with.
 DELTA: Final = 1e-3
@@ -239,10 +240,12 @@ def _margins(label: str) -> dict[str, Any]:
         "delta_single": single, "delta_single_in_std": single / cfg.range.noise_std,
         "window_k": None, "window_margin": None,
     }  # fmt: skip
-    if cfg.range.noise == "white":
-        tick = cfg.timing.substeps / cfg.timing.physics_hz
-        k, e = best_window(cfg.range.sigma, RELATIVE_SPEED, tick, eps)
-        row.update(window_k=k, window_margin=e, tick=tick)
+    if cfg.range.noise in ("white", "uwb"):  # independent readings: a window helps
+        with_delta = apply_overrides(cfg, {"shield.delta": DELTA,
+                                           "shield.relative_speed": RELATIVE_SPEED})  # fmt: skip
+        k = best_shield_window(with_delta)
+        e = apply_overrides(with_delta, {"shield.window": k}).shield_risk().range_error
+        row.update(window_k=k, window_margin=e)
     return row
 
 
@@ -308,9 +311,16 @@ def _margins_md(doc: dict[str, Any]) -> str:
         f"P(violation per flight) (>= 1: no guarantee). delta = {doc['delta']:g}: the margin "
         "each single reading needs so that the flight's union bound is delta, in metres "
         "and in noise stds. Window: the mean of a channel's last k readings as a bound on "
-        f"the distance now, for independent Gaussian errors and a range rate <= "
+        f"the distance now, for independent readings (white, uwb) and a range rate <= "
         f"{doc['relative_speed']:g} m/s (the best k).",
         "",
+    ]
+    return "\n".join(lines + margins_table(doc)) + "\n"
+
+
+def margins_table(doc: dict[str, Any]) -> list[str]:
+    """The margins part's table (markdown lines) from its JSON ``doc``."""
+    lines = [
         "| noise | std [m] | N | 3 sigma [m] | its risk per reading | its flight risk "
         "| delta margin [m] | in stds | window k | window margin [m] |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -323,11 +333,11 @@ def _margins_md(doc: dict[str, Any]) -> str:
             f"| {r['delta_single_in_std']:.2f} | {r['window_k'] or '-'} "
             f"| {_f(r['window_margin'])} |"
         )
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _targets(c: dict[str, Any]) -> str:
-    """Which of the issue's no-freeze targets the cell meets."""
+    """Which of the no-freeze targets the cell meets."""
     sigma3 = c["noise"] == "white0.3"
     out = []
     if c["bound"] != "off":
@@ -350,10 +360,17 @@ def _noise_md(doc: dict[str, Any]) -> str:
         f"the margin of delta = {doc['delta']:g}. Stopped: share of agent-ticks the shield "
         "stopped (median, worst seed); risk: the union bound the bound spends on the flight "
         "(>= 1: no guarantee); target error: centroid to target at the end (median, worst). "
-        "Targets (the issue's no-freeze point): stop <= 10 % (median), no contact, aerial-a "
+        "Targets (no freeze): stop <= 10 % (median), no contact, aerial-a "
         "radius_ok median >= 0.95, moving target radius_ok median >= 0.7 (0.6 at 0.3 m) and "
         "target error <= 1 m; upper case: not met.",
         "",
+    ]
+    return "\n".join(lines + noise_table(doc)) + "\n"
+
+
+def noise_table(doc: dict[str, Any]) -> list[str]:
+    """The noise part's table (markdown lines) from its JSON ``doc``."""
+    lines = [
         "| scenario | noise | bound | window | range_error [m] | stopped median (worst) | risk "
         "| radius_ok median (worst) | target error median (worst) [m] | closest [m] "
         "| contacts | targets |",
@@ -368,7 +385,7 @@ def _noise_md(doc: dict[str, Any]) -> str:
             f"| {c['target_error_median']:.2f} ({c['target_error_max']:.2f}) "
             f"| {c['min_distance_min']:.3f} | {c['contacts']} | {_targets(c)} |"
         )
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _mc_md(doc: dict[str, Any]) -> str:
@@ -379,6 +396,13 @@ def _mc_md(doc: dict[str, Any]) -> str:
         "dist_thr at some logged sample after the switch-on. Interval: Clopper-Pearson 95 % "
         "over independent flights (one seed each).",
         "",
+    ]
+    return "\n".join(lines + mc_table(doc)) + "\n"
+
+
+def mc_table(doc: dict[str, Any]) -> list[str]:
+    """The Monte Carlo part's table (markdown lines) from its JSON ``doc``."""
+    lines = [
         "| bound | range_error [m] | drones | s | flights | violated | 95 % interval "
         "| risk (union bound) | closest [m] | closest median [m] | stopped median |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
@@ -391,7 +415,7 @@ def _mc_md(doc: dict[str, Any]) -> str:
             f"| {_g(c['risk_spent'])} | {c['min_distance_min']:.3f} "
             f"| {c['min_distance_median']:.3f} | {_f(c['stop_fraction_median'], '.2f')} |"
         )
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _sweep_md(doc: dict[str, Any]) -> str:
@@ -402,6 +426,13 @@ def _sweep_md(doc: dict[str, Any]) -> str:
         "(range_error) set by hand: what the margin alone costs, whatever noise it is meant "
         "for. Stopped: share of agent-ticks the shield stopped (median, worst seed).",
         "",
+    ]
+    return "\n".join(lines + sweep_table(doc)) + "\n"
+
+
+def sweep_table(doc: dict[str, Any]) -> list[str]:
+    """The sweep part's table (markdown lines) from its JSON ``doc``."""
+    lines = [
         "| range_error [m] | drones | s | flights | stopped median (worst) "
         "| radius_ok median (worst) | closest [m] | contacts |",
         "|---|---|---|---|---|---|---|---|",
@@ -414,7 +445,7 @@ def _sweep_md(doc: dict[str, Any]) -> str:
             f"| {_f(c['radius_ok_median'])} ({_f(c['radius_ok_min'])}) "
             f"| {c['min_distance_min']:.3f} | {c['contacts']} |"
         )
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 STUDY: Final = ShieldRisk()

@@ -145,7 +145,7 @@ def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
             assert got == (tuple(new) if isinstance(new, list) else new), key
             reached.add(key)
             break
-    assert len(reached) == 12 + 15 and not set(rejected) - reached, rejected
+    assert len(reached) == 12 + 17 and not set(rejected) - reached, rejected
 
 
 def test_override_changes_only_that_key() -> None:
