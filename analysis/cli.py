@@ -65,6 +65,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
     from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
     from analysis.engine.loop import simulate
+    from analysis.engine.monitors import TraceRecorder, assumptions_held, monitor_summary
     from analysis.engine.results import check_log_memory, provenance
     from analysis.report.claims_text import run_lines
     from analysis.report.plots import save_run_figures
@@ -99,8 +100,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         planned=["run.npz", "run.json", "summary.json", *figures],
     )
     seeds = list(range(args.seed, args.seed + args.runs))
-    run = simulate(cfg, seeds=seeds, progress=not args.no_progress)
+    recorder = TraceRecorder() if args.monitors else None
+    run = simulate(cfg, seeds=seeds, progress=not args.no_progress, observer=recorder)
     rows = summary_rows(cfg.name, run, cfg)
+    if recorder is not None:  # each assumption's share of ticks held, and the monitors
+        trace = recorder.trace()
+        for r, row in enumerate(rows):
+            row["monitors"] = monitor_summary(trace, r)
+            row["assumptions_held"] = assumptions_held(row["monitors"])
     summary = {"runs": rows, "config": run.config, "provenance": provenance(seeds)}
     with out.staging() as stage:
         run.save(stage / "run")
@@ -362,6 +369,13 @@ def _add_simulate_parser(sub: Any) -> None:
         metavar="K",
         help="log every K-th control tick (timing.log_every; default 1): a long run in "
         "bounded memory",
+    )
+    p.add_argument(
+        "--monitors",
+        action="store_true",
+        help="record the shield's assumption monitors and add to each run's summary the "
+        "share of ticks at which each assumption held (assumptions_held; memory grows with "
+        "drones^2 x ticks)",
     )
     p.add_argument(
         "--set",

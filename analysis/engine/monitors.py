@@ -44,6 +44,8 @@ __all__ = [
     "monitor_summary",
     "reading_monitor",
     "setpoint_monitor",
+    "assumptions_held",
+    "range_rate_monitor",
     "shield_stop_fraction",
     "speed_monitor",
     "stop_path_monitor",
@@ -384,6 +386,50 @@ def tick_monitor(trace: ShieldTrace, reference: float | None = None) -> dict[str
     return {"bound": tick, "held": _share(np.abs(dt - tick) <= 1e-9)}
 
 
+def range_rate_monitor(trace: ShieldTrace, r: int = 0) -> dict[str, Any] | None:
+    """A5, the window's motion bound: the share of tick intervals of run ``r`` at which every
+    pair's true distance changed at most ``relative_speed`` per second (the bound that
+    ``ShieldParams.window_motion`` charges), and the largest rate seen, m/s. None without a
+    shield or with fewer than two ticks.
+
+    Examples
+    --------
+    >>> from ephemeral.shield import ShieldParams
+    >>> pos = np.zeros((1, 3, 2, 3)); pos[0, :, 1, 0] = [2.0, 1.9, 1.7]  # 1 then 2 m/s
+    >>> z = np.zeros((1, 3, 2))
+    >>> t = ShieldTrace(np.array([0.0, 0.1, 0.2]), np.zeros((1, 3, 2, 1)), pos, pos * 0,
+    ...                 pos * 0, z.astype(bool), 0.28, ShieldParams(relative_speed=1.5))
+    >>> m = range_rate_monitor(t); m["held"], round(m["max_rate"], 6)
+    (0.5, 2.0)
+    """
+    if trace.shield is None or trace.times.shape[0] < 2:
+        return None
+    p = trace.positions[r]  # (T, N, 3)
+    n = p.shape[1]
+    iu = np.triu_indices(n, 1)
+    d = np.linalg.norm(p[:, iu[0]] - p[:, iu[1]], axis=-1)  # (T, pairs)
+    rate = np.abs(np.diff(d, axis=0)) / np.diff(trace.times)[:, None]
+    worst = rate.max(axis=1, initial=0.0)
+    bound = trace.shield.relative_speed
+    return {"bound": bound, "held": _share(worst <= bound * (1 + 1e-9)),
+            "max_rate": float(worst.max(initial=0.0))}  # fmt: skip
+
+
+def assumptions_held(summary: dict[str, Any]) -> dict[str, float | bool | None]:
+    """The share of ticks (agent-ticks for the stop path and the cap) at which each of the
+    theorem's assumptions held, from :func:`monitor_summary`'s ``summary``: ``A1`` (every
+    reading within the bound), ``A2g`` (stop paths), ``A3`` (at rest at the switch-on, a
+    bool), ``A4`` (the tick), ``A5`` (range rates within ``relative_speed``), ``cap`` (the
+    set-point caps). None where the monitor does not apply."""
+    def held(key: str, field: str = "held") -> float | bool | None:
+        m = summary.get(key)
+        return None if m is None else m[field]
+
+    return {"A1": held("a1_readings", "ticks_held"), "A2g": held("a2_stop_path"),
+            "A3": held("a3_switch_on"), "A4": held("tick"), "A5": held("a5_range_rate"),
+            "cap": held("setpoint_cap")}  # fmt: skip
+
+
 def shield_stop_fraction(trace: ShieldTrace, r: int = 0) -> float:
     """Share of run ``r``'s agent-ticks after the switch-on at which the shield stopped the
     agent (replaced its set-point by the zero displacement; ``AgentDecision.stopped``)."""
@@ -401,5 +447,6 @@ def monitor_summary(trace: ShieldTrace, r: int = 0, *, range_error: float | None
         "setpoint_cap": setpoint_monitor(trace, r),
         "a3_switch_on": switch_on_monitor(trace, r),
         "tick": tick_monitor(trace),
+        "a5_range_rate": range_rate_monitor(trace, r),
         "shield_stop_fraction": shield_stop_fraction(trace, r),
     }

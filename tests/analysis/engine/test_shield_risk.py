@@ -107,3 +107,34 @@ def test_a_saved_run_keeps_its_shield_counts(tmp_path) -> None:  # type: ignore[
     assert back.shield_ticks == run.shield_ticks > 0
     assert np.array_equal(back.shield_stops, run.shield_stops)
     assert back.shield == run.shield
+
+
+def test_the_range_rate_monitor_against_a_plain_loop() -> None:
+    from analysis.engine.monitors import assumptions_held, monitor_summary, range_rate_monitor
+
+    cfg = apply_overrides(load_scenario("aerial-a"), {"flock.n_drones": 5,
+                                                      "timing.duration": 6.0,
+                                                      "range.sigma": 0.1,
+                                                      "shield.relative_speed": 0.4})  # fmt: skip
+    rec = TraceRecorder()
+    simulate(cfg, seeds=[2], observer=rec)
+    trace = rec.trace()
+    m = range_rate_monitor(trace, 0)
+    assert m is not None
+    pos, t = trace.positions[0], trace.times
+    held, worst = 0, 0.0
+    for i in range(1, t.shape[0]):
+        ok = True
+        for a in range(5):
+            for b in range(a + 1, 5):
+                d1 = float(np.linalg.norm(pos[i, a] - pos[i, b]))
+                d0 = float(np.linalg.norm(pos[i - 1, a] - pos[i - 1, b]))
+                rate = abs(d1 - d0) / (t[i] - t[i - 1])
+                worst = max(worst, rate)
+                ok &= rate <= 0.4 * (1 + 1e-9)
+        held += ok
+    assert m["held"] == pytest.approx(held / (t.shape[0] - 1))
+    assert m["max_rate"] == pytest.approx(worst)
+    assert 0.0 < m["held"] < 1.0  # the tight bound is broken at some ticks, kept at others
+    shares = assumptions_held(monitor_summary(trace, 0))
+    assert shares["A5"] == m["held"] and shares["A3"] is True and shares["A4"] == 1.0
