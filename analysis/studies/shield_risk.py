@@ -15,10 +15,11 @@ measures three things:
 ``noise``    aerial-a (15 drones, 60 s) and the moving target (15 drones, its 220 s) under
              those noises, with the shield off, on with 3 sigma (the default), and on with
              delta = 1e-3 on single readings and on the mean of the window of readings
-             whose margin is the smallest (white and uwb noise), seeds 100-109 (``--quick``: 9 drones, 40 s, seeds 100-101, white
-             0.1 m and uwb): the share of agent-ticks the shield stops, the risk it spends,
-             radius_ok, the final distance of the centroid from the target, contacts and the
-             closest approach, against the no-freeze targets (stops <= 10 %, no contact, the flock's figures):
+             whose margin is the smallest (white and uwb noise), seeds 100-109
+             (``--quick``: 9 drones, 40 s, seeds 100-101, white 0.1 m and uwb): the share of
+             agent-ticks the shield stops, the risk it spends, radius_ok, the final distance
+             of the centroid from the target, contacts and the closest approach, against the
+             no-freeze targets (stops <= 10 %, no contact, the flock's figures):
              ``shield_risk.json`` / ``.md``;
 ``sweep``    aerial-a (15 drones, 60 s) with exact ranges and the shield's bound set by
              hand to 0, 0.05, 0.1, 0.2, 0.3, 0.45 and 0.6 m, seeds 100-109 (``--quick``: 9
@@ -121,9 +122,10 @@ class ShieldRisk(PartStudy):
         cases = []
         for scene, n, duration in _SCENES:
             noises: tuple[str, ...] = tuple(NOISES)
+            length: float | None = duration
             if plan.quick:
-                n, duration, noises = _QUICK
-            d = plan.duration or duration
+                n, length, noises = _QUICK
+            d = plan.duration or length
             for noise in noises:
                 for bound in BOUNDS:
                     for b in _batches(seeds, _BATCH):
@@ -163,9 +165,10 @@ class ShieldRisk(PartStudy):
                 "stop_fraction": s["shield_stop_fraction"],
                 "risk_spent": s["shield_risk_spent"],
             })  # fmt: skip
+        error = None if run.shield is None else run.shield["range_error"]
         return {"rows": rows, "n_drones": cfg.flock.n_drones, "duration": cfg.timing.duration,
                 "dist_thr": run.dist_thr, "window": cfg.shield.rules.window,
-                "range_error": None if run.shield is None else run.shield["range_error"]}  # fmt: skip
+                "range_error": error}  # fmt: skip
 
     def outputs(self, plan: PartPlan) -> list[str]:
         stem = _stem(plan)

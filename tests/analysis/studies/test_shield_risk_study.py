@@ -22,7 +22,8 @@ def test_the_plan_flies_every_noise_and_bound_on_ten_seeds() -> None:
     assert {c.params["n_drones"] for c in quick} == {9} and len(quick) == 2 * 2 * len(BOUNDS)
     mc = STUDY.part_cases(PartPlan("mc"))
     assert sum(len(c.seeds) for c in mc) == 2 * 160
-    assert {c.params["n_drones"] for c in mc} == {15} and {c.params["duration"] for c in mc} == {120.0}
+    assert {c.params["n_drones"] for c in mc} == {15}
+    assert {c.params["duration"] for c in mc} == {120.0}
 
 
 @pytest.mark.parametrize(("k", "n"), [(0, 100), (3, 40), (40, 40), (7, 1000)])
