@@ -125,11 +125,11 @@ class ShieldRisk(PartStudy):
             length: float | None = duration
             if plan.quick:
                 n, length, noises = _QUICK
-            d = plan.duration or length
+            dur = plan.duration or length
             for noise in noises:
                 for bound in BOUNDS:
                     for b in _batches(seeds, _BATCH):
-                        params = {"scenario": scene, "n_drones": n, "duration": d,
+                        params = {"scenario": scene, "n_drones": n, "duration": dur,
                                   "noise": noise, "bound": bound}  # fmt: skip
                         cases.append(Case(f"{scene}/{noise}/{bound}/seeds{b[0]}-{b[-1]}",
                                           params, b))  # fmt: skip
