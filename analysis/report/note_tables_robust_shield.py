@@ -7,7 +7,8 @@ study's own markdown table of its part, read back from the JSON:
 ``shield-risk-margins``  the bounds' margins and flight risks (``--part margins``);
 ``shield-risk-noise``    the flights under noise, off / 3 sigma / delta (``--part noise``);
 ``shield-risk-sweep``    the stop share against the margin with exact ranges (``--part sweep``);
-``shield-risk-mc``       the Monte Carlo of violations per flight (``--part mc``).
+``shield-risk-mc``       the Monte Carlo of violations per flight (``--part mc``, in
+                         ``figures/shield_risk_mc/``).
 """
 
 from __future__ import annotations
@@ -25,9 +26,11 @@ __all__: list[str] = []
 _FOLDER = "figures/shield_risk"
 
 
-def _register(name: str, stem: str, fn: Callable[[dict[str, Any]], list[str]]) -> None:
-    def table(folder: Path) -> list[str]:
-        doc = json.loads((folder / _FOLDER / f"{stem}.json").read_text(encoding="utf-8"))
+def _register(name: str, stem: str, fn: Callable[[dict[str, Any]], list[str]],
+              folder: str = _FOLDER) -> None:  # fmt: skip
+    def table(note_folder: Path) -> list[str]:
+        path = note_folder / folder / f"{stem}.json"
+        doc = json.loads(path.read_text(encoding="utf-8"))
         return fn(doc)
 
     TABLES[name] = table
@@ -36,4 +39,4 @@ def _register(name: str, stem: str, fn: Callable[[dict[str, Any]], list[str]]) -
 _register("shield-risk-margins", "shield_risk_margins", margins_table)
 _register("shield-risk-noise", "shield_risk", noise_table)
 _register("shield-risk-sweep", "shield_risk_sweep", sweep_table)
-_register("shield-risk-mc", "shield_risk_mc", mc_table)
+_register("shield-risk-mc", "shield_risk_mc", mc_table, folder="figures/shield_risk_mc")
