@@ -89,3 +89,41 @@ def gps_free_flight_windows(folder: Path) -> list[str]:
                 f"{e['band_median_height']:.2f} |"
             )
     return lines
+
+
+# -- the flock of 1000 (figures/large_flock/large_flock_heights.json,
+#    python -m analysis large-flock --part heights) --------------------------------------------
+
+_HEIGHTS = "figures/large_flock/large_flock_heights.json"
+
+
+def _mean_ci(summary: dict[str, Any], metric: str, spec: str) -> str:
+    s = summary[metric]
+    return f"{s['mean']:{spec}} [{s['ci95'][0]:{spec}}, {s['ci95'][1]:{spec}}]"
+
+
+@table("large-flock-heights")
+def large_flock_heights(folder: Path) -> list[str]:
+    """Per scene: crashes, contacts, closest approach, fragments and radius over its seeds."""
+    scenes = json.loads((folder / _HEIGHTS).read_text(encoding="utf-8"))["scenes"]
+    lines = [
+        "| scene | seeds | crashed drones | contacts (pairs) | min distance [m] | fragments at "
+        "60 s | largest fragment | max radius after 20 s [m] | radius_thr [m] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, scene in scenes.items():
+        s, rows = scene["summary"], scene["rows"]
+        seeds = [r["seed"] for r in rows]
+        crashed = (f"{_mean_ci(s, 'n_crashed', '.1f')}, worst seed "
+                   f"{s['n_crashed']['worst_seed']}: {s['n_crashed']['worst']:.0f}"
+                   if s["n_crashed"]["worst"] > 0 else "0 in every seed")  # fmt: skip
+        fragments = [r["n_fragments"] for r in rows]
+        lines.append(
+            f"| {label} | {min(seeds)}-{max(seeds)} | {crashed} | "
+            f"{_mean_ci(s, 'n_contacts', '.1f')}, worst seed {s['n_contacts']['worst_seed']}: "
+            f"{s['n_contacts']['worst']:.0f} | {_mean_ci(s, 'min_distance', '.3f')} | "
+            f"{s['n_fragments']['mean']:.1f} ({min(fragments)}-{max(fragments)}) | "
+            f"{_mean_ci(s, 'largest_fragment', '.0f')} | "
+            f"{_mean_ci(s, 'max_radius_settled', '.1f')} | {s['radius_thr']['mean']:.1f} |"
+        )
+    return lines
