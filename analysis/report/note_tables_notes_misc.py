@@ -10,14 +10,16 @@ writing them by hand.
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 from typing import Any
 
 from analysis.report.note_tables import table
 
-__all__ = ["realdata_model_gains"]
+__all__ = ["authors_claims_by_size", "realdata_model_gains"]
 
 _REALDATA = "figures/realdata/realdata.json"
+_AUTHORS_RATES = "figures/authors_clock/rates.json"
 #: The Gaussian of the model fits (``white``: the toolkit's white noise with a bias).
 _GAUSSIAN = "white"
 
@@ -42,4 +44,37 @@ def realdata_model_gains(folder: Path) -> list[str]:
         least = min(m["loglik_per_reading"] for m in others) - gauss
         lines.append(f"| {link} | {gauss:.3f} | {best['name']} | "
                      f"{best['loglik_per_reading'] - gauss:+.2f} | {least:+.2f} |")  # fmt: skip
+    return lines
+
+
+def _claims_median(runs: list[dict[str, Any]]) -> float:
+    """Median radius_ok of a cell's runs, a run with a crash or a contact counted as 0 (the
+    reproduction's claims table, the fourth column of ``authors-rates``)."""
+    return statistics.median(0.0 if r["n_crashed"] > 0 or r["n_contacts"] > 0
+                             else r["radius_ok_fraction"] for r in runs)  # fmt: skip
+
+
+def _span(values: list[float]) -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo:.3f}" if lo == hi else f"{lo:.3f}-{hi:.3f}"
+
+
+@table("authors-claims-by-size")
+def authors_claims_by_size(folder: Path) -> list[str]:
+    """Per flock size of ``rates.json``: the median radius_ok with a crashed or contacted run
+    counted as 0, over the rates 100-400 Hz, at 500 Hz and at 700-1000 Hz; the best rate; the
+    runs (of each cell's seeds) with a crash or a contact."""
+    cells = _load(folder, _AUTHORS_RATES)["cells"]
+    lines = ["| drones | 100-400 Hz | 500 Hz | 700-1000 Hz | best rate | runs with crash or "
+             "contact |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for n in dict.fromkeys(c["n_drones"] for c in cells):
+        own = [c for c in cells if c["n_drones"] == n]
+        bands = [[_claims_median(c["runs"]) for c in own if lo <= c["callback_hz"] <= hi]
+                 for lo, hi in ((100, 400), (500, 500), (700, 1000))]  # fmt: skip
+        best = max(own, key=lambda c: _claims_median(c["runs"]))
+        best_text = (f"{best['callback_hz']:.0f} Hz ({_claims_median(best['runs']):.3f})"
+                     if _claims_median(best["runs"]) > 0 else "none")  # fmt: skip
+        failed = [sum(r["n_crashed"] > 0 or r["n_contacts"] > 0 for r in c["runs"]) for c in own]
+        lines.append(f"| {n} | {' | '.join(_span(b) for b in bands)} | {best_text} | "
+                     f"{min(failed)}-{max(failed)} of {len(own[0]['runs'])} |")  # fmt: skip
     return lines
