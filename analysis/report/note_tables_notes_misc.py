@@ -16,10 +16,13 @@ from typing import Any
 
 from analysis.report.note_tables import table
 
-__all__ = ["authors_claims_by_size", "realdata_model_gains"]
+__all__ = ["authors_claims_by_size", "authors_window", "realdata_model_gains"]
 
 _REALDATA = "figures/realdata/realdata.json"
 _AUTHORS_RATES = "figures/authors_clock/rates.json"
+_SUMMARY = "figures/reproduce/summary.json"
+#: The nominal odometry rate of the authors' simulator (one callback per 1 ms physics step), Hz.
+_NOMINAL_HZ = 1000.0
 #: The Gaussian of the model fits (``white``: the toolkit's white noise with a bias).
 _GAUSSIAN = "white"
 
@@ -77,4 +80,29 @@ def authors_claims_by_size(folder: Path) -> list[str]:
         failed = [sum(r["n_crashed"] > 0 or r["n_contacts"] > 0 for r in c["runs"]) for c in own]
         lines.append(f"| {n} | {' | '.join(_span(b) for b in bands)} | {best_text} | "
                      f"{min(failed)}-{max(failed)} of {len(own[0]['runs'])} |")  # fmt: skip
+    return lines
+
+
+@table("authors-window")
+def authors_window(folder: Path) -> list[str]:
+    """The window arithmetic of the authors' set, from the configs of the reproduction's
+    ``authors-code`` and ``authors`` runs (``summary.json``): the exploration move's commanded
+    speed (``velocity_gain x w_expl``, m/s), the window (``window_callbacks`` at the nominal
+    1 kHz, or ``t_thr`` of the seconds reading, s), the distance that speed covers in it (m,
+    no acceleration from hover), ``s_thr`` (m), and the callback rate below which the window
+    can close at that speed (``window_callbacks x speed / s_thr``, Hz; counts only)."""
+    runs = _load(folder, _SUMMARY)["runs"]
+    lines = ["| reading | move speed [m/s] | window [s] | covered in it [m] | s_thr [m] | "
+             "closes below [Hz] |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for scenario, label in (("authors-code", "`authors-code` at the nominal 1 kHz"),
+                            ("authors", "`authors` (seconds)")):  # fmt: skip
+        cfg = next(r["config"] for r in runs if r["scenario"] == scenario)
+        est, counts = cfg["estimator"], cfg["authors"]
+        speed = cfg["search"]["velocity_gain"] * est["w_expl"]
+        window = (counts["window_callbacks"] / _NOMINAL_HZ if scenario == "authors-code"
+                  else est["t_thr"])  # fmt: skip
+        limit = (f"{counts['window_callbacks'] * speed / est['s_thr']:.0f}"
+                 if scenario == "authors-code" else "-")  # fmt: skip
+        lines.append(f"| {label} | {speed:.3f} | {window:.3f} | {speed * window:.3f} | "
+                     f"{est['s_thr']:.2f} | {limit} |")  # fmt: skip
     return lines
