@@ -41,23 +41,26 @@ import dataclasses
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any
+from typing import Any, Final
 
 import z3
 
 __all__ = [
     "AUTHORS",
     "GENERAL",
+    "NO_TIMEOUT",
     "RLIMIT",
     "ParameterRanges",
     "ProofResult",
     "barrier_argmin_clear",
     "barrier_argmin_near_floor",
     "barrier_triangle",
+    "claims",
     "equilibrium_right_of_floor",
+    "make_solver",
     "ramp_inside_no_shortening",
     "run_all",
     "two_agent_above",
@@ -312,17 +315,54 @@ class _Vars:
             out.append((cond, lhs >= rhs))
         return out
 
-    def cost_lt(self, x1: z3.ArithRef, x2: z3.ArithRef) -> z3.BoolRef:
-        """``c(x1) < c(x2)`` with the floor as an if-then-else (for the SMT core)."""
-        m1 = z3.If(x1 - self.a > self.z, x1 - self.a, self.z)
-        m2 = z3.If(x2 - self.a > self.z, x2 - self.a, self.z)
-        lhs = x1 * x1 * m1 * m1 * m2 * m2 + self.k * m2 * m2
-        rhs = x2 * x2 * m1 * m1 * m2 * m2 + self.k * m1 * m1
-        return lhs < rhs
+    def cost_not_lt(self, x1: z3.ArithRef, x2: z3.ArithRef) -> z3.BoolRef:
+        """``not (c(x1) < c(x2))`` as one polynomial disjunction of the branches of
+        :meth:`cost_cases` (no if-then-else: nlsat decides it as it stands)."""
+        return z3.Or(*[z3.And(*cond, negated) for cond, negated in self.cost_cases(x1, x2)])
 
     def named(self) -> dict[str, z3.ArithRef]:
         return {"a": self.a, "zero_hat": self.z, "eps_q": self.eps, "d_eq": self.de,
                 "k": self.k}
+
+
+#: z3's "no time limit" (``UINT_MAX`` milliseconds): set on every solver, so that a global
+#: ``z3.set_param("timeout", ...)`` made elsewhere in the process cannot bound a call by time.
+NO_TIMEOUT: Final = 4_294_967_295
+
+
+def make_solver(ctx: z3.Context, rlimit: int, *, tactic: str | None = None) -> z3.Solver:
+    """A solver in ``ctx`` bounded by ``rlimit`` resource units and by nothing else.
+
+    Both limits are the solver's own parameters, read at each ``check``: ``rlimit`` counts
+    from where the context's counter stands when the call starts (a call's budget does not
+    shrink with the calls made before it in the same context), and the timeout is set to
+    :data:`NO_TIMEOUT` explicitly, because a solver without it inherits z3's global
+    ``timeout`` (``z3.set_param``), which would make the status depend on the machine's load.
+
+    Parameters
+    ----------
+    ctx
+        The claim's z3 context.
+    rlimit
+        Resource units per ``check``, >= 0 (0: unlimited).
+    tactic
+        A z3 tactic to build the solver from (``"qfnra-nlsat"``); None: z3's default solver.
+
+    Examples
+    --------
+    >>> ctx = z3.Context()
+    >>> x = z3.Real("x", ctx)
+    >>> s = make_solver(ctx, 1000)
+    >>> s.add(x * x < 0)
+    >>> str(s.check())
+    'unsat'
+    """
+    if isinstance(rlimit, bool) or not isinstance(rlimit, int) or rlimit < 0:
+        raise ValueError(f"rlimit must be an int >= 0 resource units, got {rlimit!r}")
+    solver = z3.Solver(ctx=ctx) if tactic is None else z3.Tactic(tactic, ctx).solver()
+    solver.set("rlimit", rlimit)
+    solver.set("timeout", NO_TIMEOUT)
+    return solver
 
 
 def _resources_spent(ctx: z3.Context) -> int:
@@ -344,21 +384,20 @@ def _decide(
     branches: Sequence[tuple[list[z3.BoolRef], z3.BoolRef]],
     shown: dict[str, z3.ArithRef],
     rlimit: int,
-    *,
-    smt: bool = False,
 ) -> ProofResult:
     """Prove ``extra_hyps => goal`` where ``branches`` split ``not goal``.
 
-    Each branch goes to nlsat (``smt=False``) or to z3's default SMT solver (``smt=True``,
-    for branches that still hold if-then-else terms).
+    Each branch goes to nlsat (the ``qfnra-nlsat`` tactic), never to z3's default solver:
+    for nonlinear real arithmetic that solver runs a portfolio whose members are cut off by
+    wall-clock time (``try_for``), so its answer, its resource count and whether it
+    finishes at all depend on the machine's load.
     """
     start = time.perf_counter()
     status = "proved"
     used = 0
     exact: dict[str, Fraction] = {}
     for cond, negated in branches:
-        solver = z3.Solver(ctx=v.ctx) if smt else z3.Tactic("qfnra-nlsat", v.ctx).solver()
-        solver.set("rlimit", int(rlimit))
+        solver = make_solver(v.ctx, int(rlimit), tactic="qfnra-nlsat")
         solver.add(*v.hyps, *extra_hyps, *cond, negated)
         before = _resources_spent(v.ctx)
         answer = solver.check()
@@ -535,11 +574,10 @@ def two_agent_below(
         hyps = [d >= lo, d >= 0, d <= v.de - _q(margin_factor, v.ctx) * v.eps]
         for rn in rs:
             hyps += [rn <= d, rn >= 0, rn >= d - n_q * v.eps]
-        negated = z3.And(*[z3.Not(v.cost_lt(d + n * v.eps, rn))
+        negated = z3.And(*[v.cost_not_lt(d + n * v.eps, rn)
                            for n, rn in zip(range(1, n_q + 1), rs, strict=True)])
         return _decide("two_agent_below", claim, v, hyps, [([], negated)],
-                       {**shown, **{f"r{n}": rn for n, rn in enumerate(rs, 1)}}, rlimit,
-                       smt=True)
+                       {**shown, **{f"r{n}": rn for n, rn in enumerate(rs, 1)}}, rlimit)
 
     steps = _decreasing_below_equilibrium(v, rlimit)
     y = d + v.eps
@@ -658,11 +696,11 @@ def two_agent_dead_band(
     """
     v = _Vars(ranges)
     d = z3.Real("d", ctx=v.ctx)
-    negated = z3.And(*[z3.Not(v.cost_lt(d - n * v.eps, d)) for n in range(1, ranges.n_q + 1)])
+    negated = z3.And(*[v.cost_not_lt(d - n * v.eps, d) for n in range(1, ranges.n_q + 1)])
     return _decide(
         "two_agent_dead_band",
         "d > d_eq => exists n <= n_q: c(d - n eps_q) < c(d)",
-        v, [d > v.de], [([], negated)], {"d": d}, rlimit, smt=True,
+        v, [d > v.de], [([], negated)], {"d": d}, rlimit,
     )
 
 
@@ -717,7 +755,6 @@ def barrier_triangle(
     lagrange = _decide(
         "barrier: Lagrange identity", "|p|^2 |q|^2 - (p.q)^2 = |p x q|^2 (so (p.q)^2 <= d^2 |q|^2)",
         v, [], [([], norms - (px * qx + py * qy + pz * qz) ** 2 != cross)], {}, rlimit,
-        smt=True,
     )
     reduced = _decide(
         "barrier: ranges",
@@ -921,6 +958,31 @@ def ramp_inside_no_shortening(
     )
 
 
+def claims(
+    ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT
+) -> list[Callable[[], ProofResult]]:
+    """Every claim of this module over ``ranges``, each as a call that decides it (in the
+    order of :func:`run_all`), so that a caller can report each as it ends."""
+    r, lim = ranges, rlimit
+    return [
+        lambda: equilibrium_right_of_floor(r, rlimit=lim),
+        lambda: two_agent_above(r, rlimit=lim),
+        lambda: two_agent_above(r, cos_min=0.88, rlimit=lim),
+        lambda: two_agent_dead_band(r, rlimit=lim),
+        lambda: two_agent_below(r, rlimit=lim),
+        lambda: two_agent_below(r, d_lo=2 * r.r_drone[0], rlimit=lim),
+        lambda: two_agent_below_oblique(r, rlimit=lim),
+        lambda: two_agent_collapse(r, rlimit=lim),
+        lambda: barrier_triangle(r, rlimit=lim),
+        lambda: barrier_argmin_near_floor(r, rlimit=lim),
+        lambda: barrier_argmin_clear(r, rlimit=lim),
+        lambda: two_agent_above_with_error(r, rlimit=lim),
+        lambda: two_agent_above_with_error(r, error_factor=0.5, rlimit=lim),
+        lambda: two_agent_above_with_target(r, rlimit=lim),
+        lambda: ramp_inside_no_shortening(r, rlimit=lim),
+    ]
+
+
 def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[ProofResult]:
     """Every claim of this module over ``ranges`` (the report of papers/formal_notes.md).
 
@@ -929,20 +991,4 @@ def run_all(ranges: ParameterRanges = AUTHORS, *, rlimit: int = RLIMIT) -> list[
     >>> [r.status for r in run_all(GENERAL)][:2]  # doctest: +SKIP
     ['proved', 'proved']
     """
-    return [
-        equilibrium_right_of_floor(ranges, rlimit=rlimit),
-        two_agent_above(ranges, rlimit=rlimit),
-        two_agent_above(ranges, cos_min=0.88, rlimit=rlimit),
-        two_agent_dead_band(ranges, rlimit=rlimit),
-        two_agent_below(ranges, rlimit=rlimit),
-        two_agent_below(ranges, d_lo=2 * ranges.r_drone[0], rlimit=rlimit),
-        two_agent_below_oblique(ranges, rlimit=rlimit),
-        two_agent_collapse(ranges, rlimit=rlimit),
-        barrier_triangle(ranges, rlimit=rlimit),
-        barrier_argmin_near_floor(ranges, rlimit=rlimit),
-        barrier_argmin_clear(ranges, rlimit=rlimit),
-        two_agent_above_with_error(ranges, rlimit=rlimit),
-        two_agent_above_with_error(ranges, error_factor=0.5, rlimit=rlimit),
-        two_agent_above_with_target(ranges, rlimit=rlimit),
-        ramp_inside_no_shortening(ranges, rlimit=rlimit),
-    ]
+    return [claim() for claim in claims(ranges, rlimit=rlimit)]

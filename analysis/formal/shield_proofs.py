@@ -98,14 +98,14 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Final, Protocol, cast
 
 import z3
 
-from analysis.formal.proofs import _resources_spent, _value
+from analysis.formal.proofs import _resources_spent, _value, make_solver
 
 __all__ = [
     "ASSUMPTIONS",
@@ -115,9 +115,13 @@ __all__ = [
     "INFERRED_ASSUMPTIONS",
     "RLIMIT",
     "ShieldProof",
+    "ShieldValues",
     "cap_lemma",
     "escape_lemma",
+    "escape_window",
+    "exact_text",
     "give_way_lemma",
+    "give_way_window",
     "graded_separation",
     "graded_vacuity",
     "inference_lemma",
@@ -178,6 +182,121 @@ class ShieldProof:
     def proved(self) -> bool:
         """True when the claim holds."""
         return self.status == "proved"
+
+
+@dataclass(frozen=True)
+class ShieldValues:
+    """The inferred shield's parameters as exact rationals: the claims at fixed numbers.
+
+    Given to :func:`inferred_separation`, :func:`inferred_vacuity`, :func:`inference_lemma`,
+    :func:`cap_lemma`, :func:`give_way_lemma`, :func:`escape_lemma`,
+    :func:`give_way_window` and :func:`escape_window`, each symbol of the claim that is a
+    parameter is set equal to its value here; the claim then says what it says at those
+    numbers only. (:func:`analysis.formal.deployed.deployed_shield_params` reads them from a
+    configuration.)
+
+    Attributes
+    ----------
+    dist_thr : Fraction
+        Separation to keep, m, > 0.
+    range_error : Fraction
+        Bound ``e`` on a reading's error (A1), m, >= 0.
+    lengths : tuple of Fraction
+        Stop lengths ``L_0, L_1, ..., L_n`` (``rest_length``, then ``stop_lengths``), m,
+        each >= 0; n >= 1.
+    caps : tuple of Fraction
+        Set-point caps ``s_1 .. s_n``, m, each > 0 (one fewer than ``lengths``).
+    escape_rest : Fraction
+        The escape's ``R``, m, >= 0.
+    escape_gain : Fraction
+        The escape's ``g``, m per m, > 0.
+    n_neighbours : int
+        K, neighbours of an agent in the induction, >= 1.
+
+    Raises
+    ------
+    TypeError
+        A value that is not a Fraction (an int K).
+    ValueError
+        A value out of its range, or ``caps`` not one shorter than ``lengths``.
+    """
+
+    dist_thr: Fraction
+    range_error: Fraction
+    lengths: tuple[Fraction, ...]
+    caps: tuple[Fraction, ...]
+    escape_rest: Fraction
+    escape_gain: Fraction
+    n_neighbours: int
+
+    def __post_init__(self) -> None:
+        scalars = {"dist_thr": (self.dist_thr, True), "range_error": (self.range_error, False),
+                   "escape_rest": (self.escape_rest, False),
+                   "escape_gain": (self.escape_gain, True)}  # fmt: skip
+        items = [*scalars.items(), *[(f"lengths[{i}]", (x, False))
+                                     for i, x in enumerate(self.lengths)],
+                 *[(f"caps[{i}]", (x, True)) for i, x in enumerate(self.caps)]]  # fmt: skip
+        for name, (value, positive) in items:
+            if not isinstance(value, Fraction):
+                raise TypeError(f"{name} must be a Fraction (m), got {value!r}")
+            if value < 0 or (positive and value == 0):
+                raise ValueError(f"{name} must be {'> 0' if positive else '>= 0'}, got {value}")
+        if len(self.caps) < 1 or len(self.lengths) != len(self.caps) + 1:
+            raise ValueError(f"lengths (L_0 .. L_n) must be one longer than caps (s_1 .. s_n), "
+                             f"n >= 1; got {len(self.lengths)} and {len(self.caps)}")
+        k = self.n_neighbours
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"n_neighbours must be an int >= 1, got {k!r}")
+
+    @property
+    def n(self) -> int:
+        """Number of classes (``len(caps)``)."""
+        return len(self.caps)
+
+    def as_strings(self) -> dict[str, object]:
+        """The values as exact strings (a finite decimal where there is one, else ``p/q``),
+        for a JSON file."""
+        return {"dist_thr": exact_text(self.dist_thr),
+                "range_error": exact_text(self.range_error),
+                "lengths": [exact_text(x) for x in self.lengths],
+                "caps": [exact_text(x) for x in self.caps],
+                "escape_rest": exact_text(self.escape_rest),
+                "escape_gain": exact_text(self.escape_gain),
+                "n_neighbours": self.n_neighbours}  # fmt: skip
+
+
+def exact_text(x: Fraction) -> str:
+    """``x`` written exactly: a finite decimal when its denominator has no prime factor but
+    2 and 5 (``0.30000000000000004``), else ``p/q``.
+
+    Examples
+    --------
+    >>> exact_text(Fraction(7, 25)), exact_text(Fraction(1, 3)), exact_text(Fraction(2))
+    ('0.28', '1/3', '2')
+    """
+    den, twos, fives = x.denominator, 0, 0
+    while den % 2 == 0:
+        den, twos = den // 2, twos + 1
+    while den % 5 == 0:
+        den, fives = den // 5, fives + 1
+    if den != 1:
+        return f"{x.numerator}/{x.denominator}"
+    digits = max(twos, fives)
+    if digits == 0:
+        return str(x.numerator)
+    scaled = abs(x.numerator) * 10**digits // x.denominator
+    sign = "-" if x < 0 else ""
+    whole, frac = divmod(scaled, 10**digits)
+    return f"{sign}{whole}.{frac:0{digits}d}".rstrip("0")
+
+
+def _exact(x: Fraction, ctx: z3.Context) -> z3.ArithRef:
+    return z3.RealVal(f"{x.numerator}/{x.denominator}", ctx)
+
+
+def _check_values(n: int, values: ShieldValues | None) -> None:
+    if values is not None and values.n != n:
+        raise ValueError(f"the values have {values.n} classes, the claim n = {n}")
 
 
 class _Pair:
@@ -322,8 +441,7 @@ def _check(name: str, claim: str, k: int, m: _Symbols, facts: list[z3.BoolRef],
     """Decide ``facts``: for a claim (facts = hypotheses and the negated goal) unsat is
     proved; for a question unsat/sat is reported as such."""
     start = time.perf_counter()
-    solver = z3.Solver(ctx=m.ctx)
-    solver.set("rlimit", int(rlimit))
+    solver = make_solver(m.ctx, int(rlimit))
     solver.add(*facts)
     before = _resources_spent(m.ctx)
     answer = solver.check()
@@ -342,17 +460,21 @@ def _check(name: str, claim: str, k: int, m: _Symbols, facts: list[z3.BoolRef],
                        time.perf_counter() - start)  # fmt: skip
 
 
-def _induction(m: _Model, k: int, step_claim: str, rlimit: int) -> list[ShieldProof]:
-    """The three claims ``init``, ``step`` and ``safe`` of an induction over ticks."""
+def _induction(m: _Model, k: int, step_claim: str, rlimit: int,
+               fixed: Sequence[z3.BoolRef] = ()) -> list[ShieldProof]:  # fmt: skip
+    """The three claims ``init``, ``step`` and ``safe`` of an induction over ticks (each with
+    the parameter values ``fixed``, if any)."""
     inv0 = [m.invariant(p, False) for p in m.pairs]
     inv1 = [m.invariant(p, True) for p in m.pairs]
     init = m.switch_on()
     return [
-        _check("init", "switch-on => invariant", k, m, [*init, z3.Not(z3.And(*inv0))], rlimit),
-        _check("step", step_claim, k, m, [*inv0, *m.hypotheses(), z3.Not(z3.And(*inv1))],
-               rlimit),
+        _check("init", "switch-on => invariant", k, m,
+               [*init, *fixed, z3.Not(z3.And(*inv0))], rlimit),
+        _check("step", step_claim, k, m,
+               [*inv0, *m.hypotheses(), *fixed, z3.Not(z3.And(*inv1))], rlimit),
         _check("safe", "invariant => r >= dist_thr for every pair", k, m,
-               [*m.params, *inv0, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))], rlimit),
+               [*m.params, *inv0, *fixed, z3.Not(z3.And(*[p.r >= m.thr for p in m.pairs]))],
+               rlimit),
     ]  # fmt: skip
 
 
@@ -487,18 +609,22 @@ def shield_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
 
 
 def _vacuity(m: _Model, k: int, witness: str, moving: Callable[[], list[z3.BoolRef]],
-             assumptions: dict[str, str], rlimit: int) -> list[ShieldProof]:  # fmt: skip
+             assumptions: dict[str, str], rlimit: int,
+             fixed: Callable[[], list[z3.BoolRef]] | None = None) -> list[ShieldProof]:  # fmt: skip
     """The hypotheses hold together with ``moving()`` (agent 0 moving: a witness), and each
     assumption of ``assumptions`` is needed: without it one tick can end closer than
-    dist_thr. (``moving`` is called after the hypotheses are built: z3's resource counts
-    depend on the order in which terms are made.)"""
+    dist_thr. (``moving`` and ``fixed``, the parameter values if any, are called after the
+    hypotheses are built: z3's resource counts depend on the order in which terms are
+    made.)"""
     inv0 = [m.invariant(p, False) for p in m.pairs]
     safe1 = [p.r1 >= m.thr for p in m.pairs]
-    out = [_check("all hypotheses together", witness, k, m, [*inv0, *m.hypotheses(), *moving()],
+    hyps = m.hypotheses()
+    values = [] if fixed is None else fixed()
+    out = [_check("all hypotheses together", witness, k, m, [*inv0, *hyps, *moving(), *values],
                   rlimit, question=True)]  # fmt: skip
     for name, words in assumptions.items():
         out.append(_check(f"without {name}", f"step without {name}: {words}", k, m,
-                          [*inv0, *m.hypotheses(drop=name), z3.Not(z3.And(*safe1))],
+                          [*inv0, *m.hypotheses(drop=name), *values, z3.Not(z3.And(*safe1))],
                           rlimit))  # fmt: skip
     return out
 
@@ -602,7 +728,18 @@ INFERRED_ASSUMPTIONS: Final = {
 }
 
 
-def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def _fixed_model(m: _InferredModel, values: ShieldValues | None) -> list[z3.BoolRef]:
+    """The induction's parameters at ``values``: ``dist_thr``, ``e`` and ``L_n`` (the own
+    classes and the bounds ``hat`` stay any value in ``[0, L_n]``, as in the generic claim)."""
+    if values is None:
+        return []
+    c = m.ctx
+    return [m.thr == _exact(values.dist_thr, c), m.e == _exact(values.range_error, c),
+            m.big_l == _exact(values.lengths[-1], c)]  # fmt: skip
+
+
+def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT,
+                        values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """The inferred shield's induction (:func:`ephemeral.shield.shield_inferred`), as
     :func:`graded_separation`: ``init``, ``step``, ``safe`` for agent 0 with ``k``
     neighbours. Parameters symbolic (``dist_thr > 0``, ``e >= 0``, ``L_n >= 0``); every own
@@ -644,10 +781,12 @@ def inferred_separation(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         raise ValueError(f"k must be an int >= 1, got {k!r}")
     step = "invariant and tick (A1, A2g, A3, A4, I1, I2, rule) => invariant after it"
-    return _induction(_InferredModel(k), k, step, rlimit)
+    m = _InferredModel(k)
+    return _induction(m, k, step, rlimit, _fixed_model(m, values))
 
 
-def inferred_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def inferred_vacuity(k: int = 1, *, rlimit: int = RLIMIT,
+                     values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """Non-vacuity of the inferred step, as :func:`graded_vacuity`: all hypotheses together
     with agent 0 going and moving on a class below the top while every bound it has on a
     neighbour is below ``L_n`` and each of its readings below the graded rule's free range
@@ -665,14 +804,24 @@ def inferred_vacuity(k: int = 1, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
 
     def moving() -> list[z3.BoolRef]:
         a0, top = m.own, m.big_l
-        out = [a0.go, a0.ell > 0, a0.lam_go < top, m.e > 0]
+        out = [a0.go, a0.ell > 0, a0.lam_go < top]
+        if values is None:
+            out.append(m.e > 0)
+        else:  # at the numbers: a class below the top, each bound a class's stop length
+            c, ell = m.ctx, values.lengths
+            out.append(z3.Or(*[a0.lam_go == _exact(x, c) for x in ell[1:-1]]))
         for p in m.pairs:
             q = cast(_InferredPair, p)
             out += [q.hat0 < top, q.read0 < m.thr + m.e + a0.lam_go + top]
+            if values is not None:
+                out.append(z3.Or(*[q.hat0 == _exact(x, m.ctx) for x in values.lengths[:-1]]))
         return out
 
+    def fixed() -> list[z3.BoolRef]:
+        return _fixed_model(m, values)
+
     return _vacuity(m, k, "invariant, tick, agent 0 goes on a low class by inference", moving,
-                    INFERRED_ASSUMPTIONS, rlimit)  # fmt: skip
+                    INFERRED_ASSUMPTIONS, rlimit, fixed)  # fmt: skip
 
 
 # --- the inference lemma (I1) ----------------------------------------------------------------
@@ -729,7 +878,23 @@ class _Inference:
         ]  # fmt: skip
 
 
-def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def _fixed(m: _Inference, values: ShieldValues | None) -> list[z3.BoolRef]:
+    """The lemma's parameters at ``values``: ``dist_thr``, ``e``, ``L_0 .. L_n`` and, for the
+    lemmas of :class:`_Lemma`, the caps, ``R`` and ``g``."""
+    if values is None:
+        return []
+    _check_values(m.n, values)
+    c = m.ctx
+    out = [m.thr == _exact(values.dist_thr, c), m.e == _exact(values.range_error, c),
+           *[ell == _exact(x, c) for ell, x in zip(m.ell, values.lengths, strict=True)]]
+    if isinstance(m, _Lemma):
+        out += [*[s == _exact(x, c) for s, x in zip(m.caps, values.caps, strict=True)],
+                m.rest == _exact(values.escape_rest, c), m.gain == _exact(values.escape_gain, c)]
+    return out  # fmt: skip
+
+
+def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT,
+                    values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """The inference lemma I1 for ``n`` classes, and why the ``2 e`` shift is there.
 
     Stop lengths symbolic, ``0 <= L_0 <= L_1 < ... < L_n``; ``dist_thr > 0``, ``e >= 0``;
@@ -756,7 +921,7 @@ def inference_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
     for name, shift, e_cond in (("inference", True, None), ("without the shift", False, ">0"),
                                 ("without the shift, e = 0", False, "=0")):  # fmt: skip
         m = _Inference(n)
-        facts = m.facts(shift, shift)
+        facts = [*m.facts(shift, shift), *_fixed(m, values)]
         if e_cond is not None:
             facts.append(m.e > 0 if e_cond == ">0" else m.e == 0)
         plus = " + 2e" if shift else ""
@@ -855,11 +1020,13 @@ class _Lemma(_Inference):
 _Build = Callable[[_Lemma], tuple[list[z3.BoolRef], z3.BoolRef]]
 
 
-def _lemma(name: str, words: str, n: int, build: _Build, rlimit: int) -> ShieldProof:
-    """Decide one claim of ``build`` (hypotheses, goal) on a fresh :class:`_Lemma`."""
+def _lemma(name: str, words: str, n: int, build: _Build, rlimit: int,
+           values: ShieldValues | None = None) -> ShieldProof:  # fmt: skip
+    """Decide one claim of ``build`` (hypotheses, goal) on a fresh :class:`_Lemma`, its
+    parameters at ``values`` if given."""
     m = _Lemma(n)
     facts, goal = build(m)
-    return _check(name, words, n, m, [*facts, z3.Not(goal)], rlimit)
+    return _check(name, words, n, m, [*facts, *_fixed(m, values), z3.Not(goal)], rlimit)
 
 
 def _check_n(n: int) -> None:
@@ -867,7 +1034,8 @@ def _check_n(n: int) -> None:
         raise ValueError(f"n must be an int >= 1, got {n!r}")
 
 
-def cap_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def cap_lemma(n: int = 2, *, rlimit: int = RLIMIT,
+              values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """I1 under the own-class cap of :func:`ephemeral.shield.shield_inferred`.
 
     Symbols as in :func:`inference_lemma`: readings ``x`` (i's of j) and ``y`` (j's of i)
@@ -902,14 +1070,16 @@ def cap_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
 
     words = "j goes with class c <= K(y) against any h => c <= K(x + 2e)"
     return [
-        _lemma("cap", words, n, build(True, False), rlimit),
-        _lemma("without the cap", "as cap, without c <= K(y)", n, build(False, False), rlimit),
+        _lemma("cap", words, n, build(True, False), rlimit, values),
+        _lemma("without the cap", "as cap, without c <= K(y)", n, build(False, False), rlimit,
+               values),
         _lemma("without the cap, h >= L_0", "as cap, without c <= K(y), h >= L_0", n,
-               build(False, True), rlimit),
+               build(False, True), rlimit, values),
     ]  # fmt: skip
 
 
-def give_way_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def give_way_lemma(n: int = 2, *, rlimit: int = RLIMIT,
+                   values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """I1 and I2 for ``give_way``: a drone charged ``L_0`` stands still at that tick.
 
     ``T = dist_thr + e + 2 L_1`` (``ShieldParams.give_way_range``). Agent i records class 0
@@ -950,13 +1120,13 @@ def give_way_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
 
     return [
         _lemma("give way", "j gives way to i, x + 2e < T => j's class is 0", n,
-               build(False, True, ""), rlimit),
+               build(False, True, ""), rlimit, values),
         _lemma("held when it gives way", "i gives way to j, y + 2e < T => i's class is 0", n,
-               build(True, True, ""), rlimit),
+               build(True, True, ""), rlimit, values),
         _lemma("without the shift", "j gives way to i, x < T, e > 0 => j's class is 0", n,
-               build(False, False, ">0"), rlimit),
+               build(False, False, ">0"), rlimit, values),
         _lemma("without the shift, e = 0", "j gives way to i, x < T, e = 0 => j's class is 0",
-               n, build(False, False, "=0"), rlimit),
+               n, build(False, False, "=0"), rlimit, values),
     ]  # fmt: skip
 
 
@@ -1021,7 +1191,8 @@ def _escape_facts(m: _Lemma, case: str, part: str,
     return [*fixed, *hyps.values()], goals[part]
 
 
-def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
+def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT,
+                 values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
     """I1 and I2 at an escape move of :func:`ephemeral.shield.shield_escape`.
 
     Agent i escapes with a set-point of length ``s`` (``0 < s``; its class the lowest c with
@@ -1068,7 +1239,7 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
                           drop: str = drop) -> tuple[list[z3.BoolRef], z3.BoolRef]:  # fmt: skip
                     return _escape_facts(m, case, part, drop)
 
-                out.append(_lemma(name, words, n, build, rlimit))
+                out.append(_lemma(name, words, n, build, rlimit, values))
 
     def bound(m: _Lemma) -> tuple[list[z3.BoolRef], z3.BoolRef]:
         low = m.gain * m.caps[0] + m.rest <= m.ell[1]
@@ -1079,8 +1250,69 @@ def escape_lemma(n: int = 2, *, rlimit: int = RLIMIT) -> list[ShieldProof]:
         return [*m.ordered(), m.s <= m.caps[0], top], m.gain * m.s + m.rest <= m.ell[1]
 
     out.append(_lemma("escape bound within L_1", "s <= s_1, g s_1 + R <= L_1 => g s + R <= L_1",
-                      n, bound, rlimit))  # fmt: skip
+                      n, bound, rlimit, values))  # fmt: skip
     out.append(_lemma("escape bound within L_1 from the top bound",
                       "s <= s_1, g s_1 + 2R <= L_n => g s + R <= L_1", n, bound_top,
-                      rlimit))  # fmt: skip
+                      rlimit, values))  # fmt: skip
     return out
+
+
+# --- non-vacuity of give-way and escape: are their windows non-empty? ----------------------
+
+
+def give_way_window(n: int = 2, *, rlimit: int = RLIMIT,
+                    values: ShieldValues | None = None) -> ShieldProof:  # fmt: skip
+    """Can give-way ever let an agent move? A question (``"sat"`` or ``"unsat"``).
+
+    Agent i charges a neighbour j that gives way to it ``L_0`` only while it reads j with
+    ``x + 2e < T`` (``T = dist_thr + e + 2 L_1``, :func:`give_way_lemma`), and it goes with a
+    class c >= 1 only when ``x - e >= dist_thr + L_c + L_0`` and ``c <= K(x)`` (the cap). The
+    question: do A1 (some true distance r within e of both readings), the ordered
+    parameters and these hold together? With the class-1 stop length the window is
+    ``dist_thr + e + L_1 + L_0 <= x < dist_thr - e + 2 L_1``: non-empty exactly when
+    ``2 e < L_1 - L_0``. At the closed-loop default's stop lengths (``L_0 = 0.09``,
+    ``L_1 = 0.12`` m) it closes at ``e = 0.015`` m; there give-way is vacuous (the lemma's
+    hypotheses never hold, so proving it says nothing).
+
+    Examples
+    --------
+    >>> give_way_window(1).status
+    'sat'
+    """
+    _check_n(n)
+    _check_values(n, values)
+    m = _Lemma(n)
+    facts = [*m.ordered(), m.a1(), z3.Not(m.i_yields), m.x + 2 * m.e < m.big_t,
+             m.hi == m.ell[0], z3.Or(*[m.ci == i for i in range(1, n + 1)]),
+             m.x - m.e >= m.thr + m.length_of(m.ci) + m.hi, m.ci <= m.k(m.x)]  # fmt: skip
+    words = ("j gives way to i, x + 2e < T, i charges j L_0 and goes with a class c >= 1 "
+             "(x - e >= dist_thr + L_c + L_0, c <= K(x)): a model exists")
+    return _check("give-way window", words, n, m, [*facts, *_fixed(m, values)], rlimit,
+                  question=True)  # fmt: skip
+
+
+def escape_window(case: str, n: int = 2, *, rlimit: int = RLIMIT,
+                  values: ShieldValues | None = None) -> ShieldProof:  # fmt: skip
+    """Can the escape of case ``case`` (``"a"`` or ``"b"``) ever happen? A question.
+
+    The hypotheses of :func:`escape_lemma`'s case (every side condition of
+    :data:`ESCAPE_CONDITIONS`, the ordered parameters, a set-point ``s > 0``): ``"sat"`` when
+    they hold together. In case (a) the escape test ``x - e >= dist_thr + g s + 2 R`` and the
+    band ``x + 2e < T`` leave a window exactly when ``2 e + g s + 2 R < 2 L_1`` for some
+    ``s > 0``, i.e. ``e < L_1 - R``; at the closed-loop default's ``L_1 = 0.12`` m and
+    ``R = 0.028`` m it closes at ``e = 0.092`` m.
+
+    Examples
+    --------
+    >>> escape_window("a", 1).status
+    'sat'
+    """
+    _check_n(n)
+    _check_values(n, values)
+    if case not in ESCAPE_CONDITIONS:
+        raise ValueError(f"case must be one of {sorted(ESCAPE_CONDITIONS)}, got {case!r}")
+    m = _Lemma(n)
+    facts, _ = _escape_facts(m, case, next(iter(ESCAPE_PARTS[case])), "")
+    words = f"escape case ({case}), all its side conditions, s > 0: a model exists"
+    return _check(f"escape window ({case})", words, n, m, [*facts, *_fixed(m, values)], rlimit,
+                  question=True)  # fmt: skip

@@ -7,7 +7,7 @@ Stages (each writes into ``papers/figures/<stage>`` and can be run alone with ``
 ``curves``       error-vs-noise curves, baselines, consistency (:mod:`analysis.studies.curves`)
 ``falsify``      safety falsification search (:mod:`analysis.studies.falsify`)
 ``bench``        closed-loop speed (:mod:`analysis.studies.bench`)
-``proofs``       the z3 proofs (:mod:`analysis.formal.proofs`)
+``proofs``       every z3 claim (:mod:`analysis.formal.catalogue`, as ``python -m analysis proofs``)
 
 This module runs them; the report itself is rendered by
 :func:`analysis.report.paper.write_reproduction` from whatever the stages left in
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from analysis.engine.io import OutputDir
 from analysis.engine.results import provenance
@@ -78,48 +77,10 @@ def _stage_bench(fig: OutputDir, quick: bool, progress: bool) -> None:
 
 
 def _stage_proofs(fig: OutputDir, quick: bool, progress: bool) -> None:
-    from analysis.formal.proofs import GENERAL, run_all
+    from analysis.formal.catalogue import write_proofs
 
-    del quick, progress
-    rows = []
-    for res in run_all(GENERAL):
-        rows.append(
-            {
-                "name": res.name,
-                "status": res.status,
-                "claim": res.claim,
-                "seconds": res.seconds,
-                "rlimit": res.rlimit,
-                "model": {k: str(v) for k, v in (res.model or {}).items()},
-            }
-        )
-    fig.write_json("proofs.json", {"proofs": rows, "shield": _shield_proof_rows()})
-
-
-#: Neighbour counts at which the shield's proofs are run (``shield_design.md``).
-SHIELD_PROOF_KS = (1, 3, 8, 14)
-
-
-def _shield_proof_rows() -> list[dict[str, Any]]:
-    """The shield's z3 proofs (binary, graded, inferred: induction and vacuity) for each K.
-
-    A counterexample's or witness's values are kept for K = 1 only (for larger K they run to
-    hundreds of variables; the same call gives them).
-    """
-    from analysis.formal import shield_proofs as sp
-
-    rows = []
-    for rule in ("shield", "graded", "inferred"):
-        for kind in ("separation", "vacuity"):
-            for k in SHIELD_PROOF_KS:
-                for res in getattr(sp, f"{rule}_{kind}")(k):
-                    rows.append({
-                        "rule": rule, "proof": kind, "k": res.k, "name": res.name,
-                        "status": res.status, "claim": res.claim, "resources": res.resources,
-                        "rlimit": res.rlimit, "seconds": res.seconds,
-                        "model": {key: str(v) for key, v in res.model.items()} if k == 1 else {},
-                    })  # fmt: skip
-    return rows
+    del quick
+    write_proofs(fig, progress=progress)
 
 
 _RUNNERS = {
