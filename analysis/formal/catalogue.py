@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Iterable
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Final
 
@@ -63,7 +64,9 @@ _RULE_ASSUMPTIONS: Final = {"shield": sp.ASSUMPTIONS, "graded": sp.GRADED_ASSUMP
 
 
 def _strings(model: dict[str, Any]) -> dict[str, str]:
-    return {key: str(v) for key, v in model.items()}
+    """A model's values as text: exact rationals exactly (:func:`sp.exact_text`)."""
+    return {key: sp.exact_text(v) if isinstance(v, Fraction) else str(v)
+            for key, v in model.items()}  # fmt: skip
 
 
 def _words(assumptions: dict[str, str]) -> list[str]:

@@ -427,6 +427,8 @@ def _section_formal(fig: Path) -> list[str]:
             "|---|---|---|",
         ]
         for p in proofs["proofs"]:
+            if p.get("group", "two-agent") != "two-agent":  # the shield's: formal_notes.md
+                continue
             claim = p["claim"].replace("|", "\\|")
             lines.append(f"| {claim} | {p['status']} | {p['seconds']:.1f} |")
         lines.append("")
