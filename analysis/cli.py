@@ -16,6 +16,7 @@ scaling     cost per simulated second against the flock size, stage by stage (JS
 paper       regenerate papers/reproduction.md and its figures
 realdata    noise models and every predictor on real UWB ranges (MILUV flight or --data FILE)
 notes       check (or with ``--write`` render) the numbers the notes quote from results files
+proofs      every z3 claim (two-agent lemmas, the shield, the shield at the deployed numbers)
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
 holds / fails and why, :mod:`analysis.report.claims_text`); ``simulate`` writes them to stderr,
@@ -221,6 +222,15 @@ def _cmd_notes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_proofs(args: argparse.Namespace) -> int:
+    from analysis.formal.catalogue import write_proofs
+
+    out = _out_dir(args.out)
+    path = write_proofs(out, force=args.force, progress=not args.no_progress)
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     """Any registered study (:mod:`analysis.studies.registry`): plan, run, write, describe."""
     from analysis.studies.registry import get_study
@@ -341,6 +351,7 @@ _HELP = {  # one line per command, in the order build_parser adds them
     "paper": "all stages, then papers/reproduction.md and its figures (the longest)",
     "realdata": "real UWB ranges: noise models fitted, every predictor scored (JSON, MD, PNG)",
     "notes": "check the numbers the notes quote against their results files",
+    "proofs": "every z3 claim, the shield's at the deployed numbers too, into proofs.json",
 }
 
 
@@ -487,6 +498,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render the out-of-date notes in place (only their quoted numbers and "
                    "generated tables change)")
     p.set_defaults(func=_cmd_notes)
+
+    p = sub.add_parser("proofs", help=_HELP["proofs"])
+    p.add_argument("--out", required=True, help="output directory (writes proofs.json)")
+    _add_force_option(p)
+    p.add_argument("--no-progress", action="store_true", help="no line per claim on stderr")
+    p.set_defaults(func=_cmd_proofs)
 
     from analysis.studies.registry import STUDIES
 

@@ -304,6 +304,7 @@ def test_simulate_refuses_to_overwrite_a_users_file(tmp_path: Path) -> None:
         (["falsify", "--spec", "safety", "--budget", "1"], "counterexample_03.toml"),
         (["paper", "--quick", "--only", "bench,proofs"], "figures/proofs.json"),
         (["paper", "--quick", "--only", "reproduce"], "reproduction.md"),
+        (["proofs"], "proofs.json"),
     ],
 )
 def test_every_output_command_refuses_before_working(
