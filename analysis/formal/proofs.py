@@ -154,10 +154,12 @@ units spent over all calls (``ProofResult.resources``): the costliest claim of t
 ``two_agent_collapse(GENERAL)``, spends 7.6 million, ``two_agent_below(GENERAL)`` 6.4 million,
 ``two_agent_above(GENERAL)`` 1.6 million; the limit is 26 times the largest. Resource units
 are not seconds: ``two_agent_above(AUTHORS)`` spends 0.4 million units in 15-75 s, depending
-on the load, and ``two_agent_below(GENERAL, d_lo=2 r_drone)`` of :func:`run_all` ran for more
-than 7 CPU minutes without finishing in its own context (it gave a counterexample in 15 s
-when it shared z3's main context with the claims before it), so the limit bounds the work,
-not the time, of a call.
+on the load, so the limit bounds the work, not the time, of a call. The searches over all
+candidates (``two_agent_dead_band``, ``two_agent_below`` with ``d_lo``) went to z3's default
+solver, whose nonlinear portfolio cuts its members off by wall-clock time: there
+``two_agent_below(GENERAL, d_lo=2 r_drone)`` spent a different count in each run and once ran
+for minutes. Every call now goes to nlsat (:func:`make_solver`, no timeout); that search
+spends 4.0 million units (``figures/proofs.json``).
 """
 
 AUTHORS = ParameterRanges(

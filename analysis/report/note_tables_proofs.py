@@ -20,11 +20,24 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from analysis.report.note_tables import table
+from analysis.report.notes import TABLES
 
 __all__ = ["proofs_deployed", "proofs_shield", "proofs_two_agent"]
 
 _PROOFS = "figures/proofs.json"
+
+TableFn = Callable[[Path], list[str]]
+
+
+def table(name: str) -> Callable[[TableFn], TableFn]:
+    """Register ``fn`` as the generated table ``name`` (as :func:`.note_tables.table`, which
+    imports this module: importing it back would be a cycle)."""
+
+    def register(fn: TableFn) -> TableFn:
+        TABLES[name] = fn
+        return fn
+
+    return register
 
 
 def _doc(folder: Path) -> dict[str, Any]:
