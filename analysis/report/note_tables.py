@@ -665,3 +665,4 @@ def realdata_flock(folder: Path) -> list[str]:
 import analysis.report.note_tables_notes_estimators  # noqa: E402  (registers its tables)
 import analysis.report.note_tables_notes_flocks  # noqa: E402  (registers its tables)
 import analysis.report.note_tables_notes_misc  # noqa: E402,F401  (registers its tables)
+from analysis.report import note_tables_proofs  # noqa: E402, F401  (registers the proof tables)
