@@ -1,0 +1,366 @@
+"""The generated tables of ``papers/shield_design.md`` (``<!-- table: NAME -->`` blocks).
+
+Each function takes the folder of the note and returns the table's markdown lines, read from
+the shield's results files: ``figures/shield/`` (the studies of ``analysis.studies.shield_cost``
+and ``python -m analysis shield-diagnostics`` with OpenBLAS's ``SkylakeX`` kernels),
+``figures/shield_diagnostics/`` (the same commands with its ``Haswell`` kernels),
+``figures/stop_paths/`` (``python -m analysis stop-paths``), ``figures/reproduce/summary.json``
+(the reproduction with the shield in the default) and
+``figures/reproduce_shield_off/summary.json`` (the reproduction before it, shield off).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from analysis.engine.claims import t_interval
+from analysis.report.notes import TABLES
+
+__all__ = [
+    "shield_cost_binary",
+    "shield_cost_graded",
+    "shield_default_reproduce",
+    "shield_default_trials",
+    "shield_inferred_bounds",
+    "shield_kernels",
+    "shield_stop_brake",
+]
+
+TableFn = Callable[[Path], list[str]]
+
+
+def _register(name: str) -> Callable[[TableFn], TableFn]:
+    def register(fn: TableFn) -> TableFn:
+        TABLES[name] = fn
+        return fn
+
+    return register
+
+
+def _json(folder: Path, name: str) -> Any:
+    return json.loads((folder / "figures" / name).read_text(encoding="utf-8"))
+
+
+def _row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _interval(ci: Sequence[float] | None, fmt: str = ".3f") -> str:
+    return "" if ci is None else f"[{ci[0]:{fmt}}, {ci[1]:{fmt}}]"
+
+
+def _mean_worst(metric: dict[str, Any], seed: bool = True) -> str:
+    """``mean (worst, seed)``; the mean alone when mean and worst both round to 1.000."""
+    mean, worst = f"{metric['mean']:.3f}", f"{metric['worst']:.3f}"
+    if mean == worst == "1.000":
+        return mean
+    tail = f", {metric['worst_seed']:g}" if seed else ""
+    return f"{mean} ({worst}{tail})"
+
+
+# -- analysis.studies.shield_cost: figures/shield/shield_cost*.json --------------------------
+
+_COST = "shield/shield_cost.json"
+_COST_LATER = "shield/shield_cost_seeds10-29.json"
+#: (label, scene key of the files, variants): the binary rule's table of Section 1.
+_BINARY: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("aerial-a, 9, 60 s", "aerial-a, 9 drones, 60.0 s, range_error 0.0 m",
+     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+    ("aerial-a, 15, 60 s", "aerial-a, 15 drones, 60.0 s, range_error 0.0 m",
+     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+    ("aerial-a-white (0.1 m), 9, range_error 0.3 m",
+     "aerial-a-white, 9 drones, 60.0 s, range_error 0.3 m",
+     ("off", "capped", "cap20", "cap25", "cap30")),
+    ("moving-target, 9, 220 s", "moving-target, 9 drones, scenario s, range_error 0.0 m",
+     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+)  # fmt: skip
+#: The graded rule's table of Section 2 (graded12 in bold).
+_GRADED: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("aerial-a, 9", _BINARY[0][1], ("off", "capped", "graded12", "graded15", "graded17")),
+    ("aerial-a, 15", _BINARY[1][1], ("off", "capped", "graded12", "graded15", "graded17")),
+    ("aerial-a-white, 9, range_error 0.3 m", _BINARY[2][1], ("off", "capped", "graded12")),
+    ("moving-target, 9, 220 s", _BINARY[3][1],
+     ("off", "capped", "lin15", "lin12", "graded12", "graded15", "graded17", "graded20",
+      "graded25")),
+)  # fmt: skip
+
+
+def _contacts(s: dict[str, Any], n_seeds: int) -> int:
+    """Runs with a contact: the mean of the per-run 0/1 count times the seeds."""
+    return round(float(s["n_contacts"]["mean"]) * n_seeds)
+
+
+@_register("shield-cost-binary")
+def shield_cost_binary(folder: Path) -> list[str]:
+    """The binary rule's variants against ``off``, seeds 0-9 (``shield/shield_cost.json``)."""
+    doc = _json(folder, _COST)
+    n = len(doc["seeds"])
+    lines = [
+        "| scene | variant | radius_ok mean (worst, seed) | diff vs off | min distance mean "
+        "(worst, seed) [m] | contacts | final centroid error mean (worst) [m] | zero "
+        "set-points |",
+        "|---" * 8 + "|",
+    ]
+    for label, key, variants in _BINARY:
+        for i, variant in enumerate(variants):
+            s = doc[key][variant]
+            r = s["radius_ok_fraction"]
+            lines.append(_row([
+                label if i == 0 else "", variant, _mean_worst(r),
+                _interval(r.get("paired_diff_ci95")), _mean_worst(s["min_distance"]),
+                str(_contacts(s, n)), _mean_worst(s["centroid_target_error"], seed=False),
+                f"{100 * s['zero_setpoint_fraction']['mean']:.1f} %",
+            ]))  # fmt: skip
+    return lines
+
+
+def _radius_cell(s: dict[str, Any], variant: str) -> str:
+    r = s["radius_ok_fraction"]
+    if variant == "off":
+        return _mean_worst(r)
+    return f"{_mean_worst(r)}, {_interval(r['paired_diff_ci95'])}"
+
+
+@_register("shield-cost-graded")
+def shield_cost_graded(folder: Path) -> list[str]:
+    """The graded variants, seeds 0-9 and 10-29 (``figures/shield/shield_cost*.json``)."""
+    early, later = _json(folder, _COST), _json(folder, _COST_LATER)
+    n_early, n_later = len(early["seeds"]), len(later["seeds"])
+    lines = [
+        "| scene | variant | radius_ok seeds 0-9: mean (worst, seed), diff vs off | seeds "
+        "10-29: mean (worst, seed), diff vs off | min distance 0-9 / 10-29 mean (worst) [m] | "
+        "contacts 0-9 / 10-29 | zero set-points 0-9 |",
+        "|---" * 7 + "|",
+    ]
+    for label, key, variants in _GRADED:
+        for i, variant in enumerate(variants):
+            a, b = early[key][variant], later[key][variant]
+            cells = [
+                _radius_cell(a, variant), _radius_cell(b, variant),
+                f"{_mean_worst(a['min_distance'], seed=False)} / "
+                f"{_mean_worst(b['min_distance'], seed=False)}",
+            ]  # fmt: skip
+            if variant == "graded12":
+                cells = [f"**{c}**" for c in cells]
+                name = "**graded12**"
+            else:
+                name = variant
+            lines.append(_row([
+                label if i == 0 else "", name, *cells,
+                f"{_contacts(a, n_early)} / {_contacts(b, n_later)}",
+                f"{100 * a['zero_setpoint_fraction']['mean']:.1f} %",
+            ]))  # fmt: skip
+    return lines
+
+
+# -- the inferred rule's bounds in flight: figures/shield/shield_inferred_*.json ------------
+
+_BOUND_METRICS = ("a2g_excess", "a2g0_excess", "rest_excess", "escape_excess", "max_speed")
+
+
+@_register("shield-inferred-bounds")
+def shield_inferred_bounds(folder: Path) -> list[str]:
+    """Per inferred variant, the largest of each in-flight check over every run of every
+    ``shield_inferred_*.json`` file (exact and noisy ranges), and the runs with a contact."""
+    files = sorted((folder / "figures" / "shield").glob("shield_inferred_*.json"))
+    docs = [json.loads(f.read_text(encoding="utf-8")) for f in files]
+    lines = [
+        "| variant | runs | " + " | ".join(f"largest `{m}` [m]" for m in _BOUND_METRICS[:4])
+        + " | fastest drone [m/s] | runs with a contact |",
+        "|---" * 8 + "|",
+    ]  # fmt: skip
+    for variant in ("inferred20", "inferred42r", "inferred42g", "inferred42"):
+        runs = [r for d in docs for r in d["rows"].get(variant, [])]
+        cells = [variant, str(len(runs))]
+        for metric in _BOUND_METRICS:
+            values = [r[metric] for r in runs if r.get(metric) is not None]
+            cells.append(f"{max(values):.4f}" if values else "")
+        cells.append(str(sum(1 for r in runs if r["n_contacts"] > 0)))
+        lines.append(_row(cells))
+    return lines
+
+
+# -- python -m analysis stop-paths --part brake: figures/stop_paths/stop_brake.json ---------
+
+_BRAKE_COLUMNS = (("brake_steady", "brake, steady"), ("brake_level", "brake, level"),
+                  ("hold_steady", "position hold, steady"),
+                  ("hold_level", "position hold, level"),
+                  ("go_brake_steady", "0.2 m go tick + brake, steady"))  # fmt: skip
+
+
+@_register("shield-stop-brake")
+def shield_stop_brake(folder: Path) -> list[str]:
+    """The longest stop path over 26 directions per speed (m), brake against position hold."""
+    rows = _json(folder, "stop_paths/stop_brake.json")["rows"]
+    lines = [_row(["speed [m/s]", *(title for _, title in _BRAKE_COLUMNS)]),
+             "|---" * (1 + len(_BRAKE_COLUMNS)) + "|"]  # fmt: skip
+    for r in rows:
+        lines.append(_row([f"{r['speed']:.1f}", *(f"{r[k]:.4f}" for k, _ in _BRAKE_COLUMNS)]))
+    return lines
+
+
+# -- the reproduction with and without the shield: figures/reproduce*/summary.json -----------
+
+_REPRODUCE = "reproduce/summary.json"
+_REPRODUCE_OFF = "reproduce_shield_off/summary.json"
+#: The reproduction's cases whose agents fly the default's shield (case, drones).
+_SHIELDED: tuple[tuple[str, int], ...] = (
+    ("aerial-a", 5), ("aerial-a", 9), ("aerial-a", 15),
+    ("aerial-a-white", 5), ("aerial-a-white", 9), ("aerial-a-white", 15),
+    ("aerial-g", 5), ("maritime", 5),
+    ("aerial-a-flow", 5), ("aerial-a-flow", 9), ("aerial-a-flow", 15),
+    ("aerial-a-imu", 9), ("flocking", 9), ("flocking-flow", 9),
+)  # fmt: skip
+
+
+def _claim(doc: dict[str, Any], case: str, n_drones: int) -> dict[str, Any]:
+    found = [c for c in doc["claims"] if c["case"] == case and c["n_drones"] == n_drones]
+    if len(found) != 1:
+        raise KeyError(f"{len(found)} claims for {case} with {n_drones} drones, expected one")
+    claim: dict[str, Any] = found[0]
+    return claim
+
+
+def _counted(run: dict[str, Any]) -> float:
+    """radius_ok of a run, 0 for a run with a crash or a contact (as the reproduction counts)."""
+    return 0.0 if run["crashed"] or run["contact"] else float(run["radius_ok"])
+
+
+@_register("shield-default-reproduce")
+def shield_default_reproduce(folder: Path) -> list[str]:
+    """The reproduction's shielded cases, shield off (before) against on, paired by seed."""
+    on_doc, off_doc = _json(folder, _REPRODUCE), _json(folder, _REPRODUCE_OFF)
+    lines = [
+        "| case | drones | radius_ok off -> on | paired difference [95 % CI] | worst seed, on "
+        "(off) | crash / contact runs, off -> on | closest pair, worst run, off -> on [m] |",
+        "|---" * 7 + "|",
+    ]
+    for case, n_drones in _SHIELDED:
+        on, off = _claim(on_doc, case, n_drones), _claim(off_doc, case, n_drones)
+        by_on = {r["seed"]: _counted(r) for r in on["runs"]}
+        by_off = {r["seed"]: _counted(r) for r in off["runs"]}
+        seeds = sorted(by_on)
+        diff = [by_on[s] - by_off[s] for s in seeds]
+        mean = statistics.fmean(diff)
+        if all(d == 0.0 for d in diff):
+            paired = "0"
+        else:
+            lo, hi = t_interval(diff)
+            paired = f"{mean:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+        worst = min(seeds, key=lambda s: (by_on[s], s))
+        if f"{by_on[worst]:.3f}" == "1.000":
+            worst_cell = "1.000"
+        elif f"{by_on[worst]:.3f}" == "0.000" and f"{max(by_on.values()):.3f}" == "0.000":
+            worst_cell = "0.000"
+        else:
+            worst_cell = f"{by_on[worst]:.3f}, seed {worst} ({by_off[worst]:.3f})"
+        lines.append(_row([
+            case, str(n_drones),
+            f"{statistics.fmean(by_off.values()):.3f} -> {statistics.fmean(by_on.values()):.3f}",
+            paired, worst_cell,
+            f"{off['n_crashed']}/{off['n_contact']} -> {on['n_crashed']}/{on['n_contact']}",
+            f"{off['min_distance_worst']:.3f} -> {on['min_distance_worst']:.3f}",
+        ]))  # fmt: skip
+    return lines
+
+
+# -- the default's trials: figures/shield{,_diagnostics}/shield_default_*.json ----------------
+
+#: (label, file stem): the trials of ``shield-diagnostics --part default``.
+_DEFAULT_SETS = (
+    ("aerial-a-flow 15, 1-40", "flow15_seeds1-40"),
+    ("aerial-a-white 15, 1-40", "white15_seeds1-40"),
+    ("local-metric 15, 1-20", "local-metric15_seeds1-20"),
+    ("local-topological 15, 1-20", "local-topological15_seeds1-20"),
+    ("aerial-a-pink 15, 1-20", "aerial-a-pink15_seeds1-20"),
+)
+_KERNELS = (("SkylakeX", "shield"), ("Haswell", "shield_diagnostics"))
+
+
+def _failed(r: dict[str, Any]) -> bool:
+    return bool(r["n_crashed"] > 0 or r["n_contacts"] > 0)
+
+
+def _by_variant(rows: list[dict[str, Any]]) -> dict[str, dict[int, dict[str, Any]]]:
+    out: dict[str, dict[int, dict[str, Any]]] = {"shield": {}, "off": {}}
+    for r in rows:
+        out[r["variant"]][r["seed"]] = r
+    return out
+
+
+def _paired(by: dict[str, dict[int, dict[str, Any]]], f: Callable[[dict[str, Any]], float],
+            ) -> str:  # fmt: skip
+    """``+d [lo, hi]``: the mean paired difference shield - off and its 95 % t-interval."""
+    seeds = sorted(by["shield"])
+    d = [f(by["shield"][s]) - f(by["off"][s]) for s in seeds]
+    if all(x == 0.0 for x in d):
+        return "+0.000"
+    lo, hi = t_interval(d)
+    return f"{statistics.fmean(d):+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def _raw(r: dict[str, Any]) -> float:
+    return float(r["radius_ok_fraction"])
+
+
+@_register("shield-kernels")
+def shield_kernels(folder: Path) -> list[str]:
+    """The default's trials with the two BLAS kernel sets: crashes, closest pair, radius_ok."""
+    lines = [
+        "| scene, seeds | kernels | runs with a crash, on / off | closest pair with the "
+        "shield, m | radius_ok on - off |",
+        "|---" * 5 + "|",
+    ]
+    for label, stem in _DEFAULT_SETS[:3]:
+        for kernels, sub in _KERNELS:
+            by = _by_variant(_json(folder, f"{sub}/shield_default_{stem}.json")["rows"])
+            crashed = {v: sum(1 for r in by[v].values() if r["n_crashed"] > 0) for v in by}
+            closest = min(r["min_distance"] for r in by["shield"].values())
+            lines.append(_row([label, kernels, f"{crashed['shield']} / {crashed['off']}",
+                               f"{closest:.3f}", _paired(by, _raw)]))  # fmt: skip
+    return lines
+
+
+@_register("shield-default-trials")
+def shield_default_trials(folder: Path) -> list[str]:
+    """The default's trials (``SkylakeX`` set): crashes, contacts, radius_ok raw and with a
+    failed run counted 0, runs below 0.99, worst run, closest pair; shield on (off), and the
+    paired differences on - off with their 95 % t-intervals."""
+    lines = [
+        "| scene, seeds | crash runs on (off) | contact runs on (off) | crash runs on - off | "
+        "radius_ok raw on (off) | raw on - off | failed counted 0: on (off) | counted 0: on "
+        "- off | runs below 0.99 on (off) | worst run on: seed, radius_ok (off) | closest pair on "
+        "(off) [m] |",
+        "|---" * 11 + "|",
+    ]
+    for label, stem in _DEFAULT_SETS:
+        by = _by_variant(_json(folder, f"shield/shield_default_{stem}.json")["rows"])
+        on, off = by["shield"], by["off"]
+
+        def count(f: Callable[[dict[str, Any]], bool], on: dict[int, Any] = on,
+                  off: dict[int, Any] = off) -> str:  # fmt: skip
+            return f"{sum(map(f, on.values()))} ({sum(map(f, off.values()))})"
+
+        def mean(f: Callable[[dict[str, Any]], float], on: dict[int, Any] = on,
+                 off: dict[int, Any] = off) -> str:  # fmt: skip
+            return (f"{statistics.fmean(map(f, on.values())):.3f} "
+                    f"({statistics.fmean(map(f, off.values())):.3f})")  # fmt: skip
+
+        def zeroed(r: dict[str, Any]) -> float:
+            return 0.0 if _failed(r) else _raw(r)
+
+        worst = min(on, key=lambda s: (_raw(on[s]), s))
+        worst_off = min(off, key=lambda s: (_raw(off[s]), s))
+        lines.append(_row([
+            label, count(lambda r: r["n_crashed"] > 0), count(lambda r: r["n_contacts"] > 0),
+            _paired(by, lambda r: float(r["n_crashed"] > 0)), mean(_raw), _paired(by, _raw),
+            mean(zeroed), _paired(by, zeroed), count(lambda r: _raw(r) < 0.99),
+            f"{worst}, {_raw(on[worst]):.3f} ({worst_off}, {_raw(off[worst_off]):.3f})",
+            f"{min(r['min_distance'] for r in on.values()):.3f} "
+            f"({min(r['min_distance'] for r in off.values()):.3f})",
+        ]))  # fmt: skip
+    return lines
