@@ -328,13 +328,13 @@ def shield_kernels(folder: Path) -> list[str]:
 @_register("shield-default-trials")
 def shield_default_trials(folder: Path) -> list[str]:
     """The default's trials (``SkylakeX`` set): crashes, contacts, radius_ok raw and with a
-    failed run counted 0, runs below 0.99, worst run, closest pair; shield on (off), and the
-    paired differences on - off with their 95 % t-intervals."""
+    failed run counted 0, runs under 99 % radius_ok, worst run, closest pair; shield on
+    (off), and the paired differences on - off with their 95 % t-intervals."""
     lines = [
         "| scene, seeds | crash runs on (off) | contact runs on (off) | crash runs on - off | "
         "radius_ok raw on (off) | raw on - off | failed counted 0: on (off) | counted 0: on "
-        "- off | runs below 0.99 on (off) | worst run on: seed, radius_ok (off) | closest pair on "
-        "(off) [m] |",
+        "- off | runs under 99 % radius_ok on (off) | worst run on: seed, radius_ok (off) | "
+        "closest pair on (off) [m] |",
         "|---" * 11 + "|",
     ]
     for label, stem in _DEFAULT_SETS:
