@@ -21,12 +21,15 @@ from analysis.engine.claims import t_interval
 from analysis.report.notes import TABLES
 
 __all__ = [
+    "shield_brake_bounds",
     "shield_cost_binary",
+    "shield_cost_checks",
     "shield_cost_graded",
     "shield_default_reproduce",
     "shield_default_trials",
     "shield_inferred_bounds",
     "shield_kernels",
+    "shield_reset_bounds",
     "shield_stop_brake",
 ]
 
@@ -157,31 +160,98 @@ def shield_cost_graded(folder: Path) -> list[str]:
     return lines
 
 
-# -- the inferred rule's bounds in flight: figures/shield/shield_inferred_*.json ------------
+# -- the bounds in flight: the largest check over every run of a trial's files -------------
 
-_BOUND_METRICS = ("a2g_excess", "a2g0_excess", "rest_excess", "escape_excess", "max_speed")
+_COST_SETS = (("0-9", _COST), ("10-29", _COST_LATER),
+              ("30-49", "shield/shield_cost_moving_seeds30-49.json"))  # fmt: skip
+_COST_CHECKED = ("capped", "cap20", "cap25", "cap30", "lin12", "lin15", "graded12", "graded15",
+                 "graded17", "graded20", "graded25")  # fmt: skip
 
 
-@_register("shield-inferred-bounds")
-def shield_inferred_bounds(folder: Path) -> list[str]:
-    """Per inferred variant, the largest of each in-flight check over every run of every
-    ``shield_inferred_*.json`` file (exact and noisy ranges), and the runs with a contact."""
-    files = sorted((folder / "figures" / "shield").glob("shield_inferred_*.json"))
+def _worst(doc: dict[str, Any], variant: str, metric: str) -> float | None:
+    """The largest per-run ``metric`` of ``variant`` over every scene of a shield_cost file."""
+    values = [scene[variant][metric]["worst"] for key, scene in doc.items()
+              if key not in ("command", "seeds") and variant in scene
+              and metric in scene[variant]]  # fmt: skip
+    return max(values) if values else None
+
+
+def _sets(values: Sequence[float | None], fmt: str = ".3f") -> str:
+    return " / ".join("-" if v is None else f"{v:{fmt}}" for v in values)
+
+
+@_register("shield-cost-checks")
+def shield_cost_checks(folder: Path) -> list[str]:
+    """A2 and A2g in flight per variant of ``shield_cost.py``: the longest path after a move
+    (per own class), the largest excess over the class's stop length and the fastest drone,
+    each the largest over every scene of a seed set (0-9 / 10-29 / 30-49, the last the moving
+    target only; "-" where the set does not fly the variant)."""
+    docs = [_json(folder, name) for _, name in _COST_SETS]
+    lines = [
+        "| variant | longest path after a move, seeds 0-9 / 10-29 / 30-49 [m] | by own class "
+        "c = 1, 2, 3, seeds 0-9 / 10-29 / 30-49 [m] | largest `a2g_excess`, all seeds [m] | "
+        "fastest drone, seeds 0-9 / 10-29 / 30-49 [m/s] |",
+        "|---" * 5 + "|",
+    ]
+    for variant in _COST_CHECKED:
+        classes = []
+        for d in docs:
+            paths = [_worst(d, variant, f"stop_path_class{c}") for c in (1, 2, 3)]
+            shown = [f"{p:.3f}" for p in paths if p is not None]
+            classes.append(", ".join(shown) if shown else "-")
+        excess = [w for d in docs if (w := _worst(d, variant, "a2g_excess")) is not None]
+        lines.append(_row([
+            variant, _sets([_worst(d, variant, "longest_stop_path") for d in docs]),
+            " / ".join(classes) if any(c != "-" for c in classes) else "",
+            f"{max(excess):.3f}" if excess else "",
+            _sets([_worst(d, variant, "max_speed") for d in docs]),
+        ]))  # fmt: skip
+    return lines
+
+
+def _checks(folder: Path, pattern: str, variants: Sequence[str], metrics: Sequence[str],
+            ) -> list[str]:  # fmt: skip
+    """Per variant, the largest of each metric over every run of the files ``pattern`` (under
+    ``figures/shield``), the fastest drone and the runs with a contact."""
+    files = sorted((folder / "figures" / "shield").glob(pattern))
     docs = [json.loads(f.read_text(encoding="utf-8")) for f in files]
     lines = [
-        "| variant | runs | " + " | ".join(f"largest `{m}` [m]" for m in _BOUND_METRICS[:4])
+        "| variant | runs | " + " | ".join(f"largest `{m}` [m]" for m in metrics)
         + " | fastest drone [m/s] | runs with a contact |",
-        "|---" * 8 + "|",
+        "|---" * (len(metrics) + 4) + "|",
     ]  # fmt: skip
-    for variant in ("inferred20", "inferred42r", "inferred42g", "inferred42"):
+    for variant in variants:
         runs = [r for d in docs for r in d["rows"].get(variant, [])]
         cells = [variant, str(len(runs))]
-        for metric in _BOUND_METRICS:
+        for metric in (*metrics, "max_speed"):
             values = [r[metric] for r in runs if r.get(metric) is not None]
             cells.append(f"{max(values):.4f}" if values else "")
         cells.append(str(sum(1 for r in runs if r["n_contacts"] > 0)))
         lines.append(_row(cells))
     return lines
+
+
+@_register("shield-inferred-bounds")
+def shield_inferred_bounds(folder: Path) -> list[str]:
+    """The inferred variants' checks over every run of ``shield_inferred_*.json`` (exact and
+    noisy ranges)."""
+    return _checks(folder, "shield_inferred_*.json",
+                   ("inferred20", "inferred42r", "inferred42g", "inferred42"),
+                   ("a2g_excess", "a2g0_excess", "rest_excess", "escape_excess"))  # fmt: skip
+
+
+@_register("shield-reset-bounds")
+def shield_reset_bounds(folder: Path) -> list[str]:
+    """The reset trial's A2g check over every run of ``shield_reset_*.json``."""
+    return _checks(folder, "shield_reset_*.json", ("graded12", "graded12r", "graded16r"),
+                   ("longest_stop_path", "a2g_excess"))  # fmt: skip
+
+
+@_register("shield-brake-bounds")
+def shield_brake_bounds(folder: Path) -> list[str]:
+    """The brake trial's A2 check over every run of ``shield_brake_*.json``."""
+    return _checks(folder, "shield_brake_*.json", ("brake15", "brake20", "brake25"),
+                   ("longest_stop_path", "a2_excess"))  # fmt: skip
 
 
 # -- python -m analysis stop-paths --part brake: figures/stop_paths/stop_brake.json ---------
