@@ -27,6 +27,7 @@ __all__ = [
     "shield_cost_graded",
     "shield_default_reproduce",
     "shield_default_trials",
+    "shield_fresh_kernels",
     "shield_inferred_bounds",
     "shield_kernels",
     "shield_reset_bounds",
@@ -433,4 +434,28 @@ def shield_default_trials(folder: Path) -> list[str]:
             f"{min(r['min_distance'] for r in on.values()):.3f} "
             f"({min(r['min_distance'] for r in off.values()):.3f})",
         ]))  # fmt: skip
+    return lines
+
+
+@_register("shield-fresh-kernels")
+def shield_fresh_kernels(folder: Path) -> list[str]:
+    """The inferred rule and graded12 on the fresh moving-target seeds 80-109 with the two
+    BLAS kernel sets: mean radius_ok, the cost against ``off`` (mean paired difference on -
+    off, the same seeds) and its 95 % t-interval."""
+    lines = [
+        "| kernels | off, radius_ok mean | variant | radius_ok mean | on - off | 95 % CI |",
+        "|---" * 6 + "|",
+    ]
+    for kernels, sub in _KERNELS:
+        doc = _json(folder, f"{sub}/shield_inferred_moving_seeds80-109.json")
+        by_seed = {v: {r["seed"]: _raw(r) for r in doc["rows"][v]} for v in doc["rows"]}
+        off = by_seed["off"]
+        for i, variant in enumerate(("inferred42", "graded12")):
+            s = doc["summary"][variant]["radius_ok_fraction"]
+            diff = statistics.fmean(by_seed[variant][k] - off[k] for k in off)
+            lines.append(_row([
+                kernels if i == 0 else "", f"{statistics.fmean(off.values()):.3f}" if i == 0
+                else "", variant, f"{s['mean']:.3f}", f"{diff:+.3f}",
+                _interval(s["paired_diff_ci95"], "+.3f"),
+            ]))  # fmt: skip
     return lines
