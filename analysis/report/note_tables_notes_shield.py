@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import statistics
+import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -70,27 +71,35 @@ def _mean_worst(metric: dict[str, Any], seed: bool = True) -> str:
 
 _COST = "shield/shield_cost.json"
 _COST_LATER = "shield/shield_cost_seeds10-29.json"
-#: (label, scene key of the files, variants): the binary rule's table of Section 1.
-_BINARY: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("aerial-a, 9, 60 s", "aerial-a, 9 drones, 60.0 s, range_error 0.0 m",
-     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
-    ("aerial-a, 15, 60 s", "aerial-a, 15 drones, 60.0 s, range_error 0.0 m",
-     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
-    ("aerial-a-white (0.1 m), 9, range_error 0.3 m",
-     "aerial-a-white, 9 drones, 60.0 s, range_error 0.3 m",
-     ("off", "capped", "cap20", "cap25", "cap30")),
-    ("moving-target, 9, 220 s", "moving-target, 9 drones, scenario s, range_error 0.0 m",
-     ("off", "capped", "fast", "cap20", "cap25", "cap30")),
-)  # fmt: skip
+_A9 = "aerial-a, 9 drones, 60.0 s, range_error 0.0 m"
+_A15 = "aerial-a, 15 drones, 60.0 s, range_error 0.0 m"
+_W9 = "aerial-a-white, 9 drones, 60.0 s, range_error 0.3 m"
+_MT = "moving-target, 9 drones, scenario s, range_error 0.0 m"
+#: (scene key of the files, variants): the binary rule's table of Section 1.
+_BINARY: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (_A9, ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+    (_A15, ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+    (_W9, ("off", "capped", "cap20", "cap25", "cap30")),
+    (_MT, ("off", "capped", "fast", "cap20", "cap25", "cap30")),
+)
 #: The graded rule's table of Section 2 (graded12 in bold).
-_GRADED: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("aerial-a, 9", _BINARY[0][1], ("off", "capped", "graded12", "graded15", "graded17")),
-    ("aerial-a, 15", _BINARY[1][1], ("off", "capped", "graded12", "graded15", "graded17")),
-    ("aerial-a-white, 9, range_error 0.3 m", _BINARY[2][1], ("off", "capped", "graded12")),
-    ("moving-target, 9, 220 s", _BINARY[3][1],
-     ("off", "capped", "lin15", "lin12", "graded12", "graded15", "graded17", "graded20",
-      "graded25")),
+_GRADED: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (_A9, ("off", "capped", "graded12", "graded15", "graded17")),
+    (_A15, ("off", "capped", "graded12", "graded15", "graded17")),
+    (_W9, ("off", "capped", "graded12")),
+    (_MT, ("off", "capped", "lin15", "lin12", "graded12", "graded15", "graded17", "graded20",
+           "graded25")),
 )  # fmt: skip
+
+
+def _label(folder: Path, key: str) -> str:
+    """A scene's label: its key in the file, the moving target's duration (``scenario s``)
+    read from its shipped scenario, ``analysis/scenarios/moving-target.toml``."""
+    if ", scenario s" not in key:
+        return key
+    toml = folder.parent / "analysis" / "scenarios" / "moving-target.toml"
+    seconds = tomllib.loads(toml.read_text(encoding="utf-8"))["timing"]["duration"]
+    return key.replace(", scenario s", f", {seconds:g} s")
 
 
 def _contacts(s: dict[str, Any], n_seeds: int) -> int:
@@ -109,12 +118,12 @@ def shield_cost_binary(folder: Path) -> list[str]:
         "set-points |",
         "|---" * 8 + "|",
     ]
-    for label, key, variants in _BINARY:
+    for key, variants in _BINARY:
         for i, variant in enumerate(variants):
             s = doc[key][variant]
             r = s["radius_ok_fraction"]
             lines.append(_row([
-                label if i == 0 else "", variant, _mean_worst(r),
+                _label(folder, key) if i == 0 else "", variant, _mean_worst(r),
                 _interval(r.get("paired_diff_ci95")), _mean_worst(s["min_distance"]),
                 str(_contacts(s, n)), _mean_worst(s["centroid_target_error"], seed=False),
                 f"{100 * s['zero_setpoint_fraction']['mean']:.1f} %",
@@ -140,7 +149,7 @@ def shield_cost_graded(folder: Path) -> list[str]:
         "contacts 0-9 / 10-29 | zero set-points 0-9 |",
         "|---" * 7 + "|",
     ]
-    for label, key, variants in _GRADED:
+    for key, variants in _GRADED:
         for i, variant in enumerate(variants):
             a, b = early[key][variant], later[key][variant]
             cells = [
@@ -154,7 +163,7 @@ def shield_cost_graded(folder: Path) -> list[str]:
             else:
                 name = variant
             lines.append(_row([
-                label if i == 0 else "", name, *cells,
+                _label(folder, key) if i == 0 else "", name, *cells,
                 f"{_contacts(a, n_early)} / {_contacts(b, n_later)}",
                 f"{100 * a['zero_setpoint_fraction']['mean']:.1f} %",
             ]))  # fmt: skip
