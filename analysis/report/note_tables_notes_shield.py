@@ -269,7 +269,7 @@ def shield_brake_bounds(folder: Path) -> list[str]:
 _BRAKE_COLUMNS = (("brake_steady", "brake, steady"), ("brake_level", "brake, level"),
                   ("hold_steady", "position hold, steady"),
                   ("hold_level", "position hold, level"),
-                  ("go_brake_steady", "0.2 m go tick + brake, steady"))  # fmt: skip
+                  ("go_brake_steady", "go tick (`0.2` m) + brake, steady"))  # fmt: skip
 
 
 @_register("shield-stop-brake")
