@@ -662,7 +662,9 @@ def realdata_flock(folder: Path) -> list[str]:
                          f"{a['min_dist_ok']:.3f} | {a['min_distance']:.3f} | {a['contacts']} | "
                          f"{a['crashed']} |")  # fmt: skip
     return lines
-import analysis.report.note_tables_notes_estimators  # noqa: E402  (registers its tables)
-import analysis.report.note_tables_notes_flocks  # noqa: E402  (registers its tables)
-import analysis.report.note_tables_notes_misc  # noqa: E402,F401  (registers its tables)
-from analysis.report import note_tables_proofs  # noqa: E402, F401  (registers the proof tables)
+# the tables of other modules register themselves when imported
+import analysis.report.note_tables_notes_estimators  # noqa: E402
+import analysis.report.note_tables_notes_flocks  # noqa: E402
+import analysis.report.note_tables_notes_misc  # noqa: E402
+import analysis.report.note_tables_notes_shield  # noqa: E402
+import analysis.report.note_tables_proofs  # noqa: E402, F401
