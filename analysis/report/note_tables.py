@@ -662,4 +662,10 @@ def realdata_flock(folder: Path) -> list[str]:
                          f"{a['min_dist_ok']:.3f} | {a['min_distance']:.3f} | {a['contacts']} | "
                          f"{a['crashed']} |")  # fmt: skip
     return lines
-import analysis.report.note_tables_robust_shield  # noqa: E402, F401  (registers its tables)
+# the tables of other modules register themselves when imported
+import analysis.report.note_tables_notes_estimators  # noqa: E402
+import analysis.report.note_tables_notes_flocks  # noqa: E402
+import analysis.report.note_tables_notes_misc  # noqa: E402
+import analysis.report.note_tables_notes_shield  # noqa: E402
+import analysis.report.note_tables_proofs  # noqa: E402
+import analysis.report.note_tables_robust_shield  # noqa: E402, F401
