@@ -88,6 +88,21 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
     assert (out / "run.npz").exists() and (out / "aerial-a_metrics.png").exists()
 
 
+def test_simulate_with_monitors_says_where_each_assumption_held(tmp_path: Path) -> None:
+    out = tmp_path / "mon"
+    args = ["simulate", "--scenario", "aerial-a", "--drones", "4", "--duration", "4",
+            "--set", "range.sigma=0.2", "--set", "timing.hover_time=0.5", "--monitors",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    row = json.loads((out / "summary.json").read_text())["runs"][0]
+    held = row["assumptions_held"]
+    assert set(held) == {"A1", "A2g", "A3", "A4", "A5", "cap"}
+    # 3 sigma of 0.2 m noise: some readings of 4 x 3 channels x 69 ticks are beyond it
+    assert 0.0 < held["A1"] < 1.0 and held["A4"] == 1.0
+    assert held["A1"] == row["monitors"]["a1_readings"]["ticks_held"]
+    assert row["shield_stop_fraction"] == pytest.approx(row["monitors"]["shield_stop_fraction"])
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
