@@ -118,7 +118,7 @@ def test_the_graph_sees_real_imports() -> None:
     graph = _graph()
     assert "ephemeral.estimator.state" in graph["ephemeral.estimator.observe"]
     assert "analysis.engine.loop" in graph["analysis.studies.reproduce"]
-    assert "ephemeral.decision._select_kernel" in graph["ephemeral.decision.candidates"]
+    assert "ephemeral.decision._select_kernel" in graph["ephemeral.decision._selection"]
 
 
 def _functions() -> list[tuple[str, ast.FunctionDef | ast.AsyncFunctionDef]]:

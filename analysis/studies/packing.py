@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from ephemeral.decision.costs import CostWeights, _barrier
+from ephemeral.decision._kernels import barrier
+from ephemeral.decision.costs import CostWeights
 from ephemeral.metrics import flock_radius, min_distance
 
 __all__ = ["PackedFlock", "packed_flock"]
@@ -58,7 +59,7 @@ def _potential(
     iu = np.triu_indices(n, 1)
     x0, _, slope = w.floor_constants
     gap = d - w.sep_offset
-    f = _barrier(gap.copy(), w)  # Eq. 17 with its floor, as the cost terms use it
+    f = barrier(gap.copy(), w)  # Eq. 17 with its floor, as the cost terms use it
     inside = gap <= x0
     outside_slope = -2.0 / np.where(inside, 1.0, gap) ** 3
     floor_slope = -slope if w.separation_floor == "ramp" else 0.0

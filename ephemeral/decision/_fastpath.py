@@ -3,7 +3,7 @@
 :func:`select_linear_checked` is :func:`ephemeral.decision.select_linear` without the
 validation of the arrays: callers must have validated every shape, dtype and value
 themselves (the agent's tick, which checked the readings once and built the rest). It runs
-the selection's back end of :mod:`ephemeral.decision.candidates` directly.
+the selection's back end (:mod:`ephemeral.decision._selection`) directly.
 """
 
 from __future__ import annotations
@@ -12,14 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ephemeral.choices import Backend
-from ephemeral.decision.candidates import (
-    ChannelLayout,
-    Selection,
-    _check_veto,
-    _checked_altitude,
-    _dispatch,
-    _use_numba,
-)
+from ephemeral.decision._selection import check_veto, checked_altitude, dispatch, use_numba_for
+from ephemeral.decision.candidates import ChannelLayout, Selection
 from ephemeral.decision.costs import CostModel
 
 __all__ = ["select_linear_checked"]
@@ -48,10 +42,12 @@ def select_linear_checked(
     the one of :func:`~ephemeral.decision.select_linear` for the same arguments (a test
     compares the two).
     """
-    use_numba = _use_numba(backend)
-    zv = _checked_altitude(model, z, ranges.shape[0])
-    _check_veto(veto_distance)
-    return _dispatch(
-        model, layout, candidates, None, gradient, ranges, neighbour_mask, zv, veto_distance,
-        use_numba,
+    use_numba = use_numba_for(backend)
+    zv = checked_altitude(model, z, ranges.shape[0])
+    check_veto(veto_distance)
+    return Selection(
+        *dispatch(
+            model, layout, candidates, None, gradient, ranges, neighbour_mask, zv,
+            veto_distance, use_numba,
+        )
     )

@@ -3,7 +3,7 @@
 The kernel evaluates the same cost terms as the numpy path of ``select`` (seed Eqs. 16-21
 and 28-30, the obstacle term and the veto layer) with the same floating-point operations in
 the same order: channel sums run in channel order (as
-:func:`ephemeral.decision.costs._sum_channels`),
+:func:`ephemeral.decision._kernels.sum_channels`),
 each term is formed as in :mod:`ephemeral.decision.costs`, and the terms are added in the order
 cohesion, separation, elevation, target, calm, obstacle. No fast-math (and no fused
 multiply-add), so the two paths give the same costs and the same argmin (tested in

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from ephemeral.choices import check_choice, choices
+from ephemeral.decision._kernels import barrier, sum_channels
 from ephemeral.errors import ShapeError, as_float_array
 
 __all__ = [
@@ -229,33 +230,6 @@ def _mask(mask: ArrayLike, shape: tuple[int, ...]) -> tuple[BoolArray, FloatArra
     return np.broadcast_to(m, shape), count_b, bool(m.all())
 
 
-def _sum_channels(x: FloatArray) -> FloatArray:
-    """Sum over the last axis in channel order (a fixed order, shared with the numba kernel)."""
-    if x.shape[-1] == 0:
-        return np.zeros(x.shape[:-1])
-    total = x[..., 0].copy()
-    for j in range(1, x.shape[-1]):
-        total += x[..., j]
-    return total
-
-
-def _barrier(gap: FloatArray, w: CostWeights) -> FloatArray:
-    """Per-channel barrier ``1 / x^2`` with the floor of ``w.separation_floor``; in place.
-
-    ``gap`` is consumed (overwritten). ``+inf`` gives 0 (masked channels).
-    """
-    x0, value, slope = w.floor_constants
-    if w.separation_floor == "ramp":
-        below = gap <= x0
-        ramp = value + slope * (x0 - gap[below]) if below.any() else None
-    np.maximum(gap, x0, out=gap)
-    np.reciprocal(gap, out=gap)
-    np.multiply(gap, gap, out=gap)
-    if w.separation_floor == "ramp" and ramp is not None:
-        gap[below] = ramp
-    return gap
-
-
 def cohesion(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     """Cohesion term, Eq. 16: ``w_coh / |H| * sum_j d_j^2``; zero for an empty neighbourhood.
 
@@ -280,7 +254,7 @@ def cohesion(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     d = as_float_array("d_hat", d_hat)
     m, count, everyone = _mask(mask, d.shape)
     dm = d if everyone else np.where(m, d, 0.0)
-    total = _sum_channels(dm * dm)
+    total = sum_channels(dm * dm)
     return np.asarray(w.w_coh * total / np.maximum(count, 1.0), dtype=np.float64)
 
 
@@ -323,7 +297,7 @@ def separation(d_hat: ArrayLike, mask: ArrayLike, w: CostWeights) -> FloatArray:
     gap = d - w.sep_offset
     if not everyone:
         np.copyto(gap, np.inf, where=~m)
-    total = _sum_channels(_barrier(gap, w))
+    total = sum_channels(barrier(gap, w))
     return np.asarray(w.w_sep * total / np.maximum(count, 1.0), dtype=np.float64)
 
 
@@ -433,7 +407,7 @@ def obstacle(d_obs: ArrayLike, w: CostWeights, mask: ArrayLike | None = None) ->
     d = as_float_array("d_obs", d_obs)
     m = np.isfinite(d) if mask is None else np.broadcast_to(np.asarray(mask, bool), d.shape)
     gap = np.asarray(np.where(m, d, np.inf) - w.r_obs - w.r_drone, dtype=np.float64)
-    return np.asarray(w.w_obs * _sum_channels(_barrier(gap, w)), dtype=np.float64)
+    return np.asarray(w.w_obs * sum_channels(barrier(gap, w)), dtype=np.float64)
 
 
 def total_cost(

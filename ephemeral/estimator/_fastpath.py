@@ -13,9 +13,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.estimator import _predict_kernel
-from ephemeral.estimator.state import EstimatorState, _Array
+from ephemeral.estimator.state import EstimatorState
 
 __all__ = ["basis_inverse", "basis_inverse_numpy", "predict_checked"]
+
+_Array = NDArray[np.float64]
 
 _NEXT = np.array([1, 2, 0])  # i + 1 (mod 3)
 _AFTER = np.array([2, 0, 1])  # i + 2 (mod 3)

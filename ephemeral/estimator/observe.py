@@ -11,22 +11,17 @@ from numpy.typing import ArrayLike, NDArray
 from ephemeral.choices import Backend, check_choice
 from ephemeral.errors import ShapeError, as_float_array, check_finite, check_shape
 from ephemeral.estimator import _observe_kernel
+from ephemeral.estimator._kernels import EMPTY_ROW, STATE_FIELDS, trusted_state
 from ephemeral.estimator.explore import (
     basis_geometry,
     row_to_replace,
     three_row_flags,
 )
-from ephemeral.estimator.state import (
-    _EMPTY_ROW,
-    _FIELDS,
-    EstimatorParams,
-    EstimatorState,
-    _Array,
-    _trusted_state,
-    init_state,
-)
+from ephemeral.estimator.state import EstimatorParams, EstimatorState, init_state
 
 __all__ = ["forget_channels", "forget_rows", "observe"]
+
+_Array = NDArray[np.float64]
 
 
 def _validate_observation(
@@ -204,7 +199,7 @@ def _observe_numba(
     state: EstimatorState, params: EstimatorParams, t: _Array, r: _Array, du: _Array
 ) -> tuple[EstimatorState, NDArray[np.bool_]]:
     """:func:`observe` by :func:`ephemeral.estimator._observe_kernel.observe_py`, compiled."""
-    copies = [getattr(state, name).copy() for name in _FIELDS]
+    copies = [getattr(state, name).copy() for name in STATE_FIELDS]
     wp = _kernel_params(params)
     written = np.empty(state.n_agents, dtype=np.bool_)
     _observe_kernel.get_kernel()(
@@ -218,7 +213,7 @@ def _observe_numba(
         params.readiness == "similarity-span",
         written,
     )
-    return _trusted_state(dict(zip(_FIELDS, copies, strict=True))), written
+    return trusted_state(dict(zip(STATE_FIELDS, copies, strict=True))), written
 
 
 def _observe_numpy(
@@ -226,7 +221,7 @@ def _observe_numpy(
 ) -> tuple[EstimatorState, NDArray[np.bool_]]:
     """:func:`observe` as array expressions over the batch (the reference path)."""
     idx = state.n_obs
-    arrays = {name: getattr(state, name) for name in _FIELDS}  # read-only, shared until changed
+    arrays = {name: getattr(state, name) for name in STATE_FIELDS}  # read-only, shared
 
     _expire_rows(arrays, state, params, t_arr)  # (1) ageing
 
@@ -287,7 +282,7 @@ def _observe_numpy(
     geo = basis_geometry(arrays["M"], arrays["row_end"])
     full, similar, unusable = three_row_flags(arrays["M"], arrays["row_time"], params, geo)
     arrays["ready"] = full & ~similar & ~unusable
-    return _trusted_state(arrays), written
+    return trusted_state(arrays), written
 
 
 def _expire_rows(
@@ -299,7 +294,7 @@ def _expire_rows(
         return
     expired = state.filled & (t_arr[:, None] - state.row_time > params.max_age)
     if expired.any():
-        for name, empty in _EMPTY_ROW.items():
+        for name, empty in EMPTY_ROW.items():
             old = arrays[name]
             sel = expired.reshape(expired.shape + (1,) * (old.ndim - 2))
             arrays[name] = np.where(sel, empty, old)
@@ -450,9 +445,9 @@ def forget_channels(state: EstimatorState, channels: ArrayLike) -> EstimatorStat
     m = _bool_mask("channels", channels, (state.n_agents, state.n_channels))
     if not m.any():
         return state
-    arrays = {name: getattr(state, name) for name in _FIELDS}
+    arrays = {name: getattr(state, name) for name in STATE_FIELDS}
     per_row = m[:, None, :]
     for name, empty in _CHANNEL_EMPTY.items():
         old = arrays[name]
         arrays[name] = np.where(per_row if old.ndim == 3 else m, empty, old)
-    return _trusted_state(arrays)
+    return trusted_state(arrays)

@@ -4,23 +4,15 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from ephemeral.errors import as_float_array, check_finite, check_shape
 from ephemeral.estimator._fastpath import basis_inverse, predict_checked
-from ephemeral.estimator.state import EstimatorState, _Array
+from ephemeral.estimator._kernels import checked_candidates, range_noise_cov
+from ephemeral.estimator.state import EstimatorState
 
 __all__ = ["predict", "predict_covariance"]
 
-
-def _candidates(state: EstimatorState, U: ArrayLike) -> _Array:
-    u_arr = as_float_array("U", U)
-    if u_arr.ndim == 2:
-        check_shape("U", u_arr, (None, 3))
-    else:
-        check_shape("U", u_arr, (state.n_agents, None, 3))
-    check_finite("U", u_arr)
-    return u_arr
+_Array = NDArray[np.float64]
 
 
 def predict(state: EstimatorState, U: ArrayLike) -> _Array:
@@ -55,22 +47,7 @@ def predict(state: EstimatorState, U: ArrayLike) -> _Array:
     >>> predict(s, [[1.0, 1.0, 0.0]]).round(6).tolist()
     [[[-2.0]]]
     """
-    return predict_checked(state, _candidates(state, U))
-
-
-def _range_noise_cov(state: EstimatorState) -> _Array:
-    """Covariance of the rows of P per channel, per unit range variance: (B, K, 3, 3) (1/m^2)."""
-    var = np.moveaxis(state.w_var, 2, 1)  # (B, K, 3)
-    ws = np.moveaxis(state.w_start, 2, 1)
-    we = np.moveaxis(state.w_end, 2, 1)
-    # row a's last reading is row b's first reading
-    chained = (state.row_end[:, :, None] == state.row_start[:, None, :]) & (
-        state.row_end[:, :, None] >= 0
-    )  # (B, 3, 3) [a, b]
-    cross = we[:, :, :, None] * ws[:, :, None, :] * chained[:, None, :, :]
-    cov = cross + np.swapaxes(cross, 2, 3)
-    eye = np.eye(3, dtype=np.bool_)
-    return np.asarray(np.where(eye, var[:, :, :, None] * eye, cov), dtype=np.float64)
+    return predict_checked(state, checked_candidates(state, U))
 
 
 def predict_covariance(
@@ -129,11 +106,11 @@ def predict_covariance(
     for name, value in (("sigma_range", sigma_range), ("sigma_disp", sigma_disp)):
         if not (np.isfinite(value) and value >= 0.0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    u_arr = _candidates(state, U)
+    u_arr = checked_candidates(state, U)
     inv, usable = basis_inverse(state)
     lam = np.matmul(u_arr, inv)  # (B, C, 3): lambda = u M^-1
     with np.errstate(invalid="ignore"):
-        S = _range_noise_cov(state)
+        S = range_noise_cov(state)
         var = sigma_range**2 * np.einsum("bci,bkij,bcj->bck", lam, S, lam)
         if sigma_disp > 0.0:
             W = np.matmul(inv, state.P)

@@ -54,7 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ephemeral.errors import ShapeError, as_float_array
-from ephemeral.estimator.predict import _candidates
+from ephemeral.estimator._kernels import checked_candidates
 from ephemeral.estimator.state import EstimatorParams
 from ephemeral.estimator.unitnorm import gradient_change
 from ephemeral.predictors.base import CovariancePredictor
@@ -365,7 +365,7 @@ class RobustWindowPredictor(WindowRegressionPredictor):
         return super().ready
 
     def _span_predict(self, candidates: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        q = _candidates(self.state, candidates)
+        q = checked_candidates(self.state, candidates)
         sp = self.span
         ch, var = gradient_change(q, sp.gradient, sp.cov, self.sigma_range)
         qb = q if q.ndim == 3 else np.broadcast_to(q, (sp.gradient.shape[0], *q.shape))

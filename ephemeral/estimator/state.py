@@ -205,36 +205,6 @@ class EstimatorState:
         return int(self.P.shape[2])
 
 
-_FIELDS = tuple(f.name for f in fields(EstimatorState))
-
-#: Value of each per-row field for an empty row.
-_EMPTY_ROW: dict[str, float] = {
-    "M": 0.0,
-    "P": np.nan,
-    "row_time": np.nan,
-    "row_len": np.nan,
-    "row_start": -1,
-    "row_end": -1,
-    "w_start": 0.0,
-    "w_end": 0.0,
-    "w_var": np.nan,
-}
-
-
-def _trusted_state(arrays: dict[str, NDArray[np.generic]]) -> EstimatorState:
-    """An :class:`EstimatorState` from arrays this module built (right shapes and dtypes).
-
-    Skips the dataclass machinery of the internal hot path: every array is made read-only,
-    exactly as ``__post_init__`` does, and arrays may be shared with the previous state
-    because no state array is ever written.
-    """
-    state = object.__new__(EstimatorState)
-    for value in arrays.values():
-        value.flags.writeable = False
-    state.__dict__.update(arrays)  # the frozen dataclass has no __slots__
-    return state
-
-
 def init_state(n_agents: int, n_channels: int) -> EstimatorState:
     """Empty estimators: no rows, no snapshot.
 

@@ -40,7 +40,8 @@ from numpy.typing import ArrayLike
 from ephemeral.errors import as_float_array
 from ephemeral.estimator import EstimatorParams, EstimatorState, init_state, observe, predict
 from ephemeral.estimator._fastpath import basis_inverse
-from ephemeral.estimator.predict import _candidates, _range_noise_cov, predict_covariance
+from ephemeral.estimator._kernels import checked_candidates, range_noise_cov
+from ephemeral.estimator.predict import predict_covariance
 from ephemeral.estimator.state import Slope
 from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
 from ephemeral.predictors.base import BoolArray, FloatArray
@@ -121,7 +122,7 @@ def mp_unit_gradient(state: EstimatorState) -> tuple[FloatArray, FloatArray, Boo
     inv, usable = basis_inverse(state)
     safe_inv = np.where(usable[:, None, None], inv, np.eye(3))
     g0 = np.swapaxes(np.matmul(safe_inv, np.nan_to_num(state.P)), 1, 2)  # (B, K, 3)
-    S = _range_noise_cov(state)  # (B, K, 3, 3)
+    S = range_noise_cov(state)  # (B, K, 3, 3)
     finite = np.all(np.isfinite(S), axis=(2, 3)) & np.all(np.isfinite(state.P), axis=1)
     S_safe = np.where(finite[..., None, None], S, np.eye(3))
     C = np.einsum("bij,bkjl,bml->bkim", safe_inv, S_safe, safe_inv)  # M^-1 S M^-T
@@ -171,14 +172,14 @@ class UnitNormMPPredictor(MPPredictor):
 
     def predict(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) predicted changes (:func:`gradient_change`), m; NaN where not ready."""
-        q = _candidates(self.state, candidates)
+        q = checked_candidates(self.state, candidates)
         g, C, _ = mp_unit_gradient(self.state)
         r = self.last_ranges if self.curved else None
         return gradient_change(q, g, C, self.sigma_range, r)[0]
 
     def predict_variance(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) first-order variance (gradient on the tangent plane), m^2."""
-        q = _candidates(self.state, candidates)
+        q = checked_candidates(self.state, candidates)
         g, C, _ = mp_unit_gradient(self.state)
         r = self.last_ranges if self.curved else None
         return gradient_change(q, g, C, self.sigma_range, r)[1]

@@ -50,8 +50,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ephemeral.errors import as_float_array
+from ephemeral.estimator._kernels import checked_candidates
 from ephemeral.estimator.observe import observe
-from ephemeral.estimator.predict import _candidates
 from ephemeral.estimator.state import EstimatorParams, EstimatorState, init_state
 from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
 from ephemeral.predictors.base import BoolArray, FloatArray
@@ -578,13 +578,13 @@ class WindowRegressionPredictor:
     def predict(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) predicted range changes (:func:`gradient_change`), m; NaN where not
         ready."""
-        q = _candidates(self.state, candidates)
+        q = checked_candidates(self.state, candidates)
         r = self.last_ranges if self.curved else None
         return gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[0]
 
     def predict_variance(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) first-order variance of :meth:`predict`, m^2."""
-        q = _candidates(self.state, candidates)
+        q = checked_candidates(self.state, candidates)
         r = self.last_ranges if self.curved else None
         return gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[1]
 
