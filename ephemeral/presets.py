@@ -51,6 +51,7 @@ __all__ = [
     "PRESETS",
     "VEHICLE_SHIELDS",
     "Action",
+    "Actuation",
     "Preset",
     "authors",
     "authors_code",
@@ -74,6 +75,37 @@ AUTHORS_CALLBACK_HZ: Final = 250.0
 
 
 @dataclass(frozen=True)
+class Actuation:
+    """How the flyer hands the agent's set-point ``q`` to its low-level controller; not part
+    of the agent's decision. Declared once: :class:`Preset` and the scenario's ``[search]``
+    section (keys ``action`` and ``velocity_gain``) hold this record.
+
+    Attributes
+    ----------
+    action : {"position", "velocity"}
+        ``"position"``: ``q`` is a position set-point relative to the current odometry
+        position, ``p + q`` (the seed). ``"velocity"``: ``velocity_gain q`` is a velocity
+        set-point (the authors' code).
+    velocity_gain : float
+        Velocity set-point per metre of set-point, 1/s, > 0 (authors: 1.5); read only by the
+        ``"velocity"`` action.
+
+    Raises
+    ------
+    ValueError
+        For an unknown action or a gain that is not > 0.
+    """
+
+    action: Action = "position"
+    velocity_gain: float = 1.5
+
+    def __post_init__(self) -> None:
+        check_choice("action", self.action, Action)
+        if not self.velocity_gain > 0:
+            raise ValueError(f"velocity_gain must be > 0 1/s, got {self.velocity_gain!r}")
+
+
+@dataclass(frozen=True)
 class Preset:
     """One shipped parameter set.
 
@@ -86,12 +118,9 @@ class Preset:
         hold and range-filter rules and the shield (its range error bound for exact ranges;
         set ``range_error`` for noisy ones), with :class:`AgentPolicy`'s defaults for the
         rest. Its case and channel layout are placeholders that :meth:`policy` sets.
-    action : {"position", "velocity"}
-        How the flyer applies the set-point ``q``: as a position set-point ``p + q`` (the
-        seed) or as a velocity set-point ``velocity_gain q`` (the authors' code). Not part of
-        the agent's decision.
-    velocity_gain : float
-        Velocity set-point per metre of set-point, 1/s, > 0 (authors: 1.5).
+    actuation : Actuation
+        How the flyer applies the set-point ``q`` (a position or a velocity set-point); not
+        part of the agent's decision. :attr:`action` and :attr:`velocity_gain` read it.
     callback_hz : float or None
         The odometry callback rate the preset's ``t_thr`` and ``max_age`` were derived from,
         Hz (:func:`authors_code`); it also steps the pink range noise. None: not in use.
@@ -99,18 +128,28 @@ class Preset:
 
     name: str
     rules: AgentPolicy = field(default_factory=AgentPolicy)
-    action: Action = "position"
-    velocity_gain: float = 1.5
+    actuation: Actuation = field(default_factory=Actuation)
     callback_hz: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.rules, AgentPolicy):
             raise TypeError(f"rules must be an AgentPolicy, got {type(self.rules).__name__}")
-        check_choice("action", self.action, Action)
-        if not self.velocity_gain > 0:
-            raise ValueError(f"velocity_gain must be > 0 1/s, got {self.velocity_gain!r}")
+        if not isinstance(self.actuation, Actuation):
+            raise TypeError(
+                f"actuation must be an Actuation, got {type(self.actuation).__name__}"
+            )
         if self.callback_hz is not None and not self.callback_hz > 0:
             raise ValueError(f"callback_hz must be None or > 0 Hz, got {self.callback_hz!r}")
+
+    @property
+    def action(self) -> Action:
+        """The set-point action of :attr:`actuation`."""
+        return self.actuation.action
+
+    @property
+    def velocity_gain(self) -> float:
+        """The velocity gain of :attr:`actuation`, 1/s."""
+        return self.actuation.velocity_gain
 
     @property
     def estimator(self) -> EstimatorParams:
@@ -232,8 +271,7 @@ def authors() -> Preset:
             cost=_authors_cost(),
             explore_sign="random",
         ),
-        action="velocity",
-        velocity_gain=1.5,
+        actuation=Actuation("velocity", velocity_gain=1.5),
     )
 
 
@@ -286,8 +324,7 @@ def authors_code(callback_hz: float = AUTHORS_CALLBACK_HZ) -> Preset:
             range_filter=0.05,
             range_floor=0.25,
         ),
-        action="velocity",
-        velocity_gain=1.5,
+        actuation=Actuation("velocity", velocity_gain=1.5),
         callback_hz=callback_hz,
     )
 

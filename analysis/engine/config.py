@@ -47,7 +47,7 @@ from ephemeral.decision.costs import Case, CostWeights
 from ephemeral.estimator import EstimatorParams
 from ephemeral.metrics import RadiusForm
 from ephemeral.predictors import REGISTRY, PredictorParams
-from ephemeral.presets import Action
+from ephemeral.presets import Actuation
 
 __all__ = [
     "NO_SHIELD",
@@ -104,8 +104,9 @@ def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
 
 
 def after(key: str) -> dict[str, Any]:
-    """Field metadata that lists a section's own field right after the key ``key`` (one of
-    its records' keys), so that written configs keep their key order."""
+    """Field metadata that lists a section's field right after the key ``key`` (one of its
+    records' keys), so that written configs keep their key order; for a field that holds a
+    record (:func:`embedded`), its keys in their order."""
     return {_AFTER: key}
 
 
@@ -153,27 +154,29 @@ def section_keys(section: type) -> dict[str, SectionKey]:
             raise TypeError(f"{section.__name__}: key {name!r} is declared twice")
         out[name] = key
 
-    placed: list[tuple[str, str]] = []
+    placed: list[tuple[list[tuple[str, SectionKey]], str]] = []
     for f in dataclasses.fields(section):
         spec = f.metadata.get(_EMBED)
-        if _AFTER in f.metadata:
-            placed.append((f.name, f.metadata[_AFTER]))
-            continue
         if spec is None:
-            add(f.name, SectionKey(None, section, hints[f.name]))
+            group = [(f.name, SectionKey(None, section, hints[f.name]))]
+        else:
+            record = hints[f.name]
+            record_hints = typing.get_type_hints(record)
+            names = spec.keys or tuple(
+                g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
+            )
+            group = [(name, SectionKey(f.name, record, record_hints[name])) for name in names]
+        if _AFTER in f.metadata:
+            placed.append((group, f.metadata[_AFTER]))
             continue
-        record = hints[f.name]
-        record_hints = typing.get_type_hints(record)
-        names = spec.keys or tuple(
-            g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
-        )
-        for name in names:
-            add(name, SectionKey(f.name, record, record_hints[name]))
-    for name, anchor in placed:
+        for name, key in group:
+            add(name, key)
+    for group, anchor in placed:
         items = list(out.items())
         at = [k for k, _ in items].index(anchor) + 1
-        add(name, SectionKey(None, section, hints[name]))
-        out = dict([*items[:at], (name, out[name]), *items[at:]])
+        for name, key in group:
+            add(name, key)
+        out = dict([*items[:at], *((name, out[name]) for name, _ in group), *items[at:]])
     _KEYS[section] = out
     return out
 
@@ -399,13 +402,12 @@ class SearchSection(_Embeds):
         ``explore_sign = "cost-once"``; see ``papers/mitigations_notes.md`` and
         ``papers/authors_notes.md``); its estimator, cost, layout, neighbourhood and shield
         are not read.
-    action : {"position", "velocity"}
-        ``"position"``: the selected displacement is a position set-point relative to the
-        current odometry position (the seed's action). ``"velocity"``: ``velocity_gain`` times
-        the displacement is a velocity set-point (the authors' code;
-        :class:`ephemeral.presets.Preset`).
-    velocity_gain : float
-        Velocity set-point per metre of selected displacement, 1/s, > 0 (authors: 1.5).
+    actuation : Actuation
+        Holds the keys ``action`` (``"position"``: the selected displacement is a position
+        set-point relative to the current odometry position, the seed's action;
+        ``"velocity"``: ``velocity_gain`` times it is a velocity set-point, the authors'
+        code) and ``velocity_gain`` (1/s, > 0), :class:`ephemeral.presets.Actuation`'s
+        fields with its defaults and checks (the record a preset holds).
     use_calm : bool
         Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
         the cost (:class:`ephemeral.decision.CostModel`). The seed reports it did not help; off
@@ -425,15 +427,13 @@ class SearchSection(_Embeds):
         metadata=embedded("eps_q", "n_q", "veto_distance", "explore_sign", "sign_step",
                           "range_filter", "range_floor", "schedule", "slice_time"),
     )  # fmt: skip
-    action: Action = field(default="position", metadata=after("n_q"))
-    velocity_gain: float = field(default=1.5, metadata=after("action"))
+    actuation: Actuation = field(
+        default_factory=Actuation, metadata={**embedded(), **after("n_q")}
+    )
     use_calm: bool = False
     predictor: str = "estimator"
 
     def __post_init__(self) -> None:
-        _choice("search.action", self.action, Action)
-        if not self.velocity_gain > 0:
-            raise ConfigError(f"search.velocity_gain must be > 0 1/s, got {self.velocity_gain}")
         if self.predictor not in REGISTRY:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(REGISTRY)}, got {self.predictor!r}"

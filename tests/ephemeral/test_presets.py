@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 
 import pytest
@@ -68,8 +69,25 @@ def test_choices_are_read_from_the_literal_annotations() -> None:
     with pytest.raises(ValueError, match=r"explore_sign must be one of \('random', 'cost', "):
         AgentPolicy(explore_sign="up")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"action must be one of \('position', 'velocity'\)"):
-        presets.Preset("x", action="teleport")  # type: ignore[arg-type]
+        presets.Actuation(action="teleport")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"backend must be one of \('auto', 'numba', 'numpy'\)"):
         check_choice("backend", "gpu", Backend)
     with pytest.raises(TypeError, match="rules must be an AgentPolicy"):
         presets.Preset("x", rules=EstimatorParams())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"velocity_gain must be > 0 1/s, got 0.0"):
+        presets.Actuation("velocity", velocity_gain=0.0)
+    with pytest.raises(TypeError, match="actuation must be an Actuation"):
+        presets.Preset("x", actuation="velocity")  # type: ignore[arg-type]
+
+
+def test_the_set_point_action_is_declared_once() -> None:
+    """action and velocity_gain are fields of Actuation only: a preset holds one, and reads
+    its fields through it (the authors' sets fly the velocity action with gain 1.5)."""
+    names = {f.name for f in dataclasses.fields(presets.Preset)}
+    assert {"action", "velocity_gain"}.isdisjoint(names) and "actuation" in names
+    assert [f.name for f in dataclasses.fields(presets.Actuation)] == ["action", "velocity_gain"]
+    for name in ("authors", "authors-code"):
+        p = presets.get(name)
+        assert p.actuation == presets.Actuation("velocity", 1.5)
+        assert (p.action, p.velocity_gain) == ("velocity", 1.5)
+    assert presets.closed_loop().actuation == presets.Actuation("position", 1.5)

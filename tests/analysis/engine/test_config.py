@@ -10,6 +10,7 @@ import pytest
 
 from analysis.engine.config import (
     ConfigError,
+    SearchSection,
     SimConfig,
     apply_overrides,
     config_keys,
@@ -96,8 +97,25 @@ def test_every_field_the_loop_flies_is_reachable_from_a_scenario_toml() -> None:
                 assert all(k.endswith("*") or k in config_keys() for k in keys), keys
                 continue
             missing.append(f"{record.__name__}.{f.name}")
-    # the embedding records' own field ("rules") is how a section holds its keys
-    assert sorted(missing) == ["FlockSection.rules", "SearchSection.rules", "ShieldSection.rules"]
+    # the embedding records' own fields are how a section holds its keys
+    assert sorted(missing) == ["FlockSection.rules", "SearchSection.actuation",
+                               "SearchSection.rules", "ShieldSection.rules"]
+
+
+def test_the_set_point_action_has_one_declaration() -> None:
+    """search.action and search.velocity_gain are the preset's Actuation fields, not fields of
+    the section: one type, default and check, and a preset's overrides carry its values."""
+    keys = section_keys(SearchSection)
+    assert keys["action"].owner is presets.Actuation is keys["velocity_gain"].owner
+    own = {f.name for f in dataclasses.fields(SearchSection)}
+    assert {"action", "velocity_gain"}.isdisjoint(own)
+    assert list(keys)[:4] == ["eps_q", "n_q", "action", "velocity_gain"]  # the written order
+    over = preset_overrides("authors")
+    assert (over["search.action"], over["search.velocity_gain"]) == ("velocity", 1.5)
+    cfg = apply_overrides(SimConfig(), {"search.action": "velocity", "search.velocity_gain": 2})
+    assert cfg.search.actuation == presets.Actuation("velocity", 2.0)
+    with pytest.raises(ConfigError, match=r"search\.velocity_gain must be > 0 1/s, got -1\.0"):
+        apply_overrides(SimConfig(), {"search.velocity_gain": -1})
 
 
 def _changed(value: object, hint: object) -> object:
