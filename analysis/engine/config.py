@@ -91,16 +91,21 @@ _AFTER: Final = "after"
 class _Embed:
     keys: tuple[str, ...]
     exclude: tuple[str, ...]
+    quiet: tuple[str, ...]
 
 
-def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+def embedded(
+    *keys: str, exclude: tuple[str, ...] = (), quiet: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Field metadata for a section field that holds a library record whose fields are keys.
 
     The section's keys are then the record's fields ``keys`` (or all its fields but
     ``exclude``), under their own names; the record validates them. A section reads them as
-    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``).
+    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``). The keys ``quiet`` (of
+    those) are left out of a written config while they hold their default
+    (:attr:`SectionKey.quiet`).
     """
-    return {_EMBED: _Embed(keys, exclude)}
+    return {_EMBED: _Embed(keys, exclude, quiet)}
 
 
 def after(key: str) -> dict[str, Any]:
@@ -123,11 +128,16 @@ class SectionKey:
         The dataclass that declares the field (the section or the record's class).
     hint : Any
         The field's type annotation.
+    quiet : bool
+        :func:`config_to_dict` leaves the key out while it holds its default (a key added
+        after configs were stored, so that the stored rows and their hashes stay as they
+        were; a row without the key reads back as the default).
     """
 
     holder: str | None
     owner: type
     hint: Any
+    quiet: bool = False
 
 
 def section_keys(section: type) -> dict[str, SectionKey]:
@@ -165,7 +175,8 @@ def section_keys(section: type) -> dict[str, SectionKey]:
             names = spec.keys or tuple(
                 g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
             )
-            group = [(name, SectionKey(f.name, record, record_hints[name])) for name in names]
+            group = [(name, SectionKey(f.name, record, record_hints[name], name in spec.quiet))
+                     for name in names]  # fmt: skip
         if _AFTER in f.metadata:
             placed.append((group, f.metadata[_AFTER]))
             continue
@@ -200,10 +211,19 @@ def _section_value(section: Any, key: str) -> Any:
 
 
 def _section_dict(section: Any) -> dict[str, Any]:
-    """A section as ``{key: value}``, its records' keys in place of the records."""
+    """A section as ``{key: value}``, its records' keys in place of the records; a quiet key
+    (:attr:`SectionKey.quiet`) only when it is not at its default."""
     if not dataclasses.is_dataclass(section):
         raise TypeError(f"not a section: {section!r}")
-    return {key: _section_value(section, key) for key in section_keys(type(section))}
+    keys = section_keys(type(section))
+    out = {key: _section_value(section, key) for key in keys}
+    quiet = [key for key, where in keys.items() if where.quiet]
+    if quiet:
+        default = type(section)()
+        for key in quiet:
+            if out[key] == _section_value(default, key):
+                del out[key]
+    return out
 
 
 def _replace_section(section: Any, name: str, changes: Mapping[str, Any]) -> Any:
@@ -391,9 +411,10 @@ class SearchSection(_Embeds):
     The decision rules are :class:`ephemeral.agent.AgentPolicy`'s own fields, each a key of
     this section with the policy's default, unit and check: ``eps_q`` (m), ``n_q``,
     ``explore_sign``, ``sign_step`` (m), ``range_filter``, ``range_floor`` (m),
-    ``veto_distance`` (m), ``schedule`` and ``slice_time`` (s). The loop fixes ``hold``
-    (``"window"``) and ``backend`` (``"auto"``); the other sections set the rest (see
-    :meth:`SimConfig.agent_policy`).
+    ``veto_distance`` (m), ``schedule``, ``slice_time`` (s), ``hold`` and ``backend``; the
+    other sections set the rest (see :meth:`SimConfig.agent_policy`). ``hold`` and
+    ``backend`` are written into a stored config only when they are not at their defaults
+    (``"window"``, ``"auto"``): configs stored before they were keys keep their bytes.
 
     Attributes
     ----------
@@ -425,7 +446,8 @@ class SearchSection(_Embeds):
     rules: AgentPolicy = field(
         default_factory=AgentPolicy,
         metadata=embedded("eps_q", "n_q", "veto_distance", "explore_sign", "sign_step",
-                          "range_filter", "range_floor", "schedule", "slice_time"),
+                          "range_filter", "range_floor", "schedule", "slice_time", "hold",
+                          "backend", quiet=("hold", "backend")),
     )  # fmt: skip
     actuation: Actuation = field(
         default_factory=Actuation, metadata={**embedded(), **after("n_q")}
@@ -776,7 +798,6 @@ class SimConfig:
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
             layout=ChannelLayout(n_neighbours=f.n_neighbour_channels, n_targets=1),
-            hold="window",
             shield=shield,
             **held,
         )
@@ -1020,7 +1041,11 @@ def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
-    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists)."""
+    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists).
+
+    A quiet key (:attr:`SectionKey.quiet`: ``search.hold``, ``search.backend``) is left out
+    while it holds its default.
+    """
     data = {"name": cfg.name, **{name: _section_dict(sec) for name, sec in _sections(cfg).items()}}
     return typing.cast(dict[str, Any], json.loads(json.dumps(data)))
 

@@ -37,8 +37,7 @@ def _records(cls: type) -> list[type]:
 
 
 #: The fields of the records the loop flies that no key names: set from other keys (each with
-#: the keys that set it) or fixed by the loop (one target channel, no obstacle channels, the
-#: held exploration move, the kernel that gives the same bits).
+#: the keys that set it) or fixed by the loop (one target channel, no obstacle channels).
 _DERIVED = {
     (AgentPolicy, "estimator"): ("estimator.*", "authors.callback_hz"),
     (AgentPolicy, "cost"): ("flock.case", "cost.*", "search.use_calm"),
@@ -52,8 +51,8 @@ _DERIVED = {
     (ShieldParams, "tick"): ("timing.physics_hz", "timing.range_hz"),
     (ShieldParams, "range_error"): ("shield.range_error", "range.sigma"),
 }
-_FIXED = {(AgentPolicy, "hold"), (AgentPolicy, "backend"), (ChannelLayout, "n_targets"),
-          (ChannelLayout, "n_obstacles"), (CostModel, "use_obstacles")}  # fmt: skip
+_FIXED = {(ChannelLayout, "n_targets"), (ChannelLayout, "n_obstacles"),
+          (CostModel, "use_obstacles")}  # fmt: skip
 
 
 def _key_fields() -> dict[tuple[type, str], list[str]]:
@@ -142,7 +141,8 @@ def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
     """Change one key of the policy's or the shield's rules in a scenario file: the policy
     the loop flies has that value in that field (on the default, or, where the shield's rules
     need a partner, on the binary rule or the rule without give-way)."""
-    bases = [{}, {**_BINARY, "shield.enabled": True}, _NO_ESCAPE]
+    bases = [{}, {**_BINARY, "shield.enabled": True}, _NO_ESCAPE,
+             {"search.explore_sign": "random"}]  # hold "none" needs a sign decided per tick
     named = _key_fields()
     reached, rejected = set(), {}
     for (owner, name), (key,) in named.items():
@@ -163,7 +163,8 @@ def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
             assert got == (tuple(new) if isinstance(new, list) else new), key
             reached.add(key)
             break
-    assert len(reached) == 12 + 15 and not set(rejected) - reached, rejected
+    assert len(reached) == 14 + 15 and not set(rejected) - reached, rejected
+    assert {"search.hold", "search.backend"} <= reached
 
 
 def test_override_changes_only_that_key() -> None:
@@ -391,3 +392,32 @@ def test_a_bad_choice_names_its_key_and_the_choices() -> None:
         apply_overrides(SimConfig(), {"search.eps_q": 0.0})
     with pytest.raises(ConfigError, match=r"shield\.memory must be an integer >= 1 ticks"):
         apply_overrides(SimConfig(), {"shield.memory": 0})
+
+
+def test_hold_and_backend_are_keys_written_only_off_their_defaults(tmp_path: Path) -> None:
+    """search.hold and search.backend are AgentPolicy's fields, set from a scenario file; a
+    stored config (config_to_dict, the rows of summary.json and run.json) holds them only
+    when they differ from the defaults, so rows stored before they were keys are unchanged,
+    and a row without them reads back as the defaults."""
+    default = config_to_dict(SimConfig())["search"]
+    assert "hold" not in default and "backend" not in default
+    assert list(default) == ["eps_q", "n_q", "action", "velocity_gain", "veto_distance",
+                             "explore_sign", "sign_step", "range_filter", "range_floor",
+                             "schedule", "slice_time", "use_calm", "predictor"]
+    assert {"search.hold", "search.backend"} <= set(config_keys())
+    path = tmp_path / "held.toml"
+    path.write_text('[search]\nexplore_sign = "random"\nhold = "none"\nbackend = "numpy"\n')
+    cfg = load_scenario(path)
+    policy = cfg.agent_policy()
+    assert (policy.hold, policy.backend, policy.explore_sign) == ("none", "numpy", "random")
+    written = config_to_dict(cfg)["search"]
+    assert (written["hold"], written["backend"]) == ("none", "numpy")
+    assert list(written)[-4:] == ["hold", "backend", "use_calm", "predictor"]
+    # one key off its default: only that one is written; the policy flies the other's default
+    one = apply_overrides(SimConfig(), {"search.backend": "numpy"})
+    assert "hold" not in config_to_dict(one)["search"]
+    assert one.agent_policy().hold == "window" == AgentPolicy().hold
+    with pytest.raises(ConfigError, match=r"search\.hold must be one of \('window', 'none'\)"):
+        apply_overrides(SimConfig(), {"search.hold": "always"})
+    with pytest.raises(ConfigError, match='cost-once" needs hold "window"'):
+        apply_overrides(SimConfig(), {"search.hold": "none"})
