@@ -215,11 +215,12 @@ def _section_dict(section: Any) -> dict[str, Any]:
     (:attr:`SectionKey.quiet`) only when it is not at its default."""
     if not dataclasses.is_dataclass(section):
         raise TypeError(f"not a section: {section!r}")
-    keys = section_keys(type(section))
+    cls: Any = type(section)
+    keys = section_keys(cls)
     out = {key: _section_value(section, key) for key in keys}
     quiet = [key for key, where in keys.items() if where.quiet]
     if quiet:
-        default = type(section)()
+        default = cls()
         for key in quiet:
             if out[key] == _section_value(default, key):
                 del out[key]
