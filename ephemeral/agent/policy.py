@@ -78,6 +78,14 @@ class AgentPolicy:
     adds the shield): :data:`CLOSED_LOOP_ESTIMATOR`, :data:`CLOSED_LOOP_WEIGHTS` and the
     ``"cost-once"`` sign rule; the other defaults are the seed's.
 
+    ``AgentPolicy()`` differs from the policy the closed-loop flock flies
+    (``presets.closed_loop().policy(n_neighbours)``, the ``aerial-a`` scenario) in two
+    fields only, by design: ``layout`` (a placeholder with one neighbour channel; a flock of
+    n has n - 1) and ``shield`` (None: the closed-loop shield's bounds are those of the
+    simulated vehicle at the 17 Hz tick with exact ranges, and its give-way rule needs a
+    channel for every other drone, which agents among static beacons do not have; see the
+    field below). A test compares the two field by field.
+
     Attributes
     ----------
     estimator : EstimatorParams

@@ -91,3 +91,29 @@ def test_the_set_point_action_is_declared_once() -> None:
         assert p.actuation == presets.Actuation("velocity", 1.5)
         assert (p.action, p.velocity_gain) == ("velocity", 1.5)
     assert presets.closed_loop().actuation == presets.Actuation("position", 1.5)
+
+
+#: The fields in which ``AgentPolicy()`` is not the closed-loop flock's policy, as its
+#: docstring states them (the channel layout is the flock's; the shield is opt-in).
+_NOT_THE_FLOCKS = ("layout", "shield")
+
+
+@pytest.mark.parametrize("n_neighbours", [1, 4, 14])
+def test_the_default_policy_differs_from_the_flocks_only_where_documented(
+    n_neighbours: int,
+) -> None:
+    """Field by field, AgentPolicy() is the closed-loop preset's policy for a flock of
+    n_neighbours + 1 but for the layout and the shield, and those two do differ as stated:
+    the flock's layout has a channel per other drone, its shield is CLOSED_LOOP_SHIELD, the
+    default has none. The docstring names both fields and the reasons."""
+    default = AgentPolicy()
+    flock = presets.closed_loop().policy(n_neighbours)
+    differ = [f.name for f in dataclasses.fields(AgentPolicy)
+              if getattr(default, f.name) != getattr(flock, f.name)]  # fmt: skip
+    expected = ["shield"] if n_neighbours == 1 else list(_NOT_THE_FLOCKS)
+    assert differ == expected
+    assert default.shield is None and flock.shield == presets.CLOSED_LOOP_SHIELD
+    assert flock.layout == ChannelLayout(n_neighbours) and default.layout == ChannelLayout(1)
+    doc = " ".join((AgentPolicy.__doc__ or "").split())
+    assert "in two fields only, by design: ``layout``" in doc
+    assert "its give-way rule needs a channel for every other drone" in doc
