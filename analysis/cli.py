@@ -117,25 +117,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from analysis.report.claims_text import overview_lines
-    from analysis.studies.reproduce import reproduce
-
-    out = _out_dir(args.out)
-    summary = reproduce(out, quick=args.quick, progress=not args.no_progress, force=args.force)
-    for row in summary["runs"]:
-        print(
-            f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
-            f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
-            f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
-        )
-    print(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "
-          "(every failing run is in report.md):")
-    print("\n".join(overview_lines(summary["runs"])))
-    print(f"wrote {out / 'report.md'}, {out / 'summary.json'} and {out / 'figures'}")
-    return 0
-
-
 def _cmd_bench(args: argparse.Namespace) -> int:
     from analysis.studies.bench import run_bench
 
@@ -447,9 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_simulate_parser(sub)
 
-    p = sub.add_parser("reproduce", help=_HELP["reproduce"])
-    _add_run_options(p, "20 runs of 40 s, one seed each (about a minute on 2 cores)")
-    p.set_defaults(func=_cmd_reproduce)
+    _add_study_parser(sub, "reproduce")
 
     _add_study_parser(sub, "curves")
 

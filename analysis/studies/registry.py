@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 __all__ = ["STUDIES", "get_study", "load_study"]
 
 STUDIES: dict[str, str] = {
+    "reproduce": "analysis.studies.reproduce:STUDY",
     "curves": "analysis.studies.curves:STUDY",
     "predictors": "analysis.studies.predictor_study:STUDY",
     "mitigations": "analysis.studies.mitigations.run:STUDY",

@@ -4,10 +4,16 @@
 (the seed's flock sizes, global neighbourhood) plus AERIAL-G and MARITIME with 5 drones (and, in
 full, flocks of 200 and 1000 with local neighbourhoods), writes a Figure-5-style plot, a top
 view and a 3D view per run, and a summary table (with the fragments of each flock).
+
+It is a study of the common shape (:data:`STUDY`, :mod:`analysis.studies.study`): one
+uncached case per experiment (:meth:`Case.as_case`), which writes its run file and its
+figures as soon as it is done; the summary, the figure of compactness against F and the
+report once every case is.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,14 +22,17 @@ import numpy as np
 
 from analysis.engine.claims import case_summary, run_rows
 from analysis.engine.config import SimConfig, apply_overrides, load_scenario
-from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import FlockRun, provenance, run_summary
 from analysis.report.claims_text import overview_lines
 from analysis.report.plots import plot_compactness_vs_f, save_run_figures
+from analysis.studies import study
 
 __all__ = [
+    "STUDY",
     "Case",
+    "ReproduceStudy",
     "case_claims",
     "default_cases",
     "planned_files",
@@ -61,6 +70,22 @@ class Case:
         over: dict[str, Any] = {"flock.n_drones": self.n_drones, "timing.duration": self.duration}
         over.update(dict(self.overrides))
         return apply_overrides(cfg, over)
+
+    def as_case(self) -> study.Case:
+        """This experiment as a case of :data:`STUDY` (uncached: it writes files), labelled
+        :attr:`label`; :meth:`from_case` is the inverse."""
+        params = {"scenario": self.scenario, "n_drones": self.n_drones,
+                  "duration": self.duration, "overrides": [list(kv) for kv in self.overrides],
+                  "name": self.name}  # fmt: skip
+        return study.Case(self.label, params, self.seeds, cached=False)
+
+    @classmethod
+    def from_case(cls, case: study.Case) -> Case:
+        """The experiment a case of :data:`STUDY` runs."""
+        p = case.params
+        return cls(str(p["scenario"]), int(p["n_drones"]), tuple(case.seeds),
+                   float(p["duration"]), tuple((str(k), v) for k, v in p["overrides"]),
+                   p["name"])  # fmt: skip
 
 
 def default_cases(quick: bool) -> list[Case]:
@@ -235,6 +260,8 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run every case, write figures, ``summary.json`` and ``report.md`` into ``out_dir``.
 
+    :func:`analysis.studies.study.run_study` of :data:`STUDY`.
+
     Parameters
     ----------
     out_dir : Path or OutputDir
@@ -249,6 +276,12 @@ def reproduce(
     force : bool
         Overwrite files at those paths that this toolkit did not write.
 
+    Returns
+    -------
+    dict
+        The content of ``summary.json``: ``runs`` (one row per seed and case), ``claims``
+        (one per case), ``provenance``, ``quick``.
+
     Raises
     ------
     NotADirectoryError
@@ -257,25 +290,83 @@ def reproduce(
         A file this call would write is already there and was not written by the toolkit
         (and ``force`` is False); raised before any simulation.
     """
-    cases = default_cases(quick)
-    out = output_dir(out_dir, command="reproduce", force=force, planned=planned_files(quick))
-    rows: list[dict[str, Any]] = []
-    claims: list[dict[str, Any]] = []
-    figures: dict[str, list[str]] = {}
-    for case in cases:
-        cfg = case.config()
-        run = simulate(cfg, seeds=case.seeds, progress=progress)
-        rows.extend(summarise(case, run, cfg))
-        claims.append(case_claims(case, run, cfg))
-        with out.staging() as stage:
-            run.save(stage / "runs" / case.label)
-            files = save_run_figures(run, 0, stage / "figures", case.label)
-            figures[f"{case.label} (seed {case.seeds[0]})"] = [
-                f.relative_to(stage).as_posix() for f in files
-            ]
-    summary = {"runs": rows, "claims": claims, "provenance": provenance(), "quick": quick}
-    with out.staging() as stage:
-        atomic_write_text(stage / "summary.json", dumps_json(summary))
-        plot_compactness_vs_f(claims, stage / "figures" / "compactness_vs_F.png")
-        write_report(rows, stage / "report.md", figures=figures)
-    return summary
+    summary = study.run_study(STUDY, out_dir, quick, progress=progress, force=force)
+    return _written(summary)
+
+
+def _written(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """What ``summary.json`` holds, in its order (the summary less the figure list)."""
+    return {key: summary[key] for key in ("runs", "claims", "provenance", "quick")}
+
+
+class ReproduceStudy(study.QuickFlagStudy):
+    """The seed's experiment on the study protocol (:mod:`analysis.studies.study`): plan =
+    the ``--quick`` flag, one uncached case per :func:`default_cases` entry."""
+
+    name = "reproduce"
+    help = "the seed's experiment: figures, summary.json, report.md, claims"
+    quick_help = "20 runs of 40 s, one seed each (about a minute on 2 cores)"
+
+    def outputs(self, plan: bool) -> list[str]:
+        """:func:`planned_files`."""
+        return planned_files(plan)
+
+    def cases(self, plan: bool, done: Mapping[str, study.CaseResult]) -> list[study.Case]:
+        """Every experiment of :func:`default_cases`, in its order."""
+        del done
+        return [case.as_case() for case in default_cases(plan)]
+
+    def run_case(self, case: study.Case, ctx: study.CaseContext) -> dict[str, Any]:
+        """Fly one experiment, write its run and figures into ``ctx.files``; its summary rows
+        (:func:`summarise`), claims (:func:`case_claims`) and figure paths."""
+        if ctx.files is None:
+            raise ValueError(f"case {case.label!r} writes files: it runs uncached")
+        experiment = Case.from_case(case)
+        cfg = experiment.config()
+        run = simulate(cfg, seeds=experiment.seeds, progress=ctx.progress)
+        rows = summarise(experiment, run, cfg)
+        claims = case_claims(experiment, run, cfg)
+        run.save(ctx.files / "runs" / experiment.label)
+        files = save_run_figures(run, 0, ctx.files / "figures", experiment.label)
+        return {"rows": rows, "claims": claims,
+                "figures": [f.relative_to(ctx.files).as_posix() for f in files]}  # fmt: skip
+
+    def aggregate(self, plan: bool, results: Sequence[study.CaseResult]) -> dict[str, Any]:
+        """``summary.json``'s content, plus the figures of each case (for the report)."""
+        study.require_ok(results)
+        rows: list[dict[str, Any]] = []
+        claims: list[dict[str, Any]] = []
+        figures: dict[str, list[str]] = {}
+        for res in results:
+            assert res.result is not None  # require_ok
+            rows.extend(res.result["rows"])
+            claims.append(res.result["claims"])
+            figures[f"{res.case.label} (seed {res.case.seeds[0]})"] = res.result["figures"]
+        return {"runs": rows, "claims": claims, "provenance": provenance(), "quick": plan,
+                "figures": figures}  # fmt: skip
+
+    def render(self, plan: bool, summary: dict[str, Any], stage: Path) -> None:
+        """``summary.json``, ``figures/compactness_vs_F.png`` and ``report.md``."""
+        del plan
+        atomic_write_text(stage / "summary.json", dumps_json(_written(summary)))
+        plot_compactness_vs_f(summary["claims"], stage / "figures" / "compactness_vs_F.png")
+        write_report(summary["runs"], stage / "report.md", figures=summary["figures"])
+
+    def describe(self, plan: bool, summary: dict[str, Any], out: Path) -> list[str]:
+        """One line per run, the claims in plain words, where the files are."""
+        del plan
+        lines = [
+            f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
+            f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
+            f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
+            for row in summary["runs"]
+        ]
+        lines.append(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "
+                     "(every failing run is in report.md):")  # fmt: skip
+        lines.append("\n".join(overview_lines(summary["runs"])))
+        lines.append(f"wrote {out / 'report.md'}, {out / 'summary.json'} and {out / 'figures'}")
+        return lines
+
+
+#: The reproduction as a registered study (``python -m analysis reproduce``).
+STUDY = ReproduceStudy()
