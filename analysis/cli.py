@@ -127,30 +127,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_scaling(args: argparse.Namespace) -> int:
-    from analysis.studies.scaling import replot_scaling, run_scaling
-
-    if args.replot:
-        print(f"wrote {replot_scaling(_out_dir(args.out), force=args.force)}")
-        return 0
-    try:
-        sizes = [int(x) for x in args.sizes.split(",")]
-    except ValueError as exc:
-        raise CliError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from exc
-    out = _out_dir(args.out)
-    try:
-        result = run_scaling(out, sizes=sizes, dense_up_to=args.dense_up_to,
-                             duration=args.duration, repeats=args.repeats, force=args.force)
-    except ValueError as exc:
-        raise CliError(str(exc)) from exc
-    for row in result["rows"]:
-        print(f"{row['n_drones']:5d} {row['layout']:5s} {row['cpu_per_sim_second']:.4f} s/s "
-              f"(rtf {row['rtf_cpu']:.2f}), dominant: {row['dominant_stage']} "
-              f"{100 * row['dominant_share']:.0f}%")
-    print(f"wrote {out / 'scaling.json'} and {out / 'scaling.png'}")
-    return 0
-
-
 def _cmd_paper(args: argparse.Namespace) -> int:
     from analysis.studies.paper import run_paper
 
@@ -384,21 +360,6 @@ def _add_falsify_parser(sub: Any) -> None:
     p.set_defaults(func=_cmd_falsify)
 
 
-def _add_scaling_parser(sub: Any) -> None:
-    """The ``scaling`` command's options."""
-    p = sub.add_parser("scaling", help=_HELP["scaling"])
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--sizes", default="15,50,200,500,1000", help="flock sizes (comma-separated)")
-    p.add_argument("--dense-up-to", type=int, default=1000,
-                   help="largest size also timed with a channel per drone (default 1000)")
-    p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
-    p.add_argument("--replot", action="store_true",
-                   help="only redraw scaling.png from the scaling.json in --out")
-    _add_force_option(p)
-    p.set_defaults(func=_cmd_scaling)
-
-
 def _add_realdata_parser(sub: Any) -> None:
     """The ``realdata`` command's options."""
     p = sub.add_parser("realdata", help=_HELP["realdata"])
@@ -444,7 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_bench)
 
-    _add_scaling_parser(sub)
+    _add_study_parser(sub, "scaling")
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")

@@ -17,6 +17,7 @@ __all__ = ["STUDIES", "get_study", "load_study"]
 
 STUDIES: dict[str, str] = {
     "reproduce": "analysis.studies.reproduce:STUDY",
+    "scaling": "analysis.studies.scaling:STUDY",
     "curves": "analysis.studies.curves:STUDY",
     "predictors": "analysis.studies.predictor_study:STUDY",
     "mitigations": "analysis.studies.mitigations.run:STUDY",

@@ -7,22 +7,27 @@ layout, ``flock.channels`` unset). Each run is timed as process CPU time per sim
 the median of ``repeats`` runs; one further run times every stage of the tick (sense, odometry,
 decide, act, physics, log) and the log's end (the per-sample metrics), which names the stage
 that dominates at that N. Writes ``scaling.json`` and ``scaling.png``.
+
+A study of the common shape (:data:`STUDY`, :mod:`analysis.studies.study`): one uncached case
+per size and layout (timings are never cached), the rows and the figure once every case is
+done; ``--replot`` plans no case and redraws the figure from the folder's ``scaling.json``.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import statistics
-import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_scenario
-from analysis.engine.io import OutputDir, atomic_write_text, dumps_json, output_dir
+from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
 from analysis.engine.logger import FlockLogger
 from analysis.engine.loop import initial_state, loop_context, simulate
 from analysis.engine.results import FlockRun, log_samples, provenance
@@ -36,8 +41,18 @@ from analysis.engine.stages import (
     switch_on,
 )
 from analysis.engine.world import target_at
+from analysis.studies import study
 
-__all__ = ["PLANNED", "flock_config", "replot_scaling", "run_scaling", "stage_times"]
+__all__ = [
+    "PLANNED",
+    "STUDY",
+    "ScalingPlan",
+    "ScalingStudy",
+    "flock_config",
+    "replot_scaling",
+    "run_scaling",
+    "stage_times",
+]
 
 PLANNED = ("scaling.json", "scaling.png")
 STAGES = ("sense", "odometry", "decide", "act", "physics", "log", "finish")
@@ -172,16 +187,135 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     save_figure(fig, path)
 
 
+@dataclass(frozen=True)
+class ScalingPlan:
+    """What ``scaling`` times.
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        Flock sizes (>= 2 each).
+    dense_up_to : int
+        Largest N also timed with a channel per drone.
+    duration : float
+        Simulated seconds after the switch per run (plus 1 s hover), s, > 0.
+    repeats : int
+        Timed runs per point (>= 1); the median counts.
+    source : str or None
+        Redraw ``scaling.png`` from this ``scaling.json`` instead (no simulation).
+
+    Raises
+    ------
+    ValueError
+        A size below 2, ``repeats`` below 1 or a non-positive duration.
+    """
+
+    sizes: tuple[int, ...] = (15, 50, 200, 500, 1000)
+    dense_up_to: int = 1000
+    duration: float = 10.0
+    repeats: int = 3
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if any(n < 2 for n in self.sizes) or self.repeats < 1 or not self.duration > 0:
+            raise ValueError(
+                f"need sizes >= 2, repeats >= 1 and duration > 0, got {list(self.sizes)}, "
+                f"{self.repeats}, {self.duration}"
+            )
+
+
+class ScalingStudy:
+    """The scaling measurement on the study protocol (:mod:`analysis.studies.study`)."""
+
+    name = "scaling"
+    help = "cost per simulated second against flock size, by stage (JSON + PNG)"
+    quick_help = "sizes 15 and 50, one timed run per point (unless --sizes / --repeats say)"
+    workers: int | None = None
+
+    def configure(self, parser: argparse.ArgumentParser) -> None:
+        """``--sizes``, ``--dense-up-to``, ``--duration``, ``--repeats``, ``--replot``."""
+        parser.add_argument("--sizes", default=None,
+                            help="flock sizes, comma-separated (default 15,50,200,500,1000; "
+                            "--quick: 15,50)")  # fmt: skip
+        parser.add_argument("--dense-up-to", type=int, default=1000,
+                            help="largest size also timed with a channel per drone "
+                            "(default 1000)")  # fmt: skip
+        parser.add_argument("--duration", type=float, default=10.0,
+                            help="seconds per run (default 10)")  # fmt: skip
+        parser.add_argument("--repeats", type=int, default=None,
+                            help="timed runs per point; median counts (default 3; --quick: 1)")
+        parser.add_argument("--replot", action="store_true",
+                            help="only redraw scaling.png from the scaling.json in --out")
+
+    def plan(self, args: argparse.Namespace) -> ScalingPlan:
+        """The plan of the options; :class:`ValueError` for bad sizes, repeats or duration."""
+        if args.replot:
+            return ScalingPlan(source=str(Path(args.out) / "scaling.json"))
+        text = args.sizes or ("15,50" if args.quick else "15,50,200,500,1000")
+        try:
+            sizes = tuple(int(x) for x in text.split(","))
+        except ValueError as exc:
+            raise ValueError(f"--sizes must be comma-separated integers, got {text!r}") from exc
+        repeats = args.repeats if args.repeats is not None else (1 if args.quick else 3)
+        return ScalingPlan(sizes, args.dense_up_to, args.duration, repeats)
+
+    def outputs(self, plan: ScalingPlan) -> list[str]:
+        """``scaling.json`` and ``scaling.png``; only the figure when redrawing."""
+        return ["scaling.png"] if plan.source else list(PLANNED)
+
+    def cases(self, plan: ScalingPlan, done: Mapping[str, study.CaseResult]) -> list[study.Case]:
+        """One uncached case per size and layout (local, then dense up to ``dense_up_to``)."""
+        del done
+        if plan.source:
+            return []
+        return [study.Case(f"{n} drones, {'local' if local else 'dense'}",
+                           {"n": n, "local": local, "duration": plan.duration,
+                            "repeats": plan.repeats}, cached=False)
+                for n in plan.sizes for local in (True, False)
+                if local or n <= plan.dense_up_to]  # fmt: skip
+
+    def run_case(self, case: study.Case, ctx: study.CaseContext) -> dict[str, Any]:
+        """The timings of one size and layout (a row of ``scaling.json``)."""
+        del ctx
+        p = case.params
+        return _measure(int(p["n"]), bool(p["local"]), float(p["duration"]), int(p["repeats"]))
+
+    def aggregate(self, plan: ScalingPlan, results: Sequence[study.CaseResult]) -> dict[str, Any]:
+        """``scaling.json``'s content (read back from ``plan.source`` when redrawing)."""
+        if plan.source:
+            rows = json.loads(Path(plan.source).read_text())["rows"]
+            return {"rows": rows}
+        study.require_ok(results)
+        return {"rows": [r.result for r in results], "duration": plan.duration,
+                "repeats": plan.repeats, "provenance": provenance()}  # fmt: skip
+
+    def render(self, plan: ScalingPlan, summary: dict[str, Any], stage: Path) -> None:
+        """``scaling.json`` (unless redrawing) and ``scaling.png``."""
+        if not plan.source:
+            atomic_write_text(stage / "scaling.json", dumps_json(summary))
+        _plot(summary["rows"], stage / "scaling.png")
+
+    def describe(self, plan: ScalingPlan, summary: dict[str, Any], out: Path) -> list[str]:
+        """One line per row and where the files are."""
+        if plan.source:
+            return [f"wrote {out / 'scaling.png'}"]
+        lines = [f"{row['n_drones']:5d} {row['layout']:5s} {row['cpu_per_sim_second']:.4f} s/s "
+                 f"(rtf {row['rtf_cpu']:.2f}), dominant: {row['dominant_stage']} "
+                 f"{100 * row['dominant_share']:.0f}%" for row in summary["rows"]]  # fmt: skip
+        return [*lines, f"wrote {out / 'scaling.json'} and {out / 'scaling.png'}"]
+
+
+#: The scaling measurement as a registered study (``python -m analysis scaling``).
+STUDY = ScalingStudy()
+
+
 def replot_scaling(out_dir: Path | OutputDir, *, force: bool = False) -> Path:
     """Redraw ``scaling.png`` from the ``scaling.json`` in ``out_dir`` (no simulation)."""
     if isinstance(out_dir, OutputDir):
         src = out_dir.root / out_dir.prefix / "scaling.json"
     else:
         src = Path(out_dir) / "scaling.json"
-    rows = json.loads(src.read_text())["rows"]
-    out = output_dir(out_dir, command="scaling", force=force, planned=["scaling.png"])
-    with out.staging() as stage:
-        _plot(rows, stage / "scaling.png")
+    study.run_study(STUDY, out_dir, ScalingPlan(source=str(src)), progress=False, force=force)
     return src.with_name("scaling.png")
 
 
@@ -193,49 +327,26 @@ def run_scaling(
     duration: float = 10.0,
     repeats: int = 3,
     force: bool = False,
-    stream: IO[str] | None = None,
 ) -> dict[str, Any]:
     """Time every size (both layouts up to ``dense_up_to``), write the JSON and the figure.
+
+    :func:`analysis.studies.study.run_study` of :data:`STUDY` with a :class:`ScalingPlan`.
 
     Parameters
     ----------
     out_dir : Path or OutputDir
         Where ``scaling.json`` and ``scaling.png`` go (nothing else is written).
-    sizes : sequence of int
-        Flock sizes (>= 2 each).
-    dense_up_to : int
-        Largest N also timed with a channel per drone.
-    duration : float
-        Simulated seconds after the switch per run (plus 1 s hover), s.
-    repeats : int
-        Timed runs per point (>= 1); the median counts.
+    sizes, dense_up_to, duration, repeats
+        The plan (:class:`ScalingPlan`).
     force : bool
         Overwrite files at those paths that the toolkit did not write.
-    stream : file, optional
-        Progress lines (default stderr).
+
+    Progress lines (``scaling: <case>``) go to stderr.
 
     Raises
     ------
     ValueError
-        A size below 2, ``repeats`` below 1 or a non-positive duration.
+        A size below 2, ``repeats`` below 1 or a non-positive duration (before any file).
     """
-    if any(n < 2 for n in sizes) or repeats < 1 or not duration > 0:
-        raise ValueError(
-            f"need sizes >= 2, repeats >= 1 and duration > 0, got {list(sizes)}, {repeats}, "
-            f"{duration}"
-        )
-    out = output_dir(out_dir, command="scaling", force=force, planned=list(PLANNED))
-    rows = []
-    for n in sizes:
-        for local in (True, False):
-            if not local and n > dense_up_to:
-                continue
-            print(f"scaling: {n} drones, {'local' if local else 'dense'}",
-                  file=stream if stream is not None else sys.stderr, flush=True)  # fmt: skip
-            rows.append(_measure(n, local, duration, repeats))
-    result = {"rows": rows, "duration": duration, "repeats": repeats,
-              "provenance": provenance()}  # fmt: skip
-    with out.staging() as stage:
-        atomic_write_text(stage / "scaling.json", dumps_json(result))
-        _plot(rows, stage / "scaling.png")
-    return result
+    plan = ScalingPlan(tuple(sizes), dense_up_to, duration, repeats)
+    return study.run_study(STUDY, out_dir, plan, force=force)

@@ -53,3 +53,26 @@ def test_replot_redraws_the_figure_from_the_json(tmp_path, monkeypatch) -> None:
     assert (tmp_path / "scaling.png").stat().st_size > 0
     assert (tmp_path / "scaling.json").read_bytes() == before  # no new measurement
     assert len(drawn) == 1 and style.figure_problems(drawn[0]) == []
+
+
+def test_the_plan_of_the_options() -> None:
+    """--quick is the short look (15 and 50 drones, one timed run) unless --sizes or
+    --repeats say otherwise; every size is timed locally, densely up to --dense-up-to; bad
+    input is refused before any file."""
+    from analysis.cli import build_parser
+    from analysis.studies.scaling import STUDY, ScalingPlan
+
+    def plan(*argv: str) -> ScalingPlan:
+        return STUDY.plan(build_parser().parse_args(["scaling", "--out", "o", *argv]))
+
+    assert plan() == ScalingPlan((15, 50, 200, 500, 1000), 1000, 10.0, 3)
+    assert plan("--quick") == ScalingPlan((15, 50), 1000, 10.0, 1)
+    assert plan("--quick", "--sizes", "8", "--repeats", "2") == ScalingPlan((8,), 1000, 10.0, 2)
+    labels = [c.label for c in STUDY.cases(plan("--sizes", "4,30", "--dense-up-to", "10"), {})]
+    assert labels == ["4 drones, local", "4 drones, dense", "30 drones, local"]
+    replot = plan("--replot")
+    assert STUDY.outputs(replot) == ["scaling.png"] and not STUDY.cases(replot, {})
+    with pytest.raises(ValueError, match="comma-separated integers"):
+        plan("--sizes", "4,x")
+    with pytest.raises(ValueError, match="repeats >= 1"):
+        plan("--repeats", "0")
