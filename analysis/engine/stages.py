@@ -334,10 +334,10 @@ def act(ctx: LoopContext, ls: LoopState, decision: AgentDecision) -> Command:
     if ls.imu is not None:
         yaw_err = ls.quad.rpy[..., 2] - ls.imu.dr.rpy[..., 2]
         q_w = np.einsum("...ij,...j->...i", yaw_rotation(yaw_err), q_o)
-    search = ctx.cfg.search
-    if search.action == "position":
+    flyer = ctx.cfg.search.actuation  # the record itself: no key lookup per tick
+    if flyer.action == "position":
         return Command(pos_W=ls.quad.pos + q_w, vel_W=None, setpoint_O=q_o, decision=decision)
-    return Command(pos_W=None, vel_W=search.velocity_gain * q_w, setpoint_O=q_o, decision=decision)
+    return Command(pos_W=None, vel_W=flyer.velocity_gain * q_w, setpoint_O=q_o, decision=decision)
 
 
 def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
