@@ -34,7 +34,8 @@ def private_imports(source: str, module: str, is_package: bool, known: set[str])
     """Every use in ``source`` of another project module's private name, as ``"line: text"``.
 
     Two forms: ``from M import _name`` where ``M._name`` is not a module, and ``m._name``
-    where ``m`` is bound to a project module by an import of this file.
+    where ``m`` is bound to a project module ``M`` by an import of this file (``"m._name of
+    M"``).
     """
     tree = ast.parse(source)
     found: list[str] = []
@@ -69,7 +70,7 @@ def private_imports(source: str, module: str, is_package: bool, known: set[str])
             and f"{aliases[node.value.id]}.{node.attr}" not in known
             and aliases[node.value.id] != module
         ):
-            found.append(f"{node.lineno}: {node.value.id}.{node.attr}")
+            found.append(f"{node.lineno}: {node.value.id}.{node.attr} of {aliases[node.value.id]}")
     return sorted(found)
 
 
@@ -91,7 +92,7 @@ def test_no_module_of_the_toolkit_takes_another_modules_private_name() -> None:
 def test_no_study_or_model_takes_a_private_name_of_the_toolkit() -> None:
     known = _known_modules()
     outside = {**_scan("analysis", known), **_scan("dynamics", known)}
-    into_ephemeral = {m: [h for h in hits if "ephemeral" in h] for m, hits in outside.items()}
+    into_ephemeral = {m: [h for h in hits if " ephemeral" in h] for m, hits in outside.items()}
     assert {m: h for m, h in into_ephemeral.items() if h} == {}
 
 
@@ -111,9 +112,9 @@ def test_the_scan_finds_each_form_and_allows_internal_modules() -> None:
     assert sorted(hits) == [
         "1: from ephemeral.decision.costs import _barrier",
         "4: from ephemeral.decision import _helper",
-        "5: costs._mask",
-        "5: pr._candidates",
-        "6: _kernels._hidden",
+        "5: costs._mask of ephemeral.decision.costs",
+        "5: pr._candidates of ephemeral.estimator.predict",
+        "6: _kernels._hidden of ephemeral.decision._kernels",
     ]
     # the same names inside the module that defines them are its own
     own = "from ephemeral.decision.costs import _barrier\n"
