@@ -47,7 +47,7 @@ from ephemeral.decision.costs import Case, CostWeights
 from ephemeral.estimator import EstimatorParams
 from ephemeral.metrics import RadiusForm
 from ephemeral.predictors import REGISTRY, PredictorParams
-from ephemeral.presets import Action
+from ephemeral.presets import Actuation
 
 __all__ = [
     "NO_SHIELD",
@@ -91,21 +91,27 @@ _AFTER: Final = "after"
 class _Embed:
     keys: tuple[str, ...]
     exclude: tuple[str, ...]
+    quiet: tuple[str, ...]
 
 
-def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+def embedded(
+    *keys: str, exclude: tuple[str, ...] = (), quiet: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Field metadata for a section field that holds a library record whose fields are keys.
 
     The section's keys are then the record's fields ``keys`` (or all its fields but
     ``exclude``), under their own names; the record validates them. A section reads them as
-    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``).
+    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``). The keys ``quiet`` (of
+    those) are left out of a written config while they hold their default
+    (:attr:`SectionKey.quiet`).
     """
-    return {_EMBED: _Embed(keys, exclude)}
+    return {_EMBED: _Embed(keys, exclude, quiet)}
 
 
 def after(key: str) -> dict[str, Any]:
-    """Field metadata that lists a section's own field right after the key ``key`` (one of
-    its records' keys), so that written configs keep their key order."""
+    """Field metadata that lists a section's field right after the key ``key`` (one of its
+    records' keys), so that written configs keep their key order; for a field that holds a
+    record (:func:`embedded`), its keys in their order."""
     return {_AFTER: key}
 
 
@@ -122,11 +128,16 @@ class SectionKey:
         The dataclass that declares the field (the section or the record's class).
     hint : Any
         The field's type annotation.
+    quiet : bool
+        :func:`config_to_dict` leaves the key out while it holds its default (a key added
+        after configs were stored, so that the stored rows and their hashes stay as they
+        were; a row without the key reads back as the default).
     """
 
     holder: str | None
     owner: type
     hint: Any
+    quiet: bool = False
 
 
 def section_keys(section: type) -> dict[str, SectionKey]:
@@ -153,27 +164,30 @@ def section_keys(section: type) -> dict[str, SectionKey]:
             raise TypeError(f"{section.__name__}: key {name!r} is declared twice")
         out[name] = key
 
-    placed: list[tuple[str, str]] = []
+    placed: list[tuple[list[tuple[str, SectionKey]], str]] = []
     for f in dataclasses.fields(section):
         spec = f.metadata.get(_EMBED)
-        if _AFTER in f.metadata:
-            placed.append((f.name, f.metadata[_AFTER]))
-            continue
         if spec is None:
-            add(f.name, SectionKey(None, section, hints[f.name]))
+            group = [(f.name, SectionKey(None, section, hints[f.name]))]
+        else:
+            record = hints[f.name]
+            record_hints = typing.get_type_hints(record)
+            names = spec.keys or tuple(
+                g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
+            )
+            group = [(name, SectionKey(f.name, record, record_hints[name], name in spec.quiet))
+                     for name in names]  # fmt: skip
+        if _AFTER in f.metadata:
+            placed.append((group, f.metadata[_AFTER]))
             continue
-        record = hints[f.name]
-        record_hints = typing.get_type_hints(record)
-        names = spec.keys or tuple(
-            g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
-        )
-        for name in names:
-            add(name, SectionKey(f.name, record, record_hints[name]))
-    for name, anchor in placed:
+        for name, key in group:
+            add(name, key)
+    for group, anchor in placed:
         items = list(out.items())
         at = [k for k, _ in items].index(anchor) + 1
-        add(name, SectionKey(None, section, hints[name]))
-        out = dict([*items[:at], (name, out[name]), *items[at:]])
+        for name, key in group:
+            add(name, key)
+        out = dict([*items[:at], *((name, out[name]) for name, _ in group), *items[at:]])
     _KEYS[section] = out
     return out
 
@@ -197,10 +211,20 @@ def _section_value(section: Any, key: str) -> Any:
 
 
 def _section_dict(section: Any) -> dict[str, Any]:
-    """A section as ``{key: value}``, its records' keys in place of the records."""
+    """A section as ``{key: value}``, its records' keys in place of the records; a quiet key
+    (:attr:`SectionKey.quiet`) only when it is not at its default."""
     if not dataclasses.is_dataclass(section):
         raise TypeError(f"not a section: {section!r}")
-    return {key: _section_value(section, key) for key in section_keys(type(section))}
+    cls: Any = type(section)
+    keys = section_keys(cls)
+    out = {key: _section_value(section, key) for key in keys}
+    quiet = [key for key, where in keys.items() if where.quiet]
+    if quiet:
+        default = cls()
+        for key in quiet:
+            if out[key] == _section_value(default, key):
+                del out[key]
+    return out
 
 
 def _replace_section(section: Any, name: str, changes: Mapping[str, Any]) -> Any:
@@ -388,9 +412,10 @@ class SearchSection(_Embeds):
     The decision rules are :class:`ephemeral.agent.AgentPolicy`'s own fields, each a key of
     this section with the policy's default, unit and check: ``eps_q`` (m), ``n_q``,
     ``explore_sign``, ``sign_step`` (m), ``range_filter``, ``range_floor`` (m),
-    ``veto_distance`` (m), ``schedule`` and ``slice_time`` (s). The loop fixes ``hold``
-    (``"window"``) and ``backend`` (``"auto"``); the other sections set the rest (see
-    :meth:`SimConfig.agent_policy`).
+    ``veto_distance`` (m), ``schedule``, ``slice_time`` (s), ``hold`` and ``backend``; the
+    other sections set the rest (see :meth:`SimConfig.agent_policy`). ``hold`` and
+    ``backend`` are written into a stored config only when they are not at their defaults
+    (``"window"``, ``"auto"``): configs stored before they were keys keep their bytes.
 
     Attributes
     ----------
@@ -399,13 +424,12 @@ class SearchSection(_Embeds):
         ``explore_sign = "cost-once"``; see ``papers/mitigations_notes.md`` and
         ``papers/authors_notes.md``); its estimator, cost, layout, neighbourhood and shield
         are not read.
-    action : {"position", "velocity"}
-        ``"position"``: the selected displacement is a position set-point relative to the
-        current odometry position (the seed's action). ``"velocity"``: ``velocity_gain`` times
-        the displacement is a velocity set-point (the authors' code;
-        :class:`ephemeral.presets.Preset`).
-    velocity_gain : float
-        Velocity set-point per metre of selected displacement, 1/s, > 0 (authors: 1.5).
+    actuation : Actuation
+        Holds the keys ``action`` (``"position"``: the selected displacement is a position
+        set-point relative to the current odometry position, the seed's action;
+        ``"velocity"``: ``velocity_gain`` times it is a velocity set-point, the authors'
+        code) and ``velocity_gain`` (1/s, > 0), :class:`ephemeral.presets.Actuation`'s
+        fields with its defaults and checks (the record a preset holds).
     use_calm : bool
         Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
         the cost (:class:`ephemeral.decision.CostModel`). The seed reports it did not help; off
@@ -423,17 +447,16 @@ class SearchSection(_Embeds):
     rules: AgentPolicy = field(
         default_factory=AgentPolicy,
         metadata=embedded("eps_q", "n_q", "veto_distance", "explore_sign", "sign_step",
-                          "range_filter", "range_floor", "schedule", "slice_time"),
+                          "range_filter", "range_floor", "schedule", "slice_time", "hold",
+                          "backend", quiet=("hold", "backend")),
     )  # fmt: skip
-    action: Action = field(default="position", metadata=after("n_q"))
-    velocity_gain: float = field(default=1.5, metadata=after("action"))
+    actuation: Actuation = field(
+        default_factory=Actuation, metadata={**embedded(), **after("n_q")}
+    )
     use_calm: bool = False
     predictor: str = "estimator"
 
     def __post_init__(self) -> None:
-        _choice("search.action", self.action, Action)
-        if not self.velocity_gain > 0:
-            raise ConfigError(f"search.velocity_gain must be > 0 1/s, got {self.velocity_gain}")
         if self.predictor not in REGISTRY:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(REGISTRY)}, got {self.predictor!r}"
@@ -776,7 +799,6 @@ class SimConfig:
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
             layout=ChannelLayout(n_neighbours=f.n_neighbour_channels, n_targets=1),
-            hold="window",
             shield=shield,
             **held,
         )
@@ -1020,7 +1042,11 @@ def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
-    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists)."""
+    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists).
+
+    A quiet key (:attr:`SectionKey.quiet`: ``search.hold``, ``search.backend``) is left out
+    while it holds its default.
+    """
     data = {"name": cfg.name, **{name: _section_dict(sec) for name, sec in _sections(cfg).items()}}
     return typing.cast(dict[str, Any], json.loads(json.dumps(data)))
 
