@@ -254,7 +254,15 @@ def _add_study_parser(sub: Any, name: str) -> None:
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
-    from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
+    from analysis.studies.adversarial import AdversarialSpace
+    from analysis.studies.falsify import (
+        ADVERSARIAL,
+        ADVERSARIAL_TAIL,
+        EXACT,
+        WIDE,
+        SearchSpace,
+        run_falsify,
+    )
     from analysis.studies.shield_cost import VARIANTS
 
     if args.shield is not None and args.shield not in VARIANTS:
@@ -269,6 +277,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         raise CliError(f"--budget must be an integer >= 1 (simulations), got {args.budget}")
     if args.ensemble < 0:
         raise CliError(f"--ensemble must be an integer >= 0, got {args.ensemble}")
+    spaces: dict[str, SearchSpace | AdversarialSpace] = {
+        "wide": WIDE, "exact": EXACT, "adversarial": ADVERSARIAL,
+        "adversarial-tail": ADVERSARIAL_TAIL,
+    }
     result = run_falsify(
         args.spec,
         budget=args.budget,
@@ -277,10 +289,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
-        space=dataclasses.replace({"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
-                                  ensemble=args.ensemble),
+        space=dataclasses.replace(spaces.get(args.space, SearchSpace()), ensemble=args.ensemble),
         overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
+        optimiser=args.optimiser,
     )
     print(dumps_json(result))
     return 0
@@ -384,9 +396,15 @@ def _add_falsify_parser(sub: Any) -> None:
     p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
     p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
     p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
-    p.add_argument("--space", choices=("default", "wide", "exact"), default="default",
+    p.add_argument("--space", choices=("default", "wide", "exact", "adversarial",
+                                        "adversarial-tail"), default="default",
                    help="search ranges: default; wide (2-15 drones, noise up to 0.1 m, outliers, "
-                   "dropouts); exact (wide without range errors)")
+                   "dropouts); exact (wide without range errors); adversarial (spawns in motion, "
+                   "neighbours flying at their nearest, bounded adversarial range errors; "
+                   "analysis/studies/adversarial.py); adversarial-tail (and the weighted tail)")
+    p.add_argument("--optimiser", choices=("hypothesis", "de", "anneal"), default="hypothesis",
+                   help="search: hypothesis (default); de or anneal (scipy's differential "
+                   "evolution or dual annealing over the adversarial vector, seeded by --seed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key before the search (repeatable)")
     p.add_argument("--shield", default=None, metavar="VARIANT",

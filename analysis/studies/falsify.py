@@ -56,10 +56,26 @@ from analysis.engine.streams import Streams
 from analysis.engine.sweep import point_key
 from analysis.engine.world import spawn_positions
 from analysis.formal.stl import SpecThresholds, evaluate_specs
+from analysis.studies.adversarial import (
+    ADVERSARIAL,
+    ADVERSARIAL_TAIL,
+    OPTIMISERS,
+    AdversarialCase,
+    AdversarialSpace,
+    BudgetSpent,
+    case_from_vector,
+    case_vector,
+    coverage,
+    dimensions,
+    optimise,
+    simulate_adversarial,
+)
 from analysis.studies.study import Case
 from ephemeral.metrics import dist_threshold
 
 __all__ = [
+    "ADVERSARIAL",
+    "ADVERSARIAL_TAIL",
     "EXACT",
     "PERTURBATION",
     "WIDE",
@@ -346,8 +362,26 @@ def _grid(lo: float, step: float, k: int) -> float:
     return round(lo + k * step, 6)
 
 
-def case_strategy(space: SearchSpace) -> st.SearchStrategy[FalsifyCase]:
-    """Hypothesis strategy over :class:`FalsifyCase` within ``space``.
+def adversarial_strategy(space: AdversarialSpace) -> st.SearchStrategy[AdversarialCase]:
+    """Hypothesis strategy over :class:`~analysis.studies.adversarial.AdversarialCase`: one
+    grid index per dimension of :func:`~analysis.studies.adversarial.dimensions`, each
+    shrinking towards its lower bound (the smallest flock, the tightest spawn at rest, no
+    adversary, the most negative error terms, seed 0)."""
+    dims = dimensions(space)
+
+    @st.composite
+    def cases(draw: st.DrawFn) -> AdversarialCase:
+        x = [d.value(draw(st.integers(0, d.n_steps))) for d in dims]
+        return case_from_vector(x, space)
+
+    return cases()
+
+
+def case_strategy(
+    space: SearchSpace | AdversarialSpace,
+) -> st.SearchStrategy[FalsifyCase] | st.SearchStrategy[AdversarialCase]:
+    """Hypothesis strategy over :class:`FalsifyCase` within ``space`` (or, for an
+    :class:`~analysis.studies.adversarial.AdversarialSpace`, :func:`adversarial_strategy`).
 
     Every value shrinks towards the simplest case: the smallest flock, the plain grid, no
     noise, the smallest s_thr and seed 0.
@@ -357,6 +391,8 @@ def case_strategy(space: SearchSpace) -> st.SearchStrategy[FalsifyCase]:
     >>> isinstance(case_strategy(SearchSpace(n_drones=(3, 4))), st.SearchStrategy)
     True
     """
+    if isinstance(space, AdversarialSpace):
+        return adversarial_strategy(space)
     n_sigma = math.floor(space.sigma_max / space.sigma_step + 1e-9)
     n_sthr = math.floor((space.s_thr[1] - space.s_thr[0]) / space.s_thr_step + 1e-9)
     n_jit = math.floor(space.jitter_max / space.jitter_step + 1e-9)
@@ -443,21 +479,33 @@ class _Evaluator:
     spec: str
     budget: int
     duration: float
-    space: SearchSpace
+    space: SearchSpace | AdversarialSpace
     sink: IO[str]
     bar: Any
-    cache: dict[FalsifyCase, float] = field(default_factory=dict)
-    spread: dict[FalsifyCase, list[float]] = field(default_factory=dict)
-    known: set[FalsifyCase] = field(default_factory=set)
-    best: tuple[float, FalsifyCase] | None = None
+    cache: dict[Any, float] = field(default_factory=dict)
+    spread: dict[Any, list[float]] = field(default_factory=dict)
+    known: set[Any] = field(default_factory=set)
+    best: tuple[float, Any] | None = None
     violations: int = 0
-    error: tuple[FalsifyCase, Exception] | None = None
+    error: tuple[Any, Exception] | None = None
+    vectors: list[list[float]] = field(default_factory=list)
+    extra: dict[Any, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def count(self) -> int:
         return len(self.cache)
 
-    def robustness(self, case: FalsifyCase) -> float | None:
+    def _flight(self, case: Any, cfg: SimConfig) -> tuple[FlockRun, dict[str, Any]]:
+        """One flight of ``case`` from ``cfg`` and, for an adversarial case, its record."""
+        if not isinstance(case, AdversarialCase):
+            return simulate(cfg, seeds=[case.seed]), {}
+        flight = simulate_adversarial(cfg, case)
+        record = {"readings": flight.readings, "tail_readings": flight.tail_readings,
+                  "log10_weight": flight.log10_weight,
+                  "max_core_error": flight.max_core_error}
+        return flight.run, record
+
+    def robustness(self, case: Any) -> float | None:
         """The spec's robustness of ``case`` (simulated once), None past the budget."""
         if case in self.cache:
             return self.cache[case]
@@ -466,14 +514,20 @@ class _Evaluator:
         spawn = case.spawn(self.base)
         diff = spawn[:, None, :] - spawn[None, :, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) + np.diag(np.full(len(spawn), np.inf))
-        hypothesis.assume(float(dist.min()) >= self.space.min_spawn_distance)
+        if isinstance(self.space, SearchSpace):
+            hypothesis.assume(float(dist.min()) >= self.space.min_spawn_distance)
         cfg = apply_overrides(self.base, case.overrides(self.base, self.duration))
-        run = simulate(cfg, seeds=[case.seed])
+        run, record = self._flight(case, cfg)
         rob = run_robustness(run)
         values = [rob[self.spec]]
         for moved in _perturbed(cfg, case.seed, self.space.ensemble):
-            values.append(run_robustness(simulate(moved, seeds=[case.seed]))[self.spec])
+            values.append(run_robustness(self._flight(case, moved)[0])[self.spec])
         value = max(values)  # a violation counts only where every replay violates
+        if isinstance(case, AdversarialCase):
+            record["spawn_margin"] = float(dist.min()) - dist_threshold(
+                self.base.cost.r_drone, self.base.metrics.r_safety)
+            self.vectors.append([float(v) for v in case_vector(case, self.space)])  # type: ignore[arg-type]
+            self.extra[case] = record
         self.cache[case] = value
         self.spread[case] = values
         if self.best is None or value < self.best[0]:
@@ -485,6 +539,7 @@ class _Evaluator:
             "robustness": _json_float(value),
             "case": case.to_dict(),
             "all_specs": {k: _json_float(v) for k, v in rob.items()},
+            **record,
         }
         if self.space.ensemble:
             row["ensemble_robustness"] = [_json_float(v) for v in values]
@@ -493,7 +548,7 @@ class _Evaluator:
         self.bar.update(1)
         return value
 
-    def violates(self, case: FalsifyCase) -> bool:
+    def violates(self, case: Any) -> bool:
         """Condition for ``hypothesis.find``: a new violation of the spec.
 
         A simulation that raises ends the search: the error is kept (and re-raised by the
@@ -514,7 +569,7 @@ class _Evaluator:
         return value < 0 and case not in self.known
 
 
-def _search_rounds(ev: _Evaluator, seed: int) -> Iterator[FalsifyCase]:
+def _search_rounds(ev: _Evaluator, seed: int) -> Iterator[Any]:
     """Yield shrunk counterexamples, one per Hypothesis round, while budget remains."""
     strategy = case_strategy(ev.space)
     for rnd in range(_MAX_ROUNDS):
@@ -538,7 +593,8 @@ def _search_rounds(ev: _Evaluator, seed: int) -> Iterator[FalsifyCase]:
         except Unsatisfiable as exc:
             raise ValueError(
                 "the search space gives no spawn configuration with all drones at least "
-                f"min_spawn_distance={ev.space.min_spawn_distance} m apart for this scenario"
+                f"min_spawn_distance={getattr(ev.space, 'min_spawn_distance', None)} m apart "
+                "for this scenario"
             ) from exc
         if ev.error is not None:
             bad, err = ev.error
@@ -548,6 +604,38 @@ def _search_rounds(ev: _Evaluator, seed: int) -> Iterator[FalsifyCase]:
             yield found
         if ev.count == before:
             return
+
+
+#: Spawn key of the global optimisers' generator (apart from Hypothesis's rounds).
+_OPTIMISER_STREAM = 0x0DE
+
+
+def _global_search(ev: _Evaluator, optimiser: str, seed: int) -> Iterator[Any]:
+    """Run a scipy global optimiser (:func:`analysis.studies.adversarial.optimise`) over the
+    adversarial vector until the budget is spent; yield the lowest violating case, if any
+    (not shrunk: the optimiser has no shrink phase)."""
+    space = ev.space
+    assert isinstance(space, AdversarialSpace)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _OPTIMISER_STREAM]))
+    calls = 0
+
+    def objective(x: NDArray[np.float64]) -> float:
+        nonlocal calls
+        calls += 1
+        if calls > 50 * ev.budget:  # the optimiser keeps returning to cached cases
+            raise BudgetSpent
+        case = case_from_vector(list(x), space)
+        try:
+            value = ev.robustness(case)
+        except Exception as exc:
+            raise RuntimeError(f"simulation failed for {case.to_dict()}: {exc!r}") from exc
+        if value is None:
+            raise BudgetSpent
+        return float(np.clip(value, -_TARGET_CLAMP, _TARGET_CLAMP))
+
+    optimise(objective, dimensions(space), optimiser, budget=ev.budget, rng=rng)
+    if ev.best is not None and ev.best[0] < 0:
+        yield ev.best[1]
 
 
 def _flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -623,6 +711,11 @@ class Counterexample:
         How the seed was turned into random draws: ``"per-run"`` (the loop's per-run,
         per-role streams) or ``"shared"`` (one generator for the whole call, as the loop drew
         before per-run streams; files without the field were made that way).
+    adversary : dict or None
+        A counterexample of an adversarial space: the
+        :class:`~analysis.studies.adversarial.AdversarialCase` (its ``to_dict``) whose motion
+        and errors the replay flies (:func:`~analysis.studies.adversarial.simulate_adversarial`);
+        None: a plain flight.
     """
 
     config: SimConfig
@@ -630,6 +723,7 @@ class Counterexample:
     seed: int
     robustness: float
     streams: str = "per-run"
+    adversary: dict[str, Any] | None = None
 
 
 def read_counterexample(path: str | Path) -> Counterexample:
@@ -646,7 +740,8 @@ def read_counterexample(path: str | Path) -> Counterexample:
         if line.startswith(_HEADER):
             head = json.loads(line[len(_HEADER):])
             return Counterexample(cfg, str(head["spec"]), int(head["seed"]),
-                                  float(head["robustness"]), str(head.get("streams", "shared")))
+                                  float(head["robustness"]), str(head.get("streams", "shared")),
+                                  head.get("adversary"))
     raise ValueError(f"{path} has no '{_HEADER.strip()}' line; not a counterexample file")
 
 
@@ -655,6 +750,9 @@ def _replay_config(cx: Counterexample, overrides: Mapping[str, Any] | None) -> S
 
 
 def _replay(cx: Counterexample, cfg: SimConfig) -> float:
+    if cx.adversary is not None:
+        flight = simulate_adversarial(cfg, AdversarialCase(**cx.adversary))
+        return run_robustness(flight.run)[cx.spec]
     streams = None
     if cx.streams == "shared":
         streams = Streams.shared(np.random.default_rng(np.random.SeedSequence([cx.seed])))
@@ -766,9 +864,10 @@ def run_falsify(
     scenario: str = "aerial-a",
     duration: float = 30.0,
     seed: int = 0,
-    space: SearchSpace | None = None,
+    space: SearchSpace | AdversarialSpace | None = None,
     overrides: Mapping[str, Any] | None = None,
     force: bool = False,
+    optimiser: str = "hypothesis",
 ) -> dict[str, Any]:
     """Search for runs of ``scenario`` that violate the specification ``spec``.
 
@@ -793,26 +892,36 @@ def run_falsify(
     seed
         Seed of the search's random source (not a simulation seed).
     space
-        Search ranges (default :class:`SearchSpace`).
+        Search ranges (default :class:`SearchSpace`; or an
+        :class:`~analysis.studies.adversarial.AdversarialSpace` such as :data:`ADVERSARIAL`).
     overrides
         ``section.key`` overrides applied to the scenario before the search, e.g. the
         thresholds ``metrics.r_tar`` or ``metrics.tau``.
     force
         Overwrite files at this command's paths that the toolkit did not write.
+    optimiser
+        ``"hypothesis"`` (default: Hypothesis's generate, target and shrink rounds) or, for an
+        adversarial space only, ``"de"`` or ``"anneal"`` (scipy's differential evolution or
+        dual annealing over the search vector, :func:`analysis.studies.adversarial.optimise`,
+        its generator seeded from ``seed``; the lowest violating case is saved, unshrunk).
 
     Returns
     -------
     dict
         The content of ``summary.json``: spec, budget, evaluated, violations, best_robustness,
         best_case, counterexamples (file, robustness, seed, case), thresholds, search space,
-        provenance.
+        provenance; for an adversarial space also ``optimiser``, ``dimensions`` (name, unit,
+        bounds, step, meaning), ``coverage`` (:func:`analysis.studies.adversarial.coverage`),
+        ``best_spawn_margin`` (the best case's smallest spawn gap minus dist_thr, m) and
+        ``best_log10_weight`` (its tail weight, 0 without a tail).
 
     Raises
     ------
     ValueError
         Unknown spec (the message lists the valid ones), budget < 1, out_dir a file,
         duration <= metrics.tau, negative seed, a scenario whose collision threshold is not
-        below ``space.min_spawn_distance``; ConfigError (a ValueError) for an unknown or
+        below ``space.min_spawn_distance`` (``space.min_rest_gap``), an unknown optimiser or
+        a global one with a non-adversarial space; ConfigError (a ValueError) for an unknown or
         invalid scenario or override.
     RuntimeError
         A simulation raised; the search stops at once and the files written so far stay.
@@ -830,17 +939,32 @@ def run_falsify(
     space = SearchSpace() if space is None else space
     folder = out_dir.folder if isinstance(out_dir, OutputDir) else Path(out_dir)
     _validate(spec, budget, folder, duration, seed)
+    adversarial = isinstance(space, AdversarialSpace)
+    if optimiser not in ("hypothesis", *OPTIMISERS):
+        raise ValueError(f"optimiser must be one of hypothesis, {', '.join(OPTIMISERS)}; "
+                         f"got {optimiser!r}")
+    if optimiser != "hypothesis" and not adversarial:
+        raise ValueError(f"optimiser {optimiser!r} searches an adversarial space's vector; "
+                         "use space=ADVERSARIAL (--space adversarial) or optimiser='hypothesis'")
     base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
     if not duration > base.metrics.tau:
         raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
-    for model in space.noise_models:  # an unknown model fails here, before any file is made
-        apply_overrides(base, {"range.noise": model})
     dist_thr = dist_threshold(base.cost.r_drone, base.metrics.r_safety)
-    if not dist_thr < space.min_spawn_distance:
-        raise ValueError(
-            f"space.min_spawn_distance={space.min_spawn_distance} m must exceed the scenario's "
-            f"collision threshold {dist_thr} m"
-        )
+    if isinstance(space, AdversarialSpace):
+        if not dist_thr < space.min_rest_gap:
+            raise ValueError(f"space.min_rest_gap={space.min_rest_gap} m must exceed the "
+                             f"scenario's collision threshold {dist_thr} m")
+        if base.flock.channels is not None or base.odometry.source != "truth":
+            raise ValueError("the adversarial space needs flock.channels unset and "
+                             "odometry.source = 'truth'")
+    else:
+        for model in space.noise_models:  # an unknown model fails here, before any file is made
+            apply_overrides(base, {"range.noise": model})
+        if not dist_thr < space.min_spawn_distance:
+            raise ValueError(
+                f"space.min_spawn_distance={space.min_spawn_distance} m must exceed the "
+                f"scenario's collision threshold {dist_thr} m"
+            )
     # earlier counterexamples of this folder: refused when foreign, replaced when ours
     stale = sorted(p.name for p in folder.glob("counterexample_[0-9][0-9].toml"))
     out = output_dir(
@@ -858,8 +982,10 @@ def run_falsify(
         open(stage / "evaluations.jsonl", "w", encoding="utf-8") as sink,
     ):
         ev = _Evaluator(base, spec, budget, duration, space, sink, bar)
+        rounds = (_search_rounds(ev, seed) if optimiser == "hypothesis"
+                  else _global_search(ev, optimiser, seed))
         try:
-            for idx, case in enumerate(_search_rounds(ev, seed)):
+            for idx, case in enumerate(rounds):
                 name = f"counterexample_{idx:02d}"
                 case_keys = case.overrides(base, duration)
                 cfg = apply_overrides(base, {**case_keys, "name": name})
@@ -869,8 +995,15 @@ def run_falsify(
                 if space.ensemble:
                     header["ensemble"] = space.ensemble
                     header["ensemble_robustness"] = ev.spread[case]
+                if adversarial:
+                    header["adversary"] = case.to_dict()
+                    header["log10_weight"] = ev.extra[case]["log10_weight"]
                 comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
                            f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
+                if adversarial:
+                    comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
+                               f"scenario {scenario!r}, adversarial flight (the header's "
+                               "'adversary'); replay with falsify.replay_counterexample.")
                 _write_counterexample(stage / f"{name}.toml", cfg, keep | set(case_keys),
                                       header, comment)
                 written.append({"file": f"{name}.toml", "robustness": value, "seed": case.seed,
@@ -895,5 +1028,15 @@ def run_falsify(
         "evaluations": "evaluations.jsonl",
         "provenance": provenance(),
     }
+    if isinstance(space, AdversarialSpace):
+        dims = dimensions(space)
+        best_extra = {} if ev.best is None else ev.extra[ev.best[1]]
+        summary.update({
+            "optimiser": optimiser,
+            "dimensions": [dataclasses.asdict(d) for d in dims],
+            "coverage": coverage(ev.vectors, dims),
+            "best_spawn_margin": best_extra.get("spawn_margin"),
+            "best_log10_weight": best_extra.get("log10_weight"),
+        })  # fmt: skip
     out.write_json("summary.json", summary)
     return strict_json(summary)  # type: ignore[no-any-return]
