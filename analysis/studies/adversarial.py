@@ -376,7 +376,8 @@ def spawn_gap(base: SimConfig, speed: float, range_error: float, rest_gap: float
     At rest (``speed`` 0) A3 asks every pair to be at least dist_thr apart; the space uses
     ``rest_gap`` (above dist_thr). In motion at ``v`` the proof's invariant must hold at the
     switch-on as if both drones had just gone: each may still fly
-    ``l(v) = v (tick + delay) + braking_distance v / speed_limit`` (one tick and the delay at
+    ``l(v) = v (tick + delay) + braking_distance v / speed_limit`` (one tick of the loop,
+    ``timing.substeps / timing.physics_hz``, and the delay at
     ``v``, then the braking path, linear in the speed as in ``formal_notes.md`` 5), so the
     gap is ``max(rest_gap, dist_thr + range_error + 2 l(v))`` (the binary rule's free range at
     the speed limit). The proof assumes rest at the switch-on; this start is its natural
@@ -397,14 +398,14 @@ def spawn_gap(base: SimConfig, speed: float, range_error: float, rest_gap: float
     Examples
     --------
     >>> from analysis.engine.config import SimConfig
-    >>> round(spawn_gap(SimConfig(), 0.4, 0.1), 4)  # 0.28 + 0.1 + 2 (0.4 / 17 + 0.18)
-    0.7871
+    >>> round(spawn_gap(SimConfig(), 0.4, 0.1), 4)  # 0.28 + 0.1 + 2 (0.4 x 0.058 + 0.18)
+    0.7864
     """
     if speed <= 0:
         return float(rest_gap)
     sh = base.shield
     dist_thr = dist_threshold(base.cost.r_drone, base.metrics.r_safety)
-    tick = 1.0 / base.timing.range_hz
+    tick = base.timing.substeps / base.timing.physics_hz  # the loop's tick, s
     ell = speed * (tick + sh.delay) + sh.braking_distance * speed / sh.speed_limit
     return float(max(rest_gap, dist_thr + range_error + 2.0 * ell))
 
