@@ -662,3 +662,4 @@ def realdata_flock(folder: Path) -> list[str]:
                          f"{a['min_dist_ok']:.3f} | {a['min_distance']:.3f} | {a['contacts']} | "
                          f"{a['crashed']} |")  # fmt: skip
     return lines
+from analysis.report import note_tables_falsify_adv  # noqa: E402, F401
