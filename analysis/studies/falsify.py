@@ -20,6 +20,15 @@ Budget: the number of simulations. Every distinct example is simulated once (res
 cached by parameters, so the shrinker's repeats are free); once the budget is spent, new
 examples are treated as not violating and are not simulated, which ends the search.
 
+The adversarial spaces (:data:`ADVERSARIAL`, :data:`ADVERSARIAL_TAIL`,
+:mod:`analysis.studies.adversarial`) search spawns in motion, neighbours flying at their
+nearest neighbour and bounded adversarial range errors; there the search minimises the
+robustness as a share of the case's spawn margin (< 0 exactly for a violation), and besides
+Hypothesis a scipy global optimiser can search their vector (``optimiser="de"`` or
+``"anneal"``; its best violating case is saved unshrunk). Their counterexample files hold the
+case in the ``# falsify:`` line (``adversary``), from which :func:`replay_counterexample`
+flies it again.
+
 Outputs in ``out_dir``: ``evaluations.jsonl`` (one row per simulated example, appended and
 flushed as it runs), ``counterexample_XX.toml`` (loadable by
 :func:`analysis.engine.config.load_scenario`; the searched keys and the ``metrics`` thresholds are
@@ -490,6 +499,15 @@ class _Evaluator:
     error: tuple[Any, Exception] | None = None
     vectors: list[list[float]] = field(default_factory=list)
     extra: dict[Any, dict[str, Any]] = field(default_factory=dict)
+    best_score: tuple[float, Any] | None = None
+
+    def score(self, case: Any, value: float) -> float:
+        """What the search minimises: the robustness; in an adversarial space the robustness
+        as a share of the case's spawn margin (its smallest spawn gap minus dist_thr, > 0):
+        1 where the closest pair never came closer than it spawned, < 0 exactly where the
+        spec is violated. The share does not reward a tight spawn whose drones never move."""
+        record = self.extra.get(case)
+        return value if record is None else value / record["spawn_margin"]
 
     @property
     def count(self) -> int:
@@ -527,7 +545,10 @@ class _Evaluator:
             record["spawn_margin"] = float(dist.min()) - dist_threshold(
                 self.base.cost.r_drone, self.base.metrics.r_safety)
             self.vectors.append([float(v) for v in case_vector(case, self.space)])  # type: ignore[arg-type]
+            record["score"] = _json_float(value / record["spawn_margin"])
             self.extra[case] = record
+            if self.best_score is None or value / record["spawn_margin"] < self.best_score[0]:
+                self.best_score = (value / record["spawn_margin"], case)
         self.cache[case] = value
         self.spread[case] = values
         if self.best is None or value < self.best[0]:
@@ -565,7 +586,8 @@ class _Evaluator:
             return False
         if value is None:
             return False
-        hypothesis.target(float(np.clip(-value, -_TARGET_CLAMP, _TARGET_CLAMP)), label=self.spec)
+        score = self.score(case, value)
+        hypothesis.target(float(np.clip(-score, -_TARGET_CLAMP, _TARGET_CLAMP)), label=self.spec)
         return value < 0 and case not in self.known
 
 
@@ -631,7 +653,7 @@ def _global_search(ev: _Evaluator, optimiser: str, seed: int) -> Iterator[Any]:
             raise RuntimeError(f"simulation failed for {case.to_dict()}: {exc!r}") from exc
         if value is None:
             raise BudgetSpent
-        return float(np.clip(value, -_TARGET_CLAMP, _TARGET_CLAMP))
+        return float(np.clip(ev.score(case, value), -_TARGET_CLAMP, _TARGET_CLAMP))
 
     optimise(objective, dimensions(space), optimiser, budget=ev.budget, rng=rng)
     if ev.best is not None and ev.best[0] < 0:
@@ -912,8 +934,11 @@ def run_falsify(
         best_case, counterexamples (file, robustness, seed, case), thresholds, search space,
         provenance; for an adversarial space also ``optimiser``, ``dimensions`` (name, unit,
         bounds, step, meaning), ``coverage`` (:func:`analysis.studies.adversarial.coverage`),
-        ``best_spawn_margin`` (the best case's smallest spawn gap minus dist_thr, m) and
-        ``best_log10_weight`` (its tail weight, 0 without a tail).
+        ``best_spawn_margin`` (the best case's smallest spawn gap minus dist_thr, m),
+        ``best_log10_weight`` (its tail weight, 0 without a tail) and the case of the lowest
+        search score (``best_score``: robustness over spawn margin, see the evaluator;
+        ``best_score_case``, ``best_score_robustness``, ``best_score_spawn_margin``); each
+        evaluation row also holds ``spawn_margin`` and ``score``.
 
     Raises
     ------
@@ -1037,6 +1062,12 @@ def run_falsify(
             "coverage": coverage(ev.vectors, dims),
             "best_spawn_margin": best_extra.get("spawn_margin"),
             "best_log10_weight": best_extra.get("log10_weight"),
+            "best_score": None if ev.best_score is None else _json_float(ev.best_score[0]),
+            "best_score_case": None if ev.best_score is None else ev.best_score[1].to_dict(),
+            "best_score_robustness": None if ev.best_score is None
+            else ev.cache[ev.best_score[1]],
+            "best_score_spawn_margin": None if ev.best_score is None
+            else ev.extra[ev.best_score[1]]["spawn_margin"],
         })  # fmt: skip
     out.write_json("summary.json", summary)
     return strict_json(summary)  # type: ignore[no-any-return]

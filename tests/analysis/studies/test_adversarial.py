@@ -33,12 +33,17 @@ from analysis.studies.adversarial import (
 )
 from analysis.studies.falsify import read_counterexample, replay_counterexample, run_falsify
 
+#: The planted violation's search: 20 flights of 10 s (about 10 s of wall time here).
+PLANTED_BUDGET = 20
+PLANTED_DURATION = 10.0
+
 BASE = load_scenario("aerial-a")
 DIST_THR = 0.28  # 2 r_drone + r_safety of aerial-a (0.07 + 0.07 + 0.14), seed Eq. 23
 
 
 def _case(**kw: object) -> AdversarialCase:
-    d: dict[str, object] = dict(n_drones=2, gap_excess=0.0, speed_frac=0.0, heading=0.0, elevation=0.0,
+    d: dict[str, object] = dict(
+             n_drones=2, gap_excess=0.0, speed_frac=0.0, heading=0.0, elevation=0.0,
              n_adversaries=0, bias=0.0, spread=0.0, ramp=0.0, ramp_period=4.0, burst=0.0,
              burst_period=2.0, burst_duty=0.0, range_error=0.1)
     d.update(kw)
@@ -227,6 +232,10 @@ def test_the_global_search_is_reproducible_and_covers_the_box(tmp_path: Path) ->
     # the best robustness is the smallest of the rows, and its margin is the spawn's
     assert a["best_robustness"] == min(r["robustness"] for r in rows)
     assert all(r["spawn_margin"] > 0 for r in rows)
+    # the search's score: the robustness as a share of the spawn margin, the lowest reported
+    assert a["best_score"] == pytest.approx(min(r["robustness"] / r["spawn_margin"] for r in rows))
+    assert (a["best_score_robustness"] / a["best_score_spawn_margin"]) == pytest.approx(
+        a["best_score"])
     assert a["coverage"]["evaluated"] == 3
     assert {d["name"] for d in a["coverage"]["per_dimension"]} == {
         d.name for d in dimensions(ADVERSARIAL)}
@@ -241,7 +250,6 @@ def test_a_global_optimiser_needs_the_adversarial_space(tmp_path: Path) -> None:
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.slow
 def test_a_planted_violation_is_found_by_a_small_budget(tmp_path: Path) -> None:
     """Every reading 0.45 m long against a bound of 0.1 m (A1 broken): found and replayed."""
     out = run_falsify("safety", budget=PLANTED_BUDGET, out_dir=tmp_path, progress=False,
@@ -256,5 +264,3 @@ def test_a_planted_violation_is_found_by_a_small_budget(tmp_path: Path) -> None:
     assert replay_counterexample(cx_file, {"range.bias": 0.0}) > 0
 
 
-PLANTED_BUDGET = 20
-PLANTED_DURATION = 10.0
