@@ -99,3 +99,16 @@ def falsify_adversarial(folder: Path) -> list[str]:
             f"{'-' if not cov else cov['halves']['cells']} |"
         )
     return lines
+
+
+@table("falsify_adversarial_dimensions")
+def falsify_adversarial_dimensions(folder: Path) -> list[str]:
+    """The search vector of the tail space (every dimension of the adversarial space and the
+    tail's proposal), with unit, bounds and grid step, from the run's ``summary.json``."""
+    s, _ = run_rows(folder, "tail_seed41")
+    lines = ["| dimension | unit | lower bound | upper bound | grid step | meaning |",
+             "|---|---|---|---|---|---|"]
+    for d in s["dimensions"]:
+        lines.append(f"| `{d['name']}` | {d['unit']} | {d['lo']:g} | {d['hi']:g} | "
+                     f"{d['step']:g} | {d['doc']} |")
+    return lines
