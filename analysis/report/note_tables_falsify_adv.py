@@ -26,8 +26,9 @@ FOLDER = "figures/falsify_adversarial"
 #: The runs of the table, in its order.
 RUNS = (
     "default_seed41", "default_seed97", "bias045_seed41", "bias045_seed97",
-    "de_default_seed41", "de_bias045_seed41", "default_budget200_seed41",
-    "de_default_budget200_seed41", "anneal_default_seed41", "tail_seed41",
+    "de_default_seed41", "de_default_seed97", "de_bias045_seed41", "de_bias045_seed97",
+    "anneal_default_seed41", "anneal_bias045_seed41", "default_budget200_seed41",
+    "de_default_budget200_seed41", "tail_seed41",
     "old_default_seed41", "old_default_seed97", "old_wide_seed41", "old_wide_seed97",
 )  # fmt: skip
 

@@ -264,3 +264,26 @@ def test_a_planted_violation_is_found_by_a_small_budget(tmp_path: Path) -> None:
     assert replay_counterexample(cx_file, {"range.bias": 0.0}) > 0
 
 
+
+
+def test_the_cli_runs_the_adversarial_space_with_a_global_optimiser(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from analysis.cli import main
+
+    out = tmp_path / "cli"
+    args = ["falsify", "--spec", "safety", "--space", "adversarial-tail", "--optimiser",
+            "anneal", "--budget", "2", "--duration", "2", "--seed", "3", "--no-progress",
+            "--out", str(out)]
+    assert main(args) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["optimiser"] == "anneal" and result["evaluated"] == 2
+    assert "tail_prob" in {d["name"] for d in result["dimensions"]}
+    rows = [json.loads(line) for line in (out / "evaluations.jsonl").open()]
+    # a tail space records each flight's weight: log10 of the hand formula from its counts
+    p = 0.0013498980316301
+    for r in rows:
+        k, n, q = r["tail_readings"], r["readings"], r["case"]["tail_prob"]
+        hand = n * math.log10(1 - p) if q == 0 else (
+            k * math.log10(p / q) + (n - k) * math.log10((1 - p) / (1 - q)))
+        assert r["log10_weight"] == pytest.approx(hand, rel=1e-9, abs=1e-12)
