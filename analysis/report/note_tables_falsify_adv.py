@@ -113,3 +113,43 @@ def falsify_adversarial_dimensions(folder: Path) -> list[str]:
         lines.append(f"| `{d['name']}` | {d['unit']} | {d['lo']:g} | {d['hi']:g} | "
                      f"{d['step']:g} | {d['doc']} |")
     return lines
+
+
+#: Search seeds of the ten-seed comparison (differential evolution, budget 40): the two of
+#: the table above, then the eight under ``seeds/``.
+SEEDS = (41, 97, 1, 2, 3, 4, 5, 6, 7, 8)
+
+
+def _seed_run(seed: int, kind: str) -> str:
+    return f"de_{kind}_seed{seed}" if seed in (41, 97) else f"seeds/de_{kind}_seed{seed}"
+
+
+@table("falsify_adversarial_seeds")
+def falsify_adversarial_seeds(folder: Path) -> list[str]:
+    """Per search seed: differential evolution (budget 40) under the theorem's assumptions
+    and with the planted bias; a last row with the totals and the worst seed."""
+    lines = ["| search seed | violating (default) | best robustness [m] | lowest score "
+             "| violating (`range.bias=0.45`) | best robustness, bias [m] |",
+             "|---|---|---|---|---|---|"]
+    total = [0, 0, 0, 0]
+    worst: tuple[float, int] | None = None
+    fewest: tuple[int, int] | None = None
+    for seed in SEEDS:
+        runs = [_seed_run(seed, k) for k in ("default", "bias045")]
+        if not all((folder / FOLDER / r / "summary.json").exists() for r in runs):
+            continue
+        (d, _), (b, _) = run_rows(folder, runs[0]), run_rows(folder, runs[1])
+        lines.append(f"| {seed} | {d['violations']} of {d['evaluated']} | "
+                     f"{d['best_robustness']:+.3f} | {d['best_score']:.3f} | "
+                     f"{b['violations']} of {b['evaluated']} | {b['best_robustness']:+.3f} |")
+        total = [total[0] + d["violations"], total[1] + d["evaluated"],
+                 total[2] + b["violations"], total[3] + b["evaluated"]]
+        if worst is None or d["best_robustness"] < worst[0]:
+            worst = (d["best_robustness"], seed)
+        if fewest is None or b["violations"] < fewest[0]:
+            fewest = (b["violations"], seed)
+    if worst is not None and fewest is not None:
+        lines.append(f"| all | {total[0]} of {total[1]} | worst {worst[0]:+.3f} (seed "
+                     f"{worst[1]}) | | {total[2]} of {total[3]} | fewest {fewest[0]} "
+                     f"(seed {fewest[1]}) |")
+    return lines
