@@ -571,7 +571,9 @@ def simulate_adversarial(cfg: SimConfig, case: AdversarialCase, *,
     case
         The case.
     with_tail
-        Whether the weight is that of a tail space: False and ``tail_prob`` 0 give weight 1.
+        Whether the case belongs to a space that models the tail: then a case with
+        ``tail_prob`` 0 has the weight ``n ln(1 - p)`` of :func:`tail_log_weight` (no reading
+        in the tail); False and ``tail_prob`` 0: weight 1 (log 0), the tail not modelled.
 
     Raises
     ------

@@ -517,7 +517,8 @@ class _Evaluator:
         """One flight of ``case`` from ``cfg`` and, for an adversarial case, its record."""
         if not isinstance(case, AdversarialCase):
             return simulate(cfg, seeds=[case.seed]), {}
-        flight = simulate_adversarial(cfg, case)
+        tail_space = isinstance(self.space, AdversarialSpace) and self.space.tail_prob_max > 0
+        flight = simulate_adversarial(cfg, case, with_tail=tail_space)
         record = {"readings": flight.readings, "tail_readings": flight.tail_readings,
                   "log10_weight": flight.log10_weight,
                   "max_core_error": flight.max_core_error}

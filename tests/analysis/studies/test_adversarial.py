@@ -287,3 +287,20 @@ def test_the_cli_runs_the_adversarial_space_with_a_global_optimiser(
         hand = n * math.log10(1 - p) if q == 0 else (
             k * math.log10(p / q) + (n - k) * math.log10((1 - p) / (1 - q)))
         assert r["log10_weight"] == pytest.approx(hand, rel=1e-9, abs=1e-12)
+
+
+def test_a_tail_space_weighs_a_case_without_tail_draws_by_the_chance_of_none(
+    tmp_path: Path,
+) -> None:
+    """The first Hypothesis example is the smallest case, proposal q = 0: no reading is drawn
+    in the tail, and the weight is the model's probability of that, (1 - p)^n."""
+    run_falsify("safety", budget=1, out_dir=tmp_path / "tail", progress=False, duration=2.0,
+                space=ADVERSARIAL_TAIL)
+    run_falsify("safety", budget=1, out_dir=tmp_path / "plain", progress=False, duration=2.0,
+                space=ADVERSARIAL)
+    (tail,) = [json.loads(line) for line in (tmp_path / "tail" / "evaluations.jsonl").open()]
+    (plain,) = [json.loads(line) for line in (tmp_path / "plain" / "evaluations.jsonl").open()]
+    assert tail["case"]["tail_prob"] == 0 and tail["tail_readings"] == 0
+    p = 0.0013498980316301  # P(Z > 3)
+    assert tail["log10_weight"] == pytest.approx(tail["readings"] * math.log10(1 - p))
+    assert plain["log10_weight"] == 0.0  # the plain space does not model the tail
