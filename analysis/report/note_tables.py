@@ -663,6 +663,7 @@ def realdata_flock(folder: Path) -> list[str]:
                          f"{a['crashed']} |")  # fmt: skip
     return lines
 # the tables of other modules register themselves when imported
+import analysis.report.note_tables_falsify_adv  # noqa: E402
 import analysis.report.note_tables_notes_estimators  # noqa: E402
 import analysis.report.note_tables_notes_flocks  # noqa: E402
 import analysis.report.note_tables_notes_misc  # noqa: E402
