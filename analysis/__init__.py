@@ -7,5 +7,6 @@ name the scenario files and the studies may use is there before any of them is r
 """
 
 from analysis.engine import predictors as _predictors  # noqa: F401 - registers ekf-static
+from ephemeral import __version__
 
-__all__: list[str] = []
+__all__: list[str] = ["__version__"]

@@ -450,6 +450,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m analysis", description=_DESCRIPTION, epilog=_EPILOG
     )
+    from ephemeral import __version__
+
+    parser.add_argument("--version", action="version", version=__version__,
+                        help="print the toolkit's version (ephemeral.__version__) and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title=_TITLE)
 
     p = sub.add_parser("demo", help=_HELP["demo"])

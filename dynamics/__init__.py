@@ -47,6 +47,7 @@ from dynamics.sensors import (
     range_due,
     range_measure,
 )
+from ephemeral import __version__
 
 __all__ = [
     "NUMBA_AVAILABLE",
@@ -65,6 +66,7 @@ __all__ = [
     "RangeSensorState",
     "RolloutRecord",
     "StepOutput",
+    "__version__",
     "altimeter_measure",
     "altimeter_sigma",
     "apply_ground",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -283,3 +284,43 @@ def test_a_run_shorter_than_the_settle_window_warns_in_one_line(tmp_path: Path) 
     assert len(warned) == 1 and "metrics.settle_window" in warned[0]
     assert "radius_ok_fraction" in warned[0] and "undefined" in warned[0]
     assert json.loads(proc.stdout.splitlines()[0])["radius_ok_fraction"] is None
+
+
+def test_version_is_the_single_sourced_one(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m analysis --version`` prints ``ephemeral.__version__`` and exits 0; the
+    other packages re-export that same version and the metadata reads it from there."""
+    import tomllib
+
+    import analysis
+    import dynamics
+    import ephemeral
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == ephemeral.__version__
+    assert analysis.__version__ == dynamics.__version__ == ephemeral.__version__
+    assert re.fullmatch(r"\d+\.\d+\.\d+", ephemeral.__version__)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {
+        "attr": "ephemeral.__version__"
+    }
+    assert project["project"]["authors"] == [{"name": "the ephemeral-flocking authors"}]
+    changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    assert f"## {ephemeral.__version__}" in changelog
+    licence = (ROOT / "LICENSE").read_text(encoding="utf-8")
+    assert licence.startswith("MIT License") and "the ephemeral-flocking authors" in licence
+    assert project["project"]["license"] == {"text": "MIT"}
+
+
+def test_the_entry_point_prints_the_version(tmp_path: Path) -> None:
+    """In a process of its own too (the issue's ``--version`` ended with status 2), and the
+    installed distribution's metadata carries the same version."""
+    from importlib import metadata
+
+    import ephemeral
+
+    proc = _run(["--version"], tmp_path)
+    assert (proc.returncode, proc.stdout.strip(), proc.stderr) == (0, ephemeral.__version__, "")
+    assert metadata.version("ephemeral-flocking") == ephemeral.__version__
