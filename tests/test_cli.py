@@ -95,7 +95,7 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
         (["simulate", "--scenario", "nope", "--out", "{tmp}/o"], "unknown scenario 'nope'"),
         (
             ["simulate", "--scenario", "aerial-a", "--set", "cost.nope=1", "--out", "{tmp}/o"],
-            "unknown config key 'cost.nope'; valid keys:",
+            "unknown config key 'cost.nope'; did you mean cost.",
         ),
         (
             ["simulate", "--scenario", "aerial-a", "--duration", "0", "--out", "{tmp}/o"],
@@ -106,6 +106,12 @@ def test_simulate_writes_run_summary_and_figures(tmp_path: Path) -> None:
             "--duration must be > 0",
         ),
         (["simulate", "--scenario", "{tmp}/bad.toml", "--out", "{tmp}/o"], "malformed TOML"),
+        (["simulate", "--scenario", "{tmp}/empty.toml", "--out", "{tmp}/o"], "sets nothing"),
+        (
+            ["simulate", "--scenario", "aerial-a", "--set", "cost.w_sepp=1", "--set",
+             "flock.n_drone=3", "--out", "{tmp}/o"],
+            "unknown config keys 'cost.w_sepp' (did you mean cost.w_sep",
+        ),
         (["simulate", "--scenario", "aerial-a", "--out", "{tmp}/afile"], "is not a directory"),
         (["reproduce", "--quick", "--out", "{tmp}/afile"], "is not a directory"),
         (["mitigations", "--variants", "nope", "--out", "{tmp}/o"], "variants must be"),
@@ -131,6 +137,7 @@ def test_bad_input_one_line_error_no_traceback(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:  # fmt: skip
     (tmp_path / "bad.toml").write_text("[flock\n")
+    (tmp_path / "empty.toml").write_text("# nothing set here\n")
     (tmp_path / "afile").write_text("x")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
     code, _, stderr = _main(argv, tmp_path, capsys, monkeypatch)

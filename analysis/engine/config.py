@@ -12,18 +12,19 @@ are keys of the section (:func:`embedded`): ``search`` and ``flock`` the decisio
 The TOML key is the field's name, and its type, default, unit and validation are the record's:
 every parameter is declared, documented and validated exactly once (:func:`section_keys`).
 Scenario files (TOML) and ``--set section.key=value`` override any key; unknown keys are an
-error that lists the valid ones.
+error that names, for each, at most five valid keys close to it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
@@ -50,6 +51,7 @@ from ephemeral.predictors import REGISTRY, PredictorParams
 from ephemeral.presets import Action
 
 __all__ = [
+    "MAX_SUGGESTIONS",
     "NO_SHIELD",
     "SCENARIO_DIR",
     "VEHICLE_PRESET_KEY",
@@ -71,9 +73,14 @@ __all__ = [
     "preset_overrides",
     "scenario_names",
     "section_keys",
+    "unknown_keys_message",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+#: At most this many close keys follow an unknown key's error (:func:`unknown_keys_message`).
+MAX_SUGGESTIONS: Final = 5
 
 
 class ConfigError(ValueError):
@@ -872,6 +879,48 @@ def _vehicle_preset(
     return vehicle, {k: getattr(new, k) for k in _VEHICLE_BOUNDS}
 
 
+def unknown_keys_message(unknown: Sequence[str], valid: Sequence[str]) -> str:
+    """The one-line error for unknown ``section.key`` names: each with at most
+    :data:`MAX_SUGGESTIONS` valid keys close to it (:func:`difflib.get_close_matches`), not
+    the whole list of keys.
+
+    A key whose section exists but whose name is close to no full key gets the closest names
+    of that section (a looser cutoff); a key close to nothing gets the list of sections.
+
+    Parameters
+    ----------
+    unknown : sequence of str
+        The keys that are not valid, in the order given.
+    valid : sequence of str
+        Every valid key (:func:`config_keys`).
+
+    Examples
+    --------
+    >>> unknown_keys_message(["cost.w_sepp"], ["cost.w_coh", "cost.w_sep", "flock.n_drones"])
+    "unknown config key 'cost.w_sepp'; did you mean cost.w_sep, cost.w_coh?"
+    >>> print(unknown_keys_message(["zz", "flok.n"], ["cost.w", "flock.n"]))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    unknown config keys 'zz' (no key is close; the sections: cost, flock),
+    'flok.n' (did you mean flock.n?)
+    """
+    sections = sorted({k.split(".", 1)[0] for k in valid if "." in k})
+
+    def hint(key: str) -> str:
+        close = difflib.get_close_matches(key, valid, n=MAX_SUGGESTIONS)
+        sec, _, name = key.partition(".")
+        if not close and sec in sections:
+            names = [k.split(".", 1)[1] for k in valid if k.startswith(f"{sec}.")]
+            close = [f"{sec}.{n}" for n in
+                     difflib.get_close_matches(name, names, n=MAX_SUGGESTIONS, cutoff=0.3)]
+        if close:
+            return f"did you mean {', '.join(close)}?"
+        return f"no key is close; the sections: {', '.join(sections)}"
+
+    if len(unknown) == 1:
+        return f"unknown config key {unknown[0]!r}; {hint(unknown[0])}"
+    return "unknown config keys " + ", ".join(f"{k!r} ({hint(k)})" for k in unknown)
+
+
 def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     """Return a new config with ``{"section.key": value}`` overrides applied.
 
@@ -886,8 +935,10 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     Raises
     ------
     ConfigError
-        For an unknown key (the message lists the valid keys), a value the field rejects, an
-        unknown vehicle set, or a shield whose bounds do not hold for the drone.
+        For unknown keys (all of them in one message, each with at most five close valid
+        keys, :func:`unknown_keys_message`), values the fields reject (every section's, in
+        one message), an unknown vehicle set, or a shield whose bounds do not hold for the
+        drone.
 
     Examples
     --------
@@ -896,17 +947,23 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     (0.0318, 0.029)
     """
     valid = config_keys(cfg)
+    unknown = [key for key in overrides if key not in valid]
+    if unknown:
+        raise ConfigError(unknown_keys_message(unknown, valid))
     per_section: dict[str, dict[str, Any]] = {}
     new_name = cfg.name
     vehicle_base: CrazyflieParams | None = None
+    errors: list[str] = []
     for key, value in overrides.items():
-        if key not in valid:
-            raise ConfigError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
         if key == "name":
             new_name = str(value)
             continue
         if key == VEHICLE_PRESET_KEY:
-            vehicle_base, bounds = _vehicle_preset(cfg, value, overrides)
+            try:
+                vehicle_base, bounds = _vehicle_preset(cfg, value, overrides)
+            except ConfigError as exc:
+                errors.append(str(exc))
+                continue
             for fname, bound in bounds.items():
                 per_section.setdefault("shield", {})[fname] = bound
             continue
@@ -917,11 +974,25 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
         sections["vehicle"] = vehicle_base
         per_section.setdefault("vehicle", {})
     replaced: dict[str, Any] = {}
-    for sec_name, changes in per_section.items():
+    for sec_name, changes in per_section.items():  # every section's errors, not the first
         sec = sections[sec_name]
         keys = section_keys(type(sec))
-        coerced = {k: _coerce(v, keys[k].hint, f"{sec_name}.{k}") for k, v in changes.items()}
-        replaced[sec_name] = _replace_section(sec, sec_name, coerced)
+        coerced: dict[str, Any] = {}
+        bad = len(errors)
+        for k, v in changes.items():
+            try:
+                coerced[k] = _coerce(v, keys[k].hint, f"{sec_name}.{k}")
+            except ConfigError as exc:
+                errors.append(str(exc))
+        if len(errors) > bad:
+            continue
+        try:
+            replaced[sec_name] = _replace_section(sec, sec_name, coerced)
+        except ConfigError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise ConfigError(errors[0] if len(errors) == 1 else
+                          f"{len(errors)} invalid values: " + "; ".join(errors))
     return dataclasses.replace(cfg, name=new_name, **replaced)
 
 
@@ -959,11 +1030,14 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
 
     A top-level ``preset = "NAME"`` (:mod:`ephemeral.presets`) sets the estimator, cost,
     exploration sign and action first; the file's sections then override single keys.
+    A file that sets nothing (empty, only comments, or only empty sections) is an error
+    rather than a silent run on the defaults; ``name = "..."`` alone flies the defaults.
 
     Raises
     ------
     ConfigError
-        Unknown scenario, malformed TOML, or invalid keys/values.
+        Unknown scenario, malformed TOML, a file that sets nothing, or invalid keys/values
+        (every unknown key and every rejected value in one message, :func:`apply_overrides`).
     """
     path = Path(name_or_path)
     if not path.suffix:
@@ -980,6 +1054,11 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
         raise ConfigError(f"malformed TOML in {path}: {exc}") from exc
     preset = table.pop("preset", None)
     flat = _flatten(table)
+    if not flat and preset is None:  # an empty file (or empty sections) is a mistake
+        raise ConfigError(
+            f"scenario file {str(path)!r} sets nothing (no key in it); a scenario sets at "
+            f'least one key: name = "{path.stem}" alone flies the defaults'
+        )
     flat.setdefault("name", path.stem)
     base = SimConfig()
     if preset is not None:

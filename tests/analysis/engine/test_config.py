@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from pathlib import Path
 
 import pytest
 
 from analysis.engine.config import (
+    MAX_SUGGESTIONS,
     ConfigError,
     SimConfig,
     apply_overrides,
@@ -158,9 +160,81 @@ def test_override_changes_only_that_key() -> None:
     assert cfg.cost.w_sep != 120.0  # the input is not modified
 
 
-def test_unknown_key_lists_valid_keys() -> None:
-    with pytest.raises(ConfigError, match=r"unknown config key 'cost\.w_sepp'.*cost\.w_sep"):
-        apply_overrides(SimConfig(), {"cost.w_sepp": 1.0})
+def _named_keys(message: str) -> list[str]:
+    """The valid keys a message names, in order of appearance."""
+    valid = set(config_keys())
+    return [w for w in re.findall(r"[a-z_]+\.[a-z_0-9]+", message) if w in valid]
+
+
+@pytest.mark.parametrize(
+    ("typo", "meant"),
+    [("cost.w_sepp", "cost.w_sep"), ("flock.n_drone", "flock.n_drones"),
+     ("flok.n_drones", "flock.n_drones"), ("timing.durration", "timing.duration"),
+     ("range.sigm", "range.sigma")],
+)  # fmt: skip
+def test_unknown_key_suggests_at_most_five_close_keys(typo: str, meant: str) -> None:
+    """The key meant comes first, at most five keys are named (not the ~170 valid ones),
+    and the message stays one short line."""
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(SimConfig(), {typo: 1.0})
+    message = str(exc.value)
+    assert message.startswith(f"unknown config key {typo!r}; did you mean {meant}")
+    named = _named_keys(message)
+    assert named[0] == meant and 1 <= len(named) <= MAX_SUGGESTIONS == 5
+    assert len(config_keys()) > 100 and len(message) < 300 and "\n" not in message
+
+
+def test_a_key_close_to_nothing_gets_the_sections() -> None:
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(SimConfig(), {"qqqq": 1})
+    message = str(exc.value)
+    assert "no key is close; the sections: altimeter, authors, cost," in message
+    assert _named_keys(message) == []
+
+
+def test_every_unknown_key_is_reported_at_once_and_nothing_applies(tmp_path: Path) -> None:
+    """A scenario file with three bad keys: one error names all three, each with its own
+    suggestion (the first bad key used to hide the others)."""
+    f = tmp_path / "typos.toml"
+    f.write_text("[flock]\nn_drone = 3\n[cost]\nw_sepp = 50\n[timing]\ndurration = 3\n")
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(f)
+    message = str(exc.value)
+    assert message.startswith("unknown config keys 'flock.n_drone' (did you mean flock.n_drones")
+    for typo, meant in (("cost.w_sepp", "cost.w_sep"), ("timing.durration", "timing.duration")):
+        assert f"{typo!r} (did you mean {meant}" in message
+    assert "\n" not in message
+
+
+def test_every_rejected_value_is_reported_at_once() -> None:
+    """Values rejected in several sections (coercion and a record's own check) in one error."""
+    cfg = SimConfig()
+    bad = {"flock.n_drones": "x", "timing.duration": -1.0, "cost.w_sep": "a", "cost.w_coh": "b"}
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(cfg, bad)
+    message = str(exc.value)
+    assert message.startswith("4 invalid values: ")
+    for part in ("flock.n_drones expects an integer, got 'x'", "timing.duration must be > 0",
+                 "cost.w_sep expects a number, got 'a'", "cost.w_coh expects a number, got 'b'"):
+        assert part in message
+    assert cfg == SimConfig()  # the input is not modified
+    with pytest.raises(ConfigError) as one:  # a single bad value keeps its own message
+        apply_overrides(cfg, {"timing.duration": -1.0})
+    assert str(one.value).startswith("timing.duration must be > 0")
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "[flock]\n[cost]\n"])
+def test_a_scenario_file_that_sets_nothing_is_an_error(tmp_path: Path, text: str) -> None:
+    f = tmp_path / "empty.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=r"empty\.toml' sets nothing \(no key in it\)"):
+        load_scenario(f)
+
+
+def test_a_name_alone_flies_the_defaults(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text('name = "mine"\n')
+    assert load_scenario(f) == dataclasses.replace(SimConfig(), name="mine")
 
 
 @pytest.mark.parametrize(
