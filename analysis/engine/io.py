@@ -48,8 +48,10 @@ __all__ = [
     "MANIFEST",
     "OutputConflictError",
     "OutputDir",
+    "OutputNotWritableError",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_writable",
     "dumps_json",
     "file_mode",
     "output_dir",
@@ -63,6 +65,50 @@ _STAGING_PREFIX = ".ephemeral-staging-"
 
 class OutputConflictError(FileExistsError):
     """A path where a command would write holds something the command did not write."""
+
+
+class OutputNotWritableError(PermissionError):
+    """The output folder, or the folder it would be created in, cannot be written."""
+
+
+def check_writable(root: str | os.PathLike[str]) -> None:
+    """Check, before any work, that the folder ``root`` can be written or created.
+
+    The nearest existing folder at or above ``root`` must allow writing and entering
+    (:func:`os.access` with ``W_OK | X_OK``): ``root`` itself when it exists, else the folder
+    its missing parents would be created in. Nothing is created or written.
+
+    Parameters
+    ----------
+    root : str or Path
+        The output folder (``--out``).
+
+    Raises
+    ------
+    OutputNotWritableError
+        That folder is not writable (a :class:`PermissionError`; the message names the folder
+        and asks for another ``--out``, no raw ``[Errno 13]``).
+    NotADirectoryError
+        ``root`` or the nearest existing path above it is a file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> check_writable(Path(tempfile.mkdtemp()) / "new" / "out")  # missing parents are fine
+    """
+    root = Path(root)
+    probe = root
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        where = "" if probe == root else f": {probe} is a file"
+        raise NotADirectoryError(f"output path {root} is not a directory{where}")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        where = "it" if probe == root else f"{probe}, the folder it would be created in,"
+        raise OutputNotWritableError(
+            f"cannot write to output path {root}: {where} is not writable (permission "
+            "denied); choose another --out"
+        )
 
 
 def _umask() -> int:
@@ -184,7 +230,10 @@ class OutputDir:
     Raises
     ------
     NotADirectoryError
-        ``root`` exists and is not a folder.
+        ``root`` exists and is not a folder, or the nearest existing path above it is a file.
+    OutputNotWritableError
+        ``root``, or the folder it would be created in, is not writable
+        (:func:`check_writable`).
     OutputConflictError
         A planned path holds a foreign file or folder (and ``force`` is False), or the
         manifest file exists and is not a manifest.
@@ -218,6 +267,7 @@ class OutputDir:
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise NotADirectoryError(f"output path {self.root} exists and is not a directory")
+        check_writable(self.root)  # before any work, not at the first write
         self.command = str(command)
         self.force = bool(force)
         self.prefix = _rel(prefix) if prefix else ""

@@ -18,6 +18,8 @@ from analysis.engine.io import (
     MANIFEST,
     OutputConflictError,
     OutputDir,
+    OutputNotWritableError,
+    check_writable,
     dumps_json,
     strict_json,
 )
@@ -323,3 +325,100 @@ def test_every_output_command_refuses_before_working(
     assert _snapshot(tmp_path) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted({"data", "thesis.tex",
                                                                  victim.split("/")[0]})
+
+
+def _refuse_access(monkeypatch: pytest.MonkeyPatch, folder: Path) -> None:
+    """``os.access`` says no for ``folder`` (what a read-only folder reads as for a user who
+    is not root; root passes every access check, so chmod alone cannot show it there)."""
+    real = os.access
+
+    def access(path: str | os.PathLike[str], mode: int, **kwargs: object) -> bool:
+        if Path(path).resolve() == folder.resolve():
+            return False
+        return real(path, mode, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "access", access)
+
+
+def _read_only(folder: Path) -> Iterator[Path]:
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        if os.access(folder, os.W_OK):
+            pytest.skip("running as root: a read-only mode does not stop this user writing")
+        yield folder
+    finally:
+        folder.chmod(0o700)
+
+
+@pytest.fixture
+def read_only_dir(tmp_path: Path) -> Iterator[Path]:
+    """A folder with mode 0o500 (skips where that mode does not stop writing)."""
+    yield from _read_only(tmp_path / "ro")
+
+
+@pytest.mark.parametrize("sub", ["", "out", "out/deeper"])
+def test_an_unwritable_output_folder_is_refused_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, sub: str
+) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    _refuse_access(monkeypatch, ro)
+    root = ro / sub if sub else ro
+    with pytest.raises(OutputNotWritableError, match=r"is not writable \(permission denied\)"):
+        OutputDir(root, command="demo", planned=["summary.json"])
+    with pytest.raises(PermissionError, match="choose another --out") as exc:
+        check_writable(root)
+    assert "Errno" not in str(exc.value) and str(root) in str(exc.value)
+    assert (str(ro) in str(exc.value)) and list(ro.iterdir()) == []  # nothing created
+    check_writable(tmp_path / "elsewhere" / "out")  # a writable parent: no error
+
+
+def test_a_file_above_the_output_folder_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "afile").write_text("the user's")
+    with pytest.raises(NotADirectoryError, match=r"afile is a file"):
+        OutputDir(tmp_path / "afile" / "out", command="demo")
+    assert (tmp_path / "afile").read_text() == "the user's"
+
+
+def test_a_read_only_folder_is_refused(read_only_dir: Path) -> None:
+    """The same with a real read-only folder (skipped when running as root)."""
+    with pytest.raises(OutputNotWritableError, match="not writable"):
+        OutputDir(read_only_dir / "out", command="demo", planned=["summary.json"])
+
+
+def _simulate_into(out: Path, monkeypatch: pytest.MonkeyPatch,
+                   capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:  # fmt: skip
+    import analysis.engine.loop
+    from analysis.cli import main
+
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated before the output folder was checked")
+
+    monkeypatch.setattr(analysis.engine.loop, "simulate", no_flight)
+    capsys.readouterr()
+    code = main(["simulate", "--scenario", "aerial-a", "--drones", "2", "--duration", "1",
+                 "--out", str(out), "--no-progress"])  # fmt: skip
+    return code, capsys.readouterr().err
+
+
+def test_simulate_into_an_unwritable_folder_fails_before_flying(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    _refuse_access(monkeypatch, ro)
+    code, err = _simulate_into(ro / "sim", monkeypatch, capsys)
+    assert code == 2 and err.count("\n") == 1 and err.startswith("error: cannot write to ")
+    assert "not writable (permission denied); choose another --out" in err
+    assert "Errno" not in err and "Traceback" not in err
+    assert list(ro.iterdir()) == []
+
+
+def test_simulate_into_a_read_only_folder_fails_before_flying(
+    read_only_dir: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The same with a real read-only folder (skipped when running as root)."""
+    code, err = _simulate_into(read_only_dir / "sim", monkeypatch, capsys)
+    assert code == 2 and "not writable" in err and "Errno" not in err
+    assert list(read_only_dir.iterdir()) == []
