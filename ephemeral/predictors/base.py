@@ -35,6 +35,48 @@ class Predictor(Protocol):
     Channels are ordered as the agent's :class:`ephemeral.decision.candidates.ChannelLayout`
     (neighbours, then targets, then obstacles). Implementations must leave their state
     unchanged when ``observe`` rejects its input.
+
+    Notes
+    -----
+    The contract: these are every rule the conformance suite
+    (:func:`ephemeral.testing.check_predictor`, :class:`ephemeral.testing.PredictorConformance`)
+    checks; a predictor that keeps them passes it. The names are the suite's property names.
+
+    ``rejects_bad_input``: ``observe(t, ranges, du)`` raises ``ValueError`` (or a subclass
+    such as :class:`ephemeral.errors.ShapeError`) for each of these, with any valid history
+    before it (``ephemeral.testing.predictor_checks.BAD_INPUTS``):
+
+    - ``ranges_shape``: ``ranges`` not of shape (B, K) (the suite feeds (B, K + 1));
+    - ``du_shape``: ``du`` not of shape (B, 3) (the suite feeds (B, 2));
+    - ``t_nan``: ``t`` is NaN;
+    - ``t_backwards``: ``t`` earlier than the previous accepted call's ``t``;
+    - ``du_nan``, ``du_inf``: an entry of ``du`` is NaN or infinite;
+    - ``range_negative``, ``range_inf``: an entry of ``ranges`` is negative or infinite.
+
+    Any other exception type fails the rule. After the rejected call the predictor must
+    behave exactly as a twin that never saw it: the same ``ready`` and bit-identical
+    ``predict`` output, then and after one more valid reading (no hidden counter, clock or
+    buffer may move). A failing run of the suite lists every rule broken, not the first.
+
+    ``accepts_missing_ranges``: a NaN entry of ``ranges`` means "not measured" and never
+    raises, at any reading.
+
+    ``ready`` has shape (B,); ``predict(candidates)`` with candidates (C, 3) returns
+    (B, C, K). With those, on exact readings of static points after three exact moves of at
+    least ``min_move`` m (default 0.36 m, above the predictor's own movement threshold) along
+    a well-conditioned basis:
+
+    - ``linear_exactness``: on channels linear in position, ``r(p) = c + G p``, every agent is
+      ready and predicts ``U G^T`` for candidates ``U`` (seed Eqs. 4-11), within
+      ``1e-12 cond(M) (1 + max c) (1 + max |U|) / min_move`` m;
+    - ``rotation_invariance``: rotating points and moves by R gives, for ``R U``, the
+      predictions of ``U`` in the unrotated scene (within ``1e-11 cond(M)`` m);
+    - ``channel_permutation``: permuting the channels permutes the predictions alike
+      (within ``1e-12 cond(M) (1 + max range)`` m);
+    - ``covariance_consistency`` (a :class:`CovariancePredictor` only, with a seeded
+      generator): on two linear channels with Gaussian range noise the mean NEES of
+      ``predict_variance`` lies in its two-sided 95 % chi-square band, and the variances
+      are finite and > 0.
     """
 
     @property

@@ -12,13 +12,15 @@ Sec. 2, Eqs. 4-11) are:
 ``channel_permutation``
     Permuting the channels permutes the predictions the same way.
 ``rejects_bad_input``
-    ``observe`` raises ``ValueError`` for malformed input and leaves the predictor exactly as
-    it was (checked by behaviour against a twin that never saw the bad call).
+    ``observe`` raises ``ValueError`` for each malformed input of :data:`BAD_INPUTS` and
+    leaves the predictor exactly as it was (checked by behaviour against a twin that never
+    saw the bad call); a failure names every bad input mishandled, not only the first.
 ``accepts_missing_ranges``
     A NaN range (not measured) is valid input, never an error.
 
 ``covariance_consistency`` is a fixed-seed Monte Carlo test of ``predict_variance`` (the NEES
-band), not a search. :func:`check_predictor` runs them all.
+band), not a search. :func:`check_predictor` runs them all. The rules, with the exception each
+bad input must raise, are written out in :class:`ephemeral.predictors.Predictor`.
 
 Tolerances scale with the conditioning of the move set (``cond(M)``), the size of the ranges
 and of the candidates, as in the toolkit's own tests.
@@ -378,10 +380,40 @@ def _bad_inputs(draw: st.DrawFn, max_channels: int) -> dict[str, Any]:
     return {
         "points": points,
         "history": draw(st.integers(0, 3)),
-        "kind": draw(st.sampled_from(BAD_INPUTS)),
         "agent": draw(st.integers(0, 1)),
         "channel": draw(st.integers(0, points.shape[0] - 1)),
     }
+
+
+def _rejects(factory: PredictorFactory, kind: str, case: dict[str, Any],
+             moves: FloatArray) -> None:  # fmt: skip
+    """One rule of ``rejects_bad_input``: the bad input ``kind`` after the case's history."""
+    points, h = case["points"], case["history"]
+    k = points.shape[0]
+    a, b = factory(2, k), factory(2, k)
+    field = _point_ranges(points)
+    both = np.stack([moves[:h], moves[:h] @ np.diag([1.0, -1.0, 1.0])])
+    ends = feed_moves(a, field, both)
+    feed_moves(b, field, both)
+    t_last = _DT * h
+    t, r, du = _bad_call(kind, t_last, field(ends), case["agent"], case["channel"])
+    try:
+        a.observe(t, r, du)
+    except ValueError:
+        pass
+    except Exception as exc:
+        raise PropertyViolation(
+            f"observe raised {type(exc).__name__}, expected ValueError: {exc}"
+        ) from exc
+    else:
+        raise PropertyViolation(f"observe accepted it (t={t!r}, ranges {r.tolist()}, "
+                                f"du {du.tolist()})")
+    candidates = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.1], [0.1, 0.1, 0.1]])
+    _same_behaviour(a, b, candidates, "after rejecting it")
+    step = moves[h % 3][None].repeat(2, axis=0)
+    for x in (a, b):
+        x.observe(t_last + _DT, field(ends + step), step)
+    _same_behaviour(a, b, candidates, "one valid reading after rejecting it")
 
 
 def check_rejects_bad_input(
@@ -394,47 +426,35 @@ def check_rejects_bad_input(
     seed: int | None = None,
     examples: Examples = (),
 ) -> ConformanceReport:
-    """Malformed input raises ``ValueError`` and changes nothing.
+    """Malformed input raises ``ValueError`` and changes nothing; every rule in one run.
 
-    Two agents observe K in [1, max_channels] static points; after 0-3 valid moves one of
-    :data:`BAD_INPUTS` is fed. Property: ``observe`` raises ``ValueError`` (``ShapeError`` is
-    one), and afterwards the predictor behaves exactly like a twin fed the same valid history
-    without the bad call: the same ``ready`` and bit-identical predictions, now and after one
-    more valid reading. Arguments as :func:`check_linear_exactness`; ``examples`` take
-    ``case={"points", "history", "kind", "agent", "channel"}`` and ``moves``.
+    Two agents observe K in [1, max_channels] static points; after 0-3 valid moves each of
+    :data:`BAD_INPUTS` in turn is fed to a fresh pair of predictors (the rules are listed in
+    :class:`ephemeral.predictors.Predictor`). Property, per bad input: ``observe`` raises
+    ``ValueError`` (``ShapeError`` is one), and afterwards the predictor behaves exactly like
+    a twin fed the same valid history without the bad call: the same ``ready`` and
+    bit-identical predictions, now and after one more valid reading. A failure names every
+    bad input the predictor mishandles on the counterexample found, one line each, not only
+    the first. Arguments as :func:`check_linear_exactness`; ``examples`` take
+    ``case={"points", "history", "agent", "channel"}`` and ``moves`` (a ``"kind"`` entry,
+    which earlier versions drew, is ignored: every kind is fed).
     """
 
     def body(case: dict[str, Any], moves: FloatArray) -> None:
-        points, h, kind = case["points"], case["history"], case["kind"]
-        k = points.shape[0]
-        a, b = factory(2, k), factory(2, k)
-        field = _point_ranges(points)
-        both = np.stack([moves[:h], moves[:h] @ np.diag([1.0, -1.0, 1.0])])
-        ends = feed_moves(a, field, both)
-        feed_moves(b, field, both)
-        t_last = _DT * h
-        t, r, du = _bad_call(kind, t_last, field(ends), case["agent"], case["channel"])
-        try:
-            a.observe(t, r, du)
-        except ValueError:
-            pass
-        except Exception as exc:
+        failed: list[str] = []
+        for kind in BAD_INPUTS:
+            try:
+                _rejects(factory, kind, case, moves)
+            except PropertyViolation as exc:
+                failed.append(f"{kind}: {exc}")
+        if failed:
             raise PropertyViolation(
-                f"observe raised {type(exc).__name__} for {kind!r}, expected ValueError: {exc}"
-            ) from exc
-        else:
-            raise PropertyViolation(f"observe accepted bad input {kind!r} (t={t!r}, ranges "
-                                    f"{r.tolist()}, du {du.tolist()})")
-        candidates = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.1], [0.1, 0.1, 0.1]])
-        _same_behaviour(a, b, candidates, f"after rejecting {kind!r}")
-        step = moves[h % 3][None].repeat(2, axis=0)
-        for x in (a, b):
-            x.observe(t_last + _DT, field(ends + step), step)
-        _same_behaviour(a, b, candidates, f"one valid reading after rejecting {kind!r}")
+                f"{len(failed)} of {len(BAD_INPUTS)} bad inputs mishandled:\n" + "\n".join(failed)
+            )
 
     return run_search(
         "rejects_bad_input",
-        "observe raises ValueError for malformed input and leaves the predictor unchanged",
+        "observe raises ValueError for each malformed input and leaves the predictor unchanged",
         _subject(factory, name),
         body,
         {"case": _bad_inputs(max_channels), "moves": move_sets(min_move)},

@@ -144,10 +144,26 @@ class SuiteReport:
 
 
 class ConformanceError(AssertionError):
-    """A conformance check did not pass; ``report`` holds the full report."""
+    """A conformance check did not pass; ``report`` holds the full report.
+
+    One error carries every failing property (``failures``, in the order they were run),
+    and a property that checks several rules (``rejects_bad_input``) names every rule it
+    found broken in its message, one line each.
+
+    Attributes
+    ----------
+    report : ConformanceReport or SuiteReport
+        What the check returned.
+    failures : tuple of ConformanceReport
+        The reports whose verdict is not ``"pass"``.
+    """
 
     def __init__(self, report: ConformanceReport | SuiteReport) -> None:
         self.report = report
+        self.failures = (
+            report.failures if isinstance(report, SuiteReport)
+            else tuple(r for r in (report,) if not r.passed)
+        )  # fmt: skip
         if isinstance(report, SuiteReport):
             text = "\n".join(
                 [f"{report.subject}: {len(report.failures)} of {len(report)} properties "
@@ -169,8 +185,9 @@ def assert_conforms(report: ConformanceReport | SuiteReport | Sequence[Conforman
     Raises
     ------
     ConformanceError
-        With the failing reports (property, verdict, counterexample, seed and replay blob)
-        as its message.
+        With every failing report (property, verdict, counterexample, seed and replay blob)
+        as its message, all at once. In pytest the traceback stops at the caller: this
+        function's frame is hidden (``__tracebackhide__``), so its source is not printed.
     TypeError
         For anything that is not a report.
 
@@ -184,6 +201,7 @@ def assert_conforms(report: ConformanceReport | SuiteReport | Sequence[Conforman
     demo [FAIL] a subject
       x > 1
     """
+    __tracebackhide__ = True  # pytest: show the report, not this function's source
     if isinstance(report, ConformanceReport | SuiteReport):
         target = report
     elif isinstance(report, Sequence) and all(isinstance(r, ConformanceReport) for r in report):

@@ -151,6 +151,69 @@ def test_accepting_a_negative_range_is_caught() -> None:
     assert "range_negative" in report.message and "accepted" in report.message
 
 
+class IgnoresTime(MPPredictor):
+    """Defect: never looks at ``t`` (it feeds its own tick clock), so a NaN time and a time
+    that goes backwards are accepted; every other bad input is the M/P predictor's to reject."""
+
+    def __init__(self, n_agents: int, n_channels: int) -> None:
+        super().__init__(n_agents, n_channels, PARAMS)
+        self._tick = 0
+
+    def observe(self, t, ranges, du) -> None:
+        super().observe(0.1 * self._tick, ranges, du)
+        self._tick += 1  # only after an accepted call
+
+
+def _rules_named(message: str) -> set[str]:
+    from ephemeral.testing.predictor_checks import BAD_INPUTS
+
+    return {line.split(":", 1)[0] for line in message.splitlines()} & set(BAD_INPUTS)
+
+
+def test_every_broken_bad_input_rule_is_named_in_one_run() -> None:
+    """A predictor that ignores the time breaks two rules: one run names both, and only
+    them (the suite used to stop at the first, t_nan, then t_backwards on the next run)."""
+    report = check_rejects_bad_input(IgnoresTime, settings=SEARCH, seed=8)
+    assert report.verdict == "fail"
+    assert report.message.startswith("2 of 8 bad inputs mishandled:")
+    assert _rules_named(report.message) == {"t_nan", "t_backwards"}
+    assert "t_nan: observe accepted it (t=nan" in report.message
+    with pytest.raises(ConformanceError) as info:
+        assert_conforms(report)
+    assert info.value.failures == (report,)
+    assert "t_nan:" in str(info.value) and "t_backwards:" in str(info.value)
+
+
+def test_a_predictor_breaking_several_rules_gets_all_of_them() -> None:
+    class Careless(IgnoresTime):
+        """Also takes |range| (range_negative accepted)."""
+
+        def observe(self, t, ranges, du) -> None:
+            super().observe(t, np.abs(np.asarray(ranges, dtype=float)), du)
+
+    report = check_rejects_bad_input(Careless, settings=SEARCH, seed=9)
+    assert _rules_named(report.message) == {"t_nan", "t_backwards", "range_negative"}
+
+
+def test_the_protocol_documents_every_rule_the_suite_checks() -> None:
+    """Every bad input the suite feeds and every property it reports (names taken from a
+    run of the suite, not from the docstring) is written in the Predictor protocol."""
+    from ephemeral.predictors import Predictor
+    from ephemeral.testing.predictor_checks import BAD_INPUTS
+
+    class WithVariance(MPPredictor):
+        pass
+
+    suite = check_predictor(lambda b, k: WithVariance(b, k, EstimatorParams(), sigma_range=0.01),
+                            rng=np.random.default_rng(0), settings=settings(max_examples=2),
+                            seed=0)  # fmt: skip
+    doc = Predictor.__doc__ or ""
+    assert len(BAD_INPUTS) == 8 and len(suite) == 6
+    for name in (*BAD_INPUTS, *(r.property for r in suite)):
+        assert f"``{name}``" in doc, name
+    assert "ValueError" in doc and "ShapeError" in doc
+
+
 def test_a_rejected_call_that_changes_the_predictor_is_caught() -> None:
     report = check_rejects_bad_input(CountsRejectedCalls, settings=SEARCH, seed=4)
     assert report.verdict == "fail"

@@ -74,6 +74,79 @@ def test_assert_conforms_raises_with_the_report() -> None:
         assert_conforms("pass")  # type: ignore[arg-type]
 
 
+def test_assert_conforms_hides_its_frame_from_pytest() -> None:
+    """pytest leaves out frames whose locals set ``__tracebackhide__``: a failure shows the
+    report, not the source of assert_conforms."""
+    with pytest.raises(ConformanceError) as info:
+        assert_conforms(SuiteReport("Broken", (FAIL, PASS)))
+    frames = []
+    tb = info.value.__traceback__
+    while tb is not None:
+        frames.append(tb.tb_frame)
+        tb = tb.tb_next
+    [frame] = [f for f in frames if f.f_code.co_name == "assert_conforms"]
+    assert frame.f_locals.get("__tracebackhide__") is True
+    assert info.value.failures == (FAIL,)
+
+
+def test_one_error_carries_every_failing_property() -> None:
+    other = replace(FAIL, property="channel_permutation", message="channel 1 differs")
+    with pytest.raises(ConformanceError) as info:
+        assert_conforms([FAIL, PASS, other])
+    assert info.value.failures == (FAIL, other)
+    text = str(info.value)
+    assert text.startswith("reports: 2 of 3 properties do not pass")
+    assert "error 3 > 1e-11" in text and "channel 1 differs" in text
+
+
+_USER_TEST = """
+import numpy as np
+from ephemeral.estimator import EstimatorParams
+from ephemeral.predictors import MPPredictor
+from ephemeral.testing import PredictorConformance
+
+
+class IgnoresTime(MPPredictor):
+    def __init__(self, n_agents, n_channels):
+        super().__init__(n_agents, n_channels, EstimatorParams(replacement="paper", det_min=0.0))
+        self._tick = 0
+
+    def observe(self, t, ranges, du):
+        super().observe(0.1 * self._tick, ranges, du)
+        self._tick += 1
+
+
+class TestMine(PredictorConformance):
+    seed = 0
+
+    def make_predictor(self, n_agents, n_channels):
+        return IgnoresTime(n_agents, n_channels)
+"""
+
+
+@pytest.mark.slow
+def test_pytest_prints_every_broken_rule_and_no_suite_source(tmp_path) -> None:
+    """A user's test file as the README shows it, run by pytest in a process of its own."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    (tmp_path / "test_mine.py").write_text(_USER_TEST)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "test_mine.py", "-k", "rejects_bad_input", "-q",
+         "-p", "no:cacheprovider", "-o", "addopts=", "--rootdir", str(tmp_path)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600, check=False,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )  # fmt: skip
+    out = proc.stdout
+    assert proc.returncode == 1, out + proc.stderr
+    assert "1 failed" in out and "2 of 8 bad inputs mishandled" in out
+    assert "t_nan: observe accepted it" in out and "t_backwards: observe accepted it" in out
+    assert "def assert_conforms" not in out and "target = report" not in out
+    assert "ConformanceError" in out
+
+
 def test_format_arguments_shows_arrays_at_full_precision() -> None:
     text = format_arguments({"u": np.array([0.1, 1 / 3]), "k": 2})
     assert text == f"u = [0.1, {1 / 3!r}]\nk = 2"
