@@ -73,7 +73,52 @@ class BasisEstimator:
         return bool(is_ready(self._state, self.params)[0])
 
     def exploration_action(self, rng: np.random.Generator) -> NDArray[np.float64] | None:
-        """Exploration move (3,) in m (Eqs. 6-9), or None when ready. State is unchanged."""
+        """Exploration move (3,) in m (Eqs. 6-9), or None when ready. State is unchanged.
+
+        Each call draws a new move: it takes a fresh standard-normal draw from ``rng``, so
+        with fewer than two rows (Eqs. 6-7: a random direction) two calls give two different
+        moves, and the estimator keeps no record of the move it handed out. Calling it on
+        every tick and flying a fraction of each answer makes the agent wander without ever
+        covering one move, and a row is written late or not at all.
+
+        To fly one move over several ticks, hold it: call once, keep the vector, feed its
+        increments (``du``) on each tick until :meth:`observe` returns True (a row was
+        written), then call again for the next move. A row is written once the displacement
+        since the window's start exceeds ``params.s_thr`` (strictly) within ``params.t_thr``
+        seconds (Sec. 2.1 step 3). Hence, with the defaults (``w_expl = s_thr = 0.35`` m,
+        ``t_thr = 0.5`` s): keep flying in the move's direction a little past its length, and
+        faster than ``s_thr / t_thr`` (0.7 m/s), else the window times out and nothing is
+        written. :func:`ephemeral.agent.agent_step` holds its exploration move itself.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Source of the random direction; one (1, 3) standard-normal draw per call.
+
+        Returns
+        -------
+        ndarray, shape (3,), or None
+            A move of length ``params.w_expl`` (m, odometry frame); None when :attr:`ready`.
+
+        Examples
+        --------
+        Hold each move, a quarter of it per 17 Hz tick, until a row is written:
+
+        >>> import numpy as np
+        >>> est, rng = BasisEstimator(n_channels=1), np.random.default_rng(0)
+        >>> source, p, t, ticks = np.array([3.0, 0.0, 0.0]), np.zeros(3), 0.0, 0
+        >>> est.observe(t, [3.0], np.zeros(3))
+        False
+        >>> while not est.ready:
+        ...     move = est.exploration_action(rng)  # one draw per move, not per tick
+        ...     written = False
+        ...     while not written:
+        ...         du = 0.25 * move
+        ...         p, t, ticks = p + du, t + 1 / 17, ticks + 1
+        ...         written = est.observe(t, [float(np.linalg.norm(source - p))], du)
+        >>> est.ready, ticks
+        (True, 15)
+        """
         q = exploration_moves(self._state, self.params, rng)[0]
         return None if bool(np.isnan(q).any()) else q
 

@@ -667,3 +667,69 @@ def test_basis_determinant_agrees_with_lu(M) -> None:
     M = M / norms
     geo = basis_geometry(M, np.tile(np.arange(3), (8, 1)))
     assert np.all(np.abs(geo.abs_det - np.abs(np.linalg.det(M))) <= 32 * np.finfo(float).eps)
+
+
+# --- exploration_action: a new move per call, and how to hold one ---------------------------
+
+_SOURCES = np.array([[1.5, 0.0, 0.0], [0.0, 1.5, 0.0], [3.0, 3.0, 4.0]])  # README's scene, m
+
+
+def _ticks_to_ready(seed: int, step: float, hold: bool, params: EstimatorParams | None = None,
+                    limit: int = 400) -> int | None:  # fmt: skip
+    """17 Hz ticks until ready when each tick flies ``step`` times the current move: held
+    until ``observe`` writes a row (``hold``), or asked for anew on every tick."""
+    est = BasisEstimator(3, params)
+    rng = np.random.default_rng(seed)
+    p, t = np.zeros(3), 0.0
+    est.observe(t, np.linalg.norm(_SOURCES - p, axis=1), np.zeros(3))
+    move = None
+    for tick in range(1, limit + 1):
+        if move is None or not hold:
+            move = est.exploration_action(rng)
+            assert move is not None
+        du = step * move
+        p, t = p + du, t + 1 / 17
+        if est.observe(t, np.linalg.norm(_SOURCES - p, axis=1), du):
+            move = None
+        if est.ready:
+            return tick
+    return None
+
+
+def test_each_call_draws_a_new_move_and_changes_nothing() -> None:
+    est = BasisEstimator(3)
+    est.observe(0.0, np.linalg.norm(_SOURCES, axis=1), np.zeros(3))
+    for rows in (0, 1):  # Eq. 6 (no row) and Eq. 7 (one row): random directions
+        before = (est.M.copy(), est.filled.copy())
+        rng = np.random.default_rng(5)
+        first, second = est.exploration_action(rng), est.exploration_action(rng)
+        assert first is not None and second is not None
+        assert not np.allclose(first, second)
+        assert np.array_equal(first, est.exploration_action(np.random.default_rng(5)))
+        assert np.array_equal(est.M, before[0]) and np.array_equal(est.filled, before[1])
+        if rows == 0:  # write one row along the first move, then ask again
+            est.observe(0.1, np.linalg.norm(_SOURCES - 1.2 * first, axis=1), 1.2 * first)
+            assert est.filled.sum() == 1
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_a_held_move_gets_ready_and_a_move_asked_for_every_tick_is_slower(seed: int) -> None:
+    """The docstring's recipe: a quarter of a held 0.35 m move per tick passes s_thr on the
+    fifth tick (4 x 0.0875 m is not > 0.35 m, up to rounding), so three orthogonal rows take
+    12-15 ticks; a new move every tick wanders and takes longer on every seed."""
+    held = _ticks_to_ready(seed, 0.25, hold=True)
+    redrawn = _ticks_to_ready(seed, 0.25, hold=False)
+    assert held is not None and 12 <= held <= 15
+    assert redrawn is None or redrawn > held
+
+
+def test_a_move_held_too_slowly_times_out_as_the_docstring_says() -> None:
+    """1/15 of the move per 17 Hz tick is 0.40 m/s, below s_thr / t_thr = 0.7 m/s: the window
+    times out before |u| > s_thr, on every seed. With t_thr = 2 s (the 0.35 m take 16 ticks,
+    0.94 s) the same held moves make the estimator ready."""
+    slow = 1 / 15
+    assert 17 * slow * 0.35 < 0.35 / 0.5
+    for seed in range(10):
+        assert _ticks_to_ready(seed, slow, hold=True) is None
+        ticks = _ticks_to_ready(seed, slow, hold=True, params=EstimatorParams(t_thr=2.0))
+        assert ticks is not None and ticks <= 3 * 17
