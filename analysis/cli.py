@@ -125,25 +125,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from analysis.report.claims_text import overview_lines
-    from analysis.studies.reproduce import reproduce
-
-    out = _out_dir(args.out)
-    summary = reproduce(out, quick=args.quick, progress=not args.no_progress, force=args.force)
-    for row in summary["runs"]:
-        print(
-            f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
-            f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
-            f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
-        )
-    print(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "
-          "(every failing run is in report.md):")
-    print("\n".join(overview_lines(summary["runs"])))
-    print(f"wrote {out / 'report.md'}, {out / 'summary.json'} and {out / 'figures'}")
-    return 0
-
-
 def _cmd_bench(args: argparse.Namespace) -> int:
     from analysis.studies.bench import run_bench
 
@@ -151,30 +132,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise CliError(f"--repeats must be an integer >= 1, got {args.repeats}")
     result = run_bench(quick=args.quick, repeats=args.repeats, progress=not args.no_progress)
     print(dumps_json(result))
-    return 0
-
-
-def _cmd_scaling(args: argparse.Namespace) -> int:
-    from analysis.studies.scaling import replot_scaling, run_scaling
-
-    if args.replot:
-        print(f"wrote {replot_scaling(_out_dir(args.out), force=args.force)}")
-        return 0
-    try:
-        sizes = [int(x) for x in args.sizes.split(",")]
-    except ValueError as exc:
-        raise CliError(f"--sizes must be comma-separated integers, got {args.sizes!r}") from exc
-    out = _out_dir(args.out)
-    try:
-        result = run_scaling(out, sizes=sizes, dense_up_to=args.dense_up_to,
-                             duration=args.duration, repeats=args.repeats, force=args.force)
-    except ValueError as exc:
-        raise CliError(str(exc)) from exc
-    for row in result["rows"]:
-        print(f"{row['n_drones']:5d} {row['layout']:5s} {row['cpu_per_sim_second']:.4f} s/s "
-              f"(rtf {row['rtf_cpu']:.2f}), dominant: {row['dominant_stage']} "
-              f"{100 * row['dominant_share']:.0f}%")
-    print(f"wrote {out / 'scaling.json'} and {out / 'scaling.png'}")
     return 0
 
 
@@ -271,7 +228,15 @@ def _add_study_parser(sub: Any, name: str) -> None:
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
     from analysis.engine.config import parse_override
-    from analysis.studies.falsify import EXACT, WIDE, SearchSpace, run_falsify
+    from analysis.studies.adversarial import AdversarialSpace
+    from analysis.studies.falsify import (
+        ADVERSARIAL,
+        ADVERSARIAL_TAIL,
+        EXACT,
+        WIDE,
+        SearchSpace,
+        run_falsify,
+    )
     from analysis.studies.shield_cost import VARIANTS
 
     if args.shield is not None and args.shield not in VARIANTS:
@@ -286,6 +251,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         raise CliError(f"--budget must be an integer >= 1 (simulations), got {args.budget}")
     if args.ensemble < 0:
         raise CliError(f"--ensemble must be an integer >= 0, got {args.ensemble}")
+    spaces: dict[str, SearchSpace | AdversarialSpace] = {
+        "wide": WIDE, "exact": EXACT, "adversarial": ADVERSARIAL,
+        "adversarial-tail": ADVERSARIAL_TAIL,
+    }
     result = run_falsify(
         args.spec,
         budget=args.budget,
@@ -294,10 +263,10 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
-        space=dataclasses.replace({"wide": WIDE, "exact": EXACT}.get(args.space, SearchSpace()),
-                                  ensemble=args.ensemble),
+        space=dataclasses.replace(spaces.get(args.space, SearchSpace()), ensemble=args.ensemble),
         overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
+        optimiser=args.optimiser,
     )
     print(dumps_json(result))
     return 0
@@ -409,9 +378,15 @@ def _add_falsify_parser(sub: Any) -> None:
     p.add_argument("--scenario", default="aerial-a", help="base scenario (default aerial-a)")
     p.add_argument("--duration", type=float, default=30.0, help="seconds per run (default 30)")
     p.add_argument("--seed", type=int, default=0, help="search seed (default 0)")
-    p.add_argument("--space", choices=("default", "wide", "exact"), default="default",
+    p.add_argument("--space", choices=("default", "wide", "exact", "adversarial",
+                                        "adversarial-tail"), default="default",
                    help="search ranges: default; wide (2-15 drones, noise up to 0.1 m, outliers, "
-                   "dropouts); exact (wide without range errors)")
+                   "dropouts); exact (wide without range errors); adversarial (spawns in motion, "
+                   "neighbours flying at their nearest, bounded adversarial range errors; "
+                   "analysis/studies/adversarial.py); adversarial-tail (and the weighted tail)")
+    p.add_argument("--optimiser", choices=("hypothesis", "de", "anneal"), default="hypothesis",
+                   help="search: hypothesis (default); de or anneal (scipy's differential "
+                   "evolution or dual annealing over the adversarial vector, seeded by --seed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key before the search (repeatable)")
     p.add_argument("--shield", default=None, metavar="VARIANT",
@@ -426,21 +401,6 @@ def _add_falsify_parser(sub: Any) -> None:
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_falsify)
-
-
-def _add_scaling_parser(sub: Any) -> None:
-    """The ``scaling`` command's options."""
-    p = sub.add_parser("scaling", help=_HELP["scaling"])
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--sizes", default="15,50,200,500,1000", help="flock sizes (comma-separated)")
-    p.add_argument("--dense-up-to", type=int, default=1000,
-                   help="largest size also timed with a channel per drone (default 1000)")
-    p.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per point; median counts")
-    p.add_argument("--replot", action="store_true",
-                   help="only redraw scaling.png from the scaling.json in --out")
-    _add_force_option(p)
-    p.set_defaults(func=_cmd_scaling)
 
 
 def _add_realdata_parser(sub: Any) -> None:
@@ -464,6 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m analysis", description=_DESCRIPTION, epilog=_EPILOG
     )
+    from ephemeral import __version__
+
+    parser.add_argument("--version", action="version", version=__version__,
+                        help="print the toolkit's version (ephemeral.__version__) and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title=_TITLE)
 
     p = sub.add_parser("demo", help=_HELP["demo"])
@@ -472,9 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_simulate_parser(sub)
 
-    p = sub.add_parser("reproduce", help=_HELP["reproduce"])
-    _add_run_options(p, "20 runs of 40 s, one seed each (about a minute on 2 cores)")
-    p.set_defaults(func=_cmd_reproduce)
+    _add_study_parser(sub, "reproduce")
 
     _add_study_parser(sub, "curves")
 
@@ -490,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_bench)
 
-    _add_scaling_parser(sub)
+    _add_study_parser(sub, "scaling")
 
     p = sub.add_parser("paper", help=_HELP["paper"])
     p.add_argument("--out", default="papers", help="the papers directory (default papers)")

@@ -12,18 +12,19 @@ are keys of the section (:func:`embedded`): ``search`` and ``flock`` the decisio
 The TOML key is the field's name, and its type, default, unit and validation are the record's:
 every parameter is declared, documented and validated exactly once (:func:`section_keys`).
 Scenario files (TOML) and ``--set section.key=value`` override any key; unknown keys are an
-error that lists the valid ones.
+error that names, for each, at most five valid keys close to it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, Literal
@@ -47,12 +48,13 @@ from ephemeral.decision.costs import Case, CostWeights
 from ephemeral.estimator import EstimatorParams
 from ephemeral.metrics import RadiusForm
 from ephemeral.predictors import REGISTRY, PredictorParams
-from ephemeral.presets import Action
+from ephemeral.presets import Actuation
 
 if TYPE_CHECKING:
     from analysis.engine.shield_risk import ShieldRisk
 
 __all__ = [
+    "MAX_SUGGESTIONS",
     "NO_SHIELD",
     "SCENARIO_DIR",
     "VEHICLE_PRESET_KEY",
@@ -74,9 +76,14 @@ __all__ = [
     "preset_overrides",
     "scenario_names",
     "section_keys",
+    "unknown_keys_message",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+#: At most this many close keys follow an unknown key's error (:func:`unknown_keys_message`).
+MAX_SUGGESTIONS: Final = 5
 
 
 class ConfigError(ValueError):
@@ -94,21 +101,27 @@ _AFTER: Final = "after"
 class _Embed:
     keys: tuple[str, ...]
     exclude: tuple[str, ...]
+    quiet: tuple[str, ...]
 
 
-def embedded(*keys: str, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+def embedded(
+    *keys: str, exclude: tuple[str, ...] = (), quiet: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Field metadata for a section field that holds a library record whose fields are keys.
 
     The section's keys are then the record's fields ``keys`` (or all its fields but
     ``exclude``), under their own names; the record validates them. A section reads them as
-    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``).
+    attributes (``cfg.search.eps_q`` is ``cfg.search.rules.eps_q``). The keys ``quiet`` (of
+    those) are left out of a written config while they hold their default
+    (:attr:`SectionKey.quiet`).
     """
-    return {_EMBED: _Embed(keys, exclude)}
+    return {_EMBED: _Embed(keys, exclude, quiet)}
 
 
 def after(key: str) -> dict[str, Any]:
-    """Field metadata that lists a section's own field right after the key ``key`` (one of
-    its records' keys), so that written configs keep their key order."""
+    """Field metadata that lists a section's field right after the key ``key`` (one of its
+    records' keys), so that written configs keep their key order; for a field that holds a
+    record (:func:`embedded`), its keys in their order."""
     return {_AFTER: key}
 
 
@@ -125,11 +138,16 @@ class SectionKey:
         The dataclass that declares the field (the section or the record's class).
     hint : Any
         The field's type annotation.
+    quiet : bool
+        :func:`config_to_dict` leaves the key out while it holds its default (a key added
+        after configs were stored, so that the stored rows and their hashes stay as they
+        were; a row without the key reads back as the default).
     """
 
     holder: str | None
     owner: type
     hint: Any
+    quiet: bool = False
 
 
 def section_keys(section: type) -> dict[str, SectionKey]:
@@ -156,27 +174,30 @@ def section_keys(section: type) -> dict[str, SectionKey]:
             raise TypeError(f"{section.__name__}: key {name!r} is declared twice")
         out[name] = key
 
-    placed: list[tuple[str, str]] = []
+    placed: list[tuple[list[tuple[str, SectionKey]], str]] = []
     for f in dataclasses.fields(section):
         spec = f.metadata.get(_EMBED)
-        if _AFTER in f.metadata:
-            placed.append((f.name, f.metadata[_AFTER]))
-            continue
         if spec is None:
-            add(f.name, SectionKey(None, section, hints[f.name]))
+            group = [(f.name, SectionKey(None, section, hints[f.name]))]
+        else:
+            record = hints[f.name]
+            record_hints = typing.get_type_hints(record)
+            names = spec.keys or tuple(
+                g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
+            )
+            group = [(name, SectionKey(f.name, record, record_hints[name], name in spec.quiet))
+                     for name in names]  # fmt: skip
+        if _AFTER in f.metadata:
+            placed.append((group, f.metadata[_AFTER]))
             continue
-        record = hints[f.name]
-        record_hints = typing.get_type_hints(record)
-        names = spec.keys or tuple(
-            g.name for g in dataclasses.fields(record) if g.name not in spec.exclude
-        )
-        for name in names:
-            add(name, SectionKey(f.name, record, record_hints[name]))
-    for name, anchor in placed:
+        for name, key in group:
+            add(name, key)
+    for group, anchor in placed:
         items = list(out.items())
         at = [k for k, _ in items].index(anchor) + 1
-        add(name, SectionKey(None, section, hints[name]))
-        out = dict([*items[:at], (name, out[name]), *items[at:]])
+        for name, key in group:
+            add(name, key)
+        out = dict([*items[:at], *((name, out[name]) for name, _ in group), *items[at:]])
     _KEYS[section] = out
     return out
 
@@ -200,10 +221,20 @@ def _section_value(section: Any, key: str) -> Any:
 
 
 def _section_dict(section: Any) -> dict[str, Any]:
-    """A section as ``{key: value}``, its records' keys in place of the records."""
+    """A section as ``{key: value}``, its records' keys in place of the records; a quiet key
+    (:attr:`SectionKey.quiet`) only when it is not at its default."""
     if not dataclasses.is_dataclass(section):
         raise TypeError(f"not a section: {section!r}")
-    return {key: _section_value(section, key) for key in section_keys(type(section))}
+    cls: Any = type(section)
+    keys = section_keys(cls)
+    out = {key: _section_value(section, key) for key in keys}
+    quiet = [key for key, where in keys.items() if where.quiet]
+    if quiet:
+        default = cls()
+        for key in quiet:
+            if out[key] == _section_value(default, key):
+                del out[key]
+    return out
 
 
 def _replace_section(section: Any, name: str, changes: Mapping[str, Any]) -> Any:
@@ -391,9 +422,10 @@ class SearchSection(_Embeds):
     The decision rules are :class:`ephemeral.agent.AgentPolicy`'s own fields, each a key of
     this section with the policy's default, unit and check: ``eps_q`` (m), ``n_q``,
     ``explore_sign``, ``sign_step`` (m), ``range_filter``, ``range_floor`` (m),
-    ``veto_distance`` (m), ``schedule`` and ``slice_time`` (s). The loop fixes ``hold``
-    (``"window"``) and ``backend`` (``"auto"``); the other sections set the rest (see
-    :meth:`SimConfig.agent_policy`).
+    ``veto_distance`` (m), ``schedule``, ``slice_time`` (s), ``hold`` and ``backend``; the
+    other sections set the rest (see :meth:`SimConfig.agent_policy`). ``hold`` and
+    ``backend`` are written into a stored config only when they are not at their defaults
+    (``"window"``, ``"auto"``): configs stored before they were keys keep their bytes.
 
     Attributes
     ----------
@@ -402,13 +434,12 @@ class SearchSection(_Embeds):
         ``explore_sign = "cost-once"``; see ``papers/mitigations_notes.md`` and
         ``papers/authors_notes.md``); its estimator, cost, layout, neighbourhood and shield
         are not read.
-    action : {"position", "velocity"}
-        ``"position"``: the selected displacement is a position set-point relative to the
-        current odometry position (the seed's action). ``"velocity"``: ``velocity_gain`` times
-        the displacement is a velocity set-point (the authors' code;
-        :class:`ephemeral.presets.Preset`).
-    velocity_gain : float
-        Velocity set-point per metre of selected displacement, 1/s, > 0 (authors: 1.5).
+    actuation : Actuation
+        Holds the keys ``action`` (``"position"``: the selected displacement is a position
+        set-point relative to the current odometry position, the seed's action;
+        ``"velocity"``: ``velocity_gain`` times it is a velocity set-point, the authors'
+        code) and ``velocity_gain`` (1/s, > 0), :class:`ephemeral.presets.Actuation`'s
+        fields with its defaults and checks (the record a preset holds).
     use_calm : bool
         Add the calm term (Eq. 19, weight ``cost.w_calm`` per metre of candidate displacement) to
         the cost (:class:`ephemeral.decision.CostModel`). The seed reports it did not help; off
@@ -426,17 +457,16 @@ class SearchSection(_Embeds):
     rules: AgentPolicy = field(
         default_factory=AgentPolicy,
         metadata=embedded("eps_q", "n_q", "veto_distance", "explore_sign", "sign_step",
-                          "range_filter", "range_floor", "schedule", "slice_time"),
+                          "range_filter", "range_floor", "schedule", "slice_time", "hold",
+                          "backend", quiet=("hold", "backend")),
     )  # fmt: skip
-    action: Action = field(default="position", metadata=after("n_q"))
-    velocity_gain: float = field(default=1.5, metadata=after("action"))
+    actuation: Actuation = field(
+        default_factory=Actuation, metadata={**embedded(), **after("n_q")}
+    )
     use_calm: bool = False
     predictor: str = "estimator"
 
     def __post_init__(self) -> None:
-        _choice("search.action", self.action, Action)
-        if not self.velocity_gain > 0:
-            raise ConfigError(f"search.velocity_gain must be > 0 1/s, got {self.velocity_gain}")
         if self.predictor not in REGISTRY:
             raise ConfigError(
                 f"search.predictor must be one of {', '.join(REGISTRY)}, got {self.predictor!r}"
@@ -829,7 +859,6 @@ class SimConfig:
             estimator=self.estimator_params(),
             cost=CostModel(case=f.case, weights=self.cost, use_calm=s.use_calm),
             layout=ChannelLayout(n_neighbours=f.n_neighbour_channels, n_targets=1),
-            hold="window",
             shield=shield,
             **held,
         )
@@ -925,6 +954,48 @@ def _vehicle_preset(
     return vehicle, {k: getattr(new, k) for k in _VEHICLE_BOUNDS}
 
 
+def unknown_keys_message(unknown: Sequence[str], valid: Sequence[str]) -> str:
+    """The one-line error for unknown ``section.key`` names: each with at most
+    :data:`MAX_SUGGESTIONS` valid keys close to it (:func:`difflib.get_close_matches`), not
+    the whole list of keys.
+
+    A key whose section exists but whose name is close to no full key gets the closest names
+    of that section (a looser cutoff); a key close to nothing gets the list of sections.
+
+    Parameters
+    ----------
+    unknown : sequence of str
+        The keys that are not valid, in the order given.
+    valid : sequence of str
+        Every valid key (:func:`config_keys`).
+
+    Examples
+    --------
+    >>> unknown_keys_message(["cost.w_sepp"], ["cost.w_coh", "cost.w_sep", "flock.n_drones"])
+    "unknown config key 'cost.w_sepp'; did you mean cost.w_sep, cost.w_coh?"
+    >>> print(unknown_keys_message(["zz", "flok.n"], ["cost.w", "flock.n"]))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    unknown config keys 'zz' (no key is close; the sections: cost, flock),
+    'flok.n' (did you mean flock.n?)
+    """
+    sections = sorted({k.split(".", 1)[0] for k in valid if "." in k})
+
+    def hint(key: str) -> str:
+        close = difflib.get_close_matches(key, valid, n=MAX_SUGGESTIONS)
+        sec, _, name = key.partition(".")
+        if not close and sec in sections:
+            names = [k.split(".", 1)[1] for k in valid if k.startswith(f"{sec}.")]
+            close = [f"{sec}.{n}" for n in
+                     difflib.get_close_matches(name, names, n=MAX_SUGGESTIONS, cutoff=0.3)]
+        if close:
+            return f"did you mean {', '.join(close)}?"
+        return f"no key is close; the sections: {', '.join(sections)}"
+
+    if len(unknown) == 1:
+        return f"unknown config key {unknown[0]!r}; {hint(unknown[0])}"
+    return "unknown config keys " + ", ".join(f"{k!r} ({hint(k)})" for k in unknown)
+
+
 def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     """Return a new config with ``{"section.key": value}`` overrides applied.
 
@@ -939,8 +1010,10 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     Raises
     ------
     ConfigError
-        For an unknown key (the message lists the valid keys), a value the field rejects, an
-        unknown vehicle set, or a shield whose bounds do not hold for the drone.
+        For unknown keys (all of them in one message, each with at most five close valid
+        keys, :func:`unknown_keys_message`), values the fields reject (every section's, in
+        one message), an unknown vehicle set, or a shield whose bounds do not hold for the
+        drone.
 
     Examples
     --------
@@ -949,17 +1022,23 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
     (0.0318, 0.029)
     """
     valid = config_keys(cfg)
+    unknown = [key for key in overrides if key not in valid]
+    if unknown:
+        raise ConfigError(unknown_keys_message(unknown, valid))
     per_section: dict[str, dict[str, Any]] = {}
     new_name = cfg.name
     vehicle_base: CrazyflieParams | None = None
+    errors: list[str] = []
     for key, value in overrides.items():
-        if key not in valid:
-            raise ConfigError(f"unknown config key {key!r}; valid keys: {', '.join(valid)}")
         if key == "name":
             new_name = str(value)
             continue
         if key == VEHICLE_PRESET_KEY:
-            vehicle_base, bounds = _vehicle_preset(cfg, value, overrides)
+            try:
+                vehicle_base, bounds = _vehicle_preset(cfg, value, overrides)
+            except ConfigError as exc:
+                errors.append(str(exc))
+                continue
             for fname, bound in bounds.items():
                 per_section.setdefault("shield", {})[fname] = bound
             continue
@@ -970,11 +1049,25 @@ def apply_overrides(cfg: SimConfig, overrides: Mapping[str, Any]) -> SimConfig:
         sections["vehicle"] = vehicle_base
         per_section.setdefault("vehicle", {})
     replaced: dict[str, Any] = {}
-    for sec_name, changes in per_section.items():
+    for sec_name, changes in per_section.items():  # every section's errors, not the first
         sec = sections[sec_name]
         keys = section_keys(type(sec))
-        coerced = {k: _coerce(v, keys[k].hint, f"{sec_name}.{k}") for k, v in changes.items()}
-        replaced[sec_name] = _replace_section(sec, sec_name, coerced)
+        coerced: dict[str, Any] = {}
+        bad = len(errors)
+        for k, v in changes.items():
+            try:
+                coerced[k] = _coerce(v, keys[k].hint, f"{sec_name}.{k}")
+            except ConfigError as exc:
+                errors.append(str(exc))
+        if len(errors) > bad:
+            continue
+        try:
+            replaced[sec_name] = _replace_section(sec, sec_name, coerced)
+        except ConfigError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise ConfigError(errors[0] if len(errors) == 1 else
+                          f"{len(errors)} invalid values: " + "; ".join(errors))
     return dataclasses.replace(cfg, name=new_name, **replaced)
 
 
@@ -1012,11 +1105,14 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
 
     A top-level ``preset = "NAME"`` (:mod:`ephemeral.presets`) sets the estimator, cost,
     exploration sign and action first; the file's sections then override single keys.
+    A file that sets nothing (empty, only comments, or only empty sections) is an error
+    rather than a silent run on the defaults; ``name = "..."`` alone flies the defaults.
 
     Raises
     ------
     ConfigError
-        Unknown scenario, malformed TOML, or invalid keys/values.
+        Unknown scenario, malformed TOML, a file that sets nothing, or invalid keys/values
+        (every unknown key and every rejected value in one message, :func:`apply_overrides`).
     """
     path = Path(name_or_path)
     if not path.suffix:
@@ -1033,6 +1129,11 @@ def load_scenario(name_or_path: str | Path) -> SimConfig:
         raise ConfigError(f"malformed TOML in {path}: {exc}") from exc
     preset = table.pop("preset", None)
     flat = _flatten(table)
+    if not flat and preset is None:  # an empty file (or empty sections) is a mistake
+        raise ConfigError(
+            f"scenario file {str(path)!r} sets nothing (no key in it); a scenario sets at "
+            f'least one key: name = "{path.stem}" alone flies the defaults'
+        )
     flat.setdefault("name", path.stem)
     base = SimConfig()
     if preset is not None:
@@ -1073,7 +1174,11 @@ def config_from_json(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def config_to_dict(cfg: SimConfig) -> dict[str, Any]:
-    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists)."""
+    """The config as a JSON-able nested dict ``{section: {key: value}}`` (tuples become lists).
+
+    A quiet key (:attr:`SectionKey.quiet`: ``search.hold``, ``search.backend``) is left out
+    while it holds its default.
+    """
     data = {"name": cfg.name, **{name: _section_dict(sec) for name, sec in _sections(cfg).items()}}
     return typing.cast(dict[str, Any], json.loads(json.dumps(data)))
 

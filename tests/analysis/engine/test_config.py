@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from pathlib import Path
 
 import pytest
 
 from analysis.engine.config import (
+    MAX_SUGGESTIONS,
     ConfigError,
+    SearchSection,
     SimConfig,
     apply_overrides,
     config_keys,
@@ -36,8 +39,7 @@ def _records(cls: type) -> list[type]:
 
 
 #: The fields of the records the loop flies that no key names: set from other keys (each with
-#: the keys that set it) or fixed by the loop (one target channel, no obstacle channels, the
-#: held exploration move, the kernel that gives the same bits).
+#: the keys that set it) or fixed by the loop (one target channel, no obstacle channels).
 _DERIVED = {
     (AgentPolicy, "estimator"): ("estimator.*", "authors.callback_hz"),
     (AgentPolicy, "cost"): ("flock.case", "cost.*", "search.use_calm"),
@@ -51,8 +53,8 @@ _DERIVED = {
     (ShieldParams, "tick"): ("timing.physics_hz", "timing.range_hz"),
     (ShieldParams, "range_error"): ("shield.range_error", "range.sigma"),
 }
-_FIXED = {(AgentPolicy, "hold"), (AgentPolicy, "backend"), (ChannelLayout, "n_targets"),
-          (ChannelLayout, "n_obstacles"), (CostModel, "use_obstacles")}  # fmt: skip
+_FIXED = {(ChannelLayout, "n_targets"), (ChannelLayout, "n_obstacles"),
+          (CostModel, "use_obstacles")}  # fmt: skip
 
 
 def _key_fields() -> dict[tuple[type, str], list[str]]:
@@ -96,8 +98,25 @@ def test_every_field_the_loop_flies_is_reachable_from_a_scenario_toml() -> None:
                 assert all(k.endswith("*") or k in config_keys() for k in keys), keys
                 continue
             missing.append(f"{record.__name__}.{f.name}")
-    # the embedding records' own field ("rules") is how a section holds its keys
-    assert sorted(missing) == ["FlockSection.rules", "SearchSection.rules", "ShieldSection.rules"]
+    # the embedding records' own fields are how a section holds its keys
+    assert sorted(missing) == ["FlockSection.rules", "SearchSection.actuation",
+                               "SearchSection.rules", "ShieldSection.rules"]
+
+
+def test_the_set_point_action_has_one_declaration() -> None:
+    """search.action and search.velocity_gain are the preset's Actuation fields, not fields of
+    the section: one type, default and check, and a preset's overrides carry its values."""
+    keys = section_keys(SearchSection)
+    assert keys["action"].owner is presets.Actuation is keys["velocity_gain"].owner
+    own = {f.name for f in dataclasses.fields(SearchSection)}
+    assert {"action", "velocity_gain"}.isdisjoint(own)
+    assert list(keys)[:4] == ["eps_q", "n_q", "action", "velocity_gain"]  # the written order
+    over = preset_overrides("authors")
+    assert (over["search.action"], over["search.velocity_gain"]) == ("velocity", 1.5)
+    cfg = apply_overrides(SimConfig(), {"search.action": "velocity", "search.velocity_gain": 2})
+    assert cfg.search.actuation == presets.Actuation("velocity", 2.0)
+    with pytest.raises(ConfigError, match=r"search\.velocity_gain must be > 0 1/s, got -1\.0"):
+        apply_overrides(SimConfig(), {"search.velocity_gain": -1})
 
 
 def _changed(value: object, hint: object) -> object:
@@ -124,7 +143,8 @@ def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
     """Change one key of the policy's or the shield's rules in a scenario file: the policy
     the loop flies has that value in that field (on the default, or, where the shield's rules
     need a partner, on the binary rule or the rule without give-way)."""
-    bases = [{}, {**_BINARY, "shield.enabled": True}, _NO_ESCAPE]
+    bases = [{}, {**_BINARY, "shield.enabled": True}, _NO_ESCAPE,
+             {"search.explore_sign": "random"}]  # hold "none" needs a sign decided per tick
     named = _key_fields()
     reached, rejected = set(), {}
     for (owner, name), (key,) in named.items():
@@ -145,7 +165,8 @@ def test_every_policy_and_shield_key_reaches_the_flown_policy() -> None:
             assert got == (tuple(new) if isinstance(new, list) else new), key
             reached.add(key)
             break
-    assert len(reached) == 12 + 17 and not set(rejected) - reached, rejected
+    assert len(reached) == 14 + 17 and not set(rejected) - reached, rejected
+    assert {"search.hold", "search.backend", "shield.window", "shield.relative_speed"} <= reached
 
 
 def test_override_changes_only_that_key() -> None:
@@ -158,9 +179,81 @@ def test_override_changes_only_that_key() -> None:
     assert cfg.cost.w_sep != 120.0  # the input is not modified
 
 
-def test_unknown_key_lists_valid_keys() -> None:
-    with pytest.raises(ConfigError, match=r"unknown config key 'cost\.w_sepp'.*cost\.w_sep"):
-        apply_overrides(SimConfig(), {"cost.w_sepp": 1.0})
+def _named_keys(message: str) -> list[str]:
+    """The valid keys a message names, in order of appearance."""
+    valid = set(config_keys())
+    return [w for w in re.findall(r"[a-z_]+\.[a-z_0-9]+", message) if w in valid]
+
+
+@pytest.mark.parametrize(
+    ("typo", "meant"),
+    [("cost.w_sepp", "cost.w_sep"), ("flock.n_drone", "flock.n_drones"),
+     ("flok.n_drones", "flock.n_drones"), ("timing.durration", "timing.duration"),
+     ("range.sigm", "range.sigma")],
+)  # fmt: skip
+def test_unknown_key_suggests_at_most_five_close_keys(typo: str, meant: str) -> None:
+    """The key meant comes first, at most five keys are named (not the ~170 valid ones),
+    and the message stays one short line."""
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(SimConfig(), {typo: 1.0})
+    message = str(exc.value)
+    assert message.startswith(f"unknown config key {typo!r}; did you mean {meant}")
+    named = _named_keys(message)
+    assert named[0] == meant and 1 <= len(named) <= MAX_SUGGESTIONS == 5
+    assert len(config_keys()) > 100 and len(message) < 300 and "\n" not in message
+
+
+def test_a_key_close_to_nothing_gets_the_sections() -> None:
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(SimConfig(), {"qqqq": 1})
+    message = str(exc.value)
+    assert "no key is close; the sections: altimeter, authors, cost," in message
+    assert _named_keys(message) == []
+
+
+def test_every_unknown_key_is_reported_at_once_and_nothing_applies(tmp_path: Path) -> None:
+    """A scenario file with three bad keys: one error names all three, each with its own
+    suggestion (the first bad key used to hide the others)."""
+    f = tmp_path / "typos.toml"
+    f.write_text("[flock]\nn_drone = 3\n[cost]\nw_sepp = 50\n[timing]\ndurration = 3\n")
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(f)
+    message = str(exc.value)
+    assert message.startswith("unknown config keys 'flock.n_drone' (did you mean flock.n_drones")
+    for typo, meant in (("cost.w_sepp", "cost.w_sep"), ("timing.durration", "timing.duration")):
+        assert f"{typo!r} (did you mean {meant}" in message
+    assert "\n" not in message
+
+
+def test_every_rejected_value_is_reported_at_once() -> None:
+    """Values rejected in several sections (coercion and a record's own check) in one error."""
+    cfg = SimConfig()
+    bad = {"flock.n_drones": "x", "timing.duration": -1.0, "cost.w_sep": "a", "cost.w_coh": "b"}
+    with pytest.raises(ConfigError) as exc:
+        apply_overrides(cfg, bad)
+    message = str(exc.value)
+    assert message.startswith("4 invalid values: ")
+    for part in ("flock.n_drones expects an integer, got 'x'", "timing.duration must be > 0",
+                 "cost.w_sep expects a number, got 'a'", "cost.w_coh expects a number, got 'b'"):
+        assert part in message
+    assert cfg == SimConfig()  # the input is not modified
+    with pytest.raises(ConfigError) as one:  # a single bad value keeps its own message
+        apply_overrides(cfg, {"timing.duration": -1.0})
+    assert str(one.value).startswith("timing.duration must be > 0")
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "[flock]\n[cost]\n"])
+def test_a_scenario_file_that_sets_nothing_is_an_error(tmp_path: Path, text: str) -> None:
+    f = tmp_path / "empty.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=r"empty\.toml' sets nothing \(no key in it\)"):
+        load_scenario(f)
+
+
+def test_a_name_alone_flies_the_defaults(tmp_path: Path) -> None:
+    f = tmp_path / "mine.toml"
+    f.write_text('name = "mine"\n')
+    assert load_scenario(f) == dataclasses.replace(SimConfig(), name="mine")
 
 
 @pytest.mark.parametrize(
@@ -373,3 +466,32 @@ def test_a_bad_choice_names_its_key_and_the_choices() -> None:
         apply_overrides(SimConfig(), {"search.eps_q": 0.0})
     with pytest.raises(ConfigError, match=r"shield\.memory must be an integer >= 1 ticks"):
         apply_overrides(SimConfig(), {"shield.memory": 0})
+
+
+def test_hold_and_backend_are_keys_written_only_off_their_defaults(tmp_path: Path) -> None:
+    """search.hold and search.backend are AgentPolicy's fields, set from a scenario file; a
+    stored config (config_to_dict, the rows of summary.json and run.json) holds them only
+    when they differ from the defaults, so rows stored before they were keys are unchanged,
+    and a row without them reads back as the defaults."""
+    default = config_to_dict(SimConfig())["search"]
+    assert "hold" not in default and "backend" not in default
+    assert list(default) == ["eps_q", "n_q", "action", "velocity_gain", "veto_distance",
+                             "explore_sign", "sign_step", "range_filter", "range_floor",
+                             "schedule", "slice_time", "use_calm", "predictor"]
+    assert {"search.hold", "search.backend"} <= set(config_keys())
+    path = tmp_path / "held.toml"
+    path.write_text('[search]\nexplore_sign = "random"\nhold = "none"\nbackend = "numpy"\n')
+    cfg = load_scenario(path)
+    policy = cfg.agent_policy()
+    assert (policy.hold, policy.backend, policy.explore_sign) == ("none", "numpy", "random")
+    written = config_to_dict(cfg)["search"]
+    assert (written["hold"], written["backend"]) == ("none", "numpy")
+    assert list(written)[-4:] == ["hold", "backend", "use_calm", "predictor"]
+    # one key off its default: only that one is written; the policy flies the other's default
+    one = apply_overrides(SimConfig(), {"search.backend": "numpy"})
+    assert "hold" not in config_to_dict(one)["search"]
+    assert one.agent_policy().hold == "window" == AgentPolicy().hold
+    with pytest.raises(ConfigError, match=r"search\.hold must be one of \('window', 'none'\)"):
+        apply_overrides(SimConfig(), {"search.hold": "always"})
+    with pytest.raises(ConfigError, match='cost-once" needs hold "window"'):
+        apply_overrides(SimConfig(), {"search.hold": "none"})
