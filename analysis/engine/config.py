@@ -832,9 +832,12 @@ class SimConfig:
         ConfigError
             ``shield.delta`` set for a noise law without a Gaussian-mixture form.
         """
-        from analysis.engine.shield_risk import shield_risk
+        from analysis.engine.shield_risk import NoTailError, shield_risk
 
-        return shield_risk(self)
+        try:
+            return shield_risk(self, SIGMAS_PER_BOUND)
+        except NoTailError as exc:
+            raise ConfigError(str(exc)) from None
 
     def agent_policy(self) -> AgentPolicy:
         """The agents' decision rules under this config (:class:`ephemeral.agent.AgentPolicy`).

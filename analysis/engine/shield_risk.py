@@ -152,16 +152,16 @@ def window_tail(rp: RangeSensorParams, k: int) -> GaussianMixtureTail:
     return GaussianMixtureTail(tuple(w / total for w in weights), tuple(means), tuple(stds))
 
 
-def shield_risk(cfg: SimConfig) -> ShieldRisk:
-    """The shield's error bound for ``cfg`` and the risk it takes (see :class:`ShieldRisk`).
+def shield_risk(cfg: SimConfig, sigmas_per_bound: float) -> ShieldRisk:
+    """The shield's error bound for ``cfg`` and the risk it takes (see :class:`ShieldRisk`);
+    ``sigmas_per_bound``: the default bound in noise stds (the config's 3).
 
     Raises
     ------
-    analysis.engine.config.ConfigError
-        ``shield.delta`` set for a noise law without a Gaussian-mixture form.
+    NoTailError
+        ``shield.delta`` (or a window) set for a noise law without a Gaussian-mixture form
+        (the config turns it into its ConfigError).
     """
-    from analysis.engine.config import SIGMAS_PER_BOUND, ConfigError
-
     t = cfg.timing
     tick = t.substeps / t.physics_hz
     n_ticks = max(1, round(t.duration / tick))
@@ -173,7 +173,7 @@ def shield_risk(cfg: SimConfig) -> ShieldRisk:
         tail: GaussianMixtureTail | None = window_tail(cfg.range_params(), k)
     except NoTailError as exc:
         if (sec.delta is not None or k > 1) and sec.range_error is None:
-            raise ConfigError(f"shield.delta: {exc}" if sec.delta is not None
+            raise NoTailError(f"shield.delta: {exc}" if sec.delta is not None
                               else f"shield.window: {exc}; set shield.range_error") from None
         tail = None
     if sec.range_error is not None:
@@ -184,7 +184,7 @@ def shield_risk(cfg: SimConfig) -> ShieldRisk:
         source = "delta"
     else:
         std = cfg.range.noise_scale if tail is None or k == 1 else _std(tail)
-        error, source = motion + SIGMAS_PER_BOUND * std, "3 sigma"
+        error, source = motion + sigmas_per_bound * std, "3 sigma"
     per = None if tail is None else (1.0 if error < motion else tail.outside(error - motion))
     return ShieldRisk(
         range_error=error,
