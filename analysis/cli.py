@@ -248,6 +248,12 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         "wide": WIDE, "exact": EXACT, "adversarial": ADVERSARIAL,
         "adversarial-tail": ADVERSARIAL_TAIL,
     }
+    space = dataclasses.replace(spaces.get(args.space, SearchSpace()), ensemble=args.ensemble)
+    if args.optimiser != "hypothesis":
+        if not isinstance(space, AdversarialSpace):
+            raise CliError(f"--optimiser {args.optimiser} searches an adversarial space's "
+                           "vector; use --space adversarial or adversarial-tail")
+        space = dataclasses.replace(space, optimiser=args.optimiser)
     result = run_falsify(
         args.spec,
         budget=args.budget,
@@ -256,10 +262,9 @@ def _cmd_falsify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         duration=args.duration,
         seed=args.seed,
-        space=dataclasses.replace(spaces.get(args.space, SearchSpace()), ensemble=args.ensemble),
+        space=space,
         overrides={**shield, **dict(parse_override(s) for s in args.set)},
         force=args.force,
-        optimiser=args.optimiser,
     )
     print(dumps_json(result))
     return 0

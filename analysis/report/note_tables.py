@@ -13,21 +13,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from analysis.report.notes import TABLES
+from analysis.report.notes import register_table
 
 __all__ = ["table"]
 
 TableFn = Callable[[Path], list[str]]
 
 
-def table(name: str) -> Callable[[TableFn], TableFn]:
-    """Register ``fn`` as the generated table ``name``."""
-
-    def register(fn: TableFn) -> TableFn:
-        TABLES[name] = fn
-        return fn
-
-    return register
+table = register_table  #: register ``fn`` as the generated table ``name``
 
 
 # -- the predictor study (figures/predictors/study.json, python -m analysis predictors) ------
@@ -88,6 +81,7 @@ def predictors_radius_15(folder: Path) -> list[str]:
     return _radius_by_noise(folder, 15, {n: n for n in names}, (0.1,))
 
 
+@table("predictors-at-01")  # a block's name holds no dot: the dotted one was never rendered
 @table("predictors-at-0.1")
 def predictors_at_01(folder: Path) -> list[str]:
     """9 drones, 0.1 m white noise: every metric of each predictor over its ten runs."""

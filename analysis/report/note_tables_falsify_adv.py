@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.report.note_tables import table
+from analysis.report.notes import register_table as table
 
 __all__ = ["FOLDER", "RUNS", "run_rows"]
 

@@ -10,13 +10,10 @@ import csv
 import json
 from pathlib import Path
 
-from analysis.report.note_tables import predictors_at_01, table
+from analysis.report.notes import register_table as table
 
 __all__ = ["openloop_consistency", "shield_freeze", "shield_paired"]
 
-#: ``predictors-at-0.1`` under a name that a ``<!-- table: NAME -->`` block can hold (a block's
-#: name is letters, digits, ``_`` and ``-``; the dot kept the block from being rendered).
-table("predictors-at-01")(predictors_at_01)
 
 _CONSISTENCY = "figures/curves/consistency.csv"
 _SHIELD_PAIRED = "figures/curves/closed_loop_shield_paired.csv"

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from analysis.report.note_tables import table
+from analysis.report.notes import register_table as table
 
 __all__: list[str] = []
 

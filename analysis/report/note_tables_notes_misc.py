@@ -14,7 +14,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from analysis.report.note_tables import table
+from analysis.report.notes import register_table as table
 
 __all__ = ["authors_claims_by_size", "authors_window", "realdata_model_gains"]
 

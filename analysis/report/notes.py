@@ -77,6 +77,7 @@ __all__ = [
     "note_files",
     "number_counts",
     "references",
+    "register_table",
     "render_text",
     "resolve",
 ]
@@ -117,6 +118,20 @@ _BLOCK = re.compile(
 )
 #: name -> function(folder of the note) -> the block's markdown lines.
 TABLES: dict[str, Callable[[Path], list[str]]] = {}
+_TableFn = Callable[[Path], list[str]]
+
+
+def register_table(name: str) -> Callable[[_TableFn], _TableFn]:
+    """Register a function ``fn(folder) -> lines`` as the generated table ``name`` of
+    :data:`TABLES` (the modules of tables use it; they import nothing else of the report)."""
+
+    def register(fn: _TableFn) -> _TableFn:
+        TABLES[name] = fn
+        return fn
+
+    return register
+
+
 #: The block that counts the note's numbers (filled from the note itself, not from a file).
 NUMBERS_BLOCK = "numbers"
 #: A decimal number in prose (``0.699``, ``12.5``); not part of a version or a name.

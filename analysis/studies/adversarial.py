@@ -181,8 +181,12 @@ class AdversarialSpace:
     tail_z: float = 3.0
     seed_max: int = 2**20 - 1
     ensemble: int = 0
+    optimiser: str = "hypothesis"
 
     def __post_init__(self) -> None:
+        if self.optimiser not in ("hypothesis", *OPTIMISERS):
+            raise ValueError(f"optimiser must be one of hypothesis, {', '.join(OPTIMISERS)}; "
+                             f"got {self.optimiser!r}")
         lo, hi = self.n_drones
         if not 2 <= lo <= hi:
             raise ValueError(f"n_drones must be (min, max) with 2 <= min <= max, got {(lo, hi)}")

@@ -68,7 +68,6 @@ from analysis.formal.stl import SpecThresholds, evaluate_specs
 from analysis.studies.adversarial import (
     ADVERSARIAL,
     ADVERSARIAL_TAIL,
-    OPTIMISERS,
     AdversarialCase,
     AdversarialSpace,
     BudgetSpent,
@@ -878,6 +877,57 @@ def _validate(spec: str, budget: int, out_dir: Path, duration: float, seed: int)
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
 
 
+def _search_base(
+    scenario: str, overrides: Mapping[str, Any] | None, duration: float,
+    space: SearchSpace | AdversarialSpace,
+) -> SimConfig:  # fmt: skip
+    """The scenario every example of :func:`run_falsify` starts from, with its search checked
+    (the duration, the space's gaps and, for the adversarial space, its needs) before any
+    file is made."""
+    base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
+    if not duration > base.metrics.tau:
+        raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
+    dist_thr = dist_threshold(base.cost.r_drone, base.metrics.r_safety)
+    if isinstance(space, AdversarialSpace):
+        if not dist_thr < space.min_rest_gap:
+            raise ValueError(f"space.min_rest_gap={space.min_rest_gap} m must exceed the "
+                             f"scenario's collision threshold {dist_thr} m")
+        if base.flock.channels is not None or base.odometry.source != "truth":
+            raise ValueError("the adversarial space needs flock.channels unset and "
+                             "odometry.source = 'truth'")
+    else:
+        for model in space.noise_models:  # an unknown model fails here, before any file is made
+            apply_overrides(base, {"range.noise": model})
+        if not dist_thr < space.min_spawn_distance:
+            raise ValueError(
+                f"space.min_spawn_distance={space.min_spawn_distance} m must exceed the "
+                f"scenario's collision threshold {dist_thr} m"
+            )
+    return base
+
+
+def _counterexample_text(
+    ev: _Evaluator, case: Any, spec: str, scenario: str, adversarial: bool
+) -> tuple[dict[str, Any], str]:
+    """The header fields and the comment of a counterexample file of :func:`run_falsify`."""
+    value = ev.cache[case]
+    header: dict[str, Any] = {"spec": spec, "seed": case.seed, "robustness": value,
+                              "streams": "per-run"}  # fmt: skip
+    if ev.space.ensemble:
+        header["ensemble"] = ev.space.ensemble
+        header["ensemble_robustness"] = ev.spread[case]
+    if adversarial:
+        header["adversary"] = case.to_dict()
+        header["log10_weight"] = ev.extra[case]["log10_weight"]
+        comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
+                   f"scenario {scenario!r}, adversarial flight (the header's "
+                   "'adversary'); replay with falsify.replay_counterexample.")
+    else:
+        comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
+                   f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
+    return header, comment
+
+
 def run_falsify(
     spec: str,
     *,
@@ -890,7 +940,6 @@ def run_falsify(
     space: SearchSpace | AdversarialSpace | None = None,
     overrides: Mapping[str, Any] | None = None,
     force: bool = False,
-    optimiser: str = "hypothesis",
 ) -> dict[str, Any]:
     """Search for runs of ``scenario`` that violate the specification ``spec``.
 
@@ -916,17 +965,16 @@ def run_falsify(
         Seed of the search's random source (not a simulation seed).
     space
         Search ranges (default :class:`SearchSpace`; or an
-        :class:`~analysis.studies.adversarial.AdversarialSpace` such as :data:`ADVERSARIAL`).
+        :class:`~analysis.studies.adversarial.AdversarialSpace` such as :data:`ADVERSARIAL`,
+        whose ``optimiser`` picks the search: ``"hypothesis"`` (Hypothesis's generate, target
+        and shrink rounds), ``"de"`` or ``"anneal"`` (scipy's differential evolution or dual
+        annealing over the search vector, :func:`analysis.studies.adversarial.optimise`, its
+        generator seeded from ``seed``; the lowest violating case is saved, unshrunk)).
     overrides
         ``section.key`` overrides applied to the scenario before the search, e.g. the
         thresholds ``metrics.r_tar`` or ``metrics.tau``.
     force
         Overwrite files at this command's paths that the toolkit did not write.
-    optimiser
-        ``"hypothesis"`` (default: Hypothesis's generate, target and shrink rounds) or, for an
-        adversarial space only, ``"de"`` or ``"anneal"`` (scipy's differential evolution or
-        dual annealing over the search vector, :func:`analysis.studies.adversarial.optimise`,
-        its generator seeded from ``seed``; the lowest violating case is saved, unshrunk).
 
     Returns
     -------
@@ -946,9 +994,8 @@ def run_falsify(
     ValueError
         Unknown spec (the message lists the valid ones), budget < 1, out_dir a file,
         duration <= metrics.tau, negative seed, a scenario whose collision threshold is not
-        below ``space.min_spawn_distance`` (``space.min_rest_gap``), an unknown optimiser or
-        a global one with a non-adversarial space; ConfigError (a ValueError) for an unknown or
-        invalid scenario or override.
+        below ``space.min_spawn_distance`` (``space.min_rest_gap``); ConfigError (a
+        ValueError) for an unknown or invalid scenario or override.
     RuntimeError
         A simulation raised; the search stops at once and the files written so far stay.
     analysis.engine.io.OutputConflictError
@@ -966,31 +1013,8 @@ def run_falsify(
     folder = out_dir.folder if isinstance(out_dir, OutputDir) else Path(out_dir)
     _validate(spec, budget, folder, duration, seed)
     adversarial = isinstance(space, AdversarialSpace)
-    if optimiser not in ("hypothesis", *OPTIMISERS):
-        raise ValueError(f"optimiser must be one of hypothesis, {', '.join(OPTIMISERS)}; "
-                         f"got {optimiser!r}")
-    if optimiser != "hypothesis" and not adversarial:
-        raise ValueError(f"optimiser {optimiser!r} searches an adversarial space's vector; "
-                         "use space=ADVERSARIAL (--space adversarial) or optimiser='hypothesis'")
-    base = apply_overrides(load_scenario(scenario), dict(overrides or {}))
-    if not duration > base.metrics.tau:
-        raise ValueError(f"duration must be > metrics.tau={base.metrics.tau} s, got {duration}")
-    dist_thr = dist_threshold(base.cost.r_drone, base.metrics.r_safety)
-    if isinstance(space, AdversarialSpace):
-        if not dist_thr < space.min_rest_gap:
-            raise ValueError(f"space.min_rest_gap={space.min_rest_gap} m must exceed the "
-                             f"scenario's collision threshold {dist_thr} m")
-        if base.flock.channels is not None or base.odometry.source != "truth":
-            raise ValueError("the adversarial space needs flock.channels unset and "
-                             "odometry.source = 'truth'")
-    else:
-        for model in space.noise_models:  # an unknown model fails here, before any file is made
-            apply_overrides(base, {"range.noise": model})
-        if not dist_thr < space.min_spawn_distance:
-            raise ValueError(
-                f"space.min_spawn_distance={space.min_spawn_distance} m must exceed the "
-                f"scenario's collision threshold {dist_thr} m"
-            )
+    optimiser = space.optimiser if isinstance(space, AdversarialSpace) else "hypothesis"
+    base = _search_base(scenario, overrides, duration, space)
     # earlier counterexamples of this folder: refused when foreign, replaced when ours
     stale = sorted(p.name for p in folder.glob("counterexample_[0-9][0-9].toml"))
     out = output_dir(
@@ -1016,20 +1040,7 @@ def run_falsify(
                 case_keys = case.overrides(base, duration)
                 cfg = apply_overrides(base, {**case_keys, "name": name})
                 value = ev.cache[case]
-                header = {"spec": spec, "seed": case.seed, "robustness": value,
-                          "streams": "per-run"}
-                if space.ensemble:
-                    header["ensemble"] = space.ensemble
-                    header["ensemble_robustness"] = ev.spread[case]
-                if adversarial:
-                    header["adversary"] = case.to_dict()
-                    header["log10_weight"] = ev.extra[case]["log10_weight"]
-                comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
-                           f"scenario {scenario!r}; simulate with seeds=[{case.seed}].")
-                if adversarial:
-                    comment = (f"Counterexample to '{spec}' (robustness {value:.4g}) from "
-                               f"scenario {scenario!r}, adversarial flight (the header's "
-                               "'adversary'); replay with falsify.replay_counterexample.")
+                header, comment = _counterexample_text(ev, case, spec, scenario, adversarial)
                 _write_counterexample(stage / f"{name}.toml", cfg, keep | set(case_keys),
                                       header, comment)
                 written.append({"file": f"{name}.toml", "robustness": value, "seed": case.seed,

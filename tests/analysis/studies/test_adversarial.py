@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -221,7 +222,8 @@ def test_coverage_by_hand() -> None:
 
 def test_the_global_search_is_reproducible_and_covers_the_box(tmp_path: Path) -> None:
     runs = [run_falsify("safety", budget=3, out_dir=tmp_path / str(i), progress=False,
-                        duration=2.0, seed=4, space=ADVERSARIAL, optimiser="de")
+                        duration=2.0, seed=4,
+                        space=dataclasses.replace(ADVERSARIAL, optimiser="de"))
             for i in range(2)]
     a, b = runs
     assert a["best_case"] == b["best_case"] and a["best_robustness"] == b["best_robustness"]
@@ -242,12 +244,15 @@ def test_the_global_search_is_reproducible_and_covers_the_box(tmp_path: Path) ->
 
 
 def test_a_global_optimiser_needs_the_adversarial_space(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="searches an adversarial space"):
-        run_falsify("safety", budget=1, out_dir=tmp_path, progress=False, optimiser="de")
+    from analysis.cli import main
+
+    out = tmp_path / "o"
+    code = main(["falsify", "--spec", "safety", "--budget", "1", "--optimiser", "de",
+                 "--out", str(out), "--no-progress"])  # fmt: skip
+    assert code != 0
     with pytest.raises(ValueError, match="optimiser must be one of"):
-        run_falsify("safety", budget=1, out_dir=tmp_path, progress=False, space=ADVERSARIAL,
-                    optimiser="grid")
-    assert not any(tmp_path.iterdir())
+        dataclasses.replace(ADVERSARIAL, optimiser="grid")
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_a_planted_violation_is_found_by_a_small_budget(tmp_path: Path) -> None:
