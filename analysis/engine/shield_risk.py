@@ -167,6 +167,15 @@ def shield_risk(cfg: SimConfig, sigmas_per_bound: float) -> ShieldRisk:
     n_ticks = max(1, round(t.duration / tick))
     n = cfg.flock.n_drones * cfg.flock.n_neighbour_channels * n_ticks
     sec = cfg.shield
+    rate = cfg.range.rate_hz
+    if sec.delta is not None and sec.range_error is None and rate is not None and (
+        rate * tick < 1.0 - 1e-9
+    ):
+        raise NoTailError(
+            f"shield.delta: range.rate_hz = {rate:g} Hz holds readings over several ticks of "
+            f"{tick:g} s; a held reading's error includes the motion since it was taken, which "
+            "the noise law does not bound: set shield.range_error by hand"
+        )
     k = int(sec.rules.window)
     motion = dataclasses.replace(sec.rules, tick=tick).window_motion
     try:

@@ -19,9 +19,11 @@ Proof: the induction of :mod:`ephemeral.shield` shows that on the event "A1 hold
 reading" no pair comes closer than ``dist_thr``; so a violation implies that A1 failed on at
 least one of the ``N`` readings, and ``P(union of N events) <= sum of their probabilities <=
 N eps``. Nothing is assumed about the dependence between readings (correlated noise such as
-pink noise, a per-link bias and held readings are allowed), only about each reading's
-marginal law. Choosing ``eps = delta / N`` gives ``P(violation) <= delta``:
-:func:`margin_for_risk` is the smallest ``e`` with ``P(|y - r| > e) <= eps``.
+pink noise and a per-link bias are allowed), only about each reading's marginal law; a held
+reading is not covered (its error against the distance now includes the motion since it was
+taken: assumption A4, fresh readings at the tick). Choosing ``eps = delta / N`` gives
+``P(violation) <= delta``: :func:`margin_for_risk` is the smallest ``e`` with
+``P(|y - r| > e) <= eps``.
 
 The bound charges every reading, also those of far neighbours whose error could not matter;
 it is loose, not wrong (``papers/robust_shield.md`` measures by how much).

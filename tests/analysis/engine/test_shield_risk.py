@@ -51,6 +51,8 @@ def test_correlated_or_outlying_noise_has_no_law_for_the_budget() -> None:
         apply_overrides(base, {"shield.window": 5, "shield.range_error": 0.05})
     with pytest.raises(ConfigError, match="delta"):
         apply_overrides(base, {"shield.delta": 1.5})
+    with pytest.raises(ConfigError, match="held reading"):  # 5 Hz readings, 17 Hz ticks
+        apply_overrides(base, {"range.rate_hz": 5.0, "shield.delta": 1e-3}).shield_risk()
 
 
 def test_the_risk_of_a_flight_solved_by_hand() -> None:
