@@ -76,8 +76,9 @@ def reading_tail(rp: RangeSensorParams) -> GaussianMixtureTail:
     """The law of one reading's error ``y - r`` under the range sensor ``rp``, m.
 
     White, Gauss-Markov and pink noise have Gaussian marginals of std ``rp.noise_std`` (for
-    pink noise the stationary std, which bounds the std of a filter started at rest), shifted
-    by the constant ``bias``. ``"uwb"``: the fitted two-component mixture, each component
+    pink noise the stationary std: the sensors start their correlated state from its
+    stationary law, :func:`dynamics.sensors.init_range_state`), shifted by the constant
+    ``bias``. ``"uwb"``: the fitted two-component mixture, each component
     widened by the per-link bias std (the bias is Gaussian and independent of the reading's
     component), shifted by ``bias``.
 
