@@ -17,6 +17,7 @@ paper       regenerate papers/reproduction.md and its figures
 realdata    noise models and every predictor on real UWB ranges (MILUV flight or --data FILE)
 notes       check (or with ``--write`` render) the numbers the notes quote from results files
 proofs      every z3 claim (two-agent lemmas, the shield, the shield at the deployed numbers)
+api         an API reference in Markdown: one page per public module, from the docstrings
 
 ``simulate`` and ``reproduce`` end with the seed's claims in plain words (one line per claim:
 holds / fails and why, :mod:`analysis.report.claims_text`); ``simulate`` writes them to stderr,
@@ -195,6 +196,14 @@ def _cmd_proofs(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_api(args: argparse.Namespace) -> int:
+    from analysis.report.api_docs import write_api
+
+    pages = write_api(_out_dir(args.out), force=args.force)
+    print(f"wrote {pages[0]} and {len(pages) - 1} module pages")
+    return 0
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     """Any registered study (:mod:`analysis.studies.registry`): plan, run, write, describe."""
     from analysis.studies.registry import get_study
@@ -333,6 +342,7 @@ _HELP = {  # one line per command, in the order build_parser adds them
     "realdata": "real UWB ranges: noise models fitted, every predictor scored (JSON, MD, PNG)",
     "notes": "check the numbers the notes quote against their results files",
     "proofs": "every z3 claim, the shield's at the deployed numbers too, into proofs.json",
+    "api": "an API reference: one Markdown page per public module, and an index",
 }
 
 
@@ -485,6 +495,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no line per claim on stderr")
     p.set_defaults(func=_cmd_proofs)
+
+    p = sub.add_parser("api", help=_HELP["api"])
+    p.add_argument("--out", required=True, help="output directory (index.md, <module>.md)")
+    _add_force_option(p)
+    p.set_defaults(func=_cmd_api)
 
     from analysis.studies.registry import STUDIES
 

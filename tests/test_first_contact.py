@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 CI_RUN = ROOT / ".ci" / "run"
 NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "mitigations",
-                  "falsify", "bench", "scaling", "paper", "realdata", "notes", "proofs", "gps-free",
-                  "authors-clock", "realdata-flock", "predictor-diagnostics",
+                  "falsify", "bench", "scaling", "paper", "realdata", "notes", "proofs", "api",
+                  "gps-free", "authors-clock", "realdata-flock", "predictor-diagnostics",
                   "shield-cost", "large-flock", "shield-diagnostics",
                   "speed-diagnostics", "stop-paths", "vehicle-sets",
                   "shield-assumptions", "shield-risk"]  # fmt: skip
