@@ -90,6 +90,8 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
     values = sorted({float(r["s_thr"]) for r in rows})
     s_sel = min(values, key=lambda v: abs(v - 0.35)) if s_thr is None else s_thr
     scenes = list(dict.fromkeys(str(r["scene"]) for r in rows))
+    n_levels = len({float(r["sigma_range"]) for r in rows if float(r["sigma_range"]) > 0})
+    few = n_levels < 3  # too few noise levels for a line: points (the quick curve)
     fig, axes = plt.subplots(
         1, len(scenes), figsize=(4.2 * len(scenes), 4.4), dpi=110, squeeze=False, sharey=True
     )
@@ -113,7 +115,7 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
                 x * (1 + 0.02 * i),
                 y,
                 yerr=[lo, hi],
-                fmt="o-",
+                fmt="o" if few else "o-",
                 ms=3,
                 lw=1,
                 color=f"C{i}",
@@ -128,7 +130,7 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
             ax.plot(
                 x,
                 [float(r["rmse_zero"]) for r in ref],
-                "-",
+                "s" if few else "-",
                 color="0.6",
                 lw=2,
                 label="predict zero",
@@ -140,7 +142,8 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
             ):
                 yb = np.array([float(r[key]) for r in ref])
                 if np.any(np.isfinite(yb)):
-                    ax.plot(x, yb, style, color="k", lw=1, label=lab)
+                    marker = {":": "v", "--": "^", "-": "_"}[style]  # points when few
+                    ax.plot(x, yb, marker if few else style, color="k", lw=1, label=lab)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
@@ -150,8 +153,10 @@ def plot_error_vs_range_noise(rows: list[Row], path: Path, s_thr: float | None =
         ax.grid(alpha=0.3, which="both")
     axes[0][0].set_ylabel("RMS error of predicted range change [m]")
     axes[0][0].legend(fontsize=6)
+    note = f"; quick: {n_levels} noise levels, drawn as points" if few else ""
     fig.suptitle(
-        "Open loop: prediction error and Cramer-Rao bounds (95 % bootstrap CIs)", fontsize=10
+        f"Open loop: prediction error and Cramer-Rao bounds (95 % bootstrap CIs{note})",
+        fontsize=10,
     )
     return _save(fig, path)
 

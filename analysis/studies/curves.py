@@ -62,6 +62,7 @@ from ephemeral.predictors import REGISTRY
 __all__ = [
     "FULL",
     "METRICS",
+    "MIN_CURVE_POINTS",
     "OPENLOOP_FILES",
     "PAIRED",
     "QUICK",
@@ -70,6 +71,7 @@ __all__ = [
     "closed_loop_figure",
     "closed_loop_point",
     "code_tag",
+    "measured_table",
     "paired_shield_rows",
     "planned_outputs",
     "plot_closed_loop",
@@ -534,7 +536,8 @@ def closed_loop_figure(rows: Sequence[Row], *, series: Sequence[str], title: str
     styles = ("-", "--", ":", "-.")
     first = list(dict.fromkeys(k[0] for k in keys))  # colour per first key, grid order
     last = list(dict.fromkeys(k[-1] for k in keys))  # line style per last key
-    for key in keys:
+    n_levels = len({_sigma(r) for r in rows})
+    for j, key in enumerate(keys):
         sel = sorted((r for r in rows if tuple(r[k] for k in series) == key), key=_sigma)
         x = np.array([_sigma(r) for r in sel])
         colour = series_colour(first.index(key[0]))
@@ -545,13 +548,36 @@ def closed_loop_figure(rows: Sequence[Row], *, series: Sequence[str], title: str
             lo = np.array([float(r[f"{name}_p10"]) for r in sel])
             hi = np.array([float(r[f"{name}_p90"]) for r in sel])
             shown = label if i == len(METRICS) - 1 else f"_{label}"
+            if n_levels < MIN_CURVE_POINTS:  # too few x values for a line: points and bars
+                _few_points(ax, x, med, lo, hi, colour=colour, offset=j - (len(keys) - 1) / 2,
+                            label=shown)
+                continue
             ax.plot(x, med, style, color=colour, marker="o", ms=3, label=shown)
             ax.fill_between(x, lo, hi, color=colour, alpha=0.12)
     for ax, (_, desc) in zip(axes, METRICS, strict=True):
         ax.set_xlabel("range noise sigma [m]")
         ax.set_ylabel(textwrap.fill(desc, 34))
-    fig.suptitle(f"{title} ({band_caption(rows)})")
+    note = ""
+    if n_levels < MIN_CURVE_POINTS:
+        note = f"; quick: {n_levels} noise level{'s' if n_levels != 1 else ''}, drawn as points"
+        levels = sorted({_sigma(r) for r in rows})
+        for ax in axes:
+            ax.set_xticks(levels, [f"{v:g}" for v in levels])
+            ax.set_xlim(min(levels) - 0.05, max(levels) + 0.05)
+    fig.suptitle(f"{title} ({band_caption(rows)}{note})")
     return finish_figure(fig, outside=[axes[-1]])
+
+
+#: A series with fewer x values than this is drawn as points with bars, not as a line.
+MIN_CURVE_POINTS = 3
+
+
+def _few_points(ax: Any, x: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                colour: Any, offset: float, label: str) -> None:
+    """Median markers with 10-90 % bars, each series shifted a little along x."""
+    shift = 0.004 * offset  # m: side by side, not on top of each other
+    ax.errorbar(x + shift, med, yerr=[med - lo, hi - med], fmt="o", ms=4, capsize=2,
+                color=colour, label=label)
 
 
 def plot_closed_loop(rows: Sequence[Row], path: Path, *, series: Sequence[str], title: str) -> Path:
@@ -698,6 +724,7 @@ class CurvesStudy(QuickFlagStudy):
         )
 
     def describe(self, plan: bool, summary: dict[str, Any], out: Path) -> list[str]:
+        print("\n".join(measured_table(summary)), file=sys.stderr)
         names = [*OPENLOOP_FILES]
         names += ["closed_loop_quality_vs_range_noise.csv",
                   "closed_loop_quality_vs_range_noise.png"]  # fmt: skip
@@ -706,6 +733,70 @@ class CurvesStudy(QuickFlagStudy):
         names += ["closed_loop_shield_vs_range_noise.csv", "closed_loop_shield_vs_range_noise.png",
                   "closed_loop_shield_paired.csv"]  # fmt: skip
         return [str(out / n) for n in names]
+
+
+def _values(rows: Sequence[Row], key: str) -> list[float]:
+    return sorted({float(r[key]) for r in rows})
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return ", ".join(f"{v:.3g}" for v in values)
+
+
+def _openloop_lines(openloop: Mapping[str, Any]) -> list[str]:
+    """Table lines of curves 1-4: each curve's x values and its headline figure."""
+    lines = []
+    rows = [r for r in openloop["error_vs_range_noise"]["rows"]
+            if r["scene"] == "static" and r["estimator"] == "mp-lsq"]  # fmt: skip
+    rows = sorted(rows, key=lambda r: (float(r["s_thr"]) != 0.35, float(r["sigma_range"])))
+    rows = [r for r in rows if float(r["s_thr"]) == float(rows[0]["s_thr"])] if rows else rows
+    lines.append(("estimator_error_vs_range_noise", "sigma (m)", _values(rows, "sigma_range"),
+                  "M/P (lsq) RMSE, static, m: " + _fmt([float(r["rmse"]) for r in rows])))
+    imu = [r for r in openloop["imu_quality"]["rows"]
+           if float(r["accel_bias"]) == 0.0 and int(r["velocity_aiding"]) == 1]  # fmt: skip
+    imu = sorted(imu, key=lambda r: float(r["accel_noise_density"]))
+    lines.append(("imu_row_error", "accel noise density", _values(imu, "accel_noise_density"),
+                  "row error RMS (no bias, aided), m: "
+                  + _fmt([float(r["row_error_rms"]) for r in imu])))
+    s_rows = sorted(openloop["error_vs_s_thr"]["rows"], key=lambda r: float(r["s_thr"]))
+    best = openloop["error_vs_s_thr"]["summary"]
+    lines.append(("error_vs_s_thr", "s_thr (m)", _values(s_rows, "s_thr"),
+                  f"smallest RMSE {float(best['rmse_min']):.3g} m at s_thr "
+                  f"{float(best['s_measured_min']):.3g} m"))
+    n_rows = sorted(openloop["neighbour_motion"]["rows"], key=lambda r: float(r["speed_ratio"]))
+    lines.append(("neighbour_motion_bias", "speed ratio", _values(n_rows, "speed_ratio"),
+                  "M/P RMSE, m: " + _fmt([float(r["rmse"]) for r in n_rows])))
+    return [f"{name:34} {xname} = {_fmt(xs)}; {head}" for name, xname, xs, head in lines]
+
+
+def measured_table(summary: Mapping[str, Any]) -> list[str]:
+    """What the curves measured, one line per curve: its x values and its headline figure.
+
+    Curves 1-4 as in :func:`_openloop_lines`; each closed-loop curve gives its sigma values
+    (m) and, per sigma, the range over its series of the median ``radius_ok_fraction``, with
+    the number of seeds per point. A curve with fewer than :data:`MIN_CURVE_POINTS` x values
+    is marked ``(points)``, as its figure draws it.
+    """
+    lines = ["what the curves measured (x values; headline figure):"]
+    lines += [f"  {line}" for line in _openloop_lines(summary["openloop"])]
+    for name, key in (("closed_loop_quality_vs_range_noise", "noise"),
+                      ("closed_loop_predictors", "predictors"),
+                      ("closed_loop_shield_vs_range_noise", "shield")):  # fmt: skip
+        rows = summary[key]
+        if not rows:
+            continue
+        sigmas = _values(rows, "sigma")
+        spans = []
+        for s in sigmas:
+            med = [float(r["radius_ok_fraction_median"]) for r in rows if _sigma(r) == s]
+            spans.append(f"{min(med):.2f}-{max(med):.2f}")
+        seeds = sorted({int(r["n_seeds"]) for r in rows})
+        mark = " (points)" if len(sigmas) < MIN_CURVE_POINTS else ""
+        n_series = len(rows) // len(sigmas)
+        lines.append(f"  {name + mark:34} sigma (m) = {_fmt(sigmas)}; median radius_ok over "
+                     f"its {n_series} series: {', '.join(spans)} "
+                     f"({'-'.join(map(str, seeds))} seeds per point)")
+    return lines
 
 
 #: The study, as registered (``python -m analysis curves``).
