@@ -5,7 +5,10 @@ Every command that writes files (``simulate``, ``reproduce``, ``curves``, ``miti
 
 * it writes only its own files, each one first into a hidden staging folder inside the output
   directory and then moved into place with :func:`os.replace` (atomic on one file system), so
-  an interrupted command leaves either the old file or the new one, never half a file;
+  an interrupted command leaves either the old file or the new one, never half a file; and
+  the files of one staging folder go in as a set: a Ctrl-C during the moves is held until
+  they are done, and any error during them puts the previous files back (the folder then
+  holds the previous run, not a mix of two);
 * it keeps a manifest, ``.ephemeral-outputs.json`` in the output directory, of every file it
   wrote (relative path, size, SHA-256, command, time). A file that is already where the
   command's own would go and is not in the manifest with the same content (a user's file, or
@@ -36,7 +39,9 @@ import json
 import math
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
@@ -109,6 +114,39 @@ def check_writable(root: str | os.PathLike[str]) -> None:
             f"cannot write to output path {root}: {where} is not writable (permission "
             "denied); choose another --out"
         )
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    """A hard link ``dst`` of ``src`` (no data copied), or a copy where links fail."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+@contextmanager
+def _interrupt_deferred() -> Iterator[None]:
+    """Hold a SIGINT (Ctrl-C) that arrives inside the block until the block has finished.
+
+    In the main thread only (elsewhere signals cannot be handled, and the block runs as it
+    is). A held SIGINT is delivered on exit to the handler that was installed before, which
+    by default raises :class:`KeyboardInterrupt`.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    before = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+    if held:
+        if callable(before):
+            before(signal.SIGINT, None)
+        elif before == signal.SIG_DFL:
+            raise KeyboardInterrupt
 
 
 def _umask() -> int:
@@ -407,7 +445,10 @@ class OutputDir:
 
         Write any files into the yielded folder (sub-folders allowed). On normal exit every
         file is checked (:meth:`check`), then moved to the same relative path in the output
-        folder, recorded in the manifest, and the staging folder is removed. If the block
+        folder, recorded in the manifest, and the staging folder is removed; the moves are
+        all or nothing as far as the file system allows (a SIGINT during them is delivered
+        after the last one; an error during them restores the previous files and manifest
+        entries and removes the staging folder). If the block
         raises, the staging folder and its files are removed and nothing in the output
         folder changes, unless ``keep_on_error``: then the files written so far are moved
         into place first (for logs that are valid at any point, e.g. one JSON line per
@@ -435,11 +476,48 @@ class OutputDir:
         except OutputConflictError as exc:
             raise OutputConflictError(f"{exc} (the new files are kept in {stage})") from exc
         try:
+            with _interrupt_deferred():  # Ctrl-C here lands after the swap, not inside it
+                self._swap_in(stage, rels)
+        finally:  # swapped in, or rolled back: the staged run is gone either way
+            shutil.rmtree(stage, ignore_errors=True)
+
+    def _swap_in(self, stage: Path, rels: list[str]) -> None:
+        """Move every staged file into place, or on any error put the previous files back.
+
+        Each previous file is first hard-linked (else copied) into a backup folder, so every
+        path holds a whole file at every moment; if a move fails or is interrupted, the files
+        already moved are replaced by their backups (or removed when they are new) and the
+        manifest returns to its previous entries. A crash of the process itself (power cut,
+        SIGKILL) during the swap can still leave a mix: the file system has no multi-file
+        rename.
+        """
+        backup = Path(tempfile.mkdtemp(dir=self.root, prefix=f"{_STAGING_PREFIX}previous-"))
+        previous = dict(self._files)
+        done: list[tuple[str, Path | None]] = []
+        try:
             for rel in rels:
-                self._move(stage / rel, self._full(rel))
+                full = self._full(rel)
+                target = self.root / full
+                saved = None
+                if target.is_file():
+                    saved = backup / rel
+                    saved.parent.mkdir(parents=True, exist_ok=True)
+                    _link_or_copy(target, saved)
+                done.append((full, saved))
+                self._move(stage / rel, full)
+        except BaseException:
+            for full, saved in reversed(done):
+                target = self.root / full
+                if saved is not None:
+                    os.replace(saved, target)
+                else:
+                    target.unlink(missing_ok=True)
+            self._files.clear()
+            self._files.update(previous)
+            raise
         finally:
             self._write_manifest()
-        shutil.rmtree(stage, ignore_errors=True)
+            shutil.rmtree(backup, ignore_errors=True)
 
     def _move(self, src: Path, full: str) -> None:
         target = self.root / full

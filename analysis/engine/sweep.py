@@ -50,6 +50,7 @@ __all__ = [
     "SweepPoint",
     "SweepResult",
     "code_tag",
+    "count_cached",
     "expand_grid",
     "load_results",
     "point_key",
@@ -527,6 +528,17 @@ def run_points(
             raise ValueError(f"point key {p.key} is not point_key of its overrides and seed")
     return _run_points(fn, list(points), out_dir, {}, executor=executor, scheduler=scheduler,
                        workers=workers, progress=progress, retry_failed=retry_failed)
+
+
+def count_cached(points: Sequence[SweepPoint], out_dir: str | os.PathLike[str]) -> int:
+    """How many of ``points`` already have a record in the sweep folder ``out_dir``.
+
+    A rerun of :func:`run_points` (or :func:`run_sweep`) on the same folder reuses exactly
+    these (failed points included, unless ``retry_failed``). Reads only; a missing folder
+    counts 0.
+    """
+    points_dir = Path(out_dir) / _POINTS_DIR
+    return sum(_read_record(points_dir / f"{p.key}.json") is not None for p in points)
 
 
 def _run_points(

@@ -42,7 +42,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from analysis.engine.io import OutputDir, output_dir, strict_json
-from analysis.engine.sweep import SweepPoint, code_tag, point_key, run_points
+from analysis.engine.sweep import SweepPoint, code_tag, count_cached, point_key, run_points
 from analysis.studies.registry import STUDIES, get_study, load_study
 
 __all__ = [
@@ -56,6 +56,7 @@ __all__ = [
     "key_sorted",
     "load_study",
     "require_ok",
+    "resume_line",
     "run_study",
 ]
 
@@ -306,6 +307,26 @@ def _registry_names() -> set[str]:
 
 
 
+def resume_line(name: str, cases: Sequence[Case], cache: Path) -> str:
+    """Whether a run of the study ``name`` resumes from its cache folder, in one line.
+
+    ``reusing N of M cached points`` when some of the ``cases`` have a record in ``cache``
+    (:func:`analysis.engine.sweep.count_cached`); else ``starting over`` when the cache holds
+    only other code versions (``cache/<code tag>``, not reused), or ``starting`` when there is
+    no cache yet.
+    """
+    m = len(cases)
+    n = count_cached([c.point() for c in cases], cache)
+    if n:
+        return f"{name}: resuming: reusing {n} of {m} cached points ({cache})"
+    others = sorted(p.name for p in cache.parent.glob("*") if p.is_dir() and p != cache)
+    if others:
+        return (f"{name}: starting over: none of the {m} points is cached for this code "
+                f"version ({cache.name}); the cache of other versions ({', '.join(others)}) "
+                "is not reused")
+    return f"{name}: starting: no cached points yet ({m} to run)"
+
+
 def run_study(
     study: Study[PlanT],
     out_dir: str | Path | OutputDir,
@@ -356,6 +377,9 @@ def run_study(
         if not todo:
             break
         cached = [c for c in todo if c.cached]
+        if cached and not done:  # the first batch: say whether the run resumes
+            print(resume_line(study.name, cached, out.folder / cache), file=sys.stderr,
+                  flush=True)
         if cached:
             done |= _run_cached(study, cached, out.claim_dir(cache), executor, scheduler,
                                 progress)  # fmt: skip

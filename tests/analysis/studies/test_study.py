@@ -212,3 +212,21 @@ def test_an_uncached_case_writes_its_own_files_into_the_output(tmp_path: Path) -
     assert summary == {"own": 0, "x0": 9}
     assert (tmp_path / "own.txt").read_text() == "hello"
     assert len(list((tmp_path / CACHE).glob("*/points/*.json"))) == 1  # only the cached case
+
+
+def test_a_rerun_says_whether_it_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                         monkeypatch: Any) -> None:
+    with pytest.raises(KeyboardInterrupt):
+        _run(Squares(stop_at="x2"), tmp_path)
+    assert capsys.readouterr().err.splitlines() == [
+        "squares-under-test: starting: no cached points yet (3 to run)"]
+    _run(Squares(), tmp_path)
+    cache = tmp_path / study_mod.cache_dir()
+    # x0 and x1 were cached before the interrupt: 2 of the 3 first-phase points reused
+    assert capsys.readouterr().err.splitlines() == [
+        f"squares-under-test: resuming: reusing 2 of 3 cached points ({cache})"]
+    monkeypatch.setattr(study_mod, "cache_dir", lambda: f"{CACHE}/othertag")
+    _run(Squares(), tmp_path)
+    line = capsys.readouterr().err.strip()
+    assert line.startswith("squares-under-test: starting over: none of the 3 points is cached")
+    assert f"({cache.name}) is not reused" in line
