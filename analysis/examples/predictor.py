@@ -39,7 +39,7 @@ class CautiousMP(DampedMP):
     factor = 0.9
 
 
-def main(max_examples: int = 20, seed: int = 0) -> dict[str, Any]:
+def main(max_examples: int = 10, seed: int = 0) -> dict[str, Any]:
     """Check both variants, print the verdicts and return them.
 
     Returns
