@@ -549,8 +549,9 @@ def closed_loop_figure(rows: Sequence[Row], *, series: Sequence[str], title: str
             hi = np.array([float(r[f"{name}_p90"]) for r in sel])
             shown = label if i == len(METRICS) - 1 else f"_{label}"
             if n_levels < MIN_CURVE_POINTS:  # too few x values for a line: points and bars
+                marker = "osD^"[last.index(key[-1]) % 4]  # the line style's stand-in
                 _few_points(ax, x, med, lo, hi, colour=colour, offset=j - (len(keys) - 1) / 2,
-                            label=shown)
+                            label=shown, marker=marker)
                 continue
             ax.plot(x, med, style, color=colour, marker="o", ms=3, label=shown)
             ax.fill_between(x, lo, hi, color=colour, alpha=0.12)
@@ -573,10 +574,10 @@ MIN_CURVE_POINTS = 3
 
 
 def _few_points(ax: Any, x: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
-                colour: Any, offset: float, label: str) -> None:
+                colour: Any, offset: float, label: str, marker: str = "o") -> None:
     """Median markers with 10-90 % bars, each series shifted a little along x."""
     shift = 0.004 * offset  # m: side by side, not on top of each other
-    ax.errorbar(x + shift, med, yerr=[med - lo, hi - med], fmt="o", ms=4, capsize=2,
+    ax.errorbar(x + shift, med, yerr=[med - lo, hi - med], fmt=marker, ms=4, capsize=2,
                 color=colour, label=label)
 
 

@@ -48,6 +48,14 @@ def test_two_noise_levels_are_points_with_a_note() -> None:
     assert segments[0][:, 1] == pytest.approx([0.5 + 0.05 - 0.05, 0.5 + 0.05 + 0.05])
 
 
+def test_points_of_the_same_colour_differ_by_marker() -> None:
+    rows = [dict(r, noise=noise) for r in _rows([0.0, 0.2], sizes=(5,))
+            for noise in ("white", "pink")]
+    fig = curves.closed_loop_figure(rows, series=("n_drones", "noise"), title="T")
+    markers = [c.lines[0].get_marker() for c in fig.axes[0].containers]
+    assert len(markers) == 2 and markers[0] != markers[1]
+
+
 def test_one_noise_level_says_one_level() -> None:
     fig = curves.closed_loop_figure(_rows([0.1]), series=("n_drones", "noise"), title="T")
     assert "quick: 1 noise level, drawn as points" in fig._suptitle.get_text()
