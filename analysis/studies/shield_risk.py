@@ -304,10 +304,14 @@ def _g(x: float | None) -> str:
     return "-" if x is None else f"{x:.3g}"
 
 
+def _page(title: str, intro: str, table: list[str]) -> str:
+    """A part's markdown file: its title, what it measured, its table."""
+    return "\n".join([f"# {title}", "", intro, "", *table]) + "\n"
+
+
 def _margins_md(doc: dict[str, Any]) -> str:
-    lines = [
-        "# The shield's error bound as a risk budget: margins",
-        "",
+    return _page(
+        "The shield's error bound as a risk budget: margins",
         f"Command: `{doc['command']}`. The default flock: 15 drones, 120 s, every agent "
         "reads its 14 neighbours at every tick (N readings). 3 sigma: the scenarios' bound, "
         "with its risk per reading P(|error| > bound) and the union bound N times it on "
@@ -316,9 +320,8 @@ def _margins_md(doc: dict[str, Any]) -> str:
         "and in noise stds. Window: the mean of a channel's last k readings as a bound on "
         f"the distance now, for independent readings (white, uwb) and a range rate <= "
         f"{doc['relative_speed']:g} m/s (the best k).",
-        "",
-    ]
-    return "\n".join(lines + margins_table(doc)) + "\n"
+        margins_table(doc),
+    )
 
 
 def margins_table(doc: dict[str, Any]) -> list[str]:
@@ -356,9 +359,8 @@ def _targets(c: dict[str, Any]) -> str:
 
 
 def _noise_md(doc: dict[str, Any]) -> str:
-    lines = [
-        "# The shield's bound in flight: stops, risk and the flock",
-        "",
+    return _page(
+        "The shield's bound in flight: stops, risk and the flock",
         f"Command: `{doc['command']}`. Shield off, on with 3 sigma (the default), on with "
         f"the margin of delta = {doc['delta']:g}. Stopped: share of agent-ticks the shield "
         "stopped (median, worst seed); risk: the union bound the bound spends on the flight "
@@ -366,9 +368,8 @@ def _noise_md(doc: dict[str, Any]) -> str:
         "Targets (no freeze): stop <= 10 % (median), no contact, aerial-a "
         "radius_ok median >= 0.95, moving target radius_ok median >= 0.7 (0.6 at 0.3 m) and "
         "target error <= 1 m; upper case: not met.",
-        "",
-    ]
-    return "\n".join(lines + noise_table(doc)) + "\n"
+        noise_table(doc),
+    )
 
 
 def noise_table(doc: dict[str, Any]) -> list[str]:
@@ -392,15 +393,13 @@ def noise_table(doc: dict[str, Any]) -> list[str]:
 
 
 def _mc_md(doc: dict[str, Any]) -> str:
-    lines = [
-        "# Monte Carlo: violations per flight of the default flock",
-        "",
+    return _page(
+        "Monte Carlo: violations per flight of the default flock",
         f"Command: `{doc['command']}`. White noise 0.1 m. A violation: some pair closer than "
         "dist_thr at some logged sample after the switch-on. Interval: Clopper-Pearson 95 % "
         "over independent flights (one seed each).",
-        "",
-    ]
-    return "\n".join(lines + mc_table(doc)) + "\n"
+        mc_table(doc),
+    )
 
 
 def mc_table(doc: dict[str, Any]) -> list[str]:
@@ -422,15 +421,13 @@ def mc_table(doc: dict[str, Any]) -> list[str]:
 
 
 def _sweep_md(doc: dict[str, Any]) -> str:
-    lines = [
-        "# The stop share against the shield's margin, with exact ranges",
-        "",
+    return _page(
+        "The stop share against the shield's margin, with exact ranges",
         f"Command: `{doc['command']}`. aerial-a, exact ranges, the shield's bound "
         "(range_error) set by hand: what the margin alone costs, whatever noise it is meant "
         "for. Stopped: share of agent-ticks the shield stopped (median, worst seed).",
-        "",
-    ]
-    return "\n".join(lines + sweep_table(doc)) + "\n"
+        sweep_table(doc),
+    )
 
 
 def sweep_table(doc: dict[str, Any]) -> list[str]:
