@@ -82,6 +82,11 @@ class ShieldTrace:
         The separation the shield keeps, m.
     shield : ShieldParams or None
         The shield's parameters (None: no shield).
+    window_error : ndarray, shape (R, T, N, K), or None
+        With a shield whose ``window = k > 1``: the error of what the shield decides on, the
+        mean of each channel's last k readings minus the true distance now, m (NaN until k
+        readings are present); None otherwise. Worked out by the recorder from the raw
+        readings, not by the shield's own code.
     """
 
     times: FloatArray
@@ -92,6 +97,7 @@ class ShieldTrace:
     stopped: BoolArray
     dist_thr: float
     shield: ShieldParams | None = None
+    window_error: FloatArray | None = None
 
     def __post_init__(self) -> None:
         r, t, n = self.stopped.shape
@@ -123,6 +129,8 @@ class TraceRecorder:
     _rows: list[tuple[Any, ...]] = field(default_factory=list)
     _dist_thr: float = 0.0
     _shield: ShieldParams | None = None
+    _past: list[FloatArray] = field(default_factory=list)
+    _window: list[FloatArray] = field(default_factory=list)
 
     def __call__(self, ctx: LoopContext, ls: LoopState, reading: Reading,
                  decision: AgentDecision) -> None:  # fmt: skip
@@ -135,6 +143,14 @@ class TraceRecorder:
             truth = channel_ranges(pos, reading.target, ls.slots)
         meas = reading.ranges.reshape(r, n, -1)
         err = (meas - truth)[..., :-1]  # the target channel is not a neighbour
+        shield = ctx.policy.shield
+        if shield is not None and shield.window > 1:
+            k = shield.window
+            self._past = [*self._past[-(k - 1):], meas[..., :-1].copy()]
+            if len(self._past) < k:
+                self._window.append(np.full(err.shape, np.nan))
+            else:  # NaN stays NaN: a missing reading leaves the mean undefined
+                self._window.append(np.mean(np.stack(self._past), axis=0) - truth[..., :-1])
         stopped = (np.zeros((r, n), dtype=np.bool_) if decision.stopped is None
                    else np.asarray(decision.stopped, dtype=np.bool_).reshape(r, n))  # fmt: skip
         self._rows.append((reading.t, err, pos.copy(), ls.quad.vel.copy(),
@@ -163,6 +179,7 @@ class TraceRecorder:
             stopped=np.stack(cols[5], axis=1),
             dist_thr=self._dist_thr,
             shield=self._shield,
+            window_error=np.stack(self._window, axis=1) if self._window else None,
         )
 
 
@@ -225,7 +242,8 @@ def reading_monitor(trace: ShieldTrace, range_error: float | None = None,
         No bound given and the trace has no shield, or a bound < 0.
     """
     bound = _bound(trace, range_error)
-    err = trace.error[r]
+    # with a window the shield decides on the window's mean: its error is what A1 bounds
+    err = trace.error[r] if trace.window_error is None else trace.window_error[r]
     present = np.isfinite(err)
     e = np.where(present, err, 0.0)
     long_, short = e > bound, e < -bound

@@ -140,3 +140,33 @@ def test_the_range_rate_monitor_against_a_plain_loop() -> None:
     assert 0.0 < m["held"] < 1.0  # the tight bound is broken at some ticks, kept at others
     shares = assumptions_held(monitor_summary(trace, 0))
     assert shares["A5"] == m["held"] and shares["A3"] is True and shares["A4"] == 1.0
+
+
+def test_with_a_window_a1_is_checked_on_the_windows_mean() -> None:
+    """The recorder's window error is the mean of the last k readings minus the distance now,
+    recomputed here from the raw errors and the true positions by a plain loop."""
+    from analysis.engine.monitors import reading_monitor
+
+    k = 3
+    cfg = apply_overrides(load_scenario("aerial-a"), {"flock.n_drones": 3,
+                                                      "timing.duration": 3.0,
+                                                      "range.sigma": 0.1,
+                                                      "shield.window": k})  # fmt: skip
+    rec = TraceRecorder()
+    simulate(cfg, seeds=[5], observer=rec)
+    tr = rec.trace()
+    assert tr.window_error is not None and tr.window_error.shape == tr.error.shape
+    pos, err, w = tr.positions[0], tr.error[0], tr.window_error[0]
+
+    def dist(t: int, i: int, c: int) -> float:
+        j = c + (c >= i)  # the channel order of ChannelLayout
+        return float(np.linalg.norm(pos[t, i] - pos[t, j]))
+
+    assert np.isnan(w[: k - 1]).all()
+    for t in range(k - 1, pos.shape[0]):
+        for i in range(3):
+            for c in range(2):
+                readings = [dist(s, i, c) + err[s, i, c] for s in range(t - k + 1, t + 1)]
+                assert w[t, i, c] == pytest.approx(np.mean(readings) - dist(t, i, c), abs=1e-12)
+    m = reading_monitor(tr, r=0)
+    assert m["n_readings"] == int(np.isfinite(w).sum()) < int(np.isfinite(err).sum())
