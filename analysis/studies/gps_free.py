@@ -12,11 +12,15 @@ verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
                  drones: ``mitigations.json``, ``mitigations.md``;
 ``odometry``     the flow deck's error laws against the height, a hover Monte Carlo beside
                  them and the closed loop's own window errors in flight: ``odometry.json``,
-                 ``odometry.md``.
+                 ``odometry.md``;
+``cohesion``     ``flocking`` (no target term) at 9 and 15 drones with each change of the
+                 method tried against its spread (cohesion weight, separation slack and
+                 weight, neighbourhood, elevation weight, exploration step), and
+                 ``flocking-flow`` beside the chosen one: ``cohesion.json``, ``cohesion.md``.
 
 Command::
 
-    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry] [--seeds 10]
+    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry|cohesion] [--seeds 10]
         [--duration 120] [--only LABEL ...]
 """
 
@@ -45,6 +49,7 @@ __all__ = [
     "GpsFreePlan",
     "GpsFreeStudy",
     "case_config",
+    "cohesion_cases",
     "default_gps_free_cases",
     "flight_window_errors",
     "hover_monte_carlo",
@@ -62,7 +67,30 @@ PARTS: dict[str, tuple[str, str]] = {
     "claims": ("gps_free.json", "gps_free.md"),
     "mitigations": ("mitigations.json", "mitigations.md"),
     "odometry": ("odometry.json", "odometry.md"),
+    "cohesion": ("cohesion.json", "cohesion.md"),
 }
+#: The changes of the ``cohesion`` part: (label, overrides of ``flocking``). Each changes one
+#: thing of the method (two for the combined row): the cohesion weight ``cost.w_coh`` (cost
+#: per m^2, shipped 30), the separation weight ``cost.w_sep`` (cost m^2, 100) and slack
+#: ``cost.chi_sep`` (m, 1.35), the neighbourhood (the 4 nearest instead of every drone), the
+#: elevation weight ``cost.w_elev`` (cost per m^2, 800) and the exploration step
+#: ``search.eps_q`` (m).
+COHESION_VARIANTS: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+    ("shipped", ()),
+    ("w_coh=120", (("cost.w_coh", 120.0),)),
+    ("w_coh=480", (("cost.w_coh", 480.0),)),
+    ("w_coh=960", (("cost.w_coh", 960.0),)),
+    ("w_coh=1920", (("cost.w_coh", 1920.0),)),
+    ("w_sep=25", (("cost.w_sep", 25.0),)),
+    ("chi_sep=1.0", (("cost.chi_sep", 1.0),)),
+    ("chi_sep=0.8", (("cost.chi_sep", 0.8),)),
+    ("chi_sep=1.0 w_coh=240", (("cost.chi_sep", 1.0), ("cost.w_coh", 240.0))),
+    ("topological k=4", (("flock.neighbourhood", "topological"), ("flock.k", 4))),
+    ("w_elev=100", (("cost.w_elev", 100.0),)),
+    ("eps_q=0.05", (("search.eps_q", 0.05),)),
+)
+#: The changes of :data:`COHESION_VARIANTS` also flown on ``flocking-flow``.
+COHESION_FLOW: tuple[str, ...] = ("shipped", "w_coh=960")
 _SEEDS = tuple(range(1, 11))
 
 
@@ -144,6 +172,25 @@ def mitigation_cases(
     ]
 
 
+def cohesion_cases(
+    sizes: Sequence[int] = (9, 15), seeds: Sequence[int] = _SEEDS, duration: float = 120.0
+) -> list[Case]:
+    """``flocking`` with each change of :data:`COHESION_VARIANTS`, and ``flocking-flow`` with
+    those of :data:`COHESION_FLOW`, at each flock size; labels ``"flocking n9 w_coh=960"``."""
+    variants = dict(COHESION_VARIANTS)
+    cases = [
+        _flock_case(f"flocking n{n} {name}", "flocking", n, seeds, duration, over)
+        for n in sizes
+        for name, over in COHESION_VARIANTS
+    ]
+    cases += [
+        _flock_case(f"flocking-flow n{n} {name}", "flocking-flow", n, seeds, duration, over)
+        for n in sizes
+        for name, over in ((m, variants[m]) for m in COHESION_FLOW)
+    ]
+    return cases
+
+
 def odometry_cases() -> list[Case]:
     """The odometry part: the error laws, the hover Monte Carlo at 1 and 2.5 m, and the
     closed loop's window errors in flight (9 drones, 60 s, seeds 1-2, flow deck and IMU,
@@ -201,7 +248,8 @@ class GpsFreeStudy:
     def configure(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--part", choices=tuple(PARTS), default="claims",
                             help="claims (default), mitigations (aerial-a-flow with each change "
-                            "tried) or odometry (error laws, hover, flight windows)")
+                            "tried), odometry (error laws, hover, flight windows) or cohesion "
+                            "(flocking with each change of the method tried)")
         parser.add_argument("--seeds", type=int, default=None,
                             help="seeds 1..N of every flock case (default 10; quick 2)")
         parser.add_argument("--duration", type=float, default=None,
@@ -235,6 +283,8 @@ class GpsFreeStudy:
             cases = odometry_cases()
         elif plan.part == "claims":
             cases = default_gps_free_cases(plan.seeds, plan.duration)
+        elif plan.part == "cohesion":
+            cases = cohesion_cases(seeds=plan.seeds, duration=plan.duration)
         else:
             cases = mitigation_cases(seeds=plan.seeds, duration=plan.duration)
         return [c for c in cases if not plan.only or c.label in plan.only]

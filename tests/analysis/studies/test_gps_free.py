@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from configs import sim_config
 
-from analysis.engine.config import apply_overrides
+from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.studies.gps_free import (
     case_config,
+    cohesion_cases,
     default_gps_free_cases,
     flight_window_errors,
     mitigation_cases,
@@ -43,3 +44,21 @@ def test_mitigation_cases_change_one_thing_each_against_the_shipped_scenario() -
     assert planar.odometry == base.odometry  # still flying on the deck
     ideal = cases["n5 ideal aiding 0.05"]
     assert ideal.odometry.source == "imu" and ideal.odometry.velocity_aiding_sigma == 0.05
+
+
+def test_cohesion_cases_change_only_what_their_label_says_against_the_shipped_flocking() -> None:
+    cases = {c.label: case_config(c, 10.0) for c in cohesion_cases((9,))}
+    base = cases["flocking n9 shipped"]
+    shipped = apply_overrides(load_scenario("flocking"),
+                              {**NO_SHIELD, "flock.n_drones": 9, "timing.duration": 10.0})
+    assert base == shipped
+    assert base.cost.w_tar == 0.0 and base.cost.w_coh == 30.0
+    assert cases["flocking n9 w_coh=960"] == apply_overrides(base, {"cost.w_coh": 960.0})
+    assert cases["flocking n9 chi_sep=1.0 w_coh=240"] == apply_overrides(
+        base, {"cost.chi_sep": 1.0, "cost.w_coh": 240.0})
+    topo = cases["flocking n9 topological k=4"]
+    assert topo.flock.rules.neighbourhood == "topological" and topo.flock.rules.k == 4
+    assert topo.cost == base.cost
+    flow = cases["flocking-flow n9 w_coh=960"]
+    assert flow.odometry.source == "flowdeck" and flow.cost.w_coh == 960.0
+    assert cases["flocking-flow n9 shipped"].cost == base.cost
