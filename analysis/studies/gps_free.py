@@ -16,11 +16,16 @@ verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
 ``cohesion``     ``flocking`` (no target term) at 9 and 15 drones with each change of the
                  method tried against its spread (cohesion weight, separation slack and
                  weight, neighbourhood, elevation weight, exploration step), and
-                 ``flocking-flow`` beside the chosen one: ``cohesion.json``, ``cohesion.md``.
+                 ``flocking-flow`` beside the chosen one: ``cohesion.json``, ``cohesion.md``;
+``equilibrium``  the planar fixed point of the cohesion and separation terms alone (no flight:
+                 :func:`planar_equilibrium`) at 2, 3, 9 and 15 drones for the same weights,
+                 its radius beside radius_thr: ``cohesion_equilibrium.json``,
+                 ``cohesion_equilibrium.md``.
 
 Command::
 
-    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry|cohesion] [--seeds 10]
+    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry|cohesion|
+        equilibrium] [--seeds 10]
         [--duration 120] [--only LABEL ...]
 """
 
@@ -42,6 +47,8 @@ from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
 from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
+from ephemeral.decision.costs import CostWeights
+from ephemeral.metrics import radius_threshold
 
 __all__ = [
     "PARTS",
@@ -51,12 +58,14 @@ __all__ = [
     "case_config",
     "cohesion_cases",
     "default_gps_free_cases",
+    "equilibrium_cases",
     "flight_window_errors",
     "hover_monte_carlo",
     "mitigation_cases",
     "odometry_cases",
     "odometry_law_table",
     "odometry_laws",
+    "planar_equilibrium",
     "write_markdown",
 ]
 
@@ -68,6 +77,7 @@ PARTS: dict[str, tuple[str, str]] = {
     "mitigations": ("mitigations.json", "mitigations.md"),
     "odometry": ("odometry.json", "odometry.md"),
     "cohesion": ("cohesion.json", "cohesion.md"),
+    "equilibrium": ("cohesion_equilibrium.json", "cohesion_equilibrium.md"),
 }
 #: The changes of the ``cohesion`` part: (label, overrides of ``flocking``). Each changes one
 #: thing of the method (two for the combined row): the cohesion weight ``cost.w_coh`` (cost
@@ -191,6 +201,135 @@ def cohesion_cases(
     return cases
 
 
+#: Weights of the ``equilibrium`` part: the cost changes of :data:`COHESION_VARIANTS`.
+_EQUILIBRIUM_VARIANTS: tuple[str, ...] = (
+    "shipped", "w_coh=120", "w_coh=480", "w_coh=960", "w_coh=1920", "w_sep=25", "chi_sep=1.0",
+    "chi_sep=0.8", "chi_sep=1.0 w_coh=240",
+)  # fmt: skip
+_EQUILIBRIUM_STARTS = 5
+#: Largest own-gradient component (cost/m) for which a start counts as a fixed point.
+_CONVERGED = 1e-6
+
+
+def equilibrium_cases(sizes: Sequence[int] = (2, 3, 9, 15)) -> list[Case]:
+    """The ``equilibrium`` part: one case per flock size and cost change, 5 random starts."""
+    variants = dict(COHESION_VARIANTS)
+    return [
+        Case(f"equilibrium n{n} {name}",
+             {"kind": "equilibrium", "n_drones": n,
+              "cost": {k.removeprefix("cost."): v for k, v in variants[name]}},
+             tuple(range(_EQUILIBRIUM_STARTS)))
+        for n in sizes
+        for name in _EQUILIBRIUM_VARIANTS
+    ]  # fmt: skip
+
+
+def _own_gradients(x: FloatArray, w: CostWeights) -> FloatArray:
+    """Each agent's gradient of its own cohesion + separation cost (Eqs. 16, 17, every other
+    agent a neighbour) with respect to its own position: ``x (N, k)`` m -> ``(N, k)`` cost/m."""
+    n = x.shape[0]
+    diff = x[:, None, :] - x[None, :, :]
+    off = ~np.eye(n, dtype=bool)
+    d = np.where(off, np.linalg.norm(diff, axis=-1), 1.0)
+    gap = np.maximum(d - w.sep_offset, w.zero_hat)
+    mag = np.where(off, 2.0 * w.w_coh * d - 2.0 * w.w_sep / gap**3, 0.0)
+    return np.asarray(np.einsum("ij,ijk->ik", mag / d, diff) / (n - 1), dtype=np.float64)
+
+
+def planar_equilibrium(
+    n: int, w: CostWeights, rng: np.random.Generator, *, descent_steps: int = 4000
+) -> dict[str, Any]:
+    """A fixed point of the flock in the plane where every agent sits at the minimum of its
+    own cohesion + separation cost (Eqs. 16, 17; global neighbourhood, no target, no noise).
+
+    This is where the closed loop heads when every agent descends its own cost exactly: the
+    flock's size owed to the cost alone, without range noise, exploration or prediction error.
+    From a random start (disc of radius about ``0.6 sqrt(n) (a + 0.5)``, ``a`` the separation
+    offset) each agent takes ``descent_steps`` steps down its own gradient (at most 2 cm each),
+    then a Levenberg-Marquardt solve drives every own gradient to zero. Different starts may
+    end in different fixed points (for n >= 9 they do).
+
+    Parameters
+    ----------
+    n : int
+        Flock size (>= 2).
+    w : CostWeights
+        Weights (``w_coh`` > 0 and ``w_sep`` > 0).
+    rng : numpy.random.Generator
+        The random start.
+    descent_steps : int
+        Steps of the descent before the solve.
+
+    Returns
+    -------
+    dict
+        ``radius`` (Eq. 24, m), ``min_distance`` (closest pair, m), ``residual`` (largest own
+        gradient component left, cost/m), ``positions`` (N, 2) m.
+
+    Raises
+    ------
+    ValueError
+        For ``n < 2`` or a zero ``w_coh`` or ``w_sep`` (no bounded fixed point).
+    """
+    from scipy.optimize import least_squares
+
+    if n < 2:
+        raise ValueError(f"n must be >= 2, got {n}")
+    if not (w.w_coh > 0.0 and w.w_sep > 0.0):
+        raise ValueError(f"w_coh and w_sep must be > 0, got {w.w_coh} and {w.w_sep}")
+    a = w.sep_offset
+    ang = rng.uniform(0.0, 2.0 * np.pi, n)
+    rad = 0.6 * (a + 0.5) * np.sqrt(n) * np.sqrt(rng.uniform(0.2, 1.0, n))
+    x: FloatArray = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=-1)
+    for _ in range(int(descent_steps)):
+        step = -0.1 * _own_gradients(x, w) / w.w_coh
+        norm = np.linalg.norm(step, axis=1, keepdims=True)
+        x = x + step * np.minimum(1.0, 0.02 / np.maximum(norm, 1e-15))
+    sol = least_squares(lambda v: _own_gradients(v.reshape(n, 2), w).ravel(), x.ravel(),
+                        method="lm", xtol=1e-14, ftol=1e-14)  # fmt: skip
+    x = np.asarray(sol.x, dtype=np.float64).reshape(n, 2)
+    dist = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.diag(np.full(n, np.inf))
+    return {"radius": float(np.linalg.norm(x - x.mean(axis=0), axis=1).max()),
+            "min_distance": float(dist.min()),
+            "residual": float(np.abs(_own_gradients(x, w)).max()), "positions": x.tolist()}
+
+
+def _equilibrium_result(case: Case) -> dict[str, Any]:
+    p = case.params
+    w = CostWeights(**p["cost"])
+    runs = [planar_equilibrium(int(p["n_drones"]), w, np.random.default_rng(s))
+            for s in case.seeds]  # fmt: skip
+    ok = [r for r in runs if r["residual"] < _CONVERGED] or runs
+    radii = [r["radius"] for r in ok]
+    return {"n_drones": p["n_drones"], "cost": p["cost"], "w_coh": w.w_coh, "w_sep": w.w_sep,
+            "chi_sep": w.chi_sep, "starts": list(case.seeds),
+            "n_converged": sum(r["residual"] < _CONVERGED for r in runs),
+            "radius_min": min(radii), "radius_median": float(np.median(radii)),
+            "radius_max": max(radii), "min_distance_min": min(r["min_distance"] for r in ok),
+            "residual_max": max(r["residual"] for r in ok),
+            "radius_thr": radius_threshold(w.r_drone, int(p["n_drones"]), 20.0, form="cube-root"),
+            "runs": runs}  # fmt: skip
+
+
+def equilibrium_markdown(summary: Mapping[str, Any]) -> str:
+    """``cohesion_equilibrium.md``: the planar fixed points' radii against radius_thr."""
+    lines = ["# Planar fixed points of cohesion and separation (no flight)", "",
+             f"Command: `{summary['command']}`", "",
+             "Over the starts that reached a fixed point (largest own gradient below 1e-6 "
+             "cost/m; all of them when none did).", "",
+             "| flock | weights | fixed points / starts | radius min / median / max [m] | "
+             "radius_thr F=20 [m] | closest pair [m] | largest residual [cost/m] |",
+             "|---|---|---|---|---|---|---|"]
+    for label, r in summary["cases"].items():
+        lines.append(
+            f"| n{r['n_drones']} | {label.split(' ', 2)[2]} | "
+            f"{r['n_converged']}/{len(r['starts'])} | {r['radius_min']:.3f} / "
+            f"{r['radius_median']:.3f} / {r['radius_max']:.3f} | {r['radius_thr']:.3f} | "
+            f"{r['min_distance_min']:.3f} | {r['residual_max']:.1e} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def odometry_cases() -> list[Case]:
     """The odometry part: the error laws, the hover Monte Carlo at 1 and 2.5 m, and the
     closed loop's window errors in flight (9 drones, 60 s, seeds 1-2, flow deck and IMU,
@@ -248,8 +387,9 @@ class GpsFreeStudy:
     def configure(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--part", choices=tuple(PARTS), default="claims",
                             help="claims (default), mitigations (aerial-a-flow with each change "
-                            "tried), odometry (error laws, hover, flight windows) or cohesion "
-                            "(flocking with each change of the method tried)")
+                            "tried), odometry (error laws, hover, flight windows), cohesion "
+                            "(flocking with each change of the method tried) or equilibrium (the "
+                            "planar fixed points of cohesion and separation, no flight)")
         parser.add_argument("--seeds", type=int, default=None,
                             help="seeds 1..N of every flock case (default 10; quick 2)")
         parser.add_argument("--duration", type=float, default=None,
@@ -264,7 +404,7 @@ class GpsFreeStudy:
         duration = args.duration if args.duration is not None else (45.0 if args.quick else 120.0)
         words = ["python -m analysis gps-free", f"--part {args.part}"]
         words += ["--quick"] if args.quick else []
-        if args.part != "odometry":
+        if args.part not in ("odometry", "equilibrium"):
             words += [f"--seeds {n}", f"--duration {duration:g}"]
         only = tuple(args.only or ())
         words += ["--only", *(f"'{o}'" for o in only)] if only else []
@@ -285,6 +425,8 @@ class GpsFreeStudy:
             cases = default_gps_free_cases(plan.seeds, plan.duration)
         elif plan.part == "cohesion":
             cases = cohesion_cases(seeds=plan.seeds, duration=plan.duration)
+        elif plan.part == "equilibrium":
+            cases = equilibrium_cases()
         else:
             cases = mitigation_cases(seeds=plan.seeds, duration=plan.duration)
         return [c for c in cases if not plan.only or c.label in plan.only]
@@ -293,6 +435,8 @@ class GpsFreeStudy:
         p = case.params
         if p["kind"] == "laws":
             return {"laws": odometry_laws()}
+        if p["kind"] == "equilibrium":
+            return _equilibrium_result(case)
         if p["kind"] == "hover":
             return hover_monte_carlo(float(p["height"]))
         if p["kind"] == "flight":
@@ -309,6 +453,10 @@ class GpsFreeStudy:
         if plan.part == "odometry":
             return {"cases": {r.case.label: r.result for r in results},
                     "command": plan.command, "provenance": provenance([1, 2])}  # fmt: skip
+        if plan.part == "equilibrium":
+            return {"cases": {r.case.label: r.result for r in results},
+                    "command": plan.command,
+                    "provenance": provenance(list(range(_EQUILIBRIUM_STARTS)))}  # fmt: skip
         rng = np.random.default_rng(20261215)  # bootstrap resampling only
         all_rows = [row for r in results for row in (r.result or {})["rows"]]
         summaries = [case_summary((r.result or {})["rows"], rng) for r in results]
@@ -320,6 +468,8 @@ class GpsFreeStudy:
         atomic_write_text(stage / json_name, dumps_json(summary))
         if plan.part == "odometry":
             atomic_write_text(stage / md_name, odometry_markdown(summary))
+        elif plan.part == "equilibrium":
+            atomic_write_text(stage / md_name, equilibrium_markdown(summary))
         else:
             write_markdown(summary["cases"], stage / md_name, command=plan.command)
 

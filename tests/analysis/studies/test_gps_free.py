@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+import pytest
 from configs import sim_config
 
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
@@ -11,7 +13,9 @@ from analysis.studies.gps_free import (
     default_gps_free_cases,
     flight_window_errors,
     mitigation_cases,
+    planar_equilibrium,
 )
+from ephemeral.decision.costs import CostWeights, cohesion, equilibrium_distance, separation
 
 
 def test_default_cases_cover_the_issue_rows() -> None:
@@ -62,3 +66,49 @@ def test_cohesion_cases_change_only_what_their_label_says_against_the_shipped_fl
     flow = cases["flocking-flow n9 w_coh=960"]
     assert flow.odometry.source == "flowdeck" and flow.cost.w_coh == 960.0
     assert cases["flocking-flow n9 shipped"].cost == base.cost
+
+
+def test_planar_equilibrium_of_two_and_three_agents_is_the_two_agent_distance() -> None:
+    # Two agents: one neighbour at d, so the own gradient vanishes where
+    # w_coh d (d - a)^3 = w_sep (equilibrium_distance, solved by brentq). Three agents: by
+    # symmetry an equilateral triangle, each own gradient the mean of two equal pulls along
+    # the sides, so the side solves the same equation; the radius is side / sqrt(3).
+    for w in (CostWeights(), CostWeights(w_coh=960.0), CostWeights(chi_sep=0.8)):
+        d_eq = equilibrium_distance(w)
+        two = planar_equilibrium(2, w, np.random.default_rng(0))
+        assert abs(two["min_distance"] - d_eq) < 1e-9 and abs(two["radius"] - d_eq / 2) < 1e-9
+        three = planar_equilibrium(3, w, np.random.default_rng(1))
+        x = np.asarray(three["positions"])
+        sides = np.linalg.norm(x - np.roll(x, 1, axis=0), axis=1)
+        assert np.allclose(sides, d_eq, atol=1e-9)
+        assert abs(three["radius"] - d_eq / np.sqrt(3.0)) < 1e-9
+        assert three["residual"] < 1e-8
+
+
+def test_planar_equilibrium_is_a_fixed_point_of_the_agents_own_costs() -> None:
+    # Against the cost code itself: at the returned positions, no agent lowers its own
+    # cohesion + separation cost (costs.cohesion + costs.separation, a separate code path) by
+    # a small move in any of 8 directions.
+    w = CostWeights()
+    out = planar_equilibrium(9, w, np.random.default_rng(3))
+    x = np.asarray(out["positions"])
+    assert out["residual"] < 1e-6
+    h = 1e-4
+    for i in range(9):
+        others = np.delete(x, i, axis=0)
+
+        def own(p: np.ndarray, others: np.ndarray = others) -> float:
+            d = np.linalg.norm(others - p, axis=1)
+            return float(cohesion(d, True, w) + separation(d, True, w))
+
+        here = own(x[i])
+        for ang in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False):
+            assert own(x[i] + h * np.array([np.cos(ang), np.sin(ang)])) >= here - 1e-9
+
+
+def test_planar_equilibrium_rejects_what_has_no_bounded_fixed_point() -> None:
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="n must be >= 2"):
+        planar_equilibrium(1, CostWeights(), rng)
+    with pytest.raises(ValueError, match="w_coh and w_sep must be > 0"):
+        planar_equilibrium(3, CostWeights(w_coh=0.0), rng)
