@@ -13,10 +13,11 @@ verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
 ``odometry``     the flow deck's error laws against the height, a hover Monte Carlo beside
                  them and the closed loop's own window errors in flight: ``odometry.json``,
                  ``odometry.md``;
-``cohesion``     ``flocking`` (no target term) at 9 and 15 drones with each change of the
-                 method tried against its spread (cohesion weight, separation slack and
-                 weight, neighbourhood, elevation weight, exploration step), and
-                 ``flocking-flow`` beside the chosen one: ``cohesion.json``, ``cohesion.md``;
+``cohesion``     ``flocking`` (no target term) at 9 drones with each change of the method
+                 tried against its spread (cohesion weight, separation slack and weight,
+                 neighbourhood, elevation weight, exploration step), at 15 drones with the
+                 most promising, and ``flocking-flow`` beside them: ``cohesion.json``,
+                 ``cohesion.md``;
 ``equilibrium``  the planar fixed point of the cohesion and separation terms alone (no flight:
                  :func:`planar_equilibrium`) at 2, 3, 9 and 15 drones for the same weights,
                  its radius beside radius_thr: ``cohesion_equilibrium.json``,
@@ -99,8 +100,12 @@ COHESION_VARIANTS: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
     ("w_elev=100", (("cost.w_elev", 100.0),)),
     ("eps_q=0.05", (("search.eps_q", 0.05),)),
 )
-#: The changes of :data:`COHESION_VARIANTS` also flown on ``flocking-flow``.
-COHESION_FLOW: tuple[str, ...] = ("shipped", "w_coh=960")
+#: The changes of :data:`COHESION_VARIANTS` flown at 15 drones as well (a 15-drone flight
+#: costs about four times a 9-drone one): the shipped weights, the best cohesion weight and
+#: the separation slack alone and with a stronger cohesion.
+COHESION_AT_15: tuple[str, ...] = ("shipped", "w_coh=960", "chi_sep=1.0", "chi_sep=1.0 w_coh=240")
+#: (flock size, change of :data:`COHESION_VARIANTS`) also flown on ``flocking-flow``.
+COHESION_FLOW: tuple[tuple[int, str], ...] = ((9, "shipped"), (9, "w_coh=960"), (15, "shipped"))
 _SEEDS = tuple(range(1, 11))
 
 
@@ -185,18 +190,19 @@ def mitigation_cases(
 def cohesion_cases(
     sizes: Sequence[int] = (9, 15), seeds: Sequence[int] = _SEEDS, duration: float = 120.0
 ) -> list[Case]:
-    """``flocking`` with each change of :data:`COHESION_VARIANTS`, and ``flocking-flow`` with
-    those of :data:`COHESION_FLOW`, at each flock size; labels ``"flocking n9 w_coh=960"``."""
+    """``flocking`` with each change of :data:`COHESION_VARIANTS` at 9 drones (at other sizes
+    those of :data:`COHESION_AT_15`), and ``flocking-flow`` with those of
+    :data:`COHESION_FLOW` at the sizes asked for; labels ``"flocking n9 w_coh=960"``."""
     variants = dict(COHESION_VARIANTS)
     cases = [
-        _flock_case(f"flocking n{n} {name}", "flocking", n, seeds, duration, over)
+        _flock_case(f"flocking n{n} {name}", "flocking", n, seeds, duration, variants[name])
         for n in sizes
-        for name, over in COHESION_VARIANTS
+        for name in (variants if n == 9 else COHESION_AT_15)
     ]
     cases += [
         _flock_case(f"flocking-flow n{n} {name}", "flocking-flow", n, seeds, duration, over)
-        for n in sizes
-        for name, over in ((m, variants[m]) for m in COHESION_FLOW)
+        for n, name, over in ((m, v, variants[v]) for m, v in COHESION_FLOW)
+        if n in sizes
     ]
     return cases
 
