@@ -49,9 +49,9 @@ from analysis.studies.parts import PartPlan, PartStudy, json_text
 from analysis.studies.study import Case, CaseContext
 from ephemeral.shield.risk import margin_for_risk, per_reading_risk
 
-__all__ = ["BOUNDS", "DELTA", "NOISES", "RELATIVE_SPEED", "STUDY", "SWEEP_ERRORS", "ShieldRisk",
-           "best_shield_window", "clopper_pearson", "margins_table", "mc_table", "noise_table",
-           "sweep_table"]
+__all__ = ["BOUNDS", "DELTA", "NOISES", "RELATIVE_SPEED", "STUDY", "SWEEP_ERRORS",
+           "ShieldRiskStudy", "best_shield_window", "clopper_pearson", "margins_table",
+           "mc_table", "noise_table", "sweep_table"]
 
 #: The risk budget of a flight the study flies with.
 DELTA: Final = 1e-3
@@ -82,7 +82,7 @@ _BATCH: Final = 5
 _MC_BATCH: Final = 32
 
 
-class ShieldRisk(PartStudy):
+class ShieldRiskStudy(PartStudy):
     """The shield's risk budget: margins, flights, Monte Carlo (module docstring)."""
 
     name = "shield-risk"
@@ -448,4 +448,4 @@ def sweep_table(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
-STUDY: Final = ShieldRisk()
+STUDY: Final = ShieldRiskStudy()
