@@ -199,8 +199,14 @@ def _cmd_proofs(args: argparse.Namespace) -> int:
 def _cmd_api(args: argparse.Namespace) -> int:
     from analysis.report.api_docs import write_api
 
-    pages = write_api(_out_dir(args.out), force=args.force)
+    out = _out_dir(args.out)
+    pages = write_api(out, force=args.force)
     print(f"wrote {pages[0]} and {len(pages) - 1} module pages")
+    if args.html:
+        from analysis.report.sphinx_docs import write_site
+
+        print("building the site with Sphinx (warnings are errors) ...", file=sys.stderr)
+        print(f"wrote {write_site(out, force=args.force)}")
     return 0
 
 
@@ -498,6 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("api", help=_HELP["api"])
     p.add_argument("--out", required=True, help="output directory (index.md, <module>.md)")
+    p.add_argument("--html", action="store_true",
+                   help="also build the website with Sphinx into OUT/html (sources in "
+                        "OUT/sphinx; needs the docs extra)")
     _add_force_option(p)
     p.set_defaults(func=_cmd_api)
 

@@ -110,6 +110,7 @@ def _refuse(name: str) -> Callable[..., Any]:
         raise TypeError(f"RunStreams does not provide {name}(); draw from a per-run generator")
 
     method.__name__ = name
+    method.__doc__ = f"Refused (raises TypeError): draw ``{name}`` from a per-run generator."
     return method
 
 

@@ -7,8 +7,7 @@ study's own markdown table of its part, read back from the JSON:
 ``shield-risk-margins``  the bounds' margins and flight risks (``--part margins``);
 ``shield-risk-noise``    the flights under noise, off / 3 sigma / delta (``--part noise``);
 ``shield-risk-sweep``    the stop share against the margin with exact ranges (``--part sweep``);
-``shield-risk-mc``       the Monte Carlo of violations per flight (``--part mc``, in
-                         ``figures/shield_risk_mc/``).
+``shield-risk-mc``       violations per flight by Monte Carlo (``--part mc``, ``shield_risk_mc/``).
 """
 
 from __future__ import annotations

@@ -827,7 +827,7 @@ def replay_ensemble(
     thresholds of the estimator and the shield): another build of numpy or another CPU's BLAS
     kernels rounds differently, a decision flips, and the run goes another way. A stored
     verdict is evidence only if it survives such a flip; this ensemble provokes them. Each
-    perturbed replay moves every spawn coordinate by an independent N(0, ``scale``^2) draw
+    perturbed replay moves every spawn coordinate by an independent normal draw of std ``scale``
     (same simulation seed, same random streams).
 
     Parameters
