@@ -34,6 +34,7 @@ from tqdm.auto import tqdm
 from analysis.engine.config import SimConfig
 from analysis.engine.logger import FlockLogger
 from analysis.engine.predictors import closed_loop_predictor
+from analysis.engine.progress import WARMUP_FORMAT, rate_from_here
 from analysis.engine.results import FlockRun, check_log_memory, log_samples
 from analysis.engine.stages import (
     Command,
@@ -201,7 +202,8 @@ def simulate(
     log = FlockLogger(times, n_runs, ctx.n_drones)
     log.record(0, ls.quad, target_at(cfg, float(times[0])), None)
     bar = tqdm(total=n_hover + n_ticks, desc=cfg.name, disable=not progress, unit="step",
-               leave=False)
+               leave=False, bar_format=WARMUP_FORMAT)
+    warm_at = min(n_hover + 2, n_hover + n_ticks)  # the first agent tick compiles its kernels
     for i in range(1, n_hover + n_ticks + 1):
         t = (i - 1 - n_hover) * ctx.dt_tick
         hovering = i - 1 < n_hover
@@ -223,6 +225,8 @@ def simulate(
             j = i // every
             log.record(j, ls.quad, target_at(cfg, float(times[j])), command)
         bar.update(1)
+        if i == warm_at:
+            rate_from_here(bar)
     bar.close()
     run = log.finish(cfg, seeds)
     run.wall_seconds = time.perf_counter() - wall0

@@ -45,6 +45,7 @@ import numpy as np
 from tqdm import tqdm
 
 from analysis.engine.io import file_mode, strict_json
+from analysis.engine.progress import WARMUP_FORMAT, rate_from_here
 
 __all__ = [
     "SweepPoint",
@@ -541,6 +542,24 @@ def count_cached(points: Sequence[SweepPoint], out_dir: str | os.PathLike[str]) 
     return sum(_read_record(points_dir / f"{p.key}.json") is not None for p in points)
 
 
+def _write_record(
+    points_dir: Path, p: SweepPoint, body: dict[str, Any], prov: dict[str, Any]
+) -> None:
+    """One finished point's record, ``<key>.json``, written atomically."""
+    record = {
+        "key": p.key,
+        "overrides": p.overrides,
+        "seed": p.seed,
+        **body,
+        "provenance": {
+            **prov,
+            "timestamp": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        },
+    }
+    record["provenance"]["wall_time_s"] = record.pop("wall_time_s")
+    _write_json_atomic(points_dir / f"{p.key}.json", record)
+
+
 def _run_points(
     fn: PointFn,
     points: list[SweepPoint],
@@ -611,22 +630,17 @@ def _run_points(
         unit="pt",
         file=sys.stderr,
         disable=not progress,
+        bar_format=WARMUP_FORMAT,
     ) as bar:
+        # each worker's first point compiles the kernels on a first run: no ETA until then
+        parallel = 1 if executor == "serial" else (workers or os.cpu_count() or 1)
+        warm_at = min(len(todo), parallel)
         for p, body in stream:
-            record = {
-                "key": p.key,
-                "overrides": p.overrides,
-                "seed": p.seed,
-                **body,
-                "provenance": {
-                    **prov,
-                    "timestamp": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-                },
-            }
-            record["provenance"]["wall_time_s"] = record.pop("wall_time_s")
-            _write_json_atomic(points_dir / f"{p.key}.json", record)
+            _write_record(points_dir, p, body, prov)
             n_computed += 1
             bar.update(1)
+            if n_computed == warm_at:
+                rate_from_here(bar)
 
     rows = [r for p in points if (r := _read_record(points_dir / f"{p.key}.json")) is not None]
     n_failed = sum(r.get("status") == "failed" for r in rows)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from mpl_toolkits.mplot3d.axes3d import Axes3D
 from numpy.typing import NDArray
 
@@ -95,8 +96,25 @@ def metrics_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
 
 
 def _path_colours(n: int) -> NDArray[np.float64]:
-    """One colour per drone path, from a colour-blind-safe sequential map."""
-    return np.asarray(colormaps["viridis"](np.linspace(0.0, 0.9, max(n, 1))), dtype=float)
+    """One colour per drone path, (n, 4) RGBA: distinct hues that tell paths apart.
+
+    Up to 20 drones the qualitative ``tab20`` map, in an order that puts dark and light
+    shades of different hues next to each other; beyond that ``turbo`` sampled evenly (a
+    large flock is read by its fragments, not drone by drone).
+
+    Examples
+    --------
+    >>> c = _path_colours(15)
+    >>> c.shape, bool(np.all(np.ptp(c[:, :3], axis=0) > 0.5))
+    ((15, 4), True)
+    >>> len({tuple(row) for row in c}) == 15
+    True
+    """
+    n = max(n, 1)
+    if n <= 20:
+        order = [*range(0, 20, 2), *range(1, 20, 2)]  # the ten dark hues, then the light
+        return np.asarray([colormaps["tab20"](i) for i in order[:n]], dtype=float)
+    return np.asarray(colormaps["turbo"](np.linspace(0.05, 0.95, n)), dtype=float)
 
 
 def _time_note(run: FlockRun) -> tuple[str, str]:
@@ -122,22 +140,30 @@ def top_view_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
         ax.plot(pos[:, j, 0], pos[:, j, 1], lw=0.9, color=colours[j])
     start, end = _time_note(run)
     mk = ROLE_COLOURS["marker"]
-    ax.plot(pos[0, :, 0], pos[0, :, 1], "o", ms=5, mfc="white", mec=mk, ls="none", label=start)
-    ax.plot(pos[-1, :, 0], pos[-1, :, 1], "x", ms=6, mew=1.5, color=mk, ls="none", label=end)
+    # each drone's start and end in its path's colour, so the two can be matched
+    ax.scatter(pos[0, :, 0], pos[0, :, 1], s=30, facecolors="white", edgecolors=colours,
+               linewidths=1.4, zorder=3)
+    ax.scatter(pos[-1, :, 0], pos[-1, :, 1], s=40, marker="x", c=colours, linewidths=1.8,
+               zorder=3)
+    ax.plot([], [], "o", ms=5, mfc="white", mec=mk, ls="none", label=start)
+    ax.plot([], [], "x", ms=6, mew=1.5, color=mk, ls="none", label=end)
     targets = np.unique(run.targets[:, :2], axis=0)
     if len(targets) > 1:
         ax.plot(run.targets[:, 0], run.targets[:, 1], color=ROLE_COLOURS["target"], lw=1,
                 ls="--", label="target path")
-    ax.plot(*run.targets[-1, :2], "*", ms=14, color=ROLE_COLOURS["target"], ls="none",
-            label="target (final)")
+    ax.plot(*run.targets[-1, :2], "*", ms=16, color=ROLE_COLOURS["target"], mec="white",
+            mew=1.0, ls="none", label="target (final)", zorder=4)
     ax.set_xlabel("x, world frame [m]")
     ax.set_ylabel("y, world frame [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(title or f"top view, {run.n_drones} drones")
     handles, labels = ax.get_legend_handles_labels()
-    paths = proxy("reference", label="drone paths (one colour each)")
-    set_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    paths = proxy("reference", label=_PATHS_LABEL)
+    set_legend(ax, [paths, *handles], [_PATHS_LABEL, *labels])
     return finish_figure(fig)
+
+
+_PATHS_LABEL = "drone paths (one colour each; start and end in the path's colour)"
 
 
 def nice_length(span: float) -> float:
@@ -192,30 +218,34 @@ def trajectories_3d_figure(run: FlockRun, r: int, *, title: str = "") -> Figure:
         Styled (:func:`analysis.report.style.finish_figure`), ready to save.
     """
     fig, ax = new_figure("square", projection="3d")
+    ax.computed_zorder = False  # draw in the order below: the target star last, on top
     pos = run.positions[r]
     colours = _path_colours(run.n_drones)
     for j in range(run.n_drones):
-        ax.plot(pos[:, j, 0], pos[:, j, 1], pos[:, j, 2], lw=0.9, color=colours[j])
+        ax.plot(pos[:, j, 0], pos[:, j, 1], pos[:, j, 2], lw=0.8, color=colours[j], zorder=1)
     start, end = _time_note(run)
-    mk = ROLE_COLOURS["marker"]
-    ax.scatter(*pos[0].T, marker="o", s=22, facecolors="white", edgecolors=mk, label=start,
-               depthshade=False)
-    ax.scatter(*pos[-1].T, marker="x", s=26, color=mk, label=end, depthshade=False)
-    ax.scatter(*run.targets[-1], marker="*", s=120, color=ROLE_COLOURS["target"],
-               label="target (final)", depthshade=False)
+    ax.scatter(*pos[0].T, marker="o", s=22, facecolors="white", edgecolors=colours,
+               depthshade=False, zorder=2)
+    ax.scatter(*pos[-1].T, marker="x", s=30, c=colours, depthshade=False, zorder=2)
+    ax.scatter(*run.targets[-1], marker="*", s=260, color=ROLE_COLOURS["target"],
+               edgecolors="black", linewidths=0.8, label="target (final)", depthshade=False,
+               zorder=5)
     centre, side = _cube_limits(np.vstack([pos.reshape(-1, 3), run.targets]))
     ax.set_xlim(centre[0] - side / 2, centre[0] + side / 2)
     ax.set_ylim(centre[1] - side / 2, centre[1] + side / 2)
     ax.set_zlim(centre[2] - side / 2, centre[2] + side / 2)
-    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_box_aspect((1.0, 1.0, 1.0), zoom=1.05)  # the cube fills the axes
     _scale_bar(ax, centre, side)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z (up) [m]")
     ax.set_title(title or f"3-D view, {run.n_drones} drones (equal scale on x, y, z)")
     handles, labels = ax.get_legend_handles_labels()
-    paths = proxy("reference", label="drone paths (one colour each)")
-    set_legend(ax, [paths, *handles], ["drone paths (one colour each)", *labels])
+    mk = ROLE_COLOURS["marker"]
+    ends = [Line2D([], [], marker="o", ms=5, mfc="white", mec=mk, ls="none"),
+            Line2D([], [], marker="x", ms=6, mew=1.5, color=mk, ls="none")]
+    paths = proxy("reference", label=_PATHS_LABEL)
+    set_legend(ax, [paths, *ends, *handles], [_PATHS_LABEL, start, end, *labels])
     return finish_figure(fig)
 
 
@@ -244,24 +274,70 @@ def save_run_figures(run: FlockRun, r: int, out_dir: Path, stem: str) -> list[Pa
     ]
 
 
+_N_STYLES = {5: "-", 9: "--", 15: ":"}
+
+
+def _seed_note(rows: list[dict[str, Any]]) -> str:
+    """``"median over the 10 seeds"``, or ``"one seed"`` when there is nothing to take a
+    median over, or ``"median over 3-10 seeds"``."""
+    counts = sorted({int(c["n_seeds"]) for c in rows if "n_seeds" in c})
+    if not counts:
+        return "median over the seeds"
+    if counts == [1]:
+        return "one seed"
+    span = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    return f"median over {span} seeds"
+
+
+def _compactness_panel(ax: Any, rows: list[dict[str, Any]], title: str, target: float) -> None:
+    cases = list(dict.fromkeys(c["case"] for c in rows))
+    handles, labels = [], []
+    for c in rows:
+        fs = sorted(float(f) for f in c["radius_ok_by_F"])
+        med = [c["radius_ok_by_F"][f"{f:g}"]["median"] for f in fs]
+        (line,) = ax.plot(fs, med, color=series_colour(cases.index(c["case"])),
+                          ls=_N_STYLES.get(int(c["n_drones"]), "-."), marker="o", ms=2.5,
+                          lw=1.3)  # fmt: skip
+        handles.append(line)
+        labels.append(f"{c['case']}, {c['n_drones']} drones")
+    band = ax.axhspan(target, 1.03, color="0.9", zorder=0, lw=0)
+    ax.axvline(20.0, color="0.55", lw=0.8, ls=(0, (1, 2)))
+    ax.text(20.2, 0.02, "F = 20 (the claims)", fontsize=7, color="0.35", rotation=90,
+            va="bottom")
+    ax.set_xlabel("radius factor F [-]")
+    ax.set_ylabel(f"share of time compact, {_seed_note(rows)} [-]")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_title(title)
+    if handles:
+        set_legend(ax, [*handles, band], [*labels, f"compact region (>= {target})"])
+
+
 def compactness_vs_f_figure(claims: list[dict[str, Any]], *, target: float = 0.95) -> Figure:
-    """Median ``radius_ok`` against the radius factor F, one line per claims row.
+    """Median ``radius_ok`` (share of time the flock is within radius_thr) against the radius
+    factor F, one line per claims row.
+
+    Within a panel each scenario has its own colour and each flock size its own line style
+    (5 solid, 9 dashed, 15 dotted, others dash-dot); the region counted as compact is shaded,
+    so it cannot be read as a data line. The y label says over how many seeds the median is
+    taken ("one seed" in quick mode).
 
     Parameters
     ----------
     claims : list of dict
         Per-case summaries of :func:`analysis.engine.claims.case_summary` (each with
-        ``radius_ok_by_F``: F as text -> ``{"median": ...}``; crashed or contacted runs enter
-        as 0), e.g. the ``claims`` of the reproduction's ``summary.json``.
+        ``radius_ok_by_F``: F as text -> ``{"median": ...}``, ``n_seeds``; crashed or
+        contacted runs enter as 0), e.g. the ``claims`` of the reproduction's
+        ``summary.json``.
     target : float
-        Median radius_ok at which a row counts as compact (drawn dashed).
+        Median radius_ok at which a row counts as compact (the shaded region).
 
     Returns
     -------
     Figure
-        Styled (legends placed outside the data). Three panels: the default method with
-        true odometry, the seed's literal and the authors' sets, and the rows with IMU or
-        flow-deck odometry.
+        Styled (legends placed outside the data). Up to four panels: the default method with
+        true odometry, the seed's literal and the authors' sets, the rows with IMU or
+        flow-deck odometry, and the large flocks (100 drones and more); empty groups are left
+        out.
 
     Raises
     ------
@@ -270,35 +346,32 @@ def compactness_vs_f_figure(claims: list[dict[str, Any]], *, target: float = 0.9
     """
     if not claims:
         raise ValueError("plot_compactness_vs_f needs at least one claims row")
-    fig, axes = new_figure("wide", 1, 3)
     literal = ("literal", "authors", "authors-code")
-    groups = (
-        [c for c in claims if c["odometry"] == "truth" and c["case"] not in literal],
-        [c for c in claims if c["odometry"] == "truth" and c["case"] in literal],
-        [c for c in claims if c["odometry"] != "truth"],
-    )
-    titles = ("default method, true odometry", "seed literal and authors' sets",
-              "IMU / flow-deck odometry")  # fmt: skip
-    styles = ("-", "--", ":", "-.")
-    for ax, rows, title in zip(axes, groups, titles, strict=True):
-        handles, labels = [], []
-        for i, c in enumerate(rows):
-            fs = sorted(float(f) for f in c["radius_ok_by_F"])
-            med = [c["radius_ok_by_F"][f"{f:g}"]["median"] for f in fs]
-            (line,) = ax.plot(fs, med, color=series_colour(i % 7), ls=styles[(i // 7) % 4],
-                              marker="o", ms=2.5, lw=1.2)  # fmt: skip
-            handles.append(line)
-            labels.append(f"{c['case']} n{c['n_drones']}")
-        ax.axhline(target, **threshold_style())
-        ax.axvline(20.0, color="0.6", lw=0.8)
-        ax.set_xlabel("radius factor F of radius_thr = F r_drone |D|^1/3 [-]")
-        ax.set_ylabel("median radius_ok over the seeds [-]")
-        ax.set_ylim(-0.03, 1.03)
-        ax.set_title(title)
-        if handles:
-            thr = proxy("threshold", ls="--", label=f"compact ({target})")
-            set_legend(ax, [*handles, thr], [*labels, f"compact ({target})"])
-    return finish_figure(fig, outside=list(axes))
+
+    def large(c: dict[str, Any]) -> bool:
+        return int(c["n_drones"]) >= 100
+
+    groups = {
+        "default method, true odometry": [
+            c for c in claims if c["odometry"] == "truth" and c["case"] not in literal
+            and not large(c)],
+        "seed literal and authors' sets": [
+            c for c in claims if c["odometry"] == "truth" and c["case"] in literal],
+        "IMU / flow-deck odometry": [
+            c for c in claims if c["odometry"] != "truth" and not large(c)],
+        "large flocks": [c for c in claims if large(c)],
+    }
+    panels = {k: v for k, v in groups.items() if v}
+    n = len(panels)
+    fig, grid = new_figure("tall" if n > 2 else "wide", 2 if n > 2 else 1, 2 if n > 1 else 1)
+    axes = list(np.atleast_1d(grid).ravel())
+    for ax in axes[n:]:
+        ax.remove()
+    for ax, (title, rows) in zip(axes, panels.items(), strict=False):
+        _compactness_panel(ax, rows, title, target)
+    fig.suptitle("the flock's compactness against the radius factor F: "
+                 "radius_thr = F r_drone |D|^1/3, seed Eq. (25)")
+    return finish_figure(fig, outside=axes[:n])
 
 
 def plot_compactness_vs_f(

@@ -344,8 +344,9 @@ def _legend_entries(ax: Axes, legend: Legend) -> tuple[list[Artist], list[str]]:
 
 
 def _place_outside(ax: Axes, handles: Sequence[Artist], labels: Sequence[str]) -> Legend:
-    if _is_3d(ax):
-        return _legend(ax, handles, labels, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    if _is_3d(ax):  # below, in two columns: beside it the legend would shrink the 3-D box
+        return _legend(ax, handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.07),
+                       ncols=2)
     return _legend(
         ax, handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0
     )
@@ -371,7 +372,7 @@ def place_legend(
 
     Each corner is tried in the order upper right, upper left, lower left, lower right; the
     first one whose box covers no data (:func:`legend_data_overlap`) wins. 3-D axes always
-    get their legend outside.
+    get their legend outside, below the axes in two columns.
 
     Parameters
     ----------

@@ -238,6 +238,10 @@ def write_report(rows: list[dict[str, Any]], path: Path, *, figures: dict[str, l
         "```",
         "",
     ]
+    lines += ["## Compactness against the radius factor F", "",
+              "The median share of time each case was compact, for every F of the claims "
+              "(the shaded region is compact; F = 20 is the threshold the claims use).", "",
+              "![compactness against F](figures/compactness_vs_F.png)", ""]
     for label, files in figures.items():
         lines.append(f"## {label}")
         lines.append("")
@@ -358,7 +362,8 @@ class ReproduceStudy(study.QuickFlagStudy):
         lines = [
             f"{row['scenario']:>10} n={row['n_drones']:<3d} seed={row['seed']}: "
             f"dist_ok={row['dist_ok_fraction']:.3f} min_dist={row['min_distance']:.2f} m "
-            f"radius_ok={row['radius_ok_fraction']} max_radius={row['max_radius_settled']}"
+            f"radius_ok={_fmt(row['radius_ok_fraction'], '.3f')} "
+            f"max_radius={_fmt(row['max_radius_settled'])} m"
             for row in summary["runs"]
         ]
         lines.append(f"\nThe seed's claims over {len(summary['runs'])} runs, in plain words "

@@ -292,3 +292,26 @@ def test_panels_with_the_same_series_share_one_legend() -> None:
     style.finish_figure(fig)
     assert [ax.get_legend() is not None for ax in axes] == [False, False, True]
     assert style.figure_problems(fig) == []
+
+
+def test_each_drone_start_and_end_are_drawn_in_its_path_colour(run: FlockRun) -> None:
+    from matplotlib.colors import to_rgba
+
+    fig = top_view_figure(run, 0)
+    ax = fig.axes[0]
+    paths = [to_rgba(ln.get_color()) for ln in ax.get_lines()[: run.n_drones]]
+    assert len(set(paths)) == run.n_drones  # one colour per drone
+    starts, ends = ax.collections[:2]
+    np.testing.assert_allclose(starts.get_edgecolors(), paths)
+    np.testing.assert_allclose(ends.get_facecolors(), paths)
+    np.testing.assert_allclose(starts.get_offsets(), run.positions[0][0, :, :2])
+    np.testing.assert_allclose(ends.get_offsets(), run.positions[0][-1, :, :2])
+
+
+def test_the_3d_target_star_is_drawn_on_top(run: FlockRun) -> None:
+    fig = trajectories_3d_figure(run, 0)
+    ax = fig.axes[0]
+    assert ax.computed_zorder is False  # type: ignore[attr-defined]
+    star = [c for c in ax.collections if c.get_label() == "target (final)"]
+    others = [a.get_zorder() for a in [*ax.collections, *ax.get_lines()] if a not in star]
+    assert len(star) == 1 and star[0].get_zorder() > max(others)

@@ -74,8 +74,26 @@ def test_the_claims_table_counts_a_crashed_run_as_zero_and_names_its_seed() -> N
 def test_compactness_figure_splits_the_rows_and_rejects_none(tmp_path: Path) -> None:
     rep = _claims_rep()
     fig = compactness_vs_f_figure(rep["claims"])  # type: ignore[arg-type]
-    lines_per_panel = [len(ax.get_lines()) for ax in fig.axes if ax.get_title()]
-    assert lines_per_panel == [1 + 2, 0 + 2, 0 + 2]  # the row, the target line, F = 20
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    # one group has rows: one panel, the row's line and the F = 20 marker; the compact
+    # region is a shaded band, not a line that could be read as data
+    assert [len(ax.get_lines()) for ax in panels] == [1 + 1]
+    assert len(panels[0].patches) == 1
+    assert "over 3 seeds" in panels[0].get_ylabel()
+    assert "radius_ok" not in panels[0].get_ylabel()
+    # four groups: four panels; within a panel one colour per scenario, one style per size
+    base = rep["claims"][0]  # type: ignore[index]
+    rows = [{**base, "case": case, "n_drones": n, "odometry": odo}
+            for case, n, odo in [("a", 5, "truth"), ("a", 9, "truth"), ("b", 5, "truth"),
+                                 ("literal", 5, "truth"), ("c", 9, "imu"),
+                                 ("big", 200, "truth")]]
+    fig = compactness_vs_f_figure(rows)
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 4
+    first = [ln for ln in panels[0].get_lines() if ln.get_marker() == "o"]
+    assert [ln.get_color() for ln in first][:2] == [first[0].get_color()] * 2  # a, a
+    assert first[2].get_color() != first[0].get_color()  # b
+    assert first[0].get_linestyle() != first[1].get_linestyle()  # 5 and 9 drones
     path = plot_compactness_vs_f(rep["claims"], tmp_path / "c.png")  # type: ignore[arg-type]
     assert path.stat().st_size > 0 and list(tmp_path.iterdir()) == [path]
     with pytest.raises(ValueError, match="at least one claims row"):
