@@ -168,19 +168,21 @@ class ClosedLoopGrid:
             )
 
 
+#: Quick: four noise levels per curve on one seed (a quick look at the curves' shapes; the
+#: bands need the full plan's seeds).
 QUICK = ClosedLoopGrid(
     sizes=(5, 9, 15),
-    sigmas=(0.0, 0.2),
+    sigmas=(0.0, 0.1, 0.2, 0.3),
     noises=("white", "pink"),
-    seeds=(0, 1),
+    seeds=(0,),
     duration=20.0,
     settle_window=10.0,
     predictor_size=5,
-    predictor_sigmas=(0.1,),
-    predictor_seeds=(0, 1),
+    predictor_sigmas=(0.0, 0.1, 0.2, 0.3),
+    predictor_seeds=(0,),
     shield_sizes=(5,),
-    shield_sigmas=(0.0, 0.2),
-    shield_seeds=(0, 1),
+    shield_sigmas=(0.0, 0.1, 0.2, 0.3),
+    shield_seeds=(0,),
 )
 FULL = ClosedLoopGrid(
     sizes=(5, 9, 15),

@@ -104,7 +104,7 @@ def curve_error_vs_range_noise(
     agents in one run per (s_thr, scene); every run draws its own scenes.
 
     Full: 7 noise levels x 16 agents; static neighbours at s_thr 0.25 / 0.35 / 0.5 m, the
-    three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 3 x 6, s_thr 0.35 m, static
+    three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 5 x 4, s_thr 0.35 m, static
     and 0.5x. Each (s_thr, scene) cell draws from its own child generator of ``rng``, so
     ``select`` (indices of the cells to compute, in the order above) lets the cells run in
     separate processes and their rows, concatenated in cell order, equal those of one call.
@@ -113,13 +113,13 @@ def curve_error_vs_range_noise(
     --------
     >>> rows = curve_error_vs_range_noise(np.random.default_rng(0), quick=True)  # doctest: +SKIP
     """
-    sigmas = (0.0, 0.1, 0.3) if quick else (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
+    sigmas = (0.0, 0.05, 0.1, 0.2, 0.3) if quick else (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3)
     if quick:
         cells = [(0.35, "static"), (0.35, "moving-0.5x")]
     else:
         cells = [(s, "static") for s in (0.25, 0.35, 0.5)]
         cells += [(0.35, name) for name in SCENES if name != "static"]
-    per = 6 if quick else 16
+    per = 4 if quick else 16
     scene = _scene(quick)
     rows: list[Row] = []
     children = rng.spawn(len(cells))
