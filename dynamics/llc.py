@@ -20,8 +20,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dynamics._kernels import check_dt, check_setpoints, llc_arrays
 from dynamics.params import CrazyflieParams, LLCParams
-from dynamics.quadrotor import QuadState, _check_dt
+from dynamics.quadrotor import QuadState
 from ephemeral.errors import ShapeError, as_float_array, check_finite
 
 __all__ = ["LLCOutput", "LLCState", "init_llc_state", "llc_command"]
@@ -99,85 +100,6 @@ def init_llc_state(quad: QuadState) -> LLCState:
     return LLCState(np.zeros((*quad.shape, 3)), quad.rpy[..., 2].copy())
 
 
-def _llc_arrays(
-    pos: FloatArray,
-    vel: FloatArray,
-    rpy: FloatArray,
-    vel_int: FloatArray,
-    yaw_sp: FloatArray,
-    pos_sp: FloatArray | None,
-    vel_sp: FloatArray | None,
-    dt: float,
-    p: CrazyflieParams,
-    lp: LLCParams,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Unchecked array core of :func:`llc_command`."""
-    v_sp = _velocity_setpoint(pos, pos_sp, vel_sp, lp)
-    return _llc_from_velocity(vel, rpy, vel_int, yaw_sp, v_sp, dt, p, lp)
-
-
-def _velocity_setpoint(
-    pos: FloatArray, pos_sp: FloatArray | None, vel_sp: FloatArray | None, lp: LLCParams,
-    brake: NDArray[np.bool_] | None = None,
-) -> FloatArray:  # fmt: skip
-    """The velocity loop's set-point before the clip, m/s: the position law or ``vel_sp``;
-    zero for the drones of ``brake`` (``S``, bool, or None: none)."""
-    if pos_sp is not None:
-        v_sp = lp.kp_pos * (pos_sp - pos)
-    else:
-        assert vel_sp is not None  # guaranteed by the callers' validation
-        v_sp = vel_sp
-    if brake is not None:
-        v_sp = np.where(brake[..., None], 0.0, v_sp)
-    return v_sp
-
-
-def _llc_from_velocity(
-    vel: FloatArray, rpy: FloatArray, vel_int: FloatArray, yaw_sp: FloatArray,
-    v_sp: FloatArray, dt: float, p: CrazyflieParams, lp: LLCParams,
-) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
-    """The velocity PI, tilt and thrust laws from the velocity set-point ``v_sp`` (m/s)
-    (shared with the numpy rollout)."""
-    v_sp = np.clip(v_sp, -lp.vel_max, lp.vel_max)
-    err = v_sp - vel
-    lim = np.array([lp.int_limit_xy, lp.int_limit_xy, lp.int_limit_z])
-    vel_int_n = np.clip(vel_int + dt * err, -lim, lim)
-    tilt_x = lp.kp_vel * err[..., 0] + lp.ki_vel * vel_int_n[..., 0]
-    tilt_y = lp.kp_vel * err[..., 1] + lp.ki_vel * vel_int_n[..., 1]
-    cy, sy = np.cos(rpy[..., 2]), np.sin(rpy[..., 2])
-    head_x = cy * tilt_x + sy * tilt_y
-    head_y = -sy * tilt_x + cy * tilt_y
-    pitch_des = np.clip(head_x, -lp.tilt_max, lp.tilt_max)
-    roll_des = np.clip(-head_y, -lp.tilt_max, lp.tilt_max)
-    rpy_cmd = np.stack((roll_des, pitch_des, yaw_sp), axis=-1)
-    if lp.compensate_dc_gain:
-        rpy_cmd = rpy_cmd / np.asarray(p.att_dc_gain)
-    acc_z = lp.kp_vz * err[..., 2] + lp.ki_vz * vel_int_n[..., 2]
-    tilt_cos = np.cos(rpy[..., 0]) * np.cos(rpy[..., 1])
-    thrust_cmd = p.mass * (p.gravity + acc_z) / tilt_cos
-    if lp.compensate_dc_gain:
-        thrust_cmd = thrust_cmd / p.cmd_f_coef  # exact with cmd_f_coef 1
-    return rpy_cmd, thrust_cmd, vel_int_n
-
-
-def _check_setpoints(
-    shape: tuple[int, ...], pos_sp_W: ArrayLike | None, vel_sp_W: ArrayLike | None
-) -> tuple[FloatArray | None, FloatArray | None]:
-    if (pos_sp_W is None) == (vel_sp_W is None):
-        raise ValueError("give exactly one of pos_sp_W and vel_sp_W (the other must be None)")
-    out: list[FloatArray | None] = []
-    for name, value in (("pos_sp_W", pos_sp_W), ("vel_sp_W", vel_sp_W)):
-        if value is None:
-            out.append(None)
-            continue
-        arr = as_float_array(name, value)
-        if arr.shape != (*shape, 3):
-            raise ShapeError(f"{name} must have shape {(*shape, 3)}, found {arr.shape}")
-        check_finite(name, arr)
-        out.append(arr)
-    return out[0], out[1]
-
-
 def llc_command(
     quad: QuadState,
     llc_state: LLCState,
@@ -225,13 +147,13 @@ def llc_command(
     >>> bool(np.isclose(out.thrust_cmd[0], p.hover_command))
     True
     """
-    dt = _check_dt(dt)
+    dt = check_dt(dt)
     if llc_state.yaw_sp.shape != quad.shape:
         raise ShapeError(
             f"llc_state must have leading shape {quad.shape}, found {llc_state.yaw_sp.shape}"
         )
-    pos_sp, vel_sp = _check_setpoints(quad.shape, pos_sp_W, vel_sp_W)
-    rpy_cmd, thrust_cmd, vel_int = _llc_arrays(
+    pos_sp, vel_sp = check_setpoints(quad.shape, pos_sp_W, vel_sp_W)
+    rpy_cmd, thrust_cmd, vel_int = llc_arrays(
         quad.pos, quad.vel, quad.rpy, llc_state.vel_int, llc_state.yaw_sp,
         pos_sp, vel_sp, dt, params, llc_params,
     )  # fmt: skip

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dynamics._kernels import body_rates_arrays, check_dt, rotation_arrays, step_arrays
 from dynamics.params import CrazyflieParams
 from ephemeral.errors import ShapeError, as_float_array, check_finite
 
@@ -144,19 +145,7 @@ def rotation_matrix(rpy: ArrayLike) -> FloatArray:
     rpy = as_float_array("rpy", rpy)
     if rpy.shape[-1:] != (3,):
         raise ShapeError(f"rpy must have shape (..., 3), found {rpy.shape}")
-    cr, cp, cy = np.cos(rpy[..., 0]), np.cos(rpy[..., 1]), np.cos(rpy[..., 2])
-    sr, sp, sy = np.sin(rpy[..., 0]), np.sin(rpy[..., 1]), np.sin(rpy[..., 2])
-    R = np.empty((*rpy.shape[:-1], 3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
+    return rotation_arrays(rpy)
 
 
 def body_rates(rpy: ArrayLike, rpy_rate: ArrayLike) -> FloatArray:
@@ -183,14 +172,7 @@ def body_rates(rpy: ArrayLike, rpy_rate: ArrayLike) -> FloatArray:
         raise ShapeError(
             f"rpy and rpy_rate must share a shape (..., 3), found {rpy.shape} and {rate.shape}"
         )
-    return _body_rates(rpy, rate)
-
-
-def _body_rates(rpy: FloatArray, rate: FloatArray) -> FloatArray:
-    sr, cr = np.sin(rpy[..., 0]), np.cos(rpy[..., 0])
-    sp, cp = np.sin(rpy[..., 1]), np.cos(rpy[..., 1])
-    dr, dp, dy = rate[..., 0], rate[..., 1], rate[..., 2]
-    return np.stack((dr - dy * sp, dp * cr + dy * sr * cp, -dp * sr + dy * cr * cp), axis=-1)
+    return body_rates_arrays(rpy, rate)
 
 
 def hover_state(
@@ -227,51 +209,6 @@ def hover_state(
         rpy_rate=np.zeros((*lead, 3)),
         thrust=np.full(lead, params.hover_thrust),
     )
-
-
-def _check_dt(dt: float) -> float:
-    dt = float(dt)
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
-    return dt
-
-
-def _thrust_decay(dt: float, tau: float) -> float:
-    """Part of the thrust error left after a step of ``dt`` s with lag ``tau`` s (0: none)."""
-    return float(np.exp(-dt / tau)) if tau > 0.0 else 0.0
-
-
-def _step_arrays(
-    pos: FloatArray,
-    vel: FloatArray,
-    rpy: FloatArray,
-    rate: FloatArray,
-    thrust: FloatArray,
-    rpy_cmd: FloatArray,
-    thrust_cmd: FloatArray,
-    dt: float,
-    p: CrazyflieParams,
-) -> tuple[FloatArray, ...]:
-    """Unchecked array core of :func:`quad_step` (shared with the numpy rollout)."""
-    a = np.asarray(p.att_a)
-    b = np.asarray(p.att_b)
-    c = np.asarray(p.att_c)
-    t_cmd = p.cmd_f_coef * np.clip(thrust_cmd, p.thrust_min, p.thrust_max)
-    decay = _thrust_decay(dt, p.thrust_tau)
-    thrust_n = t_cmd + (thrust - t_cmd) * decay
-    rate_n = rate + dt * (a * rpy + b * rate + c * rpy_cmd)
-    rpy_n = rpy + dt * rate_n
-    R = rotation_matrix(rpy_n)
-    acc_thrust = (thrust_n / p.mass)[..., None] * R[..., :, 2]
-    acc = acc_thrust - p.drag * vel
-    acc[..., 2] -= p.gravity
-    vel_n = vel + dt * acc
-    pos_n = pos + dt * vel_n
-    # Specific force in B: R^T (acc + g e_z) = (T/m) e_z - drag R^T v.
-    f_B = -p.drag * np.einsum("...ji,...j->...i", R, vel)
-    f_B[..., 2] += thrust_n / p.mass
-    omega_B = _body_rates(rpy + 0.5 * dt * rate_n, rate_n)
-    return pos_n, vel_n, rpy_n, rate_n, thrust_n, f_B, omega_B
 
 
 def quad_step(
@@ -317,7 +254,7 @@ def quad_step(
     >>> bool(np.allclose(out.state.vel, 0.0)), round(float(out.f_B[0, 2]), 2)
     (True, 9.81)
     """
-    dt = _check_dt(dt)
+    dt = check_dt(dt)
     cmd = as_float_array("rpy_cmd", rpy_cmd)
     thr = as_float_array("thrust_cmd", thrust_cmd)
     if cmd.shape != (*state.shape, 3):
@@ -326,7 +263,7 @@ def quad_step(
         raise ShapeError(f"thrust_cmd must have shape {state.shape}, found {thr.shape}")
     check_finite("rpy_cmd", cmd)
     check_finite("thrust_cmd", thr)
-    pos, vel, rpy, rate, thrust, f_B, omega_B = _step_arrays(
+    pos, vel, rpy, rate, thrust, f_B, omega_B = step_arrays(
         state.pos, state.vel, state.rpy, state.rpy_rate, state.thrust, cmd, thr, dt, params
     )
     return StepOutput(QuadState(pos, vel, rpy, rate, thrust), f_B, omega_B)

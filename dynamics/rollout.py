@@ -17,9 +17,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dynamics.llc import LLCState, _check_setpoints, _llc_from_velocity, _velocity_setpoint
+from dynamics._kernels import (
+    check_dt,
+    check_setpoints,
+    llc_from_velocity,
+    step_arrays,
+    velocity_setpoint,
+)
+from dynamics.llc import LLCState
 from dynamics.params import CrazyflieParams, LLCParams
-from dynamics.quadrotor import QuadState, _check_dt, _step_arrays
+from dynamics.quadrotor import QuadState
 from ephemeral.errors import ShapeError
 
 __all__ = ["NUMBA_AVAILABLE", "RolloutRecord", "rollout"]
@@ -216,11 +223,11 @@ def _rollout_numpy(
     shape = (n_steps, *quad.shape, 3)
     f_rec, w_rec, p_rec = np.empty(shape), np.empty(shape), np.empty(shape)
     for k in range(n_steps):
-        v_sp = _velocity_setpoint(pos, pos_sp, vel_sp, lp, brake)
-        rpy_cmd, thrust_cmd, vel_int = _llc_from_velocity(
+        v_sp = velocity_setpoint(pos, pos_sp, vel_sp, lp, brake)
+        rpy_cmd, thrust_cmd, vel_int = llc_from_velocity(
             vel, rpy, vel_int, llc_state.yaw_sp, v_sp, dt, p, lp
         )
-        pos, vel, rpy, rate, thrust, f_rec[k], w_rec[k] = _step_arrays(
+        pos, vel, rpy, rate, thrust, f_rec[k], w_rec[k] = step_arrays(
             pos, vel, rpy, rate, thrust, rpy_cmd, thrust_cmd, dt, p
         )
         p_rec[k] = pos
@@ -266,7 +273,7 @@ def _rollout_numba(
     yaw_sp = np.ascontiguousarray(llc_state.yaw_sp.reshape(n))
     use_pos = pos_sp is not None
     sp = pos_sp if use_pos else vel_sp
-    assert sp is not None  # guaranteed by _check_setpoints
+    assert sp is not None  # guaranteed by check_setpoints
     sp = np.ascontiguousarray(sp.reshape(n, 3))
     brk = np.zeros(n, dtype=np.bool_) if brake is None else np.ascontiguousarray(brake.reshape(n))
     att, veh, gains = _kernel_params(p, lp)
@@ -356,12 +363,12 @@ def rollout(
         raise ValueError("backend 'numba' requested but numba is not installed")
     if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
         raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
-    dt = _check_dt(dt)
+    dt = check_dt(dt)
     if llc_state.yaw_sp.shape != quad.shape:
         raise ShapeError(
             f"llc_state must have leading shape {quad.shape}, found {llc_state.yaw_sp.shape}"
         )
-    pos_sp, vel_sp = _check_setpoints(quad.shape, pos_sp_W, vel_sp_W)
+    pos_sp, vel_sp = check_setpoints(quad.shape, pos_sp_W, vel_sp_W)
     brk = _check_brake(quad.shape, brake)
     use_numba = backend == "numba" or (backend == "auto" and NUMBA_AVAILABLE)
     run = _rollout_numba if use_numba else _rollout_numpy

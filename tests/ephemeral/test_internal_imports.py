@@ -1,5 +1,6 @@
 """No module takes another module's private name: what several modules share has an internal
-home (a ``_``-module such as ``ephemeral/estimator/_kernels.py``) whose names are public.
+home (a ``_``-module such as ``ephemeral/estimator/_kernels.py`` or ``dynamics/_kernels.py``)
+whose names are public.
 
 A private name (``_name``, not a dunder) may be used only in the module that defines it. A
 private *module* (``from ephemeral.decision import _select_kernel``) is an internal home and may
@@ -87,6 +88,11 @@ def _scan(package: str, known: set[str]) -> dict[str, list[str]]:
 
 def test_no_module_of_the_toolkit_takes_another_modules_private_name() -> None:
     assert _scan("ephemeral", _known_modules()) == {}
+
+
+def test_no_module_of_the_vehicle_model_takes_another_modules_private_name() -> None:
+    """The model's pre-checked cores are shared through ``dynamics/_kernels.py``."""
+    assert _scan("dynamics", _known_modules()) == {}
 
 
 def test_no_study_or_model_takes_a_private_name_of_the_toolkit() -> None:
