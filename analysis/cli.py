@@ -54,15 +54,6 @@ def _out_dir(text: str) -> Path:
     return path
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from analysis.studies.demo import run_demo
-
-    if args.seed < 0:
-        raise CliError(f"--seed must be an integer >= 0, got {args.seed}")
-    print(dumps_json(run_demo(seed=args.seed)))
-    return 0
-
-
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
     from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
@@ -123,16 +114,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print("\n".join(run_lines(row)), file=sys.stderr)
     print(f"wrote {out_path / 'summary.json'}, {out_path / 'run.npz'} and the figures "
           f"{cfg.name}_*.png", file=sys.stderr)
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from analysis.studies.bench import run_bench
-
-    if args.repeats < 1:
-        raise CliError(f"--repeats must be an integer >= 1, got {args.repeats}")
-    result = run_bench(quick=args.quick, repeats=args.repeats, progress=not args.no_progress)
-    print(dumps_json(result))
     return 0
 
 
@@ -233,6 +214,32 @@ def _add_study_parser(sub: Any, name: str) -> None:
     _add_executor_options(p)
     study.configure(p)
     p.set_defaults(func=_cmd_study, study=name)
+
+
+def _cmd_printed(args: argparse.Namespace) -> int:
+    """A study that writes no files (``demo``, ``bench``): plan, run, print its summary."""
+    from analysis.studies.registry import load_study
+    from analysis.studies.study import run_printed
+
+    study = load_study(args.study)
+    try:
+        plan = study.plan(args)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+    summary = run_printed(study, plan, progress=not getattr(args, "no_progress", False))
+    for line in study.describe(plan, summary, Path()):
+        print(line)
+    return 0
+
+
+def _add_printed_parser(sub: Any, name: str, where: str) -> None:
+    """The command of a study that writes no files, at ``where`` (``"module:attribute"``):
+    its own options only."""
+    from analysis.studies.registry import load_study
+
+    p = sub.add_parser(name, help=_HELP[name])
+    load_study(where).configure(p)
+    p.set_defaults(func=_cmd_printed, study=where)
 
 
 def _cmd_falsify(args: argparse.Namespace) -> int:
@@ -445,9 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="print the toolkit's version (ephemeral.__version__) and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title=_TITLE)
 
-    p = sub.add_parser("demo", help=_HELP["demo"])
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.set_defaults(func=_cmd_demo)
+    _add_printed_parser(sub, "demo", "analysis.studies.demo:STUDY")
 
     _add_simulate_parser(sub)
 
@@ -461,11 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_falsify_parser(sub)
 
-    p = sub.add_parser("bench", help=_HELP["bench"])
-    p.add_argument("--quick", action="store_true", help="shorter cases")
-    p.add_argument("--repeats", type=int, default=3, help="repeats per case; the median counts")
-    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=_cmd_bench)
+    _add_printed_parser(sub, "bench", "analysis.studies.bench:STUDY")
 
     _add_study_parser(sub, "scaling")
 

@@ -26,6 +26,10 @@ case is done), for a case whose output is files rather than a JSON result.
 
 Every study is reached the same way, ``python -m analysis <name>`` (:mod:`analysis.cli`
 builds one command per study of :data:`analysis.studies.registry.STUDIES`).
+
+A study that writes no files (``outputs(plan)`` empty; ``bench`` and ``demo``, which print
+their summary as JSON) runs through :func:`run_printed` instead: every case uncached, in
+this process, no output folder and no render; its command prints the summary.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ __all__ = [
     "load_study",
     "require_ok",
     "resume_line",
+    "run_printed",
     "run_study",
 ]
 
@@ -392,3 +397,41 @@ def run_study(
         study.render(plan, summary, stage)
     return summary
 
+
+
+def run_printed(study: Study[PlanT], plan: PlanT, *, progress: bool = True) -> dict[str, Any]:
+    """Run every case of a study that writes no files in this process; its summary.
+
+    The study's cases must all be uncached (there is no folder for a cache: a timing, say,
+    must be measured each time) and ``study.outputs(plan)`` empty; each case gets a
+    :class:`CaseContext` without a folder. Phases are followed as in :func:`run_study`.
+
+    Raises
+    ------
+    ValueError
+        The study writes files, names a cached case, or names two cases alike.
+
+    Examples
+    --------
+    >>> from analysis.studies.demo import STUDY, DemoPlan
+    >>> run_printed(STUDY, DemoPlan(seed=1), progress=False)["ready"]
+    True
+    """
+    if study.outputs(plan):
+        raise ValueError(f"study {study.name!r} writes files: run it with run_study")
+    done: dict[str, CaseResult] = {}
+    while True:
+        cases = study.cases(plan, done)
+        labels = [c.label for c in cases]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"study {study.name!r} names two cases alike")
+        todo = [c for c in cases if c.label not in done]
+        if not todo:
+            break
+        for case in todo:
+            if case.cached:
+                raise ValueError(f"study {study.name!r} writes no files, so it has no cache: "
+                                 f"case {case.label!r} must be uncached")
+            done[case.label] = CaseResult(
+                case, dict(study.run_case(case, CaseContext(progress=progress))))
+    return study.aggregate(plan, [done[label] for label in labels])

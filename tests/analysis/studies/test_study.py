@@ -230,3 +230,65 @@ def test_a_rerun_says_whether_it_resumes(tmp_path: Path, capsys: pytest.CaptureF
     line = capsys.readouterr().err.strip()
     assert line.startswith("squares-under-test: starting over: none of the 3 points is cached")
     assert f"({cache.name}) is not reused" in line
+
+
+class PrintedSquares(Squares):
+    """The two-phase study with uncached cases and no files (a printed study's shape)."""
+
+    def outputs(self, plan: SquaresPlan) -> list[str]:
+        return []
+
+    def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        return [dataclasses.replace(c, cached=False) for c in super().cases(plan, done)]
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        assert ctx.files is None  # no output folder
+        return super().run_case(case, ctx)
+
+
+def test_a_printed_study_runs_its_phases_in_process_and_writes_nothing(
+    tmp_path: Path, monkeypatch: Any
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    study = PrintedSquares()
+    summary = study_mod.run_printed(study, SquaresPlan(4), progress=False)
+    # 0 + 1 + 4 + 9 = 14, then the second phase with x = 15 (as the cached runner's phases)
+    assert summary == {"x0": 0, "x1": 1, "x2": 4, "x3": 9, "total": 15}
+    assert study.calls == ["x0", "x1", "x2", "x3", "total"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_printed_study_refuses_files_and_cached_cases() -> None:
+    class Cached(PrintedSquares):
+        def cases(self, plan: SquaresPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+            return [Case("x0", {"x": 0})]
+
+    with pytest.raises(ValueError, match="writes files: run it with run_study"):
+        study_mod.run_printed(Squares(), SquaresPlan(2), progress=False)
+    with pytest.raises(ValueError, match="case 'x0' must be uncached"):
+        study_mod.run_printed(Cached(), SquaresPlan(2), progress=False)
+
+
+def test_demo_and_bench_are_printed_studies_whose_commands_print_the_summary(
+    capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    import analysis.studies.bench as bench
+    from analysis.studies.demo import STUDY as DEMO
+    from analysis.studies.demo import DemoPlan
+
+    plan = DEMO.plan(build_parser().parse_args(["demo", "--seed", "2"]))
+    assert plan == DemoPlan(seed=2) and DEMO.outputs(plan) == []
+    assert main(["demo", "--seed", "2"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == study_mod.run_printed(DEMO, plan, progress=False)
+    assert printed["seed"] == 2 and printed["ready"] is True
+
+    monkeypatch.setattr(bench, "bench_case", lambda cfg, n_runs, repeats: {
+        "n_drones": cfg.flock.n_drones, "n_runs": n_runs, "repeats": repeats, "rtf": 200.0,
+        "drone_seconds_per_second": 20000.0})  # fmt: skip
+    assert main(["bench", "--quick", "--repeats", "2", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    names = [name for name, *_ in bench.bench_cases(True)]
+    assert [c["case"] for c in out["cases"]] == names
+    assert all(c["repeats"] == 2 and c["meets_target"] for c in out["cases"])
+    assert [c["n_drones"] for c in out["cases"]][:3] == [15, 15, 200]
