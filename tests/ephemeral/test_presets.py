@@ -6,14 +6,16 @@ from __future__ import annotations
 import dataclasses
 import typing
 
+import numpy as np
 import pytest
 
-from ephemeral import AgentPolicy, presets
+from ephemeral import AgentObservation, AgentPolicy, agent_step, init_agent_state, presets
 from ephemeral.agent.policy import Hold, Schedule
 from ephemeral.agent.sign import EXPLORE_SIGNS, ExploreSign
 from ephemeral.choices import Backend, check_choice
 from ephemeral.decision import ChannelLayout, CostModel
 from ephemeral.decision.costs import CostWeights
+from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorParams
 
 
@@ -117,3 +119,21 @@ def test_the_default_policy_differs_from_the_flocks_only_where_documented(
     doc = " ".join((AgentPolicy.__doc__ or "").split())
     assert "in two fields only, by design: ``layout``" in doc
     assert "its give-way rule needs a channel for every other drone" in doc
+
+
+def test_the_flocks_shield_as_the_default_would_refuse_the_static_beacon_scene() -> None:
+    """Why AgentPolicy().shield stays None although the flown default has a shield: with the
+    flock's shield in it, the presets module's scene (one agent, two static neighbours and a
+    target) cannot start, since give-way tells the other agents of a flock apart by channel
+    and a state built without the policy has no records for the shield's memory. Without the
+    shield the same scene runs."""
+    beacons = AgentPolicy(layout=ChannelLayout(2))
+    shielded = dataclasses.replace(beacons, shield=presets.CLOSED_LOOP_SHIELD)
+    with pytest.raises(ValueError, match="give_way needs a channel for each of the 0 other"):
+        init_agent_state(1, 3, policy=shielded)
+    obs = AgentObservation.build(0.0, np.array([[1.5, 1.5, 5.8]]), np.zeros((1, 3)))
+    with pytest.raises(ShapeError, match="init_agent_state"):
+        agent_step(init_agent_state(1, 3), obs, shielded, np.random.default_rng(0))
+    dec, _ = agent_step(init_agent_state(1, 3, policy=beacons), obs, beacons,
+                        np.random.default_rng(0))  # fmt: skip
+    assert dec.setpoint.shape == (1, 3) and np.isfinite(dec.setpoint).all()
