@@ -14,11 +14,22 @@ such link from its source, so a note never holds a figure its file does not;
 ``--write`` renders them in place. ``tests/analysis/report/test_notes.py`` fails when a
 committed note is out of date or a reference does not resolve.
 
-Only links whose target is a ``.json``, ``.jsonl``, ``.csv`` or ``.toml`` file with a ``#key``
-are number references; every other link is left alone (a ``.toml`` file, such as a shipped
-scenario, is how a note quotes a parameter from the file that sets it). The file is relative
-to the note's folder. A target holds no space: a key that has one writes it ``%20`` (the key
-is URL-decoded).
+Only links whose target is a ``.json``, ``.jsonl``, ``.csv``, ``.toml`` or ``.py`` file with a
+``#key`` are number references; every other link is left alone (a ``.toml`` file, such as a
+shipped scenario, is how a note quotes a parameter from the file that sets it). The file is
+relative to the note's folder. A target holds no space: a key that has one writes it ``%20``
+(the key is URL-decoded).
+
+Cited constants
+---------------
+A number that is not a result (a parameter of the seed, a datasheet figure, a shipped
+default) is cited from the code that declares it, with its source in that declaration's
+docstring: the target is the module's file and the key a path of attribute names, e.g.
+``[1.35][chi]`` with ``[chi]: ../ephemeral/decision/costs.py#CostWeights/chi_sep``. The module
+is imported (it must be the file named, so a note is checked against its own checkout); on a
+dataclass, a field's name gives its default, so a default is quoted from its one
+declaration. Such a number is counted as quoted, like a result; the rendered link opens the
+declaration.
 
 The key
 -------
@@ -57,6 +68,7 @@ a title the link's current text sets it: as many decimals as it shows, a ``+`` i
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib
 import json
 import math
@@ -74,6 +86,7 @@ __all__ = [
     "NoteReference",
     "NoteReferenceError",
     "check_notes",
+    "code_constant",
     "note_files",
     "number_counts",
     "references",
@@ -82,7 +95,7 @@ __all__ = [
     "resolve",
 ]
 
-_SOURCE_SUFFIXES = (".json", ".jsonl", ".csv", ".toml")
+_SOURCE_SUFFIXES = (".json", ".jsonl", ".csv", ".toml", ".py")
 #: ``[label]: target "title"`` at the start of a line (CommonMark link reference definition).
 _DEFINITION = re.compile(
     r'^ {0,3}\[(?P<label>[^\]]+)\]:[ \t]+(?P<target>\S+)(?:[ \t]+"(?P<title>[^"]*)")?[ \t]*$',
@@ -90,7 +103,7 @@ _DEFINITION = re.compile(
 )
 #: A line that starts like a definition of a number reference (to check that it is one).
 _LOOSE_DEFINITION = re.compile(
-    r"^ {0,3}\[[^\]]+\]:[ \t]+\S*\.(?:json|jsonl|csv|toml)#.*$", re.MULTILINE
+    r"^ {0,3}\[[^\]]+\]:[ \t]+\S*\.(?:json|jsonl|csv|toml|py)#.*$", re.MULTILINE
 )
 #: ``[text][label]`` (a full reference link) or ``[text](target "title")`` (an inline link).
 _LINK = re.compile(
@@ -312,6 +325,60 @@ def resolve(data: Any, key: str) -> Any:
     return value
 
 
+def _module_of(path: Path) -> str:
+    """The dotted name of the module at ``path`` (its package folders hold ``__init__.py``)."""
+    parts = [path.stem]
+    folder = path.parent
+    while (folder / "__init__.py").is_file():
+        parts.insert(0, folder.name)
+        folder = folder.parent
+    return ".".join(parts)
+
+
+def code_constant(path: Path, key: str) -> Any:
+    """The value at ``key`` (attribute names separated by ``/``) of the module at ``path``.
+
+    A field name on a dataclass gives the field's default (or its default factory's value).
+
+    Raises
+    ------
+    NoteReferenceError
+        No such file, a module imported from another file (another checkout), or a name that
+        is not there.
+
+    Examples
+    --------
+    >>> import ephemeral.decision.costs as costs
+    >>> code_constant(Path(costs.__file__), "CostWeights/chi_sep")
+    1.35
+    """
+    if not path.is_file():
+        raise NoteReferenceError(f"no source file {path}")
+    name = _module_of(path.resolve())
+    try:
+        value: Any = importlib.import_module(name)
+    except ImportError as exc:
+        raise NoteReferenceError(f"cannot import {name}: {exc}") from None
+    if Path(value.__file__ or "").resolve() != path.resolve():
+        raise NoteReferenceError(f"{name} imports from {value.__file__}, not {path}")
+    for segment in (s for s in key.split("/") if s):
+        is_record = isinstance(value, type) and dataclasses.is_dataclass(value)
+        fields = {f.name: f for f in dataclasses.fields(value)} if is_record else {}
+        if segment in fields:
+            f = fields[segment]
+            if f.default is not dataclasses.MISSING:
+                value = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                value = f.default_factory()
+            else:
+                raise NoteReferenceError(f"field {segment!r} of {value.__name__} has no default")
+        elif hasattr(value, segment):
+            value = getattr(value, segment)
+        else:
+            raise NoteReferenceError(f"{name}: no name {segment!r} on {value!r}")
+    return value
+
+
 def _load(path: Path, cache: dict[Path, Any]) -> Any:
     if path not in cache:
         if not path.is_file():
@@ -382,7 +449,10 @@ def render_text(text: str, folder: Path) -> str:
     last = 0
     for m, ref in references(text):
         try:
-            value = resolve(_load(folder / ref.source, cache), ref.key)
+            if ref.source.endswith(".py"):
+                value = code_constant(folder / ref.source, ref.key)
+            else:
+                value = resolve(_load(folder / ref.source, cache), ref.key)
             shown = format_value(value, ref.fmt, ref.text)
         except NoteReferenceError as exc:
             where = f"line {ref.line}: [{ref.text}] {ref.source}#{ref.key}"

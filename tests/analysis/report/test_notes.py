@@ -10,6 +10,7 @@ import pytest
 from analysis.report.notes import (
     NoteReferenceError,
     check_notes,
+    code_constant,
     format_value,
     note_files,
     number_counts,
@@ -164,3 +165,35 @@ def test_a_parameter_is_quoted_from_the_toml_file_that_sets_it(tmp_path: Path) -
     bad = note.replace("range/sigma", "range/mu")
     with pytest.raises(NoteReferenceError):
         render_text(bad, tmp_path)
+
+
+def test_a_cited_constant_is_quoted_from_its_declaration_in_the_code(tmp_path: Path) -> None:
+    """A dataclass field gives its default (a factory's value too), an attribute its value;
+    checked against the objects built directly."""
+    from ephemeral.agent.policy import AgentPolicy
+    from ephemeral.decision.costs import CostWeights
+
+    costs = ROOT / "ephemeral" / "decision" / "costs.py"
+    policy = ROOT / "ephemeral" / "agent" / "policy.py"
+    assert code_constant(costs, "CostWeights/chi_sep") == CostWeights().chi_sep
+    assert code_constant(policy, "AgentPolicy/estimator") == AgentPolicy().estimator
+    assert code_constant(policy, "AgentPolicy/estimator/t_thr") == AgentPolicy().estimator.t_thr
+    assert code_constant(policy, "CLOSED_LOOP_WEIGHTS/w_tar") == AgentPolicy().cost.weights.w_tar
+    note = ("The slack is [9.99][chi] m.\n\n"
+            "[chi]: ../ephemeral/decision/costs.py#CostWeights/chi_sep\n")
+    rendered = render_text(note, ROOT / "papers")
+    assert rendered.startswith("The slack is [1.35][chi] m.")
+    assert number_counts(rendered) == (1, 0)
+    # a file of the same module name in another tree is not the one imported: refused
+    other = tmp_path / "ephemeral" / "decision"
+    other.mkdir(parents=True)
+    for folder in (other, other.parent):
+        (folder / "__init__.py").write_text("")
+    (other / "costs.py").write_text("class CostWeights:\n    chi_sep = 9.99\n")
+    (tmp_path / "papers").mkdir()
+    with pytest.raises(NoteReferenceError, match="imports from"):
+        render_text(note, tmp_path / "papers")
+    with pytest.raises(NoteReferenceError, match="no name 'chi'"):
+        code_constant(costs, "CostWeights/chi")
+    with pytest.raises(NoteReferenceError, match="no source file"):
+        code_constant(tmp_path / "missing.py", "X")
