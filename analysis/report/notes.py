@@ -28,8 +28,8 @@ docstring: the target is the module's file and the key a path of attribute names
 ``[1.35][chi]`` with ``[chi]: ../ephemeral/decision/costs.py#CostWeights/chi_sep``. The module
 is imported (it must be the file named, so a note is checked against its own checkout); on a
 dataclass, a field's name gives its default, so a default is quoted from its one
-declaration. Such a number is counted as quoted, like a result; the rendered link opens the
-declaration.
+declaration; an integer indexes a tuple (``AUTHORS/chi_sep/0``). Such a number is counted
+as quoted, like a result; the rendered link opens the declaration.
 
 The key
 -------
@@ -338,7 +338,8 @@ def _module_of(path: Path) -> str:
 def code_constant(path: Path, key: str) -> Any:
     """The value at ``key`` (attribute names separated by ``/``) of the module at ``path``.
 
-    A field name on a dataclass gives the field's default (or its default factory's value).
+    A field name on a dataclass gives the field's default (or its default factory's value);
+    on a tuple or list an integer segment is an index, on a mapping a segment is a key.
 
     Raises
     ------
@@ -374,6 +375,13 @@ def code_constant(path: Path, key: str) -> Any:
                 raise NoteReferenceError(f"field {segment!r} of {value.__name__} has no default")
         elif hasattr(value, segment):
             value = getattr(value, segment)
+        elif isinstance(value, list | tuple) and re.fullmatch(r"-?\d+", segment):
+            try:
+                value = value[int(segment)]
+            except IndexError:
+                raise NoteReferenceError(f"index {segment} outside {len(value)} items") from None
+        elif isinstance(value, Mapping) and segment in value:
+            value = value[segment]
         else:
             raise NoteReferenceError(f"{name}: no name {segment!r} on {value!r}")
     return value

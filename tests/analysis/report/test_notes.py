@@ -179,6 +179,10 @@ def test_a_cited_constant_is_quoted_from_its_declaration_in_the_code(tmp_path: P
     assert code_constant(policy, "AgentPolicy/estimator") == AgentPolicy().estimator
     assert code_constant(policy, "AgentPolicy/estimator/t_thr") == AgentPolicy().estimator.t_thr
     assert code_constant(policy, "CLOSED_LOOP_WEIGHTS/w_tar") == AgentPolicy().cost.weights.w_tar
+    from analysis.formal.proofs import GENERAL
+
+    proofs = ROOT / "analysis" / "formal" / "proofs.py"
+    assert code_constant(proofs, "GENERAL/a/1") == 2 * GENERAL.r_drone[1] + GENERAL.chi_sep[1]
     note = ("The slack is [9.99][chi] m.\n\n"
             "[chi]: ../ephemeral/decision/costs.py#CostWeights/chi_sep\n")
     rendered = render_text(note, ROOT / "papers")
