@@ -144,7 +144,8 @@ def test_a_definition_the_parser_would_skip_is_an_error(tmp_path: Path) -> None:
 def test_the_notes_quote_numbers_from_results_files() -> None:
     """The check is not vacuous: the notes hold references and generated tables, every
     note says how many of its numbers are quoted, and references point into papers/figures
-    (results) or at a shipped scenario file (a parameter, from the file that sets it)."""
+    (results), at a shipped scenario file or a stored counterexample (a parameter, from the
+    file that sets it) or at the module that declares a cited constant."""
     texts = {p: p.read_text(encoding="utf-8") for p in note_files(ROOT)}
     assert sum(number_counts(t)[0] for t in texts.values()) > 1000
     for path, text in texts.items():
@@ -154,8 +155,12 @@ def test_the_notes_quote_numbers_from_results_files() -> None:
     assert len(refs) > 100
     for path, ref in refs:
         target = (path.parent / ref.source).resolve()
-        scenario = target.suffix == ".toml" and target.parent == ROOT / "analysis" / "scenarios"
-        assert scenario or (ROOT / "papers" / "figures") in target.parents, (path.name, ref)
+        setting = target.suffix == ".toml" and target.parent in (
+            ROOT / "analysis" / "scenarios", ROOT / "tests" / "data" / "counterexamples")
+        constant = target.suffix == ".py" and target.relative_to(ROOT).parts[0] in (
+            "ephemeral", "dynamics", "analysis")
+        results = (ROOT / "papers" / "figures") in target.parents
+        assert setting or constant or results, (path.name, ref)
 
 
 def test_a_parameter_is_quoted_from_the_toml_file_that_sets_it(tmp_path: Path) -> None:
