@@ -10,21 +10,36 @@ so the flock's equilibria are the stationary points of Phi (``papers/decision_fi
 minimum is the flock that a perfect estimator would settle into: the yardstick for the
 compactness threshold radius_thr (Eq. 25). Positions in metres, world frame, target at the
 origin.
+
+``python -m analysis packing --out papers/figures/packing`` (:data:`STUDY`) writes the packed
+flocks that ``papers/decision_findings.md`` quotes.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from analysis.engine.io import atomic_write_text, dumps_json
+from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
 from ephemeral.decision._kernels import barrier
-from ephemeral.decision.costs import CostWeights
-from ephemeral.metrics import flock_radius, min_distance
+from ephemeral.decision.costs import CostWeights, equilibrium_distance
+from ephemeral.metrics import (
+    RADIUS_FORMS,
+    RadiusForm,
+    flock_radius,
+    min_distance,
+    radius_threshold,
+)
 
-__all__ = ["PackedFlock", "packed_flock"]
+__all__ = ["STUDY", "THRESHOLD_MARGIN", "PackedFlock", "PackingPlan", "PackingStudy",
+           "packed_flock"]
 
 
 @dataclass(frozen=True)
@@ -119,3 +134,137 @@ def packed_flock(
                                float(res.fun))
     assert best is not None
     return best
+
+
+@dataclass(frozen=True)
+class PackingPlan:
+    """What the packing study minimises.
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        Flock sizes |D|, each >= 2.
+    w_tars : tuple of float
+        Target weights w_tar (per m, >= 0; 0: no target term, which must be one of them),
+        with the other weights the authors' (:class:`~ephemeral.decision.costs.CostWeights`).
+    n_starts : int
+        Random starts per minimisation, >= 1.
+    few_starts : int
+        The starts of the check of the 5-drone case at w_tar 6000 with fewer starts, >= 1.
+    seed : int
+        Seed of every minimisation's generator, >= 0.
+    """
+
+    sizes: tuple[int, ...] = (5, 9, 15)
+    w_tars: tuple[float, ...] = (0.0, 6000.0, 12000.0)
+    n_starts: int = 32
+    few_starts: int = 8
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.sizes or any(int(n) != n or n < 2 for n in self.sizes):
+            raise ValueError(f"sizes must be integers >= 2 drones, got {self.sizes}")
+        if 0.0 not in self.w_tars or any(not w >= 0 for w in self.w_tars):
+            raise ValueError(f"w_tars must be >= 0 per m and hold 0 (no target: the flock "
+                             f"radius_thr is fitted to), got {self.w_tars}")
+        for name in ("n_starts", "few_starts"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+
+
+#: The packed radius the compactness threshold is fitted to: this many times the smallest
+#: flock's packed radius without a target (``papers/decision_findings.md``, Eq. 25).
+THRESHOLD_MARGIN = 1.25
+
+
+class PackingStudy:
+    """The packed flocks (module docstring) on the study protocol: one cached case per flock
+    size and target weight; ``packing.json`` holds the rows, the two-agent equilibrium
+    ``d_eq``, the separation offset and the factor F of each form of radius_thr (Eq. 25) that
+    puts it at :data:`THRESHOLD_MARGIN` times the smallest flock's packed radius."""
+
+    name = "packing"
+    help = ("the flock packed by exact predictions (the minimum of its potential): radius, "
+            "spacing, the forms of radius_thr")
+    quick_help = "5 and 9 drones, 8 starts (about a minute on 2 cores)"
+    workers: int | None = None
+
+    def configure(self, parser: Any) -> None:
+        """``--seed``."""
+        parser.add_argument("--seed", type=int, default=0,
+                            help="seed of the random starts (default 0)")  # fmt: skip
+
+    def plan(self, args: Any) -> PackingPlan:
+        """The plan of ``--quick`` and ``--seed``; :class:`ValueError` for a negative seed."""
+        if args.quick:
+            return PackingPlan(sizes=(5, 9), n_starts=8, few_starts=4, seed=args.seed)
+        return PackingPlan(seed=args.seed)
+
+    def outputs(self, plan: PackingPlan) -> list[str]:
+        """``packing.json``."""
+        del plan
+        return ["packing.json"]
+
+    def cases(self, plan: PackingPlan, done: Mapping[str, CaseResult]) -> list[Case]:
+        """One case per size and target weight, then the few-starts check."""
+        del done
+        cases = [Case(f"n{n}_wtar{w:g}", {"n": n, "w_tar": w, "n_starts": plan.n_starts},
+                      (plan.seed,)) for n in plan.sizes for w in plan.w_tars]  # fmt: skip
+        n, w = min(plan.sizes), 6000.0
+        few = {"n": n, "w_tar": w, "n_starts": plan.few_starts}
+        cases.append(Case(f"n{n}_wtar{w:g}_starts{plan.few_starts}", few, (plan.seed,)))
+        return cases
+
+    def run_case(self, case: Case, ctx: CaseContext) -> dict[str, Any]:
+        """:func:`packed_flock` of the case: radius, min. distance, potential."""
+        del ctx
+        p = case.params
+        rng = np.random.default_rng(case.seeds[0])
+        best = packed_flock(int(p["n"]), CostWeights(w_tar=float(p["w_tar"])), rng,
+                            n_starts=int(p["n_starts"]))  # fmt: skip
+        return {"n": int(p["n"]), "w_tar": float(p["w_tar"]), "n_starts": int(p["n_starts"]),
+                "seed": case.seeds[0], "radius": best.radius,
+                "min_distance": best.min_distance, "potential": best.potential}  # fmt: skip
+
+    def aggregate(self, plan: PackingPlan, results: Sequence[CaseResult]) -> dict[str, Any]:
+        """The rows, ``d_eq``, the offset and the threshold forms."""
+        require_ok(results, "packing case")
+        rows = [r.result for r in results if r.result is not None]
+        untargeted = {r["n"]: r for r in rows
+                      if r["w_tar"] == 0.0 and r["n_starts"] == plan.n_starts}  # fmt: skip
+        weights = CostWeights()
+        smallest = min(plan.sizes)
+        target = THRESHOLD_MARGIN * untargeted[smallest]["radius"]
+        factors: dict[RadiusForm, float] = {
+            form: target / radius_threshold(weights.r_drone, smallest, 1.0, form=form)
+            for form in RADIUS_FORMS}
+        forms = [{"n": n, "packed_radius": untargeted[n]["radius"],
+                  **{form: radius_threshold(weights.r_drone, n, f, form=form)
+                     for form, f in factors.items()}}
+                 for n in plan.sizes]  # fmt: skip
+        return {"rows": rows, "d_eq": equilibrium_distance(weights),
+                "sep_offset": 2.0 * weights.r_drone + weights.chi_sep,
+                "threshold": {"margin": THRESHOLD_MARGIN, "radius": target, "factor": factors,
+                              "rows": forms},
+                "plan": {"sizes": list(plan.sizes), "w_tars": list(plan.w_tars),
+                         "n_starts": plan.n_starts, "few_starts": plan.few_starts,
+                         "seed": plan.seed}}  # fmt: skip
+
+    def render(self, plan: PackingPlan, summary: dict[str, Any], stage: Path) -> None:
+        """``packing.json``."""
+        del plan
+        atomic_write_text(stage / "packing.json", dumps_json(summary))
+
+    def describe(self, plan: PackingPlan, summary: dict[str, Any], out: Path) -> list[str]:
+        """One line per packed flock, and where the file is."""
+        del plan
+        lines = [f"n={r['n']:<3d} w_tar={r['w_tar']:<7g} starts={r['n_starts']:<3d} "
+                 f"radius={r['radius']:.3f} m min_distance={r['min_distance']:.3f} m"
+                 for r in summary["rows"]]  # fmt: skip
+        return [*lines, f"d_eq={summary['d_eq']:.4f} m; wrote {out / 'packing.json'}"]
+
+
+#: The packing study (:class:`PackingStudy`).
+STUDY = PackingStudy()

@@ -46,3 +46,43 @@ def test_bad_arguments() -> None:
         packed_flock(1, CostWeights(), np.random.default_rng(0))
     with pytest.raises(ValueError, match="n_starts"):
         packed_flock(3, CostWeights(), np.random.default_rng(0), n_starts=0)
+
+
+def test_the_study_fits_both_threshold_forms_to_the_smallest_packed_flock() -> None:
+    """radius_thr's two forms, F fitted so that both give 1.25 times the 5-drone radius: by
+    hand, the seed form at n is that radius times (5 / n)^(1/3), the cube-root form times
+    (n / 5)^(1/3)."""
+    from analysis.studies.packing import STUDY, THRESHOLD_MARGIN, PackingPlan
+    from analysis.studies.study import Case, CaseResult
+
+    plan = PackingPlan(sizes=(5, 9, 15), w_tars=(0.0,), n_starts=2)
+    radii = {5: 2.0, 9: 2.4, 15: 2.7}
+    results = [CaseResult(Case(f"n{n}", {"n": n}), {"n": n, "w_tar": 0.0, "n_starts": 2,
+                                                   "radius": r, "min_distance": 1.0})
+               for n, r in radii.items()]  # fmt: skip
+    summary = STUDY.aggregate(plan, results)
+    target = THRESHOLD_MARGIN * radii[5]
+    assert summary["threshold"]["radius"] == pytest.approx(target)
+    for row in summary["threshold"]["rows"]:
+        n = row["n"]
+        assert row["packed_radius"] == radii[n]
+        assert row["seed"] == pytest.approx(target * (5 / n) ** (1 / 3))
+        assert row["cube-root"] == pytest.approx(target * (n / 5) ** (1 / 3))
+    assert summary["d_eq"] == pytest.approx(equilibrium_distance(CostWeights()))
+
+
+def test_the_studys_case_is_the_packed_flock_and_its_plan_is_checked() -> None:
+    from analysis.studies.packing import STUDY, PackingPlan
+    from analysis.studies.study import Case, CaseContext
+
+    case = Case("n2", {"n": 2, "w_tar": 0.0, "n_starts": 2}, (0,))
+    out = STUDY.run_case(case, CaseContext())
+    assert out["min_distance"] == pytest.approx(equilibrium_distance(CostWeights(w_tar=0.0)),
+                                                abs=1e-4)  # fmt: skip
+    labels = [c.label for c in STUDY.cases(PackingPlan(sizes=(5, 9)), {})]
+    assert labels == ["n5_wtar0", "n5_wtar6000", "n5_wtar12000", "n9_wtar0", "n9_wtar6000",
+                      "n9_wtar12000", "n5_wtar6000_starts8"]  # fmt: skip
+    with pytest.raises(ValueError, match="hold 0"):
+        PackingPlan(w_tars=(6000.0,))
+    with pytest.raises(ValueError, match="sizes must be"):
+        PackingPlan(sizes=(1,))
