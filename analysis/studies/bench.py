@@ -196,10 +196,8 @@ def run_bench(
 
     Parameters
     ----------
-    quick : bool
-        5 s cases instead of 20 s.
-    repeats : int
-        Timed repeats per case (>= 1); the median counts.
+    quick, repeats
+        The plan (:class:`BenchPlan`: 5 s cases instead of 20 s; timed repeats per case).
     progress : bool
         One line per case on ``stream`` (default stderr) before it starts, so a run of
         several minutes shows what it is doing; stdout stays the JSON alone.

@@ -312,6 +312,16 @@ def _registry_names() -> set[str]:
 
 
 
+def _open_cases(study: Study[PlanT], plan: PlanT, done: Mapping[str, CaseResult]
+                ) -> tuple[list[str], list[Case]]:  # fmt: skip
+    """The labels of every case the study names now, and those without a result yet."""
+    cases = study.cases(plan, done)
+    labels = [c.label for c in cases]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"study {study.name!r} names two cases alike")
+    return labels, [c for c in cases if c.label not in done]
+
+
 def resume_line(name: str, cases: Sequence[Case], cache: Path) -> str:
     """Whether a run of the study ``name`` resumes from its cache folder, in one line.
 
@@ -374,11 +384,7 @@ def run_study(
                      planned_dirs=[cache])  # fmt: skip
     done: dict[str, CaseResult] = {}
     while True:
-        cases = study.cases(plan, done)
-        labels = [c.label for c in cases]
-        if len(set(labels)) != len(labels):
-            raise ValueError(f"study {study.name!r} names two cases alike")
-        todo = [c for c in cases if c.label not in done]
+        labels, todo = _open_cases(study, plan, done)
         if not todo:
             break
         cached = [c for c in todo if c.cached]
@@ -421,11 +427,7 @@ def run_printed(study: Study[PlanT], plan: PlanT, *, progress: bool = True) -> d
         raise ValueError(f"study {study.name!r} writes files: run it with run_study")
     done: dict[str, CaseResult] = {}
     while True:
-        cases = study.cases(plan, done)
-        labels = [c.label for c in cases]
-        if len(set(labels)) != len(labels):
-            raise ValueError(f"study {study.name!r} names two cases alike")
-        todo = [c for c in cases if c.label not in done]
+        labels, todo = _open_cases(study, plan, done)
         if not todo:
             break
         for case in todo:
