@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
+from scipy.optimize import brentq, minimize
 
 from analysis.engine.io import atomic_write_text, dumps_json
 from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
@@ -39,7 +39,7 @@ from ephemeral.metrics import (
 )
 
 __all__ = ["STUDY", "THRESHOLD_MARGIN", "PackedFlock", "PackingPlan", "PackingStudy",
-           "packed_flock"]
+           "opposed_pair_distance", "packed_flock"]
 
 
 @dataclass(frozen=True)
@@ -174,6 +174,28 @@ class PackingPlan:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
 
 
+def opposed_pair_distance(weights: CostWeights) -> float:
+    """Distance of two agents on opposite sides of the target at rest, m: the root of
+    ``2 w_sep / (d - a)^3 = w_tar + 2 w_coh d`` on ``d > a`` (separation against the target
+    and cohesion pulls; ``a = 2 r_drone + chi_sep``), which is unique since the left side
+    falls and the right side rises in d.
+
+    Examples
+    --------
+    >>> round(opposed_pair_distance(CostWeights()), 2)
+    1.81
+    """
+    a = 2.0 * weights.r_drone + weights.chi_sep
+
+    def balance(d: float) -> float:
+        return 2.0 * weights.w_sep / (d - a) ** 3 - weights.w_tar - 2.0 * weights.w_coh * d
+
+    hi = a + 1.0
+    while balance(hi) > 0.0:
+        hi = a + 2.0 * (hi - a)
+    return float(brentq(balance, a + 1e-9, hi, xtol=1e-12))
+
+
 #: The packed radius the compactness threshold is fitted to: this many times the smallest
 #: flock's packed radius without a target (``papers/decision_findings.md``, Eq. 25).
 THRESHOLD_MARGIN = 1.25
@@ -181,8 +203,10 @@ THRESHOLD_MARGIN = 1.25
 
 class PackingStudy:
     """The packed flocks (module docstring) on the study protocol: one cached case per flock
-    size and target weight; ``packing.json`` holds the rows, the two-agent equilibrium
-    ``d_eq``, the separation offset and the factor F of each form of radius_thr (Eq. 25) that
+    size and target weight; ``packing.json`` holds the rows (with each closest pair's margin
+    above the separation offset), the two-agent equilibrium ``d_eq``, the offset, the
+    distance of a pair held apart across the target (:func:`opposed_pair_distance`) and the
+    factor F of each form of radius_thr (Eq. 25) that
     puts it at :data:`THRESHOLD_MARGIN` times the smallest flock's packed radius."""
 
     name = "packing"
@@ -244,8 +268,10 @@ class PackingStudy:
                   **{form: radius_threshold(weights.r_drone, n, f, form=form)
                      for form, f in factors.items()}}
                  for n in plan.sizes]  # fmt: skip
-        return {"rows": rows, "d_eq": equilibrium_distance(weights),
-                "sep_offset": 2.0 * weights.r_drone + weights.chi_sep,
+        offset = 2.0 * weights.r_drone + weights.chi_sep
+        rows = [{**r, "above_offset": r["min_distance"] - offset} for r in rows]
+        return {"rows": rows, "d_eq": equilibrium_distance(weights), "sep_offset": offset,
+                "opposed_pair": opposed_pair_distance(weights),
                 "threshold": {"margin": THRESHOLD_MARGIN, "radius": target, "factor": factors,
                               "rows": forms},
                 "plan": {"sizes": list(plan.sizes), "w_tars": list(plan.w_tars),

@@ -86,3 +86,16 @@ def test_the_studys_case_is_the_packed_flock_and_its_plan_is_checked() -> None:
         PackingPlan(w_tars=(6000.0,))
     with pytest.raises(ValueError, match="sizes must be"):
         PackingPlan(sizes=(1,))
+
+
+def test_a_pair_across_the_target_settles_where_separation_balances_the_pulls() -> None:
+    """The root of the force balance, against the minimum of the two-drone potential with the
+    target (each drone at d / 2 from it: d/dd of w_coh d^2 + w_sep f(d - a) + w_tar d)."""
+    from analysis.studies.packing import opposed_pair_distance
+
+    w = CostWeights()
+    d = opposed_pair_distance(w)
+    a = 2 * w.r_drone + w.chi_sep
+    assert (d - a) ** 3 * (w.w_tar + 2 * w.w_coh * d) == pytest.approx(2 * w.w_sep, rel=1e-9)
+    p = packed_flock(2, w, np.random.default_rng(0), n_starts=3)
+    assert p.min_distance == pytest.approx(d, abs=1e-4)
