@@ -10,6 +10,7 @@ import pytest
 from analysis.report.notes import (
     NoteReferenceError,
     check_notes,
+    code_constant,
     format_value,
     note_files,
     number_counts,
@@ -143,7 +144,8 @@ def test_a_definition_the_parser_would_skip_is_an_error(tmp_path: Path) -> None:
 def test_the_notes_quote_numbers_from_results_files() -> None:
     """The check is not vacuous: the notes hold references and generated tables, every
     note says how many of its numbers are quoted, and references point into papers/figures
-    (results) or at a shipped scenario file (a parameter, from the file that sets it)."""
+    (results), at a shipped scenario file or a stored counterexample (a parameter, from the
+    file that sets it) or at the module that declares a cited constant."""
     texts = {p: p.read_text(encoding="utf-8") for p in note_files(ROOT)}
     assert sum(number_counts(t)[0] for t in texts.values()) > 1000
     for path, text in texts.items():
@@ -153,8 +155,12 @@ def test_the_notes_quote_numbers_from_results_files() -> None:
     assert len(refs) > 100
     for path, ref in refs:
         target = (path.parent / ref.source).resolve()
-        scenario = target.suffix == ".toml" and target.parent == ROOT / "analysis" / "scenarios"
-        assert scenario or (ROOT / "papers" / "figures") in target.parents, (path.name, ref)
+        setting = target.suffix == ".toml" and target.parent in (
+            ROOT / "analysis" / "scenarios", ROOT / "tests" / "data" / "counterexamples")
+        constant = target.suffix == ".py" and target.relative_to(ROOT).parts[0] in (
+            "ephemeral", "dynamics", "analysis")
+        results = (ROOT / "papers" / "figures") in target.parents
+        assert setting or constant or results, (path.name, ref)
 
 
 def test_a_parameter_is_quoted_from_the_toml_file_that_sets_it(tmp_path: Path) -> None:
@@ -164,3 +170,39 @@ def test_a_parameter_is_quoted_from_the_toml_file_that_sets_it(tmp_path: Path) -
     bad = note.replace("range/sigma", "range/mu")
     with pytest.raises(NoteReferenceError):
         render_text(bad, tmp_path)
+
+
+def test_a_cited_constant_is_quoted_from_its_declaration_in_the_code(tmp_path: Path) -> None:
+    """A dataclass field gives its default (a factory's value too), an attribute its value;
+    checked against the objects built directly."""
+    from ephemeral.agent.policy import AgentPolicy
+    from ephemeral.decision.costs import CostWeights
+
+    costs = ROOT / "ephemeral" / "decision" / "costs.py"
+    policy = ROOT / "ephemeral" / "agent" / "policy.py"
+    assert code_constant(costs, "CostWeights/chi_sep") == CostWeights().chi_sep
+    assert code_constant(policy, "AgentPolicy/estimator") == AgentPolicy().estimator
+    assert code_constant(policy, "AgentPolicy/estimator/t_thr") == AgentPolicy().estimator.t_thr
+    assert code_constant(policy, "CLOSED_LOOP_WEIGHTS/w_tar") == AgentPolicy().cost.weights.w_tar
+    from analysis.formal.proofs import GENERAL
+
+    proofs = ROOT / "analysis" / "formal" / "proofs.py"
+    assert code_constant(proofs, "GENERAL/a/1") == 2 * GENERAL.r_drone[1] + GENERAL.chi_sep[1]
+    note = ("The slack is [9.99][chi] m.\n\n"
+            "[chi]: ../ephemeral/decision/costs.py#CostWeights/chi_sep\n")
+    rendered = render_text(note, ROOT / "papers")
+    assert rendered.startswith("The slack is [1.35][chi] m.")
+    assert number_counts(rendered) == (1, 0)
+    # a file of the same module name in another tree is not the one imported: refused
+    other = tmp_path / "ephemeral" / "decision"
+    other.mkdir(parents=True)
+    for folder in (other, other.parent):
+        (folder / "__init__.py").write_text("")
+    (other / "costs.py").write_text("class CostWeights:\n    chi_sep = 9.99\n")
+    (tmp_path / "papers").mkdir()
+    with pytest.raises(NoteReferenceError, match="imports from"):
+        render_text(note, tmp_path / "papers")
+    with pytest.raises(NoteReferenceError, match="no name 'chi'"):
+        code_constant(costs, "CostWeights/chi")
+    with pytest.raises(NoteReferenceError, match="no source file"):
+        code_constant(tmp_path / "missing.py", "X")
