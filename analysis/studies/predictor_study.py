@@ -96,7 +96,8 @@ TUNING: Final[dict[str, tuple[str, tuple[float, ...]]]] = {
     # the M/P variants share the estimator's window parameters; the timeout is their main one
     "mp-unit": ("estimator.t_thr", (2.0, 4.0, 8.0)),
     "wls-transported": ("estimator.t_thr", (2.0, 4.0, 8.0)),
-    "field": ("estimator.t_thr", (2.0, 4.0, 8.0)),
+    # the field regression reads no window parameter: its memory is its main one
+    "field": ("predictor.field_tau", (1.0, 1.5, 3.0)),
 }
 
 #: Tuning: a candidate counts as flying when its predictor was ready (decided itself, not the

@@ -56,6 +56,9 @@ class FieldParams:
     min_drift_identifiability : float
         With ``drift``: the share of the weighted time variance not explained by the
         positions must exceed this, in [0, 1).
+    horizon : float
+        Readings older than ``horizon * tau`` s are left out of the fit (their weight is
+        below ``exp(-horizon)``), in units of ``tau``, > 0; ``inf`` keeps every stored one.
     """
 
     n_readings: int = 600
@@ -63,8 +66,11 @@ class FieldParams:
     drift: bool = True
     min_spread: float = 0.05
     min_drift_identifiability: float = 0.02
+    horizon: float = 6.0
 
     def __post_init__(self) -> None:
+        if not self.horizon > 0.0:
+            raise ValueError(f"horizon must be > 0 (units of tau), got {self.horizon!r}")
         if int(self.n_readings) != self.n_readings or self.n_readings < 8:
             raise ValueError(f"n_readings must be an integer >= 8, got {self.n_readings!r}")
         if not (np.isfinite(self.tau) and self.tau > 0.0):
@@ -275,12 +281,15 @@ class FieldPredictor:
         """The current :class:`FieldFit` (cached until the next reading)."""
         if self._fit is None:
             age = np.where(np.isfinite(self.times), self.t_last - self.times, 0.0)
-            d = self.pos - self.odo[:, None, :]
+            # the slots are in time order: keep the recent ones inside the horizon
+            old = (self.t_last - self.times > self.params.horizon * self.params.tau)
+            keep = slice(min(int(np.sum(old)), self.times.size - 8), None)
+            d = self.pos[:, keep] - self.odo[:, None, :]
             self._fit = field_fit(
                 d,
-                np.broadcast_to(age, self.valid.shape),
-                self.r,
-                self.valid,
+                np.broadcast_to(age[keep], self.valid[:, keep].shape),
+                self.r[:, keep],
+                self.valid[:, keep],
                 self.params,
                 self.est_params.s_thr,
             )
@@ -316,10 +325,15 @@ def _field(
     n_agents: int, n_channels: int, *, estimator: EstimatorParams, sigma_range: float,
     params: PredictorParams,
 ) -> FieldPredictor:  # fmt: skip
-    return FieldPredictor(n_agents, n_channels, estimator, FieldParams(), sigma_range)
+    own = FieldParams(
+        n_readings=int(params.field_n_readings), tau=params.field_tau,
+        min_spread=params.field_min_spread,
+    )  # fmt: skip
+    return FieldPredictor(n_agents, n_channels, estimator, own, sigma_range)
 
 
 REGISTRY.register(PredictorSpec(
     "field", _field, "mp", "every recent reading against the own position (no windows)",
+    reads=("field_tau", "field_n_readings", "field_min_spread"),
     tags=frozenset({"compared", "slow"}),
 ))  # fmt: skip

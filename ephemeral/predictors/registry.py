@@ -77,6 +77,14 @@ class PredictorParams:
     static_target : bool
         ``"ekf"`` / ``"ukf"``: the last channel (the layout's target) is filtered as the
         fixed point it is (no velocity state); False models it as a moving neighbour.
+    field_tau : float
+        ``"field"``: forgetting time constant of the range-field regression, s, > 0 (a
+        reading ``age`` s old has weight ``exp(-age / field_tau)``).
+    field_n_readings : int
+        ``"field"``: readings kept per agent (the most recent), >= 8.
+    field_min_spread : float
+        ``"field"``: readiness threshold on the spread of the weighted own positions, in units
+        of ``s_thr`` (dimensionless), > 0.
 
     Raises
     ------
@@ -91,8 +99,21 @@ class PredictorParams:
     filter_ready_std: float = 1.0
     vel_tau: float = math.inf
     static_target: bool = True
+    field_tau: float = 6.0
+    field_n_readings: int = 600
+    field_min_spread: float = 0.05
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.field_tau) and self.field_tau > 0):
+            raise ValueError(f"field_tau must be a finite number > 0 (s), got {self.field_tau}")
+        if int(self.field_n_readings) != self.field_n_readings or self.field_n_readings < 8:
+            raise ValueError(
+                f"field_n_readings must be an integer >= 8, got {self.field_n_readings!r}"
+            )
+        if not (math.isfinite(self.field_min_spread) and self.field_min_spread > 0):
+            raise ValueError(
+                f"field_min_spread must be finite and > 0, got {self.field_min_spread}"
+            )
         if not self.vel_tau > 0:
             raise ValueError(f"vel_tau must be > 0 s (inf: constant velocity), got {self.vel_tau}")
         if not self.filter_ready_std > 0:

@@ -145,3 +145,62 @@ def test_tuning_keeps_a_setting_with_which_the_predictor_itself_decides() -> Non
     assert best_candidate([cand(1, 2.0, 0.9), cand(2, 2.0, 0.9, default=True)]) == 2
     # none flies: the most ready
     assert best_candidate([cand(1, 2.0, 0.1), cand(2, 0.5, 0.3)]) == 2
+
+
+def _knob_trace(name: str, key: str, value: float) -> list[np.ndarray]:
+    """What predictor ``name`` built as the study builds it (``key`` set to ``value``) says on a
+    fixed scene: predictions and readiness every 8 ticks after 4 s of 30 s at 17 Hz.
+
+    Two agents wander, fast and slow in turns (so that windows time out or not), two
+    neighbours drift and the last channel is a fixed target; 0.1 m white range noise."""
+    from analysis.engine.config import apply_overrides, load_scenario
+    from analysis.engine.predictors import closed_loop_predictor
+    from ephemeral.predictors import make_predictor
+
+    cfg = apply_overrides(load_scenario("aerial-a"),
+                          {"search.predictor": name, key: value, "range.sigma": 0.1})
+    B, K, dt = 2, 3, 1.0 / 17.0
+    pred = closed_loop_predictor(cfg, B, K) or make_predictor(
+        name, B, K, cfg.estimator_params(), 0.1, params=cfg.predictor)
+    rng = np.random.default_rng(7)
+    t_all = np.arange(510) * dt
+    # a third of the time slow: a window then takes about 4 s to close
+    speed = np.where(np.sin(2 * np.pi * t_all / 9.0) > -0.3, 0.3, 0.08)
+    heading = np.cumsum(rng.normal(scale=0.5, size=(t_all.size, B, 3)), axis=0)  # wanders
+    vel = heading / np.linalg.norm(heading, axis=-1, keepdims=True) * speed[:, None, None]
+    jitter = rng.normal(scale=0.01, size=vel.shape)  # m per tick, as the candidate moves
+    own = np.cumsum(vel * dt + jitter, axis=0)  # (T, B, 3)
+    nb = np.array([[3.0, 1.0, 0.5], [-2.0, 2.5, -0.4], [0.5, -4.0, 0.0]])
+    drift = np.array([[0.05, 0.02, 0.0], [-0.03, 0.04, 0.01], [0.0, 0.0, 0.0]])
+    U = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.1], [0.1, 0.1, -0.3]])
+    out = []
+    for i, t in enumerate(t_all):
+        rel = nb[None] + drift[None] * t - own[i][:, None, :]
+        ranges = np.linalg.norm(rel, axis=-1) + 0.1 * rng.normal(size=(B, K))
+        du = own[i] - own[i - 1] if i else np.zeros((B, 3))
+        if hasattr(pred, "share_odometry"):
+            pred.share_odometry(np.broadcast_to(drift * dt, (B, K, 3)))
+        pred.observe(float(t), np.maximum(ranges, 0.0), du)
+        if t > 4.0 and i % 8 == 0:
+            out += [np.asarray(pred.ready, dtype=float), np.asarray(pred.predict(U))]
+    return out
+
+
+@pytest.mark.parametrize("name", PREDICTORS)
+def test_every_tuned_knob_changes_what_its_predictor_predicts(name: str) -> None:
+    """A tuning budget spent on a parameter the predictor does not read is no budget: the
+    smallest and the largest candidate must give different predictions or readiness on one
+    fixed scene (the oracle, the reference, has one candidate and nothing to tune)."""
+    key, values = TUNING[name]
+    if name == "oracle":
+        assert len(set(values)) == 1
+        return
+    section, fld = key.split(".")
+    if section == "predictor":
+        from ephemeral.predictors import REGISTRY
+
+        assert fld in REGISTRY[name].reads, f"{name} does not declare {fld}"
+    lo = _knob_trace(name, key, min(values))
+    hi = _knob_trace(name, key, max(values))
+    same = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(lo, hi, strict=True))
+    assert not same, f"{name}: {key} in {values} does not change the predictions"

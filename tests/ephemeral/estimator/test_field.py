@@ -108,3 +108,44 @@ def test_rejected_input_and_parameters() -> None:
         FieldParams(n_readings=3)
     with pytest.raises(ValueError, match="tau"):
         FieldParams(tau=0.0)
+    with pytest.raises(ValueError, match="horizon"):
+        FieldParams(horizon=0.0)
+
+
+def test_the_horizon_fit_is_the_fit_of_the_buffer_cut_by_hand() -> None:
+    """``horizon`` leaves out the readings older than ``horizon * tau``: the predictor's fit
+    equals :func:`field_fit` of the recent slots alone (an independent slicing of the stored
+    buffer), and differs from the fit of every stored reading."""
+    from ephemeral.predictors.field import field_fit
+
+    rng = np.random.default_rng(43)
+    path = _wander(rng, 3, 400)
+    x_nb = np.tile([2.0, 1.0, -0.5], (3, 1))
+    params = FieldParams(tau=1.0, horizon=3.0)
+    pred = _run(x_nb, path, 0.05, rng, params)
+    t_now = 400 * DT
+    recent = np.flatnonzero(t_now - pred.times <= 3.0)
+    by_hand = field_fit(
+        pred.pos[:, recent] - pred.odo[:, None], np.broadcast_to(t_now - pred.times[recent],
+        (3, recent.size)), pred.r[:, recent], pred.valid[:, recent], params, PARAMS.s_thr,
+    )  # fmt: skip
+    assert 100 < recent.size < 400
+    np.testing.assert_allclose(pred.fit.gradient, by_hand.gradient, rtol=0, atol=1e-12)
+    age = np.where(np.isfinite(pred.times), t_now - pred.times, 0.0)  # empty slots: age 0
+    everything = field_fit(
+        pred.pos - pred.odo[:, None], np.broadcast_to(age, (3, 600)), pred.r,
+        pred.valid, params, PARAMS.s_thr,
+    )  # fmt: skip
+    assert not np.allclose(everything.gradient, by_hand.gradient, rtol=0, atol=1e-9)
+
+
+def test_the_registered_field_reads_its_knobs_from_the_predictor_params() -> None:
+    from ephemeral.predictors import PredictorParams, make_predictor
+
+    p = make_predictor("field", 2, 1, PARAMS, 0.1, params=PredictorParams(
+        field_tau=1.5, field_n_readings=200, field_min_spread=0.1))  # fmt: skip
+    assert isinstance(p, FieldPredictor)
+    assert (p.params.tau, p.params.n_readings, p.params.min_spread) == (1.5, 200, 0.1)
+    for bad in ({"field_tau": 0.0}, {"field_n_readings": 7}, {"field_min_spread": -1.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            PredictorParams(**bad)
