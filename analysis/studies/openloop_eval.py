@@ -65,7 +65,7 @@ from ephemeral.bounds import (
     posterior_change_crlb,
 )
 from ephemeral.estimator import EstimatorParams, init_state, observe
-from ephemeral.predictors import REGISTRY, make_predictor
+from ephemeral.predictors import REGISTRY, PredictorParams, make_predictor
 
 __all__ = [
     "BOUNDS",
@@ -242,6 +242,7 @@ def run_fair(
     estimators: Sequence[str] = ESTIMATORS,
     speed_ratio: float = 0.0,
     candidates: FloatArray | None = None,
+    predictor_params: PredictorParams | None = None,
 ) -> FairResult:
     """Feed one batch of scenes to every estimator and score them on the same samples.
 
@@ -257,13 +258,19 @@ def run_fair(
         Windows and rows of the M/P family (``slope`` is set per estimator name); RLS uses
         the same ``s_thr`` and ``t_thr``.
     sigma_range : float or ndarray, shape (B,)
-        Range noise std per agent, m.
+        Range noise std per agent, m. When every agent has the same one, the registry's
+        predictors are built with it (as in the closed loop); otherwise with 1 m and their
+        variances scaled by each agent's ``sigma^2`` (exact for variances linear in the
+        noise variance only).
     estimators : sequence of str
         Names from :data:`ESTIMATORS`.
     speed_ratio : float
         Neighbour speed over own speed of the scenes (0: static; selects the bound).
     candidates : ndarray, shape (C, 3), optional
         Default: the seed's grid.
+    predictor_params : PredictorParams, optional
+        Parameters of the registry's predictors (default ``PredictorParams()``; e.g.
+        ``variance="model"`` for the uncalibrated variances).
 
     Returns
     -------
@@ -282,7 +289,8 @@ def run_fair(
     n_steps, B, K = traj.p_nb.shape[:3]
     sigma = np.broadcast_to(np.asarray(sigma_range, dtype=float), (B,)).copy()
     warm = round(scene.warmup / scene.dt)
-    preds = _make_estimators(estimators, B, K, est_params, warm, sigma)
+    uniform = bool(np.all(sigma == sigma[0]))
+    preds = _make_estimators(estimators, B, K, est_params, warm, sigma, predictor_params)
     ref = init_state(B, K)  # the reference windows and rows (slope does not move them)
     static = speed_ratio == 0.0
     prefix = _prefix_geometry(traj)
@@ -320,16 +328,18 @@ def run_fair(
             if static
             else np.swapaxes(posterior_change_crlb(P_cv, rel, U), 1, 2)
         )
-        errs = _score_estimators(res, preds, U, truth, w, use, sigma)
+        errs = _score_estimators(res, preds, U, truth, w, use, None if uniform else sigma)
         _accumulate_rings(res, rings, w, truth, bounds, errs)
     return res
 
 
 def _make_estimators(
     estimators: Sequence[str], B: int, K: int, est_params: EstimatorParams, warm: int,
-    sigma: FloatArray,
+    sigma: FloatArray, predictor_params: PredictorParams | None = None,
 ) -> dict[str, _Fed]:
-    """The estimators of :func:`run_fair`, by name."""
+    """The estimators of :func:`run_fair`, by name (the registry's with the agents' common
+    range noise std, else with 1 m)."""
+    assumed = float(sigma[0]) if np.all(sigma == sigma[0]) else 1.0
     preds: dict[str, _Fed] = {}
     for name in estimators:
         if name == "rls":
@@ -339,7 +349,8 @@ def _make_estimators(
         elif name == "ekf":
             preds[name] = _EKFInOpenLoop(B, K, warm, sigma)
         else:
-            preds[name] = make_predictor(name, B, K, est_params, 1.0)
+            preds[name] = make_predictor(name, B, K, est_params, assumed,
+                                         params=predictor_params)  # fmt: skip
     return preds
 
 
@@ -380,9 +391,11 @@ def _cv_bound_step(
 
 def _score_estimators(
     res: FairResult, preds: dict[str, _Fed], U: FloatArray, truth: FloatArray, w: FloatArray,
-    use: NDArray[np.bool_], sigma: FloatArray,
+    use: NDArray[np.bool_], sigma: FloatArray | None,
 ) -> dict[str, FloatArray]:
-    """Each estimator's errors on this sample (not ready: predicts zero), readiness and NEES."""
+    """Each estimator's errors on this sample (not ready: predicts zero), readiness and NEES
+    (``sigma``: the per-agent std the variances of predictors built with 1 m are scaled by;
+    None: they were built with the true one)."""
     errs: dict[str, FloatArray] = {}
     for name, p in preds.items():
         pred = p.predict(U)
@@ -392,7 +405,7 @@ def _score_estimators(
         variance = getattr(p, "predict_variance", None)
         if variance is not None:
             var = variance(U)
-            if name != "ekf":
+            if name != "ekf" and sigma is not None:
                 var = var * sigma[:, None, None] ** 2  # built with sigma 1
             good = ok & np.isfinite(var) & (var > 0) & use[:, None, None]
             z = np.where(good, errs[name] ** 2 / np.where(good, var, 1.0), 0.0)

@@ -66,6 +66,7 @@ __all__ = [
     "priority_plan",
     "quick_plan",
     "ready_fraction",
+    "recording",
     "run_predictor_study",
     "study_point",
 ]
@@ -250,7 +251,7 @@ def study_point(overrides: dict[str, Any], seed: int) -> dict[str, Any]:
     over = dict(overrides)
     n_seeds = int(over.pop("n_seeds"))
     cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **over})
-    with _recording(cfg.search.predictor) as made:
+    with recording(cfg.search.predictor) as made:
         run = simulate(cfg, seeds=list(range(seed, seed + n_seeds)))
     ready = _ready_per_run(made[0].ready_log, run.n_runs) if made else [None] * run.n_runs
     rows = []
@@ -625,16 +626,16 @@ class _Recording:
 
 
 @contextmanager
-def _recording(name: str) -> Iterator[list[_Recording]]:
+def recording(name: str) -> Iterator[list[_Recording]]:
     """While active, the registry's predictor ``name`` is built wrapped in :class:`_Recording`;
     yields the list of the wrappers made (none for ``"estimator"``)."""
     made: list[_Recording] = []
 
-    def recording(inner: Any) -> Any:
+    def wrap(inner: Any) -> Any:
         made.append(_Recording(inner))
         return made[-1]
 
-    with REGISTRY.wrapped(name, recording):
+    with REGISTRY.wrapped(name, wrap):
         yield made
 
 
@@ -650,7 +651,7 @@ def ready_fraction(
     1.0
     """
     cfg = apply_overrides(load_scenario("aerial-a"), {**NO_SHIELD, **overrides})
-    with _recording(cfg.search.predictor) as made:
+    with recording(cfg.search.predictor) as made:
         simulate(cfg, seeds=list(seeds))
     log = np.asarray(made[0].ready_log, dtype=float)
     return float(np.mean(log[int(len(log) * skip) :]))

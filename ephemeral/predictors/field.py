@@ -34,7 +34,7 @@ from ephemeral.estimator.unitnorm import gradient_change, unit_norm_gradient
 from ephemeral.predictors.base import BoolArray, FloatArray
 from ephemeral.predictors.registry import REGISTRY, PredictorParams, PredictorSpec
 
-__all__ = ["FieldFit", "FieldParams", "FieldPredictor", "field_fit"]
+__all__ = ["FieldFit", "FieldParams", "FieldPredictor", "field_fit", "misfit_variance"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,12 @@ class FieldParams:
     horizon : float
         Readings older than ``horizon * tau`` s are left out of the fit (their weight is
         below ``exp(-horizon)``), in units of ``tau``, > 0; ``inf`` keeps every stored one.
+    misfit : bool
+        :meth:`FieldPredictor.predict_variance` adds what the model leaves unexplained: the
+        covariance of the excess residuals (:attr:`FieldFit.cov_misfit`) and the violation of
+        the unit norm, ``(|g_free| - 1)^2`` per tangent axis (:attr:`FieldFit.norm_free`)
+        where it exceeds three noise stds (:attr:`FieldFit.norm_std`); False: white range
+        noise only.
     """
 
     n_readings: int = 600
@@ -67,6 +73,7 @@ class FieldParams:
     min_spread: float = 0.05
     min_drift_identifiability: float = 0.02
     horizon: float = 6.0
+    misfit: bool = True
 
     def __post_init__(self) -> None:
         if not self.horizon > 0.0:
@@ -99,6 +106,20 @@ class FieldFit:
     drift : ndarray, shape (B, K)
         Range rate ``c``, m/s (NaN without drift).
     ready : ndarray of bool, shape (B, K)
+    cov_misfit : ndarray, shape (B, K, 3, 3)
+        Covariance of ``g`` from the residuals the model does not explain (a neighbour's own
+        motion beyond a constant range rate, the lag of old readings), dimensionless, on the
+        tangent plane: ``m^2 (sum w) H^-1`` with ``m^2`` the weighted residual variance in
+        excess of the range noise's share (:func:`misfit_variance`) and ``H`` the metric of
+        ``g``; systematic, so it does not shrink with the number of readings. Zeros without
+        the ``sigma_range`` of :func:`field_fit`'s caller.
+    norm_free : ndarray, shape (B, K)
+        Norm of the gradient fitted without the unit-norm constraint (last pass); a static
+        point's is 1 up to the noise, so its distance from 1 measures what the model misses.
+    norm_std : ndarray, shape (B, K)
+        Std of that norm per unit range noise std, ``sqrt(g^T C g)`` with ``C`` the
+        unconstrained covariance (1/m): large where the readings hardly fix the range
+        gradient along the line of sight, so that moving onto the sphere is no small step.
     """
 
     range_now: FloatArray
@@ -106,10 +127,65 @@ class FieldFit:
     cov: FloatArray
     drift: FloatArray
     ready: BoolArray
+    cov_misfit: FloatArray | None = None
+    norm_free: FloatArray | None = None
+    norm_std: FloatArray | None = None
 
 
 def _inv(A: FloatArray, ok: BoolArray) -> FloatArray:
     return np.asarray(np.linalg.inv(np.where(ok[..., None, None], A, np.eye(A.shape[-1]))))
+
+
+def misfit_variance(
+    w: FloatArray, resid: FloatArray, n_params: int, sigma_range: float | None
+) -> FloatArray:
+    """The weighted residual variance the range noise does not explain, m^2, >= 0.
+
+    ``sum w e^2 / sum w - sigma^2 (1 - p / n_eff) (1 + 3 sqrt(2 / n_eff))`` with
+    ``n_eff = (sum w)^2 / sum w^2``: the weighted residual variance above what white noise
+    leaves after fitting ``p`` parameters, beyond three standard deviations of that noise
+    variance's own scatter (so that noise alone gives 0 nearly always), floored at 0; zeros
+    when ``sigma_range`` is None (no misfit term).
+
+    Parameters
+    ----------
+    w, resid : ndarray, shape (B, N, K)
+        Weights (0: unused) and residuals, m.
+    n_params : int
+        Fitted parameters per channel, p.
+    sigma_range : float or None
+        Range noise std, m.
+
+    Returns
+    -------
+    ndarray, shape (B, K)
+
+    Examples
+    --------
+    >>> w = np.ones((1, 4, 1)); e = np.array([1.0, -1.0, 1.0, -1.0])[None, :, None]
+    >>> float(misfit_variance(w, e, 2, 0.0)[0, 0])  # no noise: every residual is misfit
+    1.0
+    >>> round(float(misfit_variance(w, e, 2, 0.1)[0, 0]), 4)  # 1 - 0.01 (1/2) (1 + 3 / 2^0.5)
+    0.9844
+    """
+    sw = np.sum(w, axis=1)
+    if sigma_range is None:
+        return np.zeros(sw.shape)
+    sw_safe = np.maximum(sw, 1e-300)
+    n_eff = sw_safe**2 / np.maximum(np.sum(w**2, axis=1), 1e-300)
+    s2 = np.sum(w * resid**2, axis=1) / sw_safe
+    noise = sigma_range**2 * np.clip(1.0 - n_params / n_eff, 0.0, 1.0)
+    noise = noise * (1.0 + 3.0 * np.sqrt(2.0 / n_eff))
+    return np.asarray(np.maximum(s2 - noise, 0.0), dtype=np.float64)
+
+
+def _tangent(C: FloatArray, g: FloatArray) -> FloatArray:
+    """``C`` projected on the tangent plane of the unit ``g`` (its component along ``g``
+    removed in the metric of ``C``)."""
+    Cg = np.einsum("bkij,bkj->bki", C, g)
+    gCg = np.einsum("bki,bki->bk", g, Cg)
+    out = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    return np.asarray(out, dtype=np.float64)
 
 
 def field_fit(
@@ -119,6 +195,7 @@ def field_fit(
     valid: BoolArray,
     params: FieldParams,
     s_thr: float,
+    sigma_range: float | None = None,
 ) -> FieldFit:
     """The regression of the module docstring, batched over agents and channels; pure.
 
@@ -135,6 +212,9 @@ def field_fit(
     params : FieldParams
     s_thr : float
         Length scale of the readiness test, m.
+    sigma_range : float, optional
+        Range noise std, m: with it, :attr:`FieldFit.cov_misfit` holds the covariance of the
+        residuals the model leaves unexplained (None: zeros).
 
     Returns
     -------
@@ -182,10 +262,11 @@ def field_fit(
         g = np.where(ready[..., None], g_free, g)
     g = unit_norm_gradient(g, H)
     cov = Ginv @ meat @ Ginv
-    C = cov[..., 1:4, 1:4]
-    Cg = np.einsum("bkij,bkj->bki", C, g)
-    gCg = np.einsum("bki,bki->bk", g, Cg)
-    C = C - np.einsum("bki,bkj->bkij", Cg, Cg) / np.where(gCg > 0, gCg, 1.0)[..., None, None]
+    norm_std = np.sqrt(np.maximum(np.einsum("bki,bkij,bkj->bk", g, cov[..., 1:4, 1:4], g), 0))
+    C = _tangent(cov[..., 1:4, 1:4], g)
+    resid = np.where(ok, y - np.einsum("bki,bni->bnk", theta, X), 0.0)
+    m2 = misfit_variance(w, resid, X.shape[-1], sigma_range)
+    C_mis = _tangent(m2[..., None, None] * G[..., 0, 0, None, None] * _inv(H, ready), g)
     drift = theta[..., 4] if params.drift else np.full(a.shape, np.nan)
     nan = np.nan
     return FieldFit(
@@ -194,6 +275,9 @@ def field_fit(
         cov=np.where(ready[..., None, None], C, nan),
         drift=np.where(ready, drift, nan),
         ready=ready,
+        cov_misfit=np.where(ready[..., None, None], C_mis, nan),
+        norm_free=np.where(ready, np.linalg.norm(theta[..., 1:4], axis=-1), nan),
+        norm_std=np.where(ready, norm_std, nan),
     )
 
 
@@ -210,6 +294,13 @@ class FieldPredictor:
     sigma_range : float
         Range noise std assumed by :meth:`predict_variance`, m, >= 0.
 
+    Attributes
+    ----------
+    variance_scale : float
+        Factor on the model variance of :meth:`predict_variance` (1: the model's own; the
+        registry sets the calibrated one, :data:`ephemeral.predictors.registry.VARIANCE_SCALE`; NaN:
+        no variance reported).
+
     Examples
     --------
     >>> p = FieldPredictor(1, 1, EstimatorParams(), FieldParams(drift=False))
@@ -224,6 +315,8 @@ class FieldPredictor:
     >>> bool(p.ready[0]), bool(abs(p.predict(q)[0, 0, 0] - exact) < 1e-3)
     (True, True)
     """
+
+    variance_scale: float = 1.0
 
     def __init__(
         self,
@@ -292,6 +385,7 @@ class FieldPredictor:
                 self.valid[:, keep],
                 self.params,
                 self.est_params.s_thr,
+                self.sigma_range if self.params.misfit else None,
             )
         return self._fit
 
@@ -310,15 +404,34 @@ class FieldPredictor:
     def predict_variance(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) first-order variance of :meth:`predict`, m^2."""
         f = self.fit
-        return gradient_change(
-            self._q(candidates), f.gradient, f.cov, self.sigma_range, f.range_now
-        )[1]
+        q = self._q(candidates)
+        var = gradient_change(q, f.gradient, f.cov, self.sigma_range, f.range_now)[1]
+        C_mis, norm_free, norm_std = f.cov_misfit, f.norm_free, f.norm_std
+        if self.params.misfit and C_mis is not None and norm_free is not None \
+                and norm_std is not None:
+            g = f.gradient
+            tangent = np.eye(3) - np.einsum("bki,bkj->bkij", g, g)
+            off = (norm_free - 1.0) ** 2
+            # the unit norm violated beyond three noise stds: the model misses something
+            off = np.where(off > 9.0 * (self.sigma_range * norm_std) ** 2, off, 0.0)
+            C = C_mis + off[..., None, None] * tangent
+            var = var + _gradient_variance(q, g, C, f.range_now)
+        return self.variance_scale * var
 
     def _q(self, candidates: ArrayLike) -> FloatArray:
         q = as_float_array("candidates", candidates)
         check_shape("candidates", q, (None, 3))
         check_finite("candidates", q)
         return q
+
+
+def _gradient_variance(q: FloatArray, g: FloatArray, C: FloatArray, r: FloatArray) -> FloatArray:
+    """(B, C, K) first-order variance of the curved change ``|r g + q| - r`` from the gradient
+    covariance ``C`` (B, K, 3, 3) alone, m^2 (``a^T C a``, ``a = r v / |v|``, ``v = r g + q``)."""
+    v = r[:, :, None, None] * g[:, :, None, :] + q[None, None, :, :]  # (B, K, C, 3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = r[..., None, None] * v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.asarray(np.swapaxes(np.einsum("bkci,bkij,bkcj->bkc", a, C, a), 1, 2))
 
 
 def _field(

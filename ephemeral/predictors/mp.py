@@ -69,7 +69,16 @@ class MPPredictor:
         Estimator parameters (window threshold, timeout, replacement and slope rules).
     sigma_range : float
         Range noise std, m, used only by :meth:`predict_variance`; >= 0.
+
+    Attributes
+    ----------
+    variance_scale : float
+        Factor on the model variance of :meth:`predict_variance` (1: the model's own; the
+        registry sets the calibrated one, :data:`ephemeral.predictors.registry.VARIANCE_SCALE`; NaN:
+        no variance reported).
     """
+
+    variance_scale: float = 1.0
 
     def __init__(
         self, n_agents: int, n_channels: int, params: EstimatorParams, sigma_range: float = 0.0
@@ -107,7 +116,7 @@ class MPPredictor:
     def predict_variance(self, candidates: ArrayLike) -> FloatArray:
         """(B, C, K) first-order variance of the predictions, m^2
         (:func:`ephemeral.estimator.predict.predict_covariance`)."""
-        return predict_covariance(self.state, candidates, self.sigma_range)
+        return self.variance_scale * predict_covariance(self.state, candidates, self.sigma_range)
 
 
 def mp_unit_gradient(state: EstimatorState) -> tuple[FloatArray, FloatArray, BoolArray]:
@@ -182,7 +191,7 @@ class UnitNormMPPredictor(MPPredictor):
         q = checked_candidates(self.state, candidates)
         g, C, _ = mp_unit_gradient(self.state)
         r = self.last_ranges if self.curved else None
-        return gradient_change(q, g, C, self.sigma_range, r)[1]
+        return self.variance_scale * gradient_change(q, g, C, self.sigma_range, r)[1]
 
 
 def _basis(slope: Slope | None) -> PredictorFactory:

@@ -35,6 +35,7 @@ from ephemeral.records import field_docs
 __all__ = [
     "FAMILIES",
     "REGISTRY",
+    "VARIANCE_SCALE",
     "Family",
     "PredictorFactory",
     "PredictorParams",
@@ -79,12 +80,18 @@ class PredictorParams:
         fixed point it is (no velocity state); False models it as a moving neighbour.
     field_tau : float
         ``"field"``: forgetting time constant of the range-field regression, s, > 0 (a
-        reading ``age`` s old has weight ``exp(-age / field_tau)``).
+        reading ``age`` s old has weight ``exp(-age / field_tau)``); tuned by the predictor
+        study's rule on its tuning seeds (``papers/figures/predictors/field_tuning.json``).
     field_n_readings : int
         ``"field"``: readings kept per agent (the most recent), >= 8.
     field_min_spread : float
         ``"field"``: readiness threshold on the spread of the weighted own positions, in units
         of ``s_thr`` (dimensionless), > 0.
+    variance : {"calibrated", "model"}
+        Every predictor with ``predict_variance``: ``"model"`` is its own first-order variance
+        (exact for channels linear in position under white range noise); ``"calibrated"``
+        multiplies it by the predictor's entry of :data:`VARIANCE_SCALE` (fitted in open loop
+        on neighbours static and moving; NaN there: no honest variance, so NaN is reported).
 
     Raises
     ------
@@ -99,11 +106,14 @@ class PredictorParams:
     filter_ready_std: float = 1.0
     vel_tau: float = math.inf
     static_target: bool = True
-    field_tau: float = 6.0
+    field_tau: float = 1.0
     field_n_readings: int = 600
     field_min_spread: float = 0.05
+    variance: Literal["calibrated", "model"] = "calibrated"
 
     def __post_init__(self) -> None:
+        if self.variance not in ("calibrated", "model"):
+            raise ValueError(f"variance must be 'calibrated' or 'model', got {self.variance!r}")
         if not (math.isfinite(self.field_tau) and self.field_tau > 0):
             raise ValueError(f"field_tau must be a finite number > 0 (s), got {self.field_tau}")
         if int(self.field_n_readings) != self.field_n_readings or self.field_n_readings < 8:
@@ -124,6 +134,16 @@ class PredictorParams:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if not 0 < self.rls_forgetting <= 1:
             raise ValueError(f"rls_forgetting must be in (0, 1], got {self.rls_forgetting}")
+
+
+#: The calibrated inflation of each predictor's model variance (``variance="calibrated"``):
+#: ``k`` such that ``k`` times the model variance has a mean NEES of 1 in the geometric mean
+#: of the two open-loop scenes (static neighbours and neighbours moving at the own speed,
+#: range noise 0.1 m), fitted on other scenes than those it is scored on
+#: (``python -m analysis nees``, ``papers/figures/nees/nees.csv``); NaN where no single factor
+#: serves both scenes, so that the predictor reports no variance at all. A predictor absent
+#: here reports its model variance.
+VARIANCE_SCALE: Final[dict[str, float]] = {}
 
 
 class PredictorFactory(Protocol):
@@ -242,6 +262,8 @@ class Registry(Mapping[str, PredictorSpec]):
         pred = spec.build(
             n_agents, n_channels, estimator=estimator, sigma_range=sigma_range, params=params
         )
+        if params.variance == "calibrated" and name in VARIANCE_SCALE:
+            pred.variance_scale = VARIANCE_SCALE[name]  # type: ignore[attr-defined]
         wrap = self._wraps.get(name)
         return pred if wrap is None else wrap(pred)
 

@@ -495,6 +495,13 @@ class WindowRegressionPredictor:
         Predict ``|r g + q| - r`` with the last range reading ``r`` instead of ``q . g``
         (:func:`gradient_change`); needs ``params.unit_norm``.
 
+    Attributes
+    ----------
+    variance_scale : float
+        Factor on the model variance of :meth:`predict_variance` (1: the model's own; the
+        registry sets the calibrated one, :data:`ephemeral.predictors.registry.VARIANCE_SCALE`; NaN:
+        no variance reported).
+
     Examples
     --------
     >>> p = WindowRegressionPredictor(1, 1, EstimatorParams(t_thr=2.0), WindowRegressionParams())
@@ -504,6 +511,8 @@ class WindowRegressionPredictor:
     >>> bool(p.ready[0]), p.predict([[1.0, 1.0, 0.0]]).round(6).tolist()
     (True, [[[-2.0]]])
     """
+
+    variance_scale: float = 1.0
 
     def __init__(
         self,
@@ -586,7 +595,8 @@ class WindowRegressionPredictor:
         """(B, C, K) first-order variance of :meth:`predict`, m^2."""
         q = checked_candidates(self.state, candidates)
         r = self.last_ranges if self.curved else None
-        return gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[1]
+        var = gradient_change(q, self.fit.gradient, self.fit.cov, self.sigma_range, r)[1]
+        return self.variance_scale * var
 
 
 def wls_predictor(

@@ -149,3 +149,37 @@ def test_the_registered_field_reads_its_knobs_from_the_predictor_params() -> Non
     for bad in ({"field_tau": 0.0}, {"field_n_readings": 7}, {"field_min_spread": -1.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             PredictorParams(**bad)
+
+
+def test_misfit_terms_stay_silent_on_noise_and_speak_for_a_moving_neighbour() -> None:
+    """The misfit terms only add variance. On a static point under white noise their
+    significance tests keep them at zero for nearly every agent; for a neighbour crossing the
+    line of sight at 0.3 m/s (a motion the drift column cannot absorb) they add variance for
+    some agents and bring the mean NEES of the 0.42 m candidates closer to 1 (not to 1: most
+    of that motion's error leaves no trace in the fit's residuals)."""
+    rng = np.random.default_rng(44)
+    B = 40
+    path = _wander(rng, B, 400)
+    x_nb = rng.normal(size=(B, 3))
+    x_nb *= 2.5 / np.linalg.norm(x_nb, axis=1, keepdims=True)
+    tangential = np.cross(x_nb, rng.normal(size=(B, 3)))
+    tangential *= 0.3 / np.linalg.norm(tangential, axis=1, keepdims=True)
+    q = 0.42 * np.vstack([np.eye(3), -np.eye(3)])
+    added, nees = {}, {}
+    for label, v in (("static", None), ("moving", tangential)):
+        seed = int(rng.integers(1 << 30))
+        pa = _run(x_nb, path, 0.05, np.random.default_rng(seed), FieldParams(tau=1.0), v)
+        pb = _run(x_nb, path, 0.05, np.random.default_rng(seed),
+                  FieldParams(tau=1.0, misfit=False), v)  # fmt: skip
+        va, vb = pa.predict_variance(q)[..., 0], pb.predict_variance(q)[..., 0]
+        np.testing.assert_array_equal(pa.predict(q), pb.predict(q))
+        assert np.all(va >= vb)
+        added[label] = np.mean(np.any(va > vb * (1 + 1e-9), axis=1))
+        rel = x_nb + (0.0 if v is None else v * 400 * DT) - path[:, -1]
+        truth = np.linalg.norm(rel[:, None] - q, axis=-1) - np.linalg.norm(rel, axis=-1)[:, None]
+        err2 = (pa.predict(q)[..., 0] - truth) ** 2
+        nees[label] = (np.mean(err2 / va), np.mean(err2 / vb))
+    # measured: 0 of 40 static agents, 7 of 40 moving ones; NEES 4.17 -> 3.95
+    assert added["static"] <= 0.05 and added["moving"] >= added["static"] + 0.1
+    with_terms, without = nees["moving"]
+    assert abs(np.log(with_terms)) < abs(np.log(without))
