@@ -3,7 +3,6 @@ hands out, consumers of a variance that is NaN, and the committed table against 
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
@@ -13,7 +12,6 @@ import pytest
 from analysis.engine.openloop_sim import SceneParams, make_scene
 from analysis.studies.openloop_eval import run_fair, summary_rows
 from analysis.studies.predictor_honesty import (
-    BAND,
     SCENES,
     VARIANCE_ESTIMATORS,
     fit_scale,
