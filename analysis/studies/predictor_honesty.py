@@ -71,7 +71,7 @@ SIGMA: Final = 0.1
 #: Window threshold of the M/P family, m (the curve's middle one).
 S_THR: Final = 0.35
 #: Agents per (split, scene); ``--quick``: 6.
-N_AGENTS: Final = 24
+N_AGENTS: Final = 16
 #: The band a mean NEES must lie in to call the variance honest.
 BAND: Final = (0.5, 2.0)
 #: Estimators of :data:`analysis.studies.openloop_eval.ESTIMATORS` that state a variance.
@@ -167,6 +167,7 @@ class PredictorHonesty(PartStudy):
     """The NEES study (module docstring); ``STUDY`` is its instance."""
 
     name = "predictor-honesty"
+    workers: int | None = 1  # one process: the machine is shared
     help = ("whether the predictors say what they know: open-loop NEES and its calibration, "
             "field tuned on its own memory and flown")  # fmt: skip
     parts: Mapping[str, str] = {
