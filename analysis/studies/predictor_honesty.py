@@ -32,7 +32,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
 import numpy as np
@@ -61,6 +61,7 @@ __all__ = [
     "VARIANCE_ESTIMATORS",
     "PredictorHonesty",
     "fit_scale",
+    "kept_scales",
     "nees_rows",
 ]
 
@@ -99,6 +100,25 @@ def fit_scale(nees_by_scene: Mapping[str, float], band: tuple[float, float] = BA
     if vals.max() / vals.min() > band[1] / band[0]:
         return math.nan
     return float(np.exp(np.mean(np.log(vals))))
+
+
+def kept_scales(rows: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """The registry's inflations from the rows of ``nees.csv``: the fitted one where the
+    calibrated NEES of every scored scene lies in :data:`BAND`, else NaN (a factor that fails
+    on the scenes it was not fitted on is withdrawn, and the predictor states no variance).
+
+    Examples
+    --------
+    >>> kept_scales([{"estimator": "a", "scale": 2.0, "nees": 1.0},
+    ...              {"estimator": "a", "scale": 2.0, "nees": 2.5}])
+    {'a': nan}
+    """
+    out: dict[str, float] = {}
+    for r in rows:
+        name, scale, nees = str(r["estimator"]), float(r["scale"]), float(r["nees"])
+        ok = math.isfinite(scale) and BAND[0] <= nees <= BAND[1]
+        out[name] = scale if ok and math.isfinite(out.get(name, scale)) else math.nan
+    return out
 
 
 def _nees(sums: Any, counts: Any, seed: int, scale: float = 1.0) -> tuple[float, float, float]:

@@ -172,7 +172,8 @@ def misfit_variance(
     if sigma_range is None:
         return np.zeros(sw.shape)
     sw_safe = np.maximum(sw, 1e-300)
-    n_eff = sw_safe**2 / np.maximum(np.sum(w**2, axis=1), 1e-300)
+    sw2 = np.sum(w**2, axis=1)
+    n_eff = np.where(sw2 > 0, sw**2 / np.where(sw2 > 0, sw2, 1.0), 1.0)  # 1: no readings
     s2 = np.sum(w * resid**2, axis=1) / sw_safe
     noise = sigma_range**2 * np.clip(1.0 - n_params / n_eff, 0.0, 1.0)
     noise = noise * (1.0 + 3.0 * np.sqrt(2.0 / n_eff))

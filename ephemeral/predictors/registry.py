@@ -140,10 +140,25 @@ class PredictorParams:
 #: ``k`` such that ``k`` times the model variance has a mean NEES of 1 in the geometric mean
 #: of the two open-loop scenes (static neighbours and neighbours moving at the own speed,
 #: range noise 0.1 m), fitted on other scenes than those it is scored on
-#: (``python -m analysis nees``, ``papers/figures/nees/nees.csv``); NaN where no single factor
-#: serves both scenes, so that the predictor reports no variance at all. A predictor absent
-#: here reports its model variance.
-VARIANCE_SCALE: Final[dict[str, float]] = {}
+#: (``python -m analysis predictor-honesty --part nees``, ``papers/figures/nees/nees.csv``,
+#: rule :func:`analysis.studies.predictor_honesty.kept_scales`); NaN where no single factor
+#: serves both scenes or where the fitted one left a scored scene's NEES outside [0.5, 2], so
+#: that the predictor reports no variance at all. A predictor absent here (no variance of
+#: its own, or not calibrated) reports its model variance.
+VARIANCE_SCALE: Final[dict[str, float]] = {
+    "mp-difference": 1.77,
+    "mp-lsq": math.nan,
+    "mp-unit": math.nan,
+    "mp-unit-curved": math.nan,
+    "wls": 2.11,
+    "wls-unit": math.nan,
+    "wls-unit-curved": math.nan,
+    "wls-drift": math.nan,
+    "wls-drift-unit": math.nan,
+    "wls-drift-unit-curved": math.nan,
+    "wls-transported": math.nan,
+    "field": math.nan,
+}
 
 
 class PredictorFactory(Protocol):

@@ -3,6 +3,7 @@ hands out, consumers of a variance that is NaN, and the committed table against 
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 
@@ -12,9 +13,11 @@ import pytest
 from analysis.engine.openloop_sim import SceneParams, make_scene
 from analysis.studies.openloop_eval import run_fair, summary_rows
 from analysis.studies.predictor_honesty import (
+    BAND,
     SCENES,
     VARIANCE_ESTIMATORS,
     fit_scale,
+    kept_scales,
     nees_rows,
 )
 from ephemeral.estimator import EstimatorParams
@@ -91,7 +94,8 @@ def test_a_common_noise_builds_as_the_closed_loop_does_and_agrees_with_the_scale
     def nees(sigma: float | np.ndarray) -> float:
         rng = np.random.default_rng(9)
         traj = make_scene(rng, 2, SCENE)
-        res = run_fair(rng, traj, SCENE, PARAMS, sigma, estimators=("mp-lsq",))
+        res = run_fair(rng, traj, SCENE, PARAMS, sigma, estimators=("mp-lsq",),
+                       predictor_params=PredictorParams(variance="model"))
         return float(res.nees_sum["mp-lsq"].sum() / res.nees_n["mp-lsq"].sum())
 
     assert nees(0.1) == pytest.approx(nees(np.array([0.1, 0.1 * (1 + 1e-12)])), rel=1e-6)
@@ -115,3 +119,34 @@ def test_nees_rows_from_hand_built_sums() -> None:
         assert row["nees_model"] == pytest.approx(2.0) and row["nees"] == pytest.approx(1.0)
         assert row["in_band"] and row["coverage"] == pytest.approx(0.5)
 
+
+
+def test_the_registry_table_is_the_committed_fit() -> None:
+    """:data:`VARIANCE_SCALE` holds, for every registered M/P-family predictor of
+    ``papers/figures/nees/nees.csv``, the inflation the file's rows keep (:func:`kept_scales`:
+    fitted on the ``fit`` scenes and in the band on both scored ones; 3 significant digits),
+    NaN for the others; so every finite calibrated NEES the registry hands out was scored
+    inside [0.5, 2] on scenes it was not fitted on."""
+    rows = list(csv.DictReader((ROOT / "papers" / "figures" / "nees" / "nees.csv").open()))
+    kept = kept_scales(rows)
+    table = predictor_registry.VARIANCE_SCALE
+    # the open-loop "ekf" row is the baseline of analysis.baselines, not the registry's filter
+    registered = [n for n in kept if n in predictor_registry.REGISTRY.names(family="mp")]
+    assert registered and set(registered) == set(table)
+    for name in registered:
+        if math.isnan(kept[name]):
+            assert math.isnan(table[name]), name
+        else:
+            assert table[name] == pytest.approx(kept[name], rel=5e-3), name
+            for r in (r for r in rows if r["estimator"] == name):
+                assert BAND[0] <= float(r["nees"]) <= BAND[1]
+    assert sum(math.isfinite(v) for v in table.values()) >= 1
+
+
+def test_kept_scales_withdraws_a_factor_that_fails_on_one_scene() -> None:
+    rows = [{"estimator": "a", "scale": 2.0, "nees": 1.0}, {"estimator": "a", "scale": 2.0,
+            "nees": 0.4}, {"estimator": "b", "scale": 3.0, "nees": 0.6},
+            {"estimator": "b", "scale": 3.0, "nees": 1.9},
+            {"estimator": "c", "scale": math.nan, "nees": math.nan}]  # fmt: skip
+    got = kept_scales(rows)
+    assert math.isnan(got["a"]) and got["b"] == 3.0 and math.isnan(got["c"])
