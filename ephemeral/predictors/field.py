@@ -374,9 +374,10 @@ class FieldPredictor:
     def fit(self) -> FieldFit:
         """The current :class:`FieldFit` (cached until the next reading)."""
         if self._fit is None:
-            age = np.where(np.isfinite(self.times), self.t_last - self.times, 0.0)
+            with np.errstate(invalid="ignore"):  # empty slots before any reading: -inf - -inf
+                age = np.where(np.isfinite(self.times), self.t_last - self.times, 0.0)
             # the slots are in time order: keep the recent ones inside the horizon
-            old = (self.t_last - self.times > self.params.horizon * self.params.tau)
+            old = ~(self.times >= self.t_last - self.params.horizon * self.params.tau)
             keep = slice(min(int(np.sum(old)), self.times.size - 8), None)
             d = self.pos[:, keep] - self.odo[:, None, :]
             self._fit = field_fit(
@@ -448,6 +449,6 @@ def _field(
 
 REGISTRY.register(PredictorSpec(
     "field", _field, "mp", "every recent reading against the own position (no windows)",
-    reads=("field_tau", "field_n_readings", "field_min_spread"),
+    reads=("field_tau", "field_n_readings", "field_min_spread", "variance"),
     tags=frozenset({"compared", "slow"}),
 ))  # fmt: skip

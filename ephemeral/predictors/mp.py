@@ -220,15 +220,17 @@ REGISTRY.register(PredictorSpec(
     own_basis=True, tags=frozenset({"compared"}),
 ))  # fmt: skip
 REGISTRY.register(PredictorSpec(
-    "mp-difference", _basis("difference"), "mp", "the M/P basis with difference rows (Eqs. 4-5)"
+    "mp-difference", _basis("difference"), "mp", "the M/P basis with difference rows (Eqs. 4-5)",
+    reads=("variance",),
 ))  # fmt: skip
 REGISTRY.register(PredictorSpec(
-    "mp-lsq", _basis("lsq"), "mp", "the M/P basis with least-squares rows"
+    "mp-lsq", _basis("lsq"), "mp", "the M/P basis with least-squares rows", reads=("variance",),
 ))  # fmt: skip
 REGISTRY.register(PredictorSpec(
     "mp-unit", _unit(False), "mp", "the seed's rows, unit-norm gradients",
-    tags=frozenset({"compared"}),
+    reads=("variance",), tags=frozenset({"compared"}),
 ))  # fmt: skip
 REGISTRY.register(PredictorSpec(
-    "mp-unit-curved", _unit(True), "mp", "unit-norm gradients, predicted on the sphere"
+    "mp-unit-curved", _unit(True), "mp", "unit-norm gradients, predicted on the sphere",
+    reads=("variance",),
 ))  # fmt: skip

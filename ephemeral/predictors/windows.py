@@ -664,6 +664,6 @@ _SUMMARIES = {
 }
 for _name in _WLS:
     REGISTRY.register(PredictorSpec(
-        _name, _factory(_name), "mp", _SUMMARIES[_name],
+        _name, _factory(_name), "mp", _SUMMARIES[_name], reads=("variance",),
         tags=frozenset({"compared", "slow"}) if _name == "wls-transported" else frozenset(),
     ))  # fmt: skip
