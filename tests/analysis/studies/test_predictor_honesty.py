@@ -150,3 +150,28 @@ def test_kept_scales_withdraws_a_factor_that_fails_on_one_scene() -> None:
             {"estimator": "c", "scale": math.nan, "nees": math.nan}]  # fmt: skip
     got = kept_scales(rows)
     assert math.isnan(got["a"]) and got["b"] == 3.0 and math.isnan(got["c"])
+
+
+def test_real_data_scoring_copes_with_a_predictor_that_states_no_variance() -> None:
+    """``summarise_scores`` of the real-data study: NaN variances give no NEES (None), the
+    errors and coverage are those of the same predictions with a variance; the finite case is
+    the mean of err^2 / var computed here by hand."""
+    from analysis.studies.realdata import Samples, summarise_scores
+
+    rng = np.random.default_rng(4)
+    S = 40
+    truth = rng.normal(scale=0.1, size=S)
+    pred = truth + rng.normal(scale=0.02, size=S)
+    pred[:5] = np.nan  # not ready
+    var = np.full(S, 0.02**2)
+    samples = Samples(agent=np.zeros(S, int), channel=np.zeros(S, int), tick=np.arange(S),
+                      u=np.zeros((S, 3)), truth=truth, measured=truth, static=np.ones(S, bool),
+                      block=np.arange(S) // 4)  # fmt: skip
+    rows = summarise_scores({"with": (pred, var), "without": (pred, np.full(S, np.nan))},
+                            samples, np.random.default_rng(0), 50)  # fmt: skip
+    by = {r["name"]: r for r in rows}
+    ok = np.isfinite(pred)
+    assert by["with"]["nees"] == pytest.approx(np.mean((pred[ok] - truth[ok]) ** 2 / 0.02**2))
+    assert by["without"]["nees"] is None
+    assert by["with"]["rmse"] == by["without"]["rmse"]
+    assert by["with"]["coverage"] == by["without"]["coverage"] == pytest.approx(35 / 40)
