@@ -34,6 +34,7 @@ STUDIES: dict[str, str] = {
     "shield-assumptions": "analysis.studies.shield_assumptions:STUDY",
     "shield-risk": "analysis.studies.shield_risk:STUDY",
     "packing": "analysis.studies.packing:STUDY",
+    "predictor-honesty": "analysis.studies.predictor_honesty:STUDY",
 }
 
 
