@@ -47,6 +47,7 @@ from analysis.report.openloop_figures import (
     write_csv,
 )
 from analysis.studies.openloop_eval import run_fair, summary_rows
+from analysis.studies.openloop_motion import make_motion_scene, scene_motion
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [
@@ -86,7 +87,9 @@ def _scene(quick: bool, **kw: float) -> SceneParams:
     return SceneParams(**base)  # type: ignore[arg-type]
 
 
-#: Scenes of the error-vs-noise curve: neighbour speed over own speed.
+#: Scenes of the error-vs-noise curve: the moving ones draw their neighbours' motion from
+#: :func:`analysis.studies.openloop_motion.scene_motion` of the ratio (1: the relative
+#: motion measured in the closed-loop flock).
 SCENES = {"static": 0.0, "moving-0.25x": 0.25, "moving-0.5x": 0.5, "moving-1x": 1.0}
 
 
@@ -132,8 +135,12 @@ def curve_error_vs_range_noise(
             s_thr=s_thr, t_thr=_t_thr(s_thr, scene), replacement="fresh", max_age=30.0
         )
         sig = np.repeat(sigmas, per)
-        traj = make_scene(g, sig.size, scene, speed_ratio=ratio)
-        res = run_fair(g, traj, scene, params, sig, speed_ratio=ratio)
+        if ratio > 0:
+            motion = scene_motion(ratio)
+            traj = make_motion_scene(g, sig.size, scene, motion)
+        else:
+            motion, traj = None, make_scene(g, sig.size, scene)
+        res = run_fair(g, traj, scene, params, sig, speed_ratio=ratio, motion=motion)
         for s in sigmas:
             keys: dict[str, float | str] = {
                 "sigma_range": float(s),

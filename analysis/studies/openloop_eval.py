@@ -24,8 +24,18 @@ Bounds (per sample, then root mean square over the samples)
     neighbour (:func:`ephemeral.bounds.cv_posterior_covariance`) from the whole history,
     white acceleration density ``v_nb^3 / wander`` (m^2/s^3: a velocity change of the order
     of the speed per waypoint leg of ``wander / v_nb``), prior std 3 m (position) and
-    ``v_nb`` (velocity). It is the bound *of that model*; the scene's neighbours wander in
-    a ball instead, which is far more predictable, so estimators can and do fall below it.
+    ``v_nb`` (velocity). It is the bound *of that model*, not of the scene's.
+    Moving scenes drawn from a stated motion law (``motion``, a
+    :class:`ephemeral.motion_bound.NeighbourMotion`) get ``crlb_posterior``: the posterior
+    bound of exactly that law from the whole history
+    (:func:`ephemeral.motion_bound.posterior_step`, the stationary law as the prior), the
+    yardstick of every estimator that does not know the neighbour's motion.
+Readiness apart from accuracy
+    ``rmse`` scores a not-ready estimator as predicting zero; ``rmse_ready`` is the root
+    mean square over the samples where it was ready only, and ``coverage`` their share.
+    Each estimator is judged against the bound of the information it uses
+    (:func:`judged_bound`), averaged over its own ready samples (``crlb_judged``), and
+    ``ratio_judged = rmse_ready / crlb_judged`` with its interval.
 Uncertainty
     Agents are the independent realisations (each has its own path, neighbours and noise);
     95 % intervals are percentile bootstraps over agents (:func:`bootstrap_ratio`), and
@@ -65,6 +75,12 @@ from ephemeral.bounds import (
     posterior_change_crlb,
 )
 from ephemeral.estimator import EstimatorParams, init_state, observe
+from ephemeral.motion_bound import (
+    NeighbourMotion,
+    motion_change_crlb,
+    posterior_step,
+    range_rows,
+)
 from ephemeral.predictors import REGISTRY, make_predictor
 
 __all__ = [
@@ -73,6 +89,7 @@ __all__ = [
     "RINGS",
     "FairResult",
     "bootstrap_ratio",
+    "judged_bound",
     "run_fair",
     "summary_rows",
 ]
@@ -82,7 +99,11 @@ FloatArray = NDArray[np.float64]
 #: (:data:`analysis.engine.openloop_sim.OPENLOOP_BASELINES`: the RLS of
 #: :class:`analysis.baselines.RLSPredictor` and the EKF started at the true position).
 ESTIMATORS = (*REGISTRY.names(family="mp"), *OPENLOOP_BASELINES)
-BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
+BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior", "posterior")
+#: Estimators that read only the end points of the three windows (difference rows).
+_END_POINT = ("mp-difference",)
+#: Estimators of the seed's three windows with least-squares or unit-norm rows.
+_THREE_WINDOW = ("mp-lsq", "mp-unit", "mp-unit-curved")
 #: Candidate subsets: all 157, the 26 single steps of 0.07 m, the 26 full steps of 0.42 m.
 RINGS = ("all", "q0.07", "q0.42")
 _RING_NORM = {"q0.07": 0.07, "q0.42": 0.42}
@@ -106,6 +127,12 @@ class FairResult:
         Sum of the per-sample variance bounds, m^2 (NaN where not defined).
     nees_sum, nees_n : dict estimator -> ndarray (B,)
         Sum of ``err^2 / var`` and its number of terms (ring "all").
+    sse_ready : dict estimator -> ndarray (B,)
+        Sum of squared errors over the samples (ring "all") at which it was ready, m^2.
+    bound_ready : dict (estimator, bound) -> ndarray (B,)
+        Sum of each per-sample bound over the estimator's ready samples, m^2.
+    moving : bool
+        The scenes' neighbours moved by a stated law (the posterior bound is defined).
     """
 
     count: dict[str, FloatArray] = field(default_factory=dict)
@@ -115,6 +142,30 @@ class FairResult:
     bound: dict[tuple[str, str], FloatArray] = field(default_factory=dict)
     nees_sum: dict[str, FloatArray] = field(default_factory=dict)
     nees_n: dict[str, FloatArray] = field(default_factory=dict)
+    sse_ready: dict[str, FloatArray] = field(default_factory=dict)
+    bound_ready: dict[tuple[str, str], FloatArray] = field(default_factory=dict)
+    moving: bool = False
+
+
+def judged_bound(name: str, moving: bool) -> str:
+    """The bound (a name of :data:`BOUNDS`) of the information estimator ``name`` uses.
+
+    Among moving neighbours every estimator lacks the neighbour's motion: ``"posterior"``.
+    Among static ones: ``"same_readings"`` for difference rows (the windows' end points),
+    ``"window_readings"`` for the other three-window estimators, ``"history"`` for those
+    that keep more than three windows or every reading (the ``wls`` family, ``field``,
+    RLS, the EKF).
+
+    Examples
+    --------
+    >>> judged_bound("mp-lsq", False), judged_bound("field", False), judged_bound("mp-lsq", True)
+    ('window_readings', 'history', 'posterior')
+    """
+    if moving:
+        return "posterior"
+    if name in _END_POINT:
+        return "same_readings"
+    return "window_readings" if name in _THREE_WINDOW else "history"
 
 
 def _ring_masks(U: FloatArray) -> dict[str, NDArray[np.bool_]]:
@@ -242,6 +293,7 @@ def run_fair(
     estimators: Sequence[str] = ESTIMATORS,
     speed_ratio: float = 0.0,
     candidates: FloatArray | None = None,
+    motion: NeighbourMotion | None = None,
 ) -> FairResult:
     """Feed one batch of scenes to every estimator and score them on the same samples.
 
@@ -264,6 +316,10 @@ def run_fair(
         Neighbour speed over own speed of the scenes (0: static; selects the bound).
     candidates : ndarray, shape (C, 3), optional
         Default: the seed's grid.
+    motion : NeighbourMotion, optional
+        The law the scenes' neighbours move by (e.g. from
+        :func:`analysis.studies.openloop_motion.make_motion_scene`): adds the posterior
+        bound ``"posterior"`` of that law. None: NaN.
 
     Returns
     -------
@@ -293,6 +349,8 @@ def run_fair(
     F[:3, 3:] = scene.dt * np.eye(3)
     Q = cv.process_covariance(scene.dt)
     res = _empty_result(estimators, B)
+    res.moving = motion is not None
+    post = _PosteriorBound(motion, B, K, scene.dt) if motion is not None else None
     sig_pos = np.maximum(sigma, 1e-9)
     for n in range(n_steps):
         t = n * scene.dt
@@ -305,6 +363,8 @@ def run_fair(
             p.observe(t, ranges, du)
         if not static:
             P_cv = _cv_bound_step(P_cv, F, Q, rel, true_rng, sig_pos, first=n == 0)
+        if post is not None:
+            post.step(rel, sig_pos, first=n == 0)
         if n < warm or (n - warm) % scene.eval_every:
             continue
         use = np.all(np.isfinite(ref.row_time), axis=1)  # (B,) three rows filled
@@ -320,7 +380,10 @@ def run_fair(
             if static
             else np.swapaxes(posterior_change_crlb(P_cv, rel, U), 1, 2)
         )
-        errs = _score_estimators(res, preds, U, truth, w, use, sigma)
+        bounds["posterior"] = (
+            np.full_like(truth, np.nan) if post is None else post.change(rel, U)
+        )
+        errs = _score_estimators(res, preds, U, truth, w, use, sigma, bounds)
         _accumulate_rings(res, rings, w, truth, bounds, errs)
     return res
 
@@ -358,7 +421,28 @@ def _empty_result(estimators: Sequence[str], B: int) -> FairResult:
         res.ready[name] = zeros.copy()
         res.nees_sum[name] = zeros.copy()
         res.nees_n[name] = zeros.copy()
+        res.sse_ready[name] = zeros.copy()
+        for bname in BOUNDS:
+            res.bound_ready[(name, bname)] = zeros.copy()
     return res
+
+
+class _PosteriorBound:
+    """The posterior bound of a stated motion law, stepped with the readings: the state
+    bound ``P`` (B, K, 9, 9) of :mod:`ephemeral.motion_bound`."""
+
+    def __init__(self, motion: NeighbourMotion, B: int, K: int, dt: float) -> None:
+        self.F, self.Q = motion.discrete(dt)
+        self.P = np.broadcast_to(motion.prior_covariance(), (B, K, 9, 9)).copy()
+
+    def step(self, rel: FloatArray, sig_pos: FloatArray, *, first: bool) -> None:
+        """Predict (not at the first reading), then this reading's information."""
+        F, Q = (None, None) if first else (self.F, self.Q)
+        self.P = posterior_step(self.P, F, Q, range_rows(rel), sig_pos[:, None] ** 2)
+
+    def change(self, rel: FloatArray, U: FloatArray) -> FloatArray:
+        """Bound on the predicted change, (B, C, K), m^2."""
+        return np.swapaxes(motion_change_crlb(self.P, rel, U), 1, 2)
 
 
 def _cv_bound_step(
@@ -380,15 +464,22 @@ def _cv_bound_step(
 
 def _score_estimators(
     res: FairResult, preds: dict[str, _Fed], U: FloatArray, truth: FloatArray, w: FloatArray,
-    use: NDArray[np.bool_], sigma: FloatArray,
+    use: NDArray[np.bool_], sigma: FloatArray, bounds: dict[str, FloatArray],
 ) -> dict[str, FloatArray]:
-    """Each estimator's errors on this sample (not ready: predicts zero), readiness and NEES."""
+    """Each estimator's errors on this sample (not ready: predicts zero), readiness, its
+    errors and the bounds over its ready samples, and NEES."""
     errs: dict[str, FloatArray] = {}
     for name, p in preds.items():
         pred = p.predict(U)
         ok = np.isfinite(pred)
         errs[name] = np.where(ok, pred, 0.0) - truth
-        res.ready[name] += np.sum(ok * w, axis=(1, 2))
+        wr = ok * w
+        res.ready[name] += np.sum(wr, axis=(1, 2))
+        res.sse_ready[name] += np.sum(wr * errs[name] ** 2, axis=(1, 2))
+        for bname, val in bounds.items():
+            with np.errstate(invalid="ignore"):
+                term = np.where(wr > 0, wr * val, 0.0)
+            res.bound_ready[(name, bname)] += np.sum(term, axis=(1, 2))
         variance = getattr(p, "predict_variance", None)
         if variance is not None:
             var = variance(U)
@@ -475,7 +566,9 @@ def summary_rows(
     ``coverage``, the three bounds and ``pcrlb_cv`` (RMS of the per-sample bounds, m),
     ``ratio_to_window`` and ``ratio_to_history`` (rmse over the bound), ``nees`` with its
     interval, ``n_samples``, ``n_independent``, and per step ring (``q0.07``, ``q0.42``)
-    ``rmse_``, ``rmse_zero_``, ``skill_`` and ``crlb_window_readings_``.
+    ``rmse_``, ``rmse_zero_``, ``skill_`` and ``crlb_window_readings_``; then
+    ``crlb_posterior`` (RMS, m; NaN without a stated motion law) and the readiness columns
+    of :func:`_ready_columns`.
     """
     a = agents & (res.count["all"] > 0)
     n_ind = int(a.sum())
@@ -535,5 +628,41 @@ def summary_rows(
                 f"skill_{ring}": 1.0 - r_e / r_z if r_z > 0 else np.nan,
                 f"crlb_window_readings_{ring}": rms(res.bound[("window_readings", ring)][a], c),
             }
+        row["crlb_posterior"] = bnd["posterior"]
+        row |= _ready_columns(rng, res, name, a)
         rows.append(row)
     return rows
+
+
+def _ready_columns(
+    rng: np.random.Generator, res: FairResult, name: str, a: NDArray[np.bool_]
+) -> dict[str, float | str]:
+    """Accuracy on ready samples and the judged bound of estimator ``name`` (agents ``a``).
+
+    ``rmse_ready`` (m) with its 95 % interval (``rmse_ready_ci_low``, ``_high``),
+    ``judged_by`` (:func:`judged_bound`), ``crlb_judged`` (RMS of that bound over the
+    ready samples, m) and ``ratio_judged`` (``rmse_ready / crlb_judged``) with its interval
+    (the two sums resampled over the same agents).
+    """
+    n_ready = res.ready[name][a]
+    sse = res.sse_ready[name][a]
+    judged = judged_bound(name, res.moving)
+    bsum = res.bound_ready[(name, judged)][a]
+    if np.sum(n_ready) == 0:
+        nan = float("nan")
+        return {"rmse_ready": nan, "rmse_ready_ci_low": nan, "rmse_ready_ci_high": nan,
+                "judged_by": judged, "crlb_judged": nan, "ratio_judged": nan,
+                "ratio_judged_ci_low": nan, "ratio_judged_ci_high": nan}  # fmt: skip
+    rr, rr_lo, rr_hi = bootstrap_ratio(rng, sse, n_ready)
+    crlb = float(np.sqrt(np.sum(bsum) / np.sum(n_ready)))
+    ratio, r_lo, r_hi = bootstrap_ratio(rng, sse, bsum)  # sqrt(sse / bound sum)
+    return {
+        "rmse_ready": rr,
+        "rmse_ready_ci_low": rr_lo,
+        "rmse_ready_ci_high": rr_hi,
+        "judged_by": judged,
+        "crlb_judged": crlb,
+        "ratio_judged": ratio,
+        "ratio_judged_ci_low": r_lo,
+        "ratio_judged_ci_high": r_hi,
+    }

@@ -16,14 +16,18 @@ from analysis.studies.openloop_eval import (
     BOUNDS,
     ESTIMATORS,
     FairResult,
+    _PosteriorBound,
     _prefix_geometry,
     _static_bounds,
     bootstrap_ratio,
+    judged_bound,
     run_fair,
     summary_rows,
 )
+from analysis.studies.openloop_motion import make_motion_scene, scene_motion
 from ephemeral.bounds import static_change_crlb
 from ephemeral.estimator import EstimatorParams, init_state, observe
+from ephemeral.motion_bound import motion_change_crlb, motion_posterior_covariance
 
 SCENE = SceneParams(duration=14.0, warmup=5.0, eval_every=25)
 PARAMS = EstimatorParams(s_thr=0.35, t_thr=1.4, replacement="fresh", max_age=30.0)
@@ -126,6 +130,8 @@ def test_summary_statistics_from_hand_built_sums() -> None:
     res.bound = {(b, ring): np.array([0.04, 0.04, 0.0]) for b in BOUNDS for ring in res.count}
     res.nees_sum = {"a": np.array([3.0, 5.0, 0.0])}
     res.nees_n = {"a": np.array([4.0, 4.0, 0.0])}
+    res.sse_ready = {"a": np.array([0.5, 1.0, 0.0])}
+    res.bound_ready = {("a", b): np.array([0.02, 0.04, 0.0]) for b in BOUNDS}
     (row,) = summary_rows(np.random.default_rng(0), res, np.ones(3, bool), {"scene": "x"})
     assert row["rmse"] == pytest.approx(np.sqrt(2 / 8))
     assert row["rmse_zero"] == pytest.approx(1.0)
@@ -134,6 +140,54 @@ def test_summary_statistics_from_hand_built_sums() -> None:
     assert row["crlb_history"] == pytest.approx(0.1)
     assert row["nees"] == pytest.approx(1.0)
     assert row["n_independent"] == 2 and row["n_samples"] == 8
+    assert row["rmse_ready"] == pytest.approx(np.sqrt(1.5 / 6))
+    assert row["judged_by"] == "history"
+    assert row["crlb_judged"] == pytest.approx(np.sqrt(0.06 / 6))
+    assert row["ratio_judged"] == pytest.approx(np.sqrt(1.5 / 0.06))
+
+
+def test_judged_bounds_name_the_information_each_estimator_uses() -> None:
+    assert judged_bound("mp-difference", moving=False) == "same_readings"
+    assert judged_bound("mp-unit", moving=False) == "window_readings"
+    for name in ("wls-transported", "field", "rls", "ekf"):
+        assert judged_bound(name, moving=False) == "history"
+    assert {judged_bound(n, moving=True) for n in ESTIMATORS} == {"posterior"}
+    assert set(ESTIMATORS) >= {"mp-difference", "mp-lsq", "mp-unit", "mp-unit-curved"}
+
+
+def test_runner_posterior_bound_matches_the_offline_recursion() -> None:
+    """The bound the runner steps with the readings equals
+    :func:`ephemeral.motion_bound.motion_posterior_covariance` of the whole path."""
+    sc = SceneParams(duration=6.0, warmup=5.5, eval_every=1000)
+    motion = scene_motion(1.0)
+    traj = make_motion_scene(np.random.default_rng(35), 2, sc, motion)
+    sigma = np.array([0.1, 0.2])
+    post = _PosteriorBound(motion, 2, 4, sc.dt)
+    rel = traj.p_nb - traj.p_self[:, :, None, :]
+    for n in range(rel.shape[0]):
+        post.step(rel[n], sigma, first=n == 0)
+    want = motion_posterior_covariance(rel, sc.dt, sigma[:, None], motion)
+    np.testing.assert_allclose(post.P, want, rtol=1e-9, atol=1e-15)
+    U = candidate_grid()[::9]
+    np.testing.assert_allclose(
+        post.change(rel[-1], U), np.swapaxes(motion_change_crlb(want, rel[-1], U), 1, 2)
+    )
+
+
+def test_no_estimator_beats_the_posterior_bound_among_moving_neighbours() -> None:
+    """Neighbours moving by the flock's law, 0.1 m noise: every estimator's 95 % interval
+    (all samples and ready samples) reaches the posterior bound of that law, and the
+    posterior bound (motion unknown) is above the known-motion history bound."""
+    rng = np.random.default_rng(36)
+    sig = np.full(12, 0.1)
+    motion = scene_motion(1.0)
+    traj = make_motion_scene(rng, 12, SCENE, motion)
+    res = run_fair(rng, traj, SCENE, PARAMS, sig, speed_ratio=1.0, motion=motion)
+    for r in summary_rows(np.random.default_rng(0), res, sig > 0, {}):
+        assert float(r["crlb_posterior"]) > float(r["crlb_history"]) > 0, r["estimator"]
+        assert float(r["rmse_ci_high"]) >= float(r["crlb_posterior"]), r["estimator"]
+        assert r["judged_by"] == "posterior"
+        assert float(r["ratio_judged_ci_high"]) >= 1.0, r["estimator"]
 
 
 def test_bootstrap_interval_covers_the_true_rms() -> None:
