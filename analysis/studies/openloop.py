@@ -18,6 +18,8 @@ the same seed gives the same tables.
 
 from __future__ import annotations
 
+import argparse
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -395,3 +397,38 @@ def run_openloop_curves(
         curve = openloop_curve(name, quick=quick, rng_seed=rng_seed)
         out += write_openloop_curve(name, curve, Path(out_dir), prefix)
     return out
+
+
+def write_curve_cells(cells: Sequence[int], out: Path, rng_seed: int = 0) -> float:
+    """Compute the cells ``cells`` (indices, see :func:`curve_error_vs_range_noise`) of the
+    full error-vs-noise curve from the generator of :func:`openloop_curve` and write their rows
+    (cell order) as CSV to ``out``; all six cells give the committed curve's rows. Returns the
+    wall time, s.
+    """
+    rng = np.random.default_rng(rng_seed).spawn(len(OPENLOOP_CURVES))[0]
+    t0 = time.perf_counter()
+    rows = curve_error_vs_range_noise(rng, quick=False, select=sorted(cells))
+    wall = time.perf_counter() - t0
+    write_csv(rows, out)
+    return wall
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m analysis.studies.openloop --cells 1 5 --out FILE.csv``."""
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.openloop")
+    ap.add_argument("--cells", type=int, nargs="+", required=True,
+                    help="cell indices 0-5: static at s_thr 0.25/0.35/0.5, moving 0.25x/0.5x/1x")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--force", action="store_true", help="replace an existing --out file")
+    args = ap.parse_args(argv)
+    if args.out.exists() and not args.force:
+        ap.error(f"{args.out} exists; pass --force to replace it")
+    if not set(args.cells) <= set(range(6)):
+        ap.error(f"cells must be in 0-5, got {args.cells}")
+    wall = write_curve_cells(args.cells, args.out)
+    print(f"cells {sorted(args.cells)}: {wall:.1f} s wall, one process -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -51,7 +51,7 @@ FIT_MAX_LAG = 3.0
 #: ``papers/figures/curves/neighbour_motion_fit.json`` (aerial-a-white, 9 and 15 drones,
 #: seeds 901-903, 40 s, relative velocities after 10 s); the moving scenes of the curve
 #: scale ``sigma_v`` by their speed ratio.
-FLOCK_MOTION = NeighbourMotion(tau=0.45, sigma_v=0.25, omega=1.25, anchor_std=3.0)
+FLOCK_MOTION = NeighbourMotion(tau=0.5, sigma_v=0.2164, omega=0.85, anchor_std=3.0)
 
 
 def scene_motion(speed_ratio: float) -> NeighbourMotion:

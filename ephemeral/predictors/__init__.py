@@ -40,6 +40,7 @@ Examples
 # lists them by family, each family in this order)
 from ephemeral.predictors import mp, oracle, rls, relative_cv, windows  # noqa: I001
 from ephemeral.predictors import field
+from ephemeral.predictors import motion
 from ephemeral.predictors.base import CovariancePredictor, Prediction, Predictor
 from ephemeral.predictors.mp import MPPredictor, UnitNormMPPredictor
 from ephemeral.predictors.oracle import OraclePredictor
@@ -66,6 +67,7 @@ __all__ = [
     "UnitNormMPPredictor",
     "field",
     "make_predictor",
+    "motion",
     "mp",
     "oracle",
     "relative_cv",

@@ -73,3 +73,21 @@ def test_scene_motion_scales_the_speed_only() -> None:
     assert (m.tau, m.omega) == (FLOCK_MOTION.tau, FLOCK_MOTION.omega)
     with pytest.raises(ValueError, match="speed_ratio"):
         scene_motion(-1.0)
+
+
+def test_the_scenes_and_the_motion_filter_use_the_committed_fit() -> None:
+    """FLOCK_MOTION and the motion filter's defaults are the pooled fit of
+    papers/figures/curves/neighbour_motion_fit.json (to the digits they carry)."""
+    import json
+    from pathlib import Path
+
+    from ephemeral.predictors.motion import MotionFilterParams
+
+    root = Path(__file__).resolve().parents[3]
+    fit = json.loads((root / "papers/figures/curves/neighbour_motion_fit.json").read_text())
+    pooled = fit["pooled"]
+    for law in (FLOCK_MOTION, MotionFilterParams()):
+        assert law.tau == pytest.approx(pooled["tau"])
+        assert law.omega == pytest.approx(pooled["omega"])
+        assert law.sigma_v == pytest.approx(pooled["sigma_v"], abs=5e-5)
+    assert fit["drones"] == [9, 15] and len(fit["seeds"]) == 3
