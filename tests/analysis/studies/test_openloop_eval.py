@@ -221,3 +221,34 @@ def test_same_seed_same_result_and_unknown_estimator() -> None:
             0.1,
             estimators=("nope",),
         )
+
+
+def _committed_rows() -> list[dict[str, str]]:
+    """Rows of the committed curve files that carry the posterior bound."""
+    import csv
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3] / "papers" / "figures"
+    rows: list[dict[str, str]] = []
+    for path in (root / "curves" / "estimator_error_vs_range_noise.csv",
+                 root / "moving_bound" / "estimator_error_cells.csv"):  # fmt: skip
+        if path.is_file():
+            with path.open(encoding="utf-8", newline="") as fh:
+                found = list(csv.DictReader(fh))
+            if found and "crlb_posterior" in found[0]:
+                rows += found
+    return rows
+
+
+def test_committed_rows_are_not_below_the_bounds_they_are_judged_against() -> None:
+    """Every committed row with noise: no estimator's 95 % interval (all samples) lies below
+    the posterior bound among moving neighbours, and no ready-sample ratio's interval lies
+    below 1 against the bound it is judged by (static or moving)."""
+    rows = [r for r in _committed_rows() if float(r["sigma_range"]) > 0]
+    assert rows, "no committed curve rows with crlb_posterior"
+    moving = [r for r in rows if r["scene"].startswith("moving")]
+    assert moving and {r["judged_by"] for r in moving} == {"posterior"}
+    for r in moving:
+        assert float(r["rmse_ci_high"]) >= float(r["crlb_posterior"]), r
+    for r in rows:
+        assert float(r["ratio_judged_ci_high"]) >= 1.0, r
