@@ -189,3 +189,15 @@ def test_default_timeout_blocks_windows_below_0_7_m_per_s() -> None:
             s, w = observe(s, params, n * 0.02, [[5.0]], du)
             wrote |= bool(w[0])
         assert wrote is expect
+
+
+def test_cell_command_refuses_bad_cells_and_existing_files(tmp_path: Path) -> None:
+    from analysis.studies.openloop import main
+
+    with pytest.raises(SystemExit):
+        main(["--cells", "6", "--out", str(tmp_path / "x.csv")])
+    keep = tmp_path / "keep.csv"
+    keep.write_text("not ours\n")
+    with pytest.raises(SystemExit):
+        main(["--cells", "1", "--out", str(keep)])
+    assert keep.read_text() == "not ours\n"
