@@ -211,7 +211,8 @@ def range_rows(rel: ArrayLike) -> FloatArray:
 
 
 def posterior_step(
-    P: FloatArray, F: FloatArray | None, Q: FloatArray | None, H: FloatArray, r2: FloatArray,
+    P: FloatArray, F: FloatArray | None, Q: FloatArray | None, H: FloatArray,
+    r2: FloatArray | float,
     observed: NDArray[np.bool_] | None = None,
 ) -> FloatArray:  # fmt: skip
     """One step of the posterior bound: predict with ``(F, Q)`` (skipped when None), then

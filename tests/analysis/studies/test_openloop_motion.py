@@ -46,7 +46,7 @@ def test_relative_velocities_pairs_and_centring() -> None:
     rng = np.random.default_rng(4)
     pos = rng.normal(size=(2, 10, 4, 3))
     vel = rng.normal(size=(2, 10, 4, 3))
-    t = np.arange(10) * 0.1
+    t = np.linspace(0.0, 0.9, 10)
     dv, dy = relative_velocities(t, pos, vel, 0.3)
     assert dv.shape == (7, 2 * 6, 3) and dy.shape == (7, 12, 3)
     np.testing.assert_allclose(dv.mean(axis=0), 0.0, atol=1e-12)

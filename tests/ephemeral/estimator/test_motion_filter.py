@@ -124,7 +124,9 @@ def test_error_among_moving_neighbours_stays_near_the_posterior_bound() -> None:
 
 def test_registered_and_rejected_input_changes_nothing() -> None:
     assert REGISTRY["motion-filter"].family == "mp"
-    pred = make_predictor("motion-filter", 2, 1, estimator=EST, sigma_range=0.1)
+    built = make_predictor("motion-filter", 2, 1, estimator=EST, sigma_range=0.1)
+    assert isinstance(built, MotionFilterPredictor)
+    pred = built
     rng = np.random.default_rng(3)
     for n in range(5):
         pred.observe(n * DT, rng.uniform(1, 2, size=(2, 1)), 0.01 * rng.normal(size=(2, 3)))
@@ -147,4 +149,4 @@ def test_registered_and_rejected_input_changes_nothing() -> None:
     for kw, msg in (({"n_directions": 0}, "n_directions"), ({"seed_std": 0.0}, "seed_std"),
                     ({"ready_after": -1.0}, "ready_after"), ({"tau": 0.0}, "tau")):  # fmt: skip
         with pytest.raises(ValueError, match=msg):
-            MotionFilterParams(**kw)  # type: ignore[arg-type]
+            MotionFilterParams(**kw)
