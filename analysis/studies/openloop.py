@@ -109,8 +109,10 @@ def curve_error_vs_range_noise(
     agents in one run per (s_thr, scene); every run draws its own scenes.
 
     Full: 7 noise levels x 16 agents; static neighbours at s_thr 0.25 / 0.35 / 0.5 m, the
-    three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 3 x 6, s_thr 0.35 m, static
-    and 0.5x. Each (s_thr, scene) cell draws from its own child generator of ``rng``, so
+    three moving scenes at 0.35 m (cells 1 and 5 alone took 818 s wall with one process
+    on a loaded 2-core machine; :func:`main` computes chosen cells). Quick: 3 x 6,
+    s_thr 0.35 m, static and 0.5x. Each (s_thr, scene) cell draws from its own child
+    generator of ``rng``, so
     ``select`` (indices of the cells to compute, in the order above) lets the cells run in
     separate processes and their rows, concatenated in cell order, equal those of one call.
 
