@@ -18,6 +18,8 @@ the same seed gives the same tables.
 
 from __future__ import annotations
 
+import argparse
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -47,6 +49,7 @@ from analysis.report.openloop_figures import (
     write_csv,
 )
 from analysis.studies.openloop_eval import run_fair, summary_rows
+from analysis.studies.openloop_motion import make_motion_scene, scene_motion
 from ephemeral.estimator import EstimatorParams
 
 __all__ = [
@@ -86,7 +89,9 @@ def _scene(quick: bool, **kw: float) -> SceneParams:
     return SceneParams(**base)  # type: ignore[arg-type]
 
 
-#: Scenes of the error-vs-noise curve: neighbour speed over own speed.
+#: Scenes of the error-vs-noise curve: the moving ones draw their neighbours' motion from
+#: :func:`analysis.studies.openloop_motion.scene_motion` of the ratio (1: the relative
+#: motion measured in the closed-loop flock).
 SCENES = {"static": 0.0, "moving-0.25x": 0.25, "moving-0.5x": 0.5, "moving-1x": 1.0}
 
 
@@ -104,8 +109,10 @@ def curve_error_vs_range_noise(
     agents in one run per (s_thr, scene); every run draws its own scenes.
 
     Full: 7 noise levels x 16 agents; static neighbours at s_thr 0.25 / 0.35 / 0.5 m, the
-    three moving scenes at 0.35 m (about 7 CPU-minutes). Quick: 5 x 4, s_thr 0.35 m, static
-    and 0.5x. Each (s_thr, scene) cell draws from its own child generator of ``rng``, so
+    three moving scenes at 0.35 m (cells 1 and 5 alone took 818 s wall with one process
+    on a loaded 2-core machine; :func:`main` computes chosen cells). Quick: 5 x 4,
+    s_thr 0.35 m, static and 0.5x. Each (s_thr, scene) cell draws from its own child
+    generator of ``rng``, so
     ``select`` (indices of the cells to compute, in the order above) lets the cells run in
     separate processes and their rows, concatenated in cell order, equal those of one call.
 
@@ -132,8 +139,12 @@ def curve_error_vs_range_noise(
             s_thr=s_thr, t_thr=_t_thr(s_thr, scene), replacement="fresh", max_age=30.0
         )
         sig = np.repeat(sigmas, per)
-        traj = make_scene(g, sig.size, scene, speed_ratio=ratio)
-        res = run_fair(g, traj, scene, params, sig, speed_ratio=ratio)
+        if ratio > 0:
+            motion = scene_motion(ratio)
+            traj = make_motion_scene(g, sig.size, scene, motion)
+        else:
+            motion, traj = None, make_scene(g, sig.size, scene)
+        res = run_fair(g, traj, scene, params, sig, speed_ratio=ratio, motion=motion)
         for s in sigmas:
             keys: dict[str, float | str] = {
                 "sigma_range": float(s),
@@ -388,3 +399,38 @@ def run_openloop_curves(
         curve = openloop_curve(name, quick=quick, rng_seed=rng_seed)
         out += write_openloop_curve(name, curve, Path(out_dir), prefix)
     return out
+
+
+def write_curve_cells(cells: Sequence[int], out: Path, rng_seed: int = 0) -> float:
+    """Compute the cells ``cells`` (indices, see :func:`curve_error_vs_range_noise`) of the
+    full error-vs-noise curve from the generator of :func:`openloop_curve` and write their rows
+    (cell order) as CSV to ``out``; all six cells give the committed curve's rows. Returns the
+    wall time, s.
+    """
+    rng = np.random.default_rng(rng_seed).spawn(len(OPENLOOP_CURVES))[0]
+    t0 = time.perf_counter()
+    rows = curve_error_vs_range_noise(rng, quick=False, select=sorted(cells))
+    wall = time.perf_counter() - t0
+    write_csv(rows, out)
+    return wall
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m analysis.studies.openloop --cells 1 5 --out FILE.csv``."""
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.openloop")
+    ap.add_argument("--cells", type=int, nargs="+", required=True,
+                    help="cell indices 0-5: static at s_thr 0.25/0.35/0.5, moving 0.25x/0.5x/1x")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--force", action="store_true", help="replace an existing --out file")
+    args = ap.parse_args(argv)
+    if args.out.exists() and not args.force:
+        ap.error(f"{args.out} exists; pass --force to replace it")
+    if not set(args.cells) <= set(range(6)):
+        ap.error(f"cells must be in 0-5, got {args.cells}")
+    wall = write_curve_cells(args.cells, args.out)
+    print(f"cells {sorted(args.cells)}: {wall:.1f} s wall, one process -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
