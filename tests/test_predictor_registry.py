@@ -150,7 +150,7 @@ def test_the_studies_keep_the_row_order_of_their_former_lists() -> None:
     assert REGISTRY.names(family="mp") == (
         "mp-difference", "mp-lsq", "mp-unit", "mp-unit-curved", "wls", "wls-unit",
         "wls-unit-curved", "wls-drift", "wls-drift-unit", "wls-drift-unit-curved",
-        "wls-transported", "field",
+        "wls-transported", "field", "point-fit",
     )  # fmt: skip
 
 

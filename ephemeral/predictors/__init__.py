@@ -19,6 +19,8 @@ ranges change? The protocol is :class:`Predictor` (:mod:`ephemeral.predictors.ba
     Window regressions (``wls`` and its drift, unit-norm, curved and transported forms).
 :mod:`~ephemeral.predictors.field`
     Every recent reading against the own position (``field``).
+:mod:`~ephemeral.predictors.pointfit`
+    Each neighbour located from its range levels along the own track (``point-fit``).
 
 Every name is registered in :data:`REGISTRY` (:mod:`ephemeral.predictors.registry`), which
 the scenario files (``search.predictor``), the command line and the studies read;
@@ -40,6 +42,7 @@ Examples
 # lists them by family, each family in this order)
 from ephemeral.predictors import mp, oracle, rls, relative_cv, windows  # noqa: I001
 from ephemeral.predictors import field
+from ephemeral.predictors import pointfit
 from ephemeral.predictors.base import CovariancePredictor, Prediction, Predictor
 from ephemeral.predictors.mp import MPPredictor, UnitNormMPPredictor
 from ephemeral.predictors.oracle import OraclePredictor
@@ -68,6 +71,7 @@ __all__ = [
     "make_predictor",
     "mp",
     "oracle",
+    "pointfit",
     "relative_cv",
     "rls",
     "windows",
