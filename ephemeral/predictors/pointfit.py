@@ -118,7 +118,7 @@ class PointFitParams:
     tau: float = 10.0
     loss: Loss = "huber"
     loss_k: float = 1.345
-    min_scale: float = 0.01
+    min_scale: float = 0.001
     n_iter: int = 30
     spread_tol: float = 0.05
     ready_std: float = 0.25
@@ -208,11 +208,11 @@ def robust_weight(z: FloatArray, loss: Loss, k: float) -> tuple[FloatArray, Floa
 
 def _track_frame(d: FloatArray, W: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Weighted mean (B, K, 3), eigenvalues (B, K, 3) ascending and eigenvectors (B, K, 3, 3)
-    (columns) of the own positions ``d`` (B, N, 3) under weights ``W`` (B, K, N)."""
+    (columns) of the own positions ``d`` (B, K, N, 3) under weights ``W`` (B, K, N)."""
     sw = np.maximum(W.sum(axis=-1), 1e-300)
-    m = np.einsum("bkn,bni->bki", W, d) / sw[..., None]
-    e = d[:, None] - m[:, :, None]
-    S = np.einsum("bkn,bkni,bknj->bkij", W, e, e) / sw[..., None, None]
+    m = (W[..., None, :] @ d)[..., 0, :] / sw[..., None]
+    e = d - m[:, :, None]
+    S = (np.swapaxes(e, -1, -2) * W[..., None, :]) @ e / sw[..., None, None]
     evals, evecs = np.linalg.eigh(S)
     return m, np.maximum(evals, 0.0), evecs
 
@@ -224,8 +224,8 @@ def initial_points(
 
     Parameters
     ----------
-    d : ndarray, shape (B, N, 3)
-        Own positions of the readings relative to the current one, m.
+    d : ndarray, shape (B, K, N, 3)
+        Own positions of each channel's readings relative to the current one, m.
     r : ndarray, shape (B, K, N)
         Readings, m (any value where ``W`` is 0).
     W : ndarray, shape (B, K, N)
@@ -241,19 +241,19 @@ def initial_points(
 
     Examples
     --------
-    >>> d = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]])
+    >>> d = np.array([[[[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]]])
     >>> x = np.array([2.0, 1.0, 3.0])
-    >>> r = np.linalg.norm(x - d, axis=-1)[:, None, :]
+    >>> r = np.linalg.norm(x - d, axis=-1)
     >>> start, _, _ = initial_points(d, r, np.ones((1, 1, 4)), 0.05)
     >>> np.allclose(start[0, 0, 0], x)
     True
     """
     m, evals, evecs = _track_frame(d, W)
     sw = np.maximum(W.sum(axis=-1), 1e-300)
-    e = d[:, None] - m[:, :, None]  # (B, K, N, 3)
+    e = d - m[:, :, None]  # (B, K, N, 3)
     y = r**2 - np.sum(e**2, axis=-1)
     b0 = np.sum(W * y, axis=-1) / sw  # |x'|^2
-    g = np.einsum("bkn,bkni,bkn->bki", W, e, y) / sw[..., None]  # = S (-2 x')
+    g = ((W * y)[..., None, :] @ e)[..., 0, :] / sw[..., None]  # = S (-2 x')
     flown_dir = evals > spread_tol**2  # (B, K, 3)
     coef = np.einsum("bkij,bki->bkj", evecs, g)
     coef = np.where(flown_dir, coef / np.where(flown_dir, evals, 1.0), 0.0)
@@ -272,8 +272,8 @@ def _residuals(
     x: FloatArray, d: FloatArray, r: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Residuals ``r - |x - d|`` (B, K, M, N) and unit vectors ``(x - d) / |x - d|``
-    (B, K, M, N, 3) for positions ``x`` (B, K, M, 3)."""
-    diff = x[..., None, :] - d[:, None, None]
+    (B, K, M, N, 3) for positions ``x`` (B, K, M, 3), ``d`` (B, K, N, 3)."""
+    diff = x[..., None, :] - d[:, :, None]
     dist = np.sqrt(np.sum(diff**2, axis=-1))
     u = diff / np.maximum(dist, 1e-12)[..., None]
     return r[:, :, None] - dist, u
@@ -298,8 +298,9 @@ def _lm(
     eye = np.eye(3)
     for _ in range(params.n_iter):
         Wt = Wm * wr
-        H = np.einsum("bkmn,bkmni,bkmnj->bkmij", Wt, u, u)
-        grad = np.einsum("bkmn,bkmni,bkmn->bkmi", Wt, u, res)
+        uw = np.swapaxes(u, -1, -2) * Wt[..., None, :]  # (B, K, M, 3, N)
+        H = uw @ u
+        grad = (uw @ res[..., None])[..., 0]
         # isotropic damping (Levenberg's): the steps, hence the fit, turn with the frame
         level = np.trace(H, axis1=-2, axis2=-1) / 3.0
         A = H + (lam * np.maximum(level, 1e-12) + 1e-12)[..., None, None] * eye
@@ -313,9 +314,25 @@ def _lm(
         u = np.where(ok[..., None, None], u_new, u)
         wr = np.where(ok[..., None], wr_new, wr)
         lam = np.where(ok, lam / 5.0, lam * 4.0)
-        if np.all(np.abs(np.where(ok[..., None], step, 0.0)) < 1e-12):
+        if np.all(np.abs(step) < 1e-12):
             break
     return x, wr, cost
+
+
+def _compact(
+    d: FloatArray, age: FloatArray, r: FloatArray, valid: BoolArray, tau: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Each channel's readings gathered to the front: positions (B, K, n, 3), readings and
+    forgetting weights (B, K, n), ``n`` the most readings any channel has (weight 0 past a
+    channel's own)."""
+    ok = (valid[..., None] & np.isfinite(r)).transpose(0, 2, 1)  # (B, K, N)
+    n = max(int(ok.sum(axis=-1).max(initial=0)), 1)
+    idx = np.argsort(~ok, axis=-1, kind="stable")[..., :n]
+    keep = np.take_along_axis(ok, idx, axis=-1)
+    rk = np.take_along_axis(r.transpose(0, 2, 1), idx, axis=-1)
+    w = np.take_along_axis(np.broadcast_to(np.exp(-age / tau)[:, None], ok.shape), idx, axis=-1)
+    dk = np.take_along_axis(d[:, None], idx[..., None], axis=2)
+    return dk, np.where(keep, rk, 0.0), np.where(keep, w, 0.0)
 
 
 def fit_points(
@@ -346,22 +363,20 @@ def fit_points(
     -------
     PointFit
     """
-    ok = valid[..., None] & np.isfinite(r)
-    W = np.where(ok, np.exp(-age / params.tau)[..., None], 0.0).transpose(0, 2, 1)  # (B, K, N)
-    rk = np.where(ok, r, 0.0).transpose(0, 2, 1)
+    d, rk, W = _compact(d, age, r, valid, params.tau)
     scale0 = max(float(sigma), params.min_scale)
     start, flown, _ = initial_points(d, rk, W, params.spread_tol)
     scale = np.full(W.shape[:2], scale0)
     x, wr, cost = _lm(start, d, rk, W, scale, params)
     res, u = _residuals(x, d, rk)
     Wt = W[:, :, None] * wr
-    H = np.einsum("bkmn,bkmni,bkmnj->bkmij", Wt, u, u)
-    meat = np.einsum("bkmn,bkmni,bkmnj->bkmij", Wt**2, u, u)
+    uw = np.swapaxes(u, -1, -2) * Wt[..., None, :]
+    H, meat = uw @ u, (uw * Wt[..., None, :]) @ u
     sw, sw2 = W.sum(axis=-1), (W**2).sum(axis=-1)
     n_eff = np.where(sw2 > 0, sw**2 / np.maximum(sw2, 1e-300), 0.0)
-    # mode weights: likelihood ratio of the two modes
+    # mode weights: likelihood ratio of the two modes; one 25 nats less likely is dropped
     logit = np.clip(cost[..., 1] - cost[..., 0], -50.0, 50.0)
-    w0 = 1.0 / (1.0 + np.exp(-logit))
+    w0 = np.where(np.abs(logit) > 25.0, logit > 0, 1.0 / (1.0 + np.exp(-logit)))
     weight = np.stack([w0, 1.0 - w0], axis=-1)
     best = np.einsum("bkm,bkmn->bkn", weight, Wt)
     dof = np.maximum(n_eff - 3.0, 1.0)
