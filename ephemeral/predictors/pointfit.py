@@ -268,9 +268,7 @@ def initial_points(
     return np.stack([start, mirror], axis=2), flown, normal
 
 
-def _residuals(
-    x: FloatArray, d: FloatArray, r: FloatArray
-) -> tuple[FloatArray, FloatArray]:
+def _residuals(x: FloatArray, d: FloatArray, r: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Residuals ``r - |x - d|`` (B, K, M, N) and unit vectors ``(x - d) / |x - d|``
     (B, K, M, N, 3) for positions ``x`` (B, K, M, 3), ``d`` (B, K, N, 3)."""
     diff = x[..., None, :] - d[:, :, None]
@@ -534,7 +532,9 @@ class PointFitPredictor:
     def fit(self) -> PointFit:
         """The current :class:`PointFit` (cached until the next reading)."""
         if self._fit is None:
-            age = self.t_last - np.where(np.isfinite(self.times), self.times, self.t_last)
+            filled = np.isfinite(self.times)
+            age = np.zeros(self.times.shape)
+            age[filled] = self.t_last - self.times[filled]
             d = self.pos - self.odo[:, None, :]
             self._fit = fit_points(d, np.broadcast_to(age, self.valid.shape), self.r,
                                    self.valid, self.params, self.sigma_range)  # fmt: skip
