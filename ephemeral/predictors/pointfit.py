@@ -339,7 +339,7 @@ def fit_points(
     r: FloatArray,
     valid: BoolArray,
     params: PointFitParams,
-    sigma: float,
+    sigma: float | FloatArray,
 ) -> PointFit:
     """The fit of the module docstring, batched over agents and channels; pure.
 
@@ -354,17 +354,17 @@ def fit_points(
     valid : ndarray of bool, shape (B, N)
         Filled buffer slots.
     params : PointFitParams
-    sigma : float
-        Assumed range noise std, m (floored at ``params.min_scale``).
+    sigma : float or ndarray, shape (B,)
+        Assumed range noise std (per agent), m (floored at ``params.min_scale``).
 
     Returns
     -------
     PointFit
     """
     d, rk, W = _compact(d, age, r, valid, params.tau)
-    scale0 = max(float(sigma), params.min_scale)
+    scale0 = np.broadcast_to(np.maximum(sigma, params.min_scale), (d.shape[0],))[:, None]
     start, flown, _ = initial_points(d, rk, W, params.spread_tol)
-    scale = np.full(W.shape[:2], scale0)
+    scale = np.broadcast_to(scale0, W.shape[:2])
     x, wr, cost = _lm(start, d, rk, W, scale, params)
     res, u = _residuals(x, d, rk)
     Wt = W[:, :, None] * wr
@@ -451,8 +451,9 @@ class PointFitPredictor:
     ----------
     n_agents, n_channels : int
     params : PointFitParams
-    sigma_range : float
-        Assumed range noise std, m, >= 0 (the robust loss's scale and the variance's floor).
+    sigma_range : float or array_like, shape (B,)
+        Assumed range noise std (one for all agents or one per agent), m, >= 0: the robust
+        loss's scale and the variance's floor.
 
     Examples
     --------
@@ -470,14 +471,22 @@ class PointFitPredictor:
 
     def __init__(
         self, n_agents: int, n_channels: int, params: PointFitParams | None = None,
-        sigma_range: float = 0.0,
+        sigma_range: float | ArrayLike = 0.0,
     ) -> None:  # fmt: skip
-        if not (np.isfinite(sigma_range) and sigma_range >= 0.0):
-            raise ValueError(f"sigma_range must be a finite number >= 0 m, got {sigma_range!r}")
+        sig = as_float_array("sigma_range", sigma_range)
+        if (
+            sig.ndim > 1
+            or sig.size not in (1, int(n_agents))
+            or not np.all(np.isfinite(sig) & (sig >= 0))
+        ):
+            raise ValueError(
+                "sigma_range must be finite numbers >= 0 m, one or one per agent, "
+                f"got {sigma_range!r}"
+            )
         init_state(n_agents, n_channels)  # validates B and K
         self.params = params or PointFitParams()
         B, K, N = int(n_agents), int(n_channels), self.params.n_readings
-        self.sigma_range = float(sigma_range)
+        self.sigma_range: float | FloatArray = float(sig) if sig.ndim == 0 else sig.copy()
         self.pos = np.zeros((B, N, 3))
         self.times = np.full(N, -np.inf)
         self.r = np.full((B, N, K), np.nan)

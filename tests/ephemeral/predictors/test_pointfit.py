@@ -287,3 +287,19 @@ def test_the_registry_builds_it_with_the_assumed_noise() -> None:
     pred = make_predictor("point-fit", 2, 3, sigma_range=0.07)
     assert isinstance(pred, PointFitPredictor) and pred.sigma_range == 0.07
     assert pred.ready.shape == (2,) and not pred.ready.any()
+
+
+def test_a_noise_std_per_agent_is_each_agents_own() -> None:
+    rng = np.random.default_rng(8)
+    path = _wander(rng, 2, 40)
+    points = np.broadcast_to(np.array([[3.0, 1.0, 0.5]]), (2, 1, 3))
+    noise = 0.05 * rng.standard_normal((2, 40, 1))
+    both = PointFitPredictor(2, 1, sigma_range=[0.01, 0.2])
+    _feed(both, points, path, noise)
+    for b, sigma in enumerate((0.01, 0.2)):
+        alone = PointFitPredictor(1, 1, sigma_range=sigma)
+        _feed(alone, points[b : b + 1], path[b : b + 1], noise[b : b + 1])
+        np.testing.assert_allclose(both.fit.position[b], alone.fit.position[0], atol=1e-12)
+        np.testing.assert_allclose(both.fit.cov[b], alone.fit.cov[0], rtol=1e-9, atol=1e-15)
+    with pytest.raises(ValueError, match="one per agent"):
+        PointFitPredictor(2, 1, sigma_range=[0.1, 0.1, 0.1])
