@@ -66,6 +66,7 @@ from ephemeral.bounds import (
 )
 from ephemeral.estimator import EstimatorParams, init_state, observe
 from ephemeral.predictors import REGISTRY, make_predictor
+from ephemeral.predictors.pointfit import PointFitPredictor
 
 __all__ = [
     "BOUNDS",
@@ -83,6 +84,8 @@ FloatArray = NDArray[np.float64]
 #: :class:`analysis.baselines.RLSPredictor` and the EKF started at the true position).
 ESTIMATORS = (*REGISTRY.names(family="mp"), *OPENLOOP_BASELINES)
 BOUNDS = ("same_readings", "window_readings", "history", "cv_posterior")
+#: Built with each agent's own noise std (the others with 1, their variance scaled after).
+_OWN_SIGMA = ("point-fit",)
 #: Candidate subsets: all 157, the 26 single steps of 0.07 m, the 26 full steps of 0.42 m.
 RINGS = ("all", "q0.07", "q0.42")
 _RING_NORM = {"q0.07": 0.07, "q0.42": 0.42}
@@ -338,6 +341,8 @@ def _make_estimators(
             )
         elif name == "ekf":
             preds[name] = _EKFInOpenLoop(B, K, warm, sigma)
+        elif name in _OWN_SIGMA:  # its readiness and robust loss depend on the noise std
+            preds[name] = PointFitPredictor(B, K, sigma_range=sigma)
         else:
             preds[name] = make_predictor(name, B, K, est_params, 1.0)
     return preds
@@ -392,7 +397,7 @@ def _score_estimators(
         variance = getattr(p, "predict_variance", None)
         if variance is not None:
             var = variance(U)
-            if name != "ekf":
+            if name != "ekf" and name not in _OWN_SIGMA:
                 var = var * sigma[:, None, None] ** 2  # built with sigma 1
             good = ok & np.isfinite(var) & (var > 0) & use[:, None, None]
             z = np.where(good, errs[name] ** 2 / np.where(good, var, 1.0), 0.0)
