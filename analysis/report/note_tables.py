@@ -663,4 +663,5 @@ import analysis.report.note_tables_notes_flocks  # noqa: E402
 import analysis.report.note_tables_notes_misc  # noqa: E402
 import analysis.report.note_tables_notes_shield  # noqa: E402
 import analysis.report.note_tables_proofs  # noqa: E402
+import analysis.report.note_tables_realdata_pointfit  # noqa: E402
 import analysis.report.note_tables_robust_shield  # noqa: E402, F401

@@ -78,9 +78,11 @@ from ephemeral.estimator.robust import (
     make_robust_predictor,
 )
 from ephemeral.predictors import MPPredictor, OraclePredictor, Predictor
+from ephemeral.predictors.pointfit import PointFitParams, PointFitPredictor
 
 __all__ = [
     "FIGURES",
+    "POINT_FIT_VARIANTS",
     "ROBUST_PAIRS",
     "TAIL_X",
     "RealdataParams",
@@ -110,6 +112,15 @@ BoolArray = NDArray[np.bool_]
 TAIL_X = tuple(round(0.1 * i, 1) for i in range(1, 11))
 #: The figures the command writes.
 FIGURES = ("error_density.png", "qq.png", "link_bias.png", "predictor_skill.png")
+#: Variants of the registry's ``point-fit`` scored beside it on the flight (open loop only):
+#: its loss replaced by plain least squares or Cauchy's (95 % efficiency, k 2.385), fed each
+#: channel's median of its last 5 distinct readings, or keeping held readings as new ones.
+POINT_FIT_VARIANTS: dict[str, tuple[dict[str, Any], int]] = {
+    "point-fit-l2": ({"loss": "l2"}, 1),
+    "point-fit-cauchy": ({"loss": "cauchy", "loss_k": 2.385}, 1),
+    "point-fit-median": ({}, 5),
+    "point-fit-held": ({"skip_repeats": False}, 1),
+}
 
 
 @dataclass(frozen=True)
@@ -287,12 +298,14 @@ def predictor_names() -> tuple[str, ...]:
     oracle, RLS, the EKF/UKF baselines and the M/P family), then the outlier-robust and
     span-aware variants of :data:`ephemeral.estimator.robust.ROBUST_PREDICTOR_NAMES` (open
     loop only here: the span variants predict NaN outside their span, which the closed
-    loop's decision does not accept).
+    loop's decision does not accept), then the variants of the point fit
+    (:data:`POINT_FIT_VARIANTS`).
     """
     import analysis.engine.predictors  # noqa: F401  (registers the analysis-only entries)
     from ephemeral.predictors import REGISTRY
 
-    return (*REGISTRY, *(n for n in ROBUST_PREDICTOR_NAMES if n not in REGISTRY))
+    robust = (n for n in ROBUST_PREDICTOR_NAMES if n not in REGISTRY)
+    return (*REGISTRY, *robust, *POINT_FIT_VARIANTS)
 
 
 def build_predictor(name: str, cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
@@ -306,6 +319,10 @@ def build_predictor(name: str, cfg: SimConfig, n_agents: int, n_channels: int) -
         return MPPredictor(n_agents, n_channels, cfg.estimator_params(), sigma)
     if name in ROBUST_PREDICTOR_NAMES:
         return make_robust_predictor(name, n_agents, n_channels, cfg.estimator_params(), sigma)
+    if name in POINT_FIT_VARIANTS:
+        change, window = POINT_FIT_VARIANTS[name]
+        inner = PointFitPredictor(n_agents, n_channels, PointFitParams(**change), sigma)
+        return inner if window == 1 else MedianFilteredPredictor(inner, window)
     if name not in REGISTRY:
         raise ValueError(f"predictor must be one of {predictor_names()}, got {name!r}")
     named = dataclasses.replace(cfg, search=dataclasses.replace(cfg.search, predictor=name))
@@ -1030,3 +1047,55 @@ def run_realdata(
         save_realdata_figures(result, flight, fit_mask, st)
     stage(f"wrote realdata.json, realdata.md and {len(FIGURES)} figures to {out_dir}")
     return result
+
+
+# -- the point fit on the simulator's open-loop scenes ---------------------------------------------
+
+#: Predictors compared with ``point-fit`` on the open-loop scenes (:func:`pointfit_openloop`).
+OPENLOOP_COMPARED = ("mp-difference", "mp-lsq", "wls-unit-curved", "field", "point-fit", "rls",
+                     "ekf")  # fmt: skip
+
+
+def pointfit_openloop(
+    out_dir: Path,
+    *,
+    n_agents: int = 16,
+    sigma: float = 0.1,
+    seed: int = 2026,
+    names: Sequence[str] = OPENLOOP_COMPARED,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """The point fit against the open-loop evaluation's estimators on the curves' scenes.
+
+    The static and ``moving-1x`` scenes of the error-vs-noise curve
+    (:func:`analysis.studies.openloop.curve_error_vs_range_noise`: full-length scenes, s_thr
+    0.35 m, the M/P windows as the closed loop closes them) at one noise level, ``n_agents``
+    agents each (the independent realisations of the bootstrap intervals), every predictor
+    on the same readings and samples (:func:`analysis.studies.openloop_eval.run_fair`).
+    Writes ``openloop.json`` (``rows``: :func:`analysis.studies.openloop_eval.summary_rows`
+    per scene) into ``out_dir`` and returns it.
+    """
+    from analysis.engine.openloop_sim import make_scene
+    from analysis.studies.openloop import SCENES, _scene, _t_thr
+    from analysis.studies.openloop_eval import run_fair, summary_rows
+    from ephemeral.estimator import EstimatorParams
+
+    out = OutputDir(out_dir, command="realdata-pointfit", planned=["openloop.json"])
+    rows: list[dict[str, Any]] = []
+    for code, scene_name in enumerate(("static", "moving-1x")):
+        start = time.perf_counter()
+        rng = np.random.default_rng([seed, code])
+        scene = _scene(False)
+        ratio = SCENES[scene_name]
+        params = EstimatorParams(s_thr=0.35, t_thr=_t_thr(0.35, scene), replacement="fresh",
+                                 max_age=30.0)  # fmt: skip
+        sig = np.full(n_agents, sigma)
+        traj = make_scene(rng, n_agents, scene, speed_ratio=ratio)
+        res = run_fair(rng, traj, scene, params, sig, estimators=names, speed_ratio=ratio)
+        keys: dict[str, float | str] = {"sigma_range": sigma, "s_thr": 0.35, "scene": scene_name}
+        rows += summary_rows(rng, res, sig == sigma, keys)
+        log(f"realdata-pointfit [{time.perf_counter() - start:5.1f} s] {scene_name}: "
+            f"{len(names)} predictors, {n_agents} agents")  # fmt: skip
+    doc = {"n_agents": n_agents, "sigma_range": sigma, "seed": seed, "rows": rows}
+    out.write_json("openloop.json", doc)
+    return doc

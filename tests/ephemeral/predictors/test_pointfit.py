@@ -204,6 +204,7 @@ def test_a_held_reading_counts_once() -> None:
     assert np.array_equal(held.predict(q), once.predict(q), equal_nan=True)
 
 
+@pytest.mark.slow
 def test_the_variance_is_consistent_on_noisy_point_channels() -> None:
     """400 agents, two static points, 3-D wander of 60 readings with 0.02 m white noise:
     the mean NEES of predicted changes lies in its 95 % chi-square band."""
@@ -227,16 +228,19 @@ def _factory(b: int, k: int) -> PointFitPredictor:
     return PointFitPredictor(b, k, PointFitParams(), sigma_range=0.01)
 
 
+@pytest.mark.slow
 def test_the_conformance_suite_on_point_channels() -> None:
     for check in (check_rotation_invariance, check_channel_permutation, check_rejects_bad_input,
                   check_accepts_missing_ranges):  # fmt: skip
         assert_conforms(check(_factory, settings=SEARCH, seed=3))
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "a linear range field r = c + G p with |G row| != 1 is the range to no point: three moves "
-    "of 1 m along the axes on a field with gradient (0.5, 0, 0) are fitted by no point, and "
-    "the fit is not ready; papers/realdata_notes.md, the point fit"))  # fmt: skip
+    "a linear range field r = c + G p with |G row| != 1 is the range to no point; the "
+    "search's counterexample is the constant field c = 5 m, G = 0 (three moves of 1 m along "
+    "the axes; a range that does not change is no point's), where the fit is not ready; "
+    "papers/realdata_notes.md, section 3b"))  # fmt: skip
 def test_the_conformance_linear_exactness() -> None:
     assert_conforms(check_linear_exactness(_factory, settings=SEARCH, seed=3))
 
@@ -245,7 +249,8 @@ def test_the_conformance_linear_exactness() -> None:
     strict=True,
     reason=(
         "the suite's NEES check feeds linear channels (points at infinity); the point fit's "
-        "curvature then is a bias of about 0.02 m on its 0.49 m candidate (mean NEES 1.6)"
+        "curvature then is a bias of the order of |q|^2 / (2 r) on its 0.49 m candidate "
+        "(mean NEES 1.6)"
     ),
 )
 def test_the_conformance_covariance_consistency_on_linear_channels() -> None:
