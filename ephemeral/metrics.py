@@ -1,6 +1,9 @@
-"""Flock-quality metrics of the seed's Section 3.5 (Eqs. 22-25), on ground-truth positions.
+"""Flock-quality metrics of the seed's Section 3.5 (Eqs. 22-25), on ground-truth positions,
+and the flocking field's metrics of order and connectivity (:func:`order`,
+:func:`algebraic_connectivity`; not in the seed).
 
-Positions are ``(..., N, 3)`` in the world frame, m, with optional leading axes (runs, time).
+Positions are ``(..., N, 3)`` in the world frame, m, with optional leading axes (runs, time);
+velocities likewise, m/s.
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, diags
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -18,16 +21,20 @@ from ephemeral.decision.neighbourhood import Neighbourhood
 from ephemeral.errors import ShapeError, as_float_array
 
 __all__ = [
+    "DENSE_BELOW",
     "RADIUS_FORMS",
     "RadiusForm",
+    "algebraic_connectivity",
     "centroid",
     "centroid_target_error",
     "dist_threshold",
     "flock_radius",
     "fragment_radii",
     "fragments",
+    "laplacian",
     "min_distance",
     "neighbourhood_graph",
+    "order",
     "radius_threshold",
 ]
 
@@ -361,3 +368,125 @@ def fragment_radii(p: ArrayLike, labels: ArrayLike) -> FloatArray:
     out = np.zeros(f)
     np.maximum.at(out, lab, dist)
     return out
+
+
+def order(v: ArrayLike, *, min_speed: float = 1e-3) -> FloatArray:
+    """Order of a flock: the mean cosine between the velocities of two distinct drones.
+
+    ``phi = 1 / (N (N - 1)) sum_{i != j} v_i . v_j / (|v_i| |v_j|)`` over the drones moving
+    faster than ``min_speed`` (N of them), the order metric of the flocking literature (e.g.
+    Vasarhelyi et al. 2018, SwarmLab); not in the seed. 1: all fly the same way; about 0:
+    no common heading; -1 / (N - 1): as opposed as N directions can be. Computed in O(N)
+    from ``|sum_i u_i|^2 = N + sum_{i != j} u_i . u_j`` for the unit vectors u_i.
+
+    Parameters
+    ----------
+    v : array_like, shape (..., N, 3)
+        Velocities, m/s, world frame.
+    min_speed : float
+        Drones slower than this (m/s, >= 0) have no heading and are left out.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        In [-1, 1]; NaN where fewer than two drones move.
+
+    Raises
+    ------
+    ShapeError
+        If the last axis is not 3.
+    ValueError
+        If ``min_speed`` is negative or not finite.
+
+    Examples
+    --------
+    >>> float(order([[1.0, 0, 0], [2.0, 0, 0], [0.0, 3, 0]]))  # cosines 1, 0, 0
+    0.3333333333333333
+    """
+    arr = _positions(v, 1)
+    if not np.isfinite(min_speed) or min_speed < 0.0:
+        raise ValueError(f"min_speed must be a finite number >= 0 m/s, got {min_speed}")
+    speed = np.linalg.norm(arr, axis=-1)
+    moving = speed > min_speed
+    unit = np.where(moving[..., None], arr / np.where(moving, speed, 1.0)[..., None], 0.0)
+    n = np.count_nonzero(moving, axis=-1).astype(np.float64)
+    total = unit.sum(axis=-2)
+    pairs = np.einsum("...j,...j->...", total, total) - n
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(n >= 2, pairs / (n * (n - 1.0)), np.nan)
+    return np.asarray(out, dtype=np.float64)
+
+
+def laplacian(graph: csr_matrix) -> csr_matrix:
+    """Graph Laplacian ``L = D - A`` of the undirected form of a neighbourhood graph.
+
+    ``A_ij = 1`` when j is in H_i or i in H_j (either drone senses the other), the same
+    symmetrisation as :func:`fragments`' weak connectivity; ``D`` its degree matrix.
+
+    Parameters
+    ----------
+    graph : scipy.sparse matrix, shape (N, N)
+        :func:`neighbourhood_graph` (any non-zero entry is a link; the diagonal is ignored).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (N, N)
+
+    Examples
+    --------
+    >>> g = neighbourhood_graph([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]], "metric", r_h=1.5)
+    >>> laplacian(g).toarray().astype(int).tolist()
+    [[1, -1, 0], [-1, 2, -1], [0, -1, 1]]
+    """
+    a = csr_matrix(graph, dtype=np.float64)
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ShapeError(f"graph must be square (N, N), found {a.shape}")
+    a = ((a != 0) + (a.T != 0)).astype(np.float64).tocsr()
+    a.setdiag(0.0)
+    a.eliminate_zeros()
+    degree = np.asarray(a.sum(axis=1)).ravel()
+    return csr_matrix(diags(degree) - a)
+
+
+#: Flock size from which :func:`algebraic_connectivity` uses the sparse eigensolver.
+DENSE_BELOW: Final = 500
+
+
+def algebraic_connectivity(graph: csr_matrix) -> float:
+    """Algebraic connectivity (Fiedler value) lambda_2 of a neighbourhood graph.
+
+    The second smallest eigenvalue of :func:`laplacian` (Fiedler 1973): 0 exactly when the
+    undirected graph has two or more components (returned without an eigensolve), and
+    larger the better connected the flock (for a fixed N). Below :data:`DENSE_BELOW` drones
+    from all eigenvalues of the dense Laplacian (:func:`numpy.linalg.eigvalsh`); from there on
+    from the two eigenvalues nearest a small negative shift of the sparse one
+    (:func:`scipy.sparse.linalg.eigsh`, shift-invert mode, so a factorisation of the sparse
+    ``L - sigma I`` and never an N x N array).
+
+    Parameters
+    ----------
+    graph : scipy.sparse matrix, shape (N, N)
+        :func:`neighbourhood_graph`.
+
+    Returns
+    -------
+    float
+        lambda_2 >= 0 (links per drone); 0 for N < 2.
+
+    Examples
+    --------
+    >>> g = neighbourhood_graph([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]], "metric", r_h=1.5)
+    >>> round(algebraic_connectivity(g), 12)  # the path of 3: 2 - 2 cos(pi / 3)
+    1.0
+    """
+    lap = laplacian(graph)
+    n = lap.shape[0]
+    if n < 2 or fragments(lap)[0] > 1:
+        return 0.0
+    if n < DENSE_BELOW:
+        return float(max(np.linalg.eigvalsh(lap.toarray())[1], 0.0))
+    from scipy.sparse.linalg import eigsh
+
+    vals = eigsh(lap.tocsc(), k=2, sigma=-1e-2, which="LM", return_eigenvectors=False,
+                 tol=1e-10)  # fmt: skip
+    return float(max(np.sort(vals)[1], 0.0))

@@ -22,7 +22,13 @@ from scipy.spatial import cKDTree
 
 from analysis.engine.config import SimConfig
 from analysis.engine.io import atomic_write_text, dumps_json, file_mode
-from ephemeral.metrics import fragment_radii, fragments, neighbourhood_graph
+from ephemeral.metrics import (
+    algebraic_connectivity,
+    fragment_radii,
+    fragments,
+    neighbourhood_graph,
+    order,
+)
 
 __all__ = [
     "FlockRun",
@@ -32,6 +38,7 @@ __all__ = [
     "check_log_memory",
     "contact_summary",
     "crash_summary",
+    "field_summary",
     "fragment_summary",
     "log_bytes",
     "log_samples",
@@ -364,6 +371,7 @@ def run_summary(
         **crash_summary(run.times, run.positions[r], z_ground=z_ground),
         **contact_summary(run.times, run.positions[r], _r_drone(run), run.min_distance[r]),
         **fragment_summary(run, r),
+        **field_summary(run, r, settle_window=settle_window),
         "robustness": _robustness(run, r, settle_window, r_tar, t_hold, tau),
         **shield_summary(run, r),
     }
@@ -409,22 +417,11 @@ def fragment_summary(run: FlockRun, r: int, *, every: float = 1.0) -> dict[str, 
         ``fragment_radii`` there (m, per fragment, largest fragment first: Eq. 24 on its
         drones) and ``max_fragments`` over the evaluated samples.
     """
-    flock = run.config.get("flock", {})
-    rng_sec = run.config.get("range", {})
-    max_range = rng_sec.get("max_range", np.inf)
-    opts = {
-        "rule": flock.get("neighbourhood", "global"),
-        "r_h": float(flock.get("r_h", 3.0)),
-        "k": int(flock.get("k", 6)),
-        "channels": flock.get("channels"),
-        "max_range": np.inf if max_range is None else float(max_range),
-    }
+    opts = _graph_options(run)
     after = np.flatnonzero(run.times >= 0.0)
     if after.size == 0:
         after = np.array([run.times.size - 1])
-    dt = float(np.median(np.diff(run.times))) if run.times.size > 1 else every
-    stride = max(1, round(every / dt)) if dt > 0 else 1
-    samples = sorted({*after[::stride].tolist(), int(after[-1])})
+    samples = _every(run.times, after, every)
     most = 0
     for i in samples:
         n_frag, labels = fragments(neighbourhood_graph(run.positions[r, i], **opts))
@@ -437,6 +434,91 @@ def fragment_summary(run: FlockRun, r: int, *, every: float = 1.0) -> dict[str, 
         "max_fragments": most,
         "largest_fragment": int(sizes.max()),
         "fragment_radii": [float(x) for x in radii[order]],
+    }
+
+
+def _graph_options(run: FlockRun) -> dict[str, Any]:
+    """The keyword arguments of :func:`ephemeral.metrics.neighbourhood_graph` for the run's
+    config (its neighbourhood rule, channels and sensing range)."""
+    flock = run.config.get("flock", {})
+    max_range = run.config.get("range", {}).get("max_range", np.inf)
+    return {
+        "rule": flock.get("neighbourhood", "global"),
+        "r_h": float(flock.get("r_h", 3.0)),
+        "k": int(flock.get("k", 6)),
+        "channels": flock.get("channels"),
+        "max_range": np.inf if max_range is None else float(max_range),
+    }
+
+
+def _every(times: NDArray[np.float64], idx: NDArray[np.intp], every: float) -> list[int]:
+    """The samples ``idx`` about ``every`` seconds apart, and the last one."""
+    dt = float(np.median(np.diff(times))) if times.size > 1 else every
+    stride = max(1, round(every / dt)) if dt > 0 else 1
+    return sorted({*idx[::stride].tolist(), int(idx[-1])})
+
+
+def field_summary(
+    run: FlockRun, r: int, *, settle_window: float, every: float = 1.0
+) -> dict[str, Any]:
+    """The flocking field's metrics of run ``r`` after the settle window (not in the seed).
+
+    On samples ``settle_window`` seconds or more after the switch, about ``every`` seconds
+    apart, and the last sample: the order of the velocities (:func:`ephemeral.metrics.order`),
+    the fragments of the neighbourhood graph (the config's rule on the true positions, as
+    :func:`fragment_summary`) and its algebraic connectivity
+    (:func:`ephemeral.metrics.algebraic_connectivity`, 0 when split).
+
+    Returns
+    -------
+    dict
+        ``order_settled`` and ``order_min_settled`` (mean and least order), ``
+        fragments_settled_max`` (most fragments at one sample), ``largest_fragment_settled_min``
+        (fewest drones in the largest fragment, drones), ``one_fragment_fraction`` (share of
+        the samples with one fragment), ``lambda2_settled_min`` and ``lambda2_settled_mean``
+        (links per drone), and ``field_series``: per sample ``t`` (s), ``order``,
+        ``n_fragments``, ``largest_fragment`` and ``lambda2``. All None (the series empty)
+        when the run ends before the settle window.
+
+    Examples
+    --------
+    >>> t = np.array([0.0, 1.0]); pos = np.zeros((1, 2, 3, 3)); pos[..., 0] = [0.0, 1.0, 2.0]
+    >>> vel = np.zeros_like(pos); vel[..., 0] = 1.0
+    >>> run = FlockRun(t, pos, vel, *(np.zeros(1),) * 7, seeds=[0],
+    ...                config={"flock": {"neighbourhood": "metric", "r_h": 1.5}})
+    >>> s = field_summary(run, 0, settle_window=0.5)
+    >>> s["order_settled"], s["fragments_settled_max"], round(s["lambda2_settled_min"], 9)
+    (1.0, 1, 1.0)
+    """
+    idx = np.flatnonzero(run.times >= settle_window)
+    series: dict[str, list[Any]] = {k: [] for k in ("t", "order", "n_fragments",
+                                                    "largest_fragment", "lambda2")}  # fmt: skip
+    if idx.size == 0:
+        keys = ("order_settled", "order_min_settled", "fragments_settled_max",
+                "largest_fragment_settled_min", "one_fragment_fraction", "lambda2_settled_min",
+                "lambda2_settled_mean")  # fmt: skip
+        return {**dict.fromkeys(keys), "field_series": series}
+    opts = _graph_options(run)
+    samples = _every(run.times, idx, every)
+    phi = order(run.velocities[r, samples])
+    for i, o in zip(samples, phi.tolist(), strict=True):
+        graph = neighbourhood_graph(run.positions[r, i], **opts)
+        n_frag, labels = fragments(graph)
+        series["t"].append(float(run.times[i]))
+        series["order"].append(None if np.isnan(o) else float(o))
+        series["n_fragments"].append(n_frag)
+        series["largest_fragment"].append(int(np.bincount(labels).max()))
+        series["lambda2"].append(algebraic_connectivity(graph))
+    moving = [o for o in series["order"] if o is not None]
+    return {
+        "order_settled": float(np.mean(moving)) if moving else None,
+        "order_min_settled": float(np.min(moving)) if moving else None,
+        "fragments_settled_max": int(max(series["n_fragments"])),
+        "largest_fragment_settled_min": int(min(series["largest_fragment"])),
+        "one_fragment_fraction": float(np.mean(np.array(series["n_fragments"]) == 1)),
+        "lambda2_settled_min": float(min(series["lambda2"])),
+        "lambda2_settled_mean": float(np.mean(series["lambda2"])),
+        "field_series": series,
     }
 
 

@@ -152,3 +152,36 @@ def test_the_loop_logs_every_k_th_tick() -> None:
     m = run.times.size - 1  # samples after the first, each covering three ticks
     ex = full.explored[:, 1 : 1 + 3 * m].reshape(1, m, 3, 2).any(axis=2)
     np.testing.assert_array_equal(run.explored[:, 1:], ex)
+
+
+def test_field_summary_after_the_settle_window_by_hand() -> None:
+    # four drones on a line 1 m apart flying +x; from t = 6 s the last one is 50 m away
+    t = np.arange(0.0, 10.01, 0.5)
+    pos = _line_flock(t)
+    pos[0, t >= 6.0, 3, 0] += 50.0
+    run = _run(pos, t)
+    run.velocities[..., 0] = 1.0
+    run.velocities[0, :, 1, 1] = 1.0  # drone 1 flies at 45 degrees: cosines 1/sqrt 2 with it
+    run.config = {**run.config, "flock": {"neighbourhood": "metric", "r_h": 1.5}}
+    s = run_summary(run, 0, settle_window=4.0)
+    series = s["field_series"]
+    assert series["t"] == [4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]
+    assert series["n_fragments"] == [1, 1, 2, 2, 2, 2, 2]
+    assert series["largest_fragment"] == [4, 4, 3, 3, 3, 3, 3]
+    path4 = 2.0 - 2.0 * np.cos(np.pi / 4)  # the path of four
+    np.testing.assert_allclose(series["lambda2"], [path4] * 2 + [0.0] * 5, atol=1e-12)
+    want_order = (3 * 2 * np.sqrt(0.5) + 3 * 2 * 1.0) / 12  # 6 ordered pairs of each kind
+    np.testing.assert_allclose(series["order"], want_order, rtol=1e-12)
+    assert s["fragments_settled_max"] == 2 and s["largest_fragment_settled_min"] == 3
+    assert s["one_fragment_fraction"] == pytest.approx(2 / 7)
+    assert s["lambda2_settled_min"] == 0.0
+    assert s["lambda2_settled_mean"] == pytest.approx(2 * path4 / 7)
+
+
+def test_field_summary_of_a_short_run_is_none() -> None:
+    from analysis.engine.results import field_summary
+
+    t = np.arange(0.0, 2.01, 0.5)
+    s = field_summary(_run(_line_flock(t), t), 0, settle_window=5.0)
+    assert s["order_settled"] is None and s["lambda2_settled_min"] is None
+    assert s["field_series"]["t"] == []
