@@ -262,7 +262,7 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
     meas = np.maximum(range_measure(true_r, ls.ranges, rp, ctx.streams.range), 0.0)
     rstate = range_advance(ls.ranges, rp, ctx.dt_tick, ctx.streams.range, reading=meas)
     z = None
-    if cfg.flock.case != "AERIAL-A":
+    if cfg.flock.case != "AERIAL-A" or cfg.cost.w_floor > 0.0:  # the floor term reads it too
         height = altimeter_measure(ls.quad.pos[..., 2], cfg.altimeter, ctx.streams.altimeter)
         z = cfg.flock.surface_z - height if cfg.flock.case == "MARITIME" else height
         z = z.reshape(ctx.n_agents)

@@ -264,8 +264,9 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         raise ShapeError(f"ranges must have shape ({b}, {k}), found {obs.ranges.shape}")
     if obs.du.shape != (b, 3) or obs.t.shape != (b,):
         raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
-    if policy.cost.needs_altitude and obs.z is None:
-        raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
+    if policy.cost.uses_altitude and obs.z is None:
+        raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation"
+                         + ("" if policy.cost.needs_altitude else " (the floor term is on)"))
     check_shield_state(
         policy.shield, state.shield, b, k, policy.layout.n_neighbours, state.flock_size
     )

@@ -5,7 +5,7 @@ and 28-30, the obstacle term and the veto layer) with the same floating-point op
 the same order: channel sums run in channel order (as
 :func:`ephemeral.decision._kernels.sum_channels`),
 each term is formed as in :mod:`ephemeral.decision.costs`, and the terms are added in the order
-cohesion, separation, elevation, target, calm, obstacle. No fast-math (and no fused
+cohesion, separation, elevation, target, calm, obstacle, floor. No fast-math (and no fused
 multiply-add), so the two paths give the same costs and the same argmin (tested in
 ``tests/ephemeral/decision/test_select_kernel.py``).
 
@@ -38,7 +38,7 @@ PARAM_INDEX: Final = {
         (
             "w_coh", "w_sep", "w_tar", "w_elev", "w_obs", "sep_offset", "r_obs", "r_drone",
             "zeta_elev", "x0", "floor_value", "floor_slope", "ramp", "z_sign", "has_z",
-            "ground", "use_obs", "veto", "has_veto",
+            "ground", "use_obs", "veto", "has_veto", "w_floor", "z_floor", "use_floor",
         )
     )
 }  # fmt: skip
@@ -128,6 +128,8 @@ def _select_block_py(
     use_obs = wp[16] != 0.0
     veto = wp[17]
     has_veto = wp[18] != 0.0
+    w_floor, z_floor = wp[19], wp[20]
+    use_floor = wp[21] != 0.0
     inf = math.inf
     # per-candidate buffers of one agent; each loop over candidates is independent across c
     # (every sum runs over channels, in channel order), so it vectorises without reordering
@@ -211,7 +213,7 @@ def _select_block_py(
         denom = max(float(count), 1.0)
         for c in range(c_n):
             total = (w_coh * coh[c]) / denom + (w_sep * sep[c]) / denom
-            if has_z:
+            if has_z and ground:
                 diff = zeta - zh[c]
                 total += w_elev * (diff * diff)
             if n_t > 0:
@@ -219,6 +221,14 @@ def _select_block_py(
             total += calm_c[c]
             if use_obs and k_n > n_nb + n_t:
                 total += w_obs * obs[c]
+            if use_floor and has_z:
+                gap = zh[c] - z_floor
+                low = gap <= x0
+                inv = 1.0 / (x0 if low else gap)
+                term = inv * inv
+                if ramp and low:
+                    term = value + slope * (x0 - gap)
+                total += w_floor * term
             cost[c] = total
         best = inf
         best_i = -1

@@ -26,6 +26,7 @@ from ephemeral.decision.costs import (
     calm,
     cohesion,
     elevation,
+    floor,
     ground_target,
     obstacle,
     separation,
@@ -80,11 +81,13 @@ def use_numba_for(backend: Backend) -> bool:
 
 
 def checked_altitude(model: CostModel, z: ArrayLike | None, b: int) -> FloatArray | None:
-    """The altitude z (B,), m, checked, for a case that needs it; None for one that does not."""
-    if not model.needs_altitude:
+    """The altitude z (B,), m, checked, for a cost that reads it (a ground target or the floor
+    term); None for one that does not."""
+    if not model.uses_altitude:
         return None
     if z is None:
-        raise ValueError(f"case {model.case} needs the altitude z of every agent")
+        why = "" if model.needs_altitude else " for the floor term (w_floor > 0)"
+        raise ValueError(f"case {model.case} needs the altitude z of every agent{why}")
     zv = as_float_array("z", z)
     check_shape("z", zv, (b,))
     if not np.isfinite(zv).all():
@@ -174,12 +177,13 @@ def select_numpy(
     z_hat: FloatArray | None = None
     if zv is not None:
         z_hat = zv[:, None] + model.z_sign * q[None, :, 2]
-        cost += elevation(z_hat, w)
+        if model.needs_altitude:
+            cost += elevation(z_hat, w)
     if n_t:
         l_hat = d_hat(h, h + n_t)
         t_known = known[:, None, h : h + n_t]
         l_safe = np.where(t_known, l_hat, 0.0)
-        if z_hat is not None:
+        if z_hat is not None and model.needs_altitude:
             target = ground_target(l_safe, z_hat[:, :, None], w)
         else:
             target = aerial_target(l_safe, w)
@@ -189,6 +193,8 @@ def select_numpy(
     if model.use_obstacles and layout.n_obstacles:
         d_ob = d_hat(h + n_t, k)
         cost += obstacle(d_ob, w, mask=np.broadcast_to(known[:, None, h + n_t :], d_ob.shape))
+    if z_hat is not None and model.uses_floor:
+        cost += floor(z_hat, w)
 
     rows = np.arange(r.shape[0])
     if veto_distance is None:
@@ -219,6 +225,7 @@ def kernel_params(model: CostModel, has_z: bool, veto_distance: float | None) ->
         "ground": float(model.needs_altitude), "use_obs": float(model.use_obstacles),
         "veto": 0.0 if veto_distance is None else float(veto_distance),
         "has_veto": float(veto_distance is not None),
+        "w_floor": w.w_floor, "z_floor": w.z_floor, "use_floor": float(model.uses_floor),
     }  # fmt: skip
     wp = np.empty(len(_select_kernel.PARAM_INDEX))
     for name, i in _select_kernel.PARAM_INDEX.items():

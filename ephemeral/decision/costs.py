@@ -1,4 +1,5 @@
-"""Cost terms of the seed's case studies (Eqs. 15-21) and a spherical-obstacle term.
+"""Cost terms of the seed's case studies (Eqs. 15-21), a spherical-obstacle term and a floor
+term (extensions).
 
 Every term is a pure function over predicted ranges with agents and candidates on leading
 axes: ``d_hat (..., H)`` predicted ranges to the neighbours with a boolean ``mask (..., H)``
@@ -42,6 +43,7 @@ __all__ = [
     "cohesion",
     "elevation",
     "equilibrium_distance",
+    "floor",
     "ground_target",
     "obstacle",
     "separation",
@@ -100,6 +102,16 @@ class CostWeights:
         ``1 / x0^2 + 2 (x0 - x) / x0^3``, so the term keeps growing as the range falls and
         is continuously differentiable. The default because the literal reading lets pairs
         pushed inside the offset stay there in closed loop.
+    w_floor : float
+        Floor weight (extension, :func:`floor`; not in the seed), cost times m^2. Default 0:
+        off, as in the seed, whose cost knows nothing of the ground. The large scenarios
+        switch it on (``papers/large_flocks_notes.md``).
+    z_floor : float
+        Floor offset, m: the altitude (world z, up) at which the floor barrier reaches its
+        0-hat floor. Default 0.5, our choice (a Crazyflie's ToF ranger reads from a few cm).
+
+    The floor term is for the aerial cases (altitude up); MARITIME, whose ``z`` is a depth,
+    takes ``w_floor = 0`` only.
 
     Raises
     ------
@@ -128,10 +140,13 @@ class CostWeights:
     zero_hat: float = 1e-6
     zeta_elev: float = 5.0
     separation_floor: SeparationFloor = "ramp"
+    w_floor: float = 0.0
+    z_floor: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
             "w_coh", "w_sep", "w_tar", "w_calm", "w_elev", "w_obs", "chi_sep", "r_drone", "r_obs",
+            "w_floor",
         ):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value < 0.0:
@@ -145,6 +160,10 @@ class CostWeights:
         if not np.isfinite(zeta):
             raise ValueError(f"zeta_elev must be finite, got {zeta}")
         object.__setattr__(self, "zeta_elev", zeta)
+        z_floor = float(self.z_floor)
+        if not np.isfinite(z_floor):
+            raise ValueError(f"z_floor must be finite (m), got {z_floor}")
+        object.__setattr__(self, "z_floor", z_floor)
         check_choice("separation_floor", self.separation_floor, SeparationFloor)
         if self.separation_floor == "ramp" and not np.isfinite(self.floor_constants[2]):
             raise ValueError(f"zero_hat must be large enough for 2 / zero_hat^3 to be finite, "
@@ -202,11 +221,24 @@ class CostModel:
         check_choice("case", self.case, Case)
         if not isinstance(self.weights, CostWeights):
             raise ValueError(f"weights must be a CostWeights, got {type(self.weights).__name__}")
+        if self.case == "MARITIME" and self.weights.w_floor > 0.0:
+            raise ValueError("the floor term (w_floor > 0) needs an altitude (aerial cases); "
+                             "MARITIME's z is a depth: set w_floor = 0")
 
     @property
     def needs_altitude(self) -> bool:
         """True for the cases with a ground target and elevation term."""
         return self.case != "AERIAL-A"
+
+    @property
+    def uses_floor(self) -> bool:
+        """True when the floor term is on (``w_floor > 0``)."""
+        return self.weights.w_floor > 0.0
+
+    @property
+    def uses_altitude(self) -> bool:
+        """True when the cost reads the agent's altitude: a ground target or the floor."""
+        return self.needs_altitude or self.uses_floor
 
     @property
     def z_sign(self) -> float:
@@ -410,6 +442,36 @@ def obstacle(d_obs: ArrayLike, w: CostWeights, mask: ArrayLike | None = None) ->
     return np.asarray(w.w_obs * sum_channels(barrier(gap, w)), dtype=np.float64)
 
 
+def floor(z: ArrayLike, w: CostWeights) -> FloatArray:
+    """Floor term (extension; not in the seed): ``w_floor f(z - z_floor)``.
+
+    ``f`` is the barrier of :func:`separation` (``1 / x^2`` above 0-hat, then
+    ``w.separation_floor``), applied to the agent's own height above the floor offset: the
+    ground acts on a drone as a neighbour straight below it would, but always (it is never
+    out of the neighbourhood). The agent's height comes from its own altimeter (a Crazyflie's
+    ToF ranger or barometer), so the term needs no range to another drone. The role of
+    Olfati-Saber's beta-agents for a plane obstacle.
+
+    Parameters
+    ----------
+    z : array_like, shape (...)
+        Altitude of the agent, m (world z, up).
+    w : CostWeights
+        Weights (``w_floor``, ``z_floor``, ``zero_hat``, ``separation_floor``).
+
+    Returns
+    -------
+    ndarray, shape (...)
+
+    Examples
+    --------
+    >>> float(floor(2.5, CostWeights(w_floor=4.0, z_floor=0.5)))
+    1.0
+    """
+    gap = np.asarray(as_float_array("z", z) - w.z_floor, dtype=np.float64)
+    return np.asarray(w.w_floor * barrier(gap, w), dtype=np.float64)
+
+
 def total_cost(
     model: CostModel,
     d_hat: ArrayLike,
@@ -433,7 +495,8 @@ def total_cost(
     l_hat : array_like, shape broadcastable to (...)
         Predicted target range, m. NaN means no target information: the target term is zero.
     z : array_like, shape broadcastable to (...), optional
-        Predicted altitude (depth for MARITIME), m; required unless the case is AERIAL-A.
+        Predicted altitude (depth for MARITIME), m; required unless the case is AERIAL-A and
+        the floor is off.
     v : array_like, shape (..., 3), optional
         Velocity or candidate displacement for the calm term (used when ``model.use_calm``).
     d_obs : array_like, shape (..., O), optional
@@ -446,7 +509,8 @@ def total_cost(
     Raises
     ------
     ValueError
-        If ``z`` is missing for AERIAL-G or MARITIME, or ``v`` is missing with ``use_calm``.
+        If ``z`` is missing for AERIAL-G or MARITIME or with the floor term, or ``v`` is
+        missing with ``use_calm``.
 
     Examples
     --------
@@ -455,8 +519,9 @@ def total_cost(
     6.0
     """
     w = model.weights
-    if model.needs_altitude and z is None:
-        raise ValueError(f"case {model.case} needs the agent's altitude z")
+    if model.uses_altitude and z is None:
+        raise ValueError(f"case {model.case} needs the agent's altitude z" +
+                         (" for the floor term" if not model.needs_altitude else ""))
     if model.use_calm and v is None:
         raise ValueError("use_calm needs v")
     d = as_float_array("d_hat", d_hat)
@@ -474,6 +539,8 @@ def total_cost(
         cost = cost + calm(v, w)
     if model.use_obstacles and d_obs is not None:
         cost = cost + obstacle(d_obs, w)
+    if model.uses_floor and z is not None:
+        cost = cost + floor(z, w)
     return np.asarray(cost, dtype=np.float64)
 
 

@@ -258,3 +258,66 @@ def test_defaults_numbers_reported() -> None:
     d = np.linspace(a + 1e-3, 3.0, 300001)
     balance = 2 * W.w_sep / (d - a) ** 3 - W.w_tar - 2 * W.w_coh * d
     assert d[np.argmin(np.abs(balance))] == pytest.approx(1.81, abs=0.01)
+
+
+# --- the floor term (extension, off by default) ---------------------------------------------
+
+
+def test_floor_is_the_separation_barrier_on_the_height() -> None:
+    from ephemeral.decision.costs import floor
+
+    w = CostWeights(w_floor=3.0, z_floor=0.5, w_sep=3.0, r_drone=0.0, chi_sep=0.5)
+    z = np.array([0.7, 1.5, 4.0, 0.5, 0.2])
+    # the ground as one neighbour at range z: separation's barrier at offset z_floor
+    want = separation(z[:, None], np.ones((5, 1), bool), w)
+    np.testing.assert_allclose(floor(z, w), want, rtol=1e-15)
+    np.testing.assert_allclose(floor(z[:3], w), 3.0 / (z[:3] - 0.5) ** 2, rtol=1e-15)
+    assert floor(0.2, w) > floor(0.5, w)  # the ramp keeps growing below the offset
+
+
+def test_floor_is_off_by_default_and_rejected_for_a_depth() -> None:
+    assert CostWeights().w_floor == 0.0 and not CostModel().uses_floor
+    assert not CostModel().uses_altitude and CostModel("AERIAL-G").uses_altitude
+    with pytest.raises(ValueError, match="w_floor"):
+        CostWeights(w_floor=-1.0)
+    with pytest.raises(ValueError, match="z_floor"):
+        CostWeights(z_floor=float("nan"))
+    with pytest.raises(ValueError, match="MARITIME"):
+        CostModel("MARITIME", CostWeights(w_floor=1.0))
+
+
+def test_total_cost_adds_the_floor_and_needs_the_altitude() -> None:
+    from ephemeral.decision.costs import aerial_target, floor
+
+    w = CostWeights(w_floor=50.0)
+    on = CostModel("AERIAL-A", w)
+    d, mask = np.array([[2.0, 3.0]]), np.ones((1, 2), bool)
+    base = total_cost(CostModel("AERIAL-A", w.__class__()), d, mask, np.array([1.5]))
+    got = total_cost(on, d, mask, np.array([1.5]), z=np.array([0.9]))
+    want = cohesion(d, mask, w) + separation(d, mask, w) + aerial_target(1.5, w) + floor(0.9, w)
+    np.testing.assert_allclose(got, want, rtol=1e-15)
+    assert float(got[0] - base[0]) == pytest.approx(50.0 / 0.4**2)
+    with pytest.raises(ValueError, match="floor term"):
+        total_cost(on, d, mask, np.array([1.5]))
+
+
+def test_selection_with_the_floor_climbs_where_the_seed_cost_descends() -> None:
+    # one agent 0.8 m up, a neighbour 2 m straight above pressing it down, no target: the
+    # seed's cost (floor off) moves it down, away from the neighbour (down 0.2 m: 198 + 145
+    # against 384 + 120 staying); with w_floor = 1000 it climbs (up 0.2 m: 1040 + 96 + 4000
+    # against 11111 more staying)
+    from ephemeral.decision.candidates import ChannelLayout, candidate_set, select_linear
+
+    q = candidate_set(0.2, 6)
+    layout = ChannelLayout(1, 0)
+    grad = np.zeros((1, 3, 1))
+    grad[0, 2, 0] = -1.0  # the range to the neighbour above shrinks as the agent climbs
+    ranges, mask, z = np.array([[2.0]]), np.array([[True]]), np.array([0.8])
+    for backend in ("numpy", "numba"):
+        if backend == "numba":
+            pytest.importorskip("numba")
+        seed = select_linear(CostModel(), layout, q, grad, ranges, mask, z=z, backend=backend)
+        on = CostModel(weights=CostWeights(w_floor=1000.0, z_floor=0.5))
+        with_floor = select_linear(on, layout, q, grad, ranges, mask, z=z, backend=backend)
+        assert seed.move[0, 2] < 0.0  # towards the ground
+        assert with_floor.move[0, 2] > 0.0

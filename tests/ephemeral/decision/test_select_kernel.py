@@ -57,16 +57,19 @@ def _assert_same(a: object, b: object) -> None:
     veto=st.sampled_from([None, 0.0, 1.0, 3.0]),
     calm_on=st.booleans(),
     obstacles_on=st.booleans(),
+    floor_on=st.booleans(),
 )
 def test_numba_matches_numpy(
     seed: int, case: str, floor: str, h: int, n_t: int, n_o: int, veto: float | None,
-    calm_on: bool, obstacles_on: bool,
+    calm_on: bool, obstacles_on: bool, floor_on: bool,
 ) -> None:  # fmt: skip
     rng = np.random.default_rng(seed)
     layout = ChannelLayout(h, n_t, n_o)
     ranges, grad, mask, z, change = _problem(rng, 5, layout)
     change[rng.random(change.shape) < 0.05] = np.nan
-    w = CostWeights(separation_floor=floor, w_calm=50.0, r_obs=0.3)
+    w_floor = 400.0 if floor_on and case != "MARITIME" else 0.0  # some z in its ramp zone
+    w = CostWeights(separation_floor=floor, w_calm=50.0, r_obs=0.3, w_floor=w_floor,
+                    z_floor=1.0)  # fmt: skip
     model = CostModel(case, w, use_calm=calm_on, use_obstacles=obstacles_on)
     kw = {"z": z, "veto_distance": veto}
     _assert_same(select(model, layout, Q, change, ranges, mask, backend="numba", **kw),
