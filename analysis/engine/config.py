@@ -305,6 +305,10 @@ class FlockSection(_Embeds):
         the ``n_drones - 1`` others, as in the seed.
     surface_z : float
         MARITIME only: world z of the surface, m; depth = surface_z - z.
+    spawn_layers : int
+        Horizontal layers of the spawn grid (>= 1), ``spacing`` apart, the lowest at
+        ``spawn_height`` (:func:`analysis.engine.world.spawn_grid`). 1 (default): the
+        authors' sheet; more: a block, so a large flock starts about as compact as it flies.
     """
 
     case: Case = "AERIAL-A"
@@ -320,6 +324,7 @@ class FlockSection(_Embeds):
     )
     channels: int | None = None
     surface_z: float = 6.0
+    spawn_layers: int = 1
 
     def __post_init__(self) -> None:
         _choice("flock.case", self.case, Case)
@@ -345,6 +350,9 @@ class FlockSection(_Embeds):
                     f"a new target), found t = {times[i]} s in row {i} after t = "
                     f"{times[i - 1]} s in row {i - 1}"
                 )
+        if isinstance(self.spawn_layers, bool) or not 1 <= self.spawn_layers <= self.n_drones:
+            raise ConfigError(f"flock.spawn_layers must be an integer in [1, n_drones = "
+                              f"{self.n_drones}], got {self.spawn_layers!r}")
         if self.channels is not None and not 1 <= self.channels <= self.n_drones - 1:
             raise ConfigError(
                 f"flock.channels must be none or in [1, n_drones - 1 = {self.n_drones - 1}], "

@@ -27,12 +27,14 @@ __all__ = [
 
 
 def spawn_grid(
-    n: int, spacing: float, height: float, center: Sequence[float]
+    n: int, spacing: float, height: float, center: Sequence[float], layers: int = 1
 ) -> NDArray[np.float64]:
     """Spawn positions on a horizontal grid, world frame, m.
 
     ``ceil(sqrt(n))`` columns (5 columns for 15 drones as 5 x 3, 3 x 3 for 9, 3 + 2 for 5),
-    filled row by row and centred on ``center`` at ``height``.
+    filled row by row and centred on ``center`` at ``height``. With ``layers = L > 1``: L
+    such grids of ``ceil(n / L)`` drones each (the top one holds the rest), ``spacing``
+    apart in height, the lowest at ``height``.
 
     Returns
     -------
@@ -42,7 +44,14 @@ def spawn_grid(
     --------
     >>> spawn_grid(4, 2.0, 1.0, (0.0, 0.0)).tolist()[0]
     [-1.0, -1.0, 1.0]
+    >>> spawn_grid(8, 2.0, 1.0, (0.0, 0.0), layers=2)[:, 2].tolist()
+    [1.0, 1.0, 1.0, 1.0, 3.0, 3.0, 3.0, 3.0]
     """
+    if layers > 1:
+        per = -(-n // layers)
+        blocks = [spawn_grid(min(per, n - lo), spacing, height + spacing * i, center)
+                  for i, lo in enumerate(range(0, n, per))]  # fmt: skip
+        return np.concatenate(blocks, axis=0)
     cols = int(np.ceil(np.sqrt(n))) if n != 15 else 5
     idx = np.arange(n)
     gx = (idx % cols).astype(float)
@@ -59,7 +68,8 @@ def spawn_positions(cfg: SimConfig) -> NDArray[np.float64]:
     if cfg.flock.spawn_positions:
         return np.asarray(cfg.flock.spawn_positions, dtype=float)
     f = cfg.flock
-    return spawn_grid(f.n_drones, f.grid_spacing, f.spawn_height, f.spawn_center)
+    return spawn_grid(f.n_drones, f.grid_spacing, f.spawn_height, f.spawn_center,
+                      f.spawn_layers)
 
 
 def others_index(n: int) -> NDArray[np.intp]:

@@ -39,11 +39,13 @@ from ephemeral.predictors import Prediction
 from ephemeral.shield.tick import check_shield_state, shield_tick
 
 __all__ = [
+    "EXPLORE_FLOOR_MARGIN",
     "active_agents",
     "agent_step",
     "blend_prediction",
     "explore_step",
     "filter_ranges",
+    "floor_guard",
     "neighbour_mask",
     "schedule_reset",
 ]
@@ -255,6 +257,53 @@ def explore_step(
     return setpoint, held, sign_open
 
 
+#: With the floor term on, exploration moves keep an agent's predicted height at least this
+#: far above the floor offset ``z_floor``, m (our choice: it covers the overshoot of a
+#: held exploration move, about 0.4 m in the 200-drone flights of papers/large_flocks_notes.md).
+EXPLORE_FLOOR_MARGIN: Final = 1.0
+
+
+def floor_guard(
+    setpoint: FloatArray, held: FloatArray, explored: BoolArray, z: FloatArray, z_guard: float
+) -> tuple[FloatArray, FloatArray]:
+    """Exploration that respects the floor: an exploring agent whose move would take its
+    height below ``z_guard`` climbs instead (the move's vertical component made positive,
+    in the set-point and in the held move, so the rest of the exploration climbs too).
+
+    Exploration draws its moves at random and reads no cost, so without this an agent near
+    the ground explores into it. The move's length and horizontal part are kept: the
+    estimator's basis (Eqs. 9-11) needs independent moves, not downward ones.
+
+    Parameters
+    ----------
+    setpoint, held : ndarray, shape (B, 3)
+        Set-points and held exploration moves, m, odometry frame (z up).
+    explored : ndarray of bool, shape (B,)
+    z : ndarray, shape (B,)
+        The agents' altitudes, m.
+    z_guard : float
+        Lowest predicted height an exploration move may lead to, m.
+
+    Returns
+    -------
+    setpoint, held : ndarray, shape (B, 3)
+
+    Examples
+    --------
+    >>> sp, h = floor_guard(np.array([[0.1, 0, -0.3]]), np.array([[0.1, 0, -0.3]]),
+    ...                     np.array([True]), np.array([1.2]), 1.5)
+    >>> sp.tolist(), h.tolist()
+    ([[0.1, 0.0, 0.3]], [[0.1, 0.0, 0.3]])
+    """
+    low = explored & (z + setpoint[:, 2] < z_guard)
+    if not low.any():
+        return setpoint, held
+    sp, hd = setpoint.copy(), held.copy()
+    sp[low, 2] = np.abs(sp[low, 2])
+    hd[low, 2] = np.abs(hd[low, 2])
+    return sp, hd
+
+
 def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> None:
     k = policy.layout.n_channels
     if state.n_channels != k:
@@ -371,6 +420,10 @@ def agent_step(
     setpoint, held, sign_open = explore_step(
         policy, state, new_est, obs, mask, explored, sel.move, rng, ranges, stored
     )
+    if policy.cost.uses_floor and obs.z is not None:
+        w = policy.cost.weights
+        setpoint, held = floor_guard(setpoint, held, explored, obs.z,
+                                     w.z_floor + EXPLORE_FLOOR_MARGIN)  # fmt: skip
     if prediction is not None:  # an agent whose M/P basis completed this tick hovers once
         setpoint = np.nan_to_num(setpoint)
     active = active_agents(policy, state, obs.t)

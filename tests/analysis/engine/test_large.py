@@ -140,3 +140,32 @@ def test_fragment_summary_of_a_flock_that_splits() -> None:
     split = fragment_summary(run, 0)
     assert split["n_fragments"] == 2 and split["max_fragments"] == 2
     assert split["largest_fragment"] == 6 and len(split["fragment_radii"]) == 2
+
+
+def test_layered_spawn_is_a_block_of_sheets() -> None:
+    from analysis.engine.world import spawn_grid, spawn_positions
+
+    cfg = _cfg(**{"flock.n_drones": 12, "flock.spawn_layers": 3, "flock.spawn_height": 1.0,
+                  "flock.spacing": 1.5})  # fmt: skip
+    pos = spawn_positions(cfg)
+    np.testing.assert_array_equal(np.unique(pos[:, 2]), [1.0, 2.5, 4.0])
+    for layer, z in enumerate((1.0, 2.5, 4.0)):  # each layer the sheet of its 4 drones
+        np.testing.assert_array_equal(pos[4 * layer : 4 * layer + 4],
+                                      spawn_grid(4, 1.5, z, cfg.flock.spawn_center))
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + 10 * np.eye(12)
+    assert d.min() == pytest.approx(1.5)
+    f = _cfg(**{"flock.n_drones": 12}).flock  # one layer: the authors' sheet
+    np.testing.assert_array_equal(spawn_positions(_cfg(**{"flock.n_drones": 12})),
+                                  spawn_grid(12, f.grid_spacing, f.spawn_height, f.spawn_center))
+    with pytest.raises(ConfigError, match="spawn_layers"):
+        _cfg(**{"flock.spawn_layers": 0})
+
+
+def test_floor_term_reads_the_altimeter_in_aerial_a() -> None:
+    cfg = _cfg(**{"cost.w_floor": 1000.0, "flock.spawn_height": 1.6, "timing.duration": 2.0})
+    ctx = loop_context(cfg, [1])
+    reading, _ = sense(ctx, initial_state(ctx), 0.0)
+    assert reading.z is not None and reading.z.shape == (12,)
+    assert np.allclose(reading.z, 1.6, atol=0.1)  # the altimeter's 0.01 m noise
+    plain = loop_context(_cfg(), [1])
+    assert sense(plain, initial_state(plain), 0.0)[0].z is None
