@@ -48,3 +48,37 @@ def test_scene_summary_takes_the_worst_seed_by_the_figure_sense() -> None:
     assert out["largest_fragment"]["worst_seed"] == 1  # fewer drones together is worse
     lo, hi = out["n_crashed"]["ci95"]
     assert 1.0 <= lo <= np.mean([1, 2, 4]) <= hi <= 4.0
+
+
+def test_target_configs_differ_only_by_the_literal_keys_and_the_noise() -> None:
+    from analysis.studies.large_flock import LITERAL, target_config
+
+    toml = target_config("large-200", "toml", "noiseless", 90.0)
+    literal = target_config("large-200", "literal", "white 0.1 m", 90.0, 3.0)
+    assert toml.cost.w_floor > 0.0 and toml.flock.spawn_layers > 1
+    assert literal.cost.w_floor == LITERAL["cost.w_floor"] == 0.0
+    assert literal.flock.spawn_layers == 1 and literal.flock.spawn_height == 3.0
+    assert (toml.range.sigma, literal.range.sigma, literal.range.noise) == (0.0, 0.1, "white")
+    assert toml.timing.duration == literal.timing.duration == 90.0
+    assert toml.flock.target == literal.flock.target and toml.flock.k == literal.flock.k
+
+
+def test_targets_met_counts_each_target_and_all_four() -> None:
+    from analysis.studies.large_flock import targets_met
+
+    base = {"n_crashed": 0, "n_contacts": 0, "fragments_settled_max": 1,
+            "radius_ok_fraction": 0.9}  # fmt: skip
+    rows = [base, {**base, "n_crashed": 3}, {**base, "fragments_settled_max": 2},
+            {**base, "radius_ok_fraction": 0.89}, {**base, "radius_ok_fraction": None}]
+    assert targets_met(rows) == {"no_crash": 4, "no_contact": 5, "one_fragment": 4,
+                                 "radius_ok": 3, "all": 1, "runs": 5}  # fmt: skip
+
+
+def test_a_target_row_holds_the_summary_figures() -> None:
+    from analysis.studies.large_flock import TARGET_KEYS
+
+    case = Case("t", {"kind": "target", "scene": "t", "scenario": "large-200", "form": "toml",
+                      "noise": "noiseless", "duration": 2.0, "literal_height": 3.0}, (1,))
+    row = STUDY.run_case(case, CaseContext())
+    assert set(TARGET_KEYS) <= set(row) and row["seed"] == 1
+    assert row["n_crashed"] == 0 and row["min_altitude"] > 0.5  # the block starts 1 m up
