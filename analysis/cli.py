@@ -95,6 +95,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     cfg = apply_overrides(cfg, overrides)
     check_log_memory(cfg, args.runs)  # before anything is allocated or written
     figures = [f"{cfg.name}_{kind}.png" for kind in ("metrics", "top", "3d")]
+    figures += _big_flock_files(cfg.name, cfg.flock.n_drones, args.animate)
     out = OutputDir(
         out_path,
         command="simulate",
@@ -114,6 +115,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     with out.staging() as stage:
         run.save(stage / "run")
         save_run_figures(run, 0, stage, cfg.name)
+        _save_big_flock_views(run, stage, cfg.name, args.animate)
         atomic_write_text(stage / "summary.json", dumps_json(summary))
     for row in rows:
         print(dumps_json({k: v for k, v in row.items() if k != "config"}, indent=None))
@@ -124,6 +126,23 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"wrote {out_path / 'summary.json'}, {out_path / 'run.npz'} and the figures "
           f"{cfg.name}_*.png", file=sys.stderr)
     return 0
+
+
+def _big_flock_files(stem: str, n_drones: int, animate: bool) -> list[str]:
+    """The fragment views ``simulate`` adds for a big flock, and the animation on request."""
+    from analysis.report.flock_views import BIG_FLOCK
+
+    files = [f"{stem}_fragments.png"] if n_drones >= BIG_FLOCK else []
+    return files + ([f"{stem}_fragments.gif"] if animate else [])
+
+
+def _save_big_flock_views(run: Any, stage: Path, stem: str, animate: bool) -> None:
+    from analysis.report.flock_views import BIG_FLOCK, animate_fragments, plot_fragment_views
+
+    if run.n_drones >= BIG_FLOCK:
+        plot_fragment_views(run, 0, stage / f"{stem}_fragments.png")
+    if animate:
+        animate_fragments(run, 0, stage / f"{stem}_fragments.gif")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -379,6 +398,9 @@ def _add_simulate_parser(sub: Any) -> None:
         metavar="KEY=VALUE",
         help="override a config key, e.g. --set cost.w_sep=120 (repeatable)",
     )
+    p.add_argument("--animate", action="store_true",
+                   help="also write an animated GIF of the top and side views, drones "
+                   "coloured by fragment (SCENARIO_fragments.gif; off by default)")
     p.add_argument("--out", required=True, help="output directory")
     _add_force_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -40,6 +40,7 @@ __all__ = [
     "crash_summary",
     "field_summary",
     "fragment_summary",
+    "graph_options",
     "log_bytes",
     "log_samples",
     "memory_limit",
@@ -417,7 +418,7 @@ def fragment_summary(run: FlockRun, r: int, *, every: float = 1.0) -> dict[str, 
         ``fragment_radii`` there (m, per fragment, largest fragment first: Eq. 24 on its
         drones) and ``max_fragments`` over the evaluated samples.
     """
-    opts = _graph_options(run)
+    opts = graph_options(run)
     after = np.flatnonzero(run.times >= 0.0)
     if after.size == 0:
         after = np.array([run.times.size - 1])
@@ -437,7 +438,7 @@ def fragment_summary(run: FlockRun, r: int, *, every: float = 1.0) -> dict[str, 
     }
 
 
-def _graph_options(run: FlockRun) -> dict[str, Any]:
+def graph_options(run: FlockRun) -> dict[str, Any]:
     """The keyword arguments of :func:`ephemeral.metrics.neighbourhood_graph` for the run's
     config (its neighbourhood rule, channels and sensing range)."""
     flock = run.config.get("flock", {})
@@ -498,7 +499,7 @@ def field_summary(
                 "largest_fragment_settled_min", "one_fragment_fraction", "lambda2_settled_min",
                 "lambda2_settled_mean")  # fmt: skip
         return {**dict.fromkeys(keys), "field_series": series}
-    opts = _graph_options(run)
+    opts = graph_options(run)
     samples = _every(run.times, idx, every)
     phi = order(run.velocities[r, samples])
     for i, o in zip(samples, phi.tolist(), strict=True):
