@@ -86,7 +86,7 @@ LITERAL: Final = {"cost.w_floor": 0.0, "flock.spawn_layers": 1}
 #: scenario's own); each flown as its TOML says and seed-literal, noiseless and 0.1 m white.
 TARGETS: Final = (
     ("large-200", tuple(range(11, 21)), 3.0),
-    ("large-1000-metric", tuple(range(11, 16)), None),
+    ("large-1000-metric", tuple(range(11, 16)), 20.0),
 )
 _NOISES: Final[dict[str, dict[str, Any]]] = {"noiseless": {"range.sigma": 0.0},
                   "white 0.1 m": {"range.sigma": 0.1, "range.noise": "white"}}  # fmt: skip
