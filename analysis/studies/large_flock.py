@@ -60,6 +60,7 @@ __all__ = [
     "target_config",
     "target_row",
     "targets_met",
+    "targets_table",
 ]
 
 #: The ``heights`` part: (label, scenario, height m, seeds).
@@ -269,15 +270,11 @@ _TARGET_COLUMNS: Final = ("n_crashed", "n_contacts", "min_distance", "min_altitu
                           "lambda2_settled_min")  # fmt: skip
 
 
-def _targets_markdown(doc: dict[str, Any]) -> str:
+def targets_table(doc: Mapping[str, Any]) -> list[str]:
+    """The ``targets`` part's table (markdown lines) from its JSON document: per scene the
+    seeds, the targets met and each figure's mean [95 % interval]; worst seed: value."""
     keys = _TARGET_COLUMNS
     lines = [
-        "# Large flocks against the targets (shield off)",
-        "",
-        f"Command: `{doc['command']}`. Means over the seeds [95 % bootstrap interval]; worst "
-        "seed: value. Targets met: runs with no crash / no contact / one fragment after the "
-        "settle window / radius_ok >= 0.9 / all four.",
-        "",
         "| scene | seeds | targets met | " + " | ".join(keys) + " |",
         "|---|---|---|" + "---|" * len(keys),
     ]
@@ -292,6 +289,19 @@ def _targets_markdown(doc: dict[str, Any]) -> str:
               f"{m['all']} of {m['runs']}"  # fmt: skip
         seeds = [r["seed"] for r in scene["rows"]]
         lines.append(f"| {label} | {seeds[0]}-{seeds[-1]} | {met} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _targets_markdown(doc: dict[str, Any]) -> str:
+    lines = [
+        "# Large flocks against the targets (shield off)",
+        "",
+        f"Command: `{doc['command']}`. Means over the seeds [95 % bootstrap interval]; worst "
+        "seed: value. Targets met: runs with no crash / no contact / one fragment after the "
+        "settle window / radius_ok >= 0.9 / all four.",
+        "",
+        *targets_table(doc),
+    ]
     return "\n".join(lines) + "\n"
 
 
