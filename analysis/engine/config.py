@@ -490,11 +490,18 @@ class OdometrySection:
     calibrate_bias : bool
         With ``"imu"``: estimate the accelerometer and gyro biases while hovering before the
         switch (the seed's experiments start with a hover).
+    height_band : (float, float) or None
+        ``(z_min, z_max)``, m above the floor, ``0 < z_min < z_max``: each drone clips the
+        height of its set-point to this band, read from its own height estimate (the flow
+        deck's ranger through the fusion; the true height with the other sources), so it stays
+        where its sensors work (:func:`analysis.engine.stages.height_band_setpoint`). None
+        (default): no band. On in the flow-deck scenarios.
     """
 
     source: OdometrySource = "truth"
     velocity_aiding_sigma: float | None = None
     calibrate_bias: bool = False
+    height_band: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         _choice("odometry.source", self.source, OdometrySource)
@@ -505,6 +512,13 @@ class OdometrySection:
             )
         if self.velocity_aiding_sigma is not None and not self.velocity_aiding_sigma >= 0:
             raise ConfigError("odometry.velocity_aiding_sigma must be >= 0 m/s or none")
+        band = self.height_band
+        if band is not None and not (len(band) == 2 and 0.0 < band[0] < band[1]
+                                     and math.isfinite(band[1])):  # fmt: skip
+            raise ConfigError(
+                "odometry.height_band must be [z_min, z_max] m with 0 < z_min < z_max, "
+                f"got {band!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -76,8 +76,10 @@ __all__ = [
     "brake_mask",
     "decide",
     "evolve",
+    "height_band_setpoint",
     "hover_command",
     "odometry",
+    "own_height",
     "physics",
     "reset_stopped",
     "sense",
@@ -327,9 +329,13 @@ def act(ctx: LoopContext, ls: LoopState, decision: AgentDecision) -> Command:
 
     With IMU odometry the displacement is rotated by the agent's heading error, since it is
     expressed in the agent's drifting frame. The LLC's feedback is the true state (standing for
-    the drone's onboard state estimate).
+    the drone's onboard state estimate). With ``odometry.height_band`` the set-point's height
+    is first clipped to the band (:func:`height_band_setpoint`, from :func:`own_height`).
     """
     q_o = decision.setpoint.reshape(ctx.n_runs, ctx.n_drones, 3)
+    band = ctx.cfg.odometry.height_band
+    if band is not None:
+        q_o = height_band_setpoint(q_o, own_height(ls), band)
     q_w = q_o
     if ls.imu is not None:
         yaw_err = ls.quad.rpy[..., 2] - ls.imu.dr.rpy[..., 2]
@@ -338,6 +344,55 @@ def act(ctx: LoopContext, ls: LoopState, decision: AgentDecision) -> Command:
     if flyer.action == "position":
         return Command(pos_W=ls.quad.pos + q_w, vel_W=None, setpoint_O=q_o, decision=decision)
     return Command(pos_W=None, vel_W=flyer.velocity_gain * q_w, setpoint_O=q_o, decision=decision)
+
+
+def own_height(ls: LoopState) -> FloatArray:
+    """Each drone's own estimate of its height above the floor, (R, N) m.
+
+    With the flow deck: the vertical filter's height (frame O's origin height ``h_ref`` plus
+    the estimated ``p_O`` z, :mod:`dynamics.flow_fusion`), NaN before its first ranger reading;
+    with the other odometry sources the true height (an ideal altimeter).
+    """
+    imu = ls.imu
+    if imu is not None and imu.flow is not None:
+        return np.asarray(imu.flow.h_ref + imu.dr.p_O[..., 2], dtype=np.float64)
+    return np.asarray(ls.quad.pos[..., 2], dtype=np.float64)
+
+
+def height_band_setpoint(
+    q: FloatArray, height: FloatArray, band: tuple[float, float]
+) -> FloatArray:
+    """Displacement set-points whose height stays inside ``band`` (``odometry.height_band``).
+
+    Parameters
+    ----------
+    q : S + (3,) float
+        Displacement set-points, m; the third component is vertical (world z; the odometry
+        frame's yaw drift leaves it unchanged).
+    height : S float
+        The drones' height estimates, m above the floor; NaN: unknown, ``q`` is kept.
+    band : (float, float)
+        ``(z_min, z_max)``, m.
+
+    Returns
+    -------
+    S + (3,) float
+        ``q`` with its vertical component ``clip(height + q_z, z_min, z_max) - height``: a
+        drone inside the band never steps out of it, one outside steps back to its edge. The
+        horizontal components are unchanged; the input is not modified.
+
+    Examples
+    --------
+    >>> q = np.array([[0.0, 0.1, 0.5], [0.0, 0.0, -0.2]])
+    >>> height_band_setpoint(q, np.array([3.2, 4.1]), (0.5, 3.5))[:, 2].round(3).tolist()
+    [0.3, -0.6]
+    """
+    z_min, z_max = band
+    h = np.asarray(height, dtype=np.float64)
+    dz = np.clip(h + q[..., 2], z_min, z_max) - h
+    out = np.array(q, dtype=np.float64, copy=True)
+    out[..., 2] = np.where(np.isfinite(h), dz, q[..., 2])
+    return out
 
 
 def hover_command(ctx: LoopContext, hover_pos: FloatArray) -> Command:
