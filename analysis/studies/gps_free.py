@@ -4,10 +4,16 @@ Each case (a scenario, a flock size, overrides) is simulated for every seed in o
 the per-run figures and the per-case claims (bootstrap CIs over the seeds, worst seeds,
 crashed or contacted runs failing every claim, and the sensitivity of each compactness
 verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
-(:mod:`analysis.studies.study`) in three parts:
+(:mod:`analysis.studies.study`) in seven parts:
 
-``claims``       the GPS-free rows with their ground-truth and oracle twins: ``gps_free.json``,
+``claims``       every GPS-free case (:data:`CLAIM_SCENARIOS`) at 9 and 15 drones as shipped,
+                 each claim's verdict, worst seed and cause in words
+                 (:mod:`analysis.studies.gps_free_claims`), with each run's dead-reckoning
+                 drift: ``claims.json``, ``claims.md``;
+``twins``        the GPS-free rows with their ground-truth and oracle twins: ``gps_free.json``,
                  ``gps_free.md``;
+``band``         ``aerial-a-flow`` at 9 and 15 drones with and without its height band, on the
+                 seeds the band was chosen on (:data:`BAND_SEEDS`): ``band.json``, ``band.md``;
 ``mitigations``  ``aerial-a-flow`` with each change tried against its misses, at 5, 9 and 15
                  drones: ``mitigations.json``, ``mitigations.md``;
 ``odometry``     the flow deck's error laws against the height, a hover Monte Carlo beside
@@ -25,8 +31,8 @@ verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
 
 Command::
 
-    python -m analysis gps-free --out DIR [--part claims|mitigations|odometry|cohesion|
-        equilibrium] [--seeds 10]
+    python -m analysis gps-free --out DIR [--part claims|twins|band|mitigations|odometry|
+        cohesion|equilibrium] [--seeds 10]
         [--duration 120] [--only LABEL ...]
 """
 
@@ -44,10 +50,13 @@ from numpy.typing import NDArray
 
 from analysis.engine.claims import F_GRID, case_summary, run_rows
 from analysis.engine.config import NO_SHIELD, SimConfig, apply_overrides, load_scenario
+from analysis.engine.drift import DriftRecorder, drift_law, drift_summary
 from analysis.engine.io import dumps_json
 from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
+from analysis.studies.gps_free_claims import claim_verdicts, claims_markdown
 from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
+from dynamics.flow_fusion import FusionNoise
 from ephemeral.decision.costs import CostWeights
 from ephemeral.metrics import radius_threshold
 
@@ -56,10 +65,13 @@ __all__ = [
     "STUDY",
     "GpsFreePlan",
     "GpsFreeStudy",
+    "band_cases",
     "case_config",
+    "claim_cases",
     "cohesion_cases",
     "default_gps_free_cases",
     "equilibrium_cases",
+    "flight_rows",
     "flight_window_errors",
     "hover_monte_carlo",
     "mitigation_cases",
@@ -74,7 +86,9 @@ FloatArray = NDArray[np.float64]
 
 #: The parts of the study and the files each writes.
 PARTS: dict[str, tuple[str, str]] = {
-    "claims": ("gps_free.json", "gps_free.md"),
+    "claims": ("claims.json", "claims.md"),
+    "twins": ("gps_free.json", "gps_free.md"),
+    "band": ("band.json", "band.md"),
     "mitigations": ("mitigations.json", "mitigations.md"),
     "odometry": ("odometry.json", "odometry.md"),
     "cohesion": ("cohesion.json", "cohesion.md"),
@@ -130,6 +144,30 @@ def case_config(case: Case, duration: float) -> SimConfig:
     return apply_overrides(load_scenario(p["scenario"]), over)
 
 
+def flight_rows(case: Case) -> list[dict[str, Any]]:
+    """A flock case flown on its seeds: one row per seed (:func:`analysis.engine.claims.
+    run_rows`) with the dead-reckoning drift keys (:func:`analysis.engine.drift.drift_summary`;
+    with the flow deck also ``drift_xy_law``, the fusion's hover law at the run's median
+    height) and each drone's share of time inside the deck's band (``deck_valid_by_drone``)."""
+    cfg = case_config(case, float(case.params["duration"]))
+    rec = DriftRecorder()
+    run = simulate(cfg, seeds=list(case.seeds), observer=rec)
+    rows = run_rows(run, cfg, case.label)
+    after = run.times >= 0.0
+    noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
+    deck = cfg.flowdeck
+    for r, row in enumerate(rows):
+        z = run.positions[r][after][..., 2]
+        law = None
+        if cfg.odometry.source == "flowdeck":
+            h = float(np.clip(np.median(z), deck.d_min, deck.d_max))
+            law = drift_law(h, float(run.times[-1]), deck, noise)
+        row.update(drift_summary(rec, r, law=law))
+        inside = (z >= deck.d_min) & (z <= deck.d_max)
+        row["deck_valid_by_drone"] = [float(v) for v in inside.mean(axis=0)]
+    return rows
+
+
 def default_gps_free_cases(
     seeds: Sequence[int] = _SEEDS, duration: float = 120.0
 ) -> list[Case]:
@@ -153,6 +191,38 @@ def default_gps_free_cases(
     cases.append(_flock_case("flocking n9 oracle", "flocking", 9, seeds, t, oracle))
     cases.append(_flock_case("flocking-flow n9", "flocking-flow", 9, seeds, t))
     return cases
+
+
+#: The GPS-free cases of the ``claims`` part: (scenario, flock sizes).
+CLAIM_SCENARIOS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("aerial-a-flow", (9, 15)),
+    ("aerial-a-imu", (9, 15)),
+    ("flocking", (9, 15)),
+    ("flocking-flow", (9, 15)),
+)
+#: Seeds of the ``band`` part: the seeds the height band was chosen on, disjoint from the
+#: claims' seeds 1-10.
+BAND_SEEDS: tuple[int, ...] = (101, 102, 103)
+#: The band of the flow-deck scenarios, m (``odometry.height_band`` in their TOML files).
+FLOW_BAND: tuple[float, float] = (0.5, 3.5)
+
+
+def claim_cases(seeds: Sequence[int] = _SEEDS, duration: float = 120.0) -> list[Case]:
+    """The ``claims`` part: every GPS-free scenario of :data:`CLAIM_SCENARIOS` as shipped, at
+    9 and 15 drones; labels ``"aerial-a-flow n15"``."""
+    return [_flock_case(f"{name} n{n}", name, n, seeds, duration)
+            for name, sizes in CLAIM_SCENARIOS for n in sizes]  # fmt: skip
+
+
+def band_cases(seeds: Sequence[int] = BAND_SEEDS, duration: float = 120.0) -> list[Case]:
+    """The ``band`` part: ``aerial-a-flow`` at 9 and 15 drones with the shipped height band
+    and without it (``odometry.height_band = none``), on the seeds the band was chosen on."""
+    off = (("odometry.height_band", None),)
+    return [
+        _flock_case(f"aerial-a-flow n{n} {name}", "aerial-a-flow", n, seeds, duration, over)
+        for n in (9, 15)
+        for name, over in (("band off", off), ("band 0.5-3.5 m", ()))
+    ]
 
 
 def mitigation_cases(
@@ -392,8 +462,11 @@ class GpsFreeStudy:
 
     def configure(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--part", choices=tuple(PARTS), default="claims",
-                            help="claims (default), mitigations (aerial-a-flow with each change "
-                            "tried), odometry (error laws, hover, flight windows), cohesion "
+                            help="claims (default: every GPS-free case at 9 and 15 drones, "
+                            "the verdicts in plain words), twins (the rows with their ground-"
+                            "truth and oracle twins), band (aerial-a-flow with and without the "
+                            "height band, seeds 101-103), mitigations (aerial-a-flow with each "
+                            "change tried), odometry (error laws, hover, flight windows), cohesion "
                             "(flocking with each change of the method tried) or equilibrium (the "
                             "planar fixed points of cohesion and separation, no flight)")
         parser.add_argument("--seeds", type=int, default=None,
@@ -411,7 +484,8 @@ class GpsFreeStudy:
         words = ["python -m analysis gps-free", f"--part {args.part}"]
         words += ["--quick"] if args.quick else []
         if args.part not in ("odometry", "equilibrium"):
-            words += [f"--seeds {n}", f"--duration {duration:g}"]
+            words += [] if args.part == "band" else [f"--seeds {n}"]
+            words += [f"--duration {duration:g}"]
         only = tuple(args.only or ())
         words += ["--only", *(f"'{o}'" for o in only)] if only else []
         plan = GpsFreePlan(args.part, tuple(range(1, n + 1)), float(duration), only,
@@ -427,8 +501,12 @@ class GpsFreeStudy:
         del done
         if plan.part == "odometry":
             cases = odometry_cases()
-        elif plan.part == "claims":
+        elif plan.part == "twins":
             cases = default_gps_free_cases(plan.seeds, plan.duration)
+        elif plan.part == "claims":
+            cases = claim_cases(plan.seeds, plan.duration)
+        elif plan.part == "band":
+            cases = band_cases(duration=plan.duration)
         elif plan.part == "cohesion":
             cases = cohesion_cases(seeds=plan.seeds, duration=plan.duration)
         elif plan.part == "equilibrium":
@@ -451,8 +529,7 @@ class GpsFreeStudy:
                 "timing.duration": p["duration"]})  # fmt: skip
             return flight_window_errors(cfg, list(case.seeds))
         del ctx
-        cfg = case_config(case, float(p["duration"]))
-        return {"rows": run_rows(simulate(cfg, seeds=list(case.seeds)), cfg, case.label)}
+        return {"rows": flight_rows(case)}
 
     def aggregate(self, plan: GpsFreePlan, results: Sequence[CaseResult]) -> dict[str, Any]:
         require_ok(results, "case")
@@ -466,8 +543,16 @@ class GpsFreeStudy:
         rng = np.random.default_rng(20261215)  # bootstrap resampling only
         all_rows = [row for r in results for row in (r.result or {})["rows"]]
         summaries = [case_summary((r.result or {})["rows"], rng) for r in results]
-        return {"runs": all_rows, "cases": summaries, "duration": plan.duration,
-                "seeds": list(plan.seeds), "provenance": provenance(list(plan.seeds))}
+        seeds = list(BAND_SEEDS) if plan.part == "band" else list(plan.seeds)
+        out = {"runs": all_rows, "cases": summaries, "duration": plan.duration,
+               "seeds": seeds, "provenance": provenance(seeds)}  # fmt: skip
+        if plan.part in ("claims", "band"):
+            out["command"] = plan.command
+            out["verdicts"] = [
+                claim_verdicts(s, (r.result or {})["rows"]) for s, r in zip(summaries, results,
+                                                                           strict=True)
+            ]  # fmt: skip
+        return out
 
     def render(self, plan: GpsFreePlan, summary: dict[str, Any], stage: Path) -> None:
         json_name, md_name = PARTS[plan.part]
@@ -476,6 +561,8 @@ class GpsFreeStudy:
             atomic_write_text(stage / md_name, odometry_markdown(summary))
         elif plan.part == "equilibrium":
             atomic_write_text(stage / md_name, equilibrium_markdown(summary))
+        elif plan.part in ("claims", "band"):
+            atomic_write_text(stage / md_name, claims_markdown(summary, command=plan.command))
         else:
             write_markdown(summary["cases"], stage / md_name, command=plan.command)
 

@@ -43,7 +43,7 @@ def test_band_keeps_every_known_height_inside_and_changes_nothing_that_stays() -
 
 @pytest.mark.parametrize("band", [[0.0, 3.0], [2.0, 1.0], [1.0, 1.0], [-1.0, 2.0],
                                   [1.0, float("inf")]])  # fmt: skip
-def test_config_rejects_a_band_that_is_not_increasing_and_above_the_floor(band: list) -> None:
+def test_config_rejects_a_band_not_increasing_and_above_the_floor(band: list[float]) -> None:
     cfg = load_scenario("aerial-a")
     with pytest.raises(ConfigError, match="height_band"):
         apply_overrides(cfg, {"odometry.height_band": band})

@@ -6,15 +6,20 @@ import numpy as np
 import pytest
 from configs import sim_config
 
+from analysis.engine.claims import case_summary
 from analysis.engine.config import NO_SHIELD, apply_overrides, load_scenario
 from analysis.studies.gps_free import (
+    BAND_SEEDS,
+    band_cases,
     case_config,
+    claim_cases,
     cohesion_cases,
     default_gps_free_cases,
     flight_window_errors,
     mitigation_cases,
     planar_equilibrium,
 )
+from analysis.studies.gps_free_claims import claim_verdicts, run_cause
 from ephemeral.decision.costs import CostWeights, cohesion, equilibrium_distance, separation
 
 
@@ -112,3 +117,59 @@ def test_planar_equilibrium_rejects_what_has_no_bounded_fixed_point() -> None:
         planar_equilibrium(1, CostWeights(), rng)
     with pytest.raises(ValueError, match="w_coh and w_sep must be > 0"):
         planar_equilibrium(3, CostWeights(w_coh=0.0), rng)
+
+
+def test_claim_cases_are_every_gps_free_scenario_as_shipped_at_9_and_15() -> None:
+    cases = {c.label: c for c in claim_cases()}
+    assert set(cases) == {f"{s} n{n}" for s in ("aerial-a-flow", "aerial-a-imu", "flocking",
+                                                 "flocking-flow") for n in (9, 15)}  # fmt: skip
+    for case in cases.values():
+        assert case.seeds == tuple(range(1, 11)) and case.params["overrides"] == {}
+    flow = case_config(cases["aerial-a-flow n15"], 10.0)
+    assert flow.odometry.height_band == (0.5, 3.5) and flow.flock.n_drones == 15
+    assert case_config(cases["aerial-a-imu n9"], 10.0).odometry.height_band is None
+    assert case_config(cases["flocking n9"], 10.0).odometry.height_band is None
+
+
+def test_band_cases_differ_from_the_shipped_flow_scenario_by_the_band_alone() -> None:
+    cases = {c.label: case_config(c, 10.0) for c in band_cases()}
+    on, off = cases["aerial-a-flow n15 band 0.5-3.5 m"], cases["aerial-a-flow n15 band off"]
+    assert off.odometry.height_band is None and on.odometry.height_band == (0.5, 3.5)
+    assert apply_overrides(off, {"odometry.height_band": [0.5, 3.5]}) == on
+    assert not set(BAND_SEEDS) & set(range(1, 11))  # chosen on seeds the claims do not use
+
+
+def _row(**kw: object) -> dict[str, object]:
+    row: dict[str, object] = {"crashed": False, "contact": False, "dist_ok": 1.0,
+                              "radius_ok_by_F": {"20": 1.0}, "odometry": "flowdeck",
+                              "deck_valid_fraction": 1.0, "median_radius_settled": 2.0,
+                              "radius_thr": 3.0}  # fmt: skip
+    row.update(kw)
+    return row
+
+
+def test_run_cause_names_the_first_matching_cause_in_its_documented_order() -> None:
+    assert run_cause(_row()) is None
+    assert run_cause(_row(crashed=True, contact=True)) == "crash"
+    assert run_cause(_row(contact=True)) == "contact"
+    assert run_cause(_row(dist_ok=0.98, deck_valid_fraction=0.9)) == "left-band"
+    assert run_cause(_row(radius_ok_by_F={"20": 0.5}, odometry="imu")) == "inertial"
+    assert run_cause(_row(radius_ok_by_F={"20": 0.5}, median_radius_settled=3.5)) == "too-wide"
+    assert run_cause(_row(radius_ok_by_F={"20": 0.9})) == "margin"
+    # a crashed run fails even with perfect figures; a run at exactly the targets holds
+    assert run_cause(_row(dist_ok=0.99, radius_ok_by_F={"20": 0.95})) is None
+
+
+def test_verdicts_count_a_crashed_run_as_failing_both_claims() -> None:
+    rows = [_row(case="c", scenario="s", n_drones=3, seed=s, predictor="estimator",
+                 min_distance=0.5, max_radius_settled=2.5, growth={"slope": 0.0, "bounded": True},
+                 radius_ok_by_F={f"{f}": 1.0 for f in range(15, 31)})
+            for s in range(1, 11)]  # fmt: skip
+    rows[3]["crashed"] = True
+    summary = case_summary(rows, np.random.default_rng(0))
+    v = claim_verdicts(summary, rows)
+    assert not v["safety"]["holds"] and v["safety"]["worst_seed"] == 4
+    assert v["compact"]["holds"]  # the median of nine 1.0 and one 0 is 1.0
+    assert v["compact"]["worst"] == 0.0 and v["compact"]["worst_seed"] == 4
+    assert v["causes"] == {"crash": 1} and v["cause"] == "crash"
+    assert "safety fails" in v["text"] and "1 crashed" in v["text"]
