@@ -65,6 +65,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from analysis.engine.config import apply_overrides, load_scenario, parse_override
+    from analysis.engine.drift import DriftRecorder, drift_summary, observe_all
     from analysis.engine.io import OutputDir, atomic_write_text, dumps_json
     from analysis.engine.loop import simulate
     from analysis.engine.monitors import TraceRecorder, assumptions_held, monitor_summary
@@ -103,8 +104,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     )
     seeds = list(range(args.seed, args.seed + args.runs))
     recorder = TraceRecorder() if args.monitors else None
-    run = simulate(cfg, seeds=seeds, progress=not args.no_progress, observer=recorder)
+    drift = DriftRecorder() if cfg.odometry.source != "truth" else None  # dead reckoning
+    run = simulate(cfg, seeds=seeds, progress=not args.no_progress,
+                   observer=observe_all(recorder, drift))  # fmt: skip
     rows = summary_rows(cfg.name, run, cfg)
+    if drift is not None:  # each drone's dead-reckoning drift (analysis.engine.drift)
+        for r, row in enumerate(rows):
+            row.update(drift_summary(drift, r))
     if recorder is not None:  # each assumption's share of ticks held, and the monitors
         trace = recorder.trace()
         for r, row in enumerate(rows):

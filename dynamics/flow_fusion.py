@@ -46,6 +46,7 @@ from ephemeral.errors import ShapeError, as_float_array
 __all__ = [
     "FlowFusionState",
     "FusionNoise",
+    "deck_fusion_noise",
     "flow_schedule",
     "fuse_flow",
     "horizontal_steady_state",
@@ -152,6 +153,23 @@ class FlowFusionState:
         object.__setattr__(self, "P_z", pz)
         object.__setattr__(self, "h_ref", hr)
         object.__setattr__(self, "clock", int(self.clock))
+
+
+def deck_fusion_noise(imu: ImuParams, deck: FlowDeckParams, g: float = 9.81) -> FusionNoise:
+    """The filters' noise for an IMU and a deck: :meth:`FusionNoise.from_imu` with the
+    horizontal bias density multiplied by ``deck.fusion_bias_factor``.
+
+    Examples
+    --------
+    >>> base = FusionNoise.from_imu(ImuParams())
+    >>> n = deck_fusion_noise(ImuParams(), FlowDeckParams(fusion_bias_factor=10.0))
+    >>> bool(np.isclose(n.bias_density, 10.0 * base.bias_density))
+    True
+    """
+    base = FusionNoise.from_imu(imu, g)
+    if deck.fusion_bias_factor == 1.0:
+        return base
+    return dataclasses.replace(base, bias_density=base.bias_density * deck.fusion_bias_factor)
 
 
 def init_flow_fusion(

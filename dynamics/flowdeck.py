@@ -85,6 +85,12 @@ class FlowDeckParams:
     dropout
         Probability in [0, 1) that a flow update is lost (low-texture floor); the ranger still
         reads.
+    fusion_bias_factor
+        Factor (dimensionless, > 0) on the random-walk density of the horizontal accelerometer
+        bias that the fusion filter assumes (:func:`dynamics.flow_fusion.deck_fusion_noise`).
+        Not a property of the deck: the filter's trust in its own bias model. 1 (default): the
+        tilt leak of the gyro's white noise alone, as at hover; in flight the bias walks
+        faster, and the flow-deck scenarios set 10 (``papers/gps_free_notes.md``, Section 7).
     """
 
     n_pix: float = 35.0
@@ -97,9 +103,10 @@ class FlowDeckParams:
     d_min: float = 0.1
     d_max: float = 4.0
     dropout: float = 0.0
+    fusion_bias_factor: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("n_pix", "theta_pix", "rate_hz", "d_max"):
+        for name in ("n_pix", "theta_pix", "rate_hz", "d_max", "fusion_bias_factor"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")

@@ -25,7 +25,7 @@ from analysis.engine.stages import LoopContext, LoopState, Reading
 from dynamics.flow_fusion import FusionNoise, window_error_std
 from ephemeral.agent import AgentDecision
 
-__all__ = ["DriftRecorder", "drift_law", "drift_summary"]
+__all__ = ["DriftRecorder", "drift_law", "drift_summary", "observe_all"]
 
 FloatArray = NDArray[np.float64]
 
@@ -74,6 +74,20 @@ class DriftRecorder:
             return np.zeros(0), np.zeros((0, 0, 0, 3)), np.zeros((0, 0, 0))
         return (np.asarray(self.times), np.stack(self.errors, axis=1),
                 np.stack(self.heights, axis=1))  # fmt: skip
+
+
+def observe_all(*observers: Any) -> Any:
+    """One tick observer that calls each of ``observers`` in turn (None entries skipped);
+    None when none is left, the observer itself when only one is."""
+    live = [o for o in observers if o is not None]
+    if len(live) <= 1:
+        return live[0] if live else None
+
+    def both(ctx: LoopContext, ls: LoopState, reading: Reading, decision: AgentDecision) -> None:
+        for o in live:
+            o(ctx, ls, reading, decision)
+
+    return both
 
 
 def drift_law(height: float, duration: float, deck: Any, noise: FusionNoise) -> float:

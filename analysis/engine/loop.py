@@ -52,7 +52,7 @@ from analysis.engine.stages import (
 from analysis.engine.streams import Streams
 from analysis.engine.world import others_index, spawn_grid, spawn_positions, target_at
 from dynamics.dead_reckoning import init_dead_reckoning
-from dynamics.flow_fusion import FusionNoise, init_flow_fusion
+from dynamics.flow_fusion import deck_fusion_noise, init_flow_fusion
 from dynamics.ground import init_ground
 from dynamics.imu import imu_init
 from dynamics.llc import LLCState
@@ -97,7 +97,8 @@ def initial_state(ctx: LoopContext) -> LoopState:
     if cfg.odometry.source != "truth":
         flow = None
         if cfg.odometry.source == "flowdeck":
-            flow = init_flow_fusion((r, n), FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity))
+            noise = deck_fusion_noise(cfg.imu, cfg.flowdeck, cfg.vehicle.gravity)
+            flow = init_flow_fusion((r, n), noise)
         imu = ImuTrack(
             imu_init((r, n), cfg.imu, ctx.streams.imu_bias), init_dead_reckoning(quad), flow=flow
         )

@@ -36,7 +36,7 @@ from dynamics.dead_reckoning import (
 )
 from dynamics.flow_fusion import (
     FlowFusionState,
-    FusionNoise,
+    deck_fusion_noise,
     flow_schedule,
     fuse_flow,
     init_flow_fusion,
@@ -442,7 +442,7 @@ def _imu_block(ctx: LoopContext, imu: ImuTrack, rec: RolloutRecord, quad0: QuadS
     flow = imu.flow
     if flow is not None:
         vel_b, dist = _flow_readings(ctx, flow, rec, quad0, gyr)
-        noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
+        noise = deck_fusion_noise(cfg.imu, cfg.flowdeck, cfg.vehicle.gravity)
         dr, flow = fuse_flow(imu.dr, flow, (acc, gyr), rec.dt, vel_b, dist, cfg.flowdeck, noise,
             g=cfg.vehicle.gravity,
         )  # fmt: skip
@@ -546,6 +546,6 @@ def switch_on(ctx: LoopContext, ls: LoopState) -> LoopState:
         dr = dataclasses.replace(dr, accel_bias=ab, gyro_bias=gb)
     flow = imu.flow
     if flow is not None:
-        noise = FusionNoise.from_imu(ctx.cfg.imu, ctx.cfg.vehicle.gravity)
+        noise = deck_fusion_noise(ctx.cfg.imu, ctx.cfg.flowdeck, ctx.cfg.vehicle.gravity)
         flow = init_flow_fusion(dr.shape, noise, clock=flow.clock)
     return evolve(ls, imu=ImuTrack(imu.imu, dr, flow=flow))

@@ -56,7 +56,7 @@ from analysis.engine.loop import simulate
 from analysis.engine.results import atomic_write_text, provenance
 from analysis.studies.gps_free_claims import claim_verdicts, claims_markdown
 from analysis.studies.study import Case, CaseContext, CaseResult, require_ok
-from dynamics.flow_fusion import FusionNoise
+from dynamics.flow_fusion import deck_fusion_noise
 from ephemeral.decision.costs import CostWeights
 from ephemeral.metrics import radius_threshold
 
@@ -154,7 +154,7 @@ def flight_rows(case: Case) -> list[dict[str, Any]]:
     run = simulate(cfg, seeds=list(case.seeds), observer=rec)
     rows = run_rows(run, cfg, case.label)
     after = run.times >= 0.0
-    noise = FusionNoise.from_imu(cfg.imu, cfg.vehicle.gravity)
+    noise = deck_fusion_noise(cfg.imu, cfg.flowdeck, cfg.vehicle.gravity)
     deck = cfg.flowdeck
     for r, row in enumerate(rows):
         z = run.positions[r][after][..., 2]
