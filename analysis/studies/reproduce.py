@@ -96,7 +96,8 @@ def default_cases(quick: bool) -> list[Case]:
     authors' method as their code runs it (``authors-code``) and the earlier seconds reading of
     their set (``authors``) for 5 and 9; GPS-free: pure inertial odometry (``aerial-a-imu``,
     9), the IMU with the flow deck (``aerial-a-flow``, 5/9/15), and pure flocking without a
-    target term (``flocking``, ``flocking-flow``, 9). Full only: the oracle twin of the noisy
+    target term (``flocking``, ``flocking-flow``, 9; full: also ``aerial-a-imu``,
+    ``flocking`` and ``flocking-flow`` at 15). Full only: the oracle twin of the noisy
     AERIAL-A rows (``aerial-a-white-oracle``: exact range changes, so the radius the controller
     itself reaches, shown beside radius_thr), AERIAL-A under range noise fitted to a real UWB
     flight (``aerial-a-uwb``, 5/9/15), and large flocks with local neighbourhoods:
@@ -125,6 +126,9 @@ def default_cases(quick: bool) -> list[Case]:
     cases.append(Case("aerial-a-imu", 9, seeds, duration))
     cases += [Case("aerial-a-flow", n, seeds, duration) for n in (5, 9, 15)]
     cases += [Case("flocking", 9, seeds, duration), Case("flocking-flow", 9, seeds, duration)]
+    if not quick:  # every GPS-free case at 15 drones as well (gps_free_notes.md Section 8)
+        cases += [Case(name, 15, seeds, duration)
+                  for name in ("aerial-a-imu", "flocking", "flocking-flow")]  # fmt: skip
     if not quick:  # large flocks with local neighbourhoods: seeds 1-3 (minutes per case)
         few = (1, 2, 3)
         cases.append(Case("large-200", 200, few, duration))

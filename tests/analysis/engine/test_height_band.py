@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load
 from analysis.engine.drift import DriftRecorder, drift_law, drift_summary
 from analysis.engine.loop import simulate
 from analysis.engine.stages import height_band_setpoint
-from dynamics.flow_fusion import FusionNoise
+from dynamics.flow_fusion import FusionNoise, deck_fusion_noise
 from dynamics.flowdeck import FlowDeckParams
 from dynamics.imu import ImuParams
 
@@ -85,7 +87,8 @@ def test_drift_starts_at_zero_and_the_flow_deck_holds_it_near_its_law() -> None:
     inertial = drift_summary(rec_imu, 0)
     # the deck's velocity fixes hold the drift near the fusion's own law (hover, at the
     # flock's 2.5 m; flight does somewhat worse), and below pure inertial (F10)
-    law = drift_law(2.5, float(times[-1]), FlowDeckParams(), FusionNoise.from_imu(ImuParams()))
+    deck = load_scenario("aerial-a-flow").flowdeck
+    law = drift_law(2.5, float(times[-1]), deck, deck_fusion_noise(ImuParams(), deck))
     rms = np.sqrt(np.mean(np.sum(err[:, -1, :, :2] ** 2, axis=-1)))  # both runs
     assert 0.25 * law < rms < 2.0 * law
     assert inertial["drift_xy_rms_final"] > flow["drift_xy_rms_final"]
@@ -99,3 +102,17 @@ def test_no_drift_keys_with_ground_truth_odometry() -> None:
     assert drift_summary(rec, 0) == {}
     with pytest.raises(ValueError, match="every"):
         DriftRecorder(0)
+
+
+def test_fusion_bias_factor_scales_only_the_horizontal_bias_walk_and_is_validated() -> None:
+    base = FusionNoise.from_imu(ImuParams())
+    n = deck_fusion_noise(ImuParams(), FlowDeckParams(fusion_bias_factor=10.0))
+    assert n.bias_density == pytest.approx(10.0 * base.bias_density)
+    assert dataclasses.replace(n, bias_density=base.bias_density) == base
+    assert deck_fusion_noise(ImuParams(), FlowDeckParams()) == base  # default: unchanged
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="fusion_bias_factor"):
+            FlowDeckParams(fusion_bias_factor=bad)
+    # the flow scenarios set it, the others keep the default
+    assert load_scenario("aerial-a-flow").flowdeck.fusion_bias_factor == 10.0
+    assert load_scenario("aerial-a-imu").flowdeck.fusion_bias_factor == 1.0
