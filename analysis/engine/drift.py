@@ -121,7 +121,9 @@ def drift_summary(recorder: DriftRecorder, r: int, *, law: float | None = None) 
         ``drift_xy_max`` (per drone, m: largest horizontal drift of the run),
         ``drift_xy_rms_final`` (root mean square over drones of the final horizontal drift, m),
         ``drift_z_max`` (largest vertical drift of any drone, m), ``drift_time`` (s after the
-        switch of the last sample) and, with ``law``, ``drift_xy_law`` (m) and
+        switch of the last sample), ``drift_xy_rms_at`` (``[t, rms]`` pairs at an eighth, a
+        quarter, half and all of the run: how the drift grows, like ``sqrt(t)`` for a white
+        velocity error, like ``t`` for a velocity bias) and, with ``law``, ``drift_xy_law`` (m) and
         ``drift_xy_over_law`` (``drift_xy_rms_final / drift_xy_law``).
     """
     times, err, _ = recorder.trace()
@@ -134,6 +136,10 @@ def drift_summary(recorder: DriftRecorder, r: int, *, law: float | None = None) 
         "drift_xy_rms_final": float(np.sqrt(np.mean(xy[-1] ** 2))),
         "drift_z_max": float(np.max(np.abs(err[r, ..., 2]))),
         "drift_time": float(times[-1]),
+        "drift_xy_rms_at": [
+            [float(times[i]), float(np.sqrt(np.mean(xy[i] ** 2)))]
+            for i in sorted({max(0, round(times.size * f) - 1) for f in (0.125, 0.25, 0.5, 1.0)})
+        ],
     }
     if law is not None:
         out["drift_xy_law"] = float(law)

@@ -216,12 +216,20 @@ def claim_cases(seeds: Sequence[int] = _SEEDS, duration: float = 120.0) -> list[
 
 def band_cases(seeds: Sequence[int] = BAND_SEEDS, duration: float = 120.0) -> list[Case]:
     """The ``band`` part: ``aerial-a-flow`` at 9 and 15 drones with the shipped height band
-    and without it (``odometry.height_band = none``), on the seeds the band was chosen on."""
+    and without it (``odometry.height_band = none``), and at 15 with the band and the fusion's
+    bias walk at the hover's (``flowdeck.fusion_bias_factor = 1``) and at three times the
+    shipped 10 (30), on the seeds the band and the factor were chosen on."""
     off = (("odometry.height_band", None),)
+    variants: dict[int, tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]] = {
+        9: (("band off", off), ("band 0.5-3.5 m", ())),
+        15: (("band off", off), ("band 0.5-3.5 m", ()),
+             ("band 0.5-3.5 m bias x1", (("flowdeck.fusion_bias_factor", 1.0),)),
+             ("band 0.5-3.5 m bias x30", (("flowdeck.fusion_bias_factor", 30.0),))),
+    }  # fmt: skip
     return [
         _flock_case(f"aerial-a-flow n{n} {name}", "aerial-a-flow", n, seeds, duration, over)
-        for n in (9, 15)
-        for name, over in (("band off", off), ("band 0.5-3.5 m", ()))
+        for n, rows in variants.items()
+        for name, over in rows
     ]
 
 
