@@ -658,6 +658,7 @@ def realdata_flock(folder: Path) -> list[str]:
     return lines
 # the tables of other modules register themselves when imported
 import analysis.report.note_tables_falsify_adv  # noqa: E402
+import analysis.report.note_tables_gps_free_claims  # noqa: E402
 import analysis.report.note_tables_notes_estimators  # noqa: E402
 import analysis.report.note_tables_notes_flocks  # noqa: E402
 import analysis.report.note_tables_notes_misc  # noqa: E402
