@@ -12,8 +12,9 @@ verdict to F from 15 to 30) are :mod:`analysis.engine.claims`'s. A study
                  drift: ``claims.json``, ``claims.md``;
 ``twins``        the GPS-free rows with their ground-truth and oracle twins: ``gps_free.json``,
                  ``gps_free.md``;
-``band``         ``aerial-a-flow`` at 9 and 15 drones with and without its height band, on the
-                 seeds the band was chosen on (:data:`BAND_SEEDS`): ``band.json``, ``band.md``;
+``band``         ``aerial-a-flow`` at 15 drones with and without its height band and with other
+                 bias factors of its fusion, on the seeds both were chosen on
+                 (:data:`BAND_SEEDS`): ``band.json``, ``band.md``;
 ``mitigations``  ``aerial-a-flow`` with each change tried against its misses, at 5, 9 and 15
                  drones: ``mitigations.json``, ``mitigations.md``;
 ``odometry``     the flow deck's error laws against the height, a hover Monte Carlo beside
@@ -215,21 +216,19 @@ def claim_cases(seeds: Sequence[int] = _SEEDS, duration: float = 120.0) -> list[
 
 
 def band_cases(seeds: Sequence[int] = BAND_SEEDS, duration: float = 120.0) -> list[Case]:
-    """The ``band`` part: ``aerial-a-flow`` at 9 and 15 drones with the shipped height band
-    and without it (``odometry.height_band = none``), and at 15 with the band and the fusion's
-    bias walk at the hover's (``flowdeck.fusion_bias_factor = 1``) and at three times the
-    shipped 10 (30), on the seeds the band and the factor were chosen on."""
+    """The ``band`` part: ``aerial-a-flow`` at 15 drones with the shipped height band and
+    without it (``odometry.height_band = none``), and with the band and the fusion's bias walk
+    at the hover's (``flowdeck.fusion_bias_factor = 1``) and at three times the shipped 10
+    (30), on the seeds the band and the factor were chosen on."""
     off = (("odometry.height_band", None),)
-    variants: dict[int, tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]] = {
-        9: (("band off", off), ("band 0.5-3.5 m", ())),
-        15: (("band off", off), ("band 0.5-3.5 m", ()),
-             ("band 0.5-3.5 m bias x1", (("flowdeck.fusion_bias_factor", 1.0),)),
-             ("band 0.5-3.5 m bias x30", (("flowdeck.fusion_bias_factor", 30.0),))),
-    }  # fmt: skip
+    variants: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = (
+        ("band off", off), ("band 0.5-3.5 m", ()),
+        ("band 0.5-3.5 m bias x1", (("flowdeck.fusion_bias_factor", 1.0),)),
+        ("band 0.5-3.5 m bias x30", (("flowdeck.fusion_bias_factor", 30.0),)),
+    )  # fmt: skip
     return [
-        _flock_case(f"aerial-a-flow n{n} {name}", "aerial-a-flow", n, seeds, duration, over)
-        for n, rows in variants.items()
-        for name, over in rows
+        _flock_case(f"aerial-a-flow n15 {name}", "aerial-a-flow", 15, seeds, duration, over)
+        for name, over in variants
     ]
 
 

@@ -136,6 +136,9 @@ def test_band_cases_differ_from_the_shipped_flow_scenario_by_the_band_alone() ->
     on, off = cases["aerial-a-flow n15 band 0.5-3.5 m"], cases["aerial-a-flow n15 band off"]
     assert off.odometry.height_band is None and on.odometry.height_band == (0.5, 3.5)
     assert apply_overrides(off, {"odometry.height_band": [0.5, 3.5]}) == on
+    assert on.flowdeck.fusion_bias_factor == 10.0
+    x1 = cases["aerial-a-flow n15 band 0.5-3.5 m bias x1"]
+    assert apply_overrides(x1, {"flowdeck.fusion_bias_factor": 10.0}) == on
     assert not set(BAND_SEEDS) & set(range(1, 11))  # chosen on seeds the claims do not use
 
 
