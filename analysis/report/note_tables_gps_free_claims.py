@@ -78,3 +78,10 @@ def gps_free_band(folder: Path) -> list[str]:
             + f" | {law:.2f} |"
         )
     return lines
+
+
+@table("gps-free-claims-words")
+def gps_free_claims_words(folder: Path) -> list[str]:
+    """Each case's verdict as a sentence (:func:`analysis.studies.gps_free_claims.
+    verdict_text`, stored with the results)."""
+    return [f"* {v['text']}" for v in _load(folder, _CLAIMS)["verdicts"]]
