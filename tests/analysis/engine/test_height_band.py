@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis.cli import main
 from analysis.engine.config import NO_SHIELD, ConfigError, apply_overrides, load_scenario
 from analysis.engine.drift import DriftRecorder, drift_law, drift_summary
 from analysis.engine.loop import simulate
@@ -116,3 +119,16 @@ def test_fusion_bias_factor_scales_only_the_horizontal_bias_walk_and_is_validate
     # the flow scenarios set it, the others keep the default
     assert load_scenario("aerial-a-flow").flowdeck.fusion_bias_factor == 10.0
     assert load_scenario("aerial-a-imu").flowdeck.fusion_bias_factor == 1.0
+
+
+def test_simulate_summary_carries_each_drones_drift_with_the_flow_deck(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    args = ["simulate", "--scenario", "aerial-a-flow", "--drones", "3", "--duration", "2",
+            "--set", "timing.hover_time=0.5", "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    row = json.loads((out / "summary.json").read_text())["runs"][0]
+    assert len(row["drift_xy_final"]) == len(row["drift_xy_max"]) == 3
+    assert all(f <= m + 1e-12 for f, m in zip(row["drift_xy_final"], row["drift_xy_max"],
+                                              strict=True))  # fmt: skip
+    assert row["drift_xy_rms_final"] == pytest.approx(
+        float(np.sqrt(np.mean(np.square(row["drift_xy_final"])))))
