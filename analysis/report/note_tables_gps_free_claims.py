@@ -59,10 +59,11 @@ def gps_free_band(folder: Path) -> list[str]:
     """The band part: per case the claims' figures and how the drift grows over the run."""
     doc = _load(folder, _BAND)
     runs = doc["runs"]
+    at = " / ".join(f"{p[0]:.0f}" for p in runs[0]["drift_xy_rms_at"])
     lines = [
         "| case | median radius_ok F=20 | worst (seed) | crashed / contact | worst dist_ok | "
-        "min / max altitude [m] | deck band share, worst run | drift rms at 15 / 30 / 60 / "
-        "120 s [m, median of runs] | drift law at 120 s [m] |",
+        f"min / max altitude [m] | deck band share, worst run | drift rms at {at} s [m, "
+        "median of runs] | drift law at the end [m] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for v in doc["verdicts"]:
