@@ -210,9 +210,14 @@ FLOW_BAND: tuple[float, float] = (0.5, 3.5)
 
 def claim_cases(seeds: Sequence[int] = _SEEDS, duration: float = 120.0) -> list[Case]:
     """The ``claims`` part: every GPS-free scenario of :data:`CLAIM_SCENARIOS` as shipped, at
-    9 and 15 drones; labels ``"aerial-a-flow n15"``."""
-    return [_flock_case(f"{name} n{n}", name, n, seeds, duration)
-            for name, sizes in CLAIM_SCENARIOS for n in sizes]  # fmt: skip
+    9 and 15 drones (labels ``"aerial-a-flow n15"``), and ``aerial-a-flow`` at 15 drones with
+    the range-only shield on (``"aerial-a-flow n15 shield on"``, the project's default; every
+    other case flies without it, as the whole study)."""
+    cases = [_flock_case(f"{name} n{n}", name, n, seeds, duration)
+             for name, sizes in CLAIM_SCENARIOS for n in sizes]  # fmt: skip
+    cases.append(_flock_case("aerial-a-flow n15 shield on", "aerial-a-flow", 15, seeds,
+                             duration, (("shield.enabled", True),)))  # fmt: skip
+    return cases
 
 
 def band_cases(seeds: Sequence[int] = BAND_SEEDS, duration: float = 120.0) -> list[Case]:

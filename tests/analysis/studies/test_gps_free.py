@@ -121,10 +121,16 @@ def test_planar_equilibrium_rejects_what_has_no_bounded_fixed_point() -> None:
 
 def test_claim_cases_are_every_gps_free_scenario_as_shipped_at_9_and_15() -> None:
     cases = {c.label: c for c in claim_cases()}
+    shielded = cases.pop("aerial-a-flow n15 shield on")
     assert set(cases) == {f"{s} n{n}" for s in ("aerial-a-flow", "aerial-a-imu", "flocking",
                                                  "flocking-flow") for n in (9, 15)}  # fmt: skip
     for case in cases.values():
         assert case.seeds == tuple(range(1, 11)) and case.params["overrides"] == {}
+        assert not case_config(case, 10.0).shield.enabled
+    on = case_config(shielded, 10.0)
+    assert on.shield.enabled
+    assert apply_overrides(on, {"shield.enabled": False}) == case_config(
+        cases["aerial-a-flow n15"], 10.0)
     flow = case_config(cases["aerial-a-flow n15"], 10.0)
     assert flow.odometry.height_band == (0.5, 3.5) and flow.flock.n_drones == 15
     assert case_config(cases["aerial-a-imu n9"], 10.0).odometry.height_band is None
