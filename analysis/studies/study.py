@@ -26,6 +26,10 @@ case is done), for a case whose output is files rather than a JSON result.
 
 Every study is reached the same way, ``python -m analysis <name>`` (:mod:`analysis.cli`
 builds one command per study of :data:`analysis.studies.registry.STUDIES`).
+
+A study that writes no files (``outputs(plan)`` empty; ``bench`` and ``demo``, which print
+their summary as JSON) runs through :func:`run_printed` instead: every case uncached, in
+this process, no output folder and no render; its command prints the summary.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ __all__ = [
     "load_study",
     "require_ok",
     "resume_line",
+    "run_printed",
     "run_study",
 ]
 
@@ -307,6 +312,16 @@ def _registry_names() -> set[str]:
 
 
 
+def _open_cases(study: Study[PlanT], plan: PlanT, done: Mapping[str, CaseResult]
+                ) -> tuple[list[str], list[Case]]:  # fmt: skip
+    """The labels of every case the study names now, and those without a result yet."""
+    cases = study.cases(plan, done)
+    labels = [c.label for c in cases]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"study {study.name!r} names two cases alike")
+    return labels, [c for c in cases if c.label not in done]
+
+
 def resume_line(name: str, cases: Sequence[Case], cache: Path) -> str:
     """Whether a run of the study ``name`` resumes from its cache folder, in one line.
 
@@ -369,11 +384,7 @@ def run_study(
                      planned_dirs=[cache])  # fmt: skip
     done: dict[str, CaseResult] = {}
     while True:
-        cases = study.cases(plan, done)
-        labels = [c.label for c in cases]
-        if len(set(labels)) != len(labels):
-            raise ValueError(f"study {study.name!r} names two cases alike")
-        todo = [c for c in cases if c.label not in done]
+        labels, todo = _open_cases(study, plan, done)
         if not todo:
             break
         cached = [c for c in todo if c.cached]
@@ -392,3 +403,37 @@ def run_study(
         study.render(plan, summary, stage)
     return summary
 
+
+
+def run_printed(study: Study[PlanT], plan: PlanT, *, progress: bool = True) -> dict[str, Any]:
+    """Run every case of a study that writes no files in this process; its summary.
+
+    The study's cases must all be uncached (there is no folder for a cache: a timing, say,
+    must be measured each time) and ``study.outputs(plan)`` empty; each case gets a
+    :class:`CaseContext` without a folder. Phases are followed as in :func:`run_study`.
+
+    Raises
+    ------
+    ValueError
+        The study writes files, names a cached case, or names two cases alike.
+
+    Examples
+    --------
+    >>> from analysis.studies.demo import STUDY, DemoPlan
+    >>> run_printed(STUDY, DemoPlan(seed=1), progress=False)["ready"]
+    True
+    """
+    if study.outputs(plan):
+        raise ValueError(f"study {study.name!r} writes files: run it with run_study")
+    done: dict[str, CaseResult] = {}
+    while True:
+        labels, todo = _open_cases(study, plan, done)
+        if not todo:
+            break
+        for case in todo:
+            if case.cached:
+                raise ValueError(f"study {study.name!r} writes no files, so it has no cache: "
+                                 f"case {case.label!r} must be uncached")
+            done[case.label] = CaseResult(
+                case, dict(study.run_case(case, CaseContext(progress=progress))))
+    return study.aggregate(plan, [done[label] for label in labels])
