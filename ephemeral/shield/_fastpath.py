@@ -65,7 +65,7 @@ _NO_SLOPES.flags.writeable = False
 
 def inferred_tick(
     params: ShieldParams, ranges: FloatArray, chosen: FloatArray,
-    records: tuple[IntArray, IntArray, IntArray, IntArray, FloatArray], index: IntArray,
+    records: tuple[IntArray, IntArray, IntArray, IntArray, FloatArray], ahead: BoolArray,
     slopes: FloatArray | None,
 ) -> tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray, IntArray, FloatArray]:  # fmt: skip
     """:func:`shield_inferred`, and with ``escape_wait`` the escape of the closed loop, in one
@@ -81,8 +81,8 @@ def inferred_tick(
         The set-points before the shield, m, odometry frame.
     records : (recent (B, m - 1), seen (B, m - 1, K), quiet (B,), band (B, K), probe (B, 4))
         The agent state's shield records, K >= H (channels H.. are kept as they are).
-    index : (B,) int
-        Flock indices (agent b gives way to its channels h < index[b]).
+    ahead : (B, H) bool
+        The neighbours each agent gives way to (:func:`ephemeral.shield.tick.gives_way_to`).
     slopes : (B, 3, >= H) float or None
         M/P range change per metre along the odometry axes, m/m (NaN: no basis).
 
@@ -108,7 +108,7 @@ def inferred_tick(
         np.ascontiguousarray(ranges, dtype=np.float64),  # a view's copy is the faster pass
         np.ascontiguousarray(chosen, dtype=np.float64),
         (recent, seen, quiet, band),  # built by this pass or init_agent_state (intp)
-        np.ascontiguousarray(probe, dtype=np.float64), np.ascontiguousarray(index, dtype=np.intp),
+        np.ascontiguousarray(probe, dtype=np.float64), np.ascontiguousarray(ahead, dtype=np.bool_),
         _NO_SLOPES if slopes is None else np.ascontiguousarray(slopes, dtype=np.float64),
         slopes is not None, tables, flags, scalars, out,
     )  # fmt: skip

@@ -502,16 +502,12 @@ def _escape_move_py(
 
 
 def _agent_inputs_py(
-    q: FloatArray, index: IntArray, old: IntArray, b: int, h_n: int,
-    out: tuple[FloatArray, BoolArray, IntArray],
-) -> None:  # fmt: skip
-    """Agent b's set-point norm (:func:`_norm3_py`) and ``ahead`` row into ``out[0]``,
-    ``out[1]``, and its record's channels h_n.. as they are into ``out[2]`` (the seen
-    record)."""
-    norm, ahead, new_seen = out
+    q: FloatArray, old: IntArray, b: int, h_n: int, out: tuple[FloatArray, IntArray]
+) -> None:
+    """Agent b's set-point norm (:func:`_norm3_py`) into ``out[0]`` and its record's
+    channels h_n.. as they are into ``out[1]`` (the seen record)."""
+    norm, new_seen = out
     norm[b] = _norm3(q[b, 0], q[b, 1], q[b, 2])
-    for h in range(h_n):
-        ahead[b, h] = h < index[b]
     for j in range(old.shape[1]):
         for h in range(h_n, old.shape[2]):
             new_seen[b, j, h] = old[b, j, h]
@@ -519,7 +515,7 @@ def _agent_inputs_py(
 
 def tick_py(
     r: FloatArray, q: FloatArray, records: tuple[IntArray, IntArray, IntArray, IntArray],
-    probe: FloatArray, index: IntArray, slopes: FloatArray, has_slopes: bool,
+    probe: FloatArray, ahead: BoolArray, slopes: FloatArray, has_slopes: bool,
     tables: tuple[FloatArray, FloatArray, FloatArray, FloatArray], flags: IntArray,
     scalars: FloatArray,
     out: tuple[FloatArray, BoolArray, IntArray, IntArray, IntArray, IntArray, FloatArray],
@@ -534,7 +530,8 @@ def tick_py(
         (B, m - 1), ``seen`` (B, m - 1, K), ``quiet`` (B,) and ``band`` (B, K), K >= H;
         channels H.. are copied.
     probe : (B, 4) the last escape's unit direction and nearest band reading, m.
-    index : (B,) flock indices (agent b gives way to channels h < index[b]).
+    ahead : (B, H) bool, the neighbours each agent gives way to
+        (:func:`ephemeral.shield.tick.gives_way_to`, or by the links' ids).
     slopes : (B, 3, >= H) M/P range slopes, m/m (NaN rows: no basis); read only with
         ``has_slopes``.
     tables : ``class_breaks`` (n,), ``class_thresholds`` (n + 1, n), caps (n,),
@@ -550,14 +547,13 @@ def tick_py(
     q_out, stopped, new_rec, new_seen, new_quiet, new_band, new_probe = out
     b_n, h_n = r.shape
     k_n = old.shape[2]
-    ahead = np.empty((b_n, h_n), dtype=np.bool_)
     norm = np.empty(b_n)
     win = np.empty(h_n, dtype=np.intp)  # agent b's window classes, for both rows
     rows = (breaks, need, caps, _tops(breaks, need))  # _inferred_row's tables
     # agent by agent, each agent's record read and written once (it is large: B x m x K)
     if flags[1] == 0:
         for b in range(b_n):
-            _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+            _agent_inputs(q, old, b, h_n, (norm, new_seen))
             _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
                           (q_out, stopped, new_rec, new_seen), b, win)  # fmt: skip
         return
@@ -568,7 +564,7 @@ def tick_py(
     two_e = 2.0 * scalars[0]
     w = int(scalars[5])
     for b in range(b_n):
-        _agent_inputs(q, index, old, b, h_n, (norm, ahead, new_seen))
+        _agent_inputs(q, old, b, h_n, (norm, new_seen))
         _inferred_row(r, h_n, q, norm, rec, old, ahead, rows, flags, scalars,
                       (shielded[0], shielded[1], shielded[2], new_seen), b, win)  # fmt: skip
         for h in range(h_n):

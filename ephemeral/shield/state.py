@@ -49,6 +49,10 @@ class ShieldState:
     window : ndarray, shape (B, window - 1, K), or None
         Shield with ``window > 1``: each channel's last ``window - 1`` readings, oldest
         first, m; NaN at the start and for a missing reading. None with ``window = 1``.
+    links : ndarray of int, shape (B, H), or None
+        Local channels (:mod:`ephemeral.shield.links`): the drone each neighbour channel
+        carried at the last tick (-1: none), so that the records of a channel whose drone
+        changed are forgotten; None before the first tick and in the seed's layout.
     """
 
     recent: IntArray
@@ -57,6 +61,7 @@ class ShieldState:
     band: IntArray
     probe: FloatArray
     window: FloatArray | None = None
+    links: IntArray | None = None
 
     @property
     def memory(self) -> int:
@@ -118,4 +123,5 @@ def forget_shield_channels(state: ShieldState, channels: ArrayLike) -> ShieldSta
         band=np.where(m, 0, state.band),
         probe=state.probe,
         window=None if state.window is None else np.where(m[:, None, :], np.nan, state.window),
+        links=state.links,
     )

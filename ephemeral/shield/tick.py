@@ -13,7 +13,10 @@ pass on records the agent built itself (:func:`ephemeral.shield._fastpath.inferr
 Give-way relies on the neighbour channel order of
 :class:`~ephemeral.decision.ChannelLayout`: with a channel for every other agent of the flock,
 channel c of agent i carries agent ``c + (c >= i)``, so the agents i gives way to (the lower
-flock indices) are its channels ``c < i``.
+flock indices) are its channels ``c < i``. With ``links`` (the drone on each channel, local
+channels) the shield reads the ids instead, forgets a channel whose drone changed and charges
+the drones an agent does not hear (:mod:`ephemeral.shield.links`, assumption A5); the seed's
+layout with its ids gives the same bits as without them.
 """
 
 from __future__ import annotations
@@ -29,8 +32,9 @@ from ephemeral.shield.binary import shield_setpoint
 from ephemeral.shield.escape import shield_escape
 from ephemeral.shield.graded import shield_graded
 from ephemeral.shield.inferred import shield_inferred
+from ephemeral.shield.links import check_links, link_inputs
 from ephemeral.shield.params import ShieldParams
-from ephemeral.shield.state import ShieldState
+from ephemeral.shield.state import ShieldState, forget_shield_channels
 
 __all__ = ["check_shield_state", "gives_way_to", "shield_tick", "window_readings"]
 
@@ -44,18 +48,20 @@ _Inferred = tuple[FloatArray, BoolArray, IntArray, IntArray, tuple[IntArray, Int
 
 def check_shield_state(
     params: ShieldParams | None, state: ShieldState, n_agents: int, n_channels: int,
-    n_neighbours: int, flock_size: int,
+    n_neighbours: int, flock_size: int, *, linked: bool = False,
 ) -> None:  # fmt: skip
     """Whether ``state`` fits the shield ``params`` for B = ``n_agents`` agents over
-    ``n_channels`` channels, ``n_neighbours`` of them neighbours, in flocks of ``flock_size``.
+    ``n_channels`` channels, ``n_neighbours`` of them neighbours, in flocks of ``flock_size``
+    (``linked``: the observation carries each channel's drone, :mod:`ephemeral.shield.links`).
 
     Raises
     ------
     ShapeError
         A record of the wrong shape for the graded or inferred rule's memory.
     ValueError
-        ``give_way`` without a neighbour channel for each of the ``flock_size - 1`` other
-        agents (the order of :class:`~ephemeral.decision.ChannelLayout`), or a
+        ``give_way`` without ``linked`` and without a neighbour channel for each of the
+        ``flock_size - 1`` other agents (the order of
+        :class:`~ephemeral.decision.ChannelLayout`), or a
         ``range_error`` that does not cover the window's motion
         (:meth:`~ephemeral.shield.ShieldParams.check_window`).
     """
@@ -68,10 +74,11 @@ def check_shield_state(
             f"graded shield's memory, found {state.recent.shape} (build the state with "
             "init_agent_state(..., policy=policy))"
         )
-    if params.give_way and n_neighbours != flock_size - 1:
+    if params.give_way and not linked and n_neighbours != flock_size - 1:
         raise ValueError(
             f"the shield's give_way needs a channel for each of the {flock_size - 1} other "
-            f"agents (it tells them apart by flock index), found {n_neighbours}"
+            f"agents (it tells them apart by flock index), found {n_neighbours}; or pass the "
+            "drone on each channel (links)"
         )
     params.check_window()
     if params.window > 1 and (state.window is None
@@ -92,7 +99,8 @@ def check_shield_state(
 
 def shield_tick(
     params: ShieldParams | None, state: ShieldState, index: IntArray, ranges: FloatArray,
-    setpoint: FloatArray, slopes: FloatArray | None,
+    setpoint: FloatArray, slopes: FloatArray | None, links: IntArray | None = None,
+    flock_size: int | None = None,
 ) -> tuple[FloatArray, BoolArray | None, ShieldState]:  # fmt: skip
     """The shield ``params`` on the chosen set-points of B agents, and the next records.
 
@@ -104,7 +112,8 @@ def shield_tick(
     state : ShieldState
         The records before this tick (:func:`check_shield_state` has accepted them).
     index : (B,) int
-        Flock indices (give-way: agent b gives way to its channels h < index[b]).
+        Flock indices (give-way: agent b gives way to its channels h < index[b], or with
+        ``links`` to the drones of a lower id).
     ranges : (B, H) float
         The raw neighbour readings, m (NaN: missing); the records' channels H.. are kept.
     setpoint : (B, 3) float
@@ -112,6 +121,12 @@ def shield_tick(
     slopes : (B, 3, K) float or None
         Each agent's range change per metre along its odometry axes (M/P), m/m, NaN without
         a basis, or None (the escape's direction, :func:`_escape_direction`).
+    links : (B, H) int, optional
+        The drone (flock index) each neighbour channel carries, -1: none
+        (:mod:`ephemeral.shield.links`). None: the seed's layout, channel c of agent i
+        carrying drone ``c + (c >= i)``.
+    flock_size : int, optional
+        N, needed with ``links`` (an agent that hears N - 1 drones has no unheard ones).
 
     Returns
     -------
@@ -121,21 +136,71 @@ def shield_tick(
         The agents the shield stopped; None without a shield.
     state : ShieldState
         The records for the next tick.
+
+    Raises
+    ------
+    ShapeError, ValueError
+        ``links`` rejected by :func:`ephemeral.shield.links.check_links`, or given without
+        ``flock_size`` (nothing is changed).
     """
     if params is None:
         return setpoint, None, state
+    h = ranges.shape[1]
+    if links is not None:
+        if flock_size is None:
+            raise ValueError("shield_tick with links needs flock_size, the drones of a flock")
+        links = check_links(links, (ranges.shape[0], h), index, flock_size)
+        if state.links is not None and state.links.shape == links.shape:
+            moved = links != state.links
+            if moved.any():  # a channel that carries another drone: its records are not its
+                pad = np.zeros((moved.shape[0], state.band.shape[1] - h), dtype=np.bool_)
+                state = forget_shield_channels(state, np.concatenate([moved, pad], axis=1))
     nb, window = window_readings(ranges, state.window, params.window)
+    if links is None:
+        r, ahead = nb, gives_way_to(index, h)
+    else:
+        r, ahead = link_inputs(nb, links, index, int(flock_size))  # type: ignore[arg-type]
     if params.infer:
-        q, stopped, recent, seen, (quiet, band), probe = _shield_inferred(
-            params, state, index, nb, setpoint, slopes
+        q, stopped, recent, seen, (quiet, band), probe = _linked_inferred(
+            params, state, ahead, r, setpoint, slopes, h
         )
-        return q, stopped, ShieldState(recent, seen, quiet, band, probe, window)
+        return q, stopped, ShieldState(recent, seen, quiet, band, probe, window, links)
     if params.graded:
-        q, stopped, recent = shield_graded(nb, setpoint, state.recent, params)
+        q, stopped, recent = shield_graded(r, setpoint, state.recent, params)
         return q, stopped, ShieldState(recent, state.seen, state.quiet, state.band, state.probe,
-                                       window)  # fmt: skip
-    q, stopped = shield_setpoint(nb, setpoint, params)
-    return q, stopped, replace(state, window=window)
+                                       window, links)  # fmt: skip
+    q, stopped = shield_setpoint(r, setpoint, params)
+    return q, stopped, replace(state, window=window, links=links)
+
+
+def _linked_inferred(
+    params: ShieldParams, state: ShieldState, ahead: BoolArray, r: FloatArray,
+    chosen: FloatArray, slopes: FloatArray | None, k: int,
+) -> _Inferred:
+    """:func:`_shield_inferred` on readings ``r`` that may carry one column more than the
+    neighbour channels (the unheard drones, :func:`ephemeral.shield.links.link_inputs`):
+    that column is charged as an unknown neighbour (record -1, never in the band, no
+    slope) and dropped from the records afterwards; ``k``: the neighbour channels H."""
+    if r.shape[1] == k:
+        return _shield_inferred(params, state, ahead, r, chosen, slopes)
+    b = r.shape[0]
+    records = ShieldState(
+        state.recent,
+        np.concatenate([state.seen[:, :, :k], np.full((b, state.seen.shape[1], 1), -1,
+                                                      dtype=np.intp)], axis=2),
+        state.quiet,
+        np.concatenate([state.band[:, :k], np.zeros((b, 1), dtype=np.intp)], axis=1),
+        state.probe,
+    )  # fmt: skip
+    grad = None if slopes is None else np.concatenate(
+        [slopes[:, :, :k], np.full((b, 3, 1), np.nan)], axis=2
+    )  # fmt: skip
+    q, stopped, recent, seen, (quiet, band), probe = _shield_inferred(
+        params, records, ahead, r, chosen, grad
+    )
+    seen = np.concatenate([seen[:, :, :k], state.seen[:, :, k:]], axis=2)
+    band = np.concatenate([band[:, :k], state.band[:, k:]], axis=1)
+    return q, stopped, recent, seen, (quiet, band), probe
 
 
 def window_readings(
@@ -185,31 +250,31 @@ def window_readings(
 
 
 def _shield_inferred(
-    shield: ShieldParams, state: ShieldState, index: IntArray, nb: FloatArray,
+    shield: ShieldParams, state: ShieldState, ahead: BoolArray, nb: FloatArray,
     chosen: FloatArray, slopes: FloatArray | None,
 ) -> _Inferred:
     """:func:`shield_inferred` (and :func:`shield_escape` when set) on the H neighbour
-    channels ``nb`` (B, H); the records of the other channels are kept as they are. With
+    channels ``nb`` (B, H), ``ahead`` (B, H) the neighbours each agent gives way to
+    (:func:`gives_way_to`); the records of the other channels are kept as they are. With
     numba, one compiled pass on these inputs, which the agent built itself or
     :func:`ephemeral.estimator.observe` checked (:func:`inferred_tick`: no second
     validation, the same bits); else :func:`_shield_inferred_arrays`."""
     if use_kernel(nb.shape[0]):
         records = (state.recent, state.seen, state.quiet, state.band, state.probe)
         setpoint, stopped, recent, seen, quiet, band, probe = inferred_tick(
-            shield, nb, chosen, records, index, slopes
+            shield, nb, chosen, records, ahead, slopes
         )
         return setpoint, stopped, recent, seen, (quiet, band), probe
-    return _shield_inferred_arrays(shield, state, index, nb, chosen, slopes)
+    return _shield_inferred_arrays(shield, state, ahead, nb, chosen, slopes)
 
 
 def _shield_inferred_arrays(
-    shield: ShieldParams, state: ShieldState, index: IntArray, nb: FloatArray,
+    shield: ShieldParams, state: ShieldState, ahead: BoolArray, nb: FloatArray,
     chosen: FloatArray, slopes: FloatArray | None,
 ) -> _Inferred:
     """:func:`_shield_inferred` by the public (validated) shield functions: the reference."""
     h = nb.shape[1]
     old = state.seen[:, :, :h]
-    ahead = gives_way_to(index, h)
     out = shield_inferred(nb, chosen, state.recent, old, shield, ahead)
     setpoint, stopped, recent, seen_nb = out
     quiet, band, probe = state.quiet, state.band, state.probe

@@ -333,10 +333,11 @@ def _tick_both(
     """``tick._shield_inferred`` by the one compiled pass and by the array forms."""
     state, r, q, slopes = case
     h = state.flock_size - 1
-    got = tick._shield_inferred(params, state.shield, state.index, r[:, :h], q, slopes)
+    ahead = tick.gives_way_to(state.index, h)
+    got = tick._shield_inferred(params, state.shield, ahead, r[:, :h], q, slopes)
     monkeypatch.setattr(_fastpath, "KERNEL_FROM", 2**62)
     with np.errstate(invalid="ignore", over="ignore"):  # the array form scales rows it drops
-        ref = tick._shield_inferred(params, state.shield, state.index, r[:, :h], q, slopes)
+        ref = tick._shield_inferred(params, state.shield, ahead, r[:, :h], q, slopes)
     monkeypatch.undo()
     return got, ref
 

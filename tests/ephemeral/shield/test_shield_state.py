@@ -38,8 +38,8 @@ def test_the_former_shield_memory_keyword_warns_and_builds_the_same_state() -> N
         old = init_agent_state(2, 2, shield_memory=4).shield
     for f in dataclasses.fields(ShieldState):
         a, b = getattr(new, f.name), getattr(old, f.name)
-        if a is None or b is None:  # the window record: None for a window of one reading
-            assert a is None and b is None and f.name == "window"
+        if a is None or b is None:  # the window record (one reading) and the links (none yet)
+            assert a is None and b is None and f.name in ("window", "links")
             continue
         assert a.dtype == b.dtype and a.shape == b.shape
         np.testing.assert_array_equal(a, b)
