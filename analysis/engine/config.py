@@ -632,8 +632,8 @@ class ShieldSection(_Embeds):
     Attributes
     ----------
     enabled : bool
-        Apply the shield to every agent's set-point (default True). The give-way rule needs
-        a channel per drone: with ``flock.channels`` set, turn the shield or ``give_way`` off.
+        Apply the shield to every agent's set-point (default True). With ``flock.channels``
+        it reads the drone on each channel (:mod:`ephemeral.shield.links`).
     range_error : float or None
         Assumed bound on a range reading's error, m, >= 0. None (default): 3 times the range
         noise's scale (``range.sigma``; for ``range.noise = "uwb"`` the core's std,
@@ -770,11 +770,6 @@ class SimConfig:
             raise ConfigError(
                 "flock.channels needs search.predictor = 'estimator' (the external predictors "
                 f"keep one channel per drone), got {self.search.predictor!r}"
-            )
-        if self.flock.channels is not None and self.shield.enabled and self.shield.give_way:
-            raise ConfigError(
-                "the shield's give_way needs a channel for each other drone, but flock.channels "
-                f"is {self.flock.channels}: set shield.enabled = false or shield.give_way = false"
             )
         if self.authors.callback_hz is not None and self.range.pink_step_hz is not None:
             raise ConfigError(

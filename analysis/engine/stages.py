@@ -139,6 +139,14 @@ class LoopContext:
         """One tick (range reading), s."""
         return self.sub * self.dt
 
+    @cached_property
+    def links(self) -> NDArray[np.intp]:
+        """(B, N - 1) the drone each neighbour channel carries in the seed's layout
+        (:attr:`others` per run): the ids the shield reads (:mod:`ephemeral.shield.links`)."""
+        out = np.tile(self.others, (self.n_runs, 1)).astype(np.intp)
+        out.flags.writeable = False
+        return out
+
 
 @dataclass(frozen=True)
 class ImuTrack:
@@ -199,6 +207,7 @@ class Reading:
     z: FloatArray | None  # (B,) m: altitude (AERIAL-G) or depth (MARITIME)
     target: FloatArray  # (3,) m, world (for the oracle and the log)
     changed: BoolArray | None = None  # (B, K) channels that changed neighbour (flock.channels)
+    links: NDArray[np.intp] | None = None  # (B, H) the drone on each neighbour channel, -1 none
 
 
 @dataclass(frozen=True)
@@ -255,8 +264,11 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
     changed = None
     if ls.slots is None:
         true_r = true_ranges(ls.quad.pos, target, ctx.others)
+        links = ctx.links
     else:
         true_r, changed, ls = _relink(ctx, ls, target)
+        assert ls.slots is not None
+        links = ls.slots.reshape(ctx.n_agents, -1)
     # a range reading is never negative (noise near contact would make it so)
     rp = ctx.range_params
     meas = np.maximum(range_measure(true_r, ls.ranges, rp, ctx.streams.range), 0.0)
@@ -267,7 +279,8 @@ def sense(ctx: LoopContext, ls: LoopState, t: float) -> tuple[Reading, LoopState
         z = cfg.flock.surface_z - height if cfg.flock.case == "MARITIME" else height
         z = z.reshape(ctx.n_agents)
     reading = Reading(
-        t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target, changed=changed
+        t=t, ranges=meas.reshape(ctx.n_agents, -1), z=z, target=target, changed=changed,
+        links=links,
     )
     return reading, evolve(ls, ranges=rstate)
 
@@ -311,7 +324,8 @@ def decide(
     """The agents' decision (:func:`ephemeral.agent.agent_step`), fed by the predictor if any."""
     prediction = _prediction(ctx, ls, reading, du)
     obs = AgentObservation(
-        t=np.full(ctx.n_agents, reading.t), ranges=reading.ranges, du=du, z=reading.z
+        t=np.full(ctx.n_agents, reading.t), ranges=reading.ranges, du=du, z=reading.z,
+        links=reading.links,
     )
     agents = ls.agents
     if reading.changed is not None:  # channels that carry another neighbour start afresh

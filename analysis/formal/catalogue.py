@@ -119,7 +119,8 @@ def _shield_rows(legacy: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def _lemma_rows() -> list[dict[str, Any]]:
     rows = []
-    for fn in (sp.inference_lemma, sp.cap_lemma, sp.give_way_lemma, sp.escape_lemma):
+    for fn in (sp.inference_lemma, sp.cap_lemma, sp.give_way_lemma, sp.escape_lemma,
+               sp.hearing_lemma):
         for res in fn(2):
             rows.append({
                 "name": f"{fn.__name__}(n=2): {res.name}", "group": "shield-lemmas",

@@ -112,6 +112,7 @@ __all__ = [
     "ESCAPE_CONDITIONS",
     "ESCAPE_PARTS",
     "GRADED_ASSUMPTIONS",
+    "HEARING_ASSUMPTION",
     "INFERRED_ASSUMPTIONS",
     "RLIMIT",
     "ShieldProof",
@@ -124,6 +125,7 @@ __all__ = [
     "give_way_window",
     "graded_separation",
     "graded_vacuity",
+    "hearing_lemma",
     "inference_lemma",
     "inferred_separation",
     "inferred_vacuity",
@@ -1316,3 +1318,88 @@ def escape_window(case: str, n: int = 2, *, rlimit: int = RLIMIT,
     words = f"escape case ({case}), all its side conditions, s > 0: a model exists"
     return _check(f"escape window ({case})", words, n, m, [*facts, *_fixed(m, values)], rlimit,
                   question=True)  # fmt: skip
+
+
+# --- local channels: the drones an agent does not hear (ephemeral.shield.links) ------------
+
+#: The hearing assumption of the local form, in words (:mod:`ephemeral.shield.links`).
+HEARING_ASSUMPTION: Final = {
+    "A5": "a drone an agent does not hear is at least as far from it (true distance) as every "
+          "drone it hears (a radio that links to the c nearest, with or without a range cut)",
+}
+
+
+class _Hearing(_Lemma):
+    """Symbols of :func:`hearing_lemma`: those of :class:`_Lemma` (``r`` the true distance
+    of the unheard pair, ``y`` j's reading of i, ``c`` i's class) and the two heard drones'
+    true distances ``d_a``, ``d_b`` and readings ``x_a``, ``x_b`` (m)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n)
+        self.d_a, self.d_b, self.x_a, self.x_b = (
+            z3.Real(name, self.ctx) for name in ("d_a", "d_b", "x_a", "x_b")
+        )
+
+    def variables(self) -> list[z3.ExprRef]:
+        """Every symbol of the lemma."""
+        return [*super().variables(), self.d_a, self.d_b, self.x_a, self.x_b]
+
+
+def hearing_lemma(n: int = 2, *, rlimit: int = RLIMIT,
+                  values: ShieldValues | None = None) -> list[ShieldProof]:  # fmt: skip
+    """The charge for unheard drones (:mod:`ephemeral.shield.links`) keeps I1, I2 and the
+    separation's margin.
+
+    Agent i hears two drones a and b (true distances ``d_a``, ``d_b``, readings ``x_a``,
+    ``x_b`` within ``e``, A1) and not drone j (true distance ``r``); it charges j at
+    ``v = max(x_a, x_b)`` with class n, and gives way to it. Drone j may hear i (reading
+    ``y``, A1). A5: ``r >= d_a`` and ``r >= d_b``. ``T = dist_thr + e + 2 L_1``. Claims
+    (``k`` of each result is ``n``):
+
+    ``unheard margin``: ``v - e <= r`` (so the rule's test on v bounds the true distance
+    to j as a reading of j would; ``"proved"``).
+    ``unheard margin without A5``: the same without A5 (``"counterexample"``).
+    ``unheard cap``: i going with class c in 1 .. n under its own-class cap ``c <= K(v)``
+    goes with ``c <= K(y + 2e)``, the class j infers for i (I1; ``"proved"``).
+    ``unheard give-way``: ``y + 2e < T`` implies ``v < T``: when j counts on i standing still
+    (i gives way to j, :func:`give_way_lemma`), i is held by its unheard column
+    (``"proved"``).
+
+    Examples
+    --------
+    >>> [p.status for p in hearing_lemma(2)]
+    ['proved', 'counterexample', 'proved', 'proved']
+    """
+    _check_n(n)
+
+    def build(goal: str, a5: bool) -> Callable[[_Hearing], tuple[list[z3.BoolRef], z3.BoolRef]]:
+        def facts(m: _Hearing) -> tuple[list[z3.BoolRef], z3.BoolRef]:
+            d_a, d_b, x_a, x_b = m.d_a, m.d_b, m.x_a, m.x_b
+            v = z3.If(x_a >= x_b, x_a, x_b)
+            e = m.e
+            out = [*m.ordered(), z3.Abs(x_a - d_a) <= e, z3.Abs(x_b - d_b) <= e, d_a >= 0,
+                   d_b >= 0, z3.Abs(m.y - m.r) <= e]  # fmt: skip
+            if a5:
+                out += [m.r >= d_a, m.r >= d_b]
+            if goal == "margin":
+                return out, v - e <= m.r
+            if goal == "cap":
+                out += [z3.Or(*[m.cls == i for i in range(1, n + 1)]), m.cls <= m.k(v)]
+                return out, m.cls <= m.k(m.y + 2 * e)
+            out.append(m.y + 2 * e < m.big_t)
+            return out, v < m.big_t
+
+        return facts
+
+    out = []
+    for name, words, goal, a5 in (
+        ("unheard margin", "A1, A5 => v - e <= r", "margin", True),
+        ("unheard margin without A5", "A1 => v - e <= r", "margin", False),
+        ("unheard cap", "A1, A5, c <= K(v) => c <= K(y + 2e)", "cap", True),
+        ("unheard give-way", "A1, A5, y + 2e < T => v < T", "give-way", True),
+    ):
+        m = _Hearing(n)
+        facts, claim = build(goal, a5)(m)
+        out.append(_check(name, words, n, m, [*facts, *_fixed(m, values), z3.Not(claim)],
+                          rlimit))  # fmt: skip
+    return out

@@ -118,6 +118,7 @@ def init_agent_state(
     shield_memory: int | None = None,
     *,
     policy: AgentPolicy | None = None,
+    linked: bool = False,
 ) -> AgentState:
     """Agents that know nothing yet: empty estimators, no held move, the shield at rest.
 
@@ -135,6 +136,10 @@ def init_agent_state(
     policy : AgentPolicy, optional
         The policy the agents will fly: its shield sizes the shield's records
         (:func:`ephemeral.shield.init_shield_state`). None: records for no shield (memory 1).
+    linked : bool, optional
+        The observations will carry the drone on each neighbour channel
+        (:attr:`AgentObservation.links`), so a shield that gives way needs no channel per
+        other agent (default False).
 
     Returns
     -------
@@ -145,8 +150,8 @@ def init_agent_state(
     ValueError
         For a non-positive size, a batch that is not a whole number of flocks, a shield
         memory below 1, ``n_channels`` other than the policy's layout's, a ``shield_memory``
-        other than the policy's shield's, or a policy whose shield gives way with fewer
-        neighbour channels than ``flock_size - 1``.
+        other than the policy's shield's, or (without ``linked``) a policy whose shield gives
+        way with fewer neighbour channels than ``flock_size - 1``.
 
     Warns
     -----
@@ -169,7 +174,7 @@ def init_agent_state(
     if isinstance(n, bool) or int(n) != n or n < 1 or b % int(n) != 0:
         raise ValueError(f"flock_size must be an integer >= 1 dividing n_agents {b}, got {n!r}")
     n = int(n)
-    memory = _shield_memory(policy, shield_memory, est.n_channels, n)
+    memory = _shield_memory(policy, shield_memory, est.n_channels, None if linked else n)
     return AgentState(
         estimator=est,
         held=np.full((b, 3), np.nan),
@@ -184,9 +189,10 @@ def init_agent_state(
 
 
 def _shield_memory(
-    policy: AgentPolicy | None, shield_memory: int | None, k: int, flock_size: int
+    policy: AgentPolicy | None, shield_memory: int | None, k: int, flock_size: int | None
 ) -> int:
-    """The shield memory for :func:`init_agent_state`: the policy's, or the former keyword's."""
+    """The shield memory for :func:`init_agent_state`: the policy's, or the former keyword's
+    (``flock_size`` None: the agents know the drone on each channel, any layout gives way)."""
     shield = None if policy is None else policy.shield
     if policy is not None:
         if policy.layout.n_channels != k:
@@ -194,7 +200,8 @@ def _shield_memory(
                 f"n_channels must be the policy's layout's {policy.layout.n_channels}, got {k}"
             )
         n_nb = policy.layout.n_neighbours
-        if shield is not None and shield.give_way and n_nb != flock_size - 1:
+        if (shield is not None and shield.give_way and flock_size is not None
+                and n_nb != flock_size - 1):  # fmt: skip
             raise ValueError(
                 f"the shield's give_way needs a channel for each of the {flock_size - 1} other "
                 f"agents (it tells them apart by flock index), found {n_nb}"
@@ -230,12 +237,18 @@ class AgentObservation:
         Own displacement since the previous tick, m (odometry).
     z : ndarray, shape (B,), or None
         Altitude (depth for MARITIME), m; required by AERIAL-G and MARITIME.
+    links : ndarray of int, shape (B, H), or None
+        The drone (flock index) each neighbour channel carries, -1 for none (ranging frames
+        carry the sender's id): the shield's give-way and records go by it on local channels
+        (:mod:`ephemeral.shield.links`). None: the seed's layout, channel c of agent i
+        carrying drone ``c + (c >= i)``. Checked by the shield.
     """
 
     t: FloatArray
     ranges: FloatArray
     du: FloatArray
     z: FloatArray | None = None
+    links: NDArray[np.intp] | None = None
 
     @classmethod
     def build(

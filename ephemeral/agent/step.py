@@ -36,6 +36,7 @@ from ephemeral.errors import ShapeError
 from ephemeral.estimator import EstimatorState, exploration_moves, forget_rows, observe, predict
 from ephemeral.estimator._fastpath import predict_checked
 from ephemeral.predictors import Prediction
+from ephemeral.shield.links import check_links
 from ephemeral.shield.tick import check_shield_state, shield_tick
 
 __all__ = [
@@ -266,9 +267,12 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
     if policy.cost.needs_altitude and obs.z is None:
         raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
+    if obs.links is not None:  # before anything is drawn: a rejected call draws nothing
+        check_links(obs.links, (b, policy.layout.n_neighbours), state.index, state.flock_size)
     check_shield_state(
-        policy.shield, state.shield, b, k, policy.layout.n_neighbours, state.flock_size
-    )
+        policy.shield, state.shield, b, k, policy.layout.n_neighbours, state.flock_size,
+        linked=obs.links is not None,
+    )  # fmt: skip
 
 
 def _check_prediction(prediction: Prediction, b: int, c: int, k: int) -> None:
@@ -383,7 +387,7 @@ def agent_step(
     )
     setpoint, stopped, shield = shield_tick(
         policy.shield, state.shield, state.index, obs.ranges[:, : policy.layout.n_neighbours],
-        setpoint, slopes,
+        setpoint, slopes, obs.links, state.flock_size,
     )  # fmt: skip
     decision = AgentDecision(
         setpoint=np.asarray(setpoint, dtype=np.float64),

@@ -398,15 +398,13 @@ def test_presets_set_the_shield() -> None:
     assert load_scenario("aerial-a").agent_policy().shield is not None
 
 
-def test_shield_give_way_needs_a_channel_per_drone() -> None:
-    """With fewer channels than drones the give-way rule cannot tell the drones apart: the
-    config says so; the large scenarios with channels fly without the shield."""
-    with pytest.raises(ConfigError, match="give_way"):
-        apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.channels": 4})
-    no_way = {"shield.give_way": False, "shield.escape_wait": None, "shield.escape_rest": None,
-              "shield.escape_gain": None}  # fmt: skip
-    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.channels": 4, **no_way})
-    assert cfg.agent_policy().shield is not None
+def test_shield_give_way_flies_on_local_channels() -> None:
+    """With fewer channels than drones the give-way rule reads the drone on each channel
+    (``ephemeral.shield.links``): the config accepts it; the large scenarios' files still
+    turn the shield off."""
+    cfg = apply_overrides(SimConfig(), {"flock.n_drones": 9, "flock.channels": 4})
+    shield = cfg.agent_policy().shield
+    assert shield is not None and shield.give_way
     for name in ("large-1000", "large-1000-metric"):
         assert load_scenario(name).agent_policy().shield is None
 

@@ -17,7 +17,7 @@ def _cfg(**over: object) -> SimConfig:
     base: dict[str, object] = {
         "timing.duration": 3.0, "timing.hover_time": 0.5, "flock.n_drones": 12,
         "range.sigma": 0.0,
-        "shield.enabled": False,  # its give-way rule needs fixed channels, one per drone
+        "shield.enabled": False,  # the channels alone (test_local_shield.py: with the shield)
     }  # fmt: skip
     base.update(over)
     return sim_config(base, "aerial-a")

@@ -25,6 +25,7 @@ from analysis.formal.shield_proofs import (
     give_way_lemma,
     graded_separation,
     graded_vacuity,
+    hearing_lemma,
     inference_lemma,
     inferred_separation,
     inferred_vacuity,
@@ -519,8 +520,20 @@ def test_escape_lemma_holds_and_each_side_condition_is_needed(n: int) -> None:
         assert g * s + rest_ > ex.ell[1]
 
 
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_the_hearing_lemma_holds_and_needs_a5(n: int) -> None:
+    """The unheard drones' charge: margin, cap and give-way proved; without A5 z3's
+    counterexample puts the unheard drone closer than a heard one, and its numbers break
+    the margin (checked here in exact arithmetic)."""
+    res = {p.name: p for p in hearing_lemma(n)}
+    assert [p.status for p in res.values()] == ["proved", "counterexample", "proved", "proved"]
+    m = res["unheard margin without A5"].model
+    x_a, x_b, r, e = m["x_a"], m["x_b"], m["r"], m["e"]
+    assert max(x_a, x_b) - e > r and (m["d_a"] > r or m["d_b"] > r)
+
+
 def test_lemmas_are_deterministic_and_reject_bad_n() -> None:
-    for f in (cap_lemma, give_way_lemma, escape_lemma):
+    for f in (cap_lemma, give_way_lemma, escape_lemma, hearing_lemma):
         a, b = f(2), f(2)
         assert [p.resources for p in a] == [p.resources for p in b]
         with pytest.raises(ValueError, match="n must be"):
