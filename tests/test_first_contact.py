@@ -21,7 +21,7 @@ NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "miti
                   "gps-free", "authors-clock", "realdata-flock", "predictor-diagnostics",
                   "shield-cost", "large-flock", "shield-diagnostics",
                   "speed-diagnostics", "stop-paths", "vehicle-sets",
-                  "shield-assumptions", "shield-risk"]  # fmt: skip
+                  "shield-assumptions", "shield-risk", "shield-local"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

@@ -1324,7 +1324,7 @@ def escape_window(case: str, n: int = 2, *, rlimit: int = RLIMIT,
 
 #: The hearing assumption of the local form, in words (:mod:`ephemeral.shield.links`).
 HEARING_ASSUMPTION: Final = {
-    "A5": "a drone an agent does not hear is at least as far from it (true distance) as every "
+    "A6": "a drone an agent does not hear is at least as far from it (true distance) as every "
           "drone it hears (a radio that links to the c nearest, with or without a range cut)",
 }
 
@@ -1353,12 +1353,12 @@ def hearing_lemma(n: int = 2, *, rlimit: int = RLIMIT,
     Agent i hears two drones a and b (true distances ``d_a``, ``d_b``, readings ``x_a``,
     ``x_b`` within ``e``, A1) and not drone j (true distance ``r``); it charges j at
     ``v = max(x_a, x_b)`` with class n, and gives way to it. Drone j may hear i (reading
-    ``y``, A1). A5: ``r >= d_a`` and ``r >= d_b``. ``T = dist_thr + e + 2 L_1``. Claims
+    ``y``, A1). A6: ``r >= d_a`` and ``r >= d_b``. ``T = dist_thr + e + 2 L_1``. Claims
     (``k`` of each result is ``n``):
 
     ``unheard margin``: ``v - e <= r`` (so the rule's test on v bounds the true distance
     to j as a reading of j would; ``"proved"``).
-    ``unheard margin without A5``: the same without A5 (``"counterexample"``).
+    ``unheard margin without A6``: the same without A6 (``"counterexample"``).
     ``unheard cap``: i going with class c in 1 .. n under its own-class cap ``c <= K(v)``
     goes with ``c <= K(y + 2e)``, the class j infers for i (I1; ``"proved"``).
     ``unheard give-way``: ``y + 2e < T`` implies ``v < T``: when j counts on i standing still
@@ -1393,10 +1393,10 @@ def hearing_lemma(n: int = 2, *, rlimit: int = RLIMIT,
 
     out = []
     for name, words, goal, a5 in (
-        ("unheard margin", "A1, A5 => v - e <= r", "margin", True),
-        ("unheard margin without A5", "A1 => v - e <= r", "margin", False),
-        ("unheard cap", "A1, A5, c <= K(v) => c <= K(y + 2e)", "cap", True),
-        ("unheard give-way", "A1, A5, y + 2e < T => v < T", "give-way", True),
+        ("unheard margin", "A1, A6 => v - e <= r", "margin", True),
+        ("unheard margin without A6", "A1 => v - e <= r", "margin", False),
+        ("unheard cap", "A1, A6, c <= K(v) => c <= K(y + 2e)", "cap", True),
+        ("unheard give-way", "A1, A6, y + 2e < T => v < T", "give-way", True),
     ):
         m = _Hearing(n)
         facts, claim = build(goal, a5)(m)

@@ -33,6 +33,7 @@ STUDIES: dict[str, str] = {
     "vehicle-sets": "analysis.studies.vehicle_sets:STUDY",
     "shield-assumptions": "analysis.studies.shield_assumptions:STUDY",
     "shield-risk": "analysis.studies.shield_risk:STUDY",
+    "shield-local": "analysis.studies.shield_local:STUDY",
 }
 
 

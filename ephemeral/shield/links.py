@@ -15,15 +15,15 @@ sender's id):
   at the largest heard reading (:func:`unheard_reading`), with an unknown class (n) and
   given way to (so the agent stops while that reading is below ``give_way_range``).
 
-Assumption A5 (hearing), added to A1-A4: at every tick, a drone that is not on an agent's
+Assumption A6 (hearing), added to A1-A4: at every tick, a drone that is not on an agent's
 channels is at least as far from it (true distance) as every drone that is. A radio that
 links to the c nearest drones gives it (``analysis.engine.world.heard_neighbours``), with or
 without a range cut: a drone beyond the cut is farther than every heard one, which are within
-it. A5 says nothing about an agent that hears no drone while others exist: it stops.
+it. A6 says nothing about an agent that hears no drone while others exist: it stops.
 
-Why the theorem then holds (A1 on the heard readings, A5). Let ``v_i`` be agent i's largest
+Why the theorem then holds (A1 on the heard readings, A6). Let ``v_i`` be agent i's largest
 heard reading, x* of drone h*. For a drone j that i does not hear,
-``v_i - e <= d_ih* <= d_ij`` (A1, A5): charging j at ``v_i`` with class n is the bound of
+``v_i - e <= d_ih* <= d_ij`` (A1, A6): charging j at ``v_i`` with class n is the bound of
 :func:`ephemeral.shield.shield_inferred` on a reading no closer than j. If j hears i (reading
 x of i) while i does not hear j, ``v_i <= d_ij + e <= x + 2e`` (A1 twice), so j's two
 inferences about i stay true: i's own class is capped by ``K(v_i) <= K(x + 2e)`` (the cap
@@ -94,7 +94,7 @@ def unheard_reading(readings: FloatArray, links: IntArray, flock_size: int) -> F
     -------
     (B,) float
         +inf where the agent hears all N - 1 others (no drone is unheard); else the largest
-        heard reading (A5 puts every unheard drone at least that far), NaN where a heard
+        heard reading (A6 puts every unheard drone at least that far), NaN where a heard
         reading is missing or nothing is heard (the agent stops).
 
     Examples

@@ -15,7 +15,7 @@ Give-way relies on the neighbour channel order of
 channel c of agent i carries agent ``c + (c >= i)``, so the agents i gives way to (the lower
 flock indices) are its channels ``c < i``. With ``links`` (the drone on each channel, local
 channels) the shield reads the ids instead, forgets a channel whose drone changed and charges
-the drones an agent does not hear (:mod:`ephemeral.shield.links`, assumption A5); the seed's
+the drones an agent does not hear (:mod:`ephemeral.shield.links`, assumption A6); the seed's
 layout with its ids gives the same bits as without them.
 """
 

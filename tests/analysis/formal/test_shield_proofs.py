@@ -521,13 +521,13 @@ def test_escape_lemma_holds_and_each_side_condition_is_needed(n: int) -> None:
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_the_hearing_lemma_holds_and_needs_a5(n: int) -> None:
-    """The unheard drones' charge: margin, cap and give-way proved; without A5 z3's
+def test_the_hearing_lemma_holds_and_needs_a6(n: int) -> None:
+    """The unheard drones' charge: margin, cap and give-way proved; without A6 z3's
     counterexample puts the unheard drone closer than a heard one, and its numbers break
     the margin (checked here in exact arithmetic)."""
     res = {p.name: p for p in hearing_lemma(n)}
     assert [p.status for p in res.values()] == ["proved", "counterexample", "proved", "proved"]
-    m = res["unheard margin without A5"].model
+    m = res["unheard margin without A6"].model
     x_a, x_b, r, e = m["x_a"], m["x_b"], m["r"], m["e"]
     assert max(x_a, x_b) - e > r and (m["d_a"] > r or m["d_b"] > r)
 

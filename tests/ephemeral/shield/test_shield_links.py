@@ -1,7 +1,7 @@
 """The shield on local channels (ephemeral.shield.links): ids per link, unheard drones.
 
 * The guarantee: a worst-case kinematic flock (the allowances of ``worst_case.Escape``) whose
-  radio links each drone to its c nearest drones (by true distance, A5) keeps every pair at
+  radio links each drone to its c nearest drones (by true distance, A6) keeps every pair at
   least dist_thr apart; without the charge for unheard drones it does not.
 * The seed's layout with its ids is the same bits as without them; the compiled pass and
   the array form agree with links.
@@ -31,7 +31,7 @@ from ephemeral.shield.tick import gives_way_to, shield_tick
 
 def _nearest_ids(p: np.ndarray, c: int, max_range: float | None) -> np.ndarray:
     """(n, c) the c nearest drones of each drone by true distance, nearest first, -1 where
-    fewer are within ``max_range`` (the radio of A5, from all pairwise distances)."""
+    fewer are within ``max_range`` (the radio of A6, from all pairwise distances)."""
     d = pairwise(p)
     np.fill_diagonal(d, np.inf)
     ids = np.argsort(d, axis=1, kind="stable")[:, :c]
@@ -130,7 +130,7 @@ def test_a_local_worst_case_flock_never_comes_closer_than_dist_thr(seed: int, c:
 @pytest.mark.parametrize("seed", range(6))
 def test_a_range_cut_radio_keeps_the_guarantee(seed: int) -> None:
     """The same with a 1.2 m range cut (empty channels): a drone beyond the cut is farther
-    than every heard one, so A5 holds and the flock keeps dist_thr."""
+    than every heard one, so A6 holds and the flock keeps dist_thr."""
     p, adv = _scene(seed, 27, SPACING)
     rule = Linked(_ESC, 4)
     flight = fly_linked(p, rule, np.random.default_rng(seed + 200), 120, adv, max_range=1.2)
