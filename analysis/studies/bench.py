@@ -1,8 +1,10 @@
 """Speed of the closed loop (``python -m analysis bench``).
 
 Cases: 15 drones x 1 run, 15 drones x 64 runs, 200 drones x 1 run with a topological
-neighbourhood of k = 10, and 1000 drones x 1 run of the ``large-1000`` scenario (each drone
-hears its 10 nearest within 10 m, ``flock.channels``). Each case is timed ``repeats`` times
+neighbourhood of k = 10, 1000 drones x 1 run of the ``large-1000`` scenario (each drone
+hears its 10 nearest within 10 m, ``flock.channels``), and the same with the shield on
+(``1000x1-shield``, :mod:`ephemeral.shield.links`; its ``rtf_vs_no_shield`` is its rtf over
+``1000x1``'s of the same invocation). Each case is timed ``repeats`` times
 after one warm-up run (which also compiles the numba kernels); the median counts. The hover
 phase is excluded from the timed simulated seconds and included in the wall time, so the
 figures are slightly pessimistic.
@@ -49,7 +51,7 @@ def bench_case(cfg: SimConfig, n_runs: int, repeats: int) -> dict[str, Any]:
 def run_bench(
     *, quick: bool = False, repeats: int = 3, progress: bool = True, stream: IO[str] | None = None
 ) -> dict[str, Any]:
-    """All four cases with their targets; returns a JSON-able dict.
+    """All five cases with their targets; returns a JSON-able dict.
 
     Parameters
     ----------
@@ -99,6 +101,15 @@ def run_bench(
             1,
             {"rtf": 1.0},
         ),
+        (
+            "1000x1-shield",
+            apply_overrides(
+                load_scenario("large-1000"),
+                {"timing.duration": duration, "timing.hover_time": 1.0, "shield.enabled": True},
+            ),
+            1,
+            {"rtf": 1.0},
+        ),
     ]
     out: dict[str, Any] = {"cases": []}
     for i, (name, cfg, n_runs, target) in enumerate(cases, 1):
@@ -114,4 +125,6 @@ def run_bench(
         res["target"] = target
         res["meets_target"] = all(res[k] >= v for k, v in target.items())
         out["cases"].append(res)
+    rtf = {c["case"]: c["rtf"] for c in out["cases"]}
+    out["cases"][-1]["rtf_vs_no_shield"] = rtf["1000x1-shield"] / rtf["1000x1"]
     return out
