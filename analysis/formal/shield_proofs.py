@@ -92,6 +92,22 @@ What remains physical, besides A1, A3, A4: A2g with class 0 (``rest_length``), a
 superposition form for R and g (:func:`dynamics.control_design.escape_bounds`, from the linear
 model): a drone whose last W set-points were zero flies at most ``R``; one that commands ``s``
 after W zero set-points at most ``g s + R``.
+
+Local channels (:mod:`ephemeral.shield.links`): an agent hears a few drones, known by their
+ids. Each drone it does not hear is charged as one more neighbour read at ``v``, its largest
+heard reading, with class n, and given way to. The induction above is unchanged: it is over a
+pair and the readings the pair's drones decide on. What has to be shown is that the unheard
+column is a reading in the induction's sense. :func:`hearing_lemma` proves, under A1 and
+
+A6 ``hearing``: a drone an agent does not hear is at least as far from it as every drone it
+   hears (a radio that links to the c nearest, with or without a range cut),
+
+that ``v - e`` bounds the unheard pair's true distance (the rule's test on ``v`` is the test
+on a reading of that drone, charged ``L_n``), that the own-class cap ``c <= K(v)`` keeps I1
+for a drone that hears the agent (``c <= K(y + 2e)``), and that give-way's inference holds on
+a link only one drone hears (``y + 2e < T`` implies ``v < T``: the agent is held by its
+unheard column). Without A6 the margin fails (a counterexample). A drone heard by neither side
+is charged by both at their ``v``: the binary case of the induction with ``hat = L_n``.
 """
 
 from __future__ import annotations

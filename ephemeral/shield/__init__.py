@@ -68,6 +68,9 @@ The package, by role:
   ticks (:attr:`ephemeral.agent.AgentState.shield`);
 * :mod:`ephemeral.shield.tick`: :func:`shield_tick`, the shield as the agent's tick applies
   it;
+* :mod:`ephemeral.shield.links`: the shield on local channels (give-way and records by the
+  drone on each channel, unheard drones charged at the largest heard reading; assumption A6,
+  every unheard drone at least as far as every heard one);
 * internal: :mod:`ephemeral.shield._fastpath` (pre-checked paths) and
   :mod:`ephemeral.shield._kernel` (the optional numba pass, the same bits as the array form).
 """

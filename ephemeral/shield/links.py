@@ -9,7 +9,9 @@ sender's id):
 * give-way compares ids: agent b gives way to the drone on channel h when
   ``links[b, h] < index[b]`` (the seed's layout, channel c of agent i carrying drone
   ``c + (c >= i)``, gives the channels ``c < i`` of :func:`ephemeral.shield.gives_way_to`);
-* the records of a channel whose id changed are forgotten (unknown neighbour, class n);
+* the records follow the ids (:func:`follow_links`): a drone that moved to another channel
+  takes its records along, a channel whose drone is new to the agent starts unknown
+  (class n);
 * an empty channel constrains nothing (its reading counts as +inf);
 * the drones an agent does not hear are charged as one more neighbour, the worst case, read
   at the largest heard reading (:func:`unheard_reading`), with an unknown class (n) and
@@ -40,8 +42,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ephemeral.errors import ShapeError
+from ephemeral.shield.state import ShieldState
 
-__all__ = ["check_links", "link_inputs", "unheard_reading"]
+__all__ = ["check_links", "follow_links", "link_inputs", "unheard_reading"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -76,6 +79,54 @@ def check_links(
     if np.any((s[:, 1:] == s[:, :-1]) & (s[:, 1:] >= 0)):
         raise ValueError("links must not carry one drone on two channels of an agent")
     return a
+
+
+def follow_links(state: ShieldState, links: IntArray) -> ShieldState:
+    """The records keyed by the drones of ``links`` (B, H) instead of last tick's.
+
+    For each channel whose drone changed since ``state.links``: if the drone was on another
+    channel of the agent last tick, that channel's records (neighbour classes, band count,
+    window readings) move here; else the channel's records are those of an unknown
+    neighbour (-1, 0, NaN: :func:`ephemeral.shield.forget_shield_channels`). Channels H..
+    (the targets) are kept. Without last tick's links (the first tick: every drone at rest,
+    A3) the records stay as they are.
+
+    Examples
+    --------
+    >>> from ephemeral.shield import ShieldParams, init_shield_state
+    >>> p = ShieldParams(caps=(0.1,), stop_lengths=(0.2,), memory=2, infer=True,
+    ...                  rest_length=0.05)
+    >>> s = init_shield_state(1, 3, p)
+    >>> s = ShieldState(s.recent, np.array([[[1, 0, 0]]]), s.quiet, s.band, s.probe,
+    ...                 links=np.array([[4, 7]]))
+    >>> follow_links(s, np.array([[9, 4]])).seen.tolist()  # 4 moved, 9 is new
+    [[[-1, 1, 0]]]
+    """
+    old = state.links
+    if old is None or old.shape != links.shape or np.array_equal(old, links):
+        return state
+    b, h = links.shape
+    changed = links != old
+    same = (old[:, None, :] == links[:, :, None]) & (links[:, :, None] >= 0)  # (B, H, H')
+    found = same.any(axis=2) & changed
+    src = np.where(found, same.argmax(axis=2), np.arange(h)[None, :])  # (B, H)
+    rows = np.arange(b)[:, None]
+    found3, changed3 = found[:, None, :], changed[:, None, :]
+
+    def follow(record: NDArray[np.generic], unknown: float) -> NDArray[np.generic]:
+        """(B, W, K) ``record`` with its first H channels following the drones."""
+        out = record.copy()
+        moved = record[rows, :, src].transpose(0, 2, 1)  # (B, W, H): each drone's old channel
+        out[:, :, :h] = np.where(found3, moved, np.where(changed3, unknown, record[:, :, :h]))
+        return out
+
+    seen = follow(state.seen, -1)
+    band = follow(state.band[:, None, :], 0)[:, 0, :]
+    window = None if state.window is None else follow(state.window, np.nan)
+    return ShieldState(state.recent, np.asarray(seen, dtype=np.intp), state.quiet,
+                       np.asarray(band, dtype=np.intp), state.probe,
+                       None if window is None else np.asarray(window, dtype=np.float64),
+                       state.links)  # fmt: skip
 
 
 def unheard_reading(readings: FloatArray, links: IntArray, flock_size: int) -> FloatArray:

@@ -32,9 +32,9 @@ from ephemeral.shield.binary import shield_setpoint
 from ephemeral.shield.escape import shield_escape
 from ephemeral.shield.graded import shield_graded
 from ephemeral.shield.inferred import shield_inferred
-from ephemeral.shield.links import check_links, link_inputs
+from ephemeral.shield.links import check_links, follow_links, link_inputs
 from ephemeral.shield.params import ShieldParams
-from ephemeral.shield.state import ShieldState, forget_shield_channels
+from ephemeral.shield.state import ShieldState
 
 __all__ = ["check_shield_state", "gives_way_to", "shield_tick", "window_readings"]
 
@@ -150,11 +150,7 @@ def shield_tick(
         if flock_size is None:
             raise ValueError("shield_tick with links needs flock_size, the drones of a flock")
         links = check_links(links, (ranges.shape[0], h), index, flock_size)
-        if state.links is not None and state.links.shape == links.shape:
-            moved = links != state.links
-            if moved.any():  # a channel that carries another drone: its records are not its
-                pad = np.zeros((moved.shape[0], state.band.shape[1] - h), dtype=np.bool_)
-                state = forget_shield_channels(state, np.concatenate([moved, pad], axis=1))
+        state = follow_links(state, links)
     nb, window = window_readings(ranges, state.window, params.window)
     if links is None:
         r, ahead = nb, gives_way_to(index, h)

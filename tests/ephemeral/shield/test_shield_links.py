@@ -25,7 +25,7 @@ from ephemeral.decision import assign_channels
 from ephemeral.errors import ShapeError
 from ephemeral.presets import CLOSED_LOOP_SHIELD
 from ephemeral.shield import ShieldParams, ShieldState, _fastpath, init_shield_state, tick
-from ephemeral.shield.links import check_links, link_inputs, unheard_reading
+from ephemeral.shield.links import check_links, follow_links, link_inputs, unheard_reading
 from ephemeral.shield.tick import gives_way_to, shield_tick
 
 
@@ -306,6 +306,27 @@ def test_a_channel_whose_drone_changed_is_forgotten() -> None:
     assert s2.seen[0, :, 0].tolist()[:-1] == s1.seen[0, 1:, 0].tolist()
     assert s2.band[0].tolist()[:2] == [0, 0]  # channel 0: out of the band (0.9 m), reset too
     assert s2.links is not None and s2.links.tolist() == [[3, 6]]
+
+
+def test_a_drone_that_moves_to_another_channel_takes_its_records_along() -> None:
+    """Drone 4 moves from channel 1 to channel 0, drone 9 takes channel 1, drone 5 stays on
+    channel 2, a window of 3 readings: each drone's neighbour classes, band count and
+    readings are where its channel is now; the new drone's are unknown; the target column
+    is untouched (checked against the records built by hand)."""
+    params = dataclasses.replace(_ESC, window=3)
+    s = init_shield_state(1, 4, params)
+    seen = np.array([[[0, 1, 2, 0], [1, 2, 0, 1]]])
+    band = np.array([[1, 2, 3, 4]])
+    window = np.array([[[0.1, 0.2, 0.3, 0.4], [0.5, 0.6, 0.7, 0.8]]])
+    s = ShieldState(s.recent, seen, s.quiet, band, s.probe, window, np.array([[7, 4, 5]]))
+    out = follow_links(s, np.array([[4, 9, 5]]))
+    assert out.seen.tolist() == [[[1, -1, 2, 0], [2, -1, 0, 1]]]
+    assert out.band.tolist() == [[2, 0, 3, 4]]
+    assert out.window is not None
+    np.testing.assert_array_equal(out.window, [[[0.2, np.nan, 0.3, 0.4],
+                                                [0.6, np.nan, 0.7, 0.8]]])  # fmt: skip
+    assert s.seen.tolist() == seen.tolist()  # the input is not modified
+    assert follow_links(s, np.array([[7, 4, 5]])) is s
 
 
 @pytest.mark.parametrize(
