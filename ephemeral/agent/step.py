@@ -267,8 +267,10 @@ def _check(state: AgentState, obs: AgentObservation, policy: AgentPolicy) -> Non
         raise ShapeError(f"observation must hold {b} agents, found du {obs.du.shape}")
     if policy.cost.needs_altitude and obs.z is None:
         raise ValueError(f"case {policy.cost.case} needs the altitude z in the observation")
-    if obs.links is not None:  # before anything is drawn: a rejected call draws nothing
-        check_links(obs.links, (b, policy.layout.n_neighbours), state.index, state.flock_size)
+    if obs.links is not None and policy.shield is not None:  # the shield's: checked before
+        # anything is drawn, so a rejected call draws nothing
+        check_links(obs.links, (b, policy.layout.n_neighbours), state.index, state.flock_size,
+                    state.shield.links)  # fmt: skip
     check_shield_state(
         policy.shield, state.shield, b, k, policy.layout.n_neighbours, state.flock_size,
         linked=obs.links is not None,

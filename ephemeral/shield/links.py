@@ -52,9 +52,14 @@ IntArray = NDArray[np.intp]
 
 
 def check_links(
-    links: object, shape: tuple[int, int], index: IntArray, flock_size: int
-) -> IntArray:
+    links: object, shape: tuple[int, int], index: IntArray, flock_size: int,
+    last: IntArray | None = None,
+) -> IntArray:  # fmt: skip
     """``links`` as a (B, H) intp array, validated.
+
+    ``last``: the links accepted at the last tick (``ShieldState.links``); a read-only array
+    that is that very object (the seed layout's ids, the same every tick) is not checked
+    again.
 
     Raises
     ------
@@ -64,6 +69,8 @@ def check_links(
         An id outside -1 .. ``flock_size - 1``, an agent's own index among its links, or
         an id on two channels of one agent.
     """
+    if links is last and isinstance(links, np.ndarray) and not links.flags.writeable:
+        return links
     a = np.asarray(links)
     if a.shape != shape or not np.issubdtype(a.dtype, np.integer):
         raise ShapeError(

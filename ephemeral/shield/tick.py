@@ -149,7 +149,7 @@ def shield_tick(
     if links is not None:
         if flock_size is None:
             raise ValueError("shield_tick with links needs flock_size, the drones of a flock")
-        links = check_links(links, (ranges.shape[0], h), index, flock_size)
+        links = check_links(links, (ranges.shape[0], h), index, flock_size, state.links)
         state = follow_links(state, links)
     nb, window = window_readings(ranges, state.window, params.window)
     if links is None:

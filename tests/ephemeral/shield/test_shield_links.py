@@ -353,3 +353,36 @@ def test_bad_links_raise_and_leave_the_state_as_it_was(
         shield_tick(_ESC, state, np.array([0]), np.array([[1.0, 1.0]]), np.zeros((1, 3)), None,
                     np.array([[1, 2]]))  # fmt: skip
     assert check_links(np.array([[1, -1]]), (1, 2), np.array([0]), 5).dtype == np.intp
+
+
+def test_the_last_ticks_read_only_links_are_not_checked_again_and_others_are() -> None:
+    """A read-only array that is the last tick's links comes back as it is (the seed
+    layout's ids, the same object every tick); a writeable one is checked each time."""
+    frozen = np.array([[1, 2]], dtype=np.intp)
+    frozen.flags.writeable = False
+    assert check_links(frozen, (1, 2), np.array([0]), 5, frozen) is frozen
+    bad = np.array([[2, 2]], dtype=np.intp)
+    with pytest.raises(ValueError, match="two channels"):
+        check_links(bad, (1, 2), np.array([0]), 5, bad)
+
+
+def test_agent_step_rejects_bad_links_before_it_draws() -> None:
+    """An observation whose links name the agent itself: agent_step raises, and the
+    exploration source has drawn nothing."""
+    from ephemeral.agent import AgentObservation, AgentPolicy, agent_step, init_agent_state
+    from ephemeral.decision import ChannelLayout
+
+    policy = AgentPolicy(layout=ChannelLayout(2), shield=_ESC)
+    state = init_agent_state(2, 3, flock_size=2, policy=policy, linked=True)
+    obs = dataclasses.replace(
+        AgentObservation.build(0.0, np.full((2, 3), 3.0), np.zeros((2, 3))),
+        links=np.array([[0, -1], [0, -1]]),
+    )
+    rng = np.random.default_rng(1)
+    before = rng.bit_generator.state
+    with pytest.raises(ValueError, match="own index"):
+        agent_step(state, obs, policy, rng)
+    assert rng.bit_generator.state == before
+    ok = dataclasses.replace(obs, links=np.array([[1, -1], [0, -1]]))
+    dec, new = agent_step(state, ok, policy, rng)
+    assert dec.stopped is not None and new.shield.links is not None
