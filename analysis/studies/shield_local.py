@@ -2,9 +2,9 @@
 
 Parts:
 
-``large``  ``large-200`` (200 drones, a channel per other drone) on seeds 1-3 and
+``large``  ``large-200`` (200 drones, a channel per other drone) on seeds 1-10 and
            ``large-1000-metric`` (1000 drones, 16 channels within 4 m, the drone on each
-           channel carried to the shield, :mod:`ephemeral.shield.links`) on seeds 1-2, 60 s
+           channel carried to the shield, :mod:`ephemeral.shield.links`) on seeds 1-3, 60 s
            after the switch, each flown with the shield on (``shield.enabled = true``, the
            default shield) and off (the scenarios' files) on the same seeds, each run alone:
            per run its crashes, contacts, closest pair, radius_ok, the shield's stop share
@@ -33,7 +33,7 @@ from analysis.studies.study import Case, CaseContext
 __all__ = ["KEYS", "SCENES", "STUDY", "ShieldLocal", "local_row"]
 
 #: The ``large`` part: (scenario, seeds).
-SCENES: Final = (("large-200", (1, 2, 3)), ("large-1000-metric", (1, 2)))
+SCENES: Final = (("large-200", tuple(range(1, 11))), ("large-1000-metric", (1, 2, 3)))
 #: The figures of a run (keys of :func:`analysis.engine.results.run_summary`).
 KEYS: Final = ("n_crashed", "n_contacts", "min_distance", "radius_ok_fraction",
                "shield_stop_fraction", "max_radius_settled", "centroid_target_error",

@@ -15,8 +15,9 @@ from analysis.studies.shield_local import KEYS, STUDY, local_row
 def test_the_part_flies_each_scene_on_and_off_on_the_same_seeds() -> None:
     cases = STUDY.part_cases(PartPlan("large"))
     labels = [c.label for c in cases]
-    assert labels[:6] == [f"large-200/{s}/seed{n}" for s in ("on", "off") for n in (1, 2, 3)]
-    assert labels[6:] == [f"large-1000-metric/{s}/seed{n}" for s in ("on", "off") for n in (1, 2)]
+    assert labels[:20] == [f"large-200/{s}/seed{n}" for s in ("on", "off") for n in range(1, 11)]
+    assert labels[20:] == [f"large-1000-metric/{s}/seed{n}" for s in ("on", "off")
+                           for n in (1, 2, 3)]  # fmt: skip
     quick = STUDY.part_cases(PartPlan("large", quick=True))
     assert [c.label for c in quick] == ["large-200/on/seed1", "large-200/off/seed1",
                                         "large-1000-metric/on/seed1",
