@@ -14,7 +14,7 @@ Give-way relies on the neighbour channel order of
 :class:`~ephemeral.decision.ChannelLayout`: with a channel for every other agent of the flock,
 channel c of agent i carries agent ``c + (c >= i)``, so the agents i gives way to (the lower
 flock indices) are its channels ``c < i``. With ``links`` (the drone on each channel, local
-channels) the shield reads the ids instead, forgets a channel whose drone changed and charges
+channels) the shield reads the ids instead, keeps each drone's records with it and charges
 the drones an agent does not hear (:mod:`ephemeral.shield.links`, assumption A6); the seed's
 layout with its ids gives the same bits as without them.
 """
@@ -146,16 +146,17 @@ def shield_tick(
     if params is None:
         return setpoint, None, state
     h = ranges.shape[1]
+    n_flock = 0
     if links is not None:
         if flock_size is None:
             raise ValueError("shield_tick with links needs flock_size, the drones of a flock")
         links = check_links(links, (ranges.shape[0], h), index, flock_size, state.links)
-        state = follow_links(state, links)
+        state, n_flock = follow_links(state, links), flock_size
     nb, window = window_readings(ranges, state.window, params.window)
     if links is None:
         r, ahead = nb, gives_way_to(index, h)
     else:
-        r, ahead = link_inputs(nb, links, index, int(flock_size))  # type: ignore[arg-type]
+        r, ahead = link_inputs(nb, links, index, n_flock)
     if params.infer:
         q, stopped, recent, seen, (quiet, band), probe = _linked_inferred(
             params, state, ahead, r, setpoint, slopes, h
