@@ -22,7 +22,7 @@ NEWCOMER_ORDER = ["demo", "simulate", "reproduce", "curves", "predictors", "miti
                   "shield-cost", "large-flock", "shield-diagnostics",
                   "speed-diagnostics", "stop-paths", "vehicle-sets",
                   "shield-assumptions", "shield-risk", "packing",
-                  "predictor-honesty"]  # fmt: skip
+                  "predictor-honesty", "shield-local"]  # fmt: skip
 
 
 def _section(text: str, title: str) -> str:

@@ -1,8 +1,10 @@
 """Speed of the closed loop (``python -m analysis bench``).
 
 Cases: 15 drones x 1 run, 15 drones x 64 runs, 200 drones x 1 run with a topological
-neighbourhood of k = 10, and 1000 drones x 1 run of the ``large-1000`` scenario (each drone
-hears its 10 nearest within 10 m, ``flock.channels``). Each case is timed ``repeats`` times
+neighbourhood of k = 10, 1000 drones x 1 run of the ``large-1000`` scenario (each drone
+hears its 10 nearest within 10 m, ``flock.channels``), and the same with the shield on
+(``1000x1-shield``, :mod:`ephemeral.shield.links`; its ``rtf_vs_no_shield`` is its rtf over
+``1000x1``'s of the same invocation). Each case is timed ``repeats`` times
 after one warm-up run (which also compiles the numba kernels); the median counts. The hover
 phase is excluded from the timed simulated seconds and included in the wall time, so the
 figures are slightly pessimistic.
@@ -83,6 +85,15 @@ def bench_cases(quick: bool) -> list[tuple[str, SimConfig, int, dict[str, float]
             apply_overrides(
                 load_scenario("large-1000"),
                 {"timing.duration": duration, "timing.hover_time": 1.0},
+            ),
+            1,
+            {"rtf": 1.0},
+        ),
+        (
+            "1000x1-shield",
+            apply_overrides(
+                load_scenario("large-1000"),
+                {"timing.duration": duration, "timing.hover_time": 1.0, "shield.enabled": True},
             ),
             1,
             {"rtf": 1.0},
@@ -172,7 +183,11 @@ class BenchStudy:
         """``{"cases": [...]}`` in case order."""
         del plan
         study.require_ok(results)
-        return {"cases": [r.result for r in results]}
+        out: dict[str, Any] = {"cases": [r.result for r in results]}
+        rtf = {c["case"]: c["rtf"] for c in out["cases"]}
+        if "1000x1-shield" in rtf and "1000x1" in rtf:  # the shield's cost, same invocation
+            out["cases"][-1]["rtf_vs_no_shield"] = rtf["1000x1-shield"] / rtf["1000x1"]
+        return out
 
     def render(self, plan: BenchPlan, summary: dict[str, Any], stage: Path) -> None:
         """Nothing: the bench writes no files."""

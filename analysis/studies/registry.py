@@ -35,6 +35,7 @@ STUDIES: dict[str, str] = {
     "shield-risk": "analysis.studies.shield_risk:STUDY",
     "packing": "analysis.studies.packing:STUDY",
     "predictor-honesty": "analysis.studies.predictor_honesty:STUDY",
+    "shield-local": "analysis.studies.shield_local:STUDY",
 }
 
 
