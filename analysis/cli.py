@@ -158,7 +158,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_realdata(args: argparse.Namespace) -> int:
     from analysis.studies.realdata import RealdataParams, run_realdata
 
-    params = RealdataParams(s_thr=args.s_thr, n_sim_seeds=args.sim_seeds, seed=args.seed)
+    params = RealdataParams(s_thr=args.s_thr, n_sim_seeds=args.sim_seeds, seed=args.seed,
+                            held_variant=args.held_variant)
     out = _out_dir(args.out)
     data = Path(args.data) if args.data is not None else None
     if data is not None and not data.is_file():
@@ -471,6 +472,9 @@ def _add_realdata_parser(sub: Any) -> None:
     p.add_argument("--sim-seeds", type=int, default=10,
                    help="seeds of the simulated heavy-tail comparison (default 10; 0 skips it)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap and simulation seed (default 0)")
+    p.add_argument("--held-variant", action="store_true",
+                   help="also score point-fit-held (held readings taken as new; about 18 s "
+                        "of CPU more)")
     _add_force_option(p)
     p.set_defaults(func=_cmd_realdata)
 

@@ -9,16 +9,19 @@ the flock (the pairs are alike).
 
 Assumptions (each a hypothesis of the step; see :data:`ASSUMPTIONS`)
 --------------------------------------------------------------------
-A1 ``range_error``: a present reading is within ``e`` of the true distance at the tick.
-A2 ``stop_length``: the path a drone flies from the tick at which it last went (was free) is
-   at most ``L`` (``ShieldParams.stop_length``: speed limit, reaction delay, braking).
-A3 ``rest``: a drone that has never been free since the switch-on does not move (the hover
-   holds it; a zero set-point holds the position it is at).
-A4 ``triangle``: the true distance after a tick is at least the distance before minus both
-   drones' paths in the tick (geometry; the paths are path lengths, so any time inside the
-   tick is covered by taking the paths up to that time).
-Rule ``shield``: an agent goes only if each of its readings is present and at least
-   ``F = dist_thr + e + 2 L`` (``ShieldParams.free_range``).
+- A1 ``range_error``: a present reading is within ``e`` of the true distance at the tick.
+- A2 ``stop_length``: the path a drone flies from the tick at which it last went (was free) is
+  at most ``L`` (``ShieldParams.stop_length``: speed limit, reaction delay, braking).
+
+- A3 ``rest``: a drone that has never been free since the switch-on does not move (the hover
+  holds it; a zero set-point holds the position it is at).
+
+- A4 ``triangle``: the true distance after a tick is at least the distance before minus both
+  drones' paths in the tick (geometry; the paths are path lengths, so any time inside the
+  tick is covered by taking the paths up to that time).
+
+- Rule ``shield``: an agent goes only if each of its readings is present and at least
+  ``F = dist_thr + e + 2 L`` (``ShieldParams.free_range``).
 
 State of a pair (0, j): ``r`` (true distance at the tick, m), ``gone_i`` (agent i has been
 free at some tick), ``b_i`` (path since agent i last went, m; since the switch-on if it never
@@ -52,12 +55,13 @@ non-goer's the other agent's bound on it. Invariant: ``anchored => R >= dist_thr
 m_i <= A_i, r >= R - m_0 - m_j``. Hypotheses (:data:`INFERRED_ASSUMPTIONS`): A1, A2g, A3, A4,
 the rule, and two facts of the inference, both consequences of A1 and A2g:
 
-I1 ``class_within_inference``: a drone that goes has an own class whose stop length is at
-   most the other drone's bound on it (:func:`inference_lemma` proves it from A1 and the
-   definition of :func:`ephemeral.shield.neighbour_classes`);
-I2 ``nongoer_within_inference``: a drone that does not go at a tick flies, from that tick
-   until it next goes, at most the other drone's bound on it then (A2g applied to its
-   set-points of the last ``memory`` ticks, whose classes I1 bounds at each of those ticks).
+- I1 ``class_within_inference``: a drone that goes has an own class whose stop length is at
+  most the other drone's bound on it (:func:`inference_lemma` proves it from A1 and the
+  definition of :func:`ephemeral.shield.neighbour_classes`);
+
+- I2 ``nongoer_within_inference``: a drone that does not go at a tick flies, from that tick
+  until it next goes, at most the other drone's bound on it then (A2g applied to its
+  set-points of the last ``memory`` ticks, whose classes I1 bounds at each of those ticks).
 
 The induction is generic in how ``lam_go`` and the bounds ``hat`` are computed. That the
 code's own classes and bounds (:func:`ephemeral.shield.shield_inferred`,
@@ -99,8 +103,8 @@ heard reading, with class n, and given way to. The induction above is unchanged:
 pair and the readings the pair's drones decide on. What has to be shown is that the unheard
 column is a reading in the induction's sense. :func:`hearing_lemma` proves, under A1 and
 
-A6 ``hearing``: a drone an agent does not hear is at least as far from it as every drone it
-   hears (a radio that links to the c nearest, with or without a range cut),
+- A6 ``hearing``: a drone an agent does not hear is at least as far from it as every drone it
+  hears (a radio that links to the c nearest, with or without a range cut),
 
 that ``v - e`` bounds the unheard pair's true distance (the rule's test on ``v`` is the test
 on a reading of that drone, charged ``L_n``), that the own-class cap ``c <= K(v)`` keeps I1

@@ -151,6 +151,10 @@ class RealdataParams:
         Draws of the simulated readings (>= 0; 0 skips that part).
     seed : int
         Seed of the bootstrap, the odometry error and the simulated readings.
+    held_variant : bool
+        Also score ``point-fit-held`` (the point fit taking held readings as new ones; it
+        keeps every tick's reading and costs about four times the rest of the point fits
+        together: 18 s of CPU on the shipped segment). Default False.
     """
 
     scenario: str = "aerial-a-uwb"
@@ -163,6 +167,7 @@ class RealdataParams:
     odometry_sigma_v: float = 0.0
     n_sim_seeds: int = 10
     seed: int = 0
+    held_variant: bool = False
 
     def __post_init__(self) -> None:
         for name in ("tick_hz", "split_block", "boot_block"):
@@ -291,7 +296,7 @@ def link_biases(flight: FlightData) -> list[dict[str, Any]]:
 # -- predictors: the flight as agents -------------------------------------------------------
 
 
-def predictor_names() -> tuple[str, ...]:
+def predictor_names(*, held_variant: bool = True) -> tuple[str, ...]:
     """Every predictor the toolkit has, by name: the one place this study reads them from.
 
     The registry (:data:`ephemeral.predictors.REGISTRY`: the agents' own estimator, the
@@ -299,13 +304,14 @@ def predictor_names() -> tuple[str, ...]:
     span-aware variants of :data:`ephemeral.estimator.robust.ROBUST_PREDICTOR_NAMES` (open
     loop only here: the span variants predict NaN outside their span, which the closed
     loop's decision does not accept), then the variants of the point fit
-    (:data:`POINT_FIT_VARIANTS`).
+    (:data:`POINT_FIT_VARIANTS`; ``held_variant=False`` leaves out ``point-fit-held``).
     """
     import analysis.engine.predictors  # noqa: F401  (registers the analysis-only entries)
     from ephemeral.predictors import REGISTRY
 
     robust = (n for n in ROBUST_PREDICTOR_NAMES if n not in REGISTRY)
-    return (*REGISTRY, *robust, *POINT_FIT_VARIANTS)
+    variants = (n for n in POINT_FIT_VARIANTS if held_variant or n != "point-fit-held")
+    return (*REGISTRY, *robust, *variants)
 
 
 def build_predictor(name: str, cfg: SimConfig, n_agents: int, n_channels: int) -> Predictor:
@@ -1015,7 +1021,7 @@ def run_realdata(
                            rng=np.random.default_rng([params.seed, 2]))  # fmt: skip
     samples = make_samples(flight, streams, s_thr=s_thr, max_gap=max_gap,
                            boot_block=params.boot_block)  # fmt: skip
-    names = predictor_names()
+    names = predictor_names(held_variant=params.held_variant)
     scores = score_predictors(names, streams, samples, cfg)
     rows = summarise_scores(scores, samples, rng, params.n_boot)
     stage(f"scored {len(names)} predictors on {samples.n} samples")
