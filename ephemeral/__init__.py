@@ -75,7 +75,7 @@ __all__ = [
     "presets",
 ]
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: The former top-level names (the second tier) and their homes.
 __getattr__ = moved(

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import ephemeral
 from analysis.engine.sweep import expand_grid, load_results, point_key, run_sweep
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -139,7 +140,7 @@ def test_records_provenance_and_manifest(tmp_path):
     for row in res.rows:
         assert (tmp_path / "points" / f"{point_key(row['overrides'], row['seed'])}.json").exists()
         prov = row["provenance"]
-        assert prov["package_version"] == "0.1.0"
+        assert prov["package_version"] == ephemeral.__version__
         assert prov["numpy"] == np.__version__
         assert prov["wall_time_s"] >= 0.0
         assert {"git_commit", "python", "timestamp"} <= set(prov)
