@@ -163,7 +163,7 @@ def sample_offsets(
 
     Returns
     -------
-    y, v : ndarray, shape (n_steps, *shape, 3)
+    y, v : ndarray, shape ``(n_steps, *shape, 3)``
         Offsets from the home point (m) and velocities (m/s), world axes.
 
     Raises
