@@ -27,8 +27,7 @@ def rate_from_here(bar: Any) -> None:
     >>> import io
     >>> from tqdm import tqdm
     >>> bar = tqdm(total=10, file=io.StringIO(), bar_format=WARMUP_FORMAT)
-    >>> bar.update(3)
-    True
+    >>> _ = bar.update(3)  # returns whether it redrew, which depends on the clock
     >>> rate_from_here(bar)
     >>> bar.n, bar.bar_format is None
     (3, True)
