@@ -74,7 +74,8 @@ def test_every_predictor_is_scored_on_the_same_samples(result: tuple[Path, dict[
     _, res = result
     rows = res["predictors"]
     assert {(r["name"], r["channels"]) for r in rows} == {
-        (n, c) for n in predictor_names() for c in ("static", "moving")
+        # the default run leaves out point-fit-held (--held-variant adds it)
+        (n, c) for n in predictor_names(held_variant=False) for c in ("static", "moving")
     }
     for channels in ("static", "moving"):
         zero = {r["rmse_zero"] for r in rows if r["channels"] == channels}

@@ -191,7 +191,8 @@ def test_pure_python_kernel_is_the_compiled_one() -> None:
     x0, value, slope = model.weights.floor_constants
     w = model.weights
     wp = np.array([w.w_coh, w.w_sep, w.w_tar, w.w_elev, w.w_obs, w.sep_offset, w.r_obs,
-                   w.r_drone, w.zeta_elev, x0, value, slope, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
+                   w.r_drone, w.zeta_elev, x0, value, slope, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0,
+                   w.w_floor, w.z_floor, float(model.uses_floor)])
     assert len(wp) == len(_select_kernel.PARAM_INDEX)
     index = np.empty(3, dtype=np.intp)
     cost = np.empty(3)
